@@ -14,7 +14,6 @@ REPO = Path(__file__).resolve().parent.parent
 TARGET = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
 FMU_DIR = TARGET / "fmu"
 TWOLINK = TARGET / "release" / "twolink"
-SHARED = REPO.parent / "shared"
 
 
 def _package():

@@ -2,26 +2,74 @@
 # Installs what a fresh machine lacks (idempotent): libclang for fmi-sys's bindgen and the
 # DejaVu font for the plots (Debian packages), and a Python venv with the pinned test
 # harness in .venv/. Run from anywhere; needs root (or sudo) only if packages are missing.
+# Sourcing the file defines the probe functions without running anything (tests do).
 set -euo pipefail
-repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
-need=()
-ls /usr/lib/llvm-*/lib/libclang*.so* >/dev/null 2>&1 || need+=(libclang-dev)
-[ -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] || need+=(fonts-dejavu-core)
-if [ ${#need[@]} -gt 0 ]; then
-  sudo_cmd=""
-  [ "$(id -u)" -eq 0 ] || sudo_cmd="sudo"
-  echo "setup: installing ${need[*]}"
-  $sudo_cmd apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq "${need[@]}" >/dev/null
-fi
+# Folders where bindgen's loader (clang-sys) looks for libclang, besides LIBCLANG_PATH.
+libclang_dirs() {
+  if [ -n "${LIBCLANG_PATH:-}" ]; then echo "$LIBCLANG_PATH"; fi
+  if command -v llvm-config >/dev/null 2>&1; then llvm-config --libdir 2>/dev/null || true; fi
+  local d
+  for d in /usr/lib/llvm-*/lib /usr/lib/x86_64-linux-gnu /usr/lib64 /usr/lib /usr/local/lib; do
+    [ -d "$d" ] && echo "$d"
+  done
+  return 0
+}
 
-venv="$repo/.venv"
-stamp="$venv/.requirements"
-if [ ! -x "$venv/bin/python" ] || ! cmp -s "$repo/tests/requirements.txt" "$stamp"; then
-  echo "setup: creating the Python venv in .venv"
-  python3 -m venv "$venv"
-  "$venv/bin/pip" install -q --upgrade pip
-  "$venv/bin/pip" install -q -r "$repo/tests/requirements.txt"
-  cp "$repo/tests/requirements.txt" "$stamp"
+# True if one of the folders given holds a library bindgen can load: libclang.so,
+# libclang.so.N or libclang-N.so*. Debian's libclang-cpp (the C++ interface) does not
+# count: bindgen needs the C API, and a machine may have only the C++ one.
+has_loadable_libclang() {
+  local d f base
+  for d in "$@"; do
+    for f in "$d"/libclang.so "$d"/libclang.so.* "$d"/libclang-*.so*; do
+      [ -e "$f" ] || continue
+      base="$(basename "$f")"
+      case "$base" in libclang-cpp*) continue ;; esac
+      return 0
+    done
+  done
+  return 1
+}
+
+libclang_found() {
+  local dirs=()
+  mapfile -t dirs < <(libclang_dirs)
+  has_loadable_libclang "${dirs[@]}"
+}
+
+setup_main() {
+  local repo
+  repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+
+  local need=()
+  libclang_found || need+=(libclang-dev)
+  [ -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] || need+=(fonts-dejavu-core)
+  if [ ${#need[@]} -gt 0 ]; then
+    local sudo_cmd=""
+    [ "$(id -u)" -eq 0 ] || sudo_cmd="sudo"
+    echo "setup: installing ${need[*]}"
+    $sudo_cmd apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq "${need[@]}" >/dev/null
+  fi
+  if ! libclang_found; then
+    echo "setup: libclang (the C library bindgen loads: libclang.so or libclang-N.so) is" \
+      "still missing after installing libclang-dev; install it, or set LIBCLANG_PATH to" \
+      "the folder that holds it" >&2
+    exit 1
+  fi
+
+  local venv="$repo/.venv"
+  local stamp="$venv/.requirements"
+  if [ ! -x "$venv/bin/python" ] || ! cmp -s "$repo/tests/requirements.txt" "$stamp"; then
+    echo "setup: creating the Python venv in .venv"
+    python3 -m venv "$venv"
+    "$venv/bin/pip" install -q --upgrade pip
+    "$venv/bin/pip" install -q -r "$repo/tests/requirements.txt"
+    cp "$repo/tests/requirements.txt" "$stamp"
+  fi
+}
+
+if [ "${BASH_SOURCE[0]}" = "$0" ]; then
+  setup_main "$@"
 fi

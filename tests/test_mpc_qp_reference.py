@@ -29,7 +29,7 @@ TS = 0.05
 
 
 def arm_model():
-    """Arm linearised at the hanging equilibrium (NOTES.md, Table 1, damping 200/100)."""
+    """Arm linearised at the hanging equilibrium (docs/paper.md, Table 1, damping 200/100)."""
     m1, m2, l1, lc1, lc2, i1, i2, g = 50.0, 150.0, 1.0, 0.5, 0.8, 5.0, 50.0, 9.81
     m11 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2) + i1 + i2
     m12 = m2 * (lc2**2 + l1 * lc2) + i2

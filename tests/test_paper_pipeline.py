@@ -60,7 +60,7 @@ def test_packaged_mpc_tracks_the_paper_setpoint_under_fmpy(plant_fmu, mpc_fmu):
         tau = py[f"tau{j}"]
         assert np.all(np.isfinite(tau))
         assert np.max(np.abs(tau)) <= U_MAX + 1e-9, f"joint {j}: |tau| {np.max(np.abs(tau))}"
-    # Holding torque at the set-point is about 1177 N·m per joint (NOTES.md): the
+    # Holding torque at the set-point is about 1177 N·m per joint (docs/paper.md): the
     # controller ends near it (damping adds nothing at rest).
     assert abs(py["tau2"][-1] - 9.81 * 150 * 0.8) < 20
 

@@ -1,9 +1,9 @@
 """Checks of the Python reference arm itself (tests/reference_arm.py).
 
 The reference derives M, c and G from centre-of-mass Jacobians and Christoffel
-symbols; here it is checked against the closed forms printed in NOTES.md (a second,
+symbols; here it is checked against the closed forms printed in docs/paper.md (a second,
 separate derivation), against conservation laws, and against the linearised modes
-documented in shared/data/README.md. Tolerances are stated per assertion.
+documented in data/README.md. Tolerances are stated per assertion.
 """
 
 import math
@@ -19,7 +19,7 @@ ODD = ra.ArmParams(m1=7.0, m2=3.0, l1=1.3, lc1=0.4, lc2=0.55, I1=0.7, I2=0.2, g=
 
 
 def closed_form(p, q, dq):
-    """M, c, G exactly as printed in NOTES.md (corrected paper eqs. 10-14)."""
+    """M, c, G exactly as printed in docs/paper.md (corrected paper eqs. 10-14)."""
     q1, q2 = q
     m11 = p.m1 * p.lc1**2 + p.m2 * (p.l1**2 + p.lc2**2 + 2 * p.l1 * p.lc2 * math.cos(q2)) + p.I1 + p.I2
     m12 = p.m2 * (p.lc2**2 + p.l1 * p.lc2 * math.cos(q2)) + p.I2
@@ -53,7 +53,7 @@ def test_table1_closed_form_values():
     p = ra.ArmParams()
     # q2 = 0: m22 = 150*0.64 + 50 = 146, m12 = 146 + 120 = 266, m11 = 12.5 + 150 + 5 + 146 + 240.
     assert np.allclose(ra.mass_matrix(p, [0.3, 0.0]), [[553.5, 266.0], [266.0, 146.0]], rtol=0, atol=1e-12)
-    # NOTES.md: holding torque at (-pi/2, pi/2) is g*m2*lc2 = 1177.2 N.m at both joints.
+    # docs/paper.md: holding torque at (-pi/2, pi/2) is g*m2*lc2 = 1177.2 N.m at both joints.
     assert np.allclose(ra.holding_torque(p, [-math.pi / 2, math.pi / 2]), [1177.2, 1177.2], rtol=0, atol=1e-9)
     assert np.allclose(ra.gravity(p, ra.HANGING[:2]), 0.0, rtol=0, atol=1e-12)
 
@@ -105,7 +105,7 @@ def test_static_equilibrium_under_gravity_compensation(q_eq, t_end):
 
 
 def test_hanging_linearisation_has_documented_modes():
-    # shared/data/README.md: the true linearisation at (-pi/2, 0) has modes near 0.36 Hz
+    # data/README.md: the true linearisation at (-pi/2, 0) has modes near 0.36 Hz
     # and 1.0 Hz. Undamped, omega^2 are the eigenvalues of -d(qdd)/dq at rest.
     p = ra.ArmParams()
     q0 = ra.HANGING[:2]

@@ -8,8 +8,8 @@ Protocol, identical for every tool: record means removed, estimation on the firs
 validation (simulation fit, initial state estimated by least squares on the validation
 data, computed by the same NumPy code for every tool) on the second half, horizon 20
 (block rows of past and future), order 4, MOESP weighting (SIPPY: its MOESP; nfoursid
-implements PO-MOESP only). Data: the shared reference file (20 001 samples) and synthetic
-arm-like data (`gen_data.py`) of the requested sizes.
+implements PO-MOESP only). Data: the reference file `data/twolink_hanging_id.csv`
+(20 001 samples) and synthetic arm-like data (`gen_data.py`) of the requested sizes.
 
 Each tool runs in its own process. Time = the identification call only, with the data
 already in memory (for twolink: `identify()` in-process, CSV parsing excluded and
@@ -32,7 +32,7 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
-SHARED = os.path.abspath(os.path.join(ROOT, "..", "shared", "data", "twolink_hanging_id.csv"))
+REFERENCE = os.path.join(ROOT, "data", "twolink_hanging_id.csv")
 ORDER, HORIZON = 4, 20
 
 
@@ -148,7 +148,7 @@ def main():
     import gen_data
 
     tmp = tempfile.mkdtemp(prefix="sysid-bench-")
-    datasets = [("reference arm data (20 001)", SHARED)]
+    datasets = [("reference arm data (20 001)", REFERENCE)]
     for n in [int(s) for s in args.sizes.split(",") if s]:
         p = os.path.join(tmp, "synthetic_%d.csv" % n)
         gen_data.write_csv(p, *gen_data.generate(n))

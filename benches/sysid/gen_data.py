@@ -1,4 +1,4 @@
-"""Synthetic identification data like the two-link arm's (shared/data/README.md), of any
+"""Synthetic identification data like the two-link arm's (data/README.md), of any
 length, for the benchmark: a 2-input 2-output 4th-order system with two lightly damped
 modes (0.36 Hz, zeta 0.06 and 1.0 Hz, zeta 0.3), sampled at 0.01 s, driven by a PRBS
 (clock 10 samples, +-300 / +-100) plus white input noise, with output noise.

@@ -6,7 +6,7 @@
 //!    requires model ts = Ts), `--samples` rows (paper: 20,001, i.e. 1000 s). Design
 //!    and why:
 //!    * *Operating torque* τ* = G(q*) = (1177.2, 1177.2) N·m (g·m2·lc2 at both joints,
-//!      NOTES.md): the data are centred where the controller works.
+//!      docs/paper.md): the data are centred where the controller works.
 //!    * *Stabilised experiment.* q* cannot be excited open loop: joint 2 has zero gravity
 //!      stiffness there (∂G₂/∂q₂ = −g·m2·lc2·sin(q1+q2) = 0, link 2 at the top of its
 //!      gravity-torque curve), and under τ*₂ any deviation of q1+q2 lowers the gravity
@@ -21,7 +21,7 @@
 //!      could use to hold link 2 at q* (the loop diverged from every start pose).
 //!    * *Why damping*: without it the arm's linearisation is undamped (poles on the unit
 //!      circle); b is the value of the independent reference data set
-//!      (`shared/data/README.md`), a realistic geared joint. Every run uses this plant.
+//!      (`data/README.md`), a realistic geared joint. Every run uses this plant.
 //!    * *Excitation*: seeded clocked PRBS ±50 N·m (joint 1), ±10 N·m (joint 2), one bit
 //!      per 4 samples (0.2 s): flat spectrum to ≈ 2.5 Hz, covering the arm's modes and
 //!      the closed-loop bandwidth; deviations stay ≈ 0.1 rad, close to linear.
@@ -131,7 +131,7 @@ pub fn mpc_parameters() -> Vec<(String, String)> {
     v
 }
 
-/// The paper's identification figures (NOTES.md).
+/// The paper's identification figures (docs/paper.md).
 const PAPER_FIT: [(usize, &str, &str, &str); 2] = [
     (1, "85.08", "5.915e-4", "9.671e-23"),
     (2, "96.34", "4.614e-5", "−3.561e-28 (sic)"),
@@ -731,7 +731,7 @@ pub fn run(args: Args) -> Result<()> {
          estimate. (An open-loop run 0.25 rad below q*, where gravity holds link 2, gives ~98 % \
          fits but a model of a stiff joint 2 with which no MPC held q*.)\n\
          * Damping: without it the linearisation is undamped (poles on the unit circle); b is the \
-         value of the independent reference data set (`shared/data/README.md`).\n\
+         value of the independent reference data set (`data/README.md`).\n\
          * Excitation: seeded clocked PRBS ±{} N·m (joint 1), ±{} N·m (joint 2) on top of the PD, \
          clock {} samples ({} s), flat spectrum to ≈ {:.1} Hz, covering the arm's modes.\n\
          * Result: max |q − q*| = ({dq1:.4}, {dq2:.4}) rad, max |τ − τ*| = ({dt1:.1}, {dt2:.1}) N·m. \
@@ -958,7 +958,7 @@ pub fn run(args: Args) -> Result<()> {
     );
     let _ = writeln!(
         md,
-        "| FPE −3.561e−28 reported | FPE {:.3e} (order 2) | FPE = det(EᵀE/N)(1+d/N)/(1−d/N) is positive; a negative value is a numerical artefact (NOTES.md) |",
+        "| FPE −3.561e−28 reported | FPE {:.3e} (order 2) | FPE = det(EᵀE/N)(1+d/N)/(1−d/N) is positive; a negative value is a numerical artefact (docs/paper.md) |",
         fit(1).fpe
     );
     let _ = writeln!(
@@ -989,7 +989,7 @@ pub fn run(args: Args) -> Result<()> {
     );
     let _ = writeln!(
         md,
-        "| torque peaks of the original model ≈ 80 N·m (joint 1), a little above 20 N·m (joint 2) | physics model: peak deviation from G(q*) {:.0} / {:.0} N·m, absolute peak {:.0} / {:.0} N·m; auto model: deviation {:.0} / {:.0} N·m | the holding torque at q* is 1177 N·m per joint (NOTES.md): the paper's peaks can only be deviations from it; ours come from a 0.3 rad step on joint 2 (the paper states no start pose) and the rate weight (§3); the paper's joint 1 > joint 2 ordering {} here |",
+        "| torque peaks of the original model ≈ 80 N·m (joint 1), a little above 20 N·m (joint 2) | physics model: peak deviation from G(q*) {:.0} / {:.0} N·m, absolute peak {:.0} / {:.0} N·m; auto model: deviation {:.0} / {:.0} N·m | the holding torque at q* is 1177 N·m per joint (docs/paper.md): the paper's peaks can only be deviations from it; ours come from a 0.3 rad step on joint 2 (the paper states no start pose) and the rate weight (§3); the paper's joint 1 > joint 2 ordering {} here |",
         sp("physics", 1).peak_torque_deviation,
         sp("physics", 2).peak_torque_deviation,
         sp("physics", 1).peak_torque,

@@ -474,7 +474,7 @@ mod tests {
         assert_eq!(p.m2, ArmParams::default().m2);
         assert!(parse_settings(&["x.m1=1".into()]).is_err());
         assert!(parse_settings(&["plant.m1".into()]).is_err());
-        // Holding torque at the paper's set-point: g·m2·lc2 at both joints (NOTES.md).
+        // Holding torque at the paper's set-point: g·m2·lc2 at both joints (docs/paper.md).
         let g = ArmParams::default().gravity(&Vector2::new(-FRAC_PI_2, FRAC_PI_2));
         assert!((g[0] - 9.81 * 150.0 * 0.8).abs() < 1e-9 && (g[1] - 1177.2).abs() < 1e-9);
     }

@@ -1,6 +1,6 @@
 //! Euler–Lagrange dynamics of the two-link arm.
 //!
-//! Conventions (paper §2 with the corrections of `NOTES.md`): angles are measured from
+//! Conventions (paper §2 with the corrections of `docs/paper.md`): angles are measured from
 //! the horizontal x axis, y points up, q2 is the elbow angle relative to link 1, and
 //!
 //! ```text
@@ -200,7 +200,7 @@ mod tests {
         // Outstretched horizontally: G1 = g·(25 + 150 + 120), G2 = g·120.
         let g0 = p.gravity(&v(0.0, 0.0));
         assert!((g0 - v(9.81 * 295.0, 9.81 * 120.0)).abs().max() < 1e-10);
-        // NOTES.md: holding torque at (−π/2, π/2) is g·m2·lc2 ≈ 1177 N·m at both joints.
+        // docs/paper.md: holding torque at (−π/2, π/2) is g·m2·lc2 ≈ 1177 N·m at both joints.
         let hold = p.holding_torque(&v(-FRAC_PI_2, FRAC_PI_2));
         assert!((hold - v(1177.2, 1177.2)).abs().max() < 1e-9);
     }
@@ -322,7 +322,7 @@ mod tests {
 
     #[test]
     fn hanging_linearisation_has_the_documented_modes() {
-        // shared/data/README.md: the linearisation at q0 = (−π/2, 0) with b = (200, 100)
+        // data/README.md: the linearisation at q0 = (−π/2, 0) with b = (200, 100)
         // has modes near 0.36 Hz (ζ ≈ 0.06) and 1.0 Hz. Undamped, the natural
         // frequencies are the generalised eigenvalues of (∂G/∂q, M).
         let p = ArmParams::default();

@@ -1,5 +1,5 @@
 //! Physics of the planar two-link robot arm of the paper (Table 1), with the corrected
-//! Euler–Lagrange dynamics of `NOTES.md`: mass matrix, Coriolis and gravity terms,
+//! Euler–Lagrange dynamics of `docs/paper.md`: mass matrix, Coriolis and gravity terms,
 //! energies, forward/inverse kinematics, linearisation at a static point, and a
 //! deterministic fixed-step RK4 integrator under zero-order-hold torques.
 //!

@@ -8,7 +8,7 @@ use crate::ArmError;
 ///
 /// Names follow the paper (Table 1) and the plant FMU's variable table. Units: kg, m,
 /// kg·m², m/s², N·m·s/rad. The defaults are Table 1 of the paper with the unit typo
-/// fixed (inertia in kg·m², see `NOTES.md`), `g = 9.81`, no damping and `l2 = 1 m`.
+/// fixed (inertia in kg·m², see `docs/paper.md`), `g = 9.81`, no damping and `l2 = 1 m`.
 ///
 /// `l2` does not enter the dynamics (only the centre of mass `lc2` does); it is needed
 /// for the tip position and inverse kinematics.

@@ -1,4 +1,4 @@
-//! The independent reference data set `shared/data/twolink_hanging_id.csv` (made by a
+//! The independent reference data set `data/twolink_hanging_id.csv` (made by a
 //! Python/scipy simulator, not this project's code). Its README lists what SLICOT
 //! reaches with means removed, estimation on the first 10 000 samples, validation on
 //! the last 10 001, horizon 20, order 4: fit 98.39 % / 97.80 %, MSE 9.5e-6.
@@ -7,10 +7,9 @@ use std::path::PathBuf;
 use twolink_sysid::{identify, Dataset, Horizon, Method, Options, OrderSelection, Split};
 
 fn data() -> Dataset {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/twolink_hanging_id.csv");
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data/twolink_hanging_id.csv");
     Dataset::from_csv(&path, &["tau1", "tau2"], &["q1", "q2"])
-        .unwrap_or_else(|e| panic!("the shared reference data must be present: {e}"))
+        .unwrap_or_else(|e| panic!("the reference data must be present: {e}"))
 }
 
 fn run(d: &Dataset, method: Method, order: usize, split: Split) -> twolink_sysid::Identified {

@@ -1,6 +1,6 @@
 //! Fixtures shared by the integration tests: the two-link arm linearised at the
-//! hanging equilibrium (NOTES.md dynamics, Table 1 values, viscous damping as in
-//! ../shared/data/README.md), discretised exactly (zero-order hold), and a plain
+//! hanging equilibrium (docs/paper.md dynamics, Table 1 values, viscous damping as in
+//! data/README.md), discretised exactly (zero-order hold), and a plain
 //! closed-loop simulator.
 #![allow(dead_code)]
 
