@@ -60,9 +60,13 @@ def defaults(nu, ny):
 
 
 def reference_first_move(m, s, x_filtered, u_last, r):
-    """Sparse QP, variables v = [u_0..u_{Np-1}, x_1..x_Np, eps]; returns u_0 and cost."""
+    """Sparse QP, variables v = [u_0..u_{Np-1}, x_1..x_Np, eps]; returns u_0 and cost.
+    Weights and the slack act on variables divided by the scale factors (MATLAB's
+    ScaleFactor; the model's spans, 1 without)."""
     A, B, C, u0, y0 = m["a"], m["b"], m["c"], m["u0"], m["y0"]
     nx, nu, ny = A.shape[0], B.shape[1], C.shape[0]
+    su = np.asarray(m.get("input_span", np.ones(nu)), dtype=float)
+    sy = np.asarray(m.get("output_span", np.ones(ny)), dtype=float)
     Np, Nu = s["prediction_horizon"], s["control_horizon"]
     x0 = np.asarray(x_filtered[:nx])
     d = np.asarray(x_filtered[nx:])
@@ -73,9 +77,9 @@ def reference_first_move(m, s, x_filtered, u_last, r):
     iu = lambda j: slice(j * nu, (j + 1) * nu)
     ix = lambda i: slice(nU + (i - 1) * nx, nU + i * nx)  # x_i, i = 1..Np
     ie = n - 1
-    Wy = np.diag(np.square(s["output_weights"]))
-    Wu = np.diag(np.square(s["input_weights"]))
-    Wd = np.diag(np.square(s["input_rate_weights"]))
+    Wy = np.diag(np.square(np.asarray(s["output_weights"]) / sy))
+    Wu = np.diag(np.square(np.asarray(s["input_weights"]) / su))
+    Wd = np.diag(np.square(np.asarray(s["input_rate_weights"]) / su))
     P = np.zeros((n, n))
     q = np.zeros(n)
     const = 0.0
@@ -143,7 +147,7 @@ def reference_first_move(m, s, x_filtered, u_last, r):
         for k in range(ny):
             row = np.zeros(n)
             row[ix(i)] = C[k]
-            row[ie] = -1.0
+            row[ie] = -sy[k]  # y <= y_max + eps * s_y: the slack is in scaled units
             if np.isfinite(s["y_max"][k]):
                 add(row, s["y_max"][k] - d[k] - y0[k])
             if np.isfinite(s["y_min"][k]):
@@ -210,16 +214,22 @@ def settings_variants():
     s = dict(base, output_weights=[2.0, 0.5], input_weights=[0.01, 0.02],
              input_target=[30.0, 10.0], control_horizon=1, prediction_horizon=40)
     yield "weights, target, Nu=1", s
+    # Scale factors from the model's spans, bounds and soft bounds active.
+    s = dict(base, u_min=[-100.0, -50.0], u_max=[700.0, 320.0], du_min=[-40.0, -20.0],
+             du_max=[60.0, 25.0], y_max=[inf, 0.3], y_min=[-1.6, -inf], input_weights=[0.05, 0.0],
+             prediction_horizon=60, control_horizon=3,
+             _spans=dict(input_span=[173.0, 83.2], output_span=[0.0513, 0.0795]))
+    yield "scaled: bounds and soft bounds", s
 
 
 def to_json_settings(s):
     return {k: ([None if not np.isfinite(x) else x for x in v] if isinstance(v, list) else v)
-            for k, v in s.items()}
+            for k, v in s.items() if not k.startswith("_")}
 
 
 @pytest.mark.parametrize("label,s", list(settings_variants()), ids=lambda x: x if isinstance(x, str) else "")
 def test_first_move_matches_python_qp(exe, label, s):
-    m = arm_model()
+    m = {**arm_model(), **s.get("_spans", {})}
     problem = {"model": model_json(m), "settings": to_json_settings(s),
                "cases": [{"x_filtered": x, "u_last": u, "reference": r} for x, u, r in CASES]}
     out = run_rust(exe, problem)
@@ -236,26 +246,35 @@ def test_first_move_matches_python_qp(exe, label, s):
                        np.any(np.isclose(du, s["du_min"], atol=1e-6)) or
                        np.any(np.isclose(u_rs, s["u_max"], atol=1e-6)) or
                        np.any(np.isclose(u_rs, s["u_min"], atol=1e-6)))
-    if "bounds" in label and "soft" not in label:
+    if "bounds" in label and "soft" not in label or "scaled" in label:
         assert active, "no bound active in the bounded variant: comparison would be weak"
 
 
-def test_estimator_dare_matches_scipy(exe):
-    m = arm_model()
+@pytest.mark.parametrize("spans", [None, dict(input_span=[173.0, 83.2], output_span=[0.0513, 0.0795])],
+                         ids=["unscaled", "scaled"])
+def test_estimator_dare_matches_scipy(exe, spans):
+    m = {**arm_model(), **(spans or {})}
     out = run_rust(exe, {"model": model_json(m), "settings": {}})
     est = out["estimator"]
     A, C, Q, R = (np.array(est[k]) for k in ("a", "c", "q", "r"))
-    # Augmented model and MATLAB's default noise model, rebuilt here.
+    # Augmented model and MATLAB's default noise model, rebuilt here: unit noise in
+    # scaled units (scale factors: the model's spans, 1 without), the disturbance
+    # integrator 1/s discretised at Ts (noise gain Ts).
     nx, ny = 4, 2
+    ts = m["ts"]
+    su = np.asarray(m.get("input_span", [1.0, 1.0]))
+    sy = np.asarray(m.get("output_span", [1.0, 1.0]))
     Aa = sla.block_diag(m["a"], np.eye(ny))
     Ca = np.hstack([m["c"], np.eye(ny)])
-    Qa = sla.block_diag(m["b"] @ m["b"].T, np.eye(ny))
+    Qa = sla.block_diag(m["b"] @ np.diag(su**2) @ m["b"].T, ts**2 * np.diag(sy**2))
+    Ra = np.diag(sy**2)
     np.testing.assert_allclose(A, Aa, atol=1e-15)
     np.testing.assert_allclose(C, Ca, atol=0)
-    np.testing.assert_allclose(Q, Qa, atol=1e-15)
-    np.testing.assert_allclose(R, np.eye(ny), atol=0)
-    P = sla.solve_discrete_are(Aa.T, Ca.T, Qa, np.eye(ny))
-    np.testing.assert_allclose(np.array(est["p"]), P, rtol=1e-8, atol=1e-10)
-    M = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + np.eye(ny))
+    np.testing.assert_allclose(Q, Qa, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(R, Ra, rtol=1e-15, atol=0)
+    P = sla.solve_discrete_are(Aa.T, Ca.T, Qa, Ra)
+    scale = np.max(np.abs(P))
+    np.testing.assert_allclose(np.array(est["p"]), P, rtol=1e-8, atol=1e-10 * scale)
+    M = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + Ra)
     np.testing.assert_allclose(np.array(est["m"]), M, rtol=1e-8, atol=1e-10)
     assert est["dare_relative_residual"] < 1e-9

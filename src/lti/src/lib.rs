@@ -94,6 +94,13 @@ pub struct ModelFile {
     pub inputs: Vec<String>,
     /// Output names, e.g. `["q1", "q2"]`.
     pub outputs: Vec<String>,
+    /// Span (max − min) of each input in the identification data (optional, > 0). The
+    /// MPC's default scale factors: MATLAB's `ScaleFactor` "should be the span".
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input_span: Option<Vec<f64>>,
+    /// Span (max − min) of each output in the identification data (optional, > 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output_span: Option<Vec<f64>>,
     /// Initial state estimated on the estimation data (optional).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub x0: Option<Vec<f64>>,
@@ -132,6 +139,9 @@ pub struct StateSpaceModel {
     pub y0: DVector<f64>,
     pub inputs: Vec<String>,
     pub outputs: Vec<String>,
+    /// Span of each input / output in the identification data (see [`ModelFile`]).
+    pub input_span: Option<DVector<f64>>,
+    pub output_span: Option<DVector<f64>>,
     pub x0: Option<DVector<f64>>,
     pub k: Option<DMatrix<f64>>,
     pub noise_cov: Option<DMatrix<f64>>,
@@ -193,6 +203,17 @@ fn to_vector(name: &'static str, v: &[f64], n: usize) -> Result<DVector<f64>, Mo
     Ok(DVector::from_column_slice(v))
 }
 
+/// A span vector: `n` finite entries, each > 0 (a scale factor divides by it).
+fn to_span(name: &'static str, v: &[f64], n: usize) -> Result<DVector<f64>, ModelError> {
+    let span = to_vector(name, v, n)?;
+    if let Some((i, x)) = span.iter().enumerate().find(|(_, x)| **x <= 0.0) {
+        return Err(ModelError::Invalid {
+            what: format!("{name}[{i}] = {x}; a span must be > 0"),
+        });
+    }
+    Ok(span)
+}
+
 fn from_matrix(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
     (0..m.nrows())
         .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
@@ -251,6 +272,16 @@ impl TryFrom<ModelFile> for StateSpaceModel {
                 .as_deref()
                 .map(|r| to_matrix("noise_cov", r, ny, ny))
                 .transpose()?,
+            input_span: f
+                .input_span
+                .as_deref()
+                .map(|v| to_span("input_span", v, nu))
+                .transpose()?,
+            output_span: f
+                .output_span
+                .as_deref()
+                .map(|v| to_span("output_span", v, ny))
+                .transpose()?,
             inputs: f.inputs,
             outputs: f.outputs,
             metrics: f.metrics,
@@ -271,6 +302,8 @@ impl From<&StateSpaceModel> for ModelFile {
             y0: m.y0.iter().copied().collect(),
             inputs: m.inputs.clone(),
             outputs: m.outputs.clone(),
+            input_span: m.input_span.as_ref().map(|v| v.iter().copied().collect()),
+            output_span: m.output_span.as_ref().map(|v| v.iter().copied().collect()),
             x0: m.x0.as_ref().map(|v| v.iter().copied().collect()),
             k: m.k.as_ref().map(from_matrix),
             noise_cov: m.noise_cov.as_ref().map(from_matrix),
@@ -301,6 +334,8 @@ impl StateSpaceModel {
             y0: vec![0.0; ny],
             inputs: (1..=nu).map(|i| format!("u{i}")).collect(),
             outputs: (1..=ny).map(|i| format!("y{i}")).collect(),
+            input_span: None,
+            output_span: None,
             x0: None,
             k: None,
             noise_cov: None,
@@ -398,6 +433,8 @@ mod tests {
     fn json_round_trip_is_exact() {
         let mut m = first_order();
         m.a[(0, 0)] = 0.1 + 0.2; // a value without a short decimal form
+        m.input_span = Some(DVector::from_vec(vec![130.5, 20.0]));
+        m.output_span = Some(DVector::from_vec(vec![0.065, 1e-3]));
         let back = StateSpaceModel::from_json_str(&m.to_json(), "test").unwrap();
         assert_eq!(back, m);
     }
@@ -425,6 +462,16 @@ mod tests {
         f.b[0][1] = f64::NAN;
         let err = StateSpaceModel::try_from(f).unwrap_err().to_string();
         assert!(err.contains("b[0][1]"), "{err}");
+
+        let mut f = ModelFile::from(&first_order());
+        f.output_span = Some(vec![1.0, 0.0]);
+        let err = StateSpaceModel::try_from(f).unwrap_err().to_string();
+        assert!(err.contains("output_span[1] = 0"), "{err}");
+
+        let mut f = ModelFile::from(&first_order());
+        f.input_span = Some(vec![1.0]);
+        let err = StateSpaceModel::try_from(f).unwrap_err().to_string();
+        assert!(err.contains("input_span"), "{err}");
 
         let mut f = ModelFile::from(&first_order());
         f.ts = 0.0;

@@ -169,8 +169,10 @@ struct Condensed {
     s_free: DMatrix<f64>,
     /// Dynamic matrix, (ny·Np) × (nu·Nu), block (i, l) = s_(i+1−l).
     s: DMatrix<f64>,
-    /// `Qy` diagonal, length ny·Np.
+    /// `Qy` diagonal, length ny·Np (squared output weights over squared scale factors).
     qy: DVector<f64>,
+    /// `Qu` diagonal, length nu (squared input weights over squared scale factors).
+    qu: Vec<f64>,
     /// Hessian `H` of `zᵀHz + 2gᵀz` over the moves (regularised).
     h: DMatrix<f64>,
     /// Multiplicity of each move in the input-weight term: 1, …, 1, Np − Nu + 1.
@@ -206,8 +208,10 @@ struct Condensed {
 /// often each move is applied. Clarabel gets `P = 2H/σ` (upper triangle) and `q = 2g/σ`, `σ = max diag H`;
 /// only `q` and `b` change per sample. Bounds: `u_min ≤ u_j ≤ u_max` and
 /// `Δu_min ≤ Δu_j ≤ Δu_max` for `j < Nu` — exactly the horizon's constraints, since
-/// `u` is held (and `Δu = 0`) after the control horizon; soft `y_min − ε ≤ y ≤ y_max + ε`
-/// at every prediction step (ECR vector 1, MATLAB's default for outputs), `ε ≥ 0`.
+/// `u` is held (and `Δu = 0`) after the control horizon; soft
+/// `y_min − ε s_y ≤ y ≤ y_max + ε s_y` at every prediction step (ECR vector 1 on the
+/// scaled outputs, MATLAB's default), `ε ≥ 0`. `Q_y`, `Q_u`, `Q_Δu` are the squared
+/// weights divided by the squared scale factors: the weights act on scaled variables.
 ///
 /// # Regularisation
 /// With zero input weights and a small rate weight, `H` can be near-singular. Like
@@ -338,7 +342,16 @@ impl Condensed {
                 s.view_mut((i * ny, l * nu), (ny, nu)).copy_from(&blk);
             }
         }
-        let qy = DVector::from_fn(ny * np, |r, _| settings.output_weights[r % ny].powi(2));
+        // Weights act on scaled variables (MATLAB): W/s in engineering units.
+        let qy = DVector::from_fn(ny * np, |r, _| {
+            (settings.output_weights[r % ny] / settings.output_scale[r % ny]).powi(2)
+        });
+        let qu: Vec<f64> = (0..nu)
+            .map(|i| (settings.input_weights[i] / settings.input_scale[i]).powi(2))
+            .collect();
+        let qdu: Vec<f64> = (0..nu)
+            .map(|i| (settings.input_rate_weights[i] / settings.input_scale[i]).powi(2))
+            .collect();
         let mut mult = vec![1.0; nc];
         mult[nc - 1] = (np - nc + 1) as f64;
 
@@ -349,11 +362,11 @@ impl Condensed {
             for m in 0..nc {
                 let w: f64 = mult[l.max(m)..].iter().sum();
                 for i in 0..nu {
-                    h[(l * nu + i, m * nu + i)] += w * settings.input_weights[i].powi(2);
+                    h[(l * nu + i, m * nu + i)] += w * qu[i];
                 }
             }
             for i in 0..nu {
-                h[(l * nu + i, l * nu + i)] += settings.input_rate_weights[i].powi(2);
+                h[(l * nu + i, l * nu + i)] += qdu[i];
             }
         }
         let h = (&h + h.transpose()) * 0.5;
@@ -402,16 +415,18 @@ impl Condensed {
             for t in 0..np {
                 for i in 0..ny {
                     let srow: Vec<f64> = (0..nz).map(|c| s[(t * ny + i, c)]).collect();
+                    // The slack is in scaled units: y ≤ y_max + ε s_y (MATLAB's ECR 1).
+                    let slack_coefficient = -settings.output_scale[i] / slack_scale;
                     if settings.y_max[i].is_finite() {
                         rows.push(Row::YMax { t, i });
                         let mut r = srow.clone();
-                        r.push(-1.0 / slack_scale);
+                        r.push(slack_coefficient);
                         a_rows.push(r);
                     }
                     if settings.y_min[i].is_finite() {
                         rows.push(Row::YMin { t, i });
                         let mut r: Vec<f64> = srow.iter().map(|v| -v).collect();
-                        r.push(-1.0 / slack_scale);
+                        r.push(slack_coefficient);
                         a_rows.push(r);
                     }
                 }
@@ -427,6 +442,7 @@ impl Condensed {
             s_free,
             s,
             qy,
+            qu,
             h,
             mult,
             regularization,
@@ -492,7 +508,12 @@ impl Mpc {
                 });
             }
         }
-        let kalman = SteadyStateKalman::design(&model, &settings.estimator)?;
+        let kalman = SteadyStateKalman::design(
+            &model,
+            &settings.estimator,
+            &settings.input_scale,
+            &settings.output_scale,
+        )?;
         let qp = Condensed::build(&kalman, &settings, nu, ny);
         let u_target = match &settings.input_target {
             Some(t) => DVector::from_column_slice(t),
@@ -595,7 +616,7 @@ impl Mpc {
         let qe = e.component_mul(&qp.qy);
         let mut g = qp.s.tr_mul(&qe);
         let du_t = u_last - &self.u_target;
-        let qu: Vec<f64> = self.settings.input_weights.iter().map(|w| w * w).collect();
+        let qu = &qp.qu;
         let mut c0 = e.dot(&qe);
         let total_mult: f64 = qp.mult.iter().sum();
         for i in 0..nu {
@@ -758,6 +779,48 @@ impl Mpc {
                 .then_some(MpcWarning::ReducedAccuracy { status }),
             x_filtered: x.iter().copied().collect(),
         }
+    }
+
+    /// Let `samples` sample instants pass with no new measurement and the last move held
+    /// (the plant keeps getting `u[k−1]`): the estimate is propagated open loop,
+    /// `x[k+1|k] = Aₐ x[k|k−1] + Bₐ (u[k−1] − u0)`, with no measurement update. Used by
+    /// the FMU for the samples inside one long communication step, which no new input can
+    /// reach. Cost O(log samples) matrix products (repeated squaring of the affine map);
+    /// an error (nothing changes) if the propagated estimate is not finite.
+    pub fn advance_without_measurement(&mut self, samples: u64) -> Result<(), MpcError> {
+        if samples == 0 {
+            return Ok(());
+        }
+        let n = self.kalman.n();
+        let u_dev = DVector::from_column_slice(&self.state.u_last) - &self.model.u0;
+        let drive = &self.kalman.b * u_dev;
+        let mut x = DVector::from_column_slice(&self.state.x_predicted);
+        // f(x) = Aₐ x + d; f^(2^j)(x) = P x + Q d with P = Aₐ^(2^j), Q = Σ_{i<2^j} Aₐ^i.
+        let mut power = self.kalman.a.clone();
+        let mut sum = DMatrix::<f64>::identity(n, n);
+        let mut remaining = samples;
+        loop {
+            if remaining & 1 == 1 {
+                x = &power * x + &sum * &drive;
+            }
+            remaining >>= 1;
+            if remaining == 0 {
+                break;
+            }
+            sum = &sum + &power * &sum;
+            power = &power * &power;
+        }
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(MpcError::InvalidState {
+                reason: format!(
+                    "the estimate is not finite after {samples} samples without a measurement \
+                     (the model is unstable over that span)"
+                ),
+            });
+        }
+        self.state.x_predicted = x.iter().copied().collect();
+        self.state.steps = self.state.steps.saturating_add(samples);
+        Ok(())
     }
 
     /// Back to the initial state: estimate zero (nominal operating point, no

@@ -11,16 +11,20 @@
 //! y[k] = [C I] [x; xd] + y0 + v
 //! ```
 //!
-//! Noise model (MATLAB's default, documented in "Controller State Estimation"): unit
-//! white noise `w_d` drives each output-disturbance integrator, unit white noise `w_u` is
-//! added to each manipulated variable (so it enters through `B`), and unit white
-//! measurement noise `v`; all mutually uncorrelated. Hence
+//! Noise model (MATLAB's default, documented in "Controller State Estimation"), in
+//! scaled units (each signal divided by its scale factor `s_u`, `s_y`): unit white noise
+//! `w_u` added to each manipulated variable (so it enters through `B`), unit white noise
+//! `w_d` driving each output-disturbance integrator, and unit white measurement noise
+//! `v`; all mutually uncorrelated. The integrator is the continuous `1/s` discretised at
+//! `Ts` (MATLAB's `setoutdist` example: `tf(0.5, [1 0])` at Ts = 0.1 becomes B = 0.05), so
+//! its noise gain is `Ts`. In engineering units, with `S_u = diag(s_u)`, `S_y = diag(s_y)`:
 //!
 //! ```text
-//! Q = blkdiag(σ_u² B Bᵀ, σ_d² I),   R = σ_v² I,   N = 0                      (E2)
+//! Q = blkdiag(σ_u² B S_u² Bᵀ, σ_d² Ts² S_y²),   R = σ_v² S_y²,   N = 0        (E2)
 //! ```
 //!
-//! with the variances of [`crate::EstimatorSettings`] (all 1 by default). The a-priori
+//! with the variances of [`crate::EstimatorSettings`] (all 1 by default) and the scale
+//! factors of [`crate::MpcSettings`]. The a-priori
 //! error covariance `P` solves the filter DARE
 //! `P = Aₐ P Aₐᵀ − Aₐ P Cₐᵀ (Cₐ P Cₐᵀ + R)⁻¹ Cₐ P Aₐᵀ + Q` (solved by
 //! [`crate::dare::solve_dare`] on the dual pair), and the innovation gain is
@@ -62,8 +66,15 @@ pub struct SteadyStateKalman {
 }
 
 impl SteadyStateKalman {
-    /// Build (E1)–(E2) from `model` and solve the filter DARE.
-    pub fn design(model: &StateSpaceModel, noise: &EstimatorSettings) -> Result<Self, MpcError> {
+    /// Build (E1)–(E2) from `model`, the noise variances and the scale factors of each
+    /// input (`input_scale`, length nu) and output (`output_scale`, length ny), and solve
+    /// the filter DARE.
+    pub fn design(
+        model: &StateSpaceModel,
+        noise: &EstimatorSettings,
+        input_scale: &[f64],
+        output_scale: &[f64],
+    ) -> Result<Self, MpcError> {
         let (nx, nu, ny) = (model.nx(), model.nu(), model.ny());
         let n = nx + ny;
         let mut a = DMatrix::zeros(n, n);
@@ -75,12 +86,22 @@ impl SteadyStateKalman {
         c.view_mut((0, 0), (ny, nx)).copy_from(&model.c);
         c.view_mut((0, nx), (ny, ny)).fill_with_identity();
 
+        let su2 = DMatrix::from_diagonal(&DVector::from_iterator(
+            nu,
+            input_scale
+                .iter()
+                .map(|s| s * s * noise.input_noise_variance),
+        ));
+        let sy2 = DVector::from_iterator(ny, output_scale.iter().map(|s| s * s));
         let mut q = DMatrix::zeros(n, n);
         q.view_mut((0, 0), (nx, nx))
-            .copy_from(&(&model.b * model.b.transpose() * noise.input_noise_variance));
+            .copy_from(&(&model.b * su2 * model.b.transpose()));
+        let ts2 = model.ts * model.ts;
         q.view_mut((nx, nx), (ny, ny))
-            .copy_from(&(DMatrix::identity(ny, ny) * noise.disturbance_noise_variance));
-        let r = DMatrix::identity(ny, ny) * noise.measurement_noise_variance;
+            .copy_from(&DMatrix::from_diagonal(
+                &(&sy2 * (ts2 * noise.disturbance_noise_variance)),
+            ));
+        let r = DMatrix::from_diagonal(&(&sy2 * noise.measurement_noise_variance));
 
         // Filter DARE = control DARE of the dual pair (Aᵀ, Cᵀ).
         let DareSolution {

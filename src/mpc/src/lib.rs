@@ -12,11 +12,14 @@
 //! `0..Nu−1` free, the input held after the last one), cost
 //!
 //! ```text
-//! J = Σ_{i=1..Np} ‖W_y (y[k+i] − r)‖² + Σ_{i=0..Np−1} ‖W_u (u[k+i] − u_t)‖²
-//!   + Σ_{i=0..Nu−1} ‖W_Δu Δu[k+i]‖² + ρ_ε ε²                                 (C1)
+//! J = Σ_{i=1..Np} ‖W_y S_y⁻¹ (y[k+i] − r)‖² + Σ_{i=0..Np−1} ‖W_u S_u⁻¹ (u[k+i] − u_t)‖²
+//!   + Σ_{i=0..Nu−1} ‖W_Δu S_u⁻¹ Δu[k+i]‖² + ρ_ε ε²                           (C1)
 //! ```
 //!
-//! hard bounds on `u` and `Δu`, soft bounds on `y` with one slack `ε ≥ 0`, and the
+//! where `S_u`, `S_y` are the diagonal scale factors (MATLAB's `ScaleFactor`; by default
+//! the spans the model file records, else 1): weights, noise and slack act on scaled
+//! variables, as MATLAB's do, so MATLAB's default weights mean what they mean there.
+//! Hard bounds on `u` and `Δu`, soft bounds on `y` with one slack `ε ≥ 0`, and the
 //! default estimator of [`estimator`] (output-disturbance integrators, steady-state
 //! Kalman filter, filtered estimate `x[k|k]`).
 //!

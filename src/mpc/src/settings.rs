@@ -6,16 +6,20 @@ const TOL_ENV: f64 = 1e-10;
 
 /// Noise model of the default state estimator (see [`crate::estimator`]).
 ///
-/// All three are variances of mutually uncorrelated, zero-mean white noise; MATLAB's
-/// default is 1 for each (in scaled units; this crate uses no scale factors).
+/// All three are variances of mutually uncorrelated, zero-mean white noise in *scaled*
+/// units (each signal divided by its scale factor), as MATLAB's; MATLAB's default is 1
+/// for each.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EstimatorSettings {
-    /// Variance of the white noise added to each manipulated variable (enters the plant
-    /// through `B`). Default 1.
+    /// Variance of the white noise added to each scaled manipulated variable (enters the
+    /// plant through `B`). Default 1.
     pub input_noise_variance: f64,
-    /// Variance of the white noise driving each output-disturbance integrator. Default 1.
+    /// Variance of the unit white noise driving each output-disturbance integrator. The
+    /// integrator is MATLAB's default, the continuous `1/s` discretised at `Ts`, so the
+    /// noise enters with gain `Ts`: the per-sample increment has variance
+    /// `Ts² · this · output_scale²`. Default 1.
     pub disturbance_noise_variance: f64,
-    /// Variance of the white measurement noise on each measured output. Default 1.
+    /// Variance of the white measurement noise on each scaled measured output. Default 1.
     pub measurement_noise_variance: f64,
 }
 
@@ -30,8 +34,9 @@ impl Default for EstimatorSettings {
 }
 
 /// Everything that configures an [`crate::Mpc`]. Vectors are per input (`nu`) or per
-/// output (`ny`); all input and output values are absolute (engineering units, offsets
-/// `u0`, `y0` included), like MATLAB's.
+/// output (`ny`); all input and output values and bounds are absolute (engineering
+/// units, offsets `u0`, `y0` included), like MATLAB's. Weights and the estimator's noise
+/// act on *scaled* variables (a signal divided by its scale factor), as MATLAB's do.
 ///
 /// Build with [`MpcSettings::defaults`] (or [`MpcSettings::for_model`]) and change fields.
 #[derive(Debug, Clone, PartialEq)]
@@ -45,14 +50,19 @@ pub struct MpcSettings {
     /// Control horizon `Nu` (number of free moves, `1 ≤ Nu ≤ Np`). Default 5. As in
     /// MATLAB, moves `0..Nu-1` are free and the input is held after the last one.
     pub control_horizon: usize,
-    /// Output weights `W_y` (one per output, ≥ 0). Default 1.
+    /// Scale factor of each input (MATLAB's `ScaleFactor`, > 0; it "should be the
+    /// span"). Default: the model's `input_span`, 1 where the model has none.
+    pub input_scale: Vec<f64>,
+    /// Scale factor of each output (> 0). Default: the model's `output_span`, else 1.
+    pub output_scale: Vec<f64>,
+    /// Output weights `W_y` on the scaled outputs `y / output_scale` (one per output,
+    /// ≥ 0). Default 1 (MATLAB's).
     pub output_weights: Vec<f64>,
-    /// Input weights `W_u` (one per input, ≥ 0), penalising `u − u_target`. Default 0.
+    /// Input weights `W_u` on the scaled `(u − u_target) / input_scale` (≥ 0). Default 0.
     pub input_weights: Vec<f64>,
-    /// Input-rate weights `W_Δu` (one per input, ≥ 0). Default 0.1 (MATLAB's). Weights
-    /// act on engineering units (no scale factors): for the arm (torques in N·m, angles
-    /// in rad) 0.1 makes a 100 N·m move cost as much as 10 rad of error over one step,
-    /// and the loop settles only after minutes; ~1e-3 gives a settling time of seconds.
+    /// Input-rate weights `W_Δu` on the scaled `Δu / input_scale` (≥ 0). Default 0.1
+    /// (MATLAB's). With scale factors equal to the signals' spans this is a loop that
+    /// settles in seconds; on raw N·m and rad (scale 1) it is far too heavy for the arm.
     pub input_rate_weights: Vec<f64>,
     /// Absolute input target for the input-weight term. `None`: the model's `u0`
     /// (MATLAB's nominal MV).
@@ -70,7 +80,8 @@ pub struct MpcSettings {
     /// Soft upper bound on each absolute output over the prediction horizon. Default +∞.
     pub y_max: Vec<f64>,
     /// Weight `ρ_ε` of the squared slack of the soft output bounds. Default 1e5 (MATLAB's
-    /// `Weights.ECR`).
+    /// `Weights.ECR`). The slack `ε` is in scaled units: an output may exceed its bound
+    /// by `ε · output_scale`.
     pub ecr_weight: f64,
     /// Noise model of the default Kalman estimator.
     pub estimator: EstimatorSettings,
@@ -96,6 +107,8 @@ impl MpcSettings {
             ts: None,
             prediction_horizon: 100,
             control_horizon: 5,
+            input_scale: vec![1.0; nu],
+            output_scale: vec![1.0; ny],
             output_weights: vec![1.0; ny],
             input_weights: vec![0.0; nu],
             input_rate_weights: vec![0.1; nu],
@@ -115,9 +128,16 @@ impl MpcSettings {
         }
     }
 
-    /// [`MpcSettings::defaults`] sized for `model`.
+    /// [`MpcSettings::defaults`] sized for `model`, with its spans as scale factors.
     pub fn for_model(model: &twolink_lti::StateSpaceModel) -> Self {
-        Self::defaults(model.nu(), model.ny())
+        let mut s = Self::defaults(model.nu(), model.ny());
+        if let Some(span) = &model.input_span {
+            s.input_scale = span.iter().copied().collect();
+        }
+        if let Some(span) = &model.output_span {
+            s.output_scale = span.iter().copied().collect();
+        }
+        s
     }
 
     /// True when any soft output bound is finite (the QP then carries a slack variable).
@@ -151,6 +171,22 @@ impl MpcSettings {
                 })
             }
         };
+        for (field, v, n) in [
+            ("input_scale", &self.input_scale, nu),
+            ("output_scale", &self.output_scale, ny),
+        ] {
+            len(field, v, n)?;
+            if let Some((i, s)) = v
+                .iter()
+                .enumerate()
+                .find(|(_, s)| !(s.is_finite() && **s > 0.0))
+            {
+                return Err(bad(
+                    field,
+                    format!("entry {i} = {s} must be finite and > 0"),
+                ));
+            }
+        }
         for (field, v, n) in [
             ("output_weights", &self.output_weights, ny),
             ("input_weights", &self.input_weights, nu),

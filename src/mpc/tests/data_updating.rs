@@ -17,6 +17,9 @@ fn constrained(model: &twolink_lti::StateSpaceModel) -> MpcSettings {
     s.du_max = vec![50.0, 20.0];
     s.y_max = vec![f64::INFINITY, 0.45];
     s.y_min = vec![-1.8, f64::NEG_INFINITY];
+    // A fast disturbance estimate (per-sample increment variance 1 instead of MATLAB's
+    // Ts²): lively moves that drive the rate bound, the case this file checks.
+    s.estimator.disturbance_noise_variance = 1.0 / (model.ts * model.ts);
     s
 }
 
@@ -52,7 +55,6 @@ fn updated_solver_equals_fresh_solver() {
         for i in 0..2 {
             max_diff = max_diff.max((a.u[i] - b.u[i]).abs() / a.u[i].abs().max(1.0));
         }
-        // ε is ~1e-7 (interior-point noise) while the soft bounds are inactive.
         // ε is ~1e-8 (interior-point noise) while the soft bounds are inactive.
         assert!(
             (a.slack - b.slack).abs() < 1e-7,

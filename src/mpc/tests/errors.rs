@@ -237,7 +237,10 @@ fn an_undetectable_model_is_refused_by_the_estimator_design() {
         DMatrix::zeros(1, 1),
     )
     .unwrap();
-    let settings = MpcSettings::for_model(&model);
+    let mut settings = MpcSettings::for_model(&model);
+    // Per-sample disturbance increments of unit variance (not MATLAB's Ts²): the case
+    // where the doubling iteration converges instead of breaking down.
+    settings.estimator.disturbance_noise_variance = 1.0 / (0.05 * 0.05);
     let err = Mpc::new(model, settings).unwrap_err();
     // The doubling iteration does converge here, to a non-stabilising solution (spectral
     // radius 1.99): only the check of the closed loop in solve_dare catches it.

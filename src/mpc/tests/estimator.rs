@@ -54,12 +54,39 @@ fn noise_model_is_matlab_default() {
     let model = arm_model();
     let mpc = Mpc::new(model.clone(), MpcSettings::for_model(&model)).unwrap();
     let k = mpc.estimator();
-    // Q = blkdiag(B Bᵀ, I), R = I.
+    // Scale factors 1 (the model records no spans): Q = blkdiag(B Bᵀ, Ts² I), R = I —
+    // the integrator 1/s discretised at Ts has noise gain Ts.
+    let ts2 = model.ts * model.ts;
     let bbt = &model.b * model.b.transpose();
     assert!((k.q.view((0, 0), (4, 4)) - &bbt).norm() < 1e-15);
-    assert!((k.q.view((4, 4), (2, 2)) - DMatrix::<f64>::identity(2, 2)).norm() == 0.0);
+    assert!((k.q.view((4, 4), (2, 2)) - DMatrix::<f64>::identity(2, 2) * ts2).norm() == 0.0);
     assert!(k.q.view((0, 4), (4, 2)).norm() == 0.0);
     assert_eq!(k.r, DMatrix::<f64>::identity(2, 2));
+}
+
+#[test]
+fn noise_is_in_scaled_units() {
+    // Scale factors s_u, s_y: Q = blkdiag(B S_u² Bᵀ, Ts² S_y²), R = S_y², the spans
+    // coming from the model file by default.
+    let mut model = arm_model();
+    let (su, sy) = ([130.0, 40.0], [0.065, 0.02]);
+    model.input_span = Some(DVector::from_row_slice(&su));
+    model.output_span = Some(DVector::from_row_slice(&sy));
+    let settings = MpcSettings::for_model(&model);
+    assert_eq!(settings.input_scale, su);
+    assert_eq!(settings.output_scale, sy);
+    let mpc = Mpc::new(model.clone(), settings).unwrap();
+    let k = mpc.estimator();
+    let su2 = DMatrix::from_diagonal(&DVector::from_row_slice(&[su[0] * su[0], su[1] * su[1]]));
+    let expected_q = &model.b * su2 * model.b.transpose();
+    assert!((k.q.view((0, 0), (4, 4)) - &expected_q).norm() < 1e-12 * expected_q.norm());
+    let ts2 = model.ts * model.ts;
+    for (i, s) in sy.iter().enumerate() {
+        assert_eq!(k.q[(4 + i, 4 + i)], ts2 * s * s);
+        assert_eq!(k.r[(i, i)], s * s);
+    }
+    assert_eq!(k.q[(4, 5)], 0.0);
+    assert_eq!(k.r[(0, 1)], 0.0);
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! Input/output traces: the [`Dataset`] type and the CSV reader (fmpy's result format).
 
 use crate::SysidError;
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
 
@@ -398,6 +398,29 @@ impl<'a> Segment<'a> {
         } else {
             self.y(k, p - m)
         }
+    }
+    /// Span (max − min) of each input and each output over the segment, stored in the
+    /// model file as the MPC's default scale factors. `None` for a side on which some
+    /// signal is constant (a span of 0 cannot scale anything).
+    pub fn spans(&self) -> (Option<DVector<f64>>, Option<DVector<f64>>) {
+        let side = |cols: &[&[f64]]| {
+            let spans: Vec<f64> = cols
+                .iter()
+                .map(|c| {
+                    let (lo, hi) = c
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                            (lo.min(v), hi.max(v))
+                        });
+                    hi - lo
+                })
+                .collect();
+            spans
+                .iter()
+                .all(|s| s.is_finite() && *s > 0.0)
+                .then(|| DVector::from_vec(spans))
+        };
+        (side(&self.u), side(&self.y))
     }
     /// Raw slice and offset of signal `p` of w = [u; y].
     pub fn w_col(&self, p: usize) -> (&'a [f64], f64) {

@@ -402,7 +402,7 @@ impl Default for Options {
 pub enum MeanRemoval {
     /// The means of the whole record, before splitting (MATLAB's `detrend(data)` then
     /// split; the paper's protocol and the one of the reference results in
-    /// `shared/data/README.md`). With a disjoint split the validation data then inform
+    /// `data/README.md`). With a disjoint split the validation data then inform
     /// the offsets, but not the dynamics.
     #[default]
     Record,
@@ -695,6 +695,9 @@ pub fn realise(
     model.y0 = DVector::from_column_slice(y0);
     model.inputs = data.inputs.clone();
     model.outputs = data.outputs.clone();
+    let (input_span, output_span) = seg.spans();
+    model.input_span = input_span;
+    model.output_span = output_span;
     model.x0 = Some(x0);
     if options.estimate_k {
         let (k, cov) = kalman::innovation_model(dec, &model.a, &model.b, &model.c, &model.d)?;
