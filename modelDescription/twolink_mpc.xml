@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="twolink_mpc" guid="{36d6dcd4-070d-1744-82db-bc091a76e062}" description="Linear MPC (MATLAB MPC Toolbox semantics) for the two-link arm: condensed QP solved with Clarabel, steady-state Kalman filter with output-disturbance integrators for offset-free tracking" version="0.1.0" generationTool="twolink 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="twolink_mpc" guid="{f570ea1e-2897-13f4-92c7-83d43e6fefed}" description="Linear MPC (MATLAB MPC Toolbox semantics) for the two-link arm: condensed QP solved with Clarabel, steady-state Kalman filter with output-disturbance integrators for offset-free tracking" version="0.1.0" generationTool="twolink 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="twolink_mpc" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="s">
@@ -17,7 +17,7 @@
     <Category name="logStatusWarning" description="Warnings: recoverable problems (e.g. a QP that did not converge)"/>
     <Category name="logEvents" description="Debug messages: initialisation, resets, state handling"/>
   </LogCategories>
-  <DefaultExperiment startTime="0.0" stopTime="5.0" stepSize="0.05"/>
+  <DefaultExperiment startTime="0.0" stopTime="5.0" tolerance="1e-6" stepSize="0.05"/>
   <ModelVariables>
     <!-- index 1 -->
     <ScalarVariable name="q1_meas" valueReference="1" description="Measured joint 1 angle" causality="input" variability="continuous">
@@ -25,7 +25,7 @@
     </ScalarVariable>
     <!-- index 2 -->
     <ScalarVariable name="q2_meas" valueReference="2" description="Measured joint 2 angle" causality="input" variability="continuous">
-      <Real unit="rad" start="0.0"/>
+      <Real unit="rad" start="1.2707963267948965"/>
     </ScalarVariable>
     <!-- index 3 -->
     <ScalarVariable name="q1_ref" valueReference="3" description="Reference for joint 1 (held over the prediction horizon)" causality="input" variability="continuous">
@@ -72,86 +72,102 @@
       <Real unit="s" min="1e-6" start="0.05"/>
     </ScalarVariable>
     <!-- index 14 -->
-    <ScalarVariable name="wy1" valueReference="23" description="Output weight on q1" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="wy1" valueReference="23" description="Output weight on the scaled q1 (MATLAB default 1)" causality="parameter" variability="fixed" initial="exact">
       <Real min="0.0" start="1.0"/>
     </ScalarVariable>
     <!-- index 15 -->
-    <ScalarVariable name="wy2" valueReference="24" description="Output weight on q2" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="wy2" valueReference="24" description="Output weight on the scaled q2 (MATLAB default 1)" causality="parameter" variability="fixed" initial="exact">
       <Real min="0.0" start="1.0"/>
     </ScalarVariable>
     <!-- index 16 -->
-    <ScalarVariable name="wu1" valueReference="25" description="Input weight on tau1 - u0" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="wu1" valueReference="25" description="Input weight on the scaled tau1 - u0 (MATLAB default 0)" causality="parameter" variability="fixed" initial="exact">
       <Real min="0.0" start="0.0"/>
     </ScalarVariable>
     <!-- index 17 -->
-    <ScalarVariable name="wu2" valueReference="26" description="Input weight on tau2 - u0" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="wu2" valueReference="26" description="Input weight on the scaled tau2 - u0 (MATLAB default 0)" causality="parameter" variability="fixed" initial="exact">
       <Real min="0.0" start="0.0"/>
     </ScalarVariable>
     <!-- index 18 -->
-    <ScalarVariable name="wdu1" valueReference="27" description="Input-rate weight on tau1" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="wdu1" valueReference="27" description="Input-rate weight on the scaled tau1 (MATLAB default 0.1)" causality="parameter" variability="fixed" initial="exact">
       <Real min="0.0" start="0.1"/>
     </ScalarVariable>
     <!-- index 19 -->
-    <ScalarVariable name="wdu2" valueReference="28" description="Input-rate weight on tau2" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="wdu2" valueReference="28" description="Input-rate weight on the scaled tau2 (MATLAB default 0.1)" causality="parameter" variability="fixed" initial="exact">
       <Real min="0.0" start="0.1"/>
     </ScalarVariable>
     <!-- index 20 -->
+    <ScalarVariable name="tau1_scale" valueReference="44" description="Scale factor of tau1 (MATLAB&apos;s ScaleFactor: weights and noise act on tau1/tau1_scale); 0: the model file&apos;s input_span, 1 if it has none" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="N.m" min="0.0" start="0.0"/>
+    </ScalarVariable>
+    <!-- index 21 -->
+    <ScalarVariable name="tau2_scale" valueReference="45" description="Scale factor of tau2; 0: the model file&apos;s input_span, 1 if it has none" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="N.m" min="0.0" start="0.0"/>
+    </ScalarVariable>
+    <!-- index 22 -->
+    <ScalarVariable name="q1_scale" valueReference="46" description="Scale factor of q1 (weights, noise and soft-bound slack act on q1/q1_scale); 0: the model file&apos;s output_span, 1 if it has none" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="rad" min="0.0" start="0.0"/>
+    </ScalarVariable>
+    <!-- index 23 -->
+    <ScalarVariable name="q2_scale" valueReference="47" description="Scale factor of q2; 0: the model file&apos;s output_span, 1 if it has none" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="rad" min="0.0" start="0.0"/>
+    </ScalarVariable>
+    <!-- index 24 -->
     <ScalarVariable name="tau1_min" valueReference="29" description="Hard lower bound on tau1 (-INF: none)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="N.m" start="-4000.0"/>
     </ScalarVariable>
-    <!-- index 21 -->
+    <!-- index 25 -->
     <ScalarVariable name="tau1_max" valueReference="30" description="Hard upper bound on tau1 (INF: none)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="N.m" start="4000.0"/>
     </ScalarVariable>
-    <!-- index 22 -->
+    <!-- index 26 -->
     <ScalarVariable name="tau2_min" valueReference="31" description="Hard lower bound on tau2 (-INF: none)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="N.m" start="-4000.0"/>
     </ScalarVariable>
-    <!-- index 23 -->
+    <!-- index 27 -->
     <ScalarVariable name="tau2_max" valueReference="32" description="Hard upper bound on tau2 (INF: none)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="N.m" start="4000.0"/>
     </ScalarVariable>
-    <!-- index 24 -->
+    <!-- index 28 -->
     <ScalarVariable name="dtau1_max" valueReference="33" description="Hard bound on |change of tau1| per sample (INF: none)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="N.m" min="0.0" start="INF"/>
     </ScalarVariable>
-    <!-- index 25 -->
+    <!-- index 29 -->
     <ScalarVariable name="dtau2_max" valueReference="34" description="Hard bound on |change of tau2| per sample (INF: none)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="N.m" min="0.0" start="INF"/>
     </ScalarVariable>
-    <!-- index 26 -->
+    <!-- index 30 -->
     <ScalarVariable name="q1_min" valueReference="35" description="Soft lower bound on predicted q1 (-INF: none)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="rad" start="-INF"/>
     </ScalarVariable>
-    <!-- index 27 -->
+    <!-- index 31 -->
     <ScalarVariable name="q1_max" valueReference="36" description="Soft upper bound on predicted q1 (INF: none)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="rad" start="INF"/>
     </ScalarVariable>
-    <!-- index 28 -->
+    <!-- index 32 -->
     <ScalarVariable name="q2_min" valueReference="37" description="Soft lower bound on predicted q2 (-INF: none)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="rad" start="-INF"/>
     </ScalarVariable>
-    <!-- index 29 -->
+    <!-- index 33 -->
     <ScalarVariable name="q2_max" valueReference="38" description="Soft upper bound on predicted q2 (INF: none)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="rad" start="INF"/>
     </ScalarVariable>
-    <!-- index 30 -->
+    <!-- index 34 -->
     <ScalarVariable name="ecr_weight" valueReference="39" description="Weight of the squared slack of the soft output bounds (MATLAB&apos;s ECR)" causality="parameter" variability="fixed" initial="exact">
       <Real min="0.0" start="100000.0"/>
     </ScalarVariable>
-    <!-- index 31 -->
-    <ScalarVariable name="input_noise_var" valueReference="41" description="Estimator: variance of the white noise on each torque (enters through B); MATLAB default 1" causality="parameter" variability="fixed" initial="exact">
+    <!-- index 35 -->
+    <ScalarVariable name="input_noise_var" valueReference="41" description="Estimator: variance of the white noise on each scaled torque (enters through B); MATLAB default 1" causality="parameter" variability="fixed" initial="exact">
       <Real min="0.0" start="1.0"/>
     </ScalarVariable>
-    <!-- index 32 -->
-    <ScalarVariable name="disturbance_noise_var" valueReference="42" description="Estimator: variance of the white noise driving each output-disturbance integrator; MATLAB default 1" causality="parameter" variability="fixed" initial="exact">
-      <Real min="0.0" start="1.0"/>
-    </ScalarVariable>
-    <!-- index 33 -->
-    <ScalarVariable name="measurement_noise_var" valueReference="43" description="Estimator: variance of the measurement noise on each angle; MATLAB default 1 (a smaller value trusts the measurements more: faster offset removal)" causality="parameter" variability="fixed" initial="exact">
+    <!-- index 36 -->
+    <ScalarVariable name="disturbance_noise_var" valueReference="42" description="Estimator: variance of the unit white noise driving each output-disturbance integrator (1/s discretised at Ts: noise gain Ts), scaled units; MATLAB default 1" causality="parameter" variability="fixed" initial="exact">
       <Real min="1e-300" start="1.0"/>
     </ScalarVariable>
-    <!-- index 34 -->
+    <!-- index 37 -->
+    <ScalarVariable name="measurement_noise_var" valueReference="43" description="Estimator: variance of the measurement noise on each scaled angle; MATLAB default 1 (a smaller value trusts the measurements more: faster offset removal)" causality="parameter" variability="fixed" initial="exact">
+      <Real min="1e-300" start="1.0"/>
+    </ScalarVariable>
+    <!-- index 38 -->
     <ScalarVariable name="model_path" valueReference="40" description="Model JSON written by `twolink identify`; empty: resources/model.json" causality="parameter" variability="fixed" initial="exact">
       <String start=""/>
     </ScalarVariable>
@@ -166,12 +182,12 @@
       <Unknown index="10" dependencies="1 2 3 4"/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="5"/>
-      <Unknown index="6"/>
-      <Unknown index="7"/>
-      <Unknown index="8"/>
-      <Unknown index="9"/>
-      <Unknown index="10"/>
+      <Unknown index="5" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38"/>
+      <Unknown index="6" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38"/>
+      <Unknown index="7" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38"/>
+      <Unknown index="8" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38"/>
+      <Unknown index="9" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38"/>
+      <Unknown index="10" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="twolink_plant" guid="{6f102393-093b-06cd-287d-566b1c993fb8}" description="Nonlinear planar two-link robot arm (Euler-Lagrange, Table 1 of the paper), fixed-step RK4 under zero-order-hold joint torques" version="0.1.0" generationTool="twolink 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="twolink_plant" guid="{16864c83-40e9-f3a2-8998-1625a7fe0a2f}" description="Nonlinear planar two-link robot arm (Euler-Lagrange, Table 1 of the paper), fixed-step RK4 under zero-order-hold joint torques" version="0.1.0" generationTool="twolink 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="twolink_plant" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="s">
@@ -35,7 +35,7 @@
     <Category name="logStatusWarning" description="Warnings: recoverable problems (e.g. a QP that did not converge)"/>
     <Category name="logEvents" description="Debug messages: initialisation, resets, state handling"/>
   </LogCategories>
-  <DefaultExperiment startTime="0.0" stopTime="10.0" stepSize="0.01"/>
+  <DefaultExperiment startTime="0.0" stopTime="10.0" tolerance="1e-6" stepSize="0.01"/>
   <ModelVariables>
     <!-- index 1 -->
     <ScalarVariable name="tau1" valueReference="1" description="Joint 1 (shoulder) torque, held constant over a communication step" causality="input" variability="continuous">
@@ -102,24 +102,24 @@
       <Real unit="m/s2" start="9.81"/>
     </ScalarVariable>
     <!-- index 17 -->
-    <ScalarVariable name="b1" valueReference="18" description="Viscous damping of joint 1" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="N.m.s/rad" start="0.0"/>
+    <ScalarVariable name="b1" valueReference="18" description="Viscous damping of joint 1 (default: the geared joint the MPC FMU&apos;s model was identified on)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="N.m.s/rad" start="200.0"/>
     </ScalarVariable>
     <!-- index 18 -->
-    <ScalarVariable name="b2" valueReference="19" description="Viscous damping of joint 2" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="N.m.s/rad" start="0.0"/>
+    <ScalarVariable name="b2" valueReference="19" description="Viscous damping of joint 2 (default: the geared joint the MPC FMU&apos;s model was identified on)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="N.m.s/rad" start="100.0"/>
     </ScalarVariable>
     <!-- index 19 -->
     <ScalarVariable name="l2" valueReference="20" description="Length of link 2 (tip position only; not in the paper&apos;s Table 1)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="m" start="1.0"/>
     </ScalarVariable>
     <!-- index 20 -->
-    <ScalarVariable name="q1_0" valueReference="21" description="Initial joint 1 angle (default: hanging)" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="q1_0" valueReference="21" description="Initial joint 1 angle (default: link 1 hanging)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="rad" start="-1.5707963267948966"/>
     </ScalarVariable>
     <!-- index 21 -->
-    <ScalarVariable name="q2_0" valueReference="22" description="Initial joint 2 angle" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="rad" start="0.0"/>
+    <ScalarVariable name="q2_0" valueReference="22" description="Initial joint 2 angle (default: link 2 0.3 rad below horizontal, the paper&apos;s set-point task)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="rad" start="1.2707963267948965"/>
     </ScalarVariable>
     <!-- index 22 -->
     <ScalarVariable name="dq1_0" valueReference="23" description="Initial joint 1 angular velocity" causality="parameter" variability="fixed" initial="exact">
@@ -144,12 +144,12 @@
       <Unknown index="8" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="3"/>
-      <Unknown index="4"/>
-      <Unknown index="5"/>
-      <Unknown index="6"/>
-      <Unknown index="7"/>
-      <Unknown index="8"/>
+      <Unknown index="3" dependencies="20"/>
+      <Unknown index="4" dependencies="21"/>
+      <Unknown index="5" dependencies="22"/>
+      <Unknown index="6" dependencies="23"/>
+      <Unknown index="7" dependencies="11 19 20 21"/>
+      <Unknown index="8" dependencies="11 19 20 21"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -8,6 +8,8 @@ use fmi::fmi2::instance::{CoSimulation, Common};
 use fmi::import;
 use fmi::traits::FmiImport;
 use std::path::PathBuf;
+use twolink_arm::nalgebra::Vector2;
+use twolink_arm::{ArmParams, ArmState, Integrator};
 
 fn plant_fmu() -> PathBuf {
     let target = std::env::var_os("CARGO_TARGET_DIR")
@@ -35,28 +37,51 @@ fn plant_fmu_runs_in_the_fmi_crate_importer() {
             .unwrap_or_else(|| panic!("no variable {name}"))
             .value_reference
     };
-    let (tau1, q1, q2, y_tip) = (vr("tau1"), vr("q1"), vr("q2"), vr("y_tip"));
     let mut cs = fmu
         .instantiate_cs("via-fmi-crate", false, false)
         .expect("instantiate");
     cs.setup_experiment(None, 0.0, None).ok().unwrap();
     cs.enter_initialization_mode().ok().unwrap();
     cs.exit_initialization_mode().ok().unwrap();
-    // Hanging at rest, a constant shoulder torque swings the arm up and to the right.
-    cs.set_real(&[tau1], &[200.0]).ok().unwrap();
+    // The FMU's default start state and damping, read through the importer.
+    let mut defaults = [0.0; 6];
+    let names = ["q1_0", "q2_0", "dq1_0", "dq2_0", "b1", "b2"];
+    let vrs: Vec<_> = names.iter().map(|n| vr(n)).collect();
+    cs.get_real(&vrs, &mut defaults).ok().unwrap();
+    // Constant torques for 1 s in 100 steps of 0.01 s.
+    let tau = [1500.0, 1300.0];
+    cs.set_real(&[vr("tau1"), vr("tau2")], &tau).ok().unwrap();
     let h = 0.01;
     for k in 0..100 {
         cs.do_step(k as f64 * h, h, true).ok().unwrap();
     }
-    let mut out = [0.0; 3];
-    cs.get_real(&[q1, q2, y_tip], &mut out).ok().unwrap();
-    assert!(
-        out[0] > -std::f64::consts::FRAC_PI_2 + 0.05,
-        "q1 = {}",
-        out[0]
-    );
-    assert!(out[1].abs() > 1e-3, "the elbow reacts: q2 = {}", out[1]);
-    assert!(out[2] > -2.0 && out[2] < -1.0, "y_tip = {}", out[2]);
+    let mut out = [0.0; 6];
+    let outs: Vec<_> = ["q1", "q2", "dq1", "dq2", "x_tip", "y_tip"]
+        .iter()
+        .map(|n| vr(n))
+        .collect();
+    cs.get_real(&outs, &mut out).ok().unwrap();
+
+    // The same run on the arm crate directly: the FMU is a thin adapter over it, so the
+    // state must be bit for bit the same.
+    let params = ArmParams {
+        b1: defaults[4],
+        b2: defaults[5],
+        ..ArmParams::default()
+    };
+    let integrator = Integrator::default();
+    let mut state = ArmState::from_array([defaults[0], defaults[1], defaults[2], defaults[3]]);
+    for _ in 0..100 {
+        state = integrator
+            .advance(&params, &state, Vector2::new(tau[0], tau[1]), h)
+            .unwrap();
+    }
+    let (x_tip, y_tip) = params.tip_position(&state.q);
+    let expected = state.to_array();
+    assert_eq!(&out[..4], &expected[..], "state after 1 s");
+    assert_eq!([out[4], out[5]], [x_tip, y_tip], "tip position");
+    // And the arm moved (the comparison is not of a resting arm).
+    assert!((out[0] - defaults[0]).abs() > 0.05, "q1 moved: {out:?}");
     // A step from the wrong communication point is refused with an error status.
     assert!(cs.do_step(5.0, h, true).is_err());
 }

@@ -4,6 +4,9 @@ FMU state, bad measurements."""
 
 import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +15,7 @@ from fmpy.validation import validate_fmu
 from fmi_harness import FMICallException, Slave, unpacked
 
 TS = 0.05
+HALF_PI = math.pi / 2
 
 
 def default_model(mpc_fmu):
@@ -88,10 +92,14 @@ def stable_model(mpc_fmu):
 
 def test_offset_free_tracking_with_gain_error_and_disturbance(mpc_fmu, tmp_path):
     model = stable_model(mpc_fmu)
-    slave = start(mpc_fmu, model_path=write_model(tmp_path, model), wdu1=1e-3, wdu2=1e-3)
+    slave = start(mpc_fmu, model_path=write_model(tmp_path, model))
     ref = (model["y0"][0] + 0.2, model["y0"][1] - 0.3)
+    # MATLAB's default estimator models an input disturbance as an output disturbance:
+    # through the model's slow modes (poles near 0.995) it is removed with a time constant
+    # of ~50 s (observed errors 1e-3 rad at 150 s, 5e-5 at 300 s, 8e-8 at 600 s); a larger
+    # disturbance_noise_var removes it faster.
     ys, us = run_linear_loop(
-        slave, model, 3000, ref, plant_b_scale=1.25, input_disturbance=(40.0, -15.0)
+        slave, model, 12000, ref, plant_b_scale=1.25, input_disturbance=(40.0, -15.0)
     )
     slave.free()
     assert np.max(np.abs(ys[-1] - np.array(ref))) < 1e-6
@@ -124,7 +132,7 @@ def test_torque_and_rate_bounds_hold_on_every_step(mpc_fmu):
     assert np.max(np.abs(du)) > 15.0 - 1e-6 or np.max(np.abs(us - u0)) > 60.0 - 1e-6
 
 
-def test_moves_are_held_between_samples_and_incompatible_steps_fail(mpc_fmu):
+def test_moves_are_held_between_samples(mpc_fmu):
     model = default_model(mpc_fmu)
     slave = start(mpc_fmu)
     y0 = model["y0"]
@@ -138,10 +146,117 @@ def test_moves_are_held_between_samples_and_incompatible_steps_fail(mpc_fmu):
             assert slave.get("tau1", "tau2") == first
     # At the next sample instant the inputs act again.
     assert slave.get("tau1", "tau2") != first
-    with pytest.raises(FMICallException):
-        slave.raw.doStep(TS, 0.07)  # jumps over the sample at 0.1 s
-    assert "jumps over the controller sample" in slave.log_text()
     slave.free()
+
+
+def _measure(slave, k):
+    """A measurement that changes every sample (deterministic)."""
+    slave.set(q1_meas=-HALF_PI + 0.02 * math.sin(0.7 * k), q2_meas=HALF_PI - 0.3 * math.exp(-0.1 * k))
+
+
+def test_a_sample_inside_a_step_runs_on_the_inputs_held_over_it(mpc_fmu):
+    """Step 0.04 -> 0.06 crosses the sample at 0.05: the move computed there from the
+    inputs held over the step is the output at 0.06, bit for bit what an instance
+    stepping to 0.05 and reading there with the same inputs gets."""
+    crossing, aligned = start(mpc_fmu), start(mpc_fmu)
+    for slave in (crossing, aligned):
+        _measure(slave, 0)
+        slave.get("tau1", "tau2")
+        slave.raw.doStep(0.0, 0.04)
+        _measure(slave, 1)  # held over [0.04, 0.06]
+    crossing.raw.doStep(0.04, 0.02)
+    aligned.raw.doStep(0.04, 0.01)
+    expected = aligned.get("tau1", "tau2")
+    aligned.raw.doStep(0.05, 0.01)
+    assert crossing.get("tau1", "tau2") == expected == aligned.get("tau1", "tau2")
+    # Both continue identically from t = 0.06 on.
+    t = 0.06
+    for k in range(2, 12):
+        for slave in (crossing, aligned):
+            _measure(slave, k)
+        a, b = crossing.get("tau1", "tau2"), aligned.get("tau1", "tau2")
+        assert a == b, (k, a, b)
+        for slave in (crossing, aligned):
+            slave.raw.doStep(t, 0.02)
+        t += 0.02
+    crossing.free()
+    aligned.free()
+
+
+@pytest.mark.parametrize("step", [0.02, 0.03, 0.07, 0.1, 0.25, 1.0])
+def test_every_positive_step_is_accepted(mpc_fmu, step):
+    slave = start(mpc_fmu)
+    t = 0.0
+    for k in range(40):
+        _measure(slave, k)
+        tau = slave.get("tau1", "tau2")
+        assert all(math.isfinite(v) and abs(v) <= 4000.0 for v in tau), (k, tau)
+        slave.raw.doStep(t, step)
+        t += step
+    assert "error" not in slave.log_text().lower(), slave.log_text()
+    slave.free()
+
+
+def test_outputs_do_not_depend_on_whether_an_input_was_set(mpc_fmu):
+    """Three instances get the same input values: one sets every input every step, one
+    only those that changed, one sets nothing when the values repeat and reads before
+    setting. The measurements repeat for runs of samples, so the three call patterns
+    differ; the outputs must be bit-identical."""
+    every, changed, lazy = start(mpc_fmu), start(mpc_fmu), start(mpc_fmu)
+    names = ["q1_meas", "q2_meas", "q1_ref", "q2_ref"]
+    last = {}
+    for k in range(60):
+        held = k // 4  # each value is held for 4 samples
+        values = dict(zip(names, [-HALF_PI + 0.03 * math.sin(held), HALF_PI - 0.2 / (1 + held),
+                                  -HALF_PI, HALF_PI if held < 8 else HALF_PI - 0.1]))
+        lazy_before = lazy.get("tau1", "tau2")
+        every.set(**values)
+        changed.set(**{n: v for n, v in values.items() if last.get(n) != v} or {})
+        if values != last:
+            lazy.set(**values)
+        elif k > 0:
+            # Nothing was set: what was read before is what the inputs give now.
+            assert lazy.get("tau1", "tau2") == lazy_before
+        last = dict(values)
+        outs = [s.get("tau1", "tau2", "slack") for s in (every, changed, lazy)]
+        assert outs[0] == outs[1] == outs[2], (k, outs)
+        # Setting the same values again changes nothing.
+        every.set(**values)
+        assert every.get("tau1", "tau2", "slack") == outs[0]
+        for s in (every, changed, lazy):
+            s.raw.doStep(k * TS, TS)
+    for s in (every, changed, lazy):
+        s.free()
+
+
+def test_an_instance_never_set_equals_one_set_to_its_start_values(mpc_fmu):
+    never, always = start(mpc_fmu), start(mpc_fmu)
+    starts = dict(q1_meas=-HALF_PI, q2_meas=HALF_PI - 0.3, q1_ref=-HALF_PI, q2_ref=HALF_PI)
+    for k in range(40):
+        always.set(**starts)
+        assert never.get("tau1", "tau2") == always.get("tau1", "tau2"), k
+        never.raw.doStep(k * TS, TS)
+        always.raw.doStep(k * TS, TS)
+    never.free()
+    always.free()
+
+
+def test_fmpy_simulate_at_an_output_interval_that_crosses_samples(mpc_fmu, tmp_path):
+    """What `fmpy simulate twolink_mpc.fmu --output-interval 0.02` runs (and the FMU
+    Compliance Checker's default step of 0.02 s)."""
+    from fmpy import simulate_fmu
+
+    result = simulate_fmu(mpc_fmu, output_interval=0.02)
+    assert result["time"][-1] == pytest.approx(5.0)
+    assert np.all(np.isfinite(result["tau1"])) and np.all(np.isfinite(result["tau2"]))
+    # The command line, as a user types it.
+    out = tmp_path / "mpc.csv"
+    fmpy_cli = Path(sys.executable).parent / "fmpy"
+    done = subprocess.run([str(fmpy_cli), "simulate", mpc_fmu, "--output-interval", "0.02",
+                           "--output-file", str(out)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    rows = out.read_text().splitlines()
+    assert len(rows) == 1 + 251 and rows[-1].startswith("5.0,"), rows[-1]
 
 
 def test_fmu_state_round_trip_continues_identically(mpc_fmu):
@@ -200,8 +315,14 @@ def test_bad_model_files_fail_initialisation_with_a_reason(mpc_fmu, tmp_path, mu
     model = default_model(mpc_fmu)
     mutate(model)
     path = write_model(tmp_path, model)
+    slave = Slave(mpc_fmu, "mpc")
+    slave.raw.setString([slave.vr["model_path"]], [path])
+    slave.raw.setupExperiment(startTime=0.0)
+    slave.raw.enterInitializationMode()
     with pytest.raises(FMICallException):
-        start(mpc_fmu, model_path=path)
+        slave.raw.exitInitializationMode()
+    assert words in slave.log_text(), slave.log_text()
+    slave.free()
 
 
 def test_missing_model_file_is_named(mpc_fmu, tmp_path):

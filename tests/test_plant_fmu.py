@@ -13,6 +13,10 @@ import reference_arm as ref
 from fmi_harness import FMICallException, Slave
 
 STATE = ["q1", "q2", "dq1", "dq2"]
+#: The reference model's defaults (Table 1, no damping) and its hanging start, for the
+#: tests of the undamped physics; the FMU's own defaults add damping (200, 100) and start
+#: 0.3 rad below q* (test_default_experiment_matches_the_reference).
+UNDAMPED_HANGING = dict(b1=0.0, b2=0.0, q1_0=-math.pi / 2, q2_0=0.0)
 
 
 def run_zoh(slave, t_grid, tau):
@@ -29,14 +33,20 @@ def test_validate_fmu_reports_no_problems(plant_fmu):
     assert validate_fmu(plant_fmu) == []
 
 
-def test_default_experiment_runs_and_hangs_at_rest(plant_fmu):
+def test_default_experiment_matches_the_reference(plant_fmu):
+    """`fmpy simulate` with nothing set: the damped arm (b = 200, 100) released at rest
+    from its default pose (link 2 0.3 rad below horizontal) under zero torque falls and
+    settles hanging; DOP853 reference within 1e-8 rad."""
     result = simulate_fmu(plant_fmu)  # DefaultExperiment: 0..10 s, step 0.01 s
     assert result["time"][-1] == pytest.approx(10.0)
     assert len(result) == 1001
-    # Hanging straight down with zero torque is an equilibrium.
-    assert np.max(np.abs(result["q1"] + math.pi / 2)) < 1e-12
-    assert np.max(np.abs(result["q2"])) < 1e-12
-    assert result["y_tip"][-1] == pytest.approx(-2.0, abs=1e-12)
+    p = ref.ArmParams(b1=200.0, b2=100.0)
+    x0 = np.array([-math.pi / 2, math.pi / 2 - 0.3, 0.0, 0.0])
+    expected = ref.simulate_zoh(p, x0, result["time"], np.zeros((len(result) - 1, 2)))
+    got = np.column_stack([result[n] for n in STATE])
+    assert np.max(np.abs(got[:, :2] - expected[:, :2])) < 1e-8
+    # It fell towards hanging (link 2 swings down by more than a radian).
+    assert result["q2"][0] - np.min(result["q2"]) > 1.0
 
 
 def test_multisine_run_matches_dop853_reference(plant_fmu):
@@ -47,7 +57,7 @@ def test_multisine_run_matches_dop853_reference(plant_fmu):
     tau = np.array([ref.multisine_torque(p, tk) for tk in t])
     expected = ref.simulate_zoh(p, ref.HANGING, t, tau)
     slave = Slave(plant_fmu)
-    slave.initialize()
+    slave.initialize(**UNDAMPED_HANGING)
     got = run_zoh(slave, t, tau)
     slave.free()
     assert np.max(np.abs(got[:, :2] - expected[:, :2])) < 1e-8
@@ -74,7 +84,7 @@ def test_any_communication_step_matches_reference(plant_fmu, h, t_end):
 def test_energy_is_conserved_without_damping_or_torque(plant_fmu):
     p = ref.ArmParams()
     slave = Slave(plant_fmu)
-    slave.initialize(q1_0=-math.pi / 4, q2_0=math.pi / 3)
+    slave.initialize(b1=0.0, b2=0.0, q1_0=-math.pi / 4, q2_0=math.pi / 3)
     t = np.linspace(0.0, 10.0, 1001)
     states = run_zoh(slave, t, np.zeros((len(t), 2)))
     slave.free()
@@ -260,7 +270,7 @@ def test_random_call_sequences_never_crash_the_host(plant_fmu):
     assert 3 in statuses  # plenty of illegal calls were refused
     # After all that, a reset gives a working instance with correct physics.
     assert raw.fmi2Reset(c) == 0
-    slave.initialize(q1_0=-1.0)
+    slave.initialize(**{**UNDAMPED_HANGING, "q1_0": -1.0})
     slave.raw.doStep(0.0, 0.01)
     q1 = slave.get("q1")[0]
     p = ref.ArmParams()

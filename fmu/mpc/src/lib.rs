@@ -1,18 +1,23 @@
 //! `twolink_mpc`: the linear MPC of `twolink-mpc` as an FMI 2.0 co-simulation FMU.
 //!
-//! A thin adapter over `twolink-mpc` (imported as `controller`). Timing: the controller samples at `t0 + k·Ts`. At a sample instant
-//! the torque outputs depend directly on the inputs (declared as `dependencies`): once
-//! the host has set any of `q*_meas` / `q*_ref` at the sample instant, reading `tau*`
-//! returns the move computed from exactly those inputs, so a master that reads the
-//! plant, sets the controller's inputs and reads its outputs before stepping gets no
-//! extra delay. Until new inputs arrive, the outputs keep the move of the previous
-//! sample, so a master that steps the controller first and reads afterwards (Gauss–
-//! Seidel, controller first) applies exactly the committed move, and a Jacobi master
-//! sees a clean one-sample delay. The move is committed (the estimator advances) when
-//! `fmi2DoStep` leaves the sample instant; if the inputs change again before that, it
-//! is recomputed from the same estimator state. Between samples the move is held
-//! (zero-order hold); a communication step that would jump over a sample instant is an
-//! error.
+//! A thin adapter over `twolink-mpc` (imported as `controller`). Timing: the controller
+//! samples at `t0 + k·Ts`; every output is a function of the instance's state and the
+//! current input values only, never of whether or when an input was set:
+//!
+//! - **at a communication point that is a sample instant** the torque outputs depend
+//!   directly on the inputs (declared as `dependencies`): reading `tau*` returns the move
+//!   computed from the current `q*_meas` / `q*_ref`, and `fmi2DoStep` from that point
+//!   commits exactly that move (the estimator advances);
+//! - **between sample instants** the committed move is held (zero-order hold);
+//! - **a sample instant strictly inside a communication step** runs on the inputs held
+//!   over the step (FMI inputs are constant over a step): the first such sample of a step
+//!   that started after the previous sample takes them as a new measurement; any later
+//!   sample inside the same step has no new measurement to use and is an estimator time
+//!   update with the move held. A move computed inside a step is the output at its end.
+//!
+//! So any positive step size works: h dividing Ts samples at communication points;
+//! h = k·Ts measures every k-th sample and predicts the others; other h measure each
+//! sample on inputs at most h old.
 
 use controller::{Mpc, MpcSettings, MpcState};
 use serde::{Deserialize, Serialize};
@@ -61,9 +66,16 @@ pub mod vr {
     pub const INPUT_NOISE: ValueReference = 41;
     pub const DISTURBANCE_NOISE: ValueReference = 42;
     pub const MEASUREMENT_NOISE: ValueReference = 43;
+    pub const TAU1_SCALE: ValueReference = 44;
+    pub const TAU2_SCALE: ValueReference = 45;
+    pub const Q1_SCALE: ValueReference = 46;
+    pub const Q2_SCALE: ValueReference = 47;
 }
 
 const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
+/// The plant FMU's default start pose (link 2 0.3 rad below horizontal), so that an
+/// unconnected first read at t0 measures where the default plant is.
+const Q2_START: f64 = HALF_PI - 0.3;
 const CONTROLLER_INPUTS: &[&str] = &["q1_meas", "q2_meas", "q1_ref", "q2_ref"];
 
 /// The one declaration of the controller's interface.
@@ -75,7 +87,7 @@ pub static VARIABLES: &[Variable] = &[
         .describe("Measured joint 1 angle"),
     Variable::real("q2_meas", vr::Q2_MEAS)
         .input()
-        .start(0.0)
+        .start(Q2_START)
         .unit("rad")
         .describe("Measured joint 2 angle"),
     Variable::real("q1_ref", vr::Q1_REF)
@@ -131,12 +143,20 @@ pub static VARIABLES: &[Variable] = &[
         .unit("s")
         .min(1e-6)
         .describe("Controller sample time; must equal the model's ts"),
-    Variable::real("wy1", vr::WY1).parameter().start(1.0).min(0.0).describe("Output weight on q1"),
-    Variable::real("wy2", vr::WY2).parameter().start(1.0).min(0.0).describe("Output weight on q2"),
-    Variable::real("wu1", vr::WU1).parameter().start(0.0).min(0.0).describe("Input weight on tau1 - u0"),
-    Variable::real("wu2", vr::WU2).parameter().start(0.0).min(0.0).describe("Input weight on tau2 - u0"),
-    Variable::real("wdu1", vr::WDU1).parameter().start(0.1).min(0.0).describe("Input-rate weight on tau1"),
-    Variable::real("wdu2", vr::WDU2).parameter().start(0.1).min(0.0).describe("Input-rate weight on tau2"),
+    Variable::real("wy1", vr::WY1).parameter().start(1.0).min(0.0).describe("Output weight on the scaled q1 (MATLAB default 1)"),
+    Variable::real("wy2", vr::WY2).parameter().start(1.0).min(0.0).describe("Output weight on the scaled q2 (MATLAB default 1)"),
+    Variable::real("wu1", vr::WU1).parameter().start(0.0).min(0.0).describe("Input weight on the scaled tau1 - u0 (MATLAB default 0)"),
+    Variable::real("wu2", vr::WU2).parameter().start(0.0).min(0.0).describe("Input weight on the scaled tau2 - u0 (MATLAB default 0)"),
+    Variable::real("wdu1", vr::WDU1).parameter().start(0.1).min(0.0).describe("Input-rate weight on the scaled tau1 (MATLAB default 0.1)"),
+    Variable::real("wdu2", vr::WDU2).parameter().start(0.1).min(0.0).describe("Input-rate weight on the scaled tau2 (MATLAB default 0.1)"),
+    Variable::real("tau1_scale", vr::TAU1_SCALE).parameter().start(0.0).unit("N.m").min(0.0)
+        .describe("Scale factor of tau1 (MATLAB's ScaleFactor: weights and noise act on tau1/tau1_scale); 0: the model file's input_span, 1 if it has none"),
+    Variable::real("tau2_scale", vr::TAU2_SCALE).parameter().start(0.0).unit("N.m").min(0.0)
+        .describe("Scale factor of tau2; 0: the model file's input_span, 1 if it has none"),
+    Variable::real("q1_scale", vr::Q1_SCALE).parameter().start(0.0).unit("rad").min(0.0)
+        .describe("Scale factor of q1 (weights, noise and soft-bound slack act on q1/q1_scale); 0: the model file's output_span, 1 if it has none"),
+    Variable::real("q2_scale", vr::Q2_SCALE).parameter().start(0.0).unit("rad").min(0.0)
+        .describe("Scale factor of q2; 0: the model file's output_span, 1 if it has none"),
     Variable::real("tau1_min", vr::TAU1_MIN).parameter().start(-4000.0).unit("N.m").accepts_infinity()
         .describe("Hard lower bound on tau1 (-INF: none)"),
     Variable::real("tau1_max", vr::TAU1_MAX).parameter().start(4000.0).unit("N.m").accepts_infinity()
@@ -160,11 +180,11 @@ pub static VARIABLES: &[Variable] = &[
     Variable::real("ecr_weight", vr::ECR_WEIGHT).parameter().start(1e5).min(0.0)
         .describe("Weight of the squared slack of the soft output bounds (MATLAB's ECR)"),
     Variable::real("input_noise_var", vr::INPUT_NOISE).parameter().start(1.0).min(0.0)
-        .describe("Estimator: variance of the white noise on each torque (enters through B); MATLAB default 1"),
-    Variable::real("disturbance_noise_var", vr::DISTURBANCE_NOISE).parameter().start(1.0).min(0.0)
-        .describe("Estimator: variance of the white noise driving each output-disturbance integrator; MATLAB default 1"),
+        .describe("Estimator: variance of the white noise on each scaled torque (enters through B); MATLAB default 1"),
+    Variable::real("disturbance_noise_var", vr::DISTURBANCE_NOISE).parameter().start(1.0).min(1e-300)
+        .describe("Estimator: variance of the unit white noise driving each output-disturbance integrator (1/s discretised at Ts: noise gain Ts), scaled units; MATLAB default 1"),
     Variable::real("measurement_noise_var", vr::MEASUREMENT_NOISE).parameter().start(1.0).min(1e-300)
-        .describe("Estimator: variance of the measurement noise on each angle; MATLAB default 1 (a smaller value trusts the measurements more: faster offset removal)"),
+        .describe("Estimator: variance of the measurement noise on each scaled angle; MATLAB default 1 (a smaller value trusts the measurements more: faster offset removal)"),
     Variable::string("model_path", vr::MODEL_PATH)
         .parameter()
         .start_string("")
@@ -183,6 +203,7 @@ pub static INFO: ModelInfo = ModelInfo {
         start_time: 0.0,
         stop_time: 5.0,
         step_size: 0.05,
+        tolerance: 1e-6,
     },
 };
 
@@ -222,6 +243,8 @@ pub struct ControllerFmu {
     ecr_weight: f64,
     /// [input, disturbance, measurement] noise variances of the estimator.
     noise: [f64; 3],
+    /// Scale factors [tau1, tau2, q1, q2]; 0 takes the model file's span.
+    scale: [f64; 4],
     model_path: String,
     // inputs [q1_meas, q2_meas, q1_ref, q2_ref]
     inputs: [f64; 4],
@@ -235,9 +258,6 @@ pub struct ControllerFmu {
     start_time: f64,
     samples_done: u64,
     pending: Option<Pending>,
-    /// An input was set since the last step: the next read at a sample instant
-    /// computes the move from the new inputs.
-    inputs_changed: bool,
     mpc_state: Option<MpcState>,
     /// The model text as loaded, so a restored state can rebuild the controller.
     model_json: Option<String>,
@@ -264,6 +284,17 @@ impl ControllerFmu {
         s.estimator.input_noise_variance = self.noise[0];
         s.estimator.disturbance_noise_variance = self.noise[1];
         s.estimator.measurement_noise_variance = self.noise[2];
+        // 0 keeps the default of `for_model`: the model file's span, else 1.
+        for (slot, &given) in s
+            .input_scale
+            .iter_mut()
+            .chain(s.output_scale.iter_mut())
+            .zip(&self.scale)
+        {
+            if given > 0.0 {
+                *slot = given;
+            }
+        }
         s
     }
 
@@ -299,12 +330,41 @@ impl ControllerFmu {
         Ok(self.runtime.0.as_mut().expect("just built"))
     }
 
-    fn next_sample_time(&self) -> f64 {
-        self.start_time + self.samples_done as f64 * self.ts
+    fn sample_time(&self, index: u64) -> f64 {
+        self.start_time + index as f64 * self.ts
     }
 
+    /// Two times closer than this are the same instant (rounding of summed steps).
+    fn time_tolerance(time: f64) -> f64 {
+        1e-9 * time.abs().max(1.0)
+    }
+
+    /// True when `time` is the next (not yet committed) sample instant.
     fn at_sample(&self, time: f64) -> bool {
-        (time - self.next_sample_time()).abs() <= 1e-9 * time.abs().max(1.0)
+        (time - self.sample_time(self.samples_done)).abs() <= Self::time_tolerance(time)
+    }
+
+    /// Index of the first sample instant at or after `time` (within the tolerance).
+    fn first_sample_from(&self, time: f64) -> u64 {
+        let tol = Self::time_tolerance(time);
+        let mut index = ((time - tol - self.start_time) / self.ts).ceil().max(0.0) as u64;
+        index = index.max(self.samples_done);
+        while index > self.samples_done && self.sample_time(index - 1) >= time - tol {
+            index -= 1;
+        }
+        while self.sample_time(index) < time - tol {
+            index += 1;
+        }
+        index
+    }
+
+    /// Store a step's move and diagnostics as the outputs.
+    fn show(&mut self, step: &controller::MpcStep) {
+        self.tau = [step.u[0], step.u[1]];
+        self.solve_time = step.solve_time;
+        self.slack = step.slack;
+        self.qp_status = step.status.code();
+        self.qp_iterations = i32::try_from(step.iterations).unwrap_or(i32::MAX);
     }
 
     /// Compute (or recompute) the move of the current sample from the current inputs.
@@ -328,11 +388,7 @@ impl ControllerFmu {
             log.warning(&format!("sample {sample}: {warning}"));
         }
         self.mpc_state = Some(mpc.state().clone());
-        self.tau = [step.u[0], step.u[1]];
-        self.solve_time = step.solve_time;
-        self.slack = step.slack;
-        self.qp_status = step.status.code();
-        self.qp_iterations = i32::try_from(step.iterations).unwrap_or(i32::MAX);
+        self.show(&step);
         self.pending = Some(Pending {
             inputs,
             state_before,
@@ -360,6 +416,7 @@ impl Model for ControllerFmu {
             q_max: [0.0; 2],
             ecr_weight: 0.0,
             noise: [0.0; 3],
+            scale: [0.0; 4],
             model_path: String::new(),
             inputs: [0.0; 4],
             tau: [0.0; 2],
@@ -370,7 +427,6 @@ impl Model for ControllerFmu {
             start_time: 0.0,
             samples_done: 0,
             pending: None,
-            inputs_changed: true,
             mpc_state: None,
             model_json: None,
             runtime: Runtime(None),
@@ -403,16 +459,14 @@ impl Model for ControllerFmu {
             vr::Q2_MAX => self.q_max[1],
             vr::ECR_WEIGHT => self.ecr_weight,
             vr::INPUT_NOISE..=vr::MEASUREMENT_NOISE => self.noise[(r - vr::INPUT_NOISE) as usize],
+            vr::TAU1_SCALE..=vr::Q2_SCALE => self.scale[(r - vr::TAU1_SCALE) as usize],
             _ => 0.0, // unreachable: the glue checks vr against the table
         }
     }
 
     fn set_real(&mut self, r: ValueReference, value: f64) -> Result<(), FmuError> {
         let slot = match r {
-            vr::Q1_MEAS..=vr::Q2_REF => {
-                self.inputs_changed = true;
-                &mut self.inputs[(r - vr::Q1_MEAS) as usize]
-            }
+            vr::Q1_MEAS..=vr::Q2_REF => &mut self.inputs[(r - vr::Q1_MEAS) as usize],
             vr::TS => &mut self.ts,
             vr::WY1 => &mut self.wy[0],
             vr::WY2 => &mut self.wy[1],
@@ -434,6 +488,7 @@ impl Model for ControllerFmu {
             vr::INPUT_NOISE..=vr::MEASUREMENT_NOISE => {
                 &mut self.noise[(r - vr::INPUT_NOISE) as usize]
             }
+            vr::TAU1_SCALE..=vr::Q2_SCALE => &mut self.scale[(r - vr::TAU1_SCALE) as usize],
             _ => return Err(FmuError::error(format!("vr {r} is not settable"))),
         };
         *slot = value;
@@ -488,12 +543,17 @@ impl Model for ControllerFmu {
             (text, path.display().to_string())
         };
         let mpc = self.build(&json, &origin)?;
+        let settings = mpc.settings();
+        let list = |v: &[f64]| v.iter().map(f64::to_string).collect::<Vec<_>>().join(", ");
         log.debug(&format!(
-            "loaded {origin}: {} states, Np = {}, Nu = {}, Ts = {} s",
+            "loaded {origin}: {} states, Np = {}, Nu = {}, Ts = {} s, scale factors {} N.m \
+             (torques) and {} rad (angles)",
             mpc.model().nx(),
             self.np,
             self.nu,
-            self.ts
+            self.ts,
+            list(&settings.input_scale),
+            list(&settings.output_scale),
         ));
         self.tau = [mpc.model().u0[0], mpc.model().u0[1]];
         self.mpc_state = Some(mpc.state().clone());
@@ -502,34 +562,49 @@ impl Model for ControllerFmu {
         self.start_time = start_time;
         self.samples_done = 0;
         self.pending = None;
-        self.inputs_changed = true;
         Ok(())
     }
 
     fn update_outputs(&mut self, time: f64, log: &Logger) -> Result<(), FmuError> {
-        if self.inputs_changed && self.at_sample(time) {
+        if self.at_sample(time) {
             self.ensure_pending(log)?;
         }
         Ok(())
     }
 
     fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Result<(), FmuError> {
-        let at_sample = self.at_sample(time);
-        let samples_after = self.samples_done + u64::from(at_sample);
-        let next = self.start_time + samples_after as f64 * self.ts;
-        if time + step > next + 1e-9 * next.abs().max(1.0) {
-            return Err(FmuError::error(format!(
-                "a communication step of {step} s from t = {time} s jumps over the controller \
-                 sample at t = {next} s (Ts = {} s); use steps that divide Ts",
-                self.ts
-            )));
-        }
-        if at_sample {
+        let end = time + step;
+        let sample_at_start = self.at_sample(time);
+        if sample_at_start {
             self.ensure_pending(log)?;
             self.pending = None; // committed: the estimator has advanced
-            self.samples_done = samples_after;
+            self.samples_done += 1;
         }
-        self.inputs_changed = false;
+        // Sample instants strictly inside (time, end); one at `end` is the next point's.
+        let inside = self.first_sample_from(end) - self.samples_done;
+        if inside == 0 {
+            return Ok(());
+        }
+        let mut predicted = inside;
+        if !sample_at_start {
+            // The inputs held over this step are newer than the last sample: measure.
+            let sample = self.samples_done;
+            let inputs = self.inputs;
+            let mpc = self.controller()?;
+            let step = mpc
+                .step(&inputs[..2], &inputs[2..])
+                .map_err(|e| FmuError::error(e.to_string()))?;
+            if let Some(warning) = &step.warning {
+                log.warning(&format!("sample {sample}: {warning}"));
+            }
+            self.show(&step);
+            predicted -= 1;
+        }
+        let mpc = self.controller()?;
+        mpc.advance_without_measurement(predicted)
+            .map_err(|e| FmuError::error(format!("step from t = {time} s: {e}")))?;
+        self.mpc_state = Some(mpc.state().clone());
+        self.samples_done += inside;
         Ok(())
     }
 }

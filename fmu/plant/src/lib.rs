@@ -41,6 +41,12 @@ pub mod vr {
 }
 
 const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
+/// Default joint damping (N·m·s/rad): the plant the packaged MPC model was identified on,
+/// so the two FMUs at their defaults are a matching pair.
+const DEFAULT_DAMPING: [f64; 2] = [200.0, 100.0];
+/// Default start of joint 2: 0.3 rad below the MPC's default set-point q* = (−π/2, π/2),
+/// so the default pair runs the paper's set-point task.
+const DEFAULT_Q2_0: f64 = HALF_PI - 0.3;
 
 /// The one declaration of the plant's interface. Defaults are the paper's Table 1.
 pub static VARIABLES: &[Variable] = &[
@@ -57,31 +63,37 @@ pub static VARIABLES: &[Variable] = &[
     Variable::real("q1", vr::Q1)
         .output()
         .depends_on(&[])
+        .initially_depends_on(&["q1_0"])
         .unit("rad")
         .describe("Joint 1 angle from the horizontal axis (y up)"),
     Variable::real("q2", vr::Q2)
         .output()
         .depends_on(&[])
+        .initially_depends_on(&["q2_0"])
         .unit("rad")
         .describe("Joint 2 angle relative to link 1"),
     Variable::real("dq1", vr::DQ1)
         .output()
         .depends_on(&[])
+        .initially_depends_on(&["dq1_0"])
         .unit("rad/s")
         .describe("Joint 1 angular velocity"),
     Variable::real("dq2", vr::DQ2)
         .output()
         .depends_on(&[])
+        .initially_depends_on(&["dq2_0"])
         .unit("rad/s")
         .describe("Joint 2 angular velocity"),
     Variable::real("x_tip", vr::X_TIP)
         .output()
         .depends_on(&[])
+        .initially_depends_on(&["l1", "l2", "q1_0", "q2_0"])
         .unit("m")
         .describe("End-effector x position (tip of link 2, length l2)"),
     Variable::real("y_tip", vr::Y_TIP)
         .output()
         .depends_on(&[])
+        .initially_depends_on(&["l1", "l2", "q1_0", "q2_0"])
         .unit("m")
         .describe("End-effector y position (tip of link 2, length l2)"),
     Variable::real("m1", vr::M1)
@@ -126,14 +138,14 @@ pub static VARIABLES: &[Variable] = &[
         .describe("Gravitational acceleration (along -y)"),
     Variable::real("b1", vr::B1)
         .parameter()
-        .start(0.0)
+        .start(DEFAULT_DAMPING[0])
         .unit("N.m.s/rad")
-        .describe("Viscous damping of joint 1"),
+        .describe("Viscous damping of joint 1 (default: the geared joint the MPC FMU's model was identified on)"),
     Variable::real("b2", vr::B2)
         .parameter()
-        .start(0.0)
+        .start(DEFAULT_DAMPING[1])
         .unit("N.m.s/rad")
-        .describe("Viscous damping of joint 2"),
+        .describe("Viscous damping of joint 2 (default: the geared joint the MPC FMU's model was identified on)"),
     Variable::real("l2", vr::L2)
         .parameter()
         .start(1.0)
@@ -143,12 +155,12 @@ pub static VARIABLES: &[Variable] = &[
         .parameter()
         .start(-HALF_PI)
         .unit("rad")
-        .describe("Initial joint 1 angle (default: hanging)"),
+        .describe("Initial joint 1 angle (default: link 1 hanging)"),
     Variable::real("q2_0", vr::Q2_0)
         .parameter()
-        .start(0.0)
+        .start(DEFAULT_Q2_0)
         .unit("rad")
-        .describe("Initial joint 2 angle"),
+        .describe("Initial joint 2 angle (default: link 2 0.3 rad below horizontal, the paper's set-point task)"),
     Variable::real("dq1_0", vr::DQ1_0)
         .parameter()
         .start(0.0)
@@ -181,6 +193,7 @@ pub static INFO: ModelInfo = ModelInfo {
         start_time: 0.0,
         stop_time: 10.0,
         step_size: 0.01,
+        tolerance: 1e-6,
     },
 };
 

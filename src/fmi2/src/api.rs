@@ -374,9 +374,12 @@ pub unsafe fn instantiate<M: Model>(
             Err(e) => return fail(e.message),
         };
         logger.debug(&format!(
-            "instantiated `{}` (resources: {:?})",
+            "instantiated `{}`, resources {}",
             M::INFO.model_identifier,
-            context.resources
+            context.resources.as_deref().map_or_else(
+                || "not given (no file: fmuResourceLocation)".to_string(),
+                |p| format!("in {}", p.display())
+            )
         ));
         Some(Box::new(Instance {
             magic: LIVE,

@@ -156,9 +156,10 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
     let d = info.default_experiment;
     let _ = writeln!(
         w,
-        r#"  <DefaultExperiment startTime="{}" stopTime="{}" stepSize="{}"/>"#,
+        r#"  <DefaultExperiment startTime="{}" stopTime="{}" tolerance="{}" stepSize="{}"/>"#,
         real(d.start_time),
         real(d.stop_time),
+        real(d.tolerance),
         real(d.step_size)
     );
 
@@ -250,7 +251,15 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
             }
         })
         .collect();
-    let initial_unknowns: Vec<usize> = info
+    // The knowns of Initialization Mode: inputs and variables with initial="exact".
+    let knowns: Vec<usize> = info
+        .variables
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.causality == Causality::Input || v.initial == Some(Initial::Exact))
+        .map(|(i, _)| i + 1)
+        .collect();
+    let initial_unknowns: Vec<String> = info
         .variables
         .iter()
         .enumerate()
@@ -259,7 +268,15 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
                 && matches!(v.initial, Some(Initial::Approx | Initial::Calculated)))
                 || v.causality == Causality::CalculatedParameter
         })
-        .map(|(i, _)| i + 1)
+        .map(|(i, v)| {
+            let mut deps: Vec<usize> = match v.initial_dependencies {
+                Some(names) => names.iter().map(|d| index_of(d)).collect(),
+                None => knowns.clone(),
+            };
+            deps.sort_unstable();
+            let deps: Vec<String> = deps.iter().map(usize::to_string).collect();
+            format!(r#"index="{}" dependencies="{}""#, i + 1, deps.join(" "))
+        })
         .collect();
     let _ = writeln!(w, "  <ModelStructure>");
     if !outputs.is_empty() {
@@ -271,8 +288,8 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
     }
     if !initial_unknowns.is_empty() {
         let _ = writeln!(w, "    <InitialUnknowns>");
-        for i in &initial_unknowns {
-            let _ = writeln!(w, r#"      <Unknown index="{i}"/>"#);
+        for attrs in &initial_unknowns {
+            let _ = writeln!(w, r#"      <Unknown {attrs}/>"#);
         }
         let _ = writeln!(w, "    </InitialUnknowns>");
     }

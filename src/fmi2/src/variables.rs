@@ -94,6 +94,10 @@ pub struct Variable {
     /// For outputs: the inputs it depends on directly (FMI `dependencies`); `None`
     /// leaves the attribute out, which means "depends on every input".
     pub dependencies: Option<&'static [&'static str]>,
+    /// For initial unknowns (calculated outputs): the knowns of Initialization Mode
+    /// (inputs and exact parameters) its initial value depends on (`InitialUnknowns`
+    /// `dependencies`). `None`: every known, listed in full.
+    pub initial_dependencies: Option<&'static [&'static str]>,
 }
 
 impl Variable {
@@ -107,6 +111,7 @@ impl Variable {
             initial: None,
             description: "",
             dependencies: None,
+            initial_dependencies: None,
         }
     }
 
@@ -181,6 +186,12 @@ impl Variable {
     /// communication point depends on without a step (`&[]`: none).
     pub const fn depends_on(mut self, inputs: &'static [&'static str]) -> Self {
         self.dependencies = Some(inputs);
+        self
+    }
+    /// Declare what the initial value of an output is computed from: the inputs and
+    /// parameters it depends on in Initialization Mode (default: all of them).
+    pub const fn initially_depends_on(mut self, knowns: &'static [&'static str]) -> Self {
+        self.initial_dependencies = Some(knowns);
         self
     }
     pub const fn describe(mut self, description: &'static str) -> Self {
@@ -273,6 +284,9 @@ pub struct DefaultExperiment {
     pub start_time: f64,
     pub stop_time: f64,
     pub step_size: f64,
+    /// Relative tolerance for importers that integrate (the FMUs here step with fixed
+    /// steps and do not use it).
+    pub tolerance: f64,
 }
 
 /// Problems in a variable table (checked by [`ModelInfo::check`] and by each FMU's tests).
@@ -296,6 +310,14 @@ pub enum TableError {
     CalculatedWithStart { name: &'static str },
     #[error("output `{name}` depends on `{dependency}`, which is not an input")]
     BadDependency {
+        name: &'static str,
+        dependency: &'static str,
+    },
+    #[error(
+        "the initial value of `{name}` depends on `{dependency}`, which is neither an input \
+         nor an exact parameter"
+    )]
+    BadInitialDependency {
         name: &'static str,
         dependency: &'static str,
     },
@@ -352,6 +374,17 @@ impl ModelInfo {
                     .is_some_and(|d| d.causality == Causality::Input);
                 if !is_input {
                     return Err(TableError::BadDependency {
+                        name: a.name,
+                        dependency,
+                    });
+                }
+            }
+            for dependency in a.initial_dependencies.unwrap_or(&[]) {
+                let is_known = self.variable_by_name(dependency).is_some_and(|d| {
+                    d.causality == Causality::Input || d.initial == Some(Initial::Exact)
+                });
+                if !is_known {
+                    return Err(TableError::BadInitialDependency {
                         name: a.name,
                         dependency,
                     });

@@ -51,6 +51,7 @@ static INFO: ModelInfo = ModelInfo {
         start_time: 0.0,
         stop_time: 1.0,
         step_size: 0.1,
+        tolerance: 1e-6,
     },
 };
 
