@@ -6,7 +6,9 @@ description, not from its code: instances are initialised in the given order
 (setupExperiment with the stop time, enterInitializationMode for all, then
 exitInitializationMode for all), and at every communication point t_k = t0 + k*h each
 instance, in order, gets its inputs (connected inputs from the latest outputs, others
-from sources), then steps from t_k with h. One row per communication point including t0.
+from sources) and its outputs are read (so a direct feed-through output is up to date
+for the instances after it); then every instance steps from t_k with h and its outputs
+are read again. One row per communication point including t0.
 """
 
 from __future__ import annotations
@@ -96,12 +98,14 @@ def run_loop(units, connections, sources, t0, h, n, record):
             if names:
                 u.slave.setReal([u.vr[x] for x in names], vals)
                 applied.update({(u.name, x): v for x, v in zip(names, vals)})
+            u.read_outputs()
             for label, un, var in record:
                 if un == u.name:
                     if var in u.values:
                         rows[label].append(u.values[var])
                     else:
                         rows[label].append(applied[(un, var)])
+        for u in units:
             if k < n:
                 u.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
                 u.read_outputs()

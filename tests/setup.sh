@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Installs what a fresh machine lacks (idempotent): libclang for fmi-sys's bindgen and the
-# DejaVu font for the plots (Debian packages), and a Python venv with the pinned test
-# harness in .venv/. Run from anywhere; needs root (or sudo) only if packages are missing.
+# Installs what a fresh machine lacks (idempotent): libclang for fmi-sys's bindgen, the
+# DejaVu font for the plots and libtbb12 for the Ecos co-simulation master used by the
+# tests (Debian packages), and a Python venv with the pinned test harness in .venv/. Run from anywhere; needs root (or sudo) only if packages are missing.
 # Sourcing the file defines the probe functions without running anything (tests do).
 set -euo pipefail
 
@@ -45,6 +45,7 @@ setup_main() {
   local need=()
   libclang_found || need+=(libclang-dev)
   [ -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] || need+=(fonts-dejavu-core)
+  ldconfig -p 2>/dev/null | grep -q 'libtbb\.so\.12' || need+=(libtbb12)
   if [ ${#need[@]} -gt 0 ]; then
     local sudo_cmd=""
     [ "$(id -u)" -eq 0 ] || sudo_cmd="sudo"

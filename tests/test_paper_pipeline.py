@@ -34,10 +34,7 @@ def test_packaged_mpc_tracks_the_paper_setpoint_under_fmpy(plant_fmu, mpc_fmu):
         mpc.set_param(n, repr(-U_MAX))
     for n in hi:
         mpc.set_param(n, repr(U_MAX))
-    # Input-rate weight 1e-3 on raw N·m (MATLAB's 0.1 on a 10 N·m torque scale; with 0.1
-    # on raw N·m a 10 N·m move costs as much as 1 rad of error over 10 samples).
-    mpc.set_param("wdu1", "0.001")
-    mpc.set_param("wdu2", "0.001")
+    # Weights, scale factors and estimator at their defaults (MATLAB's, on scaled variables).
     plant = Unit(plant_fmu, "plant")
     # Start 0.3 rad below the set-point on joint 2, damped plant (as in `twolink paper`).
     for k, v in {"q1_0": -HALF_PI, "q2_0": HALF_PI - 0.3, "b1": 200.0, "b2": 100.0}.items():

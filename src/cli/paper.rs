@@ -32,10 +32,10 @@
 //!    1, 2 and the automatically chosen one; both the paper's split and a disjoint one.
 //! 3. **One MPC FMU per model**: a copy of `target/fmu/twolink_mpc.fmu` with the model in
 //!    `resources/model.json`; Np = 100, Nu = 5, Ts = 0.05 s, output weights (1, 1),
-//!    input weights (0, 0), input-rate weights 1e-3 (MATLAB's default 0.1 applies to
-//!    *scaled* variables; with a torque scale factor of 10 N·m it is 0.1/10² = 1e-3 in
-//!    N·m; 0.1 on raw N·m makes every move cost more than a radian of error and the loop
-//!    diverges), torque bounds
+//!    input weights (0, 0), input-rate weights 0.1 — MATLAB's defaults, acting as in
+//!    MATLAB on variables scaled by the spans of the identification data (each model
+//!    file records them; the physics model gets the same), MATLAB's default estimator —
+//!    torque bounds
 //!    [−3000, 3000] N·m and rate bounds ±250 N·m per sample (5 kN·m/s) — about 2.5× the
 //!    holding torque, what a geared industrial joint of this size provides. A fourth
 //!    controller uses the paper's "original model": the physics linearisation
@@ -96,8 +96,8 @@ pub const Q_START: [f64; 2] = [-FRAC_PI_2, FRAC_PI_2 - 0.3];
 /// PD stabiliser of the identification experiment (N·m/rad, N·m·s/rad).
 pub const STAB_KP: [f64; 2] = [1000.0, 500.0];
 pub const STAB_KD: [f64; 2] = [400.0, 200.0];
-/// Input-rate weight of the MPC (N·m⁻², see the module docs).
-pub const RATE_WEIGHT: f64 = 1e-3;
+/// Input-rate weight of the MPC on scaled torques (MATLAB's default).
+pub const RATE_WEIGHT: f64 = 0.1;
 /// Viscous joint damping of the plant in every run (N·m·s/rad).
 pub const DAMPING: [f64; 2] = [200.0, 100.0];
 /// PRBS of the identification experiment: amplitude per joint (N·m), clock (samples).
@@ -543,7 +543,22 @@ pub fn run(args: Args) -> Result<()> {
     physics_params.b1 = DAMPING[0];
     physics_params.b2 = DAMPING[1];
     let physics_json = out.join("model_physics.json");
-    physics_model(&physics_params)?.save(&physics_json)?;
+    // The same scale factors as the identified models: the spans of the experiment.
+    let identified = &models.last().context("no identified model")?.id.model;
+    let spans = (
+        identified
+            .input_span
+            .clone()
+            .context("identification data without input spans")?,
+        identified
+            .output_span
+            .clone()
+            .context("identification data without output spans")?,
+    );
+    let mut physics = physics_model(&physics_params)?;
+    physics.input_span = Some(spans.0.clone());
+    physics.output_span = Some(spans.1.clone());
+    physics.save(&physics_json)?;
     let mut controllers = Vec::new();
     let sources = std::iter::once((
         "physics".to_string(),
@@ -590,7 +605,10 @@ pub fn run(args: Args) -> Result<()> {
             &m.fmu,
             &pose(Q_START),
             &mpc_settings,
-            [Source::Constant(Q_SET[0]), Source::Constant(Q_SET[1])],
+            [
+                Some(Source::Constant(Q_SET[0])),
+                Some(Source::Constant(Q_SET[1])),
+            ],
             &exp_sp,
             progress_printer(&format!("set-point, {}", m.label)),
         )?;
@@ -604,7 +622,10 @@ pub fn run(args: Args) -> Result<()> {
             &m.fmu,
             &pose(Q_SET),
             &mpc_settings,
-            [Source::Samples(c1.clone()), Source::Samples(c2.clone())],
+            [
+                Some(Source::Samples(c1.clone())),
+                Some(Source::Samples(c2.clone())),
+            ],
             &exp_tr,
             progress_printer(&format!("circle, {}", m.label)),
         )?;
@@ -828,11 +849,15 @@ pub fn run(args: Args) -> Result<()> {
         md,
         "One MPC FMU per model (`fmu/twolink_mpc_<model>.fmu`, model in `resources/model.json`): \
          Np = 100, Nu = 5, Ts = 0.05 s, output weights (1, 1), input weights (0, 0), input-rate \
-         weights ({RATE_WEIGHT}, {RATE_WEIGHT}) — MATLAB's default 0.1 is meant for scaled variables; \
-         with a torque scale factor of 10 N·m it is 0.1/10² = 1e-3 on raw N·m, and 0.1 on raw N·m \
-         makes a 10 N·m move cost as much as 1 rad of error for 10 samples, which lost the arm \
-         in our runs — |τ| ≤ {U_MAX} N·m, |Δτ| ≤ {DU_MAX} N·m per sample, MATLAB's default \
-         estimator (output-disturbance integrators, steady-state Kalman filter).\n"
+         weights ({RATE_WEIGHT}, {RATE_WEIGHT}) — MATLAB's defaults, on variables scaled as MATLAB \
+         scales them (scale factor = the span of each signal in the identification data: \
+         {:.1} / {:.1} N·m, {:.4} / {:.4} rad) — |τ| ≤ {U_MAX} N·m, |Δτ| ≤ {DU_MAX} N·m per sample, \
+         MATLAB's default estimator (output-disturbance integrators driven by unit white noise \
+         through 1/s discretised at Ts, steady-state Kalman filter, all in scaled units).\n",
+        spans.0[0],
+        spans.0[1],
+        spans.1[0],
+        spans.1[1]
     );
     for c in &controllers {
         let _ = writeln!(md, "* `{}`: {}", c.label, c.what);
@@ -1106,7 +1131,7 @@ mod tests {
         assert_eq!(get("Np"), Some("100"));
         assert_eq!(get("Nu"), Some("5"));
         assert_eq!(get("Ts"), Some("0.05"));
-        assert_eq!(get("wdu2"), Some("0.001"));
+        assert_eq!(get("wdu2"), Some("0.1"));
         assert_eq!(get("tau1_min"), Some("-3000.0"));
         assert_eq!(get("dtau2_max"), Some("250.0"));
     }

@@ -2,15 +2,18 @@
 //! closed loop plant + MPC FMU, with the `twolink-cosim` master; write fmpy-style CSV.
 //!
 //! Plant alone (no `--mpc`): the torque is `offset + excitation`, the offset by default
-//! the holding torque G(q_op) at `--operating-point` (also the default initial pose), and
+//! the holding torque G(q_op) at `--operating-point` (default q*, also the initial pose), and
 //! optionally a joint-space PD stabiliser around q_op (`--stabilize kp1,kp2,kd1,kd2`):
 //! `τ = G(q_op) + e(t) + Kp (q_op − q) − Kd q̇`, which keeps the arm near an operating
 //! point that is not open-loop stable (see `twolink paper` for why).
 //!
-//! Closed loop (`--mpc`): the MPC is stepped before the plant at every communication
-//! point (Gauss–Seidel), so the plant applies over `[t_k, t_k + h)` the move computed
-//! from the measurement at `t_k`. References are constants (`--reference`) or a CSV
-//! (`--reference-csv` with columns `time,q1_ref,q2_ref`, linearly interpolated).
+//! Closed loop (`--mpc`): at every communication point the MPC gets q(t_k) and its move
+//! (direct feed-through) is read and given to the plant before both step, so the plant
+//! applies over `[t_k, t_k + h)` the move computed from the measurement at `t_k`.
+//! References are the MPC's defaults, constants (`--reference`, or `--operating-point`,
+//! which also sets the plant's initial pose) or a CSV (`--reference-csv` with columns
+//! `time,q1_ref,q2_ref`, linearly interpolated); with none of these both FMUs run at
+//! their defaults.
 
 use anyhow::{bail, Context, Result};
 use std::io::{IsTerminal, Write};
@@ -52,14 +55,11 @@ pub struct Args {
     /// Set a parameter or start value: INSTANCE.NAME=VALUE (instances: plant, mpc), repeatable
     #[arg(long = "set", value_name = "INSTANCE.NAME=VALUE")]
     pub set: Vec<String>,
-    /// Operating pose q1,q2 (rad): torque offset G(q_op) and default initial pose
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        default_value = "-1.5707963267948966,1.5707963267948966"
-    )]
-    pub operating_point: Vec<f64>,
+    /// Operating pose q1,q2 (rad). Plant alone: the torque offset G(q_op) and the initial
+    /// pose [default: q* = -1.5707963267948966,1.5707963267948966]. Closed loop: the
+    /// initial pose and the references [default: the FMUs' own defaults]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub operating_point: Option<Vec<f64>>,
     /// Plant alone: excitation shape
     #[arg(long, value_enum, default_value_t = ExcitationKind::Prbs)]
     pub excitation: ExcitationKind,
@@ -185,14 +185,14 @@ pub fn plant_experiment(
 
 /// Closed loop plant + MPC: columns `tau1,tau2,q1,q2,dq1,dq2,x_tip,y_tip,q1_ref,q2_ref`
 /// and every other Real or Integer output of the MPC (its diagnostics, e.g. QP status)
-/// under its own name, read after the MPC's step so that they describe the move on the
-/// same row — except `solve_time` (wall-clock, it would make CSVs irreproducible).
+/// under its own name, read with the move on the same row — except `solve_time`
+/// (wall-clock, it would make CSVs irreproducible).
 pub fn closed_loop(
     plant_fmu: &Path,
     mpc_fmu: &Path,
     plant_settings: &[(String, String)],
     mpc_settings: &[(String, String)],
-    references: [Source; 2],
+    references: [Option<Source>; 2],
     experiment: &Experiment,
     progress: impl FnMut(usize, usize),
 ) -> Result<Trajectory> {
@@ -219,23 +219,25 @@ pub fn closed_loop(
         .map(|v| v.name.clone())
         .collect();
     let mut sim = CoSimulation::new();
-    sim.add_instance(mpc)?; // stepped first: see the module docs
+    sim.add_instance(mpc)?; // visited first: its move from q(t_k) reaches the plant at t_k
     sim.add_instance(plant)?;
     sim.connect("plant.q1", "mpc.q1_meas")?;
     sim.connect("plant.q2", "mpc.q2_meas")?;
     sim.connect("mpc.tau1", "plant.tau1")?;
     sim.connect("mpc.tau2", "plant.tau2")?;
-    let [r1, r2] = references;
-    sim.set_source("mpc.q1_ref", r1)?;
-    sim.set_source("mpc.q2_ref", r2)?;
+    for (input, source) in ["mpc.q1_ref", "mpc.q2_ref"].into_iter().zip(references) {
+        if let Some(source) = source {
+            sim.set_source(input, source)?;
+        }
+    }
     for v in ["tau1", "tau2", "q1", "q2", "dq1", "dq2", "x_tip", "y_tip"] {
         sim.record(v, &format!("plant.{v}"))?;
     }
     sim.record("q1_ref", "mpc.q1_ref")?;
     sim.record("q2_ref", "mpc.q2_ref")?;
     for d in &diagnostics {
-        // Read after the MPC's step: the diagnostics of the move on the same row.
-        sim.record_after_step(d, &format!("mpc.{d}"))?;
+        // Read at the point, after the MPC's inputs are set: the move on the same row.
+        sim.record(d, &format!("mpc.{d}"))?;
     }
     Ok(sim.run(experiment, progress)?.trajectory)
 }
@@ -342,11 +344,20 @@ pub fn run(args: Args) -> Result<()> {
         tolerance: None,
     };
     let settings = parse_settings(&args.set)?;
-    let q_op = two(&args.operating_point, "--operating-point")?;
+    let given_op = args
+        .operating_point
+        .as_deref()
+        .map(|v| two(v, "--operating-point"))
+        .transpose()?;
+    // The plant alone is excited around q* unless told otherwise; the closed loop keeps
+    // the FMUs' defaults (a working pair) unless an operating point is given.
+    let q_op = given_op.unwrap_or([-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2]);
     let mut plant_settings: Vec<(String, String)> = Vec::new();
-    // The initial pose defaults to the operating point; explicit settings win (set later).
-    plant_settings.push(("q1_0".into(), format!("{:?}", q_op[0])));
-    plant_settings.push(("q2_0".into(), format!("{:?}", q_op[1])));
+    if given_op.is_some() || args.mpc.is_none() {
+        // The initial pose is the operating point; explicit settings win (set later).
+        plant_settings.push(("q1_0".into(), format!("{:?}", q_op[0])));
+        plant_settings.push(("q2_0".into(), format!("{:?}", q_op[1])));
+    }
     let mut mpc_settings = Vec::new();
     for (inst, name, value) in &settings {
         if inst == "plant" {
@@ -360,15 +371,16 @@ pub fn run(args: Args) -> Result<()> {
             (Some(_), Some(_)) => bail!("give --reference or --reference-csv, not both"),
             (Some(path), None) => {
                 let [a, b] = reference_from_csv(path, &experiment)?;
-                [Source::Samples(a), Source::Samples(b)]
+                [Some(Source::Samples(a)), Some(Source::Samples(b))]
             }
-            (None, r) => {
-                let r = match r {
-                    Some(r) => two(r, "--reference")?,
-                    None => q_op,
-                };
-                [Source::Constant(r[0]), Source::Constant(r[1])]
+            (None, Some(r)) => {
+                let r = two(r, "--reference")?;
+                [Some(Source::Constant(r[0])), Some(Source::Constant(r[1]))]
             }
+            (None, None) => match given_op {
+                Some(r) => [Some(Source::Constant(r[0])), Some(Source::Constant(r[1]))],
+                None => [None, None], // the MPC's default references
+            },
         };
         eprintln!("closed loop {} + {}", plant_fmu.display(), mpc.display());
         closed_loop(

@@ -25,7 +25,7 @@
 //!
 //! The `fmi` crate is still the reference importer the plant FMU is checked against
 //! (issue 2). This crate is tested on a mock FMU compiled from `csrc/mock_fmu.c`
-//! (`tests/mock_fmu.rs`: exact communication points, Gauss–Seidel order, fmi2Discard,
+//! (`tests/mock_fmu.rs`: exact communication points, visiting order, fmi2Discard,
 //! error logs) and against an independent fmpy master on the project's FMUs
 //! (`tests/test_cosim_master.py` at the repository root: equal within 1e-9).
 //!
@@ -33,7 +33,8 @@
 //! * [`model_description`] — `modelDescription.xml`: name → value reference, causality,
 //!   type, start.
 //! * [`fmu`] — unzip to a temporary directory, load the binary, [`Instance`] calls.
-//! * [`master`] — [`CoSimulation`]: Gauss–Seidel fixed-step loop with `t_k = t0 + k·h`.
+//! * [`master`] — [`CoSimulation`]: fixed-step loop with `t_k = t0 + k·h`, direct
+//!   feed-through resolved in the order instances were added.
 //! * [`excitation`] — PRBS, multisine, random steps around an operating point, seeded.
 //! * [`csv`] — fmpy-compatible CSV, shortest round-trip floats, atomic write.
 

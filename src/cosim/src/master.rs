@@ -1,23 +1,30 @@
 //! The fixed-step co-simulation master.
 //!
-//! # Algorithm (Gauss–Seidel, fixed communication step)
+//! # Algorithm (fixed communication step, outputs resolved in order at each point)
 //!
 //! Communication points are `t_k = t0 + k·h`, `k = 0 … N`, each computed from `k`
 //! (never by accumulating `t += h`, which drifts by up to `k` ulps). At every `t_k` the
 //! instances are visited in the order they were added; for each one the master
 //!
 //! 1. sets its driven inputs: a connected input takes the *latest* value of its source
-//!    output (so an instance visited earlier at `t_k` has already stepped and passes its
-//!    fresh output on — with the controller added before the plant, the plant applies
-//!    over `[t_k, t_k + h)` the move the controller computed from the measurement at
-//!    `t_k`, the usual sampled-data loop without an artificial one-step delay), and an
-//!    input with a [`Source`] takes the source's value at `(k, t_k)`;
-//! 2. records the instance's recorded variables (its outputs at `t_k` and the inputs it
-//!    applies over the coming step), then
-//! 3. calls `fmi2DoStep(t_k, h)` (except at the last point `t_N`) and reads back its
-//!    outputs, which must be finite; variables recorded with
-//!    [`CoSimulation::record_after_step`] are read now (a controller's diagnostics then
-//!    sit on the row of the move they describe).
+//!    output at `t_k` (an instance visited earlier at `t_k` has already been given its
+//!    inputs and read, so a direct feed-through output passes on the value computed from
+//!    them — with the controller added before the plant, the plant applies over
+//!    `[t_k, t_k + h)` the move the controller computed from the measurement at `t_k`,
+//!    the usual sampled-data loop without an artificial one-step delay), and an input
+//!    with a [`Source`] takes the source's value at `(k, t_k)`;
+//! 2. reads its outputs with direct feed-through (per `ModelStructure/Outputs`) at `t_k`,
+//!    now that its inputs are set, checks that all its outputs are finite, and records
+//!    its recorded variables (outputs at `t_k` and the inputs it applies over the coming
+//!    step).
+//!
+//! Then (except at the last point `t_N`) every instance, in order, takes
+//! `fmi2DoStep(t_k, h)` and its outputs *without* feed-through are read back; those with
+//! feed-through are read only after the next inputs are set (reading them first would
+//! make the FMU compute them from stale inputs — for the MPC FMU, a wasted QP solve),
+//! unless something reads them earlier at the next point (a connection to an instance
+//! visited before, or a function source). Variables recorded with
+//! [`CoSimulation::record_after_step`] are read now.
 //!
 //! The result has one row per communication point including `t0` (N + 1 rows), the
 //! layout fmpy writes.
@@ -66,9 +73,9 @@ pub struct OutputView<'a> {
 }
 
 impl OutputView<'_> {
-    /// The latest value of `instance.output` (at `t_k` for an instance not yet stepped at
-    /// this communication point, at `t_{k+1}` for one visited earlier), or `None` when
-    /// there is no such Real output.
+    /// The latest value of `instance.output` at the current communication point `t_k`
+    /// (for an instance visited earlier at `t_k`, read after its inputs were set), or
+    /// `None` when there is no such Real output.
     pub fn get(&self, instance: &str, output: &str) -> Option<f64> {
         let i = self.plans.iter().position(|p| p.name == instance)?;
         let j = self.plans[i]
@@ -192,11 +199,40 @@ enum RecordFrom {
     Integer(String),
 }
 
+/// Some of an instance's Real outputs: their value references and their slots in the
+/// instance's output vector.
+#[derive(Debug, Clone, PartialEq, Default)]
+struct OutputGroup {
+    vrs: Vec<u32>,
+    slots: Vec<usize>,
+}
+
+impl OutputGroup {
+    /// Read the group's outputs into their slots of `values`.
+    fn read(&self, inst: &mut Instance, values: &mut [f64]) -> Result<(), CosimError> {
+        if self.vrs.is_empty() {
+            return Ok(());
+        }
+        let mut buffer = vec![0.0; self.vrs.len()];
+        inst.get_reals(&self.vrs, &mut buffer)?;
+        for (&slot, v) in self.slots.iter().zip(buffer) {
+            values[slot] = v;
+        }
+        Ok(())
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 struct InstancePlan {
     name: String,
     output_names: Vec<String>,
     output_vrs: Vec<u32>,
+    /// Outputs with direct feed-through: read at each point after the inputs are set.
+    direct: OutputGroup,
+    /// Outputs read right after each step: those without feed-through, and those with
+    /// that something reads at the next point before this instance's inputs are set
+    /// (see [`read_after_step`]).
+    after_step: OutputGroup,
     input_vrs: Vec<u32>,
     input_drivers: Vec<Driver>,
     /// `(column index, where the value comes from)`, read before the instance's step.
@@ -267,10 +303,21 @@ fn resolve(
                 .with_causality(Causality::Output)
                 .filter(|v| v.var_type == VarType::Real)
                 .collect();
+            let group = |feedthrough: bool| {
+                let (slots, vrs) = outputs
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, v)| v.direct_feedthrough == feedthrough)
+                    .map(|(slot, v)| (slot, v.value_reference))
+                    .unzip();
+                OutputGroup { vrs, slots }
+            };
             InstancePlan {
                 name: name.to_string(),
                 output_names: outputs.iter().map(|v| v.name.clone()).collect(),
                 output_vrs: outputs.iter().map(|v| v.value_reference).collect(),
+                direct: group(true),
+                after_step: group(false),
                 input_vrs: Vec::new(),
                 input_drivers: Vec::new(),
                 record: Vec::new(),
@@ -519,7 +566,12 @@ impl CoSimulation {
             self.record.clone()
         };
         let targets: Vec<VarRef> = self.sources.iter().map(|(r, _)| r.clone()).collect();
-        let plan = resolve(&descriptions, &self.connections, &targets, &record)?;
+        let mut plan = resolve(&descriptions, &self.connections, &targets, &record)?;
+        let any_function_source = self
+            .sources
+            .iter()
+            .any(|(_, s)| matches!(s, Source::Function(_)));
+        read_after_step(&mut plan, any_function_source);
         drop(descriptions);
         let n = experiment.n_steps;
         for (r, s) in &self.sources {
@@ -551,8 +603,7 @@ impl CoSimulation {
             .map(|p| vec![0.0; p.output_vrs.len()])
             .collect();
         for (i, p) in plan.instances.iter().enumerate() {
-            self.instances[i].get_reals(&p.output_vrs, &mut outputs[i])?;
-            check_finite(p, &outputs[i], t0)?;
+            p.after_step.read(&mut self.instances[i], &mut outputs[i])?;
         }
 
         let n_cols = plan.labels.len();
@@ -603,6 +654,8 @@ impl CoSimulation {
                 }
                 let inst = &mut self.instances[i];
                 inst.set_reals(&p.input_vrs, &inputs[i])?;
+                p.direct.read(inst, &mut outputs[i])?;
+                check_finite(p, &outputs[i], t)?;
                 for (col, from) in &p.record {
                     row[*col] = match from {
                         RecordFrom::Output(o) => outputs[i][*o],
@@ -614,14 +667,20 @@ impl CoSimulation {
                         RecordFrom::Integer(name) => f64::from(inst.get_integer(name)?),
                     };
                 }
+            }
+            for (i, p) in plan.instances.iter().enumerate() {
+                let inst = &mut self.instances[i];
                 if k < n {
                     inst.do_step(t, experiment.step_size)?;
-                    inst.get_reals(&p.output_vrs, &mut outputs[i])?;
-                    check_finite(p, &outputs[i], experiment.time(k + 1))?;
+                    p.after_step.read(inst, &mut outputs[i])?;
                 }
                 for (col, from) in &p.record_after {
                     row[*col] = match from {
-                        RecordFrom::Output(o) => outputs[i][*o],
+                        // Read now: a feed-through output is not refreshed after a step.
+                        RecordFrom::Output(o) => {
+                            inst.get_reals(&[p.output_vrs[*o]], &mut scratch)?;
+                            scratch[0]
+                        }
                         RecordFrom::Input(j) => inputs[i][*j],
                         RecordFrom::Real(vr) => {
                             inst.get_reals(&[*vr], &mut scratch)?;
@@ -652,6 +711,38 @@ impl CoSimulation {
                 .map(|i| (i.name().to_string(), i.log()))
                 .collect(),
         })
+    }
+}
+
+/// Add to each instance's `after_step` group the feed-through outputs that are read at a
+/// communication point before that instance's inputs are set there: those connected to
+/// an instance visited no later than it, and — when a source is a function, which may
+/// read any output — all of them. The others are read only after the inputs are set, so
+/// the FMU never computes them from stale inputs (for the MPC FMU: a wasted QP solve).
+fn read_after_step(plan: &mut Plan, any_function_source: bool) {
+    let n = plan.instances.len();
+    for j in 0..n {
+        let read_early = |slot: usize| {
+            any_function_source
+                || plan.instances[..=j].iter().any(|p| {
+                    p.input_drivers.iter().any(|d| {
+                        matches!(d, Driver::Output { instance, output } if *instance == j && *output == slot)
+                    })
+                })
+        };
+        let early: Vec<(usize, u32)> = plan.instances[j]
+            .direct
+            .slots
+            .iter()
+            .zip(&plan.instances[j].direct.vrs)
+            .filter(|(slot, _)| read_early(**slot))
+            .map(|(slot, vr)| (*slot, *vr))
+            .collect();
+        let group = &mut plan.instances[j].after_step;
+        for (slot, vr) in early {
+            group.slots.push(slot);
+            group.vrs.push(vr);
+        }
     }
 }
 

@@ -114,6 +114,10 @@ pub struct ScalarVariable {
     pub start: Option<String>,
     pub unit: Option<String>,
     pub description: Option<String>,
+    /// For an output: whether its value at a communication point depends directly on
+    /// inputs (`ModelStructure/Outputs`: no `dependencies` attribute, which the standard
+    /// reads as "all inputs", or one that lists an input). `false` for other causalities.
+    pub direct_feedthrough: bool,
 }
 
 /// `DefaultExperiment` attributes, each optional.
@@ -255,6 +259,7 @@ impl ModelDescription {
                 variables.push(var);
             }
         }
+        Self::mark_feedthrough(origin, root, &mut variables)?;
 
         Ok(ModelDescription {
             fmi_version,
@@ -323,7 +328,57 @@ impl ModelDescription {
             start: type_node.attribute("start").map(str::to_string),
             unit: type_node.attribute("unit").map(str::to_string),
             description: sv.attribute("description").map(str::to_string),
+            // An output listed nowhere in ModelStructure is assumed to feed through.
+            direct_feedthrough: causality == Causality::Output,
         })
+    }
+
+    /// Read `ModelStructure/Outputs`: an `Unknown` whose `dependencies` list no input
+    /// (e.g. `dependencies=""`) does not feed through.
+    fn mark_feedthrough(
+        origin: &str,
+        root: roxmltree::Node,
+        variables: &mut [ScalarVariable],
+    ) -> Result<(), CosimError> {
+        let Some(outputs) = root
+            .children()
+            .find(|n| n.has_tag_name("ModelStructure"))
+            .and_then(|ms| ms.children().find(|n| n.has_tag_name("Outputs")))
+        else {
+            return Ok(());
+        };
+        let index = |text: &str| -> Result<usize, CosimError> {
+            text.parse::<usize>()
+                .ok()
+                .filter(|i| (1..=variables.len()).contains(i))
+                .map(|i| i - 1)
+                .ok_or_else(|| {
+                    xml_err(
+                        origin,
+                        format!("ModelStructure: index {text:?} names no variable"),
+                    )
+                })
+        };
+        let mut feedthrough = Vec::new();
+        for unknown in outputs.children().filter(|n| n.has_tag_name("Unknown")) {
+            let output = index(required(origin, unknown, "index")?)?;
+            let depends = match unknown.attribute("dependencies") {
+                None => true,
+                Some(list) => {
+                    let mut any_input = false;
+                    for dep in list.split_whitespace() {
+                        any_input |= variables[index(dep)?].causality == Causality::Input;
+                    }
+                    any_input
+                }
+            };
+            feedthrough.push((output, depends));
+        }
+        for (output, depends) in feedthrough {
+            variables[output].direct_feedthrough =
+                depends && variables[output].causality == Causality::Output;
+        }
+        Ok(())
     }
 
     /// The variable called `name`, if any.
@@ -408,6 +463,47 @@ mod tests {
             .map(|v| v.name.as_str())
             .collect();
         assert_eq!(params, ["m1", "Np", "model_path"]);
+    }
+
+    #[test]
+    fn direct_feedthrough_follows_model_structure() {
+        let with = |structure: &str| {
+            let xml = XML.replace(
+                r#"<ModelStructure><Outputs><Unknown index="2"/></Outputs></ModelStructure>"#,
+                structure,
+            );
+            ModelDescription::parse(&xml, "inline").map(|md| {
+                let q1 = md.variable("q1").unwrap().direct_feedthrough;
+                let tau1 = md.variable("tau1").unwrap().direct_feedthrough;
+                (q1, tau1)
+            })
+        };
+        let unknown = |deps: &str| {
+            format!(
+                "<ModelStructure><Outputs><Unknown index=\"2\"{deps}/></Outputs></ModelStructure>"
+            )
+        };
+        // No attribute: depends on every input (the standard's reading).
+        assert_eq!(with(&unknown("")).unwrap(), (true, false));
+        assert_eq!(
+            with(&unknown(r#" dependencies="""#)).unwrap(),
+            (false, false)
+        );
+        assert_eq!(
+            with(&unknown(r#" dependencies="1""#)).unwrap(),
+            (true, false)
+        );
+        // A dependency on a parameter only is no feed-through from inputs.
+        assert_eq!(
+            with(&unknown(r#" dependencies="3""#)).unwrap(),
+            (false, false)
+        );
+        // Not listed at all: assumed to feed through.
+        assert_eq!(with("").unwrap(), (true, false));
+        let e = with(&unknown(r#" dependencies="9""#))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("index \"9\""), "{e}");
     }
 
     #[test]

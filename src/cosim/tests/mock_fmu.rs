@@ -40,7 +40,7 @@ fn mock_fmu(dir: &Path, xml: &str) -> PathBuf {
 }
 
 #[test]
-fn gauss_seidel_order_exact_points_and_recording() {
+fn outputs_at_each_point_feed_the_next_instance_exact_points_and_recording() {
     let dir = tempfile::tempdir().unwrap();
     let fmu = Fmu::load(&mock_fmu(dir.path(), XML)).unwrap();
     let a = fmu.instantiate("a", false).unwrap();
@@ -77,11 +77,12 @@ fn gauss_seidel_order_exact_points_and_recording() {
         assert_eq!(tr.time[k], t0 + k as f64 * h);
         assert_eq!(col("ya")[k], ya, "row {k}");
         assert_eq!(col("yb")[k], yb, "row {k}");
+        // b's input is a's output at the same point t_k (a has no feed-through, so its
+        // output after its input is set is still y(t_k)).
+        assert_eq!(col("ub")[k], ya, "row {k}");
         if k < n {
-            // a steps first; b's input is a's *new* output (Gauss–Seidel).
-            ya += h * 1.0 * uk;
-            assert_eq!(col("ub")[k], ya, "row {k}");
             yb += h * 2.0 * ya;
+            ya += h * 1.0 * uk;
             assert_eq!(col("t_seen")[k], t0 + k as f64 * h);
             assert_eq!(col("steps")[k], (k + 1) as f64);
         }
