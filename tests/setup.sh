@@ -45,7 +45,9 @@ setup_main() {
   local need=()
   libclang_found || need+=(libclang-dev)
   [ -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] || need+=(fonts-dejavu-core)
-  ldconfig -p 2>/dev/null | grep -q 'libtbb\.so\.12' || need+=(libtbb12)
+  # grep without -q reads all of ldconfig's output: an early exit would SIGPIPE it, and
+  # pipefail would turn a match into a failure.
+  ldconfig -p 2>/dev/null | grep 'libtbb\.so\.12' >/dev/null || need+=(libtbb12)
   if [ ${#need[@]} -gt 0 ]; then
     local sudo_cmd=""
     [ "$(id -u)" -eq 0 ] || sudo_cmd="sudo"
