@@ -40,7 +40,7 @@ ATOL = 1e-12
 HANGING = np.array([-math.pi / 2.0, 0.0, 0.0, 0.0])
 
 #: Reference multisine, (amplitude N.m, frequency Hz, phase rad) per joint; the same
-#: definition as `twolink_arm::excitation::MULTISINE`.
+#: definition as `twolink_arm::reference_run::MULTISINE`.
 MULTISINE = (
     ((200.0, 0.15, 0.0), (80.0, 0.55, 1.0), (40.0, 1.7, 2.0)),
     ((100.0, 0.25, 0.5), (50.0, 0.8, 1.5), (20.0, 2.3, 2.5)),

@@ -82,10 +82,15 @@ def test_short_paper_run_writes_report_figures_and_numbers(twolink_bin, plant_fm
     # Identification table: three rows, each with numeric order, horizon, fits, MSE, FPE.
     id_rows = [l for l in report.splitlines() if re.match(r"\| (order1|order2|auto) \| \d+ \| \d+ \|", l)]
     assert len(id_rows) == 3, id_rows
+    # The validation fits (paper split, q1 / q2, %) of this run: the low orders cannot hold
+    # the arm's dynamics, the automatic order 4 can (to 0.05 points, for CPU-dependent
+    # rounding; tests/paper_pipeline.rs checks the same run in process).
+    expected = {"order1": (1, [14.37, 5.86]), "order2": (2, [17.59, 36.60]), "auto": (4, [89.10, 72.58])}
     for row in id_rows:
         cells = [c.strip() for c in row.strip("|").split("|")]
-        fits = [float(x) for x in cells[3].split("/")]
-        assert all(-1e3 < f <= 100 for f in fits)
+        order, fits = expected[cells[0]]
+        assert int(cells[1]) == order, row
+        assert np.allclose([float(x) for x in cells[3].split("/")], fits, rtol=0, atol=0.05), row
         assert float(cells[4]) > 0 and float(cells[5]) > 0  # MSE, FPE
     # Metrics table: 2 tasks x 4 controllers (physics, order1, order2, auto) x 2 joints,
     # numbers in every numeric column.

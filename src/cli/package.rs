@@ -8,8 +8,8 @@
 
 use anyhow::{bail, Context, Result};
 use std::ffi::{c_char, CStr};
-use std::io::Write;
 use std::path::{Path, PathBuf};
+use twolink_pipeline::fmus::write_zip;
 
 /// The FMUs this project builds: (model identifier, cargo package).
 pub const FMUS: &[(&str, &str)] = &[
@@ -43,13 +43,6 @@ pub fn target_dir() -> PathBuf {
     std::env::var_os("CARGO_TARGET_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| repo_root().join("target"))
-}
-
-/// Where `twolink package` writes an FMU by default.
-pub fn default_fmu_path(model_identifier: &str) -> PathBuf {
-    target_dir()
-        .join("fmu")
-        .join(format!("{model_identifier}.fmu"))
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -173,49 +166,6 @@ pub fn write_fmu(
         entries.push((format!("resources/{name}"), bytes.clone()));
     }
     write_zip(out, &entries)
-}
-
-/// A copy of `fmu` with `resources/<name>` replaced (or added); used to ship one MPC
-/// FMU per identified model.
-pub fn with_resource(fmu: &Path, out: &Path, name: &str, bytes: &[u8]) -> Result<()> {
-    let file =
-        std::fs::File::open(fmu).with_context(|| format!("cannot open {}", fmu.display()))?;
-    let mut archive =
-        zip::ZipArchive::new(file).with_context(|| format!("{} is not a zip", fmu.display()))?;
-    let replaced = format!("resources/{name}");
-    let mut entries = Vec::new();
-    for i in 0..archive.len() {
-        let mut entry = archive.by_index(i)?;
-        let entry_name = entry.name()?.to_string();
-        if entry.is_dir() || entry_name == replaced {
-            continue;
-        }
-        let mut data = Vec::new();
-        std::io::copy(&mut entry, &mut data)?;
-        entries.push((entry_name, data));
-    }
-    entries.push((replaced, bytes.to_vec()));
-    write_zip(out, &entries)
-}
-
-fn write_zip(out: &Path, entries: &[(String, Vec<u8>)]) -> Result<()> {
-    let partial = out.with_extension("fmu.partial");
-    {
-        let file = std::fs::File::create(&partial)
-            .with_context(|| format!("cannot create {}", partial.display()))?;
-        let mut zip = zip::ZipWriter::new(file);
-        // A fixed timestamp keeps archives byte-identical across rebuilds of the same code.
-        let options = zip::write::SimpleFileOptions::default()
-            .compression_method(zip::CompressionMethod::Deflated)
-            .last_modified_time(zip::DateTime::default());
-        for (name, data) in entries {
-            zip.start_file(name.as_str(), options)?;
-            zip.write_all(data)?;
-        }
-        zip.finish()?;
-    }
-    std::fs::rename(&partial, out).with_context(|| format!("cannot write {}", out.display()))?;
-    Ok(())
 }
 
 /// The variable table as a small HTML page (FMI 2.0 `documentation/index.html`), read

@@ -15,14 +15,16 @@
 //! `time,q1_ref,q2_ref`, linearly interpolated); with none of these both FMUs run at
 //! their defaults.
 
+use crate::cli::FMU_LOOKUP_HELP;
 use anyhow::{bail, Context, Result};
-use std::io::{IsTerminal, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::ArmParams;
-use twolink_cosim::{
-    excitation, write_csv, Channel, CoSimulation, Experiment, Fmu, Signal, Source, Trajectory,
-};
+use twolink_cosim::{excitation, write_csv, Channel, Experiment, Signal, Source};
+use twolink_pipeline::fmus::{self, PLANT};
+use twolink_pipeline::references::reference_from_csv;
+use twolink_pipeline::runs::{closed_loop, plant_experiment, progress_printer};
+use twolink_pipeline::{Setting, Stabilizer};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum ExcitationKind {
@@ -33,8 +35,9 @@ pub enum ExcitationKind {
 }
 
 #[derive(clap::Args)]
+#[command(after_help = FMU_LOOKUP_HELP)]
 pub struct Args {
-    /// Plant FMU [default: <target>/fmu/twolink_plant.fmu]
+    /// Plant FMU [default: see below]
     #[arg(long)]
     pub plant: Option<PathBuf>,
     /// MPC FMU: simulate the closed loop plant + MPC when given
@@ -136,195 +139,6 @@ pub fn plant_params(settings: &[(String, String, String)]) -> Result<ArmParams> 
     Ok(serde_json::from_value(json)?)
 }
 
-/// A joint-space PD law around `q_op`, for [`plant_experiment`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Stabilizer {
-    pub q_op: [f64; 2],
-    pub kp: [f64; 2],
-    pub kd: [f64; 2],
-}
-
-/// Plant-alone experiment: `τ_j[k] = torque[j][k] (− PD)`, recorded columns
-/// `tau1,tau2,q1,q2,dq1,dq2,x_tip,y_tip`. `settings` are `(name, value)` for the plant.
-pub fn plant_experiment(
-    plant_fmu: &Path,
-    settings: &[(String, String)],
-    torque: [Vec<f64>; 2],
-    stabilizer: Option<Stabilizer>,
-    experiment: &Experiment,
-    progress: impl FnMut(usize, usize),
-) -> Result<Trajectory> {
-    let fmu = Fmu::load(plant_fmu)?;
-    let mut plant = fmu.instantiate("plant", false)?;
-    for (name, value) in settings {
-        plant.set_from_str(name, value)?;
-    }
-    let mut sim = CoSimulation::new();
-    sim.add_instance(plant)?;
-    let [t1, t2] = torque;
-    for (j, samples) in [t1, t2].into_iter().enumerate() {
-        let target = format!("plant.tau{}", j + 1);
-        let source = match stabilizer {
-            None => Source::Samples(samples),
-            Some(s) => {
-                let (q, dq) = (format!("q{}", j + 1), format!("dq{}", j + 1));
-                Source::Function(Box::new(move |k, _t, out| {
-                    let qj = out.get("plant", &q).unwrap_or(f64::NAN);
-                    let dqj = out.get("plant", &dq).unwrap_or(f64::NAN);
-                    samples[k] + s.kp[j] * (s.q_op[j] - qj) - s.kd[j] * dqj
-                }))
-            }
-        };
-        sim.set_source(&target, source)?;
-    }
-    for v in ["tau1", "tau2", "q1", "q2", "dq1", "dq2", "x_tip", "y_tip"] {
-        sim.record(v, &format!("plant.{v}"))?;
-    }
-    Ok(sim.run(experiment, progress)?.trajectory)
-}
-
-/// Closed loop plant + MPC: columns `tau1,tau2,q1,q2,dq1,dq2,x_tip,y_tip,q1_ref,q2_ref`
-/// and every other Real or Integer output of the MPC (its diagnostics, e.g. QP status)
-/// under its own name, read with the move on the same row — except `solve_time`
-/// (wall-clock, it would make CSVs irreproducible).
-pub fn closed_loop(
-    plant_fmu: &Path,
-    mpc_fmu: &Path,
-    plant_settings: &[(String, String)],
-    mpc_settings: &[(String, String)],
-    references: [Option<Source>; 2],
-    experiment: &Experiment,
-    progress: impl FnMut(usize, usize),
-) -> Result<Trajectory> {
-    let mpc_import = Fmu::load(mpc_fmu)?;
-    let plant_import = Fmu::load(plant_fmu)?;
-    let mut mpc = mpc_import.instantiate("mpc", false)?;
-    for (name, value) in mpc_settings {
-        mpc.set_from_str(name, value)?;
-    }
-    let mut plant = plant_import.instantiate("plant", false)?;
-    for (name, value) in plant_settings {
-        plant.set_from_str(name, value)?;
-    }
-    let diagnostics: Vec<String> = mpc
-        .model_description()
-        .with_causality(twolink_cosim::Causality::Output)
-        .filter(|v| {
-            // solve_time is wall-clock: excluded so that CSVs are reproducible bit for bit.
-            matches!(
-                v.var_type,
-                twolink_cosim::VarType::Real | twolink_cosim::VarType::Integer
-            ) && !["tau1", "tau2", "solve_time"].contains(&v.name.as_str())
-        })
-        .map(|v| v.name.clone())
-        .collect();
-    let mut sim = CoSimulation::new();
-    sim.add_instance(mpc)?; // visited first: its move from q(t_k) reaches the plant at t_k
-    sim.add_instance(plant)?;
-    sim.connect("plant.q1", "mpc.q1_meas")?;
-    sim.connect("plant.q2", "mpc.q2_meas")?;
-    sim.connect("mpc.tau1", "plant.tau1")?;
-    sim.connect("mpc.tau2", "plant.tau2")?;
-    for (input, source) in ["mpc.q1_ref", "mpc.q2_ref"].into_iter().zip(references) {
-        if let Some(source) = source {
-            sim.set_source(input, source)?;
-        }
-    }
-    for v in ["tau1", "tau2", "q1", "q2", "dq1", "dq2", "x_tip", "y_tip"] {
-        sim.record(v, &format!("plant.{v}"))?;
-    }
-    sim.record("q1_ref", "mpc.q1_ref")?;
-    sim.record("q2_ref", "mpc.q2_ref")?;
-    for d in &diagnostics {
-        // Read at the point, after the MPC's inputs are set: the move on the same row.
-        sim.record(d, &format!("mpc.{d}"))?;
-    }
-    Ok(sim.run(experiment, progress)?.trajectory)
-}
-
-/// Samples of a `time,q1_ref,q2_ref` CSV at `t_k = t0 + k·h`, linear interpolation,
-/// held constant outside the file's time range.
-fn reference_from_csv(path: &Path, experiment: &Experiment) -> Result<[Vec<f64>; 2]> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<String> = lines
-        .next()
-        .with_context(|| format!("{} is empty", path.display()))?
-        .split(',')
-        .map(|s| s.trim().trim_matches('"').to_string())
-        .collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| h == name)
-            .with_context(|| format!("{}: no column `{name}`", path.display()))
-    };
-    let (ct, c1, c2) = (col("time")?, col("q1_ref")?, col("q2_ref")?);
-    let mut rows: Vec<[f64; 3]> = Vec::new();
-    for (i, line) in lines.enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let f: Vec<&str> = line.split(',').collect();
-        let get = |c: usize| -> Result<f64> {
-            f.get(c)
-                .and_then(|s| s.trim().parse::<f64>().ok())
-                .filter(|v| v.is_finite())
-                .with_context(|| {
-                    format!(
-                        "{}: line {}: column {c} is not a finite number",
-                        path.display(),
-                        i + 2
-                    )
-                })
-        };
-        rows.push([get(ct)?, get(c1)?, get(c2)?]);
-    }
-    if rows.is_empty() {
-        bail!("{}: no data rows", path.display());
-    }
-    if rows.windows(2).any(|w| w[1][0] <= w[0][0]) {
-        bail!("{}: time must increase strictly", path.display());
-    }
-    let at = |t: f64, j: usize| -> f64 {
-        let i = rows.partition_point(|r| r[0] <= t);
-        if i == 0 {
-            rows[0][j]
-        } else if i == rows.len() {
-            rows[rows.len() - 1][j]
-        } else {
-            let (a, b) = (rows[i - 1], rows[i]);
-            a[j] + (b[j] - a[j]) * (t - a[0]) / (b[0] - a[0])
-        }
-    };
-    let n = experiment.n_steps + 1;
-    Ok([
-        (0..n).map(|k| at(experiment.time(k), 1)).collect(),
-        (0..n).map(|k| at(experiment.time(k), 2)).collect(),
-    ])
-}
-
-/// A terminal progress line, redrawn at most 50 times per run.
-pub fn progress_printer(label: &str) -> impl FnMut(usize, usize) + '_ {
-    // On a terminal: one line redrawn every 2 %; in a log: one line when done.
-    let interactive = std::io::stderr().is_terminal();
-    let mut last = usize::MAX;
-    move |k, n| {
-        let pct = (k * 100).checked_div(n).unwrap_or(100);
-        if interactive && pct / 2 != last {
-            last = pct / 2;
-            eprint!("\r  {label}: {pct:3}% ({k}/{n} steps)");
-            if k == n {
-                eprintln!();
-            }
-            let _ = std::io::stderr().flush();
-        } else if !interactive && k == n {
-            eprintln!("  {label}: {n} steps");
-        }
-    }
-}
-
 fn two(v: &[f64], what: &str) -> Result<[f64; 2]> {
     match v {
         [a, b] => Ok([*a, *b]),
@@ -333,10 +147,7 @@ fn two(v: &[f64], what: &str) -> Result<[f64; 2]> {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let plant_fmu = args
-        .plant
-        .clone()
-        .unwrap_or_else(|| crate::cli::package::default_fmu_path("twolink_plant"));
+    let plant_fmu = fmus::locate(PLANT, "--plant", args.plant.as_deref())?;
     let experiment = Experiment {
         start_time: args.start,
         step_size: args.step,
@@ -352,18 +163,20 @@ pub fn run(args: Args) -> Result<()> {
     // The plant alone is excited around q* unless told otherwise; the closed loop keeps
     // the FMUs' defaults (a working pair) unless an operating point is given.
     let q_op = given_op.unwrap_or([-std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2]);
-    let mut plant_settings: Vec<(String, String)> = Vec::new();
+    let mut plant_settings: Vec<(String, Setting)> = Vec::new();
     if given_op.is_some() || args.mpc.is_none() {
         // The initial pose is the operating point; explicit settings win (set later).
-        plant_settings.push(("q1_0".into(), format!("{:?}", q_op[0])));
-        plant_settings.push(("q2_0".into(), format!("{:?}", q_op[1])));
+        for (name, q) in ["q1_0", "q2_0"].into_iter().zip(q_op) {
+            plant_settings.push((name.into(), Setting::Value(twolink_cosim::Value::Real(q))));
+        }
     }
     let mut mpc_settings = Vec::new();
     for (inst, name, value) in &settings {
+        let setting = (name.clone(), Setting::Text(value.clone()));
         if inst == "plant" {
-            plant_settings.push((name.clone(), value.clone()));
+            plant_settings.push(setting);
         } else {
-            mpc_settings.push((name.clone(), value.clone()));
+            mpc_settings.push(setting);
         }
     }
     let trajectory = if let Some(mpc) = &args.mpc {
@@ -489,21 +302,5 @@ mod tests {
         // Holding torque at the paper's set-point: g·m2·lc2 at both joints (docs/paper.md).
         let g = ArmParams::default().gravity(&Vector2::new(-FRAC_PI_2, FRAC_PI_2));
         assert!((g[0] - 9.81 * 150.0 * 0.8).abs() < 1e-9 && (g[1] - 1177.2).abs() < 1e-9);
-    }
-
-    #[test]
-    fn reference_csv_is_interpolated_and_held() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("r.csv");
-        std::fs::write(&p, "\"time\",\"q1_ref\",\"q2_ref\"\n0,0,1\n1,1,3\n").unwrap();
-        let e = Experiment {
-            start_time: 0.0,
-            step_size: 0.25,
-            n_steps: 6,
-            tolerance: None,
-        };
-        let [a, b] = reference_from_csv(&p, &e).unwrap();
-        assert_eq!(a, [0.0, 0.25, 0.5, 0.75, 1.0, 1.0, 1.0]);
-        assert_eq!(b, [1.0, 1.5, 2.0, 2.5, 3.0, 3.0, 3.0]);
     }
 }

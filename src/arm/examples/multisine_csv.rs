@@ -11,7 +11,7 @@
 
 use std::io::{self, BufWriter, Write};
 
-use twolink_arm::excitation::{multisine_torque, simulate_zoh};
+use twolink_arm::reference_run::{multisine_torque, simulate_zoh};
 use twolink_arm::{ArmParams, ArmState, Integrator};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -16,7 +16,7 @@ use crate::{ArmError, ArmParams};
 /// | 5e-4 | 2.1e-10 rad | 5.4e-11 |
 /// | 2.5e-4 | 1.3e-11 rad | 3.4e-12 |
 ///
-/// (multisine: [`crate::excitation::multisine_torque`] from the hanging pose, swinging
+/// (multisine: [`crate::reference_run::multisine_torque`] from the hanging pose, swinging
 /// up to 1.17 rad and 7.4 rad/s; free swing: released at rest from (−π/4, π/3).)
 /// The plant FMU must meet 1e-8 rad and 1e-9 relative drift; 2.5e-4 s keeps both
 /// about three orders of magnitude inside, so a harsher excitation than ours still

@@ -24,10 +24,10 @@
 
 mod dynamics;
 mod error;
-pub mod excitation;
 mod integrator;
 mod kinematics;
 mod params;
+pub mod reference_run;
 
 pub use error::ArmError;
 pub use integrator::{ArmState, Integrator, DEFAULT_MAX_SUBSTEP, MAX_SUBSTEPS_PER_ADVANCE};
@@ -39,7 +39,7 @@ pub use nalgebra;
 
 #[cfg(test)]
 pub(crate) mod testing {
-    use crate::excitation::{multisine_torque as ms, simulate_zoh};
+    use crate::reference_run::{multisine_torque as ms, simulate_zoh};
     use crate::{ArmParams, ArmState, Integrator};
     use nalgebra::Vector2;
 

@@ -1,5 +1,9 @@
-//! Open-loop simulation on a communication grid and the reference multisine
-//! excitation shared by the tests, the examples and `tests/reference_arm.py`.
+//! The reference run of the arm: a fixed multisine torque from the hanging pose and its
+//! open-loop simulation on a communication grid. A test fixture, not an identification
+//! excitation (the seeded PRBS/multisine/step signals of experiments are
+//! `twolink_cosim::excitation`): the integrator tests, the benches, the examples and
+//! `tests/reference_arm.py` (scipy) all simulate exactly this run, so that their
+//! trajectories can be compared.
 
 use std::f64::consts::TAU;
 

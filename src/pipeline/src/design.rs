@@ -1,0 +1,146 @@
+//! The experiment design of the paper's pipeline: every number the pipeline runs with,
+//! and the typed settings of the two FMUs, converted to FMU variable values in one place
+//! ([`MpcSettings::fmu_settings`], [`PlantSettings::fmu_settings`]).
+
+use crate::runs::Setting;
+use std::f64::consts::FRAC_PI_2;
+use twolink_cosim::Value;
+
+/// Controller sample time (paper) = sample time of the identification data.
+pub const TS: f64 = 0.05;
+/// The paper's set-point.
+pub const Q_SET: [f64; 2] = [-FRAC_PI_2, FRAC_PI_2];
+/// Start pose of the set-point task: link 2 0.3 rad below horizontal, at rest.
+pub const Q_START: [f64; 2] = [-FRAC_PI_2, FRAC_PI_2 - 0.3];
+/// PD stabiliser of the identification experiment (N·m/rad, N·m·s/rad).
+pub const STAB_KP: [f64; 2] = [1000.0, 500.0];
+pub const STAB_KD: [f64; 2] = [400.0, 200.0];
+/// Input-rate weight of the MPC on scaled torques (MATLAB's default).
+pub const RATE_WEIGHT: f64 = 0.1;
+/// Viscous joint damping of the plant in every run (N·m·s/rad).
+pub const DAMPING: [f64; 2] = [200.0, 100.0];
+/// PRBS of the identification experiment: amplitude per joint (N·m), clock (samples).
+pub const PRBS_AMPLITUDE: [f64; 2] = [50.0, 10.0];
+pub const PRBS_CLOCK: usize = 4;
+/// MPC torque bounds (N·m) and rate bounds (N·m per sample).
+pub const U_MAX: f64 = 3000.0;
+pub const DU_MAX: f64 = 250.0;
+/// Duration of the set-point and trajectory runs (s).
+pub const SETPOINT_SECONDS: f64 = 15.0;
+pub const TRAJECTORY_SECONDS: f64 = 20.0;
+/// Task-space circle: radius (m) and period (s).
+pub const CIRCLE_RADIUS: f64 = 0.15;
+pub const CIRCLE_PERIOD: f64 = 10.0;
+/// Where the physics model is linearised: `PHYSICS_TILT` rad below q* on joint 2. At q*
+/// itself joint 2 has zero stiffness, the linearisation has a pole exactly at z = 1, and
+/// with MATLAB's default output-disturbance integrators the estimator model is not
+/// detectable (the MPC FMU rejects it, as MATLAB warns); 0.01 rad below, the joint-2
+/// stiffness is g·m2·lc2·sin 0.01 = 11.8 N·m/rad and the model is usable.
+pub const PHYSICS_TILT: f64 = 0.01;
+/// Fewest samples of the identification experiment the pipeline accepts.
+pub const MIN_SAMPLES: usize = 200;
+
+/// A joint-space PD law around `q_op`: `τ = τ_exc + Kp (q_op − q) − Kd q̇`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stabilizer {
+    pub q_op: [f64; 2],
+    pub kp: [f64; 2],
+    pub kd: [f64; 2],
+}
+
+impl Stabilizer {
+    /// The PD of the identification experiment, around q*.
+    pub fn paper() -> Self {
+        Stabilizer {
+            q_op: Q_SET,
+            kp: STAB_KP,
+            kd: STAB_KD,
+        }
+    }
+}
+
+/// The MPC FMU's tuning parameters the pipeline sets (the rest stay at the FMU's
+/// defaults: scale factors from the model file, MATLAB's default estimator).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MpcSettings {
+    /// Prediction and control horizons (samples).
+    pub np: i32,
+    pub nu: i32,
+    /// Sample time (s); must equal the model's.
+    pub ts: f64,
+    /// Weights on the scaled outputs, inputs and input changes, per joint.
+    pub output_weight: [f64; 2],
+    pub input_weight: [f64; 2],
+    pub rate_weight: [f64; 2],
+    /// Symmetric hard torque bound |τ_j| ≤ bound (N·m).
+    pub torque_bound: [f64; 2],
+    /// Hard bound on the torque change per sample (N·m).
+    pub rate_bound: [f64; 2],
+}
+
+impl MpcSettings {
+    /// Every controller of the pipeline: Np = 100, Nu = 5, MATLAB's default weights,
+    /// |τ| ≤ 3000 N·m and |Δτ| ≤ 250 N·m per sample.
+    pub fn paper() -> Self {
+        MpcSettings {
+            np: 100,
+            nu: 5,
+            ts: TS,
+            output_weight: [1.0; 2],
+            input_weight: [0.0; 2],
+            rate_weight: [RATE_WEIGHT; 2],
+            torque_bound: [U_MAX; 2],
+            rate_bound: [DU_MAX; 2],
+        }
+    }
+
+    /// The values of the MPC FMU's variables (`Np`, `wy1`, `tau1_min`, …).
+    pub fn fmu_settings(&self) -> Vec<(String, Setting)> {
+        let real = |v: f64| Setting::Value(Value::Real(v));
+        let mut v = vec![
+            ("Np".to_string(), Setting::Value(Value::Integer(self.np))),
+            ("Nu".to_string(), Setting::Value(Value::Integer(self.nu))),
+            ("Ts".to_string(), real(self.ts)),
+        ];
+        for j in 0..2 {
+            let n = j + 1;
+            v.push((format!("wy{n}"), real(self.output_weight[j])));
+            v.push((format!("wu{n}"), real(self.input_weight[j])));
+            v.push((format!("wdu{n}"), real(self.rate_weight[j])));
+            v.push((format!("tau{n}_min"), real(-self.torque_bound[j])));
+            v.push((format!("tau{n}_max"), real(self.torque_bound[j])));
+            v.push((format!("dtau{n}_max"), real(self.rate_bound[j])));
+        }
+        v
+    }
+}
+
+/// The plant FMU's parameters the pipeline sets: damping and the initial pose (at rest).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantSettings {
+    /// Viscous joint damping b1, b2 (N·m·s/rad).
+    pub damping: [f64; 2],
+    /// Initial joint angles q1_0, q2_0 (rad).
+    pub start: [f64; 2],
+}
+
+impl PlantSettings {
+    /// The damped plant of every run, at rest at `start`.
+    pub fn paper(start: [f64; 2]) -> Self {
+        PlantSettings {
+            damping: DAMPING,
+            start,
+        }
+    }
+
+    /// The values of the plant FMU's variables (`b1`, `b2`, `q1_0`, `q2_0`).
+    pub fn fmu_settings(&self) -> Vec<(String, Setting)> {
+        let real = |v: f64| Setting::Value(Value::Real(v));
+        vec![
+            ("b1".to_string(), real(self.damping[0])),
+            ("b2".to_string(), real(self.damping[1])),
+            ("q1_0".to_string(), real(self.start[0])),
+            ("q2_0".to_string(), real(self.start[1])),
+        ]
+    }
+}

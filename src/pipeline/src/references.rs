@@ -1,0 +1,140 @@
+//! Joint references for the closed loop: the pipeline's circle task, and references
+//! read from a CSV file (`twolink simulate --reference-csv`).
+
+use crate::design::{CIRCLE_PERIOD, CIRCLE_RADIUS, Q_SET};
+use anyhow::{bail, Context, Result};
+use std::f64::consts::PI;
+use std::path::Path;
+use twolink_arm::nalgebra::Vector2;
+use twolink_arm::{ArmParams, Elbow};
+use twolink_cosim::Experiment;
+
+/// Joint references of the circle task: tip on a circle of radius `CIRCLE_RADIUS`
+/// through the tip position of q*, centred `CIRCLE_RADIUS` to its left, by inverse
+/// kinematics with the elbow of q* (q2 > 0).
+pub fn circle_references(p: &ArmParams, experiment: &Experiment) -> Result<[Vec<f64>; 2]> {
+    let (x0, y0) = p.tip_position(&Vector2::new(Q_SET[0], Q_SET[1]));
+    let (cx, cy) = (x0 - CIRCLE_RADIUS, y0);
+    let mut r1 = Vec::with_capacity(experiment.n_steps + 1);
+    let mut r2 = Vec::with_capacity(experiment.n_steps + 1);
+    for k in 0..=experiment.n_steps {
+        let phi = 2.0 * PI * (experiment.time(k) - experiment.start_time) / CIRCLE_PERIOD;
+        let (x, y) = (
+            cx + CIRCLE_RADIUS * phi.cos(),
+            cy + CIRCLE_RADIUS * phi.sin(),
+        );
+        let (q1, q2) = p.inverse_kinematics(x, y, Elbow::Positive)?;
+        r1.push(q1);
+        r2.push(q2);
+    }
+    Ok([r1, r2])
+}
+
+/// Samples of a `time,q1_ref,q2_ref` CSV at `t_k = t0 + k·h`, linear interpolation,
+/// held constant outside the file's time range.
+pub fn reference_from_csv(path: &Path, experiment: &Experiment) -> Result<[Vec<f64>; 2]> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .with_context(|| format!("{} is empty", path.display()))?
+        .split(',')
+        .map(|s| s.trim().trim_matches('"').to_string())
+        .collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .with_context(|| format!("{}: no column `{name}`", path.display()))
+    };
+    let (ct, c1, c2) = (col("time")?, col("q1_ref")?, col("q2_ref")?);
+    let mut rows: Vec<[f64; 3]> = Vec::new();
+    for (i, line) in lines.enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').collect();
+        let get = |c: usize| -> Result<f64> {
+            f.get(c)
+                .and_then(|s| s.trim().parse::<f64>().ok())
+                .filter(|v| v.is_finite())
+                .with_context(|| {
+                    format!(
+                        "{}: line {}: column {c} is not a finite number",
+                        path.display(),
+                        i + 2
+                    )
+                })
+        };
+        rows.push([get(ct)?, get(c1)?, get(c2)?]);
+    }
+    if rows.is_empty() {
+        bail!("{}: no data rows", path.display());
+    }
+    if rows.windows(2).any(|w| w[1][0] <= w[0][0]) {
+        bail!("{}: time must increase strictly", path.display());
+    }
+    let at = |t: f64, j: usize| -> f64 {
+        let i = rows.partition_point(|r| r[0] <= t);
+        if i == 0 {
+            rows[0][j]
+        } else if i == rows.len() {
+            rows[rows.len() - 1][j]
+        } else {
+            let (a, b) = (rows[i - 1], rows[i]);
+            a[j] + (b[j] - a[j]) * (t - a[0]) / (b[0] - a[0])
+        }
+    };
+    let n = experiment.n_steps + 1;
+    Ok([
+        (0..n).map(|k| at(experiment.time(k), 1)).collect(),
+        (0..n).map(|k| at(experiment.time(k), 2)).collect(),
+    ])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::design::TS;
+
+    #[test]
+    fn circle_references_put_the_tip_on_the_circle() {
+        let p = ArmParams::default();
+        let e = Experiment {
+            start_time: 0.0,
+            step_size: TS,
+            n_steps: 200,
+            tolerance: None,
+        };
+        let [r1, r2] = circle_references(&p, &e).unwrap();
+        // Starts at the set-point (the tip of q* is on the circle at phase 0).
+        assert!((r1[0] - Q_SET[0]).abs() < 1e-12 && (r2[0] - Q_SET[1]).abs() < 1e-12);
+        let (x0, y0) = p.tip_position(&Vector2::new(Q_SET[0], Q_SET[1]));
+        for k in 0..=e.n_steps {
+            let (x, y) = p.tip_position(&Vector2::new(r1[k], r2[k]));
+            let radius = ((x - (x0 - CIRCLE_RADIUS)).powi(2) + (y - y0).powi(2)).sqrt();
+            assert!(
+                (radius - CIRCLE_RADIUS).abs() < 1e-12,
+                "k {k}: radius {radius}"
+            );
+            assert!(r2[k] > 0.0, "elbow q2 > 0 kept");
+        }
+    }
+
+    #[test]
+    fn reference_csv_is_interpolated_and_held() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("r.csv");
+        std::fs::write(&p, "\"time\",\"q1_ref\",\"q2_ref\"\n0,0,1\n1,1,3\n").unwrap();
+        let e = Experiment {
+            start_time: 0.0,
+            step_size: 0.25,
+            n_steps: 6,
+            tolerance: None,
+        };
+        let [a, b] = reference_from_csv(&p, &e).unwrap();
+        assert_eq!(a, [0.0, 0.25, 0.5, 0.75, 1.0, 1.0, 1.0]);
+        assert_eq!(b, [1.0, 1.5, 2.0, 2.5, 3.0, 3.0, 3.0]);
+    }
+}

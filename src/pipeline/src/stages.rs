@@ -1,0 +1,456 @@
+//! The stages of the pipeline, each a function returning a typed result:
+//! [`experiment`] → [`identification`] → [`controllers`] → [`closed_loops`]; [`run`]
+//! chains them and renders the report ([`crate::report`]). Every CSV, model file and
+//! FMU a stage writes goes to the output directory of the [`Config`].
+
+use crate::design::{
+    MpcSettings, PlantSettings, Stabilizer, MIN_SAMPLES, PRBS_AMPLITUDE, PRBS_CLOCK, Q_SET,
+    Q_START, SETPOINT_SECONDS, TRAJECTORY_SECONDS, TS,
+};
+use crate::fmus::with_resource;
+use crate::metrics::{joint_metrics, JointMetrics};
+use crate::physics::physics_model;
+use crate::references::circle_references;
+use crate::runs::{closed_loop, plant_experiment, progress_printer};
+use anyhow::{bail, Context, Result};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use twolink_arm::nalgebra::Vector2;
+use twolink_arm::ArmParams;
+use twolink_cosim::{excitation, write_csv, Channel, Experiment, Signal, Source, Trajectory};
+use twolink_sysid::{identify, Dataset, Identified, Options, OrderSelection};
+
+/// What a pipeline run is given.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// Output directory (created).
+    pub out: PathBuf,
+    /// Samples of the identification experiment (paper: 20,001).
+    pub samples: usize,
+    /// Seed of the excitation.
+    pub seed: u64,
+    /// The plant FMU, and the MPC FMU copied once per model.
+    pub plant_fmu: PathBuf,
+    pub mpc_fmu: PathBuf,
+    /// Progress lines on stderr.
+    pub progress: bool,
+}
+
+/// Stage 1: the identification experiment.
+#[derive(Debug, Clone)]
+pub struct ExperimentRun {
+    /// `identification.csv` in the output directory.
+    pub csv: PathBuf,
+    pub trajectory: Trajectory,
+    /// Operating torque τ* = G(q*) (N·m), the offset of the excitation.
+    pub holding: [f64; 2],
+    /// max |q − q*| (rad) and max |τ − τ*| (N·m) over the run.
+    pub max_angle_deviation: [f64; 2],
+    pub max_torque_deviation: [f64; 2],
+}
+
+/// One identified model.
+#[derive(Debug, Clone)]
+pub struct IdentifiedModel {
+    /// `order1`, `order2` or `auto`.
+    pub label: String,
+    pub identified: Identified,
+    /// `model_<label>.json` in the output directory.
+    pub json: PathBuf,
+}
+
+/// Stage 2: the identified models, orders 1, 2 and the automatic one (in that order).
+#[derive(Debug, Clone)]
+pub struct Identification {
+    /// The experiment's data as identification read them.
+    pub data: Dataset,
+    pub models: Vec<IdentifiedModel>,
+}
+
+impl Identification {
+    /// The model of `label`.
+    pub fn model(&self, label: &str) -> Option<&IdentifiedModel> {
+        self.models.iter().find(|m| m.label == label)
+    }
+}
+
+/// One MPC FMU of the pipeline.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    /// `physics`, `order1`, `order2` or `auto`.
+    pub label: String,
+    /// Short description for the report, e.g. "identified, order 4".
+    pub what: String,
+    /// `fmu/twolink_mpc_<label>.fmu` in the output directory.
+    pub fmu: PathBuf,
+}
+
+/// Stage 3: one MPC FMU per model, physics model first.
+#[derive(Debug, Clone)]
+pub struct Controllers {
+    pub settings: MpcSettings,
+    /// Scale factors of every controller: the spans of the identification data.
+    pub input_span: Vec<f64>,
+    pub output_span: Vec<f64>,
+    pub controllers: Vec<Controller>,
+}
+
+/// Closed-loop runs of one controller.
+#[derive(Debug, Clone)]
+pub struct ClosedLoopRun {
+    pub label: String,
+    /// Set-point task and circle task; their CSVs in the output directory.
+    pub setpoint: Trajectory,
+    pub circle: Trajectory,
+    /// Per joint (index 0: joint 1).
+    pub setpoint_metrics: [JointMetrics; 2],
+    pub circle_metrics: [JointMetrics; 2],
+}
+
+/// Stage 4: the closed loops of every controller, in the order of [`Controllers`].
+#[derive(Debug, Clone)]
+pub struct ClosedLoops {
+    pub runs: Vec<ClosedLoopRun>,
+}
+
+impl ClosedLoops {
+    /// The runs of controller `label`.
+    pub fn of(&self, label: &str) -> Option<&ClosedLoopRun> {
+        self.runs.iter().find(|r| r.label == label)
+    }
+}
+
+/// A whole pipeline run.
+#[derive(Debug, Clone)]
+pub struct PaperRun {
+    pub config: Config,
+    pub experiment: ExperimentRun,
+    pub identification: Identification,
+    pub controllers: Controllers,
+    pub closed_loops: ClosedLoops,
+    /// `report.md` in the output directory.
+    pub report: PathBuf,
+}
+
+/// The arm the pipeline's numbers are computed for (the plant FMU's defaults).
+pub fn arm_params() -> ArmParams {
+    ArmParams::default()
+}
+
+/// The operating torque τ* = G(q*).
+pub fn holding_torque() -> [f64; 2] {
+    let g = arm_params().gravity(&Vector2::new(Q_SET[0], Q_SET[1]));
+    [g[0], g[1]]
+}
+
+fn step(config: &Config, label: &str) {
+    if config.progress {
+        eprintln!("==> {label}");
+    }
+}
+
+fn note(config: &Config, text: &str) {
+    if config.progress {
+        eprintln!("  {text}");
+    }
+}
+
+fn progress<'a>(config: &Config, label: &'a str) -> Box<dyn FnMut(usize, usize) + 'a> {
+    if config.progress {
+        Box::new(progress_printer(label))
+    } else {
+        Box::new(|_, _| {})
+    }
+}
+
+fn column<'a>(tr: &'a Trajectory, name: &str) -> Result<&'a [f64]> {
+    tr.column(name)
+        .with_context(|| format!("trajectory lacks column {name}"))
+}
+
+fn max_deviation(values: &[f64], centre: f64) -> f64 {
+    values.iter().fold(0.0f64, |a, v| a.max((v - centre).abs()))
+}
+
+/// The whole pipeline: every stage, then the report. Same `samples` and `seed` ⇒
+/// byte-identical CSVs.
+pub fn run(config: &Config) -> Result<PaperRun> {
+    let started = Instant::now();
+    let experiment = experiment(config)?;
+    let identification = identification(config, &experiment)?;
+    let controllers = controllers(config, &identification)?;
+    let closed_loops = closed_loops(config, &controllers)?;
+    let mut run = PaperRun {
+        config: config.clone(),
+        experiment,
+        identification,
+        controllers,
+        closed_loops,
+        report: PathBuf::new(),
+    };
+    step(config, "5/5 figures and report");
+    run.report = crate::report::write(&run, started)?;
+    Ok(run)
+}
+
+/// Stage 1: the PD-stabilised PRBS experiment on the plant FMU at q*, written to
+/// `identification.csv`.
+pub fn experiment(config: &Config) -> Result<ExperimentRun> {
+    if config.samples < MIN_SAMPLES {
+        bail!(
+            "--samples {} is too few for identification (≥ {MIN_SAMPLES})",
+            config.samples
+        );
+    }
+    let out = &config.out;
+    std::fs::create_dir_all(out.join("fmu"))
+        .with_context(|| format!("cannot create {}", out.display()))?;
+    step(
+        config,
+        &format!(
+            "1/5 identification experiment: {} samples at Ts = {TS} s around q* = (−π/2, π/2), seed {}",
+            config.samples, config.seed
+        ),
+    );
+    let holding = holding_torque();
+    let exp = Experiment {
+        start_time: 0.0,
+        step_size: TS,
+        n_steps: config.samples - 1,
+        tolerance: None,
+    };
+    let channel = |j: usize| Channel {
+        offset: holding[j],
+        signal: Signal::Prbs {
+            amplitude: PRBS_AMPLITUDE[j],
+            clock: PRBS_CLOCK,
+        },
+    };
+    let mut torque =
+        excitation::generate(&[channel(0), channel(1)], config.samples, TS, config.seed)?;
+    let t2 = torque.pop().context("channel 2")?;
+    let t1 = torque.pop().context("channel 1")?;
+    let trajectory = plant_experiment(
+        &config.plant_fmu,
+        &PlantSettings::paper(Q_SET).fmu_settings(),
+        [t1, t2],
+        Some(Stabilizer::paper()),
+        &exp,
+        progress(config, "plant"),
+    )?;
+    let csv = out.join("identification.csv");
+    write_csv(&csv, &trajectory)?;
+    let max_angle_deviation = [
+        max_deviation(column(&trajectory, "q1")?, Q_SET[0]),
+        max_deviation(column(&trajectory, "q2")?, Q_SET[1]),
+    ];
+    let max_torque_deviation = [
+        max_deviation(column(&trajectory, "tau1")?, holding[0]),
+        max_deviation(column(&trajectory, "tau2")?, holding[1]),
+    ];
+    note(
+        config,
+        &format!(
+            "wrote {} (max |q − q*| = {:.4}, {:.4} rad)",
+            csv.display(),
+            max_angle_deviation[0],
+            max_angle_deviation[1]
+        ),
+    );
+    Ok(ExperimentRun {
+        csv,
+        trajectory,
+        holding,
+        max_angle_deviation,
+        max_torque_deviation,
+    })
+}
+
+/// Stage 2: MOESP, means removed, at orders 1, 2 and the automatic order; each model
+/// saved as `model_<label>.json`.
+pub fn identification(config: &Config, experiment: &ExperimentRun) -> Result<Identification> {
+    step(
+        config,
+        "2/5 identification: orders 1, 2 and auto (MOESP, means removed)",
+    );
+    let data = Dataset::from_csv(&experiment.csv, &["tau1", "tau2"], &["q1", "q2"])?;
+    let mut models = Vec::new();
+    for (label, order) in [
+        ("order1", OrderSelection::Fixed(1)),
+        ("order2", OrderSelection::Fixed(2)),
+        ("auto", OrderSelection::default()),
+    ] {
+        let opts = Options {
+            order,
+            ..Options::default()
+        };
+        let identified = identify(&data, &opts)
+            .with_context(|| format!("identification of the {label} model"))?;
+        let json = config.out.join(format!("model_{label}.json"));
+        identified.model.save(&json)?;
+        let run = &identified.run;
+        note(
+            config,
+            &format!(
+                "{label}: order {}, fit {:.2} / {:.2} % (paper split), {:.2} s",
+                run.order.order,
+                run.validation_metrics.fit_percent[0],
+                run.validation_metrics.fit_percent[1],
+                run.seconds
+            ),
+        );
+        models.push(IdentifiedModel {
+            label: label.to_string(),
+            identified,
+            json,
+        });
+    }
+    Ok(Identification { data, models })
+}
+
+/// Stage 3: the physics model (`model_physics.json`, with the identification data's
+/// spans as scale factors) and one MPC FMU per model in `fmu/`.
+pub fn controllers(config: &Config, identification: &Identification) -> Result<Controllers> {
+    step(config, "3/5 MPC FMUs (one per model)");
+    let mut physics_params = arm_params();
+    physics_params.b1 = crate::design::DAMPING[0];
+    physics_params.b2 = crate::design::DAMPING[1];
+    // The same scale factors as the identified models: the spans of the experiment.
+    let identified = &identification
+        .models
+        .last()
+        .context("no identified model")?
+        .identified
+        .model;
+    let input_span = identified
+        .input_span
+        .clone()
+        .context("identification data without input spans")?;
+    let output_span = identified
+        .output_span
+        .clone()
+        .context("identification data without output spans")?;
+    let mut physics = physics_model(&physics_params)?;
+    physics.input_span = Some(input_span.clone());
+    physics.output_span = Some(output_span.clone());
+    let physics_json = config.out.join("model_physics.json");
+    physics.save(&physics_json)?;
+    let sources = std::iter::once((
+        "physics".to_string(),
+        "physics linearisation 0.01 rad below q*, ZOH-discretised (the paper's original model; at q* itself the linearisation has a pole at z = 1 that makes the default disturbance estimator undetectable)".to_string(),
+        physics_json,
+    ))
+    .chain(identification.models.iter().map(|m| {
+        (
+            m.label.clone(),
+            format!("identified, order {}", m.identified.run.order.order),
+            m.json.clone(),
+        )
+    }));
+    let mut controllers = Vec::new();
+    for (label, what, json) in sources {
+        let bytes =
+            std::fs::read(&json).with_context(|| format!("cannot read {}", json.display()))?;
+        let fmu = config
+            .out
+            .join("fmu")
+            .join(format!("twolink_mpc_{label}.fmu"));
+        with_resource(&config.mpc_fmu, &fmu, "model.json", &bytes)?;
+        note(config, &format!("wrote {}", fmu.display()));
+        controllers.push(Controller { label, what, fmu });
+    }
+    Ok(Controllers {
+        settings: MpcSettings::paper(),
+        input_span: input_span.iter().copied().collect(),
+        output_span: output_span.iter().copied().collect(),
+        controllers,
+    })
+}
+
+/// Stage 4: every controller on the nonlinear plant FMU, the set-point task from
+/// [`Q_START`] and the circle task from rest at q*; CSVs
+/// `closed_loop_{setpoint,circle}_<label>.csv`.
+pub fn closed_loops(config: &Config, controllers: &Controllers) -> Result<ClosedLoops> {
+    step(config, "4/5 closed loop on the nonlinear plant FMU");
+    let exp_sp = Experiment {
+        start_time: 0.0,
+        step_size: TS,
+        n_steps: (SETPOINT_SECONDS / TS).round() as usize,
+        tolerance: None,
+    };
+    let exp_tr = Experiment {
+        start_time: 0.0,
+        step_size: TS,
+        n_steps: (TRAJECTORY_SECONDS / TS).round() as usize,
+        tolerance: None,
+    };
+    let [c1, c2] = circle_references(&arm_params(), &exp_tr)?;
+    let mpc_settings = controllers.settings.fmu_settings();
+    let holding = holding_torque();
+    let metrics = |tr: &Trajectory| -> Result<[JointMetrics; 2]> {
+        Ok([
+            joint_metrics(tr, 1, holding[0])?,
+            joint_metrics(tr, 2, holding[1])?,
+        ])
+    };
+    let mut runs = Vec::new();
+    for c in &controllers.controllers {
+        let setpoint = run_task(
+            config,
+            &c.fmu,
+            PlantSettings::paper(Q_START),
+            &mpc_settings,
+            [Source::Constant(Q_SET[0]), Source::Constant(Q_SET[1])],
+            &exp_sp,
+            &format!("set-point, {}", c.label),
+            &config
+                .out
+                .join(format!("closed_loop_setpoint_{}.csv", c.label)),
+        )?;
+        let circle = run_task(
+            config,
+            &c.fmu,
+            PlantSettings::paper(Q_SET),
+            &mpc_settings,
+            [Source::Samples(c1.clone()), Source::Samples(c2.clone())],
+            &exp_tr,
+            &format!("circle, {}", c.label),
+            &config
+                .out
+                .join(format!("closed_loop_circle_{}.csv", c.label)),
+        )?;
+        runs.push(ClosedLoopRun {
+            label: c.label.clone(),
+            setpoint_metrics: metrics(&setpoint)?,
+            circle_metrics: metrics(&circle)?,
+            setpoint,
+            circle,
+        });
+    }
+    Ok(ClosedLoops { runs })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_task(
+    config: &Config,
+    mpc_fmu: &Path,
+    plant: PlantSettings,
+    mpc_settings: &[(String, crate::runs::Setting)],
+    references: [Source; 2],
+    experiment: &Experiment,
+    label: &str,
+    csv: &Path,
+) -> Result<Trajectory> {
+    let [r1, r2] = references;
+    let tr = closed_loop(
+        &config.plant_fmu,
+        mpc_fmu,
+        &plant.fmu_settings(),
+        mpc_settings,
+        [Some(r1), Some(r2)],
+        experiment,
+        progress(config, label),
+    )?;
+    write_csv(csv, &tr)?;
+    Ok(tr)
+}

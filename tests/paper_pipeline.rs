@@ -1,0 +1,200 @@
+//! The paper's pipeline in process (a short run, asserting on the typed results), the
+//! MPC settings as the packaged MPC FMU reads them back, and how the `twolink` binary
+//! finds the FMUs when it is not run from its cargo target directory.
+//!
+//! Needs the packaged FMUs (`cargo run --release -- package`; `tests/run_all.sh` does it).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use twolink_cosim::Fmu;
+use twolink_pipeline::design::{Q_SET, TS};
+use twolink_pipeline::{runs, Config, MpcSettings};
+
+fn fmu_dir() -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("target"))
+        .join("fmu")
+}
+
+fn fmu(id: &str) -> PathBuf {
+    let p = fmu_dir().join(format!("{id}.fmu"));
+    assert!(
+        p.is_file(),
+        "{} missing: run `cargo run --release -- package` first",
+        p.display()
+    );
+    p
+}
+
+#[test]
+fn short_pipeline_run_gives_the_expected_models_and_loops() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = Config {
+        out: dir.path().join("paper"),
+        samples: 2001,
+        seed: 3,
+        plant_fmu: fmu("twolink_plant"),
+        mpc_fmu: fmu("twolink_mpc"),
+        progress: false,
+    };
+    let run = twolink_pipeline::run(&config).unwrap();
+
+    // Experiment: 2001 samples at Ts, near q*.
+    let e = &run.experiment;
+    assert_eq!(e.trajectory.len(), 2001);
+    assert!((e.trajectory.time[1] - TS).abs() < 1e-15);
+    assert!(e.max_angle_deviation.iter().all(|d| *d > 1e-3 && *d < 0.3));
+    assert!((e.holding[1] - 9.81 * 150.0 * 0.8).abs() < 1e-9);
+
+    // Identification: orders 1, 2 and the automatic one, with the fits of this run.
+    let id = &run.identification;
+    let labels: Vec<&str> = id.models.iter().map(|m| m.label.as_str()).collect();
+    assert_eq!(labels, ["order1", "order2", "auto"]);
+    let orders: Vec<usize> = id
+        .models
+        .iter()
+        .map(|m| m.identified.run.order.order)
+        .collect();
+    assert_eq!(orders, [1, 2, EXPECTED_AUTO_ORDER]);
+    for (m, expected) in id.models.iter().zip(EXPECTED_FITS) {
+        let fit = &m.identified.run.validation_metrics.fit_percent;
+        for (f, x) in fit.iter().zip(expected) {
+            assert!(
+                (f - x).abs() < 0.05,
+                "{}: fit {fit:?}, expected {expected:?}",
+                m.label
+            );
+        }
+        assert!(m.json.is_file());
+    }
+
+    // Controllers: physics first, then one per identified model, all with the spans.
+    let c = &run.controllers;
+    let labels: Vec<&str> = c.controllers.iter().map(|c| c.label.as_str()).collect();
+    assert_eq!(labels, ["physics", "order1", "order2", "auto"]);
+    assert!(c.controllers.iter().all(|c| c.fmu.is_file()));
+    assert!(c.input_span.iter().chain(&c.output_span).all(|s| *s > 0.0));
+
+    // Closed loops: the automatic model and the physics model hold q* within 1e-3 rad.
+    let loops = &run.closed_loops;
+    assert_eq!(loops.runs.len(), 4);
+    for label in ["auto", "physics"] {
+        let r = loops.of(label).unwrap();
+        for (j, m) in r.setpoint_metrics.iter().enumerate() {
+            assert!(
+                m.steady_state_error < 1e-3,
+                "{label} joint {}: {}",
+                j + 1,
+                m.steady_state_error
+            );
+            assert!(m.peak_torque <= 3000.0 + 1e-9);
+        }
+        let q = r.setpoint.column("q2").unwrap();
+        assert!((q.last().unwrap() - Q_SET[1]).abs() < 1e-3);
+    }
+    let report = std::fs::read_to_string(&run.report).unwrap();
+    assert!(report.contains("## 5. Paper vs this implementation"));
+}
+
+/// The automatic order and the validation fits (paper split, q1 / q2, %) of the short
+/// run `--samples 2001 --seed 3` (to 0.05 points: the linear algebra may round
+/// differently on another CPU, not more).
+const EXPECTED_AUTO_ORDER: usize = 4;
+const EXPECTED_FITS: [[f64; 2]; 3] = [[14.37, 5.86], [17.59, 36.60], [89.10, 72.58]];
+
+#[test]
+fn the_mpc_fmu_reads_back_the_pipeline_settings() {
+    let import = Fmu::load(&fmu("twolink_mpc")).unwrap();
+    let mut mpc = import.instantiate("mpc", false).unwrap();
+    let settings = MpcSettings::paper();
+    runs::apply(&mut mpc, &settings.fmu_settings()).unwrap();
+    mpc.enter_initialization(0.0, None, None).unwrap();
+    assert_eq!(mpc.get_integer("Np").unwrap(), 100);
+    assert_eq!(mpc.get_integer("Nu").unwrap(), 5);
+    let expected = [
+        ("Ts", 0.05),
+        ("wy1", 1.0),
+        ("wy2", 1.0),
+        ("wu1", 0.0),
+        ("wu2", 0.0),
+        ("wdu1", 0.1),
+        ("wdu2", 0.1),
+        ("tau1_min", -3000.0),
+        ("tau1_max", 3000.0),
+        ("tau2_min", -3000.0),
+        ("tau2_max", 3000.0),
+        ("dtau1_max", 250.0),
+        ("dtau2_max", 250.0),
+    ];
+    for (name, value) in expected {
+        assert_eq!(mpc.get_real(name).unwrap(), value, "{name}");
+    }
+    // And the FMU accepts them together with its packaged model.
+    mpc.exit_initialization().unwrap();
+}
+
+/// The binary copied out of the target directory, as `cargo install` would put it.
+fn installed_twolink(dir: &Path) -> PathBuf {
+    let bin = dir.join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let exe = bin.join("twolink");
+    std::fs::copy(env!("CARGO_BIN_EXE_twolink"), &exe).unwrap();
+    exe
+}
+
+#[test]
+fn an_installed_binary_without_fmus_says_what_to_do() {
+    let dir = tempfile::tempdir().unwrap();
+    let exe = installed_twolink(dir.path());
+    let out = Command::new(&exe)
+        .current_dir(dir.path())
+        .env_remove("TWOLINK_FMU_DIR")
+        .args(["paper", "--out", "paper", "--samples", "2001"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("twolink_plant.fmu not found"), "{err}");
+    assert!(err.contains("cargo run --release -- package"), "{err}");
+    assert!(err.contains("TWOLINK_FMU_DIR"), "{err}");
+    assert!(err.contains("--plant"), "{err}");
+    assert!(!dir.path().join("paper").exists(), "nothing written");
+
+    // A TWOLINK_FMU_DIR without the FMUs is named, not skipped.
+    let out = Command::new(&exe)
+        .current_dir(dir.path())
+        .env("TWOLINK_FMU_DIR", dir.path())
+        .args(["simulate", "--steps", "5", "-o", "x.csv"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(&format!(
+            "TWOLINK_FMU_DIR={} holds no twolink_plant.fmu",
+            dir.path().display()
+        )),
+        "{err}"
+    );
+}
+
+#[test]
+fn an_installed_binary_runs_with_twolink_fmu_dir() {
+    fmu("twolink_plant");
+    let dir = tempfile::tempdir().unwrap();
+    let exe = installed_twolink(dir.path());
+    let out = Command::new(&exe)
+        .current_dir(dir.path())
+        .env("TWOLINK_FMU_DIR", fmu_dir())
+        .args(["simulate", "--steps", "5", "-o", "x.csv"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.path().join("x.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 7, "header and 6 rows");
+}
