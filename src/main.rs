@@ -1,6 +1,7 @@
 //! `twolink`: the command-line tool of the two-link arm project.
 //!
-//! Each subcommand lives in its own module under `src/cli/`.
+//! Each subcommand lives in its own module under `src/cli/` and only parses its
+//! arguments; the work is done by the libraries (`twolink-pipeline` for `paper`/`simulate`).
 
 mod cli;
 

@@ -297,7 +297,7 @@ def test_nan_measurement_is_refused(mpc_fmu):
     slave = start(mpc_fmu)
     with pytest.raises(FMICallException):
         slave.set(q1_meas=float("nan"))
-    assert "q1_meas" in slave.log_text()
+    assert "`q1_meas` (vr 1) was set to NaN; it must be a finite number" in slave.log_text(), slave.log_text()
     slave.free()
 
 
@@ -338,15 +338,20 @@ def test_missing_model_file_is_named(mpc_fmu, tmp_path):
 
 
 def test_bad_model_reason_is_logged(mpc_fmu, tmp_path):
+    """JSON has no infinity: an a[1][1] of 1e999 is refused by the parser, and the log says
+    where (file, line, column of the number), not merely that the model is bad."""
     model = default_model(mpc_fmu)
     model["a"][1][1] = float("inf")
     path = tmp_path / "inf.json"
-    path.write_text(json.dumps(model).replace("Infinity", "1e999"))
+    text = json.dumps(model).replace("Infinity", "1e999")
+    path.write_text(text)
+    column = text.index("1e999") + len("1e999")  # serde_json points at the number's end
     slave = Slave(mpc_fmu, "mpc")
     slave.raw.setString([slave.vr["model_path"]], [str(path)])
     slave.raw.setupExperiment(startTime=0.0)
     slave.raw.enterInitializationMode()
     with pytest.raises(FMICallException):
         slave.raw.exitInitializationMode()
-    assert "model" in slave.log_text()
+    expected = f"model file {path} is not valid model JSON: number out of range at line 1 column {column}"
+    assert expected in slave.log_text(), slave.log_text()
     slave.free()
