@@ -101,7 +101,7 @@ def test_fmu_error_stops_cleanly_with_the_fmus_log(twolink_bin, plant_fmu, tmp_p
 
 
 # The paper's horizons; input-rate weight 1e-3 on raw N·m (MATLAB's 0.1 on a 10 N·m
-# torque scale, see `src/cli/paper.rs`).
+# torque scale).
 MPC_PARAMS = {"Np": "100", "Nu": "5", "wdu1": "0.001", "wdu2": "0.001"}
 
 

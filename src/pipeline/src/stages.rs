@@ -13,7 +13,7 @@ use crate::physics::physics_model;
 use crate::references::circle_references;
 use crate::runs::{closed_loop, plant_experiment, progress_printer};
 use anyhow::{bail, Context, Result};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::ArmParams;
@@ -397,27 +397,27 @@ pub fn closed_loops(config: &Config, controllers: &Controllers) -> Result<Closed
     for c in &controllers.controllers {
         let setpoint = run_task(
             config,
-            &c.fmu,
-            PlantSettings::paper(Q_START),
+            c,
             &mpc_settings,
-            [Source::Constant(Q_SET[0]), Source::Constant(Q_SET[1])],
-            &exp_sp,
-            &format!("set-point, {}", c.label),
-            &config
-                .out
-                .join(format!("closed_loop_setpoint_{}.csv", c.label)),
+            Task {
+                name: "setpoint",
+                title: "set-point",
+                start: Q_START,
+                references: [Source::Constant(Q_SET[0]), Source::Constant(Q_SET[1])],
+                experiment: &exp_sp,
+            },
         )?;
         let circle = run_task(
             config,
-            &c.fmu,
-            PlantSettings::paper(Q_SET),
+            c,
             &mpc_settings,
-            [Source::Samples(c1.clone()), Source::Samples(c2.clone())],
-            &exp_tr,
-            &format!("circle, {}", c.label),
-            &config
-                .out
-                .join(format!("closed_loop_circle_{}.csv", c.label)),
+            Task {
+                name: "circle",
+                title: "circle",
+                start: Q_SET,
+                references: [Source::Samples(c1.clone()), Source::Samples(c2.clone())],
+                experiment: &exp_tr,
+            },
         )?;
         runs.push(ClosedLoopRun {
             label: c.label.clone(),
@@ -430,27 +430,38 @@ pub fn closed_loops(config: &Config, controllers: &Controllers) -> Result<Closed
     Ok(ClosedLoops { runs })
 }
 
-#[allow(clippy::too_many_arguments)]
+/// One closed-loop task: the plant at rest at `start`, the MPC's references.
+struct Task<'a> {
+    /// In the CSV's name, `closed_loop_<name>_<label>.csv`.
+    name: &'static str,
+    /// In progress lines.
+    title: &'static str,
+    start: [f64; 2],
+    references: [Source; 2],
+    experiment: &'a Experiment,
+}
+
+/// Run `task` with `controller` on the plant and write its CSV.
 fn run_task(
     config: &Config,
-    mpc_fmu: &Path,
-    plant: PlantSettings,
+    controller: &Controller,
     mpc_settings: &[(String, crate::runs::Setting)],
-    references: [Source; 2],
-    experiment: &Experiment,
-    label: &str,
-    csv: &Path,
+    task: Task,
 ) -> Result<Trajectory> {
-    let [r1, r2] = references;
+    let [r1, r2] = task.references;
     let tr = closed_loop(
         &config.plant_fmu,
-        mpc_fmu,
-        &plant.fmu_settings(),
+        &controller.fmu,
+        &PlantSettings::paper(task.start).fmu_settings(),
         mpc_settings,
         [Some(r1), Some(r2)],
-        experiment,
-        progress(config, label),
+        task.experiment,
+        progress(config, &format!("{}, {}", task.title, controller.label)),
     )?;
-    write_csv(csv, &tr)?;
+    let csv = config.out.join(format!(
+        "closed_loop_{}_{}.csv",
+        task.name, controller.label
+    ));
+    write_csv(&csv, &tr)?;
     Ok(tr)
 }
