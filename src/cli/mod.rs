@@ -9,9 +9,10 @@ pub mod simulate;
 /// `--help` text of the subcommands that read the FMUs (the rule of
 /// `twolink_pipeline::fmus`).
 pub const FMU_LOOKUP_HELP: &str = "\
-FMUs: --plant/--mpc if given; else $TWOLINK_FMU_DIR/twolink_{plant,mpc}.fmu if \
-TWOLINK_FMU_DIR is set; else <target>/fmu when this binary is <target>/release/twolink \
-(`cargo run`, ./target/release/twolink: where `twolink package` writes them). Nothing is \
-built at run time: an installed twolink (`cargo install --path .`) needs \
-`cargo run --release -- package` run once in the source tree and TWOLINK_FMU_DIR set to \
-that tree's target/fmu (or --plant/--mpc).";
+Where the FMUs come from (nothing is built at run time):
+  1. --plant / --mpc, if given;
+  2. else $TWOLINK_FMU_DIR/twolink_plant.fmu and twolink_mpc.fmu, if TWOLINK_FMU_DIR is set;
+  3. else <target>/fmu when this binary is <target>/release/twolink (`cargo run`,
+     ./target/release/twolink), where `twolink package` writes them.
+An installed twolink (`cargo install --path .`): run `cargo run --release -- package`
+once in the source tree and set TWOLINK_FMU_DIR to that tree's target/fmu.";
