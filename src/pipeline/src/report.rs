@@ -4,8 +4,8 @@
 //! measured numbers.
 
 use crate::design::{
-    CIRCLE_PERIOD, CIRCLE_RADIUS, DAMPING, DU_MAX, PRBS_AMPLITUDE, PRBS_CLOCK, Q_SET, RATE_WEIGHT,
-    SETPOINT_SECONDS, STAB_KD, STAB_KP, TRAJECTORY_SECONDS, TS, U_MAX,
+    CIRCLE_PERIOD, CIRCLE_RADIUS, DAMPING, PRBS_AMPLITUDE, PRBS_CLOCK, Q_SET, SETPOINT_SECONDS,
+    STAB_KD, STAB_KP, TRAJECTORY_SECONDS, TS,
 };
 use crate::stages::{arm_params, PaperRun};
 use anyhow::{Context, Result};
@@ -352,19 +352,39 @@ pub fn write(run: &PaperRun, started: Instant) -> Result<PathBuf> {
         );
     }
     let _ = writeln!(md, "## 3. Controllers\n");
+    let mpc = &run.controllers.settings;
+    // Per-joint bounds: one number when both joints share it.
+    let bound = |v: [f64; 2]| {
+        if v[0] == v[1] {
+            format!("{}", v[0])
+        } else {
+            format!("{} / {}", v[0], v[1])
+        }
+    };
     let _ = writeln!(
         md,
         "One MPC FMU per model (`fmu/twolink_mpc_<model>.fmu`, model in `resources/model.json`): \
-         Np = 100, Nu = 5, Ts = 0.05 s, output weights (1, 1), input weights (0, 0), input-rate \
-         weights ({RATE_WEIGHT}, {RATE_WEIGHT}) — MATLAB's defaults, on variables scaled as MATLAB \
+         Np = {}, Nu = {}, Ts = {} s, output weights ({}, {}), input weights ({}, {}), input-rate \
+         weights ({}, {}) — MATLAB's defaults, on variables scaled as MATLAB \
          scales them (scale factor = the span of each signal in the identification data: \
-         {:.1} / {:.1} N·m, {:.4} / {:.4} rad) — |τ| ≤ {U_MAX} N·m, |Δτ| ≤ {DU_MAX} N·m per sample, \
+         {:.1} / {:.1} N·m, {:.4} / {:.4} rad) — |τ| ≤ {} N·m, |Δτ| ≤ {} N·m per sample, \
          MATLAB's default estimator (output-disturbance integrators driven by unit white noise \
          through 1/s discretised at Ts, steady-state Kalman filter, all in scaled units).\n",
+        mpc.np,
+        mpc.nu,
+        mpc.ts,
+        mpc.output_weight[0],
+        mpc.output_weight[1],
+        mpc.input_weight[0],
+        mpc.input_weight[1],
+        mpc.rate_weight[0],
+        mpc.rate_weight[1],
         run.controllers.input_span[0],
         run.controllers.input_span[1],
         run.controllers.output_span[0],
-        run.controllers.output_span[1]
+        run.controllers.output_span[1],
+        bound(mpc.torque_bound),
+        bound(mpc.rate_bound),
     );
     for c in &run.controllers.controllers {
         let _ = writeln!(md, "* `{}`: {}", c.label, c.what);
