@@ -10,6 +10,7 @@ use anyhow::{bail, Context, Result};
 use std::ffi::{c_char, CStr};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use twolink_fmi_schema::{escape_xml as html, PLATFORM};
 
 /// The FMUs this project builds: (model identifier, cargo package).
 pub const FMUS: &[(&str, &str)] = &[
@@ -70,7 +71,12 @@ pub fn run(args: Args) -> Result<()> {
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
     for (id, _) in selected {
-        let binary = target_dir().join("release").join(format!("lib{id}.so"));
+        // Cargo names a cdylib with the platform's prefix (`lib` but on Windows).
+        let binary = target_dir().join("release").join(format!(
+            "{}{id}.{}",
+            std::env::consts::DLL_PREFIX,
+            PLATFORM.library_extension
+        ));
         let xml = model_description_from_binary(&binary)?;
         check_committed_model_description(id, &xml, args.update_model_description)?;
         let resources = default_resources(id)?;
@@ -147,7 +153,7 @@ fn default_resources(id: &str) -> Result<Vec<(String, Vec<u8>)>> {
     Ok(vec![("model.json".into(), bytes)])
 }
 
-/// Write an FMI 2.0 archive: `modelDescription.xml`, `binaries/linux64/<id>.so`,
+/// Write an FMI 2.0 archive: `modelDescription.xml`, `binaries/<platform>/<id>.<ext>`,
 /// `documentation/index.html` (the variable table) and `resources/*`. Written to a
 /// temporary file first, so a failure never leaves a partial `.fmu`.
 pub fn write_fmu(
@@ -163,7 +169,7 @@ pub fn write_fmu(
             "modelDescription.xml".into(),
             model_description.as_bytes().to_vec(),
         ),
-        (format!("binaries/linux64/{model_identifier}.so"), so),
+        (PLATFORM.binary_path(model_identifier), so),
         (
             "documentation/index.html".into(),
             documentation_html(model_description)?.into_bytes(),
@@ -244,10 +250,4 @@ fn documentation_html(model_description: &str) -> Result<String> {
         d = html(&md.description),
         g = html(&md.guid),
     ))
-}
-
-fn html(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
 }

@@ -2,46 +2,7 @@
 
 use std::fmt;
 
-/// An FMI 2.0 status as returned by an FMU function.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Status {
-    Ok,
-    Warning,
-    Discard,
-    Error,
-    Fatal,
-    Pending,
-    /// A value outside the enum (a broken FMU).
-    Unknown(u32),
-}
-
-impl Status {
-    pub fn from_raw(raw: u32) -> Self {
-        match raw {
-            0 => Self::Ok,
-            1 => Self::Warning,
-            2 => Self::Discard,
-            3 => Self::Error,
-            4 => Self::Fatal,
-            5 => Self::Pending,
-            other => Self::Unknown(other),
-        }
-    }
-}
-
-impl fmt::Display for Status {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Ok => f.write_str("fmi2OK"),
-            Self::Warning => f.write_str("fmi2Warning"),
-            Self::Discard => f.write_str("fmi2Discard"),
-            Self::Error => f.write_str("fmi2Error"),
-            Self::Fatal => f.write_str("fmi2Fatal"),
-            Self::Pending => f.write_str("fmi2Pending"),
-            Self::Unknown(v) => write!(f, "invalid status {v}"),
-        }
-    }
-}
+pub use twolink_fmi_schema::Status;
 
 /// Formats an FMU's collected log for an error message (empty log → a note saying so).
 pub(crate) struct LogText<'a>(pub &'a str);

@@ -8,25 +8,7 @@ use std::ffi::{c_char, c_uint, c_void, CStr, CString};
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use std::sync::Mutex;
-
-/// The platform folder under `binaries/` (FMI 2.0 §2.4, "binaries/<platform>").
-pub const PLATFORM: &str = if cfg!(all(target_os = "linux", target_pointer_width = "64")) {
-    "linux64"
-} else if cfg!(all(target_os = "windows", target_pointer_width = "64")) {
-    "win64"
-} else if cfg!(target_os = "macos") {
-    "darwin64"
-} else {
-    "linux32"
-};
-
-const LIB_EXT: &str = if cfg!(target_os = "windows") {
-    "dll"
-} else if cfg!(target_os = "macos") {
-    "dylib"
-} else {
-    "so"
-};
+use twolink_fmi_schema::PLATFORM;
 
 extern "C" {
     /// C-variadic logger of `csrc/logger_shim.c`: formats, then calls
@@ -93,89 +75,33 @@ extern "C" fn twolink_cosim_log_message(
     });
 }
 
-type GetReal = unsafe extern "C" fn(
-    sys::fmi2Component,
-    *const sys::fmi2ValueReference,
-    usize,
-    *mut sys::fmi2Real,
-) -> sys::fmi2Status;
-type SetReal = unsafe extern "C" fn(
-    sys::fmi2Component,
-    *const sys::fmi2ValueReference,
-    usize,
-    *const sys::fmi2Real,
-) -> sys::fmi2Status;
-type GetInteger = unsafe extern "C" fn(
-    sys::fmi2Component,
-    *const sys::fmi2ValueReference,
-    usize,
-    *mut sys::fmi2Integer,
-) -> sys::fmi2Status;
-type SetInteger = unsafe extern "C" fn(
-    sys::fmi2Component,
-    *const sys::fmi2ValueReference,
-    usize,
-    *const sys::fmi2Integer,
-) -> sys::fmi2Status;
-type SetBoolean = unsafe extern "C" fn(
-    sys::fmi2Component,
-    *const sys::fmi2ValueReference,
-    usize,
-    *const sys::fmi2Boolean,
-) -> sys::fmi2Status;
-type SetString = unsafe extern "C" fn(
-    sys::fmi2Component,
-    *const sys::fmi2ValueReference,
-    usize,
-    *const sys::fmi2String,
-) -> sys::fmi2Status;
-type Instantiate = unsafe extern "C" fn(
-    sys::fmi2String,
-    sys::fmi2Type,
-    sys::fmi2String,
-    sys::fmi2String,
-    *const sys::fmi2CallbackFunctions,
-    sys::fmi2Boolean,
-    sys::fmi2Boolean,
-) -> sys::fmi2Component;
-type SetupExperiment = unsafe extern "C" fn(
-    sys::fmi2Component,
-    sys::fmi2Boolean,
-    sys::fmi2Real,
-    sys::fmi2Real,
-    sys::fmi2Boolean,
-    sys::fmi2Real,
-) -> sys::fmi2Status;
-type ComponentCall = unsafe extern "C" fn(sys::fmi2Component) -> sys::fmi2Status;
-type DoStep = unsafe extern "C" fn(
-    sys::fmi2Component,
-    sys::fmi2Real,
-    sys::fmi2Real,
-    sys::fmi2Boolean,
-) -> sys::fmi2Status;
-type GetRealStatus = unsafe extern "C" fn(
-    sys::fmi2Component,
-    sys::fmi2StatusKind,
-    *mut sys::fmi2Real,
-) -> sys::fmi2Status;
+/// The function-pointer type inside one of fmi-sys's `Option<fn>` typedefs, so the
+/// master calls each symbol with the standard header's signature and declares none.
+trait Typedef {
+    type Fn: Copy;
+}
+impl<F: Copy> Typedef for Option<F> {
+    type Fn = F;
+}
+type Fn<T> = <T as Typedef>::Fn;
 
 /// The FMI functions this master calls, resolved once at load time (a missing symbol is
 /// an error here, never a panic later). Holds the library so the pointers stay valid.
 struct Functions {
-    instantiate: Instantiate,
-    free_instance: unsafe extern "C" fn(sys::fmi2Component),
-    setup_experiment: SetupExperiment,
-    enter_initialization_mode: ComponentCall,
-    exit_initialization_mode: ComponentCall,
-    terminate: ComponentCall,
-    get_real: GetReal,
-    set_real: SetReal,
-    get_integer: GetInteger,
-    set_integer: SetInteger,
-    set_boolean: SetBoolean,
-    set_string: SetString,
-    do_step: DoStep,
-    get_real_status: Option<GetRealStatus>,
+    instantiate: Fn<sys::fmi2InstantiateTYPE>,
+    free_instance: Fn<sys::fmi2FreeInstanceTYPE>,
+    setup_experiment: Fn<sys::fmi2SetupExperimentTYPE>,
+    enter_initialization_mode: Fn<sys::fmi2EnterInitializationModeTYPE>,
+    exit_initialization_mode: Fn<sys::fmi2ExitInitializationModeTYPE>,
+    terminate: Fn<sys::fmi2TerminateTYPE>,
+    get_real: Fn<sys::fmi2GetRealTYPE>,
+    set_real: Fn<sys::fmi2SetRealTYPE>,
+    get_integer: Fn<sys::fmi2GetIntegerTYPE>,
+    set_integer: Fn<sys::fmi2SetIntegerTYPE>,
+    set_boolean: Fn<sys::fmi2SetBooleanTYPE>,
+    set_string: Fn<sys::fmi2SetStringTYPE>,
+    do_step: Fn<sys::fmi2DoStepTYPE>,
+    get_real_status: Option<Fn<sys::fmi2GetRealStatusTYPE>>,
     _binding: sys::Fmi2Binding,
 }
 
@@ -303,10 +229,7 @@ impl Fmu {
         })?;
         let description =
             ModelDescription::parse(&xml, &format!("{display}: modelDescription.xml"))?;
-        let rel = format!(
-            "binaries/{PLATFORM}/{}.{LIB_EXT}",
-            description.model_identifier
-        );
+        let rel = PLATFORM.binary_path(&description.model_identifier);
         let lib_path = dir.path().join(&rel);
         if !lib_path.is_file() {
             return Err(CosimError::MissingFile {
@@ -894,9 +817,6 @@ mod tests {
         .unwrap();
         zip.finish().unwrap();
         let err = Fmu::load(&p).err().unwrap().to_string();
-        assert!(
-            err.contains(&format!("binaries/{PLATFORM}/nobin.{LIB_EXT}")),
-            "{err}"
-        );
+        assert!(err.contains(&PLATFORM.binary_path("nobin")), "{err}");
     }
 }

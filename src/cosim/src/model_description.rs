@@ -8,99 +8,7 @@
 
 use crate::error::CosimError;
 use std::collections::HashMap;
-
-/// FMI 2.0 causality of a variable (§2.2.7 of the standard).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Causality {
-    Parameter,
-    CalculatedParameter,
-    Input,
-    Output,
-    Local,
-    Independent,
-}
-
-impl Causality {
-    fn parse(s: &str) -> Option<Self> {
-        Some(match s {
-            "parameter" => Self::Parameter,
-            "calculatedParameter" => Self::CalculatedParameter,
-            "input" => Self::Input,
-            "output" => Self::Output,
-            "local" => Self::Local,
-            "independent" => Self::Independent,
-            _ => return None,
-        })
-    }
-
-    /// The attribute value as written in the XML.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Parameter => "parameter",
-            Self::CalculatedParameter => "calculatedParameter",
-            Self::Input => "input",
-            Self::Output => "output",
-            Self::Local => "local",
-            Self::Independent => "independent",
-        }
-    }
-}
-
-/// FMI 2.0 variability of a variable.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Variability {
-    Constant,
-    Fixed,
-    Tunable,
-    Discrete,
-    Continuous,
-}
-
-impl Variability {
-    /// The attribute value as written in the XML.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Constant => "constant",
-            Self::Fixed => "fixed",
-            Self::Tunable => "tunable",
-            Self::Discrete => "discrete",
-            Self::Continuous => "continuous",
-        }
-    }
-
-    fn parse(s: &str) -> Option<Self> {
-        Some(match s {
-            "constant" => Self::Constant,
-            "fixed" => Self::Fixed,
-            "tunable" => Self::Tunable,
-            "discrete" => Self::Discrete,
-            "continuous" => Self::Continuous,
-            _ => return None,
-        })
-    }
-}
-
-/// The base type of a scalar variable (the child element of `ScalarVariable`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum VarType {
-    Real,
-    Integer,
-    Boolean,
-    String,
-    Enumeration,
-}
-
-impl VarType {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Real => "Real",
-            Self::Integer => "Integer",
-            Self::Boolean => "Boolean",
-            Self::String => "String",
-            Self::Enumeration => "Enumeration",
-        }
-    }
-}
+pub use twolink_fmi_schema::{Causality, VarType, Variability};
 
 /// One `ScalarVariable`.
 #[derive(Debug, Clone, PartialEq)]
@@ -306,19 +214,13 @@ impl ModelDescription {
             .children()
             .find(|n| n.is_element())
             .ok_or_else(|| xml_err(origin, format!("variable `{name}` has no type element")))?;
-        let var_type = match type_node.tag_name().name() {
-            "Real" => VarType::Real,
-            "Integer" => VarType::Integer,
-            "Boolean" => VarType::Boolean,
-            "String" => VarType::String,
-            "Enumeration" => VarType::Enumeration,
-            other => {
-                return Err(xml_err(
-                    origin,
-                    format!("variable `{name}`: unknown type element <{other}>"),
-                ))
-            }
-        };
+        let element = type_node.tag_name().name();
+        let var_type = VarType::parse(element).ok_or_else(|| {
+            xml_err(
+                origin,
+                format!("variable `{name}`: unknown type element <{element}>"),
+            )
+        })?;
         Ok(ScalarVariable {
             name,
             value_reference,

@@ -33,7 +33,8 @@ fn mock_fmu(dir: &Path, xml: &str) -> PathBuf {
     let opts = zip::write::SimpleFileOptions::default();
     zip.start_file("modelDescription.xml", opts).unwrap();
     zip.write_all(xml.as_bytes()).unwrap();
-    zip.start_file("binaries/linux64/mock.so", opts).unwrap();
+    zip.start_file(twolink_fmi_schema::PLATFORM.binary_path("mock"), opts)
+        .unwrap();
     zip.write_all(&std::fs::read(so).unwrap()).unwrap();
     zip.finish().unwrap();
     path

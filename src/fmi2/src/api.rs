@@ -170,7 +170,7 @@ fn lookup<M: Model>(
     M::INFO.variable(vr, ty).ok_or_else(|| {
         FmuError::error(format!(
             "there is no {} variable with value reference {vr}",
-            ty.name()
+            ty.as_str()
         ))
     })
 }
@@ -183,7 +183,13 @@ fn check_settable(var: &Variable, state: FmiState) -> Result<(), FmuError> {
         (Causality::Input, _) => true,
         (Causality::Parameter, Variability::Tunable) => true,
         (Causality::Parameter, _) => before_init,
-        (Causality::Output | Causality::CalculatedParameter | Causality::Local, _) => false,
+        (
+            Causality::Output
+            | Causality::CalculatedParameter
+            | Causality::Local
+            | Causality::Independent,
+            _,
+        ) => false,
     };
     if ok {
         return Ok(());

@@ -29,6 +29,7 @@ pub mod variables;
 pub use fmi_sys::fmi2 as sys;
 pub use logger::Logger;
 pub use model_description::model_description_xml;
+pub use twolink_fmi_schema::Status;
 pub use variables::{
     Causality, DefaultExperiment, Initial, ModelInfo, ValueReference, VarKind, VarType,
     Variability, Variable,
@@ -36,23 +37,6 @@ pub use variables::{
 
 use serde::{de::DeserializeOwned, Serialize};
 use std::path::Path;
-
-/// `fmi2Status`, ordered so that "worst status wins" is `max`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-#[repr(u32)]
-pub enum Status {
-    Ok = sys::fmi2Status_fmi2OK,
-    Warning = sys::fmi2Status_fmi2Warning,
-    Discard = sys::fmi2Status_fmi2Discard,
-    Error = sys::fmi2Status_fmi2Error,
-    Fatal = sys::fmi2Status_fmi2Fatal,
-}
-
-impl Status {
-    pub fn raw(self) -> sys::fmi2Status {
-        self as sys::fmi2Status
-    }
-}
 
 /// An error a model reports; the glue logs `message` and returns `status`.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

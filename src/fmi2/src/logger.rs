@@ -131,7 +131,7 @@ impl Logger {
             callback(
                 self.environment,
                 self.instance_name.as_ptr(),
-                status as sys::fmi2Status,
+                status.raw(),
                 category.as_ptr(),
                 c"%s".as_ptr(),
                 message.as_ptr(),

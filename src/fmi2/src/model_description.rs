@@ -3,8 +3,9 @@
 //! The output is deterministic (no timestamp), so the committed copy under
 //! `modelDescription/` can be compared byte for byte by a test.
 
-use crate::variables::{Causality, Initial, ModelInfo, VarKind, Variability};
+use crate::variables::{Causality, Initial, ModelInfo, VarKind};
 use std::fmt::Write;
+use twolink_fmi_schema::escape_xml as escape;
 
 /// SI base-unit exponents (kg, m, s, rad) of every unit an FMU may use; fmpy's validator
 /// wants each `unit` attribute to name a `<Unit>` in `<UnitDefinitions>`.
@@ -39,21 +40,6 @@ pub const LOG_CATEGORIES: &[(&str, &str)] = &[
     ),
 ];
 
-fn escape(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    for c in s.chars() {
-        match c {
-            '&' => out.push_str("&amp;"),
-            '<' => out.push_str("&lt;"),
-            '>' => out.push_str("&gt;"),
-            '"' => out.push_str("&quot;"),
-            '\'' => out.push_str("&apos;"),
-            c => out.push(c),
-        }
-    }
-    out
-}
-
 /// Shortest text that parses back to the same f64 (Rust's `{}` for f64 round-trips).
 fn real(x: f64) -> String {
     if x == f64::INFINITY {
@@ -62,34 +48,6 @@ fn real(x: f64) -> String {
         "-INF".into()
     } else {
         format!("{x:?}")
-    }
-}
-
-fn causality(c: Causality) -> &'static str {
-    match c {
-        Causality::Parameter => "parameter",
-        Causality::CalculatedParameter => "calculatedParameter",
-        Causality::Input => "input",
-        Causality::Output => "output",
-        Causality::Local => "local",
-    }
-}
-
-fn variability(v: Variability) -> &'static str {
-    match v {
-        Variability::Constant => "constant",
-        Variability::Fixed => "fixed",
-        Variability::Tunable => "tunable",
-        Variability::Discrete => "discrete",
-        Variability::Continuous => "continuous",
-    }
-}
-
-fn initial(i: Initial) -> &'static str {
-    match i {
-        Initial::Exact => "exact",
-        Initial::Approx => "approx",
-        Initial::Calculated => "calculated",
     }
 }
 
@@ -173,11 +131,11 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
         let _ = write!(
             attrs,
             r#" causality="{}" variability="{}""#,
-            causality(v.causality),
-            variability(v.variability)
+            v.causality.as_str(),
+            v.variability.as_str()
         );
         if let Some(init) = v.initial {
-            let _ = write!(attrs, r#" initial="{}""#, initial(init));
+            let _ = write!(attrs, r#" initial="{}""#, init.as_str());
         }
         let element = match v.kind {
             VarKind::Real {

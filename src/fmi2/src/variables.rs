@@ -6,36 +6,9 @@
 //! generating `modelDescription.xml`. Nothing else declares a variable.
 
 use sha2::{Digest, Sha256};
+pub use twolink_fmi_schema::{Causality, Initial, VarType, Variability};
 
 pub type ValueReference = u32;
-
-/// FMI 2.0 `causality`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Causality {
-    Parameter,
-    CalculatedParameter,
-    Input,
-    Output,
-    Local,
-}
-
-/// FMI 2.0 `variability`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Variability {
-    Constant,
-    Fixed,
-    Tunable,
-    Discrete,
-    Continuous,
-}
-
-/// FMI 2.0 `initial`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Initial {
-    Exact,
-    Approx,
-    Calculated,
-}
 
 /// The scalar type and its type-specific attributes.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,26 +32,6 @@ pub enum VarKind {
     String {
         start: Option<&'static str>,
     },
-}
-
-/// The FMI 2.0 scalar types, for messages and type checks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum VarType {
-    Real,
-    Integer,
-    Boolean,
-    String,
-}
-
-impl VarType {
-    pub fn name(self) -> &'static str {
-        match self {
-            VarType::Real => "Real",
-            VarType::Integer => "Integer",
-            VarType::Boolean => "Boolean",
-            VarType::String => "String",
-        }
-    }
 }
 
 /// One `ScalarVariable`.
@@ -348,7 +301,7 @@ impl ModelInfo {
                         first: a.name,
                         second: b.name,
                         vr: a.vr,
-                        ty: a.var_type().name(),
+                        ty: a.var_type().as_str(),
                     });
                 }
             }

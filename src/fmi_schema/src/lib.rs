@@ -1,0 +1,277 @@
+//! The FMI 2.0 vocabulary, defined once for everything that writes or reads it: the
+//! FMU glue (which writes `modelDescription.xml` and returns statuses), the
+//! co-simulation master (which parses the XML and interprets statuses) and the
+//! packager (which lays out the `.fmu` archive).
+//!
+//! Each attribute enum has one string table, used both ways: `as_str` writes the
+//! attribute value and `parse` reads it, so writer and reader cannot drift apart.
+
+use std::fmt;
+
+/// Declares an enum whose variants map one-to-one to the attribute values of the
+/// standard; the one table generates both `as_str` and `parse`.
+macro_rules! string_enum {
+    ($(#[$doc:meta])* $name:ident { $($variant:ident = $text:literal),+ $(,)? }) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        pub enum $name {
+            $($variant),+
+        }
+
+        impl $name {
+            /// Every value, in the standard's order.
+            pub const ALL: &'static [$name] = &[$($name::$variant),+];
+
+            /// The text as written in `modelDescription.xml`.
+            pub const fn as_str(self) -> &'static str {
+                match self {
+                    $($name::$variant => $text),+
+                }
+            }
+
+            /// The value written as `text`, if the standard defines one.
+            pub fn parse(text: &str) -> Option<Self> {
+                match text {
+                    $($text => Some($name::$variant),)+
+                    _ => None,
+                }
+            }
+        }
+
+        impl fmt::Display for $name {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+    };
+}
+
+string_enum! {
+    /// `causality` of a `ScalarVariable` (FMI 2.0 §2.2.7; default `local`).
+    Causality {
+        Parameter = "parameter",
+        CalculatedParameter = "calculatedParameter",
+        Input = "input",
+        Output = "output",
+        Local = "local",
+        Independent = "independent",
+    }
+}
+
+string_enum! {
+    /// `variability` of a `ScalarVariable` (default `continuous`).
+    Variability {
+        Constant = "constant",
+        Fixed = "fixed",
+        Tunable = "tunable",
+        Discrete = "discrete",
+        Continuous = "continuous",
+    }
+}
+
+string_enum! {
+    /// `initial` of a `ScalarVariable`.
+    Initial {
+        Exact = "exact",
+        Approx = "approx",
+        Calculated = "calculated",
+    }
+}
+
+string_enum! {
+    /// The type element of a `ScalarVariable` (its child element's name).
+    VarType {
+        Real = "Real",
+        Integer = "Integer",
+        Boolean = "Boolean",
+        String = "String",
+        Enumeration = "Enumeration",
+    }
+}
+
+/// `fmi2Status`. The derived order follows the standard's numbering, so the worst of
+/// several statuses is their `max` (`Ok < Warning < Discard < Error < Fatal`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Status {
+    Ok,
+    Warning,
+    Discard,
+    Error,
+    Fatal,
+    /// Only for asynchronous steps, which this project neither offers nor uses.
+    Pending,
+    /// A value outside the enum, as a broken FMU may return.
+    Unknown(u32),
+}
+
+impl Status {
+    /// The status a C function returned.
+    pub const fn from_raw(raw: u32) -> Self {
+        match raw {
+            0 => Status::Ok,
+            1 => Status::Warning,
+            2 => Status::Discard,
+            3 => Status::Error,
+            4 => Status::Fatal,
+            5 => Status::Pending,
+            other => Status::Unknown(other),
+        }
+    }
+
+    /// The value a C function returns.
+    pub const fn raw(self) -> u32 {
+        match self {
+            Status::Ok => 0,
+            Status::Warning => 1,
+            Status::Discard => 2,
+            Status::Error => 3,
+            Status::Fatal => 4,
+            Status::Pending => 5,
+            Status::Unknown(other) => other,
+        }
+    }
+
+    /// `Ok` or `Warning`: the call did what was asked.
+    pub const fn is_success(self) -> bool {
+        matches!(self, Status::Ok | Status::Warning)
+    }
+}
+
+impl fmt::Display for Status {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Status::Ok => f.write_str("fmi2OK"),
+            Status::Warning => f.write_str("fmi2Warning"),
+            Status::Discard => f.write_str("fmi2Discard"),
+            Status::Error => f.write_str("fmi2Error"),
+            Status::Fatal => f.write_str("fmi2Fatal"),
+            Status::Pending => f.write_str("fmi2Pending"),
+            Status::Unknown(v) => write!(f, "invalid status {v}"),
+        }
+    }
+}
+
+/// `text` escaped for an XML attribute value or text node (and hence for HTML too).
+pub fn escape_xml(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// A platform folder under `binaries/` (FMI 2.0 §2.4) and the extension of the shared
+/// libraries in it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Platform {
+    pub folder: &'static str,
+    pub library_extension: &'static str,
+}
+
+/// The platforms FMI 2.0 names.
+pub const PLATFORMS: &[Platform] = &[
+    Platform {
+        folder: "linux64",
+        library_extension: "so",
+    },
+    Platform {
+        folder: "linux32",
+        library_extension: "so",
+    },
+    Platform {
+        folder: "win64",
+        library_extension: "dll",
+    },
+    Platform {
+        folder: "win32",
+        library_extension: "dll",
+    },
+    Platform {
+        folder: "darwin64",
+        library_extension: "dylib",
+    },
+];
+
+/// The platform this program was compiled for: FMU binaries it builds go there, and
+/// binaries it loads come from there.
+pub const PLATFORM: Platform = {
+    let index = if cfg!(target_os = "windows") {
+        if cfg!(target_pointer_width = "64") {
+            2
+        } else {
+            3
+        }
+    } else if cfg!(target_os = "macos") {
+        4
+    } else if cfg!(target_pointer_width = "64") {
+        0
+    } else {
+        1
+    };
+    PLATFORMS[index]
+};
+
+impl Platform {
+    /// The archive path of a model's binary: `binaries/<platform>/<id>.<ext>`.
+    pub fn binary_path(self, model_identifier: &str) -> String {
+        format!(
+            "binaries/{}/{model_identifier}.{}",
+            self.folder, self.library_extension
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn string_tables_round_trip() {
+        for c in Causality::ALL {
+            assert_eq!(Causality::parse(c.as_str()), Some(*c));
+        }
+        for v in Variability::ALL {
+            assert_eq!(Variability::parse(v.as_str()), Some(*v));
+        }
+        for i in Initial::ALL {
+            assert_eq!(Initial::parse(i.as_str()), Some(*i));
+        }
+        for t in VarType::ALL {
+            assert_eq!(VarType::parse(t.as_str()), Some(*t));
+        }
+        assert_eq!(Causality::parse("Input"), None);
+    }
+
+    #[test]
+    fn worst_status_wins() {
+        assert_eq!(Status::Ok.max(Status::Warning), Status::Warning);
+        assert_eq!(Status::Error.max(Status::Discard), Status::Error);
+        for raw in 0..7 {
+            assert_eq!(Status::from_raw(raw).raw(), raw);
+        }
+        assert_eq!(Status::from_raw(9).to_string(), "invalid status 9");
+    }
+
+    #[test]
+    fn escapes_every_special_character() {
+        assert_eq!(
+            escape_xml(r#"a<b>&"c"'"#),
+            "a&lt;b&gt;&amp;&quot;c&quot;&apos;"
+        );
+    }
+
+    #[test]
+    fn linux64_binary_path() {
+        assert_eq!(
+            PLATFORMS[0].binary_path("twolink_plant"),
+            "binaries/linux64/twolink_plant.so"
+        );
+    }
+}
