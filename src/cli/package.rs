@@ -105,20 +105,22 @@ fn build_release<'a>(packages: impl Iterator<Item = &'a str>) -> Result<()> {
 
 /// Ask a built FMU binary for the `modelDescription.xml` it was built with.
 pub fn model_description_from_binary(binary: &Path) -> Result<String> {
-    // SAFETY: loading our own cdylib runs no code but Rust's static initialisers; the
-    // symbol has the signature `extern "C" fn() -> *const c_char` (see export_fmi2!).
-    unsafe {
-        let library = libloading::Library::new(binary)
-            .with_context(|| format!("cannot load {}", binary.display()))?;
-        let describe: libloading::Symbol<unsafe extern "C" fn() -> *const c_char> = library
-            .get(b"twolink_model_description_xml\0")
+    // SAFETY: loading our own cdylib runs no code but Rust's static initialisers.
+    let library = unsafe { libloading::Library::new(binary) }
+        .with_context(|| format!("cannot load {}", binary.display()))?;
+    // SAFETY: the symbol has the signature `extern "C" fn() -> *const c_char` (see
+    // export_fmi2!).
+    let describe: libloading::Symbol<unsafe extern "C" fn() -> *const c_char> =
+        unsafe { library.get(b"twolink_model_description_xml\0") }
             .with_context(|| format!("{} is not a twolink FMU binary", binary.display()))?;
-        let ptr = describe();
-        if ptr.is_null() {
-            bail!("{} returned no model description", binary.display());
-        }
-        Ok(CStr::from_ptr(ptr).to_string_lossy().into_owned())
+    // SAFETY: the function takes no arguments and returns a static string (or NULL).
+    let ptr = unsafe { describe() };
+    if ptr.is_null() {
+        bail!("{} returned no model description", binary.display());
     }
+    // SAFETY: non-NULL, NUL-terminated and static in the still-loaded library.
+    let xml = unsafe { CStr::from_ptr(ptr) };
+    Ok(xml.to_string_lossy().into_owned())
 }
 
 fn check_committed_model_description(id: &str, xml: &str, update: bool) -> Result<()> {

@@ -371,17 +371,16 @@ pub struct Instance {
 impl Drop for Instance {
     fn drop(&mut self) {
         let f = &self.fmu.shared.functions;
-        // SAFETY: component came from fmi2Instantiate of this library and is freed once.
-        unsafe {
-            match self.state {
-                State::Fatal => return,
-                State::Stepping => {
-                    (f.terminate)(self.component);
-                }
-                _ => {}
+        match self.state {
+            State::Fatal => return,
+            State::Stepping => {
+                // SAFETY: component came from fmi2Instantiate of this library, not freed.
+                unsafe { (f.terminate)(self.component) };
             }
-            (f.free_instance)(self.component);
+            _ => {}
         }
+        // SAFETY: component came from fmi2Instantiate of this library and is freed once.
+        unsafe { (f.free_instance)(self.component) };
     }
 }
 
@@ -495,35 +494,38 @@ impl Instance {
         self.ensure_usable("fmi2Set*")?;
         let f = &self.fmu.shared.functions;
         let vr = [var.value_reference];
-        // SAFETY: one value reference and one value of the declared type.
-        let (function, raw) = unsafe {
-            match value {
-                Value::Real(v) => (
-                    "fmi2SetReal",
-                    (f.set_real)(self.component, vr.as_ptr(), 1, v),
-                ),
-                Value::Integer(v) => (
-                    "fmi2SetInteger",
-                    (f.set_integer)(self.component, vr.as_ptr(), 1, v),
-                ),
-                Value::Boolean(v) => {
-                    let b = sys::fmi2Boolean::from(*v);
-                    (
-                        "fmi2SetBoolean",
-                        (f.set_boolean)(self.component, vr.as_ptr(), 1, &b),
-                    )
-                }
-                Value::String(s) => {
-                    let c = CString::new(s.as_str()).map_err(|_| CosimError::NulInString {
-                        instance: self.name.clone(),
-                        name: name.to_string(),
-                    })?;
-                    let p = c.as_ptr();
-                    (
-                        "fmi2SetString",
-                        (f.set_string)(self.component, vr.as_ptr(), 1, &p),
-                    )
-                }
+        let component = self.component;
+        let (function, raw) = match value {
+            Value::Real(v) => (
+                "fmi2SetReal",
+                // SAFETY: one value reference and one value of the declared type.
+                unsafe { (f.set_real)(component, vr.as_ptr(), 1, v) },
+            ),
+            Value::Integer(v) => (
+                "fmi2SetInteger",
+                // SAFETY: one value reference and one value of the declared type.
+                unsafe { (f.set_integer)(component, vr.as_ptr(), 1, v) },
+            ),
+            Value::Boolean(v) => {
+                let b = sys::fmi2Boolean::from(*v);
+                (
+                    "fmi2SetBoolean",
+                    // SAFETY: one value reference and one value of the declared type.
+                    unsafe { (f.set_boolean)(component, vr.as_ptr(), 1, &b) },
+                )
+            }
+            Value::String(s) => {
+                let c = CString::new(s.as_str()).map_err(|_| CosimError::NulInString {
+                    instance: self.name.clone(),
+                    name: name.to_string(),
+                })?;
+                let p = c.as_ptr();
+                (
+                    "fmi2SetString",
+                    // SAFETY: one value reference and one NUL-terminated string that
+                    // outlives the call.
+                    unsafe { (f.set_string)(component, vr.as_ptr(), 1, &p) },
+                )
             }
         };
         self.check(function, raw, None)
@@ -752,7 +754,10 @@ mod tests {
                 1i32,
                 c"NaN".as_ptr(),
                 7u32,
-            );
+            )
+        };
+        // SAFETY: calling the shim as an FMU would, with valid C strings.
+        unsafe {
             twolink_cosim_logger(
                 env_b,
                 c"mpc".as_ptr(),
@@ -760,15 +765,18 @@ mod tests {
                 c"logAll".as_ptr(),
                 c"%s".as_ptr(),
                 long_c.as_ptr(),
-            );
+            )
+        };
+        // SAFETY: calling the shim as an FMU would, with valid C strings.
+        unsafe {
             twolink_cosim_logger(
                 std::ptr::null_mut(),
                 c"none".as_ptr(),
                 0,
                 c"x".as_ptr(),
                 c"dropped".as_ptr(),
-            );
-        }
+            )
+        };
         let la = a.messages.lock().unwrap().clone();
         let lb = b.messages.lock().unwrap().clone();
         assert_eq!(

@@ -1,14 +1,18 @@
 //! The generic bodies of the FMI 2.0 functions. [`crate::export_fmi2!`] forwards each
 //! exported symbol to one of these; tests may call them directly.
 //!
-//! Every function that takes an instance goes through [`guarded`]: null and cookie
-//! check, state-machine check, `catch_unwind`, error logging, status.
+//! Every function that takes an instance goes through [`guarded`], a safe function: the
+//! instance pointer is looked up in the registry of live instances before anything is
+//! read through it (a foreign or freed pointer is refused with `fmi2Error`), then the
+//! state-machine check, `catch_unwind`, error logging, status.
 //!
 //! # Safety
-//! All functions are `unsafe`: pointers come from the host. They are checked for NULL;
-//! non-NULL pointers must be valid for the sizes the FMI 2.0 standard specifies.
+//! Functions that take pointers other than the instance are `unsafe`: those pointers
+//! come from the host. They are checked for NULL; non-NULL pointers must be valid for
+//! the sizes the FMI 2.0 standard specifies. Functions whose only pointer is the
+//! instance are safe.
 
-use crate::instance::{Clock, Instance, Snapshot, LIVE, SNAPSHOT};
+use crate::instance::{self, Clock, Instance, Snapshot};
 use crate::logger::Logger;
 use crate::state::{Call, FmiState};
 use crate::sys;
@@ -64,30 +68,37 @@ fn catch_panic<T>(f: impl FnOnce() -> T) -> Result<T, String> {
 // ---------------------------------------------------------------------------------------
 // The guard.
 
-/// The instance behind `c`, if `c` is a live instance of this library.
-///
-/// # Safety
-/// `c` must be NULL or a pointer returned by [`instantiate`] (a freed one is detected
-/// as long as its memory was not reused).
-unsafe fn instance<'a, M: Model>(c: sys::fmi2Component) -> Option<&'a mut Instance<M>> {
-    if c.is_null() || !(c as usize).is_multiple_of(std::mem::align_of::<Instance<M>>()) {
-        return None;
-    }
-    // SAFETY: non-null and aligned; the host promises it came from fmi2Instantiate.
-    let instance = unsafe { &mut *(c as *mut Instance<M>) };
-    (instance.magic == LIVE).then_some(instance)
+/// Run `f` on the live instance behind `c`; `None` (and nothing read through `c`) if
+/// this library did not create `c` or has freed it. The reference lives only as long as
+/// the call to `f`.
+fn with_instance<M: Model, T>(
+    c: sys::fmi2Component,
+    f: impl FnOnce(&mut Instance<M>) -> T,
+) -> Option<T> {
+    let ptr = instance::live::<M>(c)?;
+    // SAFETY: `c` is registered, so it points to a live `Instance<M>` owned by the
+    // registry; the standard forbids concurrent calls on one instance, so no other
+    // reference to it exists during this call.
+    let inst = unsafe { &mut *ptr.as_ptr() };
+    Some(f(inst))
 }
 
-/// The one wrapper around every instance function.
-unsafe fn guarded<M: Model>(
+/// The one wrapper around every instance function: registry and state-machine checks,
+/// `catch_unwind`, error logging, "worst status wins".
+fn guarded<M: Model>(
     c: sys::fmi2Component,
     call: Call,
     f: impl FnOnce(&mut Instance<M>) -> Result<(), FmuError>,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded contract of the caller.
-    let Some(inst) = (unsafe { instance::<M>(c) }) else {
-        return ERROR; // no instance, hence no logger to tell
-    };
+    // No instance, hence no logger to tell.
+    with_instance::<M, _>(c, |inst| run_guarded(inst, call, f)).unwrap_or(ERROR)
+}
+
+fn run_guarded<M: Model>(
+    inst: &mut Instance<M>,
+    call: Call,
+    f: impl FnOnce(&mut Instance<M>) -> Result<(), FmuError>,
+) -> sys::fmi2Status {
     inst.logger.begin_call();
     if !call.allowed_in(inst.state) {
         let message = format!(
@@ -388,7 +399,6 @@ pub unsafe fn instantiate<M: Model>(
             )
         ));
         Some(Box::new(Instance {
-            magic: LIVE,
             logger,
             context,
             state: FmiState::Instantiated,
@@ -401,34 +411,19 @@ pub unsafe fn instantiate<M: Model>(
         }))
     });
     match result {
-        Ok(Some(instance)) => Box::into_raw(instance).cast(),
+        Ok(Some(instance)) => instance::register(instance).cast(),
         _ => std::ptr::null_mut(),
     }
 }
 
-/// `fmi2FreeInstance`.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn free_instance<M: Model>(c: sys::fmi2Component) {
-    // SAFETY: forwarded.
-    let Some(inst) = (unsafe { instance::<M>(c) }) else {
-        return;
-    };
-    if !Call::FreeInstance.allowed_in(inst.state) {
+/// `fmi2FreeInstance`. A pointer that is not a live instance is ignored.
+pub fn free_instance<M: Model>(c: sys::fmi2Component) {
+    let allowed = with_instance::<M, _>(c, |inst| Call::FreeInstance.allowed_in(inst.state));
+    if allowed != Some(true) {
         return;
     }
-    let _ = catch_panic(|| {
-        inst.magic = 0;
-        // SAFETY: `c` came from Box::into_raw in `instantiate` and is freed once (the
-        // cookie was cleared above); every snapshot address came from Box::into_raw.
-        unsafe {
-            let instance = Box::from_raw(c as *mut Instance<M>);
-            for &address in &instance.snapshots {
-                drop(Box::from_raw(address as *mut Snapshot<M>));
-            }
-        }
-    });
+    // Dropping the instance frees its snapshots too.
+    let _ = catch_panic(|| drop(instance::unregister::<M>(c)));
 }
 
 /// `fmi2SetDebugLogging`.
@@ -441,29 +436,25 @@ pub unsafe fn set_debug_logging<M: Model>(
     n_categories: usize,
     categories: *const sys::fmi2String,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::SetDebugLogging, |inst| {
-            let names = slice(categories, n_categories, "categories")?;
-            let mut list = Vec::with_capacity(names.len());
-            for (i, &name) in names.iter().enumerate() {
-                list.push(c_str(name, &format!("categories[{i}]"))?.to_string());
-            }
-            inst.logger
-                .set_debug_logging(logging_on != 0, &list)
-                .map_err(FmuError::error)
-        })
-    }
+    guarded::<M>(c, Call::SetDebugLogging, |inst| {
+        // SAFETY: the module contract: `categories` is NULL or has `n_categories` readable elements.
+        let names = unsafe { slice(categories, n_categories, "categories") }?;
+        let mut list = Vec::with_capacity(names.len());
+        for (i, &name) in names.iter().enumerate() {
+            // SAFETY: the module contract: each category is NULL or a C string.
+            list.push(unsafe { c_str(name, &format!("categories[{i}]")) }?.to_string());
+        }
+        inst.logger
+            .set_debug_logging(logging_on != 0, &list)
+            .map_err(FmuError::error)
+    })
 }
 
 // ---------------------------------------------------------------------------------------
 // Initialisation, termination, reset.
 
 /// `fmi2SetupExperiment`.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn setup_experiment<M: Model>(
+pub fn setup_experiment<M: Model>(
     c: sys::fmi2Component,
     _tolerance_defined: sys::fmi2Boolean,
     _tolerance: sys::fmi2Real,
@@ -471,91 +462,64 @@ pub unsafe fn setup_experiment<M: Model>(
     stop_time_defined: sys::fmi2Boolean,
     stop_time: sys::fmi2Real,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::SetupExperiment, |inst| {
-            if !start_time.is_finite() {
+    guarded::<M>(c, Call::SetupExperiment, |inst| {
+        if !start_time.is_finite() {
+            return Err(FmuError::error(format!(
+                "startTime = {start_time} must be finite"
+            )));
+        }
+        let stop = (stop_time_defined != 0).then_some(stop_time);
+        if let Some(stop) = stop {
+            if stop.is_nan() || stop < start_time {
                 return Err(FmuError::error(format!(
-                    "startTime = {start_time} must be finite"
+                    "stopTime = {stop} is before startTime = {start_time}"
                 )));
             }
-            let stop = (stop_time_defined != 0).then_some(stop_time);
-            if let Some(stop) = stop {
-                if stop.is_nan() || stop < start_time {
-                    return Err(FmuError::error(format!(
-                        "stopTime = {stop} is before startTime = {start_time}"
-                    )));
-                }
-            }
-            inst.start_time = start_time;
-            inst.stop_time = stop;
-            inst.clock = Clock::starting_at(start_time);
-            Ok(())
-        })
-    }
+        }
+        inst.start_time = start_time;
+        inst.stop_time = stop;
+        inst.clock = Clock::starting_at(start_time);
+        Ok(())
+    })
 }
 
 /// `fmi2EnterInitializationMode`.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn enter_initialization_mode<M: Model>(c: sys::fmi2Component) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::EnterInitializationMode, |inst| {
-            inst.state = FmiState::InitializationMode;
-            Ok(())
-        })
-    }
+pub fn enter_initialization_mode<M: Model>(c: sys::fmi2Component) -> sys::fmi2Status {
+    guarded::<M>(c, Call::EnterInitializationMode, |inst| {
+        inst.state = FmiState::InitializationMode;
+        Ok(())
+    })
 }
 
 /// `fmi2ExitInitializationMode`: the model validates its parameters here.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn exit_initialization_mode<M: Model>(c: sys::fmi2Component) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::ExitInitializationMode, |inst| {
-            inst.model
-                .exit_initialization_mode(&inst.context, inst.start_time, &inst.logger)?;
-            inst.state = FmiState::StepComplete;
-            Ok(())
-        })
-    }
+pub fn exit_initialization_mode<M: Model>(c: sys::fmi2Component) -> sys::fmi2Status {
+    guarded::<M>(c, Call::ExitInitializationMode, |inst| {
+        inst.model
+            .exit_initialization_mode(&inst.context, inst.start_time, &inst.logger)?;
+        inst.state = FmiState::StepComplete;
+        Ok(())
+    })
 }
 
 /// `fmi2Terminate`.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn terminate<M: Model>(c: sys::fmi2Component) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::Terminate, |inst| {
-            inst.state = FmiState::Terminated;
-            Ok(())
-        })
-    }
+pub fn terminate<M: Model>(c: sys::fmi2Component) -> sys::fmi2Status {
+    guarded::<M>(c, Call::Terminate, |inst| {
+        inst.state = FmiState::Terminated;
+        Ok(())
+    })
 }
 
 /// `fmi2Reset`: back to the state right after `fmi2Instantiate`, start values included.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn reset<M: Model>(c: sys::fmi2Component) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::Reset, |inst| {
-            inst.model = fresh_model::<M>(&inst.context, &inst.logger)?;
-            inst.state = FmiState::Instantiated;
-            inst.start_time = 0.0;
-            inst.stop_time = None;
-            inst.clock = Clock::starting_at(0.0);
-            inst.logger.debug("reset to the instantiated state");
-            Ok(())
-        })
-    }
+pub fn reset<M: Model>(c: sys::fmi2Component) -> sys::fmi2Status {
+    guarded::<M>(c, Call::Reset, |inst| {
+        inst.model = fresh_model::<M>(&inst.context, &inst.logger)?;
+        inst.state = FmiState::Instantiated;
+        inst.start_time = 0.0;
+        inst.stop_time = None;
+        inst.clock = Clock::starting_at(0.0);
+        inst.logger.debug("reset to the instantiated state");
+        Ok(())
+    })
 }
 
 // ---------------------------------------------------------------------------------------
@@ -573,20 +537,19 @@ macro_rules! getter {
             nvr: usize,
             value: *mut $c_ty,
         ) -> sys::fmi2Status {
-            // SAFETY: forwarded.
-            unsafe {
-                guarded::<M>(c, Call::GetVariable, |inst| {
-                    let vrs = slice(vr, nvr, "vr")?;
-                    let out = slice_mut(value, nvr, "value")?;
-                    refresh_outputs(inst)?;
-                    for (&$vr, slot) in vrs.iter().zip(out.iter_mut()) {
-                        lookup::<M>($vr, $var_ty)?;
-                        let $m = &inst.model;
-                        *slot = $get;
-                    }
-                    Ok(())
-                })
-            }
+            guarded::<M>(c, Call::GetVariable, |inst| {
+                // SAFETY: the module contract: `vr` is NULL or has `nvr` readable elements.
+                let vrs = unsafe { slice(vr, nvr, "vr") }?;
+                // SAFETY: the module contract: `value` is NULL or has `nvr` writable elements.
+                let out = unsafe { slice_mut(value, nvr, "value") }?;
+                refresh_outputs(inst)?;
+                for (&$vr, slot) in vrs.iter().zip(out.iter_mut()) {
+                    lookup::<M>($vr, $var_ty)?;
+                    let $m = &inst.model;
+                    *slot = $get;
+                }
+                Ok(())
+            })
         }
     };
 }
@@ -614,24 +577,23 @@ pub unsafe fn get_string<M: Model>(
     nvr: usize,
     value: *mut sys::fmi2String,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::GetVariable, |inst| {
-            let vrs = slice(vr, nvr, "vr")?;
-            let out = slice_mut(value, nvr, "value")?;
-            refresh_outputs(inst)?;
-            inst.string_buffer.clear();
-            for &r in vrs {
-                lookup::<M>(r, VarType::String)?;
-                let s = inst.model.get_string(r).replace('\0', "");
-                inst.string_buffer.push(CString::new(s).unwrap_or_default());
-            }
-            for (slot, s) in out.iter_mut().zip(&inst.string_buffer) {
-                *slot = s.as_ptr();
-            }
-            Ok(())
-        })
-    }
+    guarded::<M>(c, Call::GetVariable, |inst| {
+        // SAFETY: the module contract: `vr` is NULL or has `nvr` readable elements.
+        let vrs = unsafe { slice(vr, nvr, "vr") }?;
+        // SAFETY: the module contract: `value` is NULL or has `nvr` writable elements.
+        let out = unsafe { slice_mut(value, nvr, "value") }?;
+        refresh_outputs(inst)?;
+        inst.string_buffer.clear();
+        for &r in vrs {
+            lookup::<M>(r, VarType::String)?;
+            let s = inst.model.get_string(r).replace('\0', "");
+            inst.string_buffer.push(CString::new(s).unwrap_or_default());
+        }
+        for (slot, s) in out.iter_mut().zip(&inst.string_buffer) {
+            *slot = s.as_ptr();
+        }
+        Ok(())
+    })
 }
 
 /// Check every (vr, value) pair first, then apply: a rejected call changes nothing.
@@ -664,21 +626,20 @@ pub unsafe fn set_real<M: Model>(
     nvr: usize,
     value: *const sys::fmi2Real,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::SetVariable, |inst| {
-            let vrs = slice(vr, nvr, "vr")?;
-            let values = slice(value, nvr, "value")?;
-            set_all(
-                inst,
-                vrs,
-                values,
-                VarType::Real,
-                check_real_value,
-                |m, r, v| m.set_real(r, v),
-            )
-        })
-    }
+    guarded::<M>(c, Call::SetVariable, |inst| {
+        // SAFETY: the module contract: `vr` is NULL or has `nvr` readable elements.
+        let vrs = unsafe { slice(vr, nvr, "vr") }?;
+        // SAFETY: the module contract: `value` is NULL or has `nvr` readable elements.
+        let values = unsafe { slice(value, nvr, "value") }?;
+        set_all(
+            inst,
+            vrs,
+            values,
+            VarType::Real,
+            check_real_value,
+            |m, r, v| m.set_real(r, v),
+        )
+    })
 }
 
 /// `fmi2SetInteger`.
@@ -691,30 +652,29 @@ pub unsafe fn set_integer<M: Model>(
     nvr: usize,
     value: *const sys::fmi2Integer,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::SetVariable, |inst| {
-            let vrs = slice(vr, nvr, "vr")?;
-            let values = slice(value, nvr, "value")?;
-            let check = |var: &Variable, v: i32| match var.kind {
-                VarKind::Integer { min, max, .. }
-                    if min.is_some_and(|m| v < m) || max.is_some_and(|m| v > m) =>
-                {
-                    Err(FmuError::error(format!(
-                        "`{}` (vr {}) = {v} is outside its declared range [{}, {}]",
-                        var.name,
-                        var.vr,
-                        min.unwrap_or(i32::MIN),
-                        max.unwrap_or(i32::MAX)
-                    )))
-                }
-                _ => Ok(()),
-            };
-            set_all(inst, vrs, values, VarType::Integer, check, |m, r, v| {
-                m.set_integer(r, v)
-            })
+    guarded::<M>(c, Call::SetVariable, |inst| {
+        // SAFETY: the module contract: `vr` is NULL or has `nvr` readable elements.
+        let vrs = unsafe { slice(vr, nvr, "vr") }?;
+        // SAFETY: the module contract: `value` is NULL or has `nvr` readable elements.
+        let values = unsafe { slice(value, nvr, "value") }?;
+        let check = |var: &Variable, v: i32| match var.kind {
+            VarKind::Integer { min, max, .. }
+                if min.is_some_and(|m| v < m) || max.is_some_and(|m| v > m) =>
+            {
+                Err(FmuError::error(format!(
+                    "`{}` (vr {}) = {v} is outside its declared range [{}, {}]",
+                    var.name,
+                    var.vr,
+                    min.unwrap_or(i32::MIN),
+                    max.unwrap_or(i32::MAX)
+                )))
+            }
+            _ => Ok(()),
+        };
+        set_all(inst, vrs, values, VarType::Integer, check, |m, r, v| {
+            m.set_integer(r, v)
         })
-    }
+    })
 }
 
 /// `fmi2SetBoolean`.
@@ -727,21 +687,20 @@ pub unsafe fn set_boolean<M: Model>(
     nvr: usize,
     value: *const sys::fmi2Boolean,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::SetVariable, |inst| {
-            let vrs = slice(vr, nvr, "vr")?;
-            let values = slice(value, nvr, "value")?;
-            set_all(
-                inst,
-                vrs,
-                values,
-                VarType::Boolean,
-                |_, _| Ok(()),
-                |m, r, v| m.set_boolean(r, v != 0),
-            )
-        })
-    }
+    guarded::<M>(c, Call::SetVariable, |inst| {
+        // SAFETY: the module contract: `vr` is NULL or has `nvr` readable elements.
+        let vrs = unsafe { slice(vr, nvr, "vr") }?;
+        // SAFETY: the module contract: `value` is NULL or has `nvr` readable elements.
+        let values = unsafe { slice(value, nvr, "value") }?;
+        set_all(
+            inst,
+            vrs,
+            values,
+            VarType::Boolean,
+            |_, _| Ok(()),
+            |m, r, v| m.set_boolean(r, v != 0),
+        )
+    })
 }
 
 /// `fmi2SetString`.
@@ -754,43 +713,53 @@ pub unsafe fn set_string<M: Model>(
     nvr: usize,
     value: *const sys::fmi2String,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::SetVariable, |inst| {
-            let vrs = slice(vr, nvr, "vr")?;
-            let ptrs = slice(value, nvr, "value")?;
-            let mut strings = Vec::with_capacity(nvr);
-            for (i, &p) in ptrs.iter().enumerate() {
-                strings.push(c_str(p, &format!("value[{i}]"))?.to_string());
-            }
-            for &r in vrs {
-                check_settable(lookup::<M>(r, VarType::String)?, inst.state)?;
-            }
-            for (&r, s) in vrs.iter().zip(&strings) {
-                inst.model.set_string(r, s)?;
-            }
-            Ok(())
-        })
-    }
+    guarded::<M>(c, Call::SetVariable, |inst| {
+        // SAFETY: the module contract: `vr` is NULL or has `nvr` readable elements.
+        let vrs = unsafe { slice(vr, nvr, "vr") }?;
+        // SAFETY: the module contract: `value` is NULL or has `nvr` readable elements.
+        let ptrs = unsafe { slice(value, nvr, "value") }?;
+        let mut strings = Vec::with_capacity(nvr);
+        for (i, &p) in ptrs.iter().enumerate() {
+            // SAFETY: the module contract: each value is NULL or a C string.
+            strings.push(unsafe { c_str(p, &format!("value[{i}]")) }?.to_string());
+        }
+        for &r in vrs {
+            check_settable(lookup::<M>(r, VarType::String)?, inst.state)?;
+        }
+        for (&r, s) in vrs.iter().zip(&strings) {
+            inst.model.set_string(r, s)?;
+        }
+        Ok(())
+    })
 }
 
 // ---------------------------------------------------------------------------------------
 // FMU state.
 
+/// `*ptr` for a host out-pointer; an error naming it when it is NULL.
+///
+/// # Safety
+/// `ptr` is NULL or valid for reads and writes for `'a`.
+unsafe fn out<'a, T>(ptr: *mut T, what: &str) -> Result<&'a mut T, FmuError> {
+    // SAFETY: the caller's contract.
+    unsafe { ptr.as_mut() }.ok_or_else(|| FmuError::error(format!("{what} is NULL")))
+}
+
+/// The snapshot behind `state`, if this instance created it and has not freed it. The
+/// borrow ends with the borrow of the instance, which owns the snapshot.
 fn owned_snapshot<M: Model>(
     inst: &Instance<M>,
     state: sys::fmi2FMUstate,
-) -> Result<&'static Snapshot<M>, FmuError> {
+) -> Result<&Snapshot<M>, FmuError> {
     let address = state as usize;
     if state.is_null() || !inst.snapshots.contains(&address) {
         return Err(FmuError::error(
             "FMUstate is NULL or was not created by this instance (or was freed)",
         ));
     }
-    // SAFETY: the address is in our list of live snapshots made by Box::into_raw.
-    let snapshot = unsafe { &*(address as *const Snapshot<M>) };
-    debug_assert_eq!(snapshot.magic, SNAPSHOT);
-    Ok(snapshot)
+    // SAFETY: the address is in the instance's list of live snapshots, each made by
+    // `Box::into_raw` in `store_snapshot` and removed from the list when freed.
+    Ok(unsafe { &*(address as *const Snapshot<M>) })
 }
 
 fn store_snapshot<M: Model>(inst: &mut Instance<M>, snapshot: Snapshot<M>) -> sys::fmi2FMUstate {
@@ -807,21 +776,19 @@ pub unsafe fn get_fmu_state<M: Model>(
     c: sys::fmi2Component,
     state: *mut sys::fmi2FMUstate,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::GetFmuState, |inst| {
-            let slot = state
-                .as_mut()
-                .ok_or_else(|| FmuError::error("FMUstate (the out-pointer) is NULL"))?;
-            let snapshot = inst.snapshot();
-            if !slot.is_null() && inst.snapshots.contains(&(*slot as usize)) {
-                *(*slot as *mut Snapshot<M>) = snapshot;
-            } else {
-                *slot = store_snapshot(inst, snapshot);
-            }
-            Ok(())
-        })
-    }
+    guarded::<M>(c, Call::GetFmuState, |inst| {
+        // SAFETY: the module contract: `state` is NULL or a valid out-pointer.
+        let slot = unsafe { out(state, "FMUstate (the out-pointer)") }?;
+        let snapshot = inst.snapshot();
+        if inst.snapshots.contains(&(*slot as usize)) {
+            // SAFETY: listed, so a live snapshot owned by this instance, which is
+            // borrowed mutably here: no other reference to the snapshot exists.
+            unsafe { *slot.cast::<Snapshot<M>>() = snapshot };
+        } else {
+            *slot = store_snapshot(inst, snapshot);
+        }
+        Ok(())
+    })
 }
 
 /// `fmi2SetFMUstate`.
@@ -832,14 +799,11 @@ pub unsafe fn set_fmu_state<M: Model>(
     c: sys::fmi2Component,
     state: sys::fmi2FMUstate,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::SetFmuState, |inst| {
-            let snapshot = owned_snapshot(inst, state)?;
-            inst.restore(snapshot);
-            Ok(())
-        })
-    }
+    guarded::<M>(c, Call::SetFmuState, |inst| {
+        let snapshot = owned_snapshot(inst, state)?.clone();
+        inst.restore(snapshot);
+        Ok(())
+    })
 }
 
 /// `fmi2FreeFMUstate`: frees `*state` and sets it to NULL.
@@ -850,23 +814,23 @@ pub unsafe fn free_fmu_state<M: Model>(
     c: sys::fmi2Component,
     state: *mut sys::fmi2FMUstate,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::FreeFmuState, |inst| {
-            let Some(slot) = state.as_mut() else {
-                return Ok(()); // nothing to free
-            };
-            if slot.is_null() {
-                return Ok(());
-            }
-            owned_snapshot(inst, *slot)?;
-            let address = *slot as usize;
-            inst.snapshots.retain(|&a| a != address);
-            drop(Box::from_raw(address as *mut Snapshot<M>));
-            *slot = std::ptr::null_mut();
-            Ok(())
-        })
-    }
+    guarded::<M>(c, Call::FreeFmuState, |inst| {
+        // SAFETY: the module contract: `state` is NULL or a valid out-pointer.
+        let Some(slot) = (unsafe { state.as_mut() }) else {
+            return Ok(()); // nothing to free
+        };
+        if slot.is_null() {
+            return Ok(());
+        }
+        owned_snapshot(inst, *slot)?;
+        let address = *slot as usize;
+        inst.snapshots.retain(|&a| a != address);
+        // SAFETY: it was listed (checked above), so it came from `Box::into_raw` and is
+        // reclaimed once: it has just left the list.
+        drop(unsafe { Box::from_raw(address as *mut Snapshot<M>) });
+        *slot = std::ptr::null_mut();
+        Ok(())
+    })
 }
 
 /// Serialised form: the GUID (so a state from another build is refused) and the
@@ -901,16 +865,12 @@ pub unsafe fn serialized_fmu_state_size<M: Model>(
     state: sys::fmi2FMUstate,
     size: *mut usize,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::SerializedFmuStateSize, |inst| {
-            let size = size
-                .as_mut()
-                .ok_or_else(|| FmuError::error("size is NULL"))?;
-            *size = serialize_snapshot(owned_snapshot(inst, state)?)?.len();
-            Ok(())
-        })
-    }
+    guarded::<M>(c, Call::SerializedFmuStateSize, |inst| {
+        // SAFETY: the module contract: `size` is NULL or a valid out-pointer.
+        let size = unsafe { out(size, "size") }?;
+        *size = serialize_snapshot(owned_snapshot(inst, state)?)?.len();
+        Ok(())
+    })
 }
 
 /// `fmi2SerializeFMUstate`.
@@ -923,22 +883,20 @@ pub unsafe fn serialize_fmu_state<M: Model>(
     buffer: *mut sys::fmi2Byte,
     size: usize,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::SerializeFmuState, |inst| {
-            let bytes = serialize_snapshot(owned_snapshot(inst, state)?)?;
-            if size < bytes.len() {
-                return Err(FmuError::error(format!(
-                    "buffer of {size} bytes is too small for the {} bytes of the state \
-                     (ask fmi2SerializedFMUstateSize)",
-                    bytes.len()
-                )));
-            }
-            let out = slice_mut(buffer.cast::<u8>(), bytes.len(), "serializedState")?;
-            out.copy_from_slice(&bytes);
-            Ok(())
-        })
-    }
+    guarded::<M>(c, Call::SerializeFmuState, |inst| {
+        let bytes = serialize_snapshot(owned_snapshot(inst, state)?)?;
+        if size < bytes.len() {
+            return Err(FmuError::error(format!(
+                "buffer of {size} bytes is too small for the {} bytes of the state \
+                 (ask fmi2SerializedFMUstateSize)",
+                bytes.len()
+            )));
+        }
+        // SAFETY: the module contract: `buffer.cast::<u8>()` is NULL or has `bytes.len()` writable elements.
+        let out = unsafe { slice_mut(buffer.cast::<u8>(), bytes.len(), "serializedState") }?;
+        out.copy_from_slice(&bytes);
+        Ok(())
+    })
 }
 
 /// `fmi2DeSerializeFMUstate`.
@@ -951,27 +909,23 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
     size: usize,
     state: *mut sys::fmi2FMUstate,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::DeserializeFmuState, |inst| {
-            let bytes = slice(buffer.cast::<u8>(), size, "serializedState")?;
-            let slot = state
-                .as_mut()
-                .ok_or_else(|| FmuError::error("FMUstate (the out-pointer) is NULL"))?;
-            let parsed: Serialized<M> = rmp_serde::from_slice(bytes).map_err(|e| {
-                FmuError::error(format!("serialised FMU state is not readable: {e}"))
-            })?;
-            let guid = M::INFO.guid();
-            if parsed.guid != guid {
-                return Err(FmuError::error(format!(
-                    "serialised FMU state comes from GUID {}, this FMU is {guid}",
-                    parsed.guid
-                )));
-            }
-            *slot = store_snapshot(inst, parsed.snapshot);
-            Ok(())
-        })
-    }
+    guarded::<M>(c, Call::DeserializeFmuState, |inst| {
+        // SAFETY: the module contract: `buffer.cast::<u8>()` is NULL or has `size` readable elements.
+        let bytes = unsafe { slice(buffer.cast::<u8>(), size, "serializedState") }?;
+        // SAFETY: the module contract: `state` is NULL or a valid out-pointer.
+        let slot = unsafe { out(state, "FMUstate (the out-pointer)") }?;
+        let parsed: Serialized<M> = rmp_serde::from_slice(bytes)
+            .map_err(|e| FmuError::error(format!("serialised FMU state is not readable: {e}")))?;
+        let guid = M::INFO.guid();
+        if parsed.guid != guid {
+            return Err(FmuError::error(format!(
+                "serialised FMU state comes from GUID {}, this FMU is {guid}",
+                parsed.guid
+            )));
+        }
+        *slot = store_snapshot(inst, parsed.snapshot);
+        Ok(())
+    })
 }
 
 // ---------------------------------------------------------------------------------------
@@ -979,75 +933,61 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
 
 /// `fmi2DoStep`: checks the communication point against the FMU's own time (relative
 /// tolerance 1e-9), rejects `h <= 0` and steps past the stop time.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn do_step<M: Model>(
+pub fn do_step<M: Model>(
     c: sys::fmi2Component,
     current_communication_point: sys::fmi2Real,
     communication_step_size: sys::fmi2Real,
     _no_set_fmu_state_prior: sys::fmi2Boolean,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    unsafe {
-        guarded::<M>(c, Call::DoStep, |inst| {
-            let h = communication_step_size;
-            let t = current_communication_point;
-            if !(h.is_finite() && h > 0.0) {
+    guarded::<M>(c, Call::DoStep, |inst| {
+        let h = communication_step_size;
+        let t = current_communication_point;
+        if !(h.is_finite() && h > 0.0) {
+            return Err(FmuError::error(format!(
+                "communicationStepSize = {h} must be finite and > 0"
+            )));
+        }
+        let now = inst.clock.now();
+        let tolerance = 1e-9 * now.abs().max(h).max(1.0);
+        if !(t - now).abs().le(&tolerance) {
+            return Err(FmuError::error(format!(
+                "currentCommunicationPoint = {t} but the FMU is at t = {now}; \
+                 to go back in time restore a state with fmi2SetFMUstate"
+            )));
+        }
+        if let Some(stop) = inst.stop_time {
+            if now + h > stop + tolerance {
                 return Err(FmuError::error(format!(
-                    "communicationStepSize = {h} must be finite and > 0"
+                    "a step of {h} from t = {now} goes past stopTime = {stop}"
                 )));
             }
-            let now = inst.clock.now();
-            let tolerance = 1e-9 * now.abs().max(h).max(1.0);
-            if !(t - now).abs().le(&tolerance) {
-                return Err(FmuError::error(format!(
-                    "currentCommunicationPoint = {t} but the FMU is at t = {now}; \
-                     to go back in time restore a state with fmi2SetFMUstate"
-                )));
-            }
-            if let Some(stop) = inst.stop_time {
-                if now + h > stop + tolerance {
-                    return Err(FmuError::error(format!(
-                        "a step of {h} from t = {now} goes past stopTime = {stop}"
-                    )));
-                }
-            }
-            inst.model.do_step(now, h, &inst.logger)?;
-            inst.clock.advance(h);
-            Ok(())
-        })
-    }
+        }
+        inst.model.do_step(now, h, &inst.logger)?;
+        inst.clock.advance(h);
+        Ok(())
+    })
 }
 
 /// `fmi2CancelStep`: steps are synchronous, so there is never one to cancel.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn cancel_step<M: Model>(c: sys::fmi2Component) -> sys::fmi2Status {
-    // SAFETY: forwarded (the state machine refuses the call in every state).
-    unsafe { guarded::<M>(c, Call::CancelStep, |_| Ok(())) }
+pub fn cancel_step<M: Model>(c: sys::fmi2Component) -> sys::fmi2Status {
+    // The state machine refuses the call in every state.
+    guarded::<M>(c, Call::CancelStep, |_| Ok(()))
 }
 
 /// Functions this FMU does not provide (its capability flags say so); the call fails
 /// with a message and the instance is unaffected.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn unsupported<M: Model>(
+pub fn unsupported<M: Model>(
     c: sys::fmi2Component,
     call: Call,
     why: &'static str,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
-    let Some(inst) = (unsafe { instance::<M>(c) }) else {
-        return ERROR;
-    };
-    inst.logger.begin_call();
-    inst.logger.error(
-        Status::Error,
-        &format!("{} is not supported: {why}", call.c_name()),
-    );
+    with_instance::<M, _>(c, |inst| {
+        inst.logger.begin_call();
+        inst.logger.error(
+            Status::Error,
+            &format!("{} is not supported: {why}", call.c_name()),
+        );
+    });
     ERROR
 }
 
@@ -1061,23 +1001,19 @@ unsafe fn get_status<M: Model, T>(
     read: impl FnOnce(&Instance<M>, sys::fmi2StatusKind) -> Option<T>,
 ) -> sys::fmi2Status {
     let mut discarded = false;
-    // SAFETY: forwarded.
-    let status = unsafe {
-        guarded::<M>(c, Call::GetStatus, |inst| {
-            let slot = value
-                .as_mut()
-                .ok_or_else(|| FmuError::error("value is NULL"))?;
-            match read(inst, kind) {
-                Some(v) => *slot = v,
-                None => {
-                    inst.logger
-                        .debug(&format!("status kind {kind} is not available"));
-                    discarded = true;
-                }
+    let status = guarded::<M>(c, Call::GetStatus, |inst| {
+        // SAFETY: the module contract: `value` is NULL or a valid out-pointer.
+        let slot = unsafe { out(value, "value") }?;
+        match read(inst, kind) {
+            Some(v) => *slot = v,
+            None => {
+                inst.logger
+                    .debug(&format!("status kind {kind} is not available"));
+                discarded = true;
             }
-            Ok(())
-        })
-    };
+        }
+        Ok(())
+    });
     if discarded && status == OK {
         DISCARD
     } else {
@@ -1099,7 +1035,7 @@ pub unsafe fn get_real_status<M: Model>(
     kind: sys::fmi2StatusKind,
     value: *mut sys::fmi2Real,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
+    // SAFETY: `value` is NULL or a valid out-pointer: this function's own contract.
     unsafe {
         get_status::<M, _>(c, kind, value, |inst, k| {
             (k == sys::fmi2StatusKind_fmi2LastSuccessfulTime).then(|| last_successful_time(inst))
@@ -1116,7 +1052,7 @@ pub unsafe fn get_boolean_status<M: Model>(
     kind: sys::fmi2StatusKind,
     value: *mut sys::fmi2Boolean,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
+    // SAFETY: `value` is NULL or a valid out-pointer: this function's own contract.
     unsafe {
         get_status::<M, _>(c, kind, value, |_, k| {
             // This FMU never asks the master to end the simulation.
@@ -1135,6 +1071,6 @@ pub unsafe fn get_unavailable_status<M: Model, T>(
     kind: sys::fmi2StatusKind,
     value: *mut T,
 ) -> sys::fmi2Status {
-    // SAFETY: forwarded.
+    // SAFETY: `value` is NULL or a valid out-pointer: this function's own contract.
     unsafe { get_status::<M, T>(c, kind, value, |_, _| None) }
 }

@@ -37,6 +37,7 @@ macro_rules! export_fmi2 {
                 n: usize,
                 cats: *const fmi2String,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::set_debug_logging::<$model>(c, on, n, cats) }
             }
             const _: fmi2SetDebugLoggingTYPE = Some(fmi2SetDebugLogging);
@@ -50,6 +51,7 @@ macro_rules! export_fmi2 {
                 visible: fmi2Boolean,
                 logging_on: fmi2Boolean,
             ) -> fmi2Component {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe {
                     api::instantiate::<$model>(
                         name, ty, guid, resources, functions, visible, logging_on,
@@ -58,12 +60,12 @@ macro_rules! export_fmi2 {
             }
             const _: fmi2InstantiateTYPE = Some(fmi2Instantiate);
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
-                unsafe { api::free_instance::<$model>(c) }
+            pub extern "C" fn fmi2FreeInstance(c: fmi2Component) {
+                api::free_instance::<$model>(c)
             }
             const _: fmi2FreeInstanceTYPE = Some(fmi2FreeInstance);
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetupExperiment(
+            pub extern "C" fn fmi2SetupExperiment(
                 c: fmi2Component,
                 tol_defined: fmi2Boolean,
                 tol: fmi2Real,
@@ -71,29 +73,27 @@ macro_rules! export_fmi2 {
                 stop_defined: fmi2Boolean,
                 stop: fmi2Real,
             ) -> fmi2Status {
-                unsafe {
-                    api::setup_experiment::<$model>(c, tol_defined, tol, start, stop_defined, stop)
-                }
+                api::setup_experiment::<$model>(c, tol_defined, tol, start, stop_defined, stop)
             }
             const _: fmi2SetupExperimentTYPE = Some(fmi2SetupExperiment);
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2EnterInitializationMode(c: fmi2Component) -> fmi2Status {
-                unsafe { api::enter_initialization_mode::<$model>(c) }
+            pub extern "C" fn fmi2EnterInitializationMode(c: fmi2Component) -> fmi2Status {
+                api::enter_initialization_mode::<$model>(c)
             }
             const _: fmi2EnterInitializationModeTYPE = Some(fmi2EnterInitializationMode);
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2ExitInitializationMode(c: fmi2Component) -> fmi2Status {
-                unsafe { api::exit_initialization_mode::<$model>(c) }
+            pub extern "C" fn fmi2ExitInitializationMode(c: fmi2Component) -> fmi2Status {
+                api::exit_initialization_mode::<$model>(c)
             }
             const _: fmi2ExitInitializationModeTYPE = Some(fmi2ExitInitializationMode);
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2Terminate(c: fmi2Component) -> fmi2Status {
-                unsafe { api::terminate::<$model>(c) }
+            pub extern "C" fn fmi2Terminate(c: fmi2Component) -> fmi2Status {
+                api::terminate::<$model>(c)
             }
             const _: fmi2TerminateTYPE = Some(fmi2Terminate);
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2Reset(c: fmi2Component) -> fmi2Status {
-                unsafe { api::reset::<$model>(c) }
+            pub extern "C" fn fmi2Reset(c: fmi2Component) -> fmi2Status {
+                api::reset::<$model>(c)
             }
             const _: fmi2ResetTYPE = Some(fmi2Reset);
             #[no_mangle]
@@ -103,6 +103,7 @@ macro_rules! export_fmi2 {
                 n: usize,
                 v: *mut fmi2Real,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::get_real::<$model>(c, vr, n, v) }
             }
             const _: fmi2GetRealTYPE = Some(fmi2GetReal);
@@ -113,6 +114,7 @@ macro_rules! export_fmi2 {
                 n: usize,
                 v: *mut fmi2Integer,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::get_integer::<$model>(c, vr, n, v) }
             }
             const _: fmi2GetIntegerTYPE = Some(fmi2GetInteger);
@@ -123,6 +125,7 @@ macro_rules! export_fmi2 {
                 n: usize,
                 v: *mut fmi2Boolean,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::get_boolean::<$model>(c, vr, n, v) }
             }
             const _: fmi2GetBooleanTYPE = Some(fmi2GetBoolean);
@@ -133,6 +136,7 @@ macro_rules! export_fmi2 {
                 n: usize,
                 v: *mut fmi2String,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::get_string::<$model>(c, vr, n, v) }
             }
             const _: fmi2GetStringTYPE = Some(fmi2GetString);
@@ -143,6 +147,7 @@ macro_rules! export_fmi2 {
                 n: usize,
                 v: *const fmi2Real,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::set_real::<$model>(c, vr, n, v) }
             }
             const _: fmi2SetRealTYPE = Some(fmi2SetReal);
@@ -153,6 +158,7 @@ macro_rules! export_fmi2 {
                 n: usize,
                 v: *const fmi2Integer,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::set_integer::<$model>(c, vr, n, v) }
             }
             const _: fmi2SetIntegerTYPE = Some(fmi2SetInteger);
@@ -163,6 +169,7 @@ macro_rules! export_fmi2 {
                 n: usize,
                 v: *const fmi2Boolean,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::set_boolean::<$model>(c, vr, n, v) }
             }
             const _: fmi2SetBooleanTYPE = Some(fmi2SetBoolean);
@@ -173,6 +180,7 @@ macro_rules! export_fmi2 {
                 n: usize,
                 v: *const fmi2String,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::set_string::<$model>(c, vr, n, v) }
             }
             const _: fmi2SetStringTYPE = Some(fmi2SetString);
@@ -181,6 +189,7 @@ macro_rules! export_fmi2 {
                 c: fmi2Component,
                 s: *mut fmi2FMUstate,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::get_fmu_state::<$model>(c, s) }
             }
             const _: fmi2GetFMUstateTYPE = Some(fmi2GetFMUstate);
@@ -189,6 +198,7 @@ macro_rules! export_fmi2 {
                 c: fmi2Component,
                 s: fmi2FMUstate,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::set_fmu_state::<$model>(c, s) }
             }
             const _: fmi2SetFMUstateTYPE = Some(fmi2SetFMUstate);
@@ -197,6 +207,7 @@ macro_rules! export_fmi2 {
                 c: fmi2Component,
                 s: *mut fmi2FMUstate,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::free_fmu_state::<$model>(c, s) }
             }
             const _: fmi2FreeFMUstateTYPE = Some(fmi2FreeFMUstate);
@@ -206,6 +217,7 @@ macro_rules! export_fmi2 {
                 s: fmi2FMUstate,
                 size: *mut usize,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::serialized_fmu_state_size::<$model>(c, s, size) }
             }
             const _: fmi2SerializedFMUstateSizeTYPE = Some(fmi2SerializedFMUstateSize);
@@ -216,6 +228,7 @@ macro_rules! export_fmi2 {
                 buf: *mut fmi2Byte,
                 size: usize,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::serialize_fmu_state::<$model>(c, s, buf, size) }
             }
             const _: fmi2SerializeFMUstateTYPE = Some(fmi2SerializeFMUstate);
@@ -226,11 +239,12 @@ macro_rules! export_fmi2 {
                 size: usize,
                 s: *mut fmi2FMUstate,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::deserialize_fmu_state::<$model>(c, buf, size, s) }
             }
             const _: fmi2DeSerializeFMUstateTYPE = Some(fmi2DeSerializeFMUstate);
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
+            pub extern "C" fn fmi2GetDirectionalDerivative(
                 c: fmi2Component,
                 _u: *const fmi2ValueReference,
                 _nu: usize,
@@ -239,62 +253,56 @@ macro_rules! export_fmi2 {
                 _dz: *const fmi2Real,
                 _du: *mut fmi2Real,
             ) -> fmi2Status {
-                unsafe {
-                    api::unsupported::<$model>(
-                        c,
-                        Call::GetDirectionalDerivative,
-                        "providesDirectionalDerivative is false",
-                    )
-                }
+                api::unsupported::<$model>(
+                    c,
+                    Call::GetDirectionalDerivative,
+                    "providesDirectionalDerivative is false",
+                )
             }
             const _: fmi2GetDirectionalDerivativeTYPE = Some(fmi2GetDirectionalDerivative);
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
+            pub extern "C" fn fmi2SetRealInputDerivatives(
                 c: fmi2Component,
                 _vr: *const fmi2ValueReference,
                 _n: usize,
                 _order: *const fmi2Integer,
                 _v: *const fmi2Real,
             ) -> fmi2Status {
-                unsafe {
-                    api::unsupported::<$model>(
-                        c,
-                        Call::SetRealInputDerivatives,
-                        "canInterpolateInputs is false",
-                    )
-                }
+                api::unsupported::<$model>(
+                    c,
+                    Call::SetRealInputDerivatives,
+                    "canInterpolateInputs is false",
+                )
             }
             const _: fmi2SetRealInputDerivativesTYPE = Some(fmi2SetRealInputDerivatives);
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
+            pub extern "C" fn fmi2GetRealOutputDerivatives(
                 c: fmi2Component,
                 _vr: *const fmi2ValueReference,
                 _n: usize,
                 _order: *const fmi2Integer,
                 _v: *mut fmi2Real,
             ) -> fmi2Status {
-                unsafe {
-                    api::unsupported::<$model>(
-                        c,
-                        Call::GetRealOutputDerivatives,
-                        "maxOutputDerivativeOrder is 0",
-                    )
-                }
+                api::unsupported::<$model>(
+                    c,
+                    Call::GetRealOutputDerivatives,
+                    "maxOutputDerivativeOrder is 0",
+                )
             }
             const _: fmi2GetRealOutputDerivativesTYPE = Some(fmi2GetRealOutputDerivatives);
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2DoStep(
+            pub extern "C" fn fmi2DoStep(
                 c: fmi2Component,
                 t: fmi2Real,
                 h: fmi2Real,
                 no_prior: fmi2Boolean,
             ) -> fmi2Status {
-                unsafe { api::do_step::<$model>(c, t, h, no_prior) }
+                api::do_step::<$model>(c, t, h, no_prior)
             }
             const _: fmi2DoStepTYPE = Some(fmi2DoStep);
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2CancelStep(c: fmi2Component) -> fmi2Status {
-                unsafe { api::cancel_step::<$model>(c) }
+            pub extern "C" fn fmi2CancelStep(c: fmi2Component) -> fmi2Status {
+                api::cancel_step::<$model>(c)
             }
             const _: fmi2CancelStepTYPE = Some(fmi2CancelStep);
             #[no_mangle]
@@ -303,6 +311,7 @@ macro_rules! export_fmi2 {
                 k: fmi2StatusKind,
                 v: *mut fmi2Status,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::get_unavailable_status::<$model, _>(c, k, v) }
             }
             const _: fmi2GetStatusTYPE = Some(fmi2GetStatus);
@@ -312,6 +321,7 @@ macro_rules! export_fmi2 {
                 k: fmi2StatusKind,
                 v: *mut fmi2Real,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::get_real_status::<$model>(c, k, v) }
             }
             const _: fmi2GetRealStatusTYPE = Some(fmi2GetRealStatus);
@@ -321,6 +331,7 @@ macro_rules! export_fmi2 {
                 k: fmi2StatusKind,
                 v: *mut fmi2Integer,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::get_unavailable_status::<$model, _>(c, k, v) }
             }
             const _: fmi2GetIntegerStatusTYPE = Some(fmi2GetIntegerStatus);
@@ -330,6 +341,7 @@ macro_rules! export_fmi2 {
                 k: fmi2StatusKind,
                 v: *mut fmi2Boolean,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::get_boolean_status::<$model>(c, k, v) }
             }
             const _: fmi2GetBooleanStatusTYPE = Some(fmi2GetBooleanStatus);
@@ -339,6 +351,7 @@ macro_rules! export_fmi2 {
                 k: fmi2StatusKind,
                 v: *mut fmi2String,
             ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
                 unsafe { api::get_unavailable_status::<$model, _>(c, k, v) }
             }
             const _: fmi2GetStringStatusTYPE = Some(fmi2GetStringStatus);

@@ -4,11 +4,51 @@ use crate::logger::Logger;
 use crate::state::FmiState;
 use crate::{InstanceContext, Model};
 use serde::{Deserialize, Serialize};
+use std::any::TypeId;
+use std::collections::BTreeSet;
 use std::ffi::CString;
+use std::ptr::NonNull;
+use std::sync::{Mutex, PoisonError};
 
-/// Marks a live instance, so that a stale or foreign pointer is refused rather than used.
-pub(crate) const LIVE: u64 = 0x7477_6f6c_696e_6b32; // "twolink2"
-pub(crate) const SNAPSHOT: u64 = 0x7477_6f6c_736e_6170; // "twolsnap"
+/// Every instance this library created and has not freed: its address and model type.
+/// A pointer from the host is looked up here before it is dereferenced, so a foreign,
+/// freed or mistyped pointer is refused without its memory ever being read.
+static LIVE_INSTANCES: Mutex<BTreeSet<(usize, TypeId)>> = Mutex::new(BTreeSet::new());
+
+fn live_instances() -> std::sync::MutexGuard<'static, BTreeSet<(usize, TypeId)>> {
+    // The set is updated by single inserts and removes, so a panic elsewhere while the
+    // lock was held cannot have left it inconsistent.
+    LIVE_INSTANCES
+        .lock()
+        .unwrap_or_else(PoisonError::into_inner)
+}
+
+/// Hand an instance to the host: its address becomes the `fmi2Component`.
+pub(crate) fn register<M: Model>(instance: Box<Instance<M>>) -> *mut Instance<M> {
+    let ptr = Box::into_raw(instance);
+    live_instances().insert((ptr as usize, TypeId::of::<M>()));
+    ptr
+}
+
+/// The instance behind `c` if this library created it (for model `M`) and has not freed
+/// it. Only the address is compared; nothing is read through `c`.
+pub(crate) fn live<M: Model>(c: *mut std::ffi::c_void) -> Option<NonNull<Instance<M>>> {
+    let key = (c as usize, TypeId::of::<M>());
+    if live_instances().contains(&key) {
+        NonNull::new(c.cast())
+    } else {
+        None
+    }
+}
+
+/// Take back ownership of a registered instance (at `fmi2FreeInstance`); `None`, and
+/// nothing freed, if `c` is not a live instance.
+pub(crate) fn unregister<M: Model>(c: *mut std::ffi::c_void) -> Option<Box<Instance<M>>> {
+    let removed = live_instances().remove(&(c as usize, TypeId::of::<M>()));
+    // SAFETY: `c` was in the registry, so it came from `Box::into_raw` in `register` and
+    // was not reclaimed since; removing it first means it is reclaimed exactly once.
+    removed.then(|| unsafe { Box::from_raw(c.cast::<Instance<M>>()) })
+}
 
 /// Time as t0 plus the Neumaier-compensated sum of the steps taken: after a million
 /// steps of 1e-3 s the time is still the correctly rounded sum, with no drift.
@@ -45,8 +85,6 @@ impl Clock {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(bound = "M: Model")]
 pub(crate) struct Snapshot<M: Model> {
-    #[serde(skip, default = "snapshot_magic")]
-    pub(crate) magic: u64,
     pub(crate) model: M,
     pub(crate) state: FmiState,
     pub(crate) clock: Clock,
@@ -54,12 +92,7 @@ pub(crate) struct Snapshot<M: Model> {
     pub(crate) stop_time: Option<f64>,
 }
 
-fn snapshot_magic() -> u64 {
-    SNAPSHOT
-}
-
 pub(crate) struct Instance<M: Model> {
-    pub(crate) magic: u64,
     pub(crate) logger: Logger,
     pub(crate) context: InstanceContext,
     pub(crate) state: FmiState,
@@ -73,10 +106,19 @@ pub(crate) struct Instance<M: Model> {
     pub(crate) snapshots: Vec<usize>,
 }
 
+impl<M: Model> Drop for Instance<M> {
+    fn drop(&mut self) {
+        for &address in &self.snapshots {
+            // SAFETY: every address in the list came from `Box::into_raw` when the
+            // snapshot was stored, and leaves the list when the snapshot is freed.
+            drop(unsafe { Box::from_raw(address as *mut Snapshot<M>) });
+        }
+    }
+}
+
 impl<M: Model> Instance<M> {
     pub(crate) fn snapshot(&self) -> Snapshot<M> {
         Snapshot {
-            magic: SNAPSHOT,
             model: self.model.clone(),
             state: self.state,
             clock: self.clock,
@@ -85,8 +127,8 @@ impl<M: Model> Instance<M> {
         }
     }
 
-    pub(crate) fn restore(&mut self, snapshot: &Snapshot<M>) {
-        self.model = snapshot.model.clone();
+    pub(crate) fn restore(&mut self, snapshot: Snapshot<M>) {
+        self.model = snapshot.model;
         self.state = snapshot.state;
         self.clock = snapshot.clock;
         self.start_time = snapshot.start_time;

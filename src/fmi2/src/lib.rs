@@ -9,8 +9,8 @@
 //! - the call-sequence state machine ([`state::FmiState`]): an illegal call returns
 //!   `fmi2Error`, logs which call was illegal in which state and moves the instance to
 //!   the Error state;
-//! - one guard around every entry point: null checks, a magic cookie on the instance
-//!   pointer, `catch_unwind` so no panic crosses the C boundary, "worst status wins";
+//! - one guard around every entry point: the instance pointer looked up in a registry
+//!   of live instances before it is dereferenced, null checks, `catch_unwind` so no panic crosses the C boundary, "worst status wins";
 //! - value-reference, type, causality and variability checks against the table
 //!   (setting an output, or a fixed parameter after initialisation, is an error naming
 //!   the variable), NaN/±∞ rejected with a message naming the variable;

@@ -347,17 +347,68 @@ impl ModelInfo {
         Ok(())
     }
 
-    /// The GUID: a hash of everything an importer relies on (identifier, names, value
-    /// references, types, causality, variability, start values, units). It changes
-    /// whenever the interface changes, so a stale `modelDescription.xml` is refused at
+    /// The GUID: a hash of everything an importer relies on. It changes whenever the
+    /// interface changes, so a stale `modelDescription.xml` is refused at
     /// `fmi2Instantiate`.
+    ///
+    /// The hashed bytes (SHA-256, first 16 bytes shown as a GUID): the model identifier,
+    /// then for each variable in table order its name, value reference, type,
+    /// causality, variability, initial, start, unit, min, max, whether ±∞ is accepted,
+    /// dependencies and initial dependencies. Encodings: text as its UTF-8 bytes and a
+    /// 0 byte; integers as 4 little-endian bytes; f64 as the 8 little-endian bytes of
+    /// its bit pattern; booleans as one byte 0/1; an optional value as a byte 0 (absent)
+    /// or 1 followed by the value; a list as its length (4 bytes) and its items. The
+    /// description is left out: rewording it does not change the interface.
     pub fn guid(&self) -> String {
         let mut hasher = Sha256::new();
-        hasher.update(self.model_identifier.as_bytes());
-        hasher.update([0]);
+        let text = |h: &mut Sha256, t: &str| {
+            h.update(t.as_bytes());
+            h.update([0]);
+        };
+        text(&mut hasher, self.model_identifier);
         for v in self.variables {
-            hasher.update(format!("{v:?}").as_bytes());
-            hasher.update([0]);
+            text(&mut hasher, v.name);
+            hasher.update(v.vr.to_le_bytes());
+            text(&mut hasher, v.var_type().as_str());
+            text(&mut hasher, v.causality.as_str());
+            text(&mut hasher, v.variability.as_str());
+            hash_option(&mut hasher, v.initial, |h, i| text(h, i.as_str()));
+            match v.kind {
+                VarKind::Real {
+                    start,
+                    unit,
+                    min,
+                    max,
+                    accepts_infinity,
+                } => {
+                    let real = |h: &mut Sha256, x: f64| h.update(x.to_bits().to_le_bytes());
+                    hash_option(&mut hasher, start, real);
+                    hash_option(&mut hasher, unit, |h, u| text(h, u));
+                    hash_option(&mut hasher, min, real);
+                    hash_option(&mut hasher, max, real);
+                    hasher.update([u8::from(accepts_infinity)]);
+                }
+                VarKind::Integer { start, min, max } => {
+                    let int = |h: &mut Sha256, x: i32| h.update(x.to_le_bytes());
+                    hash_option(&mut hasher, start, int);
+                    hash_option(&mut hasher, min, int);
+                    hash_option(&mut hasher, max, int);
+                }
+                VarKind::Boolean { start } => {
+                    hash_option(&mut hasher, start, |h, b| h.update([u8::from(b)]));
+                }
+                VarKind::String { start } => {
+                    hash_option(&mut hasher, start, |h, s| text(h, s));
+                }
+            }
+            for list in [v.dependencies, v.initial_dependencies] {
+                hash_option(&mut hasher, list, |h, names| {
+                    h.update((names.len() as u32).to_le_bytes());
+                    for name in names {
+                        text(h, name);
+                    }
+                });
+            }
         }
         let digest = hasher.finalize();
         let hex: String = digest[..16].iter().map(|b| format!("{b:02x}")).collect();
@@ -369,5 +420,16 @@ impl ModelInfo {
             &hex[16..20],
             &hex[20..32]
         )
+    }
+}
+
+/// An optional value in the GUID's byte format: 0, or 1 and the value.
+fn hash_option<T>(hasher: &mut Sha256, value: Option<T>, mut write: impl FnMut(&mut Sha256, T)) {
+    match value {
+        None => hasher.update([0]),
+        Some(v) => {
+            hasher.update([1]);
+            write(hasher, v);
+        }
     }
 }

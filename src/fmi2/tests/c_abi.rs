@@ -2,6 +2,14 @@
 //! `export_fmi2!` into this test binary and driven through the `extern "C"` symbols,
 //! with a real C-variadic logger (fmi-sys's shim) capturing what the FMU says.
 
+// These tests play the host: every FMI call goes through an `extern "C"` declaration
+// with arguments the test itself builds (valid C strings, buffers of the stated length,
+// pointers from fmi2Instantiate), so one argument covers every block here.
+#![allow(
+    clippy::undocumented_unsafe_blocks,
+    clippy::multiple_unsafe_ops_per_block
+)]
+
 use serde::{Deserialize, Serialize};
 use std::ffi::{c_char, CStr, CString};
 use std::sync::Mutex;
@@ -334,6 +342,55 @@ fn null_pointers_are_refused_not_dereferenced() {
             fmi2GetReal(fmu.c, std::ptr::null(), 0, std::ptr::null_mut()),
             0
         );
+    }
+}
+
+#[test]
+fn a_foreign_pointer_is_refused_without_being_read() {
+    // Unmapped addresses: reading through either would crash the test, so an fmi2Error
+    // here shows the pointer was compared with the registry, not dereferenced.
+    for address in [0x1000_usize, 0x7] {
+        let foreign = address as fmi2Component;
+        let mut v = 0.0;
+        let vr: ValueReference = VR_X;
+        unsafe {
+            assert_eq!(fmi2DoStep(foreign, 0.0, 0.1, 1), ERROR);
+            assert_eq!(fmi2EnterInitializationMode(foreign), ERROR);
+            assert_eq!(fmi2GetReal(foreign, &vr, 1, &mut v), ERROR);
+            assert_eq!(fmi2Reset(foreign), ERROR);
+            fmi2FreeInstance(foreign);
+        }
+    }
+    // A live instance's address is not a pass for something else at another address.
+    let fmu = Fmu::new("neighbour");
+    let inside = fmu.c.cast::<u8>().wrapping_add(8).cast();
+    assert_eq!(unsafe { fmi2EnterInitializationMode(inside) }, ERROR);
+    fmu.init();
+}
+
+#[test]
+fn a_freed_instance_is_refused() {
+    let callbacks = Box::new(callbacks());
+    let guid = CString::new(INFO.guid()).unwrap();
+    let c = unsafe {
+        fmi2Instantiate(
+            c"freed".as_ptr(),
+            fmi2Type_fmi2CoSimulation,
+            guid.as_ptr(),
+            std::ptr::null(),
+            &*callbacks,
+            0,
+            0,
+        )
+    };
+    assert!(!c.is_null());
+    unsafe {
+        assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), 0);
+        fmi2FreeInstance(c);
+        // The memory is gone: every call, a second free included, is refused.
+        assert_eq!(fmi2EnterInitializationMode(c), ERROR);
+        assert_eq!(fmi2DoStep(c, 0.0, 0.1, 1), ERROR);
+        fmi2FreeInstance(c);
     }
 }
 
