@@ -113,6 +113,13 @@ pub enum CosimError {
     Experiment { what: String },
     #[error("invalid excitation: {what}")]
     Excitation { what: String },
+    #[error("{function} on {instance}: {values} values for {references} value references")]
+    BufferLength {
+        instance: String,
+        function: &'static str,
+        references: usize,
+        values: usize,
+    },
     #[error("an external input source produced {found} values for {expected} inputs")]
     SourceWidth { found: usize, expected: usize },
 }

@@ -441,6 +441,26 @@ impl Instance {
         }
     }
 
+    /// A batch call needs one value per value reference; the FMU would read or write
+    /// past the shorter buffer otherwise.
+    fn check_lengths(
+        &self,
+        function: &'static str,
+        references: usize,
+        values: usize,
+    ) -> Result<(), CosimError> {
+        if references == values {
+            Ok(())
+        } else {
+            Err(CosimError::BufferLength {
+                instance: self.name.clone(),
+                function,
+                references,
+                values,
+            })
+        }
+    }
+
     fn ensure_usable(&self, function: &'static str) -> Result<(), CosimError> {
         match self.state {
             State::Failed | State::Fatal | State::Terminated => Err(CosimError::Call {
@@ -601,7 +621,7 @@ impl Instance {
 
     /// `fmi2GetReal` on a batch of value references (`out.len() == vrs.len()`).
     pub fn get_reals(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), CosimError> {
-        assert_eq!(vrs.len(), out.len(), "get_reals buffer length");
+        self.check_lengths("fmi2GetReal", vrs.len(), out.len())?;
         if vrs.is_empty() {
             return Ok(());
         }
@@ -615,7 +635,7 @@ impl Instance {
 
     /// `fmi2SetReal` on a batch of value references (`values.len() == vrs.len()`).
     pub fn set_reals(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), CosimError> {
-        assert_eq!(vrs.len(), values.len(), "set_reals buffer length");
+        self.check_lengths("fmi2SetReal", vrs.len(), values.len())?;
         if vrs.is_empty() {
             return Ok(());
         }

@@ -205,3 +205,23 @@ fn instantiation_and_call_errors_carry_the_log() {
     let err = a.get_real("y").unwrap_err().to_string();
     assert!(err.contains("error state"), "{err}");
 }
+
+#[test]
+fn mismatched_batch_buffers_are_an_error_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let fmu = Fmu::load(&mock_fmu(dir.path(), XML)).unwrap();
+    let mut a = fmu.instantiate("a", false).unwrap();
+    let mut out = [0.0; 1];
+    assert!(matches!(
+        a.get_reals(&[1, 2], &mut out),
+        Err(CosimError::BufferLength {
+            references: 2,
+            values: 1,
+            ..
+        })
+    ));
+    let err = a.set_reals(&[0], &[1.0, 2.0]).unwrap_err().to_string();
+    assert!(err.contains("fmi2SetReal on a: 2 values for 1"), "{err}");
+    // Nothing was called, so the instance is still usable.
+    a.set_reals(&[0], &[1.0]).unwrap();
+}
