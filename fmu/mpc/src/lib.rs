@@ -24,53 +24,8 @@ use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use twolink_fmi2::{
     read_resource, DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo,
-    ValueReference, Variable,
 };
 use twolink_lti::StateSpaceModel;
-
-/// Value references. Real, Integer and String have separate namespaces in FMI 2.0; all
-/// are distinct here anyway for readability.
-pub mod vr {
-    use twolink_fmi2::ValueReference;
-    pub const Q1_MEAS: ValueReference = 1;
-    pub const Q2_MEAS: ValueReference = 2;
-    pub const Q1_REF: ValueReference = 3;
-    pub const Q2_REF: ValueReference = 4;
-    pub const TAU1: ValueReference = 5;
-    pub const TAU2: ValueReference = 6;
-    pub const SOLVE_TIME: ValueReference = 7;
-    pub const SLACK: ValueReference = 8;
-    pub const QP_STATUS: ValueReference = 9;
-    pub const QP_ITERATIONS: ValueReference = 10;
-    pub const NP: ValueReference = 20;
-    pub const NU: ValueReference = 21;
-    pub const TS: ValueReference = 22;
-    pub const WY1: ValueReference = 23;
-    pub const WY2: ValueReference = 24;
-    pub const WU1: ValueReference = 25;
-    pub const WU2: ValueReference = 26;
-    pub const WDU1: ValueReference = 27;
-    pub const WDU2: ValueReference = 28;
-    pub const TAU1_MIN: ValueReference = 29;
-    pub const TAU1_MAX: ValueReference = 30;
-    pub const TAU2_MIN: ValueReference = 31;
-    pub const TAU2_MAX: ValueReference = 32;
-    pub const DTAU1_MAX: ValueReference = 33;
-    pub const DTAU2_MAX: ValueReference = 34;
-    pub const Q1_MIN: ValueReference = 35;
-    pub const Q1_MAX: ValueReference = 36;
-    pub const Q2_MIN: ValueReference = 37;
-    pub const Q2_MAX: ValueReference = 38;
-    pub const ECR_WEIGHT: ValueReference = 39;
-    pub const MODEL_PATH: ValueReference = 40;
-    pub const INPUT_NOISE: ValueReference = 41;
-    pub const DISTURBANCE_NOISE: ValueReference = 42;
-    pub const MEASUREMENT_NOISE: ValueReference = 43;
-    pub const TAU1_SCALE: ValueReference = 44;
-    pub const TAU2_SCALE: ValueReference = 45;
-    pub const Q1_SCALE: ValueReference = 46;
-    pub const Q2_SCALE: ValueReference = 47;
-}
 
 const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
 /// The plant FMU's default start pose (link 2 0.3 rad below horizontal), so that an
@@ -78,118 +33,251 @@ const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
 const Q2_START: f64 = HALF_PI - 0.3;
 const CONTROLLER_INPUTS: &[&str] = &["q1_meas", "q2_meas", "q1_ref", "q2_ref"];
 
-/// The one declaration of the controller's interface.
-pub static VARIABLES: &[Variable] = &[
-    Variable::real("q1_meas", vr::Q1_MEAS)
+twolink_fmi2::fmi2_variables! {
+    /// The one declaration of the controller's interface.
+    pub static VARIABLES: ControllerFmu;
+    Q1_MEAS = 1 real("q1_meas") {
         .input()
         .start(-HALF_PI)
         .unit("rad")
-        .describe("Measured joint 1 angle"),
-    Variable::real("q2_meas", vr::Q2_MEAS)
+        .describe("Measured joint 1 angle")
+    } field(inputs[0]),
+    Q2_MEAS = 2 real("q2_meas") {
         .input()
         .start(Q2_START)
         .unit("rad")
-        .describe("Measured joint 2 angle"),
-    Variable::real("q1_ref", vr::Q1_REF)
+        .describe("Measured joint 2 angle")
+    } field(inputs[1]),
+    Q1_REF = 3 real("q1_ref") {
         .input()
         .start(-HALF_PI)
         .unit("rad")
-        .describe("Reference for joint 1 (held over the prediction horizon)"),
-    Variable::real("q2_ref", vr::Q2_REF)
+        .describe("Reference for joint 1 (held over the prediction horizon)")
+    } field(inputs[2]),
+    Q2_REF = 4 real("q2_ref") {
         .input()
         .start(HALF_PI)
         .unit("rad")
-        .describe("Reference for joint 2 (held over the prediction horizon)"),
-    Variable::real("tau1", vr::TAU1)
+        .describe("Reference for joint 2 (held over the prediction horizon)")
+    } field(inputs[3]),
+    TAU1 = 5 real("tau1") {
         .discrete_output()
         .depends_on(CONTROLLER_INPUTS)
         .unit("N.m")
-        .describe("Joint 1 torque command (absolute: u0 + deviation), held between samples"),
-    Variable::real("tau2", vr::TAU2)
+        .describe("Joint 1 torque command (absolute: u0 + deviation), held between samples")
+    } field(tau[0]),
+    TAU2 = 6 real("tau2") {
         .discrete_output()
         .depends_on(CONTROLLER_INPUTS)
         .unit("N.m")
-        .describe("Joint 2 torque command (absolute: u0 + deviation), held between samples"),
-    Variable::real("solve_time", vr::SOLVE_TIME)
+        .describe("Joint 2 torque command (absolute: u0 + deviation), held between samples")
+    } field(tau[1]),
+    SOLVE_TIME = 7 real("solve_time") {
         .discrete_output()
         .depends_on(CONTROLLER_INPUTS)
         .unit("s")
-        .describe("Wall time of the last QP solve"),
-    Variable::real("slack", vr::SLACK)
+        .describe("Wall time of the last QP solve")
+    } field(solve_time),
+    SLACK = 8 real("slack") {
         .discrete_output()
         .depends_on(CONTROLLER_INPUTS)
-        .describe("Slack of the soft output bounds in the last QP (0: bounds met)"),
-    Variable::integer("qp_status", vr::QP_STATUS)
+        .describe("Slack of the soft output bounds in the last QP (0: bounds met)")
+    } field(slack),
+    QP_STATUS = 9 integer("qp_status") {
         .discrete_output()
         .depends_on(CONTROLLER_INPUTS)
-        .describe("Last QP status: 1 solved, 2 reduced accuracy, < 0 failed and the last move held (-1 primal infeasible, -5 max iterations, ...), 0 none yet"),
-    Variable::integer("qp_iterations", vr::QP_ITERATIONS)
+        .describe("Last QP status: 1 solved, 2 reduced accuracy, < 0 failed and the last move held (-1 primal infeasible, -5 max iterations, ...), 0 none yet")
+    } field(qp_status),
+    QP_ITERATIONS = 10 integer("qp_iterations") {
         .discrete_output()
         .depends_on(CONTROLLER_INPUTS)
-        .describe("Interior-point iterations of the last QP"),
-    Variable::integer("Np", vr::NP)
+        .describe("Interior-point iterations of the last QP")
+    } field(qp_iterations),
+    NP = 20 integer("Np") {
         .parameter()
         .start_integer(100)
         .range_integer(1, 10_000)
-        .describe("Prediction horizon (samples)"),
-    Variable::integer("Nu", vr::NU)
+        .describe("Prediction horizon (samples)")
+    } field(np),
+    NU = 21 integer("Nu") {
         .parameter()
         .start_integer(5)
         .range_integer(1, 10_000)
-        .describe("Control horizon (free moves; the last is held to the end of the horizon)"),
-    Variable::real("Ts", vr::TS)
+        .describe("Control horizon (free moves; the last is held to the end of the horizon)")
+    } field(nu),
+    TS = 22 real("Ts") {
         .parameter()
         .start(0.05)
         .unit("s")
         .min(1e-6)
-        .describe("Controller sample time; must equal the model's ts"),
-    Variable::real("wy1", vr::WY1).parameter().start(1.0).min(0.0).describe("Output weight on the scaled q1 (MATLAB default 1)"),
-    Variable::real("wy2", vr::WY2).parameter().start(1.0).min(0.0).describe("Output weight on the scaled q2 (MATLAB default 1)"),
-    Variable::real("wu1", vr::WU1).parameter().start(0.0).min(0.0).describe("Input weight on the scaled tau1 - u0 (MATLAB default 0)"),
-    Variable::real("wu2", vr::WU2).parameter().start(0.0).min(0.0).describe("Input weight on the scaled tau2 - u0 (MATLAB default 0)"),
-    Variable::real("wdu1", vr::WDU1).parameter().start(0.1).min(0.0).describe("Input-rate weight on the scaled tau1 (MATLAB default 0.1)"),
-    Variable::real("wdu2", vr::WDU2).parameter().start(0.1).min(0.0).describe("Input-rate weight on the scaled tau2 (MATLAB default 0.1)"),
-    Variable::real("tau1_scale", vr::TAU1_SCALE).parameter().start(0.0).unit("N.m").min(0.0)
-        .describe("Scale factor of tau1 (MATLAB's ScaleFactor: weights and noise act on tau1/tau1_scale); 0: the model file's input_span, 1 if it has none"),
-    Variable::real("tau2_scale", vr::TAU2_SCALE).parameter().start(0.0).unit("N.m").min(0.0)
-        .describe("Scale factor of tau2; 0: the model file's input_span, 1 if it has none"),
-    Variable::real("q1_scale", vr::Q1_SCALE).parameter().start(0.0).unit("rad").min(0.0)
-        .describe("Scale factor of q1 (weights, noise and soft-bound slack act on q1/q1_scale); 0: the model file's output_span, 1 if it has none"),
-    Variable::real("q2_scale", vr::Q2_SCALE).parameter().start(0.0).unit("rad").min(0.0)
-        .describe("Scale factor of q2; 0: the model file's output_span, 1 if it has none"),
-    Variable::real("tau1_min", vr::TAU1_MIN).parameter().start(-4000.0).unit("N.m").accepts_infinity()
-        .describe("Hard lower bound on tau1 (-INF: none)"),
-    Variable::real("tau1_max", vr::TAU1_MAX).parameter().start(4000.0).unit("N.m").accepts_infinity()
-        .describe("Hard upper bound on tau1 (INF: none)"),
-    Variable::real("tau2_min", vr::TAU2_MIN).parameter().start(-4000.0).unit("N.m").accepts_infinity()
-        .describe("Hard lower bound on tau2 (-INF: none)"),
-    Variable::real("tau2_max", vr::TAU2_MAX).parameter().start(4000.0).unit("N.m").accepts_infinity()
-        .describe("Hard upper bound on tau2 (INF: none)"),
-    Variable::real("dtau1_max", vr::DTAU1_MAX).parameter().start(f64::INFINITY).unit("N.m").min(0.0).accepts_infinity()
-        .describe("Hard bound on |change of tau1| per sample (INF: none)"),
-    Variable::real("dtau2_max", vr::DTAU2_MAX).parameter().start(f64::INFINITY).unit("N.m").min(0.0).accepts_infinity()
-        .describe("Hard bound on |change of tau2| per sample (INF: none)"),
-    Variable::real("q1_min", vr::Q1_MIN).parameter().start(f64::NEG_INFINITY).unit("rad").accepts_infinity()
-        .describe("Soft lower bound on predicted q1 (-INF: none)"),
-    Variable::real("q1_max", vr::Q1_MAX).parameter().start(f64::INFINITY).unit("rad").accepts_infinity()
-        .describe("Soft upper bound on predicted q1 (INF: none)"),
-    Variable::real("q2_min", vr::Q2_MIN).parameter().start(f64::NEG_INFINITY).unit("rad").accepts_infinity()
-        .describe("Soft lower bound on predicted q2 (-INF: none)"),
-    Variable::real("q2_max", vr::Q2_MAX).parameter().start(f64::INFINITY).unit("rad").accepts_infinity()
-        .describe("Soft upper bound on predicted q2 (INF: none)"),
-    Variable::real("ecr_weight", vr::ECR_WEIGHT).parameter().start(1e5).min(0.0)
-        .describe("Weight of the squared slack of the soft output bounds (MATLAB's ECR)"),
-    Variable::real("input_noise_var", vr::INPUT_NOISE).parameter().start(1.0).min(0.0)
-        .describe("Estimator: variance of the white noise on each scaled torque (enters through B); MATLAB default 1"),
-    Variable::real("disturbance_noise_var", vr::DISTURBANCE_NOISE).parameter().start(1.0).min(1e-300)
-        .describe("Estimator: variance of the unit white noise driving each output-disturbance integrator (1/s discretised at Ts: noise gain Ts), scaled units; MATLAB default 1"),
-    Variable::real("measurement_noise_var", vr::MEASUREMENT_NOISE).parameter().start(1.0).min(1e-300)
-        .describe("Estimator: variance of the measurement noise on each scaled angle; MATLAB default 1 (a smaller value trusts the measurements more: faster offset removal)"),
-    Variable::string("model_path", vr::MODEL_PATH)
+        .describe("Controller sample time; must equal the model's ts")
+    } field(ts),
+    WY1 = 23 real("wy1") {
+        .parameter()
+        .start(1.0)
+        .min(0.0)
+        .describe("Output weight on the scaled q1 (MATLAB default 1)")
+    } field(wy[0]),
+    WY2 = 24 real("wy2") {
+        .parameter()
+        .start(1.0)
+        .min(0.0)
+        .describe("Output weight on the scaled q2 (MATLAB default 1)")
+    } field(wy[1]),
+    WU1 = 25 real("wu1") {
+        .parameter()
+        .start(0.0)
+        .min(0.0)
+        .describe("Input weight on the scaled tau1 - u0 (MATLAB default 0)")
+    } field(wu[0]),
+    WU2 = 26 real("wu2") {
+        .parameter()
+        .start(0.0)
+        .min(0.0)
+        .describe("Input weight on the scaled tau2 - u0 (MATLAB default 0)")
+    } field(wu[1]),
+    WDU1 = 27 real("wdu1") {
+        .parameter()
+        .start(0.1)
+        .min(0.0)
+        .describe("Input-rate weight on the scaled tau1 (MATLAB default 0.1)")
+    } field(wdu[0]),
+    WDU2 = 28 real("wdu2") {
+        .parameter()
+        .start(0.1)
+        .min(0.0)
+        .describe("Input-rate weight on the scaled tau2 (MATLAB default 0.1)")
+    } field(wdu[1]),
+    TAU1_SCALE = 44 real("tau1_scale") {
+        .parameter()
+        .start(0.0)
+        .unit("N.m")
+        .min(0.0)
+        .describe("Scale factor of tau1 (MATLAB's ScaleFactor: weights and noise act on tau1/tau1_scale); 0: the model file's input_span, 1 if it has none")
+    } field(scale[0]),
+    TAU2_SCALE = 45 real("tau2_scale") {
+        .parameter()
+        .start(0.0)
+        .unit("N.m")
+        .min(0.0)
+        .describe("Scale factor of tau2; 0: the model file's input_span, 1 if it has none")
+    } field(scale[1]),
+    Q1_SCALE = 46 real("q1_scale") {
+        .parameter()
+        .start(0.0)
+        .unit("rad")
+        .min(0.0)
+        .describe("Scale factor of q1 (weights, noise and soft-bound slack act on q1/q1_scale); 0: the model file's output_span, 1 if it has none")
+    } field(scale[2]),
+    Q2_SCALE = 47 real("q2_scale") {
+        .parameter()
+        .start(0.0)
+        .unit("rad")
+        .min(0.0)
+        .describe("Scale factor of q2; 0: the model file's output_span, 1 if it has none")
+    } field(scale[3]),
+    TAU1_MIN = 29 real("tau1_min") {
+        .parameter()
+        .start(-4000.0)
+        .unit("N.m")
+        .accepts_infinity()
+        .describe("Hard lower bound on tau1 (-INF: none)")
+    } field(tau_min[0]),
+    TAU1_MAX = 30 real("tau1_max") {
+        .parameter()
+        .start(4000.0)
+        .unit("N.m")
+        .accepts_infinity()
+        .describe("Hard upper bound on tau1 (INF: none)")
+    } field(tau_max[0]),
+    TAU2_MIN = 31 real("tau2_min") {
+        .parameter()
+        .start(-4000.0)
+        .unit("N.m")
+        .accepts_infinity()
+        .describe("Hard lower bound on tau2 (-INF: none)")
+    } field(tau_min[1]),
+    TAU2_MAX = 32 real("tau2_max") {
+        .parameter()
+        .start(4000.0)
+        .unit("N.m")
+        .accepts_infinity()
+        .describe("Hard upper bound on tau2 (INF: none)")
+    } field(tau_max[1]),
+    DTAU1_MAX = 33 real("dtau1_max") {
+        .parameter()
+        .start(f64::INFINITY)
+        .unit("N.m")
+        .min(0.0)
+        .accepts_infinity()
+        .describe("Hard bound on |change of tau1| per sample (INF: none)")
+    } field(dtau_max[0]),
+    DTAU2_MAX = 34 real("dtau2_max") {
+        .parameter()
+        .start(f64::INFINITY)
+        .unit("N.m")
+        .min(0.0)
+        .accepts_infinity()
+        .describe("Hard bound on |change of tau2| per sample (INF: none)")
+    } field(dtau_max[1]),
+    Q1_MIN = 35 real("q1_min") {
+        .parameter()
+        .start(f64::NEG_INFINITY)
+        .unit("rad")
+        .accepts_infinity()
+        .describe("Soft lower bound on predicted q1 (-INF: none)")
+    } field(q_min[0]),
+    Q1_MAX = 36 real("q1_max") {
+        .parameter()
+        .start(f64::INFINITY)
+        .unit("rad")
+        .accepts_infinity()
+        .describe("Soft upper bound on predicted q1 (INF: none)")
+    } field(q_max[0]),
+    Q2_MIN = 37 real("q2_min") {
+        .parameter()
+        .start(f64::NEG_INFINITY)
+        .unit("rad")
+        .accepts_infinity()
+        .describe("Soft lower bound on predicted q2 (-INF: none)")
+    } field(q_min[1]),
+    Q2_MAX = 38 real("q2_max") {
+        .parameter()
+        .start(f64::INFINITY)
+        .unit("rad")
+        .accepts_infinity()
+        .describe("Soft upper bound on predicted q2 (INF: none)")
+    } field(q_max[1]),
+    ECR_WEIGHT = 39 real("ecr_weight") {
+        .parameter()
+        .start(1e5)
+        .min(0.0)
+        .describe("Weight of the squared slack of the soft output bounds (MATLAB's ECR)")
+    } field(ecr_weight),
+    INPUT_NOISE = 41 real("input_noise_var") {
+        .parameter()
+        .start(1.0)
+        .min(0.0)
+        .describe("Estimator: variance of the white noise on each scaled torque (enters through B); MATLAB default 1")
+    } field(noise[0]),
+    DISTURBANCE_NOISE = 42 real("disturbance_noise_var") {
+        .parameter()
+        .start(1.0)
+        .min(1e-300)
+        .describe("Estimator: variance of the unit white noise driving each output-disturbance integrator (1/s discretised at Ts: noise gain Ts), scaled units; MATLAB default 1")
+    } field(noise[1]),
+    MEASUREMENT_NOISE = 43 real("measurement_noise_var") {
+        .parameter()
+        .start(1.0)
+        .min(1e-300)
+        .describe("Estimator: variance of the measurement noise on each scaled angle; MATLAB default 1 (a smaller value trusts the measurements more: faster offset removal)")
+    } field(noise[2]),
+    MODEL_PATH = 40 string("model_path") {
         .parameter()
         .start_string("")
-        .describe("Model JSON written by `twolink identify`; empty: resources/model.json"),
-];
+        .describe("Model JSON written by `twolink identify`; empty: resources/model.json")
+    } field(model_path),
+}
 
 pub static INFO: ModelInfo = ModelInfo {
     model_identifier: "twolink_mpc",
@@ -431,96 +519,6 @@ impl Model for ControllerFmu {
             model_json: None,
             runtime: Runtime(None),
         })
-    }
-
-    fn get_real(&self, r: ValueReference) -> f64 {
-        match r {
-            vr::Q1_MEAS..=vr::Q2_REF => self.inputs[(r - vr::Q1_MEAS) as usize],
-            vr::TAU1 => self.tau[0],
-            vr::TAU2 => self.tau[1],
-            vr::SOLVE_TIME => self.solve_time,
-            vr::SLACK => self.slack,
-            vr::TS => self.ts,
-            vr::WY1 => self.wy[0],
-            vr::WY2 => self.wy[1],
-            vr::WU1 => self.wu[0],
-            vr::WU2 => self.wu[1],
-            vr::WDU1 => self.wdu[0],
-            vr::WDU2 => self.wdu[1],
-            vr::TAU1_MIN => self.tau_min[0],
-            vr::TAU1_MAX => self.tau_max[0],
-            vr::TAU2_MIN => self.tau_min[1],
-            vr::TAU2_MAX => self.tau_max[1],
-            vr::DTAU1_MAX => self.dtau_max[0],
-            vr::DTAU2_MAX => self.dtau_max[1],
-            vr::Q1_MIN => self.q_min[0],
-            vr::Q1_MAX => self.q_max[0],
-            vr::Q2_MIN => self.q_min[1],
-            vr::Q2_MAX => self.q_max[1],
-            vr::ECR_WEIGHT => self.ecr_weight,
-            vr::INPUT_NOISE..=vr::MEASUREMENT_NOISE => self.noise[(r - vr::INPUT_NOISE) as usize],
-            vr::TAU1_SCALE..=vr::Q2_SCALE => self.scale[(r - vr::TAU1_SCALE) as usize],
-            _ => 0.0, // unreachable: the glue checks vr against the table
-        }
-    }
-
-    fn set_real(&mut self, r: ValueReference, value: f64) -> Result<(), FmuError> {
-        let slot = match r {
-            vr::Q1_MEAS..=vr::Q2_REF => &mut self.inputs[(r - vr::Q1_MEAS) as usize],
-            vr::TS => &mut self.ts,
-            vr::WY1 => &mut self.wy[0],
-            vr::WY2 => &mut self.wy[1],
-            vr::WU1 => &mut self.wu[0],
-            vr::WU2 => &mut self.wu[1],
-            vr::WDU1 => &mut self.wdu[0],
-            vr::WDU2 => &mut self.wdu[1],
-            vr::TAU1_MIN => &mut self.tau_min[0],
-            vr::TAU1_MAX => &mut self.tau_max[0],
-            vr::TAU2_MIN => &mut self.tau_min[1],
-            vr::TAU2_MAX => &mut self.tau_max[1],
-            vr::DTAU1_MAX => &mut self.dtau_max[0],
-            vr::DTAU2_MAX => &mut self.dtau_max[1],
-            vr::Q1_MIN => &mut self.q_min[0],
-            vr::Q1_MAX => &mut self.q_max[0],
-            vr::Q2_MIN => &mut self.q_min[1],
-            vr::Q2_MAX => &mut self.q_max[1],
-            vr::ECR_WEIGHT => &mut self.ecr_weight,
-            vr::INPUT_NOISE..=vr::MEASUREMENT_NOISE => {
-                &mut self.noise[(r - vr::INPUT_NOISE) as usize]
-            }
-            vr::TAU1_SCALE..=vr::Q2_SCALE => &mut self.scale[(r - vr::TAU1_SCALE) as usize],
-            _ => return Err(FmuError::error(format!("vr {r} is not settable"))),
-        };
-        *slot = value;
-        Ok(())
-    }
-
-    fn get_integer(&self, r: ValueReference) -> i32 {
-        match r {
-            vr::QP_STATUS => self.qp_status,
-            vr::QP_ITERATIONS => self.qp_iterations,
-            vr::NP => self.np,
-            vr::NU => self.nu,
-            _ => 0,
-        }
-    }
-
-    fn set_integer(&mut self, r: ValueReference, value: i32) -> Result<(), FmuError> {
-        match r {
-            vr::NP => self.np = value,
-            vr::NU => self.nu = value,
-            _ => return Err(FmuError::error(format!("vr {r} is not settable"))),
-        }
-        Ok(())
-    }
-
-    fn get_string(&self, _r: ValueReference) -> String {
-        self.model_path.clone()
-    }
-
-    fn set_string(&mut self, _r: ValueReference, value: &str) -> Result<(), FmuError> {
-        self.model_path = value.to_string();
-        Ok(())
     }
 
     fn exit_initialization_mode(

@@ -1,44 +1,13 @@
 //! `twolink_plant`: the nonlinear two-link arm as an FMI 2.0 co-simulation FMU.
 //!
 //! A thin adapter: the physics is `twolink-arm`, the FMI machinery `twolink-fmi2`. This
-//! file holds the one variable table and the mapping of value references to fields.
+//! file holds the one declaration of the variables (table, value references and where
+//! each value lives in [`Plant`]).
 
 use serde::{Deserialize, Serialize};
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::{ArmParams, ArmState, Integrator, DEFAULT_MAX_SUBSTEP};
-use twolink_fmi2::{
-    DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo, ValueReference,
-    Variable,
-};
-
-/// Value references (one per variable, all Real).
-pub mod vr {
-    use twolink_fmi2::ValueReference;
-    pub const TAU1: ValueReference = 1;
-    pub const TAU2: ValueReference = 2;
-    pub const Q1: ValueReference = 3;
-    pub const Q2: ValueReference = 4;
-    pub const DQ1: ValueReference = 5;
-    pub const DQ2: ValueReference = 6;
-    pub const X_TIP: ValueReference = 7;
-    pub const Y_TIP: ValueReference = 8;
-    pub const M1: ValueReference = 10;
-    pub const M2: ValueReference = 11;
-    pub const L1: ValueReference = 12;
-    pub const LC1: ValueReference = 13;
-    pub const LC2: ValueReference = 14;
-    pub const I1: ValueReference = 15;
-    pub const I2: ValueReference = 16;
-    pub const G: ValueReference = 17;
-    pub const B1: ValueReference = 18;
-    pub const B2: ValueReference = 19;
-    pub const L2: ValueReference = 20;
-    pub const Q1_0: ValueReference = 21;
-    pub const Q2_0: ValueReference = 22;
-    pub const DQ1_0: ValueReference = 23;
-    pub const DQ2_0: ValueReference = 24;
-    pub const MAX_SUBSTEP: ValueReference = 25;
-}
+use twolink_fmi2::{DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo};
 
 const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
 /// Default joint damping (N·m·s/rad): the plant the packaged MPC model was identified on,
@@ -48,139 +17,162 @@ const DEFAULT_DAMPING: [f64; 2] = [200.0, 100.0];
 /// so the default pair runs the paper's set-point task.
 const DEFAULT_Q2_0: f64 = HALF_PI - 0.3;
 
-/// The one declaration of the plant's interface. Defaults are the paper's Table 1.
-pub static VARIABLES: &[Variable] = &[
-    Variable::real("tau1", vr::TAU1)
+twolink_fmi2::fmi2_variables! {
+    /// The one declaration of the plant's interface. Defaults are the paper's Table 1.
+    pub static VARIABLES: Plant;
+    TAU1 = 1 real("tau1") {
         .input()
         .start(0.0)
         .unit("N.m")
-        .describe("Joint 1 (shoulder) torque, held constant over a communication step"),
-    Variable::real("tau2", vr::TAU2)
+        .describe("Joint 1 (shoulder) torque, held constant over a communication step")
+    } field(tau[0]),
+    TAU2 = 2 real("tau2") {
         .input()
         .start(0.0)
         .unit("N.m")
-        .describe("Joint 2 (elbow) torque, held constant over a communication step"),
-    Variable::real("q1", vr::Q1)
+        .describe("Joint 2 (elbow) torque, held constant over a communication step")
+    } field(tau[1]),
+    Q1 = 3 real("q1") {
         .output()
         .depends_on(&[])
         .initially_depends_on(&["q1_0"])
         .unit("rad")
-        .describe("Joint 1 angle from the horizontal axis (y up)"),
-    Variable::real("q2", vr::Q2)
+        .describe("Joint 1 angle from the horizontal axis (y up)")
+    } computed(|m: &Plant| m.pose()[0]),
+    Q2 = 4 real("q2") {
         .output()
         .depends_on(&[])
         .initially_depends_on(&["q2_0"])
         .unit("rad")
-        .describe("Joint 2 angle relative to link 1"),
-    Variable::real("dq1", vr::DQ1)
+        .describe("Joint 2 angle relative to link 1")
+    } computed(|m: &Plant| m.pose()[1]),
+    DQ1 = 5 real("dq1") {
         .output()
         .depends_on(&[])
         .initially_depends_on(&["dq1_0"])
         .unit("rad/s")
-        .describe("Joint 1 angular velocity"),
-    Variable::real("dq2", vr::DQ2)
+        .describe("Joint 1 angular velocity")
+    } computed(|m: &Plant| m.pose()[2]),
+    DQ2 = 6 real("dq2") {
         .output()
         .depends_on(&[])
         .initially_depends_on(&["dq2_0"])
         .unit("rad/s")
-        .describe("Joint 2 angular velocity"),
-    Variable::real("x_tip", vr::X_TIP)
+        .describe("Joint 2 angular velocity")
+    } computed(|m: &Plant| m.pose()[3]),
+    X_TIP = 7 real("x_tip") {
         .output()
         .depends_on(&[])
         .initially_depends_on(&["l1", "l2", "q1_0", "q2_0"])
         .unit("m")
-        .describe("End-effector x position (tip of link 2, length l2)"),
-    Variable::real("y_tip", vr::Y_TIP)
+        .describe("End-effector x position (tip of link 2, length l2)")
+    } computed(|m: &Plant| m.tip().0),
+    Y_TIP = 8 real("y_tip") {
         .output()
         .depends_on(&[])
         .initially_depends_on(&["l1", "l2", "q1_0", "q2_0"])
         .unit("m")
-        .describe("End-effector y position (tip of link 2, length l2)"),
-    Variable::real("m1", vr::M1)
+        .describe("End-effector y position (tip of link 2, length l2)")
+    } computed(|m: &Plant| m.tip().1),
+    M1 = 10 real("m1") {
         .parameter()
         .start(50.0)
         .unit("kg")
-        .describe("Mass of link 1"),
-    Variable::real("m2", vr::M2)
+        .describe("Mass of link 1")
+    } field(params.m1),
+    M2 = 11 real("m2") {
         .parameter()
         .start(150.0)
         .unit("kg")
-        .describe("Mass of link 2"),
-    Variable::real("l1", vr::L1)
+        .describe("Mass of link 2")
+    } field(params.m2),
+    L1 = 12 real("l1") {
         .parameter()
         .start(1.0)
         .unit("m")
-        .describe("Length of link 1"),
-    Variable::real("lc1", vr::LC1)
+        .describe("Length of link 1")
+    } field(params.l1),
+    LC1 = 13 real("lc1") {
         .parameter()
         .start(0.5)
         .unit("m")
-        .describe("Joint 1 to centre of mass of link 1 (<= l1)"),
-    Variable::real("lc2", vr::LC2)
+        .describe("Joint 1 to centre of mass of link 1 (<= l1)")
+    } field(params.lc1),
+    LC2 = 14 real("lc2") {
         .parameter()
         .start(0.8)
         .unit("m")
-        .describe("Joint 2 to centre of mass of link 2 (<= l2)"),
-    Variable::real("I1", vr::I1)
+        .describe("Joint 2 to centre of mass of link 2 (<= l2)")
+    } field(params.lc2),
+    I1 = 15 real("I1") {
         .parameter()
         .start(5.0)
         .unit("kg.m2")
-        .describe("Moment of inertia of link 1 about its centre of mass"),
-    Variable::real("I2", vr::I2)
+        .describe("Moment of inertia of link 1 about its centre of mass")
+    } field(params.i1),
+    I2 = 16 real("I2") {
         .parameter()
         .start(50.0)
         .unit("kg.m2")
-        .describe("Moment of inertia of link 2 about its centre of mass"),
-    Variable::real("g", vr::G)
+        .describe("Moment of inertia of link 2 about its centre of mass")
+    } field(params.i2),
+    G = 17 real("g") {
         .parameter()
         .start(9.81)
         .unit("m/s2")
-        .describe("Gravitational acceleration (along -y)"),
-    Variable::real("b1", vr::B1)
+        .describe("Gravitational acceleration (along -y)")
+    } field(params.g),
+    B1 = 18 real("b1") {
         .parameter()
         .start(DEFAULT_DAMPING[0])
         .unit("N.m.s/rad")
-        .describe("Viscous damping of joint 1 (default: the geared joint the MPC FMU's model was identified on)"),
-    Variable::real("b2", vr::B2)
+        .describe("Viscous damping of joint 1 (default: the geared joint the MPC FMU's model was identified on)")
+    } field(params.b1),
+    B2 = 19 real("b2") {
         .parameter()
         .start(DEFAULT_DAMPING[1])
         .unit("N.m.s/rad")
-        .describe("Viscous damping of joint 2 (default: the geared joint the MPC FMU's model was identified on)"),
-    Variable::real("l2", vr::L2)
+        .describe("Viscous damping of joint 2 (default: the geared joint the MPC FMU's model was identified on)")
+    } field(params.b2),
+    L2 = 20 real("l2") {
         .parameter()
         .start(1.0)
         .unit("m")
-        .describe("Length of link 2 (tip position only; not in the paper's Table 1)"),
-    Variable::real("q1_0", vr::Q1_0)
+        .describe("Length of link 2 (tip position only; not in the paper's Table 1)")
+    } field(params.l2),
+    Q1_0 = 21 real("q1_0") {
         .parameter()
         .start(-HALF_PI)
         .unit("rad")
-        .describe("Initial joint 1 angle (default: link 1 hanging)"),
-    Variable::real("q2_0", vr::Q2_0)
+        .describe("Initial joint 1 angle (default: link 1 hanging)")
+    } field(initial[0]),
+    Q2_0 = 22 real("q2_0") {
         .parameter()
         .start(DEFAULT_Q2_0)
         .unit("rad")
-        .describe("Initial joint 2 angle (default: link 2 0.3 rad below horizontal, the paper's set-point task)"),
-    Variable::real("dq1_0", vr::DQ1_0)
+        .describe("Initial joint 2 angle (default: link 2 0.3 rad below horizontal, the paper's set-point task)")
+    } field(initial[1]),
+    DQ1_0 = 23 real("dq1_0") {
         .parameter()
         .start(0.0)
         .unit("rad/s")
-        .describe("Initial joint 1 angular velocity"),
-    Variable::real("dq2_0", vr::DQ2_0)
+        .describe("Initial joint 1 angular velocity")
+    } field(initial[2]),
+    DQ2_0 = 24 real("dq2_0") {
         .parameter()
         .start(0.0)
         .unit("rad/s")
-        .describe("Initial joint 2 angular velocity"),
-    Variable::real("max_substep", vr::MAX_SUBSTEP)
+        .describe("Initial joint 2 angular velocity")
+    } field(initial[3]),
+    MAX_SUBSTEP = 25 real("max_substep") {
         .parameter()
         .start(DEFAULT_MAX_SUBSTEP)
         .unit("s")
         .min(1e-7)
         .max(1.0)
-        .describe(
-            "Largest internal RK4 step; each communication step is split into equal substeps",
-        ),
-];
+        .describe("Largest internal RK4 step; each communication step is split into equal substeps")
+    } field(max_substep),
+}
 
 pub static INFO: ModelInfo = ModelInfo {
     model_identifier: "twolink_plant",
@@ -203,7 +195,7 @@ pub struct Plant {
     params: ArmParams,
     /// [q1, q2, dq1, dq2] at the start (parameters q1_0 …).
     initial: [f64; 4],
-    /// [q1, q2, dq1, dq2] now. Before initialisation it mirrors `initial`.
+    /// [q1, q2, dq1, dq2] now (from `initial` at fmi2ExitInitializationMode).
     state: [f64; 4],
     tau: [f64; 2],
     max_substep: f64,
@@ -213,6 +205,22 @@ pub struct Plant {
 impl Plant {
     fn arm_state(&self) -> ArmState {
         ArmState::from_array(self.state)
+    }
+
+    /// [q1, q2, dq1, dq2] as the outputs show it: before initialisation the start pose
+    /// being set up, afterwards the simulated state.
+    fn pose(&self) -> [f64; 4] {
+        if self.initialized {
+            self.state
+        } else {
+            self.initial
+        }
+    }
+
+    /// The end-effector position of the pose shown.
+    fn tip(&self) -> (f64, f64) {
+        let [q1, q2, ..] = self.pose();
+        self.params.tip_position(&Vector2::new(q1, q2))
     }
 }
 
@@ -229,79 +237,6 @@ impl Model for Plant {
             max_substep: DEFAULT_MAX_SUBSTEP,
             initialized: false,
         })
-    }
-
-    fn get_real(&self, r: ValueReference) -> f64 {
-        let p = &self.params;
-        match r {
-            vr::TAU1 => self.tau[0],
-            vr::TAU2 => self.tau[1],
-            vr::Q1 => self.state[0],
-            vr::Q2 => self.state[1],
-            vr::DQ1 => self.state[2],
-            vr::DQ2 => self.state[3],
-            vr::X_TIP => {
-                p.tip_position(&Vector2::new(self.state[0], self.state[1]))
-                    .0
-            }
-            vr::Y_TIP => {
-                p.tip_position(&Vector2::new(self.state[0], self.state[1]))
-                    .1
-            }
-            vr::M1 => p.m1,
-            vr::M2 => p.m2,
-            vr::L1 => p.l1,
-            vr::LC1 => p.lc1,
-            vr::LC2 => p.lc2,
-            vr::I1 => p.i1,
-            vr::I2 => p.i2,
-            vr::G => p.g,
-            vr::B1 => p.b1,
-            vr::B2 => p.b2,
-            vr::L2 => p.l2,
-            vr::Q1_0 => self.initial[0],
-            vr::Q2_0 => self.initial[1],
-            vr::DQ1_0 => self.initial[2],
-            vr::DQ2_0 => self.initial[3],
-            vr::MAX_SUBSTEP => self.max_substep,
-            _ => f64::NAN, // unreachable: the glue checks vr against the table
-        }
-    }
-
-    fn set_real(&mut self, r: ValueReference, value: f64) -> Result<(), FmuError> {
-        let p = &mut self.params;
-        let initial_index = match r {
-            vr::Q1_0 => Some(0),
-            vr::Q2_0 => Some(1),
-            vr::DQ1_0 => Some(2),
-            vr::DQ2_0 => Some(3),
-            _ => None,
-        };
-        if let Some(i) = initial_index {
-            self.initial[i] = value;
-            if !self.initialized {
-                self.state[i] = value; // outputs show the start pose during initialisation
-            }
-            return Ok(());
-        }
-        match r {
-            vr::TAU1 => self.tau[0] = value,
-            vr::TAU2 => self.tau[1] = value,
-            vr::M1 => p.m1 = value,
-            vr::M2 => p.m2 = value,
-            vr::L1 => p.l1 = value,
-            vr::LC1 => p.lc1 = value,
-            vr::LC2 => p.lc2 = value,
-            vr::I1 => p.i1 = value,
-            vr::I2 => p.i2 = value,
-            vr::G => p.g = value,
-            vr::B1 => p.b1 = value,
-            vr::B2 => p.b2 = value,
-            vr::L2 => p.l2 = value,
-            vr::MAX_SUBSTEP => self.max_substep = value,
-            _ => return Err(FmuError::error(format!("vr {r} is not settable"))),
-        }
-        Ok(())
     }
 
     fn exit_initialization_mode(

@@ -174,6 +174,15 @@ unsafe fn c_str<'a>(ptr: *const c_char, what: &str) -> Result<&'a str, FmuError>
         .map_err(|_| FmuError::error(format!("{what} is not valid UTF-8")))
 }
 
+/// The one rule for a value reference the table lists but the model's accessors do not
+/// (impossible with `fmi2_variables!`, which generates both from one declaration).
+fn undeclared(var: &Variable) -> FmuError {
+    FmuError::error(format!(
+        "`{}` (vr {}) has no accessor in the model (a bug, please report it)",
+        var.name, var.vr
+    ))
+}
+
 fn lookup<M: Model>(
     vr: sys::fmi2ValueReference,
     ty: VarType,
@@ -260,12 +269,14 @@ fn refresh_outputs<M: Model>(inst: &mut Instance<M>) -> Result<(), FmuError> {
 fn apply_start_values<M: Model>(model: &mut M) -> Result<(), FmuError> {
     for var in M::INFO.variables {
         match var.kind {
-            VarKind::Real { start: Some(s), .. } => model.set_real(var.vr, s)?,
-            VarKind::Integer { start: Some(s), .. } => model.set_integer(var.vr, s)?,
-            VarKind::Boolean { start: Some(s) } => model.set_boolean(var.vr, s)?,
-            VarKind::String { start: Some(s) } => model.set_string(var.vr, s)?,
-            _ => {}
+            VarKind::Real { start: Some(s), .. } => model.set_real(var.vr, s),
+            VarKind::Integer { start: Some(s), .. } => model.set_integer(var.vr, s),
+            VarKind::Boolean { start: Some(s) } => model.set_boolean(var.vr, s),
+            VarKind::String { start: Some(s) } => model.set_string(var.vr, s),
+            _ => true,
         }
+        .then_some(())
+        .ok_or_else(|| undeclared(var))?;
     }
     Ok(())
 }
@@ -544,9 +555,9 @@ macro_rules! getter {
                 let out = unsafe { slice_mut(value, nvr, "value") }?;
                 refresh_outputs(inst)?;
                 for (&$vr, slot) in vrs.iter().zip(out.iter_mut()) {
-                    lookup::<M>($vr, $var_ty)?;
+                    let var = lookup::<M>($vr, $var_ty)?;
                     let $m = &inst.model;
-                    *slot = $get;
+                    *slot = $get.ok_or_else(|| undeclared(var))?;
                 }
                 Ok(())
             })
@@ -564,7 +575,7 @@ getter!(
 );
 getter!(
     /// `fmi2GetBoolean`.
-    get_boolean, sys::fmi2Boolean, VarType::Boolean, |m, vr| sys::fmi2Boolean::from(m.get_boolean(vr))
+    get_boolean, sys::fmi2Boolean, VarType::Boolean, |m, vr| m.get_boolean(vr).map(sys::fmi2Boolean::from)
 );
 
 /// `fmi2GetString`: the returned pointers stay valid until the next `fmi2GetString`.
@@ -585,8 +596,12 @@ pub unsafe fn get_string<M: Model>(
         refresh_outputs(inst)?;
         inst.string_buffer.clear();
         for &r in vrs {
-            lookup::<M>(r, VarType::String)?;
-            let s = inst.model.get_string(r).replace('\0', "");
+            let var = lookup::<M>(r, VarType::String)?;
+            let s = inst
+                .model
+                .get_string(r)
+                .ok_or_else(|| undeclared(var))?
+                .replace('\0', "");
             inst.string_buffer.push(CString::new(s).unwrap_or_default());
         }
         for (slot, s) in out.iter_mut().zip(&inst.string_buffer) {
@@ -603,7 +618,7 @@ fn set_all<M: Model, T: Copy>(
     values: &[T],
     ty: VarType,
     check: impl Fn(&Variable, T) -> Result<(), FmuError>,
-    mut apply: impl FnMut(&mut M, sys::fmi2ValueReference, T) -> Result<(), FmuError>,
+    mut apply: impl FnMut(&mut M, sys::fmi2ValueReference, T) -> bool,
 ) -> Result<(), FmuError> {
     for (&vr, &v) in vrs.iter().zip(values) {
         let var = lookup::<M>(vr, ty)?;
@@ -611,7 +626,9 @@ fn set_all<M: Model, T: Copy>(
         check(var, v)?;
     }
     for (&vr, &v) in vrs.iter().zip(values) {
-        apply(&mut inst.model, vr, v)?;
+        if !apply(&mut inst.model, vr, v) {
+            return Err(undeclared(lookup::<M>(vr, ty)?));
+        }
     }
     Ok(())
 }
@@ -727,7 +744,9 @@ pub unsafe fn set_string<M: Model>(
             check_settable(lookup::<M>(r, VarType::String)?, inst.state)?;
         }
         for (&r, s) in vrs.iter().zip(&strings) {
-            inst.model.set_string(r, s)?;
+            if !inst.model.set_string(r, s) {
+                return Err(undeclared(lookup::<M>(r, VarType::String)?));
+            }
         }
         Ok(())
     })

@@ -1,9 +1,10 @@
 //! The one declaration of an FMU's variables.
 //!
-//! Each FMU writes a `static VARIABLES: &[Variable]` table with the `const` builders
-//! below. The glue uses it for everything: checking value references, types and the
-//! FMI 2.0 rules on when a variable may be set, applying start values, the GUID, and
-//! generating `modelDescription.xml`. Nothing else declares a variable.
+//! Each FMU declares its variables with [`crate::fmi2_variables!`], which builds the
+//! `static VARIABLES: &[Variable]` table with the `const` builders below. The glue uses
+//! it for everything: checking value references, types and the FMI 2.0 rules on when a
+//! variable may be set, applying start values, the GUID, and generating
+//! `modelDescription.xml`. Nothing else declares a variable.
 
 use sha2::{Digest, Sha256};
 pub use twolink_fmi_schema::{Causality, Initial, VarType, Variability};

@@ -16,7 +16,6 @@ use std::sync::Mutex;
 use twolink_fmi2::sys::*;
 use twolink_fmi2::{
     DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo, ValueReference,
-    Variable,
 };
 
 /// A first-order lag `dx/dt = (u - x) / tau`, solved exactly, with a `panic_now` input
@@ -30,24 +29,16 @@ struct Lag {
     label: String,
 }
 
-const VR_X: ValueReference = 0;
-const VR_U: ValueReference = 1;
-const VR_TAU: ValueReference = 2;
-const VR_PANIC: ValueReference = 3;
-const VR_LABEL: ValueReference = 0; // String vrs are a separate namespace
-
-static VARIABLES: &[Variable] = &[
-    Variable::real("x", VR_X).output().describe("state"),
-    Variable::real("u", VR_U).input().start(0.0),
-    Variable::real("tau", VR_TAU)
-        .parameter()
-        .start(2.0)
-        .min(1e-6),
-    Variable::real("panic_now", VR_PANIC).input().start(0.0),
-    Variable::string("label", VR_LABEL)
-        .parameter()
-        .start_string("lag"),
-];
+twolink_fmi2::fmi2_variables! {
+    static VARIABLES: Lag;
+    VR_X = 0 real("x") { .output().describe("state") } field(x),
+    VR_U = 1 real("u") { .input().start(0.0) } field(u),
+    VR_TAU = 2 real("tau") { .parameter().start(2.0).min(1e-6) } field(tau),
+    VR_PANIC = 3 real("panic_now") { .input().start(0.0) } field(panic_now),
+    // String value references are a separate namespace.
+    VR_LABEL = 0 string("label") { .parameter().start_string("lag") } field(label),
+}
+use vr::*;
 
 static INFO: ModelInfo = ModelInfo {
     model_identifier: "lag",
@@ -73,30 +64,6 @@ impl Model for Lag {
             panic_now: 0.0,
             label: String::new(),
         })
-    }
-    fn get_real(&self, vr: ValueReference) -> f64 {
-        match vr {
-            VR_X => self.x,
-            VR_U => self.u,
-            VR_TAU => self.tau,
-            _ => self.panic_now,
-        }
-    }
-    fn set_real(&mut self, vr: ValueReference, value: f64) -> Result<(), FmuError> {
-        match vr {
-            VR_U => self.u = value,
-            VR_TAU => self.tau = value,
-            VR_PANIC => self.panic_now = value,
-            _ => return Err(FmuError::error("not settable")),
-        }
-        Ok(())
-    }
-    fn get_string(&self, _: ValueReference) -> String {
-        self.label.clone()
-    }
-    fn set_string(&mut self, _: ValueReference, value: &str) -> Result<(), FmuError> {
-        self.label = value.to_string();
-        Ok(())
     }
     fn exit_initialization_mode(
         &mut self,
