@@ -310,6 +310,7 @@ impl Fmu {
             state: State::Instantiated,
             _callbacks: callbacks,
             sink,
+            trace: None,
         })
     }
 }
@@ -366,6 +367,27 @@ pub struct Instance {
     state: State,
     _callbacks: Box<sys::fmi2CallbackFunctions>,
     sink: Box<LogSink>,
+    /// The FMI calls made while tracing is on (see [`Instance::trace_calls`]).
+    trace: Option<Vec<FmiCall>>,
+}
+
+/// One traced FMI call: which function, its arguments besides the component, and the
+/// status it returned. Displays as `fmi2DoStep(…) -> fmi2OK`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FmiCall {
+    pub function: &'static str,
+    pub arguments: String,
+    pub status: Status,
+}
+
+impl std::fmt::Display for FmiCall {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}({}) -> {}",
+            self.function, self.arguments, self.status
+        )
+    }
 }
 
 impl Drop for Instance {
@@ -416,13 +438,57 @@ impl Instance {
             })
     }
 
+    /// Record every FMI call from now on (`true`) with its arguments and status, like
+    /// fmpy's `logFMICalls`; `false` stops and discards the record.
+    pub fn trace_calls(&mut self, on: bool) {
+        self.trace = on.then(Vec::new);
+    }
+
+    /// The FMI calls made since [`Self::trace_calls`] was turned on, in order.
+    pub fn traced_calls(&self) -> &[FmiCall] {
+        self.trace.as_deref().unwrap_or(&[])
+    }
+
+    /// Every FMI call on a live instance goes through here: `raw` makes the call with
+    /// the function table and the component, and the call is recorded when tracing is
+    /// on (`arguments` is formatted only then).
+    fn traced(
+        &mut self,
+        function: &'static str,
+        arguments: impl FnOnce() -> String,
+        raw: impl FnOnce(&Functions, sys::fmi2Component) -> sys::fmi2Status,
+    ) -> Status {
+        let fmu = self.fmu.clone();
+        let status = Status::from_raw(raw(&fmu.shared.functions, self.component));
+        if let Some(trace) = &mut self.trace {
+            trace.push(FmiCall {
+                function,
+                arguments: arguments(),
+                status,
+            });
+        }
+        status
+    }
+
+    /// [`Self::traced`], then the status checked: anything but OK/Warning is an error.
+    fn call(
+        &mut self,
+        function: &'static str,
+        time: Option<f64>,
+        arguments: impl FnOnce() -> String,
+        raw: impl FnOnce(&Functions, sys::fmi2Component) -> sys::fmi2Status,
+    ) -> Result<(), CosimError> {
+        let status = self.traced(function, arguments, raw);
+        self.check(function, status, time)
+    }
+
     fn check(
         &mut self,
         function: &'static str,
-        raw: sys::fmi2Status,
+        status: Status,
         time: Option<f64>,
     ) -> Result<(), CosimError> {
-        match Status::from_raw(raw) {
+        match status {
             Status::Ok | Status::Warning => Ok(()),
             status => {
                 self.state = if status == Status::Fatal {
@@ -512,43 +578,37 @@ impl Instance {
             });
         }
         self.ensure_usable("fmi2Set*")?;
-        let f = &self.fmu.shared.functions;
         let vr = [var.value_reference];
-        let component = self.component;
-        let (function, raw) = match value {
-            Value::Real(v) => (
-                "fmi2SetReal",
+        let arguments = || format!("vr=[{}], value=[{value:?}]", vr[0]);
+        match value {
+            Value::Real(v) => self.call("fmi2SetReal", None, arguments, |f, c| {
                 // SAFETY: one value reference and one value of the declared type.
-                unsafe { (f.set_real)(component, vr.as_ptr(), 1, v) },
-            ),
-            Value::Integer(v) => (
-                "fmi2SetInteger",
+                unsafe { (f.set_real)(c, vr.as_ptr(), 1, v) }
+            }),
+            Value::Integer(v) => self.call("fmi2SetInteger", None, arguments, |f, c| {
                 // SAFETY: one value reference and one value of the declared type.
-                unsafe { (f.set_integer)(component, vr.as_ptr(), 1, v) },
-            ),
+                unsafe { (f.set_integer)(c, vr.as_ptr(), 1, v) }
+            }),
             Value::Boolean(v) => {
                 let b = sys::fmi2Boolean::from(*v);
-                (
-                    "fmi2SetBoolean",
+                self.call("fmi2SetBoolean", None, arguments, |f, c| {
                     // SAFETY: one value reference and one value of the declared type.
-                    unsafe { (f.set_boolean)(component, vr.as_ptr(), 1, &b) },
-                )
+                    unsafe { (f.set_boolean)(c, vr.as_ptr(), 1, &b) }
+                })
             }
             Value::String(s) => {
-                let c = CString::new(s.as_str()).map_err(|_| CosimError::NulInString {
+                let text = CString::new(s.as_str()).map_err(|_| CosimError::NulInString {
                     instance: self.name.clone(),
                     name: name.to_string(),
                 })?;
-                let p = c.as_ptr();
-                (
-                    "fmi2SetString",
+                let p = text.as_ptr();
+                self.call("fmi2SetString", None, arguments, |f, c| {
                     // SAFETY: one value reference and one NUL-terminated string that
                     // outlives the call.
-                    unsafe { (f.set_string)(component, vr.as_ptr(), 1, &p) },
-                )
+                    unsafe { (f.set_string)(c, vr.as_ptr(), 1, &p) }
+                })
             }
-        };
-        self.check(function, raw, None)
+        }
     }
 
     /// Set a variable from text, parsed as the variable's declared type (Real: any f64
@@ -612,10 +672,15 @@ impl Instance {
         let vr = [var.value_reference];
         let mut out = [0];
         self.ensure_usable("fmi2GetInteger")?;
-        let f = &self.fmu.shared.functions;
-        // SAFETY: buffers of matching length.
-        let raw = unsafe { (f.get_integer)(self.component, vr.as_ptr(), 1, out.as_mut_ptr()) };
-        self.check("fmi2GetInteger", raw, None)?;
+        self.call(
+            "fmi2GetInteger",
+            None,
+            || format!("vr={vr:?}"),
+            |f, c| {
+                // SAFETY: buffers of matching length.
+                unsafe { (f.get_integer)(c, vr.as_ptr(), 1, out.as_mut_ptr()) }
+            },
+        )?;
         Ok(out[0])
     }
 
@@ -626,11 +691,15 @@ impl Instance {
             return Ok(());
         }
         self.ensure_usable("fmi2GetReal")?;
-        let f = &self.fmu.shared.functions;
-        // SAFETY: buffers of matching length.
-        let raw =
-            unsafe { (f.get_real)(self.component, vrs.as_ptr(), vrs.len(), out.as_mut_ptr()) };
-        self.check("fmi2GetReal", raw, None)
+        self.call(
+            "fmi2GetReal",
+            None,
+            || format!("vr={vrs:?}"),
+            |f, c| {
+                // SAFETY: buffers of matching length.
+                unsafe { (f.get_real)(c, vrs.as_ptr(), vrs.len(), out.as_mut_ptr()) }
+            },
+        )
     }
 
     /// `fmi2SetReal` on a batch of value references (`values.len() == vrs.len()`).
@@ -640,10 +709,15 @@ impl Instance {
             return Ok(());
         }
         self.ensure_usable("fmi2SetReal")?;
-        let f = &self.fmu.shared.functions;
-        // SAFETY: buffers of matching length.
-        let raw = unsafe { (f.set_real)(self.component, vrs.as_ptr(), vrs.len(), values.as_ptr()) };
-        self.check("fmi2SetReal", raw, None)
+        self.call(
+            "fmi2SetReal",
+            None,
+            || format!("vr={vrs:?}, value={values:?}"),
+            |f, c| {
+                // SAFETY: buffers of matching length.
+                unsafe { (f.set_real)(c, vrs.as_ptr(), vrs.len(), values.as_ptr()) }
+            },
+        )
     }
 
     /// `fmi2SetupExperiment` + `fmi2EnterInitializationMode`.
@@ -654,23 +728,33 @@ impl Instance {
         tolerance: Option<f64>,
     ) -> Result<(), CosimError> {
         self.ensure_usable("fmi2SetupExperiment")?;
-        let f = &self.fmu.shared.functions;
-        // SAFETY: plain values.
-        let raw = unsafe {
-            (f.setup_experiment)(
-                self.component,
-                i32::from(tolerance.is_some()),
-                tolerance.unwrap_or(0.0),
-                start_time,
-                i32::from(stop_time.is_some()),
-                stop_time.unwrap_or(0.0),
-            )
-        };
-        self.check("fmi2SetupExperiment", raw, Some(start_time))?;
-        let f = &self.fmu.shared.functions;
-        // SAFETY: valid component.
-        let raw = unsafe { (f.enter_initialization_mode)(self.component) };
-        self.check("fmi2EnterInitializationMode", raw, Some(start_time))?;
+        self.call(
+            "fmi2SetupExperiment",
+            Some(start_time),
+            || format!("tolerance={tolerance:?}, startTime={start_time:?}, stopTime={stop_time:?}"),
+            |f, c| {
+                // SAFETY: a live component and plain values.
+                unsafe {
+                    (f.setup_experiment)(
+                        c,
+                        i32::from(tolerance.is_some()),
+                        tolerance.unwrap_or(0.0),
+                        start_time,
+                        i32::from(stop_time.is_some()),
+                        stop_time.unwrap_or(0.0),
+                    )
+                }
+            },
+        )?;
+        self.call(
+            "fmi2EnterInitializationMode",
+            Some(start_time),
+            String::new,
+            |f, c| {
+                // SAFETY: a live component.
+                unsafe { (f.enter_initialization_mode)(c) }
+            },
+        )?;
         self.state = State::Initialization;
         Ok(())
     }
@@ -678,10 +762,10 @@ impl Instance {
     /// `fmi2ExitInitializationMode`.
     pub fn exit_initialization(&mut self) -> Result<(), CosimError> {
         self.ensure_usable("fmi2ExitInitializationMode")?;
-        let f = &self.fmu.shared.functions;
-        // SAFETY: valid component.
-        let raw = unsafe { (f.exit_initialization_mode)(self.component) };
-        self.check("fmi2ExitInitializationMode", raw, None)?;
+        self.call("fmi2ExitInitializationMode", None, String::new, |f, c| {
+            // SAFETY: a live component.
+            unsafe { (f.exit_initialization_mode)(c) }
+        })?;
         self.state = State::Stepping;
         Ok(())
     }
@@ -694,24 +778,35 @@ impl Instance {
     /// master) become [`CosimError::Call`]. Both carry the FMU's log.
     pub fn do_step(&mut self, time: f64, step: f64) -> Result<(), CosimError> {
         self.ensure_usable("fmi2DoStep")?;
-        let f = &self.fmu.shared.functions;
-        // SAFETY: valid component.
-        let raw = unsafe { (f.do_step)(self.component, time, step, 1) };
-        match Status::from_raw(raw) {
+        let status = self.traced(
+            "fmi2DoStep",
+            || format!("currentCommunicationPoint={time:?}, communicationStepSize={step:?}, noSetFMUStatePriorToCurrentPoint=1"),
+            |f, c| {
+                // SAFETY: a live component and plain values.
+                unsafe { (f.do_step)(c, time, step, 1) }
+            },
+        );
+        match status {
             Status::Ok | Status::Warning => Ok(()),
             Status::Discard => {
                 let mut last = None;
-                if let Some(get_real_status) = f.get_real_status {
+                if let Some(get_real_status) = self.fmu.shared.functions.get_real_status {
                     let mut t = f64::NAN;
-                    // SAFETY: one output value.
-                    let s = unsafe {
-                        get_real_status(
-                            self.component,
-                            sys::fmi2StatusKind_fmi2LastSuccessfulTime,
-                            &mut t,
-                        )
-                    };
-                    if Status::from_raw(s) == Status::Ok && t.is_finite() {
+                    let s = self.traced(
+                        "fmi2GetRealStatus",
+                        || "s=fmi2LastSuccessfulTime".to_string(),
+                        |_, c| {
+                            // SAFETY: a live component and one output value.
+                            unsafe {
+                                get_real_status(
+                                    c,
+                                    sys::fmi2StatusKind_fmi2LastSuccessfulTime,
+                                    &mut t,
+                                )
+                            }
+                        },
+                    );
+                    if s == Status::Ok && t.is_finite() {
                         last = Some(t);
                     }
                 }
@@ -724,7 +819,7 @@ impl Instance {
                     log: self.log_text(),
                 })
             }
-            _ => self.check("fmi2DoStep", raw, Some(time)),
+            _ => self.check("fmi2DoStep", status, Some(time)),
         }
     }
 
@@ -733,10 +828,10 @@ impl Instance {
         if self.state != State::Stepping {
             return Ok(());
         }
-        let f = &self.fmu.shared.functions;
-        // SAFETY: valid component.
-        let raw = unsafe { (f.terminate)(self.component) };
-        self.check("fmi2Terminate", raw, None)?;
+        self.call("fmi2Terminate", None, String::new, |f, c| {
+            // SAFETY: a live component.
+            unsafe { (f.terminate)(c) }
+        })?;
         self.state = State::Terminated;
         Ok(())
     }

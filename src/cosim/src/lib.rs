@@ -48,7 +48,7 @@ pub mod model_description;
 pub use crate::csv::{write_csv, write_csv_to};
 pub use error::{CosimError, Status};
 pub use excitation::{Channel, Signal, Xoshiro256};
-pub use fmu::{Fmu, Instance, LogMessage, Value};
+pub use fmu::{FmiCall, Fmu, Instance, LogMessage, Value};
 pub use master::{
     CoSimulation, Experiment, OutputView, RunResult, Source, SourceFn, Trajectory, VarRef,
 };

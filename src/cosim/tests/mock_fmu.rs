@@ -225,3 +225,34 @@ fn mismatched_batch_buffers_are_an_error_not_a_panic() {
     // Nothing was called, so the instance is still usable.
     a.set_reals(&[0], &[1.0]).unwrap();
 }
+
+#[test]
+fn traced_calls_name_the_function_arguments_and_status() {
+    let dir = tempfile::tempdir().unwrap();
+    let fmu = Fmu::load(&mock_fmu(dir.path(), XML)).unwrap();
+    let mut a = fmu.instantiate("a", false).unwrap();
+    a.set_real("gain", 2.0).unwrap();
+    assert!(a.traced_calls().is_empty(), "tracing is off by default");
+    a.trace_calls(true);
+    a.enter_initialization(0.0, Some(1.0), None).unwrap();
+    a.exit_initialization().unwrap();
+    a.set_reals(&[0], &[1.5]).unwrap();
+    a.do_step(0.0, 0.1).unwrap();
+    assert!(a.do_step(0.1, 0.2).is_err());
+    let trace: Vec<String> = a.traced_calls().iter().map(|c| c.to_string()).collect();
+    assert_eq!(
+        trace,
+        [
+            "fmi2SetupExperiment(tolerance=None, startTime=0.0, stopTime=Some(1.0)) -> fmi2OK",
+            "fmi2EnterInitializationMode() -> fmi2OK",
+            "fmi2ExitInitializationMode() -> fmi2OK",
+            "fmi2SetReal(vr=[0], value=[1.5]) -> fmi2OK",
+            "fmi2DoStep(currentCommunicationPoint=0.0, communicationStepSize=0.1, \
+             noSetFMUStatePriorToCurrentPoint=1) -> fmi2OK",
+            "fmi2DoStep(currentCommunicationPoint=0.1, communicationStepSize=0.2, \
+             noSetFMUStatePriorToCurrentPoint=1) -> fmi2Error",
+        ]
+    );
+    a.trace_calls(false);
+    assert!(a.traced_calls().is_empty());
+}
