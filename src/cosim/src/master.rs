@@ -554,58 +554,9 @@ impl CoSimulation {
         experiment: &Experiment,
         mut progress: impl FnMut(usize, usize),
     ) -> Result<RunResult, CosimError> {
-        experiment.validate()?;
-        let descriptions: Vec<(&str, &ModelDescription)> = self
-            .instances
-            .iter()
-            .map(|i| (i.name(), i.model_description()))
-            .collect();
-        let record = if self.record.is_empty() {
-            default_record(&descriptions)
-        } else {
-            self.record.clone()
-        };
-        let targets: Vec<VarRef> = self.sources.iter().map(|(r, _)| r.clone()).collect();
-        let mut plan = resolve(&descriptions, &self.connections, &targets, &record)?;
-        let any_function_source = self
-            .sources
-            .iter()
-            .any(|(_, s)| matches!(s, Source::Function(_)));
-        read_after_step(&mut plan, any_function_source);
-        drop(descriptions);
+        let plan = self.plan(experiment)?;
         let n = experiment.n_steps;
-        for (r, s) in &self.sources {
-            if let Source::Samples(v) = s {
-                if v.len() < n + 1 {
-                    return Err(CosimError::Experiment {
-                        what: format!(
-                            "the samples driving {r} hold {} values, {} communication points need {}",
-                            v.len(),
-                            n + 1,
-                            n + 1
-                        ),
-                    });
-                }
-            }
-        }
-
-        let t0 = experiment.start_time;
-        let stop = Some(experiment.stop_time());
-        for inst in &mut self.instances {
-            inst.enter_initialization(t0, stop, experiment.tolerance)?;
-        }
-        for inst in &mut self.instances {
-            inst.exit_initialization()?;
-        }
-        let mut outputs: Vec<Vec<f64>> = plan
-            .instances
-            .iter()
-            .map(|p| vec![0.0; p.output_vrs.len()])
-            .collect();
-        for (i, p) in plan.instances.iter().enumerate() {
-            p.after_step.read(&mut self.instances[i], &mut outputs[i])?;
-        }
-
+        let mut outputs = self.initialise(&plan, experiment)?;
         let n_cols = plan.labels.len();
         let mut columns: Vec<Vec<f64>> = vec![Vec::with_capacity(n + 1); n_cols];
         let mut time = Vec::with_capacity(n + 1);
@@ -615,57 +566,16 @@ impl CoSimulation {
             .iter()
             .map(|p| vec![0.0; p.input_vrs.len()])
             .collect();
-        let mut scratch = [0.0];
 
         for k in 0..=n {
             let t = experiment.time(k);
             for (i, p) in plan.instances.iter().enumerate() {
-                for (j, driver) in p.input_drivers.iter().enumerate() {
-                    let value = match driver {
-                        Driver::Output { instance, output } => outputs[*instance][*output],
-                        Driver::Source(s) => {
-                            let view = OutputView {
-                                plans: &plan.instances,
-                                values: &outputs,
-                            };
-                            match &mut self.sources[*s].1 {
-                                Source::Constant(v) => *v,
-                                Source::Samples(v) => v[k],
-                                Source::Function(f) => f(k, t, &view),
-                            }
-                        }
-                    };
-                    if !value.is_finite() {
-                        let vr = p.input_vrs[j];
-                        let name = self.instances[i]
-                            .model_description()
-                            .variables
-                            .iter()
-                            .find(|v| v.value_reference == vr && v.causality == Causality::Input)
-                            .map_or_else(|| format!("vr {vr}"), |v| v.name.clone());
-                        return Err(CosimError::NonFinite {
-                            instance: p.name.clone(),
-                            name,
-                            time: t,
-                            value,
-                        });
-                    }
-                    inputs[i][j] = value;
-                }
+                self.drive_inputs(&plan, i, k, t, &outputs, &mut inputs[i])?;
                 let inst = &mut self.instances[i];
-                inst.set_reals(&p.input_vrs, &inputs[i])?;
                 p.direct.read(inst, &mut outputs[i])?;
                 check_finite(p, &outputs[i], t)?;
                 for (col, from) in &p.record {
-                    row[*col] = match from {
-                        RecordFrom::Output(o) => outputs[i][*o],
-                        RecordFrom::Input(j) => inputs[i][*j],
-                        RecordFrom::Real(vr) => {
-                            inst.get_reals(&[*vr], &mut scratch)?;
-                            scratch[0]
-                        }
-                        RecordFrom::Integer(name) => f64::from(inst.get_integer(name)?),
-                    };
+                    row[*col] = recorded(inst, p, from, &outputs[i], &inputs[i], false)?;
                 }
             }
             for (i, p) in plan.instances.iter().enumerate() {
@@ -675,19 +585,7 @@ impl CoSimulation {
                     p.after_step.read(inst, &mut outputs[i])?;
                 }
                 for (col, from) in &p.record_after {
-                    row[*col] = match from {
-                        // Read now: a feed-through output is not refreshed after a step.
-                        RecordFrom::Output(o) => {
-                            inst.get_reals(&[p.output_vrs[*o]], &mut scratch)?;
-                            scratch[0]
-                        }
-                        RecordFrom::Input(j) => inputs[i][*j],
-                        RecordFrom::Real(vr) => {
-                            inst.get_reals(&[*vr], &mut scratch)?;
-                            scratch[0]
-                        }
-                        RecordFrom::Integer(name) => f64::from(inst.get_integer(name)?),
-                    };
+                    row[*col] = recorded(inst, p, from, &outputs[i], &inputs[i], true)?;
                 }
             }
             time.push(t);
@@ -712,6 +610,143 @@ impl CoSimulation {
                 .collect(),
         })
     }
+
+    /// Check the experiment and resolve connections, sources and recorded variables.
+    fn plan(&self, experiment: &Experiment) -> Result<Plan, CosimError> {
+        experiment.validate()?;
+        let descriptions: Vec<(&str, &ModelDescription)> = self
+            .instances
+            .iter()
+            .map(|i| (i.name(), i.model_description()))
+            .collect();
+        let record = if self.record.is_empty() {
+            default_record(&descriptions)
+        } else {
+            self.record.clone()
+        };
+        let targets: Vec<VarRef> = self.sources.iter().map(|(r, _)| r.clone()).collect();
+        let mut plan = resolve(&descriptions, &self.connections, &targets, &record)?;
+        let any_function_source = self
+            .sources
+            .iter()
+            .any(|(_, s)| matches!(s, Source::Function(_)));
+        read_after_step(&mut plan, any_function_source);
+        let n = experiment.n_steps;
+        for (r, s) in &self.sources {
+            if let Source::Samples(v) = s {
+                if v.len() < n + 1 {
+                    return Err(CosimError::Experiment {
+                        what: format!(
+                            "the samples driving {r} hold {} values, {} communication points need {}",
+                            v.len(),
+                            n + 1,
+                            n + 1
+                        ),
+                    });
+                }
+            }
+        }
+        Ok(plan)
+    }
+
+    /// Initialise every instance at `t0` and read the outputs that are read after a
+    /// step; returns every instance's output buffer.
+    fn initialise(
+        &mut self,
+        plan: &Plan,
+        experiment: &Experiment,
+    ) -> Result<Vec<Vec<f64>>, CosimError> {
+        let t0 = experiment.start_time;
+        let stop = Some(experiment.stop_time());
+        for inst in &mut self.instances {
+            inst.enter_initialization(t0, stop, experiment.tolerance)?;
+        }
+        for inst in &mut self.instances {
+            inst.exit_initialization()?;
+        }
+        let mut outputs: Vec<Vec<f64>> = plan
+            .instances
+            .iter()
+            .map(|p| vec![0.0; p.output_vrs.len()])
+            .collect();
+        for (i, p) in plan.instances.iter().enumerate() {
+            p.after_step.read(&mut self.instances[i], &mut outputs[i])?;
+        }
+        Ok(outputs)
+    }
+
+    /// Step 1 of the algorithm for instance `i` at `(k, t)`: compute its driven inputs
+    /// from the latest outputs and its sources, check them, and set them.
+    fn drive_inputs(
+        &mut self,
+        plan: &Plan,
+        i: usize,
+        k: usize,
+        t: f64,
+        outputs: &[Vec<f64>],
+        inputs: &mut [f64],
+    ) -> Result<(), CosimError> {
+        let p = &plan.instances[i];
+        for (j, driver) in p.input_drivers.iter().enumerate() {
+            let value = match driver {
+                Driver::Output { instance, output } => outputs[*instance][*output],
+                Driver::Source(s) => {
+                    let view = OutputView {
+                        plans: &plan.instances,
+                        values: outputs,
+                    };
+                    match &mut self.sources[*s].1 {
+                        Source::Constant(v) => *v,
+                        Source::Samples(v) => v[k],
+                        Source::Function(f) => f(k, t, &view),
+                    }
+                }
+            };
+            if !value.is_finite() {
+                let vr = p.input_vrs[j];
+                let name = self.instances[i]
+                    .model_description()
+                    .variables
+                    .iter()
+                    .find(|v| v.value_reference == vr && v.causality == Causality::Input)
+                    .map_or_else(|| format!("vr {vr}"), |v| v.name.clone());
+                return Err(CosimError::NonFinite {
+                    instance: p.name.clone(),
+                    name,
+                    time: t,
+                    value,
+                });
+            }
+            inputs[j] = value;
+        }
+        self.instances[i].set_reals(&p.input_vrs, inputs)
+    }
+}
+
+/// The value of one recorded variable. `after_step`: read after the step, when an
+/// output with feed-through must be read again (it is not refreshed after a step).
+fn recorded(
+    inst: &mut Instance,
+    p: &InstancePlan,
+    from: &RecordFrom,
+    outputs: &[f64],
+    inputs: &[f64],
+    after_step: bool,
+) -> Result<f64, CosimError> {
+    let mut scratch = [0.0];
+    Ok(match from {
+        RecordFrom::Output(o) if after_step => {
+            inst.get_reals(&[p.output_vrs[*o]], &mut scratch)?;
+            scratch[0]
+        }
+        RecordFrom::Output(o) => outputs[*o],
+        RecordFrom::Input(j) => inputs[*j],
+        RecordFrom::Real(vr) => {
+            inst.get_reals(&[*vr], &mut scratch)?;
+            scratch[0]
+        }
+        RecordFrom::Integer(name) => f64::from(inst.get_integer(name)?),
+    })
 }
 
 /// Add to each instance's `after_step` group the feed-through outputs that are read at a
