@@ -9,6 +9,7 @@
 use anyhow::{bail, Context, Result};
 use std::ffi::{c_char, CStr};
 use std::path::{Path, PathBuf};
+use twolink_fmi_schema::{escape_xml as html, PLATFORM};
 use twolink_pipeline::fmus::write_zip;
 
 /// The FMUs this project builds: (model identifier, cargo package).
@@ -63,7 +64,12 @@ pub fn run(args: Args) -> Result<()> {
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
     for (id, _) in selected {
-        let binary = target_dir().join("release").join(format!("lib{id}.so"));
+        // Cargo names a cdylib with the platform's prefix (`lib` but on Windows).
+        let binary = target_dir().join("release").join(format!(
+            "{}{id}.{}",
+            std::env::consts::DLL_PREFIX,
+            PLATFORM.library_extension
+        ));
         let xml = model_description_from_binary(&binary)?;
         check_committed_model_description(id, &xml, args.update_model_description)?;
         let resources = default_resources(id)?;
@@ -92,20 +98,22 @@ fn build_release<'a>(packages: impl Iterator<Item = &'a str>) -> Result<()> {
 
 /// Ask a built FMU binary for the `modelDescription.xml` it was built with.
 pub fn model_description_from_binary(binary: &Path) -> Result<String> {
-    // SAFETY: loading our own cdylib runs no code but Rust's static initialisers; the
-    // symbol has the signature `extern "C" fn() -> *const c_char` (see export_fmi2!).
-    unsafe {
-        let library = libloading::Library::new(binary)
-            .with_context(|| format!("cannot load {}", binary.display()))?;
-        let describe: libloading::Symbol<unsafe extern "C" fn() -> *const c_char> = library
-            .get(b"twolink_model_description_xml\0")
+    // SAFETY: loading our own cdylib runs no code but Rust's static initialisers.
+    let library = unsafe { libloading::Library::new(binary) }
+        .with_context(|| format!("cannot load {}", binary.display()))?;
+    // SAFETY: the symbol has the signature `extern "C" fn() -> *const c_char` (see
+    // export_fmi2!).
+    let describe: libloading::Symbol<unsafe extern "C" fn() -> *const c_char> =
+        unsafe { library.get(b"twolink_model_description_xml\0") }
             .with_context(|| format!("{} is not a twolink FMU binary", binary.display()))?;
-        let ptr = describe();
-        if ptr.is_null() {
-            bail!("{} returned no model description", binary.display());
-        }
-        Ok(CStr::from_ptr(ptr).to_string_lossy().into_owned())
+    // SAFETY: the function takes no arguments and returns a static string (or NULL).
+    let ptr = unsafe { describe() };
+    if ptr.is_null() {
+        bail!("{} returned no model description", binary.display());
     }
+    // SAFETY: non-NULL, NUL-terminated and static in the still-loaded library.
+    let xml = unsafe { CStr::from_ptr(ptr) };
+    Ok(xml.to_string_lossy().into_owned())
 }
 
 fn check_committed_model_description(id: &str, xml: &str, update: bool) -> Result<()> {
@@ -140,7 +148,7 @@ fn default_resources(id: &str) -> Result<Vec<(String, Vec<u8>)>> {
     Ok(vec![("model.json".into(), bytes)])
 }
 
-/// Write an FMI 2.0 archive: `modelDescription.xml`, `binaries/linux64/<id>.so`,
+/// Write an FMI 2.0 archive: `modelDescription.xml`, `binaries/<platform>/<id>.<ext>`,
 /// `documentation/index.html` (the variable table) and `resources/*`. Written to a
 /// temporary file first, so a failure never leaves a partial `.fmu`.
 pub fn write_fmu(
@@ -156,7 +164,7 @@ pub fn write_fmu(
             "modelDescription.xml".into(),
             model_description.as_bytes().to_vec(),
         ),
-        (format!("binaries/linux64/{model_identifier}.so"), so),
+        (PLATFORM.binary_path(model_identifier), so),
         (
             "documentation/index.html".into(),
             documentation_html(model_description)?.into_bytes(),
@@ -194,10 +202,4 @@ fn documentation_html(model_description: &str) -> Result<String> {
         d = html(&md.description),
         g = html(&md.guid),
     ))
-}
-
-fn html(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
 }

@@ -8,25 +8,7 @@ use std::ffi::{c_char, c_uint, c_void, CStr, CString};
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use std::sync::Mutex;
-
-/// The platform folder under `binaries/` (FMI 2.0 §2.4, "binaries/<platform>").
-pub const PLATFORM: &str = if cfg!(all(target_os = "linux", target_pointer_width = "64")) {
-    "linux64"
-} else if cfg!(all(target_os = "windows", target_pointer_width = "64")) {
-    "win64"
-} else if cfg!(target_os = "macos") {
-    "darwin64"
-} else {
-    "linux32"
-};
-
-const LIB_EXT: &str = if cfg!(target_os = "windows") {
-    "dll"
-} else if cfg!(target_os = "macos") {
-    "dylib"
-} else {
-    "so"
-};
+use twolink_fmi_schema::PLATFORM;
 
 extern "C" {
     /// C-variadic logger of `csrc/logger_shim.c`: formats, then calls
@@ -93,89 +75,33 @@ extern "C" fn twolink_cosim_log_message(
     });
 }
 
-type GetReal = unsafe extern "C" fn(
-    sys::fmi2Component,
-    *const sys::fmi2ValueReference,
-    usize,
-    *mut sys::fmi2Real,
-) -> sys::fmi2Status;
-type SetReal = unsafe extern "C" fn(
-    sys::fmi2Component,
-    *const sys::fmi2ValueReference,
-    usize,
-    *const sys::fmi2Real,
-) -> sys::fmi2Status;
-type GetInteger = unsafe extern "C" fn(
-    sys::fmi2Component,
-    *const sys::fmi2ValueReference,
-    usize,
-    *mut sys::fmi2Integer,
-) -> sys::fmi2Status;
-type SetInteger = unsafe extern "C" fn(
-    sys::fmi2Component,
-    *const sys::fmi2ValueReference,
-    usize,
-    *const sys::fmi2Integer,
-) -> sys::fmi2Status;
-type SetBoolean = unsafe extern "C" fn(
-    sys::fmi2Component,
-    *const sys::fmi2ValueReference,
-    usize,
-    *const sys::fmi2Boolean,
-) -> sys::fmi2Status;
-type SetString = unsafe extern "C" fn(
-    sys::fmi2Component,
-    *const sys::fmi2ValueReference,
-    usize,
-    *const sys::fmi2String,
-) -> sys::fmi2Status;
-type Instantiate = unsafe extern "C" fn(
-    sys::fmi2String,
-    sys::fmi2Type,
-    sys::fmi2String,
-    sys::fmi2String,
-    *const sys::fmi2CallbackFunctions,
-    sys::fmi2Boolean,
-    sys::fmi2Boolean,
-) -> sys::fmi2Component;
-type SetupExperiment = unsafe extern "C" fn(
-    sys::fmi2Component,
-    sys::fmi2Boolean,
-    sys::fmi2Real,
-    sys::fmi2Real,
-    sys::fmi2Boolean,
-    sys::fmi2Real,
-) -> sys::fmi2Status;
-type ComponentCall = unsafe extern "C" fn(sys::fmi2Component) -> sys::fmi2Status;
-type DoStep = unsafe extern "C" fn(
-    sys::fmi2Component,
-    sys::fmi2Real,
-    sys::fmi2Real,
-    sys::fmi2Boolean,
-) -> sys::fmi2Status;
-type GetRealStatus = unsafe extern "C" fn(
-    sys::fmi2Component,
-    sys::fmi2StatusKind,
-    *mut sys::fmi2Real,
-) -> sys::fmi2Status;
+/// The function-pointer type inside one of fmi-sys's `Option<fn>` typedefs, so the
+/// master calls each symbol with the standard header's signature and declares none.
+trait Typedef {
+    type Fn: Copy;
+}
+impl<F: Copy> Typedef for Option<F> {
+    type Fn = F;
+}
+type Fn<T> = <T as Typedef>::Fn;
 
 /// The FMI functions this master calls, resolved once at load time (a missing symbol is
 /// an error here, never a panic later). Holds the library so the pointers stay valid.
 struct Functions {
-    instantiate: Instantiate,
-    free_instance: unsafe extern "C" fn(sys::fmi2Component),
-    setup_experiment: SetupExperiment,
-    enter_initialization_mode: ComponentCall,
-    exit_initialization_mode: ComponentCall,
-    terminate: ComponentCall,
-    get_real: GetReal,
-    set_real: SetReal,
-    get_integer: GetInteger,
-    set_integer: SetInteger,
-    set_boolean: SetBoolean,
-    set_string: SetString,
-    do_step: DoStep,
-    get_real_status: Option<GetRealStatus>,
+    instantiate: Fn<sys::fmi2InstantiateTYPE>,
+    free_instance: Fn<sys::fmi2FreeInstanceTYPE>,
+    setup_experiment: Fn<sys::fmi2SetupExperimentTYPE>,
+    enter_initialization_mode: Fn<sys::fmi2EnterInitializationModeTYPE>,
+    exit_initialization_mode: Fn<sys::fmi2ExitInitializationModeTYPE>,
+    terminate: Fn<sys::fmi2TerminateTYPE>,
+    get_real: Fn<sys::fmi2GetRealTYPE>,
+    set_real: Fn<sys::fmi2SetRealTYPE>,
+    get_integer: Fn<sys::fmi2GetIntegerTYPE>,
+    set_integer: Fn<sys::fmi2SetIntegerTYPE>,
+    set_boolean: Fn<sys::fmi2SetBooleanTYPE>,
+    set_string: Fn<sys::fmi2SetStringTYPE>,
+    do_step: Fn<sys::fmi2DoStepTYPE>,
+    get_real_status: Option<Fn<sys::fmi2GetRealStatusTYPE>>,
     _binding: sys::Fmi2Binding,
 }
 
@@ -303,10 +229,7 @@ impl Fmu {
         })?;
         let description =
             ModelDescription::parse(&xml, &format!("{display}: modelDescription.xml"))?;
-        let rel = format!(
-            "binaries/{PLATFORM}/{}.{LIB_EXT}",
-            description.model_identifier
-        );
+        let rel = PLATFORM.binary_path(&description.model_identifier);
         let lib_path = dir.path().join(&rel);
         if !lib_path.is_file() {
             return Err(CosimError::MissingFile {
@@ -387,6 +310,7 @@ impl Fmu {
             state: State::Instantiated,
             _callbacks: callbacks,
             sink,
+            trace: None,
         })
     }
 }
@@ -443,22 +367,42 @@ pub struct Instance {
     state: State,
     _callbacks: Box<sys::fmi2CallbackFunctions>,
     sink: Box<LogSink>,
+    /// The FMI calls made while tracing is on (see [`Instance::trace_calls`]).
+    trace: Option<Vec<FmiCall>>,
+}
+
+/// One traced FMI call: which function, its arguments besides the component, and the
+/// status it returned. Displays as `fmi2DoStep(…) -> fmi2OK`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FmiCall {
+    pub function: &'static str,
+    pub arguments: String,
+    pub status: Status,
+}
+
+impl std::fmt::Display for FmiCall {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}({}) -> {}",
+            self.function, self.arguments, self.status
+        )
+    }
 }
 
 impl Drop for Instance {
     fn drop(&mut self) {
         let f = &self.fmu.shared.functions;
-        // SAFETY: component came from fmi2Instantiate of this library and is freed once.
-        unsafe {
-            match self.state {
-                State::Fatal => return,
-                State::Stepping => {
-                    (f.terminate)(self.component);
-                }
-                _ => {}
+        match self.state {
+            State::Fatal => return,
+            State::Stepping => {
+                // SAFETY: component came from fmi2Instantiate of this library, not freed.
+                unsafe { (f.terminate)(self.component) };
             }
-            (f.free_instance)(self.component);
+            _ => {}
         }
+        // SAFETY: component came from fmi2Instantiate of this library and is freed once.
+        unsafe { (f.free_instance)(self.component) };
     }
 }
 
@@ -494,13 +438,57 @@ impl Instance {
             })
     }
 
+    /// Record every FMI call from now on (`true`) with its arguments and status, like
+    /// fmpy's `logFMICalls`; `false` stops and discards the record.
+    pub fn trace_calls(&mut self, on: bool) {
+        self.trace = on.then(Vec::new);
+    }
+
+    /// The FMI calls made since [`Self::trace_calls`] was turned on, in order.
+    pub fn traced_calls(&self) -> &[FmiCall] {
+        self.trace.as_deref().unwrap_or(&[])
+    }
+
+    /// Every FMI call on a live instance goes through here: `raw` makes the call with
+    /// the function table and the component, and the call is recorded when tracing is
+    /// on (`arguments` is formatted only then).
+    fn traced(
+        &mut self,
+        function: &'static str,
+        arguments: impl FnOnce() -> String,
+        raw: impl FnOnce(&Functions, sys::fmi2Component) -> sys::fmi2Status,
+    ) -> Status {
+        let fmu = self.fmu.clone();
+        let status = Status::from_raw(raw(&fmu.shared.functions, self.component));
+        if let Some(trace) = &mut self.trace {
+            trace.push(FmiCall {
+                function,
+                arguments: arguments(),
+                status,
+            });
+        }
+        status
+    }
+
+    /// [`Self::traced`], then the status checked: anything but OK/Warning is an error.
+    fn call(
+        &mut self,
+        function: &'static str,
+        time: Option<f64>,
+        arguments: impl FnOnce() -> String,
+        raw: impl FnOnce(&Functions, sys::fmi2Component) -> sys::fmi2Status,
+    ) -> Result<(), CosimError> {
+        let status = self.traced(function, arguments, raw);
+        self.check(function, status, time)
+    }
+
     fn check(
         &mut self,
         function: &'static str,
-        raw: sys::fmi2Status,
+        status: Status,
         time: Option<f64>,
     ) -> Result<(), CosimError> {
-        match Status::from_raw(raw) {
+        match status {
             Status::Ok | Status::Warning => Ok(()),
             status => {
                 self.state = if status == Status::Fatal {
@@ -516,6 +504,26 @@ impl Instance {
                     log: self.log_text(),
                 })
             }
+        }
+    }
+
+    /// A batch call needs one value per value reference; the FMU would read or write
+    /// past the shorter buffer otherwise.
+    fn check_lengths(
+        &self,
+        function: &'static str,
+        references: usize,
+        values: usize,
+    ) -> Result<(), CosimError> {
+        if references == values {
+            Ok(())
+        } else {
+            Err(CosimError::BufferLength {
+                instance: self.name.clone(),
+                function,
+                references,
+                values,
+            })
         }
     }
 
@@ -570,40 +578,37 @@ impl Instance {
             });
         }
         self.ensure_usable("fmi2Set*")?;
-        let f = &self.fmu.shared.functions;
         let vr = [var.value_reference];
-        // SAFETY: one value reference and one value of the declared type.
-        let (function, raw) = unsafe {
-            match value {
-                Value::Real(v) => (
-                    "fmi2SetReal",
-                    (f.set_real)(self.component, vr.as_ptr(), 1, v),
-                ),
-                Value::Integer(v) => (
-                    "fmi2SetInteger",
-                    (f.set_integer)(self.component, vr.as_ptr(), 1, v),
-                ),
-                Value::Boolean(v) => {
-                    let b = sys::fmi2Boolean::from(*v);
-                    (
-                        "fmi2SetBoolean",
-                        (f.set_boolean)(self.component, vr.as_ptr(), 1, &b),
-                    )
-                }
-                Value::String(s) => {
-                    let c = CString::new(s.as_str()).map_err(|_| CosimError::NulInString {
-                        instance: self.name.clone(),
-                        name: name.to_string(),
-                    })?;
-                    let p = c.as_ptr();
-                    (
-                        "fmi2SetString",
-                        (f.set_string)(self.component, vr.as_ptr(), 1, &p),
-                    )
-                }
+        let arguments = || format!("vr=[{}], value=[{value:?}]", vr[0]);
+        match value {
+            Value::Real(v) => self.call("fmi2SetReal", None, arguments, |f, c| {
+                // SAFETY: one value reference and one value of the declared type.
+                unsafe { (f.set_real)(c, vr.as_ptr(), 1, v) }
+            }),
+            Value::Integer(v) => self.call("fmi2SetInteger", None, arguments, |f, c| {
+                // SAFETY: one value reference and one value of the declared type.
+                unsafe { (f.set_integer)(c, vr.as_ptr(), 1, v) }
+            }),
+            Value::Boolean(v) => {
+                let b = sys::fmi2Boolean::from(*v);
+                self.call("fmi2SetBoolean", None, arguments, |f, c| {
+                    // SAFETY: one value reference and one value of the declared type.
+                    unsafe { (f.set_boolean)(c, vr.as_ptr(), 1, &b) }
+                })
             }
-        };
-        self.check(function, raw, None)
+            Value::String(s) => {
+                let text = CString::new(s.as_str()).map_err(|_| CosimError::NulInString {
+                    instance: self.name.clone(),
+                    name: name.to_string(),
+                })?;
+                let p = text.as_ptr();
+                self.call("fmi2SetString", None, arguments, |f, c| {
+                    // SAFETY: one value reference and one NUL-terminated string that
+                    // outlives the call.
+                    unsafe { (f.set_string)(c, vr.as_ptr(), 1, &p) }
+                })
+            }
+        }
     }
 
     /// Set a variable from text, parsed as the variable's declared type (Real: any f64
@@ -667,38 +672,52 @@ impl Instance {
         let vr = [var.value_reference];
         let mut out = [0];
         self.ensure_usable("fmi2GetInteger")?;
-        let f = &self.fmu.shared.functions;
-        // SAFETY: buffers of matching length.
-        let raw = unsafe { (f.get_integer)(self.component, vr.as_ptr(), 1, out.as_mut_ptr()) };
-        self.check("fmi2GetInteger", raw, None)?;
+        self.call(
+            "fmi2GetInteger",
+            None,
+            || format!("vr={vr:?}"),
+            |f, c| {
+                // SAFETY: buffers of matching length.
+                unsafe { (f.get_integer)(c, vr.as_ptr(), 1, out.as_mut_ptr()) }
+            },
+        )?;
         Ok(out[0])
     }
 
     /// `fmi2GetReal` on a batch of value references (`out.len() == vrs.len()`).
     pub fn get_reals(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), CosimError> {
-        assert_eq!(vrs.len(), out.len(), "get_reals buffer length");
+        self.check_lengths("fmi2GetReal", vrs.len(), out.len())?;
         if vrs.is_empty() {
             return Ok(());
         }
         self.ensure_usable("fmi2GetReal")?;
-        let f = &self.fmu.shared.functions;
-        // SAFETY: buffers of matching length.
-        let raw =
-            unsafe { (f.get_real)(self.component, vrs.as_ptr(), vrs.len(), out.as_mut_ptr()) };
-        self.check("fmi2GetReal", raw, None)
+        self.call(
+            "fmi2GetReal",
+            None,
+            || format!("vr={vrs:?}"),
+            |f, c| {
+                // SAFETY: buffers of matching length.
+                unsafe { (f.get_real)(c, vrs.as_ptr(), vrs.len(), out.as_mut_ptr()) }
+            },
+        )
     }
 
     /// `fmi2SetReal` on a batch of value references (`values.len() == vrs.len()`).
     pub fn set_reals(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), CosimError> {
-        assert_eq!(vrs.len(), values.len(), "set_reals buffer length");
+        self.check_lengths("fmi2SetReal", vrs.len(), values.len())?;
         if vrs.is_empty() {
             return Ok(());
         }
         self.ensure_usable("fmi2SetReal")?;
-        let f = &self.fmu.shared.functions;
-        // SAFETY: buffers of matching length.
-        let raw = unsafe { (f.set_real)(self.component, vrs.as_ptr(), vrs.len(), values.as_ptr()) };
-        self.check("fmi2SetReal", raw, None)
+        self.call(
+            "fmi2SetReal",
+            None,
+            || format!("vr={vrs:?}, value={values:?}"),
+            |f, c| {
+                // SAFETY: buffers of matching length.
+                unsafe { (f.set_real)(c, vrs.as_ptr(), vrs.len(), values.as_ptr()) }
+            },
+        )
     }
 
     /// `fmi2SetupExperiment` + `fmi2EnterInitializationMode`.
@@ -709,23 +728,33 @@ impl Instance {
         tolerance: Option<f64>,
     ) -> Result<(), CosimError> {
         self.ensure_usable("fmi2SetupExperiment")?;
-        let f = &self.fmu.shared.functions;
-        // SAFETY: plain values.
-        let raw = unsafe {
-            (f.setup_experiment)(
-                self.component,
-                i32::from(tolerance.is_some()),
-                tolerance.unwrap_or(0.0),
-                start_time,
-                i32::from(stop_time.is_some()),
-                stop_time.unwrap_or(0.0),
-            )
-        };
-        self.check("fmi2SetupExperiment", raw, Some(start_time))?;
-        let f = &self.fmu.shared.functions;
-        // SAFETY: valid component.
-        let raw = unsafe { (f.enter_initialization_mode)(self.component) };
-        self.check("fmi2EnterInitializationMode", raw, Some(start_time))?;
+        self.call(
+            "fmi2SetupExperiment",
+            Some(start_time),
+            || format!("tolerance={tolerance:?}, startTime={start_time:?}, stopTime={stop_time:?}"),
+            |f, c| {
+                // SAFETY: a live component and plain values.
+                unsafe {
+                    (f.setup_experiment)(
+                        c,
+                        i32::from(tolerance.is_some()),
+                        tolerance.unwrap_or(0.0),
+                        start_time,
+                        i32::from(stop_time.is_some()),
+                        stop_time.unwrap_or(0.0),
+                    )
+                }
+            },
+        )?;
+        self.call(
+            "fmi2EnterInitializationMode",
+            Some(start_time),
+            String::new,
+            |f, c| {
+                // SAFETY: a live component.
+                unsafe { (f.enter_initialization_mode)(c) }
+            },
+        )?;
         self.state = State::Initialization;
         Ok(())
     }
@@ -733,10 +762,10 @@ impl Instance {
     /// `fmi2ExitInitializationMode`.
     pub fn exit_initialization(&mut self) -> Result<(), CosimError> {
         self.ensure_usable("fmi2ExitInitializationMode")?;
-        let f = &self.fmu.shared.functions;
-        // SAFETY: valid component.
-        let raw = unsafe { (f.exit_initialization_mode)(self.component) };
-        self.check("fmi2ExitInitializationMode", raw, None)?;
+        self.call("fmi2ExitInitializationMode", None, String::new, |f, c| {
+            // SAFETY: a live component.
+            unsafe { (f.exit_initialization_mode)(c) }
+        })?;
         self.state = State::Stepping;
         Ok(())
     }
@@ -749,24 +778,35 @@ impl Instance {
     /// master) become [`CosimError::Call`]. Both carry the FMU's log.
     pub fn do_step(&mut self, time: f64, step: f64) -> Result<(), CosimError> {
         self.ensure_usable("fmi2DoStep")?;
-        let f = &self.fmu.shared.functions;
-        // SAFETY: valid component.
-        let raw = unsafe { (f.do_step)(self.component, time, step, 1) };
-        match Status::from_raw(raw) {
+        let status = self.traced(
+            "fmi2DoStep",
+            || format!("currentCommunicationPoint={time:?}, communicationStepSize={step:?}, noSetFMUStatePriorToCurrentPoint=1"),
+            |f, c| {
+                // SAFETY: a live component and plain values.
+                unsafe { (f.do_step)(c, time, step, 1) }
+            },
+        );
+        match status {
             Status::Ok | Status::Warning => Ok(()),
             Status::Discard => {
                 let mut last = None;
-                if let Some(get_real_status) = f.get_real_status {
+                if let Some(get_real_status) = self.fmu.shared.functions.get_real_status {
                     let mut t = f64::NAN;
-                    // SAFETY: one output value.
-                    let s = unsafe {
-                        get_real_status(
-                            self.component,
-                            sys::fmi2StatusKind_fmi2LastSuccessfulTime,
-                            &mut t,
-                        )
-                    };
-                    if Status::from_raw(s) == Status::Ok && t.is_finite() {
+                    let s = self.traced(
+                        "fmi2GetRealStatus",
+                        || "s=fmi2LastSuccessfulTime".to_string(),
+                        |_, c| {
+                            // SAFETY: a live component and one output value.
+                            unsafe {
+                                get_real_status(
+                                    c,
+                                    sys::fmi2StatusKind_fmi2LastSuccessfulTime,
+                                    &mut t,
+                                )
+                            }
+                        },
+                    );
+                    if s == Status::Ok && t.is_finite() {
                         last = Some(t);
                     }
                 }
@@ -779,7 +819,7 @@ impl Instance {
                     log: self.log_text(),
                 })
             }
-            _ => self.check("fmi2DoStep", raw, Some(time)),
+            _ => self.check("fmi2DoStep", status, Some(time)),
         }
     }
 
@@ -788,10 +828,10 @@ impl Instance {
         if self.state != State::Stepping {
             return Ok(());
         }
-        let f = &self.fmu.shared.functions;
-        // SAFETY: valid component.
-        let raw = unsafe { (f.terminate)(self.component) };
-        self.check("fmi2Terminate", raw, None)?;
+        self.call("fmi2Terminate", None, String::new, |f, c| {
+            // SAFETY: a live component.
+            unsafe { (f.terminate)(c) }
+        })?;
         self.state = State::Terminated;
         Ok(())
     }
@@ -829,7 +869,10 @@ mod tests {
                 1i32,
                 c"NaN".as_ptr(),
                 7u32,
-            );
+            )
+        };
+        // SAFETY: calling the shim as an FMU would, with valid C strings.
+        unsafe {
             twolink_cosim_logger(
                 env_b,
                 c"mpc".as_ptr(),
@@ -837,15 +880,18 @@ mod tests {
                 c"logAll".as_ptr(),
                 c"%s".as_ptr(),
                 long_c.as_ptr(),
-            );
+            )
+        };
+        // SAFETY: calling the shim as an FMU would, with valid C strings.
+        unsafe {
             twolink_cosim_logger(
                 std::ptr::null_mut(),
                 c"none".as_ptr(),
                 0,
                 c"x".as_ptr(),
                 c"dropped".as_ptr(),
-            );
-        }
+            )
+        };
         let la = a.messages.lock().unwrap().clone();
         let lb = b.messages.lock().unwrap().clone();
         assert_eq!(
@@ -894,9 +940,6 @@ mod tests {
         .unwrap();
         zip.finish().unwrap();
         let err = Fmu::load(&p).err().unwrap().to_string();
-        assert!(
-            err.contains(&format!("binaries/{PLATFORM}/nobin.{LIB_EXT}")),
-            "{err}"
-        );
+        assert!(err.contains(&PLATFORM.binary_path("nobin")), "{err}");
     }
 }

@@ -33,7 +33,8 @@ fn mock_fmu(dir: &Path, xml: &str) -> PathBuf {
     let opts = zip::write::SimpleFileOptions::default();
     zip.start_file("modelDescription.xml", opts).unwrap();
     zip.write_all(xml.as_bytes()).unwrap();
-    zip.start_file("binaries/linux64/mock.so", opts).unwrap();
+    zip.start_file(twolink_fmi_schema::PLATFORM.binary_path("mock"), opts)
+        .unwrap();
     zip.write_all(&std::fs::read(so).unwrap()).unwrap();
     zip.finish().unwrap();
     path
@@ -203,4 +204,55 @@ fn instantiation_and_call_errors_carry_the_log() {
     // After an error the instance refuses further calls instead of calling the FMU.
     let err = a.get_real("y").unwrap_err().to_string();
     assert!(err.contains("error state"), "{err}");
+}
+
+#[test]
+fn mismatched_batch_buffers_are_an_error_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let fmu = Fmu::load(&mock_fmu(dir.path(), XML)).unwrap();
+    let mut a = fmu.instantiate("a", false).unwrap();
+    let mut out = [0.0; 1];
+    assert!(matches!(
+        a.get_reals(&[1, 2], &mut out),
+        Err(CosimError::BufferLength {
+            references: 2,
+            values: 1,
+            ..
+        })
+    ));
+    let err = a.set_reals(&[0], &[1.0, 2.0]).unwrap_err().to_string();
+    assert!(err.contains("fmi2SetReal on a: 2 values for 1"), "{err}");
+    // Nothing was called, so the instance is still usable.
+    a.set_reals(&[0], &[1.0]).unwrap();
+}
+
+#[test]
+fn traced_calls_name_the_function_arguments_and_status() {
+    let dir = tempfile::tempdir().unwrap();
+    let fmu = Fmu::load(&mock_fmu(dir.path(), XML)).unwrap();
+    let mut a = fmu.instantiate("a", false).unwrap();
+    a.set_real("gain", 2.0).unwrap();
+    assert!(a.traced_calls().is_empty(), "tracing is off by default");
+    a.trace_calls(true);
+    a.enter_initialization(0.0, Some(1.0), None).unwrap();
+    a.exit_initialization().unwrap();
+    a.set_reals(&[0], &[1.5]).unwrap();
+    a.do_step(0.0, 0.1).unwrap();
+    assert!(a.do_step(0.1, 0.2).is_err());
+    let trace: Vec<String> = a.traced_calls().iter().map(|c| c.to_string()).collect();
+    assert_eq!(
+        trace,
+        [
+            "fmi2SetupExperiment(tolerance=None, startTime=0.0, stopTime=Some(1.0)) -> fmi2OK",
+            "fmi2EnterInitializationMode() -> fmi2OK",
+            "fmi2ExitInitializationMode() -> fmi2OK",
+            "fmi2SetReal(vr=[0], value=[1.5]) -> fmi2OK",
+            "fmi2DoStep(currentCommunicationPoint=0.0, communicationStepSize=0.1, \
+             noSetFMUStatePriorToCurrentPoint=1) -> fmi2OK",
+            "fmi2DoStep(currentCommunicationPoint=0.1, communicationStepSize=0.2, \
+             noSetFMUStatePriorToCurrentPoint=1) -> fmi2Error",
+        ]
+    );
+    a.trace_calls(false);
+    assert!(a.traced_calls().is_empty());
 }

@@ -2,13 +2,20 @@
 //! `export_fmi2!` into this test binary and driven through the `extern "C"` symbols,
 //! with a real C-variadic logger (fmi-sys's shim) capturing what the FMU says.
 
+// These tests play the host: every FMI call goes through an `extern "C"` declaration
+// with arguments the test itself builds (valid C strings, buffers of the stated length,
+// pointers from fmi2Instantiate), so one argument covers every block here.
+#![allow(
+    clippy::undocumented_unsafe_blocks,
+    clippy::multiple_unsafe_ops_per_block
+)]
+
 use serde::{Deserialize, Serialize};
 use std::ffi::{c_char, CStr, CString};
 use std::sync::Mutex;
 use twolink_fmi2::sys::*;
 use twolink_fmi2::{
     DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo, ValueReference,
-    Variable,
 };
 
 /// A first-order lag `dx/dt = (u - x) / tau`, solved exactly, with a `panic_now` input
@@ -22,24 +29,16 @@ struct Lag {
     label: String,
 }
 
-const VR_X: ValueReference = 0;
-const VR_U: ValueReference = 1;
-const VR_TAU: ValueReference = 2;
-const VR_PANIC: ValueReference = 3;
-const VR_LABEL: ValueReference = 0; // String vrs are a separate namespace
-
-static VARIABLES: &[Variable] = &[
-    Variable::real("x", VR_X).output().describe("state"),
-    Variable::real("u", VR_U).input().start(0.0),
-    Variable::real("tau", VR_TAU)
-        .parameter()
-        .start(2.0)
-        .min(1e-6),
-    Variable::real("panic_now", VR_PANIC).input().start(0.0),
-    Variable::string("label", VR_LABEL)
-        .parameter()
-        .start_string("lag"),
-];
+twolink_fmi2::fmi2_variables! {
+    static VARIABLES: Lag;
+    VR_X = 0 real("x") { .output().describe("state") } field(x),
+    VR_U = 1 real("u") { .input().start(0.0) } field(u),
+    VR_TAU = 2 real("tau") { .parameter().start(2.0).min(1e-6) } field(tau),
+    VR_PANIC = 3 real("panic_now") { .input().start(0.0) } field(panic_now),
+    // String value references are a separate namespace.
+    VR_LABEL = 0 string("label") { .parameter().start_string("lag") } field(label),
+}
+use vr::*;
 
 static INFO: ModelInfo = ModelInfo {
     model_identifier: "lag",
@@ -65,30 +64,6 @@ impl Model for Lag {
             panic_now: 0.0,
             label: String::new(),
         })
-    }
-    fn get_real(&self, vr: ValueReference) -> f64 {
-        match vr {
-            VR_X => self.x,
-            VR_U => self.u,
-            VR_TAU => self.tau,
-            _ => self.panic_now,
-        }
-    }
-    fn set_real(&mut self, vr: ValueReference, value: f64) -> Result<(), FmuError> {
-        match vr {
-            VR_U => self.u = value,
-            VR_TAU => self.tau = value,
-            VR_PANIC => self.panic_now = value,
-            _ => return Err(FmuError::error("not settable")),
-        }
-        Ok(())
-    }
-    fn get_string(&self, _: ValueReference) -> String {
-        self.label.clone()
-    }
-    fn set_string(&mut self, _: ValueReference, value: &str) -> Result<(), FmuError> {
-        self.label = value.to_string();
-        Ok(())
     }
     fn exit_initialization_mode(
         &mut self,
@@ -334,6 +309,55 @@ fn null_pointers_are_refused_not_dereferenced() {
             fmi2GetReal(fmu.c, std::ptr::null(), 0, std::ptr::null_mut()),
             0
         );
+    }
+}
+
+#[test]
+fn a_foreign_pointer_is_refused_without_being_read() {
+    // Unmapped addresses: reading through either would crash the test, so an fmi2Error
+    // here shows the pointer was compared with the registry, not dereferenced.
+    for address in [0x1000_usize, 0x7] {
+        let foreign = address as fmi2Component;
+        let mut v = 0.0;
+        let vr: ValueReference = VR_X;
+        unsafe {
+            assert_eq!(fmi2DoStep(foreign, 0.0, 0.1, 1), ERROR);
+            assert_eq!(fmi2EnterInitializationMode(foreign), ERROR);
+            assert_eq!(fmi2GetReal(foreign, &vr, 1, &mut v), ERROR);
+            assert_eq!(fmi2Reset(foreign), ERROR);
+            fmi2FreeInstance(foreign);
+        }
+    }
+    // A live instance's address is not a pass for something else at another address.
+    let fmu = Fmu::new("neighbour");
+    let inside = fmu.c.cast::<u8>().wrapping_add(8).cast();
+    assert_eq!(unsafe { fmi2EnterInitializationMode(inside) }, ERROR);
+    fmu.init();
+}
+
+#[test]
+fn a_freed_instance_is_refused() {
+    let callbacks = Box::new(callbacks());
+    let guid = CString::new(INFO.guid()).unwrap();
+    let c = unsafe {
+        fmi2Instantiate(
+            c"freed".as_ptr(),
+            fmi2Type_fmi2CoSimulation,
+            guid.as_ptr(),
+            std::ptr::null(),
+            &*callbacks,
+            0,
+            0,
+        )
+    };
+    assert!(!c.is_null());
+    unsafe {
+        assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), 0);
+        fmi2FreeInstance(c);
+        // The memory is gone: every call, a second free included, is refused.
+        assert_eq!(fmi2EnterInitializationMode(c), ERROR);
+        assert_eq!(fmi2DoStep(c, 0.0, 0.1, 1), ERROR);
+        fmi2FreeInstance(c);
     }
 }
 
