@@ -134,6 +134,21 @@ fn the_mpc_fmu_reads_back_the_pipeline_settings() {
     mpc.exit_initialization().unwrap();
 }
 
+/// Run a freshly copied binary. While the copy's write descriptor is briefly inherited
+/// by a process another test thread is forking, exec fails with ETXTBSY ("Text file
+/// busy"); that race is the test harness's, so retry it.
+fn output(command: &mut Command) -> std::process::Output {
+    for _ in 0..100 {
+        match command.output() {
+            Err(e) if e.kind() == std::io::ErrorKind::ExecutableFileBusy => {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            result => return result.unwrap(),
+        }
+    }
+    panic!("the copied binary stayed busy for 2 s");
+}
+
 /// The binary copied out of the target directory, as `cargo install` would put it.
 fn installed_twolink(dir: &Path) -> PathBuf {
     let bin = dir.join("bin");
@@ -147,12 +162,12 @@ fn installed_twolink(dir: &Path) -> PathBuf {
 fn an_installed_binary_without_fmus_says_what_to_do() {
     let dir = tempfile::tempdir().unwrap();
     let exe = installed_twolink(dir.path());
-    let out = Command::new(&exe)
-        .current_dir(dir.path())
-        .env_remove("TWOLINK_FMU_DIR")
-        .args(["paper", "--out", "paper", "--samples", "2001"])
-        .output()
-        .unwrap();
+    let out = output(
+        Command::new(&exe)
+            .current_dir(dir.path())
+            .env_remove("TWOLINK_FMU_DIR")
+            .args(["paper", "--out", "paper", "--samples", "2001"]),
+    );
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("twolink_plant.fmu not found"), "{err}");
@@ -162,12 +177,12 @@ fn an_installed_binary_without_fmus_says_what_to_do() {
     assert!(!dir.path().join("paper").exists(), "nothing written");
 
     // A TWOLINK_FMU_DIR without the FMUs is named, not skipped.
-    let out = Command::new(&exe)
-        .current_dir(dir.path())
-        .env("TWOLINK_FMU_DIR", dir.path())
-        .args(["simulate", "--steps", "5", "-o", "x.csv"])
-        .output()
-        .unwrap();
+    let out = output(
+        Command::new(&exe)
+            .current_dir(dir.path())
+            .env("TWOLINK_FMU_DIR", dir.path())
+            .args(["simulate", "--steps", "5", "-o", "x.csv"]),
+    );
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -184,12 +199,12 @@ fn an_installed_binary_runs_with_twolink_fmu_dir() {
     fmu("twolink_plant");
     let dir = tempfile::tempdir().unwrap();
     let exe = installed_twolink(dir.path());
-    let out = Command::new(&exe)
-        .current_dir(dir.path())
-        .env("TWOLINK_FMU_DIR", fmu_dir())
-        .args(["simulate", "--steps", "5", "-o", "x.csv"])
-        .output()
-        .unwrap();
+    let out = output(
+        Command::new(&exe)
+            .current_dir(dir.path())
+            .env("TWOLINK_FMU_DIR", fmu_dir())
+            .args(["simulate", "--steps", "5", "-o", "x.csv"]),
+    );
     assert!(
         out.status.success(),
         "{}",

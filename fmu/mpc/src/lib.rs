@@ -462,13 +462,25 @@ impl ControllerFmu {
             return Ok(());
         }
         let restore = self.pending.take().map(|p| p.state_before);
-        let sample = self.samples_done;
         let mpc = self.controller()?;
         if let Some(state) = restore {
             mpc.set_state(state)
                 .map_err(|e| FmuError::error(format!("controller state: {e}")))?;
         }
         let state_before = mpc.state().clone();
+        self.run_sample(log)?;
+        self.pending = Some(Pending {
+            inputs,
+            state_before,
+        });
+        Ok(())
+    }
+
+    /// One controller sample on the current inputs: the estimator advances and the move
+    /// becomes the output.
+    fn run_sample(&mut self, log: &Logger) -> Result<(), FmuError> {
+        let (inputs, sample) = (self.inputs, self.samples_done);
+        let mpc = self.controller()?;
         let step = mpc
             .step(&inputs[..2], &inputs[2..])
             .map_err(|e| FmuError::error(e.to_string()))?;
@@ -477,10 +489,6 @@ impl ControllerFmu {
         }
         self.mpc_state = Some(mpc.state().clone());
         self.show(&step);
-        self.pending = Some(Pending {
-            inputs,
-            state_before,
-        });
         Ok(())
     }
 }
@@ -586,16 +594,7 @@ impl Model for ControllerFmu {
         let mut predicted = inside;
         if !sample_at_start {
             // The inputs held over this step are newer than the last sample: measure.
-            let sample = self.samples_done;
-            let inputs = self.inputs;
-            let mpc = self.controller()?;
-            let step = mpc
-                .step(&inputs[..2], &inputs[2..])
-                .map_err(|e| FmuError::error(e.to_string()))?;
-            if let Some(warning) = &step.warning {
-                log.warning(&format!("sample {sample}: {warning}"));
-            }
-            self.show(&step);
+            self.run_sample(log)?;
             predicted -= 1;
         }
         let mpc = self.controller()?;

@@ -171,36 +171,21 @@ impl MpcSettings {
                 })
             }
         };
-        for (field, v, n) in [
-            ("input_scale", &self.input_scale, nu),
-            ("output_scale", &self.output_scale, ny),
+        // Scale factors divide: > 0; weights may be 0.
+        for (field, v, n, zero_allowed) in [
+            ("input_scale", &self.input_scale, nu, false),
+            ("output_scale", &self.output_scale, ny, false),
+            ("output_weights", &self.output_weights, ny, true),
+            ("input_weights", &self.input_weights, nu, true),
+            ("input_rate_weights", &self.input_rate_weights, nu, true),
         ] {
             len(field, v, n)?;
-            if let Some((i, s)) = v
-                .iter()
-                .enumerate()
-                .find(|(_, s)| !(s.is_finite() && **s > 0.0))
-            {
+            let ok = |w: f64| w.is_finite() && (w > 0.0 || (zero_allowed && w == 0.0));
+            if let Some((i, w)) = v.iter().enumerate().find(|(_, w)| !ok(**w)) {
+                let rule = if zero_allowed { "≥ 0" } else { "> 0" };
                 return Err(bad(
                     field,
-                    format!("entry {i} = {s} must be finite and > 0"),
-                ));
-            }
-        }
-        for (field, v, n) in [
-            ("output_weights", &self.output_weights, ny),
-            ("input_weights", &self.input_weights, nu),
-            ("input_rate_weights", &self.input_rate_weights, nu),
-        ] {
-            len(field, v, n)?;
-            if let Some((i, w)) = v
-                .iter()
-                .enumerate()
-                .find(|(_, w)| !(w.is_finite() && **w >= 0.0))
-            {
-                return Err(bad(
-                    field,
-                    format!("entry {i} = {w} must be finite and ≥ 0"),
+                    format!("entry {i} = {w} must be finite and {rule}"),
                 ));
             }
         }
