@@ -201,10 +201,11 @@ struct Condensed {
 /// (`j < Nu`; `u_j = u_(Nu−1)` afterwards). Hence (C1) is `zᵀHz + 2gᵀz + c₀ + ρ_ε ε²`:
 ///
 /// ```text
-/// H = SᵀQ_yS + Tᵀ(M⊗Q_u)T + I⊗Q_Δu,     g = SᵀQ_y(f − 1⊗r) + Tᵀ(M⊗Q_u)(1⊗(u[k−1] − u_t))
+/// H = SᵀQ_yS + Tᵀ(M⊗Q_u)T + I⊗Q_Δu,     g = SᵀQ_y(f − R) + Tᵀ(M⊗Q_u)(1⊗(u[k−1] − u_t))
 /// ```
 ///
-/// with `T` block lower-triangular ones and `M = diag(1, …, 1, Np − Nu + 1)` counting how
+/// with `R = [r[k+1]; …; r[k+Np]]` the reference over the horizon (the current one held
+/// without preview), `T` block lower-triangular ones and `M = diag(1, …, 1, Np − Nu + 1)` counting how
 /// often each move is applied. Clarabel gets `P = 2H/σ` (upper triangle) and `q = 2g/σ`, `σ = max diag H`;
 /// only `q` and `b` change per sample. Bounds: `u_min ≤ u_j ≤ u_max` and
 /// `Δu_min ≤ Δu_j ≤ Δu_max` for `j < Nu` — exactly the horizon's constraints, since
@@ -569,7 +570,7 @@ impl Mpc {
         // Build the solver once, on data of the nominal operating point.
         let x0 = DVector::zeros(mpc.kalman.n());
         let u0 = mpc.model.u0.clone();
-        let r0 = mpc.model.y0.clone();
+        let r0 = mpc.reference_stack(mpc.model.y0.as_slice());
         mpc.fill_qp_data(&x0, &u0, &r0);
         mpc.solver = Some(mpc.fresh_solver()?);
         Ok(mpc)
@@ -597,6 +598,7 @@ impl Mpc {
         u_last: &DVector<f64>,
         r: &DVector<f64>,
     ) -> (DVector<f64>, f64, DVector<f64>) {
+        debug_assert_eq!(r.len(), self.model.ny() * self.settings.prediction_horizon);
         let (nu, ny) = (self.model.nu(), self.model.ny());
         let np = self.settings.prediction_horizon;
         let nc = self.settings.control_horizon;
@@ -610,7 +612,7 @@ impl Mpc {
         let mut e = f.clone();
         for t in 0..np {
             for i in 0..ny {
-                e[t * ny + i] -= r[i];
+                e[t * ny + i] -= r[t * ny + i];
             }
         }
         let qe = e.component_mul(&qp.qy);
@@ -651,8 +653,25 @@ impl Mpc {
     /// a non-finite value in `measured_y` or `reference`.
     pub fn step(&mut self, measured_y: &[f64], reference: &[f64]) -> Result<MpcStep, MpcError> {
         let ny = self.model.ny();
+        check_vec("reference", reference, &self.model.outputs, ny)?;
+        self.step_with_preview(measured_y, reference)
+    }
+
+    /// One controller sample with reference preview (MATLAB's signal previewing):
+    /// `reference` holds the rows `r[k+1], r[k+2], …` of the absolute reference, `ny`
+    /// values each, row after row. Row `i` is the target of the prediction `y[k+i]`;
+    /// with fewer than `Np` rows the last one is held to the end of the horizon (as
+    /// `mpcmove` does), rows beyond `Np` are ignored. One row is exactly [`Mpc::step`].
+    /// Errors (nothing changes) on a length that is not a positive multiple of `ny` or a
+    /// non-finite value.
+    pub fn step_with_preview(
+        &mut self,
+        measured_y: &[f64],
+        reference: &[f64],
+    ) -> Result<MpcStep, MpcError> {
+        let ny = self.model.ny();
         let y = check_vec("measured_y", measured_y, &self.model.outputs, ny)?;
-        let r = check_vec("reference", reference, &self.model.outputs, ny)?;
+        let r = self.checked_reference_stack(reference)?;
         let x_pred = DVector::from_column_slice(&self.state.x_predicted);
         let x_filt = self.kalman.correct(&x_pred, &(y - &self.model.y0));
         let u_last = DVector::from_column_slice(&self.state.u_last);
@@ -666,8 +685,9 @@ impl Mpc {
     }
 
     /// The move for a given filtered augmented estimate `x[k|k]` (length `nx + ny`),
-    /// last applied absolute input and reference, without touching the estimator or the
-    /// stored state: the QP alone (used to check it against an independent solution).
+    /// last applied absolute input and reference rows (as in [`Mpc::step_with_preview`];
+    /// one row = held), without touching the estimator or the stored state: the QP alone
+    /// (used to check it against an independent solution).
     pub fn compute_move(
         &mut self,
         x_filtered: &[f64],
@@ -676,8 +696,46 @@ impl Mpc {
     ) -> Result<MpcStep, MpcError> {
         let x = check_vec("x_filtered", x_filtered, &[], self.kalman.n())?;
         let u = check_vec("u_last", u_last, &self.model.inputs, self.model.nu())?;
-        let r = check_vec("reference", reference, &self.model.outputs, self.model.ny())?;
+        let r = self.checked_reference_stack(reference)?;
         Ok(self.solve_move(&x, &u, &r))
+    }
+
+    /// Validate reference rows (a positive multiple of `ny`, finite) and stack them over
+    /// the horizon.
+    fn checked_reference_stack(&self, reference: &[f64]) -> Result<DVector<f64>, MpcError> {
+        let ny = self.model.ny();
+        if reference.is_empty() || reference.len() % ny != 0 {
+            return Err(MpcError::Dimension {
+                what: "reference (rows of one value per output)",
+                expected: ny * self.settings.prediction_horizon,
+                found: reference.len(),
+            });
+        }
+        if let Some((index, &value)) = reference.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return Err(MpcError::NonFinite {
+                what: "reference",
+                index,
+                name: self
+                    .model
+                    .outputs
+                    .get(index % ny)
+                    .cloned()
+                    .unwrap_or_default(),
+                value,
+            });
+        }
+        Ok(self.reference_stack(reference))
+    }
+
+    /// `[r[k+1]; …; r[k+Np]]` from the given rows, the last row held.
+    fn reference_stack(&self, reference: &[f64]) -> DVector<f64> {
+        let ny = self.model.ny();
+        let rows = reference.len() / ny;
+        let np = self.settings.prediction_horizon;
+        DVector::from_fn(ny * np, |k, _| {
+            let row = (k / ny).min(rows - 1);
+            reference[row * ny + k % ny]
+        })
     }
 
     fn solve_move(&mut self, x: &DVector<f64>, u_last: &DVector<f64>, r: &DVector<f64>) -> MpcStep {

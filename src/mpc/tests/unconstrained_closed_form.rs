@@ -40,8 +40,10 @@ fn residual(
         }
         x = &m.a * &x + &m.b * (&u - &m.u0);
         let y = &m.c * &x + &d + &m.y0;
+        // Reference rows r[k+1], r[k+2], …; the last one held (preview semantics).
+        let row = j.min(r.len() / ny - 1);
         for i in 0..ny {
-            out.push(s.output_weights[i] * (y[i] - r[i]));
+            out.push(s.output_weights[i] * (y[i] - r[row * ny + i]));
         }
     }
     out.extend(u_terms);
@@ -79,15 +81,18 @@ fn closed_form(
 }
 
 fn check(settings: MpcSettings, label: &str) {
+    check_reference(settings, &[-1.4, 0.25], label);
+}
+
+fn check_reference(settings: MpcSettings, r: &[f64], label: &str) {
     let model = arm_model();
     let mut mpc = Mpc::new(model.clone(), settings.clone()).unwrap();
     assert_eq!(mpc.hessian_regularization(), 0.0, "{label}");
     let x = [0.02, -0.01, 0.1, -0.3, 0.004, -0.002];
     let u_last = [20.0, -7.0];
-    let r = [-1.4, 0.25];
-    let step = mpc.compute_move(&x, &u_last, &r).unwrap();
+    let step = mpc.compute_move(&x, &u_last, r).unwrap();
     assert!(step.status.is_solved(), "{label}: {:?}", step.status);
-    let (du, cost) = closed_form(&model, &settings, &x, &u_last, &r);
+    let (du, cost) = closed_form(&model, &settings, &x, &u_last, r);
     for i in 0..2 {
         let tol = 1e-7 * du[i].abs().max(1.0);
         assert!(
@@ -133,4 +138,54 @@ fn control_horizon_extremes_match_normal_equations() {
     s.prediction_horizon = 12;
     s.control_horizon = 12;
     check(s, "Nu=Np=12");
+}
+
+/// A ramp over the whole horizon (one row per prediction step) and a short preview of
+/// 7 rows (the last held): both against the normal equations with the same rows.
+#[test]
+fn previewed_reference_matches_normal_equations() {
+    let settings = settings_small(&arm_model());
+    let np = settings.prediction_horizon;
+    let ramp: Vec<f64> = (1..=np)
+        .flat_map(|i| [-1.4 + 0.01 * i as f64, 0.25 - 0.004 * i as f64])
+        .collect();
+    check_reference(settings.clone(), &ramp, "ramp over Np rows");
+    check_reference(settings.clone(), &ramp[..14], "7 rows, last held");
+    let mut longer = ramp.clone();
+    longer.extend([9.0, 9.0, 9.0, 9.0]);
+    let mut mpc = Mpc::new(arm_model(), settings).unwrap();
+    let x = [0.02, -0.01, 0.1, -0.3, 0.004, -0.002];
+    let a = mpc.compute_move(&x, &[20.0, -7.0], &ramp).unwrap();
+    let b = mpc.compute_move(&x, &[20.0, -7.0], &longer).unwrap();
+    assert_eq!(a.u, b.u, "rows beyond Np are ignored");
+}
+
+#[test]
+fn one_preview_row_is_the_held_reference_and_bad_rows_are_refused() {
+    let settings = settings_small(&arm_model());
+    let np = settings.prediction_horizon;
+    let mut held = Mpc::new(arm_model(), settings.clone()).unwrap();
+    let mut previewed = Mpc::new(arm_model(), settings).unwrap();
+    let rows: Vec<f64> = (0..np).flat_map(|_| [-1.5, 0.1]).collect();
+    for k in 0..20 {
+        let y = [-1.57 + 0.001 * k as f64, 0.0];
+        let a = held.step(&y, &[-1.5, 0.1]).unwrap();
+        let b = previewed.step_with_preview(&y, &rows).unwrap();
+        let c = previewed.state().clone();
+        assert_eq!(a.u, b.u, "sample {k}");
+        assert_eq!(held.state(), &c, "sample {k}");
+    }
+    let before = previewed.state().clone();
+    assert!(previewed
+        .step_with_preview(&[0.0, 0.0], &[1.0, 2.0, 3.0])
+        .is_err());
+    assert!(previewed.step_with_preview(&[0.0, 0.0], &[]).is_err());
+    assert!(previewed
+        .step_with_preview(&[0.0, 0.0], &[1.0, 2.0, f64::NAN, 0.0])
+        .is_err());
+    assert!(
+        held.step(&[0.0, 0.0], &[1.0, 2.0, 3.0, 4.0]).is_err(),
+        "step takes one row"
+    );
+    assert_eq!(previewed.state(), &before, "a refused call changes nothing");
 }
