@@ -704,7 +704,7 @@ impl Mpc {
     /// the horizon.
     fn checked_reference_stack(&self, reference: &[f64]) -> Result<DVector<f64>, MpcError> {
         let ny = self.model.ny();
-        if reference.is_empty() || reference.len() % ny != 0 {
+        if reference.is_empty() || !reference.len().is_multiple_of(ny) {
             return Err(MpcError::Dimension {
                 what: "reference (rows of one value per output)",
                 expected: ny * self.settings.prediction_horizon,
