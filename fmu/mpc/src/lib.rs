@@ -540,12 +540,10 @@ impl Model for ControllerFmu {
             (text, "resources/model.json".to_string())
         } else {
             let path = PathBuf::from(&self.model_path);
-            let text = std::fs::read_to_string(&path).map_err(|e| {
-                FmuError::error(format!(
-                    "model_path `{}`: cannot read it: {e}",
-                    path.display()
-                ))
-            })?;
+            // Bounded: a regular file of at most MODEL_FILE_MAX_BYTES (a FIFO or a device
+            // as model_path would block the host or exhaust its memory).
+            let text = twolink_lti::read_model_text(&path)
+                .map_err(|e| FmuError::error(format!("model_path: {e}")))?;
             (text, path.display().to_string())
         };
         let mpc = self.build(&json, &origin)?;

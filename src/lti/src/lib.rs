@@ -16,6 +16,14 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+pub mod file;
+pub mod message;
+
+/// Largest model file [`StateSpaceModel::load`] reads: 16 MiB. `twolink identify` writes
+/// ~1 kB for an order-4 model; even an order-500 model with a Kalman gain fits in a few
+/// MiB of pretty JSON. A larger file is refused from its size, without reading it.
+pub const MODEL_FILE_MAX_BYTES: u64 = 16 << 20;
+
 /// Everything that can be wrong with a model file.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -25,11 +33,14 @@ pub enum ModelError {
         path: String,
         source: std::io::Error,
     },
-    #[error("model file {path} is not valid model JSON: {source}")]
-    Json {
+    #[error("cannot write model file {path}: {source}")]
+    Write {
         path: String,
-        source: serde_json::Error,
+        source: std::io::Error,
     },
+    /// `message` is serde_json's, its middle elided when long (see [`message::elide_middle`]).
+    #[error("model file {path} is not valid model JSON: {message}")]
+    Json { path: String, message: String },
     #[error("model matrix `{matrix}` has {found}, expected {expected}")]
     Shape {
         matrix: &'static str,
@@ -156,14 +167,13 @@ fn to_matrix(
     ncols: usize,
 ) -> Result<DMatrix<f64>, ModelError> {
     // An empty matrix (e.g. B of a model with no inputs) may be written as [] or [[],..].
-    let found_cols = rows.first().map_or(0, Vec::len);
     let shape_ok = rows.len() == nrows && rows.iter().all(|r| r.len() == ncols)
         || (nrows == 0 && rows.is_empty())
         || (ncols == 0 && rows.len() == nrows);
     if !shape_ok {
         return Err(ModelError::Shape {
             matrix: name,
-            found: format!("{} rows × {} columns", rows.len(), found_cols),
+            found: describe_rows(rows),
             expected: format!("{nrows} × {ncols}"),
         });
     }
@@ -182,6 +192,20 @@ fn to_matrix(
         }
     }
     Ok(m)
+}
+
+/// "3 rows × 4 columns", or for a ragged matrix the length of every row
+/// ("4 rows of lengths 4, 4, 3, 4"; at most 20 listed).
+fn describe_rows(rows: &[Vec<f64>]) -> String {
+    let first = rows.first().map_or(0, Vec::len);
+    if rows.iter().all(|r| r.len() == first) {
+        return format!("{} rows × {first} columns", rows.len());
+    }
+    let mut lengths: Vec<String> = rows.iter().take(20).map(|r| r.len().to_string()).collect();
+    if rows.len() > 20 {
+        lengths.push("…".into());
+    }
+    format!("{} rows of lengths {} (ragged)", rows.len(), lengths.join(", "))
 }
 
 fn to_vector(name: &'static str, v: &[f64], n: usize) -> Result<DVector<f64>, ModelError> {
@@ -357,19 +381,19 @@ impl StateSpaceModel {
 
     /// Parse and validate model JSON.
     pub fn from_json_str(text: &str, origin: &str) -> Result<Self, ModelError> {
-        let file: ModelFile = serde_json::from_str(text).map_err(|source| ModelError::Json {
+        let file: ModelFile = serde_json::from_str(text).map_err(|e| ModelError::Json {
             path: origin.to_string(),
-            source,
+            // serde_json quotes offending strings in full ("invalid type: string \"…\""):
+            // a 10 MB string in the file must not become a 10 MB message.
+            message: message::elide_middle(&e.to_string(), 3 * message::EXCERPT_MAX_CHARS),
         })?;
         Self::try_from(file)
     }
 
-    /// Read and validate a model JSON file.
+    /// Read and validate a model JSON file: a regular file of at most
+    /// [`MODEL_FILE_MAX_BYTES`] (see [`read_model_text`]).
     pub fn load(path: &Path) -> Result<Self, ModelError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let text = read_model_text(path)?;
         Self::from_json_str(&text, &path.display().to_string())
     }
 
@@ -381,12 +405,15 @@ impl StateSpaceModel {
     /// Write the model JSON atomically (temporary file, then rename), so a failure never
     /// leaves a partial file behind.
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        let io = |source| ModelError::Io {
+        let io = |source| ModelError::Write {
             path: path.display().to_string(),
             source,
         };
         let tmp = path.with_extension("json.partial");
-        std::fs::write(&tmp, self.to_json()).map_err(io)?;
+        if let Err(e) = std::fs::write(&tmp, self.to_json()) {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(io(e));
+        }
         std::fs::rename(&tmp, path).map_err(io)
     }
 
@@ -412,6 +439,16 @@ impl StateSpaceModel {
         let x = i_minus_a.lu().solve(&self.b)?;
         Some(&self.c * x + &self.d)
     }
+}
+
+/// The text of a model file, bounded: only a regular file (a FIFO or a device is refused
+/// before it is opened) of at most [`MODEL_FILE_MAX_BYTES`]. The MPC FMU's `model_path`
+/// is read through this too.
+pub fn read_model_text(path: &Path) -> Result<String, ModelError> {
+    file::read_to_string_bounded(path, MODEL_FILE_MAX_BYTES).map_err(|source| ModelError::Io {
+        path: path.display().to_string(),
+        source,
+    })
 }
 
 #[cfg(test)]
@@ -472,6 +509,15 @@ mod tests {
         f.input_span = Some(vec![1.0]);
         let err = StateSpaceModel::try_from(f).unwrap_err().to_string();
         assert!(err.contains("input_span"), "{err}");
+
+        // A ragged matrix is reported with its row lengths (issue 12, case 13).
+        let mut f = ModelFile::from(&first_order());
+        f.c = vec![vec![1.0], vec![]];
+        let err = StateSpaceModel::try_from(f).unwrap_err().to_string();
+        assert_eq!(
+            err,
+            "model matrix `c` has 2 rows of lengths 1, 0 (ragged), expected 2 × 1"
+        );
 
         let mut f = ModelFile::from(&first_order());
         f.ts = 0.0;
