@@ -41,7 +41,9 @@ fn main() -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            // Bounded: a message quoting hostile input must not flood stderr.
+            let text = twolink_lti::message::bounded(&format!("{err:#}"));
+            eprintln!("error: {text}");
             std::process::ExitCode::FAILURE
         }
     }

@@ -25,13 +25,17 @@
 //! | `--out` | model JSON (schema: `twolink_lti::ModelFile`) |
 //! | `--report`, `--plot` | Markdown report, PNG of measured vs simulated validation outputs |
 //!
+//! `--out`, `--report` and `--plot` must be files other than `--data` (compared by
+//! device and inode, so another path, a hard link or a symbolic link to the data is
+//! refused too) and other than each other; this is checked before anything is read.
+//!
 //! Every output file is written atomically (temporary file, then rename); if any of them
 //! cannot be written, the ones already written by this run are removed, so a failure
 //! never leaves partial output. Errors exit non-zero with a message naming the file,
 //! line and column of bad data.
 
 use anyhow::Context;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use twolink_sysid::{
     identify, Dataset, Factorisation, Horizon, MeanRemoval, Method, Options, OrderSelection, Split,
 };
@@ -140,9 +144,57 @@ fn check_names(flag: &str, names: &[String]) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Identity of an existing file (device and inode: the same file under another path, a
+/// hard link or a symbolic link has the same one); `None` when nothing is there.
+#[cfg(unix)]
+fn file_id(path: &Path) -> Option<(u64, u64)> {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata(path).ok().map(|m| (m.dev(), m.ino()))
+}
+
+#[cfg(not(unix))]
+fn file_id(path: &Path) -> Option<std::path::PathBuf> {
+    std::fs::canonicalize(path).ok()
+}
+
+/// Refuse, before anything is read or written, an output that is the input (under any
+/// path) or another output: `--out data.csv --data data.csv` would replace the data by
+/// the model.
+fn check_distinct_files(args: &Args) -> anyhow::Result<()> {
+    let mut outputs: Vec<(&str, &Path)> = vec![("--out", &args.out)];
+    if let Some(r) = &args.report {
+        outputs.push(("--report", r));
+    }
+    if let Some(p) = &args.plot {
+        outputs.push(("--plot", p));
+    }
+    let data_id = file_id(&args.data);
+    for (k, (flag, path)) in outputs.iter().enumerate() {
+        let id = file_id(path);
+        if *path == args.data || (id.is_some() && id == data_id) {
+            anyhow::bail!(
+                "{flag} {} is the input file --data {}: refusing to overwrite the data",
+                path.display(),
+                args.data.display()
+            );
+        }
+        for (other_flag, other) in &outputs[..k] {
+            if path == other || (id.is_some() && id == file_id(other)) {
+                anyhow::bail!(
+                    "{flag} {} and {other_flag} {} are the same file",
+                    path.display(),
+                    other.display()
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     check_names("inputs", &args.inputs)?;
     check_names("outputs", &args.outputs)?;
+    check_distinct_files(&args)?;
     let opts = options(&args)?;
     let inputs: Vec<&str> = args.inputs.iter().map(|s| s.trim()).collect();
     let outputs: Vec<&str> = args.outputs.iter().map(|s| s.trim()).collect();

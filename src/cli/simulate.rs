@@ -14,16 +14,20 @@
 //! which also sets the plant's initial pose) or a CSV (`--reference-csv` with columns
 //! `time,q1_ref,q2_ref`, linearly interpolated); with none of these both FMUs run at
 //! their defaults.
+//!
+//! Rows are streamed to `--out` (a `.partial` sibling renamed when the run ends; removed
+//! if it fails), so memory does not grow with the trajectory; `--steps` is at most
+//! [`MAX_STEPS`] and `--lines` at most `twolink_cosim::excitation::MULTISINE_LINES_MAX`.
 
 use crate::cli::FMU_LOOKUP_HELP;
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::ArmParams;
-use twolink_cosim::{excitation, write_csv, Channel, Experiment, Signal, Source};
+use twolink_cosim::{excitation, Channel, CsvFileSink, Experiment, Signal, Source};
 use twolink_pipeline::fmus::{self, PLANT};
 use twolink_pipeline::references::reference_from_csv;
-use twolink_pipeline::runs::{closed_loop, plant_experiment, progress_printer};
+use twolink_pipeline::runs::{closed_loop_into, plant_experiment_into, progress_printer};
 use twolink_pipeline::{Setting, Stabilizer};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -52,7 +56,7 @@ pub struct Args {
     /// Communication step h (s)
     #[arg(long, default_value_t = 0.05)]
     pub step: f64,
-    /// Number of communication steps (the CSV has steps + 1 rows)
+    /// Number of communication steps (the CSV has steps + 1 rows), at most 10000000
     #[arg(long, default_value_t = 200)]
     pub steps: usize,
     /// Set a parameter or start value: INSTANCE.NAME=VALUE (instances: plant, mpc), repeatable
@@ -84,7 +88,8 @@ pub struct Args {
     /// Multisine: highest frequency (Hz), below Nyquist
     #[arg(long, default_value_t = 2.0)]
     pub f_max: f64,
-    /// Multisine: number of lines (rounded to whole periods of the run, merged if equal)
+    /// Multisine: number of lines (rounded to whole periods of the run, merged if equal),
+    /// at most 10000
     #[arg(long, default_value_t = 40)]
     pub lines: usize,
     /// Seed of the excitation (same seed ⇒ byte-identical CSV)
@@ -132,7 +137,11 @@ pub fn plant_params(settings: &[(String, String, String)]) -> Result<ArmParams> 
             let v: f64 = value
                 .trim()
                 .parse()
-                .with_context(|| format!("plant.{name} = {value:?} is not a number"))?;
+                .with_context(|| format!("--set plant.{name}={value}: not a number"))?;
+            if !v.is_finite() {
+                // (JSON has no NaN: serde would report "invalid type: null".)
+                bail!("--set plant.{name}={value}: not a finite number");
+            }
             map.insert(name.clone(), serde_json::json!(v));
         }
     }
@@ -146,7 +155,21 @@ fn two(v: &[f64], what: &str) -> Result<[f64; 2]> {
     }
 }
 
+/// Most communication steps one run may have: 10⁷ (at h = 0.01 s, 28 hours of simulated
+/// time and a CSV of about 1.5 GB). Rows are streamed to the CSV as they are computed, so
+/// the trajectory takes no memory; what does grow with the steps is the torque
+/// excitation (plant alone) or the reference CSV's samples (closed loop), generated for
+/// every step up front: 16 bytes per step, 160 MB at this limit.
+pub const MAX_STEPS: usize = 10_000_000;
+
 pub fn run(args: Args) -> Result<()> {
+    if args.steps > MAX_STEPS {
+        bail!(
+            "--steps {}: at most {MAX_STEPS} communication steps per run (split a longer \
+             experiment into runs)",
+            args.steps
+        );
+    }
     let plant_fmu = fmus::locate(PLANT, "--plant", args.plant.as_deref())?;
     let experiment = Experiment {
         start_time: args.start,
@@ -179,7 +202,9 @@ pub fn run(args: Args) -> Result<()> {
             mpc_settings.push(setting);
         }
     }
-    let trajectory = if let Some(mpc) = &args.mpc {
+    // Created before the run (an unwritable --out fails at once); removed if the run fails.
+    let mut sink = CsvFileSink::create(&args.out)?;
+    if let Some(mpc) = &args.mpc {
         let refs = match (&args.reference_csv, &args.reference) {
             (Some(_), Some(_)) => bail!("give --reference or --reference-csv, not both"),
             (Some(path), None) => {
@@ -196,15 +221,16 @@ pub fn run(args: Args) -> Result<()> {
             },
         };
         eprintln!("closed loop {} + {}", plant_fmu.display(), mpc.display());
-        closed_loop(
+        closed_loop_into(
             &plant_fmu,
             mpc,
             &plant_settings,
             &mpc_settings,
             refs,
             &experiment,
+            &mut sink,
             progress_printer("co-simulation"),
-        )?
+        )?;
     } else {
         if !mpc_settings.is_empty() {
             bail!("mpc.* settings given without --mpc");
@@ -266,17 +292,18 @@ pub fn run(args: Args) -> Result<()> {
             args.excitation,
             args.seed
         );
-        plant_experiment(
+        plant_experiment_into(
             &plant_fmu,
             &plant_settings,
             [t1, t2],
             stabilizer,
             &experiment,
+            &mut sink,
             progress_printer("co-simulation"),
-        )?
-    };
-    write_csv(&args.out, &trajectory)?;
-    eprintln!("wrote {} ({} rows)", args.out.display(), trajectory.len());
+        )?;
+    }
+    let rows = sink.finish()?;
+    eprintln!("wrote {} ({rows} rows)", args.out.display());
     Ok(())
 }
 
@@ -298,6 +325,15 @@ mod tests {
         assert_eq!(p.m1, 60.0);
         assert_eq!(p.m2, ArmParams::default().m2);
         assert!(parse_settings(&["x.m1=1".into()]).is_err());
+        // Issue 12, case 13: a NaN parameter is named as such.
+        for bad in ["nan", "inf", "-inf"] {
+            let s = parse_settings(&[format!("plant.m2={bad}")]).unwrap();
+            let e = plant_params(&s).unwrap_err().to_string();
+            assert_eq!(e, format!("--set plant.m2={bad}: not a finite number"));
+        }
+        let s = parse_settings(&["plant.m2=heavy".into()]).unwrap();
+        let e = plant_params(&s).unwrap_err().to_string();
+        assert_eq!(e, "--set plant.m2=heavy: not a number");
         assert!(parse_settings(&["plant.m1".into()]).is_err());
         // Holding torque at the paper's set-point: g·m2·lc2 at both joints (docs/paper.md).
         let g = ArmParams::default().gravity(&Vector2::new(-FRAC_PI_2, FRAC_PI_2));

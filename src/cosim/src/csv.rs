@@ -8,9 +8,9 @@
 //! `1e-07`, which every CSV reader parses alike.)
 
 use crate::error::CosimError;
-use crate::master::Trajectory;
+use crate::master::{RowSink, Trajectory};
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 fn literal(v: f64) -> String {
     if v.is_nan() {
@@ -22,50 +22,143 @@ fn literal(v: f64) -> String {
     }
 }
 
-/// Write `trajectory` as CSV text.
-pub fn write_csv_to(out: &mut impl Write, trajectory: &Trajectory) -> std::io::Result<()> {
+fn header_line(names: &[String]) -> String {
     let mut header = String::from("\"time\"");
-    for name in &trajectory.names {
+    for name in names {
         header.push_str(",\"");
         header.push_str(&name.replace('"', "\"\""));
         header.push('"');
     }
     header.push('\n');
-    out.write_all(header.as_bytes())?;
+    header
+}
+
+fn push_row(line: &mut String, time: f64, values: &[f64]) {
+    line.clear();
+    line.push_str(&literal(time));
+    for v in values {
+        line.push(',');
+        line.push_str(&literal(*v));
+    }
+    line.push('\n');
+}
+
+/// Write `trajectory` as CSV text.
+pub fn write_csv_to(out: &mut impl Write, trajectory: &Trajectory) -> std::io::Result<()> {
+    out.write_all(header_line(&trajectory.names).as_bytes())?;
     let mut line = String::new();
+    let mut values = vec![0.0; trajectory.columns.len()];
     for (k, t) in trajectory.time.iter().enumerate() {
-        line.clear();
-        line.push_str(&literal(*t));
-        for c in &trajectory.columns {
-            line.push(',');
-            line.push_str(&literal(c[k]));
+        for (v, c) in values.iter_mut().zip(&trajectory.columns) {
+            *v = c[k];
         }
-        line.push('\n');
+        push_row(&mut line, *t, &values);
         out.write_all(line.as_bytes())?;
     }
     Ok(())
 }
 
+/// A CSV file written row by row as a co-simulation produces them
+/// ([`crate::CoSimulation::run_into`]), atomically: rows go to a sibling temporary file
+/// `NAME.partial`, which [`CsvFileSink::finish`] renames to `NAME`; dropped unfinished
+/// (an error, a panic), it removes the temporary file, so a failed run never leaves a
+/// partial CSV behind. Memory: one buffered writer, whatever the number of rows.
+pub struct CsvFileSink {
+    path: PathBuf,
+    tmp: PathBuf,
+    writer: Option<std::io::BufWriter<std::fs::File>>,
+    line: String,
+    rows: usize,
+}
+
+impl CsvFileSink {
+    /// Create the temporary file next to `path`.
+    pub fn create(path: &Path) -> Result<Self, CosimError> {
+        let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
+        tmp_name.push(".partial");
+        let tmp = path.with_file_name(tmp_name);
+        let file = std::fs::File::create(&tmp).map_err(|source| CosimError::Write {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Ok(CsvFileSink {
+            path: path.to_path_buf(),
+            tmp,
+            writer: Some(std::io::BufWriter::with_capacity(1 << 16, file)),
+            line: String::new(),
+            rows: 0,
+        })
+    }
+
+    fn write_error(&self, source: std::io::Error) -> CosimError {
+        CosimError::Write {
+            path: self.path.display().to_string(),
+            source,
+        }
+    }
+
+    fn write(&mut self, bytes: &[u8]) -> Result<(), CosimError> {
+        let result = match self.writer.as_mut() {
+            Some(w) => w.write_all(bytes),
+            None => Err(std::io::Error::other("the CSV file was already finished")),
+        };
+        result.map_err(|e| self.write_error(e))
+    }
+
+    /// Flush, sync and rename the temporary file to the final path; returns the number
+    /// of data rows written.
+    pub fn finish(mut self) -> Result<usize, CosimError> {
+        let writer = self.writer.take().expect("finish is called once");
+        let synced = writer
+            .into_inner()
+            .map_err(|e| e.into_error())
+            .and_then(|f| f.sync_all());
+        if let Err(e) = synced {
+            return Err(self.write_error(e)); // Drop removes the temporary file
+        }
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| self.write_error(e))?;
+        self.tmp.clear(); // nothing left to remove
+        Ok(self.rows)
+    }
+}
+
+impl Drop for CsvFileSink {
+    fn drop(&mut self) {
+        if !self.tmp.as_os_str().is_empty() {
+            self.writer = None; // close before removing
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+impl RowSink for CsvFileSink {
+    fn begin(&mut self, names: &[String]) -> Result<(), CosimError> {
+        self.write(header_line(names).as_bytes())
+    }
+
+    fn row(&mut self, time: f64, values: &[f64]) -> Result<(), CosimError> {
+        let mut line = std::mem::take(&mut self.line);
+        push_row(&mut line, time, values);
+        let result = self.write(line.as_bytes());
+        self.line = line;
+        self.rows += 1;
+        result
+    }
+}
+
 /// Write `trajectory` to `path` atomically (a sibling temporary file, then rename), so a
 /// failed write never leaves a partial CSV behind.
 pub fn write_csv(path: &Path, trajectory: &Trajectory) -> Result<(), CosimError> {
-    let io = |source| CosimError::Io {
-        path: path.display().to_string(),
-        source,
-    };
-    let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
-    tmp_name.push(".partial");
-    let tmp = path.with_file_name(tmp_name);
-    let result = (|| {
-        let mut file = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
-        write_csv_to(&mut file, trajectory)?;
-        file.into_inner().map_err(|e| e.into_error())?.sync_all()
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io(e));
+    let mut sink = CsvFileSink::create(path)?;
+    sink.begin(&trajectory.names)?;
+    let mut values = vec![0.0; trajectory.columns.len()];
+    for (k, t) in trajectory.time.iter().enumerate() {
+        for (v, c) in values.iter_mut().zip(&trajectory.columns) {
+            *v = c[k];
+        }
+        sink.row(*t, &values)?;
     }
-    std::fs::rename(&tmp, path).map_err(io)
+    sink.finish().map(|_| ())
 }
 
 #[cfg(test)]
@@ -113,5 +206,31 @@ mod tests {
         let bad = dir.path().join("no/such/dir/out.csv");
         let e = write_csv(&bad, &traj()).unwrap_err().to_string();
         assert!(e.contains("no/such/dir/out.csv"), "{e}");
+        assert!(e.starts_with("cannot write"), "{e}"); // issue 12, case 13
+    }
+
+    #[test]
+    fn a_full_disk_says_cannot_write_and_leaves_nothing() {
+        // /dev/full: every write fails with ENOSPC. Its directory cannot hold the
+        // temporary file, so write into a sink whose file is /dev/full itself.
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("out.csv");
+        let mut sink = CsvFileSink::create(&p).unwrap();
+        sink.writer = Some(std::io::BufWriter::with_capacity(
+            16,
+            std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap(),
+        ));
+        sink.begin(&["q1".into()]).unwrap_or(());
+        let mut err = None;
+        for k in 0..100 {
+            if let Err(e) = sink.row(k as f64, &[1.0]) {
+                err = Some(e);
+                break;
+            }
+        }
+        let e = err.expect("a write to /dev/full fails").to_string();
+        assert!(e.starts_with("cannot write") && e.contains("out.csv"), "{e}");
+        drop(sink);
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     }
 }

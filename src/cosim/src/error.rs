@@ -29,6 +29,11 @@ pub enum CosimError {
         path: String,
         source: std::io::Error,
     },
+    #[error("cannot write {path}: {source}")]
+    Write {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("{path} is not a readable FMU (zip) archive: {source}")]
     Archive {
         path: String,

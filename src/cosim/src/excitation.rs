@@ -155,6 +155,12 @@ impl Signal {
                     )));
                 }
                 let nyquist = 0.5 / h;
+                if lines > MULTISINE_LINES_MAX {
+                    return Err(bad(format!(
+                        "multisine: {lines} lines; at most {MULTISINE_LINES_MAX} are generated \
+                         (each costs one sine per sample)"
+                    )));
+                }
                 if !(f_min > 0.0 && f_min <= f_max && f_max < nyquist) || lines == 0 {
                     return Err(bad(format!(
                         "multisine band [{f_min}, {f_max}] Hz must satisfy 0 < f_min ≤ f_max < Nyquist = {nyquist} Hz, with ≥ 1 line"
@@ -199,6 +205,11 @@ impl Signal {
         }
     }
 }
+
+/// Most lines a multisine may have: 10 000. Each line costs a sine per sample (10⁴ lines
+/// over 10⁶ samples is already 10¹⁰ sines), and lines closer than the frequency
+/// resolution 1/(N·h) merge anyway.
+pub const MULTISINE_LINES_MAX: usize = 10_000;
 
 /// The samples of every channel: `result[c][k] = channels[c].offset + s_c[k]`, with
 /// channel `c` drawing from `Xoshiro256::for_channel(seed, c)`.
@@ -372,6 +383,17 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("Nyquist"), "{e}");
+        // Issue 12, case 4: `--lines 1000000000` allocated 8 GB before this limit.
+        let e = Signal::Multisine {
+            amplitude: 1.0,
+            f_min: 0.1,
+            f_max: 2.0,
+            lines: 1_000_000_000,
+        }
+        .generate(100, 0.05, &mut rng)
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("1000000000 lines") && e.contains("at most 10000"), "{e}");
         let ch = [Channel {
             offset: f64::INFINITY,
             signal: Signal::Zero,

@@ -45,11 +45,12 @@ pub mod fmu;
 pub mod master;
 pub mod model_description;
 
-pub use crate::csv::{write_csv, write_csv_to};
+pub use crate::csv::{write_csv, write_csv_to, CsvFileSink};
 pub use error::{CosimError, Status};
 pub use excitation::{Channel, Signal, Xoshiro256};
 pub use fmu::{FmiCall, Fmu, Instance, LogMessage, Value};
 pub use master::{
-    CoSimulation, Experiment, OutputView, RunResult, Source, SourceFn, Trajectory, VarRef,
+    CoSimulation, Experiment, OutputView, RowSink, RunResult, Source, SourceFn, Trajectory,
+    VarRef,
 };
 pub use model_description::{Causality, ModelDescription, ScalarVariable, VarType};

@@ -140,6 +140,24 @@ impl Experiment {
                 what: format!("start time {} is not finite", self.start_time),
             });
         }
+        // N + 1 communication points must be countable (N = usize::MAX wrapped to 0
+        // points and then indexed out of bounds).
+        if self.n_steps == usize::MAX {
+            return Err(CosimError::Experiment {
+                what: format!(
+                    "{} steps: the number of communication points (steps + 1) overflows",
+                    self.n_steps
+                ),
+            });
+        }
+        if !self.stop_time().is_finite() {
+            return Err(CosimError::Experiment {
+                what: format!(
+                    "the stop time t0 + N·h = {} + {}·{} is not finite",
+                    self.start_time, self.n_steps, self.step_size
+                ),
+            });
+        }
         Ok(())
     }
 }
@@ -172,6 +190,33 @@ impl Trajectory {
 
     pub fn is_empty(&self) -> bool {
         self.time.is_empty()
+    }
+}
+
+/// Where [`CoSimulation::run_into`] puts the recorded rows, as they are produced: a
+/// run of 10⁹ steps to a CSV file ([`crate::CsvFileSink`]) then needs memory for one
+/// row, not for the trajectory. [`Trajectory`] is the in-memory sink.
+pub trait RowSink {
+    /// Called once, before the first row, with the column labels (without `time`).
+    fn begin(&mut self, names: &[String]) -> Result<(), CosimError>;
+    /// One row: the communication point `t_k` and the recorded values in label order.
+    fn row(&mut self, time: f64, values: &[f64]) -> Result<(), CosimError>;
+}
+
+impl RowSink for Trajectory {
+    fn begin(&mut self, names: &[String]) -> Result<(), CosimError> {
+        self.names = names.to_vec();
+        self.time.clear();
+        self.columns = vec![Vec::new(); names.len()];
+        Ok(())
+    }
+
+    fn row(&mut self, time: f64, values: &[f64]) -> Result<(), CosimError> {
+        self.time.push(time);
+        for (c, v) in self.columns.iter_mut().zip(values) {
+            c.push(*v);
+        }
+        Ok(())
     }
 }
 
@@ -548,18 +593,36 @@ impl CoSimulation {
     /// trajectory. `progress(k, N)` is called after each communication point.
     ///
     /// Any FMU error stops the run with an error carrying the FMU's log; `fmi2Discard`
-    /// stops it with [`CosimError::Discard`].
+    /// stops it with [`CosimError::Discard`]. The trajectory is held in memory: for long
+    /// runs, [`CoSimulation::run_into`] a file sink.
     pub fn run(
+        self,
+        experiment: &Experiment,
+        progress: impl FnMut(usize, usize),
+    ) -> Result<RunResult, CosimError> {
+        let mut trajectory = Trajectory {
+            names: Vec::new(),
+            time: Vec::new(),
+            columns: Vec::new(),
+        };
+        let logs = self.run_into(experiment, &mut trajectory, progress)?;
+        Ok(RunResult { trajectory, logs })
+    }
+
+    /// As [`CoSimulation::run`], handing each recorded row to `sink` as soon as it is
+    /// complete (memory independent of the number of steps); returns every instance's
+    /// log. A sink error stops the run.
+    pub fn run_into(
         mut self,
         experiment: &Experiment,
+        sink: &mut dyn RowSink,
         mut progress: impl FnMut(usize, usize),
-    ) -> Result<RunResult, CosimError> {
+    ) -> Result<Vec<(String, Vec<LogMessage>)>, CosimError> {
         let plan = self.plan(experiment)?;
         let n = experiment.n_steps;
         let mut outputs = self.initialise(&plan, experiment)?;
         let n_cols = plan.labels.len();
-        let mut columns: Vec<Vec<f64>> = vec![Vec::with_capacity(n + 1); n_cols];
-        let mut time = Vec::with_capacity(n + 1);
+        sink.begin(&plan.labels)?;
         let mut row = vec![0.0; n_cols];
         let mut inputs: Vec<Vec<f64>> = plan
             .instances
@@ -588,27 +651,17 @@ impl CoSimulation {
                     row[*col] = recorded(inst, p, from, &outputs[i], &inputs[i], true)?;
                 }
             }
-            time.push(t);
-            for (c, v) in columns.iter_mut().zip(&row) {
-                c.push(*v);
-            }
+            sink.row(t, &row)?;
             progress(k, n);
         }
         for inst in &mut self.instances {
             inst.terminate()?;
         }
-        Ok(RunResult {
-            trajectory: Trajectory {
-                names: plan.labels,
-                time,
-                columns,
-            },
-            logs: self
-                .instances
-                .iter()
-                .map(|i| (i.name().to_string(), i.log()))
-                .collect(),
-        })
+        Ok(self
+            .instances
+            .iter()
+            .map(|i| (i.name().to_string(), i.log()))
+            .collect())
     }
 
     /// Check the experiment and resolve connections, sources and recorded variables.
@@ -634,7 +687,7 @@ impl CoSimulation {
         let n = experiment.n_steps;
         for (r, s) in &self.sources {
             if let Source::Samples(v) = s {
-                if v.len() < n + 1 {
+                if v.len() <= n {
                     return Err(CosimError::Experiment {
                         what: format!(
                             "the samples driving {r} hold {} values, {} communication points need {}",
@@ -1004,5 +1057,33 @@ mod tests {
         }
         .validate()
         .is_err());
+        // Issue 12, case 4: N = usize::MAX (N + 1 points wrap to 0) and an infinite stop
+        // time are refused by name instead of indexing out of bounds later.
+        let e_max = Experiment {
+            n_steps: usize::MAX,
+            ..e
+        };
+        let msg = e_max.validate().unwrap_err().to_string();
+        assert!(msg.contains("18446744073709551615 steps") && msg.contains("overflows"), "{msg}");
+        let far = Experiment {
+            step_size: 1e300,
+            n_steps: usize::MAX - 1,
+            ..e
+        };
+        assert!(far.validate().unwrap_err().to_string().contains("not finite"));
+    }
+
+    #[test]
+    fn a_trajectory_sink_collects_rows_in_order() {
+        let mut t = Trajectory {
+            names: vec![],
+            time: vec![9.0],
+            columns: vec![],
+        };
+        t.begin(&["a".into(), "b".into()]).unwrap();
+        t.row(0.0, &[1.0, 2.0]).unwrap();
+        t.row(0.5, &[3.0, 4.0]).unwrap();
+        assert_eq!(t.time, [0.0, 0.5]);
+        assert_eq!(t.column("b").unwrap(), [2.0, 4.0]);
     }
 }

@@ -256,3 +256,74 @@ fn traced_calls_name_the_function_arguments_and_status() {
     a.trace_calls(false);
     assert!(a.traced_calls().is_empty());
 }
+
+#[test]
+fn rows_stream_to_the_csv_while_the_run_goes_on() {
+    // Issue 12, case 4: the trajectory is not held. Half-way through a 200 000-step run
+    // the temporary CSV already holds most of the rows written so far (the 64 kiB
+    // writer buffer aside); at the end it is renamed and complete.
+    let dir = tempfile::tempdir().unwrap();
+    let fmu = Fmu::load(&mock_fmu(dir.path(), XML)).unwrap();
+    let mut sim = CoSimulation::new();
+    sim.add_instance(fmu.instantiate("a", false).unwrap())
+        .unwrap();
+    sim.set_source("a.u", Source::Constant(1.0)).unwrap();
+    sim.record("y", "a.y").unwrap();
+    let n = 200_000;
+    let exp = Experiment {
+        start_time: 0.0,
+        step_size: 0.5,
+        n_steps: n,
+        tolerance: None,
+    };
+    let out = dir.path().join("run.csv");
+    let partial = dir.path().join("run.csv.partial");
+    let mut sink = twolink_cosim::CsvFileSink::create(&out).unwrap();
+    let mut size_half_way = 0;
+    sim.run_into(&exp, &mut sink, |k, _| {
+        if k == n / 2 {
+            size_half_way = std::fs::metadata(&partial).unwrap().len();
+        }
+    })
+    .unwrap();
+    assert_eq!(sink.finish().unwrap(), n + 1);
+    assert!(!partial.exists());
+    let text = std::fs::read_to_string(&out).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), n + 2);
+    assert_eq!(lines[0], "\"time\",\"y\"");
+    // y(t_k) = h·k for u = 1, gain 1: the last row is t = 100000, y = 100000.
+    assert_eq!(lines[n + 1], "100000.0,100000.0");
+    let half_rows = lines[..n / 2].iter().map(|l| l.len() as u64 + 1).sum::<u64>();
+    assert!(
+        size_half_way + (64 << 10) >= half_rows && size_half_way > 0,
+        "{size_half_way} bytes on disk half-way, {half_rows} produced"
+    );
+}
+
+#[test]
+fn a_failed_streamed_run_leaves_no_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let fmu = Fmu::load(&mock_fmu(dir.path(), XML)).unwrap();
+    let mut a = fmu.instantiate("a", false).unwrap();
+    a.set("discard_at", &Value::Real(5.0)).unwrap();
+    let mut sim = CoSimulation::new();
+    sim.add_instance(a).unwrap();
+    sim.set_source("a.u", Source::Constant(1.0)).unwrap();
+    let exp = Experiment {
+        start_time: 0.0,
+        step_size: 1.0,
+        n_steps: 100,
+        tolerance: None,
+    };
+    let out = dir.path().join("run.csv");
+    let mut sink = twolink_cosim::CsvFileSink::create(&out).unwrap();
+    let e = sim.run_into(&exp, &mut sink, |_, _| {}).unwrap_err();
+    assert!(matches!(e, CosimError::Discard { .. }), "{e}");
+    drop(sink);
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left, ["mock.fmu"]);
+}

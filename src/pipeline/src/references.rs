@@ -30,11 +30,15 @@ pub fn circle_references(p: &ArmParams, experiment: &Experiment) -> Result<[Vec<
     Ok([r1, r2])
 }
 
+/// Largest reference CSV read: 64 MiB (about 2 M rows; the rows are held in memory).
+pub const REFERENCE_CSV_MAX_BYTES: u64 = 64 << 20;
+
 /// Samples of a `time,q1_ref,q2_ref` CSV at `t_k = t0 + k·h`, linear interpolation,
 /// held constant outside the file's time range.
 pub fn reference_from_csv(path: &Path, experiment: &Experiment) -> Result<[Vec<f64>; 2]> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    // Read whole (the rows are interpolated): only a regular file, bounded in size.
+    let text = twolink_lti::file::read_to_string_bounded(path, REFERENCE_CSV_MAX_BYTES)
+        .with_context(|| format!("cannot read {}", path.display()))?;
     let mut lines = text.lines();
     let header: Vec<String> = lines
         .next()

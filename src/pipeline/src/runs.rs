@@ -6,7 +6,9 @@ use crate::design::Stabilizer;
 use anyhow::Result;
 use std::io::{IsTerminal, Write};
 use std::path::Path;
-use twolink_cosim::{CoSimulation, Experiment, Fmu, Instance, Source, Trajectory, Value};
+use twolink_cosim::{
+    CoSimulation, Experiment, Fmu, Instance, RowSink, Source, Trajectory, Value,
+};
 
 /// A value for an FMU parameter or start value.
 #[derive(Debug, Clone, PartialEq)]
@@ -39,6 +41,33 @@ pub fn plant_experiment(
     experiment: &Experiment,
     progress: impl FnMut(usize, usize),
 ) -> Result<Trajectory> {
+    let sim = plant_cosimulation(plant_fmu, settings, torque, stabilizer)?;
+    Ok(sim.run(experiment, progress)?.trajectory)
+}
+
+/// As [`plant_experiment`], the rows streamed to `sink` (e.g. a CSV file) instead of
+/// collected: memory does not grow with the number of steps.
+pub fn plant_experiment_into(
+    plant_fmu: &Path,
+    settings: &[(String, Setting)],
+    torque: [Vec<f64>; 2],
+    stabilizer: Option<Stabilizer>,
+    experiment: &Experiment,
+    sink: &mut dyn RowSink,
+    progress: impl FnMut(usize, usize),
+) -> Result<()> {
+    let sim = plant_cosimulation(plant_fmu, settings, torque, stabilizer)?;
+    sim.run_into(experiment, sink, progress)?;
+    Ok(())
+}
+
+/// The plant-alone co-simulation of [`plant_experiment`], ready to run.
+fn plant_cosimulation(
+    plant_fmu: &Path,
+    settings: &[(String, Setting)],
+    torque: [Vec<f64>; 2],
+    stabilizer: Option<Stabilizer>,
+) -> Result<CoSimulation> {
     let fmu = Fmu::load(plant_fmu)?;
     let mut plant = fmu.instantiate("plant", false)?;
     apply(&mut plant, settings)?;
@@ -63,7 +92,7 @@ pub fn plant_experiment(
     for v in ["tau1", "tau2", "q1", "q2", "dq1", "dq2", "x_tip", "y_tip"] {
         sim.record(v, &format!("plant.{v}"))?;
     }
-    Ok(sim.run(experiment, progress)?.trajectory)
+    Ok(sim)
 }
 
 /// Closed loop plant + MPC: columns `tau1,tau2,q1,q2,dq1,dq2,x_tip,y_tip,q1_ref,q2_ref`
@@ -79,6 +108,48 @@ pub fn closed_loop(
     experiment: &Experiment,
     progress: impl FnMut(usize, usize),
 ) -> Result<Trajectory> {
+    let sim = closed_loop_cosimulation(
+        plant_fmu,
+        mpc_fmu,
+        plant_settings,
+        mpc_settings,
+        references,
+    )?;
+    Ok(sim.run(experiment, progress)?.trajectory)
+}
+
+/// As [`closed_loop`], the rows streamed to `sink` (e.g. a CSV file) instead of
+/// collected: memory does not grow with the number of steps.
+#[allow(clippy::too_many_arguments)]
+pub fn closed_loop_into(
+    plant_fmu: &Path,
+    mpc_fmu: &Path,
+    plant_settings: &[(String, Setting)],
+    mpc_settings: &[(String, Setting)],
+    references: [Option<Source>; 2],
+    experiment: &Experiment,
+    sink: &mut dyn RowSink,
+    progress: impl FnMut(usize, usize),
+) -> Result<()> {
+    let sim = closed_loop_cosimulation(
+        plant_fmu,
+        mpc_fmu,
+        plant_settings,
+        mpc_settings,
+        references,
+    )?;
+    sim.run_into(experiment, sink, progress)?;
+    Ok(())
+}
+
+/// The closed-loop co-simulation of [`closed_loop`], ready to run.
+fn closed_loop_cosimulation(
+    plant_fmu: &Path,
+    mpc_fmu: &Path,
+    plant_settings: &[(String, Setting)],
+    mpc_settings: &[(String, Setting)],
+    references: [Option<Source>; 2],
+) -> Result<CoSimulation> {
     let mpc_import = Fmu::load(mpc_fmu)?;
     let plant_import = Fmu::load(plant_fmu)?;
     let mut mpc = mpc_import.instantiate("mpc", false)?;
@@ -118,7 +189,7 @@ pub fn closed_loop(
         // Read at the point, after the MPC's inputs are set: the move on the same row.
         sim.record(d, &format!("mpc.{d}"))?;
     }
-    Ok(sim.run(experiment, progress)?.trajectory)
+    Ok(sim)
 }
 
 /// A terminal progress line, redrawn at most 50 times per run.

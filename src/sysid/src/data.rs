@@ -2,7 +2,7 @@
 
 use crate::SysidError;
 use nalgebra::{DMatrix, DVector};
-use std::io::{BufRead, BufReader, Read};
+use std::io::Read;
 use std::path::Path;
 
 /// Uniformly sampled input/output traces, in absolute units (means not removed).
@@ -64,6 +64,16 @@ impl Dataset {
                         m[(k, j)]
                     )));
                 }
+                if let Some(k) = m
+                    .column(j)
+                    .iter()
+                    .position(|v| v.abs() > crate::VALUE_MAX_ABS)
+                {
+                    return Err(SysidError::OutOfRange {
+                        what: format!("sample {k} (row {k}) of `{name}`"),
+                        value: m[(k, j)],
+                    });
+                }
             }
         }
         Ok(Dataset {
@@ -97,253 +107,47 @@ impl Dataset {
     /// Read the columns named `inputs` and `outputs` from a CSV file in fmpy's result
     /// format: a header row of names (quoted or not), first column `time`, one row per
     /// sample, `,` separated. The sample time is taken from the time column, which must
-    /// be uniform to 1 % of a sample period on every row.
+    /// increase on every row and be uniform to 1 % of a sample period.
     ///
-    /// Errors name the file, the line (1-based, the header is line 1) and the column.
+    /// Only a regular file is read (a FIFO or a device is refused before it is opened),
+    /// as a stream: a line longer than [`crate::CSV_LINE_MAX_BYTES`] is an error, and
+    /// memory is the requested columns plus a fixed buffer. Values beyond
+    /// ±[`crate::VALUE_MAX_ABS`] are refused. Errors name the file, the line (1-based,
+    /// the header is line 1) and the column.
     pub fn from_csv(path: &Path, inputs: &[&str], outputs: &[&str]) -> Result<Self, SysidError> {
         let origin = path.display().to_string();
         let io = |source| SysidError::Io {
             path: origin.clone(),
             source,
         };
-        // First pass: count lines so the columns can be allocated once (a 1 M-sample
-        // file then needs no reallocation and no second copy of the data).
-        let mut lines = 0usize;
-        {
-            let mut r = BufReader::with_capacity(1 << 16, std::fs::File::open(path).map_err(io)?);
-            loop {
-                let buf = r.fill_buf().map_err(io)?;
-                if buf.is_empty() {
-                    break;
-                }
-                lines += buf.iter().filter(|&&b| b == b'\n').count();
-                let n = buf.len();
-                r.consume(n);
-            }
-        }
-        let file = std::fs::File::open(path).map_err(io)?;
-        Self::from_csv_reader(file, &origin, inputs, outputs, lines + 1)
+        let file = twolink_lti::file::open_regular(path).map_err(io)?;
+        let byte_len = file.metadata().map_err(io)?.len();
+        Self::from_csv_reader(file, &origin, inputs, outputs, byte_len)
     }
 
     /// As [`Dataset::from_csv`] from any reader; `origin` names the source in errors and
-    /// `capacity_hint` is the expected number of rows (0 if unknown).
+    /// `byte_len` is the reader's length in bytes when known (0 if not), used to size
+    /// the columns once (capped, so a wrong length costs at most one reallocation).
     pub fn from_csv_reader<R: Read>(
         reader: R,
         origin: &str,
         inputs: &[&str],
         outputs: &[&str],
-        capacity_hint: usize,
+        byte_len: u64,
     ) -> Result<Self, SysidError> {
-        let mut rdr = csv::ReaderBuilder::new()
-            .has_headers(true)
-            .trim(csv::Trim::All)
-            .flexible(true)
-            .buffer_capacity(1 << 16)
-            .from_reader(reader);
-        let csv_err = |e: csv::Error| match e.kind() {
-            csv::ErrorKind::Io(_) => SysidError::Io {
-                path: origin.to_string(),
-                source: std::io::Error::other(e.to_string()),
-            },
-            _ => SysidError::Csv {
-                path: origin.to_string(),
-                line: e.position().map_or(0, |p| p.line()),
-                message: e.to_string(),
-            },
-        };
-        let header: Vec<String> = rdr
-            .headers()
-            .map_err(csv_err)?
-            .iter()
-            .map(|s| s.trim().to_string())
-            .collect();
-        if header.first().map(String::as_str) != Some("time") {
-            return Err(SysidError::NoTimeColumn {
-                path: origin.to_string(),
-                found: header.first().cloned().unwrap_or_default(),
-            });
-        }
-        if inputs.is_empty() && outputs.is_empty() {
-            return Err(SysidError::InvalidOption(
-                "no input or output columns were requested".into(),
-            ));
-        }
-        let requested: Vec<&str> = inputs.iter().chain(outputs.iter()).copied().collect();
-        if let Some((_, dup)) = requested
-            .iter()
-            .enumerate()
-            .find(|(k, n)| requested[..*k].contains(n))
-        {
-            return Err(SysidError::InvalidOption(format!(
-                "column `{dup}` is requested more than once among the inputs and outputs"
-            )));
-        }
-        let find = |name: &str| -> Result<usize, SysidError> {
-            header
-                .iter()
-                .position(|h| h == name)
-                .ok_or_else(|| SysidError::MissingColumn {
-                    path: origin.to_string(),
-                    column: name.to_string(),
-                    available: header.join(", "),
-                })
-        };
-        let cols: Vec<usize> = inputs
-            .iter()
-            .chain(outputs.iter())
-            .map(|n| find(n))
-            .collect::<Result<_, _>>()?;
-        let nc = cols.len();
-        let nu = inputs.len();
-        let mut ubuf = ColumnBuffer::new(nu, capacity_hint);
-        let mut ybuf = ColumnBuffer::new(nc - nu, capacity_hint);
-        let mut record = csv::ByteRecord::new();
-        let (mut t0, mut t_prev, mut ts) = (0.0f64, 0.0f64, 0.0f64);
-        let mut n = 0usize;
-        let parse = |record: &csv::ByteRecord, idx: usize, line: u64| -> Result<f64, SysidError> {
-            let field = record.get(idx).unwrap_or(b"");
-            let text = std::str::from_utf8(field).unwrap_or("").trim();
-            let name = &header[idx];
-            let v: f64 = text.parse().map_err(|_| SysidError::NotNumeric {
-                path: origin.to_string(),
-                line,
-                column: name.clone(),
-                text: String::from_utf8_lossy(field).into_owned(),
-            })?;
-            if !v.is_finite() {
-                return Err(SysidError::NonFinite {
-                    path: origin.to_string(),
-                    line,
-                    column: name.clone(),
-                    value: v,
-                });
-            }
-            Ok(v)
-        };
-        while rdr.read_byte_record(&mut record).map_err(csv_err)? {
-            let line = record.position().map_or(0, |p| p.line());
-            if record.len() == 1 && record.get(0).is_some_and(|f| f.is_empty()) {
-                continue; // blank line
-            }
-            if record.len() != header.len() {
-                return Err(SysidError::Csv {
-                    path: origin.to_string(),
-                    line,
-                    message: format!(
-                        "{} fields, but the header has {} columns",
-                        record.len(),
-                        header.len()
-                    ),
-                });
-            }
-            let t = parse(&record, 0, line)?;
-            match n {
-                0 => t0 = t,
-                1 => {
-                    ts = t - t0;
-                    if ts.is_nan() || ts <= 0.0 {
-                        return Err(SysidError::NonUniform {
-                            path: origin.to_string(),
-                            line,
-                            step: ts,
-                            ts,
-                        });
-                    }
-                }
-                _ => {
-                    let step = t - t_prev;
-                    if (step - ts).abs() > 0.01 * ts {
-                        return Err(SysidError::NonUniform {
-                            path: origin.to_string(),
-                            line,
-                            step,
-                            ts,
-                        });
-                    }
-                }
-            }
-            t_prev = t;
-            if n == ubuf.cap {
-                ubuf.grow();
-                ybuf.grow();
-            }
-            for (k, &c) in cols.iter().enumerate() {
-                let v = parse(&record, c, line)?;
-                if k < nu {
-                    ubuf.set(n, k, v);
-                } else {
-                    ybuf.set(n, k - nu, v);
-                }
-            }
-            n += 1;
-        }
-        if n < 2 {
-            return Err(SysidError::Csv {
-                path: origin.to_string(),
-                line: 1 + n as u64,
-                message: format!("{n} data rows: at least 2 are needed for a sample time"),
-            });
-        }
+        let c = crate::csv_read::read_columns(reader, origin, inputs, outputs, byte_len)?;
         // The sample time over the whole record is more accurate than the first step
         // when times are printed with few digits.
-        let ts = (t_prev - t0) / (n - 1) as f64;
-        let u = ubuf.finish(n);
-        let y = ybuf.finish(n);
+        let ts = (c.t_last - c.t0) / (c.rows - 1) as f64;
         Ok(Dataset {
             ts,
-            t0,
+            t0: c.t0,
             inputs: inputs.iter().map(|s| s.to_string()).collect(),
             outputs: outputs.iter().map(|s| s.to_string()).collect(),
-            u,
-            y,
+            u: c.u.finish(),
+            y: c.y.finish(),
             source: origin.to_string(),
         })
-    }
-}
-
-/// Column-major storage filled row by row with a fixed column stride `cap`, so the
-/// parsed values are written once into their final place (no per-column vectors to
-/// concatenate: peak memory is the data itself, which matters at 1 M samples).
-struct ColumnBuffer {
-    data: Vec<f64>,
-    cap: usize,
-    ncols: usize,
-}
-
-impl ColumnBuffer {
-    fn new(ncols: usize, cap: usize) -> Self {
-        let cap = cap.max(16);
-        ColumnBuffer {
-            data: vec![0.0; cap * ncols],
-            cap,
-            ncols,
-        }
-    }
-
-    #[inline]
-    fn set(&mut self, row: usize, col: usize, v: f64) {
-        self.data[col * self.cap + row] = v;
-    }
-
-    /// Double the column stride (only when the row-count hint was too small).
-    fn grow(&mut self) {
-        let new_cap = self.cap * 2;
-        let mut d = vec![0.0; new_cap * self.ncols];
-        for j in 0..self.ncols {
-            d[j * new_cap..j * new_cap + self.cap]
-                .copy_from_slice(&self.data[j * self.cap..(j + 1) * self.cap]);
-        }
-        self.data = d;
-        self.cap = new_cap;
-    }
-
-    /// Compact the first `n` rows of each column in place and hand the buffer over.
-    fn finish(mut self, n: usize) -> DMatrix<f64> {
-        for j in 1..self.ncols {
-            self.data.copy_within(j * self.cap..j * self.cap + n, j * n);
-        }
-        self.data.truncate(n * self.ncols);
-        DMatrix::from_vec(n, self.ncols, self.data)
     }
 }
 

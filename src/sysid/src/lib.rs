@@ -74,6 +74,7 @@
 //! assert!(id.run.validation_metrics.fit_percent[0] > 99.9);
 //! ```
 
+mod csv_read;
 pub mod data;
 pub mod estimate;
 pub mod kalman;
@@ -81,6 +82,7 @@ pub mod linalg;
 pub mod report;
 pub mod subspace;
 
+pub use csv_read::{CSV_LINE_MAX_BYTES, VALUE_MAX_ABS};
 pub use data::Dataset;
 pub use estimate::parameter_count;
 pub use report::{report_markdown, write_report, write_validation_plot};
@@ -144,6 +146,21 @@ pub enum SysidError {
         step: f64,
         ts: f64,
     },
+    #[error(
+        "{path}: line {line}, column `time`: time {t} s does not increase (the row before \
+         is at {t_prev} s)"
+    )]
+    NonIncreasing {
+        path: String,
+        line: u64,
+        t: f64,
+        t_prev: f64,
+    },
+    #[error(
+        "{what}: value {value:e} is beyond ±1e100, the range identification accepts (the \
+         R factor sums products of values over all samples; larger values overflow f64)"
+    )]
+    OutOfRange { what: String, value: f64 },
     #[error("invalid data: {0}")]
     InvalidData(String),
     #[error(

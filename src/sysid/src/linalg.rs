@@ -192,8 +192,29 @@ pub fn cholesky_with_pivot_ratio(g: &DMatrix<f64>) -> Option<(DMatrix<f64>, f64)
 }
 
 /// Thin SVD `M = U diag(s) Vᵀ` with singular values sorted in decreasing order.
+///
+/// Never hangs: nalgebra's `svd()` iterates until convergence, which a matrix with a NaN
+/// or ±inf entry never reaches. Such a matrix (or one that does not converge within
+/// [`SVD_MAX_ITERATIONS`] sweeps) gives all-NaN factors, which the callers check
+/// (`Decomposition::compute` refuses non-finite singular values by name).
 pub fn sorted_svd(m: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>, DMatrix<f64>) {
-    let svd = m.clone().svd(true, true);
+    let k = m.nrows().min(m.ncols());
+    let failed = || {
+        (
+            DMatrix::from_element(m.nrows(), k, f64::NAN),
+            vec![f64::NAN; k],
+            DMatrix::from_element(m.ncols(), k, f64::NAN),
+        )
+    };
+    if m.iter().any(|v| !v.is_finite()) {
+        return failed();
+    }
+    let Some(svd) = m
+        .clone()
+        .try_svd(true, true, f64::EPSILON, SVD_MAX_ITERATIONS)
+    else {
+        return failed();
+    };
     let u = svd.u.expect("requested U");
     let vt = svd.v_t.expect("requested Vᵀ");
     let s = svd.singular_values;
@@ -203,6 +224,10 @@ pub fn sorted_svd(m: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>, DMatrix<f64>) {
     let vs = DMatrix::from_fn(vt.ncols(), idx.len(), |i, j| vt[(idx[j], i)]);
     (us, idx.iter().map(|&k| s[k]).collect(), vs)
 }
+
+/// Iteration cap of [`sorted_svd`]: the implicit-shift QR sweeps of a bidiagonal SVD
+/// converge in a few per singular value; 10 000 is far beyond any well-posed case.
+pub const SVD_MAX_ITERATIONS: usize = 10_000;
 
 /// Minimum-norm least-squares solution of `A X = B` by SVD, discarding singular values
 /// below `rcond · σ_max` (a pseudo-inverse, Golub & Van Loan §5.5.4).

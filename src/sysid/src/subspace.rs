@@ -296,6 +296,15 @@ impl Decomposition {
             }
         };
         debug_assert_eq!(lmat.nrows(), q);
+        // Data within ±VALUE_MAX_ABS keep L finite; this is the last line of defence
+        // before any SVD (data given in memory, or a sum that overflowed anyway).
+        if lmat.iter().any(|v| !v.is_finite()) {
+            return Err(SysidError::Numerical(format!(
+                "the R factor of the data ({}) has non-finite entries: the data overflow \
+                 f64 in the products over {cols} samples; scale the signals",
+                used
+            )));
+        }
         let (im, il) = (i * m, i * l);
         let iw = i * (m + l);
         let l21 = lmat.view((im, 0), (iw, im)).into_owned();
@@ -354,6 +363,12 @@ impl Decomposition {
             }
         };
         let (u_svd, sv, _) = sorted_svd(&target);
+        if sv.iter().any(|v| !v.is_finite()) {
+            return Err(SysidError::Numerical(format!(
+                "the SVD of the {method} weighted projection failed (non-finite entries or \
+                 no convergence)"
+            )));
+        }
         Ok(Decomposition {
             horizon,
             method,

@@ -119,11 +119,23 @@ fn non_uniform_time_names_the_row() {
         }
         other => panic!("{other:?}"),
     }
+    // Time that does not increase is reported as such (issue 12, case 13), not as a
+    // step "differing from the sample time".
     let p = write("backwards.csv", "time,u,y,z\n0,1,2,3\n0,1,2,3\n");
     assert!(matches!(
         read(&p),
-        Err(SysidError::NonUniform { line: 3, .. })
+        Err(SysidError::NonIncreasing { line: 3, .. })
     ));
+    let p = write(
+        "back.csv",
+        "time,u,y,z\n0,1,2,3\n0.01,1,2,3\n0.02,1,2,3\n0.01,1,2,3\n",
+    );
+    let e = read(&p).unwrap_err().to_string();
+    assert!(
+        e.contains("line 5") && e.contains("time 0.01 s does not increase")
+            && e.contains("0.02 s"),
+        "{e}"
+    );
 }
 
 #[test]
