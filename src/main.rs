@@ -30,6 +30,23 @@ enum Command {
     Paper(cli::paper::Args),
 }
 
+/// The error and its causes, `: `-separated like `{:#}`, but without a cause that the
+/// text already contains (an error type whose message embeds its `source` would
+/// otherwise print it twice).
+fn describe(err: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in err.chain() {
+        let c = cause.to_string();
+        if !text.contains(&c) {
+            if !text.is_empty() {
+                text.push_str(": ");
+            }
+            text.push_str(&c);
+        }
+    }
+    text
+}
+
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -42,7 +59,7 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {
             // Bounded: a message quoting hostile input must not flood stderr.
-            let text = twolink_lti::message::bounded(&format!("{err:#}"));
+            let text = twolink_lti::message::bounded(&describe(&err));
             eprintln!("error: {text}");
             std::process::ExitCode::FAILURE
         }

@@ -218,7 +218,10 @@ mod tests {
         let mut sink = CsvFileSink::create(&p).unwrap();
         sink.writer = Some(std::io::BufWriter::with_capacity(
             16,
-            std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap(),
+            std::fs::OpenOptions::new()
+                .write(true)
+                .open("/dev/full")
+                .unwrap(),
         ));
         sink.begin(&["q1".into()]).unwrap_or(());
         let mut err = None;
@@ -229,7 +232,10 @@ mod tests {
             }
         }
         let e = err.expect("a write to /dev/full fails").to_string();
-        assert!(e.starts_with("cannot write") && e.contains("out.csv"), "{e}");
+        assert!(
+            e.starts_with("cannot write") && e.contains("out.csv"),
+            "{e}"
+        );
         drop(sink);
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     }

@@ -393,7 +393,10 @@ mod tests {
         .generate(100, 0.05, &mut rng)
         .unwrap_err()
         .to_string();
-        assert!(e.contains("1000000000 lines") && e.contains("at most 10000"), "{e}");
+        assert!(
+            e.contains("1000000000 lines") && e.contains("at most 10000"),
+            "{e}"
+        );
         let ch = [Channel {
             offset: f64::INFINITY,
             signal: Signal::Zero,

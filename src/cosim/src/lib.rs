@@ -50,7 +50,6 @@ pub use error::{CosimError, Status};
 pub use excitation::{Channel, Signal, Xoshiro256};
 pub use fmu::{FmiCall, Fmu, Instance, LogMessage, Value};
 pub use master::{
-    CoSimulation, Experiment, OutputView, RowSink, RunResult, Source, SourceFn, Trajectory,
-    VarRef,
+    CoSimulation, Experiment, OutputView, RowSink, RunResult, Source, SourceFn, Trajectory, VarRef,
 };
 pub use model_description::{Causality, ModelDescription, ScalarVariable, VarType};

@@ -1064,13 +1064,20 @@ mod tests {
             ..e
         };
         let msg = e_max.validate().unwrap_err().to_string();
-        assert!(msg.contains("18446744073709551615 steps") && msg.contains("overflows"), "{msg}");
+        assert!(
+            msg.contains("18446744073709551615 steps") && msg.contains("overflows"),
+            "{msg}"
+        );
         let far = Experiment {
             step_size: 1e300,
             n_steps: usize::MAX - 1,
             ..e
         };
-        assert!(far.validate().unwrap_err().to_string().contains("not finite"));
+        assert!(far
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("not finite"));
     }
 
     #[test]

@@ -294,7 +294,10 @@ fn rows_stream_to_the_csv_while_the_run_goes_on() {
     assert_eq!(lines[0], "\"time\",\"y\"");
     // y(t_k) = h·k for u = 1, gain 1: the last row is t = 100000, y = 100000.
     assert_eq!(lines[n + 1], "100000.0,100000.0");
-    let half_rows = lines[..n / 2].iter().map(|l| l.len() as u64 + 1).sum::<u64>();
+    let half_rows = lines[..n / 2]
+        .iter()
+        .map(|l| l.len() as u64 + 1)
+        .sum::<u64>();
     assert!(
         size_half_way + (64 << 10) >= half_rows && size_half_way > 0,
         "{size_half_way} bytes on disk half-way, {half_rows} produced"

@@ -37,16 +37,16 @@ fn kind(file_type: std::fs::FileType) -> &'static str {
     if file_type.is_dir() {
         "a directory"
     } else {
-        "not a regular file"
+        "something else"
     }
 }
 
-fn not_regular(path: &Path, file_type: std::fs::FileType) -> std::io::Error {
+/// The error texts leave the path out: every caller names it ("cannot read PATH: …").
+fn not_regular(file_type: std::fs::FileType) -> std::io::Error {
     std::io::Error::new(
         std::io::ErrorKind::InvalidInput,
         format!(
-            "{} is {}, not a regular file (only regular files are read)",
-            path.display(),
+            "{}, not a regular file (only regular files are read)",
             kind(file_type)
         ),
     )
@@ -59,12 +59,12 @@ fn not_regular(path: &Path, file_type: std::fs::FileType) -> std::io::Error {
 pub fn open_regular(path: &Path) -> std::io::Result<File> {
     let meta = std::fs::metadata(path)?;
     if !meta.is_file() {
-        return Err(not_regular(path, meta.file_type()));
+        return Err(not_regular(meta.file_type()));
     }
     let file = File::open(path)?;
     let meta = file.metadata()?;
     if !meta.is_file() {
-        return Err(not_regular(path, meta.file_type()));
+        return Err(not_regular(meta.file_type()));
     }
     Ok(file)
 }
@@ -76,10 +76,7 @@ pub fn read_to_string_bounded(path: &Path, limit: u64) -> std::io::Result<String
     let too_large = |size: String| {
         std::io::Error::new(
             std::io::ErrorKind::InvalidData,
-            format!(
-                "{} is {size} bytes, more than the limit of {limit} bytes",
-                path.display()
-            ),
+            format!("{size} bytes, more than the limit of {limit} bytes"),
         )
     };
     let size = file.metadata()?.len();
@@ -87,8 +84,7 @@ pub fn read_to_string_bounded(path: &Path, limit: u64) -> std::io::Result<String
         return Err(too_large(size.to_string()));
     }
     let mut bytes = Vec::with_capacity(usize::try_from(size).unwrap_or(0));
-    file.take(limit.saturating_add(1))
-        .read_to_end(&mut bytes)?;
+    file.take(limit.saturating_add(1)).read_to_end(&mut bytes)?;
     if bytes.len() as u64 > limit {
         return Err(too_large(format!("more than {limit}")));
     }
@@ -96,8 +92,7 @@ pub fn read_to_string_bounded(path: &Path, limit: u64) -> std::io::Result<String
         std::io::Error::new(
             std::io::ErrorKind::InvalidData,
             format!(
-                "{} is not UTF-8 text (invalid byte at offset {})",
-                path.display(),
+                "not UTF-8 text (invalid byte at offset {})",
                 e.utf8_error().valid_up_to()
             ),
         )
@@ -117,10 +112,12 @@ mod tests {
         let e = read_to_string_bounded(&p, 4).unwrap_err().to_string();
         assert!(e.contains("5 bytes, more than the limit of 4"), "{e}");
         let e = open_regular(dir.path()).unwrap_err().to_string();
-        assert!(e.contains("is a directory"), "{e}");
+        assert!(e.contains("a directory, not a regular file"), "{e}");
         #[cfg(unix)]
         {
-            let e = open_regular(Path::new("/dev/zero")).unwrap_err().to_string();
+            let e = open_regular(Path::new("/dev/zero"))
+                .unwrap_err()
+                .to_string();
             assert!(e.contains("character device"), "{e}");
         }
         std::fs::write(&p, [b'a', 0xff, b'b']).unwrap();

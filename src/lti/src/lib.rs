@@ -205,7 +205,11 @@ fn describe_rows(rows: &[Vec<f64>]) -> String {
     if rows.len() > 20 {
         lengths.push("…".into());
     }
-    format!("{} rows of lengths {} (ragged)", rows.len(), lengths.join(", "))
+    format!(
+        "{} rows of lengths {} (ragged)",
+        rows.len(),
+        lengths.join(", ")
+    )
 }
 
 fn to_vector(name: &'static str, v: &[f64], n: usize) -> Result<DVector<f64>, ModelError> {
@@ -409,12 +413,43 @@ impl StateSpaceModel {
             path: path.display().to_string(),
             source,
         };
+        // JSON has no inf/NaN: serde_json would write `null`, a file that then fails to
+        // load. (Matrices are finite by construction; metrics overflow for data whose
+        // error covariance determinant exceeds f64, e.g. signals of magnitude 1e80.)
+        if let Some((name, value)) = self.first_non_finite_metric() {
+            return Err(io(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!(
+                    "metric {name} = {value} cannot be stored in JSON (it overflowed f64: \
+                     are the signals scaled to sensible units?)"
+                ),
+            )));
+        }
         let tmp = path.with_extension("json.partial");
         if let Err(e) = std::fs::write(&tmp, self.to_json()) {
             let _ = std::fs::remove_file(&tmp);
             return Err(io(e));
         }
         std::fs::rename(&tmp, path).map_err(io)
+    }
+
+    /// The first metric that is not a finite number, named as in the file.
+    fn first_non_finite_metric(&self) -> Option<(String, f64)> {
+        let m = self.metrics.as_ref()?;
+        for (which, metrics) in [("estimation", &m.estimation), ("validation", &m.validation)] {
+            let Some(x) = metrics else { continue };
+            let named = [
+                ("mse", x.mse),
+                ("fpe", x.fpe),
+                ("aic", x.aic),
+                ("bic", x.bic),
+            ];
+            let fits = x.fit_percent.iter().map(|&f| ("fit_percent", f));
+            if let Some((name, v)) = named.into_iter().chain(fits).find(|(_, v)| !v.is_finite()) {
+                return Some((format!("metrics.{which}.{name}"), v));
+            }
+        }
+        None
     }
 
     /// Pure simulation in absolute units: `u` is N × nu (rows are samples), returns the
@@ -474,6 +509,24 @@ mod tests {
         m.output_span = Some(DVector::from_vec(vec![0.065, 1e-3]));
         let back = StateSpaceModel::from_json_str(&m.to_json(), "test").unwrap();
         assert_eq!(back, m);
+    }
+
+    #[test]
+    fn a_model_with_an_overflowed_metric_is_not_written() {
+        let mut m = first_order();
+        m.metrics = Some(FileMetrics {
+            estimation: None,
+            validation: Some(ModelMetrics {
+                fpe: f64::INFINITY,
+                ..ModelMetrics::default()
+            }),
+        });
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.json");
+        let e = m.save(&p).unwrap_err().to_string();
+        assert!(e.starts_with("cannot write model file"), "{e}");
+        assert!(e.contains("metrics.validation.fpe = inf"), "{e}");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     }
 
     #[test]

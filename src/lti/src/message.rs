@@ -101,7 +101,10 @@ mod tests {
         assert!(b.len() < MESSAGE_MAX_BYTES + 100, "{}", b.len());
         assert!(b.ends_with("(message cut at 4096 of 10000 bytes)"), "{b}");
         assert_eq!(bounded("short"), "short");
-        let m = format!("invalid type: string \"{}\", at line 3 column 9", "x".repeat(10_000));
+        let m = format!(
+            "invalid type: string \"{}\", at line 3 column 9",
+            "x".repeat(10_000)
+        );
         let e = elide_middle(&m, 90);
         assert!(e.starts_with("invalid type: string \"xxx"), "{e}");
         assert!(e.ends_with("at line 3 column 9"), "{e}");

@@ -75,7 +75,11 @@ fn a_long_string_is_not_quoted_in_full() {
     let text = valid_json().replacen("0.01", &format!("\"{}\"", "A".repeat(1 << 20)), 1);
     std::fs::write(&p, text).unwrap();
     let e = load_err(&p);
-    assert!(e.contains("invalid type: string") && e.len() < 500, "{}", e.len());
+    assert!(
+        e.contains("invalid type: string") && e.len() < 500,
+        "{}",
+        e.len()
+    );
     assert!(e.contains("line"), "{e}"); // the position is kept
 }
 
@@ -95,9 +99,31 @@ impl Rng {
 
 /// Tokens that make JSON (and the model schema) interesting.
 const TOKENS: &[&str] = &[
-    "[", "]", "{", "}", ",", ":", "\"", "\\", "1e308", "-1e309", "NaN", "null", "true",
-    "0", "-0", "1e-400", "18446744073709551616", "\"a\"", "[[", "]]", "\u{0}", "é", "\"ts\"",
-    "\"a\":[[1]]", "[1,2,3]",
+    "[",
+    "]",
+    "{",
+    "}",
+    ",",
+    ":",
+    "\"",
+    "\\",
+    "1e308",
+    "-1e309",
+    "NaN",
+    "null",
+    "true",
+    "0",
+    "-0",
+    "1e-400",
+    "18446744073709551616",
+    "\"a\"",
+    "[[",
+    "]]",
+    "\u{0}",
+    "é",
+    "\"ts\"",
+    "\"a\":[[1]]",
+    "[1,2,3]",
 ];
 
 #[test]

@@ -6,9 +6,7 @@ use crate::design::Stabilizer;
 use anyhow::Result;
 use std::io::{IsTerminal, Write};
 use std::path::Path;
-use twolink_cosim::{
-    CoSimulation, Experiment, Fmu, Instance, RowSink, Source, Trajectory, Value,
-};
+use twolink_cosim::{CoSimulation, Experiment, Fmu, Instance, RowSink, Source, Trajectory, Value};
 
 /// A value for an FMU parameter or start value.
 #[derive(Debug, Clone, PartialEq)]
@@ -108,13 +106,8 @@ pub fn closed_loop(
     experiment: &Experiment,
     progress: impl FnMut(usize, usize),
 ) -> Result<Trajectory> {
-    let sim = closed_loop_cosimulation(
-        plant_fmu,
-        mpc_fmu,
-        plant_settings,
-        mpc_settings,
-        references,
-    )?;
+    let sim =
+        closed_loop_cosimulation(plant_fmu, mpc_fmu, plant_settings, mpc_settings, references)?;
     Ok(sim.run(experiment, progress)?.trajectory)
 }
 
@@ -131,13 +124,8 @@ pub fn closed_loop_into(
     sink: &mut dyn RowSink,
     progress: impl FnMut(usize, usize),
 ) -> Result<()> {
-    let sim = closed_loop_cosimulation(
-        plant_fmu,
-        mpc_fmu,
-        plant_settings,
-        mpc_settings,
-        references,
-    )?;
+    let sim =
+        closed_loop_cosimulation(plant_fmu, mpc_fmu, plant_settings, mpc_settings, references)?;
     sim.run_into(experiment, sink, progress)?;
     Ok(())
 }

@@ -205,10 +205,7 @@ pub(crate) fn read_columns<R: std::io::Read>(
             Some((_, l)) => {
                 let l = l.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(l);
                 split_fields(l, &mut fields);
-                break fields
-                    .iter()
-                    .map(|&(a, b)| header_name(&l[a..b]))
-                    .collect();
+                break fields.iter().map(|&(a, b)| header_name(&l[a..b])).collect();
             }
         }
     };
@@ -251,11 +248,11 @@ pub(crate) fn read_columns<R: std::io::Read>(
     let parse = |field: &[u8], c: usize, line: u64| -> Result<f64, SysidError> {
         let text = unquote(field);
         let value = parse_f64(text).ok_or_else(|| SysidError::NotNumeric {
-                path: origin.to_string(),
-                line,
-                column: header[c].clone(),
-                text: excerpt_bytes(field, EXCERPT_MAX_CHARS),
-            })?;
+            path: origin.to_string(),
+            line,
+            column: header[c].clone(),
+            text: excerpt_bytes(field, EXCERPT_MAX_CHARS),
+        })?;
         if !value.is_finite() {
             return Err(SysidError::NonFinite {
                 path: origin.to_string(),
@@ -302,9 +299,8 @@ pub(crate) fn read_columns<R: std::io::Read>(
                 // Size the columns from the first row's length, capped (see above).
                 let per_row = text.len() as u64 + 1;
                 let estimate = (byte_len / per_row).saturating_mul(11) / 10 + 64;
-                let rows = usize::try_from(estimate).map_or(ROW_ESTIMATE_MAX, |r| {
-                    r.min(ROW_ESTIMATE_MAX)
-                });
+                let rows =
+                    usize::try_from(estimate).map_or(ROW_ESTIMATE_MAX, |r| r.min(ROW_ESTIMATE_MAX));
                 u = ColumnBuffer::new(nu, rows);
                 y = ColumnBuffer::new(requested.len() - nu, rows);
             }
@@ -437,9 +433,22 @@ mod tests {
     fn floats_parse_exactly_as_std_and_only_whole_fields() {
         let mut x = 0x2545_F491_4F6C_DD1Du64;
         let mut texts: Vec<String> = [
-            "0", "-0", "1e-7", "0.30000000000000004", "1.7976931348623157e308", "5e-324",
-            "2.2250738585072014e-308", "+1.5", ".5", "5.", "1E5", "inf", "-inf", "NaN",
-            "123456789012345678901234567890", "0.000000000000000000000000000001",
+            "0",
+            "-0",
+            "1e-7",
+            "0.30000000000000004",
+            "1.7976931348623157e308",
+            "5e-324",
+            "2.2250738585072014e-308",
+            "+1.5",
+            ".5",
+            "5.",
+            "1E5",
+            "inf",
+            "-inf",
+            "NaN",
+            "123456789012345678901234567890",
+            "0.000000000000000000000000000001",
         ]
         .iter()
         .map(|s| s.to_string())
@@ -458,9 +467,14 @@ mod tests {
         for t in &texts {
             let ours = parse_f64(t.as_bytes()).map(f64::to_bits);
             let std = t.parse::<f64>().ok().map(f64::to_bits);
-            assert!(ours == std || t.eq_ignore_ascii_case("nan"), "{t}: {ours:?} vs {std:?}");
+            assert!(
+                ours == std || t.eq_ignore_ascii_case("nan"),
+                "{t}: {ours:?} vs {std:?}"
+            );
         }
-        for bad in ["", "1.5x", "1,5", "--1", "1e", "0x10", " 1", "1 ", "e5", "\0"] {
+        for bad in [
+            "", "1.5x", "1,5", "--1", "1e", "0x10", " 1", "1 ", "e5", "\0",
+        ] {
             assert_eq!(parse_f64(bad.as_bytes()), None, "{bad:?}");
         }
     }

@@ -132,8 +132,7 @@ fn non_uniform_time_names_the_row() {
     );
     let e = read(&p).unwrap_err().to_string();
     assert!(
-        e.contains("line 5") && e.contains("time 0.01 s does not increase")
-            && e.contains("0.02 s"),
+        e.contains("line 5") && e.contains("time 0.01 s does not increase") && e.contains("0.02 s"),
         "{e}"
     );
 }
