@@ -408,3 +408,42 @@ fn simulate_streams_rows_and_leaves_no_partial_file() {
     let o = run(dir.path(), &bad, 60);
     fails_with(&o, &["cannot write no/such/dir/run.csv"]);
 }
+
+#[test]
+fn a_device_as_output_is_refused_and_left_a_device() {
+    // The atomic write (temporary file renamed over the target) would replace /dev/null
+    // by a regular file, for every process on the machine.
+    use std::os::unix::fs::FileTypeExt;
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("data.csv"), good_csv(3000)).unwrap();
+    for flag in ["--out", "--report", "--plot"] {
+        let mut args = identify_args("data.csv", "m.json");
+        if flag == "--out" {
+            args[10] = "/dev/null";
+        } else {
+            args.extend([flag, "/dev/null"]);
+        }
+        let o = run(dir.path(), &args, 30);
+        fails_with(
+            &o,
+            &[flag, "/dev/null: a character device, not a regular file"],
+        );
+    }
+    let plant = fmu("twolink_plant");
+    let args = [
+        "simulate",
+        "--plant",
+        plant.to_str().unwrap(),
+        "--out",
+        "/dev/null",
+    ];
+    fails_with(
+        &run(dir.path(), &args, 30),
+        &["cannot write /dev/null: not a regular file"],
+    );
+    assert!(std::fs::metadata("/dev/null")
+        .unwrap()
+        .file_type()
+        .is_char_device());
+    assert_eq!(files_in(dir.path()), ["data.csv"]);
+}

@@ -169,6 +169,10 @@ fn check_distinct_files(args: &Args) -> anyhow::Result<()> {
         outputs.push(("--plot", p));
     }
     let data_id = file_id(&args.data);
+    for (flag, path) in &outputs {
+        twolink_lti::file::check_replaceable(path)
+            .map_err(|e| anyhow::anyhow!("{flag} {}: {e}", path.display()))?;
+    }
     for (k, (flag, path)) in outputs.iter().enumerate() {
         let id = file_id(path);
         if *path == args.data || (id.is_some() && id == data_id) {

@@ -77,10 +77,22 @@ impl CsvFileSink {
         let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
         tmp_name.push(".partial");
         let tmp = path.with_file_name(tmp_name);
-        let file = std::fs::File::create(&tmp).map_err(|source| CosimError::Write {
+        let write_error = |source| CosimError::Write {
             path: path.display().to_string(),
             source,
-        })?;
+        };
+        // The final rename would replace a device (`--out /dev/null`) or a FIFO by a
+        // regular file: refuse anything there but a regular file.
+        if let Ok(meta) = std::fs::metadata(path) {
+            if !meta.is_file() {
+                return Err(write_error(std::io::Error::new(
+                    std::io::ErrorKind::InvalidInput,
+                    "not a regular file: the CSV is written to a temporary file renamed \
+                     over the target, which would replace it",
+                )));
+            }
+        }
+        let file = std::fs::File::create(&tmp).map_err(write_error)?;
         Ok(CsvFileSink {
             path: path.to_path_buf(),
             tmp,
@@ -207,6 +219,22 @@ mod tests {
         let e = write_csv(&bad, &traj()).unwrap_err().to_string();
         assert!(e.contains("no/such/dir/out.csv"), "{e}");
         assert!(e.starts_with("cannot write"), "{e}"); // issue 12, case 13
+    }
+
+    #[test]
+    fn a_device_is_never_replaced_by_the_rename() {
+        let e = write_csv(Path::new("/dev/null"), &traj())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("cannot write /dev/null: not a regular file"),
+            "{e}"
+        );
+        use std::os::unix::fs::FileTypeExt;
+        assert!(std::fs::metadata("/dev/null")
+            .unwrap()
+            .file_type()
+            .is_char_device());
     }
 
     #[test]

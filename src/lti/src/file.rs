@@ -99,6 +99,24 @@ pub fn read_to_string_bounded(path: &Path, limit: u64) -> std::io::Result<String
     })
 }
 
+/// Check that an output may be written to `path` by the atomic "temporary file, then
+/// rename over it" every writer here uses: nothing there yet, or a regular file. A
+/// rename over `/dev/null` or a FIFO would replace the device node by a regular file
+/// (as root, for every other process on the machine).
+pub fn check_replaceable(path: &Path) -> std::io::Result<()> {
+    match std::fs::metadata(path) {
+        Ok(meta) if !meta.is_file() => Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!(
+                "{}, not a regular file: outputs are written to a temporary file renamed \
+                 over the target, which would replace it",
+                kind(meta.file_type())
+            ),
+        )),
+        _ => Ok(()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -119,6 +137,18 @@ mod tests {
                 .unwrap_err()
                 .to_string();
             assert!(e.contains("character device"), "{e}");
+        }
+        assert!(check_replaceable(&p).is_ok());
+        assert!(check_replaceable(&dir.path().join("new")).is_ok());
+        #[cfg(unix)]
+        {
+            let e = check_replaceable(Path::new("/dev/null"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.starts_with("a character device, not a regular file"),
+                "{e}"
+            );
         }
         std::fs::write(&p, [b'a', 0xff, b'b']).unwrap();
         let e = read_to_string_bounded(&p, 10).unwrap_err().to_string();

@@ -413,6 +413,7 @@ impl StateSpaceModel {
             path: path.display().to_string(),
             source,
         };
+        file::check_replaceable(path).map_err(io)?;
         // JSON has no inf/NaN: serde_json would write `null`, a file that then fails to
         // load. (Matrices are finite by construction; metrics overflow for data whose
         // error covariance determinant exceeds f64, e.g. signals of magnitude 1e80.)

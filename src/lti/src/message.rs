@@ -14,9 +14,15 @@ pub const EXCERPT_MAX_CHARS: usize = 80;
 /// (NUL included) are shown escaped, so a quote never garbles a terminal.
 pub fn excerpt(text: &str, max_chars: usize) -> String {
     let mut out = String::new();
+    let mut shown = 0; // characters in `out` (an escape counts for its length)
     let mut cut = false;
-    for (n, c) in text.chars().enumerate() {
-        if n == max_chars {
+    for c in text.chars() {
+        let width = if c.is_control() {
+            c.escape_default().count()
+        } else {
+            1
+        };
+        if shown + width > max_chars {
             cut = true;
             break;
         }
@@ -25,6 +31,7 @@ pub fn excerpt(text: &str, max_chars: usize) -> String {
         } else {
             out.push(c);
         }
+        shown += width;
     }
     if cut {
         out.push_str(&format!("… ({} bytes in all)", text.len()));
@@ -90,11 +97,12 @@ mod tests {
     #[test]
     fn quotes_and_messages_are_bounded() {
         assert_eq!(excerpt("abc", 5), "abc");
-        assert_eq!(excerpt("a\0b", 5), "a\\u{0}b");
+        assert_eq!(excerpt("a\0b", 7), "a\\u{0}b");
+        assert_eq!(excerpt("a\0b", 5), "a… (3 bytes in all)");
         assert_eq!(excerpt("äöüßx", 3), "äöü… (9 bytes in all)");
         let nul = vec![0u8; 1 << 20];
-        let e = excerpt_bytes(&nul, 4);
-        assert_eq!(e, "\\u{0}\\u{0}\\u{0}\\u{0}… (1048576 bytes in all)");
+        let e = excerpt_bytes(&nul, 10);
+        assert_eq!(e, "\\u{0}\\u{0}… (1048576 bytes in all)"); // 5 characters each
         assert_eq!(excerpt_bytes(b"1.5x", 80), "1.5x");
         let long = "é".repeat(5000);
         let b = bounded(&long);
