@@ -10,7 +10,7 @@
 //!
 //! | flag | meaning (default) |
 //! |---|---|
-//! | `--data` | CSV in fmpy's result format: header of names (quoted or not), first column `time`, uniform sampling |
+//! | `--data` | CSV in fmpy's result format: header of names (quoted or not), first column `time`, uniform sampling; a regular file, lines ≤ 1 MiB, values within ±1e100 |
 //! | `--inputs`, `--outputs` | comma-separated column names |
 //! | `--order` | model order, or `auto`: largest singular-value gap up to `--max-order` (auto) |
 //! | `--method` | weighting: `moesp` (default), `cva`, `n4sid`, `ssarx` |
