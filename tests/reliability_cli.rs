@@ -410,23 +410,30 @@ fn simulate_streams_rows_and_leaves_no_partial_file() {
 }
 
 #[test]
-fn a_device_as_output_is_refused_and_left_a_device() {
-    // The atomic write (temporary file renamed over the target) would replace /dev/null
-    // by a regular file, for every process on the machine.
+fn a_fifo_as_output_is_refused_and_left_a_fifo() {
+    // The atomic write (temporary file renamed over the target) would replace a FIFO or a
+    // device such as /dev/null by a regular file, for every process on the machine. (A
+    // FIFO of our own stands for the device: /dev/null itself was found replaced on the
+    // shared machine by other processes, which would make this test flaky.)
     use std::os::unix::fs::FileTypeExt;
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("data.csv"), good_csv(3000)).unwrap();
+    assert!(Command::new("mkfifo")
+        .arg(dir.path().join("out.fifo"))
+        .status()
+        .unwrap()
+        .success());
     for flag in ["--out", "--report", "--plot"] {
         let mut args = identify_args("data.csv", "m.json");
         if flag == "--out" {
-            args[10] = "/dev/null";
+            args[10] = "out.fifo";
         } else {
-            args.extend([flag, "/dev/null"]);
+            args.extend([flag, "out.fifo"]);
         }
         let o = run(dir.path(), &args, 30);
         fails_with(
             &o,
-            &[flag, "/dev/null: a character device, not a regular file"],
+            &[flag, "out.fifo: a FIFO (named pipe), not a regular file"],
         );
     }
     let plant = fmu("twolink_plant");
@@ -435,15 +442,13 @@ fn a_device_as_output_is_refused_and_left_a_device() {
         "--plant",
         plant.to_str().unwrap(),
         "--out",
-        "/dev/null",
+        "out.fifo",
     ];
     fails_with(
         &run(dir.path(), &args, 30),
-        &["cannot write /dev/null: not a regular file"],
+        &["cannot write out.fifo: not a regular file"],
     );
-    assert!(std::fs::metadata("/dev/null")
-        .unwrap()
-        .file_type()
-        .is_char_device());
-    assert_eq!(files_in(dir.path()), ["data.csv"]);
+    let meta = std::fs::metadata(dir.path().join("out.fifo")).unwrap();
+    assert!(meta.file_type().is_fifo());
+    assert_eq!(files_in(dir.path()), ["data.csv", "out.fifo"]);
 }

@@ -222,19 +222,20 @@ mod tests {
     }
 
     #[test]
-    fn a_device_is_never_replaced_by_the_rename() {
-        let e = write_csv(Path::new("/dev/null"), &traj())
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.starts_with("cannot write /dev/null: not a regular file"),
-            "{e}"
-        );
+    fn a_fifo_is_never_replaced_by_the_rename() {
+        // Stands for /dev/null & co. (a FIFO of our own: the shared machine's /dev/null
+        // was seen replaced by other processes).
         use std::os::unix::fs::FileTypeExt;
-        assert!(std::fs::metadata("/dev/null")
-            .unwrap()
-            .file_type()
-            .is_char_device());
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("out.fifo");
+        let made = std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap();
+        assert!(made.success());
+        let e = write_csv(&fifo, &traj()).unwrap_err().to_string();
+        assert!(e.contains("out.fifo: not a regular file"), "{e}");
+        assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
     }
 
     #[test]

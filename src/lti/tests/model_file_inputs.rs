@@ -41,7 +41,7 @@ fn a_fifo_is_refused_without_blocking() {
 
 #[test]
 fn devices_are_refused() {
-    for dev in ["/dev/zero", "/dev/urandom", "/dev/null"] {
+    for dev in ["/dev/zero", "/dev/urandom", "/dev/full"] {
         let e = load_err(Path::new(dev));
         assert!(e.contains(dev) && e.contains("character device"), "{e}");
     }
