@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="twolink_mpc" guid="{090aa4f1-ad85-70e1-4d9c-e3ee2dec8d41}" description="Linear MPC (MATLAB MPC Toolbox semantics) for the two-link arm: condensed QP solved with Clarabel, steady-state Kalman filter with output-disturbance integrators for offset-free tracking" version="0.1.0" generationTool="twolink 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="twolink_mpc" guid="{8ca60c82-8739-b8d1-8892-dc39ee400a0d}" description="Linear MPC (MATLAB MPC Toolbox semantics) for the two-link arm: condensed QP solved with Clarabel, steady-state Kalman filter with output-disturbance integrators for offset-free tracking" version="0.1.0" generationTool="twolink 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="twolink_mpc" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="s">
@@ -28,11 +28,11 @@
       <Real unit="rad" start="1.2707963267948965"/>
     </ScalarVariable>
     <!-- index 3 -->
-    <ScalarVariable name="q1_ref" valueReference="3" description="Reference for joint 1 (held over the prediction horizon)" causality="input" variability="continuous">
+    <ScalarVariable name="q1_ref" valueReference="3" description="Reference for joint 1 (held over the prediction horizon); unused when reference_file is set" causality="input" variability="continuous">
       <Real unit="rad" start="-1.5707963267948966"/>
     </ScalarVariable>
     <!-- index 4 -->
-    <ScalarVariable name="q2_ref" valueReference="4" description="Reference for joint 2 (held over the prediction horizon)" causality="input" variability="continuous">
+    <ScalarVariable name="q2_ref" valueReference="4" description="Reference for joint 2 (held over the prediction horizon); unused when reference_file is set" causality="input" variability="continuous">
       <Real unit="rad" start="1.5707963267948966"/>
     </ScalarVariable>
     <!-- index 5 -->
@@ -168,6 +168,38 @@
       <Real min="1e-300" start="1.0"/>
     </ScalarVariable>
     <!-- index 38 -->
+    <ScalarVariable name="reference_file" valueReference="48" description="CSV of the reference trajectory (fmpy&apos;s format: columns time, q1_ref, q2_ref; absolute simulation time), read at initialisation and interpolated linearly at the sample times, held before its first and after its last row; replaces the q1_ref/q2_ref inputs. Empty: the inputs are the reference" causality="parameter" variability="fixed" initial="exact">
+      <String start=""/>
+    </ScalarVariable>
+    <!-- index 39 -->
+    <ScalarVariable name="preview" valueReference="49" description="With a reference_file: the cost at prediction step i uses the table at t_k + i*Ts (MATLAB&apos;s signal previewing); false: the table&apos;s value at t_k, held over the horizon" causality="parameter" variability="fixed" initial="exact">
+      <Boolean start="true"/>
+    </ScalarVariable>
+    <!-- index 40 -->
+    <ScalarVariable name="q1_ref_active" valueReference="11" description="Reference for joint 1 at the last sample instant (the table&apos;s value with a reference_file, else q1_ref)" causality="output" variability="discrete" initial="calculated">
+      <Real unit="rad"/>
+    </ScalarVariable>
+    <!-- index 41 -->
+    <ScalarVariable name="q2_ref_active" valueReference="12" description="Reference for joint 2 at the last sample instant (the table&apos;s value with a reference_file, else q2_ref)" causality="output" variability="discrete" initial="calculated">
+      <Real unit="rad"/>
+    </ScalarVariable>
+    <!-- index 42 -->
+    <ScalarVariable name="disturbance_model" valueReference="50" description="Estimator: where the integrated disturbances act, &quot;output&quot; (MATLAB&apos;s default: an offset on each measured angle) or &quot;input&quot; (a load torque on each joint, MATLAB&apos;s setindist: follows gravity-torque errors along a path without the lag of output integrators)" causality="parameter" variability="fixed" initial="exact">
+      <String start="output"/>
+    </ScalarVariable>
+    <!-- index 43 -->
+    <ScalarVariable name="start_at_rest" valueReference="51" description="At the first sample, start the estimate at the model&apos;s steady state that explains the first measurement under the torques tau1_start, tau2_start (the arm at rest where it is, e.g. hanging below a model identified elsewhere); false: MATLAB&apos;s nominal initial state (the plant at the model&apos;s operating point under u0)" causality="parameter" variability="fixed" initial="exact">
+      <Boolean start="false"/>
+    </ScalarVariable>
+    <!-- index 44 -->
+    <ScalarVariable name="tau1_start" valueReference="52" description="With start_at_rest: the joint 1 torque holding the arm before the first sample (the last move)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="N.m" start="0.0"/>
+    </ScalarVariable>
+    <!-- index 45 -->
+    <ScalarVariable name="tau2_start" valueReference="53" description="With start_at_rest: the joint 2 torque holding the arm before the first sample (the last move)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="N.m" start="0.0"/>
+    </ScalarVariable>
+    <!-- index 46 -->
     <ScalarVariable name="model_path" valueReference="40" description="Model JSON written by `twolink identify`; empty: resources/model.json" causality="parameter" variability="fixed" initial="exact">
       <String start=""/>
     </ScalarVariable>
@@ -180,14 +212,18 @@
       <Unknown index="8" dependencies="1 2 3 4"/>
       <Unknown index="9" dependencies="1 2 3 4"/>
       <Unknown index="10" dependencies="1 2 3 4"/>
+      <Unknown index="40" dependencies="1 2 3 4"/>
+      <Unknown index="41" dependencies="1 2 3 4"/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="5" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38"/>
-      <Unknown index="6" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38"/>
-      <Unknown index="7" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38"/>
-      <Unknown index="8" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38"/>
-      <Unknown index="9" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38"/>
-      <Unknown index="10" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38"/>
+      <Unknown index="5" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 42 43 44 45 46"/>
+      <Unknown index="6" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 42 43 44 45 46"/>
+      <Unknown index="7" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 42 43 44 45 46"/>
+      <Unknown index="8" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 42 43 44 45 46"/>
+      <Unknown index="9" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 42 43 44 45 46"/>
+      <Unknown index="10" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 42 43 44 45 46"/>
+      <Unknown index="40" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 42 43 44 45 46"/>
+      <Unknown index="41" dependencies="1 2 3 4 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 42 43 44 45 46"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -28,6 +28,8 @@ enum Command {
     Simulate(cli::simulate::Args),
     /// Run the paper's pipeline end to end and write a report
     Paper(cli::paper::Args),
+    /// Write a tracking task's reference table (the MPC FMU's reference_file)
+    Reference(cli::reference::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -37,6 +39,7 @@ fn main() -> std::process::ExitCode {
         Command::Identify(args) => cli::identify::run(args),
         Command::Simulate(args) => cli::simulate::run(args),
         Command::Paper(args) => cli::paper::run(args),
+        Command::Reference(args) => cli::reference::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -4,6 +4,7 @@
 pub mod identify;
 pub mod package;
 pub mod paper;
+pub mod reference;
 pub mod simulate;
 
 /// `--help` text of the subcommands that read the FMUs (the rule of

@@ -19,9 +19,10 @@
 //! h = k·Ts measures every k-th sample and predicts the others; other h measure each
 //! sample on inputs at most h old.
 
-use controller::{Mpc, MpcSettings, MpcState};
+use controller::{DisturbanceModel, Mpc, MpcSettings, MpcState, ReferenceTable};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
+use std::sync::Arc;
 use twolink_fmi2::{
     read_resource, DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo,
 };
@@ -52,13 +53,13 @@ twolink_fmi2::fmi2_variables! {
         .input()
         .start(-HALF_PI)
         .unit("rad")
-        .describe("Reference for joint 1 (held over the prediction horizon)")
+        .describe("Reference for joint 1 (held over the prediction horizon); unused when reference_file is set")
     } field(inputs[2]),
     Q2_REF = 4 real("q2_ref") {
         .input()
         .start(HALF_PI)
         .unit("rad")
-        .describe("Reference for joint 2 (held over the prediction horizon)")
+        .describe("Reference for joint 2 (held over the prediction horizon); unused when reference_file is set")
     } field(inputs[3]),
     TAU1 = 5 real("tau1") {
         .discrete_output()
@@ -272,6 +273,50 @@ twolink_fmi2::fmi2_variables! {
         .min(1e-300)
         .describe("Estimator: variance of the measurement noise on each scaled angle; MATLAB default 1 (a smaller value trusts the measurements more: faster offset removal)")
     } field(noise[2]),
+    REFERENCE_FILE = 48 string("reference_file") {
+        .parameter()
+        .start_string("")
+        .describe("CSV of the reference trajectory (fmpy's format: columns time, q1_ref, q2_ref; absolute simulation time), read at initialisation and interpolated linearly at the sample times, held before its first and after its last row; replaces the q1_ref/q2_ref inputs. Empty: the inputs are the reference")
+    } field(reference_file),
+    PREVIEW = 49 boolean("preview") {
+        .parameter()
+        .start_boolean(true)
+        .describe("With a reference_file: the cost at prediction step i uses the table at t_k + i*Ts (MATLAB's signal previewing); false: the table's value at t_k, held over the horizon")
+    } field(preview),
+    Q1_REF_ACTIVE = 11 real("q1_ref_active") {
+        .discrete_output()
+        .depends_on(CONTROLLER_INPUTS)
+        .unit("rad")
+        .describe("Reference for joint 1 at the last sample instant (the table's value with a reference_file, else q1_ref)")
+    } field(reference_now[0]),
+    Q2_REF_ACTIVE = 12 real("q2_ref_active") {
+        .discrete_output()
+        .depends_on(CONTROLLER_INPUTS)
+        .unit("rad")
+        .describe("Reference for joint 2 at the last sample instant (the table's value with a reference_file, else q2_ref)")
+    } field(reference_now[1]),
+    DISTURBANCE_MODEL = 50 string("disturbance_model") {
+        .parameter()
+        .start_string("output")
+        .describe("Estimator: where the integrated disturbances act, \"output\" (MATLAB's default: an offset on each measured angle) or \"input\" (a load torque on each joint, MATLAB's setindist: follows gravity-torque errors along a path without the lag of output integrators)")
+    } field(disturbance_model),
+    START_AT_REST = 51 boolean("start_at_rest") {
+        .parameter()
+        .start_boolean(false)
+        .describe("At the first sample, start the estimate at the model's steady state that explains the first measurement under the torques tau1_start, tau2_start (the arm at rest where it is, e.g. hanging below a model identified elsewhere); false: MATLAB's nominal initial state (the plant at the model's operating point under u0)")
+    } field(start_at_rest),
+    TAU1_START = 52 real("tau1_start") {
+        .parameter()
+        .start(0.0)
+        .unit("N.m")
+        .describe("With start_at_rest: the joint 1 torque holding the arm before the first sample (the last move)")
+    } field(tau_start[0]),
+    TAU2_START = 53 real("tau2_start") {
+        .parameter()
+        .start(0.0)
+        .unit("N.m")
+        .describe("With start_at_rest: the joint 2 torque holding the arm before the first sample (the last move)")
+    } field(tau_start[1]),
     MODEL_PATH = 40 string("model_path") {
         .parameter()
         .start_string("")
@@ -306,6 +351,30 @@ impl Clone for Runtime {
     }
 }
 
+/// Largest reference file read (bytes): a table of 10 million rows of three numbers.
+const MAX_REFERENCE_FILE_BYTES: u64 = 512 << 20;
+
+/// The reference columns a `reference_file` must have, in output order.
+const REFERENCE_COLUMNS: [&str; 2] = ["q1_ref", "q2_ref"];
+
+/// Read `path` as a reference table: a regular file of bounded size (a FIFO or a device
+/// would block or never end).
+fn read_reference_file(path: &str) -> Result<String, FmuError> {
+    let fail = |why: String| FmuError::error(format!("reference_file `{path}`: {why}"));
+    let meta = std::fs::metadata(path).map_err(|e| fail(format!("cannot read it: {e}")))?;
+    if !meta.is_file() {
+        return Err(fail("not a regular file".into()));
+    }
+    if meta.len() > MAX_REFERENCE_FILE_BYTES {
+        return Err(fail(format!(
+            "{} bytes, more than the {} MiB a reference table may have",
+            meta.len(),
+            MAX_REFERENCE_FILE_BYTES >> 20
+        )));
+    }
+    std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read it: {e}")))
+}
+
 /// The move computed for the current sample instant, not yet committed.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Pending {
@@ -334,6 +403,11 @@ pub struct ControllerFmu {
     /// Scale factors [tau1, tau2, q1, q2]; 0 takes the model file's span.
     scale: [f64; 4],
     model_path: String,
+    reference_file: String,
+    preview: bool,
+    disturbance_model: String,
+    start_at_rest: bool,
+    tau_start: [f64; 2],
     // inputs [q1_meas, q2_meas, q1_ref, q2_ref]
     inputs: [f64; 4],
     // outputs
@@ -342,6 +416,7 @@ pub struct ControllerFmu {
     slack: f64,
     qp_status: i32,
     qp_iterations: i32,
+    reference_now: [f64; 2],
     // timing and controller state
     start_time: f64,
     samples_done: u64,
@@ -349,6 +424,11 @@ pub struct ControllerFmu {
     mpc_state: Option<MpcState>,
     /// The model text as loaded, so a restored state can rebuild the controller.
     model_json: Option<String>,
+    /// The reference table's text as read (`reference_file`), so a restored state can
+    /// rebuild the table.
+    reference_text: Option<String>,
+    #[serde(skip)]
+    reference_table: Option<Arc<ReferenceTable>>,
     #[serde(skip)]
     runtime: Runtime,
 }
@@ -372,6 +452,7 @@ impl ControllerFmu {
         s.estimator.input_noise_variance = self.noise[0];
         s.estimator.disturbance_noise_variance = self.noise[1];
         s.estimator.measurement_noise_variance = self.noise[2];
+        s.estimator.disturbance_model = self.disturbance();
         // 0 keeps the default of `for_model`: the model file's span, else 1.
         for (slot, &given) in s
             .input_scale
@@ -386,7 +467,22 @@ impl ControllerFmu {
         s
     }
 
+    /// `disturbance_model` as the library's enum (validated by [`Self::build`]).
+    fn disturbance(&self) -> DisturbanceModel {
+        if self.disturbance_model == "input" {
+            DisturbanceModel::Input
+        } else {
+            DisturbanceModel::Output
+        }
+    }
+
     fn build(&self, json: &str, origin: &str) -> Result<Mpc, FmuError> {
+        if !["input", "output"].contains(&self.disturbance_model.as_str()) {
+            return Err(FmuError::error(format!(
+                "disturbance_model `{}`: must be \"output\" or \"input\"",
+                self.disturbance_model
+            )));
+        }
         let model = StateSpaceModel::from_json_str(json, origin)
             .map_err(|e| FmuError::error(format!("model: {e}")))?;
         if model.nu() != 2 || model.ny() != 2 {
@@ -416,6 +512,38 @@ impl ControllerFmu {
             self.runtime.0 = Some(Box::new(mpc));
         }
         Ok(self.runtime.0.as_mut().expect("just built"))
+    }
+
+    /// The reference table, parsed again from its stored text after a restore.
+    fn table(&mut self) -> Result<Option<Arc<ReferenceTable>>, FmuError> {
+        if self.reference_table.is_none() {
+            if let Some(text) = &self.reference_text {
+                let table = ReferenceTable::from_csv_str(text, &REFERENCE_COLUMNS).map_err(|e| {
+                    FmuError::error(format!("reference_file `{}`: {e}", self.reference_file))
+                })?;
+                self.reference_table = Some(Arc::new(table));
+            }
+        }
+        Ok(self.reference_table.clone())
+    }
+
+    /// The references of the sample at `time`: the reference at `t_k` (shown as
+    /// `q*_ref_active`) and the rows the QP tracks — the table at `t_k + i·Ts`,
+    /// i = 1..Np, with preview; its value at `t_k`, held, without; the q*_ref inputs,
+    /// held, without a table.
+    fn references(&mut self, time: f64) -> Result<([f64; 2], Vec<f64>), FmuError> {
+        let Some(table) = self.table()? else {
+            let now = [self.inputs[2], self.inputs[3]];
+            return Ok((now, now.to_vec()));
+        };
+        let sampled = table.sample(time);
+        let now = [sampled[0], sampled[1]];
+        if self.preview {
+            let np = usize::try_from(self.np).unwrap_or(1).max(1);
+            Ok((now, table.preview_rows(time, self.ts, np)))
+        } else {
+            Ok((now, sampled))
+        }
     }
 
     fn sample_time(&self, index: u64) -> f64 {
@@ -480,9 +608,16 @@ impl ControllerFmu {
     /// becomes the output.
     fn run_sample(&mut self, log: &Logger) -> Result<(), FmuError> {
         let (inputs, sample) = (self.inputs, self.samples_done);
+        let (now, reference) = self.references(self.sample_time(sample))?;
+        self.reference_now = now;
+        let (start_at_rest, tau_start) = (sample == 0 && self.start_at_rest, self.tau_start);
         let mpc = self.controller()?;
+        if start_at_rest {
+            mpc.start_at_rest(&inputs[..2], &tau_start)
+                .map_err(|e| FmuError::error(format!("start_at_rest: {e}")))?;
+        }
         let step = mpc
-            .step(&inputs[..2], &inputs[2..])
+            .step_with_preview(&inputs[..2], &reference)
             .map_err(|e| FmuError::error(e.to_string()))?;
         if let Some(warning) = &step.warning {
             log.warning(&format!("sample {sample}: {warning}"));
@@ -514,17 +649,25 @@ impl Model for ControllerFmu {
             noise: [0.0; 3],
             scale: [0.0; 4],
             model_path: String::new(),
+            reference_file: String::new(),
+            preview: true,
+            disturbance_model: String::new(),
+            start_at_rest: false,
+            tau_start: [0.0; 2],
             inputs: [0.0; 4],
             tau: [0.0; 2],
             solve_time: 0.0,
             slack: 0.0,
             qp_status: 0,
             qp_iterations: 0,
+            reference_now: [0.0; 2],
             start_time: 0.0,
             samples_done: 0,
             pending: None,
             mpc_state: None,
             model_json: None,
+            reference_text: None,
+            reference_table: None,
             runtime: Runtime(None),
         })
     }
@@ -549,6 +692,22 @@ impl Model for ControllerFmu {
             (text, path.display().to_string())
         };
         let mpc = self.build(&json, &origin)?;
+        self.reference_table = None;
+        self.reference_text = if self.reference_file.is_empty() {
+            None
+        } else {
+            Some(read_reference_file(&self.reference_file)?)
+        };
+        if let Some(table) = self.table()? {
+            log.debug(&format!(
+                "reference_file `{}`: {} rows from t = {} s to {} s, preview {}",
+                self.reference_file,
+                table.times().len(),
+                table.times()[0],
+                table.times()[table.times().len() - 1],
+                if self.preview { "on" } else { "off" }
+            ));
+        }
         let settings = mpc.settings();
         let list = |v: &[f64]| v.iter().map(f64::to_string).collect::<Vec<_>>().join(", ");
         log.debug(&format!(
@@ -562,6 +721,7 @@ impl Model for ControllerFmu {
             list(&settings.output_scale),
         ));
         self.tau = [mpc.model().u0[0], mpc.model().u0[1]];
+        self.reference_now = [self.inputs[2], self.inputs[3]];
         self.mpc_state = Some(mpc.state().clone());
         self.runtime = Runtime(Some(Box::new(mpc)));
         self.model_json = Some(json);

@@ -881,6 +881,48 @@ impl Mpc {
         Ok(())
     }
 
+    /// Start from rest: the last move becomes `u_last` (absolute) and the estimate the
+    /// model's steady state under it that best explains the measured outputs `measured_y`
+    /// — the least-squares solution of `(I − Aₐ) x = Bₐ (u_last − u0)`,
+    /// `Cₐ x = y − y0`. With input disturbances (and no plant zero at z = 1) the solution
+    /// is exact: the disturbance estimate is the torque the model lacks to hold the arm
+    /// where it is, so a controller started far from its operating point (the arm hanging
+    /// below a model identified at the top) does not kick. MATLAB's default is the
+    /// nominal state ([`Mpc::reset`]), which starts as if the plant were at `y0` under
+    /// `u0`. Errors (nothing changes) on wrong lengths, non-finite values or a
+    /// non-finite solution.
+    pub fn start_at_rest(&mut self, measured_y: &[f64], u_last: &[f64]) -> Result<(), MpcError> {
+        let (nu, ny, n) = (self.model.nu(), self.model.ny(), self.kalman.n());
+        let y = check_vec("measured_y", measured_y, &self.model.outputs, ny)?;
+        let u = check_vec("u_last", u_last, &self.model.inputs, nu)?;
+        let mut lhs = DMatrix::zeros(n + ny, n);
+        lhs.view_mut((0, 0), (n, n))
+            .copy_from(&(DMatrix::identity(n, n) - &self.kalman.a));
+        lhs.view_mut((n, 0), (ny, n)).copy_from(&self.kalman.c);
+        let mut rhs = DVector::zeros(n + ny);
+        rhs.rows_mut(0, n)
+            .copy_from(&(&self.kalman.b * (&u - &self.model.u0)));
+        rhs.rows_mut(n, ny).copy_from(&(y - &self.model.y0));
+        let svd = lhs.svd(true, true);
+        let tolerance = f64::EPSILON * (n + ny) as f64 * svd.singular_values.max();
+        let x = svd
+            .solve(&rhs, tolerance)
+            .map_err(|e| MpcError::InvalidState {
+                reason: format!("steady state at rest: {e}"),
+            })?;
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(MpcError::InvalidState {
+                reason: "the steady state at rest is not finite".into(),
+            });
+        }
+        self.state = MpcState {
+            x_predicted: x.iter().copied().collect(),
+            u_last: u.iter().copied().collect(),
+            steps: self.state.steps,
+        };
+        Ok(())
+    }
+
     /// Back to the initial state: estimate zero (nominal operating point, no
     /// disturbance), last input `u0` (MATLAB's default `mpcstate`).
     pub fn reset(&mut self) {

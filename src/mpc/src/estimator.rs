@@ -37,9 +37,22 @@
 //!
 //! The integrators make tracking offset-free: at a steady state the innovation is zero,
 //! so the disturbance estimate absorbs any constant model error.
+//!
+//! # Input disturbances
+//! With [`crate::DisturbanceModel::Input`] the integrators act on the manipulated
+//! variables instead (MATLAB's `setindist` with integrated white noise), one per input:
+//!
+//! ```text
+//! ⎡x ⎤        ⎡A B⎤ ⎡x ⎤   ⎡B⎤
+//! ⎣xd⎦[k+1] = ⎣0 I⎦ ⎣xd⎦ + ⎣0⎦ δu + noise,    y = [C 0] [x; xd] + y0 + v
+//! ```
+//!
+//! with `Q = blkdiag(σ_u² B S_u² Bᵀ, σ_d² Ts² S_u²)` (the integrator's noise in scaled
+//! input units) and `R` as above. The augmented state has `nx + nu` entries; the
+//! offset-free property needs `nu = ny` and no plant zero at `z = 1` (detectability).
 
 use crate::dare::{solve_dare, DareSolution};
-use crate::{EstimatorSettings, MpcError};
+use crate::{DisturbanceModel, EstimatorSettings, MpcError};
 use nalgebra::{DMatrix, DVector};
 use twolink_lti::StateSpaceModel;
 
@@ -76,15 +89,31 @@ impl SteadyStateKalman {
         output_scale: &[f64],
     ) -> Result<Self, MpcError> {
         let (nx, nu, ny) = (model.nx(), model.nu(), model.ny());
-        let n = nx + ny;
+        let input_disturbance = noise.disturbance_model == DisturbanceModel::Input;
+        if input_disturbance && nu != ny {
+            return Err(MpcError::InvalidSettings {
+                field: "estimator.disturbance_model",
+                reason: format!(
+                    "input disturbances need as many inputs as outputs for offset-free \
+                     tracking (the model has {nu} inputs, {ny} outputs)"
+                ),
+            });
+        }
+        // One integrator per output (default) or per input.
+        let nd = if input_disturbance { nu } else { ny };
+        let n = nx + nd;
         let mut a = DMatrix::zeros(n, n);
         a.view_mut((0, 0), (nx, nx)).copy_from(&model.a);
-        a.view_mut((nx, nx), (ny, ny)).fill_with_identity();
+        a.view_mut((nx, nx), (nd, nd)).fill_with_identity();
         let mut b = DMatrix::zeros(n, nu);
         b.view_mut((0, 0), (nx, nu)).copy_from(&model.b);
         let mut c = DMatrix::zeros(ny, n);
         c.view_mut((0, 0), (ny, nx)).copy_from(&model.c);
-        c.view_mut((0, nx), (ny, ny)).fill_with_identity();
+        if input_disturbance {
+            a.view_mut((0, nx), (nx, nu)).copy_from(&model.b);
+        } else {
+            c.view_mut((0, nx), (ny, ny)).fill_with_identity();
+        }
 
         let su2 = DMatrix::from_diagonal(&DVector::from_iterator(
             nu,
@@ -97,9 +126,15 @@ impl SteadyStateKalman {
         q.view_mut((0, 0), (nx, nx))
             .copy_from(&(&model.b * su2 * model.b.transpose()));
         let ts2 = model.ts * model.ts;
-        q.view_mut((nx, nx), (ny, ny))
+        // The integrators' noise in the units of what they disturb.
+        let sd2 = if input_disturbance {
+            DVector::from_iterator(nu, input_scale.iter().map(|s| s * s))
+        } else {
+            sy2.clone()
+        };
+        q.view_mut((nx, nx), (nd, nd))
             .copy_from(&DMatrix::from_diagonal(
-                &(&sy2 * (ts2 * noise.disturbance_noise_variance)),
+                &(&sd2 * (ts2 * noise.disturbance_noise_variance)),
             ));
         let r = DMatrix::from_diagonal(&(&sy2 * noise.measurement_noise_variance));
 
@@ -111,9 +146,14 @@ impl SteadyStateKalman {
             ..
         } = solve_dare(&a.transpose(), &c.transpose(), &q, &r).map_err(|source| {
             MpcError::Estimator {
-                reason: "the augmented model (plant + output integrators) is not detectable: \
-                         does the plant have a pole at z = 1 or unobservable unstable modes?"
-                    .into(),
+                reason: if input_disturbance {
+                    "the augmented model (plant + input integrators) is not detectable: \
+                     does the plant have a zero at z = 1 or unobservable unstable modes?"
+                } else {
+                    "the augmented model (plant + output integrators) is not detectable: \
+                     does the plant have a pole at z = 1 or unobservable unstable modes?"
+                }
+                .into(),
                 source,
             }
         })?;
@@ -139,7 +179,7 @@ impl SteadyStateKalman {
         })
     }
 
-    /// Number of augmented states `nx + ny`.
+    /// Number of augmented states `nx + ny` (`nx + nu` with input disturbances).
     pub fn n(&self) -> usize {
         self.a.nrows()
     }

@@ -51,11 +51,13 @@
 mod controller;
 pub mod dare;
 pub mod estimator;
+pub mod reference;
 mod settings;
 
 pub use controller::{Mpc, MpcState, MpcStep, MpcWarning, QpStatus};
 pub use estimator::SteadyStateKalman;
-pub use settings::{EstimatorSettings, MpcSettings};
+pub use reference::{ReferenceError, ReferenceTable};
+pub use settings::{DisturbanceModel, EstimatorSettings, MpcSettings};
 
 /// Everything that can go wrong building or running an [`Mpc`].
 #[derive(Debug, thiserror::Error)]

@@ -4,6 +4,22 @@ use crate::MpcError;
 
 const TOL_ENV: f64 = 1e-10;
 
+/// Where the estimator's integrated disturbances act (see [`crate::estimator`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DisturbanceModel {
+    /// An integrated white-noise disturbance added to each measured output: MATLAB's
+    /// default. Right for a constant output offset (sensor bias, model gain error on a
+    /// stable plant).
+    #[default]
+    Output,
+    /// An integrated white-noise disturbance added to each manipulated variable
+    /// (MATLAB's `setindist`, requires as many inputs as outputs here): right for a load
+    /// torque — a gravity or friction torque the model does not know — on a plant with
+    /// integrating or lightly damped modes, where a constant torque error makes the
+    /// output error grow and an output integrator can only follow it with a lag.
+    Input,
+}
+
 /// Noise model of the default state estimator (see [`crate::estimator`]).
 ///
 /// All three are variances of mutually uncorrelated, zero-mean white noise in *scaled*
@@ -21,6 +37,8 @@ pub struct EstimatorSettings {
     pub disturbance_noise_variance: f64,
     /// Variance of the white measurement noise on each scaled measured output. Default 1.
     pub measurement_noise_variance: f64,
+    /// Where the integrated disturbances act. Default: on the outputs (MATLAB's).
+    pub disturbance_model: DisturbanceModel,
 }
 
 impl Default for EstimatorSettings {
@@ -29,6 +47,7 @@ impl Default for EstimatorSettings {
             input_noise_variance: 1.0,
             disturbance_noise_variance: 1.0,
             measurement_noise_variance: 1.0,
+            disturbance_model: DisturbanceModel::Output,
         }
     }
 }

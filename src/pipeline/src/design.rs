@@ -10,6 +10,8 @@ use twolink_cosim::Value;
 pub const TS: f64 = 0.05;
 /// The paper's set-point.
 pub const Q_SET: [f64; 2] = [-FRAC_PI_2, FRAC_PI_2];
+/// The hanging pose: both links straight down (the arm's stable equilibrium, G = 0).
+pub const Q_HANGING: [f64; 2] = [-FRAC_PI_2, 0.0];
 /// Start pose of the set-point task: link 2 0.3 rad below horizontal, at rest.
 pub const Q_START: [f64; 2] = [-FRAC_PI_2, FRAC_PI_2 - 0.3];
 /// PD stabiliser of the identification experiment (N·m/rad, N·m·s/rad).
@@ -31,6 +33,15 @@ pub const TRAJECTORY_SECONDS: f64 = 20.0;
 /// Task-space circle: radius (m) and period (s).
 pub const CIRCLE_RADIUS: f64 = 0.15;
 pub const CIRCLE_PERIOD: f64 = 10.0;
+/// Swing-up from the hanging pose to q*: duration of the minimum-jerk path (s) and of
+/// the run (s).
+pub const SWING_UP_SECONDS: f64 = 5.0;
+pub const SWING_UP_RUN_SECONDS: f64 = 15.0;
+/// Straight tip line from the tip of q*, (1, −1) m, to `LINE_END` (m) at `LINE_SPEED`
+/// (m/s): 0.5 m in 5 s, a welding pass; the run lasts `LINE_RUN_SECONDS`.
+pub const LINE_END: (f64, f64) = (1.3, -0.6);
+pub const LINE_SPEED: f64 = 0.1;
+pub const LINE_RUN_SECONDS: f64 = 10.0;
 /// Where the physics model is linearised: `PHYSICS_TILT` rad below q* on joint 2. At q*
 /// itself joint 2 has zero stiffness, the linearisation has a pole exactly at z = 1, and
 /// with MATLAB's default output-disturbance integrators the estimator model is not

@@ -76,6 +76,7 @@ pub mod references;
 pub mod report;
 pub mod runs;
 pub mod stages;
+pub mod trajectories;
 
 pub use design::{MpcSettings, PlantSettings, Stabilizer};
 pub use runs::Setting;

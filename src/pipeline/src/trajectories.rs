@@ -1,0 +1,293 @@
+//! The tracking tasks, as joint-space reference trajectories: the tip circle, the
+//! swing-up from the hanging pose, and a straight tip line at constant speed. One
+//! definition each, used by the pipeline, `twolink reference` and the tests; each is
+//! sampled into the reference table the MPC FMU previews (`reference_file`).
+
+use crate::design::{
+    CIRCLE_PERIOD, CIRCLE_RADIUS, LINE_END, LINE_SPEED, Q_HANGING, Q_SET, SWING_UP_SECONDS,
+};
+use anyhow::{bail, Context, Result};
+use std::f64::consts::PI;
+use std::path::Path;
+use twolink_arm::nalgebra::Vector2;
+use twolink_arm::{ArmParams, Elbow};
+use twolink_mpc::ReferenceTable;
+
+/// The reference columns of the MPC FMU's `reference_file`.
+pub const REFERENCE_COLUMNS: [&str; 2] = ["q1_ref", "q2_ref"];
+
+/// Most rows of a written table: what the MPC FMU accepts.
+pub const MAX_ROWS: usize = twolink_mpc::reference::MAX_REFERENCE_ROWS;
+
+/// A reference trajectory for the two joints, a function of the time since its start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Trajectory {
+    /// The tip on a circle of `radius` (m) through the tip of q*, centred `radius` to its
+    /// left, one turn per `period` (s), counter-clockwise from q*; inverse kinematics
+    /// with the elbow of q* (q2 > 0).
+    Circle { radius: f64, period: f64 },
+    /// From `from` to `to` (joint angles, rad) along a minimum-jerk path
+    /// `q = from + (to − from)(10s³ − 15s⁴ + 6s⁵)`, `s = t/duration`: zero velocity and
+    /// acceleration at both ends; then `to`, held.
+    MinimumJerk {
+        from: [f64; 2],
+        to: [f64; 2],
+        duration: f64,
+    },
+    /// The tip along the straight segment from `from` to `to` (m) at constant `speed`
+    /// (m/s), then held at `to` — a welding or cutting pass; inverse kinematics with the
+    /// elbow q2 > 0.
+    Line {
+        from: (f64, f64),
+        to: (f64, f64),
+        speed: f64,
+    },
+}
+
+impl Trajectory {
+    /// The pipeline's circle: radius 0.15 m, period 10 s, from q*.
+    pub fn circle() -> Self {
+        Trajectory::Circle {
+            radius: CIRCLE_RADIUS,
+            period: CIRCLE_PERIOD,
+        }
+    }
+
+    /// The swing-up from the hanging pose (−π/2, 0) to q* in `duration` seconds.
+    pub fn swing_up(duration: f64) -> Self {
+        Trajectory::MinimumJerk {
+            from: Q_HANGING,
+            to: Q_SET,
+            duration,
+        }
+    }
+
+    /// The pipeline's swing-up ([`SWING_UP_SECONDS`]).
+    pub fn paper_swing_up() -> Self {
+        Self::swing_up(SWING_UP_SECONDS)
+    }
+
+    /// The pipeline's line: from the tip of q* to [`LINE_END`] at [`LINE_SPEED`].
+    pub fn paper_line(p: &ArmParams) -> Self {
+        Trajectory::Line {
+            from: p.tip_position(&Vector2::new(Q_SET[0], Q_SET[1])),
+            to: LINE_END,
+            speed: LINE_SPEED,
+        }
+    }
+
+    /// Joint angles at the start (where the plant starts at rest).
+    pub fn start(&self, p: &ArmParams) -> Result<[f64; 2]> {
+        self.joints(p, 0.0)
+    }
+
+    /// Joint references (rad) at `t` seconds after the start (`t < 0`: the start).
+    pub fn joints(&self, p: &ArmParams, t: f64) -> Result<[f64; 2]> {
+        let t = t.max(0.0);
+        match *self {
+            Trajectory::MinimumJerk { from, to, duration } => {
+                let s = if duration > 0.0 {
+                    (t / duration).min(1.0)
+                } else {
+                    1.0
+                };
+                let blend = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+                Ok([
+                    from[0] + (to[0] - from[0]) * blend,
+                    from[1] + (to[1] - from[1]) * blend,
+                ])
+            }
+            Trajectory::Circle { .. } | Trajectory::Line { .. } => {
+                let (x, y) = self.tip(p, t)?;
+                let (q1, q2) = p.inverse_kinematics(x, y, Elbow::Positive)?;
+                Ok([q1, q2])
+            }
+        }
+    }
+
+    /// The tip position (m) the references put the tip at, `t` seconds after the start.
+    pub fn tip(&self, p: &ArmParams, t: f64) -> Result<(f64, f64)> {
+        let t = t.max(0.0);
+        match *self {
+            Trajectory::Circle { radius, period } => {
+                let (x0, y0) = p.tip_position(&Vector2::new(Q_SET[0], Q_SET[1]));
+                let phi = 2.0 * PI * t / period;
+                Ok((x0 - radius + radius * phi.cos(), y0 + radius * phi.sin()))
+            }
+            Trajectory::Line { from, to, speed } => {
+                let length = (to.0 - from.0).hypot(to.1 - from.1);
+                let s = if length > 0.0 {
+                    (speed * t / length).min(1.0)
+                } else {
+                    1.0
+                };
+                Ok((from.0 + (to.0 - from.0) * s, from.1 + (to.1 - from.1) * s))
+            }
+            Trajectory::MinimumJerk { .. } => {
+                let [q1, q2] = self.joints(p, t)?;
+                Ok(p.tip_position(&Vector2::new(q1, q2)))
+            }
+        }
+    }
+
+    /// Joint references `k·step` seconds after the start, `k = 0..=n_steps`, per joint.
+    pub fn sample(&self, p: &ArmParams, step: f64, n_steps: usize) -> Result<[Vec<f64>; 2]> {
+        let mut out = [
+            Vec::with_capacity(n_steps + 1),
+            Vec::with_capacity(n_steps + 1),
+        ];
+        for k in 0..=n_steps {
+            let [a, b] = self.joints(p, k as f64 * step)?;
+            out[0].push(a);
+            out[1].push(b);
+        }
+        Ok(out)
+    }
+
+    /// The reference table the MPC FMU previews: rows at `start_time + k·ts` for
+    /// `k = 0..=n_rows` (one sample every Ts, so that the FMU's linear interpolation is
+    /// exact at every sample instant it previews).
+    pub fn table(
+        &self,
+        p: &ArmParams,
+        start_time: f64,
+        ts: f64,
+        n_rows: usize,
+    ) -> Result<ReferenceTable> {
+        if !(ts > 0.0 && ts.is_finite()) {
+            bail!("reference table: sample time {ts} s must be positive");
+        }
+        let mut times = Vec::with_capacity(n_rows + 1);
+        let mut rows = Vec::with_capacity(n_rows + 1);
+        for k in 0..=n_rows {
+            times.push(start_time + k as f64 * ts);
+            rows.push(self.joints(p, k as f64 * ts)?.to_vec());
+        }
+        Ok(ReferenceTable::new(
+            REFERENCE_COLUMNS.iter().map(|c| c.to_string()).collect(),
+            times,
+            &rows,
+        )?)
+    }
+
+    /// Write [`Trajectory::table`] as fmpy's CSV.
+    pub fn write_table(
+        &self,
+        path: &Path,
+        p: &ArmParams,
+        start_time: f64,
+        ts: f64,
+        n_rows: usize,
+    ) -> Result<()> {
+        let csv = self.table(p, start_time, ts, n_rows)?.to_csv();
+        std::fs::write(path, csv).with_context(|| format!("cannot write {}", path.display()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::design::TS;
+
+    fn tip_of(p: &ArmParams, q: [f64; 2]) -> (f64, f64) {
+        p.tip_position(&Vector2::new(q[0], q[1]))
+    }
+
+    #[test]
+    fn circle_puts_the_tip_on_the_circle_from_q_star() {
+        let p = ArmParams::default();
+        let c = Trajectory::circle();
+        let q0 = c.start(&p).unwrap();
+        assert!((q0[0] - Q_SET[0]).abs() < 1e-12 && (q0[1] - Q_SET[1]).abs() < 1e-12);
+        let (x0, y0) = tip_of(&p, Q_SET);
+        for k in 0..=400 {
+            let t = k as f64 * TS;
+            let q = c.joints(&p, t).unwrap();
+            let (x, y) = tip_of(&p, q);
+            let radius = (x - (x0 - CIRCLE_RADIUS)).hypot(y - y0);
+            assert!((radius - CIRCLE_RADIUS).abs() < 1e-12, "t {t}: {radius}");
+            let (tx, ty) = c.tip(&p, t).unwrap();
+            assert!((tx - x).abs() < 1e-12 && (ty - y).abs() < 1e-12);
+            assert!(q[1] > 0.0, "elbow q2 > 0 kept");
+        }
+    }
+
+    #[test]
+    fn swing_up_is_minimum_jerk_from_hanging_to_q_star() {
+        let p = ArmParams::default();
+        let s = Trajectory::swing_up(4.0);
+        assert_eq!(s.start(&p).unwrap(), Q_HANGING);
+        assert_eq!(s.joints(&p, 4.0).unwrap(), Q_SET);
+        assert_eq!(s.joints(&p, 99.0).unwrap(), Q_SET);
+        // Half-way by symmetry; velocity 15/8·Δ/T at the midpoint, zero at both ends.
+        let mid = s.joints(&p, 2.0).unwrap();
+        assert!((mid[1] - (Q_HANGING[1] + Q_SET[1]) / 2.0).abs() < 1e-15);
+        let h = 1e-6;
+        let speed = |t: f64| {
+            (s.joints(&p, t + h).unwrap()[1] - s.joints(&p, t - h).unwrap()[1]) / (2.0 * h)
+        };
+        let delta = Q_SET[1] - Q_HANGING[1];
+        assert!((speed(2.0) - 15.0 / 8.0 * delta / 4.0).abs() < 1e-6);
+        assert!(speed(h).abs() < 1e-6 && speed(4.0 - h).abs() < 1e-6);
+    }
+
+    #[test]
+    fn line_moves_the_tip_straight_at_constant_speed_then_holds() {
+        let p = ArmParams::default();
+        let l = Trajectory::paper_line(&p);
+        let Trajectory::Line { from, to, speed } = l else {
+            unreachable!()
+        };
+        let length = (to.0 - from.0).hypot(to.1 - from.1);
+        let arrival = length / speed;
+        let mut last = tip_of(&p, l.start(&p).unwrap());
+        assert!((last.0 - from.0).abs() < 1e-12 && (last.1 - from.1).abs() < 1e-12);
+        for k in 1..=((arrival + 2.0) / TS) as usize {
+            let t = k as f64 * TS;
+            let here = tip_of(&p, l.joints(&p, t).unwrap());
+            // On the segment: the cross product with the direction vanishes.
+            let cross = (here.0 - from.0) * (to.1 - from.1) - (here.1 - from.1) * (to.0 - from.0);
+            assert!(cross.abs() < 1e-12, "t {t}: off the line by {cross}");
+            let moved = (here.0 - last.0).hypot(here.1 - last.1);
+            let expected = if t <= arrival {
+                speed * TS
+            } else if t - TS < arrival {
+                speed * (arrival - (t - TS))
+            } else {
+                0.0
+            };
+            assert!((moved - expected).abs() < 1e-9, "t {t}: moved {moved}");
+            last = here;
+        }
+        assert!((last.0 - to.0).abs() < 1e-12 && (last.1 - to.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_table_is_exact_at_every_sample_and_round_trips() {
+        let p = ArmParams::default();
+        let c = Trajectory::circle();
+        let table = c.table(&p, 2.0, TS, 100).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("r.csv");
+        c.write_table(&path, &p, 2.0, TS, 100).unwrap();
+        let back =
+            ReferenceTable::from_csv_str(&std::fs::read_to_string(&path).unwrap(), &REFERENCE_COLUMNS)
+                .unwrap();
+        assert_eq!(back, table);
+        for k in 0..=100 {
+            let q = c.joints(&p, k as f64 * TS).unwrap();
+            assert_eq!(table.sample(2.0 + k as f64 * TS), q, "row {k}");
+        }
+    }
+
+    #[test]
+    fn unreachable_paths_are_errors() {
+        let p = ArmParams::default();
+        let far = Trajectory::Line {
+            from: (1.0, -1.0),
+            to: (3.0, 0.0),
+            speed: 1.0,
+        };
+        assert!(far.joints(&p, 10.0).is_err());
+    }
+}
