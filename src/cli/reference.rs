@@ -7,7 +7,7 @@ use twolink_pipeline::design::{
     CIRCLE_PERIOD, CIRCLE_RADIUS, LINE_END, LINE_SPEED, SWING_UP_SECONDS, TS,
 };
 use twolink_pipeline::stages::arm_params;
-use twolink_pipeline::trajectories::Trajectory;
+use twolink_pipeline::trajectories::ReferenceTrajectory;
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum Task {
@@ -74,16 +74,16 @@ pub fn run(args: Args) -> Result<()> {
         bail!("--seconds / --ts = {rows} rows; at most {} are allowed", twolink_mpc_rows_limit());
     }
     let trajectory = match args.task {
-        Task::Circle => Trajectory::Circle {
+        Task::Circle => ReferenceTrajectory::Circle {
             radius: args.radius,
             period: args.period,
         },
-        Task::SwingUp => Trajectory::swing_up(args.duration),
+        Task::SwingUp => ReferenceTrajectory::swing_up(args.duration),
         Task::Line => {
-            let Trajectory::Line { from, .. } = Trajectory::paper_line(&p) else {
+            let ReferenceTrajectory::Line { from, .. } = ReferenceTrajectory::paper_line(&p) else {
                 unreachable!("paper_line is a line")
             };
-            Trajectory::Line {
+            ReferenceTrajectory::Line {
                 from,
                 to: (args.to[0], args.to[1]),
                 speed: args.speed,

@@ -42,6 +42,10 @@ pub const SWING_UP_RUN_SECONDS: f64 = 15.0;
 pub const LINE_END: (f64, f64) = (1.3, -0.6);
 pub const LINE_SPEED: f64 = 0.1;
 pub const LINE_RUN_SECONDS: f64 = 10.0;
+/// Control horizon of the trajectory-tracking tuning ([`MpcSettings::tracking`]).
+pub const TRACKING_NU: i32 = 20;
+/// The last seconds of a tracking run over which "holds the final pose" is judged.
+pub const HOLD_SECONDS: f64 = 2.0;
 /// Where the physics model is linearised: `PHYSICS_TILT` rad below q* on joint 2. At q*
 /// itself joint 2 has zero stiffness, the linearisation has a pole exactly at z = 1, and
 /// with MATLAB's default output-disturbance integrators the estimator model is not
@@ -87,6 +91,11 @@ pub struct MpcSettings {
     pub torque_bound: [f64; 2],
     /// Hard bound on the torque change per sample (N·m).
     pub rate_bound: [f64; 2],
+    /// Estimator: measurement and disturbance noise variances (scaled units) and where
+    /// the integrated disturbances act (`"output"`, MATLAB's default, or `"input"`).
+    pub measurement_noise: f64,
+    pub disturbance_noise: f64,
+    pub disturbance_model: &'static str,
 }
 
 impl MpcSettings {
@@ -102,6 +111,31 @@ impl MpcSettings {
             rate_weight: [RATE_WEIGHT; 2],
             torque_bound: [U_MAX; 2],
             rate_bound: [DU_MAX; 2],
+            measurement_noise: 1.0,
+            disturbance_noise: 1.0,
+            disturbance_model: "output",
+        }
+    }
+
+    /// The trajectory-tracking tuning (same horizon, weights and bounds as
+    /// [`MpcSettings::paper`]), used with and without preview alike:
+    /// * `Nu = 20` (moves over the first second): with the paper's Nu = 5 the input is
+    ///   held for the last 95 of 100 predicted steps, and a previewed reference that moves
+    ///   over the horizon pulls that one held move towards its average — preview then
+    ///   tracks worse than none (measured: circle RMS 0.05 rad with preview against 0.008
+    ///   without, order-4 model);
+    /// * input disturbances (a load torque per joint): along a path the model's error is
+    ///   mostly a gravity torque it does not know; output integrators follow it only with
+    ///   a lag, and from the hanging pose the loop stalls at q2 ≈ 1.06 rad;
+    /// * a fast estimator (measurement noise 1e-4, disturbance noise 100): the disturbance
+    ///   changes along the path.
+    pub fn tracking() -> Self {
+        MpcSettings {
+            nu: TRACKING_NU,
+            measurement_noise: 1e-4,
+            disturbance_noise: 100.0,
+            disturbance_model: "input",
+            ..MpcSettings::paper()
         }
     }
 
@@ -122,6 +156,12 @@ impl MpcSettings {
             v.push((format!("tau{n}_max"), real(self.torque_bound[j])));
             v.push((format!("dtau{n}_max"), real(self.rate_bound[j])));
         }
+        v.push(("measurement_noise_var".into(), real(self.measurement_noise)));
+        v.push(("disturbance_noise_var".into(), real(self.disturbance_noise)));
+        v.push((
+            "disturbance_model".into(),
+            Setting::Value(Value::String(self.disturbance_model.into())),
+        ));
         v
     }
 }

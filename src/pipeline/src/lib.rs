@@ -76,6 +76,8 @@ pub mod references;
 pub mod report;
 pub mod runs;
 pub mod stages;
+pub mod tracking;
+pub mod tracking_report;
 pub mod trajectories;
 
 pub use design::{MpcSettings, PlantSettings, Stabilizer};

@@ -1,34 +1,9 @@
-//! Joint references for the closed loop: the pipeline's circle task, and references
-//! read from a CSV file (`twolink simulate --reference-csv`).
+//! Joint references read from a CSV file (`twolink simulate --reference-csv`); the
+//! tasks' references are in [`crate::trajectories`].
 
-use crate::design::{CIRCLE_PERIOD, CIRCLE_RADIUS, Q_SET};
 use anyhow::{bail, Context, Result};
-use std::f64::consts::PI;
 use std::path::Path;
-use twolink_arm::nalgebra::Vector2;
-use twolink_arm::{ArmParams, Elbow};
 use twolink_cosim::Experiment;
-
-/// Joint references of the circle task: tip on a circle of radius `CIRCLE_RADIUS`
-/// through the tip position of q*, centred `CIRCLE_RADIUS` to its left, by inverse
-/// kinematics with the elbow of q* (q2 > 0).
-pub fn circle_references(p: &ArmParams, experiment: &Experiment) -> Result<[Vec<f64>; 2]> {
-    let (x0, y0) = p.tip_position(&Vector2::new(Q_SET[0], Q_SET[1]));
-    let (cx, cy) = (x0 - CIRCLE_RADIUS, y0);
-    let mut r1 = Vec::with_capacity(experiment.n_steps + 1);
-    let mut r2 = Vec::with_capacity(experiment.n_steps + 1);
-    for k in 0..=experiment.n_steps {
-        let phi = 2.0 * PI * (experiment.time(k) - experiment.start_time) / CIRCLE_PERIOD;
-        let (x, y) = (
-            cx + CIRCLE_RADIUS * phi.cos(),
-            cy + CIRCLE_RADIUS * phi.sin(),
-        );
-        let (q1, q2) = p.inverse_kinematics(x, y, Elbow::Positive)?;
-        r1.push(q1);
-        r2.push(q2);
-    }
-    Ok([r1, r2])
-}
 
 /// Samples of a `time,q1_ref,q2_ref` CSV at `t_k = t0 + k·h`, linear interpolation,
 /// held constant outside the file's time range.
@@ -97,30 +72,6 @@ pub fn reference_from_csv(path: &Path, experiment: &Experiment) -> Result<[Vec<f
 mod tests {
     use super::*;
     use crate::design::TS;
-
-    #[test]
-    fn circle_references_put_the_tip_on_the_circle() {
-        let p = ArmParams::default();
-        let e = Experiment {
-            start_time: 0.0,
-            step_size: TS,
-            n_steps: 200,
-            tolerance: None,
-        };
-        let [r1, r2] = circle_references(&p, &e).unwrap();
-        // Starts at the set-point (the tip of q* is on the circle at phase 0).
-        assert!((r1[0] - Q_SET[0]).abs() < 1e-12 && (r2[0] - Q_SET[1]).abs() < 1e-12);
-        let (x0, y0) = p.tip_position(&Vector2::new(Q_SET[0], Q_SET[1]));
-        for k in 0..=e.n_steps {
-            let (x, y) = p.tip_position(&Vector2::new(r1[k], r2[k]));
-            let radius = ((x - (x0 - CIRCLE_RADIUS)).powi(2) + (y - y0).powi(2)).sqrt();
-            assert!(
-                (radius - CIRCLE_RADIUS).abs() < 1e-12,
-                "k {k}: radius {radius}"
-            );
-            assert!(r2[k] > 0.0, "elbow q2 > 0 kept");
-        }
-    }
 
     #[test]
     fn reference_csv_is_interpolated_and_held() {

@@ -442,7 +442,9 @@ pub fn write(run: &PaperRun, started: Instant) -> Result<PathBuf> {
         let _ = writeln!(md, "![{caption}]({file})\n");
     }
 
-    let _ = writeln!(md, "## 5. Paper vs this implementation\n");
+    md.push_str(&crate::tracking_report::section(run, out)?);
+
+    let _ = writeln!(md, "## 6. Paper vs this implementation\n");
     let get = |task: &str, label: &str, j: usize| {
         run.closed_loops
             .of(label)
@@ -563,7 +565,7 @@ pub fn write(run: &PaperRun, started: Instant) -> Result<PathBuf> {
     );
     let _ = writeln!(
         md,
-        "| (set-points only in the paper) | circle task RMS error physics: {:.2e} / {:.2e}, order 1: {:.2e} / {:.2e}, order 2: {:.2e} / {:.2e}, auto: {:.2e} / {:.2e} rad | the MPC FMU sees only the current reference (held over the horizon, no preview), so even a good model lags a moving reference |",
+        "| (set-points only in the paper) | circle task RMS error physics: {:.2e} / {:.2e}, order 1: {:.2e} / {:.2e}, order 2: {:.2e} / {:.2e}, auto: {:.2e} / {:.2e} rad | the set-point tuning of §4 holds the current reference over the horizon, so even a good model lags a moving reference; §5 tracks the same circle with reference preview |",
         ci("physics", 1).rms_error, ci("physics", 2).rms_error,
         ci("order1", 1).rms_error, ci("order1", 2).rms_error,
         ci("order2", 1).rms_error, ci("order2", 2).rms_error,

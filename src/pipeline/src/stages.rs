@@ -10,7 +10,7 @@ use crate::design::{
 use crate::fmus::with_resource;
 use crate::metrics::{joint_metrics, JointMetrics};
 use crate::physics::physics_model;
-use crate::references::circle_references;
+use crate::trajectories::ReferenceTrajectory;
 use crate::runs::{closed_loop, plant_experiment, progress_printer};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
@@ -128,6 +128,7 @@ pub struct PaperRun {
     pub identification: Identification,
     pub controllers: Controllers,
     pub closed_loops: ClosedLoops,
+    pub tracking: crate::tracking::Tracking,
     /// `report.md` in the output directory.
     pub report: PathBuf,
 }
@@ -180,15 +181,21 @@ pub fn run(config: &Config) -> Result<PaperRun> {
     let identification = identification(config, &experiment)?;
     let controllers = controllers(config, &identification)?;
     let closed_loops = closed_loops(config, &controllers)?;
+    step(
+        config,
+        "5/6 trajectory tracking: circle, swing-up, line; preview off and on",
+    );
+    let tracking = crate::tracking::tracking(config, &controllers)?;
     let mut run = PaperRun {
         config: config.clone(),
         experiment,
         identification,
         controllers,
         closed_loops,
+        tracking,
         report: PathBuf::new(),
     };
-    step(config, "5/5 figures and report");
+    step(config, "6/6 figures and report");
     run.report = crate::report::write(&run, started)?;
     Ok(run)
 }
@@ -208,7 +215,7 @@ pub fn experiment(config: &Config) -> Result<ExperimentRun> {
     step(
         config,
         &format!(
-            "1/5 identification experiment: {} samples at Ts = {TS} s around q* = (−π/2, π/2), seed {}",
+            "1/6 identification experiment: {} samples at Ts = {TS} s around q* = (−π/2, π/2), seed {}",
             config.samples, config.seed
         ),
     );
@@ -271,7 +278,7 @@ pub fn experiment(config: &Config) -> Result<ExperimentRun> {
 pub fn identification(config: &Config, experiment: &ExperimentRun) -> Result<Identification> {
     step(
         config,
-        "2/5 identification: orders 1, 2 and auto (MOESP, means removed)",
+        "2/6 identification: orders 1, 2 and auto (MOESP, means removed)",
     );
     let data = Dataset::from_csv(&experiment.csv, &["tau1", "tau2"], &["q1", "q2"])?;
     let mut models = Vec::new();
@@ -311,7 +318,7 @@ pub fn identification(config: &Config, experiment: &ExperimentRun) -> Result<Ide
 /// Stage 3: the physics model (`model_physics.json`, with the identification data's
 /// spans as scale factors) and one MPC FMU per model in `fmu/`.
 pub fn controllers(config: &Config, identification: &Identification) -> Result<Controllers> {
-    step(config, "3/5 MPC FMUs (one per model)");
+    step(config, "3/6 MPC FMUs (one per model)");
     let mut physics_params = arm_params();
     physics_params.b1 = crate::design::DAMPING[0];
     physics_params.b2 = crate::design::DAMPING[1];
@@ -371,7 +378,7 @@ pub fn controllers(config: &Config, identification: &Identification) -> Result<C
 /// [`Q_START`] and the circle task from rest at q*; CSVs
 /// `closed_loop_{setpoint,circle}_<label>.csv`.
 pub fn closed_loops(config: &Config, controllers: &Controllers) -> Result<ClosedLoops> {
-    step(config, "4/5 closed loop on the nonlinear plant FMU");
+    step(config, "4/6 closed loop on the nonlinear plant FMU");
     let exp_sp = Experiment {
         start_time: 0.0,
         step_size: TS,
@@ -384,7 +391,7 @@ pub fn closed_loops(config: &Config, controllers: &Controllers) -> Result<Closed
         n_steps: (TRAJECTORY_SECONDS / TS).round() as usize,
         tolerance: None,
     };
-    let [c1, c2] = circle_references(&arm_params(), &exp_tr)?;
+    let [c1, c2] = ReferenceTrajectory::circle().sample(&arm_params(), TS, exp_tr.n_steps)?;
     let mpc_settings = controllers.settings.fmu_settings();
     let holding = holding_torque();
     let metrics = |tr: &Trajectory| -> Result<[JointMetrics; 2]> {

@@ -21,7 +21,7 @@ pub const MAX_ROWS: usize = twolink_mpc::reference::MAX_REFERENCE_ROWS;
 
 /// A reference trajectory for the two joints, a function of the time since its start.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Trajectory {
+pub enum ReferenceTrajectory {
     /// The tip on a circle of `radius` (m) through the tip of q*, centred `radius` to its
     /// left, one turn per `period` (s), counter-clockwise from q*; inverse kinematics
     /// with the elbow of q* (q2 > 0).
@@ -44,10 +44,10 @@ pub enum Trajectory {
     },
 }
 
-impl Trajectory {
+impl ReferenceTrajectory {
     /// The pipeline's circle: radius 0.15 m, period 10 s, from q*.
     pub fn circle() -> Self {
-        Trajectory::Circle {
+        ReferenceTrajectory::Circle {
             radius: CIRCLE_RADIUS,
             period: CIRCLE_PERIOD,
         }
@@ -55,7 +55,7 @@ impl Trajectory {
 
     /// The swing-up from the hanging pose (−π/2, 0) to q* in `duration` seconds.
     pub fn swing_up(duration: f64) -> Self {
-        Trajectory::MinimumJerk {
+        ReferenceTrajectory::MinimumJerk {
             from: Q_HANGING,
             to: Q_SET,
             duration,
@@ -69,7 +69,7 @@ impl Trajectory {
 
     /// The pipeline's line: from the tip of q* to [`LINE_END`] at [`LINE_SPEED`].
     pub fn paper_line(p: &ArmParams) -> Self {
-        Trajectory::Line {
+        ReferenceTrajectory::Line {
             from: p.tip_position(&Vector2::new(Q_SET[0], Q_SET[1])),
             to: LINE_END,
             speed: LINE_SPEED,
@@ -85,7 +85,7 @@ impl Trajectory {
     pub fn joints(&self, p: &ArmParams, t: f64) -> Result<[f64; 2]> {
         let t = t.max(0.0);
         match *self {
-            Trajectory::MinimumJerk { from, to, duration } => {
+            ReferenceTrajectory::MinimumJerk { from, to, duration } => {
                 let s = if duration > 0.0 {
                     (t / duration).min(1.0)
                 } else {
@@ -97,7 +97,7 @@ impl Trajectory {
                     from[1] + (to[1] - from[1]) * blend,
                 ])
             }
-            Trajectory::Circle { .. } | Trajectory::Line { .. } => {
+            ReferenceTrajectory::Circle { .. } | ReferenceTrajectory::Line { .. } => {
                 let (x, y) = self.tip(p, t)?;
                 let (q1, q2) = p.inverse_kinematics(x, y, Elbow::Positive)?;
                 Ok([q1, q2])
@@ -109,12 +109,12 @@ impl Trajectory {
     pub fn tip(&self, p: &ArmParams, t: f64) -> Result<(f64, f64)> {
         let t = t.max(0.0);
         match *self {
-            Trajectory::Circle { radius, period } => {
+            ReferenceTrajectory::Circle { radius, period } => {
                 let (x0, y0) = p.tip_position(&Vector2::new(Q_SET[0], Q_SET[1]));
                 let phi = 2.0 * PI * t / period;
                 Ok((x0 - radius + radius * phi.cos(), y0 + radius * phi.sin()))
             }
-            Trajectory::Line { from, to, speed } => {
+            ReferenceTrajectory::Line { from, to, speed } => {
                 let length = (to.0 - from.0).hypot(to.1 - from.1);
                 let s = if length > 0.0 {
                     (speed * t / length).min(1.0)
@@ -123,7 +123,7 @@ impl Trajectory {
                 };
                 Ok((from.0 + (to.0 - from.0) * s, from.1 + (to.1 - from.1) * s))
             }
-            Trajectory::MinimumJerk { .. } => {
+            ReferenceTrajectory::MinimumJerk { .. } => {
                 let [q1, q2] = self.joints(p, t)?;
                 Ok(p.tip_position(&Vector2::new(q1, q2)))
             }
@@ -170,7 +170,7 @@ impl Trajectory {
         )?)
     }
 
-    /// Write [`Trajectory::table`] as fmpy's CSV.
+    /// Write [`ReferenceTrajectory::table`] as fmpy's CSV.
     pub fn write_table(
         &self,
         path: &Path,
@@ -196,7 +196,7 @@ mod tests {
     #[test]
     fn circle_puts_the_tip_on_the_circle_from_q_star() {
         let p = ArmParams::default();
-        let c = Trajectory::circle();
+        let c = ReferenceTrajectory::circle();
         let q0 = c.start(&p).unwrap();
         assert!((q0[0] - Q_SET[0]).abs() < 1e-12 && (q0[1] - Q_SET[1]).abs() < 1e-12);
         let (x0, y0) = tip_of(&p, Q_SET);
@@ -215,7 +215,7 @@ mod tests {
     #[test]
     fn swing_up_is_minimum_jerk_from_hanging_to_q_star() {
         let p = ArmParams::default();
-        let s = Trajectory::swing_up(4.0);
+        let s = ReferenceTrajectory::swing_up(4.0);
         assert_eq!(s.start(&p).unwrap(), Q_HANGING);
         assert_eq!(s.joints(&p, 4.0).unwrap(), Q_SET);
         assert_eq!(s.joints(&p, 99.0).unwrap(), Q_SET);
@@ -234,8 +234,8 @@ mod tests {
     #[test]
     fn line_moves_the_tip_straight_at_constant_speed_then_holds() {
         let p = ArmParams::default();
-        let l = Trajectory::paper_line(&p);
-        let Trajectory::Line { from, to, speed } = l else {
+        let l = ReferenceTrajectory::paper_line(&p);
+        let ReferenceTrajectory::Line { from, to, speed } = l else {
             unreachable!()
         };
         let length = (to.0 - from.0).hypot(to.1 - from.1);
@@ -265,7 +265,7 @@ mod tests {
     #[test]
     fn the_table_is_exact_at_every_sample_and_round_trips() {
         let p = ArmParams::default();
-        let c = Trajectory::circle();
+        let c = ReferenceTrajectory::circle();
         let table = c.table(&p, 2.0, TS, 100).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("r.csv");
@@ -283,7 +283,7 @@ mod tests {
     #[test]
     fn unreachable_paths_are_errors() {
         let p = ArmParams::default();
-        let far = Trajectory::Line {
+        let far = ReferenceTrajectory::Line {
             from: (1.0, -1.0),
             to: (3.0, 0.0),
             speed: 1.0,
