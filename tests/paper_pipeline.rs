@@ -93,8 +93,44 @@ fn short_pipeline_run_gives_the_expected_models_and_loops() {
         let q = r.setpoint.column("q2").unwrap();
         assert!((q.last().unwrap() - Q_SET[1]).abs() < 1e-3);
     }
+
+    // Tracking: 3 tasks × 4 controllers × (held, preview). The automatic and the physics
+    // model: preview at least 4× better on the circle and the line, the swing-up from
+    // hanging reaches q* and holds it within 1e-3 rad, bounds held in every run.
+    let t = &run.tracking;
+    assert_eq!(t.runs.len(), 24);
+    for label in ["auto", "physics"] {
+        let m =
+            |task: &str, preview: bool| *t.run(task, label, preview).unwrap().metrics().unwrap();
+        for task in ["circle", "line"] {
+            let (held, previewed) = (m(task, false), m(task, true));
+            assert!(
+                previewed.worst_rms() * 4.0 < held.worst_rms(),
+                "{label} {task}: preview {:?} vs held {:?}",
+                previewed.rms_joint,
+                held.rms_joint
+            );
+            assert!(previewed.rms_tip_mm < held.rms_tip_mm / 4.0);
+        }
+        let swing = m("swing-up", true);
+        assert!(
+            swing.hold_error.iter().all(|e| *e < 1e-3),
+            "{label}: {:?}",
+            swing.hold_error
+        );
+        for r in t.runs.iter().filter(|r| r.controller == label) {
+            let m = r.metrics().unwrap();
+            assert!(
+                m.peak_torque.iter().all(|v| *v <= 3000.0 + 1e-9),
+                "{}",
+                r.task
+            );
+            assert!(m.peak_rate.iter().all(|v| *v <= 250.0 + 1e-6), "{}", r.task);
+        }
+    }
     let report = std::fs::read_to_string(&run.report).unwrap();
-    assert!(report.contains("## 5. Paper vs this implementation"));
+    assert!(report.contains("## 5. Trajectory tracking with reference preview"));
+    assert!(report.contains("## 6. Paper vs this implementation"));
 }
 
 /// The automatic order and the validation fits (paper split, q1 / q2, %) of the short

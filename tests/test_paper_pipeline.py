@@ -68,7 +68,7 @@ def test_short_paper_run_writes_report_figures_and_numbers(twolink_bin, plant_fm
             "--plant", plant_fmu, "--mpc", mpc_fmu]
     r = subprocess.run(args, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
-    assert "5/5" in r.stderr  # progress was shown
+    assert "6/6" in r.stderr  # progress was shown
     report = (out / "report.md").read_text()
     pngs = re.findall(r"\]\(([^)]+\.png)\)", report)
     assert len(pngs) >= 10, pngs
@@ -77,7 +77,7 @@ def test_short_paper_run_writes_report_figures_and_numbers(twolink_bin, plant_fm
     for p in pngs:
         data = (out / p).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, p
-    for section in ["## 1.", "## 2.", "## 4.", "## 5. Paper vs this implementation"]:
+    for section in ["## 1.", "## 2.", "## 4.", "## 5. Trajectory tracking", "## 6. Paper vs this implementation"]:
         assert section in report
     # Identification table: three rows, each with numeric order, horizon, fits, MSE, FPE.
     id_rows = [l for l in report.splitlines() if re.match(r"\| (order1|order2|auto) \| \d+ \| \d+ \|", l)]
@@ -94,13 +94,21 @@ def test_short_paper_run_writes_report_figures_and_numbers(twolink_bin, plant_fm
         assert float(cells[4]) > 0 and float(cells[5]) > 0  # MSE, FPE
     # Metrics table: 2 tasks x 4 controllers (physics, order1, order2, auto) x 2 joints,
     # numbers in every numeric column.
-    m_rows = [l for l in report.splitlines() if re.match(r"\| (set-point|circle) \| ", l)]
+    section4 = report.split("## 4.")[1].split("## 5.")[0]
+    m_rows = [l for l in section4.splitlines() if re.match(r"\| (set-point|circle) \| ", l)]
     assert len(m_rows) == 16, m_rows
     assert {r.split("|")[2].strip() for r in m_rows} == {"physics", "order1", "order2", "auto"}
     for row in m_rows:
         cells = [c.strip() for c in row.strip("|").split("|")]
         for c in cells[5:9]:  # ss error, RMS, peak torque, peak deviation
             assert math.isfinite(float(c)), row
+    # Tracking table: 3 tasks x 4 controllers x (held, preview); the swing-up target met.
+    section5 = report.split("## 5.")[1].split("## 6.")[0]
+    t_rows = [l for l in section5.splitlines() if re.match(r"\| (circle|swing-up|line) \| \w+ \| (held|preview) \|", l)]
+    assert len(t_rows) == 24, t_rows
+    assert re.search(r"\| swing-up from hanging with preview.*\| reached \|", section5), section5
+    for task in ["circle", "swing-up", "line"]:
+        assert f"fig_tracking_{task}_tip.png" in pngs and f"fig_tracking_{task}_errors.png" in pngs
     assert "TODO" not in report and not re.search(r"\b(nan|NaN|inf)\b", report)
     # Markdown tables stay well-formed: every row of a table has as many cells as its header.
     lines = report.splitlines()

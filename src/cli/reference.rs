@@ -66,12 +66,15 @@ pub fn run(args: Args) -> Result<()> {
             bail!("{name} must be a positive number, not {value}");
         }
     }
-    if !(args.duration.is_finite() && args.duration >= 0.0) || !args.start_time.is_finite() {
+    if !(args.duration.is_finite() && args.duration >= 0.0 && args.start_time.is_finite()) {
         bail!("--duration must be ≥ 0 and --start-time finite");
     }
     let rows = (args.seconds / args.ts).round();
     if rows > twolink_mpc_rows_limit() {
-        bail!("--seconds / --ts = {rows} rows; at most {} are allowed", twolink_mpc_rows_limit());
+        bail!(
+            "--seconds / --ts = {rows} rows; at most {} are allowed",
+            twolink_mpc_rows_limit()
+        );
     }
     let trajectory = match args.task {
         Task::Circle => ReferenceTrajectory::Circle {

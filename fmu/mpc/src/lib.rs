@@ -518,9 +518,10 @@ impl ControllerFmu {
     fn table(&mut self) -> Result<Option<Arc<ReferenceTable>>, FmuError> {
         if self.reference_table.is_none() {
             if let Some(text) = &self.reference_text {
-                let table = ReferenceTable::from_csv_str(text, &REFERENCE_COLUMNS).map_err(|e| {
-                    FmuError::error(format!("reference_file `{}`: {e}", self.reference_file))
-                })?;
+                let table =
+                    ReferenceTable::from_csv_str(text, &REFERENCE_COLUMNS).map_err(|e| {
+                        FmuError::error(format!("reference_file `{}`: {e}", self.reference_file))
+                    })?;
                 self.reference_table = Some(Arc::new(table));
             }
         }

@@ -10,8 +10,8 @@ use crate::design::{
 use crate::fmus::with_resource;
 use crate::metrics::{joint_metrics, JointMetrics};
 use crate::physics::physics_model;
-use crate::trajectories::ReferenceTrajectory;
 use crate::runs::{closed_loop, plant_experiment, progress_printer};
+use crate::trajectories::ReferenceTrajectory;
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use std::time::Instant;

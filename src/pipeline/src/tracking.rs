@@ -179,7 +179,12 @@ pub fn tracking(config: &Config, controllers: &Controllers) -> Result<Tracking> 
         };
         for c in &controllers.controllers {
             for preview in [false, true] {
-                let mpc = run_settings(&settings, &table, preview, [start_torque[0], start_torque[1]]);
+                let mpc = run_settings(
+                    &settings,
+                    &table,
+                    preview,
+                    [start_torque[0], start_torque[1]],
+                );
                 let outcome = closed_loop(
                     &config.plant_fmu,
                     &c.fmu,
@@ -250,7 +255,13 @@ fn run_settings(
     ));
     v.push(("preview".into(), Setting::Value(Value::Boolean(preview))));
     v.push(("start_at_rest".into(), Setting::Value(Value::Boolean(true))));
-    v.push(("tau1_start".into(), Setting::Value(Value::Real(start_torque[0]))));
-    v.push(("tau2_start".into(), Setting::Value(Value::Real(start_torque[1]))));
+    v.push((
+        "tau1_start".into(),
+        Setting::Value(Value::Real(start_torque[0])),
+    ));
+    v.push((
+        "tau2_start".into(),
+        Setting::Value(Value::Real(start_torque[1])),
+    ));
     v
 }

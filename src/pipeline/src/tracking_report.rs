@@ -78,18 +78,13 @@ fn error_figure(tracking: &Tracking, task: &str, path: &Path) -> Result<bool> {
             &format!("q{j} − r{j} (rad)"),
         );
         for preview in [false, true] {
-            let Some(Ok((run, _))) = tracking.run(task, JUDGED, preview).map(|r| &r.outcome)
-            else {
+            let Some(Ok((run, _))) = tracking.run(task, JUDGED, preview).map(|r| &r.outcome) else {
                 continue;
             };
             let q = column(run, &format!("q{j}"))?;
             let r = column(run, &format!("q{j}_ref_active"))?;
             let e: Vec<f64> = q.iter().zip(r).map(|(q, r)| q - r).collect();
-            panel = panel.line(
-                if preview { "preview" } else { "held" },
-                &run.time,
-                &e,
-            );
+            panel = panel.line(if preview { "preview" } else { "held" }, &run.time, &e);
             any = true;
         }
         fig.push(panel);
@@ -106,7 +101,9 @@ fn error_figure(tracking: &Tracking, task: &str, path: &Path) -> Result<bool> {
 fn short(error: &str) -> String {
     let from_log = error
         .find("fmi2ExitInitializationMode: ")
-        .map_or(error, |i| &error[i + "fmi2ExitInitializationMode: ".len()..]);
+        .map_or(error, |i| {
+            &error[i + "fmi2ExitInitializationMode: ".len()..]
+        });
     let line: String = from_log
         .chars()
         .map(|c| if c == '|' || c == '\n' { ' ' } else { c })
@@ -265,7 +262,10 @@ fn targets(tracking: &Tracking) -> String {
             );
         }
         _ => {
-            let _ = writeln!(md, "| circle | a run did not complete (see the table) | missed |");
+            let _ = writeln!(
+                md,
+                "| circle | a run did not complete (see the table) | missed |"
+            );
         }
     }
     match get("swing-up", true) {
@@ -286,7 +286,10 @@ fn targets(tracking: &Tracking) -> String {
             );
         }
         None => {
-            let _ = writeln!(md, "| swing-up | the run did not complete (see the table) | missed |");
+            let _ = writeln!(
+                md,
+                "| swing-up | the run did not complete (see the table) | missed |"
+            );
         }
     }
     match (get("line", false), get("line", true)) {
@@ -298,7 +301,10 @@ fn targets(tracking: &Tracking) -> String {
             );
         }
         _ => {
-            let _ = writeln!(md, "| line | a run did not complete (see the table) | missed |");
+            let _ = writeln!(
+                md,
+                "| line | a run did not complete (see the table) | missed |"
+            );
         }
     }
     let _ = writeln!(

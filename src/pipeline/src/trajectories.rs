@@ -270,9 +270,11 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("r.csv");
         c.write_table(&path, &p, 2.0, TS, 100).unwrap();
-        let back =
-            ReferenceTable::from_csv_str(&std::fs::read_to_string(&path).unwrap(), &REFERENCE_COLUMNS)
-                .unwrap();
+        let back = ReferenceTable::from_csv_str(
+            &std::fs::read_to_string(&path).unwrap(),
+            &REFERENCE_COLUMNS,
+        )
+        .unwrap();
         assert_eq!(back, table);
         for k in 0..=100 {
             let q = c.joints(&p, k as f64 * TS).unwrap();
