@@ -71,7 +71,6 @@ pub fn reference_from_csv(path: &Path, experiment: &Experiment) -> Result<[Vec<f
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::design::TS;
 
     #[test]
     fn reference_csv_is_interpolated_and_held() {
