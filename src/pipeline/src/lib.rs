@@ -47,7 +47,12 @@
 //!    time-varying task: the tip follows a circle of radius 0.15 m through the
 //!    set-point's tip position (1, −1) m, period 10 s, twice, converted to joint
 //!    references by inverse kinematics (elbow q2 > 0), starting at rest at q*.
-//! 5. **Report** `DIR/report.md` with PNG figures (the paper's Figs 2–3: measured vs
+//! 5. **Trajectory tracking** ([`tracking`]): every controller on the circle, a swing-up
+//!    from the hanging pose to q* (minimum-jerk, 5 s) and a straight tip line (0.5 m at
+//!    0.1 m/s), each with the reference table held and previewed by the MPC FMU
+//!    (`reference_file`, `preview`), with the tracking tuning of
+//!    [`design::MpcSettings::tracking`] (why: its documentation).
+//! 6. **Report** `DIR/report.md` with PNG figures (the paper's Figs 2–3: measured vs
 //!    simulated per model; Figs 4–7: link angles and joint torques per joint, all
 //!    controllers; plus the circle task), the identification and closed-loop metrics
 //!    tables and the section "paper vs this implementation", whose verdicts are computed
@@ -64,7 +69,10 @@
 //!   chains them.
 //! * [`runs`] — the two co-simulations (plant alone, plant + MPC) on the master.
 //! * [`physics`], [`metrics`], [`references`] — the physics model, the closed-loop
-//!   metrics, the joint references (circle task, CSV).
+//!   metrics, joint references read from a CSV.
+//! * [`trajectories`] — the tracking tasks as reference trajectories (circle, swing-up,
+//!   line) and the reference tables the MPC FMU previews.
+//! * [`tracking`], [`tracking_report`] — stage 5 and its report section.
 //! * [`report`] — `report.md` and its figures.
 //! * [`fmus`] — where the FMUs are found, and the per-model copies of the MPC FMU.
 
