@@ -1,5 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="twolink_plant" guid="{0df4aba9-2a08-de61-f69e-5a1bd0b6eadb}" description="Nonlinear planar two-link robot arm (Euler-Lagrange, Table 1 of the paper), fixed-step RK4 under zero-order-hold joint torques" version="0.1.0" generationTool="twolink 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="twolink_plant" guid="{3e091546-c201-aaf9-9ccb-25ab09ebafed}" description="Nonlinear planar two-link robot arm (Euler-Lagrange, Table 1 of the paper), fixed-step RK4 under zero-order-hold joint torques" version="0.1.0" generationTool="twolink 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+  <ModelExchange modelIdentifier="twolink_plant" needsExecutionTool="false" completedIntegratorStepNotNeeded="true" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <CoSimulation modelIdentifier="twolink_plant" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="s">
@@ -23,6 +24,9 @@
     <Unit name="rad/s">
       <BaseUnit s="-1" rad="1"/>
     </Unit>
+    <Unit name="rad/s2">
+      <BaseUnit s="-2" rad="1"/>
+    </Unit>
     <Unit name="N.m">
       <BaseUnit kg="1" m="2" s="-2"/>
     </Unit>
@@ -35,7 +39,7 @@
     <Category name="logStatusWarning" description="Warnings: recoverable problems (e.g. a QP that did not converge)"/>
     <Category name="logEvents" description="Debug messages: initialisation, resets, state handling"/>
   </LogCategories>
-  <DefaultExperiment startTime="0.0" stopTime="10.0" tolerance="1e-6" stepSize="0.01"/>
+  <DefaultExperiment startTime="0.0" stopTime="10.0" tolerance="1e-8" stepSize="0.01"/>
   <ModelVariables>
     <!-- index 1 -->
     <ScalarVariable name="tau1" valueReference="1" description="Joint 1 (shoulder) torque, held constant over a communication step" causality="input" variability="continuous">
@@ -130,8 +134,24 @@
       <Real unit="rad/s" start="0.0"/>
     </ScalarVariable>
     <!-- index 24 -->
-    <ScalarVariable name="max_substep" valueReference="25" description="Largest internal RK4 step; each communication step is split into equal substeps" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="max_substep" valueReference="25" description="Largest internal RK4 step (Co-Simulation); each communication step is split into equal substeps" causality="parameter" variability="fixed" initial="exact">
       <Real unit="s" min="1e-7" max="1.0" start="0.00025"/>
+    </ScalarVariable>
+    <!-- index 25 -->
+    <ScalarVariable name="der(q1)" valueReference="30" description="Time derivative of q1 (= dq1)" causality="local" variability="continuous" initial="calculated">
+      <Real unit="rad/s" derivative="3"/>
+    </ScalarVariable>
+    <!-- index 26 -->
+    <ScalarVariable name="der(q2)" valueReference="31" description="Time derivative of q2 (= dq2)" causality="local" variability="continuous" initial="calculated">
+      <Real unit="rad/s" derivative="4"/>
+    </ScalarVariable>
+    <!-- index 27 -->
+    <ScalarVariable name="der(dq1)" valueReference="32" description="Joint 1 angular acceleration from the equations of motion" causality="local" variability="continuous" initial="calculated">
+      <Real unit="rad/s2" derivative="5"/>
+    </ScalarVariable>
+    <!-- index 28 -->
+    <ScalarVariable name="der(dq2)" valueReference="33" description="Joint 2 angular acceleration from the equations of motion" causality="local" variability="continuous" initial="calculated">
+      <Real unit="rad/s2" derivative="6"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
@@ -143,6 +163,12 @@
       <Unknown index="7" dependencies=""/>
       <Unknown index="8" dependencies=""/>
     </Outputs>
+    <Derivatives>
+      <Unknown index="25"/>
+      <Unknown index="26"/>
+      <Unknown index="27"/>
+      <Unknown index="28"/>
+    </Derivatives>
     <InitialUnknowns>
       <Unknown index="3" dependencies="20"/>
       <Unknown index="4" dependencies="21"/>
@@ -150,6 +176,10 @@
       <Unknown index="6" dependencies="23"/>
       <Unknown index="7" dependencies="11 19 20 21"/>
       <Unknown index="8" dependencies="11 19 20 21"/>
+      <Unknown index="25" dependencies="22"/>
+      <Unknown index="26" dependencies="23"/>
+      <Unknown index="27" dependencies="1 2 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24"/>
+      <Unknown index="28" dependencies="1 2 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

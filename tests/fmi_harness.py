@@ -24,7 +24,7 @@ from ctypes import byref
 import itertools
 from contextlib import contextmanager
 
-__all__ = ["Slave", "FMICallException", "unpacked", "capture_all"]
+__all__ = ["Slave", "FMICallException", "unpacked", "capture_all", "logging_callbacks"]
 
 
 @lru_cache(maxsize=None)
@@ -70,6 +70,12 @@ def _callbacks():
 
 _callbacks()
 _COUNTER = itertools.count()
+
+
+def logging_callbacks():
+    """Callbacks for an fmpy instance made outside `Slave` (e.g. an `FMU2Model`): its
+    messages reach `capture_all()` blocks (and the sink of its instance name, if any)."""
+    return _callbacks()
 
 
 @contextmanager

@@ -1,4 +1,5 @@
-//! `twolink_plant`: the nonlinear two-link arm as an FMI 2.0 co-simulation FMU.
+//! `twolink_plant`: the nonlinear two-link arm as an FMI 2.0 FMU for Co-Simulation (fixed-step
+//! RK4 inside) and Model Exchange (the importer integrates q1, q2, dq1, dq2), one binary.
 //!
 //! A thin adapter: the physics is `twolink-arm`, the FMI machinery `twolink-fmi2`. This
 //! file holds the one declaration of the variables (table, value references and where
@@ -7,7 +8,9 @@
 use serde::{Deserialize, Serialize};
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::{ArmParams, ArmState, Integrator, DEFAULT_MAX_SUBSTEP};
-use twolink_fmi2::{DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo};
+use twolink_fmi2::{
+    ContinuousModel, DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo,
+};
 
 const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
 /// Default joint damping (N·m·s/rad): the plant the packaged MPC model was identified on,
@@ -170,8 +173,35 @@ twolink_fmi2::fmi2_variables! {
         .unit("s")
         .min(1e-7)
         .max(1.0)
-        .describe("Largest internal RK4 step; each communication step is split into equal substeps")
+        .describe("Largest internal RK4 step (Co-Simulation); each communication step is split into equal substeps")
     } field(max_substep),
+    // The state derivatives (Model Exchange): the states are q1, q2, dq1, dq2.
+    DER_Q1 = 30 real("der(q1)") {
+        .local()
+        .derivative_of("q1")
+        .initially_depends_on(&["dq1_0"])
+        .unit("rad/s")
+        .describe("Time derivative of q1 (= dq1)")
+    } computed(|m: &Plant| m.derivatives()[0]),
+    DER_Q2 = 31 real("der(q2)") {
+        .local()
+        .derivative_of("q2")
+        .initially_depends_on(&["dq2_0"])
+        .unit("rad/s")
+        .describe("Time derivative of q2 (= dq2)")
+    } computed(|m: &Plant| m.derivatives()[1]),
+    DER_DQ1 = 32 real("der(dq1)") {
+        .local()
+        .derivative_of("dq1")
+        .unit("rad/s2")
+        .describe("Joint 1 angular acceleration from the equations of motion")
+    } computed(|m: &Plant| m.derivatives()[2]),
+    DER_DQ2 = 33 real("der(dq2)") {
+        .local()
+        .derivative_of("dq2")
+        .unit("rad/s2")
+        .describe("Joint 2 angular acceleration from the equations of motion")
+    } computed(|m: &Plant| m.derivatives()[3]),
 }
 
 pub static INFO: ModelInfo = ModelInfo {
@@ -185,7 +215,10 @@ pub static INFO: ModelInfo = ModelInfo {
         start_time: 0.0,
         stop_time: 10.0,
         step_size: 0.01,
-        tolerance: 1e-6,
+        // For Model Exchange (the importer's integrator; Co-Simulation steps with RK4 and
+        // ignores it): at 1e-8 fmpy's CVode run stays within 2e-7 rad of the RK4 one over
+        // this experiment (at 1e-6: 4e-6 rad).
+        tolerance: 1e-8,
     },
 };
 
@@ -215,6 +248,16 @@ impl Plant {
         } else {
             self.initial
         }
+    }
+
+    /// d/dt [q1, q2, dq1, dq2] at the pose shown under the current torques.
+    fn derivatives(&self) -> [f64; 4] {
+        let [q1, q2, dq1, dq2] = self.pose();
+        let tau = Vector2::new(self.tau[0], self.tau[1]);
+        let ddq = self
+            .params
+            .acceleration(&Vector2::new(q1, q2), &Vector2::new(dq1, dq2), &tau);
+        [dq1, dq2, ddq[0], ddq[1]]
     }
 
     /// The end-effector position of the pose shown.
@@ -275,4 +318,12 @@ impl Model for Plant {
     }
 }
 
-twolink_fmi2::export_fmi2!(Plant);
+impl ContinuousModel for Plant {
+    fn set_continuous_states(&mut self, x: &[f64]) -> Result<(), FmuError> {
+        // The glue checked the length (4, from the table) and that every value is finite.
+        self.state.copy_from_slice(x);
+        Ok(())
+    }
+}
+
+twolink_fmi2::export_fmi2!(Plant, model_exchange);

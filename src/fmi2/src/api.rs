@@ -12,7 +12,7 @@
 //! the sizes the FMI 2.0 standard specifies. Functions whose only pointer is the
 //! instance are safe.
 
-use crate::instance::{self, Clock, Instance, Snapshot};
+use crate::instance::{self, Clock, Instance, Interface, Snapshot};
 use crate::logger::Logger;
 use crate::state::{Call, FmiState};
 use crate::sys;
@@ -85,7 +85,7 @@ fn with_instance<M: Model, T>(
 
 /// The one wrapper around every instance function: registry and state-machine checks,
 /// `catch_unwind`, error logging, "worst status wins".
-fn guarded<M: Model>(
+pub(crate) fn guarded<M: Model>(
     c: sys::fmi2Component,
     call: Call,
     f: impl FnOnce(&mut Instance<M>) -> Result<(), FmuError>,
@@ -102,9 +102,13 @@ fn run_guarded<M: Model>(
     inst.logger.begin_call();
     if !call.allowed_in(inst.state) {
         let message = format!(
-            "{} is not allowed in state {:?} (see the FMI 2.0 co-simulation state machine)",
+            "{} is not allowed in state {:?} (see the FMI 2.0 call sequence of {})",
             call.c_name(),
-            inst.state
+            inst.state,
+            match inst.interface {
+                Interface::CoSimulation => "Co-Simulation",
+                Interface::ModelExchange => "Model Exchange",
+            }
         );
         inst.logger.error(Status::Error, &message);
         inst.state = FmiState::Error;
@@ -138,7 +142,11 @@ fn run_guarded<M: Model>(
 }
 
 /// `&[T]` from a host array, NULL allowed only when `n == 0`.
-unsafe fn slice<'a, T>(ptr: *const T, n: usize, what: &str) -> Result<&'a [T], FmuError> {
+pub(crate) unsafe fn slice<'a, T>(
+    ptr: *const T,
+    n: usize,
+    what: &str,
+) -> Result<&'a [T], FmuError> {
     if n == 0 {
         return Ok(&[]);
     }
@@ -151,7 +159,11 @@ unsafe fn slice<'a, T>(ptr: *const T, n: usize, what: &str) -> Result<&'a [T], F
     Ok(unsafe { std::slice::from_raw_parts(ptr, n) })
 }
 
-unsafe fn slice_mut<'a, T>(ptr: *mut T, n: usize, what: &str) -> Result<&'a mut [T], FmuError> {
+pub(crate) unsafe fn slice_mut<'a, T>(
+    ptr: *mut T,
+    n: usize,
+    what: &str,
+) -> Result<&'a mut [T], FmuError> {
     if n == 0 {
         return Ok(&mut []);
     }
@@ -201,7 +213,8 @@ fn check_settable(var: &Variable, state: FmiState) -> Result<(), FmuError> {
     let ok = match (var.causality, var.variability) {
         (_, Variability::Constant) => false,
         (Causality::Input, _) => true,
-        (Causality::Parameter, Variability::Tunable) => true,
+        // Tunable: between steps, or at events in Model Exchange (not while integrating).
+        (Causality::Parameter, Variability::Tunable) => state != FmiState::ContinuousTimeMode,
         (Causality::Parameter, _) => before_init,
         (
             Causality::Output
@@ -257,9 +270,12 @@ fn check_real_value(var: &Variable, value: f64) -> Result<(), FmuError> {
     Ok(())
 }
 
-/// Let the model update feed-through outputs before a read (only while stepping).
+/// Let the model update feed-through outputs before a read (only after initialisation).
 fn refresh_outputs<M: Model>(inst: &mut Instance<M>) -> Result<(), FmuError> {
-    if inst.state == FmiState::StepComplete {
+    if matches!(
+        inst.state,
+        FmiState::StepComplete | FmiState::EventMode | FmiState::ContinuousTimeMode
+    ) {
         inst.model.update_outputs(inst.clock.now(), &inst.logger)?;
     }
     Ok(())
@@ -358,12 +374,18 @@ pub unsafe fn instantiate<M: Model>(
         if callbacks.is_none() {
             return fail("functions (fmi2CallbackFunctions) is NULL".into());
         }
-        if fmu_type != sys::fmi2Type_fmi2CoSimulation {
-            return fail(format!(
-                "fmuType {fmu_type} requested, but `{}` supports Co-Simulation only",
-                M::INFO.model_identifier
-            ));
-        }
+        let interface = match fmu_type {
+            sys::fmi2Type_fmi2CoSimulation => Interface::CoSimulation,
+            sys::fmi2Type_fmi2ModelExchange if M::INFO.declares_derivatives() => {
+                Interface::ModelExchange
+            }
+            _ => {
+                return fail(format!(
+                    "fmuType {fmu_type} requested, but `{}` supports Co-Simulation only",
+                    M::INFO.model_identifier
+                ))
+            }
+        };
         // SAFETY: checked for NULL inside.
         let guid = match unsafe { c_str(guid, "fmuGUID") } {
             Ok(g) => g,
@@ -410,6 +432,7 @@ pub unsafe fn instantiate<M: Model>(
             )
         ));
         Some(Box::new(Instance {
+            interface,
             logger,
             context,
             state: FmiState::Instantiated,
@@ -507,7 +530,10 @@ pub fn exit_initialization_mode<M: Model>(c: sys::fmi2Component) -> sys::fmi2Sta
     guarded::<M>(c, Call::ExitInitializationMode, |inst| {
         inst.model
             .exit_initialization_mode(&inst.context, inst.start_time, &inst.logger)?;
-        inst.state = FmiState::StepComplete;
+        inst.state = match inst.interface {
+            Interface::CoSimulation => FmiState::StepComplete,
+            Interface::ModelExchange => FmiState::EventMode,
+        };
         Ok(())
     })
 }
@@ -759,7 +785,7 @@ pub unsafe fn set_string<M: Model>(
 ///
 /// # Safety
 /// `ptr` is NULL or valid for reads and writes for `'a`.
-unsafe fn out<'a, T>(ptr: *mut T, what: &str) -> Result<&'a mut T, FmuError> {
+pub(crate) unsafe fn out<'a, T>(ptr: *mut T, what: &str) -> Result<&'a mut T, FmuError> {
     // SAFETY: the caller's contract.
     unsafe { ptr.as_mut() }.ok_or_else(|| FmuError::error(format!("{what} is NULL")))
 }

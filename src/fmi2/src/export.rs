@@ -1,14 +1,41 @@
-//! [`export_fmi2!`]: the 34 FMI 2.0 symbols of a co-simulation FMU, each a one-line
-//! forward to [`crate::api`], plus a compile-time check that each signature equals the
-//! standard header's typedef (from `fmi-sys`).
+//! [`export_fmi2!`]: the 34 FMI 2.0 symbols of a co-simulation FMU (and, for a model
+//! with continuous-time states, the 10 of Model Exchange), each a one-line forward to
+//! [`crate::api`] / [`crate::model_exchange`], plus a compile-time check that each
+//! signature equals the standard header's typedef (from `fmi-sys`).
 
-/// Export the FMI 2.0 co-simulation API for a [`crate::Model`].
+/// Export the FMI 2.0 API for a [`crate::Model`].
+///
+/// `export_fmi2!(M)`: Co-Simulation only (the table declares no state derivatives).
+/// `export_fmi2!(M, model_exchange)`: Co-Simulation and Model Exchange in one binary;
+/// `M` implements [`crate::ContinuousModel`] and its table declares the state
+/// derivatives. Both forms check at compile time that the table agrees.
 ///
 /// Also exports `twolink_model_description_xml()`, which returns the
 /// `modelDescription.xml` this binary was built with, so packaging can take the XML
 /// from the very binary it ships.
 #[macro_export]
 macro_rules! export_fmi2 {
+    ($model:ty) => {
+        const _: () = assert!(
+            !<$model as $crate::Model>::INFO.declares_derivatives(),
+            "the table declares state derivatives: export with export_fmi2!(Model, model_exchange)"
+        );
+        $crate::__export_fmi2_common!($model);
+    };
+    ($model:ty, model_exchange) => {
+        const _: () = assert!(
+            <$model as $crate::Model>::INFO.declares_derivatives(),
+            "Model Exchange needs continuous-time states: declare their derivatives in the table"
+        );
+        $crate::__export_fmi2_common!($model);
+        $crate::__export_fmi2_model_exchange!($model);
+    };
+}
+
+/// The Co-Simulation and common symbols of [`export_fmi2!`].
+#[doc(hidden)]
+#[macro_export]
+macro_rules! __export_fmi2_common {
     ($model:ty) => {
         const _: () = {
             use ::std::ffi::c_char;
@@ -355,6 +382,112 @@ macro_rules! export_fmi2 {
                 unsafe { api::get_unavailable_status::<$model, _>(c, k, v) }
             }
             const _: fmi2GetStringStatusTYPE = Some(fmi2GetStringStatus);
+        };
+    };
+}
+
+/// The 10 Model Exchange symbols of [`export_fmi2!`]`(M, model_exchange)`.
+#[doc(hidden)]
+#[macro_export]
+macro_rules! __export_fmi2_model_exchange {
+    ($model:ty) => {
+        const _: () = {
+            use $crate::model_exchange as me;
+            use $crate::sys::*;
+
+            #[no_mangle]
+            pub extern "C" fn fmi2EnterEventMode(c: fmi2Component) -> fmi2Status {
+                me::enter_event_mode::<$model>(c)
+            }
+            const _: fmi2EnterEventModeTYPE = Some(fmi2EnterEventMode);
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2NewDiscreteStates(
+                c: fmi2Component,
+                info: *mut fmi2EventInfo,
+            ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
+                unsafe { me::new_discrete_states::<$model>(c, info) }
+            }
+            const _: fmi2NewDiscreteStatesTYPE = Some(fmi2NewDiscreteStates);
+            #[no_mangle]
+            pub extern "C" fn fmi2EnterContinuousTimeMode(c: fmi2Component) -> fmi2Status {
+                me::enter_continuous_time_mode::<$model>(c)
+            }
+            const _: fmi2EnterContinuousTimeModeTYPE = Some(fmi2EnterContinuousTimeMode);
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2CompletedIntegratorStep(
+                c: fmi2Component,
+                no_prior: fmi2Boolean,
+                enter_event_mode: *mut fmi2Boolean,
+                terminate: *mut fmi2Boolean,
+            ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
+                unsafe {
+                    me::completed_integrator_step::<$model>(
+                        c,
+                        no_prior,
+                        enter_event_mode,
+                        terminate,
+                    )
+                }
+            }
+            const _: fmi2CompletedIntegratorStepTYPE = Some(fmi2CompletedIntegratorStep);
+            #[no_mangle]
+            pub extern "C" fn fmi2SetTime(c: fmi2Component, time: fmi2Real) -> fmi2Status {
+                me::set_time::<$model>(c, time)
+            }
+            const _: fmi2SetTimeTYPE = Some(fmi2SetTime);
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2SetContinuousStates(
+                c: fmi2Component,
+                x: *const fmi2Real,
+                nx: usize,
+            ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
+                unsafe { me::set_continuous_states::<$model>(c, x, nx) }
+            }
+            const _: fmi2SetContinuousStatesTYPE = Some(fmi2SetContinuousStates);
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetDerivatives(
+                c: fmi2Component,
+                dx: *mut fmi2Real,
+                nx: usize,
+            ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
+                unsafe { me::get_derivatives::<$model>(c, dx, nx) }
+            }
+            const _: fmi2GetDerivativesTYPE = Some(fmi2GetDerivatives);
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetEventIndicators(
+                c: fmi2Component,
+                z: *mut fmi2Real,
+                nz: usize,
+            ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
+                unsafe { me::get_event_indicators::<$model>(c, z, nz) }
+            }
+            const _: fmi2GetEventIndicatorsTYPE = Some(fmi2GetEventIndicators);
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetContinuousStates(
+                c: fmi2Component,
+                x: *mut fmi2Real,
+                nx: usize,
+            ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
+                unsafe { me::get_continuous_states::<$model>(c, x, nx) }
+            }
+            const _: fmi2GetContinuousStatesTYPE = Some(fmi2GetContinuousStates);
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(
+                c: fmi2Component,
+                x: *mut fmi2Real,
+                nx: usize,
+            ) -> fmi2Status {
+                // SAFETY: the host's pointers, passed on under the same FMI 2.0 contract.
+                unsafe { me::get_nominals_of_continuous_states::<$model>(c, x, nx) }
+            }
+            const _: fmi2GetNominalsOfContinuousStatesTYPE =
+                Some(fmi2GetNominalsOfContinuousStates);
         };
     };
 }

@@ -92,7 +92,15 @@ pub(crate) struct Snapshot<M: Model> {
     pub(crate) stop_time: Option<f64>,
 }
 
+/// The FMI interface an instance was created for (`fmuType` of `fmi2Instantiate`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Interface {
+    CoSimulation,
+    ModelExchange,
+}
+
 pub(crate) struct Instance<M: Model> {
+    pub(crate) interface: Interface,
     pub(crate) logger: Logger,
     pub(crate) context: InstanceContext,
     pub(crate) state: FmiState,

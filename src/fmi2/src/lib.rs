@@ -1,4 +1,6 @@
-//! FMI 2.0 Co-Simulation glue shared by every FMU of this project.
+//! FMI 2.0 glue shared by every FMU of this project: Co-Simulation for every model, and
+//! Model Exchange in the same binary for a model with continuous-time states
+//! ([`ContinuousModel`], [`model_exchange`]).
 //!
 //! A model implements [`Model`] (safe Rust: initialise, step) and declares its variables
 //! once with [`fmi2_variables!`], which generates the value-reference constants, the
@@ -25,12 +27,14 @@ mod export;
 mod instance;
 pub mod logger;
 pub mod model_description;
+pub mod model_exchange;
 pub mod state;
 pub mod variables;
 
 pub use fmi_sys::fmi2 as sys;
 pub use logger::Logger;
 pub use model_description::model_description_xml;
+pub use model_exchange::ContinuousModel;
 pub use twolink_fmi_schema::Status;
 pub use variables::{
     Causality, DefaultExperiment, Initial, ModelInfo, ValueReference, VarKind, VarType,

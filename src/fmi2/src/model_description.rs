@@ -17,6 +17,7 @@ const UNITS: &[(&str, [i32; 4])] = &[
     ("m/s2", [0, 1, -2, 0]),
     ("rad", [0, 0, 0, 1]),
     ("rad/s", [0, 0, -1, 1]),
+    ("rad/s2", [0, 0, -2, 1]),
     ("N.m", [1, 2, -2, 0]),
     ("N.m/s", [1, 2, -3, 0]),
     ("N.m.s/rad", [1, 2, -1, -1]),
@@ -51,7 +52,9 @@ fn real(x: f64) -> String {
     }
 }
 
-/// The complete `modelDescription.xml` for a co-simulation FMU.
+/// The complete `modelDescription.xml`: Co-Simulation always; Model Exchange too (same
+/// model identifier, same binary, as the Modelica Reference FMUs do) when the table
+/// declares state derivatives.
 pub fn model_description_xml(info: &ModelInfo) -> String {
     let mut x = String::new();
     let w = &mut x;
@@ -66,6 +69,14 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
         escape(info.version),
         env!("CARGO_PKG_VERSION"),
     );
+    if info.declares_derivatives() {
+        // No events: the integrator may skip fmi2CompletedIntegratorStep.
+        let _ = writeln!(
+            w,
+            r#"  <ModelExchange modelIdentifier="{}" needsExecutionTool="false" completedIntegratorStepNotNeeded="true" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>"#,
+            escape(info.model_identifier)
+        );
+    }
     let _ = writeln!(
         w,
         r#"  <CoSimulation modelIdentifier="{}" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>"#,
@@ -121,6 +132,14 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
         real(d.step_size)
     );
 
+    // `index` (ModelStructure, `derivative`) is the 1-based position in ModelVariables,
+    // not the vr.
+    let index_of = |name: &str| {
+        info.variables
+            .iter()
+            .position(|v| v.name == name)
+            .map_or(0, |i| i + 1)
+    };
     let _ = writeln!(w, "  <ModelVariables>");
     for (i, v) in info.variables.iter().enumerate() {
         let _ = writeln!(w, "    <!-- index {} -->", i + 1);
@@ -158,6 +177,9 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
                 if let Some(s) = start {
                     let _ = write!(e, r#" start="{}""#, real(s));
                 }
+                if let Some(state) = v.derivative_of {
+                    let _ = write!(e, r#" derivative="{}""#, index_of(state));
+                }
                 e + "/>"
             }
             VarKind::Integer { start, min, max } => {
@@ -189,13 +211,7 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
     }
     let _ = writeln!(w, "  </ModelVariables>");
 
-    // ModelStructure: `index` is the 1-based position in ModelVariables, not the vr.
-    let index_of = |name: &str| {
-        info.variables
-            .iter()
-            .position(|v| v.name == name)
-            .map_or(0, |i| i + 1)
-    };
+    let states = info.continuous_states();
     let outputs: Vec<String> = info
         .variables
         .iter()
@@ -222,8 +238,11 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
         .iter()
         .enumerate()
         .filter(|(_, v)| {
-            (v.causality == Causality::Output
-                && matches!(v.initial, Some(Initial::Approx | Initial::Calculated)))
+            let calculated = matches!(v.initial, Some(Initial::Approx | Initial::Calculated));
+            let is_state_or_derivative = states
+                .iter()
+                .any(|(s, d)| s.name == v.name || d.name == v.name);
+            (calculated && (v.causality == Causality::Output || is_state_or_derivative))
                 || v.causality == Causality::CalculatedParameter
         })
         .map(|(i, v)| {
@@ -243,6 +262,18 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
             let _ = writeln!(w, r#"      <Unknown {attrs}/>"#);
         }
         let _ = writeln!(w, "    </Outputs>");
+    }
+    if !states.is_empty() {
+        // No `dependencies`: each derivative may depend on every state and input.
+        let _ = writeln!(w, "    <Derivatives>");
+        for (_, derivative) in &states {
+            let _ = writeln!(
+                w,
+                r#"      <Unknown index="{}"/>"#,
+                index_of(derivative.name)
+            );
+        }
+        let _ = writeln!(w, "    </Derivatives>");
     }
     if !initial_unknowns.is_empty() {
         let _ = writeln!(w, "    <InitialUnknowns>");

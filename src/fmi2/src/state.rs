@@ -1,4 +1,8 @@
-//! The FMI 2.0 co-simulation call-sequence state machine (FMI 2.0.4, section 4.2.4).
+//! The FMI 2.0 call-sequence state machines of Co-Simulation (FMI 2.0.4, section 4.2.4)
+//! and Model Exchange (section 3.2.3), as one enum: an instance is of one type, so it
+//! only ever reaches the states of its own machine (`StepComplete`/`StepFailed` for
+//! Co-Simulation, `EventMode`/`ContinuousTimeMode` for Model Exchange), and a call of
+//! the other type is refused in every state it can be in.
 //!
 //! This FMU steps synchronously, so `StepInProgress` and `StepCanceled` never occur;
 //! `StepFailed` follows an `fmi2Discard` from `fmi2DoStep`.
@@ -11,6 +15,10 @@ pub enum FmiState {
     InitializationMode,
     StepComplete,
     StepFailed,
+    /// Model Exchange: after initialisation and at events.
+    EventMode,
+    /// Model Exchange: while the importer integrates the states.
+    ContinuousTimeMode,
     Terminated,
     Error,
 }
@@ -39,6 +47,16 @@ pub enum Call {
     DoStep,
     CancelStep,
     GetStatus,
+    EnterEventMode,
+    NewDiscreteStates,
+    EnterContinuousTimeMode,
+    CompletedIntegratorStep,
+    SetTime,
+    SetContinuousStates,
+    GetDerivatives,
+    GetEventIndicators,
+    GetContinuousStates,
+    GetNominalsOfContinuousStates,
 }
 
 impl Call {
@@ -57,14 +75,31 @@ impl Call {
             | Call::DeserializeFmuState => true,
             Call::SetupExperiment | Call::EnterInitializationMode => state == Instantiated,
             Call::ExitInitializationMode => state == InitializationMode,
-            Call::Terminate => matches!(state, StepComplete | StepFailed),
+            Call::Terminate => {
+                matches!(
+                    state,
+                    StepComplete | StepFailed | EventMode | ContinuousTimeMode
+                )
+            }
             Call::GetVariable | Call::GetDirectionalDerivative => {
                 matches!(
                     state,
-                    InitializationMode | StepComplete | StepFailed | Terminated | Error
+                    InitializationMode
+                        | StepComplete
+                        | StepFailed
+                        | EventMode
+                        | ContinuousTimeMode
+                        | Terminated
+                        | Error
                 )
             }
-            Call::SetVariable | Call::SetRealInputDerivatives => {
+            // Which variables may be set in EventMode / ContinuousTimeMode (inputs; tunable
+            // parameters in EventMode) is checked per variable.
+            Call::SetVariable => matches!(
+                state,
+                Instantiated | InitializationMode | StepComplete | EventMode | ContinuousTimeMode
+            ),
+            Call::SetRealInputDerivatives => {
                 matches!(state, Instantiated | InitializationMode | StepComplete)
             }
             Call::GetRealOutputDerivatives => {
@@ -74,6 +109,26 @@ impl Call {
             // Only meaningful while an asynchronous step runs, which never happens here.
             Call::CancelStep => false,
             Call::GetStatus => matches!(state, StepComplete | StepFailed | Terminated),
+            Call::EnterEventMode | Call::SetTime => matches!(state, EventMode | ContinuousTimeMode),
+            Call::NewDiscreteStates | Call::EnterContinuousTimeMode => state == EventMode,
+            Call::CompletedIntegratorStep | Call::SetContinuousStates => {
+                state == ContinuousTimeMode
+            }
+            Call::GetDerivatives | Call::GetEventIndicators | Call::GetContinuousStates => {
+                matches!(
+                    state,
+                    InitializationMode | EventMode | ContinuousTimeMode | Terminated | Error
+                )
+            }
+            Call::GetNominalsOfContinuousStates => matches!(
+                state,
+                Instantiated
+                    | InitializationMode
+                    | EventMode
+                    | ContinuousTimeMode
+                    | Terminated
+                    | Error
+            ),
         }
     }
 
@@ -101,6 +156,16 @@ impl Call {
             Call::DoStep => "fmi2DoStep",
             Call::CancelStep => "fmi2CancelStep",
             Call::GetStatus => "fmi2Get*Status",
+            Call::EnterEventMode => "fmi2EnterEventMode",
+            Call::NewDiscreteStates => "fmi2NewDiscreteStates",
+            Call::EnterContinuousTimeMode => "fmi2EnterContinuousTimeMode",
+            Call::CompletedIntegratorStep => "fmi2CompletedIntegratorStep",
+            Call::SetTime => "fmi2SetTime",
+            Call::SetContinuousStates => "fmi2SetContinuousStates",
+            Call::GetDerivatives => "fmi2GetDerivatives",
+            Call::GetEventIndicators => "fmi2GetEventIndicators",
+            Call::GetContinuousStates => "fmi2GetContinuousStates",
+            Call::GetNominalsOfContinuousStates => "fmi2GetNominalsOfContinuousStates",
         }
     }
 }
@@ -123,5 +188,27 @@ mod tests {
         assert!(!Call::GetVariable.allowed_in(FmiState::Instantiated));
         assert!(!Call::SetVariable.allowed_in(FmiState::Terminated));
         assert!(!Call::ExitInitializationMode.allowed_in(FmiState::StepComplete));
+    }
+
+    #[test]
+    fn model_exchange_calls_need_their_modes() {
+        use FmiState::*;
+        assert!(Call::NewDiscreteStates.allowed_in(EventMode));
+        assert!(Call::EnterContinuousTimeMode.allowed_in(EventMode));
+        assert!(Call::SetContinuousStates.allowed_in(ContinuousTimeMode));
+        assert!(Call::CompletedIntegratorStep.allowed_in(ContinuousTimeMode));
+        assert!(Call::EnterEventMode.allowed_in(ContinuousTimeMode));
+        assert!(Call::GetDerivatives.allowed_in(InitializationMode));
+        assert!(Call::GetNominalsOfContinuousStates.allowed_in(Instantiated));
+        assert!(!Call::SetContinuousStates.allowed_in(EventMode));
+        assert!(!Call::NewDiscreteStates.allowed_in(ContinuousTimeMode));
+        assert!(!Call::GetDerivatives.allowed_in(Instantiated));
+        assert!(!Call::SetTime.allowed_in(InitializationMode));
+        // The two machines do not mix: no co-simulation step in a Model Exchange mode,
+        // no Model Exchange call in a co-simulation state.
+        assert!(!Call::DoStep.allowed_in(EventMode));
+        assert!(!Call::DoStep.allowed_in(ContinuousTimeMode));
+        assert!(!Call::SetContinuousStates.allowed_in(StepComplete));
+        assert!(!Call::EnterEventMode.allowed_in(StepComplete));
     }
 }

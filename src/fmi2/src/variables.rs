@@ -52,6 +52,10 @@ pub struct Variable {
     /// (inputs and exact parameters) its initial value depends on (`InitialUnknowns`
     /// `dependencies`). `None`: every known, listed in full.
     pub initial_dependencies: Option<&'static [&'static str]>,
+    /// For the derivative of a continuous-time state (Model Exchange): the state's name
+    /// (FMI `derivative` attribute). The states are the variables so named, in the order
+    /// of their derivatives in the table.
+    pub derivative_of: Option<&'static str>,
 }
 
 impl Variable {
@@ -66,6 +70,7 @@ impl Variable {
             description: "",
             dependencies: None,
             initial_dependencies: None,
+            derivative_of: None,
         }
     }
 
@@ -134,6 +139,19 @@ impl Variable {
         self.causality = Causality::Output;
         self.variability = Variability::Discrete;
         self.initial = Some(Initial::Calculated);
+        self
+    }
+    /// A continuous local variable, calculated by the FMU (e.g. a state derivative).
+    pub const fn local(mut self) -> Self {
+        self.causality = Causality::Local;
+        self.variability = Variability::Continuous;
+        self.initial = Some(Initial::Calculated);
+        self
+    }
+    /// Declare this Real variable the time derivative of the continuous-time state
+    /// `state` (Model Exchange; the model implements [`crate::ContinuousModel`]).
+    pub const fn derivative_of(mut self, state: &'static str) -> Self {
+        self.derivative_of = Some(state);
         self
     }
     /// Declare the direct feed-through of an output: the inputs its value at a
@@ -238,8 +256,8 @@ pub struct DefaultExperiment {
     pub start_time: f64,
     pub stop_time: f64,
     pub step_size: f64,
-    /// Relative tolerance for importers that integrate (the FMUs here step with fixed
-    /// steps and do not use it).
+    /// Relative tolerance for importers that integrate a Model Exchange FMU
+    /// (Co-Simulation here steps with fixed steps and does not use it).
     pub tolerance: f64,
 }
 
@@ -275,6 +293,14 @@ pub enum TableError {
         name: &'static str,
         dependency: &'static str,
     },
+    #[error(
+        "`{name}` is declared the derivative of `{state}`, which is not a continuous Real \
+         variable of the table (or is the state of another derivative too)"
+    )]
+    BadDerivative {
+        name: &'static str,
+        state: &'static str,
+    },
 }
 
 impl ModelInfo {
@@ -288,6 +314,33 @@ impl ModelInfo {
 
     pub fn variable_by_name(&self, name: &str) -> Option<&'static Variable> {
         self.variables.iter().find(|v| v.name == name)
+    }
+
+    /// Whether the table declares continuous-time states (state derivatives): then the
+    /// FMU supports Model Exchange too, and its model must implement
+    /// [`crate::ContinuousModel`] (`export_fmi2!` checks this at compile time).
+    pub const fn declares_derivatives(&self) -> bool {
+        let mut i = 0;
+        while i < self.variables.len() {
+            if self.variables[i].derivative_of.is_some() {
+                return true;
+            }
+            i += 1;
+        }
+        false
+    }
+
+    /// The continuous-time states as `(state, derivative)` pairs, in the order of the
+    /// derivatives in the table: the order of the state vector of Model Exchange.
+    /// A derivative whose state is not in the table is left out (`check` reports it).
+    pub fn continuous_states(&self) -> Vec<(&'static Variable, &'static Variable)> {
+        self.variables
+            .iter()
+            .filter_map(|d| {
+                let state = self.variable_by_name(d.derivative_of?)?;
+                Some((state, d))
+            })
+            .collect()
     }
 
     /// Consistency rules of FMI 2.0 that the table must follow.
@@ -333,6 +386,25 @@ impl ModelInfo {
                     });
                 }
             }
+            if let Some(state) = a.derivative_of {
+                let valid = |v: &Variable| {
+                    v.var_type() == VarType::Real && v.variability == Variability::Continuous
+                };
+                let states_of_others = self
+                    .variables
+                    .iter()
+                    .filter(|v| v.derivative_of == Some(state))
+                    .count();
+                if !valid(a)
+                    || !self.variable_by_name(state).is_some_and(valid)
+                    || states_of_others != 1
+                {
+                    return Err(TableError::BadDerivative {
+                        name: a.name,
+                        state,
+                    });
+                }
+            }
             for dependency in a.initial_dependencies.unwrap_or(&[]) {
                 let is_known = self.variable_by_name(dependency).is_some_and(|d| {
                     d.causality == Causality::Input || d.initial == Some(Initial::Exact)
@@ -358,8 +430,10 @@ impl ModelInfo {
     /// dependencies and initial dependencies. Encodings: text as its UTF-8 bytes and a
     /// 0 byte; integers as 4 little-endian bytes; f64 as the 8 little-endian bytes of
     /// its bit pattern; booleans as one byte 0/1; an optional value as a byte 0 (absent)
-    /// or 1 followed by the value; a list as its length (4 bytes) and its items. The
-    /// description is left out: rewording it does not change the interface.
+    /// or 1 followed by the value; a list as its length (4 bytes) and its items; then,
+    /// for a state derivative only, the byte `d` and the state's name (so tables
+    /// without derivatives hash as before). The description is left out: rewording it
+    /// does not change the interface.
     pub fn guid(&self) -> String {
         let mut hasher = Sha256::new();
         let text = |h: &mut Sha256, t: &str| {
@@ -410,6 +484,10 @@ impl ModelInfo {
                     }
                 });
             }
+            if let Some(state) = v.derivative_of {
+                hasher.update(b"d");
+                text(&mut hasher, state);
+            }
         }
         let digest = hasher.finalize();
         let hex: String = digest[..16].iter().map(|b| format!("{b:02x}")).collect();
@@ -432,5 +510,75 @@ fn hash_option<T>(hasher: &mut Sha256, value: Option<T>, mut write: impl FnMut(&
             hasher.update([1]);
             write(hasher, v);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn info(variables: &'static [Variable]) -> ModelInfo {
+        ModelInfo {
+            model_identifier: "m",
+            model_name: "m",
+            description: "",
+            version: "1",
+            variables,
+            default_experiment: DefaultExperiment {
+                start_time: 0.0,
+                stop_time: 1.0,
+                step_size: 0.1,
+                tolerance: 1e-6,
+            },
+        }
+    }
+
+    static LAG: &[Variable] = &[
+        Variable::real("x", 0).output(),
+        Variable::real("u", 1).input().start(0.0),
+        Variable::real("der(x)", 2).local().derivative_of("x"),
+    ];
+    static NO_STATE: &[Variable] = &[Variable::real("der(y)", 0).local().derivative_of("y")];
+    static TWICE: &[Variable] = &[
+        Variable::real("x", 0).output(),
+        Variable::real("d1", 1).local().derivative_of("x"),
+        Variable::real("d2", 2).local().derivative_of("x"),
+    ];
+
+    #[test]
+    fn state_derivatives_pair_with_their_states() {
+        let lag = info(LAG);
+        assert!(lag.declares_derivatives());
+        lag.check().unwrap();
+        let states: Vec<_> = lag
+            .continuous_states()
+            .iter()
+            .map(|(s, d)| (s.name, d.name))
+            .collect();
+        assert_eq!(states, [("x", "der(x)")]);
+        assert!(!info(&LAG[..2]).declares_derivatives());
+        for bad in [NO_STATE, TWICE] {
+            let e = info(bad).check().unwrap_err();
+            assert!(matches!(e, TableError::BadDerivative { .. }), "{e}");
+        }
+    }
+
+    #[test]
+    fn model_exchange_appears_only_with_derivatives() {
+        // (That a table without derivatives keeps its GUID is checked by the MPC FMU's
+        // committed modelDescription.xml.)
+        assert_ne!(info(LAG).guid(), info(&LAG[..2]).guid());
+        let xml = crate::model_description_xml(&info(LAG));
+        assert!(
+            xml.contains(r#"<ModelExchange modelIdentifier="m""#),
+            "{xml}"
+        );
+        assert!(xml.contains(r#"<Real derivative="1"/>"#), "{xml}");
+        assert!(
+            xml.contains("<Derivatives>\n      <Unknown index=\"3\"/>"),
+            "{xml}"
+        );
+        let cs_only = crate::model_description_xml(&info(&LAG[..2]));
+        assert!(!cs_only.contains("ModelExchange") && !cs_only.contains("Derivatives"));
     }
 }
