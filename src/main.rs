@@ -22,6 +22,8 @@ struct Cli {
 enum Command {
     /// Build the FMU cdylibs in release mode and write target/fmu/*.fmu
     Package(cli::package::Args),
+    /// Excite any Co-Simulation FMU's inputs and record its outputs (CSV for `identify`)
+    Experiment(cli::experiment::Args),
     /// Identify a discrete state-space model from CSV traces (N4SID family)
     Identify(cli::identify::Args),
     /// Co-simulate FMUs (plant alone under an excitation, or plant + MPC)
@@ -34,6 +36,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Package(args) => cli::package::run(args),
+        Command::Experiment(args) => cli::experiment::run(args),
         Command::Identify(args) => cli::identify::run(args),
         Command::Simulate(args) => cli::simulate::run(args),
         Command::Paper(args) => cli::paper::run(args),

@@ -36,12 +36,16 @@
 //! * [`master`] — [`CoSimulation`]: fixed-step loop with `t_k = t0 + k·h`, direct
 //!   feed-through resolved in the order instances were added.
 //! * [`excitation`] — PRBS, multisine, random steps around an operating point, seeded.
+//! * [`identification_experiment`] — excitation of named inputs of any Co-Simulation
+//!   FMU around an operating point, optional output-feedback stabiliser (`twolink
+//!   experiment`).
 //! * [`csv`] — fmpy-compatible CSV, shortest round-trip floats, atomic write.
 
 pub mod csv;
 pub mod error;
 pub mod excitation;
 pub mod fmu;
+pub mod identification_experiment;
 pub mod master;
 pub mod model_description;
 

@@ -1,0 +1,256 @@
+//! `twolink experiment`: an identification experiment on any Co-Simulation FMU
+//! (`twolink_cosim::identification_experiment`): the named inputs excited around an
+//! operating point (PRBS, multisine, random steps, seeded), optionally closed by an
+//! output-feedback stabiliser `u = u_op + e + K (y_op − y)`; writes fmpy's CSV (`time`,
+//! the inputs as applied, the outputs), which `twolink identify` reads.
+
+use crate::cli::simulate::ExcitationKind;
+use anyhow::{bail, Context, Result};
+use std::path::PathBuf;
+use twolink_cosim::identification_experiment::{IdentificationExperiment, Stabiliser};
+use twolink_cosim::{write_csv, Channel, Experiment, Fmu, Signal};
+use twolink_pipeline::runs::progress_printer;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The Co-Simulation FMU to excite
+    #[arg(long)]
+    pub fmu: PathBuf,
+    /// Real inputs to excite, comma-separated
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub inputs: Vec<String>,
+    /// Real outputs to record, comma-separated
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub outputs: Vec<String>,
+    /// Output CSV (fmpy format)
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Excitation shape
+    #[arg(long, value_enum, default_value_t = ExcitationKind::Prbs)]
+    pub excitation: ExcitationKind,
+    /// Excitation amplitude per input (one value: the same for all)
+    #[arg(long, value_delimiter = ',')]
+    pub amplitude: Vec<f64>,
+    /// Operating point of the inputs, u_op [default: their start values, else 0]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub input_op: Option<Vec<f64>>,
+    /// Operating point of the outputs for the stabiliser, y_op [default: their values at the start]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub output_op: Option<Vec<f64>>,
+    /// Stabiliser gain K of u = u_op + e + K (y_op − y): one value per input (diagonal,
+    /// inputs = outputs) or inputs × outputs values row by row
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub feedback_gain: Option<Vec<f64>>,
+    /// Set a parameter or start value of the FMU: NAME=VALUE, repeatable
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub set: Vec<String>,
+    /// Start time (s) [default: the FMU's DefaultExperiment, else 0]
+    #[arg(long)]
+    pub start: Option<f64>,
+    /// Communication step h (s) [default: the FMU's DefaultExperiment stepSize]
+    #[arg(long)]
+    pub step: Option<f64>,
+    /// Duration (s), a whole number of steps [default: the FMU's DefaultExperiment]
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// PRBS clock (samples per bit)
+    #[arg(long, default_value_t = 10)]
+    pub clock: usize,
+    /// Random steps: samples per level
+    #[arg(long, default_value_t = 40)]
+    pub hold: usize,
+    /// Multisine: lowest frequency (Hz)
+    #[arg(long, default_value_t = 0.02)]
+    pub f_min: f64,
+    /// Multisine: highest frequency (Hz), below Nyquist
+    #[arg(long, default_value_t = 2.0)]
+    pub f_max: f64,
+    /// Multisine: number of lines
+    #[arg(long, default_value_t = 40)]
+    pub lines: usize,
+    /// Seed of the excitation (same seed ⇒ byte-identical CSV)
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// One value per item: `values` as given, or one value repeated.
+fn per_item(values: &[f64], n: usize, what: &str) -> Result<Vec<f64>> {
+    match values.len() {
+        1 => Ok(vec![values[0]; n]),
+        len if len == n => Ok(values.to_vec()),
+        len => bail!("{what} needs 1 or {n} values, got {len}"),
+    }
+}
+
+/// The gain matrix from `--feedback-gain`: diagonal or row-major full.
+fn gain_matrix(values: &[f64], nu: usize, ny: usize) -> Result<Vec<Vec<f64>>> {
+    if nu == ny && values.len() == nu {
+        return Ok((0..nu)
+            .map(|i| {
+                (0..ny)
+                    .map(|j| if i == j { values[i] } else { 0.0 })
+                    .collect()
+            })
+            .collect());
+    }
+    if values.len() == nu * ny {
+        return Ok(values.chunks(ny).map(<[f64]>::to_vec).collect());
+    }
+    bail!(
+        "--feedback-gain needs {} (inputs × outputs, row by row){} values, got {}",
+        nu * ny,
+        if nu == ny {
+            format!(" or {nu} (diagonal)")
+        } else {
+            String::new()
+        },
+        values.len()
+    )
+}
+
+/// Number of steps of `duration` at `step`, which must divide it.
+fn steps_in(duration: f64, step: f64) -> Result<usize> {
+    if !(step.is_finite() && step > 0.0 && duration.is_finite() && duration > 0.0) {
+        bail!("step {step} and duration {duration} must be finite and > 0");
+    }
+    let n = (duration / step).round();
+    if (n * step - duration).abs() > 1e-9 * duration.max(1.0) {
+        bail!("the duration {duration} s is not a whole number of steps of {step} s");
+    }
+    Ok(n as usize)
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let md = Fmu::load(&args.fmu)?.model_description().clone();
+    let nu = args.inputs.len();
+    let default = md.default_experiment;
+    let start = args.start.or(default.start_time).unwrap_or(0.0);
+    let step = args
+        .step
+        .or(default.step_size)
+        .context("the FMU's modelDescription.xml has no DefaultExperiment stepSize: give --step")?;
+    let duration = match (args.duration, default.stop_time) {
+        (Some(d), _) => d,
+        (None, Some(stop)) => stop - start,
+        (None, None) => bail!("the FMU has no DefaultExperiment stopTime: give --duration"),
+    };
+    let experiment = Experiment {
+        start_time: start,
+        step_size: step,
+        n_steps: steps_in(duration, step)?,
+        tolerance: None,
+    };
+    let u_op = match &args.input_op {
+        Some(v) => per_item(v, nu, "--input-op")?,
+        // The start values of the inputs (names are checked when the experiment runs).
+        None => args
+            .inputs
+            .iter()
+            .map(|name| {
+                md.variable(name)
+                    .and_then(|v| v.start.as_deref())
+                    .and_then(|s| s.trim().parse().ok())
+                    .unwrap_or(0.0)
+            })
+            .collect(),
+    };
+    let amplitude = if args.excitation == ExcitationKind::Zero {
+        vec![0.0; nu]
+    } else if args.amplitude.is_empty() {
+        bail!("give --amplitude (one value, or one per input)");
+    } else {
+        per_item(&args.amplitude, nu, "--amplitude")?
+    };
+    let channels = u_op
+        .iter()
+        .zip(&amplitude)
+        .map(|(&offset, &a)| Channel {
+            offset,
+            signal: match args.excitation {
+                ExcitationKind::Zero => Signal::Zero,
+                ExcitationKind::Prbs => Signal::Prbs {
+                    amplitude: a,
+                    clock: args.clock,
+                },
+                ExcitationKind::Steps => Signal::Steps {
+                    amplitude: a,
+                    hold: args.hold,
+                },
+                ExcitationKind::Multisine => Signal::Multisine {
+                    amplitude: a,
+                    f_min: args.f_min,
+                    f_max: args.f_max,
+                    lines: args.lines,
+                },
+            },
+        })
+        .collect();
+    let stabiliser = match (&args.feedback_gain, &args.output_op) {
+        (Some(k), y_op) => Some(Stabiliser {
+            gain: gain_matrix(k, nu, args.outputs.len())?,
+            output_operating_point: y_op.clone(),
+        }),
+        (None, Some(_)) => bail!("--output-op is the stabiliser's: give --feedback-gain too"),
+        (None, None) => None,
+    };
+    let settings = args
+        .set
+        .iter()
+        .map(|s| {
+            s.split_once('=')
+                .map(|(n, v)| (n.trim().to_string(), v.to_string()))
+                .with_context(|| format!("--set {s:?}: expected NAME=VALUE"))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let design = IdentificationExperiment {
+        inputs: args.inputs.clone(),
+        outputs: args.outputs.clone(),
+        channels,
+        stabiliser,
+        settings,
+        seed: args.seed,
+    };
+    eprintln!(
+        "experiment on {} ({:?} excitation of {}, seed {}{})",
+        args.fmu.display(),
+        args.excitation,
+        args.inputs.join(","),
+        args.seed,
+        if design.stabiliser.is_some() {
+            ", output feedback"
+        } else {
+            ""
+        }
+    );
+    let trajectory = design.run(&args.fmu, &experiment, progress_printer("experiment"))?;
+    write_csv(&args.out, &trajectory)?;
+    eprintln!("wrote {} ({} rows)", args.out.display(), trajectory.len());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gains_and_per_item_values() {
+        assert_eq!(
+            gain_matrix(&[2.0, 3.0], 2, 2).unwrap(),
+            [[2.0, 0.0], [0.0, 3.0]]
+        );
+        assert_eq!(
+            gain_matrix(&[1.0, 2.0, 3.0, 4.0], 2, 2).unwrap(),
+            [[1.0, 2.0], [3.0, 4.0]]
+        );
+        assert_eq!(gain_matrix(&[1.0, 2.0], 1, 2).unwrap(), [[1.0, 2.0]]);
+        let e = gain_matrix(&[1.0, 2.0, 3.0], 2, 2).unwrap_err().to_string();
+        assert!(
+            e.contains("4 (inputs × outputs") && e.contains("or 2 (diagonal)"),
+            "{e}"
+        );
+        assert_eq!(per_item(&[5.0], 3, "x").unwrap(), [5.0; 3]);
+        assert!(per_item(&[1.0, 2.0], 3, "x").is_err());
+        assert_eq!(steps_in(10.0, 0.05).unwrap(), 200);
+        assert!(steps_in(1.0, 0.3).is_err());
+    }
+}

@@ -1,0 +1,50 @@
+"""A 1 x 1 first-order thermal process as a PythonFMU Co-Simulation FMU (a plant this
+project did not shape): a heated body losing heat to its surroundings,
+
+    time_constant * dT/dt = ambient + gain * heater - T,
+
+solved exactly over each communication step with the heater held (zero-order hold):
+T(t + h) = T_ss + (T(t) - T_ss) exp(-h / time_constant), T_ss = ambient + gain * heater.
+
+`mode` is an Integer input (to test that experiments refuse non-Real variables);
+`fail_after` makes do_step fail from that time on, logging why (to test that a failing
+plant's log reaches the user). Built in the tests with `pythonfmu build -f thermal_process.py`.
+"""
+
+import math
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+
+
+class thermal_process(Fmi2Slave):
+    author = "twolink tests"
+    description = "First-order thermal process, exact zero-order-hold solution"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.heater = 0.0  # W
+        self.mode = 0
+        self.temperature = 20.0  # degC
+        self.gain = 0.5  # degC / W
+        self.time_constant = 30.0  # s
+        self.ambient = 20.0  # degC
+        self.initial_temperature = 20.0
+        self.fail_after = 1e9  # s
+        self.register_variable(Real("heater", causality=Fmi2Causality.input))
+        self.register_variable(Integer("mode", causality=Fmi2Causality.input))
+        self.register_variable(Real("temperature", causality=Fmi2Causality.output))
+        for name in ("gain", "time_constant", "ambient", "initial_temperature", "fail_after"):
+            self.register_variable(Real(name, causality=Fmi2Causality.parameter,
+                                        variability=Fmi2Variability.fixed))
+
+    def exit_initialization_mode(self):
+        self.temperature = self.initial_temperature
+
+    def do_step(self, current_time, step_size):
+        if current_time >= self.fail_after:
+            self.log(f"heater element burnt out at t = {current_time}", Fmi2Status.error)
+            return False
+        steady = self.ambient + self.gain * self.heater
+        self.temperature = steady + (self.temperature - steady) * math.exp(-step_size / self.time_constant)
+        return True
