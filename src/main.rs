@@ -28,6 +28,8 @@ enum Command {
     Identify(cli::identify::Args),
     /// Co-simulate FMUs (plant alone under an excitation, or plant + MPC)
     Simulate(cli::simulate::Args),
+    /// Write the closed loop of a plant and a controller FMU as an SSP 1.0 archive
+    Ssp(cli::ssp::Args),
     /// Run the paper's pipeline end to end and write a report
     Paper(cli::paper::Args),
 }
@@ -39,6 +41,7 @@ fn main() -> std::process::ExitCode {
         Command::Experiment(args) => cli::experiment::run(args),
         Command::Identify(args) => cli::identify::run(args),
         Command::Simulate(args) => cli::simulate::run(args),
+        Command::Ssp(args) => cli::ssp::run(args),
         Command::Paper(args) => cli::paper::run(args),
     };
     match result {

@@ -1,9 +1,11 @@
-"""Closed loop of the plant and MPC FMUs as an SSP 1.0 archive, run by fmpy's SSP runner
-(`fmpy.ssp.simulation.simulate_ssp`, fmpy 0.3.32).
+"""Closed loop of a plant and a controller FMU as an SSP 1.0 archive, run by fmpy's SSP
+runner (`fmpy.ssp.simulation.simulate_ssp`, fmpy 0.3.32).
 
-The archive holds `SystemStructure.ssd` (validated by fmpy against the SSP 1.0 schema)
-and both FMUs under `resources/`; no parameter bindings, so every parameter and the
-unconnected MPC references keep their start values.
+The archive is written by `twolink ssp` (the project's one SSP writer,
+`twolink_cosim::ssp`): `SystemStructure.ssd` (validated by fmpy against the SSP 1.0
+schema), both FMUs under `resources/`, the connections by names (or `--connect`) and the
+`--set` values as parameter bindings; every other parameter and the unconnected MPC
+references keep their start values.
 
 How the runner steps (read from its source): connector values start at 0.0 (not the
 FMUs' start values or initial outputs); each FMU gets setupExperiment(start) and
@@ -28,9 +30,12 @@ connectors pre-set to the plant's initial q and the MPC's t0 torque the rows equ
 `masters.plain_loop(order="jacobi")`. Since t is summed, the number of steps can
 overshoot: h = 0.02 to 20 runs 1001 steps (last row t = 20.02).
 
+`twolink simulate --coupling jacobi-from-zero` steps the same way (tests/test_ssp.py:
+equal bit for bit at h = Ts).
+
 Limitations found: connection `LinearTransformation`s are parsed but not applied; SSD
 parameter bindings are parsed but ignored (only the `parameter_set` argument is
-applied); an input connector must be connected (an unconnected one reuses the previous
+applied, so `parameter_set_of` turns the archive's bindings into that argument); an input connector must be connected (an unconnected one reuses the previous
 connection's source or fails), hence only the connected variables are declared; FMI 3.0
 FMUs are not supported.
 """
@@ -38,66 +43,51 @@ FMUs are not supported.
 from __future__ import annotations
 
 import os
-import zipfile
+import subprocess
+from pathlib import Path
 
 import numpy as np
 from fmpy.ssp.simulation import simulate_ssp
+from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
 
-_SSD, _SSC = ("http://ssp-standard.org/SSP1/SystemStructureDescription",
-              "http://ssp-standard.org/SSP1/SystemStructureCommon")
-# (component, FMU file in resources/, [(connector, kind, unit)])
-_COMPONENTS = [
-    ("plant", "twolink_plant.fmu", [("tau1", "input", "N.m"), ("tau2", "input", "N.m"),
-                                    ("q1", "output", "rad"), ("q2", "output", "rad")]),
-    ("mpc", "twolink_mpc.fmu", [("q1_meas", "input", "rad"), ("q2_meas", "input", "rad"),
-                                ("tau1", "output", "N.m"), ("tau2", "output", "N.m")]),
-]
-_CONNECTIONS = [("plant", "q1", "mpc", "q1_meas"), ("plant", "q2", "mpc", "q2_meas"),
-                ("mpc", "tau1", "plant", "tau1"), ("mpc", "tau2", "plant", "tau2")]
+_REPO = Path(__file__).resolve().parent.parent
+TWOLINK = Path(os.environ.get("CARGO_TARGET_DIR", _REPO / "target")) / "release" / "twolink"
 
 
-def system_structure(stop: float) -> str:
-    """The SSD text (SSP 1.0)."""
-    comps = []
-    for name, fmu, connectors in _COMPONENTS:
-        cons = "".join(f'\n          <ssd:Connector name="{c}" kind="{k}"><ssc:Real unit="{u}"/></ssd:Connector>'
-                       for c, k, u in connectors)
-        comps.append(f'\n      <ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" '
-                     f'source="resources/{fmu}">\n        <ssd:Connectors>{cons}\n        </ssd:Connectors>'
-                     f'\n      </ssd:Component>')
-    links = "".join(f'\n      <ssd:Connection startElement="{a}" startConnector="{b}" endElement="{c}" endConnector="{d}"/>'
-                    for a, b, c, d in _CONNECTIONS)
-    return f"""<?xml version="1.0" encoding="UTF-8"?>
-<ssd:SystemStructureDescription xmlns:ssd="{_SSD}" xmlns:ssc="{_SSC}" version="1.0" name="twolink_closed_loop">
-  <ssd:System name="closed_loop">
-    <ssd:Elements>{"".join(comps)}
-    </ssd:Elements>
-    <ssd:Connections>{links}
-    </ssd:Connections>
-  </ssd:System>
-  <ssd:Units>
-    <ssc:Unit name="rad"><ssc:BaseUnit rad="1"/></ssc:Unit>
-    <ssc:Unit name="N.m"><ssc:BaseUnit kg="1" m="2" s="-2"/></ssc:Unit>
-  </ssd:Units>
-  <ssd:DefaultExperiment startTime="0.0" stopTime="{stop!r}"/>
-</ssd:SystemStructureDescription>
-"""
-
-
-def build_ssp(plant_fmu: str, mpc_fmu: str, directory, stop: float = 20.0) -> str:
-    """Write `twolink_closed_loop.ssp` into `directory` and return its path."""
+def build_ssp(plant_fmu: str, mpc_fmu: str, directory, stop: float = 20.0, settings=(), connect=()) -> str:
+    """Write `closed_loop.ssp` into `directory` with `twolink ssp` and return its path.
+    `settings`: `INSTANCE.NAME=VALUE` parameter bindings; `connect`: `A.x=B.y` wiring."""
     os.makedirs(directory, exist_ok=True)
-    path = os.path.join(str(directory), "twolink_closed_loop.ssp")
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("SystemStructure.ssd", system_structure(stop))
-        zf.write(plant_fmu, "resources/twolink_plant.fmu")
-        zf.write(mpc_fmu, "resources/twolink_mpc.fmu")
+    path = os.path.join(str(directory), "closed_loop.ssp")
+    args = [str(TWOLINK), "ssp", "--plant", plant_fmu, "--mpc", mpc_fmu, "--out", path, "--stop", repr(stop)]
+    for s in settings:
+        args += ["--set", s]
+    for c in connect:
+        args += ["--connect", c]
+    subprocess.run(args, check=True, capture_output=True, text=True)
     return path
 
 
-def run_closed_loop(plant_fmu: str, mpc_fmu: str, step: float, stop: float, directory) -> np.ndarray:
+def parameter_set_of(ssp: str) -> ParameterSet:
+    """The archive's inline parameter bindings as the `parameter_set` fmpy's runner
+    applies (names prefixed with the component, as it expects)."""
+    parameters = ParameterSet(name="bindings")
+    for component in read_ssd(ssp).system.elements:
+        for binding in component.parameterBindings:
+            for values in binding.parameterValues:
+                for p in values.parameters:
+                    parameters.parameters.append(
+                        Parameter(name=f"{component.name}.{p.name}", type=p.type, value=p.value))
+    return parameters
+
+
+def run_ssp(ssp: str, step: float, stop: float) -> np.ndarray:
+    """fmpy's runner on the archive with its bindings; its structured result."""
+    return simulate_ssp(ssp, start_time=0.0, stop_time=stop, step_size=step, parameter_set=parameter_set_of(ssp))
+
+
+def run_closed_loop(plant_fmu: str, mpc_fmu: str, step: float, stop: float, directory, settings=()) -> np.ndarray:
     """Rows (t, q1, q2, tau1, tau2) for t = step, 2*step, ... (see the module docstring)."""
-    result = simulate_ssp(build_ssp(plant_fmu, mpc_fmu, directory, stop),
-                          start_time=0.0, stop_time=stop, step_size=step)
+    result = run_ssp(build_ssp(plant_fmu, mpc_fmu, directory, stop, settings), step, stop)
     return np.column_stack([result["time"] + step] +
                            [result[c] for c in ("plant.q1", "plant.q2", "plant.tau1", "plant.tau2")])

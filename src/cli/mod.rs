@@ -4,8 +4,10 @@
 pub mod experiment;
 pub mod identify;
 pub mod package;
+pub mod pair;
 pub mod paper;
 pub mod simulate;
+pub mod ssp;
 
 /// `--help` text of the subcommands that read the FMUs (the rule of
 /// `twolink_pipeline::fmus`).

@@ -15,6 +15,7 @@
 //! `time,q1_ref,q2_ref`, linearly interpolated); with none of these both FMUs run at
 //! their defaults.
 
+use crate::cli::pair::{self, CouplingArg};
 use crate::cli::FMU_LOOKUP_HELP;
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
@@ -99,6 +100,14 @@ pub struct Args {
     /// Closed loop: reference CSV with columns time,q1_ref,q2_ref
     #[arg(long)]
     pub reference_csv: Option<PathBuf>,
+    /// Closed loop: connection A.output=B.input (instances: plant, mpc), repeatable;
+    /// replaces the wiring by names (plant output y → mpc input y_meas, mpc output u →
+    /// plant input u)
+    #[arg(long = "connect", value_name = "A.x=B.y")]
+    pub connect: Vec<String>,
+    /// Closed loop: how connections pass values
+    #[arg(long, value_enum, default_value_t = CouplingArg::FeedThrough)]
+    pub coupling: CouplingArg,
 }
 
 /// `INSTANCE.NAME=VALUE` settings, split.
@@ -179,7 +188,37 @@ pub fn run(args: Args) -> Result<()> {
             mpc_settings.push(setting);
         }
     }
-    let trajectory = if let Some(mpc) = &args.mpc {
+    let any_pair = match &args.mpc {
+        Some(mpc) => {
+            !args.connect.is_empty()
+                || args.coupling != CouplingArg::FeedThrough
+                || !pair::is_arm_pair(&plant_fmu, mpc)?
+        }
+        None => false,
+    };
+    let trajectory = if let (true, Some(mpc)) = (any_pair, &args.mpc) {
+        // A pair of any shape (or the arm's, wired or coupled otherwise): by names or
+        // --connect, the FMUs' own start values unless --set.
+        if args.reference.is_some() || args.reference_csv.is_some() || given_op.is_some() {
+            bail!(
+                "--reference, --reference-csv and --operating-point are the arm pair's; \
+                 set a controller's references with --set mpc.NAME=VALUE"
+            );
+        }
+        eprintln!("closed loop {} + {}", plant_fmu.display(), mpc.display());
+        let closed_loop = twolink_cosim::closed_loop::ClosedLoop {
+            plant: &plant_fmu,
+            controller: mpc,
+            connections: pair::connections(&args.connect)?,
+            settings: settings.clone(),
+            coupling: args.coupling.into(),
+        };
+        twolink_cosim::closed_loop::run(
+            &closed_loop,
+            &experiment,
+            progress_printer("co-simulation"),
+        )?
+    } else if let Some(mpc) = &args.mpc {
         let refs = match (&args.reference_csv, &args.reference) {
             (Some(_), Some(_)) => bail!("give --reference or --reference-csv, not both"),
             (Some(path), None) => {

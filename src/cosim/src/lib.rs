@@ -39,8 +39,12 @@
 //! * [`identification_experiment`] — excitation of named inputs of any Co-Simulation
 //!   FMU around an operating point, optional output-feedback stabiliser (`twolink
 //!   experiment`).
+//! * [`closed_loop`] — any plant + controller pair, wired by names (`y` → `y_meas`,
+//!   `u` → `u`) or explicitly.
+//! * [`ssp`] — that loop written as an SSP 1.0 archive.
 //! * [`csv`] — fmpy-compatible CSV, shortest round-trip floats, atomic write.
 
+pub mod closed_loop;
 pub mod csv;
 pub mod error;
 pub mod excitation;
@@ -48,12 +52,13 @@ pub mod fmu;
 pub mod identification_experiment;
 pub mod master;
 pub mod model_description;
+pub mod ssp;
 
 pub use crate::csv::{write_csv, write_csv_to};
 pub use error::{CosimError, Status};
 pub use excitation::{Channel, Signal, Xoshiro256};
 pub use fmu::{FmiCall, Fmu, Instance, LogMessage, Value};
 pub use master::{
-    CoSimulation, Experiment, OutputView, RunResult, Source, SourceFn, Trajectory, VarRef,
+    CoSimulation, Coupling, Experiment, OutputView, RunResult, Source, SourceFn, Trajectory, VarRef,
 };
 pub use model_description::{Causality, ModelDescription, ScalarVariable, VarType};

@@ -28,6 +28,16 @@
 //!
 //! The result has one row per communication point including `t0` (N + 1 rows), the
 //! layout fmpy writes.
+//!
+//! # Jacobi coupling (optional, [`Coupling`])
+//!
+//! Masters that ignore direct feed-through (fmpy's SSP runner, the container's parallel
+//! mode, Ecos) read every output right after each step and give it to the inputs at
+//! the next point: every connection is one communication step late. With
+//! [`Coupling::Jacobi`] this master does the same (all outputs join the after-step
+//! group, none is read at a point), and [`Coupling::JacobiFromZero`] also starts every
+//! connection at 0 before the first step, as fmpy's SSP runner does; sources are
+//! unaffected.
 
 use crate::error::CosimError;
 use crate::fmu::{Instance, LogMessage};
@@ -107,6 +117,19 @@ impl std::fmt::Debug for Source {
             Source::Function(_) => f.write_str("Function"),
         }
     }
+}
+
+/// How connected inputs get their values at a communication point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Coupling {
+    /// The latest value: outputs with direct feed-through are read after the inputs of
+    /// their instance are set at the point (instances visited in order).
+    #[default]
+    FeedThrough,
+    /// The value read right after the previous step (at `t0`: after initialisation).
+    Jacobi,
+    /// As `Jacobi`, but every connection carries 0 at `t0` (fmpy's SSP runner).
+    JacobiFromZero,
 }
 
 /// Start time, fixed communication step and number of steps.
@@ -480,11 +503,17 @@ pub struct CoSimulation {
     connections: Vec<(VarRef, VarRef)>,
     sources: Vec<(VarRef, Source)>,
     record: Vec<(String, VarRef, bool)>,
+    coupling: Coupling,
 }
 
 impl CoSimulation {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// How connections pass values (default [`Coupling::FeedThrough`]).
+    pub fn set_coupling(&mut self, coupling: Coupling) {
+        self.coupling = coupling;
     }
 
     /// Add an instance (stepped in the order of addition). Its parameters and start
@@ -630,7 +659,16 @@ impl CoSimulation {
             .sources
             .iter()
             .any(|(_, s)| matches!(s, Source::Function(_)));
-        read_after_step(&mut plan, any_function_source);
+        if self.coupling == Coupling::FeedThrough {
+            read_after_step(&mut plan, any_function_source);
+        } else {
+            // Jacobi: every output is read right after the step, none at a point.
+            for p in &mut plan.instances {
+                let direct = std::mem::take(&mut p.direct);
+                p.after_step.slots.extend(direct.slots);
+                p.after_step.vrs.extend(direct.vrs);
+            }
+        }
         let n = experiment.n_steps;
         for (r, s) in &self.sources {
             if let Source::Samples(v) = s {
@@ -689,6 +727,7 @@ impl CoSimulation {
         let p = &plan.instances[i];
         for (j, driver) in p.input_drivers.iter().enumerate() {
             let value = match driver {
+                Driver::Output { .. } if k == 0 && self.coupling == Coupling::JacobiFromZero => 0.0,
                 Driver::Output { instance, output } => outputs[*instance][*output],
                 Driver::Source(s) => {
                     let view = OutputView {

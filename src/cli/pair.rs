@@ -1,0 +1,66 @@
+//! What `twolink simulate --mpc` and `twolink ssp` share for a plant + controller pair
+//! of any shape: the wiring (`--connect`, else by names), the coupling, and the test
+//! whether a pair is the arm's (which `simulate` runs with its arm-specific columns).
+
+use anyhow::Result;
+use std::path::Path;
+use twolink_cosim::closed_loop::{self, parse_connection};
+use twolink_cosim::{Coupling, Fmu, VarRef};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum CouplingArg {
+    /// Read the controller after setting its inputs (no delay)
+    FeedThrough,
+    /// Every connection one communication step late (outputs read right after each step)
+    Jacobi,
+    /// As jacobi, every connection 0 before the first step (fmpy's SSP runner)
+    JacobiFromZero,
+}
+
+impl From<CouplingArg> for Coupling {
+    fn from(c: CouplingArg) -> Self {
+        match c {
+            CouplingArg::FeedThrough => Coupling::FeedThrough,
+            CouplingArg::Jacobi => Coupling::Jacobi,
+            CouplingArg::JacobiFromZero => Coupling::JacobiFromZero,
+        }
+    }
+}
+
+/// `--connect A.x=B.y` items, parsed.
+pub fn connections(items: &[String]) -> Result<Vec<(VarRef, VarRef)>> {
+    Ok(items
+        .iter()
+        .map(|s| parse_connection(s))
+        .collect::<Result<_, _>>()?)
+}
+
+/// The wiring of the pair: `explicit`, else by names (checked: the loop is closed).
+pub fn wiring(
+    plant: &Path,
+    controller: &Path,
+    explicit: &[(VarRef, VarRef)],
+) -> Result<Vec<(VarRef, VarRef)>> {
+    let plant = Fmu::load(plant)?;
+    let controller = Fmu::load(controller)?;
+    Ok(closed_loop::wiring(
+        plant.model_description(),
+        controller.model_description(),
+        explicit,
+    )?)
+}
+
+/// Whether the pair wires by names exactly as the arm and its MPC do.
+pub fn is_arm_pair(plant: &Path, controller: &Path) -> Result<bool> {
+    let arm = [
+        "plant.q1=mpc.q1_meas",
+        "plant.q2=mpc.q2_meas",
+        "mpc.tau1=plant.tau1",
+        "mpc.tau2=plant.tau2",
+    ];
+    let by_name: Vec<String> = match wiring(plant, controller, &[]) {
+        Ok(w) => w.iter().map(|(a, b)| format!("{a}={b}")).collect(),
+        Err(_) => return Ok(false),
+    };
+    Ok(by_name == arm)
+}
