@@ -170,3 +170,54 @@ def test_model_exchange_calls_on_a_co_simulation_instance_are_refused(plant_fmu)
 def test_the_mpc_fmu_stays_co_simulation_only(mpc_fmu):
     md = read_model_description(mpc_fmu)
     assert md.modelExchange is None and md.derivatives == []
+
+
+def test_random_model_exchange_call_sequences_never_crash_the_host(plant_fmu):
+    """Thousands of random Model Exchange calls, legal or not, with wrong lengths and NULL
+    pointers: every call returns a valid status, and a reset always brings the instance back."""
+    import random
+
+    rng = random.Random(20261216)
+    md, _ = unpacked(plant_fmu)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    model = model_exchange_instance(plant_fmu, "fuzz")
+    c = model.component
+    buf = (ctypes.c_double * 4)()
+    flag = ctypes.c_int()
+    do_step = model.dll.fmi2DoStep
+    do_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+    n = lambda: rng.choice([0, 3, 4, 5])  # noqa: E731
+    ptr = lambda: rng.choice([buf, None])  # noqa: E731
+    calls = [
+        lambda: model.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0),
+        lambda: model.fmi2EnterInitializationMode(c),
+        lambda: model.fmi2ExitInitializationMode(c),
+        lambda: model.fmi2EnterEventMode(c),
+        lambda: model.fmi2NewDiscreteStates(c, None),
+        lambda: model.fmi2EnterContinuousTimeMode(c),
+        lambda: model.fmi2CompletedIntegratorStep(c, 1, ctypes.byref(flag), rng.choice([ctypes.byref(flag), None])),
+        lambda: model.fmi2SetTime(c, rng.choice([0.0, 1.0, math.inf])),
+        lambda: model.fmi2SetContinuousStates(c, ptr(), n()),
+        lambda: model.fmi2GetContinuousStates(c, ptr(), n()),
+        lambda: model.fmi2GetDerivatives(c, ptr(), n()),
+        lambda: model.fmi2GetNominalsOfContinuousStates(c, ptr(), n()),
+        lambda: model.fmi2GetEventIndicators(c, ptr(), rng.choice([0, 1])),
+        lambda: model.fmi2Terminate(c),
+        lambda: do_step(c, 0.0, 0.01, 0),
+    ]
+    statuses = set()
+    for i in range(3000):
+        if rng.random() < 0.2:
+            for k in range(4):
+                buf[k] = rng.choice([0.0, 1.0, math.nan, -5.0, 1e300])
+        statuses.add(status_of(rng.choice(calls)))
+        if i % 500 == 499:
+            model.fmi2Reset(c)
+    assert statuses <= {0, 1, 2, 3}
+    assert {0, 3} <= statuses  # plenty of legal calls worked, plenty of illegal ones were refused
+    assert model.fmi2Reset(c) == 0
+    initialise(model, vr)
+    model.enterContinuousTimeMode()
+    model.getContinuousStates(buf, 4)
+    assert list(buf) == [-math.pi / 2, math.pi / 2 - 0.3, 0.0, 0.0]
+    model.freeInstance()
