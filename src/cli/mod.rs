@@ -1,11 +1,14 @@
 //! One module per subcommand; each exposes `Args` (clap) and `run(args)`, parses its
 //! arguments and calls the libraries.
 
+pub mod experiment;
 pub mod identify;
 pub mod package;
+pub mod pair;
 pub mod paper;
 pub mod reference;
 pub mod simulate;
+pub mod ssp;
 
 /// `--help` text of the subcommands that read the FMUs (the rule of
 /// `twolink_pipeline::fmus`).
