@@ -1,7 +1,8 @@
 //! The condensed MPC quadratic program and the controller object.
 
+use crate::active_set::{ActiveSetStatus, DualActiveSetQp};
 use crate::estimator::SteadyStateKalman;
-use crate::{MpcError, MpcSettings};
+use crate::{MpcError, MpcSettings, QpSolver};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -86,7 +87,10 @@ impl std::fmt::Display for QpStatus {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum MpcWarning {
-    #[error("QP not solved (status {status}, {iterations} iterations): last move held")]
+    #[error(
+        "QP not solved (status {status}, {iterations} iterations): last move held, kept within \
+         the hard input bounds (an input outside them moves back as fast as its rate bound allows)"
+    )]
     QpFailed { status: QpStatus, iterations: u32 },
     #[error("QP solved to reduced accuracy only (status {status})")]
     ReducedAccuracy { status: QpStatus },
@@ -101,12 +105,16 @@ pub struct MpcStep {
     pub u: Vec<f64>,
     /// Applied move `Δu[k] = u[k] − u[k−1]`.
     pub du: Vec<f64>,
-    /// QP outcome.
+    /// QP outcome (of the solver in `solver`).
     pub status: QpStatus,
-    /// Interior-point iterations.
+    /// The solver whose result this is: the active-set solver, or Clarabel when it was
+    /// selected or the active-set solver fell back to it.
+    pub solver: QpSolver,
+    /// Iterations of that solver (active set: rows added or dropped; Clarabel:
+    /// interior-point iterations).
     pub iterations: u32,
-    /// Wall time in seconds of `update_q`/`update_b` plus Clarabel's `solve` (of the
-    /// solver rebuild plus `solve` when `reuse_solver` is false).
+    /// Wall time in seconds of the QP solve (every solver tried; for Clarabel including
+    /// `update_q`/`update_b`, or the rebuild when `reuse_solver` is false).
     pub solve_time: f64,
     /// Slack `ε` of the soft output bounds (0 without soft bounds or on failure).
     pub slack: f64,
@@ -160,7 +168,16 @@ enum Row {
     Slack,
 }
 
-/// The condensed QP data (built once).
+/// What one QP solver returned: the solution `[Δu; ε']` in the solvers' variables.
+struct QpOutcome {
+    solver: QpSolver,
+    status: QpStatus,
+    iterations: u32,
+    x: Vec<f64>,
+}
+
+/// The condensed QP data (built once, in O(Np): the prediction matrices by recursion,
+/// `H` from row-scaled `S`; no matrix of size (ny·Np)²).
 #[derive(Debug, Clone)]
 struct Condensed {
     /// `Φ`: free response to the state, (ny·Np) × (nx+ny), block i = Cₐ Aₐ^(i+1).
@@ -221,11 +238,25 @@ struct Condensed {
 /// only when `λ_min(H) < δ`; with MATLAB's default rate weight 0.1 nothing is added.
 /// See [`Mpc::hessian_regularization`].
 ///
+/// # Solvers
+/// [`MpcSettings::qp_solver`] selects the solver. The default is the dense dual
+/// active-set solver of [`crate::active_set`] on exactly the data Clarabel gets (`P`,
+/// `q`, `A`, `b` above): `P` is factorised once in [`Mpc::new`], each sample starts from
+/// the previous sample's active set. When it reaches `qp_max_iter` or reports a
+/// numerical problem, Clarabel solves the same sample (built on first use); an
+/// infeasible QP is a result, not a reason to fall back. [`MpcStep::solver`] tells which
+/// solver produced the step.
+///
 /// # Failure handling
-/// The QP status is checked every sample; unless Clarabel reports `Solved` or
+/// The QP status is checked every sample; unless the solver reports `Solved` or
 /// `AlmostSolved` (with a finite solution) the last move is held, and the step carries
-/// an [`MpcWarning`]. The applied move is finally projected onto the hard bounds
-/// (a move of at most the solver tolerance) so bounds hold exactly.
+/// an [`MpcWarning`]. Every applied move — solved or held — is finally projected onto the
+/// hard bounds (a move of at most the solver tolerance after a solve), so `u_min ≤ u ≤
+/// u_max` and `Δu_min ≤ Δu ≤ Δu_max` hold exactly. Where both cannot hold (the last input
+/// lies outside `[u_min, u_max]` by more than one rate step, e.g. a model whose `u0` is
+/// outside the bounds; the QP is then infeasible) the rate bound is kept and the input
+/// moves toward `[u_min, u_max]` as fast as it allows, with [`MpcWarning::QpFailed`],
+/// until it is back inside.
 pub struct Mpc {
     model: StateSpaceModel,
     settings: MpcSettings,
@@ -237,6 +268,8 @@ pub struct Mpc {
     a_csc: CscMatrix<f64>,
     cones: Vec<SupportedConeT<f64>>,
     solver: Option<DefaultSolver<f64>>,
+    /// The active-set solver (`None` with [`QpSolver::Clarabel`]).
+    active_set: Option<DualActiveSetQp>,
     state: MpcState,
     // Scratch vectors for the per-sample data.
     q_vec: Vec<f64>,
@@ -339,8 +372,11 @@ impl Condensed {
         for l in 0..nc {
             for i in l..np {
                 // y[k+i+1] sees Δu_l through s_(i+1−l).
-                let blk = s_free.view(((i - l) * ny, 0), (ny, nu)).clone_owned();
-                s.view_mut((i * ny, l * nu), (ny, nu)).copy_from(&blk);
+                for c in 0..nu {
+                    for o in 0..ny {
+                        s[(i * ny + o, l * nu + c)] = s_free[((i - l) * ny + o, c)];
+                    }
+                }
             }
         }
         // Weights act on scaled variables (MATLAB): W/s in engineering units.
@@ -358,7 +394,9 @@ impl Condensed {
 
         // H = SᵀQyS + Tᵀ(M⊗Qu)T + I⊗QΔu. Tᵀ D T for block lower-triangular ones T:
         // block (l, m) = Σ_{j ≥ max(l,m)} mult_j Qu.
-        let mut h = s.transpose() * DMatrix::from_diagonal(&qy) * &s;
+        // SᵀQyS with Qy diagonal: scale the rows of S (no (ny·Np)² matrix).
+        let qy_s = DMatrix::from_fn(ny * np, nz, |r, c| qy[r] * s[(r, c)]);
+        let mut h = s.tr_mul(&qy_s);
         for l in 0..nc {
             for m in 0..nc {
                 let w: f64 = mult[l.max(m)..].iter().sum();
@@ -539,6 +577,16 @@ impl Mpc {
             p = p.resize(nvar, nvar, 0.0);
             p[(nvar - 1, nvar - 1)] = 2.0; // 2ρ/(σκ²) with κ = slack_scale
         }
+        let active_set = match settings.qp_solver {
+            QpSolver::ActiveSet => Some(
+                DualActiveSetQp::new(&p, &qp.a, settings.qp_max_iter).ok_or_else(|| {
+                    MpcError::Solver {
+                        reason: "the QP Hessian is not numerically positive definite".into(),
+                    }
+                })?,
+            ),
+            QpSolver::Clarabel => None,
+        };
         let p_csc = upper_csc(&p);
         let a_csc = sparse_csc(&qp.a);
         let m = qp.rows.len();
@@ -563,16 +611,20 @@ impl Mpc {
             a_csc,
             cones,
             solver: None,
+            active_set,
             state,
             q_vec: vec![0.0; nvar],
             b_vec: vec![0.0; m],
         };
-        // Build the solver once, on data of the nominal operating point.
-        let x0 = DVector::zeros(mpc.kalman.n());
-        let u0 = mpc.model.u0.clone();
-        let r0 = mpc.reference_stack(mpc.model.y0.as_slice());
-        mpc.fill_qp_data(&x0, &u0, &r0);
-        mpc.solver = Some(mpc.fresh_solver()?);
+        // Build Clarabel once, on data of the nominal operating point; as the active-set
+        // solver's fallback it is built on first use (its setup grows with Np).
+        if mpc.settings.qp_solver == QpSolver::Clarabel {
+            let x0 = DVector::zeros(mpc.kalman.n());
+            let u0 = mpc.model.u0.clone();
+            let r0 = mpc.reference_stack(mpc.model.y0.as_slice());
+            mpc.fill_qp_data(&x0, &u0, &r0);
+            mpc.solver = Some(mpc.fresh_solver()?);
+        }
         Ok(mpc)
     }
 
@@ -742,71 +794,74 @@ impl Mpc {
         let nu = self.model.nu();
         let nz = nu * self.settings.control_horizon;
         let (_f, c0, g) = self.fill_qp_data(x, u_last, r);
-        let hold = |status, iterations, solve_time, warning| MpcStep {
-            u: u_last.iter().copied().collect(),
-            du: vec![0.0; nu],
+        let t0 = Instant::now();
+        let mut outcome = None;
+        if let Some(qp) = self.active_set.as_mut() {
+            let (status, iterations) =
+                qp.solve(&self.q_vec, &self.b_vec, self.settings.reuse_solver);
+            let status = match status {
+                ActiveSetStatus::Solved => Some(QpStatus::Solved),
+                ActiveSetStatus::PrimalInfeasible => Some(QpStatus::PrimalInfeasible),
+                // Trouble: Clarabel decides.
+                ActiveSetStatus::MaxIterations | ActiveSetStatus::NumericalError => None,
+            };
+            if let Some(status) = status {
+                outcome = Some(QpOutcome {
+                    solver: QpSolver::ActiveSet,
+                    status,
+                    iterations,
+                    x: qp.solution().to_vec(),
+                });
+            }
+        }
+        let outcome = match outcome {
+            Some(o) => Ok(o),
+            None => self.solve_clarabel(),
+        };
+        let solve_time = t0.elapsed().as_secs_f64();
+        let hold = |status, iterations, solver, warning| {
+            let (u, du) = self.move_within_bounds(u_last, &vec![0.0; nu]);
+            MpcStep {
+                u,
+                du,
+                status,
+                solver,
+                iterations,
+                solve_time,
+                slack: 0.0,
+                cost: f64::NAN,
+                warning: Some(warning),
+                x_filtered: x.iter().copied().collect(),
+            }
+        };
+        let outcome = match outcome {
+            Ok(o) => o,
+            Err(reason) => {
+                return hold(
+                    QpStatus::Other,
+                    0,
+                    QpSolver::Clarabel,
+                    MpcWarning::SolverRebuild { reason },
+                )
+            }
+        };
+        let QpOutcome {
+            solver,
             status,
             iterations,
-            solve_time,
-            slack: 0.0,
-            cost: f64::NAN,
-            warning: Some(warning),
-            x_filtered: x.iter().copied().collect(),
-        };
-
-        let t0 = Instant::now();
-        if !self.settings.reuse_solver || self.solver.is_none() {
-            match self.fresh_solver() {
-                Ok(s) => self.solver = Some(s),
-                Err(e) => {
-                    self.solver = None;
-                    let reason = e.to_string();
-                    return hold(
-                        QpStatus::Other,
-                        0,
-                        t0.elapsed().as_secs_f64(),
-                        MpcWarning::SolverRebuild { reason },
-                    );
-                }
-            }
-        } else if let Some(solver) = self.solver.as_mut() {
-            // Both updates are accepted by construction (presolve off, zeros kept,
-            // same lengths); a failure would leave stale data, so rebuild instead.
-            let ok = solver.update_q(&self.q_vec).is_ok() && solver.update_b(&self.b_vec).is_ok();
-            if !ok {
-                self.solver = None;
-                return self.solve_move(x, u_last, r);
-            }
-        }
-        let Some(solver) = self.solver.as_mut() else {
-            return hold(
-                QpStatus::Other,
-                0,
-                0.0,
-                MpcWarning::SolverRebuild {
-                    reason: "no solver".into(),
-                },
-            );
-        };
-        solver.solve();
-        let solve_time = t0.elapsed().as_secs_f64();
-        let sol = &solver.solution;
-        let mut status = QpStatus::from_clarabel(sol.status);
-        let iterations = sol.iterations;
-        if status.is_solved() && sol.x.iter().any(|v| !v.is_finite()) {
-            status = QpStatus::NonFiniteSolution;
-        }
+            x: sol,
+        } = outcome;
         if !status.is_solved() {
             return hold(
                 status,
                 iterations,
-                solve_time,
+                solver,
                 MpcWarning::QpFailed { status, iterations },
             );
         }
-        let z = DVector::from_column_slice(&sol.x[..nz]);
-        let slack = if sol.x.len() > nz {
-            sol.x[nz].max(0.0) / self.qp.slack_scale
+        let z = DVector::from_column_slice(&sol[..nz]);
+        let slack = if sol.len() > nz {
+            sol[nz].max(0.0) / self.qp.slack_scale
         } else {
             0.0
         };
@@ -816,19 +871,12 @@ impl Mpc {
             + self.settings.ecr_weight * slack * slack;
         // Project the first move onto the hard bounds (removes solver-tolerance
         // violations; the set is non-empty whenever the QP was feasible).
-        let mut du = vec![0.0; nu];
-        let mut u = vec![0.0; nu];
-        for i in 0..nu {
-            let s = &self.settings;
-            let lo = s.du_min[i].max(s.u_min[i] - u_last[i]);
-            let hi = s.du_max[i].min(s.u_max[i] - u_last[i]);
-            du[i] = if lo <= hi { z[i].clamp(lo, hi) } else { z[i] };
-            u[i] = u_last[i] + du[i];
-        }
+        let (u, du) = self.move_within_bounds(u_last, &sol[..nu]);
         MpcStep {
             u,
             du,
             status,
+            solver,
             iterations,
             solve_time,
             slack,
@@ -837,6 +885,68 @@ impl Mpc {
                 .then_some(MpcWarning::ReducedAccuracy { status }),
             x_filtered: x.iter().copied().collect(),
         }
+    }
+
+    /// Clarabel on the current `q_vec`/`b_vec` (reused, or rebuilt when `reuse_solver` is
+    /// false, when there is none yet, or when an update is refused). `Err`: the rebuild
+    /// failed.
+    fn solve_clarabel(&mut self) -> Result<QpOutcome, String> {
+        let reuse = self.settings.reuse_solver;
+        if let (true, Some(solver)) = (reuse, self.solver.as_mut()) {
+            // Both updates are accepted by construction (presolve off, zeros kept,
+            // same lengths); a failure would leave stale data, so rebuild instead.
+            let ok = solver.update_q(&self.q_vec).is_ok() && solver.update_b(&self.b_vec).is_ok();
+            if !ok {
+                self.solver = None;
+            }
+        } else {
+            self.solver = None;
+        }
+        if self.solver.is_none() {
+            self.solver = Some(self.fresh_solver().map_err(|e| e.to_string())?);
+        }
+        let Some(solver) = self.solver.as_mut() else {
+            return Err("no solver".into());
+        };
+        solver.solve();
+        let sol = &solver.solution;
+        let mut status = QpStatus::from_clarabel(sol.status);
+        if status.is_solved() && sol.x.iter().any(|v| !v.is_finite()) {
+            status = QpStatus::NonFiniteSolution;
+        }
+        Ok(QpOutcome {
+            solver: QpSolver::Clarabel,
+            status,
+            iterations: sol.iterations,
+            x: sol.x.clone(),
+        })
+    }
+
+    /// The input `u = u[k−1] + Δu` closest to the wanted move that honours the hard
+    /// bounds: `u` is clamped to `[u_min, u_max] ∩ [u[k−1] + Δu_min, u[k−1] + Δu_max]`.
+    /// When that set is empty (the last input lies outside `[u_min, u_max]` farther than
+    /// one rate step, so the QP was infeasible) the rate bound wins: the input moves
+    /// toward `[u_min, u_max]` by the largest step the rate bound allows, and reaches it
+    /// as fast as possible. A held move (`Δu = 0` wanted) is thereby the last input
+    /// projected onto the bounds. Returns `(u, Δu)`, `Δu = u − u[k−1]` as applied.
+    fn move_within_bounds(&self, u_last: &DVector<f64>, du_wanted: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let s = &self.settings;
+        let mut u = vec![0.0; u_last.len()];
+        for i in 0..u.len() {
+            let reach_lo = u_last[i] + s.du_min[i];
+            let reach_hi = u_last[i] + s.du_max[i];
+            let lo = s.u_min[i].max(reach_lo);
+            let hi = s.u_max[i].min(reach_hi);
+            u[i] = if lo <= hi {
+                (u_last[i] + du_wanted[i]).clamp(lo, hi)
+            } else if u_last[i] > s.u_max[i] {
+                reach_lo
+            } else {
+                reach_hi
+            };
+        }
+        let du = u.iter().zip(u_last.iter()).map(|(a, b)| a - b).collect();
+        (u, du)
     }
 
     /// Let `samples` sample instants pass with no new measurement and the last move held

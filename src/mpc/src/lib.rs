@@ -48,6 +48,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod active_set;
 mod controller;
 pub mod dare;
 pub mod estimator;
@@ -55,7 +56,7 @@ mod settings;
 
 pub use controller::{Mpc, MpcState, MpcStep, MpcWarning, QpStatus};
 pub use estimator::SteadyStateKalman;
-pub use settings::{EstimatorSettings, MpcSettings};
+pub use settings::{EstimatorSettings, MpcSettings, QpSolver};
 
 /// Everything that can go wrong building or running an [`Mpc`].
 #[derive(Debug, thiserror::Error)]

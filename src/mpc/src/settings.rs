@@ -4,6 +4,21 @@ use crate::MpcError;
 
 const TOL_ENV: f64 = 1e-10;
 
+/// Which QP solver computes the move (see [`crate::Mpc`]).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
+pub enum QpSolver {
+    /// The dense dual active-set solver of [`crate::active_set`] (Goldfarb–Idnani, Hessian
+    /// factorised once, warm-started from the previous sample's active set), with
+    /// Clarabel as the fallback when it reaches `qp_max_iter` or reports a numerical
+    /// problem. The default.
+    #[default]
+    ActiveSet,
+    /// Clarabel's interior-point method only (built once, `q` and `b` updated per sample).
+    Clarabel,
+}
+
 /// Noise model of the default state estimator (see [`crate::estimator`]).
 ///
 /// All three are variances of mutually uncorrelated, zero-mean white noise in *scaled*
@@ -85,17 +100,22 @@ pub struct MpcSettings {
     pub ecr_weight: f64,
     /// Noise model of the default Kalman estimator.
     pub estimator: EstimatorSettings,
-    /// Clarabel iteration limit per sample. Default 200 (Clarabel's).
+    /// QP solver. Default [`QpSolver::ActiveSet`] (Clarabel as its fallback).
+    pub qp_solver: QpSolver,
+    /// Iteration limit per sample of each QP solver (active-set iterations: rows added or
+    /// dropped; Clarabel: interior-point iterations). Default 200 (Clarabel's).
     pub qp_max_iter: u32,
     /// Clarabel's absolute and relative duality-gap and feasibility tolerances
     /// (`tol_gap_abs`, `tol_gap_rel`, `tol_feas`). Default 1e-10 (Clarabel's own 1e-8
-    /// leaves moves ~1e-3 N·m apart between equivalent solves of this flat QP).
+    /// leaves moves ~1e-3 N·m apart between equivalent solves of this flat QP). The
+    /// active-set solver is exact up to rounding and ignores this.
     pub qp_tolerance: f64,
     /// Clarabel wall-time limit per sample in seconds (`f64::INFINITY`: none). Default ∞.
     pub qp_time_limit: f64,
     /// Reuse the Clarabel solver built at construction and only update `q`/`b` per
-    /// sample (default `true`). `false` builds a fresh solver every sample: slower,
-    /// provided for verification.
+    /// sample, and warm-start the active-set solver from the previous sample's active set
+    /// (default `true`). `false` builds a fresh Clarabel solver every sample and starts
+    /// the active-set solver cold: slower, provided for verification.
     pub reuse_solver: bool,
 }
 
@@ -121,6 +141,7 @@ impl MpcSettings {
             y_max: vec![f64::INFINITY; ny],
             ecr_weight: 1e5,
             estimator: EstimatorSettings::default(),
+            qp_solver: QpSolver::default(),
             qp_max_iter: 200,
             qp_tolerance: TOL_ENV,
             qp_time_limit: f64::INFINITY,

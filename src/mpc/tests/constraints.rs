@@ -98,8 +98,10 @@ fn infeasible_qp_holds_last_move() {
     let x = [0.0; 6];
     let step = mpc.compute_move(&x, &[500.0, 0.0], &[-1.3, 0.2]).unwrap();
     assert!(!step.status.is_solved(), "{:?}", step.status);
-    assert_eq!(step.u, vec![500.0, 0.0]);
-    assert_eq!(step.du, vec![0.0, 0.0]);
+    // The held move is kept within the hard bounds as far as the rate bound allows: tau1
+    // steps back toward u_max by the largest allowed change, tau2 (inside) is held.
+    assert_eq!(step.u, vec![499.0, 0.0]);
+    assert_eq!(step.du, vec![-1.0, 0.0]);
     assert!(matches!(step.warning, Some(MpcWarning::QpFailed { .. })));
     assert!(step.u.iter().all(|v| v.is_finite()));
     // And the controller recovers on a feasible problem afterwards (same solver).

@@ -1,0 +1,480 @@
+//! A dense dual active-set QP solver (Goldfarb–Idnani) for small, strictly convex QPs
+//! with a constant Hessian:
+//!
+//! ```text
+//! minimise ½ zᵀ P z + qᵀ z   subject to   A z ≤ b          (P ≻ 0, n variables, m rows)
+//! ```
+//!
+//! Written for the condensed MPC problem (about 11 variables and a few hundred rows),
+//! where only `q` and `b` change from one sample to the next. Why not a crate: the Rust
+//! `quadprog` crate (0.0.x) is a port of Turlach's GPL-2 quadprog and re-factorises `P`
+//! on every call with no warm start; `quadprogpp` binds a C++ library. Neither keeps the
+//! factor of a constant Hessian or the previous active set, which is the whole point here.
+//!
+//! # Method (Goldfarb & Idnani 1983, "A numerically stable dual method for solving
+//! strictly convex quadratic programs")
+//! Rows are used in the `≥` form `nᵢᵀ z ≥ eᵢ` with `nᵢ = −aᵢ/‖aᵢ‖`, `eᵢ = −bᵢ/‖aᵢ‖`, so a
+//! slack `nᵢᵀz − eᵢ` is a distance in `z`. With `P = L Lᵀ` (factorised once) the solver
+//! keeps, for the working set `W` (linearly independent rows, `|W| = k`), the matrix
+//! `J = L⁻ᵀ Q` and the upper-triangular `R` of the QR factorisation `L⁻¹ N_W = Q [R; 0]`;
+//! `J₁`/`J₂` are its first `k` / last `n − k` columns. Then
+//!
+//! * the minimiser with the rows of `W` as equalities is `z = J₁ R⁻ᵀ e_W − J₂ J₂ᵀ q`, with
+//!   multipliers `u = R⁻¹ (R⁻ᵀ e_W + J₁ᵀ q)` (KKT: `P z + q = N_W u`);
+//! * for a violated row `p`, `d = Jᵀ n_p` gives the primal direction `J₂ d₂` (it moves
+//!   along the rows of `W`) and the dual direction `R⁻¹ d₁`;
+//! * adding `p` to `W` is `n − k − 1` Givens rotations of `J` (zeroing `d₂` below its
+//!   first entry), dropping a row is the Givens re-triangularisation of `R` (applied
+//!   to `J` as well): O(n²) each, never a refactorisation.
+//!
+//! Each iteration takes the most violated row (largest distance) and steps until it is
+//! satisfied (full step: the row joins `W`) or a multiplier of `W` reaches zero (partial
+//! step: that row leaves `W`). The dual objective grows monotonically; the QP is
+//! infeasible when a violated row can be neither reached (its normal is a combination of
+//! the rows of `W`) nor freed by dropping one.
+//!
+//! # Warm start
+//! [`DualActiveSetQp::solve`] with `warm_start` first re-adds the previous working set
+//! (skipping rows that became dependent), computes the equality-constrained minimiser and
+//! drops rows with negative multipliers until all are ≥ 0: that pair is optimal for the
+//! QP restricted to `W`, the point the dual method starts from. Between two MPC samples
+//! the active set rarely changes, so most samples need zero or one iteration.
+
+use nalgebra::DMatrix;
+
+/// Outcome class of one solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActiveSetStatus {
+    /// KKT point found: every row satisfied to the feasibility tolerance, multipliers ≥ 0.
+    Solved,
+    /// No point satisfies all rows (a violated row is dependent on the working set and no
+    /// working-set row can be dropped).
+    PrimalInfeasible,
+    /// Iteration limit reached.
+    MaxIterations,
+    /// Non-finite data or a numerically zero pivot.
+    NumericalError,
+}
+
+/// Feasibility tolerance on a row's distance `nᵢᵀz − eᵢ` (units of `z`), relative to
+/// `max(1, |eᵢ|)`.
+const FEASIBILITY_TOLERANCE: f64 = 1e-10;
+/// A row whose component outside the span of the working set is below this fraction of
+/// its length (in the metric of `P`) counts as linearly dependent.
+const DEPENDENCE_TOLERANCE: f64 = 1e-11;
+
+/// Solver for a fixed `P` and constraint matrix `A`; per solve only `q` and `b` change.
+#[derive(Debug, Clone)]
+pub struct DualActiveSetQp {
+    n: usize,
+    m: usize,
+    /// Normalised rows `nᵢ = −aᵢ/‖aᵢ‖`, row-major (row `i` at `i·n`).
+    normals: Vec<f64>,
+    /// `1/‖aᵢ‖`, 0 for a zero row (a constant constraint `0 ≤ bᵢ`).
+    inv_norm: Vec<f64>,
+    /// `L⁻ᵀ` (`P = L Lᵀ`): the `J` of the empty working set.
+    l_inv_t: DMatrix<f64>,
+    j: DMatrix<f64>,
+    r: DMatrix<f64>,
+    /// Working set, in the order the rows were added (the columns of `R`).
+    working: Vec<usize>,
+    in_working: Vec<bool>,
+    /// Multipliers of the working-set rows (normalised rows), same order.
+    multipliers: Vec<f64>,
+    z: Vec<f64>,
+    e: Vec<f64>,
+    d: Vec<f64>,
+    step: Vec<f64>,
+    dual_step: Vec<f64>,
+    jt_q: Vec<f64>,
+    max_iter: u32,
+}
+
+/// Rotation `(c, s)` with `[c s; −s c] [a; b] = [h; 0]`, and `h`.
+fn givens(a: f64, b: f64) -> (f64, f64, f64) {
+    let h = a.hypot(b);
+    if h == 0.0 {
+        (1.0, 0.0, 0.0)
+    } else {
+        (a / h, b / h, h)
+    }
+}
+
+/// Columns `c1 < c2` of `m` ← `(c·m₁ + s·m₂, −s·m₁ + c·m₂)` (`m` column-major).
+fn rotate_columns(m: &mut DMatrix<f64>, c1: usize, c2: usize, c: f64, s: f64) {
+    debug_assert!(c1 < c2);
+    let n = m.nrows();
+    let (left, right) = m.as_mut_slice().split_at_mut(c2 * n);
+    let x_col = &mut left[c1 * n..c1 * n + n];
+    for (x, y) in x_col.iter_mut().zip(right[..n].iter_mut()) {
+        let (a, b) = (*x, *y);
+        *x = c * a + s * b;
+        *y = -s * a + c * b;
+    }
+}
+
+impl DualActiveSetQp {
+    /// Factorise `P` (`n × n`, symmetric positive definite) for the rows of `A` (`m × n`).
+    /// `None` when `P` is not numerically positive definite or not finite.
+    pub fn new(p: &DMatrix<f64>, a: &DMatrix<f64>, max_iter: u32) -> Option<Self> {
+        let n = p.nrows();
+        if p.ncols() != n || a.ncols() != n || p.iter().chain(a.iter()).any(|v| !v.is_finite()) {
+            return None;
+        }
+        let chol = p.clone().cholesky()?;
+        let l = chol.l();
+        let l_inv = l.solve_lower_triangular(&DMatrix::identity(n, n))?;
+        let l_inv_t = l_inv.transpose();
+        if l_inv_t.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        let m = a.nrows();
+        let mut normals = vec![0.0; m * n];
+        let mut inv_norm = vec![0.0; m];
+        for i in 0..m {
+            let norm = a.row(i).norm();
+            if norm > 0.0 {
+                inv_norm[i] = 1.0 / norm;
+                for k in 0..n {
+                    normals[i * n + k] = -a[(i, k)] / norm;
+                }
+            }
+        }
+        Some(DualActiveSetQp {
+            n,
+            m,
+            normals,
+            inv_norm,
+            j: l_inv_t.clone(),
+            l_inv_t,
+            r: DMatrix::zeros(n, n),
+            working: Vec::with_capacity(n),
+            in_working: vec![false; m],
+            multipliers: Vec::with_capacity(n),
+            z: vec![0.0; n],
+            e: vec![0.0; m],
+            d: vec![0.0; n],
+            step: vec![0.0; n],
+            dual_step: vec![0.0; n],
+            jt_q: vec![0.0; n],
+            max_iter,
+        })
+    }
+
+    /// The minimiser of the last successful solve.
+    pub fn solution(&self) -> &[f64] {
+        &self.z
+    }
+
+    /// Rows of `A` in the working set at the end of the last solve (active at the optimum
+    /// after a successful one).
+    pub fn working_set(&self) -> &[usize] {
+        &self.working
+    }
+
+    /// Forget the working set (the next solve starts cold even with `warm_start`).
+    pub fn clear_working_set(&mut self) {
+        for &i in &self.working {
+            self.in_working[i] = false;
+        }
+        self.working.clear();
+        self.multipliers.clear();
+    }
+
+    /// Solve for `q` (length `n`) and `b` (length `m`); returns the status and the number
+    /// of iterations (rows added or dropped after the start point).
+    pub fn solve(&mut self, q: &[f64], b: &[f64], warm_start: bool) -> (ActiveSetStatus, u32) {
+        assert_eq!(q.len(), self.n, "q length");
+        assert_eq!(b.len(), self.m, "b length");
+        if q.iter().chain(b).any(|v| !v.is_finite()) {
+            self.clear_working_set();
+            return (ActiveSetStatus::NumericalError, 0);
+        }
+        for i in 0..self.m {
+            self.e[i] = -b[i] * self.inv_norm[i];
+            // A zero row is the constant constraint 0 ≤ bᵢ.
+            if self.inv_norm[i] == 0.0 && b[i] < -FEASIBILITY_TOLERANCE * b[i].abs().max(1.0) {
+                self.clear_working_set();
+                return (ActiveSetStatus::PrimalInfeasible, 0);
+            }
+        }
+        let previous: Vec<usize> = if warm_start {
+            self.working.clone()
+        } else {
+            Vec::new()
+        };
+        self.clear_working_set();
+        self.j.copy_from(&self.l_inv_t);
+        for row in previous {
+            self.d_for(row);
+            if !self.is_dependent() {
+                self.add_to_working(row, 0.0);
+            }
+        }
+        // Equality-constrained start point; drop rows with negative multipliers.
+        loop {
+            self.equality_point(q);
+            let most_negative = self
+                .multipliers
+                .iter()
+                .enumerate()
+                .filter(|(_, u)| **u < 0.0)
+                .min_by(|a, b| a.1.total_cmp(b.1))
+                .map(|(k, _)| k);
+            match most_negative {
+                Some(k) => self.drop_from_working(k),
+                None => break,
+            }
+        }
+        let status = self.dual_iterations();
+        if status.0 == ActiveSetStatus::Solved && self.z.iter().any(|v| !v.is_finite()) {
+            self.clear_working_set();
+            return (ActiveSetStatus::NumericalError, status.1);
+        }
+        if status.0 != ActiveSetStatus::Solved {
+            self.clear_working_set();
+        }
+        status
+    }
+
+    /// `d = Jᵀ n_row`.
+    fn d_for(&mut self, row: usize) {
+        let n = self.n;
+        let normal = &self.normals[row * n..row * n + n];
+        for k in 0..n {
+            let col = &self.j.as_slice()[k * n..k * n + n];
+            self.d[k] = col.iter().zip(normal).map(|(a, b)| a * b).sum();
+        }
+    }
+
+    /// Is the current `d` (of a row) in the span of the working set?
+    fn is_dependent(&self) -> bool {
+        let k = self.working.len();
+        let outside: f64 = self.d[k..].iter().map(|v| v * v).sum();
+        let total: f64 = self.d.iter().map(|v| v * v).sum();
+        outside <= DEPENDENCE_TOLERANCE * DEPENDENCE_TOLERANCE * total
+    }
+
+    /// Add `row` (its `d = Jᵀ n` computed) with multiplier `u`.
+    fn add_to_working(&mut self, row: usize, u: f64) {
+        let k = self.working.len();
+        for c in ((k + 1)..self.n).rev() {
+            if self.d[c] == 0.0 {
+                continue;
+            }
+            let (cos, sin, h) = givens(self.d[c - 1], self.d[c]);
+            self.d[c - 1] = h;
+            self.d[c] = 0.0;
+            rotate_columns(&mut self.j, c - 1, c, cos, sin);
+        }
+        for i in 0..=k {
+            self.r[(i, k)] = self.d[i];
+        }
+        self.working.push(row);
+        self.in_working[row] = true;
+        self.multipliers.push(u);
+    }
+
+    /// Drop the working-set row at position `pos`, re-triangularising `R`.
+    fn drop_from_working(&mut self, pos: usize) {
+        let k = self.working.len();
+        for c in pos..k - 1 {
+            for i in 0..=(c + 1) {
+                self.r[(i, c)] = self.r[(i, c + 1)];
+            }
+        }
+        for c in pos..k - 1 {
+            let (cos, sin, h) = givens(self.r[(c, c)], self.r[(c + 1, c)]);
+            self.r[(c, c)] = h;
+            self.r[(c + 1, c)] = 0.0;
+            for col in (c + 1)..(k - 1) {
+                let (x, y) = (self.r[(c, col)], self.r[(c + 1, col)]);
+                self.r[(c, col)] = cos * x + sin * y;
+                self.r[(c + 1, col)] = -sin * x + cos * y;
+            }
+            rotate_columns(&mut self.j, c, c + 1, cos, sin);
+        }
+        let row = self.working.remove(pos);
+        self.in_working[row] = false;
+        self.multipliers.remove(pos);
+    }
+
+    /// Minimiser with the working-set rows as equalities, and its multipliers.
+    fn equality_point(&mut self, q: &[f64]) {
+        let (n, k) = (self.n, self.working.len());
+        for c in 0..n {
+            let col = &self.j.as_slice()[c * n..c * n + n];
+            self.jt_q[c] = col.iter().zip(q).map(|(a, b)| a * b).sum();
+        }
+        // a = R⁻ᵀ e_W (forward substitution), kept in dual_step.
+        for i in 0..k {
+            let mut s = self.e[self.working[i]];
+            for l in 0..i {
+                s -= self.r[(l, i)] * self.dual_step[l];
+            }
+            self.dual_step[i] = s / self.r[(i, i)];
+        }
+        // z = J₁ a − J₂ J₂ᵀ q.
+        self.z.iter_mut().for_each(|v| *v = 0.0);
+        for c in 0..n {
+            let coef = if c < k {
+                self.dual_step[c]
+            } else {
+                -self.jt_q[c]
+            };
+            let col = &self.j.as_slice()[c * n..c * n + n];
+            for (zi, ji) in self.z.iter_mut().zip(col) {
+                *zi += coef * ji;
+            }
+        }
+        // u = R⁻¹ (a + J₁ᵀ q) (back substitution).
+        for i in 0..k {
+            self.dual_step[i] += self.jt_q[i];
+        }
+        for i in (0..k).rev() {
+            let mut s = self.dual_step[i];
+            for l in (i + 1)..k {
+                s -= self.r[(i, l)] * self.multipliers[l];
+            }
+            self.multipliers[i] = s / self.r[(i, i)];
+        }
+    }
+
+    fn slack(&self, row: usize) -> f64 {
+        let n = self.n;
+        let normal = &self.normals[row * n..row * n + n];
+        normal.iter().zip(&self.z).map(|(a, b)| a * b).sum::<f64>() - self.e[row]
+    }
+
+    /// Most violated row outside the working set (by distance), if any beyond tolerance.
+    fn most_violated(&self) -> Option<(usize, f64)> {
+        let mut worst: Option<(usize, f64)> = None;
+        for i in 0..self.m {
+            if self.in_working[i] || self.inv_norm[i] == 0.0 {
+                continue;
+            }
+            let s = self.slack(i);
+            if s < -FEASIBILITY_TOLERANCE * self.e[i].abs().max(1.0)
+                && worst.is_none_or(|(_, w)| s < w)
+            {
+                worst = Some((i, s));
+            }
+        }
+        worst
+    }
+
+    /// The Goldfarb–Idnani iterations from the current (z, working set, multipliers).
+    fn dual_iterations(&mut self) -> (ActiveSetStatus, u32) {
+        let n = self.n;
+        let mut iterations = 0u32;
+        loop {
+            let Some((p, _)) = self.most_violated() else {
+                return (ActiveSetStatus::Solved, iterations);
+            };
+            let mut u_p = 0.0;
+            loop {
+                if iterations >= self.max_iter {
+                    return (ActiveSetStatus::MaxIterations, iterations);
+                }
+                iterations += 1;
+                self.d_for(p);
+                let k = self.working.len();
+                // Primal direction J₂ d₂ and its effect on row p (‖d₂‖²).
+                let mut curvature = 0.0;
+                self.step.iter_mut().for_each(|v| *v = 0.0);
+                for c in k..n {
+                    let dc = self.d[c];
+                    curvature += dc * dc;
+                    let col = &self.j.as_slice()[c * n..c * n + n];
+                    for (si, ji) in self.step.iter_mut().zip(col) {
+                        *si += dc * ji;
+                    }
+                }
+                // Dual direction R⁻¹ d₁.
+                for i in (0..k).rev() {
+                    let mut s = self.d[i];
+                    for l in (i + 1)..k {
+                        s -= self.r[(i, l)] * self.dual_step[l];
+                    }
+                    self.dual_step[i] = s / self.r[(i, i)];
+                }
+                // Partial step: the first working-set multiplier to reach zero.
+                let mut partial = f64::INFINITY;
+                let mut leaving = None;
+                for i in 0..k {
+                    let r = self.dual_step[i];
+                    if r > 0.0 {
+                        let t = self.multipliers[i] / r;
+                        if t < partial {
+                            partial = t;
+                            leaving = Some(i);
+                        }
+                    }
+                }
+                let total: f64 = self.d.iter().map(|v| v * v).sum();
+                let dependent = curvature <= DEPENDENCE_TOLERANCE * DEPENDENCE_TOLERANCE * total;
+                let full = if dependent {
+                    f64::INFINITY
+                } else {
+                    -self.slack(p) / curvature
+                };
+                if !(full.is_finite() || partial.is_finite()) {
+                    return (ActiveSetStatus::PrimalInfeasible, iterations);
+                }
+                if full.is_nan() || partial.is_nan() {
+                    return (ActiveSetStatus::NumericalError, iterations);
+                }
+                let t = full.min(partial).max(0.0);
+                if !dependent {
+                    for (zi, si) in self.z.iter_mut().zip(&self.step) {
+                        *zi += t * si;
+                    }
+                }
+                for i in 0..k {
+                    self.multipliers[i] -= t * self.dual_step[i];
+                }
+                u_p += t;
+                if full <= partial {
+                    // Row p is satisfied with equality: it joins the working set.
+                    self.add_to_working(p, u_p);
+                    break;
+                }
+                let Some(leave) = leaving else {
+                    return (ActiveSetStatus::NumericalError, iterations);
+                };
+                self.multipliers[leave] = 0.0;
+                self.drop_from_working(leave);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_constrained_quadratic() {
+        // min ½‖z‖² − (3, −2)ᵀ z  s.t. z ≤ 1, −z ≤ 1 elementwise: z = (1, −1).
+        let p = DMatrix::identity(2, 2);
+        let a = DMatrix::from_row_slice(4, 2, &[1.0, 0.0, 0.0, 1.0, -1.0, 0.0, 0.0, -1.0]);
+        let mut qp = DualActiveSetQp::new(&p, &a, 50).unwrap();
+        let (status, _) = qp.solve(&[-3.0, 2.0], &[1.0; 4], false);
+        assert_eq!(status, ActiveSetStatus::Solved);
+        assert!((qp.solution()[0] - 1.0).abs() < 1e-14);
+        assert!((qp.solution()[1] + 1.0).abs() < 1e-14);
+        // Warm start from that working set: no iteration needed.
+        let (status, iterations) = qp.solve(&[-3.0, 2.0], &[1.0; 4], true);
+        assert_eq!((status, iterations), (ActiveSetStatus::Solved, 0));
+    }
+
+    #[test]
+    fn contradictory_rows_are_infeasible() {
+        // z ≤ −1 and −z ≤ −1 (z ≥ 1).
+        let p = DMatrix::identity(1, 1);
+        let a = DMatrix::from_row_slice(2, 1, &[1.0, -1.0]);
+        let mut qp = DualActiveSetQp::new(&p, &a, 50).unwrap();
+        let (status, _) = qp.solve(&[0.0], &[-1.0, -1.0], false);
+        assert_eq!(status, ActiveSetStatus::PrimalInfeasible);
+    }
+}
