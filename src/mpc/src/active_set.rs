@@ -34,10 +34,12 @@
 //! the rows of `W`) nor freed by dropping one.
 //!
 //! # Warm start
-//! [`DualActiveSetQp::solve`] with `warm_start` first re-adds the previous working set
-//! (skipping rows that became dependent), computes the equality-constrained minimiser and
-//! drops rows with negative multipliers until all are ≥ 0: that pair is optimal for the
-//! QP restricted to `W`, the point the dual method starts from. Between two MPC samples
+//! `J` and `R` depend only on the working set, not on `q` or `b`: [`DualActiveSetQp::solve`]
+//! with `warm_start` keeps the previous working set and its factors, computes the
+//! equality-constrained minimiser for the new `q`, `b` and drops rows with negative
+//! multipliers until all are ≥ 0: that pair is optimal for the QP restricted to `W`, the
+//! point the dual method starts from (every 256 warm solves the factors are rebuilt from
+//! `L⁻ᵀ`, bounding the rounding the updates accumulate). Between two MPC samples
 //! the active set rarely changes, so most samples need zero or one iteration.
 
 use nalgebra::DMatrix;
@@ -88,11 +90,18 @@ pub struct DualActiveSetQp {
     dual_step: Vec<f64>,
     jt_q: Vec<f64>,
     max_iter: u32,
+    /// Warm solves since `J`, `R` were last rebuilt from `L⁻ᵀ` (see `solve`).
+    warm_solves: u32,
 }
 
-/// Rotation `(c, s)` with `[c s; −s c] [a; b] = [h; 0]`, and `h`.
+/// `J` and `R` are rebuilt from `L⁻ᵀ` for the kept working set after this many warm
+/// solves, so rounding in the Givens updates cannot accumulate without bound.
+const REFRESH_INTERVAL: u32 = 256;
+
+/// Rotation `(c, s)` with `[c s; −s c] [a; b] = [h; 0]`, and `h`. (Plain `√(a² + b²)`:
+/// entries beyond 1e154 overflow to a non-finite solution, which `solve` reports.)
 fn givens(a: f64, b: f64) -> (f64, f64, f64) {
-    let h = a.hypot(b);
+    let h = (a * a + b * b).sqrt();
     if h == 0.0 {
         (1.0, 0.0, 0.0)
     } else {
@@ -158,6 +167,7 @@ impl DualActiveSetQp {
             dual_step: vec![0.0; n],
             jt_q: vec![0.0; n],
             max_iter,
+            warm_solves: 0,
         })
     }
 
@@ -179,6 +189,8 @@ impl DualActiveSetQp {
         }
         self.working.clear();
         self.multipliers.clear();
+        self.j.copy_from(&self.l_inv_t);
+        self.warm_solves = 0;
     }
 
     /// Solve for `q` (length `n`) and `b` (length `m`); returns the status and the number
@@ -198,17 +210,24 @@ impl DualActiveSetQp {
                 return (ActiveSetStatus::PrimalInfeasible, 0);
             }
         }
-        let previous: Vec<usize> = if warm_start {
-            self.working.clone()
+        // `J` and `R` depend on the working set only (A and P are fixed): a warm start
+        // keeps them as the last solve left them.
+        if !warm_start {
+            self.clear_working_set();
         } else {
-            Vec::new()
-        };
-        self.clear_working_set();
-        self.j.copy_from(&self.l_inv_t);
-        for row in previous {
-            self.d_for(row);
-            if !self.is_dependent() {
-                self.add_to_working(row, 0.0);
+            self.warm_solves += 1;
+            if self.warm_solves >= REFRESH_INTERVAL {
+                let previous = std::mem::take(&mut self.working);
+                for &i in &previous {
+                    self.in_working[i] = false;
+                }
+                self.clear_working_set();
+                for row in previous {
+                    self.d_for(row);
+                    if !self.is_dependent() {
+                        self.add_to_working(row, 0.0);
+                    }
+                }
             }
         }
         // Equality-constrained start point; drop rows with negative multipliers.

@@ -176,6 +176,37 @@ struct QpOutcome {
     x: Vec<f64>,
 }
 
+/// `b = constant + u_coef · u[k−1][u_index] + f_coef · f[f_index]` of one row.
+#[derive(Debug, Clone, Copy)]
+struct RowMap {
+    constant: f64,
+    u_coef: f64,
+    u_index: usize,
+    f_coef: f64,
+    f_index: usize,
+}
+
+impl RowMap {
+    fn of(row: Row, settings: &MpcSettings, ny: usize) -> RowMap {
+        let map = |constant, u_coef, u_index, f_coef, f_index| RowMap {
+            constant,
+            u_coef,
+            u_index,
+            f_coef,
+            f_index,
+        };
+        match row {
+            Row::UMax { i } => map(settings.u_max[i], -1.0, i, 0.0, 0),
+            Row::UMin { i } => map(-settings.u_min[i], 1.0, i, 0.0, 0),
+            Row::DuMax { i } => map(settings.du_max[i], 0.0, 0, 0.0, 0),
+            Row::DuMin { i } => map(-settings.du_min[i], 0.0, 0, 0.0, 0),
+            Row::YMax { t, i } => map(settings.y_max[i], 0.0, 0, -1.0, t * ny + i),
+            Row::YMin { t, i } => map(-settings.y_min[i], 0.0, 0, 1.0, t * ny + i),
+            Row::Slack => map(0.0, 0.0, 0, 0.0, 0),
+        }
+    }
+}
+
 /// The condensed QP data (built once, in O(Np): the prediction matrices by recursion,
 /// `H` from row-scaled `S`; no matrix of size (ny·Np)²).
 #[derive(Debug, Clone)]
@@ -204,6 +235,8 @@ struct Condensed {
     /// 2 like the moves' instead of ~1e10 (beyond what equilibration can even out).
     slack_scale: f64,
     rows: Vec<Row>,
+    /// `b` of each row as an affine function of the last input and the free response.
+    row_maps: Vec<RowMap>,
     /// Constraint matrix (dense, converted to CSC for Clarabel).
     a: DMatrix<f64>,
 }
@@ -274,6 +307,9 @@ pub struct Mpc {
     // Scratch vectors for the per-sample data.
     q_vec: Vec<f64>,
     b_vec: Vec<f64>,
+    free_response: DVector<f64>,
+    weighted_error: DVector<f64>,
+    linear_term: DVector<f64>,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -476,6 +512,7 @@ impl Condensed {
             a_rows.push(r);
         }
         let a = DMatrix::from_fn(a_rows.len(), nvar, |r, c| a_rows[r][c]);
+        let row_maps = rows.iter().map(|&r| RowMap::of(r, settings, ny)).collect();
         Condensed {
             phi,
             s_free,
@@ -488,6 +525,7 @@ impl Condensed {
             objective_scale,
             slack_scale,
             rows,
+            row_maps,
             a,
         }
     }
@@ -572,6 +610,7 @@ impl Mpc {
                 reason: e.to_string(),
             })?;
         let nvar = qp.a.ncols();
+        let (np, nc) = (settings.prediction_horizon, settings.control_horizon);
         let mut p = &qp.h * (2.0 / qp.objective_scale);
         if nvar > qp.h.ncols() {
             p = p.resize(nvar, nvar, 0.0);
@@ -615,6 +654,9 @@ impl Mpc {
             state,
             q_vec: vec![0.0; nvar],
             b_vec: vec![0.0; m],
+            free_response: DVector::zeros(ny * np),
+            weighted_error: DVector::zeros(ny * np),
+            linear_term: DVector::zeros(nu * nc),
         };
         // Build Clarabel once, on data of the nominal operating point; as the active-set
         // solver's fallback it is built on first use (its setup grows with Np).
@@ -642,61 +684,50 @@ impl Mpc {
         })
     }
 
-    /// Per-sample QP data: fills `q_vec`, `b_vec`; returns the free response `f` and
-    /// the constant `c₀` of the cost.
-    fn fill_qp_data(
-        &mut self,
-        x: &DVector<f64>,
-        u_last: &DVector<f64>,
-        r: &DVector<f64>,
-    ) -> (DVector<f64>, f64, DVector<f64>) {
+    /// Per-sample QP data: fills `q_vec`, `b_vec`, the free response `f` (`free_response`)
+    /// and the linear term `g` (`linear_term`); returns the constant `c₀` of the cost.
+    /// Work O(Np·ny·(nx + ny + nu·Nu)) plus one multiply-add per constraint row; no
+    /// allocation beyond one vector of length nu.
+    fn fill_qp_data(&mut self, x: &DVector<f64>, u_last: &DVector<f64>, r: &DVector<f64>) -> f64 {
         debug_assert_eq!(r.len(), self.model.ny() * self.settings.prediction_horizon);
         let (nu, ny) = (self.model.nu(), self.model.ny());
-        let np = self.settings.prediction_horizon;
         let nc = self.settings.control_horizon;
         let qp = &self.qp;
-        let mut f = &qp.phi * x + &qp.s_free * (u_last - &self.model.u0);
-        for t in 0..np {
-            for i in 0..ny {
-                f[t * ny + i] += self.model.y0[i];
+        let f = &mut self.free_response;
+        f.gemv(1.0, &qp.phi, x, 0.0);
+        f.gemv(1.0, &qp.s_free, &(u_last - &self.model.u0), 1.0);
+        let y0 = self.model.y0.as_slice();
+        for block in f.as_mut_slice().chunks_exact_mut(ny) {
+            for (v, o) in block.iter_mut().zip(y0) {
+                *v += o;
             }
         }
-        let mut e = f.clone();
-        for t in 0..np {
-            for i in 0..ny {
-                e[t * ny + i] -= r[t * ny + i];
-            }
+        // Weighted tracking error Qy (f − R) and its share of c₀.
+        let mut c0 = 0.0;
+        for (k, qe) in self.weighted_error.iter_mut().enumerate() {
+            let e = f[k] - r[k];
+            *qe = qp.qy[k] * e;
+            c0 += e * *qe;
         }
-        let qe = e.component_mul(&qp.qy);
-        let mut g = qp.s.tr_mul(&qe);
-        let du_t = u_last - &self.u_target;
-        let qu = &qp.qu;
-        let mut c0 = e.dot(&qe);
+        let g = &mut self.linear_term;
+        g.gemv_tr(1.0, &qp.s, &self.weighted_error, 0.0);
         let total_mult: f64 = qp.mult.iter().sum();
         for i in 0..nu {
-            c0 += total_mult * qu[i] * du_t[i] * du_t[i];
-        }
-        for l in 0..nc {
-            let w: f64 = qp.mult[l..].iter().sum();
-            for i in 0..nu {
-                g[l * nu + i] += w * qu[i] * du_t[i];
+            let du_t = u_last[i] - self.u_target[i];
+            c0 += total_mult * qp.qu[i] * du_t * du_t;
+            let mut w = total_mult;
+            for l in 0..nc {
+                g[l * nu + i] += w * qp.qu[i] * du_t;
+                w -= qp.mult[l];
             }
         }
-        for (k, v) in g.iter().enumerate() {
-            self.q_vec[k] = 2.0 * v / qp.objective_scale;
+        for (q, v) in self.q_vec.iter_mut().zip(g.iter()) {
+            *q = 2.0 * v / qp.objective_scale;
         }
-        for (row, b) in qp.rows.iter().zip(self.b_vec.iter_mut()) {
-            *b = match *row {
-                Row::UMax { i } => self.settings.u_max[i] - u_last[i],
-                Row::UMin { i } => u_last[i] - self.settings.u_min[i],
-                Row::DuMax { i } => self.settings.du_max[i],
-                Row::DuMin { i } => -self.settings.du_min[i],
-                Row::YMax { t, i } => self.settings.y_max[i] - f[t * ny + i],
-                Row::YMin { t, i } => f[t * ny + i] - self.settings.y_min[i],
-                Row::Slack => 0.0,
-            };
+        for (b, m) in self.b_vec.iter_mut().zip(&qp.row_maps) {
+            *b = m.constant + m.u_coef * u_last[m.u_index] + m.f_coef * f[m.f_index];
         }
-        (f, c0, g)
+        c0
     }
 
     /// One controller sample: measurement update of the estimator with the measured
@@ -784,16 +815,18 @@ impl Mpc {
         let ny = self.model.ny();
         let rows = reference.len() / ny;
         let np = self.settings.prediction_horizon;
-        DVector::from_fn(ny * np, |k, _| {
-            let row = (k / ny).min(rows - 1);
-            reference[row * ny + k % ny]
-        })
+        let mut stacked = Vec::with_capacity(ny * np);
+        for t in 0..np {
+            let row = t.min(rows - 1);
+            stacked.extend_from_slice(&reference[row * ny..row * ny + ny]);
+        }
+        DVector::from_vec(stacked)
     }
 
     fn solve_move(&mut self, x: &DVector<f64>, u_last: &DVector<f64>, r: &DVector<f64>) -> MpcStep {
         let nu = self.model.nu();
         let nz = nu * self.settings.control_horizon;
-        let (_f, c0, g) = self.fill_qp_data(x, u_last, r);
+        let c0 = self.fill_qp_data(x, u_last, r);
         let t0 = Instant::now();
         let mut outcome = None;
         if let Some(qp) = self.active_set.as_mut() {
@@ -866,7 +899,7 @@ impl Mpc {
             0.0
         };
         let cost = z.dot(&(&self.qp.h * &z))
-            + 2.0 * g.dot(&z)
+            + 2.0 * self.linear_term.dot(&z)
             + c0
             + self.settings.ecr_weight * slack * slack;
         // Project the first move onto the hard bounds (removes solver-tolerance
