@@ -289,7 +289,8 @@ struct Condensed {
 /// lies outside `[u_min, u_max]` by more than one rate step, e.g. a model whose `u0` is
 /// outside the bounds; the QP is then infeasible) the rate bound is kept and the input
 /// moves toward `[u_min, u_max]` as fast as it allows, with [`MpcWarning::QpFailed`],
-/// until it is back inside.
+/// until it is back inside (an input so far out that a rate step is lost to rounding,
+/// e.g. `u0 = 1.7e308`, is set to the bound instead).
 pub struct Mpc {
     model: StateSpaceModel,
     settings: MpcSettings,
@@ -960,8 +961,9 @@ impl Mpc {
     /// When that set is empty (the last input lies outside `[u_min, u_max]` farther than
     /// one rate step, so the QP was infeasible) the rate bound wins: the input moves
     /// toward `[u_min, u_max]` by the largest step the rate bound allows, and reaches it
-    /// as fast as possible. A held move (`Δu = 0` wanted) is thereby the last input
-    /// projected onto the bounds. Returns `(u, Δu)`, `Δu = u − u[k−1]` as applied.
+    /// as fast as possible (unless the step is lost to rounding, `u[k−1] + Δu_min ==
+    /// u[k−1]`: then nothing could ever bring the input back and it is set to the bound).
+    /// A held move (`Δu = 0` wanted) is thereby the last input projected onto the bounds. Returns `(u, Δu)`, `Δu = u − u[k−1]` as applied.
     fn move_within_bounds(&self, u_last: &DVector<f64>, du_wanted: &[f64]) -> (Vec<f64>, Vec<f64>) {
         let s = &self.settings;
         let mut u = vec![0.0; u_last.len()];
@@ -973,9 +975,17 @@ impl Mpc {
             u[i] = if lo <= hi {
                 (u_last[i] + du_wanted[i]).clamp(lo, hi)
             } else if u_last[i] > s.u_max[i] {
-                reach_lo
-            } else {
+                // A rate step lost to rounding (|u| beyond 2⁵³ rate steps) can never
+                // bring the input back: then the input bound wins.
+                if reach_lo < u_last[i] {
+                    reach_lo
+                } else {
+                    s.u_max[i]
+                }
+            } else if reach_hi > u_last[i] {
                 reach_hi
+            } else {
+                s.u_min[i]
             };
         }
         let du = u.iter().zip(u_last.iter()).map(|(a, b)| a - b).collect();
