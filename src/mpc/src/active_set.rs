@@ -38,8 +38,10 @@
 //! with `warm_start` keeps the previous working set and its factors, computes the
 //! equality-constrained minimiser for the new `q`, `b` and drops rows with negative
 //! multipliers until all are ≥ 0: that pair is optimal for the QP restricted to `W`, the
-//! point the dual method starts from (every 256 warm solves the factors are rebuilt from
-//! `L⁻ᵀ`, bounding the rounding the updates accumulate). Between two MPC samples
+//! point the dual method starts from. Every successful solve ends by rebuilding the
+//! factors of the final active set in ascending row order and recomputing `z` from them
+//! (O(k n²)): the answer depends on the active set and the data only, never on the path
+//! or on earlier solves, and no rounding accumulates from sample to sample. Between two MPC samples
 //! the active set rarely changes, so most samples need zero or one iteration.
 
 use nalgebra::DMatrix;
@@ -90,13 +92,7 @@ pub struct DualActiveSetQp {
     dual_step: Vec<f64>,
     jt_q: Vec<f64>,
     max_iter: u32,
-    /// Warm solves since `J`, `R` were last rebuilt from `L⁻ᵀ` (see `solve`).
-    warm_solves: u32,
 }
-
-/// `J` and `R` are rebuilt from `L⁻ᵀ` for the kept working set after this many warm
-/// solves, so rounding in the Givens updates cannot accumulate without bound.
-const REFRESH_INTERVAL: u32 = 256;
 
 /// Rotation `(c, s)` with `[c s; −s c] [a; b] = [h; 0]`, and `h`. (Plain `√(a² + b²)`:
 /// entries beyond 1e154 overflow to a non-finite solution, which `solve` reports.)
@@ -167,7 +163,6 @@ impl DualActiveSetQp {
             dual_step: vec![0.0; n],
             jt_q: vec![0.0; n],
             max_iter,
-            warm_solves: 0,
         })
     }
 
@@ -190,7 +185,6 @@ impl DualActiveSetQp {
         self.working.clear();
         self.multipliers.clear();
         self.j.copy_from(&self.l_inv_t);
-        self.warm_solves = 0;
     }
 
     /// Solve for `q` (length `n`) and `b` (length `m`); returns the status and the number
@@ -214,21 +208,6 @@ impl DualActiveSetQp {
         // keeps them as the last solve left them.
         if !warm_start {
             self.clear_working_set();
-        } else {
-            self.warm_solves += 1;
-            if self.warm_solves >= REFRESH_INTERVAL {
-                let previous = std::mem::take(&mut self.working);
-                for &i in &previous {
-                    self.in_working[i] = false;
-                }
-                self.clear_working_set();
-                for row in previous {
-                    self.d_for(row);
-                    if !self.is_dependent() {
-                        self.add_to_working(row, 0.0);
-                    }
-                }
-            }
         }
         // Equality-constrained start point; drop rows with negative multipliers.
         loop {
@@ -246,6 +225,9 @@ impl DualActiveSetQp {
             }
         }
         let status = self.dual_iterations();
+        if status.0 == ActiveSetStatus::Solved {
+            self.canonicalise(q);
+        }
         if status.0 == ActiveSetStatus::Solved && self.z.iter().any(|v| !v.is_finite()) {
             self.clear_working_set();
             return (ActiveSetStatus::NumericalError, status.1);
@@ -254,6 +236,27 @@ impl DualActiveSetQp {
             self.clear_working_set();
         }
         status
+    }
+
+    /// Rebuild `J`, `R` from `L⁻ᵀ` for the final working set in ascending row order and
+    /// recompute the minimiser from them: the result is then a function of the active
+    /// set and the data alone, not of the path the iterations took (bit-identical
+    /// answers to the same QP whatever was solved before; no rounding accumulates in the
+    /// factors that the next warm start keeps).
+    fn canonicalise(&mut self, q: &[f64]) {
+        let mut rows = std::mem::take(&mut self.working);
+        rows.sort_unstable();
+        for &i in &rows {
+            self.in_working[i] = false;
+        }
+        self.clear_working_set();
+        for row in rows {
+            self.d_for(row);
+            if !self.is_dependent() {
+                self.add_to_working(row, 0.0);
+            }
+        }
+        self.equality_point(q);
     }
 
     /// `d = Jᵀ n_row`.
