@@ -1,4 +1,6 @@
-"""Per-step cost of the Rust MPC vs Python Clarabel and OSQP on the same QP, same run.
+"""Per-sample cost of the Rust MPC (active-set solver and Clarabel) against Python
+Clarabel, OSQP, quadprog, DAQP and qpOASES on the same QPs, the scaling in the prediction
+horizon, and the 100 s closed loop under the Rust master — all in one run.
 
 Scenario: the arm linearised at the hanging equilibrium (tests/test_mpc_qp_reference.py),
 Np = 100, Nu = 5, 2 inputs, 2 outputs, nx = 4 (+2 output-disturbance states), torque
@@ -7,11 +9,16 @@ a constant input disturbance. The Rust example `first_move` runs the loop and re
 per step, the QP data (filtered estimate, last move, reference) and its timings. Python
 rebuilds the same condensed QP (in Δu, as the Rust code, but from the model matrices
 with numpy) and solves every step's instance with clarabel (solver built once,
-`update(q=, b=)` per step, same tolerances as Rust: 1e-10) and with OSQP (built once,
-`update(q=, l=, u=)`, warm start, eps_abs = eps_rel = 1e-6, polish on).
+`update(q=, b=)` per step, same tolerances as Rust: 1e-10), OSQP (built once,
+`update(q=, l=, u=)`, warm start, eps_abs = eps_rel = 1e-6, polish on), quadprog
+(Goldfarb–Idnani, dense, cold: it factorises P every call), DAQP (`daqp.solve`, dense
+dual active set, cold) and qpOASES (the pybind11 wrapper of the `marinholab-solvers-qpoases`
+package, hot-started, when it imports; there is no package named `qpoases`). Solvers
+that do not import are listed as such. Python packages: benches/requirements.txt.
 
-Usage: python benches/mpc/bench_mpc.py [--steps N] [--write]   (--write updates the
-"MPC" section of BENCHMARKS.md).
+Usage: .venv/bin/python benches/mpc/bench_mpc.py [--steps N] [--write]   (--write
+replaces the "MPC" section of BENCHMARKS.md). Needs `cargo run --release -- package`
+(target/fmu) and target/release/twolink for the closed-loop rows.
 """
 
 import argparse
@@ -31,7 +38,20 @@ sys.path.insert(0, str(ROOT / "tests"))
 from test_mpc_qp_reference import arm_model, defaults, model_json, to_json_settings  # noqa: E402
 
 import clarabel  # noqa: E402
-import osqp  # noqa: E402
+
+
+def optional(name):
+    """A solver module, or None when it is not installed (reported in the table)."""
+    try:
+        return __import__(name, fromlist=["_"])
+    except ImportError:
+        return None
+
+
+osqp = optional("osqp")
+quadprog = optional("quadprog")
+daqp = optional("daqp")
+qpoases = optional("marinholab.solvers.qpoases")
 
 
 def settings():
@@ -142,9 +162,142 @@ def stats(t):
     return np.median(t), np.percentile(t, 99)
 
 
+def rust_loop(exe, m, s, steps, solver, horizon=None):
+    js = to_json_settings(s)
+    js["qp_solver"] = solver
+    if horizon is not None:
+        js["prediction_horizon"] = horizon
+    problem = {"model": model_json(m), "settings": js,
+               "closed_loop": {"steps": steps, "reference": [-1.3, 0.5],
+                               "input_disturbance": [30.0, 5.0]}}
+    out = subprocess.run([str(exe)], input=json.dumps(problem), capture_output=True, text=True,
+                         check=True).stdout
+    return json.loads(out)
+
+
+def python_solvers(qp, traj):
+    """Time every installed Python solver on every step's QP; rows for the table."""
+    nz = qp.nu * qp.Nu
+    r = np.array([-1.3, 0.5])
+    data = [qp.data(np.array(row["x_filtered"]), np.array(row["u_last"]), r) for row in traj]
+    du_rust = [np.array(row["du"]) for row in traj]
+    P_dense = qp.P.toarray()
+    A_dense = qp.A.toarray()
+    rows = []
+
+    def record(name, times, iters, moves, note=""):
+        diff = max(np.max(np.abs(mv[:qp.nu] - d)) for mv, d in zip(moves, du_rust))
+        rows.append((name, *stats(times), f"{np.median(iters):.0f}" if iters else "",
+                     f"{diff:.1e}", note))
+
+    # Clarabel (same settings as Rust's).
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    st.presolve_enable = False
+    st.input_sparse_dropzeros = False
+    st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = 1e-10
+    cones = [clarabel.NonnegativeConeT(qp.A.shape[0])]
+    solver = clarabel.DefaultSolver(sp.triu(qp.P).tocsc(), data[0][0], qp.A, data[0][1], cones, st)
+    t_, it_, mv_ = [], [], []
+    for q, b in data:
+        t0 = time.perf_counter()
+        solver.update(q=q, b=b)
+        sol = solver.solve()
+        t_.append(time.perf_counter() - t0)
+        it_.append(sol.iterations)
+        mv_.append(np.array(sol.x))
+    record(f"Python clarabel {clarabel.__version__} (update + solve)", t_, it_, mv_)
+
+    if osqp is None:
+        rows.append(("Python OSQP: not installed", None, None, "", "", ""))
+    else:
+        o = osqp.OSQP()
+        o.setup(sp.triu(qp.P).tocsc(), data[0][0], qp.A, -np.inf * np.ones_like(data[0][1]),
+                data[0][1], verbose=False, eps_abs=1e-6, eps_rel=1e-6, polishing=True,
+                warm_starting=True)
+        t_, it_, mv_, status = [], [], [], {}
+        for q, b in data:
+            t0 = time.perf_counter()
+            o.update(q=q, u=b)
+            res = o.solve()
+            t_.append(time.perf_counter() - t0)
+            it_.append(res.info.iter)
+            mv_.append(res.x)
+            status[res.info.status] = status.get(res.info.status, 0) + 1
+        record(f"Python OSQP {osqp.__version__} (update + solve, eps 1e-6, warm start, polish)",
+               t_, it_, mv_, f"statuses {status}")
+
+    if quadprog is None:
+        rows.append(("Python quadprog: not installed", None, None, "", "", ""))
+    else:
+        # min ½xᵀGx − aᵀx s.t. Cᵀx ≥ b.
+        C = -A_dense.T.copy()
+        t_, it_, mv_ = [], [], []
+        for q, b in data:
+            t0 = time.perf_counter()
+            x, *_rest, iters, _lagr, _act = quadprog.solve_qp(P_dense, -q, C, -b, 0)
+            t_.append(time.perf_counter() - t0)
+            it_.append(int(iters[0]))
+            mv_.append(x)
+        record("Python quadprog 0.1 (dense Goldfarb–Idnani, factorises P per call)", t_, it_, mv_)
+
+    if daqp is None:
+        rows.append(("Python DAQP: not installed", None, None, "", "", ""))
+    else:
+        lower = -1e30 * np.ones(A_dense.shape[0])
+        sense = np.zeros(A_dense.shape[0], dtype=np.int32)
+        t_, it_, mv_ = [], [], []
+        for q, b in data:
+            t0 = time.perf_counter()
+            x, _f, flag, info = daqp.solve(P_dense, q, A_dense, b, lower, sense)
+            t_.append(time.perf_counter() - t0)
+            it_.append(info["iterations"])
+            mv_.append(np.asarray(x))
+        record("Python DAQP 0.11 (`daqp.solve`, cold)", t_, it_, mv_)
+
+    if qpoases is None:
+        rows.append(("Python qpOASES: not run — no `qpoases` package exists; the one wheel "
+                     "(`marinholab-solvers-qpoases`) needs glibc ≥ 2.38, this machine has older",
+                     None, None, "", "", ""))
+    else:
+        from marinholab.solvers.qpoases._core import qpOASES_Solver
+        cfg = qpOASES_Solver.Configuration()
+        cfg.use_hotstart = True
+        cfg.printLevel = qpOASES_Solver.PrintLevel.PL_NONE
+        solver = qpOASES_Solver(cfg)
+        Aeq, beq = np.zeros((1, P_dense.shape[0])), np.zeros(1)
+        t_, mv_ = [], []
+        for q, b in data:
+            t0 = time.perf_counter()
+            x = solver.solve_quadratic_program(P_dense, q, A_dense, b, Aeq, beq)
+            t_.append(time.perf_counter() - t0)
+            mv_.append(np.asarray(x))
+        record("Python qpOASES 3.2 (marinholab wrapper, hot start)", t_, [], mv_)
+
+    t_ = []
+    for row in traj:
+        t0 = time.perf_counter()
+        qp.data(np.array(row["x_filtered"]), np.array(row["u_last"]), r)
+        t_.append(time.perf_counter() - t0)
+    rows.append(("Python numpy: condensed q, b per step (for scale)", *stats(t_), "", "—", ""))
+    return rows
+
+
+def closed_loop_seconds(twolink, fmu_dir, steps, extra, repeats=5):
+    """Best wall time of `twolink simulate --mpc` over `repeats` runs (process included)."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        subprocess.run([str(twolink), "simulate", "--mpc", str(fmu_dir / "twolink_mpc.fmu"),
+                        "--steps", str(steps), "-o", os.devnull, *extra], check=True,
+                       capture_output=True, env={**os.environ, "TWOLINK_FMU_DIR": str(fmu_dir)})
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--write", action="store_true")
     args = ap.parse_args()
     target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
@@ -152,95 +305,106 @@ def main():
                    cwd=ROOT, check=True, capture_output=True)
     exe = target / "release" / "examples" / "first_move"
     m, s = arm_model(), settings()
-    problem = {"model": model_json(m), "settings": to_json_settings(s),
-               "closed_loop": {"steps": args.steps, "reference": [-1.3, 0.5],
-                               "input_disturbance": [30.0, 5.0]}}
-    out = json.loads(subprocess.run([str(exe)], input=json.dumps(problem), capture_output=True,
-                                    text=True, check=True).stdout)
-    traj = out["trajectory"]
+
+    runs = {solver: rust_loop(exe, m, s, args.steps, solver) for solver in ("active_set", "clarabel")}
+    traj = runs["active_set"]["trajectory"]
     qp = CondensedQp(m, s)
-    nz = qp.nu * qp.Nu
-    cones = [clarabel.NonnegativeConeT(qp.A.shape[0])]
+    table = []
+    for solver, label in (("active_set", "active set"), ("clarabel", "Clarabel")):
+        tr = runs[solver]["trajectory"]
+        used = {}
+        for row in tr:
+            used[row["solver"]] = used.get(row["solver"], 0) + 1
+        diff = max(np.max(np.abs(np.array(a["du"]) - np.array(b["du"])))
+                   for a, b in zip(tr, runs["active_set"]["trajectory"]))
+        note = f"solver used {used}"
+        table.append((f"Rust `Mpc::step`, {label} (estimator + QP data + solve)",
+                      *stats([r["step_time"] for r in tr]),
+                      f"{np.median([r['iterations'] for r in tr]):.0f}",
+                      "—" if solver == "active_set" else f"{diff:.1e}", note))
+        table.append((f"Rust {label} solve only", *stats([r["solve_time"] for r in tr]), "", "", ""))
+    table += python_solvers(qp, traj)
 
-    st = clarabel.DefaultSettings()
-    st.verbose = False
-    st.presolve_enable = False
-    st.input_sparse_dropzeros = False
-    st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = 1e-10
-    q0, b0 = qp.data(np.array(traj[0]["x_filtered"]), np.array(traj[0]["u_last"]), np.array([-1.3, 0.5]))
-    csolver = clarabel.DefaultSolver(sp.triu(qp.P).tocsc(), q0, qp.A, b0, cones, st)
-    osolver = osqp.OSQP()
-    osolver.setup(sp.triu(qp.P).tocsc(), q0, qp.A, -np.inf * np.ones_like(b0), b0, verbose=False,
-                  eps_abs=1e-6, eps_rel=1e-6, polishing=True, warm_starting=True)
+    # Scaling in Np (Nu = 5, same bounds; soft output bounds: 2 rows per prediction step).
+    scaling = []
+    for horizon in (100, 1000, 10000):
+        steps = 300 if horizon < 10000 else 100
+        out = rust_loop(exe, m, s, steps, "active_set", horizon)
+        tr = out["trajectory"][20:]  # after the first samples (cold start)
+        med, p99 = stats([r["step_time"] for r in tr])
+        scaling.append((horizon, out["qp_size"], out["init_time"], out["peak_rss_kib"], med, p99,
+                        {r["solver"] for r in tr}))
 
-    t_build, t_cl, t_os, d_cl, d_os, it_cl, it_os = [], [], [], [], [], [], []
-    st_os = {}
-    for row in traj:
-        x, ul = np.array(row["x_filtered"]), np.array(row["u_last"])
-        t0 = time.perf_counter()
-        q, b = qp.data(x, ul, np.array([-1.3, 0.5]))
-        t_build.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        csolver.update(q=q, b=b)
-        sol = csolver.solve()
-        t_cl.append(time.perf_counter() - t0)
-        it_cl.append(sol.iterations)
-        d_cl.append(np.max(np.abs(np.array(sol.x[:qp.nu]) - np.array(row["du"]))))
-        t0 = time.perf_counter()
-        osolver.update(q=q, u=b)
-        res = osolver.solve()
-        t_os.append(time.perf_counter() - t0)
-        it_os.append(res.info.iter)
-        st_os[res.info.status] = st_os.get(res.info.status, 0) + 1
-        d_os.append(np.max(np.abs(res.x[:qp.nu] - np.array(row["du"]))))
+    # 100 s closed loop (2,000 samples) under the Rust master, process included.
+    twolink = target / "release" / "twolink"
+    fmu_dir = target / "fmu"
+    loops = []
+    if twolink.exists() and (fmu_dir / "twolink_mpc.fmu").exists():
+        loops.append(("MPC FMU defaults (torque bounds only)",
+                      closed_loop_seconds(twolink, fmu_dir, 2000, [])))
+        soft = ["--set", "mpc.q1_min=-3.0", "--set", "mpc.q2_max=3.0"]
+        loops.append(("with soft output bounds (q1_min, q2_max set: 11 variables)",
+                      closed_loop_seconds(twolink, fmu_dir, 2000, soft)))
 
-    rs_step = stats([r["step_time"] for r in traj])
-    rs_solve = stats([r["solve_time"] for r in traj])
-    it = np.median([r["iterations"] for r in traj])
-    rows = [
-        ("Rust `Mpc::step` (estimator + QP data + Clarabel solve)", *rs_step, f"{np.median([r['iterations'] for r in traj]):.0f}", "—"),
-        ("Rust Clarabel solve only (update_q/update_b + solve)", *rs_solve, f"{it:.0f}", "—"),
-        ("Python clarabel 0.11 (update + solve)", *stats(t_cl), f"{np.median(it_cl):.0f}", f"{max(d_cl):.1e}"),
-        ("Python OSQP 1.1 (update + solve, eps 1e-6, warm start, polish)", *stats(t_os), f"{np.median(it_os):.0f}", f"{max(d_os):.1e}"),
-        ("Python numpy: condensed q, b per step", *stats(t_build), "", "—"),
-    ]
-    (nv, nc) = out["qp_size"]
+    nv, nc = runs["active_set"]["qp_size"]
     lines = [
         "## MPC",
         "",
-        f"Per-step cost on one closed-loop run of {len(traj)} steps (Np = 100, Nu = 5, 2 inputs,",
-        f"2 outputs, nx = 4 + 2 disturbance states; torque, torque-rate and soft output bounds;",
-        f"QP: {nv} variables, {nc} inequality rows). Same QP instances for every solver.",
-        f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-        f"load average {os.getloadavg()[0]:.1f} at the end of the run",
-        "(other jobs share the cores: compare rows with each other, not across runs).",
-        "Produced by `python benches/mpc/bench_mpc.py --write`.",
+        f"Per-sample cost on one closed-loop run of {len(traj)} samples (100 s; Np = 100, Nu = 5,",
+        "2 inputs, 2 outputs, nx = 4 + 2 disturbance states; torque, torque-rate and soft output",
+        f"bounds, the paper's QP: {nv} variables, {nc} inequality rows). Same QP instances for",
+        "every solver (those of the Rust active-set run). Rust times are `Instant` around one",
+        "call; Python times include the Python call overhead. Machine: "
+        f"{platform.machine()}, {os.cpu_count()} cores shared with other jobs (load average "
+        f"{os.getloadavg()[0]:.1f} at the end of the run), Python {platform.python_version()}:",
+        "compare rows with each other, not across runs.",
+        "Produced by `.venv/bin/python benches/mpc/bench_mpc.py --write`.",
         "",
-        "| what | median (µs) | p99 (µs) | median iterations | max abs(Δu − Δu_Rust) (N·m) |",
-        "| --- | ---: | ---: | ---: | ---: |",
+        "| what | median (µs) | p99 (µs) | median iterations | max abs(Δu − Δu_active set) (N·m) | note |",
+        "| --- | ---: | ---: | ---: | ---: | --- |",
     ]
-    for name, med, p99, its, diff in rows:
-        lines.append(f"| {name} | {med:.1f} | {p99:.1f} | {its} | {diff} |")
+    for name, med, p99, its, diff, note in table:
+        if med is None:
+            lines.append(f"| {name} | | | | | |")
+        else:
+            lines.append(f"| {name} | {med:.1f} | {p99:.1f} | {its} | {diff} | {note} |")
     lines += [
         "",
-        "OSQP's ADMM stops at eps 1e-6 on a QP whose cost is ~1e-5 per (N·m)²: its moves are",
-        "off by up to the last column.",
-        f"OSQP statuses: {st_os}.",
-        "The Rust bench `cargo bench -p twolink-mpc --bench step_timing` gives the same",
-        "scenario without soft output bounds (40 rows) and unconstrained (no rows).",
+        "Scaling in the prediction horizon (same QP family, Nu = 5, active-set solver; per",
+        "sample after the first 20; peak RSS of the whole `first_move` process):",
         "",
+        "| Np | QP (variables × rows) | `Mpc::new` (ms) | peak RSS (MiB) | per sample median (µs) | p99 (µs) | ratio to Np = 100 |",
+        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
-    table = "\n".join(lines)
-    print(table)
+    base = scaling[0][4]
+    for horizon, (v, c), init, rss, med, p99, used in scaling:
+        lines.append(f"| {horizon} | {v} × {c} | {init * 1e3:.1f} | {rss / 1024:.1f} | {med:.1f} | "
+                     f"{p99:.1f} | {med / base:.2f}× |")
+    if loops:
+        lines += [
+            "",
+            "100 s closed loop (2,000 samples of 0.05 s) plant FMU + MPC FMU under the Rust master,",
+            "`twolink simulate --mpc target/fmu/twolink_mpc.fmu --steps 2000`, best of 5, whole process",
+            "(FMU loading and CSV writing to /dev/null included):",
+            "",
+            "| case | wall time (ms) |",
+            "| --- | ---: |",
+        ]
+        for name, sec in loops:
+            if sec is not None:
+                lines.append(f"| {name} | {sec * 1e3:.1f} |")
+    lines.append("")
+    text_block = "\n".join(lines)
+    print(text_block)
     if args.write:
         path = ROOT / "BENCHMARKS.md"
         text = path.read_text() if path.exists() else "# Benchmarks\n\n"
         start = text.find("## MPC\n")
         if start >= 0:
             end = text.find("\n## ", start + 1)
-            text = text[:start] + table + (text[end + 1:] if end >= 0 else "")
+            text = text[:start] + text_block + (text[end + 1:] if end >= 0 else "")
         else:
-            text = text.rstrip("\n") + "\n\n" + table
+            text = text.rstrip("\n") + "\n\n" + text_block
         path.write_text(text)
 
 

@@ -6,13 +6,18 @@ against DOP853 at rtol = atol = 1e-12.
     .venv/bin/python benches/plant/bench_plant.py [--write]
 
 (`--write` replaces the "Plant" section of BENCHMARKS.md.) Needs target/fmu/twolink_plant.fmu
-(`cargo run --release -- package`).
+(`cargo run --release -- package`). Second table: the plant's RK4 in Rust
+(`src/arm/examples/rk4_timing.rs`) against a plain C RK4 of the same ODE
+(`benches/plant/rk4.c`, built here with `gcc -O2`), same run, best of 20 each.
 """
 
+import json
 import os
 import platform
 import re
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -65,6 +70,33 @@ def timed(fn, repeats):
     return best, result
 
 
+def rk4_rows():
+    """Rust integrator vs the plain C loop: (name, best seconds, final state)."""
+    subprocess.run(["cargo", "build", "--release", "-p", "twolink-arm", "--example", "rk4_timing"],
+                   cwd=REPO, check=True, capture_output=True)
+    target = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
+    rust = target / "release" / "examples" / "rk4_timing"
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        c_exe = Path(tmp) / "rk4"
+        subprocess.run(["gcc", "-O2", "-o", str(c_exe), str(REPO / "benches" / "plant" / "rk4.c"),
+                        "-lm"], check=True)
+        # Alternate the two, three rounds each, best overall: the machine is shared.
+        best = {"Rust": float("inf"), "C": float("inf")}
+        state = {}
+        for _ in range(3):
+            for name, exe in (("Rust", rust), ("C", c_exe)):
+                r = json.loads(subprocess.run([str(exe), "20"], capture_output=True, text=True,
+                                              check=True).stdout)
+                best[name] = min(best[name], r["best_seconds"])
+                state[name] = np.array(r["final_state"])
+    gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    out.append(("Rust `Integrator::advance` (twolink-arm, the plant FMU's integrator)",
+                best["Rust"], state["Rust"]))
+    out.append((f"plain C RK4, same ODE (`benches/plant/rk4.c`, {gcc}, -O2)", best["C"], state["C"]))
+    return out
+
+
 def main():
     reference = ref.simulate_zoh(P, ref.HANGING, T, TAU)
     rows = [
@@ -85,6 +117,20 @@ def main():
     ]
     for name, seconds, err in results:
         lines.append(f"| {name} | {seconds:.3f} | {seconds / base:.1f}× | {err:.1e} |")
+    rk4 = rk4_rows()
+    lines += [
+        "",
+        "The integrator alone, Rust against a plain C loop of the same ODE and RK4 (10 s run,",
+        "1,000 steps of 0.01 s × 40 substeps = 160,000 evaluations of q̈; τ = (150 sin 0.7t + 400,",
+        "−60 cos 1.3t), b = (10, 5)); best of 20 runs, three alternating rounds:",
+        "",
+        "| what | wall time, 10 s run (ms) | ratio vs C | max abs(x − x_C) at 10 s |",
+        "| --- | ---: | ---: | ---: |",
+    ]
+    c_seconds, c_state = rk4[1][1], rk4[1][2]
+    for name, seconds, state in rk4:
+        lines.append(f"| {name} | {seconds * 1e3:.2f} | {seconds / c_seconds:.2f}× | "
+                     f"{np.max(np.abs(state - c_state)):.1e} |")
     table = "\n".join(lines)
     header = (
         "## Plant\n\n"

@@ -9,7 +9,8 @@
 //!                 "output_weights": [..], "input_weights": [..], "input_rate_weights": [..],
 //!                 "u_min": [..], "u_max": [..], "du_min": [..], "du_max": [..],
 //!                 "y_min": [..], "y_max": [..],      // null entries = unbounded
-//!                 "ecr_weight": 1e5, "input_target": [..] },   // all optional
+//!                 "ecr_weight": 1e5, "input_target": [..],
+//!                 "qp_solver": "active_set" | "clarabel" },   // all optional
 //!   "cases": [ { "x_filtered": [..], "u_last": [..], "reference": [..] } ],   // optional
 //!   "closed_loop": { "steps": N, "reference": [..], "input_disturbance": [..] } } // optional
 //! ```
@@ -17,14 +18,15 @@
 //! Output: `moves` (one per case: the first move computed from the given filtered
 //! estimate), the estimator matrices, and for `closed_loop` a trajectory on the model
 //! itself as plant with per-step timings (`step_time` is the whole `Mpc::step`,
-//! `solve_time` the Clarabel solve).
+//! `solve_time` the QP solve, `solver` the solver that produced the step), `init_time`
+//! (seconds in `Mpc::new`) and `peak_rss_kib` (the process's high-water mark, Linux).
 
 use nalgebra::DVector;
 use serde_json::{json, Value};
 use std::io::Read;
 use std::time::Instant;
 use twolink_lti::StateSpaceModel;
-use twolink_mpc::{Mpc, MpcSettings, MpcStep};
+use twolink_mpc::{Mpc, MpcSettings, MpcStep, QpSolver};
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;
 
@@ -54,7 +56,15 @@ fn step_json(s: &MpcStep) -> Value {
         "u": s.u, "du": s.du, "status": s.status.to_string(), "iterations": s.iterations,
         "cost": if s.cost.is_finite() { json!(s.cost) } else { Value::Null },
         "slack": s.slack, "solve_time": s.solve_time, "x_filtered": s.x_filtered,
+        "solver": format!("{:?}", s.solver),
     })
+}
+
+/// `VmHWM` of /proc/self/status in KiB (None off Linux).
+fn peak_rss_kib() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 fn main() -> Res<()> {
@@ -96,7 +106,14 @@ fn main() -> Res<()> {
             *field = vec_f64(&cfg[key], key, unb)?;
         }
     }
+    match cfg["qp_solver"].as_str() {
+        None | Some("active_set") => s.qp_solver = QpSolver::ActiveSet,
+        Some("clarabel") => s.qp_solver = QpSolver::Clarabel,
+        Some(other) => return Err(format!("unknown qp_solver `{other}`").into()),
+    }
+    let t_init = Instant::now();
     let mut mpc = Mpc::new(model.clone(), s)?;
+    let init_time = t_init.elapsed().as_secs_f64();
 
     let mut moves = Vec::new();
     if let Some(cases) = problem["cases"].as_array() {
@@ -152,6 +169,8 @@ fn main() -> Res<()> {
         },
         "hessian_regularization": mpc.hessian_regularization(),
         "qp_size": mpc.qp_size(),
+        "init_time": init_time,
+        "peak_rss_kib": peak_rss_kib(),
     });
     println!("{out}");
     Ok(())
