@@ -45,7 +45,10 @@ fn warmed_up(np: usize, solver: QpSolver) -> (Mpc, Plant) {
 
 fn sample(c: &mut Criterion) {
     let mut group = c.benchmark_group("mpc_sample_paper_qp");
-    for (name, solver) in [("active_set", QpSolver::ActiveSet), ("clarabel", QpSolver::Clarabel)] {
+    for (name, solver) in [
+        ("active_set", QpSolver::ActiveSet),
+        ("clarabel", QpSolver::Clarabel),
+    ] {
         let (mut mpc, mut plant) = warmed_up(100, solver);
         group.bench_function(name, |b| {
             b.iter(|| {
