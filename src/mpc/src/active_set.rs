@@ -196,13 +196,15 @@ impl DualActiveSetQp {
             self.clear_working_set();
             return (ActiveSetStatus::NumericalError, 0);
         }
-        for i in 0..self.m {
-            self.e[i] = -b[i] * self.inv_norm[i];
+        let mut constant_row_violated = false;
+        for ((e, &bi), &inv) in self.e.iter_mut().zip(b).zip(&self.inv_norm) {
+            *e = -bi * inv;
             // A zero row is the constant constraint 0 ≤ bᵢ.
-            if self.inv_norm[i] == 0.0 && b[i] < -FEASIBILITY_TOLERANCE * b[i].abs().max(1.0) {
-                self.clear_working_set();
-                return (ActiveSetStatus::PrimalInfeasible, 0);
-            }
+            constant_row_violated |= inv == 0.0 && bi < -FEASIBILITY_TOLERANCE * bi.abs().max(1.0);
+        }
+        if constant_row_violated {
+            self.clear_working_set();
+            return (ActiveSetStatus::PrimalInfeasible, 0);
         }
         // `J` and `R` depend on the working set only (A and P are fixed): a warm start
         // keeps them as the last solve left them.
