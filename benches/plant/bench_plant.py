@@ -37,7 +37,8 @@ TAU = np.array([ref.multisine_torque(P, t) for t in T])
 
 def fmu_run():
     s = Slave(FMU)
-    s.initialize()
+    # The reference dynamics use P's damping; the FMU's default damping differs.
+    s.initialize(b1=P.b1, b2=P.b2)
     vr_tau = [s.vr["tau1"], s.vr["tau2"]]
     vr_q = [s.vr[n] for n in ("q1", "q2", "dq1", "dq2")]
     out = [s.raw.getReal(vr_q)]
