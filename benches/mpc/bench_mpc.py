@@ -283,12 +283,13 @@ def python_solvers(qp, traj):
     return rows
 
 
-def closed_loop_seconds(twolink, fmu_dir, steps, extra, repeats=5):
-    """Best wall time of `twolink simulate --mpc` over `repeats` runs (process included)."""
+def closed_loop_seconds(twolink, fmu_dir, steps, extra, repeats=5, mpc=True):
+    """Best wall time of `twolink simulate [--mpc]` over `repeats` runs (process included)."""
     best = float("inf")
+    with_mpc = ["--mpc", str(fmu_dir / "twolink_mpc.fmu")] if mpc else []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        subprocess.run([str(twolink), "simulate", "--mpc", str(fmu_dir / "twolink_mpc.fmu"),
+        subprocess.run([str(twolink), "simulate", *with_mpc,
                         "--steps", str(steps), "-o", os.devnull, *extra], check=True,
                        capture_output=True, env={**os.environ, "TWOLINK_FMU_DIR": str(fmu_dir)})
         best = min(best, time.perf_counter() - t0)
@@ -345,6 +346,9 @@ def main():
         soft = ["--set", "mpc.q1_min=-3.0", "--set", "mpc.q2_max=3.0"]
         loops.append(("with soft output bounds (q1_min, q2_max set: 11 variables)",
                       closed_loop_seconds(twolink, fmu_dir, 2000, soft)))
+        loops.append(("plant FMU alone, same 2,000 steps (`--excitation steps`, no MPC): the "
+                      "plant's share", closed_loop_seconds(twolink, fmu_dir, 2000,
+                                                           ["--excitation", "steps"], mpc=False)))
 
     nv, nc = runs["active_set"]["qp_size"]
     lines = [

@@ -37,8 +37,9 @@ TAU = np.array([ref.multisine_torque(P, t) for t in T])
 
 def fmu_run():
     s = Slave(FMU)
-    # The reference dynamics use P's damping; the FMU's default damping differs.
-    s.initialize(b1=P.b1, b2=P.b2)
+    # The reference run starts hanging with P's damping; the FMU's defaults differ.
+    h = ref.HANGING
+    s.initialize(b1=P.b1, b2=P.b2, q1_0=h[0], q2_0=h[1], dq1_0=h[2], dq2_0=h[3])
     vr_tau = [s.vr["tau1"], s.vr["tau2"]]
     vr_q = [s.vr[n] for n in ("q1", "q2", "dq1", "dq2")]
     out = [s.raw.getReal(vr_q)]
