@@ -48,6 +48,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod active_set;
 mod controller;
 pub mod dare;
 pub mod estimator;
@@ -57,7 +58,7 @@ mod settings;
 pub use controller::{Mpc, MpcState, MpcStep, MpcWarning, QpStatus};
 pub use estimator::SteadyStateKalman;
 pub use reference::{ReferenceError, ReferenceTable};
-pub use settings::{DisturbanceModel, EstimatorSettings, MpcSettings};
+pub use settings::{DisturbanceModel, EstimatorSettings, MpcSettings, QpSolver};
 
 /// Everything that can go wrong building or running an [`Mpc`].
 #[derive(Debug, thiserror::Error)]
