@@ -96,7 +96,9 @@ fn short_pipeline_run_gives_the_expected_models_and_loops() {
 
     // Tracking: 3 tasks × 4 controllers × (held, preview). The automatic and the physics
     // model: preview at least 4× better on the circle and the line, the swing-up from
-    // hanging reaches q* and holds it within 1e-3 rad, bounds held in every run.
+    // hanging reaches q* and holds it within 1e-3 rad, bounds held in every run; on the
+    // circle the order-4 model with preview is at least 10× better than held (the
+    // issue's target).
     let t = &run.tracking;
     assert_eq!(t.runs.len(), 24);
     for label in ["auto", "physics"] {
@@ -111,6 +113,15 @@ fn short_pipeline_run_gives_the_expected_models_and_loops() {
                 held.rms_joint
             );
             assert!(previewed.rms_tip_mm < held.rms_tip_mm / 4.0);
+        }
+        if label == "auto" {
+            let (held, previewed) = (m("circle", false), m("circle", true));
+            for j in 0..2 {
+                assert!(
+                    previewed.rms_joint[j] * 10.0 < held.rms_joint[j],
+                    "circle joint {j}"
+                );
+            }
         }
         let swing = m("swing-up", true);
         assert!(

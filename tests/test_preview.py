@@ -20,7 +20,7 @@ HALF_PI = math.pi / 2
 BOUNDS = {"tau1_min": -3000.0, "tau1_max": 3000.0, "tau2_min": -3000.0, "tau2_max": 3000.0,
           "dtau1_max": 250.0, "dtau2_max": 250.0}
 # The pipeline's tracking tuning (MpcSettings::tracking).
-TRACKING = {"Nu": 20, "measurement_noise_var": 1e-4, "disturbance_noise_var": 100.0,
+TRACKING = {"Nu": 40, "measurement_noise_var": 1e-4, "disturbance_noise_var": 100.0,
             "disturbance_model": "input"}
 
 

@@ -43,7 +43,7 @@ pub const LINE_END: (f64, f64) = (1.3, -0.6);
 pub const LINE_SPEED: f64 = 0.1;
 pub const LINE_RUN_SECONDS: f64 = 10.0;
 /// Control horizon of the trajectory-tracking tuning ([`MpcSettings::tracking`]).
-pub const TRACKING_NU: i32 = 20;
+pub const TRACKING_NU: i32 = 40;
 /// The last seconds of a tracking run over which "holds the final pose" is judged.
 pub const HOLD_SECONDS: f64 = 2.0;
 /// Where the physics model is linearised: `PHYSICS_TILT` rad below q* on joint 2. At q*
@@ -119,11 +119,16 @@ impl MpcSettings {
 
     /// The trajectory-tracking tuning (same horizon, weights and bounds as
     /// [`MpcSettings::paper`]), used with and without preview alike:
-    /// * `Nu = 20` (moves over the first second): with the paper's Nu = 5 the input is
-    ///   held for the last 95 of 100 predicted steps, and a previewed reference that moves
-    ///   over the horizon pulls that one held move towards its average — preview then
-    ///   tracks worse than none (measured: circle RMS 0.05 rad with preview against 0.008
-    ///   without, order-4 model);
+    /// * `Nu = 40` (moves over the first 2 s of the 5 s horizon): with move blocking the
+    ///   input is held from move Nu to the end of the horizon, and a previewed reference
+    ///   that moves over the horizon pulls that held move towards its average. Circle,
+    ///   order-4 model, RMS error q1 / q2 with preview against held: Nu = 5: 0.054 /
+    ///   0.069 rad against 0.009 / 0.025 (preview worse than none); Nu = 20: 0.0018 /
+    ///   0.0034 against 0.011 / 0.019 (6×); Nu = 40: 0.00044 / 0.00093 against 0.012 /
+    ///   0.020 (22×). With the active-set QP the 80-variable problem costs little more
+    ///   than the paper's 10. (`twolink reference circle --out c.csv`, then `twolink
+    ///   simulate --mpc FMU --steps 400` with the settings of
+    ///   [`crate::tracking`]'s runs and `mpc.Nu` varied.)
     /// * input disturbances (a load torque per joint): along a path the model's error is
     ///   mostly a gravity torque it does not know; output integrators follow it only with
     ///   a lag, and from the hanging pose the loop stalls at q2 ≈ 1.06 rad;

@@ -136,8 +136,9 @@ pub fn section(run: &PaperRun, out: &Path) -> Result<String> {
          per joint), measurement noise {:e}, disturbance noise {:e} (scaled units); the \
          estimator starts at rest at the task's start pose under the torque holding it there \
          (`start_at_rest`). Why this tuning and not the set-point one: see `MpcSettings::tracking` \
-         (with Nu = 5 the input is held for 95 of the 100 predicted steps and a moving preview \
-         pulls that one move towards its average).\n",
+         (with the paper's Nu = 5 the input is held for 95 of the 100 predicted steps and a \
+         moving preview pulls that one move towards its average: preview then tracks worse \
+         than none).\n",
         s.np, s.nu, s.measurement_noise, s.disturbance_noise
     );
     let _ = writeln!(
@@ -245,10 +246,10 @@ fn targets(tracking: &Tracking) -> String {
                 } else {
                     format!(
                         "missed by {:.1}× ({:.1}× better instead of 10×): preview removes the lag \
-                         of chasing a moving reference; what remains is model error along the \
-                         path — the model is that of q*, while inertia and gravity stiffness vary \
-                         along the circle, and the disturbance estimate follows the changing \
-                         load torque one sample late{}",
+                         of chasing a moving reference; what remains is error the linear model of \
+                         q* cannot predict along the path (inertia and gravity stiffness vary \
+                         along the circle; the disturbance estimate follows the changing load \
+                         torque){}",
                         worst / 0.1,
                         1.0 / worst,
                         physics
