@@ -6,8 +6,10 @@
 
 use serde::{Deserialize, Serialize};
 use twolink_arm::nalgebra::Vector2;
-use twolink_arm::{ArmParams, ArmState, Integrator, DEFAULT_MAX_SUBSTEP};
-use twolink_fmi2::{DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo};
+use twolink_arm::{ArmError, ArmParams, ArmState, Integrator, DEFAULT_MAX_SUBSTEP};
+use twolink_fmi2::{
+    DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo, RestoredState,
+};
 
 const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
 /// Default joint damping (N·m·s/rad): the plant the packaged MPC model was identified on,
@@ -269,8 +271,34 @@ impl Model for Plant {
                 Vector2::new(self.tau[0], self.tau[1]),
                 step,
             )
-            .map_err(|e| FmuError::error(e.to_string()))?;
+            .map_err(|e| match e {
+                // A smaller communication step needs fewer substeps: the master may retry.
+                ArmError::TooStiff { .. } | ArmError::TooManySubsteps { .. } => {
+                    FmuError::discard(e.to_string())
+                }
+                _ => FmuError::error(e.to_string()),
+            })?;
         self.state = next.to_array();
+        Ok(())
+    }
+
+    fn check_restored(&self, restored: &RestoredState) -> Result<(), String> {
+        // Parameters, inputs and the shown pose are checked against the table by the glue;
+        // the simulated state is hidden before initialisation.
+        if let Some((i, v)) = self.state.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(format!("state component {i} = {v} is not finite"));
+        }
+        if restored.initialized.is_some_and(|done| done != self.initialized) {
+            return Err(format!(
+                "the model says initialised = {}, the FMU's state machine disagrees",
+                self.initialized
+            ));
+        }
+        if self.initialized {
+            self.params
+                .validate()
+                .map_err(|e| format!("non-physical parameter: {e}"))?;
+        }
         Ok(())
     }
 }

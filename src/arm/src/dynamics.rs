@@ -101,6 +101,40 @@ impl ArmParams {
         solve_spd2(&m, &rhs)
     }
 
+    /// An upper estimate (1/s) of the spectral radius of the Jacobian of the first-order
+    /// dynamics ẋ = (q̇, q̈) at velocity `dq`, valid for every pose: what limits an
+    /// explicit integrator's step. The sum of
+    ///
+    /// - damping: the largest eigenvalue of M(q)⁻¹·diag(b) over all q2. M is affine in
+    ///   cos q2, so the Rayleigh quotient xᵀDx / xᵀM(q2)x is largest at cos q2 = ±1, where
+    ///   the 2×2 generalised eigenvalue has a closed form;
+    /// - gravity: √(‖∂G/∂q‖ / λ_min(M)), the frequency of the stiffest pendulum mode,
+    ///   with ‖∂G/∂q‖ ≤ |g|·(m1·lc1 + m2·l1 + 2·m2·lc2);
+    /// - Coriolis: ‖∂c/∂q̇‖_F / λ_min(M) at `dq` (it grows with the speed);
+    ///
+    /// λ_min(M) taken over all q2, again at cos q2 = ±1 (λ_min is concave in the entries).
+    pub fn stiffness(&self, dq: &Vector2<f64>) -> f64 {
+        let (mut damping, mut lambda_min) = (0.0_f64, f64::INFINITY);
+        for c in [1.0, -1.0] {
+            let m = self.mass_matrix(if c > 0.0 { 0.0 } else { std::f64::consts::PI });
+            let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(0, 1)];
+            let trace = m[(0, 0)] + m[(1, 1)];
+            let gap = ((m[(0, 0)] - m[(1, 1)]).powi(2) + 4.0 * m[(0, 1)].powi(2)).sqrt();
+            lambda_min = lambda_min.min(0.5 * (trace - gap));
+            // det(D − λM) = 0: λ²·det M − λ·(b1·m22 + b2·m11) + b1·b2 = 0.
+            let p = self.b1 * m[(1, 1)] + self.b2 * m[(0, 0)];
+            let disc = (p * p - 4.0 * det * self.b1 * self.b2).max(0.0);
+            damping = damping.max((p + disc.sqrt()) / (2.0 * det));
+        }
+        let gravity_gradient =
+            self.g.abs() * (self.m1 * self.lc1 + self.m2 * self.l1 + 2.0 * self.m2 * self.lc2);
+        let gravity = (gravity_gradient / lambda_min).sqrt();
+        let h = self.m2 * self.l1 * self.lc2;
+        let coriolis =
+            2.0 * h * (dq[1] * dq[1] + (dq[0] + dq[1]).powi(2) + dq[0] * dq[0]).sqrt() / lambda_min;
+        damping + gravity + coriolis
+    }
+
     /// Kinetic energy K = ½·q̇ᵀ M(q) q̇ (eq. 3–4) in J.
     pub fn kinetic_energy(&self, q: &Vector2<f64>, dq: &Vector2<f64>) -> f64 {
         0.5 * dq.dot(&(self.mass_matrix(q[1]) * dq))

@@ -61,6 +61,37 @@ pub enum ArmError {
         /// The limit.
         limit: u64,
     },
+    /// The dynamics are too stiff for this step: the substeps RK4 needs to stay stable
+    /// ([`crate::Integrator`] chooses them from [`crate::ArmParams::stiffness`]) exceed
+    /// [`crate::MAX_SUBSTEPS_PER_ADVANCE`]. A smaller step, or less damping or more
+    /// inertia, is needed.
+    #[error(
+        "step h = {h} s is too stiff: the dynamics' fastest rate is {stiffness:.3e} 1/s, so \
+         RK4 needs {substeps:.3e} substeps to stay stable, more than the limit {limit}"
+    )]
+    TooStiff {
+        /// The requested step in seconds.
+        h: f64,
+        /// The estimate of the Jacobian's spectral radius, 1/s.
+        stiffness: f64,
+        /// Substeps that would be needed.
+        substeps: f64,
+        /// The limit.
+        limit: u64,
+    },
+    /// The integration gained energy that no torque supplied (with constant torques the
+    /// energy can rise by at most τ·Δq): the numerical solution is not the arm's, and
+    /// the step is rejected.
+    #[error(
+        "integration unstable: during a step of h = {h} s the energy rose {excess:.6e} J more \
+         than the torques' work allows"
+    )]
+    Unstable {
+        /// Energy gained beyond the torques' work, J.
+        excess: f64,
+        /// The step size in seconds.
+        h: f64,
+    },
     /// The integration produced a non-finite state (e.g. an absurdly large torque):
     /// the step is rejected and the caller keeps its previous state.
     #[error("integration diverged: {name} became {value} during a step of h = {h} s")]

@@ -28,6 +28,17 @@ pub const DEFAULT_MAX_SUBSTEP: f64 = 2.5e-4;
 /// simulated time in one call, a few seconds of CPU time).
 pub const MAX_SUBSTEPS_PER_ADVANCE: u64 = 10_000_000;
 
+/// Largest h·ρ of a substep, ρ = [`ArmParams::stiffness`]. Classical RK4 is stable for
+/// h·|λ| up to 2.785 on the negative real axis (damping) and 2.828 on the imaginary
+/// axis (swinging); 2 keeps every eigenvalue of that size inside with a margin, since ρ
+/// is only an estimate along the step.
+pub const STABLE_STEP_RATIO: f64 = 2.0;
+
+/// Relative slack of the energy check of [`Integrator::advance`]: RK4's energy error
+/// on this arm is ~1e-12 of the energies involved per step at the default substep; an
+/// unstable integration gains energy exponentially, so 1e-6 separates the two.
+pub const ENERGY_CHECK_TOLERANCE: f64 = 1e-6;
+
 /// Joint positions (rad) and velocities (rad/s).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArmState {
@@ -90,7 +101,14 @@ fn first_non_finite(s: &ArmState) -> Option<(&'static str, f64)> {
 /// Classical fourth-order Runge–Kutta with equal substeps inside each communication
 /// step and the torque held constant over the step (zero-order hold).
 ///
-/// A step of length h is split into n = ⌈h / max_substep⌉ equal substeps (a ratio
+/// A step of length h is split into n = max(⌈h / max_substep⌉, ⌈h·ρ / 2⌉) equal
+/// substeps, ρ the stiffness estimate of [`ArmParams::stiffness`] at the step's start:
+/// the second term keeps RK4 inside its stability region when the damping is stiff
+/// (b1 = 1e6 N·m·s/rad needs substeps of 1.4e-4 s, below the default 2.5e-4 s) and is
+/// inactive for the default arm (ρ ≈ 30 1/s at rest). After the step the energy is
+/// checked: with constant torques it can rise by at most τ·Δq, and a step that gains
+/// more is refused as [`ArmError::Unstable`] rather than returned. (For the accuracy
+/// term, a ratio
 /// within 1e-9 of an integer is taken as that integer, so a step that is a multiple of
 /// the substep in decimal but not quite in binary does not get one extra substep). Because n depends only on h, and the arithmetic is a fixed sequence of
 /// IEEE operations, the result is bit-for-bit reproducible for given inputs — a
@@ -127,7 +145,31 @@ impl Integrator {
         self.max_substep
     }
 
-    /// Number of equal substeps used for a step of `h` seconds (h must be valid).
+    /// Number of equal substeps for a step of `h` seconds from velocity `dq`: the
+    /// accuracy count of [`Integrator::substeps`], raised when the stiffness needs more.
+    fn stable_substeps(
+        &self,
+        params: &ArmParams,
+        dq: &Vector2<f64>,
+        h: f64,
+    ) -> Result<u64, ArmError> {
+        let accurate = self.substeps(h)?;
+        let stiffness = params.stiffness(dq);
+        let stable = (h * stiffness / STABLE_STEP_RATIO).ceil();
+        if !(stable <= MAX_SUBSTEPS_PER_ADVANCE as f64) {
+            return Err(ArmError::TooStiff {
+                h,
+                stiffness,
+                substeps: stable,
+                limit: MAX_SUBSTEPS_PER_ADVANCE,
+            });
+        }
+        // stable ≤ 1e7 is an exact integer in f64.
+        Ok(accurate.max(stable as u64))
+    }
+
+    /// Number of equal substeps used for a step of `h` seconds (h must be valid), for
+    /// accuracy alone.
     fn substeps(&self, h: f64) -> Result<u64, ArmError> {
         let ratio = h / self.max_substep;
         let nearest = ratio.round();
@@ -192,17 +234,42 @@ impl Integrator {
         if !(h.is_finite() && h > 0.0) {
             return Err(ArmError::InvalidStepSize { h });
         }
-        let n = self.substeps(h)?;
+        let n = self.stable_substeps(params, &state.dq, h)?;
         let dt = h / n as f64;
         let mut s = *state;
         for _ in 0..n {
             s = rk4_step(params, &s, &tau, dt);
         }
-        match first_non_finite(&s) {
-            None => Ok(s),
-            Some((name, value)) => Err(ArmError::Diverged { name, value, h }),
+        if let Some((name, value)) = first_non_finite(&s) {
+            return Err(ArmError::Diverged { name, value, h });
         }
+        check_energy(params, state, &s, &tau, h)?;
+        Ok(s)
     }
+}
+
+/// With τ constant over the step, E(end) − E(start) = τ·Δq − ∫ bᵢ·q̇ᵢ² dt ≤ τ·Δq
+/// (Coriolis forces do no work). A numerical solution that gains more than that, beyond
+/// [`ENERGY_CHECK_TOLERANCE`] of the energies involved, has gone unstable.
+fn check_energy(
+    p: &ArmParams,
+    start: &ArmState,
+    end: &ArmState,
+    tau: &Vector2<f64>,
+    h: f64,
+) -> Result<(), ArmError> {
+    let (k0, k1) = (
+        p.kinetic_energy(&start.q, &start.dq),
+        p.kinetic_energy(&end.q, &end.dq),
+    );
+    let (p0, p1) = (p.potential_energy(&start.q), p.potential_energy(&end.q));
+    let work = tau.dot(&(end.q - start.q));
+    let excess = (k1 + p1) - (k0 + p0) - work;
+    let scale = k0 + k1 + p0.abs() + p1.abs() + work.abs();
+    if excess > ENERGY_CHECK_TOLERANCE * scale {
+        return Err(ArmError::Unstable { excess, h });
+    }
+    Ok(())
 }
 
 /// One classical RK4 step of the first-order system ẋ = (q̇, q̈(q, q̇, τ)).
@@ -418,6 +485,106 @@ mod tests {
             assert!(d < 1e-10, "h = {h}: |Δx| = {d}");
         }
         assert!((reference.q - s0.q).abs().max() > 0.1);
+    }
+
+    #[test]
+    fn stiff_damping_stays_stable_and_matches_a_fine_integration() {
+        // Issue 12, case 5: b1 = 1e6 N·m·s/rad made RK4 at the default substep blow up
+        // (q1 reached 119 rad in 10 s, every step "ok"). The stiffness bound now picks
+        // the substeps; the result must match an integration 16 times finer and obey
+        // the physics: no torque, so energy never rises and the locked joint 1 hardly
+        // moves while joint 2 falls.
+        let p = ArmParams {
+            b1: 1e6,
+            b2: 100.0,
+            ..ArmParams::default()
+        };
+        let s0 = ArmState::at_rest(v(-FRAC_PI_2, FRAC_PI_2 - 0.3));
+        let run = |i: &Integrator| {
+            let mut s = s0;
+            let mut e_prev = p.total_energy(&s.q, &s.dq);
+            for _ in 0..1000 {
+                s = i.advance(&p, &s, Vector2::zeros(), 0.01).unwrap();
+                let e = p.total_energy(&s.q, &s.dq);
+                assert!(
+                    e <= e_prev + 1e-9 * e_prev.abs(),
+                    "energy rose {e_prev} -> {e}"
+                );
+                e_prev = e;
+            }
+            s
+        };
+        let coarse = run(&Integrator::default());
+        let fine = run(&Integrator::new(DEFAULT_MAX_SUBSTEP / 16.0).unwrap());
+        assert!(
+            (coarse.q - fine.q).abs().max() < 1e-9,
+            "{coarse:?} vs {fine:?}"
+        );
+        assert!(
+            (coarse.q[0] + FRAC_PI_2).abs() < 1e-3,
+            "q1 = {}",
+            coarse.q[0]
+        );
+        assert!(coarse.q[1] < 0.5, "link 2 fell: q2 = {}", coarse.q[1]);
+        // The bound is what forced the smaller substeps.
+        let rho = p.stiffness(&Vector2::zeros());
+        assert!(
+            DEFAULT_MAX_SUBSTEP * rho > 2.785,
+            "h·ρ = {}",
+            DEFAULT_MAX_SUBSTEP * rho
+        );
+    }
+
+    #[test]
+    fn the_stiffness_estimate_bounds_the_damping_eigenvalues() {
+        // At every q2 the eigenvalues of M⁻¹·diag(b) are at most the estimate's damping
+        // part (here the whole estimate minus the gravity and Coriolis parts at rest).
+        let p = ArmParams {
+            b1: 3e4,
+            b2: 7e3,
+            ..ArmParams::default()
+        };
+        let rho = p.stiffness(&Vector2::zeros());
+        let mut worst: f64 = 0.0;
+        for k in 0..=360 {
+            let m = p.mass_matrix(k as f64 * PI / 180.0);
+            let d = nalgebra::Matrix2::new(p.b1, 0.0, 0.0, p.b2);
+            let eig = (m.try_inverse().unwrap() * d).complex_eigenvalues();
+            worst = worst.max(eig.iter().map(|z| z.norm()).fold(0.0, f64::max));
+        }
+        assert!(worst <= rho, "{worst} > {rho}");
+        assert!(worst > 0.9 * rho, "estimate too loose: {worst} vs {rho}");
+    }
+
+    #[test]
+    fn damping_too_stiff_for_any_substep_is_an_error() {
+        let p = ArmParams {
+            b1: 1e300,
+            ..ArmParams::default()
+        };
+        let e = Integrator::default()
+            .advance(&p, &ArmState::hanging(), Vector2::zeros(), 0.01)
+            .unwrap_err();
+        assert!(matches!(e, ArmError::TooStiff { .. }), "{e}");
+        assert!(e.to_string().contains("too stiff"), "{e}");
+    }
+
+    #[test]
+    fn an_energy_gain_beyond_the_torques_work_is_refused() {
+        let p = ArmParams::default();
+        let start = ArmState::at_rest(v(-1.0, 0.5));
+        let tau = v(100.0, 0.0);
+        // Moving 0.01 rad against τ = 100 N·m is worth at most 1 J plus gravity's share;
+        // a state at 10 rad/s afterwards is hundreds of joules out of nowhere.
+        let jump = ArmState::new(v(-0.99, 0.5), v(10.0, 0.0));
+        assert!(matches!(
+            check_energy(&p, &start, &jump, &tau, 0.01),
+            Err(ArmError::Unstable { .. })
+        ));
+        let honest = Integrator::default()
+            .advance(&p, &start, tau, 0.01)
+            .unwrap();
+        assert_eq!(check_energy(&p, &start, &honest, &tau, 0.01), Ok(()));
     }
 
     #[test]

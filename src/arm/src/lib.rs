@@ -30,7 +30,10 @@ mod params;
 pub mod reference_run;
 
 pub use error::ArmError;
-pub use integrator::{ArmState, Integrator, DEFAULT_MAX_SUBSTEP, MAX_SUBSTEPS_PER_ADVANCE};
+pub use integrator::{
+    ArmState, Integrator, DEFAULT_MAX_SUBSTEP, ENERGY_CHECK_TOLERANCE, MAX_SUBSTEPS_PER_ADVANCE,
+    STABLE_STEP_RATIO,
+};
 pub use kinematics::Elbow;
 pub use params::ArmParams;
 

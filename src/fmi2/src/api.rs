@@ -13,6 +13,7 @@
 //! instance are safe.
 
 use crate::instance::{self, Clock, Instance, Snapshot};
+use crate::serialized_state;
 use crate::logger::Logger;
 use crate::state::{Call, FmiState};
 use crate::sys;
@@ -37,16 +38,25 @@ thread_local! {
 }
 
 /// The panic hook belongs to this library's copy of std (each cdylib has its own), so
-/// installing one affects only panics raised inside FMU calls; outside them it defers to
-/// the previous hook.
+/// it sees only panics raised by this library's code. Inside an FMU call it records the
+/// message for the host's logger; elsewhere (only possible when this crate is linked
+/// into a Rust program, e.g. a test) it prints what std's default hook prints.
+///
+/// The hook is a closure that captures nothing, so its `Box` is zero-sized and
+/// allocates nothing: std keeps the hook in a static of this library, and anything the
+/// hook owned on the heap would be lost when a host `dlclose`s the FMU. (Capturing the
+/// previous hook, as before, lost 16 bytes per load.)
 fn install_panic_hook() {
     PANIC_HOOK.call_once(|| {
-        let previous = panic::take_hook();
-        panic::set_hook(Box::new(move |info| {
+        panic::set_hook(Box::new(|info| {
             if CAPTURING.with(Cell::get) {
                 PANIC_MESSAGE.with(|m| *m.borrow_mut() = Some(info.to_string()));
             } else {
-                previous(info);
+                let thread = std::thread::current();
+                eprintln!(
+                    "thread '{}' {info}",
+                    thread.name().unwrap_or("<unnamed>")
+                );
             }
         }));
     });
@@ -852,29 +862,6 @@ pub unsafe fn free_fmu_state<M: Model>(
     })
 }
 
-/// Serialised form: the GUID (so a state from another build is refused) and the
-/// snapshot, as MessagePack (every f64 bit-exact, ±∞ included).
-#[derive(serde::Serialize, serde::Deserialize)]
-#[serde(bound = "M: Model")]
-struct Serialized<M: Model> {
-    guid: String,
-    snapshot: Snapshot<M>,
-}
-
-fn serialize_snapshot<M: Model>(snapshot: &Snapshot<M>) -> Result<Vec<u8>, FmuError> {
-    #[derive(serde::Serialize)]
-    #[serde(bound = "M: Model")]
-    struct Borrowed<'a, M: Model> {
-        guid: String,
-        snapshot: &'a Snapshot<M>,
-    }
-    rmp_serde::to_vec_named(&Borrowed {
-        guid: M::INFO.guid(),
-        snapshot,
-    })
-    .map_err(|e| FmuError::error(format!("cannot serialise the FMU state: {e}")))
-}
-
 /// `fmi2SerializedFMUstateSize`.
 ///
 /// # Safety
@@ -887,7 +874,7 @@ pub unsafe fn serialized_fmu_state_size<M: Model>(
     guarded::<M>(c, Call::SerializedFmuStateSize, |inst| {
         // SAFETY: the module contract: `size` is NULL or a valid out-pointer.
         let size = unsafe { out(size, "size") }?;
-        *size = serialize_snapshot(owned_snapshot(inst, state)?)?.len();
+        *size = serialized_state::encode(owned_snapshot(inst, state)?)?.len();
         Ok(())
     })
 }
@@ -903,7 +890,7 @@ pub unsafe fn serialize_fmu_state<M: Model>(
     size: usize,
 ) -> sys::fmi2Status {
     guarded::<M>(c, Call::SerializeFmuState, |inst| {
-        let bytes = serialize_snapshot(owned_snapshot(inst, state)?)?;
+        let bytes = serialized_state::encode(owned_snapshot(inst, state)?)?;
         if size < bytes.len() {
             return Err(FmuError::error(format!(
                 "buffer of {size} bytes is too small for the {} bytes of the state \
@@ -933,16 +920,8 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
         let bytes = unsafe { slice(buffer.cast::<u8>(), size, "serializedState") }?;
         // SAFETY: the module contract: `state` is NULL or a valid out-pointer.
         let slot = unsafe { out(state, "FMUstate (the out-pointer)") }?;
-        let parsed: Serialized<M> = rmp_serde::from_slice(bytes)
-            .map_err(|e| FmuError::error(format!("serialised FMU state is not readable: {e}")))?;
-        let guid = M::INFO.guid();
-        if parsed.guid != guid {
-            return Err(FmuError::error(format!(
-                "serialised FMU state comes from GUID {}, this FMU is {guid}",
-                parsed.guid
-            )));
-        }
-        *slot = store_snapshot(inst, parsed.snapshot);
+        let snapshot = serialized_state::decode::<M>(bytes)?;
+        *slot = store_snapshot(inst, snapshot);
         Ok(())
     })
 }
@@ -950,8 +929,9 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
 // ---------------------------------------------------------------------------------------
 // Stepping.
 
-/// `fmi2DoStep`: checks the communication point against the FMU's own time (relative
-/// tolerance 1e-9), rejects `h <= 0` and steps past the stop time.
+/// `fmi2DoStep`: checks the communication point against the FMU's own time (within
+/// [`crate::instant_tolerance`]: relative to the time elapsed since the start, not to
+/// |t|), rejects `h <= 0` and steps past the stop time.
 pub fn do_step<M: Model>(
     c: sys::fmi2Component,
     current_communication_point: sys::fmi2Real,
@@ -967,7 +947,7 @@ pub fn do_step<M: Model>(
             )));
         }
         let now = inst.clock.now();
-        let tolerance = 1e-9 * now.abs().max(h).max(1.0);
+        let tolerance = crate::instant_tolerance(inst.start_time, now).max(1e-9 * h);
         if !(t - now).abs().le(&tolerance) {
             return Err(FmuError::error(format!(
                 "currentCommunicationPoint = {t} but the FMU is at t = {now}; \

@@ -66,6 +66,10 @@ impl Clock {
         }
     }
 
+    pub(crate) fn is_finite(&self) -> bool {
+        self.sum.is_finite() && self.compensation.is_finite()
+    }
+
     pub(crate) fn now(&self) -> f64 {
         self.sum + self.compensation
     }

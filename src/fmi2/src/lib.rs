@@ -17,7 +17,9 @@
 //!   the variable), NaN/±∞ rejected with a message naming the variable;
 //! - the GUID (a hash of the table) and `modelDescription.xml` generation;
 //! - time kept as t0 + the compensated sum of the steps taken;
-//! - FMU state get/set/free and serialisation (the model is `Clone + Serialize`).
+//! - FMU state get/set/free and serialisation (the model is `Clone + Serialize`), in a
+//!   versioned, checksummed frame whose every field is validated before a state is
+//!   accepted (`serialized_state`).
 
 pub mod api;
 mod declare;
@@ -25,6 +27,7 @@ mod export;
 mod instance;
 pub mod logger;
 pub mod model_description;
+mod serialized_state;
 pub mod state;
 pub mod variables;
 
@@ -64,6 +67,19 @@ impl FmuError {
             message: message.into(),
         }
     }
+}
+
+/// What the glue knows about a state being restored by `fmi2DeSerializeFMUstate`,
+/// for [`Model::check_restored`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestoredState {
+    /// `fmi2SetupExperiment`'s start time in the state (finite, checked).
+    pub start_time: f64,
+    /// The state's current time (finite, ≥ start time, checked).
+    pub time: f64,
+    /// `Some(false)` before `fmi2ExitInitializationMode`, `Some(true)` after it, `None`
+    /// in the Error state (which can follow either).
+    pub initialized: Option<bool>,
 }
 
 /// Where the FMU was unpacked, as far as the host told us.
@@ -115,9 +131,33 @@ pub trait Model: Variables + Clone + Send + Serialize + DeserializeOwned + 'stat
         Ok(())
     }
 
+    /// Check a model restored from a serialized FMU state before it is accepted. The
+    /// glue has checked the frame (version, length, checksum), the GUID, its own fields
+    /// and that every variable of the table reads back a value its declaration allows;
+    /// check here what the table cannot see: hidden fields, counters, lengths, and that
+    /// the memory the state implies fits the model's budget. The default accepts.
+    fn check_restored(&self, restored: &RestoredState) -> Result<(), String> {
+        let _ = restored;
+        Ok(())
+    }
+
     /// Advance from `time` by `step` (> 0, already checked). On error the glue restores
     /// nothing: a model must leave itself consistent (e.g. compute into a temporary).
     fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Result<(), FmuError>;
+}
+
+/// How far apart two times may be and still be the same instant, for an FMU that
+/// started at `start_time` and is now near `time`: 1e-9 of the time elapsed since the
+/// start (at least 1e-9 s), plus 16 units in the last place of the larger of the two.
+///
+/// Relative to the elapsed time, never to |t|: at t0 = 1.7e9 s (a Unix time) 1e-9·|t|
+/// would be 1.7 s, longer than the MPC's sample time. The ulp term is what a host can
+/// represent at all: near 1.7e9 s times are multiples of 2.4e-7 s, so a master's
+/// `t0 + k·h` and the FMU's own clock each round by up to half of that.
+pub fn instant_tolerance(start_time: f64, time: f64) -> f64 {
+    let elapsed = (time - start_time).abs();
+    let magnitude = time.abs().max(start_time.abs());
+    1e-9 * elapsed.max(1.0) + 16.0 * (magnitude.next_up() - magnitude)
 }
 
 /// The resource directory from a `fmuResourceLocation` URI (`file:///…`, `file:/…`,
@@ -145,6 +185,19 @@ pub fn read_resource(context: &InstanceContext, name: &str) -> Result<String, Fm
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_instant_tolerance_follows_the_elapsed_time_not_the_clock() {
+        // At t0 = 0 it is the familiar 1e-9 relative tolerance.
+        assert_eq!(instant_tolerance(0.0, 0.0), 1e-9 + 16.0 * 5e-324);
+        assert!((instant_tolerance(0.0, 1000.0) - 1e-6).abs() < 1e-12);
+        // At a Unix-time start it stays far below a millisecond one second in, but
+        // covers the spacing of the floats there (2.4e-7 s).
+        let tol = instant_tolerance(1.7e9, 1.7e9 + 1.0);
+        assert!(tol > 2.4e-7 && tol < 1e-5, "{tol}");
+        let tol = instant_tolerance(1e7, 1e7 + 1.0);
+        assert!(tol < 1e-7, "{tol}");
+    }
 
     #[test]
     fn resource_uris_decode() {

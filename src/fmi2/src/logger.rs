@@ -2,10 +2,12 @@
 //!
 //! The host's logger is C-variadic; it is always called with `"%s"` as the format and
 //! the message as the one argument, so a `%` in a message can never be read as a
-//! conversion. Errors and warnings always reach the host; debug messages
-//! (`logEvents`) only when logging is on (`loggingOn` at instantiation or
-//! `fmi2SetDebugLogging`), and `fmi2SetDebugLogging` with a list of categories narrows
-//! what is sent to those categories. Nothing is ever printed to stdout or stderr.
+//! conversion. Errors and warnings always reach the host, whatever logging state and
+//! categories the host chose: a refused call must always say why. Debug messages
+//! (`logEvents`) are sent only when logging is on (`loggingOn` at instantiation or
+//! `fmi2SetDebugLogging`), and a list of categories given to `fmi2SetDebugLogging`
+//! narrows the debug messages to those categories. Nothing is ever printed to stdout or
+//! stderr.
 
 use crate::model_description::LOG_CATEGORIES;
 use crate::Status;
@@ -25,6 +27,7 @@ pub struct Logger {
     instance_name: CString,
     logging_on: bool,
     /// `None`: every category; `Some(list)`: only those (set by fmi2SetDebugLogging).
+    /// Filters debug messages only: errors and warnings are always sent.
     enabled: Option<Vec<&'static str>>,
     /// The worst status reported during the current call ("worst status wins").
     worst: Cell<Status>,
@@ -98,9 +101,7 @@ impl Logger {
     /// A warning: sent to the host, and the current call returns at least `fmi2Warning`.
     pub fn warning(&self, message: &str) {
         self.raise(Status::Warning);
-        if self.category_enabled(CATEGORY_WARNING) {
-            self.send(Status::Warning, CATEGORY_WARNING, message);
-        }
+        self.send(Status::Warning, CATEGORY_WARNING, message);
     }
 
     /// A debug message, sent only when logging is on.
@@ -110,17 +111,17 @@ impl Logger {
         }
     }
 
+    /// An error (or discard): always sent, whatever categories the host enabled.
     pub(crate) fn error(&self, status: Status, message: &str) {
         self.raise(status);
-        if self.category_enabled(CATEGORY_ERROR) {
-            self.send(status, CATEGORY_ERROR, message);
-        }
+        self.send(status, CATEGORY_ERROR, message);
     }
 
     fn send(&self, status: Status, category: &str, message: &str) {
         let Some(callback) = self.callback else {
             return;
         };
+        let message = bounded(message);
         // Interior NULs cannot cross a C string; replace them rather than drop the text.
         let message = CString::new(message.replace('\0', "\\0")).unwrap_or_default();
         let category = CString::new(category).unwrap_or_default();
@@ -137,5 +138,41 @@ impl Logger {
                 message.as_ptr(),
             );
         }
+    }
+}
+
+/// Longest message sent to the host, in bytes: a message quoting a hostile input (a
+/// huge file name, a model text) is cut here instead of flooding the host's log.
+pub const MAX_MESSAGE_BYTES: usize = 16 * 1024;
+
+/// `message`, cut at a character boundary to at most [`MAX_MESSAGE_BYTES`] with a note
+/// of how much was left out.
+fn bounded(message: &str) -> std::borrow::Cow<'_, str> {
+    if message.len() <= MAX_MESSAGE_BYTES {
+        return message.into();
+    }
+    let mut end = MAX_MESSAGE_BYTES;
+    while !message.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!(
+        "{} … ({} more bytes not shown)",
+        &message[..end],
+        message.len() - end
+    )
+    .into()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn long_messages_are_cut_at_a_character_boundary() {
+        let long = "é".repeat(MAX_MESSAGE_BYTES);
+        let cut = bounded(&long);
+        assert!(cut.len() < MAX_MESSAGE_BYTES + 64);
+        assert!(cut.ends_with(&format!("({} more bytes not shown)", MAX_MESSAGE_BYTES)));
+        assert_eq!(bounded("short"), "short");
     }
 }
