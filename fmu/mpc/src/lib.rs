@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use twolink_fmi2::{
     read_resource, DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo,
+    RestoredState,
 };
 use twolink_lti::StateSpaceModel;
 
@@ -32,6 +33,11 @@ const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
 /// unconnected first read at t0 measures where the default plant is.
 const Q2_START: f64 = HALF_PI - 0.3;
 const CONTROLLER_INPUTS: &[&str] = &["q1_meas", "q2_meas", "q1_ref", "q2_ref"];
+/// Memory budget of one instance's controller (README, "twolink_mpc"): settings or a
+/// restored state whose condensed QP would need more are refused with fmi2Error.
+pub const MEMORY_BUDGET_BYTES: u64 = controller::DEFAULT_MEMORY_BUDGET_BYTES;
+/// Largest model text an instance keeps (and accepts in a restored state).
+pub const MAX_MODEL_TEXT_BYTES: usize = 16 << 20;
 
 twolink_fmi2::fmi2_variables! {
     /// The one declaration of the controller's interface.
@@ -387,6 +393,17 @@ impl ControllerFmu {
     }
 
     fn build(&self, json: &str, origin: &str) -> Result<Mpc, FmuError> {
+        let (model, settings) = self.checked_settings(json, origin)?;
+        Mpc::new(model, settings).map_err(|e| FmuError::error(format!("{origin}: {e}")))
+    }
+
+    /// The model in `json` and the controller settings for it, checked (shapes, the
+    /// settings' rules, the memory budget) without building anything large.
+    fn checked_settings(
+        &self,
+        json: &str,
+        origin: &str,
+    ) -> Result<(StateSpaceModel, MpcSettings), FmuError> {
         let model = StateSpaceModel::from_json_str(json, origin)
             .map_err(|e| FmuError::error(format!("model: {e}")))?;
         if model.nu() != 2 || model.ny() != 2 {
@@ -398,7 +415,15 @@ impl ControllerFmu {
             )));
         }
         let settings = self.settings(&model);
-        Mpc::new(model, settings).map_err(|e| FmuError::error(format!("{origin}: {e}")))
+        // Size the condensed QP before building it: an allocation that cannot succeed
+        // aborts the host, which no error handling can catch.
+        settings
+            .check_memory_budget(model.nx(), model.nu(), model.ny(), MEMORY_BUDGET_BYTES)
+            .map_err(|e| FmuError::error(format!("{origin}: {e}")))?;
+        settings
+            .validate(model.nu(), model.ny())
+            .map_err(|e| FmuError::error(format!("{origin}: {e}")))?;
+        Ok((model, settings))
     }
 
     /// The controller, rebuilt from the stored model text and state after a restore.
@@ -418,32 +443,59 @@ impl ControllerFmu {
         Ok(self.runtime.0.as_mut().expect("just built"))
     }
 
-    fn sample_time(&self, index: u64) -> f64 {
-        self.start_time + index as f64 * self.ts
+    /// Offset of sample `index` from the start time: samples are counted from t0 as
+    /// integers, so only this one product is rounded, whatever t0 is.
+    fn sample_offset(&self, index: u64) -> f64 {
+        index as f64 * self.ts
     }
 
-    /// Two times closer than this are the same instant (rounding of summed steps).
-    fn time_tolerance(time: f64) -> f64 {
-        1e-9 * time.abs().max(1.0)
+    /// `time` as an offset from the start time, and how close two offsets must be to
+    /// be the same instant ([`twolink_fmi2::instant_tolerance`]: relative to the time
+    /// elapsed, not to |t|, so t0 = 1.7e9 s samples exactly as t0 = 0 does).
+    fn offset_and_tolerance(&self, time: f64) -> (f64, f64) {
+        (
+            time - self.start_time,
+            twolink_fmi2::instant_tolerance(self.start_time, time),
+        )
     }
 
     /// True when `time` is the next (not yet committed) sample instant.
     fn at_sample(&self, time: f64) -> bool {
-        (time - self.sample_time(self.samples_done)).abs() <= Self::time_tolerance(time)
+        let (offset, tolerance) = self.offset_and_tolerance(time);
+        (offset - self.sample_offset(self.samples_done)).abs() <= tolerance
     }
 
-    /// Index of the first sample instant at or after `time` (within the tolerance).
-    fn first_sample_from(&self, time: f64) -> u64 {
-        let tol = Self::time_tolerance(time);
-        let mut index = ((time - tol - self.start_time) / self.ts).ceil().max(0.0) as u64;
-        index = index.max(self.samples_done);
-        while index > self.samples_done && self.sample_time(index - 1) >= time - tol {
+    /// Index (from t0) of the first sample instant at or after `time`, within the
+    /// tolerance. An error beyond 2^53 samples, where indices stop being exact.
+    fn sample_index_from(&self, time: f64) -> Result<u64, FmuError> {
+        const EXACT: f64 = (1u64 << 53) as f64;
+        let (offset, tolerance) = self.offset_and_tolerance(time);
+        let from = offset - tolerance;
+        if from <= 0.0 {
+            return Ok(0);
+        }
+        let estimate = (from / self.ts).ceil();
+        if !(estimate < EXACT) {
+            return Err(FmuError::error(format!(
+                "t = {time} s is {estimate:e} samples of Ts = {} s after the start: more \
+                 than 2^53, beyond exact counting",
+                self.ts
+            )));
+        }
+        // Correct the division's rounding so that exactly the products index·Ts decide.
+        let mut index = estimate as u64;
+        while index > 0 && self.sample_offset(index - 1) >= from {
             index -= 1;
         }
-        while self.sample_time(index) < time - tol {
+        while self.sample_offset(index) < from {
             index += 1;
         }
-        index
+        Ok(index)
+    }
+
+    /// Index of the first sample instant at or after `time` not yet committed.
+    fn first_sample_from(&self, time: f64) -> Result<u64, FmuError> {
+        Ok(self.sample_index_from(time)?.max(self.samples_done))
     }
 
     /// Store a step's move and diagnostics as the outputs.
@@ -489,6 +541,127 @@ impl ControllerFmu {
         }
         self.mpc_state = Some(mpc.state().clone());
         self.show(&step);
+        Ok(())
+    }
+}
+
+/// The text of a model file: a regular file of at most [`MAX_MODEL_TEXT_BYTES`] (a FIFO
+/// would block the host forever, `/dev/zero` would fill its memory).
+fn read_model_text(path: &std::path::Path) -> Result<String, String> {
+    use std::io::Read;
+    let meta = std::fs::metadata(path).map_err(|e| format!("cannot read it: {e}"))?;
+    if !meta.is_file() {
+        return Err("cannot read it: not a regular file".into());
+    }
+    if meta.len() > MAX_MODEL_TEXT_BYTES as u64 {
+        return Err(format!(
+            "cannot read it: {} bytes, more than the limit of {MAX_MODEL_TEXT_BYTES}",
+            meta.len()
+        ));
+    }
+    let file = std::fs::File::open(path).map_err(|e| format!("cannot read it: {e}"))?;
+    let mut text = String::new();
+    // Bounded even if the file grows between the two looks.
+    file.take(MAX_MODEL_TEXT_BYTES as u64 + 1)
+        .read_to_string(&mut text)
+        .map_err(|e| format!("cannot read it: {e}"))?;
+    if text.len() > MAX_MODEL_TEXT_BYTES {
+        return Err(format!(
+            "cannot read it: more than the limit of {MAX_MODEL_TEXT_BYTES} bytes"
+        ));
+    }
+    Ok(text)
+}
+
+impl ControllerFmu {
+    /// The hidden fields of a restored state, against the model text it carries: the
+    /// counters agree with the time (samples are counted from t0), the controller
+    /// states have the model's lengths and finite entries, and the controller the state
+    /// implies fits the memory budget.
+    fn check_hidden_fields(&self, restored: &RestoredState) -> Result<(), String> {
+        let Some(json) = &self.model_json else {
+            if restored.initialized == Some(true) {
+                return Err("an initialised state without a model".into());
+            }
+            if self.samples_done != 0 || self.pending.is_some() || self.mpc_state.is_some() {
+                return Err("controller state present before initialisation".into());
+            }
+            return Ok(());
+        };
+        if restored.initialized == Some(false) {
+            return Err("a model is loaded, but the state is before initialisation".into());
+        }
+        if json.len() > MAX_MODEL_TEXT_BYTES {
+            return Err(format!(
+                "the model text is {} bytes, more than {MAX_MODEL_TEXT_BYTES}",
+                json.len()
+            ));
+        }
+        if self.start_time != restored.start_time {
+            return Err(format!(
+                "the controller's start time {} differs from the FMU's {}",
+                self.start_time, restored.start_time
+            ));
+        }
+        let (model, _) = self
+            .checked_settings(json, "restored model")
+            .map_err(|e| e.message)?;
+        let (n, nu) = (model.nx() + model.ny(), model.nu());
+        let check_state = |what: &str, state: &MpcState, steps: u64| {
+            if state.x_predicted.len() != n || state.u_last.len() != nu {
+                return Err(format!(
+                    "{what} has {} + {} entries, the model needs {n} + {nu}",
+                    state.x_predicted.len(),
+                    state.u_last.len()
+                ));
+            }
+            if let Some(v) = state
+                .x_predicted
+                .iter()
+                .chain(&state.u_last)
+                .find(|v| !v.is_finite())
+            {
+                return Err(format!("{what} has a non-finite entry {v}"));
+            }
+            if state.steps != steps {
+                return Err(format!(
+                    "{what} counts {} samples, the FMU {steps}",
+                    state.steps
+                ));
+            }
+            Ok(())
+        };
+        let Some(state) = &self.mpc_state else {
+            return Err("a model is loaded but the controller state is missing".into());
+        };
+        let pending = u64::from(self.pending.is_some());
+        check_state(
+            "the controller state",
+            state,
+            self.samples_done.saturating_add(pending),
+        )?;
+        if let Some(p) = &self.pending {
+            check_state(
+                "the pending sample's state",
+                &p.state_before,
+                self.samples_done,
+            )?;
+            if let Some(v) = p.inputs.iter().find(|v| !v.is_finite()) {
+                return Err(format!("the pending sample's input {v} is not finite"));
+            }
+        }
+        if restored.initialized == Some(true) {
+            let expected = self
+                .sample_index_from(restored.time)
+                .map_err(|e| e.message)?;
+            if self.samples_done != expected {
+                return Err(format!(
+                    "{} samples done, but t = {} s is {expected} samples of Ts = {} s after \
+                     the start",
+                    self.samples_done, restored.time, self.ts
+                ));
+            }
+        }
         Ok(())
     }
 }
@@ -540,12 +713,8 @@ impl Model for ControllerFmu {
             (text, "resources/model.json".to_string())
         } else {
             let path = PathBuf::from(&self.model_path);
-            let text = std::fs::read_to_string(&path).map_err(|e| {
-                FmuError::error(format!(
-                    "model_path `{}`: cannot read it: {e}",
-                    path.display()
-                ))
-            })?;
+            let text = read_model_text(&path)
+                .map_err(|e| FmuError::error(format!("model_path `{}`: {e}", path.display())))?;
             (text, path.display().to_string())
         };
         let mpc = self.build(&json, &origin)?;
@@ -571,6 +740,10 @@ impl Model for ControllerFmu {
         Ok(())
     }
 
+    fn check_restored(&self, restored: &RestoredState) -> Result<(), String> {
+        self.check_hidden_fields(restored)
+    }
+
     fn update_outputs(&mut self, time: f64, log: &Logger) -> Result<(), FmuError> {
         if self.at_sample(time) {
             self.ensure_pending(log)?;
@@ -587,7 +760,7 @@ impl Model for ControllerFmu {
             self.samples_done += 1;
         }
         // Sample instants strictly inside (time, end); one at `end` is the next point's.
-        let inside = self.first_sample_from(end) - self.samples_done;
+        let inside = self.first_sample_from(end)? - self.samples_done;
         if inside == 0 {
             return Ok(());
         }

@@ -288,7 +288,10 @@ impl Model for Plant {
         if let Some((i, v)) = self.state.iter().enumerate().find(|(_, v)| !v.is_finite()) {
             return Err(format!("state component {i} = {v} is not finite"));
         }
-        if restored.initialized.is_some_and(|done| done != self.initialized) {
+        if restored
+            .initialized
+            .is_some_and(|done| done != self.initialized)
+        {
             return Err(format!(
                 "the model says initialised = {}, the FMU's state machine disagrees",
                 self.initialized

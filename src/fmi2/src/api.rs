@@ -13,8 +13,8 @@
 //! instance are safe.
 
 use crate::instance::{self, Clock, Instance, Snapshot};
-use crate::serialized_state;
 use crate::logger::Logger;
+use crate::serialized_state;
 use crate::state::{Call, FmiState};
 use crate::sys;
 use crate::variables::{Causality, VarKind, VarType, Variability, Variable};
@@ -53,10 +53,7 @@ fn install_panic_hook() {
                 PANIC_MESSAGE.with(|m| *m.borrow_mut() = Some(info.to_string()));
             } else {
                 let thread = std::thread::current();
-                eprintln!(
-                    "thread '{}' {info}",
-                    thread.name().unwrap_or("<unnamed>")
-                );
+                eprintln!("thread '{}' {info}", thread.name().unwrap_or("<unnamed>"));
             }
         }));
     });
@@ -947,7 +944,7 @@ pub fn do_step<M: Model>(
             )));
         }
         let now = inst.clock.now();
-        let tolerance = crate::instant_tolerance(inst.start_time, now).max(1e-9 * h);
+        let tolerance = crate::instant_tolerance(inst.start_time, now);
         if !(t - now).abs().le(&tolerance) {
             return Err(FmuError::error(format!(
                 "currentCommunicationPoint = {t} but the FMU is at t = {now}; \
@@ -955,7 +952,7 @@ pub fn do_step<M: Model>(
             )));
         }
         if let Some(stop) = inst.stop_time {
-            if now + h > stop + tolerance {
+            if now + h > stop + crate::instant_tolerance(inst.start_time, stop) {
                 return Err(FmuError::error(format!(
                     "a step of {h} from t = {now} goes past stopTime = {stop}"
                 )));

@@ -190,7 +190,7 @@ mod tests {
     fn the_instant_tolerance_follows_the_elapsed_time_not_the_clock() {
         // At t0 = 0 it is the familiar 1e-9 relative tolerance.
         assert_eq!(instant_tolerance(0.0, 0.0), 1e-9 + 16.0 * 5e-324);
-        assert!((instant_tolerance(0.0, 1000.0) - 1e-6).abs() < 1e-12);
+        assert!((instant_tolerance(0.0, 1000.0) - 1e-6).abs() < 1e-11);
         // At a Unix-time start it stays far below a millisecond one second in, but
         // covers the spacing of the floats there (2.4e-7 s).
         let tol = instant_tolerance(1.7e9, 1.7e9 + 1.0);

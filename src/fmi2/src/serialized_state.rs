@@ -166,8 +166,10 @@ fn check_glue_fields<M: Model>(s: &Snapshot<M>) -> Result<(), String> {
             return Err(format!("time {now} is after the stop time {stop}"));
         }
     }
-    if matches!(s.state, FmiState::Instantiated | FmiState::InitializationMode)
-        && now != s.start_time
+    if matches!(
+        s.state,
+        FmiState::Instantiated | FmiState::InitializationMode
+    ) && now != s.start_time
     {
         return Err(format!(
             "time {now} differs from the start time {} before initialisation",

@@ -55,7 +55,7 @@ mod settings;
 
 pub use controller::{Mpc, MpcState, MpcStep, MpcWarning, QpStatus};
 pub use estimator::SteadyStateKalman;
-pub use settings::{EstimatorSettings, MpcSettings};
+pub use settings::{EstimatorSettings, MpcSettings, DEFAULT_MEMORY_BUDGET_BYTES};
 
 /// Everything that can go wrong building or running an [`Mpc`].
 #[derive(Debug, thiserror::Error)]

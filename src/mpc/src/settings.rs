@@ -291,3 +291,88 @@ impl MpcSettings {
         Ok(())
     }
 }
+
+/// Memory budget of one controller: [`MpcSettings::check_memory_budget`] refuses
+/// settings whose [`MpcSettings::memory_estimate`] exceeds it (the MPC FMU applies it
+/// at `fmi2ExitInitializationMode` and to every deserialized state). 256 MiB holds the
+/// paper's Np = 100, Nu = 5 about 300 times over, and Np up to about 2,500 with Nu = 5
+/// on the arm's model; it keeps a host from being aborted by an allocation that cannot
+/// succeed (an out-of-memory abort is not a panic: nothing can catch it).
+pub const DEFAULT_MEMORY_BUDGET_BYTES: u64 = 256 << 20;
+
+impl MpcSettings {
+    /// An upper estimate of the heap bytes [`crate::Mpc::new`] needs at its peak for a
+    /// model with `nx` states, `nu` inputs and `ny` outputs, computed from the sizes
+    /// alone before anything is allocated (`None` only if it does not fit in a `u64`).
+    ///
+    /// It counts, in f64 (8 bytes; sparse entries 16 with their row index): the
+    /// condensed prediction matrices Φ (ny·Np × (nx+ny)), the step responses and the
+    /// dynamic matrix S (ny·Np × nu·Nu); the dense ny·Np square the output weights are
+    /// applied through while forming the Hessian H = SᵀQS, twice (the matrix product
+    /// packs a copy), and the products; H and the
+    /// copies its symmetrisation and eigenvalues take (6·(nu·Nu)²); the constraint rows
+    /// (dense, twice, and their sparse copies); and Clarabel's copies of P and A, its
+    /// KKT matrix and a dense bound on its LDLᵀ factor ((nvar + rows)² / 2 entries).
+    /// `tests/memory_budget.rs` checks it against the peak measured by a counting
+    /// allocator.
+    pub fn memory_estimate(&self, nx: usize, nu: usize, ny: usize) -> Option<u64> {
+        let (nx, nu, ny) = (nx as u128, nu as u128, ny as u128);
+        let np = self.prediction_horizon as u128;
+        let nc = self.control_horizon as u128;
+        let finite = |v: &[f64]| v.iter().filter(|x| x.is_finite()).count() as u128;
+        let soft = u128::from(self.has_output_bounds());
+        let p = ny * np; // stacked outputs
+        let nz = nu * nc; // moves
+        let nvar = nz + soft;
+        let hard_rows = nc
+            * (finite(&self.u_min)
+                + finite(&self.u_max)
+                + finite(&self.du_min)
+                + finite(&self.du_max));
+        let soft_rows = soft * (np * (finite(&self.y_min) + finite(&self.y_max)) + 1);
+        let m = hard_rows + soft_rows;
+        let kkt = nvar + m;
+        let dense = p * (nx + ny + nu + nz + 1) // Φ, step responses, S, Q_y
+            + 2 * p * p + 2 * p * nz // diag(Q_y), its packed copy in the product SᵀQS
+            + 6 * nz * nz // H, its symmetrisation, the eigenvalue copy and workspace
+            + 2 * m * nvar // constraint rows (row vectors and the dense matrix)
+            + nvar * nvar; // P before conversion
+        let sparse = nvar * (nvar + 1) / 2 + m * nvar; // P (upper) and A in CSC
+        let clarabel = 2 * sparse + (nvar * (nvar + 1) / 2 + m * nvar + kkt) + kkt * kkt / 2;
+        let counted = 8 * dense + 16 * (sparse + clarabel) + 64 * (kkt + p) + (1 << 16);
+        // A quarter more for what the count does not itemise (vector headers, solver
+        // scratch); the measured peak stays below the count alone.
+        let bytes = counted + counted / 4;
+        u64::try_from(bytes).ok()
+    }
+
+    /// Refuse settings whose [`MpcSettings::memory_estimate`] exceeds `budget` bytes,
+    /// naming the sizes and the figure, before anything is allocated.
+    pub fn check_memory_budget(
+        &self,
+        nx: usize,
+        nu: usize,
+        ny: usize,
+        budget: u64,
+    ) -> Result<(), MpcError> {
+        let estimate = self.memory_estimate(nx, nu, ny);
+        if estimate.is_some_and(|b| b <= budget) {
+            return Ok(());
+        }
+        let needs = estimate.map_or_else(
+            || "more than 2^64 bytes".to_string(),
+            |b| format!("about {:.1} MiB", b as f64 / (1 << 20) as f64),
+        );
+        Err(MpcError::InvalidSettings {
+            field: "prediction_horizon",
+            reason: format!(
+                "Np = {}, Nu = {} on a model with {nx} states, {nu} inputs and {ny} outputs \
+                 needs {needs} for the condensed QP, more than the budget of {:.0} MiB; \
+                 use shorter horizons",
+                self.prediction_horizon,
+                self.control_horizon,
+                budget as f64 / (1 << 20) as f64
+            ),
+        })
+    }
+}

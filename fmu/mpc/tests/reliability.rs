@@ -1,0 +1,352 @@
+//! Issue 12 (reliability) for the MPC FMU, over its C ABI in process: random call
+//! sequences, the memory budget (settings and restored states), sample counting at
+//! large start times, corrupted and crafted serialized states, a fuzz of the state
+//! deserialiser, threads and a thousand live instances.
+
+#![allow(clippy::undocumented_unsafe_blocks)]
+
+#[path = "../../../src/fmi2/tests/host/mod.rs"]
+mod host;
+
+use host::{take_messages, text, Instance, Rng, ERROR, OK, WARNING};
+use twolink_mpc::vr::*;
+use twolink_mpc::INFO;
+
+const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
+/// What is compared bit for bit between runs (solve_time is wall time).
+const OUTPUTS: [u32; 3] = [TAU1, TAU2, SLACK];
+
+fn resources() -> String {
+    format!("file://{}/resources", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn mpc(name: &str) -> Instance {
+    Instance::new(&INFO, name, Some(&resources()))
+}
+
+/// A deterministic measurement per communication point `k` (a settling response).
+fn measure(fmu: &Instance, k: usize, which: usize) {
+    let t = k as f64 * 0.05;
+    let q1 = -HALF_PI + 0.01 * (0.7 * t + which as f64).sin();
+    let q2 = HALF_PI - 0.3 * (-0.4 * t).exp();
+    assert_eq!(fmu.set_real(Q1_MEAS, q1), OK);
+    assert_eq!(fmu.set_real(Q2_MEAS, q2), OK);
+}
+
+/// `steps` communication steps of `h` from `t0` (measurements on the 0.05 s grid of
+/// `k·h`); the bits of the outputs at every point.
+fn run(fmu: &Instance, t0: f64, h: f64, steps: usize, which: usize) -> Vec<u64> {
+    let mut bits = Vec::new();
+    for k in 0..steps {
+        measure(fmu, ((k as f64 * h) / 0.05).floor() as usize, which);
+        let out = fmu.reals(&OUTPUTS);
+        bits.extend(out.iter().map(|v| v.to_bits()));
+        let s = fmu.step(t0 + k as f64 * h, h);
+        assert!(s == OK || s == WARNING, "step {k}: {:?}", take_messages());
+    }
+    bits
+}
+
+/// The controller's sample counter, read from a serialized state.
+fn samples_done(fmu: &Instance) -> u64 {
+    let (s, state) = fmu.get_state();
+    assert_eq!(s, OK);
+    let (s, bytes) = fmu.serialize(state);
+    assert_eq!(s, OK);
+    assert_eq!(fmu.free_state(state), OK);
+    let payload = host::payload(&bytes);
+    let key = b"\xacsamples_done";
+    let at = payload.windows(key.len()).position(|w| w == key).unwrap() + key.len();
+    let v = &payload[at..];
+    match v[0] {
+        0x00..=0x7f => u64::from(v[0]),
+        0xcc => u64::from(v[1]),
+        0xcd => u64::from(u16::from_be_bytes([v[1], v[2]])),
+        0xce => u64::from(u32::from_be_bytes(v[1..5].try_into().unwrap())),
+        0xcf => u64::from_be_bytes(v[1..9].try_into().unwrap()),
+        m => panic!("unexpected marker {m:#x}"),
+    }
+}
+
+#[test]
+fn ten_thousand_random_call_sequences_return_correct_statuses() {
+    // Small horizons keep each of the 10,000 sequences' initialisations cheap (the
+    // default horizons are exercised by every other test).
+    let prepare = |fmu: &Instance, rng: &mut Rng| {
+        let np = *rng.pick(&[3, 4, 6, 8]);
+        let nu = *rng.pick(&[1, 2]);
+        assert_eq!(fmu.set_integer(NP, np), OK);
+        assert_eq!(fmu.set_integer(NU, nu), OK);
+    };
+    let integers: &[(u32, &[i32])] = &[(NP, &[3, 6, 10]), (NU, &[1, 2, 3])];
+    let tally = host::random_sequences(
+        &INFO,
+        Some(&resources()),
+        integers,
+        &prepare,
+        20261217,
+        10_000,
+        16,
+    );
+    eprintln!("MPC property test: {tally:?}");
+    assert_eq!(tally.sequences, 10_000);
+    assert!(tally.steps_ok > 5_000, "{tally:?}");
+    assert!(tally.states_refused > 100, "{tally:?}");
+    assert!(tally.states_restored > 300, "{tally:?}");
+}
+
+#[test]
+fn horizons_beyond_the_memory_budget_fail_initialisation_cleanly() {
+    // Issue 12, case 1: Np = Nu = 10000 aborted the host ("memory allocation of
+    // 3200000000 bytes failed"); Np = 10000, Nu = 5 peaked at 3.1 GB.
+    for (np, nu) in [(10_000, 10_000), (10_000, 5)] {
+        let fmu = mpc("budget");
+        assert_eq!(fmu.setup(0.0), OK);
+        assert_eq!(fmu.set_integer(NP, np), OK);
+        assert_eq!(fmu.set_integer(NU, nu), OK);
+        assert_eq!(fmu.enter(), OK);
+        take_messages();
+        assert_eq!(fmu.exit(), ERROR);
+        let log = text(&take_messages());
+        assert!(
+            log.contains("budget of 256 MiB") && log.contains(&format!("Np = {np}, Nu = {nu}")),
+            "{log}"
+        );
+    }
+    // Long but affordable horizons still work.
+    let fmu = mpc("long");
+    assert_eq!(fmu.setup(0.0), OK);
+    assert_eq!(fmu.set_integer(NP, 1000), OK);
+    assert_eq!(fmu.enter(), OK);
+    assert_eq!(fmu.exit(), OK, "{:?}", take_messages());
+}
+
+/// A real state: 20 samples of a run, serialized.
+fn real_state(fmu: &Instance) -> Vec<u8> {
+    fmu.init(0.0);
+    run(fmu, 0.0, 0.05, 20, 0);
+    let (s, state) = fmu.get_state();
+    assert_eq!(s, OK);
+    let (s, bytes) = fmu.serialize(state);
+    assert_eq!(s, OK);
+    bytes
+}
+
+#[test]
+fn every_single_byte_corruption_of_a_real_state_is_refused() {
+    // Issue 12, case 7: 203 of 4,412 single-byte MPC corruptions were accepted.
+    let fmu = mpc("corrupt");
+    let bytes = real_state(&fmu);
+    let (s, intact) = fmu.deserialize(&bytes);
+    assert_eq!(s, OK);
+    assert_eq!(fmu.set_state(intact), OK);
+    for i in 0..bytes.len() {
+        let mut b = bytes.clone();
+        b[i] ^= 0x01 << (i % 8);
+        let (s, _) = fmu.deserialize(&b);
+        assert_eq!(s, ERROR, "byte {i} was accepted");
+    }
+    eprintln!("MPC: {} single-byte corruptions refused", bytes.len());
+}
+
+#[test]
+fn crafted_states_with_a_valid_checksum_are_refused_field_by_field() {
+    let fmu = mpc("crafted");
+    let bytes = real_state(&fmu);
+    let payload = host::payload(&bytes).to_vec();
+    let f64_value = |v: f64| {
+        let mut b = vec![0xcb];
+        b.extend_from_slice(&v.to_bits().to_be_bytes());
+        b
+    };
+    assert_eq!(samples_done(&fmu), 20);
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        // np = 2³¹ − 1: the restored controller would have allocated 206 GB.
+        (
+            "np = 2^31 - 1",
+            host::replace_value(&payload, "np", 1, &[0xce, 0x7f, 0xff, 0xff, 0xff]),
+            "`Np` = 2147483647 is outside its declared range",
+        ),
+        (
+            "np = nu = 10000",
+            host::replace_value(
+                &host::replace_value(&payload, "np", 1, &[0xcd, 0x27, 0x10]),
+                "nu",
+                1,
+                &[0xcd, 0x27, 0x10],
+            ),
+            "budget of 256 MiB",
+        ),
+        (
+            "ts = NaN",
+            host::replace_value(&payload, "ts", 9, &f64_value(f64::NAN)),
+            "`Ts` = NaN must be a finite number",
+        ),
+        (
+            "samples_done = 2^64 - 1",
+            host::replace_value(
+                &payload,
+                "samples_done",
+                1,
+                &[0xcf; 1]
+                    .iter()
+                    .chain(&[0xff; 8])
+                    .copied()
+                    .collect::<Vec<_>>(),
+            ),
+            "samples",
+        ),
+        (
+            "samples_done = 21",
+            host::replace_value(&payload, "samples_done", 1, &[21]),
+            "samples",
+        ),
+    ];
+    for (what, crafted_payload, words) in cases {
+        take_messages();
+        let (s, _) = fmu.deserialize(&host::reframe(&bytes, &crafted_payload));
+        assert_eq!(s, ERROR, "{what} was accepted");
+        let log = text(&take_messages());
+        assert!(log.contains(words), "{what}: {log}");
+    }
+    // 100 MiB of trailing bytes (the issue's case) are refused without parsing them.
+    let long = [bytes.as_slice(), &vec![0u8; 100 << 20]].concat();
+    assert_eq!(fmu.deserialize(&long).0, ERROR);
+    assert!(text(&take_messages()).contains("trailing bytes"));
+}
+
+#[test]
+fn arbitrary_bytes_never_deserialize_and_never_panic() {
+    let fmu = mpc("fuzz");
+    let template = real_state(&fmu);
+    let mut rng = Rng::new(11);
+    let mut accepted = 0;
+    for round in 0..10_000 {
+        let n = rng.below(1024);
+        let random: Vec<u8> = (0..n).map(|_| rng.next_u64() as u8).collect();
+        let bytes = if round % 2 == 0 {
+            random
+        } else {
+            let mut p = host::payload(&template).to_vec();
+            let at = rng.below(p.len());
+            for (i, b) in random.iter().take(1 + rng.below(16)).enumerate() {
+                if at + i < p.len() {
+                    p[at + i] = *b;
+                }
+            }
+            host::reframe(&template, &p)
+        };
+        let (s, state) = fmu.deserialize(&bytes);
+        if round % 2 == 0 {
+            assert_eq!(s, ERROR, "round {round}: {} random bytes accepted", bytes.len());
+        } else if s == OK {
+            // A mutation that is still a valid state (a number changed into another
+            // allowed one): it must then behave like one.
+            accepted += 1;
+            assert_eq!(fmu.set_state(state), OK);
+            let (s, t) = fmu.time();
+            if s == OK {
+                let step = fmu.step(t, 0.01);
+                assert!(matches!(step, OK | host::WARNING | host::DISCARD | ERROR));
+            }
+            assert_eq!(fmu.free_state(state), OK);
+        } else {
+            assert_eq!(s, ERROR);
+        }
+        assert_eq!(fmu.reset(), OK);
+
+    }
+    let log = text(&take_messages());
+    assert!(!log.contains("internal error"), "a panic was caught: {log}");
+    eprintln!("MPC: 10,000 arbitrary states: {accepted} valid mutations, the rest refused");
+}
+
+#[test]
+fn samples_are_counted_from_the_start_time_whatever_it_is() {
+    // Issue 12, case 6: 21 samples instead of 20 in 1 s at t0 = 1e7, 54 at t0 = 1.7e9.
+    for t0 in [0.0, 1e7, 1.7e9] {
+        let fmu = mpc("count");
+        fmu.init(t0);
+        run(&fmu, t0, 0.05, 20, 0);
+        assert_eq!(samples_done(&fmu), 20, "t0 = {t0}, h = 0.05");
+        let fmu = mpc("count-fine");
+        fmu.init(t0);
+        run(&fmu, t0, 0.01, 100, 0);
+        assert_eq!(samples_done(&fmu), 20, "t0 = {t0}, h = 0.01");
+    }
+    // And the controller does the same thing at any start time, bit for bit.
+    let at = |t0: f64| {
+        let fmu = mpc("same");
+        fmu.init(t0);
+        run(&fmu, t0, 0.01, 200, 0)
+    };
+    let reference = at(0.0);
+    assert_eq!(at(1e7), reference);
+    assert_eq!(at(1.7e9), reference);
+}
+
+#[test]
+fn errors_reach_the_host_whatever_categories_are_enabled() {
+    let fmu = mpc("categories");
+    assert_eq!(fmu.set_debug_logging(true, &["logEvents"]), OK);
+    take_messages();
+    assert_eq!(fmu.set_real(Q1_MEAS, f64::NAN), ERROR);
+    let log = text(&take_messages());
+    assert!(log.contains("`q1_meas` (vr 1) was set to NaN"), "{log}");
+}
+
+#[test]
+fn foreign_pointers_are_refused_without_being_read() {
+    host::foreign_pointers_are_refused();
+}
+
+#[test]
+fn eight_and_sixteen_threads_are_bit_identical_to_serial() {
+    let serial: Vec<Vec<u64>> = (0..16)
+        .map(|i| {
+            let fmu = mpc(&format!("serial-{i}"));
+            fmu.init(0.0);
+            run(&fmu, 0.0, 0.05, 60, i)
+        })
+        .collect();
+    for threads in [8, 16] {
+        let parallel: Vec<Vec<u64>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..threads)
+                .map(|i| {
+                    scope.spawn(move || {
+                        let fmu = mpc(&format!("thread-{threads}-{i}"));
+                        fmu.init(0.0);
+                        run(&fmu, 0.0, 0.05, 60, i)
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        for (i, bits) in parallel.iter().enumerate() {
+            assert_eq!(bits, &serial[i], "{threads} threads: instance {i} differs");
+        }
+    }
+}
+
+#[test]
+fn a_thousand_live_instances_each_keep_their_own_state() {
+    let instances: Vec<Instance> = (0..1000).map(|i| mpc(&format!("many-{i}"))).collect();
+    for fmu in &instances {
+        fmu.init(0.0);
+    }
+    let mut results = vec![Vec::new(); instances.len()];
+    for k in 0..5 {
+        for (i, fmu) in instances.iter().enumerate() {
+            measure(fmu, k, i);
+            results[i].extend(fmu.reals(&OUTPUTS).iter().map(|v| v.to_bits()));
+            let s = fmu.step(k as f64 * 0.05, 0.05);
+            assert!(s == OK || s == WARNING);
+        }
+    }
+    drop(instances);
+    for i in [0, 1, 499, 999] {
+        let alone = mpc("alone");
+        alone.init(0.0);
+        assert_eq!(results[i], run(&alone, 0.0, 0.05, 5, i), "instance {i}");
+    }
+}
