@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Installs what a fresh machine lacks (idempotent): libclang for fmi-sys's bindgen, the
-# DejaVu font for the plots and libtbb12 for the Ecos co-simulation master used by the
-# tests (Debian packages), and a Python venv with the pinned test harness in .venv/. Run from anywhere; needs root (or sudo) only if packages are missing.
+# DejaVu font for the plots, libtbb12 for the Ecos co-simulation master used by the
+# tests and valgrind for the FMUs' memory check (Debian packages), and a Python venv
+# with the pinned test harness in .venv/. Run from anywhere; needs root (or sudo) only
+# if packages are missing.
 # Sourcing the file defines the probe functions without running anything (tests do).
 set -euo pipefail
 
@@ -48,6 +50,8 @@ setup_main() {
   # grep without -q reads all of ldconfig's output: an early exit would SIGPIPE it, and
   # pipefail would turn a match into a failure.
   ldconfig -p 2>/dev/null | grep 'libtbb\.so\.12' >/dev/null || need+=(libtbb12)
+  # valgrind: the FMUs' dlopen/dlclose leak and invalid-access check (tests/test_valgrind_fmus.py).
+  command -v valgrind >/dev/null 2>&1 || need+=(valgrind)
   if [ ${#need[@]} -gt 0 ]; then
     local sudo_cmd=""
     [ "$(id -u)" -eq 0 ] || sudo_cmd="sudo"

@@ -2,7 +2,7 @@
 (tests/valgrind/fmu_host.c) dlopens each library, runs a short simulation with FMU
 states (intact and corrupted), NaN input, a wrong communication point and a foreign
 instance pointer (freed heap memory), frees the instance and dlcloses the library —
-`CYCLES` times. valgrind must report 0 bytes definitely lost and 0 errors (no invalid
+a few dozen times (`CASES`). valgrind must report 0 bytes definitely lost and 0 errors (no invalid
 read or write): `--error-exitcode` fails the run on either.
 
 Run alone: `.venv/bin/pytest tests/test_valgrind_fmus.py -q -s` (prints the figures).
@@ -18,11 +18,12 @@ import pytest
 from fmi_harness import unpacked
 
 HOST_SOURCE = Path(__file__).parent / "valgrind" / "fmu_host.c"
-CYCLES = 24
-# (fmu fixture, input vr, output vr, input value, steps per cycle)
+# (fmu fixture, input, output, input value, steps per cycle, dlopen/dlclose cycles,
+# Integer parameters): valgrind runs some 50 times slower, so the MPC runs short
+# horizons (the code paths are the same) to keep the whole file near a minute.
 CASES = {
-    "plant": ("plant_fmu", "tau1", "q1", 500.0, 20),
-    "mpc": ("mpc_fmu", "q1_meas", "tau1", -1.5, 20),
+    "plant": ("plant_fmu", "tau1", "q1", 500.0, 20, 24, {}),
+    "mpc": ("mpc_fmu", "q1_meas", "tau1", -1.5, 6, 12, {"Np": 10, "Nu": 2}),
 }
 
 
@@ -37,7 +38,7 @@ def host(tmp_path_factory):
     return str(exe)
 
 
-def run_under_valgrind(host, fmu, input_name, output_name, value, steps, cycles=CYCLES):
+def run_under_valgrind(host, fmu, input_name, output_name, value, steps, cycles, integers):
     md, unzipdir = unpacked(fmu)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     library = Path(unzipdir) / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
@@ -49,6 +50,7 @@ def run_under_valgrind(host, fmu, input_name, output_name, value, steps, cycles=
             "--show-leak-kinds=definite",
             "--errors-for-leak-kinds=definite",
             "--error-exitcode=99",
+            "--keep-debuginfo=yes",  # name the frames of a library already dlclosed
             host,
             str(library),
             resources,
@@ -58,6 +60,7 @@ def run_under_valgrind(host, fmu, input_name, output_name, value, steps, cycles=
             str(vr[input_name]),
             str(vr[output_name]),
             str(value),
+            *[str(x) for name, v in integers.items() for x in (vr[name], v)],
         ],
         capture_output=True,
         text=True,
@@ -77,11 +80,11 @@ def figures(stderr):
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_dlopen_dlclose_cycles_lose_nothing_and_read_nothing_invalid(request, host, name):
-    fixture, input_name, output_name, value, steps = CASES[name]
+    fixture, input_name, output_name, value, steps, cycles, integers = CASES[name]
     fmu = request.getfixturevalue(fixture)
-    done = run_under_valgrind(host, fmu, input_name, output_name, value, steps)
+    done = run_under_valgrind(host, fmu, input_name, output_name, value, steps, cycles, integers)
     lost, errors = figures(done.stderr)
-    print(f"\n{name}: {CYCLES} dlopen/dlclose cycles: {done.stdout.strip()}; "
+    print(f"\n{name}: {cycles} dlopen/dlclose cycles: {done.stdout.strip()}; "
           f"definitely lost {lost} bytes, {errors} valgrind errors")
     assert done.returncode == 0, done.stdout + done.stderr[-4000:]
     assert lost == 0 and errors == 0, done.stderr[-4000:]

@@ -7,6 +7,7 @@
  * not about a host runtime.
  *
  * usage: fmu_host LIBRARY RESOURCE_URI GUID CYCLES STEPS INPUT_VR OUTPUT_VR INPUT_VALUE
+ *                 [INTEGER_VR INTEGER_VALUE]...   (Integer parameters set before init)
  * exit status: 0 when every call returned the expected status, 1 otherwise.
  */
 #include <dlfcn.h>
@@ -91,10 +92,12 @@ typedef fmi2Status (*fmi2DeSerializeFMUstate_t)(fmi2Component, const fmi2Byte *,
 typedef fmi2Status (*fmi2SetDebugLogging_t)(fmi2Component, fmi2Boolean, size_t,
                                             const fmi2String *);
 typedef fmi2Status (*fmi2Terminate_t)(fmi2Component);
+typedef fmi2Status (*fmi2SetInteger_t)(fmi2Component, const fmi2ValueReference *, size_t,
+                                       const int *);
 typedef fmi2Status (*fmi2Reset_t)(fmi2Component);
 
 int main(int argc, char **argv) {
-  if (argc != 9) {
+  if (argc < 9 || (argc - 9) % 2 != 0) {
     fprintf(stderr,
             "usage: %s LIBRARY RESOURCE_URI GUID CYCLES STEPS INPUT_VR OUTPUT_VR VALUE\n",
             argv[0]);
@@ -118,7 +121,7 @@ int main(int argc, char **argv) {
     LOAD(fmi2GetReal) LOAD(fmi2DoStep) LOAD(fmi2GetFMUstate) LOAD(fmi2SetFMUstate)
     LOAD(fmi2FreeFMUstate) LOAD(fmi2SerializedFMUstateSize) LOAD(fmi2SerializeFMUstate)
     LOAD(fmi2DeSerializeFMUstate) LOAD(fmi2SetDebugLogging) LOAD(fmi2Terminate)
-    LOAD(fmi2Reset)
+    LOAD(fmi2Reset) LOAD(fmi2SetInteger)
 
     fmi2Component c = fmi2Instantiate("valgrind", 1, guid, resources, &callbacks, 0, 0);
     if (!c) {
@@ -128,6 +131,11 @@ int main(int argc, char **argv) {
     fmi2String events[] = {"logEvents"};
     EXPECT(fmi2SetDebugLogging(c, 1, 1, events), 0);
     EXPECT(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), 0);
+    for (int a = 9; a + 1 < argc; a += 2) {
+      fmi2ValueReference ivr = (fmi2ValueReference)atoi(argv[a]);
+      int ivalue = atoi(argv[a + 1]);
+      EXPECT(fmi2SetInteger(c, &ivr, 1, &ivalue), 0);
+    }
     EXPECT(fmi2EnterInitializationMode(c), 0);
     EXPECT(fmi2ExitInitializationMode(c), 0);
     fmi2FMUstate saved = NULL;

@@ -19,6 +19,8 @@
 //! h = k·Ts measures every k-th sample and predicts the others; other h measure each
 //! sample on inputs at most h old.
 
+mod stdout_buffer;
+
 use controller::{Mpc, MpcSettings, MpcState};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -285,6 +287,11 @@ twolink_fmi2::fmi2_variables! {
     } field(model_path),
 }
 
+/// See [`stdout_buffer`]: std's stdout buffer, which Clarabel makes std allocate, is
+/// given back when the host unloads the library.
+#[global_allocator]
+static ALLOCATOR: stdout_buffer::ReclaimingAllocator = stdout_buffer::ReclaimingAllocator;
+
 pub static INFO: ModelInfo = ModelInfo {
     model_identifier: "twolink_mpc",
     model_name: "twolink_mpc",
@@ -394,6 +401,8 @@ impl ControllerFmu {
 
     fn build(&self, json: &str, origin: &str) -> Result<Mpc, FmuError> {
         let (model, settings) = self.checked_settings(json, origin)?;
+        // Before the solver's print target initialises std's stdout (stdout_buffer).
+        stdout_buffer::initialise();
         Mpc::new(model, settings).map_err(|e| FmuError::error(format!("{origin}: {e}")))
     }
 
@@ -475,7 +484,7 @@ impl ControllerFmu {
             return Ok(0);
         }
         let estimate = (from / self.ts).ceil();
-        if !(estimate < EXACT) {
+        if estimate.is_nan() || estimate >= EXACT {
             return Err(FmuError::error(format!(
                 "t = {time} s is {estimate:e} samples of Ts = {} s after the start: more \
                  than 2^53, beyond exact counting",

@@ -238,7 +238,12 @@ fn arbitrary_bytes_never_deserialize_and_never_panic() {
         };
         let (s, state) = fmu.deserialize(&bytes);
         if round % 2 == 0 {
-            assert_eq!(s, ERROR, "round {round}: {} random bytes accepted", bytes.len());
+            assert_eq!(
+                s,
+                ERROR,
+                "round {round}: {} random bytes accepted",
+                bytes.len()
+            );
         } else if s == OK {
             // A mutation that is still a valid state (a number changed into another
             // allowed one): it must then behave like one.
@@ -254,7 +259,6 @@ fn arbitrary_bytes_never_deserialize_and_never_panic() {
             assert_eq!(s, ERROR);
         }
         assert_eq!(fmu.reset(), OK);
-
     }
     let log = text(&take_messages());
     assert!(!log.contains("internal error"), "a panic was caught: {log}");

@@ -179,7 +179,12 @@ fn arbitrary_bytes_never_deserialize_and_never_panic() {
         };
         let (s, state) = fmu.deserialize(&bytes);
         if round % 2 == 0 {
-            assert_eq!(s, ERROR, "round {round}: {} random bytes accepted", bytes.len());
+            assert_eq!(
+                s,
+                ERROR,
+                "round {round}: {} random bytes accepted",
+                bytes.len()
+            );
         } else if s == OK {
             // A mutation that is still a valid state (a number changed into another
             // allowed one): it must then behave like one.

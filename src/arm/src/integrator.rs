@@ -156,7 +156,7 @@ impl Integrator {
         let accurate = self.substeps(h)?;
         let stiffness = params.stiffness(dq);
         let stable = (h * stiffness / STABLE_STEP_RATIO).ceil();
-        if !(stable <= MAX_SUBSTEPS_PER_ADVANCE as f64) {
+        if stable.is_nan() || stable > MAX_SUBSTEPS_PER_ADVANCE as f64 {
             return Err(ArmError::TooStiff {
                 h,
                 stiffness,

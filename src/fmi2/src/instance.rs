@@ -44,7 +44,16 @@ pub(crate) fn live<M: Model>(c: *mut std::ffi::c_void) -> Option<NonNull<Instanc
 /// Take back ownership of a registered instance (at `fmi2FreeInstance`); `None`, and
 /// nothing freed, if `c` is not a live instance.
 pub(crate) fn unregister<M: Model>(c: *mut std::ffi::c_void) -> Option<Box<Instance<M>>> {
-    let removed = live_instances().remove(&(c as usize, TypeId::of::<M>()));
+    let removed = {
+        let mut live = live_instances();
+        let removed = live.remove(&(c as usize, TypeId::of::<M>()));
+        if live.is_empty() {
+            // An emptied BTreeSet keeps its root node; a new one owns nothing. Without
+            // this the node (280 bytes) is lost when the host dlcloses the library.
+            drop(std::mem::take(&mut *live));
+        }
+        removed
+    };
     // SAFETY: `c` was in the registry, so it came from `Box::into_raw` in `register` and
     // was not reclaimed since; removing it first means it is reclaimed exactly once.
     removed.then(|| unsafe { Box::from_raw(c.cast::<Instance<M>>()) })

@@ -594,7 +594,8 @@ pub fn random_sequences(
                     );
                     if s == ERROR {
                         phase = Phase::Error;
-                    } else if matches!(phase, Phase::Init | Phase::StepComplete) && rng.chance(0.5) {
+                    } else if matches!(phase, Phase::Init | Phase::StepComplete) && rng.chance(0.5)
+                    {
                         // What was set reads back (parameters and inputs are fields).
                         let (g, back) = fmu.get_real(vr);
                         assert!(matches!(g, OK | WARNING), "{}", context("read back"));
@@ -615,7 +616,7 @@ pub fn random_sequences(
                     let s = fmu.set_integer(vr, value);
                     let in_range = match info.variable(vr, VarType::Integer).map(|v| v.kind) {
                         Some(VarKind::Integer { min, max, .. }) => {
-                            !min.is_some_and(|m| value < m) && !max.is_some_and(|m| value > m)
+                            min.is_none_or(|m| value >= m) && max.is_none_or(|m| value <= m)
                         }
                         _ => false,
                     };
