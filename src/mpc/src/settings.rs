@@ -295,9 +295,10 @@ impl MpcSettings {
 /// Memory budget of one controller: [`MpcSettings::check_memory_budget`] refuses
 /// settings whose [`MpcSettings::memory_estimate`] exceeds it (the MPC FMU applies it
 /// at `fmi2ExitInitializationMode` and to every deserialized state). 256 MiB holds the
-/// paper's Np = 100, Nu = 5 about 300 times over, and Np up to about 2,500 with Nu = 5
-/// on the arm's model; it keeps a host from being aborted by an allocation that cannot
-/// succeed (an out-of-memory abort is not a panic: nothing can catch it).
+/// paper's Np = 100, Nu = 5 (estimated 1 MB on the arm's model with torque bounds)
+/// about 250 times over, Np up to about 1,800 with Nu = 5, or Np = Nu up to about 385;
+/// it keeps a host from being aborted by an allocation that cannot succeed (an
+/// out-of-memory abort is not a panic: nothing can catch it).
 pub const DEFAULT_MEMORY_BUDGET_BYTES: u64 = 256 << 20;
 
 impl MpcSettings {
