@@ -58,7 +58,9 @@ mod settings;
 pub use controller::{Mpc, MpcState, MpcStep, MpcWarning, QpStatus};
 pub use estimator::SteadyStateKalman;
 pub use reference::{ReferenceError, ReferenceTable};
-pub use settings::{DisturbanceModel, EstimatorSettings, MpcSettings, QpSolver};
+pub use settings::{
+    DisturbanceModel, EstimatorSettings, MpcSettings, QpSolver, DEFAULT_MEMORY_BUDGET_BYTES,
+};
 
 /// Everything that can go wrong building or running an [`Mpc`].
 #[derive(Debug, thiserror::Error)]
