@@ -22,12 +22,18 @@ struct Cli {
 enum Command {
     /// Build the FMU cdylibs in release mode and write target/fmu/*.fmu
     Package(cli::package::Args),
+    /// Excite any Co-Simulation FMU's inputs and record its outputs (CSV for `identify`)
+    Experiment(cli::experiment::Args),
     /// Identify a discrete state-space model from CSV traces (N4SID family)
     Identify(cli::identify::Args),
     /// Co-simulate FMUs (plant alone under an excitation, or plant + MPC)
     Simulate(cli::simulate::Args),
+    /// Write the closed loop of a plant and a controller FMU as an SSP 1.0 archive
+    Ssp(cli::ssp::Args),
     /// Run the paper's pipeline end to end and write a report
     Paper(cli::paper::Args),
+    /// Write a tracking task's reference table (the MPC FMU's reference_file)
+    Reference(cli::reference::Args),
 }
 
 /// The error and its causes, `: `-separated like `{:#}`, but without a cause that the
@@ -51,9 +57,12 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Package(args) => cli::package::run(args),
+        Command::Experiment(args) => cli::experiment::run(args),
         Command::Identify(args) => cli::identify::run(args),
         Command::Simulate(args) => cli::simulate::run(args),
+        Command::Ssp(args) => cli::ssp::run(args),
         Command::Paper(args) => cli::paper::run(args),
+        Command::Reference(args) => cli::reference::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -19,12 +19,13 @@
 //! if it fails), so memory does not grow with the trajectory; `--steps` is at most
 //! [`MAX_STEPS`] and `--lines` at most `twolink_cosim::excitation::MULTISINE_LINES_MAX`.
 
+use crate::cli::pair::{self, CouplingArg};
 use crate::cli::FMU_LOOKUP_HELP;
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::ArmParams;
-use twolink_cosim::{excitation, Channel, CsvFileSink, Experiment, Signal, Source};
+use twolink_cosim::{excitation, Channel, CsvFileSink, Experiment, RowSink, Signal, Source};
 use twolink_pipeline::fmus::{self, PLANT};
 use twolink_pipeline::references::reference_from_csv;
 use twolink_pipeline::runs::{closed_loop_into, plant_experiment_into, progress_printer};
@@ -104,6 +105,14 @@ pub struct Args {
     /// Closed loop: reference CSV with columns time,q1_ref,q2_ref
     #[arg(long)]
     pub reference_csv: Option<PathBuf>,
+    /// Closed loop: connection A.output=B.input (instances: plant, mpc), repeatable;
+    /// replaces the wiring by names (plant output y → mpc input y_meas, mpc output u →
+    /// plant input u)
+    #[arg(long = "connect", value_name = "A.x=B.y")]
+    pub connect: Vec<String>,
+    /// Closed loop: how connections pass values
+    #[arg(long, value_enum, default_value_t = CouplingArg::FeedThrough)]
+    pub coupling: CouplingArg,
 }
 
 /// `INSTANCE.NAME=VALUE` settings, split.
@@ -204,7 +213,46 @@ pub fn run(args: Args) -> Result<()> {
     }
     // Created before the run (an unwritable --out fails at once); removed if the run fails.
     let mut sink = CsvFileSink::create(&args.out)?;
-    if let Some(mpc) = &args.mpc {
+    let any_pair = match &args.mpc {
+        Some(mpc) => {
+            !args.connect.is_empty()
+                || args.coupling != CouplingArg::FeedThrough
+                || !pair::is_arm_pair(&plant_fmu, mpc)?
+        }
+        None => false,
+    };
+    if let (true, Some(mpc)) = (any_pair, &args.mpc) {
+        // A pair of any shape (or the arm's, wired or coupled otherwise): by names or
+        // --connect, the FMUs' own start values unless --set.
+        if args.reference.is_some() || args.reference_csv.is_some() || given_op.is_some() {
+            bail!(
+                "--reference, --reference-csv and --operating-point are the arm pair's; \
+                 set a controller's references with --set mpc.NAME=VALUE"
+            );
+        }
+        eprintln!("closed loop {} + {}", plant_fmu.display(), mpc.display());
+        let closed_loop = twolink_cosim::closed_loop::ClosedLoop {
+            plant: &plant_fmu,
+            controller: mpc,
+            connections: pair::connections(&args.connect)?,
+            settings: settings.clone(),
+            coupling: args.coupling.into(),
+        };
+        let trajectory = twolink_cosim::closed_loop::run(
+            &closed_loop,
+            &experiment,
+            progress_printer("co-simulation"),
+        )?;
+        // The generic loop returns its trajectory: written through the same sink.
+        sink.begin(&trajectory.names)?;
+        let mut row = vec![0.0; trajectory.names.len()];
+        for (k, &t) in trajectory.time.iter().enumerate() {
+            for (value, column) in row.iter_mut().zip(&trajectory.columns) {
+                *value = column[k];
+            }
+            sink.row(t, &row)?;
+        }
+    } else if let Some(mpc) = &args.mpc {
         let refs = match (&args.reference_csv, &args.reference) {
             (Some(_), Some(_)) => bail!("give --reference or --reference-csv, not both"),
             (Some(path), None) => {

@@ -19,11 +19,15 @@
 //! h = k·Ts measures every k-th sample and predicts the others; other h measure each
 //! sample on inputs at most h old.
 
-use controller::{Mpc, MpcSettings, MpcState};
+mod stdout_buffer;
+
+use controller::{DisturbanceModel, Mpc, MpcSettings, MpcState, ReferenceTable};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
+use std::sync::Arc;
 use twolink_fmi2::{
     read_resource, DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo,
+    RestoredState,
 };
 use twolink_lti::StateSpaceModel;
 
@@ -32,6 +36,11 @@ const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
 /// unconnected first read at t0 measures where the default plant is.
 const Q2_START: f64 = HALF_PI - 0.3;
 const CONTROLLER_INPUTS: &[&str] = &["q1_meas", "q2_meas", "q1_ref", "q2_ref"];
+/// Memory budget of one instance's controller (README, "twolink_mpc"): settings or a
+/// restored state whose condensed QP would need more are refused with fmi2Error.
+pub const MEMORY_BUDGET_BYTES: u64 = controller::DEFAULT_MEMORY_BUDGET_BYTES;
+/// Largest model text an instance keeps (and accepts in a restored state).
+pub const MAX_MODEL_TEXT_BYTES: usize = 16 << 20;
 
 twolink_fmi2::fmi2_variables! {
     /// The one declaration of the controller's interface.
@@ -52,13 +61,13 @@ twolink_fmi2::fmi2_variables! {
         .input()
         .start(-HALF_PI)
         .unit("rad")
-        .describe("Reference for joint 1 (held over the prediction horizon)")
+        .describe("Reference for joint 1 (held over the prediction horizon); unused when reference_file is set")
     } field(inputs[2]),
     Q2_REF = 4 real("q2_ref") {
         .input()
         .start(HALF_PI)
         .unit("rad")
-        .describe("Reference for joint 2 (held over the prediction horizon)")
+        .describe("Reference for joint 2 (held over the prediction horizon); unused when reference_file is set")
     } field(inputs[3]),
     TAU1 = 5 real("tau1") {
         .discrete_output()
@@ -272,12 +281,61 @@ twolink_fmi2::fmi2_variables! {
         .min(1e-300)
         .describe("Estimator: variance of the measurement noise on each scaled angle; MATLAB default 1 (a smaller value trusts the measurements more: faster offset removal)")
     } field(noise[2]),
+    REFERENCE_FILE = 48 string("reference_file") {
+        .parameter()
+        .start_string("")
+        .describe("CSV of the reference trajectory (fmpy's format: columns time, q1_ref, q2_ref; absolute simulation time), read at initialisation and interpolated linearly at the sample times, held before its first and after its last row; replaces the q1_ref/q2_ref inputs. Empty: the inputs are the reference")
+    } field(reference_file),
+    PREVIEW = 49 boolean("preview") {
+        .parameter()
+        .start_boolean(true)
+        .describe("With a reference_file: the cost at prediction step i uses the table at t_k + i*Ts (MATLAB's signal previewing); false: the table's value at t_k, held over the horizon")
+    } field(preview),
+    Q1_REF_ACTIVE = 11 real("q1_ref_active") {
+        .discrete_output()
+        .depends_on(CONTROLLER_INPUTS)
+        .unit("rad")
+        .describe("Reference for joint 1 at the last sample instant (the table's value with a reference_file, else q1_ref)")
+    } field(reference_now[0]),
+    Q2_REF_ACTIVE = 12 real("q2_ref_active") {
+        .discrete_output()
+        .depends_on(CONTROLLER_INPUTS)
+        .unit("rad")
+        .describe("Reference for joint 2 at the last sample instant (the table's value with a reference_file, else q2_ref)")
+    } field(reference_now[1]),
+    DISTURBANCE_MODEL = 50 string("disturbance_model") {
+        .parameter()
+        .start_string("output")
+        .describe("Estimator: where the integrated disturbances act, \"output\" (MATLAB's default: an offset on each measured angle) or \"input\" (a load torque on each joint, MATLAB's setindist: follows gravity-torque errors along a path without the lag of output integrators)")
+    } field(disturbance_model),
+    START_AT_REST = 51 boolean("start_at_rest") {
+        .parameter()
+        .start_boolean(false)
+        .describe("At the first sample, start the estimate at the model's steady state that explains the first measurement under the torques tau1_start, tau2_start (the arm at rest where it is, e.g. hanging below a model identified elsewhere); false: MATLAB's nominal initial state (the plant at the model's operating point under u0)")
+    } field(start_at_rest),
+    TAU1_START = 52 real("tau1_start") {
+        .parameter()
+        .start(0.0)
+        .unit("N.m")
+        .describe("With start_at_rest: the joint 1 torque holding the arm before the first sample (the last move)")
+    } field(tau_start[0]),
+    TAU2_START = 53 real("tau2_start") {
+        .parameter()
+        .start(0.0)
+        .unit("N.m")
+        .describe("With start_at_rest: the joint 2 torque holding the arm before the first sample (the last move)")
+    } field(tau_start[1]),
     MODEL_PATH = 40 string("model_path") {
         .parameter()
         .start_string("")
         .describe("Model JSON written by `twolink identify`; empty: resources/model.json")
     } field(model_path),
 }
+
+/// See [`stdout_buffer`]: std's stdout buffer, which Clarabel makes std allocate, is
+/// given back when the host unloads the library.
+#[global_allocator]
+static ALLOCATOR: stdout_buffer::ReclaimingAllocator = stdout_buffer::ReclaimingAllocator;
 
 pub static INFO: ModelInfo = ModelInfo {
     model_identifier: "twolink_mpc",
@@ -304,6 +362,19 @@ impl Clone for Runtime {
     fn clone(&self) -> Self {
         Runtime(None)
     }
+}
+
+/// Largest reference file read (bytes): a table of 10 million rows of three numbers.
+const MAX_REFERENCE_FILE_BYTES: u64 = 512 << 20;
+
+/// The reference columns a `reference_file` must have, in output order.
+const REFERENCE_COLUMNS: [&str; 2] = ["q1_ref", "q2_ref"];
+
+/// Read `path` as a reference table: a regular file of bounded size (a FIFO or a device
+/// would block or never end).
+fn read_reference_file(path: &str) -> Result<String, FmuError> {
+    twolink_lti::file::read_to_string_bounded(std::path::Path::new(path), MAX_REFERENCE_FILE_BYTES)
+        .map_err(|e| FmuError::error(format!("reference_file `{path}`: cannot read it: {e}")))
 }
 
 /// The move computed for the current sample instant, not yet committed.
@@ -334,6 +405,11 @@ pub struct ControllerFmu {
     /// Scale factors [tau1, tau2, q1, q2]; 0 takes the model file's span.
     scale: [f64; 4],
     model_path: String,
+    reference_file: String,
+    preview: bool,
+    disturbance_model: String,
+    start_at_rest: bool,
+    tau_start: [f64; 2],
     // inputs [q1_meas, q2_meas, q1_ref, q2_ref]
     inputs: [f64; 4],
     // outputs
@@ -342,6 +418,7 @@ pub struct ControllerFmu {
     slack: f64,
     qp_status: i32,
     qp_iterations: i32,
+    reference_now: [f64; 2],
     // timing and controller state
     start_time: f64,
     samples_done: u64,
@@ -349,6 +426,11 @@ pub struct ControllerFmu {
     mpc_state: Option<MpcState>,
     /// The model text as loaded, so a restored state can rebuild the controller.
     model_json: Option<String>,
+    /// The reference table's text as read (`reference_file`), so a restored state can
+    /// rebuild the table.
+    reference_text: Option<String>,
+    #[serde(skip)]
+    reference_table: Option<Arc<ReferenceTable>>,
     #[serde(skip)]
     runtime: Runtime,
 }
@@ -372,6 +454,7 @@ impl ControllerFmu {
         s.estimator.input_noise_variance = self.noise[0];
         s.estimator.disturbance_noise_variance = self.noise[1];
         s.estimator.measurement_noise_variance = self.noise[2];
+        s.estimator.disturbance_model = self.disturbance();
         // 0 keeps the default of `for_model`: the model file's span, else 1.
         for (slot, &given) in s
             .input_scale
@@ -386,7 +469,35 @@ impl ControllerFmu {
         s
     }
 
+    /// `disturbance_model` as the library's enum (validated by [`Self::build`]).
+    fn disturbance(&self) -> DisturbanceModel {
+        if self.disturbance_model == "input" {
+            DisturbanceModel::Input
+        } else {
+            DisturbanceModel::Output
+        }
+    }
+
     fn build(&self, json: &str, origin: &str) -> Result<Mpc, FmuError> {
+        let (model, settings) = self.checked_settings(json, origin)?;
+        // Before the solver's print target initialises std's stdout (stdout_buffer).
+        stdout_buffer::initialise();
+        Mpc::new(model, settings).map_err(|e| FmuError::error(format!("{origin}: {e}")))
+    }
+
+    /// The model in `json` and the controller settings for it, checked (shapes, the
+    /// settings' rules, the memory budget) without building anything large.
+    fn checked_settings(
+        &self,
+        json: &str,
+        origin: &str,
+    ) -> Result<(StateSpaceModel, MpcSettings), FmuError> {
+        if !["input", "output"].contains(&self.disturbance_model.as_str()) {
+            return Err(FmuError::error(format!(
+                "disturbance_model `{}`: must be \"output\" or \"input\"",
+                self.disturbance_model
+            )));
+        }
         let model = StateSpaceModel::from_json_str(json, origin)
             .map_err(|e| FmuError::error(format!("model: {e}")))?;
         if model.nu() != 2 || model.ny() != 2 {
@@ -398,7 +509,15 @@ impl ControllerFmu {
             )));
         }
         let settings = self.settings(&model);
-        Mpc::new(model, settings).map_err(|e| FmuError::error(format!("{origin}: {e}")))
+        // Size the condensed QP before building it: an allocation that cannot succeed
+        // aborts the host, which no error handling can catch.
+        settings
+            .check_memory_budget(model.nx(), model.nu(), model.ny(), MEMORY_BUDGET_BYTES)
+            .map_err(|e| FmuError::error(format!("{origin}: {e}")))?;
+        settings
+            .validate(model.nu(), model.ny())
+            .map_err(|e| FmuError::error(format!("{origin}: {e}")))?;
+        Ok((model, settings))
     }
 
     /// The controller, rebuilt from the stored model text and state after a restore.
@@ -418,32 +537,97 @@ impl ControllerFmu {
         Ok(self.runtime.0.as_mut().expect("just built"))
     }
 
-    fn sample_time(&self, index: u64) -> f64 {
-        self.start_time + index as f64 * self.ts
+    /// The reference table, parsed again from its stored text after a restore.
+    fn table(&mut self) -> Result<Option<Arc<ReferenceTable>>, FmuError> {
+        if self.reference_table.is_none() {
+            if let Some(text) = &self.reference_text {
+                let table =
+                    ReferenceTable::from_csv_str(text, &REFERENCE_COLUMNS).map_err(|e| {
+                        FmuError::error(format!("reference_file `{}`: {e}", self.reference_file))
+                    })?;
+                self.reference_table = Some(Arc::new(table));
+            }
+        }
+        Ok(self.reference_table.clone())
     }
 
-    /// Two times closer than this are the same instant (rounding of summed steps).
-    fn time_tolerance(time: f64) -> f64 {
-        1e-9 * time.abs().max(1.0)
+    /// The references of the sample at `time`: the reference at `t_k` (shown as
+    /// `q*_ref_active`) and the rows the QP tracks — the table at `t_k + i·Ts`,
+    /// i = 1..Np, with preview; its value at `t_k`, held, without; the q*_ref inputs,
+    /// held, without a table.
+    fn references(&mut self, time: f64) -> Result<([f64; 2], Vec<f64>), FmuError> {
+        let Some(table) = self.table()? else {
+            let now = [self.inputs[2], self.inputs[3]];
+            return Ok((now, now.to_vec()));
+        };
+        let sampled = table.sample(time);
+        let now = [sampled[0], sampled[1]];
+        if self.preview {
+            let np = usize::try_from(self.np).unwrap_or(1).max(1);
+            Ok((now, table.preview_rows(time, self.ts, np)))
+        } else {
+            Ok((now, sampled))
+        }
+    }
+
+    /// Simulation time of sample `index` (for the reference table).
+    fn sample_time(&self, index: u64) -> f64 {
+        self.start_time + self.sample_offset(index)
+    }
+
+    /// Offset of sample `index` from the start time: samples are counted from t0 as
+    /// integers, so only this one product is rounded, whatever t0 is.
+    fn sample_offset(&self, index: u64) -> f64 {
+        index as f64 * self.ts
+    }
+
+    /// `time` as an offset from the start time, and how close two offsets must be to
+    /// be the same instant ([`twolink_fmi2::instant_tolerance`]: relative to the time
+    /// elapsed, not to |t|, so t0 = 1.7e9 s samples exactly as t0 = 0 does).
+    fn offset_and_tolerance(&self, time: f64) -> (f64, f64) {
+        (
+            time - self.start_time,
+            twolink_fmi2::instant_tolerance(self.start_time, time),
+        )
     }
 
     /// True when `time` is the next (not yet committed) sample instant.
     fn at_sample(&self, time: f64) -> bool {
-        (time - self.sample_time(self.samples_done)).abs() <= Self::time_tolerance(time)
+        let (offset, tolerance) = self.offset_and_tolerance(time);
+        (offset - self.sample_offset(self.samples_done)).abs() <= tolerance
     }
 
-    /// Index of the first sample instant at or after `time` (within the tolerance).
-    fn first_sample_from(&self, time: f64) -> u64 {
-        let tol = Self::time_tolerance(time);
-        let mut index = ((time - tol - self.start_time) / self.ts).ceil().max(0.0) as u64;
-        index = index.max(self.samples_done);
-        while index > self.samples_done && self.sample_time(index - 1) >= time - tol {
+    /// Index (from t0) of the first sample instant at or after `time`, within the
+    /// tolerance. An error beyond 2^53 samples, where indices stop being exact.
+    fn sample_index_from(&self, time: f64) -> Result<u64, FmuError> {
+        const EXACT: f64 = (1u64 << 53) as f64;
+        let (offset, tolerance) = self.offset_and_tolerance(time);
+        let from = offset - tolerance;
+        if from <= 0.0 {
+            return Ok(0);
+        }
+        let estimate = (from / self.ts).ceil();
+        if estimate.is_nan() || estimate >= EXACT {
+            return Err(FmuError::error(format!(
+                "t = {time} s is {estimate:e} samples of Ts = {} s after the start: more \
+                 than 2^53, beyond exact counting",
+                self.ts
+            )));
+        }
+        // Correct the division's rounding so that exactly the products index·Ts decide.
+        let mut index = estimate as u64;
+        while index > 0 && self.sample_offset(index - 1) >= from {
             index -= 1;
         }
-        while self.sample_time(index) < time - tol {
+        while self.sample_offset(index) < from {
             index += 1;
         }
-        index
+        Ok(index)
+    }
+
+    /// Index of the first sample instant at or after `time` not yet committed.
+    fn first_sample_from(&self, time: f64) -> Result<u64, FmuError> {
+        Ok(self.sample_index_from(time)?.max(self.samples_done))
     }
 
     /// Store a step's move and diagnostics as the outputs.
@@ -480,15 +664,133 @@ impl ControllerFmu {
     /// becomes the output.
     fn run_sample(&mut self, log: &Logger) -> Result<(), FmuError> {
         let (inputs, sample) = (self.inputs, self.samples_done);
+        let (now, reference) = self.references(self.sample_time(sample))?;
+        self.reference_now = now;
+        let (start_at_rest, tau_start) = (sample == 0 && self.start_at_rest, self.tau_start);
         let mpc = self.controller()?;
+        if start_at_rest {
+            mpc.start_at_rest(&inputs[..2], &tau_start)
+                .map_err(|e| FmuError::error(format!("start_at_rest: {e}")))?;
+        }
         let step = mpc
-            .step(&inputs[..2], &inputs[2..])
+            .step_with_preview(&inputs[..2], &reference)
             .map_err(|e| FmuError::error(e.to_string()))?;
         if let Some(warning) = &step.warning {
             log.warning(&format!("sample {sample}: {warning}"));
         }
         self.mpc_state = Some(mpc.state().clone());
         self.show(&step);
+        Ok(())
+    }
+}
+
+impl ControllerFmu {
+    /// The hidden fields of a restored state, against the model text it carries: the
+    /// counters agree with the time (samples are counted from t0), the controller
+    /// states have the model's lengths and finite entries, and the controller the state
+    /// implies fits the memory budget.
+    fn check_hidden_fields(&self, restored: &RestoredState) -> Result<(), String> {
+        let Some(json) = &self.model_json else {
+            if restored.initialized == Some(true) {
+                return Err("an initialised state without a model".into());
+            }
+            if self.samples_done != 0 || self.pending.is_some() || self.mpc_state.is_some() {
+                return Err("controller state present before initialisation".into());
+            }
+            return Ok(());
+        };
+        if restored.initialized == Some(false) {
+            return Err("a model is loaded, but the state is before initialisation".into());
+        }
+        if json.len() > MAX_MODEL_TEXT_BYTES {
+            return Err(format!(
+                "the model text is {} bytes, more than {MAX_MODEL_TEXT_BYTES}",
+                json.len()
+            ));
+        }
+        if self.start_time != restored.start_time {
+            return Err(format!(
+                "the controller's start time {} differs from the FMU's {}",
+                self.start_time, restored.start_time
+            ));
+        }
+        let (model, _) = self
+            .checked_settings(json, "restored model")
+            .map_err(|e| e.message)?;
+        // One integrator per output, or per input with input disturbances.
+        let disturbances = match self.disturbance() {
+            DisturbanceModel::Input => model.nu(),
+            _ => model.ny(),
+        };
+        let (n, nu) = (model.nx() + disturbances, model.nu());
+        if let Some(text) = &self.reference_text {
+            if text.len() as u64 > MAX_REFERENCE_FILE_BYTES {
+                return Err(format!(
+                    "the reference table is {} bytes, more than {MAX_REFERENCE_FILE_BYTES}",
+                    text.len()
+                ));
+            }
+            ReferenceTable::from_csv_str(text, &REFERENCE_COLUMNS)
+                .map_err(|e| format!("the reference table: {e}"))?;
+        }
+        if let Some(v) = self.reference_now.iter().find(|v| !v.is_finite()) {
+            return Err(format!("the active reference {v} is not finite"));
+        }
+        let check_state = |what: &str, state: &MpcState, steps: u64| {
+            if state.x_predicted.len() != n || state.u_last.len() != nu {
+                return Err(format!(
+                    "{what} has {} + {} entries, the model needs {n} + {nu}",
+                    state.x_predicted.len(),
+                    state.u_last.len()
+                ));
+            }
+            if let Some(v) = state
+                .x_predicted
+                .iter()
+                .chain(&state.u_last)
+                .find(|v| !v.is_finite())
+            {
+                return Err(format!("{what} has a non-finite entry {v}"));
+            }
+            if state.steps != steps {
+                return Err(format!(
+                    "{what} counts {} samples, the FMU {steps}",
+                    state.steps
+                ));
+            }
+            Ok(())
+        };
+        let Some(state) = &self.mpc_state else {
+            return Err("a model is loaded but the controller state is missing".into());
+        };
+        let pending = u64::from(self.pending.is_some());
+        check_state(
+            "the controller state",
+            state,
+            self.samples_done.saturating_add(pending),
+        )?;
+        if let Some(p) = &self.pending {
+            check_state(
+                "the pending sample's state",
+                &p.state_before,
+                self.samples_done,
+            )?;
+            if let Some(v) = p.inputs.iter().find(|v| !v.is_finite()) {
+                return Err(format!("the pending sample's input {v} is not finite"));
+            }
+        }
+        if restored.initialized == Some(true) {
+            let expected = self
+                .sample_index_from(restored.time)
+                .map_err(|e| e.message)?;
+            if self.samples_done != expected {
+                return Err(format!(
+                    "{} samples done, but t = {} s is {expected} samples of Ts = {} s after \
+                     the start",
+                    self.samples_done, restored.time, self.ts
+                ));
+            }
+        }
         Ok(())
     }
 }
@@ -514,17 +816,25 @@ impl Model for ControllerFmu {
             noise: [0.0; 3],
             scale: [0.0; 4],
             model_path: String::new(),
+            reference_file: String::new(),
+            preview: true,
+            disturbance_model: String::new(),
+            start_at_rest: false,
+            tau_start: [0.0; 2],
             inputs: [0.0; 4],
             tau: [0.0; 2],
             solve_time: 0.0,
             slack: 0.0,
             qp_status: 0,
             qp_iterations: 0,
+            reference_now: [0.0; 2],
             start_time: 0.0,
             samples_done: 0,
             pending: None,
             mpc_state: None,
             model_json: None,
+            reference_text: None,
+            reference_table: None,
             runtime: Runtime(None),
         })
     }
@@ -547,6 +857,22 @@ impl Model for ControllerFmu {
             (text, path.display().to_string())
         };
         let mpc = self.build(&json, &origin)?;
+        self.reference_table = None;
+        self.reference_text = if self.reference_file.is_empty() {
+            None
+        } else {
+            Some(read_reference_file(&self.reference_file)?)
+        };
+        if let Some(table) = self.table()? {
+            log.debug(&format!(
+                "reference_file `{}`: {} rows from t = {} s to {} s, preview {}",
+                self.reference_file,
+                table.times().len(),
+                table.times()[0],
+                table.times()[table.times().len() - 1],
+                if self.preview { "on" } else { "off" }
+            ));
+        }
         let settings = mpc.settings();
         let list = |v: &[f64]| v.iter().map(f64::to_string).collect::<Vec<_>>().join(", ");
         log.debug(&format!(
@@ -560,6 +886,7 @@ impl Model for ControllerFmu {
             list(&settings.output_scale),
         ));
         self.tau = [mpc.model().u0[0], mpc.model().u0[1]];
+        self.reference_now = [self.inputs[2], self.inputs[3]];
         self.mpc_state = Some(mpc.state().clone());
         self.runtime = Runtime(Some(Box::new(mpc)));
         self.model_json = Some(json);
@@ -567,6 +894,10 @@ impl Model for ControllerFmu {
         self.samples_done = 0;
         self.pending = None;
         Ok(())
+    }
+
+    fn check_restored(&self, restored: &RestoredState) -> Result<(), String> {
+        self.check_hidden_fields(restored)
     }
 
     fn update_outputs(&mut self, time: f64, log: &Logger) -> Result<(), FmuError> {
@@ -585,7 +916,7 @@ impl Model for ControllerFmu {
             self.samples_done += 1;
         }
         // Sample instants strictly inside (time, end); one at `end` is the next point's.
-        let inside = self.first_sample_from(end) - self.samples_done;
+        let inside = self.first_sample_from(end)? - self.samples_done;
         if inside == 0 {
             return Ok(());
         }

@@ -12,8 +12,9 @@
 //! the sizes the FMI 2.0 standard specifies. Functions whose only pointer is the
 //! instance are safe.
 
-use crate::instance::{self, Clock, Instance, Snapshot};
+use crate::instance::{self, Clock, Instance, Interface, Snapshot};
 use crate::logger::Logger;
+use crate::serialized_state;
 use crate::state::{Call, FmiState};
 use crate::sys;
 use crate::variables::{Causality, VarKind, VarType, Variability, Variable};
@@ -37,16 +38,22 @@ thread_local! {
 }
 
 /// The panic hook belongs to this library's copy of std (each cdylib has its own), so
-/// installing one affects only panics raised inside FMU calls; outside them it defers to
-/// the previous hook.
+/// it sees only panics raised by this library's code. Inside an FMU call it records the
+/// message for the host's logger; elsewhere (only possible when this crate is linked
+/// into a Rust program, e.g. a test) it prints what std's default hook prints.
+///
+/// The hook is a closure that captures nothing, so its `Box` is zero-sized and
+/// allocates nothing: std keeps the hook in a static of this library, and anything the
+/// hook owned on the heap would be lost when a host `dlclose`s the FMU. (Capturing the
+/// previous hook, as before, lost 16 bytes per load.)
 fn install_panic_hook() {
     PANIC_HOOK.call_once(|| {
-        let previous = panic::take_hook();
-        panic::set_hook(Box::new(move |info| {
+        panic::set_hook(Box::new(|info| {
             if CAPTURING.with(Cell::get) {
                 PANIC_MESSAGE.with(|m| *m.borrow_mut() = Some(info.to_string()));
             } else {
-                previous(info);
+                let thread = std::thread::current();
+                eprintln!("thread '{}' {info}", thread.name().unwrap_or("<unnamed>"));
             }
         }));
     });
@@ -85,7 +92,7 @@ fn with_instance<M: Model, T>(
 
 /// The one wrapper around every instance function: registry and state-machine checks,
 /// `catch_unwind`, error logging, "worst status wins".
-fn guarded<M: Model>(
+pub(crate) fn guarded<M: Model>(
     c: sys::fmi2Component,
     call: Call,
     f: impl FnOnce(&mut Instance<M>) -> Result<(), FmuError>,
@@ -102,9 +109,13 @@ fn run_guarded<M: Model>(
     inst.logger.begin_call();
     if !call.allowed_in(inst.state) {
         let message = format!(
-            "{} is not allowed in state {:?} (see the FMI 2.0 co-simulation state machine)",
+            "{} is not allowed in state {:?} (see the FMI 2.0 call sequence of {})",
             call.c_name(),
-            inst.state
+            inst.state,
+            match inst.interface {
+                Interface::CoSimulation => "Co-Simulation",
+                Interface::ModelExchange => "Model Exchange",
+            }
         );
         inst.logger.error(Status::Error, &message);
         inst.state = FmiState::Error;
@@ -138,7 +149,11 @@ fn run_guarded<M: Model>(
 }
 
 /// `&[T]` from a host array, NULL allowed only when `n == 0`.
-unsafe fn slice<'a, T>(ptr: *const T, n: usize, what: &str) -> Result<&'a [T], FmuError> {
+pub(crate) unsafe fn slice<'a, T>(
+    ptr: *const T,
+    n: usize,
+    what: &str,
+) -> Result<&'a [T], FmuError> {
     if n == 0 {
         return Ok(&[]);
     }
@@ -151,7 +166,11 @@ unsafe fn slice<'a, T>(ptr: *const T, n: usize, what: &str) -> Result<&'a [T], F
     Ok(unsafe { std::slice::from_raw_parts(ptr, n) })
 }
 
-unsafe fn slice_mut<'a, T>(ptr: *mut T, n: usize, what: &str) -> Result<&'a mut [T], FmuError> {
+pub(crate) unsafe fn slice_mut<'a, T>(
+    ptr: *mut T,
+    n: usize,
+    what: &str,
+) -> Result<&'a mut [T], FmuError> {
     if n == 0 {
         return Ok(&mut []);
     }
@@ -201,7 +220,8 @@ fn check_settable(var: &Variable, state: FmiState) -> Result<(), FmuError> {
     let ok = match (var.causality, var.variability) {
         (_, Variability::Constant) => false,
         (Causality::Input, _) => true,
-        (Causality::Parameter, Variability::Tunable) => true,
+        // Tunable: between steps, or at events in Model Exchange (not while integrating).
+        (Causality::Parameter, Variability::Tunable) => state != FmiState::ContinuousTimeMode,
         (Causality::Parameter, _) => before_init,
         (
             Causality::Output
@@ -257,9 +277,12 @@ fn check_real_value(var: &Variable, value: f64) -> Result<(), FmuError> {
     Ok(())
 }
 
-/// Let the model update feed-through outputs before a read (only while stepping).
+/// Let the model update feed-through outputs before a read (only after initialisation).
 fn refresh_outputs<M: Model>(inst: &mut Instance<M>) -> Result<(), FmuError> {
-    if inst.state == FmiState::StepComplete {
+    if matches!(
+        inst.state,
+        FmiState::StepComplete | FmiState::EventMode | FmiState::ContinuousTimeMode
+    ) {
         inst.model.update_outputs(inst.clock.now(), &inst.logger)?;
     }
     Ok(())
@@ -358,12 +381,18 @@ pub unsafe fn instantiate<M: Model>(
         if callbacks.is_none() {
             return fail("functions (fmi2CallbackFunctions) is NULL".into());
         }
-        if fmu_type != sys::fmi2Type_fmi2CoSimulation {
-            return fail(format!(
-                "fmuType {fmu_type} requested, but `{}` supports Co-Simulation only",
-                M::INFO.model_identifier
-            ));
-        }
+        let interface = match fmu_type {
+            sys::fmi2Type_fmi2CoSimulation => Interface::CoSimulation,
+            sys::fmi2Type_fmi2ModelExchange if M::INFO.declares_derivatives() => {
+                Interface::ModelExchange
+            }
+            _ => {
+                return fail(format!(
+                    "fmuType {fmu_type} requested, but `{}` supports Co-Simulation only",
+                    M::INFO.model_identifier
+                ))
+            }
+        };
         // SAFETY: checked for NULL inside.
         let guid = match unsafe { c_str(guid, "fmuGUID") } {
             Ok(g) => g,
@@ -410,6 +439,7 @@ pub unsafe fn instantiate<M: Model>(
             )
         ));
         Some(Box::new(Instance {
+            interface,
             logger,
             context,
             state: FmiState::Instantiated,
@@ -507,7 +537,10 @@ pub fn exit_initialization_mode<M: Model>(c: sys::fmi2Component) -> sys::fmi2Sta
     guarded::<M>(c, Call::ExitInitializationMode, |inst| {
         inst.model
             .exit_initialization_mode(&inst.context, inst.start_time, &inst.logger)?;
-        inst.state = FmiState::StepComplete;
+        inst.state = match inst.interface {
+            Interface::CoSimulation => FmiState::StepComplete,
+            Interface::ModelExchange => FmiState::EventMode,
+        };
         Ok(())
     })
 }
@@ -759,7 +792,7 @@ pub unsafe fn set_string<M: Model>(
 ///
 /// # Safety
 /// `ptr` is NULL or valid for reads and writes for `'a`.
-unsafe fn out<'a, T>(ptr: *mut T, what: &str) -> Result<&'a mut T, FmuError> {
+pub(crate) unsafe fn out<'a, T>(ptr: *mut T, what: &str) -> Result<&'a mut T, FmuError> {
     // SAFETY: the caller's contract.
     unsafe { ptr.as_mut() }.ok_or_else(|| FmuError::error(format!("{what} is NULL")))
 }
@@ -852,29 +885,6 @@ pub unsafe fn free_fmu_state<M: Model>(
     })
 }
 
-/// Serialised form: the GUID (so a state from another build is refused) and the
-/// snapshot, as MessagePack (every f64 bit-exact, ±∞ included).
-#[derive(serde::Serialize, serde::Deserialize)]
-#[serde(bound = "M: Model")]
-struct Serialized<M: Model> {
-    guid: String,
-    snapshot: Snapshot<M>,
-}
-
-fn serialize_snapshot<M: Model>(snapshot: &Snapshot<M>) -> Result<Vec<u8>, FmuError> {
-    #[derive(serde::Serialize)]
-    #[serde(bound = "M: Model")]
-    struct Borrowed<'a, M: Model> {
-        guid: String,
-        snapshot: &'a Snapshot<M>,
-    }
-    rmp_serde::to_vec_named(&Borrowed {
-        guid: M::INFO.guid(),
-        snapshot,
-    })
-    .map_err(|e| FmuError::error(format!("cannot serialise the FMU state: {e}")))
-}
-
 /// `fmi2SerializedFMUstateSize`.
 ///
 /// # Safety
@@ -887,7 +897,7 @@ pub unsafe fn serialized_fmu_state_size<M: Model>(
     guarded::<M>(c, Call::SerializedFmuStateSize, |inst| {
         // SAFETY: the module contract: `size` is NULL or a valid out-pointer.
         let size = unsafe { out(size, "size") }?;
-        *size = serialize_snapshot(owned_snapshot(inst, state)?)?.len();
+        *size = serialized_state::encode(owned_snapshot(inst, state)?)?.len();
         Ok(())
     })
 }
@@ -903,7 +913,7 @@ pub unsafe fn serialize_fmu_state<M: Model>(
     size: usize,
 ) -> sys::fmi2Status {
     guarded::<M>(c, Call::SerializeFmuState, |inst| {
-        let bytes = serialize_snapshot(owned_snapshot(inst, state)?)?;
+        let bytes = serialized_state::encode(owned_snapshot(inst, state)?)?;
         if size < bytes.len() {
             return Err(FmuError::error(format!(
                 "buffer of {size} bytes is too small for the {} bytes of the state \
@@ -933,16 +943,8 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
         let bytes = unsafe { slice(buffer.cast::<u8>(), size, "serializedState") }?;
         // SAFETY: the module contract: `state` is NULL or a valid out-pointer.
         let slot = unsafe { out(state, "FMUstate (the out-pointer)") }?;
-        let parsed: Serialized<M> = rmp_serde::from_slice(bytes)
-            .map_err(|e| FmuError::error(format!("serialised FMU state is not readable: {e}")))?;
-        let guid = M::INFO.guid();
-        if parsed.guid != guid {
-            return Err(FmuError::error(format!(
-                "serialised FMU state comes from GUID {}, this FMU is {guid}",
-                parsed.guid
-            )));
-        }
-        *slot = store_snapshot(inst, parsed.snapshot);
+        let snapshot = serialized_state::decode::<M>(bytes)?;
+        *slot = store_snapshot(inst, snapshot);
         Ok(())
     })
 }
@@ -950,8 +952,9 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
 // ---------------------------------------------------------------------------------------
 // Stepping.
 
-/// `fmi2DoStep`: checks the communication point against the FMU's own time (relative
-/// tolerance 1e-9), rejects `h <= 0` and steps past the stop time.
+/// `fmi2DoStep`: checks the communication point against the FMU's own time (within
+/// [`crate::instant_tolerance`]: relative to the time elapsed since the start, not to
+/// |t|), rejects `h <= 0` and steps past the stop time.
 pub fn do_step<M: Model>(
     c: sys::fmi2Component,
     current_communication_point: sys::fmi2Real,
@@ -967,7 +970,7 @@ pub fn do_step<M: Model>(
             )));
         }
         let now = inst.clock.now();
-        let tolerance = 1e-9 * now.abs().max(h).max(1.0);
+        let tolerance = crate::instant_tolerance(inst.start_time, now);
         if !(t - now).abs().le(&tolerance) {
             return Err(FmuError::error(format!(
                 "currentCommunicationPoint = {t} but the FMU is at t = {now}; \
@@ -975,7 +978,7 @@ pub fn do_step<M: Model>(
             )));
         }
         if let Some(stop) = inst.stop_time {
-            if now + h > stop + tolerance {
+            if now + h > stop + crate::instant_tolerance(inst.start_time, stop) {
                 return Err(FmuError::error(format!(
                     "a step of {h} from t = {now} goes past stopTime = {stop}"
                 )));

@@ -1,7 +1,8 @@
 //! The condensed MPC quadratic program and the controller object.
 
+use crate::active_set::{ActiveSetStatus, DualActiveSetQp};
 use crate::estimator::SteadyStateKalman;
-use crate::{MpcError, MpcSettings};
+use crate::{MpcError, MpcSettings, QpSolver};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -86,7 +87,10 @@ impl std::fmt::Display for QpStatus {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum MpcWarning {
-    #[error("QP not solved (status {status}, {iterations} iterations): last move held")]
+    #[error(
+        "QP not solved (status {status}, {iterations} iterations): last move held, kept within \
+         the hard input bounds (an input outside them moves back as fast as its rate bound allows)"
+    )]
     QpFailed { status: QpStatus, iterations: u32 },
     #[error("QP solved to reduced accuracy only (status {status})")]
     ReducedAccuracy { status: QpStatus },
@@ -101,12 +105,16 @@ pub struct MpcStep {
     pub u: Vec<f64>,
     /// Applied move `Δu[k] = u[k] − u[k−1]`.
     pub du: Vec<f64>,
-    /// QP outcome.
+    /// QP outcome (of the solver in `solver`).
     pub status: QpStatus,
-    /// Interior-point iterations.
+    /// The solver whose result this is: the active-set solver, or Clarabel when it was
+    /// selected or the active-set solver fell back to it.
+    pub solver: QpSolver,
+    /// Iterations of that solver (active set: rows added or dropped; Clarabel:
+    /// interior-point iterations).
     pub iterations: u32,
-    /// Wall time in seconds of `update_q`/`update_b` plus Clarabel's `solve` (of the
-    /// solver rebuild plus `solve` when `reuse_solver` is false).
+    /// Wall time in seconds of the QP solve (every solver tried; for Clarabel including
+    /// `update_q`/`update_b`, or the rebuild when `reuse_solver` is false).
     pub solve_time: f64,
     /// Slack `ε` of the soft output bounds (0 without soft bounds or on failure).
     pub slack: f64,
@@ -160,7 +168,47 @@ enum Row {
     Slack,
 }
 
-/// The condensed QP data (built once).
+/// What one QP solver returned: the solution `[Δu; ε']` in the solvers' variables.
+struct QpOutcome {
+    solver: QpSolver,
+    status: QpStatus,
+    iterations: u32,
+    x: Vec<f64>,
+}
+
+/// `b = constant + u_coef · u[k−1][u_index] + f_coef · f[f_index]` of one row.
+#[derive(Debug, Clone, Copy)]
+struct RowMap {
+    constant: f64,
+    u_coef: f64,
+    u_index: usize,
+    f_coef: f64,
+    f_index: usize,
+}
+
+impl RowMap {
+    fn of(row: Row, settings: &MpcSettings, ny: usize) -> RowMap {
+        let map = |constant, u_coef, u_index, f_coef, f_index| RowMap {
+            constant,
+            u_coef,
+            u_index,
+            f_coef,
+            f_index,
+        };
+        match row {
+            Row::UMax { i } => map(settings.u_max[i], -1.0, i, 0.0, 0),
+            Row::UMin { i } => map(-settings.u_min[i], 1.0, i, 0.0, 0),
+            Row::DuMax { i } => map(settings.du_max[i], 0.0, 0, 0.0, 0),
+            Row::DuMin { i } => map(-settings.du_min[i], 0.0, 0, 0.0, 0),
+            Row::YMax { t, i } => map(settings.y_max[i], 0.0, 0, -1.0, t * ny + i),
+            Row::YMin { t, i } => map(-settings.y_min[i], 0.0, 0, 1.0, t * ny + i),
+            Row::Slack => map(0.0, 0.0, 0, 0.0, 0),
+        }
+    }
+}
+
+/// The condensed QP data (built once, in O(Np): the prediction matrices by recursion,
+/// `H` from row-scaled `S`; no matrix of size (ny·Np)²).
 #[derive(Debug, Clone)]
 struct Condensed {
     /// `Φ`: free response to the state, (ny·Np) × (nx+ny), block i = Cₐ Aₐ^(i+1).
@@ -187,6 +235,8 @@ struct Condensed {
     /// 2 like the moves' instead of ~1e10 (beyond what equilibration can even out).
     slack_scale: f64,
     rows: Vec<Row>,
+    /// `b` of each row as an affine function of the last input and the free response.
+    row_maps: Vec<RowMap>,
     /// Constraint matrix (dense, converted to CSC for Clarabel).
     a: DMatrix<f64>,
 }
@@ -221,11 +271,26 @@ struct Condensed {
 /// only when `λ_min(H) < δ`; with MATLAB's default rate weight 0.1 nothing is added.
 /// See [`Mpc::hessian_regularization`].
 ///
+/// # Solvers
+/// [`MpcSettings::qp_solver`] selects the solver. The default is the dense dual
+/// active-set solver of [`crate::active_set`] on exactly the data Clarabel gets (`P`,
+/// `q`, `A`, `b` above): `P` is factorised once in [`Mpc::new`], each sample starts from
+/// the previous sample's active set. When it reaches `qp_max_iter` or reports a
+/// numerical problem, Clarabel solves the same sample (built on first use); an
+/// infeasible QP is a result, not a reason to fall back. [`MpcStep::solver`] tells which
+/// solver produced the step.
+///
 /// # Failure handling
-/// The QP status is checked every sample; unless Clarabel reports `Solved` or
+/// The QP status is checked every sample; unless the solver reports `Solved` or
 /// `AlmostSolved` (with a finite solution) the last move is held, and the step carries
-/// an [`MpcWarning`]. The applied move is finally projected onto the hard bounds
-/// (a move of at most the solver tolerance) so bounds hold exactly.
+/// an [`MpcWarning`]. Every applied move — solved or held — is finally projected onto the
+/// hard bounds (a move of at most the solver tolerance after a solve), so `u_min ≤ u ≤
+/// u_max` and `Δu_min ≤ Δu ≤ Δu_max` hold exactly. Where both cannot hold (the last input
+/// lies outside `[u_min, u_max]` by more than one rate step, e.g. a model whose `u0` is
+/// outside the bounds; the QP is then infeasible) the rate bound is kept and the input
+/// moves toward `[u_min, u_max]` as fast as it allows, with [`MpcWarning::QpFailed`],
+/// until it is back inside (an input so far out that a rate step is lost to rounding,
+/// e.g. `u0 = 1.7e308`, is set to the bound instead).
 pub struct Mpc {
     model: StateSpaceModel,
     settings: MpcSettings,
@@ -237,10 +302,15 @@ pub struct Mpc {
     a_csc: CscMatrix<f64>,
     cones: Vec<SupportedConeT<f64>>,
     solver: Option<DefaultSolver<f64>>,
+    /// The active-set solver (`None` with [`QpSolver::Clarabel`]).
+    active_set: Option<DualActiveSetQp>,
     state: MpcState,
     // Scratch vectors for the per-sample data.
     q_vec: Vec<f64>,
     b_vec: Vec<f64>,
+    free_response: DVector<f64>,
+    weighted_error: DVector<f64>,
+    linear_term: DVector<f64>,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -339,8 +409,11 @@ impl Condensed {
         for l in 0..nc {
             for i in l..np {
                 // y[k+i+1] sees Δu_l through s_(i+1−l).
-                let blk = s_free.view(((i - l) * ny, 0), (ny, nu)).clone_owned();
-                s.view_mut((i * ny, l * nu), (ny, nu)).copy_from(&blk);
+                for c in 0..nu {
+                    for o in 0..ny {
+                        s[(i * ny + o, l * nu + c)] = s_free[((i - l) * ny + o, c)];
+                    }
+                }
             }
         }
         // Weights act on scaled variables (MATLAB): W/s in engineering units.
@@ -358,7 +431,9 @@ impl Condensed {
 
         // H = SᵀQyS + Tᵀ(M⊗Qu)T + I⊗QΔu. Tᵀ D T for block lower-triangular ones T:
         // block (l, m) = Σ_{j ≥ max(l,m)} mult_j Qu.
-        let mut h = s.transpose() * DMatrix::from_diagonal(&qy) * &s;
+        // SᵀQyS with Qy diagonal: scale the rows of S (no (ny·Np)² matrix).
+        let qy_s = DMatrix::from_fn(ny * np, nz, |r, c| qy[r] * s[(r, c)]);
+        let mut h = s.tr_mul(&qy_s);
         for l in 0..nc {
             for m in 0..nc {
                 let w: f64 = mult[l.max(m)..].iter().sum();
@@ -438,6 +513,7 @@ impl Condensed {
             a_rows.push(r);
         }
         let a = DMatrix::from_fn(a_rows.len(), nvar, |r, c| a_rows[r][c]);
+        let row_maps = rows.iter().map(|&r| RowMap::of(r, settings, ny)).collect();
         Condensed {
             phi,
             s_free,
@@ -450,6 +526,7 @@ impl Condensed {
             objective_scale,
             slack_scale,
             rows,
+            row_maps,
             a,
         }
     }
@@ -534,11 +611,22 @@ impl Mpc {
                 reason: e.to_string(),
             })?;
         let nvar = qp.a.ncols();
+        let (np, nc) = (settings.prediction_horizon, settings.control_horizon);
         let mut p = &qp.h * (2.0 / qp.objective_scale);
         if nvar > qp.h.ncols() {
             p = p.resize(nvar, nvar, 0.0);
             p[(nvar - 1, nvar - 1)] = 2.0; // 2ρ/(σκ²) with κ = slack_scale
         }
+        let active_set = match settings.qp_solver {
+            QpSolver::ActiveSet => Some(
+                DualActiveSetQp::new(&p, &qp.a, settings.qp_max_iter).ok_or_else(|| {
+                    MpcError::Solver {
+                        reason: "the QP Hessian is not numerically positive definite".into(),
+                    }
+                })?,
+            ),
+            QpSolver::Clarabel => None,
+        };
         let p_csc = upper_csc(&p);
         let a_csc = sparse_csc(&qp.a);
         let m = qp.rows.len();
@@ -563,16 +651,23 @@ impl Mpc {
             a_csc,
             cones,
             solver: None,
+            active_set,
             state,
             q_vec: vec![0.0; nvar],
             b_vec: vec![0.0; m],
+            free_response: DVector::zeros(ny * np),
+            weighted_error: DVector::zeros(ny * np),
+            linear_term: DVector::zeros(nu * nc),
         };
-        // Build the solver once, on data of the nominal operating point.
-        let x0 = DVector::zeros(mpc.kalman.n());
-        let u0 = mpc.model.u0.clone();
-        let r0 = mpc.reference_stack(mpc.model.y0.as_slice());
-        mpc.fill_qp_data(&x0, &u0, &r0);
-        mpc.solver = Some(mpc.fresh_solver()?);
+        // Build Clarabel once, on data of the nominal operating point; as the active-set
+        // solver's fallback it is built on first use (its setup grows with Np).
+        if mpc.settings.qp_solver == QpSolver::Clarabel {
+            let x0 = DVector::zeros(mpc.kalman.n());
+            let u0 = mpc.model.u0.clone();
+            let r0 = mpc.reference_stack(mpc.model.y0.as_slice());
+            mpc.fill_qp_data(&x0, &u0, &r0);
+            mpc.solver = Some(mpc.fresh_solver()?);
+        }
         Ok(mpc)
     }
 
@@ -590,61 +685,50 @@ impl Mpc {
         })
     }
 
-    /// Per-sample QP data: fills `q_vec`, `b_vec`; returns the free response `f` and
-    /// the constant `c₀` of the cost.
-    fn fill_qp_data(
-        &mut self,
-        x: &DVector<f64>,
-        u_last: &DVector<f64>,
-        r: &DVector<f64>,
-    ) -> (DVector<f64>, f64, DVector<f64>) {
+    /// Per-sample QP data: fills `q_vec`, `b_vec`, the free response `f` (`free_response`)
+    /// and the linear term `g` (`linear_term`); returns the constant `c₀` of the cost.
+    /// Work O(Np·ny·(nx + ny + nu·Nu)) plus one multiply-add per constraint row; no
+    /// allocation beyond one vector of length nu.
+    fn fill_qp_data(&mut self, x: &DVector<f64>, u_last: &DVector<f64>, r: &DVector<f64>) -> f64 {
         debug_assert_eq!(r.len(), self.model.ny() * self.settings.prediction_horizon);
         let (nu, ny) = (self.model.nu(), self.model.ny());
-        let np = self.settings.prediction_horizon;
         let nc = self.settings.control_horizon;
         let qp = &self.qp;
-        let mut f = &qp.phi * x + &qp.s_free * (u_last - &self.model.u0);
-        for t in 0..np {
-            for i in 0..ny {
-                f[t * ny + i] += self.model.y0[i];
+        let f = &mut self.free_response;
+        f.gemv(1.0, &qp.phi, x, 0.0);
+        f.gemv(1.0, &qp.s_free, &(u_last - &self.model.u0), 1.0);
+        let y0 = self.model.y0.as_slice();
+        for block in f.as_mut_slice().chunks_exact_mut(ny) {
+            for (v, o) in block.iter_mut().zip(y0) {
+                *v += o;
             }
         }
-        let mut e = f.clone();
-        for t in 0..np {
-            for i in 0..ny {
-                e[t * ny + i] -= r[t * ny + i];
-            }
+        // Weighted tracking error Qy (f − R) and its share of c₀.
+        let mut c0 = 0.0;
+        for (k, qe) in self.weighted_error.iter_mut().enumerate() {
+            let e = f[k] - r[k];
+            *qe = qp.qy[k] * e;
+            c0 += e * *qe;
         }
-        let qe = e.component_mul(&qp.qy);
-        let mut g = qp.s.tr_mul(&qe);
-        let du_t = u_last - &self.u_target;
-        let qu = &qp.qu;
-        let mut c0 = e.dot(&qe);
+        let g = &mut self.linear_term;
+        g.gemv_tr(1.0, &qp.s, &self.weighted_error, 0.0);
         let total_mult: f64 = qp.mult.iter().sum();
         for i in 0..nu {
-            c0 += total_mult * qu[i] * du_t[i] * du_t[i];
-        }
-        for l in 0..nc {
-            let w: f64 = qp.mult[l..].iter().sum();
-            for i in 0..nu {
-                g[l * nu + i] += w * qu[i] * du_t[i];
+            let du_t = u_last[i] - self.u_target[i];
+            c0 += total_mult * qp.qu[i] * du_t * du_t;
+            let mut w = total_mult;
+            for l in 0..nc {
+                g[l * nu + i] += w * qp.qu[i] * du_t;
+                w -= qp.mult[l];
             }
         }
-        for (k, v) in g.iter().enumerate() {
-            self.q_vec[k] = 2.0 * v / qp.objective_scale;
+        for (q, v) in self.q_vec.iter_mut().zip(g.iter()) {
+            *q = 2.0 * v / qp.objective_scale;
         }
-        for (row, b) in qp.rows.iter().zip(self.b_vec.iter_mut()) {
-            *b = match *row {
-                Row::UMax { i } => self.settings.u_max[i] - u_last[i],
-                Row::UMin { i } => u_last[i] - self.settings.u_min[i],
-                Row::DuMax { i } => self.settings.du_max[i],
-                Row::DuMin { i } => -self.settings.du_min[i],
-                Row::YMax { t, i } => self.settings.y_max[i] - f[t * ny + i],
-                Row::YMin { t, i } => f[t * ny + i] - self.settings.y_min[i],
-                Row::Slack => 0.0,
-            };
+        for (b, m) in self.b_vec.iter_mut().zip(&qp.row_maps) {
+            *b = m.constant + m.u_coef * u_last[m.u_index] + m.f_coef * f[m.f_index];
         }
-        (f, c0, g)
+        c0
     }
 
     /// One controller sample: measurement update of the estimator with the measured
@@ -732,103 +816,101 @@ impl Mpc {
         let ny = self.model.ny();
         let rows = reference.len() / ny;
         let np = self.settings.prediction_horizon;
-        DVector::from_fn(ny * np, |k, _| {
-            let row = (k / ny).min(rows - 1);
-            reference[row * ny + k % ny]
-        })
+        let mut stacked = Vec::with_capacity(ny * np);
+        for t in 0..np {
+            let row = t.min(rows - 1);
+            stacked.extend_from_slice(&reference[row * ny..row * ny + ny]);
+        }
+        DVector::from_vec(stacked)
     }
 
     fn solve_move(&mut self, x: &DVector<f64>, u_last: &DVector<f64>, r: &DVector<f64>) -> MpcStep {
         let nu = self.model.nu();
         let nz = nu * self.settings.control_horizon;
-        let (_f, c0, g) = self.fill_qp_data(x, u_last, r);
-        let hold = |status, iterations, solve_time, warning| MpcStep {
-            u: u_last.iter().copied().collect(),
-            du: vec![0.0; nu],
+        let c0 = self.fill_qp_data(x, u_last, r);
+        let t0 = Instant::now();
+        let mut outcome = None;
+        if let Some(qp) = self.active_set.as_mut() {
+            let (status, iterations) =
+                qp.solve(&self.q_vec, &self.b_vec, self.settings.reuse_solver);
+            let status = match status {
+                ActiveSetStatus::Solved => Some(QpStatus::Solved),
+                ActiveSetStatus::PrimalInfeasible => Some(QpStatus::PrimalInfeasible),
+                // Trouble: Clarabel decides.
+                ActiveSetStatus::MaxIterations | ActiveSetStatus::NumericalError => None,
+            };
+            if let Some(status) = status {
+                outcome = Some(QpOutcome {
+                    solver: QpSolver::ActiveSet,
+                    status,
+                    iterations,
+                    x: qp.solution().to_vec(),
+                });
+            }
+        }
+        let outcome = match outcome {
+            Some(o) => Ok(o),
+            None => self.solve_clarabel(),
+        };
+        let solve_time = t0.elapsed().as_secs_f64();
+        let hold = |status, iterations, solver, warning| {
+            let (u, du) = self.move_within_bounds(u_last, &vec![0.0; nu]);
+            MpcStep {
+                u,
+                du,
+                status,
+                solver,
+                iterations,
+                solve_time,
+                slack: 0.0,
+                cost: f64::NAN,
+                warning: Some(warning),
+                x_filtered: x.iter().copied().collect(),
+            }
+        };
+        let outcome = match outcome {
+            Ok(o) => o,
+            Err(reason) => {
+                return hold(
+                    QpStatus::Other,
+                    0,
+                    QpSolver::Clarabel,
+                    MpcWarning::SolverRebuild { reason },
+                )
+            }
+        };
+        let QpOutcome {
+            solver,
             status,
             iterations,
-            solve_time,
-            slack: 0.0,
-            cost: f64::NAN,
-            warning: Some(warning),
-            x_filtered: x.iter().copied().collect(),
-        };
-
-        let t0 = Instant::now();
-        if !self.settings.reuse_solver || self.solver.is_none() {
-            match self.fresh_solver() {
-                Ok(s) => self.solver = Some(s),
-                Err(e) => {
-                    self.solver = None;
-                    let reason = e.to_string();
-                    return hold(
-                        QpStatus::Other,
-                        0,
-                        t0.elapsed().as_secs_f64(),
-                        MpcWarning::SolverRebuild { reason },
-                    );
-                }
-            }
-        } else if let Some(solver) = self.solver.as_mut() {
-            // Both updates are accepted by construction (presolve off, zeros kept,
-            // same lengths); a failure would leave stale data, so rebuild instead.
-            let ok = solver.update_q(&self.q_vec).is_ok() && solver.update_b(&self.b_vec).is_ok();
-            if !ok {
-                self.solver = None;
-                return self.solve_move(x, u_last, r);
-            }
-        }
-        let Some(solver) = self.solver.as_mut() else {
-            return hold(
-                QpStatus::Other,
-                0,
-                0.0,
-                MpcWarning::SolverRebuild {
-                    reason: "no solver".into(),
-                },
-            );
-        };
-        solver.solve();
-        let solve_time = t0.elapsed().as_secs_f64();
-        let sol = &solver.solution;
-        let mut status = QpStatus::from_clarabel(sol.status);
-        let iterations = sol.iterations;
-        if status.is_solved() && sol.x.iter().any(|v| !v.is_finite()) {
-            status = QpStatus::NonFiniteSolution;
-        }
+            x: sol,
+        } = outcome;
         if !status.is_solved() {
             return hold(
                 status,
                 iterations,
-                solve_time,
+                solver,
                 MpcWarning::QpFailed { status, iterations },
             );
         }
-        let z = DVector::from_column_slice(&sol.x[..nz]);
-        let slack = if sol.x.len() > nz {
-            sol.x[nz].max(0.0) / self.qp.slack_scale
+        let z = DVector::from_column_slice(&sol[..nz]);
+        let slack = if sol.len() > nz {
+            sol[nz].max(0.0) / self.qp.slack_scale
         } else {
             0.0
         };
         let cost = z.dot(&(&self.qp.h * &z))
-            + 2.0 * g.dot(&z)
+            + 2.0 * self.linear_term.dot(&z)
             + c0
             + self.settings.ecr_weight * slack * slack;
         // Project the first move onto the hard bounds (removes solver-tolerance
         // violations; the set is non-empty whenever the QP was feasible).
-        let mut du = vec![0.0; nu];
-        let mut u = vec![0.0; nu];
-        for i in 0..nu {
-            let s = &self.settings;
-            let lo = s.du_min[i].max(s.u_min[i] - u_last[i]);
-            let hi = s.du_max[i].min(s.u_max[i] - u_last[i]);
-            du[i] = if lo <= hi { z[i].clamp(lo, hi) } else { z[i] };
-            u[i] = u_last[i] + du[i];
-        }
+        let (u, du) = self.move_within_bounds(u_last, &sol[..nu]);
         MpcStep {
             u,
             du,
             status,
+            solver,
             iterations,
             solve_time,
             slack,
@@ -837,6 +919,77 @@ impl Mpc {
                 .then_some(MpcWarning::ReducedAccuracy { status }),
             x_filtered: x.iter().copied().collect(),
         }
+    }
+
+    /// Clarabel on the current `q_vec`/`b_vec` (reused, or rebuilt when `reuse_solver` is
+    /// false, when there is none yet, or when an update is refused). `Err`: the rebuild
+    /// failed.
+    fn solve_clarabel(&mut self) -> Result<QpOutcome, String> {
+        let reuse = self.settings.reuse_solver;
+        if let (true, Some(solver)) = (reuse, self.solver.as_mut()) {
+            // Both updates are accepted by construction (presolve off, zeros kept,
+            // same lengths); a failure would leave stale data, so rebuild instead.
+            let ok = solver.update_q(&self.q_vec).is_ok() && solver.update_b(&self.b_vec).is_ok();
+            if !ok {
+                self.solver = None;
+            }
+        } else {
+            self.solver = None;
+        }
+        if self.solver.is_none() {
+            self.solver = Some(self.fresh_solver().map_err(|e| e.to_string())?);
+        }
+        let Some(solver) = self.solver.as_mut() else {
+            return Err("no solver".into());
+        };
+        solver.solve();
+        let sol = &solver.solution;
+        let mut status = QpStatus::from_clarabel(sol.status);
+        if status.is_solved() && sol.x.iter().any(|v| !v.is_finite()) {
+            status = QpStatus::NonFiniteSolution;
+        }
+        Ok(QpOutcome {
+            solver: QpSolver::Clarabel,
+            status,
+            iterations: sol.iterations,
+            x: sol.x.clone(),
+        })
+    }
+
+    /// The input `u = u[k−1] + Δu` closest to the wanted move that honours the hard
+    /// bounds: `u` is clamped to `[u_min, u_max] ∩ [u[k−1] + Δu_min, u[k−1] + Δu_max]`.
+    /// When that set is empty (the last input lies outside `[u_min, u_max]` farther than
+    /// one rate step, so the QP was infeasible) the rate bound wins: the input moves
+    /// toward `[u_min, u_max]` by the largest step the rate bound allows, and reaches it
+    /// as fast as possible (unless the step is lost to rounding, `u[k−1] + Δu_min ==
+    /// u[k−1]`: then nothing could ever bring the input back and it is set to the bound).
+    /// A held move (`Δu = 0` wanted) is thereby the last input projected onto the bounds. Returns `(u, Δu)`, `Δu = u − u[k−1]` as applied.
+    fn move_within_bounds(&self, u_last: &DVector<f64>, du_wanted: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let s = &self.settings;
+        let mut u = vec![0.0; u_last.len()];
+        for i in 0..u.len() {
+            let reach_lo = u_last[i] + s.du_min[i];
+            let reach_hi = u_last[i] + s.du_max[i];
+            let lo = s.u_min[i].max(reach_lo);
+            let hi = s.u_max[i].min(reach_hi);
+            u[i] = if lo <= hi {
+                (u_last[i] + du_wanted[i]).clamp(lo, hi)
+            } else if u_last[i] > s.u_max[i] {
+                // A rate step lost to rounding (|u| beyond 2⁵³ rate steps) can never
+                // bring the input back: then the input bound wins.
+                if reach_lo < u_last[i] {
+                    reach_lo
+                } else {
+                    s.u_max[i]
+                }
+            } else if reach_hi > u_last[i] {
+                reach_hi
+            } else {
+                s.u_min[i]
+            };
+        }
+        let du = u.iter().zip(u_last.iter()).map(|(a, b)| a - b).collect();
+        (u, du)
     }
 
     /// Let `samples` sample instants pass with no new measurement and the last move held
@@ -878,6 +1031,48 @@ impl Mpc {
         }
         self.state.x_predicted = x.iter().copied().collect();
         self.state.steps = self.state.steps.saturating_add(samples);
+        Ok(())
+    }
+
+    /// Start from rest: the last move becomes `u_last` (absolute) and the estimate the
+    /// model's steady state under it that best explains the measured outputs `measured_y`
+    /// — the least-squares solution of `(I − Aₐ) x = Bₐ (u_last − u0)`,
+    /// `Cₐ x = y − y0`. With input disturbances (and no plant zero at z = 1) the solution
+    /// is exact: the disturbance estimate is the torque the model lacks to hold the arm
+    /// where it is, so a controller started far from its operating point (the arm hanging
+    /// below a model identified at the top) does not kick. MATLAB's default is the
+    /// nominal state ([`Mpc::reset`]), which starts as if the plant were at `y0` under
+    /// `u0`. Errors (nothing changes) on wrong lengths, non-finite values or a
+    /// non-finite solution.
+    pub fn start_at_rest(&mut self, measured_y: &[f64], u_last: &[f64]) -> Result<(), MpcError> {
+        let (nu, ny, n) = (self.model.nu(), self.model.ny(), self.kalman.n());
+        let y = check_vec("measured_y", measured_y, &self.model.outputs, ny)?;
+        let u = check_vec("u_last", u_last, &self.model.inputs, nu)?;
+        let mut lhs = DMatrix::zeros(n + ny, n);
+        lhs.view_mut((0, 0), (n, n))
+            .copy_from(&(DMatrix::identity(n, n) - &self.kalman.a));
+        lhs.view_mut((n, 0), (ny, n)).copy_from(&self.kalman.c);
+        let mut rhs = DVector::zeros(n + ny);
+        rhs.rows_mut(0, n)
+            .copy_from(&(&self.kalman.b * (&u - &self.model.u0)));
+        rhs.rows_mut(n, ny).copy_from(&(y - &self.model.y0));
+        let svd = lhs.svd(true, true);
+        let tolerance = f64::EPSILON * (n + ny) as f64 * svd.singular_values.max();
+        let x = svd
+            .solve(&rhs, tolerance)
+            .map_err(|e| MpcError::InvalidState {
+                reason: format!("steady state at rest: {e}"),
+            })?;
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(MpcError::InvalidState {
+                reason: "the steady state at rest is not finite".into(),
+            });
+        }
+        self.state = MpcState {
+            x_predicted: x.iter().copied().collect(),
+            u_last: u.iter().copied().collect(),
+            steps: self.state.steps,
+        };
         Ok(())
     }
 

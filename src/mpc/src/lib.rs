@@ -48,14 +48,19 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod active_set;
 mod controller;
 pub mod dare;
 pub mod estimator;
+pub mod reference;
 mod settings;
 
 pub use controller::{Mpc, MpcState, MpcStep, MpcWarning, QpStatus};
 pub use estimator::SteadyStateKalman;
-pub use settings::{EstimatorSettings, MpcSettings};
+pub use reference::{ReferenceError, ReferenceTable};
+pub use settings::{
+    DisturbanceModel, EstimatorSettings, MpcSettings, QpSolver, DEFAULT_MEMORY_BUDGET_BYTES,
+};
 
 /// Everything that can go wrong building or running an [`Mpc`].
 #[derive(Debug, thiserror::Error)]

@@ -4,6 +4,37 @@ use crate::MpcError;
 
 const TOL_ENV: f64 = 1e-10;
 
+/// Where the estimator's integrated disturbances act (see [`crate::estimator`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DisturbanceModel {
+    /// An integrated white-noise disturbance added to each measured output: MATLAB's
+    /// default. Right for a constant output offset (sensor bias, model gain error on a
+    /// stable plant).
+    #[default]
+    Output,
+    /// An integrated white-noise disturbance added to each manipulated variable
+    /// (MATLAB's `setindist`, requires as many inputs as outputs here): right for a load
+    /// torque — a gravity or friction torque the model does not know — on a plant with
+    /// integrating or lightly damped modes, where a constant torque error makes the
+    /// output error grow and an output integrator can only follow it with a lag.
+    Input,
+}
+
+/// Which QP solver computes the move (see [`crate::Mpc`]).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
+pub enum QpSolver {
+    /// The dense dual active-set solver of [`crate::active_set`] (Goldfarb–Idnani, Hessian
+    /// factorised once, warm-started from the previous sample's active set), with
+    /// Clarabel as the fallback when it reaches `qp_max_iter` or reports a numerical
+    /// problem. The default.
+    #[default]
+    ActiveSet,
+    /// Clarabel's interior-point method only (built once, `q` and `b` updated per sample).
+    Clarabel,
+}
+
 /// Noise model of the default state estimator (see [`crate::estimator`]).
 ///
 /// All three are variances of mutually uncorrelated, zero-mean white noise in *scaled*
@@ -21,6 +52,8 @@ pub struct EstimatorSettings {
     pub disturbance_noise_variance: f64,
     /// Variance of the white measurement noise on each scaled measured output. Default 1.
     pub measurement_noise_variance: f64,
+    /// Where the integrated disturbances act. Default: on the outputs (MATLAB's).
+    pub disturbance_model: DisturbanceModel,
 }
 
 impl Default for EstimatorSettings {
@@ -29,6 +62,7 @@ impl Default for EstimatorSettings {
             input_noise_variance: 1.0,
             disturbance_noise_variance: 1.0,
             measurement_noise_variance: 1.0,
+            disturbance_model: DisturbanceModel::Output,
         }
     }
 }
@@ -85,17 +119,22 @@ pub struct MpcSettings {
     pub ecr_weight: f64,
     /// Noise model of the default Kalman estimator.
     pub estimator: EstimatorSettings,
-    /// Clarabel iteration limit per sample. Default 200 (Clarabel's).
+    /// QP solver. Default [`QpSolver::ActiveSet`] (Clarabel as its fallback).
+    pub qp_solver: QpSolver,
+    /// Iteration limit per sample of each QP solver (active-set iterations: rows added or
+    /// dropped; Clarabel: interior-point iterations). Default 200 (Clarabel's).
     pub qp_max_iter: u32,
     /// Clarabel's absolute and relative duality-gap and feasibility tolerances
     /// (`tol_gap_abs`, `tol_gap_rel`, `tol_feas`). Default 1e-10 (Clarabel's own 1e-8
-    /// leaves moves ~1e-3 N·m apart between equivalent solves of this flat QP).
+    /// leaves moves ~1e-3 N·m apart between equivalent solves of this flat QP). The
+    /// active-set solver is exact up to rounding and ignores this.
     pub qp_tolerance: f64,
     /// Clarabel wall-time limit per sample in seconds (`f64::INFINITY`: none). Default ∞.
     pub qp_time_limit: f64,
     /// Reuse the Clarabel solver built at construction and only update `q`/`b` per
-    /// sample (default `true`). `false` builds a fresh solver every sample: slower,
-    /// provided for verification.
+    /// sample, and warm-start the active-set solver from the previous sample's active set
+    /// (default `true`). `false` builds a fresh Clarabel solver every sample and starts
+    /// the active-set solver cold: slower, provided for verification.
     pub reuse_solver: bool,
 }
 
@@ -121,6 +160,7 @@ impl MpcSettings {
             y_max: vec![f64::INFINITY; ny],
             ecr_weight: 1e5,
             estimator: EstimatorSettings::default(),
+            qp_solver: QpSolver::default(),
             qp_max_iter: 200,
             qp_tolerance: TOL_ENV,
             qp_time_limit: f64::INFINITY,
@@ -289,5 +329,91 @@ impl MpcSettings {
             }
         }
         Ok(())
+    }
+}
+
+/// Memory budget of one controller: [`MpcSettings::check_memory_budget`] refuses
+/// settings whose [`MpcSettings::memory_estimate`] exceeds it (the MPC FMU applies it
+/// at `fmi2ExitInitializationMode` and to every deserialized state). 256 MiB holds the
+/// paper's Np = 100, Nu = 5 (estimated 1 MB on the arm's model with torque bounds)
+/// about 250 times over, Np up to about 1,800 with Nu = 5, or Np = Nu up to about 385;
+/// it keeps a host from being aborted by an allocation that cannot succeed (an
+/// out-of-memory abort is not a panic: nothing can catch it).
+pub const DEFAULT_MEMORY_BUDGET_BYTES: u64 = 256 << 20;
+
+impl MpcSettings {
+    /// An upper estimate of the heap bytes [`crate::Mpc::new`] needs at its peak for a
+    /// model with `nx` states, `nu` inputs and `ny` outputs, computed from the sizes
+    /// alone before anything is allocated (`None` only if it does not fit in a `u64`).
+    ///
+    /// It counts, in f64 (8 bytes; sparse entries 16 with their row index): the
+    /// condensed prediction matrices Φ (ny·Np × (nx+ny)), the step responses and the
+    /// dynamic matrix S (ny·Np × nu·Nu); the dense ny·Np square the output weights are
+    /// applied through while forming the Hessian H = SᵀQS, twice (the matrix product
+    /// packs a copy), and the products; H and the
+    /// copies its symmetrisation and eigenvalues take (6·(nu·Nu)²); the constraint rows
+    /// (dense, twice, and their sparse copies); and Clarabel's copies of P and A, its
+    /// KKT matrix and a dense bound on its LDLᵀ factor ((nvar + rows)² / 2 entries).
+    /// `tests/memory_budget.rs` checks it against the peak measured by a counting
+    /// allocator.
+    pub fn memory_estimate(&self, nx: usize, nu: usize, ny: usize) -> Option<u64> {
+        let (nx, nu, ny) = (nx as u128, nu as u128, ny as u128);
+        let np = self.prediction_horizon as u128;
+        let nc = self.control_horizon as u128;
+        let finite = |v: &[f64]| v.iter().filter(|x| x.is_finite()).count() as u128;
+        let soft = u128::from(self.has_output_bounds());
+        let p = ny * np; // stacked outputs
+        let nz = nu * nc; // moves
+        let nvar = nz + soft;
+        let hard_rows = nc
+            * (finite(&self.u_min)
+                + finite(&self.u_max)
+                + finite(&self.du_min)
+                + finite(&self.du_max));
+        let soft_rows = soft * (np * (finite(&self.y_min) + finite(&self.y_max)) + 1);
+        let m = hard_rows + soft_rows;
+        let kkt = nvar + m;
+        let dense = p * (nx + ny + nu + nz + 1) // Φ, step responses, S, Q_y
+            + 2 * p * p + 2 * p * nz // diag(Q_y), its packed copy in the product SᵀQS
+            + 6 * nz * nz // H, its symmetrisation, the eigenvalue copy and workspace
+            + 2 * m * nvar // constraint rows (row vectors and the dense matrix)
+            + nvar * nvar; // P before conversion
+        let sparse = nvar * (nvar + 1) / 2 + m * nvar; // P (upper) and A in CSC
+        let clarabel = 2 * sparse + (nvar * (nvar + 1) / 2 + m * nvar + kkt) + kkt * kkt / 2;
+        let counted = 8 * dense + 16 * (sparse + clarabel) + 64 * (kkt + p) + (1 << 16);
+        // A quarter more for what the count does not itemise (vector headers, solver
+        // scratch); the measured peak stays below the count alone.
+        let bytes = counted + counted / 4;
+        u64::try_from(bytes).ok()
+    }
+
+    /// Refuse settings whose [`MpcSettings::memory_estimate`] exceeds `budget` bytes,
+    /// naming the sizes and the figure, before anything is allocated.
+    pub fn check_memory_budget(
+        &self,
+        nx: usize,
+        nu: usize,
+        ny: usize,
+        budget: u64,
+    ) -> Result<(), MpcError> {
+        let estimate = self.memory_estimate(nx, nu, ny);
+        if estimate.is_some_and(|b| b <= budget) {
+            return Ok(());
+        }
+        let needs = estimate.map_or_else(
+            || "more than 2^64 bytes".to_string(),
+            |b| format!("about {:.1} MiB", b as f64 / (1 << 20) as f64),
+        );
+        Err(MpcError::InvalidSettings {
+            field: "prediction_horizon",
+            reason: format!(
+                "Np = {}, Nu = {} on a model with {nx} states, {nu} inputs and {ny} outputs \
+                 needs {needs} for the condensed QP, more than the budget of {:.0} MiB; \
+                 use shorter horizons",
+                self.prediction_horizon,
+                self.control_horizon,
+                budget as f64 / (1 << 20) as f64
+            ),
+        })
     }
 }

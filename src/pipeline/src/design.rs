@@ -10,6 +10,8 @@ use twolink_cosim::Value;
 pub const TS: f64 = 0.05;
 /// The paper's set-point.
 pub const Q_SET: [f64; 2] = [-FRAC_PI_2, FRAC_PI_2];
+/// The hanging pose: both links straight down (the arm's stable equilibrium, G = 0).
+pub const Q_HANGING: [f64; 2] = [-FRAC_PI_2, 0.0];
 /// Start pose of the set-point task: link 2 0.3 rad below horizontal, at rest.
 pub const Q_START: [f64; 2] = [-FRAC_PI_2, FRAC_PI_2 - 0.3];
 /// PD stabiliser of the identification experiment (N·m/rad, N·m·s/rad).
@@ -31,6 +33,19 @@ pub const TRAJECTORY_SECONDS: f64 = 20.0;
 /// Task-space circle: radius (m) and period (s).
 pub const CIRCLE_RADIUS: f64 = 0.15;
 pub const CIRCLE_PERIOD: f64 = 10.0;
+/// Swing-up from the hanging pose to q*: duration of the minimum-jerk path (s) and of
+/// the run (s).
+pub const SWING_UP_SECONDS: f64 = 5.0;
+pub const SWING_UP_RUN_SECONDS: f64 = 15.0;
+/// Straight tip line from the tip of q*, (1, −1) m, to `LINE_END` (m) at `LINE_SPEED`
+/// (m/s): 0.5 m in 5 s, a welding pass; the run lasts `LINE_RUN_SECONDS`.
+pub const LINE_END: (f64, f64) = (1.3, -0.6);
+pub const LINE_SPEED: f64 = 0.1;
+pub const LINE_RUN_SECONDS: f64 = 10.0;
+/// Control horizon of the trajectory-tracking tuning ([`MpcSettings::tracking`]).
+pub const TRACKING_NU: i32 = 40;
+/// The last seconds of a tracking run over which "holds the final pose" is judged.
+pub const HOLD_SECONDS: f64 = 2.0;
 /// Where the physics model is linearised: `PHYSICS_TILT` rad below q* on joint 2. At q*
 /// itself joint 2 has zero stiffness, the linearisation has a pole exactly at z = 1, and
 /// with MATLAB's default output-disturbance integrators the estimator model is not
@@ -76,6 +91,11 @@ pub struct MpcSettings {
     pub torque_bound: [f64; 2],
     /// Hard bound on the torque change per sample (N·m).
     pub rate_bound: [f64; 2],
+    /// Estimator: measurement and disturbance noise variances (scaled units) and where
+    /// the integrated disturbances act (`"output"`, MATLAB's default, or `"input"`).
+    pub measurement_noise: f64,
+    pub disturbance_noise: f64,
+    pub disturbance_model: &'static str,
 }
 
 impl MpcSettings {
@@ -91,6 +111,36 @@ impl MpcSettings {
             rate_weight: [RATE_WEIGHT; 2],
             torque_bound: [U_MAX; 2],
             rate_bound: [DU_MAX; 2],
+            measurement_noise: 1.0,
+            disturbance_noise: 1.0,
+            disturbance_model: "output",
+        }
+    }
+
+    /// The trajectory-tracking tuning (same horizon, weights and bounds as
+    /// [`MpcSettings::paper`]), used with and without preview alike:
+    /// * `Nu = 40` (moves over the first 2 s of the 5 s horizon): with move blocking the
+    ///   input is held from move Nu to the end of the horizon, and a previewed reference
+    ///   that moves over the horizon pulls that held move towards its average. Circle,
+    ///   order-4 model, RMS error q1 / q2 with preview against held: Nu = 5: 0.054 /
+    ///   0.069 rad against 0.009 / 0.025 (preview worse than none); Nu = 20: 0.0018 /
+    ///   0.0034 against 0.011 / 0.019 (6×); Nu = 40: 0.00044 / 0.00093 against 0.012 /
+    ///   0.020 (22×). With the active-set QP the 80-variable problem costs little more
+    ///   than the paper's 10. (`twolink reference circle --out c.csv`, then `twolink
+    ///   simulate --mpc FMU --steps 400` with the settings of
+    ///   [`crate::tracking`]'s runs and `mpc.Nu` varied.)
+    /// * input disturbances (a load torque per joint): along a path the model's error is
+    ///   mostly a gravity torque it does not know; output integrators follow it only with
+    ///   a lag, and from the hanging pose the loop stalls at q2 ≈ 1.06 rad;
+    /// * a fast estimator (measurement noise 1e-4, disturbance noise 100): the disturbance
+    ///   changes along the path.
+    pub fn tracking() -> Self {
+        MpcSettings {
+            nu: TRACKING_NU,
+            measurement_noise: 1e-4,
+            disturbance_noise: 100.0,
+            disturbance_model: "input",
+            ..MpcSettings::paper()
         }
     }
 
@@ -111,6 +161,12 @@ impl MpcSettings {
             v.push((format!("tau{n}_max"), real(self.torque_bound[j])));
             v.push((format!("dtau{n}_max"), real(self.rate_bound[j])));
         }
+        v.push(("measurement_noise_var".into(), real(self.measurement_noise)));
+        v.push(("disturbance_noise_var".into(), real(self.disturbance_noise)));
+        v.push((
+            "disturbance_model".into(),
+            Setting::Value(Value::String(self.disturbance_model.into())),
+        ));
         v
     }
 }
