@@ -1,7 +1,7 @@
 //! Issue 12, command-line side: every case a hostile user tried on `twolink identify`
 //! and `twolink simulate`, each as a regression test. Each command runs under a
 //! deadline (a hang fails the test instead of blocking the suite) with stderr to a file
-//! (so a flood of messages is measured, not buffered). Limits: docs/reliability-cli.md.
+//! (so a flood of messages is measured, not buffered). Limits: docs/reliability.md ("Command-line tools").
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
