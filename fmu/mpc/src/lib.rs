@@ -783,7 +783,13 @@ impl ControllerFmu {
             let expected = self
                 .sample_index_from(restored.time)
                 .map_err(|e| e.message)?;
-            if self.samples_done != expected {
+            // A step shorter than the instant tolerance after a committed sample ends at
+            // the same instant as that sample: do_step has counted it (`first_sample_from`
+            // never goes below samples_done), the time has not passed it.
+            let (offset, tolerance) = self.offset_and_tolerance(restored.time);
+            let just_committed = self.samples_done == expected + 1
+                && (offset - self.sample_offset(expected)).abs() <= tolerance;
+            if self.samples_done != expected && !just_committed {
                 return Err(format!(
                     "{} samples done, but t = {} s is {expected} samples of Ts = {} s after \
                      the start",
