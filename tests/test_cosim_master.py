@@ -85,11 +85,12 @@ def test_fmu_error_stops_cleanly_with_the_fmus_log(twolink_bin, plant_fmu, tmp_p
     assert "fmi2ExitInitializationMode" in r.stderr and "m1" in r.stderr, r.stderr
     assert not out.exists() and not (tmp_path / "never.csv.partial").exists()
 
-    # An error status from fmi2DoStep stops the run at that point, with the FMU's reason.
+    # A step the FMU refuses (fmi2Discard: more substeps than its limit) stops the run at
+    # that point, with the FMU's reason and the last successful time.
     r = simulate(twolink_bin, "--plant", plant_fmu, "--out", str(out), "--step", "2",
                  "--steps", "3", "--set", "plant.max_substep=1e-7")
     assert r.returncode != 0
-    assert "fmi2DoStep of plant returned fmi2Error at t = 0" in r.stderr, r.stderr
+    assert "fmi2DoStep of plant from t = 0 (h = 2) returned fmi2Discard, last successful time 0" in r.stderr, r.stderr
     assert "substeps" in r.stderr, r.stderr  # the FMU's own message
     assert not out.exists()
 
