@@ -297,7 +297,8 @@ def test_nan_measurement_is_refused(mpc_fmu):
     slave = start(mpc_fmu)
     with pytest.raises(FMICallException):
         slave.set(q1_meas=float("nan"))
-    assert "`q1_meas` (vr 1) was set to NaN; it must be a finite number" in slave.log_text(), slave.log_text()
+    vr = slave.vr["q1_meas"]
+    assert f"`q1_meas` (vr {vr}) was set to NaN; it must be a finite number" in slave.log_text(), slave.log_text()
     slave.free()
 
 

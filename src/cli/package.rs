@@ -5,11 +5,20 @@
 //! never disagree. The committed copy under `modelDescription/` is compared with it: a
 //! stale copy is reported (and rewritten with `--update-model-description`); the FMU
 //! crates' tests fail on a stale copy too.
+//!
+//! `--mpc-model MODEL.json --out-fmu C.fmu` writes one MPC FMU for any identified model
+//! instead (issue 14): the MPC binary under a new model identifier, the model and its
+//! signal table as `resources/model.json` and `resources/interface.json`, and the
+//! `modelDescription.xml` generated from [`twolink_mpc_interface::table`] — the function
+//! the binary calls on those resources at `fmi2Instantiate`, so the GUID ties them.
 
 use anyhow::{bail, Context, Result};
 use std::ffi::{c_char, CStr};
 use std::path::{Path, PathBuf};
 use twolink_fmi_schema::{escape_xml as html, PLATFORM};
+use twolink_mpc_interface::{
+    sanitise_identifier, InterfaceFile, INTERFACE_RESOURCE, MODEL_RESOURCE,
+};
 use twolink_pipeline::fmus::write_zip;
 
 /// The FMUs this project builds: (model identifier, cargo package).
@@ -32,6 +41,21 @@ pub struct Args {
     /// Rewrite modelDescription/<id>.xml from the built binary when it differs
     #[arg(long)]
     pub update_model_description: bool,
+    /// Write an MPC FMU for this model file (written by `twolink identify`) instead of
+    /// the project's FMUs; its variables follow the model's signal names
+    #[arg(long, requires = "out_fmu")]
+    pub mpc_model: Option<PathBuf>,
+    /// With --mpc-model: the archive to write
+    #[arg(long, requires = "mpc_model")]
+    pub out_fmu: Option<PathBuf>,
+    /// With --mpc-model: the FMU's model identifier [default: mpc_ + the model file's
+    /// stem, made a C identifier]
+    #[arg(long, requires = "mpc_model")]
+    pub model_identifier: Option<String>,
+    /// With --mpc-model: a signal table (JSON: units, descriptions, start values and
+    /// default bounds per signal; see README "Use it on your own FMU")
+    #[arg(long, requires = "mpc_model")]
+    pub signals: Option<PathBuf>,
 }
 
 /// The repository root (where this tool was built from).
@@ -47,6 +71,15 @@ pub fn target_dir() -> PathBuf {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if let (Some(model), Some(out)) = (&args.mpc_model, &args.out_fmu) {
+        return package_mpc_for_model(
+            model,
+            out,
+            args.model_identifier.as_deref(),
+            args.signals.as_deref(),
+            args.no_build,
+        );
+    }
     let selected: Vec<(&str, &str)> = args
         .fmu
         .iter()
@@ -64,12 +97,7 @@ pub fn run(args: Args) -> Result<()> {
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
     for (id, _) in selected {
-        // Cargo names a cdylib with the platform's prefix (`lib` but on Windows).
-        let binary = target_dir().join("release").join(format!(
-            "{}{id}.{}",
-            std::env::consts::DLL_PREFIX,
-            PLATFORM.library_extension
-        ));
+        let binary = release_binary(id);
         let xml = model_description_from_binary(&binary)?;
         check_committed_model_description(id, &xml, args.update_model_description)?;
         let resources = default_resources(id)?;
@@ -138,14 +166,94 @@ fn check_committed_model_description(id: &str, xml: &str, update: bool) -> Resul
     Ok(())
 }
 
-/// Files shipped in `resources/` by default: the MPC gets its default model.
+/// Files shipped in `resources/` by default: the MPC gets the arm's model and signal
+/// table (what its variable table is built from).
 fn default_resources(id: &str) -> Result<Vec<(String, Vec<u8>)>> {
     if id != "twolink_mpc" {
         return Ok(Vec::new());
     }
-    let path = repo_root().join("fmu/mpc/resources/model.json");
-    let bytes = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
-    Ok(vec![("model.json".into(), bytes)])
+    [MODEL_RESOURCE, INTERFACE_RESOURCE]
+        .iter()
+        .map(|name| {
+            let path = repo_root().join("fmu/mpc/resources").join(name);
+            let bytes =
+                std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+            Ok((name.to_string(), bytes))
+        })
+        .collect()
+}
+
+/// The cdylib of an FMU crate in the release directory (`lib<id>.so` on Linux).
+fn release_binary(id: &str) -> PathBuf {
+    // Cargo names a cdylib with the platform's prefix (`lib` but on Windows).
+    target_dir().join("release").join(format!(
+        "{}{id}.{}",
+        std::env::consts::DLL_PREFIX,
+        PLATFORM.library_extension
+    ))
+}
+
+/// `twolink package --mpc-model MODEL --out-fmu OUT`: the MPC FMU for any identified
+/// model. The model and signal table are checked by the very function the FMU runs at
+/// instantiation ([`twolink_mpc_interface::table`]): a model it refuses is refused here.
+fn package_mpc_for_model(
+    model_path: &Path,
+    out: &Path,
+    identifier: Option<&str>,
+    signals: Option<&Path>,
+    no_build: bool,
+) -> Result<()> {
+    let model_text = twolink_lti::read_model_text(model_path)
+        .with_context(|| format!("--mpc-model {}", model_path.display()))?;
+    let mut interface: InterfaceFile = match signals {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read --signals {}", path.display()))?;
+            serde_json::from_str(&text)
+                .with_context(|| format!("--signals {}: not a signal table", path.display()))?
+        }
+        None => InterfaceFile::default(),
+    };
+    let stem = model_path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    interface.model_identifier = match identifier {
+        Some(id) => id.to_string(),
+        None if !interface.model_identifier.is_empty() => interface.model_identifier.clone(),
+        None => format!("mpc_{}", sanitise_identifier(&stem)),
+    };
+    let interface_text = serde_json::to_string_pretty(&interface)? + "\n";
+    let info = twolink_mpc_interface::table(&model_text, &interface_text)
+        .map_err(|e| anyhow::anyhow!("--mpc-model {}: {e}", model_path.display()))?;
+    info.check()
+        .map_err(|e| anyhow::anyhow!("--mpc-model {}: {e}", model_path.display()))?;
+    if !no_build {
+        build_release(std::iter::once("twolink-mpc-fmu"))?;
+    }
+    let xml = twolink_fmi2::model_description_xml(info);
+    let resources = vec![
+        (MODEL_RESOURCE.to_string(), model_text.into_bytes()),
+        (INTERFACE_RESOURCE.to_string(), interface_text.into_bytes()),
+    ];
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    write_fmu(
+        out,
+        info.model_identifier,
+        &xml,
+        &release_binary("twolink_mpc"),
+        &resources,
+    )?;
+    println!(
+        "wrote {} (model identifier {}, {} variables, GUID {})",
+        out.display(),
+        info.model_identifier,
+        info.variables.len(),
+        info.guid()
+    );
+    Ok(())
 }
 
 /// Write an FMI 2.0 archive: `modelDescription.xml`, `binaries/<platform>/<id>.<ext>`,

@@ -1,6 +1,13 @@
-//! `twolink_mpc`: the linear MPC of `twolink-mpc` as an FMI 2.0 co-simulation FMU.
+//! The MPC FMU: the linear MPC of `twolink-mpc` as an FMI 2.0 co-simulation FMU for any
+//! identified model (issue 14); the arm's `twolink_mpc` is one instance of it.
 //!
-//! A thin adapter over `twolink-mpc` (imported as `controller`). Timing: the controller
+//! A thin adapter over `twolink-mpc` (imported as `controller`). Its variable table is
+//! not declared here: [`twolink_mpc_interface::table`] builds it from the model file and
+//! signal table in the FMU's `resources/` at `fmi2Instantiate` (the same function
+//! `twolink package --mpc-model` writes `modelDescription.xml` from), so the variables
+//! follow the model's signals (`<y>_meas`, `<y>_ref`, `<u>`, …) and the fields below are
+//! vectors sized from it. The binary's built-in table is the arm's (the model and signal
+//! table of `fmu/mpc/resources/`, compiled in), used when the resources hold no model. Timing: the controller
 //! samples at `t0 + k·Ts`; every output is a function of the instance's state and the
 //! current input values only, never of whether or when an input was set:
 //!
@@ -23,335 +30,78 @@ mod stdout_buffer;
 
 use controller::{DisturbanceModel, Mpc, MpcSettings, MpcState, ReferenceTable};
 use serde::{Deserialize, Serialize};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use twolink_fmi2::{
-    read_resource, DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo,
-    RestoredState,
+    read_resource, FmuError, InstanceContext, Logger, Model, ModelInfo, RestoredState,
+    ValueReference, Variables,
 };
 use twolink_lti::StateSpaceModel;
+use twolink_mpc_interface::{
+    common, InputField, Layout, OutputField, Slot, INTERFACE_RESOURCE, MAX_INTERFACE_BYTES,
+    MODEL_RESOURCE,
+};
 
-const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
-/// The plant FMU's default start pose (link 2 0.3 rad below horizontal), so that an
-/// unconnected first read at t0 measures where the default plant is.
-const Q2_START: f64 = HALF_PI - 0.3;
-const CONTROLLER_INPUTS: &[&str] = &["q1_meas", "q2_meas", "q1_ref", "q2_ref"];
 /// Memory budget of one instance's controller (README, "twolink_mpc"): settings or a
 /// restored state whose condensed QP would need more are refused with fmi2Error.
 pub const MEMORY_BUDGET_BYTES: u64 = controller::DEFAULT_MEMORY_BUDGET_BYTES;
 /// Largest model text an instance keeps (and accepts in a restored state).
 pub const MAX_MODEL_TEXT_BYTES: usize = 16 << 20;
 
-twolink_fmi2::fmi2_variables! {
-    /// The one declaration of the controller's interface.
-    pub static VARIABLES: ControllerFmu;
-    Q1_MEAS = 1 real("q1_meas") {
-        .input()
-        .start(-HALF_PI)
-        .unit("rad")
-        .describe("Measured joint 1 angle")
-    } field(inputs[0]),
-    Q2_MEAS = 2 real("q2_meas") {
-        .input()
-        .start(Q2_START)
-        .unit("rad")
-        .describe("Measured joint 2 angle")
-    } field(inputs[1]),
-    Q1_REF = 3 real("q1_ref") {
-        .input()
-        .start(-HALF_PI)
-        .unit("rad")
-        .describe("Reference for joint 1 (held over the prediction horizon); unused when reference_file is set")
-    } field(inputs[2]),
-    Q2_REF = 4 real("q2_ref") {
-        .input()
-        .start(HALF_PI)
-        .unit("rad")
-        .describe("Reference for joint 2 (held over the prediction horizon); unused when reference_file is set")
-    } field(inputs[3]),
-    TAU1 = 5 real("tau1") {
-        .discrete_output()
-        .depends_on(CONTROLLER_INPUTS)
-        .unit("N.m")
-        .describe("Joint 1 torque command (absolute: u0 + deviation), held between samples")
-    } field(tau[0]),
-    TAU2 = 6 real("tau2") {
-        .discrete_output()
-        .depends_on(CONTROLLER_INPUTS)
-        .unit("N.m")
-        .describe("Joint 2 torque command (absolute: u0 + deviation), held between samples")
-    } field(tau[1]),
-    SOLVE_TIME = 7 real("solve_time") {
-        .discrete_output()
-        .depends_on(CONTROLLER_INPUTS)
-        .unit("s")
-        .describe("Wall time of the last QP solve")
-    } field(solve_time),
-    SLACK = 8 real("slack") {
-        .discrete_output()
-        .depends_on(CONTROLLER_INPUTS)
-        .describe("Slack of the soft output bounds in the last QP (0: bounds met)")
-    } field(slack),
-    QP_STATUS = 9 integer("qp_status") {
-        .discrete_output()
-        .depends_on(CONTROLLER_INPUTS)
-        .describe("Last QP status: 1 solved, 2 reduced accuracy, < 0 failed and the last move held (-1 primal infeasible, -5 max iterations, ...), 0 none yet")
-    } field(qp_status),
-    QP_ITERATIONS = 10 integer("qp_iterations") {
-        .discrete_output()
-        .depends_on(CONTROLLER_INPUTS)
-        .describe("Interior-point iterations of the last QP")
-    } field(qp_iterations),
-    NP = 20 integer("Np") {
-        .parameter()
-        .start_integer(100)
-        .range_integer(1, 10_000)
-        .describe("Prediction horizon (samples)")
-    } field(np),
-    NU = 21 integer("Nu") {
-        .parameter()
-        .start_integer(5)
-        .range_integer(1, 10_000)
-        .describe("Control horizon (free moves; the last is held to the end of the horizon)")
-    } field(nu),
-    TS = 22 real("Ts") {
-        .parameter()
-        .start(0.05)
-        .unit("s")
-        .min(1e-6)
-        .describe("Controller sample time; must equal the model's ts")
-    } field(ts),
-    WY1 = 23 real("wy1") {
-        .parameter()
-        .start(1.0)
-        .min(0.0)
-        .describe("Output weight on the scaled q1 (MATLAB default 1)")
-    } field(wy[0]),
-    WY2 = 24 real("wy2") {
-        .parameter()
-        .start(1.0)
-        .min(0.0)
-        .describe("Output weight on the scaled q2 (MATLAB default 1)")
-    } field(wy[1]),
-    WU1 = 25 real("wu1") {
-        .parameter()
-        .start(0.0)
-        .min(0.0)
-        .describe("Input weight on the scaled tau1 - u0 (MATLAB default 0)")
-    } field(wu[0]),
-    WU2 = 26 real("wu2") {
-        .parameter()
-        .start(0.0)
-        .min(0.0)
-        .describe("Input weight on the scaled tau2 - u0 (MATLAB default 0)")
-    } field(wu[1]),
-    WDU1 = 27 real("wdu1") {
-        .parameter()
-        .start(0.1)
-        .min(0.0)
-        .describe("Input-rate weight on the scaled tau1 (MATLAB default 0.1)")
-    } field(wdu[0]),
-    WDU2 = 28 real("wdu2") {
-        .parameter()
-        .start(0.1)
-        .min(0.0)
-        .describe("Input-rate weight on the scaled tau2 (MATLAB default 0.1)")
-    } field(wdu[1]),
-    TAU1_SCALE = 44 real("tau1_scale") {
-        .parameter()
-        .start(0.0)
-        .unit("N.m")
-        .min(0.0)
-        .describe("Scale factor of tau1 (MATLAB's ScaleFactor: weights and noise act on tau1/tau1_scale); 0: the model file's input_span, 1 if it has none")
-    } field(scale[0]),
-    TAU2_SCALE = 45 real("tau2_scale") {
-        .parameter()
-        .start(0.0)
-        .unit("N.m")
-        .min(0.0)
-        .describe("Scale factor of tau2; 0: the model file's input_span, 1 if it has none")
-    } field(scale[1]),
-    Q1_SCALE = 46 real("q1_scale") {
-        .parameter()
-        .start(0.0)
-        .unit("rad")
-        .min(0.0)
-        .describe("Scale factor of q1 (weights, noise and soft-bound slack act on q1/q1_scale); 0: the model file's output_span, 1 if it has none")
-    } field(scale[2]),
-    Q2_SCALE = 47 real("q2_scale") {
-        .parameter()
-        .start(0.0)
-        .unit("rad")
-        .min(0.0)
-        .describe("Scale factor of q2; 0: the model file's output_span, 1 if it has none")
-    } field(scale[3]),
-    TAU1_MIN = 29 real("tau1_min") {
-        .parameter()
-        .start(-4000.0)
-        .unit("N.m")
-        .accepts_infinity()
-        .describe("Hard lower bound on tau1 (-INF: none)")
-    } field(tau_min[0]),
-    TAU1_MAX = 30 real("tau1_max") {
-        .parameter()
-        .start(4000.0)
-        .unit("N.m")
-        .accepts_infinity()
-        .describe("Hard upper bound on tau1 (INF: none)")
-    } field(tau_max[0]),
-    TAU2_MIN = 31 real("tau2_min") {
-        .parameter()
-        .start(-4000.0)
-        .unit("N.m")
-        .accepts_infinity()
-        .describe("Hard lower bound on tau2 (-INF: none)")
-    } field(tau_min[1]),
-    TAU2_MAX = 32 real("tau2_max") {
-        .parameter()
-        .start(4000.0)
-        .unit("N.m")
-        .accepts_infinity()
-        .describe("Hard upper bound on tau2 (INF: none)")
-    } field(tau_max[1]),
-    DTAU1_MAX = 33 real("dtau1_max") {
-        .parameter()
-        .start(f64::INFINITY)
-        .unit("N.m")
-        .min(0.0)
-        .accepts_infinity()
-        .describe("Hard bound on |change of tau1| per sample (INF: none)")
-    } field(dtau_max[0]),
-    DTAU2_MAX = 34 real("dtau2_max") {
-        .parameter()
-        .start(f64::INFINITY)
-        .unit("N.m")
-        .min(0.0)
-        .accepts_infinity()
-        .describe("Hard bound on |change of tau2| per sample (INF: none)")
-    } field(dtau_max[1]),
-    Q1_MIN = 35 real("q1_min") {
-        .parameter()
-        .start(f64::NEG_INFINITY)
-        .unit("rad")
-        .accepts_infinity()
-        .describe("Soft lower bound on predicted q1 (-INF: none)")
-    } field(q_min[0]),
-    Q1_MAX = 36 real("q1_max") {
-        .parameter()
-        .start(f64::INFINITY)
-        .unit("rad")
-        .accepts_infinity()
-        .describe("Soft upper bound on predicted q1 (INF: none)")
-    } field(q_max[0]),
-    Q2_MIN = 37 real("q2_min") {
-        .parameter()
-        .start(f64::NEG_INFINITY)
-        .unit("rad")
-        .accepts_infinity()
-        .describe("Soft lower bound on predicted q2 (-INF: none)")
-    } field(q_min[1]),
-    Q2_MAX = 38 real("q2_max") {
-        .parameter()
-        .start(f64::INFINITY)
-        .unit("rad")
-        .accepts_infinity()
-        .describe("Soft upper bound on predicted q2 (INF: none)")
-    } field(q_max[1]),
-    ECR_WEIGHT = 39 real("ecr_weight") {
-        .parameter()
-        .start(1e5)
-        .min(0.0)
-        .describe("Weight of the squared slack of the soft output bounds (MATLAB's ECR)")
-    } field(ecr_weight),
-    INPUT_NOISE = 41 real("input_noise_var") {
-        .parameter()
-        .start(1.0)
-        .min(0.0)
-        .describe("Estimator: variance of the white noise on each scaled torque (enters through B); MATLAB default 1")
-    } field(noise[0]),
-    DISTURBANCE_NOISE = 42 real("disturbance_noise_var") {
-        .parameter()
-        .start(1.0)
-        .min(1e-300)
-        .describe("Estimator: variance of the unit white noise driving each output-disturbance integrator (1/s discretised at Ts: noise gain Ts), scaled units; MATLAB default 1")
-    } field(noise[1]),
-    MEASUREMENT_NOISE = 43 real("measurement_noise_var") {
-        .parameter()
-        .start(1.0)
-        .min(1e-300)
-        .describe("Estimator: variance of the measurement noise on each scaled angle; MATLAB default 1 (a smaller value trusts the measurements more: faster offset removal)")
-    } field(noise[2]),
-    REFERENCE_FILE = 48 string("reference_file") {
-        .parameter()
-        .start_string("")
-        .describe("CSV of the reference trajectory (fmpy's format: columns time, q1_ref, q2_ref; absolute simulation time), read at initialisation and interpolated linearly at the sample times, held before its first and after its last row; replaces the q1_ref/q2_ref inputs. Empty: the inputs are the reference")
-    } field(reference_file),
-    PREVIEW = 49 boolean("preview") {
-        .parameter()
-        .start_boolean(true)
-        .describe("With a reference_file: the cost at prediction step i uses the table at t_k + i*Ts (MATLAB's signal previewing); false: the table's value at t_k, held over the horizon")
-    } field(preview),
-    Q1_REF_ACTIVE = 11 real("q1_ref_active") {
-        .discrete_output()
-        .depends_on(CONTROLLER_INPUTS)
-        .unit("rad")
-        .describe("Reference for joint 1 at the last sample instant (the table's value with a reference_file, else q1_ref)")
-    } field(reference_now[0]),
-    Q2_REF_ACTIVE = 12 real("q2_ref_active") {
-        .discrete_output()
-        .depends_on(CONTROLLER_INPUTS)
-        .unit("rad")
-        .describe("Reference for joint 2 at the last sample instant (the table's value with a reference_file, else q2_ref)")
-    } field(reference_now[1]),
-    DISTURBANCE_MODEL = 50 string("disturbance_model") {
-        .parameter()
-        .start_string("output")
-        .describe("Estimator: where the integrated disturbances act, \"output\" (MATLAB's default: an offset on each measured angle) or \"input\" (a load torque on each joint, MATLAB's setindist: follows gravity-torque errors along a path without the lag of output integrators)")
-    } field(disturbance_model),
-    START_AT_REST = 51 boolean("start_at_rest") {
-        .parameter()
-        .start_boolean(false)
-        .describe("At the first sample, start the estimate at the model's steady state that explains the first measurement under the torques tau1_start, tau2_start (the arm at rest where it is, e.g. hanging below a model identified elsewhere); false: MATLAB's nominal initial state (the plant at the model's operating point under u0)")
-    } field(start_at_rest),
-    TAU1_START = 52 real("tau1_start") {
-        .parameter()
-        .start(0.0)
-        .unit("N.m")
-        .describe("With start_at_rest: the joint 1 torque holding the arm before the first sample (the last move)")
-    } field(tau_start[0]),
-    TAU2_START = 53 real("tau2_start") {
-        .parameter()
-        .start(0.0)
-        .unit("N.m")
-        .describe("With start_at_rest: the joint 2 torque holding the arm before the first sample (the last move)")
-    } field(tau_start[1]),
-    MODEL_PATH = 40 string("model_path") {
-        .parameter()
-        .start_string("")
-        .describe("Model JSON written by `twolink identify`; empty: resources/model.json")
-    } field(model_path),
+/// The arm's model and signal table, compiled in: the built-in table
+/// ([`arm_info`]), and what `twolink package` ships in `twolink_mpc.fmu`'s resources.
+const ARM_MODEL: &str = include_str!("../resources/model.json");
+const ARM_INTERFACE: &str = include_str!("../resources/interface.json");
+
+/// The arm's variable table (`twolink_mpc`): [`twolink_mpc_interface::table`] of the
+/// arm's model (outputs q1, q2; inputs tau1, tau2) and signal table.
+pub fn arm_info() -> &'static ModelInfo {
+    twolink_mpc_interface::table(ARM_MODEL, ARM_INTERFACE)
+        .expect("the compiled-in arm model and signal table make a table (tested)")
+}
+
+/// Value references of the arm's `twolink_mpc` (by the layout of
+/// [`twolink_mpc_interface::Layout`]), for tests and hosts that address it directly.
+pub mod vr {
+    use twolink_fmi2::ValueReference;
+    pub use twolink_mpc_interface::common::*;
+    use twolink_mpc_interface::{InputField as I, Layout, OutputField as O};
+    pub const Q1_MEAS: ValueReference = Layout::output(0, O::Meas);
+    pub const Q2_MEAS: ValueReference = Layout::output(1, O::Meas);
+    pub const Q1_REF: ValueReference = Layout::output(0, O::Ref);
+    pub const Q2_REF: ValueReference = Layout::output(1, O::Ref);
+    pub const Q1_REF_ACTIVE: ValueReference = Layout::output(0, O::RefActive);
+    pub const Q2_REF_ACTIVE: ValueReference = Layout::output(1, O::RefActive);
+    pub const Q1_MIN: ValueReference = Layout::output(0, O::Min);
+    pub const Q1_MAX: ValueReference = Layout::output(0, O::Max);
+    pub const Q2_MIN: ValueReference = Layout::output(1, O::Min);
+    pub const Q2_MAX: ValueReference = Layout::output(1, O::Max);
+    pub const Q1_SCALE: ValueReference = Layout::output(0, O::Scale);
+    pub const Q2_SCALE: ValueReference = Layout::output(1, O::Scale);
+    pub const WY1: ValueReference = Layout::output(0, O::Weight);
+    pub const WY2: ValueReference = Layout::output(1, O::Weight);
+    pub const TAU1: ValueReference = Layout::input(0, I::Value);
+    pub const TAU2: ValueReference = Layout::input(1, I::Value);
+    pub const TAU1_MIN: ValueReference = Layout::input(0, I::Min);
+    pub const TAU1_MAX: ValueReference = Layout::input(0, I::Max);
+    pub const TAU2_MIN: ValueReference = Layout::input(1, I::Min);
+    pub const TAU2_MAX: ValueReference = Layout::input(1, I::Max);
+    pub const DTAU1_MAX: ValueReference = Layout::input(0, I::RateMax);
+    pub const DTAU2_MAX: ValueReference = Layout::input(1, I::RateMax);
+    pub const TAU1_SCALE: ValueReference = Layout::input(0, I::Scale);
+    pub const TAU2_SCALE: ValueReference = Layout::input(1, I::Scale);
+    pub const TAU1_START: ValueReference = Layout::input(0, I::Start);
+    pub const TAU2_START: ValueReference = Layout::input(1, I::Start);
+    pub const WU1: ValueReference = Layout::input(0, I::Weight);
+    pub const WU2: ValueReference = Layout::input(1, I::Weight);
+    pub const WDU1: ValueReference = Layout::input(0, I::RateWeight);
+    pub const WDU2: ValueReference = Layout::input(1, I::RateWeight);
 }
 
 /// See [`stdout_buffer`]: std's stdout buffer, which Clarabel makes std allocate, is
 /// given back when the host unloads the library.
 #[global_allocator]
 static ALLOCATOR: stdout_buffer::ReclaimingAllocator = stdout_buffer::ReclaimingAllocator;
-
-pub static INFO: ModelInfo = ModelInfo {
-    model_identifier: "twolink_mpc",
-    model_name: "twolink_mpc",
-    description: "Linear MPC (MATLAB MPC Toolbox semantics) for the two-link arm: condensed QP \
-                  solved with Clarabel, steady-state Kalman filter with output-disturbance \
-                  integrators for offset-free tracking",
-    version: env!("CARGO_PKG_VERSION"),
-    variables: VARIABLES,
-    default_experiment: DefaultExperiment {
-        start_time: 0.0,
-        stop_time: 5.0,
-        step_size: 0.05,
-        tolerance: 1e-6,
-    },
-};
 
 /// The controller object is rebuilt (not cloned) after an FMU state is restored: it
 /// holds a Clarabel workspace. Its dynamic state lives in `ControllerFmu::mpc_state`.
@@ -367,9 +117,6 @@ impl Clone for Runtime {
 /// Largest reference file read (bytes): a table of 10 million rows of three numbers.
 const MAX_REFERENCE_FILE_BYTES: u64 = 512 << 20;
 
-/// The reference columns a `reference_file` must have, in output order.
-const REFERENCE_COLUMNS: [&str; 2] = ["q1_ref", "q2_ref"];
-
 /// Read `path` as a reference table: a regular file of bounded size (a FIFO or a device
 /// would block or never end).
 fn read_reference_file(path: &str) -> Result<String, FmuError> {
@@ -377,10 +124,22 @@ fn read_reference_file(path: &str) -> Result<String, FmuError> {
         .map_err(|e| FmuError::error(format!("reference_file `{path}`: cannot read it: {e}")))
 }
 
+/// A reference table's text as a table with the model's columns `time, <y>_ref, …`.
+fn parse_reference_table(
+    text: &str,
+    model: &StateSpaceModel,
+    file: &str,
+) -> Result<ReferenceTable, FmuError> {
+    let columns = twolink_mpc_interface::reference_columns(model);
+    let columns: Vec<&str> = columns.iter().map(String::as_str).collect();
+    ReferenceTable::from_csv_str(text, &columns)
+        .map_err(|e| FmuError::error(format!("reference_file `{file}`: {e}")))
+}
+
 /// The move computed for the current sample instant, not yet committed.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Pending {
-    inputs: [f64; 4],
+    inputs: Vec<f64>,
     /// The estimator state before this sample, to recompute if the inputs change.
     state_before: MpcState,
 }
@@ -391,34 +150,38 @@ pub struct ControllerFmu {
     np: i32,
     nu: i32,
     ts: f64,
-    wy: [f64; 2],
-    wu: [f64; 2],
-    wdu: [f64; 2],
-    tau_min: [f64; 2],
-    tau_max: [f64; 2],
-    dtau_max: [f64; 2],
-    q_min: [f64; 2],
-    q_max: [f64; 2],
     ecr_weight: f64,
     /// [input, disturbance, measurement] noise variances of the estimator.
     noise: [f64; 3],
-    /// Scale factors [tau1, tau2, q1, q2]; 0 takes the model file's span.
-    scale: [f64; 4],
     model_path: String,
     reference_file: String,
     preview: bool,
     disturbance_model: String,
     start_at_rest: bool,
-    tau_start: [f64; 2],
-    // inputs [q1_meas, q2_meas, q1_ref, q2_ref]
-    inputs: [f64; 4],
+    // per output (ny each): weights, soft bounds, scale factors (0: the model's span)
+    wy: Vec<f64>,
+    y_min: Vec<f64>,
+    y_max: Vec<f64>,
+    y_scale: Vec<f64>,
+    // per input (nu each): weights, hard bounds, scale factors, start_at_rest inputs
+    wu: Vec<f64>,
+    wdu: Vec<f64>,
+    u_min: Vec<f64>,
+    u_max: Vec<f64>,
+    du_max: Vec<f64>,
+    u_scale: Vec<f64>,
+    u_start: Vec<f64>,
+    /// The inputs: the ny measurements, then the ny references.
+    inputs: Vec<f64>,
     // outputs
-    tau: [f64; 2],
+    /// The moves (absolute), nu.
+    u: Vec<f64>,
     solve_time: f64,
     slack: f64,
     qp_status: i32,
     qp_iterations: i32,
-    reference_now: [f64; 2],
+    /// The reference at the last sample instant, ny.
+    reference_now: Vec<f64>,
     // timing and controller state
     start_time: f64,
     samples_done: u64,
@@ -441,15 +204,15 @@ impl ControllerFmu {
         s.ts = Some(self.ts);
         s.prediction_horizon = self.np.max(0) as usize;
         s.control_horizon = self.nu.max(0) as usize;
-        s.output_weights = self.wy.to_vec();
-        s.input_weights = self.wu.to_vec();
-        s.input_rate_weights = self.wdu.to_vec();
-        s.u_min = self.tau_min.to_vec();
-        s.u_max = self.tau_max.to_vec();
-        s.du_min = self.dtau_max.iter().map(|d| -d).collect();
-        s.du_max = self.dtau_max.to_vec();
-        s.y_min = self.q_min.to_vec();
-        s.y_max = self.q_max.to_vec();
+        s.output_weights = self.wy.clone();
+        s.input_weights = self.wu.clone();
+        s.input_rate_weights = self.wdu.clone();
+        s.u_min = self.u_min.clone();
+        s.u_max = self.u_max.clone();
+        s.du_min = self.du_max.iter().map(|d| -d).collect();
+        s.du_max = self.du_max.clone();
+        s.y_min = self.y_min.clone();
+        s.y_max = self.y_max.clone();
         s.ecr_weight = self.ecr_weight;
         s.estimator.input_noise_variance = self.noise[0];
         s.estimator.disturbance_noise_variance = self.noise[1];
@@ -460,7 +223,7 @@ impl ControllerFmu {
             .input_scale
             .iter_mut()
             .chain(s.output_scale.iter_mut())
-            .zip(&self.scale)
+            .zip(self.u_scale.iter().chain(&self.y_scale))
         {
             if given > 0.0 {
                 *slot = given;
@@ -500,12 +263,15 @@ impl ControllerFmu {
         }
         let model = StateSpaceModel::from_json_str(json, origin)
             .map_err(|e| FmuError::error(format!("model: {e}")))?;
-        if model.nu() != 2 || model.ny() != 2 {
+        let layout = self.layout();
+        if model.nu() != layout.nu || model.ny() != layout.ny {
             return Err(FmuError::error(format!(
-                "model {origin} has {} inputs and {} outputs; this controller needs 2 and 2 \
-                 (tau1, tau2 → q1, q2)",
+                "model {origin} has {} inputs and {} outputs; this FMU's variables are for {} \
+                 and {} (the model of its resources/model.json)",
                 model.nu(),
-                model.ny()
+                model.ny(),
+                layout.nu,
+                layout.ny
             )));
         }
         let settings = self.settings(&model);
@@ -540,28 +306,36 @@ impl ControllerFmu {
     /// The reference table, parsed again from its stored text after a restore.
     fn table(&mut self) -> Result<Option<Arc<ReferenceTable>>, FmuError> {
         if self.reference_table.is_none() {
-            if let Some(text) = &self.reference_text {
-                let table =
-                    ReferenceTable::from_csv_str(text, &REFERENCE_COLUMNS).map_err(|e| {
-                        FmuError::error(format!("reference_file `{}`: {e}", self.reference_file))
-                    })?;
+            if let Some(text) = self.reference_text.clone() {
+                let model = self.controller()?.model().clone();
+                let table = parse_reference_table(&text, &model, &self.reference_file)?;
                 self.reference_table = Some(Arc::new(table));
             }
         }
         Ok(self.reference_table.clone())
     }
 
+    /// The value-reference layout of this instance's table (from its vectors, which
+    /// `instantiate` sizes from the table).
+    fn layout(&self) -> Layout {
+        Layout {
+            ny: self.wy.len(),
+            nu: self.wu.len(),
+        }
+    }
+
     /// The references of the sample at `time`: the reference at `t_k` (shown as
     /// `q*_ref_active`) and the rows the QP tracks — the table at `t_k + i·Ts`,
     /// i = 1..Np, with preview; its value at `t_k`, held, without; the q*_ref inputs,
     /// held, without a table.
-    fn references(&mut self, time: f64) -> Result<([f64; 2], Vec<f64>), FmuError> {
+    fn references(&mut self, time: f64) -> Result<(Vec<f64>, Vec<f64>), FmuError> {
+        let ny = self.layout().ny;
         let Some(table) = self.table()? else {
-            let now = [self.inputs[2], self.inputs[3]];
-            return Ok((now, now.to_vec()));
+            let now = self.inputs[ny..].to_vec();
+            return Ok((now.clone(), now));
         };
         let sampled = table.sample(time);
-        let now = [sampled[0], sampled[1]];
+        let now = sampled[..ny].to_vec();
         if self.preview {
             let np = usize::try_from(self.np).unwrap_or(1).max(1);
             Ok((now, table.preview_rows(time, self.ts, np)))
@@ -632,7 +406,7 @@ impl ControllerFmu {
 
     /// Store a step's move and diagnostics as the outputs.
     fn show(&mut self, step: &controller::MpcStep) {
-        self.tau = [step.u[0], step.u[1]];
+        self.u.clone_from(&step.u);
         self.solve_time = step.solve_time;
         self.slack = step.slack;
         self.qp_status = step.status.code();
@@ -641,7 +415,7 @@ impl ControllerFmu {
 
     /// Compute (or recompute) the move of the current sample from the current inputs.
     fn ensure_pending(&mut self, log: &Logger) -> Result<(), FmuError> {
-        let inputs = self.inputs;
+        let inputs = self.inputs.clone();
         if self.pending.as_ref().is_some_and(|p| p.inputs == inputs) {
             return Ok(());
         }
@@ -663,17 +437,19 @@ impl ControllerFmu {
     /// One controller sample on the current inputs: the estimator advances and the move
     /// becomes the output.
     fn run_sample(&mut self, log: &Logger) -> Result<(), FmuError> {
-        let (inputs, sample) = (self.inputs, self.samples_done);
+        let sample = self.samples_done;
         let (now, reference) = self.references(self.sample_time(sample))?;
         self.reference_now = now;
-        let (start_at_rest, tau_start) = (sample == 0 && self.start_at_rest, self.tau_start);
+        let start_at_rest = sample == 0 && self.start_at_rest;
+        let (inputs, u_start) = (self.inputs.clone(), self.u_start.clone());
+        let measured = &inputs[..self.layout().ny];
         let mpc = self.controller()?;
         if start_at_rest {
-            mpc.start_at_rest(&inputs[..2], &tau_start)
+            mpc.start_at_rest(measured, &u_start)
                 .map_err(|e| FmuError::error(format!("start_at_rest: {e}")))?;
         }
         let step = mpc
-            .step_with_preview(&inputs[..2], &reference)
+            .step_with_preview(measured, &reference)
             .map_err(|e| FmuError::error(e.to_string()))?;
         if let Some(warning) = &step.warning {
             log.warning(&format!("sample {sample}: {warning}"));
@@ -730,8 +506,32 @@ impl ControllerFmu {
                     text.len()
                 ));
             }
-            ReferenceTable::from_csv_str(text, &REFERENCE_COLUMNS)
+            let columns = twolink_mpc_interface::reference_columns(&model);
+            let columns: Vec<&str> = columns.iter().map(String::as_str).collect();
+            ReferenceTable::from_csv_str(text, &columns)
                 .map_err(|e| format!("the reference table: {e}"))?;
+        }
+        // Every per-signal vector has the model's length (the table's variables, which
+        // the glue has read back, are at most these).
+        let ny = model.ny();
+        let lengths = [
+            ("wy", self.wy.len(), ny),
+            ("y_min", self.y_min.len(), ny),
+            ("y_max", self.y_max.len(), ny),
+            ("y_scale", self.y_scale.len(), ny),
+            ("reference_now", self.reference_now.len(), ny),
+            ("inputs", self.inputs.len(), 2 * ny),
+            ("wu", self.wu.len(), nu),
+            ("wdu", self.wdu.len(), nu),
+            ("u_min", self.u_min.len(), nu),
+            ("u_max", self.u_max.len(), nu),
+            ("du_max", self.du_max.len(), nu),
+            ("u_scale", self.u_scale.len(), nu),
+            ("u_start", self.u_start.len(), nu),
+            ("u", self.u.len(), nu),
+        ];
+        if let Some((what, got, want)) = lengths.iter().find(|(_, got, want)| got != want) {
+            return Err(format!("{what} has {got} entries, the model needs {want}"));
         }
         if let Some(v) = self.reference_now.iter().find(|v| !v.is_finite()) {
             return Err(format!("the active reference {v} is not finite"));
@@ -775,6 +575,13 @@ impl ControllerFmu {
                 &p.state_before,
                 self.samples_done,
             )?;
+            if p.inputs.len() != 2 * ny {
+                return Err(format!(
+                    "the pending sample has {} inputs, the model needs {}",
+                    p.inputs.len(),
+                    2 * ny
+                ));
+            }
             if let Some(v) = p.inputs.iter().find(|v| !v.is_finite()) {
                 return Err(format!("the pending sample's input {v} is not finite"));
             }
@@ -801,39 +608,213 @@ impl ControllerFmu {
     }
 }
 
-impl Model for ControllerFmu {
-    const INFO: &'static ModelInfo = &INFO;
+/// Where each variable of the table lives: the table's value-reference layout
+/// ([`Layout`]) mapped to the fields. A value reference the layout does not know, or of
+/// another type, answers `None`/`false` (the glue reports it).
+impl ControllerFmu {
+    fn real_slot(&self, vr: ValueReference) -> Option<&f64> {
+        let ny = self.layout().ny;
+        Some(match self.layout().slot(vr)? {
+            Slot::Common(common::TS) => &self.ts,
+            Slot::Common(common::ECR_WEIGHT) => &self.ecr_weight,
+            Slot::Common(common::INPUT_NOISE) => &self.noise[0],
+            Slot::Common(common::DISTURBANCE_NOISE) => &self.noise[1],
+            Slot::Common(common::MEASUREMENT_NOISE) => &self.noise[2],
+            Slot::Common(common::SOLVE_TIME) => &self.solve_time,
+            Slot::Common(common::SLACK) => &self.slack,
+            Slot::Common(_) => return None,
+            Slot::Output(i, field) => match field {
+                OutputField::Meas => self.inputs.get(i)?,
+                OutputField::Ref => self.inputs.get(ny + i)?,
+                OutputField::RefActive => self.reference_now.get(i)?,
+                OutputField::Min => self.y_min.get(i)?,
+                OutputField::Max => self.y_max.get(i)?,
+                OutputField::Scale => self.y_scale.get(i)?,
+                OutputField::Weight => self.wy.get(i)?,
+            },
+            Slot::Input(j, field) => match field {
+                InputField::Value => self.u.get(j)?,
+                InputField::Min => self.u_min.get(j)?,
+                InputField::Max => self.u_max.get(j)?,
+                InputField::RateMax => self.du_max.get(j)?,
+                InputField::Scale => self.u_scale.get(j)?,
+                InputField::Start => self.u_start.get(j)?,
+                InputField::Weight => self.wu.get(j)?,
+                InputField::RateWeight => self.wdu.get(j)?,
+            },
+        })
+    }
 
-    fn instantiate(_context: &InstanceContext, _log: &Logger) -> Result<Self, FmuError> {
-        // Every parameter and input is overwritten by the table's start values.
+    fn real_slot_mut(&mut self, vr: ValueReference) -> Option<&mut f64> {
+        let ny = self.layout().ny;
+        Some(match self.layout().slot(vr)? {
+            Slot::Common(common::TS) => &mut self.ts,
+            Slot::Common(common::ECR_WEIGHT) => &mut self.ecr_weight,
+            Slot::Common(common::INPUT_NOISE) => &mut self.noise[0],
+            Slot::Common(common::DISTURBANCE_NOISE) => &mut self.noise[1],
+            Slot::Common(common::MEASUREMENT_NOISE) => &mut self.noise[2],
+            // Outputs are computed, never set (the glue refuses before asking).
+            Slot::Common(_) | Slot::Output(_, OutputField::RefActive) => return None,
+            Slot::Input(_, InputField::Value) => return None,
+            Slot::Output(i, field) => match field {
+                OutputField::Meas => self.inputs.get_mut(i)?,
+                OutputField::Ref => self.inputs.get_mut(ny + i)?,
+                OutputField::Min => self.y_min.get_mut(i)?,
+                OutputField::Max => self.y_max.get_mut(i)?,
+                OutputField::Scale => self.y_scale.get_mut(i)?,
+                OutputField::Weight => self.wy.get_mut(i)?,
+                OutputField::RefActive => return None,
+            },
+            Slot::Input(j, field) => match field {
+                InputField::Min => self.u_min.get_mut(j)?,
+                InputField::Max => self.u_max.get_mut(j)?,
+                InputField::RateMax => self.du_max.get_mut(j)?,
+                InputField::Scale => self.u_scale.get_mut(j)?,
+                InputField::Start => self.u_start.get_mut(j)?,
+                InputField::Weight => self.wu.get_mut(j)?,
+                InputField::RateWeight => self.wdu.get_mut(j)?,
+                InputField::Value => return None,
+            },
+        })
+    }
+}
+
+impl Variables for ControllerFmu {
+    fn get_real(&self, vr: ValueReference) -> Option<f64> {
+        self.real_slot(vr).copied()
+    }
+    fn set_real(&mut self, vr: ValueReference, value: f64) -> bool {
+        self.real_slot_mut(vr).map(|slot| *slot = value).is_some()
+    }
+    fn get_integer(&self, vr: ValueReference) -> Option<i32> {
+        match vr {
+            common::NP => Some(self.np),
+            common::NU => Some(self.nu),
+            common::QP_STATUS => Some(self.qp_status),
+            common::QP_ITERATIONS => Some(self.qp_iterations),
+            _ => None,
+        }
+    }
+    fn set_integer(&mut self, vr: ValueReference, value: i32) -> bool {
+        let slot = match vr {
+            common::NP => &mut self.np,
+            common::NU => &mut self.nu,
+            _ => return false,
+        };
+        *slot = value;
+        true
+    }
+    fn get_boolean(&self, vr: ValueReference) -> Option<bool> {
+        match vr {
+            common::PREVIEW => Some(self.preview),
+            common::START_AT_REST => Some(self.start_at_rest),
+            _ => None,
+        }
+    }
+    fn set_boolean(&mut self, vr: ValueReference, value: bool) -> bool {
+        let slot = match vr {
+            common::PREVIEW => &mut self.preview,
+            common::START_AT_REST => &mut self.start_at_rest,
+            _ => return false,
+        };
+        *slot = value;
+        true
+    }
+    fn get_string(&self, vr: ValueReference) -> Option<String> {
+        match vr {
+            common::REFERENCE_FILE => Some(self.reference_file.clone()),
+            common::DISTURBANCE_MODEL => Some(self.disturbance_model.clone()),
+            common::MODEL_PATH => Some(self.model_path.clone()),
+            _ => None,
+        }
+    }
+    fn set_string(&mut self, vr: ValueReference, value: &str) -> bool {
+        let slot = match vr {
+            common::REFERENCE_FILE => &mut self.reference_file,
+            common::DISTURBANCE_MODEL => &mut self.disturbance_model,
+            common::MODEL_PATH => &mut self.model_path,
+            _ => return false,
+        };
+        value.clone_into(slot);
+        true
+    }
+}
+
+impl Model for ControllerFmu {
+    fn built_in_info() -> &'static ModelInfo {
+        arm_info()
+    }
+
+    /// The table of `resources/model.json` and `resources/interface.json` (the arm's
+    /// signal table when the resources have none); the built-in arm table when there are
+    /// no resources or they hold no model (then `model_path` must name one).
+    fn info_from_resources(
+        resources: Option<&Path>,
+        log: &Logger,
+    ) -> Result<&'static ModelInfo, FmuError> {
+        let Some(dir) = resources else {
+            return Ok(arm_info());
+        };
+        let model_path = dir.join(MODEL_RESOURCE);
+        if !model_path.exists() {
+            log.debug(&format!(
+                "no {}: the built-in table (the arm's twolink_mpc)",
+                model_path.display()
+            ));
+            return Ok(arm_info());
+        }
+        let model = twolink_lti::read_model_text(&model_path)
+            .map_err(|e| FmuError::error(format!("resources/{MODEL_RESOURCE}: {e}")))?;
+        let interface_path = dir.join(INTERFACE_RESOURCE);
+        let interface = if interface_path.exists() {
+            twolink_lti::file::read_to_string_bounded(&interface_path, MAX_INTERFACE_BYTES)
+                .map_err(|e| {
+                    FmuError::error(format!("cannot read {}: {e}", interface_path.display()))
+                })?
+        } else {
+            ARM_INTERFACE.to_string()
+        };
+        twolink_mpc_interface::table(&model, &interface).map_err(|e| {
+            FmuError::error(format!(
+                "the resources in {} make no MPC interface: {e}",
+                dir.display()
+            ))
+        })
+    }
+
+    fn instantiate(context: &InstanceContext, _log: &Logger) -> Result<Self, FmuError> {
+        // Every parameter and input is overwritten by the table's start values; the
+        // vectors take the table's shape.
+        let Layout { ny, nu } = Layout::of(context.info);
         Ok(ControllerFmu {
             np: 0,
             nu: 0,
             ts: 0.0,
-            wy: [0.0; 2],
-            wu: [0.0; 2],
-            wdu: [0.0; 2],
-            tau_min: [0.0; 2],
-            tau_max: [0.0; 2],
-            dtau_max: [0.0; 2],
-            q_min: [0.0; 2],
-            q_max: [0.0; 2],
             ecr_weight: 0.0,
             noise: [0.0; 3],
-            scale: [0.0; 4],
             model_path: String::new(),
             reference_file: String::new(),
             preview: true,
             disturbance_model: String::new(),
             start_at_rest: false,
-            tau_start: [0.0; 2],
-            inputs: [0.0; 4],
-            tau: [0.0; 2],
+            wy: vec![0.0; ny],
+            y_min: vec![0.0; ny],
+            y_max: vec![0.0; ny],
+            y_scale: vec![0.0; ny],
+            wu: vec![0.0; nu],
+            wdu: vec![0.0; nu],
+            u_min: vec![0.0; nu],
+            u_max: vec![0.0; nu],
+            du_max: vec![0.0; nu],
+            u_scale: vec![0.0; nu],
+            u_start: vec![0.0; nu],
+            inputs: vec![0.0; 2 * ny],
+            u: vec![0.0; nu],
             solve_time: 0.0,
             slack: 0.0,
             qp_status: 0,
             qp_iterations: 0,
-            reference_now: [0.0; 2],
+            reference_now: vec![0.0; ny],
             start_time: 0.0,
             samples_done: 0,
             pending: None,
@@ -852,8 +833,8 @@ impl Model for ControllerFmu {
         log: &Logger,
     ) -> Result<(), FmuError> {
         let (json, origin) = if self.model_path.is_empty() {
-            let text = read_resource(context, "model.json")?;
-            (text, "resources/model.json".to_string())
+            let text = read_resource(context, MODEL_RESOURCE)?;
+            (text, format!("resources/{MODEL_RESOURCE}"))
         } else {
             let path = PathBuf::from(&self.model_path);
             // Bounded: a regular file of at most MODEL_FILE_MAX_BYTES (a FIFO or a device
@@ -869,7 +850,13 @@ impl Model for ControllerFmu {
         } else {
             Some(read_reference_file(&self.reference_file)?)
         };
-        if let Some(table) = self.table()? {
+        if let Some(text) = &self.reference_text {
+            let table = Arc::new(parse_reference_table(
+                text,
+                mpc.model(),
+                &self.reference_file,
+            )?);
+            self.reference_table = Some(table.clone());
             log.debug(&format!(
                 "reference_file `{}`: {} rows from t = {} s to {} s, preview {}",
                 self.reference_file,
@@ -882,8 +869,8 @@ impl Model for ControllerFmu {
         let settings = mpc.settings();
         let list = |v: &[f64]| v.iter().map(f64::to_string).collect::<Vec<_>>().join(", ");
         log.debug(&format!(
-            "loaded {origin}: {} states, Np = {}, Nu = {}, Ts = {} s, scale factors {} N.m \
-             (torques) and {} rad (angles)",
+            "loaded {origin}: {} states, Np = {}, Nu = {}, Ts = {} s, scale factors {} \
+             (inputs) and {} (outputs)",
             mpc.model().nx(),
             self.np,
             self.nu,
@@ -891,8 +878,8 @@ impl Model for ControllerFmu {
             list(&settings.input_scale),
             list(&settings.output_scale),
         ));
-        self.tau = [mpc.model().u0[0], mpc.model().u0[1]];
-        self.reference_now = [self.inputs[2], self.inputs[3]];
+        self.u = mpc.model().u0.iter().copied().collect();
+        self.reference_now = self.inputs[self.layout().ny..].to_vec();
         self.mpc_state = Some(mpc.state().clone());
         self.runtime = Runtime(Some(Box::new(mpc)));
         self.model_json = Some(json);

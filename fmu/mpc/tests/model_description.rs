@@ -4,12 +4,12 @@ use twolink_fmi2::model_description_xml;
 
 #[test]
 fn the_variable_table_follows_the_fmi_rules() {
-    twolink_mpc::INFO.check().unwrap();
+    twolink_mpc::arm_info().check().unwrap();
 }
 
 #[test]
 fn committed_model_description_is_current() {
-    let generated = model_description_xml(&twolink_mpc::INFO);
+    let generated = model_description_xml(twolink_mpc::arm_info());
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../modelDescription/twolink_mpc.xml"

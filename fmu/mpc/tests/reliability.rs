@@ -9,8 +9,8 @@
 mod host;
 
 use host::{take_messages, text, Instance, Rng, ERROR, OK, WARNING};
+use twolink_mpc::arm_info;
 use twolink_mpc::vr::*;
-use twolink_mpc::INFO;
 
 const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
 /// What is compared bit for bit between runs (solve_time is wall time).
@@ -21,7 +21,7 @@ fn resources() -> String {
 }
 
 fn mpc(name: &str) -> Instance {
-    Instance::new(&INFO, name, Some(&resources()))
+    Instance::new(arm_info(), name, Some(&resources()))
 }
 
 /// A deterministic measurement per communication point `k` (a settling response).
@@ -80,7 +80,7 @@ fn ten_thousand_random_call_sequences_return_correct_statuses() {
     };
     let integers: &[(u32, &[i32])] = &[(NP, &[3, 6, 10]), (NU, &[1, 2, 3])];
     let tally = host::random_sequences(
-        &INFO,
+        arm_info(),
         Some(&resources()),
         integers,
         &prepare,
@@ -296,7 +296,8 @@ fn errors_reach_the_host_whatever_categories_are_enabled() {
     take_messages();
     assert_eq!(fmu.set_real(Q1_MEAS, f64::NAN), ERROR);
     let log = text(&take_messages());
-    assert!(log.contains("`q1_meas` (vr 1) was set to NaN"), "{log}");
+    let expected = format!("`q1_meas` (vr {Q1_MEAS}) was set to NaN");
+    assert!(log.contains(&expected), "{log}");
 }
 
 #[test]

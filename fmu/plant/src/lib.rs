@@ -205,6 +205,10 @@ twolink_fmi2::fmi2_variables! {
     } computed(|m: &Plant| m.derivatives()[3]),
 }
 
+// The table declares the state derivatives of Model Exchange, and the binary exports
+// Model Exchange (`export_fmi2!(Plant, model_exchange)` below).
+const _: () = assert!(INFO.declares_derivatives());
+
 pub static INFO: ModelInfo = ModelInfo {
     model_identifier: "twolink_plant",
     model_name: "twolink_plant",
@@ -269,7 +273,9 @@ impl Plant {
 }
 
 impl Model for Plant {
-    const INFO: &'static ModelInfo = &INFO;
+    fn built_in_info() -> &'static ModelInfo {
+        &INFO
+    }
 
     fn instantiate(_context: &InstanceContext, _log: &Logger) -> Result<Self, FmuError> {
         // Every field is overwritten by the table's start values right after this.

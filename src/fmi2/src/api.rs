@@ -18,7 +18,7 @@ use crate::serialized_state;
 use crate::state::{Call, FmiState};
 use crate::sys;
 use crate::variables::{Causality, VarKind, VarType, Variability, Variable};
-use crate::{resource_path, FmuError, InstanceContext, Model, Status};
+use crate::{resource_path, FmuError, InstanceContext, Model, ModelInfo, Status};
 use std::cell::{Cell, RefCell};
 use std::ffi::{c_char, CStr, CString};
 use std::panic::{self, AssertUnwindSafe};
@@ -202,11 +202,12 @@ fn undeclared(var: &Variable) -> FmuError {
     ))
 }
 
-fn lookup<M: Model>(
+fn lookup(
+    info: &'static ModelInfo,
     vr: sys::fmi2ValueReference,
     ty: VarType,
 ) -> Result<&'static Variable, FmuError> {
-    M::INFO.variable(vr, ty).ok_or_else(|| {
+    info.variable(vr, ty).ok_or_else(|| {
         FmuError::error(format!(
             "there is no {} variable with value reference {vr}",
             ty.as_str()
@@ -289,8 +290,8 @@ fn refresh_outputs<M: Model>(inst: &mut Instance<M>) -> Result<(), FmuError> {
 }
 
 /// Apply the table's start values (at instantiation and reset).
-fn apply_start_values<M: Model>(model: &mut M) -> Result<(), FmuError> {
-    for var in M::INFO.variables {
+fn apply_start_values<M: Model>(info: &ModelInfo, model: &mut M) -> Result<(), FmuError> {
+    for var in info.variables {
         match var.kind {
             VarKind::Real { start: Some(s), .. } => model.set_real(var.vr, s),
             VarKind::Integer { start: Some(s), .. } => model.set_integer(var.vr, s),
@@ -306,7 +307,7 @@ fn apply_start_values<M: Model>(model: &mut M) -> Result<(), FmuError> {
 
 fn fresh_model<M: Model>(context: &InstanceContext, logger: &Logger) -> Result<M, FmuError> {
     let mut model = M::instantiate(context, logger)?;
-    apply_start_values(&mut model)?;
+    apply_start_values(context.info, &mut model)?;
     Ok(model)
 }
 
@@ -326,7 +327,8 @@ pub fn model_description<M: Model>() -> *const c_char {
     // One string per model type; `Model` types are few and the string is immutable.
     static CACHE: std::sync::Mutex<Vec<(&'static str, &'static CStr)>> =
         std::sync::Mutex::new(Vec::new());
-    let id = M::INFO.model_identifier;
+    let info = M::built_in_info();
+    let id = info.model_identifier;
     let mut cache = match CACHE.lock() {
         Ok(c) => c,
         Err(poisoned) => poisoned.into_inner(),
@@ -334,7 +336,7 @@ pub fn model_description<M: Model>() -> *const c_char {
     if let Some((_, s)) = cache.iter().find(|(k, _)| *k == id) {
         return s.as_ptr();
     }
-    let xml = crate::model_description_xml(M::INFO);
+    let xml = crate::model_description_xml(info);
     let leaked: &'static CStr = Box::leak(CString::new(xml).unwrap_or_default().into_boxed_c_str());
     cache.push((id, leaked));
     leaked.as_ptr()
@@ -381,30 +383,6 @@ pub unsafe fn instantiate<M: Model>(
         if callbacks.is_none() {
             return fail("functions (fmi2CallbackFunctions) is NULL".into());
         }
-        let interface = match fmu_type {
-            sys::fmi2Type_fmi2CoSimulation => Interface::CoSimulation,
-            sys::fmi2Type_fmi2ModelExchange if M::INFO.declares_derivatives() => {
-                Interface::ModelExchange
-            }
-            _ => {
-                return fail(format!(
-                    "fmuType {fmu_type} requested, but `{}` supports Co-Simulation only",
-                    M::INFO.model_identifier
-                ))
-            }
-        };
-        // SAFETY: checked for NULL inside.
-        let guid = match unsafe { c_str(guid, "fmuGUID") } {
-            Ok(g) => g,
-            Err(e) => return fail(e.message),
-        };
-        let expected = M::INFO.guid();
-        if guid != expected {
-            return fail(format!(
-                "GUID mismatch: modelDescription.xml has {guid}, this binary is {expected} \
-                 (the XML and the binary come from different builds)"
-            ));
-        }
         let resources = if resource_location.is_null() {
             None
         } else {
@@ -422,9 +400,41 @@ pub unsafe fn instantiate<M: Model>(
                 Err(_) => None,
             }
         };
+        // The table follows the resources (a model built from a resource file), so it
+        // is built before the interface and the GUID can be checked against it.
+        let info = match M::info_from_resources(resources.as_deref(), &logger) {
+            Ok(info) => info,
+            Err(e) => return fail(e.message),
+        };
+        let interface = match fmu_type {
+            sys::fmi2Type_fmi2CoSimulation => Interface::CoSimulation,
+            sys::fmi2Type_fmi2ModelExchange if info.declares_derivatives() => {
+                Interface::ModelExchange
+            }
+            _ => {
+                return fail(format!(
+                    "fmuType {fmu_type} requested, but `{}` supports Co-Simulation only",
+                    info.model_identifier
+                ))
+            }
+        };
+        // SAFETY: checked for NULL inside.
+        let guid = match unsafe { c_str(guid, "fmuGUID") } {
+            Ok(g) => g,
+            Err(e) => return fail(e.message),
+        };
+        let expected = info.guid();
+        if guid != expected {
+            return fail(format!(
+                "GUID mismatch: modelDescription.xml has {guid}, but this binary with these \
+                 resources is {expected} (the XML and the binary or its resources come from \
+                 different builds)"
+            ));
+        }
         let context = InstanceContext {
             instance_name: name,
             resources,
+            info,
         };
         let model = match fresh_model::<M>(&context, &logger) {
             Ok(m) => m,
@@ -432,7 +442,7 @@ pub unsafe fn instantiate<M: Model>(
         };
         logger.debug(&format!(
             "instantiated `{}`, resources {}",
-            M::INFO.model_identifier,
+            context.info.model_identifier,
             context.resources.as_deref().map_or_else(
                 || "not given (no file: fmuResourceLocation)".to_string(),
                 |p| format!("in {}", p.display())
@@ -588,7 +598,7 @@ macro_rules! getter {
                 let out = unsafe { slice_mut(value, nvr, "value") }?;
                 refresh_outputs(inst)?;
                 for (&$vr, slot) in vrs.iter().zip(out.iter_mut()) {
-                    let var = lookup::<M>($vr, $var_ty)?;
+                    let var = lookup(inst.context.info, $vr, $var_ty)?;
                     let $m = &inst.model;
                     *slot = $get.ok_or_else(|| undeclared(var))?;
                 }
@@ -629,7 +639,7 @@ pub unsafe fn get_string<M: Model>(
         refresh_outputs(inst)?;
         inst.string_buffer.clear();
         for &r in vrs {
-            let var = lookup::<M>(r, VarType::String)?;
+            let var = lookup(inst.context.info, r, VarType::String)?;
             let s = inst
                 .model
                 .get_string(r)
@@ -654,13 +664,13 @@ fn set_all<M: Model, T: Copy>(
     mut apply: impl FnMut(&mut M, sys::fmi2ValueReference, T) -> bool,
 ) -> Result<(), FmuError> {
     for (&vr, &v) in vrs.iter().zip(values) {
-        let var = lookup::<M>(vr, ty)?;
+        let var = lookup(inst.context.info, vr, ty)?;
         check_settable(var, inst.state)?;
         check(var, v)?;
     }
     for (&vr, &v) in vrs.iter().zip(values) {
         if !apply(&mut inst.model, vr, v) {
-            return Err(undeclared(lookup::<M>(vr, ty)?));
+            return Err(undeclared(lookup(inst.context.info, vr, ty)?));
         }
     }
     Ok(())
@@ -774,11 +784,11 @@ pub unsafe fn set_string<M: Model>(
             strings.push(unsafe { c_str(p, &format!("value[{i}]")) }?.to_string());
         }
         for &r in vrs {
-            check_settable(lookup::<M>(r, VarType::String)?, inst.state)?;
+            check_settable(lookup(inst.context.info, r, VarType::String)?, inst.state)?;
         }
         for (&r, s) in vrs.iter().zip(&strings) {
             if !inst.model.set_string(r, s) {
-                return Err(undeclared(lookup::<M>(r, VarType::String)?));
+                return Err(undeclared(lookup(inst.context.info, r, VarType::String)?));
             }
         }
         Ok(())
@@ -897,7 +907,7 @@ pub unsafe fn serialized_fmu_state_size<M: Model>(
     guarded::<M>(c, Call::SerializedFmuStateSize, |inst| {
         // SAFETY: the module contract: `size` is NULL or a valid out-pointer.
         let size = unsafe { out(size, "size") }?;
-        *size = serialized_state::encode(owned_snapshot(inst, state)?)?.len();
+        *size = serialized_state::encode(inst.context.info, owned_snapshot(inst, state)?)?.len();
         Ok(())
     })
 }
@@ -913,7 +923,7 @@ pub unsafe fn serialize_fmu_state<M: Model>(
     size: usize,
 ) -> sys::fmi2Status {
     guarded::<M>(c, Call::SerializeFmuState, |inst| {
-        let bytes = serialized_state::encode(owned_snapshot(inst, state)?)?;
+        let bytes = serialized_state::encode(inst.context.info, owned_snapshot(inst, state)?)?;
         if size < bytes.len() {
             return Err(FmuError::error(format!(
                 "buffer of {size} bytes is too small for the {} bytes of the state \
@@ -943,7 +953,7 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
         let bytes = unsafe { slice(buffer.cast::<u8>(), size, "serializedState") }?;
         // SAFETY: the module contract: `state` is NULL or a valid out-pointer.
         let slot = unsafe { out(state, "FMUstate (the out-pointer)") }?;
-        let snapshot = serialized_state::decode::<M>(bytes)?;
+        let snapshot = serialized_state::decode::<M>(inst.context.info, bytes)?;
         *slot = store_snapshot(inst, snapshot);
         Ok(())
     })

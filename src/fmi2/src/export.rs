@@ -10,23 +10,21 @@
 /// `M` implements [`crate::ContinuousModel`] and its table declares the state
 /// derivatives. Both forms check at compile time that the table agrees.
 ///
+/// (That a table with state derivatives is exported with `model_exchange`, and only
+/// then, is each model's to check: the plant asserts it on its static table at compile
+/// time; tables built at run time declare no derivatives.)
+///
 /// Also exports `twolink_model_description_xml()`, which returns the
-/// `modelDescription.xml` this binary was built with, so packaging can take the XML
-/// from the very binary it ships.
+/// `modelDescription.xml` of the binary's built-in table ([`crate::Model::built_in_info`]),
+/// so packaging can take the XML from the very binary it ships, and registers
+/// [`crate::table_store::release_all`] in the library's `.fini_array`, so the tables
+/// built at run time are freed when the host unloads the library.
 #[macro_export]
 macro_rules! export_fmi2 {
     ($model:ty) => {
-        const _: () = assert!(
-            !<$model as $crate::Model>::INFO.declares_derivatives(),
-            "the table declares state derivatives: export with export_fmi2!(Model, model_exchange)"
-        );
         $crate::__export_fmi2_common!($model);
     };
     ($model:ty, model_exchange) => {
-        const _: () = assert!(
-            <$model as $crate::Model>::INFO.declares_derivatives(),
-            "Model Exchange needs continuous-time states: declare their derivatives in the table"
-        );
         $crate::__export_fmi2_common!($model);
         $crate::__export_fmi2_model_exchange!($model);
     };
@@ -42,6 +40,18 @@ macro_rules! __export_fmi2_common {
             use $crate::api;
             use $crate::state::Call;
             use $crate::sys::*;
+
+            /// Run by the dynamic loader when the library is unloaded (or the process
+            /// exits): frees the variable tables built at run time.
+            extern "C" fn release_built_tables() {
+                // SAFETY: run from `.fini_array`, after which no code of this library
+                // runs, so no reference to a built table is used again.
+                unsafe { $crate::table_store::release_all() }
+            }
+            #[cfg(target_os = "linux")]
+            #[used]
+            #[link_section = ".fini_array"]
+            static RELEASE_BUILT_TABLES_AT_UNLOAD: extern "C" fn() = release_built_tables;
 
             #[no_mangle]
             pub extern "C" fn twolink_model_description_xml() -> *const c_char {

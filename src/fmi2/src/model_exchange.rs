@@ -21,7 +21,7 @@
 use crate::api::{guarded, out, slice, slice_mut};
 use crate::instance::{Clock, Instance, Interface};
 use crate::state::{Call, FmiState};
-use crate::{sys, FmuError, Model};
+use crate::{sys, FmuError, Model, ModelInfo};
 
 /// A model whose state the importer may integrate (Model Exchange).
 pub trait ContinuousModel: Model {
@@ -43,8 +43,8 @@ fn require_model_exchange<M: Model>(inst: &Instance<M>, call: Call) -> Result<()
 }
 
 /// The state vector's length, checked against what the host passed.
-fn check_length<M: Model>(n: usize, what: &str) -> Result<usize, FmuError> {
-    let expected = M::INFO.continuous_states().len();
+fn check_length(info: &ModelInfo, n: usize, what: &str) -> Result<usize, FmuError> {
+    let expected = info.continuous_states().len();
     if n == expected {
         Ok(expected)
     } else {
@@ -60,7 +60,13 @@ fn read_states<M: Model>(
     values: &mut [f64],
     derivatives: bool,
 ) -> Result<(), FmuError> {
-    for ((state, derivative), slot) in M::INFO.continuous_states().into_iter().zip(values) {
+    for ((state, derivative), slot) in inst
+        .context
+        .info
+        .continuous_states()
+        .into_iter()
+        .zip(values)
+    {
         let var = if derivatives { derivative } else { state };
         let value = inst.model.get_real(var.vr).ok_or_else(|| {
             FmuError::error(format!(
@@ -173,10 +179,10 @@ pub unsafe fn set_continuous_states<M: ContinuousModel>(
     nx: usize,
 ) -> sys::fmi2Status {
     me_call::<M>(c, Call::SetContinuousStates, |inst| {
-        check_length::<M>(nx, "x")?;
+        check_length(inst.context.info, nx, "x")?;
         // SAFETY: the module contract: `x` is NULL or has `nx` readable elements.
         let values = unsafe { slice(x, nx, "x") }?;
-        let states = M::INFO.continuous_states();
+        let states = inst.context.info.continuous_states();
         if let Some(((state, _), v)) = states.iter().zip(values).find(|(_, v)| !v.is_finite()) {
             return Err(FmuError::error(format!(
                 "state `{}` (vr {}) was set to {v}; it must be a finite number",
@@ -197,7 +203,7 @@ pub unsafe fn get_derivatives<M: ContinuousModel>(
     nx: usize,
 ) -> sys::fmi2Status {
     me_call::<M>(c, Call::GetDerivatives, |inst| {
-        check_length::<M>(nx, "derivatives")?;
+        check_length(inst.context.info, nx, "derivatives")?;
         // SAFETY: the module contract: `derivatives` is NULL or has `nx` writable elements.
         let values = unsafe { slice_mut(derivatives, nx, "derivatives") }?;
         read_states(inst, values, true)
@@ -214,7 +220,7 @@ pub unsafe fn get_continuous_states<M: ContinuousModel>(
     nx: usize,
 ) -> sys::fmi2Status {
     me_call::<M>(c, Call::GetContinuousStates, |inst| {
-        check_length::<M>(nx, "x")?;
+        check_length(inst.context.info, nx, "x")?;
         // SAFETY: the module contract: `x` is NULL or has `nx` writable elements.
         let values = unsafe { slice_mut(x, nx, "x") }?;
         read_states(inst, values, false)
@@ -230,8 +236,8 @@ pub unsafe fn get_nominals_of_continuous_states<M: ContinuousModel>(
     x_nominal: *mut sys::fmi2Real,
     nx: usize,
 ) -> sys::fmi2Status {
-    me_call::<M>(c, Call::GetNominalsOfContinuousStates, |_| {
-        check_length::<M>(nx, "x_nominal")?;
+    me_call::<M>(c, Call::GetNominalsOfContinuousStates, |inst| {
+        check_length(inst.context.info, nx, "x_nominal")?;
         // SAFETY: the module contract: `x_nominal` is NULL or has `nx` writable elements.
         let values = unsafe { slice_mut(x_nominal, nx, "x_nominal") }?;
         values.fill(1.0);

@@ -24,7 +24,7 @@
 use crate::instance::Snapshot;
 use crate::state::FmiState;
 use crate::variables::VarKind;
-use crate::{instant_tolerance, FmuError, Model, RestoredState};
+use crate::{instant_tolerance, FmuError, Model, ModelInfo, RestoredState};
 
 const MAGIC: &[u8; 8] = b"TWLKSTAT";
 /// Bumped whenever the payload's layout changes; older states are then refused by name.
@@ -56,8 +56,11 @@ fn payload_of<M: Model>(guid: &str, snapshot: &Snapshot<M>) -> Result<Vec<u8>, F
 }
 
 /// The bytes of `snapshot` in the format above.
-pub(crate) fn encode<M: Model>(snapshot: &Snapshot<M>) -> Result<Vec<u8>, FmuError> {
-    let payload = payload_of(&M::INFO.guid(), snapshot)?;
+pub(crate) fn encode<M: Model>(
+    info: &ModelInfo,
+    snapshot: &Snapshot<M>,
+) -> Result<Vec<u8>, FmuError> {
+    let payload = payload_of(&info.guid(), snapshot)?;
     let mut bytes = Vec::with_capacity(HEADER_LEN + payload.len() + CRC_LEN);
     bytes.extend_from_slice(MAGIC);
     bytes.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -69,7 +72,7 @@ pub(crate) fn encode<M: Model>(snapshot: &Snapshot<M>) -> Result<Vec<u8>, FmuErr
 }
 
 /// The snapshot in `bytes`, after every check of the module documentation.
-pub(crate) fn decode<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, FmuError> {
+pub(crate) fn decode<M: Model>(info: &ModelInfo, bytes: &[u8]) -> Result<Snapshot<M>, FmuError> {
     if bytes.len() < HEADER_LEN + CRC_LEN {
         return Err(refused(format!(
             "{} bytes is shorter than the {}-byte frame",
@@ -113,7 +116,7 @@ pub(crate) fn decode<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, FmuError> {
              re-encoded bytes)",
         ));
     }
-    let guid = M::INFO.guid();
+    let guid = info.guid();
     if parsed.guid != guid {
         return Err(refused(format!(
             "it comes from GUID {}, this FMU is {guid}",
@@ -121,7 +124,7 @@ pub(crate) fn decode<M: Model>(bytes: &[u8]) -> Result<Snapshot<M>, FmuError> {
         )));
     }
     check_glue_fields(&parsed.snapshot).map_err(refused)?;
-    check_table_values(&parsed.snapshot.model).map_err(refused)?;
+    check_table_values(info, &parsed.snapshot.model).map_err(refused)?;
     let restored = RestoredState {
         start_time: parsed.snapshot.start_time,
         time: parsed.snapshot.clock.now(),
@@ -184,8 +187,8 @@ fn check_glue_fields<M: Model>(s: &Snapshot<M>) -> Result<(), String> {
 }
 
 /// Every variable of the table reads back a value its declaration allows.
-fn check_table_values<M: Model>(model: &M) -> Result<(), String> {
-    for var in M::INFO.variables {
+fn check_table_values<M: Model>(info: &ModelInfo, model: &M) -> Result<(), String> {
+    for var in info.variables {
         let name = var.name;
         match var.kind {
             VarKind::Real {

@@ -55,7 +55,9 @@ static INFO: ModelInfo = ModelInfo {
 };
 
 impl Model for Lag {
-    const INFO: &'static ModelInfo = &INFO;
+    fn built_in_info() -> &'static ModelInfo {
+        &INFO
+    }
     fn instantiate(_: &InstanceContext, _: &Logger) -> Result<Self, FmuError> {
         Ok(Lag {
             x: 0.0,

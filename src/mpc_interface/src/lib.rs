@@ -1,0 +1,916 @@
+//! The MPC FMU's variable table, built from a model file (issue 14): one function,
+//! [`table`], used both by `twolink package --mpc-model` (which writes
+//! `modelDescription.xml` from it) and by the FMU at `fmi2Instantiate` (which builds it
+//! again from its `resources/` and checks the host's GUID against it).
+//!
+//! The variables follow the model's signal names (the `outputs` / `inputs` lists of the
+//! model file). For each output `y` (i = 1, 2, …): inputs `y_meas`, `y_ref`, discrete
+//! output `y_ref_active`, parameters `y_min`, `y_max` (soft bounds), `y_scale`, `wy<i>`.
+//! For each input `u` (j = 1, 2, …): discrete output `u`, parameters `u_min`, `u_max`
+//! (hard bounds), `d<u>_max` (rate bound), `u_scale`, `u_start`, `wu<j>`, `wdu<j>`. A
+//! common block holds the horizons, sample time, estimator settings, files and the QP
+//! diagnostics. Value references follow [`Layout`]: the common block first (1 ‥ 99),
+//! then one block of [`BLOCK_STRIDE`] per output from [`OUTPUT_BASE`], then one per input
+//! from [`INPUT_BASE`].
+//!
+//! An optional *signal table* (`resources/interface.json`, [`InterfaceFile`]) names the
+//! FMU (model identifier, name, description) and gives per-signal units, descriptions,
+//! start values and default bounds; without an entry a signal gets the defaults of the
+//! contract (measurement and reference start at the model's operating point y0, no
+//! bounds, input start u0). The arm's `twolink_mpc` is this table for the arm's model
+//! and signal table (`fmu/mpc/resources/`).
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use twolink_fmi2::table_store::{self, Arena, BuiltTable};
+use twolink_fmi2::{DefaultExperiment, ModelInfo, ValueReference, Variable};
+use twolink_lti::StateSpaceModel;
+
+/// The model file inside the FMU's `resources/`.
+pub const MODEL_RESOURCE: &str = "model.json";
+/// The signal table inside the FMU's `resources/`.
+pub const INTERFACE_RESOURCE: &str = "interface.json";
+/// Largest signal table read (bytes).
+pub const MAX_INTERFACE_BYTES: u64 = 1 << 20;
+
+/// Largest model state order supported (the Kalman filter's Riccati equation and the
+/// condensed QP grow with it; the memory budget still applies at initialisation).
+pub const MAX_STATES: usize = 200;
+/// Largest number of model outputs and of model inputs (each).
+pub const MAX_SIGNALS: usize = 32;
+
+/// Value references of the common block.
+pub mod common {
+    use twolink_fmi2::ValueReference;
+    pub const NP: ValueReference = 1;
+    pub const NU: ValueReference = 2;
+    pub const TS: ValueReference = 3;
+    pub const ECR_WEIGHT: ValueReference = 4;
+    pub const INPUT_NOISE: ValueReference = 5;
+    pub const DISTURBANCE_NOISE: ValueReference = 6;
+    pub const MEASUREMENT_NOISE: ValueReference = 7;
+    pub const SOLVE_TIME: ValueReference = 8;
+    pub const SLACK: ValueReference = 9;
+    pub const QP_STATUS: ValueReference = 10;
+    pub const QP_ITERATIONS: ValueReference = 11;
+    pub const REFERENCE_FILE: ValueReference = 12;
+    pub const PREVIEW: ValueReference = 13;
+    pub const DISTURBANCE_MODEL: ValueReference = 14;
+    pub const START_AT_REST: ValueReference = 15;
+    pub const MODEL_PATH: ValueReference = 16;
+}
+
+/// First value reference of output 1's block.
+pub const OUTPUT_BASE: ValueReference = 1000;
+/// First value reference of input 1's block (after [`MAX_SIGNALS`] output blocks).
+pub const INPUT_BASE: ValueReference = 2000;
+/// Value references per signal block.
+pub const BLOCK_STRIDE: ValueReference = 16;
+
+/// The variables of one output's block, by offset in the block.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutputField {
+    Meas = 0,
+    Ref = 1,
+    RefActive = 2,
+    Min = 3,
+    Max = 4,
+    Scale = 5,
+    Weight = 6,
+}
+
+/// The variables of one input's block, by offset in the block.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputField {
+    Value = 0,
+    Min = 1,
+    Max = 2,
+    RateMax = 3,
+    Scale = 4,
+    Start = 5,
+    Weight = 6,
+    RateWeight = 7,
+}
+
+const OUTPUT_FIELDS: [OutputField; 7] = [
+    OutputField::Meas,
+    OutputField::Ref,
+    OutputField::RefActive,
+    OutputField::Min,
+    OutputField::Max,
+    OutputField::Scale,
+    OutputField::Weight,
+];
+const INPUT_FIELDS: [InputField; 8] = [
+    InputField::Value,
+    InputField::Min,
+    InputField::Max,
+    InputField::RateMax,
+    InputField::Scale,
+    InputField::Start,
+    InputField::Weight,
+    InputField::RateWeight,
+];
+
+/// Where a value reference points: the common block, or a field of output i / input j
+/// (0-based).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Slot {
+    Common(ValueReference),
+    Output(usize, OutputField),
+    Input(usize, InputField),
+}
+
+/// The value-reference layout of a table with `ny` outputs and `nu` inputs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Layout {
+    pub ny: usize,
+    pub nu: usize,
+}
+
+impl Layout {
+    /// The value reference of output `i`'s (0-based) `field`.
+    pub const fn output(i: usize, field: OutputField) -> ValueReference {
+        OUTPUT_BASE + i as ValueReference * BLOCK_STRIDE + field as ValueReference
+    }
+
+    /// The value reference of input `j`'s (0-based) `field`.
+    pub const fn input(j: usize, field: InputField) -> ValueReference {
+        INPUT_BASE + j as ValueReference * BLOCK_STRIDE + field as ValueReference
+    }
+
+    /// The layout of a table built by [`table`] (counted from its variables).
+    pub fn of(info: &ModelInfo) -> Layout {
+        let count = |first: ValueReference| {
+            (0..MAX_SIGNALS)
+                .take_while(|&i| {
+                    let vr = first + i as ValueReference * BLOCK_STRIDE;
+                    info.variables.iter().any(|v| v.vr == vr)
+                })
+                .count()
+        };
+        Layout {
+            ny: count(Self::output(0, OutputField::Meas)),
+            nu: count(Self::input(0, InputField::Value)),
+        }
+    }
+
+    /// What `vr` points to in this layout (`None`: nothing).
+    pub fn slot(&self, vr: ValueReference) -> Option<Slot> {
+        let block = |base: ValueReference, n: usize| {
+            let offset = vr.checked_sub(base)?;
+            let (i, field) = (
+                (offset / BLOCK_STRIDE) as usize,
+                (offset % BLOCK_STRIDE) as usize,
+            );
+            (i < n).then_some((i, field))
+        };
+        if vr < OUTPUT_BASE {
+            return Some(Slot::Common(vr));
+        }
+        if vr < INPUT_BASE {
+            let (i, field) = block(OUTPUT_BASE, self.ny)?;
+            return OUTPUT_FIELDS.get(field).map(|&f| Slot::Output(i, f));
+        }
+        let (j, field) = block(INPUT_BASE, self.nu)?;
+        INPUT_FIELDS.get(field).map(|&f| Slot::Input(j, f))
+    }
+}
+
+/// The signal table (`resources/interface.json`): how the FMU is named, and per signal
+/// (by the model's signal name) what the table cannot take from the model file.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InterfaceFile {
+    /// The FMU's model identifier (and binary name); required in `resources/`.
+    #[serde(default)]
+    pub model_identifier: String,
+    /// `modelName`; default: the model identifier.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_name: Option<String>,
+    /// The FMU's description; default: a sentence naming the model's shape.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub signals: BTreeMap<String, SignalInfo>,
+}
+
+/// What the signal table may say about one signal. For an output: `start` is the
+/// measurement's start (default y0), `ref_start` the reference's (default y0), `min` /
+/// `max` the soft bounds' defaults (default none). For an input: `start` is `u_start`'s
+/// default (default u0), `min` / `max` the hard bounds' defaults, `rate_max` the rate
+/// bound's default (default none).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SignalInfo {
+    /// Unit of the signal (e.g. `rad`, `N.m`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unit: Option<String>,
+    /// What the signal is, as a noun phrase (e.g. "joint 1 angle").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ref_start: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_max: Option<f64>,
+}
+
+/// Why a model and signal table make no MPC FMU.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InterfaceError {
+    #[error("model: {0}")]
+    Model(String),
+    #[error("signal table: {0}")]
+    SignalTable(String),
+    #[error("{0}")]
+    Shape(String),
+    #[error("{0}")]
+    Name(String),
+}
+
+/// Whether `name` can be a signal name: a C identifier (letters, digits, `_`; not
+/// starting with a digit), at most 64 characters, so every derived variable name is one
+/// too and means the same in every importer.
+pub fn valid_signal_name(name: &str) -> bool {
+    let mut chars = name.chars();
+    name.len() <= 64
+        && chars
+            .next()
+            .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+        && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
+}
+
+/// `name` turned into a C identifier (for a model identifier from a file stem): every
+/// other character becomes `_`, and a leading digit gets a `_` in front.
+pub fn sanitise_identifier(name: &str) -> String {
+    let mut out: String = name
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    if !out.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_') {
+        out.insert(0, '_');
+    }
+    out
+}
+
+/// The model and signal table, parsed and checked: everything [`table`] needs, so that
+/// building the table itself cannot fail.
+pub struct CheckedInterface {
+    pub model: StateSpaceModel,
+    pub file: InterfaceFile,
+}
+
+/// Parse and check a model file and a signal table (the texts of `resources/model.json`
+/// and `resources/interface.json`): the model passes `twolink_lti`'s checks, its shape
+/// is within [`MAX_STATES`] and [`MAX_SIGNALS`], its signal names are valid and give
+/// distinct variable names, the signal table names only signals of the model and its
+/// starts and bounds are numbers.
+pub fn check(model_text: &str, interface_text: &str) -> Result<CheckedInterface, InterfaceError> {
+    let model = StateSpaceModel::from_json_str(model_text, MODEL_RESOURCE)
+        .map_err(|e| InterfaceError::Model(e.to_string()))?;
+    let file: InterfaceFile = serde_json::from_str(interface_text)
+        .map_err(|e| InterfaceError::SignalTable(e.to_string()))?;
+    if !valid_signal_name(&file.model_identifier) {
+        return Err(InterfaceError::Name(format!(
+            "model identifier `{}` is not a C identifier (letters, digits and _, not \
+             starting with a digit, at most 64 characters)",
+            file.model_identifier
+        )));
+    }
+    let (nx, ny, nu) = (model.nx(), model.ny(), model.nu());
+    if nx > MAX_STATES || ny > MAX_SIGNALS || nu > MAX_SIGNALS {
+        return Err(InterfaceError::Shape(format!(
+            "the model has {nx} states, {ny} outputs and {nu} inputs; the MPC FMU supports \
+             at most {MAX_STATES} states and {MAX_SIGNALS} outputs and {MAX_SIGNALS} inputs"
+        )));
+    }
+    if nu == 0 {
+        return Err(InterfaceError::Shape(
+            "the model has no inputs: nothing to control".into(),
+        ));
+    }
+    for name in model.outputs.iter().chain(&model.inputs) {
+        if !valid_signal_name(name) {
+            return Err(InterfaceError::Name(format!(
+                "signal name `{name}` is not valid: the MPC FMU's variable names are built \
+                 from it, so it must be a C identifier (letters, digits and _, not starting \
+                 with a digit, at most 64 characters)"
+            )));
+        }
+    }
+    for (name, info) in &file.signals {
+        if !model.outputs.contains(name) && !model.inputs.contains(name) {
+            return Err(InterfaceError::SignalTable(format!(
+                "it describes `{name}`, which is neither an output nor an input of the model \
+                 (outputs {:?}, inputs {:?})",
+                model.outputs, model.inputs
+            )));
+        }
+        let numbers = [
+            info.start,
+            info.ref_start,
+            info.min,
+            info.max,
+            info.rate_max,
+        ];
+        if numbers.iter().flatten().any(|v| v.is_nan()) {
+            return Err(InterfaceError::SignalTable(format!(
+                "`{name}` has a NaN value"
+            )));
+        }
+        if info.start.is_some_and(f64::is_infinite) || info.ref_start.is_some_and(f64::is_infinite)
+        {
+            return Err(InterfaceError::SignalTable(format!(
+                "`{name}`: start values must be finite"
+            )));
+        }
+        if info.rate_max.is_some_and(|r| r < 0.0) {
+            return Err(InterfaceError::SignalTable(format!(
+                "`{name}`: rate_max must be ≥ 0"
+            )));
+        }
+    }
+    let checked = CheckedInterface { model, file };
+    // Two signals whose derived names collide (e.g. output `a` and input `a_meas`).
+    let mut seen: BTreeMap<String, String> = BTreeMap::new();
+    for spec in checked.plan() {
+        if let Some(first) = seen.insert(spec.name.clone(), spec.origin.clone()) {
+            return Err(InterfaceError::Name(format!(
+                "the variable `{}` would be declared twice (by {first} and by {}): rename a \
+                 signal",
+                spec.name, spec.origin
+            )));
+        }
+    }
+    Ok(checked)
+}
+
+/// One variable of the table before its strings are stored: the `Variable` with
+/// empty texts, and the texts.
+struct Planned {
+    var: Variable,
+    name: String,
+    unit: Option<String>,
+    description: String,
+    /// An output that depends directly on every input (the controller's moves).
+    feedthrough: bool,
+    /// What declared it, for the collision message.
+    origin: String,
+}
+
+fn planned(var: Variable, name: impl Into<String>, origin: &str) -> Planned {
+    Planned {
+        var,
+        name: name.into(),
+        unit: None,
+        description: String::new(),
+        feedthrough: false,
+        origin: origin.to_string(),
+    }
+}
+
+impl Planned {
+    fn unit(mut self, unit: Option<&String>) -> Self {
+        self.unit = unit.cloned();
+        self
+    }
+    fn describe(mut self, text: impl Into<String>) -> Self {
+        self.description = text.into();
+        self
+    }
+    fn feedthrough(mut self) -> Self {
+        self.feedthrough = true;
+        self
+    }
+}
+
+impl CheckedInterface {
+    fn signal(&self, name: &str) -> SignalInfo {
+        self.file.signals.get(name).cloned().unwrap_or_default()
+    }
+
+    /// The table's variables in order: the common block, the outputs', the inputs'.
+    fn plan(&self) -> Vec<Planned> {
+        use common::*;
+        let m = &self.model;
+        let common = "the common block";
+        let mut out = vec![
+            planned(
+                Variable::integer("", NP)
+                    .parameter()
+                    .start_integer(100)
+                    .range_integer(1, 10_000),
+                "Np",
+                common,
+            )
+            .describe("Prediction horizon (samples)"),
+            planned(
+                Variable::integer("", NU)
+                    .parameter()
+                    .start_integer(5)
+                    .range_integer(1, 10_000),
+                "Nu",
+                common,
+            )
+            .describe("Control horizon (free moves; the last is held to the end of the horizon)"),
+            planned(
+                Variable::real("", TS).parameter().start(m.ts).min(1e-6),
+                "Ts",
+                common,
+            )
+            .unit(Some(&"s".to_string()))
+            .describe("Controller sample time; must equal the model's ts"),
+            planned(
+                Variable::real("", ECR_WEIGHT)
+                    .parameter()
+                    .start(1e5)
+                    .min(0.0),
+                "ecr_weight",
+                common,
+            )
+            .describe("Weight of the squared slack of the soft output bounds (MATLAB's ECR)"),
+            planned(
+                Variable::real("", INPUT_NOISE)
+                    .parameter()
+                    .start(1.0)
+                    .min(0.0),
+                "input_noise_var",
+                common,
+            )
+            .describe(
+                "Estimator: variance of the white noise on each scaled input (enters through \
+                 B); MATLAB default 1",
+            ),
+            planned(
+                Variable::real("", DISTURBANCE_NOISE)
+                    .parameter()
+                    .start(1.0)
+                    .min(1e-300),
+                "disturbance_noise_var",
+                common,
+            )
+            .describe(
+                "Estimator: variance of the unit white noise driving each disturbance \
+                 integrator (1/s discretised at Ts: noise gain Ts), scaled units; MATLAB \
+                 default 1",
+            ),
+            planned(
+                Variable::real("", MEASUREMENT_NOISE)
+                    .parameter()
+                    .start(1.0)
+                    .min(1e-300),
+                "measurement_noise_var",
+                common,
+            )
+            .describe(
+                "Estimator: variance of the measurement noise on each scaled output; MATLAB \
+                 default 1 (a smaller value trusts the measurements more: faster offset \
+                 removal)",
+            ),
+            planned(
+                Variable::real("", SOLVE_TIME).discrete_output(),
+                "solve_time",
+                common,
+            )
+            .unit(Some(&"s".to_string()))
+            .describe("Wall time of the last QP solve")
+            .feedthrough(),
+            planned(Variable::real("", SLACK).discrete_output(), "slack", common)
+                .describe("Slack of the soft output bounds in the last QP (0: bounds met)")
+                .feedthrough(),
+            planned(
+                Variable::integer("", QP_STATUS).discrete_output(),
+                "qp_status",
+                common,
+            )
+            .describe(
+                "Last QP status: 1 solved, 2 reduced accuracy, < 0 failed and the last move \
+                     held (-1 primal infeasible, -5 max iterations, ...), 0 none yet",
+            )
+            .feedthrough(),
+            planned(
+                Variable::integer("", QP_ITERATIONS).discrete_output(),
+                "qp_iterations",
+                common,
+            )
+            .describe("Iterations of the last QP")
+            .feedthrough(),
+            planned(
+                Variable::string("", REFERENCE_FILE)
+                    .parameter()
+                    .start_string(""),
+                "reference_file",
+                common,
+            )
+            .describe(format!(
+                "CSV of the reference trajectory (fmpy's format: columns time, {}; absolute \
+                 simulation time), read at initialisation and interpolated linearly at the \
+                 sample times, held before its first and after its last row; replaces the \
+                 *_ref inputs. Empty: the inputs are the reference",
+                reference_columns(m).join(", ")
+            )),
+            planned(
+                Variable::boolean("", PREVIEW)
+                    .parameter()
+                    .start_boolean(true),
+                "preview",
+                common,
+            )
+            .describe(
+                "With a reference_file: the cost at prediction step i uses the table at t_k + \
+                 i*Ts (MATLAB's signal previewing); false: the table's value at t_k, held over \
+                 the horizon",
+            ),
+            planned(
+                Variable::string("", DISTURBANCE_MODEL)
+                    .parameter()
+                    .start_string("output"),
+                "disturbance_model",
+                common,
+            )
+            .describe(
+                "Estimator: where the integrated disturbances act, \"output\" (MATLAB's \
+                 default: an offset on each measured output) or \"input\" (a disturbance on \
+                 each input, MATLAB's setindist)",
+            ),
+            planned(
+                Variable::boolean("", START_AT_REST)
+                    .parameter()
+                    .start_boolean(false),
+                "start_at_rest",
+                common,
+            )
+            .describe(
+                "At the first sample, start the estimate at the model's steady state that \
+                 explains the first measurement under the inputs *_start (the plant at rest \
+                 where it is); false: MATLAB's nominal initial state (the plant at the model's \
+                 operating point under u0)",
+            ),
+            planned(
+                Variable::string("", MODEL_PATH)
+                    .parameter()
+                    .start_string(""),
+                "model_path",
+                common,
+            )
+            .describe(
+                "Model JSON written by `twolink identify` (same signals as \
+                 resources/model.json); empty: resources/model.json",
+            ),
+        ];
+        for (i, y) in m.outputs.iter().enumerate() {
+            let s = self.signal(y);
+            let unit = s.unit.as_ref();
+            let what = s
+                .description
+                .clone()
+                .unwrap_or_else(|| format!("output {y}"));
+            let vr = |f| Layout::output(i, f);
+            let origin = format!("output `{y}`");
+            let o = origin.as_str();
+            out.extend([
+                planned(
+                    Variable::real("", vr(OutputField::Meas))
+                        .input()
+                        .start(s.start.unwrap_or(m.y0[i])),
+                    format!("{y}_meas"),
+                    o,
+                )
+                .unit(unit)
+                .describe(format!("Measured {what}")),
+                planned(
+                    Variable::real("", vr(OutputField::Ref))
+                        .input()
+                        .start(s.ref_start.unwrap_or(m.y0[i])),
+                    format!("{y}_ref"),
+                    o,
+                )
+                .unit(unit)
+                .describe(format!(
+                    "Reference for {what} (held over the prediction horizon); unused when \
+                     reference_file is set"
+                )),
+                planned(
+                    Variable::real("", vr(OutputField::RefActive)).discrete_output(),
+                    format!("{y}_ref_active"),
+                    o,
+                )
+                .unit(unit)
+                .describe(format!(
+                    "Reference for {what} at the last sample instant (the table's value with a \
+                     reference_file, else {y}_ref)"
+                ))
+                .feedthrough(),
+                planned(
+                    Variable::real("", vr(OutputField::Min))
+                        .parameter()
+                        .start(s.min.unwrap_or(f64::NEG_INFINITY))
+                        .accepts_infinity(),
+                    format!("{y}_min"),
+                    o,
+                )
+                .unit(unit)
+                .describe(format!("Soft lower bound on predicted {y} (-INF: none)")),
+                planned(
+                    Variable::real("", vr(OutputField::Max))
+                        .parameter()
+                        .start(s.max.unwrap_or(f64::INFINITY))
+                        .accepts_infinity(),
+                    format!("{y}_max"),
+                    o,
+                )
+                .unit(unit)
+                .describe(format!("Soft upper bound on predicted {y} (INF: none)")),
+                planned(
+                    Variable::real("", vr(OutputField::Scale))
+                        .parameter()
+                        .start(0.0)
+                        .min(0.0),
+                    format!("{y}_scale"),
+                    o,
+                )
+                .unit(unit)
+                .describe(format!(
+                    "Scale factor of {y} (weights, noise and soft-bound slack act on \
+                     {y}/{y}_scale); 0: the model file's output_span, 1 if it has none"
+                )),
+                planned(
+                    Variable::real("", vr(OutputField::Weight))
+                        .parameter()
+                        .start(1.0)
+                        .min(0.0),
+                    format!("wy{}", i + 1),
+                    o,
+                )
+                .describe(format!(
+                    "Output weight on the scaled {y} (MATLAB default 1)"
+                )),
+            ]);
+        }
+        for (j, u) in m.inputs.iter().enumerate() {
+            let s = self.signal(u);
+            let unit = s.unit.as_ref();
+            let what = s
+                .description
+                .clone()
+                .unwrap_or_else(|| format!("input {u}"));
+            let vr = |f| Layout::input(j, f);
+            let origin = format!("input `{u}`");
+            let o = origin.as_str();
+            out.extend([
+                planned(
+                    Variable::real("", vr(InputField::Value)).discrete_output(),
+                    u,
+                    o,
+                )
+                .unit(unit)
+                .describe(format!(
+                    "Command for {what} (absolute: u0 + deviation), held between samples"
+                ))
+                .feedthrough(),
+                planned(
+                    Variable::real("", vr(InputField::Min))
+                        .parameter()
+                        .start(s.min.unwrap_or(f64::NEG_INFINITY))
+                        .accepts_infinity(),
+                    format!("{u}_min"),
+                    o,
+                )
+                .unit(unit)
+                .describe(format!("Hard lower bound on {u} (-INF: none)")),
+                planned(
+                    Variable::real("", vr(InputField::Max))
+                        .parameter()
+                        .start(s.max.unwrap_or(f64::INFINITY))
+                        .accepts_infinity(),
+                    format!("{u}_max"),
+                    o,
+                )
+                .unit(unit)
+                .describe(format!("Hard upper bound on {u} (INF: none)")),
+                planned(
+                    Variable::real("", vr(InputField::RateMax))
+                        .parameter()
+                        .start(s.rate_max.unwrap_or(f64::INFINITY))
+                        .min(0.0)
+                        .accepts_infinity(),
+                    format!("d{u}_max"),
+                    o,
+                )
+                .unit(unit)
+                .describe(format!(
+                    "Hard bound on |change of {u}| per sample (INF: none)"
+                )),
+                planned(
+                    Variable::real("", vr(InputField::Scale))
+                        .parameter()
+                        .start(0.0)
+                        .min(0.0),
+                    format!("{u}_scale"),
+                    o,
+                )
+                .unit(unit)
+                .describe(format!(
+                    "Scale factor of {u} (MATLAB's ScaleFactor: weights and noise act on \
+                     {u}/{u}_scale); 0: the model file's input_span, 1 if it has none"
+                )),
+                planned(
+                    Variable::real("", vr(InputField::Start))
+                        .parameter()
+                        .start(s.start.unwrap_or(m.u0[j])),
+                    format!("{u}_start"),
+                    o,
+                )
+                .unit(unit)
+                .describe(format!(
+                    "With start_at_rest: the value of {u} holding the plant before the first \
+                     sample (the last move)"
+                )),
+                planned(
+                    Variable::real("", vr(InputField::Weight))
+                        .parameter()
+                        .start(0.0)
+                        .min(0.0),
+                    format!("wu{}", j + 1),
+                    o,
+                )
+                .describe(format!(
+                    "Input weight on the scaled {u} - u0 (MATLAB default 0)"
+                )),
+                planned(
+                    Variable::real("", vr(InputField::RateWeight))
+                        .parameter()
+                        .start(0.1)
+                        .min(0.0),
+                    format!("wdu{}", j + 1),
+                    o,
+                )
+                .describe(format!(
+                    "Input-rate weight on the scaled {u} (MATLAB default 0.1)"
+                )),
+            ]);
+        }
+        out
+    }
+
+    /// The table, its strings stored in `arena`.
+    fn build(&self, arena: &mut Arena) -> BuiltTable {
+        let m = &self.model;
+        let planned = self.plan();
+        // The controller's inputs, on which every feed-through output depends.
+        let inputs: Vec<&'static str> = planned
+            .iter()
+            .filter(|p| p.var.causality == twolink_fmi2::Causality::Input)
+            .map(|p| arena.str(p.name.clone()))
+            .collect();
+        let inputs = arena.names(inputs);
+        let variables = planned
+            .into_iter()
+            .map(|p| {
+                let mut var = p.var;
+                var.name = arena.str(p.name);
+                var.description = arena.str(p.description);
+                if let Some(unit) = p.unit {
+                    var = var.unit(arena.str(unit));
+                }
+                if p.feedthrough {
+                    var = var.depends_on(inputs);
+                }
+                var
+            })
+            .collect();
+        let description = self.file.description.clone().unwrap_or_else(|| {
+            format!(
+                "Linear MPC (MATLAB MPC Toolbox semantics) for an identified model with {} \
+                 states, inputs {} and outputs {}: condensed QP, steady-state Kalman filter \
+                 with disturbance integrators for offset-free tracking",
+                m.nx(),
+                m.inputs.join(", "),
+                m.outputs.join(", ")
+            )
+        });
+        BuiltTable {
+            model_identifier: arena.str(self.file.model_identifier.clone()),
+            model_name: arena.str(
+                self.file
+                    .model_name
+                    .clone()
+                    .unwrap_or_else(|| self.file.model_identifier.clone()),
+            ),
+            description: arena.str(description),
+            version: env!("CARGO_PKG_VERSION"),
+            default_experiment: DefaultExperiment {
+                start_time: 0.0,
+                stop_time: 100.0 * m.ts,
+                step_size: m.ts,
+                tolerance: 1e-6,
+            },
+            variables,
+        }
+    }
+}
+
+/// The columns a `reference_file` must have, in output order: `<y>_ref`.
+pub fn reference_columns(model: &StateSpaceModel) -> Vec<String> {
+    model.outputs.iter().map(|y| format!("{y}_ref")).collect()
+}
+
+/// The MPC FMU's variable table for a model file and a signal table (their texts), built
+/// once per distinct pair of texts and kept for the life of the library
+/// ([`table_store`]). Packaging writes `modelDescription.xml` from it; the FMU builds it
+/// again from its `resources/` at `fmi2Instantiate`, so the GUID (a hash of the table)
+/// ties the two.
+pub fn table(model_text: &str, interface_text: &str) -> Result<&'static ModelInfo, InterfaceError> {
+    let key = table_store::key(&[model_text.as_bytes(), interface_text.as_bytes()]);
+    let checked = check(model_text, interface_text)?;
+    Ok(table_store::cached(key, |arena| checked.build(arena)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 2-state model with outputs `y_a`, `y_b` and one input `u_a`.
+    fn model(outputs: &[&str], inputs: &[&str]) -> String {
+        let (ny, nu) = (outputs.len(), inputs.len());
+        serde_json::json!({
+            "ts": 0.5,
+            "a": [[0.5, 0.0], [0.0, 0.25]],
+            "b": vec![vec![1.0; nu]; 2],
+            "c": vec![vec![1.0, 0.0]; ny],
+            "d": vec![vec![0.0; nu]; ny],
+            "u0": vec![3.0; nu],
+            "y0": vec![-1.0; ny],
+            "inputs": inputs,
+            "outputs": outputs,
+        })
+        .to_string()
+    }
+
+    const NAMED: &str = r#"{"model_identifier": "c"}"#;
+
+    #[test]
+    fn every_variable_sits_where_the_layout_says() {
+        let info = table(&model(&["y_a", "y_b"], &["u_a"]), NAMED).unwrap();
+        info.check().unwrap();
+        let layout = Layout::of(info);
+        assert_eq!(layout, Layout { ny: 2, nu: 1 });
+        assert_eq!(info.variables.len(), 16 + 2 * 7 + 8);
+        for v in info.variables {
+            let expected = match layout.slot(v.vr).unwrap() {
+                Slot::Common(_) => v.vr,
+                Slot::Output(i, f) => Layout::output(i, f),
+                Slot::Input(j, f) => Layout::input(j, f),
+            };
+            assert_eq!(expected, v.vr, "{}", v.name);
+        }
+        let by_vr = |vr| info.variables.iter().find(|v| v.vr == vr).unwrap().name;
+        assert_eq!(by_vr(Layout::output(1, OutputField::Meas)), "y_b_meas");
+        assert_eq!(by_vr(Layout::input(0, InputField::RateMax)), "du_a_max");
+        assert_eq!(by_vr(Layout::output(1, OutputField::Weight)), "wy2");
+        // Outside the blocks, and past the last signal: nothing.
+        assert_eq!(layout.slot(Layout::output(2, OutputField::Meas)), None);
+        assert_eq!(layout.slot(OUTPUT_BASE + 7), None);
+        assert_eq!(layout.slot(Layout::input(1, InputField::Value)), None);
+    }
+
+    #[test]
+    fn one_table_per_distinct_resources() {
+        let text = model(&["y"], &["u"]);
+        let first = table(&text, NAMED).unwrap();
+        assert!(std::ptr::eq(first, table(&text, NAMED).unwrap()));
+        let other = table(&text, r#"{"model_identifier": "d"}"#).unwrap();
+        assert_ne!(first.guid(), other.guid());
+    }
+
+    #[test]
+    fn names_and_shapes_are_refused_with_the_reason() {
+        let refused =
+            |text: String, interface: &str| table(&text, interface).unwrap_err().to_string();
+        assert!(refused(model(&["a"], &["a_meas"]), NAMED).contains("declared twice"));
+        assert!(refused(model(&["1y"], &["u"]), NAMED).contains("not valid"));
+        assert!(refused(model(&["y"], &[]), NAMED).contains("no inputs"));
+        assert!(
+            refused(model(&["y"], &["u"]), r#"{"model_identifier": "a b"}"#)
+                .contains("not a C identifier")
+        );
+        let stranger = r#"{"model_identifier": "c", "signals": {"z": {"unit": "m"}}}"#;
+        assert!(refused(model(&["y"], &["u"]), stranger).contains("`z`"));
+        let many: Vec<String> = (0..=MAX_SIGNALS).map(|i| format!("y{i}")).collect();
+        let many: Vec<&str> = many.iter().map(String::as_str).collect();
+        assert!(refused(model(&many, &["u"]), NAMED).contains("at most"));
+    }
+
+    #[test]
+    fn identifiers_from_file_stems() {
+        assert_eq!(sanitise_identifier("model-auto.v2"), "model_auto_v2");
+        assert_eq!(sanitise_identifier("4tank"), "_4tank");
+        assert!(valid_signal_name(&sanitise_identifier("été")));
+    }
+}
