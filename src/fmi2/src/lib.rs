@@ -3,9 +3,10 @@
 //! ([`ContinuousModel`], [`model_exchange`]).
 //!
 //! A model implements [`Model`] (safe Rust: initialise, step) and declares its variables
-//! once with [`fmi2_variables!`] (or builds its table at instantiation from its
-//! resources, [`Model::info_from_resources`]), which generates the value-reference constants, the
-//! [`ModelInfo`] table's variables and the [`Variables`] accessors. [`export_fmi2!`] expands to
+//! once with [`fmi2_variables!`], which generates the value-reference constants, the
+//! [`ModelInfo`] table's variables and the [`Variables`] accessors — or, like the MPC FMU,
+//! builds its table at instantiation from its resources ([`Model::info_from_resources`],
+//! [`table_store`]) and implements [`Variables`] itself. [`export_fmi2!`] expands to
 //! the 34 `extern "C"` functions of FMI 2.0 (common + co-simulation), each a one-line
 //! forward to the generic code in [`api`]. The glue owns everything the standard asks of
 //! an FMU and a model should not repeat:
