@@ -9,7 +9,8 @@
 //! y[k]   = C x[k] + D (u[k] − u0) + y0
 //! ```
 //!
-//! with `u0`, `y0` the means removed from the estimation data.
+//! with `u0` the input means removed from the estimation data and `y0` the output means
+//! plus the output offset estimated with B (the model's output at u = u0 at rest).
 //!
 //! # Pipeline
 //!
@@ -463,6 +464,8 @@ pub struct SplitRun {
     pub factorisation: FactorisationUsed,
     /// Smallest Cholesky pivot ratio of the Gram route, when it was tried.
     pub gram_pivot_ratio: Option<f64>,
+    /// The Hankel rows were centred (see [`run_split`]).
+    pub rows_centred: bool,
     pub singular_values: Vec<f64>,
     pub order: OrderChoice,
     /// True when A was replaced by the stability-enforcing estimate.
@@ -474,7 +477,7 @@ pub struct SplitRun {
     pub validation_x0: DVector<f64>,
     /// Simulated outputs on the validation data, absolute units (N_val × ny).
     pub validation_simulated: DMatrix<f64>,
-    /// Wall-clock seconds of this run (decompose + realise + metrics).
+    /// Wall-clock seconds of this run (decompose + realise + metrics, both row centrings).
     pub seconds: f64,
 }
 
@@ -618,12 +621,23 @@ fn check_signals(data: &Dataset, r: &Range<usize>, what: &str) -> Result<(), Sys
     Ok(())
 }
 
-/// Phase 1 on the samples `estimation` of `data`: offsets, horizon, R factor, SVD.
+/// Phase 1 on the samples `estimation` of `data`: offsets, horizon, R factor (of the
+/// Hankel matrix with its rows centred, see [`subspace`]), SVD.
 /// Checks that the inputs vary and are persistently exciting of order i.
 pub fn decompose(
     data: &Dataset,
     estimation: Range<usize>,
     options: &Options,
+) -> Result<(Decomposition, Vec<f64>, Vec<f64>), SysidError> {
+    decompose_rows(data, estimation, options, true)
+}
+
+/// [`decompose`], with the Hankel rows centred or not.
+fn decompose_rows(
+    data: &Dataset,
+    estimation: Range<usize>,
+    options: &Options,
+    centre: bool,
 ) -> Result<(Decomposition, Vec<f64>, Vec<f64>), SysidError> {
     check_range(data, &estimation)?;
     check_signals(data, &estimation, "estimation")?;
@@ -660,7 +674,7 @@ pub fn decompose(
     }
     let (u0, y0) = offsets(data, &estimation, options.means);
     let seg = Segment::new(data, estimation, &u0, &y0);
-    let dec = Decomposition::compute(&seg, i, options.method, options.factorisation)?;
+    let dec = Decomposition::compute(&seg, i, options.method, options.factorisation, centre)?;
     if m > 0 {
         let (ratio, k) = dec.input_excitation();
         if ratio < 1e-7 {
@@ -706,10 +720,11 @@ pub fn realise(
         }
     };
     let seg = Segment::new(data, estimation, u0, y0);
-    let (b, d, x0) = estimate::estimate_b_d_x0(&a, &c, &seg, options.estimate_d)?;
+    let (b, d, x0, offset) = estimate::estimate_b_d_x0(&a, &c, &seg, options.estimate_d)?;
     let mut model = StateSpaceModel::new(data.ts, a, b, c, d)?;
     model.u0 = DVector::from_column_slice(u0);
-    model.y0 = DVector::from_column_slice(y0);
+    // The removed means plus the estimated offset: the model's output at u = u0, x = 0.
+    model.y0 = DVector::from_column_slice(y0) + offset;
     model.inputs = data.inputs.clone();
     model.outputs = data.outputs.clone();
     let (input_span, output_span) = seg.spans();
@@ -725,11 +740,40 @@ pub fn realise(
 }
 
 /// Decompose, choose the order, realise and evaluate on one split.
+///
+/// Done twice, with the Hankel rows centred and without (see [`subspace`]: centring
+/// makes data whose removed means are not an equilibrium exact, but takes signal from a
+/// mode that is nearly constant over the horizon); the run whose model simulates the
+/// estimation data with the smaller MSE is kept (`SplitRun::rows_centred` says which).
 pub fn run_split(data: &Dataset, split: Split, options: &Options) -> Result<SplitRun, SysidError> {
     let start = std::time::Instant::now();
+    let centred = run_split_rows(data, split, options, true);
+    let plain = run_split_rows(data, split, options, false);
+    let mut run = match (centred, plain) {
+        (Ok(c), Ok(p)) => {
+            if p.estimation_metrics.mse < c.estimation_metrics.mse {
+                p
+            } else {
+                c
+            }
+        }
+        (Ok(c), Err(_)) => c,
+        (Err(_), Ok(p)) => p,
+        (Err(e), Err(_)) => return Err(e),
+    };
+    run.seconds = start.elapsed().as_secs_f64();
+    Ok(run)
+}
+
+fn run_split_rows(
+    data: &Dataset,
+    split: Split,
+    options: &Options,
+    centre: bool,
+) -> Result<SplitRun, SysidError> {
     let (est, val) = split.ranges(data.len())?;
     check_range(data, &val)?;
-    let (dec, u0, y0) = decompose(data, est.clone(), options)?;
+    let (dec, u0, y0) = decompose_rows(data, est.clone(), options, centre)?;
     let order = match options.order {
         OrderSelection::Fixed(n) => OrderChoice {
             order: n,
@@ -741,6 +785,11 @@ pub fn run_split(data: &Dataset, split: Split, options: &Options) -> Result<Spli
         }
     };
     let (model, stabilised) = realise(&dec, data, est.clone(), (&u0, &y0), order.order, options)?;
+    // The model's own offsets (y0 includes the estimated output offset) for its metrics.
+    let (u0, y0): (Vec<f64>, Vec<f64>) = (
+        model.u0.iter().copied().collect(),
+        model.y0.iter().copied().collect(),
+    );
     let flat = estimate::Flat::new(&model.a, &model.b, &model.c, &model.d);
     let dpar = parameter_count(
         model.nx(),
@@ -783,6 +832,7 @@ pub fn run_split(data: &Dataset, split: Split, options: &Options) -> Result<Spli
         method: dec.method,
         factorisation: dec.factorisation,
         gram_pivot_ratio: dec.gram_pivot_ratio,
+        rows_centred: dec.rows_centred,
         singular_values: dec.singular_values().to_vec(),
         order,
         stabilised,
@@ -791,7 +841,7 @@ pub fn run_split(data: &Dataset, split: Split, options: &Options) -> Result<Spli
         validation_metrics: val_m,
         validation_x0: x0v,
         validation_simulated: sim.unwrap_or_else(|| DMatrix::zeros(0, 0)),
-        seconds: start.elapsed().as_secs_f64(),
+        seconds: 0.0,
     })
 }
 
@@ -826,6 +876,7 @@ pub fn identify(data: &Dataset, options: &Options) -> Result<Identified, SysidEr
         "d_estimated": options.estimate_d,
         "stability_enforced": run.stabilised,
         "factorisation": run.factorisation,
+        "hankel_rows_centred": run.rows_centred,
         "singular_values": run.singular_values,
     }));
     Ok(Identified {

@@ -100,6 +100,8 @@ pub struct Decomposition {
     pub factorisation: FactorisationUsed,
     /// Smallest Cholesky pivot ratio (when the Gram route was tried).
     pub gram_pivot_ratio: Option<f64>,
+    /// Every Hankel row centred (a constant projected out), see `hankel_row_means`.
+    pub rows_centred: bool,
     /// L (q × q lower triangular), rows ordered [Uf; Up; Yp; Yf].
     pub(crate) l: DMatrix<f64>,
     /// Left singular vectors U of W₁ O W₂ (i·l × i·l).
@@ -172,8 +174,9 @@ pub(crate) fn row_pos(a: usize, p: usize, i: usize, m: usize, l: usize) -> usize
 /// Chunk of samples processed at once by the Gram kernel (fits the L2 cache).
 const CHUNK: usize = 4096;
 
-/// `G = H Hᵀ / M` in the row order [Uf; Up; Yp; Yf], from lagged products.
-fn hankel_gram(seg: &Segment, i: usize) -> DMatrix<f64> {
+/// `G = H Hᵀ / M` in the row order [Uf; Up; Yp; Yf], from lagged products; with every
+/// row of H centred when `centre`.
+fn hankel_gram(seg: &Segment, i: usize, centre: bool) -> DMatrix<f64> {
     let (m, l) = (seg.nu(), seg.ny());
     let s = m + l;
     let n = seg.len();
@@ -229,20 +232,61 @@ fn hankel_gram(seg: &Segment, i: usize) -> DMatrix<f64> {
             }
         }
     }
+    if centre {
+        // Centre every Hankel row (G ← G − μ μᵀ): see `hankel_row_means`.
+        let mu = hankel_row_means(seg, i);
+        g -= &mu * mu.transpose();
+    }
     g
 }
 
-/// `L` from the streamed QR of Hᵀ (rows of Hᵀ are Hankel columns).
-fn hankel_qr(seg: &Segment, i: usize) -> DMatrix<f64> {
+/// μ = H 1 / M: the mean of every row of H (row (a, p) is w_p(a … a + M − 1)).
+///
+/// Why rows are centred: the offsets removed before identification (record means) are
+/// not the plant's equilibrium — a transient, or a gain that maps ū to another ȳ, leaves
+/// a constant c in the deviation data, y = LTI(u) + c. A constant is not in the row space
+/// of Uf, so uncentred it leaks into the projection and biases Γᵢ, hence A (on exact
+/// first-order data from a thermal process: pole 0.96870 for 0.96722, fit 64 %).
+/// Centring each row removes it exactly (it is the projection orthogonal to the
+/// constant, i.e. a constant extra input); the constant itself is then estimated with
+/// B, D, x0 (`estimate::estimate_b_d_x0`). The price: a mode so slow that it is nearly
+/// constant over a Hankel row loses the part of its signal that the constant explains,
+/// so `run_split` realises both and keeps the one that simulates the estimation data
+/// better.
+fn hankel_row_means(seg: &Segment, i: usize) -> nalgebra::DVector<f64> {
+    let (m, l) = (seg.nu(), seg.ny());
+    let s = m + l;
+    let cols = seg.len() - 2 * i + 1;
+    let mut mu = nalgebra::DVector::<f64>::zeros(2 * i * s);
+    for p in 0..s {
+        // Window sums by a running sum: Σ_{j<M} w(j + a) for a = 0 … 2i − 1.
+        let mut sum: f64 = (0..cols).map(|j| seg.w(j, p)).sum();
+        for a in 0..2 * i {
+            if a > 0 {
+                sum += seg.w(a - 1 + cols, p) - seg.w(a - 1, p);
+            }
+            mu[row_pos(a, p, i, m, l)] = sum / cols as f64;
+        }
+    }
+    mu
+}
+
+/// `L` from the streamed QR of Hᵀ (rows of Hᵀ are Hankel columns). With `centre`, every
+/// row of H is centred like the Gram route: a constant first column is folded in with
+/// the data and its row and column dropped from R, which leaves the R factor of the data
+/// projected orthogonally to the constant (`hankel_row_means` says why); without, that
+/// column is zero and R is the plain one.
+fn hankel_qr(seg: &Segment, i: usize, centre: bool) -> DMatrix<f64> {
     let (m, l) = (seg.nu(), seg.ny());
     let s = m + l;
     let q = 2 * i * s;
     let cols = seg.len() - 2 * i + 1;
-    let mut qr = StreamingQr::new(q);
-    let mut row = vec![0.0; q];
+    let mut qr = StreamingQr::new(q + 1);
+    let mut row = vec![0.0; q + 1];
+    row[0] = if centre { 1.0 } else { 0.0 };
     let pos: Vec<usize> = (0..2 * i)
         .flat_map(|a| (0..s).map(move |p| (a, p)))
-        .map(|(a, p)| row_pos(a, p, i, m, l))
+        .map(|(a, p)| 1 + row_pos(a, p, i, m, l))
         .collect();
     for j in 0..cols {
         for a in 0..2 * i {
@@ -253,7 +297,7 @@ fn hankel_qr(seg: &Segment, i: usize) -> DMatrix<f64> {
         qr.push_row(&row);
     }
     let r = qr.finish();
-    r.transpose() / (cols as f64).sqrt()
+    r.view((1, 1), (q, q)).transpose() / (cols as f64).sqrt()
 }
 
 impl Decomposition {
@@ -263,15 +307,20 @@ impl Decomposition {
         horizon: usize,
         method: Method,
         factorisation: Factorisation,
+        centre: bool,
     ) -> Result<Self, SysidError> {
         let (m, l) = (seg.nu(), seg.ny());
         let i = horizon;
         let q = 2 * i * (m + l);
         let cols = seg.len() + 1 - 2 * i;
         let (lmat, used, ratio) = match factorisation {
-            Factorisation::Qr => (hankel_qr(seg, i), FactorisationUsed::StreamedQr, None),
+            Factorisation::Qr => (
+                hankel_qr(seg, i, centre),
+                FactorisationUsed::StreamedQr,
+                None,
+            ),
             Factorisation::Cholesky | Factorisation::Auto => {
-                let g = hankel_gram(seg, i);
+                let g = hankel_gram(seg, i, centre);
                 match cholesky_with_pivot_ratio(&g) {
                     Some((lm, ratio))
                         if ratio >= GRAM_PIVOT_RATIO_MIN
@@ -280,7 +329,7 @@ impl Decomposition {
                         (lm, FactorisationUsed::GramCholesky, Some(ratio))
                     }
                     Some((_, ratio)) => (
-                        hankel_qr(seg, i),
+                        hankel_qr(seg, i, centre),
                         FactorisationUsed::StreamedQr,
                         Some(ratio),
                     ),
@@ -291,7 +340,11 @@ impl Decomposition {
                                 .into(),
                         ))
                     }
-                    None => (hankel_qr(seg, i), FactorisationUsed::StreamedQr, Some(0.0)),
+                    None => (
+                        hankel_qr(seg, i, centre),
+                        FactorisationUsed::StreamedQr,
+                        Some(0.0),
+                    ),
                 }
             }
         };
@@ -377,6 +430,7 @@ impl Decomposition {
             columns: cols,
             factorisation: used,
             gram_pivot_ratio: ratio,
+            rows_centred: centre,
             l: lmat,
             u_svd,
             sv,

@@ -395,3 +395,58 @@ fn ssarx_is_consistent_in_closed_loop() {
     assert!(e_ssarx < 0.005, "SSARX eigenvalue error {e_ssarx}");
     assert!(e_ssarx < e_moesp, "SSARX {e_ssarx} vs MOESP {e_moesp}");
 }
+
+#[test]
+fn exact_first_order_process_away_from_equilibrium_is_recovered_exactly() {
+    // The thermal process of tests/fmus/thermal_process.py, sampled exactly (zero-order
+    // hold, h = 1 s): T[k+1] = a T[k] + (1 − a)(ambient + gain·u[k]), a = exp(−h/30),
+    // started at ambient while the PRBS is around 20 W (equilibrium 30 °C), so the record
+    // means are not an equilibrium: ȳ ≠ ambient + gain·ū. The removed means then leave a
+    // constant in the deviation data; before the Hankel rows were centred and the output
+    // offset estimated, order 1 gave pole 0.96870 for 0.96722 and a validation fit of 64 %
+    // on this kind of record. Noise-free exact data must give the exact system.
+    let (a, gain, ambient, n) = ((-1.0f64 / 30.0).exp(), 0.5, 20.0, 600);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut level = 10.0;
+    let u = DMatrix::from_fn(n, 1, |k, _| {
+        if k % 7 == 0 && rng.random::<bool>() {
+            level = -level;
+        }
+        20.0 + level
+    });
+    let mut y = DMatrix::zeros(n, 1);
+    let mut t = ambient;
+    for k in 0..n {
+        y[(k, 0)] = t;
+        t = a * t + (1.0 - a) * (ambient + gain * u[(k, 0)]);
+    }
+    let data = Dataset::new(1.0, vec!["heater".into()], vec!["temperature".into()], u, y).unwrap();
+    let opts = Options {
+        order: OrderSelection::Fixed(1),
+        horizon: Horizon::Fixed(10),
+        ..Options::default()
+    };
+    let id = identify(&data, &opts).unwrap();
+    let m = &id.model;
+    let pole = m.a[(0, 0)];
+    let dc_gain = m.c[(0, 0)] * m.b[(0, 0)] / (1.0 - pole);
+    assert!((pole - a).abs() < 1e-9, "pole {pole} vs {a}");
+    assert!((dc_gain - gain).abs() < 1e-8, "gain {dc_gain}");
+    // y0 is the model's output at rest at u0: the plant's equilibrium there.
+    let equilibrium = ambient + gain * m.u0[0];
+    assert!(
+        (m.y0[0] - equilibrium).abs() < 1e-8,
+        "y0 {} vs {equilibrium}",
+        m.y0[0]
+    );
+    for f in id
+        .run
+        .estimation_metrics
+        .fit_percent
+        .iter()
+        .chain(&id.run.validation_metrics.fit_percent)
+    {
+        assert!(*f > 99.9999, "fit {f}");
+    }
+    assert!(id.run.rows_centred);
+}
