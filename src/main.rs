@@ -34,6 +34,8 @@ enum Command {
     Paper(cli::paper::Args),
     /// Write a tracking task's reference table (the MPC FMU's reference_file)
     Reference(cli::reference::Args),
+    /// Plot columns of a CSV against time (PNG)
+    Plot(cli::plot::Args),
 }
 
 /// The error and its causes, `: `-separated like `{:#}`, but without a cause that the
@@ -63,6 +65,7 @@ fn main() -> std::process::ExitCode {
         Command::Ssp(args) => cli::ssp::run(args),
         Command::Paper(args) => cli::paper::run(args),
         Command::Reference(args) => cli::reference::run(args),
+        Command::Plot(args) => cli::plot::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

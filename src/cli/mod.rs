@@ -6,6 +6,7 @@ pub mod identify;
 pub mod package;
 pub mod pair;
 pub mod paper;
+pub mod plot;
 pub mod reference;
 pub mod simulate;
 pub mod ssp;
