@@ -148,7 +148,7 @@ fn short_pipeline_run_gives_the_expected_models_and_loops() {
 /// run `--samples 2001 --seed 3` (to 0.05 points: the linear algebra may round
 /// differently on another CPU, not more).
 const EXPECTED_AUTO_ORDER: usize = 4;
-const EXPECTED_FITS: [[f64; 2]; 3] = [[14.37, 5.86], [17.59, 36.60], [89.10, 72.58]];
+const EXPECTED_FITS: [[f64; 2]; 3] = [[14.42, 5.69], [17.77, 36.70], [97.20, 80.42]];
 
 #[test]
 fn the_mpc_fmu_reads_back_the_pipeline_settings() {

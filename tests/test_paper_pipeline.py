@@ -85,7 +85,7 @@ def test_short_paper_run_writes_report_figures_and_numbers(twolink_bin, plant_fm
     # The validation fits (paper split, q1 / q2, %) of this run: the low orders cannot hold
     # the arm's dynamics, the automatic order 4 can (to 0.05 points, for CPU-dependent
     # rounding; tests/paper_pipeline.rs checks the same run in process).
-    expected = {"order1": (1, [14.37, 5.86]), "order2": (2, [17.59, 36.60]), "auto": (4, [89.10, 72.58])}
+    expected = {"order1": (1, [14.42, 5.69]), "order2": (2, [17.77, 36.70]), "auto": (4, [97.20, 80.42])}
     for row in id_rows:
         cells = [c.strip() for c in row.strip("|").split("|")]
         order, fits = expected[cells[0]]

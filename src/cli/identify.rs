@@ -16,7 +16,7 @@
 //! | `--method` | weighting: `moesp` (default), `cva`, `n4sid`, `ssarx` |
 //! | `--horizon` | block rows i, or `auto`: max(10, 2⌈(n_max+1)/l⌉), reduced for short records (auto) |
 //! | `--split` | `paper`: estimate on all, validate on the 2nd half (default); `disjoint`: 1st half / 2nd half; a fraction f: first f / rest |
-//! | `--means` | offsets removed: means of the whole `record` (default, as MATLAB's detrend-then-split), of the `estimation` samples, or `none` |
+//! | `--means` | offsets removed: means of the whole `record` (default, as MATLAB's detrend-then-split), of the `estimation` samples, or `none`; the output offset is then corrected by least squares with B (the model's y0 is its output at rest under u0) |
 //! | `--estimate-d` | estimate the feed-through D (default D = 0) |
 //! | `--estimate-k` | also estimate the Kalman gain K and the innovation covariance |
 //! | `--enforce-stability` | reflect unstable eigenvalues of A into the unit disc |
