@@ -747,9 +747,11 @@ pub fn realise(
 /// estimation data with the smaller MSE is kept (`SplitRun::rows_centred` says which).
 pub fn run_split(data: &Dataset, split: Split, options: &Options) -> Result<SplitRun, SysidError> {
     let start = std::time::Instant::now();
-    let centred = run_split_rows(data, split, options, true);
-    let plain = run_split_rows(data, split, options, false);
-    let mut run = match (centred, plain) {
+    let (est, val) = split.ranges(data.len())?;
+    check_range(data, &val)?;
+    let centred = realise_candidate(data, &est, options, true);
+    let plain = realise_candidate(data, &est, options, false);
+    let c = match (centred, plain) {
         (Ok(c), Ok(p)) => {
             if p.estimation_metrics.mse < c.estimation_metrics.mse {
                 p
@@ -761,18 +763,64 @@ pub fn run_split(data: &Dataset, split: Split, options: &Options) -> Result<Spli
         (Err(_), Ok(p)) => p,
         (Err(e), Err(_)) => return Err(e),
     };
-    run.seconds = start.elapsed().as_secs_f64();
-    Ok(run)
+    let model = c.model;
+    // The model's own offsets (y0 includes the estimated output offset) for its metrics.
+    let (u0, y0): (Vec<f64>, Vec<f64>) = (
+        model.u0.iter().copied().collect(),
+        model.y0.iter().copied().collect(),
+    );
+    let flat = estimate::Flat::new(&model.a, &model.b, &model.c, &model.d);
+    check_signals(data, &val, "validation")?;
+    let val_seg = Segment::new(data, val.clone(), &u0, &y0);
+    let x0v = estimate::estimate_x0(&flat, &val_seg)?;
+    let x0v_s: Vec<f64> = x0v.iter().copied().collect();
+    let (val_m, sim) = estimate::metrics(
+        &flat,
+        &val_seg,
+        &x0v_s,
+        c.estimation_metrics.n_parameters,
+        format!("validation samples {}..{}", val.start, val.end),
+        true,
+    );
+    let dec = c.decomposition;
+    Ok(SplitRun {
+        split,
+        estimation: est,
+        validation: val,
+        horizon: dec.horizon,
+        method: dec.method,
+        factorisation: dec.factorisation,
+        gram_pivot_ratio: dec.gram_pivot_ratio,
+        rows_centred: dec.rows_centred,
+        singular_values: dec.singular_values().to_vec(),
+        order: c.order,
+        stabilised: c.stabilised,
+        model,
+        estimation_metrics: c.estimation_metrics,
+        validation_metrics: val_m,
+        validation_x0: x0v,
+        validation_simulated: sim.unwrap_or_else(|| DMatrix::zeros(0, 0)),
+        seconds: start.elapsed().as_secs_f64(),
+    })
 }
 
-fn run_split_rows(
+/// One of the two realisations [`run_split`] chooses from, with its estimation metrics.
+struct Candidate {
+    decomposition: Decomposition,
+    order: OrderChoice,
+    model: StateSpaceModel,
+    stabilised: bool,
+    estimation_metrics: ModelMetrics,
+}
+
+/// Decompose (Hankel rows centred or not), choose the order, realise, and simulate the
+/// estimation samples.
+fn realise_candidate(
     data: &Dataset,
-    split: Split,
+    est: &Range<usize>,
     options: &Options,
     centre: bool,
-) -> Result<SplitRun, SysidError> {
-    let (est, val) = split.ranges(data.len())?;
-    check_range(data, &val)?;
+) -> Result<Candidate, SysidError> {
     let (dec, u0, y0) = decompose_rows(data, est.clone(), options, centre)?;
     let order = match options.order {
         OrderSelection::Fixed(n) => OrderChoice {
@@ -785,7 +833,6 @@ fn run_split_rows(
         }
     };
     let (model, stabilised) = realise(&dec, data, est.clone(), (&u0, &y0), order.order, options)?;
-    // The model's own offsets (y0 includes the estimated output offset) for its metrics.
     let (u0, y0): (Vec<f64>, Vec<f64>) = (
         model.u0.iter().copied().collect(),
         model.y0.iter().copied().collect(),
@@ -804,7 +851,7 @@ fn run_split_rows(
         .as_ref()
         .map(|v| v.iter().copied().collect())
         .unwrap_or_default();
-    let (est_m, _) = estimate::metrics(
+    let (estimation_metrics, _) = estimate::metrics(
         &flat,
         &est_seg,
         &x0e,
@@ -812,36 +859,12 @@ fn run_split_rows(
         format!("estimation samples {}..{}", est.start, est.end),
         false,
     );
-    check_signals(data, &val, "validation")?;
-    let val_seg = Segment::new(data, val.clone(), &u0, &y0);
-    let x0v = estimate::estimate_x0(&flat, &val_seg)?;
-    let x0v_s: Vec<f64> = x0v.iter().copied().collect();
-    let (val_m, sim) = estimate::metrics(
-        &flat,
-        &val_seg,
-        &x0v_s,
-        dpar,
-        format!("validation samples {}..{}", val.start, val.end),
-        true,
-    );
-    Ok(SplitRun {
-        split,
-        estimation: est,
-        validation: val,
-        horizon: dec.horizon,
-        method: dec.method,
-        factorisation: dec.factorisation,
-        gram_pivot_ratio: dec.gram_pivot_ratio,
-        rows_centred: dec.rows_centred,
-        singular_values: dec.singular_values().to_vec(),
+    Ok(Candidate {
+        decomposition: dec,
         order,
-        stabilised,
         model,
-        estimation_metrics: est_m,
-        validation_metrics: val_m,
-        validation_x0: x0v,
-        validation_simulated: sim.unwrap_or_else(|| DMatrix::zeros(0, 0)),
-        seconds: 0.0,
+        stabilised,
+        estimation_metrics,
     })
 }
 
