@@ -15,11 +15,12 @@ import os
 import subprocess
 import sys
 import sysconfig
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.linalg
 
 from cosim_loop import Unit, read_csv, run_loop
 
@@ -47,6 +48,25 @@ def tank_gain(v1=3.15, v2=3.15, eps=1e-6):
     return np.column_stack([d1, d2])
 
 
+def tank_rhp_zero(v1=3.15, v2=3.15, gamma1=0.43, gamma2=0.34):
+    """The right-half-plane transmission zero (1/s) of the linearised tank (Johansson
+    2000, eq. 6: det G(s) = 0 <=> gamma1 gamma2 (1 + s T3)(1 + s T4) = (1 - gamma1)(1 - gamma2),
+    with T_i = (A_i / a_i) sqrt(2 h_i / g))."""
+    h = quadruple_tank.steady_levels(v1, v2)
+    t = [quadruple_tank.AREA[i] / quadruple_tank.OUTLET[i] * np.sqrt(2 * h[i] / quadruple_tank.G) for i in range(4)]
+    poly = gamma1 * gamma2 * np.polymul([t[2], 1.0], [t[3], 1.0])
+    poly[-1] -= (1 - gamma1) * (1 - gamma2)
+    return float(max(np.roots(poly).real))
+
+
+def transmission_zeros(a, b, c, d):
+    """Finite z with [[A - zI, B], [C, D]] singular (square systems)."""
+    n, m = b.shape
+    pencil = np.block([[np.eye(n), np.zeros((n, m))], [np.zeros((c.shape[0], n + m))]])
+    z = scipy.linalg.eigvals(np.block([[a, b], [c, d]]), pencil)
+    return z[np.isfinite(z)]
+
+
 @dataclass
 class Case:
     """One plant and what the tool chain is asked to do with it."""
@@ -61,12 +81,13 @@ class Case:
     known_gain: np.ndarray  # the plant's steady-state gain at the operating point
     gain_rtol: float
     bounds: dict  # input -> (min, max), hard bounds of the MPC
+    at_rest: list  # the inputs holding the plant at rest at its initial state
     mpc_params: dict
     reference: tuple  # (time of the set-point change, outputs before, outputs after)
     loop_steps: int
     settled_after: float  # time from which the tracking error is checked (s)
     error_max: float  # max |y - r| after settled_after, as a fraction of the step
-    extra: dict = field(default_factory=dict)
+    rhp_zero: float = None  # the plant's right-half-plane zero (1/s), if it has one
 
 
 T0_THERMAL = 30.0  # the thermal process at rest at 20 W: 20 degC ambient + 0.5 degC/W * 20 W
@@ -82,10 +103,10 @@ CASES = {
         experiment=["--excitation", "prbs", "--clock", "10", "--amplitude", "10", "--input-op", "20",
                     "--duration", "600", "--seed", "3"],
         order=4, fit_min=99.999, known_gain=np.array([[0.5]]), gain_rtol=1e-6,
-        bounds={"heater": (0.0, 100.0)},
+        bounds={"heater": (0.0, 100.0)}, at_rest=[20.0],
         mpc_params={"Np": 40, "Nu": 5},
         reference=(20.0, [T0_THERMAL], [T0_THERMAL + 20.0]),
-        loop_steps=240, settled_after=160.0, error_max=0.005,
+        loop_steps=240, settled_after=160.0, error_max=1e-9,
     ),
     # Non-minimum phase (gamma1 + gamma2 = 0.77 < 1): slow, with an inverse response.
     # The plant is nonlinear (outflow ~ sqrt(h)); +/-0.6 V PRBS around 3.15 V gives a
@@ -97,10 +118,10 @@ CASES = {
         experiment=["--excitation", "prbs", "--clock", "6", "--amplitude", "0.6,0.6",
                     "--input-op", "3.15,3.15", "--duration", "3000", "--seed", "2"],
         order=4, fit_min=95.0, known_gain=tank_gain(), gain_rtol=0.05,
-        bounds={"v1": (0.0, 5.0), "v2": (0.0, 5.0)},
+        bounds={"v1": (0.0, 5.0), "v2": (0.0, 5.0)}, at_rest=[3.15, 3.15],
         mpc_params={"Np": 40, "Nu": 5},
         reference=(50.0, list(H_OP[:2]), [H_OP[0] + 2.5, H_OP[1] + 2.5]),
-        loop_steps=160, settled_after=600.0, error_max=0.01,
+        loop_steps=160, settled_after=600.0, error_max=0.002, rhp_zero=tank_rhp_zero(),
     ),
 }
 
@@ -136,6 +157,11 @@ def chain(request, twolink_bin, tmp_path_factory):
     ref.write_text("time," + ",".join(f"{y}_ref" for y in case.outputs) + "\n"
                    + "".join(f"{t!r}," + ",".join(repr(v) for v in vals) + "\n" for t, vals in rows))
     mpc_params = {"Ts": case.step, "reference_file": str(ref), "preview": "false", **case.mpc_params}
+    # The estimator starts at the plant's rest state (the record's means, the model's
+    # operating point, are not where the plant starts).
+    mpc_params["start_at_rest"] = "true"
+    for u, v in zip(case.inputs, case.at_rest):
+        mpc_params[f"{u}_start"] = v
     for u, (lo, hi) in case.bounds.items():
         mpc_params[f"{u}_min"], mpc_params[f"{u}_max"] = lo, hi
     return dict(name=name, case=case, plant=plant, mpc=mpc, model=model, data=data,
@@ -152,6 +178,13 @@ def test_identified_model_fits_and_has_the_plants_gain(chain):
     a, b, c = (np.array(m[k]) for k in ("a", "b", "c"))
     gain = c @ np.linalg.solve(np.eye(len(a)) - a, b)
     np.testing.assert_allclose(gain, case.known_gain, rtol=case.gain_rtol, atol=0)
+    if case.rhp_zero is not None:
+        # The non-minimum-phase zero is identified where the linearised plant has it
+        # (sampled: exp(s0 h); measured 1.0674 for 1.0659).
+        zeros = transmission_zeros(a, b, c, np.array(m["d"]))
+        expected = np.exp(case.rhp_zero * case.step)
+        outside = zeros[np.abs(zeros) > 1]
+        assert len(outside) == 1 and abs(outside[0] - expected) < 0.005, (zeros, expected)
 
 
 def reference_at(case, t):
@@ -162,8 +195,9 @@ def reference_at(case, t):
 def test_closed_loop_tracks_offset_free_within_bounds_under_both_masters(chain, twolink_bin, tmp_path):
     case = chain["case"]
     h, n = case.step, case.loop_steps
-    # 1. A plain fmpy loop of both FMUs (cosim_loop: every instance gets its inputs from
-    # the latest outputs, in order plant then MPC, then both step).
+    # 1. A plain fmpy loop of both FMUs (cosim_loop: at each sample the MPC gets the
+    # latest measurement and its move is read, then the plant gets the move; both step),
+    # the feed-through order of twolink's master.
     plant, mpc = Unit(str(chain["plant"]), "plant"), Unit(str(chain["mpc"]), "mpc")
     try:
         for k, v in case.plant_params.items():
@@ -172,7 +206,7 @@ def test_closed_loop_tracks_offset_free_within_bounds_under_both_masters(chain, 
             mpc.set_param(k, v)
         connections = {("mpc", f"{y}_meas"): ("plant", y) for y in case.outputs}
         connections.update({("plant", u): ("mpc", u) for u in case.inputs})
-        py = run_loop([plant, mpc], connections, {}, 0.0, h, n,
+        py = run_loop([mpc, plant], connections, {}, 0.0, h, n,
                       [(s, "plant", s) for s in case.inputs + case.outputs])
     finally:
         plant.free()

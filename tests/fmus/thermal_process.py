@@ -37,7 +37,7 @@ class thermal_process(Fmi2Slave):
         self.dead_time = 0.0  # s, a multiple of the communication step
         self._held = None  # FIFO of the heater values of the last dead_time / h steps
         self.register_variable(Real("heater", causality=Fmi2Causality.input))
-        self.register_variable(Integer("mode", causality=Fmi2Causality.input))
+        self.register_variable(Integer("mode", causality=Fmi2Causality.input, variability=Fmi2Variability.discrete))
         self.register_variable(Real("temperature", causality=Fmi2Causality.output))
         for name in ("gain", "time_constant", "ambient", "initial_temperature", "fail_after", "dead_time"):
             self.register_variable(Real(name, causality=Fmi2Causality.parameter,
