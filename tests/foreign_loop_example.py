@@ -32,6 +32,7 @@ COMMANDS = [
     "twolink package --mpc-model model.json --out-fmu mpc_thermal.fmu",
     "twolink simulate --plant thermal_process.fmu --mpc mpc_thermal.fmu --step 1 --steps 240"
     " --set plant.dead_time=3 --set plant.initial_temperature=30"
+    " --set mpc.start_at_rest=true --set mpc.heater_start=20"
     " --set mpc.temperature_ref=50 --set mpc.heater_min=0 --set mpc.heater_max=100"
     " --set mpc.Np=40 --set mpc.Nu=5 -o loop.csv",
     "twolink plot --data loop.csv --panel temperature,temperature_ref --panel heater"

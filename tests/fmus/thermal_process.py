@@ -7,7 +7,9 @@ solved exactly over each communication step with the heater held (zero-order hol
 T(t + h) = T_ss + (T(t) - T_ss) exp(-h / time_constant), T_ss = ambient + gain * u_eff,
 where u_eff is the heater delayed by `dead_time` (default 0): a FIFO of the inputs held
 over the last dead_time / h steps, exact when dead_time is a multiple of the step h
-(do_step refuses other steps; the heater before t = 0 is the first one applied).
+(do_step refuses other steps). Before t = 0 the process is at rest at
+initial_temperature: the FIFO starts full of the heater that holds it there,
+(initial_temperature - ambient) / gain.
 
 `mode` is an Integer input (to test that experiments refuse non-Real variables);
 `fail_after` makes do_step fail from that time on, logging why (to test that a failing
@@ -55,8 +57,8 @@ class thermal_process(Fmi2Slave):
         if abs(delay_steps * step_size - self.dead_time) > 1e-9 * max(1.0, self.dead_time):
             self.log(f"dead_time {self.dead_time} s is not a multiple of the step {step_size} s", Fmi2Status.error)
             return False
-        if self._held is None:
-            self._held = [self.heater] * delay_steps  # at rest before t = 0
+        if self._held is None:  # at rest at initial_temperature before t = 0
+            self._held = [(self.initial_temperature - self.ambient) / self.gain] * delay_steps
         self._held.append(self.heater)
         applied = self._held.pop(0)  # the heater of delay_steps steps ago
         steady = self.ambient + self.gain * applied
