@@ -18,6 +18,7 @@ use std::path::Path;
 
 pub mod file;
 pub mod message;
+pub mod model_set;
 
 /// Largest model file [`StateSpaceModel::load`] reads: 16 MiB. `twolink identify` writes
 /// ~1 kB for an order-4 model; even an order-500 model with a Kalman gain fits in a few

@@ -210,7 +210,7 @@ impl RowMap {
 /// The condensed QP data (built once, in O(Np): the prediction matrices by recursion,
 /// `H` from row-scaled `S`; no matrix of size (ny·Np)²).
 #[derive(Debug, Clone)]
-struct Condensed {
+pub(crate) struct Condensed {
     /// `Φ`: free response to the state, (ny·Np) × (nx+ny), block i = Cₐ Aₐ^(i+1).
     phi: DMatrix<f64>,
     /// Step-response stack, (ny·Np) × nu, block i = s_(i+1) = Σ_{m=1..i+1} Cₐ Aₐ^(m−1) Bₐ.
@@ -309,6 +309,9 @@ pub struct Mpc {
     q_vec: Vec<f64>,
     b_vec: Vec<f64>,
     free_response: DVector<f64>,
+    /// Added to the free response: the operating-point offsets of a linear time-varying
+    /// prediction ([`crate::ScheduledMpc`]); `None` for one model.
+    free_offset: Option<DVector<f64>>,
     weighted_error: DVector<f64>,
     linear_term: DVector<f64>,
 }
@@ -356,7 +359,7 @@ fn sparse_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
     CscMatrix::new(m.nrows(), n, colptr, rowval, nzval)
 }
 
-fn check_vec(
+pub(crate) fn check_vec(
     what: &'static str,
     v: &[f64],
     names: &[String],
@@ -381,6 +384,17 @@ fn check_vec(
 }
 
 impl Condensed {
+    /// The solvers' Hessian `P = 2H/σ`, with the slack's entry 2 when there is one.
+    fn solver_hessian(&self) -> DMatrix<f64> {
+        let nvar = self.a.ncols();
+        let mut p = &self.h * (2.0 / self.objective_scale);
+        if nvar > self.h.ncols() {
+            p = p.resize(nvar, nvar, 0.0);
+            p[(nvar - 1, nvar - 1)] = 2.0; // 2ρ/(σκ²) with κ = slack_scale
+        }
+        p
+    }
+
     fn build(
         kalman: &SteadyStateKalman,
         settings: &MpcSettings,
@@ -391,8 +405,6 @@ impl Condensed {
         let nc = settings.control_horizon;
         let n = kalman.n();
         let nz = nu * nc;
-        let soft = settings.has_output_bounds();
-        let nvar = nz + usize::from(soft);
 
         // Φ and the step-response coefficients by one forward recursion.
         let mut phi = DMatrix::zeros(ny * np, n);
@@ -416,6 +428,25 @@ impl Condensed {
                 }
             }
         }
+        Condensed::from_prediction(phi, s_free, s, settings, nu, ny)
+    }
+
+    /// Everything of the QP that follows from the prediction matrices `Φ`, the
+    /// step-response stack and the dynamic matrix `S` (the linear time-varying
+    /// prediction of [`crate::ScheduledMpc`] builds those differently, the rest alike).
+    pub(crate) fn from_prediction(
+        phi: DMatrix<f64>,
+        s_free: DMatrix<f64>,
+        s: DMatrix<f64>,
+        settings: &MpcSettings,
+        nu: usize,
+        ny: usize,
+    ) -> Condensed {
+        let np = settings.prediction_horizon;
+        let nc = settings.control_horizon;
+        let nz = nu * nc;
+        let soft = settings.has_output_bounds();
+        let nvar = nz + usize::from(soft);
         // Weights act on scaled variables (MATLAB): W/s in engineering units.
         let qy = DVector::from_fn(ny * np, |r, _| {
             (settings.output_weights[r % ny] / settings.output_scale[r % ny]).powi(2)
@@ -612,11 +643,7 @@ impl Mpc {
             })?;
         let nvar = qp.a.ncols();
         let (np, nc) = (settings.prediction_horizon, settings.control_horizon);
-        let mut p = &qp.h * (2.0 / qp.objective_scale);
-        if nvar > qp.h.ncols() {
-            p = p.resize(nvar, nvar, 0.0);
-            p[(nvar - 1, nvar - 1)] = 2.0; // 2ρ/(σκ²) with κ = slack_scale
-        }
+        let p = qp.solver_hessian();
         let active_set = match settings.qp_solver {
             QpSolver::ActiveSet => Some(
                 DualActiveSetQp::new(&p, &qp.a, settings.qp_max_iter).ok_or_else(|| {
@@ -656,6 +683,7 @@ impl Mpc {
             q_vec: vec![0.0; nvar],
             b_vec: vec![0.0; m],
             free_response: DVector::zeros(ny * np),
+            free_offset: None,
             weighted_error: DVector::zeros(ny * np),
             linear_term: DVector::zeros(nu * nc),
         };
@@ -702,6 +730,9 @@ impl Mpc {
             for (v, o) in block.iter_mut().zip(y0) {
                 *v += o;
             }
+        }
+        if let Some(offset) = &self.free_offset {
+            *f += offset;
         }
         // Weighted tracking error Qy (f − R) and its share of c₀.
         let mut c0 = 0.0;
@@ -756,16 +787,55 @@ impl Mpc {
         let ny = self.model.ny();
         let y = check_vec("measured_y", measured_y, &self.model.outputs, ny)?;
         let r = self.checked_reference_stack(reference)?;
+        Ok(self.step_stacked(&y, &r))
+    }
+
+    /// [`Mpc::step_with_preview`] on checked data: the measured outputs and the reference
+    /// stacked over the horizon.
+    pub(crate) fn step_stacked(&mut self, y: &DVector<f64>, r: &DVector<f64>) -> MpcStep {
         let x_pred = DVector::from_column_slice(&self.state.x_predicted);
         let x_filt = self.kalman.correct(&x_pred, &(y - &self.model.y0));
         let u_last = DVector::from_column_slice(&self.state.u_last);
-        let result = self.solve_move(&x_filt, &u_last, &r);
+        let result = self.solve_move(&x_filt, &u_last, r);
         let u = DVector::from_column_slice(&result.u);
         let x_next = self.kalman.predict(&x_filt, &(u - &self.model.u0));
         self.state.x_predicted = x_next.iter().copied().collect();
         self.state.u_last = result.u.clone();
         self.state.steps += 1;
-        Ok(result)
+        result
+    }
+
+    /// Replace the prediction the QP is built on (a linear time-varying one, see
+    /// [`crate::ScheduledMpc`]) and the offset added to the free response: the active-set
+    /// solver is refactorised (cold start) and Clarabel rebuilt on its next use.
+    pub(crate) fn set_prediction(
+        &mut self,
+        qp: Condensed,
+        free_offset: Option<DVector<f64>>,
+    ) -> Result<(), MpcError> {
+        let p = qp.solver_hessian();
+        if self.active_set.is_some() {
+            self.active_set = Some(
+                DualActiveSetQp::new(&p, &qp.a, self.settings.qp_max_iter).ok_or_else(|| {
+                    MpcError::Solver {
+                        reason: "the time-varying QP Hessian is not numerically positive \
+                                 definite"
+                            .into(),
+                    }
+                })?,
+            );
+        }
+        self.p_csc = upper_csc(&p);
+        self.a_csc = sparse_csc(&qp.a);
+        self.solver = None;
+        self.qp = qp;
+        self.free_offset = free_offset;
+        Ok(())
+    }
+
+    /// The dynamic state, for the scheduled MPC's hand-over between local models.
+    pub(crate) fn state_mut(&mut self) -> &mut MpcState {
+        &mut self.state
     }
 
     /// The move for a given filtered augmented estimate `x[k|k]` (length `nx + ny`),
@@ -786,7 +856,10 @@ impl Mpc {
 
     /// Validate reference rows (a positive multiple of `ny`, finite) and stack them over
     /// the horizon.
-    fn checked_reference_stack(&self, reference: &[f64]) -> Result<DVector<f64>, MpcError> {
+    pub(crate) fn checked_reference_stack(
+        &self,
+        reference: &[f64],
+    ) -> Result<DVector<f64>, MpcError> {
         let ny = self.model.ny();
         if reference.is_empty() || !reference.len().is_multiple_of(ny) {
             return Err(MpcError::Dimension {

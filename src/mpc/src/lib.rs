@@ -53,11 +53,13 @@ mod controller;
 pub mod dare;
 pub mod estimator;
 pub mod reference;
+mod scheduled;
 mod settings;
 
 pub use controller::{Mpc, MpcState, MpcStep, MpcWarning, QpStatus};
 pub use estimator::SteadyStateKalman;
 pub use reference::{ReferenceError, ReferenceTable};
+pub use scheduled::{ScheduledMpc, ScheduledState};
 pub use settings::{
     DisturbanceModel, EstimatorSettings, MpcSettings, QpSolver, DEFAULT_MEMORY_BUDGET_BYTES,
 };

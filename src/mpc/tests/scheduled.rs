@@ -1,0 +1,159 @@
+//! The gain-scheduled LTV MPC against the single-model MPC on systems where both must
+//! agree: identical local models (bit for bit, while the schedule switches between
+//! them), and one linear system described at several operating points (different
+//! offsets, the same affine dynamics: equal up to rounding — this checks the offset
+//! algebra of the LTV prediction and the estimate's hand-over).
+
+mod common;
+
+use common::{arm_model, Plant};
+use nalgebra::{DMatrix, DVector};
+use twolink_lti::model_set::{LocalModel, ModelSet};
+use twolink_lti::StateSpaceModel;
+use twolink_mpc::{DisturbanceModel, Mpc, MpcSettings, ScheduledMpc};
+
+fn settings(model: &StateSpaceModel, disturbance: DisturbanceModel) -> MpcSettings {
+    let mut s = MpcSettings::for_model(model);
+    s.prediction_horizon = 30;
+    s.control_horizon = 6;
+    s.input_scale = vec![500.0, 200.0];
+    s.output_scale = vec![0.5, 0.5];
+    s.u_min = vec![-600.0, -300.0];
+    s.u_max = vec![600.0, 300.0];
+    s.du_max = vec![80.0, 40.0];
+    s.du_min = vec![-80.0, -40.0];
+    s.estimator.disturbance_model = disturbance;
+    s
+}
+
+/// Preview rows over the horizon: q2 ramps from −0.5 to 0.5 rad over 4 s and back, so
+/// the schedule crosses the local models' poses and comes back.
+fn preview(k: usize, np: usize) -> Vec<f64> {
+    let q2 = |t: f64| {
+        let s = (t / 4.0).min(2.0);
+        if s <= 1.0 {
+            -0.5 + s
+        } else {
+            1.5 - s
+        }
+    };
+    (1..=np)
+        .flat_map(|i| {
+            let t = (k + i) as f64 * common::TS;
+            [-std::f64::consts::FRAC_PI_2 + 0.1 * q2(t), q2(t)]
+        })
+        .collect()
+}
+
+fn local(model: &StateSpaceModel, q2: f64, state_offset: Vec<f64>) -> LocalModel {
+    LocalModel {
+        q: vec![-std::f64::consts::FRAC_PI_2, q2],
+        tau: model.u0.iter().copied().collect(),
+        state_offset,
+        fit_percent: vec![],
+        model: model.clone(),
+    }
+}
+
+#[test]
+fn identical_local_models_give_bit_identical_moves_while_switching() {
+    let model = arm_model();
+    for disturbance in [DisturbanceModel::Output, DisturbanceModel::Input] {
+        let s = settings(&model, disturbance);
+        let offset = vec![0.25, -0.5, 0.0, 0.0];
+        let set = ModelSet::new(
+            [-0.4, 0.0, 0.4]
+                .iter()
+                .map(|&q2| local(&model, q2, offset.clone()))
+                .collect(),
+            None,
+        )
+        .unwrap();
+        let mut single = Mpc::new(model.clone(), s.clone()).unwrap();
+        let mut scheduled = ScheduledMpc::new(set, s.clone()).unwrap();
+        let mut plant_a = Plant::new(model.clone());
+        plant_a.input_disturbance = DVector::from_vec(vec![40.0, -25.0]);
+        let mut plant_b = plant_a.clone();
+        let mut used = std::collections::BTreeSet::new();
+        for k in 0..200 {
+            let r = preview(k, s.prediction_horizon);
+            let a = single.step_with_preview(&plant_a.output(), &r).unwrap();
+            let b = scheduled.step_with_preview(&plant_b.output(), &r).unwrap();
+            used.extend(scheduled.last_schedule().iter().copied());
+            assert!(
+                a.status.is_solved(),
+                "{disturbance:?} k {k}: {:?}",
+                a.status
+            );
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a.u), bits(&b.u), "{disturbance:?} move at k = {k}");
+            assert_eq!(
+                bits(&a.x_filtered),
+                bits(&b.x_filtered),
+                "estimate, k = {k}"
+            );
+            assert_eq!(a.cost.to_bits(), b.cost.to_bits(), "cost, k = {k}");
+            plant_a.advance(&a.u);
+            plant_b.advance(&b.u);
+        }
+        assert_eq!(used.len(), 3, "the schedule used every local model");
+        assert!(
+            scheduled.recondensed_samples() > 10,
+            "the schedule changed {} times",
+            scheduled.recondensed_samples()
+        );
+    }
+}
+
+#[test]
+fn one_linear_system_at_several_operating_points_gives_the_single_model_moves() {
+    let base = arm_model();
+    let nx = base.nx();
+    // Local model i: the same dynamics around the equilibrium under u_op_i; its
+    // deviation state is the base model's state minus x_op_i.
+    let i_minus_a = DMatrix::identity(nx, nx) - &base.a;
+    let at = |q2: f64, u_op: [f64; 2]| {
+        let du = DVector::from_column_slice(&u_op) - &base.u0;
+        let x_op = i_minus_a.clone().lu().solve(&(&base.b * du)).unwrap();
+        let mut m = base.clone();
+        m.u0 = DVector::from_column_slice(&u_op);
+        m.y0 = &base.y0 + &base.c * &x_op;
+        local(&m, q2, x_op.iter().copied().collect())
+    };
+    let set = ModelSet::new(
+        // The base model first: both controllers start from its nominal state.
+        vec![
+            local(&base, 0.0, vec![0.0; nx]),
+            at(-0.4, [15.0 - 300.0, -4.0 - 150.0]),
+            at(0.4, [15.0 + 300.0, -4.0 + 150.0]),
+        ],
+        None,
+    )
+    .unwrap();
+    for disturbance in [DisturbanceModel::Output, DisturbanceModel::Input] {
+        let s = settings(&base, disturbance);
+        let mut single = Mpc::new(base.clone(), s.clone()).unwrap();
+        let mut scheduled = ScheduledMpc::new(set.clone(), s.clone()).unwrap();
+        let mut plant_a = Plant::new(base.clone());
+        plant_a.input_disturbance = DVector::from_vec(vec![40.0, -25.0]);
+        let mut plant_b = plant_a.clone();
+        let mut worst = 0.0f64;
+        for k in 0..200 {
+            let r = preview(k, s.prediction_horizon);
+            let a = single.step_with_preview(&plant_a.output(), &r).unwrap();
+            let b = scheduled.step_with_preview(&plant_b.output(), &r).unwrap();
+            for (x, y) in a.u.iter().zip(&b.u) {
+                worst = worst.max((x - y).abs());
+            }
+            plant_a.advance(&a.u);
+            plant_b.advance(&b.u);
+        }
+        // Moves of hundreds of N·m; rounding of the offsets (≈ 1e-13 rad) amplified by
+        // the controller gain stays far below 1e-6 N·m.
+        assert!(
+            worst < 1e-6,
+            "{disturbance:?}: moves differ by {worst:e} N·m"
+        );
+        assert!(scheduled.recondensed_samples() > 10);
+    }
+}
