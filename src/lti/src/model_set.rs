@@ -11,11 +11,15 @@
 //! estimate must mean the same thing in every one of them. Identified models have
 //! arbitrary state bases, so [`to_output_coordinates`] realises each one in *output
 //! coordinates*: `x̃ = O x` with `O = [C; CA; …]` (the first `nx` rows of the
-//! observability matrix, square when `nx` is a multiple of `ny`). Then `x̃` stacks the
-//! model's output deviation and its free predictions, `C̃ = [I 0 …]`, and the absolute
-//! state `x̃ + [y0; y0; …]` (the `state_offset` of the entry is `[y0; y0; …]`) is the
-//! same physical quantity in every local model: the estimate carries over when the
-//! schedule switches.
+//! observability matrix, square when `nx` is a multiple of `ny`), `C̃ = [I 0 …]`, with
+//! the absolute state `w = x̃ + state_offset`, block `i` of the offset
+//! `y0 − Σ_{l<i} C A^l B u0`. Then block `i` of `w` is the output `i` samples ahead if
+//! the *absolute* input were zero from now on — `y[k]`, `y[k+1] − CB u[k]`, … — the same
+//! physical quantity in every local model (to first order), so the estimate carries over
+//! when the schedule switches. (The offset `[y0; y0; …]` alone would make block 1 the
+//! output under each model's own `u0`: two models' estimates of one arm state would then
+//! differ by `CB (u0_m − u0_j)`, ≈ 3e-3 rad for 500 N·m on the arm — a velocity error
+//! of 0.06 rad/s at every switch.)
 //!
 //! ```text
 //! { "format": "twolink-model-set", "version": 1,
@@ -235,7 +239,8 @@ impl ModelSet {
 }
 
 /// `model` realised in output coordinates `x̃ = O x`, `O = [C; CA; …]` (first nx rows),
-/// with the state offset `[y0; y0; …]` of [`LocalModel::state_offset`], and the condition
+/// with the state offset of [`LocalModel::state_offset`] (block `i`: `y0 − Σ_{l<i} C A^l
+/// B u0`, see the module documentation), and the condition
 /// number of `O`. Errors when `nx` is not a multiple of `ny` (`O` not square) or `O` is
 /// singular or worse conditioned than [`MAX_OUTPUT_BASIS_CONDITION`]. `x0` and the
 /// innovation gain are transformed along; D, offsets, spans and metrics are unchanged.
@@ -272,7 +277,14 @@ pub fn to_output_coordinates(
     out.c = &model.c * &o_inv;
     out.x0 = model.x0.as_ref().map(|x| &o * x);
     out.k = model.k.as_ref().map(|k| &o * k);
-    let offset: Vec<f64> = (0..nx).map(|i| model.y0[i % ny]).collect();
+    let mut offset = Vec::with_capacity(nx);
+    let mut input_response = DVector::zeros(ny); // Σ_{l<i} C A^l B u0
+    let mut c_a_pow = model.c.clone(); // C A^l
+    for _ in 0..nx / ny {
+        offset.extend((&model.y0 - &input_response).iter().copied());
+        input_response += &c_a_pow * &model.b * &model.u0;
+        c_a_pow = &c_a_pow * &model.a;
+    }
     Ok((out, offset, condition))
 }
 
@@ -284,11 +296,6 @@ pub fn validation_fit(model: &StateSpaceModel) -> Vec<f64> {
         .and_then(|m: &FileMetrics| m.validation.as_ref())
         .map(|v| v.fit_percent.clone())
         .unwrap_or_default()
-}
-
-/// The state offset as a vector (for arithmetic).
-pub fn offset_vector(local: &LocalModel) -> DVector<f64> {
-    DVector::from_column_slice(&local.state_offset)
 }
 
 #[cfg(test)]
@@ -319,7 +326,16 @@ mod tests {
         assert!(condition < 1e3, "{condition}");
         let identity_block = DMatrix::from_row_slice(2, 4, &[1.0, 0., 0., 0., 0., 1.0, 0., 0.]);
         assert!((&t.c - identity_block).amax() < 1e-12);
-        assert_eq!(offset, [m.y0[0], m.y0[1], m.y0[0], m.y0[1]]);
+        let cbu = &m.c * &m.b * &m.u0;
+        assert_eq!(offset, [m.y0[0], m.y0[1], m.y0[0] - cbu[0], m.y0[1] - cbu[1]]);
+        // Block 1 of the absolute state is the next output under zero absolute input.
+        let x = DVector::from_column_slice(&[0.01, -0.02, 0.03, 0.005]);
+        let mut o = DMatrix::zeros(4, 4);
+        o.view_mut((0, 0), (2, 4)).copy_from(&m.c);
+        o.view_mut((2, 0), (2, 4)).copy_from(&(&m.c * &m.a));
+        let w = &o * &x + DVector::from_column_slice(&offset);
+        let next_under_zero = &m.c * (&m.a * &x - &m.b * &m.u0) + &m.y0;
+        assert!((w.rows(2, 2) - next_under_zero).amax() < 1e-12);
         // Same outputs for the same inputs (Markov parameters C A^k B).
         let u = DMatrix::from_fn(50, 2, |k, j| ((k * 7 + j * 3) % 5) as f64 - 2.0 + m.u0[j]);
         let diff = (m.simulate(&u, None) - t.simulate(&u, None)).amax();

@@ -59,7 +59,7 @@ mod settings;
 pub use controller::{Mpc, MpcState, MpcStep, MpcWarning, QpStatus};
 pub use estimator::SteadyStateKalman;
 pub use reference::{ReferenceError, ReferenceTable};
-pub use scheduled::{ScheduledMpc, ScheduledState};
+pub use scheduled::{Schedule, ScheduledMpc, ScheduledState};
 pub use settings::{
     DisturbanceModel, EstimatorSettings, MpcSettings, QpSolver, DEFAULT_MEMORY_BUDGET_BYTES,
 };

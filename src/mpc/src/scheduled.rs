@@ -3,11 +3,13 @@
 //!
 //! # Prediction
 //! At every sample the prediction over the horizon uses, for the transition from
-//! `k+t` to `k+t+1`, the local model nearest to the pose the plant is expected at:
-//! the measured pose for `t = 0`, the previewed reference `r[k+t]` for `t ≥ 1`
-//! ([`ScheduledMpc::schedule`]). In the deviation coordinates of the estimator's model
-//! `j` (augmented state `ξ = x_abs − X_j`, `X_m = [state_offset_m; 0]`), local model `m`
-//! is affine:
+//! `k+t` to `k+t+1`, a model for the pose the plant is expected at: for `t = 0` the
+//! estimator's model `j` (nearest to the measured pose), for `t ≥ 1` the model at the
+//! previewed reference `r[k+t]` ([`ScheduledMpc::weights`]: when the operating poses
+//! form a tensor grid, as the identification campaign's, the multilinear interpolation
+//! of the affine maps of the cell's corner models, continuous in the pose; otherwise the
+//! nearest model, e.g. for the physics set linearised at every reference sample). In the deviation coordinates of `j` (augmented state
+//! `ξ = x_abs − X_j`, `X_m = [state_offset_m; 0]`), local model `m` is affine:
 //!
 //! ```text
 //! ξ[t+1] = Aₘ ξ[t] + Bₘ (u − u0_j) + eₘ,   eₘ = (I − Aₘ)(X_m − X_j) − Bₘ (u0_m − u0_j)
@@ -15,7 +17,10 @@
 //! ```
 //!
 //! (`Aₘ`, `Bₘ`, `Cₘ` the augmented matrices of the estimator of [`crate::estimator`],
-//! with the disturbance model of the settings). Condensing it gives the same `Φ`, step
+//! with the disturbance model of the settings); an interpolated step averages `Aₘ`, `Bₘ`,
+//! `Cₘ`, `eₘ`, `hₘ` with the weights (the weighted mean of the affine maps). A step
+//! whose weights fall on one model, or on bit-identical ones, uses that model's matrices
+//! as they are. Condensing it gives the same `Φ`, step
 //! responses and dynamic matrix `S` as [`Mpc`] — built by a recursion that, when every
 //! step uses one model, performs exactly the operations of the single-model recursion —
 //! plus an offset on the free response (`None` when all offsets equal `j`'s). The QP is
@@ -31,15 +36,104 @@
 //! carried over in the common basis, `ξ_j = ξ_i + X_i − X_j` (the disturbance part
 //! unchanged): no re-initialisation, the estimate means the same thing in both models.
 //!
-//! Why nearest-model (piecewise-constant) scheduling and not interpolated matrices: each
-//! local model keeps its own estimator gain designed for it, and the switch is a jump of
-//! the model only, not of the state; the measured bump on the move at a switch is
-//! reported by the pipeline (`twolink paper`, section on scheduled MPC).
+//! Why the estimator switches (nearest model) while the prediction interpolates: each
+//! local model keeps the Kalman gain designed for it, and a switch is a jump of the
+//! gain only, not of the state; the prediction, whose jumps would move the whole
+//! horizon at once, is continuous. Nearest-model prediction was tried first: on the 0.4 m
+//! circle the piecewise-affine prediction made the moves chatter at the rate bound (the
+//! measured bump is reported by the pipeline, `twolink paper`, scheduled-MPC section).
+//!
+//! Interpolation: multilinear on a grid rather than inverse-distance weights. Shepard /
+//! Franke–Little weights (tried) are flat near each model and steep between them, so the
+//! predicted dynamics changed fast along the horizon.
 
 use crate::controller::{check_vec, Condensed};
 use crate::{Mpc, MpcError, MpcSettings, MpcState, MpcStep};
 use nalgebra::{DMatrix, DVector};
 use twolink_lti::model_set::ModelSet;
+
+/// Per prediction step: `(model, weight)` pairs.
+pub type Schedule = Vec<Vec<(usize, f64)>>;
+
+/// Operating poses that form a full tensor grid (every combination of the distinct
+/// values per coordinate present once).
+#[derive(Debug, Clone)]
+struct Grid {
+    /// Sorted distinct values per coordinate (at least two each).
+    axes: Vec<Vec<f64>>,
+    /// Model index of each grid node, row-major over the axes (last axis fastest).
+    nodes: Vec<usize>,
+}
+
+impl Grid {
+    fn of(set: &ModelSet) -> Option<Grid> {
+        let dims = set.models.first()?.q.len();
+        let mut axes = Vec::with_capacity(dims);
+        for d in 0..dims {
+            let mut values: Vec<f64> = set.models.iter().map(|m| m.q[d]).collect();
+            values.sort_by(f64::total_cmp);
+            values.dedup();
+            if values.len() < 2 {
+                return None;
+            }
+            axes.push(values);
+        }
+        let count: usize = axes.iter().map(Vec::len).product();
+        if count != set.models.len() {
+            return None;
+        }
+        let mut nodes = vec![usize::MAX; count];
+        for (m, local) in set.models.iter().enumerate() {
+            let mut flat = 0;
+            for (d, axis) in axes.iter().enumerate() {
+                let i = axis.iter().position(|&v| v == local.q[d])?;
+                flat = flat * axis.len() + i;
+            }
+            if nodes[flat] != usize::MAX {
+                return None;
+            }
+            nodes[flat] = m;
+        }
+        Some(Grid { axes, nodes })
+    }
+
+    /// Multilinear weights of the cell holding `pose` (clamped to the grid).
+    fn weights(&self, pose: &[f64]) -> Vec<(usize, f64)> {
+        // Per axis: lower node index and the fraction towards the upper one.
+        let cells: Vec<(usize, f64)> = self
+            .axes
+            .iter()
+            .zip(pose)
+            .map(|(axis, &x)| {
+                let upper = axis.partition_point(|&v| v <= x).clamp(1, axis.len() - 1);
+                let (lo, hi) = (axis[upper - 1], axis[upper]);
+                (upper - 1, ((x - lo) / (hi - lo)).clamp(0.0, 1.0))
+            })
+            .collect();
+        let mut out = Vec::with_capacity(1 << cells.len());
+        for corner in 0..(1usize << cells.len()) {
+            let mut flat = 0;
+            let mut w = 1.0;
+            for (d, &(lo, t)) in cells.iter().enumerate() {
+                let up = (corner >> d) & 1 == 1;
+                flat = flat * self.axes[d].len() + lo + usize::from(up);
+                w *= if up { t } else { 1.0 - t };
+            }
+            if w > 0.0 {
+                out.push((self.nodes[flat], w));
+            }
+        }
+        out
+    }
+}
+
+/// The model of one prediction step: augmented matrices and offset terms `(e, h)`.
+struct StepModel {
+    a: DMatrix<f64>,
+    b: DMatrix<f64>,
+    c: DMatrix<f64>,
+    offsets: Option<(DVector<f64>, DVector<f64>)>,
+}
 
 /// The scheduled controller's dynamic state: which local model holds the estimate and
 /// that model's [`MpcState`] (estimate in its deviation coordinates).
@@ -59,11 +153,16 @@ pub struct ScheduledMpc {
     offsets: Vec<DVector<f64>>,
     /// The schedule each local controller's QP was condensed for (`None`: its own LTI
     /// prediction, as built).
-    condensed_for: Vec<Option<Vec<usize>>>,
+    condensed_for: Vec<Option<Schedule>>,
+    /// For each model, the first model bit-identical to it (matrices and offsets).
+    canonical: Vec<usize>,
+    /// The tensor grid of the operating poses, when they form one (multilinear
+    /// interpolation); `None`: nearest model.
+    grid: Option<Grid>,
     /// Which local controller holds the estimate.
     current: usize,
     /// The schedule of the last sample.
-    last_schedule: Vec<usize>,
+    last_schedule: Schedule,
     /// Samples whose schedule differed from the previous one (QP recondensed).
     recondensed: u64,
 }
@@ -100,10 +199,23 @@ impl ScheduledMpc {
             })
             .collect();
         let n = local.len();
+        let same = |a: usize, b: usize| {
+            let (x, y) = (&set.models[a], &set.models[b]);
+            let (p, q) = (&x.model, &y.model);
+            (p.a == q.a && p.b == q.b && p.c == q.c && p.u0 == q.u0 && p.y0 == q.y0)
+                && x.state_offset == y.state_offset
+                && local[a].estimator() == local[b].estimator()
+        };
+        let canonical = (0..n)
+            .map(|m| (0..m).find(|&c| same(c, m)).unwrap_or(m))
+            .collect();
+        let grid = Grid::of(&set);
         Ok(ScheduledMpc {
             set,
             local,
             offsets,
+            canonical,
+            grid,
             condensed_for: vec![None; n],
             current: 0,
             last_schedule: Vec::new(),
@@ -126,8 +238,8 @@ impl ScheduledMpc {
         self.local[0].ts()
     }
 
-    /// The local model of each prediction step of the last sample (index into the set).
-    pub fn last_schedule(&self) -> &[usize] {
+    /// The weights of each prediction step of the last sample: `(model, weight)` pairs.
+    pub fn last_schedule(&self) -> &[Vec<(usize, f64)>] {
         &self.last_schedule
     }
 
@@ -136,17 +248,41 @@ impl ScheduledMpc {
         self.recondensed
     }
 
-    /// The local model of each transition of the horizon: `t = 0` at the measured pose
-    /// `y`, `t ≥ 1` at the reference row `t − 1` of the stacked reference `r`.
-    pub fn schedule(&self, y: &[f64], r: &[f64]) -> Vec<usize> {
+    /// The models of each transition of the horizon ([`ScheduledMpc::weights`]): `t = 0`
+    /// at the measured pose `y`, `t ≥ 1` at the reference row `t − 1` of the stacked
+    /// reference `r`.
+    pub fn schedule(&self, y: &[f64], r: &[f64]) -> Schedule {
         let ny = y.len();
         let np = self.settings().prediction_horizon;
         let mut schedule = Vec::with_capacity(np);
-        schedule.push(self.set.nearest(y));
+        schedule.push(self.weights(y));
         for t in 1..np {
-            schedule.push(self.set.nearest(&r[(t - 1) * ny..t * ny]));
+            schedule.push(self.weights(&r[(t - 1) * ny..t * ny]));
         }
         schedule
+    }
+
+    /// Interpolation weights at `pose` (see the module documentation), summing to 1,
+    /// bit-identical models merged into the first of them, ascending model index.
+    pub fn weights(&self, pose: &[f64]) -> Vec<(usize, f64)> {
+        let raw = match &self.grid {
+            Some(grid) => grid.weights(pose),
+            None => vec![(self.set.nearest(pose), 1.0)],
+        };
+        let mut weights: Vec<(usize, f64)> = Vec::with_capacity(raw.len());
+        for (m, w) in raw {
+            let c = self.canonical[m];
+            match weights.iter_mut().find(|(i, _)| *i == c) {
+                Some(entry) => entry.1 += w,
+                None => weights.push((c, w)),
+            }
+        }
+        weights.retain(|&(_, w)| w > 0.0);
+        if weights.len() == 1 {
+            weights[0].1 = 1.0;
+        }
+        weights.sort_by_key(|&(m, _)| m);
+        weights
     }
 
     /// One sample with the reference held over the horizon (as [`Mpc::step`]).
@@ -169,9 +305,9 @@ impl ScheduledMpc {
         let y = check_vec("measured_y", measured_y, &m.model().outputs, m.model().ny())?;
         let r = m.checked_reference_stack(reference)?;
         let schedule = self.schedule(y.as_slice(), r.as_slice());
-        let j = schedule[0];
+        let j = self.set.nearest(y.as_slice());
         self.hand_over(j);
-        if self.condensed_for[j].as_deref() != Some(&schedule[..]) {
+        if self.condensed_for[j].as_ref() != Some(&schedule) {
             let (qp, offset) = self.condense(j, &schedule);
             self.local[j].set_prediction(qp, offset)?;
             self.condensed_for[j] = Some(schedule.clone());
@@ -179,8 +315,26 @@ impl ScheduledMpc {
         if schedule != self.last_schedule {
             self.recondensed += 1;
         }
+        // Measurement update with j's gain, the move, and the time update with the
+        // transition model of step 0 (the one the prediction starts with: the estimate
+        // and the prediction agree, so tracking stays offset-free at a hold).
+        let local = &self.local[j];
+        let x_pred = DVector::from_column_slice(&local.state().x_predicted);
+        let x_filt = local.estimator().correct(&x_pred, &(&y - &local.model().y0));
+        let u_last = DVector::from_column_slice(&local.state().u_last);
+        let first = self.step_model(j, &schedule[0], true);
         self.last_schedule = schedule;
-        Ok(self.local[j].step_stacked(&y, &r))
+        let result = self.local[j].solve_move(&x_filt, &u_last, &r);
+        let u_dev = DVector::from_column_slice(&result.u) - &self.local[j].model().u0;
+        let mut x_next = &first.a * &x_filt + &first.b * u_dev;
+        if let Some((e, _)) = first.offsets.as_ref().filter(|(e, _)| e.iter().any(|v| *v != 0.0)) {
+            x_next += e;
+        }
+        let state = self.local[j].state_mut();
+        state.x_predicted = x_next.iter().copied().collect();
+        state.u_last = result.u.clone();
+        state.steps += 1;
+        Ok(result)
     }
 
     /// Move the estimate to local model `j`: `ξ_j = ξ_i + X_i − X_j`.
@@ -198,9 +352,49 @@ impl ScheduledMpc {
         self.current = j;
     }
 
+    /// The augmented matrices and the offset terms `e`, `h` (relative to model `j`; `None`
+    /// when `offsets` is false) of one step with `weights`.
+    fn step_model(&self, j: usize, weights: &[(usize, f64)], offsets: bool) -> StepModel {
+        let terms = |m: usize| -> (DVector<f64>, DVector<f64>) {
+            let k = self.local[m].estimator();
+            let dx = &self.offsets[m] - &self.offsets[j];
+            let du0 = &self.local[m].model().u0 - &self.local[j].model().u0;
+            let dy0 = &self.local[m].model().y0 - &self.local[j].model().y0;
+            (&dx - &k.a * &dx - &k.b * du0, dy0 - &k.c * &dx)
+        };
+        if let [(m, _)] = weights {
+            let k = self.local[*m].estimator();
+            return StepModel {
+                a: k.a.clone(),
+                b: k.b.clone(),
+                c: k.c.clone(),
+                offsets: offsets.then(|| terms(*m)),
+            };
+        }
+        let k0 = self.local[weights[0].0].estimator();
+        let mut step = StepModel {
+            a: DMatrix::zeros(k0.a.nrows(), k0.a.ncols()),
+            b: DMatrix::zeros(k0.b.nrows(), k0.b.ncols()),
+            c: DMatrix::zeros(k0.c.nrows(), k0.c.ncols()),
+            offsets: offsets.then(|| (DVector::zeros(k0.a.nrows()), DVector::zeros(k0.c.nrows()))),
+        };
+        for &(m, w) in weights {
+            let k = self.local[m].estimator();
+            step.a += &k.a * w;
+            step.b += &k.b * w;
+            step.c += &k.c * w;
+            if let Some((e, h)) = step.offsets.as_mut() {
+                let (em, hm) = terms(m);
+                *e += em * w;
+                *h += hm * w;
+            }
+        }
+        step
+    }
+
     /// The LTV prediction along `schedule` in the deviation coordinates of model `j`, and
     /// the offset of its free response (see the module documentation).
-    fn condense(&self, j: usize, schedule: &[usize]) -> (Condensed, Option<DVector<f64>>) {
+    fn condense(&self, j: usize, schedule: &Schedule) -> (Condensed, Option<DVector<f64>>) {
         let settings = self.local[j].settings();
         let (np, nc) = (settings.prediction_horizon, settings.control_horizon);
         let model_j = self.local[j].model();
@@ -210,24 +404,13 @@ impl ScheduledMpc {
             let a = self.local[m].model();
             self.offsets[m] == self.offsets[j] && a.u0 == model_j.u0 && a.y0 == model_j.y0
         };
-        let offsets = !schedule.iter().all(|&m| same_offsets(m));
-        // e_t and h_t of each step (zero when every offset equals j's).
-        let (e, h): (Vec<DVector<f64>>, Vec<DVector<f64>>) = if offsets {
-            schedule
-                .iter()
-                .map(|&m| {
-                    let k = self.local[m].estimator();
-                    let dx = &self.offsets[m] - &self.offsets[j];
-                    let du0 = &self.local[m].model().u0 - &model_j.u0;
-                    let dy0 = &self.local[m].model().y0 - &model_j.y0;
-                    let e = &dx - &k.a * &dx - &k.b * du0;
-                    let h = dy0 - &k.c * &dx;
-                    (e, h)
-                })
-                .unzip()
-        } else {
-            (Vec::new(), Vec::new())
-        };
+        let offsets = !schedule
+            .iter()
+            .all(|weights| weights.iter().all(|&(m, _)| same_offsets(m)));
+        let steps: Vec<StepModel> = schedule
+            .iter()
+            .map(|w| self.step_model(j, w, offsets))
+            .collect();
         let mut phi = DMatrix::zeros(ny * np, n);
         let mut s_free = DMatrix::zeros(ny * np, nu);
         let mut s = DMatrix::zeros(ny * np, nu * nc);
@@ -236,20 +419,20 @@ impl ScheduledMpc {
             // G = Cᵢ Aᵢ Aᵢ₋₁ … (p factors); the running sum Σ G B over p is the effect of
             // a move at step i − p on y[k+i+1]. With one model: C A^p and s_(p+1), in the
             // single-model recursion's order of operations.
-            let mut g = self.local[schedule[i]].estimator().c.clone();
+            let mut g = steps[i].c.clone();
             let mut run = DMatrix::zeros(ny, nu);
-            let mut affine = offset.as_ref().map(|_| h[i].clone());
+            let mut affine = steps[i].offsets.as_ref().map(|(_, h)| h.clone());
             for p in 0..=i {
                 let m = i - p;
-                let k = self.local[schedule[m]].estimator();
-                run += &g * &k.b;
+                let step = &steps[m];
+                run += &g * &step.b;
                 if m < nc {
                     s.view_mut((i * ny, m * nu), (ny, nu)).copy_from(&run);
                 }
-                if let Some(a) = affine.as_mut() {
-                    *a += &g * &e[m];
+                if let (Some(a), Some((e, _))) = (affine.as_mut(), step.offsets.as_ref()) {
+                    *a += &g * e;
                 }
-                g = &g * &k.a;
+                g = &g * &step.a;
             }
             phi.view_mut((i * ny, 0), (ny, n)).copy_from(&g);
             s_free.view_mut((i * ny, 0), (ny, nu)).copy_from(&run);

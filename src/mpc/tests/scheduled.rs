@@ -75,11 +75,17 @@ fn identical_local_models_give_bit_identical_moves_while_switching() {
         plant_a.input_disturbance = DVector::from_vec(vec![40.0, -25.0]);
         let mut plant_b = plant_a.clone();
         let mut used = std::collections::BTreeSet::new();
+        let (mut used_estimator, mut switches) = (Vec::new(), 0);
         for k in 0..200 {
             let r = preview(k, s.prediction_horizon);
             let a = single.step_with_preview(&plant_a.output(), &r).unwrap();
             let b = scheduled.step_with_preview(&plant_b.output(), &r).unwrap();
-            used.extend(scheduled.last_schedule().iter().copied());
+            used.extend(scheduled.last_schedule().iter().flatten().map(|&(m, _)| m));
+            if scheduled.state().model != *used_estimator.last().unwrap_or(&0) {
+                switches += 1;
+            }
+            used_estimator.push(scheduled.state().model);
+            used.insert(scheduled.state().model);
             assert!(
                 a.status.is_solved(),
                 "{disturbance:?} k {k}: {:?}",
@@ -96,12 +102,8 @@ fn identical_local_models_give_bit_identical_moves_while_switching() {
             plant_a.advance(&a.u);
             plant_b.advance(&b.u);
         }
-        assert_eq!(used.len(), 3, "the schedule used every local model");
-        assert!(
-            scheduled.recondensed_samples() > 10,
-            "the schedule changed {} times",
-            scheduled.recondensed_samples()
-        );
+        assert_eq!(used.len(), 3, "the estimate visited every local model");
+        assert!(switches >= 4, "the estimator switched {switches} times");
     }
 }
 

@@ -76,6 +76,7 @@
 //! * [`report`] — `report.md` and its figures.
 //! * [`fmus`] — where the FMUs are found, and the per-model copies of the MPC FMU.
 
+pub mod campaign;
 pub mod design;
 pub mod fmus;
 pub mod metrics;
@@ -83,6 +84,7 @@ pub mod physics;
 pub mod references;
 pub mod report;
 pub mod runs;
+pub mod scheduling;
 pub mod stages;
 pub mod tracking;
 pub mod tracking_report;

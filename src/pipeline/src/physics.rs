@@ -11,8 +11,17 @@ use twolink_arm::ArmParams;
 /// piecewise-constant torque), output q = the first two states, offsets u0 = G(q_lin),
 /// y0 = q_lin.
 pub fn physics_model(params: &ArmParams) -> Result<twolink_lti::StateSpaceModel> {
+    physics_model_at(params, [Q_SET[0], Q_SET[1] - PHYSICS_TILT])
+}
+
+/// The ZOH discretisation of the arm's linearisation at rest at `q_lin` under the torque
+/// holding it there (every pose at rest is an equilibrium), as [`physics_model`] does at
+/// its point: states (q, q̇) as deviations, u0 = G(q_lin), y0 = q_lin.
+pub fn physics_model_at(
+    params: &ArmParams,
+    q_lin: [f64; 2],
+) -> Result<twolink_lti::StateSpaceModel> {
     use twolink_arm::nalgebra::DMatrix;
-    let q_lin = [Q_SET[0], Q_SET[1] - PHYSICS_TILT];
     let q = Vector2::new(q_lin[0], q_lin[1]);
     let (a, b) = params.linearise(&q);
     let mut m = DMatrix::zeros(6, 6);

@@ -42,6 +42,14 @@ pub enum ReferenceTrajectory {
         to: (f64, f64),
         speed: f64,
     },
+    /// The tip on a figure-eight (a Lissajous curve 1:2) through the tip of q*:
+    /// `x = x* + half_width·sin φ`, `y = y* + half_height·sin 2φ`, `φ = 2πt/period`;
+    /// inverse kinematics with the elbow q2 > 0.
+    FigureEight {
+        half_width: f64,
+        half_height: f64,
+        period: f64,
+    },
 }
 
 impl ReferenceTrajectory {
@@ -97,7 +105,9 @@ impl ReferenceTrajectory {
                     from[1] + (to[1] - from[1]) * blend,
                 ])
             }
-            ReferenceTrajectory::Circle { .. } | ReferenceTrajectory::Line { .. } => {
+            ReferenceTrajectory::Circle { .. }
+            | ReferenceTrajectory::Line { .. }
+            | ReferenceTrajectory::FigureEight { .. } => {
                 let (x, y) = self.tip(p, t)?;
                 let (q1, q2) = p.inverse_kinematics(x, y, Elbow::Positive)?;
                 Ok([q1, q2])
@@ -113,6 +123,18 @@ impl ReferenceTrajectory {
                 let (x0, y0) = p.tip_position(&Vector2::new(Q_SET[0], Q_SET[1]));
                 let phi = 2.0 * PI * t / period;
                 Ok((x0 - radius + radius * phi.cos(), y0 + radius * phi.sin()))
+            }
+            ReferenceTrajectory::FigureEight {
+                half_width,
+                half_height,
+                period,
+            } => {
+                let (x0, y0) = p.tip_position(&Vector2::new(Q_SET[0], Q_SET[1]));
+                let phi = 2.0 * PI * t / period;
+                Ok((
+                    x0 + half_width * phi.sin(),
+                    y0 + half_height * (2.0 * phi).sin(),
+                ))
             }
             ReferenceTrajectory::Line { from, to, speed } => {
                 let length = (to.0 - from.0).hypot(to.1 - from.1);

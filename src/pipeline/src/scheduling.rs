@@ -1,0 +1,414 @@
+//! Gain-scheduled MPC across the workspace: the data-based scheduled MPC (the
+//! [`crate::campaign`]'s model set), the physics LTV MPC (successive linearisation of
+//! the true dynamics along the reference: one physics model per reference sample, the
+//! upper reference) and the single-model MPC (the campaign's local model at q*, the
+//! baseline), on four tasks that leave q* — a 2 s swing-up from hanging, a 0.4 m tip
+//! circle, a figure-eight and the line of stage 5 — measured in one run.
+//!
+//! The loops run in process: the arm's integrator (`twolink-arm`, the plant FMU's code,
+//! with the pipeline's damping) and the controllers of `twolink-mpc`, with the MPC FMU's
+//! tracking tuning ([`MpcSettings::tracking`]) and the reference previewed as the FMU
+//! does (`r(t_k + i·Ts)`, `i = 1..Np`), every controller started at rest under the torque
+//! holding the start pose, as stage 5.
+
+use crate::campaign::{damped_arm, Campaign};
+use crate::design::{MpcSettings, CIRCLE_PERIOD, DU_MAX, TS, U_MAX};
+use crate::physics::physics_model_at;
+use crate::trajectories::ReferenceTrajectory;
+use anyhow::{Context, Result};
+use std::time::Instant;
+use twolink_arm::nalgebra::Vector2;
+use twolink_arm::{ArmParams, ArmState, Integrator};
+use twolink_lti::model_set::{to_output_coordinates, LocalModel, ModelSet};
+use twolink_mpc::{DisturbanceModel, Mpc, MpcStep, ScheduledMpc};
+
+/// Radius of the circle task (m).
+pub const BIG_CIRCLE_RADIUS: f64 = 0.4;
+/// Figure-eight: half width and half height (m), period (s).
+pub const EIGHT_HALF_WIDTH: f64 = 0.4;
+pub const EIGHT_HALF_HEIGHT: f64 = 0.25;
+pub const EIGHT_PERIOD: f64 = 12.0;
+/// Swing-up duration (s): the "from hanging to q* in 2 s".
+pub const FAST_SWING_UP_SECONDS: f64 = 2.0;
+/// Samples between two physics linearisations along the reference (1: every sample).
+pub const PHYSICS_EVERY: usize = 1;
+/// A run stops as diverged when a joint error exceeds this (rad).
+pub const DIVERGED_RAD: f64 = 1.0;
+
+/// One task of this section.
+#[derive(Debug, Clone, Copy)]
+pub struct Task {
+    pub name: &'static str,
+    pub trajectory: ReferenceTrajectory,
+    pub seconds: f64,
+}
+
+/// The four tasks: swing-up in 2 s (6 s run), the 0.4 m circle (one turn, 10 s), the
+/// figure-eight (one period, 12 s), the line (8 s: 5 s moving, 3 s holding).
+pub fn tasks(p: &ArmParams) -> Vec<Task> {
+    vec![
+        Task {
+            name: "swing-up 2 s",
+            trajectory: ReferenceTrajectory::swing_up(FAST_SWING_UP_SECONDS),
+            seconds: 6.0,
+        },
+        Task {
+            name: "circle 0.4 m",
+            trajectory: ReferenceTrajectory::Circle {
+                radius: BIG_CIRCLE_RADIUS,
+                period: CIRCLE_PERIOD,
+            },
+            seconds: CIRCLE_PERIOD,
+        },
+        Task {
+            name: "figure-eight",
+            trajectory: ReferenceTrajectory::FigureEight {
+                half_width: EIGHT_HALF_WIDTH,
+                half_height: EIGHT_HALF_HEIGHT,
+                period: EIGHT_PERIOD,
+            },
+            seconds: EIGHT_PERIOD,
+        },
+        Task {
+            name: "line",
+            trajectory: ReferenceTrajectory::paper_line(p),
+            seconds: 8.0,
+        },
+    ]
+}
+
+/// The three controllers compared.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// One identified model (the campaign's at q*).
+    Single,
+    /// The campaign's model set, scheduled along the preview.
+    Scheduled,
+    /// Physics linearisations at every reference sample, scheduled the same way.
+    Physics,
+}
+
+impl Kind {
+    pub fn label(self) -> &'static str {
+        match self {
+            Kind::Single => "single model (q*)",
+            Kind::Scheduled => "data-based scheduled",
+            Kind::Physics => "physics LTV",
+        }
+    }
+}
+
+/// The library settings of the MPC FMU's tracking tuning, with the given scale factors.
+pub fn library_settings(
+    tuning: &MpcSettings,
+    input_scale: &[f64],
+    output_scale: &[f64],
+) -> twolink_mpc::MpcSettings {
+    let mut s = twolink_mpc::MpcSettings::defaults(2, 2);
+    s.ts = Some(tuning.ts);
+    s.prediction_horizon = tuning.np.max(1) as usize;
+    s.control_horizon = tuning.nu.max(1) as usize;
+    s.output_weights = tuning.output_weight.to_vec();
+    s.input_weights = tuning.input_weight.to_vec();
+    s.input_rate_weights = tuning.rate_weight.to_vec();
+    s.u_min = tuning.torque_bound.iter().map(|b| -b).collect();
+    s.u_max = tuning.torque_bound.to_vec();
+    s.du_min = tuning.rate_bound.iter().map(|b| -b).collect();
+    s.du_max = tuning.rate_bound.to_vec();
+    s.estimator.measurement_noise_variance = tuning.measurement_noise;
+    s.estimator.disturbance_noise_variance = tuning.disturbance_noise;
+    s.estimator.disturbance_model = if tuning.disturbance_model == "input" {
+        DisturbanceModel::Input
+    } else {
+        DisturbanceModel::Output
+    };
+    s.input_scale = input_scale.to_vec();
+    s.output_scale = output_scale.to_vec();
+    s
+}
+
+/// The physics LTV model set along `trajectory`: the linearisation at the reference pose
+/// of every `every`-th sample of `rows` samples, in output coordinates (consecutive
+/// equal poses once).
+pub fn physics_set(
+    p: &ArmParams,
+    trajectory: &ReferenceTrajectory,
+    rows: usize,
+    every: usize,
+) -> Result<ModelSet> {
+    let mut models: Vec<LocalModel> = Vec::new();
+    for k in (0..rows).step_by(every.max(1)) {
+        let q = trajectory.joints(p, k as f64 * TS)?;
+        if models.last().is_some_and(|m| m.q == q) {
+            continue;
+        }
+        let model = physics_model_at(p, q)?;
+        let (model, state_offset, _) = to_output_coordinates(&model)?;
+        let g = p.gravity(&Vector2::new(q[0], q[1]));
+        models.push(LocalModel {
+            q: q.to_vec(),
+            tau: vec![g[0], g[1]],
+            state_offset,
+            fit_percent: vec![],
+            model,
+        });
+    }
+    Ok(ModelSet::new(models, None)?)
+}
+
+/// What a loop needs of a controller.
+enum Controller {
+    Single(Box<Mpc>),
+    Scheduled(Box<ScheduledMpc>),
+}
+
+impl Controller {
+    fn start_at_rest(&mut self, y: &[f64], u: &[f64]) -> Result<()> {
+        match self {
+            Controller::Single(m) => m.start_at_rest(y, u)?,
+            Controller::Scheduled(m) => m.start_at_rest(y, u)?,
+        }
+        Ok(())
+    }
+    fn step(&mut self, y: &[f64], preview: &[f64]) -> Result<MpcStep> {
+        Ok(match self {
+            Controller::Single(m) => m.step_with_preview(y, preview)?,
+            Controller::Scheduled(m) => m.step_with_preview(y, preview)?,
+        })
+    }
+    /// The local model holding the estimate (0 for one model).
+    fn estimator_model(&self) -> usize {
+        match self {
+            Controller::Single(_) => 0,
+            Controller::Scheduled(m) => m.state().model,
+        }
+    }
+}
+
+/// One closed loop, recorded at every sample.
+#[derive(Debug, Clone, Default)]
+pub struct Record {
+    pub time: Vec<f64>,
+    pub q: [Vec<f64>; 2],
+    pub r: [Vec<f64>; 2],
+    pub tau: [Vec<f64>; 2],
+    /// Wall time of each controller step (s).
+    pub step_seconds: Vec<f64>,
+    /// Local model holding the estimate at each sample.
+    pub estimator_model: Vec<usize>,
+    /// Why the run stopped early, if it did.
+    pub stopped: Option<String>,
+}
+
+/// Metrics of one run.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Metrics {
+    /// RMS and max |q − r| (rad), per joint.
+    pub rms_joint: [f64; 2],
+    pub max_joint: [f64; 2],
+    /// max |τ| and max |Δτ| (N·m).
+    pub peak_torque: f64,
+    pub peak_rate: f64,
+    /// Every torque and torque change within the MPC's hard bounds (1e-9 slack).
+    pub bounds_held: bool,
+    /// The run reached its end (no divergence).
+    pub completed: bool,
+    /// Controller step wall time: median and 99th percentile (ms).
+    pub step_median_ms: f64,
+    pub step_p99_ms: f64,
+    /// Samples where the estimator's local model switched.
+    pub switches: usize,
+    /// Largest |τ[k+1] − 2τ[k] + τ[k−1]| (N·m) at switch samples and elsewhere: the bump
+    /// a switch puts on the move, against the loop's own move curvature.
+    pub bump_at_switch: f64,
+    pub bump_elsewhere: f64,
+}
+
+impl Metrics {
+    pub fn worst_rms(&self) -> f64 {
+        self.rms_joint[0].max(self.rms_joint[1])
+    }
+
+    fn of(record: &Record, start_torque: [f64; 2]) -> Metrics {
+        let n = record.time.len();
+        let mut m = Metrics {
+            completed: record.stopped.is_none(),
+            bounds_held: true,
+            ..Metrics::default()
+        };
+        for j in 0..2 {
+            let e: Vec<f64> = record.q[j]
+                .iter()
+                .zip(&record.r[j])
+                .map(|(q, r)| q - r)
+                .collect();
+            m.rms_joint[j] = (e.iter().map(|e| e * e).sum::<f64>() / n.max(1) as f64).sqrt();
+            m.max_joint[j] = e.iter().fold(0.0, |a: f64, e| a.max(e.abs()));
+            let mut last = start_torque[j];
+            for &t in &record.tau[j] {
+                m.peak_torque = m.peak_torque.max(t.abs());
+                m.peak_rate = m.peak_rate.max((t - last).abs());
+                last = t;
+            }
+        }
+        m.bounds_held = m.peak_torque <= U_MAX + 1e-9 && m.peak_rate <= DU_MAX + 1e-9;
+        let mut times = record.step_seconds.clone();
+        times.sort_by(f64::total_cmp);
+        let pick = |f: f64| {
+            times
+                .get(((times.len() as f64 - 1.0) * f).round() as usize)
+                .map_or(f64::NAN, |t| 1e3 * t)
+        };
+        m.step_median_ms = pick(0.5);
+        m.step_p99_ms = pick(0.99);
+        for k in 1..n.saturating_sub(1) {
+            let curvature = (0..2)
+                .map(|j| {
+                    let t = &record.tau[j];
+                    (t[k + 1] - 2.0 * t[k] + t[k - 1]).abs()
+                })
+                .fold(0.0, f64::max);
+            if record.estimator_model[k] != record.estimator_model[k - 1] {
+                m.switches += 1;
+                m.bump_at_switch = m.bump_at_switch.max(curvature);
+            } else {
+                m.bump_elsewhere = m.bump_elsewhere.max(curvature);
+            }
+        }
+        m
+    }
+}
+
+/// One controller on one task.
+#[derive(Debug, Clone)]
+pub struct Run {
+    pub task: &'static str,
+    pub kind: Kind,
+    pub record: Record,
+    pub metrics: Metrics,
+}
+
+/// The section's result.
+#[derive(Debug, Clone)]
+pub struct Scheduling {
+    pub campaign: Campaign,
+    pub tasks: Vec<Task>,
+    /// Per task: single, scheduled, physics.
+    pub runs: Vec<Run>,
+    /// The index of the campaign's model at q* (the single model).
+    pub single_index: usize,
+}
+
+impl Scheduling {
+    pub fn run(&self, task: &str, kind: Kind) -> Option<&Run> {
+        self.runs.iter().find(|r| r.task == task && r.kind == kind)
+    }
+}
+
+/// Every task with the three controllers. `q_single` picks the single model (the local
+/// model nearest to it); `tasks` as from [`tasks`] (a subset for a short run).
+pub fn compare(campaign: Campaign, tasks: Vec<Task>, q_single: [f64; 2]) -> Result<Scheduling> {
+    let p = damped_arm();
+    let tuning = MpcSettings::tracking();
+    let single_index = campaign.set.nearest(&q_single);
+    let single_model = &campaign.set.models[single_index].model;
+    // Every controller on the scale factors of the single model's data.
+    let input_scale: Vec<f64> = single_model
+        .input_span
+        .as_ref()
+        .map_or(vec![1.0; 2], |v| v.iter().copied().collect());
+    let output_scale: Vec<f64> = single_model
+        .output_span
+        .as_ref()
+        .map_or(vec![1.0; 2], |v| v.iter().copied().collect());
+    let settings = library_settings(&tuning, &input_scale, &output_scale);
+    let np = settings.prediction_horizon;
+    let mut runs = Vec::new();
+    for task in &tasks {
+        let n_steps = (task.seconds / TS).round() as usize;
+        let rows = n_steps + np + 1;
+        let table = task.trajectory.table(&p, 0.0, TS, rows)?;
+        for kind in [Kind::Single, Kind::Scheduled, Kind::Physics] {
+            let controller = match kind {
+                Kind::Single => Controller::Single(Box::new(Mpc::new(
+                    single_model.clone(),
+                    settings.clone(),
+                )?)),
+                Kind::Scheduled => Controller::Scheduled(Box::new(ScheduledMpc::new(
+                    campaign.set.clone(),
+                    settings.clone(),
+                )?)),
+                Kind::Physics => Controller::Scheduled(Box::new(ScheduledMpc::new(
+                    physics_set(&p, &task.trajectory, rows, PHYSICS_EVERY)?,
+                    settings.clone(),
+                )?)),
+            };
+            let start = task.trajectory.start(&p)?;
+            let g = p.gravity(&Vector2::new(start[0], start[1]));
+            let start_torque = [g[0], g[1]];
+            let record = closed_loop(&p, controller, &table, start, start_torque, n_steps, np)
+                .with_context(|| format!("{} with the {}", task.name, kind.label()))?;
+            let metrics = Metrics::of(&record, start_torque);
+            runs.push(Run {
+                task: task.name,
+                kind,
+                record,
+                metrics,
+            });
+        }
+    }
+    Ok(Scheduling {
+        campaign,
+        tasks,
+        runs,
+        single_index,
+    })
+}
+
+/// The loop: measure q, step the controller with the preview, hold the move for Ts.
+fn closed_loop(
+    p: &ArmParams,
+    mut controller: Controller,
+    table: &twolink_mpc::ReferenceTable,
+    start: [f64; 2],
+    start_torque: [f64; 2],
+    n_steps: usize,
+    np: usize,
+) -> Result<Record> {
+    let integrator = Integrator::default();
+    let mut state = ArmState::at_rest(Vector2::new(start[0], start[1]));
+    controller.start_at_rest(&start, &start_torque)?;
+    let mut record = Record::default();
+    for k in 0..=n_steps {
+        let t = k as f64 * TS;
+        let y = [state.q[0], state.q[1]];
+        let r = table.sample(t);
+        let preview = table.preview_rows(t, TS, np);
+        let t0 = Instant::now();
+        let step = controller.step(&y, &preview)?;
+        record.step_seconds.push(t0.elapsed().as_secs_f64());
+        record.time.push(t);
+        record.estimator_model.push(controller.estimator_model());
+        for j in 0..2 {
+            record.q[j].push(y[j]);
+            record.r[j].push(r[j]);
+            record.tau[j].push(step.u[j]);
+        }
+        if (0..2).any(|j| (y[j] - r[j]).abs() > DIVERGED_RAD) {
+            record.stopped = Some(format!(
+                "diverged at t = {t:.2} s (joint error above {DIVERGED_RAD} rad)"
+            ));
+            break;
+        }
+        if k < n_steps {
+            match integrator.advance(p, &state, Vector2::new(step.u[0], step.u[1]), TS) {
+                Ok(s) => state = s,
+                Err(e) => {
+                    record.stopped = Some(format!("plant stopped at t = {t:.2} s: {e}"));
+                    break;
+                }
+            }
+        }
+    }
+    Ok(record)
+}
