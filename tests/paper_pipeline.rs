@@ -37,6 +37,7 @@ fn short_pipeline_run_gives_the_expected_models_and_loops() {
         plant_fmu: fmu("twolink_plant"),
         mpc_fmu: fmu("twolink_mpc"),
         progress: false,
+        scheduling: twolink_pipeline::SchedulingTasks::SwingUp,
     };
     let run = twolink_pipeline::run(&config).unwrap();
 

@@ -65,7 +65,7 @@ def test_packaged_mpc_tracks_the_paper_setpoint_under_fmpy(plant_fmu, mpc_fmu):
 def test_short_paper_run_writes_report_figures_and_numbers(twolink_bin, plant_fmu, mpc_fmu, tmp_path):
     out = tmp_path / "paper"
     args = [twolink_bin, "paper", "--out", str(out), "--samples", "2001", "--seed", "3",
-            "--plant", plant_fmu, "--mpc", mpc_fmu]
+            "--plant", plant_fmu, "--mpc", mpc_fmu, "--scheduling", "swing-up"]
     r = subprocess.run(args, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert "6/6" in r.stderr  # progress was shown

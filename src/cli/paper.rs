@@ -24,6 +24,9 @@ pub struct Args {
     /// MPC FMU to copy per model [default: see below]
     #[arg(long)]
     pub mpc: Option<PathBuf>,
+    /// Tasks of the scheduled-MPC section (§5b): all, swing-up (short), off
+    #[arg(long, default_value = "all", value_parser = ["all", "swing-up", "off"])]
+    pub scheduling: String,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -35,6 +38,11 @@ pub fn run(args: Args) -> Result<()> {
         samples: args.samples,
         seed: args.seed,
         progress: true,
+        scheduling: match args.scheduling.as_str() {
+            "off" => twolink_pipeline::SchedulingTasks::Off,
+            "swing-up" => twolink_pipeline::SchedulingTasks::SwingUp,
+            _ => twolink_pipeline::SchedulingTasks::All,
+        },
     };
     let run = twolink_pipeline::run(&config)?;
     eprintln!(

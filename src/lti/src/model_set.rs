@@ -327,7 +327,10 @@ mod tests {
         let identity_block = DMatrix::from_row_slice(2, 4, &[1.0, 0., 0., 0., 0., 1.0, 0., 0.]);
         assert!((&t.c - identity_block).amax() < 1e-12);
         let cbu = &m.c * &m.b * &m.u0;
-        assert_eq!(offset, [m.y0[0], m.y0[1], m.y0[0] - cbu[0], m.y0[1] - cbu[1]]);
+        assert_eq!(
+            offset,
+            [m.y0[0], m.y0[1], m.y0[0] - cbu[0], m.y0[1] - cbu[1]]
+        );
         // Block 1 of the absolute state is the next output under zero absolute input.
         let x = DVector::from_column_slice(&[0.01, -0.02, 0.03, 0.005]);
         let mut o = DMatrix::zeros(4, 4);

@@ -897,7 +897,12 @@ impl Mpc {
         DVector::from_vec(stacked)
     }
 
-    pub(crate) fn solve_move(&mut self, x: &DVector<f64>, u_last: &DVector<f64>, r: &DVector<f64>) -> MpcStep {
+    pub(crate) fn solve_move(
+        &mut self,
+        x: &DVector<f64>,
+        u_last: &DVector<f64>,
+        r: &DVector<f64>,
+    ) -> MpcStep {
         let nu = self.model.nu();
         let nz = nu * self.settings.control_horizon;
         let c0 = self.fill_qp_data(x, u_last, r);

@@ -320,14 +320,20 @@ impl ScheduledMpc {
         // and the prediction agree, so tracking stays offset-free at a hold).
         let local = &self.local[j];
         let x_pred = DVector::from_column_slice(&local.state().x_predicted);
-        let x_filt = local.estimator().correct(&x_pred, &(&y - &local.model().y0));
+        let x_filt = local
+            .estimator()
+            .correct(&x_pred, &(&y - &local.model().y0));
         let u_last = DVector::from_column_slice(&local.state().u_last);
         let first = self.step_model(j, &schedule[0], true);
         self.last_schedule = schedule;
         let result = self.local[j].solve_move(&x_filt, &u_last, &r);
         let u_dev = DVector::from_column_slice(&result.u) - &self.local[j].model().u0;
         let mut x_next = &first.a * &x_filt + &first.b * u_dev;
-        if let Some((e, _)) = first.offsets.as_ref().filter(|(e, _)| e.iter().any(|v| *v != 0.0)) {
+        if let Some((e, _)) = first
+            .offsets
+            .as_ref()
+            .filter(|(e, _)| e.iter().any(|v| *v != 0.0))
+        {
             x_next += e;
         }
         let state = self.local[j].state_mut();

@@ -70,7 +70,10 @@ pub struct CampaignOptions {
 impl Default for CampaignOptions {
     fn default() -> Self {
         CampaignOptions {
-            q1: [-0.8, -0.4, 0.0, 0.4].iter().map(|d| -FRAC_PI_2 + d).collect(),
+            q1: [-0.8, -0.4, 0.0, 0.4]
+                .iter()
+                .map(|d| -FRAC_PI_2 + d)
+                .collect(),
             q2: [-1.5, -1.0, -0.5, 0.0, 0.4, 0.8]
                 .iter()
                 .map(|d| FRAC_PI_2 + d)

@@ -85,6 +85,7 @@ pub mod references;
 pub mod report;
 pub mod runs;
 pub mod scheduling;
+pub mod scheduling_report;
 pub mod stages;
 pub mod tracking;
 pub mod tracking_report;
@@ -92,4 +93,4 @@ pub mod trajectories;
 
 pub use design::{MpcSettings, PlantSettings, Stabilizer};
 pub use runs::Setting;
-pub use stages::{run, Config, PaperRun};
+pub use stages::{run, Config, PaperRun, SchedulingTasks};

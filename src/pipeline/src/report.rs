@@ -443,6 +443,9 @@ pub fn write(run: &PaperRun, started: Instant) -> Result<PathBuf> {
     }
 
     md.push_str(&crate::tracking_report::section(run, out)?);
+    if let Some(scheduling) = &run.scheduling {
+        md.push_str(&crate::scheduling_report::section(scheduling, out)?);
+    }
 
     let _ = writeln!(md, "## 6. Paper vs this implementation\n");
     let get = |task: &str, label: &str, j: usize| {

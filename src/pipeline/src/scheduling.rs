@@ -330,10 +330,9 @@ pub fn compare(campaign: Campaign, tasks: Vec<Task>, q_single: [f64; 2]) -> Resu
         let table = task.trajectory.table(&p, 0.0, TS, rows)?;
         for kind in [Kind::Single, Kind::Scheduled, Kind::Physics] {
             let controller = match kind {
-                Kind::Single => Controller::Single(Box::new(Mpc::new(
-                    single_model.clone(),
-                    settings.clone(),
-                )?)),
+                Kind::Single => {
+                    Controller::Single(Box::new(Mpc::new(single_model.clone(), settings.clone())?))
+                }
                 Kind::Scheduled => Controller::Scheduled(Box::new(ScheduledMpc::new(
                     campaign.set.clone(),
                     settings.clone(),

@@ -34,6 +34,20 @@ pub struct Config {
     pub mpc_fmu: PathBuf,
     /// Progress lines on stderr.
     pub progress: bool,
+    /// Which tasks the scheduled-MPC section runs.
+    pub scheduling: SchedulingTasks,
+}
+
+/// The tasks of the scheduled-MPC section (§5b of the report).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SchedulingTasks {
+    /// All four (swing-up, circle, figure-eight, line): the report's figures.
+    #[default]
+    All,
+    /// The swing-up only (a short run, for tests).
+    SwingUp,
+    /// No section.
+    Off,
 }
 
 /// Stage 1: the identification experiment.
@@ -129,6 +143,8 @@ pub struct PaperRun {
     pub controllers: Controllers,
     pub closed_loops: ClosedLoops,
     pub tracking: crate::tracking::Tracking,
+    /// The scheduled-MPC section's campaign and runs (`None` with [`SchedulingTasks::Off`]).
+    pub scheduling: Option<crate::scheduling::Scheduling>,
     /// `report.md` in the output directory.
     pub report: PathBuf,
 }
@@ -186,6 +202,7 @@ pub fn run(config: &Config) -> Result<PaperRun> {
         "5/6 trajectory tracking: circle, swing-up, line; preview off and on",
     );
     let tracking = crate::tracking::tracking(config, &controllers)?;
+    let scheduling = scheduling(config)?;
     let mut run = PaperRun {
         config: config.clone(),
         experiment,
@@ -193,11 +210,44 @@ pub fn run(config: &Config) -> Result<PaperRun> {
         controllers,
         closed_loops,
         tracking,
+        scheduling,
         report: PathBuf::new(),
     };
     step(config, "6/6 figures and report");
     run.report = crate::report::write(&run, started)?;
     Ok(run)
+}
+
+/// Stage 5b: the identification campaign and the scheduled, physics LTV and
+/// single-model MPC on the tasks of [`Config::scheduling`].
+pub fn scheduling(config: &Config) -> Result<Option<crate::scheduling::Scheduling>> {
+    let p = crate::campaign::damped_arm();
+    let mut tasks = crate::scheduling::tasks(&p);
+    match config.scheduling {
+        SchedulingTasks::Off => return Ok(None),
+        SchedulingTasks::SwingUp => tasks.truncate(1),
+        SchedulingTasks::All => {}
+    }
+    step(
+        config,
+        "5b/6 scheduled MPC: identification campaign, then single-model, scheduled and physics LTV MPC",
+    );
+    let campaign = crate::campaign::run(&crate::campaign::CampaignOptions::default(), &p)?;
+    let result = crate::scheduling::compare(campaign, tasks, Q_SET)?;
+    for r in &result.runs {
+        note(
+            config,
+            &format!(
+                "{} {}: RMS {:.2e} / {:.2e} rad, step median {:.2} ms",
+                r.task,
+                r.kind.label(),
+                r.metrics.rms_joint[0],
+                r.metrics.rms_joint[1],
+                r.metrics.step_median_ms
+            ),
+        );
+    }
+    Ok(Some(result))
 }
 
 /// Stage 1: the PD-stabilised PRBS experiment on the plant FMU at q*, written to
