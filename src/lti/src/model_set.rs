@@ -315,7 +315,10 @@ mod tests {
         let c = DMatrix::from_row_slice(2, 4, &[1.0, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0, -0.3]);
         let mut m = StateSpaceModel::new(0.05, a, b, c, DMatrix::zeros(2, 2)).unwrap();
         m.u0 = DVector::from_column_slice(&[1177.2, 1177.2]);
-        m.y0 = DVector::from_column_slice(&[-1.5707963267948966, 1.5707963267948966]);
+        m.y0 = DVector::from_column_slice(&[
+            -std::f64::consts::FRAC_PI_2,
+            std::f64::consts::FRAC_PI_2,
+        ]);
         m
     }
 

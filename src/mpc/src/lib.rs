@@ -52,12 +52,14 @@ pub mod active_set;
 mod controller;
 pub mod dare;
 pub mod estimator;
+mod model_file;
 pub mod reference;
 mod scheduled;
 mod settings;
 
 pub use controller::{Mpc, MpcState, MpcStep, MpcWarning, QpStatus};
 pub use estimator::SteadyStateKalman;
+pub use model_file::FileController;
 pub use reference::{ReferenceError, ReferenceTable};
 pub use scheduled::{Schedule, ScheduledMpc, ScheduledState};
 pub use settings::{

@@ -143,7 +143,12 @@ pub fn run(options: &CampaignOptions, params: &ArmParams) -> Result<Campaign> {
     let (mut experiment_seconds, mut identification_seconds) = (0.0, 0.0);
     for (i, q) in options.poses().into_iter().enumerate() {
         let t0 = Instant::now();
-        let (data, applied, holding, max_deviation) = experiment(options, params, q, i as u64)?;
+        let PoseData {
+            data,
+            applied,
+            holding,
+            max_deviation,
+        } = experiment(options, params, q, i as u64)?;
         experiment_seconds += t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
         let opts = Options {
@@ -214,6 +219,15 @@ fn open_loop(model: &StateSpaceModel, kp: &[f64; 2], applied: &DMatrix<f64>) -> 
     arm
 }
 
+/// What one pose's experiment gives: the identification data (τ_exc, q), the applied
+/// torques (rows), the measured holding torque and the largest deviations.
+struct PoseData {
+    data: Dataset,
+    applied: DMatrix<f64>,
+    holding: [f64; 2],
+    max_deviation: [f64; 2],
+}
+
 /// One pose: settle under the PID, measure the holding torque, excite under the static
 /// stiffness; returns the identification data (τ_exc, q), the applied torques, the
 /// holding torque and the largest deviations.
@@ -222,7 +236,7 @@ fn experiment(
     params: &ArmParams,
     q_pose: [f64; 2],
     index: u64,
-) -> Result<(Dataset, DMatrix<f64>, [f64; 2], [f64; 2])> {
+) -> Result<PoseData> {
     let integrator = Integrator::default();
     let mut state = ArmState::at_rest(Vector2::new(q_pose[0], q_pose[1]));
     let settle = (options.settle_seconds / TS).round() as usize;
@@ -278,5 +292,10 @@ fn experiment(
         u,
         y,
     )?;
-    Ok((data, applied, holding, max_deviation))
+    Ok(PoseData {
+        data,
+        applied,
+        holding,
+        max_deviation,
+    })
 }

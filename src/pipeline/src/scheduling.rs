@@ -236,7 +236,7 @@ impl Metrics {
             bounds_held: true,
             ..Metrics::default()
         };
-        for j in 0..2 {
+        for (j, &start) in start_torque.iter().enumerate() {
             let e: Vec<f64> = record.q[j]
                 .iter()
                 .zip(&record.r[j])
@@ -244,7 +244,7 @@ impl Metrics {
                 .collect();
             m.rms_joint[j] = (e.iter().map(|e| e * e).sum::<f64>() / n.max(1) as f64).sqrt();
             m.max_joint[j] = e.iter().fold(0.0, |a: f64, e| a.max(e.abs()));
-            let mut last = start_torque[j];
+            let mut last = start;
             for &t in &record.tau[j] {
                 m.peak_torque = m.peak_torque.max(t.abs());
                 m.peak_rate = m.peak_rate.max((t - last).abs());
