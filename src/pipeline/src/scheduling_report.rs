@@ -158,7 +158,7 @@ pub fn section(s: &Scheduling, out: &Path) -> Result<String> {
         } else {
             format!(
                 "the single model's RMS error is {:.3} rad ≤ 0.05, so the 5× target does not \
-                 apply (scheduled is {gain:.1}× lower)",
+                 apply (single / scheduled = {gain:.2})",
                 single.worst_rms()
             )
         };
