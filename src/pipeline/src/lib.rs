@@ -76,6 +76,7 @@
 //! * [`report`] — `report.md` and its figures.
 //! * [`fmus`] — where the FMUs are found, and the per-model copies of the MPC FMU.
 
+pub mod campaign;
 pub mod design;
 pub mod fmus;
 pub mod metrics;
@@ -83,6 +84,8 @@ pub mod physics;
 pub mod references;
 pub mod report;
 pub mod runs;
+pub mod scheduling;
+pub mod scheduling_report;
 pub mod stages;
 pub mod tracking;
 pub mod tracking_report;
@@ -90,4 +93,4 @@ pub mod trajectories;
 
 pub use design::{MpcSettings, PlantSettings, Stabilizer};
 pub use runs::Setting;
-pub use stages::{run, Config, PaperRun};
+pub use stages::{run, Config, PaperRun, SchedulingTasks};
