@@ -756,6 +756,21 @@ impl CheckedInterface {
                 )),
             ]);
         }
+        // Table order (what importers list): the controller's connections first — the
+        // measurements, the references, the moves — then the diagnostics, the common
+        // parameters and each signal's parameters. (Value references do not depend on it.)
+        let layout = Layout {
+            ny: m.ny(),
+            nu: m.nu(),
+        };
+        let rank = |p: &Planned| match layout.slot(p.var.vr) {
+            Some(Slot::Output(_, OutputField::Meas)) => 0,
+            Some(Slot::Output(_, OutputField::Ref)) => 1,
+            Some(Slot::Input(_, InputField::Value)) => 2,
+            _ if p.var.causality == twolink_fmi2::Causality::Output => 3,
+            _ => 4,
+        };
+        out.sort_by_key(rank);
         out
     }
 
