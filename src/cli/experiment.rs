@@ -4,11 +4,11 @@
 //! output-feedback stabiliser `u = u_op + e + K (y_op − y)`; writes fmpy's CSV (`time`,
 //! the inputs as applied, the outputs), which `twolink identify` reads.
 
-use crate::cli::simulate::ExcitationKind;
+use crate::cli::excitation_args::{ExcitationArgs, ExcitationKind};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use twolink_cosim::identification_experiment::{IdentificationExperiment, Stabiliser};
-use twolink_cosim::{write_csv, Channel, Experiment, Fmu, Signal};
+use twolink_cosim::{write_csv, Channel, Experiment, Fmu};
 use twolink_pipeline::runs::progress_printer;
 
 #[derive(clap::Args)]
@@ -25,9 +25,8 @@ pub struct Args {
     /// Output CSV (fmpy format)
     #[arg(long, short)]
     pub out: PathBuf,
-    /// Excitation shape
-    #[arg(long, value_enum, default_value_t = ExcitationKind::Prbs)]
-    pub excitation: ExcitationKind,
+    #[command(flatten)]
+    pub shape: ExcitationArgs,
     /// Excitation amplitude per input (one value: the same for all)
     #[arg(long, value_delimiter = ',')]
     pub amplitude: Vec<f64>,
@@ -53,24 +52,6 @@ pub struct Args {
     /// Duration (s), a whole number of steps [default: the FMU's DefaultExperiment]
     #[arg(long)]
     pub duration: Option<f64>,
-    /// PRBS clock (samples per bit)
-    #[arg(long, default_value_t = 10)]
-    pub clock: usize,
-    /// Random steps: samples per level
-    #[arg(long, default_value_t = 40)]
-    pub hold: usize,
-    /// Multisine: lowest frequency (Hz)
-    #[arg(long, default_value_t = 0.02)]
-    pub f_min: f64,
-    /// Multisine: highest frequency (Hz), below Nyquist
-    #[arg(long, default_value_t = 2.0)]
-    pub f_max: f64,
-    /// Multisine: number of lines
-    #[arg(long, default_value_t = 40)]
-    pub lines: usize,
-    /// Seed of the excitation (same seed ⇒ byte-identical CSV)
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
 }
 
 /// One value per item: `values` as given, or one value repeated.
@@ -154,7 +135,7 @@ pub fn run(args: Args) -> Result<()> {
             })
             .collect(),
     };
-    let amplitude = if args.excitation == ExcitationKind::Zero {
+    let amplitude = if args.shape.excitation == ExcitationKind::Zero {
         vec![0.0; nu]
     } else if args.amplitude.is_empty() {
         bail!("give --amplitude (one value, or one per input)");
@@ -166,23 +147,7 @@ pub fn run(args: Args) -> Result<()> {
         .zip(&amplitude)
         .map(|(&offset, &a)| Channel {
             offset,
-            signal: match args.excitation {
-                ExcitationKind::Zero => Signal::Zero,
-                ExcitationKind::Prbs => Signal::Prbs {
-                    amplitude: a,
-                    clock: args.clock,
-                },
-                ExcitationKind::Steps => Signal::Steps {
-                    amplitude: a,
-                    hold: args.hold,
-                },
-                ExcitationKind::Multisine => Signal::Multisine {
-                    amplitude: a,
-                    f_min: args.f_min,
-                    f_max: args.f_max,
-                    lines: args.lines,
-                },
-            },
+            signal: args.shape.signal(a),
         })
         .collect();
     let stabiliser = match (&args.feedback_gain, &args.output_op) {
@@ -208,14 +173,14 @@ pub fn run(args: Args) -> Result<()> {
         channels,
         stabiliser,
         settings,
-        seed: args.seed,
+        seed: args.shape.seed,
     };
     eprintln!(
         "experiment on {} ({:?} excitation of {}, seed {}{})",
         args.fmu.display(),
-        args.excitation,
+        args.shape.excitation,
         args.inputs.join(","),
-        args.seed,
+        args.shape.seed,
         if design.stabiliser.is_some() {
             ", output feedback"
         } else {

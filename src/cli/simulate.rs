@@ -19,25 +19,18 @@
 //! if it fails), so memory does not grow with the trajectory; `--steps` is at most
 //! [`MAX_STEPS`] and `--lines` at most `twolink_cosim::excitation::MULTISINE_LINES_MAX`.
 
+use crate::cli::excitation_args::ExcitationArgs;
 use crate::cli::pair::{self, CouplingArg};
 use crate::cli::FMU_LOOKUP_HELP;
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::ArmParams;
-use twolink_cosim::{excitation, Channel, CsvFileSink, Experiment, RowSink, Signal, Source};
+use twolink_cosim::{excitation, Channel, CsvFileSink, Experiment, RowSink, Source};
 use twolink_pipeline::fmus::{self, PLANT};
 use twolink_pipeline::references::reference_from_csv;
 use twolink_pipeline::runs::{closed_loop_into, plant_experiment_into, progress_printer};
 use twolink_pipeline::{Setting, Stabilizer};
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum ExcitationKind {
-    Zero,
-    Prbs,
-    Multisine,
-    Steps,
-}
 
 #[derive(clap::Args)]
 #[command(after_help = FMU_LOOKUP_HELP)]
@@ -68,34 +61,14 @@ pub struct Args {
     /// initial pose and the references [default: the FMUs' own defaults]
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub operating_point: Option<Vec<f64>>,
-    /// Plant alone: excitation shape
-    #[arg(long, value_enum, default_value_t = ExcitationKind::Prbs)]
-    pub excitation: ExcitationKind,
+    #[command(flatten)]
+    pub shape: ExcitationArgs,
     /// Plant alone: excitation amplitude per joint (N.m)
     #[arg(long, value_delimiter = ',', default_value = "40,10")]
     pub amplitude: Vec<f64>,
     /// Plant alone: torque offset per joint (N.m) [default: G(operating point)]
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub offset: Option<Vec<f64>>,
-    /// PRBS clock (samples per bit)
-    #[arg(long, default_value_t = 10)]
-    pub clock: usize,
-    /// Random steps: samples per level
-    #[arg(long, default_value_t = 40)]
-    pub hold: usize,
-    /// Multisine: lowest frequency (Hz)
-    #[arg(long, default_value_t = 0.02)]
-    pub f_min: f64,
-    /// Multisine: highest frequency (Hz), below Nyquist
-    #[arg(long, default_value_t = 2.0)]
-    pub f_max: f64,
-    /// Multisine: number of lines (rounded to whole periods of the run, merged if equal),
-    /// at most 10000
-    #[arg(long, default_value_t = 40)]
-    pub lines: usize,
-    /// Seed of the excitation (same seed ⇒ byte-identical CSV)
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
     /// Plant alone: PD stabiliser around the operating point, kp1,kp2,kd1,kd2
     #[arg(long, value_delimiter = ',')]
     pub stabilize: Option<Vec<f64>>,
@@ -293,34 +266,18 @@ pub fn run(args: Args) -> Result<()> {
             }
         };
         let amp = two(&args.amplitude, "--amplitude")?;
-        let signal = |a: f64| match args.excitation {
-            ExcitationKind::Zero => Signal::Zero,
-            ExcitationKind::Prbs => Signal::Prbs {
-                amplitude: a,
-                clock: args.clock,
-            },
-            ExcitationKind::Steps => Signal::Steps {
-                amplitude: a,
-                hold: args.hold,
-            },
-            ExcitationKind::Multisine => Signal::Multisine {
-                amplitude: a,
-                f_min: args.f_min,
-                f_max: args.f_max,
-                lines: args.lines,
-            },
-        };
         let channels = [
             Channel {
                 offset: offset[0],
-                signal: signal(amp[0]),
+                signal: args.shape.signal(amp[0]),
             },
             Channel {
                 offset: offset[1],
-                signal: signal(amp[1]),
+                signal: args.shape.signal(amp[1]),
             },
         ];
-        let mut torque = excitation::generate(&channels, args.steps + 1, args.step, args.seed)?;
+        let mut torque =
+            excitation::generate(&channels, args.steps + 1, args.step, args.shape.seed)?;
         let t2 = torque.pop().context("two channels")?;
         let t1 = torque.pop().context("two channels")?;
         let stabilizer = match &args.stabilize {
@@ -337,8 +294,8 @@ pub fn run(args: Args) -> Result<()> {
         eprintln!(
             "plant {} under {:?} excitation (seed {})",
             plant_fmu.display(),
-            args.excitation,
-            args.seed
+            args.shape.excitation,
+            args.shape.seed
         );
         plant_experiment_into(
             &plant_fmu,
