@@ -87,6 +87,7 @@ pub use csv_read::{CSV_LINE_MAX_BYTES, VALUE_MAX_ABS};
 pub use data::Dataset;
 pub use estimate::parameter_count;
 pub use report::{report_markdown, write_report, write_validation_plot};
+use subspace::GramCache;
 pub use subspace::{Decomposition, FactorisationUsed};
 pub use twolink_lti::{FileMetrics, ModelMetrics, StateSpaceModel};
 
@@ -629,15 +630,17 @@ pub fn decompose(
     estimation: Range<usize>,
     options: &Options,
 ) -> Result<(Decomposition, Vec<f64>, Vec<f64>), SysidError> {
-    decompose_rows(data, estimation, options, true)
+    decompose_rows(data, estimation, options, true, &GramCache::default())
 }
 
-/// [`decompose`], with the Hankel rows centred or not.
+/// [`decompose`], with the Hankel rows centred or not; `grams` is shared by calls on the
+/// same data, samples and options (the Gram pass is then done once).
 fn decompose_rows(
     data: &Dataset,
     estimation: Range<usize>,
     options: &Options,
     centre: bool,
+    grams: &GramCache,
 ) -> Result<(Decomposition, Vec<f64>, Vec<f64>), SysidError> {
     check_range(data, &estimation)?;
     check_signals(data, &estimation, "estimation")?;
@@ -674,7 +677,14 @@ fn decompose_rows(
     }
     let (u0, y0) = offsets(data, &estimation, options.means);
     let seg = Segment::new(data, estimation, &u0, &y0);
-    let dec = Decomposition::compute(&seg, i, options.method, options.factorisation, centre)?;
+    let dec = Decomposition::compute(
+        &seg,
+        i,
+        options.method,
+        options.factorisation,
+        centre,
+        grams,
+    )?;
     if m > 0 {
         let (ratio, k) = dec.input_excitation();
         if ratio < 1e-7 {
@@ -745,12 +755,14 @@ pub fn realise(
 /// makes data whose removed means are not an equilibrium exact, but takes signal from a
 /// mode that is nearly constant over the horizon); the run whose model simulates the
 /// estimation data with the smaller MSE is kept (`SplitRun::rows_centred` says which).
+/// The two share one pass over the data for the Gram matrix (`subspace::GramCache`).
 pub fn run_split(data: &Dataset, split: Split, options: &Options) -> Result<SplitRun, SysidError> {
     let start = std::time::Instant::now();
     let (est, val) = split.ranges(data.len())?;
     check_range(data, &val)?;
-    let centred = realise_candidate(data, &est, options, true);
-    let plain = realise_candidate(data, &est, options, false);
+    let grams = GramCache::default();
+    let centred = realise_candidate(data, &est, options, true, &grams);
+    let plain = realise_candidate(data, &est, options, false, &grams);
     let c = match (centred, plain) {
         (Ok(c), Ok(p)) => {
             if p.estimation_metrics.mse < c.estimation_metrics.mse {
@@ -820,8 +832,9 @@ fn realise_candidate(
     est: &Range<usize>,
     options: &Options,
     centre: bool,
+    grams: &GramCache,
 ) -> Result<Candidate, SysidError> {
-    let (dec, u0, y0) = decompose_rows(data, est.clone(), options, centre)?;
+    let (dec, u0, y0) = decompose_rows(data, est.clone(), options, centre, grams)?;
     let order = match options.order {
         OrderSelection::Fixed(n) => OrderChoice {
             order: n,

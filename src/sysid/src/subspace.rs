@@ -174,9 +174,37 @@ pub(crate) fn row_pos(a: usize, p: usize, i: usize, m: usize, l: usize) -> usize
 /// Chunk of samples processed at once by the Gram kernel (fits the L2 cache).
 const CHUNK: usize = 4096;
 
-/// `G = H Hᵀ / M` in the row order [Uf; Up; Yp; Yf], from lagged products; with every
-/// row of H centred when `centre`.
-fn hankel_gram(seg: &Segment, i: usize, centre: bool) -> DMatrix<f64> {
+/// The uncentred Gram matrix of one segment and horizon, accumulated once (the O(N) pass)
+/// and shared by `run_split`'s two candidates: the centred Gram is derived from it
+/// (`G − μ μᵀ`), so realising both row centrings reads the data once.
+#[derive(Default)]
+pub(crate) struct GramCache {
+    gram: std::cell::OnceCell<(usize, usize, DMatrix<f64>)>,
+}
+
+impl GramCache {
+    /// `G = H Hᵀ / M` with every row of H centred when `centre`. A cache serves one
+    /// segment and horizon (checked by length and horizon).
+    fn gram(&self, seg: &Segment, i: usize, centre: bool) -> DMatrix<f64> {
+        let (len, horizon, g) = self
+            .gram
+            .get_or_init(|| (seg.len(), i, hankel_gram_uncentred(seg, i)));
+        debug_assert!(
+            *len == seg.len() && *horizon == i,
+            "GramCache reused for another segment or horizon"
+        );
+        let mut g = g.clone();
+        if centre {
+            // Centre every Hankel row (G ← G − μ μᵀ): see `hankel_row_means`.
+            let mu = hankel_row_means(seg, i);
+            g -= &mu * mu.transpose();
+        }
+        g
+    }
+}
+
+/// `G = H Hᵀ / M` in the row order [Uf; Up; Yp; Yf], from lagged products.
+fn hankel_gram_uncentred(seg: &Segment, i: usize) -> DMatrix<f64> {
     let (m, l) = (seg.nu(), seg.ny());
     let s = m + l;
     let n = seg.len();
@@ -231,11 +259,6 @@ fn hankel_gram(seg: &Segment, i: usize, centre: bool) -> DMatrix<f64> {
                 }
             }
         }
-    }
-    if centre {
-        // Centre every Hankel row (G ← G − μ μᵀ): see `hankel_row_means`.
-        let mu = hankel_row_means(seg, i);
-        g -= &mu * mu.transpose();
     }
     g
 }
@@ -308,6 +331,7 @@ impl Decomposition {
         method: Method,
         factorisation: Factorisation,
         centre: bool,
+        grams: &GramCache,
     ) -> Result<Self, SysidError> {
         let (m, l) = (seg.nu(), seg.ny());
         let i = horizon;
@@ -320,7 +344,7 @@ impl Decomposition {
                 None,
             ),
             Factorisation::Cholesky | Factorisation::Auto => {
-                let g = hankel_gram(seg, i, centre);
+                let g = grams.gram(seg, i, centre);
                 match cholesky_with_pivot_ratio(&g) {
                     Some((lm, ratio))
                         if ratio >= GRAM_PIVOT_RATIO_MIN
