@@ -6,6 +6,7 @@ use what is already there (CI packages once before running pytest).
 
 import os
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -52,3 +53,23 @@ def twolink_bin(packaged):
     """The release build of the command-line tool (built by the packaging step)."""
     assert TWOLINK.exists(), f"{TWOLINK} missing"
     return str(TWOLINK)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    session.config.twolink_exitstatus = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """End the process with pytest's exit status, skipping the interpreter's teardown,
+    when a PythonFMU plant ran inside this interpreter (fmpy loads it in process:
+    tests/test_foreign_plants.py). PythonFMU's own teardown at interpreter exit can
+    corrupt the heap after every test has passed (PythonFMU issue 228, "free():
+    corrupted unsorted chunks; Aborted"; seen here once in three full runs as "corrupted
+    double-linked list", exit 134, after "162 passed"). Our FMUs' unloading is checked
+    separately, under valgrind in a C host (tests/test_valgrind_fmus.py)."""
+    status = getattr(config, "twolink_exitstatus", None)
+    if status is not None and "pythonfmu" in sys.modules:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
