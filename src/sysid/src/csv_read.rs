@@ -74,7 +74,7 @@ impl<R: std::io::Read> Lines<R> {
     pub fn next_line(&mut self) -> Result<Option<(u64, &[u8])>, LineError> {
         loop {
             let pending = &self.buf[self.start..self.end];
-            let found = pending.iter().position(|&b| b == b'\n');
+            let found = memchr::memchr(b'\n', pending);
             let take = match found {
                 Some(pos) => Some((pos, pos + 1)),
                 None if self.eof && !pending.is_empty() => Some((pending.len(), pending.len())),
@@ -149,6 +149,52 @@ pub(crate) fn parse_f64(text: &[u8]) -> Option<f64> {
     fast_float2::parse::<f64, _>(text).ok()
 }
 
+/// The fast path of a data row: the time and the requested fields parsed in one pass
+/// over the line, each number followed directly by `,` (or the line's end for the last
+/// column), into `values` (inputs then outputs, by `slot`). Returns the time, or `None`
+/// for anything else — a quote, whitespace around a number, a bad or missing field, a
+/// value refused by the range checks — and the caller then reads the row by the general
+/// path ([`split_fields`], `unquote`, the checks), which gives the same values for the
+/// rows this one accepts and the precise error for the others. Worth it because the
+/// general path splits the line first and then scans every field again: one pass here is
+/// about half the per-row cost on 1 M rows.
+#[inline]
+fn parse_row_fast(text: &[u8], slot: &[Option<usize>], values: &mut [f64]) -> Option<f64> {
+    let last = slot.len() - 1;
+    let mut pos = 0;
+    let mut time = 0.0;
+    for (c, &target) in slot.iter().enumerate() {
+        let rest = &text[pos..];
+        if c == 0 || target.is_some() {
+            let (v, len) = fast_float2::parse_partial::<f64, _>(rest).ok()?;
+            if len == 0 || !v.is_finite() || v.abs() > VALUE_MAX_ABS {
+                return None; // the general path names the error
+            }
+            match target {
+                Some(k) => values[k] = v,
+                None => time = v,
+            }
+            pos += len;
+        } else {
+            // An unread field: skip to its comma; a quote may hide a comma, so leave
+            // quoted fields to the general path.
+            match memchr::memchr2(b',', b'"', rest) {
+                Some(k) if rest[k] == b',' => pos += k,
+                Some(_) => return None,
+                None => pos = text.len(),
+            }
+        }
+        if c == last {
+            return (pos == text.len()).then_some(time);
+        }
+        if text.get(pos) != Some(&b',') {
+            return None;
+        }
+        pos += 1;
+    }
+    None
+}
+
 /// A header name: unquoted, `""` unescaped.
 fn header_name(field: &[u8]) -> String {
     String::from_utf8_lossy(unquote(field)).replace("\"\"", "\"")
@@ -173,6 +219,19 @@ pub(crate) fn read_columns<R: std::io::Read>(
     inputs: &[&str],
     outputs: &[&str],
     byte_len: u64,
+) -> Result<Columns, SysidError> {
+    read_columns_with(reader, origin, inputs, outputs, byte_len, true)
+}
+
+/// [`read_columns`]; `fast_rows` = false reads every row by the general path only (the
+/// tests check that the fast path changes nothing, values or errors).
+fn read_columns_with<R: std::io::Read>(
+    reader: R,
+    origin: &str,
+    inputs: &[&str],
+    outputs: &[&str],
+    byte_len: u64,
+    fast_rows: bool,
 ) -> Result<Columns, SysidError> {
     let mut lines = Lines::new(reader);
     let line_err = |e: LineError| match e {
@@ -279,8 +338,13 @@ pub(crate) fn read_columns<R: std::io::Read>(
         if text.trim_ascii().is_empty() {
             continue; // blank line
         }
-        split_fields(text, &mut fields);
-        if fields.len() != header.len() {
+        let fast = fast_rows
+            .then(|| parse_row_fast(text, &slot, &mut values))
+            .flatten();
+        if fast.is_none() {
+            split_fields(text, &mut fields);
+        }
+        if fast.is_none() && fields.len() != header.len() {
             return Err(SysidError::Csv {
                 path: origin.to_string(),
                 line,
@@ -291,8 +355,10 @@ pub(crate) fn read_columns<R: std::io::Read>(
                 ),
             });
         }
-        let (a, b) = fields[0];
-        let t = parse(&text[a..b], 0, line)?;
+        let t = match fast {
+            Some(t) => t,
+            None => parse(&text[fields[0].0..fields[0].1], 0, line)?,
+        };
         match n {
             0 => {
                 t0 = t;
@@ -326,9 +392,11 @@ pub(crate) fn read_columns<R: std::io::Read>(
             }
         }
         t_prev = t;
-        for (c, &(a, b)) in fields.iter().enumerate().skip(1) {
-            if let Some(k) = slot[c] {
-                values[k] = parse(&text[a..b], c, line)?;
+        if fast.is_none() {
+            for (c, &(a, b)) in fields.iter().enumerate().skip(1) {
+                if let Some(k) = slot[c] {
+                    values[k] = parse(&text[a..b], c, line)?;
+                }
             }
         }
         u.push_row(&values[..nu]);
@@ -477,6 +545,64 @@ mod tests {
         ] {
             assert_eq!(parse_f64(bad.as_bytes()), None, "{bad:?}");
         }
+    }
+
+    /// What a read gives, comparable: the columns' bits, or the error message.
+    fn read_outcome(bytes: &[u8], fast_rows: bool) -> Result<Vec<u64>, String> {
+        let c = read_columns_with(bytes, "t.csv", &["u"], &["y", "z"], 0, fast_rows)
+            .map_err(|e| e.to_string())?;
+        let mut bits = vec![c.t0.to_bits(), c.t_last.to_bits(), c.rows as u64];
+        bits.extend(c.u.finish().iter().map(|v| v.to_bits()));
+        bits.extend(c.y.finish().iter().map(|v| v.to_bits()));
+        Ok(bits)
+    }
+
+    #[test]
+    fn the_fast_row_path_gives_the_general_paths_values_and_errors() {
+        // An fmpy-like file with an unread column (`w`) between the read ones, then every
+        // row mutated by tokens the fast path must leave to the general one (quotes, a
+        // quoted comma, spaces, bad numbers, missing or extra fields, non-finite and
+        // out-of-range values, time errors): the outcome must be the same either way.
+        let mut rows = vec!["\"time\",\"u\",\"w\",\"y\",\"z\"".to_string()];
+        for k in 0..40 {
+            let t = k as f64 * 0.05;
+            rows.push(format!(
+                "{t},{},{},{:e},{:?}",
+                k % 3,
+                k * 7,
+                0.3 * t,
+                -(t.sin())
+            ));
+        }
+        let edits: &[&str] = &[
+            "\"1.5\"", " 2", "3 ", "\"a,b\"", "", "1e", "nan", "-inf", "1e101", "x", "1,2", "\"\"",
+            "0.05", "+.5", "1e-400", "\t4",
+        ];
+        let mut cases = 0;
+        for (r, _) in rows.iter().enumerate().skip(1) {
+            for (f, edit) in edits.iter().enumerate() {
+                let mut lines = rows.clone();
+                let mut fields: Vec<String> = lines[r].split(',').map(str::to_string).collect();
+                fields[(r + f) % 5] = edit.to_string();
+                lines[r] = fields.join(",");
+                let text = lines.join("\n");
+                let fast = read_outcome(text.as_bytes(), true);
+                let general = read_outcome(text.as_bytes(), false);
+                assert_eq!(fast, general, "row {r}, edit {edit:?}");
+                cases += 1;
+            }
+        }
+        // The unmodified file takes the fast path on every row and reads the same.
+        let text = rows.join("\n");
+        let ok = read_outcome(text.as_bytes(), true).unwrap();
+        assert_eq!(Ok(ok), read_outcome(text.as_bytes(), false));
+        assert_eq!(cases, 40 * edits.len());
+        let mut values = [0.0; 3];
+        let slot = [None, Some(0), None, Some(1), Some(2)];
+        assert_eq!(
+            parse_row_fast(rows[3].as_bytes(), &slot, &mut values),
+            Some(0.1)
+        );
     }
 
     #[test]

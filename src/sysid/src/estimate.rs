@@ -25,7 +25,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::data::Segment;
-use crate::linalg::{solve_augmented, StreamingQr};
+use crate::linalg::{combine_rows, solve_augmented, StreamingQr};
 use crate::SysidError;
 use nalgebra::{DMatrix, DVector};
 use twolink_lti::ModelMetrics;
@@ -128,13 +128,7 @@ pub(crate) fn estimate_b_d_x0(
             *uj = seg.u(k, j);
         }
         for o in 0..l {
-            row[..pc].fill(0.0);
-            for r in 0..n {
-                let co = cf[o * n + r];
-                if co != 0.0 {
-                    crate::linalg::axpy(co, &x[r * pc..(r + 1) * pc], &mut row[..pc]);
-                }
-            }
+            combine_rows(&cf[o * n..(o + 1) * n], &x, &mut row[..pc]);
             if estimate_d {
                 row[pc..pd].fill(0.0);
                 for j in 0..m {
@@ -148,14 +142,7 @@ pub(crate) fn estimate_b_d_x0(
         }
         // X[k+1] = A X[k] + E[k]
         for r in 0..n {
-            let dst = &mut xn[r * pc..(r + 1) * pc];
-            dst.fill(0.0);
-            for q in 0..n {
-                let arq = af[r * n + q];
-                if arq != 0.0 {
-                    crate::linalg::axpy(arq, &x[q * pc..(q + 1) * pc], dst);
-                }
-            }
+            combine_rows(&af[r * n..(r + 1) * n], &x, &mut xn[r * pc..(r + 1) * pc]);
         }
         for j in 0..m {
             for r in 0..n {

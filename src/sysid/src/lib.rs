@@ -755,14 +755,23 @@ pub fn realise(
 /// makes data whose removed means are not an equilibrium exact, but takes signal from a
 /// mode that is nearly constant over the horizon); the run whose model simulates the
 /// estimation data with the smaller MSE is kept (`SplitRun::rows_centred` says which).
-/// The two share one pass over the data for the Gram matrix (`subspace::GramCache`).
+/// The two share one pass over the data for the Gram matrix (`subspace::GramCache`) and
+/// run on two threads.
 pub fn run_split(data: &Dataset, split: Split, options: &Options) -> Result<SplitRun, SysidError> {
     let start = std::time::Instant::now();
     let (est, val) = split.ranges(data.len())?;
     check_range(data, &val)?;
     let grams = GramCache::default();
-    let centred = realise_candidate(data, &est, options, true, &grams);
-    let plain = realise_candidate(data, &est, options, false, &grams);
+    // The two candidates are independent computations on shared, read-only data: run on
+    // two threads (the machine's two cores), each does exactly the arithmetic it would do
+    // alone, so the result does not depend on scheduling. The Gram pass is done once by
+    // whichever thread needs it first (the other waits for it, `GramCache`).
+    let (centred, plain) = std::thread::scope(|scope| {
+        let plain = scope.spawn(|| realise_candidate(data, &est, options, false, &grams));
+        let centred = realise_candidate(data, &est, options, true, &grams);
+        (centred, plain.join())
+    });
+    let plain = plain.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
     let c = match (centred, plain) {
         (Ok(c), Ok(p)) => {
             if p.estimation_metrics.mse < c.estimation_metrics.mse {
@@ -885,14 +894,21 @@ fn realise_candidate(
 /// model (metrics and provenance filled in); with `compare_splits`, the counterpart split
 /// is run too for the report.
 pub fn identify(data: &Dataset, options: &Options) -> Result<Identified, SysidError> {
-    let run = run_split(data, options.split, options)?;
-    let (other, other_error) = if options.compare_splits {
-        match run_split(data, options.split.counterpart(), options) {
-            Ok(r) => (Some(r), None),
-            Err(e) => (None, Some(e.to_string())),
-        }
-    } else {
-        (None, None)
+    // The comparison split is independent of the main one: run alongside it (each run is
+    // the same arithmetic on its own thread, so the results do not depend on scheduling).
+    let (run, other) = std::thread::scope(|scope| {
+        let other = options
+            .compare_splits
+            .then(|| scope.spawn(|| run_split(data, options.split.counterpart(), options)));
+        let run = run_split(data, options.split, options);
+        let other = other.map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
+        (run, other)
+    });
+    let run = run?;
+    let (other, other_error) = match other {
+        Some(Ok(r)) => (Some(r), None),
+        Some(Err(e)) => (None, Some(e.to_string())),
+        None => (None, None),
     };
     let mut model = run.model.clone();
     model.metrics = Some(FileMetrics {

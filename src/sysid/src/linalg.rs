@@ -158,6 +158,42 @@ pub fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     }
 }
 
+/// `out = Σ_q coef[q] · rows[q]` for the rows (each `out.len()` long, row-major in `rows`)
+/// whose coefficient is non-zero, summed in the order q = 0, 1, … exactly like repeated
+/// [`axpy`] into a zeroed `out` (so the result is bit for bit the same), but with each
+/// block of 8 outputs accumulated in registers instead of stored and reloaded per row:
+/// the kernel of the B/x0 regressors (`estimate::estimate_b_d_x0`), where `out` is short
+/// (n(1 + m) entries) and the reload latency dominated.
+#[inline]
+pub fn combine_rows(coef: &[f64], rows: &[f64], out: &mut [f64]) {
+    let width = out.len();
+    let mut c0 = 0;
+    while c0 + 8 <= width {
+        let mut acc = [0.0f64; 8];
+        for (q, &a) in coef.iter().enumerate() {
+            if a != 0.0 {
+                let src: &[f64; 8] = rows[q * width + c0..q * width + c0 + 8]
+                    .try_into()
+                    .expect("8 entries");
+                for (sum, &v) in acc.iter_mut().zip(src) {
+                    *sum += a * v;
+                }
+            }
+        }
+        out[c0..c0 + 8].copy_from_slice(&acc);
+        c0 += 8;
+    }
+    if c0 < width {
+        let rest = &mut out[c0..];
+        rest.fill(0.0);
+        for (q, &a) in coef.iter().enumerate() {
+            if a != 0.0 {
+                axpy(a, &rows[q * width + c0..(q + 1) * width], rest);
+            }
+        }
+    }
+}
+
 /// Lower Cholesky factor of a symmetric positive (semi)definite matrix, `G = L Lᵀ`,
 /// together with the smallest ratio `d_k / G_kk` of a pivot to its diagonal entry.
 ///
@@ -291,6 +327,36 @@ mod tests {
         assert!(ratio > 0.0 && ratio <= 1.0);
         // Same factor up to rounding (both have non-negative diagonals).
         assert!((l.transpose() - &r).abs().max() < 1e-8 * r.abs().max());
+    }
+
+    #[test]
+    fn combine_rows_is_bit_identical_to_repeated_axpy() {
+        // Widths around the 8-wide block, zero coefficients skipped: every entry must have
+        // the same bits as the zero-filled `axpy` loop it replaces.
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for width in [1, 7, 8, 9, 12, 16, 30] {
+            let nrows = 5;
+            let rows: Vec<f64> = (0..nrows * width).map(|_| next() * 1e3).collect();
+            let coef: Vec<f64> = (0..nrows)
+                .map(|q| if q == 2 { 0.0 } else { next() })
+                .collect();
+            let mut expected = vec![0.0; width];
+            for (q, &a) in coef.iter().enumerate() {
+                if a != 0.0 {
+                    axpy(a, &rows[q * width..(q + 1) * width], &mut expected);
+                }
+            }
+            let mut got = vec![f64::NAN; width];
+            combine_rows(&coef, &rows, &mut got);
+            let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&expected), "width {width}");
+        }
     }
 
     #[test]

@@ -176,10 +176,11 @@ const CHUNK: usize = 4096;
 
 /// The uncentred Gram matrix of one segment and horizon, accumulated once (the O(N) pass)
 /// and shared by `run_split`'s two candidates: the centred Gram is derived from it
-/// (`G − μ μᵀ`), so realising both row centrings reads the data once.
+/// (`G − μ μᵀ`), so realising both row centrings reads the data once. Thread-safe (the
+/// candidates run on two threads): the first caller computes, a concurrent one waits.
 #[derive(Default)]
 pub(crate) struct GramCache {
-    gram: std::cell::OnceCell<(usize, usize, DMatrix<f64>)>,
+    gram: std::sync::OnceLock<(usize, usize, DMatrix<f64>)>,
 }
 
 impl GramCache {
