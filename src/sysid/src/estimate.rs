@@ -192,25 +192,18 @@ pub(crate) fn estimate_x0(flat: &Flat, seg: &Segment) -> Result<DVector<f64>, Sy
     let mut row = vec![0.0; n + 1];
     let mut bad = false;
     flat.simulate(seg, &zeros, |k, y0| {
+        // Row o of C Aᵏ, then Aᵏ⁺¹ = A Aᵏ (register-blocked, `combine_rows`).
         for o in 0..l {
-            for col in 0..n {
-                let mut s = 0.0;
-                for r in 0..n {
-                    s += flat.c[o * n + r] * ak[r * n + col];
-                }
-                row[col] = s;
-            }
+            combine_rows(&flat.c[o * n..(o + 1) * n], &ak, &mut row[..n]);
             row[n] = seg.y(k, o) - y0[o];
             qr.push_row(&row);
         }
         for r in 0..n {
-            for col in 0..n {
-                let mut s = 0.0;
-                for q in 0..n {
-                    s += flat.a[r * n + q] * ak[q * n + col];
-                }
-                akn[r * n + col] = s;
-            }
+            combine_rows(
+                &flat.a[r * n..(r + 1) * n],
+                &ak,
+                &mut akn[r * n..(r + 1) * n],
+            );
         }
         std::mem::swap(&mut ak, &mut akn);
         if k % 1024 == 0 && (ak.iter().any(|v| !v.is_finite()) || !y0.iter().all(|v| v.is_finite()))

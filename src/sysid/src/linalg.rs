@@ -168,30 +168,45 @@ pub fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
 pub fn combine_rows(coef: &[f64], rows: &[f64], out: &mut [f64]) {
     let width = out.len();
     let mut c0 = 0;
+    // Blocks of 8, then 4, 2, 1: every block is a fixed-size array the compiler keeps in
+    // registers (a width of 12, the arm's n(1 + m), is one block of 8 and one of 4).
     while c0 + 8 <= width {
-        let mut acc = [0.0f64; 8];
-        for (q, &a) in coef.iter().enumerate() {
-            if a != 0.0 {
-                let src: &[f64; 8] = rows[q * width + c0..q * width + c0 + 8]
-                    .try_into()
-                    .expect("8 entries");
-                for (sum, &v) in acc.iter_mut().zip(src) {
-                    *sum += a * v;
-                }
-            }
-        }
-        out[c0..c0 + 8].copy_from_slice(&acc);
+        combine_block::<8>(coef, rows, width, c0, out);
         c0 += 8;
     }
-    if c0 < width {
-        let rest = &mut out[c0..];
-        rest.fill(0.0);
-        for (q, &a) in coef.iter().enumerate() {
-            if a != 0.0 {
-                axpy(a, &rows[q * width + c0..(q + 1) * width], rest);
+    for b in [4, 2, 1] {
+        if c0 + b <= width {
+            match b {
+                4 => combine_block::<4>(coef, rows, width, c0, out),
+                2 => combine_block::<2>(coef, rows, width, c0, out),
+                _ => combine_block::<1>(coef, rows, width, c0, out),
+            }
+            c0 += b;
+        }
+    }
+}
+
+/// Entries `c0 .. c0 + B` of [`combine_rows`].
+#[inline(always)]
+fn combine_block<const B: usize>(
+    coef: &[f64],
+    rows: &[f64],
+    width: usize,
+    c0: usize,
+    out: &mut [f64],
+) {
+    let mut acc = [0.0f64; B];
+    for (q, &a) in coef.iter().enumerate() {
+        if a != 0.0 {
+            let src: &[f64; B] = rows[q * width + c0..q * width + c0 + B]
+                .try_into()
+                .expect("B entries");
+            for (sum, &v) in acc.iter_mut().zip(src) {
+                *sum += a * v;
             }
         }
     }
+    out[c0..c0 + B].copy_from_slice(&acc);
 }
 
 /// Lower Cholesky factor of a symmetric positive (semi)definite matrix, `G = L Lᵀ`,

@@ -211,30 +211,15 @@ fn hankel_gram_uncentred(seg: &Segment, i: usize) -> DMatrix<f64> {
     let n = seg.len();
     let two_i = 2 * i;
     let cols = n - two_i + 1;
-    // S[δ][p][r] = Σ_{t=0}^{M−1} w_p(t) w_r(t+δ).
+    // S[δ][p][r] = Σ_{t=0}^{M−1} w_p(t) w_r(t+δ), the lags δ < i on this thread and
+    // δ ≥ i on a second one: every sum is accumulated chunk by chunk in the same order
+    // either way, so the split changes no bit, only halves the wall time on two cores.
     let mut sdel = vec![0.0f64; two_i * s * s];
-    let mut work: Vec<Vec<f64>> = vec![vec![0.0; CHUNK + two_i]; s];
-    let mut t0 = 0;
-    while t0 < cols {
-        let len = CHUNK.min(cols - t0);
-        let span = len + two_i - 1;
-        for (p, w) in work.iter_mut().enumerate() {
-            let (x, off) = seg.w_col(p);
-            for (dst, src) in w[..span].iter_mut().zip(&x[t0..t0 + span]) {
-                *dst = src - off;
-            }
-        }
-        for d in 0..two_i {
-            for p in 0..s {
-                let wp = &work[p][..len];
-                for r in 0..s {
-                    let wr = &work[r][d..d + len];
-                    sdel[(d * s + p) * s + r] += crate::linalg::dot(wp, wr);
-                }
-            }
-        }
-        t0 += len;
-    }
+    let (low, high) = sdel.split_at_mut(i * s * s);
+    std::thread::scope(|scope| {
+        scope.spawn(|| lagged_products(seg, two_i, i..two_i, high));
+        lagged_products(seg, two_i, 0..i, low);
+    });
     let q = two_i * s;
     let mut g = DMatrix::<f64>::zeros(q, q);
     // S_δ(a) = Σ_{j<M} w(j+a) w(j+a+δ)ᵀ, by the recursion
@@ -262,6 +247,35 @@ fn hankel_gram_uncentred(seg: &Segment, i: usize) -> DMatrix<f64> {
         }
     }
     g
+}
+
+/// `out[((δ − lags.start)·s + p)·s + r] = Σ_{t<M} w_p(t) w_r(t+δ)` for δ in `lags`, in
+/// chunks of [`CHUNK`] samples (M = N − 2i + 1 Hankel columns, `two_i` = 2i).
+fn lagged_products(seg: &Segment, two_i: usize, lags: std::ops::Range<usize>, out: &mut [f64]) {
+    let s = seg.nu() + seg.ny();
+    let cols = seg.len() - two_i + 1;
+    let mut work: Vec<Vec<f64>> = vec![vec![0.0; CHUNK + two_i]; s];
+    let mut t0 = 0;
+    while t0 < cols {
+        let len = CHUNK.min(cols - t0);
+        let span = len + two_i - 1;
+        for (p, w) in work.iter_mut().enumerate() {
+            let (x, off) = seg.w_col(p);
+            for (dst, src) in w[..span].iter_mut().zip(&x[t0..t0 + span]) {
+                *dst = src - off;
+            }
+        }
+        for (k, d) in lags.clone().enumerate() {
+            for p in 0..s {
+                let wp = &work[p][..len];
+                for r in 0..s {
+                    let wr = &work[r][d..d + len];
+                    out[(k * s + p) * s + r] += crate::linalg::dot(wp, wr);
+                }
+            }
+        }
+        t0 += len;
+    }
 }
 
 /// μ = H 1 / M: the mean of every row of H (row (a, p) is w_p(a … a + M − 1)).
