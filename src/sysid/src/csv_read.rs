@@ -11,7 +11,10 @@
 //! * **Speed.** Only the `time` column and the requested columns are converted, fields
 //!   are split in place on the byte buffer (no per-record trimming copy, no UTF-8
 //!   validation of whole records): 1 M rows of 5 columns parse in about a quarter of
-//!   the time the `csv` crate took (BENCHMARKS.md, Identification).
+//!   the time the `csv` crate took (BENCHMARKS.md, Identification). A plain row (no
+//!   quote, no space, numbers only) is read in one pass (`parse_row_fast`); any other
+//!   row takes the general path, so values and error messages are those of the general
+//!   path either way (tested). Line ends are found by `memchr` (SIMD).
 //!
 //! Floats are parsed by `fast-float2` (Lemire's fast_float algorithm, correctly
 //! rounded: the same f64 as `str::parse::<f64>`, checked in the tests, so every value
