@@ -32,6 +32,8 @@ enum Command {
     Ssp(cli::ssp::Args),
     /// Run the paper's pipeline end to end and write a report
     Paper(cli::paper::Args),
+    /// Identify local models across the arm's workspace: the scheduled MPC's model set
+    Campaign(cli::campaign::Args),
     /// Write a tracking task's reference table (the MPC FMU's reference_file)
     Reference(cli::reference::Args),
     /// Plot columns of a CSV against time (PNG)
@@ -64,6 +66,7 @@ fn main() -> std::process::ExitCode {
         Command::Simulate(args) => cli::simulate::run(args),
         Command::Ssp(args) => cli::ssp::run(args),
         Command::Paper(args) => cli::paper::run(args),
+        Command::Campaign(args) => cli::campaign::run(args),
         Command::Reference(args) => cli::reference::run(args),
         Command::Plot(args) => cli::plot::run(args),
     };

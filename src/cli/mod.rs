@@ -1,6 +1,7 @@
 //! One module per subcommand; each exposes `Args` (clap) and `run(args)`, parses its
 //! arguments and calls the libraries.
 
+pub mod campaign;
 pub mod excitation_args;
 pub mod experiment;
 pub mod identify;

@@ -28,7 +28,10 @@
 
 mod stdout_buffer;
 
-use controller::{DisturbanceModel, Mpc, MpcSettings, MpcState, ReferenceTable};
+use controller::{
+    DisturbanceModel, FileController, ModelFileContent, MpcSettings, MpcState, ReferenceTable,
+    ScheduledState,
+};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -103,10 +106,11 @@ pub mod vr {
 #[global_allocator]
 static ALLOCATOR: stdout_buffer::ReclaimingAllocator = stdout_buffer::ReclaimingAllocator;
 
-/// The controller object is rebuilt (not cloned) after an FMU state is restored: it
-/// holds a Clarabel workspace. Its dynamic state lives in `ControllerFmu::mpc_state`.
+/// The controller object (one `Mpc`, or a `ScheduledMpc` for a model-set file) is
+/// rebuilt (not cloned) after an FMU state is restored: it holds Clarabel workspaces. Its
+/// dynamic state lives in `ControllerFmu::controller_state`.
 #[derive(Default)]
-struct Runtime(Option<Box<Mpc>>);
+struct Runtime(Option<Box<FileController>>);
 
 impl Clone for Runtime {
     fn clone(&self) -> Self {
@@ -140,8 +144,8 @@ fn parse_reference_table(
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Pending {
     inputs: Vec<f64>,
-    /// The estimator state before this sample, to recompute if the inputs change.
-    state_before: MpcState,
+    /// The controller state before this sample, to recompute if the inputs change.
+    state_before: ScheduledState,
 }
 
 #[derive(Clone, Serialize, Deserialize)]
@@ -186,8 +190,11 @@ pub struct ControllerFmu {
     start_time: f64,
     samples_done: u64,
     pending: Option<Pending>,
-    mpc_state: Option<MpcState>,
-    /// The model text as loaded, so a restored state can rebuild the controller.
+    /// Which local model holds the estimate (always 0 for a single model file) and its
+    /// estimator state.
+    controller_state: Option<ScheduledState>,
+    /// The model (or model-set) text as loaded, so a restored state can rebuild the
+    /// controller.
     model_json: Option<String>,
     /// The reference table's text as read (`reference_file`), so a restored state can
     /// rebuild the table.
@@ -241,32 +248,36 @@ impl ControllerFmu {
         }
     }
 
-    fn build(&self, json: &str, origin: &str) -> Result<Mpc, FmuError> {
-        let (model, settings) = self.checked_settings(json, origin)?;
+    fn build(&self, json: &str, origin: &str) -> Result<FileController, FmuError> {
+        let (content, settings) = self.checked_settings(json, origin)?;
         // Before the solver's print target initialises std's stdout (stdout_buffer).
         stdout_buffer::initialise();
-        Mpc::new(model, settings).map_err(|e| FmuError::error(format!("{origin}: {e}")))
+        FileController::new(content, settings)
+            .map_err(|e| FmuError::error(format!("{origin}: {e}")))
     }
 
-    /// The model in `json` and the controller settings for it, checked (shapes, the
-    /// settings' rules, the memory budget) without building anything large.
+    /// The model file or model set in `json` and the controller settings for it (from
+    /// its first local model), checked (shapes, the settings' rules, the memory budget)
+    /// without building anything large.
     fn checked_settings(
         &self,
         json: &str,
         origin: &str,
-    ) -> Result<(StateSpaceModel, MpcSettings), FmuError> {
+    ) -> Result<(ModelFileContent, MpcSettings), FmuError> {
         if !["input", "output"].contains(&self.disturbance_model.as_str()) {
             return Err(FmuError::error(format!(
                 "disturbance_model `{}`: must be \"output\" or \"input\"",
                 self.disturbance_model
             )));
         }
-        let model = StateSpaceModel::from_json_str(json, origin)
+        let content = ModelFileContent::from_json(json, origin)
             .map_err(|e| FmuError::error(format!("model: {e}")))?;
+        let (model, local_models) = (content.model(), content.local_models());
         let layout = self.layout();
         if model.nu() != layout.nu || model.ny() != layout.ny {
+            let what = if local_models > 1 { "model set" } else { "model" };
             return Err(FmuError::error(format!(
-                "model {origin} has {} inputs and {} outputs; this FMU's variables are for {} \
+                "{what} {origin} has {} inputs and {} outputs; this FMU's variables are for {} \
                  and {} (the model of its resources/model.json)",
                 model.nu(),
                 model.ny(),
@@ -274,27 +285,40 @@ impl ControllerFmu {
                 layout.ny
             )));
         }
-        let settings = self.settings(&model);
+        let settings = self.settings(model);
         // Size the condensed QP before building it: an allocation that cannot succeed
-        // aborts the host, which no error handling can catch.
+        // aborts the host, which no error handling can catch. A model set builds one
+        // controller per local model, so each gets its share of the budget.
+        let budget = MEMORY_BUDGET_BYTES / local_models as u64;
         settings
-            .check_memory_budget(model.nx(), model.nu(), model.ny(), MEMORY_BUDGET_BYTES)
-            .map_err(|e| FmuError::error(format!("{origin}: {e}")))?;
+            .check_memory_budget(model.nx(), model.nu(), model.ny(), budget)
+            .map_err(|e| {
+                let share = if local_models > 1 {
+                    format!(
+                        " (the share of each of the set's {local_models} local controllers \
+                         in the instance's budget of {} MiB)",
+                        MEMORY_BUDGET_BYTES >> 20
+                    )
+                } else {
+                    String::new()
+                };
+                FmuError::error(format!("{origin}: {e}{share}"))
+            })?;
         settings
             .validate(model.nu(), model.ny())
             .map_err(|e| FmuError::error(format!("{origin}: {e}")))?;
-        Ok((model, settings))
+        Ok((content, settings))
     }
 
     /// The controller, rebuilt from the stored model text and state after a restore.
-    fn controller(&mut self) -> Result<&mut Mpc, FmuError> {
+    fn controller(&mut self) -> Result<&mut FileController, FmuError> {
         if self.runtime.0.is_none() {
             let json = self
                 .model_json
                 .clone()
                 .ok_or_else(|| FmuError::error("no model loaded"))?;
             let mut mpc = self.build(&json, "restored model")?;
-            if let Some(state) = self.mpc_state.clone() {
+            if let Some(state) = self.controller_state.clone() {
                 mpc.set_state(state)
                     .map_err(|e| FmuError::error(format!("restored controller state: {e}")))?;
             }
@@ -425,7 +449,7 @@ impl ControllerFmu {
             mpc.set_state(state)
                 .map_err(|e| FmuError::error(format!("controller state: {e}")))?;
         }
-        let state_before = mpc.state().clone();
+        let state_before = mpc.state();
         self.run_sample(log)?;
         self.pending = Some(Pending {
             inputs,
@@ -454,7 +478,7 @@ impl ControllerFmu {
         if let Some(warning) = &step.warning {
             log.warning(&format!("sample {sample}: {warning}"));
         }
-        self.mpc_state = Some(mpc.state().clone());
+        self.controller_state = Some(mpc.state());
         self.show(&step);
         Ok(())
     }
@@ -470,7 +494,10 @@ impl ControllerFmu {
             if restored.initialized == Some(true) {
                 return Err("an initialised state without a model".into());
             }
-            if self.samples_done != 0 || self.pending.is_some() || self.mpc_state.is_some() {
+            if self.samples_done != 0
+                || self.pending.is_some()
+                || self.controller_state.is_some()
+            {
                 return Err("controller state present before initialisation".into());
             }
             return Ok(());
@@ -490,9 +517,10 @@ impl ControllerFmu {
                 self.start_time, restored.start_time
             ));
         }
-        let (model, _) = self
+        let (content, _) = self
             .checked_settings(json, "restored model")
             .map_err(|e| e.message)?;
+        let (model, local_models) = (content.model(), content.local_models());
         // One integrator per output, or per input with input disturbances.
         let disturbances = match self.disturbance() {
             DisturbanceModel::Input => model.nu(),
@@ -506,7 +534,7 @@ impl ControllerFmu {
                     text.len()
                 ));
             }
-            let columns = twolink_mpc_interface::reference_columns(&model);
+            let columns = twolink_mpc_interface::reference_columns(model);
             let columns: Vec<&str> = columns.iter().map(String::as_str).collect();
             ReferenceTable::from_csv_str(text, &columns)
                 .map_err(|e| format!("the reference table: {e}"))?;
@@ -536,7 +564,14 @@ impl ControllerFmu {
         if let Some(v) = self.reference_now.iter().find(|v| !v.is_finite()) {
             return Err(format!("the active reference {v} is not finite"));
         }
-        let check_state = |what: &str, state: &MpcState, steps: u64| {
+        let check_state = |what: &str, scheduled: &ScheduledState, steps: u64| {
+            if scheduled.model >= local_models {
+                return Err(format!(
+                    "{what} is held by local model {}, the model file has {local_models}",
+                    scheduled.model
+                ));
+            }
+            let state: &MpcState = &scheduled.local;
             if state.x_predicted.len() != n || state.u_last.len() != nu {
                 return Err(format!(
                     "{what} has {} + {} entries, the model needs {n} + {nu}",
@@ -560,7 +595,7 @@ impl ControllerFmu {
             }
             Ok(())
         };
-        let Some(state) = &self.mpc_state else {
+        let Some(state) = &self.controller_state else {
             return Err("a model is loaded but the controller state is missing".into());
         };
         let pending = u64::from(self.pending.is_some());
@@ -818,7 +853,7 @@ impl Model for ControllerFmu {
             start_time: 0.0,
             samples_done: 0,
             pending: None,
-            mpc_state: None,
+            controller_state: None,
             model_json: None,
             reference_text: None,
             reference_table: None,
@@ -880,7 +915,7 @@ impl Model for ControllerFmu {
         ));
         self.u = mpc.model().u0.iter().copied().collect();
         self.reference_now = self.inputs[self.layout().ny..].to_vec();
-        self.mpc_state = Some(mpc.state().clone());
+        self.controller_state = Some(mpc.state());
         self.runtime = Runtime(Some(Box::new(mpc)));
         self.model_json = Some(json);
         self.start_time = start_time;
@@ -922,7 +957,7 @@ impl Model for ControllerFmu {
         let mpc = self.controller()?;
         mpc.advance_without_measurement(predicted)
             .map_err(|e| FmuError::error(format!("step from t = {time} s: {e}")))?;
-        self.mpc_state = Some(mpc.state().clone());
+        self.controller_state = Some(mpc.state());
         self.samples_done += inside;
         Ok(())
     }

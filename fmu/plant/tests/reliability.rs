@@ -135,10 +135,10 @@ fn crafted_states_with_a_valid_checksum_are_refused_field_by_field() {
             "a future format version",
             {
                 let mut b = bytes.clone();
-                b[8] = 2;
+                b[8] = 3;
                 host::reframe(&b, &payload)
             },
-            "format version 2",
+            "format version 3",
         ),
     ];
     for (what, crafted, words) in cases {

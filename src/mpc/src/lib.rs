@@ -59,7 +59,7 @@ mod settings;
 
 pub use controller::{Mpc, MpcState, MpcStep, MpcWarning, QpStatus};
 pub use estimator::SteadyStateKalman;
-pub use model_file::FileController;
+pub use model_file::{FileController, ModelFileContent};
 pub use reference::{ReferenceError, ReferenceTable};
 pub use scheduled::{Schedule, ScheduledMpc, ScheduledState};
 pub use settings::{

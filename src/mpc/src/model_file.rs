@@ -7,6 +7,43 @@ use crate::{Mpc, MpcError, MpcSettings, MpcStep, ScheduledMpc, ScheduledState};
 use twolink_lti::model_set::ModelSet;
 use twolink_lti::StateSpaceModel;
 
+/// What a model file holds, parsed and validated but not yet a controller: a host checks
+/// it (sizes, memory budget) before building anything large.
+#[derive(Debug, Clone)]
+pub enum ModelFileContent {
+    Single(StateSpaceModel),
+    Set(ModelSet),
+}
+
+impl ModelFileContent {
+    /// Parse `text` (`origin` names it in errors): a model set when its `format` tag says
+    /// so, else a single model file.
+    pub fn from_json(text: &str, origin: &str) -> Result<Self, MpcError> {
+        Ok(if ModelSet::is_model_set_json(text) {
+            ModelFileContent::Set(ModelSet::from_json_str(text, origin)?)
+        } else {
+            ModelFileContent::Single(StateSpaceModel::from_json_str(text, origin)?)
+        })
+    }
+
+    /// The model whose names, sizes and offsets describe the controller's boundary (the
+    /// first local model of a set).
+    pub fn model(&self) -> &StateSpaceModel {
+        match self {
+            ModelFileContent::Single(m) => m,
+            ModelFileContent::Set(set) => &set.models[0].model,
+        }
+    }
+
+    /// How many local models (1 for a single model): each gets its own controller.
+    pub fn local_models(&self) -> usize {
+        match self {
+            ModelFileContent::Single(_) => 1,
+            ModelFileContent::Set(set) => set.models.len(),
+        }
+    }
+}
+
 /// The controller a model file describes.
 #[derive(Debug)]
 pub enum FileController {
@@ -23,17 +60,22 @@ impl FileController {
         origin: &str,
         settings: impl FnOnce(&StateSpaceModel) -> MpcSettings,
     ) -> Result<Self, MpcError> {
-        if ModelSet::is_model_set_json(text) {
-            let set = ModelSet::from_json_str(text, origin)?;
-            let s = settings(&set.models[0].model);
-            Ok(FileController::Scheduled(Box::new(ScheduledMpc::new(
-                set, s,
-            )?)))
-        } else {
-            let model = StateSpaceModel::from_json_str(text, origin)?;
-            let s = settings(&model);
-            Ok(FileController::Single(Box::new(Mpc::new(model, s)?)))
-        }
+        let content = ModelFileContent::from_json(text, origin)?;
+        let s = settings(content.model());
+        Self::new(content, s)
+    }
+
+    /// The controller of parsed content: an [`Mpc`] for one model, a [`ScheduledMpc`]
+    /// (every local model with `settings`) for a set.
+    pub fn new(content: ModelFileContent, settings: MpcSettings) -> Result<Self, MpcError> {
+        Ok(match content {
+            ModelFileContent::Single(model) => {
+                FileController::Single(Box::new(Mpc::new(model, settings)?))
+            }
+            ModelFileContent::Set(set) => {
+                FileController::Scheduled(Box::new(ScheduledMpc::new(set, settings)?))
+            }
+        })
     }
 
     /// The model whose names, sizes and offsets describe the controller's boundary (the

@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use twolink_fmi2::table_store::{self, Arena, BuiltTable};
 use twolink_fmi2::{DefaultExperiment, ModelInfo, ValueReference, Variable};
+use twolink_lti::model_set::ModelSet;
 use twolink_lti::StateSpaceModel;
 
 /// The model file inside the FMU's `resources/`.
@@ -270,10 +271,20 @@ pub struct CheckedInterface {
 /// and `resources/interface.json`): the model passes `twolink_lti`'s checks, its shape
 /// is within [`MAX_STATES`] and [`MAX_SIGNALS`], its signal names are valid and give
 /// distinct variable names, the signal table names only signals of the model and its
-/// starts and bounds are numbers.
+/// starts and bounds are numbers. A model-set file (`twolink_lti::model_set`, for the
+/// scheduled MPC) is checked as a whole and its first local model gives the interface
+/// (every local model has the same signals and sizes).
 pub fn check(model_text: &str, interface_text: &str) -> Result<CheckedInterface, InterfaceError> {
-    let model = StateSpaceModel::from_json_str(model_text, MODEL_RESOURCE)
-        .map_err(|e| InterfaceError::Model(e.to_string()))?;
+    let model = if ModelSet::is_model_set_json(model_text) {
+        ModelSet::from_json_str(model_text, MODEL_RESOURCE)
+            .map_err(|e| InterfaceError::Model(e.to_string()))?
+            .models
+            .swap_remove(0)
+            .model
+    } else {
+        StateSpaceModel::from_json_str(model_text, MODEL_RESOURCE)
+            .map_err(|e| InterfaceError::Model(e.to_string()))?
+    };
     let file: InterfaceFile = serde_json::from_str(interface_text)
         .map_err(|e| InterfaceError::SignalTable(e.to_string()))?;
     if !valid_signal_name(&file.model_identifier) {
