@@ -270,8 +270,15 @@ impl ControllerFmu {
                 self.disturbance_model
             )));
         }
-        let content = ModelFileContent::from_json(json, origin)
-            .map_err(|e| FmuError::error(format!("model: {e}")))?;
+        let content = ModelFileContent::from_json(json, origin).map_err(|e| {
+            // Every refusal names the file (a parse error does already).
+            let reason = e.to_string();
+            if reason.contains(origin) {
+                FmuError::error(format!("model: {reason}"))
+            } else {
+                FmuError::error(format!("model {origin}: {reason}"))
+            }
+        })?;
         let (model, local_models) = (content.model(), content.local_models());
         let layout = self.layout();
         if model.nu() != layout.nu || model.ny() != layout.ny {
