@@ -282,7 +282,11 @@ impl ControllerFmu {
         let (model, local_models) = (content.model(), content.local_models());
         let layout = self.layout();
         if model.nu() != layout.nu || model.ny() != layout.ny {
-            let what = if local_models > 1 { "model set" } else { "model" };
+            let what = if local_models > 1 {
+                "model set"
+            } else {
+                "model"
+            };
             return Err(FmuError::error(format!(
                 "{what} {origin} has {} inputs and {} outputs; this FMU's variables are for {} \
                  and {} (the model of its resources/model.json)",
@@ -501,10 +505,7 @@ impl ControllerFmu {
             if restored.initialized == Some(true) {
                 return Err("an initialised state without a model".into());
             }
-            if self.samples_done != 0
-                || self.pending.is_some()
-                || self.controller_state.is_some()
-            {
+            if self.samples_done != 0 || self.pending.is_some() || self.controller_state.is_some() {
                 return Err("controller state present before initialisation".into());
             }
             return Ok(());

@@ -201,6 +201,12 @@ fn crafted_states_with_a_valid_checksum_are_refused_field_by_field() {
             host::replace_value(&payload, "samples_done", 1, &[21]),
             "samples",
         ),
+        // The estimate held by a local model a single model file does not have.
+        (
+            "local model 1 of a single model",
+            with_estimator_model(&payload, 1),
+            "held by local model 1, the model file has 1",
+        ),
     ];
     for (what, crafted_payload, words) in cases {
         take_messages();
@@ -213,6 +219,117 @@ fn crafted_states_with_a_valid_checksum_are_refused_field_by_field() {
     let long = [bytes.as_slice(), &vec![0u8; 100 << 20]].concat();
     assert_eq!(fmu.deserialize(&long).0, ERROR);
     assert!(text(&take_messages()).contains("trailing bytes"));
+}
+
+/// A model-set file of two copies of the packaged model, at q2 = π/2 − 0.3 and π/2 (the
+/// measurements of [`measure`] move from one to the other at about sample 35).
+fn two_pose_set(dir: &std::path::Path) -> String {
+    use twolink_lti::model_set::{LocalModel, ModelSet};
+    let text = std::fs::read_to_string(format!(
+        "{}/resources/model.json",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let model = twolink_lti::StateSpaceModel::from_json_str(&text, "model.json").unwrap();
+    let local = |q2: f64| LocalModel {
+        q: vec![-HALF_PI, q2],
+        tau: model.u0.iter().copied().collect(),
+        state_offset: vec![0.0; model.nx()],
+        fit_percent: vec![],
+        model: model.clone(),
+    };
+    let set = ModelSet::new(vec![local(HALF_PI - 0.3), local(HALF_PI)], None).unwrap();
+    let path = dir.join("two_pose_set.json");
+    set.save(&path).unwrap();
+    path.display().to_string()
+}
+
+/// Where, in a payload, the value of `controller_state.model` (the local model holding
+/// the estimate; a positive fixint) is.
+fn estimator_model_at(payload: &[u8]) -> usize {
+    let find = |key: &[u8], from: usize| {
+        from + payload[from..]
+            .windows(key.len())
+            .position(|w| w == key)
+            .unwrap()
+            + key.len()
+    };
+    find(b"\xa5model", find(b"\xb0controller_state", 0))
+}
+
+fn estimator_model(bytes: &[u8]) -> u8 {
+    let payload = host::payload(bytes);
+    payload[estimator_model_at(payload)]
+}
+
+/// `payload` with `controller_state.model` set to `model` (< 128).
+fn with_estimator_model(payload: &[u8], model: u8) -> Vec<u8> {
+    let mut out = payload.to_vec();
+    out[estimator_model_at(payload)] = model;
+    out
+}
+
+#[test]
+fn a_model_set_state_restores_exactly_and_refuses_a_local_model_it_does_not_have() {
+    let dir = std::env::temp_dir().join(format!("twolink-mpc-set-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let set_path = two_pose_set(&dir);
+    let start = || {
+        let fmu = mpc("set");
+        assert_eq!(fmu.set_string(MODEL_PATH, &set_path), OK);
+        fmu.init(0.0);
+        fmu
+    };
+    // 40 samples: the estimate moves from local model 0 to local model 1.
+    let fmu = start();
+    let first = run(&fmu, 0.0, 0.05, 40, 0);
+    let (s, state) = fmu.get_state();
+    assert_eq!(s, OK);
+    let (s, bytes) = fmu.serialize(state);
+    assert_eq!(s, OK);
+    assert_eq!(estimator_model(&bytes), 1);
+    let cont = |fmu: &Instance| {
+        (40..60)
+            .flat_map(|k| {
+                measure(fmu, k, 0);
+                let out = fmu.reals(&OUTPUTS);
+                let s = fmu.step(k as f64 * 0.05, 0.05);
+                assert!(s == OK || s == WARNING, "{:?}", take_messages());
+                out.into_iter().map(f64::to_bits).collect::<Vec<_>>()
+            })
+            .collect::<Vec<u64>>()
+    };
+    let expected = cont(&fmu);
+    // Into a fresh instance (the single packaged model until the state arrives).
+    let other = mpc("other");
+    let (s, restored) = other.deserialize(&bytes);
+    assert_eq!(s, OK, "{:?}", take_messages());
+    assert_eq!(other.set_state(restored), OK);
+    assert_eq!(cont(&other), expected);
+    // Same run as an instance that never saved: saving changes nothing.
+    assert_eq!(run(&start(), 0.0, 0.05, 40, 0), first);
+    // A local model the set does not have.
+    let payload = host::payload(&bytes).to_vec();
+    take_messages();
+    let crafted = host::reframe(&bytes, &with_estimator_model(&payload, 2));
+    assert_eq!(fmu.deserialize(&crafted).0, ERROR);
+    let log = text(&take_messages());
+    assert!(
+        log.contains("held by local model 2, the model file has 2"),
+        "{log}"
+    );
+    // And every single-byte corruption of the model-set state.
+    for i in 0..bytes.len() {
+        let mut b = bytes.clone();
+        b[i] ^= 0x01 << (i % 8);
+        assert_eq!(fmu.deserialize(&b).0, ERROR, "byte {i} was accepted");
+    }
+    eprintln!(
+        "MPC with a model set: {} single-byte corruptions refused",
+        bytes.len()
+    );
+    assert_eq!(fmu.free_state(state), OK);
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

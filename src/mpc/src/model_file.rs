@@ -11,7 +11,7 @@ use twolink_lti::StateSpaceModel;
 /// it (sizes, memory budget) before building anything large.
 #[derive(Debug, Clone)]
 pub enum ModelFileContent {
-    Single(StateSpaceModel),
+    Single(Box<StateSpaceModel>),
     Set(ModelSet),
 }
 
@@ -22,7 +22,7 @@ impl ModelFileContent {
         Ok(if ModelSet::is_model_set_json(text) {
             ModelFileContent::Set(ModelSet::from_json_str(text, origin)?)
         } else {
-            ModelFileContent::Single(StateSpaceModel::from_json_str(text, origin)?)
+            ModelFileContent::Single(Box::new(StateSpaceModel::from_json_str(text, origin)?))
         })
     }
 
@@ -70,7 +70,7 @@ impl FileController {
     pub fn new(content: ModelFileContent, settings: MpcSettings) -> Result<Self, MpcError> {
         Ok(match content {
             ModelFileContent::Single(model) => {
-                FileController::Single(Box::new(Mpc::new(model, settings)?))
+                FileController::Single(Box::new(Mpc::new(*model, settings)?))
             }
             ModelFileContent::Set(set) => {
                 FileController::Scheduled(Box::new(ScheduledMpc::new(set, settings)?))

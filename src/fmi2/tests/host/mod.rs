@@ -81,6 +81,12 @@ extern "C" {
         n: usize,
         v: *const fmi2Integer,
     ) -> fmi2Status;
+    fn fmi2SetString(
+        c: fmi2Component,
+        vr: *const fmi2ValueReference,
+        n: usize,
+        v: *const fmi2String,
+    ) -> fmi2Status;
     fn fmi2GetFMUstate(c: fmi2Component, s: *mut fmi2FMUstate) -> fmi2Status;
     fn fmi2SetFMUstate(c: fmi2Component, s: fmi2FMUstate) -> fmi2Status;
     fn fmi2FreeFMUstate(c: fmi2Component, s: *mut fmi2FMUstate) -> fmi2Status;
@@ -213,6 +219,11 @@ impl Instance {
     }
     pub fn set_integer(&self, vr: u32, v: i32) -> fmi2Status {
         unsafe { fmi2SetInteger(self.c, &vr, 1, &v) }
+    }
+    pub fn set_string(&self, vr: u32, v: &str) -> fmi2Status {
+        let owned = CString::new(v).unwrap();
+        let ptr: fmi2String = owned.as_ptr();
+        unsafe { fmi2SetString(self.c, &vr, 1, &ptr) }
     }
     pub fn get_real(&self, vr: u32) -> (fmi2Status, f64) {
         let mut v = f64::NAN;
