@@ -1,7 +1,9 @@
 //! The MPC FMU: the linear MPC of `twolink-mpc` as an FMI 2.0 co-simulation FMU for any
 //! identified model (issue 14); the arm's `twolink_mpc` is one instance of it.
 //!
-//! A thin adapter over `twolink-mpc` (imported as `controller`). Its variable table is
+//! A thin adapter over `twolink-mpc` (imported as `controller`), holding a
+//! `FileController`: the single-model `Mpc` for a model file, the gain-scheduled
+//! `ScheduledMpc` for a model-set file (issue 10), behind one step API. Its variable table is
 //! not declared here: [`twolink_mpc_interface::table`] builds it from the model file and
 //! signal table in the FMU's `resources/` at `fmi2Instantiate` (the same function
 //! `twolink package --mpc-model` writes `modelDescription.xml` from), so the variables

@@ -882,6 +882,27 @@ mod tests {
     const NAMED: &str = r#"{"model_identifier": "c"}"#;
 
     #[test]
+    fn a_model_set_gives_the_table_of_its_first_local_model() {
+        let first = model(&["y_a", "y_b"], &["u_a"]);
+        let local = |q: f64| {
+            format!(
+                r#"{{"q": [{q}, 0], "tau": [3], "state_offset": [0, 0], "model": {first}}}"#
+            )
+        };
+        let set = format!(
+            r#"{{"format": "twolink-model-set", "version": 1, "models": [{}, {}]}}"#,
+            local(0.0),
+            local(1.0)
+        );
+        let of_set = table(&set, NAMED).unwrap();
+        assert_eq!(of_set.guid(), table(&first, NAMED).unwrap().guid());
+        // A set the model-set rules refuse is refused here too.
+        let bad = set.replace(r#""tau": [3]"#, r#""tau": [3, 4]"#);
+        let err = table(&bad, NAMED).err().unwrap().to_string();
+        assert!(err.contains("`tau` has 2 entries, expected 1"), "{err}");
+    }
+
+    #[test]
     fn every_variable_sits_where_the_layout_says() {
         let info = table(&model(&["y_a", "y_b"], &["u_a"]), NAMED).unwrap();
         info.check().unwrap();
