@@ -185,3 +185,22 @@ def test_bad_model_set_files_fail_initialisation_naming_the_file(mpc_fmu, tmp_pa
     log = slave.log_text()
     assert str(path) in log and words.format(path=path) in log, log
     slave.free()
+
+
+def test_a_model_set_shares_the_memory_budget_among_its_local_controllers(mpc_fmu, campaign_set):
+    """Np = 1000 fits the 256 MiB budget with the packaged model (README); 24 local
+    controllers of that size do not, and initialisation says so before allocating."""
+    for model_path, fits in (("", True), (str(campaign_set), False)):
+        slave = Slave(mpc_fmu, "mpc")
+        slave.raw.setString([slave.vr["model_path"]], [model_path])
+        slave.raw.setInteger([slave.vr["Np"]], [1000])
+        slave.raw.setupExperiment(startTime=0.0)
+        slave.raw.enterInitializationMode()
+        if fits:
+            slave.raw.exitInitializationMode()
+        else:
+            with pytest.raises(FMICallException):
+                slave.raw.exitInitializationMode()
+            log = slave.log_text()
+            assert str(campaign_set) in log and "each of the set's 24 local controllers" in log, log
+        slave.free()
