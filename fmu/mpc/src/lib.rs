@@ -284,10 +284,9 @@ impl ControllerFmu {
         let (model, local_models) = (content.model(), content.local_models());
         let layout = self.layout();
         if model.nu() != layout.nu || model.ny() != layout.ny {
-            let what = if local_models > 1 {
-                "model set"
-            } else {
-                "model"
+            let what = match content {
+                ModelFileContent::Set(_) => "model set",
+                ModelFileContent::Single(_) => "model",
             };
             return Err(FmuError::error(format!(
                 "{what} {origin} has {} inputs and {} outputs; this FMU's variables are for {} \
@@ -913,8 +912,14 @@ impl Model for ControllerFmu {
         }
         let settings = mpc.settings();
         let list = |v: &[f64]| v.iter().map(f64::to_string).collect::<Vec<_>>().join(", ");
+        let kind = match &mpc {
+            FileController::Single(_) => "one model".to_string(),
+            FileController::Scheduled(m) => {
+                format!("a model set of {} local models", m.model_set().models.len())
+            }
+        };
         log.debug(&format!(
-            "loaded {origin}: {} states, Np = {}, Nu = {}, Ts = {} s, scale factors {} \
+            "loaded {origin} ({kind}): {} states, Np = {}, Nu = {}, Ts = {} s, scale factors {} \
              (inputs) and {} (outputs)",
             mpc.model().nx(),
             self.np,

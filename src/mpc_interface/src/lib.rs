@@ -885,9 +885,7 @@ mod tests {
     fn a_model_set_gives_the_table_of_its_first_local_model() {
         let first = model(&["y_a", "y_b"], &["u_a"]);
         let local = |q: f64| {
-            format!(
-                r#"{{"q": [{q}, 0], "tau": [3], "state_offset": [0, 0], "model": {first}}}"#
-            )
+            format!(r#"{{"q": [{q}, 0], "tau": [3], "state_offset": [0, 0], "model": {first}}}"#)
         };
         let set = format!(
             r#"{{"format": "twolink-model-set", "version": 1, "models": [{}, {}]}}"#,
