@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use twolink_fmi2::table_store::{self, Arena, BuiltTable};
 use twolink_fmi2::{DefaultExperiment, ModelInfo, ValueReference, Variable};
+use twolink_lti::model_set::ModelSet;
 use twolink_lti::StateSpaceModel;
 
 /// The model file inside the FMU's `resources/`.
@@ -270,10 +271,20 @@ pub struct CheckedInterface {
 /// and `resources/interface.json`): the model passes `twolink_lti`'s checks, its shape
 /// is within [`MAX_STATES`] and [`MAX_SIGNALS`], its signal names are valid and give
 /// distinct variable names, the signal table names only signals of the model and its
-/// starts and bounds are numbers.
+/// starts and bounds are numbers. A model-set file (`twolink_lti::model_set`, for the
+/// scheduled MPC) is checked as a whole and its first local model gives the interface
+/// (every local model has the same signals and sizes).
 pub fn check(model_text: &str, interface_text: &str) -> Result<CheckedInterface, InterfaceError> {
-    let model = StateSpaceModel::from_json_str(model_text, MODEL_RESOURCE)
-        .map_err(|e| InterfaceError::Model(e.to_string()))?;
+    let model = if ModelSet::is_model_set_json(model_text) {
+        ModelSet::from_json_str(model_text, MODEL_RESOURCE)
+            .map_err(|e| InterfaceError::Model(e.to_string()))?
+            .models
+            .swap_remove(0)
+            .model
+    } else {
+        StateSpaceModel::from_json_str(model_text, MODEL_RESOURCE)
+            .map_err(|e| InterfaceError::Model(e.to_string()))?
+    };
     let file: InterfaceFile = serde_json::from_str(interface_text)
         .map_err(|e| InterfaceError::SignalTable(e.to_string()))?;
     if !valid_signal_name(&file.model_identifier) {
@@ -869,6 +880,25 @@ mod tests {
     }
 
     const NAMED: &str = r#"{"model_identifier": "c"}"#;
+
+    #[test]
+    fn a_model_set_gives_the_table_of_its_first_local_model() {
+        let first = model(&["y_a", "y_b"], &["u_a"]);
+        let local = |q: f64| {
+            format!(r#"{{"q": [{q}, 0], "tau": [3], "state_offset": [0, 0], "model": {first}}}"#)
+        };
+        let set = format!(
+            r#"{{"format": "twolink-model-set", "version": 1, "models": [{}, {}]}}"#,
+            local(0.0),
+            local(1.0)
+        );
+        let of_set = table(&set, NAMED).unwrap();
+        assert_eq!(of_set.guid(), table(&first, NAMED).unwrap().guid());
+        // A set the model-set rules refuse is refused here too.
+        let bad = set.replace(r#""tau": [3]"#, r#""tau": [3, 4]"#);
+        let err = table(&bad, NAMED).err().unwrap().to_string();
+        assert!(err.contains("`tau` has 2 entries, expected 1"), "{err}");
+    }
 
     #[test]
     fn every_variable_sits_where_the_layout_says() {
