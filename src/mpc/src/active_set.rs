@@ -473,6 +473,95 @@ impl DualActiveSetQp {
     }
 }
 
+/// `m` (`n × n`, column-major, symmetric: only the lower triangle is read) ← its
+/// Cholesky factor `L` (lower triangle; the strict upper triangle is left as it was).
+/// Column-oriented (each update an axpy on contiguous columns). False when `m` is not
+/// numerically positive definite or not finite.
+pub(crate) fn cholesky_in_place(m: &mut [f64], n: usize) -> bool {
+    debug_assert_eq!(m.len(), n * n);
+    for j in 0..n {
+        let (done, rest) = m.split_at_mut(j * n);
+        let col = &mut rest[j..n];
+        for k in 0..j {
+            let factor = &done[k * n + j..k * n + n];
+            let ljk = factor[0];
+            if ljk != 0.0 {
+                for (x, l) in col.iter_mut().zip(factor) {
+                    *x -= ljk * l;
+                }
+            }
+        }
+        let d = col[0];
+        // `!(d > 0)` also catches NaN.
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let pivot = d.sqrt();
+        for x in col.iter_mut() {
+            *x /= pivot;
+        }
+    }
+    true
+}
+
+impl DualActiveSetQp {
+    /// Refactorise for a new Hessian `P` (same size) and, when given, new rows `A` (same
+    /// shape), reusing every buffer: the same solver as [`DualActiveSetQp::new`] on the
+    /// new data (up to rounding: the factor is computed by other loops), with an empty
+    /// working set (the next solve starts cold). Used by the time-varying prediction of
+    /// [`crate::ScheduledMpc`], whose Hessian changes every sample. False (the solver is
+    /// then unusable until a successful refactorisation) when `P` is not numerically
+    /// positive definite or the data not finite.
+    pub(crate) fn refactor(&mut self, p: &DMatrix<f64>, a: Option<&DMatrix<f64>>) -> bool {
+        let n = self.n;
+        assert_eq!(p.shape(), (n, n), "P shape");
+        self.clear_working_set();
+        if let Some(a) = a {
+            assert_eq!(a.shape(), (self.m, n), "A shape");
+            if a.iter().any(|v| !v.is_finite()) {
+                return false;
+            }
+            for i in 0..self.m {
+                let norm = a.row(i).norm();
+                self.inv_norm[i] = if norm > 0.0 { 1.0 / norm } else { 0.0 };
+                for k in 0..n {
+                    self.normals[i * n + k] = if norm > 0.0 { -a[(i, k)] / norm } else { 0.0 };
+                }
+            }
+        }
+        // L in `j` (scratch), then L⁻ᵀ into `l_inv_t`: column c of X = L⁻¹ (forward
+        // substitution on L's contiguous columns, in `step`) is row c of L⁻ᵀ.
+        self.j.copy_from(p);
+        if !cholesky_in_place(self.j.as_mut_slice(), n) {
+            return false;
+        }
+        let l = self.j.as_slice();
+        let x = &mut self.step;
+        for c in 0..n {
+            x.fill(0.0);
+            x[c] = 1.0;
+            for k in c..n {
+                let xk = x[k] / l[k * n + k];
+                x[k] = xk;
+                if xk != 0.0 {
+                    for (xi, lik) in x[k + 1..].iter_mut().zip(&l[k * n + k + 1..k * n + n]) {
+                        *xi -= lik * xk;
+                    }
+                }
+            }
+            for (i, &v) in x.iter().enumerate() {
+                self.l_inv_t[(c, i)] = v;
+            }
+        }
+        let x = &self.l_inv_t;
+        if x.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
+        self.j.copy_from(&self.l_inv_t);
+        true
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

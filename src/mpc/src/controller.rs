@@ -12,6 +12,9 @@ use serde::{Deserialize, Serialize};
 use std::time::Instant;
 use twolink_lti::StateSpaceModel;
 
+mod ltv;
+pub(crate) use ltv::LtvSteps;
+
 /// Outcome of one QP solve (Clarabel's status, owned here so callers need no Clarabel).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[non_exhaustive]

@@ -20,14 +20,16 @@
 //! with the disturbance model of the settings); an interpolated step averages `Aₘ`, `Bₘ`,
 //! `Cₘ`, `eₘ`, `hₘ` with the weights (the weighted mean of the affine maps). A step
 //! whose weights fall on one model, or on bit-identical ones, uses that model's matrices
-//! as they are. Condensing it gives the same `Φ`, step
-//! responses and dynamic matrix `S` as [`Mpc`] — built by a recursion that, when every
-//! step uses one model, performs exactly the operations of the single-model recursion —
-//! plus an offset on the free response (`None` when all offsets equal `j`'s). The QP is
-//! then the single-model one (weights, bounds, soft outputs, regularisation) on these
-//! matrices, built by the same code: with identical local models the moves are
-//! bit-identical to [`Mpc`]'s. The Hessian changes when the schedule does, so the
-//! active-set solver is refactorised then (cold start); an unchanged schedule reuses it.
+//! as they are. Condensing it gives the `Φ`, step responses and dynamic matrix `S` of
+//! [`Mpc`]'s QP plus an offset on the free response (`None` when all offsets equal
+//! `j`'s); the QP is then the single-model one (weights, bounds, soft outputs,
+//! regularisation) on these matrices. When every step of the horizon uses `j`'s own model
+//! the QP is the one [`Mpc::new`] builds (rebuilt by that code), so identical local
+//! models give moves bit-identical to [`Mpc`]'s. Otherwise the prediction is condensed in
+//! place by forward recursions, O(Np·Nu) block products, no allocation, and the
+//! active-set solver refactorised (cold start) in its own buffers (see
+//! `controller/ltv.rs`; a unit test checks it against the backward-sum construction
+//! within 1e-9); an unchanged schedule reuses the QP.
 //!
 //! # Estimator
 //! Each local model has its own steady-state Kalman filter (input or output
@@ -47,7 +49,9 @@
 //! Franke–Little weights (tried) are flat near each model and steep between them, so the
 //! predicted dynamics changed fast along the horizon.
 
-use crate::controller::{check_vec, Condensed};
+#[cfg(test)]
+use crate::controller::Condensed;
+use crate::controller::{check_vec, LtvSteps};
 use crate::{Mpc, MpcError, MpcSettings, MpcState, MpcStep};
 use nalgebra::{DMatrix, DVector};
 use twolink_lti::model_set::ModelSet;
@@ -135,6 +139,17 @@ struct StepModel {
     offsets: Option<(DVector<f64>, DVector<f64>)>,
 }
 
+/// What a local controller's QP was condensed for.
+#[derive(Debug, Clone, PartialEq)]
+enum Prediction {
+    /// Its own LTI model, as [`Mpc::new`] built it (bit for bit).
+    AsBuilt,
+    /// The LTV prediction of this schedule.
+    For(Schedule),
+    /// Nothing usable (a condensing failed): condense before the next solve.
+    Stale,
+}
+
 /// The scheduled controller's dynamic state: which local model holds the estimate and
 /// that model's [`MpcState`] (estimate in its deviation coordinates).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -151,9 +166,18 @@ pub struct ScheduledMpc {
     local: Vec<Mpc>,
     /// `X_m`: the augmented state at each model's operating point in the common basis.
     offsets: Vec<DVector<f64>>,
-    /// The schedule each local controller's QP was condensed for (`None`: its own LTI
-    /// prediction, as built).
-    condensed_for: Vec<Option<Schedule>>,
+    /// What each local controller's QP was condensed for.
+    prediction: Vec<Prediction>,
+    /// The horizon's step models and the condensing's scratch (one set of buffers).
+    steps: LtvSteps,
+    /// Offset terms `(eₘ, hₘ)` relative to the model `offset_terms_for`, per model
+    /// (computed on first use).
+    offset_terms: Vec<Option<(DVector<f64>, DVector<f64>)>>,
+    offset_terms_for: usize,
+    /// Tests only: condense by the reference construction (backward sums and
+    /// [`Condensed::from_prediction`]) instead of the in-place recursion.
+    #[cfg(test)]
+    reference_condensing: bool,
     /// For each model, the first model bit-identical to it (matrices and offsets).
     canonical: Vec<usize>,
     /// The tensor grid of the operating poses, when they form one (multilinear
@@ -210,13 +234,27 @@ impl ScheduledMpc {
             .map(|m| (0..m).find(|&c| same(c, m)).unwrap_or(m))
             .collect();
         let grid = Grid::of(&set);
+        let first = &local[0];
+        let steps = LtvSteps::new(
+            first.estimator().n(),
+            first.model().nu(),
+            first.model().ny(),
+            first.settings().prediction_horizon,
+            first.settings().control_horizon,
+            first.qp_size().0,
+        );
         Ok(ScheduledMpc {
             set,
             local,
             offsets,
             canonical,
             grid,
-            condensed_for: vec![None; n],
+            prediction: vec![Prediction::AsBuilt; n],
+            steps,
+            offset_terms: vec![None; n],
+            offset_terms_for: 0,
+            #[cfg(test)]
+            reference_condensing: false,
             current: 0,
             last_schedule: Vec::new(),
             recondensed: 0,
@@ -307,11 +345,7 @@ impl ScheduledMpc {
         let schedule = self.schedule(y.as_slice(), r.as_slice());
         let j = self.set.nearest(y.as_slice());
         self.hand_over(j);
-        if self.condensed_for[j].as_ref() != Some(&schedule) {
-            let (qp, offset) = self.condense(j, &schedule);
-            self.local[j].set_prediction(qp, offset)?;
-            self.condensed_for[j] = Some(schedule.clone());
-        }
+        self.prepare_prediction(j, &schedule)?;
         if schedule != self.last_schedule {
             self.recondensed += 1;
         }
@@ -343,6 +377,96 @@ impl ScheduledMpc {
         Ok(result)
     }
 
+    /// Make local controller `j`'s QP that of `schedule`: the as-built QP when every step
+    /// uses `j`'s own model (bit-identical to [`Mpc`]), else the LTV prediction condensed
+    /// in place; nothing when it already is.
+    fn prepare_prediction(&mut self, j: usize, schedule: &Schedule) -> Result<(), MpcError> {
+        let own = self.canonical[j];
+        let lti = schedule
+            .iter()
+            .all(|w| matches!(w.as_slice(), [(m, _)] if *m == own));
+        let done = match &self.prediction[j] {
+            Prediction::AsBuilt => lti,
+            Prediction::For(s) => !lti && s == schedule,
+            Prediction::Stale => false,
+        };
+        if done {
+            return Ok(());
+        }
+        self.prediction[j] = Prediction::Stale;
+        if lti {
+            self.local[j].restore_lti_prediction()?;
+            self.prediction[j] = Prediction::AsBuilt;
+            return Ok(());
+        }
+        #[cfg(test)]
+        if self.reference_condensing {
+            let (qp, offset) = self.condense(j, schedule);
+            self.local[j].set_prediction(qp, offset)?;
+            self.prediction[j] = Prediction::For(schedule.clone());
+            return Ok(());
+        }
+        self.fill_steps(j, schedule);
+        self.local[j].set_time_varying_prediction(&mut self.steps)?;
+        self.prediction[j] = Prediction::For(schedule.clone());
+        Ok(())
+    }
+
+    /// The step models of `schedule` relative to model `j` into `self.steps` (the same
+    /// matrices as [`ScheduledMpc::step_model`]).
+    fn fill_steps(&mut self, j: usize, schedule: &Schedule) {
+        let model_j = self.local[j].model();
+        let same_offsets = |m: usize| {
+            let a = self.local[m].model();
+            self.offsets[m] == self.offsets[j] && a.u0 == model_j.u0 && a.y0 == model_j.y0
+        };
+        let offsets = !schedule
+            .iter()
+            .all(|weights| weights.iter().all(|&(m, _)| same_offsets(m)));
+        if self.offset_terms_for != j {
+            self.offset_terms.iter_mut().for_each(|t| *t = None);
+            self.offset_terms_for = j;
+        }
+        if offsets {
+            for weights in schedule {
+                for &(m, _) in weights {
+                    if self.offset_terms[m].is_none() {
+                        self.offset_terms[m] = Some(self.offset_terms(j, m));
+                    }
+                }
+            }
+        }
+        self.steps.offsets = offsets;
+        let terms = |m: usize| {
+            self.offset_terms[m]
+                .as_ref()
+                .filter(|_| offsets)
+                .map(|(e, h)| (e, h))
+        };
+        for (t, weights) in schedule.iter().enumerate() {
+            if let [(m, _)] = weights.as_slice() {
+                let k = self.local[*m].estimator();
+                self.steps.set_step(t, &k.a, &k.b, &k.c, terms(*m));
+            } else {
+                self.steps.clear_step(t);
+                for &(m, w) in weights {
+                    let k = self.local[m].estimator();
+                    self.steps.add_to_step(t, w, &k.a, &k.b, &k.c, terms(m));
+                }
+            }
+        }
+    }
+
+    /// `(eₘ, hₘ)` of model `m` in the deviation coordinates of model `j` (module
+    /// documentation).
+    fn offset_terms(&self, j: usize, m: usize) -> (DVector<f64>, DVector<f64>) {
+        let k = self.local[m].estimator();
+        let dx = &self.offsets[m] - &self.offsets[j];
+        let du0 = &self.local[m].model().u0 - &self.local[j].model().u0;
+        let dy0 = &self.local[m].model().y0 - &self.local[j].model().y0;
+        (&dx - &k.a * &dx - &k.b * du0, dy0 - &k.c * &dx)
+    }
+
     /// Move the estimate to local model `j`: `ξ_j = ξ_i + X_i − X_j`.
     fn hand_over(&mut self, j: usize) {
         let i = self.current;
@@ -361,13 +485,7 @@ impl ScheduledMpc {
     /// The augmented matrices and the offset terms `e`, `h` (relative to model `j`; `None`
     /// when `offsets` is false) of one step with `weights`.
     fn step_model(&self, j: usize, weights: &[(usize, f64)], offsets: bool) -> StepModel {
-        let terms = |m: usize| -> (DVector<f64>, DVector<f64>) {
-            let k = self.local[m].estimator();
-            let dx = &self.offsets[m] - &self.offsets[j];
-            let du0 = &self.local[m].model().u0 - &self.local[j].model().u0;
-            let dy0 = &self.local[m].model().y0 - &self.local[j].model().y0;
-            (&dx - &k.a * &dx - &k.b * du0, dy0 - &k.c * &dx)
-        };
+        let terms = |m: usize| self.offset_terms(j, m);
         if let [(m, _)] = weights {
             let k = self.local[*m].estimator();
             return StepModel {
@@ -399,7 +517,10 @@ impl ScheduledMpc {
     }
 
     /// The LTV prediction along `schedule` in the deviation coordinates of model `j`, and
-    /// the offset of its free response (see the module documentation).
+    /// the offset of its free response (see the module documentation), by the reference
+    /// construction: backward sums over the horizon, O(Np²) block products, and
+    /// [`Condensed::from_prediction`]. Tests check the in-place recursion against it.
+    #[cfg(test)]
     fn condense(&self, j: usize, schedule: &Schedule) -> (Condensed, Option<DVector<f64>>) {
         let settings = self.local[j].settings();
         let (np, nc) = (settings.prediction_horizon, settings.control_horizon);
@@ -478,6 +599,7 @@ impl ScheduledMpc {
         for m in &mut self.local {
             m.reset();
         }
+        // The QPs are kept (they depend on the schedule, not on the state).
         self.current = 0;
         self.last_schedule.clear();
     }
@@ -504,5 +626,151 @@ impl ScheduledMpc {
         self.local[state.model].set_state(state.local)?;
         self.current = state.model;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::DisturbanceModel;
+    use twolink_lti::model_set::LocalModel;
+    use twolink_lti::StateSpaceModel;
+
+    const TS: f64 = 0.05;
+
+    /// A damped two-mass spring system (Euler-discretised), stiffness scaled by `k`.
+    fn model(k: f64, q: &[f64]) -> StateSpaceModel {
+        let (k1, k2, d1, d2, m1, m2) = (40.0 * k, 25.0 * k, 4.0, 3.0, 200.0, 80.0);
+        let a = DMatrix::from_row_slice(
+            4,
+            4,
+            &[
+                1.0,
+                0.0,
+                TS,
+                0.0, //
+                0.0,
+                1.0,
+                0.0,
+                TS, //
+                -k1 * TS,
+                0.3 * k * TS,
+                1.0 - d1 * TS,
+                0.0, //
+                0.2 * k * TS,
+                -k2 * TS,
+                0.0,
+                1.0 - d2 * TS,
+            ],
+        );
+        let b = DMatrix::from_row_slice(4, 2, &[0.0, 0.0, 0.0, 0.0, TS / m1, 0.0, 0.0, TS / m2]);
+        let c = DMatrix::from_row_slice(2, 4, &[1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0]);
+        let mut m = StateSpaceModel::new(TS, a, b, c, DMatrix::zeros(2, 2)).unwrap();
+        m.u0 = DVector::from_vec(vec![300.0 * q[0], -120.0 * q[1]]);
+        m.y0 = DVector::from_column_slice(q);
+        m.inputs = vec!["tau1".into(), "tau2".into()];
+        m.outputs = vec!["q1".into(), "q2".into()];
+        m
+    }
+
+    /// A 2 × 3 grid of local models with different dynamics and offsets.
+    fn set() -> ModelSet {
+        let mut models = Vec::new();
+        for (i, q1) in [-0.3, 0.3].iter().enumerate() {
+            for (j, q2) in [-0.5, 0.0, 0.5].iter().enumerate() {
+                let q = vec![*q1, *q2];
+                models.push(LocalModel {
+                    q: q.clone(),
+                    tau: vec![0.0, 0.0],
+                    state_offset: vec![0.01 * i as f64, -0.02 * j as f64, 0.0, 0.0],
+                    fit_percent: vec![],
+                    model: model(0.6 + 0.25 * (3 * i + j) as f64, &q),
+                });
+            }
+        }
+        ModelSet::new(models, None).unwrap()
+    }
+
+    fn settings(disturbance: DisturbanceModel, soft: bool) -> MpcSettings {
+        let mut s = MpcSettings::defaults(2, 2);
+        s.prediction_horizon = 40;
+        s.control_horizon = 12;
+        s.input_scale = vec![100.0, 50.0];
+        s.output_scale = vec![0.5, 0.5];
+        s.u_min = vec![-150.0, -120.0];
+        s.u_max = vec![150.0, 120.0];
+        s.du_min = vec![-20.0, -15.0];
+        s.du_max = vec![20.0, 15.0];
+        if soft {
+            s.y_max = vec![0.6, 0.45];
+            s.y_min = vec![-0.6, f64::NEG_INFINITY];
+        }
+        s.estimator.disturbance_model = disturbance;
+        s
+    }
+
+    /// Preview rows: an ellipse through the grid (the schedule changes every sample).
+    fn preview(k: usize, np: usize) -> Vec<f64> {
+        (1..=np)
+            .flat_map(|i| {
+                let w = (k + i) as f64 * TS * 0.9;
+                [0.4 * w.sin(), 0.55 * (0.7 * w).cos()]
+            })
+            .collect()
+    }
+
+    /// The in-place LTV condensing against the reference construction (backward sums,
+    /// `Condensed::from_prediction`, a fresh active-set solver): the same closed loop,
+    /// moves within 1e-9 relative to their size, through estimator switches.
+    #[test]
+    fn in_place_condensing_matches_the_reference_construction() {
+        for (disturbance, soft) in [
+            (DisturbanceModel::Input, false),
+            (DisturbanceModel::Output, true),
+        ] {
+            let s = settings(disturbance, soft);
+            let mut fast = ScheduledMpc::new(set(), s.clone()).unwrap();
+            let mut reference = ScheduledMpc::new(set(), s.clone()).unwrap();
+            reference.reference_condensing = true;
+            // The loop is closed on the reference controller's moves, fed to both.
+            let plant = model(1.0, &[0.0, 0.0]);
+            let mut x = DVector::zeros(4);
+            let (mut worst, mut switches, mut last_model) = (0.0f64, 0, 0);
+            for k in 0..300 {
+                let y: Vec<f64> = (&plant.c * &x).iter().copied().collect();
+                let r = preview(k, s.prediction_horizon);
+                let a = fast.step_with_preview(&y, &r).unwrap();
+                let b = reference.step_with_preview(&y, &r).unwrap();
+                let (ma, oa) = fast.local[fast.current].prediction_matrices();
+                let (mb, ob) = reference.local[reference.current].prediction_matrices();
+                for (name, (p, q)) in ["phi", "s_free", "s", "h"].iter().zip(ma.iter().zip(mb)) {
+                    let d = (*p - q).amax() / q.amax().max(f64::MIN_POSITIVE);
+                    assert!(d < 1e-12, "k {k}: {name} differs by {d:e} relative");
+                }
+                match (oa, ob) {
+                    (Some(p), Some(q)) => assert!((p - q).amax() < 1e-12, "k {k}: offsets"),
+                    (None, None) => {}
+                    _ => panic!("k {k}: offset present in one only"),
+                }
+                assert!(b.status.is_solved(), "k {k}: {:?}", b.status);
+                for (p, q) in a.u.iter().zip(&b.u) {
+                    worst = worst.max((p - q).abs() / q.abs().max(1.0));
+                }
+                let scale = a.cost.abs().max(1.0);
+                assert!((a.cost - b.cost).abs() < 1e-9 * scale, "cost at k = {k}");
+                switches += usize::from(fast.state().model != last_model);
+                last_model = fast.state().model;
+                // Keep the two estimators on the same input history.
+                fast.local[fast.current].state_mut().u_last = b.u.clone();
+                let du = DVector::from_column_slice(&b.u) + DVector::from_vec(vec![10.0, -5.0]);
+                x = &plant.a * &x + &plant.b * du;
+            }
+            assert!(
+                worst < 1e-9,
+                "{disturbance:?}: moves differ by {worst:e} (relative)"
+            );
+            assert!(switches >= 2, "{switches} estimator switches");
+            assert!(fast.recondensed_samples() > 100);
+        }
     }
 }

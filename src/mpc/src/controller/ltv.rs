@@ -1,0 +1,421 @@
+//! The linear time-varying (LTV) prediction of [`crate::ScheduledMpc`], condensed into
+//! an [`Mpc`]'s QP in place, every sample the schedule changes.
+//!
+//! Cost per sample, O(Np·Nu) small block products and one (nu·Nu)² Cholesky:
+//! * `Φ` by the forward recursion `P ← Aₜ P`, `Φₜ = Cₜ P` (Np products n × n);
+//! * the dynamic matrix `S` by one forward state recursion per move `m < Nu`:
+//!   `Wₘ ← Aₜ Wₘ + Bₜ` from `t = m` (the state response to a unit step of the input
+//!   from step `m` on), `S(t, m) = Cₜ Wₘ`: only the Np·Nu blocks the QP uses, instead of
+//!   the O(Np²) products of the backward sums; `S(·, 0)` is the step-response stack;
+//! * the free-response offset by `ξ ← Aₜ ξ + eₜ`, `offₜ = Cₜ ξ + hₜ`;
+//! * `H = SᵀQ_yS + …` on the block lower-triangular `S` (upper triangle only, then
+//!   mirrored), the move weights added as in `Condensed::from_prediction`;
+//! * the regularisation decision of [`Mpc::hessian_regularization`] without an
+//!   eigen-decomposition when possible: with `ρ` the largest absolute row sum of `H`
+//!   (`λ_max ≤ ρ`), `δ̄ = 10√ε·max(1, ρ) ≥ δ`; if `H − δ̄ I` has a Cholesky factor then
+//!   `λ_min > δ̄ ≥ δ` and nothing is added; if not and `ρ ≤ 1`, `δ̄ = δ` exactly and
+//!   `δ` is added; otherwise the eigenvalues decide (as at build);
+//! * the active-set solver refactorised in its own buffers, Clarabel's `P` updated in
+//!   place (its `A` rebuilt only when soft output rows, which hold `S`, exist).
+//!
+//! No matrix is allocated per sample. The result equals the single-model construction
+//! on the same prediction up to rounding; the scheduled MPC keeps the as-built QP of
+//! [`Mpc::new`] (rebuilt by the same code) whenever the whole horizon uses the
+//! estimator's own model, so identical local models still give moves bit-identical to
+//! [`Mpc`]'s.
+
+use super::{Condensed, Mpc, Row};
+use crate::active_set::cholesky_in_place;
+use crate::MpcError;
+use nalgebra::{DMatrix, DMatrixView, DVector};
+
+/// The models of the horizon's transitions (`ξ[t+1] = Aₜ ξ[t] + Bₜ δu + eₜ`,
+/// `y[t+1] = y0 + Cₜ ξ[t+1] + hₜ`, blocks column-major as nalgebra stores them) and the
+/// scratch the condensing needs, allocated once per controller.
+#[derive(Debug, Clone)]
+pub(crate) struct LtvSteps {
+    n: usize,
+    nu: usize,
+    ny: usize,
+    np: usize,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    c: Vec<f64>,
+    e: Vec<f64>,
+    h: Vec<f64>,
+    /// Whether the steps carry offsets (`e`, `h`); false: all zero, no free-response
+    /// offset.
+    pub(crate) offsets: bool,
+    transition: DMatrix<f64>,
+    product: DMatrix<f64>,
+    /// State responses `Wₘ` of the moves, side by side (n × nu·Nu), and the next ones.
+    responses: DMatrix<f64>,
+    responses_next: DMatrix<f64>,
+    affine: DVector<f64>,
+    affine_next: DVector<f64>,
+    /// `Sᵀ` and `Q_y S` (sized on first use).
+    s_t: DMatrix<f64>,
+    qy_s: DMatrix<f64>,
+    solver_p: DMatrix<f64>,
+    cholesky: Vec<f64>,
+}
+
+impl LtvSteps {
+    /// Buffers for `np` steps of a model with `n` augmented states; `nvar` QP variables.
+    pub(crate) fn new(
+        n: usize,
+        nu: usize,
+        ny: usize,
+        np: usize,
+        nc: usize,
+        nvar: usize,
+    ) -> LtvSteps {
+        LtvSteps {
+            n,
+            nu,
+            ny,
+            np,
+            a: vec![0.0; np * n * n],
+            b: vec![0.0; np * n * nu],
+            c: vec![0.0; np * ny * n],
+            e: vec![0.0; np * n],
+            h: vec![0.0; np * ny],
+            offsets: false,
+            transition: DMatrix::zeros(n, n),
+            product: DMatrix::zeros(n, n),
+            responses: DMatrix::zeros(n, nu * nc),
+            responses_next: DMatrix::zeros(n, nu * nc),
+            affine: DVector::zeros(n),
+            affine_next: DVector::zeros(n),
+            s_t: DMatrix::zeros(0, 0),
+            qy_s: DMatrix::zeros(0, 0),
+            solver_p: DMatrix::zeros(nvar, nvar),
+            cholesky: vec![0.0; nvar * nvar],
+        }
+    }
+
+    /// Step `t` ← the matrices of one model (weight 1), offsets `(e, h)` if given.
+    pub(crate) fn set_step(
+        &mut self,
+        t: usize,
+        a: &DMatrix<f64>,
+        b: &DMatrix<f64>,
+        c: &DMatrix<f64>,
+        offsets: Option<(&DVector<f64>, &DVector<f64>)>,
+    ) {
+        self.clear_step(t);
+        self.add_to_step(t, 1.0, a, b, c, offsets);
+    }
+
+    /// Step `t` ← zero (before [`LtvSteps::add_to_step`]).
+    pub(crate) fn clear_step(&mut self, t: usize) {
+        let (n, nu, ny) = (self.n, self.nu, self.ny);
+        self.a[t * n * n..(t + 1) * n * n].fill(0.0);
+        self.b[t * n * nu..(t + 1) * n * nu].fill(0.0);
+        self.c[t * ny * n..(t + 1) * ny * n].fill(0.0);
+        self.e[t * n..(t + 1) * n].fill(0.0);
+        self.h[t * ny..(t + 1) * ny].fill(0.0);
+    }
+
+    /// Step `t` += `w` × one model's matrices and offsets (the weighted mean of the
+    /// affine maps). A weight of exactly 1 on a cleared step copies the model bit for
+    /// bit.
+    pub(crate) fn add_to_step(
+        &mut self,
+        t: usize,
+        w: f64,
+        a: &DMatrix<f64>,
+        b: &DMatrix<f64>,
+        c: &DMatrix<f64>,
+        offsets: Option<(&DVector<f64>, &DVector<f64>)>,
+    ) {
+        let (n, nu, ny) = (self.n, self.nu, self.ny);
+        let add = |dst: &mut [f64], src: &[f64]| {
+            for (d, s) in dst.iter_mut().zip(src) {
+                *d += w * s;
+            }
+        };
+        add(&mut self.a[t * n * n..(t + 1) * n * n], a.as_slice());
+        add(&mut self.b[t * n * nu..(t + 1) * n * nu], b.as_slice());
+        add(&mut self.c[t * ny * n..(t + 1) * ny * n], c.as_slice());
+        if let Some((e, h)) = offsets {
+            add(&mut self.e[t * n..(t + 1) * n], e.as_slice());
+            add(&mut self.h[t * ny..(t + 1) * ny], h.as_slice());
+        }
+    }
+}
+
+impl Condensed {
+    /// `Φ`, `S`, the step-response stack and the free-response offset (into `offset`,
+    /// length ny·Np) from `steps`, by the forward recursions of the module documentation
+    /// (the state responses of all moves advanced together: one `n × n` by
+    /// `n × nu·min(t+1, Nu)` product per step, which nalgebra hands to matrixmultiply).
+    fn condense_ltv(&mut self, steps: &mut LtvSteps, nc: usize, offset: Option<&mut DVector<f64>>) {
+        let LtvSteps { n, nu, ny, np, .. } = *steps;
+        let nz = nu * nc;
+        let LtvSteps {
+            a,
+            b,
+            c,
+            e,
+            h,
+            transition,
+            product,
+            responses,
+            responses_next,
+            affine,
+            affine_next,
+            ..
+        } = steps;
+        let a_t = |t: usize| DMatrixView::from_slice(&a[t * n * n..(t + 1) * n * n], n, n);
+        let b_t = |t: usize| DMatrixView::from_slice(&b[t * n * nu..(t + 1) * n * nu], n, nu);
+        let c_t = |t: usize| DMatrixView::from_slice(&c[t * ny * n..(t + 1) * ny * n], ny, n);
+        // Φ: P ← Aₜ P, Φₜ = Cₜ P.
+        transition.fill_with_identity();
+        for t in 0..np {
+            product.gemm(1.0, &a_t(t), &*transition, 0.0);
+            std::mem::swap(transition, product);
+            self.phi
+                .view_mut((t * ny, 0), (ny, n))
+                .gemm(1.0, &c_t(t), &*transition, 0.0);
+        }
+        // Wₘ ← Aₜ Wₘ + Bₜ for every move m ≤ t (Wₜ starts from 0: both buffers are
+        // cleared, the columns of a move join when it starts), S(t, m) = Cₜ Wₘ.
+        responses.fill(0.0);
+        responses_next.fill(0.0);
+        for t in 0..np {
+            let active = (t + 1).min(nc) * nu;
+            let mut next = responses_next.columns_mut(0, active);
+            next.gemm(1.0, &a_t(t), &responses.columns(0, active), 0.0);
+            for m in 0..active / nu {
+                next.columns_mut(m * nu, nu)
+                    .zip_apply(&b_t(t), |x, b| *x += b);
+            }
+            std::mem::swap(responses, responses_next);
+            self.s.view_mut((t * ny, 0), (ny, active)).gemm(
+                1.0,
+                &c_t(t),
+                &responses.columns(0, active),
+                0.0,
+            );
+            // S(·, 0) is the step-response stack.
+            for col in 0..nu {
+                for o in 0..ny {
+                    self.s_free[(t * ny + o, col)] = self.s[(t * ny + o, col)];
+                }
+            }
+        }
+        debug_assert!(nz <= responses.ncols());
+        // Offset of the free response: ξ ← Aₜ ξ + eₜ, offₜ = Cₜ ξ + hₜ.
+        if let Some(offset) = offset {
+            affine.fill(0.0);
+            for t in 0..np {
+                affine_next.gemv(1.0, &a_t(t), &*affine, 0.0);
+                for (x, e) in affine_next.iter_mut().zip(&e[t * n..(t + 1) * n]) {
+                    *x += e;
+                }
+                std::mem::swap(affine, affine_next);
+                let mut block = offset.rows_mut(t * ny, ny);
+                block.gemv(1.0, &c_t(t), &*affine, 0.0);
+                for (o, h) in block.iter_mut().zip(&h[t * ny..(t + 1) * ny]) {
+                    *o += h;
+                }
+            }
+        }
+    }
+
+    /// `H` (regularised), `σ`, `κ` and the soft output rows of `A` from the current `S`
+    /// (the rest of the QP does not depend on the prediction). Returns whether `A`
+    /// changed.
+    fn refresh_hessian(
+        &mut self,
+        steps: &mut LtvSteps,
+        settings: &crate::MpcSettings,
+        nu: usize,
+        ny: usize,
+    ) -> bool {
+        let np = settings.prediction_horizon;
+        let nc = settings.control_horizon;
+        let nz = nu * nc;
+        // SᵀQyS on the block lower-triangular S (S(t, m) = 0 for t < m): per chunk of
+        // moves [m0, m1) only the rows t ≥ m0 and the moves < m1 contribute to the
+        // columns of the chunk (and above the diagonal); matrixmultiply products on Sᵀ.
+        if steps.s_t.shape() != (nz, np * ny) {
+            steps.s_t = DMatrix::zeros(nz, np * ny);
+            steps.qy_s = DMatrix::zeros(np * ny, nz);
+        }
+        for col in 0..nz {
+            for r in 0..np * ny {
+                let v = self.s[(r, col)];
+                steps.s_t[(col, r)] = v;
+                steps.qy_s[(r, col)] = self.qy[r] * v;
+            }
+        }
+        const CHUNK: usize = 4;
+        for m0 in (0..nc).step_by(CHUNK) {
+            let m1 = (m0 + CHUNK).min(nc);
+            let rows = (np - m0) * ny;
+            self.h
+                .view_mut((0, m0 * nu), (m1 * nu, (m1 - m0) * nu))
+                .gemm(
+                    1.0,
+                    &steps.s_t.view((0, m0 * ny), (m1 * nu, rows)),
+                    &steps.qy_s.view((m0 * ny, m0 * nu), (rows, (m1 - m0) * nu)),
+                    0.0,
+                );
+        }
+        for col in 0..nz {
+            for r in col + 1..nz {
+                self.h[(r, col)] = self.h[(col, r)];
+            }
+        }
+        // Tᵀ(M⊗Qu)T + I⊗QΔu, as in `Condensed::from_prediction`.
+        for l in 0..nc {
+            for m in 0..nc {
+                let w: f64 = self.mult[l.max(m)..].iter().sum();
+                for i in 0..nu {
+                    self.h[(l * nu + i, m * nu + i)] += w * self.qu[i];
+                }
+            }
+            for i in 0..nu {
+                let qdu = (settings.input_rate_weights[i] / settings.input_scale[i]).powi(2);
+                self.h[(l * nu + i, l * nu + i)] += qdu;
+            }
+        }
+        self.regularization = regularization(&self.h, &mut steps.cholesky);
+        for d in 0..nz {
+            self.h[(d, d)] += self.regularization;
+        }
+        self.objective_scale = self.h.diagonal().max().max(f64::MIN_POSITIVE);
+        self.slack_scale = (settings.ecr_weight / self.objective_scale).sqrt();
+        let mut a_changed = false;
+        for (index, row) in self.rows.iter().enumerate() {
+            let (t, i, sign) = match *row {
+                Row::YMax { t, i } => (t, i, 1.0),
+                Row::YMin { t, i } => (t, i, -1.0),
+                _ => continue,
+            };
+            for c in 0..nz {
+                self.a[(index, c)] = sign * self.s[(t * ny + i, c)];
+            }
+            self.a[(index, nz)] = -settings.output_scale[i] / self.slack_scale;
+            a_changed = true;
+        }
+        a_changed
+    }
+}
+
+/// The `δ` of [`Mpc::hessian_regularization`] for `h` (see the module documentation);
+/// `scratch` holds at least `h`'s entries.
+fn regularization(h: &DMatrix<f64>, scratch: &mut [f64]) -> f64 {
+    let n = h.nrows();
+    let row_sum = (0..n)
+        .map(|r| h.row(r).iter().map(|v| v.abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let delta_bound = 10.0 * f64::EPSILON.sqrt() * row_sum.max(1.0);
+    let shifted = &mut scratch[..n * n];
+    shifted.copy_from_slice(h.as_slice());
+    for d in 0..n {
+        shifted[d * n + d] -= delta_bound;
+    }
+    if cholesky_in_place(shifted, n) {
+        0.0
+    } else if row_sum <= 1.0 {
+        delta_bound
+    } else {
+        let eig = h.clone().symmetric_eigenvalues();
+        let delta = 10.0 * f64::EPSILON.sqrt() * eig.max().max(1.0);
+        if eig.min() < delta {
+            delta
+        } else {
+            0.0
+        }
+    }
+}
+
+impl Mpc {
+    /// Condense the LTV prediction `steps` into this controller's QP in place (see the
+    /// module documentation) and refactorise the solvers. On an error (the Hessian not
+    /// numerically positive definite) the QP is left inconsistent: the caller must
+    /// condense again, or restore the as-built prediction, before the next solve.
+    pub(crate) fn set_time_varying_prediction(
+        &mut self,
+        steps: &mut LtvSteps,
+    ) -> Result<(), MpcError> {
+        let (nu, ny) = (self.model.nu(), self.model.ny());
+        let (np, nc) = (
+            self.settings.prediction_horizon,
+            self.settings.control_horizon,
+        );
+        let mut offset = if steps.offsets {
+            Some(
+                self.free_offset
+                    .take()
+                    .filter(|o| o.len() == ny * np)
+                    .unwrap_or_else(|| DVector::zeros(ny * np)),
+            )
+        } else {
+            None
+        };
+        self.qp.condense_ltv(steps, nc, offset.as_mut());
+        self.free_offset = offset;
+        let a_changed = self.qp.refresh_hessian(steps, &self.settings, nu, ny);
+        // P = 2H/σ, the slack's entry 2 (as `Condensed::solver_hessian`).
+        let nz = nu * nc;
+        let nvar = self.qp.a.ncols();
+        let p = &mut steps.solver_p;
+        if p.shape() != (nvar, nvar) {
+            *p = DMatrix::zeros(nvar, nvar);
+        }
+        let scale = 2.0 / self.qp.objective_scale;
+        for c in 0..nz {
+            for r in 0..nz {
+                p[(r, c)] = self.qp.h[(r, c)] * scale;
+            }
+        }
+        if nvar > nz {
+            p[(nvar - 1, nvar - 1)] = 2.0;
+        }
+        if let Some(solver) = self.active_set.as_mut() {
+            if !solver.refactor(p, a_changed.then_some(&self.qp.a)) {
+                return Err(MpcError::Solver {
+                    reason: "the time-varying QP Hessian is not numerically positive definite"
+                        .into(),
+                });
+            }
+        }
+        // Clarabel's P in place (the upper triangle, column by column, as `upper_csc`).
+        let mut k = 0;
+        for c in 0..nvar {
+            for r in 0..=c {
+                self.p_csc.nzval[k] = p[(r, c)];
+                k += 1;
+            }
+        }
+        if a_changed {
+            self.a_csc = super::sparse_csc(&self.qp.a);
+        }
+        self.solver = None;
+        Ok(())
+    }
+
+    /// Back to the prediction of [`Mpc::new`] (its own LTI model), rebuilt by the same
+    /// code, so that the QP and its solver are bit for bit those of a fresh controller.
+    pub(crate) fn restore_lti_prediction(&mut self) -> Result<(), MpcError> {
+        let (nu, ny) = (self.model.nu(), self.model.ny());
+        let qp = Condensed::build(&self.kalman, &self.settings, nu, ny);
+        self.set_prediction(qp, None)
+    }
+}
+
+#[cfg(test)]
+impl Mpc {
+    /// Tests only: `Φ`, the step-response stack, `S`, `H` and the free-response offset.
+    pub(crate) fn prediction_matrices(&self) -> ([&DMatrix<f64>; 4], Option<&DVector<f64>>) {
+        let qp = &self.qp;
+        (
+            [&qp.phi, &qp.s_free, &qp.s, &qp.h],
+            self.free_offset.as_ref(),
+        )
+    }
+}
