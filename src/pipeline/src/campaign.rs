@@ -54,8 +54,16 @@ pub struct CampaignOptions {
     pub prbs_amplitude: [f64; 2],
     pub prbs_clock: usize,
     /// PID of the settle phase (N·m/rad, N·m·s/rad, N·m/(rad·s)). Default Kp = (5000,
-    /// 2500), Kd = (1000, 500), Ki = (5000, 2500): stiff enough that the arm, started
-    /// at rest under no torque, sags less than ~0.5 rad before the integrator holds it.
+    /// 2500), Kd = (500, 250), Ki = (2500, 1250): stiff enough that the arm, started
+    /// at rest under no torque, sags less than ~0.5 rad before the integrator holds it,
+    /// and a sampled derivative gentle enough for the hanging poses. There (cos q2 ≈ 1)
+    /// the mass matrix is nearly singular — smallest eigenvalue ≈ 15 kg·m² at q2 = 0,
+    /// against ≈ 61 at q2 = π/2 — so Kd·Ts over that inertia is of order 1: with the
+    /// former Kd = (1000, 500), Ki = (5000, 2500) the sampled PID oscillated at the
+    /// hanging pose (−π/2, 0.07), the excitation started from a swing of 0.3 / 0.6 rad
+    /// and the local model was the campaign's worst (pole-modulus error 0.136, its value
+    /// depending on the PRBS realisation); with these gains the swing stays below
+    /// 0.06 rad and the error is below 0.001 (`examples/swing_up_campaign.rs`).
     pub settle_kp: [f64; 2],
     pub settle_kd: [f64; 2],
     pub settle_ki: [f64; 2],
@@ -83,8 +91,8 @@ impl Default for CampaignOptions {
             prbs_amplitude: PRBS_AMPLITUDE,
             prbs_clock: PRBS_CLOCK,
             settle_kp: [5000.0, 2500.0],
-            settle_kd: [1000.0, 500.0],
-            settle_ki: [5000.0, 2500.0],
+            settle_kd: [500.0, 250.0],
+            settle_ki: [2500.0, 1250.0],
             excite_kp: [3000.0, 2000.0],
             order: 4,
             seed: 1,

@@ -177,14 +177,15 @@ pub fn section(s: &Scheduling, out: &Path) -> Result<String> {
         md,
         "\nWhere the scheduled MPC misses 2× of the physics LTV, the evidence is in the pose \
          table: the local models the task crosses are compared with the physics at their pose \
-         (pole moduli). The swing-up starts at the hanging pose, whose local model (q2 = 0.07) \
-         is the campaign's worst (there the arm's two modes are close and the 30 s PRBS under \
-         the static stiffness separates them poorly), and spends its first second between \
-         that node and the next (0.5 rad away), where the interpolated model is least \
-         accurate; the physics LTV has the exact linearisation at every reference sample. The \
-         per-sample cost of the scheduled and physics controllers is that of recondensing \
-         the time-varying prediction (O(Np²) small products) and refactorising the QP \
-         Hessian every sample, against the single model's once-factorised QP.\n"
+         (pole moduli); the physics LTV has the exact linearisation at every reference sample. \
+         The settle PID of the campaign is soft enough for the hanging poses, where the \
+         nearly singular mass matrix made the former gains oscillate and the hanging model \
+         the campaign's worst (`CampaignOptions::settle_kd`). The scheduled and physics \
+         controllers recondense the time-varying prediction whenever the schedule changes \
+         (in place, O(Np·Nu) block products, and a refactorisation of the (nu·Nu)² \
+         Hessian: `src/mpc/src/controller/ltv.rs`), against the single model's QP \
+         factorised once; a horizon on the estimator's own model uses that model's QP as \
+         built.\n"
     );
     let figure = out.join("fig_scheduled_errors.png");
     error_figure(s, &figure)?;

@@ -2,8 +2,8 @@
 //! FMU): the campaign's model set round-trips through its file, its local models agree
 //! with the physics linearisation at their poses, and the data-based scheduled MPC
 //! swings the arm up from hanging to q* in 2 s within the bounds — within the figures of
-//! the report's §5b (`twolink paper`): RMS error ≈ 1.0e-2 rad against 3.9e-2 for the
-//! single model and 3.3e-3 for the physics LTV MPC.
+//! the report's §5b (`twolink paper`): RMS error 3.5e-3 rad (worst joint) against
+//! 3.4e-2 for the single model and 3.3e-3 for the physics LTV MPC.
 
 use twolink_lti::model_set::ModelSet;
 use twolink_pipeline::campaign::{self, CampaignOptions};
@@ -57,6 +57,27 @@ fn campaign_models_and_the_scheduled_swing_up() {
         }
     }
 
+    // Along the swing-up's path (q1 = −π/2) the local models' poles match the physics'
+    // (largest pole-modulus error 0.024, at q*; 0.136 at the hanging end before the settle
+    // PID was softened, see `CampaignOptions::settle_kd`).
+    let moduli = |m: &twolink_lti::StateSpaceModel| {
+        let mut v: Vec<f64> = m.a.complex_eigenvalues().iter().map(|z| z.norm()).collect();
+        v.sort_by(f64::total_cmp);
+        v
+    };
+    for (pose, local) in c.poses.iter().zip(&c.set.models) {
+        if (pose.q[0] + std::f64::consts::FRAC_PI_2).abs() > 1e-9 {
+            continue;
+        }
+        let physics = physics_model_at(&p, pose.q).unwrap();
+        let worst = moduli(&local.model)
+            .iter()
+            .zip(moduli(&physics))
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 0.03, "pose {:?}: pole moduli off by {worst:.3}", pose.q);
+    }
+
     let swing_up: Vec<_> = tasks(&p).into_iter().take(1).collect();
     let s = compare(c, swing_up, Q_SET).unwrap();
     let metrics = |k| s.run("swing-up 2 s", k).unwrap().metrics;
@@ -69,13 +90,16 @@ fn campaign_models_and_the_scheduled_swing_up() {
         assert!(m.completed && m.bounds_held, "{m:?}");
         assert!(m.peak_torque <= U_MAX && m.peak_rate <= DU_MAX + 1e-9);
     }
+    // The target: within 2× of the physics LTV MPC (measured 1.03×, report §5b),
+    // and far below the single model (measured 9.7×).
     assert!(
-        scheduled.worst_rms() < 0.015,
-        "scheduled RMS {}",
-        scheduled.worst_rms()
+        scheduled.worst_rms() < 2.0 * physics.worst_rms(),
+        "scheduled RMS {} against physics {}",
+        scheduled.worst_rms(),
+        physics.worst_rms()
     );
     assert!(
-        single.worst_rms() > 2.5 * scheduled.worst_rms(),
+        single.worst_rms() > 5.0 * scheduled.worst_rms(),
         "single {} against scheduled {}",
         single.worst_rms(),
         scheduled.worst_rms()
