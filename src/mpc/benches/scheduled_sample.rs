@@ -5,7 +5,9 @@
 //! across the grid so that the schedule changes at every sample.
 //!
 //! `cargo bench -p twolink-mpc --bench scheduled_sample` prints the median and p99 of
-//! the whole sample and how many samples recondensed.
+//! the whole sample and how many samples recondensed. `SCHEDULED_SAMPLES=n` sets the
+//! number of samples (default 400): on a loaded machine the CPU time per sample is the
+//! difference of two runs' `perf stat -e task-clock` over the difference of samples.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -87,7 +89,10 @@ fn main() {
     let np = settings.prediction_horizon;
     let mut mpc = ScheduledMpc::new(set.clone(), settings).unwrap();
     let mut plant = Plant::new(set.models[4].model.clone());
-    let samples = 400;
+    let samples = std::env::var("SCHEDULED_SAMPLES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(400);
     let mut times = Vec::with_capacity(samples);
     for k in 0..samples {
         let y = plant.output();

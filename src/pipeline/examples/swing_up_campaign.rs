@@ -19,7 +19,11 @@ use twolink_pipeline::scheduling::{compare, tasks, Kind};
 
 fn numbers(text: &str) -> Result<Vec<f64>> {
     text.split(',')
-        .map(|v| v.trim().parse::<f64>().with_context(|| format!("number `{v}`")))
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .with_context(|| format!("number `{v}`"))
+        })
         .collect()
 }
 

@@ -75,7 +75,11 @@ fn campaign_models_and_the_scheduled_swing_up() {
             .zip(moduli(&physics))
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
-        assert!(worst < 0.03, "pose {:?}: pole moduli off by {worst:.3}", pose.q);
+        assert!(
+            worst < 0.03,
+            "pose {:?}: pole moduli off by {worst:.3}",
+            pose.q
+        );
     }
 
     let swing_up: Vec<_> = tasks(&p).into_iter().take(1).collect();

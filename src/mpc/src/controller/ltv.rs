@@ -168,7 +168,6 @@ impl Condensed {
             ..
         } = steps;
         let a_t = |t: usize| DMatrixView::from_slice(&a[t * n * n..(t + 1) * n * n], n, n);
-        let b_t = |t: usize| DMatrixView::from_slice(&b[t * n * nu..(t + 1) * n * nu], n, nu);
         let c_t = |t: usize| DMatrixView::from_slice(&c[t * ny * n..(t + 1) * ny * n], ny, n);
         // Φ: P ← Aₜ P, Φₜ = Cₜ P.
         transition.fill_with_identity();
@@ -183,25 +182,41 @@ impl Condensed {
         // cleared, the columns of a move join when it starts), S(t, m) = Cₜ Wₘ.
         responses.fill(0.0);
         responses_next.fill(0.0);
+        let ld = np * ny;
         for t in 0..np {
             let active = (t + 1).min(nc) * nu;
-            let mut next = responses_next.columns_mut(0, active);
-            next.gemm(1.0, &a_t(t), &responses.columns(0, active), 0.0);
-            for m in 0..active / nu {
-                next.columns_mut(m * nu, nu)
-                    .zip_apply(&b_t(t), |x, b| *x += b);
-            }
-            std::mem::swap(responses, responses_next);
-            self.s.view_mut((t * ny, 0), (ny, active)).gemm(
+            responses_next.columns_mut(0, active).gemm(
                 1.0,
-                &c_t(t),
+                &a_t(t),
                 &responses.columns(0, active),
                 0.0,
             );
+            let b_t = &b[t * n * nu..(t + 1) * n * nu];
+            for block in responses_next.as_mut_slice()[..n * active].chunks_exact_mut(n * nu) {
+                for (x, b) in block.iter_mut().zip(b_t) {
+                    *x += b;
+                }
+            }
+            std::mem::swap(responses, responses_next);
+            // Cₜ Wₘ column by column (ny is small: plain dot products of length n).
+            let c_t = &c[t * ny * n..(t + 1) * ny * n];
+            let s = self.s.as_mut_slice();
+            for (col, w) in responses.as_slice()[..n * active]
+                .chunks_exact(n)
+                .enumerate()
+            {
+                for o in 0..ny {
+                    let mut v = 0.0;
+                    for (k, wk) in w.iter().enumerate() {
+                        v += c_t[k * ny + o] * wk;
+                    }
+                    s[col * ld + t * ny + o] = v;
+                }
+            }
             // S(·, 0) is the step-response stack.
             for col in 0..nu {
                 for o in 0..ny {
-                    self.s_free[(t * ny + o, col)] = self.s[(t * ny + o, col)];
+                    self.s_free[(t * ny + o, col)] = s[col * ld + t * ny + o];
                 }
             }
         }
@@ -240,15 +255,22 @@ impl Condensed {
         // SᵀQyS on the block lower-triangular S (S(t, m) = 0 for t < m): per chunk of
         // moves [m0, m1) only the rows t ≥ m0 and the moves < m1 contribute to the
         // columns of the chunk (and above the diagonal); matrixmultiply products on Sᵀ.
-        if steps.s_t.shape() != (nz, np * ny) {
-            steps.s_t = DMatrix::zeros(nz, np * ny);
-            steps.qy_s = DMatrix::zeros(np * ny, nz);
+        let ld = np * ny;
+        if steps.qy_s.shape() != (ld, nz) {
+            steps.qy_s = DMatrix::zeros(ld, nz);
+            steps.s_t = DMatrix::zeros(nz, ld);
         }
-        for col in 0..nz {
-            for r in 0..np * ny {
-                let v = self.s[(r, col)];
-                steps.s_t[(col, r)] = v;
-                steps.qy_s[(r, col)] = self.qy[r] * v;
+        let (s, qy) = (self.s.as_slice(), self.qy.as_slice());
+        for (col, (q_col, s_col)) in steps
+            .qy_s
+            .as_mut_slice()
+            .chunks_exact_mut(ld)
+            .zip(s.chunks_exact(ld))
+            .enumerate()
+        {
+            for (r, ((q, s), w)) in q_col.iter_mut().zip(s_col).zip(qy).enumerate() {
+                *q = w * s;
+                steps.s_t[(col, r)] = *s;
             }
         }
         const CHUNK: usize = 4;
@@ -270,9 +292,11 @@ impl Condensed {
             }
         }
         // Tᵀ(M⊗Qu)T + I⊗QΔu, as in `Condensed::from_prediction`.
+        // Suffix sums of the multiplicities, summed in the order of `from_prediction`.
+        let suffix: Vec<f64> = (0..nc).map(|j| self.mult[j..].iter().sum()).collect();
         for l in 0..nc {
             for m in 0..nc {
-                let w: f64 = self.mult[l.max(m)..].iter().sum();
+                let w = suffix[l.max(m)];
                 for i in 0..nu {
                     self.h[(l * nu + i, m * nu + i)] += w * self.qu[i];
                 }
