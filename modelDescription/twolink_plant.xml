@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="twolink_plant" guid="{3e091546-c201-aaf9-9ccb-25ab09ebafed}" description="Nonlinear planar two-link robot arm (Euler-Lagrange, Table 1 of the paper), fixed-step RK4 under zero-order-hold joint torques" version="0.1.0" generationTool="twolink 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="twolink_plant" guid="{8b5c7d9f-289c-4d85-3649-5b4956f5676e}" description="Nonlinear planar two-link robot arm (Euler-Lagrange, Table 1 of the paper), fixed-step DOP853 (or RK4) under zero-order-hold joint torques" version="0.1.0" generationTool="twolink 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <ModelExchange modelIdentifier="twolink_plant" needsExecutionTool="false" completedIntegratorStepNotNeeded="true" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <CoSimulation modelIdentifier="twolink_plant" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
@@ -134,22 +134,26 @@
       <Real unit="rad/s" start="0.0"/>
     </ScalarVariable>
     <!-- index 24 -->
-    <ScalarVariable name="max_substep" valueReference="25" description="Largest internal RK4 step (Co-Simulation); each communication step is split into equal substeps" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="s" min="1e-7" max="1.0" start="0.00025"/>
+    <ScalarVariable name="max_substep" valueReference="25" description="Largest internal integration step (Co-Simulation); each communication step is split into equal substeps. 0: the method&apos;s default (DOP853 0.01 s, RK4 2.5e-4 s)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="s" min="0.0" max="1.0" start="0.0"/>
     </ScalarVariable>
     <!-- index 25 -->
+    <ScalarVariable name="integrator" valueReference="26" description="Co-Simulation integration method: 1 = DOP853 (8th order, fixed step), 0 = classical RK4" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="0" max="1" start="1"/>
+    </ScalarVariable>
+    <!-- index 26 -->
     <ScalarVariable name="der(q1)" valueReference="30" description="Time derivative of q1 (= dq1)" causality="local" variability="continuous" initial="calculated">
       <Real unit="rad/s" derivative="3"/>
     </ScalarVariable>
-    <!-- index 26 -->
+    <!-- index 27 -->
     <ScalarVariable name="der(q2)" valueReference="31" description="Time derivative of q2 (= dq2)" causality="local" variability="continuous" initial="calculated">
       <Real unit="rad/s" derivative="4"/>
     </ScalarVariable>
-    <!-- index 27 -->
+    <!-- index 28 -->
     <ScalarVariable name="der(dq1)" valueReference="32" description="Joint 1 angular acceleration from the equations of motion" causality="local" variability="continuous" initial="calculated">
       <Real unit="rad/s2" derivative="5"/>
     </ScalarVariable>
-    <!-- index 28 -->
+    <!-- index 29 -->
     <ScalarVariable name="der(dq2)" valueReference="33" description="Joint 2 angular acceleration from the equations of motion" causality="local" variability="continuous" initial="calculated">
       <Real unit="rad/s2" derivative="6"/>
     </ScalarVariable>
@@ -164,10 +168,10 @@
       <Unknown index="8" dependencies=""/>
     </Outputs>
     <Derivatives>
-      <Unknown index="25"/>
       <Unknown index="26"/>
       <Unknown index="27"/>
       <Unknown index="28"/>
+      <Unknown index="29"/>
     </Derivatives>
     <InitialUnknowns>
       <Unknown index="3" dependencies="20"/>
@@ -176,10 +180,10 @@
       <Unknown index="6" dependencies="23"/>
       <Unknown index="7" dependencies="11 19 20 21"/>
       <Unknown index="8" dependencies="11 19 20 21"/>
-      <Unknown index="25" dependencies="22"/>
-      <Unknown index="26" dependencies="23"/>
-      <Unknown index="27" dependencies="1 2 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24"/>
-      <Unknown index="28" dependencies="1 2 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24"/>
+      <Unknown index="26" dependencies="22"/>
+      <Unknown index="27" dependencies="23"/>
+      <Unknown index="28" dependencies="1 2 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25"/>
+      <Unknown index="29" dependencies="1 2 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -1,5 +1,5 @@
 //! `twolink_plant`: the nonlinear two-link arm as an FMI 2.0 FMU for Co-Simulation (fixed-step
-//! RK4 inside) and Model Exchange (the importer integrates q1, q2, dq1, dq2), one binary.
+//! DOP853 or RK4 inside) and Model Exchange (the importer integrates q1, q2, dq1, dq2), one binary.
 //!
 //! A thin adapter: the physics is `twolink-arm`, the FMI machinery `twolink-fmi2`. This
 //! file holds the one declaration of the variables (table, value references and where
@@ -7,7 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 use twolink_arm::nalgebra::Vector2;
-use twolink_arm::{ArmError, ArmParams, ArmState, Integrator, DEFAULT_MAX_SUBSTEP};
+use twolink_arm::{ArmError, ArmParams, ArmState, Integrator, Method};
 use twolink_fmi2::{
     ContinuousModel, DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo,
     RestoredState,
@@ -17,6 +17,15 @@ const HALF_PI: f64 = std::f64::consts::FRAC_PI_2;
 /// Default joint damping (N·m·s/rad): the plant the packaged MPC model was identified on,
 /// so the two FMUs at their defaults are a matching pair.
 const DEFAULT_DAMPING: [f64; 2] = [200.0, 100.0];
+/// Smallest nonzero `max_substep` (s): below it one 0.01 s step would take more than
+/// 1e5 substeps, and the substep limit of `twolink-arm` would let a single step run
+/// for seconds. (The FMI range of `max_substep` has to admit 0, "the default".)
+const MIN_MAX_SUBSTEP: f64 = 1e-7;
+
+/// Values of the `integrator` parameter.
+const METHOD_RK4: i32 = 0;
+const METHOD_DOP853: i32 = 1;
+
 /// Default start of joint 2: 0.3 rad below the MPC's default set-point q* = (−π/2, π/2),
 /// so the default pair runs the paper's set-point task.
 const DEFAULT_Q2_0: f64 = HALF_PI - 0.3;
@@ -170,12 +179,18 @@ twolink_fmi2::fmi2_variables! {
     } field(initial[3]),
     MAX_SUBSTEP = 25 real("max_substep") {
         .parameter()
-        .start(DEFAULT_MAX_SUBSTEP)
+        .start(0.0)
         .unit("s")
-        .min(1e-7)
+        .min(0.0)
         .max(1.0)
-        .describe("Largest internal RK4 step (Co-Simulation); each communication step is split into equal substeps")
+        .describe("Largest internal integration step (Co-Simulation); each communication step is split into equal substeps. 0: the method's default (DOP853 0.01 s, RK4 2.5e-4 s)")
     } field(max_substep),
+    INTEGRATOR = 26 integer("integrator") {
+        .parameter()
+        .start_integer(METHOD_DOP853)
+        .range_integer(METHOD_RK4, METHOD_DOP853)
+        .describe("Co-Simulation integration method: 1 = DOP853 (8th order, fixed step), 0 = classical RK4")
+    } field(integrator),
     // The state derivatives (Model Exchange): the states are q1, q2, dq1, dq2.
     DER_Q1 = 30 real("der(q1)") {
         .local()
@@ -213,16 +228,16 @@ pub static INFO: ModelInfo = ModelInfo {
     model_identifier: "twolink_plant",
     model_name: "twolink_plant",
     description: "Nonlinear planar two-link robot arm (Euler-Lagrange, Table 1 of the paper), \
-                  fixed-step RK4 under zero-order-hold joint torques",
+                  fixed-step DOP853 (or RK4) under zero-order-hold joint torques",
     version: env!("CARGO_PKG_VERSION"),
     variables: VARIABLES,
     default_experiment: DefaultExperiment {
         start_time: 0.0,
         stop_time: 10.0,
         step_size: 0.01,
-        // For Model Exchange (the importer's integrator; Co-Simulation steps with RK4 and
-        // ignores it): at 1e-8 fmpy's CVode run stays within 2e-7 rad of the RK4 one over
-        // this experiment (at 1e-6: 4e-6 rad).
+        // For Model Exchange (the importer's integrator; Co-Simulation steps with its own
+        // and ignores it): at 1e-8 fmpy's CVode run stays within 2e-7 rad of the
+        // Co-Simulation one over this experiment (at 1e-6: 4e-6 rad).
         tolerance: 1e-8,
     },
 };
@@ -236,13 +251,36 @@ pub struct Plant {
     /// [q1, q2, dq1, dq2] now (from `initial` at fmi2ExitInitializationMode).
     state: [f64; 4],
     tau: [f64; 2],
+    /// 0: the method's default.
     max_substep: f64,
+    /// `METHOD_RK4` or `METHOD_DOP853` (the glue enforces the declared range).
+    integrator: i32,
     initialized: bool,
 }
 
 impl Plant {
     fn arm_state(&self) -> ArmState {
         ArmState::from_array(self.state)
+    }
+
+    /// The integrator the parameters `integrator` and `max_substep` select.
+    fn integrator(&self) -> Result<Integrator, FmuError> {
+        let method = match self.integrator {
+            METHOD_RK4 => Method::Rk4,
+            METHOD_DOP853 => Method::Dop853,
+            other => return Err(FmuError::error(format!("integrator = {other}: 0 or 1"))),
+        };
+        if self.max_substep == 0.0 {
+            return Ok(Integrator::with_method(method));
+        }
+        if self.max_substep < MIN_MAX_SUBSTEP {
+            return Err(FmuError::error(format!(
+                "max_substep = {} s: 0 (the method's default) or at least {MIN_MAX_SUBSTEP} s",
+                self.max_substep
+            )));
+        }
+        Integrator::new(method, self.max_substep)
+            .map_err(|e| FmuError::error(format!("max_substep: {e}")))
     }
 
     /// [q1, q2, dq1, dq2] as the outputs show it: before initialisation the start pose
@@ -284,7 +322,8 @@ impl Model for Plant {
             initial: [0.0; 4],
             state: [0.0; 4],
             tau: [0.0; 2],
-            max_substep: DEFAULT_MAX_SUBSTEP,
+            max_substep: 0.0,
+            integrator: METHOD_DOP853,
             initialized: false,
         })
     }
@@ -298,8 +337,7 @@ impl Model for Plant {
         self.params
             .validate()
             .map_err(|e| FmuError::error(format!("non-physical parameter: {e}")))?;
-        Integrator::new(self.max_substep)
-            .map_err(|e| FmuError::error(format!("max_substep: {e}")))?;
+        self.integrator()?;
         self.state = self.initial;
         self.initialized = true;
         log.debug(&format!(
@@ -310,9 +348,8 @@ impl Model for Plant {
     }
 
     fn do_step(&mut self, _time: f64, step: f64, _log: &Logger) -> Result<(), FmuError> {
-        let integrator = Integrator::new(self.max_substep)
-            .map_err(|e| FmuError::error(format!("max_substep: {e}")))?;
-        let next = integrator
+        let next = self
+            .integrator()?
             .advance(
                 &self.params,
                 &self.arm_state(),
@@ -349,6 +386,7 @@ impl Model for Plant {
             self.params
                 .validate()
                 .map_err(|e| format!("non-physical parameter: {e}"))?;
+            self.integrator().map_err(|e| e.to_string())?;
         }
         Ok(())
     }

@@ -10,7 +10,7 @@ mod host;
 
 use host::{take_messages, text, Instance, Rng, DISCARD, ERROR, OK};
 use twolink_arm::nalgebra::Vector2;
-use twolink_arm::{ArmParams, ArmState, Integrator, DEFAULT_MAX_SUBSTEP};
+use twolink_arm::{ArmParams, ArmState, Integrator, Method, RK4_MAX_SUBSTEP};
 use twolink_plant::vr::*;
 use twolink_plant::INFO;
 
@@ -110,16 +110,25 @@ fn crafted_states_with_a_valid_checksum_are_refused_field_by_field() {
             "`q1` = NaN must be a finite number",
         ),
         (
-            "max_substep = 0",
+            "max_substep = -1",
             host::reframe(
                 &bytes,
                 &host::replace_value(&payload, "max_substep", 9, &{
                     let mut v = vec![0xcb];
-                    v.extend_from_slice(&0.0f64.to_bits().to_be_bytes());
+                    v.extend_from_slice(&(-1.0f64).to_bits().to_be_bytes());
                     v
                 }),
             ),
-            "`max_substep` = 0 is outside its declared range",
+            "`max_substep` = -1 is outside its declared range",
+        ),
+        (
+            "integrator = 7",
+            // A positive fixint: one byte, the default 1 → 7.
+            host::reframe(
+                &bytes,
+                &host::replace_value(&payload, "integrator", 1, &[0x07]),
+            ),
+            "`integrator` = 7 is outside its declared range",
         ),
         (
             "trailing byte inside the frame",
@@ -223,7 +232,8 @@ fn stiff_damping_gives_the_physical_result_not_garbage() {
         b2: 100.0,
         ..ArmParams::default()
     };
-    let fine = Integrator::new(DEFAULT_MAX_SUBSTEP / 16.0).unwrap();
+    // Below the stiffness bound of either method.
+    let fine = Integrator::new(Method::Rk4, RK4_MAX_SUBSTEP / 16.0).unwrap();
     let mut reference = ArmState::from_array([start[0], start[1], start[2], start[3]]);
     let mut energy = p.total_energy(&reference.q, &reference.dq);
     for k in 0..1000 {

@@ -2,7 +2,7 @@
 //! (`benches/plant/rk4.c` integrates the same ODE with the same RK4 and the same run).
 //!
 //! Run: 10 s, 1000 communication steps of 0.01 s (40 RK4 substeps each, the plant
-//! FMU's default), torque τ = (150 sin 0.7t + 400, −60 cos 1.3t) held over each step,
+//! FMU's RK4 default), torque τ = (150 sin 0.7t + 400, −60 cos 1.3t) held over each step,
 //! from q = (−1.2, 0.4), q̇ = (0.8, −1.5), b = (10, 5). Prints the best wall time of
 //! `REPEATS` runs (default 20) in seconds and the final state, as JSON.
 //!
@@ -11,7 +11,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 use twolink_arm::nalgebra::Vector2;
-use twolink_arm::{ArmParams, ArmState, Integrator};
+use twolink_arm::{ArmParams, ArmState, Integrator, Method};
 
 fn run(p: &ArmParams, integrator: &Integrator) -> ArmState {
     let mut s = ArmState::new(Vector2::new(-1.2, 0.4), Vector2::new(0.8, -1.5));
@@ -35,7 +35,8 @@ fn main() {
         b2: 5.0,
         ..ArmParams::default()
     };
-    let integrator = Integrator::default();
+    // RK4 at its default substep: the method rk4.c implements.
+    let integrator = Integrator::with_method(Method::Rk4);
     let mut best = f64::INFINITY;
     let mut last = run(&p, &integrator);
     for _ in 0..repeats {

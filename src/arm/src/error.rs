@@ -47,7 +47,7 @@ pub enum ArmError {
         /// The rejected value in seconds.
         max_substep: f64,
     },
-    /// The step would need more substeps than [`crate::MAX_SUBSTEPS_PER_ADVANCE`].
+    /// The step would need more substeps than [`crate::Method::max_substeps_per_advance`].
     #[error(
         "step h = {h} s needs {substeps} substeps of at most {max_substep} s, more than the limit {limit}"
     )]
@@ -63,7 +63,7 @@ pub enum ArmError {
     },
     /// The dynamics are too stiff for this step: the substeps RK4 needs to stay stable
     /// ([`crate::Integrator`] chooses them from [`crate::ArmParams::stiffness`]) exceed
-    /// [`crate::MAX_SUBSTEPS_PER_ADVANCE`]. A smaller step, or less damping or more
+    /// [`crate::Method::max_substeps_per_advance`]. A smaller step, or less damping or more
     /// inertia, is needed.
     #[error(
         "step h = {h} s is too stiff: the dynamics' fastest rate is {stiffness:.3e} 1/s, so \

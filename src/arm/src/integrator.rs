@@ -2,9 +2,9 @@
 
 use nalgebra::Vector2;
 
-use crate::{ArmError, ArmParams};
+use crate::{dop853, ArmError, ArmParams};
 
-/// Default largest substep of [`Integrator`], in seconds.
+/// Default largest substep of [`Method::Rk4`], in seconds.
 ///
 /// Chosen from measurements of classical RK4 on this arm (Table 1 values), over 10 s
 /// on a 0.01 s communication grid:
@@ -21,22 +21,94 @@ use crate::{ArmError, ArmParams};
 /// The plant FMU must meet 1e-8 rad and 1e-9 relative drift; 2.5e-4 s keeps both
 /// about three orders of magnitude inside, so a harsher excitation than ours still
 /// passes, at a cost of 40 substeps (160 evaluations of q̈) per 0.01 s step.
-pub const DEFAULT_MAX_SUBSTEP: f64 = 2.5e-4;
+pub const RK4_MAX_SUBSTEP: f64 = 2.5e-4;
 
-/// Upper bound on the substeps one [`Integrator::advance`] call may take, so that an
-/// absurd step size is an error instead of a hang (1e7 default substeps are 2500 s of
-/// simulated time in one call, a few seconds of CPU time).
-pub const MAX_SUBSTEPS_PER_ADVANCE: u64 = 10_000_000;
+/// Default largest substep of [`Method::Dop853`], in seconds.
+///
+/// Measured over 10 s against RK4 at 2.5e-6 s (whose own error, ~1e-12 rad, is the floor
+/// of these numbers), on communication grids h = 0.001 / 0.01 / 0.05 / 0.1 s, with RK4's
+/// two substeps for comparison (`cargo run --release -p twolink-arm --example
+/// integrator_accuracy`; cost on a quiet 2-core x86_64):
+///
+/// | method, max substep | q̈ evaluations per 0.05 s | µs per 0.05 s | multisine max \|Δq\| (rad), h = 0.001 / 0.01 / 0.05 / 0.1 | free swing max \|Δq\| | free swing max \|ΔE\|/\|E0\| |
+/// | --- | --- | --- | --- | --- | --- |
+/// | RK4, 2.5e-4 | 800 | 88.8 | 1.5e-11 / 1.3e-11 / 1.1e-11 / 1.1e-11 | 1.9e-12 | 3.4e-12 |
+/// | RK4, 1e-3 | 200 | 15.0 | 3.4e-9 / 3.4e-9 / 3.4e-9 / 2.8e-9 | 1.3e-9 | 8.8e-10 |
+/// | DOP853, 5e-3 | 120 | 14.1 | 1.3e-12 / 3.4e-13 / 3.2e-12 / 1.1e-13 | 2.8e-12 | 3.7e-14 |
+/// | DOP853, 1e-2 | 60 | 7.0 | 1.3e-12 / 4.4e-13 / 3.2e-12 / 1.3e-13 | 5.2e-12 | 1.1e-11 |
+/// | DOP853, 1.25e-2 | 48 | 4.9 | 1.3e-12 / 4.4e-13 / 3.7e-12 / 1.6e-13 | 3.8e-11 | 6.9e-11 |
+/// | DOP853, 2.5e-2 | 24 | 2.2 | 1.3e-12 / 4.4e-13 / 3.7e-10 / 1.2e-10 | 3.4e-9 | 1.5e-9 |
+/// | DOP853, 5e-2 | 12 | 1.2 | 1.3e-12 / 4.4e-13 / 1.2e-9 / 1.2e-8 | 2.3e-8 | 7.1e-9 |
+///
+/// (Grids finer than the max substep take one substep per step, so their columns agree.)
+/// At 1e-2 s DOP853 is as accurate as RK4 at its default (≤ 5.2e-12 rad, three orders
+/// inside 1e-8 rad; energy drift 1.1e-11, two orders inside 1e-9) for 1/13 of the
+/// evaluations: 60 instead of 800 per 0.05 s step, 12.7× faster.
+pub const DOP853_MAX_SUBSTEP: f64 = 1e-2;
 
-/// Largest h·ρ of a substep, ρ = [`ArmParams::stiffness`]. Classical RK4 is stable for
-/// h·|λ| up to 2.785 on the negative real axis (damping) and 2.828 on the imaginary
+/// Largest h·ρ of an RK4 substep, ρ = [`ArmParams::stiffness`]. Classical RK4 is stable
+/// for h·|λ| up to 2.785 on the negative real axis (damping) and 2.828 on the imaginary
 /// axis (swinging); 2 keeps every eigenvalue of that size inside with a margin, since ρ
 /// is only an estimate along the step.
-pub const STABLE_STEP_RATIO: f64 = 2.0;
+pub const RK4_STABLE_STEP_RATIO: f64 = 2.0;
 
-/// Relative slack of the energy check of [`Integrator::advance`]: RK4's energy error
-/// on this arm is ~1e-12 of the energies involved per step at the default substep; an
-/// unstable integration gains energy exponentially, so 1e-6 separates the two.
+/// Largest h·ρ of a DOP853 substep (its stability region reaches 5.96 or more on every
+/// ray of the left half-plane; 4 keeps RK4's ~1.4× margin).
+pub const DOP853_STABLE_STEP_RATIO: f64 = dop853::STABLE_STEP_RATIO;
+
+/// The one-step method of an [`Integrator`]: both are explicit, fixed-step and
+/// deterministic; they differ in order and cost per substep.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// Classical fourth-order Runge–Kutta, 4 evaluations of q̈ per substep.
+    Rk4,
+    /// Dormand–Prince 8th order (DOP853's propagating solution) at a fixed step,
+    /// 12 evaluations of q̈ per substep: the default, for its larger substeps.
+    #[default]
+    Dop853,
+}
+
+impl Method {
+    /// Default largest substep in seconds ([`RK4_MAX_SUBSTEP`], [`DOP853_MAX_SUBSTEP`]).
+    pub fn default_max_substep(self) -> f64 {
+        match self {
+            Method::Rk4 => RK4_MAX_SUBSTEP,
+            Method::Dop853 => DOP853_MAX_SUBSTEP,
+        }
+    }
+
+    /// Largest h·ρ of a substep for stability.
+    pub fn stable_step_ratio(self) -> f64 {
+        match self {
+            Method::Rk4 => RK4_STABLE_STEP_RATIO,
+            Method::Dop853 => DOP853_STABLE_STEP_RATIO,
+        }
+    }
+
+    /// Most substeps one [`Integrator::advance`] may take:
+    /// [`MAX_EVALUATIONS_PER_ADVANCE`] / [`Method::evaluations_per_substep`].
+    pub fn max_substeps_per_advance(self) -> u64 {
+        MAX_EVALUATIONS_PER_ADVANCE / u64::from(self.evaluations_per_substep())
+    }
+
+    /// Evaluations of q̈ per substep.
+    pub fn evaluations_per_substep(self) -> u32 {
+        match self {
+            Method::Rk4 => 4,
+            Method::Dop853 => dop853::STAGES as u32,
+        }
+    }
+}
+
+/// Upper bound on the evaluations of q̈ one [`Integrator::advance`] call may make, so
+/// that an absurd step size is an error instead of a hang: 4e7 evaluations, a few
+/// seconds of CPU time (1e7 RK4 substeps, 2500 s of simulated time at its default
+/// substep; 3.3e6 DOP853 substeps, 33,000 s at its default).
+pub const MAX_EVALUATIONS_PER_ADVANCE: u64 = 40_000_000;
+
+/// Relative slack of the energy check of [`Integrator::advance`]: the energy error of
+/// either method on this arm is ~1e-12 of the energies involved per step at its default
+/// substep; an unstable integration gains energy exponentially, so 1e-6 separates the two.
 pub const ENERGY_CHECK_TOLERANCE: f64 = 1e-6;
 
 /// Joint positions (rad) and velocities (rad/s).
@@ -98,46 +170,64 @@ fn first_non_finite(s: &ArmState) -> Option<(&'static str, f64)> {
         .map(|(n, v)| (*n, v))
 }
 
-/// Classical fourth-order Runge–Kutta with equal substeps inside each communication
-/// step and the torque held constant over the step (zero-order hold).
+/// A fixed-step one-step [`Method`] (DOP853 by default, or classical RK4) with equal
+/// substeps inside each communication step and the torque held constant over the step
+/// (zero-order hold).
 ///
-/// A step of length h is split into n = max(⌈h / max_substep⌉, ⌈h·ρ / 2⌉) equal
-/// substeps, ρ the stiffness estimate of [`ArmParams::stiffness`] at the step's start:
-/// the second term keeps RK4 inside its stability region when the damping is stiff
-/// (b1 = 1e6 N·m·s/rad needs substeps of 1.4e-4 s, below the default 2.5e-4 s) and is
-/// inactive for the default arm (ρ ≈ 30 1/s at rest). After the step the energy is
-/// checked: with constant torques it can rise by at most τ·Δq, and a step that gains
-/// more is refused as [`ArmError::Unstable`] rather than returned. (For the accuracy
-/// term, a ratio
-/// within 1e-9 of an integer is taken as that integer, so a step that is a multiple of
-/// the substep in decimal but not quite in binary does not get one extra substep). Because n depends only on h, and the arithmetic is a fixed sequence of
-/// IEEE operations, the result is bit-for-bit reproducible for given inputs — a
-/// property the FMU's get/set-state round trip relies on. No step-size control means
-/// no hidden history: the outcome of a step depends only on (params, state, τ, h).
+/// A step of length h is split into n = max(⌈h / max_substep⌉, ⌈h·ρ / r⌉) equal
+/// substeps, ρ the stiffness estimate of [`ArmParams::stiffness`] at the step's start and
+/// r the method's [`Method::stable_step_ratio`]: the second term keeps the method inside
+/// its stability region when the damping is stiff (b1 = 1e6 N·m·s/rad needs RK4 substeps
+/// of 1.4e-4 s, below its default 2.5e-4 s) and is inactive for the default arm (ρ ≈ 30
+/// 1/s at rest). After the step the energy is checked: with constant torques it can rise
+/// by at most τ·Δq, and a step that gains more is refused as [`ArmError::Unstable`]
+/// rather than returned. (For the accuracy term, a ratio within 1e-9 of an integer is
+/// taken as that integer, so a step that is a multiple of the substep in decimal but not
+/// quite in binary does not get one extra substep.) Because n depends only on h, and the
+/// arithmetic is a fixed sequence of IEEE operations, the result is bit-for-bit
+/// reproducible for given inputs — a property the FMU's get/set-state round trip relies
+/// on. No step-size control means no hidden history: the outcome of a step depends only
+/// on (method, max_substep, params, state, τ, h).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Integrator {
+    method: Method,
     max_substep: f64,
 }
 
 impl Default for Integrator {
+    /// The default method at its default substep.
     fn default() -> Self {
-        Self {
-            max_substep: DEFAULT_MAX_SUBSTEP,
-        }
+        Self::with_method(Method::default())
     }
 }
 
 impl Integrator {
-    /// Integrator with a custom largest substep in seconds.
+    /// `method` at its [`Method::default_max_substep`].
+    pub fn with_method(method: Method) -> Self {
+        Self {
+            method,
+            max_substep: method.default_max_substep(),
+        }
+    }
+
+    /// `method` with a custom largest substep in seconds.
     ///
     /// # Errors
     /// [`ArmError::InvalidMaxSubstep`] unless `max_substep` is finite and > 0.
-    pub fn new(max_substep: f64) -> Result<Self, ArmError> {
+    pub fn new(method: Method, max_substep: f64) -> Result<Self, ArmError> {
         if max_substep.is_finite() && max_substep > 0.0 {
-            Ok(Self { max_substep })
+            Ok(Self {
+                method,
+                max_substep,
+            })
         } else {
             Err(ArmError::InvalidMaxSubstep { max_substep })
         }
+    }
+
+    /// The one-step method.
+    pub fn method(&self) -> Method {
+        self.method
     }
 
     /// The largest substep in seconds.
@@ -155,13 +245,13 @@ impl Integrator {
     ) -> Result<u64, ArmError> {
         let accurate = self.substeps(h)?;
         let stiffness = params.stiffness(dq);
-        let stable = (h * stiffness / STABLE_STEP_RATIO).ceil();
-        if stable.is_nan() || stable > MAX_SUBSTEPS_PER_ADVANCE as f64 {
+        let stable = (h * stiffness / self.method.stable_step_ratio()).ceil();
+        if stable.is_nan() || stable > self.method.max_substeps_per_advance() as f64 {
             return Err(ArmError::TooStiff {
                 h,
                 stiffness,
                 substeps: stable,
-                limit: MAX_SUBSTEPS_PER_ADVANCE,
+                limit: self.method.max_substeps_per_advance(),
             });
         }
         // stable ≤ 1e7 is an exact integer in f64.
@@ -179,12 +269,12 @@ impl Integrator {
             ratio.ceil()
         };
         let n = n.max(1.0);
-        if n > MAX_SUBSTEPS_PER_ADVANCE as f64 {
+        if n > self.method.max_substeps_per_advance() as f64 {
             return Err(ArmError::TooManySubsteps {
                 h,
                 max_substep: self.max_substep,
                 substeps: n,
-                limit: MAX_SUBSTEPS_PER_ADVANCE,
+                limit: self.method.max_substeps_per_advance(),
             });
         }
         // n ≤ 1e7 is an exact integer in f64.
@@ -194,7 +284,7 @@ impl Integrator {
     /// Advances `state` by `h` seconds under the constant torque `tau` (N·m).
     ///
     /// All inputs are validated on every call (a dozen comparisons, negligible next to
-    /// the 4·n evaluations of the dynamics), so an error never leaves a half-updated
+    /// the 4·n or 12·n evaluations of the dynamics), so an error never leaves a half-updated
     /// state: on `Err` the caller simply keeps its previous state.
     ///
     /// # Errors
@@ -202,7 +292,7 @@ impl Integrator {
     /// - [`ArmError::NonFiniteTorque`] naming the joint of a NaN/∞ torque,
     /// - [`ArmError::NonFiniteState`] for a NaN/∞ input state,
     /// - [`ArmError::InvalidStepSize`] unless h is finite and > 0,
-    /// - [`ArmError::TooManySubsteps`] if h needs more than [`MAX_SUBSTEPS_PER_ADVANCE`],
+    /// - [`ArmError::TooManySubsteps`] if h needs more than [`Method::max_substeps_per_advance`],
     /// - [`ArmError::Diverged`] if the result is not finite (e.g. τ = 1e300).
     ///
     /// ```
@@ -237,8 +327,10 @@ impl Integrator {
         let n = self.stable_substeps(params, &state.dq, h)?;
         let dt = h / n as f64;
         let mut s = *state;
-        for _ in 0..n {
-            s = rk4_step(params, &s, &tau, dt);
+        // The match outside the loop keeps each loop a plain sequence of its method's steps.
+        match self.method {
+            Method::Rk4 => (0..n).for_each(|_| s = rk4_step(params, &s, &tau, dt)),
+            Method::Dop853 => (0..n).for_each(|_| s = dop853::step(params, &s, &tau, dt)),
         }
         if let Some((name, value)) = first_non_finite(&s) {
             return Err(ArmError::Diverged { name, value, h });
@@ -309,16 +401,29 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
+    /// Both methods at their default substeps: the properties every method must have.
+    const METHODS: [Method; 2] = [Method::Rk4, Method::Dop853];
+
+    fn rk4() -> Integrator {
+        Integrator::with_method(Method::Rk4)
+    }
+
     #[test]
     fn substep_count_rounds_near_integers() {
-        let i = Integrator::default();
+        let i = rk4();
         assert_eq!(i.substeps(0.01).unwrap(), 40);
         assert_eq!(i.substeps(0.05).unwrap(), 200);
         assert_eq!(i.substeps(1e-4).unwrap(), 1);
         assert_eq!(i.substeps(0.0101).unwrap(), 41);
         assert_eq!(i.substeps(1.0).unwrap(), 4000);
         // 0.0015 / 3e-4 = 5.000000000000001 in binary: 5 substeps, not 6.
-        assert_eq!(Integrator::new(3e-4).unwrap().substeps(0.0015).unwrap(), 5);
+        let odd = Integrator::new(Method::Rk4, 3e-4).unwrap();
+        assert_eq!(odd.substeps(0.0015).unwrap(), 5);
+        let dop = Integrator::default();
+        assert_eq!(dop.method(), Method::Dop853);
+        assert_eq!(dop.substeps(0.05).unwrap(), 5);
+        assert_eq!(dop.substeps(0.001).unwrap(), 1);
+        assert_eq!(dop.substeps(0.1).unwrap(), 10);
         assert!(matches!(
             i.substeps(1e5),
             Err(ArmError::TooManySubsteps { .. })
@@ -328,7 +433,12 @@ mod tests {
     #[test]
     fn gravity_compensation_holds_the_arm_still() {
         let p = ArmParams::default();
-        let i = Integrator::default();
+        for i in METHODS.map(Integrator::with_method) {
+            gravity_compensation_holds(&p, &i);
+        }
+    }
+
+    fn gravity_compensation_holds(p: &ArmParams, i: &Integrator) {
         // A stable pose for 10 s, and the paper's (unstable) linearisation point and
         // MPC set-point for 1 s: any spurious acceleration would show.
         for (q0, t_end) in [
@@ -340,7 +450,7 @@ mod tests {
             let tau = p.holding_torque(&q0);
             let steps = (t_end / 0.01f64).round() as usize;
             for _ in 0..steps {
-                s = i.advance(&p, &s, tau, 0.01).unwrap();
+                s = i.advance(p, &s, tau, 0.01).unwrap();
             }
             assert!((s.q - q0).abs().max() < 1e-12, "{q0}: drift {}", s.q - q0);
             assert!(s.dq.abs().max() < 1e-12);
@@ -352,31 +462,32 @@ mod tests {
         // Released from rest at q = (−π/4, π/3): E0 = P0 ≈ −909 J, the hanging minimum
         // is −2894 J, so ~2000 J swing between kinetic and potential energy.
         let p = ArmParams::default();
-        let i = Integrator::default();
-        let mut s = ArmState::at_rest(v(-PI / 4.0, PI / 3.0));
-        let e0 = p.total_energy(&s.q, &s.dq);
-        let e_min = p.potential_energy(&v(-FRAC_PI_2, 0.0));
-        let mut worst: f64 = 0.0;
-        let mut k_max: f64 = 0.0;
-        for _ in 0..1000 {
-            s = i.advance(&p, &s, Vector2::zeros(), 0.01).unwrap();
-            worst = worst.max((p.total_energy(&s.q, &s.dq) - e0).abs());
-            k_max = k_max.max(p.kinetic_energy(&s.q, &s.dq));
+        for i in METHODS.map(Integrator::with_method) {
+            let mut s = ArmState::at_rest(v(-PI / 4.0, PI / 3.0));
+            let e0 = p.total_energy(&s.q, &s.dq);
+            let e_min = p.potential_energy(&v(-FRAC_PI_2, 0.0));
+            let mut worst: f64 = 0.0;
+            let mut k_max: f64 = 0.0;
+            for _ in 0..1000 {
+                s = i.advance(&p, &s, Vector2::zeros(), 0.01).unwrap();
+                worst = worst.max((p.total_energy(&s.q, &s.dq) - e0).abs());
+                k_max = k_max.max(p.kinetic_energy(&s.q, &s.dq));
+            }
+            assert!(
+                k_max > 1000.0,
+                "the pose must exchange energy: K_max = {k_max}"
+            );
+            assert!(
+                worst / e0.abs() < 1e-9,
+                "relative drift {}",
+                worst / e0.abs()
+            );
+            assert!(
+                worst / (e0 - e_min) < 1e-9,
+                "drift vs. free energy {}",
+                worst / (e0 - e_min)
+            );
         }
-        assert!(
-            k_max > 1000.0,
-            "the pose must exchange energy: K_max = {k_max}"
-        );
-        assert!(
-            worst / e0.abs() < 1e-9,
-            "relative drift {}",
-            worst / e0.abs()
-        );
-        assert!(
-            worst / (e0 - e_min) < 1e-9,
-            "drift vs. free energy {}",
-            worst / (e0 - e_min)
-        );
     }
 
     #[test]
@@ -388,52 +499,53 @@ mod tests {
             b2: 10.0,
             ..ArmParams::default()
         };
-        let i = Integrator::default();
-        let h = 1e-3;
-        let n = 4000;
-        let mut s = ArmState::at_rest(v(0.2, 0.5));
-        let e0 = p.total_energy(&s.q, &s.dq);
-        let mut e_prev = e0;
-        let power = |s: &ArmState| p.b1 * s.dq[0] * s.dq[0] + p.b2 * s.dq[1] * s.dq[1];
-        let mut samples = vec![power(&s)];
-        for _ in 0..n {
-            s = i.advance(&p, &s, Vector2::zeros(), h).unwrap();
-            let e = p.total_energy(&s.q, &s.dq);
-            assert!(e <= e_prev, "energy rose from {e_prev} to {e}");
-            e_prev = e;
-            samples.push(power(&s));
+        for i in METHODS.map(Integrator::with_method) {
+            let h = 1e-3;
+            let n = 4000;
+            let mut s = ArmState::at_rest(v(0.2, 0.5));
+            let e0 = p.total_energy(&s.q, &s.dq);
+            let mut e_prev = e0;
+            let power = |s: &ArmState| p.b1 * s.dq[0] * s.dq[0] + p.b2 * s.dq[1] * s.dq[1];
+            let mut samples = vec![power(&s)];
+            for _ in 0..n {
+                s = i.advance(&p, &s, Vector2::zeros(), h).unwrap();
+                let e = p.total_energy(&s.q, &s.dq);
+                assert!(e <= e_prev, "energy rose from {e_prev} to {e}");
+                e_prev = e;
+                samples.push(power(&s));
+            }
+            let simpson: f64 = (0..n / 2)
+                .map(|k| samples[2 * k] + 4.0 * samples[2 * k + 1] + samples[2 * k + 2])
+                .sum::<f64>()
+                * h
+                / 3.0;
+            let lost = e0 - e_prev;
+            assert!(lost > 500.0, "lost only {lost} J");
+            assert!(
+                (lost - simpson).abs() < 1e-6 * lost,
+                "lost {lost} vs dissipated {simpson}"
+            );
         }
-        let simpson: f64 = (0..n / 2)
-            .map(|k| samples[2 * k] + 4.0 * samples[2 * k + 1] + samples[2 * k + 2])
-            .sum::<f64>()
-            * h
-            / 3.0;
-        let lost = e0 - e_prev;
-        assert!(lost > 500.0, "lost only {lost} J");
-        assert!(
-            (lost - simpson).abs() < 1e-6 * lost,
-            "lost {lost} vs dissipated {simpson}"
-        );
     }
 
     #[test]
     fn multisine_run_matches_a_four_times_finer_integration() {
-        // Self-check of the accuracy claim behind DEFAULT_MAX_SUBSTEP: RK4 at h/4 has
+        // Self-check of the accuracy claim behind RK4_MAX_SUBSTEP: RK4 at h/4 has
         // 256 times less error, so default − fine estimates the default's error; the
         // halving ratio confirms we are in the asymptotic O(h⁴) regime where this holds.
         let p = ArmParams::default();
         let t_end = 10.0;
         let ts = 0.01;
-        let coarse = run_zoh(&Integrator::default(), &p, ts, t_end, multisine_torque);
+        let coarse = run_zoh(&rk4(), &p, ts, t_end, multisine_torque);
         let half = run_zoh(
-            &Integrator::new(DEFAULT_MAX_SUBSTEP / 2.0).unwrap(),
+            &Integrator::new(Method::Rk4, RK4_MAX_SUBSTEP / 2.0).unwrap(),
             &p,
             ts,
             t_end,
             multisine_torque,
         );
         let fine = run_zoh(
-            &Integrator::new(DEFAULT_MAX_SUBSTEP / 4.0).unwrap(),
+            &Integrator::new(Method::Rk4, RK4_MAX_SUBSTEP / 4.0).unwrap(),
             &p,
             ts,
             t_end,
@@ -458,6 +570,34 @@ mod tests {
     }
 
     #[test]
+    fn dop853_matches_a_fine_rk4_on_every_communication_grid() {
+        // The accuracy claim behind DOP853_MAX_SUBSTEP (measured ≤ 3.2e-12 rad, the
+        // reference's own rounding): on grids from 0.001 s to 0.1 s the default DOP853
+        // stays within 1e-10 rad of RK4 at 1/10 of its default substep (error ~1e-15 by
+        // RK4's h⁴ scaling) and within 1e-10 relative energy drift on the free swing.
+        let p = ArmParams::default();
+        let dop = Integrator::default();
+        let fine = Integrator::new(Method::Rk4, RK4_MAX_SUBSTEP / 10.0).unwrap();
+        for ts in [0.001, 0.01, 0.05, 0.1] {
+            let t_end = 10.0;
+            let coarse = run_zoh(&dop, &p, ts, t_end, multisine_torque);
+            let reference = run_zoh(&fine, &p, ts, t_end, multisine_torque);
+            let err = max_dq(&coarse, &reference);
+            assert!(err < 1e-10, "h = {ts}: error {err} rad");
+        }
+        // Free swing at the coarsest grid: the most substeps' worth of error per step.
+        let s0 = ArmState::at_rest(v(-PI / 4.0, PI / 3.0));
+        let e0 = p.total_energy(&s0.q, &s0.dq);
+        let mut s = s0;
+        let mut worst: f64 = 0.0;
+        for _ in 0..100 {
+            s = dop.advance(&p, &s, Vector2::zeros(), 0.1).unwrap();
+            worst = worst.max((p.total_energy(&s.q, &s.dq) - e0).abs() / e0.abs());
+        }
+        assert!(worst < 1e-10, "relative drift {worst}");
+    }
+
+    #[test]
     fn any_communication_step_gives_the_same_trajectory() {
         // Constant torque, so every grid holds the same input; the trajectories at
         // t = 1 s must agree to integration accuracy whatever the step.
@@ -465,26 +605,27 @@ mod tests {
             b1: 5.0,
             ..ArmParams::default()
         };
-        let i = Integrator::default();
-        let tau = v(300.0, -150.0);
-        let s0 = ArmState::at_rest(v(-1.2, 0.4));
-        let end = |h: f64, n: usize| {
-            let mut s = s0;
-            for _ in 0..n {
-                s = i.advance(&p, &s, tau, h).unwrap();
+        for i in METHODS.map(Integrator::with_method) {
+            let tau = v(300.0, -150.0);
+            let s0 = ArmState::at_rest(v(-1.2, 0.4));
+            let end = |h: f64, n: usize| {
+                let mut s = s0;
+                for _ in 0..n {
+                    s = i.advance(&p, &s, tau, h).unwrap();
+                }
+                s
+            };
+            let reference = end(1e-4, 10_000);
+            for (h, n) in [(1e-3, 1000), (0.0125, 80), (0.1, 10), (0.25, 4), (1.0, 1)] {
+                let s = end(h, n);
+                let d = (s.q - reference.q)
+                    .abs()
+                    .max()
+                    .max((s.dq - reference.dq).abs().max());
+                assert!(d < 1e-10, "h = {h}: |Δx| = {d}");
             }
-            s
-        };
-        let reference = end(1e-4, 10_000);
-        for (h, n) in [(1e-3, 1000), (0.0125, 80), (0.1, 10), (0.25, 4), (1.0, 1)] {
-            let s = end(h, n);
-            let d = (s.q - reference.q)
-                .abs()
-                .max()
-                .max((s.dq - reference.dq).abs().max());
-            assert!(d < 1e-10, "h = {h}: |Δx| = {d}");
+            assert!((reference.q - s0.q).abs().max() > 0.1);
         }
-        assert!((reference.q - s0.q).abs().max() > 0.1);
     }
 
     #[test]
@@ -514,25 +655,26 @@ mod tests {
             }
             s
         };
-        let coarse = run(&Integrator::default());
-        let fine = run(&Integrator::new(DEFAULT_MAX_SUBSTEP / 16.0).unwrap());
-        assert!(
-            (coarse.q - fine.q).abs().max() < 1e-9,
-            "{coarse:?} vs {fine:?}"
-        );
-        assert!(
-            (coarse.q[0] + FRAC_PI_2).abs() < 1e-3,
-            "q1 = {}",
-            coarse.q[0]
-        );
-        assert!(coarse.q[1] < 0.5, "link 2 fell: q2 = {}", coarse.q[1]);
-        // The bound is what forced the smaller substeps.
-        let rho = p.stiffness(&Vector2::zeros());
-        assert!(
-            DEFAULT_MAX_SUBSTEP * rho > 2.785,
-            "h·ρ = {}",
-            DEFAULT_MAX_SUBSTEP * rho
-        );
+        // RK4 16 times finer than its default: below the stiffness bound of either.
+        let fine = run(&Integrator::new(Method::Rk4, RK4_MAX_SUBSTEP / 16.0).unwrap());
+        // Each method's real-axis stability limit of h·|λ|.
+        for (method, limit) in [(Method::Rk4, 2.785), (Method::Dop853, 6.39)] {
+            let coarse = run(&Integrator::with_method(method));
+            assert!(
+                (coarse.q - fine.q).abs().max() < 1e-9,
+                "{method:?}: {coarse:?} vs {fine:?}"
+            );
+            assert!(
+                (coarse.q[0] + FRAC_PI_2).abs() < 1e-3,
+                "q1 = {}",
+                coarse.q[0]
+            );
+            assert!(coarse.q[1] < 0.5, "link 2 fell: q2 = {}", coarse.q[1]);
+            // The bound is what forced the smaller substeps.
+            let rho = p.stiffness(&Vector2::zeros());
+            let h = method.default_max_substep();
+            assert!(h * rho > limit, "{method:?}: h·ρ = {}", h * rho);
+        }
     }
 
     #[test]
@@ -590,15 +732,16 @@ mod tests {
     #[test]
     fn advance_is_deterministic() {
         let p = ArmParams::default();
-        let i = Integrator::default();
-        let a = run_zoh(&i, &p, 0.0137, 3.0, multisine_torque);
-        let b = run_zoh(&i, &p, 0.0137, 3.0, multisine_torque);
-        let bits = |s: &[ArmState]| {
-            s.iter()
-                .flat_map(|x| x.to_array().map(f64::to_bits))
-                .collect::<Vec<_>>()
-        };
-        assert_eq!(bits(&a), bits(&b));
+        for i in METHODS.map(Integrator::with_method) {
+            let a = run_zoh(&i, &p, 0.0137, 3.0, multisine_torque);
+            let b = run_zoh(&i, &p, 0.0137, 3.0, multisine_torque);
+            let bits = |s: &[ArmState]| {
+                s.iter()
+                    .flat_map(|x| x.to_array().map(f64::to_bits))
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(bits(&a), bits(&b));
+        }
     }
 
     #[test]
@@ -646,7 +789,7 @@ mod tests {
         ));
         for m in [0.0, -1e-3, f64::NAN] {
             assert!(matches!(
-                Integrator::new(m),
+                Integrator::new(Method::Dop853, m),
                 Err(ArmError::InvalidMaxSubstep { .. })
             ));
         }

@@ -1,7 +1,7 @@
 //! Physics of the planar two-link robot arm of the paper (Table 1), with the corrected
 //! Euler–Lagrange dynamics of `docs/paper.md`: mass matrix, Coriolis and gravity terms,
 //! energies, forward/inverse kinematics, linearisation at a static point, and a
-//! deterministic fixed-step RK4 integrator under zero-order-hold torques.
+//! deterministic fixed-step integrator (DOP853 or RK4) under zero-order-hold torques.
 //!
 //! No FMI knowledge lives here: the plant FMU wraps [`ArmParams`], [`ArmState`] and
 //! [`Integrator::advance`].
@@ -22,6 +22,7 @@
 //! # Ok::<(), twolink_arm::ArmError>(())
 //! ```
 
+mod dop853;
 mod dynamics;
 mod error;
 mod integrator;
@@ -31,8 +32,8 @@ pub mod reference_run;
 
 pub use error::ArmError;
 pub use integrator::{
-    ArmState, Integrator, DEFAULT_MAX_SUBSTEP, ENERGY_CHECK_TOLERANCE, MAX_SUBSTEPS_PER_ADVANCE,
-    STABLE_STEP_RATIO,
+    ArmState, Integrator, Method, DOP853_MAX_SUBSTEP, DOP853_STABLE_STEP_RATIO,
+    ENERGY_CHECK_TOLERANCE, MAX_EVALUATIONS_PER_ADVANCE, RK4_MAX_SUBSTEP, RK4_STABLE_STEP_RATIO,
 };
 pub use kinematics::Elbow;
 pub use params::ArmParams;

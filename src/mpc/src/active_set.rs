@@ -74,6 +74,9 @@ pub struct DualActiveSetQp {
     m: usize,
     /// Normalised rows `nᵢ = −aᵢ/‖aᵢ‖`, row-major (row `i` at `i·n`).
     normals: Vec<f64>,
+    /// The same, column-major (component `k` of every row at `k·m`): the layout in which
+    /// all `m` slacks are `n` vectorisable passes over contiguous memory.
+    normals_by_column: Vec<f64>,
     /// `1/‖aᵢ‖`, 0 for a zero row (a constant constraint `0 ≤ bᵢ`).
     inv_norm: Vec<f64>,
     /// `L⁻ᵀ` (`P = L Lᵀ`): the `J` of the empty working set.
@@ -91,6 +94,13 @@ pub struct DualActiveSetQp {
     step: Vec<f64>,
     dual_step: Vec<f64>,
     jt_q: Vec<f64>,
+    /// `nᵢᵀz` of every row (scratch of [`DualActiveSetQp::most_violated`]).
+    row_values: Vec<f64>,
+    /// `J`, `R`, `z` and the multipliers are what [`DualActiveSetQp::canonicalise`] would
+    /// rebuild for the current working set (true after it and for the empty set; false
+    /// after any row is added or dropped): a solve that ends with zero iterations then
+    /// skips the rebuild, since it would reproduce the same bits.
+    canonical: bool,
     max_iter: u32,
 }
 
@@ -145,10 +155,17 @@ impl DualActiveSetQp {
                 }
             }
         }
+        let mut normals_by_column = vec![0.0; m * n];
+        for i in 0..m {
+            for k in 0..n {
+                normals_by_column[k * m + i] = normals[i * n + k];
+            }
+        }
         Some(DualActiveSetQp {
             n,
             m,
             normals,
+            normals_by_column,
             inv_norm,
             j: l_inv_t.clone(),
             l_inv_t,
@@ -162,6 +179,8 @@ impl DualActiveSetQp {
             step: vec![0.0; n],
             dual_step: vec![0.0; n],
             jt_q: vec![0.0; n],
+            row_values: vec![0.0; m],
+            canonical: true,
             max_iter,
         })
     }
@@ -185,6 +204,7 @@ impl DualActiveSetQp {
         self.working.clear();
         self.multipliers.clear();
         self.j.copy_from(&self.l_inv_t);
+        self.canonical = true;
     }
 
     /// Solve for `q` (length `n`) and `b` (length `m`); returns the status and the number
@@ -227,7 +247,7 @@ impl DualActiveSetQp {
             }
         }
         let status = self.dual_iterations();
-        if status.0 == ActiveSetStatus::Solved {
+        if status.0 == ActiveSetStatus::Solved && !self.canonical {
             self.canonicalise(q);
         }
         if status.0 == ActiveSetStatus::Solved && self.z.iter().any(|v| !v.is_finite()) {
@@ -259,6 +279,7 @@ impl DualActiveSetQp {
             }
         }
         self.equality_point(q);
+        self.canonical = true;
     }
 
     /// `d = Jᵀ n_row`.
@@ -297,6 +318,7 @@ impl DualActiveSetQp {
         self.working.push(row);
         self.in_working[row] = true;
         self.multipliers.push(u);
+        self.canonical = false;
     }
 
     /// Drop the working-set row at position `pos`, re-triangularising `R`.
@@ -321,6 +343,7 @@ impl DualActiveSetQp {
         let row = self.working.remove(pos);
         self.in_working[row] = false;
         self.multipliers.remove(pos);
+        self.canonical = false;
     }
 
     /// Minimiser with the working-set rows as equalities, and its multipliers.
@@ -371,13 +394,27 @@ impl DualActiveSetQp {
     }
 
     /// Most violated row outside the working set (by distance), if any beyond tolerance.
-    fn most_violated(&self) -> Option<(usize, f64)> {
+    /// All `nᵢᵀz` are accumulated column by column, in the same order of additions as
+    /// [`DualActiveSetQp::slack`] (component 0 first), so each slack has the same bits,
+    /// but the inner loop runs over contiguous rows and vectorises.
+    fn most_violated(&mut self) -> Option<(usize, f64)> {
+        let m = self.m;
+        if m == 0 {
+            return None;
+        }
+        // −0.0: the start value of `f64`'s `Sum`, which `slack` uses.
+        self.row_values.iter_mut().for_each(|v| *v = -0.0);
+        for (column, &zk) in self.normals_by_column.chunks_exact(m).zip(&self.z) {
+            for (v, nk) in self.row_values.iter_mut().zip(column) {
+                *v += nk * zk;
+            }
+        }
         let mut worst: Option<(usize, f64)> = None;
-        for i in 0..self.m {
+        for i in 0..m {
             if self.in_working[i] || self.inv_norm[i] == 0.0 {
                 continue;
             }
-            let s = self.slack(i);
+            let s = self.row_values[i] - self.e[i];
             if s < -FEASIBILITY_TOLERANCE * self.e[i].abs().max(1.0)
                 && worst.is_none_or(|(_, w)| s < w)
             {
