@@ -35,8 +35,11 @@ T = np.linspace(0.0, 10.0, 1001)
 TAU = np.array([ref.multisine_torque(P, t) for t in T])
 
 
-def fmu_run():
+def fmu_run(integrator=None):
+    """The FMU under fmpy; `integrator` = 0 selects its RK4 (default: DOP853)."""
     s = Slave(FMU)
+    if integrator is not None:
+        s.raw.setInteger([s.vr["integrator"]], [integrator])
     # The reference run starts hanging with P's damping; the FMU's defaults differ.
     h = ref.HANGING
     s.initialize(b1=P.b1, b2=P.b2, q1_0=h[0], q2_0=h[1], dq1_0=h[2], dq2_0=h[3])
@@ -93,7 +96,7 @@ def rk4_rows():
                 best[name] = min(best[name], r["best_seconds"])
                 state[name] = np.array(r["final_state"])
     gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
-    out.append(("Rust `Integrator::advance` (twolink-arm, the plant FMU's integrator)",
+    out.append(("Rust `Integrator::advance` with `Method::Rk4` (twolink-arm, the plant FMU at integrator = 0)",
                 best["Rust"], state["Rust"]))
     out.append((f"plain C RK4, same ODE (`benches/plant/rk4.c`, {gcc}, -O2)", best["C"], state["C"]))
     return out
@@ -102,7 +105,8 @@ def rk4_rows():
 def main():
     reference = ref.simulate_zoh(P, ref.HANGING, T, TAU)
     rows = [
-        ("plant FMU under fmpy (RK4, 40 substeps per step)", lambda: fmu_run(), 5),
+        ("plant FMU under fmpy (default DOP853, 1 substep of 0.01 s per step)", lambda: fmu_run(), 5),
+        ("plant FMU under fmpy (integrator = 0: RK4, 40 substeps per step)", lambda: fmu_run(0), 5),
         ("scipy solve_ivp RK45, rtol 1e-8 atol 1e-10", lambda: scipy_run("RK45", 1e-8, 1e-10), 1),
         ("scipy solve_ivp DOP853, rtol 1e-12 atol 1e-12 (the reference)", lambda: scipy_run("DOP853", 1e-12, 1e-12), 1),
     ]
