@@ -562,7 +562,10 @@ impl DualActiveSetQp {
                 let norm = a.row(i).norm();
                 self.inv_norm[i] = if norm > 0.0 { 1.0 / norm } else { 0.0 };
                 for k in 0..n {
-                    self.normals[i * n + k] = if norm > 0.0 { -a[(i, k)] / norm } else { 0.0 };
+                    let normal = if norm > 0.0 { -a[(i, k)] / norm } else { 0.0 };
+                    self.normals[i * n + k] = normal;
+                    // The column-major copy is what `most_violated` reads.
+                    self.normals_by_column[k * self.m + i] = normal;
                 }
             }
         }
