@@ -96,11 +96,11 @@ def test_the_campaign_set_swings_the_arm_up_in_2_s_with_the_reports_accuracy(pla
     q, tau, r = rows[:, 1:3], rows[:, 3:5], rows[:, 5:7]
     rms = np.sqrt(np.mean((q - r) ** 2, axis=0))
     # Report §5b / BENCHMARKS "Issue 10" (twolink paper, seed 1): data-based scheduled
-    # 4.56e-3 / 1.02e-2 rad, single model at q* 2.06e-2 / 3.85e-2 rad. The FMU runs the
+    # 3.45e-3 / 2.15e-3 rad, single model at q* 1.79e-2 / 3.36e-2 rad. The FMU runs the
     # same controller on the same plant code, so its RMS is the pipeline's; the bound
     # (1.2× the report's figures) leaves room for a campaign that identifies slightly
     # differently and still fails a loop that falls back to single-model accuracy.
-    assert rms[0] < 1.2 * 4.56e-3 and rms[1] < 1.2 * 1.02e-2, rms
+    assert rms[0] < 1.2 * 3.45e-3 and rms[1] < 1.2 * 2.15e-3, rms
     # It arrives and holds: within 1e-3 rad of q* over the last second.
     assert np.abs(q[rows[:, 0] >= 5.0] - [-HALF_PI, HALF_PI]).max() < 1e-3
     assert np.abs(tau).max() <= 3000.0 + 1e-9
