@@ -412,17 +412,23 @@ impl ScheduledMpc {
         Ok(())
     }
 
-    /// The step models of `schedule` relative to model `j` into `self.steps` (the same
-    /// matrices as [`ScheduledMpc::step_model`]).
-    fn fill_steps(&mut self, j: usize, schedule: &Schedule) {
+    /// Whether some model of `schedule` has another operating point (state offset, `u0`
+    /// or `y0`) than model `j`, so that the prediction needs the affine offset terms.
+    fn schedule_needs_offsets(&self, j: usize, schedule: &Schedule) -> bool {
         let model_j = self.local[j].model();
         let same_offsets = |m: usize| {
             let a = self.local[m].model();
             self.offsets[m] == self.offsets[j] && a.u0 == model_j.u0 && a.y0 == model_j.y0
         };
-        let offsets = !schedule
+        !schedule
             .iter()
-            .all(|weights| weights.iter().all(|&(m, _)| same_offsets(m)));
+            .all(|weights| weights.iter().all(|&(m, _)| same_offsets(m)))
+    }
+
+    /// The step models of `schedule` relative to model `j` into `self.steps` (the same
+    /// matrices as [`ScheduledMpc::step_model`]).
+    fn fill_steps(&mut self, j: usize, schedule: &Schedule) {
+        let offsets = self.schedule_needs_offsets(j, schedule);
         if self.offset_terms_for != j {
             self.offset_terms.iter_mut().for_each(|t| *t = None);
             self.offset_terms_for = j;
@@ -527,13 +533,7 @@ impl ScheduledMpc {
         let model_j = self.local[j].model();
         let (nu, ny) = (model_j.nu(), model_j.ny());
         let n = self.local[j].estimator().n();
-        let same_offsets = |m: usize| {
-            let a = self.local[m].model();
-            self.offsets[m] == self.offsets[j] && a.u0 == model_j.u0 && a.y0 == model_j.y0
-        };
-        let offsets = !schedule
-            .iter()
-            .all(|weights| weights.iter().all(|&(m, _)| same_offsets(m)));
+        let offsets = self.schedule_needs_offsets(j, schedule);
         let steps: Vec<StepModel> = schedule
             .iter()
             .map(|w| self.step_model(j, w, offsets))
