@@ -36,9 +36,11 @@ pub(crate) struct Flat {
     pub m: usize,
     pub l: usize,
     pub a: Vec<f64>,
-    pub b: Vec<f64>,
     pub c: Vec<f64>,
-    pub d: Vec<f64>,
+    /// `S = [A B; C D]` stored column by column (`(n + m)` columns of `n + l` entries):
+    /// one step of the simulation is `[x⁺; ŷ] = S [x; u]`, a single [`combine_rows`]
+    /// whose entries are summed in the order of the textbook loops (x first, then u).
+    system_columns: Vec<f64>,
 }
 
 fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
@@ -47,50 +49,44 @@ fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
 
 impl Flat {
     pub fn new(a: &DMatrix<f64>, b: &DMatrix<f64>, c: &DMatrix<f64>, d: &DMatrix<f64>) -> Self {
+        let (n, m, l) = (a.nrows(), b.ncols(), c.nrows());
+        let mut system_columns = Vec::with_capacity((n + m) * (n + l));
+        for q in 0..n + m {
+            let (top, bottom) = if q < n {
+                (a.column(q), c.column(q))
+            } else {
+                (b.column(q - n), d.column(q - n))
+            };
+            system_columns.extend(top.iter().chain(bottom.iter()));
+        }
         Flat {
-            n: a.nrows(),
-            m: b.ncols(),
-            l: c.nrows(),
+            n,
+            m,
+            l,
             a: row_major(a),
-            b: row_major(b),
             c: row_major(c),
-            d: row_major(d),
+            system_columns,
         }
     }
 
     /// Simulate from x0 over the segment (deviation variables) and call `f(k, ŷ[k])`.
+    ///
+    /// Allocation-free per sample: the state and the input share one vector z = [x; u]
+    /// and the step is one register-blocked product with `S` (the ~25 flops of an order-4
+    /// step are latency-bound; per-entry loops over A, B, C, D cost ten times that).
+    #[inline]
     pub fn simulate(&self, seg: &Segment, x0: &[f64], mut f: impl FnMut(usize, &[f64])) {
-        let (n, m, l) = (self.n, self.m, self.l);
-        let mut x = x0.to_vec();
-        let mut xn = vec![0.0; n];
-        let mut u = vec![0.0; m];
-        let mut y = vec![0.0; l];
+        let (n, m) = (self.n, self.m);
+        let mut z = vec![0.0; n + m];
+        z[..n].copy_from_slice(x0);
+        let mut next = vec![0.0; n + self.l]; // [x⁺; ŷ]
         for k in 0..seg.len() {
-            for (j, uj) in u.iter_mut().enumerate() {
+            for (j, uj) in z[n..].iter_mut().enumerate() {
                 *uj = seg.u(k, j);
             }
-            for o in 0..l {
-                let mut s = 0.0;
-                for r in 0..n {
-                    s += self.c[o * n + r] * x[r];
-                }
-                for j in 0..m {
-                    s += self.d[o * m + j] * u[j];
-                }
-                y[o] = s;
-            }
-            f(k, &y);
-            for r in 0..n {
-                let mut s = 0.0;
-                for q in 0..n {
-                    s += self.a[r * n + q] * x[q];
-                }
-                for j in 0..m {
-                    s += self.b[r * m + j] * u[j];
-                }
-                xn[r] = s;
-            }
-            std::mem::swap(&mut x, &mut xn);
+            combine_rows(&z, &self.system_columns, &mut next);
+            f(k, &next[n..]);
+            z[..n].copy_from_slice(&next[..n]);
         }
     }
 }
@@ -181,32 +177,23 @@ pub(crate) fn estimate_b_d_x0(
 pub(crate) fn estimate_x0(flat: &Flat, seg: &Segment) -> Result<DVector<f64>, SysidError> {
     let (n, l) = (flat.n, flat.l);
     let zeros = vec![0.0; n];
-    // Zero-state response, stored only for the (short) duration of this call is avoided:
-    // the regressor C Aᵏ and the residual y − ŷ₀ are formed in the same pass.
-    let mut ak = vec![0.0; n * n]; // Aᵏ row-major
-    for r in 0..n {
-        ak[r * n + r] = 1.0;
-    }
-    let mut akn = vec![0.0; n * n];
+    // The regressor H[k] = C Aᵏ (l × n, row-major) and the residual y − ŷ₀ of the
+    // zero-state response are formed in the same pass. H[k+1] = H[k] A costs l·n² per
+    // sample (propagating Aᵏ itself and multiplying by C would be (n + l)·n²).
+    let mut h = flat.c.clone();
+    let mut h_next = vec![0.0; l * n];
     let mut qr = StreamingQr::new(n + 1);
     let mut row = vec![0.0; n + 1];
     let mut bad = false;
     flat.simulate(seg, &zeros, |k, y0| {
-        // Row o of C Aᵏ, then Aᵏ⁺¹ = A Aᵏ (register-blocked, `combine_rows`).
         for o in 0..l {
-            combine_rows(&flat.c[o * n..(o + 1) * n], &ak, &mut row[..n]);
+            row[..n].copy_from_slice(&h[o * n..(o + 1) * n]);
             row[n] = seg.y(k, o) - y0[o];
             qr.push_row(&row);
+            combine_rows(&h[o * n..(o + 1) * n], &flat.a, &mut h_next[o * n..(o + 1) * n]);
         }
-        for r in 0..n {
-            combine_rows(
-                &flat.a[r * n..(r + 1) * n],
-                &ak,
-                &mut akn[r * n..(r + 1) * n],
-            );
-        }
-        std::mem::swap(&mut ak, &mut akn);
-        if k % 1024 == 0 && (ak.iter().any(|v| !v.is_finite()) || !y0.iter().all(|v| v.is_finite()))
+        std::mem::swap(&mut h, &mut h_next);
+        if k % 1024 == 0 && (h.iter().any(|v| !v.is_finite()) || !y0.iter().all(|v| v.is_finite()))
         {
             bad = true;
         }
@@ -259,19 +246,22 @@ pub(crate) fn metrics(
                 / n as f64
         })
         .collect();
-    let mut ee = DMatrix::<f64>::zeros(l, l); // EᵀE
+    // EᵀE row-major, accumulated sample by sample (the order of the sums is the order of
+    // the samples, as in a textbook loop).
+    let mut ee = vec![0.0; l * l];
     let mut var = vec![0.0; l];
     let mut kept = keep.then(|| DMatrix::<f64>::zeros(n, l));
     let mut e = vec![0.0; l];
     flat.simulate(seg, x0, |k, yh| {
         for o in 0..l {
-            e[o] = seg.y(k, o) - yh[o];
-            let dv = seg.y[o][k] - means[o];
+            let yo = seg.y[o][k];
+            e[o] = (yo - seg.y0[o]) - yh[o];
+            let dv = yo - means[o];
             var[o] += dv * dv;
         }
-        for p in 0..l {
-            for q in 0..l {
-                ee[(p, q)] += e[p] * e[q];
+        for (p, row) in ee.chunks_exact_mut(l).enumerate() {
+            for (sum, &eq) in row.iter_mut().zip(&e) {
+                *sum += e[p] * eq;
             }
         }
         if let Some(s) = kept.as_mut() {
@@ -280,6 +270,7 @@ pub(crate) fn metrics(
             }
         }
     });
+    let ee = DMatrix::from_row_slice(l, l, &ee);
     let fit: Vec<f64> = (0..l)
         .map(|o| 100.0 * (1.0 - (ee[(o, o)] / var[o]).sqrt()))
         .collect();
