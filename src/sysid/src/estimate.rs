@@ -25,7 +25,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::data::Segment;
-use crate::linalg::{combine_rows, solve_augmented, StreamingQr};
+use crate::linalg::{combine_rows, flush_subnormals, solve_augmented, StreamingQr};
 use crate::SysidError;
 use nalgebra::{DMatrix, DVector};
 use twolink_lti::ModelMetrics;
@@ -87,6 +87,7 @@ impl Flat {
             combine_rows(&z, &self.system_columns, &mut next);
             f(k, &next[n..]);
             z[..n].copy_from_slice(&next[..n]);
+            flush_subnormals(&mut z[..n]); // a state decaying under zero input
         }
     }
 }
@@ -108,6 +109,38 @@ pub(crate) fn estimate_b_d_x0(
     let pc = n + n * m; // state-propagated regressors: x0 then B (column-major vec)
     let pd = pc + if estimate_d { l * m } else { 0 };
     let p = pd + l; // δ: one constant per output, last
+    let diverged = || SysidError::Diverged {
+        radius: crate::linalg::spectral_radius(a),
+        samples: seg.len(),
+    };
+    let r = regression_r(a, c, seg, estimate_d).ok_or_else(diverged)?;
+    let theta = solve_augmented(&r, p, RCOND);
+    if theta.iter().any(|v| !v.is_finite()) {
+        return Err(diverged());
+    }
+    let x0 = DVector::from_iterator(n, (0..n).map(|r| theta[(r, 0)]));
+    let b = DMatrix::from_fn(n, m, |r, j| theta[(n + j * n + r, 0)]);
+    let d = if estimate_d {
+        DMatrix::from_fn(l, m, |o, j| theta[(pc + j * l + o, 0)])
+    } else {
+        DMatrix::zeros(l, m)
+    };
+    let offset = DVector::from_iterator(l, (0..l).map(|o| theta[(pd + o, 0)]));
+    Ok((b, d, x0, offset))
+}
+
+/// The R factor of `[Φ | y]`, the regression of [`estimate_b_d_x0`] (columns x0, vec B,
+/// vec D when `estimate_d`, δ, then y), or `None` when the regressors diverge.
+fn regression_r(
+    a: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+    seg: &Segment,
+    estimate_d: bool,
+) -> Option<DMatrix<f64>> {
+    let (n, m, l) = (a.nrows(), seg.nu(), seg.ny());
+    let pc = n + n * m;
+    let pd = pc + if estimate_d { l * m } else { 0 };
+    let p = pd + l;
     let af = row_major(a);
     let cf = row_major(c);
     // X: n × pc row-major; X[0] = [I 0].
@@ -146,30 +179,12 @@ pub(crate) fn estimate_b_d_x0(
             }
         }
         std::mem::swap(&mut x, &mut xn);
+        flush_subnormals(&mut x); // the x0 columns Aᵏ decay (see `flush_subnormals`)
         if k % 1024 == 0 && x.iter().any(|v| !v.is_finite()) {
-            return Err(SysidError::Diverged {
-                radius: crate::linalg::spectral_radius(a),
-                samples: seg.len(),
-            });
+            return None;
         }
     }
-    let r = qr.finish();
-    let theta = solve_augmented(&r, p, RCOND);
-    if theta.iter().any(|v| !v.is_finite()) {
-        return Err(SysidError::Diverged {
-            radius: crate::linalg::spectral_radius(a),
-            samples: seg.len(),
-        });
-    }
-    let x0 = DVector::from_iterator(n, (0..n).map(|r| theta[(r, 0)]));
-    let b = DMatrix::from_fn(n, m, |r, j| theta[(n + j * n + r, 0)]);
-    let d = if estimate_d {
-        DMatrix::from_fn(l, m, |o, j| theta[(pc + j * l + o, 0)])
-    } else {
-        DMatrix::zeros(l, m)
-    };
-    let offset = DVector::from_iterator(l, (0..l).map(|o| theta[(pd + o, 0)]));
-    Ok((b, d, x0, offset))
+    Some(qr.finish())
 }
 
 /// Least-squares initial state x0 for a fixed model on a segment (MATLAB `compare` with
@@ -190,9 +205,14 @@ pub(crate) fn estimate_x0(flat: &Flat, seg: &Segment) -> Result<DVector<f64>, Sy
             row[..n].copy_from_slice(&h[o * n..(o + 1) * n]);
             row[n] = seg.y(k, o) - y0[o];
             qr.push_row(&row);
-            combine_rows(&h[o * n..(o + 1) * n], &flat.a, &mut h_next[o * n..(o + 1) * n]);
+            combine_rows(
+                &h[o * n..(o + 1) * n],
+                &flat.a,
+                &mut h_next[o * n..(o + 1) * n],
+            );
         }
         std::mem::swap(&mut h, &mut h_next);
+        flush_subnormals(&mut h); // C Aᵏ decays (see `flush_subnormals`)
         if k % 1024 == 0 && (h.iter().any(|v| !v.is_finite()) || !y0.iter().all(|v| v.is_finite()))
         {
             bad = true;
@@ -298,4 +318,101 @@ pub(crate) fn metrics(
         },
         kept,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::Dataset;
+    use twolink_lti::StateSpaceModel;
+
+    /// A stable 3-state, 2-input, 2-output system (lightly damped pair and a real pole).
+    fn system() -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+        let a = DMatrix::from_row_slice(3, 3, &[0.95, 0.2, 0.0, -0.2, 0.95, 0.1, 0.0, 0.0, 0.7]);
+        let b = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.3, -0.5, 0.0, 1.0]);
+        let c = DMatrix::from_row_slice(2, 3, &[1.0, 0.0, 0.5, 0.0, 1.0, -1.0]);
+        let d = DMatrix::from_row_slice(2, 2, &[0.1, 0.0, 0.0, -0.2]);
+        (a, b, c, d)
+    }
+
+    /// Deterministic pseudo-random inputs (xorshift) and the system's outputs plus a
+    /// small deterministic disturbance, as a data set of `samples` rows.
+    fn data(samples: usize) -> Dataset {
+        let (a, b, c, d) = system();
+        let model = StateSpaceModel::new(1.0, a, b, c, d).unwrap();
+        let mut s = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let u = DMatrix::from_fn(samples, 2, |_, _| next());
+        let x0 = DVector::from_column_slice(&[0.3, -0.2, 0.1]);
+        let y = model
+            .simulate(&u, Some(&x0))
+            .map(|v| v + 1e-3 * (v * 37.0).sin());
+        Dataset::new(
+            1.0,
+            vec!["u1".into(), "u2".into()],
+            vec!["y1".into(), "y2".into()],
+            u,
+            y,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn simulation_matches_the_state_space_model() {
+        // Flat::simulate (one [A B; C D] product per step) against twolink-lti's
+        // matrix-by-matrix simulation, in deviation variables from a non-zero x0.
+        let (a, b, c, d) = system();
+        let data = data(500);
+        let u0 = [0.05, -0.02];
+        let y0 = [0.0, 0.0];
+        let seg = Segment::new(&data, 0..500, &u0, &y0);
+        let mut model =
+            StateSpaceModel::new(1.0, a.clone(), b.clone(), c.clone(), d.clone()).unwrap();
+        model.u0 = DVector::from_column_slice(&u0);
+        let x0 = [0.4, 0.1, -0.3];
+        let reference = model.simulate(&data.u, Some(&DVector::from_column_slice(&x0)));
+        let mut worst = 0.0f64;
+        Flat::new(&a, &b, &c, &d).simulate(&seg, &x0, |k, y| {
+            for o in 0..2 {
+                worst = worst.max((y[o] - reference[(k, o)]).abs());
+            }
+        });
+        assert!(worst < 1e-13, "max |ŷ − ŷ_lti| = {worst:e}");
+    }
+
+    #[test]
+    fn b_d_x0_are_recovered_from_a_long_record() {
+        // 3000 samples: the x0 columns C Aᵏ of the real pole 0.7 pass below 1e-308
+        // after ~2000 samples (flushed to 0 there, `flush_subnormals`). The disturbance
+        // is small, so B, D and x0 come back.
+        let (a, b, c, d) = system();
+        let data = data(3000);
+        let zeros = [0.0, 0.0];
+        let seg = Segment::new(&data, 0..3000, &zeros, &zeros);
+        let (b_hat, d_hat, x0_hat, offset) = estimate_b_d_x0(&a, &c, &seg, true).unwrap();
+        // The disturbance 1e-3 sin(37 y) is small and uncorrelated with the regressors
+        // to ~1e-4: the estimates sit within 1e-3 of the truth.
+        assert!(
+            (&b_hat - &b).amax() < 1e-3,
+            "B error {}",
+            (&b_hat - &b).amax()
+        );
+        assert!(
+            (&d_hat - &d).amax() < 1e-3,
+            "D error {}",
+            (&d_hat - &d).amax()
+        );
+        let x0_true = DVector::from_column_slice(&[0.3, -0.2, 0.1]);
+        assert!(
+            (&x0_hat - &x0_true).amax() < 1e-2,
+            "x0 error {}",
+            (&x0_hat - &x0_true).amax()
+        );
+        assert!(offset.amax() < 1e-3, "offset {}", offset.amax());
+    }
 }

@@ -68,7 +68,9 @@ impl StreamingQr {
         for k in 0..p {
             let (head, tail) = self.buf.split_at_mut((k + 1) * b);
             let vk = &mut head[k * b..k * b + nb];
-            let norm2: f64 = vk.iter().map(|x| x * x).sum();
+            // Eight partial sums ([`dot`]): a single running sum is a chain of BLOCK
+            // dependent additions per column, which dominated the sweep.
+            let norm2 = dot(vk, vk);
             if norm2 == 0.0 {
                 continue;
             }
@@ -125,6 +127,23 @@ impl SignumNonzero for f64 {
         } else {
             1.0
         }
+    }
+}
+
+/// Set the entries smaller in magnitude than the smallest normal double (2.2e-308) to
+/// zero, as a CPU's flush-to-zero mode would.
+///
+/// The free response of a stable system (the x0 regressors C Aᵏ, a state whose input is
+/// zero) decays into subnormal numbers and stays there: rounding keeps a few units of the
+/// smallest subnormal alive instead of reaching 0, and every arithmetic operation on a
+/// subnormal costs ~100 cycles on x86. On the 1 M-sample bench data that made the B/x0
+/// pass several times slower. A value below 2.2e-308 next to signals of order 1e-300
+/// or more changes no sum, product or norm it enters, so results are unaffected.
+#[inline(always)]
+pub fn flush_subnormals(values: &mut [f64]) {
+    for v in values {
+        // Branch-free (a compare and a mask), so the loop vectorises.
+        *v = if v.abs() < f64::MIN_POSITIVE { 0.0 } else { *v };
     }
 }
 
@@ -372,6 +391,27 @@ mod tests {
             let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&got), bits(&expected), "width {width}");
         }
+    }
+
+    #[test]
+    fn only_subnormals_are_flushed() {
+        let tiny = f64::MIN_POSITIVE;
+        let mut v = [
+            tiny,
+            -tiny,
+            tiny / 2.0,
+            -5e-324,
+            1e-300,
+            0.0,
+            f64::INFINITY,
+            f64::NAN,
+        ];
+        flush_subnormals(&mut v);
+        assert_eq!(&v[..6], &[tiny, -tiny, 0.0, 0.0, 1e-300, 0.0]);
+        assert!(
+            v[6] == f64::INFINITY && v[7].is_nan(),
+            "non-finite values are kept"
+        );
     }
 
     #[test]
