@@ -87,10 +87,17 @@ impl Flat {
             combine_rows(&z, &self.system_columns, &mut next);
             f(k, &next[n..]);
             z[..n].copy_from_slice(&next[..n]);
-            flush_subnormals(&mut z[..n]); // a state decaying under zero input
+            if k % FLUSH_PERIOD == 0 {
+                flush_subnormals(&mut z[..n]); // a state decaying under zero input
+            }
         }
     }
 }
+
+/// Samples between two [`flush_subnormals`] of a propagated state: once a decaying
+/// state is all subnormal, one flush ends it for good (zero stays zero), so an occasional
+/// flush removes the slow arithmetic at 1/64 of the cost of flushing every sample.
+const FLUSH_PERIOD: usize = 64;
 
 /// Relative cut-off for the least-squares solves.
 const RCOND: f64 = 1e-12;
@@ -179,7 +186,9 @@ fn regression_r(
             }
         }
         std::mem::swap(&mut x, &mut xn);
-        flush_subnormals(&mut x); // the x0 columns Aᵏ decay (see `flush_subnormals`)
+        if k % FLUSH_PERIOD == 0 {
+            flush_subnormals(&mut x); // the x0 columns Aᵏ decay (see `flush_subnormals`)
+        }
         if k % 1024 == 0 && x.iter().any(|v| !v.is_finite()) {
             return None;
         }
@@ -212,7 +221,9 @@ pub(crate) fn estimate_x0(flat: &Flat, seg: &Segment) -> Result<DVector<f64>, Sy
             );
         }
         std::mem::swap(&mut h, &mut h_next);
-        flush_subnormals(&mut h); // C Aᵏ decays (see `flush_subnormals`)
+        if k % FLUSH_PERIOD == 0 {
+            flush_subnormals(&mut h); // C Aᵏ decays (see `flush_subnormals`)
+        }
         if k % 1024 == 0 && (h.iter().any(|v| !v.is_finite()) || !y0.iter().all(|v| v.is_finite()))
         {
             bad = true;

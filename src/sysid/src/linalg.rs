@@ -183,7 +183,9 @@ pub fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
 /// block of 8 outputs accumulated in registers instead of stored and reloaded per row:
 /// the kernel of the B/x0 regressors (`estimate::estimate_b_d_x0`), where `out` is short
 /// (n(1 + m) entries) and the reload latency dominated.
-#[inline]
+// Always inlined: it is the whole step of the simulation loops, called once or a few
+// times per sample, and the call dominated its ~50 flops.
+#[inline(always)]
 pub fn combine_rows(coef: &[f64], rows: &[f64], out: &mut [f64]) {
     let width = out.len();
     let mut c0 = 0;
