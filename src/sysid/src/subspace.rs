@@ -251,9 +251,15 @@ fn hankel_gram_uncentred(seg: &Segment, i: usize) -> DMatrix<f64> {
 
 /// `out[((δ − lags.start)·s + p)·s + r] = Σ_{t<M} w_p(t) w_r(t+δ)` for δ in `lags`, in
 /// chunks of [`CHUNK`] samples (M = N − 2i + 1 Hankel columns, `two_i` = 2i).
+///
+/// Every sum is accumulated as `out[…] += linalg::dot(w_p, w_r shifted by δ)` per chunk
+/// ([`add_lag_dots`]); on a CPU with AVX-512 the same operations in the same order run
+/// several dot products at once ([`avx512::add_lag_dots`]: the same bits, tested).
 fn lagged_products(seg: &Segment, two_i: usize, lags: std::ops::Range<usize>, out: &mut [f64]) {
     let s = seg.nu() + seg.ny();
     let cols = seg.len() - two_i + 1;
+    #[cfg(target_arch = "x86_64")]
+    let simd = std::arch::is_x86_feature_detected!("avx512f");
     let mut work: Vec<Vec<f64>> = vec![vec![0.0; CHUNK + two_i]; s];
     let mut t0 = 0;
     while t0 < cols {
@@ -266,15 +272,118 @@ fn lagged_products(seg: &Segment, two_i: usize, lags: std::ops::Range<usize>, ou
             }
         }
         for (k, d) in lags.clone().enumerate() {
-            for p in 0..s {
-                let wp = &work[p][..len];
-                for r in 0..s {
-                    let wr = &work[r][d..d + len];
-                    out[(k * s + p) * s + r] += crate::linalg::dot(wp, wr);
+            let block = &mut out[k * s * s..(k + 1) * s * s];
+            #[cfg(target_arch = "x86_64")]
+            if simd {
+                // SAFETY: the CPU has AVX-512F (`simd` is its run-time check).
+                unsafe { avx512::add_lag_dots(block, &work, d, len) };
+                continue;
+            }
+            add_lag_dots(block, &work, d, len);
+        }
+        t0 += len;
+    }
+}
+
+/// `block[p·s + r] += dot(work[p][..len], work[r][d..d + len])` for every pair (p, r) of
+/// the s signals: one lag's share of a chunk (the reference the SIMD kernel matches).
+fn add_lag_dots(block: &mut [f64], work: &[Vec<f64>], d: usize, len: usize) {
+    let s = work.len();
+    for p in 0..s {
+        for r in 0..s {
+            block[p * s + r] += crate::linalg::dot(&work[p][..len], &work[r][d..d + len]);
+        }
+    }
+}
+
+/// The lagged products' kernel in AVX-512 registers: a tile of dot products shares
+/// each load (2 signals p × 4 signals r: 8 accumulators of 8 lanes, enough independent
+/// additions to hide their latency, where one dot product at a time waits on its own),
+/// and every dot product is still [`crate::linalg::dot`] operation for operation —
+/// lane k of its accumulator is that function's `acc[k]`, reduced by the same tree, the
+/// tail added in index order (no fused multiply-add, nothing reassociated).
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::{
+        __m512d, _mm256_add_pd, _mm256_castpd256_pd128, _mm256_extractf128_pd, _mm512_add_pd,
+        _mm512_castpd512_pd256, _mm512_extractf64x4_pd, _mm512_mul_pd, _mm512_setr_pd,
+        _mm512_setzero_pd, _mm_add_sd, _mm_cvtsd_f64, _mm_hadd_pd, _mm_unpackhi_pd,
+    };
+
+    /// [`super::add_lag_dots`], by tiles (edges of the s × s block in smaller ones).
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn add_lag_dots(block: &mut [f64], work: &[Vec<f64>], d: usize, len: usize) {
+        const TP: usize = 2;
+        const TR: usize = 4;
+        let s = work.len();
+        let mut p0 = 0;
+        while p0 < s {
+            let tp = if p0 + TP <= s { TP } else { 1 };
+            let mut r0 = 0;
+            while r0 < s {
+                let tr = if r0 + TR <= s { TR } else { 1 };
+                let tile = (&mut *block, work, p0, r0, d, len);
+                match (tp, tr) {
+                    (TP, TR) => add_tile::<TP, TR>(tile),
+                    (TP, _) => add_tile::<TP, 1>(tile),
+                    (_, TR) => add_tile::<1, TR>(tile),
+                    _ => add_tile::<1, 1>(tile),
+                }
+                r0 += tr;
+            }
+            p0 += tp;
+        }
+    }
+
+    /// One tile: `block[p·s + r] += dot(…)` for p ∈ p0..p0+NP, r ∈ r0..r0+NR.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    fn add_tile<const NP: usize, const NR: usize>(
+        (block, work, p0, r0, d, len): (&mut [f64], &[Vec<f64>], usize, usize, usize, usize),
+    ) {
+        let s = work.len();
+        let a: [&[f64]; NP] = std::array::from_fn(|x| &work[p0 + x][..len]);
+        let b: [&[f64]; NR] = std::array::from_fn(|y| &work[r0 + y][d..d + len]);
+        let ac: [&[[f64; 8]]; NP] = std::array::from_fn(|x| a[x].as_chunks::<8>().0);
+        let bc: [&[[f64; 8]]; NR] = std::array::from_fn(|y| b[y].as_chunks::<8>().0);
+        let blocks = len / 8;
+        let mut acc = [[_mm512_setzero_pd(); NR]; NP];
+        for c in 0..blocks {
+            let bv: [__m512d; NR] = std::array::from_fn(|y| load(&bc[y][c]));
+            for x in 0..NP {
+                let av = load(&ac[x][c]);
+                for y in 0..NR {
+                    acc[x][y] = _mm512_add_pd(acc[x][y], _mm512_mul_pd(av, bv[y]));
                 }
             }
         }
-        t0 += len;
+        for x in 0..NP {
+            for y in 0..NR {
+                let mut sum = reduce(acc[x][y]);
+                for t in 8 * blocks..len {
+                    sum += a[x][t] * b[y][t];
+                }
+                block[(p0 + x) * s + r0 + y] += sum;
+            }
+        }
+    }
+
+    /// Eight values into a register (one unaligned load once compiled).
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    fn load(v: &[f64; 8]) -> __m512d {
+        _mm512_setr_pd(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7])
+    }
+
+    /// `((c0 + c4) + (c1 + c5)) + ((c2 + c6) + (c3 + c7))`: `linalg::dot`'s reduction.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    fn reduce(c: __m512d) -> f64 {
+        // [c0 + c4, c1 + c5, c2 + c6, c3 + c7]
+        let v = _mm256_add_pd(_mm512_castpd512_pd256(c), _mm512_extractf64x4_pd::<1>(c));
+        // [v0 + v1, v2 + v3]
+        let h = _mm_hadd_pd(_mm256_castpd256_pd128(v), _mm256_extractf128_pd::<1>(v));
+        _mm_cvtsd_f64(_mm_add_sd(h, _mm_unpackhi_pd(h, h)))
     }
 }
 
@@ -634,6 +743,73 @@ fn reflect_unstable(a: &DMatrix<f64>) -> DMatrix<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The lagged products as first written (one `linalg::dot` per chunk, lag and pair):
+    /// the reference every kernel variant must match bit for bit.
+    fn lagged_products_reference(
+        seg: &Segment,
+        two_i: usize,
+        lags: std::ops::Range<usize>,
+    ) -> Vec<f64> {
+        let s = seg.nu() + seg.ny();
+        let cols = seg.len() - two_i + 1;
+        let mut out = vec![0.0; lags.len() * s * s];
+        let mut t0 = 0;
+        while t0 < cols {
+            let len = CHUNK.min(cols - t0);
+            let w: Vec<Vec<f64>> = (0..s)
+                .map(|p| {
+                    let (x, off) = seg.w_col(p);
+                    x[t0..t0 + len + two_i - 1]
+                        .iter()
+                        .map(|v| v - off)
+                        .collect()
+                })
+                .collect();
+            for (k, d) in lags.clone().enumerate() {
+                for p in 0..s {
+                    for r in 0..s {
+                        out[(k * s + p) * s + r] +=
+                            crate::linalg::dot(&w[p][..len], &w[r][d..d + len]);
+                    }
+                }
+            }
+            t0 += len;
+        }
+        out
+    }
+
+    #[test]
+    fn lagged_products_are_bit_identical_to_one_dot_per_chunk() {
+        // Signal counts 1…5 (tiles of 2 × 4 leave edges for 1, 3, 5), a length that
+        // leaves a partial last chunk and a tail of j mod 8 ≠ 0, and offsets.
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.3
+        };
+        let n = 2 * CHUNK + 1237;
+        let cols: Vec<Vec<f64>> = (0..5).map(|_| (0..n).map(|_| next()).collect()).collect();
+        for (nu, ny) in [(0, 1), (1, 1), (1, 2), (2, 2), (2, 3)] {
+            let seg = Segment {
+                u: cols[..nu].iter().map(Vec::as_slice).collect(),
+                y: cols[nu..nu + ny].iter().map(Vec::as_slice).collect(),
+                u0: (0..nu).map(|k| 0.1 * k as f64).collect(),
+                y0: (0..ny).map(|k| -0.05 * k as f64).collect(),
+            };
+            let s = nu + ny;
+            for (two_i, lags) in [(6, 0..3), (6, 3..6), (40, 0..20), (40, 20..40)] {
+                let reference = lagged_products_reference(&seg, two_i, lags.clone());
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                let mut out = vec![0.0; lags.len() * s * s];
+                lagged_products(&seg, two_i, lags.clone(), &mut out);
+                assert_eq!(bits(&out), bits(&reference), "s = {s}, lags {lags:?}");
+                assert!(reference.iter().all(|v| v.is_finite() && *v != 0.0));
+            }
+        }
+    }
 
     #[test]
     fn unstable_eigenvalues_are_reflected() {
