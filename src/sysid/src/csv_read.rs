@@ -39,6 +39,14 @@ pub const VALUE_MAX_ABS: f64 = 1e100;
 /// Bytes read per refill of the line buffer.
 const CHUNK: usize = 256 << 10;
 
+/// Bytes of whole lines parsed per round, in two halves on two threads: large enough
+/// that a round's two thread starts are nothing beside its parse (~30 ms), small enough
+/// that its parsed rows (~3 MB) add little to the peak memory (the file is never held).
+const BLOCK: usize = 4 << 20;
+
+/// Below this many bytes of whole lines a round is parsed on the calling thread alone.
+const PARALLEL_MIN: usize = 64 << 10;
+
 /// Rows allocated at most from a size estimate before any are read (the columns then
 /// grow by doubling): a file of blank lines or one short row followed by padding must
 /// not reserve memory for rows that do not exist.
@@ -114,6 +122,17 @@ impl<R: std::io::Read> Lines<R> {
                 Err(e) => return Err(LineError::Io(e)),
             }
         }
+    }
+}
+
+impl<R> Lines<R> {
+    /// The reader, the bytes read but not returned as lines, the number of the last
+    /// line returned and whether the reader is at its end: to go on reading by blocks.
+    pub fn into_rest(self) -> (R, Vec<u8>, u64, bool) {
+        let mut buf = self.buf;
+        buf.truncate(self.end);
+        buf.drain(..self.start);
+        (self.reader, buf, self.line, self.eof)
     }
 }
 
@@ -223,7 +242,15 @@ pub(crate) fn read_columns<R: std::io::Read>(
     outputs: &[&str],
     byte_len: u64,
 ) -> Result<Columns, SysidError> {
-    read_columns_with(reader, origin, inputs, outputs, byte_len, true)
+    read_columns_with(
+        reader,
+        origin,
+        inputs,
+        outputs,
+        byte_len,
+        true,
+        (BLOCK, PARALLEL_MIN),
+    )
 }
 
 /// [`read_columns`]; `fast_rows` = false reads every row by the general path only (the
@@ -235,17 +262,11 @@ fn read_columns_with<R: std::io::Read>(
     outputs: &[&str],
     byte_len: u64,
     fast_rows: bool,
+    (block, parallel_min): (usize, usize),
 ) -> Result<Columns, SysidError> {
     let mut lines = Lines::new(reader);
     let line_err = |e: LineError| match e {
-        LineError::TooLong(line) => SysidError::Csv {
-            path: origin.to_string(),
-            line,
-            message: format!(
-                "the line is longer than {CSV_LINE_MAX_BYTES} bytes (the limit); \
-                 is this a CSV file?"
-            ),
-        },
+        LineError::TooLong(line) => line_too_long(origin, line),
         LineError::Io(source) => SysidError::Io {
             path: origin.to_string(),
             source,
@@ -306,8 +327,137 @@ fn read_columns_with<R: std::io::Read>(
         slot[c] = Some(k);
     }
     let nu = inputs.len();
+    let rows = RowReader {
+        origin,
+        header: &header,
+        slot: &slot,
+        fast_rows,
+    };
+    let mut columns = ColumnAssembler {
+        origin,
+        byte_len,
+        u: ColumnBuffer::new(nu, 0),
+        y: ColumnBuffer::new(requested.len() - nu, 0),
+        t0: 0.0,
+        t_prev: 0.0,
+        ts: 0.0,
+        n: 0,
+    };
 
-    let parse = |field: &[u8], c: usize, line: u64| -> Result<f64, SysidError> {
+    // The data rows: blocks of whole lines, each parsed in two halves on two threads and
+    // taken in order (so the first bad line is the one reported, as in a plain scan).
+    let (mut reader, mut buf, mut line, mut eof) = lines.into_rest();
+    let mut read_error = None;
+    loop {
+        // Read at least `block` more bytes (a line longer than a block needs several).
+        let target = buf.len() + block;
+        while !eof && read_error.is_none() && buf.len() < target {
+            let filled = buf.len();
+            buf.resize(target, 0);
+            match reader.read(&mut buf[filled..]) {
+                Ok(0) => {
+                    buf.truncate(filled);
+                    eof = true;
+                }
+                Ok(n) => buf.truncate(filled + n),
+                Err(e) => {
+                    buf.truncate(filled);
+                    if e.kind() != std::io::ErrorKind::Interrupted {
+                        read_error = Some(e);
+                    }
+                }
+            }
+        }
+        let whole_len = if eof {
+            buf.len()
+        } else {
+            memchr::memrchr(b'\n', &buf).map_or(0, |k| k + 1)
+        };
+        let whole = &buf[..whole_len];
+        if parallel_min <= whole.len() {
+            let mid = whole.len() / 2;
+            let cut = memchr::memchr(b'\n', &whole[mid..]).map_or(whole.len(), |k| mid + k + 1);
+            let (first, second) = whole.split_at(cut);
+            let second_line = line + 1 + memchr::memchr_iter(b'\n', first).count() as u64;
+            let (a, b) = std::thread::scope(|scope| {
+                let b = scope.spawn(|| rows.parse(second, second_line));
+                (rows.parse(first, line + 1), b.join())
+            });
+            columns.take(a)?;
+            let b = b.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+            line = b.last_line;
+            columns.take(b)?;
+        } else if !whole.is_empty() {
+            let a = rows.parse(whole, line + 1);
+            line = a.last_line;
+            columns.take(a)?;
+        }
+        if let Some(source) = read_error {
+            return Err(SysidError::Io {
+                path: origin.to_string(),
+                source,
+            });
+        }
+        if eof {
+            break;
+        }
+        buf.drain(..whole_len);
+        if buf.len() > CSV_LINE_MAX_BYTES {
+            return Err(line_too_long(origin, line + 1));
+        }
+    }
+    columns.finish()
+}
+
+/// The error of a line longer than [`CSV_LINE_MAX_BYTES`].
+fn line_too_long(origin: &str, line: u64) -> SysidError {
+    SysidError::Csv {
+        path: origin.to_string(),
+        line,
+        message: format!(
+            "the line is longer than {CSV_LINE_MAX_BYTES} bytes (the limit); \
+             is this a CSV file?"
+        ),
+    }
+}
+
+/// What a data row is read with: the header and where each requested column is.
+struct RowReader<'a> {
+    origin: &'a str,
+    header: &'a [String],
+    /// `slot[c] = Some(k)`: field c holds requested column k (inputs first, then outputs).
+    slot: &'a [Option<usize>],
+    /// false: every row by the general path (the tests compare the two).
+    fast_rows: bool,
+}
+
+/// The rows of a run of whole lines, in order, up to its first bad line.
+struct ParsedRows {
+    times: Vec<f64>,
+    /// 1-based line number of each row (the time checks name it).
+    lines: Vec<u64>,
+    /// Requested values, row after row (inputs then outputs).
+    values: Vec<f64>,
+    /// Bytes of the first row (the column sizes are estimated from the file's first).
+    first_len: usize,
+    /// Number of the last line looked at.
+    last_line: u64,
+    /// The bad line that ended the run, if one did.
+    stop: Option<BadRow>,
+}
+
+/// A bad line. `time`: its time and line number when the time field itself parsed —
+/// a plain scan checks the time (increasing, uniform) before the other fields, so those
+/// checks come first in the merge too.
+struct BadRow {
+    error: SysidError,
+    time: Option<(f64, u64)>,
+}
+
+impl RowReader<'_> {
+    /// One field as a value, or its error (not a number, not finite, out of range).
+    fn value(&self, field: &[u8], c: usize, line: u64) -> Result<f64, SysidError> {
+        let (origin, header) = (self.origin, self.header);
         let text = unquote(field);
         let value = parse_f64(text).ok_or_else(|| SysidError::NotNumeric {
             path: origin.to_string(),
@@ -330,96 +480,197 @@ fn read_columns_with<R: std::io::Read>(
             });
         }
         Ok(value)
-    };
+    }
 
-    let mut u = ColumnBuffer::new(nu, 0);
-    let mut y = ColumnBuffer::new(requested.len() - nu, 0);
-    let (mut t0, mut t_prev, mut ts) = (0.0f64, 0.0f64, 0.0f64);
-    let mut n = 0usize;
-    let mut values = vec![0.0f64; requested.len()];
-    while let Some((line, text)) = lines.next_line().map_err(line_err)? {
-        if text.trim_ascii().is_empty() {
-            continue; // blank line
+    /// Parse the lines of `text` (whole lines; the first is line `first_line`).
+    fn parse(&self, text: &[u8], first_line: u64) -> ParsedRows {
+        let width = self.slot.iter().flatten().count();
+        let mut out = ParsedRows {
+            times: Vec::new(),
+            lines: Vec::new(),
+            values: Vec::new(),
+            first_len: 0,
+            last_line: first_line - 1,
+            stop: None,
+        };
+        let mut values = vec![0.0f64; width];
+        let mut fields: Vec<(usize, usize)> = Vec::new();
+        let mut pos = 0;
+        while pos < text.len() {
+            let end = memchr::memchr(b'\n', &text[pos..]).map_or(text.len(), |k| pos + k);
+            let mut row = &text[pos..end];
+            pos = end + 1;
+            out.last_line += 1;
+            let line = out.last_line;
+            if row.len() > CSV_LINE_MAX_BYTES {
+                out.stop = Some(BadRow {
+                    error: line_too_long(self.origin, line),
+                    time: None,
+                });
+                break;
+            }
+            if let [head @ .., b'\r'] = row {
+                row = head;
+            }
+            if row.trim_ascii().is_empty() {
+                continue; // blank line
+            }
+            match self.row(row, line, &mut values, &mut fields) {
+                Ok(t) => {
+                    if out.times.is_empty() {
+                        out.first_len = row.len();
+                    }
+                    out.times.push(t);
+                    out.lines.push(line);
+                    out.values.extend_from_slice(&values);
+                }
+                Err(bad) => {
+                    if out.times.is_empty() {
+                        out.first_len = row.len();
+                    }
+                    out.stop = Some(bad);
+                    break;
+                }
+            }
         }
-        let fast = fast_rows
-            .then(|| parse_row_fast(text, &slot, &mut values))
-            .flatten();
-        if fast.is_none() {
-            split_fields(text, &mut fields);
+        out
+    }
+
+    /// One data row into `values`; returns its time.
+    #[inline]
+    fn row(
+        &self,
+        text: &[u8],
+        line: u64,
+        values: &mut [f64],
+        fields: &mut Vec<(usize, usize)>,
+    ) -> Result<f64, BadRow> {
+        if self.fast_rows {
+            if let Some(t) = parse_row_fast(text, self.slot, values) {
+                return Ok(t);
+            }
         }
-        if fast.is_none() && fields.len() != header.len() {
-            return Err(SysidError::Csv {
-                path: origin.to_string(),
+        let early = |error| BadRow { error, time: None };
+        split_fields(text, fields);
+        if fields.len() != self.header.len() {
+            return Err(early(SysidError::Csv {
+                path: self.origin.to_string(),
                 line,
                 message: format!(
                     "{} fields, but the header has {} columns",
                     fields.len(),
-                    header.len()
+                    self.header.len()
                 ),
-            });
+            }));
         }
-        let t = match fast {
-            Some(t) => t,
-            None => parse(&text[fields[0].0..fields[0].1], 0, line)?,
-        };
-        match n {
+        let t = self
+            .value(&text[fields[0].0..fields[0].1], 0, line)
+            .map_err(early)?;
+        for (c, &(a, b)) in fields.iter().enumerate().skip(1) {
+            if let Some(k) = self.slot[c] {
+                values[k] = self.value(&text[a..b], c, line).map_err(|error| BadRow {
+                    error,
+                    time: Some((t, line)),
+                })?;
+            }
+        }
+        Ok(t)
+    }
+}
+
+/// The parsed rows taken in file order: the time checks (increasing, uniform) and the
+/// column buffers.
+struct ColumnAssembler<'a> {
+    origin: &'a str,
+    byte_len: u64,
+    u: ColumnBuffer,
+    y: ColumnBuffer,
+    t0: f64,
+    t_prev: f64,
+    ts: f64,
+    /// Rows taken.
+    n: usize,
+}
+
+impl ColumnAssembler<'_> {
+    /// Take the next run of rows; its bad line, if any, is the file's first.
+    fn take(&mut self, rows: ParsedRows) -> Result<(), SysidError> {
+        let nu = self.u.ncols;
+        let width = nu + self.y.ncols;
+        for (j, (&t, &line)) in rows.times.iter().zip(&rows.lines).enumerate() {
+            self.check_time(t, line, rows.first_len)?;
+            let v = &rows.values[j * width..(j + 1) * width];
+            self.u.push_row(&v[..nu]);
+            self.y.push_row(&v[nu..]);
+            self.n += 1;
+        }
+        match rows.stop {
+            None => Ok(()),
+            Some(bad) => {
+                if let Some((t, line)) = bad.time {
+                    self.check_time(t, line, rows.first_len)?;
+                }
+                Err(bad.error)
+            }
+        }
+    }
+
+    /// The time checks of row `n` (at line `line`); the first row also sizes the columns
+    /// from its length `first_len`.
+    fn check_time(&mut self, t: f64, line: u64, first_len: usize) -> Result<(), SysidError> {
+        match self.n {
             0 => {
-                t0 = t;
+                self.t0 = t;
                 // Size the columns from the first row's length, capped (see above).
-                let per_row = text.len() as u64 + 1;
-                let estimate = (byte_len / per_row).saturating_mul(11) / 10 + 64;
+                let per_row = first_len as u64 + 1;
+                let estimate = (self.byte_len / per_row).saturating_mul(11) / 10 + 64;
                 let rows =
                     usize::try_from(estimate).map_or(ROW_ESTIMATE_MAX, |r| r.min(ROW_ESTIMATE_MAX));
-                u = ColumnBuffer::new(nu, rows);
-                y = ColumnBuffer::new(requested.len() - nu, rows);
+                self.u = ColumnBuffer::new(self.u.ncols, rows);
+                self.y = ColumnBuffer::new(self.y.ncols, rows);
             }
-            _ if t <= t_prev => {
+            _ if t <= self.t_prev => {
                 return Err(SysidError::NonIncreasing {
-                    path: origin.to_string(),
+                    path: self.origin.to_string(),
                     line,
                     t,
-                    t_prev,
+                    t_prev: self.t_prev,
                 })
             }
-            1 => ts = t - t0,
+            1 => self.ts = t - self.t0,
             _ => {
-                let step = t - t_prev;
-                if (step - ts).abs() > 0.01 * ts {
+                let step = t - self.t_prev;
+                if (step - self.ts).abs() > 0.01 * self.ts {
                     return Err(SysidError::NonUniform {
-                        path: origin.to_string(),
+                        path: self.origin.to_string(),
                         line,
                         step,
-                        ts,
+                        ts: self.ts,
                     });
                 }
             }
         }
-        t_prev = t;
-        if fast.is_none() {
-            for (c, &(a, b)) in fields.iter().enumerate().skip(1) {
-                if let Some(k) = slot[c] {
-                    values[k] = parse(&text[a..b], c, line)?;
-                }
-            }
+        self.t_prev = t;
+        Ok(())
+    }
+
+    fn finish(self) -> Result<Columns, SysidError> {
+        let n = self.n;
+        if n < 2 {
+            return Err(SysidError::Csv {
+                path: self.origin.to_string(),
+                line: 1 + n as u64,
+                message: format!("{n} data rows: at least 2 are needed for a sample time"),
+            });
         }
-        u.push_row(&values[..nu]);
-        y.push_row(&values[nu..]);
-        n += 1;
+        Ok(Columns {
+            t0: self.t0,
+            t_last: self.t_prev,
+            rows: n,
+            u: self.u,
+            y: self.y,
+        })
     }
-    if n < 2 {
-        return Err(SysidError::Csv {
-            path: origin.to_string(),
-            line: 1 + n as u64,
-            message: format!("{n} data rows: at least 2 are needed for a sample time"),
-        });
-    }
-    Ok(Columns {
-        t0,
-        t_last: t_prev,
-        rows: n,
-        u,
-        y,
-    })
 }
 
 /// Column-major storage filled row by row with a fixed column stride `cap`, so the
@@ -501,6 +752,36 @@ mod tests {
     }
 
     #[test]
+    fn a_data_line_beyond_the_limit_is_named_whether_it_ends_or_not() {
+        let head = b"time,u,y,z\n0,1,2,3\n\n0.1,1,2,3\r\n";
+        let expected = format!(
+            "t.csv: line 5: malformed CSV: the line is longer than {CSV_LINE_MAX_BYTES} bytes"
+        );
+        // Endless (like /dev/zero after the rows): refused once past the limit.
+        let endless = std::io::Read::chain(&head[..], std::io::repeat(b'7'));
+        let e = read_columns(endless, "t.csv", &["u"], &["y", "z"], 0)
+            .err()
+            .unwrap();
+        assert!(e.to_string().starts_with(&expected), "{e}");
+        // Ended, with rows after it: the same line is named, in one round or in many.
+        let mut text = head.to_vec();
+        text.extend(std::iter::repeat_n(b'1', CSV_LINE_MAX_BYTES + 1));
+        text.extend(b"\n0.2,1,2,3\n");
+        for blocks in [(BLOCK, PARALLEL_MIN), (100_000, 0)] {
+            let e = read_columns_with(&text[..], "t.csv", &["u"], &["y", "z"], 0, true, blocks);
+            let e = e.err().unwrap().to_string();
+            assert!(e.starts_with(&expected), "{e}");
+        }
+        // One byte shorter is a line like any other (here: too many digits for a time).
+        text.remove(head.len());
+        let ok = read_columns(&text[..], "t.csv", &["u"], &["y", "z"], 0)
+            .err()
+            .unwrap();
+        assert!(ok.to_string().contains("line 5"), "{ok}");
+        assert!(!ok.to_string().contains("longer than"), "{ok}");
+    }
+
+    #[test]
     fn floats_parse_exactly_as_std_and_only_whole_fields() {
         let mut x = 0x2545_F491_4F6C_DD1Du64;
         let mut texts: Vec<String> = [
@@ -552,7 +833,16 @@ mod tests {
 
     /// What a read gives, comparable: the columns' bits, or the error message.
     fn read_outcome(bytes: &[u8], fast_rows: bool) -> Result<Vec<u64>, String> {
-        let c = read_columns_with(bytes, "t.csv", &["u"], &["y", "z"], 0, fast_rows)
+        read_outcome_in_blocks(bytes, fast_rows, (BLOCK, PARALLEL_MIN))
+    }
+
+    /// [`read_outcome`] with rounds of `blocks` = (block, parallel_min) bytes.
+    fn read_outcome_in_blocks(
+        bytes: &[u8],
+        fast_rows: bool,
+        blocks: (usize, usize),
+    ) -> Result<Vec<u64>, String> {
+        let c = read_columns_with(bytes, "t.csv", &["u"], &["y", "z"], 0, fast_rows, blocks)
             .map_err(|e| e.to_string())?;
         let mut bits = vec![c.t0.to_bits(), c.t_last.to_bits(), c.rows as u64];
         bits.extend(c.u.finish().iter().map(|v| v.to_bits()));
@@ -592,6 +882,12 @@ mod tests {
                 let fast = read_outcome(text.as_bytes(), true);
                 let general = read_outcome(text.as_bytes(), false);
                 assert_eq!(fast, general, "row {r}, edit {edit:?}");
+                // Small rounds, split in halves on two threads (blocks shorter than a
+                // line too): the same outcome, so the first bad line is still the one named.
+                for blocks in [(7, 0), (64, 0), (300, 0), (301, 1 << 20)] {
+                    let split = read_outcome_in_blocks(text.as_bytes(), true, blocks);
+                    assert_eq!(split, general, "row {r}, edit {edit:?}, blocks {blocks:?}");
+                }
                 cases += 1;
             }
         }
