@@ -1,13 +1,14 @@
 //! The streaming CSV reader behind [`crate::Dataset::from_csv`] (fmpy's result format:
 //! a header of names, quoted or not, first column `time`, one row per sample).
 //!
-//! Written for this one format rather than on the `csv` crate, for two reasons:
+//! Written for this one format rather than on the `csv` crate, for these reasons:
 //!
 //! * **Bounds.** The `csv` crate grows a record without limit: a 1 GB file with no
 //!   newline (or of NUL bytes) becomes a 1 GB record, and then a 1 GB error message.
 //!   Here a line longer than [`CSV_LINE_MAX_BYTES`] is an error as soon as it is seen,
-//!   memory is the read buffer (≤ 1 MiB + 256 kiB) plus the parsed columns, and quotes
-//!   of bad input in messages are cut ([`twolink_lti::message::excerpt_bytes`]).
+//!   memory is the read buffer (≤ 1 MiB + 256 kiB + [`BLOCK`]) and one round's parsed rows
+//!   plus the parsed columns, and quotes of bad input in messages are cut
+//!   ([`twolink_lti::message::excerpt_bytes`]).
 //! * **Speed.** Only the `time` column and the requested columns are converted, fields
 //!   are split in place on the byte buffer (no per-record trimming copy, no UTF-8
 //!   validation of whole records): 1 M rows of 5 columns parse in about a quarter of
@@ -15,6 +16,11 @@
 //!   quote, no space, numbers only) is read in one pass (`parse_row_fast`); any other
 //!   row takes the general path, so values and error messages are those of the general
 //!   path either way (tested). Line ends are found by `memchr` (SIMD).
+//! * **Two threads.** The data rows are read in rounds of [`BLOCK`] bytes of whole lines,
+//!   each split at a line end near its middle and parsed as two halves on two threads;
+//!   the calling thread then takes the halves in file order (time checks, columns), so
+//!   a half stops at its first bad line and the file's first bad line is the one named,
+//!   exactly as a plain scan would (tested with rounds of a few bytes).
 //!
 //! Floats are parsed by `fast-float2` (Lemire's fast_float algorithm, correctly
 //! rounded: the same f64 as `str::parse::<f64>`, checked in the tests, so every value
@@ -43,6 +49,10 @@ const CHUNK: usize = 256 << 10;
 /// that a round's two thread starts are nothing beside its parse (~30 ms), small enough
 /// that its parsed rows (~3 MB) add little to the peak memory (the file is never held).
 const BLOCK: usize = 4 << 20;
+
+/// Rows reserved at most for one half round before they are parsed (from the length of
+/// its first row): a short first row must not reserve for rows that are not there.
+const ROUND_ROWS_RESERVED_MAX: usize = 1 << 16;
 
 /// Below this many bytes of whole lines a round is parsed on the calling thread alone.
 const PARALLEL_MIN: usize = 64 << 10;
@@ -346,32 +356,29 @@ fn read_columns_with<R: std::io::Read>(
 
     // The data rows: blocks of whole lines, each parsed in two halves on two threads and
     // taken in order (so the first bad line is the one reported, as in a plain scan).
+    // The read buffer: the partial line carried from the last round, then what is read;
+    // zeroed when it grows only (not every round), `filled` bytes of it valid.
     let (mut reader, mut buf, mut line, mut eof) = lines.into_rest();
+    let mut filled = buf.len();
     let mut read_error = None;
     loop {
         // Read at least `block` more bytes (a line longer than a block needs several).
-        let target = buf.len() + block;
-        while !eof && read_error.is_none() && buf.len() < target {
-            let filled = buf.len();
+        let target = filled + block;
+        if buf.len() < target {
             buf.resize(target, 0);
-            match reader.read(&mut buf[filled..]) {
-                Ok(0) => {
-                    buf.truncate(filled);
-                    eof = true;
-                }
-                Ok(n) => buf.truncate(filled + n),
-                Err(e) => {
-                    buf.truncate(filled);
-                    if e.kind() != std::io::ErrorKind::Interrupted {
-                        read_error = Some(e);
-                    }
-                }
+        }
+        while !eof && read_error.is_none() && filled < target {
+            match reader.read(&mut buf[filled..target]) {
+                Ok(0) => eof = true,
+                Ok(n) => filled += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => read_error = Some(e),
             }
         }
         let whole_len = if eof {
-            buf.len()
+            filled
         } else {
-            memchr::memrchr(b'\n', &buf).map_or(0, |k| k + 1)
+            memchr::memrchr(b'\n', &buf[..filled]).map_or(0, |k| k + 1)
         };
         let whole = &buf[..whole_len];
         if parallel_min <= whole.len() {
@@ -401,8 +408,9 @@ fn read_columns_with<R: std::io::Read>(
         if eof {
             break;
         }
-        buf.drain(..whole_len);
-        if buf.len() > CSV_LINE_MAX_BYTES {
+        buf.copy_within(whole_len..filled, 0);
+        filled -= whole_len;
+        if filled > CSV_LINE_MAX_BYTES {
             return Err(line_too_long(origin, line + 1));
         }
     }
@@ -519,6 +527,12 @@ impl RowReader<'_> {
                 Ok(t) => {
                     if out.times.is_empty() {
                         out.first_len = row.len();
+                        // Room for the rest of the text in rows of this length, capped
+                        // (~3 MB), so the vectors are not grown by copies in a round.
+                        let rows = (text.len() / (row.len() + 1) + 1).min(ROUND_ROWS_RESERVED_MAX);
+                        out.times.reserve(rows);
+                        out.lines.reserve(rows);
+                        out.values.reserve(rows * width);
                     }
                     out.times.push(t);
                     out.lines.push(line);
