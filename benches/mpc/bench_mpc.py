@@ -411,7 +411,8 @@ def main():
         start = text.find("## MPC\n")
         if start >= 0:
             end = text.find("\n## ", start + 1)
-            text = text[:start] + text_block + (text[end + 1:] if end >= 0 else "")
+            # `text_block` ends with one newline; the next section keeps its blank line.
+            text = text[:start] + text_block + (text[end:] if end >= 0 else "")
         else:
             text = text.rstrip("\n") + "\n\n" + text_block
         path.write_text(text)
