@@ -67,6 +67,11 @@ const FEASIBILITY_TOLERANCE: f64 = 1e-10;
 /// its length (in the metric of `P`) counts as linearly dependent.
 const DEPENDENCE_TOLERANCE: f64 = 1e-11;
 
+/// Rows per panel of [`DualActiveSetQp::normal_panels`]: the running sums of eight rows
+/// stay in registers (four 2-lane SSE2 registers), enough independent additions to hide
+/// the latency of each.
+const PANEL_ROWS: usize = 8;
+
 /// Solver for a fixed `P` and constraint matrix `A`; per solve only `q` and `b` change.
 #[derive(Debug, Clone)]
 pub struct DualActiveSetQp {
@@ -74,9 +79,11 @@ pub struct DualActiveSetQp {
     m: usize,
     /// Normalised rows `nᵢ = −aᵢ/‖aᵢ‖`, row-major (row `i` at `i·n`).
     normals: Vec<f64>,
-    /// The same, column-major (component `k` of every row at `k·m`): the layout in which
-    /// all `m` slacks are `n` vectorisable passes over contiguous memory.
-    normals_by_column: Vec<f64>,
+    /// The same in panels of [`PANEL_ROWS`] rows (rows padded with zeros to a whole
+    /// panel), component-major inside a panel: component `k` of row `p·PANEL_ROWS + l`
+    /// at `(p·n + k)·PANEL_ROWS + l`. All slacks are then one pass over contiguous
+    /// memory with each panel's sums in registers ([`DualActiveSetQp::most_violated`]).
+    normal_panels: Vec<f64>,
     /// `1/‖aᵢ‖`, 0 for a zero row (a constant constraint `0 ≤ bᵢ`).
     inv_norm: Vec<f64>,
     /// `L⁻ᵀ` (`P = L Lᵀ`): the `J` of the empty working set.
@@ -89,13 +96,19 @@ pub struct DualActiveSetQp {
     /// Multipliers of the working-set rows (normalised rows), same order.
     multipliers: Vec<f64>,
     z: Vec<f64>,
+    /// `eᵢ`, padded with zeros to whole panels.
     e: Vec<f64>,
+    /// A row is violated when its slack is below this: `−tol · max(1, |eᵢ|)`, −∞ for a
+    /// zero row and the padding (never violated; zero rows are checked in `solve`).
+    /// Padded like `e`.
+    violation_bound: Vec<f64>,
     d: Vec<f64>,
     step: Vec<f64>,
     dual_step: Vec<f64>,
     jt_q: Vec<f64>,
-    /// `nᵢᵀz` of every row (scratch of [`DualActiveSetQp::most_violated`]).
-    row_values: Vec<f64>,
+    /// Slack `nᵢᵀz − eᵢ` of every row (scratch of [`DualActiveSetQp::most_violated`]),
+    /// padded like `e`.
+    slacks: Vec<f64>,
     /// `J`, `R`, `z` and the multipliers are what [`DualActiveSetQp::canonicalise`] would
     /// rebuild for the current working set (true after it and for the empty set; false
     /// after any row is added or dropped): a solve that ends with zero iterations then
@@ -113,6 +126,16 @@ fn givens(a: f64, b: f64) -> (f64, f64, f64) {
     } else {
         (a / h, b / h, h)
     }
+}
+
+/// Index in [`DualActiveSetQp::normal_panels`] of component `k` of row `i` (`n` components).
+fn panel_index(i: usize, k: usize, n: usize) -> usize {
+    ((i / PANEL_ROWS) * n + k) * PANEL_ROWS + i % PANEL_ROWS
+}
+
+/// True when every entry is finite (branch-free, so it vectorises).
+fn all_finite(v: &[f64]) -> bool {
+    !v.iter().fold(false, |bad, x| bad | !x.is_finite())
 }
 
 /// Columns `c1 < c2` of `m` ← `(c·m₁ + s·m₂, −s·m₁ + c·m₂)` (`m` column-major).
@@ -155,17 +178,18 @@ impl DualActiveSetQp {
                 }
             }
         }
-        let mut normals_by_column = vec![0.0; m * n];
+        let padded = m.div_ceil(PANEL_ROWS) * PANEL_ROWS;
+        let mut normal_panels = vec![0.0; padded * n];
         for i in 0..m {
             for k in 0..n {
-                normals_by_column[k * m + i] = normals[i * n + k];
+                normal_panels[panel_index(i, k, n)] = normals[i * n + k];
             }
         }
         Some(DualActiveSetQp {
             n,
             m,
             normals,
-            normals_by_column,
+            normal_panels,
             inv_norm,
             j: l_inv_t.clone(),
             l_inv_t,
@@ -174,12 +198,13 @@ impl DualActiveSetQp {
             in_working: vec![false; m],
             multipliers: Vec::with_capacity(n),
             z: vec![0.0; n],
-            e: vec![0.0; m],
+            e: vec![0.0; padded],
+            violation_bound: vec![f64::NEG_INFINITY; padded],
             d: vec![0.0; n],
             step: vec![0.0; n],
             dual_step: vec![0.0; n],
             jt_q: vec![0.0; n],
-            row_values: vec![0.0; m],
+            slacks: vec![0.0; padded],
             canonical: true,
             max_iter,
         })
@@ -212,13 +237,24 @@ impl DualActiveSetQp {
     pub fn solve(&mut self, q: &[f64], b: &[f64], warm_start: bool) -> (ActiveSetStatus, u32) {
         assert_eq!(q.len(), self.n, "q length");
         assert_eq!(b.len(), self.m, "b length");
-        if q.iter().chain(b).any(|v| !v.is_finite()) {
+        if !(all_finite(q) && all_finite(b)) {
             self.clear_working_set();
             return (ActiveSetStatus::NumericalError, 0);
         }
         let mut constant_row_violated = false;
-        for ((e, &bi), &inv) in self.e.iter_mut().zip(b).zip(&self.inv_norm) {
+        for (((e, bound), &bi), &inv) in self
+            .e
+            .iter_mut()
+            .zip(&mut self.violation_bound)
+            .zip(b)
+            .zip(&self.inv_norm)
+        {
             *e = -bi * inv;
+            *bound = if inv == 0.0 {
+                f64::NEG_INFINITY
+            } else {
+                -FEASIBILITY_TOLERANCE * e.abs().max(1.0)
+            };
             // A zero row is the constant constraint 0 ≤ bᵢ.
             constant_row_violated |= inv == 0.0 && bi < -FEASIBILITY_TOLERANCE * bi.abs().max(1.0);
         }
@@ -394,30 +430,47 @@ impl DualActiveSetQp {
     }
 
     /// Most violated row outside the working set (by distance), if any beyond tolerance.
-    /// All `nᵢᵀz` are accumulated column by column, in the same order of additions as
-    /// [`DualActiveSetQp::slack`] (component 0 first), so each slack has the same bits,
-    /// but the inner loop runs over contiguous rows and vectorises.
+    /// Each `nᵢᵀz` is accumulated in the same order of additions as
+    /// [`DualActiveSetQp::slack`] (component 0 first), so each slack has the same bits;
+    /// the rows of a panel are summed side by side in registers and compared with their
+    /// bounds in the same pass. Only when some row is below its bound (at most one pass
+    /// per iteration; none in a sample whose working set is still optimal) is the
+    /// working set excluded and the most violated row picked.
     fn most_violated(&mut self) -> Option<(usize, f64)> {
-        let m = self.m;
-        if m == 0 {
-            return None;
+        let n = self.n;
+        if n == 0 {
+            return None; // every row is a zero row, checked in `solve`
         }
-        // −0.0: the start value of `f64`'s `Sum`, which `slack` uses.
-        self.row_values.iter_mut().for_each(|v| *v = -0.0);
-        for (column, &zk) in self.normals_by_column.chunks_exact(m).zip(&self.z) {
-            for (v, nk) in self.row_values.iter_mut().zip(column) {
-                *v += nk * zk;
+        let mut any_below = false;
+        for (p, panel) in self.normal_panels.chunks_exact(n * PANEL_ROWS).enumerate() {
+            // −0.0: the start value of `f64`'s `Sum`, which `slack` uses.
+            let mut sums = [-0.0f64; PANEL_ROWS];
+            for (component, &zk) in panel.chunks_exact(PANEL_ROWS).zip(&self.z) {
+                for (s, nk) in sums.iter_mut().zip(component) {
+                    *s += nk * zk;
+                }
+            }
+            let rows = p * PANEL_ROWS..(p + 1) * PANEL_ROWS;
+            for (((slack, sum), e), bound) in self.slacks[rows.clone()]
+                .iter_mut()
+                .zip(sums)
+                .zip(&self.e[rows.clone()])
+                .zip(&self.violation_bound[rows])
+            {
+                *slack = sum - e;
+                any_below |= *slack < *bound;
             }
         }
+        if !any_below {
+            return None;
+        }
         let mut worst: Option<(usize, f64)> = None;
-        for i in 0..m {
+        for i in 0..self.m {
             if self.in_working[i] || self.inv_norm[i] == 0.0 {
                 continue;
             }
-            let s = self.row_values[i] - self.e[i];
-            if s < -FEASIBILITY_TOLERANCE * self.e[i].abs().max(1.0)
-                && worst.is_none_or(|(_, w)| s < w)
-            {
+            let s = self.slacks[i];
+            if s < self.violation_bound[i] && worst.is_none_or(|(_, w)| s < w) {
                 worst = Some((i, s));
             }
         }
@@ -564,8 +617,8 @@ impl DualActiveSetQp {
                 for k in 0..n {
                     let normal = if norm > 0.0 { -a[(i, k)] / norm } else { 0.0 };
                     self.normals[i * n + k] = normal;
-                    // The column-major copy is what `most_violated` reads.
-                    self.normals_by_column[k * self.m + i] = normal;
+                    // The panel copy is what `most_violated` reads.
+                    self.normal_panels[panel_index(i, k, n)] = normal;
                 }
             }
         }

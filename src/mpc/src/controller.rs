@@ -1,7 +1,7 @@
 //! The condensed MPC quadratic program and the controller object.
 
 use crate::active_set::{ActiveSetStatus, DualActiveSetQp};
-use crate::estimator::SteadyStateKalman;
+use crate::estimator::{KalmanScratch, SteadyStateKalman};
 use crate::{MpcError, MpcSettings, QpSolver};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -315,9 +315,46 @@ pub struct Mpc {
     /// Added to the free response: the operating-point offsets of a linear time-varying
     /// prediction ([`crate::ScheduledMpc`]); `None` for one model.
     free_offset: Option<DVector<f64>>,
-    weighted_error: DVector<f64>,
     linear_term: DVector<f64>,
+    /// `1 ⊗ y0` (length ny·Np), added to the free response.
+    y0_stacked: Vec<f64>,
+    /// `u[k−1] − u0` of the sample (scratch).
+    input_deviation: Vec<f64>,
+    /// `Qy (f − R)` of the sample (scratch).
+    weighted_error: Vec<f64>,
+    /// The estimator's vectors of one sample (`None` only inside `step_stacked`).
+    sample_vectors: Option<SampleVectors>,
 }
+
+/// The vectors [`Mpc::step_stacked`] fills each sample (allocated once).
+#[derive(Debug, Clone)]
+struct SampleVectors {
+    x_predicted: DVector<f64>,
+    x_filtered: DVector<f64>,
+    u_last: DVector<f64>,
+    u: DVector<f64>,
+    kalman: KalmanScratch,
+}
+
+impl SampleVectors {
+    fn new(kalman: &SteadyStateKalman) -> Self {
+        let (n, nu) = (kalman.n(), kalman.b.ncols());
+        SampleVectors {
+            x_predicted: DVector::zeros(n),
+            x_filtered: DVector::zeros(n),
+            u_last: DVector::zeros(nu),
+            u: DVector::zeros(nu),
+            kalman: KalmanScratch::new(kalman),
+        }
+    }
+}
+
+/// Rows of the prediction handled together in [`Mpc::fill_qp_data`]. Eight because
+/// nalgebra's `dot` (which `gemv_tr` used here before) keeps eight partial sums, one per
+/// row index mod 8, combined as `((((0 + (s₀+s₄)) + (s₁+s₅)) + (s₂+s₆)) + (s₃+s₇))` and
+/// then the rows past the last multiple of 8 one by one: blocks of eight rows reproduce
+/// those sums, so `g` has the same bits as with `gemv_tr`.
+const PREDICTION_BLOCK: usize = 8;
 
 impl std::fmt::Debug for Mpc {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -566,6 +603,66 @@ impl Condensed {
     }
 }
 
+/// `m[start .. start + W]` as an array (fixed-length loops over it vectorise).
+#[inline(always)]
+fn block_of<const W: usize>(m: &[f64], start: usize) -> &[f64; W] {
+    m[start..start + W]
+        .try_into()
+        .expect("block inside the slice")
+}
+
+/// The data of the free response `f = Φ x̂ + s (u[k−1] − u0) + 1⊗y0 (+ offset)`, all
+/// column-major slices of `rows` rows.
+struct FreeResponse<'a> {
+    rows: usize,
+    phi: &'a [f64],
+    x: &'a [f64],
+    s_free: &'a [f64],
+    du: &'a [f64],
+    y0: &'a [f64],
+    offset: Option<&'a [f64]>,
+}
+
+impl FreeResponse<'_> {
+    /// Rows `i0 .. i0 + W` of `f`, each sum in nalgebra's `gemv` order: the product with
+    /// the first column of `Φ`, then each further column's product added, then those of
+    /// `s`, then `y0` and the offset.
+    #[inline(always)]
+    fn block<const W: usize>(&self, i0: usize) -> [f64; W] {
+        let rows = self.rows;
+        let mut fb = [0.0; W];
+        if let Some((&x0, rest)) = self.x.split_first() {
+            let col: &[f64; W] = block_of(self.phi, i0);
+            for l in 0..W {
+                fb[l] = col[l] * x0;
+            }
+            for (j, &xj) in rest.iter().enumerate() {
+                let col: &[f64; W] = block_of(self.phi, (j + 1) * rows + i0);
+                for l in 0..W {
+                    fb[l] += col[l] * xj;
+                }
+            }
+        }
+        for (j, &dj) in self.du.iter().enumerate() {
+            let col: &[f64; W] = block_of(self.s_free, j * rows + i0);
+            for l in 0..W {
+                fb[l] += col[l] * dj;
+            }
+        }
+        let y0: &[f64; W] = block_of(self.y0, i0);
+        for l in 0..W {
+            fb[l] += y0[l];
+        }
+        if let Some(offset) = self.offset {
+            let offset: &[f64; W] = block_of(offset, i0);
+            for l in 0..W {
+                fb[l] += offset[l];
+            }
+        }
+        fb
+    }
+}
+
 impl Mpc {
     /// Validate `settings` against `model`, design the estimator, condense the QP and
     /// build the Clarabel solver once.
@@ -670,6 +767,7 @@ impl Mpc {
             u_last: model.u0.iter().copied().collect(),
             steps: 0,
         };
+        let sample_vectors = SampleVectors::new(&kalman);
         let mut mpc = Mpc {
             model,
             settings,
@@ -687,9 +785,16 @@ impl Mpc {
             b_vec: vec![0.0; m],
             free_response: DVector::zeros(ny * np),
             free_offset: None,
-            weighted_error: DVector::zeros(ny * np),
             linear_term: DVector::zeros(nu * nc),
+            y0_stacked: Vec::new(),
+            input_deviation: vec![0.0; nu],
+            weighted_error: vec![0.0; ny * np],
+            sample_vectors: Some(sample_vectors),
         };
+        mpc.y0_stacked = mpc
+            .reference_stack(mpc.model.y0.as_slice())
+            .as_slice()
+            .to_vec();
         // Build Clarabel once, on data of the nominal operating point; as the active-set
         // solver's fallback it is built on first use (its setup grows with Np).
         if mpc.settings.qp_solver == QpSolver::Clarabel {
@@ -719,33 +824,87 @@ impl Mpc {
     /// Per-sample QP data: fills `q_vec`, `b_vec`, the free response `f` (`free_response`)
     /// and the linear term `g` (`linear_term`); returns the constant `c₀` of the cost.
     /// Work O(Np·ny·(nx + ny + nu·Nu)) plus one multiply-add per constraint row; no
-    /// allocation beyond one vector of length nu.
+    /// allocation. One pass over the prediction rows, [`PREDICTION_BLOCK`] at a time: the
+    /// free response `f = Φ x̂ + s (u[k−1] − u0) + 1⊗y0 (+ offset)`, the weighted error
+    /// `Qy (f − R)`, its share of `c₀` and the partial sums of `g = SᵀQy(f − R)` stay in
+    /// registers. Every sum is formed in the order nalgebra's `gemv`/`gemv_tr` form it
+    /// (column by column; see [`PREDICTION_BLOCK`]), so the data have the same bits as
+    /// with those products.
     fn fill_qp_data(&mut self, x: &DVector<f64>, u_last: &DVector<f64>, r: &DVector<f64>) -> f64 {
         debug_assert_eq!(r.len(), self.model.ny() * self.settings.prediction_horizon);
-        let (nu, ny) = (self.model.nu(), self.model.ny());
+        let nu = self.model.nu();
         let nc = self.settings.control_horizon;
         let qp = &self.qp;
-        let f = &mut self.free_response;
-        f.gemv(1.0, &qp.phi, x, 0.0);
-        f.gemv(1.0, &qp.s_free, &(u_last - &self.model.u0), 1.0);
-        let y0 = self.model.y0.as_slice();
-        for block in f.as_mut_slice().chunks_exact_mut(ny) {
-            for (v, o) in block.iter_mut().zip(y0) {
-                *v += o;
-            }
+        for ((d, u), u0) in self
+            .input_deviation
+            .iter_mut()
+            .zip(u_last.iter())
+            .zip(self.model.u0.iter())
+        {
+            *d = u - u0;
         }
-        if let Some(offset) = &self.free_offset {
-            *f += offset;
-        }
-        // Weighted tracking error Qy (f − R) and its share of c₀.
+        let rows = qp.phi.nrows();
+        let prediction = FreeResponse {
+            rows,
+            phi: qp.phi.as_slice(),
+            x: x.as_slice(),
+            s_free: qp.s_free.as_slice(),
+            du: &self.input_deviation,
+            y0: &self.y0_stacked,
+            offset: self.free_offset.as_ref().map(|o| o.as_slice()),
+        };
+        let (s, qy, r) = (qp.s.as_slice(), qp.qy.as_slice(), r.as_slice());
+        let f = self.free_response.as_mut_slice();
+        let weighted = self.weighted_error.as_mut_slice();
         let mut c0 = 0.0;
-        for (k, qe) in self.weighted_error.iter_mut().enumerate() {
-            let e = f[k] - r[k];
-            *qe = qp.qy[k] * e;
-            c0 += e * *qe;
+        let whole = rows - rows % PREDICTION_BLOCK;
+        for i0 in (0..whole).step_by(PREDICTION_BLOCK) {
+            let fb = prediction.block::<PREDICTION_BLOCK>(i0);
+            // Weighted tracking error Qy (f − R) and its share of c₀ (row by row).
+            let rb: &[f64; PREDICTION_BLOCK] = block_of(r, i0);
+            let qb: &[f64; PREDICTION_BLOCK] = block_of(qy, i0);
+            let mut wb = [0.0; PREDICTION_BLOCK];
+            for l in 0..PREDICTION_BLOCK {
+                let e = fb[l] - rb[l];
+                wb[l] = qb[l] * e;
+                c0 += e * wb[l];
+            }
+            f[i0..i0 + PREDICTION_BLOCK].copy_from_slice(&fb);
+            weighted[i0..i0 + PREDICTION_BLOCK].copy_from_slice(&wb);
         }
+        // The rows past the last whole block, one by one.
+        for k in whole..rows {
+            let [fk] = prediction.block::<1>(k);
+            let e = fk - r[k];
+            weighted[k] = qy[k] * e;
+            c0 += e * weighted[k];
+            f[k] = fk;
+        }
+        // g = SᵀQy(f − R), column by column: the partial sums of rows ≡ l (mod 8) in
+        // registers, combined as nalgebra's `dot` does, then the remaining rows.
+        for (g, column) in self.linear_term.iter_mut().zip(s.chunks_exact(rows)) {
+            let mut partial = [0.0; PREDICTION_BLOCK];
+            for (sb, wb) in column[..whole]
+                .chunks_exact(PREDICTION_BLOCK)
+                .zip(weighted[..whole].chunks_exact(PREDICTION_BLOCK))
+            {
+                let sb: &[f64; PREDICTION_BLOCK] = sb.try_into().expect("block length");
+                let wb: &[f64; PREDICTION_BLOCK] = wb.try_into().expect("block length");
+                for l in 0..PREDICTION_BLOCK {
+                    partial[l] += sb[l] * wb[l];
+                }
+            }
+            let mut sum = 0.0;
+            for l in 0..PREDICTION_BLOCK / 2 {
+                sum += partial[l] + partial[l + PREDICTION_BLOCK / 2];
+            }
+            for (sk, wk) in column[whole..].iter().zip(&weighted[whole..]) {
+                sum += sk * wk;
+            }
+            *g = sum;
+        }
+        let f = &self.free_response;
         let g = &mut self.linear_term;
-        g.gemv_tr(1.0, &qp.s, &self.weighted_error, 0.0);
         let total_mult: f64 = qp.mult.iter().sum();
         for i in 0..nu {
             let du_t = u_last[i] - self.u_target[i];
@@ -759,6 +918,7 @@ impl Mpc {
         for (q, v) in self.q_vec.iter_mut().zip(g.iter()) {
             *q = 2.0 * v / qp.objective_scale;
         }
+        let (f, u_last) = (f.as_slice(), u_last.as_slice());
         for (b, m) in self.b_vec.iter_mut().zip(&qp.row_maps) {
             *b = m.constant + m.u_coef * u_last[m.u_index] + m.f_coef * f[m.f_index];
         }
@@ -796,15 +956,35 @@ impl Mpc {
     /// [`Mpc::step_with_preview`] on checked data: the measured outputs and the reference
     /// stacked over the horizon.
     pub(crate) fn step_stacked(&mut self, y: &DVector<f64>, r: &DVector<f64>) -> MpcStep {
-        let x_pred = DVector::from_column_slice(&self.state.x_predicted);
-        let x_filt = self.kalman.correct(&x_pred, &(y - &self.model.y0));
-        let u_last = DVector::from_column_slice(&self.state.u_last);
-        let result = self.solve_move(&x_filt, &u_last, r);
-        let u = DVector::from_column_slice(&result.u);
-        let x_next = self.kalman.predict(&x_filt, &(u - &self.model.u0));
-        self.state.x_predicted = x_next.iter().copied().collect();
-        self.state.u_last = result.u.clone();
+        // The sample's vectors live in `self` (taken out while `solve_move` borrows it).
+        let mut v = self
+            .sample_vectors
+            .take()
+            .unwrap_or_else(|| SampleVectors::new(&self.kalman));
+        v.x_predicted.copy_from_slice(&self.state.x_predicted);
+        self.kalman.correct_into(
+            &v.x_predicted,
+            y,
+            &self.model.y0,
+            &mut v.kalman,
+            &mut v.x_filtered,
+        );
+        v.u_last.copy_from_slice(&self.state.u_last);
+        let result = self.solve_move(&v.x_filtered, &v.u_last, r);
+        v.u.copy_from_slice(&result.u);
+        self.kalman.predict_into(
+            &v.x_filtered,
+            &v.u,
+            &self.model.u0,
+            &mut v.kalman,
+            &mut v.x_predicted,
+        );
+        self.state
+            .x_predicted
+            .copy_from_slice(v.x_predicted.as_slice());
+        self.state.u_last.copy_from_slice(&result.u);
         self.state.steps += 1;
+        self.sample_vectors = Some(v);
         result
     }
 
@@ -892,10 +1072,15 @@ impl Mpc {
         let ny = self.model.ny();
         let rows = reference.len() / ny;
         let np = self.settings.prediction_horizon;
+        let given = rows.min(np);
         let mut stacked = Vec::with_capacity(ny * np);
-        for t in 0..np {
-            let row = t.min(rows - 1);
-            stacked.extend_from_slice(&reference[row * ny..row * ny + ny]);
+        stacked.extend_from_slice(&reference[..given * ny]);
+        // Hold the last given row: copy the held part onto itself, doubling it each time
+        // (a few copies instead of one per prediction step).
+        let held = (given - 1) * ny;
+        while stacked.len() < ny * np {
+            let take = (stacked.len() - held).min(ny * np - stacked.len());
+            stacked.extend_from_within(held..held + take);
         }
         DVector::from_vec(stacked)
     }

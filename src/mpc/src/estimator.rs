@@ -187,12 +187,107 @@ impl SteadyStateKalman {
     /// Measurement update (E3): filtered estimate from the prediction and the deviation
     /// measurement `y − y0`.
     pub fn correct(&self, x_pred: &DVector<f64>, y_dev: &DVector<f64>) -> DVector<f64> {
-        let innovation = y_dev - &self.c * x_pred;
-        x_pred + &self.m * innovation
+        let mut x_filt = DVector::zeros(self.n());
+        let zeros = DVector::zeros(y_dev.len());
+        self.correct_into(
+            x_pred,
+            y_dev,
+            &zeros,
+            &mut KalmanScratch::new(self),
+            &mut x_filt,
+        );
+        x_filt
     }
 
     /// Time update (E3) with the applied deviation input `u − u0`.
     pub fn predict(&self, x_filt: &DVector<f64>, u_dev: &DVector<f64>) -> DVector<f64> {
-        &self.a * x_filt + &self.b * u_dev
+        let mut x_next = DVector::zeros(self.n());
+        let zeros = DVector::zeros(u_dev.len());
+        self.predict_into(
+            x_filt,
+            u_dev,
+            &zeros,
+            &mut KalmanScratch::new(self),
+            &mut x_next,
+        );
+        x_next
+    }
+
+    /// [`SteadyStateKalman::correct`] without allocating, from the absolute measurement
+    /// `y` and the output offset `y0` (the same operations in the same order, so the same
+    /// bits as `(y − y0) − Cₐ x` and `x + M (…)` with nalgebra's products).
+    pub(crate) fn correct_into(
+        &self,
+        x_pred: &DVector<f64>,
+        y: &DVector<f64>,
+        y0: &DVector<f64>,
+        scratch: &mut KalmanScratch,
+        x_filt: &mut DVector<f64>,
+    ) {
+        let KalmanScratch {
+            output,
+            innovation,
+            state,
+            ..
+        } = scratch;
+        output.gemv(1.0, &self.c, x_pred, 0.0);
+        for (((v, yi), oi), cx) in innovation
+            .iter_mut()
+            .zip(y.iter())
+            .zip(y0.iter())
+            .zip(output.iter())
+        {
+            *v = (yi - oi) - cx;
+        }
+        state.gemv(1.0, &self.m, innovation, 0.0);
+        for ((xf, xp), correction) in x_filt.iter_mut().zip(x_pred.iter()).zip(state.iter()) {
+            *xf = xp + correction;
+        }
+    }
+
+    /// [`SteadyStateKalman::predict`] without allocating, from the absolute input `u` and
+    /// the input offset `u0` (same bits as `Aₐ x + Bₐ (u − u0)`).
+    pub(crate) fn predict_into(
+        &self,
+        x_filt: &DVector<f64>,
+        u: &DVector<f64>,
+        u0: &DVector<f64>,
+        scratch: &mut KalmanScratch,
+        x_next: &mut DVector<f64>,
+    ) {
+        let KalmanScratch { input, state, .. } = scratch;
+        for ((v, ui), oi) in input.iter_mut().zip(u.iter()).zip(u0.iter()) {
+            *v = ui - oi;
+        }
+        state.gemv(1.0, &self.b, input, 0.0);
+        x_next.gemv(1.0, &self.a, x_filt, 0.0);
+        for (xn, bu) in x_next.iter_mut().zip(state.iter()) {
+            *xn += bu;
+        }
+    }
+}
+
+/// Vectors of the per-sample estimator updates, allocated once.
+#[derive(Debug, Clone)]
+pub(crate) struct KalmanScratch {
+    /// Length ny: `Cₐ x`.
+    output: DVector<f64>,
+    /// Length ny: the innovation.
+    innovation: DVector<f64>,
+    /// Length nu: `u − u0`.
+    input: DVector<f64>,
+    /// Length n: `M · innovation` or `Bₐ (u − u0)`.
+    state: DVector<f64>,
+}
+
+impl KalmanScratch {
+    pub(crate) fn new(kalman: &SteadyStateKalman) -> Self {
+        let (ny, nu, n) = (kalman.c.nrows(), kalman.b.ncols(), kalman.n());
+        KalmanScratch {
+            output: DVector::zeros(ny),
+            innovation: DVector::zeros(ny),
+            input: DVector::zeros(nu),
+            state: DVector::zeros(n),
+        }
     }
 }
