@@ -350,7 +350,7 @@ impl SampleVectors {
 }
 
 /// Rows of the prediction handled together in [`Mpc::fill_qp_data`]. Eight because
-/// nalgebra's `dot` (which `gemv_tr` used here before) keeps eight partial sums, one per
+/// nalgebra's `dot` (which its `gemv_tr` uses) keeps eight partial sums, one per
 /// row index mod 8, combined as `((((0 + (s₀+s₄)) + (s₁+s₅)) + (s₂+s₆)) + (s₃+s₇))` and
 /// then the rows past the last multiple of 8 one by one: blocks of eight rows reproduce
 /// those sums, so `g` has the same bits as with `gemv_tr`.
@@ -824,12 +824,12 @@ impl Mpc {
     /// Per-sample QP data: fills `q_vec`, `b_vec`, the free response `f` (`free_response`)
     /// and the linear term `g` (`linear_term`); returns the constant `c₀` of the cost.
     /// Work O(Np·ny·(nx + ny + nu·Nu)) plus one multiply-add per constraint row; no
-    /// allocation. One pass over the prediction rows, [`PREDICTION_BLOCK`] at a time: the
-    /// free response `f = Φ x̂ + s (u[k−1] − u0) + 1⊗y0 (+ offset)`, the weighted error
-    /// `Qy (f − R)`, its share of `c₀` and the partial sums of `g = SᵀQy(f − R)` stay in
-    /// registers. Every sum is formed in the order nalgebra's `gemv`/`gemv_tr` form it
-    /// (column by column; see [`PREDICTION_BLOCK`]), so the data have the same bits as
-    /// with those products.
+    /// allocation. One pass over the prediction rows, [`PREDICTION_BLOCK`] at a time, with
+    /// each block in registers: the free response `f = Φ x̂ + s (u[k−1] − u0) + 1⊗y0
+    /// (+ offset)`, the weighted error `Qy (f − R)` and its share of `c₀`; then
+    /// `g = SᵀQy(f − R)` column by column with eight partial sums in registers. Every sum
+    /// is formed in the order nalgebra's `gemv`/`gemv_tr` (used here before) form it (see
+    /// [`PREDICTION_BLOCK`]), so the data have the same bits as with those products.
     fn fill_qp_data(&mut self, x: &DVector<f64>, u_last: &DVector<f64>, r: &DVector<f64>) -> f64 {
         debug_assert_eq!(r.len(), self.model.ny() * self.settings.prediction_horizon);
         let nu = self.model.nu();
@@ -1418,6 +1418,52 @@ mod tests {
     use super::*;
 
     fn assert_send<T: Send>() {}
+
+    /// The fused pass of `fill_qp_data` gives `f` and `g` with the bits of nalgebra's
+    /// `gemv`/`gemv_tr` (the products it replaced), also for a row count that is not a
+    /// multiple of the block (2 outputs × 13 steps = 26 rows: a tail of 2) and with a
+    /// free-response offset.
+    #[test]
+    fn fused_qp_data_has_the_bits_of_the_nalgebra_products() {
+        let a = DMatrix::from_row_slice(3, 3, &[0.9, 0.1, 0.0, -0.05, 0.8, 0.2, 0.0, 0.1, 0.7]);
+        let b = DMatrix::from_row_slice(3, 2, &[0.1, 0.0, 0.3, 0.2, -0.1, 0.4]);
+        let c = DMatrix::from_row_slice(2, 3, &[1.0, 0.0, 0.5, 0.0, 1.0, -0.3]);
+        let mut model = StateSpaceModel::new(0.1, a, b, c, DMatrix::zeros(2, 2)).unwrap();
+        model.u0 = DVector::from_vec(vec![0.3, -1.1]);
+        model.y0 = DVector::from_vec(vec![2.0, -0.7]);
+        let mut s = MpcSettings::for_model(&model);
+        s.prediction_horizon = 13;
+        s.control_horizon = 3;
+        s.y_max = vec![1.5, f64::INFINITY];
+        let mut mpc = Mpc::new(model, s).unwrap();
+        let rows = 26;
+        mpc.free_offset = Some(DVector::from_fn(rows, |i, _| 1e-3 * (i as f64).sin()));
+        let x = DVector::from_vec(vec![0.31, -0.72, 1.3, 0.05, -0.4]);
+        let u_last = DVector::from_vec(vec![0.9, -0.2]);
+        let r = DVector::from_fn(rows, |i, _| 0.1 * i as f64 - 0.6);
+        mpc.fill_qp_data(&x, &u_last, &r);
+
+        let qp = &mpc.qp;
+        let mut f = DVector::zeros(rows);
+        f.gemv(1.0, &qp.phi, &x, 0.0);
+        f.gemv(1.0, &qp.s_free, &(&u_last - &mpc.model.u0), 1.0);
+        for (i, v) in f.iter_mut().enumerate() {
+            *v += mpc.model.y0[i % 2];
+        }
+        f += mpc.free_offset.as_ref().unwrap();
+        let w = DVector::from_fn(rows, |i, _| qp.qy[i] * (f[i] - r[i]));
+        let mut g = DVector::zeros(qp.s.ncols());
+        g.gemv_tr(1.0, &qp.s, &w, 0.0);
+        let bits = |v: &DVector<f64>| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&mpc.free_response), bits(&f));
+        assert_eq!(
+            bits(&DVector::from_column_slice(&mpc.weighted_error)),
+            bits(&w)
+        );
+        // `linear_term` is g plus the input-weight term (zero input weights by default).
+        assert!(qp.qu.iter().all(|&q| q == 0.0));
+        assert_eq!(bits(&mpc.linear_term), bits(&g));
+    }
 
     #[test]
     fn mpc_is_send() {
