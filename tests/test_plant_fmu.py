@@ -3,6 +3,8 @@ start values, FMU state, and bad input."""
 
 import math
 import random
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,6 +33,27 @@ def run_zoh(slave, t_grid, tau):
 
 def test_validate_fmu_reports_no_problems(plant_fmu):
     assert validate_fmu(plant_fmu) == []
+
+
+def test_binaries_are_stored_uncompressed_and_extract_bit_exact(plant_fmu, mpc_fmu, twolink_bin):
+    """`twolink package` stores the shared libraries (zip method Stored: an importer copies
+    instead of inflating 1-3 MB at every load) and deflates the rest; both FMUs still pass
+    fmpy's validation (the plant's above, the MPC's in test_mpc_fmu.py) and zipfile's CRC
+    check, and the archived library is the built one byte for byte."""
+    release_dir = Path(twolink_bin).parent  # where cargo wrote the FMU cdylibs too
+    for fmu in (plant_fmu, mpc_fmu):
+        with zipfile.ZipFile(fmu) as z:
+            assert z.testzip() is None, fmu  # every entry's CRC-32 matches
+            infos = {i.filename: i for i in z.infolist()}
+            binaries = [n for n in infos if n.startswith("binaries/")]
+            assert binaries, fmu
+            for name, info in infos.items():
+                want = zipfile.ZIP_STORED if name in binaries else zipfile.ZIP_DEFLATED
+                assert info.compress_type == want, (fmu, name, info.compress_type)
+            for name in binaries:
+                built = release_dir / ("lib" + Path(name).name)
+                assert z.read(name) == built.read_bytes(), (fmu, name)
+    assert validate_fmu(mpc_fmu) == []
 
 
 def test_default_experiment_matches_the_reference(plant_fmu):

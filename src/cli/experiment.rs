@@ -8,7 +8,7 @@ use crate::cli::excitation_args::{ExcitationArgs, ExcitationKind};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use twolink_cosim::identification_experiment::{IdentificationExperiment, Stabiliser};
-use twolink_cosim::{write_csv, Channel, Experiment, Fmu};
+use twolink_cosim::{read_model_description, write_csv, Channel, Experiment};
 use twolink_pipeline::runs::progress_printer;
 
 #[derive(clap::Args)]
@@ -102,7 +102,7 @@ fn steps_in(duration: f64, step: f64) -> Result<usize> {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let md = Fmu::load(&args.fmu)?.model_description().clone();
+    let md = read_model_description(&args.fmu)?;
     let nu = args.inputs.len();
     let default = md.default_experiment;
     let start = args.start.or(default.start_time).unwrap_or(0.0);

@@ -5,7 +5,7 @@
 use anyhow::Result;
 use std::path::Path;
 use twolink_cosim::closed_loop::{self, parse_connection};
-use twolink_cosim::{Coupling, Fmu, VarRef};
+use twolink_cosim::{read_model_description, Coupling, VarRef};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum CouplingArg {
@@ -41,13 +41,10 @@ pub fn wiring(
     controller: &Path,
     explicit: &[(VarRef, VarRef)],
 ) -> Result<Vec<(VarRef, VarRef)>> {
-    let plant = Fmu::load(plant)?;
-    let controller = Fmu::load(controller)?;
-    Ok(closed_loop::wiring(
-        plant.model_description(),
-        controller.model_description(),
-        explicit,
-    )?)
+    // From the archives alone: `simulate` asks this before it loads the pair to run it.
+    let plant = read_model_description(plant)?;
+    let controller = read_model_description(controller)?;
+    Ok(closed_loop::wiring(&plant, &controller, explicit)?)
 }
 
 /// Whether the pair wires by names exactly as the arm and its MPC do.

@@ -1,10 +1,11 @@
 //! fmpy-compatible result CSV (`fmpy.util.write_csv`): a header of quoted names starting
 //! with `"time"`, then one row per communication point.
 //!
-//! Values are written in Rust's shortest round-trip form (`{:?}` of `f64`), so reading
-//! the file back gives every value bit for bit — what makes "same seed ⇒ byte-identical
-//! CSV" and the 1e-9 comparisons against fmpy meaningful. (fmpy writes `str(float)`,
-//! also shortest round-trip; the two differ only in exponent spelling, e.g. `1e-7` vs
+//! Values are written in shortest round-trip form laid out as Rust's `{:?}` of `f64`
+//! (see [`push_literal`] for the one digit where it may differ), so reading the file
+//! back gives every value bit for bit — what makes "same seed ⇒ byte-identical CSV" and
+//! the 1e-9 comparisons against fmpy meaningful. (fmpy writes `str(float)`, also
+//! shortest round-trip; the two differ only in exponent spelling, e.g. `1e-7` vs
 //! `1e-07`, which every CSV reader parses alike.)
 
 use crate::error::CosimError;
@@ -12,13 +13,28 @@ use crate::master::{RowSink, Trajectory};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-fn literal(v: f64) -> String {
+/// Append `v` to `line` in the layout of `format!("{v:?}")` (`nan`, `inf`, `-inf` aside),
+/// shortest round-trip digits.
+///
+/// Where Rust's `Debug` prints positional notation (1e-4 ≤ |v| < 1e16) the text comes
+/// from `ryu`, several times faster than `core::fmt` (formatting was the master's largest
+/// cost per row) and laid out alike there ("12.5", "0.00125", "1250.0"). The two pick
+/// the same shortest digits except when the exact value lies halfway between two
+/// shortest candidates: `ryu` then rounds half to even, as Python's `repr` (so fmpy)
+/// does, where `Debug` rounds half up (602268257439215.25: "…215.2", not "…215.3"). Both
+/// read back to the same f64. Elsewhere (zero, tiny, huge) `Debug` itself writes it.
+/// `debug_layout_and_round_trip_are_kept` checks all of this.
+fn push_literal(line: &mut String, v: f64) {
+    use std::fmt::Write as _;
     if v.is_nan() {
-        "nan".into()
+        line.push_str("nan");
     } else if v.is_infinite() {
-        if v > 0.0 { "inf" } else { "-inf" }.into()
+        line.push_str(if v > 0.0 { "inf" } else { "-inf" });
+    } else if (1e-4..1e16).contains(&v.abs()) {
+        line.push_str(ryu::Buffer::new().format_finite(v));
     } else {
-        format!("{v:?}")
+        // Writing into a String cannot fail.
+        let _ = write!(line, "{v:?}");
     }
 }
 
@@ -35,10 +51,10 @@ fn header_line(names: &[String]) -> String {
 
 fn push_row(line: &mut String, time: f64, values: &[f64]) {
     line.clear();
-    line.push_str(&literal(time));
+    push_literal(line, time);
     for v in values {
         line.push(',');
-        line.push_str(&literal(*v));
+        push_literal(line, *v);
     }
     line.push('\n');
 }
@@ -176,6 +192,77 @@ pub fn write_csv(path: &Path, trajectory: &Trajectory) -> Result<(), CosimError>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn debug_layout_and_round_trip_are_kept() {
+        let mut line = String::new();
+        let mut check = |v: f64| {
+            line.clear();
+            push_literal(&mut line, v);
+            if v.is_nan() {
+                assert_eq!(line, "nan");
+                return;
+            }
+            let debug = format!("{v:?}");
+            let back: f64 = line.parse().unwrap();
+            assert_eq!(back.to_bits(), v.to_bits(), "{line} does not read back");
+            if line != debug {
+                // Only a tie may differ, in its last digit: same length, both exact.
+                let (a, b) = (line.as_bytes(), debug.as_bytes());
+                let last = a.len() - 1;
+                assert!(
+                    a.len() == b.len() && a[..last] == b[..last] && a[last].abs_diff(b[last]) == 1,
+                    "{line} vs Debug {debug}"
+                );
+                assert_eq!(debug.parse::<f64>().unwrap().to_bits(), v.to_bits());
+            }
+        };
+        // The ends of the positional range, either side, and round numbers.
+        let edges: [f64; 6] = [
+            1e-4,
+            1e16,
+            1.0,
+            0.1 + 0.2,
+            123456789012345.6,
+            9007199254740993.0,
+        ];
+        for e in edges {
+            for v in [e, e.next_up(), e.next_down()] {
+                check(v);
+                check(-v);
+            }
+        }
+        for k in -30..=30 {
+            check(10f64.powi(k));
+            check(-2.5 * 10f64.powi(k));
+        }
+        for v in [
+            0.0,
+            -0.0,
+            f64::MIN_POSITIVE,
+            5e-324,
+            f64::MAX,
+            f64::INFINITY,
+            f64::NAN,
+        ] {
+            check(v);
+            check(-v);
+        }
+        // Any bit pattern, and magnitudes spread evenly in log scale over 1e-6 … 1e18.
+        let mut rng = crate::Xoshiro256::seed_from_u64(11);
+        for _ in 0..200_000 {
+            check(f64::from_bits(rng.next_u64()));
+            let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+            let v = 10f64.powf(-6.0 + 24.0 * u);
+            check(v);
+            check(-(v * 7.0).round() / 7.0);
+        }
+        // The tie: exactly 602268257439215.25, half to even as Python's repr.
+        let mut tie = String::new();
+        push_literal(&mut tie, 602268257439215.25);
+        assert_eq!(tie, "602268257439215.2");
+        assert_eq!(format!("{:?}", 602268257439215.25), "602268257439215.3");
+    }
 
     fn traj() -> Trajectory {
         Trajectory {

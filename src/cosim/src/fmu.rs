@@ -190,19 +190,61 @@ pub fn file_uri(path: &Path) -> String {
     uri
 }
 
+type Archive = zip::ZipArchive<std::fs::File>;
+
+fn open_archive(path: &Path) -> Result<Archive, CosimError> {
+    let display = path.display().to_string();
+    let file = std::fs::File::open(path).map_err(|source| CosimError::Io {
+        path: display.clone(),
+        source,
+    })?;
+    zip::ZipArchive::new(file).map_err(|source| CosimError::Archive {
+        path: display,
+        source,
+    })
+}
+
+/// `modelDescription.xml` parsed straight from the open archive (read in memory).
+fn description_in(archive: &mut Archive, display: &str) -> Result<ModelDescription, CosimError> {
+    use std::io::Read;
+    let missing = || CosimError::MissingFile {
+        fmu: display.to_string(),
+        file: "modelDescription.xml".into(),
+    };
+    let mut entry = match archive.by_name("modelDescription.xml") {
+        Ok(entry) if entry.is_file() => entry,
+        Ok(_) | Err(zip::result::ZipError::FileNotFound) => return Err(missing()),
+        Err(source) => {
+            return Err(CosimError::Archive {
+                path: display.to_string(),
+                source,
+            })
+        }
+    };
+    let mut xml = String::new();
+    entry
+        .read_to_string(&mut xml)
+        .map_err(|source| CosimError::Io {
+            path: format!("{display}: modelDescription.xml"),
+            source,
+        })?;
+    ModelDescription::parse(&xml, &format!("{display}: modelDescription.xml"))
+}
+
+/// The model description of the FMU archive at `path`, read from the archive alone:
+/// nothing is extracted and no binary is loaded (what a caller that only needs the
+/// variables, e.g. to wire a pair, should use instead of [`Fmu::load`]).
+pub fn read_model_description(path: &Path) -> Result<ModelDescription, CosimError> {
+    description_in(&mut open_archive(path)?, &path.display().to_string())
+}
+
 impl Fmu {
     /// Extract `path` (a `.fmu` archive) and load its co-simulation binary for this
     /// platform (`binaries/<platform>/<modelIdentifier>.<so|dll|dylib>`).
     pub fn load(path: &Path) -> Result<Self, CosimError> {
         let display = path.display().to_string();
-        let file = std::fs::File::open(path).map_err(|source| CosimError::Io {
-            path: display.clone(),
-            source,
-        })?;
-        let mut archive = zip::ZipArchive::new(file).map_err(|source| CosimError::Archive {
-            path: display.clone(),
-            source,
-        })?;
+        let mut archive = open_archive(path)?;
+        let description = description_in(&mut archive, &display)?;
         let dir = tempfile::Builder::new()
             .prefix("twolink-fmu-")
             .tempdir()
@@ -216,19 +258,6 @@ impl Fmu {
                 path: display.clone(),
                 source,
             })?;
-        let md_path = dir.path().join("modelDescription.xml");
-        if !md_path.is_file() {
-            return Err(CosimError::MissingFile {
-                fmu: display,
-                file: "modelDescription.xml".into(),
-            });
-        }
-        let xml = std::fs::read_to_string(&md_path).map_err(|source| CosimError::Io {
-            path: md_path.display().to_string(),
-            source,
-        })?;
-        let description =
-            ModelDescription::parse(&xml, &format!("{display}: modelDescription.xml"))?;
         let rel = PLATFORM.binary_path(&description.model_identifier);
         let lib_path = dir.path().join(&rel);
         if !lib_path.is_file() {
@@ -941,5 +970,32 @@ mod tests {
         zip.finish().unwrap();
         let err = Fmu::load(&p).err().unwrap().to_string();
         assert!(err.contains(&PLATFORM.binary_path("nobin")), "{err}");
+        // The description alone is read from the archive, binary or not.
+        let md = read_model_description(&p).unwrap();
+        assert_eq!(
+            (md.model_identifier.as_str(), md.guid.as_str()),
+            ("nobin", "g")
+        );
+    }
+
+    #[test]
+    fn archive_without_model_description_names_it() {
+        use std::io::Write;
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("nomd.fmu");
+        let mut zip = zip::ZipWriter::new(std::fs::File::create(&p).unwrap());
+        zip.start_file("resources/x.txt", zip::write::SimpleFileOptions::default())
+            .unwrap();
+        zip.write_all(b"x").unwrap();
+        zip.finish().unwrap();
+        for err in [
+            read_model_description(&p).err().unwrap().to_string(),
+            Fmu::load(&p).err().unwrap().to_string(),
+        ] {
+            assert!(
+                err.contains("nomd.fmu") && err.contains("lacks modelDescription.xml"),
+                "{err}"
+            );
+        }
     }
 }

@@ -57,7 +57,7 @@ pub mod ssp;
 pub use crate::csv::{write_csv, write_csv_to, CsvFileSink};
 pub use error::{CosimError, Status};
 pub use excitation::{Channel, Signal, Xoshiro256};
-pub use fmu::{FmiCall, Fmu, Instance, LogMessage, Value};
+pub use fmu::{read_model_description, FmiCall, Fmu, Instance, LogMessage, Value};
 pub use master::{
     CoSimulation, Coupling, Experiment, OutputView, RowSink, RunResult, Source, SourceFn,
     Trajectory, VarRef,

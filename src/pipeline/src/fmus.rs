@@ -119,7 +119,8 @@ pub fn with_resource(fmu: &Path, out: &Path, name: &str, bytes: &[u8]) -> Result
 }
 
 /// Write a zip archive of `entries` (name, bytes) to `out`, through a temporary file so
-/// that a failure never leaves a partial archive.
+/// that a failure never leaves a partial archive. Entries under `binaries/` are stored,
+/// the others deflated.
 pub fn write_zip(out: &Path, entries: &[(String, Vec<u8>)]) -> Result<()> {
     let partial = out.with_extension("fmu.partial");
     {
@@ -127,10 +128,19 @@ pub fn write_zip(out: &Path, entries: &[(String, Vec<u8>)]) -> Result<()> {
             .with_context(|| format!("cannot create {}", partial.display()))?;
         let mut zip = zip::ZipWriter::new(file);
         // A fixed timestamp keeps archives byte-identical across rebuilds of the same code.
-        let options = zip::write::SimpleFileOptions::default()
+        let deflated = zip::write::SimpleFileOptions::default()
             .compression_method(zip::CompressionMethod::Deflated)
             .last_modified_time(zip::DateTime::default());
+        // Binaries are stored uncompressed: an importer extracts them at every load, and
+        // inflating the MPC's 3 MB library was half of a short `twolink simulate`; a copy
+        // costs almost nothing. (Stored is zip method 0, which every FMI importer reads.)
+        let stored = deflated.compression_method(zip::CompressionMethod::Stored);
         for (name, data) in entries {
+            let options = if name.starts_with("binaries/") {
+                stored
+            } else {
+                deflated
+            };
             zip.start_file(name.as_str(), options)?;
             zip.write_all(data)?;
         }
