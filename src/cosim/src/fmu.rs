@@ -238,18 +238,68 @@ pub fn read_model_description(path: &Path) -> Result<ModelDescription, CosimErro
     description_in(&mut open_archive(path)?, &path.display().to_string())
 }
 
+/// Where [`Fmu::load`] extracts an archive, in order of preference: `$TMPDIR` when it is
+/// set (the user's choice, alone); else, on Linux, `/dev/shm` (memory-backed) before the
+/// system's temporary directory.
+///
+/// Why memory first: on a disk file system the extracted binaries (4 MB for the two
+/// FMUs) are real writes, and any later fsync on that file system (the CSV's) waits for
+/// them in ext4's ordered mode; on `/dev/shm` extraction is a memory copy and removal
+/// frees pages. That halved the wall time of a short `twolink simulate`. A directory
+/// where extraction or loading fails (full, `noexec`) is skipped for the next one.
+pub fn extraction_dirs() -> Vec<PathBuf> {
+    let mut dirs = Vec::new();
+    if std::env::var_os("TMPDIR").is_none() && cfg!(target_os = "linux") {
+        let shm = PathBuf::from("/dev/shm");
+        if shm.is_dir() {
+            dirs.push(shm);
+        }
+    }
+    dirs.push(std::env::temp_dir());
+    dirs
+}
+
 impl Fmu {
     /// Extract `path` (a `.fmu` archive) and load its co-simulation binary for this
-    /// platform (`binaries/<platform>/<modelIdentifier>.<so|dll|dylib>`).
+    /// platform (`binaries/<platform>/<modelIdentifier>.<so|dll|dylib>`), in the first
+    /// of [`extraction_dirs`] where that works.
     pub fn load(path: &Path) -> Result<Self, CosimError> {
+        Self::load_in(path, &extraction_dirs())
+    }
+
+    /// [`Fmu::load`], extracting into a private directory under the first of `parents`
+    /// where extraction and loading succeed; the error is the last directory's.
+    pub fn load_in(path: &Path, parents: &[PathBuf]) -> Result<Self, CosimError> {
         let display = path.display().to_string();
         let mut archive = open_archive(path)?;
         let description = description_in(&mut archive, &display)?;
+        let mut last_error = None;
+        for parent in parents {
+            match Self::extract_and_bind(path, &mut archive, &description, parent) {
+                Ok(fmu) => return Ok(fmu),
+                // The archive or the description is at fault, wherever it is extracted.
+                Err(e @ CosimError::MissingFile { .. }) => return Err(e),
+                Err(e) => last_error = Some(e),
+            }
+        }
+        Err(last_error.unwrap_or_else(|| CosimError::Io {
+            path: display,
+            source: std::io::Error::other("no directory to extract the FMU into"),
+        }))
+    }
+
+    fn extract_and_bind(
+        path: &Path,
+        archive: &mut Archive,
+        description: &ModelDescription,
+        parent: &Path,
+    ) -> Result<Self, CosimError> {
+        let display = path.display().to_string();
         let dir = tempfile::Builder::new()
             .prefix("twolink-fmu-")
-            .tempdir()
+            .tempdir_in(parent)
             .map_err(|source| CosimError::Io {
-                path: std::env::temp_dir().display().to_string(),
+                path: parent.display().to_string(),
                 source,
             })?;
         archive
@@ -271,7 +321,7 @@ impl Fmu {
         Ok(Fmu {
             shared: Rc::new(FmuShared {
                 archive: path.to_path_buf(),
-                description,
+                description: description.clone(),
                 resource_uri,
                 functions,
                 _dir: dir,

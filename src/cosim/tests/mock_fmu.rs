@@ -330,3 +330,37 @@ fn a_failed_streamed_run_leaves_no_file() {
         .collect();
     assert_eq!(left, ["mock.fmu"]);
 }
+
+#[test]
+fn extraction_skips_a_directory_where_it_fails_and_cleans_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let fmu_path = mock_fmu(dir.path(), XML);
+    let missing = dir.path().join("no-such-dir");
+    let usable = dir.path().join("extract-here");
+    std::fs::create_dir(&usable).unwrap();
+    let fmu = Fmu::load_in(&fmu_path, &[missing.clone(), usable.clone()]).unwrap();
+    // Extracted under the second directory, and the binary runs from there.
+    let extracted: Vec<_> = std::fs::read_dir(&usable).unwrap().collect();
+    assert_eq!(extracted.len(), 1);
+    let uri = twolink_cosim::fmu::file_uri(&usable);
+    assert!(
+        fmu.resource_uri().starts_with(&uri),
+        "{}",
+        fmu.resource_uri()
+    );
+    let mut a = fmu.instantiate("a", false).unwrap();
+    a.set("u", &Value::Real(3.0)).unwrap();
+    // Dropping the last handle removes the extracted files.
+    drop(a);
+    drop(fmu);
+    assert_eq!(std::fs::read_dir(&usable).unwrap().count(), 0);
+    // With no usable directory the error names the last one tried.
+    let err = Fmu::load_in(&fmu_path, &[missing.clone()]).err().unwrap();
+    assert!(err.to_string().contains("no-such-dir"), "{err}");
+    // The default order: $TMPDIR alone when set, the system temporary directory last.
+    let dirs = twolink_cosim::fmu::extraction_dirs();
+    assert_eq!(dirs.last(), Some(&std::env::temp_dir()));
+    if std::env::var_os("TMPDIR").is_some() {
+        assert_eq!(dirs.len(), 1);
+    }
+}
