@@ -259,9 +259,10 @@ mod tests {
         }
         // The tie: exactly 602268257439215.25, half to even as Python's repr.
         let mut tie = String::new();
-        push_literal(&mut tie, 602268257439215.25);
+        let halfway = 602_268_257_439_215.0 + 0.25; // exact in f64
+        push_literal(&mut tie, halfway);
         assert_eq!(tie, "602268257439215.2");
-        assert_eq!(format!("{:?}", 602268257439215.25), "602268257439215.3");
+        assert_eq!(format!("{halfway:?}"), "602268257439215.3");
     }
 
     fn traj() -> Trajectory {

@@ -355,7 +355,9 @@ fn extraction_skips_a_directory_where_it_fails_and_cleans_up() {
     drop(fmu);
     assert_eq!(std::fs::read_dir(&usable).unwrap().count(), 0);
     // With no usable directory the error names the last one tried.
-    let err = Fmu::load_in(&fmu_path, &[missing.clone()]).err().unwrap();
+    let err = Fmu::load_in(&fmu_path, std::slice::from_ref(&missing))
+        .err()
+        .unwrap();
     assert!(err.to_string().contains("no-such-dir"), "{err}");
     // The default order: $TMPDIR alone when set, the system temporary directory last.
     let dirs = twolink_cosim::fmu::extraction_dirs();
