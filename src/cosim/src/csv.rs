@@ -13,6 +13,16 @@ use crate::master::{RowSink, Trajectory};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// `ryu`'s text of a tiny nonzero `v` (|v| < 1e-5) when it is in scientific notation,
+/// which it then lays out as `Debug` does ("1.5e-7", "1e-300"); `None` otherwise.
+fn exponential(buffer: &mut ryu::Buffer, v: f64) -> Option<&str> {
+    if v == 0.0 || v.abs() >= 1e-5 {
+        return None;
+    }
+    let text = buffer.format_finite(v);
+    text.contains('e').then_some(text)
+}
+
 /// Append `v` to `line` in the layout of `format!("{v:?}")` (`nan`, `inf`, `-inf` aside),
 /// shortest round-trip digits.
 ///
@@ -22,7 +32,8 @@ use std::path::{Path, PathBuf};
 /// the same shortest digits except when the exact value lies halfway between two
 /// shortest candidates: `ryu` then rounds half to even, as Python's `repr` (so fmpy)
 /// does, where `Debug` rounds half up (602268257439215.25: "…215.2", not "…215.3"). Both
-/// read back to the same f64. Elsewhere (zero, tiny, huge) `Debug` itself writes it.
+/// read back to the same f64. Tiny values in scientific notation come from `ryu` too
+/// ([`exponential`]); elsewhere (zero, huge, 1e-5 ≤ |v| < 1e-4) `Debug` writes it.
 /// `debug_layout_and_round_trip_are_kept` checks all of this.
 fn push_literal(line: &mut String, v: f64) {
     use std::fmt::Write as _;
@@ -32,6 +43,8 @@ fn push_literal(line: &mut String, v: f64) {
         line.push_str(if v > 0.0 { "inf" } else { "-inf" });
     } else if (1e-4..1e16).contains(&v.abs()) {
         line.push_str(ryu::Buffer::new().format_finite(v));
+    } else if let Some(text) = exponential(&mut ryu::Buffer::new(), v) {
+        line.push_str(text);
     } else {
         // Writing into a String cannot fail.
         let _ = write!(line, "{v:?}");
@@ -248,12 +261,16 @@ mod tests {
             check(v);
             check(-v);
         }
-        // Any bit pattern, and magnitudes spread evenly in log scale over 1e-6 … 1e18.
+        // Either side of ryu's switch to scientific notation, near 1e-5.
+        for k in 0..2000 {
+            check(9.9e-6 + k as f64 * 1e-10);
+        }
+        // Any bit pattern, and magnitudes spread evenly in log scale over 1e-12 … 1e18.
         let mut rng = crate::Xoshiro256::seed_from_u64(11);
         for _ in 0..200_000 {
             check(f64::from_bits(rng.next_u64()));
             let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-            let v = 10f64.powf(-6.0 + 24.0 * u);
+            let v = 10f64.powf(-12.0 + 30.0 * u);
             check(v);
             check(-(v * 7.0).round() / 7.0);
         }
