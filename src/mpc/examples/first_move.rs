@@ -141,19 +141,26 @@ fn main() -> Res<()> {
         };
         let mut x = DVector::zeros(model.nx());
         let mut u_last: Vec<f64> = mpc.state().u_last.clone();
+        // The samples are kept as they are and turned into JSON after the loop: building
+        // JSON between two steps put its allocations and cache misses into the next
+        // step's timed window.
+        let mut samples = Vec::with_capacity(steps);
         for _ in 0..steps {
             let y: Vec<f64> = (&model.c * &x + &model.y0).iter().copied().collect();
             let t0 = Instant::now();
             let st = mpc.step(&y, &r)?;
             let step_time = t0.elapsed().as_secs_f64();
-            let mut j = step_json(&st);
+            let du = DVector::from_column_slice(&st.u) + &dist - &model.u0;
+            x = &model.a * &x + &model.b * du;
+            let applied = st.u.clone();
+            samples.push((st, step_time, std::mem::replace(&mut u_last, applied), y));
+        }
+        for (st, step_time, u_last, y) in &samples {
+            let mut j = step_json(st);
             j["step_time"] = json!(step_time);
             j["u_last"] = json!(u_last);
             j["y"] = json!(y);
             trajectory.push(j);
-            let du = DVector::from_column_slice(&st.u) + &dist - &model.u0;
-            x = &model.a * &x + &model.b * du;
-            u_last = st.u;
         }
     }
 
