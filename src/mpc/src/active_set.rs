@@ -86,6 +86,11 @@ pub struct DualActiveSetQp {
     normal_panels: Vec<f64>,
     /// `1/‖aᵢ‖`, 0 for a zero row (a constant constraint `0 ≤ bᵢ`).
     inv_norm: Vec<f64>,
+    /// [`FEASIBILITY_TOLERANCE`] per row, +∞ for a zero row: the violation bound
+    /// `−tolᵢ · max(1, |eᵢ|)` is then −∞ (never violated) with no branch per row.
+    row_tolerance: Vec<f64>,
+    /// The zero rows (constant constraints `0 ≤ bᵢ`, checked on their own in `solve`).
+    zero_rows: Vec<usize>,
     /// `L⁻ᵀ` (`P = L Lᵀ`): the `J` of the empty working set.
     l_inv_t: DMatrix<f64>,
     j: DMatrix<f64>,
@@ -125,6 +130,20 @@ fn givens(a: f64, b: f64) -> (f64, f64, f64) {
         (1.0, 0.0, 0.0)
     } else {
         (a / h, b / h, h)
+    }
+}
+
+/// [`DualActiveSetQp::row_tolerance`] and [`DualActiveSetQp::zero_rows`] from `1/‖aᵢ‖`
+/// (in place: no allocation once `zero_rows` has the capacity).
+fn fill_row_tolerances(inv_norm: &[f64], tolerance: &mut [f64], zero_rows: &mut Vec<usize>) {
+    zero_rows.clear();
+    for (i, (&inv, tol)) in inv_norm.iter().zip(tolerance.iter_mut()).enumerate() {
+        *tol = if inv == 0.0 {
+            zero_rows.push(i);
+            f64::INFINITY
+        } else {
+            FEASIBILITY_TOLERANCE
+        };
     }
 }
 
@@ -185,12 +204,17 @@ impl DualActiveSetQp {
                 normal_panels[panel_index(i, k, n)] = normals[i * n + k];
             }
         }
+        let mut row_tolerance = vec![0.0; m];
+        let mut zero_rows = Vec::with_capacity(m);
+        fill_row_tolerances(&inv_norm, &mut row_tolerance, &mut zero_rows);
         Some(DualActiveSetQp {
             n,
             m,
             normals,
             normal_panels,
             inv_norm,
+            row_tolerance,
+            zero_rows,
             j: l_inv_t.clone(),
             l_inv_t,
             r: DMatrix::zeros(n, n),
@@ -241,23 +265,21 @@ impl DualActiveSetQp {
             self.clear_working_set();
             return (ActiveSetStatus::NumericalError, 0);
         }
-        let mut constant_row_violated = false;
-        for (((e, bound), &bi), &inv) in self
+        for (((e, bound), &bi), (&inv, &tol)) in self
             .e
             .iter_mut()
             .zip(&mut self.violation_bound)
             .zip(b)
-            .zip(&self.inv_norm)
+            .zip(self.inv_norm.iter().zip(&self.row_tolerance))
         {
             *e = -bi * inv;
-            *bound = if inv == 0.0 {
-                f64::NEG_INFINITY
-            } else {
-                -FEASIBILITY_TOLERANCE * e.abs().max(1.0)
-            };
-            // A zero row is the constant constraint 0 ≤ bᵢ.
-            constant_row_violated |= inv == 0.0 && bi < -FEASIBILITY_TOLERANCE * bi.abs().max(1.0);
+            *bound = -tol * e.abs().max(1.0);
         }
+        // A zero row is the constant constraint 0 ≤ bᵢ.
+        let constant_row_violated = self
+            .zero_rows
+            .iter()
+            .any(|&i| b[i] < -FEASIBILITY_TOLERANCE * b[i].abs().max(1.0));
         if constant_row_violated {
             self.clear_working_set();
             return (ActiveSetStatus::PrimalInfeasible, 0);
@@ -621,6 +643,7 @@ impl DualActiveSetQp {
                     self.normal_panels[panel_index(i, k, n)] = normal;
                 }
             }
+            fill_row_tolerances(&self.inv_norm, &mut self.row_tolerance, &mut self.zero_rows);
         }
         // L in `j` (scratch), then L⁻ᵀ into `l_inv_t`: column c of X = L⁻¹ (forward
         // substitution on L's contiguous columns, in `step`) is row c of L⁻ᵀ.

@@ -171,41 +171,39 @@ enum Row {
     Slack,
 }
 
-/// What one QP solver returned: the solution `[Δu; ε']` in the solvers' variables.
+/// What one QP solver returned; the solution `[Δu; ε']` (in the solvers' variables)
+/// stays in that solver ([`Mpc::solution_of`]).
 struct QpOutcome {
     solver: QpSolver,
     status: QpStatus,
     iterations: u32,
-    x: Vec<f64>,
 }
 
-/// `b = constant + u_coef · u[k−1][u_index] + f_coef · f[f_index]` of one row.
+/// `b = constant + coef · sources[index]` of one row, `sources = [u[k−1]; f]` (the last
+/// input, then the free response; see [`Mpc::row_sources`]): the input-bound rows read
+/// `u[k−1]`, the soft output rows `f`, the rate and slack rows nothing (`coef` 0).
 #[derive(Debug, Clone, Copy)]
 struct RowMap {
     constant: f64,
-    u_coef: f64,
-    u_index: usize,
-    f_coef: f64,
-    f_index: usize,
+    coef: f64,
+    index: usize,
 }
 
 impl RowMap {
-    fn of(row: Row, settings: &MpcSettings, ny: usize) -> RowMap {
-        let map = |constant, u_coef, u_index, f_coef, f_index| RowMap {
+    fn of(row: Row, settings: &MpcSettings, nu: usize, ny: usize) -> RowMap {
+        let map = |constant, coef, index| RowMap {
             constant,
-            u_coef,
-            u_index,
-            f_coef,
-            f_index,
+            coef,
+            index,
         };
         match row {
-            Row::UMax { i } => map(settings.u_max[i], -1.0, i, 0.0, 0),
-            Row::UMin { i } => map(-settings.u_min[i], 1.0, i, 0.0, 0),
-            Row::DuMax { i } => map(settings.du_max[i], 0.0, 0, 0.0, 0),
-            Row::DuMin { i } => map(-settings.du_min[i], 0.0, 0, 0.0, 0),
-            Row::YMax { t, i } => map(settings.y_max[i], 0.0, 0, -1.0, t * ny + i),
-            Row::YMin { t, i } => map(-settings.y_min[i], 0.0, 0, 1.0, t * ny + i),
-            Row::Slack => map(0.0, 0.0, 0, 0.0, 0),
+            Row::UMax { i } => map(settings.u_max[i], -1.0, i),
+            Row::UMin { i } => map(-settings.u_min[i], 1.0, i),
+            Row::DuMax { i } => map(settings.du_max[i], 0.0, 0),
+            Row::DuMin { i } => map(-settings.du_min[i], 0.0, 0),
+            Row::YMax { t, i } => map(settings.y_max[i], -1.0, nu + t * ny + i),
+            Row::YMin { t, i } => map(-settings.y_min[i], 1.0, nu + t * ny + i),
+            Row::Slack => map(0.0, 0.0, 0),
         }
     }
 }
@@ -311,7 +309,9 @@ pub struct Mpc {
     // Scratch vectors for the per-sample data.
     q_vec: Vec<f64>,
     b_vec: Vec<f64>,
-    free_response: DVector<f64>,
+    /// `[u[k−1]; f]`: the last input, then the free response `f` (length ny·Np) of the
+    /// sample; the right-hand sides `b` read their inputs from here ([`RowMap`]).
+    row_sources: Vec<f64>,
     /// Added to the free response: the operating-point offsets of a linear time-varying
     /// prediction ([`crate::ScheduledMpc`]); `None` for one model.
     free_offset: Option<DVector<f64>>,
@@ -320,8 +320,14 @@ pub struct Mpc {
     y0_stacked: Vec<f64>,
     /// `u[k−1] − u0` of the sample (scratch).
     input_deviation: Vec<f64>,
-    /// `Qy (f − R)` of the sample (scratch).
-    weighted_error: Vec<f64>,
+    /// The linear term as a small map (see [`Mpc::refresh_gradient_map`]):
+    /// `g = G [x̂; u[k−1] − u0; y0 − r] + g₀` when the reference `r` is held over the
+    /// horizon, nz × (n + nu + ny), column-major.
+    gradient_map: DMatrix<f64>,
+    /// `g₀ = SᵀQy offset` (zeros without an offset), length nz.
+    gradient_constant: Vec<f64>,
+    /// `[x̂; u[k−1] − u0; y0 − r]` of the sample (scratch), length n + nu + ny.
+    gradient_input: Vec<f64>,
     /// The estimator's vectors of one sample (`None` only inside `step_stacked`).
     sample_vectors: Option<SampleVectors>,
 }
@@ -349,11 +355,9 @@ impl SampleVectors {
     }
 }
 
-/// Rows of the prediction handled together in [`Mpc::fill_qp_data`]. Eight because
-/// nalgebra's `dot` (which its `gemv_tr` uses) keeps eight partial sums, one per
-/// row index mod 8, combined as `((((0 + (s₀+s₄)) + (s₁+s₅)) + (s₂+s₆)) + (s₃+s₇))` and
-/// then the rows past the last multiple of 8 one by one: blocks of eight rows reproduce
-/// those sums, so `g` has the same bits as with `gemv_tr`.
+/// Rows of the prediction handled together in [`Mpc::fill_qp_data`]: a block of eight
+/// rows of `f` and the partial sums of `c₀` stay in registers (four 2-lane SSE2
+/// registers each).
 const PREDICTION_BLOCK: usize = 8;
 
 impl std::fmt::Debug for Mpc {
@@ -584,7 +588,10 @@ impl Condensed {
             a_rows.push(r);
         }
         let a = DMatrix::from_fn(a_rows.len(), nvar, |r, c| a_rows[r][c]);
-        let row_maps = rows.iter().map(|&r| RowMap::of(r, settings, ny)).collect();
+        let row_maps = rows
+            .iter()
+            .map(|&r| RowMap::of(r, settings, nu, ny))
+            .collect();
         Condensed {
             phi,
             s_free,
@@ -768,6 +775,7 @@ impl Mpc {
             steps: 0,
         };
         let sample_vectors = SampleVectors::new(&kalman);
+        let kalman_n = kalman.n();
         let mut mpc = Mpc {
             model,
             settings,
@@ -783,18 +791,21 @@ impl Mpc {
             state,
             q_vec: vec![0.0; nvar],
             b_vec: vec![0.0; m],
-            free_response: DVector::zeros(ny * np),
+            row_sources: vec![0.0; nu + ny * np],
             free_offset: None,
             linear_term: DVector::zeros(nu * nc),
             y0_stacked: Vec::new(),
             input_deviation: vec![0.0; nu],
-            weighted_error: vec![0.0; ny * np],
+            gradient_map: DMatrix::zeros(0, 0),
+            gradient_constant: Vec::new(),
+            gradient_input: vec![0.0; kalman_n + nu + ny],
             sample_vectors: Some(sample_vectors),
         };
         mpc.y0_stacked = mpc
             .reference_stack(mpc.model.y0.as_slice())
             .as_slice()
             .to_vec();
+        mpc.refresh_gradient_map();
         // Build Clarabel once, on data of the nominal operating point; as the active-set
         // solver's fallback it is built on first use (its setup grows with Np).
         if mpc.settings.qp_solver == QpSolver::Clarabel {
@@ -821,17 +832,70 @@ impl Mpc {
         })
     }
 
-    /// Per-sample QP data: fills `q_vec`, `b_vec`, the free response `f` (`free_response`)
-    /// and the linear term `g` (`linear_term`); returns the constant `c₀` of the cost.
-    /// Work O(Np·ny·(nx + ny + nu·Nu)) plus one multiply-add per constraint row; no
-    /// allocation. One pass over the prediction rows, [`PREDICTION_BLOCK`] at a time, with
-    /// each block in registers: the free response `f = Φ x̂ + s (u[k−1] − u0) + 1⊗y0
-    /// (+ offset)`, the weighted error `Qy (f − R)` and its share of `c₀`; then
-    /// `g = SᵀQy(f − R)` column by column with eight partial sums in registers. Every sum
-    /// is formed in the order nalgebra's `gemv`/`gemv_tr` (used here before) form it (see
-    /// [`PREDICTION_BLOCK`]), so the data have the same bits as with those products.
+    /// The constant products behind the linear term `g = SᵀQy(f − R)`: with
+    /// `f = Φ x̂ + s (u[k−1] − u0) + 1⊗y0 + offset` and a reference held over the horizon,
+    /// `R = 1⊗r`, it is `G [x̂; u[k−1] − u0; y0 − r] + g₀` with `G = SᵀQy [Φ, s, 1⊗I]`
+    /// (nz × (n + nu + ny), about 10 × 10) and `g₀ = SᵀQy offset`: per sample
+    /// an nz × (n + nu + ny) product instead of one over all ny·Np prediction rows.
+    /// Recomputed whenever the prediction or the offset changes (construction,
+    /// [`Mpc::set_prediction`], the time-varying condensing). Each entry is one dot
+    /// product over the prediction rows, as `SᵀQy(f − R)` was formed before, so `g`
+    /// agrees with the direct product to rounding (a few ulps of the largest term).
+    pub(crate) fn refresh_gradient_map(&mut self) {
+        let qp = &self.qp;
+        let (rows, nz) = qp.s.shape();
+        let n = qp.phi.ncols();
+        let nu = qp.s_free.ncols();
+        let ny = self.model.ny();
+        // No allocation after the first call (the scheduled MPC calls this per sample).
+        if self.gradient_map.shape() != (nz, n + nu + ny) {
+            self.gradient_map = DMatrix::zeros(nz, n + nu + ny);
+            self.gradient_constant = vec![0.0; nz];
+        }
+        let qy = qp.qy.as_slice();
+        let offset = self.free_offset.as_ref().map(|o| o.as_slice());
+        for (c, s_col) in qp.s.as_slice().chunks_exact(rows).enumerate() {
+            // Column j of [Φ, s, 1⊗I] at row k.
+            let block = |j: usize, k: usize| {
+                if j < n {
+                    qp.phi[(k, j)]
+                } else if j < n + nu {
+                    qp.s_free[(k, j - n)]
+                } else {
+                    f64::from(u8::from(k % ny == j - n - nu))
+                }
+            };
+            for j in 0..n + nu + ny {
+                self.gradient_map[(c, j)] = s_col
+                    .iter()
+                    .zip(qy)
+                    .enumerate()
+                    .map(|(k, (s, q))| s * (q * block(j, k)))
+                    .sum();
+            }
+            self.gradient_constant[c] = offset.map_or(0.0, |o| {
+                s_col
+                    .iter()
+                    .zip(qy)
+                    .zip(o)
+                    .map(|((s, q), o)| s * (q * o))
+                    .sum()
+            });
+        }
+    }
+
+    /// Per-sample QP data: fills `q_vec`, `b_vec`, the free response `f` (in
+    /// `row_sources`) and the linear term `g` (`linear_term`); returns the constant `c₀`
+    /// of the cost. Work O(Np·ny·(nx + ny + nu)) plus one multiply-add per constraint row;
+    /// no allocation. One pass over the prediction rows, [`PREDICTION_BLOCK`] at a time,
+    /// with each block in registers: the free response `f = Φ x̂ + s (u[k−1] − u0) + 1⊗y0
+    /// (+ offset)` and `c₀ = (f − R)ᵀQy(f − R)` from it (exact squares, no cancellation);
+    /// `g` from the small constant products of [`Mpc::refresh_gradient_map`] when the
+    /// reference is held over the horizon (set-point tracking), with a pass over the
+    /// rows of `S` for the reference preview only.
     fn fill_qp_data(&mut self, x: &DVector<f64>, u_last: &DVector<f64>, r: &DVector<f64>) -> f64 {
-        debug_assert_eq!(r.len(), self.model.ny() * self.settings.prediction_horizon);
+        let ny = self.model.ny();
+        debug_assert_eq!(r.len(), ny * self.settings.prediction_horizon);
         let nu = self.model.nu();
         let nc = self.settings.control_horizon;
         let qp = &self.qp;
@@ -853,58 +917,67 @@ impl Mpc {
             y0: &self.y0_stacked,
             offset: self.free_offset.as_ref().map(|o| o.as_slice()),
         };
-        let (s, qy, r) = (qp.s.as_slice(), qp.qy.as_slice(), r.as_slice());
-        let f = self.free_response.as_mut_slice();
-        let weighted = self.weighted_error.as_mut_slice();
-        let mut c0 = 0.0;
+        let (qy, r) = (qp.qy.as_slice(), r.as_slice());
+        let (sources_u, f) = self.row_sources.split_at_mut(nu);
+        sources_u.copy_from_slice(u_last.as_slice());
+        // c₀ in PREDICTION_BLOCK partial sums (independent additions).
+        let mut c0_partial = [0.0; PREDICTION_BLOCK];
         let whole = rows - rows % PREDICTION_BLOCK;
         for i0 in (0..whole).step_by(PREDICTION_BLOCK) {
             let fb = prediction.block::<PREDICTION_BLOCK>(i0);
-            // Weighted tracking error Qy (f − R) and its share of c₀ (row by row).
             let rb: &[f64; PREDICTION_BLOCK] = block_of(r, i0);
             let qb: &[f64; PREDICTION_BLOCK] = block_of(qy, i0);
-            let mut wb = [0.0; PREDICTION_BLOCK];
             for l in 0..PREDICTION_BLOCK {
                 let e = fb[l] - rb[l];
-                wb[l] = qb[l] * e;
-                c0 += e * wb[l];
+                c0_partial[l] += e * (qb[l] * e);
             }
             f[i0..i0 + PREDICTION_BLOCK].copy_from_slice(&fb);
-            weighted[i0..i0 + PREDICTION_BLOCK].copy_from_slice(&wb);
         }
+        let mut c0: f64 = c0_partial.iter().sum();
         // The rows past the last whole block, one by one.
         for k in whole..rows {
             let [fk] = prediction.block::<1>(k);
             let e = fk - r[k];
-            weighted[k] = qy[k] * e;
-            c0 += e * weighted[k];
+            c0 += e * (qy[k] * e);
             f[k] = fk;
         }
-        // g = SᵀQy(f − R), column by column: the partial sums of rows ≡ l (mod 8) in
-        // registers, combined as nalgebra's `dot` does, then the remaining rows.
-        for (g, column) in self.linear_term.iter_mut().zip(s.chunks_exact(rows)) {
-            let mut partial = [0.0; PREDICTION_BLOCK];
-            for (sb, wb) in column[..whole]
-                .chunks_exact(PREDICTION_BLOCK)
-                .zip(weighted[..whole].chunks_exact(PREDICTION_BLOCK))
-            {
-                let sb: &[f64; PREDICTION_BLOCK] = sb.try_into().expect("block length");
-                let wb: &[f64; PREDICTION_BLOCK] = wb.try_into().expect("block length");
-                for l in 0..PREDICTION_BLOCK {
-                    partial[l] += sb[l] * wb[l];
-                }
-            }
-            let mut sum = 0.0;
-            for l in 0..PREDICTION_BLOCK / 2 {
-                sum += partial[l] + partial[l + PREDICTION_BLOCK / 2];
-            }
-            for (sk, wk) in column[whole..].iter().zip(&weighted[whole..]) {
-                sum += sk * wk;
-            }
-            *g = sum;
+        // g: the small map on [x̂; u[k−1] − u0; y0 − r] when the reference is held
+        // (y0 − r first: no cancellation between two large terms of g), else on
+        // [x̂; u[k−1] − u0; y0] minus SᵀQy R over the rows.
+        let held = r[ny..]
+            .iter()
+            .zip(&r[..rows - ny])
+            .fold(true, |same, (a, b)| same & (a == b));
+        let n = x.len();
+        let input = &mut self.gradient_input;
+        input[..n].copy_from_slice(x.as_slice());
+        input[n..n + nu].copy_from_slice(&self.input_deviation);
+        for ((v, &ri), &y0) in input[n + nu..].iter_mut().zip(&r[..ny]).zip(&self.model.y0) {
+            *v = if held { y0 - ri } else { y0 };
         }
-        let f = &self.free_response;
-        let g = &mut self.linear_term;
+        let g = self.linear_term.as_mut_slice();
+        g.copy_from_slice(&self.gradient_constant);
+        for (column, &v) in self
+            .gradient_map
+            .as_slice()
+            .chunks_exact(g.len())
+            .zip(input.iter())
+        {
+            for (gi, mi) in g.iter_mut().zip(column) {
+                *gi += mi * v;
+            }
+        }
+        if !held {
+            for (gi, column) in g.iter_mut().zip(qp.s.as_slice().chunks_exact(rows)) {
+                let weighted_reference: f64 = column
+                    .iter()
+                    .zip(qy)
+                    .zip(r)
+                    .map(|((s, q), rk)| s * (q * rk))
+                    .sum();
+                *gi -= weighted_reference;
+            }
+        }
         let total_mult: f64 = qp.mult.iter().sum();
         for i in 0..nu {
             let du_t = u_last[i] - self.u_target[i];
@@ -918,9 +991,9 @@ impl Mpc {
         for (q, v) in self.q_vec.iter_mut().zip(g.iter()) {
             *q = 2.0 * v / qp.objective_scale;
         }
-        let (f, u_last) = (f.as_slice(), u_last.as_slice());
+        let sources = &self.row_sources;
         for (b, m) in self.b_vec.iter_mut().zip(&qp.row_maps) {
-            *b = m.constant + m.u_coef * u_last[m.u_index] + m.f_coef * f[m.f_index];
+            *b = m.constant + m.coef * sources[m.index];
         }
         c0
     }
@@ -1013,6 +1086,7 @@ impl Mpc {
         self.solver = None;
         self.qp = qp;
         self.free_offset = free_offset;
+        self.refresh_gradient_map();
         Ok(())
     }
 
@@ -1110,7 +1184,6 @@ impl Mpc {
                     solver: QpSolver::ActiveSet,
                     status,
                     iterations,
-                    x: qp.solution().to_vec(),
                 });
             }
         }
@@ -1149,7 +1222,6 @@ impl Mpc {
             solver,
             status,
             iterations,
-            x: sol,
         } = outcome;
         if !status.is_solved() {
             return hold(
@@ -1159,16 +1231,27 @@ impl Mpc {
                 MpcWarning::QpFailed { status, iterations },
             );
         }
-        let z = DVector::from_column_slice(&sol[..nz]);
+        let sol = self.solution_of(solver);
+        let z = &sol[..nz];
         let slack = if sol.len() > nz {
             sol[nz].max(0.0) / self.qp.slack_scale
         } else {
             0.0
         };
-        let cost = z.dot(&(&self.qp.h * &z))
-            + 2.0 * self.linear_term.dot(&z)
-            + c0
-            + self.settings.ecr_weight * slack * slack;
+        // zᵀHz + 2gᵀz without temporaries: column c of H (symmetric) is its row c.
+        let quadratic_and_linear: f64 = self
+            .qp
+            .h
+            .as_slice()
+            .chunks_exact(nz)
+            .zip(z)
+            .zip(self.linear_term.iter())
+            .map(|((h_col, zc), gc)| {
+                let hz: f64 = h_col.iter().zip(z).map(|(h, zr)| h * zr).sum();
+                zc * (hz + 2.0 * gc)
+            })
+            .sum();
+        let cost = quadratic_and_linear + c0 + self.settings.ecr_weight * slack * slack;
         // Project the first move onto the hard bounds (removes solver-tolerance
         // violations; the set is non-empty whenever the QP was feasible).
         let (u, du) = self.move_within_bounds(u_last, &sol[..nu]);
@@ -1185,6 +1268,15 @@ impl Mpc {
                 .then_some(MpcWarning::ReducedAccuracy { status }),
             x_filtered: x.iter().copied().collect(),
         }
+    }
+
+    /// The solution `[Δu; ε']` `solver` left (empty when it has none).
+    fn solution_of(&self, solver: QpSolver) -> &[f64] {
+        match solver {
+            QpSolver::ActiveSet => self.active_set.as_ref().map(|qp| qp.solution()),
+            QpSolver::Clarabel => self.solver.as_ref().map(|s| s.solution.x.as_slice()),
+        }
+        .unwrap_or(&[])
     }
 
     /// Clarabel on the current `q_vec`/`b_vec` (reused, or rebuilt when `reuse_solver` is
@@ -1218,7 +1310,6 @@ impl Mpc {
             solver: QpSolver::Clarabel,
             status,
             iterations: sol.iterations,
-            x: sol.x.clone(),
         })
     }
 
@@ -1419,12 +1510,16 @@ mod tests {
 
     fn assert_send<T: Send>() {}
 
-    /// The fused pass of `fill_qp_data` gives `f` and `g` with the bits of nalgebra's
-    /// `gemv`/`gemv_tr` (the products it replaced), also for a row count that is not a
-    /// multiple of the block (2 outputs × 13 steps = 26 rows: a tail of 2) and with a
-    /// free-response offset.
+    /// `fill_qp_data` against the direct nalgebra products: `f = Φx̂ + s(u[k−1] − u0) +
+    /// 1⊗y0 + offset` bit for bit (the block pass sums in `gemv`'s order),
+    /// `g = SᵀQy(f − R)` — formed from the small constant products — to within a rounding
+    /// bound (64 ε times the same sums of absolute values), and `c₀ = (f − R)ᵀQy(f − R)`
+    /// to 1e-14 relative: for a reference held over the horizon (the small-product path)
+    /// and a ramp (the preview path), also for a row count that is not a multiple of the
+    /// block (2 outputs × 13 steps = 26 rows: a tail of 2) and with a free-response
+    /// offset.
     #[test]
-    fn fused_qp_data_has_the_bits_of_the_nalgebra_products() {
+    fn qp_data_match_the_direct_products() {
         let a = DMatrix::from_row_slice(3, 3, &[0.9, 0.1, 0.0, -0.05, 0.8, 0.2, 0.0, 0.1, 0.7]);
         let b = DMatrix::from_row_slice(3, 2, &[0.1, 0.0, 0.3, 0.2, -0.1, 0.4]);
         let c = DMatrix::from_row_slice(2, 3, &[1.0, 0.0, 0.5, 0.0, 1.0, -0.3]);
@@ -1438,31 +1533,53 @@ mod tests {
         let mut mpc = Mpc::new(model, s).unwrap();
         let rows = 26;
         mpc.free_offset = Some(DVector::from_fn(rows, |i, _| 1e-3 * (i as f64).sin()));
+        mpc.refresh_gradient_map();
         let x = DVector::from_vec(vec![0.31, -0.72, 1.3, 0.05, -0.4]);
         let u_last = DVector::from_vec(vec![0.9, -0.2]);
-        let r = DVector::from_fn(rows, |i, _| 0.1 * i as f64 - 0.6);
-        mpc.fill_qp_data(&x, &u_last, &r);
-
-        let qp = &mpc.qp;
-        let mut f = DVector::zeros(rows);
-        f.gemv(1.0, &qp.phi, &x, 0.0);
-        f.gemv(1.0, &qp.s_free, &(&u_last - &mpc.model.u0), 1.0);
-        for (i, v) in f.iter_mut().enumerate() {
-            *v += mpc.model.y0[i % 2];
+        let ramp = DVector::from_fn(rows, |i, _| 0.1 * i as f64 - 0.6);
+        let held = DVector::from_fn(rows, |i, _| [1.7, -0.4][i % 2]);
+        for r in [ramp, held] {
+            let c0 = mpc.fill_qp_data(&x, &u_last, &r);
+            let qp = &mpc.qp;
+            let du = &u_last - &mpc.model.u0;
+            let y0 = DVector::from_fn(rows, |i, _| mpc.model.y0[i % 2]);
+            let offset = mpc.free_offset.as_ref().unwrap();
+            let mut f = DVector::zeros(rows);
+            f.gemv(1.0, &qp.phi, &x, 0.0);
+            f.gemv(1.0, &qp.s_free, &du, 1.0);
+            f += &y0;
+            f += offset;
+            let w = DVector::from_fn(rows, |i, _| qp.qy[i] * (f[i] - r[i]));
+            let mut g = DVector::zeros(qp.s.ncols());
+            g.gemv_tr(1.0, &qp.s, &w, 0.0);
+            // Σ|terms| of each entry of g, the scale of its rounding error.
+            let terms = qp.phi.abs() * x.abs()
+                + qp.s_free.abs() * du.abs()
+                + y0.abs()
+                + r.abs()
+                + offset.abs();
+            let scale = qp.s.abs().tr_mul(&terms.component_mul(&qp.qy));
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&mpc.row_sources[2..]), bits(f.as_slice()));
+            assert_eq!(&mpc.row_sources[..2], u_last.as_slice());
+            // `linear_term` is g plus the input-weight term (zero input weights by default).
+            assert!(qp.qu.iter().all(|&q| q == 0.0));
+            for k in 0..g.len() {
+                let error = (mpc.linear_term[k] - g[k]).abs();
+                assert!(
+                    error <= 64.0 * f64::EPSILON * scale[k],
+                    "g[{k}] = {} vs {} (bound {})",
+                    mpc.linear_term[k],
+                    g[k],
+                    64.0 * f64::EPSILON * scale[k]
+                );
+            }
+            let c0_direct = (&f - &r).dot(&w);
+            assert!(
+                (c0 - c0_direct).abs() <= 1e-14 * c0_direct.abs(),
+                "{c0} vs {c0_direct}"
+            );
         }
-        f += mpc.free_offset.as_ref().unwrap();
-        let w = DVector::from_fn(rows, |i, _| qp.qy[i] * (f[i] - r[i]));
-        let mut g = DVector::zeros(qp.s.ncols());
-        g.gemv_tr(1.0, &qp.s, &w, 0.0);
-        let bits = |v: &DVector<f64>| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&mpc.free_response), bits(&f));
-        assert_eq!(
-            bits(&DVector::from_column_slice(&mpc.weighted_error)),
-            bits(&w)
-        );
-        // `linear_term` is g plus the input-weight term (zero input weights by default).
-        assert!(qp.qu.iter().all(|&q| q == 0.0));
-        assert_eq!(bits(&mpc.linear_term), bits(&g));
     }
 
     #[test]
