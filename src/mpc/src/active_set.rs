@@ -463,7 +463,9 @@ impl DualActiveSetQp {
         if n == 0 {
             return None; // every row is a zero row, checked in `solve`
         }
-        let mut any_below = false;
+        // One flag per lane (compare-and-or over whole lanes vectorises; one flag set row
+        // by row does not).
+        let mut below = [false; PANEL_ROWS];
         for (p, panel) in self.normal_panels.chunks_exact(n * PANEL_ROWS).enumerate() {
             // −0.0: the start value of `f64`'s `Sum`, which `slack` uses.
             let mut sums = [-0.0f64; PANEL_ROWS];
@@ -473,17 +475,18 @@ impl DualActiveSetQp {
                 }
             }
             let rows = p * PANEL_ROWS..(p + 1) * PANEL_ROWS;
-            for (((slack, sum), e), bound) in self.slacks[rows.clone()]
-                .iter_mut()
-                .zip(sums)
-                .zip(&self.e[rows.clone()])
-                .zip(&self.violation_bound[rows])
-            {
-                *slack = sum - e;
-                any_below |= *slack < *bound;
+            let slacks: &mut [f64; PANEL_ROWS] = (&mut self.slacks[rows.clone()])
+                .try_into()
+                .expect("whole panel");
+            let e: &[f64; PANEL_ROWS] = self.e[rows.clone()].try_into().expect("whole panel");
+            let bound: &[f64; PANEL_ROWS] =
+                self.violation_bound[rows].try_into().expect("whole panel");
+            for l in 0..PANEL_ROWS {
+                slacks[l] = sums[l] - e[l];
+                below[l] |= slacks[l] < bound[l];
             }
         }
-        if !any_below {
+        if !below.iter().any(|&b| b) {
             return None;
         }
         let mut worst: Option<(usize, f64)> = None;
