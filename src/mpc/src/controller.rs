@@ -320,7 +320,7 @@ pub struct Mpc {
     y0_stacked: Vec<f64>,
     /// `u[k−1] − u0` of the sample (scratch).
     input_deviation: Vec<f64>,
-    /// The linear term as a small map (see [`Mpc::refresh_gradient_map`]):
+    /// The linear term as a small map (see [`Mpc::refresh_prediction_maps`]):
     /// `g = G [x̂; u[k−1] − u0; y0 − r] + g₀` when the reference `r` is held over the
     /// horizon, nz × (n + nu + ny), column-major.
     gradient_map: DMatrix<f64>,
@@ -328,6 +328,14 @@ pub struct Mpc {
     gradient_constant: Vec<f64>,
     /// `[x̂; u[k−1] − u0; y0 − r]` of the sample (scratch), length n + nu + ny.
     gradient_input: Vec<f64>,
+    /// The columns of `[Φ, s, 1⊗y0, offset]` (the offset column only with an offset) in
+    /// panels of [`PREDICTION_BLOCK`] rows, column after column inside a panel (rows
+    /// padded with zeros to whole panels): `f = [Φ, s, 1⊗y0, offset] [x̂; u[k−1] − u0;
+    /// 1; 1]` is then one pass over contiguous memory with each block in registers,
+    /// summed in the order of nalgebra's `gemv` (first column, then each further one).
+    prediction_panels: Vec<f64>,
+    /// `[x̂; u[k−1] − u0; 1; 1]` of the sample (scratch), one entry per panel column.
+    prediction_input: Vec<f64>,
     /// The estimator's vectors of one sample (`None` only inside `step_stacked`).
     sample_vectors: Option<SampleVectors>,
 }
@@ -618,58 +626,6 @@ fn block_of<const W: usize>(m: &[f64], start: usize) -> &[f64; W] {
         .expect("block inside the slice")
 }
 
-/// The data of the free response `f = Φ x̂ + s (u[k−1] − u0) + 1⊗y0 (+ offset)`, all
-/// column-major slices of `rows` rows.
-struct FreeResponse<'a> {
-    rows: usize,
-    phi: &'a [f64],
-    x: &'a [f64],
-    s_free: &'a [f64],
-    du: &'a [f64],
-    y0: &'a [f64],
-    offset: Option<&'a [f64]>,
-}
-
-impl FreeResponse<'_> {
-    /// Rows `i0 .. i0 + W` of `f`, each sum in nalgebra's `gemv` order: the product with
-    /// the first column of `Φ`, then each further column's product added, then those of
-    /// `s`, then `y0` and the offset.
-    #[inline(always)]
-    fn block<const W: usize>(&self, i0: usize) -> [f64; W] {
-        let rows = self.rows;
-        let mut fb = [0.0; W];
-        if let Some((&x0, rest)) = self.x.split_first() {
-            let col: &[f64; W] = block_of(self.phi, i0);
-            for l in 0..W {
-                fb[l] = col[l] * x0;
-            }
-            for (j, &xj) in rest.iter().enumerate() {
-                let col: &[f64; W] = block_of(self.phi, (j + 1) * rows + i0);
-                for l in 0..W {
-                    fb[l] += col[l] * xj;
-                }
-            }
-        }
-        for (j, &dj) in self.du.iter().enumerate() {
-            let col: &[f64; W] = block_of(self.s_free, j * rows + i0);
-            for l in 0..W {
-                fb[l] += col[l] * dj;
-            }
-        }
-        let y0: &[f64; W] = block_of(self.y0, i0);
-        for l in 0..W {
-            fb[l] += y0[l];
-        }
-        if let Some(offset) = self.offset {
-            let offset: &[f64; W] = block_of(offset, i0);
-            for l in 0..W {
-                fb[l] += offset[l];
-            }
-        }
-        fb
-    }
-}
-
 impl Mpc {
     /// Validate `settings` against `model`, design the estimator, condense the QP and
     /// build the Clarabel solver once.
@@ -799,13 +755,15 @@ impl Mpc {
             gradient_map: DMatrix::zeros(0, 0),
             gradient_constant: Vec::new(),
             gradient_input: vec![0.0; kalman_n + nu + ny],
+            prediction_panels: Vec::new(),
+            prediction_input: Vec::with_capacity(kalman_n + nu + 2),
             sample_vectors: Some(sample_vectors),
         };
         mpc.y0_stacked = mpc
             .reference_stack(mpc.model.y0.as_slice())
             .as_slice()
             .to_vec();
-        mpc.refresh_gradient_map();
+        mpc.refresh_prediction_maps();
         // Build Clarabel once, on data of the nominal operating point; as the active-set
         // solver's fallback it is built on first use (its setup grows with Np).
         if mpc.settings.qp_solver == QpSolver::Clarabel {
@@ -841,7 +799,7 @@ impl Mpc {
     /// [`Mpc::set_prediction`], the time-varying condensing). Each entry is one dot
     /// product over the prediction rows, as `SᵀQy(f − R)` was formed before, so `g`
     /// agrees with the direct product to rounding (a few ulps of the largest term).
-    pub(crate) fn refresh_gradient_map(&mut self) {
+    pub(crate) fn refresh_prediction_maps(&mut self) {
         let qp = &self.qp;
         let (rows, nz) = qp.s.shape();
         let n = qp.phi.ncols();
@@ -882,6 +840,34 @@ impl Mpc {
                     .sum()
             });
         }
+        // The panels of [Φ, s, 1⊗y0, offset] (sized once; the offset column comes and
+        // goes with the offset).
+        let columns = n + nu + 1 + usize::from(offset.is_some());
+        let padded = rows.div_ceil(PREDICTION_BLOCK) * PREDICTION_BLOCK;
+        self.prediction_panels.resize(padded * columns, 0.0);
+        self.prediction_input.resize(columns, 1.0);
+        for (p, panel) in self
+            .prediction_panels
+            .chunks_exact_mut(columns * PREDICTION_BLOCK)
+            .enumerate()
+        {
+            for (j, column) in panel.chunks_exact_mut(PREDICTION_BLOCK).enumerate() {
+                for (l, v) in column.iter_mut().enumerate() {
+                    let k = p * PREDICTION_BLOCK + l;
+                    *v = if k >= rows {
+                        0.0
+                    } else if j < n {
+                        qp.phi[(k, j)]
+                    } else if j < n + nu {
+                        qp.s_free[(k, j - n)]
+                    } else if j == n + nu {
+                        self.y0_stacked[k]
+                    } else {
+                        offset.map_or(0.0, |o| o[k])
+                    };
+                }
+            }
+        }
     }
 
     /// Per-sample QP data: fills `q_vec`, `b_vec`, the free response `f` (in
@@ -890,7 +876,7 @@ impl Mpc {
     /// no allocation. One pass over the prediction rows, [`PREDICTION_BLOCK`] at a time,
     /// with each block in registers: the free response `f = Φ x̂ + s (u[k−1] − u0) + 1⊗y0
     /// (+ offset)` and `c₀ = (f − R)ᵀQy(f − R)` from it (exact squares, no cancellation);
-    /// `g` from the small constant products of [`Mpc::refresh_gradient_map`] when the
+    /// `g` from the small constant products of [`Mpc::refresh_prediction_maps`] when the
     /// reference is held over the horizon (set-point tracking), with a pass over the
     /// rows of `S` for the reference preview only.
     fn fill_qp_data(&mut self, x: &DVector<f64>, u_last: &DVector<f64>, r: &DVector<f64>) -> f64 {
@@ -908,39 +894,52 @@ impl Mpc {
             *d = u - u0;
         }
         let rows = qp.phi.nrows();
-        let prediction = FreeResponse {
-            rows,
-            phi: qp.phi.as_slice(),
-            x: x.as_slice(),
-            s_free: qp.s_free.as_slice(),
-            du: &self.input_deviation,
-            y0: &self.y0_stacked,
-            offset: self.free_offset.as_ref().map(|o| o.as_slice()),
-        };
+        let n = x.len();
+        let v = &mut self.prediction_input;
+        v[..n].copy_from_slice(x.as_slice());
+        v[n..n + nu].copy_from_slice(&self.input_deviation);
+        // (the entries for 1⊗y0 and the offset stay 1)
         let (qy, r) = (qp.qy.as_slice(), r.as_slice());
         let (sources_u, f) = self.row_sources.split_at_mut(nu);
         sources_u.copy_from_slice(u_last.as_slice());
         // c₀ in PREDICTION_BLOCK partial sums (independent additions).
         let mut c0_partial = [0.0; PREDICTION_BLOCK];
-        let whole = rows - rows % PREDICTION_BLOCK;
-        for i0 in (0..whole).step_by(PREDICTION_BLOCK) {
-            let fb = prediction.block::<PREDICTION_BLOCK>(i0);
-            let rb: &[f64; PREDICTION_BLOCK] = block_of(r, i0);
-            let qb: &[f64; PREDICTION_BLOCK] = block_of(qy, i0);
-            for l in 0..PREDICTION_BLOCK {
-                let e = fb[l] - rb[l];
-                c0_partial[l] += e * (qb[l] * e);
+        let mut c0 = 0.0;
+        let panel_len = v.len() * PREDICTION_BLOCK;
+        for (p, panel) in self.prediction_panels.chunks_exact(panel_len).enumerate() {
+            let mut columns = panel.chunks_exact(PREDICTION_BLOCK).zip(v.iter());
+            let mut fb = [0.0; PREDICTION_BLOCK];
+            if let Some((column, &v0)) = columns.next() {
+                let column: &[f64; PREDICTION_BLOCK] = column.try_into().expect("whole block");
+                for l in 0..PREDICTION_BLOCK {
+                    fb[l] = column[l] * v0;
+                }
             }
-            f[i0..i0 + PREDICTION_BLOCK].copy_from_slice(&fb);
+            for (column, &vj) in columns {
+                let column: &[f64; PREDICTION_BLOCK] = column.try_into().expect("whole block");
+                for l in 0..PREDICTION_BLOCK {
+                    fb[l] += column[l] * vj;
+                }
+            }
+            let i0 = p * PREDICTION_BLOCK;
+            if i0 + PREDICTION_BLOCK <= rows {
+                let rb: &[f64; PREDICTION_BLOCK] = block_of(r, i0);
+                let qb: &[f64; PREDICTION_BLOCK] = block_of(qy, i0);
+                for l in 0..PREDICTION_BLOCK {
+                    let e = fb[l] - rb[l];
+                    c0_partial[l] += e * (qb[l] * e);
+                }
+                f[i0..i0 + PREDICTION_BLOCK].copy_from_slice(&fb);
+            } else {
+                // The rows of the last, partial block, one by one.
+                for (l, &fk) in fb.iter().enumerate().take(rows - i0) {
+                    let e = fk - r[i0 + l];
+                    c0 += e * (qy[i0 + l] * e);
+                    f[i0 + l] = fk;
+                }
+            }
         }
-        let mut c0: f64 = c0_partial.iter().sum();
-        // The rows past the last whole block, one by one.
-        for k in whole..rows {
-            let [fk] = prediction.block::<1>(k);
-            let e = fk - r[k];
-            c0 += e * (qy[k] * e);
-            f[k] = fk;
-        }
+        c0 += c0_partial.iter().sum::<f64>();
         // g: the small map on [x̂; u[k−1] − u0; y0 − r] when the reference is held
         // (y0 − r first: no cancellation between two large terms of g), else on
         // [x̂; u[k−1] − u0; y0] minus SᵀQy R over the rows.
@@ -948,7 +947,6 @@ impl Mpc {
             .iter()
             .zip(&r[..rows - ny])
             .fold(true, |same, (a, b)| same & (a == b));
-        let n = x.len();
         let input = &mut self.gradient_input;
         input[..n].copy_from_slice(x.as_slice());
         input[n..n + nu].copy_from_slice(&self.input_deviation);
@@ -1086,7 +1084,7 @@ impl Mpc {
         self.solver = None;
         self.qp = qp;
         self.free_offset = free_offset;
-        self.refresh_gradient_map();
+        self.refresh_prediction_maps();
         Ok(())
     }
 
@@ -1533,7 +1531,7 @@ mod tests {
         let mut mpc = Mpc::new(model, s).unwrap();
         let rows = 26;
         mpc.free_offset = Some(DVector::from_fn(rows, |i, _| 1e-3 * (i as f64).sin()));
-        mpc.refresh_gradient_map();
+        mpc.refresh_prediction_maps();
         let x = DVector::from_vec(vec![0.31, -0.72, 1.3, 0.05, -0.4]);
         let u_last = DVector::from_vec(vec![0.9, -0.2]);
         let ramp = DVector::from_fn(rows, |i, _| 0.1 * i as f64 - 0.6);

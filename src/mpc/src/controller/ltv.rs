@@ -384,7 +384,7 @@ impl Mpc {
         self.qp.condense_ltv(steps, nc, offset.as_mut());
         self.free_offset = offset;
         let a_changed = self.qp.refresh_hessian(steps, &self.settings, nu, ny);
-        self.refresh_gradient_map();
+        self.refresh_prediction_maps();
         // P = 2H/σ, the slack's entry 2 (as `Condensed::solver_hessian`).
         let nz = nu * nc;
         let nvar = self.qp.a.ncols();
