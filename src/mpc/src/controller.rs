@@ -336,6 +336,9 @@ pub struct Mpc {
     prediction_panels: Vec<f64>,
     /// `[x̂; u[k−1] − u0; 1; 1]` of the sample (scratch), one entry per panel column.
     prediction_input: Vec<f64>,
+    /// The reference stacked over the horizon (reused each sample; empty only inside
+    /// `step_with_preview`).
+    reference_buffer: DVector<f64>,
     /// The estimator's vectors of one sample (`None` only inside `step_stacked`).
     sample_vectors: Option<SampleVectors>,
 }
@@ -417,6 +420,17 @@ pub(crate) fn check_vec(
     names: &[String],
     expected: usize,
 ) -> Result<DVector<f64>, MpcError> {
+    check_slice(what, v, names, expected)?;
+    Ok(DVector::from_column_slice(v))
+}
+
+/// The checks of [`check_vec`] (length, finiteness) without the copy.
+fn check_slice(
+    what: &'static str,
+    v: &[f64],
+    names: &[String],
+    expected: usize,
+) -> Result<(), MpcError> {
     if v.len() != expected {
         return Err(MpcError::Dimension {
             what,
@@ -432,7 +446,23 @@ pub(crate) fn check_vec(
             value,
         });
     }
-    Ok(DVector::from_column_slice(v))
+    Ok(())
+}
+
+/// `out` ← the reference rows (`ny` values each, at least one row) stacked over the
+/// horizon (`out.len()` = ny·Np), the last given row held, rows beyond the horizon ignored.
+fn stack_reference(reference: &[f64], ny: usize, out: &mut [f64]) {
+    let given = (reference.len() / ny).min(out.len() / ny) * ny;
+    out[..given].copy_from_slice(&reference[..given]);
+    // Hold the last given row: copy the held part onto itself, doubling it each time
+    // (a few copies instead of one per prediction step).
+    let held = given - ny;
+    let mut filled = given;
+    while filled < out.len() {
+        let take = (filled - held).min(out.len() - filled);
+        out.copy_within(held..held + take, filled);
+        filled += take;
+    }
 }
 
 impl Condensed {
@@ -757,6 +787,7 @@ impl Mpc {
             gradient_input: vec![0.0; kalman_n + nu + ny],
             prediction_panels: Vec::new(),
             prediction_input: Vec::with_capacity(kalman_n + nu + 2),
+            reference_buffer: DVector::zeros(ny * np),
             sample_vectors: Some(sample_vectors),
         };
         mpc.y0_stacked = mpc
@@ -1002,7 +1033,7 @@ impl Mpc {
     /// a non-finite value in `measured_y` or `reference`.
     pub fn step(&mut self, measured_y: &[f64], reference: &[f64]) -> Result<MpcStep, MpcError> {
         let ny = self.model.ny();
-        check_vec("reference", reference, &self.model.outputs, ny)?;
+        check_slice("reference", reference, &self.model.outputs, ny)?;
         self.step_with_preview(measured_y, reference)
     }
 
@@ -1020,8 +1051,17 @@ impl Mpc {
     ) -> Result<MpcStep, MpcError> {
         let ny = self.model.ny();
         let y = check_vec("measured_y", measured_y, &self.model.outputs, ny)?;
-        let r = self.checked_reference_stack(reference)?;
-        Ok(self.step_stacked(&y, &r))
+        self.check_reference(reference)?;
+        // The stacked reference lives in `self` (taken out while `step_stacked` borrows
+        // it): no allocation per sample.
+        let mut r = std::mem::take(&mut self.reference_buffer);
+        if r.len() != ny * self.settings.prediction_horizon {
+            r = DVector::zeros(ny * self.settings.prediction_horizon);
+        }
+        stack_reference(reference, ny, r.as_mut_slice());
+        let step = self.step_stacked(&y, &r);
+        self.reference_buffer = r;
+        Ok(step)
     }
 
     /// [`Mpc::step_with_preview`] on checked data: the measured outputs and the reference
@@ -1115,6 +1155,12 @@ impl Mpc {
         &self,
         reference: &[f64],
     ) -> Result<DVector<f64>, MpcError> {
+        self.check_reference(reference)?;
+        Ok(self.reference_stack(reference))
+    }
+
+    /// The checks of [`Mpc::checked_reference_stack`].
+    fn check_reference(&self, reference: &[f64]) -> Result<(), MpcError> {
         let ny = self.model.ny();
         if reference.is_empty() || !reference.len().is_multiple_of(ny) {
             return Err(MpcError::Dimension {
@@ -1136,25 +1182,15 @@ impl Mpc {
                 value,
             });
         }
-        Ok(self.reference_stack(reference))
+        Ok(())
     }
 
     /// `[r[k+1]; …; r[k+Np]]` from the given rows, the last row held.
     fn reference_stack(&self, reference: &[f64]) -> DVector<f64> {
         let ny = self.model.ny();
-        let rows = reference.len() / ny;
-        let np = self.settings.prediction_horizon;
-        let given = rows.min(np);
-        let mut stacked = Vec::with_capacity(ny * np);
-        stacked.extend_from_slice(&reference[..given * ny]);
-        // Hold the last given row: copy the held part onto itself, doubling it each time
-        // (a few copies instead of one per prediction step).
-        let held = (given - 1) * ny;
-        while stacked.len() < ny * np {
-            let take = (stacked.len() - held).min(ny * np - stacked.len());
-            stacked.extend_from_within(held..held + take);
-        }
-        DVector::from_vec(stacked)
+        let mut stacked = DVector::zeros(ny * self.settings.prediction_horizon);
+        stack_reference(reference, ny, stacked.as_mut_slice());
+        stacked
     }
 
     pub(crate) fn solve_move(
