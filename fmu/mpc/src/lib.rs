@@ -360,23 +360,29 @@ impl ControllerFmu {
         }
     }
 
-    /// The references of the sample at `time`: the reference at `t_k` (shown as
-    /// `q*_ref_active`) and the rows the QP tracks — the table at `t_k + i·Ts`,
-    /// i = 1..Np, with preview; its value at `t_k`, held, without; the q*_ref inputs,
-    /// held, without a table.
-    fn references(&mut self, time: f64) -> Result<(Vec<f64>, Vec<f64>), FmuError> {
+    /// The references of the sample at `time`: writes the reference at `t_k` (shown as
+    /// `q*_ref_active`) into `reference_now` and returns the rows the QP tracks — the
+    /// table at `t_k + i·Ts`, i = 1..Np, with preview; its value at `t_k`, held,
+    /// without; `None` without a table, where the QP tracks `reference_now` (the q*_ref
+    /// inputs), held.
+    fn references(&mut self, time: f64) -> Result<Option<Vec<f64>>, FmuError> {
         let ny = self.layout().ny;
         let Some(table) = self.table()? else {
-            let now = self.inputs[ny..].to_vec();
-            return Ok((now.clone(), now));
+            // No table: the reference is the input, copied into the existing buffer
+            // (this runs every sample; no allocation).
+            let (inputs, now) = (&self.inputs, &mut self.reference_now);
+            now.clear();
+            now.extend_from_slice(&inputs[ny..]);
+            return Ok(None);
         };
         let sampled = table.sample(time);
-        let now = sampled[..ny].to_vec();
+        self.reference_now.clear();
+        self.reference_now.extend_from_slice(&sampled[..ny]);
         if self.preview {
             let np = usize::try_from(self.np).unwrap_or(1).max(1);
-            Ok((now, table.preview_rows(time, self.ts, np)))
+            Ok(Some(table.preview_rows(time, self.ts, np)))
         } else {
-            Ok((now, sampled))
+            Ok(Some(sampled))
         }
     }
 
@@ -451,17 +457,24 @@ impl ControllerFmu {
 
     /// Compute (or recompute) the move of the current sample from the current inputs.
     fn ensure_pending(&mut self, log: &Logger) -> Result<(), FmuError> {
-        let inputs = self.inputs.clone();
-        if self.pending.as_ref().is_some_and(|p| p.inputs == inputs) {
+        if self
+            .pending
+            .as_ref()
+            .is_some_and(|p| p.inputs == self.inputs)
+        {
             return Ok(());
         }
-        let restore = self.pending.take().map(|p| p.state_before);
+        let restore = self.pending.take();
         let mpc = self.controller()?;
-        if let Some(state) = restore {
-            mpc.set_state(state)
+        // The previous sample's input buffer is reused: this runs once per sample.
+        let mut inputs = Vec::new();
+        if let Some(previous) = restore {
+            mpc.set_state(previous.state_before)
                 .map_err(|e| FmuError::error(format!("controller state: {e}")))?;
+            inputs = previous.inputs;
         }
         let state_before = mpc.state();
+        inputs.clone_from(&self.inputs);
         self.run_sample(log)?;
         self.pending = Some(Pending {
             inputs,
@@ -474,23 +487,33 @@ impl ControllerFmu {
     /// becomes the output.
     fn run_sample(&mut self, log: &Logger) -> Result<(), FmuError> {
         let sample = self.samples_done;
-        let (now, reference) = self.references(self.sample_time(sample))?;
-        self.reference_now = now;
+        let table_reference = self.references(self.sample_time(sample))?;
         let start_at_rest = sample == 0 && self.start_at_rest;
-        let (inputs, u_start) = (self.inputs.clone(), self.u_start.clone());
-        let measured = &inputs[..self.layout().ny];
+        let ny = self.layout().ny;
+        // Moved out for the call (the controller borrows `self` mutably) and put back
+        // below whatever the outcome, instead of cloned every sample.
+        let (inputs, u_start) = (
+            std::mem::take(&mut self.inputs),
+            std::mem::take(&mut self.u_start),
+        );
+        let reference_now = std::mem::take(&mut self.reference_now);
+        let reference = table_reference.as_deref().unwrap_or(&reference_now);
+        let stepped = self.controller().and_then(|mpc| {
+            if start_at_rest {
+                mpc.start_at_rest(&inputs[..ny], &u_start)
+                    .map_err(|e| FmuError::error(format!("start_at_rest: {e}")))?;
+            }
+            mpc.step_with_preview(&inputs[..ny], reference)
+                .map_err(|e| FmuError::error(e.to_string()))
+        });
+        (self.inputs, self.u_start, self.reference_now) = (inputs, u_start, reference_now);
+        let step = stepped?;
         let mpc = self.controller()?;
-        if start_at_rest {
-            mpc.start_at_rest(measured, &u_start)
-                .map_err(|e| FmuError::error(format!("start_at_rest: {e}")))?;
-        }
-        let step = mpc
-            .step_with_preview(measured, &reference)
-            .map_err(|e| FmuError::error(e.to_string()))?;
+        let state = mpc.state();
         if let Some(warning) = &step.warning {
             log.warning(&format!("sample {sample}: {warning}"));
         }
-        self.controller_state = Some(mpc.state());
+        self.controller_state = Some(state);
         self.show(&step);
         Ok(())
     }

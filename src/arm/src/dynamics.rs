@@ -46,7 +46,14 @@ impl ArmParams {
     /// m22 = m2·lc2² + I2
     /// ```
     pub fn mass_matrix(&self, q2: f64) -> Matrix2<f64> {
-        let k = self.m2 * self.l1 * self.lc2 * q2.cos();
+        self.mass_matrix_at_cos(q2.cos())
+    }
+
+    /// [`Self::mass_matrix`] from `cos q2`, so that callers which already have it
+    /// (see [`Self::acceleration`]) do not evaluate the cosine again.
+    #[inline]
+    fn mass_matrix_at_cos(&self, cos_q2: f64) -> Matrix2<f64> {
+        let k = self.m2 * self.l1 * self.lc2 * cos_q2;
         let m22 = self.m2 * self.lc2 * self.lc2 + self.i2;
         let m12 = m22 + k;
         let m11 =
@@ -57,7 +64,13 @@ impl ArmParams {
     /// Coriolis and centrifugal torques c(q, q̇) (eq. 14), with h = m2·l1·lc2·sin q2:
     /// `c = [−h·(2·q̇1·q̇2 + q̇2²), h·q̇1²]`.
     pub fn coriolis(&self, q: &Vector2<f64>, dq: &Vector2<f64>) -> Vector2<f64> {
-        let h = self.m2 * self.l1 * self.lc2 * q[1].sin();
+        self.coriolis_at_sin(q[1].sin(), dq)
+    }
+
+    /// [`Self::coriolis`] from `sin q2`.
+    #[inline]
+    fn coriolis_at_sin(&self, sin_q2: f64, dq: &Vector2<f64>) -> Vector2<f64> {
+        let h = self.m2 * self.l1 * self.lc2 * sin_q2;
         Vector2::new(
             -h * (2.0 * dq[0] * dq[1] + dq[1] * dq[1]),
             h * dq[0] * dq[0],
@@ -67,10 +80,15 @@ impl ArmParams {
     /// Gravity torques G(q) = ∂P/∂q (eq. 13 corrected):
     /// `G = [g·(m1·lc1 + m2·l1)·cos q1 + g·m2·lc2·cos(q1+q2), g·m2·lc2·cos(q1+q2)]`.
     pub fn gravity(&self, q: &Vector2<f64>) -> Vector2<f64> {
+        self.gravity_at_cos(q[0].cos(), (q[0] + q[1]).cos())
+    }
+
+    /// [`Self::gravity`] from `cos q1` and `cos(q1+q2)`.
+    #[inline]
+    fn gravity_at_cos(&self, cos_q1: f64, cos_q12: f64) -> Vector2<f64> {
         let a = self.g * (self.m1 * self.lc1 + self.m2 * self.l1);
         let b = self.g * self.m2 * self.lc2;
-        let c12 = (q[0] + q[1]).cos();
-        Vector2::new(a * q[0].cos() + b * c12, b * c12)
+        Vector2::new(a * cos_q1 + b * cos_q12, b * cos_q12)
     }
 
     /// Jacobian ∂G/∂q (the 2×2 matrix eq. 30 should print); symmetric, being the
@@ -89,15 +107,25 @@ impl ArmParams {
 
     /// Joint accelerations q̈ = M(q)⁻¹ (τ − c(q, q̇) − G(q) − b∘q̇), computed by an
     /// LDLᵀ solve of the 2×2 system (eq. 15 solved for q̈).
+    ///
+    /// This is the integrator's inner loop, and its trigonometry costs more than the
+    /// arithmetic: it takes two `sin_cos` calls (of q1 and q2) and forms
+    /// cos(q1+q2) = cos q1·cos q2 − sin q1·sin q2 from them, instead of separate calls
+    /// for cos q1, cos q2, sin q2 and cos(q1+q2). The result differs from
+    /// [`Self::gravity`]'s direct cos(q1+q2) only in the last bits.
     pub fn acceleration(
         &self,
         q: &Vector2<f64>,
         dq: &Vector2<f64>,
         tau: &Vector2<f64>,
     ) -> Vector2<f64> {
-        let m = self.mass_matrix(q[1]);
+        let (sin_q1, cos_q1) = q[0].sin_cos();
+        let (sin_q2, cos_q2) = q[1].sin_cos();
+        let cos_q12 = cos_q1 * cos_q2 - sin_q1 * sin_q2;
+        let m = self.mass_matrix_at_cos(cos_q2);
         let damping = Vector2::new(self.b1 * dq[0], self.b2 * dq[1]);
-        let rhs = tau - self.coriolis(q, dq) - self.gravity(q) - damping;
+        let rhs =
+            tau - self.coriolis_at_sin(sin_q2, dq) - self.gravity_at_cos(cos_q1, cos_q12) - damping;
         solve_spd2(&m, &rhs)
     }
 

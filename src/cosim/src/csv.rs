@@ -62,27 +62,47 @@ fn header_line(names: &[String]) -> String {
     header
 }
 
-fn push_row(line: &mut String, time: f64, values: &[f64]) {
-    line.clear();
-    push_literal(line, time);
-    for v in values {
-        line.push(',');
-        push_literal(line, *v);
+/// Lays out data rows. Each column keeps the text of its previous value and reuses it
+/// when the value repeats bit for bit: in a closed loop most columns (set-points, QP
+/// status, flags) hold the same value for the whole run, and formatting them anew was
+/// most of the cost of a row. The text is the same either way.
+#[derive(Default)]
+struct RowFormatter {
+    line: String,
+    /// Per column: the bits of the previous value and its text (empty: none yet).
+    previous: Vec<(u64, String)>,
+}
+
+impl RowFormatter {
+    /// The row `time, values…` with its newline.
+    fn format(&mut self, time: f64, values: &[f64]) -> &str {
+        self.line.clear();
+        push_literal(&mut self.line, time);
+        self.previous.resize_with(values.len(), Default::default);
+        for (&v, (bits, text)) in values.iter().zip(&mut self.previous) {
+            if text.is_empty() || *bits != v.to_bits() {
+                text.clear();
+                push_literal(text, v);
+                *bits = v.to_bits();
+            }
+            self.line.push(',');
+            self.line.push_str(text);
+        }
+        self.line.push('\n');
+        &self.line
     }
-    line.push('\n');
 }
 
 /// Write `trajectory` as CSV text.
 pub fn write_csv_to(out: &mut impl Write, trajectory: &Trajectory) -> std::io::Result<()> {
     out.write_all(header_line(&trajectory.names).as_bytes())?;
-    let mut line = String::new();
+    let mut rows = RowFormatter::default();
     let mut values = vec![0.0; trajectory.columns.len()];
     for (k, t) in trajectory.time.iter().enumerate() {
         for (v, c) in values.iter_mut().zip(&trajectory.columns) {
             *v = c[k];
         }
-        push_row(&mut line, *t, &values);
-        out.write_all(line.as_bytes())?;
+        out.write_all(rows.format(*t, &values).as_bytes())?;
     }
     Ok(())
 }
@@ -96,7 +116,7 @@ pub struct CsvFileSink {
     path: PathBuf,
     tmp: PathBuf,
     writer: Option<std::io::BufWriter<std::fs::File>>,
-    line: String,
+    formatter: RowFormatter,
     rows: usize,
 }
 
@@ -126,7 +146,7 @@ impl CsvFileSink {
             path: path.to_path_buf(),
             tmp,
             writer: Some(std::io::BufWriter::with_capacity(1 << 16, file)),
-            line: String::new(),
+            formatter: RowFormatter::default(),
             rows: 0,
         })
     }
@@ -139,11 +159,7 @@ impl CsvFileSink {
     }
 
     fn write(&mut self, bytes: &[u8]) -> Result<(), CosimError> {
-        let result = match self.writer.as_mut() {
-            Some(w) => w.write_all(bytes),
-            None => Err(std::io::Error::other("the CSV file was already finished")),
-        };
-        result.map_err(|e| self.write_error(e))
+        write_to(&mut self.writer, bytes).map_err(|e| self.write_error(e))
     }
 
     /// Flush, sync and rename the temporary file to the final path; returns the number
@@ -163,6 +179,16 @@ impl CsvFileSink {
     }
 }
 
+fn write_to(
+    writer: &mut Option<std::io::BufWriter<std::fs::File>>,
+    bytes: &[u8],
+) -> std::io::Result<()> {
+    match writer {
+        Some(w) => w.write_all(bytes),
+        None => Err(std::io::Error::other("the CSV file was already finished")),
+    }
+}
+
 impl Drop for CsvFileSink {
     fn drop(&mut self) {
         if !self.tmp.as_os_str().is_empty() {
@@ -178,12 +204,11 @@ impl RowSink for CsvFileSink {
     }
 
     fn row(&mut self, time: f64, values: &[f64]) -> Result<(), CosimError> {
-        let mut line = std::mem::take(&mut self.line);
-        push_row(&mut line, time, values);
-        let result = self.write(line.as_bytes());
-        self.line = line;
+        // Fields borrowed apart: the row's text lives in the formatter.
+        let line = self.formatter.format(time, values);
+        let result = write_to(&mut self.writer, line.as_bytes());
         self.rows += 1;
-        result
+        result.map_err(|e| self.write_error(e))
     }
 }
 
@@ -205,6 +230,37 @@ pub fn write_csv(path: &Path, trajectory: &Trajectory) -> Result<(), CosimError>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A column's cached text is reused only for the very same bits: each row of a
+    /// reused formatter equals the row written from scratch, through repeats, 0.0 vs
+    /// −0.0, NaN payloads and a change of the column count.
+    #[test]
+    fn repeated_values_give_the_same_text_as_fresh_formatting() {
+        let other_nan = f64::from_bits(f64::NAN.to_bits() ^ 1);
+        let rows: [&[f64]; 8] = [
+            &[1.5, 0.0, f64::NAN, 2.0],
+            &[1.5, -0.0, f64::NAN, 2.0],
+            &[1.5, -0.0, other_nan, 2.0],
+            &[1.5000000000000002, 0.0, 1e-7, 2.0],
+            &[1.5000000000000002, 0.0, 1e-7, 2.0],
+            &[1.5, 0.0],
+            &[1.5, 0.0, 3.0, 4.0, 5.0],
+            &[f64::INFINITY, 0.0, 3.0, 4.0, 5.0],
+        ];
+        let mut reused = RowFormatter::default();
+        for (k, values) in rows.iter().enumerate() {
+            let t = 0.05 * k as f64;
+            let mut expected = String::new();
+            push_literal(&mut expected, t);
+            for v in *values {
+                expected.push(',');
+                push_literal(&mut expected, *v);
+            }
+            expected.push('\n');
+            assert_eq!(reused.format(t, values), expected, "row {k}");
+        }
+        assert_eq!(reused.format(0.0, &[-0.0]), "0.0,-0.0\n");
+    }
 
     #[test]
     fn debug_layout_and_round_trip_are_kept() {

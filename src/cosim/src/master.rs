@@ -281,9 +281,20 @@ impl OutputGroup {
         if self.vrs.is_empty() {
             return Ok(());
         }
-        let mut buffer = vec![0.0; self.vrs.len()];
-        inst.get_reals(&self.vrs, &mut buffer)?;
-        for (&slot, v) in self.slots.iter().zip(buffer) {
+        // Read twice per step: a stack buffer for the usual few outputs, so that the
+        // loop does not allocate; the heap only for larger groups.
+        const ON_STACK: usize = 32;
+        let n = self.vrs.len();
+        let mut stack = [0.0; ON_STACK];
+        let mut heap = Vec::new();
+        let buffer = if n <= ON_STACK {
+            &mut stack[..n]
+        } else {
+            heap.resize(n, 0.0);
+            &mut heap[..]
+        };
+        inst.get_reals(&self.vrs, buffer)?;
+        for (&slot, &v) in self.slots.iter().zip(buffer.iter()) {
             values[slot] = v;
         }
         Ok(())
