@@ -17,16 +17,20 @@
 //!   row takes the general path, so values and error messages are those of the general
 //!   path either way (tested). Line ends are found by `memchr` (SIMD).
 //! * **Two threads.** The data rows are read in rounds of [`BLOCK`] bytes of whole lines,
-//!   each split at a line end near its middle and parsed as two halves on two threads;
-//!   the calling thread then takes the halves in file order (time checks, columns), so
+//!   each split at a line end near its middle and parsed as two halves on two threads,
+//!   each into its own columns; the calling thread then takes the halves in file order
+//!   (time checks, then a copy of each column), so
 //!   a half stops at its first bad line and the file's first bad line is the one named,
 //!   exactly as a plain scan would (tested with rounds of a few bytes).
 //!
-//! Floats are parsed by `fast-float2` (Lemire's fast_float algorithm, correctly
-//! rounded: the same f64 as `str::parse::<f64>`, checked in the tests, so every value
-//! round-trips bit for bit with what `twolink simulate` writes), directly on the bytes;
-//! with std's parser each field first needs a UTF-8 check, and the two together cost
-//! about twice as much per value.
+//! Floats are parsed directly on the bytes, correctly rounded (the same f64 as
+//! `str::parse::<f64>`, checked in the tests, so every value round-trips bit for bit
+//! with what `twolink simulate` writes): plain decimals by the exact fast path of
+//! [`decimal`], anything else by `fast-float2` (Lemire's fast_float algorithm). With
+//! std's parser each field first needs a UTF-8 check, and the two together cost about
+//! twice as much per value.
+
+mod decimal;
 
 use crate::SysidError;
 use twolink_lti::message::{excerpt, excerpt_bytes, EXCERPT_MAX_CHARS};
@@ -178,7 +182,17 @@ fn unquote(field: &[u8]) -> &[u8] {
 /// refused as non-finite by name).
 #[inline]
 pub(crate) fn parse_f64(text: &[u8]) -> Option<f64> {
-    fast_float2::parse::<f64, _>(text).ok()
+    match decimal::parse_decimal_prefix(text) {
+        Some((v, len)) if len == text.len() => Some(v),
+        _ => fast_float2::parse::<f64, _>(text).ok(),
+    }
+}
+
+/// The number at the start of `text` and its length (0 if none), as
+/// `fast_float2::parse_partial` gives it, by the exact fast path when it applies.
+#[inline]
+fn parse_f64_prefix(text: &[u8]) -> Option<(f64, usize)> {
+    decimal::parse_decimal_prefix(text).or_else(|| fast_float2::parse_partial::<f64, _>(text).ok())
 }
 
 /// The fast path of a data row: the time and the requested fields parsed in one pass
@@ -198,7 +212,7 @@ fn parse_row_fast(text: &[u8], slot: &[Option<usize>], values: &mut [f64]) -> Op
     for (c, &target) in slot.iter().enumerate() {
         let rest = &text[pos..];
         if c == 0 || target.is_some() {
-            let (v, len) = fast_float2::parse_partial::<f64, _>(rest).ok()?;
+            let (v, len) = parse_f64_prefix(rest)?;
             if len == 0 || !v.is_finite() || v.abs() > VALUE_MAX_ABS {
                 return None; // the general path names the error
             }
@@ -361,6 +375,8 @@ fn read_columns_with<R: std::io::Read>(
     let (mut reader, mut buf, mut line, mut eof) = lines.into_rest();
     let mut filled = buf.len();
     let mut read_error = None;
+    // The two halves' parsed rows, reused every round.
+    let mut halves = (ParsedRows::default(), ParsedRows::default());
     loop {
         // Read at least `block` more bytes (a line longer than a block needs several).
         let target = filled + block;
@@ -386,16 +402,19 @@ fn read_columns_with<R: std::io::Read>(
             let cut = memchr::memchr(b'\n', &whole[mid..]).map_or(whole.len(), |k| mid + k + 1);
             let (first, second) = whole.split_at(cut);
             let second_line = line + 1 + memchr::memchr_iter(b'\n', first).count() as u64;
-            let (a, b) = std::thread::scope(|scope| {
-                let b = scope.spawn(|| rows.parse(second, second_line));
-                (rows.parse(first, line + 1), b.join())
+            let (a, b) = (&mut halves.0, &mut halves.1);
+            let joined = std::thread::scope(|scope| {
+                let b = scope.spawn(|| rows.parse(second, second_line, b));
+                rows.parse(first, line + 1, a);
+                b.join()
             });
+            joined.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
             columns.take(a)?;
-            let b = b.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
             line = b.last_line;
             columns.take(b)?;
         } else if !whole.is_empty() {
-            let a = rows.parse(whole, line + 1);
+            let a = &mut halves.0;
+            rows.parse(whole, line + 1, a);
             line = a.last_line;
             columns.take(a)?;
         }
@@ -439,13 +458,16 @@ struct RowReader<'a> {
     fast_rows: bool,
 }
 
-/// The rows of a run of whole lines, in order, up to its first bad line.
+/// The rows of a run of whole lines, in order, up to its first bad line. Kept from
+/// round to round (cleared, not freed), so its memory is touched once.
+#[derive(Default)]
 struct ParsedRows {
     times: Vec<f64>,
     /// 1-based line number of each row (the time checks name it).
     lines: Vec<u64>,
-    /// Requested values, row after row (inputs then outputs).
-    values: Vec<f64>,
+    /// Requested values, column by column (inputs then outputs): written here by the
+    /// parsing thread, so the calling thread only copies whole columns.
+    columns: Vec<Vec<f64>>,
     /// Bytes of the first row (the column sizes are estimated from the file's first).
     first_len: usize,
     /// Number of the last line looked at.
@@ -490,17 +512,17 @@ impl RowReader<'_> {
         Ok(value)
     }
 
-    /// Parse the lines of `text` (whole lines; the first is line `first_line`).
-    fn parse(&self, text: &[u8], first_line: u64) -> ParsedRows {
+    /// Parse the lines of `text` (whole lines; the first is line `first_line`) into
+    /// `out` (cleared first; its buffers are reused).
+    fn parse(&self, text: &[u8], first_line: u64, out: &mut ParsedRows) {
         let width = self.slot.iter().flatten().count();
-        let mut out = ParsedRows {
-            times: Vec::new(),
-            lines: Vec::new(),
-            values: Vec::new(),
-            first_len: 0,
-            last_line: first_line - 1,
-            stop: None,
-        };
+        out.times.clear();
+        out.lines.clear();
+        out.columns.resize_with(width, Vec::new);
+        out.columns.iter_mut().for_each(Vec::clear);
+        out.first_len = 0;
+        out.last_line = first_line - 1;
+        out.stop = None;
         let mut values = vec![0.0f64; width];
         let mut fields: Vec<(usize, usize)> = Vec::new();
         let mut pos = 0;
@@ -532,11 +554,13 @@ impl RowReader<'_> {
                         let rows = (text.len() / (row.len() + 1) + 1).min(ROUND_ROWS_RESERVED_MAX);
                         out.times.reserve(rows);
                         out.lines.reserve(rows);
-                        out.values.reserve(rows * width);
+                        out.columns.iter_mut().for_each(|c| c.reserve(rows));
                     }
                     out.times.push(t);
                     out.lines.push(line);
-                    out.values.extend_from_slice(&values);
+                    for (column, &v) in out.columns.iter_mut().zip(&values) {
+                        column.push(v);
+                    }
                 }
                 Err(bad) => {
                     if out.times.is_empty() {
@@ -547,7 +571,6 @@ impl RowReader<'_> {
                 }
             }
         }
-        out
     }
 
     /// One data row into `values`; returns its time.
@@ -608,17 +631,15 @@ struct ColumnAssembler<'a> {
 
 impl ColumnAssembler<'_> {
     /// Take the next run of rows; its bad line, if any, is the file's first.
-    fn take(&mut self, rows: ParsedRows) -> Result<(), SysidError> {
-        let nu = self.u.ncols;
-        let width = nu + self.y.ncols;
-        for (j, (&t, &line)) in rows.times.iter().zip(&rows.lines).enumerate() {
+    fn take(&mut self, rows: &mut ParsedRows) -> Result<(), SysidError> {
+        for (&t, &line) in rows.times.iter().zip(&rows.lines) {
             self.check_time(t, line, rows.first_len)?;
-            let v = &rows.values[j * width..(j + 1) * width];
-            self.u.push_row(&v[..nu]);
-            self.y.push_row(&v[nu..]);
             self.n += 1;
         }
-        match rows.stop {
+        let nu = self.u.ncols;
+        self.u.append(&rows.columns[..nu]);
+        self.y.append(&rows.columns[nu..]);
+        match rows.stop.take() {
             None => Ok(()),
             Some(bad) => {
                 if let Some((t, line)) = bad.time {
@@ -687,9 +708,9 @@ impl ColumnAssembler<'_> {
     }
 }
 
-/// Column-major storage filled row by row with a fixed column stride `cap`, so the
-/// parsed values are written once into their final place (no per-column vectors to
-/// concatenate: peak memory is the data itself, which matters at 1 M samples).
+/// Column-major storage with a fixed column stride `cap`, filled a half round at a time
+/// by copying that half's columns into their final place (no whole-file per-column
+/// vectors to concatenate: peak memory is the data itself, which matters at 1 M samples).
 pub(crate) struct ColumnBuffer {
     data: Vec<f64>,
     cap: usize,
@@ -707,20 +728,25 @@ impl ColumnBuffer {
         }
     }
 
-    #[inline]
-    fn push_row(&mut self, row: &[f64]) {
-        if self.rows == self.cap {
-            self.grow();
+    /// Append the same number of rows to every column (`columns[j]` to column j).
+    fn append(&mut self, columns: &[Vec<f64>]) {
+        let Some(added) = columns.first().map(Vec::len) else {
+            return;
+        };
+        if self.rows + added > self.cap {
+            self.grow(self.rows + added);
         }
-        for (j, &v) in row.iter().enumerate() {
-            self.data[j * self.cap + self.rows] = v;
+        for (j, c) in columns.iter().enumerate() {
+            let start = j * self.cap + self.rows;
+            self.data[start..start + added].copy_from_slice(c);
         }
-        self.rows += 1;
+        self.rows += added;
     }
 
-    /// Double the column stride (only when the row estimate was too small).
-    fn grow(&mut self) {
-        let new_cap = (self.cap * 2).max(1024);
+    /// Double the column stride, at least to `rows` (only when the row estimate was
+    /// too small).
+    fn grow(&mut self, rows: usize) {
+        let new_cap = (self.cap * 2).max(1024).max(rows);
         let mut d = vec![0.0; new_cap * self.ncols];
         for j in 0..self.ncols {
             d[j * new_cap..j * new_cap + self.rows]

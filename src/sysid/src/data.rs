@@ -252,3 +252,59 @@ pub(crate) fn column_means(m: &DMatrix<f64>, range: std::ops::Range<usize>) -> V
         })
         .collect()
 }
+
+/// The least and the greatest of `values` (NaNs ignored, as by `f64::min`/`f64::max`;
+/// ±∞ for no value). Eight running minima and maxima, one per lane, with `<`/`>`
+/// comparisons the compiler turns into SIMD min/max (`f64::min` in a fold is one serial
+/// chain): this scan runs over every estimation sample before each identification.
+pub(crate) fn min_max(values: &[f64]) -> (f64, f64) {
+    const LANES: usize = 8;
+    let mut lo = [f64::INFINITY; LANES];
+    let mut hi = [f64::NEG_INFINITY; LANES];
+    let chunks = values.chunks_exact(LANES);
+    let tail = chunks.remainder();
+    for chunk in chunks {
+        for k in 0..LANES {
+            lo[k] = if chunk[k] < lo[k] { chunk[k] } else { lo[k] };
+            hi[k] = if chunk[k] > hi[k] { chunk[k] } else { hi[k] };
+        }
+    }
+    let lo = tail.iter().chain(&lo).fold(f64::INFINITY, |a, &v| a.min(v));
+    let hi = tail
+        .iter()
+        .chain(&hi)
+        .fold(f64::NEG_INFINITY, |a, &v| a.max(v));
+    (lo, hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn min_max_is_the_folds_result_at_every_length_and_ignores_nan() {
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut values = Vec::new();
+        for len in 0..40 {
+            for _ in values.len()..len {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                values.push((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
+            }
+            let fold = values
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                    (a.min(v), b.max(v))
+                });
+            assert_eq!(min_max(&values), fold, "{len} values");
+        }
+        let mut with_nan = values.clone();
+        with_nan[3] = f64::NAN;
+        with_nan[37] = f64::NAN;
+        let finite: Vec<f64> = with_nan.iter().copied().filter(|v| !v.is_nan()).collect();
+        assert_eq!(min_max(&with_nan), min_max(&finite));
+        assert_eq!(min_max(&[]), (f64::INFINITY, f64::NEG_INFINITY));
+        assert_eq!(min_max(&[2.0; 17]), (2.0, 2.0));
+    }
+}

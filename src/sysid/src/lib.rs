@@ -588,11 +588,7 @@ fn check_signals(data: &Dataset, r: &Range<usize>, what: &str) -> Result<(), Sys
     let n = data.len();
     let spread = |m: &DMatrix<f64>, j: usize| {
         let s = &m.as_slice()[j * n + r.start..j * n + r.end];
-        let (lo, hi) = s
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-                (a.min(v), b.max(v))
-            });
+        let (lo, hi) = data::min_max(s);
         (
             s[0],
             hi - lo <= 1e-12 * lo.abs().max(hi.abs()).max(f64::MIN_POSITIVE),
