@@ -195,7 +195,8 @@ fn parse_f64_prefix(text: &[u8]) -> Option<(f64, usize)> {
     decimal::parse_decimal_prefix(text).or_else(|| fast_float2::parse_partial::<f64, _>(text).ok())
 }
 
-/// The fast path of a data row: the time and the requested fields parsed in one pass
+/// The fast path of a data row (the first `row_len` bytes of `with_tail`, the rest is
+/// what follows it in the buffer): the time and the requested fields parsed in one pass
 /// over the line, each number followed directly by `,` (or the line's end for the last
 /// column), into `values` (inputs then outputs, by `slot`). Returns the time, or `None`
 /// for anything else — a quote, whitespace around a number, a bad or missing field, a
@@ -205,15 +206,24 @@ fn parse_f64_prefix(text: &[u8]) -> Option<(f64, usize)> {
 /// general path splits the line first and then scans every field again: one pass here is
 /// about half the per-row cost on 1 M rows.
 #[inline]
-fn parse_row_fast(text: &[u8], slot: &[Option<usize>], values: &mut [f64]) -> Option<f64> {
+fn parse_row_fast(
+    with_tail: &[u8],
+    row_len: usize,
+    slot: &[Option<usize>],
+    values: &mut [f64],
+) -> Option<f64> {
+    let text = &with_tail[..row_len];
     let last = slot.len() - 1;
     let mut pos = 0;
     let mut time = 0.0;
     for (c, &target) in slot.iter().enumerate() {
         let rest = &text[pos..];
         if c == 0 || target.is_some() {
-            let (v, len) = parse_f64_prefix(rest)?;
-            if len == 0 || !v.is_finite() || v.abs() > VALUE_MAX_ABS {
+            // Parsed on the buffer past the row's end, so the number fast path's
+            // 8-byte reads reach the row's last field too; a number ends at the line
+            // end (`\r`, `\n`), and one that would not is left to the general path.
+            let (v, len) = parse_f64_prefix(&with_tail[pos..])?;
+            if len == 0 || pos + len > row_len || !v.is_finite() || v.abs() > VALUE_MAX_ABS {
                 return None; // the general path names the error
             }
             match target {
@@ -528,6 +538,7 @@ impl RowReader<'_> {
         let mut pos = 0;
         while pos < text.len() {
             let end = memchr::memchr(b'\n', &text[pos..]).map_or(text.len(), |k| pos + k);
+            let row_start = pos;
             let mut row = &text[pos..end];
             pos = end + 1;
             out.last_line += 1;
@@ -545,7 +556,7 @@ impl RowReader<'_> {
             if row.trim_ascii().is_empty() {
                 continue; // blank line
             }
-            match self.row(row, line, &mut values, &mut fields) {
+            match self.row(row, &text[row_start..], line, &mut values, &mut fields) {
                 Ok(t) => {
                     if out.times.is_empty() {
                         out.first_len = row.len();
@@ -573,17 +584,19 @@ impl RowReader<'_> {
         }
     }
 
-    /// One data row into `values`; returns its time.
+    /// One data row `text` into `values`; returns its time. `with_tail`: the buffer
+    /// from the row's start on (the row, its line end and what follows).
     #[inline]
     fn row(
         &self,
         text: &[u8],
+        with_tail: &[u8],
         line: u64,
         values: &mut [f64],
         fields: &mut Vec<(usize, usize)>,
     ) -> Result<f64, BadRow> {
         if self.fast_rows {
-            if let Some(t) = parse_row_fast(text, self.slot, values) {
+            if let Some(t) = parse_row_fast(with_tail, text.len(), self.slot, values) {
                 return Ok(t);
             }
         }
@@ -939,7 +952,7 @@ mod tests {
         let mut values = [0.0; 3];
         let slot = [None, Some(0), None, Some(1), Some(2)];
         assert_eq!(
-            parse_row_fast(rows[3].as_bytes(), &slot, &mut values),
+            parse_row_fast(rows[3].as_bytes(), rows[3].len(), &slot, &mut values),
             Some(0.1)
         );
     }

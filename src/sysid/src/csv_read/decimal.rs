@@ -1,17 +1,20 @@
 //! Exact fast path for the plain decimals of a CSV (`313.111598371`,
-//! `-0.000913490996108`, `1e-7`): Clinger's fast path, with the digits read 8 at a time.
+//! `-0.000913490996108`, `-5.68498684652e-05`): Clinger's fast path, with the digits
+//! read in 8-byte words.
 //!
 //! A decimal `m·10^e` with an integer mantissa m ≤ 2^53 and |e| ≤ 22 has both factors
-//! exact in f64 (10^22 < 2^53·2^22 is the largest power of ten that is), so the value is
-//! ONE IEEE multiplication or division of two exact doubles, correctly rounded: the
-//! same f64 as `str::parse::<f64>`, bit for bit (tested on millions of random strings).
-//! Anything else — more than 19 digits, a larger mantissa or exponent, no digit,
-//! `inf`/`nan`, a dangling `e` — returns `None`, and the caller uses `fast-float2`, so
-//! values and error behaviour are those of `fast-float2` for every input.
+//! exact in f64 (10^22 is the largest power of ten that is), so the value is ONE IEEE
+//! multiplication or division of two exact doubles, correctly rounded: the same f64 as
+//! `str::parse::<f64>`, bit for bit (tested on millions of random strings). Anything
+//! else — more digits, a larger mantissa or exponent, no digit, `inf`/`nan`, a dangling
+//! `e`, the last few bytes of a buffer — returns `None`, and the caller uses
+//! `fast-float2`, so values and error behaviour are those of `fast-float2` for every
+//! input.
 //!
-//! Why: `fast-float2` takes ~35–47 ns per field of the identification CSVs (its general
-//! algorithm handles any digit count and exponent); this path takes a fraction of that
-//! on the ≤ 17-digit, exponent-free fields fmpy and `twolink simulate` write.
+//! Why, when `fast-float2` has a Clinger fast path of its own: its general digit loop
+//! and checks cost ~200 instructions per field of the identification CSV; reading the
+//! integer part in one word and the fraction in at most two, with no per-digit loop,
+//! costs about a quarter less (BENCHMARKS.md, Identification).
 
 /// 10^0 … 10^22, every one exact in f64.
 const POW10: [f64; 23] = [
@@ -25,77 +28,84 @@ const MANTISSA_MAX: u64 = 1 << 53;
 /// Most digits accumulated in the u64 mantissa (10^19 − 1 < 2^64: no overflow).
 const DIGITS_MAX: usize = 19;
 
-/// Exponent digits read at most (more, e.g. `1e00000000000000000001`, goes to the
-/// general parser): 4 digits cannot overflow the i64 exponent arithmetic.
-const EXPONENT_DIGITS_MAX: usize = 4;
+/// Exponent digits read at most (more, e.g. `1e0005`, goes to the general parser):
+/// 3 digits hold every exponent the fast path takes.
+const EXPONENT_DIGITS_MAX: usize = 3;
+
+/// Bytes readable from the first digit on, for the three 8-byte loads and the byte
+/// after the mantissa (7 integer digits, `.`, 15 fraction digits, 8 bytes of the last
+/// load): within a CSV buffer only the file's last few numbers lack them.
+const READABLE_MIN: usize = 25;
 
 /// The decimal number at the start of `s` and its length in bytes, when it is one the
 /// fast path computes exactly; `None` hands it to the general parser.
 ///
-/// Grammar read: `[+-]? digits* ('.' digits*)? ([eE] [+-]? digits+)?` with at least one
-/// mantissa digit; the number ends at the first byte that does not continue it (the
-/// same prefix `fast_float2::parse_partial` takes).
-#[inline]
+/// Taken: `[+-]? d{0,7} ('.' d{0,15})? ([eE] [+-]? d{1,3})?` with at least one digit
+/// before the exponent, at most 19 digits and a mantissa ≤ 2^53. The number ends at the
+/// first byte that does not continue it: the prefix `fast_float2::parse_partial` takes
+/// (tested).
+#[inline(always)]
 pub(crate) fn parse_decimal_prefix(s: &[u8]) -> Option<(f64, usize)> {
-    let mut i = 0;
-    let negative = match s.first() {
-        Some(b'-') => {
-            i = 1;
-            true
-        }
-        Some(b'+') => {
-            i = 1;
-            false
-        }
-        _ => false,
+    let (negative, start) = match s.first() {
+        Some(b'-') => (true, 1),
+        Some(b'+') => (false, 1),
+        _ => (false, 0),
     };
-    let mut mantissa = 0u64;
-    let int_start = i;
-    i = read_digits(s, i, &mut mantissa);
-    let mut digits = i - int_start;
-    let mut frac_digits = 0;
-    if s.get(i) == Some(&b'.') {
-        let frac_start = i + 1;
-        i = read_digits(s, frac_start, &mut mantissa);
-        frac_digits = i - frac_start;
-        digits += frac_digits;
+    if s.len() < start + READABLE_MIN {
+        return None;
     }
+    let word = load(s, start);
+    let int_digits = leading_digits(word);
+    if int_digits == 8 {
+        return None; // a long integer part: the general parser
+    }
+    let mut mantissa = leading_digits_value(word, int_digits);
+    let mut end = start + int_digits;
+    let mut frac_digits = 0;
+    if s[end] == b'.' {
+        end += 1;
+        for _ in 0..2 {
+            let word = load(s, end);
+            let n = leading_digits(word);
+            mantissa = mantissa
+                .wrapping_mul(POW10_U64[n])
+                .wrapping_add(leading_digits_value(word, n));
+            end += n;
+            frac_digits += n;
+            if n < 8 {
+                break;
+            }
+        }
+        if frac_digits == 16 {
+            return None; // more fraction digits than two words: the general parser
+        }
+    }
+    let digits = int_digits + frac_digits;
     // Past 19 digits the u64 may have wrapped: the general parser decides.
     if digits == 0 || digits > DIGITS_MAX || mantissa > MANTISSA_MAX {
         return None;
     }
     let mut exponent = -(frac_digits as i64);
-    if let Some(b'e' | b'E') = s.get(i) {
-        let mut j = i + 1;
-        let exp_negative = match s.get(j) {
-            Some(b'-') => {
-                j += 1;
-                true
-            }
-            Some(b'+') => {
-                j += 1;
-                false
-            }
-            _ => false,
+    if let b'e' | b'E' = s[end] {
+        let (exp_negative, exp_start) = match s.get(end + 1) {
+            Some(b'-') => (true, end + 2),
+            Some(b'+') => (false, end + 2),
+            _ => (false, end + 1),
         };
-        let exp_start = j;
         let mut e = 0i64;
-        while let Some(&b) = s.get(j) {
-            let d = b.wrapping_sub(b'0');
-            if d > 9 {
-                break;
-            }
-            e = e * 10 + i64::from(d);
-            j += 1;
-            if j - exp_start > EXPONENT_DIGITS_MAX {
+        let mut k = exp_start;
+        while let Some(d) = s.get(k).map(|b| b.wrapping_sub(b'0')).filter(|&d| d <= 9) {
+            if k - exp_start == EXPONENT_DIGITS_MAX {
                 return None;
             }
+            e = e * 10 + i64::from(d);
+            k += 1;
         }
-        if j == exp_start {
+        if k == exp_start {
             return None; // `1e`, `1e+`: the general parser takes the prefix `1`
         }
         exponent += if exp_negative { -e } else { e };
-        i = j;
+        end = k;
     }
     let m = mantissa as f64; // exact: mantissa ≤ 2^53
     let magnitude = match exponent {
@@ -103,37 +113,13 @@ pub(crate) fn parse_decimal_prefix(s: &[u8]) -> Option<(f64, usize)> {
         -22..=-1 => m / POW10[(-exponent) as usize],
         _ => return None,
     };
-    Some((if negative { -magnitude } else { magnitude }, i))
+    Some((if negative { -magnitude } else { magnitude }, end))
 }
 
-/// Accumulate the decimal digits of `s` from `i` into `mantissa` (wrapping: the caller
-/// refuses more than [`DIGITS_MAX`] digits), up to 8 per step while 8 bytes remain;
-/// returns the index of the first byte that is not a digit.
-#[inline]
-fn read_digits(s: &[u8], mut i: usize, mantissa: &mut u64) -> usize {
-    while let Some(chunk) = s.get(i..i + 8) {
-        let word = u64::from_le_bytes(chunk.try_into().expect("8 bytes"));
-        let n = leading_digits(word);
-        if n > 0 {
-            *mantissa = mantissa
-                .wrapping_mul(POW10_U64[n])
-                .wrapping_add(leading_digits_value(word, n));
-            i += n;
-        }
-        if n < 8 {
-            return i;
-        }
-    }
-    // The last bytes of the buffer: one at a time.
-    while let Some(&b) = s.get(i) {
-        let d = b.wrapping_sub(b'0');
-        if d > 9 {
-            break;
-        }
-        *mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(d));
-        i += 1;
-    }
-    i
+/// The 8 bytes of `s` from `i`, little-endian (the caller checked that they exist).
+#[inline(always)]
+fn load(s: &[u8], i: usize) -> u64 {
+    u64::from_le_bytes(s[i..i + 8].try_into().expect("8 bytes"))
 }
 
 /// 10^0 … 10^8 as integers (the scale of a step of n digits).
@@ -154,7 +140,7 @@ const POW10_U64: [u64; 9] = [
 /// 3 and adding 6 does not carry into it (its low nibble ≤ 9). Adding 6 to a byte
 /// ≥ 0xFA carries into the next byte, but such a byte is itself not a digit, so only
 /// bytes after the first non-digit are disturbed, and they are not counted.
-#[inline]
+#[inline(always)]
 fn leading_digits(word: u64) -> usize {
     const HIGH: u64 = 0xF0F0_F0F0_F0F0_F0F0;
     const THREES: u64 = 0x3030_3030_3030_3030;
@@ -163,16 +149,19 @@ fn leading_digits(word: u64) -> usize {
     (not_digit.trailing_zeros() / 8) as usize
 }
 
-/// The value of the first `n` (1 ≤ n ≤ 8) bytes of `word`, all ASCII digits: the digits
+/// The value of the first `n` (0 ≤ n ≤ 8) bytes of `word`, all ASCII digits: the digits
 /// are moved to the top bytes (zeros, i.e. leading `0` digits, below them), then
 /// combined in pairs, quads and the whole by three multiply-and-shift steps.
-#[inline]
+#[inline(always)]
 fn leading_digits_value(word: u64, n: usize) -> u64 {
     const MASK: u64 = 0x0000_00FF_0000_00FF;
     const MUL1: u64 = 0x000F_4240_0000_0064; // 100 + (1_000_000 << 32)
     const MUL2: u64 = 0x0000_2710_0000_0001; // 1 + (10_000 << 32)
                                              // Subtracting '0' from each byte borrows only out of non-digit bytes, which lie
                                              // above the n digits and are shifted out.
+    if n == 0 {
+        return 0; // (and a shift by 64 bits would overflow)
+    }
     let mut v = word.wrapping_sub(0x3030_3030_3030_3030) << (8 * (8 - n));
     v = v.wrapping_mul(10).wrapping_add(v >> 8);
     let low = (v & MASK).wrapping_mul(MUL1);
@@ -261,22 +250,32 @@ mod tests {
         s
     }
 
+    /// `text` followed by a separator and filler, as a field is within a CSV buffer
+    /// (the fast path needs [`READABLE_MIN`] bytes after the number's start).
+    fn in_buffer(text: &str, separator: &str) -> Vec<u8> {
+        format!("{text}{separator}0.12345678901234567890123456789").into_bytes()
+    }
+
     #[test]
     fn random_decimals_parse_bit_for_bit_as_std() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let mut fast = 0;
         let cases = 2_000_000;
-        for _ in 0..cases {
+        for k in 0..cases {
             let text = random_decimal(&mut rng);
             let std = text.parse::<f64>().unwrap();
-            if let Some((v, len)) = parse_decimal_prefix(text.as_bytes()) {
-                assert_eq!(len, text.len(), "{text}");
-                assert_eq!(v.to_bits(), std.to_bits(), "{text}: {v:e} vs {std:e}");
-                fast += 1;
+            let buffer = in_buffer(&text, [",", "\n", "\r\n", "\""][k % 4]);
+            for bytes in [&buffer[..], text.as_bytes()] {
+                if let Some((v, len)) = parse_decimal_prefix(bytes) {
+                    assert_eq!(len, text.len(), "{text}");
+                    assert_eq!(v.to_bits(), std.to_bits(), "{text}: {v:e} vs {std:e}");
+                    fast += 1;
+                }
             }
         }
-        // Most of them take the fast path (≤ 19 digits, mantissa ≤ 2^53, |e| ≤ 22).
-        assert!(fast > cases / 2, "{fast} of {cases} on the fast path");
+        // Most of them take the fast path (≤ 7 integer and ≤ 15 fraction digits, at
+        // most 19 in all, mantissa ≤ 2^53, |e| ≤ 22).
+        assert!(fast > cases / 3, "{fast} of {cases} on the fast path");
     }
 
     #[test]
@@ -315,25 +314,30 @@ mod tests {
             "123abc",
             "7\"",
         ];
+        let mut taken = 0;
         for t in texts {
-            let ours = parse_decimal_prefix(t.as_bytes());
-            let general = fast_float2::parse_partial::<f64, _>(t.as_bytes()).ok();
+            let bytes = in_buffer(t, ",");
+            let ours = parse_decimal_prefix(&bytes);
+            let general = fast_float2::parse_partial::<f64, _>(&bytes).ok();
             if let Some((v, len)) = ours {
                 let (g, glen) = general.unwrap_or_else(|| panic!("{t:?}: general fails"));
                 assert_eq!((v.to_bits(), len), (g.to_bits(), glen), "{t:?}");
+                taken += 1;
             }
         }
-        // The cases the fast path must take, and the ones it must leave.
+        assert_eq!(taken, 13); // every text above with a digit where the grammar wants one
+                               // The cases the fast path must take, and the ones it must leave.
+        let largest = in_buffer("9007199.254740992", ","); // mantissa 2^53
+        let expected = "9007199.254740992".parse::<f64>().unwrap();
+        assert_eq!(parse_decimal_prefix(&largest), Some((expected, 17)));
         assert_eq!(
-            parse_decimal_prefix(b"9007199254740992"),
-            Some((9007199254740992.0, 16))
-        );
-        assert_eq!(
-            parse_decimal_prefix(b"-0").map(|(v, _)| v.to_bits()),
+            parse_decimal_prefix(&in_buffer("-0", ",")).map(|(v, _)| v.to_bits()),
             Some((-0.0f64).to_bits())
         );
         for leave in [
-            "9007199254740993",
+            "9007199.254740993",
+            "12345678.5",
+            "0.1234567890123456",
             "1e23",
             "1e",
             "inf",
@@ -341,7 +345,11 @@ mod tests {
             ".",
             "00000000000000000001",
         ] {
-            assert_eq!(parse_decimal_prefix(leave.as_bytes()), None, "{leave}");
+            assert_eq!(
+                parse_decimal_prefix(&in_buffer(leave, ",")),
+                None,
+                "{leave}"
+            );
         }
     }
 }
