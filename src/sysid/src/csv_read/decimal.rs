@@ -12,9 +12,9 @@
 //! input.
 //!
 //! Why, when `fast-float2` has a Clinger fast path of its own: its general digit loop
-//! and checks cost ~200 instructions per field of the identification CSV; reading the
-//! integer part in one word and the fraction in at most two, with no per-digit loop,
-//! costs about a quarter less (BENCHMARKS.md, Identification).
+//! and checks cost it ~210 instructions per field of the identification CSV, this path
+//! ~155 (callgrind, one call per field of `benches/sysid` data); in `twolink identify`'s
+//! row loop the parsing costs ~10 % fewer instructions than with `fast-float2` alone.
 
 /// 10^0 … 10^22, every one exact in f64.
 const POW10: [f64; 23] = [
