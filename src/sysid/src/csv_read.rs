@@ -650,8 +650,9 @@ impl ColumnAssembler<'_> {
             self.n += 1;
         }
         let nu = self.u.ncols;
-        self.u.append(&rows.columns[..nu]);
-        self.y.append(&rows.columns[nu..]);
+        let added = rows.times.len();
+        self.u.append(&rows.columns[..nu], added);
+        self.y.append(&rows.columns[nu..], added);
         match rows.stop.take() {
             None => Ok(()),
             Some(bad) => {
@@ -741,11 +742,9 @@ impl ColumnBuffer {
         }
     }
 
-    /// Append the same number of rows to every column (`columns[j]` to column j).
-    fn append(&mut self, columns: &[Vec<f64>]) {
-        let Some(added) = columns.first().map(Vec::len) else {
-            return;
-        };
+    /// Append `added` rows, `columns[j]` to column j (the rows count even when there
+    /// is no column: a side with no signal still has the data's length).
+    fn append(&mut self, columns: &[Vec<f64>], added: usize) {
         if self.rows + added > self.cap {
             self.grow(self.rows + added);
         }
@@ -955,6 +954,18 @@ mod tests {
             parse_row_fast(rows[3].as_bytes(), rows[3].len(), &slot, &mut values),
             Some(0.1)
         );
+    }
+
+    #[test]
+    fn a_side_with_no_column_has_the_datas_rows() {
+        let text = "time,y\n0,1\n0.5,2\n1,3\n";
+        for blocks in [(BLOCK, PARALLEL_MIN), (7, 0)] {
+            let c = read_columns_with(text.as_bytes(), "t.csv", &[], &["y"], 0, true, blocks);
+            let c = c.unwrap_or_else(|e| panic!("{e}"));
+            let (u, y) = (c.u.finish(), c.y.finish());
+            assert_eq!((u.nrows(), u.ncols()), (3, 0));
+            assert_eq!(y.as_slice(), [1.0, 2.0, 3.0]);
+        }
     }
 
     #[test]
