@@ -5,6 +5,36 @@
 
 use nalgebra::DMatrix;
 
+/// Which code the Householder sweeps of a [`StreamingQr`] run: the portable loops, or
+/// AVX-512 ones doing the same operations in the same order (chosen at run time,
+/// `Kernel::detect`; tests compare the two bit for bit). The field is private, so an
+/// AVX-512 kernel exists only where the CPU has AVX-512F.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Kernel {
+    avx512: bool,
+}
+
+impl Kernel {
+    /// The fastest kernel this CPU runs.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        let avx512 = std::arch::is_x86_feature_detected!("avx512f");
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx512 = false;
+        Kernel { avx512 }
+    }
+
+    /// The portable build (every CPU).
+    pub fn portable() -> Self {
+        Kernel { avx512: false }
+    }
+
+    /// Whether this is the AVX-512 build.
+    pub fn is_avx512(self) -> bool {
+        self.avx512
+    }
+}
+
 /// The upper-triangular factor `R` of a tall matrix `Φ = Q R` whose rows arrive one at
 /// a time, kept in O(p²) memory whatever the number of rows.
 ///
@@ -23,6 +53,7 @@ pub struct StreamingQr {
     buf: Vec<f64>,
     nbuf: usize,
     rows: usize,
+    kernel: Kernel,
 }
 
 impl StreamingQr {
@@ -31,12 +62,18 @@ impl StreamingQr {
     pub const BLOCK: usize = 64;
 
     pub fn new(p: usize) -> Self {
+        Self::with_kernel(p, Kernel::detect())
+    }
+
+    /// [`StreamingQr::new`] whose sweeps run on `kernel` (the same bits on every kernel).
+    pub fn with_kernel(p: usize, kernel: Kernel) -> Self {
         StreamingQr {
             p,
             r: vec![0.0; p * p],
             buf: vec![0.0; Self::BLOCK * p],
             nbuf: 0,
             rows: 0,
+            kernel,
         }
     }
 
@@ -61,40 +98,56 @@ impl StreamingQr {
 
     /// Fold the buffered rows into `R`.
     fn flush(&mut self) {
-        let (p, b, nb) = (self.p, Self::BLOCK, self.nbuf);
+        let (p, nb) = (self.p, self.nbuf);
         if nb == 0 {
             return;
         }
-        for k in 0..p {
-            let (head, tail) = self.buf.split_at_mut((k + 1) * b);
-            let vk = &mut head[k * b..k * b + nb];
-            // Eight partial sums ([`dot`]): a single running sum is a chain of BLOCK
-            // dependent additions per column, which dominated the sweep.
-            let norm2 = dot(vk, vk);
-            if norm2 == 0.0 {
-                continue;
-            }
-            let alpha = self.r[k * p + k];
-            let beta = -alpha.signum_nonzero() * (alpha * alpha + norm2).sqrt();
-            // Reflector H = I - tau v vᵀ with v = [1; vk / (alpha - beta)] maps
-            // [alpha; vk] to [beta; 0].
-            let scale = 1.0 / (alpha - beta);
-            for x in vk.iter_mut() {
-                *x *= scale;
-            }
-            let tau = (beta - alpha) / beta;
-            self.r[k * p + k] = beta;
-            for j in (k + 1)..p {
-                let cj = &mut tail[(j - k - 1) * b..(j - k - 1) * b + nb];
-                let dot = self.r[j * p + k] + dot(vk, cj);
-                let t = tau * dot;
-                self.r[j * p + k] -= t;
-                axpy(-t, vk, cj);
-            }
-        }
         self.nbuf = 0;
+        #[cfg(target_arch = "x86_64")]
+        if self.kernel.avx512 {
+            // SAFETY: an AVX-512 `Kernel` is only made where the CPU has AVX-512F
+            // (`Kernel::detect`; its field is private).
+            unsafe { avx512::householder_sweep(p, nb, &mut self.r, &mut self.buf) };
+            return;
+        }
+        householder_sweep(p, nb, &mut self.r, &mut self.buf);
     }
+}
 
+/// Fold `nb` rows, buffered column-major in `buf` (`BLOCK` entries a column), into the
+/// p × p column-major `r` by one Householder reflector per column.
+fn householder_sweep(p: usize, nb: usize, r: &mut [f64], buf: &mut [f64]) {
+    let b = StreamingQr::BLOCK;
+    for k in 0..p {
+        let (head, tail) = buf.split_at_mut((k + 1) * b);
+        let vk = &mut head[k * b..k * b + nb];
+        // Eight partial sums ([`dot`]): a single running sum is a chain of BLOCK
+        // dependent additions per column, which dominated the sweep.
+        let norm2 = dot(vk, vk);
+        if norm2 == 0.0 {
+            continue;
+        }
+        let alpha = r[k * p + k];
+        let beta = -alpha.signum_nonzero() * (alpha * alpha + norm2).sqrt();
+        // Reflector H = I - tau v vᵀ with v = [1; vk / (alpha - beta)] maps
+        // [alpha; vk] to [beta; 0].
+        let scale = 1.0 / (alpha - beta);
+        for x in vk.iter_mut() {
+            *x *= scale;
+        }
+        let tau = (beta - alpha) / beta;
+        r[k * p + k] = beta;
+        for j in (k + 1)..p {
+            let cj = &mut tail[(j - k - 1) * b..(j - k - 1) * b + nb];
+            let dot = r[j * p + k] + dot(vk, cj);
+            let t = tau * dot;
+            r[j * p + k] -= t;
+            axpy(-t, vk, cj);
+        }
+    }
+}
+
+impl StreamingQr {
     /// The R factor (p × p upper triangular), with rows signed so that the diagonal is
     /// non-negative (this fixes the sign freedom of QR, making R equal to the transposed
     /// Cholesky factor of ΦᵀΦ).
@@ -230,6 +283,111 @@ fn combine_block<const B: usize>(
     out[c0..c0 + B].copy_from_slice(&acc);
 }
 
+/// [`householder_sweep`] with AVX-512 dot products: the dot products of one reflector
+/// with four columns at a time share each load of the reflector and are four
+/// independent chains of additions (one [`dot`] at a time waits on its own chain, the
+/// sweep's bottleneck). Each is still [`dot`] operation for operation — lane k of its
+/// accumulator is that function's `acc[k]`, reduced by the same tree, the tail added in
+/// index order, no fused multiply-add — and the element-wise scaling and updates are the
+/// portable loops (same operations, compiled for AVX-512 here).
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx512 {
+    use super::{SignumNonzero, StreamingQr};
+    use std::arch::x86_64::{
+        __m512d, _mm256_add_pd, _mm256_castpd256_pd128, _mm256_extractf128_pd, _mm512_add_pd,
+        _mm512_castpd512_pd256, _mm512_extractf64x4_pd, _mm512_mul_pd, _mm512_setr_pd,
+        _mm512_setzero_pd, _mm_add_sd, _mm_cvtsd_f64, _mm_hadd_pd, _mm_unpackhi_pd,
+    };
+
+    /// Columns whose dot products with the reflector are computed together.
+    const TILE: usize = 4;
+
+    /// [`super::householder_sweep`], the same bits.
+    #[target_feature(enable = "avx512f")]
+    pub(crate) fn householder_sweep(p: usize, nb: usize, r: &mut [f64], buf: &mut [f64]) {
+        let b = StreamingQr::BLOCK;
+        for k in 0..p {
+            let (head, tail) = buf.split_at_mut((k + 1) * b);
+            let vk = &mut head[k * b..k * b + nb];
+            let [norm2] = dots::<1>(vk, [&*vk]);
+            if norm2 == 0.0 {
+                continue;
+            }
+            let alpha = r[k * p + k];
+            let beta = -alpha.signum_nonzero() * (alpha * alpha + norm2).sqrt();
+            let scale = 1.0 / (alpha - beta);
+            for x in vk.iter_mut() {
+                *x *= scale;
+            }
+            let tau = (beta - alpha) / beta;
+            r[k * p + k] = beta;
+            let vk = &*vk;
+            let mut j = k + 1;
+            while j < p {
+                let width = if j + TILE <= p { TILE } else { 1 };
+                let col = |j: usize| (j - k - 1) * b..(j - k - 1) * b + nb;
+                let sums: [f64; TILE] = if width == TILE {
+                    dots::<TILE>(vk, std::array::from_fn(|t| &tail[col(j + t)]))
+                } else {
+                    let [s] = dots::<1>(vk, [&tail[col(j)]]);
+                    [s, 0.0, 0.0, 0.0]
+                };
+                for (t, sum) in sums.iter().enumerate().take(width) {
+                    let dot = r[(j + t) * p + k] + sum;
+                    let step = tau * dot;
+                    r[(j + t) * p + k] -= step;
+                    let alpha = -step;
+                    for (yi, xi) in tail[col(j + t)].iter_mut().zip(vk) {
+                        *yi += alpha * xi;
+                    }
+                }
+                j += width;
+            }
+        }
+    }
+
+    /// `[dot(v, cols[0]), …]`, each exactly [`super::dot`].
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    fn dots<const T: usize>(v: &[f64], cols: [&[f64]; T]) -> [f64; T] {
+        let n = v.len();
+        let vc = v.as_chunks::<8>().0;
+        let cc: [&[[f64; 8]]; T] = std::array::from_fn(|t| cols[t][..n].as_chunks::<8>().0);
+        let mut acc = [_mm512_setzero_pd(); T];
+        for (c, vb) in vc.iter().enumerate() {
+            let a = load(vb);
+            for t in 0..T {
+                acc[t] = _mm512_add_pd(acc[t], _mm512_mul_pd(a, load(&cc[t][c])));
+            }
+        }
+        std::array::from_fn(|t| {
+            let mut s = reduce(acc[t]);
+            for i in 8 * vc.len()..n {
+                s += v[i] * cols[t][i];
+            }
+            s
+        })
+    }
+
+    /// Eight values into a register (one unaligned load once compiled).
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(crate) fn load(v: &[f64; 8]) -> __m512d {
+        _mm512_setr_pd(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7])
+    }
+
+    /// `((c0 + c4) + (c1 + c5)) + ((c2 + c6) + (c3 + c7))`: [`super::dot`]'s reduction.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(crate) fn reduce(c: __m512d) -> f64 {
+        // [c0 + c4, c1 + c5, c2 + c6, c3 + c7]
+        let v = _mm256_add_pd(_mm512_castpd512_pd256(c), _mm512_extractf64x4_pd::<1>(c));
+        // [v0 + v1, v2 + v3]
+        let h = _mm_hadd_pd(_mm256_castpd256_pd128(v), _mm256_extractf128_pd::<1>(v));
+        _mm_cvtsd_f64(_mm_add_sd(h, _mm_unpackhi_pd(h, h)))
+    }
+}
+
 /// Lower Cholesky factor of a symmetric positive (semi)definite matrix, `G = L Lᵀ`,
 /// together with the smallest ratio `d_k / G_kk` of a pivot to its diagonal entry.
 ///
@@ -363,6 +521,43 @@ mod tests {
         assert!(ratio > 0.0 && ratio <= 1.0);
         // Same factor up to rounding (both have non-negative diagonals).
         assert!((l.transpose() - &r).abs().max() < 1e-8 * r.abs().max());
+    }
+
+    #[test]
+    fn streaming_qr_avx512_sweep_gives_the_portable_bits() {
+        // 1000 random rows of 15 (15 full blocks and a partial one, columns of very
+        // different scales, one column zero as a decayed x0 column): R must have the
+        // same bits on both kernels.
+        let kernel = Kernel::detect();
+        if !kernel.is_avx512() {
+            eprintln!("no AVX-512 on this CPU: only the portable kernel exists");
+            return;
+        }
+        let mut x = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let p = 15;
+        let mut portable = StreamingQr::with_kernel(p, Kernel::portable());
+        let mut vector = StreamingQr::with_kernel(p, kernel);
+        for _ in 0..1000 {
+            let row: Vec<f64> = (0..p)
+                .map(|j| {
+                    if j == 2 {
+                        0.0
+                    } else {
+                        next() * 10f64.powi(j as i32 % 5 - 2)
+                    }
+                })
+                .collect();
+            portable.push_row(&row);
+            vector.push_row(&row);
+        }
+        let bits = |m: &DMatrix<f64>| m.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&vector.finish()), bits(&portable.finish()));
     }
 
     #[test]

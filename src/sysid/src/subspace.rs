@@ -304,11 +304,8 @@ fn add_lag_dots(block: &mut [f64], work: &[Vec<f64>], d: usize, len: usize) {
 /// tail added in index order (no fused multiply-add, nothing reassociated).
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
-    use std::arch::x86_64::{
-        __m512d, _mm256_add_pd, _mm256_castpd256_pd128, _mm256_extractf128_pd, _mm512_add_pd,
-        _mm512_castpd512_pd256, _mm512_extractf64x4_pd, _mm512_mul_pd, _mm512_setr_pd,
-        _mm512_setzero_pd, _mm_add_sd, _mm_cvtsd_f64, _mm_hadd_pd, _mm_unpackhi_pd,
-    };
+    use crate::linalg::avx512::{load, reduce};
+    use std::arch::x86_64::{__m512d, _mm512_add_pd, _mm512_mul_pd, _mm512_setzero_pd};
 
     /// [`super::add_lag_dots`], by tiles (edges of the s × s block in smaller ones).
     #[target_feature(enable = "avx512f")]
@@ -366,24 +363,6 @@ mod avx512 {
                 block[(p0 + x) * s + r0 + y] += sum;
             }
         }
-    }
-
-    /// Eight values into a register (one unaligned load once compiled).
-    #[target_feature(enable = "avx512f")]
-    #[inline]
-    fn load(v: &[f64; 8]) -> __m512d {
-        _mm512_setr_pd(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7])
-    }
-
-    /// `((c0 + c4) + (c1 + c5)) + ((c2 + c6) + (c3 + c7))`: `linalg::dot`'s reduction.
-    #[target_feature(enable = "avx512f")]
-    #[inline]
-    fn reduce(c: __m512d) -> f64 {
-        // [c0 + c4, c1 + c5, c2 + c6, c3 + c7]
-        let v = _mm256_add_pd(_mm512_castpd512_pd256(c), _mm512_extractf64x4_pd::<1>(c));
-        // [v0 + v1, v2 + v3]
-        let h = _mm_hadd_pd(_mm256_castpd256_pd128(v), _mm256_extractf128_pd::<1>(v));
-        _mm_cvtsd_f64(_mm_add_sd(h, _mm_unpackhi_pd(h, h)))
     }
 }
 
