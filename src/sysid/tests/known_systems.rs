@@ -172,6 +172,34 @@ fn noise_free_systems_are_recovered_exactly() {
 }
 
 #[test]
+fn a_constant_validation_output_is_refused_by_name() {
+    // Both candidates validate their model speculatively on their own thread; the data
+    // check of the validation samples must still come first and name the output (the
+    // estimation half is ordinary data, so both candidates are realised).
+    let (_, sys) = systems().remove(0);
+    let mut data = simulate(&sys, 2000, 0.0, 7);
+    for k in 1000..2000 {
+        data.y[(k, 1)] = 0.25;
+    }
+    match identify(&data, &options(1, Method::Moesp)) {
+        Err(twolink_sysid::SysidError::ConstantOutput {
+            column,
+            value,
+            what,
+        }) => {
+            assert_eq!(
+                (column.as_str(), value, what.as_str()),
+                ("y2", 0.25, "validation")
+            );
+        }
+        other => panic!(
+            "expected a constant validation output, got {:?}",
+            other.map(|_| ())
+        ),
+    }
+}
+
+#[test]
 fn noisy_systems_are_recovered_within_stated_tolerances() {
     // 10 % output noise (std relative to each output's), 20 000 samples. Subspace
     // estimates are consistent with errors ~ σ/√N·(a few tens): 0.05 on the eigenvalues
