@@ -761,12 +761,10 @@ pub fn run_split(data: &Dataset, split: Split, options: &Options) -> Result<Spli
     // The two candidates are independent computations on shared, read-only data: run on
     // two threads (the machine's two cores), each does exactly the arithmetic it would do
     // alone, so the result does not depend on scheduling. The Gram pass is done once by
-    // whichever thread needs it first (the other waits for it, `GramCache`). Each thread
-    // also validates its model (speculatively: only the chosen one's validation is kept),
-    // so no serial phase follows the choice.
+    // whichever thread needs it first (the other waits for it, `GramCache`).
     let (centred, plain) = std::thread::scope(|scope| {
-        let plain = scope.spawn(|| realise_candidate(data, &est, &val, options, false, &grams));
-        let centred = realise_candidate(data, &est, &val, options, true, &grams);
+        let plain = scope.spawn(|| realise_candidate(data, &est, options, false, &grams));
+        let centred = realise_candidate(data, &est, options, true, &grams);
         (centred, plain.join())
     });
     let plain = plain.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
@@ -783,10 +781,24 @@ pub fn run_split(data: &Dataset, split: Split, options: &Options) -> Result<Spli
         (Err(e), Err(_)) => return Err(e),
     };
     let model = c.model;
-    // The errors in the order of a serial validation of the chosen model: the data check
-    // first, then the model's own validation error (the other candidate's is ignored).
+    // The model's own offsets (y0 includes the estimated output offset) for its metrics.
+    let (u0, y0): (Vec<f64>, Vec<f64>) = (
+        model.u0.iter().copied().collect(),
+        model.y0.iter().copied().collect(),
+    );
+    let flat = estimate::Flat::new(&model.a, &model.b, &model.c, &model.d);
     check_signals(data, &val, "validation")?;
-    let validation = c.validation?;
+    let val_seg = Segment::new(data, val.clone(), &u0, &y0);
+    let x0v = estimate::estimate_x0(&flat, &val_seg)?;
+    let x0v_s: Vec<f64> = x0v.iter().copied().collect();
+    let (val_m, sim) = estimate::metrics(
+        &flat,
+        &val_seg,
+        &x0v_s,
+        c.estimation_metrics.n_parameters,
+        format!("validation samples {}..{}", val.start, val.end),
+        true,
+    );
     let dec = c.decomposition;
     Ok(SplitRun {
         split,
@@ -802,9 +814,9 @@ pub fn run_split(data: &Dataset, split: Split, options: &Options) -> Result<Spli
         stabilised: c.stabilised,
         model,
         estimation_metrics: c.estimation_metrics,
-        validation_metrics: validation.metrics,
-        validation_x0: validation.x0,
-        validation_simulated: validation.simulated,
+        validation_metrics: val_m,
+        validation_x0: x0v,
+        validation_simulated: sim.unwrap_or_else(|| DMatrix::zeros(0, 0)),
         seconds: start.elapsed().as_secs_f64(),
     })
 }
@@ -816,24 +828,13 @@ struct Candidate {
     model: StateSpaceModel,
     stabilised: bool,
     estimation_metrics: ModelMetrics,
-    /// The model's validation, or why it failed (an error only if this one is chosen).
-    validation: Result<Validation, SysidError>,
-}
-
-/// A model's validation: the least-squares initial state on the validation samples and
-/// the metrics and simulated outputs (absolute units) of the simulation from it.
-struct Validation {
-    x0: DVector<f64>,
-    metrics: ModelMetrics,
-    simulated: DMatrix<f64>,
 }
 
 /// Decompose (Hankel rows centred or not), choose the order, realise, and simulate the
-/// estimation and the validation samples.
+/// estimation samples.
 fn realise_candidate(
     data: &Dataset,
     est: &Range<usize>,
-    val: &Range<usize>,
     options: &Options,
     centre: bool,
     grams: &GramCache,
@@ -876,42 +877,12 @@ fn realise_candidate(
         format!("estimation samples {}..{}", est.start, est.end),
         false,
     );
-    let validation = validate(&flat, data, val, (&u0, &y0), dpar);
     Ok(Candidate {
         decomposition: dec,
         order,
         model,
         stabilised,
         estimation_metrics,
-        validation,
-    })
-}
-
-/// Estimate x0 on the validation samples `val` and simulate them from it, with the
-/// model's own offsets (y0 includes the estimated output offset); `d_params` is the
-/// model's parameter count for FPE, AIC and BIC.
-fn validate(
-    flat: &estimate::Flat,
-    data: &Dataset,
-    val: &Range<usize>,
-    (u0, y0): (&[f64], &[f64]),
-    d_params: usize,
-) -> Result<Validation, SysidError> {
-    let val_seg = Segment::new(data, val.clone(), u0, y0);
-    let x0 = estimate::estimate_x0(flat, &val_seg)?;
-    let x0_s: Vec<f64> = x0.iter().copied().collect();
-    let (metrics, simulated) = estimate::metrics(
-        flat,
-        &val_seg,
-        &x0_s,
-        d_params,
-        format!("validation samples {}..{}", val.start, val.end),
-        true,
-    );
-    Ok(Validation {
-        x0,
-        metrics,
-        simulated: simulated.expect("kept"),
     })
 }
 
