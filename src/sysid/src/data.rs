@@ -283,14 +283,11 @@ mod tests {
 
     #[test]
     fn min_max_is_the_folds_result_at_every_length_and_ignores_nan() {
-        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = crate::test_rng::uniform(0x9E37_79B9_7F4A_7C15u64, -0.5);
         let mut values = Vec::new();
         for len in 0..40 {
             for _ in values.len()..len {
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                values.push((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
+                values.push(next());
             }
             let fold = values
                 .iter()

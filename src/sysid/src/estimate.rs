@@ -351,13 +351,7 @@ mod tests {
     fn data(samples: usize) -> Dataset {
         let (a, b, c, d) = system();
         let model = StateSpaceModel::new(1.0, a, b, c, d).unwrap();
-        let mut s = 0x2545_F491_4F6C_DD1Du64;
-        let mut next = || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut next = crate::test_rng::uniform(0x2545_F491_4F6C_DD1Du64, -0.5);
         let u = DMatrix::from_fn(samples, 2, |_, _| next());
         let x0 = DVector::from_column_slice(&[0.3, -0.2, 0.1]);
         let y = model

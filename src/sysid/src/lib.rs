@@ -82,6 +82,8 @@ pub mod kalman;
 pub mod linalg;
 pub mod report;
 pub mod subspace;
+#[cfg(test)]
+mod test_rng;
 
 pub use csv_read::{CSV_LINE_MAX_BYTES, VALUE_MAX_ABS};
 pub use data::Dataset;

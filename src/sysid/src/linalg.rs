@@ -114,6 +114,25 @@ impl StreamingQr {
     }
 }
 
+/// The reflector of column k of a sweep: given `r_kk` = α, the block's part `vk` of the
+/// column and its squared norm, turns `vk` into the reflector's tail and `r_kk` into β
+/// and returns τ, or `None` (nothing to reflect) when `norm2` is 0. H = I − τ v vᵀ with
+/// v = [1; vk / (α − β)] maps [α; vk] to [β; 0]. Shared by both sweeps (the same bits).
+#[inline(always)]
+fn reflector(r_kk: &mut f64, vk: &mut [f64], norm2: f64) -> Option<f64> {
+    if norm2 == 0.0 {
+        return None;
+    }
+    let alpha = *r_kk;
+    let beta = -alpha.signum_nonzero() * (alpha * alpha + norm2).sqrt();
+    let scale = 1.0 / (alpha - beta);
+    for x in vk.iter_mut() {
+        *x *= scale;
+    }
+    *r_kk = beta;
+    Some((beta - alpha) / beta)
+}
+
 /// Fold `nb` rows, buffered column-major in `buf` (`BLOCK` entries a column), into the
 /// p × p column-major `r` by one Householder reflector per column.
 fn householder_sweep(p: usize, nb: usize, r: &mut [f64], buf: &mut [f64]) {
@@ -123,20 +142,9 @@ fn householder_sweep(p: usize, nb: usize, r: &mut [f64], buf: &mut [f64]) {
         let vk = &mut head[k * b..k * b + nb];
         // Eight partial sums ([`dot`]): a single running sum is a chain of BLOCK
         // dependent additions per column, which dominated the sweep.
-        let norm2 = dot(vk, vk);
-        if norm2 == 0.0 {
+        let Some(tau) = reflector(&mut r[k * p + k], vk, dot(vk, vk)) else {
             continue;
-        }
-        let alpha = r[k * p + k];
-        let beta = -alpha.signum_nonzero() * (alpha * alpha + norm2).sqrt();
-        // Reflector H = I - tau v vᵀ with v = [1; vk / (alpha - beta)] maps
-        // [alpha; vk] to [beta; 0].
-        let scale = 1.0 / (alpha - beta);
-        for x in vk.iter_mut() {
-            *x *= scale;
-        }
-        let tau = (beta - alpha) / beta;
-        r[k * p + k] = beta;
+        };
         for j in (k + 1)..p {
             let cj = &mut tail[(j - k - 1) * b..(j - k - 1) * b + nb];
             let dot = r[j * p + k] + dot(vk, cj);
@@ -292,7 +300,7 @@ fn combine_block<const B: usize>(
 /// portable loops (same operations, compiled for AVX-512 here).
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx512 {
-    use super::{SignumNonzero, StreamingQr};
+    use super::StreamingQr;
     use std::arch::x86_64::{
         __m512d, _mm256_add_pd, _mm256_castpd256_pd128, _mm256_extractf128_pd, _mm512_add_pd,
         _mm512_castpd512_pd256, _mm512_extractf64x4_pd, _mm512_mul_pd, _mm512_setr_pd,
@@ -310,17 +318,9 @@ pub(crate) mod avx512 {
             let (head, tail) = buf.split_at_mut((k + 1) * b);
             let vk = &mut head[k * b..k * b + nb];
             let [norm2] = dots::<1>(vk, [&*vk]);
-            if norm2 == 0.0 {
+            let Some(tau) = super::reflector(&mut r[k * p + k], vk, norm2) else {
                 continue;
-            }
-            let alpha = r[k * p + k];
-            let beta = -alpha.signum_nonzero() * (alpha * alpha + norm2).sqrt();
-            let scale = 1.0 / (alpha - beta);
-            for x in vk.iter_mut() {
-                *x *= scale;
-            }
-            let tau = (beta - alpha) / beta;
-            r[k * p + k] = beta;
+            };
             let vk = &*vk;
             let mut j = k + 1;
             while j < p {
@@ -336,6 +336,7 @@ pub(crate) mod avx512 {
                     let dot = r[(j + t) * p + k] + sum;
                     let step = tau * dot;
                     r[(j + t) * p + k] -= step;
+                    // `axpy` written out: compiled here with AVX-512 (same bits).
                     let alpha = -step;
                     for (yi, xi) in tail[col(j + t)].iter_mut().zip(vk) {
                         *yi += alpha * xi;
@@ -533,13 +534,7 @@ mod tests {
             eprintln!("no AVX-512 on this CPU: only the portable kernel exists");
             return;
         }
-        let mut x = 0x2545_F491_4F6C_DD1Du64;
-        let mut next = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut next = crate::test_rng::uniform(0x2545_F491_4F6C_DD1Du64, -0.5);
         let p = 15;
         let mut portable = StreamingQr::with_kernel(p, Kernel::portable());
         let mut vector = StreamingQr::with_kernel(p, kernel);
@@ -564,13 +559,7 @@ mod tests {
     fn combine_rows_is_bit_identical_to_repeated_axpy() {
         // Widths around the 8-wide block, zero coefficients skipped: every entry must have
         // the same bits as the zero-filled `axpy` loop it replaces.
-        let mut x = 0x9E37_79B9_7F4A_7C15u64;
-        let mut next = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut next = crate::test_rng::uniform(0x9E37_79B9_7F4A_7C15u64, -0.5);
         for width in [1, 7, 8, 9, 12, 16, 30] {
             let nrows = 5;
             let rows: Vec<f64> = (0..nrows * width).map(|_| next() * 1e3).collect();

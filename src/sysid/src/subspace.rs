@@ -762,13 +762,7 @@ mod tests {
     fn lagged_products_are_bit_identical_to_one_dot_per_chunk() {
         // Signal counts 1…5 (tiles of 2 × 4 leave edges for 1, 3, 5), a length that
         // leaves a partial last chunk and a tail of j mod 8 ≠ 0, and offsets.
-        let mut x = 0x9E37_79B9_7F4A_7C15u64;
-        let mut next = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.3
-        };
+        let mut next = crate::test_rng::uniform(0x9E37_79B9_7F4A_7C15u64, -0.3);
         let n = 2 * CHUNK + 1237;
         let cols: Vec<Vec<f64>> = (0..5).map(|_| (0..n).map(|_| next()).collect()).collect();
         for (nu, ny) in [(0, 1), (1, 1), (1, 2), (2, 2), (2, 3)] {
