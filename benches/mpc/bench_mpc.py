@@ -16,15 +16,18 @@ dual active set, cold) and qpOASES (the pybind11 wrapper of the `marinholab-solv
 package, hot-started, when it imports; there is no package named `qpoases`). Solvers
 that do not import are listed as such. Python packages: benches/requirements.txt.
 
+Closed loop: the Rust master (`twolink simulate --mpc`) against a plain fmpy loop over the
+same two FMUs, which gives fmpy's overhead per communication step.
+
 Usage: .venv/bin/python benches/mpc/bench_mpc.py [--steps N] [--write]   (--write
-replaces the "MPC" section of BENCHMARKS.md). Needs `cargo run --release -- package`
+replaces the "MPC" section of BENCHMARKS.md; `benches/run_all.py` runs this with every
+other benchmark and writes them all). Needs `cargo run --release -- package`
 (target/fmu) and target/release/twolink for the closed-loop rows.
 """
 
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -36,6 +39,8 @@ import scipy.sparse as sp
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "benches"))
+import bench_md  # noqa: E402
 from test_mpc_qp_reference import arm_model, defaults, model_json, to_json_settings  # noqa: E402
 
 import clarabel  # noqa: E402
@@ -178,7 +183,6 @@ def rust_loop(exe, m, s, steps, solver, horizon=None):
 
 def python_solvers(qp, traj):
     """Time every installed Python solver on every step's QP; rows for the table."""
-    nz = qp.nu * qp.Nu
     r = np.array([-1.3, 0.5])
     data = [qp.data(np.array(row["x_filtered"]), np.array(row["u_last"]), r) for row in traj]
     du_rust = [np.array(row["du"]) for row in traj]
@@ -301,18 +305,30 @@ def closed_loop_seconds(twolink, fmu_dir, steps, extra, repeats=5, mpc=True):
     return best
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--steps", type=int, default=2000)
-    ap.add_argument("--write", action="store_true")
-    args = ap.parse_args()
-    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
-    subprocess.run(["cargo", "build", "--release", "-p", "twolink-mpc", "--example", "first_move"],
-                   cwd=ROOT, check=True, capture_output=True)
-    exe = target / "release" / "examples" / "first_move"
+def fmpy_loop_seconds(fmu_dir, steps, mpc_params=None, repeats=3):
+    """Best wall time of the same closed loop as a hand-written fmpy master
+    (`tests/masters.plain_loop`: read the plant, set the MPC's measurements, read its
+    torques, set them on the plant, step both), instantiation included; fmpy unzips each
+    FMU once per process, so only the first of the runs pays for the extraction."""
+    from masters import plain_loop
+
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        rows = plain_loop(str(fmu_dir / "twolink_plant.fmu"), str(fmu_dir / "twolink_mpc.fmu"),
+                          0.05, steps * 0.05, "feedthrough", mpc_params=mpc_params)
+        best = min(best, time.perf_counter() - t0)
+    assert len(rows) == steps + 1 and np.all(np.isfinite(rows)), "the fmpy loop failed"
+    return best
+
+
+def measure(steps=2000):
+    """Every measurement of the MPC section, in one run: a dict `section` renders."""
+    bench_md.cargo_build("-p", "twolink-mpc", "--example", "first_move")
+    exe = bench_md.TARGET / "release" / "examples" / "first_move"
     m, s = arm_model(), settings()
 
-    runs = {solver: rust_loop(exe, m, s, args.steps, solver) for solver in ("active_set", "clarabel")}
+    runs = {solver: rust_loop(exe, m, s, steps, solver) for solver in ("active_set", "clarabel")}
     traj = runs["active_set"]["trajectory"]
     qp = CondensedQp(m, s)
     table = []
@@ -334,45 +350,51 @@ def main():
     # Scaling in Np (Nu = 5, same bounds; soft output bounds: 2 rows per prediction step).
     scaling = []
     for horizon in (100, 1000, 10000):
-        steps = 300 if horizon < 10000 else 100
-        out = rust_loop(exe, m, s, steps, "active_set", horizon)
+        n = 300 if horizon < 10000 else 100
+        out = rust_loop(exe, m, s, n, "active_set", horizon)
         tr = out["trajectory"][20:]  # after the first samples (cold start)
         med, p99 = stats([r["step_time"] for r in tr])
         scaling.append((horizon, out["qp_size"], out["init_time"], out["peak_rss_kib"], med, p99,
                         {r["solver"] for r in tr}))
 
-    # 100 s closed loop (2,000 samples) under the Rust master, process included.
-    twolink = target / "release" / "twolink"
-    fmu_dir = target / "fmu"
+    # 100 s closed loop (2,000 samples): the Rust master, process included, and a plain
+    # fmpy loop over the same two FMUs.
+    twolink = bench_md.TARGET / "release" / "twolink"
+    fmu_dir = bench_md.TARGET / "fmu"
     loops = []
     if twolink.exists() and (fmu_dir / "twolink_mpc.fmu").exists():
+        soft = {"q1_min": -3.0, "q2_max": 3.0}
+        soft_args = [a for k, v in soft.items() for a in ("--set", f"mpc.{k}={v}")]
         loops.append(("MPC FMU defaults (torque bounds only)",
-                      closed_loop_seconds(twolink, fmu_dir, 2000, [])))
-        soft = ["--set", "mpc.q1_min=-3.0", "--set", "mpc.q2_max=3.0"]
+                      closed_loop_seconds(twolink, fmu_dir, 2000, []),
+                      fmpy_loop_seconds(fmu_dir, 2000)))
         loops.append(("with soft output bounds (q1_min, q2_max set: 11 variables)",
-                      closed_loop_seconds(twolink, fmu_dir, 2000, soft)))
+                      closed_loop_seconds(twolink, fmu_dir, 2000, soft_args),
+                      fmpy_loop_seconds(fmu_dir, 2000, soft)))
         loops.append(("plant FMU alone, same 2,000 steps (`--excitation steps`, no MPC): the "
                       "plant's share", closed_loop_seconds(twolink, fmu_dir, 2000,
-                                                           ["--excitation", "steps"], mpc=False)))
+                                                           ["--excitation", "steps"], mpc=False),
+                      None))
+    return {"table": table, "scaling": scaling, "loops": loops, "samples": len(traj),
+            "qp_size": runs["active_set"]["qp_size"], "machine": bench_md.machine()}
 
-    nv, nc = runs["active_set"]["qp_size"]
+
+def section(res):
+    """The "## MPC" section of BENCHMARKS.md from `measure`'s results."""
+    nv, nc = res["qp_size"]
     lines = [
         "## MPC",
         "",
-        f"Per-sample cost on one closed-loop run of {len(traj)} samples (100 s; Np = 100, Nu = 5,",
+        f"Per-sample cost on one closed-loop run of {res['samples']} samples (100 s; Np = 100, Nu = 5,",
         "2 inputs, 2 outputs, nx = 4 + 2 disturbance states; torque, torque-rate and soft output",
         f"bounds, the paper's QP: {nv} variables, {nc} inequality rows). Same QP instances for",
         "every solver (those of the Rust active-set run). Rust times are `Instant` around one",
-        "call; Python times include the Python call overhead. Machine: "
-        f"{platform.machine()}, {os.cpu_count()} cores shared with other jobs (load average "
-        f"{os.getloadavg()[0]:.1f} at the end of the run), Python {platform.python_version()}:",
-        "compare rows with each other, not across runs.",
-        "Produced by `.venv/bin/python benches/mpc/bench_mpc.py --write`.",
+        "call; Python times include the Python call overhead. Machine: " + res["machine"] + ".",
         "",
         "| what | median (µs) | p99 (µs) | median iterations | max abs(Δu − Δu_active set) (N·m) | note |",
         "| --- | ---: | ---: | ---: | ---: | --- |",
     ]
-    for name, med, p99, its, diff, note in table:
+    for name, med, p99, its, diff, note in res["table"]:
         if med is None:
             lines.append(f"| {name} | | | | | |")
         else:
@@ -385,37 +407,42 @@ def main():
         "| Np | QP (variables × rows) | `Mpc::new` (ms) | peak RSS (MiB) | per sample median (µs) | p99 (µs) | ratio to Np = 100 |",
         "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
-    base = scaling[0][4]
-    for horizon, (v, c), init, rss, med, p99, used in scaling:
+    base = res["scaling"][0][4]
+    for horizon, (v, c), init, rss, med, p99, _used in res["scaling"]:
         lines.append(f"| {horizon} | {v} × {c} | {init * 1e3:.1f} | {rss / 1024:.1f} | {med:.1f} | "
                      f"{p99:.1f} | {med / base:.2f}× |")
-    if loops:
+    if res["loops"]:
         lines += [
             "",
-            "100 s closed loop (2,000 samples of 0.05 s) plant FMU + MPC FMU under the Rust master,",
-            "`twolink simulate --mpc target/fmu/twolink_mpc.fmu --steps 2000`, best of 5, whole process",
-            "(FMU loading and CSV writing included):",
+            "100 s closed loop (2,000 samples of 0.05 s), plant FMU + MPC FMU: the Rust master",
+            "(`twolink simulate --mpc target/fmu/twolink_mpc.fmu --steps 2000`, best of 5, whole",
+            "process: FMU loading and CSV writing included) against a plain fmpy loop over the",
+            "same FMUs in the same order (`tests/masters.py` `plain_loop`, best of 3,",
+            "instantiation included, FMUs unzipped once per process); the overhead per step is",
+            "(fmpy − Rust) / 2,000:",
             "",
-            "| case | wall time (ms) |",
-            "| --- | ---: |",
+            "| case | Rust master (ms) | fmpy loop (ms) | fmpy ÷ Rust | fmpy overhead per step (µs) |",
+            "| --- | ---: | ---: | ---: | ---: |",
         ]
-        for name, sec in loops:
-            if sec is not None:
-                lines.append(f"| {name} | {sec * 1e3:.1f} |")
-    lines.append("")
-    text_block = "\n".join(lines)
-    print(text_block)
+        for name, rust, fmpy in res["loops"]:
+            if fmpy is None:
+                lines.append(f"| {name} | {rust * 1e3:.1f} | | | |")
+            else:
+                lines.append(f"| {name} | {rust * 1e3:.1f} | {fmpy * 1e3:.1f} | {fmpy / rust:.1f}× | "
+                             f"{(fmpy - rust) / 2000 * 1e6:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--write", action="store_true",
+                    help="replace the MPC section of BENCHMARKS.md (benches/run_all.py writes all)")
+    args = ap.parse_args()
+    text = section(measure(args.steps))
+    print(text)
     if args.write:
-        path = ROOT / "BENCHMARKS.md"
-        text = path.read_text() if path.exists() else "# Benchmarks\n\n"
-        start = text.find("## MPC\n")
-        if start >= 0:
-            end = text.find("\n## ", start + 1)
-            # `text_block` ends with one newline; the next section keeps its blank line.
-            text = text[:start] + text_block + (text[end:] if end >= 0 else "")
-        else:
-            text = text.rstrip("\n") + "\n\n" + text_block
-        path.write_text(text)
+        bench_md.replace_section(text)
 
 
 if __name__ == "__main__":

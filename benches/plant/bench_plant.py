@@ -5,16 +5,14 @@ against DOP853 at rtol = atol = 1e-12.
 
     .venv/bin/python benches/plant/bench_plant.py [--write]
 
-(`--write` replaces the "Plant" section of BENCHMARKS.md.) Needs target/fmu/twolink_plant.fmu
+(`--write` replaces the "Plant" section of BENCHMARKS.md; `benches/run_all.py` runs this
+with every other benchmark and writes them all.) Needs target/fmu/twolink_plant.fmu
 (`cargo run --release -- package`). Second table: the plant's RK4 in Rust
 (`src/arm/examples/rk4_timing.rs`) against a plain C RK4 of the same ODE
 (`benches/plant/rk4.c`, built here with `gcc -O2`), same run, best of 20 each.
 """
 
 import json
-import os
-import platform
-import re
 import subprocess
 import sys
 import tempfile
@@ -26,13 +24,16 @@ from scipy.integrate import solve_ivp
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "tests"))
+sys.path.insert(0, str(REPO / "benches"))
+import bench_md  # noqa: E402
 import reference_arm as ref  # noqa: E402
 from fmi_harness import Slave  # noqa: E402
 
-FMU = str(Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target")) / "fmu" / "twolink_plant.fmu")
+FMU = str(bench_md.TARGET / "fmu" / "twolink_plant.fmu")
 P = ref.ArmParams()
 T = np.linspace(0.0, 10.0, 1001)
 TAU = np.array([ref.multisine_torque(P, t) for t in T])
+EQUAL_ACCURACY = "scipy solve_ivp DOP853, rtol 1e-9 atol 1e-11 (the default FMU's accuracy)"
 
 
 def fmu_run(integrator=None):
@@ -77,10 +78,8 @@ def timed(fn, repeats):
 
 def rk4_rows():
     """Rust integrator vs the plain C loop: (name, best seconds, final state)."""
-    subprocess.run(["cargo", "build", "--release", "-p", "twolink-arm", "--example", "rk4_timing"],
-                   cwd=REPO, check=True, capture_output=True)
-    target = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
-    rust = target / "release" / "examples" / "rk4_timing"
+    bench_md.cargo_build("-p", "twolink-arm", "--example", "rk4_timing")
+    rust = bench_md.TARGET / "release" / "examples" / "rk4_timing"
     out = []
     with tempfile.TemporaryDirectory() as tmp:
         c_exe = Path(tmp) / "rk4"
@@ -102,11 +101,15 @@ def rk4_rows():
     return out
 
 
-def main():
+def measure():
+    """Every measurement of the Plant section, in one run: a dict `section` renders."""
     reference = ref.simulate_zoh(P, ref.HANGING, T, TAU)
     rows = [
         ("plant FMU under fmpy (default DOP853, 1 substep of 0.01 s per step)", lambda: fmu_run(), 5),
         ("plant FMU under fmpy (integrator = 0: RK4, 40 substeps per step)", lambda: fmu_run(0), 5),
+        # At every tolerance from 1e-9 down DOP853 takes about one step per 0.01 s hold
+        # interval and lands within ~1e-13 rad: the FMU's default accuracy.
+        (EQUAL_ACCURACY, lambda: scipy_run("DOP853", 1e-9, 1e-11), 1),
         ("scipy solve_ivp RK45, rtol 1e-8 atol 1e-10", lambda: scipy_run("RK45", 1e-8, 1e-10), 1),
         ("scipy solve_ivp DOP853, rtol 1e-12 atol 1e-12 (the reference)", lambda: scipy_run("DOP853", 1e-12, 1e-12), 1),
     ]
@@ -115,15 +118,27 @@ def main():
         seconds, x = timed(fn, repeats)
         err = np.max(np.abs(x[:, :2] - reference[:, :2]))
         results.append((name, seconds, err))
+    return {"fmu_vs_scipy": results, "rk4": rk4_rows(), "machine": bench_md.machine()}
+
+
+def section(res):
+    """The "## Plant" section of BENCHMARKS.md from `measure`'s results."""
+    results = res["fmu_vs_scipy"]
     base = results[0][1]
-    load = os.getloadavg()[0]
     lines = [
+        "## Plant",
+        "",
+        "The plant FMU against solving the same dynamics with scipy, on the same 10 s run",
+        "(multisine torque, 0.01 s zero-order-hold grid, 1000 communication steps; the FMU",
+        "times include fmpy's per-call overhead of setReal/doStep/getReal). Best of 5 for the",
+        "FMU, one run for scipy. Machine: " + res["machine"] + ".",
+        "",
         "| what | wall time, 10 s run (s) | ratio vs FMU | max abs(q - q_DOP853) (rad) |",
         "| --- | ---: | ---: | ---: |",
     ]
     for name, seconds, err in results:
         lines.append(f"| {name} | {seconds:.3f} | {seconds / base:.1f}× | {err:.1e} |")
-    rk4 = rk4_rows()
+    rk4 = res["rk4"]
     lines += [
         "",
         "The integrator alone, Rust against a plain C loop of the same ODE and RK4 (10 s run,",
@@ -137,27 +152,14 @@ def main():
     for name, seconds, state in rk4:
         lines.append(f"| {name} | {seconds * 1e3:.2f} | {seconds / c_seconds:.2f}× | "
                      f"{np.max(np.abs(state - c_state)):.1e} |")
-    table = "\n".join(lines)
-    header = (
-        "## Plant\n\n"
-        "The plant FMU against solving the same dynamics with scipy, on the same 10 s run\n"
-        "(multisine torque, 0.01 s zero-order-hold grid, 1000 communication steps; the FMU\n"
-        "times include fmpy's per-call overhead of setReal/doStep/getReal). Best of 5 for the\n"
-        "FMU, one run for scipy. Machine: "
-        f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-        f"load average {load:.1f} during the run.\n"
-        "Produced by `.venv/bin/python benches/plant/bench_plant.py --write`.\n\n"
-    )
-    print(header + table)
+    return "\n".join(lines) + "\n"
+
+
+def main():
+    text = section(measure())
+    print(text)
     if "--write" in sys.argv:
-        path = REPO / "BENCHMARKS.md"
-        text = path.read_text()
-        section = header + table + "\n"
-        if "## Plant\n" in text:
-            text = re.sub(r"## Plant\n.*?(?=\n## |\Z)", section, text, flags=re.S)
-        else:
-            text = text.rstrip("\n") + "\n\n" + section
-        path.write_text(text)
+        bench_md.replace_section(text)
 
 
 if __name__ == "__main__":

@@ -122,62 +122,55 @@ def ours(bench, path, timeout):
             "fit": r["fit"], "mse": r["mse"], "factorisation": r["factorisation"]}
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--worker", nargs=2, metavar=("TOOL", "CSV"))
-    ap.add_argument("--sizes", default="20000,100000,1000000")
-    ap.add_argument("--bench", default=os.path.join(
+def measure(sizes=(20000, 100000, 1000000), bench=None, timeout=900, nfoursid_max=20001,
+            mem_limit_gib=8.0, repeat=3, progress=None):
+    """twolink-sysid, SIPPY and nfoursid on the reference file and synthetic data of each
+    size: a list of (label, {tool: result}). `progress(rows)` is called after each data set."""
+    bench = bench or os.path.join(
         os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target")), "release", "examples",
-        "sysid_bench"))
-    ap.add_argument("--timeout", type=int, default=900)
-    ap.add_argument("--nfoursid-max", type=int, default=20001,
-                    help="skip nfoursid above this many samples: its peak memory grows like "
-                         "N² (1.6 GiB at 10 000 estimation samples, so ~40 GiB at 100 000)")
-    ap.add_argument("--mem-limit-gib", type=float, default=8.0,
-                    help="address-space limit of each Python worker (a tool that needs more "
-                         "fails with MemoryError instead of pushing the machine into OOM)")
-    ap.add_argument("--repeat", type=int, default=3, help="runs of twolink per size (best is kept)")
-    args = ap.parse_args()
-    if args.worker:
-        worker(*args.worker)
-        return
-    if not os.path.exists(args.bench):
+        "sysid_bench")
+    if not os.path.exists(bench):
         raise SystemExit("build the driver first: cargo build --release -p twolink-sysid "
-                         "--example sysid_bench (looked for %s)" % args.bench)
+                         "--example sysid_bench (looked for %s)" % bench)
     sys.path.insert(0, HERE)
     import gen_data
 
     tmp = tempfile.mkdtemp(prefix="sysid-bench-")
     datasets = [("reference arm data (20 001)", REFERENCE)]
-    for n in [int(s) for s in args.sizes.split(",") if s]:
+    for n in sizes:
         p = os.path.join(tmp, "synthetic_%d.csv" % n)
         gen_data.write_csv(p, *gen_data.generate(n))
         datasets.append(("synthetic %s" % f"{n:,}".replace(",", " "), p))
 
     rows = []
-    for label, path in datasets:
-        n = sum(1 for _ in open(path)) - 1
-        best = None
-        for _ in range(args.repeat):
-            r = ours(args.bench, path, args.timeout)
-            if best is None or ("error" not in r and r["time_s"] < best.get("time_s", 1e99)):
-                best = r
-        res = {"twolink-sysid": best}
-        res["SIPPY"] = run_json([sys.executable, __file__, "--worker", "sippy", path], args.timeout,
-                                args.mem_limit_gib)
-        if n <= args.nfoursid_max:
-            res["nfoursid"] = run_json([sys.executable, __file__, "--worker", "nfoursid", path],
-                                       args.timeout, args.mem_limit_gib)
-        else:
-            res["nfoursid"] = {"error": "not run (> %d samples, see --nfoursid-max)" % args.nfoursid_max}
-        rows.append((label, res))
-        print_table(rows)
-    print_table(rows, final=True)
-    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        for label, path in datasets:
+            n = sum(1 for _ in open(path)) - 1
+            best = None
+            for _ in range(repeat):
+                r = ours(bench, path, timeout)
+                if best is None or ("error" not in r and r["time_s"] < best.get("time_s", 1e99)):
+                    best = r
+            res = {"twolink-sysid": best}
+            res["SIPPY"] = run_json([sys.executable, __file__, "--worker", "sippy", path], timeout,
+                                    mem_limit_gib)
+            if n <= nfoursid_max:
+                res["nfoursid"] = run_json([sys.executable, __file__, "--worker", "nfoursid", path],
+                                           timeout, mem_limit_gib)
+            else:
+                res["nfoursid"] = {"error": "not run: peak memory grows like N² (1.6 GiB at "
+                                            "10 000 estimation samples; see --nfoursid-max)"}
+            rows.append((label, res))
+            if progress:
+                progress(rows)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return rows
 
 
-def print_table(rows, final=False):
-    out = ["", "| data | tool | identify time | ratio vs twolink | peak RSS (MiB) | fit q1 / q2 (%) | MSE |",
+def table_lines(rows):
+    """The Markdown table of `measure`'s rows."""
+    out = ["| data | tool | identify time | ratio vs twolink | peak RSS (MiB) | fit q1 / q2 (%) | MSE |",
            "|---|---|---|---|---|---|---|"]
     for label, res in rows:
         ref = res["twolink-sysid"]
@@ -194,7 +187,36 @@ def print_table(rows, final=False):
                 t += " (+%.0f ms CSV)" % (r["read_s"] * 1e3)
             out.append("| %s | %s | %s | %.1f× | %s | %.2f / %.2f | %.3e |" % (
                 label, tool, t, ratio, mem, r["fit"][0], r["fit"][1], r["mse"]))
-    print("\n".join(out) if final else "\n".join(out[-len(rows[-1][1]):]), flush=True)
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--worker", nargs=2, metavar=("TOOL", "CSV"))
+    ap.add_argument("--sizes", default="20000,100000,1000000")
+    ap.add_argument("--bench", default=None, help="the sysid_bench driver (default: target/release/examples)")
+    ap.add_argument("--timeout", type=int, default=900)
+    ap.add_argument("--nfoursid-max", type=int, default=20001,
+                    help="skip nfoursid above this many samples: its peak memory grows like "
+                         "N² (1.6 GiB at 10 000 estimation samples, so ~40 GiB at 100 000)")
+    ap.add_argument("--mem-limit-gib", type=float, default=8.0,
+                    help="address-space limit of each Python worker (a tool that needs more "
+                         "fails with MemoryError instead of pushing the machine into OOM)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs of twolink per size (best is kept)")
+    args = ap.parse_args()
+    if args.worker:
+        worker(*args.worker)
+        return
+    shown = [0]
+
+    def progress(rows):
+        lines = table_lines(rows)
+        print("\n".join(lines[:2] if shown[0] == 0 else []), flush=True)
+        print("\n".join(lines[2 + shown[0]:]), flush=True)
+        shown[0] = len(lines) - 2
+
+    measure([int(s) for s in args.sizes.split(",") if s], args.bench, args.timeout,
+            args.nfoursid_max, args.mem_limit_gib, args.repeat, progress)
 
 
 if __name__ == "__main__":
