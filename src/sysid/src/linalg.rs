@@ -5,33 +5,63 @@
 
 use nalgebra::DMatrix;
 
-/// Which code the Householder sweeps of a [`StreamingQr`] run: the portable loops, or
-/// AVX-512 ones doing the same operations in the same order (chosen at run time,
-/// `Kernel::detect`; tests compare the two bit for bit). The field is private, so an
-/// AVX-512 kernel exists only where the CPU has AVX-512F.
+/// Which code the SIMD-sensitive kernels (the Householder sweeps of a [`StreamingQr`],
+/// the Gram pass's lagged products) run: the portable loops; the same loops compiled
+/// for AVX2, which the compiler vectorises four wide without changing an operation (Rust
+/// never fuses a multiply and an add, nor reassociates a sum); or hand-written AVX-512
+/// ones doing the same operations in the same order. Chosen at run time
+/// (`Kernel::detect`); tests compare every kernel the CPU runs with the portable one bit
+/// for bit. The field is private, so a kernel exists only where the CPU runs it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Kernel {
-    avx512: bool,
+    simd: Simd,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))] // SIMD kernels: x86_64 only
+enum Simd {
+    Portable,
+    Avx2,
+    Avx512,
 }
 
 impl Kernel {
     /// The fastest kernel this CPU runs.
     pub fn detect() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        let avx512 = std::arch::is_x86_feature_detected!("avx512f");
-        #[cfg(not(target_arch = "x86_64"))]
-        let avx512 = false;
-        Kernel { avx512 }
+        *Self::available().last().expect("the portable kernel")
     }
 
     /// The portable build (every CPU).
     pub fn portable() -> Self {
-        Kernel { avx512: false }
+        Kernel {
+            simd: Simd::Portable,
+        }
+    }
+
+    /// Every kernel this CPU runs, slowest (the portable one) first.
+    pub fn available() -> Vec<Self> {
+        #[allow(unused_mut)] // pushed to on x86_64 only
+        let mut kernels = vec![Self::portable()];
+        #[cfg(target_arch = "x86_64")]
+        for (simd, present) in [
+            (Simd::Avx2, std::arch::is_x86_feature_detected!("avx2")),
+            (Simd::Avx512, std::arch::is_x86_feature_detected!("avx512f")),
+        ] {
+            if present {
+                kernels.push(Kernel { simd });
+            }
+        }
+        kernels
     }
 
     /// Whether this is the AVX-512 build.
     pub fn is_avx512(self) -> bool {
-        self.avx512
+        self.simd == Simd::Avx512
+    }
+
+    /// Whether this is the AVX2 build of the portable loops.
+    pub fn is_avx2(self) -> bool {
+        self.simd == Simd::Avx2
     }
 }
 
@@ -104,14 +134,24 @@ impl StreamingQr {
         }
         self.nbuf = 0;
         #[cfg(target_arch = "x86_64")]
-        if self.kernel.avx512 {
+        match self.kernel.simd {
             // SAFETY: an AVX-512 `Kernel` is only made where the CPU has AVX-512F
-            // (`Kernel::detect`; its field is private).
-            unsafe { avx512::householder_sweep(p, nb, &mut self.r, &mut self.buf) };
-            return;
+            // (`Kernel::available`; its field is private).
+            Simd::Avx512 => unsafe { avx512::householder_sweep(p, nb, &mut self.r, &mut self.buf) },
+            // SAFETY: likewise, an AVX2 `Kernel` only where the CPU has AVX2.
+            Simd::Avx2 => unsafe { householder_sweep_avx2(p, nb, &mut self.r, &mut self.buf) },
+            Simd::Portable => householder_sweep(p, nb, &mut self.r, &mut self.buf),
         }
+        #[cfg(not(target_arch = "x86_64"))]
         householder_sweep(p, nb, &mut self.r, &mut self.buf);
     }
+}
+
+/// [`householder_sweep`] compiled for AVX2: the same source, vectorised four wide.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn householder_sweep_avx2(p: usize, nb: usize, r: &mut [f64], buf: &mut [f64]) {
+    householder_sweep(p, nb, r, buf)
 }
 
 /// The reflector of column k of a sweep: given `r_kk` = α, the block's part `vk` of the
@@ -134,7 +174,9 @@ fn reflector(r_kk: &mut f64, vk: &mut [f64], norm2: f64) -> Option<f64> {
 }
 
 /// Fold `nb` rows, buffered column-major in `buf` (`BLOCK` entries a column), into the
-/// p × p column-major `r` by one Householder reflector per column.
+/// p × p column-major `r` by one Householder reflector per column. Always inlined, with
+/// [`dot`] and [`axpy`], so that [`householder_sweep_avx2`] compiles all of it for AVX2.
+#[inline(always)]
 fn householder_sweep(p: usize, nb: usize, r: &mut [f64], buf: &mut [f64]) {
     let b = StreamingQr::BLOCK;
     for k in 0..p {
@@ -210,7 +252,7 @@ pub fn flush_subnormals(values: &mut [f64]) {
 
 /// Dot product with eight independent accumulators, so the compiler vectorises it
 /// without fast-math and the rounding error grows like √(n/8) rather than n.
-#[inline]
+#[inline(always)]
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
@@ -231,7 +273,7 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// `y += alpha x`.
-#[inline]
+#[inline(always)]
 pub fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi += alpha * xi;
@@ -525,34 +567,40 @@ mod tests {
     }
 
     #[test]
-    fn streaming_qr_avx512_sweep_gives_the_portable_bits() {
+    fn streaming_qr_simd_sweeps_give_the_portable_bits() {
         // 1000 random rows of 15 (15 full blocks and a partial one, columns of very
         // different scales, one column zero as a decayed x0 column): R must have the
-        // same bits on both kernels.
-        let kernel = Kernel::detect();
-        if !kernel.is_avx512() {
-            eprintln!("no AVX-512 on this CPU: only the portable kernel exists");
-            return;
+        // same bits on every kernel this CPU runs.
+        let kernels = Kernel::available();
+        if kernels.len() == 1 {
+            eprintln!("no AVX2 or AVX-512 on this CPU: only the portable kernel exists");
         }
         let mut next = crate::test_rng::uniform(0x2545_F491_4F6C_DD1Du64, -0.5);
         let p = 15;
-        let mut portable = StreamingQr::with_kernel(p, Kernel::portable());
-        let mut vector = StreamingQr::with_kernel(p, kernel);
-        for _ in 0..1000 {
-            let row: Vec<f64> = (0..p)
-                .map(|j| {
-                    if j == 2 {
-                        0.0
-                    } else {
-                        next() * 10f64.powi(j as i32 % 5 - 2)
-                    }
-                })
-                .collect();
-            portable.push_row(&row);
-            vector.push_row(&row);
+        let rows: Vec<Vec<f64>> = (0..1000)
+            .map(|_| {
+                (0..p)
+                    .map(|j| {
+                        if j == 2 {
+                            0.0
+                        } else {
+                            next() * 10f64.powi(j as i32 % 5 - 2)
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let bits = |kernel: Kernel| {
+            let mut qr = StreamingQr::with_kernel(p, kernel);
+            for row in &rows {
+                qr.push_row(row);
+            }
+            qr.finish().iter().map(|f| f.to_bits()).collect::<Vec<_>>()
+        };
+        let portable = bits(Kernel::portable());
+        for kernel in &kernels[1..] {
+            assert_eq!(bits(*kernel), portable, "{kernel:?}");
         }
-        let bits = |m: &DMatrix<f64>| m.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&vector.finish()), bits(&portable.finish()));
     }
 
     #[test]

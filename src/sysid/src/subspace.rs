@@ -60,7 +60,7 @@
 //! Both routes need O(q²) memory, independent of N.
 
 use crate::data::Segment;
-use crate::linalg::{cholesky_with_pivot_ratio, lstsq, pinv, sorted_svd, StreamingQr};
+use crate::linalg::{cholesky_with_pivot_ratio, lstsq, pinv, sorted_svd, Kernel, StreamingQr};
 use crate::{Factorisation, Method, SysidError};
 use nalgebra::DMatrix;
 
@@ -254,12 +254,22 @@ fn hankel_gram_uncentred(seg: &Segment, i: usize) -> DMatrix<f64> {
 ///
 /// Every sum is accumulated as `out[…] += linalg::dot(w_p, w_r shifted by δ)` per chunk
 /// ([`add_lag_dots`]); on a CPU with AVX-512 the same operations in the same order run
-/// several dot products at once ([`avx512::add_lag_dots`]: the same bits, tested).
+/// several dot products at once ([`avx512::add_lag_dots`]), with AVX2 the same loops are
+/// compiled four wide ([`add_lag_dots_avx2`]); the same bits either way, tested.
 fn lagged_products(seg: &Segment, two_i: usize, lags: std::ops::Range<usize>, out: &mut [f64]) {
+    lagged_products_with(Kernel::detect(), seg, two_i, lags, out)
+}
+
+/// [`lagged_products`] on a given kernel.
+fn lagged_products_with(
+    kernel: Kernel,
+    seg: &Segment,
+    two_i: usize,
+    lags: std::ops::Range<usize>,
+    out: &mut [f64],
+) {
     let s = seg.nu() + seg.ny();
     let cols = seg.len() - two_i + 1;
-    #[cfg(target_arch = "x86_64")]
-    let simd = std::arch::is_x86_feature_detected!("avx512f");
     let mut work: Vec<Vec<f64>> = vec![vec![0.0; CHUNK + two_i]; s];
     let mut t0 = 0;
     while t0 < cols {
@@ -274,9 +284,13 @@ fn lagged_products(seg: &Segment, two_i: usize, lags: std::ops::Range<usize>, ou
         for (k, d) in lags.clone().enumerate() {
             let block = &mut out[k * s * s..(k + 1) * s * s];
             #[cfg(target_arch = "x86_64")]
-            if simd {
-                // SAFETY: the CPU has AVX-512F (`simd` is its run-time check).
+            if kernel.is_avx512() {
+                // SAFETY: an AVX-512 `Kernel` exists only where the CPU has AVX-512F.
                 unsafe { avx512::add_lag_dots(block, &work, d, len) };
+                continue;
+            } else if kernel.is_avx2() {
+                // SAFETY: an AVX2 `Kernel` exists only where the CPU has AVX2.
+                unsafe { add_lag_dots_avx2(block, &work, d, len) };
                 continue;
             }
             add_lag_dots(block, &work, d, len);
@@ -286,7 +300,9 @@ fn lagged_products(seg: &Segment, two_i: usize, lags: std::ops::Range<usize>, ou
 }
 
 /// `block[p·s + r] += dot(work[p][..len], work[r][d..d + len])` for every pair (p, r) of
-/// the s signals: one lag's share of a chunk (the reference the SIMD kernel matches).
+/// the s signals: one lag's share of a chunk (the reference the SIMD kernels match).
+/// Always inlined (with `linalg::dot`) so that [`add_lag_dots_avx2`] compiles it all.
+#[inline(always)]
 fn add_lag_dots(block: &mut [f64], work: &[Vec<f64>], d: usize, len: usize) {
     let s = work.len();
     for p in 0..s {
@@ -294,6 +310,13 @@ fn add_lag_dots(block: &mut [f64], work: &[Vec<f64>], d: usize, len: usize) {
             block[p * s + r] += crate::linalg::dot(&work[p][..len], &work[r][d..d + len]);
         }
     }
+}
+
+/// [`add_lag_dots`] compiled for AVX2: the same source, vectorised four wide.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn add_lag_dots_avx2(block: &mut [f64], work: &[Vec<f64>], d: usize, len: usize) {
+    add_lag_dots(block, work, d, len)
 }
 
 /// The lagged products' kernel in AVX-512 registers: a tile of dot products shares
@@ -776,9 +799,15 @@ mod tests {
             for (two_i, lags) in [(6, 0..3), (6, 3..6), (40, 0..20), (40, 20..40)] {
                 let reference = lagged_products_reference(&seg, two_i, lags.clone());
                 let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                let mut out = vec![0.0; lags.len() * s * s];
-                lagged_products(&seg, two_i, lags.clone(), &mut out);
-                assert_eq!(bits(&out), bits(&reference), "s = {s}, lags {lags:?}");
+                for kernel in Kernel::available() {
+                    let mut out = vec![0.0; lags.len() * s * s];
+                    lagged_products_with(kernel, &seg, two_i, lags.clone(), &mut out);
+                    assert_eq!(
+                        bits(&out),
+                        bits(&reference),
+                        "{kernel:?}, s = {s}, lags {lags:?}"
+                    );
+                }
                 assert!(reference.iter().all(|v| v.is_finite() && *v != 0.0));
             }
         }
