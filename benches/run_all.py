@@ -77,12 +77,14 @@ def glance(mpc, plant, sysid, cli, cli_repeats, quick):
             f"{(fmpy - rust) / 2000 * 1e6:.1f} µs fmpy overhead per step", "≤ 50 ms",
             met(rust <= 0.05))
 
+    # Each FMU integrator against the scipy run that is at least as accurate (the
+    # DOP853 run at the default FMU's accuracy; RK45 is cheaper but less accurate).
     scipy_equal = find(plant["fmu_vs_scipy"], bench_plant.EQUAL_ACCURACY)
-    fmu = plant["fmu_vs_scipy"][0]
-    add("plant FMU under fmpy, 10 s run (default DOP853)",
-        f"{fmu[1] * 1e3:.0f} ms, error {fmu[2]:.1e} rad",
-        f"scipy DOP853 at the same accuracy ({scipy_equal[2]:.1e} rad): "
-        f"{scipy_equal[1] / fmu[1]:.1f}× slower")
+    for fmu in plant["fmu_vs_scipy"][:2]:
+        add(fmu[0].replace("plant FMU under fmpy", "plant FMU under fmpy, 10 s run"),
+            f"{fmu[1] * 1e3:.0f} ms, error {fmu[2]:.1e} rad",
+            f"scipy DOP853 rtol 1e-9 ({scipy_equal[2]:.1e} rad, as accurate or more): "
+            f"{scipy_equal[1] / fmu[1]:.0f}× slower")
     rust_rk4, c_rk4 = plant["rk4"][0], plant["rk4"][1]
     add("plant RK4, 160,000 evaluations of q̈ (Rust `Integrator::advance`)",
         f"{rust_rk4[1] * 1e3:.2f} ms", f"plain C RK4 {c_rk4[1] * 1e3:.2f} ms: "

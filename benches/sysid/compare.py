@@ -1,7 +1,7 @@
 """Benchmark `twolink-sysid` against SIPPY (`sippy-unipi`) and `nfoursid`, on the same
 data in the same run, and print a Markdown table with time and memory ratios.
 
-    .venv/bin/python benches/sysid/compare.py  # venv from tests/setup.sh, plus sippy-unipi and nfoursid [--sizes 20000,100000,1000000]
+    .venv/bin/python benches/sysid/compare.py [--sizes 20000,100000,1000000]  # packages: benches/requirements.txt
         [--bench PATH/TO/sysid_bench] [--timeout 900] [--nfoursid-max 100000]
 
 Protocol, identical for every tool: record means removed, estimation on the first half,
