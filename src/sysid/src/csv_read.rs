@@ -6,9 +6,11 @@
 //! * **Bounds.** The `csv` crate grows a record without limit: a 1 GB file with no
 //!   newline (or of NUL bytes) becomes a 1 GB record, and then a 1 GB error message.
 //!   Here a line longer than [`CSV_LINE_MAX_BYTES`] is an error as soon as it is seen,
-//!   memory is the read buffer (≤ 1 MiB + 256 kiB + [`BLOCK`]) and one round's parsed rows
-//!   plus the parsed columns, and quotes of bad input in messages are cut
-//!   ([`twolink_lti::message::excerpt_bytes`]).
+//!   memory is the read buffer (≤ 1 MiB + 256 kiB + [`BLOCK`]), the parsed columns
+//!   (room for a row per line of a round is reserved before it is parsed: beyond the
+//!   rows, at most one value per column per byte of a round, never written) and the
+//!   times of at most half a round's rows (see below), and quotes of bad input in
+//!   messages are cut ([`twolink_lti::message::excerpt_bytes`]).
 //! * **Speed.** Only the `time` column and the requested columns are converted, fields
 //!   are split in place on the byte buffer (no per-record trimming copy, no UTF-8
 //!   validation of whole records): 1 M rows of 5 columns parse in about a quarter of
@@ -17,11 +19,15 @@
 //!   row takes the general path, so values and error messages are those of the general
 //!   path either way (tested). Line ends are found by `memchr` (SIMD).
 //! * **Two threads.** The data rows are read in rounds of [`BLOCK`] bytes of whole lines,
-//!   each split at a line end near its middle and parsed as two halves on two threads,
-//!   each into its own columns; the calling thread then takes the halves in file order
-//!   (time checks, then a copy of each column), so
-//!   a half stops at its first bad line and the file's first bad line is the one named,
-//!   exactly as a plain scan would (tested with rounds of a few bytes).
+//!   each split at a line end near its middle and parsed as two halves on two threads
+//!   straight into the final columns, each half at its offset (its lines counted first
+//!   by `memchr`; blank lines leave a gap, closed after the round). Each half checks its
+//!   own times (increasing, uniform); the first row of the second half is checked by the
+//!   calling thread against the first half's last, and so are all the second half's rows
+//!   in the first round, before the sample time is known. The calling thread then merges
+//!   the halves in file order, so a half stops at its first bad line and the file's
+//!   first bad line is the one named, exactly as a plain scan would (tested with rounds
+//!   of a few bytes).
 //!
 //! Floats are parsed directly on the bytes, correctly rounded (the same f64 as
 //! `str::parse::<f64>`, checked in the tests, so every value round-trips bit for bit
@@ -50,13 +56,9 @@ pub const VALUE_MAX_ABS: f64 = 1e100;
 const CHUNK: usize = 256 << 10;
 
 /// Bytes of whole lines parsed per round, in two halves on two threads: large enough
-/// that a round's two thread starts are nothing beside its parse (~30 ms), small enough
-/// that its parsed rows (~3 MB) add little to the peak memory (the file is never held).
+/// that a round's thread start is nothing beside its parse (~12 ms of CPU), small enough
+/// that the read buffer adds little to the peak memory (the file is never held).
 const BLOCK: usize = 4 << 20;
-
-/// Rows reserved at most for one half round before they are parsed (from the length of
-/// its first row): a short first row must not reserve for rows that are not there.
-const ROUND_ROWS_RESERVED_MAX: usize = 1 << 16;
 
 /// Below this many bytes of whole lines a round is parsed on the calling thread alone.
 const PARALLEL_MIN: usize = 64 << 10;
@@ -372,21 +374,21 @@ fn read_columns_with<R: std::io::Read>(
         byte_len,
         u: ColumnBuffer::new(nu, 0),
         y: ColumnBuffer::new(requested.len() - nu, 0),
-        t0: 0.0,
-        t_prev: 0.0,
-        ts: 0.0,
-        n: 0,
+        sized: false,
+        checks: TimeChecks::default(),
     };
 
-    // The data rows: blocks of whole lines, each parsed in two halves on two threads and
-    // taken in order (so the first bad line is the one reported, as in a plain scan).
+    // The data rows: blocks of whole lines, each parsed in two halves on two threads
+    // straight into the columns (each half at its offset, reserved from its count of
+    // lines), then merged in order (so the first bad line is the one reported, as in a
+    // plain scan).
     // The read buffer: the partial line carried from the last round, then what is read;
     // zeroed when it grows only (not every round), `filled` bytes of it valid.
     let (mut reader, mut buf, mut line, mut eof) = lines.into_rest();
     let mut filled = buf.len();
     let mut read_error = None;
-    // The two halves' parsed rows, reused every round.
-    let mut halves = (ParsedRows::default(), ParsedRows::default());
+    // What the two halves leave to merge, reused every round.
+    let mut halves = (HalfRows::default(), HalfRows::default());
     loop {
         // Read at least `block` more bytes (a line longer than a block needs several).
         let target = filled + block;
@@ -407,26 +409,39 @@ fn read_columns_with<R: std::io::Read>(
             memchr::memrchr(b'\n', &buf[..filled]).map_or(0, |k| k + 1)
         };
         let whole = &buf[..whole_len];
+        let (a, b) = (&mut halves.0, &mut halves.1);
         if parallel_min <= whole.len() {
             let mid = whole.len() / 2;
             let cut = memchr::memchr(b'\n', &whole[mid..]).map_or(whole.len(), |k| mid + k + 1);
             let (first, second) = whole.split_at(cut);
-            let second_line = line + 1 + memchr::memchr_iter(b'\n', first).count() as u64;
-            let (a, b) = (&mut halves.0, &mut halves.1);
+            let (len_a, len_b) = (line_count(first), line_count(second));
+            columns.reserve(whole, len_a + len_b);
+            let checks = columns.checks;
+            // The second half follows rows not checked yet: it leaves its first row's
+            // checks to the merge, and checks the rest itself once the sample time is
+            // known (from the rounds before).
+            let after = Checks::After((checks.n >= 2).then_some(checks.ts));
+            let (mut cols_a, mut cols_b) = columns.regions(len_a, len_b);
+            let second_line = line + 1 + len_a as u64;
             let joined = std::thread::scope(|scope| {
-                let b = scope.spawn(|| rows.parse(second, second_line, b));
-                rows.parse(first, line + 1, a);
+                let b = scope.spawn(|| rows.parse(second, second_line, &mut cols_b, after, b));
+                rows.parse(first, line + 1, &mut cols_a, Checks::From(checks), a);
                 b.join()
             });
             joined.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
-            columns.take(a)?;
+            columns.merge(a)?;
+            columns.merge(b)?;
+            columns.commit(a.rows, len_a, b.rows);
             line = b.last_line;
-            columns.take(b)?;
         } else if !whole.is_empty() {
-            let a = &mut halves.0;
-            rows.parse(whole, line + 1, a);
+            let len = line_count(whole);
+            columns.reserve(whole, len);
+            let checks = Checks::From(columns.checks);
+            let (mut cols, _) = columns.regions(len, 0);
+            rows.parse(whole, line + 1, &mut cols, checks, a);
+            columns.merge(a)?;
+            columns.commit(a.rows, len, 0);
             line = a.last_line;
-            columns.take(a)?;
         }
         if let Some(source) = read_error {
             return Err(SysidError::Io {
@@ -444,6 +459,20 @@ fn read_columns_with<R: std::io::Read>(
         }
     }
     columns.finish()
+}
+
+/// Lines in `text` (the last may have no line end).
+fn line_count(text: &[u8]) -> usize {
+    memchr::memchr_iter(b'\n', text).count() + usize::from(text.last().is_some_and(|&b| b != b'\n'))
+}
+
+/// Length of the first line of `text` that is not blank (without its line end): the
+/// file's first data row, which sizes the columns.
+fn first_row_len(text: &[u8]) -> Option<usize> {
+    text.split(|&b| b == b'\n')
+        .map(|l| l.strip_suffix(b"\r").unwrap_or(l))
+        .find(|l| !l.trim_ascii().is_empty())
+        .map(<[u8]>::len)
 }
 
 /// The error of a line longer than [`CSV_LINE_MAX_BYTES`].
@@ -468,22 +497,32 @@ struct RowReader<'a> {
     fast_rows: bool,
 }
 
-/// The rows of a run of whole lines, in order, up to its first bad line. Kept from
-/// round to round (cleared, not freed), so its memory is touched once.
+/// What a half round leaves to the merge (its rows are already in the columns). Kept
+/// from round to round (cleared, not freed), so its memory is touched once.
 #[derive(Default)]
-struct ParsedRows {
-    times: Vec<f64>,
-    /// 1-based line number of each row (the time checks name it).
-    lines: Vec<u64>,
-    /// Requested values, column by column (inputs then outputs): written here by the
-    /// parsing thread, so the calling thread only copies whole columns.
-    columns: Vec<Vec<f64>>,
-    /// Bytes of the first row (the column sizes are estimated from the file's first).
-    first_len: usize,
+struct HalfRows {
+    /// Rows written, from the start of the half's column slices.
+    rows: usize,
+    /// Time and line of the leading rows whose time checks are left to the merge (none,
+    /// the first, or every row: see [`Checks`]).
+    deferred: Vec<(f64, u64)>,
+    /// The checks run on this thread, their state after the half's last row.
+    checks: Option<TimeChecks>,
     /// Number of the last line looked at.
     last_line: u64,
-    /// The bad line that ended the run, if one did.
+    /// The bad line that ended the run, if one did (its time already checked unless
+    /// that check is left to the merge too).
     stop: Option<BadRow>,
+}
+
+/// How a half checks its times.
+#[derive(Clone, Copy)]
+enum Checks {
+    /// Its rows follow the rows these checks have seen: every row is checked here.
+    From(TimeChecks),
+    /// Its rows follow rows not checked yet (the other half's): the first row's check is
+    /// left to the merge, the others' too unless the sample time is known (`Some`).
+    After(Option<f64>),
 }
 
 /// A bad line. `time`: its time and line number when the time field itself parsed —
@@ -523,17 +562,25 @@ impl RowReader<'_> {
     }
 
     /// Parse the lines of `text` (whole lines; the first is line `first_line`) into
-    /// `out` (cleared first; its buffers are reused).
-    fn parse(&self, text: &[u8], first_line: u64, out: &mut ParsedRows) {
-        let width = self.slot.iter().flatten().count();
-        out.times.clear();
-        out.lines.clear();
-        out.columns.resize_with(width, Vec::new);
-        out.columns.iter_mut().for_each(Vec::clear);
-        out.first_len = 0;
+    /// `cols` (one slice per requested column, inputs then outputs, room for a row per
+    /// line), with the time checks as `checks` says; `out` is overwritten.
+    fn parse(
+        &self,
+        text: &[u8],
+        first_line: u64,
+        cols: &mut [&mut [f64]],
+        checks: Checks,
+        out: &mut HalfRows,
+    ) {
+        out.rows = 0;
+        out.deferred.clear();
         out.last_line = first_line - 1;
         out.stop = None;
-        let mut values = vec![0.0f64; width];
+        let (mut own, known_ts) = match checks {
+            Checks::From(c) => (Some(c), None),
+            Checks::After(ts) => (None, ts),
+        };
+        let mut values = vec![0.0f64; cols.len()];
         let mut fields: Vec<(usize, usize)> = Vec::new();
         let mut pos = 0;
         while pos < text.len() {
@@ -558,30 +605,45 @@ impl RowReader<'_> {
             }
             match self.row(row, &text[row_start..], line, &mut values, &mut fields) {
                 Ok(t) => {
-                    if out.times.is_empty() {
-                        out.first_len = row.len();
-                        // Room for the rest of the text in rows of this length, capped
-                        // (~3 MB), so the vectors are not grown by copies in a round.
-                        let rows = (text.len() / (row.len() + 1) + 1).min(ROUND_ROWS_RESERVED_MAX);
-                        out.times.reserve(rows);
-                        out.lines.reserve(rows);
-                        out.columns.iter_mut().for_each(|c| c.reserve(rows));
+                    match own.as_mut() {
+                        Some(c) => {
+                            if let Err(error) = c.check(self.origin, t, line) {
+                                out.stop = Some(BadRow { error, time: None });
+                                break;
+                            }
+                        }
+                        None => {
+                            out.deferred.push((t, line));
+                            // Once the merge has checked this row against the rows
+                            // before, the next ones follow it (any row past the second:
+                            // only the step is checked).
+                            own = known_ts.map(|ts| TimeChecks {
+                                n: 2,
+                                t0: t,
+                                t_prev: t,
+                                ts,
+                            });
+                        }
                     }
-                    out.times.push(t);
-                    out.lines.push(line);
-                    for (column, &v) in out.columns.iter_mut().zip(&values) {
-                        column.push(v);
+                    for (column, &v) in cols.iter_mut().zip(&values) {
+                        column[out.rows] = v;
                     }
+                    out.rows += 1;
                 }
-                Err(bad) => {
-                    if out.times.is_empty() {
-                        out.first_len = row.len();
+                Err(mut bad) => {
+                    // A plain scan checks the time before the other fields.
+                    if let (Some(c), Some((t, line))) = (own.as_mut(), bad.time) {
+                        if let Err(error) = c.check(self.origin, t, line) {
+                            bad.error = error;
+                        }
+                        bad.time = None;
                     }
                     out.stop = Some(bad);
                     break;
                 }
             }
         }
+        out.checks = own;
     }
 
     /// One data row `text` into `values`; returns its time. `with_tail`: the buffer
@@ -628,59 +690,25 @@ impl RowReader<'_> {
     }
 }
 
-/// The parsed rows taken in file order: the time checks (increasing, uniform) and the
-/// column buffers.
-struct ColumnAssembler<'a> {
-    origin: &'a str,
-    byte_len: u64,
-    u: ColumnBuffer,
-    y: ColumnBuffer,
+/// The time checks of the rows in file order (increasing, uniform).
+#[derive(Clone, Copy, Default)]
+struct TimeChecks {
+    /// Rows checked.
+    n: usize,
     t0: f64,
     t_prev: f64,
     ts: f64,
-    /// Rows taken.
-    n: usize,
 }
 
-impl ColumnAssembler<'_> {
-    /// Take the next run of rows; its bad line, if any, is the file's first.
-    fn take(&mut self, rows: &mut ParsedRows) -> Result<(), SysidError> {
-        for (&t, &line) in rows.times.iter().zip(&rows.lines) {
-            self.check_time(t, line, rows.first_len)?;
-            self.n += 1;
-        }
-        let nu = self.u.ncols;
-        let added = rows.times.len();
-        self.u.append(&rows.columns[..nu], added);
-        self.y.append(&rows.columns[nu..], added);
-        match rows.stop.take() {
-            None => Ok(()),
-            Some(bad) => {
-                if let Some((t, line)) = bad.time {
-                    self.check_time(t, line, rows.first_len)?;
-                }
-                Err(bad.error)
-            }
-        }
-    }
-
-    /// The time checks of row `n` (at line `line`); the first row also sizes the columns
-    /// from its length `first_len`.
-    fn check_time(&mut self, t: f64, line: u64, first_len: usize) -> Result<(), SysidError> {
+impl TimeChecks {
+    /// Check the next row's time `t` (at line `line`).
+    #[inline]
+    fn check(&mut self, origin: &str, t: f64, line: u64) -> Result<(), SysidError> {
         match self.n {
-            0 => {
-                self.t0 = t;
-                // Size the columns from the first row's length, capped (see above).
-                let per_row = first_len as u64 + 1;
-                let estimate = (self.byte_len / per_row).saturating_mul(11) / 10 + 64;
-                let rows =
-                    usize::try_from(estimate).map_or(ROW_ESTIMATE_MAX, |r| r.min(ROW_ESTIMATE_MAX));
-                self.u = ColumnBuffer::new(self.u.ncols, rows);
-                self.y = ColumnBuffer::new(self.y.ncols, rows);
-            }
+            0 => self.t0 = t,
             _ if t <= self.t_prev => {
                 return Err(SysidError::NonIncreasing {
-                    path: self.origin.to_string(),
+                    path: origin.to_string(),
                     line,
                     t,
                     t_prev: self.t_prev,
@@ -691,7 +719,7 @@ impl ColumnAssembler<'_> {
                 let step = t - self.t_prev;
                 if (step - self.ts).abs() > 0.01 * self.ts {
                     return Err(SysidError::NonUniform {
-                        path: self.origin.to_string(),
+                        path: origin.to_string(),
                         line,
                         step,
                         ts: self.ts,
@@ -700,11 +728,88 @@ impl ColumnAssembler<'_> {
             }
         }
         self.t_prev = t;
+        self.n += 1;
         Ok(())
+    }
+}
+
+/// The columns being filled and the time checks of the rows merged so far.
+struct ColumnAssembler<'a> {
+    origin: &'a str,
+    byte_len: u64,
+    u: ColumnBuffer,
+    y: ColumnBuffer,
+    /// Whether the columns were sized from the file's first row.
+    sized: bool,
+    checks: TimeChecks,
+}
+
+impl ColumnAssembler<'_> {
+    /// Room for `lines` more rows, the round `whole`'s lines; the file's first row also
+    /// sizes the columns from its length.
+    fn reserve(&mut self, whole: &[u8], lines: usize) {
+        if !self.sized {
+            if let Some(first_len) = first_row_len(whole) {
+                self.sized = true;
+                // Size the columns from the first row's length, capped (see above).
+                let per_row = first_len as u64 + 1;
+                let estimate = (self.byte_len / per_row).saturating_mul(11) / 10 + 64;
+                let rows =
+                    usize::try_from(estimate).map_or(ROW_ESTIMATE_MAX, |r| r.min(ROW_ESTIMATE_MAX));
+                self.u.size(rows);
+                self.y.size(rows);
+            }
+        }
+        self.u.reserve(self.u.rows + lines);
+        self.y.reserve(self.y.rows + lines);
+    }
+
+    /// The next `a` and the `b` after them of each column's rows (inputs then outputs),
+    /// reserved.
+    fn regions(&mut self, a: usize, b: usize) -> (Vec<&mut [f64]>, Vec<&mut [f64]>) {
+        let (mut first, mut second) = (Vec::new(), Vec::new());
+        for side in [&mut self.u, &mut self.y] {
+            side.regions(a, b, &mut first, &mut second);
+        }
+        (first, second)
+    }
+
+    /// Merge a half's rows in file order: the time checks it left, then its bad line,
+    /// which is then the file's first.
+    fn merge(&mut self, half: &mut HalfRows) -> Result<(), SysidError> {
+        for &(t, line) in &half.deferred {
+            self.checks.check(self.origin, t, line)?;
+        }
+        match half.checks {
+            // Checked from the state before it: that state, advanced.
+            Some(c) if half.deferred.is_empty() => self.checks = c,
+            // Checked after its first row (the sample time was known).
+            Some(c) => {
+                self.checks.n += half.rows - half.deferred.len();
+                self.checks.t_prev = c.t_prev;
+            }
+            None => {}
+        }
+        match half.stop.take() {
+            None => Ok(()),
+            Some(bad) => {
+                if let Some((t, line)) = bad.time {
+                    self.checks.check(self.origin, t, line)?;
+                }
+                Err(bad.error)
+            }
+        }
+    }
+
+    /// Count the rows of a round merged without error (see [`ColumnBuffer::commit`]).
+    fn commit(&mut self, a_rows: usize, a_len: usize, b_rows: usize) {
+        self.u.commit(a_rows, a_len, b_rows);
+        self.y.commit(a_rows, a_len, b_rows);
     }
 
     fn finish(self) -> Result<Columns, SysidError> {
-        let n = self.n;
+        let n = self.checks.n;
+        debug_assert_eq!(n, self.u.rows);
         if n < 2 {
             return Err(SysidError::Csv {
                 path: self.origin.to_string(),
@@ -713,8 +818,8 @@ impl ColumnAssembler<'_> {
             });
         }
         Ok(Columns {
-            t0: self.t0,
-            t_last: self.t_prev,
+            t0: self.checks.t0,
+            t_last: self.checks.t_prev,
             rows: n,
             u: self.u,
             y: self.y,
@@ -722,9 +827,9 @@ impl ColumnAssembler<'_> {
     }
 }
 
-/// Column-major storage with a fixed column stride `cap`, filled a half round at a time
-/// by copying that half's columns into their final place (no whole-file per-column
-/// vectors to concatenate: peak memory is the data itself, which matters at 1 M samples).
+/// Column-major storage with a fixed column stride `cap`, written a half round at a time
+/// in place by the parsing threads (no per-round or whole-file per-column vectors to
+/// copy: peak memory is the data itself, which matters at 1 M samples).
 pub(crate) struct ColumnBuffer {
     data: Vec<f64>,
     cap: usize,
@@ -742,22 +847,19 @@ impl ColumnBuffer {
         }
     }
 
-    /// Append `added` rows, `columns[j]` to column j (the rows count even when there
-    /// is no column: a side with no signal still has the data's length).
-    fn append(&mut self, columns: &[Vec<f64>], added: usize) {
-        if self.rows + added > self.cap {
-            self.grow(self.rows + added);
+    /// A stride of `cap` rows before any row is written (the size estimate).
+    fn size(&mut self, cap: usize) {
+        if self.rows == 0 && cap > self.cap {
+            *self = ColumnBuffer::new(self.ncols, cap);
         }
-        for (j, c) in columns.iter().enumerate() {
-            let start = j * self.cap + self.rows;
-            self.data[start..start + added].copy_from_slice(c);
-        }
-        self.rows += added;
     }
 
-    /// Double the column stride, at least to `rows` (only when the row estimate was
-    /// too small).
-    fn grow(&mut self, rows: usize) {
+    /// Room for `rows` rows: the stride doubled, at least to `rows`, if it is smaller
+    /// (only when the row estimate was too small).
+    fn reserve(&mut self, rows: usize) {
+        if rows <= self.cap {
+            return;
+        }
         let new_cap = (self.cap * 2).max(1024).max(rows);
         let mut d = vec![0.0; new_cap * self.ncols];
         for j in 0..self.ncols {
@@ -766,6 +868,41 @@ impl ColumnBuffer {
         }
         self.data = d;
         self.cap = new_cap;
+    }
+
+    /// Push each column's next `a` rows onto `first` and the `b` after them onto
+    /// `second` (reserved).
+    fn regions<'s>(
+        &'s mut self,
+        a: usize,
+        b: usize,
+        first: &mut Vec<&'s mut [f64]>,
+        second: &mut Vec<&'s mut [f64]>,
+    ) {
+        if self.ncols == 0 {
+            return;
+        }
+        let start = self.rows;
+        for column in self.data.chunks_exact_mut(self.cap) {
+            let (x, y) = column[start..start + a + b].split_at_mut(a);
+            first.push(x);
+            second.push(y);
+        }
+    }
+
+    /// Count the rows written into [`ColumnBuffer::regions`]: `a_rows` of the first
+    /// `a_len`, then `b_rows` after them, moved up if the first had blank lines (the rows
+    /// count even when there is no column: a side with no signal still has the data's
+    /// length).
+    fn commit(&mut self, a_rows: usize, a_len: usize, b_rows: usize) {
+        if a_rows < a_len && b_rows > 0 {
+            for j in 0..self.ncols {
+                let s = j * self.cap + self.rows;
+                self.data
+                    .copy_within(s + a_len..s + a_len + b_rows, s + a_rows);
+            }
+        }
+        self.rows += a_rows + b_rows;
     }
 
     /// Compact the rows of each column in place and hand the buffer over.
@@ -954,6 +1091,44 @@ mod tests {
             parse_row_fast(rows[3].as_bytes(), rows[3].len(), &slot, &mut values),
             Some(0.1)
         );
+    }
+
+    #[test]
+    fn blank_lines_and_time_errors_read_the_same_in_rounds_of_any_size() {
+        // Blank and whitespace-only lines (CRLF too) between the rows, so halves have
+        // fewer rows than lines and the second half's rows move up; then each row's time
+        // made non-increasing, non-uniform or bad in turn, in every half of every round.
+        let mut base = vec!["time,u,w,y,z".to_string()];
+        for k in 0..30 {
+            let t = k as f64 * 0.25;
+            base.push(format!("{t},{k},0,{},{}", 0.5 * t, -t));
+            match k % 4 {
+                1 => base.push(String::new()),
+                2 => base.push("  \r".into()),
+                _ => {}
+            }
+        }
+        let data_lines: Vec<usize> = (1..base.len())
+            .filter(|&l| !base[l].trim().is_empty())
+            .collect();
+        let mut cases = vec![base.join("\n")];
+        for &l in &data_lines {
+            for time in ["0.25", "100", "x"] {
+                let mut lines = base.clone();
+                let rest = lines[l].split_once(',').unwrap().1.to_string();
+                lines[l] = format!("{time},{rest}");
+                cases.push(lines.join("\n"));
+            }
+        }
+        for text in &cases {
+            let general = read_outcome(text.as_bytes(), false);
+            for blocks in [(5, 0), (23, 0), (64, 0), (150, 0), (333, 0)] {
+                let split = read_outcome_in_blocks(text.as_bytes(), true, blocks);
+                assert_eq!(split, general, "{text:?}, blocks {blocks:?}");
+            }
+        }
+        let ok = read_outcome(cases[0].as_bytes(), true).unwrap();
+        assert_eq!(ok[2], 30, "rows");
     }
 
     #[test]
