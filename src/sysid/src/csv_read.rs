@@ -6,11 +6,11 @@
 //! * **Bounds.** The `csv` crate grows a record without limit: a 1 GB file with no
 //!   newline (or of NUL bytes) becomes a 1 GB record, and then a 1 GB error message.
 //!   Here a line longer than [`CSV_LINE_MAX_BYTES`] is an error as soon as it is seen,
-//!   memory is the read buffer (≤ 1 MiB + 256 kiB + [`BLOCK`]), the parsed columns
-//!   (room for a row per line of a round is reserved before it is parsed: beyond the
-//!   rows, at most one value per column per byte of a round, never written) and the
-//!   times of at most half a round's rows (see below), and quotes of bad input in
-//!   messages are cut ([`twolink_lti::message::excerpt_bytes`]).
+//!   memory is two read buffers (each ≤ 1 MiB + 256 kiB + [`BLOCK`]), the parsed
+//!   columns (room for a row per line of a round is reserved before it is parsed:
+//!   beyond the rows, at most one value per column per byte of a round, never written)
+//!   and the times of at most half a round's rows (see below), and quotes of bad input
+//!   in messages are cut ([`twolink_lti::message::excerpt_bytes`]).
 //! * **Speed.** Only the `time` column and the requested columns are converted, fields
 //!   are split in place on the byte buffer (no per-record trimming copy, no UTF-8
 //!   validation of whole records): 1 M rows of 5 columns parse in about a quarter of
@@ -18,16 +18,19 @@
 //!   quote, no space, numbers only) is read in one pass (`parse_row_fast`); any other
 //!   row takes the general path, so values and error messages are those of the general
 //!   path either way (tested). Line ends are found by `memchr` (SIMD).
-//! * **Two threads.** The data rows are read in rounds of [`BLOCK`] bytes of whole lines,
-//!   each split at a line end near its middle and parsed as two halves on two threads
-//!   straight into the final columns, each half at its offset (its lines counted first
-//!   by `memchr`; blank lines leave a gap, closed after the round). Each half checks its
-//!   own times (increasing, uniform); the first row of the second half is checked by the
-//!   calling thread against the first half's last, and so are all the second half's rows
-//!   in the first round, before the sample time is known. The calling thread then merges
-//!   the halves in file order, so a half stops at its first bad line and the file's
-//!   first bad line is the one named, exactly as a plain scan would (tested with rounds
-//!   of a few bytes).
+//! * **Two threads.** The data rows are read in rounds of [`BLOCK`] bytes of whole
+//!   lines, each split at a line end near its middle (see below) and parsed as two
+//!   halves on two threads straight into the final columns, each half at its offset
+//!   (its lines counted first by `memchr`; blank lines leave a gap, closed after the
+//!   round). Each half checks its own times (increasing, uniform); the first row of the
+//!   second half is checked by the calling thread against the first half's last, and so
+//!   are all the second half's rows in the first round, before the sample time is
+//!   known. The calling thread then merges the halves in file order, so a half stops at
+//!   its first bad line and the file's first bad line is the one named, exactly as a
+//!   plain scan would (tested with rounds of a few bytes). While the second half is
+//!   parsed, the calling thread reads the next round into the other buffer (and counts
+//!   its lines), then parses the first half, made smaller by what the read took in the
+//!   rounds before; a read error is named after the rows read before it (tested).
 //!
 //! Floats are parsed directly on the bytes, correctly rounded (the same f64 as
 //! `str::parse::<f64>`, checked in the tests, so every value round-trips bit for bit
@@ -381,40 +384,46 @@ fn read_columns_with<R: std::io::Read>(
     // The data rows: blocks of whole lines, each parsed in two halves on two threads
     // straight into the columns (each half at its offset, reserved from its count of
     // lines), then merged in order (so the first bad line is the one reported, as in a
-    // plain scan).
-    // The read buffer: the partial line carried from the last round, then what is read;
-    // zeroed when it grows only (not every round), `filled` bytes of it valid.
-    let (mut reader, mut buf, mut line, mut eof) = lines.into_rest();
-    let mut filled = buf.len();
-    let mut read_error = None;
+    // plain scan). Two read buffers: while the second half of a round is parsed, the
+    // calling thread reads the next round into the other buffer, then parses the first
+    // half, made smaller by the time the read took in the rounds before (where a round
+    // is split changes no value and no error: every row is read alone).
+    let (mut reader, rest, mut line, eof) = lines.into_rest();
+    let mut cur = ReadBuf {
+        filled: rest.len(),
+        data: rest,
+        eof,
+        error: None,
+    };
+    let mut next = ReadBuf::default();
+    cur.fill(&mut reader, block);
+    // The calling thread's share of a round's bytes when it also reads the next: set
+    // from the times of the rounds before so that both threads end together (smoothed).
+    let mut share = 0.45f64;
     // What the two halves leave to merge, reused every round.
     let mut halves = (HalfRows::default(), HalfRows::default());
+    let mut plan = Plan::new(&cur, parallel_min, share);
     loop {
-        // Read at least `block` more bytes (a line longer than a block needs several).
-        let target = filled + block;
-        if buf.len() < target {
-            buf.resize(target, 0);
-        }
-        while !eof && read_error.is_none() && filled < target {
-            match reader.read(&mut buf[filled..target]) {
-                Ok(0) => eof = true,
-                Ok(n) => filled += n,
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                Err(e) => read_error = Some(e),
+        let p = plan;
+        let tail = &cur.data[p.whole_len..cur.filled];
+        // Read and plan the next round now unless this one is the last (the end, a read
+        // error or a partial line beyond the limit: the error is named after this
+        // round's rows).
+        let mut next_plan = None;
+        let mut read_next = || {
+            let start = std::time::Instant::now();
+            if p.more {
+                next.carry(tail);
+                next.fill(&mut reader, block);
+                next_plan = Some(Plan::new(&next, parallel_min, share));
             }
-        }
-        let whole_len = if eof {
-            filled
-        } else {
-            memchr::memrchr(b'\n', &buf[..filled]).map_or(0, |k| k + 1)
+            start.elapsed().as_secs_f64()
         };
-        let whole = &buf[..whole_len];
+        let whole = &cur.data[..p.whole_len];
         let (a, b) = (&mut halves.0, &mut halves.1);
-        if parallel_min <= whole.len() {
-            let mid = whole.len() / 2;
-            let cut = memchr::memchr(b'\n', &whole[mid..]).map_or(whole.len(), |k| mid + k + 1);
-            let (first, second) = whole.split_at(cut);
-            let (len_a, len_b) = (line_count(first), line_count(second));
+        if p.parallel {
+            let (first, second) = whole.split_at(p.cut);
+            let (len_a, len_b) = (p.len_a, p.len_b);
             columns.reserve(whole, len_a + len_b);
             let checks = columns.checks;
             // The second half follows rows not checked yet: it leaves its first row's
@@ -423,42 +432,145 @@ fn read_columns_with<R: std::io::Read>(
             let after = Checks::After((checks.n >= 2).then_some(checks.ts));
             let (mut cols_a, mut cols_b) = columns.regions(len_a, len_b);
             let second_line = line + 1 + len_a as u64;
-            let joined = std::thread::scope(|scope| {
-                let b = scope.spawn(|| rows.parse(second, second_line, &mut cols_b, after, b));
+            let (joined, read_secs, a_secs) = std::thread::scope(|scope| {
+                let b = scope.spawn(|| {
+                    let start = std::time::Instant::now();
+                    rows.parse(second, second_line, &mut cols_b, after, b);
+                    start.elapsed().as_secs_f64()
+                });
+                let read_secs = read_next();
+                let start = std::time::Instant::now();
                 rows.parse(first, line + 1, &mut cols_a, Checks::From(checks), a);
-                b.join()
+                let parse_a = start.elapsed().as_secs_f64();
+                (b.join(), read_secs, parse_a)
             });
-            joined.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+            let b_secs = joined.unwrap_or_else(|p| std::panic::resume_unwind(p));
+            if p.more && !second.is_empty() && a_secs > 0.0 && b_secs > 0.0 {
+                // Seconds per byte of each thread's parse and of the read: the calling
+                // thread's x bytes of W end with the other's if r W + ra x = rb (W - x).
+                let (ra, rb) = (a_secs / first.len() as f64, b_secs / second.len() as f64);
+                let r = read_secs / whole.len() as f64;
+                let target = ((rb - r) / (ra + rb)).clamp(0.25, 0.6);
+                share = 0.5 * share + 0.5 * target;
+            }
             columns.merge(a)?;
             columns.merge(b)?;
             columns.commit(a.rows, len_a, b.rows);
             line = b.last_line;
-        } else if !whole.is_empty() {
-            let len = line_count(whole);
-            columns.reserve(whole, len);
-            let checks = Checks::From(columns.checks);
-            let (mut cols, _) = columns.regions(len, 0);
-            rows.parse(whole, line + 1, &mut cols, checks, a);
-            columns.merge(a)?;
-            columns.commit(a.rows, len, 0);
-            line = a.last_line;
+        } else {
+            if !whole.is_empty() {
+                let len = p.len_a;
+                columns.reserve(whole, len);
+                let checks = Checks::From(columns.checks);
+                let (mut cols, _) = columns.regions(len, 0);
+                rows.parse(whole, line + 1, &mut cols, checks, a);
+                columns.merge(a)?;
+                columns.commit(a.rows, len, 0);
+                line = a.last_line;
+            }
+            read_next();
         }
-        if let Some(source) = read_error {
+        if let Some(source) = cur.error.take() {
             return Err(SysidError::Io {
                 path: origin.to_string(),
                 source,
             });
         }
-        if eof {
+        if cur.eof {
             break;
         }
-        buf.copy_within(whole_len..filled, 0);
-        filled -= whole_len;
-        if filled > CSV_LINE_MAX_BYTES {
-            return Err(line_too_long(origin, line + 1));
+        match next_plan {
+            Some(next_plan) => plan = next_plan,
+            None => return Err(line_too_long(origin, line + 1)),
         }
+        std::mem::swap(&mut cur, &mut next);
     }
     columns.finish()
+}
+
+/// How a round is parsed: its whole lines, split for two threads or not.
+#[derive(Clone, Copy)]
+struct Plan {
+    /// Bytes of whole lines.
+    whole_len: usize,
+    /// Whether another round follows (so the next is read while this one is parsed).
+    more: bool,
+    /// Parsed in two halves, split at `cut`, of `len_a` and `len_b` lines (else in one
+    /// of `len_a` lines).
+    parallel: bool,
+    cut: usize,
+    len_a: usize,
+    len_b: usize,
+}
+
+impl Plan {
+    /// The plan of `buf`'s round: the calling thread's half is `share` of it if it also
+    /// reads the next round.
+    fn new(buf: &ReadBuf, parallel_min: usize, share: f64) -> Plan {
+        let whole_len = if buf.eof {
+            buf.filled
+        } else {
+            memchr::memrchr(b'\n', &buf.data[..buf.filled]).map_or(0, |k| k + 1)
+        };
+        let more = !buf.eof && buf.error.is_none() && buf.filled - whole_len <= CSV_LINE_MAX_BYTES;
+        let whole = &buf.data[..whole_len];
+        let parallel = !whole.is_empty() && parallel_min <= whole.len();
+        let cut = if parallel {
+            let share = if more { share } else { 0.5 };
+            let mid = (whole.len() as f64 * share) as usize;
+            memchr::memchr(b'\n', &whole[mid..]).map_or(whole.len(), |k| mid + k + 1)
+        } else {
+            whole.len()
+        };
+        Plan {
+            whole_len,
+            more,
+            parallel,
+            cut,
+            len_a: line_count(&whole[..cut]),
+            len_b: line_count(&whole[cut..]),
+        }
+    }
+}
+
+/// A read buffer: `filled` bytes of `data` valid (the partial line carried from the
+/// round before, then what was read); zeroed when it grows only (not every round).
+#[derive(Default)]
+struct ReadBuf {
+    data: Vec<u8>,
+    filled: usize,
+    /// The reader is at its end.
+    eof: bool,
+    /// The read failed (named after the rows read before it).
+    error: Option<std::io::Error>,
+}
+
+impl ReadBuf {
+    /// Start over with the partial line `tail` of the round before.
+    fn carry(&mut self, tail: &[u8]) {
+        if self.data.len() < tail.len() {
+            self.data.resize(tail.len(), 0);
+        }
+        self.data[..tail.len()].copy_from_slice(tail);
+        self.filled = tail.len();
+    }
+
+    /// Read at least `block` more bytes (a line longer than a block needs several
+    /// rounds), unless the reader ends or fails first.
+    fn fill(&mut self, reader: &mut impl std::io::Read, block: usize) {
+        let target = self.filled + block;
+        if self.data.len() < target {
+            self.data.resize(target, 0);
+        }
+        while !self.eof && self.error.is_none() && self.filled < target {
+            match reader.read(&mut self.data[self.filled..target]) {
+                Ok(0) => self.eof = true,
+                Ok(n) => self.filled += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => self.error = Some(e),
+            }
+        }
+    }
 }
 
 /// Lines in `text` (the last may have no line end).
@@ -1129,6 +1241,53 @@ mod tests {
         }
         let ok = read_outcome(cases[0].as_bytes(), true).unwrap();
         assert_eq!(ok[2], 30, "rows");
+    }
+
+    /// Gives `text` in reads of at most `step` bytes, then fails (a disk error mid-file).
+    struct FailingReader<'a> {
+        text: &'a [u8],
+        step: usize,
+    }
+
+    impl std::io::Read for FailingReader<'_> {
+        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+            if self.text.is_empty() {
+                return Err(std::io::Error::other("the disk failed"));
+            }
+            let n = self.step.min(buf.len()).min(self.text.len());
+            buf[..n].copy_from_slice(&self.text[..n]);
+            self.text = &self.text[n..];
+            Ok(n)
+        }
+    }
+
+    #[test]
+    fn a_read_error_is_named_after_the_rows_read_before_it() {
+        // The next round is read while this one is parsed: a read error must still come
+        // after the bad lines read before it, and only then.
+        let mut text = "time,u,y,z\n".to_string();
+        for k in 0..60 {
+            text += &format!("{},{k},1,2\n", k as f64 * 0.5);
+        }
+        let bad = text.replacen("\n14.5,29,1,2\n", "\n14.5,x,1,2\n", 1);
+        assert_ne!(bad, text);
+        for blocks in [(7, 0), (64, 0), (300, 0), (BLOCK, PARALLEL_MIN)] {
+            for step in [1, 10, 100, 1 << 20] {
+                let read = |text: &str| {
+                    let reader = FailingReader {
+                        text: text.as_bytes(),
+                        step,
+                    };
+                    read_columns_with(reader, "t.csv", &["u"], &["y", "z"], 0, true, blocks)
+                        .err()
+                        .unwrap()
+                };
+                let e = read(&text);
+                assert!(matches!(e, SysidError::Io { .. }), "{e}");
+                let e = read(&bad);
+                assert!(e.to_string().starts_with("t.csv: line 31"), "{e}");
+            }
+        }
     }
 
     #[test]
