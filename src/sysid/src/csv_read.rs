@@ -7,10 +7,11 @@
 //!   newline (or of NUL bytes) becomes a 1 GB record, and then a 1 GB error message.
 //!   Here a line longer than [`CSV_LINE_MAX_BYTES`] is an error as soon as it is seen,
 //!   memory is two read buffers (each ≤ 1 MiB + 256 kiB + [`BLOCK`]), the parsed
-//!   columns (room for a row per line of a round is reserved before it is parsed:
-//!   beyond the rows, at most one value per column per byte of a round, never written)
-//!   and the times of at most half a round's rows (see below), and quotes of bad input
-//!   in messages are cut ([`twolink_lti::message::excerpt_bytes`]).
+//!   columns (before a round is parsed, room is reserved for a row per line of it, or
+//!   fewer if its bytes cannot hold as many: a row has the header's commas and a byte
+//!   per field read; beyond the rows that is at most 4 bytes per byte of a round, never
+//!   written) and the times of at most half a round's rows (see below), and quotes of
+//!   bad input in messages are cut ([`twolink_lti::message::excerpt_bytes`]).
 //! * **Speed.** Only the `time` column and the requested columns are converted, fields
 //!   are split in place on the byte buffer (no per-record trimming copy, no UTF-8
 //!   validation of whole records): 1 M rows of 5 columns parse in about a quarter of
@@ -366,11 +367,17 @@ fn read_columns_with<R: std::io::Read>(
         slot[c] = Some(k);
     }
     let nu = inputs.len();
+    // A row has the header's fields, so its commas, and at least a byte in each field
+    // read (the time and the requested columns), then its line end.
+    let fields_read = (0..header.len())
+        .filter(|&c| c == 0 || slot[c].is_some())
+        .count();
     let rows = RowReader {
         origin,
         header: &header,
         slot: &slot,
         fast_rows,
+        row_bytes_min: header.len() + fields_read,
     };
     let mut columns = ColumnAssembler {
         origin,
@@ -423,7 +430,8 @@ fn read_columns_with<R: std::io::Read>(
         let (a, b) = (&mut halves.0, &mut halves.1);
         if p.parallel {
             let (first, second) = whole.split_at(p.cut);
-            let (len_a, len_b) = (p.len_a, p.len_b);
+            // Room for a row per line, but no more than the bytes can hold.
+            let (len_a, len_b) = (rows.room(first, p.len_a), rows.room(second, p.len_b));
             columns.reserve(whole, len_a + len_b);
             let checks = columns.checks;
             // The second half follows rows not checked yet: it leaves its first row's
@@ -431,7 +439,7 @@ fn read_columns_with<R: std::io::Read>(
             // known (from the rounds before).
             let after = Checks::After((checks.n >= 2).then_some(checks.ts));
             let (mut cols_a, mut cols_b) = columns.regions(len_a, len_b);
-            let second_line = line + 1 + len_a as u64;
+            let second_line = line + 1 + p.len_a as u64;
             let (joined, read_secs, a_secs) = std::thread::scope(|scope| {
                 let b = scope.spawn(|| {
                     let start = std::time::Instant::now();
@@ -459,7 +467,7 @@ fn read_columns_with<R: std::io::Read>(
             line = b.last_line;
         } else {
             if !whole.is_empty() {
-                let len = p.len_a;
+                let len = rows.room(whole, p.len_a);
                 columns.reserve(whole, len);
                 let checks = Checks::From(columns.checks);
                 let (mut cols, _) = columns.regions(len, 0);
@@ -607,6 +615,8 @@ struct RowReader<'a> {
     slot: &'a [Option<usize>],
     /// false: every row by the general path (the tests compare the two).
     fast_rows: bool,
+    /// Fewest bytes of a row and its line end (the last line may have no line end).
+    row_bytes_min: usize,
 }
 
 /// What a half round leaves to the merge (its rows are already in the columns). Kept
@@ -646,6 +656,12 @@ struct BadRow {
 }
 
 impl RowReader<'_> {
+    /// Most rows `text` of `lines` lines can hold: no more than its lines, nor than
+    /// its bytes can hold (so a file of blank lines reserves no room per byte).
+    fn room(&self, text: &[u8], lines: usize) -> usize {
+        lines.min((text.len() + 1) / self.row_bytes_min)
+    }
+
     /// One field as a value, or its error (not a number, not finite, out of range).
     fn value(&self, field: &[u8], c: usize, line: u64) -> Result<f64, SysidError> {
         let (origin, header) = (self.origin, self.header);
@@ -1241,6 +1257,24 @@ mod tests {
         }
         let ok = read_outcome(cases[0].as_bytes(), true).unwrap();
         assert_eq!(ok[2], 30, "rows");
+    }
+
+    #[test]
+    fn the_shortest_rows_fit_the_room_reserved_for_them() {
+        // Rows of one byte per field read and none in the others, the last without a
+        // line end: the room reserved per round is exact.
+        for text in [
+            "time,a,b\n0,1,\n1,2,\n2,3,\n3,4,",
+            "time,a\n0,1\n1,2\n2,3\n3,4",
+        ] {
+            for block in 1..16 {
+                let c =
+                    read_columns_with(text.as_bytes(), "t.csv", &[], &["a"], 0, true, (block, 0));
+                let c = c.unwrap_or_else(|e| panic!("{e}"));
+                assert_eq!((c.rows, c.t_last), (4, 3.0));
+                assert_eq!(c.y.finish().as_slice(), [1.0, 2.0, 3.0, 4.0]);
+            }
+        }
     }
 
     /// Gives `text` in reads of at most `step` bytes, then fails (a disk error mid-file).
