@@ -95,6 +95,72 @@ impl Flat {
     }
 }
 
+impl Flat {
+    /// [`Flat::simulate`] on a second thread, `f(k, ŷ[k])` on this one: the simulation
+    /// hands its outputs over in chunks of [`PIPELINE_CHUNK`] samples, so it and what `f`
+    /// does with them overlap on two cores. Every value is computed exactly as by
+    /// `self.simulate(seg, x0, f)`, and `f` sees them in the same order. Short segments
+    /// (below four chunks) are simulated on this thread.
+    pub fn simulate_pipelined(&self, seg: &Segment, x0: &[f64], mut f: impl FnMut(usize, &[f64])) {
+        let (l, len) = (self.l, seg.len());
+        if len < 4 * PIPELINE_CHUNK || l == 0 {
+            return self.simulate(seg, x0, f);
+        }
+        // Two buffers go round: filled ones to this thread, emptied ones back.
+        let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<Vec<f64>>(2);
+        let (empty_tx, empty_rx) = std::sync::mpsc::sync_channel::<Vec<f64>>(2);
+        for _ in 0..2 {
+            empty_tx
+                .send(vec![0.0; PIPELINE_CHUNK * l])
+                .expect("the receiver is alive");
+        }
+        // `move`: should `f` panic, the receiving ends are dropped as this closure
+        // unwinds, before the scope waits for the simulation thread, which then stops.
+        std::thread::scope(move |scope| {
+            scope.spawn(move || {
+                // `None` once this thread's partner has gone (it panicked): the rest
+                // of the simulation is skipped, so the scope can end and re-raise.
+                let mut buf = empty_rx.recv().ok();
+                let mut filled = 0;
+                self.simulate(seg, x0, |_, yh| {
+                    let Some(b) = buf.as_mut() else { return };
+                    b[filled * l..(filled + 1) * l].copy_from_slice(yh);
+                    filled += 1;
+                    if filled == PIPELINE_CHUNK {
+                        filled = 0;
+                        let full = buf.take().expect("a buffer");
+                        if full_tx.send(full).is_ok() {
+                            buf = empty_rx.recv().ok();
+                        }
+                    }
+                });
+                if filled > 0 {
+                    if let Some(b) = buf {
+                        let _ = full_tx.send(b);
+                    }
+                }
+            });
+            let mut k = 0;
+            while k < len {
+                let chunk = full_rx
+                    .recv()
+                    .expect("the simulation thread sends every chunk");
+                let count = PIPELINE_CHUNK.min(len - k);
+                for (i, yh) in chunk[..count * l].chunks_exact(l).enumerate() {
+                    f(k + i, yh);
+                }
+                k += count;
+                let _ = empty_tx.send(chunk); // refused only after the last chunk
+            }
+        });
+    }
+}
+
+/// Samples per chunk of [`Flat::simulate_pipelined`]: 4096 outputs of a few outputs
+/// each stay in the L1/L2 caches of both cores, and a chunk's hand-over (two channel
+/// operations) is nothing beside its simulation.
+const PIPELINE_CHUNK: usize = 4096;
+
 /// Samples between two [`flush_subnormals`] of a propagated state: once a decaying
 /// state is all subnormal, one flush ends it for good (zero stays zero), so an occasional
 /// flush removes the slow arithmetic at 1/64 of the cost of flushing every sample.
@@ -219,7 +285,8 @@ pub(crate) fn estimate_x0(flat: &Flat, seg: &Segment) -> Result<DVector<f64>, Sy
     let mut qr = StreamingQr::new(n + 1);
     let mut row = vec![0.0; n + 1];
     let mut bad = false;
-    flat.simulate(seg, &zeros, |k, y0| {
+    // The zero-state simulation on a second thread, the regression rows on this one.
+    flat.simulate_pipelined(seg, &zeros, |k, y0| {
         for o in 0..l {
             row[..n].copy_from_slice(&h[o * n..(o + 1) * n]);
             row[n] = seg.y(k, o) - y0[o];
@@ -268,14 +335,16 @@ pub fn parameter_count(
 }
 
 /// Metrics of the simulation from `x0` on a segment; also returns the simulated outputs
-/// in absolute units (`keep` = true) for plotting.
+/// in absolute units (`keep` = true) for plotting. With `overlap` the simulation runs on
+/// a second thread ([`Flat::simulate_pipelined`], the same values): for a caller with a
+/// core to spare.
 pub(crate) fn metrics(
     flat: &Flat,
     seg: &Segment,
     x0: &[f64],
     d_params: usize,
     label: String,
-    keep: bool,
+    (keep, overlap): (bool, bool),
 ) -> (ModelMetrics, Option<DMatrix<f64>>) {
     let (l, n) = (seg.ny(), seg.len());
     let means: Vec<f64> = (0..l)
@@ -293,7 +362,7 @@ pub(crate) fn metrics(
     let mut var = vec![0.0; l];
     let mut kept = keep.then(|| DMatrix::<f64>::zeros(n, l));
     let mut e = vec![0.0; l];
-    flat.simulate(seg, x0, |k, yh| {
+    let mut per_sample = |k: usize, yh: &[f64]| {
         for o in 0..l {
             let yo = seg.y[o][k];
             e[o] = (yo - seg.y0[o]) - yh[o];
@@ -310,7 +379,12 @@ pub(crate) fn metrics(
                 s[(k, o)] = yh[o] + seg.y0[o];
             }
         }
-    });
+    };
+    if overlap {
+        flat.simulate_pipelined(seg, x0, per_sample);
+    } else {
+        flat.simulate(seg, x0, &mut per_sample);
+    }
     let ee = DMatrix::from_row_slice(l, l, &ee);
     let fit: Vec<f64> = (0..l)
         .map(|o| 100.0 * (1.0 - (ee[(o, o)] / var[o]).sqrt()))
@@ -398,6 +472,30 @@ mod tests {
             }
         });
         assert!(worst < 1e-13, "max |ŷ − ŷ_lti| = {worst:e}");
+    }
+
+    #[test]
+    fn the_pipelined_simulation_hands_over_the_same_outputs_in_order() {
+        // Four chunks and a partial fifth (the two-thread path), and a short segment
+        // (the one-thread path): every output bit for bit, every sample once, in order.
+        let (a, b, c, d) = system();
+        let flat = Flat::new(&a, &b, &c, &d);
+        for samples in [4 * PIPELINE_CHUNK + 777, 100] {
+            let data = data(samples);
+            let zeros = [0.0, 0.0];
+            let seg = Segment::new(&data, 0..samples, &zeros, &zeros);
+            let x0 = [0.3, -0.2, 0.1];
+            let mut serial = Vec::new();
+            flat.simulate(&seg, &x0, |k, yh| {
+                serial.push((k, yh[0].to_bits(), yh[1].to_bits()))
+            });
+            let mut pipelined = Vec::new();
+            flat.simulate_pipelined(&seg, &x0, |k, yh| {
+                pipelined.push((k, yh[0].to_bits(), yh[1].to_bits()))
+            });
+            assert_eq!(serial.len(), samples);
+            assert_eq!(pipelined, serial, "{samples} samples");
+        }
     }
 
     #[test]

@@ -799,7 +799,7 @@ pub fn run_split(data: &Dataset, split: Split, options: &Options) -> Result<Spli
         &x0v_s,
         c.estimation_metrics.n_parameters,
         format!("validation samples {}..{}", val.start, val.end),
-        true,
+        (true, true), // kept for the plot; the candidates' threads have ended
     );
     let dec = c.decomposition;
     Ok(SplitRun {
@@ -877,7 +877,7 @@ fn realise_candidate(
         &x0e,
         dpar,
         format!("estimation samples {}..{}", est.start, est.end),
-        false,
+        (false, false), // one candidate per core already
     );
     Ok(Candidate {
         decomposition: dec,
