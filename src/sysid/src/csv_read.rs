@@ -353,6 +353,15 @@ fn read_columns_with<R: std::io::Read>(
             "column `{dup}` is requested more than once among the inputs and outputs"
         )));
     }
+    if requested.contains(&"time") {
+        // Field 0 is read as the clock (checked increasing and uniform); as a signal it
+        // would be a ramp that no linear time-invariant model of the data contains.
+        return Err(SysidError::InvalidOption(
+            "`time` is the sample clock (the first column), not a signal: it cannot be an \
+             input or an output"
+                .into(),
+        ));
+    }
     // slot[c] = Some(k): field c holds requested column k (inputs first, then outputs).
     let mut slot: Vec<Option<usize>> = vec![None; header.len()];
     for (k, name) in requested.iter().enumerate() {

@@ -159,6 +159,24 @@ fn a_column_requested_twice_is_rejected() {
 }
 
 #[test]
+fn the_time_column_cannot_be_a_signal() {
+    // It is read as the clock; requested as an input or output it was never stored as
+    // one, and every file failed with "time 0 s does not increase" at line 3.
+    let p = write(
+        "time_as_signal.csv",
+        &format!("time,u,y,z\n{}", good_rows(50)),
+    );
+    for (inputs, outputs) in [(&["time"][..], &["y"][..]), (&["u"], &["time"])] {
+        match Dataset::from_csv(&p, inputs, outputs) {
+            Err(e @ SysidError::InvalidOption(_)) => {
+                assert!(e.to_string().contains("`time` is the sample clock"), "{e}")
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+}
+
+#[test]
 fn missing_file_is_an_io_error() {
     let p = std::env::temp_dir().join("twolink-sysid-no-such-file.csv");
     assert!(matches!(read(&p), Err(SysidError::Io { .. })));
