@@ -230,30 +230,35 @@ fn regression_r(
         g[o * pc..o * pc + n].copy_from_slice(&cf[o * n..(o + 1) * n]);
     }
     let mut qr = StreamingQr::new(p + 1);
-    let mut row = vec![0.0; p + 1];
     let mut u = vec![0.0; m];
     for k in 0..seg.len() {
         for (j, uj) in u.iter_mut().enumerate() {
             *uj = seg.u(k, j);
         }
-        for o in 0..l {
-            let g_o = &g[o * pc..(o + 1) * pc];
-            row[..pc].copy_from_slice(g_o);
-            if estimate_d {
-                row[pc..pd].fill(0.0);
-                for j in 0..m {
-                    row[pc + j * l + o] = u[j];
+        // Row o of the sample: [G[k] row o | D: u[k] in the entries of output o | δ: 1 in
+        // entry o | y_o[k]], written column by column into the QR's block.
+        qr.push_rows_with(l, |cols, stride| {
+            for o in 0..l {
+                for (j, &v) in g[o * pc..(o + 1) * pc].iter().enumerate() {
+                    cols[j * stride + o] = v;
                 }
+                for q in pc..p {
+                    cols[q * stride + o] = 0.0;
+                }
+                if estimate_d {
+                    for j in 0..m {
+                        cols[(pc + j * l + o) * stride + o] = u[j];
+                    }
+                }
+                cols[(pd + o) * stride + o] = 1.0;
+                cols[p * stride + o] = seg.y(k, o);
             }
-            row[pd..p].fill(0.0);
-            row[pd + o] = 1.0;
-            row[p] = seg.y(k, o);
-            qr.push_row(&row);
-            // G[k+1], row o: every n-block times A, plus u_j[k] C in the block of input j.
+        });
+        // G[k+1]: every n-block of every row times A, plus u_j[k] C in the block of
+        // input j.
+        rows_times_matrix(&g, &af, n, &mut gn);
+        for o in 0..l {
             let gn_o = &mut gn[o * pc..(o + 1) * pc];
-            for (block, next) in g_o.chunks_exact(n).zip(gn_o.chunks_exact_mut(n)) {
-                combine_rows(block, &af, next);
-            }
             let c_o = &cf[o * n..(o + 1) * n];
             for j in 0..m {
                 for (v, &cv) in gn_o[n + j * n..n + (j + 1) * n].iter_mut().zip(c_o) {
@@ -272,6 +277,50 @@ fn regression_r(
     Some(qr.finish())
 }
 
+/// `out = rows · A` for `rows` of n entries (row-major, `rows.len() / n` of them) and
+/// A n × n row-major, each entry summed over q = 0, 1, … like [`combine_rows`]. Orders
+/// up to 8 run a kernel compiled for that n (a row's n sums stay in registers, the loops
+/// unrolled): the per-row loop bookkeeping of the general case cost more than its
+/// n² multiply-adds.
+#[inline(always)]
+fn rows_times_matrix(rows: &[f64], a: &[f64], n: usize, out: &mut [f64]) {
+    match n {
+        1 => rows_times_matrix_of::<1>(rows, a, out),
+        2 => rows_times_matrix_of::<2>(rows, a, out),
+        3 => rows_times_matrix_of::<3>(rows, a, out),
+        4 => rows_times_matrix_of::<4>(rows, a, out),
+        5 => rows_times_matrix_of::<5>(rows, a, out),
+        6 => rows_times_matrix_of::<6>(rows, a, out),
+        7 => rows_times_matrix_of::<7>(rows, a, out),
+        8 => rows_times_matrix_of::<8>(rows, a, out),
+        _ => {
+            for (row, next) in rows.chunks_exact(n).zip(out.chunks_exact_mut(n)) {
+                combine_rows(row, a, next);
+            }
+        }
+    }
+}
+
+/// [`rows_times_matrix`] for n = `N`.
+#[inline(always)]
+fn rows_times_matrix_of<const N: usize>(rows: &[f64], a: &[f64], out: &mut [f64]) {
+    let a: &[[f64; N]] = a.as_chunks::<N>().0;
+    for (row, next) in rows
+        .as_chunks::<N>()
+        .0
+        .iter()
+        .zip(out.as_chunks_mut::<N>().0)
+    {
+        let mut acc = [0.0f64; N];
+        for (&coef, a_q) in row.iter().zip(a) {
+            for (sum, &v) in acc.iter_mut().zip(a_q) {
+                *sum += coef * v;
+            }
+        }
+        *next = acc;
+    }
+}
+
 /// Least-squares initial state x0 for a fixed model on a segment (MATLAB `compare` with
 /// `InitialCondition = 'estimate'`): ŷ = ŷ_zero-state + C Aᵏ x0.
 pub(crate) fn estimate_x0(flat: &Flat, seg: &Segment) -> Result<DVector<f64>, SysidError> {
@@ -283,20 +332,19 @@ pub(crate) fn estimate_x0(flat: &Flat, seg: &Segment) -> Result<DVector<f64>, Sy
     let mut h = flat.c.clone();
     let mut h_next = vec![0.0; l * n];
     let mut qr = StreamingQr::new(n + 1);
-    let mut row = vec![0.0; n + 1];
     let mut bad = false;
     // The zero-state simulation on a second thread, the regression rows on this one.
     flat.simulate_pipelined(seg, &zeros, |k, y0| {
-        for o in 0..l {
-            row[..n].copy_from_slice(&h[o * n..(o + 1) * n]);
-            row[n] = seg.y(k, o) - y0[o];
-            qr.push_row(&row);
-            combine_rows(
-                &h[o * n..(o + 1) * n],
-                &flat.a,
-                &mut h_next[o * n..(o + 1) * n],
-            );
-        }
+        // Row o: [H[k] row o | y_o[k] − ŷ0_o[k]].
+        qr.push_rows_with(l, |cols, stride| {
+            for o in 0..l {
+                for (j, &v) in h[o * n..(o + 1) * n].iter().enumerate() {
+                    cols[j * stride + o] = v;
+                }
+                cols[n * stride + o] = seg.y(k, o) - y0[o];
+            }
+        });
+        rows_times_matrix(&h, &flat.a, n, &mut h_next);
         std::mem::swap(&mut h, &mut h_next);
         if k % FLUSH_PERIOD == 0 {
             flush_subnormals(&mut h); // C Aᵏ decays (see `flush_subnormals`)
@@ -420,6 +468,24 @@ mod tests {
     use super::*;
     use crate::data::Dataset;
     use twolink_lti::StateSpaceModel;
+
+    #[test]
+    fn rows_times_a_is_each_row_combined_with_a() {
+        // Every order with its own kernel (1..=8) and two beyond (the general loop): the
+        // bits of combine_rows row by row, the textbook sums in the same order.
+        let mut next = crate::test_rng::uniform(0xD1B5_4A32_D192_ED03u64, -0.5);
+        for n in 1..=10 {
+            let a: Vec<f64> = (0..n * n).map(|_| next()).collect();
+            let rows: Vec<f64> = (0..3 * n).map(|_| next()).collect();
+            let mut out = vec![f64::NAN; 3 * n];
+            rows_times_matrix(&rows, &a, n, &mut out);
+            let mut expected = vec![0.0; 3 * n];
+            for (row, e) in rows.chunks_exact(n).zip(expected.chunks_exact_mut(n)) {
+                combine_rows(row, &a, e);
+            }
+            assert_eq!(out, expected, "n = {n}");
+        }
+    }
 
     /// A stable 3-state, 2-input, 2-output system (lightly damped pair and a real pole).
     fn system() -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {

@@ -126,6 +126,38 @@ impl StreamingQr {
         }
     }
 
+    /// Append `count` rows that `fill(cols, stride)` writes straight into the block
+    /// buffer, entry j of row i at `cols[j * stride + i]`, without a copy of each row. A
+    /// group of rows is never split between two blocks, so this is `count` calls of
+    /// [`StreamingQr::push_row`] bit for bit when the block length is a multiple of
+    /// `count` (the regressions push the l rows of a sample together: l = 1, 2, 4, …);
+    /// a group longer than a block (more than 64 outputs) is staged and pushed row by
+    /// row.
+    pub fn push_rows_with(&mut self, count: usize, fill: impl FnOnce(&mut [f64], usize)) {
+        let (b, p) = (Self::BLOCK, self.p);
+        if count > b {
+            let mut staged = vec![0.0; count * p];
+            fill(&mut staged, count);
+            let mut row = vec![0.0; p];
+            for i in 0..count {
+                for (j, v) in row.iter_mut().enumerate() {
+                    *v = staged[j * count + i];
+                }
+                self.push_row(&row);
+            }
+            return;
+        }
+        if self.nbuf + count > b {
+            self.flush();
+        }
+        fill(&mut self.buf[self.nbuf..], b);
+        self.nbuf += count;
+        self.rows += count;
+        if self.nbuf == b {
+            self.flush();
+        }
+    }
+
     /// Fold the buffered rows into `R`.
     fn flush(&mut self) {
         let (p, nb) = (self.p, self.nbuf);
@@ -564,6 +596,41 @@ mod tests {
         assert!(ratio > 0.0 && ratio <= 1.0);
         // Same factor up to rounding (both have non-negative diagonals).
         assert!((l.transpose() - &r).abs().max() < 1e-8 * r.abs().max());
+    }
+
+    #[test]
+    fn rows_pushed_in_groups_are_the_rows_pushed_one_by_one() {
+        // Groups of 1, 2 and 4 rows (block boundaries fall between groups): the same
+        // bits as push_row; groups of 3 and of 100 (longer than a block): the same R to
+        // rounding.
+        let mut next = crate::test_rng::uniform(0x9E37_79B9_7F4A_7C15u64, -0.5);
+        let p = 7;
+        let rows: Vec<Vec<f64>> = (0..600).map(|_| (0..p).map(|_| next()).collect()).collect();
+        let mut one_by_one = StreamingQr::new(p);
+        for row in &rows {
+            one_by_one.push_row(row);
+        }
+        let reference = one_by_one.finish();
+        for group in [1, 2, 4, 3, 100] {
+            let mut grouped = StreamingQr::new(p);
+            for chunk in rows.chunks(group) {
+                grouped.push_rows_with(chunk.len(), |cols, stride| {
+                    for (i, row) in chunk.iter().enumerate() {
+                        for (j, &v) in row.iter().enumerate() {
+                            cols[j * stride + i] = v;
+                        }
+                    }
+                });
+            }
+            assert_eq!(grouped.rows(), rows.len());
+            let r = grouped.finish();
+            if StreamingQr::BLOCK.is_multiple_of(group) {
+                assert_eq!(r, reference, "group of {group}");
+            } else {
+                let err = (&r - &reference).abs().max() / reference.abs().max();
+                assert!(err < 1e-13, "group of {group}: relative difference {err:e}");
+            }
+        }
     }
 
     #[test]
