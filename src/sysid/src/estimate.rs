@@ -256,16 +256,7 @@ fn regression_r(
         });
         // G[k+1]: every n-block of every row times A, plus u_j[k] C in the block of
         // input j.
-        rows_times_matrix(&g, &af, n, &mut gn);
-        for o in 0..l {
-            let gn_o = &mut gn[o * pc..(o + 1) * pc];
-            let c_o = &cf[o * n..(o + 1) * n];
-            for j in 0..m {
-                for (v, &cv) in gn_o[n + j * n..n + (j + 1) * n].iter_mut().zip(c_o) {
-                    *v += u[j] * cv;
-                }
-            }
-        }
+        propagate_regressors(&g, &af, &cf, &u, n, &mut gn);
         std::mem::swap(&mut g, &mut gn);
         if k % FLUSH_PERIOD == 0 {
             flush_subnormals(&mut g); // the x0 columns C Aᵏ decay (see `flush_subnormals`)
@@ -277,47 +268,66 @@ fn regression_r(
     Some(qr.finish())
 }
 
-/// `out = rows · A` for `rows` of n entries (row-major, `rows.len() / n` of them) and
-/// A n × n row-major, each entry summed over q = 0, 1, … like [`combine_rows`]. Orders
-/// up to 8 run a kernel compiled for that n (a row's n sums stay in registers, the loops
-/// unrolled): the per-row loop bookkeeping of the general case cost more than its
-/// n² multiply-adds.
+/// One step of the regressor rows G = C [Aᵏ | Ξ_0[k] | … | Ξ_{m−1}[k]] (l rows of
+/// n (1 + m) entries, row-major): `out = G A` block by block, plus u_j C_o in block
+/// 1 + j of row o (`u` empty: the x0 regressor C Aᵏ alone). Each entry is summed over
+/// q = 0, 1, … as [`combine_rows`] sums it, then the input term added. Orders up to 8 run
+/// a kernel compiled for that n (a block's n sums in registers, the loops unrolled): the
+/// general loop's bookkeeping cost more than its n² multiply-adds.
 #[inline(always)]
-fn rows_times_matrix(rows: &[f64], a: &[f64], n: usize, out: &mut [f64]) {
+fn propagate_regressors(g: &[f64], a: &[f64], c: &[f64], u: &[f64], n: usize, out: &mut [f64]) {
     match n {
-        1 => rows_times_matrix_of::<1>(rows, a, out),
-        2 => rows_times_matrix_of::<2>(rows, a, out),
-        3 => rows_times_matrix_of::<3>(rows, a, out),
-        4 => rows_times_matrix_of::<4>(rows, a, out),
-        5 => rows_times_matrix_of::<5>(rows, a, out),
-        6 => rows_times_matrix_of::<6>(rows, a, out),
-        7 => rows_times_matrix_of::<7>(rows, a, out),
-        8 => rows_times_matrix_of::<8>(rows, a, out),
+        1 => propagate_regressors_of::<1>(g, a, c, u, out),
+        2 => propagate_regressors_of::<2>(g, a, c, u, out),
+        3 => propagate_regressors_of::<3>(g, a, c, u, out),
+        4 => propagate_regressors_of::<4>(g, a, c, u, out),
+        5 => propagate_regressors_of::<5>(g, a, c, u, out),
+        6 => propagate_regressors_of::<6>(g, a, c, u, out),
+        7 => propagate_regressors_of::<7>(g, a, c, u, out),
+        8 => propagate_regressors_of::<8>(g, a, c, u, out),
         _ => {
-            for (row, next) in rows.chunks_exact(n).zip(out.chunks_exact_mut(n)) {
-                combine_rows(row, a, next);
+            let blocks = 1 + u.len();
+            for (i, (block, next)) in g.chunks_exact(n).zip(out.chunks_exact_mut(n)).enumerate() {
+                combine_rows(block, a, next);
+                if let Some(uj) = (i % blocks).checked_sub(1).map(|j| u[j]) {
+                    let c_o = &c[(i / blocks) * n..(i / blocks + 1) * n];
+                    for (v, &cv) in next.iter_mut().zip(c_o) {
+                        *v += uj * cv;
+                    }
+                }
             }
         }
     }
 }
 
-/// [`rows_times_matrix`] for n = `N`.
+/// [`propagate_regressors`] for n = `N`.
 #[inline(always)]
-fn rows_times_matrix_of<const N: usize>(rows: &[f64], a: &[f64], out: &mut [f64]) {
-    let a: &[[f64; N]] = a.as_chunks::<N>().0;
-    for (row, next) in rows
-        .as_chunks::<N>()
-        .0
-        .iter()
-        .zip(out.as_chunks_mut::<N>().0)
-    {
-        let mut acc = [0.0f64; N];
-        for (&coef, a_q) in row.iter().zip(a) {
-            for (sum, &v) in acc.iter_mut().zip(a_q) {
-                *sum += coef * v;
+fn propagate_regressors_of<const N: usize>(
+    g: &[f64],
+    a: &[f64],
+    c: &[f64],
+    u: &[f64],
+    out: &mut [f64],
+) {
+    let a: &[[f64; N]; N] = a.as_chunks::<N>().0.try_into().expect("A is n × n");
+    let rows = g.as_chunks::<N>().0.chunks_exact(1 + u.len());
+    let next_rows = out.as_chunks_mut::<N>().0.chunks_exact_mut(1 + u.len());
+    for ((blocks, next), c_o) in rows.zip(next_rows).zip(c.as_chunks::<N>().0) {
+        for (i, (block, next)) in blocks.iter().zip(next.iter_mut()).enumerate() {
+            let mut acc = [0.0f64; N];
+            for q in 0..N {
+                for (sum, &v) in acc.iter_mut().zip(&a[q]) {
+                    *sum += block[q] * v;
+                }
             }
+            if i > 0 {
+                let uj = u[i - 1];
+                for (sum, &cv) in acc.iter_mut().zip(c_o) {
+                    *sum += uj * cv;
+                }
+            }
+            *next = acc;
         }
-        *next = acc;
     }
 }
 
@@ -344,7 +354,7 @@ pub(crate) fn estimate_x0(flat: &Flat, seg: &Segment) -> Result<DVector<f64>, Sy
                 cols[n * stride + o] = seg.y(k, o) - y0[o];
             }
         });
-        rows_times_matrix(&h, &flat.a, n, &mut h_next);
+        propagate_regressors(&h, &flat.a, &flat.c, &[], n, &mut h_next);
         std::mem::swap(&mut h, &mut h_next);
         if k % FLUSH_PERIOD == 0 {
             flush_subnormals(&mut h); // C Aᵏ decays (see `flush_subnormals`)
@@ -470,20 +480,36 @@ mod tests {
     use twolink_lti::StateSpaceModel;
 
     #[test]
-    fn rows_times_a_is_each_row_combined_with_a() {
-        // Every order with its own kernel (1..=8) and two beyond (the general loop): the
-        // bits of combine_rows row by row, the textbook sums in the same order.
+    fn regressor_rows_propagate_as_the_textbook_loops() {
+        // Every order with its own kernel (1..=8) and two beyond (the general loop), with
+        // two inputs and with none: the bits of combine_rows block by block, then
+        // + u_j C_o in block 1 + j of output o.
         let mut next = crate::test_rng::uniform(0xD1B5_4A32_D192_ED03u64, -0.5);
         for n in 1..=10 {
-            let a: Vec<f64> = (0..n * n).map(|_| next()).collect();
-            let rows: Vec<f64> = (0..3 * n).map(|_| next()).collect();
-            let mut out = vec![f64::NAN; 3 * n];
-            rows_times_matrix(&rows, &a, n, &mut out);
-            let mut expected = vec![0.0; 3 * n];
-            for (row, e) in rows.chunks_exact(n).zip(expected.chunks_exact_mut(n)) {
-                combine_rows(row, &a, e);
+            for m in [0, 2] {
+                let l = 3;
+                let a: Vec<f64> = (0..n * n).map(|_| next()).collect();
+                let c: Vec<f64> = (0..l * n).map(|_| next()).collect();
+                let u: Vec<f64> = (0..m).map(|_| next()).collect();
+                let g: Vec<f64> = (0..l * n * (1 + m)).map(|_| next()).collect();
+                let mut out = vec![f64::NAN; g.len()];
+                propagate_regressors(&g, &a, &c, &u, n, &mut out);
+                let mut expected = vec![0.0; g.len()];
+                for (i, (block, e)) in g
+                    .chunks_exact(n)
+                    .zip(expected.chunks_exact_mut(n))
+                    .enumerate()
+                {
+                    combine_rows(block, &a, e);
+                    let (o, b) = (i / (1 + m), i % (1 + m));
+                    if b > 0 {
+                        for (v, &cv) in e.iter_mut().zip(&c[o * n..(o + 1) * n]) {
+                            *v += u[b - 1] * cv;
+                        }
+                    }
+                }
+                assert_eq!(out, expected, "n = {n}, m = {m}");
             }
-            assert_eq!(out, expected, "n = {n}");
         }
     }
 
