@@ -323,6 +323,15 @@ pub fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
 #[inline(always)]
 pub fn combine_rows(coef: &[f64], rows: &[f64], out: &mut [f64]) {
     let width = out.len();
+    // A width up to 8 (the simulation's n + l) is one block: one pass over the
+    // coefficients instead of one per block of 4, 2, 1.
+    match width {
+        3 => return combine_block::<3>(coef, rows, width, 0, out),
+        5 => return combine_block::<5>(coef, rows, width, 0, out),
+        6 => return combine_block::<6>(coef, rows, width, 0, out),
+        7 => return combine_block::<7>(coef, rows, width, 0, out),
+        _ => {}
+    }
     let mut c0 = 0;
     // Blocks of 8, then 4, 2, 1: every block is a fixed-size array the compiler keeps in
     // registers (a width of 12, the arm's n(1 + m), is one block of 8 and one of 4).
@@ -672,10 +681,11 @@ mod tests {
 
     #[test]
     fn combine_rows_is_bit_identical_to_repeated_axpy() {
-        // Widths around the 8-wide block, zero coefficients skipped: every entry must have
-        // the same bits as the zero-filled `axpy` loop it replaces.
+        // Every width with a block of its own (3, 5, 6, 7) and those split into blocks,
+        // zero coefficients skipped: every entry must have the same bits as the
+        // zero-filled `axpy` loop it replaces.
         let mut next = crate::test_rng::uniform(0x9E37_79B9_7F4A_7C15u64, -0.5);
-        for width in [1, 7, 8, 9, 12, 16, 30] {
+        for width in 1..=17 {
             let nrows = 5;
             let rows: Vec<f64> = (0..nrows * width).map(|_| next() * 1e3).collect();
             let coef: Vec<f64> = (0..nrows)
