@@ -116,7 +116,10 @@ def glance(mpc, plant, sysid, cli, cli_repeats, quick):
         "which also wrote the MPC, Identification and Plant sections after it. Machine: "
         + bench_md.machine() + " at the end of the run. Targets are issue 11's; the identify",
         "target is the row the issue measured (1.10 s before its work) and is judged on the",
-        "median. Ratios compare rows of this run only.",
+        "median. Ratios compare rows of this run only: this machine is a shared virtual one whose",
+        "speed moves between periods of the same day (two runs of this script on 2026-12-22 gave",
+        "the unchanged Rust Clarabel sample 3.5 and 4.0 ms, the unchanged plant RK4 9.2 and",
+        "11.0 ms), so figures from different runs compare only roughly.",
         "",
         "| benchmark | measured | compared with | target | met? |",
         "| --- | --- | --- | --- | --- |",
