@@ -93,9 +93,7 @@ impl Flat {
             }
         }
     }
-}
 
-impl Flat {
     /// [`Flat::simulate`] on a second thread, `f(k, ŷ[k])` on this one: the simulation
     /// hands its outputs over in chunks of [`PIPELINE_CHUNK`] samples, so it and what `f`
     /// does with them overlap on two cores. Every value is computed exactly as by
