@@ -31,8 +31,10 @@ import time
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.abspath(os.path.join(HERE, "..", ".."))
-REFERENCE = os.path.join(ROOT, "data", "twolink_hanging_id.csv")
+sys.path.insert(0, os.path.dirname(HERE))
+import bench_md  # noqa: E402
+
+REFERENCE = str(bench_md.ROOT / "data" / "twolink_hanging_id.csv")
 ORDER, HORIZON = 4, 20
 
 
@@ -126,9 +128,7 @@ def measure(sizes=(20000, 100000, 1000000), bench=None, timeout=900, nfoursid_ma
             mem_limit_gib=8.0, repeat=3, progress=None):
     """twolink-sysid, SIPPY and nfoursid on the reference file and synthetic data of each
     size: a list of (label, {tool: result}). `progress(rows)` is called after each data set."""
-    bench = bench or os.path.join(
-        os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target")), "release", "examples",
-        "sysid_bench")
+    bench = bench or str(bench_md.TARGET / "release" / "examples" / "sysid_bench")
     if not os.path.exists(bench):
         raise SystemExit("build the driver first: cargo build --release -p twolink-sysid "
                          "--example sysid_bench (looked for %s)" % bench)
