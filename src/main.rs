@@ -10,7 +10,7 @@ use clap::{Parser, Subcommand};
 #[derive(Parser)]
 #[command(
     name = "twolink",
-    version,
+    version = twolink_version::BUILD,
     about = "Two-link arm: FMUs, identification, MPC, co-simulation"
 )]
 struct Cli {
@@ -20,7 +20,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Build the FMU cdylibs in release mode and write target/fmu/*.fmu
+    /// Write the FMUs this tool carries (or an MPC FMU for an identified model)
     Package(cli::package::Args),
     /// Excite any Co-Simulation FMU's inputs and record its outputs (CSV for `identify`)
     Experiment(cli::experiment::Args),

@@ -1,6 +1,6 @@
 //! The paper's pipeline in process (a short run, asserting on the typed results), the
-//! MPC settings as the packaged MPC FMU reads them back, and how the `twolink` binary
-//! finds the FMUs when it is not run from its cargo target directory.
+//! MPC settings as the packaged MPC FMU reads them back, and the `twolink` binary run
+//! outside its cargo target directory.
 //!
 //! Needs the packaged FMUs (`cargo run --release -- package`; `tests/run_all.sh` does it).
 
@@ -206,58 +206,48 @@ fn installed_twolink(dir: &Path) -> PathBuf {
     exe
 }
 
+/// Copied anywhere, the binary runs and packages the FMUs it carries: no source tree,
+/// no target directory.
 #[test]
-fn an_installed_binary_without_fmus_says_what_to_do() {
+fn an_installed_binary_runs_and_packages_the_fmus_it_carries() {
     let dir = tempfile::tempdir().unwrap();
     let exe = installed_twolink(dir.path());
-    let out = output(
-        Command::new(&exe)
-            .current_dir(dir.path())
-            .env_remove("TWOLINK_FMU_DIR")
-            .args(["paper", "--out", "paper", "--samples", "2001"]),
-    );
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("twolink_plant.fmu not found"), "{err}");
-    assert!(err.contains("cargo run --release -- package"), "{err}");
-    assert!(err.contains("TWOLINK_FMU_DIR"), "{err}");
-    assert!(err.contains("--plant"), "{err}");
-    assert!(!dir.path().join("paper").exists(), "nothing written");
-
-    // A TWOLINK_FMU_DIR without the FMUs is named, not skipped.
-    let out = output(
-        Command::new(&exe)
-            .current_dir(dir.path())
-            .env("TWOLINK_FMU_DIR", dir.path())
-            .args(["simulate", "--steps", "5", "-o", "x.csv"]),
-    );
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains(&format!(
-            "TWOLINK_FMU_DIR={} holds no twolink_plant.fmu",
-            dir.path().display()
-        )),
-        "{err}"
-    );
-}
-
-#[test]
-fn an_installed_binary_runs_with_twolink_fmu_dir() {
-    fmu("twolink_plant");
-    let dir = tempfile::tempdir().unwrap();
-    let exe = installed_twolink(dir.path());
-    let out = output(
-        Command::new(&exe)
-            .current_dir(dir.path())
-            .env("TWOLINK_FMU_DIR", fmu_dir())
-            .args(["simulate", "--steps", "5", "-o", "x.csv"]),
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let run = |args: &[&str]| {
+        let out = output(Command::new(&exe).current_dir(dir.path()).args(args));
+        assert!(
+            out.status.success(),
+            "twolink {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    run(&["simulate", "--steps", "5", "-o", "x.csv"]);
     let csv = std::fs::read_to_string(dir.path().join("x.csv")).unwrap();
     assert_eq!(csv.lines().count(), 7, "header and 6 rows");
+    // Outside a cargo target directory, `package` writes into the current directory,
+    // the same archives as the packaged ones of this build.
+    let stdout = run(&["package"]);
+    assert_eq!(
+        stdout,
+        "wrote ./twolink_plant.fmu\nwrote ./twolink_mpc.fmu\n"
+    );
+    for id in ["twolink_plant", "twolink_mpc"] {
+        let written = std::fs::read(dir.path().join(format!("{id}.fmu"))).unwrap();
+        assert!(
+            written == std::fs::read(fmu(id)).unwrap(),
+            "{id}.fmu differs"
+        );
+    }
+    // A given FMU that is not there is named.
+    let out = output(Command::new(&exe).current_dir(dir.path()).args([
+        "paper",
+        "--out",
+        "paper",
+        "--plant",
+        "nowhere.fmu",
+    ]));
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--plant nowhere.fmu: no such file"), "{err}");
+    assert!(!dir.path().join("paper").exists(), "nothing written");
 }

@@ -79,7 +79,7 @@ def random_stable(n, nu, ny, seed):
 
 def package(twolink_bin, model_path, out, *extra):
     return subprocess.run(
-        [twolink_bin, "package", "--no-build", "--mpc-model", str(model_path),
+        [twolink_bin, "package", "--mpc-model", str(model_path),
          "--out-fmu", str(out), *extra],
         capture_output=True, text=True, timeout=120,
     )

@@ -12,6 +12,7 @@ from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
 import reference_arm as ref
+from conftest import TARGET
 from fmi_harness import FMICallException, Slave
 
 STATE = ["q1", "q2", "dq1", "dq2"]
@@ -35,12 +36,15 @@ def test_validate_fmu_reports_no_problems(plant_fmu):
     assert validate_fmu(plant_fmu) == []
 
 
-def test_binaries_are_stored_uncompressed_and_extract_bit_exact(plant_fmu, mpc_fmu, twolink_bin):
+def test_binaries_are_stored_uncompressed_and_extract_bit_exact(plant_fmu, mpc_fmu):
     """`twolink package` stores the shared libraries (zip method Stored: an importer copies
     instead of inflating 1-3 MB at every load) and deflates the rest; both FMUs still pass
     fmpy's validation (the plant's above, the MPC's in test_mpc_fmu.py) and zipfile's CRC
-    check, and the archived library is the built one byte for byte."""
-    release_dir = Path(twolink_bin).parent  # where cargo wrote the FMU cdylibs too
+    check, and the archived library is byte for byte the one the build script of
+    src/bundle built (target/embedded-fmus/<host>/release) and the tool carries."""
+    release_dirs = sorted(TARGET.glob("embedded-fmus/*/release"))
+    assert len(release_dirs) == 1, release_dirs
+    release_dir = release_dirs[0]
     for fmu in (plant_fmu, mpc_fmu):
         with zipfile.ZipFile(fmu) as z:
             assert z.testzip() is None, fmu  # every entry's CRC-32 matches

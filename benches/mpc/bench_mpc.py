@@ -27,7 +27,6 @@ other benchmark and writes them all). Needs `cargo run --release -- package`
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -291,7 +290,10 @@ def python_solvers(qp, traj):
 def closed_loop_seconds(twolink, fmu_dir, steps, extra, repeats=5, mpc=True):
     """Best wall time of `twolink simulate [--mpc]` over `repeats` runs (process included)."""
     best = float("inf")
-    with_mpc = ["--mpc", str(fmu_dir / "twolink_mpc.fmu")] if mpc else []
+    # The packaged plant, named: the carried default would be written out at every run.
+    with_mpc = ["--plant", str(fmu_dir / "twolink_plant.fmu")]
+    if mpc:
+        with_mpc += ["--mpc", str(fmu_dir / "twolink_mpc.fmu")]
     # A real file: `twolink simulate` writes a temporary file and renames it over its
     # output, so it refuses (and must never be given) a device such as /dev/null.
     with tempfile.TemporaryDirectory() as tmp:
@@ -300,7 +302,7 @@ def closed_loop_seconds(twolink, fmu_dir, steps, extra, repeats=5, mpc=True):
             t0 = time.perf_counter()
             subprocess.run([str(twolink), "simulate", *with_mpc,
                             "--steps", str(steps), "-o", out, *extra], check=True,
-                           capture_output=True, env={**os.environ, "TWOLINK_FMU_DIR": str(fmu_dir)})
+                           capture_output=True)
             best = min(best, time.perf_counter() - t0)
     return best
 

@@ -13,9 +13,9 @@ use twolink_pipeline::runs::progress_printer;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The Co-Simulation FMU to excite
+    /// The Co-Simulation FMU to excite [default: the twolink_plant this twolink carries]
     #[arg(long)]
-    pub fmu: PathBuf,
+    pub fmu: Option<PathBuf>,
     /// Real inputs to excite, comma-separated
     #[arg(long, value_delimiter = ',', required = true)]
     pub inputs: Vec<String>,
@@ -102,7 +102,8 @@ fn steps_in(duration: f64, step: f64) -> Result<usize> {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let md = read_model_description(&args.fmu)?;
+    let fmu = twolink_bundle::fmu_file(&twolink_bundle::PLANT, "--fmu", args.fmu.as_deref())?;
+    let md = read_model_description(&fmu)?;
     let nu = args.inputs.len();
     let default = md.default_experiment;
     let start = args.start.or(default.start_time).unwrap_or(0.0);
@@ -177,7 +178,7 @@ pub fn run(args: Args) -> Result<()> {
     };
     eprintln!(
         "experiment on {} ({:?} excitation of {}, seed {}{})",
-        args.fmu.display(),
+        fmu.label(),
         args.shape.excitation,
         args.inputs.join(","),
         args.shape.seed,
@@ -187,7 +188,7 @@ pub fn run(args: Args) -> Result<()> {
             ""
         }
     );
-    let trajectory = design.run(&args.fmu, &experiment, progress_printer("experiment"))?;
+    let trajectory = design.run(&fmu, &experiment, progress_printer("experiment"))?;
     write_csv(&args.out, &trajectory)?;
     eprintln!("wrote {} ({} rows)", args.out.display(), trajectory.len());
     Ok(())

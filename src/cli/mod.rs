@@ -13,13 +13,7 @@ pub mod reference;
 pub mod simulate;
 pub mod ssp;
 
-/// `--help` text of the subcommands that read the FMUs (the rule of
-/// `twolink_pipeline::fmus`).
+/// `--help` text of the subcommands that run the FMUs.
 pub const FMU_LOOKUP_HELP: &str = "\
-Where the FMUs come from (nothing is built at run time):
-  1. --plant / --mpc, if given;
-  2. else $TWOLINK_FMU_DIR/twolink_plant.fmu and twolink_mpc.fmu, if TWOLINK_FMU_DIR is set;
-  3. else <target>/fmu when this binary is <target>/release/twolink (`cargo run`,
-     ./target/release/twolink), where `twolink package` writes them.
-An installed twolink (`cargo install --path .`): run `cargo run --release -- package`
-once in the source tree and set TWOLINK_FMU_DIR to that tree's target/fmu.";
+Where the FMUs come from: --plant / --mpc if given, else the twolink_plant and
+twolink_mpc FMUs this twolink carries (the ones `twolink package` writes).";

@@ -1,46 +1,33 @@
-//! `twolink package`: build the FMU cdylibs in release mode and write `target/fmu/*.fmu`.
+//! `twolink package`: write the FMUs this tool carries, or an MPC FMU for any identified
+//! model.
 //!
-//! The `modelDescription.xml` inside each archive is taken from the very binary it ships
-//! (each FMU exports `twolink_model_description_xml()`), so the XML and the binary can
-//! never disagree. The committed copy under `modelDescription/` is compared with it: a
-//! stale copy is reported (and rewritten with `--update-model-description`); the FMU
-//! crates' tests fail on a stale copy too.
+//! Nothing is built here: the FMU binaries and their `modelDescription.xml` are part of
+//! the `twolink` executable (`twolink-bundle`), so an installed tool packages with no
+//! source tree and no Rust toolchain.
 //!
-//! `--mpc-model MODEL.json --out-fmu C.fmu` writes one MPC FMU for any identified model
-//! instead (issue 14): the MPC binary under a new model identifier, the model and its
-//! signal table as `resources/model.json` and `resources/interface.json`, and the
+//! `--mpc-model MODEL.json --out-fmu C.fmu` writes one MPC FMU for any identified model:
+//! the carried MPC binary under a new model identifier, the model and its signal table
+//! as `resources/model.json` and `resources/interface.json`, and the
 //! `modelDescription.xml` generated from [`twolink_mpc_interface::table`] — the function
 //! the binary calls on those resources at `fmi2Instantiate`, so the GUID ties them.
 
-use anyhow::{bail, Context, Result};
-use std::ffi::{c_char, CStr};
+use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
-use twolink_fmi_schema::{escape_xml as html, PLATFORM};
+use twolink_bundle::archive::write_fmu;
+use twolink_bundle::{CarriedFmu, MPC};
 use twolink_mpc_interface::{
     sanitise_identifier, InterfaceFile, INTERFACE_RESOURCE, MODEL_RESOURCE,
 };
-use twolink_pipeline::fmus::write_zip;
-
-/// The FMUs this project builds: (model identifier, cargo package).
-pub const FMUS: &[(&str, &str)] = &[
-    ("twolink_plant", "twolink-plant-fmu"),
-    ("twolink_mpc", "twolink-mpc-fmu"),
-];
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Which FMUs to package (model identifiers or short names: plant, mpc)
+    /// Which FMUs to write (model identifiers or short names: plant, mpc)
     #[arg(long, value_delimiter = ',', default_value = "plant,mpc")]
     pub fmu: Vec<String>,
-    /// Output directory for the .fmu archives [default: <target>/fmu]
+    /// Output directory for the .fmu archives [default: <target>/fmu when this twolink
+    /// is <target>/release/twolink (a cargo build), else the current directory]
     #[arg(long)]
     pub out_dir: Option<PathBuf>,
-    /// Skip `cargo build --release` (use the cdylibs already built)
-    #[arg(long)]
-    pub no_build: bool,
-    /// Rewrite modelDescription/<id>.xml from the built binary when it differs
-    #[arg(long)]
-    pub update_model_description: bool,
     /// Write an MPC FMU for this model file (written by `twolink identify`) instead of
     /// the project's FMUs; its variables follow the model's signal names
     #[arg(long, requires = "out_fmu")]
@@ -58,18 +45,6 @@ pub struct Args {
     pub signals: Option<PathBuf>,
 }
 
-/// The repository root (where this tool was built from).
-pub fn repo_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// Cargo's target directory, honouring `CARGO_TARGET_DIR`.
-pub fn target_dir() -> PathBuf {
-    std::env::var_os("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo_root().join("target"))
-}
-
 pub fn run(args: Args) -> Result<()> {
     if let (Some(model), Some(out)) = (&args.mpc_model, &args.out_fmu) {
         return package_mpc_for_model(
@@ -77,120 +52,40 @@ pub fn run(args: Args) -> Result<()> {
             out,
             args.model_identifier.as_deref(),
             args.signals.as_deref(),
-            args.no_build,
         );
     }
-    let selected: Vec<(&str, &str)> = args
+    let selected: Vec<&CarriedFmu> = args
         .fmu
         .iter()
-        .map(|name| {
-            FMUS.iter()
-                .copied()
-                .find(|(id, _)| *id == name || id.strip_prefix("twolink_") == Some(name))
-                .with_context(|| format!("unknown FMU `{name}` (known: plant, mpc)"))
-        })
+        .map(|name| CarriedFmu::named(name))
         .collect::<Result<_>>()?;
-    if !args.no_build {
-        build_release(selected.iter().map(|(_, package)| *package))?;
-    }
-    let out_dir = args.out_dir.unwrap_or_else(|| target_dir().join("fmu"));
+    let out_dir = match args.out_dir {
+        Some(dir) => dir,
+        None => default_out_dir()?,
+    };
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
-    for (id, _) in selected {
-        let binary = release_binary(id);
-        let xml = model_description_from_binary(&binary)?;
-        check_committed_model_description(id, &xml, args.update_model_description)?;
-        let resources = default_resources(id)?;
-        let out = out_dir.join(format!("{id}.fmu"));
-        write_fmu(&out, id, &xml, &binary, &resources)?;
+    for fmu in selected {
+        let out = out_dir.join(fmu.file_name());
+        fmu.write(&out)?;
         println!("wrote {}", out.display());
     }
     Ok(())
 }
 
-fn build_release<'a>(packages: impl Iterator<Item = &'a str>) -> Result<()> {
-    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-    let mut command = std::process::Command::new(cargo);
-    command
-        .current_dir(repo_root())
-        .args(["build", "--release", "--quiet"]);
-    for p in packages {
-        command.args(["-p", p]);
+/// `<target>/fmu` for a `twolink` at `<target>/release/twolink` or `<target>/debug/
+/// twolink` (a cargo build in a source tree: where the tests look), else the current
+/// directory.
+fn default_out_dir() -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("cannot tell where this twolink is")?;
+    let profile_dir = exe.parent();
+    let in_cargo_target = profile_dir
+        .and_then(|d| d.file_name())
+        .is_some_and(|name| name == "release" || name == "debug");
+    match profile_dir.and_then(Path::parent) {
+        Some(target) if in_cargo_target => Ok(target.join("fmu")),
+        _ => Ok(PathBuf::from(".")),
     }
-    let status = command.status().context("cannot run cargo")?;
-    if !status.success() {
-        bail!("cargo build --release of the FMU crates failed ({status})");
-    }
-    Ok(())
-}
-
-/// Ask a built FMU binary for the `modelDescription.xml` it was built with.
-pub fn model_description_from_binary(binary: &Path) -> Result<String> {
-    // SAFETY: loading our own cdylib runs no code but Rust's static initialisers.
-    let library = unsafe { libloading::Library::new(binary) }
-        .with_context(|| format!("cannot load {}", binary.display()))?;
-    // SAFETY: the symbol has the signature `extern "C" fn() -> *const c_char` (see
-    // export_fmi2!).
-    let describe: libloading::Symbol<unsafe extern "C" fn() -> *const c_char> =
-        unsafe { library.get(b"twolink_model_description_xml\0") }
-            .with_context(|| format!("{} is not a twolink FMU binary", binary.display()))?;
-    // SAFETY: the function takes no arguments and returns a static string (or NULL).
-    let ptr = unsafe { describe() };
-    if ptr.is_null() {
-        bail!("{} returned no model description", binary.display());
-    }
-    // SAFETY: non-NULL, NUL-terminated and static in the still-loaded library.
-    let xml = unsafe { CStr::from_ptr(ptr) };
-    Ok(xml.to_string_lossy().into_owned())
-}
-
-fn check_committed_model_description(id: &str, xml: &str, update: bool) -> Result<()> {
-    let committed = repo_root()
-        .join("modelDescription")
-        .join(format!("{id}.xml"));
-    let current = std::fs::read_to_string(&committed).unwrap_or_default();
-    if current == xml {
-        return Ok(());
-    }
-    if update {
-        std::fs::write(&committed, xml)
-            .with_context(|| format!("cannot write {}", committed.display()))?;
-        println!("updated {}", committed.display());
-    } else {
-        eprintln!(
-            "warning: {} differs from the built binary's model description; \
-             rerun with --update-model-description and commit it",
-            committed.display()
-        );
-    }
-    Ok(())
-}
-
-/// Files shipped in `resources/` by default: the MPC gets the arm's model and signal
-/// table (what its variable table is built from).
-fn default_resources(id: &str) -> Result<Vec<(String, Vec<u8>)>> {
-    if id != "twolink_mpc" {
-        return Ok(Vec::new());
-    }
-    [MODEL_RESOURCE, INTERFACE_RESOURCE]
-        .iter()
-        .map(|name| {
-            let path = repo_root().join("fmu/mpc/resources").join(name);
-            let bytes =
-                std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
-            Ok((name.to_string(), bytes))
-        })
-        .collect()
-}
-
-/// The cdylib of an FMU crate in the release directory (`lib<id>.so` on Linux).
-fn release_binary(id: &str) -> PathBuf {
-    // Cargo names a cdylib with the platform's prefix (`lib` but on Windows).
-    target_dir().join("release").join(format!(
-        "{}{id}.{}",
-        std::env::consts::DLL_PREFIX,
-        PLATFORM.library_extension
-    ))
 }
 
 /// `twolink package --mpc-model MODEL --out-fmu OUT`: the MPC FMU for any identified
@@ -201,7 +96,6 @@ fn package_mpc_for_model(
     out: &Path,
     identifier: Option<&str>,
     signals: Option<&Path>,
-    no_build: bool,
 ) -> Result<()> {
     let model_text = twolink_lti::read_model_text(model_path)
         .with_context(|| format!("--mpc-model {}", model_path.display()))?;
@@ -228,9 +122,6 @@ fn package_mpc_for_model(
         .map_err(|e| anyhow::anyhow!("--mpc-model {}: {e}", model_path.display()))?;
     info.check()
         .map_err(|e| anyhow::anyhow!("--mpc-model {}: {e}", model_path.display()))?;
-    if !no_build {
-        build_release(std::iter::once("twolink-mpc-fmu"))?;
-    }
     let xml = twolink_fmi2::model_description_xml(info);
     let resources = vec![
         (MODEL_RESOURCE.to_string(), model_text.into_bytes()),
@@ -239,13 +130,7 @@ fn package_mpc_for_model(
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
-    write_fmu(
-        out,
-        info.model_identifier,
-        &xml,
-        &release_binary("twolink_mpc"),
-        &resources,
-    )?;
+    write_fmu(out, info.model_identifier, &xml, MPC.binaries, &resources)?;
     println!(
         "wrote {} (model identifier {}, {} variables, GUID {})",
         out.display(),
@@ -254,60 +139,4 @@ fn package_mpc_for_model(
         info.guid()
     );
     Ok(())
-}
-
-/// Write an FMI 2.0 archive: `modelDescription.xml`, `binaries/<platform>/<id>.<ext>`,
-/// `documentation/index.html` (the variable table) and `resources/*`. Written to a
-/// temporary file first, so a failure never leaves a partial `.fmu`.
-pub fn write_fmu(
-    out: &Path,
-    model_identifier: &str,
-    model_description: &str,
-    binary: &Path,
-    resources: &[(String, Vec<u8>)],
-) -> Result<()> {
-    let so = std::fs::read(binary).with_context(|| format!("cannot read {}", binary.display()))?;
-    let mut entries: Vec<(String, Vec<u8>)> = vec![
-        (
-            "modelDescription.xml".into(),
-            model_description.as_bytes().to_vec(),
-        ),
-        (PLATFORM.binary_path(model_identifier), so),
-        (
-            "documentation/index.html".into(),
-            documentation_html(model_description)?.into_bytes(),
-        ),
-    ];
-    for (name, bytes) in resources {
-        entries.push((format!("resources/{name}"), bytes.clone()));
-    }
-    write_zip(out, &entries)
-}
-
-/// The variable table as a small HTML page (FMI 2.0 `documentation/index.html`), read
-/// back with the master's model-description reader.
-fn documentation_html(model_description: &str) -> Result<String> {
-    let md = twolink_cosim::ModelDescription::parse(model_description, "model description")?;
-    let mut rows = String::new();
-    for v in &md.variables {
-        rows.push_str(&format!(
-            "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
-            html(&v.name),
-            v.value_reference,
-            v.causality.as_str(),
-            v.variability.as_str(),
-            html(v.start.as_deref().unwrap_or("")),
-            html(v.unit.as_deref().unwrap_or("")),
-            html(v.description.as_deref().unwrap_or("")),
-        ));
-    }
-    Ok(format!(
-        "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{n}</title></head><body>\n\
-         <h1>{n}</h1>\n<p>{d}</p>\n<p>FMI 2.0 Co-Simulation, GUID <code>{g}</code>.</p>\n\
-         <table border=\"1\" cellpadding=\"4\">\n<tr><th>name</th><th>vr</th><th>causality</th>\
-         <th>variability</th><th>start</th><th>unit</th><th>description</th></tr>\n{rows}</table>\n</body></html>\n",
-        n = html(&md.model_name),
-        d = html(&md.description),
-        g = html(&md.guid),
-    ))
 }

@@ -4,7 +4,7 @@ use crate::cli::FMU_LOOKUP_HELP;
 use anyhow::Result;
 use std::path::PathBuf;
 use std::time::Instant;
-use twolink_pipeline::fmus::{self, MPC, PLANT};
+use twolink_bundle::{fmu_file, MPC, PLANT};
 
 #[derive(clap::Args)]
 #[command(after_help = FMU_LOOKUP_HELP)]
@@ -31,9 +31,12 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let started = Instant::now();
+    // Held for the run: a carried FMU's temporary file lives as long as these.
+    let plant = fmu_file(&PLANT, "--plant", args.plant.as_deref())?;
+    let mpc = fmu_file(&MPC, "--mpc", args.mpc.as_deref())?;
     let config = twolink_pipeline::Config {
-        plant_fmu: fmus::locate(PLANT, "--plant", args.plant.as_deref())?,
-        mpc_fmu: fmus::locate(MPC, "--mpc", args.mpc.as_deref())?,
+        plant_fmu: plant.to_path_buf(),
+        mpc_fmu: mpc.to_path_buf(),
         out: args.out,
         samples: args.samples,
         seed: args.seed,

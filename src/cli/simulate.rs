@@ -26,8 +26,8 @@ use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::ArmParams;
+use twolink_bundle::{fmu_file, PLANT};
 use twolink_cosim::{excitation, Channel, CsvFileSink, Experiment, RowSink, Source};
-use twolink_pipeline::fmus::{self, PLANT};
 use twolink_pipeline::references::reference_from_csv;
 use twolink_pipeline::runs::{closed_loop_into, plant_experiment_into, progress_printer};
 use twolink_pipeline::{Setting, Stabilizer};
@@ -152,7 +152,7 @@ pub fn run(args: Args) -> Result<()> {
             args.steps
         );
     }
-    let plant_fmu = fmus::locate(PLANT, "--plant", args.plant.as_deref())?;
+    let plant_fmu = fmu_file(&PLANT, "--plant", args.plant.as_deref())?;
     let experiment = Experiment {
         start_time: args.start,
         step_size: args.step,
@@ -203,7 +203,7 @@ pub fn run(args: Args) -> Result<()> {
                  set a controller's references with --set mpc.NAME=VALUE"
             );
         }
-        eprintln!("closed loop {} + {}", plant_fmu.display(), mpc.display());
+        eprintln!("closed loop {} + {}", plant_fmu.label(), mpc.display());
         let closed_loop = twolink_cosim::closed_loop::ClosedLoop {
             plant: &plant_fmu,
             controller: mpc,
@@ -241,7 +241,7 @@ pub fn run(args: Args) -> Result<()> {
                 None => [None, None], // the MPC's default references
             },
         };
-        eprintln!("closed loop {} + {}", plant_fmu.display(), mpc.display());
+        eprintln!("closed loop {} + {}", plant_fmu.label(), mpc.display());
         closed_loop_into(
             &plant_fmu,
             mpc,
@@ -293,7 +293,7 @@ pub fn run(args: Args) -> Result<()> {
         };
         eprintln!(
             "plant {} under {:?} excitation (seed {})",
-            plant_fmu.display(),
+            plant_fmu.label(),
             args.shape.excitation,
             args.shape.seed
         );

@@ -5,18 +5,19 @@
 use crate::cli::pair;
 use crate::cli::simulate::parse_settings;
 use anyhow::Result;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use twolink_bundle::fmu_file;
 use twolink_cosim::closed_loop::{CONTROLLER, PLANT};
 use twolink_cosim::ssp::{write_ssp, Component};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Plant FMU
+    /// Plant FMU [default: the twolink_plant this twolink carries]
     #[arg(long)]
-    pub plant: PathBuf,
-    /// Controller FMU
+    pub plant: Option<PathBuf>,
+    /// Controller FMU [default: the twolink_mpc this twolink carries]
     #[arg(long)]
-    pub mpc: PathBuf,
+    pub mpc: Option<PathBuf>,
     /// Output archive (.ssp)
     #[arg(long, short)]
     pub out: PathBuf,
@@ -33,22 +34,21 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    let plant = fmu_file(&twolink_bundle::PLANT, "--plant", args.plant.as_deref())?;
+    let mpc = fmu_file(&twolink_bundle::MPC, "--mpc", args.mpc.as_deref())?;
     let explicit = pair::connections(&args.connect)?;
-    let connections = pair::wiring(&args.plant, &args.mpc, &explicit)?;
+    let connections = pair::wiring(&plant, &mpc, &explicit)?;
     let settings = parse_settings(&args.set)?;
-    let component = |name: &str, fmu: &PathBuf| Component {
+    let component = |name: &str, fmu: &Path| Component {
         name: name.to_string(),
-        fmu: fmu.clone(),
+        fmu: fmu.to_path_buf(),
         parameters: settings
             .iter()
             .filter(|(instance, _, _)| instance == name)
             .map(|(_, n, v)| (n.clone(), v.clone()))
             .collect(),
     };
-    let components = [
-        component(PLANT, &args.plant),
-        component(CONTROLLER, &args.mpc),
-    ];
+    let components = [component(PLANT, &plant), component(CONTROLLER, &mpc)];
     write_ssp(
         &args.out,
         "closed_loop",

@@ -229,7 +229,8 @@ pub static INFO: ModelInfo = ModelInfo {
     model_name: "twolink_plant",
     description: "Nonlinear planar two-link robot arm (Euler-Lagrange, Table 1 of the paper), \
                   fixed-step DOP853 (or RK4) under zero-order-hold joint torques",
-    version: env!("CARGO_PKG_VERSION"),
+    version: twolink_version::VERSION,
+    generation_tool: twolink_version::GENERATION_TOOL,
     variables: VARIABLES,
     default_experiment: DefaultExperiment {
         start_time: 0.0,

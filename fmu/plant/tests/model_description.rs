@@ -1,23 +1,32 @@
 //! The committed `modelDescription/twolink_plant.xml` is the one the code generates.
 
-use twolink_fmi2::model_description_xml;
+use twolink_fmi2::{model_description_xml, ModelInfo};
 
 #[test]
 fn the_variable_table_follows_the_fmi_rules() {
     twolink_plant::INFO.check().unwrap();
 }
 
+/// The committed copy records the release (`twolink 0.1.0`), not the commit it was
+/// written from; `TWOLINK_UPDATE_MODEL_DESCRIPTION=1` rewrites it.
 #[test]
 fn committed_model_description_is_current() {
-    let generated = model_description_xml(&twolink_plant::INFO);
+    let info = ModelInfo {
+        generation_tool: twolink_version::GENERATION_TOOL_RELEASE,
+        ..twolink_plant::INFO
+    };
+    let generated = model_description_xml(&info);
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../modelDescription/twolink_plant.xml"
     );
+    if std::env::var_os("TWOLINK_UPDATE_MODEL_DESCRIPTION").is_some_and(|v| v == "1") {
+        std::fs::write(path, &generated).unwrap();
+    }
     let committed = std::fs::read_to_string(path).unwrap_or_default();
     assert!(
         committed == generated,
-        "{path} is stale: run `cargo run --release -- package --update-model-description` \
-         and commit the result"
+        "{path} is stale: run `TWOLINK_UPDATE_MODEL_DESCRIPTION=1 cargo test --release -p \
+         twolink-plant-fmu --test model_description` and commit the result"
     );
 }

@@ -62,12 +62,12 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
     let _ = writeln!(w, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
     let _ = writeln!(
         w,
-        r#"<fmiModelDescription fmiVersion="2.0" modelName="{}" guid="{}" description="{}" version="{}" generationTool="twolink {}" variableNamingConvention="flat" numberOfEventIndicators="0">"#,
+        r#"<fmiModelDescription fmiVersion="2.0" modelName="{}" guid="{}" description="{}" version="{}" generationTool="{}" variableNamingConvention="flat" numberOfEventIndicators="0">"#,
         escape(info.model_name),
         info.guid(),
         escape(info.description),
         escape(info.version),
-        env!("CARGO_PKG_VERSION"),
+        escape(info.generation_tool),
     );
     if info.declares_derivatives() {
         // No events: the integrator may skip fmi2CompletedIntegratorStep.

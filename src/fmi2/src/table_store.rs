@@ -91,6 +91,7 @@ pub struct BuiltTable {
     pub model_name: &'static str,
     pub description: &'static str,
     pub version: &'static str,
+    pub generation_tool: &'static str,
     pub default_experiment: crate::DefaultExperiment,
     pub variables: Vec<Variable>,
 }
@@ -126,6 +127,7 @@ pub fn cached(key: [u8; 32], build: impl FnOnce(&mut Arena) -> BuiltTable) -> &'
         model_name: built.model_name,
         description: built.description,
         version: built.version,
+        generation_tool: built.generation_tool,
         variables,
         default_experiment: built.default_experiment,
     });

@@ -246,6 +246,8 @@ pub struct ModelInfo {
     pub model_name: &'static str,
     pub description: &'static str,
     pub version: &'static str,
+    /// The `generationTool` attribute: the tool and build that wrote the description.
+    pub generation_tool: &'static str,
     pub variables: &'static [Variable],
     pub default_experiment: DefaultExperiment,
 }
@@ -523,6 +525,7 @@ mod tests {
             model_name: "m",
             description: "",
             version: "1",
+            generation_tool: "test",
             variables,
             default_experiment: DefaultExperiment {
                 start_time: 0.0,

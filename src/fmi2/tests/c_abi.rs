@@ -45,6 +45,7 @@ static INFO: ModelInfo = ModelInfo {
     model_name: "lag",
     description: "test model",
     version: "1",
+    generation_tool: "test",
     variables: VARIABLES,
     default_experiment: DefaultExperiment {
         start_time: 0.0,

@@ -830,7 +830,8 @@ impl CheckedInterface {
                     .unwrap_or_else(|| self.file.model_identifier.clone()),
             ),
             description: arena.str(description),
-            version: env!("CARGO_PKG_VERSION"),
+            version: twolink_version::VERSION,
+            generation_tool: twolink_version::GENERATION_TOOL,
             default_experiment: DefaultExperiment {
                 start_time: 0.0,
                 stop_time: 100.0 * m.ts,

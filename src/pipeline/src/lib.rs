@@ -30,7 +30,7 @@
 //!      simulation fit is low even for a model that controls well — reported as is.
 //! 2. **Identification** (in process, `twolink-sysid`, MOESP, means removed) at orders
 //!    1, 2 and the automatically chosen one; both the paper's split and a disjoint one.
-//! 3. **One MPC FMU per model**: a copy of the MPC FMU ([`fmus`]) with the model in
+//! 3. **One MPC FMU per model**: a copy of the MPC FMU (`twolink_bundle::archive`) with the model in
 //!    `resources/model.json`; Np = 100, Nu = 5, Ts = 0.05 s, output weights (1, 1),
 //!    input weights (0, 0), input-rate weights 0.1 — MATLAB's defaults, acting as in
 //!    MATLAB on variables scaled by the spans of the identification data (each model
@@ -74,11 +74,9 @@
 //!   line) and the reference tables the MPC FMU previews.
 //! * [`tracking`], [`tracking_report`] — stage 5 and its report section.
 //! * [`report`] — `report.md` and its figures.
-//! * [`fmus`] — where the FMUs are found, and the per-model copies of the MPC FMU.
 
 pub mod campaign;
 pub mod design;
-pub mod fmus;
 pub mod metrics;
 pub mod physics;
 pub mod references;

@@ -7,7 +7,6 @@ use crate::design::{
     MpcSettings, PlantSettings, Stabilizer, MIN_SAMPLES, PRBS_AMPLITUDE, PRBS_CLOCK, Q_SET,
     Q_START, SETPOINT_SECONDS, TRAJECTORY_SECONDS, TS,
 };
-use crate::fmus::with_resource;
 use crate::metrics::{joint_metrics, JointMetrics};
 use crate::physics::physics_model;
 use crate::runs::{closed_loop, plant_experiment, progress_printer};
@@ -17,6 +16,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::ArmParams;
+use twolink_bundle::archive::with_resource;
 use twolink_cosim::{excitation, write_csv, Channel, Experiment, Signal, Source, Trajectory};
 use twolink_sysid::{identify, Dataset, Identified, Options, OrderSelection};
 

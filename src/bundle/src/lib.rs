@@ -1,0 +1,208 @@
+//! The FMUs the `twolink` tool carries, and the writing of FMU archives.
+//!
+//! The build script compiles both FMU crates for this program's own platform and this
+//! crate embeds the binaries, with the `modelDescription.xml` each binary returns and the
+//! arm MPC's default resources. So an installed `twolink` needs no source tree and no
+//! Rust toolchain: `twolink package` writes the two archives from these bytes, `package
+//! --mpc-model` puts the carried MPC binary under a new model identifier, and the
+//! commands that run the default FMUs write them to a temporary directory for the run.
+
+pub mod archive;
+
+use anyhow::{bail, Result};
+use std::path::{Path, PathBuf};
+use twolink_fmi_schema::{Platform, PLATFORM};
+
+/// An FMU binary for one platform.
+#[derive(Debug, Clone, Copy)]
+pub struct Binary {
+    pub platform: Platform,
+    pub bytes: &'static [u8],
+}
+
+/// An FMU this program carries: all its archive holds but the generated documentation.
+#[derive(Debug)]
+pub struct CarriedFmu {
+    pub model_identifier: &'static str,
+    pub binaries: &'static [Binary],
+    pub model_description: &'static str,
+    /// Files of `resources/` (name, bytes).
+    pub resources: &'static [(&'static str, &'static [u8])],
+}
+
+/// The nonlinear two-link arm.
+pub static PLANT: CarriedFmu = CarriedFmu {
+    model_identifier: "twolink_plant",
+    binaries: &[Binary {
+        platform: PLATFORM,
+        bytes: include_bytes!(concat!(env!("OUT_DIR"), "/twolink_plant.bin")),
+    }],
+    model_description: include_str!(concat!(env!("OUT_DIR"), "/twolink_plant.xml")),
+    resources: &[],
+};
+
+/// The MPC with the arm's identified model and signal table.
+pub static MPC: CarriedFmu = CarriedFmu {
+    model_identifier: "twolink_mpc",
+    binaries: &[Binary {
+        platform: PLATFORM,
+        bytes: include_bytes!(concat!(env!("OUT_DIR"), "/twolink_mpc.bin")),
+    }],
+    model_description: include_str!(concat!(env!("OUT_DIR"), "/twolink_mpc.xml")),
+    resources: &[
+        (
+            "model.json",
+            include_bytes!(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../fmu/mpc/resources/model.json"
+            )),
+        ),
+        (
+            "interface.json",
+            include_bytes!(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../fmu/mpc/resources/interface.json"
+            )),
+        ),
+    ],
+};
+
+/// Every carried FMU, in the order `twolink package` writes them.
+pub const CARRIED: [&CarriedFmu; 2] = [&PLANT, &MPC];
+
+impl CarriedFmu {
+    /// The carried FMU named by its model identifier or its short name (`plant`, `mpc`).
+    pub fn named(name: &str) -> Result<&'static CarriedFmu> {
+        CARRIED
+            .into_iter()
+            .find(|fmu| {
+                fmu.model_identifier == name
+                    || fmu.model_identifier.strip_prefix("twolink_") == Some(name)
+            })
+            .ok_or_else(|| anyhow::anyhow!("unknown FMU `{name}` (known: plant, mpc)"))
+    }
+
+    /// The archive file name, `<model identifier>.fmu`.
+    pub fn file_name(&self) -> String {
+        format!("{}.fmu", self.model_identifier)
+    }
+
+    /// Write this FMU's archive to `out`.
+    pub fn write(&self, out: &Path) -> Result<()> {
+        let resources: Vec<(String, Vec<u8>)> = self
+            .resources
+            .iter()
+            .map(|(name, bytes)| (name.to_string(), bytes.to_vec()))
+            .collect();
+        archive::write_fmu(
+            out,
+            self.model_identifier,
+            self.model_description,
+            self.binaries,
+            &resources,
+        )
+    }
+}
+
+/// An FMU file for a run: one the user named, or a carried FMU written to a temporary
+/// directory that is removed when this value is dropped.
+#[derive(Debug)]
+pub struct FmuFile {
+    path: PathBuf,
+    _temporary: Option<tempfile::TempDir>,
+}
+
+impl FmuFile {
+    /// The archive's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// How messages name it: the path given, or the carried FMU's identifier.
+    pub fn label(&self) -> String {
+        match &self._temporary {
+            None => self.path.display().to_string(),
+            Some(_) => format!(
+                "{} (built in)",
+                self.path.file_stem().unwrap_or_default().to_string_lossy()
+            ),
+        }
+    }
+}
+
+impl std::ops::Deref for FmuFile {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.path
+    }
+}
+
+/// The FMU for a run: `given` (from the option `flag`) if there is one, else the
+/// carried `default`.
+pub fn fmu_file(default: &CarriedFmu, flag: &str, given: Option<&Path>) -> Result<FmuFile> {
+    if let Some(path) = given {
+        if !path.is_file() {
+            bail!("{flag} {}: no such file", path.display());
+        }
+        return Ok(FmuFile {
+            path: path.to_path_buf(),
+            _temporary: None,
+        });
+    }
+    let dir = tempfile::Builder::new()
+        .prefix("twolink-default-")
+        .tempdir()?;
+    let path = dir.path().join(default.file_name());
+    default.write(&path)?;
+    Ok(FmuFile {
+        path,
+        _temporary: Some(dir),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn carries_both_fmus_with_their_own_descriptions() {
+        for fmu in CARRIED {
+            let md =
+                twolink_cosim::ModelDescription::parse(fmu.model_description, "carried").unwrap();
+            assert_eq!(md.model_name, fmu.model_identifier);
+            assert_eq!(fmu.binaries.len(), 1);
+            assert_eq!(fmu.binaries[0].platform.folder, PLATFORM.folder);
+            // An ELF/PE/Mach-O shared library, not an empty placeholder.
+            assert!(
+                fmu.binaries[0].bytes.len() > 100_000,
+                "{}",
+                fmu.model_identifier
+            );
+        }
+        assert_eq!(
+            CarriedFmu::named("plant").unwrap().model_identifier,
+            "twolink_plant"
+        );
+        assert_eq!(
+            CarriedFmu::named("twolink_mpc").unwrap().model_identifier,
+            "twolink_mpc"
+        );
+        let e = CarriedFmu::named("valve").unwrap_err().to_string();
+        assert_eq!(e, "unknown FMU `valve` (known: plant, mpc)");
+    }
+
+    #[test]
+    fn a_default_fmu_file_lives_as_long_as_its_value() {
+        let file = fmu_file(&PLANT, "--plant", None).unwrap();
+        let path = file.path().to_path_buf();
+        assert!(path.is_file());
+        let archive = zip::ZipArchive::new(std::fs::File::open(&path).unwrap()).unwrap();
+        assert!(archive.index_for_name("modelDescription.xml").is_some());
+        drop(file);
+        assert!(!path.exists());
+        let e = fmu_file(&PLANT, "--plant", Some(Path::new("/nowhere.fmu")))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "--plant /nowhere.fmu: no such file");
+    }
+}
