@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Runs every test of the project: Rust unit/integration tests of all crates and the
-# pytest + fmpy co-simulation suite. Fails if pytest collects no test.
+# Runs every test of the project: Rust unit/integration tests of all crates, the wheel,
+# and the pytest + fmpy co-simulation suite. Fails if pytest collects no test.
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
@@ -11,6 +11,13 @@ cargo run --release --quiet -- package
 
 echo "== cargo test (release)"
 cargo test --release --workspace --quiet
+
+# The wheel a user installs (README "Install"), for tests/test_install.py.
+echo "== wheel (maturin, manylinux2014)"
+rm -f target/wheels/twolink-*.whl
+.venv/bin/maturin build --release --quiet --zig --compatibility manylinux2014 --out target/wheels
+export TWOLINK_WHEEL
+TWOLINK_WHEEL="$(ls target/wheels/twolink-*.whl)"
 
 echo "== pytest"
 export TWOLINK_SKIP_PACKAGE=1
