@@ -15,7 +15,10 @@ cargo test --release --workspace --quiet
 # The wheel a user installs (README "Install"), for tests/test_install.py.
 echo "== wheel (maturin, manylinux2014)"
 rm -f target/wheels/twolink-*.whl
-.venv/bin/maturin build --release --quiet --zig --compatibility manylinux2014 --out target/wheels
+# shellcheck source=tests/setup.sh
+source "$repo/tests/setup.sh"
+PATH="$(wheel_venv_dir "$repo")/bin:$PATH" maturin build --release --quiet --zig \
+  --compatibility manylinux2014 --out target/wheels
 export TWOLINK_WHEEL
 TWOLINK_WHEEL="$(ls target/wheels/twolink-*.whl)"
 

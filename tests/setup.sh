@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Installs what a fresh machine lacks (idempotent): libclang for fmi-sys's bindgen, the
 # DejaVu font for the plots, libtbb12 for the Ecos co-simulation master used by the
-# tests and valgrind for the FMUs' memory check (Debian packages), and a Python venv
-# with the pinned test harness in .venv/. Run from anywhere; needs root (or sudo) only
+# tests and valgrind for the FMUs' memory check (Debian packages), a Python venv
+# with the pinned test harness in .venv/, and one with the wheel's build tools under the
+# temporary directory (wheel_venv_dir). Run from anywhere; needs root (or sudo) only
 # if packages are missing.
 # Sourcing the file defines the probe functions without running anything (tests do).
 set -euo pipefail
@@ -40,6 +41,14 @@ libclang_found() {
   has_loadable_libclang "${dirs[@]}"
 }
 
+# The venv with the wheel's build tools for the checkout at $1: under the temporary
+# directory, named after the checkout's path.
+wheel_venv_dir() {
+  local key
+  key="$(printf '%s' "$1" | sha256sum | cut -c1-12)"
+  echo "${TMPDIR:-/tmp}/twolink-wheel-venv-$key"
+}
+
 setup_main() {
   local repo
   repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -74,6 +83,20 @@ setup_main() {
     "$venv/bin/pip" install -q --upgrade pip
     "$venv/bin/pip" install -q -r "$repo/tests/requirements.txt"
     cp "$repo/tests/requirements.txt" "$stamp"
+  fi
+
+  # The wheel's build tools in a venv of their own, as a user building the wheel would
+  # have them (maturin runs zig as `python3 -m ziglang` from PATH). Outside the source
+  # tree: with maturin and ziglang in a venv inside it, the zig build of fmi-sys fails
+  # in bindgen ("'stddef.h' file not found"; seen with .venv/ and target/wheel-venv/).
+  local wheel_venv
+  wheel_venv="$(wheel_venv_dir "$repo")"
+  local wheel_stamp="$wheel_venv/.requirements"
+  if [ ! -x "$wheel_venv/bin/maturin" ] || ! cmp -s "$repo/tests/wheel-requirements.txt" "$wheel_stamp"; then
+    echo "setup: creating the wheel-building venv in $wheel_venv"
+    python3 -m venv "$wheel_venv"
+    "$wheel_venv/bin/pip" install -q -r "$repo/tests/wheel-requirements.txt"
+    cp "$repo/tests/wheel-requirements.txt" "$wheel_stamp"
   fi
 }
 
