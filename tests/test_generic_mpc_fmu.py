@@ -11,7 +11,9 @@ function of its model and signal table (the committed modelDescription.xml).
 """
 
 import json
+import re
 import subprocess
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -277,7 +279,8 @@ def test_the_arm_mpc_is_the_same_function_of_its_model_and_signal_table(twolink_
     done = package(twolink_bin, resources / "model.json", out, "--signals",
                    str(resources / "interface.json"))
     assert done.returncode == 0, done.stderr
-    import zipfile
     with zipfile.ZipFile(out) as z:
         xml = z.read("modelDescription.xml").decode()
+    # The committed copy names the release; a build from a checkout adds its commit.
+    xml = re.sub(r'generationTool="twolink ([^" ]+) \(git [0-9a-f]+\)"', r'generationTool="twolink \1"', xml)
     assert xml == (REPO / "modelDescription" / "twolink_mpc.xml").read_text()
