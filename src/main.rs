@@ -57,8 +57,23 @@ fn describe(err: &anyhow::Error) -> String {
     text
 }
 
+/// One line: an FMU's log or a library's text may hold line breaks.
+fn one_line(text: &str) -> String {
+    let lines: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
+    lines.join(" | ")
+}
+
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    // Ctrl-C, SIGTERM, SIGHUP: the temporaries (outputs in progress, unpacked FMUs) are
+    // removed before the process dies of the signal (twolink_files::signals).
+    if let Err(e) = twolink_files::signals::remove_temporaries_on_signal() {
+        eprintln!("warning: cannot handle signals ({e}); an interrupted run may leave temporary files");
+    }
     let result = match cli.command {
         Command::Package(args) => cli::package::run(args),
         Command::Experiment(args) => cli::experiment::run(args),
@@ -74,7 +89,7 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {
             // Bounded: a message quoting hostile input must not flood stderr.
-            let text = twolink_lti::message::bounded(&describe(&err));
+            let text = twolink_lti::message::bounded(&one_line(&describe(&err)));
             eprintln!("error: {text}");
             std::process::ExitCode::FAILURE
         }

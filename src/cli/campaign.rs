@@ -24,6 +24,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    twolink_files::declare_output("--out", &args.out)?;
     let options = CampaignOptions {
         seed: args.seed,
         ..CampaignOptions::default()

@@ -89,19 +89,52 @@ fn gain_matrix(values: &[f64], nu: usize, ny: usize) -> Result<Vec<Vec<f64>>> {
     )
 }
 
-/// Number of steps of `duration` at `step`, which must divide it.
+/// Number of steps of `duration` at `step`, which must divide it, at most
+/// [`twolink_cosim::MAX_STEPS`] (checked before anything is allocated).
 fn steps_in(duration: f64, step: f64) -> Result<usize> {
+    let short = twolink_files::short;
     if !(step.is_finite() && step > 0.0 && duration.is_finite() && duration > 0.0) {
-        bail!("step {step} and duration {duration} must be finite and > 0");
+        bail!(
+            "--step {} and --duration {} must be finite and > 0",
+            short(step),
+            short(duration)
+        );
     }
     let n = (duration / step).round();
+    if n > twolink_cosim::MAX_STEPS as f64 {
+        bail!(
+            "--duration {} / --step {} = {} steps: at most {} communication steps per run \
+             (a longer step, or a shorter experiment)",
+            short(duration),
+            short(step),
+            short(n),
+            twolink_cosim::MAX_STEPS
+        );
+    }
     if (n * step - duration).abs() > 1e-9 * duration.max(1.0) {
-        bail!("the duration {duration} s is not a whole number of steps of {step} s");
+        bail!(
+            "the duration {} s is not a whole number of steps of {} s",
+            short(duration),
+            short(step)
+        );
     }
     Ok(n as usize)
 }
 
 pub fn run(args: Args) -> Result<()> {
+    // The file rules, before any work: the FMU a regular file, the CSV not the FMU.
+    twolink_files::declare_input("--fmu", &args.fmu)?;
+    twolink_files::declare_output("--out", &args.out)?;
+    for (flag, values) in [
+        ("--amplitude", Some(&args.amplitude)),
+        ("--input-op", args.input_op.as_ref()),
+        ("--output-op", args.output_op.as_ref()),
+        ("--feedback-gain", args.feedback_gain.as_ref()),
+    ] {
+        if let Some(v) = values {
+            crate::cli::finite(flag, v)?;
+        }
+    }
     let md = read_model_description(&args.fmu)?;
     let nu = args.inputs.len();
     let default = md.default_experiment;
@@ -121,6 +154,9 @@ pub fn run(args: Args) -> Result<()> {
         n_steps: steps_in(duration, step)?,
         tolerance: None,
     };
+    experiment
+        .check()
+        .map_err(|e| anyhow::anyhow!("--start/--step/--duration: {e}"))?;
     let u_op = match &args.input_op {
         Some(v) => per_item(v, nu, "--input-op")?,
         // The start values of the inputs (names are checked when the experiment runs).

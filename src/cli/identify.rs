@@ -35,7 +35,7 @@
 //! line and column of bad data.
 
 use anyhow::Context;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use twolink_sysid::{
     identify, Dataset, Factorisation, Horizon, MeanRemoval, Method, Options, OrderSelection, Split,
 };
@@ -144,53 +144,16 @@ fn check_names(flag: &str, names: &[String]) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Identity of an existing file (device and inode: the same file under another path, a
-/// hard link or a symbolic link has the same one); `None` when nothing is there.
-#[cfg(unix)]
-fn file_id(path: &Path) -> Option<(u64, u64)> {
-    use std::os::unix::fs::MetadataExt;
-    std::fs::metadata(path).ok().map(|m| (m.dev(), m.ino()))
-}
-
-#[cfg(not(unix))]
-fn file_id(path: &Path) -> Option<std::path::PathBuf> {
-    std::fs::canonicalize(path).ok()
-}
-
-/// Refuse, before anything is read or written, an output that is the input (under any
-/// path) or another output: `--out data.csv --data data.csv` would replace the data by
-/// the model.
-fn check_distinct_files(args: &Args) -> anyhow::Result<()> {
-    let mut outputs: Vec<(&str, &Path)> = vec![("--out", &args.out)];
+/// The file rules (`twolink_files`), before anything is read or written: `--data` a
+/// regular file, the outputs none of it under any path and none of each other.
+fn declare_files(args: &Args) -> anyhow::Result<()> {
+    twolink_files::declare_input("--data", &args.data)?;
+    twolink_files::declare_output("--out", &args.out)?;
     if let Some(r) = &args.report {
-        outputs.push(("--report", r));
+        twolink_files::declare_output("--report", r)?;
     }
     if let Some(p) = &args.plot {
-        outputs.push(("--plot", p));
-    }
-    let data_id = file_id(&args.data);
-    for (flag, path) in &outputs {
-        twolink_lti::file::check_replaceable(path)
-            .map_err(|e| anyhow::anyhow!("{flag} {}: {e}", path.display()))?;
-    }
-    for (k, (flag, path)) in outputs.iter().enumerate() {
-        let id = file_id(path);
-        if *path == args.data || (id.is_some() && id == data_id) {
-            anyhow::bail!(
-                "{flag} {} is the input file --data {}: refusing to overwrite the data",
-                path.display(),
-                args.data.display()
-            );
-        }
-        for (other_flag, other) in &outputs[..k] {
-            if path == other || (id.is_some() && id == file_id(other)) {
-                anyhow::bail!(
-                    "{flag} {} and {other_flag} {} are the same file",
-                    path.display(),
-                    other.display()
-                );
-            }
-        }
+        twolink_files::declare_output("--plot", p)?;
     }
     Ok(())
 }
@@ -198,7 +161,7 @@ fn check_distinct_files(args: &Args) -> anyhow::Result<()> {
 pub fn run(args: Args) -> anyhow::Result<()> {
     check_names("inputs", &args.inputs)?;
     check_names("outputs", &args.outputs)?;
-    check_distinct_files(&args)?;
+    declare_files(&args)?;
     let opts = options(&args)?;
     let inputs: Vec<&str> = args.inputs.iter().map(|s| s.trim()).collect();
     let outputs: Vec<&str> = args.outputs.iter().map(|s| s.trim()).collect();

@@ -23,3 +23,38 @@ Where the FMUs come from (nothing is built at run time):
      ./target/release/twolink), where `twolink package` writes them.
 An installed twolink (`cargo install --path .`): run `cargo run --release -- package`
 once in the source tree and set TWOLINK_FMU_DIR to that tree's target/fmu.";
+
+/// Numeric options checked before any work: `values` of `flag` must be finite.
+pub fn finite(flag: &str, values: &[f64]) -> anyhow::Result<()> {
+    match values.iter().find(|v| !v.is_finite()) {
+        Some(v) => anyhow::bail!(
+            "{flag} {}: not a finite number",
+            twolink_files::short(*v)
+        ),
+        None => Ok(()),
+    }
+}
+
+/// `values` of `flag` must lie within ±`max_abs` (`what` says in which unit and why).
+pub fn within(flag: &str, values: &[f64], max_abs: f64, what: &str) -> anyhow::Result<()> {
+    finite(flag, values)?;
+    match values.iter().find(|v| v.abs() > max_abs) {
+        Some(v) => anyhow::bail!(
+            "{flag} {}: outside ±{} ({what})",
+            twolink_files::short(*v),
+            twolink_files::short(max_abs)
+        ),
+        None => Ok(()),
+    }
+}
+
+/// `--set INSTANCE.NAME=VALUE` values that name an existing file (`mpc.reference_file`,
+/// `mpc.model_path`): protected from being overwritten by the command's outputs.
+pub fn protect_setting_files(settings: &[(String, String, String)]) {
+    for (instance, name, value) in settings {
+        let path = std::path::Path::new(value.trim());
+        if !value.trim().is_empty() && path.is_file() {
+            twolink_files::protect(&format!("--set {instance}.{name}"), path);
+        }
+    }
+}

@@ -94,6 +94,7 @@ pub fn run(args: Args) -> Result<()> {
         build_release(selected.iter().map(|(_, package)| *package))?;
     }
     let out_dir = args.out_dir.unwrap_or_else(|| target_dir().join("fmu"));
+    twolink_files::declare_output_dir("--out-dir", &out_dir)?;
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
     for (id, _) in selected {
@@ -203,12 +204,21 @@ fn package_mpc_for_model(
     signals: Option<&Path>,
     no_build: bool,
 ) -> Result<()> {
+    // The file rules, before any work: inputs regular files, the archive none of them.
+    twolink_files::declare_input("--mpc-model", model_path)?;
+    if let Some(path) = signals {
+        twolink_files::declare_input("--signals", path)?;
+    }
+    twolink_files::declare_output("--out-fmu", out)?;
     let model_text = twolink_lti::read_model_text(model_path)
         .with_context(|| format!("--mpc-model {}", model_path.display()))?;
     let mut interface: InterfaceFile = match signals {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read --signals {}", path.display()))?;
+            let text = twolink_files::read_to_string_bounded(
+                path,
+                twolink_mpc_interface::MAX_INTERFACE_BYTES,
+            )
+            .map_err(|e| e.with_flag("--signals"))?;
             serde_json::from_str(&text)
                 .with_context(|| format!("--signals {}: not a signal table", path.display()))?
         }
@@ -224,8 +234,15 @@ fn package_mpc_for_model(
         None => format!("mpc_{}", sanitise_identifier(&stem)),
     };
     let interface_text = serde_json::to_string_pretty(&interface)? + "\n";
-    let info = twolink_mpc_interface::table(&model_text, &interface_text)
-        .map_err(|e| anyhow::anyhow!("--mpc-model {}: {e}", model_path.display()))?;
+    // The FMU names its resource `model.json` in messages; here the file is the user's.
+    let named = |e: &dyn std::fmt::Display| {
+        let text = e.to_string().replace(
+            &format!("model file {MODEL_RESOURCE} "),
+            &format!("model file {} ", model_path.display()),
+        );
+        anyhow::anyhow!("--mpc-model {}: {text}", model_path.display())
+    };
+    let info = twolink_mpc_interface::table(&model_text, &interface_text).map_err(|e| named(&e))?;
     info.check()
         .map_err(|e| anyhow::anyhow!("--mpc-model {}: {e}", model_path.display()))?;
     if !no_build {

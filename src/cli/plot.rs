@@ -9,7 +9,6 @@
 //! uniform sampling, a regular file, values within ±1e100) and drawn by `twolink-plot`,
 //! the project's one plotting library.
 
-use anyhow::Context;
 use std::path::PathBuf;
 use twolink_plot::{Figure, Panel};
 
@@ -49,14 +48,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let [width, height] = args.size[..] else {
         anyhow::bail!("--size: expected WIDTH,HEIGHT");
     };
+    twolink_plot::check_size(width, height).map_err(|e| anyhow::anyhow!("--size: {e}"))?;
+    twolink_files::declare_input("--data", &args.data)?;
+    twolink_files::declare_output("--out", &args.out)?;
     let mut columns: Vec<&str> = Vec::new();
     for c in panels.iter().flatten() {
         if !columns.contains(c) {
             columns.push(c);
         }
     }
-    let data = twolink_sysid::Dataset::from_csv(&args.data, &[], &columns)
-        .with_context(|| format!("reading {}", args.data.display()))?;
+    let data = twolink_sysid::Dataset::from_csv(&args.data, &[], &columns)?;
     let time: Vec<f64> = (0..data.len())
         .map(|k| data.t0 + k as f64 * data.ts)
         .collect();
@@ -75,9 +76,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         figure.push(panel);
     }
-    figure
-        .save_png(&args.out)
-        .with_context(|| format!("writing {}", args.out.display()))?;
+    figure.save_png(&args.out)?;
     println!("wrote {}", args.out.display());
     Ok(())
 }

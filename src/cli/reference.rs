@@ -54,6 +54,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    twolink_files::declare_output("--out", &args.out)?;
     let p = arm_params();
     for (name, value) in [
         ("--seconds", args.seconds),
@@ -63,16 +64,21 @@ pub fn run(args: Args) -> Result<()> {
         ("--speed", args.speed),
     ] {
         if !(value.is_finite() && value > 0.0) {
-            bail!("{name} must be a positive number, not {value}");
+            bail!(
+                "{name} must be a positive number, not {}",
+                twolink_files::short(value)
+            );
         }
     }
     if !(args.duration.is_finite() && args.duration >= 0.0 && args.start_time.is_finite()) {
         bail!("--duration must be ≥ 0 and --start-time finite");
     }
+    crate::cli::finite("--to", &args.to)?;
     let rows = (args.seconds / args.ts).round();
     if rows > twolink_mpc_rows_limit() {
         bail!(
-            "--seconds / --ts = {rows} rows; at most {} are allowed",
+            "--seconds / --ts = {} rows; at most {} are allowed",
+            twolink_files::short(rows),
             twolink_mpc_rows_limit()
         );
     }

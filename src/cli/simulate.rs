@@ -21,7 +21,7 @@
 
 use crate::cli::excitation_args::ExcitationArgs;
 use crate::cli::pair::{self, CouplingArg};
-use crate::cli::FMU_LOOKUP_HELP;
+use crate::cli::{finite, protect_setting_files, within, FMU_LOOKUP_HELP};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use twolink_arm::nalgebra::Vector2;
@@ -137,12 +137,16 @@ fn two(v: &[f64], what: &str) -> Result<[f64; 2]> {
     }
 }
 
-/// Most communication steps one run may have: 10⁷ (at h = 0.01 s, 28 hours of simulated
-/// time and a CSV of about 1.5 GB). Rows are streamed to the CSV as they are computed, so
-/// the trajectory takes no memory; what does grow with the steps is the torque
-/// excitation (plant alone) or the reference CSV's samples (closed loop), generated for
-/// every step up front: 16 bytes per step, 160 MB at this limit.
-pub const MAX_STEPS: usize = 10_000_000;
+/// Most communication steps one run may have (`twolink_cosim::MAX_STEPS`, 10⁷: at
+/// h = 0.01 s, 28 hours of simulated time and a CSV of about 1.5 GB). Rows are streamed
+/// to the CSV as they are computed, so the trajectory takes no memory; what does grow
+/// with the steps is the torque excitation (plant alone) or the reference CSV's samples
+/// (closed loop), generated for every step up front: 16 bytes per step, 160 MB at this
+/// limit.
+pub const MAX_STEPS: usize = twolink_cosim::MAX_STEPS;
+
+/// Joint references and operating points (rad): within two turns either way.
+pub const ANGLE_MAX_ABS: f64 = 4.0 * std::f64::consts::PI;
 
 pub fn run(args: Args) -> Result<()> {
     if args.steps > MAX_STEPS {
@@ -153,6 +157,31 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     let plant_fmu = fmus::locate(PLANT, "--plant", args.plant.as_deref())?;
+    // The file rules, before any work: inputs regular files, the output none of them.
+    twolink_files::declare_input("--plant", &plant_fmu)?;
+    if let Some(mpc) = &args.mpc {
+        twolink_files::declare_input("--mpc", mpc)?;
+    }
+    if let Some(csv) = &args.reference_csv {
+        twolink_files::declare_input("--reference-csv", csv)?;
+    }
+    for (flag, values) in [
+        ("--reference", &args.reference),
+        ("--operating-point", &args.operating_point),
+    ] {
+        if let Some(v) = values {
+            within(flag, v, ANGLE_MAX_ABS, "rad: two turns either way")?;
+        }
+    }
+    for (flag, values) in [
+        ("--amplitude", Some(&args.amplitude)),
+        ("--offset", args.offset.as_ref()),
+        ("--stabilize", args.stabilize.as_ref()),
+    ] {
+        if let Some(v) = values {
+            finite(flag, v)?;
+        }
+    }
     let experiment = Experiment {
         start_time: args.start,
         step_size: args.step,
@@ -160,6 +189,11 @@ pub fn run(args: Args) -> Result<()> {
         tolerance: None,
     };
     let settings = parse_settings(&args.set)?;
+    protect_setting_files(&settings);
+    twolink_files::declare_output("--out", &args.out)?;
+    experiment
+        .check()
+        .map_err(|e| anyhow::anyhow!("--start/--step/--steps: {e}"))?;
     let given_op = args
         .operating_point
         .as_deref()

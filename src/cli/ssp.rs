@@ -33,9 +33,14 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    // The file rules, before any work: the FMUs regular files, the archive none of them.
+    twolink_files::declare_input("--plant", &args.plant)?;
+    twolink_files::declare_input("--mpc", &args.mpc)?;
+    let settings = parse_settings(&args.set)?;
+    crate::cli::protect_setting_files(&settings);
+    twolink_files::declare_output("--out", &args.out)?;
     let explicit = pair::connections(&args.connect)?;
     let connections = pair::wiring(&args.plant, &args.mpc, &explicit)?;
-    let settings = parse_settings(&args.set)?;
     let component = |name: &str, fmu: &PathBuf| Component {
         name: name.to_string(),
         fmu: fmu.clone(),

@@ -126,8 +126,13 @@ const MAX_REFERENCE_FILE_BYTES: u64 = 512 << 20;
 /// Read `path` as a reference table: a regular file of bounded size (a FIFO or a device
 /// would block or never end).
 fn read_reference_file(path: &str) -> Result<String, FmuError> {
-    twolink_lti::file::read_to_string_bounded(std::path::Path::new(path), MAX_REFERENCE_FILE_BYTES)
-        .map_err(|e| FmuError::error(format!("reference_file `{path}`: cannot read it: {e}")))
+    twolink_files::read_to_string_bounded(std::path::Path::new(path), MAX_REFERENCE_FILE_BYTES)
+        .map_err(|e| {
+            FmuError::error(format!(
+                "reference_file `{path}`: cannot read it: {}",
+                e.into_reason()
+            ))
+        })
 }
 
 /// A reference table's text as a table with the model's columns `time, <y>_ref, …`.
@@ -834,10 +839,8 @@ impl Model for ControllerFmu {
             .map_err(|e| FmuError::error(format!("resources/{MODEL_RESOURCE}: {e}")))?;
         let interface_path = dir.join(INTERFACE_RESOURCE);
         let interface = if interface_path.exists() {
-            twolink_lti::file::read_to_string_bounded(&interface_path, MAX_INTERFACE_BYTES)
-                .map_err(|e| {
-                    FmuError::error(format!("cannot read {}: {e}", interface_path.display()))
-                })?
+            twolink_files::read_to_string_bounded(&interface_path, MAX_INTERFACE_BYTES)
+                .map_err(|e| FmuError::error(e.to_string()))?
         } else {
             ARM_INTERFACE.to_string()
         };

@@ -108,44 +108,37 @@ pub fn write_csv_to(out: &mut impl Write, trajectory: &Trajectory) -> std::io::R
 }
 
 /// A CSV file written row by row as a co-simulation produces them
-/// ([`crate::CoSimulation::run_into`]), atomically: rows go to a sibling temporary file
-/// `NAME.partial`, which [`CsvFileSink::finish`] renames to `NAME`; dropped unfinished
-/// (an error, a panic), it removes the temporary file, so a failed run never leaves a
-/// partial CSV behind. Memory: one buffered writer, whatever the number of rows.
+/// ([`crate::CoSimulation::run_into`]) by the output rule of `twolink_files`: rows go to
+/// a temporary file in the target's directory, which [`CsvFileSink::finish`] renames to
+/// the target; dropped unfinished (an error, a panic) or at a handled signal, the
+/// temporary file is removed, so a failed run never leaves a partial CSV behind. Memory:
+/// one buffered writer, whatever the number of rows.
 pub struct CsvFileSink {
     path: PathBuf,
-    tmp: PathBuf,
-    writer: Option<std::io::BufWriter<std::fs::File>>,
+    out: Option<twolink_files::OutputFile>,
     formatter: RowFormatter,
     rows: usize,
 }
 
+/// A `twolink_files` error as this crate's (its text names the file already).
+pub(crate) fn file_error(e: twolink_files::FileError) -> CosimError {
+    match e {
+        twolink_files::FileError::Write { what, source } => CosimError::Write { path: what, source },
+        twolink_files::FileError::Read { what, source } => CosimError::Io { path: what, source },
+        other => CosimError::Refused {
+            what: other.to_string(),
+        },
+    }
+}
+
 impl CsvFileSink {
-    /// Create the temporary file next to `path`.
+    /// Create the temporary file next to `path` (refused: a directory, a device, a
+    /// FIFO, a declared input).
     pub fn create(path: &Path) -> Result<Self, CosimError> {
-        let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
-        tmp_name.push(".partial");
-        let tmp = path.with_file_name(tmp_name);
-        let write_error = |source| CosimError::Write {
-            path: path.display().to_string(),
-            source,
-        };
-        // The final rename would replace a device (`--out /dev/null`) or a FIFO by a
-        // regular file: refuse anything there but a regular file.
-        if let Ok(meta) = std::fs::metadata(path) {
-            if !meta.is_file() {
-                return Err(write_error(std::io::Error::new(
-                    std::io::ErrorKind::InvalidInput,
-                    "not a regular file: the CSV is written to a temporary file renamed \
-                     over the target, which would replace it",
-                )));
-            }
-        }
-        let file = std::fs::File::create(&tmp).map_err(write_error)?;
+        let out = twolink_files::OutputFile::create(path).map_err(file_error)?;
         Ok(CsvFileSink {
             path: path.to_path_buf(),
-            tmp,
-            writer: Some(std::io::BufWriter::with_capacity(1 << 16, file)),
+            out: Some(out),
             formatter: RowFormatter::default(),
             rows: 0,
         })
@@ -159,42 +152,22 @@ impl CsvFileSink {
     }
 
     fn write(&mut self, bytes: &[u8]) -> Result<(), CosimError> {
-        write_to(&mut self.writer, bytes).map_err(|e| self.write_error(e))
+        write_to(&mut self.out, bytes).map_err(|e| self.write_error(e))
     }
 
     /// Flush, sync and rename the temporary file to the final path; returns the number
     /// of data rows written.
     pub fn finish(mut self) -> Result<usize, CosimError> {
-        let writer = self.writer.take().expect("finish is called once");
-        let synced = writer
-            .into_inner()
-            .map_err(|e| e.into_error())
-            .and_then(|f| f.sync_all());
-        if let Err(e) = synced {
-            return Err(self.write_error(e)); // Drop removes the temporary file
-        }
-        std::fs::rename(&self.tmp, &self.path).map_err(|e| self.write_error(e))?;
-        self.tmp.clear(); // nothing left to remove
+        let out = self.out.take().expect("finish is called once");
+        out.commit().map_err(file_error)?;
         Ok(self.rows)
     }
 }
 
-fn write_to(
-    writer: &mut Option<std::io::BufWriter<std::fs::File>>,
-    bytes: &[u8],
-) -> std::io::Result<()> {
-    match writer {
+fn write_to(out: &mut Option<twolink_files::OutputFile>, bytes: &[u8]) -> std::io::Result<()> {
+    match out {
         Some(w) => w.write_all(bytes),
         None => Err(std::io::Error::other("the CSV file was already finished")),
-    }
-}
-
-impl Drop for CsvFileSink {
-    fn drop(&mut self) {
-        if !self.tmp.as_os_str().is_empty() {
-            self.writer = None; // close before removing
-            let _ = std::fs::remove_file(&self.tmp);
-        }
     }
 }
 
@@ -206,7 +179,7 @@ impl RowSink for CsvFileSink {
     fn row(&mut self, time: f64, values: &[f64]) -> Result<(), CosimError> {
         // Fields borrowed apart: the row's text lives in the formatter.
         let line = self.formatter.format(time, values);
-        let result = write_to(&mut self.writer, line.as_bytes());
+        let result = write_to(&mut self.out, line.as_bytes());
         self.rows += 1;
         result.map_err(|e| self.write_error(e))
     }
@@ -375,7 +348,7 @@ mod tests {
         let p = dir.path().join("out.csv");
         write_csv(&p, &traj()).unwrap();
         assert!(std::fs::read_to_string(&p).unwrap().starts_with("\"time\""));
-        assert!(!dir.path().join("out.csv.partial").exists());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
         let bad = dir.path().join("no/such/dir/out.csv");
         let e = write_csv(&bad, &traj()).unwrap_err().to_string();
         assert!(e.contains("no/such/dir/out.csv"), "{e}");
@@ -395,38 +368,7 @@ mod tests {
             .unwrap();
         assert!(made.success());
         let e = write_csv(&fifo, &traj()).unwrap_err().to_string();
-        assert!(e.contains("out.fifo: not a regular file"), "{e}");
+        assert!(e.contains("out.fifo: a FIFO (named pipe), not a regular file"), "{e}");
         assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
-    }
-
-    #[test]
-    fn a_full_disk_says_cannot_write_and_leaves_nothing() {
-        // /dev/full: every write fails with ENOSPC. Its directory cannot hold the
-        // temporary file, so write into a sink whose file is /dev/full itself.
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("out.csv");
-        let mut sink = CsvFileSink::create(&p).unwrap();
-        sink.writer = Some(std::io::BufWriter::with_capacity(
-            16,
-            std::fs::OpenOptions::new()
-                .write(true)
-                .open("/dev/full")
-                .unwrap(),
-        ));
-        sink.begin(&["q1".into()]).unwrap_or(());
-        let mut err = None;
-        for k in 0..100 {
-            if let Err(e) = sink.row(k as f64, &[1.0]) {
-                err = Some(e);
-                break;
-            }
-        }
-        let e = err.expect("a write to /dev/full fails").to_string();
-        assert!(
-            e.starts_with("cannot write") && e.contains("out.csv"),
-            "{e}"
-        );
-        drop(sink);
-        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     }
 }

@@ -34,6 +34,9 @@ pub enum CosimError {
         path: String,
         source: std::io::Error,
     },
+    /// A file rule of `twolink_files` (an output that is an input, …); the text is whole.
+    #[error("{what}")]
+    Refused { what: String },
     #[error("{path} is not a readable FMU (zip) archive: {source}")]
     Archive {
         path: String,

@@ -158,7 +158,7 @@ struct FmuShared {
     resource_uri: String,
     functions: Functions,
     // Last field: the extracted files are removed only after the library is unloaded.
-    _dir: tempfile::TempDir,
+    _dir: twolink_files::TempDir,
 }
 
 /// An imported FMU: the archive extracted to a private temporary directory (removed on
@@ -192,12 +192,18 @@ pub fn file_uri(path: &Path) -> String {
 
 type Archive = zip::ZipArchive<std::fs::File>;
 
+/// Largest `modelDescription.xml` read: 64 MiB (a description of 100 000 variables is
+/// about 30 MB; the DOM takes a few times the text).
+pub const MODEL_DESCRIPTION_MAX_BYTES: u64 = 64 << 20;
+/// Most bytes an FMU may unpack to (its binaries and resources): 512 MiB. Unpacked
+/// files land in `/dev/shm` first, memory that no process limit covers.
+pub const UNPACK_MAX_BYTES: u64 = 512 << 20;
+/// Most entries an FMU archive may hold.
+pub const UNPACK_MAX_ENTRIES: usize = 100_000;
+
 fn open_archive(path: &Path) -> Result<Archive, CosimError> {
     let display = path.display().to_string();
-    let file = std::fs::File::open(path).map_err(|source| CosimError::Io {
-        path: display.clone(),
-        source,
-    })?;
+    let file = twolink_files::open_regular(path).map_err(crate::csv::file_error)?;
     zip::ZipArchive::new(file).map_err(|source| CosimError::Archive {
         path: display,
         source,
@@ -206,7 +212,6 @@ fn open_archive(path: &Path) -> Result<Archive, CosimError> {
 
 /// `modelDescription.xml` parsed straight from the open archive (read in memory).
 fn description_in(archive: &mut Archive, display: &str) -> Result<ModelDescription, CosimError> {
-    use std::io::Read;
     let missing = || CosimError::MissingFile {
         fmu: display.to_string(),
         file: "modelDescription.xml".into(),
@@ -221,13 +226,20 @@ fn description_in(archive: &mut Archive, display: &str) -> Result<ModelDescripti
             })
         }
     };
-    let mut xml = String::new();
-    entry
-        .read_to_string(&mut xml)
+    let origin = format!("{display}: modelDescription.xml");
+    let size = entry.size();
+    let bytes = twolink_files::input::read_limited(&mut entry, MODEL_DESCRIPTION_MAX_BYTES, size)
         .map_err(|source| CosimError::Io {
-            path: format!("{display}: modelDescription.xml"),
+            path: origin.clone(),
             source,
         })?;
+    let xml = String::from_utf8(bytes).map_err(|e| CosimError::ModelDescription {
+        origin: origin.clone(),
+        message: format!(
+            "not UTF-8 (invalid byte at offset {})",
+            e.utf8_error().valid_up_to()
+        ),
+    })?;
     ModelDescription::parse(&xml, &format!("{display}: modelDescription.xml"))
 }
 
@@ -257,6 +269,75 @@ pub fn extraction_dirs() -> Vec<PathBuf> {
     }
     dirs.push(std::env::temp_dir());
     dirs
+}
+
+/// Unpack `archive` into `dir` within [`UNPACK_MAX_BYTES`] and [`UNPACK_MAX_ENTRIES`]:
+/// the sizes the archive declares are checked before anything is written, and the bytes
+/// actually inflated are counted against the same budget (a lying header stops at it).
+fn unpack(archive: &mut Archive, dir: &Path, display: &str) -> Result<(), CosimError> {
+    use std::io::Read;
+    let archive_error = |source| CosimError::Archive {
+        path: display.to_string(),
+        source,
+    };
+    let budget = |what: String| CosimError::Refused {
+        what: format!("FMU {display}: {what}; an FMU is unpacked to memory (/dev/shm) first"),
+    };
+    if archive.len() > UNPACK_MAX_ENTRIES {
+        return Err(budget(format!(
+            "{} entries, more than the {UNPACK_MAX_ENTRIES} allowed",
+            archive.len()
+        )));
+    }
+    let mut declared: u64 = 0;
+    let mut largest = (0, String::new());
+    for i in 0..archive.len() {
+        let entry = archive.by_index_raw(i).map_err(archive_error)?;
+        declared = declared.saturating_add(entry.size());
+        if entry.size() > largest.0 {
+            largest = (entry.size(), entry.name().map(|n| n.to_string()).unwrap_or_default());
+        }
+    }
+    let over = |total: &str| {
+        budget(format!(
+            "unpacking needs {total} (the largest entry {} is {}), more than the budget of {}",
+            largest.1,
+            twolink_files::bytes(largest.0),
+            twolink_files::bytes(UNPACK_MAX_BYTES)
+        ))
+    };
+    if declared > UNPACK_MAX_BYTES {
+        return Err(over(&twolink_files::bytes(declared)));
+    }
+    let mut written: u64 = 0;
+    for i in 0..archive.len() {
+        let mut entry = archive.by_index(i).map_err(archive_error)?;
+        // Names that would leave the directory (`../x`, absolute) are skipped, as
+        // zip's own extraction does.
+        let Some(relative) = entry.enclosed_name() else {
+            continue;
+        };
+        let target = dir.join(relative);
+        let io = |source| CosimError::Write {
+            path: target.display().to_string(),
+            source,
+        };
+        if entry.is_dir() {
+            std::fs::create_dir_all(&target).map_err(io)?;
+            continue;
+        }
+        if let Some(parent) = target.parent() {
+            std::fs::create_dir_all(parent).map_err(io)?;
+        }
+        let mut file = std::fs::File::create(&target).map_err(io)?;
+        let left = UNPACK_MAX_BYTES - written;
+        let copied = std::io::copy(&mut (&mut entry).take(left + 1), &mut file).map_err(io)?;
+        written += copied;
+        if copied > left {
+            return Err(over(&format!("more than {}", twolink_files::bytes(UNPACK_MAX_BYTES))));
+        }
+    }
+    Ok(())
 }
 
 impl Fmu {
@@ -295,19 +376,13 @@ impl Fmu {
         parent: &Path,
     ) -> Result<Self, CosimError> {
         let display = path.display().to_string();
-        let dir = tempfile::Builder::new()
-            .prefix("twolink-fmu-")
-            .tempdir_in(parent)
-            .map_err(|source| CosimError::Io {
+        let dir = twolink_files::TempDir::new_in(parent, "fmu").map_err(|source| {
+            CosimError::Write {
                 path: parent.display().to_string(),
                 source,
-            })?;
-        archive
-            .extract(dir.path())
-            .map_err(|source| CosimError::Archive {
-                path: display.clone(),
-                source,
-            })?;
+            }
+        })?;
+        unpack(archive, dir.path(), &display)?;
         let rel = PLATFORM.binary_path(&description.model_identifier);
         let lib_path = dir.path().join(&rel);
         if !lib_path.is_file() {

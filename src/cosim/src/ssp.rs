@@ -11,7 +11,6 @@
 //! holds and the importer reads there).
 
 use crate::error::CosimError;
-use crate::fmu::Fmu;
 use crate::master::VarRef;
 use crate::model_description::{Causality, ModelDescription, VarType};
 use std::fmt::Write as _;
@@ -238,45 +237,50 @@ pub fn write_ssp(
 ) -> Result<(), CosimError> {
     let mut described = Vec::new();
     for c in components {
-        let md = Fmu::load(&c.fmu)?.model_description().clone();
+        // From the archive alone: nothing is unpacked to describe a component.
+        let md = crate::read_model_description(&c.fmu)?;
         described.push((c.clone(), md));
     }
     let ssd = system_structure(system, &described, connections, stop_time)?;
-    let io = |e: std::io::Error| CosimError::Io {
+    let write = |e: std::io::Error| CosimError::Write {
         path: out.display().to_string(),
         source: e,
     };
-    let zip_err = |e: zip::result::ZipError| CosimError::Archive {
+    let zip_err = |e: zip::result::ZipError| CosimError::Write {
         path: out.display().to_string(),
-        source: e,
+        source: std::io::Error::other(e),
     };
-    // Written next to the target and renamed: no partial archive is left on failure.
-    let dir = out
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let tmp = tempfile::NamedTempFile::new_in(dir).map_err(io)?;
+    // The output rule (temporary file renamed on success): no partial archive is left.
+    let mut file = twolink_files::OutputFile::create(out).map_err(crate::csv::file_error)?;
     {
-        let mut zip = zip::ZipWriter::new(tmp.as_file());
+        let mut zip = zip::ZipWriter::new(&mut file);
         let options = zip::write::SimpleFileOptions::default()
             .compression_method(zip::CompressionMethod::Deflated);
         zip.start_file("SystemStructure.ssd", options)
             .map_err(zip_err)?;
-        zip.write_all(ssd.as_bytes()).map_err(io)?;
+        zip.write_all(ssd.as_bytes()).map_err(write)?;
         for (c, md) in &described {
-            let bytes = std::fs::read(&c.fmu).map_err(|e| CosimError::Io {
-                path: c.fmu.display().to_string(),
-                source: e,
-            })?;
-            // FMUs are zip archives already: stored, not compressed again.
+            let mut fmu = twolink_files::open_regular(&c.fmu).map_err(crate::csv::file_error)?;
+            // FMUs are zip archives already: stored, not compressed again, and copied as
+            // a stream (an archive is not held in memory).
             let stored = zip::write::SimpleFileOptions::default()
                 .compression_method(zip::CompressionMethod::Stored);
             zip.start_file(format!("resources/{}", resource_name(c, md)), stored)
                 .map_err(zip_err)?;
-            zip.write_all(&bytes).map_err(io)?;
+            let mut buffer = vec![0u8; 1 << 16];
+            loop {
+                let n = std::io::Read::read(&mut fmu, &mut buffer).map_err(|e| CosimError::Io {
+                    path: c.fmu.display().to_string(),
+                    source: e,
+                })?;
+                if n == 0 {
+                    break;
+                }
+                zip.write_all(&buffer[..n]).map_err(write)?;
+            }
         }
         zip.finish().map_err(zip_err)?;
     }
-    tmp.persist(out).map_err(|e| io(e.error))?;
+    file.commit().map_err(crate::csv::file_error)?;
     Ok(())
 }

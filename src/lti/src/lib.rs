@@ -16,7 +16,6 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-pub mod file;
 pub mod message;
 pub mod model_set;
 
@@ -414,7 +413,6 @@ impl StateSpaceModel {
             path: path.display().to_string(),
             source,
         };
-        file::check_replaceable(path).map_err(io)?;
         // JSON has no inf/NaN: serde_json would write `null`, a file that then fails to
         // load. (Matrices are finite by construction; metrics overflow for data whose
         // error covariance determinant exceeds f64, e.g. signals of magnitude 1e80.)
@@ -427,12 +425,8 @@ impl StateSpaceModel {
                 ),
             )));
         }
-        let tmp = path.with_extension("json.partial");
-        if let Err(e) = std::fs::write(&tmp, self.to_json()) {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(io(e));
-        }
-        std::fs::rename(&tmp, path).map_err(io)
+        twolink_files::write_atomic(path, self.to_json().as_bytes())
+            .map_err(|e| io(e.into_reason()))
     }
 
     /// The first metric that is not a finite number, named as in the file.
@@ -482,9 +476,9 @@ impl StateSpaceModel {
 /// before it is opened) of at most [`MODEL_FILE_MAX_BYTES`]. The MPC FMU's `model_path`
 /// is read through this too.
 pub fn read_model_text(path: &Path) -> Result<String, ModelError> {
-    file::read_to_string_bounded(path, MODEL_FILE_MAX_BYTES).map_err(|source| ModelError::Io {
+    twolink_files::read_to_string_bounded(path, MODEL_FILE_MAX_BYTES).map_err(|e| ModelError::Io {
         path: path.display().to_string(),
-        source,
+        source: e.into_reason(),
     })
 }
 

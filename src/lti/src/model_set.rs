@@ -213,13 +213,8 @@ impl ModelSet {
             path: path.display().to_string(),
             source,
         };
-        crate::file::check_replaceable(path).map_err(io)?;
-        let tmp = path.with_extension("json.partial");
-        if let Err(e) = std::fs::write(&tmp, self.to_json()) {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(io(e));
-        }
-        std::fs::rename(&tmp, path).map_err(io)
+        twolink_files::write_atomic(path, self.to_json().as_bytes())
+            .map_err(|e| io(e.into_reason()))
     }
 
     /// Index of the model whose operating pose is nearest to `pose` (Euclidean; the

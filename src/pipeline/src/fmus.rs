@@ -43,9 +43,8 @@ pub fn locate_in(
 ) -> Result<PathBuf> {
     let file = format!("{model_identifier}.fmu");
     if let Some(p) = explicit {
-        if !p.is_file() {
-            bail!("{flag} {}: no such file", p.display());
-        }
+        // The input rule: a FIFO or a directory is named as such, not "no such file".
+        twolink_files::input::check_regular(p).map_err(|e| e.with_flag(flag))?;
         return Ok(p.to_path_buf());
     }
     let build_it = "build the FMUs in the source tree with `cargo run --release -- package` \
@@ -98,8 +97,7 @@ fn cargo_target_fmu_dir(exe: &Path) -> Option<PathBuf> {
 /// A copy of `fmu` with `resources/<name>` replaced (or added); used to ship one MPC
 /// FMU per identified model.
 pub fn with_resource(fmu: &Path, out: &Path, name: &str, bytes: &[u8]) -> Result<()> {
-    let file =
-        std::fs::File::open(fmu).with_context(|| format!("cannot open {}", fmu.display()))?;
+    let file = twolink_files::open_regular(fmu)?;
     let mut archive =
         zip::ZipArchive::new(file).with_context(|| format!("{} is not a zip", fmu.display()))?;
     let replaced = format!("resources/{name}");
@@ -118,15 +116,13 @@ pub fn with_resource(fmu: &Path, out: &Path, name: &str, bytes: &[u8]) -> Result
     write_zip(out, &entries)
 }
 
-/// Write a zip archive of `entries` (name, bytes) to `out`, through a temporary file so
-/// that a failure never leaves a partial archive. Entries under `binaries/` are stored,
-/// the others deflated.
+/// Write a zip archive of `entries` (name, bytes) to `out` by the output rule of
+/// `twolink_files` (a temporary file renamed on success: a failure never leaves a
+/// partial archive). Entries under `binaries/` are stored, the others deflated.
 pub fn write_zip(out: &Path, entries: &[(String, Vec<u8>)]) -> Result<()> {
-    let partial = out.with_extension("fmu.partial");
+    let mut file = twolink_files::OutputFile::create(out)?;
     {
-        let file = std::fs::File::create(&partial)
-            .with_context(|| format!("cannot create {}", partial.display()))?;
-        let mut zip = zip::ZipWriter::new(file);
+        let mut zip = zip::ZipWriter::new(&mut file);
         // A fixed timestamp keeps archives byte-identical across rebuilds of the same code.
         let deflated = zip::write::SimpleFileOptions::default()
             .compression_method(zip::CompressionMethod::Deflated)
@@ -144,9 +140,10 @@ pub fn write_zip(out: &Path, entries: &[(String, Vec<u8>)]) -> Result<()> {
             zip.start_file(name.as_str(), options)?;
             zip.write_all(data)?;
         }
-        zip.finish()?;
+        zip.finish()
+            .with_context(|| format!("cannot write {}", out.display()))?;
     }
-    std::fs::rename(&partial, out).with_context(|| format!("cannot write {}", out.display()))?;
+    file.commit()?;
     Ok(())
 }
 
@@ -183,7 +180,10 @@ mod tests {
         let e = found(Some(Path::new("/nowhere.fmu")), None, &exe)
             .unwrap_err()
             .to_string();
-        assert_eq!(e, "--plant /nowhere.fmu: no such file");
+        assert!(
+            e.starts_with("cannot read --plant /nowhere.fmu: No such file"),
+            "{e}"
+        );
         // Installed outside a target directory, nothing set: says what to do.
         let e = found(None, None, Path::new("/usr/local/bin/twolink"))
             .unwrap_err()

@@ -12,8 +12,7 @@ pub const REFERENCE_CSV_MAX_BYTES: u64 = 64 << 20;
 /// held constant outside the file's time range.
 pub fn reference_from_csv(path: &Path, experiment: &Experiment) -> Result<[Vec<f64>; 2]> {
     // Read whole (the rows are interpolated): only a regular file, bounded in size.
-    let text = twolink_lti::file::read_to_string_bounded(path, REFERENCE_CSV_MAX_BYTES)
-        .with_context(|| format!("cannot read {}", path.display()))?;
+    let text = twolink_files::read_to_string_bounded(path, REFERENCE_CSV_MAX_BYTES)?;
     let mut lines = text.lines();
     let header: Vec<String> = lines
         .next()

@@ -575,8 +575,6 @@ pub fn write(run: &PaperRun, started: Instant) -> Result<PathBuf> {
         ci("auto", 1).rms_error, ci("auto", 2).rms_error
     );
     let report = out.join("report.md");
-    let tmp = out.join("report.md.partial");
-    std::fs::write(&tmp, md).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, &report).with_context(|| format!("cannot write {}", report.display()))?;
+    twolink_files::write_atomic(&report, md.as_bytes())?;
     Ok(report)
 }

@@ -406,8 +406,7 @@ pub fn controllers(config: &Config, identification: &Identification) -> Result<C
     }));
     let mut controllers = Vec::new();
     for (label, what, json) in sources {
-        let bytes =
-            std::fs::read(&json).with_context(|| format!("cannot read {}", json.display()))?;
+        let bytes = twolink_files::read_bounded(&json, twolink_lti::MODEL_FILE_MAX_BYTES)?;
         let fmu = config
             .out
             .join("fmu")

@@ -6,7 +6,7 @@
 use crate::design::{
     CIRCLE_PERIOD, CIRCLE_RADIUS, LINE_END, LINE_SPEED, Q_HANGING, Q_SET, SWING_UP_SECONDS,
 };
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use std::f64::consts::PI;
 use std::path::Path;
 use twolink_arm::nalgebra::Vector2;
@@ -18,6 +18,10 @@ pub const REFERENCE_COLUMNS: [&str; 2] = ["q1_ref", "q2_ref"];
 
 /// Most rows of a written table: what the MPC FMU accepts.
 pub const MAX_ROWS: usize = twolink_mpc::reference::MAX_REFERENCE_ROWS;
+
+/// Largest change of a joint reference between two rows (rad): π/2. The paper's tasks
+/// move at most 0.15 rad per row at Ts = 0.05 s (the 2 s swing-up's peak speed).
+pub const MAX_JOINT_STEP: f64 = std::f64::consts::FRAC_PI_2;
 
 /// A reference trajectory for the two joints, a function of the time since its start.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -152,18 +156,62 @@ impl ReferenceTrajectory {
         }
     }
 
-    /// Joint references `k·step` seconds after the start, `k = 0..=n_steps`, per joint.
+    /// Joint references `k·step` seconds after the start, `k = 0..=n_steps`, per joint
+    /// ([`ReferenceTrajectory::continuous_joints`]).
     pub fn sample(&self, p: &ArmParams, step: f64, n_steps: usize) -> Result<[Vec<f64>; 2]> {
         let mut out = [
             Vec::with_capacity(n_steps + 1),
             Vec::with_capacity(n_steps + 1),
         ];
+        let mut previous = None;
         for k in 0..=n_steps {
-            let [a, b] = self.joints(p, k as f64 * step)?;
-            out[0].push(a);
-            out[1].push(b);
+            let q = self.continuous_joints(p, k as f64 * step, step, previous)?;
+            out[0].push(q[0]);
+            out[1].push(q[1]);
+            previous = Some(q);
         }
         Ok(out)
+    }
+
+    /// [`ReferenceTrajectory::joints`] at `t`, continuous with `previous` (the sample
+    /// `step` seconds before): each angle is taken modulo 2π nearest the previous one
+    /// (inverse kinematics returns q1 in (−π, π], so a path across the negative x axis
+    /// would otherwise jump by 2π), and a change still larger than [`MAX_JOINT_STEP`] is
+    /// refused, naming where: such a path passes the shoulder, where the inverse
+    /// kinematics is undetermined, and its table would ask the arm to jump.
+    pub fn continuous_joints(
+        &self,
+        p: &ArmParams,
+        t: f64,
+        step: f64,
+        previous: Option<[f64; 2]>,
+    ) -> Result<[f64; 2]> {
+        let mut q = self.joints(p, t)?;
+        let Some(before) = previous else {
+            return Ok(q);
+        };
+        for (i, (angle, last)) in q.iter_mut().zip(before).enumerate() {
+            *angle += 2.0 * PI * ((last - *angle) / (2.0 * PI)).round();
+            if (*angle - last).abs() > MAX_JOINT_STEP {
+                let short = twolink_files::short;
+                let (x, y) = self.tip(p, t)?;
+                bail!(
+                    "the reference jumps: q{} goes from {} to {} rad between t = {} and {} s \
+                     (more than {} rad in one row; the tip is at ({}, {}) m, near the \
+                     shoulder, where the arm's inverse kinematics is undetermined): choose \
+                     a path that stays away from the shoulder",
+                    i + 1,
+                    short(last),
+                    short(*angle),
+                    short(t - step),
+                    short(t),
+                    short(MAX_JOINT_STEP),
+                    short(x),
+                    short(y)
+                );
+            }
+        }
+        Ok(q)
     }
 
     /// The reference table the MPC FMU previews: rows at `start_time + k·ts` for
@@ -181,9 +229,12 @@ impl ReferenceTrajectory {
         }
         let mut times = Vec::with_capacity(n_rows + 1);
         let mut rows = Vec::with_capacity(n_rows + 1);
+        let mut previous = None;
         for k in 0..=n_rows {
             times.push(start_time + k as f64 * ts);
-            rows.push(self.joints(p, k as f64 * ts)?.to_vec());
+            let q = self.continuous_joints(p, k as f64 * ts, ts, previous)?;
+            rows.push(q.to_vec());
+            previous = Some(q);
         }
         Ok(ReferenceTable::new(
             REFERENCE_COLUMNS.iter().map(|c| c.to_string()).collect(),
@@ -202,7 +253,7 @@ impl ReferenceTrajectory {
         n_rows: usize,
     ) -> Result<()> {
         let csv = self.table(p, start_time, ts, n_rows)?.to_csv();
-        std::fs::write(path, csv).with_context(|| format!("cannot write {}", path.display()))
+        Ok(twolink_files::write_atomic(path, csv.as_bytes())?)
     }
 }
 

@@ -52,6 +52,14 @@ pub enum PlotError {
     },
     #[error("figure has no panels")]
     Empty,
+    #[error(
+        "a figure of {width} × {height} pixels: each side may be {}..={MAX_SIDE} pixels and \
+         the image at most {} megapixels ({} of RGB)",
+        MIN_SIDE,
+        MAX_PIXELS / 1_000_000,
+        twolink_files::bytes(MAX_PIXELS * 3)
+    )]
+    Size { width: u32, height: u32 },
     #[error("cannot draw {path}: {message}")]
     Draw { path: String, message: String },
     #[error("cannot write {path}: {source}")]
@@ -59,6 +67,26 @@ pub enum PlotError {
         path: String,
         source: std::io::Error,
     },
+}
+
+/// Smallest and largest side of a figure (pixels), and its largest area: 40 megapixels,
+/// 120 MB of RGB to draw in (plotters indexes its buffer with 32-bit arithmetic, which
+/// wraps beyond 2³² bytes).
+pub const MIN_SIDE: u32 = 16;
+pub const MAX_SIDE: u32 = 16_384;
+pub const MAX_PIXELS: u64 = 40_000_000;
+
+/// Whether a figure of `width × height` pixels may be drawn (see [`MAX_PIXELS`]).
+pub fn check_size(width: u32, height: u32) -> Result<(), PlotError> {
+    let side = MIN_SIDE..=MAX_SIDE;
+    if side.contains(&width)
+        && side.contains(&height)
+        && u64::from(width) * u64::from(height) <= MAX_PIXELS
+    {
+        Ok(())
+    } else {
+        Err(PlotError::Size { width, height })
+    }
 }
 
 /// An RGB colour.
@@ -286,6 +314,7 @@ impl Figure {
     }
 
     fn check(&self) -> Result<(), PlotError> {
+        check_size(self.width, self.height)?;
         if self.panels.is_empty() {
             return Err(PlotError::Empty);
         }
@@ -309,28 +338,20 @@ impl Figure {
     pub fn save_png(&self, path: &Path) -> Result<(), PlotError> {
         self.check()?;
         ensure_font()?;
-        let name = path
-            .file_name()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "plot.png".into());
-        let tmp = path.with_file_name(format!(".{name}.partial.png"));
         let shown = path.display().to_string();
-        let draw_err = |e: String| PlotError::Draw {
+        let io = |e: twolink_files::FileError| PlotError::Io {
             path: shown.clone(),
-            message: e,
+            source: e.into_reason(),
         };
-        let result = self.draw(&tmp).map_err(draw_err);
-        if let Err(e) = result {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(e);
-        }
-        std::fs::rename(&tmp, path).map_err(|source| {
-            let _ = std::fs::remove_file(&tmp);
-            PlotError::Io {
+        // The output rule of `twolink_files`; plotters writes the PNG by path, so it
+        // draws into the rule's temporary file (a `.png` name: the encoder goes by it).
+        let out = twolink_files::OutputFile::create_with_suffix(path, ".png").map_err(io)?;
+        self.draw(out.temporary_path())
+            .map_err(|message| PlotError::Draw {
                 path: shown.clone(),
-                source,
-            }
-        })
+                message,
+            })?;
+        out.commit().map_err(io)
     }
 
     /// Render into an RGB buffer (`width × height × 3` bytes, row-major), e.g. to embed

@@ -120,7 +120,7 @@ impl Dataset {
             path: origin.clone(),
             source,
         };
-        let file = twolink_lti::file::open_regular(path).map_err(io)?;
+        let file = twolink_files::open_regular(path).map_err(|e| io(e.into_reason()))?;
         let byte_len = file.metadata().map_err(io)?.len();
         Self::from_csv_reader(file, &origin, inputs, outputs, byte_len)
     }

@@ -246,10 +246,5 @@ pub fn write_report(
         path: report.display().to_string(),
         source,
     };
-    let tmp = report.with_extension("md.partial");
-    std::fs::write(&tmp, text).map_err(io)?;
-    std::fs::rename(&tmp, report).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io(e)
-    })
+    twolink_files::write_atomic(report, text.as_bytes()).map_err(|e| io(e.into_reason()))
 }
