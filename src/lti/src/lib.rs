@@ -16,6 +16,7 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+pub mod bounded;
 pub mod message;
 pub mod model_set;
 

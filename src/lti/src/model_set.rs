@@ -254,7 +254,9 @@ pub fn to_output_coordinates(
         o.view_mut((i * ny, 0), (ny, nx)).copy_from(&block);
         block = &block * &model.a;
     }
-    let sv = o.clone().svd(false, false).singular_values;
+    let sv = crate::bounded::svd(&o, false, false)
+        .map_err(|e| invalid(format!("the observability matrix [C; CA; …]: {e}")))?
+        .singular_values;
     let condition = sv.max() / sv.min();
     if !(condition.is_finite() && condition <= MAX_OUTPUT_BASIS_CONDITION) {
         return Err(invalid(format!(

@@ -559,9 +559,17 @@ impl Condensed {
             }
         }
         let h = (&h + h.transpose()) * 0.5;
-        let eig = h.clone().symmetric_eigenvalues();
-        let lmin = eig.min();
-        let lmax = eig.max();
+        // Bounded: if the eigenvalues do not converge, regularise as for a singular H,
+        // with λmax bounded by the largest absolute row sum.
+        let (lmin, lmax) = match twolink_lti::bounded::symmetric_eigenvalues(&h) {
+            Ok(eig) => (eig.min(), eig.max()),
+            Err(_) => (
+                f64::NEG_INFINITY,
+                (0..nz)
+                    .map(|r| h.row(r).iter().map(|v| v.abs()).sum::<f64>())
+                    .fold(0.0, f64::max),
+            ),
+        };
         let delta = 10.0 * f64::EPSILON.sqrt() * lmax.max(1.0);
         let regularization = if lmin < delta { delta } else { 0.0 };
         let mut h = h;
@@ -1447,7 +1455,9 @@ impl Mpc {
         rhs.rows_mut(0, n)
             .copy_from(&(&self.kalman.b * (&u - &self.model.u0)));
         rhs.rows_mut(n, ny).copy_from(&(y - &self.model.y0));
-        let svd = lhs.svd(true, true);
+        let svd = twolink_lti::bounded::svd(&lhs, true, true).map_err(|e| MpcError::InvalidState {
+            reason: format!("steady state at rest: {e}"),
+        })?;
         let tolerance = f64::EPSILON * (n + ny) as f64 * svd.singular_values.max();
         let x = svd
             .solve(&rhs, tolerance)

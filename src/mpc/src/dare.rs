@@ -51,7 +51,8 @@ pub enum DareError {
     #[error("DARE iteration hit a singular matrix (I + G H); the problem is ill-posed")]
     Singular,
     #[error(
-        "the DARE solution is not stabilising (closed-loop spectral radius {spectral_radius})"
+        "the DARE solution is not stabilising (closed-loop spectral radius about {})",
+        twolink_lti::message::short(*spectral_radius)
     )]
     NotStabilizing { spectral_radius: f64 },
 }
@@ -102,6 +103,46 @@ pub fn dare_residual(
         Some((rhs, _)) => (x - rhs).norm() / x.norm().max(1.0),
         None => f64::INFINITY,
     }
+}
+
+/// The closed loop must have a spectral radius below `1 − STABILITY_MARGIN`.
+const STABILITY_MARGIN: f64 = 1e-9;
+
+/// Most squarings of [`certify_stable`]: `M^(2^64)`, far past any transient.
+const MAX_SQUARINGS: u32 = 64;
+
+/// Certify `ρ(M) < 1 − margin` without eigenvalues, in at most [`MAX_SQUARINGS`] matrix
+/// products: `ρ(M) ≤ ‖M^N‖^(1/N)` for every N (Gelfand), and the right side tends to
+/// `ρ(M)`, so `M^N` by repeated squaring (rescaled each time, its logarithmic scale kept
+/// apart, so nothing overflows) gives a bound that falls below `1 − margin` for a
+/// stable `M` and never does for an unstable one. `Ok(bound)` when certified, else
+/// `Err(bound)`: an upper bound of `ρ(M)` that is close to it.
+///
+/// Why not the eigenvalues: nalgebra's `complex_eigenvalues` runs its Schur QR
+/// iteration without an iteration cap and without the exceptional shifts LAPACK uses to
+/// break cycles; on `0.5·I − b kᵀ` (order 30, 55 … 200) it never returns.
+pub fn certify_stable(m: &DMatrix<f64>, margin: f64) -> Result<f64, f64> {
+    let mut power = m.clone();
+    let mut log_scale = 0.0_f64; // M^(2^j) = e^log_scale · power
+    let mut bound = f64::INFINITY;
+    for j in 0..=MAX_SQUARINGS {
+        let norm = power.norm(); // Frobenius ≥ spectral norm: still a bound
+        if norm == 0.0 {
+            return Ok(0.0);
+        }
+        if !norm.is_finite() {
+            return Err(bound);
+        }
+        let log_norm = log_scale + norm.ln();
+        bound = (log_norm / 2f64.powi(j as i32)).exp();
+        if bound < 1.0 - margin {
+            return Ok(bound);
+        }
+        power /= norm;
+        log_scale = 2.0 * log_norm;
+        power = &power * &power;
+    }
+    Err(bound)
 }
 
 fn check_shape(
@@ -209,12 +250,7 @@ pub fn solve_dare(
     let (_, k) = riccati_map(a, b, q, r, &x).ok_or(DareError::RNotPositiveDefinite)?;
     // Without stabilisability/detectability the doubling iteration can still converge,
     // to a non-stabilising solution; only the closed loop tells.
-    let spectral_radius = (a - b * &k)
-        .complex_eigenvalues()
-        .iter()
-        .map(|z| z.norm())
-        .fold(0.0_f64, f64::max);
-    if spectral_radius.is_nan() || spectral_radius >= 1.0 - 1e-9 {
+    if let Err(spectral_radius) = certify_stable(&(a - b * &k), STABILITY_MARGIN) {
         return Err(DareError::NotStabilizing { spectral_radius });
     }
     let relative_residual = dare_residual(a, b, q, r, &x);

@@ -15,7 +15,11 @@ const KINDS: [Kind; 3] = [Kind::Single, Kind::Scheduled, Kind::Physics];
 
 /// Sorted pole moduli of a model.
 fn pole_moduli(m: &StateSpaceModel) -> Vec<f64> {
-    let mut v: Vec<f64> = m.a.complex_eigenvalues().iter().map(|z| z.norm()).collect();
+    // Bounded (a local model whose eigenvalues do not converge shows NaN).
+    let mut v: Vec<f64> = match twolink_lti::bounded::eigenvalues(&m.a) {
+        Ok(e) => e.iter().map(|z| z.norm()).collect(),
+        Err(_) => vec![f64::NAN; m.nx()],
+    };
     v.sort_by(f64::total_cmp);
     v
 }

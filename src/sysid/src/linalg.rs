@@ -509,7 +509,7 @@ pub fn cholesky_with_pivot_ratio(g: &DMatrix<f64>) -> Option<(DMatrix<f64>, f64)
 ///
 /// Never hangs: nalgebra's `svd()` iterates until convergence, which a matrix with a NaN
 /// or ±inf entry never reaches. Such a matrix (or one that does not converge within
-/// [`SVD_MAX_ITERATIONS`] sweeps) gives all-NaN factors, which the callers check
+/// [`twolink_lti::bounded::SWEEPS_PER_ROW`] sweeps per row) gives all-NaN factors, which the callers check
 /// (`Decomposition::compute` refuses non-finite singular values by name).
 pub fn sorted_svd(m: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>, DMatrix<f64>) {
     let k = m.nrows().min(m.ncols());
@@ -520,13 +520,7 @@ pub fn sorted_svd(m: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>, DMatrix<f64>) {
             DMatrix::from_element(m.ncols(), k, f64::NAN),
         )
     };
-    if m.iter().any(|v| !v.is_finite()) {
-        return failed();
-    }
-    let Some(svd) = m
-        .clone()
-        .try_svd(true, true, f64::EPSILON, SVD_MAX_ITERATIONS)
-    else {
+    let Ok(svd) = twolink_lti::bounded::svd(m, true, true) else {
         return failed();
     };
     let u = svd.u.expect("requested U");
@@ -539,9 +533,6 @@ pub fn sorted_svd(m: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>, DMatrix<f64>) {
     (us, idx.iter().map(|&k| s[k]).collect(), vs)
 }
 
-/// Iteration cap of [`sorted_svd`]: the implicit-shift QR sweeps of a bidiagonal SVD
-/// converge in a few per singular value; 10 000 is far beyond any well-posed case.
-pub const SVD_MAX_ITERATIONS: usize = 10_000;
 
 /// Minimum-norm least-squares solution of `A X = B` by SVD, discarding singular values
 /// below `rcond · σ_max` (a pseudo-inverse, Golub & Van Loan §5.5.4).
@@ -574,12 +565,10 @@ pub fn solve_augmented(r: &DMatrix<f64>, p: usize, rcond: f64) -> DMatrix<f64> {
     lstsq(&r11, &r12, rcond)
 }
 
-/// Spectral radius (largest eigenvalue modulus) of a square matrix.
+/// Spectral radius (largest eigenvalue modulus) of a square matrix; NaN when the
+/// (bounded) eigenvalue iteration does not converge.
 pub fn spectral_radius(a: &DMatrix<f64>) -> f64 {
-    a.complex_eigenvalues()
-        .iter()
-        .map(|z| z.norm())
-        .fold(0.0, f64::max)
+    twolink_lti::bounded::spectral_radius(a).unwrap_or(f64::NAN)
 }
 
 #[cfg(test)]

@@ -7,8 +7,13 @@ use std::path::Path;
 use twolink_plot::{Figure, Panel};
 
 fn eig_table(run: &SplitRun, ts: f64, out: &mut String) {
-    let eig = run.model.a.complex_eigenvalues();
-    let mut e: Vec<_> = eig.iter().copied().collect();
+    let mut e = match twolink_lti::bounded::eigenvalues(&run.model.a) {
+        Ok(e) => e,
+        Err(error) => {
+            let _ = writeln!(out, "Eigenvalues of A: not available ({error}).\n");
+            return;
+        }
+    };
     e.sort_by(|a, b| b.norm().total_cmp(&a.norm()).then(b.im.total_cmp(&a.im)));
     out.push_str(
         "| eigenvalue of A | modulus | frequency (Hz) | damping ratio |\n|---|---|---|---|\n",

@@ -709,7 +709,10 @@ pub(crate) fn stabilise(a: DMatrix<f64>, enforce: bool) -> (DMatrix<f64>, bool) 
 /// [`a_c_from_gamma`]).
 fn reflect_unstable(a: &DMatrix<f64>) -> DMatrix<f64> {
     let n = a.nrows();
-    let (z, mut t) = a.clone().schur().unpack();
+    // Bounded: a Schur form that does not converge leaves `a` as it is.
+    let Ok((z, mut t)) = twolink_lti::bounded::schur(a) else {
+        return a.clone();
+    };
     let mut k = 0;
     while k < n {
         let pair = k + 1 < n && t[(k + 1, k)].abs() > 0.0;

@@ -347,7 +347,10 @@ fn regularization(h: &DMatrix<f64>, scratch: &mut [f64]) -> f64 {
     } else if row_sum <= 1.0 {
         delta_bound
     } else {
-        let eig = h.clone().symmetric_eigenvalues();
+        // Bounded: eigenvalues that do not converge regularise as for a singular H.
+        let Ok(eig) = twolink_lti::bounded::symmetric_eigenvalues(h) else {
+            return delta_bound;
+        };
         let delta = 10.0 * f64::EPSILON.sqrt() * eig.max().max(1.0);
         if eig.min() < delta {
             delta
