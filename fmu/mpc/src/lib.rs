@@ -313,8 +313,8 @@ impl ControllerFmu {
                 let share = if local_models > 1 {
                     format!(
                         " (the share of each of the set's {local_models} local controllers \
-                         in the instance's budget of {} MiB)",
-                        MEMORY_BUDGET_BYTES >> 20
+                         in the instance's budget of {})",
+                        twolink_lti::message::bytes(MEMORY_BUDGET_BYTES)
                     )
                 } else {
                     String::new()

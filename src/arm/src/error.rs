@@ -10,7 +10,7 @@ use thiserror::Error;
 #[non_exhaustive]
 pub enum ArmError {
     /// A physical parameter is out of its admissible range.
-    #[error("invalid parameter {name} = {value}: {requirement}")]
+    #[error("invalid parameter {name} = {}: {requirement}", twolink_files::short(*value))]
     InvalidParameter {
         /// Parameter name as used in the FMU variable table (`m1`, `lc2`, `b1`, …).
         name: &'static str,

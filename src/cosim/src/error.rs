@@ -17,6 +17,15 @@ impl fmt::Display for LogText<'_> {
     }
 }
 
+/// "an" before a type name that starts with a vowel (Integer, Enumeration), else "a".
+fn article(word: &str) -> &'static str {
+    if word.starts_with(['A', 'E', 'I', 'O', 'U']) {
+        "an"
+    } else {
+        "a"
+    }
+}
+
 /// Everything that can go wrong while importing or co-simulating FMUs.
 ///
 /// Errors raised after an FMU was instantiated carry the instance's log (every message
@@ -63,12 +72,14 @@ pub enum CosimError {
     Instantiate { instance: String, log: String },
     #[error("{instance} has no variable named `{name}`")]
     UnknownVariable { instance: String, name: String },
-    #[error("{instance}.{name} is a {found} variable, {expected} was given")]
+    /// `expected` completes the sentence: "a Real value was given", "\"1.5\" is not an
+    /// integer".
+    #[error("{instance}.{name} is {} {found} variable; {expected}", article(found))]
     TypeMismatch {
         instance: String,
         name: String,
         found: &'static str,
-        expected: &'static str,
+        expected: String,
     },
     #[error("{instance}.{name} has causality {found}; {wanted}")]
     Causality {

@@ -178,6 +178,20 @@ impl Signal {
                     })
                     .collect();
                 harmonics.dedup();
+                let sines = harmonics.len() as f64 * n as f64;
+                if sines > MULTISINE_SINES_MAX {
+                    let short = twolink_files::short;
+                    return Err(bad(format!(
+                        "multisine: {} lines × {n} samples = {} sines per channel, about {} s \
+                         of computing before the run starts; at most {} ({} s): fewer lines \
+                         or a shorter run",
+                        harmonics.len(),
+                        short(sines),
+                        short(sines * SECONDS_PER_SINE),
+                        short(MULTISINE_SINES_MAX),
+                        short(MULTISINE_SINES_MAX * SECONDS_PER_SINE)
+                    )));
+                }
                 let phases: Vec<f64> = harmonics
                     .iter()
                     .map(|_| 2.0 * std::f64::consts::PI * rng.next_f64())
@@ -210,6 +224,15 @@ impl Signal {
 /// over 10⁶ samples is already 10¹⁰ sines), and lines closer than the frequency
 /// resolution 1/(N·h) merge anyway.
 pub const MULTISINE_LINES_MAX: usize = 10_000;
+
+/// Most sines a multisine channel may cost (lines × samples): 10⁹, about
+/// [`SECONDS_PER_SINE`] · 10⁹ s of computing before a run starts.
+pub const MULTISINE_SINES_MAX: f64 = 1e9;
+
+/// Time of one sine of the multisine sum, for the cost a refusal states: measured on the
+/// shared 2-core development machine under load, `twolink simulate --excitation
+/// multisine --lines 10000 --steps 99999` (2·10⁹ sines, two channels) took 117 s.
+pub const SECONDS_PER_SINE: f64 = 5.5e-8;
 
 /// The samples of every channel: `result[c][k] = channels[c].offset + s_c[k]`, with
 /// channel `c` drawing from `Xoshiro256::for_channel(seed, c)`.

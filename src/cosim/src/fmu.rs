@@ -717,7 +717,7 @@ impl Instance {
                 instance: self.name.clone(),
                 name: name.to_string(),
                 found: var.var_type.as_str(),
-                expected: value.type_name(),
+                expected: format!("a {} value was given", value.type_name()),
             });
         }
         if matches!(
@@ -771,9 +771,9 @@ impl Instance {
         let var = self.variable(name)?;
         let bad = |expected: &'static str| CosimError::TypeMismatch {
             instance: self.name.clone(),
-            name: format!("{name} (value {text:?})"),
+            name: name.to_string(),
             found: var.var_type.as_str(),
-            expected,
+            expected: format!("{} is not {expected}", twolink_files::quote(text)),
         };
         let value = match var.var_type {
             VarType::Real => Value::Real(text.trim().parse().map_err(|_| bad("a number"))?),
@@ -803,7 +803,7 @@ impl Instance {
                 instance: self.name.clone(),
                 name: name.to_string(),
                 found: var.var_type.as_str(),
-                expected: "Real",
+                expected: "only a Real variable can be read as a number here".into(),
             });
         }
         let vr = [var.value_reference];
@@ -820,7 +820,7 @@ impl Instance {
                 instance: self.name.clone(),
                 name: name.to_string(),
                 found: var.var_type.as_str(),
-                expected: "Integer",
+                expected: "only an Integer or Enumeration variable can be read here".into(),
             });
         }
         let vr = [var.value_reference];

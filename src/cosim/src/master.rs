@@ -402,7 +402,7 @@ fn require_real(r: &VarRef, t: VarType) -> Result<(), CosimError> {
             instance: r.instance.clone(),
             name: r.variable.clone(),
             found: t.as_str(),
-            expected: "Real",
+            expected: "only Real variables can be connected or driven here".into(),
         })
     }
 }
@@ -536,7 +536,7 @@ fn resolve(
                     instance: r.instance.clone(),
                     name: r.variable.clone(),
                     found: other.as_str(),
-                    expected: "Real or Integer (recordable)",
+                    expected: "only Real and Integer variables can be recorded".into(),
                 })
             }
         };

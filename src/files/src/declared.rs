@@ -86,7 +86,8 @@ impl Declared {
     pub fn output(&mut self, flag: &str, path: &Path) -> Result<(), FileError> {
         let named = Named::new(flag, path);
         self.check_not_input(&named)?;
-        crate::output::check_target(path)
+        // (The identity with the inputs is checked above, on `self`.)
+        crate::output::check_kind(path)
             .map_err(|e| FileError::write(path, e).with_flag(flag))?;
         let dir = path
             .parent()

@@ -30,17 +30,44 @@ pub use input::{open_regular, read_bounded, read_to_string_bounded};
 pub use output::{write_atomic, OutputFile};
 pub use temp::TempDir;
 
-/// A number for a message, short: the shortest digits that read back to `x` when they
-/// are few (`0.05`, `1177.2`, `20`), else exponent notation (`1e17`, `1e308`, `2.5e-7`)
-/// instead of the hundreds of digits `{}` prints for `1e300`.
+/// A number for a message, short, like C's `%g`: six significant digits, trailing
+/// zeros dropped, exponent notation outside [1e-4, 1e6) (`0.05`, `1177.2`, `1.5708`,
+/// `1e17`, `1e308`, `2.5e-7`) instead of the hundreds of digits `{}` prints for `1e300`.
 pub fn short(x: f64) -> String {
-    let plain = format!("{x}");
-    let a = x.abs();
-    if x == 0.0 || !x.is_finite() || ((1e-4..1e15).contains(&a) && plain.len() <= 20) {
-        plain
-    } else {
-        format!("{x:e}")
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
     }
+    // Round to six significant digits first: the exponent is the rounded value's.
+    let rounded: f64 = format!("{x:.5e}").parse().unwrap_or(x);
+    let exponent = rounded.abs().log10().floor() as i32;
+    if (-4..6).contains(&exponent) {
+        let decimals = (5 - exponent).max(0) as usize;
+        let fixed = format!("{rounded:.decimals$}");
+        if fixed.contains('.') {
+            fixed.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            fixed
+        }
+    } else {
+        let text = format!("{rounded:.5e}");
+        let (mantissa, exp) = text.split_once('e').unwrap_or((&text, "0"));
+        let mantissa = if mantissa.contains('.') {
+            mantissa.trim_end_matches('0').trim_end_matches('.')
+        } else {
+            mantissa
+        };
+        format!("{mantissa}e{exp}")
+    }
+}
+
+/// A value the user gave, quoted for a message: at most 80 characters, control
+/// characters escaped.
+pub fn quote(text: &str) -> String {
+    let mut shown: String = text.chars().take(80).flat_map(char::escape_debug).collect();
+    if text.chars().count() > 80 {
+        shown.push('…');
+    }
+    format!("\"{shown}\"")
 }
 
 /// `n` bytes in words a user can read: `512 B`, `273 KiB`, `1.5 MiB`, `3.0 GiB`.
@@ -77,7 +104,13 @@ mod tests {
         assert_eq!(short(0.0), "0");
         assert_eq!(short(f64::NAN), "NaN");
         assert_eq!(short(f64::INFINITY), "inf");
-        assert_eq!(short(0.1 + 0.2), "0.30000000000000004");
+        assert_eq!(short(0.1 + 0.2), "0.3");
+        assert_eq!(short(std::f64::consts::FRAC_PI_2), "1.5708");
+        assert_eq!(short(-2.3540877074473), "-2.35409");
+        assert_eq!(short(22517998136.85248), "2.2518e10");
+        assert_eq!(short(999999.7), "1e6");
+        assert_eq!(short(123456.0), "123456");
+        assert_eq!(short(1e-5), "1e-5");
     }
 
     #[test]

@@ -14,9 +14,8 @@ use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-/// Check that `target` may be replaced by the rename: nothing there, or a regular file
-/// that is not a declared input.
-pub(crate) fn check_target(target: &Path) -> std::io::Result<()> {
+/// Check that the rename may replace `target`: nothing there, or a regular file.
+pub(crate) fn check_kind(target: &Path) -> std::io::Result<Option<std::fs::Metadata>> {
     match std::fs::metadata(target) {
         Ok(meta) if !meta.is_file() => Err(std::io::Error::new(
             std::io::ErrorKind::InvalidInput,
@@ -26,14 +25,23 @@ pub(crate) fn check_target(target: &Path) -> std::io::Result<()> {
                 describe(meta.file_type())
             ),
         )),
-        Ok(meta) => match crate::declared::input_with_identity(identity(&meta), target) {
+        Ok(meta) => Ok(Some(meta)),
+        Err(_) => Ok(None),
+    }
+}
+
+/// Check that `target` may be replaced by the rename: nothing there, or a regular file
+/// that is not a declared input.
+fn check_target(target: &Path) -> std::io::Result<()> {
+    match check_kind(target)? {
+        Some(meta) => match crate::declared::input_with_identity(identity(&meta), target) {
             Some(input) => Err(std::io::Error::new(
                 std::io::ErrorKind::InvalidInput,
                 format!("it is the input {input}: refusing to overwrite an input"),
             )),
             None => Ok(()),
         },
-        Err(_) => Ok(()),
+        None => Ok(()),
     }
 }
 
@@ -76,9 +84,17 @@ impl OutputFile {
             })?;
         let dir = directory_of(target);
         let ((file, temporary), id) = crate::temp::register(false, || {
-            let (file, path) = tempfile::Builder::new()
-                .prefix(&format!(".{name}.twolink-"))
-                .suffix(suffix)
+            let prefix = format!(".{name}.twolink-");
+            let mut builder = tempfile::Builder::new();
+            builder.prefix(&prefix).suffix(suffix);
+            // The mode a plain `File::create` gives (0666 less the umask), not
+            // tempfile's private 0600: the output is for others to read too.
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::PermissionsExt;
+                builder.permissions(std::fs::Permissions::from_mode(0o666));
+            }
+            let (file, path) = builder
                 .tempfile_in(dir)?
                 .keep()
                 .map_err(|e| e.error)?;
@@ -186,6 +202,13 @@ mod tests {
         write_atomic(&p, b"one").unwrap();
         write_atomic(&p, b"two").unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"two");
+        #[cfg(unix)]
+        {
+            // Readable by others, as `File::create` makes it (umask 022 or 002 here).
+            use std::os::unix::fs::PermissionsExt;
+            let mode = std::fs::metadata(&p).unwrap().permissions().mode();
+            assert_eq!(mode & 0o644, 0o644, "{mode:o}");
+        }
         {
             let mut out = OutputFile::create(&p).unwrap();
             out.write_all(b"half").unwrap();

@@ -12,6 +12,7 @@
 //! the sizes the FMI 2.0 standard specifies. Functions whose only pointer is the
 //! instance are safe.
 
+use twolink_files::short;
 use crate::instance::{self, Clock, Instance, Interface, Snapshot};
 use crate::logger::Logger;
 use crate::serialized_state;
@@ -262,17 +263,20 @@ fn check_real_value(var: &Variable, value: f64) -> Result<(), FmuError> {
     };
     if value.is_nan() || (value.is_infinite() && !accepts_infinity) {
         return Err(FmuError::error(format!(
-            "`{}` (vr {}) was set to {value}; it must be a finite number",
-            var.name, var.vr
+            "`{}` (vr {}) was set to {}; it must be a finite number",
+            var.name,
+            var.vr,
+            short(value)
         )));
     }
     if min.is_some_and(|m| value < m) || max.is_some_and(|m| value > m) {
         return Err(FmuError::error(format!(
-            "`{}` (vr {}) = {value} is outside its declared range [{}, {}]",
+            "`{}` (vr {}) = {} is outside its declared range [{}, {}]",
             var.name,
             var.vr,
-            min.unwrap_or(f64::NEG_INFINITY),
-            max.unwrap_or(f64::INFINITY)
+            short(value),
+            short(min.unwrap_or(f64::NEG_INFINITY)),
+            short(max.unwrap_or(f64::INFINITY))
         )));
     }
     Ok(())

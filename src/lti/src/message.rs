@@ -75,7 +75,7 @@ pub fn elide_middle(text: &str, max_chars: usize) -> String {
 }
 
 /// Numbers in messages, short (`1e17`, not seventeen digits): one formatter for all.
-pub use twolink_files::short;
+pub use twolink_files::{bytes, short};
 
 /// A whole message cut to [`MESSAGE_MAX_BYTES`] at a character boundary.
 pub fn bounded(message: &str) -> String {

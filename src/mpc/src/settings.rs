@@ -402,17 +402,17 @@ impl MpcSettings {
         }
         let needs = estimate.map_or_else(
             || "more than 2^64 bytes".to_string(),
-            |b| format!("about {:.1} MiB", b as f64 / (1 << 20) as f64),
+            |b| format!("about {}", twolink_lti::message::bytes(b)),
         );
         Err(MpcError::InvalidSettings {
             field: "prediction_horizon",
             reason: format!(
                 "Np = {}, Nu = {} on a model with {nx} states, {nu} inputs and {ny} outputs \
-                 needs {needs} for the condensed QP, more than the budget of {:.0} MiB; \
+                 needs {needs} for the condensed QP, more than the budget of {}; \
                  use shorter horizons",
                 self.prediction_horizon,
                 self.control_horizon,
-                budget as f64 / (1 << 20) as f64
+                twolink_lti::message::bytes(budget)
             ),
         })
     }
