@@ -31,12 +31,6 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let started = Instant::now();
-    let plant_fmu = fmus::locate(PLANT, "--plant", args.plant.as_deref())?;
-    let mpc_fmu = fmus::locate(MPC, "--mpc", args.mpc.as_deref())?;
-    // The file rules: every file written under --out is checked against these inputs.
-    twolink_files::declare_input("--plant", &plant_fmu)?;
-    twolink_files::declare_input("--mpc", &mpc_fmu)?;
-    twolink_files::declare_output_dir("--out", &args.out)?;
     if args.samples > twolink_cosim::MAX_STEPS {
         anyhow::bail!(
             "--samples {}: at most {} (the experiment's communication steps per run)",
@@ -44,6 +38,12 @@ pub fn run(args: Args) -> Result<()> {
             twolink_cosim::MAX_STEPS
         );
     }
+    let plant_fmu = fmus::locate(PLANT, "--plant", args.plant.as_deref())?;
+    let mpc_fmu = fmus::locate(MPC, "--mpc", args.mpc.as_deref())?;
+    // The file rules: every file written under --out is checked against these inputs.
+    twolink_files::declare_input("--plant", &plant_fmu)?;
+    twolink_files::declare_input("--mpc", &mpc_fmu)?;
+    twolink_files::declare_output_dir("--out", &args.out)?;
     let config = twolink_pipeline::Config {
         plant_fmu,
         mpc_fmu,

@@ -101,12 +101,15 @@ impl Declared {
             return Err(FileError::write(path, e).with_flag(flag));
         }
         self.check_distinct(&named)?;
+        // Writable? A temporary file created and removed says so now, before any work
+        // (a read-only directory would otherwise fail only when the result is ready).
+        drop(crate::OutputFile::create_unchecked(path).map_err(|e| e.with_flag(flag))?);
         self.outputs.push(named);
         Ok(())
     }
 
-    /// A directory the command writes files into (created if missing): not an input,
-    /// not something other than a directory.
+    /// A directory the command writes files into: not an input, not something other
+    /// than a directory; created now if missing, and probed for writing.
     pub fn output_dir(&mut self, flag: &str, path: &Path) -> Result<(), FileError> {
         let named = Named::new(flag, path);
         self.check_not_input(&named)?;
@@ -118,7 +121,12 @@ impl Declared {
             return Err(FileError::write(path, e).with_flag(flag));
         }
         self.check_distinct(&named)?;
-        self.outputs.push(named);
+        std::fs::create_dir_all(path).map_err(|e| FileError::write(path, e).with_flag(flag))?;
+        drop(
+            crate::OutputFile::create_unchecked(&path.join("write-probe"))
+                .map_err(|e| e.with_flag(flag))?,
+        );
+        self.outputs.push(Named::new(flag, path));
         Ok(())
     }
 

@@ -71,8 +71,19 @@ impl OutputFile {
     /// [`OutputFile::create`] with the temporary file's name ending in `suffix` (for a
     /// writer that picks its format from the name, e.g. `.png`).
     pub fn create_with_suffix(target: &Path, suffix: &str) -> Result<OutputFile, FileError> {
+        check_target(target).map_err(|e| FileError::write(target, e))?;
+        Self::create_temporary(target, suffix)
+    }
+
+    /// The temporary file alone, the target checked for its kind only (the declarations
+    /// probe a directory with it while they hold their own lock).
+    pub(crate) fn create_unchecked(target: &Path) -> Result<OutputFile, FileError> {
+        check_kind(target).map_err(|e| FileError::write(target, e))?;
+        Self::create_temporary(target, ".partial")
+    }
+
+    fn create_temporary(target: &Path, suffix: &str) -> Result<OutputFile, FileError> {
         let fail = |e| FileError::write(target, e);
-        check_target(target).map_err(fail)?;
         let name = target
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
