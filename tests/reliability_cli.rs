@@ -301,7 +301,7 @@ fn out_as_the_data_file_is_refused_under_any_name() {
         let o = run(dir.path(), &identify_args("data.csv", out), 30);
         fails_with(
             &o,
-            &["is the input file --data data.csv", "refusing to overwrite"],
+            &["is the input --data data.csv", "refusing to overwrite"],
         );
         let mut args = identify_args("data.csv", "m.json");
         args.extend(["--report", out]);
@@ -406,7 +406,7 @@ fn simulate_streams_rows_and_leaves_no_partial_file() {
     let mut bad = args.to_vec();
     bad[4] = "no/such/dir/run.csv";
     let o = run(dir.path(), &bad, 60);
-    fails_with(&o, &["cannot write no/such/dir/run.csv"]);
+    fails_with(&o, &["cannot write --out no/such/dir/run.csv"]);
 }
 
 #[test]
@@ -446,7 +446,7 @@ fn a_fifo_as_output_is_refused_and_left_a_fifo() {
     ];
     fails_with(
         &run(dir.path(), &args, 30),
-        &["cannot write out.fifo: not a regular file"],
+        &["cannot write --out out.fifo: a FIFO (named pipe), not a regular file"],
     );
     let meta = std::fs::metadata(dir.path().join("out.fifo")).unwrap();
     assert!(meta.file_type().is_fifo());

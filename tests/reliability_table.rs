@@ -597,9 +597,12 @@ fn huge_size_options_are_refused_before_any_work() {
         let dir = root.path().join(format!("{i}"));
         std::fs::create_dir(&dir).unwrap();
         fixtures(&dir);
-        let Cell::Run(arguments) = (row.huge)(&dir) else {
-            assert!(!needles.contains_key(row.name));
-            continue;
+        let arguments = match (row.huge)(&dir) {
+            Cell::Run(arguments) => arguments,
+            Cell::Skip(why) => {
+                assert!(!needles.contains_key(row.name) && !why.is_empty());
+                continue;
+            }
         };
         let before = snapshot(&dir);
         let started = Instant::now();

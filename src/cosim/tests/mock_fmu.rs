@@ -277,17 +277,23 @@ fn rows_stream_to_the_csv_while_the_run_goes_on() {
         tolerance: None,
     };
     let out = dir.path().join("run.csv");
-    let partial = dir.path().join("run.csv.partial");
+    // The output rule's temporary file next to the target: `.run.csv.twolink-*.partial`.
+    let partial = || {
+        std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .find(|p| p.to_string_lossy().contains(".run.csv.twolink-"))
+    };
     let mut sink = twolink_cosim::CsvFileSink::create(&out).unwrap();
     let mut size_half_way = 0;
     sim.run_into(&exp, &mut sink, |k, _| {
         if k == n / 2 {
-            size_half_way = std::fs::metadata(&partial).unwrap().len();
+            size_half_way = std::fs::metadata(partial().unwrap()).unwrap().len();
         }
     })
     .unwrap();
     assert_eq!(sink.finish().unwrap(), n + 1);
-    assert!(!partial.exists());
+    assert!(partial().is_none());
     let text = std::fs::read_to_string(&out).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), n + 2);

@@ -59,7 +59,7 @@ fn a_huge_sparse_file_is_refused_from_its_size() {
     let e = load_err(&p);
     assert!(t.elapsed() < Duration::from_secs(2));
     assert!(
-        e.contains("1073741824 bytes") && e.contains(&MODEL_FILE_MAX_BYTES.to_string()),
+        e.contains("1 GiB, more than the limit of 16 MiB") && MODEL_FILE_MAX_BYTES == 16 << 20,
         "{e}"
     );
     // Just at the limit it is read (and rejected as JSON, with a short message).
