@@ -72,7 +72,9 @@ fn main() -> std::process::ExitCode {
     // Ctrl-C, SIGTERM, SIGHUP: the temporaries (outputs in progress, unpacked FMUs) are
     // removed before the process dies of the signal (twolink_files::signals).
     if let Err(e) = twolink_files::signals::remove_temporaries_on_signal() {
-        eprintln!("warning: cannot handle signals ({e}); an interrupted run may leave temporary files");
+        eprintln!(
+            "warning: cannot handle signals ({e}); an interrupted run may leave temporary files"
+        );
     }
     let result = match cli.command {
         Command::Package(args) => cli::package::run(args),

@@ -105,8 +105,14 @@ fn table() -> Vec<Row> {
         Row {
             name: "package --mpc-model",
             args: &[
-                "package", "--mpc-model", "model.json", "--signals", "signals.json",
-                "--no-build", "--out-fmu", "OUT",
+                "package",
+                "--mpc-model",
+                "model.json",
+                "--signals",
+                "signals.json",
+                "--no-build",
+                "--out-fmu",
+                "OUT",
             ],
             inputs: &[("--mpc-model", "model.json"), ("--signals", "signals.json")],
             writes_dir: false,
@@ -115,14 +121,26 @@ fn table() -> Vec<Row> {
                 let f = std::fs::File::create(dir.join("big.json")).unwrap();
                 f.set_len(1 << 30).unwrap();
                 Cell::Run(args(&[
-                    "package", "--mpc-model", "big.json", "--no-build", "--out-fmu", "c.fmu",
+                    "package",
+                    "--mpc-model",
+                    "big.json",
+                    "--no-build",
+                    "--out-fmu",
+                    "c.fmu",
                 ]))
             },
             long: Err("finishes in well under a second"),
         },
         Row {
             name: "package --out-dir",
-            args: &["package", "--no-build", "--fmu", "plant", "--out-dir", "OUT"],
+            args: &[
+                "package",
+                "--no-build",
+                "--fmu",
+                "plant",
+                "--out-dir",
+                "OUT",
+            ],
             inputs: &[],
             writes_dir: true,
             huge: |_| Cell::Skip("no size option"),
@@ -131,23 +149,64 @@ fn table() -> Vec<Row> {
         Row {
             name: "experiment",
             args: &[
-                "experiment", "--fmu", "plant.fmu", "--inputs", "tau1,tau2", "--outputs",
-                "q1,q2", "--amplitude", "10", "--input-op", "2000,1177", "--step", "0.05",
-                "--duration", "1", "-o", "OUT",
+                "experiment",
+                "--fmu",
+                "plant.fmu",
+                "--inputs",
+                "tau1,tau2",
+                "--outputs",
+                "q1,q2",
+                "--amplitude",
+                "10",
+                "--input-op",
+                "2000,1177",
+                "--step",
+                "0.05",
+                "--duration",
+                "1",
+                "-o",
+                "OUT",
             ],
             inputs: &[("--fmu", "plant.fmu")],
             writes_dir: false,
             huge: |_| {
                 Cell::Run(args(&[
-                    "experiment", "--fmu", "plant.fmu", "--inputs", "tau1", "--outputs", "q1",
-                    "--amplitude", "1", "--step", "1e-12", "--duration", "1", "-o", "e.csv",
+                    "experiment",
+                    "--fmu",
+                    "plant.fmu",
+                    "--inputs",
+                    "tau1",
+                    "--outputs",
+                    "q1",
+                    "--amplitude",
+                    "1",
+                    "--step",
+                    "1e-12",
+                    "--duration",
+                    "1",
+                    "-o",
+                    "e.csv",
                 ]))
             },
             long: Ok((
                 &[
-                    "experiment", "--fmu", "plant.fmu", "--inputs", "tau1,tau2", "--outputs",
-                    "q1,q2", "--amplitude", "10", "--input-op", "2000,1177", "--step", "0.05",
-                    "--duration", "100000", "-o", "e.csv",
+                    "experiment",
+                    "--fmu",
+                    "plant.fmu",
+                    "--inputs",
+                    "tau1,tau2",
+                    "--outputs",
+                    "q1,q2",
+                    "--amplitude",
+                    "10",
+                    "--input-op",
+                    "2000,1177",
+                    "--step",
+                    "0.05",
+                    "--duration",
+                    "100000",
+                    "-o",
+                    "e.csv",
                 ],
                 1.0,
             )),
@@ -155,8 +214,17 @@ fn table() -> Vec<Row> {
         Row {
             name: "identify",
             args: &[
-                "identify", "--data", "data.csv", "--inputs", "tau1,tau2", "--outputs",
-                "q1,q2", "--order", "2", "--out", "OUT",
+                "identify",
+                "--data",
+                "data.csv",
+                "--inputs",
+                "tau1,tau2",
+                "--outputs",
+                "q1,q2",
+                "--order",
+                "2",
+                "--out",
+                "OUT",
             ],
             inputs: &[("--data", "data.csv")],
             writes_dir: false,
@@ -164,8 +232,15 @@ fn table() -> Vec<Row> {
                 let f = std::fs::File::create(dir.join("nul.csv")).unwrap();
                 f.set_len(1 << 30).unwrap();
                 Cell::Run(args(&[
-                    "identify", "--data", "nul.csv", "--inputs", "tau1,tau2", "--outputs",
-                    "q1,q2", "--out", "m.json",
+                    "identify",
+                    "--data",
+                    "nul.csv",
+                    "--inputs",
+                    "tau1,tau2",
+                    "--outputs",
+                    "q1,q2",
+                    "--out",
+                    "m.json",
                 ]))
             },
             long: Err("identifies the test data in well under a second"),
@@ -173,8 +248,17 @@ fn table() -> Vec<Row> {
         Row {
             name: "simulate",
             args: &[
-                "simulate", "--plant", "plant.fmu", "--mpc", "mpc.fmu", "--reference-csv",
-                "ref.csv", "--steps", "20", "--out", "OUT",
+                "simulate",
+                "--plant",
+                "plant.fmu",
+                "--mpc",
+                "mpc.fmu",
+                "--reference-csv",
+                "ref.csv",
+                "--steps",
+                "20",
+                "--out",
+                "OUT",
             ],
             inputs: &[
                 ("--plant", "plant.fmu"),
@@ -184,18 +268,43 @@ fn table() -> Vec<Row> {
             writes_dir: false,
             huge: |_| {
                 Cell::Run(args(&[
-                    "simulate", "--plant", "plant.fmu", "--steps", "10000000", "--excitation",
-                    "multisine", "--lines", "10000", "--out", "s.csv",
+                    "simulate",
+                    "--plant",
+                    "plant.fmu",
+                    "--steps",
+                    "10000000",
+                    "--excitation",
+                    "multisine",
+                    "--lines",
+                    "10000",
+                    "--out",
+                    "s.csv",
                 ]))
             },
             long: Ok((
-                &["simulate", "--plant", "plant.fmu", "--steps", "5000000", "--out", "s.csv"],
+                &[
+                    "simulate",
+                    "--plant",
+                    "plant.fmu",
+                    "--steps",
+                    "5000000",
+                    "--out",
+                    "s.csv",
+                ],
                 1.0,
             )),
         },
         Row {
             name: "ssp",
-            args: &["ssp", "--plant", "plant.fmu", "--mpc", "mpc.fmu", "-o", "OUT"],
+            args: &[
+                "ssp",
+                "--plant",
+                "plant.fmu",
+                "--mpc",
+                "mpc.fmu",
+                "-o",
+                "OUT",
+            ],
             inputs: &[("--plant", "plant.fmu"), ("--mpc", "mpc.fmu")],
             writes_dir: false,
             huge: |dir| {
@@ -218,17 +327,40 @@ fn table() -> Vec<Row> {
         },
         Row {
             name: "paper",
-            args: &["paper", "--plant", "plant.fmu", "--mpc", "mpc.fmu", "--out", "OUT"],
+            args: &[
+                "paper",
+                "--plant",
+                "plant.fmu",
+                "--mpc",
+                "mpc.fmu",
+                "--out",
+                "OUT",
+            ],
             inputs: &[("--plant", "plant.fmu"), ("--mpc", "mpc.fmu")],
             writes_dir: true,
             huge: |_| {
                 Cell::Run(args(&[
-                    "paper", "--plant", "plant.fmu", "--mpc", "mpc.fmu", "--samples",
-                    "1000000000000", "--out", "p",
+                    "paper",
+                    "--plant",
+                    "plant.fmu",
+                    "--mpc",
+                    "mpc.fmu",
+                    "--samples",
+                    "1000000000000",
+                    "--out",
+                    "p",
                 ]))
             },
             long: Ok((
-                &["paper", "--plant", "plant.fmu", "--mpc", "mpc.fmu", "--out", "p"],
+                &[
+                    "paper",
+                    "--plant",
+                    "plant.fmu",
+                    "--mpc",
+                    "mpc.fmu",
+                    "--out",
+                    "p",
+                ],
                 2.0,
             )),
         },
@@ -246,22 +378,45 @@ fn table() -> Vec<Row> {
             inputs: &[],
             writes_dir: false,
             huge: |_| {
-                Cell::Run(args(&["reference", "circle", "--seconds", "1e12", "--out", "r.csv"]))
+                Cell::Run(args(&[
+                    "reference",
+                    "circle",
+                    "--seconds",
+                    "1e12",
+                    "--out",
+                    "r.csv",
+                ]))
             },
             long: Ok((
-                &["reference", "circle", "--seconds", "499990", "--out", "r.csv"],
+                &[
+                    "reference",
+                    "circle",
+                    "--seconds",
+                    "499990",
+                    "--out",
+                    "r.csv",
+                ],
                 1.0,
             )),
         },
         Row {
             name: "plot",
-            args: &["plot", "--data", "data.csv", "--panel", "q1,q2", "-o", "OUT"],
+            args: &[
+                "plot", "--data", "data.csv", "--panel", "q1,q2", "-o", "OUT",
+            ],
             inputs: &[("--data", "data.csv")],
             writes_dir: false,
             huge: |_| {
                 Cell::Run(args(&[
-                    "plot", "--data", "data.csv", "--panel", "q1", "--size", "100000,100000",
-                    "-o", "p.png",
+                    "plot",
+                    "--data",
+                    "data.csv",
+                    "--panel",
+                    "q1",
+                    "--size",
+                    "100000,100000",
+                    "-o",
+                    "p.png",
                 ]))
             },
             long: Err("draws the test data in well under a second"),
@@ -368,7 +523,11 @@ fn run(dir: &Path, args: &[String], interrupt: Option<f64>) -> Outcome {
         std::thread::sleep(Duration::from_millis(10));
     };
     if interrupt.is_some() {
-        assert!(interrupted, "`twolink {}` ended before the SIGINT", args.join(" "));
+        assert!(
+            interrupted,
+            "`twolink {}` ended before the SIGINT",
+            args.join(" ")
+        );
     }
     let stderr = std::fs::read_to_string(&err_path).unwrap();
     std::fs::remove_file(&err_path).unwrap();
@@ -487,7 +646,11 @@ fn a_fifo_as_output_is_refused_without_blocking_and_stays_a_fifo() {
     });
     let dir = tempfile::tempdir().unwrap();
     let fifo = dir.path().join("f");
-    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    assert!(Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
     let o = run(
         dir.path(),
         &args(&["reference", "circle", "--out", "f"]),
@@ -573,7 +736,10 @@ fn dev_zero_as_an_input_is_refused_without_reading_it() {
             .into_iter()
             .map(|a| if a == *input { "/dev/zero".into() } else { a })
             .collect();
-        Some((arguments, "/dev/zero: a character device, not a regular file".into()))
+        Some((
+            arguments,
+            "/dev/zero: a character device, not a regular file".into(),
+        ))
     });
 }
 
@@ -581,7 +747,10 @@ fn dev_zero_as_an_input_is_refused_without_reading_it() {
 fn huge_size_options_are_refused_before_any_work() {
     let root = tempfile::tempdir().unwrap();
     let needles: BTreeMap<&str, &str> = [
-        ("package --mpc-model", "1 GiB, more than the limit of 16 MiB"),
+        (
+            "package --mpc-model",
+            "1 GiB, more than the limit of 16 MiB",
+        ),
         ("experiment", "at most 10000000 communication steps"),
         ("identify", "longer than 1048576 bytes"),
         ("simulate", "sines per channel"),
@@ -634,10 +803,19 @@ fn sigint_mid_run_leaves_no_output_and_no_temporaries() {
         // Killed by the signal itself, after the one-line note of what was removed.
         assert_eq!(o.code, Some(128 + libc::SIGINT), "{what}: {}", o.stderr);
         check_failure(&what, &o, "stopped by SIGINT", false);
-        assert!(partial_files(&dir).is_empty(), "{what}: {:?}", partial_files(&dir));
+        assert!(
+            partial_files(&dir).is_empty(),
+            "{what}: {:?}",
+            partial_files(&dir)
+        );
         let after = snapshot(&dir);
         for (path, bytes) in &before {
-            assert_eq!(after.get(path), Some(bytes), "{what}: {} changed", path.display());
+            assert_eq!(
+                after.get(path),
+                Some(bytes),
+                "{what}: {} changed",
+                path.display()
+            );
         }
         // The output file itself was never written (paper's directory may hold the
         // complete files of the stages done before the signal).

@@ -83,7 +83,7 @@ def test_fmu_error_stops_cleanly_with_the_fmus_log(twolink_bin, plant_fmu, tmp_p
     r = simulate(twolink_bin, "--plant", plant_fmu, "--out", str(out), "--set", "plant.m1=-5")
     assert r.returncode != 0
     assert "fmi2ExitInitializationMode" in r.stderr and "m1" in r.stderr, r.stderr
-    assert not out.exists() and not (tmp_path / "never.csv.partial").exists()
+    assert not out.exists() and not any(".twolink-" in p.name for p in tmp_path.iterdir())
 
     # A step the FMU refuses (fmi2Discard: more substeps than its limit) stops the run at
     # that point, with the FMU's reason and the last successful time.

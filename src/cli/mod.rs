@@ -27,10 +27,7 @@ once in the source tree and set TWOLINK_FMU_DIR to that tree's target/fmu.";
 /// Numeric options checked before any work: `values` of `flag` must be finite.
 pub fn finite(flag: &str, values: &[f64]) -> anyhow::Result<()> {
     match values.iter().find(|v| !v.is_finite()) {
-        Some(v) => anyhow::bail!(
-            "{flag} {}: not a finite number",
-            twolink_files::short(*v)
-        ),
+        Some(v) => anyhow::bail!("{flag} {}: not a finite number", twolink_files::short(*v)),
         None => Ok(()),
     }
 }

@@ -123,7 +123,9 @@ pub struct CsvFileSink {
 /// A `twolink_files` error as this crate's (its text names the file already).
 pub(crate) fn file_error(e: twolink_files::FileError) -> CosimError {
     match e {
-        twolink_files::FileError::Write { what, source } => CosimError::Write { path: what, source },
+        twolink_files::FileError::Write { what, source } => {
+            CosimError::Write { path: what, source }
+        }
         twolink_files::FileError::Read { what, source } => CosimError::Io { path: what, source },
         other => CosimError::Refused {
             what: other.to_string(),
@@ -368,7 +370,10 @@ mod tests {
             .unwrap();
         assert!(made.success());
         let e = write_csv(&fifo, &traj()).unwrap_err().to_string();
-        assert!(e.contains("out.fifo: a FIFO (named pipe), not a regular file"), "{e}");
+        assert!(
+            e.contains("out.fifo: a FIFO (named pipe), not a regular file"),
+            "{e}"
+        );
         assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
     }
 }

@@ -230,9 +230,9 @@ fn description_in(archive: &mut Archive, display: &str) -> Result<ModelDescripti
     let size = entry.size();
     let bytes = twolink_files::input::read_limited(&mut entry, MODEL_DESCRIPTION_MAX_BYTES, size)
         .map_err(|source| CosimError::Io {
-            path: origin.clone(),
-            source,
-        })?;
+        path: origin.clone(),
+        source,
+    })?;
     let xml = String::from_utf8(bytes).map_err(|e| CosimError::ModelDescription {
         origin: origin.clone(),
         message: format!(
@@ -295,7 +295,10 @@ fn unpack(archive: &mut Archive, dir: &Path, display: &str) -> Result<(), CosimE
         let entry = archive.by_index_raw(i).map_err(archive_error)?;
         declared = declared.saturating_add(entry.size());
         if entry.size() > largest.0 {
-            largest = (entry.size(), entry.name().map(|n| n.to_string()).unwrap_or_default());
+            largest = (
+                entry.size(),
+                entry.name().map(|n| n.to_string()).unwrap_or_default(),
+            );
         }
     }
     let over = |total: &str| {
@@ -334,7 +337,10 @@ fn unpack(archive: &mut Archive, dir: &Path, display: &str) -> Result<(), CosimE
         let copied = std::io::copy(&mut (&mut entry).take(left + 1), &mut file).map_err(io)?;
         written += copied;
         if copied > left {
-            return Err(over(&format!("more than {}", twolink_files::bytes(UNPACK_MAX_BYTES))));
+            return Err(over(&format!(
+                "more than {}",
+                twolink_files::bytes(UNPACK_MAX_BYTES)
+            )));
         }
     }
     Ok(())
@@ -376,12 +382,11 @@ impl Fmu {
         parent: &Path,
     ) -> Result<Self, CosimError> {
         let display = path.display().to_string();
-        let dir = twolink_files::TempDir::new_in(parent, "fmu").map_err(|source| {
-            CosimError::Write {
+        let dir =
+            twolink_files::TempDir::new_in(parent, "fmu").map_err(|source| CosimError::Write {
                 path: parent.display().to_string(),
                 source,
-            }
-        })?;
+            })?;
         unpack(archive, dir.path(), &display)?;
         let rel = PLATFORM.binary_path(&description.model_identifier);
         let lib_path = dir.path().join(&rel);

@@ -59,8 +59,7 @@ pub use error::{CosimError, Status};
 pub use excitation::{Channel, Signal, Xoshiro256};
 pub use fmu::{read_model_description, FmiCall, Fmu, Instance, LogMessage, Value};
 pub use master::{
-    MAX_STEPS,
     CoSimulation, Coupling, Experiment, OutputView, RowSink, RunResult, Source, SourceFn,
-    Trajectory, VarRef,
+    Trajectory, VarRef, MAX_STEPS,
 };
 pub use model_description::{Causality, ModelDescription, ScalarVariable, VarType};

@@ -72,9 +72,7 @@ impl FileError {
     /// The underlying I/O error, if any (e.g. to tell "not found" apart).
     pub fn io_kind(&self) -> Option<std::io::ErrorKind> {
         match self {
-            FileError::Read { source, .. } | FileError::Write { source, .. } => {
-                Some(source.kind())
-            }
+            FileError::Read { source, .. } | FileError::Write { source, .. } => Some(source.kind()),
             _ => None,
         }
     }

@@ -67,9 +67,14 @@ pub fn read_limited(reader: impl Read, limit: u64, size_hint: u64) -> std::io::R
         return Err(too_large(&crate::bytes(size_hint), limit));
     }
     let mut bytes = Vec::with_capacity(usize::try_from(size_hint).unwrap_or(0));
-    reader.take(limit.saturating_add(1)).read_to_end(&mut bytes)?;
+    reader
+        .take(limit.saturating_add(1))
+        .read_to_end(&mut bytes)?;
     if bytes.len() as u64 > limit {
-        return Err(too_large(&format!("more than {}", crate::bytes(limit)), limit));
+        return Err(too_large(
+            &format!("more than {}", crate::bytes(limit)),
+            limit,
+        ));
     }
     Ok(bytes)
 }
@@ -102,7 +107,9 @@ pub fn read_to_string_bounded(path: &Path, limit: u64) -> Result<String, FileErr
 
 /// What `path` is, in words ("a FIFO (named pipe)"), or `None` if nothing is there.
 pub fn kind_of(path: &Path) -> Option<&'static str> {
-    std::fs::metadata(path).ok().map(|m| describe(m.file_type()))
+    std::fs::metadata(path)
+        .ok()
+        .map(|m| describe(m.file_type()))
 }
 
 #[cfg(test)]

@@ -44,7 +44,10 @@ pub fn short(x: f64) -> String {
         let decimals = (5 - exponent).max(0) as usize;
         let fixed = format!("{rounded:.decimals$}");
         if fixed.contains('.') {
-            fixed.trim_end_matches('0').trim_end_matches('.').to_string()
+            fixed
+                .trim_end_matches('0')
+                .trim_end_matches('.')
+                .to_string()
         } else {
             fixed
         }

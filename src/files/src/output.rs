@@ -105,10 +105,7 @@ impl OutputFile {
                 use std::os::unix::fs::PermissionsExt;
                 builder.permissions(std::fs::Permissions::from_mode(0o666));
             }
-            let (file, path) = builder
-                .tempfile_in(dir)?
-                .keep()
-                .map_err(|e| e.error)?;
+            let (file, path) = builder.tempfile_in(dir)?.keep().map_err(|e| e.error)?;
             Ok(((file, path.clone()), path))
         })
         .map_err(fail)?;
@@ -146,8 +143,7 @@ impl OutputFile {
         drop(file);
         check_target(&self.target).map_err(fail)?;
         let (temporary, target) = (self.temporary.clone(), self.target.clone());
-        crate::temp::unregister(self.id, || std::fs::rename(&temporary, &target))
-            .map_err(fail)?;
+        crate::temp::unregister(self.id, || std::fs::rename(&temporary, &target)).map_err(fail)?;
         self.temporary.clear(); // in place: nothing for Drop to remove
         Ok(())
     }

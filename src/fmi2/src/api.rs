@@ -12,7 +12,6 @@
 //! the sizes the FMI 2.0 standard specifies. Functions whose only pointer is the
 //! instance are safe.
 
-use twolink_files::short;
 use crate::instance::{self, Clock, Instance, Interface, Snapshot};
 use crate::logger::Logger;
 use crate::serialized_state;
@@ -24,6 +23,7 @@ use std::cell::{Cell, RefCell};
 use std::ffi::{c_char, CStr, CString};
 use std::panic::{self, AssertUnwindSafe};
 use std::sync::Once;
+use twolink_files::short;
 
 const OK: sys::fmi2Status = sys::fmi2Status_fmi2OK;
 const ERROR: sys::fmi2Status = sys::fmi2Status_fmi2Error;

@@ -90,7 +90,9 @@ mod tests {
     fn known_spectra_and_refusals() {
         let m = DMatrix::from_row_slice(2, 2, &[0.0, -2.0, 2.0, 0.0]);
         let e = eigenvalues(&m).unwrap();
-        assert!(e.iter().all(|z| z.re.abs() < 1e-15 && (z.im.abs() - 2.0).abs() < 1e-15));
+        assert!(e
+            .iter()
+            .all(|z| z.re.abs() < 1e-15 && (z.im.abs() - 2.0).abs() < 1e-15));
         assert!((spectral_radius(&m).unwrap() - 2.0).abs() < 1e-15);
         let s = DMatrix::from_row_slice(2, 2, &[2.0, 1.0, 1.0, 2.0]);
         let mut v: Vec<f64> = symmetric_eigenvalues(&s).unwrap().iter().copied().collect();

@@ -1455,9 +1455,10 @@ impl Mpc {
         rhs.rows_mut(0, n)
             .copy_from(&(&self.kalman.b * (&u - &self.model.u0)));
         rhs.rows_mut(n, ny).copy_from(&(y - &self.model.y0));
-        let svd = twolink_lti::bounded::svd(&lhs, true, true).map_err(|e| MpcError::InvalidState {
-            reason: format!("steady state at rest: {e}"),
-        })?;
+        let svd =
+            twolink_lti::bounded::svd(&lhs, true, true).map_err(|e| MpcError::InvalidState {
+                reason: format!("steady state at rest: {e}"),
+            })?;
         let tolerance = f64::EPSILON * (n + ny) as f64 * svd.singular_values.max();
         let x = svd
             .solve(&rhs, tolerance)

@@ -533,7 +533,6 @@ pub fn sorted_svd(m: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>, DMatrix<f64>) {
     (us, idx.iter().map(|&k| s[k]).collect(), vs)
 }
 
-
 /// Minimum-norm least-squares solution of `A X = B` by SVD, discarding singular values
 /// below `rcond · σ_max` (a pseudo-inverse, Golub & Van Loan §5.5.4).
 pub fn lstsq(a: &DMatrix<f64>, b: &DMatrix<f64>, rcond: f64) -> DMatrix<f64> {
