@@ -275,6 +275,17 @@ pub fn extraction_dirs() -> Vec<PathBuf> {
 /// the sizes the archive declares are checked before anything is written, and the bytes
 /// actually inflated are counted against the same budget (a lying header stops at it).
 fn unpack(archive: &mut Archive, dir: &Path, display: &str) -> Result<(), CosimError> {
+    unpack_within(archive, dir, display, UNPACK_MAX_BYTES, UNPACK_MAX_ENTRIES)
+}
+
+/// [`unpack`] within `max_bytes` and `max_entries`.
+fn unpack_within(
+    archive: &mut Archive,
+    dir: &Path,
+    display: &str,
+    max_bytes: u64,
+    max_entries: usize,
+) -> Result<(), CosimError> {
     use std::io::Read;
     let archive_error = |source| CosimError::Archive {
         path: display.to_string(),
@@ -283,9 +294,9 @@ fn unpack(archive: &mut Archive, dir: &Path, display: &str) -> Result<(), CosimE
     let budget = |what: String| CosimError::Refused {
         what: format!("FMU {display}: {what}; an FMU is unpacked to memory (/dev/shm) first"),
     };
-    if archive.len() > UNPACK_MAX_ENTRIES {
+    if archive.len() > max_entries {
         return Err(budget(format!(
-            "{} entries, more than the {UNPACK_MAX_ENTRIES} allowed",
+            "{} entries, more than the {max_entries} allowed",
             archive.len()
         )));
     }
@@ -306,10 +317,10 @@ fn unpack(archive: &mut Archive, dir: &Path, display: &str) -> Result<(), CosimE
             "unpacking needs {total} (the largest entry {} is {}), more than the budget of {}",
             largest.1,
             twolink_files::bytes(largest.0),
-            twolink_files::bytes(UNPACK_MAX_BYTES)
+            twolink_files::bytes(max_bytes)
         ))
     };
-    if declared > UNPACK_MAX_BYTES {
+    if declared > max_bytes {
         return Err(over(&twolink_files::bytes(declared)));
     }
     let mut written: u64 = 0;
@@ -333,13 +344,13 @@ fn unpack(archive: &mut Archive, dir: &Path, display: &str) -> Result<(), CosimE
             std::fs::create_dir_all(parent).map_err(io)?;
         }
         let mut file = std::fs::File::create(&target).map_err(io)?;
-        let left = UNPACK_MAX_BYTES - written;
+        let left = max_bytes - written;
         let copied = std::io::copy(&mut (&mut entry).take(left + 1), &mut file).map_err(io)?;
         written += copied;
         if copied > left {
             return Err(over(&format!(
                 "more than {}",
-                twolink_files::bytes(UNPACK_MAX_BYTES)
+                twolink_files::bytes(max_bytes)
             )));
         }
     }
@@ -1127,5 +1138,43 @@ mod tests {
                 "{err}"
             );
         }
+    }
+
+    #[test]
+    fn unpacking_stops_at_its_budget_of_bytes_and_entries() {
+        use std::io::Write;
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("big.fmu");
+        let mut zip = zip::ZipWriter::new(std::fs::File::create(&p).unwrap());
+        let deflated = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Deflated);
+        zip.start_file("modelDescription.xml", deflated).unwrap();
+        zip.write_all(b"<x/>").unwrap();
+        zip.start_file("resources/big.bin", deflated).unwrap();
+        zip.write_all(&vec![0u8; 64 << 10]).unwrap();
+        zip.finish().unwrap();
+        let out = dir.path().join("out");
+        std::fs::create_dir(&out).unwrap();
+        let mut archive = open_archive(&p).unwrap();
+        let e = unpack_within(&mut archive, &out, "big.fmu", 16 << 10, 10)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("unpacking needs 64 KiB")
+                && e.contains("resources/big.bin is 64 KiB")
+                && e.contains("more than the budget of 16 KiB"),
+            "{e}"
+        );
+        let e = unpack_within(&mut archive, &out, "big.fmu", 1 << 20, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("2 entries, more than the 1 allowed"), "{e}");
+        unpack_within(&mut archive, &out, "big.fmu", 1 << 20, 10).unwrap();
+        assert_eq!(
+            std::fs::metadata(out.join("resources/big.bin"))
+                .unwrap()
+                .len(),
+            64 << 10
+        );
     }
 }

@@ -85,11 +85,10 @@ pub fn bytes(n: u64) -> String {
         value /= 1024.0;
         unit += 1;
     }
-    if value >= 100.0 || value.fract() == 0.0 {
-        format!("{value:.0} {}", UNITS[unit])
-    } else {
-        format!("{value:.1} {}", UNITS[unit])
-    }
+    let digits = if value >= 100.0 { 0 } else { 1 };
+    let text = format!("{value:.digits$}");
+    let text = text.strip_suffix(".0").unwrap_or(&text);
+    format!("{text} {}", UNITS[unit])
 }
 
 #[cfg(test)]
@@ -123,5 +122,6 @@ mod tests {
         assert_eq!(super::bytes((256 << 20) / 960), "273 KiB");
         assert_eq!(super::bytes(3 << 29), "1.5 GiB");
         assert_eq!(super::bytes(16 << 20), "16 MiB");
+        assert_eq!(super::bytes((64 << 10) + 4), "64 KiB");
     }
 }
