@@ -248,6 +248,6 @@ fn an_installed_binary_runs_and_packages_the_fmus_it_carries() {
     ]));
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("--plant nowhere.fmu: no such file"), "{err}");
+    assert!(err.contains("--plant nowhere.fmu: No such file"), "{err}");
     assert!(!dir.path().join("paper").exists(), "nothing written");
 }

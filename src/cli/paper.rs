@@ -31,9 +31,20 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let started = Instant::now();
+    if args.samples > twolink_cosim::MAX_STEPS {
+        anyhow::bail!(
+            "--samples {}: at most {} (the experiment's communication steps per run)",
+            args.samples,
+            twolink_cosim::MAX_STEPS
+        );
+    }
     // Held for the run: a carried FMU's temporary file lives as long as these.
     let plant = fmu_file(&PLANT, "--plant", args.plant.as_deref())?;
     let mpc = fmu_file(&MPC, "--mpc", args.mpc.as_deref())?;
+    // The file rules: every file written under --out is checked against these inputs.
+    twolink_files::declare_input("--plant", &plant)?;
+    twolink_files::declare_input("--mpc", &mpc)?;
+    twolink_files::declare_output_dir("--out", &args.out)?;
     let config = twolink_pipeline::Config {
         plant_fmu: plant.to_path_buf(),
         mpc_fmu: mpc.to_path_buf(),

@@ -36,9 +36,14 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let plant = fmu_file(&twolink_bundle::PLANT, "--plant", args.plant.as_deref())?;
     let mpc = fmu_file(&twolink_bundle::MPC, "--mpc", args.mpc.as_deref())?;
+    // The file rules, before any work: the FMUs regular files, the archive none of them.
+    twolink_files::declare_input("--plant", &plant)?;
+    twolink_files::declare_input("--mpc", &mpc)?;
+    let settings = parse_settings(&args.set)?;
+    crate::cli::protect_setting_files(&settings);
+    twolink_files::declare_output("--out", &args.out)?;
     let explicit = pair::connections(&args.connect)?;
     let connections = pair::wiring(&plant, &mpc, &explicit)?;
-    let settings = parse_settings(&args.set)?;
     let component = |name: &str, fmu: &Path| Component {
         name: name.to_string(),
         fmu: fmu.to_path_buf(),

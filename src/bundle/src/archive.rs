@@ -66,8 +66,7 @@ fn documentation_html(model_description: &str) -> Result<String> {
 /// A copy of `fmu` with `resources/<name>` replaced (or added); used to ship one MPC
 /// FMU per identified model.
 pub fn with_resource(fmu: &Path, out: &Path, name: &str, bytes: &[u8]) -> Result<()> {
-    let file =
-        std::fs::File::open(fmu).with_context(|| format!("cannot open {}", fmu.display()))?;
+    let file = twolink_files::open_regular(fmu)?;
     let mut archive =
         zip::ZipArchive::new(file).with_context(|| format!("{} is not a zip", fmu.display()))?;
     let replaced = format!("resources/{name}");
@@ -86,15 +85,13 @@ pub fn with_resource(fmu: &Path, out: &Path, name: &str, bytes: &[u8]) -> Result
     write_zip(out, &entries)
 }
 
-/// Write a zip archive of `entries` (name, bytes) to `out`, through a temporary file so
-/// that a failure never leaves a partial archive. Entries under `binaries/` are stored,
-/// the others deflated.
+/// Write a zip archive of `entries` (name, bytes) to `out` by the output rule of
+/// `twolink_files` (a temporary file renamed on success: a failure never leaves a
+/// partial archive). Entries under `binaries/` are stored, the others deflated.
 pub fn write_zip(out: &Path, entries: &[(String, Vec<u8>)]) -> Result<()> {
-    let partial = out.with_extension("fmu.partial");
+    let mut file = twolink_files::OutputFile::create(out)?;
     {
-        let file = std::fs::File::create(&partial)
-            .with_context(|| format!("cannot create {}", partial.display()))?;
-        let mut zip = zip::ZipWriter::new(file);
+        let mut zip = zip::ZipWriter::new(&mut file);
         // A fixed timestamp keeps archives byte-identical across rebuilds of the same code.
         let deflated = zip::write::SimpleFileOptions::default()
             .compression_method(zip::CompressionMethod::Deflated)
@@ -112,8 +109,9 @@ pub fn write_zip(out: &Path, entries: &[(String, Vec<u8>)]) -> Result<()> {
             zip.start_file(name.as_str(), options)?;
             zip.write_all(data)?;
         }
-        zip.finish()?;
+        zip.finish()
+            .with_context(|| format!("cannot write {}", out.display()))?;
     }
-    std::fs::rename(&partial, out).with_context(|| format!("cannot write {}", out.display()))?;
+    file.commit()?;
     Ok(())
 }

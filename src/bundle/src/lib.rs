@@ -9,7 +9,7 @@
 
 pub mod archive;
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 use std::path::{Path, PathBuf};
 use twolink_fmi_schema::{Platform, PLATFORM};
 
@@ -109,7 +109,7 @@ impl CarriedFmu {
 #[derive(Debug)]
 pub struct FmuFile {
     path: PathBuf,
-    _temporary: Option<tempfile::TempDir>,
+    _temporary: Option<twolink_files::TempDir>,
 }
 
 impl FmuFile {
@@ -141,17 +141,15 @@ impl std::ops::Deref for FmuFile {
 /// carried `default`.
 pub fn fmu_file(default: &CarriedFmu, flag: &str, given: Option<&Path>) -> Result<FmuFile> {
     if let Some(path) = given {
-        if !path.is_file() {
-            bail!("{flag} {}: no such file", path.display());
-        }
+        // The input rule: a FIFO or a directory is named as such, not "no such file".
+        twolink_files::input::check_regular(path).map_err(|e| e.with_flag(flag))?;
         return Ok(FmuFile {
             path: path.to_path_buf(),
             _temporary: None,
         });
     }
-    let dir = tempfile::Builder::new()
-        .prefix("twolink-default-")
-        .tempdir()?;
+    // Registered with the temporaries removed on drop and at SIGINT/SIGTERM.
+    let dir = twolink_files::TempDir::new_in(&std::env::temp_dir(), "default")?;
     let path = dir.path().join(default.file_name());
     default.write(&path)?;
     Ok(FmuFile {
@@ -203,6 +201,9 @@ mod tests {
         let e = fmu_file(&PLANT, "--plant", Some(Path::new("/nowhere.fmu")))
             .unwrap_err()
             .to_string();
-        assert_eq!(e, "--plant /nowhere.fmu: no such file");
+        assert!(
+            e.starts_with("cannot read --plant /nowhere.fmu: No such file"),
+            "{e}"
+        );
     }
 }

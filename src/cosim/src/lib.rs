@@ -60,6 +60,6 @@ pub use excitation::{Channel, Signal, Xoshiro256};
 pub use fmu::{read_model_description, FmiCall, Fmu, Instance, LogMessage, Value};
 pub use master::{
     CoSimulation, Coupling, Experiment, OutputView, RowSink, RunResult, Source, SourceFn,
-    Trajectory, VarRef,
+    Trajectory, VarRef, MAX_STEPS,
 };
 pub use model_description::{Causality, ModelDescription, ScalarVariable, VarType};
