@@ -18,6 +18,16 @@
     <Category name="logEvents" description="Debug messages: initialisation, resets, state handling"/>
   </LogCategories>
   <DefaultExperiment startTime="0.0" stopTime="5.0" tolerance="1e-6" stepSize="0.05"/>
+  <VendorAnnotations>
+    <Tool name="twolink">
+      <ControllerSignals>
+        <Measured signal="q1" measurement="q1_meas" reference="q1_ref" referenceActive="q1_ref_active" min="q1_min" max="q1_max" scale="q1_scale" weight="wy1"/>
+        <Measured signal="q2" measurement="q2_meas" reference="q2_ref" referenceActive="q2_ref_active" min="q2_min" max="q2_max" scale="q2_scale" weight="wy2"/>
+        <Manipulated signal="tau1" command="tau1" min="tau1_min" max="tau1_max" rateMax="dtau1_max" scale="tau1_scale" start="tau1_start" weight="wu1" rateWeight="wdu1"/>
+        <Manipulated signal="tau2" command="tau2" min="tau2_min" max="tau2_max" rateMax="dtau2_max" scale="tau2_scale" start="tau2_start" weight="wu2" rateWeight="wdu2"/>
+      </ControllerSignals>
+    </Tool>
+  </VendorAnnotations>
   <ModelVariables>
     <!-- index 1 -->
     <ScalarVariable name="q1_meas" valueReference="1000" description="Measured joint 1 angle" causality="input" variability="continuous">

@@ -12,15 +12,16 @@ use twolink_cosim::{read_model_description, write_csv, Channel, Experiment};
 use twolink_pipeline::runs::progress_printer;
 
 #[derive(clap::Args)]
+#[command(after_help = format!("Names of --inputs and --outputs: {}.", crate::cli::NAME_LIST_HELP))]
 pub struct Args {
     /// The Co-Simulation FMU to excite
     #[arg(long)]
     pub fmu: PathBuf,
-    /// Real inputs to excite, comma-separated
-    #[arg(long, value_delimiter = ',', required = true)]
+    /// Real inputs to excite (names: see below)
+    #[arg(long, required = true)]
     pub inputs: Vec<String>,
-    /// Real outputs to record, comma-separated
-    #[arg(long, value_delimiter = ',', required = true)]
+    /// Real outputs to record (names: see below)
+    #[arg(long, required = true)]
     pub outputs: Vec<String>,
     /// Output CSV (fmpy format)
     #[arg(long, short)]
@@ -101,7 +102,9 @@ fn steps_in(duration: f64, step: f64) -> Result<usize> {
     Ok(n as usize)
 }
 
-pub fn run(args: Args) -> Result<()> {
+pub fn run(mut args: Args) -> Result<()> {
+    args.inputs = crate::cli::name_list(&args.inputs);
+    args.outputs = crate::cli::name_list(&args.outputs);
     let md = read_model_description(&args.fmu)?;
     let nu = args.inputs.len();
     let default = md.default_experiment;
@@ -162,8 +165,8 @@ pub fn run(args: Args) -> Result<()> {
         .set
         .iter()
         .map(|s| {
-            s.split_once('=')
-                .map(|(n, v)| (n.trim().to_string(), v.to_string()))
+            twolink_fmi_schema::names::split_assignment(s)
+                .map(|(n, v)| (n, v.to_string()))
                 .with_context(|| format!("--set {s:?}: expected NAME=VALUE"))
         })
         .collect::<Result<Vec<_>>>()?;

@@ -41,15 +41,16 @@ use twolink_sysid::{
 };
 
 #[derive(clap::Args, Debug)]
+#[command(after_help = format!("Names of --inputs and --outputs: {}.", crate::cli::NAME_LIST_HELP))]
 pub struct Args {
     /// CSV file with a `time` column (fmpy result format)
     #[arg(long)]
     pub data: PathBuf,
-    /// Input column names, comma separated (e.g. tau1,tau2)
-    #[arg(long, value_delimiter = ',', required = true)]
+    /// Input column names, comma separated (e.g. tau1,tau2; names: see below)
+    #[arg(long, required = true)]
     pub inputs: Vec<String>,
     /// Output column names, comma separated (e.g. q1,q2)
-    #[arg(long, value_delimiter = ',', required = true)]
+    #[arg(long, required = true)]
     pub outputs: Vec<String>,
     /// Model order, or `auto`
     #[arg(long, default_value = "auto")]
@@ -195,7 +196,9 @@ fn check_distinct_files(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn run(args: Args) -> anyhow::Result<()> {
+pub fn run(mut args: Args) -> anyhow::Result<()> {
+    args.inputs = crate::cli::name_list(&args.inputs);
+    args.outputs = crate::cli::name_list(&args.outputs);
     check_names("inputs", &args.inputs)?;
     check_names("outputs", &args.outputs)?;
     check_distinct_files(&args)?;

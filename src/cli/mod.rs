@@ -13,6 +13,21 @@ pub mod reference;
 pub mod simulate;
 pub mod ssp;
 
+/// Variable names given as comma-separated lists (`--inputs`, `--outputs`, `--panel`),
+/// one list per occurrence of the option, split between names only: a comma inside
+/// `(…)`, `[…]`, a Q-name `'…'` or double quotes, or escaped as `\,`, is part of a name
+/// (`der(boom.boom[1],2)`, `a.b[2,3]`), see [`twolink_fmi_schema::names::split_names`].
+pub fn name_list(items: &[String]) -> Vec<String> {
+    items
+        .iter()
+        .flat_map(|item| twolink_fmi_schema::names::split_names(item))
+        .collect()
+}
+
+/// Help text of the options that take name lists.
+pub const NAME_LIST_HELP: &str = "comma-separated; a comma inside (), [], '…' or \"…\", \
+or written \\, is part of a name (der(x,2), a.b[2,3])";
+
 /// `--help` text of the subcommands that read the FMUs (the rule of
 /// `twolink_pipeline::fmus`).
 pub const FMU_LOOKUP_HELP: &str = "\

@@ -18,7 +18,8 @@ pub struct Args {
     /// CSV with a `time` column (fmpy result format, uniform sampling)
     #[arg(long)]
     pub data: PathBuf,
-    /// Columns of one panel, comma separated; repeat for more panels (stacked)
+    /// Columns of one panel, comma separated (a comma inside (), [], '…' or "…", or
+    /// written \\, is part of a name); repeat for more panels (stacked)
     #[arg(long, required = true)]
     pub panel: Vec<String>,
     /// Title of the figure
@@ -33,10 +34,10 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let panels: Vec<Vec<&str>> = args
+    let panels: Vec<Vec<String>> = args
         .panel
         .iter()
-        .map(|p| p.split(',').map(str::trim).collect::<Vec<_>>())
+        .map(|p| crate::cli::name_list(std::slice::from_ref(p)))
         .collect();
     if let Some(p) = args
         .panel
@@ -51,7 +52,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let mut columns: Vec<&str> = Vec::new();
     for c in panels.iter().flatten() {
-        if !columns.contains(c) {
+        if !columns.contains(&c.as_str()) {
             columns.push(c);
         }
     }

@@ -88,13 +88,14 @@ pub struct Args {
     pub coupling: CouplingArg,
 }
 
-/// `INSTANCE.NAME=VALUE` settings, split.
+/// `INSTANCE.NAME=VALUE` settings, split at the first `=` outside brackets and quotes
+/// (a name may hold one, `'a=b'`; one holding a comma or `=` may also be double-quoted or
+/// escaped, see [`twolink_fmi_schema::names::split_assignment`]).
 pub fn parse_settings(items: &[String]) -> Result<Vec<(String, String, String)>> {
     items
         .iter()
         .map(|s| {
-            let (lhs, value) = s
-                .split_once('=')
+            let (lhs, value) = twolink_fmi_schema::names::split_assignment(s)
                 .with_context(|| format!("--set {s:?}: expected INSTANCE.NAME=VALUE"))?;
             let (inst, name) = lhs
                 .split_once('.')

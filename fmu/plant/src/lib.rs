@@ -231,6 +231,8 @@ pub static INFO: ModelInfo = ModelInfo {
                   fixed-step DOP853 (or RK4) under zero-order-hold joint torques",
     version: env!("CARGO_PKG_VERSION"),
     variables: VARIABLES,
+    naming_convention: twolink_fmi2::NamingConvention::Flat,
+    vendor_annotation: None,
     default_experiment: DefaultExperiment {
         start_time: 0.0,
         stop_time: 10.0,

@@ -1,15 +1,21 @@
 //! The closed loop of any plant and controller FMU, wired by names or explicitly.
 //!
-//! By names (the convention of the project's MPC FMU): each Real output `y` of the
-//! plant feeds the controller's Real input `y_meas`, and each Real output `u` of the
-//! controller feeds the plant's Real input `u`. Explicit connections (`A.x=B.y`: output
-//! `x` of instance `A` to input `y` of instance `B`) replace that rule. The same
-//! wiring serves the master ([`run`]) and the SSP writer ([`crate::ssp`]).
+//! By names: a controller that carries a signal map ([`ControllerSignals`], the twolink
+//! MPC FMU's vendor annotation) is wired by it — plant output `signal` → controller
+//! input `measurement`, controller output `command` → plant input `signal`, whatever the
+//! names look like (`boom.end[1]` → `boom.end[1].meas`); every signal of the map must be
+//! a Real output (measured) or input (manipulated) of the plant. Without a map, the
+//! project's suffix convention: each Real output `y` of the plant feeds the controller's
+//! Real input `y_meas`, and each Real output `u` of the controller feeds the plant's
+//! Real input `u`. Explicit connections (`A.x=B.y`: output `x` of instance `A` to input
+//! `y` of instance `B`) replace either, and are checked as the master checks every
+//! connection ([`check_connection`]). The same wiring serves the master ([`run`]) and the
+//! SSP writer ([`crate::ssp`]).
 
 use crate::error::CosimError;
 use crate::fmu::Fmu;
-use crate::master::{CoSimulation, Coupling, Experiment, Trajectory, VarRef};
-use crate::model_description::{Causality, ModelDescription, VarType};
+use crate::master::{check_connection, CoSimulation, Coupling, Experiment, Trajectory, VarRef};
+use crate::model_description::{Causality, ControllerSignals, ModelDescription, VarType};
 use std::path::Path;
 
 /// Instance names of the two FMUs (in `--connect`, `--set` and CSV labels).
@@ -22,12 +28,16 @@ fn real_names(md: &ModelDescription, causality: Causality) -> impl Iterator<Item
         .map(|v| v.name.as_str())
 }
 
-/// The by-name wiring: `plant.y → mpc.y_meas` and `mpc.u → plant.u`, in the
-/// declaration order of the plant's outputs, then the controller's outputs.
+/// The by-name wiring: by the controller's signal map if it has one, else
+/// `plant.y → mpc.y_meas` and `mpc.u → plant.u`; in the order of the plant's outputs
+/// (the map's measured signals), then the controller's outputs (its manipulated ones).
 pub fn connect_by_name(
     plant: &ModelDescription,
     controller: &ModelDescription,
-) -> Vec<(VarRef, VarRef)> {
+) -> Result<Vec<(VarRef, VarRef)>, CosimError> {
+    if let Some(map) = &controller.controller_signals {
+        return connect_by_map(plant, map);
+    }
     let controller_inputs: Vec<&str> = real_names(controller, Causality::Input).collect();
     let plant_inputs: Vec<&str> = real_names(plant, Causality::Input).collect();
     let measurements = real_names(plant, Causality::Output).filter_map(|y| {
@@ -39,15 +49,88 @@ pub fn connect_by_name(
     let moves = real_names(controller, Causality::Output)
         .filter(|u| plant_inputs.contains(u))
         .map(|u| (VarRef::new(CONTROLLER, u), VarRef::new(PLANT, u)));
-    measurements.chain(moves).collect()
+    Ok(measurements.chain(moves).collect())
+}
+
+/// The wiring a controller's signal map gives; an error naming the signals the plant
+/// lacks (the loop would run on a measurement or a plant input left at its start).
+fn connect_by_map(
+    plant: &ModelDescription,
+    map: &ControllerSignals,
+) -> Result<Vec<(VarRef, VarRef)>, CosimError> {
+    let plant_outputs: Vec<&str> = real_names(plant, Causality::Output).collect();
+    let plant_inputs: Vec<&str> = real_names(plant, Causality::Input).collect();
+    let missing_outputs: Vec<&str> = map
+        .measured
+        .iter()
+        .map(|m| m.signal.as_str())
+        .filter(|y| !plant_outputs.contains(y))
+        .collect();
+    let missing_inputs: Vec<&str> = map
+        .manipulated
+        .iter()
+        .map(|m| m.signal.as_str())
+        .filter(|u| !plant_inputs.contains(u))
+        .collect();
+    if !missing_outputs.is_empty() || !missing_inputs.is_empty() {
+        let mut what = Vec::new();
+        if !missing_outputs.is_empty() {
+            what.push(format!(
+                "it measures {} (plant Real outputs: {})",
+                quoted(&missing_outputs),
+                plant_outputs.join(", ")
+            ));
+        }
+        if !missing_inputs.is_empty() {
+            what.push(format!(
+                "it drives {} (plant Real inputs: {})",
+                quoted(&missing_inputs),
+                plant_inputs.join(", ")
+            ));
+        }
+        return Err(CosimError::Experiment {
+            what: format!(
+                "the controller's signals are not the plant's: {}; connect with --connect \
+                 A.x=B.y",
+                what.join("; ")
+            ),
+        });
+    }
+    let measurements = map.measured.iter().map(|m| {
+        (
+            VarRef::new(PLANT, &m.signal),
+            VarRef::new(CONTROLLER, &m.measurement),
+        )
+    });
+    let moves = map.manipulated.iter().map(|m| {
+        (
+            VarRef::new(CONTROLLER, &m.command),
+            VarRef::new(PLANT, &m.signal),
+        )
+    });
+    Ok(measurements.chain(moves).collect())
+}
+
+fn quoted(names: &[&str]) -> String {
+    names
+        .iter()
+        .map(|n| format!("`{n}`"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// Parse `A.x=B.y` (output `A.x` drives input `B.y`).
+/// The `=` is the first one outside brackets and quotes (a Q-name such as `'a=b'` may
+/// hold one); each end may be quoted or escaped as in
+/// [`twolink_fmi_schema::names::split_assignment`].
 pub fn parse_connection(text: &str) -> Result<(VarRef, VarRef), CosimError> {
-    let (from, to) = text.split_once('=').ok_or_else(|| CosimError::Experiment {
-        what: format!("connection `{text}` is not of the form A.output=B.input"),
+    let (from, to) = twolink_fmi_schema::names::split_assignment(text).ok_or_else(|| {
+        CosimError::Experiment {
+            what: format!("connection `{text}` is not of the form A.output=B.input"),
+        }
     })?;
-    Ok((VarRef::parse(from.trim())?, VarRef::parse(to.trim())?))
+    let to = twolink_fmi_schema::names::clean_name(to);
+    Ok((VarRef::parse(&from)?, VarRef::parse(&to)?))
 }
 
 /// The wiring to use: `explicit` if any, else by names; an error when that leaves a
@@ -58,8 +141,14 @@ pub fn wiring(
     explicit: &[(VarRef, VarRef)],
 ) -> Result<Vec<(VarRef, VarRef)>, CosimError> {
     let connections = if explicit.is_empty() {
-        connect_by_name(plant, controller)
+        connect_by_name(plant, controller)?
     } else {
+        // Each one checked first: a name the FMUs do not have is reported as such, not
+        // as an open loop.
+        let descriptions = [(PLANT, plant), (CONTROLLER, controller)];
+        for (from, to) in explicit {
+            check_connection(&descriptions, from, to)?;
+        }
         explicit.to_vec()
     };
     let feeds = |from: &str| connections.iter().any(|(a, _)| a.instance == from);
@@ -200,6 +289,7 @@ mod tests {
             ("qp_status", "output", "Real"),
         ]);
         let c: Vec<String> = connect_by_name(&plant, &controller)
+            .unwrap()
             .iter()
             .map(|(a, b)| format!("{a}={b}"))
             .collect();
@@ -221,5 +311,70 @@ mod tests {
         let open = wiring(&plant, &md(&[("x", "input", "Real")]), &[]).unwrap_err();
         assert!(open.to_string().contains("the loop is open"), "{open}");
         assert!(parse_connection("plant.y").is_err());
+        // A name neither FMU has is named, not reported as an open loop.
+        let unknown = [
+            parse_connection("plant.temprature=mpc.temperature_meas").unwrap(),
+            parse_connection("mpc.heater=plant.heater").unwrap(),
+        ];
+        let e = wiring(&plant, &controller, &unknown)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "plant has no variable named `temprature`");
+    }
+
+    /// A controller with a signal map, as the MPC FMU writes it.
+    fn mapped_controller(measured: &str, manipulated: &str) -> ModelDescription {
+        let xml = format!(
+            r#"<fmiModelDescription fmiVersion="2.0" modelName="c" guid="g" variableNamingConvention="structured"><CoSimulation modelIdentifier="c"/>
+            <VendorAnnotations><Tool name="twolink"><ControllerSignals>
+            <Measured signal="{measured}" measurement="a.meas" reference="a.ref" referenceActive="a.ref" min="a.ref" max="a.ref" scale="a.ref" weight="a.ref"/>
+            <Manipulated signal="{manipulated}" command="{manipulated}" min="a.ref" max="a.ref" rateMax="a.ref" scale="a.ref" start="a.ref" weight="a.ref" rateWeight="a.ref"/>
+            </ControllerSignals></Tool></VendorAnnotations>
+            <ModelVariables>
+            <ScalarVariable name="a.meas" valueReference="1" causality="input"><Real start="0"/></ScalarVariable>
+            <ScalarVariable name="a.ref" valueReference="2" causality="input"><Real start="0"/></ScalarVariable>
+            <ScalarVariable name="{manipulated}" valueReference="3" causality="output"><Real/></ScalarVariable>
+            </ModelVariables></fmiModelDescription>"#
+        );
+        ModelDescription::parse(&xml, "c").unwrap()
+    }
+
+    #[test]
+    fn a_controllers_signal_map_wires_any_names() {
+        let plant = md(&[
+            ("der(x,2)", "input", "Real"),
+            ("boom.end[1]", "output", "Real"),
+        ]);
+        let controller = mapped_controller("boom.end[1]", "der(x,2)");
+        let c: Vec<String> = wiring(&plant, &controller, &[])
+            .unwrap()
+            .iter()
+            .map(|(a, b)| format!("{a}={b}"))
+            .collect();
+        assert_eq!(
+            c,
+            [
+                "plant.boom.end[1]=mpc.a.meas",
+                "mpc.der(x,2)=plant.der(x,2)"
+            ]
+        );
+        // A signal the plant lacks is named (it would leave a measurement unconnected).
+        let e = wiring(&plant, &mapped_controller("boom.tip[1]", "der(x,2)"), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("it measures `boom.tip[1]` (plant Real outputs: boom.end[1])"),
+            "{e}"
+        );
+        // A map that names a variable the controller does not have is refused on reading.
+        let xml = r#"<fmiModelDescription fmiVersion="2.0" modelName="c" guid="g"><CoSimulation modelIdentifier="c"/><VendorAnnotations><Tool name="twolink"><ControllerSignals><Manipulated signal="u" command="v" min="v" max="v" rateMax="v" scale="v" start="v" weight="v" rateWeight="v"/></ControllerSignals></Tool></VendorAnnotations><ModelVariables/></fmiModelDescription>"#;
+        let e = ModelDescription::parse(xml, "c").unwrap_err().to_string();
+        assert!(
+            e.contains("names `v` as its command, which is no variable"),
+            "{e}"
+        );
+        // Connection text: the first free `=`, quoted ends.
+        let (a, b) = parse_connection(r#"plant.'a=b'="mpc.x,y""#).unwrap();
+        assert_eq!((a.variable.as_str(), b.variable.as_str()), ("'a=b'", "x,y"));
     }
 }

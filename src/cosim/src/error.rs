@@ -74,6 +74,13 @@ pub enum CosimError {
         found: &'static str,
         wanted: &'static str,
     },
+    #[error("{instance}.{name} = {value:?}: {reason}")]
+    BadValue {
+        instance: String,
+        name: String,
+        value: String,
+        reason: String,
+    },
     #[error("string value for {instance}.{name} contains a NUL byte")]
     NulInString { instance: String, name: String },
     #[error("input {instance}.{name} is driven twice (by {first} and by {second})")]

@@ -406,6 +406,15 @@ fn sink_text(sink: &LogSink) -> String {
         .join("\n")
 }
 
+/// A number as FMI and SSP write them (xs:double: `INF`, `-INF`) or as Rust reads them.
+fn parse_real(text: &str) -> Option<f64> {
+    match text {
+        "INF" | "+INF" => Some(f64::INFINITY),
+        "-INF" => Some(f64::NEG_INFINITY),
+        _ => text.parse().ok(),
+    }
+}
+
 /// A typed value to set on a variable.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Value {
@@ -416,6 +425,56 @@ pub enum Value {
 }
 
 impl Value {
+    /// `text` as a value of `var`'s declared type, within its declared `min`/`max`: a
+    /// Real is a number other than NaN (±INF are numbers), an Integer or Enumeration a
+    /// 32-bit integer, a Boolean `true`/`false`/`1`/`0`, a String any text without a NUL
+    /// byte. The error says what is wrong, for a message naming the variable.
+    pub fn parse_for(var: &ScalarVariable, text: &str) -> Result<Value, String> {
+        let trimmed = text.trim();
+        let value = match var.var_type {
+            VarType::Real => {
+                let v: f64 = parse_real(trimmed)
+                    .ok_or_else(|| "the variable is a Real: expected a number".to_string())?;
+                if v.is_nan() {
+                    return Err("NaN is no value a Real variable can be set to".into());
+                }
+                Value::Real(v)
+            }
+            VarType::Integer | VarType::Enumeration => {
+                Value::Integer(trimmed.parse().map_err(|_| {
+                    format!(
+                        "the variable is an {}: expected a whole number within ±2147483647",
+                        var.var_type.as_str()
+                    )
+                })?)
+            }
+            VarType::Boolean => match trimmed {
+                "true" | "1" => Value::Boolean(true),
+                "false" | "0" => Value::Boolean(false),
+                _ => return Err("the variable is a Boolean: expected true or false".into()),
+            },
+            VarType::String => {
+                if text.contains('\0') {
+                    return Err("a String cannot hold a NUL byte".into());
+                }
+                Value::String(text.to_string())
+            }
+        };
+        let number = match value {
+            Value::Real(v) => v,
+            Value::Integer(i) => f64::from(i),
+            _ => return Ok(value),
+        };
+        let bound = |text: &Option<String>| text.as_deref().and_then(|b| parse_real(b.trim()));
+        if let Some(min) = bound(&var.min).filter(|&m| number < m) {
+            return Err(format!("below the variable's declared min {min}"));
+        }
+        if let Some(max) = bound(&var.max).filter(|&m| number > m) {
+            return Err(format!("above the variable's declared max {max}"));
+        }
+        Ok(value)
+    }
+
     fn type_name(&self) -> &'static str {
         match self {
             Value::Real(_) => "Real",
@@ -694,24 +753,12 @@ impl Instance {
     /// literal; Integer/Enumeration: i32; Boolean: `true`/`false`/`1`/`0`; String: as is).
     pub fn set_from_str(&mut self, name: &str, text: &str) -> Result<(), CosimError> {
         let var = self.variable(name)?;
-        let bad = |expected: &'static str| CosimError::TypeMismatch {
+        let value = Value::parse_for(var, text).map_err(|reason| CosimError::BadValue {
             instance: self.name.clone(),
-            name: format!("{name} (value {text:?})"),
-            found: var.var_type.as_str(),
-            expected,
-        };
-        let value = match var.var_type {
-            VarType::Real => Value::Real(text.trim().parse().map_err(|_| bad("a number"))?),
-            VarType::Integer | VarType::Enumeration => {
-                Value::Integer(text.trim().parse().map_err(|_| bad("an integer"))?)
-            }
-            VarType::Boolean => match text.trim() {
-                "true" | "1" => Value::Boolean(true),
-                "false" | "0" => Value::Boolean(false),
-                _ => return Err(bad("true or false")),
-            },
-            VarType::String => Value::String(text.to_string()),
-        };
+            name: name.to_string(),
+            value: text.to_string(),
+            reason,
+        })?;
         self.set(name, &value)
     }
 

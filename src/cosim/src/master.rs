@@ -365,6 +365,36 @@ fn require_real(r: &VarRef, t: VarType) -> Result<(), CosimError> {
     }
 }
 
+/// The checks every connection passes, in the master and in the SSP writer alike: both
+/// ends name an existing variable, it runs from an output to an input, and both are Real
+/// (the master passes Real values only).
+pub fn check_connection(
+    descriptions: &[(&str, &ModelDescription)],
+    from: &VarRef,
+    to: &VarRef,
+) -> Result<(), CosimError> {
+    let (_, fv) = lookup(descriptions, from)?;
+    if fv.causality != Causality::Output {
+        return Err(CosimError::Causality {
+            instance: from.instance.clone(),
+            name: from.variable.clone(),
+            found: fv.causality.as_str(),
+            wanted: "a connection starts at an output",
+        });
+    }
+    require_real(from, fv.var_type)?;
+    let (_, tv) = lookup(descriptions, to)?;
+    if tv.causality != Causality::Input {
+        return Err(CosimError::Causality {
+            instance: to.instance.clone(),
+            name: to.variable.clone(),
+            found: tv.causality.as_str(),
+            wanted: "a connection ends at an input",
+        });
+    }
+    require_real(to, tv.var_type)
+}
+
 /// Resolve connections, sources and recorded variables against the model descriptions.
 ///
 /// Errors: unknown instance or variable, a connection not from an output to an input,
@@ -436,16 +466,8 @@ fn resolve(
     };
 
     for (from, to) in connections {
-        let (fi, fv) = lookup(descriptions, from)?;
-        if fv.causality != Causality::Output {
-            return Err(CosimError::Causality {
-                instance: from.instance.clone(),
-                name: from.variable.clone(),
-                found: fv.causality.as_str(),
-                wanted: "a connection starts at an output",
-            });
-        }
-        require_real(from, fv.var_type)?;
+        check_connection(descriptions, from, to)?;
+        let (fi, _) = lookup(descriptions, from)?;
         let output = plans[fi]
             .output_names
             .iter()

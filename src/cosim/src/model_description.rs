@@ -4,11 +4,14 @@
 //! handled by a maintained parser instead of a hand-written tokenizer). Only what the
 //! master uses is kept: the model's identity (FMI version, name, GUID), the
 //! co-simulation interface (`modelIdentifier`, capability flags), the default experiment
-//! and each `ScalarVariable` (name → value reference, causality, variability, type, start).
+//! and each `ScalarVariable` (name → value reference, causality, variability, type, start),
+//! the naming convention, and a controller's map from plant signals to its variables
+//! (`VendorAnnotations`, [`ControllerSignals`]) when it has one.
 
 use crate::error::CosimError;
 use std::collections::HashMap;
-pub use twolink_fmi_schema::{Causality, VarType, Variability};
+pub use twolink_fmi_schema::controller_signals::{ControllerSignals, Manipulated, Measured};
+pub use twolink_fmi_schema::{Causality, NamingConvention, VarType, Variability};
 
 /// One `ScalarVariable`.
 #[derive(Debug, Clone, PartialEq)]
@@ -20,6 +23,9 @@ pub struct ScalarVariable {
     pub var_type: VarType,
     /// The `start` attribute as written (typed parsing is the caller's business).
     pub start: Option<String>,
+    /// The `min` and `max` attributes as written (Real, Integer, Enumeration).
+    pub min: Option<String>,
+    pub max: Option<String>,
     pub unit: Option<String>,
     pub description: Option<String>,
     /// For an output: whether its value at a communication point depends directly on
@@ -50,8 +56,13 @@ pub struct ModelDescription {
     pub can_handle_variable_step: bool,
     pub can_get_and_set_fmu_state: bool,
     pub default_experiment: DefaultExperiment,
+    /// `variableNamingConvention` (default flat).
+    pub naming_convention: NamingConvention,
     /// In document order (this order defines the 1-based `ModelStructure` indices).
     pub variables: Vec<ScalarVariable>,
+    /// A controller's map from the plant's signals to its variables (the twolink MPC
+    /// FMU writes one), checked: every variable it names exists.
+    pub controller_signals: Option<ControllerSignals>,
     by_name: HashMap<String, usize>,
 }
 
@@ -168,6 +179,14 @@ impl ModelDescription {
             }
         }
         Self::mark_feedthrough(origin, root, &mut variables)?;
+        let naming_text = root.attribute("variableNamingConvention").unwrap_or("flat");
+        let naming_convention = NamingConvention::parse(naming_text).ok_or_else(|| {
+            xml_err(
+                origin,
+                format!("variableNamingConvention {naming_text:?} is neither flat nor structured"),
+            )
+        })?;
+        let controller_signals = Self::parse_controller_signals(origin, root, &by_name)?;
 
         Ok(ModelDescription {
             fmi_version,
@@ -178,9 +197,80 @@ impl ModelDescription {
             can_handle_variable_step: flag(cs, "canHandleVariableCommunicationStepSize"),
             can_get_and_set_fmu_state: flag(cs, "canGetAndSetFMUstate"),
             default_experiment,
+            naming_convention,
             variables,
+            controller_signals,
             by_name,
         })
+    }
+
+    /// `VendorAnnotations/Tool[@name="twolink"]/ControllerSignals`, if present; an entry
+    /// that lacks an attribute or names a variable the FMU does not have is an error (a
+    /// map that lies would wire the loop wrongly).
+    fn parse_controller_signals(
+        origin: &str,
+        root: roxmltree::Node,
+        by_name: &HashMap<String, usize>,
+    ) -> Result<Option<ControllerSignals>, CosimError> {
+        use twolink_fmi_schema::controller_signals::{ELEMENT, TOOL};
+        let Some(map) = root
+            .children()
+            .filter(|n| n.has_tag_name("VendorAnnotations"))
+            .flat_map(|va| va.children())
+            .filter(|t| t.has_tag_name("Tool") && t.attribute("name") == Some(TOOL))
+            .flat_map(|t| t.children())
+            .find(|n| n.has_tag_name(ELEMENT))
+        else {
+            return Ok(None);
+        };
+        let mut signals = ControllerSignals::default();
+        for entry in map.children().filter(|n| n.is_element()) {
+            let attributes = entry.attributes().map(|a| (a.name(), a.value()));
+            let line = entry.document().text_pos_at(entry.range().start).row;
+            let bad = |what: &str| {
+                xml_err(
+                    origin,
+                    format!(
+                        "<{}> of <{ELEMENT}> (line {line}) {what}",
+                        entry.tag_name().name()
+                    ),
+                )
+            };
+            let names: Vec<(&str, String)> = match entry.tag_name().name() {
+                n if n == Measured::ELEMENT => {
+                    let m = Measured::from_attributes(attributes)
+                        .ok_or_else(|| bad("lacks an attribute"))?;
+                    let names = m
+                        .attributes()
+                        .into_iter()
+                        .skip(1)
+                        .map(|(a, v)| (a, v.to_string()))
+                        .collect();
+                    signals.measured.push(m);
+                    names
+                }
+                n if n == Manipulated::ELEMENT => {
+                    let m = Manipulated::from_attributes(attributes)
+                        .ok_or_else(|| bad("lacks an attribute"))?;
+                    let names = m
+                        .attributes()
+                        .into_iter()
+                        .skip(1)
+                        .map(|(a, v)| (a, v.to_string()))
+                        .collect();
+                    signals.manipulated.push(m);
+                    names
+                }
+                _ => continue,
+            };
+            // Every attribute but `signal` (the plant's name) names a variable here.
+            if let Some((attr, name)) = names.iter().find(|(_, n)| !by_name.contains_key(n)) {
+                return Err(bad(&format!(
+                    "names `{name}` as its {attr}, which is no variable"
+                )));
+            }
+        }
+        Ok(Some(signals))
     }
 
     fn parse_variable(
@@ -228,6 +318,8 @@ impl ModelDescription {
             variability,
             var_type,
             start: type_node.attribute("start").map(str::to_string),
+            min: type_node.attribute("min").map(str::to_string),
+            max: type_node.attribute("max").map(str::to_string),
             unit: type_node.attribute("unit").map(str::to_string),
             description: sv.attribute("description").map(str::to_string),
             // An output listed nowhere in ModelStructure is assumed to feed through.

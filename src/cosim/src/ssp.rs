@@ -3,16 +3,29 @@
 //!
 //! The SSD declares, per component, the connectors the connections use (their kind
 //! from the FMU's causality, their type from its model description) and one connector
-//! of kind `parameter` per parameter binding, with the bound values inline as an SSV
+//! of kind `parameter` per bound parameter, with the bound values inline as an SSV
 //! parameter set (`ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues`).
-//! Only the variables the system uses are declared: importers (fmpy's SSP runner among
-//! them) need every declared input connector to be connected. No units are written
-//! (the SSD would have to restate each unit's base units, which `modelDescription.xml`
-//! holds and the importer reads there).
+//! The SSD schema's own words: a binding parametrises "the FMU's parameters and start
+//! values of other variables", matched by the FMU's variable names. So a bound input
+//! (a controller's reference) is a binding only, never an input connector: every runner
+//! feeds each input connector from its connection (fmpy's gives an unconnected one the
+//! value of another connection), which would override the binding.
+//!
+//! Everything is checked before the archive is written, as `twolink simulate` checks it:
+//! each connection as the master's ([`check_connection`]: outputs to inputs, Real only),
+//! each bound value against its variable's declared type and range
+//! ([`Value::parse_for`]: no NaN for a Real, no `1.5` for an Integer, no `maybe` for a
+//! Boolean), the stop time finite and positive. Booleans are written `true`/`false` and
+//! infinities `INF`/`-INF` (SSV's xs:boolean and xs:double). Only the variables the
+//! system uses are declared: importers (fmpy's SSP runner among them) need every
+//! declared input connector to be connected. No units are written (the SSD would have
+//! to restate each unit's base units, which `modelDescription.xml` holds and the
+//! importer reads there). The FMUs are read as archives, never loaded: writing the
+//! system runs none of their code (a PythonFMU plant needs no Python here).
 
 use crate::error::CosimError;
-use crate::fmu::Fmu;
-use crate::master::VarRef;
+use crate::fmu::{read_model_description, Value};
+use crate::master::{check_connection, VarRef};
 use crate::model_description::{Causality, ModelDescription, VarType};
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -55,64 +68,85 @@ fn experiment_error(what: String) -> CosimError {
 }
 
 /// The connectors of `component`: the ends of connections it takes part in, then its
-/// bound parameters.
+/// bound parameters (a bound input that no connection drives gets none: see the module
+/// docs).
 fn connectors(
     component: &Component,
     md: &ModelDescription,
     connections: &[(VarRef, VarRef)],
-) -> Result<Vec<Connector>, CosimError> {
+) -> Vec<Connector> {
     let mut list: Vec<Connector> = Vec::new();
-    let mut add = |name: &str, wanted: Option<Causality>| -> Result<(), CosimError> {
-        let var = md
-            .variable(name)
-            .ok_or_else(|| CosimError::UnknownVariable {
-                instance: component.name.clone(),
-                name: name.to_string(),
-            })?;
-        let kind = match (wanted, var.causality) {
-            (Some(Causality::Output), Causality::Output) => "output",
-            (Some(Causality::Input), Causality::Input) => "input",
-            (None, Causality::Parameter) => "parameter",
-            (None, Causality::Input) => "input",
-            (Some(w), found) => {
-                return Err(experiment_error(format!(
-                    "{}.{name} has causality {}; a connection needs an {} there",
-                    component.name,
-                    found.as_str(),
-                    w.as_str()
-                )))
+    let mut add = |name: &str, kind: &'static str| {
+        if let Some(var) = md.variable(name) {
+            if !list.iter().any(|c| c.name == name) {
+                list.push(Connector {
+                    name: name.to_string(),
+                    kind,
+                    var_type: var.var_type,
+                });
             }
-            (None, found) => {
-                return Err(experiment_error(format!(
-                    "{}.{name} has causality {}; only parameters and inputs can be bound",
-                    component.name,
-                    found.as_str()
-                )))
-            }
-        };
-        type_element(var.var_type)
-            .map_err(|e| experiment_error(format!("{}.{name}: {e}", component.name)))?;
-        if !list.iter().any(|c| c.name == name) {
-            list.push(Connector {
-                name: name.to_string(),
-                kind,
-                var_type: var.var_type,
-            });
         }
-        Ok(())
     };
     for (from, to) in connections {
         if from.instance == component.name {
-            add(&from.variable, Some(Causality::Output))?;
+            add(&from.variable, "output");
         }
         if to.instance == component.name {
-            add(&to.variable, Some(Causality::Input))?;
+            add(&to.variable, "input");
         }
     }
     for (name, _) in &component.parameters {
-        add(name, None)?;
+        if md
+            .variable(name)
+            .is_some_and(|v| v.causality == Causality::Parameter)
+        {
+            add(name, "parameter");
+        }
     }
-    Ok(list)
+    list
+}
+
+/// Each binding of `component`: a parameter or input of the FMU, its value as SSV
+/// writes it (checked against the variable's declared type and range).
+fn bindings(
+    component: &Component,
+    md: &ModelDescription,
+) -> Result<Vec<(String, VarType, String)>, CosimError> {
+    component
+        .parameters
+        .iter()
+        .map(|(name, text)| {
+            let var = md
+                .variable(name)
+                .ok_or_else(|| CosimError::UnknownVariable {
+                    instance: component.name.clone(),
+                    name: name.clone(),
+                })?;
+            if !matches!(var.causality, Causality::Parameter | Causality::Input) {
+                return Err(experiment_error(format!(
+                    "{}.{name} has causality {}; only parameters and inputs can be bound",
+                    component.name,
+                    var.causality.as_str()
+                )));
+            }
+            type_element(var.var_type)
+                .map_err(|e| experiment_error(format!("{}.{name}: {e}", component.name)))?;
+            let value = Value::parse_for(var, text).map_err(|reason| CosimError::BadValue {
+                instance: component.name.clone(),
+                name: name.clone(),
+                value: text.clone(),
+                reason,
+            })?;
+            let written = match value {
+                Value::Real(v) if v == f64::INFINITY => "INF".to_string(),
+                Value::Real(v) if v == f64::NEG_INFINITY => "-INF".to_string(),
+                Value::Boolean(b) => b.to_string(),
+                Value::String(s) => s,
+                Value::Real(_) | Value::Integer(_) => text.trim().to_string(),
+            };
+            Ok((name.clone(), var.var_type, written))
+        })
+        .collect()
 }
 
 /// The `SystemStructure.ssd` text.
@@ -122,15 +156,23 @@ pub fn system_structure(
     connections: &[(VarRef, VarRef)],
     stop_time: f64,
 ) -> Result<String, CosimError> {
-    for (from, to) in connections {
-        for end in [from, to] {
-            if !components.iter().any(|(c, _)| c.name == end.instance) {
-                return Err(experiment_error(format!(
-                    "connection end {end} names no component"
-                )));
-            }
-        }
+    if !(stop_time.is_finite() && stop_time > 0.0) {
+        return Err(experiment_error(format!(
+            "stop time {stop_time} s: the DefaultExperiment needs a finite time after the \
+             start at 0 s"
+        )));
     }
+    let descriptions: Vec<(&str, &ModelDescription)> = components
+        .iter()
+        .map(|(c, md)| (c.name.as_str(), md))
+        .collect();
+    for (from, to) in connections {
+        check_connection(&descriptions, from, to)?;
+    }
+    let bound: Vec<Vec<(String, VarType, String)>> = components
+        .iter()
+        .map(|(c, md)| bindings(c, md))
+        .collect::<Result<_, _>>()?;
     let mut x = String::new();
     let w = &mut x;
     // `write!` into a String cannot fail.
@@ -143,7 +185,7 @@ pub fn system_structure(
     );
     let _ = writeln!(w, r#"  <ssd:System name="{}">"#, escape(system));
     let _ = writeln!(w, "    <ssd:Elements>");
-    for (component, md) in components {
+    for ((component, md), bound) in components.iter().zip(&bound) {
         let file = resource_name(component, md);
         let _ = writeln!(
             w,
@@ -151,7 +193,7 @@ pub fn system_structure(
             escape(&component.name),
             escape(&file)
         );
-        let list = connectors(component, md, connections)?;
+        let list = connectors(component, md, connections);
         if !list.is_empty() {
             let _ = writeln!(w, "        <ssd:Connectors>");
             for c in &list {
@@ -165,7 +207,7 @@ pub fn system_structure(
             }
             let _ = writeln!(w, "        </ssd:Connectors>");
         }
-        if !component.parameters.is_empty() {
+        if !bound.is_empty() {
             let _ = writeln!(w, "        <ssd:ParameterBindings>");
             let _ = writeln!(w, "          <ssd:ParameterBinding>");
             let _ = writeln!(w, "            <ssd:ParameterValues>");
@@ -175,19 +217,15 @@ pub fn system_structure(
                 escape(&component.name)
             );
             let _ = writeln!(w, "                <ssv:Parameters>");
-            for (name, value) in &component.parameters {
-                let t = list
-                    .iter()
-                    .find(|c| &c.name == name)
-                    .map_or(VarType::Real, |c| c.var_type);
-                let element = type_element(t)
+            for (name, var_type, value) in bound {
+                let element = type_element(*var_type)
                     .unwrap_or("ssc:Real")
                     .replace("ssc:", "ssv:");
                 let _ = writeln!(
                     w,
                     r#"                  <ssv:Parameter name="{}"><{element} value="{}"/></ssv:Parameter>"#,
                     escape(name),
-                    escape(value.trim())
+                    escape(value)
                 );
             }
             let _ = writeln!(w, "                </ssv:Parameters>");
@@ -238,8 +276,7 @@ pub fn write_ssp(
 ) -> Result<(), CosimError> {
     let mut described = Vec::new();
     for c in components {
-        let md = Fmu::load(&c.fmu)?.model_description().clone();
-        described.push((c.clone(), md));
+        described.push((c.clone(), read_model_description(&c.fmu)?));
     }
     let ssd = system_structure(system, &described, connections, stop_time)?;
     let io = |e: std::io::Error| CosimError::Io {
@@ -279,4 +316,118 @@ pub fn write_ssp(
     }
     tmp.persist(out).map_err(|e| io(e.error))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn md(vars: &[(&str, &str, &str, &str)]) -> ModelDescription {
+        let mut xml = String::from(
+            r#"<fmiModelDescription fmiVersion="2.0" modelName="m" guid="g"><CoSimulation modelIdentifier="m"/><ModelVariables>"#,
+        );
+        for (i, (name, causality, ty, extra)) in vars.iter().enumerate() {
+            xml.push_str(&format!(
+                r#"<ScalarVariable name="{name}" valueReference="{i}" causality="{causality}"><{ty} {extra}/></ScalarVariable>"#
+            ));
+        }
+        xml.push_str("</ModelVariables></fmiModelDescription>");
+        ModelDescription::parse(&xml, "m").unwrap()
+    }
+
+    fn system(
+        parameters: &[(&str, &str)],
+        connections: &[(&str, &str)],
+        stop: f64,
+    ) -> Result<String, CosimError> {
+        let plant = md(&[
+            ("u", "input", "Real", ""),
+            ("y", "output", "Real", ""),
+            ("k", "parameter", "Real", r#"start="1" min="0""#),
+            ("mode", "output", "Integer", ""),
+        ]);
+        let controller = md(&[
+            ("y_meas", "input", "Real", ""),
+            ("y_ref", "input", "Real", r#"start="0""#),
+            ("u", "output", "Real", ""),
+            ("Np", "parameter", "Integer", r#"start="10" min="1""#),
+            ("preview", "parameter", "Boolean", r#"start="true""#),
+            ("mode_in", "input", "Real", ""),
+        ]);
+        let component = |name: &str| Component {
+            name: name.into(),
+            fmu: PathBuf::from(format!("{name}.fmu")),
+            parameters: parameters
+                .iter()
+                .filter_map(|(k, v)| {
+                    let (instance, var) = k.split_once('.')?;
+                    (instance == name).then(|| (var.to_string(), v.to_string()))
+                })
+                .collect(),
+        };
+        let links: Vec<(VarRef, VarRef)> = connections
+            .iter()
+            .map(|(a, b)| (VarRef::parse(a).unwrap(), VarRef::parse(b).unwrap()))
+            .collect();
+        system_structure(
+            "s",
+            &[(component("plant"), plant), (component("mpc"), controller)],
+            &links,
+            stop,
+        )
+    }
+
+    const LOOP: &[(&str, &str)] = &[("plant.y", "mpc.y_meas"), ("mpc.u", "plant.u")];
+
+    #[test]
+    fn a_bound_input_is_a_binding_not_an_input_connector() {
+        let ssd = system(
+            &[
+                ("mpc.y_ref", "1.5"),
+                ("mpc.preview", "0"),
+                ("plant.k", "inf"),
+            ],
+            LOOP,
+            10.0,
+        )
+        .unwrap();
+        assert!(!ssd.contains(r#"<ssd:Connector name="y_ref""#), "{ssd}");
+        assert!(ssd.contains(r#"<ssv:Parameter name="y_ref"><ssv:Real value="1.5"/>"#));
+        // Booleans and infinities as SSV writes them.
+        assert!(ssd.contains(r#"<ssv:Parameter name="preview"><ssv:Boolean value="false"/>"#));
+        assert!(ssd.contains(r#"<ssv:Parameter name="k"><ssv:Real value="INF"/>"#));
+        assert!(ssd.contains(r#"<ssd:Connector name="k" kind="parameter"><ssc:Real/>"#));
+        assert!(ssd.contains(r#"stopTime="10.0""#));
+    }
+
+    #[test]
+    fn values_types_connections_and_times_are_checked_as_the_master_checks_them() {
+        let refused = |parameters: &[(&str, &str)], connections: &[(&str, &str)], stop: f64| {
+            system(parameters, connections, stop)
+                .unwrap_err()
+                .to_string()
+        };
+        let e = refused(&[("mpc.y_ref", "nan")], LOOP, 10.0);
+        assert!(e.contains("mpc.y_ref = \"nan\": NaN"), "{e}");
+        let e = refused(&[("mpc.Np", "1.5")], LOOP, 10.0);
+        assert!(
+            e.contains("mpc.Np = \"1.5\": the variable is an Integer"),
+            "{e}"
+        );
+        let e = refused(&[("mpc.Np", "0")], LOOP, 10.0);
+        assert!(e.contains("below the variable's declared min 1"), "{e}");
+        let e = refused(&[("mpc.preview", "maybe")], LOOP, 10.0);
+        assert!(e.contains("expected true or false"), "{e}");
+        let e = refused(&[("mpc.u", "1")], LOOP, 10.0);
+        assert!(e.contains("only parameters and inputs can be bound"), "{e}");
+        let e = refused(&[("mpc.nope", "1")], LOOP, 10.0);
+        assert!(e.contains("mpc has no variable named `nope`"), "{e}");
+        let e = refused(&[], &[("plant.mode", "mpc.mode_in"), LOOP[1]], 10.0);
+        assert!(
+            e.contains("plant.mode is a Integer variable, Real was given"),
+            "{e}"
+        );
+        let e = refused(&[], LOOP, f64::INFINITY);
+        assert!(e.contains("stop time inf s"), "{e}");
+    }
 }

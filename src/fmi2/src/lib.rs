@@ -43,8 +43,8 @@ pub use model_description::model_description_xml;
 pub use model_exchange::ContinuousModel;
 pub use twolink_fmi_schema::Status;
 pub use variables::{
-    Causality, DefaultExperiment, Initial, ModelInfo, ValueReference, VarKind, VarType,
-    Variability, Variable,
+    Causality, DefaultExperiment, Initial, ModelInfo, NamingConvention, ValueReference, VarKind,
+    VarType, Variability, Variable,
 };
 
 use serde::{de::DeserializeOwned, Serialize};

@@ -7,8 +7,10 @@ use crate::variables::{Causality, Initial, ModelInfo, VarKind};
 use std::fmt::Write;
 use twolink_fmi_schema::escape_xml as escape;
 
-/// SI base-unit exponents (kg, m, s, rad) of every unit an FMU may use; fmpy's validator
-/// wants each `unit` attribute to name a `<Unit>` in `<UnitDefinitions>`.
+/// SI base-unit exponents (kg, m, s, rad) of the units this project's FMUs use. fmpy's
+/// validator wants each `unit` attribute to name a `<Unit>` in `<UnitDefinitions>`: a unit
+/// outside this list (a signal table may name any, e.g. `mol%`) is declared without a
+/// `<BaseUnit>`, which the standard allows (its meaning is then only its name).
 const UNITS: &[(&str, [i32; 4])] = &[
     ("s", [0, 0, 1, 0]),
     ("m", [0, 1, 0, 0]),
@@ -62,12 +64,13 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
     let _ = writeln!(w, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
     let _ = writeln!(
         w,
-        r#"<fmiModelDescription fmiVersion="2.0" modelName="{}" guid="{}" description="{}" version="{}" generationTool="twolink {}" variableNamingConvention="flat" numberOfEventIndicators="0">"#,
+        r#"<fmiModelDescription fmiVersion="2.0" modelName="{}" guid="{}" description="{}" version="{}" generationTool="twolink {}" variableNamingConvention="{}" numberOfEventIndicators="0">"#,
         escape(info.model_name),
         info.guid(),
         escape(info.description),
         escape(info.version),
         env!("CARGO_PKG_VERSION"),
+        info.naming_convention.as_str(),
     );
     if info.declares_derivatives() {
         // No events: the integrator may skip fmi2CompletedIntegratorStep.
@@ -83,7 +86,8 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
         escape(info.model_identifier)
     );
 
-    let used: Vec<&str> = UNITS
+    // The known units in the table's order, then any other unit in the order of first use.
+    let mut used: Vec<&str> = UNITS
         .iter()
         .map(|(u, _)| *u)
         .filter(|u| {
@@ -92,22 +96,36 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
                 .any(|v| matches!(v.kind, VarKind::Real { unit: Some(x), .. } if x == *u))
         })
         .collect();
+    for v in info.variables {
+        if let VarKind::Real { unit: Some(u), .. } = v.kind {
+            if !used.contains(&u) {
+                used.push(u);
+            }
+        }
+    }
     if !used.is_empty() {
         let _ = writeln!(w, "  <UnitDefinitions>");
-        for (name, [kg, m, s, rad]) in UNITS.iter().filter(|(u, _)| used.contains(u)) {
-            let mut base = String::new();
-            for (attr, e) in [("kg", kg), ("m", m), ("s", s), ("rad", rad)] {
-                if *e != 0 {
-                    let _ = write!(base, r#" {attr}="{e}""#);
-                }
-            }
-            let _ = writeln!(
-                w,
-                r#"    <Unit name="{}">
+        for name in &used {
+            match UNITS.iter().find(|(u, _)| u == name) {
+                Some((_, [kg, m, s, rad])) => {
+                    let mut base = String::new();
+                    for (attr, e) in [("kg", kg), ("m", m), ("s", s), ("rad", rad)] {
+                        if *e != 0 {
+                            let _ = write!(base, r#" {attr}="{e}""#);
+                        }
+                    }
+                    let _ = writeln!(
+                        w,
+                        r#"    <Unit name="{}">
       <BaseUnit{base}/>
     </Unit>"#,
-                escape(name)
-            );
+                        escape(name)
+                    );
+                }
+                None => {
+                    let _ = writeln!(w, r#"    <Unit name="{}"/>"#, escape(name));
+                }
+            }
         }
         let _ = writeln!(w, "  </UnitDefinitions>");
     }
@@ -131,6 +149,20 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
         real(d.tolerance),
         real(d.step_size)
     );
+
+    if let Some(annotation) = info.vendor_annotation {
+        let _ = writeln!(w, "  <VendorAnnotations>");
+        let _ = writeln!(
+            w,
+            r#"    <Tool name="{}">"#,
+            twolink_fmi_schema::controller_signals::TOOL
+        );
+        for line in annotation.lines() {
+            let _ = writeln!(w, "      {line}");
+        }
+        let _ = writeln!(w, "    </Tool>");
+        let _ = writeln!(w, "  </VendorAnnotations>");
+    }
 
     // `index` (ModelStructure, `derivative`) is the 1-based position in ModelVariables,
     // not the vr.

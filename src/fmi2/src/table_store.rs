@@ -92,6 +92,9 @@ pub struct BuiltTable {
     pub description: &'static str,
     pub version: &'static str,
     pub default_experiment: crate::DefaultExperiment,
+    pub naming_convention: crate::NamingConvention,
+    /// See [`ModelInfo::vendor_annotation`].
+    pub vendor_annotation: Option<&'static str>,
     pub variables: Vec<Variable>,
 }
 
@@ -128,6 +131,8 @@ pub fn cached(key: [u8; 32], build: impl FnOnce(&mut Arena) -> BuiltTable) -> &'
         version: built.version,
         variables,
         default_experiment: built.default_experiment,
+        naming_convention: built.naming_convention,
+        vendor_annotation: built.vendor_annotation,
     });
     let mut store = store();
     store.allocations.append(&mut arena.allocations);

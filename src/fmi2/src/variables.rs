@@ -7,7 +7,7 @@
 //! `modelDescription.xml`. Nothing else declares a variable.
 
 use sha2::{Digest, Sha256};
-pub use twolink_fmi_schema::{Causality, Initial, VarType, Variability};
+pub use twolink_fmi_schema::{Causality, Initial, NamingConvention, VarType, Variability};
 
 pub type ValueReference = u32;
 
@@ -248,6 +248,14 @@ pub struct ModelInfo {
     pub version: &'static str,
     pub variables: &'static [Variable],
     pub default_experiment: DefaultExperiment,
+    /// `variableNamingConvention`: `Structured` when the names use the structured
+    /// grammar (and every name follows it).
+    pub naming_convention: NamingConvention,
+    /// The content of `<VendorAnnotations><Tool name="twolink">` (XML, already
+    /// escaped), if any: machine-readable facts a master may use (the MPC FMU's map from
+    /// the plant's signals to its variables). It is derived from the variable names, so
+    /// the GUID does not hash it.
+    pub vendor_annotation: Option<&'static str>,
 }
 
 /// `<DefaultExperiment>`: what `fmpy simulate` uses when nothing is given.
@@ -524,6 +532,8 @@ mod tests {
             description: "",
             version: "1",
             variables,
+            naming_convention: NamingConvention::Flat,
+            vendor_annotation: None,
             default_experiment: DefaultExperiment {
                 start_time: 0.0,
                 stop_time: 1.0,
@@ -544,6 +554,20 @@ mod tests {
         Variable::real("d1", 1).local().derivative_of("x"),
         Variable::real("d2", 2).local().derivative_of("x"),
     ];
+
+    #[test]
+    fn every_unit_used_is_declared() {
+        static VARS: [Variable; 3] = [
+            Variable::real("a", 1).parameter().start(1.0).unit("mol%"),
+            Variable::real("b", 2).parameter().start(1.0).unit("rad"),
+            Variable::real("c", 3).parameter().start(1.0).unit("mol%"),
+        ];
+        let xml = crate::model_description_xml(&info(&VARS));
+        assert!(xml.contains("<Unit name=\"mol%\"/>"), "{xml}");
+        assert_eq!(xml.matches("<Unit name=\"mol%\"").count(), 1);
+        assert!(xml.contains("<Unit name=\"rad\">\n      <BaseUnit rad=\"1\"/>"));
+        assert!(xml.contains("variableNamingConvention=\"flat\""));
+    }
 
     #[test]
     fn state_derivatives_pair_with_their_states() {

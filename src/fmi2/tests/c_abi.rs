@@ -46,6 +46,8 @@ static INFO: ModelInfo = ModelInfo {
     description: "test model",
     version: "1",
     variables: VARIABLES,
+    naming_convention: twolink_fmi2::NamingConvention::Flat,
+    vendor_annotation: None,
     default_experiment: DefaultExperiment {
         start_time: 0.0,
         stop_time: 1.0,

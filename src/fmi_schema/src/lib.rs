@@ -6,6 +6,8 @@
 //! Each attribute enum has one string table, used both ways: `as_str` writes the
 //! attribute value and `parse` reads it, so writer and reader cannot drift apart.
 
+pub mod names;
+
 use std::fmt;
 
 /// Declares an enum whose variants map one-to-one to the attribute values of the
@@ -75,6 +77,15 @@ string_enum! {
         Exact = "exact",
         Approx = "approx",
         Calculated = "calculated",
+    }
+}
+
+string_enum! {
+    /// `variableNamingConvention` of `fmiModelDescription` (§2.2.9; default `flat`): see
+    /// [`names`].
+    NamingConvention {
+        Flat = "flat",
+        Structured = "structured",
     }
 }
 
@@ -273,5 +284,120 @@ mod tests {
             PLATFORMS[0].binary_path("twolink_plant"),
             "binaries/linux64/twolink_plant.so"
         );
+    }
+}
+
+/// The map from a plant's signals to a controller FMU's variables, written by the MPC
+/// FMU in `<VendorAnnotations><Tool name="twolink">` and read by the co-simulation
+/// master to wire a closed loop by it (and by anyone else: it is plain XML).
+///
+/// ```xml
+/// <ControllerSignals>
+///   <Measured signal="boom.end[1]" measurement="boom.end[1].meas" reference="boom.end[1].ref" …/>
+///   <Manipulated signal="motor.v[1]" command="motor.v[1]" min="motor.v[1].min" …/>
+/// </ControllerSignals>
+/// ```
+///
+/// `signal` is the plant's variable name (the model's signal), every other attribute
+/// the name of the controller variable with that role.
+pub mod controller_signals {
+    use crate::escape_xml;
+
+    /// The `Tool` element's `name`.
+    pub const TOOL: &str = "twolink";
+    /// The element holding the map.
+    pub const ELEMENT: &str = "ControllerSignals";
+
+    macro_rules! signal_roles {
+        ($(#[$doc:meta])* $name:ident = $element:literal { $($field:ident = $attr:literal),+ $(,)? }) => {
+            $(#[$doc])*
+            #[derive(Debug, Clone, Default, PartialEq, Eq)]
+            pub struct $name {
+                $(pub $field: String),+
+            }
+
+            impl $name {
+                /// The element name.
+                pub const ELEMENT: &'static str = $element;
+
+                /// `(attribute, value)` in the order written.
+                pub fn attributes(&self) -> Vec<(&'static str, &str)> {
+                    vec![$(($attr, self.$field.as_str())),+]
+                }
+
+                /// From `(attribute, value)` pairs; `None` when one is missing (unknown
+                /// attributes are ignored, so the map can grow).
+                pub fn from_attributes<'a>(
+                    attributes: impl IntoIterator<Item = (&'a str, &'a str)> + Clone,
+                ) -> Option<Self> {
+                    let find = |wanted: &str| {
+                        attributes
+                            .clone()
+                            .into_iter()
+                            .find(|(a, _)| *a == wanted)
+                            .map(|(_, v)| v.to_string())
+                    };
+                    Some($name { $($field: find($attr)?),+ })
+                }
+
+                fn xml(&self) -> String {
+                    let mut e = format!("<{}", Self::ELEMENT);
+                    for (attr, value) in self.attributes() {
+                        e.push_str(&format!(r#" {attr}="{}""#, escape_xml(value)));
+                    }
+                    e + "/>"
+                }
+            }
+        };
+    }
+
+    signal_roles! {
+        /// A measured plant output and the controller's variables for it.
+        Measured = "Measured" {
+            signal = "signal",
+            measurement = "measurement",
+            reference = "reference",
+            reference_active = "referenceActive",
+            min = "min",
+            max = "max",
+            scale = "scale",
+            weight = "weight",
+        }
+    }
+
+    signal_roles! {
+        /// A manipulated plant input and the controller's variables for it.
+        Manipulated = "Manipulated" {
+            signal = "signal",
+            command = "command",
+            min = "min",
+            max = "max",
+            rate_max = "rateMax",
+            scale = "scale",
+            start = "start",
+            weight = "weight",
+            rate_weight = "rateWeight",
+        }
+    }
+
+    /// The whole map, in the model's signal order.
+    #[derive(Debug, Clone, Default, PartialEq, Eq)]
+    pub struct ControllerSignals {
+        pub measured: Vec<Measured>,
+        pub manipulated: Vec<Manipulated>,
+    }
+
+    impl ControllerSignals {
+        /// The `ControllerSignals` element, one line per signal.
+        pub fn to_xml(&self) -> String {
+            let mut x = format!("<{ELEMENT}>\n");
+            for m in &self.measured {
+                x.push_str(&format!("  {}\n", m.xml()));
+            }
+            for m in &self.manipulated {
+                x.push_str(&format!("  {}\n", m.xml()));
+            }
+            x + &format!("</{ELEMENT}>")
+        }
     }
 }

@@ -4,10 +4,14 @@
 //! again from its `resources/` and checks the host's GUID against it).
 //!
 //! The variables follow the model's signal names (the `outputs` / `inputs` lists of the
-//! model file). For each output `y` (i = 1, 2, …): inputs `y_meas`, `y_ref`, discrete
-//! output `y_ref_active`, parameters `y_min`, `y_max` (soft bounds), `y_scale`, `wy<i>`.
-//! For each input `u` (j = 1, 2, …): discrete output `u`, parameters `u_min`, `u_max`
-//! (hard bounds), `d<u>_max` (rate bound), `u_scale`, `u_start`, `wu<j>`, `wdu<j>`. A
+//! model file), any FMI names, by the rules of [`Naming`]. For each output `y`
+//! (i = 1, 2, …): inputs `y_meas`, `y_ref`, discrete output `y_ref_active`, parameters
+//! `y_min`, `y_max` (soft bounds), `y_scale`, `wy<i>`. For each input `u` (j = 1, 2, …):
+//! discrete output `u`, parameters `u_min`, `u_max` (hard bounds), `d<u>_max` (rate
+//! bound), `u_scale`, `u_start`, `wu<j>`, `wdu<j>` — or, for a structured name such as
+//! `boom.end[1]`, `boom.end[1].meas`, `boom.end[1].ref`, …, declared under
+//! `variableNamingConvention="structured"`. The table's vendor annotation
+//! ([`controller_signals`]) maps each signal to its variables, for masters to wire by. A
 //! common block holds the horizons, sample time, estimator settings, files and the QP
 //! diagnostics. Value references follow [`Layout`]: the common block first (1 ‥ 99),
 //! then one block of [`BLOCK_STRIDE`] per output from [`OUTPUT_BASE`], then one per input
@@ -23,7 +27,9 @@
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use twolink_fmi2::table_store::{self, Arena, BuiltTable};
-use twolink_fmi2::{DefaultExperiment, ModelInfo, ValueReference, Variable};
+use twolink_fmi2::{DefaultExperiment, ModelInfo, NamingConvention, ValueReference, Variable};
+use twolink_fmi_schema::controller_signals::{ControllerSignals, Manipulated, Measured};
+use twolink_fmi_schema::names;
 use twolink_lti::model_set::ModelSet;
 use twolink_lti::StateSpaceModel;
 
@@ -235,16 +241,143 @@ pub enum InterfaceError {
     Name(String),
 }
 
-/// Whether `name` can be a signal name: a C identifier (letters, digits, `_`; not
-/// starting with a digit), at most 64 characters, so every derived variable name is one
-/// too and means the same in every importer.
-pub fn valid_signal_name(name: &str) -> bool {
-    let mut chars = name.chars();
-    name.len() <= 64
-        && chars
-            .next()
-            .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
-        && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
+/// Longest signal name accepted (bytes).
+pub const MAX_SIGNAL_NAME_BYTES: usize = 256;
+
+/// Whether `name` can be a model identifier: a C identifier of at most 64 characters
+/// (it names the binary and prefixes the C functions).
+pub fn valid_model_identifier(name: &str) -> bool {
+    name.len() <= 64 && names::is_plain_identifier(name)
+}
+
+/// Why `name` cannot be a signal name, if it cannot: any FMI variable name is accepted
+/// (the plant's own, under either naming convention) but an empty one, one longer than
+/// [`MAX_SIGNAL_NAME_BYTES`], one with control characters (XML attributes cannot keep
+/// them) or with spaces at either end (command lines and CSV headers trim them).
+pub fn signal_name_problem(name: &str) -> Option<&'static str> {
+    if name.is_empty() {
+        Some("it is empty")
+    } else if name.len() > MAX_SIGNAL_NAME_BYTES {
+        Some("it is longer than 256 bytes")
+    } else if name.chars().any(char::is_control) {
+        Some("it holds a control character")
+    } else if name.trim() != name {
+        Some("it starts or ends with a space")
+    } else {
+        None
+    }
+}
+
+/// How the MPC FMU's variable names derive from the model's signal names (README,
+/// "An MPC FMU for your model"). Each input signal `u` gives the move variable `u`
+/// itself (so it connects to the plant input of the same name); every other variable
+/// adds its role to the signal's name:
+///
+/// - a signal whose name is a C identifier takes a suffix, under either convention:
+///   `y_meas`, `y_ref`, `y_ref_active`, `y_min`, `y_max`, `y_scale`; `u_min`, `u_max`,
+///   `du_max`, `u_scale`, `u_start` (the arm's `q1_meas`, `dtau1_max`);
+/// - under the structured convention any other signal takes its role as a member,
+///   `boom.end[1].meas`, `….ref`, `….ref_active`, `….min`, `….max`, `….scale`;
+///   `motor.v[1].min`, `….max`, `….rate_max`, `….scale`, `….start`, the signal quoted as
+///   a Q-name when it is not an identifier of the grammar (`der(x)` → `'der(x)'.meas`);
+/// - under the flat convention (a signal no structured name can hold, e.g. `T in °C`)
+///   the suffixes apply to every signal.
+///
+/// The weights are numbered, under every convention: `wy<i>`, `wu<j>`, `wdu<j>`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Naming {
+    pub convention: NamingConvention,
+}
+
+impl Naming {
+    /// The naming of a table with these signals: flat when every signal is a C
+    /// identifier (nothing to structure) or when one cannot be written in the
+    /// structured grammar (an input must be a structured name itself, the move keeps
+    /// it; an output a structured name or a Q-name's text); structured otherwise.
+    pub fn for_signals<'a>(
+        outputs: impl IntoIterator<Item = &'a String>,
+        inputs: impl IntoIterator<Item = &'a String>,
+    ) -> Naming {
+        let outputs: Vec<&String> = outputs.into_iter().collect();
+        let inputs: Vec<&String> = inputs.into_iter().collect();
+        let all_plain = outputs
+            .iter()
+            .chain(&inputs)
+            .all(|s| names::is_plain_identifier(s));
+        let representable = inputs.iter().all(|u| names::is_structured_name(u))
+            && outputs
+                .iter()
+                .all(|y| names::is_structured_name(y) || names::q_name(y).is_some());
+        Naming {
+            convention: if !all_plain && representable {
+                NamingConvention::Structured
+            } else {
+                NamingConvention::Flat
+            },
+        }
+    }
+
+    /// The naming of a model's signals.
+    pub fn of(model: &StateSpaceModel) -> Naming {
+        Naming::for_signals(&model.outputs, &model.inputs)
+    }
+
+    /// `signal` with `role` added: a suffix, or a member under the structured convention
+    /// (see the type's docs).
+    fn derive(&self, signal: &str, member: &str, suffix: impl FnOnce(&str) -> String) -> String {
+        if self.convention == NamingConvention::Structured && !names::is_plain_identifier(signal) {
+            let base = if names::is_structured_identifier(signal) {
+                signal.to_string()
+            } else {
+                names::q_name(signal)
+                    .expect("a structured naming quotes every output (for_signals)")
+            };
+            format!("{base}.{member}")
+        } else {
+            suffix(signal)
+        }
+    }
+
+    /// The name of output `i`'s (0-based) variable `field`, the output being `y`.
+    pub fn output_variable(&self, i: usize, y: &str, field: OutputField) -> String {
+        let (member, suffix) = match field {
+            OutputField::Meas => ("meas", "_meas"),
+            OutputField::Ref => ("ref", "_ref"),
+            OutputField::RefActive => ("ref_active", "_ref_active"),
+            OutputField::Min => ("min", "_min"),
+            OutputField::Max => ("max", "_max"),
+            OutputField::Scale => ("scale", "_scale"),
+            OutputField::Weight => return format!("wy{}", i + 1),
+        };
+        self.derive(y, member, |s| format!("{s}{suffix}"))
+    }
+
+    /// The name of input `j`'s (0-based) variable `field`, the input being `u`.
+    pub fn input_variable(&self, j: usize, u: &str, field: InputField) -> String {
+        let (member, suffix) = match field {
+            InputField::Value => return u.to_string(),
+            InputField::Min => ("min", "_min"),
+            InputField::Max => ("max", "_max"),
+            InputField::RateMax => return self.derive(u, "rate_max", |s| format!("d{s}_max")),
+            InputField::Scale => ("scale", "_scale"),
+            InputField::Start => ("start", "_start"),
+            InputField::Weight => return format!("wu{}", j + 1),
+            InputField::RateWeight => return format!("wdu{}", j + 1),
+        };
+        self.derive(u, member, |s| format!("{s}{suffix}"))
+    }
+
+    /// The output signal whose measurement variable is `name` (the inverse of
+    /// [`Naming::output_variable`] for [`OutputField::Meas`]), if it is one.
+    pub fn output_of_measurement(&self, name: &str) -> Option<String> {
+        let candidate = match name.strip_suffix(".meas") {
+            Some(base) if self.convention == NamingConvention::Structured => {
+                names::unquote_q_name(base).unwrap_or_else(|| base.to_string())
+            }
+            _ => name.strip_suffix("_meas")?.to_string(),
+        };
+        (self.output_variable(0, &candidate, OutputField::Meas) == name).then_some(candidate)
+    }
 }
 
 /// `name` turned into a C identifier (for a model identifier from a file stem): every
@@ -287,7 +420,7 @@ pub fn check(model_text: &str, interface_text: &str) -> Result<CheckedInterface,
     };
     let file: InterfaceFile = serde_json::from_str(interface_text)
         .map_err(|e| InterfaceError::SignalTable(e.to_string()))?;
-    if !valid_signal_name(&file.model_identifier) {
+    if !valid_model_identifier(&file.model_identifier) {
         return Err(InterfaceError::Name(format!(
             "model identifier `{}` is not a C identifier (letters, digits and _, not \
              starting with a digit, at most 64 characters)",
@@ -307,11 +440,10 @@ pub fn check(model_text: &str, interface_text: &str) -> Result<CheckedInterface,
         ));
     }
     for name in model.outputs.iter().chain(&model.inputs) {
-        if !valid_signal_name(name) {
+        if let Some(problem) = signal_name_problem(name) {
             return Err(InterfaceError::Name(format!(
-                "signal name `{name}` is not valid: the MPC FMU's variable names are built \
-                 from it, so it must be a C identifier (letters, digits and _, not starting \
-                 with a digit, at most 64 characters)"
+                "signal name {name:?} is not valid: {problem} (the MPC FMU's variable names \
+                 are built from it)"
             )));
         }
     }
@@ -410,6 +542,7 @@ impl CheckedInterface {
     fn plan(&self) -> Vec<Planned> {
         use common::*;
         let m = &self.model;
+        let naming = Naming::of(m);
         let common = "the common block";
         let mut out = vec![
             planned(
@@ -583,6 +716,8 @@ impl CheckedInterface {
                 .clone()
                 .unwrap_or_else(|| format!("output {y}"));
             let vr = |f| Layout::output(i, f);
+            let name = |f| naming.output_variable(i, y, f);
+            let (ref_name, scale_name) = (name(OutputField::Ref), name(OutputField::Scale));
             let origin = format!("output `{y}`");
             let o = origin.as_str();
             out.extend([
@@ -590,7 +725,7 @@ impl CheckedInterface {
                     Variable::real("", vr(OutputField::Meas))
                         .input()
                         .start(s.start.unwrap_or(m.y0[i])),
-                    format!("{y}_meas"),
+                    name(OutputField::Meas),
                     o,
                 )
                 .unit(unit)
@@ -599,7 +734,7 @@ impl CheckedInterface {
                     Variable::real("", vr(OutputField::Ref))
                         .input()
                         .start(s.ref_start.unwrap_or(m.y0[i])),
-                    format!("{y}_ref"),
+                    name(OutputField::Ref),
                     o,
                 )
                 .unit(unit)
@@ -609,13 +744,13 @@ impl CheckedInterface {
                 )),
                 planned(
                     Variable::real("", vr(OutputField::RefActive)).discrete_output(),
-                    format!("{y}_ref_active"),
+                    name(OutputField::RefActive),
                     o,
                 )
                 .unit(unit)
                 .describe(format!(
                     "Reference for {what} at the last sample instant (the table's value with a \
-                     reference_file, else {y}_ref)"
+                     reference_file, else {ref_name})"
                 ))
                 .feedthrough(),
                 planned(
@@ -623,7 +758,7 @@ impl CheckedInterface {
                         .parameter()
                         .start(s.min.unwrap_or(f64::NEG_INFINITY))
                         .accepts_infinity(),
-                    format!("{y}_min"),
+                    name(OutputField::Min),
                     o,
                 )
                 .unit(unit)
@@ -633,7 +768,7 @@ impl CheckedInterface {
                         .parameter()
                         .start(s.max.unwrap_or(f64::INFINITY))
                         .accepts_infinity(),
-                    format!("{y}_max"),
+                    name(OutputField::Max),
                     o,
                 )
                 .unit(unit)
@@ -643,20 +778,20 @@ impl CheckedInterface {
                         .parameter()
                         .start(0.0)
                         .min(0.0),
-                    format!("{y}_scale"),
+                    name(OutputField::Scale),
                     o,
                 )
                 .unit(unit)
                 .describe(format!(
                     "Scale factor of {y} (weights, noise and soft-bound slack act on \
-                     {y}/{y}_scale); 0: the model file's output_span, 1 if it has none"
+                     {y}/{scale_name}); 0: the model file's output_span, 1 if it has none"
                 )),
                 planned(
                     Variable::real("", vr(OutputField::Weight))
                         .parameter()
                         .start(1.0)
                         .min(0.0),
-                    format!("wy{}", i + 1),
+                    name(OutputField::Weight),
                     o,
                 )
                 .describe(format!(
@@ -672,6 +807,8 @@ impl CheckedInterface {
                 .clone()
                 .unwrap_or_else(|| format!("input {u}"));
             let vr = |f| Layout::input(j, f);
+            let name = |f| naming.input_variable(j, u, f);
+            let scale_name = name(InputField::Scale);
             let origin = format!("input `{u}`");
             let o = origin.as_str();
             out.extend([
@@ -690,7 +827,7 @@ impl CheckedInterface {
                         .parameter()
                         .start(s.min.unwrap_or(f64::NEG_INFINITY))
                         .accepts_infinity(),
-                    format!("{u}_min"),
+                    name(InputField::Min),
                     o,
                 )
                 .unit(unit)
@@ -700,7 +837,7 @@ impl CheckedInterface {
                         .parameter()
                         .start(s.max.unwrap_or(f64::INFINITY))
                         .accepts_infinity(),
-                    format!("{u}_max"),
+                    name(InputField::Max),
                     o,
                 )
                 .unit(unit)
@@ -711,7 +848,7 @@ impl CheckedInterface {
                         .start(s.rate_max.unwrap_or(f64::INFINITY))
                         .min(0.0)
                         .accepts_infinity(),
-                    format!("d{u}_max"),
+                    name(InputField::RateMax),
                     o,
                 )
                 .unit(unit)
@@ -723,19 +860,19 @@ impl CheckedInterface {
                         .parameter()
                         .start(0.0)
                         .min(0.0),
-                    format!("{u}_scale"),
+                    name(InputField::Scale),
                     o,
                 )
                 .unit(unit)
                 .describe(format!(
                     "Scale factor of {u} (MATLAB's ScaleFactor: weights and noise act on \
-                     {u}/{u}_scale); 0: the model file's input_span, 1 if it has none"
+                     {u}/{scale_name}); 0: the model file's input_span, 1 if it has none"
                 )),
                 planned(
                     Variable::real("", vr(InputField::Start))
                         .parameter()
                         .start(s.start.unwrap_or(m.u0[j])),
-                    format!("{u}_start"),
+                    name(InputField::Start),
                     o,
                 )
                 .unit(unit)
@@ -748,7 +885,7 @@ impl CheckedInterface {
                         .parameter()
                         .start(0.0)
                         .min(0.0),
-                    format!("wu{}", j + 1),
+                    name(InputField::Weight),
                     o,
                 )
                 .describe(format!(
@@ -759,7 +896,7 @@ impl CheckedInterface {
                         .parameter()
                         .start(0.1)
                         .min(0.0),
-                    format!("wdu{}", j + 1),
+                    name(InputField::RateWeight),
                     o,
                 )
                 .describe(format!(
@@ -837,14 +974,70 @@ impl CheckedInterface {
                 step_size: m.ts,
                 tolerance: 1e-6,
             },
+            naming_convention: Naming::of(m).convention,
+            vendor_annotation: Some(arena.str(controller_signals(m).to_xml())),
             variables,
         }
     }
 }
 
-/// The columns a `reference_file` must have, in output order: `<y>_ref`.
+/// The columns a `reference_file` must have, in output order: the reference variables'
+/// names (`<y>_ref`, or `<y>.ref` under the structured convention).
 pub fn reference_columns(model: &StateSpaceModel) -> Vec<String> {
-    model.outputs.iter().map(|y| format!("{y}_ref")).collect()
+    let naming = Naming::of(model);
+    model
+        .outputs
+        .iter()
+        .enumerate()
+        .map(|(i, y)| naming.output_variable(i, y, OutputField::Ref))
+        .collect()
+}
+
+/// The map from the model's signals to the table's variables (the table's vendor
+/// annotation, [`twolink_fmi_schema::controller_signals`]).
+pub fn controller_signals(model: &StateSpaceModel) -> ControllerSignals {
+    let naming = Naming::of(model);
+    let measured = model
+        .outputs
+        .iter()
+        .enumerate()
+        .map(|(i, y)| {
+            let name = |f| naming.output_variable(i, y, f);
+            Measured {
+                signal: y.clone(),
+                measurement: name(OutputField::Meas),
+                reference: name(OutputField::Ref),
+                reference_active: name(OutputField::RefActive),
+                min: name(OutputField::Min),
+                max: name(OutputField::Max),
+                scale: name(OutputField::Scale),
+                weight: name(OutputField::Weight),
+            }
+        })
+        .collect();
+    let manipulated = model
+        .inputs
+        .iter()
+        .enumerate()
+        .map(|(j, u)| {
+            let name = |f| naming.input_variable(j, u, f);
+            Manipulated {
+                signal: u.clone(),
+                command: name(InputField::Value),
+                min: name(InputField::Min),
+                max: name(InputField::Max),
+                rate_max: name(InputField::RateMax),
+                scale: name(InputField::Scale),
+                start: name(InputField::Start),
+                weight: name(InputField::Weight),
+                rate_weight: name(InputField::RateWeight),
+            }
+        })
+        .collect();
+    ControllerSignals {
+        measured,
+        manipulated,
+    }
 }
 
 /// The MPC FMU's variable table for a model file and a signal table (their texts), built
@@ -939,7 +1132,9 @@ mod tests {
         let refused =
             |text: String, interface: &str| table(&text, interface).unwrap_err().to_string();
         assert!(refused(model(&["a"], &["a_meas"]), NAMED).contains("declared twice"));
-        assert!(refused(model(&["1y"], &["u"]), NAMED).contains("not valid"));
+        assert!(refused(model(&["y\n"], &["u"]), NAMED).contains("control character"));
+        assert!(refused(model(&[" y"], &["u"]), NAMED).contains("space"));
+        assert!(refused(model(&[""], &["u"]), NAMED).contains("empty"));
         assert!(refused(model(&["y"], &[]), NAMED).contains("no inputs"));
         assert!(
             refused(model(&["y"], &["u"]), r#"{"model_identifier": "a b"}"#)
@@ -956,6 +1151,88 @@ mod tests {
     fn identifiers_from_file_stems() {
         assert_eq!(sanitise_identifier("model-auto.v2"), "model_auto_v2");
         assert_eq!(sanitise_identifier("4tank"), "_4tank");
-        assert!(valid_signal_name(&sanitise_identifier("été")));
+        assert!(valid_model_identifier(&sanitise_identifier("été")));
+    }
+
+    /// The variable `field` of a table, by value reference.
+    fn name_at(info: &ModelInfo, vr: ValueReference) -> &'static str {
+        info.variables.iter().find(|v| v.vr == vr).unwrap().name
+    }
+
+    #[test]
+    fn structured_signal_names_give_structured_members() {
+        let text = model(
+            &["boom.end[1]", "der(boom.angle[1])", "q"],
+            &["motor.v[1,2]"],
+        );
+        let info = table(&text, NAMED).unwrap();
+        info.check().unwrap();
+        assert_eq!(info.naming_convention, NamingConvention::Structured);
+        let o = |i, f| name_at(info, Layout::output(i, f));
+        assert_eq!(o(0, OutputField::Meas), "boom.end[1].meas");
+        assert_eq!(o(0, OutputField::RefActive), "boom.end[1].ref_active");
+        assert_eq!(o(1, OutputField::Ref), "'der(boom.angle[1])'.ref");
+        // A C identifier keeps its suffix whatever the convention.
+        assert_eq!(o(2, OutputField::Meas), "q_meas");
+        let u = |f| name_at(info, Layout::input(0, f));
+        assert_eq!(u(InputField::Value), "motor.v[1,2]");
+        assert_eq!(u(InputField::RateMax), "motor.v[1,2].rate_max");
+        assert_eq!(u(InputField::Start), "motor.v[1,2].start");
+        assert_eq!(u(InputField::RateWeight), "wdu1");
+        // Every name is a name of the structured grammar.
+        for v in info.variables {
+            assert!(names::is_structured_name(v.name), "{}", v.name);
+        }
+        // The measurement names invert to the signals.
+        let naming = Naming::of(&StateSpaceModel::from_json_str(&text, "m").unwrap());
+        for (i, y) in ["boom.end[1]", "der(boom.angle[1])", "q"]
+            .iter()
+            .enumerate()
+        {
+            assert_eq!(
+                naming
+                    .output_of_measurement(o(i, OutputField::Meas))
+                    .as_deref(),
+                Some(*y)
+            );
+        }
+        assert_eq!(naming.output_of_measurement("boom.end[1].ref"), None);
+        // The annotation maps each signal to its variables.
+        let annotation = info.vendor_annotation.unwrap();
+        assert!(
+            annotation.contains(
+                r#"<Measured signal="der(boom.angle[1])" measurement="&apos;der(boom.angle[1])&apos;.meas""#
+            ),
+            "{annotation}"
+        );
+        assert!(annotation.contains(r#"<Manipulated signal="motor.v[1,2]" command="motor.v[1,2]""#));
+        assert_eq!(
+            reference_columns(&StateSpaceModel::from_json_str(&text, "m").unwrap())[1],
+            "'der(boom.angle[1])'.ref"
+        );
+    }
+
+    #[test]
+    fn plain_and_unstructurable_names_stay_flat_with_suffixes() {
+        let arm = table(&model(&["q1", "q2"], &["tau1", "tau2"]), NAMED).unwrap();
+        assert_eq!(arm.naming_convention, NamingConvention::Flat);
+        assert_eq!(
+            name_at(arm, Layout::input(1, InputField::RateMax)),
+            "dtau2_max"
+        );
+        // No structured name holds `°`: the whole table is flat, every signal suffixed.
+        let flat = table(&model(&["T in °C", "a.b"], &["u"]), NAMED).unwrap();
+        assert_eq!(flat.naming_convention, NamingConvention::Flat);
+        assert_eq!(
+            name_at(flat, Layout::output(0, OutputField::Meas)),
+            "T in °C_meas"
+        );
+        assert_eq!(
+            name_at(flat, Layout::output(1, OutputField::Ref)),
+            "a.b_ref"
+        );
+        // An input must be a structured name itself (the move keeps its name).
+        let q_only = table(&model(&["y.z"], &["u v"]), NAMED).unwrap();
+        assert_eq!(q_only.naming_convention, NamingConvention::Flat);
     }
 }
