@@ -142,6 +142,41 @@ fn parse_reference_table(
         .map_err(|e| FmuError::error(format!("reference_file `{file}`: {e}")))
 }
 
+/// The model text with its signals in this FMU's order, matched by name: a model file
+/// that lists the FMU's signals in another order is reordered (its B, C, … follow their
+/// names), one with other names is refused, naming both lists. A model set must list
+/// them in the FMU's order (its local models share a state basis built on that order). A
+/// model with other numbers of signals is left to the shape check, which says so.
+fn in_signal_order(json: String, origin: &str, info: &ModelInfo) -> Result<String, FmuError> {
+    let (outputs, inputs) = twolink_mpc_interface::signals(info);
+    let Ok(content) = ModelFileContent::from_json(&json, origin) else {
+        return Ok(json); // the parse error is reported by the build, with its reason
+    };
+    let model = content.model();
+    if (&model.outputs, &model.inputs) == (&outputs, &inputs)
+        || model.ny() != outputs.len()
+        || model.nu() != inputs.len()
+    {
+        return Ok(json);
+    }
+    let refused = |why: &str| {
+        FmuError::error(format!(
+            "{origin} lists inputs {:?} and outputs {:?}; this FMU's are {inputs:?} and \
+             {outputs:?} (resources/model.json): {why}",
+            model.inputs, model.outputs
+        ))
+    };
+    match &content {
+        ModelFileContent::Set(_) => Err(refused(
+            "a model set must list the FMU's signals in its order",
+        )),
+        ModelFileContent::Single(m) => m
+            .with_signal_order(&inputs, &outputs)
+            .map(|reordered| reordered.to_json())
+            .map_err(|_| refused("the MPC matches signals by name, and these are others")),
+    }
+}
+
 /// The move computed for the current sample instant, not yet committed.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Pending {
@@ -910,6 +945,7 @@ impl Model for ControllerFmu {
                 .map_err(|e| FmuError::error(format!("model_path: {e}")))?;
             (text, path.display().to_string())
         };
+        let json = in_signal_order(json, &origin, context.info)?;
         let mpc = self.build(&json, &origin)?;
         self.reference_table = None;
         self.reference_text = if self.reference_file.is_empty() {

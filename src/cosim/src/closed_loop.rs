@@ -210,8 +210,10 @@ pub fn run(
         controller_import.model_description(),
         &closed_loop.connections,
     )?;
-    let mut controller = controller_import.instantiate(CONTROLLER, false)?;
-    let mut plant = plant_import.instantiate(PLANT, false)?;
+    // With logging on: an FMU may send its reasons only then (PythonFMU's do), and an
+    // error must carry them; the sink keeps a bounded log.
+    let mut controller = controller_import.instantiate(CONTROLLER, true)?;
+    let mut plant = plant_import.instantiate(PLANT, true)?;
     for (instance, name, value) in &closed_loop.settings {
         match instance.as_str() {
             PLANT => plant.set_from_str(name, value)?,

@@ -52,6 +52,8 @@ pub enum CosimError {
         path: String,
         source: libloading::Error,
     },
+    #[error("the FMU needs the Python runtime: {reason}")]
+    PythonRuntime { reason: String },
     #[error("FMU binary {path} does not export {symbol}")]
     MissingSymbol { path: String, symbol: &'static str },
     #[error("instance name {name:?} is used twice in one co-simulation")]

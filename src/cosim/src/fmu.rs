@@ -36,7 +36,48 @@ pub struct LogMessage {
 /// Per-instance log sink; its address is the instance's `componentEnvironment`.
 #[derive(Default)]
 struct LogSink {
-    messages: Mutex<Vec<LogMessage>>,
+    messages: Mutex<LogBook>,
+}
+
+/// Messages kept per instance: the first [`LOG_HEAD`] (initialisation) and the last
+/// [`LOG_TAIL`] (what led to an error), so an FMU that logs at every step of a long run
+/// (with `loggingOn`) cannot exhaust the host; the messages in between are counted.
+const LOG_HEAD: usize = 200;
+const LOG_TAIL: usize = 800;
+
+#[derive(Default, Clone)]
+struct LogBook {
+    head: Vec<LogMessage>,
+    tail: std::collections::VecDeque<LogMessage>,
+    dropped: usize,
+}
+
+impl LogBook {
+    fn push(&mut self, entry: LogMessage) {
+        if self.head.len() < LOG_HEAD {
+            self.head.push(entry);
+            return;
+        }
+        if self.tail.len() == LOG_TAIL {
+            self.tail.pop_front();
+            self.dropped += 1;
+        }
+        self.tail.push_back(entry);
+    }
+
+    fn messages(&self) -> Vec<LogMessage> {
+        self.head.iter().chain(&self.tail).cloned().collect()
+    }
+
+    fn text(&self) -> String {
+        let line = |m: &LogMessage| format!("[{}] [{}] {}", m.status, m.category, m.message);
+        let mut lines: Vec<String> = self.head.iter().map(line).collect();
+        if self.dropped > 0 {
+            lines.push(format!("[… {} messages not kept …]", self.dropped));
+        }
+        lines.extend(self.tail.iter().map(line));
+        lines.join("\n")
+    }
 }
 
 fn lossy(p: *const c_char) -> String {
@@ -157,6 +198,9 @@ struct FmuShared {
     description: ModelDescription,
     resource_uri: String,
     functions: Functions,
+    /// Built by PythonFMU (see [`crate::python_runtime`]): where its Python modules are
+    /// looked up, for its failures' messages.
+    python: Option<&'static str>,
     // Last field: the extracted files are removed only after the library is unloaded.
     _dir: tempfile::TempDir,
 }
@@ -278,7 +322,9 @@ impl Fmu {
             match Self::extract_and_bind(path, &mut archive, &description, parent) {
                 Ok(fmu) => return Ok(fmu),
                 // The archive or the description is at fault, wherever it is extracted.
-                Err(e @ CosimError::MissingFile { .. }) => return Err(e),
+                Err(e @ (CosimError::MissingFile { .. } | CosimError::PythonRuntime { .. })) => {
+                    return Err(e)
+                }
                 Err(e) => last_error = Some(e),
             }
         }
@@ -316,6 +362,11 @@ impl Fmu {
                 file: rel,
             });
         }
+        let python = if crate::python_runtime::is_python_fmu(dir.path()) {
+            Some(crate::python_runtime::ensure()?)
+        } else {
+            None
+        };
         let functions = Functions::load(&lib_path)?;
         let resource_uri = file_uri(&dir.path().join("resources"));
         Ok(Fmu {
@@ -324,6 +375,7 @@ impl Fmu {
                 description: description.clone(),
                 resource_uri,
                 functions,
+                python,
                 _dir: dir,
             }),
         })
@@ -377,9 +429,14 @@ impl Fmu {
             )
         };
         if component.is_null() {
+            let mut log = sink_text(&sink);
+            if let Some(modules_from) = self.shared.python {
+                log.push('\n');
+                log.push_str(&crate::python_runtime::missing_module_hint(modules_from));
+            }
             return Err(CosimError::Instantiate {
                 instance: name.to_string(),
-                log: sink_text(&sink),
+                log,
             });
         }
         Ok(Instance {
@@ -395,15 +452,10 @@ impl Fmu {
 }
 
 fn sink_text(sink: &LogSink) -> String {
-    let messages = match sink.messages.lock() {
-        Ok(m) => m.clone(),
-        Err(poisoned) => poisoned.into_inner().clone(),
-    };
-    messages
-        .iter()
-        .map(|m| format!("[{}] [{}] {}", m.status, m.category, m.message))
-        .collect::<Vec<_>>()
-        .join("\n")
+    match sink.messages.lock() {
+        Ok(m) => m.text(),
+        Err(poisoned) => poisoned.into_inner().text(),
+    }
 }
 
 /// A number as FMI and SSP write them (xs:double: `INF`, `-INF`) or as Rust reads them.
@@ -556,8 +608,8 @@ impl Instance {
     /// Every message the FMU logged so far.
     pub fn log(&self) -> Vec<LogMessage> {
         match self.sink.messages.lock() {
-            Ok(m) => m.clone(),
-            Err(poisoned) => poisoned.into_inner().clone(),
+            Ok(m) => m.messages(),
+            Err(poisoned) => poisoned.into_inner().messages(),
         }
     }
 
@@ -1018,8 +1070,8 @@ mod tests {
                 c"dropped".as_ptr(),
             )
         };
-        let la = a.messages.lock().unwrap().clone();
-        let lb = b.messages.lock().unwrap().clone();
+        let la = a.messages.lock().unwrap().messages();
+        let lb = b.messages.lock().unwrap().messages();
         assert_eq!(
             la,
             vec![LogMessage {
@@ -1032,6 +1084,25 @@ mod tests {
         assert_eq!(lb[0].status, Status::Warning);
         assert_eq!(lb[0].message, long);
         assert_eq!(sink_text(&a), "[fmi2Error] [logError] tau1 = NaN (vr 7)");
+    }
+
+    #[test]
+    fn a_long_log_keeps_its_start_and_its_end() {
+        let mut book = LogBook::default();
+        let n = LOG_HEAD + LOG_TAIL + 500;
+        for k in 0..n {
+            book.push(LogMessage {
+                status: Status::Ok,
+                category: "c".into(),
+                message: format!("m{k}"),
+            });
+        }
+        let kept = book.messages();
+        assert_eq!(kept.len(), LOG_HEAD + LOG_TAIL);
+        assert_eq!(kept[0].message, "m0");
+        assert_eq!(kept[LOG_HEAD].message, format!("m{}", LOG_HEAD + 500));
+        assert_eq!(kept.last().unwrap().message, format!("m{}", n - 1));
+        assert!(book.text().contains("[… 500 messages not kept …]"));
     }
 
     #[test]

@@ -52,6 +52,7 @@ pub mod fmu;
 pub mod identification_experiment;
 pub mod master;
 pub mod model_description;
+pub mod python_runtime;
 pub mod ssp;
 
 pub use crate::csv::{write_csv, write_csv_to, CsvFileSink};

@@ -469,6 +469,71 @@ impl StateSpaceModel {
         y
     }
 
+    /// The same model with its signals in the order `inputs`, `outputs` (names), which
+    /// must be the model's own in any order: the columns of B, D and the rows of C, D,
+    /// the entries of u0, y0 and the spans, K's columns, the innovation covariance and
+    /// the metrics' per-output fits follow their signals (the state is unchanged).
+    pub fn with_signal_order(
+        &self,
+        inputs: &[String],
+        outputs: &[String],
+    ) -> Result<StateSpaceModel, ModelError> {
+        let order = |wanted: &[String], own: &[String], what: &str| {
+            let mut sorted_wanted = wanted.to_vec();
+            let mut sorted_own = own.to_vec();
+            sorted_wanted.sort();
+            sorted_own.sort();
+            if sorted_wanted != sorted_own {
+                return Err(ModelError::Invalid {
+                    what: format!("{what} {own:?}, not {wanted:?}"),
+                });
+            }
+            Ok(wanted
+                .iter()
+                .map(|w| own.iter().position(|o| o == w).expect("same names"))
+                .collect::<Vec<usize>>())
+        };
+        let (pu, py) = (
+            order(inputs, &self.inputs, "inputs")?,
+            order(outputs, &self.outputs, "outputs")?,
+        );
+        let columns = |m: &DMatrix<f64>, p: &[usize]| {
+            DMatrix::from_fn(m.nrows(), p.len(), |i, j| m[(i, p[j])])
+        };
+        let rows = |m: &DMatrix<f64>, p: &[usize]| {
+            DMatrix::from_fn(p.len(), m.ncols(), |i, j| m[(p[i], j)])
+        };
+        let entries = |v: &DVector<f64>, p: &[usize]| DVector::from_fn(p.len(), |i, _| v[p[i]]);
+        let mut metrics = self.metrics.clone();
+        for m in metrics
+            .iter_mut()
+            .flat_map(|f| [f.estimation.as_mut(), f.validation.as_mut()])
+            .flatten()
+        {
+            if m.fit_percent.len() == py.len() {
+                m.fit_percent = py.iter().map(|&i| m.fit_percent[i]).collect();
+            }
+        }
+        Ok(StateSpaceModel {
+            ts: self.ts,
+            a: self.a.clone(),
+            b: columns(&self.b, &pu),
+            c: rows(&self.c, &py),
+            d: columns(&rows(&self.d, &py), &pu),
+            u0: entries(&self.u0, &pu),
+            y0: entries(&self.y0, &py),
+            inputs: inputs.to_vec(),
+            outputs: outputs.to_vec(),
+            input_span: self.input_span.as_ref().map(|v| entries(v, &pu)),
+            output_span: self.output_span.as_ref().map(|v| entries(v, &py)),
+            x0: self.x0.clone(),
+            k: self.k.as_ref().map(|k| columns(k, &py)),
+            noise_cov: self.noise_cov.as_ref().map(|r| columns(&rows(r, &py), &py)),
+            metrics,
+            provenance: self.provenance.clone(),
+        })
+    }
+
     /// Steady-state deviation gain `C (I - A)⁻¹ B + D`, or `None` when A has an
     /// eigenvalue at 1 (integrating model).
     pub fn dc_gain(&self) -> Option<DMatrix<f64>> {
@@ -501,6 +566,29 @@ mod tests {
             DMatrix::zeros(2, 2),
         )
         .unwrap()
+    }
+
+    #[test]
+    fn reordered_signals_describe_the_same_system() {
+        let mut m = first_order();
+        m.inputs = vec!["a".into(), "b".into()];
+        m.outputs = vec!["p".into(), "q".into()];
+        m.u0 = DVector::from_column_slice(&[3.0, 4.0]);
+        m.y0 = DVector::from_column_slice(&[5.0, 6.0]);
+        let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let r = m
+            .with_signal_order(&names(&["b", "a"]), &names(&["q", "p"]))
+            .unwrap();
+        // The same responses, signal by signal.
+        let u = DMatrix::from_fn(5, 2, |k, j| (k * 3 + j) as f64);
+        let swapped = DMatrix::from_fn(5, 2, |k, j| u[(k, 1 - j)]);
+        let (y, yr) = (m.simulate(&u, None), r.simulate(&swapped, None));
+        for k in 0..5 {
+            assert_eq!((y[(k, 0)], y[(k, 1)]), (yr[(k, 1)], yr[(k, 0)]));
+        }
+        assert!(m
+            .with_signal_order(&names(&["a", "c"]), &names(&["p", "q"]))
+            .is_err());
     }
 
     #[test]

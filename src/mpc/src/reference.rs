@@ -96,10 +96,9 @@ impl ReferenceTable {
         let (_, header) = lines
             .next()
             .ok_or_else(|| ReferenceError("the file is empty".into()))?;
-        let names: Vec<&str> = header
-            .split(',')
-            .map(|s| s.trim().trim_matches('"'))
-            .collect();
+        // Quoted or not (fmpy and twolink quote every name); a comma inside quotes,
+        // brackets or a Q-name belongs to the name.
+        let names: Vec<String> = twolink_fmi_schema::names::split_names(header);
         let find = |name: &str| {
             names.iter().position(|h| *h == name).ok_or_else(|| {
                 ReferenceError(format!(
@@ -257,6 +256,13 @@ mod tests {
         assert_eq!(t.sample(2.0), [1.0, 20.0]);
         assert_eq!(t.sample(3.0), [-1.0, 20.0]);
         assert_eq!(t.sample(1e9), [-1.0, 20.0]);
+    }
+
+    #[test]
+    fn column_names_may_hold_commas() {
+        let text = "\"time\",\"'der(x,2)'.ref\",b.c[1,2].ref\n0,1,2\n1,3,4\n";
+        let t = ReferenceTable::from_csv_str(text, &["b.c[1,2].ref", "'der(x,2)'.ref"]).unwrap();
+        assert_eq!(t.sample(0.5), [3.0, 2.0]);
     }
 
     #[test]

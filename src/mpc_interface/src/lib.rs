@@ -993,6 +993,34 @@ pub fn reference_columns(model: &StateSpaceModel) -> Vec<String> {
         .collect()
 }
 
+/// The model's signals a table was built for, `(outputs, inputs)`, read back from its
+/// variables (an output from its measurement's name, an input from its move's): what an
+/// instance checks a `model_path` model against.
+pub fn signals(info: &ModelInfo) -> (Vec<String>, Vec<String>) {
+    let layout = Layout::of(info);
+    let naming = Naming {
+        convention: info.naming_convention,
+    };
+    let name = |vr| {
+        info.variables
+            .iter()
+            .find(|v| v.vr == vr)
+            .map_or("", |v| v.name)
+    };
+    let outputs = (0..layout.ny)
+        .map(|i| {
+            let meas = name(Layout::output(i, OutputField::Meas));
+            naming
+                .output_of_measurement(meas)
+                .unwrap_or_else(|| meas.to_string())
+        })
+        .collect();
+    let inputs = (0..layout.nu)
+        .map(|j| name(Layout::input(j, InputField::Value)).to_string())
+        .collect();
+    (outputs, inputs)
+}
+
 /// The map from the model's signals to the table's variables (the table's vendor
 /// annotation, [`twolink_fmi_schema::controller_signals`]).
 pub fn controller_signals(model: &StateSpaceModel) -> ControllerSignals {
@@ -1210,6 +1238,25 @@ mod tests {
             reference_columns(&StateSpaceModel::from_json_str(&text, "m").unwrap())[1],
             "'der(boom.angle[1])'.ref"
         );
+    }
+
+    #[test]
+    fn a_table_knows_its_signals() {
+        for (outputs, inputs) in [
+            (vec!["boom.end[1]", "der(x,2)", "q"], vec!["motor.v[1]"]),
+            (vec!["T in °C", "a.b"], vec!["u"]),
+            (vec!["q1", "q2"], vec!["tau1", "tau2"]),
+        ] {
+            let info = table(&model(&outputs, &inputs), NAMED).unwrap();
+            let (o, i) = signals(info);
+            assert_eq!(
+                (o, i),
+                (
+                    outputs.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+                    inputs.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+                )
+            );
+        }
     }
 
     #[test]
