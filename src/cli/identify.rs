@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! twolink identify --data trace.csv --inputs tau1,tau2 --outputs q1,q2 \
-//!     [--order 4|auto] [--max-order 10] [--method moesp|cva|n4sid|ssarx] [--horizon 20|auto] \
+//!     [--order 4|auto] [--max-order N] [--method moesp|cva|n4sid|ssarx] [--horizon 20|auto] \
 //!     [--split paper|disjoint|0.7] [--means record|estimation|none] [--estimate-d] \
 //!     [--estimate-k] [--enforce-stability] [--factorisation auto|cholesky|qr] \
 //!     [--no-compare] --out model.json [--report report.md] [--plot fit.png]
@@ -12,7 +12,7 @@
 //! |---|---|
 //! | `--data` | CSV in fmpy's result format: header of names (quoted or not), first column `time`, uniform sampling; a regular file, lines ≤ 1 MiB, values within ±1e100 |
 //! | `--inputs`, `--outputs` | comma-separated column names |
-//! | `--order` | model order, or `auto`: largest singular-value gap up to `--max-order` (auto) |
+//! | `--order` | model order, or `auto`: largest singular-value gap up to `--max-order` (default: every order the horizon supports, (i − 1)·l) (auto) |
 //! | `--method` | weighting: `moesp` (default), `cva`, `n4sid`, `ssarx` |
 //! | `--horizon` | block rows i, or `auto`: max(10, 2⌈(n_max+1)/l⌉), reduced for short records (auto) |
 //! | `--split` | `paper`: estimate on all, validate on the 2nd half (default); `disjoint`: 1st half / 2nd half; a fraction f: first f / rest |
@@ -28,6 +28,11 @@
 //! `--out`, `--report` and `--plot` must be files other than `--data` (compared by
 //! device and inode, so another path, a hard link or a symbolic link to the data is
 //! refused too) and other than each other; this is checked before anything is read.
+//!
+//! Warnings (stderr, and `provenance.warnings` of the model, and the report): an
+//! automatic order at the top of its search, a validation fit below 90 %, an input with
+//! no measurable effect, data that look like an integrator (see
+//! `twolink_sysid::warnings`).
 //!
 //! Every output file is written atomically (temporary file, then rename); if any of them
 //! cannot be written, the ones already written by this run are removed, so a failure
@@ -55,9 +60,10 @@ pub struct Args {
     /// Model order, or `auto`
     #[arg(long, default_value = "auto")]
     pub order: String,
-    /// Upper bound of the automatic order
-    #[arg(long, default_value_t = twolink_sysid::AUTO_ORDER_MAX)]
-    pub max_order: usize,
+    /// Upper bound of the automatic order [default: the largest the horizon supports,
+    /// (horizon − 1) × outputs]
+    #[arg(long)]
+    pub max_order: Option<usize>,
     /// Weighting: moesp, cva, n4sid or ssarx
     #[arg(long, default_value = "moesp")]
     pub method: String,
@@ -208,6 +214,10 @@ pub fn run(mut args: Args) -> anyhow::Result<()> {
     let data = Dataset::from_csv(&args.data, &inputs, &outputs)?;
     let id = identify(&data, &opts)
         .with_context(|| format!("identification from {} failed", args.data.display()))?;
+    // Also in the model file's provenance and the report.
+    for w in &id.warnings {
+        eprintln!("warning: {w}");
+    }
 
     // Write everything; on the first failure remove what this run wrote.
     let mut written: Vec<PathBuf> = Vec::new();

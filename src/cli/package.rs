@@ -239,13 +239,32 @@ fn package_mpc_for_model(
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
+    // The controller is designed (the FMU initialised at its defaults, as any master
+    // will) before the archive is called `out`: a model no MPC can be built for (an
+    // estimator that is not detectable, a horizon beyond the memory budget) is refused
+    // with the FMU's reason and leaves nothing behind.
+    let unchecked = out.with_extension("fmu.unchecked");
     write_fmu(
-        out,
+        &unchecked,
         info.model_identifier,
         &xml,
         &release_binary("twolink_mpc"),
         &resources,
     )?;
+    let designed = twolink_cosim::Fmu::load(&unchecked)
+        .and_then(|fmu| fmu.initialise_at_defaults("mpc"))
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "--mpc-model {}: no MPC can be designed for this model at the FMU's defaults: \
+                 {e}",
+                model_path.display()
+            )
+        });
+    if let Err(e) = designed {
+        let _ = std::fs::remove_file(&unchecked);
+        return Err(e);
+    }
+    std::fs::rename(&unchecked, out).with_context(|| format!("cannot write {}", out.display()))?;
     println!(
         "wrote {} (model identifier {}, {} variables, GUID {})",
         out.display(),

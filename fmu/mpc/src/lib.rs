@@ -537,6 +537,10 @@ impl ControllerFmu {
             if start_at_rest {
                 mpc.start_at_rest(&inputs[..ny], &u_start)
                     .map_err(|e| FmuError::error(format!("start_at_rest: {e}")))?;
+            } else if sample == 0 {
+                // An integrating plant rests wherever it is (no-op for other models).
+                mpc.start_from_measurement(&inputs[..ny])
+                    .map_err(|e| FmuError::error(format!("start: {e}")))?;
             }
             mpc.step_with_preview(&inputs[..ny], reference)
                 .map_err(|e| FmuError::error(e.to_string()))

@@ -385,6 +385,15 @@ impl Fmu {
         &self.shared.description
     }
 
+    /// Instantiate the FMU as `name` and initialise it at its defaults (nothing set,
+    /// start time 0), then free it: the first thing any master does. The error carries
+    /// the FMU's log (a controller that cannot be designed at its defaults says why).
+    pub fn initialise_at_defaults(&self, name: &str) -> Result<(), CosimError> {
+        let mut instance = self.instantiate(name, true)?;
+        instance.enter_initialization(0.0, None, None)?;
+        instance.exit_initialization()
+    }
+
     /// The archive this FMU was loaded from.
     pub fn archive(&self) -> &Path {
         &self.shared.archive

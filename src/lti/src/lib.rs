@@ -534,6 +534,71 @@ impl StateSpaceModel {
         })
     }
 
+    /// The poles (eigenvalues of A) within `tolerance` of z = 1: the integrating modes
+    /// (a pole at exactly 1 is an integrator; one closer than 1/N to it does not decay
+    /// over N samples, so a record of N samples cannot tell it from one).
+    pub fn integrating_poles(&self, tolerance: f64) -> Vec<nalgebra::Complex<f64>> {
+        self.a
+            .complex_eigenvalues()
+            .iter()
+            .copied()
+            .filter(|z| (z - 1.0).norm() <= tolerance)
+            .collect()
+    }
+
+    /// How close to z = 1 a pole of this model is an integrator: 1/N for the N
+    /// estimation samples `twolink identify` records in the provenance
+    /// (`estimation_samples`: a mode that does not decay over the record), else 1e-6.
+    pub fn integrator_tolerance(&self) -> f64 {
+        self.provenance
+            .as_ref()
+            .and_then(|p| p.get("estimation_samples")?.as_array().cloned())
+            .and_then(|r| Some(r.get(1)?.as_f64()? - r.first()?.as_f64()?))
+            .filter(|n| *n >= 1.0)
+            .map_or(1e-6, |n| 1.0 / n)
+    }
+
+    /// Whether the model integrates: a pole within [`Self::integrator_tolerance`] of 1.
+    /// Such a plant has no operating point (every output level is an equilibrium under
+    /// the input that holds it), so its y0 means nothing to a controller.
+    pub fn is_integrating(&self) -> bool {
+        !self
+            .integrating_poles(self.integrator_tolerance())
+            .is_empty()
+    }
+
+    /// The output at the first sample of the estimation data, `C x0 + y0` (x0 estimated
+    /// there), if the model has its x0: for an integrating plant, where the plant was
+    /// when the identification experiment began.
+    pub fn initial_output(&self) -> Option<DVector<f64>> {
+        self.x0.as_ref().map(|x0| &self.c * x0 + &self.y0)
+    }
+
+    /// How much each input moves the outputs, relative to the data: per input j, the
+    /// largest over the outputs i of `Σ_k |h_ij(k)| · span(u_j) / span(y_i)`, the
+    /// impulse response `h(0) = D`, `h(k) = C A^(k−1) B` summed over `steps` samples (a
+    /// bound on the peak-to-peak output that input's span can cause). Spans default to
+    /// 1. An input with no effect gives ≈ 0 (round-off); an unstable model may give ∞.
+    pub fn input_effect(&self, steps: usize) -> Vec<f64> {
+        let span = |s: &Option<DVector<f64>>, i: usize| s.as_ref().map_or(1.0, |v| v[i]);
+        (0..self.nu())
+            .map(|j| {
+                let mut total: DVector<f64> = self.d.column(j).abs();
+                let mut x: DVector<f64> = self.b.column(j).into_owned();
+                for _ in 0..steps {
+                    total += (&self.c * &x).abs();
+                    x = &self.a * &x;
+                    if !x.iter().all(|v| v.is_finite()) {
+                        return f64::INFINITY;
+                    }
+                }
+                (0..self.ny())
+                    .map(|i| total[i] * span(&self.input_span, j) / span(&self.output_span, i))
+                    .fold(0.0, f64::max)
+            })
+            .collect()
+    }
+
     /// Steady-state deviation gain `C (I - A)⁻¹ B + D`, or `None` when A has an
     /// eigenvalue at 1 (integrating model).
     pub fn dc_gain(&self) -> Option<DMatrix<f64>> {
@@ -542,6 +607,15 @@ impl StateSpaceModel {
         Some(&self.c * x + &self.d)
     }
 }
+
+/// An input whose [`StateSpaceModel::input_effect`] is below this has no measurable
+/// effect on the outputs (round-off is ~1e-14; the weakest real input of a model is
+/// many decades above).
+pub const NO_EFFECT: f64 = 1e-6;
+
+/// Samples of the impulse response [`StateSpaceModel::input_effect`] sums for
+/// [`NO_EFFECT`].
+pub const EFFECT_STEPS: usize = 200;
 
 /// The text of a model file, bounded: only a regular file (a FIFO or a device is refused
 /// before it is opened) of at most [`MODEL_FILE_MAX_BYTES`]. The MPC FMU's `model_path`

@@ -1467,6 +1467,53 @@ impl Mpc {
         Ok(())
     }
 
+    /// Start an integrating model from the measured output: the estimate moves along the
+    /// model's integrating modes (the right singular vectors of `A − I` whose singular
+    /// value is within [`StateSpaceModel::integrator_tolerance`]), by the least-squares
+    /// amount that makes the predicted output equal `measured_y`. An integrating plant
+    /// rests at any level, so its model's operating point y0 says nothing about where
+    /// it is: without this, the first samples would treat the whole difference as a
+    /// disturbance and move the plant towards y0. Nothing else changes (the rest of the
+    /// estimate, the last move). No-op for a model without integrating modes.
+    pub fn start_from_measurement(&mut self, measured_y: &[f64]) -> Result<(), MpcError> {
+        let (nx, ny) = (self.model.nx(), self.model.ny());
+        let y = check_vec("measured_y", measured_y, &self.model.outputs, ny)?;
+        if !self.model.is_integrating() {
+            return Ok(());
+        }
+        let tolerance = self.model.integrator_tolerance();
+        let shifted = &self.model.a - DMatrix::identity(nx, nx);
+        let svd = shifted.svd(false, true);
+        let v_t = svd.v_t.as_ref().expect("computed");
+        let modes: Vec<usize> = (0..svd.singular_values.len())
+            .filter(|&k| svd.singular_values[k] <= tolerance)
+            .collect();
+        if modes.is_empty() {
+            return Ok(());
+        }
+        let basis = DMatrix::from_fn(nx, modes.len(), |r, c| v_t[(modes[c], r)]);
+        let x = DVector::from_column_slice(&self.state.x_predicted);
+        let predicted = &self.kalman.c * &x + &self.model.y0;
+        let residual = y - predicted;
+        let cv = (&self.model.c * &basis).svd(true, true);
+        let cut = f64::EPSILON * (nx + ny) as f64 * cv.singular_values.max();
+        let alpha = cv
+            .solve(&residual, cut)
+            .map_err(|e| MpcError::InvalidState {
+                reason: format!("start from the measured output: {e}"),
+            })?;
+        let shift = &basis * alpha;
+        if shift.iter().any(|v| !v.is_finite()) {
+            return Err(MpcError::InvalidState {
+                reason: "the start from the measured output is not finite".into(),
+            });
+        }
+        for (slot, d) in self.state.x_predicted.iter_mut().zip(shift.iter()) {
+            *slot += d;
+        }
+        Ok(())
+    }
+
     /// Back to the initial state: estimate zero (nominal operating point, no
     /// disturbance), last input `u0` (MATLAB's default `mpcstate`).
     pub fn reset(&mut self) {

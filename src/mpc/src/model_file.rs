@@ -120,6 +120,15 @@ impl FileController {
         }
     }
 
+    /// See [`Mpc::start_from_measurement`]; a model set is left as it is (its local
+    /// models are the arm's, none integrates).
+    pub fn start_from_measurement(&mut self, measured_y: &[f64]) -> Result<(), MpcError> {
+        match self {
+            FileController::Single(m) => m.start_from_measurement(measured_y),
+            FileController::Scheduled(_) => Ok(()),
+        }
+    }
+
     pub fn advance_without_measurement(&mut self, samples: u64) -> Result<(), MpcError> {
         match self {
             FileController::Single(m) => m.advance_without_measurement(samples),

@@ -447,6 +447,19 @@ pub fn check(model_text: &str, interface_text: &str) -> Result<CheckedInterface,
             )));
         }
     }
+    for (effect, u) in model
+        .input_effect(twolink_lti::EFFECT_STEPS)
+        .iter()
+        .zip(&model.inputs)
+    {
+        if *effect < twolink_lti::NO_EFFECT {
+            return Err(InterfaceError::Model(format!(
+                "input `{u}` has no measurable effect on the outputs (relative effect \
+                 {effect:.1e}): no controller can move the plant with it; identify with an \
+                 excitation that moves the plant through it, or without it"
+            )));
+        }
+    }
     for (name, info) in &file.signals {
         if !model.outputs.contains(name) && !model.inputs.contains(name) {
             return Err(InterfaceError::SignalTable(format!(
@@ -543,6 +556,7 @@ impl CheckedInterface {
         use common::*;
         let m = &self.model;
         let naming = Naming::of(m);
+        let operating_output = default_output(m);
         let common = "the common block";
         let mut out = vec![
             planned(
@@ -674,7 +688,7 @@ impl CheckedInterface {
             planned(
                 Variable::string("", DISTURBANCE_MODEL)
                     .parameter()
-                    .start_string("output"),
+                    .start_string(default_disturbance_model(m)),
                 "disturbance_model",
                 common,
             )
@@ -724,7 +738,7 @@ impl CheckedInterface {
                 planned(
                     Variable::real("", vr(OutputField::Meas))
                         .input()
-                        .start(s.start.unwrap_or(m.y0[i])),
+                        .start(s.start.unwrap_or(operating_output[i])),
                     name(OutputField::Meas),
                     o,
                 )
@@ -733,7 +747,7 @@ impl CheckedInterface {
                 planned(
                     Variable::real("", vr(OutputField::Ref))
                         .input()
-                        .start(s.ref_start.unwrap_or(m.y0[i])),
+                        .start(s.ref_start.unwrap_or(operating_output[i])),
                     name(OutputField::Ref),
                     o,
                 )
@@ -978,6 +992,30 @@ impl CheckedInterface {
             vendor_annotation: Some(arena.str(controller_signals(m).to_xml())),
             variables,
         }
+    }
+}
+
+/// Where the measurements and references start by default: the model's operating
+/// point y0 — but for an integrating model (which rests at any level, so y0 is only the
+/// record's mean) the output where the identification experiment began, `C x0 + y0`,
+/// which is where the plant starts at its own defaults: its default reference is that
+/// initial measurement, and the MPC holds the plant where it is.
+pub fn default_output(model: &StateSpaceModel) -> Vec<f64> {
+    match model.initial_output().filter(|_| model.is_integrating()) {
+        Some(y) => y.iter().copied().collect(),
+        None => model.y0.iter().copied().collect(),
+    }
+}
+
+/// The default `disturbance_model`: MATLAB's output integrators, but input integrators
+/// for an integrating model with as many inputs as outputs (an output integrator beside
+/// the plant's own is not detectable — both are constants at the output — while an
+/// input disturbance makes the plant's output ramp, which the estimator can tell apart).
+pub fn default_disturbance_model(model: &StateSpaceModel) -> &'static str {
+    if model.is_integrating() && model.nu() == model.ny() {
+        "input"
+    } else {
+        "output"
     }
 }
 

@@ -47,7 +47,16 @@
 //!   `1 ≤ k ≤ n_max` — the "knee" a user looks for in MATLAB's order plot — but among
 //!   gaps within a factor 2 (0.3 decades) of the largest, the largest order is taken,
 //!   because a dominant mode pair often shows a gap at k = 2 as large as the true one
-//!   at k = 4 and under-modelling costs far more fit than one spurious state.
+//!   at k = 4 and under-modelling costs far more fit than one spurious state. n_max is
+//!   the given bound, else every order the horizon supports, `(i − 1)·l` (22 for two
+//!   outputs at i = 12: a 2 × 2 plant with dead times of order 14 is found).
+//! * **Warnings** ([`warnings`], [`Identified::warnings`], also in the provenance and the
+//!   report): an automatic order at the top of its search, a validation fit below
+//!   [`POOR_FIT_PERCENT`], an input with no measurable effect, data that look like an
+//!   integrator. For an integrator the record's input means are not the input that
+//!   holds the plant (the output ramps about them, which only a second integrating
+//!   state explains): the model is identified again about the balancing input estimated
+//!   from the output increments.
 //!
 //! # Example
 //!
@@ -91,7 +100,7 @@ pub use estimate::parameter_count;
 pub use report::{report_markdown, write_report, write_validation_plot};
 use subspace::GramCache;
 pub use subspace::{Decomposition, FactorisationUsed};
-pub use twolink_lti::{FileMetrics, ModelMetrics, StateSpaceModel};
+pub use twolink_lti::{FileMetrics, ModelMetrics, StateSpaceModel, EFFECT_STEPS, NO_EFFECT};
 
 use data::{column_means, Segment};
 use nalgebra::{DMatrix, DVector};
@@ -272,20 +281,25 @@ impl std::str::FromStr for Method {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum OrderSelection {
     Fixed(usize),
-    /// Largest singular-value gap up to `max` (see the crate docs).
+    /// Largest singular-value gap (see the crate docs) up to `max`, or, with `None`, up
+    /// to the largest order the horizon supports, `(i − 1)·l` (the horizon, automatic or
+    /// given, is itself bounded by the data length).
     Auto {
-        max: usize,
+        max: Option<usize>,
     },
 }
 
-/// Default upper bound of the automatic order.
+/// The order the automatic horizon is sized for when no upper bound is given: the
+/// search then still covers every order that horizon supports (for two outputs and
+/// horizon 12, up to 22).
 pub const AUTO_ORDER_MAX: usize = 10;
+
+/// Below this validation fit (%) on an output, the identification warns.
+pub const POOR_FIT_PERCENT: f64 = 90.0;
 
 impl Default for OrderSelection {
     fn default() -> Self {
-        OrderSelection::Auto {
-            max: AUTO_ORDER_MAX,
-        }
+        OrderSelection::Auto { max: None }
     }
 }
 
@@ -454,6 +468,9 @@ pub struct OrderChoice {
     pub automatic: bool,
     /// One-sentence justification, e.g. the gap that selected it.
     pub reason: String,
+    /// The largest order the automatic search considered.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub searched: Option<usize>,
 }
 
 /// One estimation/validation run.
@@ -496,6 +513,9 @@ pub struct Identified {
     /// Why the counterpart run failed, if it did (it does not fail the identification:
     /// e.g. the first half of a record may hold a constant input).
     pub other_error: Option<String>,
+    /// What the user should know about the model (see [`warnings`]); also in the model
+    /// file's provenance and the report.
+    pub warnings: Vec<String>,
     pub options: Options,
     pub source: String,
     pub inputs: Vec<String>,
@@ -532,6 +552,7 @@ pub fn choose_order(sv: &[f64], n_max: usize) -> OrderChoice {
             order: 1,
             automatic: true,
             reason: "only one singular value".into(),
+            searched: Some(1),
         };
     }
     let gaps: Vec<f64> = (1..=kmax).map(gap).collect();
@@ -562,16 +583,30 @@ pub fn choose_order(sv: &[f64], n_max: usize) -> OrderChoice {
         order,
         automatic: true,
         reason,
+        searched: Some(kmax),
     }
 }
 
-fn offsets(data: &Dataset, est: &Range<usize>, means: MeanRemoval) -> (Vec<f64>, Vec<f64>) {
-    let r = match means {
-        MeanRemoval::Record => 0..data.len(),
-        MeanRemoval::Estimation => est.clone(),
-        MeanRemoval::None => return (vec![0.0; data.nu()], vec![0.0; data.ny()]),
+/// The offsets removed: the means `means` asks for, the input's replaced by
+/// `input_offset` when given (the balancing input of an integrating plant).
+fn offsets(
+    data: &Dataset,
+    est: &Range<usize>,
+    means: MeanRemoval,
+    input_offset: Option<&[f64]>,
+) -> (Vec<f64>, Vec<f64>) {
+    let (u0, y0) = match means {
+        MeanRemoval::Record => (
+            column_means(&data.u, 0..data.len()),
+            column_means(&data.y, 0..data.len()),
+        ),
+        MeanRemoval::Estimation => (
+            column_means(&data.u, est.clone()),
+            column_means(&data.y, est.clone()),
+        ),
+        MeanRemoval::None => (vec![0.0; data.nu()], vec![0.0; data.ny()]),
     };
-    (column_means(&data.u, r.clone()), column_means(&data.y, r))
+    (input_offset.map_or(u0, <[f64]>::to_vec), y0)
 }
 
 fn check_range(data: &Dataset, r: &Range<usize>) -> Result<(), SysidError> {
@@ -628,7 +663,7 @@ pub fn decompose(
     estimation: Range<usize>,
     options: &Options,
 ) -> Result<(Decomposition, Vec<f64>, Vec<f64>), SysidError> {
-    decompose_rows(data, estimation, options, true, &GramCache::default())
+    decompose_rows(data, estimation, options, true, &GramCache::default(), None)
 }
 
 /// [`decompose`], with the Hankel rows centred or not; `grams` is shared by calls on the
@@ -639,6 +674,7 @@ fn decompose_rows(
     options: &Options,
     centre: bool,
     grams: &GramCache,
+    input_offset: Option<&[f64]>,
 ) -> Result<(Decomposition, Vec<f64>, Vec<f64>), SysidError> {
     check_range(data, &estimation)?;
     check_signals(data, &estimation, "estimation")?;
@@ -646,7 +682,7 @@ fn decompose_rows(
     let ne = estimation.end - estimation.start;
     let n_max = match options.order {
         OrderSelection::Fixed(n) => n,
-        OrderSelection::Auto { max } => max,
+        OrderSelection::Auto { max } => max.unwrap_or(AUTO_ORDER_MAX),
     };
     if n_max == 0 {
         return Err(SysidError::InvalidOption("the order must be ≥ 1".into()));
@@ -673,7 +709,7 @@ fn decompose_rows(
             needed,
         });
     }
-    let (u0, y0) = offsets(data, &estimation, options.means);
+    let (u0, y0) = offsets(data, &estimation, options.means, input_offset);
     let seg = Segment::new(data, estimation, &u0, &y0);
     let dec = Decomposition::compute(
         &seg,
@@ -756,6 +792,16 @@ pub fn realise(
 /// The two share one pass over the data for the Gram matrix (`subspace::GramCache`) and
 /// run on two threads.
 pub fn run_split(data: &Dataset, split: Split, options: &Options) -> Result<SplitRun, SysidError> {
+    run_split_with(data, split, options, None)
+}
+
+/// [`run_split`] with the input offset u0 given instead of the inputs' means.
+fn run_split_with(
+    data: &Dataset,
+    split: Split,
+    options: &Options,
+    input_offset: Option<&[f64]>,
+) -> Result<SplitRun, SysidError> {
     let start = std::time::Instant::now();
     let (est, val) = split.ranges(data.len())?;
     check_range(data, &val)?;
@@ -765,8 +811,9 @@ pub fn run_split(data: &Dataset, split: Split, options: &Options) -> Result<Spli
     // alone, so the result does not depend on scheduling. The Gram pass is done once by
     // whichever thread needs it first (the other waits for it, `GramCache`).
     let (centred, plain) = std::thread::scope(|scope| {
-        let plain = scope.spawn(|| realise_candidate(data, &est, options, false, &grams));
-        let centred = realise_candidate(data, &est, options, true, &grams);
+        let plain =
+            scope.spawn(|| realise_candidate(data, &est, options, false, &grams, input_offset));
+        let centred = realise_candidate(data, &est, options, true, &grams, input_offset);
         (centred, plain.join())
     });
     let plain = plain.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
@@ -840,17 +887,20 @@ fn realise_candidate(
     options: &Options,
     centre: bool,
     grams: &GramCache,
+    input_offset: Option<&[f64]>,
 ) -> Result<Candidate, SysidError> {
-    let (dec, u0, y0) = decompose_rows(data, est.clone(), options, centre, grams)?;
+    let (dec, u0, y0) = decompose_rows(data, est.clone(), options, centre, grams, input_offset)?;
     let order = match options.order {
         OrderSelection::Fixed(n) => OrderChoice {
             order: n,
             automatic: false,
             reason: "given".into(),
+            searched: None,
         },
-        OrderSelection::Auto { max } => {
-            choose_order(dec.singular_values(), max.min(dec.max_order()))
-        }
+        OrderSelection::Auto { max } => choose_order(
+            dec.singular_values(),
+            max.unwrap_or(usize::MAX).min(dec.max_order()),
+        ),
     };
     let (model, stabilised) = realise(&dec, data, est.clone(), (&u0, &y0), order.order, options)?;
     let (u0, y0): (Vec<f64>, Vec<f64>) = (
@@ -888,6 +938,136 @@ fn realise_candidate(
     })
 }
 
+/// How close to z = 1 a pole of a model identified in `run` is an integrator: 1/N for N
+/// estimation samples (such a mode does not decay over the record).
+fn integrator_tolerance(run: &SplitRun) -> f64 {
+    1.0 / (run.estimation.end - run.estimation.start).max(1) as f64
+}
+
+/// The constant input that holds an integrating plant at rest, from the estimation
+/// samples of `run`: per output, an ARX regression of the output increments,
+/// `Δy[k] = Σ_l θ_l (u[k−l] − ū) + Σ_l a_l Δy[k−l] + c` (l = 1..i, the run's horizon),
+/// whose steady state `Δy = 0` under a constant input `ū + δ` gives `(Σ_l θ_l) δ = −c`;
+/// solved over the outputs by least squares (minimum norm; an output that does not
+/// integrate gives `Σ θ ≈ 0`, `c ≈ 0` and adds nothing). `ū` is the run's u0. `None`
+/// when the regression is singular or no input moves the increments.
+fn estimate_balancing_input(data: &Dataset, run: &SplitRun) -> Option<Vec<f64>> {
+    let (m, l) = (data.nu(), data.ny());
+    let lags = run.horizon.max(2);
+    let est = run.estimation.clone();
+    let u_ref: Vec<f64> = run.model.u0.iter().copied().collect();
+    let n = data.len();
+    let u = |k: usize, j: usize| data.u.as_slice()[j * n + k] - u_ref[j];
+    let y = |k: usize, i: usize| data.y.as_slice()[i * n + k];
+    let p = m * lags + lags + 1;
+    if est.end - est.start <= lags + 1 + 2 * p {
+        return None;
+    }
+    let mut steady = DMatrix::<f64>::zeros(l, m);
+    let mut constant = DVector::<f64>::zeros(l);
+    let mut row = vec![0.0; p];
+    for i in 0..l {
+        let mut gram = DMatrix::<f64>::zeros(p, p);
+        let mut rhs = DVector::<f64>::zeros(p);
+        for k in est.start + lags + 1..est.end {
+            for lag in 1..=lags {
+                for j in 0..m {
+                    row[(lag - 1) * m + j] = u(k - lag, j);
+                }
+                row[m * lags + lag - 1] = y(k - lag, i) - y(k - lag - 1, i);
+            }
+            row[p - 1] = 1.0;
+            let target = y(k, i) - y(k - 1, i);
+            for a in 0..p {
+                rhs[a] += row[a] * target;
+                for b in a..p {
+                    gram[(a, b)] += row[a] * row[b];
+                }
+            }
+        }
+        gram.fill_lower_triangle_with_upper_triangle();
+        let svd = gram.svd(true, true);
+        let cut = svd.singular_values.max() * 1e-12;
+        let theta = svd.solve(&rhs, cut).ok()?;
+        for lag in 0..lags {
+            for j in 0..m {
+                steady[(i, j)] += theta[lag * m + j];
+            }
+        }
+        constant[i] = theta[p - 1];
+    }
+    let svd = steady.clone().svd(true, true);
+    let largest: f64 = svd.singular_values.max();
+    if !(largest > 0.0 && largest.is_finite()) {
+        return None;
+    }
+    let delta = svd.solve(&(-constant), largest * 1e-9).ok()?;
+    let u_bal: Vec<f64> = u_ref.iter().zip(delta.iter()).map(|(r, d)| r + d).collect();
+    u_bal.iter().all(|v| v.is_finite()).then_some(u_bal)
+}
+
+/// What the user should be told about the model of `run`, and whether it integrates:
+///
+/// - an automatic order at the top of its search range (a larger horizon may find more);
+/// - a poor fit: an output's validation fit below [`POOR_FIT_PERCENT`];
+/// - an input with no measurable effect ([`NO_EFFECT`]): the MPC could not use it;
+/// - the data look like an integrator: a pole within 1/N of z = 1 (N the estimation
+///   samples; such a mode does not decay over the record), so the record's means are
+///   no operating point (the MPC then starts from the measured output). [`identify`]
+///   then identifies again about the input that holds the plant
+///   (`estimate_balancing_input`) and says so.
+pub fn warnings(run: &SplitRun, outputs: &[String], inputs: &[String]) -> (Vec<String>, bool) {
+    let mut warnings = Vec::new();
+    let model = &run.model;
+    if run.order.automatic && run.order.searched == Some(run.order.order) {
+        warnings.push(format!(
+            "the automatic order {n} is the top of the orders searched (1..={n}, horizon \
+             {}): the plant may have more states; search further with a larger --max-order \
+             or --horizon (and enough samples)",
+            run.horizon,
+            n = run.order.order
+        ));
+    }
+    let poor: Vec<String> = run
+        .validation_metrics
+        .fit_percent
+        .iter()
+        .zip(outputs)
+        .filter(|(f, _)| !(**f >= POOR_FIT_PERCENT))
+        .map(|(f, y)| format!("{y} {f:.1} %"))
+        .collect();
+    if !poor.is_empty() {
+        warnings.push(format!(
+            "poor fit: validation fit {} (below {POOR_FIT_PERCENT} %): the model misses part \
+             of the plant's behaviour (too low an order, a nonlinear plant, noise, too short \
+             or too weak an excitation)",
+            poor.join(", ")
+        ));
+    }
+    for (effect, u) in model.input_effect(EFFECT_STEPS).iter().zip(inputs) {
+        if *effect < NO_EFFECT {
+            warnings.push(format!(
+                "input `{u}` has no measurable effect on the outputs (relative effect \
+                 {effect:.1e}): nothing can be controlled with it; check the input column \
+                 and the experiment"
+            ));
+        }
+    }
+    let samples = (run.estimation.end - run.estimation.start).max(1);
+    let integrating = model.integrating_poles(integrator_tolerance(run));
+    if !integrating.is_empty() {
+        let poles: Vec<String> = integrating.iter().map(|z| format!("{:.9}", z.re)).collect();
+        warnings.push(format!(
+            "the data look like an integrator: pole(s) {} within 1/{samples} of z = 1 (such \
+             a mode does not decay over the record); the record's means are no operating \
+             point, so the MPC FMU starts from the measured output and its reference \
+             defaults to the initial measurement",
+            poles.join(", ")
+        ));
+    }
+    (warnings, !integrating.is_empty())
+}
+
 /// Identify a model from `data` with `options`: the run of `options.split` gives the
 /// model (metrics and provenance filled in); with `compare_splits`, the counterpart split
 /// is run too for the report.
@@ -902,12 +1082,66 @@ pub fn identify(data: &Dataset, options: &Options) -> Result<Identified, SysidEr
         let other = other.map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
         (run, other)
     });
-    let run = run?;
+    let mut run = run?;
+    let mut other = other;
+    // Integrating data: the record's input means leave the integrator drifting (a ramp
+    // the model can only explain with an extra integrating state, and an MPC then has no
+    // detectable estimator). Identify again with the input that holds the plant.
+    let mut balancing_input = None;
+    if !run
+        .model
+        .integrating_poles(integrator_tolerance(&run))
+        .is_empty()
+    {
+        if let Some(u_bal) = estimate_balancing_input(data, &run) {
+            let (again, again_other) = std::thread::scope(|scope| {
+                let other = options.compare_splits.then(|| {
+                    scope.spawn(|| {
+                        run_split_with(data, options.split.counterpart(), options, Some(&u_bal))
+                    })
+                });
+                let again = run_split_with(data, options.split, options, Some(&u_bal));
+                let other =
+                    other.map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
+                (again, other)
+            });
+            // Kept when it fits the validation data about as well (every output within
+            // one point of fit): it is the structurally right model, usually of lower
+            // order, but a slow stable mode read as an integrator must not lose its fit.
+            if let Ok(again) = again {
+                let as_good = again
+                    .validation_metrics
+                    .fit_percent
+                    .iter()
+                    .zip(&run.validation_metrics.fit_percent)
+                    .all(|(a, b)| *a >= b - 1.0);
+                if as_good {
+                    run = again;
+                    other = again_other;
+                    balancing_input = Some(u_bal);
+                }
+            }
+        }
+    }
     let (other, other_error) = match other {
         Some(Ok(r)) => (Some(r), None),
         Some(Err(e)) => (None, Some(e.to_string())),
         None => (None, None),
     };
+    let (mut warnings, integrating) =
+        warnings(&run, data.outputs.as_slice(), data.inputs.as_slice());
+    if let Some(u_bal) = &balancing_input {
+        warnings.push(format!(
+            "the input that holds the plant was estimated from the output increments, u0 = \
+             [{}], and the model identified about it (the record's input means would leave \
+             the integrator drifting)",
+            u_bal
+                .iter()
+                .map(|v| format!("{v:.6e}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
     let mut model = run.model.clone();
     model.metrics = Some(FileMetrics {
         estimation: Some(run.estimation_metrics.clone()),
@@ -928,12 +1162,16 @@ pub fn identify(data: &Dataset, options: &Options) -> Result<Identified, SysidEr
         "factorisation": run.factorisation,
         "hankel_rows_centred": run.rows_centred,
         "singular_values": run.singular_values,
+        "integrating": integrating,
+        "balancing_input_estimated": balancing_input.is_some(),
+        "warnings": warnings,
     }));
     Ok(Identified {
         model,
         run,
         other,
         other_error,
+        warnings,
         options: options.clone(),
         source: data.source.clone(),
         inputs: data.inputs.clone(),

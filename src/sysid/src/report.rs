@@ -91,6 +91,12 @@ pub fn report_markdown(id: &Identified, plot: Option<&str>) -> String {
         run.validation.end,
         run.seconds
     );
+    if !id.warnings.is_empty() {
+        let _ = writeln!(s, "\n## Warnings\n");
+        for w in &id.warnings {
+            let _ = writeln!(s, "- {w}");
+        }
+    }
     let _ = writeln!(s, "\n## Singular values\n");
     s.push_str("| k | σ_k | log10(σ_k/σ_k+1) |\n|---|---|---|\n");
     let sv = &run.singular_values;

@@ -229,7 +229,7 @@ fn automatic_order_finds_the_true_order() {
     for (name, sys) in systems() {
         let data = simulate(&sys, 5000, 0.01, 9);
         let opts = Options {
-            order: OrderSelection::Auto { max: 8 },
+            order: OrderSelection::Auto { max: Some(8) },
             horizon: Horizon::Auto,
             ..Options::default()
         };
@@ -477,4 +477,114 @@ fn exact_first_order_process_away_from_equilibrium_is_recovered_exactly() {
         assert!(*f > 99.9999, "fit {f}");
     }
     assert!(id.run.rows_centred);
+}
+
+#[test]
+fn the_default_order_search_covers_every_order_the_horizon_supports() {
+    // Order 14 (seven modes), two outputs: the automatic horizon 12 supports orders up
+    // to (12 − 1)·2 = 22, and the default search (no --max-order) finds 14; bounded at
+    // 10 it cannot, says so, and fits worse.
+    let eigs: Vec<(f64, f64)> = (0..7)
+        .map(|k| (0.9 - 0.12 * k as f64, 0.05 + 0.04 * k as f64))
+        .collect();
+    let sys = true_system(&eigs, 21);
+    let data = simulate(&sys, 4000, 0.0, 22);
+    let opts = |max| Options {
+        order: OrderSelection::Auto { max },
+        means: MeanRemoval::None,
+        split: Split::Disjoint,
+        compare_splits: false,
+        ..Options::default()
+    };
+    let id = identify(&data, &opts(None)).unwrap();
+    assert_eq!(id.run.horizon, 12);
+    assert_eq!(id.run.order.order, 14, "{}", id.run.order.reason);
+    assert_eq!(id.run.order.searched, Some(22));
+    let fit = &id.run.validation_metrics.fit_percent;
+    assert!(fit.iter().all(|&f| f > 99.99), "{fit:?}");
+    assert!(id.warnings.is_empty(), "{:?}", id.warnings);
+    let bounded = identify(&data, &opts(Some(10))).unwrap();
+    assert!(bounded.run.order.order <= 10);
+    let fit10 = &bounded.run.validation_metrics.fit_percent;
+    assert!(fit10.iter().zip(fit).any(|(a, b)| a < b), "{fit10:?}");
+}
+
+#[test]
+fn an_input_without_effect_and_a_poor_fit_are_warned_about() {
+    // u2 does not reach the outputs (B's second column zero; noise-free data): the model
+    // says so (its relative effect is round-off), and u1 is not named.
+    let mut sys = true_system(&[(0.8, 0.0), (0.5, 0.0)], 31);
+    sys.b.column_mut(1).fill(0.0);
+    let exact = Options {
+        means: MeanRemoval::None,
+        ..Options::default()
+    };
+    let id = identify(&simulate(&sys, 3000, 0.0, 32), &exact).unwrap();
+    let text = id.warnings.join("\n");
+    assert!(
+        text.contains("input `u2` has no measurable effect"),
+        "{text}"
+    );
+    assert!(
+        !text.contains("input `u1`") && !text.contains("poor fit"),
+        "{text}"
+    );
+    let provenance = id.model.provenance.as_ref().unwrap();
+    assert_eq!(
+        provenance["warnings"].as_array().unwrap().len(),
+        id.warnings.len()
+    );
+    assert_eq!(provenance["integrating"], false);
+    // Outputs under 100 % noise: a poor fit, named per output.
+    let noisy = identify(
+        &simulate(&systems()[1].1, 3000, 1.0, 33),
+        &Options::default(),
+    )
+    .unwrap();
+    let text = noisy.warnings.join("\n");
+    assert!(text.contains("poor fit: validation fit y1"), "{text}");
+}
+
+#[test]
+fn an_integrator_is_identified_about_the_input_that_holds_it() {
+    // A tank: level[k+1] = level[k] + 0.5 (q[k] − 0.2), from 2.0, under a PRBS-like input
+    // whose mean is not 0.2: the level drifts (the record's input mean leaves the
+    // integrator ramping). The default identification flags the integrator, estimates
+    // the balancing input 0.2 and gives the exact first-order model, with the
+    // experiment's initial level as C x0 + y0.
+    let n = 600;
+    let q: Vec<f64> = (0..n)
+        .map(|k| {
+            0.21 + if (k / 7 + k / 3) % 2 == 0 {
+                0.05
+            } else {
+                -0.05
+            }
+        })
+        .collect();
+    let mut level = vec![2.0; n];
+    for k in 1..n {
+        level[k] = level[k - 1] + 0.5 * (q[k - 1] - 0.2);
+    }
+    let data = Dataset::new(
+        1.0,
+        vec!["inflow".into()],
+        vec!["level".into()],
+        DMatrix::from_column_slice(n, 1, &q),
+        DMatrix::from_column_slice(n, 1, &level),
+    )
+    .unwrap();
+    assert!(level[n - 1] - level[0] > 2.0, "the record drifts");
+    let id = identify(&data, &Options::default()).unwrap();
+    let m = &id.model;
+    assert_eq!(m.nx(), 1, "{} {:?}", id.run.order.reason, id.warnings);
+    assert!((m.a[(0, 0)] - 1.0).abs() < 1e-9, "{}", m.a);
+    assert!((m.u0[0] - 0.2).abs() < 1e-9, "u0 {}", m.u0);
+    assert!((m.c[(0, 0)] * m.b[(0, 0)] - 0.5).abs() < 1e-9);
+    assert!((m.initial_output().unwrap()[0] - 2.0).abs() < 1e-9);
+    assert!(m.is_integrating());
+    let text = id.warnings.join("\n");
+    assert!(text.contains("the data look like an integrator"), "{text}");
+    assert!(text.contains("u0 = [2.000000e-1]"), "{text}");
+    assert_eq!(m.provenance.as_ref().unwrap()["integrating"], true);
 }
