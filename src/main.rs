@@ -57,7 +57,7 @@ fn describe(err: &anyhow::Error) -> String {
     text
 }
 
-fn main() -> std::process::ExitCode {
+fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Package(args) => cli::package::run(args),
@@ -70,13 +70,16 @@ fn main() -> std::process::ExitCode {
         Command::Reference(args) => cli::reference::run(args),
         Command::Plot(args) => cli::plot::run(args),
     };
-    match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+    let code = match result {
+        Ok(()) => 0,
         Err(err) => {
             // Bounded: a message quoting hostile input must not flood stderr.
             let text = twolink_lti::message::bounded(&describe(&err));
             eprintln!("error: {text}");
-            std::process::ExitCode::FAILURE
+            1
         }
-    }
+    };
+    // Everything the command wrote is closed; a process that ran a PythonFMU plant
+    // must not run that library's exit-time teardown (see the function).
+    twolink_cosim::python_runtime::exit(code)
 }

@@ -12,15 +12,15 @@ import shlex
 import shutil
 import subprocess
 import sys
-import sysconfig
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from pythonfmu_plants import build
+
 REPO = Path(__file__).resolve().parent.parent
 TWOLINK = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target")) / "release" / "twolink"
-LIBPYTHON = Path(sysconfig.get_config_var("LIBDIR") or "") / (sysconfig.get_config_var("LDLIBRARY") or "")
 
 # The five commands of the README (`twolink` = the release binary), in a scratch directory
 # holding thermal_process.fmu.
@@ -42,10 +42,9 @@ COMMANDS = [
 
 def main():
     work = Path(tempfile.mkdtemp(prefix="foreign_loop_"))
-    pythonfmu = Path(sys.executable).parent / "pythonfmu"
-    subprocess.run([str(pythonfmu), "build", "-f", str(REPO / "tests" / "fmus" / "thermal_process.py"),
-                    "-d", str(work)], check=True, capture_output=True)
-    env = dict(os.environ, LD_PRELOAD=str(LIBPYTHON))
+    build("thermal_process", work)
+    # The plant's Python: this interpreter (as an activated environment would give).
+    env = dict(os.environ, TWOLINK_PYTHON=sys.executable)
     for cmd in COMMANDS:
         print("$", cmd)
         args = shlex.split(cmd)

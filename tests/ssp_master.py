@@ -35,9 +35,13 @@ equal bit for bit at h = Ts).
 
 Limitations found: connection `LinearTransformation`s are parsed but not applied; SSD
 parameter bindings are parsed but ignored (only the `parameter_set` argument is
-applied, so `parameter_set_of` turns the archive's bindings into that argument); an input connector must be connected (an unconnected one reuses the previous
-connection's source or fails), hence only the connected variables are declared; FMI 3.0
-FMUs are not supported.
+applied, so `parameter_set_of` turns the archive's bindings into that argument), and
+applied with `value != 0.0` for Booleans (the text "false" becomes True, so the harness
+passes a bool) and not at all for Strings (`set_value` raises "Unsupported type:
+String"); an input connector must be connected (an unconnected one reuses the previous
+connection's source or fails), hence only the connected variables are declared, and a
+bound input (a controller's reference) is a binding, not a connector; FMI 3.0 FMUs are
+not supported.
 """
 
 from __future__ import annotations
@@ -70,14 +74,17 @@ def build_ssp(plant_fmu: str, mpc_fmu: str, directory, stop: float = 20.0, setti
 
 def parameter_set_of(ssp: str) -> ParameterSet:
     """The archive's inline parameter bindings as the `parameter_set` fmpy's runner
-    applies (names prefixed with the component, as it expects)."""
+    applies (names prefixed with the component, as it expects). A Boolean's SSV text is
+    given as a Python bool: the runner sets `value != 0.0`, which is True for the text
+    "false" too."""
     parameters = ParameterSet(name="bindings")
     for component in read_ssd(ssp).system.elements:
         for binding in component.parameterBindings:
             for values in binding.parameterValues:
                 for p in values.parameters:
+                    value = p.value in ("true", "1") if p.type == "Boolean" else p.value
                     parameters.parameters.append(
-                        Parameter(name=f"{component.name}.{p.name}", type=p.type, value=p.value))
+                        Parameter(name=f"{component.name}.{p.name}", type=p.type, value=value))
     return parameters
 
 

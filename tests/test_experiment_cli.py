@@ -7,23 +7,20 @@ import json
 import math
 import os
 import subprocess
-import sys
-import sysconfig
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import reference_arm as ref
+from pythonfmu_plants import LIBPYTHON, build
 
-HERE = Path(__file__).resolve().parent
 Q_SET = (-math.pi / 2, math.pi / 2)
-# A PythonFMU binary runs Python in the process that loads it: a host that is not a
-# Python process (twolink) must have libpython loaded first.
-LIBPYTHON = Path(sysconfig.get_config_var("LIBDIR") or "") / (sysconfig.get_config_var("LDLIBRARY") or "")
 
 
 def twolink(twolink_bin, *args, preload_python=False):
+    """`twolink ARGS`; with `preload_python`, by the manual recipe for a PythonFMU plant
+    (the interpreter's library preloaded; twolink then supplies its module path), which
+    still works beside twolink's own loading of Python (tests/test_any_plant.py)."""
     env = dict(os.environ)
     if preload_python:
         env["LD_PRELOAD"] = str(LIBPYTHON)
@@ -39,11 +36,7 @@ def thermal_fmu(tmp_path_factory):
     """Build tests/fmus/thermal_process.py with `pythonfmu build` (offline)."""
     if not LIBPYTHON.is_file():
         pytest.skip(f"the interpreter has no shared libpython ({LIBPYTHON}) for a non-Python host")
-    out = tmp_path_factory.mktemp("pythonfmu")
-    pythonfmu = Path(sys.executable).parent / "pythonfmu"
-    subprocess.run([str(pythonfmu), "build", "-f", str(HERE / "fmus" / "thermal_process.py"), "-d", str(out)],
-                   check=True, capture_output=True)
-    return out / "thermal_process.fmu"
+    return build("thermal_process", tmp_path_factory.mktemp("pythonfmu"))
 
 
 def test_plant_experiment_equals_the_arm_specific_stabilised_run(twolink_bin, plant_fmu, tmp_path):
@@ -128,6 +121,22 @@ def test_a_failing_plant_stops_the_experiment_with_its_log(twolink_bin, thermal_
     assert r.returncode != 0
     assert "fmi2DoStep of plant from t = 50" in r.stderr and "returned fmi2Discard" in r.stderr, r.stderr
     assert "heater element burnt out at t = 50.0" in r.stderr, r.stderr
+    assert not out.exists()
+
+
+def test_a_failing_plant_stops_the_closed_loop_with_its_log(twolink_bin, thermal_fmu, tmp_path):
+    """In `twolink simulate` too: the plant's own reason is in the error."""
+    model = {"ts": 1.0, "a": [[math.exp(-1 / 30)]], "b": [[1.0]], "c": [[0.5 * (1 - math.exp(-1 / 30))]],
+             "d": [[0.0]], "u0": [20.0], "y0": [30.0], "inputs": ["heater"], "outputs": ["temperature"]}
+    (tmp_path / "m.json").write_text(json.dumps(model))
+    mpc = tmp_path / "mpc.fmu"
+    r = twolink(twolink_bin, "package", "--no-build", "--mpc-model", tmp_path / "m.json", "--out-fmu", mpc)
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "loop.csv"
+    r = twolink(twolink_bin, "simulate", "--plant", thermal_fmu, "--mpc", mpc, "--step", "1", "--steps", "20",
+                "--set", "plant.fail_after=10", "--out", out, preload_python=True)
+    assert r.returncode != 0
+    assert "fmi2DoStep of plant from t = 10" in r.stderr and "heater element burnt out at t = 10.0" in r.stderr, r.stderr
     assert not out.exists()
 
 

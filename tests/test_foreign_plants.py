@@ -11,33 +11,21 @@ during the transient), and agree with each other.
 """
 
 import json
-import os
 import subprocess
 import sys
-import sysconfig
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.linalg
 
+import ssp_master
 from cosim_loop import Unit, read_csv, run_loop
+from pythonfmu_plants import LIBPYTHON, SOURCES, build
+from pythonfmu_plants import run_twolink as twolink
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE / "fmus"))
+sys.path.insert(0, str(SOURCES))
 import quadruple_tank  # noqa: E402  (the plant's own equations: its known gain)
-
-# A PythonFMU binary runs Python in the process that loads it: twolink, not a Python
-# process, needs libpython loaded first.
-LIBPYTHON = Path(sysconfig.get_config_var("LIBDIR") or "") / (sysconfig.get_config_var("LDLIBRARY") or "")
-
-
-def twolink(twolink_bin, *args):
-    env = dict(os.environ, LD_PRELOAD=str(LIBPYTHON))
-    r = subprocess.run([twolink_bin, *map(str, args)], capture_output=True, text=True, env=env)
-    assert r.returncode == 0, f"twolink {' '.join(map(str, args))}:\n{r.stderr}"
-    return r
 
 
 def tank_gain(v1=3.15, v2=3.15, eps=1e-6):
@@ -135,10 +123,7 @@ def chain(request, twolink_bin, tmp_path_factory):
     name = request.param
     case = CASES[name]
     out = tmp_path_factory.mktemp(name)
-    pythonfmu = Path(sys.executable).parent / "pythonfmu"
-    subprocess.run([str(pythonfmu), "build", "-f", str(HERE / "fmus" / f"{case.source}.py"), "-d", str(out)],
-                   check=True, capture_output=True)
-    plant = out / f"{case.source}.fmu"
+    plant = build(case.source, out)
     sets = [a for k, v in case.plant_params.items() for a in ("--set", f"{k}={v!r}")]
     data = out / "id.csv"
     twolink(twolink_bin, "experiment", "--fmu", plant, "--inputs", ",".join(case.inputs),
@@ -241,6 +226,32 @@ def test_closed_loop_tracks_offset_free_within_bounds_under_both_masters(chain, 
             assert err <= case.error_max * step[j], f"{y}: max |y - r| after {case.settled_after} s = {err:g}"
             # It moved: the output left its old value by most of the step.
             assert abs(run[y][-1] - before[j]) > 0.9 * step[j]
+
+
+def test_fmpy_ssp_runner_equals_our_master_on_the_loop(chain, twolink_bin, tmp_path):
+    """The loop as `twolink ssp` writes it (README, "The same loop as an SSP 1.0
+    archive"), its set-point and bounds as bindings (fmpy's runner sets no String, so the
+    reference is the new constant, not the table): fmpy's SSP runner and `twolink simulate
+    --coupling jacobi-from-zero` give the same trajectory bit for bit at h = Ts."""
+    case = chain["case"]
+    h, n = case.step, case.loop_steps
+    params = {k: v for k, v in chain["mpc_params"].items() if k not in ("reference_file", "preview")}
+    params.update({f"{y}_ref": repr(r) for y, r in zip(case.outputs, case.reference[2])})
+    sets = [a for k, v in case.plant_params.items() for a in ("--set", f"plant.{k}={v!r}")]
+    sets += [a for k, v in params.items() for a in ("--set", f"mpc.{k}={v}")]
+    ssp = tmp_path / "loop.ssp"
+    twolink(twolink_bin, "ssp", "--plant", chain["plant"], "--mpc", chain["mpc"], *sets, "--out", ssp)
+    theirs = ssp_master.run_ssp(str(ssp), h, n * h)
+    out = tmp_path / "jacobi.csv"
+    twolink(twolink_bin, "simulate", "--plant", chain["plant"], "--mpc", chain["mpc"], "--step", h, "--steps", n,
+            "--coupling", "jacobi-from-zero", *sets, "--out", out)
+    ours = read_csv(out)
+    for s in case.inputs + case.outputs:
+        np.testing.assert_array_equal(theirs[f"plant.{s}"][:n], ours[s][1:], err_msg=s)
+    # And the runner's loop reached the set-point.
+    _, before, after = case.reference
+    for y, r0, r in zip(case.outputs, before, after):
+        assert abs(theirs[f"plant.{y}"][n - 1] - r) < 0.01 * abs(r - r0), y
 
 
 def test_plot_of_the_loop(twolink_bin, tmp_path):

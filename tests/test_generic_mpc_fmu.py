@@ -247,7 +247,7 @@ def test_a_stale_model_description_is_refused_naming_both_guids(generic, tmp_pat
 @pytest.mark.parametrize(
     "change, words",
     [
-        (lambda m: m.update(outputs=["temp-1"]), "is not valid"),
+        (lambda m: m.update(outputs=["temp\n1"]), "is not valid: it holds a control character"),
         (lambda m: m.update(inputs=["temperature_meas"]), "would be declared twice"),
         (lambda m: m.update(a=[[float("nan")]]), "not valid model JSON"),
         (lambda m: m.update(b=[[0.5, 1.0]]), "`b` has 1 rows × 2 columns, expected 1 × 1"),
@@ -262,6 +262,30 @@ def test_packaging_refuses_bad_models_and_names(twolink_bin, tmp_path, change, w
     assert done.returncode != 0
     assert words in done.stderr, done.stderr
     assert not (tmp_path / "bad.fmu").exists()
+
+
+@pytest.mark.parametrize(
+    "model, words",
+    [
+        # An unstable mode (1.2) the output does not see: no estimator converges.
+        ({"ts": 1.0, "a": [[1.2, 0.0], [0.0, 0.5]], "b": [[1.0], [1.0]], "c": [[0.0, 1.0]],
+          "d": [[0.0]], "u0": [0.0], "y0": [0.0], "inputs": ["u"], "outputs": ["y"]},
+         "not detectable"),
+        # The second input reaches no state (B's column is round-off).
+        ({"ts": 1.0, "a": [[0.5]], "b": [[1.0, 1e-15]], "c": [[1.0]], "d": [[0.0, 0.0]],
+          "u0": [0.0, 0.0], "y0": [0.0], "inputs": ["u", "v"], "outputs": ["y"]},
+         "input `v` has no measurable effect on the outputs"),
+    ],
+)
+def test_packaging_refuses_a_model_no_mpc_can_be_designed_for(twolink_bin, tmp_path, model, words):
+    """The packager designs the controller (initialises the FMU at its defaults) before
+    it writes the archive: such a model is refused with the reason, nothing is left."""
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps(model))
+    done = package(twolink_bin, path, tmp_path / "m.fmu")
+    assert done.returncode != 0
+    assert words in done.stderr, done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.json"]
 
 
 def test_packaging_refuses_a_model_beyond_the_limits(twolink_bin, tmp_path):

@@ -106,6 +106,51 @@ def test_offset_free_tracking_with_gain_error_and_disturbance(mpc_fmu, tmp_path)
     assert np.max(np.abs(us[-1] - us[-2])) < 1e-3  # settled
 
 
+def permuted(model):
+    """The model with its signals listed in the other order (same system)."""
+    m = json.loads(json.dumps(model))
+    for key in ("b", "d"):
+        m[key] = [row[::-1] for row in m[key]]
+    for key in ("c",):
+        m[key] = m[key][::-1]
+    m["d"] = m["d"][::-1]
+    for key in ("u0", "input_span", "inputs"):
+        m[key] = m[key][::-1]
+    for key in ("y0", "output_span", "outputs"):
+        m[key] = m[key][::-1]
+    m.pop("metrics", None)
+    return m
+
+
+def test_a_model_path_model_is_read_by_signal_name(mpc_fmu, tmp_path):
+    """A model listing inputs [tau2, tau1] and outputs [q2, q1] is the same controller:
+    the FMU matches signals by name, so the moves are those of the model in the FMU's
+    order, to round-off. One whose names are other signals is refused, naming both."""
+    model = stable_model(mpc_fmu)
+    reordered = permuted(model)
+    assert reordered["inputs"] == ["tau2", "tau1"] and reordered["outputs"] == ["q2", "q1"]
+    ref = (model["y0"][0] + 0.05, model["y0"][1] - 0.05)
+    moves = []
+    for m, name in ((model, "a.json"), (reordered, "b.json")):
+        slave = start(mpc_fmu, model_path=write_model(tmp_path, m, name))
+        ys, us = run_linear_loop(slave, model, 60, ref)
+        slave.free()
+        moves.append(us)
+    np.testing.assert_allclose(moves[1], moves[0], rtol=1e-9, atol=1e-9)
+    assert np.ptp(moves[0][:, 0]) > 1.0  # the loop did move
+    renamed = json.loads(json.dumps(model))
+    renamed["inputs"] = ["force1", "force2"]
+    slave = Slave(mpc_fmu, "mpc")
+    slave.raw.setString([slave.vr["model_path"]], [write_model(tmp_path, renamed, "c.json")])
+    slave.raw.setupExperiment(startTime=0.0)
+    slave.raw.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        slave.raw.exitInitializationMode()
+    log = slave.log_text()
+    assert "lists inputs [\"force1\", \"force2\"]" in log and "this FMU's are [\"tau1\", \"tau2\"]" in log, log
+    slave.free()
+
+
 def test_torque_and_rate_bounds_hold_on_every_step(mpc_fmu):
     model = default_model(mpc_fmu)
     u0 = np.array(model["u0"])

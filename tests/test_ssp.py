@@ -81,3 +81,45 @@ def test_an_open_loop_is_refused_with_the_names_on_offer(twolink_bin, plant_fmu,
     assert "nothing goes from the controller to the plant" in r.stderr, r.stderr
     assert "controller outputs: tau1, tau2" in r.stderr, r.stderr
     assert not (tmp_path / "x.ssp").exists()
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--set", "mpc.Np=1.5"], 'mpc.Np = "1.5": the variable is an Integer'),
+    (["--set", "mpc.preview=maybe"], 'mpc.preview = "maybe": the variable is a Boolean: expected true or false'),
+    (["--set", "mpc.q1_ref=nan"], 'mpc.q1_ref = "nan": NaN'),
+    (["--set", "mpc.Np=0"], "below the variable's declared min 1"),
+    (["--stop", "inf"], "stop time inf s"),
+    (["--connect", "mpc.qp_status=plant.tau1", "--connect", "plant.q1=mpc.q1_meas"],
+     "mpc.qp_status is a Integer variable, Real was given"),
+    (["--connect", "plant.q3=mpc.q1_meas", "--connect", "mpc.tau1=plant.tau1"],
+     "plant has no variable named `q3`"),
+])
+def test_ssp_checks_values_types_and_names_as_simulate_does(twolink_bin, plant_fmu, mpc_fmu, tmp_path, extra, words):
+    """Each refusal of `twolink ssp` is one line naming what is wrong, no archive is left;
+    `twolink simulate` refuses the same bindings and connections with the same words."""
+    out = tmp_path / "x.ssp"
+    r = subprocess.run([twolink_bin, "ssp", "--plant", plant_fmu, "--mpc", mpc_fmu, "--out", str(out), *extra],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and words in r.stderr, r.stderr
+    assert not out.exists()
+    if "--stop" not in extra:
+        r = subprocess.run([twolink_bin, "simulate", "--plant", plant_fmu, "--mpc", mpc_fmu, "--steps", "2",
+                            "--out", str(tmp_path / "x.csv"), *extra], capture_output=True, text=True)
+        assert r.returncode != 0 and words in r.stderr, r.stderr
+
+
+def test_a_bound_reference_is_a_binding_every_runner_applies(twolink_bin, plant_fmu, mpc_fmu, tmp_path):
+    """`--set mpc.q2_ref=…` (an input no connection drives) is a parameter binding, not
+    an unconnected input connector that fmpy's runner would feed: the runner's loop goes
+    to the new set-point, as our master's does, bit for bit."""
+    settings = ("mpc.q2_ref=1.4",)
+    ssp = ssp_master.build_ssp(plant_fmu, mpc_fmu, tmp_path, STOP, settings)
+    ssd = read_ssd(ssp)
+    mpc = next(e for e in ssd.system.elements if e.name == "mpc")
+    assert "q2_ref" not in [c.name for c in mpc.connectors]
+    theirs = ssp_master.run_ssp(ssp, TS, STOP)
+    ours = simulate(twolink_bin, plant_fmu, mpc_fmu, tmp_path / "ours.csv", "--coupling", "jacobi-from-zero",
+                    "--set", settings[0])
+    n = int(round(STOP / TS))
+    np.testing.assert_array_equal(theirs["plant.q2"][:n], ours["q2"][1:])
+    assert abs(ours["q2"][-1] - 1.4) < 0.05 and abs(ours["q2"][-1] - np.pi / 2) > 0.1

@@ -363,7 +363,9 @@ impl Fmu {
             });
         }
         let python = if crate::python_runtime::is_python_fmu(dir.path()) {
-            Some(crate::python_runtime::ensure()?)
+            let modules_from = crate::python_runtime::ensure()?;
+            crate::python_runtime::mark_loaded();
+            Some(modules_from)
         } else {
             None
         };

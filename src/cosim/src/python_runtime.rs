@@ -176,6 +176,38 @@ pub fn ensure() -> Result<&'static str, CosimError> {
         })
 }
 
+/// Whether this process has loaded a PythonFMU binary (see [`exit`]).
+static PYTHON_FMU_LOADED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Record that a PythonFMU binary is (about to be) loaded into this process.
+pub fn mark_loaded() {
+    PYTHON_FMU_LOADED.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// End the process with `code`. After a PythonFMU binary was loaded, without the exit
+/// handlers: PythonFMU 0.7's library destructor (`finalizePythonInterpreter`, run by
+/// `_dl_fini`) reads an object that a static destructor run earlier by
+/// `__run_exit_handlers` has freed (valgrind: an invalid read in
+/// `finalizePythonInterpreter` of a block freed in `exit`), which aborts the process
+/// ("free(): corrupted unsorted chunks", exit 134) after all its work is done — as often
+/// as not, depending on the heap's layout. So the caller flushes what it wrote, and the
+/// process leaves by `_exit`, as fmpy's own test process does (tests/conftest.py).
+/// Files are complete by then: every writer of this crate closes (and syncs) before it
+/// returns. Otherwise a normal exit.
+pub fn exit(code: i32) -> ! {
+    if PYTHON_FMU_LOADED.load(std::sync::atomic::Ordering::SeqCst) {
+        use std::io::Write;
+        let _ = std::io::stdout().flush();
+        let _ = std::io::stderr().flush();
+        extern "C" {
+            fn _exit(status: std::ffi::c_int) -> !;
+        }
+        // SAFETY: `_exit` ends the process at once; nothing of it runs afterwards.
+        unsafe { _exit(code) }
+    }
+    std::process::exit(code)
+}
+
 /// The note added to a PythonFMU plant's instantiation failure.
 pub fn missing_module_hint(modules_from: &str) -> String {
     format!(
