@@ -114,7 +114,7 @@
       <Boolean start="true"/>
     </ScalarVariable>
     <!-- index 22 -->
-    <ScalarVariable name="disturbance_model" valueReference="14" description="Estimator: where the integrated disturbances act, &quot;output&quot; (MATLAB&apos;s default: an offset on each measured output) or &quot;input&quot; (a disturbance on each input, MATLAB&apos;s setindist)" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="disturbance_model" valueReference="14" description="Estimator: where the integrated disturbances act, &quot;output&quot; (MATLAB&apos;s default: an offset on each measured output) or &quot;input&quot; (a disturbance on each input, MATLAB&apos;s setindist; the default for an integrating model)" causality="parameter" variability="fixed" initial="exact">
       <String start="output"/>
     </ScalarVariable>
     <!-- index 23 -->

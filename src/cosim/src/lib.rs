@@ -39,9 +39,11 @@
 //! * [`identification_experiment`] — excitation of named inputs of any Co-Simulation
 //!   FMU around an operating point, optional output-feedback stabiliser (`twolink
 //!   experiment`).
-//! * [`closed_loop`] — any plant + controller pair, wired by names (`y` → `y_meas`,
-//!   `u` → `u`) or explicitly.
+//! * [`closed_loop`] — any plant + controller pair, wired by the controller's signal map
+//!   (`boom.end[1]` → `boom.end[1].meas`), by names (`y` → `y_meas`, `u` → `u`) or
+//!   explicitly.
 //! * [`ssp`] — that loop written as an SSP 1.0 archive.
+//! * [`python_runtime`] — the Python a PythonFMU plant needs in this process.
 //! * [`csv`] — fmpy-compatible CSV, shortest round-trip floats, atomic write.
 
 pub mod closed_loop;

@@ -695,7 +695,7 @@ impl CheckedInterface {
             .describe(
                 "Estimator: where the integrated disturbances act, \"output\" (MATLAB's \
                  default: an offset on each measured output) or \"input\" (a disturbance on \
-                 each input, MATLAB's setindist)",
+                 each input, MATLAB's setindist; the default for an integrating model)",
             ),
             planned(
                 Variable::boolean("", START_AT_REST)
