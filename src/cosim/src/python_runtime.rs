@@ -103,19 +103,20 @@ fn ask(program: &Path, chosen_by: &str) -> Result<Interpreter, String> {
 /// as `Py_GetVersion` gives it ("3.11.7 (main, …"), if any.
 fn python_in_process() -> Option<String> {
     let this = libloading::os::unix::Library::this();
-    // SAFETY: `Py_GetVersion` takes no arguments, may be called before the interpreter
-    // is initialised and returns a static NUL-terminated string.
-    unsafe {
-        let version = this
-            .get::<unsafe extern "C" fn() -> *const std::ffi::c_char>(b"Py_GetVersion\0")
-            .ok()?;
-        let text = version();
-        (!text.is_null()).then(|| {
-            std::ffi::CStr::from_ptr(text)
-                .to_string_lossy()
-                .into_owned()
-        })
+    // SAFETY: the symbol, if present, is CPython's `const char *Py_GetVersion(void)`.
+    let version = unsafe {
+        this.get::<unsafe extern "C" fn() -> *const std::ffi::c_char>(b"Py_GetVersion\0")
     }
+    .ok()?;
+    // SAFETY: it takes no arguments and may be called before the interpreter is
+    // initialised.
+    let text = unsafe { version() };
+    if text.is_null() {
+        return None;
+    }
+    // SAFETY: non-NULL, it is a static NUL-terminated string.
+    let text = unsafe { std::ffi::CStr::from_ptr(text) };
+    Some(text.to_string_lossy().into_owned())
 }
 
 /// Make the process ready for a PythonFMU binary (see the module docs); returns where

@@ -261,7 +261,7 @@ fn split_ranges(
                     Some(d) => s.depth = d,
                     None => s.balanced = false,
                 },
-                b if b == separator && s.depth == 0 && !(first_only && !pieces.is_empty()) => {
+                b if b == separator && s.depth == 0 && (!first_only || pieces.is_empty()) => {
                     pieces.push(start..i);
                     start = i + 1;
                 }

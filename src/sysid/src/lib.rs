@@ -1033,7 +1033,8 @@ pub fn warnings(run: &SplitRun, outputs: &[String], inputs: &[String]) -> (Vec<S
         .fit_percent
         .iter()
         .zip(outputs)
-        .filter(|(f, _)| !(**f >= POOR_FIT_PERCENT))
+        // A NaN fit is poor too.
+        .filter(|(f, _)| f.is_nan() || **f < POOR_FIT_PERCENT)
         .map(|(f, y)| format!("{y} {f:.1} %"))
         .collect();
     if !poor.is_empty() {
