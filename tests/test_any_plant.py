@@ -23,7 +23,9 @@ reference is the new value from t = 0.
 """
 
 import json
+import sys
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -94,14 +96,30 @@ def names(values):
     return ",".join(values)
 
 
-@pytest.fixture(scope="module", params=list(PLANTS))
-def chain(request, twolink_bin, tmp_path_factory):
-    """Build the plant, run the experiment, identify (defaults: automatic order) and
-    package its MPC FMU; the files and the case."""
+@pytest.fixture(scope="module")
+def chains(twolink_bin, tmp_path_factory):
+    """name -> the chain of that plant, built once per module on first use."""
     if not LIBPYTHON.is_file():
         pytest.skip(f"the interpreter has no shared libpython ({LIBPYTHON}) for a non-Python host")
-    case = PLANTS[request.param]
-    out = tmp_path_factory.mktemp(request.param)
+    built = {}
+
+    def get(name):
+        if name not in built:
+            built[name] = build_chain(name, twolink_bin, tmp_path_factory.mktemp(name))
+        return built[name]
+
+    return get
+
+
+@pytest.fixture(params=list(PLANTS))
+def chain(request, chains):
+    return chains(request.param)
+
+
+def build_chain(name, twolink_bin, out):
+    """Build the plant, run the experiment, identify (defaults: automatic order) and
+    package its MPC FMU; the files and the case."""
+    case = PLANTS[name]
     plant = build(case.source, out)
     plant_sets = [a for k, v in case.plant.items() for a in ("--set", f"{k}={v!r}")]
     data = out / "id.csv"
@@ -202,12 +220,11 @@ def test_tracks_offset_free_within_bounds_under_both_masters(chain, twolink_bin)
     _check_tracking(case, fmpy_columns, jacobi["time"], "fmpy's SSP runner")
 
 
-def test_an_integrating_plant_at_the_defaults_stays_where_it_is(chain, twolink_bin):
+def test_an_integrating_plant_at_the_defaults_stays_where_it_is(chains, twolink_bin):
     """The integrator's MPC at its defaults: no reference set, the default is the initial
     measurement (2 m, where the plant starts), the estimate starts from it, and the tank
     is held there with the draw-off's inflow — no run towards the record's mean level."""
-    if chain["case"].source != "level_tank":
-        pytest.skip("the integrator's case")
+    chain = chains("pure_integrator")
     out = chain["dir"] / "defaults.csv"
     run_twolink(twolink_bin, "simulate", "--plant", chain["plant"], "--mpc", chain["mpc"], "--step", 1,
                 "--steps", 60, "--out", out)
@@ -217,14 +234,11 @@ def test_an_integrating_plant_at_the_defaults_stays_where_it_is(chain, twolink_b
     assert np.max(np.abs(c["level_ref"] - 2.0)) < 1e-9
 
 
-def test_a_plant_needing_python_gets_it_or_the_recipe(chain, twolink_bin, tmp_path):
-    """Without LD_PRELOAD: an activated environment (VIRTUAL_ENV) is enough; an
-    interpreter that cannot be run is named with the recipe."""
-    import sys
-    from pathlib import Path
+def test_a_plant_needing_python_gets_it_or_the_recipe(chains, twolink_bin, tmp_path):
+    """The crane drive imports numpy. Without LD_PRELOAD: an activated environment
+    (VIRTUAL_ENV) is enough; an interpreter that cannot be run is named with the recipe."""
+    chain = chains("structured_names")
     case = chain["case"]
-    if case.source != "luffing_drive":
-        pytest.skip("one plant that imports numpy is enough")
     args = ["experiment", "--fmu", chain["plant"], "--inputs", names(case.inputs), "--outputs",
             names(case.outputs), "--step", case.step, "--duration", 5, "--amplitude", 1]
     venv = Path(sys.executable).parent.parent
