@@ -373,26 +373,39 @@ pub fn check_connection(
     from: &VarRef,
     to: &VarRef,
 ) -> Result<(), CosimError> {
-    let (_, fv) = lookup(descriptions, from)?;
-    if fv.causality != Causality::Output {
+    real_end(
+        descriptions,
+        from,
+        Causality::Output,
+        "a connection starts at an output",
+    )?;
+    real_end(
+        descriptions,
+        to,
+        Causality::Input,
+        "a connection ends at an input",
+    )?;
+    Ok(())
+}
+
+/// The Real variable `r` names, which must have `causality` (`wanted` says why).
+fn real_end<'a>(
+    descriptions: &'a [(&str, &ModelDescription)],
+    r: &VarRef,
+    causality: Causality,
+    wanted: &'static str,
+) -> Result<(usize, &'a crate::model_description::ScalarVariable), CosimError> {
+    let (i, v) = lookup(descriptions, r)?;
+    if v.causality != causality {
         return Err(CosimError::Causality {
-            instance: from.instance.clone(),
-            name: from.variable.clone(),
-            found: fv.causality.as_str(),
-            wanted: "a connection starts at an output",
+            instance: r.instance.clone(),
+            name: r.variable.clone(),
+            found: v.causality.as_str(),
+            wanted,
         });
     }
-    require_real(from, fv.var_type)?;
-    let (_, tv) = lookup(descriptions, to)?;
-    if tv.causality != Causality::Input {
-        return Err(CosimError::Causality {
-            instance: to.instance.clone(),
-            name: to.variable.clone(),
-            found: tv.causality.as_str(),
-            wanted: "a connection ends at an input",
-        });
-    }
-    require_real(to, tv.var_type)
+    require_real(r, v.var_type)?;
+    Ok((i, v))
 }
 
 /// Resolve connections, sources and recorded variables against the model descriptions.
@@ -441,16 +454,12 @@ fn resolve(
                          driver: Driver,
                          by: String|
      -> Result<(), CosimError> {
-        let (ti, tv) = lookup(descriptions, to)?;
-        if tv.causality != Causality::Input {
-            return Err(CosimError::Causality {
-                instance: to.instance.clone(),
-                name: to.variable.clone(),
-                found: tv.causality.as_str(),
-                wanted: "only an input can be driven",
-            });
-        }
-        require_real(to, tv.var_type)?;
+        let (ti, tv) = real_end(
+            descriptions,
+            to,
+            Causality::Input,
+            "only an input can be driven",
+        )?;
         if let Some(first) = driven.get(to) {
             return Err(CosimError::InputDrivenTwice {
                 instance: to.instance.clone(),

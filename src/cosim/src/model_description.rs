@@ -10,7 +10,7 @@
 
 use crate::error::CosimError;
 use std::collections::HashMap;
-pub use twolink_fmi_schema::controller_signals::{ControllerSignals, Manipulated, Measured};
+pub use twolink_fmi_schema::controller_signals::{ControllerSignals, Manipulated, Measured, Roles};
 pub use twolink_fmi_schema::{Causality, NamingConvention, VarType, Variability};
 
 /// One `ScalarVariable`.
@@ -223,47 +223,46 @@ impl ModelDescription {
         else {
             return Ok(None);
         };
+        /// The entry, and the controller variables it names (all attributes but
+        /// `signal`, the plant's name).
+        fn entry<'a, R: Roles>(
+            node: roxmltree::Node<'a, '_>,
+        ) -> Option<(R, Vec<(&'static str, String)>)> {
+            let entry = R::from_attributes(node.attributes().map(|a| (a.name(), a.value())))?;
+            let names = entry
+                .attributes()
+                .into_iter()
+                .skip(1)
+                .map(|(a, v)| (a, v.to_string()))
+                .collect();
+            Some((entry, names))
+        }
         let mut signals = ControllerSignals::default();
-        for entry in map.children().filter(|n| n.is_element()) {
-            let attributes = entry.attributes().map(|a| (a.name(), a.value()));
-            let line = entry.document().text_pos_at(entry.range().start).row;
+        for node in map.children().filter(|n| n.is_element()) {
+            let line = node.document().text_pos_at(node.range().start).row;
             let bad = |what: &str| {
                 xml_err(
                     origin,
                     format!(
                         "<{}> of <{ELEMENT}> (line {line}) {what}",
-                        entry.tag_name().name()
+                        node.tag_name().name()
                     ),
                 )
             };
-            let names: Vec<(&str, String)> = match entry.tag_name().name() {
+            let lacks = || bad("lacks an attribute");
+            let names = match node.tag_name().name() {
                 n if n == Measured::ELEMENT => {
-                    let m = Measured::from_attributes(attributes)
-                        .ok_or_else(|| bad("lacks an attribute"))?;
-                    let names = m
-                        .attributes()
-                        .into_iter()
-                        .skip(1)
-                        .map(|(a, v)| (a, v.to_string()))
-                        .collect();
+                    let (m, names) = entry::<Measured>(node).ok_or_else(lacks)?;
                     signals.measured.push(m);
                     names
                 }
                 n if n == Manipulated::ELEMENT => {
-                    let m = Manipulated::from_attributes(attributes)
-                        .ok_or_else(|| bad("lacks an attribute"))?;
-                    let names = m
-                        .attributes()
-                        .into_iter()
-                        .skip(1)
-                        .map(|(a, v)| (a, v.to_string()))
-                        .collect();
+                    let (m, names) = entry::<Manipulated>(node).ok_or_else(lacks)?;
                     signals.manipulated.push(m);
                     names
                 }
                 _ => continue,
             };
-            // Every attribute but `signal` (the plant's name) names a variable here.
             if let Some((attr, name)) = names.iter().find(|(_, n)| !by_name.contains_key(n)) {
                 return Err(bad(&format!(
                     "names `{name}` as its {attr}, which is no variable"

@@ -316,18 +316,14 @@ pub mod controller_signals {
                 $(pub $field: String),+
             }
 
-            impl $name {
-                /// The element name.
-                pub const ELEMENT: &'static str = $element;
+            impl Roles for $name {
+                const ELEMENT: &'static str = $element;
 
-                /// `(attribute, value)` in the order written.
-                pub fn attributes(&self) -> Vec<(&'static str, &str)> {
+                fn attributes(&self) -> Vec<(&'static str, &str)> {
                     vec![$(($attr, self.$field.as_str())),+]
                 }
 
-                /// From `(attribute, value)` pairs; `None` when one is missing (unknown
-                /// attributes are ignored, so the map can grow).
-                pub fn from_attributes<'a>(
+                fn from_attributes<'a>(
                     attributes: impl IntoIterator<Item = (&'a str, &'a str)> + Clone,
                 ) -> Option<Self> {
                     let find = |wanted: &str| {
@@ -339,16 +335,34 @@ pub mod controller_signals {
                     };
                     Some($name { $($field: find($attr)?),+ })
                 }
-
-                fn xml(&self) -> String {
-                    let mut e = format!("<{}", Self::ELEMENT);
-                    for (attr, value) in self.attributes() {
-                        e.push_str(&format!(r#" {attr}="{}""#, escape_xml(value)));
-                    }
-                    e + "/>"
-                }
             }
         };
+    }
+
+    /// One signal's entry of the map: its element, and its attributes both ways. The
+    /// first attribute is `signal` (the plant's name); every other names a controller
+    /// variable.
+    pub trait Roles: Sized {
+        /// The element name.
+        const ELEMENT: &'static str;
+
+        /// `(attribute, value)` in the order written.
+        fn attributes(&self) -> Vec<(&'static str, &str)>;
+
+        /// From `(attribute, value)` pairs; `None` when one is missing (unknown
+        /// attributes are ignored, so the map can grow).
+        fn from_attributes<'a>(
+            attributes: impl IntoIterator<Item = (&'a str, &'a str)> + Clone,
+        ) -> Option<Self>;
+
+        /// The element, on one line.
+        fn xml(&self) -> String {
+            let mut e = format!("<{}", Self::ELEMENT);
+            for (attr, value) in self.attributes() {
+                e.push_str(&format!(r#" {attr}="{}""#, escape_xml(value)));
+            }
+            e + "/>"
+        }
     }
 
     signal_roles! {
