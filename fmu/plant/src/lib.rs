@@ -232,6 +232,8 @@ pub static INFO: ModelInfo = ModelInfo {
     version: twolink_version::VERSION,
     generation_tool: twolink_version::GENERATION_TOOL,
     variables: VARIABLES,
+    naming_convention: twolink_fmi2::NamingConvention::Flat,
+    vendor_annotation: None,
     default_experiment: DefaultExperiment {
         start_time: 0.0,
         stop_time: 10.0,

@@ -7,7 +7,8 @@ use std::io::Write;
 use std::path::Path;
 use twolink_fmi_schema::escape_xml as html;
 
-/// Write an FMI 2.0 archive for `model_identifier` with one binary per platform given.
+/// Write an FMI 2.0 archive for `model_identifier` with one binary per platform given,
+/// by the output rule of `twolink_files` (a temporary file renamed on success).
 pub fn write_fmu(
     out: &Path,
     model_identifier: &str,
@@ -15,6 +16,19 @@ pub fn write_fmu(
     binaries: &[Binary],
     resources: &[(String, Vec<u8>)],
 ) -> Result<()> {
+    let bytes = fmu_archive(model_identifier, model_description, binaries, resources)?;
+    twolink_files::write_atomic(out, &bytes)?;
+    Ok(())
+}
+
+/// The bytes of an FMI 2.0 archive: `modelDescription.xml`, one binary per platform,
+/// `documentation/index.html` and `resources/*`.
+pub fn fmu_archive(
+    model_identifier: &str,
+    model_description: &str,
+    binaries: &[Binary],
+    resources: &[(String, Vec<u8>)],
+) -> Result<Vec<u8>> {
     let mut entries: Vec<(String, Vec<u8>)> = vec![(
         "modelDescription.xml".into(),
         model_description.as_bytes().to_vec(),
@@ -32,7 +46,7 @@ pub fn write_fmu(
     for (name, bytes) in resources {
         entries.push((format!("resources/{name}"), bytes.clone()));
     }
-    write_zip(out, &entries)
+    zip_archive(&entries)
 }
 
 /// The variable table as a small HTML page (FMI 2.0 `documentation/index.html`), read
@@ -87,31 +101,32 @@ pub fn with_resource(fmu: &Path, out: &Path, name: &str, bytes: &[u8]) -> Result
 
 /// Write a zip archive of `entries` (name, bytes) to `out` by the output rule of
 /// `twolink_files` (a temporary file renamed on success: a failure never leaves a
-/// partial archive). Entries under `binaries/` are stored, the others deflated.
+/// partial archive).
 pub fn write_zip(out: &Path, entries: &[(String, Vec<u8>)]) -> Result<()> {
-    let mut file = twolink_files::OutputFile::create(out)?;
-    {
-        let mut zip = zip::ZipWriter::new(&mut file);
-        // A fixed timestamp keeps archives byte-identical across rebuilds of the same code.
-        let deflated = zip::write::SimpleFileOptions::default()
-            .compression_method(zip::CompressionMethod::Deflated)
-            .last_modified_time(zip::DateTime::default());
-        // Binaries are stored uncompressed: an importer extracts them at every load, and
-        // inflating the MPC's 3 MB library was half of a short `twolink simulate`; a copy
-        // costs almost nothing. (Stored is zip method 0, which every FMI importer reads.)
-        let stored = deflated.compression_method(zip::CompressionMethod::Stored);
-        for (name, data) in entries {
-            let options = if name.starts_with("binaries/") {
-                stored
-            } else {
-                deflated
-            };
-            zip.start_file(name.as_str(), options)?;
-            zip.write_all(data)?;
-        }
-        zip.finish()
-            .with_context(|| format!("cannot write {}", out.display()))?;
-    }
-    file.commit()?;
+    twolink_files::write_atomic(out, &zip_archive(entries)?)?;
     Ok(())
+}
+
+/// A zip archive of `entries` (name, bytes) in memory. Entries under `binaries/` are
+/// stored, the others deflated.
+fn zip_archive(entries: &[(String, Vec<u8>)]) -> Result<Vec<u8>> {
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    // A fixed timestamp keeps archives byte-identical across rebuilds of the same code.
+    let deflated = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated)
+        .last_modified_time(zip::DateTime::default());
+    // Binaries are stored uncompressed: an importer extracts them at every load, and
+    // inflating the MPC's 3 MB library was half of a short `twolink simulate`; a copy
+    // costs almost nothing. (Stored is zip method 0, which every FMI importer reads.)
+    let stored = deflated.compression_method(zip::CompressionMethod::Stored);
+    for (name, data) in entries {
+        let options = if name.starts_with("binaries/") {
+            stored
+        } else {
+            deflated
+        };
+        zip.start_file(name.as_str(), options)?;
+        zip.write_all(data)?;
+    }
+    Ok(zip.finish()?.into_inner())
 }

@@ -36,7 +36,48 @@ pub struct LogMessage {
 /// Per-instance log sink; its address is the instance's `componentEnvironment`.
 #[derive(Default)]
 struct LogSink {
-    messages: Mutex<Vec<LogMessage>>,
+    messages: Mutex<LogBook>,
+}
+
+/// Messages kept per instance: the first [`LOG_HEAD`] (initialisation) and the last
+/// [`LOG_TAIL`] (what led to an error), so an FMU that logs at every step of a long run
+/// (with `loggingOn`) cannot exhaust the host; the messages in between are counted.
+const LOG_HEAD: usize = 200;
+const LOG_TAIL: usize = 800;
+
+#[derive(Default, Clone)]
+struct LogBook {
+    head: Vec<LogMessage>,
+    tail: std::collections::VecDeque<LogMessage>,
+    dropped: usize,
+}
+
+impl LogBook {
+    fn push(&mut self, entry: LogMessage) {
+        if self.head.len() < LOG_HEAD {
+            self.head.push(entry);
+            return;
+        }
+        if self.tail.len() == LOG_TAIL {
+            self.tail.pop_front();
+            self.dropped += 1;
+        }
+        self.tail.push_back(entry);
+    }
+
+    fn messages(&self) -> Vec<LogMessage> {
+        self.head.iter().chain(&self.tail).cloned().collect()
+    }
+
+    fn text(&self) -> String {
+        let line = |m: &LogMessage| format!("[{}] [{}] {}", m.status, m.category, m.message);
+        let mut lines: Vec<String> = self.head.iter().map(line).collect();
+        if self.dropped > 0 {
+            lines.push(format!("[… {} messages not kept …]", self.dropped));
+        }
+        lines.extend(self.tail.iter().map(line));
+        lines.join("\n")
+    }
 }
 
 fn lossy(p: *const c_char) -> String {
@@ -157,6 +198,9 @@ struct FmuShared {
     description: ModelDescription,
     resource_uri: String,
     functions: Functions,
+    /// Built by PythonFMU (see [`crate::python_runtime`]): where its Python modules are
+    /// looked up, for its failures' messages.
+    python: Option<&'static str>,
     // Last field: the extracted files are removed only after the library is unloaded.
     _dir: twolink_files::TempDir,
 }
@@ -376,7 +420,9 @@ impl Fmu {
             match Self::extract_and_bind(path, &mut archive, &description, parent) {
                 Ok(fmu) => return Ok(fmu),
                 // The archive or the description is at fault, wherever it is extracted.
-                Err(e @ CosimError::MissingFile { .. }) => return Err(e),
+                Err(e @ (CosimError::MissingFile { .. } | CosimError::PythonRuntime { .. })) => {
+                    return Err(e)
+                }
                 Err(e) => last_error = Some(e),
             }
         }
@@ -407,6 +453,13 @@ impl Fmu {
                 file: rel,
             });
         }
+        let python = if crate::python_runtime::is_python_fmu(dir.path()) {
+            let modules_from = crate::python_runtime::ensure()?;
+            crate::python_runtime::mark_loaded();
+            Some(modules_from)
+        } else {
+            None
+        };
         let functions = Functions::load(&lib_path)?;
         let resource_uri = file_uri(&dir.path().join("resources"));
         Ok(Fmu {
@@ -415,6 +468,7 @@ impl Fmu {
                 description: description.clone(),
                 resource_uri,
                 functions,
+                python,
                 _dir: dir,
             }),
         })
@@ -422,6 +476,15 @@ impl Fmu {
 
     pub fn model_description(&self) -> &ModelDescription {
         &self.shared.description
+    }
+
+    /// Instantiate the FMU as `name` and initialise it at its defaults (nothing set,
+    /// start time 0), then free it: the first thing any master does. The error carries
+    /// the FMU's log (a controller that cannot be designed at its defaults says why).
+    pub fn initialise_at_defaults(&self, name: &str) -> Result<(), CosimError> {
+        let mut instance = self.instantiate(name, true)?;
+        instance.enter_initialization(0.0, None, None)?;
+        instance.exit_initialization()
     }
 
     /// The archive this FMU was loaded from.
@@ -468,9 +531,14 @@ impl Fmu {
             )
         };
         if component.is_null() {
+            let mut log = sink_text(&sink);
+            if let Some(modules_from) = self.shared.python {
+                log.push('\n');
+                log.push_str(&crate::python_runtime::missing_module_hint(modules_from));
+            }
             return Err(CosimError::Instantiate {
                 instance: name.to_string(),
-                log: sink_text(&sink),
+                log,
             });
         }
         Ok(Instance {
@@ -486,15 +554,19 @@ impl Fmu {
 }
 
 fn sink_text(sink: &LogSink) -> String {
-    let messages = match sink.messages.lock() {
-        Ok(m) => m.clone(),
-        Err(poisoned) => poisoned.into_inner().clone(),
-    };
-    messages
-        .iter()
-        .map(|m| format!("[{}] [{}] {}", m.status, m.category, m.message))
-        .collect::<Vec<_>>()
-        .join("\n")
+    match sink.messages.lock() {
+        Ok(m) => m.text(),
+        Err(poisoned) => poisoned.into_inner().text(),
+    }
+}
+
+/// A number as FMI and SSP write them (xs:double: `INF`, `-INF`) or as Rust reads them.
+fn parse_real(text: &str) -> Option<f64> {
+    match text {
+        "INF" | "+INF" => Some(f64::INFINITY),
+        "-INF" => Some(f64::NEG_INFINITY),
+        _ => text.parse().ok(),
+    }
 }
 
 /// A typed value to set on a variable.
@@ -507,6 +579,56 @@ pub enum Value {
 }
 
 impl Value {
+    /// `text` as a value of `var`'s declared type, within its declared `min`/`max`: a
+    /// Real is a number other than NaN (±INF are numbers), an Integer or Enumeration a
+    /// 32-bit integer, a Boolean `true`/`false`/`1`/`0`, a String any text without a NUL
+    /// byte. The error says what is wrong, for a message naming the variable.
+    pub fn parse_for(var: &ScalarVariable, text: &str) -> Result<Value, String> {
+        let trimmed = text.trim();
+        let value = match var.var_type {
+            VarType::Real => {
+                let v: f64 = parse_real(trimmed)
+                    .ok_or_else(|| "the variable is a Real: expected a number".to_string())?;
+                if v.is_nan() {
+                    return Err("NaN is no value a Real variable can be set to".into());
+                }
+                Value::Real(v)
+            }
+            VarType::Integer | VarType::Enumeration => {
+                Value::Integer(trimmed.parse().map_err(|_| {
+                    format!(
+                        "the variable is an {}: expected a whole number within ±2147483647",
+                        var.var_type.as_str()
+                    )
+                })?)
+            }
+            VarType::Boolean => match trimmed {
+                "true" | "1" => Value::Boolean(true),
+                "false" | "0" => Value::Boolean(false),
+                _ => return Err("the variable is a Boolean: expected true or false".into()),
+            },
+            VarType::String => {
+                if text.contains('\0') {
+                    return Err("a String cannot hold a NUL byte".into());
+                }
+                Value::String(text.to_string())
+            }
+        };
+        let number = match value {
+            Value::Real(v) => v,
+            Value::Integer(i) => f64::from(i),
+            _ => return Ok(value),
+        };
+        let bound = |text: &Option<String>| text.as_deref().and_then(|b| parse_real(b.trim()));
+        if let Some(min) = bound(&var.min).filter(|&m| number < m) {
+            return Err(format!("below the variable's declared min {min}"));
+        }
+        if let Some(max) = bound(&var.max).filter(|&m| number > m) {
+            return Err(format!("above the variable's declared max {max}"));
+        }
+        Ok(value)
+    }
+
     fn type_name(&self) -> &'static str {
         match self {
             Value::Real(_) => "Real",
@@ -588,8 +710,8 @@ impl Instance {
     /// Every message the FMU logged so far.
     pub fn log(&self) -> Vec<LogMessage> {
         match self.sink.messages.lock() {
-            Ok(m) => m.clone(),
-            Err(poisoned) => poisoned.into_inner().clone(),
+            Ok(m) => m.messages(),
+            Err(poisoned) => poisoned.into_inner().messages(),
         }
     }
 
@@ -785,24 +907,12 @@ impl Instance {
     /// literal; Integer/Enumeration: i32; Boolean: `true`/`false`/`1`/`0`; String: as is).
     pub fn set_from_str(&mut self, name: &str, text: &str) -> Result<(), CosimError> {
         let var = self.variable(name)?;
-        let bad = |expected: &'static str| CosimError::TypeMismatch {
+        let value = Value::parse_for(var, text).map_err(|reason| CosimError::BadValue {
             instance: self.name.clone(),
             name: name.to_string(),
-            found: var.var_type.as_str(),
-            expected: format!("{} is not {expected}", twolink_files::quote(text)),
-        };
-        let value = match var.var_type {
-            VarType::Real => Value::Real(text.trim().parse().map_err(|_| bad("a number"))?),
-            VarType::Integer | VarType::Enumeration => {
-                Value::Integer(text.trim().parse().map_err(|_| bad("an integer"))?)
-            }
-            VarType::Boolean => match text.trim() {
-                "true" | "1" => Value::Boolean(true),
-                "false" | "0" => Value::Boolean(false),
-                _ => return Err(bad("true or false")),
-            },
-            VarType::String => Value::String(text.to_string()),
-        };
+            value: text.to_string(),
+            reason,
+        })?;
         self.set(name, &value)
     }
 
@@ -1062,8 +1172,8 @@ mod tests {
                 c"dropped".as_ptr(),
             )
         };
-        let la = a.messages.lock().unwrap().clone();
-        let lb = b.messages.lock().unwrap().clone();
+        let la = a.messages.lock().unwrap().messages();
+        let lb = b.messages.lock().unwrap().messages();
         assert_eq!(
             la,
             vec![LogMessage {
@@ -1076,6 +1186,25 @@ mod tests {
         assert_eq!(lb[0].status, Status::Warning);
         assert_eq!(lb[0].message, long);
         assert_eq!(sink_text(&a), "[fmi2Error] [logError] tau1 = NaN (vr 7)");
+    }
+
+    #[test]
+    fn a_long_log_keeps_its_start_and_its_end() {
+        let mut book = LogBook::default();
+        let n = LOG_HEAD + LOG_TAIL + 500;
+        for k in 0..n {
+            book.push(LogMessage {
+                status: Status::Ok,
+                category: "c".into(),
+                message: format!("m{k}"),
+            });
+        }
+        let kept = book.messages();
+        assert_eq!(kept.len(), LOG_HEAD + LOG_TAIL);
+        assert_eq!(kept[0].message, "m0");
+        assert_eq!(kept[LOG_HEAD].message, format!("m{}", LOG_HEAD + 500));
+        assert_eq!(kept.last().unwrap().message, format!("m{}", n - 1));
+        assert!(book.text().contains("[… 500 messages not kept …]"));
     }
 
     #[test]

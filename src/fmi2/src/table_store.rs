@@ -93,6 +93,9 @@ pub struct BuiltTable {
     pub version: &'static str,
     pub generation_tool: &'static str,
     pub default_experiment: crate::DefaultExperiment,
+    pub naming_convention: crate::NamingConvention,
+    /// See [`ModelInfo::vendor_annotation`].
+    pub vendor_annotation: Option<&'static str>,
     pub variables: Vec<Variable>,
 }
 
@@ -130,6 +133,8 @@ pub fn cached(key: [u8; 32], build: impl FnOnce(&mut Arena) -> BuiltTable) -> &'
         generation_tool: built.generation_tool,
         variables,
         default_experiment: built.default_experiment,
+        naming_convention: built.naming_convention,
+        vendor_annotation: built.vendor_annotation,
     });
     let mut store = store();
     store.allocations.append(&mut arena.allocations);

@@ -464,6 +464,136 @@ impl StateSpaceModel {
         y
     }
 
+    /// The same model with its signals in the order `inputs`, `outputs` (names), which
+    /// must be the model's own in any order: the columns of B, D and the rows of C, D,
+    /// the entries of u0, y0 and the spans, K's columns, the innovation covariance and
+    /// the metrics' per-output fits follow their signals (the state is unchanged).
+    pub fn with_signal_order(
+        &self,
+        inputs: &[String],
+        outputs: &[String],
+    ) -> Result<StateSpaceModel, ModelError> {
+        let order = |wanted: &[String], own: &[String], what: &str| {
+            let mut sorted_wanted = wanted.to_vec();
+            let mut sorted_own = own.to_vec();
+            sorted_wanted.sort();
+            sorted_own.sort();
+            if sorted_wanted != sorted_own {
+                return Err(ModelError::Invalid {
+                    what: format!("{what} {own:?}, not {wanted:?}"),
+                });
+            }
+            Ok(wanted
+                .iter()
+                .map(|w| own.iter().position(|o| o == w).expect("same names"))
+                .collect::<Vec<usize>>())
+        };
+        let (pu, py) = (
+            order(inputs, &self.inputs, "inputs")?,
+            order(outputs, &self.outputs, "outputs")?,
+        );
+        let columns = |m: &DMatrix<f64>, p: &[usize]| {
+            DMatrix::from_fn(m.nrows(), p.len(), |i, j| m[(i, p[j])])
+        };
+        let rows = |m: &DMatrix<f64>, p: &[usize]| {
+            DMatrix::from_fn(p.len(), m.ncols(), |i, j| m[(p[i], j)])
+        };
+        let entries = |v: &DVector<f64>, p: &[usize]| DVector::from_fn(p.len(), |i, _| v[p[i]]);
+        let mut metrics = self.metrics.clone();
+        for m in metrics
+            .iter_mut()
+            .flat_map(|f| [f.estimation.as_mut(), f.validation.as_mut()])
+            .flatten()
+        {
+            if m.fit_percent.len() == py.len() {
+                m.fit_percent = py.iter().map(|&i| m.fit_percent[i]).collect();
+            }
+        }
+        Ok(StateSpaceModel {
+            ts: self.ts,
+            a: self.a.clone(),
+            b: columns(&self.b, &pu),
+            c: rows(&self.c, &py),
+            d: columns(&rows(&self.d, &py), &pu),
+            u0: entries(&self.u0, &pu),
+            y0: entries(&self.y0, &py),
+            inputs: inputs.to_vec(),
+            outputs: outputs.to_vec(),
+            input_span: self.input_span.as_ref().map(|v| entries(v, &pu)),
+            output_span: self.output_span.as_ref().map(|v| entries(v, &py)),
+            x0: self.x0.clone(),
+            k: self.k.as_ref().map(|k| columns(k, &py)),
+            noise_cov: self.noise_cov.as_ref().map(|r| columns(&rows(r, &py), &py)),
+            metrics,
+            provenance: self.provenance.clone(),
+        })
+    }
+
+    /// The poles (eigenvalues of A) within `tolerance` of z = 1: the integrating modes
+    /// (a pole at exactly 1 is an integrator; one closer than 1/N to it does not decay
+    /// over N samples, so a record of N samples cannot tell it from one).
+    pub fn integrating_poles(&self, tolerance: f64) -> Vec<nalgebra::Complex<f64>> {
+        self.a
+            .complex_eigenvalues()
+            .iter()
+            .copied()
+            .filter(|z| (z - 1.0).norm() <= tolerance)
+            .collect()
+    }
+
+    /// How close to z = 1 a pole of this model is an integrator: 1/N for the N
+    /// estimation samples `twolink identify` records in the provenance
+    /// (`estimation_samples`: a mode that does not decay over the record), else 1e-6.
+    pub fn integrator_tolerance(&self) -> f64 {
+        self.provenance
+            .as_ref()
+            .and_then(|p| p.get("estimation_samples")?.as_array().cloned())
+            .and_then(|r| Some(r.get(1)?.as_f64()? - r.first()?.as_f64()?))
+            .filter(|n| *n >= 1.0)
+            .map_or(1e-6, |n| 1.0 / n)
+    }
+
+    /// Whether the model integrates: a pole within [`Self::integrator_tolerance`] of 1.
+    /// Such a plant has no operating point (every output level is an equilibrium under
+    /// the input that holds it), so its y0 means nothing to a controller.
+    pub fn is_integrating(&self) -> bool {
+        !self
+            .integrating_poles(self.integrator_tolerance())
+            .is_empty()
+    }
+
+    /// The output at the first sample of the estimation data, `C x0 + y0` (x0 estimated
+    /// there), if the model has its x0: for an integrating plant, where the plant was
+    /// when the identification experiment began.
+    pub fn initial_output(&self) -> Option<DVector<f64>> {
+        self.x0.as_ref().map(|x0| &self.c * x0 + &self.y0)
+    }
+
+    /// How much each input moves the outputs, relative to the data: per input j, the
+    /// largest over the outputs i of `Σ_k |h_ij(k)| · span(u_j) / span(y_i)`, the
+    /// impulse response `h(0) = D`, `h(k) = C A^(k−1) B` summed over `steps` samples (a
+    /// bound on the peak-to-peak output that input's span can cause). Spans default to
+    /// 1. An input with no effect gives ≈ 0 (round-off); an unstable model may give ∞.
+    pub fn input_effect(&self, steps: usize) -> Vec<f64> {
+        let span = |s: &Option<DVector<f64>>, i: usize| s.as_ref().map_or(1.0, |v| v[i]);
+        (0..self.nu())
+            .map(|j| {
+                let mut total: DVector<f64> = self.d.column(j).abs();
+                let mut x: DVector<f64> = self.b.column(j).into_owned();
+                for _ in 0..steps {
+                    total += (&self.c * &x).abs();
+                    x = &self.a * &x;
+                    if !x.iter().all(|v| v.is_finite()) {
+                        return f64::INFINITY;
+                    }
+                }
+                (0..self.ny())
+                    .map(|i| total[i] * span(&self.input_span, j) / span(&self.output_span, i))
+                    .fold(0.0, f64::max)
+            })
+            .collect()
+    }
+
     /// Steady-state deviation gain `C (I - A)⁻¹ B + D`, or `None` when A has an
     /// eigenvalue at 1 (integrating model).
     pub fn dc_gain(&self) -> Option<DMatrix<f64>> {
@@ -472,6 +602,15 @@ impl StateSpaceModel {
         Some(&self.c * x + &self.d)
     }
 }
+
+/// An input whose [`StateSpaceModel::input_effect`] is below this has no measurable
+/// effect on the outputs (round-off is ~1e-14; the weakest real input of a model is
+/// many decades above).
+pub const NO_EFFECT: f64 = 1e-6;
+
+/// Samples of the impulse response [`StateSpaceModel::input_effect`] sums for
+/// [`NO_EFFECT`].
+pub const EFFECT_STEPS: usize = 200;
 
 /// The text of a model file, bounded: only a regular file (a FIFO or a device is refused
 /// before it is opened) of at most [`MODEL_FILE_MAX_BYTES`]. The MPC FMU's `model_path`
@@ -496,6 +635,29 @@ mod tests {
             DMatrix::zeros(2, 2),
         )
         .unwrap()
+    }
+
+    #[test]
+    fn reordered_signals_describe_the_same_system() {
+        let mut m = first_order();
+        m.inputs = vec!["a".into(), "b".into()];
+        m.outputs = vec!["p".into(), "q".into()];
+        m.u0 = DVector::from_column_slice(&[3.0, 4.0]);
+        m.y0 = DVector::from_column_slice(&[5.0, 6.0]);
+        let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let r = m
+            .with_signal_order(&names(&["b", "a"]), &names(&["q", "p"]))
+            .unwrap();
+        // The same responses, signal by signal.
+        let u = DMatrix::from_fn(5, 2, |k, j| (k * 3 + j) as f64);
+        let swapped = DMatrix::from_fn(5, 2, |k, j| u[(k, 1 - j)]);
+        let (y, yr) = (m.simulate(&u, None), r.simulate(&swapped, None));
+        for k in 0..5 {
+            assert_eq!((y[(k, 0)], y[(k, 1)]), (yr[(k, 1)], yr[(k, 0)]));
+        }
+        assert!(m
+            .with_signal_order(&names(&["a", "c"]), &names(&["p", "q"]))
+            .is_err());
     }
 
     #[test]
