@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use twolink_cosim::Fmu;
 use twolink_pipeline::design::{Q_SET, TS};
-use twolink_pipeline::{runs, Config, MpcSettings};
+use twolink_pipeline::{Config, MpcSettings};
 
 fn fmu_dir() -> PathBuf {
     std::env::var_os("CARGO_TARGET_DIR")
@@ -156,7 +156,7 @@ fn the_mpc_fmu_reads_back_the_pipeline_settings() {
     let import = Fmu::load(&fmu("twolink_mpc")).unwrap();
     let mut mpc = import.instantiate("mpc", false).unwrap();
     let settings = MpcSettings::paper();
-    runs::apply(&mut mpc, &settings.fmu_settings()).unwrap();
+    mpc.apply(&settings.fmu_settings()).unwrap();
     mpc.enter_initialization(0.0, None, None).unwrap();
     assert_eq!(mpc.get_integer("Np").unwrap(), 100);
     assert_eq!(mpc.get_integer("Nu").unwrap(), 5);

@@ -4,9 +4,8 @@
 use anyhow::{bail, Result};
 use std::path::PathBuf;
 use twolink_pipeline::design::{
-    CIRCLE_PERIOD, CIRCLE_RADIUS, LINE_END, LINE_SPEED, SWING_UP_SECONDS, TS,
+    arm_params, CIRCLE_PERIOD, CIRCLE_RADIUS, LINE_END, LINE_SPEED, SWING_UP_SECONDS, TS,
 };
-use twolink_pipeline::stages::arm_params;
 use twolink_pipeline::trajectories::ReferenceTrajectory;
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]

@@ -27,10 +27,11 @@ use std::path::PathBuf;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::ArmParams;
 use twolink_bundle::{fmu_file, PLANT};
+use twolink_cosim::Setting;
 use twolink_cosim::{excitation, Channel, CsvFileSink, Experiment, RowSink, Source};
 use twolink_pipeline::references::reference_from_csv;
 use twolink_pipeline::runs::{closed_loop_into, plant_experiment_into, progress_printer};
-use twolink_pipeline::{Setting, Stabilizer};
+use twolink_pipeline::Stabilizer;
 
 #[derive(clap::Args)]
 #[command(after_help = FMU_LOOKUP_HELP)]

@@ -44,6 +44,8 @@
 //!   explicitly.
 //! * [`ssp`] — that loop written as an SSP 1.0 archive.
 //! * [`python_runtime`] — the Python a PythonFMU plant needs in this process.
+//! * [`setting`] — a parameter or start value, typed or as text, and
+//!   [`Instance::apply`].
 //! * [`csv`] — fmpy-compatible CSV, shortest round-trip floats, atomic write.
 
 pub mod closed_loop;
@@ -55,6 +57,7 @@ pub mod identification_experiment;
 pub mod master;
 pub mod model_description;
 pub mod python_runtime;
+pub mod setting;
 pub mod ssp;
 
 pub use crate::csv::{write_csv, write_csv_to, CsvFileSink};
@@ -66,3 +69,4 @@ pub use master::{
     Trajectory, VarRef, MAX_STEPS,
 };
 pub use model_description::{Causality, ModelDescription, ScalarVariable, VarType};
+pub use setting::Setting;

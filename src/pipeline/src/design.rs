@@ -2,9 +2,10 @@
 //! and the typed settings of the two FMUs, converted to FMU variable values in one place
 //! ([`MpcSettings::fmu_settings`], [`PlantSettings::fmu_settings`]).
 
-use crate::runs::Setting;
 use std::f64::consts::FRAC_PI_2;
-use twolink_cosim::Value;
+use twolink_arm::nalgebra::Vector2;
+use twolink_arm::ArmParams;
+use twolink_cosim::{Setting, Value};
 
 /// Controller sample time (paper) = sample time of the identification data.
 pub const TS: f64 = 0.05;
@@ -54,6 +55,17 @@ pub const HOLD_SECONDS: f64 = 2.0;
 pub const PHYSICS_TILT: f64 = 0.01;
 /// Fewest samples of the identification experiment the pipeline accepts.
 pub const MIN_SAMPLES: usize = 200;
+
+/// The arm the pipeline's numbers are computed for (the plant FMU's defaults).
+pub fn arm_params() -> ArmParams {
+    ArmParams::default()
+}
+
+/// The operating torque τ* = G(q*).
+pub fn holding_torque() -> [f64; 2] {
+    let g = arm_params().gravity(&Vector2::new(Q_SET[0], Q_SET[1]));
+    [g[0], g[1]]
+}
 
 /// A joint-space PD law around `q_op`: `τ = τ_exc + Kp (q_op − q) − Kd q̇`.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -65,6 +65,8 @@
 //! # Modules
 //! * [`design`] — the numbers above, and the typed settings of both FMUs
 //!   ([`MpcSettings`], [`PlantSettings`]) converted to FMU variable values in one place.
+//! * [`config`], [`results`], [`paper_run`] — what a run is given, what each stage
+//!   returns, and the whole run.
 //! * [`stages`] — one function per stage, each returning a typed result; [`stages::run`]
 //!   chains them.
 //! * [`runs`] — the two co-simulations (plant alone, plant + MPC) on the master.
@@ -76,11 +78,14 @@
 //! * [`report`] — `report.md` and its figures.
 
 pub mod campaign;
+pub mod config;
 pub mod design;
 pub mod metrics;
+pub mod paper_run;
 pub mod physics;
 pub mod references;
 pub mod report;
+pub mod results;
 pub mod runs;
 pub mod scheduling;
 pub mod scheduling_report;
@@ -89,6 +94,7 @@ pub mod tracking;
 pub mod tracking_report;
 pub mod trajectories;
 
+pub use config::{Config, SchedulingTasks};
 pub use design::{MpcSettings, PlantSettings, Stabilizer};
-pub use runs::Setting;
-pub use stages::{run, Config, PaperRun, SchedulingTasks};
+pub use paper_run::PaperRun;
+pub use stages::run;

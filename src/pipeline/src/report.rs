@@ -4,10 +4,10 @@
 //! measured numbers.
 
 use crate::design::{
-    CIRCLE_PERIOD, CIRCLE_RADIUS, DAMPING, PRBS_AMPLITUDE, PRBS_CLOCK, Q_SET, SETPOINT_SECONDS,
-    STAB_KD, STAB_KP, TRAJECTORY_SECONDS, TS,
+    arm_params, CIRCLE_PERIOD, CIRCLE_RADIUS, DAMPING, PRBS_AMPLITUDE, PRBS_CLOCK, Q_SET,
+    SETPOINT_SECONDS, STAB_KD, STAB_KP, TRAJECTORY_SECONDS, TS,
 };
-use crate::stages::{arm_params, PaperRun};
+use crate::paper_run::PaperRun;
 use anyhow::{Context, Result};
 use std::f64::consts::PI;
 use std::fmt::Write as _;

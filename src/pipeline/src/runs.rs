@@ -6,28 +6,7 @@ use crate::design::Stabilizer;
 use anyhow::Result;
 use std::io::{IsTerminal, Write};
 use std::path::Path;
-use twolink_cosim::{CoSimulation, Experiment, Fmu, Instance, RowSink, Source, Trajectory, Value};
-
-/// A value for an FMU parameter or start value.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Setting {
-    /// A typed value, set as is.
-    Value(Value),
-    /// Text as a user wrote it (`--set plant.b1=200`), converted by the variable's
-    /// declared type.
-    Text(String),
-}
-
-/// Set `settings` on `instance`, in order (a later setting of a name wins).
-pub fn apply(instance: &mut Instance, settings: &[(String, Setting)]) -> Result<()> {
-    for (name, setting) in settings {
-        match setting {
-            Setting::Value(v) => instance.set(name, v)?,
-            Setting::Text(t) => instance.set_from_str(name, t)?,
-        }
-    }
-    Ok(())
-}
+use twolink_cosim::{CoSimulation, Experiment, Fmu, RowSink, Setting, Source, Trajectory};
 
 /// Plant-alone experiment: `τ_j[k] = torque[j][k] (− PD)`, recorded columns
 /// `tau1,tau2,q1,q2,dq1,dq2,x_tip,y_tip`. `settings` are the plant's parameters and start values.
@@ -68,7 +47,7 @@ fn plant_cosimulation(
 ) -> Result<CoSimulation> {
     let fmu = Fmu::load(plant_fmu)?;
     let mut plant = fmu.instantiate("plant", false)?;
-    apply(&mut plant, settings)?;
+    plant.apply(settings)?;
     let mut sim = CoSimulation::new();
     sim.add_instance(plant)?;
     let [t1, t2] = torque;
@@ -141,9 +120,9 @@ fn closed_loop_cosimulation(
     let mpc_import = Fmu::load(mpc_fmu)?;
     let plant_import = Fmu::load(plant_fmu)?;
     let mut mpc = mpc_import.instantiate("mpc", false)?;
-    apply(&mut mpc, mpc_settings)?;
+    mpc.apply(mpc_settings)?;
     let mut plant = plant_import.instantiate("plant", false)?;
-    apply(&mut plant, plant_settings)?;
+    plant.apply(plant_settings)?;
     let diagnostics: Vec<String> = mpc
         .model_description()
         .with_causality(twolink_cosim::Causality::Output)

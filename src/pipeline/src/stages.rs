@@ -1,164 +1,31 @@
 //! The stages of the pipeline, each a function returning a typed result:
 //! [`experiment`] → [`identification`] → [`controllers`] → [`closed_loops`]; [`run`]
 //! chains them and renders the report ([`crate::report`]). Every CSV, model file and
-//! FMU a stage writes goes to the output directory of the [`Config`].
+//! FMU a stage writes goes to the output directory of the [`Config`]; the results are
+//! the types of [`crate::results`].
 
+use crate::config::{Config, SchedulingTasks};
 use crate::design::{
-    MpcSettings, PlantSettings, Stabilizer, MIN_SAMPLES, PRBS_AMPLITUDE, PRBS_CLOCK, Q_SET,
-    Q_START, SETPOINT_SECONDS, TRAJECTORY_SECONDS, TS,
+    arm_params, holding_torque, MpcSettings, PlantSettings, Stabilizer, MIN_SAMPLES,
+    PRBS_AMPLITUDE, PRBS_CLOCK, Q_SET, Q_START, SETPOINT_SECONDS, TRAJECTORY_SECONDS, TS,
 };
 use crate::metrics::{joint_metrics, JointMetrics};
+use crate::paper_run::PaperRun;
 use crate::physics::physics_model;
+use crate::results::{
+    ClosedLoopRun, ClosedLoops, Controller, Controllers, ExperimentRun, Identification,
+    IdentifiedModel,
+};
 use crate::runs::{closed_loop, plant_experiment, progress_printer};
 use crate::trajectories::ReferenceTrajectory;
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use std::time::Instant;
-use twolink_arm::nalgebra::Vector2;
-use twolink_arm::ArmParams;
 use twolink_bundle::archive::with_resource;
-use twolink_cosim::{excitation, write_csv, Channel, Experiment, Signal, Source, Trajectory};
-use twolink_sysid::{identify, Dataset, Identified, Options, OrderSelection};
-
-/// What a pipeline run is given.
-#[derive(Debug, Clone)]
-pub struct Config {
-    /// Output directory (created).
-    pub out: PathBuf,
-    /// Samples of the identification experiment (paper: 20,001).
-    pub samples: usize,
-    /// Seed of the excitation.
-    pub seed: u64,
-    /// The plant FMU, and the MPC FMU copied once per model.
-    pub plant_fmu: PathBuf,
-    pub mpc_fmu: PathBuf,
-    /// Progress lines on stderr.
-    pub progress: bool,
-    /// Which tasks the scheduled-MPC section runs.
-    pub scheduling: SchedulingTasks,
-}
-
-/// The tasks of the scheduled-MPC section (§5b of the report).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum SchedulingTasks {
-    /// All four (swing-up, circle, figure-eight, line): the report's figures.
-    #[default]
-    All,
-    /// The swing-up only (a short run, for tests).
-    SwingUp,
-    /// No section.
-    Off,
-}
-
-/// Stage 1: the identification experiment.
-#[derive(Debug, Clone)]
-pub struct ExperimentRun {
-    /// `identification.csv` in the output directory.
-    pub csv: PathBuf,
-    pub trajectory: Trajectory,
-    /// Operating torque τ* = G(q*) (N·m), the offset of the excitation.
-    pub holding: [f64; 2],
-    /// max |q − q*| (rad) and max |τ − τ*| (N·m) over the run.
-    pub max_angle_deviation: [f64; 2],
-    pub max_torque_deviation: [f64; 2],
-}
-
-/// One identified model.
-#[derive(Debug, Clone)]
-pub struct IdentifiedModel {
-    /// `order1`, `order2` or `auto`.
-    pub label: String,
-    pub identified: Identified,
-    /// `model_<label>.json` in the output directory.
-    pub json: PathBuf,
-}
-
-/// Stage 2: the identified models, orders 1, 2 and the automatic one (in that order).
-#[derive(Debug, Clone)]
-pub struct Identification {
-    /// The experiment's data as identification read them.
-    pub data: Dataset,
-    pub models: Vec<IdentifiedModel>,
-}
-
-impl Identification {
-    /// The model of `label`.
-    pub fn model(&self, label: &str) -> Option<&IdentifiedModel> {
-        self.models.iter().find(|m| m.label == label)
-    }
-}
-
-/// One MPC FMU of the pipeline.
-#[derive(Debug, Clone)]
-pub struct Controller {
-    /// `physics`, `order1`, `order2` or `auto`.
-    pub label: String,
-    /// Short description for the report, e.g. "identified, order 4".
-    pub what: String,
-    /// `fmu/twolink_mpc_<label>.fmu` in the output directory.
-    pub fmu: PathBuf,
-}
-
-/// Stage 3: one MPC FMU per model, physics model first.
-#[derive(Debug, Clone)]
-pub struct Controllers {
-    pub settings: MpcSettings,
-    /// Scale factors of every controller: the spans of the identification data.
-    pub input_span: Vec<f64>,
-    pub output_span: Vec<f64>,
-    pub controllers: Vec<Controller>,
-}
-
-/// Closed-loop runs of one controller.
-#[derive(Debug, Clone)]
-pub struct ClosedLoopRun {
-    pub label: String,
-    /// Set-point task and circle task; their CSVs in the output directory.
-    pub setpoint: Trajectory,
-    pub circle: Trajectory,
-    /// Per joint (index 0: joint 1).
-    pub setpoint_metrics: [JointMetrics; 2],
-    pub circle_metrics: [JointMetrics; 2],
-}
-
-/// Stage 4: the closed loops of every controller, in the order of [`Controllers`].
-#[derive(Debug, Clone)]
-pub struct ClosedLoops {
-    pub runs: Vec<ClosedLoopRun>,
-}
-
-impl ClosedLoops {
-    /// The runs of controller `label`.
-    pub fn of(&self, label: &str) -> Option<&ClosedLoopRun> {
-        self.runs.iter().find(|r| r.label == label)
-    }
-}
-
-/// A whole pipeline run.
-#[derive(Debug, Clone)]
-pub struct PaperRun {
-    pub config: Config,
-    pub experiment: ExperimentRun,
-    pub identification: Identification,
-    pub controllers: Controllers,
-    pub closed_loops: ClosedLoops,
-    pub tracking: crate::tracking::Tracking,
-    /// The scheduled-MPC section's campaign and runs (`None` with [`SchedulingTasks::Off`]).
-    pub scheduling: Option<crate::scheduling::Scheduling>,
-    /// `report.md` in the output directory.
-    pub report: PathBuf,
-}
-
-/// The arm the pipeline's numbers are computed for (the plant FMU's defaults).
-pub fn arm_params() -> ArmParams {
-    ArmParams::default()
-}
-
-/// The operating torque τ* = G(q*).
-pub fn holding_torque() -> [f64; 2] {
-    let g = arm_params().gravity(&Vector2::new(Q_SET[0], Q_SET[1]));
-    [g[0], g[1]]
-}
+use twolink_cosim::{
+    excitation, write_csv, Channel, Experiment, Setting, Signal, Source, Trajectory,
+};
+use twolink_sysid::{identify, Dataset, Options, OrderSelection};
 
 fn step(config: &Config, label: &str) {
     if config.progress {
@@ -501,7 +368,7 @@ struct Task<'a> {
 fn run_task(
     config: &Config,
     controller: &Controller,
-    mpc_settings: &[(String, crate::runs::Setting)],
+    mpc_settings: &[(String, Setting)],
     task: Task,
 ) -> Result<Trajectory> {
     let [r1, r2] = task.references;

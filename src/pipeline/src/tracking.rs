@@ -5,17 +5,18 @@
 //! `t_k + i·Ts` for each prediction step) — with the same tuning
 //! ([`MpcSettings::tracking`]); only the preview differs.
 
+use crate::config::Config;
 use crate::design::{
-    MpcSettings, PlantSettings, HOLD_SECONDS, LINE_RUN_SECONDS, SWING_UP_RUN_SECONDS,
-    TRAJECTORY_SECONDS, TS,
+    arm_params, holding_torque, MpcSettings, PlantSettings, HOLD_SECONDS, LINE_RUN_SECONDS,
+    SWING_UP_RUN_SECONDS, TRAJECTORY_SECONDS, TS,
 };
-use crate::runs::{closed_loop, Setting};
-use crate::stages::{arm_params, holding_torque, Config, Controllers};
+use crate::results::Controllers;
+use crate::runs::closed_loop;
 use crate::trajectories::ReferenceTrajectory;
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 use twolink_arm::nalgebra::Vector2;
-use twolink_cosim::{write_csv, Experiment, Trajectory as Run, Value};
+use twolink_cosim::{write_csv, Experiment, Setting, Trajectory as Run, Value};
 
 /// One tracking task of the pipeline.
 #[derive(Debug, Clone, Copy)]

@@ -2,8 +2,9 @@
 //! every task with and without preview, the targets with verdicts computed from the
 //! measured numbers, and the figures (tip paths, joint errors).
 
+use crate::design::arm_params;
 use crate::design::{DU_MAX, HOLD_SECONDS, TS, U_MAX};
-use crate::stages::{arm_params, PaperRun};
+use crate::paper_run::PaperRun;
 use crate::tracking::{Tracking, TrackingMetrics};
 use anyhow::{Context, Result};
 use std::fmt::Write as _;
