@@ -1,5 +1,5 @@
-"""`twolink experiment` on any Co-Simulation FMU: our plant (against the arm-specific
-stabilised experiment of `twolink simulate`), a PythonFMU thermal process we did not
+"""`twolink experiment` on any Co-Simulation FMU: our plant (against the joint-PD
+stabilised experiment of `twolink simulate --stabilize`), a PythonFMU thermal process we did not
 shape (against its exact solution, then through `twolink identify`), and the errors a
 user meets (unknown names, non-Real variables, a plant that fails, with its log)."""
 

@@ -62,7 +62,7 @@ def test_fmpy_ssp_runner_equals_our_master_at_h_equal_ts(twolink_bin, plant_fmu,
 
 def test_explicit_wiring_runs_like_the_arm_loop_and_jacobi_differs(twolink_bin, plant_fmu, mpc_fmu, tmp_path):
     """`--connect` with the arm's four links (the generic loop of any pair) gives the
-    arm-specific loop bit for bit; the Jacobi coupling (what fmpy's runner does, above)
+    loop wired by names bit for bit; the Jacobi coupling (what fmpy's runner does, above)
     is a different loop: the move comes one step late."""
     by_name = simulate(twolink_bin, plant_fmu, mpc_fmu, tmp_path / "a.csv", "--coupling", "feed-through",
                        "--connect", "plant.q1=mpc.q1_meas", "--connect", "plant.q2=mpc.q2_meas",

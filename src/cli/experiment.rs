@@ -8,6 +8,7 @@ use crate::cli::excitation_args::{ExcitationArgs, ExcitationKind};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use twolink_cosim::identification_experiment::{IdentificationExperiment, Stabiliser};
+use twolink_cosim::Setting;
 use twolink_cosim::{read_model_description, write_csv, Channel, Experiment};
 use twolink_pipeline::runs::progress_printer;
 
@@ -203,7 +204,7 @@ pub fn run(mut args: Args) -> Result<()> {
         .iter()
         .map(|s| {
             twolink_fmi_schema::names::split_assignment(s)
-                .map(|(n, v)| (n, v.to_string()))
+                .map(|(n, v)| (n, Setting::Text(v.to_string())))
                 .with_context(|| format!("--set {s:?}: expected NAME=VALUE"))
         })
         .collect::<Result<Vec<_>>>()?;

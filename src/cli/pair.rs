@@ -1,6 +1,6 @@
 //! What `twolink simulate --mpc` and `twolink ssp` share for a plant + controller pair
-//! of any shape: the wiring (`--connect`, else by names), the coupling, and the test
-//! whether a pair is the arm's (which `simulate` runs with its arm-specific columns).
+//! of any shape: the wiring (`--connect`, else by names), the coupling, and the
+//! controller's references.
 
 use anyhow::Result;
 use std::path::Path;
@@ -47,17 +47,17 @@ pub fn wiring(
     Ok(closed_loop::wiring(&plant, &controller, explicit)?)
 }
 
-/// Whether the pair wires by names exactly as the arm and its MPC do.
-pub fn is_arm_pair(plant: &Path, controller: &Path) -> Result<bool> {
-    let arm = [
-        "plant.q1=mpc.q1_meas",
-        "plant.q2=mpc.q2_meas",
-        "mpc.tau1=plant.tau1",
-        "mpc.tau2=plant.tau2",
-    ];
-    let by_name: Vec<String> = match wiring(plant, controller, &[]) {
-        Ok(w) => w.iter().map(|(a, b)| format!("{a}={b}")).collect(),
-        Err(_) => return Ok(false),
-    };
-    Ok(by_name == arm)
+/// The controller's references under `explicit` wiring (else by names): its Real
+/// inputs no connection drives.
+pub fn references(
+    plant: &Path,
+    controller: &Path,
+    explicit: &[(VarRef, VarRef)],
+) -> Result<Vec<String>> {
+    let connections = wiring(plant, controller, explicit)?;
+    let controller = read_model_description(controller)?;
+    Ok(closed_loop::references(&controller, &connections)
+        .into_iter()
+        .map(String::from)
+        .collect())
 }

@@ -7,13 +7,15 @@
 //! `τ = G(q_op) + e(t) + Kp (q_op − q) − Kd q̇`, which keeps the arm near an operating
 //! point that is not open-loop stable (see `twolink paper` for why).
 //!
-//! Closed loop (`--mpc`): at every communication point the MPC gets q(t_k) and its move
-//! (direct feed-through) is read and given to the plant before both step, so the plant
-//! applies over `[t_k, t_k + h)` the move computed from the measurement at `t_k`.
-//! References are the MPC's defaults, constants (`--reference`, or `--operating-point`,
-//! which also sets the plant's initial pose) or a CSV (`--reference-csv` with columns
-//! `time,q1_ref,q2_ref`, linearly interpolated); with none of these both FMUs run at
-//! their defaults.
+//! Closed loop (`--mpc`, any plant and controller pair: `twolink_cosim::closed_loop`):
+//! wired by names or `--connect`; with the default coupling, at every communication
+//! point the controller gets the plant's outputs at t_k and its move (direct
+//! feed-through) is read and given to the plant before both step, so the plant applies
+//! over `[t_k, t_k + h)` the move computed from the measurement at `t_k`. The
+//! controller's references (its Real inputs no connection drives; the arm's MPC:
+//! `q1_ref`, `q2_ref`) keep their start values, or are constants (`--reference`, or
+//! `--operating-point`, which also sets the plant's initial pose `q1_0`, `q2_0`) or a CSV
+//! (`--reference-csv` with a `time` column and one per reference, linearly interpolated).
 //!
 //! Rows are streamed to `--out` (a `.partial` sibling renamed when the run ends; removed
 //! if it fails), so memory does not grow with the trajectory; `--steps` is at most
@@ -27,11 +29,10 @@ use std::path::PathBuf;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::ArmParams;
 use twolink_bundle::{fmu_file, PLANT};
-use twolink_cosim::Setting;
-use twolink_cosim::{excitation, Channel, CsvFileSink, Experiment, RowSink, Source};
+use twolink_cosim::closed_loop::{self, ClosedLoop, CONTROLLER, PLANT as PLANT_INSTANCE};
+use twolink_cosim::{Channel, CsvFileSink, Experiment, Setting, Source};
 use twolink_pipeline::references::reference_from_csv;
-use twolink_pipeline::runs::{closed_loop_into, plant_experiment_into, progress_printer};
-use twolink_pipeline::Stabilizer;
+use twolink_pipeline::runs::{joint_pd, plant_experiment, progress_printer, UNRECORDED};
 
 #[derive(clap::Args)]
 #[command(after_help = FMU_LOOKUP_HELP)]
@@ -73,10 +74,12 @@ pub struct Args {
     /// Plant alone: PD stabiliser around the operating point, kp1,kp2,kd1,kd2
     #[arg(long, value_delimiter = ',')]
     pub stabilize: Option<Vec<f64>>,
-    /// Closed loop: constant references q1_ref,q2_ref (rad) [default: operating point]
+    /// Closed loop: constant references, one per reference of the controller (the arm's
+    /// MPC: q1_ref,q2_ref) [default: operating point]
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub reference: Option<Vec<f64>>,
-    /// Closed loop: reference CSV with columns time,q1_ref,q2_ref
+    /// Closed loop: reference CSV with columns time and the controller's references (the
+    /// arm's MPC: time,q1_ref,q2_ref)
     #[arg(long)]
     pub reference_csv: Option<PathBuf>,
     /// Closed loop: connection A.output=B.input (instances: plant, mpc), repeatable;
@@ -222,68 +225,43 @@ pub fn run(args: Args) -> Result<()> {
     }
     // Created before the run (an unwritable --out fails at once); removed if the run fails.
     let mut sink = CsvFileSink::create(&args.out)?;
-    let any_pair = match &args.mpc {
-        Some(mpc) => {
-            !args.connect.is_empty()
-                || args.coupling != CouplingArg::FeedThrough
-                || !pair::is_arm_pair(&plant_fmu, mpc)?
-        }
-        None => false,
-    };
-    if let (true, Some(mpc)) = (any_pair, &args.mpc) {
-        // A pair of any shape (or the arm's, wired or coupled otherwise): by names or
-        // --connect, the FMUs' own start values unless --set.
-        if args.reference.is_some() || args.reference_csv.is_some() || given_op.is_some() {
-            bail!(
-                "--reference, --reference-csv and --operating-point are the arm pair's; \
-                 set a controller's references with --set mpc.NAME=VALUE"
-            );
-        }
+    if let Some(mpc) = &args.mpc {
+        let connections = pair::connections(&args.connect)?;
+        let references = pair::references(&plant_fmu, mpc, &connections)?;
+        let sources: Vec<Source> = match (&args.reference_csv, &args.reference, given_op) {
+            (Some(_), Some(_), _) => bail!("give --reference or --reference-csv, not both"),
+            (Some(path), None, _) => {
+                let names: Vec<&str> = references.iter().map(String::as_str).collect();
+                reference_from_csv(path, &names, &experiment)?
+                    .into_iter()
+                    .map(Source::Samples)
+                    .collect()
+            }
+            (None, Some(r), _) => per_reference(r, &references, "--reference")?,
+            (None, None, Some(op)) => per_reference(&op, &references, "--operating-point")?,
+            (None, None, None) => Vec::new(), // the controller's own references
+        };
+        let loop_settings = plant_settings
+            .into_iter()
+            .map(|(name, value)| (PLANT_INSTANCE.to_string(), name, value))
+            .chain(
+                mpc_settings
+                    .into_iter()
+                    .map(|(name, value)| (CONTROLLER.to_string(), name, value)),
+            )
+            .collect();
         eprintln!("closed loop {} + {}", plant_fmu.label(), mpc.display());
-        let closed_loop = twolink_cosim::closed_loop::ClosedLoop {
+        let closed_loop = ClosedLoop {
             plant: &plant_fmu,
             controller: mpc,
-            connections: pair::connections(&args.connect)?,
-            settings: settings.clone(),
+            connections,
+            settings: loop_settings,
+            references: references.into_iter().zip(sources).collect(),
+            unrecorded: UNRECORDED.map(String::from).to_vec(),
             coupling: args.coupling.into(),
         };
-        let trajectory = twolink_cosim::closed_loop::run(
-            &closed_loop,
-            &experiment,
-            progress_printer("co-simulation"),
-        )?;
-        // The generic loop returns its trajectory: written through the same sink.
-        sink.begin(&trajectory.names)?;
-        let mut row = vec![0.0; trajectory.names.len()];
-        for (k, &t) in trajectory.time.iter().enumerate() {
-            for (value, column) in row.iter_mut().zip(&trajectory.columns) {
-                *value = column[k];
-            }
-            sink.row(t, &row)?;
-        }
-    } else if let Some(mpc) = &args.mpc {
-        let refs = match (&args.reference_csv, &args.reference) {
-            (Some(_), Some(_)) => bail!("give --reference or --reference-csv, not both"),
-            (Some(path), None) => {
-                let [a, b] = reference_from_csv(path, &experiment)?;
-                [Some(Source::Samples(a)), Some(Source::Samples(b))]
-            }
-            (None, Some(r)) => {
-                let r = two(r, "--reference")?;
-                [Some(Source::Constant(r[0])), Some(Source::Constant(r[1]))]
-            }
-            (None, None) => match given_op {
-                Some(r) => [Some(Source::Constant(r[0])), Some(Source::Constant(r[1]))],
-                None => [None, None], // the MPC's default references
-            },
-        };
-        eprintln!("closed loop {} + {}", plant_fmu.label(), mpc.display());
-        closed_loop_into(
-            &plant_fmu,
-            mpc,
-            &plant_settings,
-            &mpc_settings,
-            refs,
+        closed_loop::run_into(
+            closed_loop,
             &experiment,
             &mut sink,
             progress_printer("co-simulation"),
@@ -302,28 +280,14 @@ pub fn run(args: Args) -> Result<()> {
             }
         };
         let amp = two(&args.amplitude, "--amplitude")?;
-        let channels = [
-            Channel {
-                offset: offset[0],
-                signal: args.shape.signal(amp[0]),
-            },
-            Channel {
-                offset: offset[1],
-                signal: args.shape.signal(amp[1]),
-            },
-        ];
-        let mut torque =
-            excitation::generate(&channels, args.steps + 1, args.step, args.shape.seed)?;
-        let t2 = torque.pop().context("two channels")?;
-        let t1 = torque.pop().context("two channels")?;
-        let stabilizer = match &args.stabilize {
+        let channels = [0, 1].map(|j| Channel {
+            offset: offset[j],
+            signal: args.shape.signal(amp[j]),
+        });
+        let stabiliser = match &args.stabilize {
             None => None,
             Some(v) => match v.as_slice() {
-                [kp1, kp2, kd1, kd2] => Some(Stabilizer {
-                    q_op,
-                    kp: [*kp1, *kp2],
-                    kd: [*kd1, *kd2],
-                }),
+                [kp1, kp2, kd1, kd2] => Some(joint_pd(q_op, [*kp1, *kp2], [*kd1, *kd2])),
                 _ => bail!("--stabilize needs kp1,kp2,kd1,kd2"),
             },
         };
@@ -333,11 +297,8 @@ pub fn run(args: Args) -> Result<()> {
             args.shape.excitation,
             args.shape.seed
         );
-        plant_experiment_into(
+        plant_experiment(plant_settings, channels, stabiliser, args.shape.seed).run_into(
             &plant_fmu,
-            &plant_settings,
-            [t1, t2],
-            stabilizer,
             &experiment,
             &mut sink,
             progress_printer("co-simulation"),
@@ -346,6 +307,19 @@ pub fn run(args: Args) -> Result<()> {
     let rows = sink.finish()?;
     eprintln!("wrote {} ({rows} rows)", args.out.display());
     Ok(())
+}
+
+/// Constant sources for the controller's references from `values` of `flag`, one per
+/// reference.
+fn per_reference(values: &[f64], references: &[String], flag: &str) -> Result<Vec<Source>> {
+    if values.len() != references.len() {
+        bail!(
+            "{flag} needs one value per reference of the controller ({}), got {}",
+            references.join(", "),
+            values.len()
+        );
+    }
+    Ok(values.iter().map(|&v| Source::Constant(v)).collect())
 }
 
 #[cfg(test)]

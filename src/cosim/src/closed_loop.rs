@@ -14,8 +14,11 @@
 
 use crate::error::CosimError;
 use crate::fmu::Fmu;
-use crate::master::{check_connection, CoSimulation, Coupling, Experiment, Trajectory, VarRef};
+use crate::master::{
+    check_connection, CoSimulation, Coupling, Experiment, RowSink, Source, Trajectory, VarRef,
+};
 use crate::model_description::{Causality, ControllerSignals, ModelDescription, VarType};
+use crate::setting::Setting;
 use std::path::Path;
 
 /// Instance names of the two FMUs (in `--connect`, `--set` and CSV labels).
@@ -188,21 +191,62 @@ pub struct ClosedLoop<'a> {
     pub controller: &'a Path,
     /// Explicit connections; empty: by names.
     pub connections: Vec<(VarRef, VarRef)>,
-    /// `(instance, name, value as text)`, set before initialisation.
-    pub settings: Vec<(String, String, String)>,
+    /// `(instance, name, value)`, set in order before initialisation.
+    pub settings: Vec<(String, String, Setting)>,
+    /// Sources of the controller's references ([`references`]) by name; the others keep
+    /// their start values.
+    pub references: Vec<(String, Source)>,
+    /// Controller outputs left out of the trajectory (a wall-clock solve time would
+    /// make it irreproducible).
+    pub unrecorded: Vec<String>,
     pub coupling: Coupling,
+}
+
+/// The controller's references: its Real inputs that no connection drives, in the
+/// order of its model description.
+pub fn references<'m>(
+    controller: &'m ModelDescription,
+    connections: &[(VarRef, VarRef)],
+) -> Vec<&'m str> {
+    real_names(controller, Causality::Input)
+        .filter(|v| {
+            !connections
+                .iter()
+                .any(|(_, to)| to.instance == CONTROLLER && to.variable == *v)
+        })
+        .collect()
 }
 
 /// Run the loop: the controller is visited first at each point (with
 /// [`Coupling::FeedThrough`] its move from the plant's output at `t_k` reaches the
-/// plant at `t_k`). Columns: the plant's Real inputs and outputs, then the controller's
-/// Real inputs that no connection drives (its references), each under its bare name
-/// (`instance.name` if taken).
+/// plant at `t_k`). Columns: the plant's Real inputs and outputs, the controller's
+/// references ([`references`]), then its Real and Integer outputs that no connection
+/// reads (its diagnostics, read with the move on the same row) but the unrecorded ones,
+/// each under its bare name (`instance.name` if taken).
 pub fn run(
-    closed_loop: &ClosedLoop<'_>,
+    closed_loop: ClosedLoop<'_>,
     experiment: &Experiment,
     progress: impl FnMut(usize, usize),
 ) -> Result<Trajectory, CosimError> {
+    Ok(cosimulation(closed_loop)?
+        .run(experiment, progress)?
+        .trajectory)
+}
+
+/// As [`run`], the rows streamed to `sink` (e.g. a CSV file) instead of collected:
+/// memory does not grow with the number of steps.
+pub fn run_into(
+    closed_loop: ClosedLoop<'_>,
+    experiment: &Experiment,
+    sink: &mut dyn RowSink,
+    progress: impl FnMut(usize, usize),
+) -> Result<(), CosimError> {
+    cosimulation(closed_loop)?.run_into(experiment, sink, progress)?;
+    Ok(())
+}
+
+/// The co-simulation of [`run`], ready to run.
+fn cosimulation(closed_loop: ClosedLoop<'_>) -> Result<CoSimulation, CosimError> {
     let controller_import = Fmu::load(closed_loop.controller)?;
     let plant_import = Fmu::load(closed_loop.plant)?;
     let connections = wiring(
@@ -214,10 +258,10 @@ pub fn run(
     // error must carry them; the sink keeps a bounded log.
     let mut controller = controller_import.instantiate(CONTROLLER, true)?;
     let mut plant = plant_import.instantiate(PLANT, true)?;
-    for (instance, name, value) in &closed_loop.settings {
-        match instance.as_str() {
-            PLANT => plant.set_from_str(name, value)?,
-            CONTROLLER => controller.set_from_str(name, value)?,
+    for (instance, name, value) in closed_loop.settings {
+        let target = match instance.as_str() {
+            PLANT => &mut plant,
+            CONTROLLER => &mut controller,
             other => {
                 return Err(CosimError::Experiment {
                     what: format!(
@@ -225,26 +269,35 @@ pub fn run(
                     ),
                 })
             }
-        }
+        };
+        target.apply(&[(name, value)])?;
     }
     let mut columns: Vec<(String, String)> = Vec::new();
+    let push = |columns: &mut Vec<(String, String)>, instance: &str, v: &str| {
+        let label = if columns.iter().any(|(l, _)| l == v) {
+            format!("{instance}.{v}")
+        } else {
+            v.to_string()
+        };
+        columns.push((label, format!("{instance}.{v}")));
+    };
     let pmd = plant_import.model_description();
     for v in real_names(pmd, Causality::Input).chain(real_names(pmd, Causality::Output)) {
-        columns.push((v.to_string(), format!("{PLANT}.{v}")));
+        push(&mut columns, PLANT, v);
     }
     let cmd = controller_import.model_description();
-    for v in real_names(cmd, Causality::Input) {
-        let driven = connections
-            .iter()
-            .any(|(_, to)| to.instance == CONTROLLER && to.variable == v);
-        if !driven {
-            let label = if columns.iter().any(|(l, _)| l == v) {
-                format!("{CONTROLLER}.{v}")
-            } else {
-                v.to_string()
-            };
-            columns.push((label, format!("{CONTROLLER}.{v}")));
-        }
+    for v in references(cmd, &connections) {
+        push(&mut columns, CONTROLLER, v);
+    }
+    let diagnostics = cmd.with_causality(Causality::Output).filter(|v| {
+        matches!(v.var_type, VarType::Real | VarType::Integer)
+            && !closed_loop.unrecorded.contains(&v.name)
+            && !connections
+                .iter()
+                .any(|(from, _)| from.instance == CONTROLLER && from.variable == v.name)
+    });
+    for v in diagnostics {
+        push(&mut columns, CONTROLLER, &v.name);
     }
     let mut sim = CoSimulation::new();
     sim.set_coupling(closed_loop.coupling);
@@ -253,10 +306,13 @@ pub fn run(
     for (from, to) in &connections {
         sim.connect(&from.to_string(), &to.to_string())?;
     }
+    for (name, source) in closed_loop.references {
+        sim.set_source(&format!("{CONTROLLER}.{name}"), source)?;
+    }
     for (label, var) in &columns {
         sim.record(label, var)?;
     }
-    Ok(sim.run(experiment, progress)?.trajectory)
+    Ok(sim)
 }
 
 #[cfg(test)]

@@ -19,8 +19,9 @@
 use crate::error::CosimError;
 use crate::excitation::{self, Channel};
 use crate::fmu::Fmu;
-use crate::master::{CoSimulation, Experiment, Source, Trajectory};
+use crate::master::{CoSimulation, Experiment, RowSink, Source, Trajectory};
 use crate::model_description::{Causality, ModelDescription, VarType};
+use crate::setting::Setting;
 use std::path::Path;
 
 /// The instance name the FMU gets in an experiment (appears in error messages).
@@ -45,8 +46,8 @@ pub struct IdentificationExperiment {
     /// One per input: the operating value `u_op` (as `offset`) and the excitation.
     pub channels: Vec<Channel>,
     pub stabiliser: Option<Stabiliser>,
-    /// Parameters and start values `(name, value as text)`, set before initialisation.
-    pub settings: Vec<(String, String)>,
+    /// Parameters and start values, set in order before initialisation.
+    pub settings: Vec<(String, Setting)>,
     pub seed: u64,
 }
 
@@ -158,14 +159,38 @@ impl IdentificationExperiment {
         experiment: &Experiment,
         progress: impl FnMut(usize, usize),
     ) -> Result<Trajectory, CosimError> {
+        Ok(self
+            .cosimulation(fmu, experiment)?
+            .run(experiment, progress)?
+            .trajectory)
+    }
+
+    /// As [`IdentificationExperiment::run`], the rows streamed to `sink` (e.g. a CSV
+    /// file) instead of collected: memory does not grow with the number of steps.
+    pub fn run_into(
+        &self,
+        fmu: &Path,
+        experiment: &Experiment,
+        sink: &mut dyn RowSink,
+        progress: impl FnMut(usize, usize),
+    ) -> Result<(), CosimError> {
+        self.cosimulation(fmu, experiment)?
+            .run_into(experiment, sink, progress)?;
+        Ok(())
+    }
+
+    /// The co-simulation of the experiment, ready to run.
+    fn cosimulation(
+        &self,
+        fmu: &Path,
+        experiment: &Experiment,
+    ) -> Result<CoSimulation, CosimError> {
         let import = Fmu::load(fmu)?;
         self.check(import.model_description())?;
         // Logging on: some FMUs (PythonFMU's) send even their error messages only then.
         // The log is kept with the instance and shown only when a call fails.
         let mut plant = import.instantiate(INSTANCE, true)?;
-        for (name, value) in &self.settings {
-            plant.set_from_str(name, value)?;
-        }
+        plant.apply(&self.settings)?;
         let samples = excitation::generate(
             &self.channels,
             experiment.n_steps + 1,
@@ -188,12 +213,11 @@ impl IdentificationExperiment {
                             .collect();
                         // Without a given operating point, hold the outputs at t0.
                         let y_op = y_op.get_or_insert_with(|| y.clone());
-                        let feedback: f64 = gain
-                            .iter()
+                        // Summed onto u[k] term by term, in output order: a joint PD
+                        // (gains on q_j and dq_j) computes u + Kp (q_op − q) − Kd q̇.
+                        gain.iter()
                             .zip(y_op.iter().zip(&y))
-                            .map(|(k, (r, y))| k * (r - y))
-                            .sum();
-                        u[k] + feedback
+                            .fold(u[k], |u, (k, (r, y))| u + k * (r - y))
                     }))
                 }
             };
@@ -202,6 +226,6 @@ impl IdentificationExperiment {
         for name in self.inputs.iter().chain(&self.outputs) {
             sim.record(name, &format!("{INSTANCE}.{name}"))?;
         }
-        Ok(sim.run(experiment, progress)?.trajectory)
+        Ok(sim)
     }
 }

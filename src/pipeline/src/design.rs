@@ -2,9 +2,11 @@
 //! and the typed settings of the two FMUs, converted to FMU variable values in one place
 //! ([`MpcSettings::fmu_settings`], [`PlantSettings::fmu_settings`]).
 
+use crate::runs::joint_pd;
 use std::f64::consts::FRAC_PI_2;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::ArmParams;
+use twolink_cosim::identification_experiment::Stabiliser;
 use twolink_cosim::{Setting, Value};
 
 /// Controller sample time (paper) = sample time of the identification data.
@@ -67,23 +69,9 @@ pub fn holding_torque() -> [f64; 2] {
     [g[0], g[1]]
 }
 
-/// A joint-space PD law around `q_op`: `τ = τ_exc + Kp (q_op − q) − Kd q̇`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Stabilizer {
-    pub q_op: [f64; 2],
-    pub kp: [f64; 2],
-    pub kd: [f64; 2],
-}
-
-impl Stabilizer {
-    /// The PD of the identification experiment, around q*.
-    pub fn paper() -> Self {
-        Stabilizer {
-            q_op: Q_SET,
-            kp: STAB_KP,
-            kd: STAB_KD,
-        }
-    }
+/// The joint PD of the identification experiment, around q* (`STAB_KP`, `STAB_KD`).
+pub fn identification_stabiliser() -> Stabiliser {
+    joint_pd(Q_SET, STAB_KP, STAB_KD)
 }
 
 /// The MPC FMU's tuning parameters the pipeline sets (the rest stay at the FMU's

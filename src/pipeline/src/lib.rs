@@ -69,7 +69,8 @@
 //!   returns, and the whole run.
 //! * [`stages`] — one function per stage, each returning a typed result; [`stages::run`]
 //!   chains them.
-//! * [`runs`] — the two co-simulations (plant alone, plant + MPC) on the master.
+//! * [`runs`] — the two co-simulations (plant alone, plant + MPC) as the master's
+//!   generic experiment and closed loop.
 //! * [`physics`], [`metrics`], [`references`] — the physics model, the closed-loop
 //!   metrics, joint references read from a CSV.
 //! * [`trajectories`] — the tracking tasks as reference trajectories (circle, swing-up,
@@ -95,6 +96,6 @@ pub mod tracking_report;
 pub mod trajectories;
 
 pub use config::{Config, SchedulingTasks};
-pub use design::{MpcSettings, PlantSettings, Stabilizer};
+pub use design::{MpcSettings, PlantSettings};
 pub use paper_run::PaperRun;
 pub use stages::run;

@@ -8,9 +8,14 @@ use twolink_cosim::Experiment;
 /// Largest reference CSV read: 64 MiB (about 2 M rows; the rows are held in memory).
 pub const REFERENCE_CSV_MAX_BYTES: u64 = 64 << 20;
 
-/// Samples of a `time,q1_ref,q2_ref` CSV at `t_k = t0 + k·h`, linear interpolation,
-/// held constant outside the file's time range.
-pub fn reference_from_csv(path: &Path, experiment: &Experiment) -> Result<[Vec<f64>; 2]> {
+/// Samples of the columns `names` of a CSV with a `time` column (e.g.
+/// `time,q1_ref,q2_ref`) at `t_k = t0 + k·h`, linear interpolation, held constant
+/// outside the file's time range; one series per name.
+pub fn reference_from_csv(
+    path: &Path,
+    names: &[&str],
+    experiment: &Experiment,
+) -> Result<Vec<Vec<f64>>> {
     // Read whole (the rows are interpolated): only a regular file, bounded in size.
     let text = twolink_files::read_to_string_bounded(path, REFERENCE_CSV_MAX_BYTES)?;
     let mut lines = text.lines();
@@ -26,8 +31,11 @@ pub fn reference_from_csv(path: &Path, experiment: &Experiment) -> Result<[Vec<f
             .position(|h| h == name)
             .with_context(|| format!("{}: no column `{name}`", path.display()))
     };
-    let (ct, c1, c2) = (col("time")?, col("q1_ref")?, col("q2_ref")?);
-    let mut rows: Vec<[f64; 3]> = Vec::new();
+    let columns = std::iter::once("time")
+        .chain(names.iter().copied())
+        .map(col)
+        .collect::<Result<Vec<usize>>>()?;
+    let mut rows: Vec<Vec<f64>> = Vec::new();
     for (i, line) in lines.enumerate() {
         if line.trim().is_empty() {
             continue;
@@ -45,7 +53,7 @@ pub fn reference_from_csv(path: &Path, experiment: &Experiment) -> Result<[Vec<f
                     )
                 })
         };
-        rows.push([get(ct)?, get(c1)?, get(c2)?]);
+        rows.push(columns.iter().map(|&c| get(c)).collect::<Result<_>>()?);
     }
     if rows.is_empty() {
         bail!("{}: no data rows", path.display());
@@ -60,15 +68,14 @@ pub fn reference_from_csv(path: &Path, experiment: &Experiment) -> Result<[Vec<f
         } else if i == rows.len() {
             rows[rows.len() - 1][j]
         } else {
-            let (a, b) = (rows[i - 1], rows[i]);
+            let (a, b) = (&rows[i - 1], &rows[i]);
             a[j] + (b[j] - a[j]) * (t - a[0]) / (b[0] - a[0])
         }
     };
     let n = experiment.n_steps + 1;
-    Ok([
-        (0..n).map(|k| at(experiment.time(k), 1)).collect(),
-        (0..n).map(|k| at(experiment.time(k), 2)).collect(),
-    ])
+    Ok((1..columns.len())
+        .map(|j| (0..n).map(|k| at(experiment.time(k), j)).collect())
+        .collect())
 }
 
 #[cfg(test)]
@@ -86,8 +93,8 @@ mod tests {
             n_steps: 6,
             tolerance: None,
         };
-        let [a, b] = reference_from_csv(&p, &e).unwrap();
-        assert_eq!(a, [0.0, 0.25, 0.5, 0.75, 1.0, 1.0, 1.0]);
-        assert_eq!(b, [1.0, 1.5, 2.0, 2.5, 3.0, 3.0, 3.0]);
+        let r = reference_from_csv(&p, &["q1_ref", "q2_ref"], &e).unwrap();
+        assert_eq!(r[0], [0.0, 0.25, 0.5, 0.75, 1.0, 1.0, 1.0]);
+        assert_eq!(r[1], [1.0, 1.5, 2.0, 2.5, 3.0, 3.0, 3.0]);
     }
 }

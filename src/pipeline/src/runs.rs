@@ -1,164 +1,96 @@
-//! The two co-simulations every run is made of: the plant alone under given torques
-//! (optionally PD-stabilised), and the closed loop plant + MPC, both on the
-//! `twolink-cosim` master. `twolink simulate` and the pipeline's stages call these.
+//! The arm's two co-simulations, as `twolink-cosim`'s generic ones: the plant alone
+//! under excitation channels, optionally held by a joint PD (an output-feedback
+//! stabiliser with gains on q and q̇), and the closed loop plant + MPC FMU.
+//! `twolink simulate` and the pipeline's stages describe their runs here.
 
-use crate::design::Stabilizer;
-use anyhow::Result;
 use std::io::{IsTerminal, Write};
 use std::path::Path;
-use twolink_cosim::{CoSimulation, Experiment, Fmu, RowSink, Setting, Source, Trajectory};
+use twolink_cosim::closed_loop::{ClosedLoop, CONTROLLER, PLANT};
+use twolink_cosim::identification_experiment::{IdentificationExperiment, Stabiliser};
+use twolink_cosim::{Channel, Coupling, Setting, Source};
 
-/// Plant-alone experiment: `τ_j[k] = torque[j][k] (− PD)`, recorded columns
-/// `tau1,tau2,q1,q2,dq1,dq2,x_tip,y_tip`. `settings` are the plant's parameters and start values.
-pub fn plant_experiment(
-    plant_fmu: &Path,
-    settings: &[(String, Setting)],
-    torque: [Vec<f64>; 2],
-    stabilizer: Option<Stabilizer>,
-    experiment: &Experiment,
-    progress: impl FnMut(usize, usize),
-) -> Result<Trajectory> {
-    let sim = plant_cosimulation(plant_fmu, settings, torque, stabilizer)?;
-    Ok(sim.run(experiment, progress)?.trajectory)
-}
+/// The plant FMU's torque inputs, and the outputs an experiment on it records (and a
+/// stabiliser reads), in column order.
+pub const ARM_INPUTS: [&str; 2] = ["tau1", "tau2"];
+pub const ARM_OUTPUTS: [&str; 6] = ["q1", "q2", "dq1", "dq2", "x_tip", "y_tip"];
 
-/// As [`plant_experiment`], the rows streamed to `sink` (e.g. a CSV file) instead of
-/// collected: memory does not grow with the number of steps.
-pub fn plant_experiment_into(
-    plant_fmu: &Path,
-    settings: &[(String, Setting)],
-    torque: [Vec<f64>; 2],
-    stabilizer: Option<Stabilizer>,
-    experiment: &Experiment,
-    sink: &mut dyn RowSink,
-    progress: impl FnMut(usize, usize),
-) -> Result<()> {
-    let sim = plant_cosimulation(plant_fmu, settings, torque, stabilizer)?;
-    sim.run_into(experiment, sink, progress)?;
-    Ok(())
-}
+/// The MPC FMU's references, in the order of the joints.
+pub const MPC_REFERENCES: [&str; 2] = ["q1_ref", "q2_ref"];
 
-/// The plant-alone co-simulation of [`plant_experiment`], ready to run.
-fn plant_cosimulation(
-    plant_fmu: &Path,
-    settings: &[(String, Setting)],
-    torque: [Vec<f64>; 2],
-    stabilizer: Option<Stabilizer>,
-) -> Result<CoSimulation> {
-    let fmu = Fmu::load(plant_fmu)?;
-    let mut plant = fmu.instantiate("plant", false)?;
-    plant.apply(settings)?;
-    let mut sim = CoSimulation::new();
-    sim.add_instance(plant)?;
-    let [t1, t2] = torque;
-    for (j, samples) in [t1, t2].into_iter().enumerate() {
-        let target = format!("plant.tau{}", j + 1);
-        let source = match stabilizer {
-            None => Source::Samples(samples),
-            Some(s) => {
-                let (q, dq) = (format!("q{}", j + 1), format!("dq{}", j + 1));
-                Source::Function(Box::new(move |k, _t, out| {
-                    let qj = out.get("plant", &q).unwrap_or(f64::NAN);
-                    let dqj = out.get("plant", &dq).unwrap_or(f64::NAN);
-                    samples[k] + s.kp[j] * (s.q_op[j] - qj) - s.kd[j] * dqj
-                }))
-            }
-        };
-        sim.set_source(&target, source)?;
-    }
-    for v in ["tau1", "tau2", "q1", "q2", "dq1", "dq2", "x_tip", "y_tip"] {
-        sim.record(v, &format!("plant.{v}"))?;
-    }
-    Ok(sim)
-}
+/// MPC FMU outputs left out of every CSV: the solve time is wall-clock, it would make
+/// the CSVs irreproducible.
+pub const UNRECORDED: [&str; 1] = ["solve_time"];
 
-/// Closed loop plant + MPC: columns `tau1,tau2,q1,q2,dq1,dq2,x_tip,y_tip,q1_ref,q2_ref`
-/// and every other Real or Integer output of the MPC (its diagnostics, e.g. QP status)
-/// under its own name, read with the move on the same row — except `solve_time`
-/// (wall-clock, it would make CSVs irreproducible).
-pub fn closed_loop(
-    plant_fmu: &Path,
-    mpc_fmu: &Path,
-    plant_settings: &[(String, Setting)],
-    mpc_settings: &[(String, Setting)],
-    references: [Option<Source>; 2],
-    experiment: &Experiment,
-    progress: impl FnMut(usize, usize),
-) -> Result<Trajectory> {
-    let sim =
-        closed_loop_cosimulation(plant_fmu, mpc_fmu, plant_settings, mpc_settings, references)?;
-    Ok(sim.run(experiment, progress)?.trajectory)
-}
-
-/// As [`closed_loop`], the rows streamed to `sink` (e.g. a CSV file) instead of
-/// collected: memory does not grow with the number of steps.
-#[allow(clippy::too_many_arguments)]
-pub fn closed_loop_into(
-    plant_fmu: &Path,
-    mpc_fmu: &Path,
-    plant_settings: &[(String, Setting)],
-    mpc_settings: &[(String, Setting)],
-    references: [Option<Source>; 2],
-    experiment: &Experiment,
-    sink: &mut dyn RowSink,
-    progress: impl FnMut(usize, usize),
-) -> Result<()> {
-    let sim =
-        closed_loop_cosimulation(plant_fmu, mpc_fmu, plant_settings, mpc_settings, references)?;
-    sim.run_into(experiment, sink, progress)?;
-    Ok(())
-}
-
-/// The closed-loop co-simulation of [`closed_loop`], ready to run.
-fn closed_loop_cosimulation(
-    plant_fmu: &Path,
-    mpc_fmu: &Path,
-    plant_settings: &[(String, Setting)],
-    mpc_settings: &[(String, Setting)],
-    references: [Option<Source>; 2],
-) -> Result<CoSimulation> {
-    let mpc_import = Fmu::load(mpc_fmu)?;
-    let plant_import = Fmu::load(plant_fmu)?;
-    let mut mpc = mpc_import.instantiate("mpc", false)?;
-    mpc.apply(mpc_settings)?;
-    let mut plant = plant_import.instantiate("plant", false)?;
-    plant.apply(plant_settings)?;
-    let diagnostics: Vec<String> = mpc
-        .model_description()
-        .with_causality(twolink_cosim::Causality::Output)
-        .filter(|v| {
-            // solve_time is wall-clock: excluded so that CSVs are reproducible bit for bit.
-            matches!(
-                v.var_type,
-                twolink_cosim::VarType::Real | twolink_cosim::VarType::Integer
-            ) && !["tau1", "tau2", "solve_time"].contains(&v.name.as_str())
+/// A joint-space PD law around `q_op`, `τ_j = τ_exc,j + Kp_j (q_op,j − q_j) − Kd_j q̇_j`,
+/// as an output feedback on [`ARM_OUTPUTS`] (gains on q_j and q̇_j, none on the tip).
+pub fn joint_pd(q_op: [f64; 2], kp: [f64; 2], kd: [f64; 2]) -> Stabiliser {
+    let gain = (0..2)
+        .map(|j| {
+            let mut row = vec![0.0; ARM_OUTPUTS.len()];
+            row[j] = kp[j];
+            row[2 + j] = kd[j];
+            row
         })
-        .map(|v| v.name.clone())
         .collect();
-    let mut sim = CoSimulation::new();
-    sim.add_instance(mpc)?; // visited first: its move from q(t_k) reaches the plant at t_k
-    sim.add_instance(plant)?;
-    sim.connect("plant.q1", "mpc.q1_meas")?;
-    sim.connect("plant.q2", "mpc.q2_meas")?;
-    sim.connect("mpc.tau1", "plant.tau1")?;
-    sim.connect("mpc.tau2", "plant.tau2")?;
-    for (input, source) in ["mpc.q1_ref", "mpc.q2_ref"].into_iter().zip(references) {
-        if let Some(source) = source {
-            sim.set_source(input, source)?;
-        }
+    Stabiliser {
+        gain,
+        // At rest at q_op; the tip's values are multiplied by zero gains.
+        output_operating_point: Some(vec![q_op[0], q_op[1], 0.0, 0.0, 0.0, 0.0]),
     }
-    for v in ["tau1", "tau2", "q1", "q2", "dq1", "dq2", "x_tip", "y_tip"] {
-        sim.record(v, &format!("plant.{v}"))?;
-    }
-    sim.record("q1_ref", "mpc.q1_ref")?;
-    sim.record("q2_ref", "mpc.q2_ref")?;
-    for d in &diagnostics {
-        // Read at the point, after the MPC's inputs are set: the move on the same row.
-        sim.record(d, &format!("mpc.{d}"))?;
-    }
-    Ok(sim)
 }
 
+/// The plant-alone experiment: `τ_j[k]` = channel `j` of the seeded excitation (plus
+/// the stabiliser's feedback), columns `tau1,tau2,q1,q2,dq1,dq2,x_tip,y_tip`.
+/// `settings` are the plant's parameters and start values.
+pub fn plant_experiment(
+    settings: Vec<(String, Setting)>,
+    channels: [Channel; 2],
+    stabiliser: Option<Stabiliser>,
+    seed: u64,
+) -> IdentificationExperiment {
+    IdentificationExperiment {
+        inputs: ARM_INPUTS.map(String::from).to_vec(),
+        outputs: ARM_OUTPUTS.map(String::from).to_vec(),
+        channels: channels.to_vec(),
+        stabiliser,
+        settings,
+        seed,
+    }
+}
+
+/// Closed loop plant + MPC FMU wired by names, the move from q(t_k) applied at t_k
+/// ([`Coupling::FeedThrough`]): columns `tau1,tau2,q1,q2,dq1,dq2,x_tip,y_tip,q1_ref,
+/// q2_ref` and the MPC's diagnostics (e.g. QP status) but [`UNRECORDED`]. `references`:
+/// sources of `q1_ref`, `q2_ref`; `None`: the MPC's own (start values or its table).
+pub fn mpc_loop<'a>(
+    plant_fmu: &'a Path,
+    mpc_fmu: &'a Path,
+    plant_settings: &[(String, Setting)],
+    mpc_settings: &[(String, Setting)],
+    references: Option<[Source; 2]>,
+) -> ClosedLoop<'a> {
+    let settings = plant_settings
+        .iter()
+        .map(|(n, v)| (PLANT.to_string(), n.clone(), v.clone()))
+        .chain(
+            mpc_settings
+                .iter()
+                .map(|(n, v)| (CONTROLLER.to_string(), n.clone(), v.clone())),
+        )
+        .collect();
+    ClosedLoop {
+        plant: plant_fmu,
+        controller: mpc_fmu,
+        connections: Vec::new(),
+        settings,
+        references: references
+            .into_iter()
+            .flat_map(|r| MPC_REFERENCES.map(String::from).into_iter().zip(r))
+            .collect(),
+        unrecorded: UNRECORDED.map(String::from).to_vec(),
+        coupling: Coupling::FeedThrough,
+    }
+}
 /// A terminal progress line, redrawn at most 50 times per run.
 pub fn progress_printer(label: &str) -> impl FnMut(usize, usize) + '_ {
     // On a terminal: one line redrawn every 2 %; in a log: one line when done.

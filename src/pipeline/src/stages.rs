@@ -6,7 +6,7 @@
 
 use crate::config::{Config, SchedulingTasks};
 use crate::design::{
-    arm_params, holding_torque, MpcSettings, PlantSettings, Stabilizer, MIN_SAMPLES,
+    arm_params, holding_torque, identification_stabiliser, MpcSettings, PlantSettings, MIN_SAMPLES,
     PRBS_AMPLITUDE, PRBS_CLOCK, Q_SET, Q_START, SETPOINT_SECONDS, TRAJECTORY_SECONDS, TS,
 };
 use crate::metrics::{joint_metrics, JointMetrics};
@@ -16,14 +16,14 @@ use crate::results::{
     ClosedLoopRun, ClosedLoops, Controller, Controllers, ExperimentRun, Identification,
     IdentifiedModel,
 };
-use crate::runs::{closed_loop, plant_experiment, progress_printer};
+use crate::runs::{mpc_loop, plant_experiment, progress_printer};
 use crate::trajectories::ReferenceTrajectory;
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use std::time::Instant;
 use twolink_bundle::archive::with_resource;
 use twolink_cosim::{
-    excitation, write_csv, Channel, Experiment, Setting, Signal, Source, Trajectory,
+    closed_loop, write_csv, Channel, Experiment, Setting, Signal, Source, Trajectory,
 };
 use twolink_sysid::{identify, Dataset, Options, OrderSelection};
 
@@ -117,7 +117,8 @@ pub fn scheduling(config: &Config) -> Result<Option<crate::scheduling::Schedulin
     Ok(Some(result))
 }
 
-/// Stage 1: the PD-stabilised PRBS experiment on the plant FMU at q*, written to
+/// Stage 1: the PD-stabilised PRBS experiment on the plant FMU at q* (the master's
+/// generic identification experiment, the PD its output feedback), written to
 /// `identification.csv`.
 pub fn experiment(config: &Config) -> Result<ExperimentRun> {
     if config.samples < MIN_SAMPLES {
@@ -150,18 +151,13 @@ pub fn experiment(config: &Config) -> Result<ExperimentRun> {
             clock: PRBS_CLOCK,
         },
     };
-    let mut torque =
-        excitation::generate(&[channel(0), channel(1)], config.samples, TS, config.seed)?;
-    let t2 = torque.pop().context("channel 2")?;
-    let t1 = torque.pop().context("channel 1")?;
     let trajectory = plant_experiment(
-        &config.plant_fmu,
-        &PlantSettings::paper(Q_SET).fmu_settings(),
-        [t1, t2],
-        Some(Stabilizer::paper()),
-        &exp,
-        progress(config, "plant"),
-    )?;
+        PlantSettings::paper(Q_SET).fmu_settings(),
+        [channel(0), channel(1)],
+        Some(identification_stabiliser()),
+        config.seed,
+    )
+    .run(&config.plant_fmu, &exp, progress(config, "plant"))?;
     let csv = out.join("identification.csv");
     write_csv(&csv, &trajectory)?;
     let max_angle_deviation = [
@@ -372,12 +368,14 @@ fn run_task(
     task: Task,
 ) -> Result<Trajectory> {
     let [r1, r2] = task.references;
-    let tr = closed_loop(
-        &config.plant_fmu,
-        &controller.fmu,
-        &PlantSettings::paper(task.start).fmu_settings(),
-        mpc_settings,
-        [Some(r1), Some(r2)],
+    let tr = closed_loop::run(
+        mpc_loop(
+            &config.plant_fmu,
+            &controller.fmu,
+            &PlantSettings::paper(task.start).fmu_settings(),
+            mpc_settings,
+            Some([r1, r2]),
+        ),
         task.experiment,
         progress(config, &format!("{}, {}", task.title, controller.label)),
     )?;

@@ -11,12 +11,12 @@ use crate::design::{
     SWING_UP_RUN_SECONDS, TRAJECTORY_SECONDS, TS,
 };
 use crate::results::Controllers;
-use crate::runs::closed_loop;
+use crate::runs::mpc_loop;
 use crate::trajectories::ReferenceTrajectory;
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 use twolink_arm::nalgebra::Vector2;
-use twolink_cosim::{write_csv, Experiment, Setting, Trajectory as Run, Value};
+use twolink_cosim::{closed_loop, write_csv, Experiment, Setting, Trajectory as Run, Value};
 
 /// One tracking task of the pipeline.
 #[derive(Debug, Clone, Copy)]
@@ -186,15 +186,18 @@ pub fn tracking(config: &Config, controllers: &Controllers) -> Result<Tracking> 
                     preview,
                     [start_torque[0], start_torque[1]],
                 );
-                let outcome = closed_loop(
-                    &config.plant_fmu,
-                    &c.fmu,
-                    &PlantSettings::paper(start).fmu_settings(),
-                    &mpc,
-                    [None, None],
+                let outcome = closed_loop::run(
+                    mpc_loop(
+                        &config.plant_fmu,
+                        &c.fmu,
+                        &PlantSettings::paper(start).fmu_settings(),
+                        &mpc,
+                        None,
+                    ),
                     &experiment,
                     |_, _| {},
                 )
+                .map_err(anyhow::Error::from)
                 .and_then(|run| {
                     let csv = csv_path(config, task.name, &c.label, preview);
                     write_csv(&csv, &run)?;
