@@ -133,16 +133,42 @@ fn torque_figure(title: &str, runs: &[(&str, &Trajectory)], path: &Path) -> Resu
 /// Write the figures and `report.md` of `run` into its output directory; `started` is
 /// when the run began (the report gives its duration). Returns the report's path.
 pub fn write(run: &PaperRun, started: Instant) -> Result<PathBuf> {
-    let config = &run.config;
-    let out = &config.out;
-    let e = &run.experiment;
+    let out = &run.config.out;
+    identification_figures(run)?;
+    let figures = closed_loop_figures(run)?;
+    let mut md = String::new();
+    title(&mut md, run, started);
+    experiment_section(&mut md, run);
+    models_section(&mut md, run);
+    controllers_section(&mut md, run);
+    closed_loop_section(&mut md, run, &figures);
+    md.push_str(&crate::tracking_report::section(run, out)?);
+    if let Some(scheduling) = &run.scheduling {
+        md.push_str(&crate::scheduling_report::section(scheduling, out)?);
+    }
+    comparison_section(&mut md, run);
+    let report = out.join("report.md");
+    twolink_files::write_atomic(&report, md.as_bytes())?;
+    Ok(report)
+}
+
+/// The paper's Figs 2–3: measured vs simulated, one figure per identified model.
+fn identification_figures(run: &PaperRun) -> Result<()> {
+    let out = &run.config.out;
     let models = &run.identification.models;
-    let loops = &run.closed_loops.runs;
     for m in models {
         let fig = out.join(format!("fig_identification_{}.png", m.label));
         twolink_sysid::write_validation_plot(&m.identified, &run.identification.data, &fig)?;
     }
-    // 5. Figures and report.
+    Ok(())
+}
+
+/// The closed-loop figures (the paper's Figs 4–7 and the circle task), as (caption,
+/// file) in the order the report shows them.
+fn closed_loop_figures(run: &PaperRun) -> Result<Vec<(String, String)>> {
+    let out = &run.config.out;
+    let e = &run.experiment;
+    let loops = &run.closed_loops.runs;
     let mut figures: Vec<(String, String)> = Vec::new();
     let sp_runs: Vec<(&str, &Trajectory)> = loops
         .iter()
@@ -227,8 +253,13 @@ pub fn write(run: &PaperRun, started: Instant) -> Result<PathBuf> {
         save(&fig, &out.join("fig_circle_tip.png"))?;
         figures.push(("Tip path, circle task".into(), "fig_circle_tip.png".into()));
     }
+    Ok(figures)
+}
 
-    let mut md = String::new();
+/// The title and how the report was made.
+fn title(md: &mut String, run: &PaperRun, started: Instant) {
+    let config = &run.config;
+    let out = &config.out;
     let _ = writeln!(md, "# Two-link arm: identification and MPC, reproduced\n");
     let _ = writeln!(
         md,
@@ -239,6 +270,12 @@ pub fn write(run: &PaperRun, started: Instant) -> Result<PathBuf> {
         config.seed,
         started.elapsed().as_secs_f64()
     );
+}
+
+/// §1: the identification experiment's design and result.
+fn experiment_section(md: &mut String, run: &PaperRun) {
+    let config = &run.config;
+    let e = &run.experiment;
     let _ = writeln!(md, "## 1. Identification experiment\n");
     let _ = writeln!(
         md,
@@ -279,6 +316,11 @@ pub fn write(run: &PaperRun, started: Instant) -> Result<PathBuf> {
         e.max_torque_deviation[0],
         e.max_torque_deviation[1],
     );
+}
+
+/// §2: the identified models' metrics against the paper's, and their figures.
+fn models_section(md: &mut String, run: &PaperRun) {
+    let models = &run.identification.models;
     let _ = writeln!(md, "## 2. Identified models\n");
     let _ = writeln!(
         md,
@@ -351,6 +393,10 @@ pub fn write(run: &PaperRun, started: Instant) -> Result<PathBuf> {
             m.label
         );
     }
+}
+
+/// §3: the MPC FMUs and their tuning.
+fn controllers_section(md: &mut String, run: &PaperRun) {
     let _ = writeln!(md, "## 3. Controllers\n");
     let mpc = &run.controllers.settings;
     // Per-joint bounds: one number when both joints share it.
@@ -390,6 +436,11 @@ pub fn write(run: &PaperRun, started: Instant) -> Result<PathBuf> {
         let _ = writeln!(md, "* `{}`: {}", c.label, c.what);
     }
     md.push('\n');
+}
+
+/// §4: the closed-loop metrics of every controller and the figures.
+fn closed_loop_section(md: &mut String, run: &PaperRun, figures: &[(String, String)]) {
+    let loops = &run.closed_loops.runs;
     let _ = writeln!(md, "## 4. Closed loop on the nonlinear plant\n");
     let _ = writeln!(
         md,
@@ -438,15 +489,15 @@ pub fn write(run: &PaperRun, started: Instant) -> Result<PathBuf> {
         }
     }
     md.push('\n');
-    for (caption, file) in &figures {
+    for (caption, file) in figures {
         let _ = writeln!(md, "![{caption}]({file})\n");
     }
+}
 
-    md.push_str(&crate::tracking_report::section(run, out)?);
-    if let Some(scheduling) = &run.scheduling {
-        md.push_str(&crate::scheduling_report::section(scheduling, out)?);
-    }
-
+/// §6: the paper's claims against the measured numbers, verdicts computed from them.
+fn comparison_section(md: &mut String, run: &PaperRun) {
+    let config = &run.config;
+    let models = &run.identification.models;
     let _ = writeln!(md, "## 6. Paper vs this implementation\n");
     let get = |task: &str, label: &str, j: usize| {
         run.closed_loops
@@ -574,7 +625,4 @@ pub fn write(run: &PaperRun, started: Instant) -> Result<PathBuf> {
         ci("order2", 1).rms_error, ci("order2", 2).rms_error,
         ci("auto", 1).rms_error, ci("auto", 2).rms_error
     );
-    let report = out.join("report.md");
-    twolink_files::write_atomic(&report, md.as_bytes())?;
-    Ok(report)
 }
