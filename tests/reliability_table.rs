@@ -12,6 +12,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+use twolink_testkit::csv::good_csv;
 
 fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_twolink")
@@ -29,26 +30,6 @@ fn fmu(id: &str) -> PathBuf {
         p.display()
     );
     p
-}
-
-/// A 2-in 2-out first-order system in fmpy's CSV format (`n` rows).
-fn good_csv(n: usize) -> String {
-    let mut s = String::from("\"time\",\"tau1\",\"tau2\",\"q1\",\"q2\"\n");
-    let (mut x1, mut x2) = (0.0f64, 0.0f64);
-    let mut state: u32 = 12345;
-    let mut u = [0.0f64; 2];
-    for k in 0..n {
-        if k % 5 == 0 {
-            for v in u.iter_mut() {
-                state = state.wrapping_mul(1_103_515_245).wrapping_add(12_345);
-                *v = if (state >> 16) & 1 == 1 { 1.0 } else { -1.0 };
-            }
-        }
-        s += &format!("{},{},{},{},{}\n", k as f64 * 0.01, u[0], u[1], x1, x2);
-        x1 = 0.9 * x1 + 0.1 * u[0];
-        x2 = 0.7 * x2 + 0.2 * u[1] + 0.05 * u[0];
-    }
-    s
 }
 
 const MODEL: &str = r#"{"ts": 0.05, "a": [[0.9, 0.0], [0.0, 0.8]], "b": [[0.1], [0.2]],

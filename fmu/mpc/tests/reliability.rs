@@ -5,8 +5,7 @@
 
 #![allow(clippy::undocumented_unsafe_blocks)]
 
-#[path = "../../../src/fmi2/tests/host/mod.rs"]
-mod host;
+use twolink_testkit::fmu_host as host;
 
 use host::{take_messages, text, Instance, Rng, ERROR, OK, WARNING};
 use twolink_mpc::arm_info;
@@ -31,6 +30,22 @@ fn measure(fmu: &Instance, k: usize, which: usize) {
     let q2 = HALF_PI - 0.3 * (-0.4 * t).exp();
     assert_eq!(fmu.set_real(Q1_MEAS, q1), OK);
     assert_eq!(fmu.set_real(Q2_MEAS, q2), OK);
+}
+
+/// The MPC in the shared checks: a measurement per 0.05 s point, its outputs compared.
+struct Mpc;
+
+impl host::Fixture for Mpc {
+    fn instance(&self, name: &str) -> Instance {
+        mpc(name)
+    }
+    fn step(&self, fmu: &Instance, k: usize, which: usize) -> Vec<u64> {
+        measure(fmu, k, which);
+        let bits = fmu.reals(&OUTPUTS).iter().map(|v| v.to_bits()).collect();
+        let s = fmu.step(k as f64 * 0.05, 0.05);
+        assert!(s == OK || s == WARNING, "step {k}: {:?}", take_messages());
+        bits
+    }
 }
 
 /// `steps` communication steps of `h` from `t0` (measurements on the 0.05 s grid of
@@ -424,51 +439,10 @@ fn foreign_pointers_are_refused_without_being_read() {
 
 #[test]
 fn eight_and_sixteen_threads_are_bit_identical_to_serial() {
-    let serial: Vec<Vec<u64>> = (0..16)
-        .map(|i| {
-            let fmu = mpc(&format!("serial-{i}"));
-            fmu.init(0.0);
-            run(&fmu, 0.0, 0.05, 60, i)
-        })
-        .collect();
-    for threads in [8, 16] {
-        let parallel: Vec<Vec<u64>> = std::thread::scope(|scope| {
-            let handles: Vec<_> = (0..threads)
-                .map(|i| {
-                    scope.spawn(move || {
-                        let fmu = mpc(&format!("thread-{threads}-{i}"));
-                        fmu.init(0.0);
-                        run(&fmu, 0.0, 0.05, 60, i)
-                    })
-                })
-                .collect();
-            handles.into_iter().map(|h| h.join().unwrap()).collect()
-        });
-        for (i, bits) in parallel.iter().enumerate() {
-            assert_eq!(bits, &serial[i], "{threads} threads: instance {i} differs");
-        }
-    }
+    host::threads_are_bit_identical_to_serial(&Mpc, 60);
 }
 
 #[test]
 fn a_thousand_live_instances_each_keep_their_own_state() {
-    let instances: Vec<Instance> = (0..1000).map(|i| mpc(&format!("many-{i}"))).collect();
-    for fmu in &instances {
-        fmu.init(0.0);
-    }
-    let mut results = vec![Vec::new(); instances.len()];
-    for k in 0..5 {
-        for (i, fmu) in instances.iter().enumerate() {
-            measure(fmu, k, i);
-            results[i].extend(fmu.reals(&OUTPUTS).iter().map(|v| v.to_bits()));
-            let s = fmu.step(k as f64 * 0.05, 0.05);
-            assert!(s == OK || s == WARNING);
-        }
-    }
-    drop(instances);
-    for i in [0, 1, 499, 999] {
-        let alone = mpc("alone");
-        alone.init(0.0);
-        assert_eq!(results[i], run(&alone, 0.0, 0.05, 5, i), "instance {i}");
-    }
+    host::live_instances_keep_their_own_state(&Mpc, 5);
 }

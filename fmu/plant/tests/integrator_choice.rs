@@ -5,8 +5,7 @@
 
 #![allow(clippy::undocumented_unsafe_blocks)]
 
-#[path = "../../../src/fmi2/tests/host/mod.rs"]
-mod host;
+use twolink_testkit::fmu_host as host;
 
 use host::{Instance, ERROR, OK};
 use twolink_arm::nalgebra::Vector2;

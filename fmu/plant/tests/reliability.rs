@@ -5,8 +5,7 @@
 
 #![allow(clippy::undocumented_unsafe_blocks)]
 
-#[path = "../../../src/fmi2/tests/host/mod.rs"]
-mod host;
+use twolink_testkit::fmu_host as host;
 
 use host::{take_messages, text, Instance, Rng, DISCARD, ERROR, OK};
 use twolink_arm::nalgebra::Vector2;
@@ -25,6 +24,22 @@ fn torque(k: usize, which: usize) -> [f64; 2] {
     let t = k as f64 * 0.01;
     let w = 1.0 + which as f64 * 0.01;
     [300.0 * (w * t).sin() + 800.0, 200.0 * (2.0 * w * t).cos()]
+}
+
+/// The plant in the shared checks: steps of 0.01 s under [`torque`], the state compared.
+struct Plant;
+
+impl host::Fixture for Plant {
+    fn instance(&self, name: &str) -> Instance {
+        plant(name)
+    }
+    fn step(&self, fmu: &Instance, k: usize, which: usize) -> Vec<u64> {
+        let tau = torque(k, which);
+        assert_eq!(fmu.set_real(TAU1, tau[0]), OK);
+        assert_eq!(fmu.set_real(TAU2, tau[1]), OK);
+        assert_eq!(fmu.step(k as f64 * 0.01, 0.01), OK);
+        fmu.reals(&STATE).iter().map(|v| v.to_bits()).collect()
+    }
 }
 
 /// `steps` steps of 0.01 s under [`torque`]; the bits of the state after each.
@@ -315,53 +330,10 @@ fn foreign_pointers_are_refused_without_being_read() {
 
 #[test]
 fn eight_and_sixteen_threads_are_bit_identical_to_serial() {
-    let serial: Vec<Vec<u64>> = (0..16)
-        .map(|i| {
-            let fmu = plant(&format!("serial-{i}"));
-            fmu.init(0.0);
-            trajectory(&fmu, i, 300)
-        })
-        .collect();
-    for threads in [8, 16] {
-        let parallel: Vec<Vec<u64>> = std::thread::scope(|scope| {
-            let handles: Vec<_> = (0..threads)
-                .map(|i| {
-                    scope.spawn(move || {
-                        let fmu = plant(&format!("thread-{threads}-{i}"));
-                        fmu.init(0.0);
-                        trajectory(&fmu, i, 300)
-                    })
-                })
-                .collect();
-            handles.into_iter().map(|h| h.join().unwrap()).collect()
-        });
-        for (i, bits) in parallel.iter().enumerate() {
-            assert_eq!(bits, &serial[i], "{threads} threads: instance {i} differs");
-        }
-    }
+    host::threads_are_bit_identical_to_serial(&Plant, 300);
 }
 
 #[test]
 fn a_thousand_live_instances_each_keep_their_own_state() {
-    let instances: Vec<Instance> = (0..1000).map(|i| plant(&format!("many-{i}"))).collect();
-    for fmu in &instances {
-        fmu.init(0.0);
-    }
-    // Interleaved: every instance one step at a time, each with its own torques.
-    let mut results = vec![Vec::new(); instances.len()];
-    for k in 0..20 {
-        for (i, fmu) in instances.iter().enumerate() {
-            let tau = torque(k, i);
-            assert_eq!(fmu.set_real(TAU1, tau[0]), OK);
-            assert_eq!(fmu.set_real(TAU2, tau[1]), OK);
-            assert_eq!(fmu.step(k as f64 * 0.01, 0.01), OK);
-            results[i].extend(fmu.reals(&STATE).iter().map(|v| v.to_bits()));
-        }
-    }
-    drop(instances);
-    for i in [0, 1, 499, 999] {
-        let alone = plant("alone");
-        alone.init(0.0);
-        assert_eq!(results[i], trajectory(&alone, i, 20), "instance {i}");
-    }
+    host::live_instances_keep_their_own_state(&Plant, 20);
 }

@@ -5,6 +5,7 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 use twolink_lti::{StateSpaceModel, MODEL_FILE_MAX_BYTES};
+use twolink_testkit::Rng;
 
 fn valid_json() -> String {
     use nalgebra::DMatrix;
@@ -83,20 +84,6 @@ fn a_long_string_is_not_quoted_in_full() {
     assert!(e.contains("line"), "{e}"); // the position is kept
 }
 
-/// xorshift64*: deterministic mutations without a dependency.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
-}
-
 /// Tokens that make JSON (and the model schema) interesting.
 const TOKENS: &[&str] = &[
     "[",
@@ -131,7 +118,7 @@ fn fuzz_the_model_loader_with_mutated_and_random_bytes() {
     // 20 000 mutants of a valid model file and 2 000 random byte strings: each gives a
     // model or an error, with a bounded message (a panic fails the test).
     let base = valid_json().into_bytes();
-    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut rng = Rng::new(0x9E37_79B9_7F4A_7C15);
     let t = Instant::now();
     let (mut ok, mut err) = (0usize, 0usize);
     let check = |bytes: &[u8], ok: &mut usize, err: &mut usize| {
@@ -179,7 +166,7 @@ fn fuzz_the_model_loader_with_mutated_and_random_bytes() {
     }
     for _ in 0..2_000 {
         let len = rng.below(512);
-        let bytes: Vec<u8> = (0..len).map(|_| rng.next() as u8).collect();
+        let bytes: Vec<u8> = (0..len).map(|_| rng.next_u64() as u8).collect();
         check(&bytes, &mut ok, &mut err);
     }
     assert!(ok > 100 && err > 10_000, "ok {ok}, err {err}");

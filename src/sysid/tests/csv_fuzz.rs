@@ -4,6 +4,7 @@
 
 use std::time::{Duration, Instant};
 use twolink_sysid::{Dataset, SysidError, VALUE_MAX_ABS};
+use twolink_testkit::Rng;
 
 fn base_csv() -> Vec<u8> {
     let mut s = String::from("\"time\",\"u\",\"y\",\"z\"\n");
@@ -17,20 +18,6 @@ fn base_csv() -> Vec<u8> {
         );
     }
     s.into_bytes()
-}
-
-/// xorshift64*.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
 }
 
 const TOKENS: &[&str] = &[
@@ -88,7 +75,7 @@ fn check(bytes: &[u8], ok: &mut usize, err: &mut usize) {
 #[test]
 fn fuzz_the_csv_reader_with_mutated_and_random_bytes() {
     let base = base_csv();
-    let mut rng = Rng(0xD1B5_4A32_D192_ED03);
+    let mut rng = Rng::new(0xD1B5_4A32_D192_ED03);
     let t = Instant::now();
     let (mut ok, mut err) = (0usize, 0usize);
     for _ in 0..30_000 {
@@ -110,7 +97,7 @@ fn fuzz_the_csv_reader_with_mutated_and_random_bytes() {
                 }
                 3 => m.truncate(at),
                 _ => {
-                    let byte = rng.next() as u8;
+                    let byte = rng.next_u64() as u8;
                     let run = std::iter::repeat_n(byte, rng.below(2000));
                     m.splice(at..at, run);
                 }
@@ -120,7 +107,7 @@ fn fuzz_the_csv_reader_with_mutated_and_random_bytes() {
     }
     for _ in 0..3_000 {
         let len = rng.below(2048);
-        let bytes: Vec<u8> = (0..len).map(|_| rng.next() as u8).collect();
+        let bytes: Vec<u8> = (0..len).map(|_| rng.next_u64() as u8).collect();
         check(&bytes, &mut ok, &mut err);
     }
     // Long lines around the limit.

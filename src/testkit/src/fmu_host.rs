@@ -1,20 +1,22 @@
-//! A host for in-process tests of an FMU's C ABI, shared by the FMU crates' reliability
-//! tests (`fmu/*/tests/reliability.rs` include it with `#[path]`; it is not a test
-//! target of its own). The FMU crate is linked as an rlib, so its `#[no_mangle]`
-//! `fmi2*` symbols are this binary's; they are declared here and called exactly as a C
-//! host calls them. Messages the FMU logs are captured per thread.
+//! A host for in-process tests of an FMU's C ABI, shared by the FMU crates' tests
+//! (`fmu/*/tests/*.rs`). The test links the FMU crate as an rlib, so its `#[no_mangle]`
+//! `fmi2*` symbols are the test binary's; they are declared here and called exactly as
+//! a C host calls them. Messages the FMU logs are captured per thread.
 //!
-//! [`random_sequences`] is the property test of issue 12: random call sequences with
+//! [`random_sequences`] is the reliability property test: random call sequences with
 //! random value references, NaN/±∞/huge values, zero/negative/huge steps, repeated
 //! terminate/reset/free, and corrupted, truncated, extended and random serialized
 //! states, each call checked against a shadow of the FMI 2.0 state machine.
 
 // This module plays the host: every FMI call goes through an `extern "C"` declaration
 // with arguments it builds itself (valid C strings, buffers of the stated length,
-// pointers from fmi2Instantiate), so one argument covers every block here.
+// pointers from fmi2Instantiate), so one argument covers every block here. The FMU's
+// state handles and strings it takes are the FMU's own opaque pointers, handed back to
+// it as a C host does (the FMU, not this host, must check them).
 #![allow(
     clippy::undocumented_unsafe_blocks,
     clippy::multiple_unsafe_ops_per_block,
+    clippy::not_unsafe_ptr_arg_deref,
     dead_code
 )]
 
@@ -303,31 +305,7 @@ impl Drop for Instance {
 
 // --- deterministic randomness ---------------------------------------------------------
 
-/// SplitMix64: a tiny, well-known generator; the sequences must be reproducible from
-/// the seed printed on failure, and need no statistical finesse.
-pub struct Rng(u64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Rng {
-        Rng(seed)
-    }
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    pub fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n as u64) as usize
-    }
-    pub fn pick<'a, T>(&mut self, items: &'a [T]) -> &'a T {
-        &items[self.below(items.len())]
-    }
-    pub fn chance(&mut self, p: f64) -> bool {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 1.0 < p
-    }
-}
+pub use crate::Rng;
 
 // --- the property test -----------------------------------------------------------------
 
@@ -890,4 +868,72 @@ pub fn replace_value(payload: &[u8], key: &str, old_len: usize, value: &[u8]) ->
 /// A NUL-terminated copy of a C string from the FMU (for names in messages).
 pub fn c(s: fmi2String) -> String {
     unsafe { CStr::from_ptr(s) }.to_string_lossy().into_owned()
+}
+
+// --- the checks every FMU's reliability tests run -------------------------------------
+
+/// What the shared reliability checks need of an FMU: instances, and one step of a
+/// deterministic run that depends on which instance runs it.
+pub trait Fixture: Sync {
+    /// A new instance called `name`, not yet initialised.
+    fn instance(&self, name: &str) -> Instance;
+    /// Communication point `k` of run `which` on an initialised instance: its inputs
+    /// set, one step taken (its status checked), and the bits of the values it compares.
+    fn step(&self, fmu: &Instance, k: usize, which: usize) -> Vec<u64>;
+}
+
+/// `steps` points of run `which` on a fresh, initialised instance called `name`.
+fn run_alone(fixture: &dyn Fixture, name: &str, which: usize, steps: usize) -> Vec<u64> {
+    let fmu = fixture.instance(name);
+    fmu.init(0.0);
+    (0..steps)
+        .flat_map(|k| fixture.step(&fmu, k, which))
+        .collect()
+}
+
+/// 16 runs of `steps` points, serially and on 8 and 16 threads at once: the same bits.
+pub fn threads_are_bit_identical_to_serial(fixture: &dyn Fixture, steps: usize) {
+    let serial: Vec<Vec<u64>> = (0..16)
+        .map(|i| run_alone(fixture, &format!("serial-{i}"), i, steps))
+        .collect();
+    for threads in [8, 16] {
+        let parallel: Vec<Vec<u64>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..threads)
+                .map(|i| {
+                    scope.spawn(move || {
+                        run_alone(fixture, &format!("thread-{threads}-{i}"), i, steps)
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        for (i, bits) in parallel.iter().enumerate() {
+            assert_eq!(bits, &serial[i], "{threads} threads: instance {i} differs");
+        }
+    }
+}
+
+/// 1000 live instances stepped interleaved, one point each in turn, each on its own
+/// run: every one gives the bits of its run alone.
+pub fn live_instances_keep_their_own_state(fixture: &dyn Fixture, steps: usize) {
+    let instances: Vec<Instance> = (0..1000)
+        .map(|i| fixture.instance(&format!("many-{i}")))
+        .collect();
+    for fmu in &instances {
+        fmu.init(0.0);
+    }
+    let mut results = vec![Vec::new(); instances.len()];
+    for k in 0..steps {
+        for (i, fmu) in instances.iter().enumerate() {
+            results[i].extend(fixture.step(fmu, k, i));
+        }
+    }
+    drop(instances);
+    for i in [0, 1, 499, 999] {
+        assert_eq!(
+            results[i],
+            run_alone(fixture, "alone", i, steps),
+            "instance {i}"
+        );
+    }
 }
