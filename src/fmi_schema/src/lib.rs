@@ -175,7 +175,10 @@ pub struct Platform {
     pub library_extension: &'static str,
 }
 
-/// The platforms FMI 2.0 names.
+/// The platforms FMI 2.0 names (linux64, win64, darwin64: 64-bit x86), then the FMI 3.0
+/// platform tuples FMI 2.0.4 §2.3 asks for on any other platform. darwin64 holds a
+/// universal (x86_64 + arm64) binary where one is shipped: FMI 2.0 importers on Apple
+/// silicon Macs (fmpy among them) load darwin64.
 pub const PLATFORMS: &[Platform] = &[
     Platform {
         folder: "linux64",
@@ -197,6 +200,14 @@ pub const PLATFORMS: &[Platform] = &[
         folder: "darwin64",
         library_extension: "dylib",
     },
+    Platform {
+        folder: "aarch64-linux",
+        library_extension: "so",
+    },
+    Platform {
+        folder: "aarch64-darwin",
+        library_extension: "dylib",
+    },
 ];
 
 /// The platform this program was compiled for: FMU binaries it builds go there, and
@@ -210,6 +221,8 @@ pub const PLATFORM: Platform = {
         }
     } else if cfg!(target_os = "macos") {
         4
+    } else if cfg!(target_arch = "aarch64") {
+        5
     } else if cfg!(target_pointer_width = "64") {
         0
     } else {
@@ -272,6 +285,29 @@ mod tests {
         assert_eq!(
             PLATFORMS[0].binary_path("twolink_plant"),
             "binaries/linux64/twolink_plant.so"
+        );
+    }
+
+    #[test]
+    fn the_folders_dist_platforms_writes() {
+        let paths: Vec<String> = ["win64", "aarch64-linux", "darwin64", "aarch64-darwin"]
+            .iter()
+            .map(|folder| {
+                PLATFORMS
+                    .iter()
+                    .find(|p| p.folder == *folder)
+                    .unwrap()
+                    .binary_path("twolink_mpc")
+            })
+            .collect();
+        assert_eq!(
+            paths,
+            [
+                "binaries/win64/twolink_mpc.dll",
+                "binaries/aarch64-linux/twolink_mpc.so",
+                "binaries/darwin64/twolink_mpc.dylib",
+                "binaries/aarch64-darwin/twolink_mpc.dylib",
+            ]
         );
     }
 }
