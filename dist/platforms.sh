@@ -114,10 +114,12 @@ enter() {
   mount -t proc proc "$SYSROOT/proc"
   mount --rbind /dev "$SYSROOT/dev"
   mount --rbind /sys "$SYSROOT/sys"
-  local d
+  local d cwd="$REPO"
   while read -r d; do
     mkdir -p "$SYSROOT$d"
     mount --bind "$d" "$SYSROOT$d"
+    # The caller's directory, if the chroot sees it; else the repository.
+    case "$PWD/" in "$d"/*) cwd="$PWD" ;; esac
   done < <(shared_dirs)
   # wine wants a private runtime dir.
   mkdir -p "$SYSROOT/run/twolink-xdg"
@@ -126,7 +128,7 @@ enter() {
   for v in PIP_INDEX_URL PIP_EXTRA_INDEX_URL CARGO_REGISTRIES_CRATES_IO_PROTOCOL; do
     [ -z "${!v:-}" ] || pass+=("$v=${!v}")
   done
-  exec chroot "$SYSROOT" /usr/bin/env -i \
+  exec chroot "$SYSROOT" /usr/bin/env -i --chdir="$cwd" \
     PATH="$ZIG_VENV/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin" \
     HOME=/root LANG=C.UTF-8 TERM=dumb DEBIAN_FRONTEND=noninteractive \
     CARGO_HOME="$ENV_DIR/cargo-home" CARGO_NET_RETRY=5 CARGO_HTTP_TIMEOUT=60 \

@@ -129,14 +129,15 @@ def test_the_linux64_driver_runs_the_fmu_as_fmpy_does(fmu, unzipped, outputs):
     header, rows = outputs[fmu, "linux64"]
     md = read_model_description(str(unzipped[fmu]))
     experiment = md.defaultExperiment
+    step = float(experiment.stepSize)
     names = [n for n in header[1:] if n not in WALL_CLOCK]
     result = simulate_fmu(
         str(unzipped[fmu]),
         fmi_type="CoSimulation",
-        start_time=experiment.startTime,
-        stop_time=experiment.stopTime,
-        step_size=experiment.stepSize,
-        output_interval=experiment.stepSize,
+        start_time=float(experiment.startTime),
+        stop_time=float(experiment.stopTime),
+        step_size=step,
+        output_interval=step,
         output=names,
     )
     assert len(result) == len(rows)
@@ -179,7 +180,8 @@ def test_the_mpc_reads_its_resources_from_the_unzipped_archive(platform, unzippe
     without.joinpath("resources").mkdir()
     run = run_driver(platform, without)
     assert run.returncode != 0
-    assert "fmi2Instantiate returned NULL" in run.stderr
+    # The FMU reads them on entering initialization and says which file it missed.
+    assert "returned status 3" in run.stderr, run.stderr
     assert "model.json" in run.stderr, run.stderr
     # And with them it runs (the module's outputs), from this archive's own folder.
     assert run_driver(platform, unzipped["twolink_mpc"]).returncode == 0

@@ -255,11 +255,19 @@ static void *symbol(void *library, const char *name) {
     return address;
 }
 
+/* FMI 2.0's logger: `message` is a printf format for the arguments that follow. */
 static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                    fmi2String category, fmi2String message, ...) {
     (void)env;
-    fprintf(stderr, "[%s] %s (status %d): %s\n", category ? category : "",
-            instance ? instance : "", (int)status, message ? message : "");
+    fprintf(stderr, "[%s] %s (status %d): ", category ? category : "",
+            instance ? instance : "", (int)status);
+    if (message) {
+        va_list args;
+        va_start(args, message);
+        vfprintf(stderr, message, args);
+        va_end(args);
+    }
+    fputc('\n', stderr);
 }
 
 static void check(fmi2Status status, const char *call) {
