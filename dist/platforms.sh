@@ -6,6 +6,7 @@
 #                                     under wine and qemu-aarch64, compared with linux64's
 #   bash dist/platforms.sh exec CMD…  run CMD inside the build environment (wine, qemu-aarch64,
 #                                     the cross binutils); the tests use it
+#   TWOLINK_DARWIN=0 bash dist/platforms.sh [test]   the same without darwin (CI: see .ci/run)
 #
 # What it writes (<target> is CARGO_TARGET_DIR or ./target):
 #   <target>/dist/twolink_plant.fmu, twolink_mpc.fmu   the archives `twolink package` writes
@@ -39,6 +40,8 @@ SYSROOT="$ENV_DIR/sid"
 DIST="$TARGET/dist"
 FMUS=(twolink_plant twolink_mpc)
 CRATES=(-p twolink-plant-fmu -p twolink-mpc-fmu)
+# TWOLINK_DARWIN=0 leaves darwin out (half the build time; nothing here can run it).
+DARWIN="${TWOLINK_DARWIN:-1}"
 
 # The chroot's packages. A change here (or in dist/requirements-darwin.txt) reinstalls.
 SID_PACKAGES=(
@@ -241,6 +244,10 @@ cross_build() {
   log "aarch64-linux: cargo build --target aarch64-unknown-linux-gnu"
   in_env env CARGO_TARGET_AARCH64_UNKNOWN_LINUX_GNU_LINKER=aarch64-linux-gnu-gcc \
     "${cargo[@]}" --target aarch64-unknown-linux-gnu --target-dir "$ENV_DIR/build/aarch64-linux"
+  if [ "$DARWIN" = 0 ]; then
+    log "darwin: skipped (TWOLINK_DARWIN=0)"
+    return
+  fi
   log "darwin: cargo zigbuild --target universal2-apple-darwin -Zbuild-std (not run here)"
   # rustc strips Mach-O with rust-objcopy, which only rustup's llvm-tools ship: no strip
   # (release builds have no debug info to strip anyway).
@@ -254,11 +261,13 @@ cross_build() {
 collect_binaries() {
   local id
   rm -rf "$DIST/binaries.new"
-  mkdir -p "$DIST/binaries.new"/{win64,aarch64-linux,darwin64,aarch64-darwin}
+  mkdir -p "$DIST/binaries.new"/{win64,aarch64-linux}
   for id in "${FMUS[@]}"; do
     cp "$ENV_DIR/build/win64/x86_64-pc-windows-gnu/release/$id.dll" "$DIST/binaries.new/win64/$id.dll"
     cp "$ENV_DIR/build/aarch64-linux/aarch64-unknown-linux-gnu/release/lib$id.so" \
       "$DIST/binaries.new/aarch64-linux/$id.so"
+    [ "$DARWIN" = 0 ] && continue
+    mkdir -p "$DIST/binaries.new"/{darwin64,aarch64-darwin}
     cp "$ENV_DIR/build/darwin/universal2-apple-darwin/release/lib$id.dylib" \
       "$DIST/binaries.new/darwin64/$id.dylib"
     cp "$ENV_DIR/build/darwin/aarch64-apple-darwin/release/lib$id.dylib" \

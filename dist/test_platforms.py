@@ -38,6 +38,10 @@ BINARIES = {
     "darwin64": ".dylib",
     "aarch64-darwin": ".dylib",
 }
+# TWOLINK_DARWIN=0: dist/platforms.sh left darwin out (the archives must not hold it).
+DARWIN = os.environ.get("TWOLINK_DARWIN", "1") != "0"
+if not DARWIN:
+    BINARIES = {p: ext for p, ext in BINARIES.items() if "darwin" not in p}
 # How each platform's driver runs here.
 RUNNERS = {
     "linux64": [],
@@ -121,7 +125,8 @@ def test_archive_is_the_linux64_archive_plus_binaries(fmu):
 def test_fmpy_validates_the_archive(fmu):
     path = str(DIST / f"{fmu}.fmu")
     assert validate_fmu(path) == []
-    assert {"linux64", "win64", "darwin64"} <= set(supported_platforms(path))
+    expected = {"linux64", "win64"} | ({"darwin64"} if DARWIN else set())
+    assert set(supported_platforms(path)) == expected
 
 
 @pytest.mark.parametrize("fmu", FMUS)
@@ -238,6 +243,7 @@ def macho_dylib_cpu(data: bytes) -> int:
     return cpu
 
 
+@pytest.mark.skipif(not DARWIN, reason="darwin not built (TWOLINK_DARWIN=0)")
 @pytest.mark.parametrize("fmu", FMUS)
 def test_the_darwin_binaries_are_dylibs_for_both_cpus(fmu):
     """Built, not run (nothing here runs macOS code): darwin64 is a universal dylib
