@@ -17,8 +17,8 @@
 #   <target>/dist/driver/<platform>/fmi2_driver[.exe]           the C driver of the tests
 #
 # linux64 is built by the host's toolchain (`twolink package`). The other platforms are
-# cross-built in a Debian sid chroot made with debootstrap, from Debian's packages, crates.io
-# and PyPI only: sid's rustc/cargo with rust-src (win64 and darwin build std with
+# cross-built in a Debian sid chroot made with debootstrap, from Debian's packages, Rust's crate
+# registry and PyPI only: sid's rustc/cargo with rust-src (win64 and darwin build std with
 # -Zbuild-std), sid's Multi-Arch libstd-rust-dev:arm64 for aarch64-linux, mingw-w64 and
 # gcc-aarch64-linux-gnu as linkers, cargo-zigbuild with PyPI's ziglang for darwin, and sid's
 # wine and qemu-user to run what was built. The chroot, cargo's cache and the build
@@ -27,7 +27,7 @@
 # and `rm -rf target` is always safe.
 #
 # Needs root (debootstrap, chroot) and the network to Debian's mirror (the one the host's
-# apt uses; TWOLINK_DEBIAN_MIRROR overrides it), crates.io and PyPI.
+# apt uses; TWOLINK_DEBIAN_MIRROR overrides it), Rust's crate registry and PyPI.
 set -euo pipefail
 
 SELF="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)/$(basename "${BASH_SOURCE[0]}")"
