@@ -9,6 +9,8 @@
 #   TWOLINK_DARWIN=0 bash dist/platforms.sh [test]   the same without darwin (CI: see .ci/run)
 #
 # What it writes (<target> is CARGO_TARGET_DIR or ./target):
+#   <target>/dist/twolink   the tool carrying every platform's binaries: its `package` and
+#       `package --mpc-model` write the archives below for any model
 #   <target>/dist/twolink_plant.fmu, twolink_mpc.fmu   the archives `twolink package` writes
 #       (<target>/fmu/*.fmu: same modelDescription.xml, documentation and resources, byte for
 #       byte, and its binaries/linux64) plus binaries/win64, binaries/aarch64-linux,
@@ -61,6 +63,14 @@ log() { echo "platforms: $*" >&2; }
 die() {
   echo "platforms: $*" >&2
   exit 1
+}
+# The build environment could not be set up (a mirror or registry unreachable after the
+# retries): exit status 75 (EX_TEMPFAIL), which tells a failure of the machine's network
+# from one of the build or the tests (status 1). .ci/run reports it and goes on.
+ENVIRONMENT_UNAVAILABLE=75
+die_environment() {
+  echo "platforms: build environment unavailable: $*" >&2
+  exit "$ENVIRONMENT_UNAVAILABLE"
 }
 
 # retry N CMD…: CMD up to N times, 15 s more between each try; a registry that is briefly
@@ -158,9 +168,9 @@ host_packages() {
   command -v python3 >/dev/null || need+=(python3)
   if [ ${#need[@]} -gt 0 ]; then
     log "installing ${need[*]} on the host"
-    retry 3 apt-get "${APT_OPTIONS[@]}" update -qq
+    retry 3 apt-get "${APT_OPTIONS[@]}" update -qq || die_environment "apt-get update failed"
     retry 3 env DEBIAN_FRONTEND=noninteractive apt-get "${APT_OPTIONS[@]}" install -y -qq \
-      --no-install-recommends "${need[@]}" >/dev/null
+      --no-install-recommends "${need[@]}" >/dev/null || die_environment "cannot install ${need[*]}"
   fi
 }
 
@@ -185,7 +195,7 @@ bootstrap() {
     tail -n 5 "$ENV_DIR/debootstrap.log" >&2
     sleep $((15 * try))
   done
-  die "debootstrap failed 3 times"
+  die_environment "debootstrap failed 3 times"
 }
 
 configure_sysroot() {
@@ -212,16 +222,16 @@ EOF
   done
   in_env update-ca-certificates >/dev/null
   in_env dpkg --add-architecture arm64
-  retry 3 in_env apt-get "${APT_OPTIONS[@]}" update -qq
+  retry 3 in_env apt-get "${APT_OPTIONS[@]}" update -qq || die_environment "apt-get update in the chroot failed"
   retry 3 in_env apt-get "${APT_OPTIONS[@]}" install -y -qq "${SID_PACKAGES[@]}" \
     >"$ENV_DIR/apt.log" 2>&1 || {
     tail -n 20 "$ENV_DIR/apt.log" >&2
-    die "apt-get install in the chroot failed (log: $ENV_DIR/apt.log)"
+    die_environment "apt-get install in the chroot failed (log: $ENV_DIR/apt.log)"
   }
   in_env apt-get clean
   [ -x "$SYSROOT$ZIG_VENV/bin/python" ] || in_env python3 -m venv "$ZIG_VENV"
   retry 3 in_env "$ZIG_VENV/bin/pip" install -q --retries 5 --timeout 60 \
-    -r "$REPO/dist/requirements-darwin.txt"
+    -r "$REPO/dist/requirements-darwin.txt" || die_environment "pip install of dist/requirements-darwin.txt failed"
   echo "$ENV_KEY" >"$SYSROOT/.twolink-env"
 }
 
@@ -275,10 +285,22 @@ collect_binaries() {
   done
 }
 
-merge_archives() {
+# <target>/dist/twolink: the tool carrying every platform's binaries (src/bundle's build
+# script embeds the folders of TWOLINK_EXTRA_FMU_BINARIES), so its `package` and `package
+# --mpc-model` write multi-platform archives. target/release/twolink is rebuilt plain after.
+package_every_platform() {
   local id
+  log "twolink carrying every platform's binaries: $DIST/twolink"
+  (cd "$REPO" && TWOLINK_EXTRA_FMU_BINARIES="$DIST/binaries.new" cargo build --release --quiet --bin twolink)
+  cp "$TARGET/release/twolink" "$DIST/twolink.new"
+  (cd "$REPO" && cargo build --release --quiet --bin twolink)
+  mv "$DIST/twolink.new" "$DIST/twolink"
+  "$DIST/twolink" package --out-dir "$DIST" >/dev/null
+  # The plain files hold the linux64 binaries too, exactly as the archives store them.
+  mkdir -p "$DIST/binaries.new/linux64"
   for id in "${FMUS[@]}"; do
-    python3 "$REPO/dist/merge_binaries.py" "$TARGET/fmu/$id.fmu" "$DIST/binaries.new" "$DIST/$id.fmu"
+    python3 -c 'import sys, zipfile; sys.stdout.buffer.write(zipfile.ZipFile(sys.argv[1]).read(sys.argv[2]))' \
+      "$DIST/$id.fmu" "binaries/linux64/$id.so" >"$DIST/binaries.new/linux64/$id.so"
   done
   rm -rf "$DIST/binaries"
   mv "$DIST/binaries.new" "$DIST/binaries"
@@ -304,7 +326,7 @@ build() {
   package_linux64
   cross_build
   collect_binaries
-  merge_archives
+  package_every_platform
   build_drivers
   log "wrote $DIST/twolink_plant.fmu, $DIST/twolink_mpc.fmu and $DIST/binaries/"
 }

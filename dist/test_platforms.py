@@ -60,12 +60,13 @@ WALL_CLOCK = {"solve_time"}
 RUN_TIMEOUT = 600
 
 
-def unzip(fmu: str, name: str) -> Path:
-    """Unzip an archive where the build environment sees it too (wine, qemu)."""
+def unzip(fmu: str, name: str, archive: Path | None = None) -> Path:
+    """Unzip an archive (default: <target>/dist/<fmu>.fmu) where the build environment
+    sees it too (wine, qemu)."""
     out = ENV_DIR / "run" / name
     shutil.rmtree(out, ignore_errors=True)
-    with zipfile.ZipFile(DIST / f"{fmu}.fmu") as archive:
-        archive.extractall(out)
+    with zipfile.ZipFile(archive or DIST / f"{fmu}.fmu") as zipped:
+        zipped.extractall(out)
     return out
 
 
@@ -190,6 +191,39 @@ def test_the_mpc_reads_its_resources_from_the_unzipped_archive(platform, unzippe
     assert "model.json" in run.stderr, run.stderr
     # And with them it runs (the module's outputs), from this archive's own folder.
     assert run_driver(platform, unzipped["twolink_mpc"]).returncode == 0
+
+
+def test_package_mpc_model_writes_every_platform(outputs):
+    """The multi-platform tool's `package --mpc-model` puts every platform's MPC binary
+    under the new model identifier; packaged with the arm's model and signal table, it
+    runs on each platform as the carried MPC runs on linux64."""
+    archive = ENV_DIR / "run" / "mpc_arm.fmu"
+    resources = REPO / "fmu" / "mpc" / "resources"
+    subprocess.run(
+        [str(DIST / "twolink"), "package", "--mpc-model", str(resources / "model.json"),
+         "--signals", str(resources / "interface.json"), "--model-identifier", "mpc_arm",
+         "--out-fmu", str(archive)],
+        check=True,
+        capture_output=True,
+    )
+    with zipfile.ZipFile(archive) as zipped:
+        binaries = {i.filename for i in zipped.infolist() if i.filename.startswith("binaries/")}
+        assert binaries == {f"binaries/{p}/mpc_arm{ext}" for p, ext in BINARIES.items()}
+        for platform, ext in BINARIES.items():
+            carried = (DIST / "binaries" / platform / f"twolink_mpc{ext}").read_bytes()
+            assert zipped.read(f"binaries/{platform}/mpc_arm{ext}") == carried, platform
+    assert validate_fmu(str(archive)) == []
+    unzipped = unzip("mpc_arm", "mpc_arm", archive)
+    for platform in RUNNERS:
+        run = run_driver(platform, unzipped)
+        assert run.returncode == 0, f"mpc_arm on {platform}:\n{run.stderr}"
+        header, rows = parse(run.stdout)
+        reference_header, reference = outputs["twolink_mpc", "linux64"]
+        assert header == reference_header and len(rows) == len(reference) > 10
+        for column, name in enumerate(header):
+            if name not in WALL_CLOCK:
+                diff = max(abs(r[column] - x[column]) for r, x in zip(reference, rows))
+                assert diff <= TOLERANCE["twolink_mpc"], f"mpc_arm {name} on {platform}: {diff:.3g}"
 
 
 def exported_fmi2(symbols: str) -> set[str]:

@@ -8,9 +8,19 @@
 //! FMU's speed is the product, whatever profile the tool itself is built in. The same
 //! directory serves every profile and `cargo check`/`clippy`, so after the first build it
 //! is a no-op unless the FMUs' sources changed.
+//!
+//! `TWOLINK_EXTRA_FMU_BINARIES=<dir>` adds binaries built elsewhere for other platforms
+//! (`dist/platforms.sh` cross-builds them): `<dir>/<platform folder>/<model
+//! identifier>.<ext>`, the layout of an archive's `binaries/`. Every FMU then carries
+//! them, so `twolink package` and `package --mpc-model` write multi-platform archives.
+//! The binary for the target itself is always the one built here.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use twolink_fmi_schema::PLATFORMS;
+
+/// The variable naming the directory of other platforms' binaries.
+const EXTRA_BINARIES: &str = "TWOLINK_EXTRA_FMU_BINARIES";
 
 /// The FMU crates: (cargo package, library name = model identifier).
 const FMUS: [(&str, &str); 2] = [
@@ -149,10 +159,13 @@ fn main() {
         h if h.contains("apple") => "macos",
         _ => "linux",
     };
+    let own_folder = platform_folder(&target);
+    let extra = extra_binaries(own_folder);
     for (_, name) in FMUS {
         let file = cdylib_file(name, &target_os);
         std::fs::copy(built.join(&file), out_dir.join(format!("{name}.bin")))
             .unwrap_or_else(|e| panic!("cannot copy {}: {e}", built.join(&file).display()));
+        write_binaries_table(&out_dir, name, &extra);
         let xml = model_description_of(&loadable.join(cdylib_file(name, host_os)));
         std::fs::write(out_dir.join(format!("{name}.xml")), xml)
             .unwrap_or_else(|e| panic!("cannot write {name}.xml: {e}"));
@@ -165,6 +178,96 @@ fn main() {
         println!("cargo:rerun-if-changed={}", workspace.join(file).display());
     }
     println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-env-changed={EXTRA_BINARIES}");
+}
+
+/// The `binaries/` folder of a target triple, as `twolink_fmi_schema::PLATFORM` names it
+/// for the program compiled for that triple.
+fn platform_folder(triple: &str) -> &'static str {
+    let bits64 = !["i686", "i586", "i386", "arm-", "armv7"]
+        .iter()
+        .any(|arch| triple.starts_with(arch));
+    if triple.contains("windows") {
+        if bits64 {
+            "win64"
+        } else {
+            "win32"
+        }
+    } else if triple.contains("apple") {
+        "darwin64"
+    } else if triple.starts_with("aarch64") {
+        "aarch64-linux"
+    } else if bits64 {
+        "linux64"
+    } else {
+        "linux32"
+    }
+}
+
+/// The other platforms' binaries in `$TWOLINK_EXTRA_FMU_BINARIES`: (index into
+/// `PLATFORMS`, model identifier, file). Each platform folder there must hold a binary
+/// of every FMU, so both FMUs carry the same platforms; the target's own folder is
+/// skipped (its binary is built here).
+fn extra_binaries(own_folder: &str) -> Vec<(usize, &'static str, PathBuf)> {
+    let Some(dir) = std::env::var_os(EXTRA_BINARIES).filter(|dir| !dir.is_empty()) else {
+        return Vec::new();
+    };
+    let dir = PathBuf::from(dir);
+    let entries = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{EXTRA_BINARIES}={}: {e}", dir.display()));
+    let mut folders: Vec<String> = entries
+        .map(|entry| {
+            let entry = entry.unwrap_or_else(|e| panic!("{EXTRA_BINARIES}={}: {e}", dir.display()));
+            entry.file_name().to_string_lossy().into_owned()
+        })
+        .collect();
+    folders.sort();
+    let mut found = Vec::new();
+    for folder in folders.iter().filter(|folder| folder.as_str() != own_folder) {
+        let Some(index) = PLATFORMS.iter().position(|p| p.folder == folder) else {
+            let known: Vec<&str> = PLATFORMS.iter().map(|p| p.folder).collect();
+            panic!(
+                "{EXTRA_BINARIES}={}: `{folder}` is not a platform folder (known: {})",
+                dir.display(),
+                known.join(", ")
+            );
+        };
+        for (_, name) in FMUS {
+            let file = dir
+                .join(folder)
+                .join(format!("{name}.{}", PLATFORMS[index].library_extension));
+            assert!(
+                file.is_file(),
+                "{EXTRA_BINARIES}: {} is missing (every platform folder holds every FMU's binary)",
+                file.display()
+            );
+            println!("cargo:rerun-if-changed={}", file.display());
+            found.push((index, name, file));
+        }
+    }
+    found
+}
+
+/// `<name>.binaries.rs`: the `&[Binary]` expression `src/lib.rs` includes, the target's
+/// own binary first, then the extra platforms' copied beside it.
+fn write_binaries_table(out_dir: &Path, name: &str, extra: &[(usize, &str, PathBuf)]) {
+    let mut table = String::from("&[\n");
+    let mut entry = |platform: String, file: &Path| {
+        table.push_str(&format!(
+            "    Binary {{ platform: {platform}, bytes: include_bytes!({:?}) }},\n",
+            file.display().to_string()
+        ));
+    };
+    entry("PLATFORM".into(), &out_dir.join(format!("{name}.bin")));
+    for (index, _, file) in extra.iter().filter(|(_, fmu, _)| *fmu == name) {
+        let copy = out_dir.join(format!("{name}.{}.bin", PLATFORMS[*index].folder));
+        std::fs::copy(file, &copy)
+            .unwrap_or_else(|e| panic!("cannot copy {}: {e}", file.display()));
+        entry(format!("twolink_fmi_schema::PLATFORMS[{index}]"), &copy);
+    }
+    table.push(']');
+    std::fs::write(out_dir.join(format!("{name}.binaries.rs")), table)
+        .unwrap_or_else(|e| panic!("cannot write {name}.binaries.rs: {e}"));
 }
 
 /// `sources` and the `Cargo.toml` of every crate they belong to (a changed dependency

@@ -33,10 +33,7 @@ pub struct CarriedFmu {
 /// The nonlinear two-link arm.
 pub static PLANT: CarriedFmu = CarriedFmu {
     model_identifier: "twolink_plant",
-    binaries: &[Binary {
-        platform: PLATFORM,
-        bytes: include_bytes!(concat!(env!("OUT_DIR"), "/twolink_plant.bin")),
-    }],
+    binaries: include!(concat!(env!("OUT_DIR"), "/twolink_plant.binaries.rs")),
     model_description: include_str!(concat!(env!("OUT_DIR"), "/twolink_plant.xml")),
     resources: &[],
 };
@@ -44,10 +41,7 @@ pub static PLANT: CarriedFmu = CarriedFmu {
 /// The MPC with the arm's identified model and signal table.
 pub static MPC: CarriedFmu = CarriedFmu {
     model_identifier: "twolink_mpc",
-    binaries: &[Binary {
-        platform: PLATFORM,
-        bytes: include_bytes!(concat!(env!("OUT_DIR"), "/twolink_mpc.bin")),
-    }],
+    binaries: include!(concat!(env!("OUT_DIR"), "/twolink_mpc.binaries.rs")),
     model_description: include_str!(concat!(env!("OUT_DIR"), "/twolink_mpc.xml")),
     resources: &[
         (
@@ -168,14 +162,16 @@ mod tests {
             let md =
                 twolink_cosim::ModelDescription::parse(fmu.model_description, "carried").unwrap();
             assert_eq!(md.model_name, fmu.model_identifier);
-            assert_eq!(fmu.binaries.len(), 1);
+            // This platform's own binary first; more only with TWOLINK_EXTRA_FMU_BINARIES.
             assert_eq!(fmu.binaries[0].platform.folder, PLATFORM.folder);
-            // An ELF/PE/Mach-O shared library, not an empty placeholder.
-            assert!(
-                fmu.binaries[0].bytes.len() > 100_000,
-                "{}",
-                fmu.model_identifier
-            );
+            let folders: Vec<&str> = fmu.binaries.iter().map(|b| b.platform.folder).collect();
+            let plant: Vec<&str> = PLANT.binaries.iter().map(|b| b.platform.folder).collect();
+            assert_eq!(folders, plant, "both FMUs carry the same platforms");
+            for (i, binary) in fmu.binaries.iter().enumerate() {
+                assert!(!folders[..i].contains(&binary.platform.folder));
+                // An ELF/PE/Mach-O shared library, not an empty placeholder.
+                assert!(binary.bytes.len() > 100_000, "{}", fmu.model_identifier);
+            }
         }
         assert_eq!(
             CarriedFmu::named("plant").unwrap().model_identifier,
