@@ -135,7 +135,7 @@ def build_chain(name, twolink_bin, out):
         table = out / "signals.json"
         table.write_text(json.dumps(case.signals))
         extra = ["--signals", table]
-    run_twolink(twolink_bin, "package", "--no-build", "--mpc-model", model, "--out-fmu", mpc, *extra)
+    run_twolink(twolink_bin, "package", "--mpc-model", model, "--out-fmu", mpc, *extra)
     settings = {**{f"plant.{k}": v for k, v in case.plant.items()},
                 **{f"mpc.{k}": v for k, v in {**case.references, **case.mpc}.items()}}
     for lo_name, lo, hi_name, hi in case.bounds.values():

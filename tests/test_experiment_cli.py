@@ -130,7 +130,7 @@ def test_a_failing_plant_stops_the_closed_loop_with_its_log(twolink_bin, thermal
              "d": [[0.0]], "u0": [20.0], "y0": [30.0], "inputs": ["heater"], "outputs": ["temperature"]}
     (tmp_path / "m.json").write_text(json.dumps(model))
     mpc = tmp_path / "mpc.fmu"
-    r = twolink(twolink_bin, "package", "--no-build", "--mpc-model", tmp_path / "m.json", "--out-fmu", mpc)
+    r = twolink(twolink_bin, "package", "--mpc-model", tmp_path / "m.json", "--out-fmu", mpc)
     assert r.returncode == 0, r.stderr
     out = tmp_path / "loop.csv"
     r = twolink(twolink_bin, "simulate", "--plant", thermal_fmu, "--mpc", mpc, "--step", "1", "--steps", "20",

@@ -90,7 +90,7 @@ def test_an_open_loop_is_refused_with_the_names_on_offer(twolink_bin, plant_fmu,
     (["--set", "mpc.Np=0"], "below the variable's declared min 1"),
     (["--stop", "inf"], "stop time inf s"),
     (["--connect", "mpc.qp_status=plant.tau1", "--connect", "plant.q1=mpc.q1_meas"],
-     "mpc.qp_status is a Integer variable, Real was given"),
+     "mpc.qp_status is an Integer variable; only Real variables can be connected"),
     (["--connect", "plant.q3=mpc.q1_meas", "--connect", "mpc.tau1=plant.tau1"],
      "plant has no variable named `q3`"),
 ])

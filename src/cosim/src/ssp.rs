@@ -429,7 +429,7 @@ mod tests {
         assert!(e.contains("mpc has no variable named `nope`"), "{e}");
         let e = refused(&[], &[("plant.mode", "mpc.mode_in"), LOOP[1]], 10.0);
         assert!(
-            e.contains("plant.mode is a Integer variable, Real was given"),
+            e.contains("plant.mode is an Integer variable; only Real variables can be connected"),
             "{e}"
         );
         let e = refused(&[], LOOP, f64::INFINITY);
