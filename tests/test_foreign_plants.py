@@ -229,7 +229,7 @@ def test_closed_loop_tracks_offset_free_within_bounds_under_both_masters(chain, 
 
 
 def test_fmpy_ssp_runner_equals_our_master_on_the_loop(chain, twolink_bin, tmp_path):
-    """The loop as `twolink ssp` writes it (README, "The same loop as an SSP 1.0
+    """The loop as `twolink ssp` writes it (docs/own-fmu.md, "The same loop as an SSP 1.0
     archive"), its set-point and bounds as bindings (fmpy's runner sets no String, so the
     reference is the new constant, not the table): fmpy's SSP runner and `twolink simulate
     --coupling jacobi-from-zero` give the same trajectory bit for bit at h = Ts."""

@@ -188,7 +188,7 @@ def test_bad_model_set_files_fail_initialisation_naming_the_file(mpc_fmu, tmp_pa
 
 
 def test_a_model_set_shares_the_memory_budget_among_its_local_controllers(mpc_fmu, campaign_set):
-    """Np = 1000 fits the 256 MiB budget with the packaged model (README); 24 local
+    """Np = 1000 fits the 256 MiB budget with the packaged model (docs/fmus.md); 24 local
     controllers of that size do not, and initialisation says so before allocating."""
     for model_path, fits in (("", True), (str(campaign_set), False)):
         slave = Slave(mpc_fmu, "mpc")

@@ -40,7 +40,7 @@ pub struct Args {
     #[arg(long, requires = "mpc_model")]
     pub model_identifier: Option<String>,
     /// With --mpc-model: a signal table (JSON: units, descriptions, start values and
-    /// default bounds per signal; see README "Use it on your own FMU")
+    /// default bounds per signal; see docs/own-fmu.md)
     #[arg(long, requires = "mpc_model")]
     pub signals: Option<PathBuf>,
 }
