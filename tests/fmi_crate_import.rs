@@ -92,7 +92,7 @@ fn plant_fmu_runs_in_the_fmi_crate_importer() {
 
 #[test]
 fn mpc_fmu_runs_in_the_fmi_crate_importer() {
-    // Issue 12: the MPC FMU also runs in the `fmi` crate's importer. Its moves must be,
+    // The MPC FMU also runs in the `fmi` crate's importer. Its moves must be,
     // bit for bit, those of the controller library on the packaged model with the FMU's
     // default settings (the FMU is a thin adapter over it).
     let fmu: Fmi2Import = import::from_path(packaged("twolink_mpc.fmu")).expect("loads");

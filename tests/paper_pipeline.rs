@@ -99,7 +99,7 @@ fn short_pipeline_run_gives_the_expected_models_and_loops() {
     // model: preview at least 4× better on the circle and the line, the swing-up from
     // hanging reaches q* and holds it within 1e-3 rad, bounds held in every run; on the
     // circle the order-4 model with preview is at least 10× better than held (the
-    // issue's target).
+    // tracking target).
     let t = &run.tracking;
     assert_eq!(t.runs.len(), 24);
     for label in ["auto", "physics"] {

@@ -1,4 +1,4 @@
-//! Issue 12, command-line side: every case a hostile user tried on `twolink identify`
+//! The command-line side: every case a hostile user tried on `twolink identify`
 //! and `twolink simulate`, each as a regression test. Each command runs under a
 //! deadline (a hang fails the test instead of blocking the suite) with stderr to a file
 //! (so a flood of messages is measured, not buffered). Limits: docs/reliability.md ("Command-line tools").

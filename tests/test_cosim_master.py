@@ -2,8 +2,8 @@
 master loop (`cosim_loop.py`), and its CLI behaviour.
 
 Tolerance: the two masters call the same FMU binaries with the same values in the same
-order, so the trajectories must agree to round-off; 1e-9 (rad, N·m) is the stated bound
-(the issue's), and in practice they agree bit for bit.
+order, so the trajectories must agree to round-off; 1e-9 (rad, N·m) is the stated bound,
+and in practice they agree bit for bit.
 """
 
 import math

@@ -1,4 +1,4 @@
-"""Issue 12, case 5, against an independent stiff reference: the plant FMU with
+"""Stiff damping against an independent stiff reference: the plant FMU with
 b1 = 1e6 N·m·s/rad (RK4 at the default max_substep used to blow up to q1 = 119 rad with
 every step fmi2OK) must agree with scipy's implicit Radau integrator."""
 

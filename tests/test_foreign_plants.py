@@ -1,4 +1,4 @@
-"""Proof on plants this project did not shape (issue 14): two PythonFMU plants of other
+"""Proof on plants this project did not shape: two PythonFMU plants of other
 shapes — a 1 x 1 thermal process with a 3 s dead time and Johansson's 2 x 2
 non-minimum-phase quadruple tank — go through the whole tool chain a user runs:
 

@@ -1,4 +1,4 @@
-"""The MPC FMU for any identified model (issue 14): `twolink package --mpc-model`.
+"""The MPC FMU for any identified model: `twolink package --mpc-model`.
 
 Packages a 1 × 1 model (a thermal process: input `heater`, output `temperature`), a
 3-output × 2-input model and a random stable model of order 100 with 16 inputs and 16

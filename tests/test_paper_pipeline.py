@@ -1,7 +1,7 @@
 """The packaged MPC FMU on the nonlinear plant under fmpy, and a shortened
 `twolink paper` run.
 
-Closed-loop tolerances (the issue's): steady-state error < 1e-3 rad on both joints over
+Closed-loop tolerances: steady-state error < 1e-3 rad on both joints over
 the last second, and the torque bounds given to the MPC hold on every step (to 1e-9 N·m:
 the controller projects its move onto the bounds).
 """

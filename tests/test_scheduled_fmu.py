@@ -1,4 +1,4 @@
-"""The scheduled (LTV) MPC through the MPC FMU under fmpy (issue 10): `model_path` names a
+"""The scheduled (LTV) MPC through the MPC FMU under fmpy: `model_path` names a
 model-set file (`"format": "twolink-model-set"`) instead of a model file, nothing else
 changes. A set of identical local models gives bit for bit the single-model FMU's
 moves; the campaign's model set (`twolink campaign`) swings the arm up from hanging to q*
@@ -95,7 +95,7 @@ def test_the_campaign_set_swings_the_arm_up_in_2_s_with_the_reports_accuracy(pla
                        swing_up_settings(campaign_set, table))
     q, tau, r = rows[:, 1:3], rows[:, 3:5], rows[:, 5:7]
     rms = np.sqrt(np.mean((q - r) ** 2, axis=0))
-    # Report §5b / BENCHMARKS "Issue 10" (twolink paper, seed 1): data-based scheduled
+    # Report §5b / BENCHMARKS (gain-scheduled MPC) (twolink paper, seed 1): data-based scheduled
     # 3.45e-3 / 2.15e-3 rad, single model at q* 1.79e-2 / 3.36e-2 rad. The FMU runs the
     # same controller on the same plant code, so its RMS is the pipeline's; the bound
     # (1.2× the report's figures) leaves room for a campaign that identifies slightly

@@ -1,4 +1,4 @@
-"""Both FMU binaries under valgrind (issue 12, cases 10 and 12): a plain C host
+"""Both FMU binaries under valgrind: a plain C host
 (tests/valgrind/fmu_host.c) dlopens each library, runs a short simulation with FMU
 states (intact and corrupted), NaN input, a wrong communication point and a foreign
 instance pointer (freed heap memory), frees the instance and dlcloses the library —

@@ -1,4 +1,4 @@
-"""`twolink identify` end to end on a 1 M-sample CSV (issue 11's target: ≤ 0.5 s,
+"""`twolink identify` end to end on a 1 M-sample CSV (target: ≤ 0.5 s,
 ≤ 64 MiB): wall time (best and median of REPEATS runs), user CPU and the peak RSS of the
 process, for the CSV parse alone and three option sets. Prints Markdown table rows.
 

@@ -365,7 +365,7 @@ mod tests {
         assert_eq!(p.m1, 60.0);
         assert_eq!(p.m2, ArmParams::default().m2);
         assert!(parse_settings(&["x.m1=1".into()]).is_err());
-        // Issue 12, case 13: a NaN parameter is named as such.
+        // A NaN parameter is named as such.
         for bad in ["nan", "inf", "-inf"] {
             let s = parse_settings(&[format!("plant.m2={bad}")]).unwrap();
             let e = plant_params(&s).unwrap_err().to_string();

@@ -630,8 +630,8 @@ mod tests {
 
     #[test]
     fn stiff_damping_stays_stable_and_matches_a_fine_integration() {
-        // Issue 12, case 5: b1 = 1e6 N·m·s/rad made RK4 at the default substep blow up
-        // (q1 reached 119 rad in 10 s, every step "ok"). The stiffness bound now picks
+        // b1 = 1e6 N·m·s/rad is stiff: RK4 at a fixed default substep blows up (q1
+        // reaches 119 rad in 10 s, every step "ok"). The stiffness bound picks
         // the substeps; the result must match an integration 16 times finer and obey
         // the physics: no torque, so energy never rises and the locked joint 1 hardly
         // moves while joint 2 falls.

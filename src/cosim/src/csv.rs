@@ -354,7 +354,7 @@ mod tests {
         let bad = dir.path().join("no/such/dir/out.csv");
         let e = write_csv(&bad, &traj()).unwrap_err().to_string();
         assert!(e.contains("no/such/dir/out.csv"), "{e}");
-        assert!(e.starts_with("cannot write"), "{e}"); // issue 12, case 13
+        assert!(e.starts_with("cannot write"), "{e}");
     }
 
     #[test]

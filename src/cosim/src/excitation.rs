@@ -406,7 +406,7 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("Nyquist"), "{e}");
-        // Issue 12, case 4: `--lines 1000000000` allocated 8 GB before this limit.
+        // `--lines 1000000000` would allocate 8 GB: refused by the cost limit.
         let e = Signal::Multisine {
             amplitude: 1.0,
             f_min: 0.1,

@@ -23,8 +23,8 @@
 //!   (`fmi2LastSuccessfulTime`) right after the failed step, and an instance that
 //!   returned `fmi2Fatal` must not even be freed; both are a few lines here.
 //!
-//! The `fmi` crate is still the reference importer the plant FMU is checked against
-//! (issue 2). This crate is tested on a mock FMU compiled from `csrc/mock_fmu.c`
+//! The `fmi` crate is still the reference importer the plant FMU is checked against.
+//! This crate is tested on a mock FMU compiled from `csrc/mock_fmu.c`
 //! (`tests/mock_fmu.rs`: exact communication points, visiting order, fmi2Discard,
 //! error logs) and against an independent fmpy master on the project's FMUs
 //! (`tests/test_cosim_master.py` at the repository root: equal within 1e-9).

@@ -1180,7 +1180,7 @@ mod tests {
         }
         .validate()
         .is_err());
-        // Issue 12, case 4: N = usize::MAX (N + 1 points wrap to 0) and an infinite stop
+        // N = usize::MAX (N + 1 points wrap to 0) and an infinite stop
         // time are refused by name instead of indexing out of bounds later.
         let e_max = Experiment {
             n_steps: usize::MAX,

@@ -259,7 +259,7 @@ fn traced_calls_name_the_function_arguments_and_status() {
 
 #[test]
 fn rows_stream_to_the_csv_while_the_run_goes_on() {
-    // Issue 12, case 4: the trajectory is not held. Half-way through a 200 000-step run
+    // The trajectory is not held in memory. Half-way through a 200 000-step run
     // the temporary CSV already holds most of the rows written so far (the 64 kiB
     // writer buffer aside); at the end it is renamed and complete.
     let dir = tempfile::tempdir().unwrap();

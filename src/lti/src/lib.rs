@@ -722,7 +722,7 @@ mod tests {
         let err = StateSpaceModel::try_from(f).unwrap_err().to_string();
         assert!(err.contains("input_span"), "{err}");
 
-        // A ragged matrix is reported with its row lengths (issue 12, case 13).
+        // A ragged matrix is reported with its row lengths.
         let mut f = ModelFile::from(&first_order());
         f.c = vec![vec![1.0], vec![]];
         let err = StateSpaceModel::try_from(f).unwrap_err().to_string();

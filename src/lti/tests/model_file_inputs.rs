@@ -1,4 +1,4 @@
-//! Hostile model files (issue 12, cases 3 and 13, and the fuzz of the model loader):
+//! Hostile model files (and the fuzz of the model loader):
 //! what `StateSpaceModel::load` (also the MPC FMU's `model_path`) is given must give a
 //! model or an error — never a hang, a panic, unbounded memory or an unbounded message.
 

@@ -100,8 +100,8 @@ fn the_estimate_bounds_the_measured_peak_within_a_small_factor() {
 
 #[test]
 fn horizons_beyond_the_budget_are_refused_before_any_allocation() {
-    // Issue 12, case 1: Np = Nu = 10000 aborted the host allocating 3.2 GB, and
-    // Np = 10000, Nu = 5 peaked at 3.1 GB.
+    // Unchecked, Np = Nu = 10000 would allocate 3.2 GB and Np = 10000, Nu = 5
+    // peak at 3.1 GB.
     let _one = ONE_AT_A_TIME.lock().unwrap();
     let model = common::arm_model();
     let (nx, nu, ny) = (model.nx(), model.nu(), model.ny());

@@ -94,7 +94,7 @@ fn campaign_models_and_the_scheduled_swing_up() {
         assert!(m.completed && m.bounds_held, "{m:?}");
         assert!(m.peak_torque <= U_MAX && m.peak_rate <= DU_MAX + 1e-9);
     }
-    // The target: within 2× of the physics LTV MPC (measured 1.03×, report §5b),
+    // The target: within 2× of the physics LTV MPC (measured 1.03×, report §5b),
     // and far below the single model (measured 9.7×).
     assert!(
         scheduled.worst_rms() < 2.0 * physics.worst_rms(),

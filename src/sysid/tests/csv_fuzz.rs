@@ -1,4 +1,4 @@
-//! Fuzz of the identification CSV reader (issue 12): mutated fmpy CSVs and random bytes
+//! Fuzz of the identification CSV reader: mutated fmpy CSVs and random bytes
 //! give a data set or a typed error — never a panic or a hang — and every message is
 //! short whatever the input. Deterministic (seeded), a few seconds.
 

@@ -119,7 +119,7 @@ fn non_uniform_time_names_the_row() {
         }
         other => panic!("{other:?}"),
     }
-    // Time that does not increase is reported as such (issue 12, case 13), not as a
+    // Time that does not increase is reported as such, not as a
     // step "differing from the sample time".
     let p = write("backwards.csv", "time,u,y,z\n0,1,2,3\n0,1,2,3\n");
     assert!(matches!(
