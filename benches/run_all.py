@@ -114,9 +114,8 @@ def glance(mpc, plant, sysid, cli, cli_repeats, quick):
         "Every row below was measured in one run of `.venv/bin/python benches/run_all.py"
         + (" --quick" if quick else "") + " --write`,",
         "which also wrote the MPC, Identification and Plant sections after it. Machine: "
-        + bench_md.machine() + " at the end of the run. Targets are issue 11's; the identify",
-        "target is the row the issue measured (1.10 s before its work) and is judged on the",
-        "median. Ratios compare rows of this run only: this machine is a shared virtual one whose",
+        + bench_md.machine() + " at the end of the run. The identify target (≤ 0.5 s,",
+        "set when that run took 1.10 s) is judged on the median. Ratios compare rows of this run only: this machine is a shared virtual one whose",
         "speed moves between periods of the same day (two runs of this script on 2026-12-22 gave",
         "the unchanged Rust Clarabel sample 3.5 and 4.0 ms, the unchanged plant RK4 9.2 and",
         "11.0 ms), so figures from different runs compare only roughly.",
