@@ -223,7 +223,10 @@ fn extra_binaries(own_folder: &str) -> Vec<(usize, &'static str, PathBuf)> {
         .collect();
     folders.sort();
     let mut found = Vec::new();
-    for folder in folders.iter().filter(|folder| folder.as_str() != own_folder) {
+    for folder in folders
+        .iter()
+        .filter(|folder| folder.as_str() != own_folder)
+    {
         let Some(index) = PLATFORMS.iter().position(|p| p.folder == folder) else {
             let known: Vec<&str> = PLATFORMS.iter().map(|p| p.folder).collect();
             panic!(
