@@ -291,18 +291,20 @@ pub fn run(args: Args) -> Result<()> {
                 _ => bail!("--stabilize needs kp1,kp2,kd1,kd2"),
             },
         };
-        eprintln!(
-            "plant {} under {:?} excitation (seed {})",
-            plant_fmu.label(),
-            args.shape.excitation,
-            args.shape.seed
-        );
+        // Said once the run is done: a bad excitation is refused by the run itself, and
+        // its error is then the only line.
         plant_experiment(plant_settings, channels, stabiliser, args.shape.seed).run_into(
             &plant_fmu,
             &experiment,
             &mut sink,
             progress_printer("co-simulation"),
         )?;
+        eprintln!(
+            "plant {} under {:?} excitation (seed {})",
+            plant_fmu.label(),
+            args.shape.excitation,
+            args.shape.seed
+        );
     }
     let rows = sink.finish()?;
     eprintln!("wrote {} ({rows} rows)", args.out.display());
