@@ -265,12 +265,18 @@ pub(crate) struct Condensed {
 /// scaled outputs, MATLAB's default), `ε ≥ 0`. `Q_y`, `Q_u`, `Q_Δu` are the squared
 /// weights divided by the squared scale factors: the weights act on scaled variables.
 ///
+/// # Condensing
+/// One construction for every prediction: the time-invariant model is the time-varying
+/// prediction of [`crate::ScheduledMpc`] with every step the same, condensed by the
+/// forward recursions of `controller/ltv.rs`.
+///
 /// # Regularisation
 /// With zero input weights and a small rate weight, `H` can be near-singular. Like
 /// MATLAB (which adds a small multiple of the identity when the Hessian is not
 /// numerically positive definite) we add `δ I`, `δ = 10 √ε_mach · max(1, λ_max(H))`,
 /// only when `λ_min(H) < δ`; with MATLAB's default rate weight 0.1 nothing is added.
-/// See [`Mpc::hessian_regularization`].
+/// The decision is made without an eigen-decomposition when a Cholesky factor of a
+/// shifted `H` settles it (`controller/ltv.rs`). See [`Mpc::hessian_regularization`].
 ///
 /// # Solvers
 /// [`MpcSettings::qp_solver`] selects the solver. The default is the dense dual
@@ -477,53 +483,11 @@ impl Condensed {
         p
     }
 
-    fn build(
-        kalman: &SteadyStateKalman,
-        settings: &MpcSettings,
-        nu: usize,
-        ny: usize,
-    ) -> Condensed {
-        let np = settings.prediction_horizon;
-        let nc = settings.control_horizon;
-        let n = kalman.n();
-        let nz = nu * nc;
-
-        // Φ and the step-response coefficients by one forward recursion.
-        let mut phi = DMatrix::zeros(ny * np, n);
-        let mut s_free = DMatrix::zeros(ny * np, nu);
-        let mut ca_pow = kalman.c.clone(); // Cₐ Aₐ^(i)
-        let mut step = DMatrix::zeros(ny, nu);
-        for i in 0..np {
-            step += &ca_pow * &kalman.b; // s_(i+1) = s_i + Cₐ Aₐ^i Bₐ
-            ca_pow = &ca_pow * &kalman.a;
-            phi.view_mut((i * ny, 0), (ny, n)).copy_from(&ca_pow);
-            s_free.view_mut((i * ny, 0), (ny, nu)).copy_from(&step);
-        }
-        let mut s = DMatrix::zeros(ny * np, nz);
-        for l in 0..nc {
-            for i in l..np {
-                // y[k+i+1] sees Δu_l through s_(i+1−l).
-                for c in 0..nu {
-                    for o in 0..ny {
-                        s[(i * ny + o, l * nu + c)] = s_free[((i - l) * ny + o, c)];
-                    }
-                }
-            }
-        }
-        Condensed::from_prediction(phi, s_free, s, settings, nu, ny)
-    }
-
-    /// Everything of the QP that follows from the prediction matrices `Φ`, the
-    /// step-response stack and the dynamic matrix `S` (the linear time-varying
-    /// prediction of [`crate::ScheduledMpc`] builds those differently, the rest alike).
-    pub(crate) fn from_prediction(
-        phi: DMatrix<f64>,
-        s_free: DMatrix<f64>,
-        s: DMatrix<f64>,
-        settings: &MpcSettings,
-        nu: usize,
-        ny: usize,
-    ) -> Condensed {
+    /// The parts of the QP that do not depend on the prediction: the weights, the
+    /// multiplicities of the moves and the constraint rows (only finite bounds get a
+    /// row; the set is fixed at build). `Φ`, `S`, `H` and the soft output rows of `A`
+    /// are zero until [`Condensed::condense`] fills them from a prediction.
+    fn layout(n: usize, settings: &MpcSettings, nu: usize, ny: usize) -> Condensed {
         let np = settings.prediction_horizon;
         let nc = settings.control_horizon;
         let nz = nu * nc;
@@ -536,50 +500,8 @@ impl Condensed {
         let qu: Vec<f64> = (0..nu)
             .map(|i| (settings.input_weights[i] / settings.input_scale[i]).powi(2))
             .collect();
-        let qdu: Vec<f64> = (0..nu)
-            .map(|i| (settings.input_rate_weights[i] / settings.input_scale[i]).powi(2))
-            .collect();
         let mut mult = vec![1.0; nc];
         mult[nc - 1] = (np - nc + 1) as f64;
-
-        // H = SᵀQyS + Tᵀ(M⊗Qu)T + I⊗QΔu. Tᵀ D T for block lower-triangular ones T:
-        // block (l, m) = Σ_{j ≥ max(l,m)} mult_j Qu.
-        // SᵀQyS with Qy diagonal: scale the rows of S (no (ny·Np)² matrix).
-        let qy_s = DMatrix::from_fn(ny * np, nz, |r, c| qy[r] * s[(r, c)]);
-        let mut h = s.tr_mul(&qy_s);
-        for l in 0..nc {
-            for m in 0..nc {
-                let w: f64 = mult[l.max(m)..].iter().sum();
-                for i in 0..nu {
-                    h[(l * nu + i, m * nu + i)] += w * qu[i];
-                }
-            }
-            for i in 0..nu {
-                h[(l * nu + i, l * nu + i)] += qdu[i];
-            }
-        }
-        let h = (&h + h.transpose()) * 0.5;
-        // Bounded: if the eigenvalues do not converge, regularise as for a singular H,
-        // with λmax bounded by the largest absolute row sum.
-        let (lmin, lmax) = match twolink_lti::bounded::symmetric_eigenvalues(&h) {
-            Ok(eig) => (eig.min(), eig.max()),
-            Err(_) => (
-                f64::NEG_INFINITY,
-                (0..nz)
-                    .map(|r| h.row(r).iter().map(|v| v.abs()).sum::<f64>())
-                    .fold(0.0, f64::max),
-            ),
-        };
-        let delta = 10.0 * f64::EPSILON.sqrt() * lmax.max(1.0);
-        let regularization = if lmin < delta { delta } else { 0.0 };
-        let mut h = h;
-        for d in 0..nz {
-            h[(d, d)] += regularization;
-        }
-        let objective_scale = h.diagonal().max().max(f64::MIN_POSITIVE);
-        let slack_scale = (settings.ecr_weight / objective_scale).sqrt();
-
-        // Constraint rows (only finite bounds get a row; the set is fixed at build).
         let mut rows = Vec::new();
         let mut a_rows: Vec<Vec<f64>> = Vec::new();
         for j in 0..nc {
@@ -609,22 +531,16 @@ impl Condensed {
             }
         }
         if soft {
+            // The rows of S and the slack coefficient come with the prediction.
             for t in 0..np {
                 for i in 0..ny {
-                    let srow: Vec<f64> = (0..nz).map(|c| s[(t * ny + i, c)]).collect();
-                    // The slack is in scaled units: y ≤ y_max + ε s_y (MATLAB's ECR 1).
-                    let slack_coefficient = -settings.output_scale[i] / slack_scale;
                     if settings.y_max[i].is_finite() {
                         rows.push(Row::YMax { t, i });
-                        let mut r = srow.clone();
-                        r.push(slack_coefficient);
-                        a_rows.push(r);
+                        a_rows.push(vec![0.0; nvar]);
                     }
                     if settings.y_min[i].is_finite() {
                         rows.push(Row::YMin { t, i });
-                        let mut r: Vec<f64> = srow.iter().map(|v| -v).collect();
-                        r.push(slack_coefficient);
-                        a_rows.push(r);
+                        a_rows.push(vec![0.0; nvar]);
                     }
                 }
             }
@@ -639,16 +555,16 @@ impl Condensed {
             .map(|&r| RowMap::of(r, settings, nu, ny))
             .collect();
         Condensed {
-            phi,
-            s_free,
-            s,
+            phi: DMatrix::zeros(ny * np, n),
+            s_free: DMatrix::zeros(ny * np, nu),
+            s: DMatrix::zeros(ny * np, nz),
             qy,
             qu,
-            h,
+            h: DMatrix::zeros(nz, nz),
             mult,
-            regularization,
-            objective_scale,
-            slack_scale,
+            regularization: 0.0,
+            objective_scale: 1.0,
+            slack_scale: 1.0,
             rows,
             row_maps,
             a,
@@ -724,7 +640,12 @@ impl Mpc {
             &settings.input_scale,
             &settings.output_scale,
         )?;
-        let qp = Condensed::build(&kalman, &settings, nu, ny);
+        // A time-invariant prediction is the time-varying one with every step the same.
+        let (np, nc) = (settings.prediction_horizon, settings.control_horizon);
+        let mut qp = Condensed::layout(kalman.n(), &settings, nu, ny);
+        let mut steps = LtvSteps::new(kalman.n(), nu, ny, np, nc, qp.a.ncols());
+        steps.set_constant(&kalman.a, &kalman.b, &kalman.c);
+        qp.condense(&mut steps, &settings, nu, ny, None);
         let u_target = match &settings.input_target {
             Some(t) => DVector::from_column_slice(t),
             None => model.u0.clone(),
@@ -743,7 +664,6 @@ impl Mpc {
                 reason: e.to_string(),
             })?;
         let nvar = qp.a.ncols();
-        let (np, nc) = (settings.prediction_horizon, settings.control_horizon);
         let p = qp.solver_hessian();
         let active_set = match settings.qp_solver {
             QpSolver::ActiveSet => Some(
@@ -835,7 +755,7 @@ impl Mpc {
     /// (nz × (n + nu + ny), about 10 × 10) and `g₀ = SᵀQy offset`: per sample
     /// an nz × (n + nu + ny) product instead of one over all ny·Np prediction rows.
     /// Recomputed whenever the prediction or the offset changes (construction,
-    /// [`Mpc::set_prediction`], the time-varying condensing). Each entry is one dot
+    /// [`Mpc::set_time_varying_prediction`]). Each entry is one dot
     /// product over the prediction rows, as `SᵀQy(f − R)` was formed before, so `g`
     /// agrees with the direct product to rounding (a few ulps of the largest term).
     pub(crate) fn refresh_prediction_maps(&mut self) {
@@ -1105,35 +1025,6 @@ impl Mpc {
         self.state.steps += 1;
         self.sample_vectors = Some(v);
         result
-    }
-
-    /// Replace the prediction the QP is built on (a linear time-varying one, see
-    /// [`crate::ScheduledMpc`]) and the offset added to the free response: the active-set
-    /// solver is refactorised (cold start) and Clarabel rebuilt on its next use.
-    pub(crate) fn set_prediction(
-        &mut self,
-        qp: Condensed,
-        free_offset: Option<DVector<f64>>,
-    ) -> Result<(), MpcError> {
-        let p = qp.solver_hessian();
-        if self.active_set.is_some() {
-            self.active_set = Some(
-                DualActiveSetQp::new(&p, &qp.a, self.settings.qp_max_iter).ok_or_else(|| {
-                    MpcError::Solver {
-                        reason: "the time-varying QP Hessian is not numerically positive \
-                                 definite"
-                            .into(),
-                    }
-                })?,
-            );
-        }
-        self.p_csc = upper_csc(&p);
-        self.a_csc = sparse_csc(&qp.a);
-        self.solver = None;
-        self.qp = qp;
-        self.free_offset = free_offset;
-        self.refresh_prediction_maps();
-        Ok(())
     }
 
     /// The dynamic state, for the scheduled MPC's hand-over between local models.

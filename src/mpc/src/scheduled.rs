@@ -23,13 +23,12 @@
 //! as they are. Condensing it gives the `Φ`, step responses and dynamic matrix `S` of
 //! [`Mpc`]'s QP plus an offset on the free response (`None` when all offsets equal
 //! `j`'s); the QP is then the single-model one (weights, bounds, soft outputs,
-//! regularisation) on these matrices. When every step of the horizon uses `j`'s own model
-//! the QP is the one [`Mpc::new`] builds (rebuilt by that code), so identical local
-//! models give moves bit-identical to [`Mpc`]'s. Otherwise the prediction is condensed in
-//! place by forward recursions, O(Np·Nu) block products, no allocation, and the
-//! active-set solver refactorised (cold start) in its own buffers (see
-//! `controller/ltv.rs`; a unit test checks it against the backward-sum construction
-//! within 1e-9); an unchanged schedule reuses the QP.
+//! regularisation) on these matrices, condensed by the code that condenses [`Mpc::new`]'s
+//! time-invariant prediction (so identical local models give moves bit-identical to
+//! [`Mpc`]'s): in place by forward recursions, O(Np·Nu) block products, no allocation,
+//! and the active-set solver refactorised (cold start) in its own buffers (see
+//! `controller/ltv.rs`; a unit test checks it against the prediction and the Hessian
+//! built densely from their definitions); an unchanged schedule reuses the QP.
 //!
 //! # Estimator
 //! Each local model has its own steady-state Kalman filter (input or output
@@ -49,8 +48,6 @@
 //! Franke–Little weights (tried) are flat near each model and steep between them, so the
 //! predicted dynamics changed fast along the horizon.
 
-#[cfg(test)]
-use crate::controller::Condensed;
 use crate::controller::{check_vec, LtvSteps};
 use crate::{Mpc, MpcError, MpcSettings, MpcState, MpcStep};
 use nalgebra::{DMatrix, DVector};
@@ -142,9 +139,7 @@ struct StepModel {
 /// What a local controller's QP was condensed for.
 #[derive(Debug, Clone, PartialEq)]
 enum Prediction {
-    /// Its own LTI model, as [`Mpc::new`] built it (bit for bit).
-    AsBuilt,
-    /// The LTV prediction of this schedule.
+    /// The prediction of this schedule (at build: every step the controller's own model).
     For(Schedule),
     /// Nothing usable (a condensing failed): condense before the next solve.
     Stale,
@@ -174,10 +169,6 @@ pub struct ScheduledMpc {
     /// (computed on first use).
     offset_terms: Vec<Option<(DVector<f64>, DVector<f64>)>>,
     offset_terms_for: usize,
-    /// Tests only: condense by the reference construction (backward sums and
-    /// [`Condensed::from_prediction`]) instead of the in-place recursion.
-    #[cfg(test)]
-    reference_condensing: bool,
     /// For each model, the first model bit-identical to it (matrices and offsets).
     canonical: Vec<usize>,
     /// The tensor grid of the operating poses, when they form one (multilinear
@@ -230,8 +221,12 @@ impl ScheduledMpc {
                 && x.state_offset == y.state_offset
                 && local[a].estimator() == local[b].estimator()
         };
-        let canonical = (0..n)
+        let canonical: Vec<usize> = (0..n)
             .map(|m| (0..m).find(|&c| same(c, m)).unwrap_or(m))
+            .collect();
+        let np = settings.prediction_horizon;
+        let prediction = (0..n)
+            .map(|m| Prediction::For(vec![vec![(canonical[m], 1.0)]; np]))
             .collect();
         let grid = Grid::of(&set);
         let first = &local[0];
@@ -249,12 +244,10 @@ impl ScheduledMpc {
             offsets,
             canonical,
             grid,
-            prediction: vec![Prediction::AsBuilt; n],
+            prediction,
             steps,
             offset_terms: vec![None; n],
             offset_terms_for: 0,
-            #[cfg(test)]
-            reference_condensing: false,
             current: 0,
             last_schedule: Vec::new(),
             recondensed: 0,
@@ -377,35 +370,13 @@ impl ScheduledMpc {
         Ok(result)
     }
 
-    /// Make local controller `j`'s QP that of `schedule`: the as-built QP when every step
-    /// uses `j`'s own model (bit-identical to [`Mpc`]), else the LTV prediction condensed
-    /// in place; nothing when it already is.
+    /// Make local controller `j`'s QP that of `schedule`, condensed in place; nothing when
+    /// it already is.
     fn prepare_prediction(&mut self, j: usize, schedule: &Schedule) -> Result<(), MpcError> {
-        let own = self.canonical[j];
-        let lti = schedule
-            .iter()
-            .all(|w| matches!(w.as_slice(), [(m, _)] if *m == own));
-        let done = match &self.prediction[j] {
-            Prediction::AsBuilt => lti,
-            Prediction::For(s) => !lti && s == schedule,
-            Prediction::Stale => false,
-        };
-        if done {
+        if matches!(&self.prediction[j], Prediction::For(s) if s == schedule) {
             return Ok(());
         }
         self.prediction[j] = Prediction::Stale;
-        if lti {
-            self.local[j].restore_lti_prediction()?;
-            self.prediction[j] = Prediction::AsBuilt;
-            return Ok(());
-        }
-        #[cfg(test)]
-        if self.reference_condensing {
-            let (qp, offset) = self.condense(j, schedule);
-            self.local[j].set_prediction(qp, offset)?;
-            self.prediction[j] = Prediction::For(schedule.clone());
-            return Ok(());
-        }
         self.fill_steps(j, schedule);
         self.local[j].set_time_varying_prediction(&mut self.steps)?;
         self.prediction[j] = Prediction::For(schedule.clone());
@@ -520,57 +491,6 @@ impl ScheduledMpc {
             }
         }
         step
-    }
-
-    /// The LTV prediction along `schedule` in the deviation coordinates of model `j`, and
-    /// the offset of its free response (see the module documentation), by the reference
-    /// construction: backward sums over the horizon, O(Np²) block products, and
-    /// [`Condensed::from_prediction`]. Tests check the in-place recursion against it.
-    #[cfg(test)]
-    fn condense(&self, j: usize, schedule: &Schedule) -> (Condensed, Option<DVector<f64>>) {
-        let settings = self.local[j].settings();
-        let (np, nc) = (settings.prediction_horizon, settings.control_horizon);
-        let model_j = self.local[j].model();
-        let (nu, ny) = (model_j.nu(), model_j.ny());
-        let n = self.local[j].estimator().n();
-        let offsets = self.schedule_needs_offsets(j, schedule);
-        let steps: Vec<StepModel> = schedule
-            .iter()
-            .map(|w| self.step_model(j, w, offsets))
-            .collect();
-        let mut phi = DMatrix::zeros(ny * np, n);
-        let mut s_free = DMatrix::zeros(ny * np, nu);
-        let mut s = DMatrix::zeros(ny * np, nu * nc);
-        let mut offset = offsets.then(|| DVector::zeros(ny * np));
-        for i in 0..np {
-            // G = Cᵢ Aᵢ Aᵢ₋₁ … (p factors); the running sum Σ G B over p is the effect of
-            // a move at step i − p on y[k+i+1]. With one model: C A^p and s_(p+1), in the
-            // single-model recursion's order of operations.
-            let mut g = steps[i].c.clone();
-            let mut run = DMatrix::zeros(ny, nu);
-            let mut affine = steps[i].offsets.as_ref().map(|(_, h)| h.clone());
-            for p in 0..=i {
-                let m = i - p;
-                let step = &steps[m];
-                run += &g * &step.b;
-                if m < nc {
-                    s.view_mut((i * ny, m * nu), (ny, nu)).copy_from(&run);
-                }
-                if let (Some(a), Some((e, _))) = (affine.as_mut(), step.offsets.as_ref()) {
-                    *a += &g * e;
-                }
-                g = &g * &step.a;
-            }
-            phi.view_mut((i * ny, 0), (ny, n)).copy_from(&g);
-            s_free.view_mut((i * ny, 0), (ny, nu)).copy_from(&run);
-            if let (Some(o), Some(a)) = (offset.as_mut(), affine) {
-                o.rows_mut(i * ny, ny).copy_from(&a);
-            }
-        }
-        (
-            Condensed::from_prediction(phi, s_free, s, settings, nu, ny),
-            offset.take(),
-        )
     }
 
     /// Start from rest at the measured pose under `u_last` (as [`Mpc::start_at_rest`],
@@ -719,58 +639,154 @@ mod tests {
             .collect()
     }
 
-    /// The in-place LTV condensing against the reference construction (backward sums,
-    /// `Condensed::from_prediction`, a fresh active-set solver): the same closed loop,
-    /// moves within 1e-9 relative to their size, through estimator switches.
+    /// `Y − 1⊗y0_j` of the prediction along `steps` from its definition, by simulating the
+    /// step models: `ξ[0] = x`, input deviation `δu_t = d + Σ_{l ≤ min(t, Nu−1)} Δu_l`,
+    /// `ξ[t+1] = Aₜ ξ[t] + Bₜ δu_t + eₜ`, `y[t+1] − y0_j = Cₜ ξ[t+1] + hₜ`.
+    fn simulate(
+        steps: &[StepModel],
+        nc: usize,
+        x: &DVector<f64>,
+        d: &DVector<f64>,
+        dz: &DVector<f64>,
+    ) -> DVector<f64> {
+        let (nu, ny) = (d.len(), steps[0].c.nrows());
+        let mut xi = x.clone();
+        let mut du = d.clone();
+        let mut y = DVector::zeros(ny * steps.len());
+        for (t, step) in steps.iter().enumerate() {
+            if t < nc {
+                du += dz.rows(t * nu, nu);
+            }
+            xi = &step.a * &xi + &step.b * &du;
+            let mut yt = &step.c * &xi;
+            if let Some((e, h)) = &step.offsets {
+                xi += e;
+                yt = &step.c * &xi + h;
+            }
+            y.rows_mut(t * ny, ny).copy_from(&yt);
+        }
+        y
+    }
+
+    /// The condensed prediction and Hessian of every sample of a closed loop (schedule
+    /// changing every sample, estimator switches) against the same quantities built
+    /// densely from their definitions: `Φ`, the step responses, `S` and the offset column
+    /// by column from [`simulate`] (the response to each unit vector), `H = SᵀQ_yS +
+    /// Tᵀ(M⊗Q_u)T + I⊗Q_Δu + δI` from the explicit `Q_y`, `T`, `M`, all within 1e-10
+    /// relative to their largest entry.
     #[test]
-    fn in_place_condensing_matches_the_reference_construction() {
+    fn condensing_matches_the_dense_definition() {
         for (disturbance, soft) in [
             (DisturbanceModel::Input, false),
             (DisturbanceModel::Output, true),
         ] {
-            let s = settings(disturbance, soft);
-            let mut fast = ScheduledMpc::new(set(), s.clone()).unwrap();
-            let mut reference = ScheduledMpc::new(set(), s.clone()).unwrap();
-            reference.reference_condensing = true;
-            // The loop is closed on the reference controller's moves, fed to both.
+            let mut s = settings(disturbance, soft);
+            s.input_weights = vec![0.05, 0.02];
+            let mut mpc = ScheduledMpc::new(set(), s.clone()).unwrap();
+            let (np, nc) = (s.prediction_horizon, s.control_horizon);
+            let (nu, ny) = (2, 2);
+            let nz = nu * nc;
             let plant = model(1.0, &[0.0, 0.0]);
             let mut x = DVector::zeros(4);
-            let (mut worst, mut switches, mut last_model) = (0.0f64, 0, 0);
+            let (mut switches, mut last_model, mut with_offsets) = (0, 0, 0);
             for k in 0..300 {
                 let y: Vec<f64> = (&plant.c * &x).iter().copied().collect();
-                let r = preview(k, s.prediction_horizon);
-                let a = fast.step_with_preview(&y, &r).unwrap();
-                let b = reference.step_with_preview(&y, &r).unwrap();
-                let (ma, oa) = fast.local[fast.current].prediction_matrices();
-                let (mb, ob) = reference.local[reference.current].prediction_matrices();
-                for (name, (p, q)) in ["phi", "s_free", "s", "h"].iter().zip(ma.iter().zip(mb)) {
+                let r = preview(k, np);
+                let step = mpc.step_with_preview(&y, &r).unwrap();
+                assert!(step.status.is_solved(), "k {k}: {:?}", step.status);
+                let j = mpc.current;
+                let schedule = mpc.last_schedule().to_vec();
+                let offsets = mpc.schedule_needs_offsets(j, &schedule);
+                let models: Vec<StepModel> = schedule
+                    .iter()
+                    .map(|w| mpc.step_model(j, w, offsets))
+                    .collect();
+                let n = models[0].a.nrows();
+                let zero = |len: usize| DVector::zeros(len);
+                let base = simulate(&models, nc, &zero(n), &zero(nu), &zero(nz));
+                let unit = |len: usize, i: usize| {
+                    DVector::from_fn(len, |r, _| f64::from(u8::from(r == i)))
+                };
+                let phi = DMatrix::from_fn(ny * np, n, |_, _| 0.0);
+                let mut phi = phi;
+                for i in 0..n {
+                    phi.set_column(
+                        i,
+                        &(simulate(&models, nc, &unit(n, i), &zero(nu), &zero(nz)) - &base),
+                    );
+                }
+                let mut s_free = DMatrix::zeros(ny * np, nu);
+                for i in 0..nu {
+                    s_free.set_column(
+                        i,
+                        &(simulate(&models, nc, &zero(n), &unit(nu, i), &zero(nz)) - &base),
+                    );
+                }
+                let mut dynamic = DMatrix::zeros(ny * np, nz);
+                for i in 0..nz {
+                    dynamic.set_column(
+                        i,
+                        &(simulate(&models, nc, &zero(n), &zero(nu), &unit(nz, i)) - &base),
+                    );
+                }
+                let qy = DMatrix::from_fn(ny * np, ny * np, |r, c| {
+                    if r == c {
+                        (s.output_weights[r % ny] / s.output_scale[r % ny]).powi(2)
+                    } else {
+                        0.0
+                    }
+                });
+                let t = DMatrix::from_fn(nz, nz, |r, c| {
+                    f64::from(u8::from(r % nu == c % nu && c / nu <= r / nu))
+                });
+                let mult = |l: usize| {
+                    if l + 1 == nc {
+                        (np - nc + 1) as f64
+                    } else {
+                        1.0
+                    }
+                };
+                let weighted = |w: &[f64], r: usize, c: usize| {
+                    if r == c {
+                        (w[r % nu] / s.input_scale[r % nu]).powi(2)
+                    } else {
+                        0.0
+                    }
+                };
+                let m_qu = DMatrix::from_fn(nz, nz, |r, c| {
+                    mult(r / nu) * weighted(&s.input_weights, r, c)
+                });
+                let q_du = DMatrix::from_fn(nz, nz, |r, c| weighted(&s.input_rate_weights, r, c));
+                let local = &mpc.local[j];
+                let delta = local.hessian_regularization();
+                let h = dynamic.transpose() * &qy * &dynamic
+                    + t.transpose() * m_qu * &t
+                    + q_du
+                    + DMatrix::identity(nz, nz) * delta;
+                let (condensed, offset) = local.prediction_matrices();
+                for (name, (p, q)) in ["phi", "s_free", "s", "h"]
+                    .iter()
+                    .zip(condensed.iter().zip([&phi, &s_free, &dynamic, &h]))
+                {
                     let d = (*p - q).amax() / q.amax().max(f64::MIN_POSITIVE);
-                    assert!(d < 1e-12, "k {k}: {name} differs by {d:e} relative");
+                    assert!(d < 1e-10, "k {k}: {name} differs by {d:e} relative");
                 }
-                match (oa, ob) {
-                    (Some(p), Some(q)) => assert!((p - q).amax() < 1e-12, "k {k}: offsets"),
-                    (None, None) => {}
-                    _ => panic!("k {k}: offset present in one only"),
+                match offset {
+                    Some(o) => {
+                        with_offsets += 1;
+                        let d = (o - &base).amax() / base.amax().max(1e-300);
+                        assert!(d < 1e-10, "k {k}: offset differs by {d:e} relative");
+                    }
+                    None => assert!(!offsets && base.amax() == 0.0, "k {k}: offset missing"),
                 }
-                assert!(b.status.is_solved(), "k {k}: {:?}", b.status);
-                for (p, q) in a.u.iter().zip(&b.u) {
-                    worst = worst.max((p - q).abs() / q.abs().max(1.0));
-                }
-                let scale = a.cost.abs().max(1.0);
-                assert!((a.cost - b.cost).abs() < 1e-9 * scale, "cost at k = {k}");
-                switches += usize::from(fast.state().model != last_model);
-                last_model = fast.state().model;
-                // Keep the two estimators on the same input history.
-                fast.local[fast.current].state_mut().u_last = b.u.clone();
-                let du = DVector::from_column_slice(&b.u) + DVector::from_vec(vec![10.0, -5.0]);
+                switches += usize::from(j != last_model);
+                last_model = j;
+                let du = DVector::from_column_slice(&step.u) + DVector::from_vec(vec![10.0, -5.0]);
                 x = &plant.a * &x + &plant.b * du;
             }
-            assert!(
-                worst < 1e-9,
-                "{disturbance:?}: moves differ by {worst:e} (relative)"
-            );
             assert!(switches >= 2, "{switches} estimator switches");
-            assert!(fast.recondensed_samples() > 100);
+            assert!(with_offsets > 100, "{with_offsets} samples with offsets");
+            assert!(mpc.recondensed_samples() > 100);
         }
     }
 }

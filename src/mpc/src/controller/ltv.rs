@@ -1,28 +1,27 @@
-//! The linear time-varying (LTV) prediction of [`crate::ScheduledMpc`], condensed into
-//! an [`Mpc`]'s QP in place, every sample the schedule changes.
+//! The condensing of a prediction into an [`Mpc`]'s QP, in place: the linear
+//! time-varying (LTV) one of [`crate::ScheduledMpc`], recondensed every sample the
+//! schedule changes, and the time-invariant one of [`Mpc::new`] (every step the same).
 //!
-//! Cost per sample, O(Np·Nu) small block products and one (nu·Nu)² Cholesky:
+//! Cost per condensing, O(Np·Nu) small block products and one (nu·Nu)² Cholesky:
 //! * `Φ` by the forward recursion `P ← Aₜ P`, `Φₜ = Cₜ P` (Np products n × n);
 //! * the dynamic matrix `S` by one forward state recursion per move `m < Nu`:
 //!   `Wₘ ← Aₜ Wₘ + Bₜ` from `t = m` (the state response to a unit step of the input
 //!   from step `m` on), `S(t, m) = Cₜ Wₘ`: only the Np·Nu blocks the QP uses, instead of
 //!   the O(Np²) products of the backward sums; `S(·, 0)` is the step-response stack;
 //! * the free-response offset by `ξ ← Aₜ ξ + eₜ`, `offₜ = Cₜ ξ + hₜ`;
-//! * `H = SᵀQ_yS + …` on the block lower-triangular `S` (upper triangle only, then
-//!   mirrored), the move weights added as in `Condensed::from_prediction`;
+//! * `H = SᵀQ_yS + Tᵀ(M⊗Q_u)T + I⊗Q_Δu` on the block lower-triangular `S` (upper
+//!   triangle only, then mirrored);
 //! * the regularisation decision of [`Mpc::hessian_regularization`] without an
 //!   eigen-decomposition when possible: with `ρ` the largest absolute row sum of `H`
 //!   (`λ_max ≤ ρ`), `δ̄ = 10√ε·max(1, ρ) ≥ δ`; if `H − δ̄ I` has a Cholesky factor then
 //!   `λ_min > δ̄ ≥ δ` and nothing is added; if not and `ρ ≤ 1`, `δ̄ = δ` exactly and
-//!   `δ` is added; otherwise the eigenvalues decide (as at build);
-//! * the active-set solver refactorised in its own buffers, Clarabel's `P` updated in
-//!   place (its `A` rebuilt only when soft output rows, which hold `S`, exist).
+//!   `δ` is added; otherwise the eigenvalues decide;
+//! * the soft output rows of `A` (they hold `S`), and for a controller already built the
+//!   active-set solver refactorised in its own buffers, Clarabel's `P` updated in place
+//!   (its `A` rebuilt only when soft output rows exist).
 //!
-//! No matrix is allocated per sample. The result equals the single-model construction
-//! on the same prediction up to rounding; the scheduled MPC keeps the as-built QP of
-//! [`Mpc::new`] (rebuilt by the same code) whenever the whole horizon uses the
-//! estimator's own model, so identical local models still give moves bit-identical to
-//! [`Mpc`]'s.
+//! No matrix is allocated per condensing. Identical local models give moves
+//! bit-identical to [`Mpc`]'s: they are condensed by this same code.
 
 use super::{Condensed, Mpc, Row};
 use crate::active_set::cholesky_in_place;
@@ -107,6 +106,14 @@ impl LtvSteps {
         self.add_to_step(t, 1.0, a, b, c, offsets);
     }
 
+    /// Every step ← one model's matrices, no offsets: the time-invariant prediction.
+    pub(crate) fn set_constant(&mut self, a: &DMatrix<f64>, b: &DMatrix<f64>, c: &DMatrix<f64>) {
+        for t in 0..self.np {
+            self.set_step(t, a, b, c, None);
+        }
+        self.offsets = false;
+    }
+
     /// Step `t` ← zero (before [`LtvSteps::add_to_step`]).
     pub(crate) fn clear_step(&mut self, t: usize) {
         let (n, nu, ny) = (self.n, self.nu, self.ny);
@@ -146,6 +153,22 @@ impl LtvSteps {
 }
 
 impl Condensed {
+    /// The prediction-dependent part of the QP from `steps` (the one condensing of every
+    /// prediction, time-invariant or not): `Φ`, `S`, the step-response stack, the
+    /// free-response offset (into `offset` when the steps carry offsets), `H`
+    /// (regularised), `σ`, `κ` and the soft output rows. Returns whether `A` changed.
+    pub(crate) fn condense(
+        &mut self,
+        steps: &mut LtvSteps,
+        settings: &crate::MpcSettings,
+        nu: usize,
+        ny: usize,
+        offset: Option<&mut DVector<f64>>,
+    ) -> bool {
+        self.condense_ltv(steps, settings.control_horizon, offset);
+        self.refresh_hessian(steps, settings, nu, ny)
+    }
+
     /// `Φ`, `S`, the step-response stack and the free-response offset (into `offset`,
     /// length ny·Np) from `steps`, by the forward recursions of the module documentation
     /// (the state responses of all moves advanced together: one `n × n` by
@@ -291,8 +314,8 @@ impl Condensed {
                 self.h[(r, col)] = self.h[(col, r)];
             }
         }
-        // Tᵀ(M⊗Qu)T + I⊗QΔu, as in `Condensed::from_prediction`.
-        // Suffix sums of the multiplicities, summed in the order of `from_prediction`.
+        // Tᵀ(M⊗Qu)T + I⊗QΔu for block lower-triangular ones T: block (l, m) =
+        // Σ_{j ≥ max(l,m)} mult_j Qu, from the suffix sums of the multiplicities.
         let suffix: Vec<f64> = (0..nc).map(|j| self.mult[j..].iter().sum()).collect();
         for l in 0..nc {
             for m in 0..nc {
@@ -384,9 +407,10 @@ impl Mpc {
         } else {
             None
         };
-        self.qp.condense_ltv(steps, nc, offset.as_mut());
+        let a_changed = self
+            .qp
+            .condense(steps, &self.settings, nu, ny, offset.as_mut());
         self.free_offset = offset;
-        let a_changed = self.qp.refresh_hessian(steps, &self.settings, nu, ny);
         self.refresh_prediction_maps();
         // P = 2H/σ, the slack's entry 2 (as `Condensed::solver_hessian`).
         let nz = nu * nc;
@@ -425,14 +449,6 @@ impl Mpc {
         }
         self.solver = None;
         Ok(())
-    }
-
-    /// Back to the prediction of [`Mpc::new`] (its own LTI model), rebuilt by the same
-    /// code, so that the QP and its solver are bit for bit those of a fresh controller.
-    pub(crate) fn restore_lti_prediction(&mut self) -> Result<(), MpcError> {
-        let (nu, ny) = (self.model.nu(), self.model.ny());
-        let qp = Condensed::build(&self.kalman, &self.settings, nu, ny);
-        self.set_prediction(qp, None)
     }
 }
 
