@@ -1,9 +1,8 @@
 //! The MPC FMU: the linear MPC of `twolink-mpc` as an FMI 2.0 co-simulation FMU for any
 //! identified model (issue 14); the arm's `twolink_mpc` is one instance of it.
 //!
-//! A thin adapter over `twolink-mpc` (imported as `controller`), holding a
-//! `FileController`: the single-model `Mpc` for a model file, the gain-scheduled
-//! `ScheduledMpc` for a model-set file (issue 10), behind one step API. Its variable table is
+//! A thin adapter over `twolink-mpc` (imported as `controller`), holding its `Mpc`: on
+//! one model for a model file, gain-scheduled for a model-set file. Its variable table is
 //! not declared here: [`twolink_mpc_interface::table`] builds it from the model file and
 //! signal table in the FMU's `resources/` at `fmi2Instantiate` (the same function
 //! `twolink package --mpc-model` writes `modelDescription.xml` from), so the variables
@@ -30,10 +29,7 @@
 
 mod stdout_buffer;
 
-use controller::{
-    DisturbanceModel, FileController, ModelFileContent, MpcSettings, MpcState, ReferenceTable,
-    ScheduledState,
-};
+use controller::{DisturbanceModel, ModelFileContent, Mpc, MpcSettings, MpcState, ReferenceTable};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -108,11 +104,11 @@ pub mod vr {
 #[global_allocator]
 static ALLOCATOR: stdout_buffer::ReclaimingAllocator = stdout_buffer::ReclaimingAllocator;
 
-/// The controller object (one `Mpc`, or a `ScheduledMpc` for a model-set file) is
+/// The controller object (an `Mpc` on one model or on a model set) is
 /// rebuilt (not cloned) after an FMU state is restored: it holds Clarabel workspaces. Its
 /// dynamic state lives in `ControllerFmu::controller_state`.
 #[derive(Default)]
-struct Runtime(Option<Box<FileController>>);
+struct Runtime(Option<Box<Mpc>>);
 
 impl Clone for Runtime {
     fn clone(&self) -> Self {
@@ -187,7 +183,7 @@ fn in_signal_order(json: String, origin: &str, info: &ModelInfo) -> Result<Strin
 struct Pending {
     inputs: Vec<f64>,
     /// The controller state before this sample, to recompute if the inputs change.
-    state_before: ScheduledState,
+    state_before: MpcState,
 }
 
 #[derive(Clone, Serialize, Deserialize)]
@@ -234,7 +230,7 @@ pub struct ControllerFmu {
     pending: Option<Pending>,
     /// Which local model holds the estimate (always 0 for a single model file) and its
     /// estimator state.
-    controller_state: Option<ScheduledState>,
+    controller_state: Option<MpcState>,
     /// The model (or model-set) text as loaded, so a restored state can rebuild the
     /// controller.
     model_json: Option<String>,
@@ -290,12 +286,11 @@ impl ControllerFmu {
         }
     }
 
-    fn build(&self, json: &str, origin: &str) -> Result<FileController, FmuError> {
+    fn build(&self, json: &str, origin: &str) -> Result<Mpc, FmuError> {
         let (content, settings) = self.checked_settings(json, origin)?;
         // Before the solver's print target initialises std's stdout (stdout_buffer).
         stdout_buffer::initialise();
-        FileController::new(content, settings)
-            .map_err(|e| FmuError::error(format!("{origin}: {e}")))
+        Mpc::from_content(content, settings).map_err(|e| FmuError::error(format!("{origin}: {e}")))
     }
 
     /// The model file or model set in `json` and the controller settings for it (from
@@ -363,7 +358,7 @@ impl ControllerFmu {
     }
 
     /// The controller, rebuilt from the stored model text and state after a restore.
-    fn controller(&mut self) -> Result<&mut FileController, FmuError> {
+    fn controller(&mut self) -> Result<&mut Mpc, FmuError> {
         if self.runtime.0.is_none() {
             let json = self
                 .model_json
@@ -513,7 +508,7 @@ impl ControllerFmu {
                 .map_err(|e| FmuError::error(format!("controller state: {e}")))?;
             inputs = previous.inputs;
         }
-        let state_before = mpc.state();
+        let state_before = mpc.state().clone();
         inputs.clone_from(&self.inputs);
         self.run_sample(log)?;
         self.pending = Some(Pending {
@@ -553,7 +548,7 @@ impl ControllerFmu {
         (self.inputs, self.u_start, self.reference_now) = (inputs, u_start, reference_now);
         let step = stepped?;
         let mpc = self.controller()?;
-        let state = mpc.state();
+        let state = mpc.state().clone();
         if let Some(warning) = &step.warning {
             log.warning(&format!("sample {sample}: {warning}"));
         }
@@ -640,14 +635,13 @@ impl ControllerFmu {
         if let Some(v) = self.reference_now.iter().find(|v| !v.is_finite()) {
             return Err(format!("the active reference {v} is not finite"));
         }
-        let check_state = |what: &str, scheduled: &ScheduledState, steps: u64| {
-            if scheduled.model >= local_models {
+        let check_state = |what: &str, state: &MpcState, steps: u64| {
+            if state.model >= local_models {
                 return Err(format!(
                     "{what} is held by local model {}, the model file has {local_models}",
-                    scheduled.model
+                    state.model
                 ));
             }
-            let state: &MpcState = &scheduled.local;
             if state.x_predicted.len() != n || state.u_last.len() != nu {
                 return Err(format!(
                     "{what} has {} + {} entries, the model needs {n} + {nu}",
@@ -978,11 +972,9 @@ impl Model for ControllerFmu {
         }
         let settings = mpc.settings();
         let list = |v: &[f64]| v.iter().map(f64::to_string).collect::<Vec<_>>().join(", ");
-        let kind = match &mpc {
-            FileController::Single(_) => "one model".to_string(),
-            FileController::Scheduled(m) => {
-                format!("a model set of {} local models", m.model_set().models.len())
-            }
+        let kind = match mpc.model_set() {
+            None => "one model".to_string(),
+            Some(set) => format!("a model set of {} local models", set.models.len()),
         };
         log.debug(&format!(
             "loaded {origin} ({kind}): {} states, Np = {}, Nu = {}, Ts = {} s, scale factors {} \
@@ -996,7 +988,7 @@ impl Model for ControllerFmu {
         ));
         self.u = mpc.model().u0.iter().copied().collect();
         self.reference_now = self.inputs[self.layout().ny..].to_vec();
-        self.controller_state = Some(mpc.state());
+        self.controller_state = Some(mpc.state().clone());
         self.runtime = Runtime(Some(Box::new(mpc)));
         self.model_json = Some(json);
         self.start_time = start_time;
@@ -1038,7 +1030,7 @@ impl Model for ControllerFmu {
         let mpc = self.controller()?;
         mpc.advance_without_measurement(predicted)
             .map_err(|e| FmuError::error(format!("step from t = {time} s: {e}")))?;
-        self.controller_state = Some(mpc.state());
+        self.controller_state = Some(mpc.state().clone());
         self.samples_done += inside;
         Ok(())
     }

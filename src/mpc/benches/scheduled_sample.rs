@@ -1,4 +1,4 @@
-//! Plain timing of one [`ScheduledMpc`] sample (estimator, LTV condensing, QP) with the
+//! Plain timing of one scheduled [`Mpc`] sample (estimator, LTV condensing, QP) with the
 //! tracking tuning of the pipeline (Np = 100, Nu = 40, input disturbances, torque and
 //! rate bounds: 80 variables, 320 rows) on a 3 × 3 grid of local models whose dynamics
 //! differ (the arm's stiffness scaled per pose), while the previewed reference sweeps
@@ -18,7 +18,7 @@ use std::f64::consts::FRAC_PI_2;
 use std::time::Instant;
 use twolink_lti::model_set::{LocalModel, ModelSet};
 use twolink_lti::StateSpaceModel;
-use twolink_mpc::{DisturbanceModel, MpcSettings, ScheduledMpc};
+use twolink_mpc::{DisturbanceModel, Mpc, MpcSettings};
 
 /// The arm model with its stiffness (the lower-left block of Ac) scaled by `k`.
 fn arm_with_stiffness(k: f64) -> StateSpaceModel {
@@ -87,7 +87,7 @@ fn main() {
     let set = model_set();
     let settings = tracking_settings(&set.models[4].model);
     let np = settings.prediction_horizon;
-    let mut mpc = ScheduledMpc::new(set.clone(), settings).unwrap();
+    let mut mpc = Mpc::scheduled(set.clone(), settings).unwrap();
     let mut plant = Plant::new(set.models[4].model.clone());
     let samples = std::env::var("SCHEDULED_SAMPLES")
         .ok()
@@ -105,7 +105,7 @@ fn main() {
     times.sort_by(f64::total_cmp);
     let pick = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
     println!(
-        "ScheduledMpc sample, Np = 100, Nu = 40, 9 local models: median {:.3} ms, p99 {:.3} ms, \
+        "scheduled Mpc sample, Np = 100, Nu = 40, 9 local models: median {:.3} ms, p99 {:.3} ms, \
          {} of {samples} samples recondensed",
         pick(0.5),
         pick(0.99),

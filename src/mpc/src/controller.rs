@@ -2,6 +2,7 @@
 
 use crate::active_set::{ActiveSetStatus, DualActiveSetQp};
 use crate::estimator::{KalmanScratch, SteadyStateKalman};
+use crate::schedule::{Scheduling, StepModel};
 use crate::{MpcError, MpcSettings, QpSolver};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -10,6 +11,7 @@ use clarabel::solver::{
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
+use twolink_lti::model_set::ModelSet;
 use twolink_lti::StateSpaceModel;
 
 mod ltv;
@@ -140,6 +142,10 @@ pub struct MpcState {
     pub u_last: Vec<f64>,
     /// Number of steps taken since construction or [`Mpc::reset`].
     pub steps: u64,
+    /// The local model whose deviation coordinates `x_predicted` is in (0 for one model;
+    /// see [`Mpc::scheduled`]).
+    #[serde(default)]
+    pub model: usize,
 }
 
 /// What a constraint row bounds; `b` of each row is recomputed from it per sample.
@@ -242,7 +248,10 @@ pub(crate) struct Condensed {
     a: DMatrix<f64>,
 }
 
-/// A linear MPC (MATLAB MPC Toolbox semantics) on a [`StateSpaceModel`].
+/// A linear MPC (MATLAB MPC Toolbox semantics) on a [`StateSpaceModel`] ([`Mpc::new`]),
+/// or gain-scheduled on a [`ModelSet`] of local models ([`Mpc::scheduled`], the
+/// prediction along a schedule of the models: see `schedule.rs`); one type, one sample
+/// step.
 ///
 /// # QP
 /// Decision `z = [Δu₀; …; Δu_(Nu−1); ε]` (Clarabel sees scaled `σ`, `κ`, see below) (ε only with soft output bounds). With the
@@ -267,8 +276,8 @@ pub(crate) struct Condensed {
 ///
 /// # Condensing
 /// One construction for every prediction: the time-invariant model is the time-varying
-/// prediction of [`crate::ScheduledMpc`] with every step the same, condensed by the
-/// forward recursions of `controller/ltv.rs`.
+/// prediction of a schedule with every step the same, condensed by the forward
+/// recursions of `controller/ltv.rs`.
 ///
 /// # Regularisation
 /// With zero input weights and a small rate weight, `H` can be near-singular. Like
@@ -299,6 +308,22 @@ pub(crate) struct Condensed {
 /// until it is back inside (an input so far out that a rate step is lost to rounding,
 /// e.g. `u0 = 1.7e308`, is set to the bound instead).
 pub struct Mpc {
+    /// One controller per local model (one for [`Mpc::new`]): its estimator, and the QP
+    /// of the last prediction it was the estimator's model for.
+    pub(crate) local: Vec<Local>,
+    /// How the prediction follows the operating point; `None`: one model, its QP fixed
+    /// at build.
+    pub(crate) scheduling: Option<Box<Scheduling>>,
+    /// Which local controller holds the estimate.
+    current: usize,
+    /// The reference stacked over the horizon (reused each sample; empty only inside
+    /// `step_with_preview`).
+    reference_buffer: DVector<f64>,
+}
+
+/// The parts of [`Mpc`] of one local model: model, estimator, condensed QP and solvers,
+/// the per-sample scratch, and the dynamic state while it holds the estimate.
+pub(crate) struct Local {
     model: StateSpaceModel,
     settings: MpcSettings,
     kalman: SteadyStateKalman,
@@ -342,14 +367,11 @@ pub struct Mpc {
     prediction_panels: Vec<f64>,
     /// `[x̂; u[k−1] − u0; 1; 1]` of the sample (scratch), one entry per panel column.
     prediction_input: Vec<f64>,
-    /// The reference stacked over the horizon (reused each sample; empty only inside
-    /// `step_with_preview`).
-    reference_buffer: DVector<f64>,
-    /// The estimator's vectors of one sample (`None` only inside `step_stacked`).
+    /// The estimator's vectors of one sample (`None` only inside `sample`).
     sample_vectors: Option<SampleVectors>,
 }
 
-/// The vectors [`Mpc::step_stacked`] fills each sample (allocated once).
+/// The vectors [`Local::sample`] fills each sample (allocated once).
 #[derive(Debug, Clone)]
 struct SampleVectors {
     x_predicted: DVector<f64>,
@@ -380,8 +402,9 @@ const PREDICTION_BLOCK: usize = 8;
 impl std::fmt::Debug for Mpc {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Mpc")
-            .field("settings", &self.settings)
-            .field("state", &self.state)
+            .field("models", &self.local.len())
+            .field("settings", self.settings())
+            .field("state", self.state())
             .finish_non_exhaustive()
     }
 }
@@ -580,10 +603,10 @@ fn block_of<const W: usize>(m: &[f64], start: usize) -> &[f64; W] {
         .expect("block inside the slice")
 }
 
-impl Mpc {
+impl Local {
     /// Validate `settings` against `model`, design the estimator, condense the QP and
     /// build the Clarabel solver once.
-    pub fn new(model: StateSpaceModel, settings: MpcSettings) -> Result<Mpc, MpcError> {
+    pub(crate) fn new(model: StateSpaceModel, settings: MpcSettings) -> Result<Local, MpcError> {
         let (nx, nu, ny) = (model.nx(), model.nu(), model.ny());
         // The model's fields are public: re-validate its shapes and values.
         let shape = |what: &'static str, m: &DMatrix<f64>, r: usize, c: usize| {
@@ -687,10 +710,11 @@ impl Mpc {
             x_predicted: vec![0.0; kalman.n()],
             u_last: model.u0.iter().copied().collect(),
             steps: 0,
+            model: 0,
         };
         let sample_vectors = SampleVectors::new(&kalman);
         let kalman_n = kalman.n();
-        let mut mpc = Mpc {
+        let mut mpc = Local {
             model,
             settings,
             kalman,
@@ -715,7 +739,6 @@ impl Mpc {
             gradient_input: vec![0.0; kalman_n + nu + ny],
             prediction_panels: Vec::new(),
             prediction_input: Vec::with_capacity(kalman_n + nu + 2),
-            reference_buffer: DVector::zeros(ny * np),
             sample_vectors: Some(sample_vectors),
         };
         mpc.y0_stacked = mpc
@@ -955,46 +978,17 @@ impl Mpc {
         c0
     }
 
-    /// One controller sample: measurement update of the estimator with the measured
-    /// outputs (absolute), QP solve for the reference (absolute, held over the horizon),
-    /// time update with the applied input. Errors (nothing changes) on a wrong length or
-    /// a non-finite value in `measured_y` or `reference`.
-    pub fn step(&mut self, measured_y: &[f64], reference: &[f64]) -> Result<MpcStep, MpcError> {
-        let ny = self.model.ny();
-        check_slice("reference", reference, &self.model.outputs, ny)?;
-        self.step_with_preview(measured_y, reference)
-    }
-
-    /// One controller sample with reference preview (MATLAB's signal previewing):
-    /// `reference` holds the rows `r[k+1], r[k+2], …` of the absolute reference, `ny`
-    /// values each, row after row. Row `i` is the target of the prediction `y[k+i]`;
-    /// with fewer than `Np` rows the last one is held to the end of the horizon (as
-    /// `mpcmove` does), rows beyond `Np` are ignored. One row is exactly [`Mpc::step`].
-    /// Errors (nothing changes) on a length that is not a positive multiple of `ny` or a
-    /// non-finite value.
-    pub fn step_with_preview(
+    /// One controller sample on checked data (the measured outputs, the reference stacked
+    /// over the horizon): measurement update, the move, and the time update
+    /// `x[k+1|k] = A₀ x[k|k] + B₀ (u[k] − u0) + e₀` with the model of the prediction's
+    /// first step (`transition`; `None`: this model's own, no offset), so that the
+    /// estimate and the prediction agree and tracking stays offset-free at a hold.
+    pub(crate) fn sample(
         &mut self,
-        measured_y: &[f64],
-        reference: &[f64],
-    ) -> Result<MpcStep, MpcError> {
-        let ny = self.model.ny();
-        let y = check_vec("measured_y", measured_y, &self.model.outputs, ny)?;
-        self.check_reference(reference)?;
-        // The stacked reference lives in `self` (taken out while `step_stacked` borrows
-        // it): no allocation per sample.
-        let mut r = std::mem::take(&mut self.reference_buffer);
-        if r.len() != ny * self.settings.prediction_horizon {
-            r = DVector::zeros(ny * self.settings.prediction_horizon);
-        }
-        stack_reference(reference, ny, r.as_mut_slice());
-        let step = self.step_stacked(&y, &r);
-        self.reference_buffer = r;
-        Ok(step)
-    }
-
-    /// [`Mpc::step_with_preview`] on checked data: the measured outputs and the reference
-    /// stacked over the horizon.
-    pub(crate) fn step_stacked(&mut self, y: &DVector<f64>, r: &DVector<f64>) -> MpcStep {
+        y: &DVector<f64>,
+        r: &DVector<f64>,
+        transition: Option<&StepModel>,
+    ) -> MpcStep {
         // The sample's vectors live in `self` (taken out while `solve_move` borrows it).
         let mut v = self
             .sample_vectors
@@ -1011,13 +1005,18 @@ impl Mpc {
         v.u_last.copy_from_slice(&self.state.u_last);
         let result = self.solve_move(&v.x_filtered, &v.u_last, r);
         v.u.copy_from_slice(&result.u);
-        self.kalman.predict_into(
+        let (a, b) = transition.map_or((&self.kalman.a, &self.kalman.b), |t| (&t.a, &t.b));
+        v.kalman.affine_update(
+            a,
+            b,
             &v.x_filtered,
             &v.u,
             &self.model.u0,
-            &mut v.kalman,
             &mut v.x_predicted,
         );
+        if let Some(e) = transition.and_then(StepModel::state_offset) {
+            v.x_predicted += e;
+        }
         self.state
             .x_predicted
             .copy_from_slice(v.x_predicted.as_slice());
@@ -1027,7 +1026,7 @@ impl Mpc {
         result
     }
 
-    /// The dynamic state, for the scheduled MPC's hand-over between local models.
+    /// The dynamic state, for the hand-over between local models.
     pub(crate) fn state_mut(&mut self) -> &mut MpcState {
         &mut self.state
     }
@@ -1036,7 +1035,7 @@ impl Mpc {
     /// last applied absolute input and reference rows (as in [`Mpc::step_with_preview`];
     /// one row = held), without touching the estimator or the stored state: the QP alone
     /// (used to check it against an independent solution).
-    pub fn compute_move(
+    pub(crate) fn compute_move(
         &mut self,
         x_filtered: &[f64],
         u_last: &[f64],
@@ -1288,7 +1287,7 @@ impl Mpc {
     /// the FMU for the samples inside one long communication step, which no new input can
     /// reach. Cost O(log samples) matrix products (repeated squaring of the affine map);
     /// an error (nothing changes) if the propagated estimate is not finite.
-    pub fn advance_without_measurement(&mut self, samples: u64) -> Result<(), MpcError> {
+    pub(crate) fn advance_without_measurement(&mut self, samples: u64) -> Result<(), MpcError> {
         if samples == 0 {
             return Ok(());
         }
@@ -1324,17 +1323,12 @@ impl Mpc {
         Ok(())
     }
 
-    /// Start from rest: the last move becomes `u_last` (absolute) and the estimate the
-    /// model's steady state under it that best explains the measured outputs `measured_y`
-    /// — the least-squares solution of `(I − Aₐ) x = Bₐ (u_last − u0)`,
-    /// `Cₐ x = y − y0`. With input disturbances (and no plant zero at z = 1) the solution
-    /// is exact: the disturbance estimate is the torque the model lacks to hold the arm
-    /// where it is, so a controller started far from its operating point (the arm hanging
-    /// below a model identified at the top) does not kick. MATLAB's default is the
-    /// nominal state ([`Mpc::reset`]), which starts as if the plant were at `y0` under
-    /// `u0`. Errors (nothing changes) on wrong lengths, non-finite values or a
-    /// non-finite solution.
-    pub fn start_at_rest(&mut self, measured_y: &[f64], u_last: &[f64]) -> Result<(), MpcError> {
+    /// [`Mpc::start_at_rest`] for this model.
+    pub(crate) fn start_at_rest(
+        &mut self,
+        measured_y: &[f64],
+        u_last: &[f64],
+    ) -> Result<(), MpcError> {
         let (nu, ny, n) = (self.model.nu(), self.model.ny(), self.kalman.n());
         let y = check_vec("measured_y", measured_y, &self.model.outputs, ny)?;
         let u = check_vec("u_last", u_last, &self.model.inputs, nu)?;
@@ -1365,19 +1359,13 @@ impl Mpc {
             x_predicted: x.iter().copied().collect(),
             u_last: u.iter().copied().collect(),
             steps: self.state.steps,
+            model: self.state.model,
         };
         Ok(())
     }
 
-    /// Start an integrating model from the measured output: the estimate moves along the
-    /// model's integrating modes (the right singular vectors of `A − I` whose singular
-    /// value is within [`StateSpaceModel::integrator_tolerance`]), by the least-squares
-    /// amount that makes the predicted output equal `measured_y`. An integrating plant
-    /// rests at any level, so its model's operating point y0 says nothing about where
-    /// it is: without this, the first samples would treat the whole difference as a
-    /// disturbance and move the plant towards y0. Nothing else changes (the rest of the
-    /// estimate, the last move). No-op for a model without integrating modes.
-    pub fn start_from_measurement(&mut self, measured_y: &[f64]) -> Result<(), MpcError> {
+    /// [`Mpc::start_from_measurement`] for this model.
+    pub(crate) fn start_from_measurement(&mut self, measured_y: &[f64]) -> Result<(), MpcError> {
         let (nx, ny) = (self.model.nx(), self.model.ny());
         let y = check_vec("measured_y", measured_y, &self.model.outputs, ny)?;
         if !self.model.is_integrating() {
@@ -1418,21 +1406,22 @@ impl Mpc {
 
     /// Back to the initial state: estimate zero (nominal operating point, no
     /// disturbance), last input `u0` (MATLAB's default `mpcstate`).
-    pub fn reset(&mut self) {
+    pub(crate) fn reset(&mut self) {
         self.state = MpcState {
             x_predicted: vec![0.0; self.kalman.n()],
             u_last: self.model.u0.iter().copied().collect(),
             steps: 0,
+            model: self.state.model,
         };
     }
 
     /// The dynamic state (serialisable).
-    pub fn state(&self) -> &MpcState {
+    pub(crate) fn state(&self) -> &MpcState {
         &self.state
     }
 
     /// Restore a state obtained from [`Mpc::state`] (lengths and finiteness checked).
-    pub fn set_state(&mut self, state: MpcState) -> Result<(), MpcError> {
+    pub(crate) fn set_state(&mut self, state: MpcState) -> Result<(), MpcError> {
         let n = self.kalman.n();
         let nu = self.model.nu();
         if state.x_predicted.len() != n || state.u_last.len() != nu {
@@ -1458,32 +1447,253 @@ impl Mpc {
         Ok(())
     }
 
-    pub fn model(&self) -> &StateSpaceModel {
+    pub(crate) fn model(&self) -> &StateSpaceModel {
         &self.model
     }
 
-    pub fn settings(&self) -> &MpcSettings {
+    pub(crate) fn settings(&self) -> &MpcSettings {
         &self.settings
     }
 
-    /// The estimator (augmented model, noise covariances, DARE solution, gain).
-    pub fn estimator(&self) -> &SteadyStateKalman {
+    pub(crate) fn estimator(&self) -> &SteadyStateKalman {
         &self.kalman
+    }
+
+    /// Number of QP variables.
+    pub(crate) fn qp_variables(&self) -> usize {
+        self.qp.a.ncols()
+    }
+
+    #[cfg(test)]
+    pub(crate) fn hessian_regularization(&self) -> f64 {
+        self.qp.regularization
+    }
+}
+
+impl Mpc {
+    /// A controller on one model: validate `settings` against `model`, design the
+    /// estimator, condense the QP and build the solvers once.
+    pub fn new(model: StateSpaceModel, settings: MpcSettings) -> Result<Mpc, MpcError> {
+        Ok(Mpc::of(vec![Local::new(model, settings)?], None))
+    }
+
+    /// A gain-scheduled, linear time-varying controller on a model set: one local
+    /// controller per model with the same `settings` (scale factors, weights, bounds,
+    /// estimator), the prediction along the schedule of `schedule.rs`. The models must
+    /// share a state basis (see [`twolink_lti::model_set`]); the set is validated again
+    /// here.
+    pub fn scheduled(set: ModelSet, settings: MpcSettings) -> Result<Mpc, MpcError> {
+        set.validate()?;
+        let mut local = set
+            .models
+            .iter()
+            .map(|l| Local::new(l.model.clone(), settings.clone()))
+            .collect::<Result<Vec<_>, _>>()?;
+        for (m, l) in local.iter_mut().enumerate() {
+            l.state_mut().model = m;
+        }
+        let scheduling = Scheduling::new(set, &local);
+        Ok(Mpc::of(local, Some(Box::new(scheduling))))
+    }
+
+    fn of(local: Vec<Local>, scheduling: Option<Box<Scheduling>>) -> Mpc {
+        Mpc {
+            local,
+            scheduling,
+            current: 0,
+            reference_buffer: DVector::zeros(0),
+        }
+    }
+
+    /// One controller sample: measurement update of the estimator with the measured
+    /// outputs (absolute), QP solve for the reference (absolute, held over the horizon),
+    /// time update with the applied input. Errors (nothing changes) on a wrong length or
+    /// a non-finite value in `measured_y` or `reference`.
+    pub fn step(&mut self, measured_y: &[f64], reference: &[f64]) -> Result<MpcStep, MpcError> {
+        let model = self.model();
+        check_slice("reference", reference, &model.outputs, model.ny())?;
+        self.step_with_preview(measured_y, reference)
+    }
+
+    /// One controller sample with reference preview (MATLAB's signal previewing):
+    /// `reference` holds the rows `r[k+1], r[k+2], …` of the absolute reference, `ny`
+    /// values each, row after row. Row `i` is the target of the prediction `y[k+i]`;
+    /// with fewer than `Np` rows the last one is held to the end of the horizon (as
+    /// `mpcmove` does), rows beyond `Np` are ignored. One row is exactly [`Mpc::step`].
+    /// A scheduled controller first moves the estimate to the model nearest to the
+    /// measured pose and condenses the prediction along the schedule. Errors (nothing
+    /// changes) on a length that is not a positive multiple of `ny` or a non-finite
+    /// value.
+    pub fn step_with_preview(
+        &mut self,
+        measured_y: &[f64],
+        reference: &[f64],
+    ) -> Result<MpcStep, MpcError> {
+        let local = &self.local[self.current];
+        let ny = local.model.ny();
+        let y = check_vec("measured_y", measured_y, &local.model.outputs, ny)?;
+        local.check_reference(reference)?;
+        // The stacked reference lives in `self` (taken out while the sample borrows it):
+        // no allocation per sample.
+        let rows = ny * local.settings.prediction_horizon;
+        let mut r = std::mem::take(&mut self.reference_buffer);
+        if r.len() != rows {
+            r = DVector::zeros(rows);
+        }
+        stack_reference(reference, ny, r.as_mut_slice());
+        let step = match self.scheduling.as_deref_mut() {
+            None => Ok(self.local[self.current].sample(&y, &r, None)),
+            Some(scheduling) => scheduling
+                .prepare(&mut self.local, &mut self.current, &y, &r)
+                .map(|first| self.local[self.current].sample(&y, &r, Some(&first))),
+        };
+        self.reference_buffer = r;
+        step
+    }
+
+    /// The move for a given filtered augmented estimate `x[k|k]` (length `nx + ny`),
+    /// last applied absolute input and reference rows (as in [`Mpc::step_with_preview`];
+    /// one row = held), without touching the estimator or the stored state: the QP alone
+    /// (used to check it against an independent solution).
+    pub fn compute_move(
+        &mut self,
+        x_filtered: &[f64],
+        u_last: &[f64],
+        reference: &[f64],
+    ) -> Result<MpcStep, MpcError> {
+        self.local[self.current].compute_move(x_filtered, u_last, reference)
+    }
+
+    /// Let `samples` samples pass with no measurement (see
+    /// [`Mpc::step_with_preview`] for a measured sample): the estimate of the model that
+    /// holds it is propagated open loop under the last input, `x[k+1|k] = Aₐ x[k|k−1] +
+    /// Bₐ (u[k−1] − u0)`. Used by the FMU for the samples inside one long communication
+    /// step, which no new input can reach. Cost O(log samples) matrix products; an error
+    /// (nothing changes) if the propagated estimate is not finite.
+    pub fn advance_without_measurement(&mut self, samples: u64) -> Result<(), MpcError> {
+        self.local[self.current].advance_without_measurement(samples)
+    }
+
+    /// Start from rest: the last move becomes `u_last` (absolute) and the estimate the
+    /// model's steady state under it that best explains the measured outputs (for a model
+    /// set, of the local model nearest to `measured_y`) — the least-squares solution of
+    /// `(I − Aₐ) x = Bₐ (u_last − u0)`, `Cₐ x = y − y0`. With input disturbances (and no
+    /// plant zero at z = 1) the solution is exact: the disturbance estimate is the torque
+    /// the model lacks to hold the arm where it is, so a controller started far from its
+    /// operating point (the arm hanging below a model identified at the top) does not
+    /// kick. MATLAB's default is the nominal state ([`Mpc::reset`]), which starts as if
+    /// the plant were at `y0` under `u0`. Errors (nothing changes) on wrong lengths,
+    /// non-finite values or a non-finite solution.
+    pub fn start_at_rest(&mut self, measured_y: &[f64], u_last: &[f64]) -> Result<(), MpcError> {
+        let ny = self.model().ny();
+        let j = match &self.scheduling {
+            Some(s) if measured_y.len() == ny && measured_y.iter().all(|v| v.is_finite()) => {
+                s.nearest(measured_y)
+            }
+            // The local controller's checks name the problem.
+            _ => self.current,
+        };
+        self.local[j].start_at_rest(measured_y, u_last)?;
+        self.current = j;
+        Ok(())
+    }
+
+    /// Start an integrating model from the measured output: the estimate moves along the
+    /// model's integrating modes (the right singular vectors of `A − I` whose singular
+    /// value is within [`StateSpaceModel::integrator_tolerance`]), by the least-squares
+    /// amount that makes the predicted output equal `measured_y`. An integrating plant
+    /// rests at any level, so its model's operating point y0 says nothing about where
+    /// it is: without this, the first samples would treat the whole difference as a
+    /// disturbance and move the plant towards y0. Nothing else changes (the rest of the
+    /// estimate, the last move). No-op for a model without integrating modes.
+    pub fn start_from_measurement(&mut self, measured_y: &[f64]) -> Result<(), MpcError> {
+        self.local[self.current].start_from_measurement(measured_y)
+    }
+
+    /// Back to the initial state: estimate zero (nominal operating point of the first
+    /// model, no disturbance), last input `u0` (MATLAB's default `mpcstate`). The QPs are
+    /// kept (they depend on the prediction, not on the state).
+    pub fn reset(&mut self) {
+        for l in &mut self.local {
+            l.reset();
+        }
+        self.current = 0;
+        if let Some(s) = self.scheduling.as_deref_mut() {
+            s.forget_last_schedule();
+        }
+    }
+
+    /// The dynamic state (serialisable).
+    pub fn state(&self) -> &MpcState {
+        self.local[self.current].state()
+    }
+
+    /// Restore a state obtained from [`Mpc::state`] (model index, lengths and finiteness
+    /// checked).
+    pub fn set_state(&mut self, state: MpcState) -> Result<(), MpcError> {
+        let j = state.model;
+        if j >= self.local.len() {
+            return Err(MpcError::InvalidState {
+                reason: format!("local model {j} of a set of {}", self.local.len()),
+            });
+        }
+        self.local[j].set_state(state)?;
+        self.current = j;
+        Ok(())
+    }
+
+    /// The model of the local controller holding the estimate (the only one for
+    /// [`Mpc::new`]; the local models of a set share names, dimensions and sample time).
+    pub fn model(&self) -> &StateSpaceModel {
+        &self.local[self.current].model
+    }
+
+    /// The model set of a scheduled controller (`None` for one model).
+    pub fn model_set(&self) -> Option<&ModelSet> {
+        self.scheduling.as_deref().map(Scheduling::model_set)
+    }
+
+    pub fn settings(&self) -> &MpcSettings {
+        &self.local[0].settings
+    }
+
+    /// The estimator of the model holding the estimate (augmented model, noise
+    /// covariances, DARE solution, gain).
+    pub fn estimator(&self) -> &SteadyStateKalman {
+        &self.local[self.current].kalman
     }
 
     /// Sample time in seconds (the model's).
     pub fn ts(&self) -> f64 {
-        self.model.ts
+        self.model().ts
     }
 
-    /// The diagonal regularisation `δ` added to the Hessian (0 when none was needed).
+    /// The diagonal regularisation `δ` added to the Hessian of the current QP (0 when
+    /// none was needed).
     pub fn hessian_regularization(&self) -> f64 {
-        self.qp.regularization
+        self.local[self.current].qp.regularization
     }
 
     /// Number of QP variables and constraint rows.
     pub fn qp_size(&self) -> (usize, usize) {
-        (self.qp.a.ncols(), self.qp.rows.len())
+        let qp = &self.local[self.current].qp;
+        (qp.a.ncols(), qp.rows.len())
+    }
+
+    /// The weights of each prediction step of the last sample, `(model, weight)` pairs
+    /// (empty for one model and before the first sample).
+    pub fn last_schedule(&self) -> &[Vec<(usize, f64)>] {
+        self.scheduling
+            .as_deref()
+            .map_or(&[], Scheduling::last_schedule)
+    }
+
+    /// Samples so far whose schedule differed from the previous sample's (QP
+    /// recondensed; 0 for one model).
+    pub fn recondensed_samples(&self) -> u64 {
+        self.scheduling
+            .as_deref()
+            .map_or(0, Scheduling::recondensed_samples)
     }
 }
 
@@ -1513,7 +1723,7 @@ mod tests {
         s.prediction_horizon = 13;
         s.control_horizon = 3;
         s.y_max = vec![1.5, f64::INFINITY];
-        let mut mpc = Mpc::new(model, s).unwrap();
+        let mut mpc = Local::new(model, s).unwrap();
         let rows = 26;
         mpc.free_offset = Some(DVector::from_fn(rows, |i, _| 1e-3 * (i as f64).sin()));
         mpc.refresh_prediction_maps();

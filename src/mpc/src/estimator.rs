@@ -255,15 +255,7 @@ impl SteadyStateKalman {
         scratch: &mut KalmanScratch,
         x_next: &mut DVector<f64>,
     ) {
-        let KalmanScratch { input, state, .. } = scratch;
-        for ((v, ui), oi) in input.iter_mut().zip(u.iter()).zip(u0.iter()) {
-            *v = ui - oi;
-        }
-        state.gemv(1.0, &self.b, input, 0.0);
-        x_next.gemv(1.0, &self.a, x_filt, 0.0);
-        for (xn, bu) in x_next.iter_mut().zip(state.iter()) {
-            *xn += bu;
-        }
+        scratch.affine_update(&self.a, &self.b, x_filt, u, u0, x_next);
     }
 }
 
@@ -281,6 +273,28 @@ pub(crate) struct KalmanScratch {
 }
 
 impl KalmanScratch {
+    /// `x_next = A x + B (u − u0)` without allocating (the time update of the estimator's
+    /// model, or of the first step of a time-varying prediction).
+    pub(crate) fn affine_update(
+        &mut self,
+        a: &DMatrix<f64>,
+        b: &DMatrix<f64>,
+        x: &DVector<f64>,
+        u: &DVector<f64>,
+        u0: &DVector<f64>,
+        x_next: &mut DVector<f64>,
+    ) {
+        let KalmanScratch { input, state, .. } = self;
+        for ((v, ui), oi) in input.iter_mut().zip(u.iter()).zip(u0.iter()) {
+            *v = ui - oi;
+        }
+        state.gemv(1.0, b, input, 0.0);
+        x_next.gemv(1.0, a, x, 0.0);
+        for (xn, bu) in x_next.iter_mut().zip(state.iter()) {
+            *xn += bu;
+        }
+    }
+
     pub(crate) fn new(kalman: &SteadyStateKalman) -> Self {
         let (ny, nu, n) = (kalman.c.nrows(), kalman.b.ncols(), kalman.n());
         KalmanScratch {

@@ -1,6 +1,7 @@
 //! Linear model predictive control with MATLAB MPC Toolbox semantics.
 //!
-//! No FMI knowledge here: the FMU adapter (`fmu/mpc`) wraps [`Mpc`].
+//! No FMI knowledge here: the FMU adapter (`fmu/mpc`) wraps [`Mpc`], on one model or
+//! gain-scheduled on a model set (one type, see [`Mpc::scheduled`]).
 //!
 //! # Model
 //! A [`twolink_lti::StateSpaceModel`] in absolute units at its boundary:
@@ -54,14 +55,14 @@ pub mod dare;
 pub mod estimator;
 mod model_file;
 pub mod reference;
-mod scheduled;
+mod schedule;
 mod settings;
 
 pub use controller::{Mpc, MpcState, MpcStep, MpcWarning, QpStatus};
 pub use estimator::SteadyStateKalman;
-pub use model_file::{FileController, ModelFileContent};
+pub use model_file::ModelFileContent;
 pub use reference::{ReferenceError, ReferenceTable};
-pub use scheduled::{Schedule, ScheduledMpc, ScheduledState};
+pub use schedule::Schedule;
 pub use settings::{
     DisturbanceModel, EstimatorSettings, MpcSettings, QpSolver, DEFAULT_MEMORY_BUDGET_BYTES,
 };

@@ -1,9 +1,9 @@
 //! One controller from a model file's text: a single model (`twolink identify`'s JSON)
-//! gives an [`Mpc`], a model set (`twolink_lti::model_set`) a [`ScheduledMpc`] — so a
-//! host (the MPC FMU's `model_path`) switches to the scheduled controller by pointing at
-//! a different file, with nothing else changed.
+//! gives an [`Mpc`] on it, a model set (`twolink_lti::model_set`) a gain-scheduled
+//! [`Mpc`] ([`Mpc::scheduled`]) — so a host (the MPC FMU's `model_path`) switches to the
+//! scheduled controller by pointing at a different file, with nothing else changed.
 
-use crate::{Mpc, MpcError, MpcSettings, MpcStep, ScheduledMpc, ScheduledState};
+use crate::{Mpc, MpcError, MpcSettings};
 use twolink_lti::model_set::ModelSet;
 use twolink_lti::StateSpaceModel;
 
@@ -44,14 +44,7 @@ impl ModelFileContent {
     }
 }
 
-/// The controller a model file describes.
-#[derive(Debug)]
-pub enum FileController {
-    Single(Box<Mpc>),
-    Scheduled(Box<ScheduledMpc>),
-}
-
-impl FileController {
+impl Mpc {
     /// Parse `text` (`origin` names it in errors) and build the controller with the
     /// settings `settings` returns for the (first) model — e.g. MATLAB's defaults from
     /// its spans, then the host's parameters.
@@ -62,103 +55,19 @@ impl FileController {
     ) -> Result<Self, MpcError> {
         let content = ModelFileContent::from_json(text, origin)?;
         let s = settings(content.model());
-        Self::new(content, s)
+        Self::from_content(content, s)
     }
 
-    /// The controller of parsed content: an [`Mpc`] for one model, a [`ScheduledMpc`]
-    /// (every local model with `settings`) for a set.
-    pub fn new(content: ModelFileContent, settings: MpcSettings) -> Result<Self, MpcError> {
-        Ok(match content {
-            ModelFileContent::Single(model) => {
-                FileController::Single(Box::new(Mpc::new(*model, settings)?))
-            }
-            ModelFileContent::Set(set) => {
-                FileController::Scheduled(Box::new(ScheduledMpc::new(set, settings)?))
-            }
-        })
-    }
-
-    /// The model whose names, sizes and offsets describe the controller's boundary (the
-    /// first local model of a set).
-    pub fn model(&self) -> &StateSpaceModel {
-        match self {
-            FileController::Single(m) => m.model(),
-            FileController::Scheduled(m) => &m.model_set().models[0].model,
-        }
-    }
-
-    pub fn settings(&self) -> &MpcSettings {
-        match self {
-            FileController::Single(m) => m.settings(),
-            FileController::Scheduled(m) => m.settings(),
-        }
-    }
-
-    pub fn ts(&self) -> f64 {
-        match self {
-            FileController::Single(m) => m.ts(),
-            FileController::Scheduled(m) => m.ts(),
-        }
-    }
-
-    /// See [`Mpc::step_with_preview`] / [`ScheduledMpc::step_with_preview`].
-    pub fn step_with_preview(
-        &mut self,
-        measured_y: &[f64],
-        reference: &[f64],
-    ) -> Result<MpcStep, MpcError> {
-        match self {
-            FileController::Single(m) => m.step_with_preview(measured_y, reference),
-            FileController::Scheduled(m) => m.step_with_preview(measured_y, reference),
-        }
-    }
-
-    pub fn start_at_rest(&mut self, measured_y: &[f64], u_last: &[f64]) -> Result<(), MpcError> {
-        match self {
-            FileController::Single(m) => m.start_at_rest(measured_y, u_last),
-            FileController::Scheduled(m) => m.start_at_rest(measured_y, u_last),
-        }
-    }
-
-    /// See [`Mpc::start_from_measurement`]; a model set is left as it is (its local
-    /// models are the arm's, none integrates).
-    pub fn start_from_measurement(&mut self, measured_y: &[f64]) -> Result<(), MpcError> {
-        match self {
-            FileController::Single(m) => m.start_from_measurement(measured_y),
-            FileController::Scheduled(_) => Ok(()),
-        }
-    }
-
-    pub fn advance_without_measurement(&mut self, samples: u64) -> Result<(), MpcError> {
-        match self {
-            FileController::Single(m) => m.advance_without_measurement(samples),
-            FileController::Scheduled(m) => m.advance_without_measurement(samples),
-        }
-    }
-
-    /// The dynamic state (model index 0 for a single model).
-    pub fn state(&self) -> ScheduledState {
-        match self {
-            FileController::Single(m) => ScheduledState {
-                model: 0,
-                local: m.state().clone(),
-            },
-            FileController::Scheduled(m) => m.state(),
-        }
-    }
-
-    /// Restore a state from [`FileController::state`].
-    pub fn set_state(&mut self, state: ScheduledState) -> Result<(), MpcError> {
-        match self {
-            FileController::Single(m) => {
-                if state.model != 0 {
-                    return Err(MpcError::InvalidState {
-                        reason: format!("local model {} of a single model", state.model),
-                    });
-                }
-                m.set_state(state.local)
-            }
-            FileController::Scheduled(m) => m.set_state(state),
+    /// The controller of parsed content: [`Mpc::new`] for one model, [`Mpc::scheduled`]
+    /// (every local model with `settings`) for a set. The one dispatch on what a model
+    /// file holds.
+    pub fn from_content(
+        content: ModelFileContent,
+        settings: MpcSettings,
+    ) -> Result<Self, MpcError> {
+        match content {
+            ModelFileContent::Single(model) => Mpc::new(*model, settings),
+            ModelFileContent::Set(set) => Mpc::scheduled(set, settings),
         }
     }
 }
@@ -198,10 +107,10 @@ mod tests {
             model: m.clone(),
         };
         let set = ModelSet::new(vec![local(-1.0), local(1.0)], None).unwrap();
-        let mut single = FileController::from_json(&m.to_json(), "m", settings).unwrap();
-        let mut scheduled = FileController::from_json(&set.to_json(), "s", settings).unwrap();
-        assert!(matches!(single, FileController::Single(_)));
-        assert!(matches!(scheduled, FileController::Scheduled(_)));
+        let mut single = Mpc::from_json(&m.to_json(), "m", settings).unwrap();
+        let mut scheduled = Mpc::from_json(&set.to_json(), "s", settings).unwrap();
+        assert!(single.model_set().is_none());
+        assert_eq!(scheduled.model_set().map(|s| s.models.len()), Some(2));
         let mut y = 0.0;
         for k in 0..40 {
             let r: Vec<f64> = (1..=10).map(|i| ((k + i) as f64 * 0.1).sin()).collect();
@@ -210,7 +119,7 @@ mod tests {
             assert_eq!(a.u[0].to_bits(), b.u[0].to_bits(), "k = {k}");
             y = 0.9 * y + 0.1 * a.u[0];
         }
-        let state = scheduled.state();
+        let state = scheduled.state().clone();
         assert!(scheduled.set_state(state.clone()).is_ok());
         let mut wrong = state;
         wrong.model = 7;

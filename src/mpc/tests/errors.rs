@@ -211,6 +211,7 @@ fn bad_state_is_rejected() {
             x_predicted: vec![0.0; 4],
             u_last: vec![0.0; 2],
             steps: 0,
+            model: 0,
         })
         .unwrap_err();
     assert!(matches!(e, MpcError::InvalidState { .. }));
@@ -219,8 +220,14 @@ fn bad_state_is_rejected() {
             x_predicted: vec![0.0; 6],
             u_last: vec![f64::NAN, 0.0],
             steps: 0,
+            model: 0,
         })
         .unwrap_err();
+    assert!(matches!(e, MpcError::InvalidState { .. }));
+    // A valid estimate, but of a local model a single-model controller does not have.
+    let mut other_model = mpc.state().clone();
+    other_model.model = 1;
+    let e = mpc.set_state(other_model).unwrap_err();
     assert!(matches!(e, MpcError::InvalidState { .. }));
 }
 

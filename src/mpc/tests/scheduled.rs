@@ -10,7 +10,7 @@ use common::{arm_model, Plant};
 use nalgebra::{DMatrix, DVector};
 use twolink_lti::model_set::{LocalModel, ModelSet};
 use twolink_lti::StateSpaceModel;
-use twolink_mpc::{DisturbanceModel, Mpc, MpcSettings, ScheduledMpc};
+use twolink_mpc::{DisturbanceModel, Mpc, MpcSettings};
 
 fn settings(model: &StateSpaceModel, disturbance: DisturbanceModel) -> MpcSettings {
     let mut s = MpcSettings::for_model(model);
@@ -70,7 +70,7 @@ fn identical_local_models_give_bit_identical_moves_while_switching() {
         )
         .unwrap();
         let mut single = Mpc::new(model.clone(), s.clone()).unwrap();
-        let mut scheduled = ScheduledMpc::new(set, s.clone()).unwrap();
+        let mut scheduled = Mpc::scheduled(set, s.clone()).unwrap();
         let mut plant_a = Plant::new(model.clone());
         plant_a.input_disturbance = DVector::from_vec(vec![40.0, -25.0]);
         let mut plant_b = plant_a.clone();
@@ -135,7 +135,7 @@ fn one_linear_system_at_several_operating_points_gives_the_single_model_moves() 
     for disturbance in [DisturbanceModel::Output, DisturbanceModel::Input] {
         let s = settings(&base, disturbance);
         let mut single = Mpc::new(base.clone(), s.clone()).unwrap();
-        let mut scheduled = ScheduledMpc::new(set.clone(), s.clone()).unwrap();
+        let mut scheduled = Mpc::scheduled(set.clone(), s.clone()).unwrap();
         let mut plant_a = Plant::new(base.clone());
         plant_a.input_disturbance = DVector::from_vec(vec![40.0, -25.0]);
         let mut plant_b = plant_a.clone();

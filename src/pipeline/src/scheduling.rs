@@ -20,7 +20,7 @@ use std::time::Instant;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::{ArmParams, ArmState, Integrator};
 use twolink_lti::model_set::{to_output_coordinates, LocalModel, ModelSet};
-use twolink_mpc::{DisturbanceModel, Mpc, MpcStep, ScheduledMpc};
+use twolink_mpc::{DisturbanceModel, Mpc};
 
 /// Radius of the circle task (m).
 pub const BIG_CIRCLE_RADIUS: f64 = 0.4;
@@ -154,35 +154,6 @@ pub fn physics_set(
         });
     }
     Ok(ModelSet::new(models, None)?)
-}
-
-/// What a loop needs of a controller.
-enum Controller {
-    Single(Box<Mpc>),
-    Scheduled(Box<ScheduledMpc>),
-}
-
-impl Controller {
-    fn start_at_rest(&mut self, y: &[f64], u: &[f64]) -> Result<()> {
-        match self {
-            Controller::Single(m) => m.start_at_rest(y, u)?,
-            Controller::Scheduled(m) => m.start_at_rest(y, u)?,
-        }
-        Ok(())
-    }
-    fn step(&mut self, y: &[f64], preview: &[f64]) -> Result<MpcStep> {
-        Ok(match self {
-            Controller::Single(m) => m.step_with_preview(y, preview)?,
-            Controller::Scheduled(m) => m.step_with_preview(y, preview)?,
-        })
-    }
-    /// The local model holding the estimate (0 for one model).
-    fn estimator_model(&self) -> usize {
-        match self {
-            Controller::Single(_) => 0,
-            Controller::Scheduled(m) => m.state().model,
-        }
-    }
 }
 
 /// One closed loop, recorded at every sample.
@@ -330,17 +301,12 @@ pub fn compare(campaign: Campaign, tasks: Vec<Task>, q_single: [f64; 2]) -> Resu
         let table = task.trajectory.table(&p, 0.0, TS, rows)?;
         for kind in [Kind::Single, Kind::Scheduled, Kind::Physics] {
             let controller = match kind {
-                Kind::Single => {
-                    Controller::Single(Box::new(Mpc::new(single_model.clone(), settings.clone())?))
-                }
-                Kind::Scheduled => Controller::Scheduled(Box::new(ScheduledMpc::new(
-                    campaign.set.clone(),
-                    settings.clone(),
-                )?)),
-                Kind::Physics => Controller::Scheduled(Box::new(ScheduledMpc::new(
+                Kind::Single => Mpc::new(single_model.clone(), settings.clone())?,
+                Kind::Scheduled => Mpc::scheduled(campaign.set.clone(), settings.clone())?,
+                Kind::Physics => Mpc::scheduled(
                     physics_set(&p, &task.trajectory, rows, PHYSICS_EVERY)?,
                     settings.clone(),
-                )?)),
+                )?,
             };
             let start = task.trajectory.start(&p)?;
             let g = p.gravity(&Vector2::new(start[0], start[1]));
@@ -367,7 +333,7 @@ pub fn compare(campaign: Campaign, tasks: Vec<Task>, q_single: [f64; 2]) -> Resu
 /// The loop: measure q, step the controller with the preview, hold the move for Ts.
 fn closed_loop(
     p: &ArmParams,
-    mut controller: Controller,
+    mut controller: Mpc,
     table: &twolink_mpc::ReferenceTable,
     start: [f64; 2],
     start_torque: [f64; 2],
@@ -384,10 +350,10 @@ fn closed_loop(
         let r = table.sample(t);
         let preview = table.preview_rows(t, TS, np);
         let t0 = Instant::now();
-        let step = controller.step(&y, &preview)?;
+        let step = controller.step_with_preview(&y, &preview)?;
         record.step_seconds.push(t0.elapsed().as_secs_f64());
         record.time.push(t);
-        record.estimator_model.push(controller.estimator_model());
+        record.estimator_model.push(controller.state().model);
         for j in 0..2 {
             record.q[j].push(y[j]);
             record.r[j].push(r[j]);

@@ -1,5 +1,5 @@
 //! The condensing of a prediction into an [`Mpc`]'s QP, in place: the linear
-//! time-varying (LTV) one of [`crate::ScheduledMpc`], recondensed every sample the
+//! time-varying (LTV) one of [`Mpc::scheduled`], recondensed every sample the
 //! schedule changes, and the time-invariant one of [`Mpc::new`] (every step the same).
 //!
 //! Cost per condensing, O(Np·Nu) small block products and one (nu·Nu)² Cholesky:
@@ -23,7 +23,9 @@
 //! No matrix is allocated per condensing. Identical local models give moves
 //! bit-identical to [`Mpc`]'s: they are condensed by this same code.
 
-use super::{Condensed, Mpc, Row};
+#[cfg(doc)]
+use super::Mpc;
+use super::{Condensed, Local, Row};
 use crate::active_set::cholesky_in_place;
 use crate::MpcError;
 use nalgebra::{DMatrix, DMatrixView, DVector};
@@ -383,7 +385,7 @@ fn regularization(h: &DMatrix<f64>, scratch: &mut [f64]) -> f64 {
     }
 }
 
-impl Mpc {
+impl Local {
     /// Condense the LTV prediction `steps` into this controller's QP in place (see the
     /// module documentation) and refactorise the solvers. On an error (the Hessian not
     /// numerically positive definite) the QP is left inconsistent: the caller must
@@ -453,7 +455,7 @@ impl Mpc {
 }
 
 #[cfg(test)]
-impl Mpc {
+impl Local {
     /// Tests only: `Φ`, the step-response stack, `S`, `H` and the free-response offset.
     pub(crate) fn prediction_matrices(&self) -> ([&DMatrix<f64>; 4], Option<&DVector<f64>>) {
         let qp = &self.qp;

@@ -1,11 +1,12 @@
-//! Gain-scheduled, linear time-varying (LTV) MPC on a [`ModelSet`]: local linear models
-//! at several operating poses, sharing one state basis.
+//! The schedule of a gain-scheduled, linear time-varying (LTV) [`Mpc`] on a [`ModelSet`]
+//! ([`Mpc::scheduled`]): local linear models at several operating poses, sharing one
+//! state basis.
 //!
 //! # Prediction
 //! At every sample the prediction over the horizon uses, for the transition from
 //! `k+t` to `k+t+1`, a model for the pose the plant is expected at: for `t = 0` the
 //! estimator's model `j` (nearest to the measured pose), for `t ≥ 1` the model at the
-//! previewed reference `r[k+t]` ([`ScheduledMpc::weights`]: when the operating poses
+//! previewed reference `r[k+t]` ([`Scheduling::weights`]: when the operating poses
 //! form a tensor grid, as the identification campaign's, the multilinear interpolation
 //! of the affine maps of the cell's corner models, continuous in the pose; otherwise the
 //! nearest model, e.g. for the physics set linearised at every reference sample). In the deviation coordinates of `j` (augmented state
@@ -48,8 +49,10 @@
 //! Franke–Little weights (tried) are flat near each model and steep between them, so the
 //! predicted dynamics changed fast along the horizon.
 
-use crate::controller::{check_vec, LtvSteps};
-use crate::{Mpc, MpcError, MpcSettings, MpcState, MpcStep};
+use crate::controller::{Local, LtvSteps};
+#[cfg(doc)]
+use crate::Mpc;
+use crate::MpcError;
 use nalgebra::{DMatrix, DVector};
 use twolink_lti::model_set::ModelSet;
 
@@ -129,11 +132,21 @@ impl Grid {
 }
 
 /// The model of one prediction step: augmented matrices and offset terms `(e, h)`.
-struct StepModel {
-    a: DMatrix<f64>,
-    b: DMatrix<f64>,
+pub(crate) struct StepModel {
+    pub(crate) a: DMatrix<f64>,
+    pub(crate) b: DMatrix<f64>,
     c: DMatrix<f64>,
     offsets: Option<(DVector<f64>, DVector<f64>)>,
+}
+
+impl StepModel {
+    /// The state offset `e` of the step, when it is not zero.
+    pub(crate) fn state_offset(&self) -> Option<&DVector<f64>> {
+        self.offsets
+            .as_ref()
+            .map(|(e, _)| e)
+            .filter(|e| e.iter().any(|v| *v != 0.0))
+    }
 }
 
 /// What a local controller's QP was condensed for.
@@ -145,20 +158,10 @@ enum Prediction {
     Stale,
 }
 
-/// The scheduled controller's dynamic state: which local model holds the estimate and
-/// that model's [`MpcState`] (estimate in its deviation coordinates).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct ScheduledState {
-    pub model: usize,
-    pub local: MpcState,
-}
-
-/// A gain-scheduled LTV MPC (see the module documentation).
-pub struct ScheduledMpc {
+/// How a scheduled [`Mpc`]'s prediction follows the operating point (see the module
+/// documentation); the local controllers are the [`Mpc`]'s.
+pub(crate) struct Scheduling {
     set: ModelSet,
-    /// One controller per local model: its estimator, and the QP of the last schedule
-    /// it was the estimator's model for.
-    local: Vec<Mpc>,
     /// `X_m`: the augmented state at each model's operating point in the common basis.
     offsets: Vec<DVector<f64>>,
     /// What each local controller's QP was condensed for.
@@ -174,38 +177,20 @@ pub struct ScheduledMpc {
     /// The tensor grid of the operating poses, when they form one (multilinear
     /// interpolation); `None`: nearest model.
     grid: Option<Grid>,
-    /// Which local controller holds the estimate.
-    current: usize,
     /// The schedule of the last sample.
     last_schedule: Schedule,
     /// Samples whose schedule differed from the previous one (QP recondensed).
     recondensed: u64,
 }
 
-impl std::fmt::Debug for ScheduledMpc {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("ScheduledMpc")
-            .field("models", &self.local.len())
-            .field("current", &self.current)
-            .finish_non_exhaustive()
-    }
-}
-
-impl ScheduledMpc {
-    /// One [`Mpc`] per local model with the same `settings` (scale factors, weights,
-    /// bounds, estimator). The models must share a state basis (see
-    /// [`twolink_lti::model_set`]); the set is validated again here.
-    pub fn new(set: ModelSet, settings: MpcSettings) -> Result<Self, MpcError> {
-        set.validate()?;
-        let local = set
-            .models
-            .iter()
-            .map(|l| Mpc::new(l.model.clone(), settings.clone()))
-            .collect::<Result<Vec<_>, _>>()?;
+impl Scheduling {
+    /// The schedule of `set` (validated) for its local controllers `local` (one per
+    /// model, built with the same settings).
+    pub(crate) fn new(set: ModelSet, local: &[Local]) -> Scheduling {
         let offsets = set
             .models
             .iter()
-            .zip(&local)
+            .zip(local)
             .map(|(l, mpc)| {
                 let mut x = DVector::zeros(mpc.estimator().n());
                 x.rows_mut(0, l.state_offset.len())
@@ -224,7 +209,7 @@ impl ScheduledMpc {
         let canonical: Vec<usize> = (0..n)
             .map(|m| (0..m).find(|&c| same(c, m)).unwrap_or(m))
             .collect();
-        let np = settings.prediction_horizon;
+        let np = local[0].settings().prediction_horizon;
         let prediction = (0..n)
             .map(|m| Prediction::For(vec![vec![(canonical[m], 1.0)]; np]))
             .collect();
@@ -236,11 +221,10 @@ impl ScheduledMpc {
             first.model().ny(),
             first.settings().prediction_horizon,
             first.settings().control_horizon,
-            first.qp_size().0,
+            first.qp_variables(),
         );
-        Ok(ScheduledMpc {
+        Scheduling {
             set,
-            local,
             offsets,
             canonical,
             grid,
@@ -248,43 +232,38 @@ impl ScheduledMpc {
             steps,
             offset_terms: vec![None; n],
             offset_terms_for: 0,
-            current: 0,
             last_schedule: Vec::new(),
             recondensed: 0,
-        })
+        }
     }
 
-    /// The model set.
-    pub fn model_set(&self) -> &ModelSet {
+    pub(crate) fn model_set(&self) -> &ModelSet {
         &self.set
     }
 
-    /// The settings (those of every local controller).
-    pub fn settings(&self) -> &MpcSettings {
-        self.local[0].settings()
-    }
-
-    /// Sample time (s).
-    pub fn ts(&self) -> f64 {
-        self.local[0].ts()
-    }
-
-    /// The weights of each prediction step of the last sample: `(model, weight)` pairs.
-    pub fn last_schedule(&self) -> &[Vec<(usize, f64)>] {
+    pub(crate) fn last_schedule(&self) -> &[Vec<(usize, f64)>] {
         &self.last_schedule
     }
 
-    /// Samples so far whose schedule differed from the previous sample's.
-    pub fn recondensed_samples(&self) -> u64 {
+    pub(crate) fn recondensed_samples(&self) -> u64 {
         self.recondensed
     }
 
-    /// The models of each transition of the horizon ([`ScheduledMpc::weights`]): `t = 0`
+    /// After a reset: the next sample counts as a new schedule.
+    pub(crate) fn forget_last_schedule(&mut self) {
+        self.last_schedule.clear();
+    }
+
+    /// The model nearest to `pose` (the estimator's).
+    pub(crate) fn nearest(&self, pose: &[f64]) -> usize {
+        self.set.nearest(pose)
+    }
+
+    /// The models of each transition of the horizon ([`Scheduling::weights`]): `t = 0`
     /// at the measured pose `y`, `t ≥ 1` at the reference row `t − 1` of the stacked
-    /// reference `r`.
-    pub fn schedule(&self, y: &[f64], r: &[f64]) -> Schedule {
+    /// reference `r` (`np` rows).
+    fn schedule(&self, y: &[f64], r: &[f64], np: usize) -> Schedule {
         let ny = y.len();
-        let np = self.settings().prediction_horizon;
         let mut schedule = Vec::with_capacity(np);
         schedule.push(self.weights(y));
         for t in 1..np {
@@ -295,7 +274,7 @@ impl ScheduledMpc {
 
     /// Interpolation weights at `pose` (see the module documentation), summing to 1,
     /// bit-identical models merged into the first of them, ascending model index.
-    pub fn weights(&self, pose: &[f64]) -> Vec<(usize, f64)> {
+    fn weights(&self, pose: &[f64]) -> Vec<(usize, f64)> {
         let raw = match &self.grid {
             Some(grid) => grid.weights(pose),
             None => vec![(self.set.nearest(pose), 1.0)],
@@ -316,79 +295,54 @@ impl ScheduledMpc {
         weights
     }
 
-    /// One sample with the reference held over the horizon (as [`Mpc::step`]).
-    pub fn step(&mut self, measured_y: &[f64], reference: &[f64]) -> Result<MpcStep, MpcError> {
-        let m = &self.local[self.current];
-        check_vec("reference", reference, &m.model().outputs, m.model().ny())?;
-        self.step_with_preview(measured_y, reference)
-    }
-
-    /// One sample with reference preview (rows `r[k+1], r[k+2], …`, as
-    /// [`Mpc::step_with_preview`]): the estimator of the model at the measured pose,
-    /// the LTV prediction along the schedule, the move, the time update. Errors (nothing
-    /// changes) on wrong lengths or non-finite values.
-    pub fn step_with_preview(
+    /// Before a sample at the measured pose `y` with the stacked reference `r`: the
+    /// estimate moved to the model nearest to `y` (`current` ← it), its QP condensed for
+    /// the schedule; returns the model of the first step (the time update's).
+    pub(crate) fn prepare(
         &mut self,
-        measured_y: &[f64],
-        reference: &[f64],
-    ) -> Result<MpcStep, MpcError> {
-        let m = &self.local[self.current];
-        let y = check_vec("measured_y", measured_y, &m.model().outputs, m.model().ny())?;
-        let r = m.checked_reference_stack(reference)?;
-        let schedule = self.schedule(y.as_slice(), r.as_slice());
+        local: &mut [Local],
+        current: &mut usize,
+        y: &DVector<f64>,
+        r: &DVector<f64>,
+    ) -> Result<StepModel, MpcError> {
+        let np = local[0].settings().prediction_horizon;
+        let schedule = self.schedule(y.as_slice(), r.as_slice(), np);
         let j = self.set.nearest(y.as_slice());
-        self.hand_over(j);
-        self.prepare_prediction(j, &schedule)?;
+        self.hand_over(local, *current, j);
+        *current = j;
+        self.prepare_prediction(local, j, &schedule)?;
         if schedule != self.last_schedule {
             self.recondensed += 1;
         }
-        // Measurement update with j's gain, the move, and the time update with the
-        // transition model of step 0 (the one the prediction starts with: the estimate
-        // and the prediction agree, so tracking stays offset-free at a hold).
-        let local = &self.local[j];
-        let x_pred = DVector::from_column_slice(&local.state().x_predicted);
-        let x_filt = local
-            .estimator()
-            .correct(&x_pred, &(&y - &local.model().y0));
-        let u_last = DVector::from_column_slice(&local.state().u_last);
-        let first = self.step_model(j, &schedule[0], true);
+        let first = self.step_model(local, j, &schedule[0], true);
         self.last_schedule = schedule;
-        let result = self.local[j].solve_move(&x_filt, &u_last, &r);
-        let u_dev = DVector::from_column_slice(&result.u) - &self.local[j].model().u0;
-        let mut x_next = &first.a * &x_filt + &first.b * u_dev;
-        if let Some((e, _)) = first
-            .offsets
-            .as_ref()
-            .filter(|(e, _)| e.iter().any(|v| *v != 0.0))
-        {
-            x_next += e;
-        }
-        let state = self.local[j].state_mut();
-        state.x_predicted = x_next.iter().copied().collect();
-        state.u_last = result.u.clone();
-        state.steps += 1;
-        Ok(result)
+        Ok(first)
     }
 
     /// Make local controller `j`'s QP that of `schedule`, condensed in place; nothing when
     /// it already is.
-    fn prepare_prediction(&mut self, j: usize, schedule: &Schedule) -> Result<(), MpcError> {
+    fn prepare_prediction(
+        &mut self,
+        local: &mut [Local],
+        j: usize,
+        schedule: &Schedule,
+    ) -> Result<(), MpcError> {
         if matches!(&self.prediction[j], Prediction::For(s) if s == schedule) {
             return Ok(());
         }
         self.prediction[j] = Prediction::Stale;
-        self.fill_steps(j, schedule);
-        self.local[j].set_time_varying_prediction(&mut self.steps)?;
+        self.fill_steps(local, j, schedule);
+        local[j].set_time_varying_prediction(&mut self.steps)?;
         self.prediction[j] = Prediction::For(schedule.clone());
         Ok(())
     }
 
     /// Whether some model of `schedule` has another operating point (state offset, `u0`
     /// or `y0`) than model `j`, so that the prediction needs the affine offset terms.
-    fn schedule_needs_offsets(&self, j: usize, schedule: &Schedule) -> bool {
-        let model_j = self.local[j].model();
+    fn schedule_needs_offsets(&self, local: &[Local], j: usize, schedule: &Schedule) -> bool {
+        let model_j = local[j].model();
         let same_offsets = |m: usize| {
-            let a = self.local[m].model();
+            let a = local[m].model();
             self.offsets[m] == self.offsets[j] && a.u0 == model_j.u0 && a.y0 == model_j.y0
         };
         !schedule
@@ -397,9 +351,9 @@ impl ScheduledMpc {
     }
 
     /// The step models of `schedule` relative to model `j` into `self.steps` (the same
-    /// matrices as [`ScheduledMpc::step_model`]).
-    fn fill_steps(&mut self, j: usize, schedule: &Schedule) {
-        let offsets = self.schedule_needs_offsets(j, schedule);
+    /// matrices as [`Scheduling::step_model`]).
+    fn fill_steps(&mut self, local: &[Local], j: usize, schedule: &Schedule) {
+        let offsets = self.schedule_needs_offsets(local, j, schedule);
         if self.offset_terms_for != j {
             self.offset_terms.iter_mut().for_each(|t| *t = None);
             self.offset_terms_for = j;
@@ -408,7 +362,7 @@ impl ScheduledMpc {
             for weights in schedule {
                 for &(m, _) in weights {
                     if self.offset_terms[m].is_none() {
-                        self.offset_terms[m] = Some(self.offset_terms(j, m));
+                        self.offset_terms[m] = Some(self.offset_terms(local, j, m));
                     }
                 }
             }
@@ -422,12 +376,12 @@ impl ScheduledMpc {
         };
         for (t, weights) in schedule.iter().enumerate() {
             if let [(m, _)] = weights.as_slice() {
-                let k = self.local[*m].estimator();
+                let k = local[*m].estimator();
                 self.steps.set_step(t, &k.a, &k.b, &k.c, terms(*m));
             } else {
                 self.steps.clear_step(t);
                 for &(m, w) in weights {
-                    let k = self.local[m].estimator();
+                    let k = local[m].estimator();
                     self.steps.add_to_step(t, w, &k.a, &k.b, &k.c, terms(m));
                 }
             }
@@ -436,35 +390,40 @@ impl ScheduledMpc {
 
     /// `(eₘ, hₘ)` of model `m` in the deviation coordinates of model `j` (module
     /// documentation).
-    fn offset_terms(&self, j: usize, m: usize) -> (DVector<f64>, DVector<f64>) {
-        let k = self.local[m].estimator();
+    fn offset_terms(&self, local: &[Local], j: usize, m: usize) -> (DVector<f64>, DVector<f64>) {
+        let k = local[m].estimator();
         let dx = &self.offsets[m] - &self.offsets[j];
-        let du0 = &self.local[m].model().u0 - &self.local[j].model().u0;
-        let dy0 = &self.local[m].model().y0 - &self.local[j].model().y0;
+        let du0 = &local[m].model().u0 - &local[j].model().u0;
+        let dy0 = &local[m].model().y0 - &local[j].model().y0;
         (&dx - &k.a * &dx - &k.b * du0, dy0 - &k.c * &dx)
     }
 
-    /// Move the estimate to local model `j`: `ξ_j = ξ_i + X_i − X_j`.
-    fn hand_over(&mut self, j: usize) {
-        let i = self.current;
+    /// Move the estimate from local model `i` to `j`: `ξ_j = ξ_i + X_i − X_j`.
+    fn hand_over(&self, local: &mut [Local], i: usize, j: usize) {
         if i == j {
             return;
         }
-        let mut state = self.local[i].state().clone();
+        let mut state = local[i].state().clone();
         let shift = &self.offsets[i] - &self.offsets[j];
         for (x, d) in state.x_predicted.iter_mut().zip(shift.iter()) {
             *x += d;
         }
-        *self.local[j].state_mut() = state;
-        self.current = j;
+        state.model = j;
+        *local[j].state_mut() = state;
     }
 
     /// The augmented matrices and the offset terms `e`, `h` (relative to model `j`; `None`
     /// when `offsets` is false) of one step with `weights`.
-    fn step_model(&self, j: usize, weights: &[(usize, f64)], offsets: bool) -> StepModel {
-        let terms = |m: usize| self.offset_terms(j, m);
+    fn step_model(
+        &self,
+        local: &[Local],
+        j: usize,
+        weights: &[(usize, f64)],
+        offsets: bool,
+    ) -> StepModel {
+        let terms = |m: usize| self.offset_terms(local, j, m);
         if let [(m, _)] = weights {
-            let k = self.local[*m].estimator();
+            let k = local[*m].estimator();
             return StepModel {
                 a: k.a.clone(),
                 b: k.b.clone(),
@@ -472,7 +431,7 @@ impl ScheduledMpc {
                 offsets: offsets.then(|| terms(*m)),
             };
         }
-        let k0 = self.local[weights[0].0].estimator();
+        let k0 = local[weights[0].0].estimator();
         let mut step = StepModel {
             a: DMatrix::zeros(k0.a.nrows(), k0.a.ncols()),
             b: DMatrix::zeros(k0.b.nrows(), k0.b.ncols()),
@@ -480,7 +439,7 @@ impl ScheduledMpc {
             offsets: offsets.then(|| (DVector::zeros(k0.a.nrows()), DVector::zeros(k0.c.nrows()))),
         };
         for &(m, w) in weights {
-            let k = self.local[m].estimator();
+            let k = local[m].estimator();
             step.a += &k.a * w;
             step.b += &k.b * w;
             step.c += &k.c * w;
@@ -492,67 +451,12 @@ impl ScheduledMpc {
         }
         step
     }
-
-    /// Start from rest at the measured pose under `u_last` (as [`Mpc::start_at_rest`],
-    /// with the local model nearest to `measured_y`).
-    pub fn start_at_rest(&mut self, measured_y: &[f64], u_last: &[f64]) -> Result<(), MpcError> {
-        let ny = self.local[0].model().ny();
-        if measured_y.len() == ny && measured_y.iter().all(|v| v.is_finite()) {
-            let j = self.set.nearest(measured_y);
-            self.local[j].start_at_rest(measured_y, u_last)?;
-            self.current = j;
-            Ok(())
-        } else {
-            // The local controller's checks name the problem.
-            self.local[self.current].start_at_rest(measured_y, u_last)
-        }
-    }
-
-    /// Let samples pass with no measurement (as [`Mpc::advance_without_measurement`],
-    /// with the model that holds the estimate).
-    pub fn advance_without_measurement(&mut self, samples: u64) -> Result<(), MpcError> {
-        self.local[self.current].advance_without_measurement(samples)
-    }
-
-    /// Back to the initial state (model 0's nominal point).
-    pub fn reset(&mut self) {
-        for m in &mut self.local {
-            m.reset();
-        }
-        // The QPs are kept (they depend on the schedule, not on the state).
-        self.current = 0;
-        self.last_schedule.clear();
-    }
-
-    /// The dynamic state (serialisable).
-    pub fn state(&self) -> ScheduledState {
-        ScheduledState {
-            model: self.current,
-            local: self.local[self.current].state().clone(),
-        }
-    }
-
-    /// Restore a state from [`ScheduledMpc::state`] (index and lengths checked).
-    pub fn set_state(&mut self, state: ScheduledState) -> Result<(), MpcError> {
-        if state.model >= self.local.len() {
-            return Err(MpcError::InvalidState {
-                reason: format!(
-                    "local model {} of a set of {}",
-                    state.model,
-                    self.local.len()
-                ),
-            });
-        }
-        self.local[state.model].set_state(state.local)?;
-        self.current = state.model;
-        Ok(())
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::DisturbanceModel;
+    use crate::{DisturbanceModel, Mpc, MpcSettings};
     use twolink_lti::model_set::LocalModel;
     use twolink_lti::StateSpaceModel;
 
@@ -682,7 +586,7 @@ mod tests {
         ] {
             let mut s = settings(disturbance, soft);
             s.input_weights = vec![0.05, 0.02];
-            let mut mpc = ScheduledMpc::new(set(), s.clone()).unwrap();
+            let mut mpc = Mpc::scheduled(set(), s.clone()).unwrap();
             let (np, nc) = (s.prediction_horizon, s.control_horizon);
             let (nu, ny) = (2, 2);
             let nz = nu * nc;
@@ -694,12 +598,13 @@ mod tests {
                 let r = preview(k, np);
                 let step = mpc.step_with_preview(&y, &r).unwrap();
                 assert!(step.status.is_solved(), "k {k}: {:?}", step.status);
-                let j = mpc.current;
+                let j = mpc.state().model;
                 let schedule = mpc.last_schedule().to_vec();
-                let offsets = mpc.schedule_needs_offsets(j, &schedule);
+                let scheduling = mpc.scheduling.as_deref().unwrap();
+                let offsets = scheduling.schedule_needs_offsets(&mpc.local, j, &schedule);
                 let models: Vec<StepModel> = schedule
                     .iter()
-                    .map(|w| mpc.step_model(j, w, offsets))
+                    .map(|w| scheduling.step_model(&mpc.local, j, w, offsets))
                     .collect();
                 let n = models[0].a.nrows();
                 let zero = |len: usize| DVector::zeros(len);
