@@ -25,9 +25,9 @@
 
 #[cfg(doc)]
 use super::Mpc;
-use super::{Condensed, Local, Row};
+use super::{Condensed, Local, Row, RowMap};
 use crate::active_set::cholesky_in_place;
-use crate::MpcError;
+use crate::{MpcError, MpcSettings};
 use nalgebra::{DMatrix, DMatrixView, DVector};
 
 /// The models of the horizon's transitions (`ξ[t+1] = Aₜ ξ[t] + Bₜ δu + eₜ`,
@@ -150,6 +150,107 @@ impl LtvSteps {
         if let Some((e, h)) = offsets {
             add(&mut self.e[t * n..(t + 1) * n], e.as_slice());
             add(&mut self.h[t * ny..(t + 1) * ny], h.as_slice());
+        }
+    }
+}
+
+impl Condensed {
+    /// The solvers' Hessian `P = 2H/σ`, with the slack's entry 2 when there is one.
+    pub(super) fn solver_hessian(&self) -> DMatrix<f64> {
+        let nvar = self.a.ncols();
+        let mut p = &self.h * (2.0 / self.objective_scale);
+        if nvar > self.h.ncols() {
+            p = p.resize(nvar, nvar, 0.0);
+            p[(nvar - 1, nvar - 1)] = 2.0; // 2ρ/(σκ²) with κ = slack_scale
+        }
+        p
+    }
+
+    /// The parts of the QP that do not depend on the prediction: the weights, the
+    /// multiplicities of the moves and the constraint rows (only finite bounds get a
+    /// row; the set is fixed at build). `Φ`, `S`, `H` and the soft output rows of `A`
+    /// are zero until [`Condensed::condense`] fills them from a prediction.
+    pub(super) fn layout(n: usize, settings: &MpcSettings, nu: usize, ny: usize) -> Condensed {
+        let np = settings.prediction_horizon;
+        let nc = settings.control_horizon;
+        let nz = nu * nc;
+        let soft = settings.has_output_bounds();
+        let nvar = nz + usize::from(soft);
+        // Weights act on scaled variables (MATLAB): W/s in engineering units.
+        let qy = DVector::from_fn(ny * np, |r, _| {
+            (settings.output_weights[r % ny] / settings.output_scale[r % ny]).powi(2)
+        });
+        let qu: Vec<f64> = (0..nu)
+            .map(|i| (settings.input_weights[i] / settings.input_scale[i]).powi(2))
+            .collect();
+        let mut mult = vec![1.0; nc];
+        mult[nc - 1] = (np - nc + 1) as f64;
+        let mut rows = Vec::new();
+        let mut a_rows: Vec<Vec<f64>> = Vec::new();
+        for j in 0..nc {
+            for i in 0..nu {
+                let mut t_row = vec![0.0; nvar];
+                for l in 0..=j {
+                    t_row[l * nu + i] = 1.0;
+                }
+                if settings.u_max[i].is_finite() {
+                    rows.push(Row::UMax { i });
+                    a_rows.push(t_row.clone());
+                }
+                if settings.u_min[i].is_finite() {
+                    rows.push(Row::UMin { i });
+                    a_rows.push(t_row.iter().map(|v| -v).collect());
+                }
+                let mut e = vec![0.0; nvar];
+                e[j * nu + i] = 1.0;
+                if settings.du_max[i].is_finite() {
+                    rows.push(Row::DuMax { i });
+                    a_rows.push(e.clone());
+                }
+                if settings.du_min[i].is_finite() {
+                    rows.push(Row::DuMin { i });
+                    a_rows.push(e.iter().map(|v| -v).collect());
+                }
+            }
+        }
+        if soft {
+            // The rows of S and the slack coefficient come with the prediction.
+            for t in 0..np {
+                for i in 0..ny {
+                    if settings.y_max[i].is_finite() {
+                        rows.push(Row::YMax { t, i });
+                        a_rows.push(vec![0.0; nvar]);
+                    }
+                    if settings.y_min[i].is_finite() {
+                        rows.push(Row::YMin { t, i });
+                        a_rows.push(vec![0.0; nvar]);
+                    }
+                }
+            }
+            rows.push(Row::Slack);
+            let mut r = vec![0.0; nvar];
+            r[nz] = -1.0; // ε' ≥ 0 ⇔ ε ≥ 0
+            a_rows.push(r);
+        }
+        let a = DMatrix::from_fn(a_rows.len(), nvar, |r, c| a_rows[r][c]);
+        let row_maps = rows
+            .iter()
+            .map(|&r| RowMap::of(r, settings, nu, ny))
+            .collect();
+        Condensed {
+            phi: DMatrix::zeros(ny * np, n),
+            s_free: DMatrix::zeros(ny * np, nu),
+            s: DMatrix::zeros(ny * np, nz),
+            qy,
+            qu,
+            h: DMatrix::zeros(nz, nz),
+            mult,
+            regularization: 0.0,
+            objective_scale: 1.0,
+            slack_scale: 1.0,
+            rows,
+            row_maps,
+            a,
         }
     }
 }
@@ -447,7 +548,7 @@ impl Local {
             }
         }
         if a_changed {
-            self.a_csc = super::sparse_csc(&self.qp.a);
+            self.a_csc = super::local::sparse_csc(&self.qp.a);
         }
         self.solver = None;
         Ok(())
