@@ -490,7 +490,7 @@ impl Local {
     /// Condense the LTV prediction `steps` into this controller's QP in place (see the
     /// module documentation) and refactorise the solvers. On an error (the Hessian not
     /// numerically positive definite) the QP is left inconsistent: the caller must
-    /// condense again, or restore the as-built prediction, before the next solve.
+    /// condense again before the next solve (the scheduled MPC marks the QP stale).
     pub(crate) fn set_time_varying_prediction(
         &mut self,
         steps: &mut LtvSteps,
