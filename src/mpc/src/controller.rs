@@ -345,7 +345,7 @@ pub(crate) struct Local {
     /// sample; the right-hand sides `b` read their inputs from here ([`RowMap`]).
     row_sources: Vec<f64>,
     /// Added to the free response: the operating-point offsets of a linear time-varying
-    /// prediction ([`crate::ScheduledMpc`]); `None` for one model.
+    /// prediction ([`Mpc::scheduled`]); `None` for one model.
     free_offset: Option<DVector<f64>>,
     linear_term: DVector<f64>,
     /// `1 ⊗ y0` (length ny·Np), added to the free response.
