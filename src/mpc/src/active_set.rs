@@ -624,7 +624,7 @@ impl DualActiveSetQp {
     /// shape), reusing every buffer: the same solver as [`DualActiveSetQp::new`] on the
     /// new data (up to rounding: the factor is computed by other loops), with an empty
     /// working set (the next solve starts cold). Used by the time-varying prediction of
-    /// [`crate::ScheduledMpc`], whose Hessian changes every sample. False (the solver is
+    /// the scheduled [`crate::Mpc`], whose Hessian changes every sample. False (the solver is
     /// then unusable until a successful refactorisation) when `P` is not numerically
     /// positive definite or the data not finite.
     pub(crate) fn refactor(&mut self, p: &DMatrix<f64>, a: Option<&DMatrix<f64>>) -> bool {

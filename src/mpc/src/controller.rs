@@ -1,18 +1,21 @@
-//! The condensed MPC quadratic program and the controller object.
+//! The controller object [`Mpc`] (one model, or gain-scheduled on a model set), its
+//! public types, and the data of its local controllers and their condensed QPs (the
+//! work is in `controller/local.rs`, `qp_data.rs` and `ltv.rs`).
 
-use crate::active_set::{ActiveSetStatus, DualActiveSetQp};
+use crate::active_set::DualActiveSetQp;
 use crate::estimator::{KalmanScratch, SteadyStateKalman};
+use crate::schedule::Scheduling;
 use crate::{MpcError, MpcSettings, QpSolver};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{DefaultSettings, DefaultSolver, SolverStatus, SupportedConeT};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
+use twolink_lti::model_set::ModelSet;
 use twolink_lti::StateSpaceModel;
 
+mod local;
 mod ltv;
+mod qp_data;
 pub(crate) use ltv::LtvSteps;
 
 /// Outcome of one QP solve (Clarabel's status, owned here so callers need no Clarabel).
@@ -140,6 +143,10 @@ pub struct MpcState {
     pub u_last: Vec<f64>,
     /// Number of steps taken since construction or [`Mpc::reset`].
     pub steps: u64,
+    /// The local model whose deviation coordinates `x_predicted` is in (0 for one model;
+    /// see [`Mpc::scheduled`]).
+    #[serde(default)]
+    pub model: usize,
 }
 
 /// What a constraint row bounds; `b` of each row is recomputed from it per sample.
@@ -242,7 +249,10 @@ pub(crate) struct Condensed {
     a: DMatrix<f64>,
 }
 
-/// A linear MPC (MATLAB MPC Toolbox semantics) on a [`StateSpaceModel`].
+/// A linear MPC (MATLAB MPC Toolbox semantics) on a [`StateSpaceModel`] ([`Mpc::new`]),
+/// or gain-scheduled on a [`ModelSet`] of local models ([`Mpc::scheduled`], the
+/// prediction along a schedule of the models: see `schedule.rs`); one type, one sample
+/// step.
 ///
 /// # QP
 /// Decision `z = [Δu₀; …; Δu_(Nu−1); ε]` (Clarabel sees scaled `σ`, `κ`, see below) (ε only with soft output bounds). With the
@@ -265,12 +275,18 @@ pub(crate) struct Condensed {
 /// scaled outputs, MATLAB's default), `ε ≥ 0`. `Q_y`, `Q_u`, `Q_Δu` are the squared
 /// weights divided by the squared scale factors: the weights act on scaled variables.
 ///
+/// # Condensing
+/// One construction for every prediction: the time-invariant model is the time-varying
+/// prediction of a schedule with every step the same, condensed by the forward
+/// recursions of `controller/ltv.rs`.
+///
 /// # Regularisation
 /// With zero input weights and a small rate weight, `H` can be near-singular. Like
 /// MATLAB (which adds a small multiple of the identity when the Hessian is not
 /// numerically positive definite) we add `δ I`, `δ = 10 √ε_mach · max(1, λ_max(H))`,
 /// only when `λ_min(H) < δ`; with MATLAB's default rate weight 0.1 nothing is added.
-/// See [`Mpc::hessian_regularization`].
+/// The decision is made without an eigen-decomposition when a Cholesky factor of a
+/// shifted `H` settles it (`controller/ltv.rs`). See [`Mpc::hessian_regularization`].
 ///
 /// # Solvers
 /// [`MpcSettings::qp_solver`] selects the solver. The default is the dense dual
@@ -293,6 +309,22 @@ pub(crate) struct Condensed {
 /// until it is back inside (an input so far out that a rate step is lost to rounding,
 /// e.g. `u0 = 1.7e308`, is set to the bound instead).
 pub struct Mpc {
+    /// One controller per local model (one for [`Mpc::new`]): its estimator, and the QP
+    /// of the last prediction it was the estimator's model for.
+    pub(crate) local: Vec<Local>,
+    /// How the prediction follows the operating point; `None`: one model, its QP fixed
+    /// at build.
+    pub(crate) scheduling: Option<Box<Scheduling>>,
+    /// Which local controller holds the estimate.
+    current: usize,
+    /// The reference stacked over the horizon (reused each sample; empty only inside
+    /// `step_with_preview`).
+    reference_buffer: DVector<f64>,
+}
+
+/// The parts of [`Mpc`] of one local model: model, estimator, condensed QP and solvers,
+/// the per-sample scratch, and the dynamic state while it holds the estimate.
+pub(crate) struct Local {
     model: StateSpaceModel,
     settings: MpcSettings,
     kalman: SteadyStateKalman,
@@ -313,7 +345,7 @@ pub struct Mpc {
     /// sample; the right-hand sides `b` read their inputs from here ([`RowMap`]).
     row_sources: Vec<f64>,
     /// Added to the free response: the operating-point offsets of a linear time-varying
-    /// prediction ([`crate::ScheduledMpc`]); `None` for one model.
+    /// prediction ([`Mpc::scheduled`]); `None` for one model.
     free_offset: Option<DVector<f64>>,
     linear_term: DVector<f64>,
     /// `1 ⊗ y0` (length ny·Np), added to the free response.
@@ -336,14 +368,11 @@ pub struct Mpc {
     prediction_panels: Vec<f64>,
     /// `[x̂; u[k−1] − u0; 1; 1]` of the sample (scratch), one entry per panel column.
     prediction_input: Vec<f64>,
-    /// The reference stacked over the horizon (reused each sample; empty only inside
-    /// `step_with_preview`).
-    reference_buffer: DVector<f64>,
-    /// The estimator's vectors of one sample (`None` only inside `step_stacked`).
+    /// The estimator's vectors of one sample (`None` only inside `sample`).
     sample_vectors: Option<SampleVectors>,
 }
 
-/// The vectors [`Mpc::step_stacked`] fills each sample (allocated once).
+/// The vectors [`Local::sample`] fills each sample (allocated once).
 #[derive(Debug, Clone)]
 struct SampleVectors {
     x_predicted: DVector<f64>,
@@ -374,44 +403,11 @@ const PREDICTION_BLOCK: usize = 8;
 impl std::fmt::Debug for Mpc {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Mpc")
-            .field("settings", &self.settings)
-            .field("state", &self.state)
+            .field("models", &self.local.len())
+            .field("settings", self.settings())
+            .field("state", self.state())
             .finish_non_exhaustive()
     }
-}
-
-fn upper_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
-    let n = m.ncols();
-    let mut colptr = Vec::with_capacity(n + 1);
-    let mut rowval = Vec::new();
-    let mut nzval = Vec::new();
-    colptr.push(0);
-    for j in 0..n {
-        for i in 0..=j {
-            rowval.push(i);
-            nzval.push(m[(i, j)]);
-        }
-        colptr.push(nzval.len());
-    }
-    CscMatrix::new(m.nrows(), n, colptr, rowval, nzval)
-}
-
-fn sparse_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
-    let n = m.ncols();
-    let mut colptr = Vec::with_capacity(n + 1);
-    let mut rowval = Vec::new();
-    let mut nzval = Vec::new();
-    colptr.push(0);
-    for j in 0..n {
-        for i in 0..m.nrows() {
-            if m[(i, j)] != 0.0 {
-                rowval.push(i);
-                nzval.push(m[(i, j)]);
-            }
-        }
-        colptr.push(nzval.len());
-    }
-    CscMatrix::new(m.nrows(), n, colptr, rowval, nzval)
 }
 
 pub(crate) fn check_vec(
@@ -465,574 +461,39 @@ fn stack_reference(reference: &[f64], ny: usize, out: &mut [f64]) {
     }
 }
 
-impl Condensed {
-    /// The solvers' Hessian `P = 2H/σ`, with the slack's entry 2 when there is one.
-    fn solver_hessian(&self) -> DMatrix<f64> {
-        let nvar = self.a.ncols();
-        let mut p = &self.h * (2.0 / self.objective_scale);
-        if nvar > self.h.ncols() {
-            p = p.resize(nvar, nvar, 0.0);
-            p[(nvar - 1, nvar - 1)] = 2.0; // 2ρ/(σκ²) with κ = slack_scale
-        }
-        p
-    }
-
-    fn build(
-        kalman: &SteadyStateKalman,
-        settings: &MpcSettings,
-        nu: usize,
-        ny: usize,
-    ) -> Condensed {
-        let np = settings.prediction_horizon;
-        let nc = settings.control_horizon;
-        let n = kalman.n();
-        let nz = nu * nc;
-
-        // Φ and the step-response coefficients by one forward recursion.
-        let mut phi = DMatrix::zeros(ny * np, n);
-        let mut s_free = DMatrix::zeros(ny * np, nu);
-        let mut ca_pow = kalman.c.clone(); // Cₐ Aₐ^(i)
-        let mut step = DMatrix::zeros(ny, nu);
-        for i in 0..np {
-            step += &ca_pow * &kalman.b; // s_(i+1) = s_i + Cₐ Aₐ^i Bₐ
-            ca_pow = &ca_pow * &kalman.a;
-            phi.view_mut((i * ny, 0), (ny, n)).copy_from(&ca_pow);
-            s_free.view_mut((i * ny, 0), (ny, nu)).copy_from(&step);
-        }
-        let mut s = DMatrix::zeros(ny * np, nz);
-        for l in 0..nc {
-            for i in l..np {
-                // y[k+i+1] sees Δu_l through s_(i+1−l).
-                for c in 0..nu {
-                    for o in 0..ny {
-                        s[(i * ny + o, l * nu + c)] = s_free[((i - l) * ny + o, c)];
-                    }
-                }
-            }
-        }
-        Condensed::from_prediction(phi, s_free, s, settings, nu, ny)
-    }
-
-    /// Everything of the QP that follows from the prediction matrices `Φ`, the
-    /// step-response stack and the dynamic matrix `S` (the linear time-varying
-    /// prediction of [`crate::ScheduledMpc`] builds those differently, the rest alike).
-    pub(crate) fn from_prediction(
-        phi: DMatrix<f64>,
-        s_free: DMatrix<f64>,
-        s: DMatrix<f64>,
-        settings: &MpcSettings,
-        nu: usize,
-        ny: usize,
-    ) -> Condensed {
-        let np = settings.prediction_horizon;
-        let nc = settings.control_horizon;
-        let nz = nu * nc;
-        let soft = settings.has_output_bounds();
-        let nvar = nz + usize::from(soft);
-        // Weights act on scaled variables (MATLAB): W/s in engineering units.
-        let qy = DVector::from_fn(ny * np, |r, _| {
-            (settings.output_weights[r % ny] / settings.output_scale[r % ny]).powi(2)
-        });
-        let qu: Vec<f64> = (0..nu)
-            .map(|i| (settings.input_weights[i] / settings.input_scale[i]).powi(2))
-            .collect();
-        let qdu: Vec<f64> = (0..nu)
-            .map(|i| (settings.input_rate_weights[i] / settings.input_scale[i]).powi(2))
-            .collect();
-        let mut mult = vec![1.0; nc];
-        mult[nc - 1] = (np - nc + 1) as f64;
-
-        // H = SᵀQyS + Tᵀ(M⊗Qu)T + I⊗QΔu. Tᵀ D T for block lower-triangular ones T:
-        // block (l, m) = Σ_{j ≥ max(l,m)} mult_j Qu.
-        // SᵀQyS with Qy diagonal: scale the rows of S (no (ny·Np)² matrix).
-        let qy_s = DMatrix::from_fn(ny * np, nz, |r, c| qy[r] * s[(r, c)]);
-        let mut h = s.tr_mul(&qy_s);
-        for l in 0..nc {
-            for m in 0..nc {
-                let w: f64 = mult[l.max(m)..].iter().sum();
-                for i in 0..nu {
-                    h[(l * nu + i, m * nu + i)] += w * qu[i];
-                }
-            }
-            for i in 0..nu {
-                h[(l * nu + i, l * nu + i)] += qdu[i];
-            }
-        }
-        let h = (&h + h.transpose()) * 0.5;
-        // Bounded: if the eigenvalues do not converge, regularise as for a singular H,
-        // with λmax bounded by the largest absolute row sum.
-        let (lmin, lmax) = match twolink_lti::bounded::symmetric_eigenvalues(&h) {
-            Ok(eig) => (eig.min(), eig.max()),
-            Err(_) => (
-                f64::NEG_INFINITY,
-                (0..nz)
-                    .map(|r| h.row(r).iter().map(|v| v.abs()).sum::<f64>())
-                    .fold(0.0, f64::max),
-            ),
-        };
-        let delta = 10.0 * f64::EPSILON.sqrt() * lmax.max(1.0);
-        let regularization = if lmin < delta { delta } else { 0.0 };
-        let mut h = h;
-        for d in 0..nz {
-            h[(d, d)] += regularization;
-        }
-        let objective_scale = h.diagonal().max().max(f64::MIN_POSITIVE);
-        let slack_scale = (settings.ecr_weight / objective_scale).sqrt();
-
-        // Constraint rows (only finite bounds get a row; the set is fixed at build).
-        let mut rows = Vec::new();
-        let mut a_rows: Vec<Vec<f64>> = Vec::new();
-        for j in 0..nc {
-            for i in 0..nu {
-                let mut t_row = vec![0.0; nvar];
-                for l in 0..=j {
-                    t_row[l * nu + i] = 1.0;
-                }
-                if settings.u_max[i].is_finite() {
-                    rows.push(Row::UMax { i });
-                    a_rows.push(t_row.clone());
-                }
-                if settings.u_min[i].is_finite() {
-                    rows.push(Row::UMin { i });
-                    a_rows.push(t_row.iter().map(|v| -v).collect());
-                }
-                let mut e = vec![0.0; nvar];
-                e[j * nu + i] = 1.0;
-                if settings.du_max[i].is_finite() {
-                    rows.push(Row::DuMax { i });
-                    a_rows.push(e.clone());
-                }
-                if settings.du_min[i].is_finite() {
-                    rows.push(Row::DuMin { i });
-                    a_rows.push(e.iter().map(|v| -v).collect());
-                }
-            }
-        }
-        if soft {
-            for t in 0..np {
-                for i in 0..ny {
-                    let srow: Vec<f64> = (0..nz).map(|c| s[(t * ny + i, c)]).collect();
-                    // The slack is in scaled units: y ≤ y_max + ε s_y (MATLAB's ECR 1).
-                    let slack_coefficient = -settings.output_scale[i] / slack_scale;
-                    if settings.y_max[i].is_finite() {
-                        rows.push(Row::YMax { t, i });
-                        let mut r = srow.clone();
-                        r.push(slack_coefficient);
-                        a_rows.push(r);
-                    }
-                    if settings.y_min[i].is_finite() {
-                        rows.push(Row::YMin { t, i });
-                        let mut r: Vec<f64> = srow.iter().map(|v| -v).collect();
-                        r.push(slack_coefficient);
-                        a_rows.push(r);
-                    }
-                }
-            }
-            rows.push(Row::Slack);
-            let mut r = vec![0.0; nvar];
-            r[nz] = -1.0; // ε' ≥ 0 ⇔ ε ≥ 0
-            a_rows.push(r);
-        }
-        let a = DMatrix::from_fn(a_rows.len(), nvar, |r, c| a_rows[r][c]);
-        let row_maps = rows
-            .iter()
-            .map(|&r| RowMap::of(r, settings, nu, ny))
-            .collect();
-        Condensed {
-            phi,
-            s_free,
-            s,
-            qy,
-            qu,
-            h,
-            mult,
-            regularization,
-            objective_scale,
-            slack_scale,
-            rows,
-            row_maps,
-            a,
-        }
-    }
-}
-
-/// `m[start .. start + W]` as an array (fixed-length loops over it vectorise).
-#[inline(always)]
-fn block_of<const W: usize>(m: &[f64], start: usize) -> &[f64; W] {
-    m[start..start + W]
-        .try_into()
-        .expect("block inside the slice")
-}
-
 impl Mpc {
-    /// Validate `settings` against `model`, design the estimator, condense the QP and
-    /// build the Clarabel solver once.
+    /// A controller on one model: validate `settings` against `model`, design the
+    /// estimator, condense the QP and build the solvers once.
     pub fn new(model: StateSpaceModel, settings: MpcSettings) -> Result<Mpc, MpcError> {
-        let (nx, nu, ny) = (model.nx(), model.nu(), model.ny());
-        // The model's fields are public: re-validate its shapes and values.
-        let shape = |what: &'static str, m: &DMatrix<f64>, r: usize, c: usize| {
-            if m.shape() != (r, c) {
-                return Err(MpcError::Dimension {
-                    what,
-                    expected: r * c,
-                    found: m.nrows() * m.ncols(),
-                });
-            }
-            if let Some((index, &value)) = m.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                return Err(MpcError::NonFinite {
-                    what,
-                    index,
-                    name: String::new(),
-                    value,
-                });
-            }
-            Ok(())
-        };
-        shape("model.a", &model.a, nx, nx)?;
-        shape("model.b", &model.b, nx, nu)?;
-        shape("model.c", &model.c, ny, nx)?;
-        shape("model.d", &model.d, ny, nu)?;
-        check_vec("model.u0", model.u0.as_slice(), &model.inputs, nu)?;
-        check_vec("model.y0", model.y0.as_slice(), &model.outputs, ny)?;
-        if nu == 0 {
-            return Err(MpcError::InvalidSettings {
-                field: "model",
-                reason: "the model has no inputs".into(),
-            });
-        }
-        if !(model.ts.is_finite() && model.ts > 0.0) {
-            return Err(MpcError::Model(twolink_lti::ModelError::SampleTime(
-                model.ts,
-            )));
-        }
-        let max_d = model.d.amax();
-        if max_d > 0.0 {
-            return Err(MpcError::DirectFeedthrough { max_abs: max_d });
-        }
-        settings.validate(nu, ny)?;
-        if let Some(ts) = settings.ts {
-            if (ts - model.ts).abs() > 1e-9 * model.ts {
-                return Err(MpcError::SampleTimeMismatch {
-                    model_ts: model.ts,
-                    controller_ts: ts,
-                });
-            }
-        }
-        let kalman = SteadyStateKalman::design(
-            &model,
-            &settings.estimator,
-            &settings.input_scale,
-            &settings.output_scale,
-        )?;
-        let qp = Condensed::build(&kalman, &settings, nu, ny);
-        let u_target = match &settings.input_target {
-            Some(t) => DVector::from_column_slice(t),
-            None => model.u0.clone(),
-        };
-        let clarabel_settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .presolve_enable(false)
-            .input_sparse_dropzeros(false)
-            .max_iter(settings.qp_max_iter)
-            .time_limit(settings.qp_time_limit)
-            .tol_gap_abs(settings.qp_tolerance)
-            .tol_gap_rel(settings.qp_tolerance)
-            .tol_feas(settings.qp_tolerance)
-            .build()
-            .map_err(|e| MpcError::Solver {
-                reason: e.to_string(),
-            })?;
-        let nvar = qp.a.ncols();
-        let (np, nc) = (settings.prediction_horizon, settings.control_horizon);
-        let p = qp.solver_hessian();
-        let active_set = match settings.qp_solver {
-            QpSolver::ActiveSet => Some(
-                DualActiveSetQp::new(&p, &qp.a, settings.qp_max_iter).ok_or_else(|| {
-                    MpcError::Solver {
-                        reason: "the QP Hessian is not numerically positive definite".into(),
-                    }
-                })?,
-            ),
-            QpSolver::Clarabel => None,
-        };
-        let p_csc = upper_csc(&p);
-        let a_csc = sparse_csc(&qp.a);
-        let m = qp.rows.len();
-        let cones = if m > 0 {
-            vec![SupportedConeT::NonnegativeConeT(m)]
-        } else {
-            Vec::new()
-        };
-        let state = MpcState {
-            x_predicted: vec![0.0; kalman.n()],
-            u_last: model.u0.iter().copied().collect(),
-            steps: 0,
-        };
-        let sample_vectors = SampleVectors::new(&kalman);
-        let kalman_n = kalman.n();
-        let mut mpc = Mpc {
-            model,
-            settings,
-            kalman,
-            qp,
-            u_target,
-            clarabel_settings,
-            p_csc,
-            a_csc,
-            cones,
-            solver: None,
-            active_set,
-            state,
-            q_vec: vec![0.0; nvar],
-            b_vec: vec![0.0; m],
-            row_sources: vec![0.0; nu + ny * np],
-            free_offset: None,
-            linear_term: DVector::zeros(nu * nc),
-            y0_stacked: Vec::new(),
-            input_deviation: vec![0.0; nu],
-            gradient_map: DMatrix::zeros(0, 0),
-            gradient_constant: Vec::new(),
-            gradient_input: vec![0.0; kalman_n + nu + ny],
-            prediction_panels: Vec::new(),
-            prediction_input: Vec::with_capacity(kalman_n + nu + 2),
-            reference_buffer: DVector::zeros(ny * np),
-            sample_vectors: Some(sample_vectors),
-        };
-        mpc.y0_stacked = mpc
-            .reference_stack(mpc.model.y0.as_slice())
-            .as_slice()
-            .to_vec();
-        mpc.refresh_prediction_maps();
-        // Build Clarabel once, on data of the nominal operating point; as the active-set
-        // solver's fallback it is built on first use (its setup grows with Np).
-        if mpc.settings.qp_solver == QpSolver::Clarabel {
-            let x0 = DVector::zeros(mpc.kalman.n());
-            let u0 = mpc.model.u0.clone();
-            let r0 = mpc.reference_stack(mpc.model.y0.as_slice());
-            mpc.fill_qp_data(&x0, &u0, &r0);
-            mpc.solver = Some(mpc.fresh_solver()?);
-        }
-        Ok(mpc)
+        Ok(Mpc::of(vec![Local::new(model, settings)?], None))
     }
 
-    fn fresh_solver(&self) -> Result<DefaultSolver<f64>, MpcError> {
-        DefaultSolver::new(
-            &self.p_csc,
-            &self.q_vec,
-            &self.a_csc,
-            &self.b_vec,
-            &self.cones,
-            self.clarabel_settings.clone(),
-        )
-        .map_err(|e| MpcError::Solver {
-            reason: e.to_string(),
-        })
-    }
-
-    /// The constant products behind the linear term `g = SᵀQy(f − R)`: with
-    /// `f = Φ x̂ + s (u[k−1] − u0) + 1⊗y0 + offset` and a reference held over the horizon,
-    /// `R = 1⊗r`, it is `G [x̂; u[k−1] − u0; y0 − r] + g₀` with `G = SᵀQy [Φ, s, 1⊗I]`
-    /// (nz × (n + nu + ny), about 10 × 10) and `g₀ = SᵀQy offset`: per sample
-    /// an nz × (n + nu + ny) product instead of one over all ny·Np prediction rows.
-    /// Recomputed whenever the prediction or the offset changes (construction,
-    /// [`Mpc::set_prediction`], the time-varying condensing). Each entry is one dot
-    /// product over the prediction rows, as `SᵀQy(f − R)` was formed before, so `g`
-    /// agrees with the direct product to rounding (a few ulps of the largest term).
-    pub(crate) fn refresh_prediction_maps(&mut self) {
-        let qp = &self.qp;
-        let (rows, nz) = qp.s.shape();
-        let n = qp.phi.ncols();
-        let nu = qp.s_free.ncols();
-        let ny = self.model.ny();
-        // No allocation after the first call (the scheduled MPC calls this per sample).
-        if self.gradient_map.shape() != (nz, n + nu + ny) {
-            self.gradient_map = DMatrix::zeros(nz, n + nu + ny);
-            self.gradient_constant = vec![0.0; nz];
-        }
-        let qy = qp.qy.as_slice();
-        let offset = self.free_offset.as_ref().map(|o| o.as_slice());
-        for (c, s_col) in qp.s.as_slice().chunks_exact(rows).enumerate() {
-            // Column j of [Φ, s, 1⊗I] at row k.
-            let block = |j: usize, k: usize| {
-                if j < n {
-                    qp.phi[(k, j)]
-                } else if j < n + nu {
-                    qp.s_free[(k, j - n)]
-                } else {
-                    f64::from(u8::from(k % ny == j - n - nu))
-                }
-            };
-            for j in 0..n + nu + ny {
-                self.gradient_map[(c, j)] = s_col
-                    .iter()
-                    .zip(qy)
-                    .enumerate()
-                    .map(|(k, (s, q))| s * (q * block(j, k)))
-                    .sum();
-            }
-            self.gradient_constant[c] = offset.map_or(0.0, |o| {
-                s_col
-                    .iter()
-                    .zip(qy)
-                    .zip(o)
-                    .map(|((s, q), o)| s * (q * o))
-                    .sum()
-            });
-        }
-        // The panels of [Φ, s, 1⊗y0, offset] (sized once; the offset column comes and
-        // goes with the offset).
-        let columns = n + nu + 1 + usize::from(offset.is_some());
-        let padded = rows.div_ceil(PREDICTION_BLOCK) * PREDICTION_BLOCK;
-        self.prediction_panels.resize(padded * columns, 0.0);
-        self.prediction_input.resize(columns, 1.0);
-        for (p, panel) in self
-            .prediction_panels
-            .chunks_exact_mut(columns * PREDICTION_BLOCK)
-            .enumerate()
-        {
-            for (j, column) in panel.chunks_exact_mut(PREDICTION_BLOCK).enumerate() {
-                for (l, v) in column.iter_mut().enumerate() {
-                    let k = p * PREDICTION_BLOCK + l;
-                    *v = if k >= rows {
-                        0.0
-                    } else if j < n {
-                        qp.phi[(k, j)]
-                    } else if j < n + nu {
-                        qp.s_free[(k, j - n)]
-                    } else if j == n + nu {
-                        self.y0_stacked[k]
-                    } else {
-                        offset.map_or(0.0, |o| o[k])
-                    };
-                }
-            }
-        }
-    }
-
-    /// Per-sample QP data: fills `q_vec`, `b_vec`, the free response `f` (in
-    /// `row_sources`) and the linear term `g` (`linear_term`); returns the constant `c₀`
-    /// of the cost. Work O(Np·ny·(nx + ny + nu)) plus one multiply-add per constraint row;
-    /// no allocation. One pass over the prediction rows, [`PREDICTION_BLOCK`] at a time,
-    /// with each block in registers: the free response `f = Φ x̂ + s (u[k−1] − u0) + 1⊗y0
-    /// (+ offset)` and `c₀ = (f − R)ᵀQy(f − R)` from it (exact squares, no cancellation);
-    /// `g` from the small constant products of [`Mpc::refresh_prediction_maps`] when the
-    /// reference is held over the horizon (set-point tracking), with a pass over the
-    /// rows of `S` for the reference preview only.
-    fn fill_qp_data(&mut self, x: &DVector<f64>, u_last: &DVector<f64>, r: &DVector<f64>) -> f64 {
-        let ny = self.model.ny();
-        debug_assert_eq!(r.len(), ny * self.settings.prediction_horizon);
-        let nu = self.model.nu();
-        let nc = self.settings.control_horizon;
-        let qp = &self.qp;
-        for ((d, u), u0) in self
-            .input_deviation
-            .iter_mut()
-            .zip(u_last.iter())
-            .zip(self.model.u0.iter())
-        {
-            *d = u - u0;
-        }
-        let rows = qp.phi.nrows();
-        let n = x.len();
-        let v = &mut self.prediction_input;
-        v[..n].copy_from_slice(x.as_slice());
-        v[n..n + nu].copy_from_slice(&self.input_deviation);
-        // (the entries for 1⊗y0 and the offset stay 1)
-        let (qy, r) = (qp.qy.as_slice(), r.as_slice());
-        let (sources_u, f) = self.row_sources.split_at_mut(nu);
-        sources_u.copy_from_slice(u_last.as_slice());
-        // c₀ in PREDICTION_BLOCK partial sums (independent additions).
-        let mut c0_partial = [0.0; PREDICTION_BLOCK];
-        let mut c0 = 0.0;
-        let panel_len = v.len() * PREDICTION_BLOCK;
-        for (p, panel) in self.prediction_panels.chunks_exact(panel_len).enumerate() {
-            let mut columns = panel.chunks_exact(PREDICTION_BLOCK).zip(v.iter());
-            let mut fb = [0.0; PREDICTION_BLOCK];
-            if let Some((column, &v0)) = columns.next() {
-                let column: &[f64; PREDICTION_BLOCK] = column.try_into().expect("whole block");
-                for l in 0..PREDICTION_BLOCK {
-                    fb[l] = column[l] * v0;
-                }
-            }
-            for (column, &vj) in columns {
-                let column: &[f64; PREDICTION_BLOCK] = column.try_into().expect("whole block");
-                for l in 0..PREDICTION_BLOCK {
-                    fb[l] += column[l] * vj;
-                }
-            }
-            let i0 = p * PREDICTION_BLOCK;
-            if i0 + PREDICTION_BLOCK <= rows {
-                let rb: &[f64; PREDICTION_BLOCK] = block_of(r, i0);
-                let qb: &[f64; PREDICTION_BLOCK] = block_of(qy, i0);
-                for l in 0..PREDICTION_BLOCK {
-                    let e = fb[l] - rb[l];
-                    c0_partial[l] += e * (qb[l] * e);
-                }
-                f[i0..i0 + PREDICTION_BLOCK].copy_from_slice(&fb);
-            } else {
-                // The rows of the last, partial block, one by one.
-                for (l, &fk) in fb.iter().enumerate().take(rows - i0) {
-                    let e = fk - r[i0 + l];
-                    c0 += e * (qy[i0 + l] * e);
-                    f[i0 + l] = fk;
-                }
-            }
-        }
-        c0 += c0_partial.iter().sum::<f64>();
-        // g: the small map on [x̂; u[k−1] − u0; y0 − r] when the reference is held
-        // (y0 − r first: no cancellation between two large terms of g), else on
-        // [x̂; u[k−1] − u0; y0] minus SᵀQy R over the rows.
-        let held = r[ny..]
+    /// A gain-scheduled, linear time-varying controller on a model set: one local
+    /// controller per model with the same `settings` (scale factors, weights, bounds,
+    /// estimator), the prediction along the schedule of `schedule.rs`. The models must
+    /// share a state basis (see [`twolink_lti::model_set`]); the set is validated again
+    /// here.
+    pub fn scheduled(set: ModelSet, settings: MpcSettings) -> Result<Mpc, MpcError> {
+        set.validate()?;
+        let mut local = set
+            .models
             .iter()
-            .zip(&r[..rows - ny])
-            .fold(true, |same, (a, b)| same & (a == b));
-        let input = &mut self.gradient_input;
-        input[..n].copy_from_slice(x.as_slice());
-        input[n..n + nu].copy_from_slice(&self.input_deviation);
-        for ((v, &ri), &y0) in input[n + nu..].iter_mut().zip(&r[..ny]).zip(&self.model.y0) {
-            *v = if held { y0 - ri } else { y0 };
+            .map(|l| Local::new(l.model.clone(), settings.clone()))
+            .collect::<Result<Vec<_>, _>>()?;
+        for (m, l) in local.iter_mut().enumerate() {
+            l.state_mut().model = m;
         }
-        let g = self.linear_term.as_mut_slice();
-        g.copy_from_slice(&self.gradient_constant);
-        for (column, &v) in self
-            .gradient_map
-            .as_slice()
-            .chunks_exact(g.len())
-            .zip(input.iter())
-        {
-            for (gi, mi) in g.iter_mut().zip(column) {
-                *gi += mi * v;
-            }
+        let scheduling = Scheduling::new(set, &local);
+        Ok(Mpc::of(local, Some(Box::new(scheduling))))
+    }
+
+    fn of(local: Vec<Local>, scheduling: Option<Box<Scheduling>>) -> Mpc {
+        Mpc {
+            local,
+            scheduling,
+            current: 0,
+            reference_buffer: DVector::zeros(0),
         }
-        if !held {
-            for (gi, column) in g.iter_mut().zip(qp.s.as_slice().chunks_exact(rows)) {
-                let weighted_reference: f64 = column
-                    .iter()
-                    .zip(qy)
-                    .zip(r)
-                    .map(|((s, q), rk)| s * (q * rk))
-                    .sum();
-                *gi -= weighted_reference;
-            }
-        }
-        let total_mult: f64 = qp.mult.iter().sum();
-        for i in 0..nu {
-            let du_t = u_last[i] - self.u_target[i];
-            c0 += total_mult * qp.qu[i] * du_t * du_t;
-            let mut w = total_mult;
-            for l in 0..nc {
-                g[l * nu + i] += w * qp.qu[i] * du_t;
-                w -= qp.mult[l];
-            }
-        }
-        for (q, v) in self.q_vec.iter_mut().zip(g.iter()) {
-            *q = 2.0 * v / qp.objective_scale;
-        }
-        let sources = &self.row_sources;
-        for (b, m) in self.b_vec.iter_mut().zip(&qp.row_maps) {
-            *b = m.constant + m.coef * sources[m.index];
-        }
-        c0
     }
 
     /// One controller sample: measurement update of the estimator with the measured
@@ -1040,8 +501,8 @@ impl Mpc {
     /// time update with the applied input. Errors (nothing changes) on a wrong length or
     /// a non-finite value in `measured_y` or `reference`.
     pub fn step(&mut self, measured_y: &[f64], reference: &[f64]) -> Result<MpcStep, MpcError> {
-        let ny = self.model.ny();
-        check_slice("reference", reference, &self.model.outputs, ny)?;
+        let model = self.model();
+        check_slice("reference", reference, &model.outputs, model.ny())?;
         self.step_with_preview(measured_y, reference)
     }
 
@@ -1050,95 +511,35 @@ impl Mpc {
     /// values each, row after row. Row `i` is the target of the prediction `y[k+i]`;
     /// with fewer than `Np` rows the last one is held to the end of the horizon (as
     /// `mpcmove` does), rows beyond `Np` are ignored. One row is exactly [`Mpc::step`].
-    /// Errors (nothing changes) on a length that is not a positive multiple of `ny` or a
-    /// non-finite value.
+    /// A scheduled controller first moves the estimate to the model nearest to the
+    /// measured pose and condenses the prediction along the schedule. Errors (nothing
+    /// changes) on a length that is not a positive multiple of `ny` or a non-finite
+    /// value.
     pub fn step_with_preview(
         &mut self,
         measured_y: &[f64],
         reference: &[f64],
     ) -> Result<MpcStep, MpcError> {
-        let ny = self.model.ny();
-        let y = check_vec("measured_y", measured_y, &self.model.outputs, ny)?;
-        self.check_reference(reference)?;
-        // The stacked reference lives in `self` (taken out while `step_stacked` borrows
-        // it): no allocation per sample.
+        let local = &self.local[self.current];
+        let ny = local.model.ny();
+        let y = check_vec("measured_y", measured_y, &local.model.outputs, ny)?;
+        local.check_reference(reference)?;
+        // The stacked reference lives in `self` (taken out while the sample borrows it):
+        // no allocation per sample.
+        let rows = ny * local.settings.prediction_horizon;
         let mut r = std::mem::take(&mut self.reference_buffer);
-        if r.len() != ny * self.settings.prediction_horizon {
-            r = DVector::zeros(ny * self.settings.prediction_horizon);
+        if r.len() != rows {
+            r = DVector::zeros(rows);
         }
         stack_reference(reference, ny, r.as_mut_slice());
-        let step = self.step_stacked(&y, &r);
+        let step = match self.scheduling.as_deref_mut() {
+            None => Ok(self.local[self.current].sample(&y, &r, None)),
+            Some(scheduling) => scheduling
+                .prepare(&mut self.local, &mut self.current, &y, &r)
+                .map(|first| self.local[self.current].sample(&y, &r, Some(&first))),
+        };
         self.reference_buffer = r;
-        Ok(step)
-    }
-
-    /// [`Mpc::step_with_preview`] on checked data: the measured outputs and the reference
-    /// stacked over the horizon.
-    pub(crate) fn step_stacked(&mut self, y: &DVector<f64>, r: &DVector<f64>) -> MpcStep {
-        // The sample's vectors live in `self` (taken out while `solve_move` borrows it).
-        let mut v = self
-            .sample_vectors
-            .take()
-            .unwrap_or_else(|| SampleVectors::new(&self.kalman));
-        v.x_predicted.copy_from_slice(&self.state.x_predicted);
-        self.kalman.correct_into(
-            &v.x_predicted,
-            y,
-            &self.model.y0,
-            &mut v.kalman,
-            &mut v.x_filtered,
-        );
-        v.u_last.copy_from_slice(&self.state.u_last);
-        let result = self.solve_move(&v.x_filtered, &v.u_last, r);
-        v.u.copy_from_slice(&result.u);
-        self.kalman.predict_into(
-            &v.x_filtered,
-            &v.u,
-            &self.model.u0,
-            &mut v.kalman,
-            &mut v.x_predicted,
-        );
-        self.state
-            .x_predicted
-            .copy_from_slice(v.x_predicted.as_slice());
-        self.state.u_last.copy_from_slice(&result.u);
-        self.state.steps += 1;
-        self.sample_vectors = Some(v);
-        result
-    }
-
-    /// Replace the prediction the QP is built on (a linear time-varying one, see
-    /// [`crate::ScheduledMpc`]) and the offset added to the free response: the active-set
-    /// solver is refactorised (cold start) and Clarabel rebuilt on its next use.
-    pub(crate) fn set_prediction(
-        &mut self,
-        qp: Condensed,
-        free_offset: Option<DVector<f64>>,
-    ) -> Result<(), MpcError> {
-        let p = qp.solver_hessian();
-        if self.active_set.is_some() {
-            self.active_set = Some(
-                DualActiveSetQp::new(&p, &qp.a, self.settings.qp_max_iter).ok_or_else(|| {
-                    MpcError::Solver {
-                        reason: "the time-varying QP Hessian is not numerically positive \
-                                 definite"
-                            .into(),
-                    }
-                })?,
-            );
-        }
-        self.p_csc = upper_csc(&p);
-        self.a_csc = sparse_csc(&qp.a);
-        self.solver = None;
-        self.qp = qp;
-        self.free_offset = free_offset;
-        self.refresh_prediction_maps();
-        Ok(())
-    }
-
-    /// The dynamic state, for the scheduled MPC's hand-over between local models.
-    pub(crate) fn state_mut(&mut self) -> &mut MpcState {
-        &mut self.state
+        step
     }
 
     /// The move for a given filtered augmented estimate `x[k|k]` (length `nx + ny`),
@@ -1151,330 +552,40 @@ impl Mpc {
         u_last: &[f64],
         reference: &[f64],
     ) -> Result<MpcStep, MpcError> {
-        let x = check_vec("x_filtered", x_filtered, &[], self.kalman.n())?;
-        let u = check_vec("u_last", u_last, &self.model.inputs, self.model.nu())?;
-        let r = self.checked_reference_stack(reference)?;
-        Ok(self.solve_move(&x, &u, &r))
+        self.local[self.current].compute_move(x_filtered, u_last, reference)
     }
 
-    /// Validate reference rows (a positive multiple of `ny`, finite) and stack them over
-    /// the horizon.
-    pub(crate) fn checked_reference_stack(
-        &self,
-        reference: &[f64],
-    ) -> Result<DVector<f64>, MpcError> {
-        self.check_reference(reference)?;
-        Ok(self.reference_stack(reference))
-    }
-
-    /// The checks of [`Mpc::checked_reference_stack`].
-    fn check_reference(&self, reference: &[f64]) -> Result<(), MpcError> {
-        let ny = self.model.ny();
-        if reference.is_empty() || !reference.len().is_multiple_of(ny) {
-            return Err(MpcError::Dimension {
-                what: "reference (rows of one value per output)",
-                expected: ny * self.settings.prediction_horizon,
-                found: reference.len(),
-            });
-        }
-        if let Some((index, &value)) = reference.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-            return Err(MpcError::NonFinite {
-                what: "reference",
-                index,
-                name: self
-                    .model
-                    .outputs
-                    .get(index % ny)
-                    .cloned()
-                    .unwrap_or_default(),
-                value,
-            });
-        }
-        Ok(())
-    }
-
-    /// `[r[k+1]; …; r[k+Np]]` from the given rows, the last row held.
-    fn reference_stack(&self, reference: &[f64]) -> DVector<f64> {
-        let ny = self.model.ny();
-        let mut stacked = DVector::zeros(ny * self.settings.prediction_horizon);
-        stack_reference(reference, ny, stacked.as_mut_slice());
-        stacked
-    }
-
-    pub(crate) fn solve_move(
-        &mut self,
-        x: &DVector<f64>,
-        u_last: &DVector<f64>,
-        r: &DVector<f64>,
-    ) -> MpcStep {
-        let nu = self.model.nu();
-        let nz = nu * self.settings.control_horizon;
-        let c0 = self.fill_qp_data(x, u_last, r);
-        let t0 = Instant::now();
-        let mut outcome = None;
-        if let Some(qp) = self.active_set.as_mut() {
-            let (status, iterations) =
-                qp.solve(&self.q_vec, &self.b_vec, self.settings.reuse_solver);
-            let status = match status {
-                ActiveSetStatus::Solved => Some(QpStatus::Solved),
-                ActiveSetStatus::PrimalInfeasible => Some(QpStatus::PrimalInfeasible),
-                // Trouble: Clarabel decides.
-                ActiveSetStatus::MaxIterations | ActiveSetStatus::NumericalError => None,
-            };
-            if let Some(status) = status {
-                outcome = Some(QpOutcome {
-                    solver: QpSolver::ActiveSet,
-                    status,
-                    iterations,
-                });
-            }
-        }
-        let outcome = match outcome {
-            Some(o) => Ok(o),
-            None => self.solve_clarabel(),
-        };
-        let solve_time = t0.elapsed().as_secs_f64();
-        let hold = |status, iterations, solver, warning| {
-            let (u, du) = self.move_within_bounds(u_last, &vec![0.0; nu]);
-            MpcStep {
-                u,
-                du,
-                status,
-                solver,
-                iterations,
-                solve_time,
-                slack: 0.0,
-                cost: f64::NAN,
-                warning: Some(warning),
-                x_filtered: x.iter().copied().collect(),
-            }
-        };
-        let outcome = match outcome {
-            Ok(o) => o,
-            Err(reason) => {
-                return hold(
-                    QpStatus::Other,
-                    0,
-                    QpSolver::Clarabel,
-                    MpcWarning::SolverRebuild { reason },
-                )
-            }
-        };
-        let QpOutcome {
-            solver,
-            status,
-            iterations,
-        } = outcome;
-        if !status.is_solved() {
-            return hold(
-                status,
-                iterations,
-                solver,
-                MpcWarning::QpFailed { status, iterations },
-            );
-        }
-        let sol = self.solution_of(solver);
-        let z = &sol[..nz];
-        let slack = if sol.len() > nz {
-            sol[nz].max(0.0) / self.qp.slack_scale
-        } else {
-            0.0
-        };
-        // zᵀHz + 2gᵀz without temporaries: column c of H (symmetric) is its row c.
-        let quadratic_and_linear: f64 = self
-            .qp
-            .h
-            .as_slice()
-            .chunks_exact(nz)
-            .zip(z)
-            .zip(self.linear_term.iter())
-            .map(|((h_col, zc), gc)| {
-                let hz: f64 = h_col.iter().zip(z).map(|(h, zr)| h * zr).sum();
-                zc * (hz + 2.0 * gc)
-            })
-            .sum();
-        let cost = quadratic_and_linear + c0 + self.settings.ecr_weight * slack * slack;
-        // Project the first move onto the hard bounds (removes solver-tolerance
-        // violations; the set is non-empty whenever the QP was feasible).
-        let (u, du) = self.move_within_bounds(u_last, &sol[..nu]);
-        MpcStep {
-            u,
-            du,
-            status,
-            solver,
-            iterations,
-            solve_time,
-            slack,
-            cost,
-            warning: (status == QpStatus::AlmostSolved)
-                .then_some(MpcWarning::ReducedAccuracy { status }),
-            x_filtered: x.iter().copied().collect(),
-        }
-    }
-
-    /// The solution `[Δu; ε']` `solver` left (empty when it has none).
-    fn solution_of(&self, solver: QpSolver) -> &[f64] {
-        match solver {
-            QpSolver::ActiveSet => self.active_set.as_ref().map(|qp| qp.solution()),
-            QpSolver::Clarabel => self.solver.as_ref().map(|s| s.solution.x.as_slice()),
-        }
-        .unwrap_or(&[])
-    }
-
-    /// Clarabel on the current `q_vec`/`b_vec` (reused, or rebuilt when `reuse_solver` is
-    /// false, when there is none yet, or when an update is refused). `Err`: the rebuild
-    /// failed.
-    fn solve_clarabel(&mut self) -> Result<QpOutcome, String> {
-        let reuse = self.settings.reuse_solver;
-        if let (true, Some(solver)) = (reuse, self.solver.as_mut()) {
-            // Both updates are accepted by construction (presolve off, zeros kept,
-            // same lengths); a failure would leave stale data, so rebuild instead.
-            let ok = solver.update_q(&self.q_vec).is_ok() && solver.update_b(&self.b_vec).is_ok();
-            if !ok {
-                self.solver = None;
-            }
-        } else {
-            self.solver = None;
-        }
-        if self.solver.is_none() {
-            self.solver = Some(self.fresh_solver().map_err(|e| e.to_string())?);
-        }
-        let Some(solver) = self.solver.as_mut() else {
-            return Err("no solver".into());
-        };
-        solver.solve();
-        let sol = &solver.solution;
-        let mut status = QpStatus::from_clarabel(sol.status);
-        if status.is_solved() && sol.x.iter().any(|v| !v.is_finite()) {
-            status = QpStatus::NonFiniteSolution;
-        }
-        Ok(QpOutcome {
-            solver: QpSolver::Clarabel,
-            status,
-            iterations: sol.iterations,
-        })
-    }
-
-    /// The input `u = u[k−1] + Δu` closest to the wanted move that honours the hard
-    /// bounds: `u` is clamped to `[u_min, u_max] ∩ [u[k−1] + Δu_min, u[k−1] + Δu_max]`.
-    /// When that set is empty (the last input lies outside `[u_min, u_max]` farther than
-    /// one rate step, so the QP was infeasible) the rate bound wins: the input moves
-    /// toward `[u_min, u_max]` by the largest step the rate bound allows, and reaches it
-    /// as fast as possible (unless the step is lost to rounding, `u[k−1] + Δu_min ==
-    /// u[k−1]`: then nothing could ever bring the input back and it is set to the bound).
-    /// A held move (`Δu = 0` wanted) is thereby the last input projected onto the bounds. Returns `(u, Δu)`, `Δu = u − u[k−1]` as applied.
-    fn move_within_bounds(&self, u_last: &DVector<f64>, du_wanted: &[f64]) -> (Vec<f64>, Vec<f64>) {
-        let s = &self.settings;
-        let mut u = vec![0.0; u_last.len()];
-        for i in 0..u.len() {
-            let reach_lo = u_last[i] + s.du_min[i];
-            let reach_hi = u_last[i] + s.du_max[i];
-            let lo = s.u_min[i].max(reach_lo);
-            let hi = s.u_max[i].min(reach_hi);
-            u[i] = if lo <= hi {
-                (u_last[i] + du_wanted[i]).clamp(lo, hi)
-            } else if u_last[i] > s.u_max[i] {
-                // A rate step lost to rounding (|u| beyond 2⁵³ rate steps) can never
-                // bring the input back: then the input bound wins.
-                if reach_lo < u_last[i] {
-                    reach_lo
-                } else {
-                    s.u_max[i]
-                }
-            } else if reach_hi > u_last[i] {
-                reach_hi
-            } else {
-                s.u_min[i]
-            };
-        }
-        let du = u.iter().zip(u_last.iter()).map(|(a, b)| a - b).collect();
-        (u, du)
-    }
-
-    /// Let `samples` sample instants pass with no new measurement and the last move held
-    /// (the plant keeps getting `u[k−1]`): the estimate is propagated open loop,
-    /// `x[k+1|k] = Aₐ x[k|k−1] + Bₐ (u[k−1] − u0)`, with no measurement update. Used by
-    /// the FMU for the samples inside one long communication step, which no new input can
-    /// reach. Cost O(log samples) matrix products (repeated squaring of the affine map);
-    /// an error (nothing changes) if the propagated estimate is not finite.
+    /// Let `samples` samples pass with no measurement (see
+    /// [`Mpc::step_with_preview`] for a measured sample): the estimate of the model that
+    /// holds it is propagated open loop under the last input, `x[k+1|k] = Aₐ x[k|k−1] +
+    /// Bₐ (u[k−1] − u0)`. Used by the FMU for the samples inside one long communication
+    /// step, which no new input can reach. Cost O(log samples) matrix products; an error
+    /// (nothing changes) if the propagated estimate is not finite.
     pub fn advance_without_measurement(&mut self, samples: u64) -> Result<(), MpcError> {
-        if samples == 0 {
-            return Ok(());
-        }
-        let n = self.kalman.n();
-        let u_dev = DVector::from_column_slice(&self.state.u_last) - &self.model.u0;
-        let drive = &self.kalman.b * u_dev;
-        let mut x = DVector::from_column_slice(&self.state.x_predicted);
-        // f(x) = Aₐ x + d; f^(2^j)(x) = P x + Q d with P = Aₐ^(2^j), Q = Σ_{i<2^j} Aₐ^i.
-        let mut power = self.kalman.a.clone();
-        let mut sum = DMatrix::<f64>::identity(n, n);
-        let mut remaining = samples;
-        loop {
-            if remaining & 1 == 1 {
-                x = &power * x + &sum * &drive;
-            }
-            remaining >>= 1;
-            if remaining == 0 {
-                break;
-            }
-            sum = &sum + &power * &sum;
-            power = &power * &power;
-        }
-        if x.iter().any(|v| !v.is_finite()) {
-            return Err(MpcError::InvalidState {
-                reason: format!(
-                    "the estimate is not finite after {samples} samples without a measurement \
-                     (the model is unstable over that span)"
-                ),
-            });
-        }
-        self.state.x_predicted = x.iter().copied().collect();
-        self.state.steps = self.state.steps.saturating_add(samples);
-        Ok(())
+        self.local[self.current].advance_without_measurement(samples)
     }
 
     /// Start from rest: the last move becomes `u_last` (absolute) and the estimate the
-    /// model's steady state under it that best explains the measured outputs `measured_y`
-    /// — the least-squares solution of `(I − Aₐ) x = Bₐ (u_last − u0)`,
-    /// `Cₐ x = y − y0`. With input disturbances (and no plant zero at z = 1) the solution
-    /// is exact: the disturbance estimate is the torque the model lacks to hold the arm
-    /// where it is, so a controller started far from its operating point (the arm hanging
-    /// below a model identified at the top) does not kick. MATLAB's default is the
-    /// nominal state ([`Mpc::reset`]), which starts as if the plant were at `y0` under
-    /// `u0`. Errors (nothing changes) on wrong lengths, non-finite values or a
-    /// non-finite solution.
+    /// model's steady state under it that best explains the measured outputs (for a model
+    /// set, of the local model nearest to `measured_y`) — the least-squares solution of
+    /// `(I − Aₐ) x = Bₐ (u_last − u0)`, `Cₐ x = y − y0`. With input disturbances (and no
+    /// plant zero at z = 1) the solution is exact: the disturbance estimate is the torque
+    /// the model lacks to hold the arm where it is, so a controller started far from its
+    /// operating point (the arm hanging below a model identified at the top) does not
+    /// kick. MATLAB's default is the nominal state ([`Mpc::reset`]), which starts as if
+    /// the plant were at `y0` under `u0`. Errors (nothing changes) on wrong lengths,
+    /// non-finite values or a non-finite solution.
     pub fn start_at_rest(&mut self, measured_y: &[f64], u_last: &[f64]) -> Result<(), MpcError> {
-        let (nu, ny, n) = (self.model.nu(), self.model.ny(), self.kalman.n());
-        let y = check_vec("measured_y", measured_y, &self.model.outputs, ny)?;
-        let u = check_vec("u_last", u_last, &self.model.inputs, nu)?;
-        let mut lhs = DMatrix::zeros(n + ny, n);
-        lhs.view_mut((0, 0), (n, n))
-            .copy_from(&(DMatrix::identity(n, n) - &self.kalman.a));
-        lhs.view_mut((n, 0), (ny, n)).copy_from(&self.kalman.c);
-        let mut rhs = DVector::zeros(n + ny);
-        rhs.rows_mut(0, n)
-            .copy_from(&(&self.kalman.b * (&u - &self.model.u0)));
-        rhs.rows_mut(n, ny).copy_from(&(y - &self.model.y0));
-        let svd =
-            twolink_lti::bounded::svd(&lhs, true, true).map_err(|e| MpcError::InvalidState {
-                reason: format!("steady state at rest: {e}"),
-            })?;
-        let tolerance = f64::EPSILON * (n + ny) as f64 * svd.singular_values.max();
-        let x = svd
-            .solve(&rhs, tolerance)
-            .map_err(|e| MpcError::InvalidState {
-                reason: format!("steady state at rest: {e}"),
-            })?;
-        if x.iter().any(|v| !v.is_finite()) {
-            return Err(MpcError::InvalidState {
-                reason: "the steady state at rest is not finite".into(),
-            });
-        }
-        self.state = MpcState {
-            x_predicted: x.iter().copied().collect(),
-            u_last: u.iter().copied().collect(),
-            steps: self.state.steps,
+        let ny = self.model().ny();
+        let j = match &self.scheduling {
+            Some(s) if measured_y.len() == ny && measured_y.iter().all(|v| v.is_finite()) => {
+                s.nearest(measured_y)
+            }
+            // The local controller's checks name the problem.
+            _ => self.current,
         };
+        self.local[j].start_at_rest(measured_y, u_last)?;
+        self.current = j;
         Ok(())
     }
 
@@ -1487,112 +598,93 @@ impl Mpc {
     /// disturbance and move the plant towards y0. Nothing else changes (the rest of the
     /// estimate, the last move). No-op for a model without integrating modes.
     pub fn start_from_measurement(&mut self, measured_y: &[f64]) -> Result<(), MpcError> {
-        let (nx, ny) = (self.model.nx(), self.model.ny());
-        let y = check_vec("measured_y", measured_y, &self.model.outputs, ny)?;
-        if !self.model.is_integrating() {
-            return Ok(());
-        }
-        let tolerance = self.model.integrator_tolerance();
-        let shifted = &self.model.a - DMatrix::identity(nx, nx);
-        let svd = shifted.svd(false, true);
-        let v_t = svd.v_t.as_ref().expect("computed");
-        let modes: Vec<usize> = (0..svd.singular_values.len())
-            .filter(|&k| svd.singular_values[k] <= tolerance)
-            .collect();
-        if modes.is_empty() {
-            return Ok(());
-        }
-        let basis = DMatrix::from_fn(nx, modes.len(), |r, c| v_t[(modes[c], r)]);
-        let x = DVector::from_column_slice(&self.state.x_predicted);
-        let predicted = &self.kalman.c * &x + &self.model.y0;
-        let residual = y - predicted;
-        let cv = (&self.model.c * &basis).svd(true, true);
-        let cut = f64::EPSILON * (nx + ny) as f64 * cv.singular_values.max();
-        let alpha = cv
-            .solve(&residual, cut)
-            .map_err(|e| MpcError::InvalidState {
-                reason: format!("start from the measured output: {e}"),
-            })?;
-        let shift = &basis * alpha;
-        if shift.iter().any(|v| !v.is_finite()) {
-            return Err(MpcError::InvalidState {
-                reason: "the start from the measured output is not finite".into(),
-            });
-        }
-        for (slot, d) in self.state.x_predicted.iter_mut().zip(shift.iter()) {
-            *slot += d;
-        }
-        Ok(())
+        self.local[self.current].start_from_measurement(measured_y)
     }
 
-    /// Back to the initial state: estimate zero (nominal operating point, no
-    /// disturbance), last input `u0` (MATLAB's default `mpcstate`).
+    /// Back to the initial state: estimate zero (nominal operating point of the first
+    /// model, no disturbance), last input `u0` (MATLAB's default `mpcstate`). The QPs are
+    /// kept (they depend on the prediction, not on the state).
     pub fn reset(&mut self) {
-        self.state = MpcState {
-            x_predicted: vec![0.0; self.kalman.n()],
-            u_last: self.model.u0.iter().copied().collect(),
-            steps: 0,
-        };
+        for l in &mut self.local {
+            l.reset();
+        }
+        self.current = 0;
+        if let Some(s) = self.scheduling.as_deref_mut() {
+            s.forget_last_schedule();
+        }
     }
 
     /// The dynamic state (serialisable).
     pub fn state(&self) -> &MpcState {
-        &self.state
+        self.local[self.current].state()
     }
 
-    /// Restore a state obtained from [`Mpc::state`] (lengths and finiteness checked).
+    /// Restore a state obtained from [`Mpc::state`] (model index, lengths and finiteness
+    /// checked).
     pub fn set_state(&mut self, state: MpcState) -> Result<(), MpcError> {
-        let n = self.kalman.n();
-        let nu = self.model.nu();
-        if state.x_predicted.len() != n || state.u_last.len() != nu {
+        let j = state.model;
+        if j >= self.local.len() {
             return Err(MpcError::InvalidState {
-                reason: format!(
-                    "x_predicted has {} entries (expected {n}), u_last {} (expected {nu})",
-                    state.x_predicted.len(),
-                    state.u_last.len()
-                ),
+                reason: format!("local model {j} of a set of {}", self.local.len()),
             });
         }
-        if state
-            .x_predicted
-            .iter()
-            .chain(&state.u_last)
-            .any(|v| !v.is_finite())
-        {
-            return Err(MpcError::InvalidState {
-                reason: "non-finite entries".into(),
-            });
-        }
-        self.state = state;
+        self.local[j].set_state(state)?;
+        self.current = j;
         Ok(())
     }
 
+    /// The model of the local controller holding the estimate (the only one for
+    /// [`Mpc::new`]; the local models of a set share names, dimensions and sample time).
     pub fn model(&self) -> &StateSpaceModel {
-        &self.model
+        &self.local[self.current].model
+    }
+
+    /// The model set of a scheduled controller (`None` for one model).
+    pub fn model_set(&self) -> Option<&ModelSet> {
+        self.scheduling.as_deref().map(Scheduling::model_set)
     }
 
     pub fn settings(&self) -> &MpcSettings {
-        &self.settings
+        &self.local[0].settings
     }
 
-    /// The estimator (augmented model, noise covariances, DARE solution, gain).
+    /// The estimator of the model holding the estimate (augmented model, noise
+    /// covariances, DARE solution, gain).
     pub fn estimator(&self) -> &SteadyStateKalman {
-        &self.kalman
+        &self.local[self.current].kalman
     }
 
     /// Sample time in seconds (the model's).
     pub fn ts(&self) -> f64 {
-        self.model.ts
+        self.model().ts
     }
 
-    /// The diagonal regularisation `δ` added to the Hessian (0 when none was needed).
+    /// The diagonal regularisation `δ` added to the Hessian of the current QP (0 when
+    /// none was needed).
     pub fn hessian_regularization(&self) -> f64 {
-        self.qp.regularization
+        self.local[self.current].qp.regularization
     }
 
     /// Number of QP variables and constraint rows.
     pub fn qp_size(&self) -> (usize, usize) {
-        (self.qp.a.ncols(), self.qp.rows.len())
+        let qp = &self.local[self.current].qp;
+        (qp.a.ncols(), qp.rows.len())
+    }
+
+    /// The weights of each prediction step of the last sample, `(model, weight)` pairs
+    /// (empty for one model and before the first sample).
+    pub fn last_schedule(&self) -> &[Vec<(usize, f64)>] {
+        self.scheduling
+            .as_deref()
+            .map_or(&[], Scheduling::last_schedule)
+    }
+
+    /// Samples so far whose schedule differed from the previous sample's (QP
+    /// recondensed; 0 for one model).
+    pub fn recondensed_samples(&self) -> u64 {
+        self.scheduling
+            .as_deref()
+            .map_or(0, Scheduling::recondensed_samples)
     }
 }
 
@@ -1601,78 +693,6 @@ mod tests {
     use super::*;
 
     fn assert_send<T: Send>() {}
-
-    /// `fill_qp_data` against the direct nalgebra products: `f = Φx̂ + s(u[k−1] − u0) +
-    /// 1⊗y0 + offset` bit for bit (the block pass sums in `gemv`'s order),
-    /// `g = SᵀQy(f − R)` — formed from the small constant products — to within a rounding
-    /// bound (64 ε times the same sums of absolute values), and `c₀ = (f − R)ᵀQy(f − R)`
-    /// to 1e-14 relative: for a reference held over the horizon (the small-product path)
-    /// and a ramp (the preview path), also for a row count that is not a multiple of the
-    /// block (2 outputs × 13 steps = 26 rows: a tail of 2) and with a free-response
-    /// offset.
-    #[test]
-    fn qp_data_match_the_direct_products() {
-        let a = DMatrix::from_row_slice(3, 3, &[0.9, 0.1, 0.0, -0.05, 0.8, 0.2, 0.0, 0.1, 0.7]);
-        let b = DMatrix::from_row_slice(3, 2, &[0.1, 0.0, 0.3, 0.2, -0.1, 0.4]);
-        let c = DMatrix::from_row_slice(2, 3, &[1.0, 0.0, 0.5, 0.0, 1.0, -0.3]);
-        let mut model = StateSpaceModel::new(0.1, a, b, c, DMatrix::zeros(2, 2)).unwrap();
-        model.u0 = DVector::from_vec(vec![0.3, -1.1]);
-        model.y0 = DVector::from_vec(vec![2.0, -0.7]);
-        let mut s = MpcSettings::for_model(&model);
-        s.prediction_horizon = 13;
-        s.control_horizon = 3;
-        s.y_max = vec![1.5, f64::INFINITY];
-        let mut mpc = Mpc::new(model, s).unwrap();
-        let rows = 26;
-        mpc.free_offset = Some(DVector::from_fn(rows, |i, _| 1e-3 * (i as f64).sin()));
-        mpc.refresh_prediction_maps();
-        let x = DVector::from_vec(vec![0.31, -0.72, 1.3, 0.05, -0.4]);
-        let u_last = DVector::from_vec(vec![0.9, -0.2]);
-        let ramp = DVector::from_fn(rows, |i, _| 0.1 * i as f64 - 0.6);
-        let held = DVector::from_fn(rows, |i, _| [1.7, -0.4][i % 2]);
-        for r in [ramp, held] {
-            let c0 = mpc.fill_qp_data(&x, &u_last, &r);
-            let qp = &mpc.qp;
-            let du = &u_last - &mpc.model.u0;
-            let y0 = DVector::from_fn(rows, |i, _| mpc.model.y0[i % 2]);
-            let offset = mpc.free_offset.as_ref().unwrap();
-            let mut f = DVector::zeros(rows);
-            f.gemv(1.0, &qp.phi, &x, 0.0);
-            f.gemv(1.0, &qp.s_free, &du, 1.0);
-            f += &y0;
-            f += offset;
-            let w = DVector::from_fn(rows, |i, _| qp.qy[i] * (f[i] - r[i]));
-            let mut g = DVector::zeros(qp.s.ncols());
-            g.gemv_tr(1.0, &qp.s, &w, 0.0);
-            // Σ|terms| of each entry of g, the scale of its rounding error.
-            let terms = qp.phi.abs() * x.abs()
-                + qp.s_free.abs() * du.abs()
-                + y0.abs()
-                + r.abs()
-                + offset.abs();
-            let scale = qp.s.abs().tr_mul(&terms.component_mul(&qp.qy));
-            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&mpc.row_sources[2..]), bits(f.as_slice()));
-            assert_eq!(&mpc.row_sources[..2], u_last.as_slice());
-            // `linear_term` is g plus the input-weight term (zero input weights by default).
-            assert!(qp.qu.iter().all(|&q| q == 0.0));
-            for k in 0..g.len() {
-                let error = (mpc.linear_term[k] - g[k]).abs();
-                assert!(
-                    error <= 64.0 * f64::EPSILON * scale[k],
-                    "g[{k}] = {} vs {} (bound {})",
-                    mpc.linear_term[k],
-                    g[k],
-                    64.0 * f64::EPSILON * scale[k]
-                );
-            }
-            let c0_direct = (&f - &r).dot(&w);
-            assert!(
-                (c0 - c0_direct).abs() <= 1e-14 * c0_direct.abs(),
-                "{c0} vs {c0_direct}"
-            );
-        }
-    }
 
     #[test]
     fn mpc_is_send() {

@@ -1,32 +1,33 @@
-//! The linear time-varying (LTV) prediction of [`crate::ScheduledMpc`], condensed into
-//! an [`Mpc`]'s QP in place, every sample the schedule changes.
+//! The condensing of a prediction into an [`Mpc`]'s QP, in place: the linear
+//! time-varying (LTV) one of [`Mpc::scheduled`], recondensed every sample the
+//! schedule changes, and the time-invariant one of [`Mpc::new`] (every step the same).
 //!
-//! Cost per sample, O(Np·Nu) small block products and one (nu·Nu)² Cholesky:
+//! Cost per condensing, O(Np·Nu) small block products and one (nu·Nu)² Cholesky:
 //! * `Φ` by the forward recursion `P ← Aₜ P`, `Φₜ = Cₜ P` (Np products n × n);
 //! * the dynamic matrix `S` by one forward state recursion per move `m < Nu`:
 //!   `Wₘ ← Aₜ Wₘ + Bₜ` from `t = m` (the state response to a unit step of the input
 //!   from step `m` on), `S(t, m) = Cₜ Wₘ`: only the Np·Nu blocks the QP uses, instead of
 //!   the O(Np²) products of the backward sums; `S(·, 0)` is the step-response stack;
 //! * the free-response offset by `ξ ← Aₜ ξ + eₜ`, `offₜ = Cₜ ξ + hₜ`;
-//! * `H = SᵀQ_yS + …` on the block lower-triangular `S` (upper triangle only, then
-//!   mirrored), the move weights added as in `Condensed::from_prediction`;
+//! * `H = SᵀQ_yS + Tᵀ(M⊗Q_u)T + I⊗Q_Δu` on the block lower-triangular `S` (upper
+//!   triangle only, then mirrored);
 //! * the regularisation decision of [`Mpc::hessian_regularization`] without an
 //!   eigen-decomposition when possible: with `ρ` the largest absolute row sum of `H`
 //!   (`λ_max ≤ ρ`), `δ̄ = 10√ε·max(1, ρ) ≥ δ`; if `H − δ̄ I` has a Cholesky factor then
 //!   `λ_min > δ̄ ≥ δ` and nothing is added; if not and `ρ ≤ 1`, `δ̄ = δ` exactly and
-//!   `δ` is added; otherwise the eigenvalues decide (as at build);
-//! * the active-set solver refactorised in its own buffers, Clarabel's `P` updated in
-//!   place (its `A` rebuilt only when soft output rows, which hold `S`, exist).
+//!   `δ` is added; otherwise the eigenvalues decide;
+//! * the soft output rows of `A` (they hold `S`), and for a controller already built the
+//!   active-set solver refactorised in its own buffers, Clarabel's `P` updated in place
+//!   (its `A` rebuilt only when soft output rows exist).
 //!
-//! No matrix is allocated per sample. The result equals the single-model construction
-//! on the same prediction up to rounding; the scheduled MPC keeps the as-built QP of
-//! [`Mpc::new`] (rebuilt by the same code) whenever the whole horizon uses the
-//! estimator's own model, so identical local models still give moves bit-identical to
-//! [`Mpc`]'s.
+//! No matrix is allocated per condensing. Identical local models give moves
+//! bit-identical to [`Mpc`]'s: they are condensed by this same code.
 
-use super::{Condensed, Mpc, Row};
+#[cfg(doc)]
+use super::Mpc;
+use super::{Condensed, Local, Row, RowMap};
 use crate::active_set::cholesky_in_place;
-use crate::MpcError;
+use crate::{MpcError, MpcSettings};
 use nalgebra::{DMatrix, DMatrixView, DVector};
 
 /// The models of the horizon's transitions (`ξ[t+1] = Aₜ ξ[t] + Bₜ δu + eₜ`,
@@ -107,6 +108,14 @@ impl LtvSteps {
         self.add_to_step(t, 1.0, a, b, c, offsets);
     }
 
+    /// Every step ← one model's matrices, no offsets: the time-invariant prediction.
+    pub(crate) fn set_constant(&mut self, a: &DMatrix<f64>, b: &DMatrix<f64>, c: &DMatrix<f64>) {
+        for t in 0..self.np {
+            self.set_step(t, a, b, c, None);
+        }
+        self.offsets = false;
+    }
+
     /// Step `t` ← zero (before [`LtvSteps::add_to_step`]).
     pub(crate) fn clear_step(&mut self, t: usize) {
         let (n, nu, ny) = (self.n, self.nu, self.ny);
@@ -146,6 +155,123 @@ impl LtvSteps {
 }
 
 impl Condensed {
+    /// The solvers' Hessian `P = 2H/σ`, with the slack's entry 2 when there is one.
+    pub(super) fn solver_hessian(&self) -> DMatrix<f64> {
+        let nvar = self.a.ncols();
+        let mut p = &self.h * (2.0 / self.objective_scale);
+        if nvar > self.h.ncols() {
+            p = p.resize(nvar, nvar, 0.0);
+            p[(nvar - 1, nvar - 1)] = 2.0; // 2ρ/(σκ²) with κ = slack_scale
+        }
+        p
+    }
+
+    /// The parts of the QP that do not depend on the prediction: the weights, the
+    /// multiplicities of the moves and the constraint rows (only finite bounds get a
+    /// row; the set is fixed at build). `Φ`, `S`, `H` and the soft output rows of `A`
+    /// are zero until [`Condensed::condense`] fills them from a prediction.
+    pub(super) fn layout(n: usize, settings: &MpcSettings, nu: usize, ny: usize) -> Condensed {
+        let np = settings.prediction_horizon;
+        let nc = settings.control_horizon;
+        let nz = nu * nc;
+        let soft = settings.has_output_bounds();
+        let nvar = nz + usize::from(soft);
+        // Weights act on scaled variables (MATLAB): W/s in engineering units.
+        let qy = DVector::from_fn(ny * np, |r, _| {
+            (settings.output_weights[r % ny] / settings.output_scale[r % ny]).powi(2)
+        });
+        let qu: Vec<f64> = (0..nu)
+            .map(|i| (settings.input_weights[i] / settings.input_scale[i]).powi(2))
+            .collect();
+        let mut mult = vec![1.0; nc];
+        mult[nc - 1] = (np - nc + 1) as f64;
+        let mut rows = Vec::new();
+        let mut a_rows: Vec<Vec<f64>> = Vec::new();
+        for j in 0..nc {
+            for i in 0..nu {
+                let mut t_row = vec![0.0; nvar];
+                for l in 0..=j {
+                    t_row[l * nu + i] = 1.0;
+                }
+                if settings.u_max[i].is_finite() {
+                    rows.push(Row::UMax { i });
+                    a_rows.push(t_row.clone());
+                }
+                if settings.u_min[i].is_finite() {
+                    rows.push(Row::UMin { i });
+                    a_rows.push(t_row.iter().map(|v| -v).collect());
+                }
+                let mut e = vec![0.0; nvar];
+                e[j * nu + i] = 1.0;
+                if settings.du_max[i].is_finite() {
+                    rows.push(Row::DuMax { i });
+                    a_rows.push(e.clone());
+                }
+                if settings.du_min[i].is_finite() {
+                    rows.push(Row::DuMin { i });
+                    a_rows.push(e.iter().map(|v| -v).collect());
+                }
+            }
+        }
+        if soft {
+            // The rows of S and the slack coefficient come with the prediction.
+            for t in 0..np {
+                for i in 0..ny {
+                    if settings.y_max[i].is_finite() {
+                        rows.push(Row::YMax { t, i });
+                        a_rows.push(vec![0.0; nvar]);
+                    }
+                    if settings.y_min[i].is_finite() {
+                        rows.push(Row::YMin { t, i });
+                        a_rows.push(vec![0.0; nvar]);
+                    }
+                }
+            }
+            rows.push(Row::Slack);
+            let mut r = vec![0.0; nvar];
+            r[nz] = -1.0; // ε' ≥ 0 ⇔ ε ≥ 0
+            a_rows.push(r);
+        }
+        let a = DMatrix::from_fn(a_rows.len(), nvar, |r, c| a_rows[r][c]);
+        let row_maps = rows
+            .iter()
+            .map(|&r| RowMap::of(r, settings, nu, ny))
+            .collect();
+        Condensed {
+            phi: DMatrix::zeros(ny * np, n),
+            s_free: DMatrix::zeros(ny * np, nu),
+            s: DMatrix::zeros(ny * np, nz),
+            qy,
+            qu,
+            h: DMatrix::zeros(nz, nz),
+            mult,
+            regularization: 0.0,
+            objective_scale: 1.0,
+            slack_scale: 1.0,
+            rows,
+            row_maps,
+            a,
+        }
+    }
+}
+
+impl Condensed {
+    /// The prediction-dependent part of the QP from `steps` (the one condensing of every
+    /// prediction, time-invariant or not): `Φ`, `S`, the step-response stack, the
+    /// free-response offset (into `offset` when the steps carry offsets), `H`
+    /// (regularised), `σ`, `κ` and the soft output rows. Returns whether `A` changed.
+    pub(crate) fn condense(
+        &mut self,
+        steps: &mut LtvSteps,
+        settings: &crate::MpcSettings,
+        nu: usize,
+        ny: usize,
+        offset: Option<&mut DVector<f64>>,
+    ) -> bool {
+        self.condense_ltv(steps, settings.control_horizon, offset);
+        self.refresh_hessian(steps, settings, nu, ny)
+    }
+
     /// `Φ`, `S`, the step-response stack and the free-response offset (into `offset`,
     /// length ny·Np) from `steps`, by the forward recursions of the module documentation
     /// (the state responses of all moves advanced together: one `n × n` by
@@ -291,8 +417,8 @@ impl Condensed {
                 self.h[(r, col)] = self.h[(col, r)];
             }
         }
-        // Tᵀ(M⊗Qu)T + I⊗QΔu, as in `Condensed::from_prediction`.
-        // Suffix sums of the multiplicities, summed in the order of `from_prediction`.
+        // Tᵀ(M⊗Qu)T + I⊗QΔu for block lower-triangular ones T: block (l, m) =
+        // Σ_{j ≥ max(l,m)} mult_j Qu, from the suffix sums of the multiplicities.
         let suffix: Vec<f64> = (0..nc).map(|j| self.mult[j..].iter().sum()).collect();
         for l in 0..nc {
             for m in 0..nc {
@@ -360,11 +486,11 @@ fn regularization(h: &DMatrix<f64>, scratch: &mut [f64]) -> f64 {
     }
 }
 
-impl Mpc {
+impl Local {
     /// Condense the LTV prediction `steps` into this controller's QP in place (see the
     /// module documentation) and refactorise the solvers. On an error (the Hessian not
     /// numerically positive definite) the QP is left inconsistent: the caller must
-    /// condense again, or restore the as-built prediction, before the next solve.
+    /// condense again before the next solve (the scheduled MPC marks the QP stale).
     pub(crate) fn set_time_varying_prediction(
         &mut self,
         steps: &mut LtvSteps,
@@ -384,9 +510,10 @@ impl Mpc {
         } else {
             None
         };
-        self.qp.condense_ltv(steps, nc, offset.as_mut());
+        let a_changed = self
+            .qp
+            .condense(steps, &self.settings, nu, ny, offset.as_mut());
         self.free_offset = offset;
-        let a_changed = self.qp.refresh_hessian(steps, &self.settings, nu, ny);
         self.refresh_prediction_maps();
         // P = 2H/σ, the slack's entry 2 (as `Condensed::solver_hessian`).
         let nz = nu * nc;
@@ -421,23 +548,15 @@ impl Mpc {
             }
         }
         if a_changed {
-            self.a_csc = super::sparse_csc(&self.qp.a);
+            self.a_csc = super::local::sparse_csc(&self.qp.a);
         }
         self.solver = None;
         Ok(())
     }
-
-    /// Back to the prediction of [`Mpc::new`] (its own LTI model), rebuilt by the same
-    /// code, so that the QP and its solver are bit for bit those of a fresh controller.
-    pub(crate) fn restore_lti_prediction(&mut self) -> Result<(), MpcError> {
-        let (nu, ny) = (self.model.nu(), self.model.ny());
-        let qp = Condensed::build(&self.kalman, &self.settings, nu, ny);
-        self.set_prediction(qp, None)
-    }
 }
 
 #[cfg(test)]
-impl Mpc {
+impl Local {
     /// Tests only: `Φ`, the step-response stack, `S`, `H` and the free-response offset.
     pub(crate) fn prediction_matrices(&self) -> ([&DMatrix<f64>; 4], Option<&DVector<f64>>) {
         let qp = &self.qp;

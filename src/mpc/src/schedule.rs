@@ -1,11 +1,12 @@
-//! Gain-scheduled, linear time-varying (LTV) MPC on a [`ModelSet`]: local linear models
-//! at several operating poses, sharing one state basis.
+//! The schedule of a gain-scheduled, linear time-varying (LTV) [`Mpc`] on a [`ModelSet`]
+//! ([`Mpc::scheduled`]): local linear models at several operating poses, sharing one
+//! state basis.
 //!
 //! # Prediction
 //! At every sample the prediction over the horizon uses, for the transition from
 //! `k+t` to `k+t+1`, a model for the pose the plant is expected at: for `t = 0` the
 //! estimator's model `j` (nearest to the measured pose), for `t ≥ 1` the model at the
-//! previewed reference `r[k+t]` ([`ScheduledMpc::weights`]: when the operating poses
+//! previewed reference `r[k+t]` ([`Scheduling::weights`]: when the operating poses
 //! form a tensor grid, as the identification campaign's, the multilinear interpolation
 //! of the affine maps of the cell's corner models, continuous in the pose; otherwise the
 //! nearest model, e.g. for the physics set linearised at every reference sample). In the deviation coordinates of `j` (augmented state
@@ -23,13 +24,12 @@
 //! as they are. Condensing it gives the `Φ`, step responses and dynamic matrix `S` of
 //! [`Mpc`]'s QP plus an offset on the free response (`None` when all offsets equal
 //! `j`'s); the QP is then the single-model one (weights, bounds, soft outputs,
-//! regularisation) on these matrices. When every step of the horizon uses `j`'s own model
-//! the QP is the one [`Mpc::new`] builds (rebuilt by that code), so identical local
-//! models give moves bit-identical to [`Mpc`]'s. Otherwise the prediction is condensed in
-//! place by forward recursions, O(Np·Nu) block products, no allocation, and the
-//! active-set solver refactorised (cold start) in its own buffers (see
-//! `controller/ltv.rs`; a unit test checks it against the backward-sum construction
-//! within 1e-9); an unchanged schedule reuses the QP.
+//! regularisation) on these matrices, condensed by the code that condenses [`Mpc::new`]'s
+//! time-invariant prediction (so identical local models give moves bit-identical to
+//! [`Mpc`]'s): in place by forward recursions, O(Np·Nu) block products, no allocation,
+//! and the active-set solver refactorised (cold start) in its own buffers (see
+//! `controller/ltv.rs`; a unit test checks it against the prediction and the Hessian
+//! built densely from their definitions); an unchanged schedule reuses the QP.
 //!
 //! # Estimator
 //! Each local model has its own steady-state Kalman filter (input or output
@@ -49,10 +49,10 @@
 //! Franke–Little weights (tried) are flat near each model and steep between them, so the
 //! predicted dynamics changed fast along the horizon.
 
-#[cfg(test)]
-use crate::controller::Condensed;
-use crate::controller::{check_vec, LtvSteps};
-use crate::{Mpc, MpcError, MpcSettings, MpcState, MpcStep};
+use crate::controller::{Local, LtvSteps};
+#[cfg(doc)]
+use crate::Mpc;
+use crate::MpcError;
 use nalgebra::{DMatrix, DVector};
 use twolink_lti::model_set::ModelSet;
 
@@ -132,38 +132,36 @@ impl Grid {
 }
 
 /// The model of one prediction step: augmented matrices and offset terms `(e, h)`.
-struct StepModel {
-    a: DMatrix<f64>,
-    b: DMatrix<f64>,
+pub(crate) struct StepModel {
+    pub(crate) a: DMatrix<f64>,
+    pub(crate) b: DMatrix<f64>,
     c: DMatrix<f64>,
     offsets: Option<(DVector<f64>, DVector<f64>)>,
+}
+
+impl StepModel {
+    /// The state offset `e` of the step, when it is not zero.
+    pub(crate) fn state_offset(&self) -> Option<&DVector<f64>> {
+        self.offsets
+            .as_ref()
+            .map(|(e, _)| e)
+            .filter(|e| e.iter().any(|v| *v != 0.0))
+    }
 }
 
 /// What a local controller's QP was condensed for.
 #[derive(Debug, Clone, PartialEq)]
 enum Prediction {
-    /// Its own LTI model, as [`Mpc::new`] built it (bit for bit).
-    AsBuilt,
-    /// The LTV prediction of this schedule.
+    /// The prediction of this schedule (at build: every step the controller's own model).
     For(Schedule),
     /// Nothing usable (a condensing failed): condense before the next solve.
     Stale,
 }
 
-/// The scheduled controller's dynamic state: which local model holds the estimate and
-/// that model's [`MpcState`] (estimate in its deviation coordinates).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct ScheduledState {
-    pub model: usize,
-    pub local: MpcState,
-}
-
-/// A gain-scheduled LTV MPC (see the module documentation).
-pub struct ScheduledMpc {
+/// How a scheduled [`Mpc`]'s prediction follows the operating point (see the module
+/// documentation); the local controllers are the [`Mpc`]'s.
+pub(crate) struct Scheduling {
     set: ModelSet,
-    /// One controller per local model: its estimator, and the QP of the last schedule
-    /// it was the estimator's model for.
-    local: Vec<Mpc>,
     /// `X_m`: the augmented state at each model's operating point in the common basis.
     offsets: Vec<DVector<f64>>,
     /// What each local controller's QP was condensed for.
@@ -174,47 +172,25 @@ pub struct ScheduledMpc {
     /// (computed on first use).
     offset_terms: Vec<Option<(DVector<f64>, DVector<f64>)>>,
     offset_terms_for: usize,
-    /// Tests only: condense by the reference construction (backward sums and
-    /// [`Condensed::from_prediction`]) instead of the in-place recursion.
-    #[cfg(test)]
-    reference_condensing: bool,
     /// For each model, the first model bit-identical to it (matrices and offsets).
     canonical: Vec<usize>,
     /// The tensor grid of the operating poses, when they form one (multilinear
     /// interpolation); `None`: nearest model.
     grid: Option<Grid>,
-    /// Which local controller holds the estimate.
-    current: usize,
     /// The schedule of the last sample.
     last_schedule: Schedule,
     /// Samples whose schedule differed from the previous one (QP recondensed).
     recondensed: u64,
 }
 
-impl std::fmt::Debug for ScheduledMpc {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("ScheduledMpc")
-            .field("models", &self.local.len())
-            .field("current", &self.current)
-            .finish_non_exhaustive()
-    }
-}
-
-impl ScheduledMpc {
-    /// One [`Mpc`] per local model with the same `settings` (scale factors, weights,
-    /// bounds, estimator). The models must share a state basis (see
-    /// [`twolink_lti::model_set`]); the set is validated again here.
-    pub fn new(set: ModelSet, settings: MpcSettings) -> Result<Self, MpcError> {
-        set.validate()?;
-        let local = set
-            .models
-            .iter()
-            .map(|l| Mpc::new(l.model.clone(), settings.clone()))
-            .collect::<Result<Vec<_>, _>>()?;
+impl Scheduling {
+    /// The schedule of `set` (validated) for its local controllers `local` (one per
+    /// model, built with the same settings).
+    pub(crate) fn new(set: ModelSet, local: &[Local]) -> Scheduling {
         let offsets = set
             .models
             .iter()
-            .zip(&local)
+            .zip(local)
             .map(|(l, mpc)| {
                 let mut x = DVector::zeros(mpc.estimator().n());
                 x.rows_mut(0, l.state_offset.len())
@@ -230,8 +206,12 @@ impl ScheduledMpc {
                 && x.state_offset == y.state_offset
                 && local[a].estimator() == local[b].estimator()
         };
-        let canonical = (0..n)
+        let canonical: Vec<usize> = (0..n)
             .map(|m| (0..m).find(|&c| same(c, m)).unwrap_or(m))
+            .collect();
+        let np = local[0].settings().prediction_horizon;
+        let prediction = (0..n)
+            .map(|m| Prediction::For(vec![vec![(canonical[m], 1.0)]; np]))
             .collect();
         let grid = Grid::of(&set);
         let first = &local[0];
@@ -241,57 +221,49 @@ impl ScheduledMpc {
             first.model().ny(),
             first.settings().prediction_horizon,
             first.settings().control_horizon,
-            first.qp_size().0,
+            first.qp_variables(),
         );
-        Ok(ScheduledMpc {
+        Scheduling {
             set,
-            local,
             offsets,
             canonical,
             grid,
-            prediction: vec![Prediction::AsBuilt; n],
+            prediction,
             steps,
             offset_terms: vec![None; n],
             offset_terms_for: 0,
-            #[cfg(test)]
-            reference_condensing: false,
-            current: 0,
             last_schedule: Vec::new(),
             recondensed: 0,
-        })
+        }
     }
 
-    /// The model set.
-    pub fn model_set(&self) -> &ModelSet {
+    pub(crate) fn model_set(&self) -> &ModelSet {
         &self.set
     }
 
-    /// The settings (those of every local controller).
-    pub fn settings(&self) -> &MpcSettings {
-        self.local[0].settings()
-    }
-
-    /// Sample time (s).
-    pub fn ts(&self) -> f64 {
-        self.local[0].ts()
-    }
-
-    /// The weights of each prediction step of the last sample: `(model, weight)` pairs.
-    pub fn last_schedule(&self) -> &[Vec<(usize, f64)>] {
+    pub(crate) fn last_schedule(&self) -> &[Vec<(usize, f64)>] {
         &self.last_schedule
     }
 
-    /// Samples so far whose schedule differed from the previous sample's.
-    pub fn recondensed_samples(&self) -> u64 {
+    pub(crate) fn recondensed_samples(&self) -> u64 {
         self.recondensed
     }
 
-    /// The models of each transition of the horizon ([`ScheduledMpc::weights`]): `t = 0`
+    /// After a reset: the next sample counts as a new schedule.
+    pub(crate) fn forget_last_schedule(&mut self) {
+        self.last_schedule.clear();
+    }
+
+    /// The model nearest to `pose` (the estimator's).
+    pub(crate) fn nearest(&self, pose: &[f64]) -> usize {
+        self.set.nearest(pose)
+    }
+
+    /// The models of each transition of the horizon ([`Scheduling::weights`]): `t = 0`
     /// at the measured pose `y`, `t ≥ 1` at the reference row `t − 1` of the stacked
-    /// reference `r`.
-    pub fn schedule(&self, y: &[f64], r: &[f64]) -> Schedule {
+    /// reference `r` (`np` rows).
+    fn schedule(&self, y: &[f64], r: &[f64], np: usize) -> Schedule {
         let ny = y.len();
-        let np = self.settings().prediction_horizon;
         let mut schedule = Vec::with_capacity(np);
         schedule.push(self.weights(y));
         for t in 1..np {
@@ -302,7 +274,7 @@ impl ScheduledMpc {
 
     /// Interpolation weights at `pose` (see the module documentation), summing to 1,
     /// bit-identical models merged into the first of them, ascending model index.
-    pub fn weights(&self, pose: &[f64]) -> Vec<(usize, f64)> {
+    fn weights(&self, pose: &[f64]) -> Vec<(usize, f64)> {
         let raw = match &self.grid {
             Some(grid) => grid.weights(pose),
             None => vec![(self.set.nearest(pose), 1.0)],
@@ -323,101 +295,54 @@ impl ScheduledMpc {
         weights
     }
 
-    /// One sample with the reference held over the horizon (as [`Mpc::step`]).
-    pub fn step(&mut self, measured_y: &[f64], reference: &[f64]) -> Result<MpcStep, MpcError> {
-        let m = &self.local[self.current];
-        check_vec("reference", reference, &m.model().outputs, m.model().ny())?;
-        self.step_with_preview(measured_y, reference)
-    }
-
-    /// One sample with reference preview (rows `r[k+1], r[k+2], …`, as
-    /// [`Mpc::step_with_preview`]): the estimator of the model at the measured pose,
-    /// the LTV prediction along the schedule, the move, the time update. Errors (nothing
-    /// changes) on wrong lengths or non-finite values.
-    pub fn step_with_preview(
+    /// Before a sample at the measured pose `y` with the stacked reference `r`: the
+    /// estimate moved to the model nearest to `y` (`current` ← it), its QP condensed for
+    /// the schedule; returns the model of the first step (the time update's).
+    pub(crate) fn prepare(
         &mut self,
-        measured_y: &[f64],
-        reference: &[f64],
-    ) -> Result<MpcStep, MpcError> {
-        let m = &self.local[self.current];
-        let y = check_vec("measured_y", measured_y, &m.model().outputs, m.model().ny())?;
-        let r = m.checked_reference_stack(reference)?;
-        let schedule = self.schedule(y.as_slice(), r.as_slice());
+        local: &mut [Local],
+        current: &mut usize,
+        y: &DVector<f64>,
+        r: &DVector<f64>,
+    ) -> Result<StepModel, MpcError> {
+        let np = local[0].settings().prediction_horizon;
+        let schedule = self.schedule(y.as_slice(), r.as_slice(), np);
         let j = self.set.nearest(y.as_slice());
-        self.hand_over(j);
-        self.prepare_prediction(j, &schedule)?;
+        self.hand_over(local, *current, j);
+        *current = j;
+        self.prepare_prediction(local, j, &schedule)?;
         if schedule != self.last_schedule {
             self.recondensed += 1;
         }
-        // Measurement update with j's gain, the move, and the time update with the
-        // transition model of step 0 (the one the prediction starts with: the estimate
-        // and the prediction agree, so tracking stays offset-free at a hold).
-        let local = &self.local[j];
-        let x_pred = DVector::from_column_slice(&local.state().x_predicted);
-        let x_filt = local
-            .estimator()
-            .correct(&x_pred, &(&y - &local.model().y0));
-        let u_last = DVector::from_column_slice(&local.state().u_last);
-        let first = self.step_model(j, &schedule[0], true);
+        let first = self.step_model(local, j, &schedule[0], true);
         self.last_schedule = schedule;
-        let result = self.local[j].solve_move(&x_filt, &u_last, &r);
-        let u_dev = DVector::from_column_slice(&result.u) - &self.local[j].model().u0;
-        let mut x_next = &first.a * &x_filt + &first.b * u_dev;
-        if let Some((e, _)) = first
-            .offsets
-            .as_ref()
-            .filter(|(e, _)| e.iter().any(|v| *v != 0.0))
-        {
-            x_next += e;
-        }
-        let state = self.local[j].state_mut();
-        state.x_predicted = x_next.iter().copied().collect();
-        state.u_last = result.u.clone();
-        state.steps += 1;
-        Ok(result)
+        Ok(first)
     }
 
-    /// Make local controller `j`'s QP that of `schedule`: the as-built QP when every step
-    /// uses `j`'s own model (bit-identical to [`Mpc`]), else the LTV prediction condensed
-    /// in place; nothing when it already is.
-    fn prepare_prediction(&mut self, j: usize, schedule: &Schedule) -> Result<(), MpcError> {
-        let own = self.canonical[j];
-        let lti = schedule
-            .iter()
-            .all(|w| matches!(w.as_slice(), [(m, _)] if *m == own));
-        let done = match &self.prediction[j] {
-            Prediction::AsBuilt => lti,
-            Prediction::For(s) => !lti && s == schedule,
-            Prediction::Stale => false,
-        };
-        if done {
+    /// Make local controller `j`'s QP that of `schedule`, condensed in place; nothing when
+    /// it already is.
+    fn prepare_prediction(
+        &mut self,
+        local: &mut [Local],
+        j: usize,
+        schedule: &Schedule,
+    ) -> Result<(), MpcError> {
+        if matches!(&self.prediction[j], Prediction::For(s) if s == schedule) {
             return Ok(());
         }
         self.prediction[j] = Prediction::Stale;
-        if lti {
-            self.local[j].restore_lti_prediction()?;
-            self.prediction[j] = Prediction::AsBuilt;
-            return Ok(());
-        }
-        #[cfg(test)]
-        if self.reference_condensing {
-            let (qp, offset) = self.condense(j, schedule);
-            self.local[j].set_prediction(qp, offset)?;
-            self.prediction[j] = Prediction::For(schedule.clone());
-            return Ok(());
-        }
-        self.fill_steps(j, schedule);
-        self.local[j].set_time_varying_prediction(&mut self.steps)?;
+        self.fill_steps(local, j, schedule);
+        local[j].set_time_varying_prediction(&mut self.steps)?;
         self.prediction[j] = Prediction::For(schedule.clone());
         Ok(())
     }
 
     /// Whether some model of `schedule` has another operating point (state offset, `u0`
     /// or `y0`) than model `j`, so that the prediction needs the affine offset terms.
-    fn schedule_needs_offsets(&self, j: usize, schedule: &Schedule) -> bool {
-        let model_j = self.local[j].model();
+    fn schedule_needs_offsets(&self, local: &[Local], j: usize, schedule: &Schedule) -> bool {
+        let model_j = local[j].model();
         let same_offsets = |m: usize| {
-            let a = self.local[m].model();
+            let a = local[m].model();
             self.offsets[m] == self.offsets[j] && a.u0 == model_j.u0 && a.y0 == model_j.y0
         };
         !schedule
@@ -426,9 +351,9 @@ impl ScheduledMpc {
     }
 
     /// The step models of `schedule` relative to model `j` into `self.steps` (the same
-    /// matrices as [`ScheduledMpc::step_model`]).
-    fn fill_steps(&mut self, j: usize, schedule: &Schedule) {
-        let offsets = self.schedule_needs_offsets(j, schedule);
+    /// matrices as [`Scheduling::step_model`]).
+    fn fill_steps(&mut self, local: &[Local], j: usize, schedule: &Schedule) {
+        let offsets = self.schedule_needs_offsets(local, j, schedule);
         if self.offset_terms_for != j {
             self.offset_terms.iter_mut().for_each(|t| *t = None);
             self.offset_terms_for = j;
@@ -437,7 +362,7 @@ impl ScheduledMpc {
             for weights in schedule {
                 for &(m, _) in weights {
                     if self.offset_terms[m].is_none() {
-                        self.offset_terms[m] = Some(self.offset_terms(j, m));
+                        self.offset_terms[m] = Some(self.offset_terms(local, j, m));
                     }
                 }
             }
@@ -451,12 +376,12 @@ impl ScheduledMpc {
         };
         for (t, weights) in schedule.iter().enumerate() {
             if let [(m, _)] = weights.as_slice() {
-                let k = self.local[*m].estimator();
+                let k = local[*m].estimator();
                 self.steps.set_step(t, &k.a, &k.b, &k.c, terms(*m));
             } else {
                 self.steps.clear_step(t);
                 for &(m, w) in weights {
-                    let k = self.local[m].estimator();
+                    let k = local[m].estimator();
                     self.steps.add_to_step(t, w, &k.a, &k.b, &k.c, terms(m));
                 }
             }
@@ -465,35 +390,40 @@ impl ScheduledMpc {
 
     /// `(eₘ, hₘ)` of model `m` in the deviation coordinates of model `j` (module
     /// documentation).
-    fn offset_terms(&self, j: usize, m: usize) -> (DVector<f64>, DVector<f64>) {
-        let k = self.local[m].estimator();
+    fn offset_terms(&self, local: &[Local], j: usize, m: usize) -> (DVector<f64>, DVector<f64>) {
+        let k = local[m].estimator();
         let dx = &self.offsets[m] - &self.offsets[j];
-        let du0 = &self.local[m].model().u0 - &self.local[j].model().u0;
-        let dy0 = &self.local[m].model().y0 - &self.local[j].model().y0;
+        let du0 = &local[m].model().u0 - &local[j].model().u0;
+        let dy0 = &local[m].model().y0 - &local[j].model().y0;
         (&dx - &k.a * &dx - &k.b * du0, dy0 - &k.c * &dx)
     }
 
-    /// Move the estimate to local model `j`: `ξ_j = ξ_i + X_i − X_j`.
-    fn hand_over(&mut self, j: usize) {
-        let i = self.current;
+    /// Move the estimate from local model `i` to `j`: `ξ_j = ξ_i + X_i − X_j`.
+    fn hand_over(&self, local: &mut [Local], i: usize, j: usize) {
         if i == j {
             return;
         }
-        let mut state = self.local[i].state().clone();
+        let mut state = local[i].state().clone();
         let shift = &self.offsets[i] - &self.offsets[j];
         for (x, d) in state.x_predicted.iter_mut().zip(shift.iter()) {
             *x += d;
         }
-        *self.local[j].state_mut() = state;
-        self.current = j;
+        state.model = j;
+        *local[j].state_mut() = state;
     }
 
     /// The augmented matrices and the offset terms `e`, `h` (relative to model `j`; `None`
     /// when `offsets` is false) of one step with `weights`.
-    fn step_model(&self, j: usize, weights: &[(usize, f64)], offsets: bool) -> StepModel {
-        let terms = |m: usize| self.offset_terms(j, m);
+    fn step_model(
+        &self,
+        local: &[Local],
+        j: usize,
+        weights: &[(usize, f64)],
+        offsets: bool,
+    ) -> StepModel {
+        let terms = |m: usize| self.offset_terms(local, j, m);
         if let [(m, _)] = weights {
-            let k = self.local[*m].estimator();
+            let k = local[*m].estimator();
             return StepModel {
                 a: k.a.clone(),
                 b: k.b.clone(),
@@ -501,7 +431,7 @@ impl ScheduledMpc {
                 offsets: offsets.then(|| terms(*m)),
             };
         }
-        let k0 = self.local[weights[0].0].estimator();
+        let k0 = local[weights[0].0].estimator();
         let mut step = StepModel {
             a: DMatrix::zeros(k0.a.nrows(), k0.a.ncols()),
             b: DMatrix::zeros(k0.b.nrows(), k0.b.ncols()),
@@ -509,7 +439,7 @@ impl ScheduledMpc {
             offsets: offsets.then(|| (DVector::zeros(k0.a.nrows()), DVector::zeros(k0.c.nrows()))),
         };
         for &(m, w) in weights {
-            let k = self.local[m].estimator();
+            let k = local[m].estimator();
             step.a += &k.a * w;
             step.b += &k.b * w;
             step.c += &k.c * w;
@@ -521,118 +451,12 @@ impl ScheduledMpc {
         }
         step
     }
-
-    /// The LTV prediction along `schedule` in the deviation coordinates of model `j`, and
-    /// the offset of its free response (see the module documentation), by the reference
-    /// construction: backward sums over the horizon, O(Np²) block products, and
-    /// [`Condensed::from_prediction`]. Tests check the in-place recursion against it.
-    #[cfg(test)]
-    fn condense(&self, j: usize, schedule: &Schedule) -> (Condensed, Option<DVector<f64>>) {
-        let settings = self.local[j].settings();
-        let (np, nc) = (settings.prediction_horizon, settings.control_horizon);
-        let model_j = self.local[j].model();
-        let (nu, ny) = (model_j.nu(), model_j.ny());
-        let n = self.local[j].estimator().n();
-        let offsets = self.schedule_needs_offsets(j, schedule);
-        let steps: Vec<StepModel> = schedule
-            .iter()
-            .map(|w| self.step_model(j, w, offsets))
-            .collect();
-        let mut phi = DMatrix::zeros(ny * np, n);
-        let mut s_free = DMatrix::zeros(ny * np, nu);
-        let mut s = DMatrix::zeros(ny * np, nu * nc);
-        let mut offset = offsets.then(|| DVector::zeros(ny * np));
-        for i in 0..np {
-            // G = Cᵢ Aᵢ Aᵢ₋₁ … (p factors); the running sum Σ G B over p is the effect of
-            // a move at step i − p on y[k+i+1]. With one model: C A^p and s_(p+1), in the
-            // single-model recursion's order of operations.
-            let mut g = steps[i].c.clone();
-            let mut run = DMatrix::zeros(ny, nu);
-            let mut affine = steps[i].offsets.as_ref().map(|(_, h)| h.clone());
-            for p in 0..=i {
-                let m = i - p;
-                let step = &steps[m];
-                run += &g * &step.b;
-                if m < nc {
-                    s.view_mut((i * ny, m * nu), (ny, nu)).copy_from(&run);
-                }
-                if let (Some(a), Some((e, _))) = (affine.as_mut(), step.offsets.as_ref()) {
-                    *a += &g * e;
-                }
-                g = &g * &step.a;
-            }
-            phi.view_mut((i * ny, 0), (ny, n)).copy_from(&g);
-            s_free.view_mut((i * ny, 0), (ny, nu)).copy_from(&run);
-            if let (Some(o), Some(a)) = (offset.as_mut(), affine) {
-                o.rows_mut(i * ny, ny).copy_from(&a);
-            }
-        }
-        (
-            Condensed::from_prediction(phi, s_free, s, settings, nu, ny),
-            offset.take(),
-        )
-    }
-
-    /// Start from rest at the measured pose under `u_last` (as [`Mpc::start_at_rest`],
-    /// with the local model nearest to `measured_y`).
-    pub fn start_at_rest(&mut self, measured_y: &[f64], u_last: &[f64]) -> Result<(), MpcError> {
-        let ny = self.local[0].model().ny();
-        if measured_y.len() == ny && measured_y.iter().all(|v| v.is_finite()) {
-            let j = self.set.nearest(measured_y);
-            self.local[j].start_at_rest(measured_y, u_last)?;
-            self.current = j;
-            Ok(())
-        } else {
-            // The local controller's checks name the problem.
-            self.local[self.current].start_at_rest(measured_y, u_last)
-        }
-    }
-
-    /// Let samples pass with no measurement (as [`Mpc::advance_without_measurement`],
-    /// with the model that holds the estimate).
-    pub fn advance_without_measurement(&mut self, samples: u64) -> Result<(), MpcError> {
-        self.local[self.current].advance_without_measurement(samples)
-    }
-
-    /// Back to the initial state (model 0's nominal point).
-    pub fn reset(&mut self) {
-        for m in &mut self.local {
-            m.reset();
-        }
-        // The QPs are kept (they depend on the schedule, not on the state).
-        self.current = 0;
-        self.last_schedule.clear();
-    }
-
-    /// The dynamic state (serialisable).
-    pub fn state(&self) -> ScheduledState {
-        ScheduledState {
-            model: self.current,
-            local: self.local[self.current].state().clone(),
-        }
-    }
-
-    /// Restore a state from [`ScheduledMpc::state`] (index and lengths checked).
-    pub fn set_state(&mut self, state: ScheduledState) -> Result<(), MpcError> {
-        if state.model >= self.local.len() {
-            return Err(MpcError::InvalidState {
-                reason: format!(
-                    "local model {} of a set of {}",
-                    state.model,
-                    self.local.len()
-                ),
-            });
-        }
-        self.local[state.model].set_state(state.local)?;
-        self.current = state.model;
-        Ok(())
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::DisturbanceModel;
+    use crate::{DisturbanceModel, Mpc, MpcSettings};
     use twolink_lti::model_set::LocalModel;
     use twolink_lti::StateSpaceModel;
 
@@ -719,58 +543,155 @@ mod tests {
             .collect()
     }
 
-    /// The in-place LTV condensing against the reference construction (backward sums,
-    /// `Condensed::from_prediction`, a fresh active-set solver): the same closed loop,
-    /// moves within 1e-9 relative to their size, through estimator switches.
+    /// `Y − 1⊗y0_j` of the prediction along `steps` from its definition, by simulating the
+    /// step models: `ξ[0] = x`, input deviation `δu_t = d + Σ_{l ≤ min(t, Nu−1)} Δu_l`,
+    /// `ξ[t+1] = Aₜ ξ[t] + Bₜ δu_t + eₜ`, `y[t+1] − y0_j = Cₜ ξ[t+1] + hₜ`.
+    fn simulate(
+        steps: &[StepModel],
+        nc: usize,
+        x: &DVector<f64>,
+        d: &DVector<f64>,
+        dz: &DVector<f64>,
+    ) -> DVector<f64> {
+        let (nu, ny) = (d.len(), steps[0].c.nrows());
+        let mut xi = x.clone();
+        let mut du = d.clone();
+        let mut y = DVector::zeros(ny * steps.len());
+        for (t, step) in steps.iter().enumerate() {
+            if t < nc {
+                du += dz.rows(t * nu, nu);
+            }
+            xi = &step.a * &xi + &step.b * &du;
+            let mut yt = &step.c * &xi;
+            if let Some((e, h)) = &step.offsets {
+                xi += e;
+                yt = &step.c * &xi + h;
+            }
+            y.rows_mut(t * ny, ny).copy_from(&yt);
+        }
+        y
+    }
+
+    /// The condensed prediction and Hessian of every sample of a closed loop (schedule
+    /// changing every sample, estimator switches) against the same quantities built
+    /// densely from their definitions: `Φ`, the step responses, `S` and the offset column
+    /// by column from [`simulate`] (the response to each unit vector), `H = SᵀQ_yS +
+    /// Tᵀ(M⊗Q_u)T + I⊗Q_Δu + δI` from the explicit `Q_y`, `T`, `M`, all within 1e-10
+    /// relative to their largest entry.
     #[test]
-    fn in_place_condensing_matches_the_reference_construction() {
+    fn condensing_matches_the_dense_definition() {
         for (disturbance, soft) in [
             (DisturbanceModel::Input, false),
             (DisturbanceModel::Output, true),
         ] {
-            let s = settings(disturbance, soft);
-            let mut fast = ScheduledMpc::new(set(), s.clone()).unwrap();
-            let mut reference = ScheduledMpc::new(set(), s.clone()).unwrap();
-            reference.reference_condensing = true;
-            // The loop is closed on the reference controller's moves, fed to both.
+            let mut s = settings(disturbance, soft);
+            s.input_weights = vec![0.05, 0.02];
+            let mut mpc = Mpc::scheduled(set(), s.clone()).unwrap();
+            let (np, nc) = (s.prediction_horizon, s.control_horizon);
+            let (nu, ny) = (2, 2);
+            let nz = nu * nc;
             let plant = model(1.0, &[0.0, 0.0]);
             let mut x = DVector::zeros(4);
-            let (mut worst, mut switches, mut last_model) = (0.0f64, 0, 0);
+            let (mut switches, mut last_model, mut with_offsets) = (0, 0, 0);
             for k in 0..300 {
                 let y: Vec<f64> = (&plant.c * &x).iter().copied().collect();
-                let r = preview(k, s.prediction_horizon);
-                let a = fast.step_with_preview(&y, &r).unwrap();
-                let b = reference.step_with_preview(&y, &r).unwrap();
-                let (ma, oa) = fast.local[fast.current].prediction_matrices();
-                let (mb, ob) = reference.local[reference.current].prediction_matrices();
-                for (name, (p, q)) in ["phi", "s_free", "s", "h"].iter().zip(ma.iter().zip(mb)) {
+                let r = preview(k, np);
+                let step = mpc.step_with_preview(&y, &r).unwrap();
+                assert!(step.status.is_solved(), "k {k}: {:?}", step.status);
+                let j = mpc.state().model;
+                let schedule = mpc.last_schedule().to_vec();
+                let scheduling = mpc.scheduling.as_deref().unwrap();
+                let offsets = scheduling.schedule_needs_offsets(&mpc.local, j, &schedule);
+                let models: Vec<StepModel> = schedule
+                    .iter()
+                    .map(|w| scheduling.step_model(&mpc.local, j, w, offsets))
+                    .collect();
+                let n = models[0].a.nrows();
+                let zero = |len: usize| DVector::zeros(len);
+                let base = simulate(&models, nc, &zero(n), &zero(nu), &zero(nz));
+                let unit = |len: usize, i: usize| {
+                    DVector::from_fn(len, |r, _| f64::from(u8::from(r == i)))
+                };
+                let phi = DMatrix::from_fn(ny * np, n, |_, _| 0.0);
+                let mut phi = phi;
+                for i in 0..n {
+                    phi.set_column(
+                        i,
+                        &(simulate(&models, nc, &unit(n, i), &zero(nu), &zero(nz)) - &base),
+                    );
+                }
+                let mut s_free = DMatrix::zeros(ny * np, nu);
+                for i in 0..nu {
+                    s_free.set_column(
+                        i,
+                        &(simulate(&models, nc, &zero(n), &unit(nu, i), &zero(nz)) - &base),
+                    );
+                }
+                let mut dynamic = DMatrix::zeros(ny * np, nz);
+                for i in 0..nz {
+                    dynamic.set_column(
+                        i,
+                        &(simulate(&models, nc, &zero(n), &zero(nu), &unit(nz, i)) - &base),
+                    );
+                }
+                let qy = DMatrix::from_fn(ny * np, ny * np, |r, c| {
+                    if r == c {
+                        (s.output_weights[r % ny] / s.output_scale[r % ny]).powi(2)
+                    } else {
+                        0.0
+                    }
+                });
+                let t = DMatrix::from_fn(nz, nz, |r, c| {
+                    f64::from(u8::from(r % nu == c % nu && c / nu <= r / nu))
+                });
+                let mult = |l: usize| {
+                    if l + 1 == nc {
+                        (np - nc + 1) as f64
+                    } else {
+                        1.0
+                    }
+                };
+                let weighted = |w: &[f64], r: usize, c: usize| {
+                    if r == c {
+                        (w[r % nu] / s.input_scale[r % nu]).powi(2)
+                    } else {
+                        0.0
+                    }
+                };
+                let m_qu = DMatrix::from_fn(nz, nz, |r, c| {
+                    mult(r / nu) * weighted(&s.input_weights, r, c)
+                });
+                let q_du = DMatrix::from_fn(nz, nz, |r, c| weighted(&s.input_rate_weights, r, c));
+                let local = &mpc.local[j];
+                let delta = local.hessian_regularization();
+                let h = dynamic.transpose() * &qy * &dynamic
+                    + t.transpose() * m_qu * &t
+                    + q_du
+                    + DMatrix::identity(nz, nz) * delta;
+                let (condensed, offset) = local.prediction_matrices();
+                for (name, (p, q)) in ["phi", "s_free", "s", "h"]
+                    .iter()
+                    .zip(condensed.iter().zip([&phi, &s_free, &dynamic, &h]))
+                {
                     let d = (*p - q).amax() / q.amax().max(f64::MIN_POSITIVE);
-                    assert!(d < 1e-12, "k {k}: {name} differs by {d:e} relative");
+                    assert!(d < 1e-10, "k {k}: {name} differs by {d:e} relative");
                 }
-                match (oa, ob) {
-                    (Some(p), Some(q)) => assert!((p - q).amax() < 1e-12, "k {k}: offsets"),
-                    (None, None) => {}
-                    _ => panic!("k {k}: offset present in one only"),
+                match offset {
+                    Some(o) => {
+                        with_offsets += 1;
+                        let d = (o - &base).amax() / base.amax().max(1e-300);
+                        assert!(d < 1e-10, "k {k}: offset differs by {d:e} relative");
+                    }
+                    None => assert!(!offsets && base.amax() == 0.0, "k {k}: offset missing"),
                 }
-                assert!(b.status.is_solved(), "k {k}: {:?}", b.status);
-                for (p, q) in a.u.iter().zip(&b.u) {
-                    worst = worst.max((p - q).abs() / q.abs().max(1.0));
-                }
-                let scale = a.cost.abs().max(1.0);
-                assert!((a.cost - b.cost).abs() < 1e-9 * scale, "cost at k = {k}");
-                switches += usize::from(fast.state().model != last_model);
-                last_model = fast.state().model;
-                // Keep the two estimators on the same input history.
-                fast.local[fast.current].state_mut().u_last = b.u.clone();
-                let du = DVector::from_column_slice(&b.u) + DVector::from_vec(vec![10.0, -5.0]);
+                switches += usize::from(j != last_model);
+                last_model = j;
+                let du = DVector::from_column_slice(&step.u) + DVector::from_vec(vec![10.0, -5.0]);
                 x = &plant.a * &x + &plant.b * du;
             }
-            assert!(
-                worst < 1e-9,
-                "{disturbance:?}: moves differ by {worst:e} (relative)"
-            );
             assert!(switches >= 2, "{switches} estimator switches");
-            assert!(fast.recondensed_samples() > 100);
+            assert!(with_offsets > 100, "{with_offsets} samples with offsets");
+            assert!(mpc.recondensed_samples() > 100);
         }
     }
 }
