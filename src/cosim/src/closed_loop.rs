@@ -116,6 +116,18 @@ pub fn run(
 ) -> Result<Trajectory, CosimError> {
     let controller_import = Fmu::load(closed_loop.controller)?;
     let plant_import = Fmu::load(closed_loop.plant)?;
+    let sim = cosimulation(&plant_import, &controller_import, closed_loop)?;
+    Ok(sim.run(experiment, progress)?.trajectory)
+}
+
+/// The co-simulation [`run`] runs, on FMUs already loaded (a caller that runs many loops
+/// of one pair loads it once): instances made, `closed_loop.settings` applied, wired and
+/// its columns recorded; the caller may record more before running it.
+pub fn cosimulation(
+    plant_import: &Fmu,
+    controller_import: &Fmu,
+    closed_loop: &ClosedLoop<'_>,
+) -> Result<CoSimulation, CosimError> {
     let connections = wiring(
         plant_import.model_description(),
         controller_import.model_description(),
@@ -165,7 +177,7 @@ pub fn run(
     for (label, var) in &columns {
         sim.record(label, var)?;
     }
-    Ok(sim.run(experiment, progress)?.trajectory)
+    Ok(sim)
 }
 
 #[cfg(test)]

@@ -9,6 +9,9 @@
 //!   rename would replace `/dev/null` by a regular file for every process of the
 //!   machine), and so is a target that is one of the command's inputs under any name
 //!   ([`declared`]: by device and inode, so `./x`, `d/../x`, a hard or symbolic link).
+//! * **Journals** ([`journal`]): append-only files that outlive the run (a long
+//!   command's resume point), one whole line per `write`, a torn last line cut off on
+//!   reopening; never a directory, a device or an input.
 //! * **Temporaries** ([`temp`]): every temporary file and directory (output files in
 //!   progress, unpacked FMUs) is in one process-wide registry, removed on drop, on a
 //!   panic's unwinding and, with [`signals`], on SIGINT, SIGTERM and SIGHUP; unpacked
@@ -19,6 +22,7 @@ mod kind;
 
 pub mod declared;
 pub mod input;
+pub mod journal;
 pub mod output;
 #[cfg(feature = "signals")]
 pub mod signals;
@@ -27,6 +31,7 @@ pub mod temp;
 pub use declared::{declare_input, declare_output, declare_output_dir, protect};
 pub use error::FileError;
 pub use input::{open_regular, read_bounded, read_to_string_bounded};
+pub use journal::Journal;
 pub use output::{write_atomic, OutputFile};
 pub use temp::TempDir;
 

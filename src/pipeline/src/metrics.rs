@@ -21,6 +21,50 @@ pub struct JointMetrics {
     pub peak_torque_deviation: f64,
 }
 
+/// The tracking metrics of one output against its reference (the fields of
+/// [`JointMetrics`] that do not involve the input).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct OutputMetrics {
+    pub settling_time: f64,
+    pub overshoot_percent: f64,
+    pub steady_state_error: f64,
+    pub rms_error: f64,
+}
+
+/// [`OutputMetrics`] of output `y` against reference `r`, both sampled at times `t`
+/// (equally spaced, at least two samples): the step is `r[n−1] − y[0]`, the settling
+/// band 2 % of it (at least 1e-3), the steady-state error the mean over the last second.
+pub fn output_metrics(t: &[f64], y: &[f64], r: &[f64]) -> OutputMetrics {
+    let n = y.len();
+    let e: Vec<f64> = y.iter().zip(r).map(|(y, r)| r - y).collect();
+    let step = r[n - 1] - y[0];
+    let band = (0.02 * step.abs()).max(1e-3);
+    let settling_time = match e.iter().rposition(|e| e.abs() > band) {
+        None => 0.0,
+        Some(i) if i + 1 < n => t[i + 1] - t[0],
+        Some(_) => f64::NAN,
+    };
+    let overshoot_percent = if step.abs() > 1e-9 {
+        let worst = y
+            .iter()
+            .zip(r)
+            .map(|(y, r)| (y - r) * step.signum())
+            .fold(0.0f64, f64::max);
+        100.0 * worst / step.abs()
+    } else {
+        0.0
+    };
+    let last = ((1.0 / (t[1] - t[0])).round() as usize).clamp(1, n);
+    let steady_state_error = (e[n - last..].iter().sum::<f64>() / last as f64).abs();
+    let rms_error = (e.iter().map(|e| e * e).sum::<f64>() / n as f64).sqrt();
+    OutputMetrics {
+        settling_time,
+        overshoot_percent,
+        steady_state_error,
+        rms_error,
+    }
+}
+
 /// Metrics of joint `j` in a closed-loop trajectory (columns q<j>, q<j>_ref, tau<j>).
 pub fn joint_metrics(tr: &Trajectory, j: usize, holding: f64) -> Result<JointMetrics> {
     let col = |n: String| {
@@ -31,36 +75,14 @@ pub fn joint_metrics(tr: &Trajectory, j: usize, holding: f64) -> Result<JointMet
     let q = col(format!("q{j}"))?;
     let r = col(format!("q{j}_ref"))?;
     let tau = col(format!("tau{j}"))?;
-    let t = &tr.time;
-    let n = q.len();
-    let e: Vec<f64> = q.iter().zip(&r).map(|(q, r)| r - q).collect();
-    let step = r[n - 1] - q[0];
-    let band = (0.02 * step.abs()).max(1e-3);
-    let settling_time = match e.iter().rposition(|e| e.abs() > band) {
-        None => 0.0,
-        Some(i) if i + 1 < n => t[i + 1] - t[0],
-        Some(_) => f64::NAN,
-    };
-    let overshoot_percent = if step.abs() > 1e-9 {
-        let worst = q
-            .iter()
-            .zip(&r)
-            .map(|(q, r)| (q - r) * step.signum())
-            .fold(0.0f64, f64::max);
-        100.0 * worst / step.abs()
-    } else {
-        0.0
-    };
-    let last = ((1.0 / (t[1] - t[0])).round() as usize).clamp(1, n);
-    let steady_state_error = (e[n - last..].iter().sum::<f64>() / last as f64).abs();
-    let rms_error = (e.iter().map(|e| e * e).sum::<f64>() / n as f64).sqrt();
+    let m = output_metrics(&tr.time, &q, &r);
     let peak_torque = tau.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     let peak_torque_deviation = tau.iter().fold(0.0f64, |a, v| a.max((v - holding).abs()));
     Ok(JointMetrics {
-        settling_time,
-        overshoot_percent,
-        steady_state_error,
-        rms_error,
+        settling_time: m.settling_time,
+        overshoot_percent: m.overshoot_percent,
+        steady_state_error: m.steady_state_error,
+        rms_error: m.rms_error,
         peak_torque,
         peak_torque_deviation,
     })

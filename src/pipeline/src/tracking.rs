@@ -242,7 +242,7 @@ pub fn csv_path(config: &Config, task: &str, label: &str, preview: bool) -> Path
 
 /// The MPC FMU's values for one run: the tuning, the table, preview on or off, and the
 /// estimator started at rest at the task's start pose under the torque holding it there.
-fn run_settings(
+pub fn run_settings(
     settings: &MpcSettings,
     table: &std::path::Path,
     preview: bool,
