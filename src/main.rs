@@ -67,7 +67,7 @@ fn one_line(text: &str) -> String {
     lines.join(" | ")
 }
 
-fn main() -> std::process::ExitCode {
+fn main() {
     let cli = Cli::parse();
     // Ctrl-C, SIGTERM, SIGHUP: the temporaries (outputs in progress, unpacked FMUs) are
     // removed before the process dies of the signal (twolink_files::signals).
@@ -87,13 +87,16 @@ fn main() -> std::process::ExitCode {
         Command::Reference(args) => cli::reference::run(args),
         Command::Plot(args) => cli::plot::run(args),
     };
-    match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+    let code = match result {
+        Ok(()) => 0,
         Err(err) => {
             // Bounded: a message quoting hostile input must not flood stderr.
             let text = twolink_lti::message::bounded(&one_line(&describe(&err)));
             eprintln!("error: {text}");
-            std::process::ExitCode::FAILURE
+            1
         }
-    }
+    };
+    // Everything the command wrote is closed; a process that ran a PythonFMU plant
+    // must not run that library's exit-time teardown (see the function).
+    twolink_cosim::python_runtime::exit(code)
 }

@@ -13,7 +13,7 @@
 
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
-use twolink_bundle::archive::write_fmu;
+use twolink_bundle::archive::fmu_archive;
 use twolink_bundle::{CarriedFmu, MPC};
 use twolink_mpc_interface::{
     sanitise_identifier, InterfaceFile, INTERFACE_RESOURCE, MODEL_RESOURCE,
@@ -147,7 +147,25 @@ fn package_mpc_for_model(
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
-    write_fmu(out, info.model_identifier, &xml, MPC.binaries, &resources)?;
+    // The controller is designed (the FMU initialised at its defaults, as any master
+    // will) before the archive is written to `out`: a model no MPC can be built for (an
+    // estimator that is not detectable, a horizon beyond the memory budget) is refused
+    // with the FMU's reason and leaves nothing behind.
+    let archive = fmu_archive(info.model_identifier, &xml, MPC.binaries, &resources)?;
+    let check = twolink_files::TempDir::new_in(&std::env::temp_dir(), "check")?;
+    let unchecked = check.path().join(format!("{}.fmu", info.model_identifier));
+    std::fs::write(&unchecked, &archive)
+        .with_context(|| format!("cannot write {}", unchecked.display()))?;
+    twolink_cosim::Fmu::load(&unchecked)
+        .and_then(|fmu| fmu.initialise_at_defaults("mpc"))
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "--mpc-model {}: no MPC can be designed for this model at the FMU's defaults: \
+                 {e}",
+                model_path.display()
+            )
+        })?;
+    twolink_files::write_atomic(out, &archive)?;
     println!(
         "wrote {} (model identifier {}, {} variables, GUID {})",
         out.display(),

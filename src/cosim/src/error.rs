@@ -64,6 +64,8 @@ pub enum CosimError {
         path: String,
         source: libloading::Error,
     },
+    #[error("the FMU needs the Python runtime: {reason}")]
+    PythonRuntime { reason: String },
     #[error("FMU binary {path} does not export {symbol}")]
     MissingSymbol { path: String, symbol: &'static str },
     #[error("instance name {name:?} is used twice in one co-simulation")]
@@ -87,6 +89,13 @@ pub enum CosimError {
         name: String,
         found: &'static str,
         wanted: &'static str,
+    },
+    #[error("{instance}.{name} = {value:?}: {reason}")]
+    BadValue {
+        instance: String,
+        name: String,
+        value: String,
+        reason: String,
     },
     #[error("string value for {instance}.{name} contains a NUL byte")]
     NulInString { instance: String, name: String },
