@@ -38,6 +38,8 @@ enum Command {
     Reference(cli::reference::Args),
     /// Plot columns of a CSV against time (PNG)
     Plot(cli::plot::Args),
+    /// Run a robustness sweep (parameters drawn from a TOML spec) into a results table
+    Sweep(cli::sweep::Args),
 }
 
 /// The error and its causes, `: `-separated like `{:#}`, but without a cause that the
@@ -86,6 +88,7 @@ fn main() {
         Command::Campaign(args) => cli::campaign::run(args),
         Command::Reference(args) => cli::reference::run(args),
         Command::Plot(args) => cli::plot::run(args),
+        Command::Sweep(args) => cli::sweep::run(args),
     };
     let code = match result {
         Ok(()) => 0,

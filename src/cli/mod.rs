@@ -12,6 +12,7 @@ pub mod plot;
 pub mod reference;
 pub mod simulate;
 pub mod ssp;
+pub mod sweep;
 
 /// Variable names given as comma-separated lists (`--inputs`, `--outputs`, `--panel`),
 /// one list per occurrence of the option, split between names only: a comma inside

@@ -177,7 +177,10 @@ mod tests {
         j.append("b,2").unwrap();
         drop(j);
         // A run killed in the middle of a line.
-        let mut f = std::fs::OpenOptions::new().append(true).open(&path).unwrap();
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .unwrap();
         f.write_all(b"c,").unwrap();
         drop(f);
         assert_eq!(read(&path, "# run 1").unwrap().unwrap(), ["a,1", "b,2"]);
@@ -202,11 +205,13 @@ mod tests {
         assert!(Journal::open(dir.path(), "#").is_err());
         #[cfg(unix)]
         assert!(Journal::open(Path::new("/dev/null"), "#").is_err());
-        let input = dir.path().join("spec.toml");
-        std::fs::write(&input, "x").unwrap();
+        // The declarations are process-wide: the input must outlive every test (a
+        // removed temporary's inode could be another test's journal next).
+        let input = Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml");
+        let before = std::fs::read(&input).unwrap();
         crate::declare_input("SPEC", &input).unwrap();
         let e = Journal::open(&input, "#").unwrap_err().to_string();
         assert!(e.contains("refusing to overwrite an input"), "{e}");
-        assert_eq!(std::fs::read_to_string(&input).unwrap(), "x");
+        assert_eq!(std::fs::read(&input).unwrap(), before);
     }
 }

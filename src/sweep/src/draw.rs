@@ -90,7 +90,9 @@ fn draw(d: &Distribution, rng: &mut ChaCha8Rng, column: &str) -> Result<Value> {
             // Rounding may give `high` for u close to 1: keep the interval half-open.
             Value::Real(if v < *high { v } else { *low })
         }
-        Distribution::UniformInteger { low, high } => Value::Integer(rng.random_range(*low..=*high)),
+        Distribution::UniformInteger { low, high } => {
+            Value::Integer(rng.random_range(*low..=*high))
+        }
         Distribution::Normal {
             mean,
             std,
@@ -147,7 +149,10 @@ mod tests {
         let other_seed = spec(
             "samples = 1000\nseed = 2\n[parameters]\n\"plant.m2\" = { uniform = [100.0, 200.0] }",
         );
-        assert_ne!(Design::new(&other_seed).values(0).unwrap()[0], forward[0][0]);
+        assert_ne!(
+            Design::new(&other_seed).values(0).unwrap()[0],
+            forward[0][0]
+        );
     }
 
     #[test]
@@ -192,7 +197,10 @@ mod tests {
             assert!((share - 0.2).abs() < 0.012, "{k}: {share}");
         }
         // Weights 3:1 (s.e. 0.003).
-        let xs = rows.iter().filter(|r| r[4] == Value::Text("x".into())).count() as f64;
+        let xs = rows
+            .iter()
+            .filter(|r| r[4] == Value::Text("x".into()))
+            .count() as f64;
         assert!((xs / n as f64 - 0.75).abs() < 0.012);
     }
 
@@ -210,7 +218,14 @@ mod tests {
                 (v[0].table_text(), v[2].table_text())
             })
             .collect();
-        let expected = [("1", "x"), ("1", "y"), ("1", "z"), ("2", "x"), ("2", "y"), ("2", "z")];
+        let expected = [
+            ("1", "x"),
+            ("1", "y"),
+            ("1", "z"),
+            ("2", "x"),
+            ("2", "y"),
+            ("2", "z"),
+        ];
         for (i, p) in pairs.iter().enumerate() {
             assert_eq!((p.0.as_str(), p.1.as_str()), expected[i % 6]);
         }

@@ -53,11 +53,17 @@ fn real_parameter(md: &ModelDescription, name: String) -> Option<String> {
 
 impl Signals {
     /// The signals of a plant and controller wired by `connections`.
-    pub fn of(plant: &ModelDescription, controller: &ModelDescription, connections: &[(VarRef, VarRef)]) -> Signals {
+    pub fn of(
+        plant: &ModelDescription,
+        controller: &ModelDescription,
+        connections: &[(VarRef, VarRef)],
+    ) -> Signals {
         let mut s = Signals::default();
         for (from, to) in connections {
             if from.instance == "plant" && to.instance == "mpc" {
-                let Some(base) = to.variable.strip_suffix("_meas") else { continue };
+                let Some(base) = to.variable.strip_suffix("_meas") else {
+                    continue;
+                };
                 let active = format!("{base}_ref_active");
                 let input = format!("{base}_ref");
                 let reference = if has(controller, &active, Causality::Output) {
@@ -73,7 +79,10 @@ impl Signals {
                     min: real_parameter(controller, format!("{base}_min")),
                     max: real_parameter(controller, format!("{base}_max")),
                 });
-            } else if from.instance == "mpc" && to.instance == "plant" && has(plant, &to.variable, Causality::Input) {
+            } else if from.instance == "mpc"
+                && to.instance == "plant"
+                && has(plant, &to.variable, Causality::Input)
+            {
                 let u = &from.variable;
                 s.controlled.push(Controlled {
                     input: to.variable.clone(),
@@ -91,8 +100,14 @@ impl Signals {
     pub fn records(&self) -> Vec<(String, String)> {
         let mut out = Vec::new();
         for t in &self.tracked {
-            out.push((format!("sweep:y:{}", t.output), format!("plant.{}", t.output)));
-            out.push((format!("sweep:r:{}", t.output), format!("mpc.{}", t.reference)));
+            out.push((
+                format!("sweep:y:{}", t.output),
+                format!("plant.{}", t.output),
+            ));
+            out.push((
+                format!("sweep:r:{}", t.output),
+                format!("mpc.{}", t.reference),
+            ));
             for (kind, var) in [("min", &t.min), ("max", &t.max)] {
                 if let Some(v) = var {
                     out.push((format!("sweep:y{kind}:{}", t.output), format!("mpc.{v}")));
@@ -114,7 +129,9 @@ impl Signals {
     }
 
     fn any_bounds(&self) -> bool {
-        self.tracked.iter().any(|t| t.min.is_some() || t.max.is_some())
+        self.tracked
+            .iter()
+            .any(|t| t.min.is_some() || t.max.is_some())
             || self
                 .controlled
                 .iter()
@@ -177,28 +194,49 @@ pub fn columns(spec: &Spec, signals: &Signals) -> Result<Vec<Column>> {
                 );
             }
             for (i, t) in signals.tracked.iter().enumerate() {
-                out.push(Column { name: format!("{}_{}", m.name(), t.output), metric: m, signal: Some(i) });
+                out.push(Column {
+                    name: format!("{}_{}", m.name(), t.output),
+                    metric: m,
+                    signal: Some(i),
+                });
             }
         } else if m.per_input() {
             if signals.controlled.is_empty() {
-                bail!("metric {}: no controlled input (a plant input wired from a controller output)", m.name());
+                bail!(
+                    "metric {}: no controlled input (a plant input wired from a controller output)",
+                    m.name()
+                );
             }
             for (i, c) in signals.controlled.iter().enumerate() {
-                out.push(Column { name: format!("{}_{}", m.name(), c.input), metric: m, signal: Some(i) });
+                out.push(Column {
+                    name: format!("{}_{}", m.name(), c.input),
+                    metric: m,
+                    signal: Some(i),
+                });
             }
         } else {
             if m == Metric::QpFailures && !signals.qp_status {
                 bail!("metric qp_failures: the controller has no output qp_status");
             }
-            out.push(Column { name: m.name().into(), metric: m, signal: None });
+            out.push(Column {
+                name: m.name().into(),
+                metric: m,
+                signal: None,
+            });
         }
     }
     for c in &spec.criteria {
-        if !out.iter().any(|col| col.name == c.key || col.metric.name() == c.key) {
+        if !out
+            .iter()
+            .any(|col| col.name == c.key || col.metric.name() == c.key)
+        {
             bail!(
                 "criteria.{}: no such metric or column (columns: {})",
                 c.key,
-                out.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
+                out.iter()
+                    .map(|c| c.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             );
         }
     }
@@ -215,9 +253,15 @@ fn outside(v: f64, lo: Option<f64>, hi: Option<f64>) -> bool {
 }
 
 /// The values of `columns` for the run `tr`; errors (RMS, max) over `t − t0 ≥ errors_from`.
-pub fn evaluate(columns: &[Column], signals: &Signals, tr: &Trajectory, errors_from: f64) -> Result<Vec<f64>> {
+pub fn evaluate(
+    columns: &[Column],
+    signals: &Signals,
+    tr: &Trajectory,
+    errors_from: f64,
+) -> Result<Vec<f64>> {
     let col = |label: String| -> Result<&[f64]> {
-        tr.column(&label).with_context(|| format!("the run lacks column {label}"))
+        tr.column(&label)
+            .with_context(|| format!("the run lacks column {label}"))
     };
     let t = &tr.time;
     let n = t.len();
@@ -225,17 +269,25 @@ pub fn evaluate(columns: &[Column], signals: &Signals, tr: &Trajectory, errors_f
         bail!("a run of {n} communication points has no metrics");
     }
     let h = t[1] - t[0];
-    let from = t.iter().position(|&tk| tk - t[0] >= errors_from - 1e-9 * h).unwrap_or(n - 1);
+    let from = t
+        .iter()
+        .position(|&tk| tk - t[0] >= errors_from - 1e-9 * h)
+        .unwrap_or(n - 1);
     let optional = |label: String| tr.column(&label);
     let mut values = Vec::with_capacity(columns.len());
     for c in columns {
         let v = match (c.metric, c.signal) {
             (m, Some(i)) if m.per_output() => {
                 let name = &signals.tracked[i].output;
-                let (y, r) = (col(format!("sweep:y:{name}"))?, col(format!("sweep:r:{name}"))?);
+                let (y, r) = (
+                    col(format!("sweep:y:{name}"))?,
+                    col(format!("sweep:r:{name}"))?,
+                );
                 let window = || y[from..].iter().zip(&r[from..]).map(|(y, r)| r - y);
                 match m {
-                    Metric::RmsError => (window().map(|e| e * e).sum::<f64>() / (n - from) as f64).sqrt(),
+                    Metric::RmsError => {
+                        (window().map(|e| e * e).sum::<f64>() / (n - from) as f64).sqrt()
+                    }
                     Metric::MaxError => window().fold(0.0f64, |a, e| a.max(e.abs())),
                     _ => {
                         let o = twolink_pipeline::metrics::output_metrics(t, y, r);
@@ -280,7 +332,9 @@ pub fn evaluate(columns: &[Column], signals: &Signals, tr: &Trajectory, errors_f
                 }
                 bad.iter().filter(|b| **b).count() as f64
             }
-            (Metric::QpFailures, _) => col("sweep:qp".into())?.iter().filter(|s| **s < 0.0).count() as f64,
+            (Metric::QpFailures, _) => {
+                col("sweep:qp".into())?.iter().filter(|s| **s < 0.0).count() as f64
+            }
             (m, _) => bail!("metric {} has no signal", m.name()),
         };
         values.push(v);
@@ -288,12 +342,17 @@ pub fn evaluate(columns: &[Column], signals: &Signals, tr: &Trajectory, errors_f
     Ok(values)
 }
 
+/// `v` fails a criterion of `limit`: above it, or NaN.
+fn exceeds(v: f64, limit: f64) -> bool {
+    v.is_nan() || v > limit
+}
+
 /// The criteria `values` exceed (a NaN exceeds every limit), one text each.
 pub fn failed_criteria(criteria: &[Criterion], columns: &[Column], values: &[f64]) -> Vec<String> {
     let mut out = Vec::new();
     for crit in criteria {
         for (c, v) in columns.iter().zip(values) {
-            if (c.name == crit.key || c.metric.name() == crit.key) && !(*v <= crit.limit) {
+            if (c.name == crit.key || c.metric.name() == crit.key) && exceeds(*v, crit.limit) {
                 out.push(format!(
                     "{} = {} > {}",
                     c.name,
@@ -312,7 +371,12 @@ mod tests {
 
     fn signals() -> Signals {
         Signals {
-            tracked: vec![Tracked { output: "y".into(), reference: "y_ref".into(), min: None, max: Some("y_max".into()) }],
+            tracked: vec![Tracked {
+                output: "y".into(),
+                reference: "y_ref".into(),
+                min: None,
+                max: Some("y_max".into()),
+            }],
             controlled: vec![Controlled {
                 input: "u".into(),
                 min: Some("u_min".into()),
@@ -327,9 +391,18 @@ mod tests {
         let n = y.len();
         let c = |v: f64| vec![v; n];
         Trajectory {
-            names: ["sweep:y:y", "sweep:r:y", "sweep:ymax:y", "sweep:u:u", "sweep:umin:u", "sweep:umax:u", "sweep:urate:u", "sweep:qp"]
-                .map(String::from)
-                .to_vec(),
+            names: [
+                "sweep:y:y",
+                "sweep:r:y",
+                "sweep:ymax:y",
+                "sweep:u:u",
+                "sweep:umin:u",
+                "sweep:umax:u",
+                "sweep:urate:u",
+                "sweep:qp",
+            ]
+            .map(String::from)
+            .to_vec(),
             time: (0..n).map(|k| k as f64 * 0.5).collect(),
             columns: vec![y, c(1.0), c(1.1), u, c(-2.0), c(2.0), c(1.0), qp],
         }
@@ -346,7 +419,18 @@ mod tests {
         .unwrap();
         let cols = columns(&spec, &s).unwrap();
         let names: Vec<&str> = cols.iter().map(|c| c.name.as_str()).collect();
-        assert_eq!(names, ["rms_error_y", "max_error_y", "peak_input_u", "peak_rate_u", "bound_violations", "qp_failures", "settling_time_y"]);
+        assert_eq!(
+            names,
+            [
+                "rms_error_y",
+                "max_error_y",
+                "peak_input_u",
+                "peak_rate_u",
+                "bound_violations",
+                "qp_failures",
+                "settling_time_y"
+            ]
+        );
         // y: 0, 1.2 (above y_max 1.1), 1, 1, 1, 1; u: 0, 2.5 (above u_max, and a rate of 2.5 > 1), 2, 1.5, 1, 1.
         let tr = run(
             vec![0.0, 1.2, 1.0, 1.0, 1.0, 1.0],
@@ -368,22 +452,40 @@ mod tests {
         assert_eq!((late[0], late[1]), (0.0, 0.0));
         let failed = failed_criteria(&spec.criteria, &cols, &v);
         assert_eq!(failed, ["max_error_y = 1 > 0.5", "qp_failures = 2 > 0"]);
-        assert_eq!(failed_criteria(&spec.criteria, &cols, &late), ["qp_failures = 2 > 0"]);
-        let nan = failed_criteria(&spec.criteria[..1], &cols, &[0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            failed_criteria(&spec.criteria, &cols, &late),
+            ["qp_failures = 2 > 0"]
+        );
+        let nan = failed_criteria(
+            &spec.criteria[..1],
+            &cols,
+            &[0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
         assert_eq!(nan, ["max_error_y = NaN > 0.5"]);
     }
 
     #[test]
     fn columns_need_the_signals_they_read() {
         let spec = |m: &str| {
-            crate::spec::Spec::parse(&format!("samples = 1\n{m}"), std::path::Path::new("s"), std::path::Path::new("/")).unwrap()
+            crate::spec::Spec::parse(
+                &format!("samples = 1\n{m}"),
+                std::path::Path::new("s"),
+                std::path::Path::new("/"),
+            )
+            .unwrap()
         };
         let none = Signals::default();
-        let e = columns(&spec("metrics = [\"rms_error\"]"), &none).unwrap_err().to_string();
+        let e = columns(&spec("metrics = [\"rms_error\"]"), &none)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("no tracked output"), "{e}");
-        let e = columns(&spec("metrics = [\"qp_failures\"]"), &none).unwrap_err().to_string();
+        let e = columns(&spec("metrics = [\"qp_failures\"]"), &none)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("no output qp_status"), "{e}");
-        let e = columns(&spec("[criteria]\nrms = 1"), &signals()).unwrap_err().to_string();
+        let e = columns(&spec("[criteria]\nrms = 1"), &signals())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("criteria.rms: no such metric or column"), "{e}");
         // By default: every metric the pair supports.
         assert!(columns(&spec(""), &none).unwrap().is_empty());

@@ -20,6 +20,13 @@ use twolink_cosim::{
 use twolink_pipeline::design::{MpcSettings, PlantSettings, Q_SET, Q_START};
 use twolink_pipeline::Setting;
 
+/// A setting as the master takes it: (instance, name, value text).
+type FmuSetting = (String, String, String);
+/// A task's setting before it is text: (instance, name, value).
+type TypedSetting = (String, String, Setting);
+/// The temporary directory of a task's reference table, if it has one.
+type TaskTables = Option<twolink_files::TempDir>;
+
 /// How a run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Status {
@@ -69,9 +76,9 @@ pub struct Prepared {
     plant: FmuFile,
     controller: FmuFile,
     /// The task's reference table (named tracking tasks), removed at the end.
-    _tables: Option<twolink_files::TempDir>,
+    tables: TaskTables,
     /// The task's settings, then the spec's fixed ones: (instance, name, text).
-    base: Vec<(String, String, String)>,
+    base: Vec<FmuSetting>,
     connections: Vec<(VarRef, VarRef)>,
     pub signals: Signals,
     /// The metric columns, in table order.
@@ -92,13 +99,13 @@ fn setting_text(s: &Setting) -> String {
 
 /// Whether `value` may be set on `var` (its declared type), with the reason if not.
 fn check_type(var: &twolink_cosim::ScalarVariable, value: &Value) -> Result<(), String> {
-    let ok = match (var.var_type, value) {
-        (VarType::Real, Value::Real(_) | Value::Integer(_)) => true,
-        (VarType::Integer | VarType::Enumeration, Value::Integer(_)) => true,
-        (VarType::Boolean, Value::Boolean(_)) => true,
-        (VarType::String, Value::Text(_) | Value::File(_)) => true,
-        _ => false,
-    };
+    let ok = matches!(
+        (var.var_type, value),
+        (VarType::Real, Value::Real(_) | Value::Integer(_))
+            | (VarType::Integer | VarType::Enumeration, Value::Integer(_))
+            | (VarType::Boolean, Value::Boolean(_))
+            | (VarType::String, Value::Text(_) | Value::File(_))
+    );
     if ok {
         Ok(())
     } else {
@@ -117,7 +124,10 @@ fn check_type(var: &twolink_cosim::ScalarVariable, value: &Value) -> Result<(), 
 
 fn check_settable(md: &ModelDescription, instance: &str, name: &str, origin: &str) -> Result<()> {
     let var = md.variable(name).with_context(|| {
-        format!("{origin}: {instance} ({}) has no variable named `{name}`", md.model_name)
+        format!(
+            "{origin}: {instance} ({}) has no variable named `{name}`",
+            md.model_name
+        )
     })?;
     if !matches!(var.causality, Causality::Parameter | Causality::Input) {
         bail!(
@@ -137,7 +147,11 @@ impl Prepared {
             twolink_files::input::check_regular(&f.path)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", spec.file.display()))?;
         }
-        let plant = fmu_file(&PLANT, "plant", spec.plant.as_ref().map(|f| f.path.as_path()))?;
+        let plant = fmu_file(
+            &PLANT,
+            "plant",
+            spec.plant.as_ref().map(|f| f.path.as_path()),
+        )?;
         let controller = fmu_file(&MPC, "mpc", spec.mpc.as_ref().map(|f| f.path.as_path()))?;
         let pmd = read_model_description(&plant)?;
         let cmd = read_model_description(&controller)?;
@@ -151,8 +165,11 @@ impl Prepared {
         let mut base = Vec::new();
         for (instance, name, setting) in base_typed {
             let md = if instance == "plant" { &pmd } else { &cmd };
-            check_settable(md, &instance, &name, &format!("task {}", spec.task.name()))
-                .map_err(|e| e.context("the named tasks are the arm's; use task = \"none\" for another pair"))?;
+            check_settable(md, &instance, &name, &format!("task {}", spec.task.name())).map_err(
+                |e| {
+                    e.context("the named tasks are the arm's; use task = \"none\" for another pair")
+                },
+            )?;
             base.push((instance, name, setting_text(&setting)));
         }
         for s in &spec.settings {
@@ -160,7 +177,8 @@ impl Prepared {
             let origin = format!("set.\"{}.{}\"", s.instance, s.name);
             check_settable(md, &s.instance, &s.name, &origin)?;
             if let Some(var) = md.variable(&s.name) {
-                check_type(var, &s.value).map_err(|e| anyhow::anyhow!("{origin}: {}.{} {e}", s.instance, s.name))?;
+                check_type(var, &s.value)
+                    .map_err(|e| anyhow::anyhow!("{origin}: {}.{} {e}", s.instance, s.name))?;
             }
             base.push((s.instance.clone(), s.name.clone(), s.value.fmu_text()));
         }
@@ -209,7 +227,7 @@ impl Prepared {
             spec,
             plant,
             controller,
-            _tables: tables,
+            tables,
             base,
             connections,
             signals,
@@ -227,7 +245,7 @@ impl Prepared {
 
     /// The settings of sample `id` (the base, then its parameters) and its parameters'
     /// table text.
-    fn sample_settings(&self, id: u64) -> Result<(Vec<(String, String, String)>, Vec<String>)> {
+    fn sample_settings(&self, id: u64) -> Result<(Vec<FmuSetting>, Vec<String>)> {
         let values = self.design.values(id)?;
         let mut settings = self.base.clone();
         let mut shown = Vec::with_capacity(values.len());
@@ -243,6 +261,36 @@ impl Prepared {
         Ok(self.sample_settings(id)?.1)
     }
 
+    /// What every run sets before its parameters, as (instance, name, text): the task's
+    /// settings, then the spec's fixed ones. A named tracking task's reference table is
+    /// shown as `<task table>` (a temporary file of this process).
+    pub fn base_settings(&self) -> Vec<FmuSetting> {
+        let table_dir = self.tables.as_ref().map(|t| t.path().display().to_string());
+        self.base
+            .iter()
+            .map(|(i, n, v)| {
+                let v = match &table_dir {
+                    Some(t) => v.replace(t.as_str(), "<task table>"),
+                    None => v.clone(),
+                };
+                (i.clone(), n.clone(), v)
+            })
+            .collect()
+    }
+
+    /// The loop's connections as `from_instance.variable=to_instance.variable`.
+    pub fn connection_texts(&self) -> Vec<String> {
+        self.connections
+            .iter()
+            .map(|(a, b)| {
+                format!(
+                    "{}.{}={}.{}",
+                    a.instance, a.variable, b.instance, b.variable
+                )
+            })
+            .collect()
+    }
+
     /// The carried or given FMU files (for messages).
     pub fn labels(&self) -> (String, String) {
         (self.plant.label(), self.controller.label())
@@ -251,9 +299,7 @@ impl Prepared {
 
 /// The settings a task makes (before the spec's own), and the temporary directory of
 /// its reference table.
-fn task_settings(
-    spec: &Spec,
-) -> Result<(Vec<(String, String, Setting)>, Option<twolink_files::TempDir>)> {
+fn task_settings(spec: &Spec) -> Result<(Vec<TypedSetting>, TaskTables)> {
     let mut out = Vec::new();
     let mut push = |instance: &str, settings: Vec<(String, Setting)>| {
         for (name, s) in settings {
@@ -283,8 +329,13 @@ fn task_settings(
             let table = dir.path().join(format!("reference_{name}.csv"));
             // A horizon's worth of rows past the end (Np ≤ 2000), so the last previews
             // read the task, not its held last row.
-            task.trajectory
-                .write_table(&table, &p, 0.0, twolink_pipeline::design::TS, spec.steps() + 2001)?;
+            task.trajectory.write_table(
+                &table,
+                &p,
+                0.0,
+                twolink_pipeline::design::TS,
+                spec.steps() + 2001,
+            )?;
             let start = task.trajectory.start(&p)?;
             let torque = p.gravity(&twolink_arm::nalgebra::Vector2::new(start[0], start[1]));
             push("plant", PlantSettings::paper(start).fmu_settings());
@@ -324,7 +375,7 @@ fn fingerprint(
     spec: &Spec,
     plant: &Path,
     controller: &Path,
-    base: &[(String, String, String)],
+    base: &[FmuSetting],
     tables: Option<&twolink_files::TempDir>,
 ) -> Result<String> {
     let mut text = String::new();
@@ -347,7 +398,10 @@ fn fingerprint(
         spec.errors_from,
         spec.coupling
     ));
-    line(format!("metrics {:?} connect {:?}", spec.metrics, spec.connect));
+    line(format!(
+        "metrics {:?} connect {:?}",
+        spec.metrics, spec.connect
+    ));
     // Paths as written: the same spec in another directory (a worker's) is the same.
     let dir = spec.dir.display().to_string();
     let table_dir = tables.map(|t| t.path().display().to_string());
@@ -359,7 +413,11 @@ fn fingerprint(
         line(format!("set {i}.{n}={}", v.replace(&dir, "<spec>")));
     }
     for p in &spec.parameters {
-        line(format!("parameter {} {}", p.column(), format!("{:?}", p.distribution).replace(&dir, "<spec>")));
+        line(format!(
+            "parameter {} {}",
+            p.column(),
+            format!("{:?}", p.distribution).replace(&dir, "<spec>")
+        ));
     }
     for c in &spec.criteria {
         line(format!("criterion {} {:?}", c.key, c.limit));
@@ -385,7 +443,10 @@ impl<'p> Worker<'p> {
         let mut scrub = Vec::new();
         for (fmu, name) in [(&plant, "plant"), (&controller, "mpc")] {
             let uri = fmu.resource_uri().to_string();
-            let dir = uri.trim_start_matches("file://").trim_end_matches("/resources").to_string();
+            let dir = uri
+                .trim_start_matches("file://")
+                .trim_end_matches("/resources")
+                .to_string();
             scrub.push((uri, format!("<{name} resources>")));
             scrub.push((dir, format!("<{name} unpacked>")));
         }
@@ -408,7 +469,7 @@ impl<'p> Worker<'p> {
         self.simulate(settings)
     }
 
-    fn simulate(&mut self, settings: Vec<(String, String, String)>) -> Result<Trajectory> {
+    fn simulate(&mut self, settings: Vec<FmuSetting>) -> Result<Trajectory> {
         let p = self.prepared;
         let closed_loop = ClosedLoop {
             plant: &p.plant,

@@ -34,7 +34,11 @@ pub fn format_ranges(ids: &[u64]) -> String {
         while j + 1 < ids.len() && ids[j + 1] == ids[j] + 1 {
             j += 1;
         }
-        parts.push(if i == j { ids[i].to_string() } else { format!("{}-{}", ids[i], ids[j]) });
+        parts.push(if i == j {
+            ids[i].to_string()
+        } else {
+            format!("{}-{}", ids[i], ids[j])
+        });
         i = j + 1;
     }
     parts.join(",")
@@ -49,12 +53,21 @@ pub fn parse_ranges(text: &str, samples: u64) -> Result<Vec<u64>> {
             None => (part, part),
         };
         let parse = |t: &str| -> Result<u64> {
-            t.parse::<u64>()
-                .with_context(|| format!("--ids {}: {} is not a sample id", twolink_files::quote(text), twolink_files::quote(t)))
+            t.parse::<u64>().with_context(|| {
+                format!(
+                    "--ids {}: {} is not a sample id",
+                    twolink_files::quote(text),
+                    twolink_files::quote(t)
+                )
+            })
         };
         let (a, b) = (parse(a)?, parse(b)?);
         if a > b || b >= samples {
-            bail!("--ids {}: {part} is not within 0-{} (the spec's samples)", twolink_files::quote(text), samples - 1);
+            bail!(
+                "--ids {}: {part} is not within 0-{} (the spec's samples)",
+                twolink_files::quote(text),
+                samples - 1
+            );
         }
         ids.extend(a..=b);
     }
@@ -80,7 +93,15 @@ struct Progress {
 impl Progress {
     fn new(pending: u64, quiet: bool) -> Self {
         let now = Instant::now();
-        Progress { started: now, last: now, ran: 0, failed: 0, errors: 0, pending, quiet }
+        Progress {
+            started: now,
+            last: now,
+            ran: 0,
+            failed: 0,
+            errors: 0,
+            pending,
+            quiet,
+        }
     }
 
     fn row(&mut self, row: &Row) {
@@ -130,7 +151,10 @@ fn resume(prepared: &Prepared, out: &Path, wanted: &[u64]) -> Result<(Option<Jou
     match lines.first() {
         None => journal.append(&columns)?,
         Some(first) if *first == columns => {}
-        Some(_) => bail!("{}: its columns are not this sweep's", journal_path.display()),
+        Some(_) => bail!(
+            "{}: its columns are not this sweep's",
+            journal_path.display()
+        ),
     }
     for (i, line) in lines.iter().enumerate().skip(1) {
         let row = table::parse_row(prepared, line, true)
@@ -140,7 +164,14 @@ fn resume(prepared: &Prepared, out: &Path, wanted: &[u64]) -> Result<(Option<Jou
     Ok((Some(journal), rows))
 }
 
-fn finish(prepared: &Prepared, out: &Path, journal: Option<Journal>, rows: &Rows, ran: u64, started: Instant) -> Result<Outcome> {
+fn finish(
+    prepared: &Prepared,
+    out: &Path,
+    journal: Option<Journal>,
+    rows: &Rows,
+    ran: u64,
+    started: Instant,
+) -> Result<Outcome> {
     let samples = prepared.spec.samples;
     let complete = rows.complete(samples);
     if complete {
@@ -163,7 +194,13 @@ fn finish(prepared: &Prepared, out: &Path, journal: Option<Journal>, rows: &Rows
 /// Run the samples of `only` (default: all) that `out` does not hold yet on `threads`
 /// threads, each row appended to the journal as it finishes; the table is written when
 /// every sample is done.
-pub fn run_into_table(prepared: &Prepared, out: &Path, only: Option<&[u64]>, threads: usize, quiet: bool) -> Result<Outcome> {
+pub fn run_into_table(
+    prepared: &Prepared,
+    out: &Path,
+    only: Option<&[u64]>,
+    threads: usize,
+    quiet: bool,
+) -> Result<Outcome> {
     let started = Instant::now();
     let all: Vec<u64>;
     let wanted = match only {
@@ -174,7 +211,11 @@ pub fn run_into_table(prepared: &Prepared, out: &Path, only: Option<&[u64]>, thr
         }
     };
     let (mut journal, mut rows) = resume(prepared, out, wanted)?;
-    let pending: Vec<u64> = wanted.iter().copied().filter(|id| !rows.by_id.contains_key(id)).collect();
+    let pending: Vec<u64> = wanted
+        .iter()
+        .copied()
+        .filter(|id| !rows.by_id.contains_key(id))
+        .collect();
     if !pending.is_empty() && !quiet {
         eprintln!(
             "sweep: {} of {} samples to run ({} done) on {threads} threads",
@@ -197,7 +238,12 @@ pub fn run_into_table(prepared: &Prepared, out: &Path, only: Option<&[u64]>, thr
 
 /// Run `ids` and write the journal's lines (its first line, the columns, then a row per
 /// sample as it finishes) to `sink`: a batch for [`collect`].
-pub fn run_to(prepared: &Prepared, ids: &[u64], threads: usize, mut sink: impl Write) -> Result<()> {
+pub fn run_to(
+    prepared: &Prepared,
+    ids: &[u64],
+    threads: usize,
+    mut sink: impl Write,
+) -> Result<()> {
     let io = |e: std::io::Error| anyhow::anyhow!("cannot write to standard output: {e}");
     writeln!(sink, "{}", table::journal_header(prepared.fingerprint())).map_err(io)?;
     writeln!(sink, "{}", table::journal_columns(prepared)).map_err(io)?;
@@ -211,9 +257,18 @@ pub fn run_to(prepared: &Prepared, ids: &[u64], threads: usize, mut sink: impl W
 /// of them one after the other) to the journal of `out`, each checked: the fingerprint
 /// of its batch this sweep's, its id in range, its parameters the draws, a repeated id
 /// the same row. The table is written when every sample is there.
-pub fn collect(prepared: &Prepared, out: &Path, input: impl BufRead, quiet: bool) -> Result<Outcome> {
+pub fn collect(
+    prepared: &Prepared,
+    out: &Path,
+    input: impl BufRead,
+    quiet: bool,
+) -> Result<Outcome> {
     let started = Instant::now();
-    let (journal, mut rows) = resume(prepared, out, &(0..prepared.spec.samples).collect::<Vec<_>>())?;
+    let (journal, mut rows) = resume(
+        prepared,
+        out,
+        &(0..prepared.spec.samples).collect::<Vec<_>>(),
+    )?;
     let header = table::journal_header(prepared.fingerprint());
     let columns = table::journal_columns(prepared);
     let mut ran = 0;
@@ -235,7 +290,8 @@ pub fn collect(prepared: &Prepared, out: &Path, input: impl BufRead, quiet: bool
             }
             continue;
         }
-        let row = table::parse_row(prepared, &line, true).with_context(|| format!("standard input line {}", i + 1))?;
+        let row = table::parse_row(prepared, &line, true)
+            .with_context(|| format!("standard input line {}", i + 1))?;
         let text = table::journal_line(prepared, &row);
         progress.row(&row);
         if rows.insert(prepared, row)? {
@@ -249,7 +305,8 @@ pub fn collect(prepared: &Prepared, out: &Path, input: impl BufRead, quiet: bool
 }
 
 /// What a client needs before it runs a sweep: the fingerprint, the sample count, the
-/// ids `out` does not hold yet, the files to ship, the columns.
+/// ids `out` does not hold yet, the files to ship, the columns; and what every run sets
+/// and wires (for another master running the same loops).
 pub fn plan(prepared: &Prepared, out: Option<&Path>) -> Result<serde_json::Value> {
     let samples = prepared.spec.samples;
     let mut done = std::collections::BTreeSet::new();
@@ -284,6 +341,14 @@ pub fn plan(prepared: &Prepared, out: Option<&Path>) -> Result<serde_json::Value
         "pending": format_ranges(&pending),
         "files": files,
         "columns": table::header(prepared),
+        "settings": prepared
+            .base_settings()
+            .into_iter()
+            .map(|(i, n, v)| serde_json::json!([i, n, v]))
+            .collect::<Vec<_>>(),
+        "connections": prepared.connection_texts(),
+        "duration": prepared.spec.duration,
+        "step": prepared.spec.step,
     }))
 }
 

@@ -376,14 +376,19 @@ impl Spec {
                 .with_context(|| format!("{key}: expected a file name (a string)"))?;
             Ok(resolve(dir, written))
         };
-        let plant = table.get("plant").map(|v| file_ref("plant", v)).transpose()?;
+        let plant = table
+            .get("plant")
+            .map(|v| file_ref("plant", v))
+            .transpose()?;
         let mpc = table.get("mpc").map(|v| file_ref("mpc", v)).transpose()?;
         let mpc_model = table
             .get("mpc_model")
             .map(|v| file_ref("mpc_model", v))
             .transpose()?;
         if mpc.is_some() && mpc_model.is_some() {
-            bail!("give mpc (an FMU) or mpc_model (a model file for the carried MPC FMU), not both");
+            bail!(
+                "give mpc (an FMU) or mpc_model (a model file for the carried MPC FMU), not both"
+            );
         }
         let task = match table.get("task") {
             None => Task::SetPoint,
@@ -405,21 +410,29 @@ impl Spec {
                     _ => bail!("task: a table must be {{ reference = \"FILE.csv\" }}"),
                 }
             }
-            Some(_) => bail!("task: a name (set-point, circle, swing-up, line, none) or { reference = \"FILE.csv\" }"),
+            Some(_) => bail!("task: a name (set-point, circle, swing-up, line, none) or {{ reference = \"FILE.csv\" }}"),
         };
         let number = |key: &str| -> Result<Option<f64>> {
             match table.get(key) {
                 None => Ok(None),
-                Some(v) => Ok(Some(as_real(v).with_context(|| format!("{key}: expected a number"))?)),
+                Some(v) => Ok(Some(
+                    as_real(v).with_context(|| format!("{key}: expected a number"))?,
+                )),
             }
         };
         let duration = match (number("duration")?, task.default_duration()) {
             (Some(d), _) => d,
             (None, Some(d)) => d,
-            (None, None) => bail!("duration: required with task {} (seconds per run)", task.name()),
+            (None, None) => bail!(
+                "duration: required with task {} (seconds per run)",
+                task.name()
+            ),
         };
         if !(duration.is_finite() && duration > 0.0 && duration <= 1e6) {
-            bail!("duration {}: must be in (0, 1e6] s", twolink_files::short(duration));
+            bail!(
+                "duration {}: must be in (0, 1e6] s",
+                twolink_files::short(duration)
+            );
         }
         let step = number("step")?.unwrap_or(TS);
         if !(step.is_finite() && step > 0.0 && step <= duration) {
@@ -473,11 +486,17 @@ impl Spec {
             });
         }
         if let Some(set) = table.get("set") {
-            let set = set.as_table().context("set: expected a table of INSTANCE.NAME = value")?;
+            let set = set
+                .as_table()
+                .context("set: expected a table of INSTANCE.NAME = value")?;
             for (key, v) in set {
                 let (instance, name) = split_name("set", key)?;
                 let value = value_of(&format!("set.{key}"), v, dir)?;
-                settings.push(Setting { instance, name, value });
+                settings.push(Setting {
+                    instance,
+                    name,
+                    value,
+                });
             }
         }
         let mut parameters = Vec::new();
@@ -510,9 +529,9 @@ impl Spec {
             Some(toml::Value::Table(t)) => t
                 .iter()
                 .map(|(key, v)| {
-                    let limit = as_real(v)
-                        .filter(|l| !l.is_nan())
-                        .with_context(|| format!("criteria.{key}: expected a number (the largest value that passes)"))?;
+                    let limit = as_real(v).filter(|l| !l.is_nan()).with_context(|| {
+                        format!("criteria.{key}: expected a number (the largest value that passes)")
+                    })?;
                     Ok(Criterion {
                         key: key.clone(),
                         limit,
@@ -585,7 +604,9 @@ impl Spec {
         }
         for p in &self.parameters {
             let values = match &p.distribution {
-                Distribution::List { values, .. } | Distribution::Grid { values } => values.as_slice(),
+                Distribution::List { values, .. } | Distribution::Grid { values } => {
+                    values.as_slice()
+                }
                 _ => &[],
             };
             for v in values {
@@ -608,7 +629,11 @@ fn resolve(dir: &Path, written: &str) -> FileRef {
     let p = Path::new(written);
     FileRef {
         written: written.to_string(),
-        path: if p.is_absolute() { p.to_path_buf() } else { dir.join(p) },
+        path: if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            dir.join(p)
+        },
     }
 }
 
@@ -645,7 +670,9 @@ fn value_of(key: &str, v: &toml::Value, dir: &Path) -> Result<Value> {
 }
 
 fn values_of(key: &str, v: &toml::Value, dir: &Path) -> Result<Vec<Value>> {
-    let items = v.as_array().with_context(|| format!("{key}: expected a list of values"))?;
+    let items = v
+        .as_array()
+        .with_context(|| format!("{key}: expected a list of values"))?;
     if items.is_empty() {
         bail!("{key}: the list is empty");
     }
@@ -658,7 +685,8 @@ fn values_of(key: &str, v: &toml::Value, dir: &Path) -> Result<Vec<Value>> {
     let numeric = |v: &Value| matches!(v, Value::Real(_) | Value::Integer(_));
     let first = &values[0];
     if let Some(other) = values.iter().find(|v| {
-        !(numeric(first) && numeric(v)) && std::mem::discriminant(*v) != std::mem::discriminant(first)
+        !(numeric(first) && numeric(v))
+            && std::mem::discriminant(*v) != std::mem::discriminant(first)
     }) {
         bail!("{key}: mixes {} and {}", first.kind(), other.kind());
     }
@@ -688,7 +716,10 @@ fn distribution_of(key: &str, v: &toml::Value, dir: &Path) -> Result<Distributio
         }),
     };
     if let Some(extra) = t.keys().find(|k| !allowed.contains(&k.as_str())) {
-        bail!("{key}: unknown key `{extra}` for a {kind} distribution (allowed: {})", allowed.join(", "));
+        bail!(
+            "{key}: unknown key `{extra}` for a {kind} distribution (allowed: {})",
+            allowed.join(", ")
+        );
     }
     let pair = |name: &str| -> Result<(toml::Value, toml::Value)> {
         match t[name].as_array().map(Vec::as_slice) {
@@ -725,7 +756,10 @@ fn distribution_of(key: &str, v: &toml::Value, dir: &Path) -> Result<Distributio
             let (a, b) = pair("normal")?;
             let (mean, std) = (real(&a, "mean")?, real(&b, "std")?);
             if std < 0.0 {
-                bail!("{key}: normal std {} must be ≥ 0", twolink_files::short(std));
+                bail!(
+                    "{key}: normal std {} must be ≥ 0",
+                    twolink_files::short(std)
+                );
             }
             let bound = |name: &str| t.get(name).map(|v| real(v, name)).transpose();
             let (min, max) = (bound("min")?, bound("max")?);
@@ -744,7 +778,12 @@ fn distribution_of(key: &str, v: &toml::Value, dir: &Path) -> Result<Distributio
                     twolink_files::short(std)
                 );
             }
-            Distribution::Normal { mean, std, min, max }
+            Distribution::Normal {
+                mean,
+                std,
+                min,
+                max,
+            }
         }
         "list" => {
             let values = values_of(&format!("{key}: list"), &t["list"], dir)?;
@@ -776,11 +815,18 @@ fn distribution_of(key: &str, v: &toml::Value, dir: &Path) -> Result<Distributio
                             bail!("{key}: grid = {{ from, to, points }}: unknown key `{k}`");
                         }
                     }
-                    let get = |name: &str| g.get(name).with_context(|| format!("{key}: grid needs `{name}`"));
+                    let get = |name: &str| {
+                        g.get(name)
+                            .with_context(|| format!("{key}: grid needs `{name}`"))
+                    };
                     let (from, to) = (real(get("from")?, "from")?, real(get("to")?, "to")?);
                     let points = match get("points")? {
-                        toml::Value::Integer(n) if *n >= 2 && (*n as u64) <= MAX_GRID_POINTS => *n as usize,
-                        _ => bail!("{key}: grid points must be an integer in 2..={MAX_GRID_POINTS}"),
+                        toml::Value::Integer(n) if *n >= 2 && (*n as u64) <= MAX_GRID_POINTS => {
+                            *n as usize
+                        }
+                        _ => {
+                            bail!("{key}: grid points must be an integer in 2..={MAX_GRID_POINTS}")
+                        }
                     };
                     // Each point from its index (no accumulated rounding); the ends exact.
                     (0..points)
@@ -808,7 +854,9 @@ fn grid_points(parameters: &[Parameter]) -> Result<u64> {
             points = points
                 .checked_mul(values.len() as u64)
                 .filter(|n| *n <= MAX_GRID_POINTS)
-                .with_context(|| format!("the grids have more than {MAX_GRID_POINTS} points together"))?;
+                .with_context(|| {
+                    format!("the grids have more than {MAX_GRID_POINTS} points together")
+                })?;
         }
     }
     Ok(points)
@@ -892,17 +940,38 @@ settling_time_q2 = 5
         let columns: Vec<String> = s.parameters.iter().map(Parameter::column).collect();
         assert_eq!(
             columns,
-            ["plant.m2", "mpc.Nu", "plant.b1", "mpc.preview", "plant.q2_0", "mpc.reference_file"]
+            [
+                "plant.m2",
+                "mpc.Nu",
+                "plant.b1",
+                "mpc.preview",
+                "plant.q2_0",
+                "mpc.reference_file"
+            ]
         );
-        assert_eq!(s.parameters[1].distribution, Distribution::UniformInteger { low: 5, high: 40 });
+        assert_eq!(
+            s.parameters[1].distribution,
+            Distribution::UniformInteger { low: 5, high: 40 }
+        );
         assert_eq!(s.grid_points(), 6);
-        let Distribution::Grid { values } = &s.parameters[4].distribution else { panic!() };
-        assert_eq!(values, &[Value::Real(1.0), Value::Real(1.25), Value::Real(1.5)]);
+        let Distribution::Grid { values } = &s.parameters[4].distribution else {
+            panic!()
+        };
+        assert_eq!(
+            values,
+            &[Value::Real(1.0), Value::Real(1.25), Value::Real(1.5)]
+        );
         assert_eq!(s.settings[0].value.fmu_text(), "/specs/m.json");
         assert_eq!(s.settings[0].value.table_text(), "m.json");
         let files: Vec<&str> = s.files().iter().map(|f| f.written.as_str()).collect();
         assert_eq!(files, ["m.json", "a.csv", "/abs/b.csv"]);
-        assert_eq!(s.criteria[1], Criterion { key: "settling_time_q2".into(), limit: 5.0 });
+        assert_eq!(
+            s.criteria[1],
+            Criterion {
+                key: "settling_time_q2".into(),
+                limit: 5.0
+            }
+        );
         assert_eq!(Value::Real(150.0).fmu_text(), "150.0");
         assert_eq!(Value::Real(1e-5).fmu_text(), "1e-5");
     }
@@ -940,7 +1009,12 @@ settling_time_q2 = 5
     #[test]
     fn erfc_matches_known_values() {
         // erfc(0) = 1, erfc(1) = 0.157299207, erfc(−1) = 1.842700793, erfc(2) = 0.004677735.
-        for (x, v) in [(0.0, 1.0), (1.0, 0.157_299_207), (-1.0, 1.842_700_793), (2.0, 0.004_677_735)] {
+        for (x, v) in [
+            (0.0, 1.0),
+            (1.0, 0.157_299_207),
+            (-1.0, 1.842_700_793),
+            (2.0, 0.004_677_735),
+        ] {
             assert!((erfc(x) - v).abs() < 2e-7, "erfc({x}) = {}", erfc(x));
         }
         assert!((normal_mass(0.0, 1.0, Some(-1.0), Some(1.0)) - 0.682_689_49).abs() < 1e-6);

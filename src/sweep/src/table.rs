@@ -33,8 +33,14 @@ pub fn journal_path(out: &Path) -> PathBuf {
 }
 
 pub fn timing_path(out: &Path) -> PathBuf {
-    let stem = out.file_stem().unwrap_or_default().to_string_lossy().into_owned();
-    let ext = out.extension().map_or("csv".to_string(), |e| e.to_string_lossy().into_owned());
+    let stem = out
+        .file_stem()
+        .unwrap_or_default()
+        .to_string_lossy()
+        .into_owned();
+    let ext = out
+        .extension()
+        .map_or("csv".to_string(), |e| e.to_string_lossy().into_owned());
     out.with_file_name(format!("{stem}.timing.{ext}"))
 }
 
@@ -118,9 +124,14 @@ pub fn parse_row(prepared: &Prepared, line: &str, with_wall_time: bool) -> Resul
     if fields.len() != expected {
         bail!("{} fields, the table has {expected}", fields.len());
     }
-    let id: u64 = fields[0].parse().with_context(|| format!("sample id {:?}", fields[0]))?;
+    let id: u64 = fields[0]
+        .parse()
+        .with_context(|| format!("sample id {:?}", fields[0]))?;
     if id >= prepared.spec.samples {
-        bail!("sample id {id}: the spec has {} samples", prepared.spec.samples);
+        bail!(
+            "sample id {id}: the spec has {} samples",
+            prepared.spec.samples
+        );
     }
     let status = Status::parse(&fields[1]).with_context(|| format!("status {:?}", fields[1]))?;
     let parameters = fields[2..2 + n_params].to_vec();
@@ -134,7 +145,13 @@ pub fn parse_row(prepared: &Prepared, line: &str, with_wall_time: bool) -> Resul
     }
     let metrics = fields[2 + n_params..2 + n_params + n_metrics]
         .iter()
-        .map(|t| if t.is_empty() { Ok(f64::NAN) } else { t.parse::<f64>() })
+        .map(|t| {
+            if t.is_empty() {
+                Ok(f64::NAN)
+            } else {
+                t.parse::<f64>()
+            }
+        })
         .collect::<Result<Vec<f64>, _>>()
         .context("a metric that is not a number")?;
     let reason = fields[2 + n_params + n_metrics].clone();
@@ -143,7 +160,14 @@ pub fn parse_row(prepared: &Prepared, line: &str, with_wall_time: bool) -> Resul
     } else {
         f64::NAN
     };
-    Ok(Row { id, status, parameters, metrics, reason, wall_time })
+    Ok(Row {
+        id,
+        status,
+        parameters,
+        metrics,
+        reason,
+        wall_time,
+    })
 }
 
 /// Rows by id. A sample that ran twice (a retried batch) must have given the same row.
@@ -194,7 +218,8 @@ pub fn read_table(prepared: &Prepared, out: &Path) -> Result<Option<Rows>> {
     if !out.exists() {
         return Ok(None);
     }
-    let text = twolink_files::read_to_string_bounded(out, twolink_files::journal::MAX_JOURNAL_BYTES)?;
+    let text =
+        twolink_files::read_to_string_bounded(out, twolink_files::journal::MAX_JOURNAL_BYTES)?;
     let mut lines = text.lines();
     let head = lines.next().unwrap_or_default();
     if head != csv_line(&header(prepared)) {
@@ -206,7 +231,10 @@ pub fn read_table(prepared: &Prepared, out: &Path) -> Result<Option<Rows>> {
     let mut wall = BTreeMap::new();
     let timing = timing_path(out);
     if timing.is_file() {
-        let t = twolink_files::read_to_string_bounded(&timing, twolink_files::journal::MAX_JOURNAL_BYTES)?;
+        let t = twolink_files::read_to_string_bounded(
+            &timing,
+            twolink_files::journal::MAX_JOURNAL_BYTES,
+        )?;
         for line in t.lines().skip(1) {
             if let Some((id, w)) = line.split_once(',') {
                 if let (Ok(id), Ok(w)) = (id.parse::<u64>(), w.parse::<f64>()) {
