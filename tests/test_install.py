@@ -152,3 +152,25 @@ def test_installed_own_fmu_chain_equals_the_checkout(installed, tmp_path):
           "--set", "mpc.temperature_ref=50", "--set", "mpc.heater_min=0", "--set", "mpc.heater_max=100",
           "--set", "mpc.Np=40", "--set", "mpc.Nu=5", "-o", "loop.csv", preload_python=True)
     _same_file(tmp_path, "loop.csv")
+
+
+def test_installed_sweep_and_its_python_package(installed, tmp_path):
+    """README "Robustness sweeps": the example spec (20 of its samples) gives the same
+    table from both builds; the wheel's Python package finds its own executable and says
+    what `python -m twolink.sweep` lacks without dask."""
+    spec = tmp_path / "spec.toml"
+    text = (REPO / "examples" / "sweep_payload.toml").read_text()
+    spec.write_text(text.replace("samples = 200", "samples = 20"))
+    _both(installed, tmp_path, "sweep", spec, "--out", "sweep.csv", "-q")
+    _same_file(tmp_path, "sweep.csv")
+    exe, env = installed
+    python = exe.parent / "python"
+    env = {k: v for k, v in env.items() if k not in ("TWOLINK", "PYTHONPATH")}
+    r = subprocess.run([str(python), "-c", "import twolink; print(twolink.executable())"], cwd=tmp_path,
+                       env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert Path(r.stdout.strip()) == exe
+    r = subprocess.run([str(python), "-m", "twolink.sweep", str(spec), "--out", "x.csv"], cwd=tmp_path,
+                       env=env, capture_output=True, text=True)
+    assert r.returncode == 1
+    assert "needs dask.distributed: pip install 'twolink[dask]'" in r.stderr, r.stderr

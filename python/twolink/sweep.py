@@ -299,6 +299,9 @@ def main(argv=None):
     except (SweepError, OSError) as e:
         print("error: %s" % e, file=sys.stderr)
         return 1
+    except Exception as e:  # a scheduler's or a worker's failure: one line, not a traceback
+        print("error: %s: %s" % (type(e).__name__, " | ".join(str(e).splitlines())), file=sys.stderr)
+        return 1
     finally:
         if cluster is not None:
             cluster.close()

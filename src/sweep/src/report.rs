@@ -2,8 +2,9 @@
 //! value, 95th percentile, median, and which sample was worst; the failure and error
 //! counts with every failing sample's id, parameters and reason), `failures.csv` (those
 //! rows), `histograms.png` (one panel per metric column) and `envelopes.png` (the
-//! tracking error over time of the worst, 95th-percentile and median runs, re-run from
-//! their sample ids, which give the same run on any machine). Figures are drawn by
+//! tracking error over time of the worst, 95th-percentile and median runs by the first
+//! criterion's metric ([`ranked_runs`]), re-run from their sample ids, which give the
+//! same run on any machine). Figures are drawn by
 //! `twolink-plot`, the project's one plotting library.
 
 use crate::metrics::Column;
@@ -109,6 +110,18 @@ pub fn histogram_outline(values: &[f64], bins: usize) -> (Vec<f64>, Vec<f64>) {
     (x, y)
 }
 
+/// A power of ten to divide an axis by when its values are too small or too large for
+/// the tick labels (which show a few decimals), and the axis label saying so.
+fn axis_scale(values: &[f64], unit: &str) -> (f64, String) {
+    let largest = values.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    if largest > 0.0 && largest.is_finite() && !(1e-2..1e5).contains(&largest) {
+        let scale = 10f64.powi(largest.log10().floor() as i32);
+        (scale, format!("{unit} × {}", number(scale)))
+    } else {
+        (1.0, unit.to_string())
+    }
+}
+
 fn number(v: f64) -> String {
     if v.is_nan() {
         "–".into()
@@ -117,28 +130,40 @@ fn number(v: f64) -> String {
     }
 }
 
-/// The rows whose runs rank worst, at the 95th percentile and at the median by the
-/// report's score (the sum of the RMS errors, else of the max errors, else the first
-/// metric column), among the runs that finished: (label, id).
-pub fn ranked_runs(columns: &[Column], rows: &Rows) -> Vec<(&'static str, u64)> {
-    let pick = |m: Metric| -> Vec<usize> {
+/// The runs that rank worst, at the 95th percentile and at the median by the report's
+/// score, among the runs that finished: (label, id), and what the score is. The score is
+/// the sum of the columns of the first criterion (what the spec judges runs by), else
+/// of the RMS errors, else of the max errors, else the first metric column.
+pub fn ranked_runs(
+    columns: &[Column],
+    rows: &Rows,
+    criteria: &[crate::spec::Criterion],
+) -> (Vec<(&'static str, u64)>, String) {
+    let pick = |f: &dyn Fn(&Column) -> bool| -> Vec<usize> {
         columns
             .iter()
             .enumerate()
-            .filter(|(_, c)| c.metric == m)
+            .filter(|(_, c)| f(c))
             .map(|(j, _)| j)
             .collect()
     };
-    let mut by = pick(Metric::RmsError);
-    if by.is_empty() {
-        by = pick(Metric::MaxError);
+    let mut by = Vec::new();
+    if let Some(first) = criteria.first() {
+        by = pick(&|c: &Column| c.name == first.key || c.metric.name() == first.key);
+    }
+    for m in [Metric::RmsError, Metric::MaxError] {
+        if by.is_empty() {
+            by = pick(&|c: &Column| c.metric == m);
+        }
     }
     if by.is_empty() && !columns.is_empty() {
         by = vec![0];
     }
-    if by.is_empty() {
-        return Vec::new();
-    }
+    let label = by
+        .iter()
+        .map(|j| columns[*j].name.as_str())
+        .collect::<Vec<_>>()
+        .join(" + ");
     let score = |r: &Row| by.iter().map(|j| r.metrics[*j]).sum::<f64>();
     let mut ranked: Vec<(f64, u64)> = rows
         .by_id
@@ -148,8 +173,8 @@ pub fn ranked_runs(columns: &[Column], rows: &Rows) -> Vec<(&'static str, u64)> 
         .filter(|(s, _)| s.is_finite())
         .collect();
     ranked.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
-    if ranked.is_empty() {
-        return Vec::new();
+    if by.is_empty() || ranked.is_empty() {
+        return (Vec::new(), label);
     }
     let at = |q: f64| {
         let rank = (q * ranked.len() as f64).ceil() as usize;
@@ -157,7 +182,7 @@ pub fn ranked_runs(columns: &[Column], rows: &Rows) -> Vec<(&'static str, u64)> 
     };
     let mut out = vec![("worst", at(1.0)), ("p95", at(0.95)), ("median", at(0.5))];
     out.dedup_by_key(|(_, id)| *id);
-    out
+    (out, label)
 }
 
 fn summary_text(prepared: &Prepared, out: &Path, rows: &Rows, stats: &[ColumnSummary]) -> String {
@@ -285,14 +310,16 @@ pub fn write(prepared: &Prepared, out: &Path, dir: &Path) -> Result<Vec<PathBuf>
                 number(s.p95),
                 number(s.median)
             );
-            figure.push(Panel::new(&title, c.metric.unit(), "runs").line(&c.name, &x, &y));
+            let (scale, x_label) = axis_scale(&x, c.metric.unit());
+            let x: Vec<f64> = x.iter().map(|v| v / scale).collect();
+            figure.push(Panel::new(&title, &x_label, "runs").line(&c.name, &x, &y));
         }
         let path = dir.join("histograms.png");
         figure.save_png(&path)?;
         written.push(path);
     }
 
-    let runs = ranked_runs(columns, &rows);
+    let (runs, score) = ranked_runs(columns, &rows, &prepared.spec.criteria);
     if !runs.is_empty() && !prepared.signals.tracked.is_empty() {
         let mut worker = Worker::new(prepared)?;
         let mut trajectories = Vec::new();
@@ -304,7 +331,9 @@ pub fn write(prepared: &Prepared, out: &Path, dir: &Path) -> Result<Vec<PathBuf>
         }
         let tracked = &prepared.signals.tracked;
         let mut figure = Figure::new(1000, (300 * tracked.len() as u32).clamp(300, 4000))
-            .with_title("Tracking error r − y of the worst, 95th-percentile and median runs");
+            .with_title(&format!(
+                "Error r − y: worst, p95 and median runs by {score}"
+            ));
         for t in tracked {
             let mut panel = Panel::new(&format!("error of {}", t.output), "time (s)", "r − y");
             for (label, tr) in &trajectories {
