@@ -228,9 +228,7 @@ pub fn run(
     experiment: &Experiment,
     progress: impl FnMut(usize, usize),
 ) -> Result<Trajectory, CosimError> {
-    Ok(cosimulation(closed_loop)?
-        .run(experiment, progress)?
-        .trajectory)
+    Ok(loaded(closed_loop)?.run(experiment, progress)?.trajectory)
 }
 
 /// As [`run`], the rows streamed to `sink` (e.g. a CSV file) instead of collected:
@@ -241,16 +239,16 @@ pub fn run_into(
     sink: &mut dyn RowSink,
     progress: impl FnMut(usize, usize),
 ) -> Result<(), CosimError> {
-    cosimulation(closed_loop)?.run_into(experiment, sink, progress)?;
+    loaded(closed_loop)?.run_into(experiment, sink, progress)?;
     Ok(())
 }
 
-/// The co-simulation of [`run`], ready to run.
-fn cosimulation(closed_loop: ClosedLoop<'_>) -> Result<CoSimulation, CosimError> {
+/// The co-simulation of [`run`] with its FMUs loaded, ready to run (the instances keep
+/// their libraries loaded).
+fn loaded(closed_loop: ClosedLoop<'_>) -> Result<CoSimulation, CosimError> {
     let controller_import = Fmu::load(closed_loop.controller)?;
     let plant_import = Fmu::load(closed_loop.plant)?;
-    let sim = cosimulation(&plant_import, &controller_import, closed_loop)?;
-    Ok(sim.run(experiment, progress)?.trajectory)
+    cosimulation(&plant_import, &controller_import, closed_loop)
 }
 
 /// The co-simulation [`run`] runs, on FMUs already loaded (a caller that runs many loops
@@ -259,7 +257,7 @@ fn cosimulation(closed_loop: ClosedLoop<'_>) -> Result<CoSimulation, CosimError>
 pub fn cosimulation(
     plant_import: &Fmu,
     controller_import: &Fmu,
-    closed_loop: &ClosedLoop<'_>,
+    closed_loop: ClosedLoop<'_>,
 ) -> Result<CoSimulation, CosimError> {
     let connections = wiring(
         plant_import.model_description(),

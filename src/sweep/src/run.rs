@@ -475,10 +475,17 @@ impl<'p> Worker<'p> {
             plant: &p.plant,
             controller: &p.controller,
             connections: p.connections.clone(),
-            settings,
+            settings: settings
+                .into_iter()
+                .map(|(instance, name, value)| (instance, name, Setting::Text(value)))
+                .collect(),
+            // The references keep the values the settings give them.
+            references: Vec::new(),
+            // Wall-clock diagnostics never enter the table.
+            unrecorded: vec!["solve_time".into()],
             coupling: p.spec.coupling.to_coupling(),
         };
-        let mut sim = closed_loop::cosimulation(&self.plant, &self.controller, &closed_loop)?;
+        let mut sim = closed_loop::cosimulation(&self.plant, &self.controller, closed_loop)?;
         for (label, var) in p.signals.records() {
             sim.record(&label, &var)?;
         }
