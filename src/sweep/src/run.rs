@@ -18,7 +18,7 @@ use twolink_cosim::{
     VarType,
 };
 use twolink_pipeline::design::{MpcSettings, PlantSettings, Q_SET, Q_START};
-use twolink_pipeline::Setting;
+use twolink_cosim::Setting;
 
 /// A setting as the master takes it: (instance, name, value text).
 type FmuSetting = (String, String, String);
@@ -324,7 +324,7 @@ fn task_settings(spec: &Spec) -> Result<(Vec<TypedSetting>, TaskTables)> {
                 .into_iter()
                 .find(|t| t.name == *name)
                 .with_context(|| format!("no tracking task {name}"))?;
-            let p = twolink_pipeline::stages::arm_params();
+            let p = twolink_pipeline::design::arm_params();
             let dir = twolink_files::TempDir::new_in(&std::env::temp_dir(), "sweep")?;
             let table = dir.path().join(format!("reference_{name}.csv"));
             // A horizon's worth of rows past the end (Np ≤ 2000), so the last previews
