@@ -13,12 +13,12 @@ use std::path::Path;
 use std::time::Instant;
 use twolink_bundle::{fmu_file, FmuFile, MPC, PLANT};
 use twolink_cosim::closed_loop::{self, ClosedLoop};
+use twolink_cosim::Setting;
 use twolink_cosim::{
     read_model_description, Causality, Experiment, Fmu, ModelDescription, Trajectory, VarRef,
     VarType,
 };
 use twolink_pipeline::design::{MpcSettings, PlantSettings, Q_SET, Q_START};
-use twolink_cosim::Setting;
 
 /// A setting as the master takes it: (instance, name, value text).
 type FmuSetting = (String, String, String);
