@@ -1,5 +1,5 @@
 //! The MPC FMU: the linear MPC of `twolink-mpc` as an FMI 2.0 co-simulation FMU for any
-//! identified model (issue 14); the arm's `twolink_mpc` is one instance of it.
+//! identified model; the arm's `twolink_mpc` is one instance of it.
 //!
 //! A thin adapter over `twolink-mpc` (imported as `controller`), holding its `Mpc`: on
 //! one model for a model file, gain-scheduled for a model-set file. Its variable table is

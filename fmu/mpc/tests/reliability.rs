@@ -1,4 +1,4 @@
-//! Issue 12 (reliability) for the MPC FMU, over its C ABI in process: random call
+//! Reliability of the MPC FMU, over its C ABI in process: random call
 //! sequences, the memory budget (settings and restored states), sample counting at
 //! large start times, corrupted and crafted serialized states, a fuzz of the state
 //! deserialiser, threads and a thousand live instances.
@@ -112,8 +112,8 @@ fn ten_thousand_random_call_sequences_return_correct_statuses() {
 
 #[test]
 fn horizons_beyond_the_memory_budget_fail_initialisation_cleanly() {
-    // Issue 12, case 1: Np = Nu = 10000 aborted the host ("memory allocation of
-    // 3200000000 bytes failed"); Np = 10000, Nu = 5 peaked at 3.1 GB.
+    // Unchecked, Np = Nu = 10000 aborts the host ("memory allocation of 3200000000
+    // bytes failed") and Np = 10000, Nu = 5 peaks at 3.1 GB.
     for (np, nu) in [(10_000, 10_000), (10_000, 5)] {
         let fmu = mpc("budget");
         assert_eq!(fmu.setup(0.0), OK);
@@ -149,7 +149,7 @@ fn real_state(fmu: &Instance) -> Vec<u8> {
 
 #[test]
 fn every_single_byte_corruption_of_a_real_state_is_refused() {
-    // Issue 12, case 7: 203 of 4,412 single-byte MPC corruptions were accepted.
+    // Every single-byte corruption of a real state must be refused.
     let fmu = mpc("corrupt");
     let bytes = real_state(&fmu);
     let (s, intact) = fmu.deserialize(&bytes);
@@ -230,7 +230,7 @@ fn crafted_states_with_a_valid_checksum_are_refused_field_by_field() {
         let log = text(&take_messages());
         assert!(log.contains(words), "{what}: {log}");
     }
-    // 100 MiB of trailing bytes (the issue's case) are refused without parsing them.
+    // 100 MiB of trailing bytes are refused without parsing them.
     let long = [bytes.as_slice(), &vec![0u8; 100 << 20]].concat();
     assert_eq!(fmu.deserialize(&long).0, ERROR);
     assert!(text(&take_messages()).contains("trailing bytes"));
@@ -399,7 +399,8 @@ fn arbitrary_bytes_never_deserialize_and_never_panic() {
 
 #[test]
 fn samples_are_counted_from_the_start_time_whatever_it_is() {
-    // Issue 12, case 6: 21 samples instead of 20 in 1 s at t0 = 1e7, 54 at t0 = 1.7e9.
+    // Samples are counted from t0: 20 in 1 s whatever t0 (a tolerance relative to |t|
+    // would give 21 at t0 = 1e7 and 54 at t0 = 1.7e9).
     for t0 in [0.0, 1e7, 1.7e9] {
         let fmu = mpc("count");
         fmu.init(t0);

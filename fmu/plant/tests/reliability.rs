@@ -1,4 +1,4 @@
-//! Issue 12 (reliability) for the plant FMU, over its C ABI in process: random call
+//! Reliability of the plant FMU, over its C ABI in process: random call
 //! sequences, corrupted and crafted serialized states, a fuzz of the state
 //! deserialiser, stiff damping, large start times, errors reaching the host whatever
 //! the log categories, threads and a thousand live instances.
@@ -81,8 +81,8 @@ fn real_state(fmu: &Instance) -> Vec<u8> {
 
 #[test]
 fn every_single_byte_corruption_of_a_real_state_is_refused() {
-    // Issue 12, case 7: 322 of 1,323 single-byte corruptions were accepted and changed
-    // the trajectory. Every position, two corruptions each.
+    // A corruption the checksum missed could change the trajectory silently. Every
+    // position, two corruptions each.
     let fmu = plant("corrupt");
     let bytes = real_state(&fmu);
     let (s, intact) = fmu.deserialize(&bytes);
@@ -233,8 +233,8 @@ fn arbitrary_bytes_never_deserialize_and_never_panic() {
 
 #[test]
 fn stiff_damping_gives_the_physical_result_not_garbage() {
-    // Issue 12, case 5: b1 = 1e6 at the default max_substep made q1 reach 119 rad in
-    // 10 s with every step fmi2OK. Now: joint 1 is all but locked (its torque is 0), the
+    // b1 = 1e6 at a fixed default substep would make q1 reach 119 rad in 10 s with
+    // every step fmi2OK. Expected: joint 1 is all but locked (its torque is 0), the
     // energy never rises, and the run equals a 16 times finer integration.
     let fmu = plant("stiff");
     assert_eq!(fmu.setup(0.0), OK);
@@ -277,7 +277,7 @@ fn stiff_damping_gives_the_physical_result_not_garbage() {
 
 #[test]
 fn communication_points_are_checked_relative_to_the_start_time() {
-    // Issue 12, case 6: at t0 = 1.7e9 a point 1 s off was accepted (tolerance 1e-9·|t|).
+    // A tolerance of 1e-9·|t| would accept a point 1 s off at t0 = 1.7e9.
     for t0 in [1e7, 1.7e9] {
         let fmu = plant("late");
         fmu.init(t0);
@@ -307,7 +307,7 @@ fn communication_points_are_checked_relative_to_the_start_time() {
 
 #[test]
 fn errors_reach_the_host_whatever_categories_are_enabled() {
-    // Issue 12, case 11: after fmi2SetDebugLogging(on, ["logEvents"]) an error was silent.
+    // Errors reach the host whatever fmi2SetDebugLogging enabled (e.g. only "logEvents").
     for categories in [&["logEvents"][..], &["logStatusWarning"], &[]] {
         for on in [true, false] {
             let fmu = plant("categories");

@@ -1,4 +1,4 @@
-//! The MPC FMU's variable table, built from a model file (issue 14): one function,
+//! The MPC FMU's variable table, built from a model file: one function,
 //! [`table`], used both by `twolink package --mpc-model` (which writes
 //! `modelDescription.xml` from it) and by the FMU at `fmi2Instantiate` (which builds it
 //! again from its `resources/` and checks the host's GUID against it).

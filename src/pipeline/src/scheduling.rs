@@ -28,7 +28,7 @@ pub const BIG_CIRCLE_RADIUS: f64 = 0.4;
 pub const EIGHT_HALF_WIDTH: f64 = 0.4;
 pub const EIGHT_HALF_HEIGHT: f64 = 0.25;
 pub const EIGHT_PERIOD: f64 = 12.0;
-/// Swing-up duration (s): the "from hanging to q* in 2 s".
+/// Swing-up duration (s): the target "from hanging to q* in 2 s".
 pub const FAST_SWING_UP_SECONDS: f64 = 2.0;
 /// Samples between two physics linearisations along the reference (1: every sample).
 pub const PHYSICS_EVERY: usize = 1;

@@ -1,6 +1,6 @@
 //! The report section of the gain-scheduled MPC ([`crate::scheduling`]): the campaign's
 //! local models against the physics at each pose, the three controllers on every task,
-//! the targets with verdicts computed from the measured numbers, and a figure.
+//! the targets with verdicts computed from the measured numbers, and a figure.
 
 use crate::campaign::damped_arm;
 use crate::physics::physics_model_at;

@@ -211,7 +211,7 @@ fn bounds_held(m: &TrackingMetrics) -> bool {
         && m.peak_rate.iter().all(|&r| r <= DU_MAX + 1e-6)
 }
 
-/// The targets, each with the measured numbers and a verdict.
+/// The tracking targets, each with the measured numbers and a verdict.
 fn targets(tracking: &Tracking) -> String {
     let mut md = String::new();
     let get = |task: &str, preview: bool| {
