@@ -514,7 +514,7 @@ fn comparison_section(md: &mut String, run: &PaperRun) {
     let fit = |k: usize| &models[k].identified.run.validation_metrics;
     let sp = |l: &str, j: usize| get("set-point", l, j);
     let ci = |l: &str, j: usize| get("circle", l, j);
-    // A model "tracks" when both joints end within 1e-3 rad (the paper's tolerance here).
+    // A model "tracks" when both joints end within 1e-3 rad.
     let tracks = |l: &str| sp(l, 1).steady_state_error < 1e-3 && sp(l, 2).steady_state_error < 1e-3;
     let verdict = |l: &str| {
         if tracks(l) {
