@@ -177,6 +177,21 @@ fn main() {
     for file in ["Cargo.lock", "Cargo.toml"] {
         println!("cargo:rerun-if-changed={}", workspace.join(file).display());
     }
+    // The FMUs record the commit they are built from (twolink-version): a new commit
+    // must rebuild them, as it rebuilds the tool, or the two would name different ones.
+    let git_dir = Command::new("git")
+        .arg("-C")
+        .arg(&workspace)
+        .args(["rev-parse", "--absolute-git-dir"])
+        .output()
+        .ok()
+        .filter(|out| out.status.success())
+        .and_then(|out| String::from_utf8(out.stdout).ok());
+    if let Some(git_dir) = git_dir.as_deref().map(str::trim).filter(|d| !d.is_empty()) {
+        for file in ["HEAD", "logs/HEAD"] {
+            println!("cargo:rerun-if-changed={}/{file}", git_dir);
+        }
+    }
     println!("cargo:rerun-if-changed=build.rs");
     println!("cargo:rerun-if-env-changed={EXTRA_BINARIES}");
 }
