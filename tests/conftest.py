@@ -64,9 +64,9 @@ def pytest_unconfigure(config):
     """End the process with pytest's exit status, skipping the interpreter's teardown,
     when a PythonFMU plant ran inside this interpreter (fmpy loads it in process:
     tests/test_foreign_plants.py). PythonFMU's own teardown at interpreter exit can
-    corrupt the heap after every test has passed (PythonFMU issue 228, "free():
-    corrupted unsorted chunks; Aborted"; seen here once in three full runs as "corrupted
-    double-linked list", exit 134, after "162 passed"). Our FMUs' unloading is checked
+    corrupt the heap after every test has passed (its library destructor reads memory an
+    earlier exit handler freed: "free(): corrupted unsorted chunks; Aborted", or
+    "corrupted double-linked list", exit 134, after every test passed). Our FMUs' unloading is checked
     separately, under valgrind in a C host (tests/test_valgrind_fmus.py)."""
     status = getattr(config, "twolink_exitstatus", None)
     if status is not None and "pythonfmu" in sys.modules:
