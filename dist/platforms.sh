@@ -49,8 +49,8 @@ DARWIN="${TWOLINK_DARWIN:-1}"
 SID_PACKAGES=(
   rustc cargo rust-src libstd-rust-dev:arm64      # toolchain, std sources, aarch64 std
   gcc libc6-dev libclang-dev                      # build scripts; bindgen in fmi-sys
-  gcc-mingw-w64-x86-64-win32                      # win64 linker (no winpthread DLL)
-  gcc-aarch64-linux-gnu                           # aarch64 linker and the driver's compiler
+  gcc-mingw-w64-x86-64-win32 mingw-w64-x86-64-dev # win64 linker (no winpthread DLL), headers
+  gcc-aarch64-linux-gnu libc6-dev-arm64-cross     # aarch64 linker and compiler, glibc headers
   wine wine64 qemu-user                           # to run the win64 and aarch64 binaries
   python3-venv                                    # cargo-zigbuild and ziglang from PyPI
 )

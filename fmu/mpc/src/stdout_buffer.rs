@@ -76,7 +76,9 @@ pub fn initialise() {
     });
 }
 
-/// Run by the dynamic loader when the library is unloaded (or the process exits).
+/// Run by the dynamic loader when the library is unloaded (or the process exits). Only
+/// ELF has a finaliser section this library can name; elsewhere the buffer stays until exit.
+#[cfg(target_os = "linux")]
 extern "C" fn reclaim() {
     for slot in &RECORDED {
         let address = slot[0].swap(0, Ordering::AcqRel);
