@@ -8,6 +8,8 @@
 //! the whole sample and how many samples recondensed. `SCHEDULED_SAMPLES=n` sets the
 //! number of samples (default 400): on a loaded machine the CPU time per sample is the
 //! difference of two runs' `perf stat -e task-clock` over the difference of samples.
+//! `SCHEDULED_MOVES=path` writes the applied inputs (one sample a line, `%.17e`) to
+//! compare two builds' moves.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -94,13 +96,18 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(400);
     let mut times = Vec::with_capacity(samples);
+    let mut moves = String::new();
     for k in 0..samples {
         let y = plant.output();
         let r = preview(k, np);
         let t0 = Instant::now();
         let step = mpc.step_with_preview(&y, &r).unwrap();
         times.push(t0.elapsed().as_secs_f64() * 1e3);
+        moves.push_str(&format!("{:.17e} {:.17e}\n", step.u[0], step.u[1]));
         plant.advance(&step.u);
+    }
+    if let Ok(path) = std::env::var("SCHEDULED_MOVES") {
+        std::fs::write(&path, moves).expect("SCHEDULED_MOVES is a writable path");
     }
     times.sort_by(f64::total_cmp);
     let pick = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];

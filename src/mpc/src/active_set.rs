@@ -654,26 +654,33 @@ impl DualActiveSetQp {
         if !cholesky_in_place(self.j.as_mut_slice(), n) {
             return false;
         }
+        // (L⁻¹ is lower triangular: column c starts at row c, the rest stays zero.)
         let l = self.j.as_slice();
         let x = &mut self.step;
+        let l_inv_t = self.l_inv_t.as_mut_slice();
         for c in 0..n {
+            let x = &mut x[c..];
             x.fill(0.0);
-            x[c] = 1.0;
+            x[0] = 1.0;
             for k in c..n {
-                let xk = x[k] / l[k * n + k];
-                x[k] = xk;
+                let column = &l[k * n + k..k * n + n];
+                let (head, tail) = x[k - c..].split_at_mut(1);
+                let xk = head[0] / column[0];
+                head[0] = xk;
                 if xk != 0.0 {
-                    for (xi, lik) in x[k + 1..].iter_mut().zip(&l[k * n + k + 1..k * n + n]) {
+                    for (xi, lik) in tail.iter_mut().zip(&column[1..]) {
                         *xi -= lik * xk;
                     }
                 }
             }
+            for i in 0..c {
+                l_inv_t[i * n + c] = 0.0;
+            }
             for (i, &v) in x.iter().enumerate() {
-                self.l_inv_t[(c, i)] = v;
+                l_inv_t[(c + i) * n + c] = v;
             }
         }
-        let x = &self.l_inv_t;
-        if x.iter().any(|v| !v.is_finite()) {
+        if !all_finite(self.l_inv_t.as_slice()) {
             return false;
         }
         self.j.copy_from(&self.l_inv_t);

@@ -231,6 +231,12 @@ pub(crate) struct Condensed {
     qu: Vec<f64>,
     /// Hessian `H` of `zᵀHz + 2gᵀz` over the moves (regularised).
     h: DMatrix<f64>,
+    /// The linear term as a small map: `g = G [x̂; u[k−1] − u0; y0 − r] + g₀` when the
+    /// reference `r` is held over the horizon, `G = SᵀQy [Φ, s, 1⊗I]`,
+    /// nz × (n + nu + ny), column-major (formed while condensing).
+    gradient_map: DMatrix<f64>,
+    /// `g₀ = SᵀQy offset` (zeros without an offset), length nz.
+    gradient_constant: Vec<f64>,
     /// Multiplicity of each move in the input-weight term: 1, …, 1, Np − Nu + 1.
     mult: Vec<f64>,
     /// Diagonal regularisation added to `H`.
@@ -352,12 +358,6 @@ pub(crate) struct Local {
     y0_stacked: Vec<f64>,
     /// `u[k−1] − u0` of the sample (scratch).
     input_deviation: Vec<f64>,
-    /// The linear term as a small map (see [`Mpc::refresh_prediction_maps`]):
-    /// `g = G [x̂; u[k−1] − u0; y0 − r] + g₀` when the reference `r` is held over the
-    /// horizon, nz × (n + nu + ny), column-major.
-    gradient_map: DMatrix<f64>,
-    /// `g₀ = SᵀQy offset` (zeros without an offset), length nz.
-    gradient_constant: Vec<f64>,
     /// `[x̂; u[k−1] − u0; y0 − r]` of the sample (scratch), length n + nu + ny.
     gradient_input: Vec<f64>,
     /// The columns of `[Φ, s, 1⊗y0, offset]` (the offset column only with an offset) in

@@ -181,8 +181,6 @@ impl Local {
             linear_term: DVector::zeros(nu * nc),
             y0_stacked: Vec::new(),
             input_deviation: vec![0.0; nu],
-            gradient_map: DMatrix::zeros(0, 0),
-            gradient_constant: Vec::new(),
             gradient_input: vec![0.0; kalman_n + nu + ny],
             prediction_panels: Vec::new(),
             prediction_input: Vec::with_capacity(kalman_n + nu + 2),

@@ -28,7 +28,7 @@ use super::Mpc;
 use super::{Condensed, Local, Row, RowMap};
 use crate::active_set::cholesky_in_place;
 use crate::{MpcError, MpcSettings};
-use nalgebra::{DMatrix, DMatrixView, DVector};
+use nalgebra::{DMatrix, DVector};
 
 /// The models of the horizon's transitions (`ξ[t+1] = Aₜ ξ[t] + Bₜ δu + eₜ`,
 /// `y[t+1] = y0 + Cₜ ξ[t+1] + hₜ`, blocks column-major as nalgebra stores them) and the
@@ -49,14 +49,20 @@ pub(crate) struct LtvSteps {
     pub(crate) offsets: bool,
     transition: DMatrix<f64>,
     product: DMatrix<f64>,
-    /// State responses `Wₘ` of the moves, side by side (n × nu·Nu), and the next ones.
-    responses: DMatrix<f64>,
-    responses_next: DMatrix<f64>,
-    affine: DVector<f64>,
-    affine_next: DVector<f64>,
-    /// `Sᵀ` and `Q_y S` (sized on first use).
-    s_t: DMatrix<f64>,
-    qy_s: DMatrix<f64>,
+    /// State responses `Wₘ` of the moves, row-major n × nu·Nu (row `i` holds state `i`
+    /// of every move's response), and the next ones.
+    responses: Vec<f64>,
+    responses_next: Vec<f64>,
+    /// One step's rows of `S`, row-major ny × nu·Nu.
+    output_rows: Vec<f64>,
+    /// `SᵀQ_y`, nu·Nu × ny·Np (the rows of `S` weighted, as columns).
+    weighted_rows: DMatrix<f64>,
+    /// `[Φ, s, 1⊗I, offset]`, ny·Np × (n + nu + ny + 1).
+    blocks: DMatrix<f64>,
+    /// `SᵀQ_y [Φ, s, 1⊗I, offset]`.
+    gradient: DMatrix<f64>,
+    affine: Vec<f64>,
+    affine_next: Vec<f64>,
     solver_p: DMatrix<f64>,
     cholesky: Vec<f64>,
 }
@@ -84,12 +90,14 @@ impl LtvSteps {
             offsets: false,
             transition: DMatrix::zeros(n, n),
             product: DMatrix::zeros(n, n),
-            responses: DMatrix::zeros(n, nu * nc),
-            responses_next: DMatrix::zeros(n, nu * nc),
-            affine: DVector::zeros(n),
-            affine_next: DVector::zeros(n),
-            s_t: DMatrix::zeros(0, 0),
-            qy_s: DMatrix::zeros(0, 0),
+            responses: vec![0.0; n * nu * nc],
+            responses_next: vec![0.0; n * nu * nc],
+            output_rows: vec![0.0; ny * nu * nc],
+            weighted_rows: DMatrix::zeros(nu * nc, np * ny),
+            blocks: DMatrix::zeros(np * ny, n + nu + ny + 1),
+            gradient: DMatrix::zeros(nu * nc, n + nu + ny + 1),
+            affine: vec![0.0; n],
+            affine_next: vec![0.0; n],
             solver_p: DMatrix::zeros(nvar, nvar),
             cholesky: vec![0.0; nvar * nvar],
         }
@@ -244,6 +252,8 @@ impl Condensed {
             qy,
             qu,
             h: DMatrix::zeros(nz, nz),
+            gradient_map: DMatrix::zeros(nz, n + nu + ny),
+            gradient_constant: vec![0.0; nz],
             mult,
             regularization: 0.0,
             objective_scale: 1.0,
@@ -272,10 +282,15 @@ impl Condensed {
         self.refresh_hessian(steps, settings, nu, ny)
     }
 
-    /// `Φ`, `S`, the step-response stack and the free-response offset (into `offset`,
-    /// length ny·Np) from `steps`, by the forward recursions of the module documentation
-    /// (the state responses of all moves advanced together: one `n × n` by
-    /// `n × nu·min(t+1, Nu)` product per step, which nalgebra hands to matrixmultiply).
+    /// `Φ`, `S`, the step-response stack, the free-response offset (into `offset`,
+    /// length ny·Np), `SᵀQ_yS` (the upper triangle of `h`), the gradient map
+    /// `SᵀQ_y[Φ, s, 1⊗I]` and `g₀ = SᵀQ_y offset` from `steps`, in one forward pass over
+    /// the horizon (module documentation): each step's rows of `S` are formed once, in
+    /// a row buffer, and every product over the prediction rows takes that row's
+    /// contribution right away (rank-`ny` updates of contiguous columns), so no
+    /// transposed copy of `S` and no product over all rows follows. The entries of the
+    /// gradient map and of `g₀` are each summed over the prediction rows in row order
+    /// (the order of one dot product per entry).
     fn condense_ltv(&mut self, steps: &mut LtvSteps, nc: usize, offset: Option<&mut DVector<f64>>) {
         let LtvSteps { n, nu, ny, np, .. } = *steps;
         let nz = nu * nc;
@@ -291,83 +306,165 @@ impl Condensed {
             responses_next,
             affine,
             affine_next,
+            output_rows,
+            weighted_rows,
+            blocks,
+            gradient,
             ..
         } = steps;
-        let a_t = |t: usize| DMatrixView::from_slice(&a[t * n * n..(t + 1) * n * n], n, n);
-        let c_t = |t: usize| DMatrixView::from_slice(&c[t * ny * n..(t + 1) * ny * n], ny, n);
-        // Φ: P ← Aₜ P, Φₜ = Cₜ P.
-        transition.fill_with_identity();
-        for t in 0..np {
-            product.gemm(1.0, &a_t(t), &*transition, 0.0);
-            std::mem::swap(transition, product);
-            self.phi
-                .view_mut((t * ny, 0), (ny, n))
-                .gemm(1.0, &c_t(t), &*transition, 0.0);
+        let ld = np * ny;
+        let columns = n + nu + ny;
+        let mut offset = offset.map(|o| o.as_mut_slice());
+        // P = I, W = 0, ξ = 0 before the first step.
+        let transition = transition.as_mut_slice();
+        transition.fill(0.0);
+        for d in 0..n {
+            transition[d * n + d] = 1.0;
         }
-        // Wₘ ← Aₜ Wₘ + Bₜ for every move m ≤ t (Wₜ starts from 0: both buffers are
-        // cleared, the columns of a move join when it starts), S(t, m) = Cₜ Wₘ.
+        let product = product.as_mut_slice();
+        // Both response buffers from zero: a move's columns join with their state zero.
         responses.fill(0.0);
         responses_next.fill(0.0);
-        let ld = np * ny;
+        affine.fill(0.0);
+        let (phi, s_free, s) = (
+            self.phi.as_mut_slice(),
+            self.s_free.as_mut_slice(),
+            self.s.as_mut_slice(),
+        );
+        let qy = self.qy.as_slice();
         for t in 0..np {
-            let active = (t + 1).min(nc) * nu;
-            responses_next.columns_mut(0, active).gemm(
-                1.0,
-                &a_t(t),
-                &responses.columns(0, active),
-                0.0,
-            );
+            let a_t = &a[t * n * n..(t + 1) * n * n];
             let b_t = &b[t * n * nu..(t + 1) * n * nu];
-            for block in responses_next.as_mut_slice()[..n * active].chunks_exact_mut(n * nu) {
-                for (x, b) in block.iter_mut().zip(b_t) {
-                    *x += b;
+            let c_t = &c[t * ny * n..(t + 1) * ny * n];
+            // Φ: P ← Aₜ P, Φₜ = Cₜ P (column-major blocks).
+            for j in 0..n {
+                let out = &mut product[j * n..(j + 1) * n];
+                out.fill(0.0);
+                for k in 0..n {
+                    let pkj = transition[j * n + k];
+                    for (o, ak) in out.iter_mut().zip(&a_t[k * n..(k + 1) * n]) {
+                        *o += ak * pkj;
+                    }
+                }
+            }
+            transition.swap_with_slice(product);
+            for j in 0..n {
+                for o in 0..ny {
+                    let mut v = 0.0;
+                    for k in 0..n {
+                        v += c_t[k * ny + o] * transition[j * n + k];
+                    }
+                    phi[j * ld + t * ny + o] = v;
+                }
+            }
+            // Wₘ ← Aₜ Wₘ + Bₜ for every move m ≤ t (row-major n × nz: each row an axpy
+            // over the moves; the columns of a move join, from 0, when it starts).
+            let active = (t + 1).min(nc) * nu;
+            for i in 0..n {
+                let out = &mut responses_next[i * nz..i * nz + active];
+                for moves in out.chunks_exact_mut(nu) {
+                    for (j, o) in moves.iter_mut().enumerate() {
+                        *o = b_t[j * n + i];
+                    }
+                }
+                for k in 0..n {
+                    let aik = a_t[k * n + i];
+                    if aik != 0.0 {
+                        let w = &responses[k * nz..k * nz + active];
+                        for (o, wk) in out.iter_mut().zip(w) {
+                            *o += aik * wk;
+                        }
+                    }
                 }
             }
             std::mem::swap(responses, responses_next);
-            // Cₜ Wₘ column by column (ny is small: plain dot products of length n).
-            let c_t = &c[t * ny * n..(t + 1) * ny * n];
-            let s = self.s.as_mut_slice();
-            for (col, w) in responses.as_slice()[..n * active]
-                .chunks_exact(n)
-                .enumerate()
-            {
-                for o in 0..ny {
-                    let mut v = 0.0;
-                    for (k, wk) in w.iter().enumerate() {
-                        v += c_t[k * ny + o] * wk;
+            // Rows t of S: Cₜ Wₘ (into the row buffer, then S and the step responses).
+            for o in 0..ny {
+                let row = &mut output_rows[o * nz..o * nz + active];
+                row.fill(0.0);
+                for k in 0..n {
+                    let cok = c_t[k * ny + o];
+                    if cok != 0.0 {
+                        for (v, wk) in row.iter_mut().zip(&responses[k * nz..k * nz + active]) {
+                            *v += cok * wk;
+                        }
                     }
-                    s[col * ld + t * ny + o] = v;
+                }
+                for (col, v) in row.iter().enumerate() {
+                    s[col * ld + t * ny + o] = *v;
+                }
+                for i in 0..nu {
+                    s_free[i * ld + t * ny + o] = row[i];
                 }
             }
-            // S(·, 0) is the step-response stack.
-            for col in 0..nu {
-                for o in 0..ny {
-                    self.s_free[(t * ny + o, col)] = s[col * ld + t * ny + o];
-                }
-            }
-        }
-        debug_assert!(nz <= responses.ncols());
-        // Offset of the free response: ξ ← Aₜ ξ + eₜ, offₜ = Cₜ ξ + hₜ.
-        if let Some(offset) = offset {
-            affine.fill(0.0);
-            for t in 0..np {
-                affine_next.gemv(1.0, &a_t(t), &*affine, 0.0);
-                for (x, e) in affine_next.iter_mut().zip(&e[t * n..(t + 1) * n]) {
-                    *x += e;
+            // Offset of the free response: ξ ← Aₜ ξ + eₜ, offₜ = Cₜ ξ + hₜ.
+            if let Some(offset) = offset.as_deref_mut() {
+                for i in 0..n {
+                    let mut v = 0.0;
+                    for k in 0..n {
+                        v += a_t[k * n + i] * affine[k];
+                    }
+                    affine_next[i] = v + e[t * n + i];
                 }
                 std::mem::swap(affine, affine_next);
-                let mut block = offset.rows_mut(t * ny, ny);
-                block.gemv(1.0, &c_t(t), &*affine, 0.0);
-                for (o, h) in block.iter_mut().zip(&h[t * ny..(t + 1) * ny]) {
-                    *o += h;
+                for o in 0..ny {
+                    let mut v = 0.0;
+                    for k in 0..n {
+                        v += c_t[k * ny + o] * affine[k];
+                    }
+                    offset[t * ny + o] = v + h[t * ny + o];
                 }
             }
+            // `SᵀQ_y` (column k = q_k × row k of S) and `[Φ, s, 1⊗I, offset]` for the
+            // products below.
+            for o in 0..ny {
+                let k = t * ny + o;
+                let q = qy[k];
+                let row = &output_rows[o * nz..o * nz + active];
+                let column = &mut weighted_rows.as_mut_slice()[k * nz..k * nz + active];
+                for (w, v) in column.iter_mut().zip(row) {
+                    *w = q * v;
+                }
+                let blocks = blocks.as_mut_slice();
+                for j in 0..columns {
+                    blocks[j * ld + k] = if j < n {
+                        phi[j * ld + k]
+                    } else if j < n + nu {
+                        s_free[(j - n) * ld + k]
+                    } else {
+                        f64::from(u8::from(o == j - n - nu))
+                    };
+                }
+                blocks[columns * ld + k] = offset.as_deref().map_or(0.0, |off| off[k]);
+            }
         }
+        // SᵀQyS on the block lower-triangular S (S(t, m) = 0 for t < m): per chunk of
+        // moves [m0, m1) only the rows t ≥ m0 and the moves < m1 contribute to the
+        // columns of the chunk (and above the diagonal); matrixmultiply products.
+        const CHUNK: usize = 4;
+        for m0 in (0..nc).step_by(CHUNK) {
+            let m1 = (m0 + CHUNK).min(nc);
+            let k0 = m0 * ny;
+            self.h
+                .view_mut((0, m0 * nu), (m1 * nu, (m1 - m0) * nu))
+                .gemm(
+                    1.0,
+                    &weighted_rows.view((0, k0), (m1 * nu, ld - k0)),
+                    &self.s.view((k0, m0 * nu), (ld - k0, (m1 - m0) * nu)),
+                    0.0,
+                );
+        }
+        // The gradient map SᵀQy[Φ, s, 1⊗I] and g₀ = SᵀQy offset in one product.
+        gradient.gemm(1.0, &*weighted_rows, &*blocks, 0.0);
+        self.gradient_map
+            .copy_from(&gradient.columns(0, columns));
+        self.gradient_constant
+            .copy_from_slice(gradient.column(columns).as_slice());
     }
 
-    /// `H` (regularised), `σ`, `κ` and the soft output rows of `A` from the current `S`
-    /// (the rest of the QP does not depend on the prediction). Returns whether `A`
-    /// changed.
+    /// `H` (regularised), `σ`, `κ` and the soft output rows of `A` from `SᵀQ_yS` (in the
+    /// upper triangle of `h`) and the current `S` (the rest of the QP does not depend on
+    /// the prediction). Returns whether `A` changed.
     fn refresh_hessian(
         &mut self,
         steps: &mut LtvSteps,
@@ -375,43 +472,8 @@ impl Condensed {
         nu: usize,
         ny: usize,
     ) -> bool {
-        let np = settings.prediction_horizon;
         let nc = settings.control_horizon;
         let nz = nu * nc;
-        // SᵀQyS on the block lower-triangular S (S(t, m) = 0 for t < m): per chunk of
-        // moves [m0, m1) only the rows t ≥ m0 and the moves < m1 contribute to the
-        // columns of the chunk (and above the diagonal); matrixmultiply products on Sᵀ.
-        let ld = np * ny;
-        if steps.qy_s.shape() != (ld, nz) {
-            steps.qy_s = DMatrix::zeros(ld, nz);
-            steps.s_t = DMatrix::zeros(nz, ld);
-        }
-        let (s, qy) = (self.s.as_slice(), self.qy.as_slice());
-        for (col, (q_col, s_col)) in steps
-            .qy_s
-            .as_mut_slice()
-            .chunks_exact_mut(ld)
-            .zip(s.chunks_exact(ld))
-            .enumerate()
-        {
-            for (r, ((q, s), w)) in q_col.iter_mut().zip(s_col).zip(qy).enumerate() {
-                *q = w * s;
-                steps.s_t[(col, r)] = *s;
-            }
-        }
-        const CHUNK: usize = 4;
-        for m0 in (0..nc).step_by(CHUNK) {
-            let m1 = (m0 + CHUNK).min(nc);
-            let rows = (np - m0) * ny;
-            self.h
-                .view_mut((0, m0 * nu), (m1 * nu, (m1 - m0) * nu))
-                .gemm(
-                    1.0,
-                    &steps.s_t.view((0, m0 * ny), (m1 * nu, rows)),
-                    &steps.qy_s.view((m0 * ny, m0 * nu), (rows, (m1 - m0) * nu)),
-                    0.0,
-                );
-        }
         for col in 0..nz {
             for r in col + 1..nz {
                 self.h[(r, col)] = self.h[(col, r)];

@@ -3,7 +3,7 @@
 //! the prediction changes.
 
 use super::{Local, PREDICTION_BLOCK};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 
 /// `m[start .. start + W]` as an array (fixed-length loops over it vectorise).
 #[inline(always)]
@@ -14,56 +14,22 @@ fn block_of<const W: usize>(m: &[f64], start: usize) -> &[f64; W] {
 }
 
 impl Local {
-    /// The constant products behind the linear term `g = SᵀQy(f − R)`: with
-    /// `f = Φ x̂ + s (u[k−1] − u0) + 1⊗y0 + offset` and a reference held over the horizon,
-    /// `R = 1⊗r`, it is `G [x̂; u[k−1] − u0; y0 − r] + g₀` with `G = SᵀQy [Φ, s, 1⊗I]`
-    /// (nz × (n + nu + ny), about 10 × 10) and `g₀ = SᵀQy offset`: per sample
-    /// an nz × (n + nu + ny) product instead of one over all ny·Np prediction rows.
-    /// Recomputed whenever the prediction or the offset changes (construction,
-    /// [`Mpc::set_time_varying_prediction`]). Each entry is one dot
-    /// product over the prediction rows, as `SᵀQy(f − R)` was formed before, so `g`
-    /// agrees with the direct product to rounding (a few ulps of the largest term).
+    /// The panels of the free response `f = [Φ, s, 1⊗y0, offset] [x̂; u[k−1] − u0; 1; 1]`
+    /// (`prediction_panels`), refreshed whenever the prediction or the offset
+    /// changes (construction, [`Local::set_time_varying_prediction`]). The small
+    /// constant products behind the linear term, `g = G [x̂; u[k−1] − u0; y0 − r] + g₀`
+    /// with `G = SᵀQy [Φ, s, 1⊗I]` (nz × (n + nu + ny), about 10 × 10) and `g₀ = SᵀQy
+    /// offset` for a reference held over the horizon, come with the condensing: per
+    /// sample an nz × (n + nu + ny) product instead of one over all ny·Np prediction
+    /// rows. Each of their entries is one sum over the prediction rows in row order, as
+    /// `SᵀQy(f − R)` would be formed, so `g` agrees with the direct product to rounding
+    /// (a few ulps of the largest term).
     pub(crate) fn refresh_prediction_maps(&mut self) {
         let qp = &self.qp;
-        let (rows, nz) = qp.s.shape();
+        let rows = qp.s.nrows();
         let n = qp.phi.ncols();
         let nu = qp.s_free.ncols();
-        let ny = self.model.ny();
-        // No allocation after the first call (the scheduled MPC calls this per sample).
-        if self.gradient_map.shape() != (nz, n + nu + ny) {
-            self.gradient_map = DMatrix::zeros(nz, n + nu + ny);
-            self.gradient_constant = vec![0.0; nz];
-        }
-        let qy = qp.qy.as_slice();
         let offset = self.free_offset.as_ref().map(|o| o.as_slice());
-        for (c, s_col) in qp.s.as_slice().chunks_exact(rows).enumerate() {
-            // Column j of [Φ, s, 1⊗I] at row k.
-            let block = |j: usize, k: usize| {
-                if j < n {
-                    qp.phi[(k, j)]
-                } else if j < n + nu {
-                    qp.s_free[(k, j - n)]
-                } else {
-                    f64::from(u8::from(k % ny == j - n - nu))
-                }
-            };
-            for j in 0..n + nu + ny {
-                self.gradient_map[(c, j)] = s_col
-                    .iter()
-                    .zip(qy)
-                    .enumerate()
-                    .map(|(k, (s, q))| s * (q * block(j, k)))
-                    .sum();
-            }
-            self.gradient_constant[c] = offset.map_or(0.0, |o| {
-                s_col
-                    .iter()
-                    .zip(qy)
-                    .zip(o)
-                    .map(|((s, q), o)| s * (q * o))
-                    .sum()
-            });
-        }
         // The panels of [Φ, s, 1⊗y0, offset] (sized once; the offset column comes and
         // goes with the offset).
         let columns = n + nu + 1 + usize::from(offset.is_some());
@@ -183,8 +149,8 @@ impl Local {
             *v = if held { y0 - ri } else { y0 };
         }
         let g = self.linear_term.as_mut_slice();
-        g.copy_from_slice(&self.gradient_constant);
-        for (column, &v) in self
+        g.copy_from_slice(&qp.gradient_constant);
+        for (column, &v) in qp
             .gradient_map
             .as_slice()
             .chunks_exact(g.len())
@@ -229,6 +195,8 @@ impl Local {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::controller::LtvSteps;
+    use nalgebra::DMatrix;
     use crate::MpcSettings;
     use twolink_lti::StateSpaceModel;
 
@@ -254,8 +222,20 @@ mod tests {
         s.y_max = vec![1.5, f64::INFINITY];
         let mut mpc = Local::new(model, s).unwrap();
         let rows = 26;
-        mpc.free_offset = Some(DVector::from_fn(rows, |i, _| 1e-3 * (i as f64).sin()));
-        mpc.refresh_prediction_maps();
+        // The same model at every step, with offsets eₜ, hₜ: a free-response offset.
+        let (a, b, c) = {
+            let k = mpc.estimator();
+            (k.a.clone(), k.b.clone(), k.c.clone())
+        };
+        let n = a.nrows();
+        let mut steps = LtvSteps::new(n, 2, 2, 13, 3, mpc.qp_variables());
+        for t in 0..13 {
+            let e = DVector::from_fn(n, |i, _| 1e-3 * ((t * n + i) as f64).sin());
+            let h = DVector::from_fn(2, |i, _| 1e-3 * ((t * 2 + i) as f64).cos());
+            steps.set_step(t, &a, &b, &c, Some((&e, &h)));
+        }
+        steps.offsets = true;
+        mpc.set_time_varying_prediction(&mut steps).unwrap();
         let x = DVector::from_vec(vec![0.31, -0.72, 1.3, 0.05, -0.4]);
         let u_last = DVector::from_vec(vec![0.9, -0.2]);
         let ramp = DVector::from_fn(rows, |i, _| 0.1 * i as f64 - 0.6);
