@@ -577,7 +577,8 @@ mod tests {
     /// densely from their definitions: `Φ`, the step responses, `S` and the offset column
     /// by column from [`simulate`] (the response to each unit vector), `H = SᵀQ_yS +
     /// Tᵀ(M⊗Q_u)T + I⊗Q_Δu + δI` from the explicit `Q_y`, `T`, `M`, all within 1e-10
-    /// relative to their largest entry.
+    /// relative to their largest entry; without soft bounds also the move of the QP
+    /// built densely from these definitions and solved cold, within 1e-9 N·m.
     #[test]
     fn condensing_matches_the_dense_definition() {
         for (disturbance, soft) in [
@@ -593,9 +594,11 @@ mod tests {
             let plant = model(1.0, &[0.0, 0.0]);
             let mut x = DVector::zeros(4);
             let (mut switches, mut last_model, mut with_offsets) = (0, 0, 0);
+            let (mut max_move_difference, mut constrained): (f64, usize) = (0.0, 0);
             for k in 0..300 {
                 let y: Vec<f64> = (&plant.c * &x).iter().copied().collect();
                 let r = preview(k, np);
+                let u_last = DVector::from_column_slice(&mpc.state().u_last);
                 let step = mpc.step_with_preview(&y, &r).unwrap();
                 assert!(step.status.is_solved(), "k {k}: {:?}", step.status);
                 let j = mpc.state().model;
@@ -684,12 +687,58 @@ mod tests {
                     }
                     None => assert!(!offsets && base.amax() == 0.0, "k {k}: offset missing"),
                 }
+                if !soft {
+                    // The move of the QP built densely from these definitions, solved
+                    // cold, against the controller's: `g = SᵀQ_y(f − R) + Tᵀ(M⊗Q_u)(1⊗(u[k−1]
+                    // − u0_j))`, `f = Φx̂ + s(u[k−1] − u0_j) + 1⊗y0_j + offset`, rows
+                    // `u_min ≤ u_j ≤ u_max`, `Δu_min ≤ Δu_j ≤ Δu_max`.
+                    let model_j = local.model();
+                    let x_hat = DVector::from_column_slice(&step.x_filtered);
+                    let du_last = &u_last - &model_j.u0;
+                    let y0 = DVector::from_fn(ny * np, |i, _| model_j.y0[i % ny]);
+                    let f = &phi * &x_hat + &s_free * &du_last + y0 + &base;
+                    let reference = DVector::from_column_slice(&r);
+                    let suffix = |l: usize| (l..nc).map(mult).sum::<f64>();
+                    let input_term = DVector::from_fn(nz, |i, _| {
+                        suffix(i / nu) * weighted(&s.input_weights, i, i) * du_last[i % nu]
+                    });
+                    let g = dynamic.transpose() * &qy * (f - reference) + input_term;
+                    let sigma = h.diagonal().max();
+                    let mut a_rows: Vec<DVector<f64>> = Vec::new();
+                    let mut b_rows = Vec::new();
+                    for row in 0..nz {
+                        let (i, e) = (row % nu, unit(nz, row));
+                        let t_row = t.row(row).transpose();
+                        a_rows.extend([t_row.clone(), -t_row, e.clone(), -e]);
+                        b_rows.extend([
+                            s.u_max[i] - u_last[i],
+                            u_last[i] - s.u_min[i],
+                            s.du_max[i],
+                            -s.du_min[i],
+                        ]);
+                    }
+                    let a = DMatrix::from_fn(a_rows.len(), nz, |r, c| a_rows[r][c]);
+                    let mut qp =
+                        crate::active_set::DualActiveSetQp::new(&(&h * (2.0 / sigma)), &a, 1000)
+                            .unwrap();
+                    let q: Vec<f64> = g.iter().map(|v| 2.0 * v / sigma).collect();
+                    let (status, _) = qp.solve(&q, &b_rows, false);
+                    assert_eq!(status, crate::active_set::ActiveSetStatus::Solved, "k {k}");
+                    constrained += usize::from(!qp.working_set().is_empty());
+                    for i in 0..nu {
+                        let d = (qp.solution()[i] - step.du[i]).abs();
+                        max_move_difference = max_move_difference.max(d);
+                        assert!(d <= 1e-9, "k {k}: move {i} differs by {d:e} N·m");
+                    }
+                }
                 switches += usize::from(j != last_model);
                 last_model = j;
                 let du = DVector::from_column_slice(&step.u) + DVector::from_vec(vec![10.0, -5.0]);
                 x = &plant.a * &x + &plant.b * du;
             }
             assert!(switches >= 2, "{switches} estimator switches");
+            // Bounds active in most samples (the check covers the constrained QP).
+            assert!(soft || constrained > 100, "{constrained} samples with active bounds");
             assert!(with_offsets > 100, "{with_offsets} samples with offsets");
             assert!(mpc.recondensed_samples() > 100);
         }
