@@ -8,6 +8,7 @@
 //! the whole sample and how many samples recondensed. `SCHEDULED_SAMPLES=n` sets the
 //! number of samples (default 400): on a loaded machine the CPU time per sample is the
 //! difference of two runs' `perf stat -e task-clock` over the difference of samples.
+//! `SCHEDULED_NP=n` sets the prediction horizon (default 100: the scaling in Np).
 //! `SCHEDULED_MOVES=path` writes the applied inputs (one sample a line, `%.17e`) to
 //! compare two builds' moves.
 
@@ -87,7 +88,10 @@ fn preview(k: usize, np: usize) -> Vec<f64> {
 
 fn main() {
     let set = model_set();
-    let settings = tracking_settings(&set.models[4].model);
+    let mut settings = tracking_settings(&set.models[4].model);
+    if let Some(np) = std::env::var("SCHEDULED_NP").ok().and_then(|v| v.parse().ok()) {
+        settings.prediction_horizon = np;
+    }
     let np = settings.prediction_horizon;
     let mut mpc = Mpc::scheduled(set.clone(), settings).unwrap();
     let mut plant = Plant::new(set.models[4].model.clone());
@@ -112,7 +116,7 @@ fn main() {
     times.sort_by(f64::total_cmp);
     let pick = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
     println!(
-        "scheduled Mpc sample, Np = 100, Nu = 40, 9 local models: median {:.3} ms, p99 {:.3} ms, \
+        "scheduled Mpc sample, Np = {np}, Nu = 40, 9 local models: median {:.3} ms, p99 {:.3} ms, \
          {} of {samples} samples recondensed",
         pick(0.5),
         pick(0.99),

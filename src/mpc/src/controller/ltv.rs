@@ -10,7 +10,8 @@
 //!   the O(Np²) products of the backward sums; `S(·, 0)` is the step-response stack;
 //! * the free-response offset by `ξ ← Aₜ ξ + eₜ`, `offₜ = Cₜ ξ + hₜ`;
 //! * `H = SᵀQ_yS + Tᵀ(M⊗Q_u)T + I⊗Q_Δu` on the block lower-triangular `S` (upper
-//!   triangle only, then mirrored);
+//!   triangle only, then mirrored), and the small map of the linear term,
+//!   `SᵀQ_y[Φ, s, 1⊗I, offset]`, both from `SᵀQ_y` filled during the recursions;
 //! * the regularisation decision of [`Mpc::hessian_regularization`] without an
 //!   eigen-decomposition when possible: with `ρ` the largest absolute row sum of `H`
 //!   (`λ_max ≤ ρ`), `δ̄ = 10√ε·max(1, ρ) ≥ δ`; if `H − δ̄ I` has a Cholesky factor then
@@ -284,13 +285,15 @@ impl Condensed {
 
     /// `Φ`, `S`, the step-response stack, the free-response offset (into `offset`,
     /// length ny·Np), `SᵀQ_yS` (the upper triangle of `h`), the gradient map
-    /// `SᵀQ_y[Φ, s, 1⊗I]` and `g₀ = SᵀQ_y offset` from `steps`, in one forward pass over
-    /// the horizon (module documentation): each step's rows of `S` are formed once, in
-    /// a row buffer, and every product over the prediction rows takes that row's
-    /// contribution right away (rank-`ny` updates of contiguous columns), so no
-    /// transposed copy of `S` and no product over all rows follows. The entries of the
-    /// gradient map and of `g₀` are each summed over the prediction rows in row order
-    /// (the order of one dot product per entry).
+    /// `SᵀQ_y[Φ, s, 1⊗I]` and `g₀ = SᵀQ_y offset` from `steps`: one forward pass over
+    /// the horizon (module documentation) forms each step's rows of `S` once, from the
+    /// state responses kept row-major (each state's responses to all moves one
+    /// contiguous axpy per `Aₜ` entry), and writes them to `S` and, weighted, to
+    /// `SᵀQ_y` (a column per prediction row, contiguous); then `SᵀQ_yS` and the gradient
+    /// map with `g₀` are matrixmultiply products on `SᵀQ_y`. Plain loops for the
+    /// products with `Aₜ` and `Cₜ`: through matrixmultiply (packing, edge kernels) the
+    /// recursion takes more instructions (callgrind: 3.3M against 2.8M per condensing of
+    /// the scheduled bench).
     fn condense_ltv(&mut self, steps: &mut LtvSteps, nc: usize, offset: Option<&mut DVector<f64>>) {
         let LtvSteps { n, nu, ny, np, .. } = *steps;
         let nz = nu * nc;
