@@ -597,13 +597,23 @@ pub(crate) fn cholesky_in_place(m: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let (done, rest) = m.split_at_mut(j * n);
         let col = &mut rest[j..n];
-        for k in 0..j {
+        // Two columns of the factor per pass over `col` (the same subtractions in the
+        // same order as one at a time: the same bits, half the loads and stores).
+        let mut k = 0;
+        while k + 1 < j {
+            let first = &done[k * n + j..k * n + n];
+            let second = &done[(k + 1) * n + j..(k + 1) * n + n];
+            let (l1, l2) = (first[0], second[0]);
+            for ((x, a), b) in col.iter_mut().zip(first).zip(second) {
+                *x = (*x - l1 * a) - l2 * b;
+            }
+            k += 2;
+        }
+        if k < j {
             let factor = &done[k * n + j..k * n + n];
             let ljk = factor[0];
-            if ljk != 0.0 {
-                for (x, l) in col.iter_mut().zip(factor) {
-                    *x -= ljk * l;
-                }
+            for (x, l) in col.iter_mut().zip(factor) {
+                *x -= ljk * l;
             }
         }
         let d = col[0];
@@ -662,16 +672,25 @@ impl DualActiveSetQp {
             let x = &mut x[c..];
             x.fill(0.0);
             x[0] = 1.0;
-            for k in c..n {
-                let column = &l[k * n + k..k * n + n];
-                let (head, tail) = x[k - c..].split_at_mut(1);
-                let xk = head[0] / column[0];
+            // Two unknowns per pass over the rest of `x` (the same operations in the same
+            // order as one at a time: the same bits, half the loads and stores).
+            let mut k = c;
+            while k + 1 < n {
+                let first = &l[k * n + k..k * n + n];
+                let second = &l[(k + 1) * n + k + 1..(k + 1) * n + n];
+                let (head, tail) = x[k - c..].split_at_mut(2);
+                let xk = head[0] / first[0];
+                let xk1 = (head[1] - first[1] * xk) / second[0];
                 head[0] = xk;
-                if xk != 0.0 {
-                    for (xi, lik) in tail.iter_mut().zip(&column[1..]) {
-                        *xi -= lik * xk;
-                    }
+                head[1] = xk1;
+                for ((xi, a), b) in tail.iter_mut().zip(&first[2..]).zip(&second[1..]) {
+                    *xi = (*xi - a * xk) - b * xk1;
                 }
+                k += 2;
+            }
+            if k < n {
+                let last = &mut x[k - c];
+                *last /= l[k * n + k];
             }
             for i in 0..c {
                 l_inv_t[i * n + c] = 0.0;
