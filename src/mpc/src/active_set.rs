@@ -119,6 +119,9 @@ pub struct DualActiveSetQp {
     /// after any row is added or dropped): a solve that ends with zero iterations then
     /// skips the rebuild, since it would reproduce the same bits.
     canonical: bool,
+    /// The working set before a refactorisation, re-added after it (scratch of
+    /// [`DualActiveSetQp::refactor`], capacity `n`).
+    previous_working: Vec<usize>,
     max_iter: u32,
 }
 
@@ -230,6 +233,7 @@ impl DualActiveSetQp {
             jt_q: vec![0.0; n],
             slacks: vec![0.0; padded],
             canonical: true,
+            previous_working: Vec::with_capacity(n),
             max_iter,
         })
     }
@@ -632,14 +636,20 @@ pub(crate) fn cholesky_in_place(m: &mut [f64], n: usize) -> bool {
 impl DualActiveSetQp {
     /// Refactorise for a new Hessian `P` (same size) and, when given, new rows `A` (same
     /// shape), reusing every buffer: the same solver as [`DualActiveSetQp::new`] on the
-    /// new data (up to rounding: the factor is computed by other loops), with an empty
-    /// working set (the next solve starts cold). Used by the time-varying prediction of
-    /// the scheduled [`crate::Mpc`], whose Hessian changes every sample. False (the solver is
-    /// then unusable until a successful refactorisation) when `P` is not numerically
-    /// positive definite or the data not finite.
+    /// new data (up to rounding: the factor is computed by other loops). The working set
+    /// is kept: its rows are added again, in ascending order, to the factors of the new
+    /// `P` (skipping a row the others now span), so that a warm-started solve starts from
+    /// the last sample's active set instead of from nothing (one O(n²) update per row
+    /// instead of a pass over all rows to find each again). Used by the time-varying
+    /// prediction of the scheduled [`crate::Mpc`], whose Hessian changes every sample.
+    /// False (the solver is then unusable until a successful refactorisation, its working
+    /// set empty) when `P` is not numerically positive definite or the data not finite.
     pub(crate) fn refactor(&mut self, p: &DMatrix<f64>, a: Option<&DMatrix<f64>>) -> bool {
         let n = self.n;
         assert_eq!(p.shape(), (n, n), "P shape");
+        self.previous_working.clear();
+        self.previous_working.extend_from_slice(&self.working);
+        self.previous_working.sort_unstable();
         self.clear_working_set();
         if let Some(a) = a {
             assert_eq!(a.shape(), (self.m, n), "A shape");
@@ -703,6 +713,15 @@ impl DualActiveSetQp {
             return false;
         }
         self.j.copy_from(&self.l_inv_t);
+        for k in 0..self.previous_working.len() {
+            let row = self.previous_working[k];
+            self.d_for(row);
+            if !self.is_dependent() {
+                self.add_to_working(row, 0.0);
+            }
+        }
+        // Ascending order, as `canonicalise` adds them.
+        self.canonical = true;
         true
     }
 }
