@@ -92,6 +92,8 @@ fn main() {
     };
     let code = match result {
         Ok(()) => 0,
+        // The reader of stdout left (`| head`): the shell's status for SIGPIPE, no message.
+        Err(err) if err.downcast_ref::<cli::StdoutClosed>().is_some() => 128 + 13,
         Err(err) => {
             // Bounded: a message quoting hostile input must not flood stderr.
             let text = twolink_lti::message::bounded(&one_line(&describe(&err)));

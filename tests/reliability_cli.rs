@@ -433,3 +433,29 @@ fn a_fifo_as_output_is_refused_and_left_a_fifo() {
     assert!(meta.file_type().is_fifo());
     assert_eq!(files_in(dir.path()), ["data.csv", "out.fifo"]);
 }
+
+// ---- a closed stdout ----------------------------------------------------------------
+
+/// `twolink identify … | head -0`: the reader is gone before the summary is printed. The
+/// model is written, and the process ends with the shell's SIGPIPE status and no message
+/// (no "failed printing to stdout" panic, no "error:" line).
+#[test]
+fn a_closed_stdout_ends_quietly_after_the_work_is_done() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("data.csv"), good_csv(2000)).unwrap();
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let output = Command::new(bin())
+        .args(identify_args("data.csv", "m.json"))
+        .current_dir(dir.path())
+        .stdin(Stdio::null())
+        .stdout(writer)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(141), "stderr: {stderr}");
+    assert!(stderr.is_empty(), "stderr: {stderr}");
+    let text = std::fs::read_to_string(dir.path().join("m.json")).unwrap();
+    serde_json::from_str::<serde_json::Value>(&text).unwrap();
+    assert!(text.contains("\"ts\""), "not a model file: {text:.200}");
+}

@@ -9,6 +9,7 @@
 //! The arm runs in process (the plant FMU's integrator with the pipeline's damping), so
 //! no FMU is needed; same seed, same file, byte for byte.
 
+use crate::cli::say;
 use anyhow::Result;
 use std::path::PathBuf;
 use twolink_pipeline::campaign::{self, CampaignOptions};
@@ -35,23 +36,23 @@ pub fn run(args: Args) -> Result<()> {
         map.insert("tool".into(), "twolink campaign".into());
     }
     result.set.save(&args.out)?;
-    println!(
+    say!(
         "wrote {} ({} local models; experiments {:.2} s, identifications {:.2} s)",
         args.out.display(),
         result.set.models.len(),
         result.experiment_seconds,
         result.identification_seconds
-    );
+    )?;
     for pose in &result.poses {
         let fit: Vec<String> = pose.fit_percent.iter().map(|f| format!("{f:.1}")).collect();
-        println!(
+        say!(
             "  q = ({:+.4}, {:+.4}) rad: holding torque ({:+.1}, {:+.1}) N.m, validation fit {} %",
             pose.q[0],
             pose.q[1],
             pose.holding[0],
             pose.holding[1],
             fit.join(" / ")
-        );
+        )?;
     }
     Ok(())
 }

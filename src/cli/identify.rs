@@ -39,6 +39,7 @@
 //! never leaves partial output. Errors exit non-zero with a message naming the file,
 //! line and column of bad data.
 
+use crate::cli::say;
 use anyhow::Context;
 use std::path::PathBuf;
 use twolink_sysid::{
@@ -212,7 +213,7 @@ pub fn run(mut args: Args) -> anyhow::Result<()> {
     }
 
     let run = &id.run;
-    println!(
+    say!(
         "{} order {} ({}), horizon {}, {}: validation fit {} %, MSE {:.4e}",
         run.method,
         run.order.order,
@@ -227,9 +228,9 @@ pub fn run(mut args: Args) -> anyhow::Result<()> {
             .collect::<Vec<_>>()
             .join(" / "),
         run.validation_metrics.mse
-    );
+    )?;
     if let Some(o) = &id.other {
-        println!(
+        say!(
             "  comparison, {}: validation fit {} %",
             o.split,
             o.validation_metrics
@@ -238,8 +239,8 @@ pub fn run(mut args: Args) -> anyhow::Result<()> {
                 .map(|f| format!("{f:.2}"))
                 .collect::<Vec<_>>()
                 .join(" / ")
-        );
+        )?;
     }
-    println!("wrote {}", args.out.display());
+    say!("wrote {}", args.out.display())?;
     Ok(())
 }

@@ -14,6 +14,38 @@ pub mod simulate;
 pub mod ssp;
 pub mod sweep;
 
+/// A line of the command's result on stdout, as `println!` but returning the failure:
+/// `say!(…)?`. A closed stdout (`twolink identify … | head -1`) becomes [`StdoutClosed`],
+/// on which `main` ends quietly as Unix filters do; any other write error is reported.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($arg)*).map_err(crate::cli::stdout_error)
+    }};
+}
+pub(crate) use say;
+
+/// The reader of stdout went away (`EPIPE`): nothing to report to anyone.
+#[derive(Debug)]
+pub struct StdoutClosed;
+
+impl std::fmt::Display for StdoutClosed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("stdout was closed")
+    }
+}
+
+impl std::error::Error for StdoutClosed {}
+
+/// What [`say!`] returns for a failed write.
+pub fn stdout_error(err: std::io::Error) -> anyhow::Error {
+    if err.kind() == std::io::ErrorKind::BrokenPipe {
+        anyhow::Error::new(StdoutClosed)
+    } else {
+        anyhow::Error::new(err).context("cannot write to stdout")
+    }
+}
+
 /// Variable names given as comma-separated lists (`--inputs`, `--outputs`, `--panel`),
 /// one list per occurrence of the option, split between names only: a comma inside
 /// `(…)`, `[…]`, a Q-name `'…'` or double quotes, or escaped as `\,`, is part of a name

@@ -11,6 +11,7 @@
 //! `modelDescription.xml` generated from [`twolink_mpc_interface::table`] — the function
 //! the binary calls on those resources at `fmi2Instantiate`, so the GUID ties them.
 
+use crate::cli::say;
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use twolink_bundle::archive::fmu_archive;
@@ -69,7 +70,7 @@ pub fn run(args: Args) -> Result<()> {
     for fmu in selected {
         let out = out_dir.join(fmu.file_name());
         fmu.write(&out)?;
-        println!("wrote {}", out.display());
+        say!("wrote {}", out.display())?;
     }
     Ok(())
 }
@@ -166,12 +167,12 @@ fn package_mpc_for_model(
             )
         })?;
     twolink_files::write_atomic(out, &archive)?;
-    println!(
+    say!(
         "wrote {} (model identifier {}, {} variables, GUID {})",
         out.display(),
         info.model_identifier,
         info.variables.len(),
         info.guid()
-    );
+    )?;
     Ok(())
 }

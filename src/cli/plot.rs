@@ -9,6 +9,7 @@
 //! uniform sampling, a regular file, values within ±1e100) and drawn by `twolink-plot`,
 //! the project's one plotting library.
 
+use crate::cli::say;
 use std::path::PathBuf;
 use twolink_plot::{Figure, Panel};
 
@@ -78,6 +79,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         figure.push(panel);
     }
     figure.save_png(&args.out)?;
-    println!("wrote {}", args.out.display());
+    say!("wrote {}", args.out.display())?;
     Ok(())
 }

@@ -11,6 +11,7 @@
 //! `--ids` and write their rows to standard output) and `--collect` (batches from
 //! standard input into `--out`).
 
+use crate::cli::say;
 use anyhow::{bail, Result};
 use std::path::PathBuf;
 use twolink_sweep::session::{self, parse_ranges};
@@ -89,7 +90,7 @@ pub fn run(args: Args) -> Result<()> {
     if args.plan {
         let prepared = Prepared::new(spec)?;
         let plan = session::plan(&prepared, args.out.as_deref())?;
-        println!("{}", serde_json::to_string_pretty(&plan)?);
+        say!("{}", serde_json::to_string_pretty(&plan)?)?;
         return Ok(());
     }
     let Some(out) = args.out else {
@@ -109,7 +110,7 @@ pub fn run(args: Args) -> Result<()> {
         session::run_into_table(&prepared, &out, ids.as_deref(), threads, args.quiet)?
     };
     if outcome.complete {
-        println!(
+        say!(
             "wrote {} ({} samples: {} ran now in {:.1} s, {} failed, {} stopped with an error)",
             out.display(),
             outcome.samples,
@@ -117,14 +118,14 @@ pub fn run(args: Args) -> Result<()> {
             outcome.seconds,
             outcome.failed,
             outcome.errors
-        );
+        )?;
     } else {
-        println!(
+        say!(
             "{} of {} samples done (journal {}); rerun to continue",
             outcome.done,
             outcome.samples,
             twolink_sweep::table::journal_path(&out).display()
-        );
+        )?;
     }
     if let Some(dir) = &args.report {
         if !outcome.complete {
@@ -136,7 +137,7 @@ pub fn run(args: Args) -> Result<()> {
         }
         let written = twolink_sweep::report::write(&prepared, &out, dir)?;
         for f in written {
-            println!("wrote {}", f.display());
+            say!("wrote {}", f.display())?;
         }
     }
     Ok(())
