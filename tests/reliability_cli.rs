@@ -25,7 +25,7 @@ fn run(dir: &Path, args: &[&str], deadline_s: u64) -> Outcome {
 }
 
 /// As [`run`], optionally under `ulimit -v` (KiB of address space): an allocation the
-/// size of the input (the old newline pre-count) then aborts the process.
+/// size of the input (e.g. pre-counting newlines) then aborts the process.
 fn run_with_memory_limit(
     dir: &Path,
     args: &[&str],
@@ -111,7 +111,7 @@ fn fails_with(o: &Outcome, needles: &[&str]) {
     }
 }
 
-// ---- case 2: huge values used to spin for ever in nalgebra's SVD -------------------
+// ---- huge values: nalgebra's SVD spins for ever on them unless refused first -------
 
 #[test]
 fn huge_values_are_refused_by_line_and_column_fast() {
@@ -208,7 +208,7 @@ fn devices_as_data_are_refused() {
 #[test]
 fn a_sparse_gigabyte_of_nul_bytes_gives_one_short_message() {
     // 1 GiB of NUL bytes (a sparse file: no disk, no time to write): the first "line" is
-    // over the 1 MiB limit. It used to be read whole, then quoted whole on stderr.
+    // over the 1 MiB limit: neither read whole nor quoted whole on stderr.
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("nul.csv");
     std::fs::File::create(&p).unwrap().set_len(1 << 30).unwrap();
@@ -248,7 +248,7 @@ fn nul_lines_and_a_long_field_are_quoted_briefly() {
 #[test]
 fn blank_lines_do_not_reserve_memory() {
     // 64 MiB of newlines after the header: counting them and reserving 4 columns per
-    // line (the old reader) takes 2 GiB, beyond the 1 GiB address-space limit here.
+    // line (a naive reader) takes 2 GiB, beyond the 1 GiB address-space limit here.
     let dir = tempfile::tempdir().unwrap();
     let mut text = b"time,tau1,tau2,q1,q2\n0,1,1,0,0\n".to_vec();
     text.resize(text.len() + (64 << 20), b'\n');

@@ -10,7 +10,7 @@ shapes, with their own names untouched (no renaming, no --connect):
 - `level_tank`: a pure integrator (a tank level against a constant draw-off), identified
   from a record that drifts;
 - `wood_berry`: the Wood-Berry distillation column, 2 x 2 with dead times 1, 3, 7, 3 s,
-  minimal order 14 (above the old fixed search bound of 10).
+  minimal order 14 (above a fixed search bound of 10).
 
 Each is identified exactly (noise-free data), its MPC FMU packaged with the default
 naming, and each tracks a set-point change offset-free with its inputs within their

@@ -1,5 +1,5 @@
 """Stiff damping against an independent stiff reference: the plant FMU with
-b1 = 1e6 N·m·s/rad (RK4 at the default max_substep used to blow up to q1 = 119 rad with
+b1 = 1e6 N·m·s/rad (plain RK4 at the default max_substep blows up to q1 = 119 rad with
 every step fmi2OK) must agree with scipy's implicit Radau integrator."""
 
 import math

@@ -45,8 +45,8 @@ thread_local! {
 ///
 /// The hook is a closure that captures nothing, so its `Box` is zero-sized and
 /// allocates nothing: std keeps the hook in a static of this library, and anything the
-/// hook owned on the heap would be lost when a host `dlclose`s the FMU. (Capturing the
-/// previous hook, as before, lost 16 bytes per load.)
+/// hook owned on the heap would be lost when a host `dlclose`s the FMU (a hook that
+/// captured the previous one would lose 16 bytes per load).
 fn install_panic_hook() {
     PANIC_HOOK.call_once(|| {
         panic::set_hook(Box::new(|info| {

@@ -441,8 +441,8 @@ impl ModelInfo {
     /// 0 byte; integers as 4 little-endian bytes; f64 as the 8 little-endian bytes of
     /// its bit pattern; booleans as one byte 0/1; an optional value as a byte 0 (absent)
     /// or 1 followed by the value; a list as its length (4 bytes) and its items; then,
-    /// for a state derivative only, the byte `d` and the state's name (so tables
-    /// without derivatives hash as before). The description is left out: rewording it
+    /// for a state derivative only, the byte `d` and the state's name (so a table
+    /// without derivatives hashes the same whether or not derivatives are supported). The description is left out: rewording it
     /// does not change the interface.
     pub fn guid(&self) -> String {
         let mut hasher = Sha256::new();

@@ -1,8 +1,8 @@
-//! The DARE on a family that used to hang the MPC FMU in `fmi2ExitInitializationMode`:
-//! A = 0.5·I, B = 0.01·1, C = 0.01·1 (orders 20, 30, 55 … 200 never returned: the
-//! closed-loop check computed every eigenvalue with nalgebra's Schur QR iteration, which
-//! has no iteration cap). The solutions are checked against the Riccati residual and,
-//! for this family, against the closed form below; the whole MPC is built on it too.
+//! The DARE on a family that can hang a closed-loop check computing every eigenvalue with
+//! nalgebra's Schur QR iteration (no iteration cap; orders 20, 30, 55 … 200 never return):
+//! A = 0.5·I, B = 0.01·1, C = 0.01·1, each order solved in bounded time. The solutions
+//! are checked against the Riccati residual and, for this family, against the closed form
+//! below; the whole MPC is built on it too.
 
 use nalgebra::DMatrix;
 use twolink_lti::StateSpaceModel;

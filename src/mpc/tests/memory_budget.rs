@@ -82,7 +82,7 @@ fn the_estimate_bounds_the_measured_peak_within_a_small_factor() {
         );
         eprintln!("Np = {np:4}, Nu = {nc:3}, bounds {soft:5}: peak {peak:10} B, estimate {estimate:10} B, ratio {:.2}", estimate as f64 / peak as f64);
         // (The fixed 64 KiB floor of the estimate dominates tiny problems.) The estimate
-        // still counts a dense (ny·Np)² weight matrix that the O(Np) condensing no longer
+        // still counts a dense (ny·Np)² weight matrix that the O(Np) condensing never
         // builds: an upper bound, loose by up to ~70× at Np = 400 — safe, and tightening
         // it would admit longer horizons within the budget.
         if estimate < peak || estimate > 100 * peak + (1 << 20) {

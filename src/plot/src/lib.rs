@@ -501,7 +501,7 @@ mod tests {
     fn dense_series_stay_inside_the_axes() {
         // 200 000 samples of white noise in [−0.5, 0.5]: decimated to a dense zig-zag.
         // No pixel of the series colour may appear in the bottom 25 rows (below the x
-        // axis: tick labels only) — wide mitred lines used to spike down to the edge.
+        // axis: tick labels only): wide mitred joins would spike down to the edge.
         let n = 200_000;
         let mut s: u64 = 1;
         let t: Vec<f64> = (0..n).map(|k| k as f64 * 0.01).collect();
