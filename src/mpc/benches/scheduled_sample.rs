@@ -89,7 +89,10 @@ fn preview(k: usize, np: usize) -> Vec<f64> {
 fn main() {
     let set = model_set();
     let mut settings = tracking_settings(&set.models[4].model);
-    if let Some(np) = std::env::var("SCHEDULED_NP").ok().and_then(|v| v.parse().ok()) {
+    if let Some(np) = std::env::var("SCHEDULED_NP")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
         settings.prediction_horizon = np;
     }
     let np = settings.prediction_horizon;

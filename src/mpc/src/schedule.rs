@@ -738,7 +738,10 @@ mod tests {
             }
             assert!(switches >= 2, "{switches} estimator switches");
             // Bounds active in most samples (the check covers the constrained QP).
-            assert!(soft || constrained > 100, "{constrained} samples with active bounds");
+            assert!(
+                soft || constrained > 100,
+                "{constrained} samples with active bounds"
+            );
             assert!(with_offsets > 100, "{with_offsets} samples with offsets");
             assert!(mpc.recondensed_samples() > 100);
         }

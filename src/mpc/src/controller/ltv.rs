@@ -459,8 +459,7 @@ impl Condensed {
         }
         // The gradient map SᵀQy[Φ, s, 1⊗I] and g₀ = SᵀQy offset in one product.
         gradient.gemm(1.0, &*weighted_rows, &*blocks, 0.0);
-        self.gradient_map
-            .copy_from(&gradient.columns(0, columns));
+        self.gradient_map.copy_from(&gradient.columns(0, columns));
         self.gradient_constant
             .copy_from_slice(gradient.column(columns).as_slice());
     }

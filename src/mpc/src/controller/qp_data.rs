@@ -196,8 +196,8 @@ impl Local {
 mod tests {
     use super::*;
     use crate::controller::LtvSteps;
-    use nalgebra::DMatrix;
     use crate::MpcSettings;
+    use nalgebra::DMatrix;
     use twolink_lti::StateSpaceModel;
 
     /// `fill_qp_data` against the direct nalgebra products: `f = Φx̂ + s(u[k−1] − u0) +
