@@ -191,11 +191,16 @@ pub fn run(mut args: Args) -> anyhow::Result<()> {
                 if let Some(p) = plot {
                     written.push(p.clone());
                 }
-                twolink_sysid::write_report(&id, &data, report, plot.as_deref())?;
+                twolink_pipeline::identification_report::write_report(
+                    &id,
+                    &data,
+                    report,
+                    plot.as_deref(),
+                )?;
                 written.push(report.clone());
             }
             (None, Some(plot)) => {
-                twolink_sysid::write_validation_plot(&id, &data, plot)?;
+                twolink_pipeline::identification_report::write_validation_plot(&id, &data, plot)?;
                 written.push(plot.clone());
             }
             (None, None) => {}

@@ -76,11 +76,14 @@
 //! * [`trajectories`] — the tracking tasks as reference trajectories (circle, swing-up,
 //!   line) and the reference tables the MPC FMU previews.
 //! * [`tracking`], [`tracking_report`] — stage 5 and its report section.
+//! * [`identification_report`] — one identification's Markdown report and validation
+//!   plot (`twolink identify --report/--plot`, the paper's Figs 2–3).
 //! * [`report`] — `report.md` and its figures.
 
 pub mod campaign;
 pub mod config;
 pub mod design;
+pub mod identification_report;
 pub mod metrics;
 pub mod paper_run;
 pub mod physics;

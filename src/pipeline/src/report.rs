@@ -158,7 +158,11 @@ fn identification_figures(run: &PaperRun) -> Result<()> {
     let models = &run.identification.models;
     for m in models {
         let fig = out.join(format!("fig_identification_{}.png", m.label));
-        twolink_sysid::write_validation_plot(&m.identified, &run.identification.data, &fig)?;
+        crate::identification_report::write_validation_plot(
+            &m.identified,
+            &run.identification.data,
+            &fig,
+        )?;
     }
     Ok(())
 }

@@ -89,7 +89,6 @@ pub mod data;
 pub mod estimate;
 pub mod kalman;
 pub mod linalg;
-pub mod report;
 pub mod subspace;
 #[cfg(test)]
 mod test_rng;
@@ -97,7 +96,6 @@ mod test_rng;
 pub use csv_read::{CSV_LINE_MAX_BYTES, VALUE_MAX_ABS};
 pub use data::Dataset;
 pub use estimate::parameter_count;
-pub use report::{report_markdown, write_report, write_validation_plot};
 use subspace::GramCache;
 pub use subspace::{Decomposition, FactorisationUsed};
 pub use twolink_lti::{FileMetrics, ModelMetrics, StateSpaceModel, EFFECT_STEPS, NO_EFFECT};
@@ -113,11 +111,6 @@ use std::ops::Range;
 pub enum SysidError {
     #[error("cannot read {path}: {source}")]
     Io {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error("cannot write {path}: {source}")]
-    Write {
         path: String,
         source: std::io::Error,
     },
@@ -230,8 +223,6 @@ pub enum SysidError {
     Numerical(String),
     #[error(transparent)]
     Model(#[from] twolink_lti::ModelError),
-    #[error(transparent)]
-    Plot(#[from] twolink_plot::PlotError),
 }
 
 /// The weighting of the subspace step (VODM Table 3.1).

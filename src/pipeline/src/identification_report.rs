@@ -1,10 +1,13 @@
-//! The identification report (Markdown) and the validation plot (PNG, the paper's
-//! Figs 2–3: measured vs simulated outputs on the validation data).
+//! The report of one identification (Markdown) and its validation plot (PNG, the
+//! paper's Figs 2–3: measured vs simulated outputs on the validation data), for `twolink
+//! identify` and the paper's report. `twolink-sysid` returns the numbers; this file
+//! formats and draws them.
 
-use crate::{Identified, SplitRun, SysidError};
+use anyhow::Result;
 use std::fmt::Write as _;
 use std::path::Path;
 use twolink_plot::{Figure, Panel};
+use twolink_sysid::{Dataset, Identified, SplitRun};
 
 fn eig_table(run: &SplitRun, ts: f64, out: &mut String) {
     let mut e = match twolink_lti::bounded::eigenvalues(&run.model.a) {
@@ -87,7 +90,7 @@ pub fn report_markdown(id: &Identified, plot: Option<&str>) -> String {
         id.options.estimate_k,
         run.factorisation,
         run.gram_pivot_ratio
-            .map(|r| format!(" (smallest Cholesky pivot ratio {r:.2e}, threshold {:.0e})", crate::subspace::GRAM_PIVOT_RATIO_MIN))
+            .map(|r| format!(" (smallest Cholesky pivot ratio {r:.2e}, threshold {:.0e})", twolink_sysid::subspace::GRAM_PIVOT_RATIO_MIN))
             .unwrap_or_default(),
         run.split,
         run.estimation.start,
@@ -135,7 +138,7 @@ pub fn report_markdown(id: &Identified, plot: Option<&str>) -> String {
     );
     let _ = writeln!(s, "\n## Model\n");
     eig_table(run, id.ts, &mut s);
-    let rho = crate::linalg::spectral_radius(&run.model.a);
+    let rho = twolink_sysid::linalg::spectral_radius(&run.model.a);
     if rho >= 1.0 {
         let _ = writeln!(
             s,
@@ -185,11 +188,7 @@ pub fn report_markdown(id: &Identified, plot: Option<&str>) -> String {
 
 /// The paper's Figs 2–3: one panel per output, measured and simulated (validation data,
 /// initial state estimated).
-pub fn write_validation_plot(
-    id: &Identified,
-    data: &crate::Dataset,
-    path: &Path,
-) -> Result<(), SysidError> {
+pub fn write_validation_plot(id: &Identified, data: &Dataset, path: &Path) -> Result<()> {
     let run = &id.run;
     let val = run.validation.clone();
     let n = data.len();
@@ -231,10 +230,10 @@ pub fn write_validation_plot(
 /// linked from the report when it sits in the same directory).
 pub fn write_report(
     id: &Identified,
-    data: &crate::Dataset,
+    data: &Dataset,
     report: &Path,
     plot: Option<&Path>,
-) -> Result<(), SysidError> {
+) -> Result<()> {
     let dir = |p: &Path| {
         p.parent()
             .filter(|d| !d.as_os_str().is_empty())
@@ -253,9 +252,6 @@ pub fn write_report(
         write_validation_plot(id, data, p)?;
     }
     let text = report_markdown(id, link.as_deref());
-    let io = |source| SysidError::Write {
-        path: report.display().to_string(),
-        source,
-    };
-    twolink_files::write_atomic(report, text.as_bytes()).map_err(|e| io(e.into_reason()))
+    twolink_files::write_atomic(report, text.as_bytes())?;
+    Ok(())
 }
