@@ -101,5 +101,5 @@ fn main() {
     };
     // Everything the command wrote is closed; a process that ran a PythonFMU plant
     // must not run that library's exit-time teardown (see the function).
-    twolink_cosim::python_runtime::exit(code)
+    twolink_fmi_import::python_runtime::exit(code)
 }

@@ -4,7 +4,7 @@
 A PythonFMU binary runs Python inside the process that loads it. fmpy (a Python
 process) runs it as is; `twolink` loads the interpreter of `$TWOLINK_PYTHON` (else
 `$VIRTUAL_ENV/bin/python`, else `python3` on PATH) and its module path itself
-(`twolink_cosim::python_runtime`), so `run_twolink` points TWOLINK_PYTHON at this
+(`twolink_fmi_import::python_runtime`), so `run_twolink` points TWOLINK_PYTHON at this
 interpreter, whose environment has numpy and pythonfmu.
 """
 

@@ -52,7 +52,7 @@ pub fn fmu_archive(
 /// The variable table as a small HTML page (FMI 2.0 `documentation/index.html`), read
 /// back with the master's model-description reader.
 fn documentation_html(model_description: &str) -> Result<String> {
-    let md = twolink_cosim::ModelDescription::parse(model_description, "model description")?;
+    let md = twolink_fmi_import::ModelDescription::parse(model_description, "model description")?;
     let mut rows = String::new();
     for v in &md.variables {
         rows.push_str(&format!(

@@ -159,8 +159,8 @@ mod tests {
     #[test]
     fn carries_both_fmus_with_their_own_descriptions() {
         for fmu in CARRIED {
-            let md =
-                twolink_cosim::ModelDescription::parse(fmu.model_description, "carried").unwrap();
+            let md = twolink_fmi_import::ModelDescription::parse(fmu.model_description, "carried")
+                .unwrap();
             assert_eq!(md.model_name, fmu.model_identifier);
             // This platform's own binary first; more only with TWOLINK_EXTRA_FMU_BINARIES.
             assert_eq!(fmu.binaries[0].platform.folder, PLATFORM.folder);

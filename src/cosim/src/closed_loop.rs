@@ -13,13 +13,15 @@
 //! SSP writer ([`crate::ssp`]).
 
 use crate::error::CosimError;
-use crate::fmu::Fmu;
 use crate::master::{
     check_connection, CoSimulation, Coupling, Experiment, RowSink, Source, Trajectory, VarRef,
 };
-use crate::model_description::{Causality, ControllerSignals, ModelDescription, VarType};
-use crate::setting::Setting;
 use std::path::Path;
+use twolink_fmi_import::fmu::Fmu;
+use twolink_fmi_import::model_description::{
+    Causality, ControllerSignals, ModelDescription, VarType,
+};
+use twolink_fmi_import::setting::Setting;
 
 /// Instance names of the two FMUs (in `--connect`, `--set` and CSV labels).
 pub const PLANT: &str = "plant";

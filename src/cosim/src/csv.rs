@@ -12,6 +12,7 @@ use crate::error::CosimError;
 use crate::master::{RowSink, Trajectory};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use twolink_fmi_import::ImportError;
 
 /// `ryu`'s text of a tiny nonzero `v` (|v| < 1e-5) when it is in scientific notation,
 /// which it then lays out as `Debug` does ("1.5e-7", "1e-300"); `None` otherwise.
@@ -120,24 +121,11 @@ pub struct CsvFileSink {
     rows: usize,
 }
 
-/// A `twolink_files` error as this crate's (its text names the file already).
-pub(crate) fn file_error(e: twolink_files::FileError) -> CosimError {
-    match e {
-        twolink_files::FileError::Write { what, source } => {
-            CosimError::Write { path: what, source }
-        }
-        twolink_files::FileError::Read { what, source } => CosimError::Io { path: what, source },
-        other => CosimError::Refused {
-            what: other.to_string(),
-        },
-    }
-}
-
 impl CsvFileSink {
     /// Create the temporary file next to `path` (refused: a directory, a device, a
     /// FIFO, a declared input).
     pub fn create(path: &Path) -> Result<Self, CosimError> {
-        let out = twolink_files::OutputFile::create(path).map_err(file_error)?;
+        let out = twolink_files::OutputFile::create(path).map_err(CosimError::from)?;
         Ok(CsvFileSink {
             path: path.to_path_buf(),
             out: Some(out),
@@ -147,10 +135,11 @@ impl CsvFileSink {
     }
 
     fn write_error(&self, source: std::io::Error) -> CosimError {
-        CosimError::Write {
+        ImportError::Write {
             path: self.path.display().to_string(),
             source,
         }
+        .into()
     }
 
     fn write(&mut self, bytes: &[u8]) -> Result<(), CosimError> {
@@ -161,7 +150,7 @@ impl CsvFileSink {
     /// of data rows written.
     pub fn finish(mut self) -> Result<usize, CosimError> {
         let out = self.out.take().expect("finish is called once");
-        out.commit().map_err(file_error)?;
+        out.commit().map_err(CosimError::from)?;
         Ok(self.rows)
     }
 }

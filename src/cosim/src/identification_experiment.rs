@@ -18,11 +18,11 @@
 
 use crate::error::CosimError;
 use crate::excitation::{self, Channel};
-use crate::fmu::Fmu;
 use crate::master::{CoSimulation, Experiment, RowSink, Source, Trajectory};
-use crate::model_description::{Causality, ModelDescription, VarType};
-use crate::setting::Setting;
 use std::path::Path;
+use twolink_fmi_import::fmu::Fmu;
+use twolink_fmi_import::model_description::{Causality, ModelDescription, VarType};
+use twolink_fmi_import::setting::Setting;
 
 /// The instance name the FMU gets in an experiment (appears in error messages).
 pub const INSTANCE: &str = "plant";

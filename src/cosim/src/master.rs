@@ -40,9 +40,10 @@
 //! unaffected.
 
 use crate::error::CosimError;
-use crate::fmu::{Instance, LogMessage};
-use crate::model_description::{Causality, ModelDescription, VarType};
 use std::collections::HashMap;
+use twolink_fmi_import::fmu::{Instance, LogMessage};
+use twolink_fmi_import::model_description::{Causality, ModelDescription, VarType};
+use twolink_fmi_import::ImportError;
 
 /// A variable of one instance, written `instance.variable`.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -373,7 +374,13 @@ struct Plan {
 fn lookup<'a>(
     descriptions: &'a [(&str, &ModelDescription)],
     r: &VarRef,
-) -> Result<(usize, &'a crate::model_description::ScalarVariable), CosimError> {
+) -> Result<
+    (
+        usize,
+        &'a twolink_fmi_import::model_description::ScalarVariable,
+    ),
+    CosimError,
+> {
     let i = descriptions
         .iter()
         .position(|(n, _)| *n == r.instance)
@@ -387,7 +394,7 @@ fn lookup<'a>(
         descriptions[i]
             .1
             .variable(&r.variable)
-            .ok_or_else(|| CosimError::UnknownVariable {
+            .ok_or_else(|| ImportError::UnknownVariable {
                 instance: r.instance.clone(),
                 name: r.variable.clone(),
             })?;
@@ -398,12 +405,13 @@ fn require_real(r: &VarRef, t: VarType) -> Result<(), CosimError> {
     if t == VarType::Real {
         Ok(())
     } else {
-        Err(CosimError::TypeMismatch {
+        Err(ImportError::TypeMismatch {
             instance: r.instance.clone(),
             name: r.variable.clone(),
             found: t.as_str(),
             expected: "only Real variables can be connected or driven here".into(),
-        })
+        }
+        .into())
     }
 }
 
@@ -436,15 +444,22 @@ fn real_end<'a>(
     r: &VarRef,
     causality: Causality,
     wanted: &'static str,
-) -> Result<(usize, &'a crate::model_description::ScalarVariable), CosimError> {
+) -> Result<
+    (
+        usize,
+        &'a twolink_fmi_import::model_description::ScalarVariable,
+    ),
+    CosimError,
+> {
     let (i, v) = lookup(descriptions, r)?;
     if v.causality != causality {
-        return Err(CosimError::Causality {
+        return Err(ImportError::Causality {
             instance: r.instance.clone(),
             name: r.variable.clone(),
             found: v.causality.as_str(),
             wanted,
-        });
+        }
+        .into());
     }
     require_real(r, v.var_type)?;
     Ok((i, v))
@@ -563,12 +578,13 @@ fn resolve(
             }
             VarType::Integer | VarType::Enumeration => RecordFrom::Integer(v.name.clone()),
             other => {
-                return Err(CosimError::TypeMismatch {
+                return Err(ImportError::TypeMismatch {
                     instance: r.instance.clone(),
                     name: r.variable.clone(),
                     found: other.as_str(),
                     expected: "only Real and Integer variables can be recorded".into(),
-                })
+                }
+                .into())
             }
         };
         if *after {
@@ -706,7 +722,7 @@ impl CoSimulation {
     /// trajectory. `progress(k, N)` is called after each communication point.
     ///
     /// Any FMU error stops the run with an error carrying the FMU's log; `fmi2Discard`
-    /// stops it with [`CosimError::Discard`]. The trajectory is held in memory: for long
+    /// stops it with [`ImportError::Discard`]. The trajectory is held in memory: for long
     /// runs, [`CoSimulation::run_into`] a file sink.
     pub fn run(
         self,
@@ -895,7 +911,7 @@ impl CoSimulation {
             }
             inputs[j] = value;
         }
-        self.instances[i].set_reals(&p.input_vrs, inputs)
+        Ok(self.instances[i].set_reals(&p.input_vrs, inputs)?)
     }
 }
 
@@ -1114,7 +1130,7 @@ mod tests {
 
         let e = err(&[conn("plant.q3", "mpc.q1_meas")], &[]);
         assert!(
-            matches!(&e, CosimError::UnknownVariable { name, .. } if name == "q3"),
+            matches!(&e, CosimError::Import(ImportError::UnknownVariable { name, .. }) if name == "q3"),
             "{e}"
         );
 

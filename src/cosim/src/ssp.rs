@@ -24,12 +24,13 @@
 //! system runs none of their code (a PythonFMU plant needs no Python here).
 
 use crate::error::CosimError;
-use crate::fmu::{read_model_description, Value};
 use crate::master::{check_connection, VarRef};
-use crate::model_description::{Causality, ModelDescription, VarType};
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
+use twolink_fmi_import::fmu::{read_model_description, Value};
+use twolink_fmi_import::model_description::{Causality, ModelDescription, VarType};
+use twolink_fmi_import::ImportError;
 use twolink_fmi_schema::escape_xml as escape;
 
 const SSD: &str = "http://ssp-standard.org/SSP1/SystemStructureDescription";
@@ -118,7 +119,7 @@ fn bindings(
         .map(|(name, text)| {
             let var = md
                 .variable(name)
-                .ok_or_else(|| CosimError::UnknownVariable {
+                .ok_or_else(|| ImportError::UnknownVariable {
                     instance: component.name.clone(),
                     name: name.clone(),
                 })?;
@@ -131,7 +132,7 @@ fn bindings(
             }
             type_element(var.var_type)
                 .map_err(|e| experiment_error(format!("{}.{name}: {e}", component.name)))?;
-            let value = Value::parse_for(var, text).map_err(|reason| CosimError::BadValue {
+            let value = Value::parse_for(var, text).map_err(|reason| ImportError::BadValue {
                 instance: component.name.clone(),
                 name: name.clone(),
                 value: text.clone(),
@@ -280,16 +281,16 @@ pub fn write_ssp(
         described.push((c.clone(), read_model_description(&c.fmu)?));
     }
     let ssd = system_structure(system, &described, connections, stop_time)?;
-    let write = |e: std::io::Error| CosimError::Write {
-        path: out.display().to_string(),
-        source: e,
+    let write = |e: std::io::Error| -> CosimError {
+        ImportError::Write {
+            path: out.display().to_string(),
+            source: e,
+        }
+        .into()
     };
-    let zip_err = |e: zip::result::ZipError| CosimError::Write {
-        path: out.display().to_string(),
-        source: std::io::Error::other(e),
-    };
+    let zip_err = |e: zip::result::ZipError| write(std::io::Error::other(e));
     // The output rule (temporary file renamed on success): no partial archive is left.
-    let mut file = twolink_files::OutputFile::create(out).map_err(crate::csv::file_error)?;
+    let mut file = twolink_files::OutputFile::create(out).map_err(CosimError::from)?;
     {
         let mut zip = zip::ZipWriter::new(&mut file);
         let options = zip::write::SimpleFileOptions::default()
@@ -298,7 +299,7 @@ pub fn write_ssp(
             .map_err(zip_err)?;
         zip.write_all(ssd.as_bytes()).map_err(write)?;
         for (c, md) in &described {
-            let mut fmu = twolink_files::open_regular(&c.fmu).map_err(crate::csv::file_error)?;
+            let mut fmu = twolink_files::open_regular(&c.fmu).map_err(CosimError::from)?;
             // FMUs are zip archives already: stored, not compressed again, and copied as
             // a stream (an archive is not held in memory).
             let stored = zip::write::SimpleFileOptions::default()
@@ -307,9 +308,11 @@ pub fn write_ssp(
                 .map_err(zip_err)?;
             let mut buffer = vec![0u8; 1 << 16];
             loop {
-                let n = std::io::Read::read(&mut fmu, &mut buffer).map_err(|e| CosimError::Io {
-                    path: c.fmu.display().to_string(),
-                    source: e,
+                let n = std::io::Read::read(&mut fmu, &mut buffer).map_err(|e| {
+                    CosimError::from(ImportError::Io {
+                        path: c.fmu.display().to_string(),
+                        source: e,
+                    })
                 })?;
                 if n == 0 {
                     break;
@@ -319,7 +322,7 @@ pub fn write_ssp(
         }
         zip.finish().map_err(zip_err)?;
     }
-    file.commit().map_err(crate::csv::file_error)?;
+    file.commit().map_err(CosimError::from)?;
     Ok(())
 }
 

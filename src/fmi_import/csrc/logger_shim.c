@@ -4,7 +4,7 @@
  * fmi2CallbackLogger is C-variadic; stable Rust cannot define such a function. This shim
  * formats the message (printf semantics, as the FMI 2.0 standard specifies for the
  * logger) and hands the finished, NUL-terminated string to the Rust function
- * `twolink_cosim_log_message`, passing the componentEnvironment through untouched so
+ * `twolink_fmi_import_log_message`, passing the componentEnvironment through untouched so
  * that every instance collects its own messages (no global state).
  *
  * The FMI types are spelled out here (they are plain C types in fmi2TypesPlatform.h) so
@@ -18,11 +18,11 @@ typedef void *fmi2ComponentEnvironment;
 typedef const char *fmi2String;
 typedef int fmi2Status; /* an enum in the header: int-sized on every supported ABI */
 
-extern void twolink_cosim_log_message(fmi2ComponentEnvironment env,
+extern void twolink_fmi_import_log_message(fmi2ComponentEnvironment env,
                                       fmi2String instance_name, fmi2Status status,
                                       fmi2String category, fmi2String message);
 
-void twolink_cosim_logger(fmi2ComponentEnvironment env, fmi2String instance_name,
+void twolink_fmi_import_logger(fmi2ComponentEnvironment env, fmi2String instance_name,
                           fmi2Status status, fmi2String category, fmi2String message,
                           ...) {
   char stack_buffer[1024];
@@ -31,7 +31,7 @@ void twolink_cosim_logger(fmi2ComponentEnvironment env, fmi2String instance_name
   int needed;
 
   if (message == NULL) {
-    twolink_cosim_log_message(env, instance_name, status, category, "(null message)");
+    twolink_fmi_import_log_message(env, instance_name, status, category, "(null message)");
     return;
   }
   va_start(args, message);
@@ -39,13 +39,13 @@ void twolink_cosim_logger(fmi2ComponentEnvironment env, fmi2String instance_name
   va_end(args);
   if (needed < 0) {
     /* An encoding error in the format: pass the raw format string on. */
-    twolink_cosim_log_message(env, instance_name, status, category, message);
+    twolink_fmi_import_log_message(env, instance_name, status, category, message);
     return;
   }
   if ((size_t)needed >= sizeof stack_buffer) {
     buffer = (char *)malloc((size_t)needed + 1);
     if (buffer == NULL) {
-      twolink_cosim_log_message(env, instance_name, status, category,
+      twolink_fmi_import_log_message(env, instance_name, status, category,
                                 "(log message too long to allocate)");
       return;
     }
@@ -53,12 +53,12 @@ void twolink_cosim_logger(fmi2ComponentEnvironment env, fmi2String instance_name
     vsnprintf(buffer, (size_t)needed + 1, message, args);
     va_end(args);
   }
-  twolink_cosim_log_message(env, instance_name, status, category, buffer);
+  twolink_fmi_import_log_message(env, instance_name, status, category, buffer);
   if (buffer != stack_buffer) {
     free(buffer);
   }
 }
 
 /* fmi2CallbackAllocateMemory / fmi2CallbackFreeMemory: the C library's calloc and free. */
-void *twolink_cosim_calloc(size_t n, size_t size) { return calloc(n, size); }
-void twolink_cosim_free(void *p) { free(p); }
+void *twolink_fmi_import_calloc(size_t n, size_t size) { return calloc(n, size); }
+void twolink_fmi_import_free(void *p) { free(p); }

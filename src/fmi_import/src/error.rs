@@ -1,4 +1,4 @@
-//! The crate's one error type.
+//! The importer's one error type.
 
 use std::fmt;
 
@@ -26,13 +26,13 @@ fn article(word: &str) -> &'static str {
     }
 }
 
-/// Everything that can go wrong while importing or co-simulating FMUs.
+/// Everything that can go wrong while importing an FMU or calling its functions.
 ///
 /// Errors raised after an FMU was instantiated carry the instance's log (every message
 /// its logger callback received), so the reason the FMU gave is in the error itself.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
-pub enum CosimError {
+pub enum ImportError {
     #[error("cannot read {path}: {source}")]
     Io {
         path: String,
@@ -68,8 +68,6 @@ pub enum CosimError {
     PythonRuntime { reason: String },
     #[error("FMU binary {path} does not export {symbol}")]
     MissingSymbol { path: String, symbol: &'static str },
-    #[error("instance name {name:?} is used twice in one co-simulation")]
-    DuplicateInstance { name: String },
     #[error("fmi2Instantiate of {instance} returned NULL. {}", LogText(log))]
     Instantiate { instance: String, log: String },
     #[error("{instance} has no variable named `{name}`")]
@@ -99,20 +97,6 @@ pub enum CosimError {
     },
     #[error("string value for {instance}.{name} contains a NUL byte")]
     NulInString { instance: String, name: String },
-    #[error("input {instance}.{name} is driven twice (by {first} and by {second})")]
-    InputDrivenTwice {
-        instance: String,
-        name: String,
-        first: String,
-        second: String,
-    },
-    #[error("{instance}.{name} = {value} at t = {time} is not finite")]
-    NonFinite {
-        instance: String,
-        name: String,
-        time: f64,
-        value: f64,
-    },
     #[error(
         "{function} of {instance} returned {status}{}. {}",
         time.map(|t| format!(" at t = {t}")).unwrap_or_default(),
@@ -137,10 +121,6 @@ pub enum CosimError {
         last_successful_time: Option<f64>,
         log: String,
     },
-    #[error("invalid experiment: {what}")]
-    Experiment { what: String },
-    #[error("invalid excitation: {what}")]
-    Excitation { what: String },
     #[error("{function} on {instance}: {values} values for {references} value references")]
     BufferLength {
         instance: String,
@@ -148,6 +128,21 @@ pub enum CosimError {
         references: usize,
         values: usize,
     },
-    #[error("an external input source produced {found} values for {expected} inputs")]
-    SourceWidth { found: usize, expected: usize },
+}
+
+impl From<twolink_files::FileError> for ImportError {
+    /// A file rule of `twolink_files` broken, or its read or write failing.
+    fn from(e: twolink_files::FileError) -> Self {
+        match e {
+            twolink_files::FileError::Write { what, source } => {
+                ImportError::Write { path: what, source }
+            }
+            twolink_files::FileError::Read { what, source } => {
+                ImportError::Io { path: what, source }
+            }
+            other => ImportError::Refused {
+                what: other.to_string(),
+            },
+        }
+    }
 }

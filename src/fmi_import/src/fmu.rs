@@ -1,7 +1,7 @@
 //! FMI 2.0 co-simulation import: unzip, read the model description, load the binary,
 //! instantiate with a collecting logger, get/set values, step.
 
-use crate::error::{CosimError, Status};
+use crate::error::{ImportError, Status};
 use crate::model_description::{Causality, ModelDescription, ScalarVariable, VarType};
 use fmi_sys::fmi2 as sys;
 use std::ffi::{c_char, c_uint, c_void, CStr, CString};
@@ -12,8 +12,8 @@ use twolink_fmi_schema::PLATFORM;
 
 extern "C" {
     /// C-variadic logger of `csrc/logger_shim.c`: formats, then calls
-    /// [`twolink_cosim_log_message`].
-    fn twolink_cosim_logger(
+    /// [`twolink_fmi_import_log_message`].
+    fn twolink_fmi_import_logger(
         env: sys::fmi2ComponentEnvironment,
         instance_name: sys::fmi2String,
         status: sys::fmi2Status,
@@ -21,8 +21,8 @@ extern "C" {
         message: sys::fmi2String,
         ...
     );
-    fn twolink_cosim_calloc(n: usize, size: usize) -> *mut c_void;
-    fn twolink_cosim_free(p: *mut c_void);
+    fn twolink_fmi_import_calloc(n: usize, size: usize) -> *mut c_void;
+    fn twolink_fmi_import_free(p: *mut c_void);
 }
 
 /// One message an FMU sent to its logger callback.
@@ -91,7 +91,7 @@ fn lossy(p: *const c_char) -> String {
 
 /// Called by the C shim with the formatted message. Never unwinds into C.
 #[no_mangle]
-extern "C" fn twolink_cosim_log_message(
+extern "C" fn twolink_fmi_import_log_message(
     env: *mut c_void,
     _instance_name: *const c_char,
     status: c_uint,
@@ -147,12 +147,12 @@ struct Functions {
 }
 
 impl Functions {
-    fn load(path: &Path) -> Result<Self, CosimError> {
+    fn load(path: &Path) -> Result<Self, ImportError> {
         let display = path.display().to_string();
         // SAFETY: loading a shared library runs its initialisers; an FMU binary is
         // trusted code by the nature of co-simulation.
         let binding =
-            unsafe { sys::Fmi2Binding::new(path) }.map_err(|source| CosimError::Library {
+            unsafe { sys::Fmi2Binding::new(path) }.map_err(|source| ImportError::Library {
                 path: display.clone(),
                 source,
             })?;
@@ -161,7 +161,7 @@ impl Functions {
                 *binding
                     .$field
                     .as_ref()
-                    .map_err(|_| CosimError::MissingSymbol {
+                    .map_err(|_| ImportError::MissingSymbol {
                         path: display.clone(),
                         symbol: $name,
                     })?
@@ -245,18 +245,18 @@ pub const UNPACK_MAX_BYTES: u64 = 512 << 20;
 /// Most entries an FMU archive may hold.
 pub const UNPACK_MAX_ENTRIES: usize = 100_000;
 
-fn open_archive(path: &Path) -> Result<Archive, CosimError> {
+fn open_archive(path: &Path) -> Result<Archive, ImportError> {
     let display = path.display().to_string();
-    let file = twolink_files::open_regular(path).map_err(crate::csv::file_error)?;
-    zip::ZipArchive::new(file).map_err(|source| CosimError::Archive {
+    let file = twolink_files::open_regular(path).map_err(ImportError::from)?;
+    zip::ZipArchive::new(file).map_err(|source| ImportError::Archive {
         path: display,
         source,
     })
 }
 
 /// `modelDescription.xml` parsed straight from the open archive (read in memory).
-fn description_in(archive: &mut Archive, display: &str) -> Result<ModelDescription, CosimError> {
-    let missing = || CosimError::MissingFile {
+fn description_in(archive: &mut Archive, display: &str) -> Result<ModelDescription, ImportError> {
+    let missing = || ImportError::MissingFile {
         fmu: display.to_string(),
         file: "modelDescription.xml".into(),
     };
@@ -264,7 +264,7 @@ fn description_in(archive: &mut Archive, display: &str) -> Result<ModelDescripti
         Ok(entry) if entry.is_file() => entry,
         Ok(_) | Err(zip::result::ZipError::FileNotFound) => return Err(missing()),
         Err(source) => {
-            return Err(CosimError::Archive {
+            return Err(ImportError::Archive {
                 path: display.to_string(),
                 source,
             })
@@ -273,11 +273,11 @@ fn description_in(archive: &mut Archive, display: &str) -> Result<ModelDescripti
     let origin = format!("{display}: modelDescription.xml");
     let size = entry.size();
     let bytes = twolink_files::input::read_limited(&mut entry, MODEL_DESCRIPTION_MAX_BYTES, size)
-        .map_err(|source| CosimError::Io {
+        .map_err(|source| ImportError::Io {
         path: origin.clone(),
         source,
     })?;
-    let xml = String::from_utf8(bytes).map_err(|e| CosimError::ModelDescription {
+    let xml = String::from_utf8(bytes).map_err(|e| ImportError::ModelDescription {
         origin: origin.clone(),
         message: format!(
             "not UTF-8 (invalid byte at offset {})",
@@ -290,7 +290,7 @@ fn description_in(archive: &mut Archive, display: &str) -> Result<ModelDescripti
 /// The model description of the FMU archive at `path`, read from the archive alone:
 /// nothing is extracted and no binary is loaded (what a caller that only needs the
 /// variables, e.g. to wire a pair, should use instead of [`Fmu::load`]).
-pub fn read_model_description(path: &Path) -> Result<ModelDescription, CosimError> {
+pub fn read_model_description(path: &Path) -> Result<ModelDescription, ImportError> {
     description_in(&mut open_archive(path)?, &path.display().to_string())
 }
 
@@ -318,7 +318,7 @@ pub fn extraction_dirs() -> Vec<PathBuf> {
 /// Unpack `archive` into `dir` within [`UNPACK_MAX_BYTES`] and [`UNPACK_MAX_ENTRIES`]:
 /// the sizes the archive declares are checked before anything is written, and the bytes
 /// actually inflated are counted against the same budget (a lying header stops at it).
-fn unpack(archive: &mut Archive, dir: &Path, display: &str) -> Result<(), CosimError> {
+fn unpack(archive: &mut Archive, dir: &Path, display: &str) -> Result<(), ImportError> {
     unpack_within(archive, dir, display, UNPACK_MAX_BYTES, UNPACK_MAX_ENTRIES)
 }
 
@@ -329,13 +329,13 @@ fn unpack_within(
     display: &str,
     max_bytes: u64,
     max_entries: usize,
-) -> Result<(), CosimError> {
+) -> Result<(), ImportError> {
     use std::io::Read;
-    let archive_error = |source| CosimError::Archive {
+    let archive_error = |source| ImportError::Archive {
         path: display.to_string(),
         source,
     };
-    let budget = |what: String| CosimError::Refused {
+    let budget = |what: String| ImportError::Refused {
         what: format!("FMU {display}: {what}; an FMU is unpacked to memory (/dev/shm) first"),
     };
     if archive.len() > max_entries {
@@ -376,7 +376,7 @@ fn unpack_within(
             continue;
         };
         let target = dir.join(relative);
-        let io = |source| CosimError::Write {
+        let io = |source| ImportError::Write {
             path: target.display().to_string(),
             source,
         };
@@ -405,13 +405,13 @@ impl Fmu {
     /// Extract `path` (a `.fmu` archive) and load its co-simulation binary for this
     /// platform (`binaries/<platform>/<modelIdentifier>.<so|dll|dylib>`), in the first
     /// of [`extraction_dirs`] where that works.
-    pub fn load(path: &Path) -> Result<Self, CosimError> {
+    pub fn load(path: &Path) -> Result<Self, ImportError> {
         Self::load_in(path, &extraction_dirs())
     }
 
     /// [`Fmu::load`], extracting into a private directory under the first of `parents`
     /// where extraction and loading succeed; the error is the last directory's.
-    pub fn load_in(path: &Path, parents: &[PathBuf]) -> Result<Self, CosimError> {
+    pub fn load_in(path: &Path, parents: &[PathBuf]) -> Result<Self, ImportError> {
         let display = path.display().to_string();
         let mut archive = open_archive(path)?;
         let description = description_in(&mut archive, &display)?;
@@ -420,13 +420,13 @@ impl Fmu {
             match Self::extract_and_bind(path, &mut archive, &description, parent) {
                 Ok(fmu) => return Ok(fmu),
                 // The archive or the description is at fault, wherever it is extracted.
-                Err(e @ (CosimError::MissingFile { .. } | CosimError::PythonRuntime { .. })) => {
+                Err(e @ (ImportError::MissingFile { .. } | ImportError::PythonRuntime { .. })) => {
                     return Err(e)
                 }
                 Err(e) => last_error = Some(e),
             }
         }
-        Err(last_error.unwrap_or_else(|| CosimError::Io {
+        Err(last_error.unwrap_or_else(|| ImportError::Io {
             path: display,
             source: std::io::Error::other("no directory to extract the FMU into"),
         }))
@@ -437,10 +437,10 @@ impl Fmu {
         archive: &mut Archive,
         description: &ModelDescription,
         parent: &Path,
-    ) -> Result<Self, CosimError> {
+    ) -> Result<Self, ImportError> {
         let display = path.display().to_string();
         let dir =
-            twolink_files::TempDir::new_in(parent, "fmu").map_err(|source| CosimError::Write {
+            twolink_files::TempDir::new_in(parent, "fmu").map_err(|source| ImportError::Write {
                 path: parent.display().to_string(),
                 source,
             })?;
@@ -448,7 +448,7 @@ impl Fmu {
         let rel = PLATFORM.binary_path(&description.model_identifier);
         let lib_path = dir.path().join(&rel);
         if !lib_path.is_file() {
-            return Err(CosimError::MissingFile {
+            return Err(ImportError::MissingFile {
                 fmu: display,
                 file: rel,
             });
@@ -481,7 +481,7 @@ impl Fmu {
     /// Instantiate the FMU as `name` and initialise it at its defaults (nothing set,
     /// start time 0), then free it: the first thing any master does. The error carries
     /// the FMU's log (a controller that cannot be designed at its defaults says why).
-    pub fn initialise_at_defaults(&self, name: &str) -> Result<(), CosimError> {
+    pub fn initialise_at_defaults(&self, name: &str) -> Result<(), ImportError> {
         let mut instance = self.instantiate(name, true)?;
         instance.enter_initialization(0.0, None, None)?;
         instance.exit_initialization()
@@ -499,16 +499,16 @@ impl Fmu {
 
     /// `fmi2Instantiate` as co-simulation, with a logger that collects every message
     /// into the instance (see [`Instance::log`]). `logging_on` is passed through.
-    pub fn instantiate(&self, name: &str, logging_on: bool) -> Result<Instance, CosimError> {
+    pub fn instantiate(&self, name: &str, logging_on: bool) -> Result<Instance, ImportError> {
         let sink = Box::new(LogSink::default());
         let callbacks = Box::new(sys::fmi2CallbackFunctions {
-            logger: Some(twolink_cosim_logger),
-            allocateMemory: Some(twolink_cosim_calloc),
-            freeMemory: Some(twolink_cosim_free),
+            logger: Some(twolink_fmi_import_logger),
+            allocateMemory: Some(twolink_fmi_import_calloc),
+            freeMemory: Some(twolink_fmi_import_free),
             stepFinished: None,
             componentEnvironment: &*sink as *const LogSink as *mut c_void,
         });
-        let nul = |what: &str| CosimError::NulInString {
+        let nul = |what: &str| ImportError::NulInString {
             instance: name.to_string(),
             name: what.to_string(),
         };
@@ -536,7 +536,7 @@ impl Fmu {
                 log.push('\n');
                 log.push_str(&crate::python_runtime::missing_module_hint(modules_from));
             }
-            return Err(CosimError::Instantiate {
+            return Err(ImportError::Instantiate {
                 instance: name.to_string(),
                 log,
             });
@@ -721,10 +721,10 @@ impl Instance {
     }
 
     /// Look up a variable by name.
-    pub fn variable(&self, name: &str) -> Result<&ScalarVariable, CosimError> {
+    pub fn variable(&self, name: &str) -> Result<&ScalarVariable, ImportError> {
         self.model_description()
             .variable(name)
-            .ok_or_else(|| CosimError::UnknownVariable {
+            .ok_or_else(|| ImportError::UnknownVariable {
                 instance: self.name.clone(),
                 name: name.to_string(),
             })
@@ -769,7 +769,7 @@ impl Instance {
         time: Option<f64>,
         arguments: impl FnOnce() -> String,
         raw: impl FnOnce(&Functions, sys::fmi2Component) -> sys::fmi2Status,
-    ) -> Result<(), CosimError> {
+    ) -> Result<(), ImportError> {
         let status = self.traced(function, arguments, raw);
         self.check(function, status, time)
     }
@@ -779,7 +779,7 @@ impl Instance {
         function: &'static str,
         status: Status,
         time: Option<f64>,
-    ) -> Result<(), CosimError> {
+    ) -> Result<(), ImportError> {
         match status {
             Status::Ok | Status::Warning => Ok(()),
             status => {
@@ -788,7 +788,7 @@ impl Instance {
                 } else {
                     State::Failed
                 };
-                Err(CosimError::Call {
+                Err(ImportError::Call {
                     instance: self.name.clone(),
                     function,
                     status,
@@ -806,11 +806,11 @@ impl Instance {
         function: &'static str,
         references: usize,
         values: usize,
-    ) -> Result<(), CosimError> {
+    ) -> Result<(), ImportError> {
         if references == values {
             Ok(())
         } else {
-            Err(CosimError::BufferLength {
+            Err(ImportError::BufferLength {
                 instance: self.name.clone(),
                 function,
                 references,
@@ -819,9 +819,9 @@ impl Instance {
         }
     }
 
-    fn ensure_usable(&self, function: &'static str) -> Result<(), CosimError> {
+    fn ensure_usable(&self, function: &'static str) -> Result<(), ImportError> {
         match self.state {
-            State::Failed | State::Fatal | State::Terminated => Err(CosimError::Call {
+            State::Failed | State::Fatal | State::Terminated => Err(ImportError::Call {
                 instance: self.name.clone(),
                 function,
                 status: Status::Error,
@@ -841,7 +841,7 @@ impl Instance {
     }
 
     /// Set a parameter, start value or input by name, with its declared type.
-    pub fn set(&mut self, name: &str, value: &Value) -> Result<(), CosimError> {
+    pub fn set(&mut self, name: &str, value: &Value) -> Result<(), ImportError> {
         let var = self.variable(name)?.clone();
         let type_ok = matches!(
             (var.var_type, value),
@@ -851,7 +851,7 @@ impl Instance {
                 | (VarType::String, Value::String(_))
         );
         if !type_ok {
-            return Err(CosimError::TypeMismatch {
+            return Err(ImportError::TypeMismatch {
                 instance: self.name.clone(),
                 name: name.to_string(),
                 found: var.var_type.as_str(),
@@ -862,7 +862,7 @@ impl Instance {
             var.causality,
             Causality::Output | Causality::CalculatedParameter | Causality::Independent
         ) {
-            return Err(CosimError::Causality {
+            return Err(ImportError::Causality {
                 instance: self.name.clone(),
                 name: name.to_string(),
                 found: var.causality.as_str(),
@@ -889,7 +889,7 @@ impl Instance {
                 })
             }
             Value::String(s) => {
-                let text = CString::new(s.as_str()).map_err(|_| CosimError::NulInString {
+                let text = CString::new(s.as_str()).map_err(|_| ImportError::NulInString {
                     instance: self.name.clone(),
                     name: name.to_string(),
                 })?;
@@ -905,9 +905,9 @@ impl Instance {
 
     /// Set a variable from text, parsed as the variable's declared type (Real: any f64
     /// literal; Integer/Enumeration: i32; Boolean: `true`/`false`/`1`/`0`; String: as is).
-    pub fn set_from_str(&mut self, name: &str, text: &str) -> Result<(), CosimError> {
+    pub fn set_from_str(&mut self, name: &str, text: &str) -> Result<(), ImportError> {
         let var = self.variable(name)?;
-        let value = Value::parse_for(var, text).map_err(|reason| CosimError::BadValue {
+        let value = Value::parse_for(var, text).map_err(|reason| ImportError::BadValue {
             instance: self.name.clone(),
             name: name.to_string(),
             value: text.to_string(),
@@ -917,15 +917,15 @@ impl Instance {
     }
 
     /// Shorthand for `set(name, &Value::Real(value))`.
-    pub fn set_real(&mut self, name: &str, value: f64) -> Result<(), CosimError> {
+    pub fn set_real(&mut self, name: &str, value: f64) -> Result<(), ImportError> {
         self.set(name, &Value::Real(value))
     }
 
     /// Read one Real variable by name.
-    pub fn get_real(&mut self, name: &str) -> Result<f64, CosimError> {
+    pub fn get_real(&mut self, name: &str) -> Result<f64, ImportError> {
         let var = self.variable(name)?;
         if var.var_type != VarType::Real {
-            return Err(CosimError::TypeMismatch {
+            return Err(ImportError::TypeMismatch {
                 instance: self.name.clone(),
                 name: name.to_string(),
                 found: var.var_type.as_str(),
@@ -939,10 +939,10 @@ impl Instance {
     }
 
     /// Read one Integer (or Enumeration) variable by name.
-    pub fn get_integer(&mut self, name: &str) -> Result<i32, CosimError> {
+    pub fn get_integer(&mut self, name: &str) -> Result<i32, ImportError> {
         let var = self.variable(name)?;
         if !matches!(var.var_type, VarType::Integer | VarType::Enumeration) {
-            return Err(CosimError::TypeMismatch {
+            return Err(ImportError::TypeMismatch {
                 instance: self.name.clone(),
                 name: name.to_string(),
                 found: var.var_type.as_str(),
@@ -965,7 +965,7 @@ impl Instance {
     }
 
     /// `fmi2GetReal` on a batch of value references (`out.len() == vrs.len()`).
-    pub fn get_reals(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), CosimError> {
+    pub fn get_reals(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), ImportError> {
         self.check_lengths("fmi2GetReal", vrs.len(), out.len())?;
         if vrs.is_empty() {
             return Ok(());
@@ -983,7 +983,7 @@ impl Instance {
     }
 
     /// `fmi2SetReal` on a batch of value references (`values.len() == vrs.len()`).
-    pub fn set_reals(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), CosimError> {
+    pub fn set_reals(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), ImportError> {
         self.check_lengths("fmi2SetReal", vrs.len(), values.len())?;
         if vrs.is_empty() {
             return Ok(());
@@ -1006,7 +1006,7 @@ impl Instance {
         start_time: f64,
         stop_time: Option<f64>,
         tolerance: Option<f64>,
-    ) -> Result<(), CosimError> {
+    ) -> Result<(), ImportError> {
         self.ensure_usable("fmi2SetupExperiment")?;
         self.call(
             "fmi2SetupExperiment",
@@ -1040,7 +1040,7 @@ impl Instance {
     }
 
     /// `fmi2ExitInitializationMode`.
-    pub fn exit_initialization(&mut self) -> Result<(), CosimError> {
+    pub fn exit_initialization(&mut self) -> Result<(), ImportError> {
         self.ensure_usable("fmi2ExitInitializationMode")?;
         self.call("fmi2ExitInitializationMode", None, String::new, |f, c| {
             // SAFETY: a live component.
@@ -1053,10 +1053,10 @@ impl Instance {
     /// `fmi2DoStep(t, h, noSetFMUStatePriorToCurrentPoint = true)`.
     ///
     /// `fmi2Discard` (the FMU could not complete the step) becomes
-    /// [`CosimError::Discard`] with the FMU's last successful time when it reports one;
+    /// [`ImportError::Discard`] with the FMU's last successful time when it reports one;
     /// `fmi2Error`/`fmi2Fatal`/`fmi2Pending` (asynchronous steps are not used by this
-    /// master) become [`CosimError::Call`]. Both carry the FMU's log.
-    pub fn do_step(&mut self, time: f64, step: f64) -> Result<(), CosimError> {
+    /// master) become [`ImportError::Call`]. Both carry the FMU's log.
+    pub fn do_step(&mut self, time: f64, step: f64) -> Result<(), ImportError> {
         self.ensure_usable("fmi2DoStep")?;
         let status = self.traced(
             "fmi2DoStep",
@@ -1091,7 +1091,7 @@ impl Instance {
                     }
                 }
                 self.state = State::Failed;
-                Err(CosimError::Discard {
+                Err(ImportError::Discard {
                     instance: self.name.clone(),
                     time,
                     step,
@@ -1104,7 +1104,7 @@ impl Instance {
     }
 
     /// `fmi2Terminate` (the instance is freed on drop).
-    pub fn terminate(&mut self) -> Result<(), CosimError> {
+    pub fn terminate(&mut self) -> Result<(), ImportError> {
         if self.state != State::Stepping {
             return Ok(());
         }
@@ -1140,7 +1140,7 @@ mod tests {
         let long_c = CString::new(long.clone()).unwrap();
         // SAFETY: calling the shim as an FMU would, with valid C strings.
         unsafe {
-            twolink_cosim_logger(
+            twolink_fmi_import_logger(
                 env_a,
                 c"plant".as_ptr(),
                 3,
@@ -1153,7 +1153,7 @@ mod tests {
         };
         // SAFETY: calling the shim as an FMU would, with valid C strings.
         unsafe {
-            twolink_cosim_logger(
+            twolink_fmi_import_logger(
                 env_b,
                 c"mpc".as_ptr(),
                 1,
@@ -1164,7 +1164,7 @@ mod tests {
         };
         // SAFETY: calling the shim as an FMU would, with valid C strings.
         unsafe {
-            twolink_cosim_logger(
+            twolink_fmi_import_logger(
                 std::ptr::null_mut(),
                 c"none".as_ptr(),
                 0,

@@ -8,7 +8,7 @@
 //! the naming convention, and a controller's map from plant signals to its variables
 //! (`VendorAnnotations`, [`ControllerSignals`]) when it has one.
 
-use crate::error::CosimError;
+use crate::error::ImportError;
 use std::collections::HashMap;
 pub use twolink_fmi_schema::controller_signals::{ControllerSignals, Manipulated, Measured, Roles};
 pub use twolink_fmi_schema::{Causality, NamingConvention, VarType, Variability};
@@ -66,8 +66,8 @@ pub struct ModelDescription {
     by_name: HashMap<String, usize>,
 }
 
-fn xml_err(origin: &str, message: impl Into<String>) -> CosimError {
-    CosimError::ModelDescription {
+fn xml_err(origin: &str, message: impl Into<String>) -> ImportError {
+    ImportError::ModelDescription {
         origin: origin.to_string(),
         message: message.into(),
     }
@@ -77,7 +77,7 @@ fn required<'a>(
     origin: &str,
     node: roxmltree::Node<'a, '_>,
     attr: &str,
-) -> Result<&'a str, CosimError> {
+) -> Result<&'a str, ImportError> {
     node.attribute(attr).ok_or_else(|| {
         xml_err(
             origin,
@@ -94,7 +94,7 @@ fn optional_f64(
     origin: &str,
     node: roxmltree::Node<'_, '_>,
     attr: &str,
-) -> Result<Option<f64>, CosimError> {
+) -> Result<Option<f64>, ImportError> {
     node.attribute(attr)
         .map(|s| {
             s.trim().parse::<f64>().map_err(|_| {
@@ -119,7 +119,7 @@ impl ModelDescription {
     ///
     /// Errors: not XML, not FMI 2.0, no `CoSimulation` element, a variable without name
     /// or value reference, an unknown causality/variability, duplicate names.
-    pub fn parse(xml: &str, origin: &str) -> Result<Self, CosimError> {
+    pub fn parse(xml: &str, origin: &str) -> Result<Self, ImportError> {
         let doc = roxmltree::Document::parse(xml)
             .map_err(|e| xml_err(origin, format!("not well-formed XML: {e}")))?;
         let root = doc.root_element();
@@ -134,7 +134,7 @@ impl ModelDescription {
         }
         let fmi_version = required(origin, root, "fmiVersion")?.to_string();
         if !fmi_version.starts_with("2.") {
-            return Err(CosimError::UnsupportedFmiVersion {
+            return Err(ImportError::UnsupportedFmiVersion {
                 origin: origin.to_string(),
                 version: fmi_version,
             });
@@ -146,7 +146,7 @@ impl ModelDescription {
         let cs = root
             .children()
             .find(|n| n.has_tag_name("CoSimulation"))
-            .ok_or_else(|| CosimError::NotCoSimulation {
+            .ok_or_else(|| ImportError::NotCoSimulation {
                 origin: origin.to_string(),
             })?;
         let model_identifier = required(origin, cs, "modelIdentifier")?.to_string();
@@ -211,7 +211,7 @@ impl ModelDescription {
         origin: &str,
         root: roxmltree::Node,
         by_name: &HashMap<String, usize>,
-    ) -> Result<Option<ControllerSignals>, CosimError> {
+    ) -> Result<Option<ControllerSignals>, ImportError> {
         use twolink_fmi_schema::controller_signals::{ELEMENT, TOOL};
         let Some(map) = root
             .children()
@@ -275,7 +275,7 @@ impl ModelDescription {
     fn parse_variable(
         origin: &str,
         sv: roxmltree::Node<'_, '_>,
-    ) -> Result<ScalarVariable, CosimError> {
+    ) -> Result<ScalarVariable, ImportError> {
         let name = required(origin, sv, "name")?.to_string();
         let vr_text = required(origin, sv, "valueReference")?;
         let value_reference = vr_text.trim().parse::<u32>().map_err(|_| {
@@ -332,7 +332,7 @@ impl ModelDescription {
         origin: &str,
         root: roxmltree::Node,
         variables: &mut [ScalarVariable],
-    ) -> Result<(), CosimError> {
+    ) -> Result<(), ImportError> {
         let Some(outputs) = root
             .children()
             .find(|n| n.has_tag_name("ModelStructure"))
@@ -340,7 +340,7 @@ impl ModelDescription {
         else {
             return Ok(());
         };
-        let index = |text: &str| -> Result<usize, CosimError> {
+        let index = |text: &str| -> Result<usize, ImportError> {
             text.parse::<usize>()
                 .ok()
                 .filter(|i| (1..=variables.len()).contains(i))
@@ -504,13 +504,13 @@ mod tests {
         let fmi3 = XML.replace(r#"fmiVersion="2.0""#, r#"fmiVersion="3.0""#);
         assert!(matches!(
             ModelDescription::parse(&fmi3, "x"),
-            Err(CosimError::UnsupportedFmiVersion { version, .. }) if version == "3.0"
+            Err(ImportError::UnsupportedFmiVersion { version, .. }) if version == "3.0"
         ));
 
         let me_only = XML.replace("<CoSimulation", "<ModelExchange");
         assert!(matches!(
             ModelDescription::parse(&me_only, "x"),
-            Err(CosimError::NotCoSimulation { .. })
+            Err(ImportError::NotCoSimulation { .. })
         ));
 
         let bad_vr = XML.replace(r#"valueReference="3""#, r#"valueReference="-3""#);

@@ -14,7 +14,7 @@
 //! Python (`LD_PRELOAD` of libpython) keeps it, and only the module path is supplied.
 //! When no interpreter with a shared library is found the load fails with the recipe.
 
-use crate::error::CosimError;
+use crate::error::ImportError;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -122,7 +122,7 @@ fn python_in_process() -> Option<String> {
 /// Make the process ready for a PythonFMU binary (see the module docs); returns where
 /// the plant's modules are looked up (for messages). Done once; the library is never
 /// unloaded (CPython cannot be unloaded safely).
-pub fn ensure() -> Result<&'static str, CosimError> {
+pub fn ensure() -> Result<&'static str, ImportError> {
     static READY: OnceLock<Result<String, String>> = OnceLock::new();
     READY
         .get_or_init(|| {
@@ -172,7 +172,7 @@ pub fn ensure() -> Result<&'static str, CosimError> {
             ))
         })
         .as_deref()
-        .map_err(|reason| CosimError::PythonRuntime {
+        .map_err(|reason| ImportError::PythonRuntime {
             reason: format!("{reason}; {RECIPE}"),
         })
 }

@@ -1,7 +1,7 @@
 //! A value for an FMU parameter or start value, typed or as a user wrote it, and the
 //! one way of setting a list of them on an instance.
 
-use crate::error::CosimError;
+use crate::error::ImportError;
 use crate::fmu::{Instance, Value};
 
 /// A value for an FMU parameter or start value.
@@ -16,7 +16,7 @@ pub enum Setting {
 
 impl Instance {
     /// Set `settings` in order (a later setting of a name wins).
-    pub fn apply(&mut self, settings: &[(String, Setting)]) -> Result<(), CosimError> {
+    pub fn apply(&mut self, settings: &[(String, Setting)]) -> Result<(), ImportError> {
         for (name, setting) in settings {
             match setting {
                 Setting::Value(v) => self.set(name, v)?,

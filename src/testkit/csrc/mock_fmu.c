@@ -1,6 +1,7 @@
 /*
- * A minimal FMI 2.0 co-simulation FMU for the master's own tests (built by build.rs as a
- * shared library; never shipped). Model "integrator": y(t_{k+1}) = y(t_k) + h * u(t_k),
+ * A minimal FMI 2.0 co-simulation FMU for the importer's and the master's tests (built
+ * as a shared library by twolink-testkit's build.rs with the feature `mock-fmu`; never
+ * shipped). Model "integrator": y(t_{k+1}) = y(t_k) + h * u(t_k),
  * plus instrumentation:
  *
  *   vr 0  u            input  Real

@@ -1,0 +1,52 @@
+//! An FMI 2.0 Co-Simulation importer: reads `modelDescription.xml`, unpacks an `.fmu`
+//! archive to a temporary directory, loads its binary and calls it through checked
+//! [`Instance`] methods (types, causality and call sequence checked before the FMU is
+//! called; every error carries the instance's log). The co-simulation master
+//! (`twolink-cosim`) is built on it; a tool that only loads and steps one FMU needs
+//! nothing else.
+//!
+//! # Why an importer of our own (and not the `fmi` crate's)
+//!
+//! The importer is a few hundred lines on `libloading` and `fmi-sys`'s FMI 2.0 types
+//! ([`fmu`]) instead of `fmi` 0.8's `Fmi2Import`. Reading that crate's source:
+//!
+//! * **Logging.** `fmi` installs `fmi-sys`'s logger shim, whose Rust half forwards every
+//!   message to the global `log` facade and drops the `componentEnvironment`. A master
+//!   that must put *this instance's* log into its error messages would have to install a
+//!   process-global logger and demultiplex by instance name; and that Rust half panics
+//!   (`unreachable!`) on a status it does not expect, inside an `extern "C"` callback —
+//!   an abort of the host. Our shim (`csrc/logger_shim.c`, built with `cc`) formats the
+//!   C-variadic message and passes it with the `componentEnvironment` to a Rust callback
+//!   that appends to the instance's own sink and never unwinds.
+//! * **Dependencies.** `fmi` 0.8 pulls `fmi-schema` (a serde XML schema stack), `zip` 8
+//!   next to the workspace's `zip` 9, `itertools`, `paste`, `log`, `libc`; the master
+//!   needs one XML reader (`roxmltree`, read-only, no dependencies) and what the
+//!   workspace already has.
+//! * **Control of the call sequence.** `fmi2Discard` needs `fmi2GetRealStatus`
+//!   (`fmi2LastSuccessfulTime`) right after the failed step, and an instance that
+//!   returned `fmi2Fatal` must not even be freed; both are a few lines here.
+//!
+//! The `fmi` crate is still the reference importer the plant FMU is checked against.
+//! This crate is tested on the mock FMU of `twolink_testkit::mock_fmu`
+//! (`tests/mock_fmu.rs`: error logs, type and causality checks, batch buffers, call
+//! traces, extraction directories).
+//!
+//! # Modules
+//! * [`model_description`] — `modelDescription.xml`: name → value reference, causality,
+//!   type, start.
+//! * [`fmu`] — unzip to a temporary directory, load the binary, [`Instance`] calls.
+//! * [`python_runtime`] — the Python a PythonFMU needs in this process.
+//! * [`setting`] — a parameter or start value, typed or as text, and
+//!   [`Instance::apply`].
+//! * [`error`] — [`ImportError`].
+
+pub mod error;
+pub mod fmu;
+pub mod model_description;
+pub mod python_runtime;
+pub mod setting;
+
+pub use error::{ImportError, Status};
+pub use fmu::{read_model_description, FmiCall, Fmu, Instance, LogMessage, Value};
+pub use model_description::{Causality, ModelDescription, ScalarVariable, VarType};
+pub use setting::Setting;
