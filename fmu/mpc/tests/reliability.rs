@@ -1,13 +1,15 @@
-//! Reliability of the MPC FMU, over its C ABI in process: random call
-//! sequences, the memory budget (settings and restored states), sample counting at
-//! large start times, corrupted and crafted serialized states, a fuzz of the state
-//! deserialiser, threads and a thousand live instances.
+//! Reliability of the MPC FMU, over its C ABI in process: the shared suite of
+//! `twolink_testkit::fmu_host` on the MPC (random call sequences, corrupted and crafted
+//! serialized states, a fuzz of the state deserialiser, errors reaching the host
+//! whatever the log categories, threads and a thousand live instances), and the MPC's
+//! own: the memory budget (settings and restored states), model-set states, sample
+//! counting at large start times.
 
 #![allow(clippy::undocumented_unsafe_blocks)]
 
 use twolink_testkit::fmu_host as host;
 
-use host::{take_messages, text, Instance, Rng, ERROR, OK, WARNING};
+use host::{take_messages, text, Instance, Rng, Tally, ERROR, OK, WARNING};
 use twolink_mpc::arm_info;
 use twolink_mpc::vr::*;
 
@@ -36,6 +38,9 @@ fn measure(fmu: &Instance, k: usize, which: usize) {
 struct Mpc;
 
 impl host::Fixture for Mpc {
+    fn label(&self) -> &'static str {
+        "MPC"
+    }
     fn instance(&self, name: &str) -> Instance {
         mpc(name)
     }
@@ -45,6 +50,116 @@ impl host::Fixture for Mpc {
         let s = fmu.step(k as f64 * 0.05, 0.05);
         assert!(s == OK || s == WARNING, "step {k}: {:?}", take_messages());
         bits
+    }
+    fn sequences(&self) -> host::Sequences {
+        host::Sequences {
+            info: arm_info(),
+            resources: Some(resources()),
+            integers: &[(NP, &[3, 6, 10]), (NU, &[1, 2, 3])],
+            seed: 20261217,
+            sequences: 10_000,
+            calls: 16,
+            at_least: Tally {
+                steps_ok: 5_001,
+                states_refused: 101,
+                states_restored: 301,
+                ..Tally::default()
+            },
+        }
+    }
+    fn prepare_sequence(&self, fmu: &Instance, rng: &mut Rng) {
+        // Small horizons keep each of the 10,000 sequences' initialisations cheap (the
+        // default horizons are exercised by every other test).
+        let np = *rng.pick(&[3, 4, 6, 8]);
+        let nu = *rng.pick(&[1, 2]);
+        assert_eq!(fmu.set_integer(NP, np), OK);
+        assert_eq!(fmu.set_integer(NU, nu), OK);
+    }
+    fn state_steps(&self) -> usize {
+        20
+    }
+    fn crafted_states(
+        &self,
+        fmu: &Instance,
+        bytes: &[u8],
+    ) -> Vec<(&'static str, Vec<u8>, &'static str)> {
+        let payload = host::payload(bytes).to_vec();
+        let f64_value = |v: f64| {
+            let mut b = vec![0xcb];
+            b.extend_from_slice(&v.to_bits().to_be_bytes());
+            b
+        };
+        assert_eq!(samples_done(fmu), 20);
+        let framed = |p: Vec<u8>| host::reframe(bytes, &p);
+        vec![
+            // np = 2³¹ − 1: the restored controller would have allocated 206 GB.
+            (
+                "np = 2^31 - 1",
+                framed(host::replace_value(
+                    &payload,
+                    "np",
+                    1,
+                    &[0xce, 0x7f, 0xff, 0xff, 0xff],
+                )),
+                "`Np` = 2147483647 is outside its declared range",
+            ),
+            (
+                "np = nu = 10000",
+                framed(host::replace_value(
+                    &host::replace_value(&payload, "np", 1, &[0xcd, 0x27, 0x10]),
+                    "nu",
+                    1,
+                    &[0xcd, 0x27, 0x10],
+                )),
+                "budget of 256 MiB",
+            ),
+            (
+                "ts = NaN",
+                framed(host::replace_value(&payload, "ts", 9, &f64_value(f64::NAN))),
+                "`Ts` = NaN must be a finite number",
+            ),
+            (
+                "samples_done = 2^64 - 1",
+                framed(host::replace_value(
+                    &payload,
+                    "samples_done",
+                    1,
+                    &[0xcf; 1]
+                        .iter()
+                        .chain(&[0xff; 8])
+                        .copied()
+                        .collect::<Vec<_>>(),
+                )),
+                "samples",
+            ),
+            (
+                "samples_done = 21",
+                framed(host::replace_value(&payload, "samples_done", 1, &[21])),
+                "samples",
+            ),
+            // The estimate held by a local model a single model file does not have.
+            (
+                "local model 1 of a single model",
+                framed(with_estimator_model(&payload, 1)),
+                "held by local model 1, the model file has 1",
+            ),
+            // Refused without parsing them.
+            (
+                "100 MiB of trailing bytes",
+                [bytes, &vec![0u8; 100 << 20]].concat(),
+                "trailing bytes",
+            ),
+        ]
+    }
+    fn fuzz(&self) -> host::Fuzz {
+        host::Fuzz {
+            seed: 11,
+            rounds: 10_000,
+            max_len: 1024,
+        }
+    }
+    fn finite_real(&self) -> (u32, &'static str) {
+        (Q1_MEAS, "q1_meas")
     }
 }
 
@@ -85,29 +200,7 @@ fn samples_done(fmu: &Instance) -> u64 {
 
 #[test]
 fn ten_thousand_random_call_sequences_return_correct_statuses() {
-    // Small horizons keep each of the 10,000 sequences' initialisations cheap (the
-    // default horizons are exercised by every other test).
-    let prepare = |fmu: &Instance, rng: &mut Rng| {
-        let np = *rng.pick(&[3, 4, 6, 8]);
-        let nu = *rng.pick(&[1, 2]);
-        assert_eq!(fmu.set_integer(NP, np), OK);
-        assert_eq!(fmu.set_integer(NU, nu), OK);
-    };
-    let integers: &[(u32, &[i32])] = &[(NP, &[3, 6, 10]), (NU, &[1, 2, 3])];
-    let tally = host::random_sequences(
-        arm_info(),
-        Some(&resources()),
-        integers,
-        &prepare,
-        20261217,
-        10_000,
-        16,
-    );
-    eprintln!("MPC property test: {tally:?}");
-    assert_eq!(tally.sequences, 10_000);
-    assert!(tally.steps_ok > 5_000, "{tally:?}");
-    assert!(tally.states_refused > 100, "{tally:?}");
-    assert!(tally.states_restored > 300, "{tally:?}");
+    host::random_call_sequences_return_correct_statuses(&Mpc);
 }
 
 #[test]
@@ -136,104 +229,14 @@ fn horizons_beyond_the_memory_budget_fail_initialisation_cleanly() {
     assert_eq!(fmu.exit(), OK, "{:?}", take_messages());
 }
 
-/// A real state: 20 samples of a run, serialized.
-fn real_state(fmu: &Instance) -> Vec<u8> {
-    fmu.init(0.0);
-    run(fmu, 0.0, 0.05, 20, 0);
-    let (s, state) = fmu.get_state();
-    assert_eq!(s, OK);
-    let (s, bytes) = fmu.serialize(state);
-    assert_eq!(s, OK);
-    bytes
-}
-
 #[test]
 fn every_single_byte_corruption_of_a_real_state_is_refused() {
-    // Every single-byte corruption of a real state must be refused.
-    let fmu = mpc("corrupt");
-    let bytes = real_state(&fmu);
-    let (s, intact) = fmu.deserialize(&bytes);
-    assert_eq!(s, OK);
-    assert_eq!(fmu.set_state(intact), OK);
-    for i in 0..bytes.len() {
-        let mut b = bytes.clone();
-        b[i] ^= 0x01 << (i % 8);
-        let (s, _) = fmu.deserialize(&b);
-        assert_eq!(s, ERROR, "byte {i} was accepted");
-    }
-    eprintln!("MPC: {} single-byte corruptions refused", bytes.len());
+    host::every_single_byte_corruption_of_a_real_state_is_refused(&Mpc);
 }
 
 #[test]
 fn crafted_states_with_a_valid_checksum_are_refused_field_by_field() {
-    let fmu = mpc("crafted");
-    let bytes = real_state(&fmu);
-    let payload = host::payload(&bytes).to_vec();
-    let f64_value = |v: f64| {
-        let mut b = vec![0xcb];
-        b.extend_from_slice(&v.to_bits().to_be_bytes());
-        b
-    };
-    assert_eq!(samples_done(&fmu), 20);
-    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
-        // np = 2³¹ − 1: the restored controller would have allocated 206 GB.
-        (
-            "np = 2^31 - 1",
-            host::replace_value(&payload, "np", 1, &[0xce, 0x7f, 0xff, 0xff, 0xff]),
-            "`Np` = 2147483647 is outside its declared range",
-        ),
-        (
-            "np = nu = 10000",
-            host::replace_value(
-                &host::replace_value(&payload, "np", 1, &[0xcd, 0x27, 0x10]),
-                "nu",
-                1,
-                &[0xcd, 0x27, 0x10],
-            ),
-            "budget of 256 MiB",
-        ),
-        (
-            "ts = NaN",
-            host::replace_value(&payload, "ts", 9, &f64_value(f64::NAN)),
-            "`Ts` = NaN must be a finite number",
-        ),
-        (
-            "samples_done = 2^64 - 1",
-            host::replace_value(
-                &payload,
-                "samples_done",
-                1,
-                &[0xcf; 1]
-                    .iter()
-                    .chain(&[0xff; 8])
-                    .copied()
-                    .collect::<Vec<_>>(),
-            ),
-            "samples",
-        ),
-        (
-            "samples_done = 21",
-            host::replace_value(&payload, "samples_done", 1, &[21]),
-            "samples",
-        ),
-        // The estimate held by a local model a single model file does not have.
-        (
-            "local model 1 of a single model",
-            with_estimator_model(&payload, 1),
-            "held by local model 1, the model file has 1",
-        ),
-    ];
-    for (what, crafted_payload, words) in cases {
-        take_messages();
-        let (s, _) = fmu.deserialize(&host::reframe(&bytes, &crafted_payload));
-        assert_eq!(s, ERROR, "{what} was accepted");
-        let log = text(&take_messages());
-        assert!(log.contains(words), "{what}: {log}");
-    }
-    // 100 MiB of trailing bytes are refused without parsing them.
-    let long = [bytes.as_slice(), &vec![0u8; 100 << 20]].concat();
-    assert_eq!(fmu.deserialize(&long).0, ERROR);
-    assert!(text(&take_messages()).contains("trailing bytes"));
+    host::crafted_states_with_a_valid_checksum_are_refused_field_by_field(&Mpc);
 }
 
 /// A model-set file of two copies of the packaged model, at q2 = π/2 − 0.3 and π/2 (the
@@ -349,52 +352,7 @@ fn a_model_set_state_restores_exactly_and_refuses_a_local_model_it_does_not_have
 
 #[test]
 fn arbitrary_bytes_never_deserialize_and_never_panic() {
-    let fmu = mpc("fuzz");
-    let template = real_state(&fmu);
-    let mut rng = Rng::new(11);
-    let mut accepted = 0;
-    for round in 0..10_000 {
-        let n = rng.below(1024);
-        let random: Vec<u8> = (0..n).map(|_| rng.next_u64() as u8).collect();
-        let bytes = if round % 2 == 0 {
-            random
-        } else {
-            let mut p = host::payload(&template).to_vec();
-            let at = rng.below(p.len());
-            for (i, b) in random.iter().take(1 + rng.below(16)).enumerate() {
-                if at + i < p.len() {
-                    p[at + i] = *b;
-                }
-            }
-            host::reframe(&template, &p)
-        };
-        let (s, state) = fmu.deserialize(&bytes);
-        if round % 2 == 0 {
-            assert_eq!(
-                s,
-                ERROR,
-                "round {round}: {} random bytes accepted",
-                bytes.len()
-            );
-        } else if s == OK {
-            // A mutation that is still a valid state (a number changed into another
-            // allowed one): it must then behave like one.
-            accepted += 1;
-            assert_eq!(fmu.set_state(state), OK);
-            let (s, t) = fmu.time();
-            if s == OK {
-                let step = fmu.step(t, 0.01);
-                assert!(matches!(step, OK | host::WARNING | host::DISCARD | ERROR));
-            }
-            assert_eq!(fmu.free_state(state), OK);
-        } else {
-            assert_eq!(s, ERROR);
-        }
-        assert_eq!(fmu.reset(), OK);
-    }
-    let log = text(&take_messages());
-    assert!(!log.contains("internal error"), "a panic was caught: {log}");
-    eprintln!("MPC: 10,000 arbitrary states: {accepted} valid mutations, the rest refused");
+    host::arbitrary_bytes_never_deserialize_and_never_panic(&Mpc);
 }
 
 #[test]
@@ -424,13 +382,7 @@ fn samples_are_counted_from_the_start_time_whatever_it_is() {
 
 #[test]
 fn errors_reach_the_host_whatever_categories_are_enabled() {
-    let fmu = mpc("categories");
-    assert_eq!(fmu.set_debug_logging(true, &["logEvents"]), OK);
-    take_messages();
-    assert_eq!(fmu.set_real(Q1_MEAS, f64::NAN), ERROR);
-    let log = text(&take_messages());
-    let expected = format!("`q1_meas` (vr {Q1_MEAS}) was set to NaN");
-    assert!(log.contains(&expected), "{log}");
+    host::errors_reach_the_host_whatever_categories_are_enabled(&Mpc);
 }
 
 #[test]

@@ -1,13 +1,14 @@
-//! Reliability of the plant FMU, over its C ABI in process: random call
-//! sequences, corrupted and crafted serialized states, a fuzz of the state
-//! deserialiser, stiff damping, large start times, errors reaching the host whatever
-//! the log categories, threads and a thousand live instances.
+//! Reliability of the plant FMU, over its C ABI in process: the shared suite of
+//! `twolink_testkit::fmu_host` on the plant (random call sequences, corrupted and
+//! crafted serialized states, a fuzz of the state deserialiser, errors reaching the
+//! host whatever the log categories, threads and a thousand live instances), and the
+//! plant's own: stiff damping, large start times.
 
 #![allow(clippy::undocumented_unsafe_blocks)]
 
 use twolink_testkit::fmu_host as host;
 
-use host::{take_messages, text, Instance, Rng, DISCARD, ERROR, OK};
+use host::{take_messages, text, Instance, Tally, DISCARD, ERROR, OK};
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::{ArmParams, ArmState, Integrator, Method, RK4_MAX_SUBSTEP};
 use twolink_plant::vr::*;
@@ -30,6 +31,9 @@ fn torque(k: usize, which: usize) -> [f64; 2] {
 struct Plant;
 
 impl host::Fixture for Plant {
+    fn label(&self) -> &'static str {
+        "plant"
+    }
     fn instance(&self, name: &str) -> Instance {
         plant(name)
     }
@@ -40,195 +44,116 @@ impl host::Fixture for Plant {
         assert_eq!(fmu.step(k as f64 * 0.01, 0.01), OK);
         fmu.reals(&STATE).iter().map(|v| v.to_bits()).collect()
     }
-}
-
-/// `steps` steps of 0.01 s under [`torque`]; the bits of the state after each.
-fn trajectory(fmu: &Instance, which: usize, steps: usize) -> Vec<u64> {
-    let mut bits = Vec::with_capacity(4 * steps);
-    for k in 0..steps {
-        let tau = torque(k, which);
-        assert_eq!(fmu.set_real(TAU1, tau[0]), OK);
-        assert_eq!(fmu.set_real(TAU2, tau[1]), OK);
-        assert_eq!(fmu.step(k as f64 * 0.01, 0.01), OK);
-        bits.extend(fmu.reals(&STATE).iter().map(|v| v.to_bits()));
+    fn sequences(&self) -> host::Sequences {
+        host::Sequences {
+            info: &INFO,
+            resources: None,
+            integers: &[],
+            seed: 20261216,
+            sequences: 10_000,
+            calls: 24,
+            at_least: Tally {
+                steps_ok: 10_001,
+                discarded: 1_001,
+                states_refused: 501,
+                states_restored: 1_001,
+                ..Tally::default()
+            },
+        }
     }
-    bits
+    fn state_steps(&self) -> usize {
+        50
+    }
+    fn crafted_states(
+        &self,
+        _: &Instance,
+        bytes: &[u8],
+    ) -> Vec<(&'static str, Vec<u8>, &'static str)> {
+        let payload = host::payload(bytes).to_vec();
+        let nan = {
+            let mut v = vec![0x94, 0xcb];
+            v.extend_from_slice(&f64::NAN.to_bits().to_be_bytes());
+            v
+        };
+        vec![
+            // q1 = NaN in the simulated state (array of four f64: replace the first).
+            (
+                "q1 = NaN",
+                host::reframe(bytes, &host::replace_value(&payload, "state", 10, &nan)),
+                "`q1` = NaN must be a finite number",
+            ),
+            (
+                "max_substep = -1",
+                host::reframe(
+                    bytes,
+                    &host::replace_value(&payload, "max_substep", 9, &{
+                        let mut v = vec![0xcb];
+                        v.extend_from_slice(&(-1.0f64).to_bits().to_be_bytes());
+                        v
+                    }),
+                ),
+                "`max_substep` = -1 is outside its declared range",
+            ),
+            (
+                "integrator = 7",
+                // A positive fixint: one byte, the default 1 → 7.
+                host::reframe(
+                    bytes,
+                    &host::replace_value(&payload, "integrator", 1, &[0x07]),
+                ),
+                "`integrator` = 7 is outside its declared range",
+            ),
+            (
+                "trailing byte inside the frame",
+                host::reframe(bytes, &[payload.as_slice(), &[0xc0]].concat()),
+                "trailing",
+            ),
+            (
+                "1 MiB of trailing bytes",
+                [bytes, &vec![0u8; 1 << 20]].concat(),
+                "trailing bytes",
+            ),
+            (
+                "a future format version",
+                {
+                    let mut b = bytes.to_vec();
+                    b[8] = 3;
+                    host::reframe(&b, &payload)
+                },
+                "format version 3",
+            ),
+        ]
+    }
+    fn fuzz(&self) -> host::Fuzz {
+        host::Fuzz {
+            seed: 7,
+            rounds: 20_000,
+            max_len: 512,
+        }
+    }
+    fn finite_real(&self) -> (u32, &'static str) {
+        (TAU1, "tau1")
+    }
 }
 
 #[test]
 fn ten_thousand_random_call_sequences_return_correct_statuses() {
-    let prepare = |_: &Instance, _: &mut Rng| {};
-    let tally = host::random_sequences(&INFO, None, &[], &prepare, 20261216, 10_000, 24);
-    eprintln!("plant property test: {tally:?}");
-    assert_eq!(tally.sequences, 10_000);
-    // The sequences did reach the interesting places.
-    assert!(tally.steps_ok > 10_000, "{tally:?}");
-    assert!(tally.discarded > 1_000, "{tally:?}");
-    assert!(tally.states_refused > 500, "{tally:?}");
-    assert!(tally.states_restored > 1_000, "{tally:?}");
-}
-
-/// A real state after 50 steps of a run, serialized.
-fn real_state(fmu: &Instance) -> Vec<u8> {
-    fmu.init(0.0);
-    trajectory(fmu, 0, 50);
-    let (s, state) = fmu.get_state();
-    assert_eq!(s, OK);
-    let (s, bytes) = fmu.serialize(state);
-    assert_eq!(s, OK);
-    bytes
+    host::random_call_sequences_return_correct_statuses(&Plant);
 }
 
 #[test]
 fn every_single_byte_corruption_of_a_real_state_is_refused() {
-    // A corruption the checksum missed could change the trajectory silently. Every
-    // position, two corruptions each.
-    let fmu = plant("corrupt");
-    let bytes = real_state(&fmu);
-    let (s, intact) = fmu.deserialize(&bytes);
-    assert_eq!(s, OK);
-    assert_eq!(fmu.set_state(intact), OK);
-    let mut refused = 0;
-    for i in 0..bytes.len() {
-        for change in [0xffu8, 0x01] {
-            let mut b = bytes.clone();
-            b[i] ^= change;
-            let (s, _) = fmu.deserialize(&b);
-            assert_eq!(s, ERROR, "byte {i} ^ {change:#x} was accepted");
-            assert_eq!(fmu.reset(), OK);
-            refused += 1;
-        }
-    }
-    let log = text(&take_messages());
-    assert!(log.contains("serialized FMU state refused"), "{log}");
-    eprintln!(
-        "plant: {refused} corruptions of a {}-byte state refused",
-        bytes.len()
-    );
+    host::every_single_byte_corruption_of_a_real_state_is_refused(&Plant);
 }
 
 #[test]
 fn crafted_states_with_a_valid_checksum_are_refused_field_by_field() {
-    let fmu = plant("crafted");
-    let bytes = real_state(&fmu);
-    let payload = host::payload(&bytes).to_vec();
-    let nan = {
-        let mut v = vec![0x94, 0xcb];
-        v.extend_from_slice(&f64::NAN.to_bits().to_be_bytes());
-        v
-    };
-    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
-        // q1 = NaN in the simulated state (array of four f64: replace the first).
-        (
-            "q1 = NaN",
-            host::reframe(&bytes, &host::replace_value(&payload, "state", 10, &nan)),
-            "`q1` = NaN must be a finite number",
-        ),
-        (
-            "max_substep = -1",
-            host::reframe(
-                &bytes,
-                &host::replace_value(&payload, "max_substep", 9, &{
-                    let mut v = vec![0xcb];
-                    v.extend_from_slice(&(-1.0f64).to_bits().to_be_bytes());
-                    v
-                }),
-            ),
-            "`max_substep` = -1 is outside its declared range",
-        ),
-        (
-            "integrator = 7",
-            // A positive fixint: one byte, the default 1 → 7.
-            host::reframe(
-                &bytes,
-                &host::replace_value(&payload, "integrator", 1, &[0x07]),
-            ),
-            "`integrator` = 7 is outside its declared range",
-        ),
-        (
-            "trailing byte inside the frame",
-            host::reframe(&bytes, &[payload.as_slice(), &[0xc0]].concat()),
-            "trailing",
-        ),
-        (
-            "1 MiB of trailing bytes",
-            [bytes.as_slice(), &vec![0u8; 1 << 20]].concat(),
-            "trailing bytes",
-        ),
-        (
-            "a future format version",
-            {
-                let mut b = bytes.clone();
-                b[8] = 3;
-                host::reframe(&b, &payload)
-            },
-            "format version 3",
-        ),
-    ];
-    for (what, crafted, words) in cases {
-        take_messages();
-        let (s, _) = fmu.deserialize(&crafted);
-        assert_eq!(s, ERROR, "{what} was accepted");
-        let log = text(&take_messages());
-        assert!(log.contains(words), "{what}: {log}");
-        assert_eq!(fmu.reset(), OK);
-    }
+    host::crafted_states_with_a_valid_checksum_are_refused_field_by_field(&Plant);
 }
 
 #[test]
 fn arbitrary_bytes_never_deserialize_and_never_panic() {
-    // A fuzz of the deserialiser: random buffers, and random payloads in a valid frame
-    // (right magic, version, length and checksum), so that the MessagePack parser and
-    // the field checks behind the checksum see arbitrary input too.
-    let fmu = plant("fuzz");
-    let template = real_state(&fmu);
-    let mut rng = Rng::new(7);
-    let mut tried = 0;
-    let mut accepted = 0;
-    for round in 0..20_000 {
-        let n = rng.below(512);
-        let random: Vec<u8> = (0..n).map(|_| rng.next_u64() as u8).collect();
-        let bytes = if round % 2 == 0 {
-            random
-        } else {
-            // A real payload with a random stretch overwritten, re-framed.
-            let mut p = host::payload(&template).to_vec();
-            let at = rng.below(p.len());
-            for (i, b) in random.iter().take(1 + rng.below(16)).enumerate() {
-                if at + i < p.len() {
-                    p[at + i] = *b;
-                }
-            }
-            host::reframe(&template, &p)
-        };
-        let (s, state) = fmu.deserialize(&bytes);
-        if round % 2 == 0 {
-            assert_eq!(
-                s,
-                ERROR,
-                "round {round}: {} random bytes accepted",
-                bytes.len()
-            );
-        } else if s == OK {
-            // A mutation that is still a valid state (a number changed into another
-            // allowed one): it must then behave like one.
-            accepted += 1;
-            assert_eq!(fmu.set_state(state), OK);
-            let (s, t) = fmu.time();
-            if s == OK {
-                let step = fmu.step(t, 0.01);
-                assert!(matches!(step, OK | host::WARNING | host::DISCARD | ERROR));
-            }
-            assert_eq!(fmu.free_state(state), OK);
-        } else {
-            assert_eq!(s, ERROR);
-        }
-        assert_eq!(fmu.reset(), OK);
-        tried += 1;
-    }
-    let log = text(&take_messages());
-    assert!(!log.contains("internal error"), "a panic was caught: {log}");
-    eprintln!("plant: {tried} arbitrary states: {accepted} valid mutations, the rest refused");
+    host::arbitrary_bytes_never_deserialize_and_never_panic(&Plant);
 }
 
 #[test]
@@ -307,20 +232,7 @@ fn communication_points_are_checked_relative_to_the_start_time() {
 
 #[test]
 fn errors_reach_the_host_whatever_categories_are_enabled() {
-    // Errors reach the host whatever fmi2SetDebugLogging enabled (e.g. only "logEvents").
-    for categories in [&["logEvents"][..], &["logStatusWarning"], &[]] {
-        for on in [true, false] {
-            let fmu = plant("categories");
-            assert_eq!(fmu.set_debug_logging(on, categories), OK);
-            take_messages();
-            assert_eq!(fmu.step(0.0, 0.01), ERROR);
-            let log = text(&take_messages());
-            assert!(
-                log.contains("fmi2DoStep is not allowed"),
-                "{categories:?} {on}: {log}"
-            );
-        }
-    }
+    host::errors_reach_the_host_whatever_categories_are_enabled(&Plant);
 }
 
 #[test]

@@ -11,12 +11,14 @@
 )]
 
 use serde::{Deserialize, Serialize};
-use std::ffi::{c_char, CStr, CString};
+use std::ffi::{CStr, CString};
 use std::sync::Mutex;
 use twolink_fmi2::sys::*;
+// The FMI functions this binary exports (`export_fmi2!` below), as a host declares them.
 use twolink_fmi2::{
     DefaultExperiment, FmuError, InstanceContext, Logger, Model, ModelInfo, ValueReference,
 };
+use twolink_testkit::fmu_host::abi::*;
 
 /// A first-order lag `dx/dt = (u - x) / tau`, solved exactly, with a `panic_now` input
 /// that makes `do_step` panic (to prove panics never cross the boundary).
@@ -92,55 +94,6 @@ impl Model for Lag {
 }
 
 twolink_fmi2::export_fmi2!(Lag);
-
-extern "C" {
-    fn fmi2Instantiate(
-        name: fmi2String,
-        ty: fmi2Type,
-        guid: fmi2String,
-        resources: fmi2String,
-        functions: *const fmi2CallbackFunctions,
-        visible: fmi2Boolean,
-        logging_on: fmi2Boolean,
-    ) -> fmi2Component;
-    fn fmi2FreeInstance(c: fmi2Component);
-    fn fmi2SetupExperiment(
-        c: fmi2Component,
-        a: fmi2Boolean,
-        b: fmi2Real,
-        t0: fmi2Real,
-        d: fmi2Boolean,
-        t1: fmi2Real,
-    ) -> fmi2Status;
-    fn fmi2EnterInitializationMode(c: fmi2Component) -> fmi2Status;
-    fn fmi2ExitInitializationMode(c: fmi2Component) -> fmi2Status;
-    fn fmi2DoStep(c: fmi2Component, t: fmi2Real, h: fmi2Real, n: fmi2Boolean) -> fmi2Status;
-    fn fmi2GetReal(
-        c: fmi2Component,
-        vr: *const fmi2ValueReference,
-        n: usize,
-        v: *mut fmi2Real,
-    ) -> fmi2Status;
-    fn fmi2SetReal(
-        c: fmi2Component,
-        vr: *const fmi2ValueReference,
-        n: usize,
-        v: *const fmi2Real,
-    ) -> fmi2Status;
-    fn fmi2GetString(
-        c: fmi2Component,
-        vr: *const fmi2ValueReference,
-        n: usize,
-        v: *mut fmi2String,
-    ) -> fmi2Status;
-    fn fmi2Reset(c: fmi2Component) -> fmi2Status;
-    fn fmi2Terminate(c: fmi2Component) -> fmi2Status;
-    fn fmi2GetFMUstate(c: fmi2Component, s: *mut fmi2FMUstate) -> fmi2Status;
-    fn fmi2SetFMUstate(c: fmi2Component, s: fmi2FMUstate) -> fmi2Status;
-    fn fmi2FreeFMUstate(c: fmi2Component, s: *mut fmi2FMUstate) -> fmi2Status;
-    fn fmi2GetVersion() -> *const c_char;
-    fn twolink_model_description_xml() -> *const c_char;
-}
 
 // --- a logger that records messages per instance name --------------------------------
 

@@ -30,89 +30,8 @@ pub const WARNING: fmi2Status = fmi2Status_fmi2Warning;
 pub const DISCARD: fmi2Status = fmi2Status_fmi2Discard;
 pub const ERROR: fmi2Status = fmi2Status_fmi2Error;
 
-extern "C" {
-    fn fmi2Instantiate(
-        name: fmi2String,
-        ty: fmi2Type,
-        guid: fmi2String,
-        resources: fmi2String,
-        functions: *const fmi2CallbackFunctions,
-        visible: fmi2Boolean,
-        logging_on: fmi2Boolean,
-    ) -> fmi2Component;
-    fn fmi2FreeInstance(c: fmi2Component);
-    fn fmi2SetDebugLogging(
-        c: fmi2Component,
-        on: fmi2Boolean,
-        n: usize,
-        cats: *const fmi2String,
-    ) -> fmi2Status;
-    fn fmi2SetupExperiment(
-        c: fmi2Component,
-        tol_defined: fmi2Boolean,
-        tol: fmi2Real,
-        t0: fmi2Real,
-        stop_defined: fmi2Boolean,
-        stop: fmi2Real,
-    ) -> fmi2Status;
-    fn fmi2EnterInitializationMode(c: fmi2Component) -> fmi2Status;
-    fn fmi2ExitInitializationMode(c: fmi2Component) -> fmi2Status;
-    fn fmi2Terminate(c: fmi2Component) -> fmi2Status;
-    fn fmi2Reset(c: fmi2Component) -> fmi2Status;
-    fn fmi2GetReal(
-        c: fmi2Component,
-        vr: *const fmi2ValueReference,
-        n: usize,
-        v: *mut fmi2Real,
-    ) -> fmi2Status;
-    fn fmi2SetReal(
-        c: fmi2Component,
-        vr: *const fmi2ValueReference,
-        n: usize,
-        v: *const fmi2Real,
-    ) -> fmi2Status;
-    fn fmi2GetInteger(
-        c: fmi2Component,
-        vr: *const fmi2ValueReference,
-        n: usize,
-        v: *mut fmi2Integer,
-    ) -> fmi2Status;
-    fn fmi2SetInteger(
-        c: fmi2Component,
-        vr: *const fmi2ValueReference,
-        n: usize,
-        v: *const fmi2Integer,
-    ) -> fmi2Status;
-    fn fmi2SetString(
-        c: fmi2Component,
-        vr: *const fmi2ValueReference,
-        n: usize,
-        v: *const fmi2String,
-    ) -> fmi2Status;
-    fn fmi2GetFMUstate(c: fmi2Component, s: *mut fmi2FMUstate) -> fmi2Status;
-    fn fmi2SetFMUstate(c: fmi2Component, s: fmi2FMUstate) -> fmi2Status;
-    fn fmi2FreeFMUstate(c: fmi2Component, s: *mut fmi2FMUstate) -> fmi2Status;
-    fn fmi2SerializedFMUstateSize(
-        c: fmi2Component,
-        s: fmi2FMUstate,
-        size: *mut usize,
-    ) -> fmi2Status;
-    fn fmi2SerializeFMUstate(
-        c: fmi2Component,
-        s: fmi2FMUstate,
-        buf: *mut fmi2Byte,
-        size: usize,
-    ) -> fmi2Status;
-    fn fmi2DeSerializeFMUstate(
-        c: fmi2Component,
-        buf: *const fmi2Byte,
-        size: usize,
-        s: *mut fmi2FMUstate,
-    ) -> fmi2Status;
-    fn fmi2DoStep(c: fmi2Component, t: fmi2Real, h: fmi2Real, no_prior: fmi2Boolean) -> fmi2Status;
-    fn fmi2CancelStep(c: fmi2Component) -> fmi2Status;
-    fn fmi2GetRealStatus(c: fmi2Component, k: fmi2StatusKind, v: *mut fmi2Real) -> fmi2Status;
-}
+pub mod abi;
+use abi::*;
 
 // --- messages ------------------------------------------------------------------------
 
@@ -310,7 +229,5 @@ pub use crate::Rng;
 mod checks;
 mod sequences;
 
-pub use checks::{
-    live_instances_keep_their_own_state, threads_are_bit_identical_to_serial, Fixture,
-};
+pub use checks::*;
 pub use sequences::*;
