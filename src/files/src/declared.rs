@@ -87,7 +87,7 @@ impl Declared {
         let named = Named::new(flag, path);
         self.check_not_input(&named)?;
         // (The identity with the inputs is checked above, on `self`.)
-        crate::output::check_kind(path).map_err(|e| FileError::write(path, e).with_flag(flag))?;
+        crate::kind::check_kind(path).map_err(|e| FileError::write(path, e).with_flag(flag))?;
         let dir = path
             .parent()
             .filter(|p| !p.as_os_str().is_empty())

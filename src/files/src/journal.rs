@@ -36,7 +36,7 @@ impl Journal {
     /// last line is removed from the file).
     pub fn open(path: &Path, header: &str) -> Result<(Journal, Vec<String>), FileError> {
         let fail = |e| FileError::write(path, e);
-        crate::output::check_kind(path).map_err(fail)?;
+        crate::kind::check_kind(path).map_err(fail)?;
         if let Some(input) = crate::declared::input_with_identity(
             std::fs::metadata(path)
                 .ok()

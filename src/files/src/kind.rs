@@ -1,6 +1,7 @@
 //! What a path names, in words for messages, and its identity.
 
 use std::fs::{FileType, Metadata};
+use std::path::Path;
 
 /// "a FIFO (named pipe)", "a directory", …
 pub(crate) fn describe(file_type: FileType) -> &'static str {
@@ -48,4 +49,20 @@ pub(crate) fn identity(meta: &Metadata) -> Option<(u64, u64)> {
 #[cfg(not(unix))]
 pub(crate) fn identity(_meta: &Metadata) -> Option<(u64, u64)> {
     None // callers compare canonical paths as well
+}
+
+/// Check that the rename may replace `target`: nothing there, or a regular file.
+pub(crate) fn check_kind(target: &Path) -> std::io::Result<Option<Metadata>> {
+    match std::fs::metadata(target) {
+        Ok(meta) if !meta.is_file() => Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!(
+                "{}, not a regular file (an output is written to a temporary file renamed \
+                 over its target, which would replace it)",
+                describe(meta.file_type())
+            ),
+        )),
+        Ok(meta) => Ok(Some(meta)),
+        Err(_) => Ok(None),
+    }
 }

@@ -8,27 +8,11 @@
 //! panic) or at a handled signal it is removed, so no half-written file is ever left,
 //! under the target's name or another.
 
-use crate::kind::{describe, identity};
+use crate::kind::{check_kind, identity};
 use crate::FileError;
 use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
-
-/// Check that the rename may replace `target`: nothing there, or a regular file.
-pub(crate) fn check_kind(target: &Path) -> std::io::Result<Option<std::fs::Metadata>> {
-    match std::fs::metadata(target) {
-        Ok(meta) if !meta.is_file() => Err(std::io::Error::new(
-            std::io::ErrorKind::InvalidInput,
-            format!(
-                "{}, not a regular file (an output is written to a temporary file renamed \
-                 over its target, which would replace it)",
-                describe(meta.file_type())
-            ),
-        )),
-        Ok(meta) => Ok(Some(meta)),
-        Err(_) => Ok(None),
-    }
-}
 
 /// Check that `target` may be replaced by the rename: nothing there, or a regular file
 /// that is not a declared input.
