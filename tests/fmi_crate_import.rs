@@ -117,11 +117,11 @@ fn mpc_fmu_runs_in_the_fmi_crate_importer() {
     )
     .unwrap();
     let model = twolink_lti::StateSpaceModel::from_json_str(&model_text, "model.json").unwrap();
-    let mut settings = twolink_mpc::MpcSettings::for_model(&model);
+    let mut settings = twolink_controller::MpcSettings::for_model(&model);
     settings.ts = Some(0.05);
     settings.u_min = vec![-4000.0; 2];
     settings.u_max = vec![4000.0; 2];
-    let mut reference = twolink_mpc::Mpc::new(model, settings).unwrap();
+    let mut reference = twolink_controller::Mpc::new(model, settings).unwrap();
 
     let (h, target) = (
         0.05,

@@ -175,7 +175,7 @@ def reference_first_move(m, s, x_filtered, u_last, r):
 
 def rust_binary():
     target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
-    subprocess.run(["cargo", "build", "--release", "-p", "twolink-mpc", "--example",
+    subprocess.run(["cargo", "build", "--release", "-p", "twolink-controller", "--example",
                     "first_move"], cwd=ROOT, check=True, capture_output=True)
     exe = target / "release" / "examples" / "first_move"
     assert exe.exists(), exe

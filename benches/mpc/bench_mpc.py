@@ -326,7 +326,7 @@ def fmpy_loop_seconds(fmu_dir, steps, mpc_params=None, repeats=3):
 
 def measure(steps=2000):
     """Every measurement of the MPC section, in one run: a dict `section` renders."""
-    bench_md.cargo_build("-p", "twolink-mpc", "--example", "first_move")
+    bench_md.cargo_build("-p", "twolink-controller", "--example", "first_move")
     exe = bench_md.TARGET / "release" / "examples" / "first_move"
     m, s = arm_model(), settings()
 

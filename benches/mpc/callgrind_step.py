@@ -21,7 +21,7 @@ from bench_mpc import arm_model, model_json, settings, to_json_settings  # noqa:
 
 # Inclusive counts of these functions, divided by the number of steps.
 PARTS = {
-    "Mpc::step": r"twolink_mpc::controller::Mpc::step\b",
+    "Mpc::step": r"twolink_controller::controller::Mpc::step\b",
     "QP data (fill_qp_data)": r"Mpc::fill_qp_data\b",
     "active-set solve": r"DualActiveSetQp::solve\b",
 }
@@ -37,7 +37,7 @@ def main():
         target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
         exe = target / "release" / "examples" / "first_move"
         if not exe.exists():
-            subprocess.run(["cargo", "build", "--release", "-p", "twolink-mpc", "--example",
+            subprocess.run(["cargo", "build", "--release", "-p", "twolink-controller", "--example",
                             "first_move"], cwd=ROOT, check=True, capture_output=True)
     js = to_json_settings(settings())
     js["qp_solver"] = "active_set"

@@ -3,7 +3,7 @@
 //! 11 variables, 241 rows) with each solver, and the scaling in the prediction horizon
 //! (Np = 100, 1,000, 10,000 with Nu = 5: `Mpc::new` and one sample).
 //!
-//! `cargo bench -p twolink-mpc --bench mpc_sample` (the table in BENCHMARKS.md comes
+//! `cargo bench -p twolink-controller --bench mpc_sample` (the table in BENCHMARKS.md comes
 //! from `benches/mpc/bench_mpc.py`, which records per-sample medians and p99).
 
 #[path = "../tests/common/mod.rs"]
@@ -13,7 +13,7 @@ use common::{arm_model, Plant};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::DVector;
 use std::hint::black_box;
-use twolink_mpc::{Mpc, MpcSettings, QpSolver};
+use twolink_controller::{Mpc, MpcSettings, QpSolver};
 
 fn paper_settings(np: usize, solver: QpSolver) -> MpcSettings {
     let mut s = MpcSettings::for_model(&arm_model());

@@ -4,7 +4,7 @@
 //! differ (the arm's stiffness scaled per pose), while the previewed reference sweeps
 //! across the grid so that the schedule changes at every sample.
 //!
-//! `cargo bench -p twolink-mpc --bench scheduled_sample` prints the median and p99 of
+//! `cargo bench -p twolink-controller --bench scheduled_sample` prints the median and p99 of
 //! the whole sample and how many samples recondensed. `SCHEDULED_SAMPLES=n` sets the
 //! number of samples (default 400): on a loaded machine the CPU time per sample is the
 //! difference of two runs' `perf stat -e task-clock` over the difference of samples.
@@ -16,9 +16,9 @@ use common::{arm_continuous, zoh, Plant, TS};
 use nalgebra::{DMatrix, DVector};
 use std::f64::consts::FRAC_PI_2;
 use std::time::Instant;
+use twolink_controller::{DisturbanceModel, Mpc, MpcSettings};
 use twolink_lti::model_set::{LocalModel, ModelSet};
 use twolink_lti::StateSpaceModel;
-use twolink_mpc::{DisturbanceModel, Mpc, MpcSettings};
 
 /// The arm model with its stiffness (the lower-left block of Ac) scaled by `k`.
 fn arm_with_stiffness(k: f64) -> StateSpaceModel {

@@ -2,7 +2,7 @@
 //! Nu = 5, 2 inputs, 2 outputs, nx = 4 (+2 disturbance states), closed loop on the
 //! model with a constant input disturbance, for increasingly constrained QPs.
 //!
-//! `cargo bench -p twolink-mpc --bench step_timing` prints median and p99 per step.
+//! `cargo bench -p twolink-controller --bench step_timing` prints median and p99 per step.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -10,7 +10,7 @@ mod common;
 use common::{arm_model, Plant};
 use nalgebra::DVector;
 use std::time::Instant;
-use twolink_mpc::{Mpc, MpcSettings};
+use twolink_controller::{Mpc, MpcSettings};
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     let idx = ((sorted.len() - 1) as f64 * p).round() as usize;

@@ -25,8 +25,8 @@ use nalgebra::DVector;
 use serde_json::{json, Value};
 use std::io::Read;
 use std::time::Instant;
+use twolink_controller::{Mpc, MpcSettings, MpcStep, QpSolver};
 use twolink_lti::StateSpaceModel;
-use twolink_mpc::{Mpc, MpcSettings, MpcStep, QpSolver};
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;
 

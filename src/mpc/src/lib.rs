@@ -28,7 +28,7 @@
 //! ```
 //! use nalgebra::DMatrix;
 //! use twolink_lti::StateSpaceModel;
-//! use twolink_mpc::{Mpc, MpcSettings};
+//! use twolink_controller::{Mpc, MpcSettings};
 //!
 //! // First-order plant y[k+1] = 0.9 y[k] + 0.1 u[k] (unit DC gain).
 //! let model = StateSpaceModel::new(

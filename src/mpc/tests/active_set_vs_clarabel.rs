@@ -9,14 +9,14 @@
 //! this QP is so flat that Clarabel's moves then differ by up to 1e-4 N·m from the
 //! optimum (the active-set solution is exact up to rounding).
 //!
-//! `cargo test --release -p twolink-mpc --test active_set_vs_clarabel` runs 500 cases;
+//! `cargo test --release -p twolink-controller --test active_set_vs_clarabel` runs 500 cases;
 //! `... -- --ignored` runs 10,000 and prints the statistics.
 
 mod common;
 
 use common::{arm_model, Plant};
 use nalgebra::DVector;
-use twolink_mpc::{Mpc, MpcSettings, MpcStep, QpSolver, QpStatus};
+use twolink_controller::{Mpc, MpcSettings, MpcStep, QpSolver, QpStatus};
 
 /// SplitMix64: a small deterministic generator (no dependency for a test).
 struct Rng(u64);

@@ -6,7 +6,7 @@ mod common;
 
 use common::{arm_continuous, arm_model, zoh, Plant, TS};
 use nalgebra::DVector;
-use twolink_mpc::{Mpc, MpcSettings};
+use twolink_controller::{Mpc, MpcSettings};
 
 const REF: [f64; 2] = [-1.3, 0.4];
 

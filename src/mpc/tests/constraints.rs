@@ -8,7 +8,7 @@ mod common;
 
 use common::{arm_model, Plant};
 use nalgebra::DVector;
-use twolink_mpc::{Mpc, MpcSettings, MpcWarning};
+use twolink_controller::{Mpc, MpcSettings, MpcWarning};
 
 fn bounded_settings(model: &twolink_lti::StateSpaceModel) -> MpcSettings {
     let mut s = MpcSettings::for_model(model);

@@ -5,9 +5,9 @@
 //! for this family, against the closed form below; the whole MPC is built on it too.
 
 use nalgebra::DMatrix;
+use twolink_controller::dare::{certify_stable, dare_residual, solve_dare};
+use twolink_controller::{Mpc, MpcSettings};
 use twolink_lti::StateSpaceModel;
-use twolink_mpc::dare::{certify_stable, dare_residual, solve_dare};
-use twolink_mpc::{Mpc, MpcSettings};
 
 /// A = a·I, B = β·1 (n × 1), Q = I, R = 1. Every direction orthogonal to 1 is
 /// uncontrolled: X = x⊥ (I − P) + x₁ P with P = 11ᵀ/n, x⊥ = 1/(1 − a²) from the Stein

@@ -6,7 +6,7 @@ mod common;
 
 use common::{arm_model, Plant};
 use nalgebra::DVector;
-use twolink_mpc::{Mpc, MpcSettings, MpcState};
+use twolink_controller::{Mpc, MpcSettings, MpcState};
 
 fn constrained(model: &twolink_lti::StateSpaceModel) -> MpcSettings {
     let mut s = MpcSettings::for_model(model);

@@ -4,7 +4,7 @@ mod common;
 
 use common::arm_model;
 use nalgebra::DMatrix;
-use twolink_mpc::{Mpc, MpcError, MpcSettings, MpcState};
+use twolink_controller::{Mpc, MpcError, MpcSettings, MpcState};
 
 fn new_err(f: impl FnOnce(&mut MpcSettings)) -> MpcError {
     let model = arm_model();
@@ -255,7 +255,7 @@ fn an_undetectable_model_is_refused_by_the_estimator_design() {
         matches!(
             err,
             MpcError::Estimator {
-                source: twolink_mpc::dare::DareError::NotStabilizing { .. },
+                source: twolink_controller::dare::DareError::NotStabilizing { .. },
                 ..
             }
         ),

@@ -6,8 +6,8 @@ mod common;
 
 use common::arm_model;
 use nalgebra::{DMatrix, DVector};
-use twolink_mpc::dare::dare_residual;
-use twolink_mpc::{Mpc, MpcSettings};
+use twolink_controller::dare::dare_residual;
+use twolink_controller::{Mpc, MpcSettings};
 
 #[test]
 fn dare_solution_satisfies_riccati_equation() {

@@ -5,7 +5,7 @@
 mod common;
 
 use common::{arm_model, Plant};
-use twolink_mpc::{Mpc, MpcSettings, MpcWarning};
+use twolink_controller::{Mpc, MpcSettings, MpcWarning};
 
 /// tau1_max = 1000, |Δtau1| ≤ 1 and u0 = 1177: tau1 comes down by exactly 1 per sample
 /// (177 samples), then stays within the bound, and the QP is solved again from there.

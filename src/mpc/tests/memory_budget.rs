@@ -9,7 +9,7 @@ mod common;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
-use twolink_mpc::{Mpc, MpcSettings, DEFAULT_MEMORY_BUDGET_BYTES};
+use twolink_controller::{Mpc, MpcSettings, DEFAULT_MEMORY_BUDGET_BYTES};
 
 struct Counting;
 static LIVE: AtomicUsize = AtomicUsize::new(0);

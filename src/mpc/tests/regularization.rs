@@ -4,7 +4,7 @@
 mod common;
 
 use common::{arm_model, Plant};
-use twolink_mpc::{Mpc, MpcSettings};
+use twolink_controller::{Mpc, MpcSettings};
 
 #[test]
 fn default_weights_need_no_regularisation() {

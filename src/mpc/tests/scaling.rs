@@ -7,7 +7,7 @@ mod common;
 
 use common::{arm_model, Plant};
 use nalgebra::DVector;
-use twolink_mpc::{Mpc, MpcSettings};
+use twolink_controller::{Mpc, MpcSettings};
 
 /// Bounds active in the run (hard torque and rate, soft output), so every term counts.
 fn bounded(model: &twolink_lti::StateSpaceModel) -> MpcSettings {

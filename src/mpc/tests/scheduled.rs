@@ -8,9 +8,9 @@ mod common;
 
 use common::{arm_model, Plant};
 use nalgebra::{DMatrix, DVector};
+use twolink_controller::{DisturbanceModel, Mpc, MpcSettings};
 use twolink_lti::model_set::{LocalModel, ModelSet};
 use twolink_lti::StateSpaceModel;
-use twolink_mpc::{DisturbanceModel, Mpc, MpcSettings};
 
 fn settings(model: &StateSpaceModel, disturbance: DisturbanceModel) -> MpcSettings {
     let mut s = MpcSettings::for_model(model);

@@ -6,8 +6,8 @@ mod common;
 
 use common::{arm_model, settings_small};
 use nalgebra::{DMatrix, DVector};
+use twolink_controller::{Mpc, MpcSettings};
 use twolink_lti::StateSpaceModel;
-use twolink_mpc::{Mpc, MpcSettings};
 
 /// Weighted residual vector of the cost (C1) for the moves `z`, by plain simulation.
 fn residual(

@@ -24,10 +24,19 @@
 //! bounds, input start u0). The arm's `twolink_mpc` is this table for the arm's model
 //! and signal table (`fmu/mpc/resources/`).
 
+mod layout;
+mod values;
+
+pub use layout::{
+    Common, InputField, Layout, OutputField, Slot, BLOCK_STRIDE, INPUT_BASE, OUTPUT_BASE,
+};
+pub use values::{disturbance_model_name, parse_disturbance_model, ControllerValues, TableValue};
+
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use twolink_controller::DisturbanceModel;
 use twolink_fmi2::table_store::{self, Arena, BuiltTable};
-use twolink_fmi2::{DefaultExperiment, ModelInfo, NamingConvention, ValueReference, Variable};
+use twolink_fmi2::{Causality, DefaultExperiment, ModelInfo, NamingConvention, Variable};
 use twolink_fmi_schema::controller_signals::{ControllerSignals, Manipulated, Measured};
 use twolink_fmi_schema::names;
 use twolink_lti::model_set::ModelSet;
@@ -45,144 +54,6 @@ pub const MAX_INTERFACE_BYTES: u64 = 1 << 20;
 pub const MAX_STATES: usize = 200;
 /// Largest number of model outputs and of model inputs (each).
 pub const MAX_SIGNALS: usize = 32;
-
-/// Value references of the common block.
-pub mod common {
-    use twolink_fmi2::ValueReference;
-    pub const NP: ValueReference = 1;
-    pub const NU: ValueReference = 2;
-    pub const TS: ValueReference = 3;
-    pub const ECR_WEIGHT: ValueReference = 4;
-    pub const INPUT_NOISE: ValueReference = 5;
-    pub const DISTURBANCE_NOISE: ValueReference = 6;
-    pub const MEASUREMENT_NOISE: ValueReference = 7;
-    pub const SOLVE_TIME: ValueReference = 8;
-    pub const SLACK: ValueReference = 9;
-    pub const QP_STATUS: ValueReference = 10;
-    pub const QP_ITERATIONS: ValueReference = 11;
-    pub const REFERENCE_FILE: ValueReference = 12;
-    pub const PREVIEW: ValueReference = 13;
-    pub const DISTURBANCE_MODEL: ValueReference = 14;
-    pub const START_AT_REST: ValueReference = 15;
-    pub const MODEL_PATH: ValueReference = 16;
-}
-
-/// First value reference of output 1's block.
-pub const OUTPUT_BASE: ValueReference = 1000;
-/// First value reference of input 1's block (after [`MAX_SIGNALS`] output blocks).
-pub const INPUT_BASE: ValueReference = 2000;
-/// Value references per signal block.
-pub const BLOCK_STRIDE: ValueReference = 16;
-
-/// The variables of one output's block, by offset in the block.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum OutputField {
-    Meas = 0,
-    Ref = 1,
-    RefActive = 2,
-    Min = 3,
-    Max = 4,
-    Scale = 5,
-    Weight = 6,
-}
-
-/// The variables of one input's block, by offset in the block.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum InputField {
-    Value = 0,
-    Min = 1,
-    Max = 2,
-    RateMax = 3,
-    Scale = 4,
-    Start = 5,
-    Weight = 6,
-    RateWeight = 7,
-}
-
-const OUTPUT_FIELDS: [OutputField; 7] = [
-    OutputField::Meas,
-    OutputField::Ref,
-    OutputField::RefActive,
-    OutputField::Min,
-    OutputField::Max,
-    OutputField::Scale,
-    OutputField::Weight,
-];
-const INPUT_FIELDS: [InputField; 8] = [
-    InputField::Value,
-    InputField::Min,
-    InputField::Max,
-    InputField::RateMax,
-    InputField::Scale,
-    InputField::Start,
-    InputField::Weight,
-    InputField::RateWeight,
-];
-
-/// Where a value reference points: the common block, or a field of output i / input j
-/// (0-based).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Slot {
-    Common(ValueReference),
-    Output(usize, OutputField),
-    Input(usize, InputField),
-}
-
-/// The value-reference layout of a table with `ny` outputs and `nu` inputs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Layout {
-    pub ny: usize,
-    pub nu: usize,
-}
-
-impl Layout {
-    /// The value reference of output `i`'s (0-based) `field`.
-    pub const fn output(i: usize, field: OutputField) -> ValueReference {
-        OUTPUT_BASE + i as ValueReference * BLOCK_STRIDE + field as ValueReference
-    }
-
-    /// The value reference of input `j`'s (0-based) `field`.
-    pub const fn input(j: usize, field: InputField) -> ValueReference {
-        INPUT_BASE + j as ValueReference * BLOCK_STRIDE + field as ValueReference
-    }
-
-    /// The layout of a table built by [`table`] (counted from its variables).
-    pub fn of(info: &ModelInfo) -> Layout {
-        let count = |first: ValueReference| {
-            (0..MAX_SIGNALS)
-                .take_while(|&i| {
-                    let vr = first + i as ValueReference * BLOCK_STRIDE;
-                    info.variables.iter().any(|v| v.vr == vr)
-                })
-                .count()
-        };
-        Layout {
-            ny: count(Self::output(0, OutputField::Meas)),
-            nu: count(Self::input(0, InputField::Value)),
-        }
-    }
-
-    /// What `vr` points to in this layout (`None`: nothing).
-    pub fn slot(&self, vr: ValueReference) -> Option<Slot> {
-        let block = |base: ValueReference, n: usize| {
-            let offset = vr.checked_sub(base)?;
-            let (i, field) = (
-                (offset / BLOCK_STRIDE) as usize,
-                (offset % BLOCK_STRIDE) as usize,
-            );
-            (i < n).then_some((i, field))
-        };
-        if vr < OUTPUT_BASE {
-            return Some(Slot::Common(vr));
-        }
-        if vr < INPUT_BASE {
-            let (i, field) = block(OUTPUT_BASE, self.ny)?;
-            return OUTPUT_FIELDS.get(field).map(|&f| Slot::Output(i, f));
-        }
-        let (j, field) = block(INPUT_BASE, self.nu)?;
-        INPUT_FIELDS.get(field).map(|&f| Slot::Input(j, f))
-    }
-}
 
 /// The signal table (`resources/interface.json`): how the FMU is named, and per signal
 /// (by the model's signal name) what the table cannot take from the model file.
@@ -365,6 +236,21 @@ impl Naming {
             InputField::RateWeight => return format!("wdu{}", j + 1),
         };
         self.derive(u, member, |s| format!("{s}{suffix}"))
+    }
+
+    /// The name of the variable in `slot` of a table with these signals (`None`: a
+    /// signal index past them): what a host sets or reads.
+    pub fn variable<S: AsRef<str>>(
+        &self,
+        slot: Slot,
+        outputs: &[S],
+        inputs: &[S],
+    ) -> Option<String> {
+        Some(match slot {
+            Slot::Common(c) => c.name().to_string(),
+            Slot::Output(i, f) => self.output_variable(i, outputs.get(i)?.as_ref(), f),
+            Slot::Input(j, f) => self.input_variable(j, inputs.get(j)?.as_ref(), f),
+        })
     }
 
     /// The output signal whose measurement variable is `name` (the inverse of
@@ -551,120 +437,113 @@ impl CheckedInterface {
         self.file.signals.get(name).cloned().unwrap_or_default()
     }
 
-    /// The table's variables in order: the common block, the outputs', the inputs'.
-    fn plan(&self) -> Vec<Planned> {
-        use common::*;
+    /// The common block's variable `c`, for this model.
+    fn common_variable(&self, c: Common) -> Planned {
+        const ORIGIN: &str = "the common block";
         let m = &self.model;
-        let naming = Naming::of(m);
-        let operating_output = default_output(m);
-        let common = "the common block";
-        let mut out = vec![
-            planned(
-                Variable::integer("", NP)
+        match c {
+            Common::Np => planned(
+                Variable::integer("", c.vr())
                     .parameter()
                     .start_integer(100)
                     .range_integer(1, 10_000),
-                "Np",
-                common,
+                c.name(),
+                ORIGIN,
             )
             .describe("Prediction horizon (samples)"),
-            planned(
-                Variable::integer("", NU)
+            Common::Nu => planned(
+                Variable::integer("", c.vr())
                     .parameter()
                     .start_integer(5)
                     .range_integer(1, 10_000),
-                "Nu",
-                common,
+                c.name(),
+                ORIGIN,
             )
             .describe("Control horizon (free moves; the last is held to the end of the horizon)"),
-            planned(
-                Variable::real("", TS).parameter().start(m.ts).min(1e-6),
-                "Ts",
-                common,
+            Common::Ts => planned(
+                Variable::real("", c.vr()).parameter().start(m.ts).min(1e-6),
+                c.name(),
+                ORIGIN,
             )
             .unit(Some(&"s".to_string()))
             .describe("Controller sample time; must equal the model's ts"),
-            planned(
-                Variable::real("", ECR_WEIGHT)
-                    .parameter()
-                    .start(1e5)
-                    .min(0.0),
-                "ecr_weight",
-                common,
+            Common::EcrWeight => planned(
+                Variable::real("", c.vr()).parameter().start(1e5).min(0.0),
+                c.name(),
+                ORIGIN,
             )
             .describe("Weight of the squared slack of the soft output bounds (MATLAB's ECR)"),
-            planned(
-                Variable::real("", INPUT_NOISE)
-                    .parameter()
-                    .start(1.0)
-                    .min(0.0),
-                "input_noise_var",
-                common,
+            Common::InputNoise => planned(
+                Variable::real("", c.vr()).parameter().start(1.0).min(0.0),
+                c.name(),
+                ORIGIN,
             )
             .describe(
                 "Estimator: variance of the white noise on each scaled input (enters through \
                  B); MATLAB default 1",
             ),
-            planned(
-                Variable::real("", DISTURBANCE_NOISE)
+            Common::DisturbanceNoise => planned(
+                Variable::real("", c.vr())
                     .parameter()
                     .start(1.0)
                     .min(1e-300),
-                "disturbance_noise_var",
-                common,
+                c.name(),
+                ORIGIN,
             )
             .describe(
                 "Estimator: variance of the unit white noise driving each disturbance \
                  integrator (1/s discretised at Ts: noise gain Ts), scaled units; MATLAB \
                  default 1",
             ),
-            planned(
-                Variable::real("", MEASUREMENT_NOISE)
+            Common::MeasurementNoise => planned(
+                Variable::real("", c.vr())
                     .parameter()
                     .start(1.0)
                     .min(1e-300),
-                "measurement_noise_var",
-                common,
+                c.name(),
+                ORIGIN,
             )
             .describe(
                 "Estimator: variance of the measurement noise on each scaled output; MATLAB \
                  default 1 (a smaller value trusts the measurements more: faster offset \
                  removal)",
             ),
-            planned(
-                Variable::real("", SOLVE_TIME).discrete_output(),
-                "solve_time",
-                common,
+            Common::SolveTime => planned(
+                Variable::real("", c.vr()).discrete_output(),
+                c.name(),
+                ORIGIN,
             )
             .unit(Some(&"s".to_string()))
             .describe("Wall time of the last QP solve")
             .feedthrough(),
-            planned(Variable::real("", SLACK).discrete_output(), "slack", common)
-                .describe("Slack of the soft output bounds in the last QP (0: bounds met)")
-                .feedthrough(),
-            planned(
-                Variable::integer("", QP_STATUS).discrete_output(),
-                "qp_status",
-                common,
+            Common::Slack => planned(
+                Variable::real("", c.vr()).discrete_output(),
+                c.name(),
+                ORIGIN,
+            )
+            .describe("Slack of the soft output bounds in the last QP (0: bounds met)")
+            .feedthrough(),
+            Common::QpStatus => planned(
+                Variable::integer("", c.vr()).discrete_output(),
+                c.name(),
+                ORIGIN,
             )
             .describe(
                 "Last QP status: 1 solved, 2 reduced accuracy, < 0 failed and the last move \
                      held (-1 primal infeasible, -5 max iterations, ...), 0 none yet",
             )
             .feedthrough(),
-            planned(
-                Variable::integer("", QP_ITERATIONS).discrete_output(),
-                "qp_iterations",
-                common,
+            Common::QpIterations => planned(
+                Variable::integer("", c.vr()).discrete_output(),
+                c.name(),
+                ORIGIN,
             )
             .describe("Iterations of the last QP")
             .feedthrough(),
-            planned(
-                Variable::string("", REFERENCE_FILE)
-                    .parameter()
-                    .start_string(""),
-                "reference_file",
-                common,
+            Common::ReferenceFile => planned(
+                Variable::string("", c.vr()).parameter().start_string(""),
+                c.name(),
+                ORIGIN,
             )
             .describe(format!(
                 "CSV of the reference trajectory (fmpy's format: columns time, {}; absolute \
@@ -673,36 +552,36 @@ impl CheckedInterface {
                  *_ref inputs. Empty: the inputs are the reference",
                 reference_columns(m).join(", ")
             )),
-            planned(
-                Variable::boolean("", PREVIEW)
+            Common::Preview => planned(
+                Variable::boolean("", c.vr())
                     .parameter()
                     .start_boolean(true),
-                "preview",
-                common,
+                c.name(),
+                ORIGIN,
             )
             .describe(
                 "With a reference_file: the cost at prediction step i uses the table at t_k + \
                  i*Ts (MATLAB's signal previewing); false: the table's value at t_k, held over \
                  the horizon",
             ),
-            planned(
-                Variable::string("", DISTURBANCE_MODEL)
+            Common::DisturbanceModel => planned(
+                Variable::string("", c.vr())
                     .parameter()
-                    .start_string(default_disturbance_model(m)),
-                "disturbance_model",
-                common,
+                    .start_string(disturbance_model_name(default_disturbance_model(m))),
+                c.name(),
+                ORIGIN,
             )
             .describe(
                 "Estimator: where the integrated disturbances act, \"output\" (MATLAB's \
                  default: an offset on each measured output) or \"input\" (a disturbance on \
                  each input, MATLAB's setindist; the default for an integrating model)",
             ),
-            planned(
-                Variable::boolean("", START_AT_REST)
+            Common::StartAtRest => planned(
+                Variable::boolean("", c.vr())
                     .parameter()
                     .start_boolean(false),
-                "start_at_rest",
-                common,
+                c.name(),
+                ORIGIN,
             )
             .describe(
                 "At the first sample, start the estimate at the model's steady state that \
@@ -710,18 +589,27 @@ impl CheckedInterface {
                  where it is); false: MATLAB's nominal initial state (the plant at the model's \
                  operating point under u0)",
             ),
-            planned(
-                Variable::string("", MODEL_PATH)
-                    .parameter()
-                    .start_string(""),
-                "model_path",
-                common,
+            Common::ModelPath => planned(
+                Variable::string("", c.vr()).parameter().start_string(""),
+                c.name(),
+                ORIGIN,
             )
             .describe(
                 "Model JSON written by `twolink identify` (same signals as \
                  resources/model.json); empty: resources/model.json",
             ),
-        ];
+        }
+    }
+
+    /// The table's variables in order: the common block, the outputs', the inputs'.
+    fn plan(&self) -> Vec<Planned> {
+        let m = &self.model;
+        let naming = Naming::of(m);
+        let operating_output = default_output(m);
+        let mut out: Vec<Planned> = Common::ALL
+            .into_iter()
+            .map(|c| self.common_variable(c))
+            .collect();
         for (i, y) in m.outputs.iter().enumerate() {
             let s = self.signal(y);
             let unit = s.unit.as_ref();
@@ -929,7 +817,7 @@ impl CheckedInterface {
             Some(Slot::Output(_, OutputField::Meas)) => 0,
             Some(Slot::Output(_, OutputField::Ref)) => 1,
             Some(Slot::Input(_, InputField::Value)) => 2,
-            _ if p.var.causality == twolink_fmi2::Causality::Output => 3,
+            _ if p.var.causality == Causality::Output => 3,
             _ => 4,
         };
         out.sort_by_key(rank);
@@ -943,7 +831,7 @@ impl CheckedInterface {
         // The controller's inputs, on which every feed-through output depends.
         let inputs: Vec<&'static str> = planned
             .iter()
-            .filter(|p| p.var.causality == twolink_fmi2::Causality::Input)
+            .filter(|p| p.var.causality == Causality::Input)
             .map(|p| arena.str(p.name.clone()))
             .collect();
         let inputs = arena.names(inputs);
@@ -1012,11 +900,11 @@ pub fn default_output(model: &StateSpaceModel) -> Vec<f64> {
 /// for an integrating model with as many inputs as outputs (an output integrator beside
 /// the plant's own is not detectable — both are constants at the output — while an
 /// input disturbance makes the plant's output ramp, which the estimator can tell apart).
-pub fn default_disturbance_model(model: &StateSpaceModel) -> &'static str {
+pub fn default_disturbance_model(model: &StateSpaceModel) -> DisturbanceModel {
     if model.is_integrating() && model.nu() == model.ny() {
-        "input"
+        DisturbanceModel::Input
     } else {
-        "output"
+        DisturbanceModel::Output
     }
 }
 
@@ -1121,6 +1009,7 @@ pub fn table(model_text: &str, interface_text: &str) -> Result<&'static ModelInf
 #[cfg(test)]
 mod tests {
     use super::*;
+    use twolink_fmi2::{ValueReference, Variables};
 
     /// A 2-state model with outputs `y_a`, `y_b` and one input `u_a`.
     fn model(outputs: &[&str], inputs: &[&str]) -> String {
@@ -1167,13 +1056,19 @@ mod tests {
         let layout = Layout::of(info);
         assert_eq!(layout, Layout { ny: 2, nu: 1 });
         assert_eq!(info.variables.len(), 16 + 2 * 7 + 8);
-        for v in info.variables {
-            let expected = match layout.slot(v.vr).unwrap() {
-                Slot::Common(_) => v.vr,
-                Slot::Output(i, f) => Layout::output(i, f),
-                Slot::Input(j, f) => Layout::input(j, f),
-            };
-            assert_eq!(expected, v.vr, "{}", v.name);
+        // One variable per slot of the layout, each at its slot's value reference and
+        // named by the naming rule.
+        let slots: Vec<Slot> = layout.slots().collect();
+        assert_eq!(slots.len(), info.variables.len());
+        let (outputs, inputs) = (["y_a", "y_b"], ["u_a"]);
+        let naming = Naming::for_signals(&outputs.map(String::from), &inputs.map(String::from));
+        for slot in slots {
+            let v = info.variables.iter().find(|v| v.vr == slot.vr()).unwrap();
+            assert_eq!(layout.slot(v.vr), Some(slot), "{}", v.name);
+            assert_eq!(
+                naming.variable(slot, &outputs, &inputs).as_deref(),
+                Some(v.name)
+            );
         }
         let by_vr = |vr| info.variables.iter().find(|v| v.vr == vr).unwrap().name;
         assert_eq!(by_vr(Layout::output(1, OutputField::Meas)), "y_b_meas");
@@ -1320,5 +1215,117 @@ mod tests {
         // An input must be a structured name itself (the move keeps its name).
         let q_only = table(&model(&["y.z"], &["u v"]), NAMED).unwrap();
         assert_eq!(q_only.naming_convention, NamingConvention::Flat);
+    }
+
+    /// A value of `v`'s type that no other variable of a table holds (from its value
+    /// reference), so that two variables sharing storage would show.
+    fn distinct_value(v: &Variable) -> TableValue {
+        use twolink_fmi2::VarKind;
+        match v.kind {
+            VarKind::Real { .. } => TableValue::Real(f64::from(v.vr) + 0.25),
+            VarKind::Integer { .. } => TableValue::Integer(v.vr as i32 + 7),
+            VarKind::Boolean { start } => TableValue::Boolean(!start.unwrap_or(false)),
+            VarKind::String { .. } => TableValue::String(format!("text {}", v.vr)),
+        }
+    }
+
+    #[test]
+    fn every_table_entry_round_trips_through_the_values_and_the_xml() {
+        let info = table(&model(&["y_a", "y_b"], &["u_a", "u_b"]), NAMED).unwrap();
+        let xml = twolink_fmi2::model_description_xml(info);
+        let mut values = ControllerValues::at_start(info);
+        assert_eq!(values.layout(), Layout { ny: 2, nu: 2 });
+        for v in info.variables {
+            let slot = values.layout().slot(v.vr).unwrap();
+            // At the start, every variable holds its declared start value.
+            let start = values.get(slot).unwrap();
+            match (v.kind, &start) {
+                (twolink_fmi2::VarKind::Real { start: Some(s), .. }, TableValue::Real(got)) => {
+                    assert_eq!(s.to_bits(), got.to_bits(), "{}", v.name)
+                }
+                (twolink_fmi2::VarKind::Real { start: None, .. }, TableValue::Real(got)) => {
+                    assert_eq!(*got, 0.0, "{}", v.name)
+                }
+                (twolink_fmi2::VarKind::Integer { start, .. }, TableValue::Integer(got)) => {
+                    assert_eq!(start.unwrap_or(0), *got, "{}", v.name)
+                }
+                (twolink_fmi2::VarKind::Boolean { start }, TableValue::Boolean(got)) => {
+                    assert_eq!(start.unwrap_or(false), *got, "{}", v.name)
+                }
+                (twolink_fmi2::VarKind::String { start }, TableValue::String(got)) => {
+                    assert_eq!(start.unwrap_or(""), got, "{}", v.name)
+                }
+                other => panic!("{}: the value's type is not the table's: {other:?}", v.name),
+            }
+            assert!(values.set(slot, distinct_value(v)), "{}", v.name);
+            // The XML declares it at its value reference, with the table's causality.
+            let declared = format!(
+                r#"name="{}" valueReference="{}""#,
+                twolink_fmi_schema::escape_xml(v.name),
+                v.vr
+            );
+            let at = xml
+                .find(&declared)
+                .unwrap_or_else(|| panic!("{declared} not in the XML"));
+            let element = &xml[at..at + xml[at..].find('>').unwrap()];
+            assert!(
+                element.contains(&format!(r#"causality="{}""#, v.causality.as_str())),
+                "{element}"
+            );
+        }
+        // Every variable reads back its own value through the FMU's accessors.
+        for v in info.variables {
+            let got = match distinct_value(v) {
+                TableValue::Real(_) => values.get_real(v.vr).map(TableValue::Real),
+                TableValue::Integer(_) => values.get_integer(v.vr).map(TableValue::Integer),
+                TableValue::Boolean(_) => values.get_boolean(v.vr).map(TableValue::Boolean),
+                TableValue::String(_) => values.get_string(v.vr).map(TableValue::String),
+            };
+            assert_eq!(got, Some(distinct_value(v)), "{}", v.name);
+        }
+        // Another type, or a value reference the table does not have, is refused.
+        assert!(!values.set_integer(Common::Ts.vr(), 1));
+        assert_eq!(values.get_real(Common::Np.vr()), None);
+        assert_eq!(values.get_real(Layout::output(2, OutputField::Meas)), None);
+        assert_eq!(values.get_real(99), None);
+        assert!(!values.set_real(Layout::input(2, InputField::Min), 1.0));
+    }
+
+    #[test]
+    fn the_values_map_onto_the_controller_settings() {
+        let text = model(&["y_a", "y_b"], &["u_a", "u_b"]);
+        let info = table(&text, NAMED).unwrap();
+        let m = StateSpaceModel::from_json_str(&text, "m").unwrap();
+        let mut values = ControllerValues::at_start(info);
+        values.du_max = vec![2.0, 3.0];
+        values.u_scale = vec![0.0, 4.0];
+        values.noise = [0.5, 0.25, 0.125];
+        let s = values.controller_settings(&m).unwrap();
+        assert_eq!(
+            (s.prediction_horizon, s.control_horizon, s.ts),
+            (100, 5, Some(0.5))
+        );
+        assert_eq!(
+            (s.du_min.clone(), s.du_max.clone()),
+            (vec![-2.0, -3.0], vec![2.0, 3.0])
+        );
+        // 0: the model's span (none here: 1); a positive factor is kept.
+        assert_eq!(s.input_scale, vec![1.0, 4.0]);
+        let e = &s.estimator;
+        assert_eq!(
+            (
+                e.input_noise_variance,
+                e.disturbance_noise_variance,
+                e.measurement_noise_variance
+            ),
+            (0.5, 0.25, 0.125)
+        );
+        assert_eq!(e.disturbance_model, DisturbanceModel::Output);
+        values.disturbance_model = "inputs".into();
+        let err = values.controller_settings(&m).unwrap_err();
+        assert_eq!(
+            err,
+            r#"disturbance_model `inputs`: must be "output" or "input""#
+        );
     }
 }

@@ -1,7 +1,7 @@
 //! The local identification campaign: a short experiment at each pose of a grid over
 //! the workspace, each identified by N4SID (MOESP, `twolink-sysid`, the engine of
 //! `twolink identify`) and realised in output coordinates, giving a
-//! [`ModelSet`] for the gain-scheduled MPC ([`twolink_mpc::Mpc::scheduled`]).
+//! [`ModelSet`] for the gain-scheduled MPC ([`twolink_controller::Mpc::scheduled`]).
 //!
 //! Each experiment runs the arm (the plant FMU's integrator, `twolink-arm`, with the
 //! pipeline's damping) in process, in two phases:

@@ -2,12 +2,16 @@
 //! and the typed settings of the two FMUs, converted to FMU variable values in one place
 //! ([`MpcSettings::fmu_settings`], [`PlantSettings::fmu_settings`]).
 
-use crate::runs::joint_pd;
+use crate::runs::{joint_pd, ARM_INPUTS};
 use std::f64::consts::FRAC_PI_2;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::ArmParams;
+use twolink_controller::DisturbanceModel;
 use twolink_cosim::identification_experiment::Stabiliser;
 use twolink_cosim::{Setting, Value};
+use twolink_mpc_interface::{
+    disturbance_model_name, Common, InputField, Naming, OutputField, Slot, TableValue,
+};
 
 /// Controller sample time (paper) = sample time of the identification data.
 pub const TS: f64 = 0.05;
@@ -92,10 +96,10 @@ pub struct MpcSettings {
     /// Hard bound on the torque change per sample (N·m).
     pub rate_bound: [f64; 2],
     /// Estimator: measurement and disturbance noise variances (scaled units) and where
-    /// the integrated disturbances act (`"output"`, MATLAB's default, or `"input"`).
+    /// the integrated disturbances act (at the outputs, MATLAB's default, or the inputs).
     pub measurement_noise: f64,
     pub disturbance_noise: f64,
-    pub disturbance_model: &'static str,
+    pub disturbance_model: DisturbanceModel,
 }
 
 impl MpcSettings {
@@ -113,7 +117,7 @@ impl MpcSettings {
             rate_bound: [DU_MAX; 2],
             measurement_noise: 1.0,
             disturbance_noise: 1.0,
-            disturbance_model: "output",
+            disturbance_model: DisturbanceModel::Output,
         }
     }
 
@@ -139,36 +143,95 @@ impl MpcSettings {
             nu: TRACKING_NU,
             measurement_noise: 1e-4,
             disturbance_noise: 100.0,
-            disturbance_model: "input",
+            disturbance_model: DisturbanceModel::Input,
             ..MpcSettings::paper()
         }
     }
 
-    /// The values of the MPC FMU's variables (`Np`, `wy1`, `tau1_min`, …).
-    pub fn fmu_settings(&self) -> Vec<(String, Setting)> {
-        let real = |v: f64| Setting::Value(Value::Real(v));
+    /// The tuning as values of the MPC FMU's table: the one mapping from these settings
+    /// to the FMU's variables (by name, [`MpcSettings::fmu_settings`]) and to the
+    /// controller library's settings (`crate::scheduling::library_settings`).
+    pub fn table_values(&self) -> Vec<(Slot, TableValue)> {
+        let real = TableValue::Real;
         let mut v = vec![
-            ("Np".to_string(), Setting::Value(Value::Integer(self.np))),
-            ("Nu".to_string(), Setting::Value(Value::Integer(self.nu))),
-            ("Ts".to_string(), real(self.ts)),
+            (Slot::Common(Common::Np), TableValue::Integer(self.np)),
+            (Slot::Common(Common::Nu), TableValue::Integer(self.nu)),
+            (Slot::Common(Common::Ts), real(self.ts)),
         ];
         for j in 0..2 {
-            let n = j + 1;
-            v.push((format!("wy{n}"), real(self.output_weight[j])));
-            v.push((format!("wu{n}"), real(self.input_weight[j])));
-            v.push((format!("wdu{n}"), real(self.rate_weight[j])));
-            v.push((format!("tau{n}_min"), real(-self.torque_bound[j])));
-            v.push((format!("tau{n}_max"), real(self.torque_bound[j])));
-            v.push((format!("dtau{n}_max"), real(self.rate_bound[j])));
+            v.extend([
+                (
+                    Slot::Output(j, OutputField::Weight),
+                    real(self.output_weight[j]),
+                ),
+                (
+                    Slot::Input(j, InputField::Weight),
+                    real(self.input_weight[j]),
+                ),
+                (
+                    Slot::Input(j, InputField::RateWeight),
+                    real(self.rate_weight[j]),
+                ),
+                (Slot::Input(j, InputField::Min), real(-self.torque_bound[j])),
+                (Slot::Input(j, InputField::Max), real(self.torque_bound[j])),
+                (
+                    Slot::Input(j, InputField::RateMax),
+                    real(self.rate_bound[j]),
+                ),
+            ]);
         }
-        v.push(("measurement_noise_var".into(), real(self.measurement_noise)));
-        v.push(("disturbance_noise_var".into(), real(self.disturbance_noise)));
-        v.push((
-            "disturbance_model".into(),
-            Setting::Value(Value::String(self.disturbance_model.into())),
-        ));
+        v.extend([
+            (
+                Slot::Common(Common::MeasurementNoise),
+                real(self.measurement_noise),
+            ),
+            (
+                Slot::Common(Common::DisturbanceNoise),
+                real(self.disturbance_noise),
+            ),
+            (
+                Slot::Common(Common::DisturbanceModel),
+                TableValue::String(disturbance_model_name(self.disturbance_model).into()),
+            ),
+        ]);
         v
     }
+
+    /// The values of the MPC FMU's variables (`Np`, `wy1`, `tau1_min`, …).
+    pub fn fmu_settings(&self) -> Vec<(String, Setting)> {
+        mpc_fmu_settings(self.table_values())
+    }
+}
+
+/// The MPC FMU's outputs in the pipeline: the arm's joint angles (its inputs are the
+/// arm's torques, [`ARM_INPUTS`]).
+pub const MPC_OUTPUTS: [&str; 2] = ["q1", "q2"];
+
+/// The name of the arm's MPC FMU's variable in `slot` (the table's naming rule for the
+/// arm's signals).
+pub fn mpc_variable(slot: Slot) -> String {
+    Naming::for_signals(
+        &MPC_OUTPUTS.map(String::from),
+        &ARM_INPUTS.map(String::from),
+    )
+    .variable(slot, &MPC_OUTPUTS, &ARM_INPUTS)
+    .expect("the pipeline's slots name the arm's two outputs and two inputs")
+}
+
+/// Table values as settings of the arm's MPC FMU, by name.
+pub fn mpc_fmu_settings(values: Vec<(Slot, TableValue)>) -> Vec<(String, Setting)> {
+    values
+        .into_iter()
+        .map(|(slot, value)| {
+            let value = match value {
+                TableValue::Real(v) => Value::Real(v),
+                TableValue::Integer(v) => Value::Integer(v),
+                TableValue::Boolean(v) => Value::Boolean(v),
+                TableValue::String(v) => Value::String(v),
+            };
+            (mpc_variable(slot), Setting::Value(value))
+        })
+        .collect()
 }
 
 /// The plant FMU's parameters the pipeline sets: damping and the initial pose (at rest).

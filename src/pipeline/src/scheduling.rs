@@ -6,7 +6,7 @@
 //! circle, a figure-eight and the line of stage 5 — measured in one run.
 //!
 //! The loops run in process: the arm's integrator (`twolink-arm`, the plant FMU's code,
-//! with the pipeline's damping) and the controllers of `twolink-mpc`, with the MPC FMU's
+//! with the pipeline's damping) and the controllers of `twolink-controller`, with the MPC FMU's
 //! tracking tuning ([`MpcSettings::tracking`]) and the reference previewed as the FMU
 //! does (`r(t_k + i·Ts)`, `i = 1..Np`), every controller started at rest under the torque
 //! holding the start pose, as stage 5.
@@ -19,8 +19,10 @@ use anyhow::{Context, Result};
 use std::time::Instant;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::{ArmParams, ArmState, Integrator};
+use twolink_controller::Mpc;
 use twolink_lti::model_set::{to_output_coordinates, LocalModel, ModelSet};
-use twolink_mpc::{DisturbanceModel, Mpc};
+use twolink_lti::StateSpaceModel;
+use twolink_mpc_interface::ControllerValues;
 
 /// Radius of the circle task (m).
 pub const BIG_CIRCLE_RADIUS: f64 = 0.4;
@@ -98,33 +100,26 @@ impl Kind {
     }
 }
 
-/// The library settings of the MPC FMU's tracking tuning, with the given scale factors.
+/// The library settings the MPC FMU runs with for `tuning` on `model` (scale factors
+/// from its spans): the table's start values with the tuning's values set, mapped as
+/// the FMU maps them ([`ControllerValues::controller_settings`]).
 pub fn library_settings(
     tuning: &MpcSettings,
-    input_scale: &[f64],
-    output_scale: &[f64],
-) -> twolink_mpc::MpcSettings {
-    let mut s = twolink_mpc::MpcSettings::defaults(2, 2);
-    s.ts = Some(tuning.ts);
-    s.prediction_horizon = tuning.np.max(1) as usize;
-    s.control_horizon = tuning.nu.max(1) as usize;
-    s.output_weights = tuning.output_weight.to_vec();
-    s.input_weights = tuning.input_weight.to_vec();
-    s.input_rate_weights = tuning.rate_weight.to_vec();
-    s.u_min = tuning.torque_bound.iter().map(|b| -b).collect();
-    s.u_max = tuning.torque_bound.to_vec();
-    s.du_min = tuning.rate_bound.iter().map(|b| -b).collect();
-    s.du_max = tuning.rate_bound.to_vec();
-    s.estimator.measurement_noise_variance = tuning.measurement_noise;
-    s.estimator.disturbance_noise_variance = tuning.disturbance_noise;
-    s.estimator.disturbance_model = if tuning.disturbance_model == "input" {
-        DisturbanceModel::Input
-    } else {
-        DisturbanceModel::Output
-    };
-    s.input_scale = input_scale.to_vec();
-    s.output_scale = output_scale.to_vec();
-    s
+    model: &StateSpaceModel,
+) -> Result<twolink_controller::MpcSettings> {
+    // No signal table: no default bounds beyond the tuning's.
+    let info = twolink_mpc_interface::table(&model.to_json(), r#"{"model_identifier": "mpc"}"#)
+        .context("the MPC FMU's table for the scheduling model")?;
+    let mut values = ControllerValues::at_start(info);
+    for (slot, value) in tuning.table_values() {
+        anyhow::ensure!(
+            values.set(slot, value),
+            "no variable {slot:?} in the MPC table"
+        );
+    }
+    values
+        .controller_settings(model)
+        .map_err(anyhow::Error::msg)
 }
 
 /// The physics LTV model set along `trajectory`: the linearisation at the reference pose
@@ -284,15 +279,7 @@ pub fn compare(campaign: Campaign, tasks: Vec<Task>, q_single: [f64; 2]) -> Resu
     let single_index = campaign.set.nearest(&q_single);
     let single_model = &campaign.set.models[single_index].model;
     // Every controller on the scale factors of the single model's data.
-    let input_scale: Vec<f64> = single_model
-        .input_span
-        .as_ref()
-        .map_or(vec![1.0; 2], |v| v.iter().copied().collect());
-    let output_scale: Vec<f64> = single_model
-        .output_span
-        .as_ref()
-        .map_or(vec![1.0; 2], |v| v.iter().copied().collect());
-    let settings = library_settings(&tuning, &input_scale, &output_scale);
+    let settings = library_settings(&tuning, single_model)?;
     let np = settings.prediction_horizon;
     let mut runs = Vec::new();
     for task in &tasks {
@@ -334,7 +321,7 @@ pub fn compare(campaign: Campaign, tasks: Vec<Task>, q_single: [f64; 2]) -> Resu
 fn closed_loop(
     p: &ArmParams,
     mut controller: Mpc,
-    table: &twolink_mpc::ReferenceTable,
+    table: &twolink_controller::ReferenceTable,
     start: [f64; 2],
     start_torque: [f64; 2],
     n_steps: usize,

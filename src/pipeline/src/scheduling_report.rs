@@ -76,7 +76,7 @@ pub fn section(s: &Scheduling, out: &Path) -> Result<String> {
          model set `model_set.json`. Three controllers with the tracking tuning of §5 (Np = \
          100, Nu = 40, input disturbances, preview) run in process on the arm (the plant \
          FMU's integrator): the **single model** (the campaign's local model at q*), the \
-         **data-based scheduled MPC** (`twolink_mpc::Mpc::scheduled`: at each step of the \
+         **data-based scheduled MPC** (`twolink_controller::Mpc::scheduled`: at each step of the \
          horizon the multilinear interpolation of the local models at the previewed \
          reference pose, with their operating-point offsets; the estimator of the model \
          nearest to the measured pose, its estimate carried over in the common basis) and \

@@ -7,8 +7,8 @@
 
 use crate::config::Config;
 use crate::design::{
-    arm_params, holding_torque, MpcSettings, PlantSettings, HOLD_SECONDS, LINE_RUN_SECONDS,
-    SWING_UP_RUN_SECONDS, TRAJECTORY_SECONDS, TS,
+    arm_params, holding_torque, mpc_fmu_settings, MpcSettings, PlantSettings, HOLD_SECONDS,
+    LINE_RUN_SECONDS, SWING_UP_RUN_SECONDS, TRAJECTORY_SECONDS, TS,
 };
 use crate::results::Controllers;
 use crate::runs::mpc_loop;
@@ -16,7 +16,8 @@ use crate::trajectories::ReferenceTrajectory;
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 use twolink_arm::nalgebra::Vector2;
-use twolink_cosim::{closed_loop, write_csv, Experiment, Setting, Trajectory as Run, Value};
+use twolink_cosim::{closed_loop, write_csv, Experiment, Setting, Trajectory as Run};
+use twolink_mpc_interface::{Common, InputField, Slot, TableValue};
 
 /// One tracking task of the pipeline.
 #[derive(Debug, Clone, Copy)]
@@ -252,20 +253,22 @@ pub fn run_settings(
     preview: bool,
     start_torque: [f64; 2],
 ) -> Vec<(String, Setting)> {
-    let mut v = settings.fmu_settings();
-    v.push((
-        "reference_file".into(),
-        Setting::Value(Value::String(table.display().to_string())),
-    ));
-    v.push(("preview".into(), Setting::Value(Value::Boolean(preview))));
-    v.push(("start_at_rest".into(), Setting::Value(Value::Boolean(true))));
-    v.push((
-        "tau1_start".into(),
-        Setting::Value(Value::Real(start_torque[0])),
-    ));
-    v.push((
-        "tau2_start".into(),
-        Setting::Value(Value::Real(start_torque[1])),
-    ));
-    v
+    let mut values = settings.table_values();
+    values.extend([
+        (
+            Slot::Common(Common::ReferenceFile),
+            TableValue::String(table.display().to_string()),
+        ),
+        (Slot::Common(Common::Preview), TableValue::Boolean(preview)),
+        (Slot::Common(Common::StartAtRest), TableValue::Boolean(true)),
+        (
+            Slot::Input(0, InputField::Start),
+            TableValue::Real(start_torque[0]),
+        ),
+        (
+            Slot::Input(1, InputField::Start),
+            TableValue::Real(start_torque[1]),
+        ),
+    ]);
+    mpc_fmu_settings(values)
 }

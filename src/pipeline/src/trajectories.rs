@@ -11,13 +11,13 @@ use std::f64::consts::PI;
 use std::path::Path;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::{ArmParams, Elbow};
-use twolink_mpc::ReferenceTable;
+use twolink_controller::ReferenceTable;
 
 /// The reference columns of the MPC FMU's `reference_file`.
 pub const REFERENCE_COLUMNS: [&str; 2] = ["q1_ref", "q2_ref"];
 
 /// Most rows of a written table: what the MPC FMU accepts.
-pub const MAX_ROWS: usize = twolink_mpc::reference::MAX_REFERENCE_ROWS;
+pub const MAX_ROWS: usize = twolink_controller::reference::MAX_REFERENCE_ROWS;
 
 /// Largest change of a joint reference between two rows (rad): π/2. The paper's tasks
 /// move at most 0.15 rad per row at Ts = 0.05 s (the 2 s swing-up's peak speed).

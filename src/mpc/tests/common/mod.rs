@@ -5,8 +5,8 @@
 #![allow(dead_code)]
 
 use nalgebra::{DMatrix, DVector};
+use twolink_controller::{Mpc, MpcSettings, MpcStep};
 use twolink_lti::StateSpaceModel;
-use twolink_mpc::{Mpc, MpcSettings, MpcStep};
 
 /// `exp(M)` by scaling and squaring with a 24-term Taylor series (ample for the small,
 /// well-scaled matrices used here: ‖M/2^s‖ ≤ 0.5).

@@ -83,6 +83,24 @@ extern "C" {
         n: usize,
         v: *const fmi2Integer,
     ) -> fmi2Status;
+    fn fmi2GetBoolean(
+        c: fmi2Component,
+        vr: *const fmi2ValueReference,
+        n: usize,
+        v: *mut fmi2Boolean,
+    ) -> fmi2Status;
+    fn fmi2SetBoolean(
+        c: fmi2Component,
+        vr: *const fmi2ValueReference,
+        n: usize,
+        v: *const fmi2Boolean,
+    ) -> fmi2Status;
+    fn fmi2GetString(
+        c: fmi2Component,
+        vr: *const fmi2ValueReference,
+        n: usize,
+        v: *mut fmi2String,
+    ) -> fmi2Status;
     fn fmi2SetString(
         c: fmi2Component,
         vr: *const fmi2ValueReference,
@@ -236,6 +254,27 @@ impl Instance {
         let mut v = 0;
         let s = unsafe { fmi2GetInteger(self.c, &vr, 1, &mut v) };
         (s, v)
+    }
+    pub fn set_boolean(&self, vr: u32, v: bool) -> fmi2Status {
+        let v = fmi2Boolean::from(v);
+        unsafe { fmi2SetBoolean(self.c, &vr, 1, &v) }
+    }
+    pub fn get_boolean(&self, vr: u32) -> (fmi2Status, bool) {
+        let mut v = 0;
+        let s = unsafe { fmi2GetBoolean(self.c, &vr, 1, &mut v) };
+        (s, v != 0)
+    }
+    /// The string as the FMU returns it (copied: the FMU owns the buffer).
+    pub fn get_string(&self, vr: u32) -> (fmi2Status, String) {
+        let mut v: fmi2String = std::ptr::null();
+        let s = unsafe { fmi2GetString(self.c, &vr, 1, &mut v) };
+        if v.is_null() {
+            return (s, String::new());
+        }
+        (
+            s,
+            unsafe { CStr::from_ptr(v) }.to_string_lossy().into_owned(),
+        )
     }
     /// Reals by value reference, asserting OK (or Warning).
     pub fn reals(&self, vrs: &[u32]) -> Vec<f64> {

@@ -1,0 +1,235 @@
+//! The keys of the MPC FMU's table and where their value references sit: the common
+//! block ([`Common`], 1 ‥ 99), then one block of [`BLOCK_STRIDE`] per output from
+//! [`OUTPUT_BASE`] ([`OutputField`]), then one per input from [`INPUT_BASE`]
+//! ([`InputField`]). Every other part of the interface — the variables and their XML
+//! ([`crate::table`]), the instance's get/set dispatch ([`crate::ControllerValues`]) and
+//! the names hosts set ([`crate::Naming::variable`]) — is keyed by a [`Slot`], so a key
+//! added here is a compile error in each of them until it is handled.
+
+use serde::{Deserialize, Serialize};
+use twolink_fmi2::{ModelInfo, ValueReference};
+
+/// The variables every MPC FMU has, whatever its model: horizons, sample time,
+/// estimator settings, files and the QP diagnostics. The discriminant is the value
+/// reference.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Common {
+    Np = 1,
+    Nu = 2,
+    Ts = 3,
+    EcrWeight = 4,
+    InputNoise = 5,
+    DisturbanceNoise = 6,
+    MeasurementNoise = 7,
+    SolveTime = 8,
+    Slack = 9,
+    QpStatus = 10,
+    QpIterations = 11,
+    ReferenceFile = 12,
+    Preview = 13,
+    DisturbanceModel = 14,
+    StartAtRest = 15,
+    ModelPath = 16,
+}
+
+impl Common {
+    /// Every common variable, in value-reference order.
+    pub const ALL: [Common; 16] = [
+        Common::Np,
+        Common::Nu,
+        Common::Ts,
+        Common::EcrWeight,
+        Common::InputNoise,
+        Common::DisturbanceNoise,
+        Common::MeasurementNoise,
+        Common::SolveTime,
+        Common::Slack,
+        Common::QpStatus,
+        Common::QpIterations,
+        Common::ReferenceFile,
+        Common::Preview,
+        Common::DisturbanceModel,
+        Common::StartAtRest,
+        Common::ModelPath,
+    ];
+
+    pub const fn vr(self) -> ValueReference {
+        self as ValueReference
+    }
+
+    /// The common variable with value reference `vr`, if one has it.
+    pub fn from_vr(vr: ValueReference) -> Option<Common> {
+        let index = usize::try_from(vr.checked_sub(1)?).ok()?;
+        Common::ALL.get(index).copied()
+    }
+
+    /// The variable's name (the same under every naming convention).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Common::Np => "Np",
+            Common::Nu => "Nu",
+            Common::Ts => "Ts",
+            Common::EcrWeight => "ecr_weight",
+            Common::InputNoise => "input_noise_var",
+            Common::DisturbanceNoise => "disturbance_noise_var",
+            Common::MeasurementNoise => "measurement_noise_var",
+            Common::SolveTime => "solve_time",
+            Common::Slack => "slack",
+            Common::QpStatus => "qp_status",
+            Common::QpIterations => "qp_iterations",
+            Common::ReferenceFile => "reference_file",
+            Common::Preview => "preview",
+            Common::DisturbanceModel => "disturbance_model",
+            Common::StartAtRest => "start_at_rest",
+            Common::ModelPath => "model_path",
+        }
+    }
+}
+
+/// First value reference of output 1's block.
+pub const OUTPUT_BASE: ValueReference = 1000;
+/// First value reference of input 1's block (after [`crate::MAX_SIGNALS`] output blocks).
+pub const INPUT_BASE: ValueReference = 2000;
+/// Value references per signal block.
+pub const BLOCK_STRIDE: ValueReference = 16;
+
+/// The variables of one output's block, by offset in the block.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum OutputField {
+    Meas = 0,
+    Ref = 1,
+    RefActive = 2,
+    Min = 3,
+    Max = 4,
+    Scale = 5,
+    Weight = 6,
+}
+
+impl OutputField {
+    /// Every field of an output's block, in value-reference order.
+    pub const ALL: [OutputField; 7] = [
+        OutputField::Meas,
+        OutputField::Ref,
+        OutputField::RefActive,
+        OutputField::Min,
+        OutputField::Max,
+        OutputField::Scale,
+        OutputField::Weight,
+    ];
+}
+
+/// The variables of one input's block, by offset in the block.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum InputField {
+    Value = 0,
+    Min = 1,
+    Max = 2,
+    RateMax = 3,
+    Scale = 4,
+    Start = 5,
+    Weight = 6,
+    RateWeight = 7,
+}
+
+impl InputField {
+    /// Every field of an input's block, in value-reference order.
+    pub const ALL: [InputField; 8] = [
+        InputField::Value,
+        InputField::Min,
+        InputField::Max,
+        InputField::RateMax,
+        InputField::Scale,
+        InputField::Start,
+        InputField::Weight,
+        InputField::RateWeight,
+    ];
+}
+
+/// One variable of the table: a common variable, or a field of output i / input j
+/// (0-based).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Slot {
+    Common(Common),
+    Output(usize, OutputField),
+    Input(usize, InputField),
+}
+
+impl Slot {
+    /// The slot's value reference ([`Layout::slot`] inverts it).
+    pub const fn vr(self) -> ValueReference {
+        match self {
+            Slot::Common(c) => c.vr(),
+            Slot::Output(i, f) => Layout::output(i, f),
+            Slot::Input(j, f) => Layout::input(j, f),
+        }
+    }
+}
+
+/// The value-reference layout of a table with `ny` outputs and `nu` inputs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Layout {
+    pub ny: usize,
+    pub nu: usize,
+}
+
+impl Layout {
+    /// The value reference of output `i`'s (0-based) `field`.
+    pub const fn output(i: usize, field: OutputField) -> ValueReference {
+        OUTPUT_BASE + i as ValueReference * BLOCK_STRIDE + field as ValueReference
+    }
+
+    /// The value reference of input `j`'s (0-based) `field`.
+    pub const fn input(j: usize, field: InputField) -> ValueReference {
+        INPUT_BASE + j as ValueReference * BLOCK_STRIDE + field as ValueReference
+    }
+
+    /// The layout of a table built by [`crate::table`] (counted from its variables).
+    pub fn of(info: &ModelInfo) -> Layout {
+        let count = |first: ValueReference| {
+            (0..crate::MAX_SIGNALS)
+                .take_while(|&i| {
+                    let vr = first + i as ValueReference * BLOCK_STRIDE;
+                    info.variables.iter().any(|v| v.vr == vr)
+                })
+                .count()
+        };
+        Layout {
+            ny: count(Self::output(0, OutputField::Meas)),
+            nu: count(Self::input(0, InputField::Value)),
+        }
+    }
+
+    /// Every slot of this layout, in value-reference order.
+    pub fn slots(&self) -> impl Iterator<Item = Slot> + '_ {
+        let common = Common::ALL.into_iter().map(Slot::Common);
+        let outputs = (0..self.ny).flat_map(|i| {
+            OutputField::ALL
+                .into_iter()
+                .map(move |f| Slot::Output(i, f))
+        });
+        let inputs =
+            (0..self.nu).flat_map(|j| InputField::ALL.into_iter().map(move |f| Slot::Input(j, f)));
+        common.chain(outputs).chain(inputs)
+    }
+
+    /// What `vr` points to in this layout (`None`: nothing).
+    pub fn slot(&self, vr: ValueReference) -> Option<Slot> {
+        let block = |base: ValueReference, n: usize| {
+            let offset = vr.checked_sub(base)?;
+            let (i, field) = (
+                (offset / BLOCK_STRIDE) as usize,
+                (offset % BLOCK_STRIDE) as usize,
+            );
+            (i < n).then_some((i, field))
+        };
+        if vr < OUTPUT_BASE {
+            return Common::from_vr(vr).map(Slot::Common);
+        }
+        if vr < INPUT_BASE {
+            let (i, field) = block(OUTPUT_BASE, self.ny)?;
+            return OutputField::ALL.get(field).map(|&f| Slot::Output(i, f));
+        }
+        let (j, field) = block(INPUT_BASE, self.nu)?;
+        InputField::ALL.get(field).map(|&f| Slot::Input(j, f))
+    }
+}
