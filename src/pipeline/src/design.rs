@@ -2,7 +2,7 @@
 //! and the typed settings of the two FMUs, converted to FMU variable values in one place
 //! ([`MpcSettings::fmu_settings`], [`PlantSettings::fmu_settings`]).
 
-use crate::runs::{joint_pd, ARM_INPUTS};
+use crate::runs::{joint_pd, mpc_fmu_settings};
 use std::f64::consts::FRAC_PI_2;
 use twolink_arm::nalgebra::Vector2;
 use twolink_arm::ArmParams;
@@ -10,7 +10,7 @@ use twolink_controller::DisturbanceModel;
 use twolink_cosim::identification_experiment::Stabiliser;
 use twolink_cosim::{Setting, Value};
 use twolink_mpc_interface::{
-    disturbance_model_name, Common, InputField, Naming, OutputField, Slot, TableValue,
+    disturbance_model_name, Common, InputField, OutputField, Slot, TableValue,
 };
 
 /// Controller sample time (paper) = sample time of the identification data.
@@ -201,37 +201,6 @@ impl MpcSettings {
     pub fn fmu_settings(&self) -> Vec<(String, Setting)> {
         mpc_fmu_settings(self.table_values())
     }
-}
-
-/// The MPC FMU's outputs in the pipeline: the arm's joint angles (its inputs are the
-/// arm's torques, [`ARM_INPUTS`]).
-pub const MPC_OUTPUTS: [&str; 2] = ["q1", "q2"];
-
-/// The name of the arm's MPC FMU's variable in `slot` (the table's naming rule for the
-/// arm's signals).
-pub fn mpc_variable(slot: Slot) -> String {
-    Naming::for_signals(
-        &MPC_OUTPUTS.map(String::from),
-        &ARM_INPUTS.map(String::from),
-    )
-    .variable(slot, &MPC_OUTPUTS, &ARM_INPUTS)
-    .expect("the pipeline's slots name the arm's two outputs and two inputs")
-}
-
-/// Table values as settings of the arm's MPC FMU, by name.
-pub fn mpc_fmu_settings(values: Vec<(Slot, TableValue)>) -> Vec<(String, Setting)> {
-    values
-        .into_iter()
-        .map(|(slot, value)| {
-            let value = match value {
-                TableValue::Real(v) => Value::Real(v),
-                TableValue::Integer(v) => Value::Integer(v),
-                TableValue::Boolean(v) => Value::Boolean(v),
-                TableValue::String(v) => Value::String(v),
-            };
-            (mpc_variable(slot), Setting::Value(value))
-        })
-        .collect()
 }
 
 /// The plant FMU's parameters the pipeline sets: damping and the initial pose (at rest).

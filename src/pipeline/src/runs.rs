@@ -7,19 +7,48 @@ use std::io::{IsTerminal, Write};
 use std::path::Path;
 use twolink_cosim::closed_loop::{ClosedLoop, CONTROLLER, PLANT};
 use twolink_cosim::identification_experiment::{IdentificationExperiment, Stabiliser};
-use twolink_cosim::{Channel, Coupling, Setting, Source};
+use twolink_cosim::{Channel, Coupling, Setting, Source, Value};
+use twolink_mpc_interface::{Common, Naming, OutputField, Slot, TableValue};
 
 /// The plant FMU's torque inputs, and the outputs an experiment on it records (and a
 /// stabiliser reads), in column order.
 pub const ARM_INPUTS: [&str; 2] = ["tau1", "tau2"];
 pub const ARM_OUTPUTS: [&str; 6] = ["q1", "q2", "dq1", "dq2", "x_tip", "y_tip"];
 
-/// The MPC FMU's references, in the order of the joints.
-pub const MPC_REFERENCES: [&str; 2] = ["q1_ref", "q2_ref"];
+/// The MPC FMU's outputs in the pipeline: the arm's joint angles (its inputs are the
+/// arm's torques, [`ARM_INPUTS`]).
+pub const MPC_OUTPUTS: [&str; 2] = ["q1", "q2"];
+
+/// The name of the arm's MPC FMU's variable in `slot` (the table's naming rule for the
+/// arm's signals).
+pub fn mpc_variable(slot: Slot) -> String {
+    Naming::for_signals(
+        &MPC_OUTPUTS.map(String::from),
+        &ARM_INPUTS.map(String::from),
+    )
+    .variable(slot, &MPC_OUTPUTS, &ARM_INPUTS)
+    .expect("the pipeline's slots name the arm's two outputs and two inputs")
+}
+
+/// Table values as settings of the arm's MPC FMU, by name.
+pub fn mpc_fmu_settings(values: Vec<(Slot, TableValue)>) -> Vec<(String, Setting)> {
+    values
+        .into_iter()
+        .map(|(slot, value)| {
+            let value = match value {
+                TableValue::Real(v) => Value::Real(v),
+                TableValue::Integer(v) => Value::Integer(v),
+                TableValue::Boolean(v) => Value::Boolean(v),
+                TableValue::String(v) => Value::String(v),
+            };
+            (mpc_variable(slot), Setting::Value(value))
+        })
+        .collect()
+}
 
 /// MPC FMU outputs left out of every CSV: the solve time is wall-clock, it would make
 /// the CSVs irreproducible.
-pub const UNRECORDED: [&str; 1] = ["solve_time"];
+pub const UNRECORDED: [&str; 1] = [Common::SolveTime.name()];
 
 /// A joint-space PD law around `q_op`, `τ_j = τ_exc,j + Kp_j (q_op,j − q_j) − Kd_j q̇_j`,
 /// as an output feedback on [`ARM_OUTPUTS`] (gains on q_j and q̇_j, none on the tip).
@@ -85,7 +114,12 @@ pub fn mpc_loop<'a>(
         settings,
         references: references
             .into_iter()
-            .flat_map(|r| MPC_REFERENCES.map(String::from).into_iter().zip(r))
+            .flat_map(|r| {
+                // The MPC FMU's references, in the order of the joints.
+                (0..2)
+                    .map(|j| mpc_variable(Slot::Output(j, OutputField::Ref)))
+                    .zip(r)
+            })
             .collect(),
         unrecorded: UNRECORDED.map(String::from).to_vec(),
         coupling: Coupling::FeedThrough,

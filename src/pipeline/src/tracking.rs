@@ -7,11 +7,11 @@
 
 use crate::config::Config;
 use crate::design::{
-    arm_params, holding_torque, mpc_fmu_settings, MpcSettings, PlantSettings, HOLD_SECONDS,
-    LINE_RUN_SECONDS, SWING_UP_RUN_SECONDS, TRAJECTORY_SECONDS, TS,
+    arm_params, holding_torque, MpcSettings, PlantSettings, HOLD_SECONDS, LINE_RUN_SECONDS,
+    SWING_UP_RUN_SECONDS, TRAJECTORY_SECONDS, TS,
 };
 use crate::results::Controllers;
-use crate::runs::mpc_loop;
+use crate::runs::{mpc_fmu_settings, mpc_loop};
 use crate::trajectories::ReferenceTrajectory;
 use anyhow::{Context, Result};
 use std::path::PathBuf;

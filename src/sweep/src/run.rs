@@ -18,7 +18,9 @@ use twolink_cosim::{
     read_model_description, Causality, Experiment, Fmu, ModelDescription, Trajectory, VarRef,
     VarType,
 };
+use twolink_mpc_interface::{Common, OutputField, Slot, TableValue};
 use twolink_pipeline::design::{MpcSettings, PlantSettings, Q_SET, Q_START};
+use twolink_pipeline::runs::mpc_fmu_settings;
 
 /// A setting as the master takes it: (instance, name, value text).
 type FmuSetting = (String, String, String);
@@ -310,14 +312,11 @@ fn task_settings(spec: &Spec) -> Result<(Vec<TypedSetting>, TaskTables)> {
     match &spec.task {
         Task::SetPoint => {
             push("plant", PlantSettings::paper(Q_START).fmu_settings());
-            let mut mpc = MpcSettings::paper().fmu_settings();
+            let mut mpc = MpcSettings::paper().table_values();
             for (j, q) in Q_SET.iter().enumerate() {
-                mpc.push((
-                    format!("q{}_ref", j + 1),
-                    Setting::Value(twolink_cosim::Value::Real(*q)),
-                ));
+                mpc.push((Slot::Output(j, OutputField::Ref), TableValue::Real(*q)));
             }
-            push("mpc", mpc);
+            push("mpc", mpc_fmu_settings(mpc));
         }
         Task::Tracking(name) => {
             let task = twolink_pipeline::tracking::tasks()
@@ -353,7 +352,7 @@ fn task_settings(spec: &Spec) -> Result<(Vec<TypedSetting>, TaskTables)> {
         Task::Reference(f) => push(
             "mpc",
             vec![(
-                "reference_file".into(),
+                Common::ReferenceFile.name().into(),
                 Setting::Text(f.path.display().to_string()),
             )],
         ),

@@ -32,6 +32,7 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use std::path::{Path, PathBuf};
+use twolink_mpc_interface::Common;
 use twolink_pipeline::design::{
     LINE_RUN_SECONDS, SETPOINT_SECONDS, SWING_UP_RUN_SECONDS, TRAJECTORY_SECONDS, TS,
 };
@@ -481,7 +482,7 @@ impl Spec {
         if let Some(m) = &mpc_model {
             settings.push(Setting {
                 instance: "mpc".into(),
-                name: "model_path".into(),
+                name: Common::ModelPath.name().into(),
                 value: Value::File(m.clone()),
             });
         }
