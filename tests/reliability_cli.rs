@@ -25,7 +25,7 @@ fn run(dir: &Path, args: &[&str], deadline_s: u64) -> Outcome {
 }
 
 /// As [`run`], optionally under `ulimit -v` (KiB of address space): an allocation the
-/// size of the input (the old newline pre-count) then aborts the process.
+/// size of the input (e.g. pre-counting newlines) then aborts the process.
 fn run_with_memory_limit(
     dir: &Path,
     args: &[&str],
@@ -111,7 +111,7 @@ fn fails_with(o: &Outcome, needles: &[&str]) {
     }
 }
 
-// ---- case 2: huge values used to spin for ever in nalgebra's SVD -------------------
+// ---- huge values: nalgebra's SVD spins for ever on them unless refused first -------
 
 #[test]
 fn huge_values_are_refused_by_line_and_column_fast() {
@@ -208,7 +208,7 @@ fn devices_as_data_are_refused() {
 #[test]
 fn a_sparse_gigabyte_of_nul_bytes_gives_one_short_message() {
     // 1 GiB of NUL bytes (a sparse file: no disk, no time to write): the first "line" is
-    // over the 1 MiB limit. It used to be read whole, then quoted whole on stderr.
+    // over the 1 MiB limit: neither read whole nor quoted whole on stderr.
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("nul.csv");
     std::fs::File::create(&p).unwrap().set_len(1 << 30).unwrap();
@@ -248,7 +248,7 @@ fn nul_lines_and_a_long_field_are_quoted_briefly() {
 #[test]
 fn blank_lines_do_not_reserve_memory() {
     // 64 MiB of newlines after the header: counting them and reserving 4 columns per
-    // line (the old reader) takes 2 GiB, beyond the 1 GiB address-space limit here.
+    // line (a naive reader) takes 2 GiB, beyond the 1 GiB address-space limit here.
     let dir = tempfile::tempdir().unwrap();
     let mut text = b"time,tau1,tau2,q1,q2\n0,1,1,0,0\n".to_vec();
     text.resize(text.len() + (64 << 20), b'\n');
@@ -432,4 +432,30 @@ fn a_fifo_as_output_is_refused_and_left_a_fifo() {
     let meta = std::fs::metadata(dir.path().join("out.fifo")).unwrap();
     assert!(meta.file_type().is_fifo());
     assert_eq!(files_in(dir.path()), ["data.csv", "out.fifo"]);
+}
+
+// ---- a closed stdout ----------------------------------------------------------------
+
+/// `twolink identify … | head -0`: the reader is gone before the summary is printed. The
+/// model is written, and the process ends with the shell's SIGPIPE status and no message
+/// (no "failed printing to stdout" panic, no "error:" line).
+#[test]
+fn a_closed_stdout_ends_quietly_after_the_work_is_done() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("data.csv"), good_csv(2000)).unwrap();
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let output = Command::new(bin())
+        .args(identify_args("data.csv", "m.json"))
+        .current_dir(dir.path())
+        .stdin(Stdio::null())
+        .stdout(writer)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(141), "stderr: {stderr}");
+    assert!(stderr.is_empty(), "stderr: {stderr}");
+    let text = std::fs::read_to_string(dir.path().join("m.json")).unwrap();
+    serde_json::from_str::<serde_json::Value>(&text).unwrap();
+    assert!(text.contains("\"ts\""), "not a model file: {text:.200}");
 }
