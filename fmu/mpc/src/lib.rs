@@ -1,16 +1,22 @@
-//! The MPC FMU: the linear MPC of `twolink-controller` as an FMI 2.0 co-simulation FMU for any
-//! identified model; the arm's `twolink_mpc` is one instance of it.
+//! The MPC FMU: the linear MPC of `twolink-controller` as an FMI 2.0 co-simulation FMU
+//! for any identified model; the arm's `twolink_mpc` is one instance of it.
 //!
-//! A thin adapter over `twolink-controller`, holding its `Mpc`: on
-//! one model for a model file, gain-scheduled for a model-set file. Its variable table is
-//! not declared here: [`twolink_mpc_interface::table`] builds it from the model file and
-//! signal table in the FMU's `resources/` at `fmi2Instantiate` (the same function
-//! `twolink package --mpc-model` writes `modelDescription.xml` from), so the variables
-//! follow the model's signals (`<y>_meas`, `<y>_ref`, `<u>`, …) and the fields below are
+//! A thin adapter over `twolink-controller`, holding its `Mpc`: on one model for a model
+//! file, gain-scheduled for a model-set file. Its variable table is not declared here:
+//! [`twolink_mpc_interface::table`] builds it from the model file and signal table in
+//! the FMU's `resources/` at `fmi2Instantiate` (the same function `twolink package
+//! --mpc-model` writes `modelDescription.xml` from), so the variables follow the model's
+//! signals (`<y>_meas`, `<y>_ref`, `<u>`, …), the instance holds their values in the
+//! table's [`twolink_mpc_interface::ControllerValues`] (its get/set are the FMU's), with
 //! vectors sized from it. The binary's built-in table is the arm's (the model and signal
-//! table of `fmu/mpc/resources/`, compiled in), used when the resources hold no model. Timing: the controller
-//! samples at `t0 + k·Ts`; every output is a function of the instance's state and the
-//! current input values only, never of whether or when an input was set:
+//! table of `fmu/mpc/resources/`, compiled in), used when the resources hold no model.
+//! Files: this one the FMI adapter, `instance.rs` the instance and one sample,
+//! `sampling.rs` the sample instants, `resources.rs` what it reads, `restore.rs` the
+//! checks of a restored state.
+//!
+//! Timing: the controller samples at `t0 + k·Ts`; every output is a function of the
+//! instance's state and the current input values only, never of whether or when an
+//! input was set:
 //!
 //! - **at a communication point that is a sample instant** the torque outputs depend
 //!   directly on the inputs (declared as `dependencies`): reading `tau*` returns the move
@@ -60,8 +66,9 @@ pub fn arm_info() -> &'static ModelInfo {
 }
 
 /// Value references of the arm's `twolink_mpc` that the tests address directly: the
-/// table's slots ([`twolink_mpc_interface::Slot`]) for the arm's signals (outputs q1, q2; inputs tau1, tau2).
-/// `tests/model_description.rs` checks each against the table's name for it.
+/// table's slots ([`twolink_mpc_interface::Slot`]) for the arm's signals (outputs q1,
+/// q2; inputs tau1, tau2). `tests/model_description.rs` checks each against the table's
+/// name for it.
 pub mod vr {
     use twolink_fmi2::ValueReference;
     use twolink_mpc_interface::{Common, InputField as I, OutputField as O, Slot};

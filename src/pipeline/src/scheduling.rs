@@ -6,8 +6,8 @@
 //! circle, a figure-eight and the line of stage 5 — measured in one run.
 //!
 //! The loops run in process: the arm's integrator (`twolink-arm`, the plant FMU's code,
-//! with the pipeline's damping) and the controllers of `twolink-controller`, with the MPC FMU's
-//! tracking tuning ([`MpcSettings::tracking`]) and the reference previewed as the FMU
+//! with the pipeline's damping) and the controllers of `twolink-controller`, with the MPC
+//! FMU's tracking tuning ([`MpcSettings::tracking`]) and the reference previewed as the FMU
 //! does (`r(t_k + i·Ts)`, `i = 1..Np`), every controller started at rest under the torque
 //! holding the start pose, as stage 5.
 
