@@ -1,104 +1,18 @@
-//! The crate's one error type.
+//! The master's error type: an importer error, or a rule of the co-simulation broken.
 
-use std::fmt;
+use twolink_fmi_import::ImportError;
 
-pub use twolink_fmi_schema::Status;
-
-/// Formats an FMU's collected log for an error message (empty log → a note saying so).
-pub(crate) struct LogText<'a>(pub &'a str);
-
-impl fmt::Display for LogText<'_> {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.0.is_empty() {
-            f.write_str("(the FMU logged nothing)")
-        } else {
-            write!(f, "FMU log:\n{}", self.0)
-        }
-    }
-}
-
-/// "an" before a type name that starts with a vowel (Integer, Enumeration), else "a".
-fn article(word: &str) -> &'static str {
-    if word.starts_with(['A', 'E', 'I', 'O', 'U']) {
-        "an"
-    } else {
-        "a"
-    }
-}
-
-/// Everything that can go wrong while importing or co-simulating FMUs.
+/// Everything that can go wrong while co-simulating FMUs.
 ///
-/// Errors raised after an FMU was instantiated carry the instance's log (every message
-/// its logger callback received), so the reason the FMU gave is in the error itself.
+/// Errors of the importer (loading an FMU, a call an instance refused or failed) keep the
+/// instance's log, so the reason the FMU gave is in the error itself.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum CosimError {
-    #[error("cannot read {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error("cannot write {path}: {source}")]
-    Write {
-        path: String,
-        source: std::io::Error,
-    },
-    /// A file rule of `twolink_files` (an output that is an input, …); the text is whole.
-    #[error("{what}")]
-    Refused { what: String },
-    #[error("{path} is not a readable FMU (zip) archive: {source}")]
-    Archive {
-        path: String,
-        source: zip::result::ZipError,
-    },
-    #[error("FMU {fmu} lacks {file}")]
-    MissingFile { fmu: String, file: String },
-    #[error("{origin}: {message}")]
-    ModelDescription { origin: String, message: String },
-    #[error("{origin}: FMI version {version} is not supported (this master imports FMI 2.0)")]
-    UnsupportedFmiVersion { origin: String, version: String },
-    #[error("{origin}: the FMU has no CoSimulation interface")]
-    NotCoSimulation { origin: String },
-    #[error("cannot load the FMU binary {path}: {source}")]
-    Library {
-        path: String,
-        source: libloading::Error,
-    },
-    #[error("the FMU needs the Python runtime: {reason}")]
-    PythonRuntime { reason: String },
-    #[error("FMU binary {path} does not export {symbol}")]
-    MissingSymbol { path: String, symbol: &'static str },
+    #[error(transparent)]
+    Import(#[from] ImportError),
     #[error("instance name {name:?} is used twice in one co-simulation")]
     DuplicateInstance { name: String },
-    #[error("fmi2Instantiate of {instance} returned NULL. {}", LogText(log))]
-    Instantiate { instance: String, log: String },
-    #[error("{instance} has no variable named `{name}`")]
-    UnknownVariable { instance: String, name: String },
-    /// `expected` completes the sentence: "a Real value was given", "\"1.5\" is not an
-    /// integer".
-    #[error("{instance}.{name} is {} {found} variable; {expected}", article(found))]
-    TypeMismatch {
-        instance: String,
-        name: String,
-        found: &'static str,
-        expected: String,
-    },
-    #[error("{instance}.{name} has causality {found}; {wanted}")]
-    Causality {
-        instance: String,
-        name: String,
-        found: &'static str,
-        wanted: &'static str,
-    },
-    #[error("{instance}.{name} = {value:?}: {reason}")]
-    BadValue {
-        instance: String,
-        name: String,
-        value: String,
-        reason: String,
-    },
-    #[error("string value for {instance}.{name} contains a NUL byte")]
-    NulInString { instance: String, name: String },
     #[error("input {instance}.{name} is driven twice (by {first} and by {second})")]
     InputDrivenTwice {
         instance: String,
@@ -113,41 +27,16 @@ pub enum CosimError {
         time: f64,
         value: f64,
     },
-    #[error(
-        "{function} of {instance} returned {status}{}. {}",
-        time.map(|t| format!(" at t = {t}")).unwrap_or_default(),
-        LogText(log)
-    )]
-    Call {
-        instance: String,
-        function: &'static str,
-        status: Status,
-        time: Option<f64>,
-        log: String,
-    },
-    #[error(
-        "fmi2DoStep of {instance} from t = {time} (h = {step}) returned fmi2Discard{}; the co-simulation stopped there. {}",
-        last_successful_time.map(|t| format!(", last successful time {t}")).unwrap_or_default(),
-        LogText(log)
-    )]
-    Discard {
-        instance: String,
-        time: f64,
-        step: f64,
-        last_successful_time: Option<f64>,
-        log: String,
-    },
     #[error("invalid experiment: {what}")]
     Experiment { what: String },
     #[error("invalid excitation: {what}")]
     Excitation { what: String },
-    #[error("{function} on {instance}: {values} values for {references} value references")]
-    BufferLength {
-        instance: String,
-        function: &'static str,
-        references: usize,
-        values: usize,
-    },
     #[error("an external input source produced {found} values for {expected} inputs")]
     SourceWidth { found: usize, expected: usize },
+}
+
+impl From<twolink_files::FileError> for CosimError {
+    fn from(e: twolink_files::FileError) -> Self {
+        CosimError::Import(e.into())
+    }
 }
