@@ -23,13 +23,31 @@
 //! contract (measurement and reference start at the model's operating point y0, no
 //! bounds, input start u0). The arm's `twolink_mpc` is this table for the arm's model
 //! and signal table (`fmu/mpc/resources/`).
+//!
+//! Everything about the interface is keyed by one [`Slot`] per variable (`layout`):
+//! its declaration and XML (`plan`), its name (`naming`), and where an instance holds
+//! its value, with the one mapping of those values to the controller's settings
+//! (`values`, [`ControllerValues`]).
+
+mod layout;
+mod naming;
+mod plan;
+mod values;
+
+pub use layout::{
+    Common, InputField, Layout, OutputField, Slot, BLOCK_STRIDE, INPUT_BASE, OUTPUT_BASE,
+};
+pub use naming::{
+    sanitise_identifier, signal_name_problem, valid_model_identifier, Naming, MAX_SIGNAL_NAME_BYTES,
+};
+pub use values::{disturbance_model_name, parse_disturbance_model, ControllerValues, TableValue};
 
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use twolink_fmi2::table_store::{self, Arena, BuiltTable};
-use twolink_fmi2::{DefaultExperiment, ModelInfo, NamingConvention, ValueReference, Variable};
+use twolink_controller::DisturbanceModel;
+use twolink_fmi2::table_store;
+use twolink_fmi2::ModelInfo;
 use twolink_fmi_schema::controller_signals::{ControllerSignals, Manipulated, Measured};
-use twolink_fmi_schema::names;
 use twolink_lti::model_set::ModelSet;
 use twolink_lti::StateSpaceModel;
 
@@ -45,144 +63,6 @@ pub const MAX_INTERFACE_BYTES: u64 = 1 << 20;
 pub const MAX_STATES: usize = 200;
 /// Largest number of model outputs and of model inputs (each).
 pub const MAX_SIGNALS: usize = 32;
-
-/// Value references of the common block.
-pub mod common {
-    use twolink_fmi2::ValueReference;
-    pub const NP: ValueReference = 1;
-    pub const NU: ValueReference = 2;
-    pub const TS: ValueReference = 3;
-    pub const ECR_WEIGHT: ValueReference = 4;
-    pub const INPUT_NOISE: ValueReference = 5;
-    pub const DISTURBANCE_NOISE: ValueReference = 6;
-    pub const MEASUREMENT_NOISE: ValueReference = 7;
-    pub const SOLVE_TIME: ValueReference = 8;
-    pub const SLACK: ValueReference = 9;
-    pub const QP_STATUS: ValueReference = 10;
-    pub const QP_ITERATIONS: ValueReference = 11;
-    pub const REFERENCE_FILE: ValueReference = 12;
-    pub const PREVIEW: ValueReference = 13;
-    pub const DISTURBANCE_MODEL: ValueReference = 14;
-    pub const START_AT_REST: ValueReference = 15;
-    pub const MODEL_PATH: ValueReference = 16;
-}
-
-/// First value reference of output 1's block.
-pub const OUTPUT_BASE: ValueReference = 1000;
-/// First value reference of input 1's block (after [`MAX_SIGNALS`] output blocks).
-pub const INPUT_BASE: ValueReference = 2000;
-/// Value references per signal block.
-pub const BLOCK_STRIDE: ValueReference = 16;
-
-/// The variables of one output's block, by offset in the block.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum OutputField {
-    Meas = 0,
-    Ref = 1,
-    RefActive = 2,
-    Min = 3,
-    Max = 4,
-    Scale = 5,
-    Weight = 6,
-}
-
-/// The variables of one input's block, by offset in the block.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum InputField {
-    Value = 0,
-    Min = 1,
-    Max = 2,
-    RateMax = 3,
-    Scale = 4,
-    Start = 5,
-    Weight = 6,
-    RateWeight = 7,
-}
-
-const OUTPUT_FIELDS: [OutputField; 7] = [
-    OutputField::Meas,
-    OutputField::Ref,
-    OutputField::RefActive,
-    OutputField::Min,
-    OutputField::Max,
-    OutputField::Scale,
-    OutputField::Weight,
-];
-const INPUT_FIELDS: [InputField; 8] = [
-    InputField::Value,
-    InputField::Min,
-    InputField::Max,
-    InputField::RateMax,
-    InputField::Scale,
-    InputField::Start,
-    InputField::Weight,
-    InputField::RateWeight,
-];
-
-/// Where a value reference points: the common block, or a field of output i / input j
-/// (0-based).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Slot {
-    Common(ValueReference),
-    Output(usize, OutputField),
-    Input(usize, InputField),
-}
-
-/// The value-reference layout of a table with `ny` outputs and `nu` inputs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Layout {
-    pub ny: usize,
-    pub nu: usize,
-}
-
-impl Layout {
-    /// The value reference of output `i`'s (0-based) `field`.
-    pub const fn output(i: usize, field: OutputField) -> ValueReference {
-        OUTPUT_BASE + i as ValueReference * BLOCK_STRIDE + field as ValueReference
-    }
-
-    /// The value reference of input `j`'s (0-based) `field`.
-    pub const fn input(j: usize, field: InputField) -> ValueReference {
-        INPUT_BASE + j as ValueReference * BLOCK_STRIDE + field as ValueReference
-    }
-
-    /// The layout of a table built by [`table`] (counted from its variables).
-    pub fn of(info: &ModelInfo) -> Layout {
-        let count = |first: ValueReference| {
-            (0..MAX_SIGNALS)
-                .take_while(|&i| {
-                    let vr = first + i as ValueReference * BLOCK_STRIDE;
-                    info.variables.iter().any(|v| v.vr == vr)
-                })
-                .count()
-        };
-        Layout {
-            ny: count(Self::output(0, OutputField::Meas)),
-            nu: count(Self::input(0, InputField::Value)),
-        }
-    }
-
-    /// What `vr` points to in this layout (`None`: nothing).
-    pub fn slot(&self, vr: ValueReference) -> Option<Slot> {
-        let block = |base: ValueReference, n: usize| {
-            let offset = vr.checked_sub(base)?;
-            let (i, field) = (
-                (offset / BLOCK_STRIDE) as usize,
-                (offset % BLOCK_STRIDE) as usize,
-            );
-            (i < n).then_some((i, field))
-        };
-        if vr < OUTPUT_BASE {
-            return Some(Slot::Common(vr));
-        }
-        if vr < INPUT_BASE {
-            let (i, field) = block(OUTPUT_BASE, self.ny)?;
-            return OUTPUT_FIELDS.get(field).map(|&f| Slot::Output(i, f));
-        }
-        let (j, field) = block(INPUT_BASE, self.nu)?;
-        INPUT_FIELDS.get(field).map(|&f| Slot::Input(j, f))
-    }
-}
 
 /// The signal table (`resources/interface.json`): how the FMU is named, and per signal
 /// (by the model's signal name) what the table cannot take from the model file.
@@ -239,158 +119,6 @@ pub enum InterfaceError {
     Shape(String),
     #[error("{0}")]
     Name(String),
-}
-
-/// Longest signal name accepted (bytes).
-pub const MAX_SIGNAL_NAME_BYTES: usize = 256;
-
-/// Whether `name` can be a model identifier: a C identifier of at most 64 characters
-/// (it names the binary and prefixes the C functions).
-pub fn valid_model_identifier(name: &str) -> bool {
-    name.len() <= 64 && names::is_plain_identifier(name)
-}
-
-/// Why `name` cannot be a signal name, if it cannot: any FMI variable name is accepted
-/// (the plant's own, under either naming convention) but an empty one, one longer than
-/// [`MAX_SIGNAL_NAME_BYTES`], one with control characters (XML attributes cannot keep
-/// them) or with spaces at either end (command lines and CSV headers trim them).
-pub fn signal_name_problem(name: &str) -> Option<&'static str> {
-    if name.is_empty() {
-        Some("it is empty")
-    } else if name.len() > MAX_SIGNAL_NAME_BYTES {
-        Some("it is longer than 256 bytes")
-    } else if name.chars().any(char::is_control) {
-        Some("it holds a control character")
-    } else if name.trim() != name {
-        Some("it starts or ends with a space")
-    } else {
-        None
-    }
-}
-
-/// How the MPC FMU's variable names derive from the model's signal names (README,
-/// "An MPC FMU for your model"). Each input signal `u` gives the move variable `u`
-/// itself (so it connects to the plant input of the same name); every other variable
-/// adds its role to the signal's name:
-///
-/// - a signal whose name is a C identifier takes a suffix, under either convention:
-///   `y_meas`, `y_ref`, `y_ref_active`, `y_min`, `y_max`, `y_scale`; `u_min`, `u_max`,
-///   `du_max`, `u_scale`, `u_start` (the arm's `q1_meas`, `dtau1_max`);
-/// - under the structured convention any other signal takes its role as a member,
-///   `boom.end[1].meas`, `….ref`, `….ref_active`, `….min`, `….max`, `….scale`;
-///   `motor.v[1].min`, `….max`, `….rate_max`, `….scale`, `….start`, the signal quoted as
-///   a Q-name when it is not an identifier of the grammar (`der(x)` → `'der(x)'.meas`);
-/// - under the flat convention (a signal no structured name can hold, e.g. `T in °C`)
-///   the suffixes apply to every signal.
-///
-/// The weights are numbered, under every convention: `wy<i>`, `wu<j>`, `wdu<j>`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Naming {
-    pub convention: NamingConvention,
-}
-
-impl Naming {
-    /// The naming of a table with these signals: flat when every signal is a C
-    /// identifier (nothing to structure) or when one cannot be written in the
-    /// structured grammar (an input must be a structured name itself, the move keeps
-    /// it; an output a structured name or a Q-name's text); structured otherwise.
-    pub fn for_signals<'a>(
-        outputs: impl IntoIterator<Item = &'a String>,
-        inputs: impl IntoIterator<Item = &'a String>,
-    ) -> Naming {
-        let outputs: Vec<&String> = outputs.into_iter().collect();
-        let inputs: Vec<&String> = inputs.into_iter().collect();
-        let all_plain = outputs
-            .iter()
-            .chain(&inputs)
-            .all(|s| names::is_plain_identifier(s));
-        let representable = inputs.iter().all(|u| names::is_structured_name(u))
-            && outputs
-                .iter()
-                .all(|y| names::is_structured_name(y) || names::q_name(y).is_some());
-        Naming {
-            convention: if !all_plain && representable {
-                NamingConvention::Structured
-            } else {
-                NamingConvention::Flat
-            },
-        }
-    }
-
-    /// The naming of a model's signals.
-    pub fn of(model: &StateSpaceModel) -> Naming {
-        Naming::for_signals(&model.outputs, &model.inputs)
-    }
-
-    /// `signal` with `role` added: a suffix, or a member under the structured convention
-    /// (see the type's docs).
-    fn derive(&self, signal: &str, member: &str, suffix: impl FnOnce(&str) -> String) -> String {
-        if self.convention == NamingConvention::Structured && !names::is_plain_identifier(signal) {
-            let base = if names::is_structured_identifier(signal) {
-                signal.to_string()
-            } else {
-                names::q_name(signal)
-                    .expect("a structured naming quotes every output (for_signals)")
-            };
-            format!("{base}.{member}")
-        } else {
-            suffix(signal)
-        }
-    }
-
-    /// The name of output `i`'s (0-based) variable `field`, the output being `y`.
-    pub fn output_variable(&self, i: usize, y: &str, field: OutputField) -> String {
-        let (member, suffix) = match field {
-            OutputField::Meas => ("meas", "_meas"),
-            OutputField::Ref => ("ref", "_ref"),
-            OutputField::RefActive => ("ref_active", "_ref_active"),
-            OutputField::Min => ("min", "_min"),
-            OutputField::Max => ("max", "_max"),
-            OutputField::Scale => ("scale", "_scale"),
-            OutputField::Weight => return format!("wy{}", i + 1),
-        };
-        self.derive(y, member, |s| format!("{s}{suffix}"))
-    }
-
-    /// The name of input `j`'s (0-based) variable `field`, the input being `u`.
-    pub fn input_variable(&self, j: usize, u: &str, field: InputField) -> String {
-        let (member, suffix) = match field {
-            InputField::Value => return u.to_string(),
-            InputField::Min => ("min", "_min"),
-            InputField::Max => ("max", "_max"),
-            InputField::RateMax => return self.derive(u, "rate_max", |s| format!("d{s}_max")),
-            InputField::Scale => ("scale", "_scale"),
-            InputField::Start => ("start", "_start"),
-            InputField::Weight => return format!("wu{}", j + 1),
-            InputField::RateWeight => return format!("wdu{}", j + 1),
-        };
-        self.derive(u, member, |s| format!("{s}{suffix}"))
-    }
-
-    /// The output signal whose measurement variable is `name` (the inverse of
-    /// [`Naming::output_variable`] for [`OutputField::Meas`]), if it is one.
-    pub fn output_of_measurement(&self, name: &str) -> Option<String> {
-        let candidate = match name.strip_suffix(".meas") {
-            Some(base) if self.convention == NamingConvention::Structured => {
-                names::unquote_q_name(base).unwrap_or_else(|| base.to_string())
-            }
-            _ => name.strip_suffix("_meas")?.to_string(),
-        };
-        (self.output_variable(0, &candidate, OutputField::Meas) == name).then_some(candidate)
-    }
-}
-
-/// `name` turned into a C identifier (for a model identifier from a file stem): every
-/// other character becomes `_`, and a leading digit gets a `_` in front.
-pub fn sanitise_identifier(name: &str) -> String {
-    let mut out: String = name
-        .chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
-        .collect();
-    if !out.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_') {
-        out.insert(0, '_');
-    }
-    out
 }
 
 /// The model and signal table, parsed and checked: everything [`table`] needs, so that
@@ -507,495 +235,6 @@ pub fn check(model_text: &str, interface_text: &str) -> Result<CheckedInterface,
     Ok(checked)
 }
 
-/// One variable of the table before its strings are stored: the `Variable` with
-/// empty texts, and the texts.
-struct Planned {
-    var: Variable,
-    name: String,
-    unit: Option<String>,
-    description: String,
-    /// An output that depends directly on every input (the controller's moves).
-    feedthrough: bool,
-    /// What declared it, for the collision message.
-    origin: String,
-}
-
-fn planned(var: Variable, name: impl Into<String>, origin: &str) -> Planned {
-    Planned {
-        var,
-        name: name.into(),
-        unit: None,
-        description: String::new(),
-        feedthrough: false,
-        origin: origin.to_string(),
-    }
-}
-
-impl Planned {
-    fn unit(mut self, unit: Option<&String>) -> Self {
-        self.unit = unit.cloned();
-        self
-    }
-    fn describe(mut self, text: impl Into<String>) -> Self {
-        self.description = text.into();
-        self
-    }
-    fn feedthrough(mut self) -> Self {
-        self.feedthrough = true;
-        self
-    }
-}
-
-impl CheckedInterface {
-    fn signal(&self, name: &str) -> SignalInfo {
-        self.file.signals.get(name).cloned().unwrap_or_default()
-    }
-
-    /// The table's variables in order: the common block, the outputs', the inputs'.
-    fn plan(&self) -> Vec<Planned> {
-        use common::*;
-        let m = &self.model;
-        let naming = Naming::of(m);
-        let operating_output = default_output(m);
-        let common = "the common block";
-        let mut out = vec![
-            planned(
-                Variable::integer("", NP)
-                    .parameter()
-                    .start_integer(100)
-                    .range_integer(1, 10_000),
-                "Np",
-                common,
-            )
-            .describe("Prediction horizon (samples)"),
-            planned(
-                Variable::integer("", NU)
-                    .parameter()
-                    .start_integer(5)
-                    .range_integer(1, 10_000),
-                "Nu",
-                common,
-            )
-            .describe("Control horizon (free moves; the last is held to the end of the horizon)"),
-            planned(
-                Variable::real("", TS).parameter().start(m.ts).min(1e-6),
-                "Ts",
-                common,
-            )
-            .unit(Some(&"s".to_string()))
-            .describe("Controller sample time; must equal the model's ts"),
-            planned(
-                Variable::real("", ECR_WEIGHT)
-                    .parameter()
-                    .start(1e5)
-                    .min(0.0),
-                "ecr_weight",
-                common,
-            )
-            .describe("Weight of the squared slack of the soft output bounds (MATLAB's ECR)"),
-            planned(
-                Variable::real("", INPUT_NOISE)
-                    .parameter()
-                    .start(1.0)
-                    .min(0.0),
-                "input_noise_var",
-                common,
-            )
-            .describe(
-                "Estimator: variance of the white noise on each scaled input (enters through \
-                 B); MATLAB default 1",
-            ),
-            planned(
-                Variable::real("", DISTURBANCE_NOISE)
-                    .parameter()
-                    .start(1.0)
-                    .min(1e-300),
-                "disturbance_noise_var",
-                common,
-            )
-            .describe(
-                "Estimator: variance of the unit white noise driving each disturbance \
-                 integrator (1/s discretised at Ts: noise gain Ts), scaled units; MATLAB \
-                 default 1",
-            ),
-            planned(
-                Variable::real("", MEASUREMENT_NOISE)
-                    .parameter()
-                    .start(1.0)
-                    .min(1e-300),
-                "measurement_noise_var",
-                common,
-            )
-            .describe(
-                "Estimator: variance of the measurement noise on each scaled output; MATLAB \
-                 default 1 (a smaller value trusts the measurements more: faster offset \
-                 removal)",
-            ),
-            planned(
-                Variable::real("", SOLVE_TIME).discrete_output(),
-                "solve_time",
-                common,
-            )
-            .unit(Some(&"s".to_string()))
-            .describe("Wall time of the last QP solve")
-            .feedthrough(),
-            planned(Variable::real("", SLACK).discrete_output(), "slack", common)
-                .describe("Slack of the soft output bounds in the last QP (0: bounds met)")
-                .feedthrough(),
-            planned(
-                Variable::integer("", QP_STATUS).discrete_output(),
-                "qp_status",
-                common,
-            )
-            .describe(
-                "Last QP status: 1 solved, 2 reduced accuracy, < 0 failed and the last move \
-                     held (-1 primal infeasible, -5 max iterations, ...), 0 none yet",
-            )
-            .feedthrough(),
-            planned(
-                Variable::integer("", QP_ITERATIONS).discrete_output(),
-                "qp_iterations",
-                common,
-            )
-            .describe("Iterations of the last QP")
-            .feedthrough(),
-            planned(
-                Variable::string("", REFERENCE_FILE)
-                    .parameter()
-                    .start_string(""),
-                "reference_file",
-                common,
-            )
-            .describe(format!(
-                "CSV of the reference trajectory (fmpy's format: columns time, {}; absolute \
-                 simulation time), read at initialisation and interpolated linearly at the \
-                 sample times, held before its first and after its last row; replaces the \
-                 *_ref inputs. Empty: the inputs are the reference",
-                reference_columns(m).join(", ")
-            )),
-            planned(
-                Variable::boolean("", PREVIEW)
-                    .parameter()
-                    .start_boolean(true),
-                "preview",
-                common,
-            )
-            .describe(
-                "With a reference_file: the cost at prediction step i uses the table at t_k + \
-                 i*Ts (MATLAB's signal previewing); false: the table's value at t_k, held over \
-                 the horizon",
-            ),
-            planned(
-                Variable::string("", DISTURBANCE_MODEL)
-                    .parameter()
-                    .start_string(default_disturbance_model(m)),
-                "disturbance_model",
-                common,
-            )
-            .describe(
-                "Estimator: where the integrated disturbances act, \"output\" (MATLAB's \
-                 default: an offset on each measured output) or \"input\" (a disturbance on \
-                 each input, MATLAB's setindist; the default for an integrating model)",
-            ),
-            planned(
-                Variable::boolean("", START_AT_REST)
-                    .parameter()
-                    .start_boolean(false),
-                "start_at_rest",
-                common,
-            )
-            .describe(
-                "At the first sample, start the estimate at the model's steady state that \
-                 explains the first measurement under the inputs *_start (the plant at rest \
-                 where it is); false: MATLAB's nominal initial state (the plant at the model's \
-                 operating point under u0)",
-            ),
-            planned(
-                Variable::string("", MODEL_PATH)
-                    .parameter()
-                    .start_string(""),
-                "model_path",
-                common,
-            )
-            .describe(
-                "Model JSON written by `twolink identify` (same signals as \
-                 resources/model.json); empty: resources/model.json",
-            ),
-        ];
-        for (i, y) in m.outputs.iter().enumerate() {
-            let s = self.signal(y);
-            let unit = s.unit.as_ref();
-            let what = s
-                .description
-                .clone()
-                .unwrap_or_else(|| format!("output {y}"));
-            let vr = |f| Layout::output(i, f);
-            let name = |f| naming.output_variable(i, y, f);
-            let (ref_name, scale_name) = (name(OutputField::Ref), name(OutputField::Scale));
-            let origin = format!("output `{y}`");
-            let o = origin.as_str();
-            out.extend([
-                planned(
-                    Variable::real("", vr(OutputField::Meas))
-                        .input()
-                        .start(s.start.unwrap_or(operating_output[i])),
-                    name(OutputField::Meas),
-                    o,
-                )
-                .unit(unit)
-                .describe(format!("Measured {what}")),
-                planned(
-                    Variable::real("", vr(OutputField::Ref))
-                        .input()
-                        .start(s.ref_start.unwrap_or(operating_output[i])),
-                    name(OutputField::Ref),
-                    o,
-                )
-                .unit(unit)
-                .describe(format!(
-                    "Reference for {what} (held over the prediction horizon); unused when \
-                     reference_file is set"
-                )),
-                planned(
-                    Variable::real("", vr(OutputField::RefActive)).discrete_output(),
-                    name(OutputField::RefActive),
-                    o,
-                )
-                .unit(unit)
-                .describe(format!(
-                    "Reference for {what} at the last sample instant (the table's value with a \
-                     reference_file, else {ref_name})"
-                ))
-                .feedthrough(),
-                planned(
-                    Variable::real("", vr(OutputField::Min))
-                        .parameter()
-                        .start(s.min.unwrap_or(f64::NEG_INFINITY))
-                        .accepts_infinity(),
-                    name(OutputField::Min),
-                    o,
-                )
-                .unit(unit)
-                .describe(format!("Soft lower bound on predicted {y} (-INF: none)")),
-                planned(
-                    Variable::real("", vr(OutputField::Max))
-                        .parameter()
-                        .start(s.max.unwrap_or(f64::INFINITY))
-                        .accepts_infinity(),
-                    name(OutputField::Max),
-                    o,
-                )
-                .unit(unit)
-                .describe(format!("Soft upper bound on predicted {y} (INF: none)")),
-                planned(
-                    Variable::real("", vr(OutputField::Scale))
-                        .parameter()
-                        .start(0.0)
-                        .min(0.0),
-                    name(OutputField::Scale),
-                    o,
-                )
-                .unit(unit)
-                .describe(format!(
-                    "Scale factor of {y} (weights, noise and soft-bound slack act on \
-                     {y}/{scale_name}); 0: the model file's output_span, 1 if it has none"
-                )),
-                planned(
-                    Variable::real("", vr(OutputField::Weight))
-                        .parameter()
-                        .start(1.0)
-                        .min(0.0),
-                    name(OutputField::Weight),
-                    o,
-                )
-                .describe(format!(
-                    "Output weight on the scaled {y} (MATLAB default 1)"
-                )),
-            ]);
-        }
-        for (j, u) in m.inputs.iter().enumerate() {
-            let s = self.signal(u);
-            let unit = s.unit.as_ref();
-            let what = s
-                .description
-                .clone()
-                .unwrap_or_else(|| format!("input {u}"));
-            let vr = |f| Layout::input(j, f);
-            let name = |f| naming.input_variable(j, u, f);
-            let scale_name = name(InputField::Scale);
-            let origin = format!("input `{u}`");
-            let o = origin.as_str();
-            out.extend([
-                planned(
-                    Variable::real("", vr(InputField::Value)).discrete_output(),
-                    u,
-                    o,
-                )
-                .unit(unit)
-                .describe(format!(
-                    "Command for {what} (absolute: u0 + deviation), held between samples"
-                ))
-                .feedthrough(),
-                planned(
-                    Variable::real("", vr(InputField::Min))
-                        .parameter()
-                        .start(s.min.unwrap_or(f64::NEG_INFINITY))
-                        .accepts_infinity(),
-                    name(InputField::Min),
-                    o,
-                )
-                .unit(unit)
-                .describe(format!("Hard lower bound on {u} (-INF: none)")),
-                planned(
-                    Variable::real("", vr(InputField::Max))
-                        .parameter()
-                        .start(s.max.unwrap_or(f64::INFINITY))
-                        .accepts_infinity(),
-                    name(InputField::Max),
-                    o,
-                )
-                .unit(unit)
-                .describe(format!("Hard upper bound on {u} (INF: none)")),
-                planned(
-                    Variable::real("", vr(InputField::RateMax))
-                        .parameter()
-                        .start(s.rate_max.unwrap_or(f64::INFINITY))
-                        .min(0.0)
-                        .accepts_infinity(),
-                    name(InputField::RateMax),
-                    o,
-                )
-                .unit(unit)
-                .describe(format!(
-                    "Hard bound on |change of {u}| per sample (INF: none)"
-                )),
-                planned(
-                    Variable::real("", vr(InputField::Scale))
-                        .parameter()
-                        .start(0.0)
-                        .min(0.0),
-                    name(InputField::Scale),
-                    o,
-                )
-                .unit(unit)
-                .describe(format!(
-                    "Scale factor of {u} (MATLAB's ScaleFactor: weights and noise act on \
-                     {u}/{scale_name}); 0: the model file's input_span, 1 if it has none"
-                )),
-                planned(
-                    Variable::real("", vr(InputField::Start))
-                        .parameter()
-                        .start(s.start.unwrap_or(m.u0[j])),
-                    name(InputField::Start),
-                    o,
-                )
-                .unit(unit)
-                .describe(format!(
-                    "With start_at_rest: the value of {u} holding the plant before the first \
-                     sample (the last move)"
-                )),
-                planned(
-                    Variable::real("", vr(InputField::Weight))
-                        .parameter()
-                        .start(0.0)
-                        .min(0.0),
-                    name(InputField::Weight),
-                    o,
-                )
-                .describe(format!(
-                    "Input weight on the scaled {u} - u0 (MATLAB default 0)"
-                )),
-                planned(
-                    Variable::real("", vr(InputField::RateWeight))
-                        .parameter()
-                        .start(0.1)
-                        .min(0.0),
-                    name(InputField::RateWeight),
-                    o,
-                )
-                .describe(format!(
-                    "Input-rate weight on the scaled {u} (MATLAB default 0.1)"
-                )),
-            ]);
-        }
-        // Table order (what importers list): the controller's connections first — the
-        // measurements, the references, the moves — then the diagnostics, the common
-        // parameters and each signal's parameters. (Value references do not depend on it.)
-        let layout = Layout {
-            ny: m.ny(),
-            nu: m.nu(),
-        };
-        let rank = |p: &Planned| match layout.slot(p.var.vr) {
-            Some(Slot::Output(_, OutputField::Meas)) => 0,
-            Some(Slot::Output(_, OutputField::Ref)) => 1,
-            Some(Slot::Input(_, InputField::Value)) => 2,
-            _ if p.var.causality == twolink_fmi2::Causality::Output => 3,
-            _ => 4,
-        };
-        out.sort_by_key(rank);
-        out
-    }
-
-    /// The table, its strings stored in `arena`.
-    fn build(&self, arena: &mut Arena) -> BuiltTable {
-        let m = &self.model;
-        let planned = self.plan();
-        // The controller's inputs, on which every feed-through output depends.
-        let inputs: Vec<&'static str> = planned
-            .iter()
-            .filter(|p| p.var.causality == twolink_fmi2::Causality::Input)
-            .map(|p| arena.str(p.name.clone()))
-            .collect();
-        let inputs = arena.names(inputs);
-        let variables = planned
-            .into_iter()
-            .map(|p| {
-                let mut var = p.var;
-                var.name = arena.str(p.name);
-                var.description = arena.str(p.description);
-                if let Some(unit) = p.unit {
-                    var = var.unit(arena.str(unit));
-                }
-                if p.feedthrough {
-                    var = var.depends_on(inputs);
-                }
-                var
-            })
-            .collect();
-        let description = self.file.description.clone().unwrap_or_else(|| {
-            format!(
-                "Linear MPC (MATLAB MPC Toolbox semantics) for an identified model with {} \
-                 states, inputs {} and outputs {}: condensed QP, steady-state Kalman filter \
-                 with disturbance integrators for offset-free tracking",
-                m.nx(),
-                m.inputs.join(", "),
-                m.outputs.join(", ")
-            )
-        });
-        BuiltTable {
-            model_identifier: arena.str(self.file.model_identifier.clone()),
-            model_name: arena.str(
-                self.file
-                    .model_name
-                    .clone()
-                    .unwrap_or_else(|| self.file.model_identifier.clone()),
-            ),
-            description: arena.str(description),
-            version: twolink_version::VERSION,
-            generation_tool: twolink_version::GENERATION_TOOL,
-            default_experiment: DefaultExperiment {
-                start_time: 0.0,
-                stop_time: 100.0 * m.ts,
-                step_size: m.ts,
-                tolerance: 1e-6,
-            },
-            naming_convention: Naming::of(m).convention,
-            vendor_annotation: Some(arena.str(controller_signals(m).to_xml())),
-            variables,
-        }
-    }
-}
-
 /// Where the measurements and references start by default: the model's operating
 /// point y0 — but for an integrating model (which rests at any level, so y0 is only the
 /// record's mean) the output where the identification experiment began, `C x0 + y0`,
@@ -1012,11 +251,11 @@ pub fn default_output(model: &StateSpaceModel) -> Vec<f64> {
 /// for an integrating model with as many inputs as outputs (an output integrator beside
 /// the plant's own is not detectable — both are constants at the output — while an
 /// input disturbance makes the plant's output ramp, which the estimator can tell apart).
-pub fn default_disturbance_model(model: &StateSpaceModel) -> &'static str {
+pub fn default_disturbance_model(model: &StateSpaceModel) -> DisturbanceModel {
     if model.is_integrating() && model.nu() == model.ny() {
-        "input"
+        DisturbanceModel::Input
     } else {
-        "output"
+        DisturbanceModel::Output
     }
 }
 
@@ -1121,6 +360,8 @@ pub fn table(model_text: &str, interface_text: &str) -> Result<&'static ModelInf
 #[cfg(test)]
 mod tests {
     use super::*;
+    use twolink_fmi2::{NamingConvention, ValueReference, Variable, Variables};
+    use twolink_fmi_schema::names;
 
     /// A 2-state model with outputs `y_a`, `y_b` and one input `u_a`.
     fn model(outputs: &[&str], inputs: &[&str]) -> String {
@@ -1167,13 +408,19 @@ mod tests {
         let layout = Layout::of(info);
         assert_eq!(layout, Layout { ny: 2, nu: 1 });
         assert_eq!(info.variables.len(), 16 + 2 * 7 + 8);
-        for v in info.variables {
-            let expected = match layout.slot(v.vr).unwrap() {
-                Slot::Common(_) => v.vr,
-                Slot::Output(i, f) => Layout::output(i, f),
-                Slot::Input(j, f) => Layout::input(j, f),
-            };
-            assert_eq!(expected, v.vr, "{}", v.name);
+        // One variable per slot of the layout, each at its slot's value reference and
+        // named by the naming rule.
+        let slots: Vec<Slot> = layout.slots().collect();
+        assert_eq!(slots.len(), info.variables.len());
+        let (outputs, inputs) = (["y_a", "y_b"], ["u_a"]);
+        let naming = Naming::for_signals(&outputs.map(String::from), &inputs.map(String::from));
+        for slot in slots {
+            let v = info.variables.iter().find(|v| v.vr == slot.vr()).unwrap();
+            assert_eq!(layout.slot(v.vr), Some(slot), "{}", v.name);
+            assert_eq!(
+                naming.variable(slot, &outputs, &inputs).as_deref(),
+                Some(v.name)
+            );
         }
         let by_vr = |vr| info.variables.iter().find(|v| v.vr == vr).unwrap().name;
         assert_eq!(by_vr(Layout::output(1, OutputField::Meas)), "y_b_meas");
@@ -1320,5 +567,117 @@ mod tests {
         // An input must be a structured name itself (the move keeps its name).
         let q_only = table(&model(&["y.z"], &["u v"]), NAMED).unwrap();
         assert_eq!(q_only.naming_convention, NamingConvention::Flat);
+    }
+
+    /// A value of `v`'s type that no other variable of a table holds (from its value
+    /// reference), so that two variables sharing storage would show.
+    fn distinct_value(v: &Variable) -> TableValue {
+        use twolink_fmi2::VarKind;
+        match v.kind {
+            VarKind::Real { .. } => TableValue::Real(f64::from(v.vr) + 0.25),
+            VarKind::Integer { .. } => TableValue::Integer(v.vr as i32 + 7),
+            VarKind::Boolean { start } => TableValue::Boolean(!start.unwrap_or(false)),
+            VarKind::String { .. } => TableValue::String(format!("text {}", v.vr)),
+        }
+    }
+
+    #[test]
+    fn every_table_entry_round_trips_through_the_values_and_the_xml() {
+        let info = table(&model(&["y_a", "y_b"], &["u_a", "u_b"]), NAMED).unwrap();
+        let xml = twolink_fmi2::model_description_xml(info);
+        let mut values = ControllerValues::at_start(info);
+        assert_eq!(values.layout(), Layout { ny: 2, nu: 2 });
+        for v in info.variables {
+            let slot = values.layout().slot(v.vr).unwrap();
+            // At the start, every variable holds its declared start value.
+            let start = values.get(slot).unwrap();
+            match (v.kind, &start) {
+                (twolink_fmi2::VarKind::Real { start: Some(s), .. }, TableValue::Real(got)) => {
+                    assert_eq!(s.to_bits(), got.to_bits(), "{}", v.name)
+                }
+                (twolink_fmi2::VarKind::Real { start: None, .. }, TableValue::Real(got)) => {
+                    assert_eq!(*got, 0.0, "{}", v.name)
+                }
+                (twolink_fmi2::VarKind::Integer { start, .. }, TableValue::Integer(got)) => {
+                    assert_eq!(start.unwrap_or(0), *got, "{}", v.name)
+                }
+                (twolink_fmi2::VarKind::Boolean { start }, TableValue::Boolean(got)) => {
+                    assert_eq!(start.unwrap_or(false), *got, "{}", v.name)
+                }
+                (twolink_fmi2::VarKind::String { start }, TableValue::String(got)) => {
+                    assert_eq!(start.unwrap_or(""), got, "{}", v.name)
+                }
+                other => panic!("{}: the value's type is not the table's: {other:?}", v.name),
+            }
+            assert!(values.set(slot, distinct_value(v)), "{}", v.name);
+            // The XML declares it at its value reference, with the table's causality.
+            let declared = format!(
+                r#"name="{}" valueReference="{}""#,
+                twolink_fmi_schema::escape_xml(v.name),
+                v.vr
+            );
+            let at = xml
+                .find(&declared)
+                .unwrap_or_else(|| panic!("{declared} not in the XML"));
+            let element = &xml[at..at + xml[at..].find('>').unwrap()];
+            assert!(
+                element.contains(&format!(r#"causality="{}""#, v.causality.as_str())),
+                "{element}"
+            );
+        }
+        // Every variable reads back its own value through the FMU's accessors.
+        for v in info.variables {
+            let got = match distinct_value(v) {
+                TableValue::Real(_) => values.get_real(v.vr).map(TableValue::Real),
+                TableValue::Integer(_) => values.get_integer(v.vr).map(TableValue::Integer),
+                TableValue::Boolean(_) => values.get_boolean(v.vr).map(TableValue::Boolean),
+                TableValue::String(_) => values.get_string(v.vr).map(TableValue::String),
+            };
+            assert_eq!(got, Some(distinct_value(v)), "{}", v.name);
+        }
+        // Another type, or a value reference the table does not have, is refused.
+        assert!(!values.set_integer(Common::Ts.vr(), 1));
+        assert_eq!(values.get_real(Common::Np.vr()), None);
+        assert_eq!(values.get_real(Layout::output(2, OutputField::Meas)), None);
+        assert_eq!(values.get_real(99), None);
+        assert!(!values.set_real(Layout::input(2, InputField::Min), 1.0));
+    }
+
+    #[test]
+    fn the_values_map_onto_the_controller_settings() {
+        let text = model(&["y_a", "y_b"], &["u_a", "u_b"]);
+        let info = table(&text, NAMED).unwrap();
+        let m = StateSpaceModel::from_json_str(&text, "m").unwrap();
+        let mut values = ControllerValues::at_start(info);
+        values.du_max = vec![2.0, 3.0];
+        values.u_scale = vec![0.0, 4.0];
+        values.noise = [0.5, 0.25, 0.125];
+        let s = values.controller_settings(&m).unwrap();
+        assert_eq!(
+            (s.prediction_horizon, s.control_horizon, s.ts),
+            (100, 5, Some(0.5))
+        );
+        assert_eq!(
+            (s.du_min.clone(), s.du_max.clone()),
+            (vec![-2.0, -3.0], vec![2.0, 3.0])
+        );
+        // 0: the model's span (none here: 1); a positive factor is kept.
+        assert_eq!(s.input_scale, vec![1.0, 4.0]);
+        let e = &s.estimator;
+        assert_eq!(
+            (
+                e.input_noise_variance,
+                e.disturbance_noise_variance,
+                e.measurement_noise_variance
+            ),
+            (0.5, 0.25, 0.125)
+        );
+        assert_eq!(e.disturbance_model, DisturbanceModel::Output);
+        values.disturbance_model = "inputs".into();
+        let err = values.controller_settings(&m).unwrap_err();
+        assert_eq!(
+            err,
+            r#"disturbance_model `inputs`: must be "output" or "input""#
+        );
     }
 }

@@ -59,6 +59,18 @@ extern "C" {
         n: usize,
         v: *const fmi2Integer,
     ) -> fmi2Status;
+    pub fn fmi2GetBoolean(
+        c: fmi2Component,
+        vr: *const fmi2ValueReference,
+        n: usize,
+        v: *mut fmi2Boolean,
+    ) -> fmi2Status;
+    pub fn fmi2SetBoolean(
+        c: fmi2Component,
+        vr: *const fmi2ValueReference,
+        n: usize,
+        v: *const fmi2Boolean,
+    ) -> fmi2Status;
     pub fn fmi2SetString(
         c: fmi2Component,
         vr: *const fmi2ValueReference,
