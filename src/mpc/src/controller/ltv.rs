@@ -561,12 +561,19 @@ fn regularization(h: &DMatrix<f64>, scratch: &mut [f64], lanczos: &mut [f64]) ->
     }
 }
 
-/// Whether `h − shift·I` has a Cholesky factor (computed in `scratch`, n² entries).
+/// Whether `h − shift·I` has a Cholesky factor.
 fn cholesky_of_shift(h: &DMatrix<f64>, shift: f64, scratch: &mut [f64]) -> bool {
+    has_cholesky(h, 1.0, -shift, scratch)
+}
+
+/// Whether `sign·h + shift·I` has a Cholesky factor (computed in `scratch`, n² entries).
+fn has_cholesky(h: &DMatrix<f64>, sign: f64, shift: f64, scratch: &mut [f64]) -> bool {
     let n = h.nrows();
-    scratch.copy_from_slice(h.as_slice());
+    for (s, v) in scratch.iter_mut().zip(h.as_slice()) {
+        *s = sign * v;
+    }
     for d in 0..n {
-        scratch[d * n + d] -= shift;
+        scratch[d * n + d] += shift;
     }
     cholesky_in_place(scratch, n)
 }
@@ -642,15 +649,12 @@ fn largest_eigenvalue(h: &DMatrix<f64>, lanczos: &mut [f64], scratch: &mut [f64]
 
 /// Whether `θ(1 + tol)·I − h` has a Cholesky factor, i.e. `λ_max(h) < θ(1 + tol)`.
 fn certified_upper_bound(h: &DMatrix<f64>, theta: f64, scratch: &mut [f64]) -> bool {
-    let n = h.nrows();
-    let bound = theta * (1.0 + LARGEST_EIGENVALUE_TOLERANCE);
-    for (s, v) in scratch.iter_mut().zip(h.as_slice()) {
-        *s = -v;
-    }
-    for d in 0..n {
-        scratch[d * n + d] += bound;
-    }
-    cholesky_in_place(scratch, n)
+    has_cholesky(
+        h,
+        -1.0,
+        theta * (1.0 + LARGEST_EIGENVALUE_TOLERANCE),
+        scratch,
+    )
 }
 
 /// The largest eigenvalue of the symmetric tridiagonal matrix with diagonal `alpha` and
