@@ -4,7 +4,6 @@
 
 use crate::active_set::DualActiveSetQp;
 use crate::estimator::{KalmanScratch, SteadyStateKalman};
-use crate::schedule::Scheduling;
 use crate::{MpcError, MpcSettings, QpSolver};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, SolverStatus, SupportedConeT};
@@ -16,7 +15,10 @@ use twolink_lti::StateSpaceModel;
 mod local;
 mod ltv;
 mod qp_data;
-pub(crate) use ltv::LtvSteps;
+mod schedule;
+use ltv::LtvSteps;
+pub use schedule::Schedule;
+use schedule::Scheduling;
 
 /// Outcome of one QP solve (Clarabel's status, owned here so callers need no Clarabel).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -218,7 +220,7 @@ impl RowMap {
 /// The condensed QP data (built once, in O(Np): the prediction matrices by recursion,
 /// `H` from row-scaled `S`; no matrix of size (ny·Np)²).
 #[derive(Debug, Clone)]
-pub(crate) struct Condensed {
+struct Condensed {
     /// `Φ`: free response to the state, (ny·Np) × (nx+ny), block i = Cₐ Aₐ^(i+1).
     phi: DMatrix<f64>,
     /// Step-response stack, (ny·Np) × nu, block i = s_(i+1) = Σ_{m=1..i+1} Cₐ Aₐ^(m−1) Bₐ.
@@ -257,7 +259,7 @@ pub(crate) struct Condensed {
 
 /// A linear MPC (MATLAB MPC Toolbox semantics) on a [`StateSpaceModel`] ([`Mpc::new`]),
 /// or gain-scheduled on a [`ModelSet`] of local models ([`Mpc::scheduled`], the
-/// prediction along a schedule of the models: see `schedule.rs`); one type, one sample
+/// prediction along a schedule of the models: see `controller/schedule.rs`); one type, one sample
 /// step.
 ///
 /// # QP
@@ -317,10 +319,10 @@ pub(crate) struct Condensed {
 pub struct Mpc {
     /// One controller per local model (one for [`Mpc::new`]): its estimator, and the QP
     /// of the last prediction it was the estimator's model for.
-    pub(crate) local: Vec<Local>,
+    local: Vec<Local>,
     /// How the prediction follows the operating point; `None`: one model, its QP fixed
     /// at build.
-    pub(crate) scheduling: Option<Box<Scheduling>>,
+    scheduling: Option<Box<Scheduling>>,
     /// Which local controller holds the estimate.
     current: usize,
     /// The reference stacked over the horizon (reused each sample; empty only inside
@@ -330,7 +332,7 @@ pub struct Mpc {
 
 /// The parts of [`Mpc`] of one local model: model, estimator, condensed QP and solvers,
 /// the per-sample scratch, and the dynamic state while it holds the estimate.
-pub(crate) struct Local {
+struct Local {
     model: StateSpaceModel,
     settings: MpcSettings,
     kalman: SteadyStateKalman,
@@ -470,7 +472,7 @@ impl Mpc {
 
     /// A gain-scheduled, linear time-varying controller on a model set: one local
     /// controller per model with the same `settings` (scale factors, weights, bounds,
-    /// estimator), the prediction along the schedule of `schedule.rs`. The models must
+    /// estimator), the prediction along the schedule of `controller/schedule.rs`. The models must
     /// share a state basis (see [`twolink_lti::model_set`]); the set is validated again
     /// here.
     pub fn scheduled(set: ModelSet, settings: MpcSettings) -> Result<Mpc, MpcError> {

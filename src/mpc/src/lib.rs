@@ -55,14 +55,13 @@ pub mod dare;
 pub mod estimator;
 mod model_file;
 pub mod reference;
-mod schedule;
 mod settings;
 
+pub use controller::Schedule;
 pub use controller::{Mpc, MpcState, MpcStep, MpcWarning, QpStatus};
 pub use estimator::SteadyStateKalman;
 pub use model_file::ModelFileContent;
 pub use reference::{ReferenceError, ReferenceTable};
-pub use schedule::Schedule;
 pub use settings::{
     DisturbanceModel, EstimatorSettings, MpcSettings, QpSolver, DEFAULT_MEMORY_BUDGET_BYTES,
 };

@@ -2,13 +2,13 @@
 //! solvers), the sample step, the QP solve with its fallback and the projection onto the
 //! hard bounds, and the state operations.
 
+use super::schedule::StepModel;
 #[cfg(doc)]
 use super::Mpc;
 use super::{check_vec, stack_reference, Condensed, LtvSteps};
 use super::{Local, MpcState, MpcStep, MpcWarning, QpOutcome, QpStatus, SampleVectors};
 use crate::active_set::{ActiveSetStatus, DualActiveSetQp};
 use crate::estimator::SteadyStateKalman;
-use crate::schedule::StepModel;
 use crate::{MpcError, MpcSettings, QpSolver};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};

@@ -49,7 +49,7 @@
 //! Franke–Little weights (tried) are flat near each model and steep between them, so the
 //! predicted dynamics changed fast along the horizon.
 
-use crate::controller::{Local, LtvSteps};
+use super::{Local, LtvSteps};
 #[cfg(doc)]
 use crate::Mpc;
 use crate::MpcError;
