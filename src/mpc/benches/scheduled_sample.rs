@@ -120,9 +120,10 @@ fn main() {
     let pick = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
     println!(
         "scheduled Mpc sample, Np = {np}, Nu = 40, 9 local models: median {:.3} ms, p99 {:.3} ms, \
-         {} of {samples} samples recondensed",
+         {} of {samples} samples recondensed ({} continued from the previous condensing)",
         pick(0.5),
         pick(0.99),
-        mpc.recondensed_samples()
+        mpc.recondensed_samples(),
+        mpc.shifted_condensings()
     );
 }

@@ -688,6 +688,25 @@ impl Mpc {
             .as_deref()
             .map_or(0, Scheduling::recondensed_samples)
     }
+
+    /// Of the condensings so far, those that continued from the previous one because
+    /// the horizon had moved on by one sample (only the first move, the last move and
+    /// the new last step computed anew; 0 for one model).
+    pub fn shifted_condensings(&self) -> u64 {
+        self.scheduling
+            .as_deref()
+            .map_or(0, Scheduling::shifted_condensings)
+    }
+
+    /// Whether a changed schedule's condensing may continue from the previous one when
+    /// the horizon has moved on by one sample (on by default; off: every changed
+    /// schedule is condensed from scratch, e.g. to check one against the other). The
+    /// moves agree to the QP's rounding. No effect for one model.
+    pub fn set_continued_condensing(&mut self, on: bool) {
+        if let Some(scheduling) = self.scheduling.as_deref_mut() {
+            scheduling.set_continue_condensing(on);
+        }
+    }
 }
 
 #[cfg(test)]

@@ -111,7 +111,7 @@ const STABILITY_MARGIN: f64 = 1e-9;
 /// Most squarings of [`certify_stable`]: `M^(2^64)`, far past any transient.
 const MAX_SQUARINGS: u32 = 64;
 
-/// Certify `ρ(M) < 1 − margin` without eigenvalues, in at most [`MAX_SQUARINGS`] matrix
+/// Certify `ρ(M) < 1 − margin` without eigenvalues, in at most `MAX_SQUARINGS` matrix
 /// products: `ρ(M) ≤ ‖M^N‖^(1/N)` for every N (Gelfand), and the right side tends to
 /// `ρ(M)`, so `M^N` by repeated squaring (rescaled each time, its logarithmic scale kept
 /// apart, so nothing overflows) gives a bound that falls below `1 − margin` for a

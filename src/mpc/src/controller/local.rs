@@ -2,6 +2,7 @@
 //! solvers), the sample step, the QP solve with its fallback and the projection onto the
 //! hard bounds, and the state operations.
 
+use super::ltv::Condensing;
 use super::schedule::StepModel;
 #[cfg(doc)]
 use super::Mpc;
@@ -115,7 +116,7 @@ impl Local {
         let mut qp = Condensed::layout(kalman.n(), &settings, nu, ny);
         let mut steps = LtvSteps::new(kalman.n(), nu, ny, np, nc, qp.a.ncols());
         steps.set_constant(&kalman.a, &kalman.b, &kalman.c);
-        qp.condense(&mut steps, &settings, nu, ny, None);
+        qp.condense(&mut steps, &settings, nu, ny, None, Condensing::Full);
         let u_target = match &settings.input_target {
             Some(t) => DVector::from_column_slice(t),
             None => model.u0.clone(),

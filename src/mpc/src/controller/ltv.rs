@@ -23,6 +23,15 @@
 //!   active-set solver refactorised in its own buffers, Clarabel's `P` updated in place
 //!   (its `A` rebuilt only when soft output rows exist).
 //!
+//! A **continued** condensing ([`Condensing::Shifted`]), when the horizon has moved on by
+//! one sample since the last condensing (steps `1 … Np−2` carry the models the last
+//! one's steps `2 … Np−1` had): the columns of the moves `1 … Nu−2` enter step `m` no
+//! earlier than step 1, so `S(t, m)` is the last condensing's `S(t+1, m+1)`, and their
+//! state responses are its `W_{m+1}(Np)`. Only the first move (through the new first
+//! step) and the last move are recursed over the horizon, the interior moves over the
+//! new last step; `Φ` and the offset as above. `S`, and so `H` from the same products,
+//! are the ones a full condensing computes, bit for bit.
+//!
 //! No matrix is allocated per condensing. Identical local models give moves
 //! bit-identical to [`Mpc`]'s: they are condensed by this same code.
 
@@ -283,8 +292,11 @@ impl Condensed {
         nu: usize,
         ny: usize,
         offset: Option<&mut DVector<f64>>,
+        mode: Condensing,
     ) -> bool {
-        self.condense_ltv(steps, settings.control_horizon, offset);
+        let nc = settings.control_horizon;
+        let mode = if nc >= 3 { mode } else { Condensing::Full };
+        self.condense_ltv(steps, nc, offset, mode);
         self.refresh_hessian(steps, settings, nu, ny)
     }
 
@@ -299,9 +311,16 @@ impl Condensed {
     /// products with `Aₜ` and `Cₜ`: through matrixmultiply (packing, edge kernels) the
     /// recursion takes more instructions (callgrind: 3.3M against 2.8M per condensing of
     /// the scheduled bench).
-    fn condense_ltv(&mut self, steps: &mut LtvSteps, nc: usize, offset: Option<&mut DVector<f64>>) {
+    fn condense_ltv(
+        &mut self,
+        steps: &mut LtvSteps,
+        nc: usize,
+        offset: Option<&mut DVector<f64>>,
+        mode: Condensing,
+    ) {
         let LtvSteps { n, nu, ny, np, .. } = *steps;
         let nz = nu * nc;
+        let shifted = mode == Condensing::Shifted;
         let LtvSteps {
             a,
             b,
@@ -330,16 +349,40 @@ impl Condensed {
             transition[d * n + d] = 1.0;
         }
         let product = product.as_mut_slice();
-        // Both response buffers from zero: a move's columns join with their state zero.
-        responses.fill(0.0);
-        responses_next.fill(0.0);
-        affine.fill(0.0);
         let (phi, s_free, s) = (
             self.phi.as_mut_slice(),
             self.s_free.as_mut_slice(),
             self.s.as_mut_slice(),
         );
+        // The interior moves 1 … Nu−2 of a shifted condensing (module documentation).
+        let interior = nu..nz - nu;
+        if shifted {
+            // Wₘ(Np) of the last condensing's moves 2 … Nu−1 are the interior moves'
+            // W(Np−1) now; in both buffers, since only the last step updates them.
+            for i in 0..n {
+                let row = &mut responses[i * nz..(i + 1) * nz];
+                row.copy_within(2 * nu..nz, nu);
+                row[..nu].fill(0.0);
+                row[nz - nu..].fill(0.0);
+                responses_next[i * nz..(i + 1) * nz].copy_from_slice(row);
+            }
+            // S(t, m) ← S(t + 1, m + 1) of the last condensing for the interior moves
+            // (ascending: each source column is read before it is overwritten).
+            for col in interior.clone() {
+                let (dst, src) = s.split_at_mut((col + nu) * ld);
+                dst[col * ld..col * ld + ld - ny].copy_from_slice(&src[ny..ld]);
+            }
+        } else {
+            // Both response buffers from zero: a move's columns join with their state zero.
+            responses.fill(0.0);
+            responses_next.fill(0.0);
+        }
+        affine.fill(0.0);
         let qy = self.qy.as_slice();
+        debug_assert!(
+            (ny..ld).all(|k| qy[k] == qy[k - ny]),
+            "Q_y the same every step"
+        );
         for t in 0..np {
             let a_t = &a[t * n * n..(t + 1) * n * n];
             let b_t = &b[t * n * nu..(t + 1) * n * nu];
@@ -365,22 +408,28 @@ impl Condensed {
                     phi[j * ld + t * ny + o] = v;
                 }
             }
-            // Wₘ ← Aₜ Wₘ + Bₜ for every move m ≤ t (row-major n × nz: each row an axpy
-            // over the moves; the columns of a move join, from 0, when it starts).
+            // The moves whose response this step computes: every started one, or for a
+            // shifted condensing the first and the last move and, at the last step, the
+            // interior ones.
             let active = (t + 1).min(nc) * nu;
+            let ranges = step_columns(shifted, t, np, nc, nu, active);
+            // Wₘ ← Aₜ Wₘ + Bₜ (row-major n × nz: each row an axpy over the moves; the
+            // columns of a move join, from 0, when it starts).
             for i in 0..n {
-                let out = &mut responses_next[i * nz..i * nz + active];
-                for moves in out.chunks_exact_mut(nu) {
-                    for (j, o) in moves.iter_mut().enumerate() {
-                        *o = b_t[j * n + i];
+                for range in ranges.iter().flatten() {
+                    let out = &mut responses_next[i * nz + range.start..i * nz + range.end];
+                    for moves in out.chunks_exact_mut(nu) {
+                        for (j, o) in moves.iter_mut().enumerate() {
+                            *o = b_t[j * n + i];
+                        }
                     }
-                }
-                for k in 0..n {
-                    let aik = a_t[k * n + i];
-                    if aik != 0.0 {
-                        let w = &responses[k * nz..k * nz + active];
-                        for (o, wk) in out.iter_mut().zip(w) {
-                            *o += aik * wk;
+                    for k in 0..n {
+                        let aik = a_t[k * n + i];
+                        if aik != 0.0 {
+                            let w = &responses[k * nz + range.start..k * nz + range.end];
+                            for (o, wk) in out.iter_mut().zip(w) {
+                                *o += aik * wk;
+                            }
                         }
                     }
                 }
@@ -388,21 +437,24 @@ impl Condensed {
             std::mem::swap(responses, responses_next);
             // Rows t of S: Cₜ Wₘ (into the row buffer, then S and the step responses).
             for o in 0..ny {
-                let row = &mut output_rows[o * nz..o * nz + active];
-                row.fill(0.0);
-                for k in 0..n {
-                    let cok = c_t[k * ny + o];
-                    if cok != 0.0 {
-                        for (v, wk) in row.iter_mut().zip(&responses[k * nz..k * nz + active]) {
-                            *v += cok * wk;
+                for range in ranges.iter().flatten() {
+                    let row = &mut output_rows[o * nz + range.start..o * nz + range.end];
+                    row.fill(0.0);
+                    for k in 0..n {
+                        let cok = c_t[k * ny + o];
+                        if cok != 0.0 {
+                            let w = &responses[k * nz + range.start..k * nz + range.end];
+                            for (v, wk) in row.iter_mut().zip(w) {
+                                *v += cok * wk;
+                            }
                         }
                     }
-                }
-                for (col, v) in row.iter().enumerate() {
-                    s[col * ld + t * ny + o] = *v;
+                    for (col, v) in range.clone().zip(row.iter()) {
+                        s[col * ld + t * ny + o] = *v;
+                    }
                 }
                 for i in 0..nu {
-                    s_free[i * ld + t * ny + o] = row[i];
+                    s_free[i * ld + t * ny + o] = output_rows[o * nz + i];
                 }
             }
             // Offset of the free response: ξ ← Aₜ ξ + eₜ, offₜ = Cₜ ξ + hₜ.
@@ -428,10 +480,18 @@ impl Condensed {
             for o in 0..ny {
                 let k = t * ny + o;
                 let q = qy[k];
-                let row = &output_rows[o * nz..o * nz + active];
-                let column = &mut weighted_rows.as_mut_slice()[k * nz..k * nz + active];
-                for (w, v) in column.iter_mut().zip(row) {
-                    *w = q * v;
+                let column = &mut weighted_rows.as_mut_slice()[k * nz..(k + 1) * nz];
+                for range in ranges.iter().flatten() {
+                    let row = &output_rows[o * nz + range.start..o * nz + range.end];
+                    for (w, v) in column[range.clone()].iter_mut().zip(row) {
+                        *w = q * v;
+                    }
+                }
+                if shifted && t + 1 < np {
+                    // The shifted interior rows of S.
+                    for col in interior.start..interior.end.min(active) {
+                        column[col] = q * s[col * ld + k];
+                    }
                 }
                 let blocks = blocks.as_mut_slice();
                 for j in 0..columns {
@@ -448,7 +508,9 @@ impl Condensed {
         }
         // SᵀQyS on the block lower-triangular S (S(t, m) = 0 for t < m): per chunk of
         // moves [m0, m1) only the rows t ≥ m0 and the moves < m1 contribute to the
-        // columns of the chunk (and above the diagonal); matrixmultiply products.
+        // columns of the chunk (and above the diagonal); matrixmultiply products. The
+        // same products for a shifted condensing: its `S` is the one a full condensing
+        // of the same steps computes, bit for bit, and so is `H`.
         const CHUNK: usize = 4;
         for m0 in (0..nc).step_by(CHUNK) {
             let m1 = (m0 + CHUNK).min(nc);
@@ -522,6 +584,34 @@ impl Condensed {
         }
         a_changed
     }
+}
+
+/// How a prediction is condensed: from scratch, or from the last condensing of the same
+/// controller when the horizon has moved on by one sample (its steps `1 … Np−2` are the
+/// last condensing's `2 … Np−1`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Condensing {
+    Full,
+    Shifted,
+}
+
+/// The column ranges of `S` step `t` computes: the started moves `[0, active)`, or for a
+/// shifted condensing the first move, the last one once it has started, and the
+/// interior ones at the last step (adjacent ranges merged).
+fn step_columns(
+    shifted: bool,
+    t: usize,
+    np: usize,
+    nc: usize,
+    nu: usize,
+    active: usize,
+) -> [Option<std::ops::Range<usize>>; 2] {
+    let nz = nc * nu;
+    if !shifted || t + 1 == np {
+        return [Some(0..active), None];
+    }
+    let last = (t + 1 >= nc).then_some(nz - nu..nz);
+    [Some(0..nu), last]
 }
 
 /// The `δ` of [`Mpc::hessian_regularization`] for `h` (see the module documentation);
@@ -715,6 +805,7 @@ impl Local {
     pub(crate) fn set_time_varying_prediction(
         &mut self,
         steps: &mut LtvSteps,
+        mode: Condensing,
     ) -> Result<(), MpcError> {
         let (nu, ny) = (self.model.nu(), self.model.ny());
         let (np, nc) = (
@@ -733,7 +824,7 @@ impl Local {
         };
         let a_changed = self
             .qp
-            .condense(steps, &self.settings, nu, ny, offset.as_mut());
+            .condense(steps, &self.settings, nu, ny, offset.as_mut(), mode);
         self.free_offset = offset;
         self.refresh_prediction_maps();
         // P = 2H/σ, the slack's entry 2 (as `Condensed::solver_hessian`).
@@ -773,6 +864,14 @@ impl Local {
         }
         self.solver = None;
         Ok(())
+    }
+}
+
+impl Local {
+    /// `S` of `other`'s last condensing (same settings), for a condensing that continues
+    /// from it.
+    pub(crate) fn copy_dynamic_matrix_from(&mut self, other: &Local) {
+        self.qp.s.copy_from(&other.qp.s);
     }
 }
 

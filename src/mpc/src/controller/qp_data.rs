@@ -235,7 +235,8 @@ mod tests {
             steps.set_step(t, &a, &b, &c, Some((&e, &h)));
         }
         steps.offsets = true;
-        mpc.set_time_varying_prediction(&mut steps).unwrap();
+        mpc.set_time_varying_prediction(&mut steps, crate::controller::ltv::Condensing::Full)
+            .unwrap();
         let x = DVector::from_vec(vec![0.31, -0.72, 1.3, 0.05, -0.4]);
         let u_last = DVector::from_vec(vec![0.9, -0.2]);
         let ramp = DVector::from_fn(rows, |i, _| 0.1 * i as f64 - 0.6);

@@ -29,7 +29,11 @@
 //! [`Mpc`]'s): in place by forward recursions, O(Np·Nu) block products, no allocation,
 //! and the active-set solver refactorised (cold start) in its own buffers (see
 //! `controller/ltv.rs`; a unit test checks it against the prediction and the Hessian
-//! built densely from their definitions); an unchanged schedule reuses the QP.
+//! built densely from their definitions); an unchanged schedule reuses the QP, and a
+//! schedule that has moved on by one sample (the preview's next sample: its steps
+//! `1 … Np−2` are the last condensing's `2 … Np−1`, weights equal to 1e-13) continues
+//! from the last condensing, whichever local controller it was for: only the first and
+//! last move and the new last step are recursed (`controller/ltv.rs`).
 //!
 //! # Estimator
 //! Each local model has its own steady-state Kalman filter (input or output
@@ -49,6 +53,7 @@
 //! Franke–Little weights (tried) are flat near each model and steep between them, so the
 //! predicted dynamics changed fast along the horizon.
 
+use super::ltv::Condensing;
 use super::{Local, LtvSteps};
 #[cfg(doc)]
 use crate::Mpc;
@@ -177,10 +182,17 @@ pub(crate) struct Scheduling {
     /// The tensor grid of the operating poses, when they form one (multilinear
     /// interpolation); `None`: nearest model.
     grid: Option<Grid>,
+    /// The local controller whose condensing last filled `steps`' buffers (a shifted
+    /// condensing continues from them).
+    last_condensed: Option<usize>,
     /// The schedule of the last sample.
     last_schedule: Schedule,
     /// Samples whose schedule differed from the previous one (QP recondensed).
     recondensed: u64,
+    /// Condensings that continued from the last one ([`Condensing::Shifted`]).
+    shifted: u64,
+    /// Whether a condensing may continue from the last one (else always from scratch).
+    continue_condensing: bool,
 }
 
 impl Scheduling {
@@ -232,8 +244,11 @@ impl Scheduling {
             steps,
             offset_terms: vec![None; n],
             offset_terms_for: 0,
+            last_condensed: None,
             last_schedule: Vec::new(),
             recondensed: 0,
+            shifted: 0,
+            continue_condensing: true,
         }
     }
 
@@ -247,6 +262,14 @@ impl Scheduling {
 
     pub(crate) fn recondensed_samples(&self) -> u64 {
         self.recondensed
+    }
+
+    pub(crate) fn shifted_condensings(&self) -> u64 {
+        self.shifted
+    }
+
+    pub(crate) fn set_continue_condensing(&mut self, on: bool) {
+        self.continue_condensing = on;
     }
 
     /// After a reset: the next sample counts as a new schedule.
@@ -330,10 +353,30 @@ impl Scheduling {
         if matches!(&self.prediction[j], Prediction::For(s) if s == schedule) {
             return Ok(());
         }
+        // The horizon moved on by one sample since the last condensing (of any local
+        // controller: `S` and `SᵀQ_yS` depend on the steps' models, not on whose
+        // deviation coordinates): its steps 2 … Np−1 are steps 1 … Np−2 now.
+        let continued = self.last_condensed.filter(|&i| {
+            self.continue_condensing
+                && matches!(&self.prediction[i], Prediction::For(s) if moved_on(s, schedule))
+        });
+        let mode = match continued {
+            Some(i) => {
+                if i != j {
+                    let (from, to) = pair_mut(local, i, j);
+                    to.copy_dynamic_matrix_from(from);
+                }
+                Condensing::Shifted
+            }
+            None => Condensing::Full,
+        };
         self.prediction[j] = Prediction::Stale;
+        self.last_condensed = None;
         self.fill_steps(local, j, schedule);
-        local[j].set_time_varying_prediction(&mut self.steps)?;
+        local[j].set_time_varying_prediction(&mut self.steps, mode)?;
         self.prediction[j] = Prediction::For(schedule.clone());
+        self.last_condensed = Some(j);
+        self.shifted += u64::from(mode == Condensing::Shifted);
         Ok(())
     }
 
@@ -450,6 +493,37 @@ impl Scheduling {
             }
         }
         step
+    }
+}
+
+/// Whether `next` is `last` moved on by one sample: steps `1 … Np−2` of `next` have the
+/// models of steps `2 … Np−1` of `last`, with weights equal to rounding (a preview
+/// sampled at `t + i·Ts` from one sample to the next differs in the last bits).
+fn moved_on(last: &Schedule, next: &Schedule) -> bool {
+    /// Weights within this are the same step (they are at most 1; the models' matrices
+    /// then agree to about this relative to their differences).
+    const WEIGHT_ROUNDING: f64 = 1e-13;
+    last.len() == next.len()
+        && next.len() >= 3
+        && next[1..next.len() - 1]
+            .iter()
+            .zip(&last[2..])
+            .all(|(a, b)| {
+                a.len() == b.len()
+                    && a.iter()
+                        .zip(b)
+                        .all(|(x, y)| x.0 == y.0 && (x.1 - y.1).abs() <= WEIGHT_ROUNDING)
+            })
+}
+
+/// `(&local[i], &mut local[j])` for `i ≠ j`.
+fn pair_mut(local: &mut [Local], i: usize, j: usize) -> (&Local, &mut Local) {
+    if i < j {
+        let (head, tail) = local.split_at_mut(j);
+        (&head[i], &mut tail[0])
+    } else {
+        let (head, tail) = local.split_at_mut(i);
+        (&tail[0], &mut head[j])
     }
 }
 
@@ -578,7 +652,8 @@ mod tests {
     /// by column from [`simulate`] (the response to each unit vector), `H = SᵀQ_yS +
     /// Tᵀ(M⊗Q_u)T + I⊗Q_Δu + δI` from the explicit `Q_y`, `T`, `M`, all within 1e-10
     /// relative to their largest entry; without soft bounds also the move of the QP
-    /// built densely from these definitions and solved cold, within 1e-9 N·m.
+    /// built densely from these definitions and solved cold, within 1e-9 N·m. Most
+    /// samples take the shifted condensing, so this checks it as well as the full one.
     #[test]
     fn condensing_matches_the_dense_definition() {
         for (disturbance, soft) in [
@@ -744,6 +819,54 @@ mod tests {
             );
             assert!(with_offsets > 100, "{with_offsets} samples with offsets");
             assert!(mpc.recondensed_samples() > 100);
+            // Almost every condensing continues from the previous one (the preview moves
+            // on by one sample; across estimator switches too).
+            let shifted = mpc.shifted_condensings();
+            assert!(
+                shifted + 2 >= mpc.recondensed_samples(),
+                "{shifted} shifted of {} condensings",
+                mpc.recondensed_samples()
+            );
+        }
+    }
+
+    /// A condensing continued from the last one (the preview moved on by one sample,
+    /// estimator switches included) is the condensing from scratch bit for bit: two
+    /// controllers in lockstep, one of them always condensing from scratch, give the same
+    /// moves, with and without soft output bounds.
+    #[test]
+    fn continued_condensing_equals_condensing_from_scratch() {
+        for (disturbance, soft) in [
+            (DisturbanceModel::Input, false),
+            (DisturbanceModel::Output, true),
+        ] {
+            let s = settings(disturbance, soft);
+            let np = s.prediction_horizon;
+            let mut continued = Mpc::scheduled(set(), s.clone()).unwrap();
+            let mut scratch = Mpc::scheduled(set(), s).unwrap();
+            scratch.set_continued_condensing(false);
+            let plant = model(1.0, &[0.0, 0.0]);
+            let mut x = DVector::zeros(4);
+            let mut switches = 0;
+            for k in 0..300 {
+                let y: Vec<f64> = (&plant.c * &x).iter().copied().collect();
+                let r = preview(k, np);
+                let model_before = continued.state().model;
+                let a = continued.step_with_preview(&y, &r).unwrap();
+                let b = scratch.step_with_preview(&y, &r).unwrap();
+                assert_eq!(a.u, b.u, "k {k}");
+                switches += usize::from(continued.state().model != model_before);
+                let du = DVector::from_column_slice(&a.u) + DVector::from_vec(vec![10.0, -5.0]);
+                x = &plant.a * &x + &plant.b * du;
+            }
+            assert!(switches >= 2, "{switches} estimator switches");
+            assert_eq!(scratch.shifted_condensings(), 0);
+            assert!(
+                continued.shifted_condensings() + 2 >= continued.recondensed_samples(),
+                "{} of {} condensings continued",
+                continued.shifted_condensings(),
+                continued.recondensed_samples()
+            );
         }
     }
 }
