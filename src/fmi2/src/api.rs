@@ -1,10 +1,12 @@
 //! The generic bodies of the FMI 2.0 functions. [`crate::export_fmi2!`] forwards each
 //! exported symbol to one of these; tests may call them directly.
 //!
-//! Every function that takes an instance goes through [`guarded`], a safe function: the
+//! Every function that takes an instance goes through [`crate::guard`]'s `guarded`: the
 //! instance pointer is looked up in the registry of live instances before anything is
 //! read through it (a foreign or freed pointer is refused with `fmi2Error`), then the
-//! state-machine check, `catch_unwind`, error logging, status.
+//! state-machine check, `catch_unwind`, error logging, status. The variable rules are
+//! [`crate::access`]'s and the FMU-state functions [`crate::fmu_state`]'s (re-exported
+//! here, as the FMI 3.0 exports use them too).
 //!
 //! # Safety
 //! Functions that take pointers other than the instance are `unsafe`: those pointers
@@ -12,308 +14,25 @@
 //! the sizes the FMI 2.0 standard specifies. Functions whose only pointer is the
 //! instance are safe.
 
-use crate::instance::{self, Clock, Instance, Interface, Snapshot};
+use crate::access::{
+    check_real_value, check_settable, fresh_model, lookup, refresh_outputs, set_all, undeclared,
+};
+use crate::guard::{
+    c_str, catch_panic, guarded, out, slice, slice_mut, with_instance, DISCARD, OK,
+};
+use crate::instance::{self, Clock, Instance, Interface};
 use crate::logger::Logger;
-use crate::serialized_state;
 use crate::state::{Call, FmiState};
 use crate::sys;
-use crate::variables::{Causality, VarKind, VarType, Variability, Variable};
-use crate::{resource_path, FmuError, InstanceContext, Model, ModelInfo, Status};
-use std::cell::{Cell, RefCell};
+use crate::variables::{VarKind, VarType, Variable};
+use crate::{resource_path, FmuError, InstanceContext, Model, Status};
 use std::ffi::{c_char, CStr, CString};
-use std::panic::{self, AssertUnwindSafe};
-use std::sync::Once;
-use twolink_files::short;
 
-const OK: sys::fmi2Status = sys::fmi2Status_fmi2OK;
-const ERROR: sys::fmi2Status = sys::fmi2Status_fmi2Error;
-const DISCARD: sys::fmi2Status = sys::fmi2Status_fmi2Discard;
-
-// ---------------------------------------------------------------------------------------
-// Panics: caught at the boundary, their message logged, never printed.
-
-static PANIC_HOOK: Once = Once::new();
-thread_local! {
-    static CAPTURING: Cell<bool> = const { Cell::new(false) };
-    static PANIC_MESSAGE: RefCell<Option<String>> = const { RefCell::new(None) };
-}
-
-/// The panic hook belongs to this library's copy of std (each cdylib has its own), so
-/// it sees only panics raised by this library's code. Inside an FMU call it records the
-/// message for the host's logger; elsewhere (only possible when this crate is linked
-/// into a Rust program, e.g. a test) it prints what std's default hook prints.
-///
-/// The hook is a closure that captures nothing, so its `Box` is zero-sized and
-/// allocates nothing: std keeps the hook in a static of this library, and anything the
-/// hook owned on the heap would be lost when a host `dlclose`s the FMU (a hook that
-/// captured the previous one would lose 16 bytes per load).
-fn install_panic_hook() {
-    PANIC_HOOK.call_once(|| {
-        panic::set_hook(Box::new(|info| {
-            if CAPTURING.with(Cell::get) {
-                PANIC_MESSAGE.with(|m| *m.borrow_mut() = Some(info.to_string()));
-            } else {
-                let thread = std::thread::current();
-                eprintln!("thread '{}' {info}", thread.name().unwrap_or("<unnamed>"));
-            }
-        }));
-    });
-}
-
-/// Run `f`, turning a panic into `Err(message)`.
-fn catch_panic<T>(f: impl FnOnce() -> T) -> Result<T, String> {
-    install_panic_hook();
-    let was_capturing = CAPTURING.with(|c| c.replace(true));
-    let result = panic::catch_unwind(AssertUnwindSafe(f));
-    CAPTURING.with(|c| c.set(was_capturing));
-    result.map_err(|_| {
-        PANIC_MESSAGE
-            .with(|m| m.borrow_mut().take())
-            .unwrap_or_else(|| "unknown panic".into())
-    })
-}
-
-// ---------------------------------------------------------------------------------------
-// The guard.
-
-/// Run `f` on the live instance behind `c`; `None` (and nothing read through `c`) if
-/// this library did not create `c` or has freed it. The reference lives only as long as
-/// the call to `f`.
-fn with_instance<M: Model, T>(
-    c: sys::fmi2Component,
-    f: impl FnOnce(&mut Instance<M>) -> T,
-) -> Option<T> {
-    let ptr = instance::live::<M>(c)?;
-    // SAFETY: `c` is registered, so it points to a live `Instance<M>` owned by the
-    // registry; the standard forbids concurrent calls on one instance, so no other
-    // reference to it exists during this call.
-    let inst = unsafe { &mut *ptr.as_ptr() };
-    Some(f(inst))
-}
-
-/// The one wrapper around every instance function: registry and state-machine checks,
-/// `catch_unwind`, error logging, "worst status wins".
-pub(crate) fn guarded<M: Model>(
-    c: sys::fmi2Component,
-    call: Call,
-    f: impl FnOnce(&mut Instance<M>) -> Result<(), FmuError>,
-) -> sys::fmi2Status {
-    // No instance, hence no logger to tell.
-    with_instance::<M, _>(c, |inst| run_guarded(inst, call, f)).unwrap_or(ERROR)
-}
-
-fn run_guarded<M: Model>(
-    inst: &mut Instance<M>,
-    call: Call,
-    f: impl FnOnce(&mut Instance<M>) -> Result<(), FmuError>,
-) -> sys::fmi2Status {
-    inst.logger.begin_call();
-    if !call.allowed_in(inst.state) {
-        let message = format!(
-            "{} is not allowed in state {:?} (see the FMI 2.0 call sequence of {})",
-            call.c_name(),
-            inst.state,
-            match inst.interface {
-                Interface::CoSimulation => "Co-Simulation",
-                Interface::ModelExchange => "Model Exchange",
-            }
-        );
-        inst.logger.error(Status::Error, &message);
-        inst.state = FmiState::Error;
-        return ERROR;
-    }
-    let outcome = catch_panic(|| f(&mut *inst));
-    match outcome {
-        Ok(Ok(())) => inst.logger.worst().raw(),
-        Ok(Err(e)) => {
-            inst.logger
-                .error(e.status, &format!("{}: {}", call.c_name(), e.message));
-            match e.status {
-                Status::Discard if call == Call::DoStep => inst.state = FmiState::StepFailed,
-                s if s >= Status::Error => inst.state = FmiState::Error,
-                _ => {}
-            }
-            inst.logger.worst().raw()
-        }
-        Err(panic_message) => {
-            inst.logger.error(
-                Status::Error,
-                &format!(
-                    "{}: internal error (a bug, please report it): {panic_message}",
-                    call.c_name()
-                ),
-            );
-            inst.state = FmiState::Error;
-            ERROR
-        }
-    }
-}
-
-/// `&[T]` from a host array, NULL allowed only when `n == 0`.
-pub(crate) unsafe fn slice<'a, T>(
-    ptr: *const T,
-    n: usize,
-    what: &str,
-) -> Result<&'a [T], FmuError> {
-    if n == 0 {
-        return Ok(&[]);
-    }
-    if ptr.is_null() {
-        return Err(FmuError::error(format!(
-            "{what} is NULL but its length is {n}"
-        )));
-    }
-    // SAFETY: non-null; the host promises n valid elements.
-    Ok(unsafe { std::slice::from_raw_parts(ptr, n) })
-}
-
-pub(crate) unsafe fn slice_mut<'a, T>(
-    ptr: *mut T,
-    n: usize,
-    what: &str,
-) -> Result<&'a mut [T], FmuError> {
-    if n == 0 {
-        return Ok(&mut []);
-    }
-    if ptr.is_null() {
-        return Err(FmuError::error(format!(
-            "{what} is NULL but its length is {n}"
-        )));
-    }
-    // SAFETY: non-null; the host promises n writable elements.
-    Ok(unsafe { std::slice::from_raw_parts_mut(ptr, n) })
-}
-
-unsafe fn c_str<'a>(ptr: *const c_char, what: &str) -> Result<&'a str, FmuError> {
-    if ptr.is_null() {
-        return Err(FmuError::error(format!("{what} is NULL")));
-    }
-    // SAFETY: non-null NUL-terminated string from the host.
-    unsafe { CStr::from_ptr(ptr) }
-        .to_str()
-        .map_err(|_| FmuError::error(format!("{what} is not valid UTF-8")))
-}
-
-/// The one rule for a value reference the table lists but the model's accessors do not
-/// (impossible with `fmi2_variables!`, which generates both from one declaration).
-fn undeclared(var: &Variable) -> FmuError {
-    FmuError::error(format!(
-        "`{}` (vr {}) has no accessor in the model (a bug, please report it)",
-        var.name, var.vr
-    ))
-}
-
-fn lookup(
-    info: &'static ModelInfo,
-    vr: sys::fmi2ValueReference,
-    ty: VarType,
-) -> Result<&'static Variable, FmuError> {
-    info.variable(vr, ty).ok_or_else(|| {
-        FmuError::error(format!(
-            "there is no {} variable with value reference {vr}",
-            ty.as_str()
-        ))
-    })
-}
-
-/// The FMI 2.0 rules on which variables may be set when (section 2.2.7).
-fn check_settable(var: &Variable, state: FmiState) -> Result<(), FmuError> {
-    let before_init = matches!(state, FmiState::Instantiated | FmiState::InitializationMode);
-    let ok = match (var.causality, var.variability) {
-        (_, Variability::Constant) => false,
-        (Causality::Input, _) => true,
-        // Tunable: between steps, or at events in Model Exchange (not while integrating).
-        (Causality::Parameter, Variability::Tunable) => state != FmiState::ContinuousTimeMode,
-        (Causality::Parameter, _) => before_init,
-        (
-            Causality::Output
-            | Causality::CalculatedParameter
-            | Causality::Local
-            | Causality::Independent,
-            _,
-        ) => false,
-    };
-    if ok {
-        return Ok(());
-    }
-    let what = match (var.causality, var.variability) {
-        (Causality::Parameter, Variability::Fixed) => {
-            "a fixed parameter, which can only be set before fmi2ExitInitializationMode"
-        }
-        (Causality::Output, _) => "an output, which the FMU computes",
-        (Causality::CalculatedParameter, _) => "a calculated parameter",
-        (_, Variability::Constant) => "a constant",
-        _ => "not settable",
-    };
-    Err(FmuError::error(format!(
-        "cannot set `{}` (vr {}): it is {what}",
-        var.name, var.vr
-    )))
-}
-
-fn check_real_value(var: &Variable, value: f64) -> Result<(), FmuError> {
-    let VarKind::Real {
-        accepts_infinity,
-        min,
-        max,
-        ..
-    } = var.kind
-    else {
-        return Ok(());
-    };
-    if value.is_nan() || (value.is_infinite() && !accepts_infinity) {
-        return Err(FmuError::error(format!(
-            "`{}` (vr {}) was set to {}; it must be a finite number",
-            var.name,
-            var.vr,
-            short(value)
-        )));
-    }
-    if min.is_some_and(|m| value < m) || max.is_some_and(|m| value > m) {
-        return Err(FmuError::error(format!(
-            "`{}` (vr {}) = {} is outside its declared range [{}, {}]",
-            var.name,
-            var.vr,
-            short(value),
-            short(min.unwrap_or(f64::NEG_INFINITY)),
-            short(max.unwrap_or(f64::INFINITY))
-        )));
-    }
-    Ok(())
-}
-
-/// Let the model update feed-through outputs before a read (only after initialisation).
-fn refresh_outputs<M: Model>(inst: &mut Instance<M>) -> Result<(), FmuError> {
-    if matches!(
-        inst.state,
-        FmiState::StepComplete | FmiState::EventMode | FmiState::ContinuousTimeMode
-    ) {
-        inst.model.update_outputs(inst.clock.now(), &inst.logger)?;
-    }
-    Ok(())
-}
-
-/// Apply the table's start values (at instantiation and reset).
-fn apply_start_values<M: Model>(info: &ModelInfo, model: &mut M) -> Result<(), FmuError> {
-    for var in info.variables {
-        match var.kind {
-            VarKind::Real { start: Some(s), .. } => model.set_real(var.vr, s),
-            VarKind::Integer { start: Some(s), .. } => model.set_integer(var.vr, s),
-            VarKind::Boolean { start: Some(s) } => model.set_boolean(var.vr, s),
-            VarKind::String { start: Some(s) } => model.set_string(var.vr, s),
-            _ => true,
-        }
-        .then_some(())
-        .ok_or_else(|| undeclared(var))?;
-    }
-    Ok(())
-}
-
-fn fresh_model<M: Model>(context: &InstanceContext, logger: &Logger) -> Result<M, FmuError> {
-    let mut model = M::instantiate(context, logger)?;
-    apply_start_values(context.info, &mut model)?;
-    Ok(model)
-}
+pub use crate::fmu_state::{
+    deserialize_fmu_state, free_fmu_state, get_fmu_state, serialize_fmu_state,
+    serialized_fmu_state_size, set_fmu_state,
+};
+pub use crate::guard::unsupported;
 
 // ---------------------------------------------------------------------------------------
 // Functions without an instance.
@@ -658,28 +377,6 @@ pub unsafe fn get_string<M: Model>(
     })
 }
 
-/// Check every (vr, value) pair first, then apply: a rejected call changes nothing.
-fn set_all<M: Model, T: Copy>(
-    inst: &mut Instance<M>,
-    vrs: &[sys::fmi2ValueReference],
-    values: &[T],
-    ty: VarType,
-    check: impl Fn(&Variable, T) -> Result<(), FmuError>,
-    mut apply: impl FnMut(&mut M, sys::fmi2ValueReference, T) -> bool,
-) -> Result<(), FmuError> {
-    for (&vr, &v) in vrs.iter().zip(values) {
-        let var = lookup(inst.context.info, vr, ty)?;
-        check_settable(var, inst.state)?;
-        check(var, v)?;
-    }
-    for (&vr, &v) in vrs.iter().zip(values) {
-        if !apply(&mut inst.model, vr, v) {
-            return Err(undeclared(lookup(inst.context.info, vr, ty)?));
-        }
-    }
-    Ok(())
-}
-
 /// `fmi2SetReal`: NaN (and ±∞ unless the variable accepts it) is rejected.
 ///
 /// # Safety
@@ -800,170 +497,6 @@ pub unsafe fn set_string<M: Model>(
 }
 
 // ---------------------------------------------------------------------------------------
-// FMU state.
-
-/// `*ptr` for a host out-pointer; an error naming it when it is NULL.
-///
-/// # Safety
-/// `ptr` is NULL or valid for reads and writes for `'a`.
-pub(crate) unsafe fn out<'a, T>(ptr: *mut T, what: &str) -> Result<&'a mut T, FmuError> {
-    // SAFETY: the caller's contract.
-    unsafe { ptr.as_mut() }.ok_or_else(|| FmuError::error(format!("{what} is NULL")))
-}
-
-/// The snapshot behind `state`, if this instance created it and has not freed it. The
-/// borrow ends with the borrow of the instance, which owns the snapshot.
-fn owned_snapshot<M: Model>(
-    inst: &Instance<M>,
-    state: sys::fmi2FMUstate,
-) -> Result<&Snapshot<M>, FmuError> {
-    let address = state as usize;
-    if state.is_null() || !inst.snapshots.contains(&address) {
-        return Err(FmuError::error(
-            "FMUstate is NULL or was not created by this instance (or was freed)",
-        ));
-    }
-    // SAFETY: the address is in the instance's list of live snapshots, each made by
-    // `Box::into_raw` in `store_snapshot` and removed from the list when freed.
-    Ok(unsafe { &*(address as *const Snapshot<M>) })
-}
-
-fn store_snapshot<M: Model>(inst: &mut Instance<M>, snapshot: Snapshot<M>) -> sys::fmi2FMUstate {
-    let ptr = Box::into_raw(Box::new(snapshot));
-    inst.snapshots.push(ptr as usize);
-    ptr.cast()
-}
-
-/// `fmi2GetFMUstate`: a new snapshot, or an update of `*state` if it is one of ours.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn get_fmu_state<M: Model>(
-    c: sys::fmi2Component,
-    state: *mut sys::fmi2FMUstate,
-) -> sys::fmi2Status {
-    guarded::<M>(c, Call::GetFmuState, |inst| {
-        // SAFETY: the module contract: `state` is NULL or a valid out-pointer.
-        let slot = unsafe { out(state, "FMUstate (the out-pointer)") }?;
-        let snapshot = inst.snapshot();
-        if inst.snapshots.contains(&(*slot as usize)) {
-            // SAFETY: listed, so a live snapshot owned by this instance, which is
-            // borrowed mutably here: no other reference to the snapshot exists.
-            unsafe { *slot.cast::<Snapshot<M>>() = snapshot };
-        } else {
-            *slot = store_snapshot(inst, snapshot);
-        }
-        Ok(())
-    })
-}
-
-/// `fmi2SetFMUstate`.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn set_fmu_state<M: Model>(
-    c: sys::fmi2Component,
-    state: sys::fmi2FMUstate,
-) -> sys::fmi2Status {
-    guarded::<M>(c, Call::SetFmuState, |inst| {
-        let snapshot = owned_snapshot(inst, state)?.clone();
-        inst.restore(snapshot);
-        Ok(())
-    })
-}
-
-/// `fmi2FreeFMUstate`: frees `*state` and sets it to NULL.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn free_fmu_state<M: Model>(
-    c: sys::fmi2Component,
-    state: *mut sys::fmi2FMUstate,
-) -> sys::fmi2Status {
-    guarded::<M>(c, Call::FreeFmuState, |inst| {
-        // SAFETY: the module contract: `state` is NULL or a valid out-pointer.
-        let Some(slot) = (unsafe { state.as_mut() }) else {
-            return Ok(()); // nothing to free
-        };
-        if slot.is_null() {
-            return Ok(());
-        }
-        owned_snapshot(inst, *slot)?;
-        let address = *slot as usize;
-        inst.snapshots.retain(|&a| a != address);
-        // SAFETY: it was listed (checked above), so it came from `Box::into_raw` and is
-        // reclaimed once: it has just left the list.
-        drop(unsafe { Box::from_raw(address as *mut Snapshot<M>) });
-        *slot = std::ptr::null_mut();
-        Ok(())
-    })
-}
-
-/// `fmi2SerializedFMUstateSize`.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn serialized_fmu_state_size<M: Model>(
-    c: sys::fmi2Component,
-    state: sys::fmi2FMUstate,
-    size: *mut usize,
-) -> sys::fmi2Status {
-    guarded::<M>(c, Call::SerializedFmuStateSize, |inst| {
-        // SAFETY: the module contract: `size` is NULL or a valid out-pointer.
-        let size = unsafe { out(size, "size") }?;
-        *size = serialized_state::encode(inst.context.info, owned_snapshot(inst, state)?)?.len();
-        Ok(())
-    })
-}
-
-/// `fmi2SerializeFMUstate`.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn serialize_fmu_state<M: Model>(
-    c: sys::fmi2Component,
-    state: sys::fmi2FMUstate,
-    buffer: *mut sys::fmi2Byte,
-    size: usize,
-) -> sys::fmi2Status {
-    guarded::<M>(c, Call::SerializeFmuState, |inst| {
-        let bytes = serialized_state::encode(inst.context.info, owned_snapshot(inst, state)?)?;
-        if size < bytes.len() {
-            return Err(FmuError::error(format!(
-                "buffer of {size} bytes is too small for the {} bytes of the state \
-                 (ask fmi2SerializedFMUstateSize)",
-                bytes.len()
-            )));
-        }
-        // SAFETY: the module contract: `buffer.cast::<u8>()` is NULL or has `bytes.len()` writable elements.
-        let out = unsafe { slice_mut(buffer.cast::<u8>(), bytes.len(), "serializedState") }?;
-        out.copy_from_slice(&bytes);
-        Ok(())
-    })
-}
-
-/// `fmi2DeSerializeFMUstate`.
-///
-/// # Safety
-/// See the module documentation.
-pub unsafe fn deserialize_fmu_state<M: Model>(
-    c: sys::fmi2Component,
-    buffer: *const sys::fmi2Byte,
-    size: usize,
-    state: *mut sys::fmi2FMUstate,
-) -> sys::fmi2Status {
-    guarded::<M>(c, Call::DeserializeFmuState, |inst| {
-        // SAFETY: the module contract: `buffer.cast::<u8>()` is NULL or has `size` readable elements.
-        let bytes = unsafe { slice(buffer.cast::<u8>(), size, "serializedState") }?;
-        // SAFETY: the module contract: `state` is NULL or a valid out-pointer.
-        let slot = unsafe { out(state, "FMUstate (the out-pointer)") }?;
-        let snapshot = serialized_state::decode::<M>(inst.context.info, bytes)?;
-        *slot = store_snapshot(inst, snapshot);
-        Ok(())
-    })
-}
-
-// ---------------------------------------------------------------------------------------
 // Stepping.
 
 /// `fmi2DoStep`: checks the communication point against the FMU's own time (within
@@ -1008,23 +541,6 @@ pub fn do_step<M: Model>(
 pub fn cancel_step<M: Model>(c: sys::fmi2Component) -> sys::fmi2Status {
     // The state machine refuses the call in every state.
     guarded::<M>(c, Call::CancelStep, |_| Ok(()))
-}
-
-/// Functions this FMU does not provide (its capability flags say so); the call fails
-/// with a message and the instance is unaffected.
-pub fn unsupported<M: Model>(
-    c: sys::fmi2Component,
-    call: Call,
-    why: &'static str,
-) -> sys::fmi2Status {
-    with_instance::<M, _>(c, |inst| {
-        inst.logger.begin_call();
-        inst.logger.error(
-            Status::Error,
-            &format!("{} is not supported: {why}", call.c_name()),
-        );
-    });
-    ERROR
 }
 
 /// `fmi2GetStatus` and friends: only `fmi2LastSuccessfulTime` (Real) and

@@ -25,9 +25,12 @@
 //!   versioned, checksummed frame whose every field is validated before a state is
 //!   accepted (`serialized_state`).
 
+mod access;
 pub mod api;
 mod declare;
 mod export;
+mod fmu_state;
+mod guard;
 mod instance;
 pub mod logger;
 pub mod model_description;

@@ -18,7 +18,7 @@
 //! As in [`crate::api`]: pointers other than the instance come from the host, are
 //! checked for NULL and must otherwise be valid for the sizes the standard specifies.
 
-use crate::api::{guarded, out, slice, slice_mut};
+use crate::guard::{guarded, out, slice, slice_mut};
 use crate::instance::{Clock, Instance, Interface};
 use crate::state::{Call, FmiState};
 use crate::{sys, FmuError, Model, ModelInfo};
