@@ -83,28 +83,30 @@ fn build_fmus(workspace: &Path, target_dir: &Path, triple: &str) -> PathBuf {
     target_dir.join(triple).join("release")
 }
 
-/// The `modelDescription.xml` a built FMU binary returns. Loading our own cdylib runs
+/// The `modelDescription.xml` a built FMU binary returns from `symbol`
+/// (`twolink_model_description_xml` for FMI 2.0, `…_fmi3` for FMI 3.0); `None` when the
+/// binary does not export the symbol or returns NULL. Loading our own cdylib runs
 /// nothing but Rust's static initialisers.
-fn model_description_of(binary: &Path) -> String {
+fn model_description_of(binary: &Path, symbol: &[u8]) -> Option<String> {
     // SAFETY: the library is one of this workspace's FMU crates, built just above.
     let library = unsafe { libloading::Library::new(binary) }
         .unwrap_or_else(|e| panic!("cannot load {}: {e}", binary.display()));
-    // SAFETY: export_fmi2! defines the symbol as `extern "C" fn() -> *const c_char`.
+    // SAFETY: export_fmi2!/export_fmi3! define the symbols as
+    // `extern "C" fn() -> *const c_char`.
     let describe: libloading::Symbol<unsafe extern "C" fn() -> *const std::ffi::c_char> =
-        unsafe { library.get(b"twolink_model_description_xml\0") }
-            .unwrap_or_else(|e| panic!("{} exports no description: {e}", binary.display()));
+        unsafe { library.get(symbol) }.ok()?;
     // SAFETY: no arguments; returns a static NUL-terminated string or NULL.
     let ptr = unsafe { describe() };
-    assert!(
-        !ptr.is_null(),
-        "{} returned no description",
-        binary.display()
-    );
+    if ptr.is_null() {
+        return None;
+    }
     // SAFETY: non-NULL, NUL-terminated and static in the still-loaded library.
     let xml = unsafe { std::ffi::CStr::from_ptr(ptr) };
-    xml.to_str()
-        .unwrap_or_else(|e| panic!("{}: description is not UTF-8: {e}", binary.display()))
-        .to_string()
+    Some(
+        xml.to_str()
+            .unwrap_or_else(|e| panic!("{}: description is not UTF-8: {e}", binary.display()))
+            .to_string(),
+    )
 }
 
 /// Source files of the workspace (outside any target directory) that `dep_info` (a
@@ -166,9 +168,18 @@ fn main() {
         std::fs::copy(built.join(&file), out_dir.join(format!("{name}.bin")))
             .unwrap_or_else(|e| panic!("cannot copy {}: {e}", built.join(&file).display()));
         write_binaries_table(&out_dir, name, &extra);
-        let xml = model_description_of(&loadable.join(cdylib_file(name, host_os)));
+        let loadable_binary = loadable.join(cdylib_file(name, host_os));
+        let xml = model_description_of(&loadable_binary, b"twolink_model_description_xml\0")
+            .unwrap_or_else(|| panic!("{} exports no description", loadable_binary.display()));
         std::fs::write(out_dir.join(format!("{name}.xml")), xml)
             .unwrap_or_else(|e| panic!("cannot write {name}.xml: {e}"));
+        // Empty for an FMU without FMI 3.0.
+        let xml3 = model_description_of(&loadable_binary, b"twolink_model_description_xml_fmi3\0");
+        std::fs::write(
+            out_dir.join(format!("{name}.fmi3.xml")),
+            xml3.unwrap_or_default(),
+        )
+        .unwrap_or_else(|e| panic!("cannot write {name}.fmi3.xml: {e}"));
         let sources = workspace_sources(&built.join(format!("{}.d", file_stem(&file))), &workspace);
         for watched in with_manifests(sources, &workspace) {
             println!("cargo:rerun-if-changed={}", watched.display());

@@ -3,7 +3,8 @@
 //!
 //! Nothing is built here: the FMU binaries and their `modelDescription.xml` are part of
 //! the `twolink` executable (`twolink-bundle`), so an installed tool packages with no
-//! source tree and no Rust toolchain.
+//! source tree and no Rust toolchain. An FMU carried as FMI 3.0 too (its binary exports
+//! both versions) is also written as FMI 3.0 under the same name in `fmi3/`.
 //!
 //! `--mpc-model MODEL.json --out-fmu C.fmu` writes one MPC FMU for any identified model:
 //! the carried MPC binary under a new model identifier, the model and its signal table
@@ -25,8 +26,9 @@ pub struct Args {
     /// Which FMUs to write (model identifiers or short names: plant, mpc)
     #[arg(long, value_delimiter = ',', default_value = "plant,mpc")]
     pub fmu: Vec<String>,
-    /// Output directory for the .fmu archives [default: <target>/fmu when this twolink
-    /// is <target>/release/twolink (a cargo build), else the current directory]
+    /// Output directory for the .fmu archives (FMI 3.0 ones in its `fmi3/`) [default:
+    /// <target>/fmu when this twolink is <target>/release/twolink (a cargo build), else
+    /// the current directory]
     #[arg(long)]
     pub out_dir: Option<PathBuf>,
     /// Write an MPC FMU for this model file (written by `twolink identify`) instead of
@@ -67,10 +69,19 @@ pub fn run(args: Args) -> Result<()> {
     twolink_files::declare_output_dir("--out-dir", &out_dir)?;
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
-    for fmu in selected {
+    for fmu in &selected {
         let out = out_dir.join(fmu.file_name());
         fmu.write(&out)?;
         say!("wrote {}", out.display())?;
+    }
+    // FMI 3.0 under the same names in `fmi3/` (the same binaries).
+    let fmi3_dir = out_dir.join("fmi3");
+    for fmu in selected.iter().filter(|fmu| fmu.has_fmi3()) {
+        std::fs::create_dir_all(&fmi3_dir)
+            .with_context(|| format!("cannot create {}", fmi3_dir.display()))?;
+        let out = fmi3_dir.join(fmu.file_name());
+        fmu.write_fmi3(&out)?;
+        say!("wrote {} (FMI 3.0)", out.display())?;
     }
     Ok(())
 }

@@ -3,7 +3,9 @@
 //!
 //! A thin adapter: the physics is `twolink-arm`, the FMI machinery `twolink-fmi2`. This
 //! file holds the one declaration of the variables (table, value references and where
-//! each value lives in [`Plant`]).
+//! each value lives in [`Plant`]). The same binary is the FMI 3.0 FMU too: there the
+//! scalars marked `.element_of` are the arrays `tau[2]`, `q[2]`, `dq[2]` and their
+//! derivatives.
 
 use serde::{Deserialize, Serialize};
 use twolink_arm::nalgebra::Vector2;
@@ -34,18 +36,21 @@ twolink_fmi2::fmi2_variables! {
     /// The one declaration of the plant's interface. Defaults are the paper's Table 1.
     pub static VARIABLES: Plant;
     TAU1 = 1 real("tau1") {
+        .element_of("tau")
         .input()
         .start(0.0)
         .unit("N.m")
         .describe("Joint 1 (shoulder) torque, held constant over a communication step")
     } field(tau[0]),
     TAU2 = 2 real("tau2") {
+        .element_of("tau")
         .input()
         .start(0.0)
         .unit("N.m")
         .describe("Joint 2 (elbow) torque, held constant over a communication step")
     } field(tau[1]),
     Q1 = 3 real("q1") {
+        .element_of("q")
         .output()
         .depends_on(&[])
         .initially_depends_on(&["q1_0"])
@@ -53,6 +58,7 @@ twolink_fmi2::fmi2_variables! {
         .describe("Joint 1 angle from the horizontal axis (y up)")
     } computed(|m: &Plant| m.pose()[0]),
     Q2 = 4 real("q2") {
+        .element_of("q")
         .output()
         .depends_on(&[])
         .initially_depends_on(&["q2_0"])
@@ -60,6 +66,7 @@ twolink_fmi2::fmi2_variables! {
         .describe("Joint 2 angle relative to link 1")
     } computed(|m: &Plant| m.pose()[1]),
     DQ1 = 5 real("dq1") {
+        .element_of("dq")
         .output()
         .depends_on(&[])
         .initially_depends_on(&["dq1_0"])
@@ -67,6 +74,7 @@ twolink_fmi2::fmi2_variables! {
         .describe("Joint 1 angular velocity")
     } computed(|m: &Plant| m.pose()[2]),
     DQ2 = 6 real("dq2") {
+        .element_of("dq")
         .output()
         .depends_on(&[])
         .initially_depends_on(&["dq2_0"])
@@ -193,6 +201,7 @@ twolink_fmi2::fmi2_variables! {
     } field(integrator),
     // The state derivatives (Model Exchange): the states are q1, q2, dq1, dq2.
     DER_Q1 = 30 real("der(q1)") {
+        .element_of("der(q)")
         .local()
         .derivative_of("q1")
         .initially_depends_on(&["dq1_0"])
@@ -200,6 +209,7 @@ twolink_fmi2::fmi2_variables! {
         .describe("Time derivative of q1 (= dq1)")
     } computed(|m: &Plant| m.derivatives()[0]),
     DER_Q2 = 31 real("der(q2)") {
+        .element_of("der(q)")
         .local()
         .derivative_of("q2")
         .initially_depends_on(&["dq2_0"])
@@ -207,12 +217,14 @@ twolink_fmi2::fmi2_variables! {
         .describe("Time derivative of q2 (= dq2)")
     } computed(|m: &Plant| m.derivatives()[1]),
     DER_DQ1 = 32 real("der(dq1)") {
+        .element_of("der(dq)")
         .local()
         .derivative_of("dq1")
         .unit("rad/s2")
         .describe("Joint 1 angular acceleration from the equations of motion")
     } computed(|m: &Plant| m.derivatives()[2]),
     DER_DQ2 = 33 real("der(dq2)") {
+        .element_of("der(dq)")
         .local()
         .derivative_of("dq2")
         .unit("rad/s2")
@@ -404,3 +416,5 @@ impl ContinuousModel for Plant {
 }
 
 twolink_fmi2::export_fmi2!(Plant, model_exchange);
+// FMI 3.0 from the same binary: the fmi3* symbols do not collide with the fmi2* ones.
+twolink_fmi2::export_fmi3!(Plant, model_exchange);

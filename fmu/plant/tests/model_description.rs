@@ -30,3 +30,28 @@ fn committed_model_description_is_current() {
          twolink-plant-fmu --test model_description` and commit the result"
     );
 }
+
+/// The FMI 3.0 description, generated from the same table: committed beside the FMI 2.0
+/// one under `modelDescription/fmi3/` (rewritten with the same variable).
+#[test]
+fn committed_fmi3_model_description_is_current() {
+    static INFO: ModelInfo = ModelInfo {
+        generation_tool: twolink_version::GENERATION_TOOL_RELEASE,
+        ..twolink_plant::INFO
+    };
+    let generated = twolink_fmi2::fmi3::model_description::model_description_xml(&INFO).unwrap();
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../modelDescription/fmi3/twolink_plant.xml"
+    );
+    if std::env::var_os("TWOLINK_UPDATE_MODEL_DESCRIPTION").is_some_and(|v| v == "1") {
+        std::fs::create_dir_all(std::path::Path::new(path).parent().unwrap()).unwrap();
+        std::fs::write(path, &generated).unwrap();
+    }
+    let committed = std::fs::read_to_string(path).unwrap_or_default();
+    assert!(
+        committed == generated,
+        "{path} is stale: run `TWOLINK_UPDATE_MODEL_DESCRIPTION=1 cargo test --release -p \
+         twolink-plant-fmu --test model_description` and commit the result"
+    );
+}

@@ -49,6 +49,32 @@ pub fn fmu_archive(
     zip_archive(&entries)
 }
 
+/// The bytes of an FMI 3.0 archive: `modelDescription.xml` (FMI 3.0), each binary under
+/// its FMI 3.0 platform tuple, `resources/`. The binaries are the FMI 2.0 archive's: each
+/// exports both versions' functions.
+pub fn fmu3_archive(
+    model_identifier: &str,
+    model_description: &str,
+    binaries: &[Binary],
+    resources: &[(String, Vec<u8>)],
+) -> Result<Vec<u8>> {
+    let mut entries: Vec<(String, Vec<u8>)> = vec![(
+        "modelDescription.xml".into(),
+        model_description.as_bytes().to_vec(),
+    )];
+    for binary in binaries {
+        let path = binary.platform.fmi3_binary_path(model_identifier);
+        // One binary per platform tuple (the first, as in the FMI 2.0 archive).
+        if !entries.iter().any(|(name, _)| *name == path) {
+            entries.push((path, binary.bytes.to_vec()));
+        }
+    }
+    for (name, bytes) in resources {
+        entries.push((format!("resources/{name}"), bytes.clone()));
+    }
+    zip_archive(&entries)
+}
+
 /// The variable table as a small HTML page (FMI 2.0 `documentation/index.html`), read
 /// back with the master's model-description reader.
 fn documentation_html(model_description: &str) -> Result<String> {

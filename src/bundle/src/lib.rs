@@ -26,6 +26,9 @@ pub struct CarriedFmu {
     pub model_identifier: &'static str,
     pub binaries: &'static [Binary],
     pub model_description: &'static str,
+    /// Its FMI 3.0 `modelDescription.xml` (the same binary exports FMI 3.0 too); empty
+    /// for an FMU without FMI 3.0.
+    pub model_description_fmi3: &'static str,
     /// Files of `resources/` (name, bytes).
     pub resources: &'static [(&'static str, &'static [u8])],
 }
@@ -35,6 +38,7 @@ pub static PLANT: CarriedFmu = CarriedFmu {
     model_identifier: "twolink_plant",
     binaries: include!(concat!(env!("OUT_DIR"), "/twolink_plant.binaries.rs")),
     model_description: include_str!(concat!(env!("OUT_DIR"), "/twolink_plant.xml")),
+    model_description_fmi3: include_str!(concat!(env!("OUT_DIR"), "/twolink_plant.fmi3.xml")),
     resources: &[],
 };
 
@@ -43,6 +47,7 @@ pub static MPC: CarriedFmu = CarriedFmu {
     model_identifier: "twolink_mpc",
     binaries: include!(concat!(env!("OUT_DIR"), "/twolink_mpc.binaries.rs")),
     model_description: include_str!(concat!(env!("OUT_DIR"), "/twolink_mpc.xml")),
+    model_description_fmi3: include_str!(concat!(env!("OUT_DIR"), "/twolink_mpc.fmi3.xml")),
     resources: &[
         (
             "model.json",
@@ -95,6 +100,32 @@ impl CarriedFmu {
             self.binaries,
             &resources,
         )
+    }
+
+    /// Whether the FMU is carried as FMI 3.0 too.
+    pub fn has_fmi3(&self) -> bool {
+        !self.model_description_fmi3.is_empty()
+    }
+
+    /// Write this FMU's FMI 3.0 archive to `out` (same binary, FMI 3.0 layout); an error
+    /// for an FMU without FMI 3.0.
+    pub fn write_fmi3(&self, out: &Path) -> Result<()> {
+        if !self.has_fmi3() {
+            anyhow::bail!("`{}` is not carried as FMI 3.0", self.model_identifier);
+        }
+        let resources: Vec<(String, Vec<u8>)> = self
+            .resources
+            .iter()
+            .map(|(name, bytes)| (name.to_string(), bytes.to_vec()))
+            .collect();
+        let bytes = archive::fmu3_archive(
+            self.model_identifier,
+            self.model_description_fmi3,
+            self.binaries,
+            &resources,
+        )?;
+        twolink_files::write_atomic(out, &bytes)?;
+        Ok(())
     }
 }
 

@@ -20,12 +20,12 @@ use crate::access::{
 use crate::guard::{
     c_str, catch_panic, guarded, out, slice, slice_mut, with_instance, DISCARD, OK,
 };
-use crate::instance::{self, Clock, Instance, Interface};
+use crate::instance::{self, Clock, Instance, Interface, Standard};
 use crate::logger::Logger;
 use crate::state::{Call, FmiState};
 use crate::sys;
 use crate::variables::{VarKind, VarType, Variable};
-use crate::{resource_path, FmuError, InstanceContext, Model, Status};
+use crate::{resource_path, FmuError, InstanceContext, Model, ModelInfo, Status};
 use std::ffi::{c_char, CStr, CString};
 
 pub use crate::fmu_state::{
@@ -154,40 +154,72 @@ pub unsafe fn instantiate<M: Model>(
                  different builds)"
             ));
         }
-        let context = InstanceContext {
-            instance_name: name,
-            resources,
-            info,
-        };
-        let model = match fresh_model::<M>(&context, &logger) {
-            Ok(m) => m,
-            Err(e) => return fail(e.message),
-        };
-        logger.debug(&format!(
-            "instantiated `{}`, resources {}",
-            context.info.model_identifier,
-            context.resources.as_deref().map_or_else(
-                || "not given (no file: fmuResourceLocation)".to_string(),
-                |p| format!("in {}", p.display())
-            )
-        ));
-        Some(Box::new(Instance {
-            interface,
-            logger,
-            context,
-            state: FmiState::Instantiated,
-            model,
-            start_time: 0.0,
-            stop_time: None,
-            clock: Clock::starting_at(0.0),
-            string_buffer: Vec::new(),
-            snapshots: Vec::new(),
-        }))
+        match new_instance::<M>(logger, name, resources, info, interface, Standard::Fmi2) {
+            Ok(instance) => Some(instance),
+            Err((logger, message)) => {
+                logger.error(Status::Error, &format!("fmi2Instantiate: {message}"));
+                None
+            }
+        }
     });
     match result {
         Ok(Some(instance)) => instance::register(instance).cast(),
         _ => std::ptr::null_mut(),
     }
+}
+
+/// The instance of a checked request (name, resources, table, interface and token
+/// already checked by the version's instantiate function): the model with the table's
+/// start values. On error the logger comes back with the message, to report it.
+pub(crate) fn new_instance<M: Model>(
+    logger: Logger,
+    name: String,
+    resources: Option<std::path::PathBuf>,
+    info: &'static ModelInfo,
+    interface: Interface,
+    standard: Standard,
+) -> Result<Box<Instance<M>>, (Logger, String)> {
+    let fmi3 = match standard {
+        Standard::Fmi2 => None,
+        Standard::Fmi3 => match crate::fmi3::View::new(info) {
+            Ok(view) => Some(view),
+            Err(e) => return Err((logger, e)),
+        },
+    };
+    let context = InstanceContext {
+        instance_name: name,
+        resources,
+        info,
+    };
+    let model = match fresh_model::<M>(&context, &logger) {
+        Ok(m) => m,
+        Err(e) => return Err((logger, e.message)),
+    };
+    logger.debug(&format!(
+        "instantiated `{}`, resources {}",
+        context.info.model_identifier,
+        context.resources.as_deref().map_or_else(
+            || match standard {
+                Standard::Fmi2 => "not given (no file: fmuResourceLocation)".to_string(),
+                Standard::Fmi3 => "not given (no resourcePath)".to_string(),
+            },
+            |p| format!("in {}", p.display())
+        )
+    ));
+    Ok(Box::new(Instance {
+        interface,
+        standard,
+        fmi3,
+        logger,
+        context,
+        state: FmiState::Instantiated,
+        model,
+        start_time: 0.0,
+        stop_time: None,
+        clock: Clock::starting_at(0.0),
+        string_buffer: Vec::new(),
+        snapshots: Vec::new(),
+    }))
 }
 
 /// `fmi2FreeInstance`. A pointer that is not a live instance is ignored.
@@ -237,24 +269,37 @@ pub fn setup_experiment<M: Model>(
     stop_time: sys::fmi2Real,
 ) -> sys::fmi2Status {
     guarded::<M>(c, Call::SetupExperiment, |inst| {
-        if !start_time.is_finite() {
+        set_experiment(
+            inst,
+            start_time,
+            (stop_time_defined != 0).then_some(stop_time),
+        )
+    })
+}
+
+/// The experiment's start and stop time (`fmi2SetupExperiment`, and FMI 3.0's
+/// `fmi3EnterInitializationMode`), checked.
+pub(crate) fn set_experiment<M: Model>(
+    inst: &mut Instance<M>,
+    start_time: f64,
+    stop: Option<f64>,
+) -> Result<(), FmuError> {
+    if !start_time.is_finite() {
+        return Err(FmuError::error(format!(
+            "startTime = {start_time} must be finite"
+        )));
+    }
+    if let Some(stop) = stop {
+        if stop.is_nan() || stop < start_time {
             return Err(FmuError::error(format!(
-                "startTime = {start_time} must be finite"
+                "stopTime = {stop} is before startTime = {start_time}"
             )));
         }
-        let stop = (stop_time_defined != 0).then_some(stop_time);
-        if let Some(stop) = stop {
-            if stop.is_nan() || stop < start_time {
-                return Err(FmuError::error(format!(
-                    "stopTime = {stop} is before startTime = {start_time}"
-                )));
-            }
-        }
-        inst.start_time = start_time;
-        inst.stop_time = stop;
-        inst.clock = Clock::starting_at(start_time);
-        Ok(())
-    })
+    }
+    inst.start_time = start_time;
+    inst.stop_time = stop;
+    inst.clock = Clock::starting_at(start_time);
+    Ok(())
 }
 
 /// `fmi2EnterInitializationMode`.
@@ -509,32 +554,37 @@ pub fn do_step<M: Model>(
     _no_set_fmu_state_prior: sys::fmi2Boolean,
 ) -> sys::fmi2Status {
     guarded::<M>(c, Call::DoStep, |inst| {
-        let h = communication_step_size;
-        let t = current_communication_point;
-        if !(h.is_finite() && h > 0.0) {
-            return Err(FmuError::error(format!(
-                "communicationStepSize = {h} must be finite and > 0"
-            )));
-        }
-        let now = inst.clock.now();
-        let tolerance = crate::instant_tolerance(inst.start_time, now);
-        if !(t - now).abs().le(&tolerance) {
-            return Err(FmuError::error(format!(
-                "currentCommunicationPoint = {t} but the FMU is at t = {now}; \
-                 to go back in time restore a state with fmi2SetFMUstate"
-            )));
-        }
-        if let Some(stop) = inst.stop_time {
-            if now + h > stop + crate::instant_tolerance(inst.start_time, stop) {
-                return Err(FmuError::error(format!(
-                    "a step of {h} from t = {now} goes past stopTime = {stop}"
-                )));
-            }
-        }
-        inst.model.do_step(now, h, &inst.logger)?;
-        inst.clock.advance(h);
-        Ok(())
+        step(inst, current_communication_point, communication_step_size)
     })
+}
+
+/// One communication step from `t` by `h`, checked against the FMU's own time (both
+/// versions' `DoStep`).
+pub(crate) fn step<M: Model>(inst: &mut Instance<M>, t: f64, h: f64) -> Result<(), FmuError> {
+    if !(h.is_finite() && h > 0.0) {
+        return Err(FmuError::error(format!(
+            "communicationStepSize = {h} must be finite and > 0"
+        )));
+    }
+    let now = inst.clock.now();
+    let tolerance = crate::instant_tolerance(inst.start_time, now);
+    if !(t - now).abs().le(&tolerance) {
+        return Err(FmuError::error(format!(
+            "currentCommunicationPoint = {t} but the FMU is at t = {now}; \
+             to go back in time restore a state with {}",
+            Call::SetFmuState.c_name_in(inst.standard)
+        )));
+    }
+    if let Some(stop) = inst.stop_time {
+        if now + h > stop + crate::instant_tolerance(inst.start_time, stop) {
+            return Err(FmuError::error(format!(
+                "a step of {h} from t = {now} goes past stopTime = {stop}"
+            )));
+        }
+    }
+    inst.model.do_step(now, h, &inst.logger)?;
+    inst.clock.advance(h);
+    Ok(())
 }
 
 /// `fmi2CancelStep`: steps are synchronous, so there is never one to cancel.

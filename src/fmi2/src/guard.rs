@@ -8,7 +8,7 @@
 //! The `unsafe` helpers take pointers from the host: NULL is refused with a message,
 //! a non-NULL pointer must be valid for the size the caller names.
 
-use crate::instance::{self, Instance, Interface};
+use crate::instance::{self, Instance, Interface, Standard};
 use crate::state::{Call, FmiState};
 use crate::sys;
 use crate::{FmuError, Model, Status};
@@ -102,9 +102,13 @@ fn run_guarded<M: Model>(
     inst.logger.begin_call();
     if !call.allowed_in(inst.state) {
         let message = format!(
-            "{} is not allowed in state {:?} (see the FMI 2.0 call sequence of {})",
-            call.c_name(),
+            "{} is not allowed in state {:?} (see the FMI {} call sequence of {})",
+            call.c_name_in(inst.standard),
             inst.state,
+            match inst.standard {
+                Standard::Fmi2 => "2.0",
+                Standard::Fmi3 => "3.0",
+            },
             match inst.interface {
                 Interface::CoSimulation => "Co-Simulation",
                 Interface::ModelExchange => "Model Exchange",
@@ -118,8 +122,10 @@ fn run_guarded<M: Model>(
     match outcome {
         Ok(Ok(())) => inst.logger.worst().raw(),
         Ok(Err(e)) => {
-            inst.logger
-                .error(e.status, &format!("{}: {}", call.c_name(), e.message));
+            inst.logger.error(
+                e.status,
+                &format!("{}: {}", call.c_name_in(inst.standard), e.message),
+            );
             match e.status {
                 Status::Discard if call == Call::DoStep => inst.state = FmiState::StepFailed,
                 s if s >= Status::Error => inst.state = FmiState::Error,
@@ -132,7 +138,7 @@ fn run_guarded<M: Model>(
                 Status::Error,
                 &format!(
                     "{}: internal error (a bug, please report it): {panic_message}",
-                    call.c_name()
+                    call.c_name_in(inst.standard)
                 ),
             );
             inst.state = FmiState::Error;
@@ -206,7 +212,7 @@ pub fn unsupported<M: Model>(
         inst.logger.begin_call();
         inst.logger.error(
             Status::Error,
-            &format!("{} is not supported: {why}", call.c_name()),
+            &format!("{} is not supported: {why}", call.c_name_in(inst.standard)),
         );
     });
     ERROR

@@ -112,8 +112,19 @@ pub(crate) enum Interface {
     ModelExchange,
 }
 
+/// The FMI version whose functions created the instance: its messages name that
+/// version's functions, and its variables are seen through that version's view.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Standard {
+    Fmi2,
+    Fmi3,
+}
+
 pub(crate) struct Instance<M: Model> {
     pub(crate) interface: Interface,
+    pub(crate) standard: Standard,
+    /// FMI 3.0: the table seen as FMI 3.0 variables (arrays, `time`); `None` for FMI 2.0.
+    pub(crate) fmi3: Option<crate::fmi3::View>,
     pub(crate) logger: Logger,
     pub(crate) context: InstanceContext,
     pub(crate) state: FmiState,

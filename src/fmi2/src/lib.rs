@@ -29,6 +29,7 @@ mod access;
 pub mod api;
 mod declare;
 mod export;
+pub mod fmi3;
 mod fmu_state;
 mod guard;
 mod instance;
@@ -41,6 +42,7 @@ pub mod table_store;
 pub mod variables;
 
 pub use fmi_sys::fmi2 as sys;
+pub use fmi_sys::fmi3 as sys3;
 pub use logger::Logger;
 pub use model_description::model_description_xml;
 pub use model_exchange::ContinuousModel;

@@ -1,6 +1,7 @@
-//! Messages to the host through its `fmi2CallbackLogger`.
+//! Messages to the host through its `fmi2CallbackLogger` (FMI 2.0) or
+//! `fmi3LogMessageCallback` (FMI 3.0).
 //!
-//! The host's logger is C-variadic; it is always called with `"%s"` as the format and
+//! FMI 2.0's logger is C-variadic; it is always called with `"%s"` as the format and
 //! the message as the one argument, so a `%` in a message can never be read as a
 //! conversion. Errors and warnings always reach the host, whatever logging state and
 //! categories the host chose: a refused call must always say why. Debug messages
@@ -22,8 +23,7 @@ pub(crate) const CATEGORY_EVENTS: &str = "logEvents";
 /// The host's callbacks plus the filter state. Models get a `&Logger` to report
 /// warnings and debug messages; the glue reports errors.
 pub struct Logger {
-    callback: sys::fmi2CallbackLogger,
-    environment: sys::fmi2ComponentEnvironment,
+    callback: Callback,
     instance_name: CString,
     logging_on: bool,
     /// `None`: every category; `Some(list)`: only those (set by fmi2SetDebugLogging).
@@ -33,6 +33,15 @@ pub struct Logger {
     worst: Cell<Status>,
 }
 
+/// The host's callback, of the version that created the instance.
+enum Callback {
+    Fmi2(sys::fmi2CallbackLogger, sys::fmi2ComponentEnvironment),
+    Fmi3(
+        fmi_sys::fmi3::fmi3LogMessageCallback,
+        fmi_sys::fmi3::fmi3InstanceEnvironment,
+    ),
+}
+
 impl Logger {
     pub(crate) fn new(
         callback: sys::fmi2CallbackLogger,
@@ -40,9 +49,30 @@ impl Logger {
         instance_name: CString,
         logging_on: bool,
     ) -> Self {
+        Self::with_callback(
+            Callback::Fmi2(callback, environment),
+            instance_name,
+            logging_on,
+        )
+    }
+
+    /// A logger sending to FMI 3.0's `logMessage` (which carries no instance name).
+    pub(crate) fn new_fmi3(
+        callback: fmi_sys::fmi3::fmi3LogMessageCallback,
+        environment: fmi_sys::fmi3::fmi3InstanceEnvironment,
+        instance_name: CString,
+        logging_on: bool,
+    ) -> Self {
+        Self::with_callback(
+            Callback::Fmi3(callback, environment),
+            instance_name,
+            logging_on,
+        )
+    }
+
+    fn with_callback(callback: Callback, instance_name: CString, logging_on: bool) -> Self {
         Logger {
             callback,
-            environment,
             instance_name,
             logging_on,
             enabled: None,
@@ -118,25 +148,46 @@ impl Logger {
     }
 
     fn send(&self, status: Status, category: &str, message: &str) {
-        let Some(callback) = self.callback else {
-            return;
+        let live = match self.callback {
+            Callback::Fmi2(callback, _) => callback.is_some(),
+            Callback::Fmi3(callback, _) => callback.is_some(),
         };
+        if !live {
+            return;
+        }
         let message = bounded(message);
         // Interior NULs cannot cross a C string; replace them rather than drop the text.
         let message = CString::new(message.replace('\0', "\\0")).unwrap_or_default();
         let category = CString::new(category).unwrap_or_default();
-        // SAFETY: the host gave us this callback for this purpose; every pointer is a
-        // valid NUL-terminated string alive for the duration of the call, and the
-        // format "%s" consumes exactly the one string argument passed.
-        unsafe {
-            callback(
-                self.environment,
-                self.instance_name.as_ptr(),
-                status.raw(),
-                category.as_ptr(),
-                c"%s".as_ptr(),
-                message.as_ptr(),
-            );
+        match self.callback {
+            Callback::Fmi2(Some(callback), environment) => {
+                // SAFETY: the host gave us this callback for this purpose; every pointer
+                // is a valid NUL-terminated string alive for the duration of the call,
+                // and the format "%s" consumes exactly the one string argument passed.
+                unsafe {
+                    callback(
+                        environment,
+                        self.instance_name.as_ptr(),
+                        status.raw(),
+                        category.as_ptr(),
+                        c"%s".as_ptr(),
+                        message.as_ptr(),
+                    );
+                }
+            }
+            Callback::Fmi3(Some(callback), environment) => {
+                // SAFETY: the host gave us this callback for this purpose; both strings
+                // are valid and NUL-terminated for the duration of the call.
+                unsafe {
+                    callback(
+                        environment,
+                        status.raw(),
+                        category.as_ptr(),
+                        message.as_ptr(),
+                    )
+                }
+            }
+            _ => {}
         }
     }
 }

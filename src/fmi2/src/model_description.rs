@@ -11,7 +11,7 @@ use twolink_fmi_schema::escape_xml as escape;
 /// validator wants each `unit` attribute to name a `<Unit>` in `<UnitDefinitions>`: a unit
 /// outside this list (a signal table may name any, e.g. `mol%`) is declared without a
 /// `<BaseUnit>`, which the standard allows (its meaning is then only its name).
-const UNITS: &[(&str, [i32; 4])] = &[
+pub(crate) const UNITS: &[(&str, [i32; 4])] = &[
     ("s", [0, 0, 1, 0]),
     ("m", [0, 1, 0, 0]),
     ("kg", [1, 0, 0, 0]),
@@ -44,7 +44,7 @@ pub const LOG_CATEGORIES: &[(&str, &str)] = &[
 ];
 
 /// Shortest text that parses back to the same f64 (Rust's `{}` for f64 round-trips).
-fn real(x: f64) -> String {
+pub(crate) fn real(x: f64) -> String {
     if x == f64::INFINITY {
         "INF".into()
     } else if x == f64::NEG_INFINITY {
@@ -86,59 +86,7 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
         escape(info.model_identifier)
     );
 
-    // The known units in the table's order, then any other unit in the order of first use.
-    let mut used: Vec<&str> = UNITS
-        .iter()
-        .map(|(u, _)| *u)
-        .filter(|u| {
-            info.variables
-                .iter()
-                .any(|v| matches!(v.kind, VarKind::Real { unit: Some(x), .. } if x == *u))
-        })
-        .collect();
-    for v in info.variables {
-        if let VarKind::Real { unit: Some(u), .. } = v.kind {
-            if !used.contains(&u) {
-                used.push(u);
-            }
-        }
-    }
-    if !used.is_empty() {
-        let _ = writeln!(w, "  <UnitDefinitions>");
-        for name in &used {
-            match UNITS.iter().find(|(u, _)| u == name) {
-                Some((_, [kg, m, s, rad])) => {
-                    let mut base = String::new();
-                    for (attr, e) in [("kg", kg), ("m", m), ("s", s), ("rad", rad)] {
-                        if *e != 0 {
-                            let _ = write!(base, r#" {attr}="{e}""#);
-                        }
-                    }
-                    let _ = writeln!(
-                        w,
-                        r#"    <Unit name="{}">
-      <BaseUnit{base}/>
-    </Unit>"#,
-                        escape(name)
-                    );
-                }
-                None => {
-                    let _ = writeln!(w, r#"    <Unit name="{}"/>"#, escape(name));
-                }
-            }
-        }
-        let _ = writeln!(w, "  </UnitDefinitions>");
-    }
-
-    let _ = writeln!(w, "  <LogCategories>");
-    for (name, description) in LOG_CATEGORIES {
-        let _ = writeln!(
-            w,
-            r#"    <Category name="{name}" description="{}"/>"#,
-            escape(description)
-        );
-    }
-    let _ = writeln!(w, "  </LogCategories>");
+    write_units_and_categories(w, info);
 
     let d = info.default_experiment;
     let _ = writeln!(
@@ -317,4 +265,62 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
     let _ = writeln!(w, "  </ModelStructure>");
     let _ = writeln!(w, "</fmiModelDescription>");
     x
+}
+
+/// `<UnitDefinitions>` (every unit the table uses) and `<LogCategories>`: the same
+/// elements in FMI 2.0 and 3.0.
+pub(crate) fn write_units_and_categories(w: &mut String, info: &ModelInfo) {
+    // The known units in the table's order, then any other unit in the order of first use.
+    let mut used: Vec<&str> = UNITS
+        .iter()
+        .map(|(u, _)| *u)
+        .filter(|u| {
+            info.variables
+                .iter()
+                .any(|v| matches!(v.kind, VarKind::Real { unit: Some(x), .. } if x == *u))
+        })
+        .collect();
+    for v in info.variables {
+        if let VarKind::Real { unit: Some(u), .. } = v.kind {
+            if !used.contains(&u) {
+                used.push(u);
+            }
+        }
+    }
+    if !used.is_empty() {
+        let _ = writeln!(w, "  <UnitDefinitions>");
+        for name in &used {
+            match UNITS.iter().find(|(u, _)| u == name) {
+                Some((_, [kg, m, s, rad])) => {
+                    let mut base = String::new();
+                    for (attr, e) in [("kg", kg), ("m", m), ("s", s), ("rad", rad)] {
+                        if *e != 0 {
+                            let _ = write!(base, r#" {attr}="{e}""#);
+                        }
+                    }
+                    let _ = writeln!(
+                        w,
+                        r#"    <Unit name="{}">
+      <BaseUnit{base}/>
+    </Unit>"#,
+                        escape(name)
+                    );
+                }
+                None => {
+                    let _ = writeln!(w, r#"    <Unit name="{}"/>"#, escape(name));
+                }
+            }
+        }
+        let _ = writeln!(w, "  </UnitDefinitions>");
+    }
+
+    let _ = writeln!(w, "  <LogCategories>");
+    for (name, description) in LOG_CATEGORIES {
+        let _ = writeln!(
+            w,
+            r#"    <Category name="{name}" description="{}"/>"#,
+            escape(description)
+        );
+    }
+    let _ = writeln!(w, "  </LogCategories>");
 }

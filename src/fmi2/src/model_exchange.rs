@@ -37,7 +37,7 @@ fn require_model_exchange<M: Model>(inst: &Instance<M>, call: Call) -> Result<()
         Interface::ModelExchange => Ok(()),
         Interface::CoSimulation => Err(FmuError::error(format!(
             "{} is a Model Exchange function, but this instance was created for Co-Simulation",
-            call.c_name()
+            call.c_name_in(inst.standard)
         ))),
     }
 }
@@ -88,7 +88,7 @@ fn read_states<M: Model>(
 }
 
 /// A Model Exchange call: the guard, then the interface check, then `f`.
-fn me_call<M: ContinuousModel>(
+pub(crate) fn me_call<M: ContinuousModel>(
     c: sys::fmi2Component,
     call: Call,
     f: impl FnOnce(&mut Instance<M>) -> Result<(), FmuError>,

@@ -132,7 +132,51 @@ impl Call {
         }
     }
 
-    /// The C name, for messages.
+    /// The C name in the FMI version that created the instance, for messages.
+    pub(crate) fn c_name_in(self, standard: crate::instance::Standard) -> &'static str {
+        match standard {
+            crate::instance::Standard::Fmi2 => self.c_name(),
+            crate::instance::Standard::Fmi3 => self.fmi3_name(),
+        }
+    }
+
+    /// The FMI 3.0 function (or functions) a call stands for.
+    fn fmi3_name(self) -> &'static str {
+        match self {
+            Call::SetDebugLogging => "fmi3SetDebugLogging",
+            Call::FreeInstance => "fmi3FreeInstance",
+            Call::SetupExperiment | Call::EnterInitializationMode => "fmi3EnterInitializationMode",
+            Call::ExitInitializationMode => "fmi3ExitInitializationMode",
+            Call::Terminate => "fmi3Terminate",
+            Call::Reset => "fmi3Reset",
+            Call::GetVariable => "fmi3Get{Float64,Int32,Boolean,String}",
+            Call::SetVariable => "fmi3Set{Float64,Int32,Boolean,String}",
+            Call::GetFmuState => "fmi3GetFMUState",
+            Call::SetFmuState => "fmi3SetFMUState",
+            Call::FreeFmuState => "fmi3FreeFMUState",
+            Call::SerializedFmuStateSize => "fmi3SerializedFMUStateSize",
+            Call::SerializeFmuState => "fmi3SerializeFMUState",
+            Call::DeserializeFmuState => "fmi3DeserializeFMUState",
+            Call::GetDirectionalDerivative => "fmi3GetDirectionalDerivative",
+            Call::SetRealInputDerivatives => "fmi3SetRealInputDerivatives",
+            Call::GetRealOutputDerivatives => "fmi3GetOutputDerivatives",
+            Call::DoStep => "fmi3DoStep",
+            Call::CancelStep => "fmi3CancelStep",
+            Call::GetStatus => "fmi3GetNumberOf*",
+            Call::EnterEventMode => "fmi3EnterEventMode",
+            Call::NewDiscreteStates => "fmi3UpdateDiscreteStates",
+            Call::EnterContinuousTimeMode => "fmi3EnterContinuousTimeMode",
+            Call::CompletedIntegratorStep => "fmi3CompletedIntegratorStep",
+            Call::SetTime => "fmi3SetTime",
+            Call::SetContinuousStates => "fmi3SetContinuousStates",
+            Call::GetDerivatives => "fmi3GetContinuousStateDerivatives",
+            Call::GetEventIndicators => "fmi3GetEventIndicators",
+            Call::GetContinuousStates => "fmi3GetContinuousStates",
+            Call::GetNominalsOfContinuousStates => "fmi3GetNominalsOfContinuousStates",
+        }
+    }
+
+    /// The FMI 2.0 C name, for messages.
     pub fn c_name(self) -> &'static str {
         match self {
             Call::SetDebugLogging => "fmi2SetDebugLogging",

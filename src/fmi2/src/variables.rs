@@ -56,6 +56,10 @@ pub struct Variable {
     /// (FMI `derivative` attribute). The states are the variables so named, in the order
     /// of their derivatives in the table.
     pub derivative_of: Option<&'static str>,
+    /// FMI 3.0 only: the name of the array variable this scalar is an element of
+    /// (`q1`, `q2` → `q[2]`); the elements of one array are the variables naming it, in
+    /// table order. FMI 2.0 has no arrays and ignores it (the GUID does not hash it).
+    pub element_of: Option<&'static str>,
 }
 
 impl Variable {
@@ -71,6 +75,7 @@ impl Variable {
             dependencies: None,
             initial_dependencies: None,
             derivative_of: None,
+            element_of: None,
         }
     }
 
@@ -152,6 +157,11 @@ impl Variable {
     /// `state` (Model Exchange; the model implements [`crate::ContinuousModel`]).
     pub const fn derivative_of(mut self, state: &'static str) -> Self {
         self.derivative_of = Some(state);
+        self
+    }
+    /// In FMI 3.0, make this scalar the next element of the array variable `array`.
+    pub const fn element_of(mut self, array: &'static str) -> Self {
+        self.element_of = Some(array);
         self
     }
     /// Declare the direct feed-through of an output: the inputs its value at a

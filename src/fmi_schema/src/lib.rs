@@ -243,6 +243,28 @@ pub const PLATFORM: Platform = {
 };
 
 impl Platform {
+    /// The FMI 3.0 platform tuple of the same binary (FMI 3.0 §2.5.1.1): darwin64, a
+    /// universal binary where one is shipped, is filed under x86_64-darwin.
+    pub fn fmi3_folder(self) -> &'static str {
+        match self.folder {
+            "linux64" => "x86_64-linux",
+            "linux32" => "x86-linux",
+            "win64" => "x86_64-windows",
+            "win32" => "x86-windows",
+            "darwin64" => "x86_64-darwin",
+            other => other,
+        }
+    }
+
+    /// The FMI 3.0 archive path of a model's binary: `binaries/<tuple>/<id>.<ext>`.
+    pub fn fmi3_binary_path(self, model_identifier: &str) -> String {
+        format!(
+            "binaries/{}/{model_identifier}.{}",
+            self.fmi3_folder(),
+            self.library_extension
+        )
+    }
+
     /// The archive path of a model's binary: `binaries/<platform>/<id>.<ext>`.
     pub fn binary_path(self, model_identifier: &str) -> String {
         format!(
@@ -297,6 +319,12 @@ mod tests {
             PLATFORMS[0].binary_path("twolink_plant"),
             "binaries/linux64/twolink_plant.so"
         );
+        assert_eq!(
+            PLATFORMS[0].fmi3_binary_path("twolink_plant"),
+            "binaries/x86_64-linux/twolink_plant.so"
+        );
+        assert_eq!(PLATFORMS[2].fmi3_folder(), "x86_64-windows");
+        assert_eq!(PLATFORMS[5].fmi3_folder(), "aarch64-linux");
     }
 
     #[test]
