@@ -1,10 +1,12 @@
 """The plant as FMI 3.0 (`target/fmu/fmi3/twolink_plant.fmu`: the same binary as the FMI
 2.0 archive, its fmi3* functions, a modelDescription.xml generated from the same
-variable table): XSD-valid, arrays `q[2]`, `dq[2]`, `tau[2]`; FMU state round trip and
-misuse answered with fmi3Error and a message."""
+variable table): XSD-valid, arrays `q[2]`, `dq[2]`, `tau[2]`, and under fmpy equal to the
+FMI 2.0 plant over the default experiment, Co-Simulation and Model Exchange; FMU state
+round trip and misuse answered with fmi3Error and a message."""
 
 import zipfile
 
+import numpy as np
 import pytest
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
@@ -46,6 +48,25 @@ def test_the_fmi3_description_is_schema_valid_and_declares_arrays(plant3_fmu, tm
     assert by_name["tau"].causality == "input" and by_name["q"].causality == "output"
     assert [d.variable.name for d in md.derivatives] == ["der(q)", "der(dq)"]
     assert [d.variable.derivative.name for d in md.derivatives] == ["q", "dq"]
+
+
+@pytest.mark.parametrize("interface", ["CoSimulation", "ModelExchange"])
+def test_the_fmi3_plant_equals_the_fmi2_plant(plant_fmu, plant3_fmu, interface):
+    """The default experiment (10 s; Co-Simulation: the FMU's DOP853 at 0.01 s; Model
+    Exchange: fmpy's CVode at the DefaultExperiment tolerance) through each version's
+    functions: the angles agree within 1e-12 rad at every output point."""
+    two = simulate_fmu(plant_fmu, fmi_type=interface)
+    three = simulate_fmu(plant3_fmu, fmi_type=interface, output=["q", "dq"])
+    np.testing.assert_array_equal(two["time"], three["time"])
+    assert three["time"][-1] == 10.0
+    q3 = np.asarray(three["q"])
+    assert q3.shape == (len(three), 2)
+    # The run is not trivial: the arm swings by more than a radian.
+    assert max(np.ptp(two["q1"]), np.ptp(two["q2"])) > 1.0
+    for i, name in enumerate(("q1", "q2")):
+        assert np.max(np.abs(two[name] - q3[:, i])) <= 1e-12, name
+    for i, name in enumerate(("dq1", "dq2")):
+        assert np.max(np.abs(two[name] - np.asarray(three["dq"])[:, i])) <= 1e-12, name
 
 
 def slave3(fmu: str, messages: list) -> tuple:
