@@ -25,9 +25,13 @@
 //!   versioned, checksummed frame whose every field is validated before a state is
 //!   accepted (`serialized_state`).
 
+mod access;
 pub mod api;
 mod declare;
 mod export;
+pub mod fmi3;
+mod fmu_state;
+mod guard;
 mod instance;
 pub mod logger;
 pub mod model_description;
@@ -38,6 +42,7 @@ pub mod table_store;
 pub mod variables;
 
 pub use fmi_sys::fmi2 as sys;
+pub use fmi_sys::fmi3 as sys3;
 pub use logger::Logger;
 pub use model_description::model_description_xml;
 pub use model_exchange::ContinuousModel;
