@@ -8,12 +8,18 @@
 //! the whole sample and how many samples recondensed. `SCHEDULED_SAMPLES=n` sets the
 //! number of samples (default 400): on a loaded machine the CPU time per sample is the
 //! difference of two runs' `perf stat -e task-clock` over the difference of samples.
-//! `SCHEDULED_NP=n` sets the prediction horizon (default 100: the scaling in Np).
+//! `SCHEDULED_NP=n` sets the prediction horizon (default 100: the scaling in Np),
+//! `SCHEDULED_DU_MAX=v` the rate bound ±v N·m per sample (default 250).
 //! `SCHEDULED_MOVES=path` writes the applied inputs (one sample a line, `%.17e`) to
-//! compare two builds' moves.
+//! compare two builds' moves, `SCHEDULED_TIMES=path` each sample's time and its QP solve's
+//! (`MpcStep::solve_time`) in seconds (one sample a line). `SCHEDULED_QP_DUMP=dir` writes every sample's QP, stage-wise and condensed,
+//! for other solvers (`scheduled_qp/dump.rs`; `benches/mpc/bench_ltv.py` reads it): the
+//! dump's work runs between the timed calls, so time a run without it.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
+#[path = "scheduled_qp/dump.rs"]
+mod dump;
 
 use common::{arm_continuous, zoh, Plant, TS};
 use nalgebra::{DMatrix, DVector};
@@ -95,6 +101,15 @@ fn main() {
     {
         settings.prediction_horizon = np;
     }
+    // A tighter rate bound (N·m per sample) makes bounds active (the checks of the QP
+    // dump then cover active sets).
+    if let Some(du) = std::env::var("SCHEDULED_DU_MAX")
+        .ok()
+        .and_then(|v| v.parse::<f64>().ok())
+    {
+        settings.du_max = vec![du; 2];
+        settings.du_min = vec![-du; 2];
+    }
     let np = settings.prediction_horizon;
     let mut mpc = Mpc::scheduled(set.clone(), settings).unwrap();
     let mut plant = Plant::new(set.models[4].model.clone());
@@ -103,18 +118,37 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(400);
     let mut times = Vec::with_capacity(samples);
+    let mut solve_times = Vec::with_capacity(samples);
     let mut moves = String::new();
+    let mut dump = std::env::var_os("SCHEDULED_QP_DUMP")
+        .map(|dir| dump::QpDump::new(dir.into(), &set, mpc.settings()));
     for k in 0..samples {
         let y = plant.output();
         let r = preview(k, np);
+        let u_last = dump.as_ref().map(|_| mpc.state().u_last.clone());
         let t0 = Instant::now();
         let step = mpc.step_with_preview(&y, &r).unwrap();
         times.push(t0.elapsed().as_secs_f64() * 1e3);
+        solve_times.push(step.solve_time);
         moves.push_str(&format!("{:.17e} {:.17e}\n", step.u[0], step.u[1]));
+        if let (Some(dump), Some(u_last)) = (dump.as_mut(), u_last) {
+            dump.record(&mpc, &u_last, &r, &step);
+        }
         plant.advance(&step.u);
     }
     if let Ok(path) = std::env::var("SCHEDULED_MOVES") {
         std::fs::write(&path, moves).expect("SCHEDULED_MOVES is a writable path");
+    }
+    if let Ok(path) = std::env::var("SCHEDULED_TIMES") {
+        let lines: String = times
+            .iter()
+            .zip(&solve_times)
+            .map(|(ms, solve)| format!("{:.9e} {solve:.9e}\n", ms * 1e-3))
+            .collect();
+        std::fs::write(&path, lines).expect("SCHEDULED_TIMES is a writable path");
+    }
+    if let Some(dump) = dump {
+        println!("{}", dump.finish());
     }
     times.sort_by(f64::total_cmp);
     let pick = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
