@@ -228,12 +228,10 @@ class StageWiseQp:
         """Variables at a bound from our solver's active condensed rows: index → +1 (upper)
         or −1 (lower). Rows per move j and input i: u_max, u_min, Δu_max, Δu_min."""
         h, nu, n = self.header, self.nu, self.n
-        kinds = [(k, name) for k, name in enumerate(("u_max", "u_min", "du_max", "du_min"))
-                 if True]
         fixed, row = {}, 0
         for j in range(self.nc):
             for i in range(nu):
-                for _k, name in kinds:
+                for name in ("u_max", "u_min", "du_max", "du_min"):
                     if not np.isfinite(h[name][i]):
                         continue
                     if d["active"][row] > 0.5:

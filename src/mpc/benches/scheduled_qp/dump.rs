@@ -5,9 +5,9 @@
 //! public API only, never read out of the controller:
 //!
 //! * stage `t` (the transition from `k+t` to `k+t+1`, deviation coordinates of the
-//!   estimator's model `j`): `ξ[t+1] = Aₜ ξ[t] + Bₜ δuₜ + eₜ`, `y[t+1] = y0_j + Cₜ ξ[t+1]
-//!   + hₜ`, `Aₜ, Bₜ, Cₜ, eₜ, hₜ` the schedule's weighted mean of the local models'
-//!   augmented matrices and offset terms (each local model's estimator from
+//!   estimator's model `j`): `ξ[t+1] = Aₜ ξ[t] + Bₜ δuₜ + eₜ`,
+//!   `y[t+1] = y0_j + Cₜ ξ[t+1] + hₜ`, `Aₜ, Bₜ, Cₜ, eₜ, hₜ` the schedule's weighted mean
+//!   of the local models' augmented matrices and offset terms (each local model's estimator from
 //!   [`Mpc::new`] with the same settings: the scheduled controller builds its local
 //!   controllers so);
 //! * the condensed QP `min ½ zᵀPz + qᵀz, A z ≤ b` in the moves, `P = 2H/σ`, `q = 2g/σ`,
@@ -63,7 +63,7 @@ pub struct QpDump {
     constrained_samples: usize,
 }
 
-/// `(value, kind)` rows of the condensed constraint matrix: per move `j` and input `i`,
+/// `(move variable, kind)` rows of the condensed constraint matrix: per move `j` and input `i`,
 /// `u_max`, `u_min`, `Δu_max`, `Δu_min` (finite bounds only), as [`Mpc`] orders them.
 #[derive(Clone, Copy)]
 enum Row {
@@ -326,8 +326,8 @@ impl QpDump {
         assert_eq!(status, ActiveSetStatus::Solved, "sample {}", self.samples);
         let z = qp.solution().to_vec();
         let scale = z.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
-        for i in 0..nu {
-            let diff = (z[i] - step.du[i]).abs();
+        for (i, (zi, du)) in z.iter().zip(&step.du).enumerate() {
+            let diff = (zi - du).abs();
             assert!(
                 diff <= MOVE_TOLERANCE * scale,
                 "sample {}: move {i} of the rebuilt QP differs from the controller's by {diff:e} N·m \
