@@ -17,7 +17,7 @@ use crate::master::{
     check_connection, CoSimulation, Coupling, Experiment, RowSink, Source, Trajectory, VarRef,
 };
 use std::path::Path;
-use twolink_fmi_import::fmu::Fmu;
+use twolink_fmi_import::Fmu;
 use twolink_fmi_import::model_description::{
     Causality, ControllerSignals, ModelDescription, VarType,
 };

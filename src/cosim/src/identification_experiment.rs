@@ -20,9 +20,9 @@ use crate::error::CosimError;
 use crate::excitation::{self, Channel};
 use crate::master::{CoSimulation, Experiment, RowSink, Source, Trajectory};
 use std::path::Path;
-use twolink_fmi_import::fmu::Fmu;
 use twolink_fmi_import::model_description::{Causality, ModelDescription, VarType};
 use twolink_fmi_import::setting::Setting;
+use twolink_fmi_import::Fmu;
 
 /// The instance name the FMU gets in an experiment (appears in error messages).
 pub const INSTANCE: &str = "plant";

@@ -41,7 +41,7 @@
 
 use crate::error::CosimError;
 use std::collections::HashMap;
-use twolink_fmi_import::fmu::{Instance, LogMessage};
+use twolink_fmi_import::{Instance, LogMessage};
 use twolink_fmi_import::model_description::{Causality, ModelDescription, VarType};
 use twolink_fmi_import::ImportError;
 

@@ -28,9 +28,9 @@ use crate::master::{check_connection, VarRef};
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
-use twolink_fmi_import::fmu::{read_model_description, Value};
 use twolink_fmi_import::model_description::{Causality, ModelDescription, VarType};
 use twolink_fmi_import::ImportError;
+use twolink_fmi_import::{read_model_description, Value};
 use twolink_fmi_schema::escape_xml as escape;
 
 const SSD: &str = "http://ssp-standard.org/SSP1/SystemStructureDescription";

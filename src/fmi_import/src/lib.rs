@@ -34,19 +34,37 @@
 //! # Modules
 //! * [`model_description`] — `modelDescription.xml`: name → value reference, causality,
 //!   type, start.
-//! * [`fmu`] — unzip to a temporary directory, load the binary, [`Instance`] calls.
+//! * `archive` — the `.fmu` archive: its description read in memory, unpacking within a
+//!   budget ([`UNPACK_MAX_BYTES`]), [`extraction_dirs`], [`file_uri`].
+//! * [`fmu`] — [`Fmu`]: the archive unpacked, the binary loaded, instantiation.
+//! * `functions` — the FMI functions of a loaded binary, resolved once.
+//! * `callbacks` — the C logger shim and allocator, and each instance's log sink.
+//! * `instance` — [`Instance`]: call sequence, checked calls, log, call trace.
+//! * `value` — [`Value`]: a typed value, text parsed as a variable's type.
 //! * [`python_runtime`] — the Python a PythonFMU needs in this process.
 //! * [`setting`] — a parameter or start value, typed or as text, and
 //!   [`Instance::apply`].
 //! * [`error`] — [`ImportError`].
 
+mod archive;
+mod callbacks;
 pub mod error;
 pub mod fmu;
+mod functions;
+mod instance;
 pub mod model_description;
 pub mod python_runtime;
 pub mod setting;
+mod value;
 
+pub use archive::{
+    extraction_dirs, file_uri, read_model_description, MODEL_DESCRIPTION_MAX_BYTES,
+    UNPACK_MAX_BYTES,
+};
+pub use callbacks::LogMessage;
 pub use error::{ImportError, Status};
-pub use fmu::{read_model_description, FmiCall, Fmu, Instance, LogMessage, Value};
+pub use fmu::Fmu;
+pub use instance::{FmiCall, Instance};
 pub use model_description::{Causality, ModelDescription, ScalarVariable, VarType};
 pub use setting::Setting;
+pub use value::Value;

@@ -2,7 +2,8 @@
 //! one way of setting a list of them on an instance.
 
 use crate::error::ImportError;
-use crate::fmu::{Instance, Value};
+use crate::instance::Instance;
+use crate::value::Value;
 
 /// A value for an FMU parameter or start value.
 #[derive(Debug, Clone, PartialEq)]

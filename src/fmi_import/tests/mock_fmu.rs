@@ -112,7 +112,7 @@ fn extraction_skips_a_directory_where_it_fails_and_cleans_up() {
     // Extracted under the second directory, and the binary runs from there.
     let extracted: Vec<_> = std::fs::read_dir(&usable).unwrap().collect();
     assert_eq!(extracted.len(), 1);
-    let uri = twolink_fmi_import::fmu::file_uri(&usable);
+    let uri = twolink_fmi_import::file_uri(&usable);
     assert!(
         fmu.resource_uri().starts_with(&uri),
         "{}",
@@ -130,7 +130,7 @@ fn extraction_skips_a_directory_where_it_fails_and_cleans_up() {
         .unwrap();
     assert!(err.to_string().contains("no-such-dir"), "{err}");
     // The default order: $TMPDIR alone when set, the system temporary directory last.
-    let dirs = twolink_fmi_import::fmu::extraction_dirs();
+    let dirs = twolink_fmi_import::extraction_dirs();
     assert_eq!(dirs.last(), Some(&std::env::temp_dir()));
     if std::env::var_os("TMPDIR").is_some() {
         assert_eq!(dirs.len(), 1);

@@ -362,7 +362,7 @@ fn task_settings(spec: &Spec) -> Result<(Vec<TypedSetting>, TaskTables)> {
 }
 
 fn sha256_file(path: &Path) -> Result<String> {
-    let bytes = twolink_files::read_bounded(path, twolink_fmi_import::fmu::UNPACK_MAX_BYTES)?;
+    let bytes = twolink_files::read_bounded(path, twolink_fmi_import::UNPACK_MAX_BYTES)?;
     Ok(hex(&Sha256::digest(&bytes)))
 }
 
