@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use twolink_cosim::Fmu;
 use twolink_pipeline::design::{Q_SET, TS};
-use twolink_pipeline::{Config, MpcSettings};
+use twolink_pipeline::{Config, MpcTuning};
 
 fn fmu_dir() -> PathBuf {
     std::env::var_os("CARGO_TARGET_DIR")
@@ -155,7 +155,7 @@ const EXPECTED_FITS: [[f64; 2]; 3] = [[14.42, 5.69], [17.77, 36.70], [97.20, 80.
 fn the_mpc_fmu_reads_back_the_pipeline_settings() {
     let import = Fmu::load(&fmu("twolink_mpc")).unwrap();
     let mut mpc = import.instantiate("mpc", false).unwrap();
-    let settings = MpcSettings::paper();
+    let settings = MpcTuning::paper();
     mpc.apply(&settings.fmu_settings()).unwrap();
     mpc.enter_initialization(0.0, None, None).unwrap();
     assert_eq!(mpc.get_integer("Np").unwrap(), 100);

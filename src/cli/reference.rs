@@ -9,7 +9,7 @@ use twolink_pipeline::design::{
 use twolink_pipeline::trajectories::ReferenceTrajectory;
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
-pub enum Task {
+pub enum ReferenceKind {
     /// The tip on a circle through the tip of q* (radius, period)
     Circle,
     /// Minimum-jerk swing-up from the hanging pose to q* (duration)
@@ -22,7 +22,7 @@ pub enum Task {
 pub struct Args {
     /// Which task
     #[arg(value_enum)]
-    pub task: Task,
+    pub task: ReferenceKind,
     /// Output CSV
     #[arg(long)]
     pub out: PathBuf,
@@ -82,12 +82,12 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     let trajectory = match args.task {
-        Task::Circle => ReferenceTrajectory::Circle {
+        ReferenceKind::Circle => ReferenceTrajectory::Circle {
             radius: args.radius,
             period: args.period,
         },
-        Task::SwingUp => ReferenceTrajectory::swing_up(args.duration),
-        Task::Line => {
+        ReferenceKind::SwingUp => ReferenceTrajectory::swing_up(args.duration),
+        ReferenceKind::Line => {
             let ReferenceTrajectory::Line { from, .. } = ReferenceTrajectory::paper_line(&p) else {
                 unreachable!("paper_line is a line")
             };

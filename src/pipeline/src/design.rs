@@ -1,6 +1,6 @@
 //! The experiment design of the paper's pipeline: every number the pipeline runs with,
 //! and the typed settings of the two FMUs, converted to FMU variable values in one place
-//! ([`MpcSettings::fmu_settings`], [`PlantSettings::fmu_settings`]).
+//! ([`MpcTuning::fmu_settings`], [`PlantSettings::fmu_settings`]).
 
 use crate::runs::{joint_pd, mpc_fmu_settings};
 use std::f64::consts::FRAC_PI_2;
@@ -49,7 +49,7 @@ pub const SWING_UP_RUN_SECONDS: f64 = 15.0;
 pub const LINE_END: (f64, f64) = (1.3, -0.6);
 pub const LINE_SPEED: f64 = 0.1;
 pub const LINE_RUN_SECONDS: f64 = 10.0;
-/// Control horizon of the trajectory-tracking tuning ([`MpcSettings::tracking`]).
+/// Control horizon of the trajectory-tracking tuning ([`MpcTuning::tracking`]).
 pub const TRACKING_NU: i32 = 40;
 /// The last seconds of a tracking run over which "holds the final pose" is judged.
 pub const HOLD_SECONDS: f64 = 2.0;
@@ -81,7 +81,7 @@ pub fn identification_stabiliser() -> Stabiliser {
 /// The MPC FMU's tuning parameters the pipeline sets (the rest stay at the FMU's
 /// defaults: scale factors from the model file, MATLAB's default estimator).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MpcSettings {
+pub struct MpcTuning {
     /// Prediction and control horizons (samples).
     pub np: i32,
     pub nu: i32,
@@ -102,11 +102,11 @@ pub struct MpcSettings {
     pub disturbance_model: DisturbanceModel,
 }
 
-impl MpcSettings {
+impl MpcTuning {
     /// Every controller of the pipeline: Np = 100, Nu = 5, MATLAB's default weights,
     /// |τ| ≤ 3000 N·m and |Δτ| ≤ 250 N·m per sample.
     pub fn paper() -> Self {
-        MpcSettings {
+        MpcTuning {
             np: 100,
             nu: 5,
             ts: TS,
@@ -122,7 +122,7 @@ impl MpcSettings {
     }
 
     /// The trajectory-tracking tuning (same horizon, weights and bounds as
-    /// [`MpcSettings::paper`]), used with and without preview alike:
+    /// [`MpcTuning::paper`]), used with and without preview alike:
     /// * `Nu = 40` (moves over the first 2 s of the 5 s horizon): with move blocking the
     ///   input is held from move Nu to the end of the horizon, and a previewed reference
     ///   that moves over the horizon pulls that held move towards its average. Circle,
@@ -139,17 +139,17 @@ impl MpcSettings {
     /// * a fast estimator (measurement noise 1e-4, disturbance noise 100): the disturbance
     ///   changes along the path.
     pub fn tracking() -> Self {
-        MpcSettings {
+        MpcTuning {
             nu: TRACKING_NU,
             measurement_noise: 1e-4,
             disturbance_noise: 100.0,
             disturbance_model: DisturbanceModel::Input,
-            ..MpcSettings::paper()
+            ..MpcTuning::paper()
         }
     }
 
     /// The tuning as values of the MPC FMU's table: the one mapping from these settings
-    /// to the FMU's variables (by name, [`MpcSettings::fmu_settings`]) and to the
+    /// to the FMU's variables (by name, [`MpcTuning::fmu_settings`]) and to the
     /// controller library's settings (`crate::scheduling::library_settings`).
     pub fn table_values(&self) -> Vec<(Slot, TableValue)> {
         let real = TableValue::Real;

@@ -51,7 +51,7 @@
 //!    from the hanging pose to q* (minimum-jerk, 5 s) and a straight tip line (0.5 m at
 //!    0.1 m/s), each with the reference table held and previewed by the MPC FMU
 //!    (`reference_file`, `preview`), with the tracking tuning of
-//!    [`design::MpcSettings::tracking`] (why: its documentation).
+//!    [`design::MpcTuning::tracking`] (why: its documentation).
 //! 6. **Report** `DIR/report.md` with PNG figures (the paper's Figs 2–3: measured vs
 //!    simulated per model; Figs 4–7: link angles and joint torques per joint, all
 //!    controllers; plus the circle task), the identification and closed-loop metrics
@@ -64,7 +64,7 @@
 //!
 //! # Modules
 //! * [`design`] — the numbers above, and the typed settings of both FMUs
-//!   ([`MpcSettings`], [`PlantSettings`]) converted to FMU variable values in one place.
+//!   ([`MpcTuning`], [`PlantSettings`]) converted to FMU variable values in one place.
 //! * [`config`], [`results`], [`paper_run`] — what a run is given, what each stage
 //!   returns, and the whole run.
 //! * [`stages`] — one function per stage, each returning a typed result; [`stages::run`]
@@ -99,6 +99,6 @@ pub mod tracking_report;
 pub mod trajectories;
 
 pub use config::{Config, SchedulingTasks};
-pub use design::{MpcSettings, PlantSettings};
+pub use design::{MpcTuning, PlantSettings};
 pub use paper_run::PaperRun;
 pub use stages::run;

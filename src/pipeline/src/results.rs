@@ -1,7 +1,7 @@
 //! The typed results of the pipeline's stages ([`crate::stages`]): what each stage
 //! returns and the next stages, the tracking runs and the report read.
 
-use crate::design::MpcSettings;
+use crate::design::MpcTuning;
 use crate::metrics::JointMetrics;
 use std::path::PathBuf;
 use twolink_cosim::Trajectory;
@@ -59,7 +59,7 @@ pub struct Controller {
 /// Stage 3: one MPC FMU per model, physics model first.
 #[derive(Debug, Clone)]
 pub struct Controllers {
-    pub settings: MpcSettings,
+    pub settings: MpcTuning,
     /// Scale factors of every controller: the spans of the identification data.
     pub input_span: Vec<f64>,
     pub output_span: Vec<f64>,

@@ -7,13 +7,14 @@
 //!
 //! The loops run in process: the arm's integrator (`twolink-arm`, the plant FMU's code,
 //! with the pipeline's damping) and the controllers of `twolink-controller`, with the MPC
-//! FMU's tracking tuning ([`MpcSettings::tracking`]) and the reference previewed as the FMU
+//! FMU's tracking tuning ([`MpcTuning::tracking`]) and the reference previewed as the FMU
 //! does (`r(t_k + i·Ts)`, `i = 1..Np`), every controller started at rest under the torque
 //! holding the start pose, as stage 5.
 
 use crate::campaign::{damped_arm, Campaign};
-use crate::design::{MpcSettings, CIRCLE_PERIOD, DU_MAX, TS, U_MAX};
+use crate::design::{MpcTuning, CIRCLE_PERIOD, DU_MAX, TS, U_MAX};
 use crate::physics::physics_model_at;
+use crate::tracking::TrackingTask;
 use crate::trajectories::ReferenceTrajectory;
 use anyhow::{Context, Result};
 use std::time::Instant;
@@ -37,24 +38,16 @@ pub const PHYSICS_EVERY: usize = 1;
 /// A run stops as diverged when a joint error exceeds this (rad).
 pub const DIVERGED_RAD: f64 = 1.0;
 
-/// One task of this section.
-#[derive(Debug, Clone, Copy)]
-pub struct Task {
-    pub name: &'static str,
-    pub trajectory: ReferenceTrajectory,
-    pub seconds: f64,
-}
-
 /// The four tasks: swing-up in 2 s (6 s run), the 0.4 m circle (one turn, 10 s), the
 /// figure-eight (one period, 12 s), the line (8 s: 5 s moving, 3 s holding).
-pub fn tasks(p: &ArmParams) -> Vec<Task> {
+pub fn tasks(p: &ArmParams) -> Vec<TrackingTask> {
     vec![
-        Task {
+        TrackingTask {
             name: "swing-up 2 s",
             trajectory: ReferenceTrajectory::swing_up(FAST_SWING_UP_SECONDS),
             seconds: 6.0,
         },
-        Task {
+        TrackingTask {
             name: "circle 0.4 m",
             trajectory: ReferenceTrajectory::Circle {
                 radius: BIG_CIRCLE_RADIUS,
@@ -62,7 +55,7 @@ pub fn tasks(p: &ArmParams) -> Vec<Task> {
             },
             seconds: CIRCLE_PERIOD,
         },
-        Task {
+        TrackingTask {
             name: "figure-eight",
             trajectory: ReferenceTrajectory::FigureEight {
                 half_width: EIGHT_HALF_WIDTH,
@@ -71,7 +64,7 @@ pub fn tasks(p: &ArmParams) -> Vec<Task> {
             },
             seconds: EIGHT_PERIOD,
         },
-        Task {
+        TrackingTask {
             name: "line",
             trajectory: ReferenceTrajectory::paper_line(p),
             seconds: 8.0,
@@ -104,7 +97,7 @@ impl Kind {
 /// from its spans): the table's start values with the tuning's values set, mapped as
 /// the FMU maps them ([`ControllerValues::controller_settings`]).
 pub fn library_settings(
-    tuning: &MpcSettings,
+    tuning: &MpcTuning,
     model: &StateSpaceModel,
 ) -> Result<twolink_controller::MpcSettings> {
     // No signal table: no default bounds beyond the tuning's.
@@ -258,7 +251,7 @@ pub struct Run {
 #[derive(Debug, Clone)]
 pub struct Scheduling {
     pub campaign: Campaign,
-    pub tasks: Vec<Task>,
+    pub tasks: Vec<TrackingTask>,
     /// Per task: single, scheduled, physics.
     pub runs: Vec<Run>,
     /// The index of the campaign's model at q* (the single model).
@@ -273,9 +266,13 @@ impl Scheduling {
 
 /// Every task with the three controllers. `q_single` picks the single model (the local
 /// model nearest to it); `tasks` as from [`tasks`] (a subset for a short run).
-pub fn compare(campaign: Campaign, tasks: Vec<Task>, q_single: [f64; 2]) -> Result<Scheduling> {
+pub fn compare(
+    campaign: Campaign,
+    tasks: Vec<TrackingTask>,
+    q_single: [f64; 2],
+) -> Result<Scheduling> {
     let p = damped_arm();
-    let tuning = MpcSettings::tracking();
+    let tuning = MpcTuning::tracking();
     let single_index = campaign.set.nearest(&q_single);
     let single_model = &campaign.set.models[single_index].model;
     // Every controller on the scale factors of the single model's data.

@@ -6,7 +6,7 @@
 
 use crate::config::{Config, SchedulingTasks};
 use crate::design::{
-    arm_params, holding_torque, identification_stabiliser, MpcSettings, PlantSettings, MIN_SAMPLES,
+    arm_params, holding_torque, identification_stabiliser, MpcTuning, PlantSettings, MIN_SAMPLES,
     PRBS_AMPLITUDE, PRBS_CLOCK, Q_SET, Q_START, SETPOINT_SECONDS, TRAJECTORY_SECONDS, TS,
 };
 use crate::metrics::{joint_metrics, JointMetrics};
@@ -279,7 +279,7 @@ pub fn controllers(config: &Config, identification: &Identification) -> Result<C
         controllers.push(Controller { label, what, fmu });
     }
     Ok(Controllers {
-        settings: MpcSettings::paper(),
+        settings: MpcTuning::paper(),
         input_span: input_span.iter().copied().collect(),
         output_span: output_span.iter().copied().collect(),
         controllers,
@@ -318,7 +318,7 @@ pub fn closed_loops(config: &Config, controllers: &Controllers) -> Result<Closed
             config,
             c,
             &mpc_settings,
-            Task {
+            ClosedLoopTask {
                 name: "setpoint",
                 title: "set-point",
                 start: Q_START,
@@ -330,7 +330,7 @@ pub fn closed_loops(config: &Config, controllers: &Controllers) -> Result<Closed
             config,
             c,
             &mpc_settings,
-            Task {
+            ClosedLoopTask {
                 name: "circle",
                 title: "circle",
                 start: Q_SET,
@@ -350,7 +350,7 @@ pub fn closed_loops(config: &Config, controllers: &Controllers) -> Result<Closed
 }
 
 /// One closed-loop task: the plant at rest at `start`, the MPC's references.
-struct Task<'a> {
+struct ClosedLoopTask<'a> {
     /// In the CSV's name, `closed_loop_<name>_<label>.csv`.
     name: &'static str,
     /// In progress lines.
@@ -365,7 +365,7 @@ fn run_task(
     config: &Config,
     controller: &Controller,
     mpc_settings: &[(String, Setting)],
-    task: Task,
+    task: ClosedLoopTask,
 ) -> Result<Trajectory> {
     let [r1, r2] = task.references;
     let tr = closed_loop::run(

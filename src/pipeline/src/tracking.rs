@@ -3,11 +3,11 @@
 //! reference table read by the MPC FMU (`reference_file`) with `preview` off (the
 //! reference at the sample instant, held over the horizon) and on (the table at
 //! `t_k + i·Ts` for each prediction step) — with the same tuning
-//! ([`MpcSettings::tracking`]); only the preview differs.
+//! ([`MpcTuning::tracking`]); only the preview differs.
 
 use crate::config::Config;
 use crate::design::{
-    arm_params, holding_torque, MpcSettings, PlantSettings, HOLD_SECONDS, LINE_RUN_SECONDS,
+    arm_params, holding_torque, MpcTuning, PlantSettings, HOLD_SECONDS, LINE_RUN_SECONDS,
     SWING_UP_RUN_SECONDS, TRAJECTORY_SECONDS, TS,
 };
 use crate::results::Controllers;
@@ -19,9 +19,10 @@ use twolink_arm::nalgebra::Vector2;
 use twolink_cosim::{closed_loop, write_csv, Experiment, Setting, Trajectory as Run};
 use twolink_mpc_interface::{Common, InputField, Slot, TableValue};
 
-/// One tracking task of the pipeline.
+/// A reference to track and the length of its run: the tracking tasks of this stage
+/// and the scheduling section's (`crate::scheduling::tasks`).
 #[derive(Debug, Clone, Copy)]
-pub struct Task {
+pub struct TrackingTask {
     /// In file names and tables: `circle`, `swing-up`, `line`.
     pub name: &'static str,
     pub trajectory: ReferenceTrajectory,
@@ -30,20 +31,20 @@ pub struct Task {
 }
 
 /// The pipeline's tasks: the circle, the swing-up from hanging, the straight line.
-pub fn tasks() -> Vec<Task> {
+pub fn tasks() -> Vec<TrackingTask> {
     let p = arm_params();
     vec![
-        Task {
+        TrackingTask {
             name: "circle",
             trajectory: ReferenceTrajectory::circle(),
             seconds: TRAJECTORY_SECONDS,
         },
-        Task {
+        TrackingTask {
             name: "swing-up",
             trajectory: ReferenceTrajectory::paper_swing_up(),
             seconds: SWING_UP_RUN_SECONDS,
         },
-        Task {
+        TrackingTask {
             name: "line",
             trajectory: ReferenceTrajectory::paper_line(&p),
             seconds: LINE_RUN_SECONDS,
@@ -141,8 +142,8 @@ impl TrackingRun {
 /// Stage 5's result.
 #[derive(Debug, Clone)]
 pub struct Tracking {
-    pub settings: MpcSettings,
-    pub tasks: Vec<Task>,
+    pub settings: MpcTuning,
+    pub tasks: Vec<TrackingTask>,
     /// Per task, per controller: without preview, then with.
     pub runs: Vec<TrackingRun>,
 }
@@ -159,7 +160,7 @@ impl Tracking {
 /// Stage 5: every controller on every task, preview off and on; the reference tables
 /// `reference_<task>.csv` and the runs `tracking_<task>_<label>_{held,preview}.csv`.
 pub fn tracking(config: &Config, controllers: &Controllers) -> Result<Tracking> {
-    let settings = MpcSettings::tracking();
+    let settings = MpcTuning::tracking();
     let p = arm_params();
     let mut runs = Vec::new();
     let tasks = tasks();
@@ -248,7 +249,7 @@ pub fn csv_path(config: &Config, task: &str, label: &str, preview: bool) -> Path
 /// The MPC FMU's values for one run: the tuning, the table, preview on or off, and the
 /// estimator started at rest at the task's start pose under the torque holding it there.
 pub fn run_settings(
-    settings: &MpcSettings,
+    settings: &MpcTuning,
     table: &std::path::Path,
     preview: bool,
     start_torque: [f64; 2],

@@ -136,7 +136,7 @@ pub fn section(run: &PaperRun, out: &Path) -> Result<String> {
          the weights and bounds of §3, input-disturbance estimator (one integrated load torque \
          per joint), measurement noise {:e}, disturbance noise {:e} (scaled units); the \
          estimator starts at rest at the task's start pose under the torque holding it there \
-         (`start_at_rest`). Why this tuning and not the set-point one: see `MpcSettings::tracking` \
+         (`start_at_rest`). Why this tuning and not the set-point one: see `MpcTuning::tracking` \
          (with the paper's Nu = 5 the input is held for 95 of the 100 predicted steps and a \
          moving preview pulls that one move towards its average: preview then tracks worse \
          than none).\n",

@@ -6,7 +6,7 @@
 
 use crate::draw::Design;
 use crate::metrics::{self, Signals};
-use crate::spec::{real_text, Distribution, Spec, Task, Value};
+use crate::spec::{real_text, Distribution, Spec, SweepTask, Value};
 use anyhow::{bail, Context, Result};
 use sha2::{Digest, Sha256};
 use std::path::Path;
@@ -19,7 +19,7 @@ use twolink_cosim::{
     VarType,
 };
 use twolink_mpc_interface::{Common, OutputField, Slot, TableValue};
-use twolink_pipeline::design::{MpcSettings, PlantSettings, Q_SET, Q_START};
+use twolink_pipeline::design::{MpcTuning, PlantSettings, Q_SET, Q_START};
 use twolink_pipeline::runs::mpc_fmu_settings;
 
 /// A setting as the master takes it: (instance, name, value text).
@@ -310,15 +310,15 @@ fn task_settings(spec: &Spec) -> Result<(Vec<TypedSetting>, TaskTables)> {
     };
     let mut tables = None;
     match &spec.task {
-        Task::SetPoint => {
+        SweepTask::SetPoint => {
             push("plant", PlantSettings::paper(Q_START).fmu_settings());
-            let mut mpc = MpcSettings::paper().table_values();
+            let mut mpc = MpcTuning::paper().table_values();
             for (j, q) in Q_SET.iter().enumerate() {
                 mpc.push((Slot::Output(j, OutputField::Ref), TableValue::Real(*q)));
             }
             push("mpc", mpc_fmu_settings(mpc));
         }
-        Task::Tracking(name) => {
+        SweepTask::Tracking(name) => {
             let task = twolink_pipeline::tracking::tasks()
                 .into_iter()
                 .find(|t| t.name == *name)
@@ -341,7 +341,7 @@ fn task_settings(spec: &Spec) -> Result<(Vec<TypedSetting>, TaskTables)> {
             push(
                 "mpc",
                 twolink_pipeline::tracking::run_settings(
-                    &MpcSettings::tracking(),
+                    &MpcTuning::tracking(),
                     &table,
                     true,
                     [torque[0], torque[1]],
@@ -349,14 +349,14 @@ fn task_settings(spec: &Spec) -> Result<(Vec<TypedSetting>, TaskTables)> {
             );
             tables = Some(dir);
         }
-        Task::Reference(f) => push(
+        SweepTask::Reference(f) => push(
             "mpc",
             vec![(
                 Common::ReferenceFile.name().into(),
                 Setting::Text(f.path.display().to_string()),
             )],
         ),
-        Task::None => {}
+        SweepTask::None => {}
     }
     Ok((out, tables))
 }

@@ -43,7 +43,7 @@ mod values;
 use distribution::{distribution_of, grid_points};
 pub use distribution::{Distribution, Parameter};
 pub use metric::{Criterion, Metric};
-pub use task::Task;
+pub use task::SweepTask;
 use values::{as_real, resolve, value_of};
 pub use values::{real_text, FileRef, Setting, Value};
 
@@ -83,7 +83,7 @@ pub struct Spec {
     /// `None`: the FMU this twolink carries.
     pub plant: Option<FileRef>,
     pub mpc: Option<FileRef>,
-    pub task: Task,
+    pub task: SweepTask,
     pub duration: f64,
     pub step: f64,
     /// Errors (RMS, max) are taken from this time on (s from the start).
@@ -172,13 +172,13 @@ impl Spec {
             );
         }
         let task = match table.get("task") {
-            None => Task::SetPoint,
+            None => SweepTask::SetPoint,
             Some(toml::Value::String(name)) => match name.as_str() {
-                "set-point" => Task::SetPoint,
-                "circle" => Task::Tracking("circle"),
-                "swing-up" => Task::Tracking("swing-up"),
-                "line" => Task::Tracking("line"),
-                "none" => Task::None,
+                "set-point" => SweepTask::SetPoint,
+                "circle" => SweepTask::Tracking("circle"),
+                "swing-up" => SweepTask::Tracking("swing-up"),
+                "line" => SweepTask::Tracking("line"),
+                "none" => SweepTask::None,
                 other => bail!(
                     "task {}: one of set-point, circle, swing-up, line, none, or {{ reference = \"FILE.csv\" }}",
                     twolink_files::quote(other)
@@ -187,7 +187,7 @@ impl Spec {
             Some(toml::Value::Table(t)) => {
                 let keys: Vec<&String> = t.keys().collect();
                 match (t.get("reference"), keys.len()) {
-                    (Some(v), 1) => Task::Reference(file_ref("task.reference", v)?),
+                    (Some(v), 1) => SweepTask::Reference(file_ref("task.reference", v)?),
                     _ => bail!("task: a table must be {{ reference = \"FILE.csv\" }}"),
                 }
             }
@@ -375,7 +375,7 @@ impl Spec {
         for f in [&self.plant, &self.mpc].into_iter().flatten() {
             out.push(f);
         }
-        if let Task::Reference(f) = &self.task {
+        if let SweepTask::Reference(f) = &self.task {
             out.push(f);
         }
         for s in &self.settings {
@@ -451,7 +451,7 @@ settling_time_q2 = 5
         )
         .unwrap();
         assert_eq!((s.samples, s.seed, s.duration), (12, 7, TRAJECTORY_SECONDS));
-        assert_eq!(s.task, Task::Tracking("circle"));
+        assert_eq!(s.task, SweepTask::Tracking("circle"));
         assert_eq!(s.metrics, Some(vec![Metric::RmsError, Metric::QpFailures]));
         let columns: Vec<String> = s.parameters.iter().map(Parameter::column).collect();
         assert_eq!(

@@ -8,7 +8,7 @@ use twolink_pipeline::design::{
 /// What the loop does: a task of the paper's pipeline, a reference table, or the FMUs'
 /// own defaults.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Task {
+pub enum SweepTask {
     /// The pipeline's set-point task: the damped arm from 0.3 rad below q* on joint 2,
     /// the MPC tuned as in the paper (`twolink paper` §4).
     SetPoint,
@@ -21,24 +21,24 @@ pub enum Task {
     None,
 }
 
-impl Task {
+impl SweepTask {
     pub fn name(&self) -> String {
         match self {
-            Task::SetPoint => "set-point".into(),
-            Task::Tracking(name) => (*name).into(),
-            Task::Reference(f) => format!("reference {}", f.written),
-            Task::None => "none".into(),
+            SweepTask::SetPoint => "set-point".into(),
+            SweepTask::Tracking(name) => (*name).into(),
+            SweepTask::Reference(f) => format!("reference {}", f.written),
+            SweepTask::None => "none".into(),
         }
     }
 
     /// The run length when the spec gives none.
     pub(super) fn default_duration(&self) -> Option<f64> {
         match self {
-            Task::SetPoint => Some(SETPOINT_SECONDS),
-            Task::Tracking("circle") => Some(TRAJECTORY_SECONDS),
-            Task::Tracking("swing-up") => Some(SWING_UP_RUN_SECONDS),
-            Task::Tracking(_) => Some(LINE_RUN_SECONDS),
-            Task::Reference(_) | Task::None => None,
+            SweepTask::SetPoint => Some(SETPOINT_SECONDS),
+            SweepTask::Tracking("circle") => Some(TRAJECTORY_SECONDS),
+            SweepTask::Tracking("swing-up") => Some(SWING_UP_RUN_SECONDS),
+            SweepTask::Tracking(_) => Some(LINE_RUN_SECONDS),
+            SweepTask::Reference(_) | SweepTask::None => None,
         }
     }
 }
