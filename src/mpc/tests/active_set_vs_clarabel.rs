@@ -17,26 +17,7 @@ mod common;
 use common::{arm_model, Plant};
 use nalgebra::DVector;
 use twolink_controller::{Mpc, MpcSettings, MpcStep, QpSolver, QpStatus};
-
-/// SplitMix64: a small deterministic generator (no dependency for a test).
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [lo, hi).
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n as u64) as usize
-    }
-}
+use twolink_testkit::Rng;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Class {
@@ -170,7 +151,7 @@ fn compare(
 
 fn run_cases(n: usize, seed: u64) -> Stats {
     let model = arm_model();
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let mut stats = Stats::default();
     let mut failures = Vec::new();
     let fams = families();

@@ -503,16 +503,9 @@ mod tests {
         // No pixel of the series colour may appear in the bottom 25 rows (below the x
         // axis: tick labels only): wide mitred joins would spike down to the edge.
         let n = 200_000;
-        let mut s: u64 = 1;
+        let mut rng = twolink_testkit::Rng::new(1);
         let t: Vec<f64> = (0..n).map(|k| k as f64 * 0.01).collect();
-        let y: Vec<f64> = (0..n)
-            .map(|_| {
-                s = s
-                    .wrapping_mul(6_364_136_223_846_793_005)
-                    .wrapping_add(1_442_695_040_888_963_407);
-                ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-            })
-            .collect();
+        let y: Vec<f64> = (0..n).map(|_| rng.uniform(-0.5, 0.5)).collect();
         let (w, h) = (800usize, 300usize);
         let mut fig = Figure::new(w as u32, h as u32);
         fig.push(

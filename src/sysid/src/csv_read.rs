@@ -372,7 +372,7 @@ mod tests {
 
     #[test]
     fn floats_parse_exactly_as_std_and_only_whole_fields() {
-        let mut x = 0x2545_F491_4F6C_DD1Du64;
+        let mut rng = twolink_testkit::Rng::new(0x2545_F491_4F6C_DD1D);
         let mut texts: Vec<String> = [
             "0",
             "-0",
@@ -395,10 +395,7 @@ mod tests {
         .map(|s| s.to_string())
         .collect();
         for _ in 0..20_000 {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            let v = f64::from_bits(x);
+            let v = f64::from_bits(rng.next_u64());
             if v.is_finite() {
                 texts.push(format!("{v:?}"));
                 texts.push(format!("{v:e}"));

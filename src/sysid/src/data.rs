@@ -283,7 +283,8 @@ mod tests {
 
     #[test]
     fn min_max_is_the_folds_result_at_every_length_and_ignores_nan() {
-        let mut next = crate::test_rng::uniform(0x9E37_79B9_7F4A_7C15u64, -0.5);
+        let mut rng = twolink_testkit::Rng::new(0x9E37_79B9_7F4A_7C15u64);
+        let mut next = move || rng.uniform(-0.5, 0.5);
         let mut values = Vec::new();
         for len in 0..40 {
             for _ in values.len()..len {

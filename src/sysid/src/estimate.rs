@@ -482,7 +482,8 @@ mod tests {
         // Every order with its own kernel (1..=8) and two beyond (the general loop), with
         // two inputs and with none: the bits of combine_rows block by block, then
         // + u_j C_o in block 1 + j of output o.
-        let mut next = crate::test_rng::uniform(0xD1B5_4A32_D192_ED03u64, -0.5);
+        let mut rng = twolink_testkit::Rng::new(0xD1B5_4A32_D192_ED03u64);
+        let mut next = move || rng.uniform(-0.5, 0.5);
         for n in 1..=10 {
             for m in [0, 2] {
                 let l = 3;
@@ -520,12 +521,13 @@ mod tests {
         (a, b, c, d)
     }
 
-    /// Deterministic pseudo-random inputs (xorshift) and the system's outputs plus a
+    /// Deterministic pseudo-random inputs (the test kit's seeded generator) and the system's outputs plus a
     /// small deterministic disturbance, as a data set of `samples` rows.
     fn data(samples: usize) -> Dataset {
         let (a, b, c, d) = system();
         let model = StateSpaceModel::new(1.0, a, b, c, d).unwrap();
-        let mut next = crate::test_rng::uniform(0x2545_F491_4F6C_DD1Du64, -0.5);
+        let mut rng = twolink_testkit::Rng::new(0x2545_F491_4F6C_DD1Du64);
+        let mut next = move || rng.uniform(-0.5, 0.5);
         let u = DMatrix::from_fn(samples, 2, |_, _| next());
         let x0 = DVector::from_column_slice(&[0.3, -0.2, 0.1]);
         let y = model

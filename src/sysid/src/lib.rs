@@ -90,8 +90,6 @@ pub mod estimate;
 pub mod kalman;
 pub mod linalg;
 pub mod subspace;
-#[cfg(test)]
-mod test_rng;
 
 pub use csv_read::{CSV_LINE_MAX_BYTES, VALUE_MAX_ABS};
 pub use data::Dataset;

@@ -600,7 +600,8 @@ mod tests {
         // Groups of 1, 2 and 4 rows (block boundaries fall between groups): the same
         // bits as push_row; groups of 3 and of 100 (longer than a block): the same R to
         // rounding.
-        let mut next = crate::test_rng::uniform(0x9E37_79B9_7F4A_7C15u64, -0.5);
+        let mut rng = twolink_testkit::Rng::new(0x9E37_79B9_7F4A_7C15u64);
+        let mut next = move || rng.uniform(-0.5, 0.5);
         let p = 7;
         let rows: Vec<Vec<f64>> = (0..600).map(|_| (0..p).map(|_| next()).collect()).collect();
         let mut one_by_one = StreamingQr::new(p);
@@ -639,7 +640,8 @@ mod tests {
         if kernels.len() == 1 {
             eprintln!("no AVX2 or AVX-512 on this CPU: only the portable kernel exists");
         }
-        let mut next = crate::test_rng::uniform(0x2545_F491_4F6C_DD1Du64, -0.5);
+        let mut rng = twolink_testkit::Rng::new(0x2545_F491_4F6C_DD1Du64);
+        let mut next = move || rng.uniform(-0.5, 0.5);
         let p = 15;
         let rows: Vec<Vec<f64>> = (0..1000)
             .map(|_| {
@@ -672,7 +674,8 @@ mod tests {
         // Every width with a block of its own (3, 5, 6, 7) and those split into blocks,
         // zero coefficients skipped: every entry must have the same bits as the
         // zero-filled `axpy` loop it replaces.
-        let mut next = crate::test_rng::uniform(0x9E37_79B9_7F4A_7C15u64, -0.5);
+        let mut rng = twolink_testkit::Rng::new(0x9E37_79B9_7F4A_7C15u64);
+        let mut next = move || rng.uniform(-0.5, 0.5);
         for width in 1..=17 {
             let nrows = 5;
             let rows: Vec<f64> = (0..nrows * width).map(|_| next() * 1e3).collect();

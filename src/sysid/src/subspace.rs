@@ -788,7 +788,8 @@ mod tests {
     fn lagged_products_are_bit_identical_to_one_dot_per_chunk() {
         // Signal counts 1…5 (tiles of 2 × 4 leave edges for 1, 3, 5), a length that
         // leaves a partial last chunk and a tail of j mod 8 ≠ 0, and offsets.
-        let mut next = crate::test_rng::uniform(0x9E37_79B9_7F4A_7C15u64, -0.3);
+        let mut rng = twolink_testkit::Rng::new(0x9E37_79B9_7F4A_7C15u64);
+        let mut next = move || rng.uniform(-0.3, 0.7);
         let n = 2 * CHUNK + 1237;
         let cols: Vec<Vec<f64>> = (0..5).map(|_| (0..n).map(|_| next()).collect()).collect();
         for (nu, ny) in [(0, 1), (1, 1), (1, 2), (2, 2), (2, 3)] {

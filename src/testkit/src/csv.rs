@@ -1,18 +1,18 @@
 //! CSV fixtures in fmpy's layout (`"time"`, then the signals).
 
 /// A 2-in 2-out first-order system under a clocked ±1 input (a new level every 5
-/// samples, from a fixed LCG), sampled at 0.01 s: `(t, [u1, u2], [x1, x2])` per row.
+/// samples, from the kit's generator at a fixed seed), sampled at 0.01 s:
+/// `(t, [u1, u2], [x1, x2])` per row.
 /// `x1' = 0.9 x1 + 0.1 u1`, `x2' = 0.7 x2 + 0.2 u2 + 0.05 u1` — identifiable at order 2.
 pub fn first_order_rows(n: usize) -> Vec<(f64, [f64; 2], [f64; 2])> {
     let (mut x1, mut x2) = (0.0f64, 0.0f64);
-    let mut state: u32 = 12345;
+    let mut rng = crate::rng::Rng::new(12345);
     let mut u = [0.0f64; 2];
     let mut rows = Vec::with_capacity(n);
     for k in 0..n {
         if k % 5 == 0 {
             for v in u.iter_mut() {
-                state = state.wrapping_mul(1_103_515_245).wrapping_add(12_345);
-                *v = if (state >> 16) & 1 == 1 { 1.0 } else { -1.0 };
+                *v = if rng.chance(0.5) { 1.0 } else { -1.0 };
             }
         }
         rows.push((k as f64 * 0.01, u, [x1, x2]));

@@ -172,7 +172,7 @@ fn leading_digits_value(word: u64, n: usize) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{Rng, SeedableRng};
+    use twolink_testkit::Rng;
 
     #[test]
     fn the_leading_digits_of_a_word_are_counted_and_read() {
@@ -206,42 +206,42 @@ mod tests {
 
     /// A random decimal: sign, 1–20 significant digits with leading and trailing zeros,
     /// a point anywhere (`.5`, `5.`) or none, and an exponent from −30 to 30 or none.
-    fn random_decimal(rng: &mut impl Rng) -> String {
+    fn random_decimal(rng: &mut Rng) -> String {
         let mut s = String::new();
-        match rng.random_range(0..4) {
+        match rng.below(4) {
             0 => s.push('-'),
-            1 if rng.random_bool(0.2) => s.push('+'),
+            1 if rng.chance(0.2) => s.push('+'),
             _ => {}
         }
         let mut digits = String::new();
-        for _ in 0..rng.random_range(0..4) {
+        for _ in 0..rng.below(4) {
             digits.push('0');
         }
-        let significant = rng.random_range(1..=20);
+        let significant = 1 + rng.below(20);
         for k in 0..significant {
             let d = if k == 0 {
-                rng.random_range(1..=9)
+                1 + rng.below(9) as u8
             } else {
-                rng.random_range(0..=9)
+                rng.below(10) as u8
             };
             digits.push(char::from(b'0' + d));
         }
-        for _ in 0..rng.random_range(0..4) {
+        for _ in 0..rng.below(4) {
             digits.push('0');
         }
-        match rng.random_range(0..5) {
+        match rng.below(5) {
             0 => s.push_str(&digits), // an integer
             _ => {
-                let point = rng.random_range(0..=digits.len());
+                let point = rng.below(digits.len() + 1);
                 s.push_str(&digits[..point]);
                 s.push('.');
                 s.push_str(&digits[point..]);
             }
         }
-        if rng.random_bool(0.3) {
-            s.push(if rng.random_bool(0.5) { 'e' } else { 'E' });
-            let e: i32 = rng.random_range(-30..=30);
-            match rng.random_range(0..3) {
+        if rng.chance(0.3) {
+            s.push(if rng.chance(0.5) { 'e' } else { 'E' });
+            let e = rng.below(61) as i32 - 30;
+            match rng.below(3) {
                 0 if e >= 0 => s.push('+'),
                 _ => {}
             }
@@ -258,7 +258,7 @@ mod tests {
 
     #[test]
     fn random_decimals_parse_bit_for_bit_as_std() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut rng = Rng::new(11);
         let mut fast = 0;
         let cases = 2_000_000;
         for k in 0..cases {
