@@ -5,9 +5,9 @@
 //! input `measurement`, controller output `command` → plant input `signal`, whatever the
 //! names look like (`boom.end[1]` → `boom.end[1].meas`); every signal of the map must be
 //! a Real output (measured) or input (manipulated) of the plant. Without a map, the
-//! project's suffix convention: each Real output `y` of the plant feeds the controller's
-//! Real input `y_meas`, and each Real output `u` of the controller feeds the plant's
-//! Real input `u`. Explicit connections (`A.x=B.y`: output `x` of instance `A` to input
+//! project's suffix convention stands in for one ([`signal_map`]): each Real output `y`
+//! of the plant feeds the controller's Real input `y_meas`, and each Real output `u` of
+//! the controller feeds the plant's Real input `u`. Explicit connections (`A.x=B.y`: output `x` of instance `A` to input
 //! `y` of instance `B`) replace either, and are checked as the master checks every
 //! connection ([`check_connection`]). The same wiring serves the master ([`run`]) and the
 //! SSP writer ([`crate::ssp`]).
@@ -17,11 +17,11 @@ use crate::master::{
     check_connection, CoSimulation, Coupling, Experiment, RowSink, Source, Trajectory, VarRef,
 };
 use std::path::Path;
-use twolink_fmi_import::Fmu;
 use twolink_fmi_import::model_description::{
-    Causality, ControllerSignals, ModelDescription, VarType,
+    Causality, ControllerSignals, Manipulated, Measured, ModelDescription, VarType,
 };
 use twolink_fmi_import::setting::Setting;
+use twolink_fmi_import::Fmu;
 
 /// Instance names of the two FMUs (in `--connect`, `--set` and CSV labels).
 pub const PLANT: &str = "plant";
@@ -33,9 +33,56 @@ fn real_names(md: &ModelDescription, causality: Causality) -> impl Iterator<Item
         .map(|v| v.name.as_str())
 }
 
-/// The by-name wiring: by the controller's signal map if it has one, else
-/// `plant.y → mpc.y_meas` and `mpc.u → plant.u`; in the order of the plant's outputs
-/// (the map's measured signals), then the controller's outputs (its manipulated ones).
+/// The controller's signal map: its own ([`ControllerSignals`]), or for a controller
+/// without one the suffix convention read off its variables: each Real input `y_meas`
+/// measures signal `y` (reference `y_ref`, the reference in use `y_ref_active`, soft
+/// bounds `y_min`, `y_max`, scale `y_scale`), each Real output `u` may command plant
+/// input `u` (bounds `u_min`, `u_max`, rate bound `du_max`, scale `u_scale`, start
+/// `u_start`). The convention names no weights (those roles are empty), and a name it
+/// gives need not exist: whoever reads a role checks the controller has that variable.
+pub fn signal_map(controller: &ModelDescription) -> ControllerSignals {
+    if let Some(map) = &controller.controller_signals {
+        return map.clone();
+    }
+    let measured = real_names(controller, Causality::Input)
+        .filter_map(|meas| {
+            let y = meas.strip_suffix("_meas")?;
+            Some(Measured {
+                signal: y.to_string(),
+                measurement: meas.to_string(),
+                reference: format!("{y}_ref"),
+                reference_active: format!("{y}_ref_active"),
+                min: format!("{y}_min"),
+                max: format!("{y}_max"),
+                scale: format!("{y}_scale"),
+                weight: String::new(),
+            })
+        })
+        .collect();
+    let manipulated = real_names(controller, Causality::Output)
+        .map(|u| Manipulated {
+            signal: u.to_string(),
+            command: u.to_string(),
+            min: format!("{u}_min"),
+            max: format!("{u}_max"),
+            rate_max: format!("d{u}_max"),
+            scale: format!("{u}_scale"),
+            start: format!("{u}_start"),
+            weight: String::new(),
+            rate_weight: String::new(),
+        })
+        .collect();
+    ControllerSignals {
+        measured,
+        manipulated,
+    }
+}
+
+/// The by-name wiring, by the controller's [`signal_map`]: plant output `signal` →
+/// controller input `measurement`, controller output `command` → plant input `signal`;
+/// in the order of the plant's outputs (the map's measured signals), then the
+/// controller's outputs (its manipulated ones). The controller's own map must fit the
+/// plant; of the convention's, the signals the plant has are wired.
 pub fn connect_by_name(
     plant: &ModelDescription,
     controller: &ModelDescription,
@@ -43,17 +90,25 @@ pub fn connect_by_name(
     if let Some(map) = &controller.controller_signals {
         return connect_by_map(plant, map);
     }
-    let controller_inputs: Vec<&str> = real_names(controller, Causality::Input).collect();
+    let map = signal_map(controller);
     let plant_inputs: Vec<&str> = real_names(plant, Causality::Input).collect();
     let measurements = real_names(plant, Causality::Output).filter_map(|y| {
-        let meas = format!("{y}_meas");
-        controller_inputs
-            .contains(&meas.as_str())
-            .then(|| (VarRef::new(PLANT, y), VarRef::new(CONTROLLER, &meas)))
+        let m = map.measured.iter().find(|m| m.signal == y)?;
+        Some((
+            VarRef::new(PLANT, y),
+            VarRef::new(CONTROLLER, &m.measurement),
+        ))
     });
-    let moves = real_names(controller, Causality::Output)
-        .filter(|u| plant_inputs.contains(u))
-        .map(|u| (VarRef::new(CONTROLLER, u), VarRef::new(PLANT, u)));
+    let moves = map
+        .manipulated
+        .iter()
+        .filter(|m| plant_inputs.contains(&m.signal.as_str()))
+        .map(|m| {
+            (
+                VarRef::new(CONTROLLER, &m.command),
+                VarRef::new(PLANT, &m.signal),
+            )
+        });
     Ok(measurements.chain(moves).collect())
 }
 

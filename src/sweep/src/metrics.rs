@@ -1,16 +1,18 @@
 //! The metrics of one run and the pass criteria.
 //!
-//! Which signals a pair has is read from the FMUs' variables and the loop's wiring, by
-//! the naming convention of the project's MPC FMU: a plant output `y` wired to the
-//! controller's `y_meas` is *tracked* when the controller has `y_ref_active` (the
-//! reference it used at the sample, an output) or else a `y_ref` input; a plant input
-//! wired from controller output `u` is *controlled*, its hard bounds the controller's
-//! `u_min`, `u_max` and `du_max` (per communication point), a tracked output's soft
-//! bounds `y_min`, `y_max`; `qp_status < 0` marks a failed QP. The tracking metrics are
+//! Which signals a pair has is read from the loop's wiring and the controller's signal
+//! map (the MPC FMU's `ControllerSignals` annotation, or the suffix convention for a
+//! controller without one: `twolink_cosim::closed_loop::signal_map`): a plant output
+//! wired to a measurement is *tracked* when the controller has that signal's reference
+//! in use (an output) or else its reference input; a plant input wired from a controller
+//! output is *controlled*, its hard bounds the command's min, max and rate bound
+//! parameters (per communication point), a tracked output's soft bounds the signal's
+//! min and max parameters; `qp_status < 0` marks a failed QP. The tracking metrics are
 //! the pipeline's (`twolink_pipeline::metrics::output_metrics`).
 
 use crate::spec::{Criterion, Metric, Spec};
 use anyhow::{bail, Context, Result};
+use twolink_cosim::closed_loop::{signal_map, CONTROLLER, PLANT};
 use twolink_cosim::{Causality, ModelDescription, Trajectory, VarRef, VarType};
 
 /// A tracked output: the plant's output and the controller's reference for it.
@@ -45,50 +47,52 @@ fn has(md: &ModelDescription, name: &str, causality: Causality) -> bool {
     })
 }
 
-fn real_parameter(md: &ModelDescription, name: String) -> Option<String> {
-    md.variable(&name)
+fn real_parameter(md: &ModelDescription, name: &str) -> Option<String> {
+    md.variable(name)
         .filter(|v| v.causality == Causality::Parameter && v.var_type == VarType::Real)
-        .map(|_| name)
+        .map(|v| v.name.clone())
 }
 
 impl Signals {
-    /// The signals of a plant and controller wired by `connections`.
+    /// The signals of a plant and controller wired by `connections`, each role taken
+    /// from the controller's signal map (`twolink_cosim::closed_loop::signal_map`).
     pub fn of(
         plant: &ModelDescription,
         controller: &ModelDescription,
         connections: &[(VarRef, VarRef)],
     ) -> Signals {
+        let map = signal_map(controller);
         let mut s = Signals::default();
         for (from, to) in connections {
-            if from.instance == "plant" && to.instance == "mpc" {
-                let Some(base) = to.variable.strip_suffix("_meas") else {
+            if from.instance == PLANT && to.instance == CONTROLLER {
+                let Some(m) = map.measured.iter().find(|m| m.measurement == to.variable) else {
                     continue;
                 };
-                let active = format!("{base}_ref_active");
-                let input = format!("{base}_ref");
-                let reference = if has(controller, &active, Causality::Output) {
-                    active
-                } else if has(controller, &input, Causality::Input) {
-                    input
+                let reference = if has(controller, &m.reference_active, Causality::Output) {
+                    &m.reference_active
+                } else if has(controller, &m.reference, Causality::Input) {
+                    &m.reference
                 } else {
                     continue;
                 };
                 s.tracked.push(Tracked {
                     output: from.variable.clone(),
-                    reference,
-                    min: real_parameter(controller, format!("{base}_min")),
-                    max: real_parameter(controller, format!("{base}_max")),
+                    reference: reference.clone(),
+                    min: real_parameter(controller, &m.min),
+                    max: real_parameter(controller, &m.max),
                 });
-            } else if from.instance == "mpc"
-                && to.instance == "plant"
+            } else if from.instance == CONTROLLER
+                && to.instance == PLANT
                 && has(plant, &to.variable, Causality::Input)
             {
-                let u = &from.variable;
+                let m = map.manipulated.iter().find(|m| m.command == from.variable);
+                let bound =
+                    |name: Option<&String>| name.and_then(|n| real_parameter(controller, n));
                 s.controlled.push(Controlled {
                     input: to.variable.clone(),
-                    min: real_parameter(controller, format!("{u}_min")),
-                    max: real_parameter(controller, format!("{u}_max")),
-                    rate_max: real_parameter(controller, format!("d{u}_max")),
+                    min: bound(m.map(|m| &m.min)),
+                    max: bound(m.map(|m| &m.max)),
+                    rate_max: bound(m.map(|m| &m.rate_max)),
                 });
             }
         }
@@ -188,8 +192,9 @@ pub fn columns(spec: &Spec, signals: &Signals) -> Result<Vec<Column>> {
         if m.per_output() {
             if signals.tracked.is_empty() {
                 bail!(
-                    "metric {}: no tracked output (a plant output y wired to the controller's \
-                     y_meas, with a reference y_ref_active or y_ref)",
+                    "metric {}: no tracked output (a plant output wired to a measurement of \
+                     the controller's signal map that has a reference; without a map, y to \
+                     y_meas with y_ref_active or y_ref)",
                     m.name()
                 );
             }
@@ -385,6 +390,115 @@ mod tests {
             }],
             qp_status: true,
         }
+    }
+
+    /// A description with `vars` (name, causality, type) and, if given, a signal map.
+    fn description(vars: &[(&str, &str, &str)], map: &str) -> ModelDescription {
+        let mut xml = format!(
+            r#"<fmiModelDescription fmiVersion="2.0" modelName="m" guid="g" variableNamingConvention="structured"><CoSimulation modelIdentifier="m"/>{map}<ModelVariables>"#
+        );
+        for (i, (name, causality, ty)) in vars.iter().enumerate() {
+            let start = if *causality == "output" {
+                ""
+            } else {
+                r#" start="0""#
+            };
+            xml.push_str(&format!(
+                r#"<ScalarVariable name="{name}" valueReference="{i}" causality="{causality}"><{ty}{start}/></ScalarVariable>"#
+            ));
+        }
+        xml.push_str("</ModelVariables></fmiModelDescription>");
+        ModelDescription::parse(&xml, "m").unwrap()
+    }
+
+    #[test]
+    fn the_signal_map_names_each_role_and_the_convention_stands_in_for_none() {
+        let plant = description(
+            &[
+                ("boom.end[1]", "output", "Real"),
+                ("motor.v", "input", "Real"),
+            ],
+            "",
+        );
+        // Names that no suffix rule gives: only the map says which variable is what.
+        let map = r#"<VendorAnnotations><Tool name="twolink"><ControllerSignals>
+            <Measured signal="boom.end[1]" measurement="sensor" reference="target" referenceActive="target.used" min="low" max="high" scale="k" weight="k"/>
+            <Manipulated signal="motor.v" command="drive" min="low" max="high" rateMax="slew" scale="k" start="k" weight="k" rateWeight="k"/>
+            </ControllerSignals></Tool></VendorAnnotations>"#;
+        let controller = description(
+            &[
+                ("sensor", "input", "Real"),
+                ("target", "input", "Real"),
+                ("target.used", "output", "Real"),
+                ("drive", "output", "Real"),
+                ("low", "parameter", "Real"),
+                ("high", "parameter", "Real"),
+                ("slew", "parameter", "Real"),
+                ("k", "parameter", "Real"),
+                ("qp_status", "output", "Integer"),
+            ],
+            map,
+        );
+        let wiring = [
+            (
+                VarRef::new(PLANT, "boom.end[1]"),
+                VarRef::new(CONTROLLER, "sensor"),
+            ),
+            (
+                VarRef::new(CONTROLLER, "drive"),
+                VarRef::new(PLANT, "motor.v"),
+            ),
+        ];
+        let s = Signals::of(&plant, &controller, &wiring);
+        assert_eq!(
+            s.tracked,
+            [Tracked {
+                output: "boom.end[1]".into(),
+                reference: "target.used".into(),
+                min: Some("low".into()),
+                max: Some("high".into()),
+            }]
+        );
+        assert_eq!(
+            s.controlled,
+            [Controlled {
+                input: "motor.v".into(),
+                min: Some("low".into()),
+                max: Some("high".into()),
+                rate_max: Some("slew".into()),
+            }]
+        );
+        assert!(s.qp_status);
+        // Without a map: y → y_meas with the input reference y_ref, bounds by suffix.
+        let plant = description(&[("y", "output", "Real"), ("u", "input", "Real")], "");
+        let controller = description(
+            &[
+                ("y_meas", "input", "Real"),
+                ("y_ref", "input", "Real"),
+                ("u", "output", "Real"),
+                ("u_max", "parameter", "Real"),
+                ("du_max", "parameter", "Real"),
+            ],
+            "",
+        );
+        let wiring = [
+            (VarRef::new(PLANT, "y"), VarRef::new(CONTROLLER, "y_meas")),
+            (VarRef::new(CONTROLLER, "u"), VarRef::new(PLANT, "u")),
+        ];
+        let s = Signals::of(&plant, &controller, &wiring);
+        assert_eq!(
+            (s.tracked[0].reference.as_str(), s.tracked[0].max.as_deref()),
+            ("y_ref", None)
+        );
+        assert_eq!(
+            (
+                s.controlled[0].min.as_deref(),
+                s.controlled[0].max.as_deref()
+            ),
+            (None, Some("u_max"))
+        );
+        assert_eq!(s.controlled[0].rate_max.as_deref(), Some("du_max"));
+        assert!(!s.qp_status);
     }
 
     fn run(y: Vec<f64>, u: Vec<f64>, qp: Vec<f64>) -> Trajectory {
