@@ -1,17 +1,10 @@
 //! An imported FMU: the archive unpacked to a private directory, its description and
-//! its loaded binary; instantiation with the collecting logger.
+//! its loaded binary (instantiation is the instance's: [`crate::instance`]).
 
 use crate::archive::{description_in, extraction_dirs, file_uri, open_archive, unpack, Archive};
-use crate::callbacks::{
-    sink_text, twolink_fmi_import_calloc, twolink_fmi_import_free, twolink_fmi_import_logger,
-    LogSink,
-};
 use crate::error::ImportError;
 use crate::functions::Functions;
-use crate::instance::Instance;
 use crate::model_description::ModelDescription;
-use fmi_sys::fmi2 as sys;
-use std::ffi::{c_void, CString};
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use twolink_fmi_schema::PLATFORM;
@@ -19,11 +12,11 @@ use twolink_fmi_schema::PLATFORM;
 pub(crate) struct FmuShared {
     archive: PathBuf,
     pub(crate) description: ModelDescription,
-    resource_uri: String,
+    pub(crate) resource_uri: String,
     pub(crate) functions: Functions,
     /// Built by PythonFMU (see [`crate::python_runtime`]): where its Python modules are
     /// looked up, for its failures' messages.
-    python: Option<&'static str>,
+    pub(crate) python: Option<&'static str>,
     // Last field: the extracted files are removed only after the library is unloaded.
     _dir: twolink_files::TempDir,
 }
@@ -114,15 +107,6 @@ impl Fmu {
         &self.shared.description
     }
 
-    /// Instantiate the FMU as `name` and initialise it at its defaults (nothing set,
-    /// start time 0), then free it: the first thing any master does. The error carries
-    /// the FMU's log (a controller that cannot be designed at its defaults says why).
-    pub fn initialise_at_defaults(&self, name: &str) -> Result<(), ImportError> {
-        let mut instance = self.instantiate(name, true)?;
-        instance.enter_initialization(0.0, None, None)?;
-        instance.exit_initialization()
-    }
-
     /// The archive this FMU was loaded from.
     pub fn archive(&self) -> &Path {
         &self.shared.archive
@@ -131,59 +115,6 @@ impl Fmu {
     /// The `fmuResourceLocation` passed at instantiation (a `file:` URI).
     pub fn resource_uri(&self) -> &str {
         &self.shared.resource_uri
-    }
-
-    /// `fmi2Instantiate` as co-simulation, with a logger that collects every message
-    /// into the instance (see [`Instance::log`]). `logging_on` is passed through.
-    pub fn instantiate(&self, name: &str, logging_on: bool) -> Result<Instance, ImportError> {
-        let sink = Box::new(LogSink::default());
-        let callbacks = Box::new(sys::fmi2CallbackFunctions {
-            logger: Some(twolink_fmi_import_logger),
-            allocateMemory: Some(twolink_fmi_import_calloc),
-            freeMemory: Some(twolink_fmi_import_free),
-            stepFinished: None,
-            componentEnvironment: &*sink as *const LogSink as *mut c_void,
-        });
-        let nul = |what: &str| ImportError::NulInString {
-            instance: name.to_string(),
-            name: what.to_string(),
-        };
-        let c_name = CString::new(name).map_err(|_| nul("instanceName"))?;
-        let c_guid =
-            CString::new(self.shared.description.guid.as_str()).map_err(|_| nul("guid"))?;
-        let c_res =
-            CString::new(self.shared.resource_uri.as_str()).map_err(|_| nul("resources"))?;
-        // SAFETY: all strings are NUL-terminated and live across the call; the callback
-        // struct and the sink are boxed and owned by the returned Instance.
-        let component = unsafe {
-            (self.shared.functions.instantiate)(
-                c_name.as_ptr(),
-                sys::fmi2Type_fmi2CoSimulation,
-                c_guid.as_ptr(),
-                c_res.as_ptr(),
-                &*callbacks,
-                0,
-                i32::from(logging_on),
-            )
-        };
-        if component.is_null() {
-            let mut log = sink_text(&sink);
-            if let Some(modules_from) = self.shared.python {
-                log.push('\n');
-                log.push_str(&crate::python_runtime::missing_module_hint(modules_from));
-            }
-            return Err(ImportError::Instantiate {
-                instance: name.to_string(),
-                log,
-            });
-        }
-        Ok(Instance::instantiated(
-            name,
-            self.clone(),
-            component,
-            callbacks,
-            sink,
-        ))
     }
 }
 

@@ -1,13 +1,81 @@
-//! One co-simulation instance: its call sequence, checked calls, log and call trace.
+//! One co-simulation instance: its instantiation with the collecting logger, its call
+//! sequence, checked calls, log and call trace.
 
-use crate::callbacks::{sink_text, LogMessage, LogSink};
+use crate::callbacks::{
+    sink_text, twolink_fmi_import_calloc, twolink_fmi_import_free, twolink_fmi_import_logger,
+    LogMessage, LogSink,
+};
 use crate::error::{ImportError, Status};
 use crate::fmu::Fmu;
 use crate::functions::Functions;
 use crate::model_description::{Causality, ModelDescription, ScalarVariable, VarType};
 use crate::value::Value;
 use fmi_sys::fmi2 as sys;
-use std::ffi::CString;
+use std::ffi::{c_void, CString};
+
+impl Fmu {
+    /// Instantiate the FMU as `name` and initialise it at its defaults (nothing set,
+    /// start time 0), then free it: the first thing any master does. The error carries
+    /// the FMU's log (a controller that cannot be designed at its defaults says why).
+    pub fn initialise_at_defaults(&self, name: &str) -> Result<(), ImportError> {
+        let mut instance = self.instantiate(name, true)?;
+        instance.enter_initialization(0.0, None, None)?;
+        instance.exit_initialization()
+    }
+
+    /// `fmi2Instantiate` as co-simulation, with a logger that collects every message
+    /// into the instance (see [`Instance::log`]). `logging_on` is passed through.
+    pub fn instantiate(&self, name: &str, logging_on: bool) -> Result<Instance, ImportError> {
+        let sink = Box::new(LogSink::default());
+        let callbacks = Box::new(sys::fmi2CallbackFunctions {
+            logger: Some(twolink_fmi_import_logger),
+            allocateMemory: Some(twolink_fmi_import_calloc),
+            freeMemory: Some(twolink_fmi_import_free),
+            stepFinished: None,
+            componentEnvironment: &*sink as *const LogSink as *mut c_void,
+        });
+        let nul = |what: &str| ImportError::NulInString {
+            instance: name.to_string(),
+            name: what.to_string(),
+        };
+        let c_name = CString::new(name).map_err(|_| nul("instanceName"))?;
+        let c_guid =
+            CString::new(self.shared.description.guid.as_str()).map_err(|_| nul("guid"))?;
+        let c_res =
+            CString::new(self.shared.resource_uri.as_str()).map_err(|_| nul("resources"))?;
+        // SAFETY: all strings are NUL-terminated and live across the call; the callback
+        // struct and the sink are boxed and owned by the returned Instance.
+        let component = unsafe {
+            (self.shared.functions.instantiate)(
+                c_name.as_ptr(),
+                sys::fmi2Type_fmi2CoSimulation,
+                c_guid.as_ptr(),
+                c_res.as_ptr(),
+                &*callbacks,
+                0,
+                i32::from(logging_on),
+            )
+        };
+        if component.is_null() {
+            let mut log = sink_text(&sink);
+            if let Some(modules_from) = self.shared.python {
+                log.push('\n');
+                log.push_str(&crate::python_runtime::missing_module_hint(modules_from));
+            }
+            return Err(ImportError::Instantiate {
+                instance: name.to_string(),
+                log,
+            });
+        }
+        Ok(Instance::instantiated(
+            name,
+            self.clone(),
+            component,
+            callbacks,
+            sink,
+        ))
+    }
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum State {
@@ -71,7 +139,7 @@ impl Drop for Instance {
 impl Instance {
     /// A component `fmi2Instantiate` returned, with the callbacks and sink it was given
     /// (owned here: the FMU holds their addresses until the instance is freed).
-    pub(crate) fn instantiated(
+    fn instantiated(
         name: &str,
         fmu: Fmu,
         component: sys::fmi2Component,

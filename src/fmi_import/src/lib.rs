@@ -36,10 +36,11 @@
 //!   type, start.
 //! * `archive` — the `.fmu` archive: its description read in memory, unpacking within a
 //!   budget ([`UNPACK_MAX_BYTES`]), [`extraction_dirs`], [`file_uri`].
-//! * [`fmu`] — [`Fmu`]: the archive unpacked, the binary loaded, instantiation.
+//! * [`fmu`] — [`Fmu`]: the archive unpacked, the binary loaded.
 //! * `functions` — the FMI functions of a loaded binary, resolved once.
 //! * `callbacks` — the C logger shim and allocator, and each instance's log sink.
-//! * `instance` — [`Instance`]: call sequence, checked calls, log, call trace.
+//! * `instance` — [`Instance`]: instantiation, call sequence, checked calls, log, call
+//!   trace.
 //! * `value` — [`Value`]: a typed value, text parsed as a variable's type.
 //! * [`python_runtime`] — the Python a PythonFMU needs in this process.
 //! * [`setting`] — a parameter or start value, typed or as text, and
