@@ -13,14 +13,14 @@ use twolink_arm::nalgebra::Vector2;
 use twolink_arm::{ArmState, Integrator};
 use twolink_controller::Mpc;
 use twolink_pipeline::campaign::{self, CampaignOptions};
-use twolink_pipeline::design::{MpcSettings, Q_SET, TS};
+use twolink_pipeline::design::{MpcTuning, Q_SET, TS};
 use twolink_pipeline::scheduling::{library_settings, physics_set, tasks, PHYSICS_EVERY};
 
 fn main() -> anyhow::Result<()> {
     let p = campaign::damped_arm();
     let campaign = campaign::run(&CampaignOptions::default(), &p)?;
     let single = &campaign.set.models[campaign.set.nearest(&Q_SET)].model;
-    let settings = library_settings(&MpcSettings::tracking(), single)?;
+    let settings = library_settings(&MpcTuning::tracking(), single)?;
     let np = settings.prediction_horizon;
     println!("task, controller: step median / p99 (ms) continued | from scratch; max |Δu| continued − scratch; max |Δu| of a last-bits preview change (N·m); condensings continued");
     for task in tasks(&p) {
