@@ -20,8 +20,9 @@ use crate::access::{
 use crate::guard::{
     c_str, catch_panic, guarded, out, slice, slice_mut, with_instance, DISCARD, OK,
 };
-use crate::instance::{self, Clock, Instance, Interface, Standard};
+use crate::instance::{self, Clock, Instance, Interface};
 use crate::logger::Logger;
+use crate::state::Standard;
 use crate::state::{Call, FmiState};
 use crate::sys;
 use crate::variables::{VarKind, VarType, Variable};

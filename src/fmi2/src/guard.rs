@@ -8,7 +8,8 @@
 //! The `unsafe` helpers take pointers from the host: NULL is refused with a message,
 //! a non-NULL pointer must be valid for the size the caller names.
 
-use crate::instance::{self, Instance, Interface, Standard};
+use crate::instance::{self, Instance, Interface};
+use crate::state::Standard;
 use crate::state::{Call, FmiState};
 use crate::sys;
 use crate::{FmuError, Model, Status};

@@ -1,7 +1,7 @@
 //! One FMU instance: the model plus what the glue keeps beside it.
 
 use crate::logger::Logger;
-use crate::state::FmiState;
+use crate::state::{FmiState, Standard};
 use crate::{InstanceContext, Model};
 use serde::{Deserialize, Serialize};
 use std::any::TypeId;
@@ -110,14 +110,6 @@ pub(crate) struct Snapshot<M: Model> {
 pub(crate) enum Interface {
     CoSimulation,
     ModelExchange,
-}
-
-/// The FMI version whose functions created the instance: its messages name that
-/// version's functions, and its variables are seen through that version's view.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Standard {
-    Fmi2,
-    Fmi3,
 }
 
 pub(crate) struct Instance<M: Model> {

@@ -59,6 +59,14 @@ pub enum Call {
     GetNominalsOfContinuousStates,
 }
 
+/// The FMI version whose functions created the instance: its messages name that
+/// version's functions, and its variables are seen through that version's view.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Standard {
+    Fmi2,
+    Fmi3,
+}
+
 impl Call {
     /// Whether the standard allows this call in `state`.
     pub fn allowed_in(self, state: FmiState) -> bool {
@@ -133,10 +141,10 @@ impl Call {
     }
 
     /// The C name in the FMI version that created the instance, for messages.
-    pub(crate) fn c_name_in(self, standard: crate::instance::Standard) -> &'static str {
+    pub(crate) fn c_name_in(self, standard: Standard) -> &'static str {
         match standard {
-            crate::instance::Standard::Fmi2 => self.c_name(),
-            crate::instance::Standard::Fmi3 => self.fmi3_name(),
+            Standard::Fmi2 => self.c_name(),
+            Standard::Fmi3 => self.fmi3_name(),
         }
     }
 

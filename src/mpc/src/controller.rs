@@ -12,9 +12,11 @@ use serde::{Deserialize, Serialize};
 use twolink_lti::model_set::ModelSet;
 use twolink_lti::StateSpaceModel;
 
+mod csc;
 mod local;
 mod ltv;
 mod qp_data;
+mod regularization;
 mod schedule;
 use ltv::LtvSteps;
 pub use schedule::Schedule;

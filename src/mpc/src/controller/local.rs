@@ -2,6 +2,7 @@
 //! solvers), the sample step, the QP solve with its fallback and the projection onto the
 //! hard bounds, and the state operations.
 
+use super::csc::{sparse_csc, upper_csc};
 use super::ltv::Condensing;
 use super::schedule::StepModel;
 #[cfg(doc)]
@@ -11,45 +12,10 @@ use super::{Local, MpcState, MpcStep, MpcWarning, QpOutcome, QpStatus, SampleVec
 use crate::active_set::{ActiveSetStatus, DualActiveSetQp};
 use crate::estimator::SteadyStateKalman;
 use crate::{MpcError, MpcSettings, QpSolver};
-use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
 use nalgebra::{DMatrix, DVector};
 use std::time::Instant;
 use twolink_lti::StateSpaceModel;
-
-pub(super) fn upper_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
-    let n = m.ncols();
-    let mut colptr = Vec::with_capacity(n + 1);
-    let mut rowval = Vec::new();
-    let mut nzval = Vec::new();
-    colptr.push(0);
-    for j in 0..n {
-        for i in 0..=j {
-            rowval.push(i);
-            nzval.push(m[(i, j)]);
-        }
-        colptr.push(nzval.len());
-    }
-    CscMatrix::new(m.nrows(), n, colptr, rowval, nzval)
-}
-
-pub(super) fn sparse_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
-    let n = m.ncols();
-    let mut colptr = Vec::with_capacity(n + 1);
-    let mut rowval = Vec::new();
-    let mut nzval = Vec::new();
-    colptr.push(0);
-    for j in 0..n {
-        for i in 0..m.nrows() {
-            if m[(i, j)] != 0.0 {
-                rowval.push(i);
-                nzval.push(m[(i, j)]);
-            }
-        }
-        colptr.push(nzval.len());
-    }
-    CscMatrix::new(m.nrows(), n, colptr, rowval, nzval)
-}
 
 impl Local {
     /// Validate `settings` against `model`, design the estimator, condense the QP and
