@@ -31,7 +31,7 @@
 //! `controller/ltv.rs`; a unit test checks it against the prediction and the Hessian
 //! built densely from their definitions); an unchanged schedule reuses the QP, and a
 //! schedule that has moved on by one sample (the preview's next sample: its steps
-//! `1 … Np−2` are the last condensing's `2 … Np−1`, weights equal to 1e-13) continues
+//! `1 … Np−2` are the last condensing's `2 … Np−1`, bit for bit) continues
 //! from the last condensing, whichever local controller it was for: only the first and
 //! last move and the new last step are recursed (`controller/ltv.rs`).
 //!
@@ -496,24 +496,12 @@ impl Scheduling {
     }
 }
 
-/// Whether `next` is `last` moved on by one sample: steps `1 … Np−2` of `next` have the
-/// models of steps `2 … Np−1` of `last`, with weights equal to rounding (a preview
-/// sampled at `t + i·Ts` from one sample to the next differs in the last bits).
+/// Whether `next` is `last` moved on by one sample: steps `1 … Np−2` of `next` are steps
+/// `2 … Np−1` of `last`, models and weights bit for bit (so that the continued
+/// condensing is the one from scratch, bit for bit: a run's moves do not depend on its
+/// history of condensings, e.g. after an FMU state is set back).
 fn moved_on(last: &Schedule, next: &Schedule) -> bool {
-    /// Weights within this are the same step (they are at most 1; the models' matrices
-    /// then agree to about this relative to their differences).
-    const WEIGHT_ROUNDING: f64 = 1e-13;
-    last.len() == next.len()
-        && next.len() >= 3
-        && next[1..next.len() - 1]
-            .iter()
-            .zip(&last[2..])
-            .all(|(a, b)| {
-                a.len() == b.len()
-                    && a.iter()
-                        .zip(b)
-                        .all(|(x, y)| x.0 == y.0 && (x.1 - y.1).abs() <= WEIGHT_ROUNDING)
-            })
+    last.len() == next.len() && next.len() >= 3 && next[1..next.len() - 1] == last[2..]
 }
 
 /// `(&local[i], &mut local[j])` for `i ≠ j`.
