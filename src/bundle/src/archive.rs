@@ -29,24 +29,11 @@ pub fn fmu_archive(
     binaries: &[Binary],
     resources: &[(String, Vec<u8>)],
 ) -> Result<Vec<u8>> {
-    let mut entries: Vec<(String, Vec<u8>)> = vec![(
-        "modelDescription.xml".into(),
-        model_description.as_bytes().to_vec(),
-    )];
-    for binary in binaries {
-        entries.push((
-            binary.platform.binary_path(model_identifier),
-            binary.bytes.to_vec(),
-        ));
-    }
-    entries.push((
-        "documentation/index.html".into(),
-        documentation_html(model_description)?.into_bytes(),
-    ));
-    for (name, bytes) in resources {
-        entries.push((format!("resources/{name}"), bytes.clone()));
-    }
-    zip_archive(&entries)
+    let binaries = binaries
+        .iter()
+        .map(|b| (b.platform.binary_path(model_identifier), b.bytes));
+    let documentation = documentation_html(model_description)?;
+    archive_of(model_description, binaries, Some(&documentation), resources)
 }
 
 /// The bytes of an FMI 3.0 archive: `modelDescription.xml` (FMI 3.0), each binary under
@@ -58,16 +45,31 @@ pub fn fmu3_archive(
     binaries: &[Binary],
     resources: &[(String, Vec<u8>)],
 ) -> Result<Vec<u8>> {
+    let binaries = binaries
+        .iter()
+        .map(|b| (b.platform.fmi3_binary_path(model_identifier), b.bytes));
+    archive_of(model_description, binaries, None, resources)
+}
+
+/// The zip of an FMU: the description, the binaries at their paths (one per path: the
+/// first), the documentation page if any, the resources.
+fn archive_of<'a>(
+    model_description: &str,
+    binaries: impl Iterator<Item = (String, &'a [u8])>,
+    documentation: Option<&str>,
+    resources: &[(String, Vec<u8>)],
+) -> Result<Vec<u8>> {
     let mut entries: Vec<(String, Vec<u8>)> = vec![(
         "modelDescription.xml".into(),
         model_description.as_bytes().to_vec(),
     )];
-    for binary in binaries {
-        let path = binary.platform.fmi3_binary_path(model_identifier);
-        // One binary per platform tuple (the first, as in the FMI 2.0 archive).
+    for (path, bytes) in binaries {
         if !entries.iter().any(|(name, _)| *name == path) {
-            entries.push((path, binary.bytes.to_vec()));
+            entries.push((path, bytes.to_vec()));
         }
+    }
+    if let Some(html) = documentation {
+        entries.push(("documentation/index.html".into(), html.as_bytes().to_vec()));
     }
     for (name, bytes) in resources {
         entries.push((format!("resources/{name}"), bytes.clone()));

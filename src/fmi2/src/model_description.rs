@@ -88,29 +88,8 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
 
     write_units_and_categories(w, info);
 
-    let d = info.default_experiment;
-    let _ = writeln!(
-        w,
-        r#"  <DefaultExperiment startTime="{}" stopTime="{}" tolerance="{}" stepSize="{}"/>"#,
-        real(d.start_time),
-        real(d.stop_time),
-        real(d.tolerance),
-        real(d.step_size)
-    );
-
-    if let Some(annotation) = info.vendor_annotation {
-        let _ = writeln!(w, "  <VendorAnnotations>");
-        let _ = writeln!(
-            w,
-            r#"    <Tool name="{}">"#,
-            twolink_fmi_schema::controller_signals::TOOL
-        );
-        for line in annotation.lines() {
-            let _ = writeln!(w, "      {line}");
-        }
-        let _ = writeln!(w, "    </Tool>");
-        let _ = writeln!(w, "  </VendorAnnotations>");
-    }
+    write_default_experiment(w, info);
+    write_vendor_annotation(w, info, ("VendorAnnotations", "Tool", "name"));
 
     // `index` (ModelStructure, `derivative`) is the 1-based position in ModelVariables,
     // not the vr.
@@ -269,6 +248,40 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
 
 /// `<UnitDefinitions>` (every unit the table uses) and `<LogCategories>`: the same
 /// elements in FMI 2.0 and 3.0.
+/// `<DefaultExperiment>` from the table (the same element in FMI 2.0 and 3.0).
+pub(crate) fn write_default_experiment(w: &mut String, info: &ModelInfo) {
+    let d = info.default_experiment;
+    let _ = writeln!(
+        w,
+        r#"  <DefaultExperiment startTime="{}" stopTime="{}" tolerance="{}" stepSize="{}"/>"#,
+        real(d.start_time),
+        real(d.stop_time),
+        real(d.tolerance),
+        real(d.step_size)
+    );
+}
+
+/// The table's vendor annotation, if any, under the version's elements: `(list, item,
+/// attribute)` = `("VendorAnnotations", "Tool", "name")` in FMI 2.0,
+/// `("Annotations", "Annotation", "type")` in FMI 3.0.
+pub(crate) fn write_vendor_annotation(
+    w: &mut String,
+    info: &ModelInfo,
+    (list, item, attribute): (&str, &str, &str),
+) {
+    let Some(annotation) = info.vendor_annotation else {
+        return;
+    };
+    let tool = twolink_fmi_schema::controller_signals::TOOL;
+    let _ = writeln!(w, "  <{list}>");
+    let _ = writeln!(w, r#"    <{item} {attribute}="{tool}">"#);
+    for line in annotation.lines() {
+        let _ = writeln!(w, "      {line}");
+    }
+    let _ = writeln!(w, "    </{item}>");
+    let _ = writeln!(w, "  </{list}>");
+}
+
 pub(crate) fn write_units_and_categories(w: &mut String, info: &ModelInfo) {
     // The known units in the table's order, then any other unit in the order of first use.
     let mut used: Vec<&str> = UNITS

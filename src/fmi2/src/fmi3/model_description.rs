@@ -3,7 +3,9 @@
 //! variable `time`, value references in `ModelStructure`.
 
 use super::{instantiation_token, Variable3, View};
-use crate::model_description::{real, write_units_and_categories};
+use crate::model_description::{
+    real, write_default_experiment, write_units_and_categories, write_vendor_annotation,
+};
 use crate::variables::{Causality, Initial, ModelInfo, VarKind};
 use std::fmt::Write;
 use twolink_fmi_schema::escape_xml as escape;
@@ -40,28 +42,8 @@ pub fn model_description_xml(info: &'static ModelInfo) -> Result<String, String>
         escape(info.model_identifier)
     );
     write_units_and_categories(w, info);
-    let d = info.default_experiment;
-    let _ = writeln!(
-        w,
-        r#"  <DefaultExperiment startTime="{}" stopTime="{}" tolerance="{}" stepSize="{}"/>"#,
-        real(d.start_time),
-        real(d.stop_time),
-        real(d.tolerance),
-        real(d.step_size)
-    );
-    if let Some(annotation) = info.vendor_annotation {
-        let _ = writeln!(w, "  <Annotations>");
-        let _ = writeln!(
-            w,
-            r#"    <Annotation type="{}">"#,
-            twolink_fmi_schema::controller_signals::TOOL
-        );
-        for line in annotation.lines() {
-            let _ = writeln!(w, "      {line}");
-        }
-        let _ = writeln!(w, "    </Annotation>");
-        let _ = writeln!(w, "  </Annotations>");
-    }
+    write_default_experiment(w, info);
+    write_vendor_annotation(w, info, ("Annotations", "Annotation", "type"));
 
     let _ = writeln!(w, "  <ModelVariables>");
     for v in &view.variables {
