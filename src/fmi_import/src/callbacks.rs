@@ -1,5 +1,6 @@
 //! The callbacks an instance is given: the C shim's variadic logger and allocator
-//! (`csrc/logger_shim.c`) and the per-instance sink that collects what the FMU logs.
+//! (`csrc/logger_shim.c`) for FMI 2.0, the FMI 3.0 logger (not variadic: defined here),
+//! and the per-instance sink that collects what the FMU logs in either version.
 
 use crate::error::Status;
 use fmi_sys::fmi2 as sys;
@@ -94,6 +95,22 @@ extern "C" fn twolink_fmi_import_log_message(
     category: *const c_char,
     message: *const c_char,
 ) {
+    record(env, status, category, message);
+}
+
+/// The FMI 3.0 `fmi3LogMessageCallback`: the message arrives formatted. Never unwinds
+/// into C.
+pub(crate) extern "C" fn twolink_fmi3_log_message(
+    env: *mut c_void,
+    status: fmi_sys::fmi3::fmi3Status,
+    category: *const c_char,
+    message: *const c_char,
+) {
+    record(env, status, category, message);
+}
+
+/// Append one message to the sink at `env` (the instance's environment pointer).
+fn record(env: *mut c_void, status: c_uint, category: *const c_char, message: *const c_char) {
     let _ = std::panic::catch_unwind(|| {
         if env.is_null() {
             return;

@@ -17,6 +17,20 @@ impl fmt::Display for LogText<'_> {
     }
 }
 
+/// `status` named in the version of the FMI function that returned it: `fmi3Error` after
+/// `fmi3DoStep`, `fmi2Error` after `fmi2DoStep`.
+pub(crate) struct StatusOf<'a>(pub &'a str, pub Status);
+
+impl fmt::Display for StatusOf<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let text = self.1.to_string();
+        match (self.0.get(..4), text.strip_prefix("fmi2")) {
+            (Some(prefix), Some(rest)) if prefix.starts_with("fmi") => write!(f, "{prefix}{rest}"),
+            _ => f.write_str(&text),
+        }
+    }
+}
+
 /// "an" before a type name that starts with a vowel (Integer, Enumeration), else "a".
 fn article(word: &str) -> &'static str {
     if word.starts_with(['A', 'E', 'I', 'O', 'U']) {
@@ -55,10 +69,19 @@ pub enum ImportError {
     MissingFile { fmu: String, file: String },
     #[error("{origin}: {message}")]
     ModelDescription { origin: String, message: String },
-    #[error("{origin}: FMI version {version} is not supported (this master imports FMI 2.0)")]
+    #[error(
+        "{origin}: FMI version {version} is not supported (this master imports FMI 2.0 and 3.0)"
+    )]
     UnsupportedFmiVersion { origin: String, version: String },
-    #[error("{origin}: the FMU has no CoSimulation interface")]
-    NotCoSimulation { origin: String },
+    /// `offers` lists the interfaces the FMU has instead ("Model Exchange", …).
+    #[error(
+        "{origin}: the FMU has no CoSimulation interface{}; this importer runs Co-Simulation FMUs",
+        if offers.is_empty() { String::new() } else { format!(" (it offers {offers} only)") }
+    )]
+    NotCoSimulation { origin: String, offers: String },
+    /// An FMI 3.0 feature the importer does not drive (clocks, …), named with the reason.
+    #[error("{origin}: {what}")]
+    Unsupported { origin: String, what: String },
     #[error("cannot load the FMU binary {path}: {source}")]
     Library {
         path: String,
@@ -68,10 +91,22 @@ pub enum ImportError {
     PythonRuntime { reason: String },
     #[error("FMU binary {path} does not export {symbol}")]
     MissingSymbol { path: String, symbol: &'static str },
-    #[error("fmi2Instantiate of {instance} returned NULL. {}", LogText(log))]
-    Instantiate { instance: String, log: String },
+    #[error("{function} of {instance} returned NULL. {}", LogText(log))]
+    Instantiate {
+        instance: String,
+        function: &'static str,
+        log: String,
+    },
     #[error("{instance} has no variable named `{name}`")]
     UnknownVariable { instance: String, name: String },
+    /// A variable the model description declares that this importer cannot access as
+    /// named; `reason` says why and what to name instead.
+    #[error("{instance}.{name}: {reason}")]
+    Inaccessible {
+        instance: String,
+        name: String,
+        reason: String,
+    },
     /// `expected` completes the sentence: "a Real value was given", "\"1.5\" is not an
     /// integer".
     #[error("{instance}.{name} is {} {found} variable; {expected}", article(found))]
@@ -98,7 +133,8 @@ pub enum ImportError {
     #[error("string value for {instance}.{name} contains a NUL byte")]
     NulInString { instance: String, name: String },
     #[error(
-        "{function} of {instance} returned {status}{}. {}",
+        "{function} of {instance} returned {}{}. {}",
+        StatusOf(function, *status),
         time.map(|t| format!(" at t = {t}")).unwrap_or_default(),
         LogText(log)
     )]
@@ -110,14 +146,32 @@ pub enum ImportError {
         log: String,
     },
     #[error(
-        "fmi2DoStep of {instance} from t = {time} (h = {step}) returned fmi2Discard{}; the co-simulation stopped there. {}",
+        "{function} of {instance} from t = {time} (h = {step}) returned {}{}; the co-simulation stopped there. {}",
+        StatusOf(function, Status::Discard),
         last_successful_time.map(|t| format!(", last successful time {t}")).unwrap_or_default(),
         LogText(log)
     )]
     Discard {
         instance: String,
+        function: &'static str,
         time: f64,
         step: f64,
+        last_successful_time: Option<f64>,
+        log: String,
+    },
+    /// `fmi3DoStep` returned with `terminateSimulation` (the FMU asks to end the run) or
+    /// short of the communication point (`earlyReturn`, which this importer does not
+    /// allow); `what` says which.
+    #[error(
+        "fmi3DoStep of {instance} from t = {time} (h = {step}) {what}{}; the co-simulation stopped there. {}",
+        last_successful_time.map(|t| format!(" (last successful time {t})")).unwrap_or_default(),
+        LogText(log)
+    )]
+    StepEnded {
+        instance: String,
+        time: f64,
+        step: f64,
+        what: &'static str,
         last_successful_time: Option<f64>,
         log: String,
     },

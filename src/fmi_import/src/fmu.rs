@@ -4,7 +4,7 @@
 use crate::archive::{description_in, extraction_dirs, file_uri, open_archive, unpack, Archive};
 use crate::error::ImportError;
 use crate::functions::Functions;
-use crate::model_description::ModelDescription;
+use crate::model_description::{FmiVersion, ModelDescription};
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use twolink_fmi_schema::PLATFORM;
@@ -13,6 +13,9 @@ pub(crate) struct FmuShared {
     archive: PathBuf,
     pub(crate) description: ModelDescription,
     pub(crate) resource_uri: String,
+    /// What instantiation is given: the `file:` URI (FMI 2.0) or the absolute path with
+    /// a trailing separator (FMI 3.0 `resourcePath`) of `resources/`.
+    pub(crate) resource_location: String,
     pub(crate) functions: Functions,
     /// Built by PythonFMU (see [`crate::python_runtime`]): where its Python modules are
     /// looked up, for its failures' messages.
@@ -32,8 +35,10 @@ pub struct Fmu {
 
 impl Fmu {
     /// Extract `path` (a `.fmu` archive) and load its co-simulation binary for this
-    /// platform (`binaries/<platform>/<modelIdentifier>.<so|dll|dylib>`), in the first
-    /// of [`extraction_dirs`] where that works.
+    /// platform (`binaries/<platform>/<modelIdentifier>.<so|dll|dylib>`, the platform
+    /// named as the description's FMI version names it: `linux64` for FMI 2.0,
+    /// `x86_64-linux` for FMI 3.0), in the first of [`extraction_dirs`] where that
+    /// works.
     pub fn load(path: &Path) -> Result<Self, ImportError> {
         Self::load_in(path, &extraction_dirs())
     }
@@ -74,7 +79,10 @@ impl Fmu {
                 source,
             })?;
         unpack(archive, dir.path(), &display)?;
-        let rel = PLATFORM.binary_path(&description.model_identifier);
+        let rel = match description.fmi {
+            FmiVersion::Fmi2 => PLATFORM.binary_path(&description.model_identifier),
+            FmiVersion::Fmi3 => PLATFORM.fmi3_binary_path(&description.model_identifier),
+        };
         let lib_path = dir.path().join(&rel);
         if !lib_path.is_file() {
             return Err(ImportError::MissingFile {
@@ -89,13 +97,19 @@ impl Fmu {
         } else {
             None
         };
-        let functions = Functions::load(&lib_path)?;
-        let resource_uri = file_uri(&dir.path().join("resources"));
+        let functions = Functions::load(&lib_path, description.fmi)?;
+        let resources = dir.path().join("resources");
+        let resource_uri = file_uri(&resources);
+        let resource_location = match description.fmi {
+            FmiVersion::Fmi2 => resource_uri.clone(),
+            FmiVersion::Fmi3 => format!("{}{}", resources.display(), std::path::MAIN_SEPARATOR),
+        };
         Ok(Fmu {
             shared: Rc::new(FmuShared {
                 archive: path.to_path_buf(),
                 description: description.clone(),
                 resource_uri,
+                resource_location,
                 functions,
                 python,
                 _dir: dir,

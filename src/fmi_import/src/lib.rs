@@ -66,6 +66,8 @@ pub use callbacks::LogMessage;
 pub use error::{ImportError, Status};
 pub use fmu::Fmu;
 pub use instance::{FmiCall, Instance};
-pub use model_description::{Causality, ModelDescription, ScalarVariable, VarType};
+pub use model_description::{
+    ArrayVariable, Causality, FmiVersion, ModelDescription, ScalarRef, ScalarVariable, VarType,
+};
 pub use setting::Setting;
 pub use value::Value;

@@ -1,4 +1,4 @@
-//! The parts of an FMI 2.0 `modelDescription.xml` a co-simulation master needs.
+//! The parts of an FMI 2.0 or 3.0 `modelDescription.xml` a co-simulation master needs.
 //!
 //! Parsed with `roxmltree` (a read-only DOM: entity decoding, comments and encodings are
 //! handled by a maintained parser instead of a hand-written tokenizer). Only what the
@@ -7,17 +7,95 @@
 //! and each `ScalarVariable` (name → value reference, causality, variability, type, start),
 //! the naming convention, and a controller's map from plant signals to its variables
 //! (`VendorAnnotations`, [`ControllerSignals`]) when it has one.
+//!
+//! An FMI 3.0 description ([`fmi3`]) is read into the same shape: each element of an
+//! array variable is a [`ScalarVariable`] of its own, named as FMI's structured naming
+//! convention names array elements (`q[1]`, `q[2]`; `A[1,2]` row-major for more
+//! dimensions, 1-based), with the array's value reference and its place in the array
+//! ([`Element`]); `Float64` is read as Real, `Int32` as Integer. What the master cannot
+//! access by name (other types, structural parameters, whole arrays) is kept apart
+//! ([`ModelDescription::lookup`] says why).
+
+mod fmi3;
 
 use crate::error::ImportError;
 use std::collections::HashMap;
 pub use twolink_fmi_schema::controller_signals::{ControllerSignals, Manipulated, Measured, Roles};
 pub use twolink_fmi_schema::{Causality, NamingConvention, VarType, Variability};
 
-/// One `ScalarVariable`.
+/// Which FMI standard a description follows (which functions its binary is called with).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FmiVersion {
+    Fmi2,
+    Fmi3,
+}
+
+/// Where an FMI 3.0 array element lives: `index` (0-based, row-major) in the array
+/// `arrays[array]` of the description, whose value reference the element shares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Element {
+    pub array: usize,
+    pub index: usize,
+}
+
+/// A scalar as a master reads and sets it: a value reference and, for an element of an
+/// FMI 3.0 array, its index in the array (0-based, row-major). A plain value reference
+/// converts to the scalar it names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ScalarRef {
+    pub value_reference: u32,
+    pub index: Option<usize>,
+}
+
+impl From<u32> for ScalarRef {
+    fn from(value_reference: u32) -> Self {
+        ScalarRef {
+            value_reference,
+            index: None,
+        }
+    }
+}
+
+impl std::fmt::Display for ScalarRef {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.index {
+            None => write!(f, "{}", self.value_reference),
+            Some(i) => write!(f, "{}[{i}]", self.value_reference),
+        }
+    }
+}
+
+/// An FMI 3.0 array variable, as declared (its elements are in
+/// [`ModelDescription::variables`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArrayVariable {
+    pub name: String,
+    pub value_reference: u32,
+    pub var_type: VarType,
+    /// The size of each dimension: its `start`, or the start of the structural
+    /// parameter it references.
+    pub dimensions: Vec<usize>,
+}
+
+impl ArrayVariable {
+    /// The number of elements.
+    pub fn len(&self) -> usize {
+        self.dimensions.iter().product()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// One scalar variable: an FMI 2.0 `ScalarVariable`, or an FMI 3.0 scalar variable or
+/// one element of an array.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScalarVariable {
     pub name: String,
     pub value_reference: u32,
+    /// For an element of an FMI 3.0 array: which array, and where in it.
+    pub element: Option<Element>,
     pub causality: Causality,
     pub variability: Variability,
     pub var_type: VarType,
@@ -34,6 +112,16 @@ pub struct ScalarVariable {
     pub direct_feedthrough: bool,
 }
 
+impl ScalarVariable {
+    /// How a master addresses this scalar.
+    pub fn scalar_ref(&self) -> ScalarRef {
+        ScalarRef {
+            value_reference: self.value_reference,
+            index: self.element.map(|e| e.index),
+        }
+    }
+}
+
 /// `DefaultExperiment` attributes, each optional.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct DefaultExperiment {
@@ -47,7 +135,9 @@ pub struct DefaultExperiment {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModelDescription {
     pub fmi_version: String,
+    pub fmi: FmiVersion,
     pub model_name: String,
+    /// The `guid` (FMI 2.0) or `instantiationToken` (FMI 3.0) passed at instantiation.
     pub guid: String,
     /// The model's `description` attribute (empty when absent).
     pub description: String,
@@ -63,6 +153,11 @@ pub struct ModelDescription {
     /// A controller's map from the plant's signals to its variables (the twolink MPC
     /// FMU writes one), checked: every variable it names exists.
     pub controller_signals: Option<ControllerSignals>,
+    /// FMI 3.0 array variables (their elements are in `variables`).
+    pub arrays: Vec<ArrayVariable>,
+    /// FMI 3.0 variables not accessible by name here, with the reason (their type, a
+    /// structural parameter, a whole array).
+    inaccessible: HashMap<String, String>,
     by_name: HashMap<String, usize>,
 }
 
@@ -114,6 +209,41 @@ fn flag(node: roxmltree::Node<'_, '_>, attr: &str) -> bool {
     node.attribute(attr) == Some("true")
 }
 
+/// `<DefaultExperiment>` (the same attributes in FMI 2.0 and 3.0).
+fn default_experiment(
+    origin: &str,
+    root: roxmltree::Node<'_, '_>,
+) -> Result<DefaultExperiment, ImportError> {
+    Ok(
+        match root
+            .children()
+            .find(|n| n.has_tag_name("DefaultExperiment"))
+        {
+            Some(de) => DefaultExperiment {
+                start_time: optional_f64(origin, de, "startTime")?,
+                stop_time: optional_f64(origin, de, "stopTime")?,
+                tolerance: optional_f64(origin, de, "tolerance")?,
+                step_size: optional_f64(origin, de, "stepSize")?,
+            },
+            None => DefaultExperiment::default(),
+        },
+    )
+}
+
+/// `variableNamingConvention` (default flat).
+fn naming_convention(
+    origin: &str,
+    root: roxmltree::Node<'_, '_>,
+) -> Result<NamingConvention, ImportError> {
+    let text = root.attribute("variableNamingConvention").unwrap_or("flat");
+    NamingConvention::parse(text).ok_or_else(|| {
+        xml_err(
+            origin,
+            format!("variableNamingConvention {text:?} is neither flat nor structured"),
+        )
+    })
+}
+
 impl ModelDescription {
     /// Parse `modelDescription.xml` text. `origin` names the file in error messages.
     ///
@@ -133,6 +263,9 @@ impl ModelDescription {
             ));
         }
         let fmi_version = required(origin, root, "fmiVersion")?.to_string();
+        if fmi_version.starts_with("3.") {
+            return fmi3::parse(origin, root, fmi_version);
+        }
         if !fmi_version.starts_with("2.") {
             return Err(ImportError::UnsupportedFmiVersion {
                 origin: origin.to_string(),
@@ -148,21 +281,15 @@ impl ModelDescription {
             .find(|n| n.has_tag_name("CoSimulation"))
             .ok_or_else(|| ImportError::NotCoSimulation {
                 origin: origin.to_string(),
+                offers: if root.children().any(|n| n.has_tag_name("ModelExchange")) {
+                    "Model Exchange".into()
+                } else {
+                    String::new()
+                },
             })?;
         let model_identifier = required(origin, cs, "modelIdentifier")?.to_string();
 
-        let default_experiment = match root
-            .children()
-            .find(|n| n.has_tag_name("DefaultExperiment"))
-        {
-            Some(de) => DefaultExperiment {
-                start_time: optional_f64(origin, de, "startTime")?,
-                stop_time: optional_f64(origin, de, "stopTime")?,
-                tolerance: optional_f64(origin, de, "tolerance")?,
-                step_size: optional_f64(origin, de, "stepSize")?,
-            },
-            None => DefaultExperiment::default(),
-        };
+        let default_experiment = default_experiment(origin, root)?;
 
         let mut variables = Vec::new();
         let mut by_name = HashMap::new();
@@ -179,17 +306,13 @@ impl ModelDescription {
             }
         }
         Self::mark_feedthrough(origin, root, &mut variables)?;
-        let naming_text = root.attribute("variableNamingConvention").unwrap_or("flat");
-        let naming_convention = NamingConvention::parse(naming_text).ok_or_else(|| {
-            xml_err(
-                origin,
-                format!("variableNamingConvention {naming_text:?} is neither flat nor structured"),
-            )
-        })?;
-        let controller_signals = Self::parse_controller_signals(origin, root, &by_name)?;
+        let naming_convention = naming_convention(origin, root)?;
+        let controller_signals =
+            Self::parse_controller_signals(origin, root, &by_name, FmiVersion::Fmi2)?;
 
         Ok(ModelDescription {
             fmi_version,
+            fmi: FmiVersion::Fmi2,
             model_name,
             guid,
             description,
@@ -200,24 +323,32 @@ impl ModelDescription {
             naming_convention,
             variables,
             controller_signals,
+            arrays: Vec::new(),
+            inaccessible: HashMap::new(),
             by_name,
         })
     }
 
-    /// `VendorAnnotations/Tool[@name="twolink"]/ControllerSignals`, if present; an entry
+    /// `VendorAnnotations/Tool[@name="twolink"]/ControllerSignals` (FMI 3.0:
+    /// `Annotations/Annotation[@type="twolink"]/ControllerSignals`), if present; an entry
     /// that lacks an attribute or names a variable the FMU does not have is an error (a
     /// map that lies would wire the loop wrongly).
     fn parse_controller_signals(
         origin: &str,
         root: roxmltree::Node,
         by_name: &HashMap<String, usize>,
+        fmi: FmiVersion,
     ) -> Result<Option<ControllerSignals>, ImportError> {
         use twolink_fmi_schema::controller_signals::{ELEMENT, TOOL};
+        let (outer, inner, attribute) = match fmi {
+            FmiVersion::Fmi2 => ("VendorAnnotations", "Tool", "name"),
+            FmiVersion::Fmi3 => ("Annotations", "Annotation", "type"),
+        };
         let Some(map) = root
             .children()
-            .filter(|n| n.has_tag_name("VendorAnnotations"))
+            .filter(|n| n.has_tag_name(outer))
             .flat_map(|va| va.children())
-            .filter(|t| t.has_tag_name("Tool") && t.attribute("name") == Some(TOOL))
+            .filter(|t| t.has_tag_name(inner) && t.attribute(attribute) == Some(TOOL))
             .flat_map(|t| t.children())
             .find(|n| n.has_tag_name(ELEMENT))
         else {
@@ -313,6 +444,7 @@ impl ModelDescription {
         Ok(ScalarVariable {
             name,
             value_reference,
+            element: None,
             causality,
             variability,
             var_type,
@@ -377,6 +509,37 @@ impl ModelDescription {
     /// The variable called `name`, if any.
     pub fn variable(&self, name: &str) -> Option<&ScalarVariable> {
         self.by_name.get(name).map(|&i| &self.variables[i])
+    }
+
+    /// The variable called `name` of `instance`, or the error to report: no such
+    /// variable, or one this importer cannot access as named (an FMI 3.0 whole array,
+    /// whose elements are named instead; a type or a structural parameter it does not
+    /// set or read).
+    pub fn lookup(&self, instance: &str, name: &str) -> Result<&ScalarVariable, ImportError> {
+        if let Some(v) = self.variable(name) {
+            return Ok(v);
+        }
+        Err(match self.inaccessible.get(name) {
+            Some(reason) => ImportError::Inaccessible {
+                instance: instance.to_string(),
+                name: name.to_string(),
+                reason: reason.clone(),
+            },
+            None => ImportError::UnknownVariable {
+                instance: instance.to_string(),
+                name: name.to_string(),
+            },
+        })
+    }
+
+    /// The FMI 3.0 array with value reference `vr`, if there is one.
+    pub fn array_with_reference(&self, vr: u32) -> Option<&ArrayVariable> {
+        self.arrays.iter().find(|a| a.value_reference == vr)
+    }
+
+    /// The array `v` is an element of, if it is one.
+    pub fn array_of(&self, v: &ScalarVariable) -> Option<&ArrayVariable> {
+        v.element.map(|e| &self.arrays[e.array])
     }
 
     /// Variables of one causality, in document order.
@@ -501,10 +664,10 @@ mod tests {
 
     #[test]
     fn rejects_what_a_master_cannot_use() {
-        let fmi3 = XML.replace(r#"fmiVersion="2.0""#, r#"fmiVersion="3.0""#);
+        let fmi4 = XML.replace(r#"fmiVersion="2.0""#, r#"fmiVersion="4.0""#);
         assert!(matches!(
-            ModelDescription::parse(&fmi3, "x"),
-            Err(ImportError::UnsupportedFmiVersion { version, .. }) if version == "3.0"
+            ModelDescription::parse(&fmi4, "x"),
+            Err(ImportError::UnsupportedFmiVersion { version, .. }) if version == "4.0"
         ));
 
         let me_only = XML.replace("<CoSimulation", "<ModelExchange");

@@ -3,7 +3,7 @@
 use crate::model_description::{ScalarVariable, VarType};
 
 /// A number as FMI and SSP write them (xs:double: `INF`, `-INF`) or as Rust reads them.
-fn parse_real(text: &str) -> Option<f64> {
+pub(crate) fn parse_real(text: &str) -> Option<f64> {
     match text {
         "INF" | "+INF" => Some(f64::INFINITY),
         "-INF" => Some(f64::NEG_INFINITY),
