@@ -33,6 +33,36 @@ fn real_names(md: &ModelDescription, causality: Causality) -> impl Iterator<Item
         .map(|v| v.name.as_str())
 }
 
+/// The plant's Real variable of `causality` that a controller's `signal` names: the one
+/// of that name, else the one element of a one-dimensional FMI 3.0 array whose name
+/// and 1-based index spell the signal (`q[1]` for `q1`). `None` when there is none, or
+/// more than one element spells it.
+pub fn plant_variable<'m>(
+    plant: &'m ModelDescription,
+    causality: Causality,
+    signal: &str,
+) -> Option<&'m str> {
+    let candidates = || {
+        plant
+            .with_causality(causality)
+            .filter(|v| v.var_type == VarType::Real)
+    };
+    if let Some(v) = candidates().find(|v| v.name == signal) {
+        return Some(&v.name);
+    }
+    let mut spelled = candidates().filter(|v| {
+        plant.array_of(v).is_some_and(|a| {
+            a.dimensions.len() == 1
+                && v.element
+                    .is_some_and(|e| format!("{}{}", a.name, e.index + 1) == signal)
+        })
+    });
+    match (spelled.next(), spelled.next()) {
+        (Some(v), None) => Some(&v.name),
+        _ => None,
+    }
+}
+
 /// The controller's signal map: its own ([`ControllerSignals`]), or for a controller
 /// without one the suffix convention read off its variables: each Real input `y_meas`
 /// measures signal `y` (reference `y_ref`, the reference in use `y_ref_active`, soft
@@ -91,24 +121,20 @@ pub fn connect_by_name(
         return connect_by_map(plant, map);
     }
     let map = signal_map(controller);
-    let plant_inputs: Vec<&str> = real_names(plant, Causality::Input).collect();
     let measurements = real_names(plant, Causality::Output).filter_map(|y| {
-        let m = map.measured.iter().find(|m| m.signal == y)?;
+        let m = map
+            .measured
+            .iter()
+            .find(|m| plant_variable(plant, Causality::Output, &m.signal) == Some(y))?;
         Some((
             VarRef::new(PLANT, y),
             VarRef::new(CONTROLLER, &m.measurement),
         ))
     });
-    let moves = map
-        .manipulated
-        .iter()
-        .filter(|m| plant_inputs.contains(&m.signal.as_str()))
-        .map(|m| {
-            (
-                VarRef::new(CONTROLLER, &m.command),
-                VarRef::new(PLANT, &m.signal),
-            )
-        });
+    let moves = map.manipulated.iter().filter_map(|m| {
+        let u = plant_variable(plant, Causality::Input, &m.signal)?;
+        Some((VarRef::new(CONTROLLER, &m.command), VarRef::new(PLANT, u)))
+    });
     Ok(measurements.chain(moves).collect())
 }
 
@@ -124,13 +150,13 @@ fn connect_by_map(
         .measured
         .iter()
         .map(|m| m.signal.as_str())
-        .filter(|y| !plant_outputs.contains(y))
+        .filter(|y| plant_variable(plant, Causality::Output, y).is_none())
         .collect();
     let missing_inputs: Vec<&str> = map
         .manipulated
         .iter()
         .map(|m| m.signal.as_str())
-        .filter(|u| !plant_inputs.contains(u))
+        .filter(|u| plant_variable(plant, Causality::Input, u).is_none())
         .collect();
     if !missing_outputs.is_empty() || !missing_inputs.is_empty() {
         let mut what = Vec::new();
@@ -156,16 +182,18 @@ fn connect_by_map(
             ),
         });
     }
+    // Every signal was found above.
+    let plant_name = |causality, signal| plant_variable(plant, causality, signal).unwrap_or(signal);
     let measurements = map.measured.iter().map(|m| {
         (
-            VarRef::new(PLANT, &m.signal),
+            VarRef::new(PLANT, plant_name(Causality::Output, &m.signal)),
             VarRef::new(CONTROLLER, &m.measurement),
         )
     });
     let moves = map.manipulated.iter().map(|m| {
         (
             VarRef::new(CONTROLLER, &m.command),
-            VarRef::new(PLANT, &m.signal),
+            VarRef::new(PLANT, plant_name(Causality::Input, &m.signal)),
         )
     });
     Ok(measurements.chain(moves).collect())

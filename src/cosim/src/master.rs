@@ -407,13 +407,13 @@ impl CoSimulation {
                 }
             };
             if !value.is_finite() {
-                let vr = p.input_vrs[j];
+                let scalar = p.input_vrs[j];
                 let name = self.instances[i]
                     .model_description()
                     .variables
                     .iter()
-                    .find(|v| v.value_reference == vr && v.causality == Causality::Input)
-                    .map_or_else(|| format!("vr {vr}"), |v| v.name.clone());
+                    .find(|v| v.scalar_ref() == scalar && v.causality == Causality::Input)
+                    .map_or_else(|| format!("vr {scalar}"), |v| v.name.clone());
                 return Err(CosimError::NonFinite {
                     instance: p.name.clone(),
                     name,

@@ -104,6 +104,7 @@ fn discard_stops_the_run_with_the_last_successful_time_and_the_log() {
     match &err {
         CosimError::Import(ImportError::Discard {
             instance,
+            function: "fmi2DoStep",
             time,
             step,
             last_successful_time,

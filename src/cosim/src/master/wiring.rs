@@ -5,7 +5,7 @@
 use super::VarRef;
 use crate::error::CosimError;
 use std::collections::HashMap;
-use twolink_fmi_import::model_description::{Causality, ModelDescription, VarType};
+use twolink_fmi_import::model_description::{Causality, ModelDescription, ScalarRef, VarType};
 use twolink_fmi_import::{ImportError, Instance};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -20,15 +20,15 @@ pub(super) enum Driver {
 pub(super) enum RecordFrom {
     Output(usize),
     Input(usize),
-    Real(u32),
+    Real(ScalarRef),
     Integer(String),
 }
 
-/// Some of an instance's Real outputs: their value references and their slots in the
-/// instance's output vector.
+/// Some of an instance's Real outputs: their scalars (value references, and for FMI 3.0
+/// array elements their index) and their slots in the instance's output vector.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub(super) struct OutputGroup {
-    pub(super) vrs: Vec<u32>,
+    pub(super) vrs: Vec<ScalarRef>,
     pub(super) slots: Vec<usize>,
 }
 
@@ -62,14 +62,14 @@ impl OutputGroup {
 pub(super) struct InstancePlan {
     pub(super) name: String,
     pub(super) output_names: Vec<String>,
-    pub(super) output_vrs: Vec<u32>,
+    pub(super) output_vrs: Vec<ScalarRef>,
     /// Outputs with direct feed-through: read at each point after the inputs are set.
     pub(super) direct: OutputGroup,
     /// Outputs read right after each step: those without feed-through, and those with
     /// that something reads at the next point before this instance's inputs are set
     /// (see [`read_after_step`]).
     pub(super) after_step: OutputGroup,
-    pub(super) input_vrs: Vec<u32>,
+    pub(super) input_vrs: Vec<ScalarRef>,
     pub(super) input_drivers: Vec<Driver>,
     /// `(column index, where the value comes from)`, read before the instance's step.
     pub(super) record: Vec<(usize, RecordFrom)>,
@@ -104,14 +104,7 @@ pub(super) fn lookup<'a>(
                 r.instance
             ),
         })?;
-    let var =
-        descriptions[i]
-            .1
-            .variable(&r.variable)
-            .ok_or_else(|| ImportError::UnknownVariable {
-                instance: r.instance.clone(),
-                name: r.variable.clone(),
-            })?;
+    let var = descriptions[i].1.lookup(&r.instance, &r.variable)?;
     Ok((i, var))
 }
 
@@ -201,14 +194,14 @@ pub(super) fn resolve(
                     .iter()
                     .enumerate()
                     .filter(|(_, v)| v.direct_feedthrough == feedthrough)
-                    .map(|(slot, v)| (slot, v.value_reference))
+                    .map(|(slot, v)| (slot, v.scalar_ref()))
                     .unzip();
                 OutputGroup { vrs, slots }
             };
             InstancePlan {
                 name: name.to_string(),
                 output_names: outputs.iter().map(|v| v.name.clone()).collect(),
-                output_vrs: outputs.iter().map(|v| v.value_reference).collect(),
+                output_vrs: outputs.iter().map(|v| v.scalar_ref()).collect(),
                 direct: group(true),
                 after_step: group(false),
                 input_vrs: Vec::new(),
@@ -240,7 +233,7 @@ pub(super) fn resolve(
             });
         }
         driven.insert(to.clone(), by);
-        plans[ti].input_vrs.push(tv.value_reference);
+        plans[ti].input_vrs.push(tv.scalar_ref());
         plans[ti].input_drivers.push(driver);
         Ok(())
     };
@@ -283,11 +276,11 @@ pub(super) fn resolve(
                 } else if let Some(j) = plans[i]
                     .input_vrs
                     .iter()
-                    .position(|&vr| vr == v.value_reference && v.causality == Causality::Input)
+                    .position(|&s| s == v.scalar_ref() && v.causality == Causality::Input)
                 {
                     RecordFrom::Input(j)
                 } else {
-                    RecordFrom::Real(v.value_reference)
+                    RecordFrom::Real(v.scalar_ref())
                 }
             }
             VarType::Integer | VarType::Enumeration => RecordFrom::Integer(v.name.clone()),
@@ -359,7 +352,7 @@ pub(super) fn read_after_step(plan: &mut Plan, any_function_source: bool) {
                     })
                 })
         };
-        let early: Vec<(usize, u32)> = plan.instances[j]
+        let early: Vec<(usize, ScalarRef)> = plan.instances[j]
             .direct
             .slots
             .iter()
@@ -420,6 +413,10 @@ mod tests {
         )
     }
 
+    fn scalars(vrs: &[u32]) -> Vec<ScalarRef> {
+        vrs.iter().map(|&vr| ScalarRef::from(vr)).collect()
+    }
+
     fn conn(a: &str, b: &str) -> (VarRef, VarRef) {
         (VarRef::parse(a).unwrap(), VarRef::parse(b).unwrap())
     }
@@ -454,7 +451,7 @@ mod tests {
         );
         let plan = resolve(&d, &connections, &sources, &record).unwrap();
         let (pm, pp) = (&plan.instances[0], &plan.instances[1]);
-        assert_eq!(pm.input_vrs, [10, 11, 12]);
+        assert_eq!(pm.input_vrs, scalars(&[10, 11, 12]));
         assert_eq!(
             pm.input_drivers,
             [
@@ -469,8 +466,8 @@ mod tests {
                 Driver::Source(0)
             ]
         );
-        assert_eq!(pm.output_vrs, [13, 14]); // Integer output not cached
-        assert_eq!(pp.input_vrs, [0, 1]);
+        assert_eq!(pm.output_vrs, scalars(&[13, 14])); // Integer output not cached
+        assert_eq!(pp.input_vrs, scalars(&[0, 1]));
         assert_eq!(pp.output_names, ["q1", "q2"]);
         assert_eq!(
             pp.record,
