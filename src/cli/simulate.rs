@@ -30,7 +30,7 @@ use twolink_arm::nalgebra::Vector2;
 use twolink_arm::ArmParams;
 use twolink_bundle::{fmu_file, PLANT};
 use twolink_cosim::closed_loop::{self, ClosedLoop, CONTROLLER, PLANT as PLANT_INSTANCE};
-use twolink_cosim::{Channel, CsvFileSink, Experiment, Setting, Source};
+use twolink_cosim::{Causality, Channel, CsvFileSink, Experiment, Setting, Source};
 use twolink_pipeline::references::reference_from_csv;
 use twolink_pipeline::runs::{joint_pd, plant_experiment, progress_printer, UNRECORDED};
 
@@ -291,9 +291,23 @@ pub fn run(args: Args) -> Result<()> {
                 _ => bail!("--stabilize needs kp1,kp2,kd1,kd2"),
             },
         };
+        let mut plant_alone =
+            plant_experiment(plant_settings, channels, stabiliser, args.shape.seed);
+        // The arm's signals by the plant's names: `tau[1]` of an FMI 3.0 plant for `tau1`.
+        let md = twolink_cosim::read_model_description(&plant_fmu)?;
+        for (names, causality) in [
+            (&mut plant_alone.inputs, Causality::Input),
+            (&mut plant_alone.outputs, Causality::Output),
+        ] {
+            for name in names.iter_mut() {
+                if let Some(own) = closed_loop::plant_variable(&md, causality, name) {
+                    *name = own.to_string();
+                }
+            }
+        }
         // Said once the run is done: a bad excitation is refused by the run itself, and
         // its error is then the only line.
-        plant_experiment(plant_settings, channels, stabiliser, args.shape.seed).run_into(
+        plant_alone.run_into(
             &plant_fmu,
             &experiment,
             &mut sink,
