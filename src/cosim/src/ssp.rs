@@ -117,12 +117,7 @@ fn bindings(
         .parameters
         .iter()
         .map(|(name, text)| {
-            let var = md
-                .variable(name)
-                .ok_or_else(|| ImportError::UnknownVariable {
-                    instance: component.name.clone(),
-                    name: name.clone(),
-                })?;
+            let var = md.lookup(&component.name, name)?;
             if !matches!(var.causality, Causality::Parameter | Causality::Input) {
                 return Err(experiment_error(format!(
                     "{}.{name} has causality {}; only parameters and inputs can be bound",
