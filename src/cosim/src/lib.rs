@@ -1,4 +1,5 @@
-//! A small FMI 2.0 co-simulation master on the importer `twolink-fmi-import`: connects
+//! A small FMI 2.0 and 3.0 co-simulation master on the importer `twolink-fmi-import`
+//! (FMI 3.0 array elements are connected as scalars, `q[1]`): connects
 //! outputs to inputs by name, steps at a fixed communication step and writes
 //! fmpy-compatible CSV. It also generates the seeded excitation signals of
 //! identification experiments.

@@ -41,7 +41,8 @@ pub(crate) struct Fmi2Functions {
     pub(crate) set_string: Fn<sys::fmi2SetStringTYPE>,
     pub(crate) do_step: Fn<sys::fmi2DoStepTYPE>,
     pub(crate) get_real_status: Option<Fn<sys::fmi2GetRealStatusTYPE>>,
-    _binding: sys::Fmi2Binding,
+    // Boxed: a binding holds every symbol of its header, thousands of bytes.
+    _binding: Box<sys::Fmi2Binding>,
 }
 
 /// The FMI 3.0 Co-Simulation functions this master calls (`fmi3GetInt64`/`SetInt64`
@@ -61,7 +62,7 @@ pub(crate) struct Fmi3Functions {
     pub(crate) set_boolean: Fn<sys3::fmi3SetBooleanTYPE>,
     pub(crate) set_string: Fn<sys3::fmi3SetStringTYPE>,
     pub(crate) do_step: Fn<sys3::fmi3DoStepTYPE>,
-    _binding: sys3::Fmi3Binding,
+    _binding: Box<sys3::Fmi3Binding>,
 }
 
 /// Resolves `$field` of a binding, or the error naming the missing symbol.
@@ -104,7 +105,7 @@ impl Functions {
                     set_string: sym!(b, display, fmi2SetString),
                     do_step: sym!(b, display, fmi2DoStep),
                     get_real_status: b.fmi2GetRealStatus.as_ref().ok().copied(),
-                    _binding: b,
+                    _binding: Box::new(b),
                 })
             }
             FmiVersion::Fmi3 => {
@@ -125,7 +126,7 @@ impl Functions {
                     set_boolean: sym!(b, display, fmi3SetBoolean),
                     set_string: sym!(b, display, fmi3SetString),
                     do_step: sym!(b, display, fmi3DoStep),
-                    _binding: b,
+                    _binding: Box::new(b),
                 })
             }
         })
