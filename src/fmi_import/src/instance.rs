@@ -15,7 +15,7 @@ use crate::model_description::{
     Causality, FmiVersion, ModelDescription, ScalarRef, ScalarVariable, VarType,
 };
 use crate::value::Value;
-use fmi3::{Layout, Shadows};
+use fmi3::{Layouts, Shadows};
 use fmi_sys::fmi2 as sys;
 use std::ffi::{c_void, CString};
 
@@ -124,6 +124,7 @@ impl Fmu {
             sink,
             trace: None,
             shadows: Shadows::default(),
+            layouts: Layouts::default(),
             scratch_vrs: Vec::new(),
             scratch_values: Vec::new(),
         })
@@ -157,6 +158,8 @@ pub struct Instance {
     /// FMI 3.0: the values last set on each Float64 array set by element (an
     /// `fmi3SetFloat64` sets a whole array).
     shadows: Shadows,
+    /// FMI 3.0: how each batch of scalars maps onto a call, built once per batch.
+    layouts: Layouts,
     /// Reused buffers of the batch calls (no allocation per step).
     scratch_vrs: Vec<u32>,
     scratch_values: Vec<f64>,
@@ -562,12 +565,12 @@ impl Instance {
             return Ok(());
         }
         self.ensure_usable(function)?;
-        let mut vrs = std::mem::take(&mut self.scratch_vrs);
-        let result = match self.fmu.shared.description.fmi {
+        match self.fmu.shared.description.fmi {
             FmiVersion::Fmi2 => {
+                let mut vrs = std::mem::take(&mut self.scratch_vrs);
                 vrs.clear();
                 vrs.extend(refs.iter().map(|&r| r.into().value_reference));
-                self.call(
+                let result = self.call(
                     function,
                     None,
                     || format!("vr={vrs:?}"),
@@ -578,12 +581,16 @@ impl Instance {
                         },
                         Functions::Fmi3(_) => unreachable!("version checked"),
                     },
-                )
+                );
+                self.scratch_vrs = vrs;
+                result
             }
             FmiVersion::Fmi3 => {
-                let layout = Layout::of(self.model_description(), refs.iter().map(|&r| r.into()));
+                let fmu = self.fmu.clone();
+                let mut layouts = std::mem::take(&mut self.layouts);
+                let layout = layouts.of(&fmu.shared.description, refs.iter().map(|&r| r.into()));
+                let vrs = layout.references();
                 let mut values = std::mem::take(&mut self.scratch_values);
-                layout.fill_references(&mut vrs);
                 values.clear();
                 values.resize(layout.values(), 0.0);
                 let result = self.call(
@@ -608,11 +615,10 @@ impl Instance {
                     layout.pick(&values, out);
                 }
                 self.scratch_values = values;
+                self.layouts = layouts;
                 result
             }
-        };
-        self.scratch_vrs = vrs;
-        result
+        }
     }
 
     /// `fmi2SetReal` / `fmi3SetFloat64` on a batch of scalars (`values.len() ==
@@ -629,12 +635,12 @@ impl Instance {
             return Ok(());
         }
         self.ensure_usable(function)?;
-        let mut vrs = std::mem::take(&mut self.scratch_vrs);
-        let result = match self.fmu.shared.description.fmi {
+        match self.fmu.shared.description.fmi {
             FmiVersion::Fmi2 => {
+                let mut vrs = std::mem::take(&mut self.scratch_vrs);
                 vrs.clear();
                 vrs.extend(refs.iter().map(|&r| r.into().value_reference));
-                self.call(
+                let result = self.call(
                     function,
                     None,
                     || format!("vr={vrs:?}, value={values:?}"),
@@ -645,12 +651,15 @@ impl Instance {
                         },
                         Functions::Fmi3(_) => unreachable!("version checked"),
                     },
-                )
+                );
+                self.scratch_vrs = vrs;
+                result
             }
             FmiVersion::Fmi3 => {
                 let fmu = self.fmu.clone();
                 let md = &fmu.shared.description;
-                let layout = Layout::of(md, refs.iter().map(|&r| r.into()));
+                let mut layouts = std::mem::take(&mut self.layouts);
+                let layout = layouts.of(md, refs.iter().map(|&r| r.into()));
                 let mut all = std::mem::take(&mut self.scratch_values);
                 let filled = self
                     .shadows
@@ -666,7 +675,7 @@ impl Instance {
                         name: reason.0,
                         reason: reason.1,
                     });
-                layout.fill_references(&mut vrs);
+                let vrs = layout.references();
                 let result = match filled {
                     Err(e) => Err(e),
                     Ok(()) => self.call(
@@ -683,11 +692,10 @@ impl Instance {
                     ),
                 };
                 self.scratch_values = all;
+                self.layouts = layouts;
                 result
             }
-        };
-        self.scratch_vrs = vrs;
-        result
+        }
     }
 
     /// `fmi2SetupExperiment` + `fmi2EnterInitializationMode`, or

@@ -14,6 +14,8 @@ pub(super) struct Layout {
     references: Vec<u32>,
     /// `(offset, len)` of each of `references` in the value buffer.
     spans: Vec<(usize, usize)>,
+    /// Whether each of `references` is an array (named by its elements in the batch).
+    arrays: Vec<bool>,
     /// The buffer position of each scalar of the batch.
     positions: Vec<usize>,
     values: usize,
@@ -24,6 +26,7 @@ impl Layout {
         let mut layout = Layout {
             references: Vec::new(),
             spans: Vec::new(),
+            arrays: Vec::new(),
             positions: Vec::new(),
             values: 0,
         };
@@ -42,6 +45,7 @@ impl Layout {
                         None => 1,
                     };
                     layout.references.push(r.value_reference);
+                    layout.arrays.push(r.index.is_some());
                     layout.spans.push((layout.values, len));
                     layout.values += len;
                     layout.references.len() - 1
@@ -55,10 +59,9 @@ impl Layout {
         layout
     }
 
-    /// The value references of the call, into `vrs` (cleared first).
-    pub(super) fn fill_references(&self, vrs: &mut Vec<u32>) {
-        vrs.clear();
-        vrs.extend_from_slice(&self.references);
+    /// The value references of the call.
+    pub(super) fn references(&self) -> &[u32] {
+        &self.references
     }
 
     /// How many values the call passes.
@@ -71,6 +74,42 @@ impl Layout {
         for (o, &p) in out.iter_mut().zip(&self.positions) {
             *o = values[p];
         }
+    }
+}
+
+/// The layouts of the batches an instance was called with, each built once: a master
+/// reads and sets the same few batches at every step.
+#[derive(Default)]
+pub(super) struct Layouts {
+    known: Vec<(Vec<ScalarRef>, Layout)>,
+}
+
+impl Layouts {
+    /// Batches kept; a caller with more distinct batches rebuilds the oldest.
+    const KEPT: usize = 32;
+
+    /// The layout of the batch `refs`.
+    pub(super) fn of(
+        &mut self,
+        md: &ModelDescription,
+        refs: impl Iterator<Item = ScalarRef> + Clone,
+    ) -> &Layout {
+        let found = self
+            .known
+            .iter()
+            .position(|(batch, _)| batch.iter().copied().eq(refs.clone()));
+        let k = match found {
+            Some(k) => k,
+            None => {
+                if self.known.len() == Self::KEPT {
+                    self.known.remove(0);
+                }
+                self.known
+                    .push((refs.clone().collect(), Layout::of(md, refs)));
+                self.known.len() - 1
+            }
+        };
+        &self.known[k].1
     }
 }
 
@@ -96,7 +135,6 @@ impl Shadows {
     ) -> Result<(), (String, String)> {
         all.clear();
         all.resize(layout.values, 0.0);
-        let mut arrays_set = Vec::new();
         for (r, &v) in refs.zip(values) {
             match r.index {
                 None => {
@@ -115,16 +153,15 @@ impl Shadows {
                     if let Some(slot) = shadow.get_mut(i) {
                         *slot = Some(v);
                     }
-                    arrays_set.push(r.value_reference);
                 }
             }
         }
         for (k, vr) in layout.references.iter().enumerate() {
-            if !arrays_set.contains(vr) {
+            // Every array of the layout had an element in the batch: its shadow exists.
+            let Some(shadow) = self.arrays.get(vr).filter(|_| layout.arrays[k]) else {
                 continue;
-            }
+            };
             let (offset, len) = layout.spans[k];
-            let shadow = &self.arrays[vr];
             for (j, value) in shadow.iter().take(len).enumerate() {
                 all[offset + j] = match value {
                     Some(v) => *v,
@@ -190,13 +227,28 @@ mod tests {
         let md = md();
         let refs = [scalar(&md, "u[3]"), scalar(&md, "s"), scalar(&md, "u[1]")];
         let layout = Layout::of(&md, refs.into_iter());
-        let mut vrs = vec![99];
-        layout.fill_references(&mut vrs);
-        assert_eq!(vrs, [1, 3]);
+        assert_eq!(layout.references(), [1, 3]);
         assert_eq!(layout.values(), 4);
         let mut out = [0.0; 3];
         layout.pick(&[1.0, 2.0, 3.0, 4.0], &mut out);
         assert_eq!(out, [3.0, 4.0, 1.0]);
+    }
+
+    #[test]
+    fn a_batch_called_again_reuses_its_layout() {
+        let md = md();
+        let mut layouts = Layouts::default();
+        let a = [scalar(&md, "u[3]"), scalar(&md, "s")];
+        let b = [scalar(&md, "s"), scalar(&md, "u[3]")];
+        assert_eq!(layouts.of(&md, a.into_iter()).references(), [1, 3]);
+        assert_eq!(layouts.of(&md, b.into_iter()).references(), [3, 1]);
+        assert_eq!(layouts.of(&md, a.into_iter()).references(), [1, 3]);
+        assert_eq!(layouts.known.len(), 2);
+        for k in 0..2 * Layouts::KEPT {
+            let one = [ScalarRef::from(100 + k as u32)];
+            layouts.of(&md, one.into_iter());
+        }
+        assert_eq!(layouts.known.len(), Layouts::KEPT);
     }
 
     #[test]
