@@ -530,4 +530,45 @@ mod tests {
         let (a, b) = parse_connection(r#"plant.'a=b'="mpc.x,y""#).unwrap();
         assert_eq!((a.variable.as_str(), b.variable.as_str()), ("'a=b'", "x,y"));
     }
+
+    fn fmi3_plant(variables: &str) -> ModelDescription {
+        let xml = format!(
+            r#"<fmiModelDescription fmiVersion="3.0" modelName="p" instantiationToken="t"><CoSimulation modelIdentifier="p"/><ModelVariables>{variables}</ModelVariables></fmiModelDescription>"#
+        );
+        ModelDescription::parse(&xml, "p").unwrap()
+    }
+
+    #[test]
+    fn a_signal_names_the_array_element_that_spells_it() {
+        let plant = fmi3_plant(
+            r#"<Float64 name="tau" valueReference="1" causality="input" start="0 0"><Dimension start="2"/></Float64>
+               <Float64 name="q" valueReference="2" causality="output"><Dimension start="12"/></Float64>
+               <Float64 name="q1" valueReference="3" causality="output"><Dimension start="2"/></Float64>
+               <Float64 name="A" valueReference="4" causality="output"><Dimension start="2"/><Dimension start="2"/></Float64>
+               <Float64 name="x2" valueReference="5" causality="output"/>
+               <Float64 name="x" valueReference="6" causality="output"><Dimension start="2"/></Float64>"#,
+        );
+        let find = |causality, signal| plant_variable(&plant, causality, signal);
+        assert_eq!(find(Causality::Input, "tau2"), Some("tau[2]"));
+        assert_eq!(find(Causality::Input, "tau[1]"), Some("tau[1]"));
+        assert_eq!(find(Causality::Output, "tau1"), None); // an input, not an output
+        assert_eq!(find(Causality::Output, "q3"), Some("q[3]"));
+        // q[12] and q1[2] both spell q12: neither is taken.
+        assert_eq!(find(Causality::Output, "q12"), None);
+        // Matrices have no flat spelling; a variable of the very name wins.
+        assert_eq!(find(Causality::Output, "A12"), None);
+        assert_eq!(find(Causality::Output, "x2"), Some("x2"));
+        // The MPC's map for the FMI 2.0 plant wires the FMI 3.0 one.
+        let controller = mapped_controller("q3", "tau2");
+        let c: Vec<String> = wiring(&plant, &controller, &[])
+            .unwrap()
+            .iter()
+            .map(|(a, b)| format!("{a}={b}"))
+            .collect();
+        assert_eq!(c, ["plant.q[3]=mpc.a.meas", "mpc.tau2=plant.tau[2]"]);
+        let e = wiring(&plant, &mapped_controller("q12", "tau2"), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("it measures `q12`"), "{e}");
+    }
 }

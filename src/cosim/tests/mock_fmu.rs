@@ -1,10 +1,11 @@
 //! End-to-end tests of the master on the mock FMU (`twolink_testkit::mock_fmu`): an
 //! integrator y(t_{k+1}) = y(t_k) + h·gain·u(t_k) that checks every communication
-//! point is exactly t0 + n·h and can be told to return fmi2Discard.
+//! point is exactly t0 + n·h and can be told to return fmi2Discard; as FMI 3.0 too, in a
+//! mixed pair with its FMI 2.0 self.
 #![cfg(target_os = "linux")]
 
 use twolink_cosim::{CoSimulation, CosimError, Experiment, Fmu, ImportError, Source, Value};
-use twolink_testkit::mock_fmu::{mock_fmu, XML};
+use twolink_testkit::mock_fmu::{mock_fmu, XML, XML3};
 
 #[test]
 fn outputs_at_each_point_feed_the_next_instance_exact_points_and_recording() {
@@ -210,4 +211,58 @@ fn a_failed_streamed_run_leaves_no_file() {
         .map(|e| e.unwrap().file_name())
         .collect();
     assert_eq!(left, ["mock.fmu"]);
+}
+
+#[test]
+fn an_fmi3_instance_and_an_fmi2_instance_run_as_one_loop() {
+    // a (FMI 3.0) integrates the samples, b (FMI 2.0) integrates a's output with gain 2:
+    // the same recurrences as two FMI 2.0 instances, then a's terminateSimulation at
+    // t = 0.5 ends the run with that reason.
+    let dir3 = tempfile::tempdir().unwrap();
+    let dir2 = tempfile::tempdir().unwrap();
+    let three = Fmu::load(&mock_fmu(dir3.path(), XML3)).unwrap();
+    let two = Fmu::load(&mock_fmu(dir2.path(), XML)).unwrap();
+    let (h, n) = (0.1, 4);
+    let u: Vec<f64> = (0..=n).map(|k| 1.0 + k as f64).collect();
+    let pair = |terminate_at: Option<f64>| {
+        let mut a = three.instantiate("a", false).unwrap();
+        if let Some(t) = terminate_at {
+            a.set_real("terminate_at", t).unwrap();
+        }
+        let mut b = two.instantiate("b", false).unwrap();
+        b.set_real("gain", 2.0).unwrap();
+        let mut sim = CoSimulation::new();
+        sim.add_instance(a).unwrap();
+        sim.add_instance(b).unwrap();
+        sim.connect("a.y", "b.u").unwrap();
+        sim.set_source("a.u", Source::Samples(u.clone())).unwrap();
+        sim.record("ya", "a.y").unwrap();
+        sim.record("yb", "b.y").unwrap();
+        sim.record_after_step("steps", "a.steps").unwrap();
+        sim
+    };
+    let exp = Experiment {
+        start_time: 0.0,
+        step_size: h,
+        n_steps: n,
+        tolerance: None,
+    };
+    let tr = pair(None).run(&exp, |_, _| {}).unwrap().trajectory;
+    let (mut ya, mut yb) = (0.0f64, 0.0f64);
+    for k in 0..=n {
+        assert_eq!(tr.column("ya").unwrap()[k], ya, "row {k}");
+        assert_eq!(tr.column("yb").unwrap()[k], yb, "row {k}");
+        yb += h * 2.0 * ya;
+        ya += h * u[k];
+    }
+    assert_eq!(tr.column("steps").unwrap()[n], n as f64);
+    let e = pair(Some(0.25))
+        .run(&exp, |_, _| {})
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.starts_with("fmi3DoStep of a from t = 0.2 (h = 0.1) requested the end of the simulation"),
+        "{e}"
+    );
 }
