@@ -80,7 +80,7 @@ def test_explicit_element_connections_and_the_plant_alone(twolink_bin, plant_fmu
 @pytest.mark.parametrize("extra, words", [
     (["--set", "plant.tau=1"], "plant.tau: an array of 2 Float64; name its elements, tau[1] … tau[2]"),
     (["--connect", "plant.q=mpc.q1_meas", "--connect", "mpc.tau1=plant.tau[1]"],
-     "plant.q: an array of 2 Float64; name its elements, q[1] … q[2]"),
+     "plant.q → mpc.q1_meas joins an array of 2 to a scalar: connect arrays of one length, or their elements"),
     (["--set", "plant.time=1"], "plant.time has causality independent"),
     (["--connect", "plant.q[3]=mpc.q1_meas", "--connect", "mpc.tau1=plant.tau[1]"],
      "plant has no variable named `q[3]`"),

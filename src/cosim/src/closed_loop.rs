@@ -14,7 +14,8 @@
 
 use crate::error::CosimError;
 use crate::master::{
-    check_connection, CoSimulation, Coupling, Experiment, RowSink, Source, Trajectory, VarRef,
+    check_connection, element_connections, CoSimulation, Coupling, Experiment, RowSink, Source,
+    Trajectory, VarRef,
 };
 use std::path::Path;
 use twolink_fmi_import::model_description::{
@@ -61,6 +62,24 @@ pub fn plant_variable<'m>(
         (Some(v), None) => Some(&v.name),
         _ => None,
     }
+}
+
+/// What a signal of a controller's map names on the plant: a Real variable of
+/// `causality` ([`plant_variable`]), or a whole FMI 3.0 array of such (wired element by
+/// element).
+fn plant_signal<'m>(
+    plant: &'m ModelDescription,
+    causality: Causality,
+    signal: &'m str,
+) -> Option<&'m str> {
+    plant_variable(plant, causality, signal).or_else(|| {
+        let array = plant.array(signal)?;
+        let elements = plant.elements(array);
+        elements
+            .iter()
+            .all(|v| v.causality == causality && v.var_type == VarType::Real)
+            .then_some(signal)
+    })
 }
 
 /// The controller's signal map: its own ([`ControllerSignals`]), or for a controller
@@ -150,13 +169,13 @@ fn connect_by_map(
         .measured
         .iter()
         .map(|m| m.signal.as_str())
-        .filter(|y| plant_variable(plant, Causality::Output, y).is_none())
+        .filter(|y| plant_signal(plant, Causality::Output, y).is_none())
         .collect();
     let missing_inputs: Vec<&str> = map
         .manipulated
         .iter()
         .map(|m| m.signal.as_str())
-        .filter(|u| plant_variable(plant, Causality::Input, u).is_none())
+        .filter(|u| plant_signal(plant, Causality::Input, u).is_none())
         .collect();
     if !missing_outputs.is_empty() || !missing_inputs.is_empty() {
         let mut what = Vec::new();
@@ -183,7 +202,7 @@ fn connect_by_map(
         });
     }
     // Every signal was found above.
-    let plant_name = |causality, signal| plant_variable(plant, causality, signal).unwrap_or(signal);
+    let plant_name = |causality, signal| plant_signal(plant, causality, signal).unwrap_or(signal);
     let measurements = map.measured.iter().map(|m| {
         (
             VarRef::new(PLANT, plant_name(Causality::Output, &m.signal)),
@@ -228,16 +247,17 @@ pub fn wiring(
     controller: &ModelDescription,
     explicit: &[(VarRef, VarRef)],
 ) -> Result<Vec<(VarRef, VarRef)>, CosimError> {
+    let descriptions = [(PLANT, plant), (CONTROLLER, controller)];
     let connections = if explicit.is_empty() {
-        connect_by_name(plant, controller)?
+        element_connections(&descriptions, &connect_by_name(plant, controller)?)?
     } else {
         // Each one checked first: a name the FMUs do not have is reported as such, not
         // as an open loop.
-        let descriptions = [(PLANT, plant), (CONTROLLER, controller)];
-        for (from, to) in explicit {
+        let connections = element_connections(&descriptions, explicit)?;
+        for (from, to) in &connections {
             check_connection(&descriptions, from, to)?;
         }
-        explicit.to_vec()
+        connections
     };
     let feeds = |from: &str| connections.iter().any(|(a, _)| a.instance == from);
     if !feeds(PLANT) || !feeds(CONTROLLER) {
@@ -570,5 +590,61 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("it measures `q12`"), "{e}");
+    }
+
+    #[test]
+    fn whole_arrays_connect_element_by_element() {
+        let plant = fmi3_plant(
+            r#"<Float64 name="tau" valueReference="1" causality="input" start="0 0"><Dimension start="2"/></Float64>
+               <Float64 name="q" valueReference="2" causality="output"><Dimension start="2"/></Float64>
+               <Float64 name="x" valueReference="3" causality="output"/>"#,
+        );
+        let controller = ModelDescription::parse(
+            r#"<fmiModelDescription fmiVersion="3.0" modelName="c" instantiationToken="t"><CoSimulation modelIdentifier="c"/>
+            <ModelVariables>
+            <Float64 name="q_meas" valueReference="1" causality="input" start="0 0"><Dimension start="2"/></Float64>
+            <Float64 name="u" valueReference="2" causality="output"><Dimension start="2"/></Float64>
+            <Float64 name="w" valueReference="3" causality="output"><Dimension start="3"/></Float64>
+            </ModelVariables>
+            <Annotations><Annotation type="twolink"><ControllerSignals>
+            <Measured signal="q" measurement="q_meas" reference="q_meas" referenceActive="q_meas" min="q_meas" max="q_meas" scale="q_meas" weight="q_meas"/>
+            <Manipulated signal="tau" command="u" min="u" max="u" rateMax="u" scale="u" start="u" weight="u" rateWeight="u"/>
+            </ControllerSignals></Annotation></Annotations></fmiModelDescription>"#,
+            "c",
+        )
+        .unwrap();
+        let text = |c: Vec<(VarRef, VarRef)>| -> Vec<String> {
+            c.iter().map(|(a, b)| format!("{a}={b}")).collect()
+        };
+        let expected = [
+            "plant.q[1]=mpc.q_meas[1]",
+            "plant.q[2]=mpc.q_meas[2]",
+            "mpc.u[1]=plant.tau[1]",
+            "mpc.u[2]=plant.tau[2]",
+        ];
+        // By the controller's map, which names whole arrays, and explicitly.
+        assert_eq!(text(wiring(&plant, &controller, &[]).unwrap()), expected);
+        let explicit = [
+            parse_connection("plant.q=mpc.q_meas").unwrap(),
+            parse_connection("mpc.u=plant.tau").unwrap(),
+        ];
+        assert_eq!(
+            text(wiring(&plant, &controller, &explicit).unwrap()),
+            expected
+        );
+        for (bad, words) in [
+            (
+                "mpc.w=plant.tau",
+                "mpc.w → plant.tau joins an array of 3 to an array of 2",
+            ),
+            (
+                "plant.x=mpc.q_meas",
+                "plant.x → mpc.q_meas joins a scalar to an array of 2",
+            ),
+        ] {
+            let c = [parse_connection(bad).unwrap(), explicit[0].clone()];
+            let e = wiring(&plant, &controller, &c).unwrap_err().to_string();
+            assert!(e.contains(words), "{e}");
+        }
     }
 }

@@ -48,7 +48,7 @@ pub use experiment::{Experiment, MAX_STEPS};
 pub use trajectory::{RowSink, RunResult, Trajectory};
 use twolink_fmi_import::model_description::{Causality, ModelDescription};
 use twolink_fmi_import::{Instance, LogMessage};
-pub use wiring::check_connection;
+pub use wiring::{check_connection, element_connections};
 use wiring::{default_record, read_after_step, resolve, Driver, InstancePlan, Plan, RecordFrom};
 
 /// A variable of one instance, written `instance.variable`.

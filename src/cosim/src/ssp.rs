@@ -24,7 +24,7 @@
 //! system runs none of their code (a PythonFMU plant needs no Python here).
 
 use crate::error::CosimError;
-use crate::master::{check_connection, VarRef};
+use crate::master::{check_connection, element_connections, VarRef};
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -162,6 +162,8 @@ pub fn system_structure(
         .iter()
         .map(|(c, md)| (c.name.as_str(), md))
         .collect();
+    // SSP 1.0 has no arrays: an FMI 3.0 array's connectors are its elements.
+    let connections = &element_connections(&descriptions, connections)?;
     for (from, to) in connections {
         check_connection(&descriptions, from, to)?;
     }

@@ -75,6 +75,9 @@ pub struct ArrayVariable {
     /// The size of each dimension: its `start`, or the start of the structural
     /// parameter it references.
     pub dimensions: Vec<usize>,
+    /// Where its elements start in [`ModelDescription::variables`] (they follow in
+    /// order).
+    pub(crate) first: usize,
 }
 
 impl ArrayVariable {
@@ -308,7 +311,7 @@ impl ModelDescription {
         Self::mark_feedthrough(origin, root, &mut variables)?;
         let naming_convention = naming_convention(origin, root)?;
         let controller_signals =
-            Self::parse_controller_signals(origin, root, &by_name, FmiVersion::Fmi2)?;
+            Self::parse_controller_signals(origin, root, &by_name, &[], FmiVersion::Fmi2)?;
 
         Ok(ModelDescription {
             fmi_version,
@@ -332,11 +335,12 @@ impl ModelDescription {
     /// `VendorAnnotations/Tool[@name="twolink"]/ControllerSignals` (FMI 3.0:
     /// `Annotations/Annotation[@type="twolink"]/ControllerSignals`), if present; an entry
     /// that lacks an attribute or names a variable the FMU does not have is an error (a
-    /// map that lies would wire the loop wrongly).
+    /// map that lies would wire the loop wrongly). An FMI 3.0 map may name whole arrays.
     fn parse_controller_signals(
         origin: &str,
         root: roxmltree::Node,
         by_name: &HashMap<String, usize>,
+        arrays: &[ArrayVariable],
         fmi: FmiVersion,
     ) -> Result<Option<ControllerSignals>, ImportError> {
         use twolink_fmi_schema::controller_signals::{ELEMENT, TOOL};
@@ -394,7 +398,8 @@ impl ModelDescription {
                 }
                 _ => continue,
             };
-            if let Some((attr, name)) = names.iter().find(|(_, n)| !by_name.contains_key(n)) {
+            let known = |n: &String| by_name.contains_key(n) || arrays.iter().any(|a| a.name == *n);
+            if let Some((attr, name)) = names.iter().find(|(_, n)| !known(n)) {
                 return Err(bad(&format!(
                     "names `{name}` as its {attr}, which is no variable"
                 )));
@@ -530,6 +535,16 @@ impl ModelDescription {
                 name: name.to_string(),
             },
         })
+    }
+
+    /// The FMI 3.0 array called `name`, if there is one.
+    pub fn array(&self, name: &str) -> Option<&ArrayVariable> {
+        self.arrays.iter().find(|a| a.name == name)
+    }
+
+    /// The elements of `array` (one of [`Self::arrays`]), in order.
+    pub fn elements(&self, array: &ArrayVariable) -> &[ScalarVariable] {
+        &self.variables[array.first..array.first + array.len()]
     }
 
     /// The FMI 3.0 array with value reference `vr`, if there is one.

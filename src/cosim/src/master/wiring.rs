@@ -122,6 +122,52 @@ pub(super) fn require_real(r: &VarRef, t: VarType) -> Result<(), CosimError> {
     }
 }
 
+/// `connections` with each one between two whole FMI 3.0 arrays of one length (`a.q` →
+/// `b.q_meas`) replaced by its element connections (`a.q[1]` → `b.q_meas[1]`, …); the
+/// others are kept as given (and checked as every connection is). An array joined to a
+/// scalar, or to an array of another length, is an error.
+pub fn element_connections(
+    descriptions: &[(&str, &ModelDescription)],
+    connections: &[(VarRef, VarRef)],
+) -> Result<Vec<(VarRef, VarRef)>, CosimError> {
+    let array = |r: &VarRef| {
+        descriptions
+            .iter()
+            .find(|(n, _)| *n == r.instance)
+            .and_then(|(_, md)| md.array(&r.variable).map(|a| md.elements(a)))
+    };
+    let mut out = Vec::with_capacity(connections.len());
+    for (from, to) in connections {
+        match (array(from), array(to)) {
+            (None, None) => out.push((from.clone(), to.clone())),
+            (Some(a), Some(b)) if a.len() == b.len() => {
+                for (x, y) in a.iter().zip(b) {
+                    out.push((
+                        VarRef::new(&from.instance, &x.name),
+                        VarRef::new(&to.instance, &y.name),
+                    ));
+                }
+            }
+            (a, b) => {
+                let size = |e: Option<&[twolink_fmi_import::ScalarVariable]>| {
+                    e.map_or("a scalar".to_string(), |e| {
+                        format!("an array of {}", e.len())
+                    })
+                };
+                return Err(CosimError::Experiment {
+                    what: format!(
+                        "{from} → {to} joins {} to {}: connect arrays of one length, or \
+                         their elements ({from}[1] …)",
+                        size(a),
+                        size(b)
+                    ),
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// The checks every connection passes, in the master and in the SSP writer alike: both
 /// ends name an existing variable, it runs from an output to an input, and both are Real
 /// (the master passes Real values only).
@@ -175,13 +221,15 @@ pub(super) fn real_end<'a>(
 /// Resolve connections, sources and recorded variables against the model descriptions.
 ///
 /// Errors: unknown instance or variable, a connection not from an output to an input,
-/// non-Real connected variables, an input driven twice.
+/// non-Real connected variables, an input driven twice. Whole FMI 3.0 arrays are
+/// connected element by element ([`element_connections`]).
 pub(super) fn resolve(
     descriptions: &[(&str, &ModelDescription)],
     connections: &[(VarRef, VarRef)],
     source_targets: &[VarRef],
     record: &[(String, VarRef, bool)],
 ) -> Result<Plan, CosimError> {
+    let connections = &element_connections(descriptions, connections)?;
     let mut plans: Vec<InstancePlan> = descriptions
         .iter()
         .map(|(name, md)| {

@@ -170,6 +170,7 @@ pub(super) fn parse(
             value_reference: d.value_reference,
             var_type,
             dimensions,
+            first: variables.len(),
         };
         let len = array.len();
         if !starts.is_empty() && starts.len() != len {
@@ -212,8 +213,13 @@ pub(super) fn parse(
         arrays.push(array);
     }
     mark_feedthrough(origin, root, &mut variables, &input_vrs)?;
-    let controller_signals =
-        ModelDescription::parse_controller_signals(origin, root, &by_name, FmiVersion::Fmi3)?;
+    let controller_signals = ModelDescription::parse_controller_signals(
+        origin,
+        root,
+        &by_name,
+        &arrays,
+        FmiVersion::Fmi3,
+    )?;
     Ok(ModelDescription {
         fmi_version,
         fmi: FmiVersion::Fmi3,
@@ -492,6 +498,13 @@ mod tests {
             (3, Some("21"))
         );
         assert_eq!(md.array_of(a21).unwrap().value_reference, 4);
+        let names: Vec<&str> = md
+            .elements(md.array("u").unwrap())
+            .iter()
+            .map(|v| v.name.as_str())
+            .collect();
+        assert_eq!(names, ["u[1]", "u[2]"]);
+        assert!(md.array("k").is_none());
         assert_eq!(a21.variability, Variability::Tunable);
         let k = md.variable("k").unwrap();
         assert_eq!(
