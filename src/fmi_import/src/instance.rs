@@ -665,7 +665,7 @@ impl Instance {
                     .shadows
                     .fill(
                         md,
-                        &layout,
+                        layout,
                         refs.iter().map(|&r| r.into()),
                         values,
                         &mut all,
