@@ -249,11 +249,11 @@ fn an_fmi3_instance_and_an_fmi2_instance_run_as_one_loop() {
     };
     let tr = pair(None).run(&exp, |_, _| {}).unwrap().trajectory;
     let (mut ya, mut yb) = (0.0f64, 0.0f64);
-    for k in 0..=n {
+    for (k, uk) in u.iter().enumerate() {
         assert_eq!(tr.column("ya").unwrap()[k], ya, "row {k}");
         assert_eq!(tr.column("yb").unwrap()[k], yb, "row {k}");
         yb += h * 2.0 * ya;
-        ya += h * u[k];
+        ya += h * uk;
     }
     assert_eq!(tr.column("steps").unwrap()[n], n as f64);
     let e = pair(Some(0.25))
