@@ -382,10 +382,7 @@ impl Instance {
                 wanted: "only parameters, inputs and start values can be set",
             });
         }
-        if let Value::Real(v) = value {
-            return self.set_reals(&[var.scalar_ref()], &[*v]);
-        }
-        if var.element.is_some() {
+        if var.element.is_some() && !matches!(value, Value::Real(_)) {
             return Err(ImportError::Inaccessible {
                 instance: self.name.clone(),
                 name: name.to_string(),
@@ -401,7 +398,8 @@ impl Instance {
         let arguments = || format!("vr=[{}], value=[{value:?}]", vr[0]);
         let fmi = self.fmu.shared.description.fmi;
         match value {
-            Value::Real(_) => unreachable!("set through set_reals above"),
+            // One way of setting Reals, FMI 3.0 array elements included.
+            Value::Real(v) => self.set_reals(&[var.scalar_ref()], &[*v]),
             Value::Integer(v) if fmi == FmiVersion::Fmi2 => {
                 self.call("fmi2SetInteger", None, arguments, |f, c| match f {
                     // SAFETY: one value reference and one value of the declared type.
@@ -663,13 +661,7 @@ impl Instance {
                 let mut all = std::mem::take(&mut self.scratch_values);
                 let filled = self
                     .shadows
-                    .fill(
-                        md,
-                        layout,
-                        refs.iter().map(|&r| r.into()),
-                        values,
-                        &mut all,
-                    )
+                    .fill(md, layout, refs.iter().map(|&r| r.into()), values, &mut all)
                     .map_err(|reason| ImportError::Inaccessible {
                         instance: self.name.clone(),
                         name: reason.0,
