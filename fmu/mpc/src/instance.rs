@@ -152,12 +152,13 @@ impl ControllerFmu {
         Ok(self.reference_table.clone())
     }
 
-    /// The references of the sample at `time`: writes the reference at `t_k` (shown as
+    /// The references of sample `k`: writes the reference at `t_k` (shown as
     /// `q*_ref_active`) into `reference_now` and returns the rows the QP tracks — the
-    /// table at `t_k + i·Ts`, i = 1..Np, with preview; its value at `t_k`, held,
-    /// without; `None` without a table, where the QP tracks `reference_now` (the q*_ref
-    /// inputs), held.
-    pub(crate) fn references(&mut self, time: f64) -> Result<Option<Vec<f64>>, FmuError> {
+    /// table at `t_(k+i)`, i = 1..Np, with preview; its value at `t_k`, held, without;
+    /// `None` without a table, where the QP tracks `reference_now` (the q*_ref inputs),
+    /// held.
+    pub(crate) fn references(&mut self, sample: u64) -> Result<Option<Vec<f64>>, FmuError> {
+        let time = self.sample_time(sample);
         let ny = self.values.layout().ny;
         let Some(table) = self.table()? else {
             // No table: the reference is the input, copied into the existing buffer
@@ -172,7 +173,12 @@ impl ControllerFmu {
         self.values.reference_now.extend_from_slice(&sampled[..ny]);
         if self.values.preview {
             let np = usize::try_from(self.values.np).unwrap_or(1).max(1);
-            Ok(Some(table.preview_rows(time, self.values.ts, np)))
+            Ok(Some(table.preview_rows(
+                self.start_time,
+                self.values.ts,
+                sample,
+                np,
+            )))
         } else {
             Ok(Some(sampled))
         }
@@ -212,7 +218,7 @@ impl ControllerFmu {
     /// becomes the output.
     pub(crate) fn run_sample(&mut self, log: &Logger) -> Result<(), FmuError> {
         let sample = self.samples_done;
-        let table_reference = self.references(self.sample_time(sample))?;
+        let table_reference = self.references(sample)?;
         let start_at_rest = sample == 0 && self.values.start_at_rest;
         let ny = self.values.layout().ny;
         // Moved out for the call (the controller borrows `self` mutably) and put back

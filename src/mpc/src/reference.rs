@@ -213,12 +213,17 @@ impl ReferenceTable {
         out
     }
 
-    /// The rows `r(t + i·ts)`, `i = 1..=rows`, one after the other: the preview of the
-    /// samples after the one at `t` ([`crate::Mpc::step_with_preview`]'s argument).
-    pub fn preview_rows(&self, time: f64, ts: f64, rows: usize) -> Vec<f64> {
+    /// The rows `r(t0 + (k + i)·ts)`, `i = 1..=rows`, one after the other: the preview
+    /// of the samples after sample `k` of a controller that samples at `t0 + k·ts`
+    /// ([`crate::Mpc::step_with_preview`]'s argument). Each row is sampled at the very
+    /// instant that later sample computes for itself, so the preview of sample `k + 1`
+    /// is, bit for bit, the preview of sample `k` moved on by one row (its instants as
+    /// `t + i·ts` would differ in the last bits, and a scheduled controller could then
+    /// not continue its last condensing).
+    pub fn preview_rows(&self, t0: f64, ts: f64, sample: u64, rows: usize) -> Vec<f64> {
         let mut out = Vec::with_capacity(rows * self.width());
-        for i in 1..=rows {
-            self.sample_into(time + i as f64 * ts, &mut out);
+        for i in 1..=rows as u64 {
+            self.sample_into(t0 + (sample + i) as f64 * ts, &mut out);
         }
         out
     }
@@ -269,9 +274,14 @@ mod tests {
     fn preview_rows_are_the_following_samples() {
         let t = table();
         assert_eq!(
-            t.preview_rows(0.0, 0.5, 3),
+            t.preview_rows(0.0, 0.5, 0, 3),
             [2.0, 15.0, 3.0, 20.0, 2.0, 20.0]
         );
+        // Sample 2 of a controller started at t0 = −0.5: its preview is the samples at
+        // 1.0, 1.5, 2.0, and the preview of sample 3 is the same moved on by one row.
+        let two = t.preview_rows(-0.5, 0.5, 2, 3);
+        assert_eq!(two, [3.0, 20.0, 2.0, 20.0, 1.0, 20.0]);
+        assert_eq!(t.preview_rows(-0.5, 0.5, 3, 2), two[2..]);
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! ([`Mpc::set_continued_condensing`]). Prints, per task and controller, the step
 //! medians and p99 of both, the largest difference of their moves, and for scale the
 //! largest difference the from-scratch controller shows when its preview is sampled at
-//! `(k + i)·Ts` instead of `t + i·Ts` (a change in the last bits of the preview).
+//! `t + i·Ts` instead of `(k + i)·Ts` (a change in the last bits of the preview).
 //!
 //!     cargo run --release -p twolink-pipeline --example continued_condensing
 
@@ -33,14 +33,14 @@ fn main() -> anyhow::Result<()> {
                 _ => Ok(campaign.set.clone()),
             };
             let mut continued = Mpc::scheduled(set()?, settings.clone())?;
-            let [mut scratch, mut exact_preview] =
+            let [mut scratch, mut other_preview] =
                 [(); 2].map(|_| Mpc::scheduled(set().unwrap(), settings.clone()).unwrap());
             scratch.set_continued_condensing(false);
-            exact_preview.set_continued_condensing(false);
+            other_preview.set_continued_condensing(false);
             let start = task.trajectory.start(&p)?;
             let g = p.gravity(&Vector2::new(start[0], start[1]));
             let torque = [g[0], g[1]];
-            for mpc in [&mut continued, &mut scratch, &mut exact_preview] {
+            for mpc in [&mut continued, &mut scratch, &mut other_preview] {
                 mpc.start_at_rest(&start, &torque)?;
             }
             let mut state = ArmState::at_rest(Vector2::new(start[0], start[1]));
@@ -49,24 +49,24 @@ fn main() -> anyhow::Result<()> {
             for k in 0..=n_steps {
                 let t = k as f64 * TS;
                 let y = [state.q[0], state.q[1]];
-                let preview = table.preview_rows(t, TS, np);
+                let preview = table.preview_rows(0.0, TS, k as u64, np);
                 let t0 = std::time::Instant::now();
                 let a = continued.step_with_preview(&y, &preview)?;
                 let t1 = std::time::Instant::now();
                 let b = scratch.step_with_preview(&y, &preview)?;
                 times_continued.push((t1 - t0).as_secs_f64() * 1e3);
                 times_scratch.push(t1.elapsed().as_secs_f64() * 1e3);
-                let exact: Vec<f64> = (1..=np)
-                    .flat_map(|i| table.sample((k + i) as f64 * TS))
+                let last_bits: Vec<f64> = (1..=np)
+                    .flat_map(|i| table.sample(t + i as f64 * TS))
                     .collect();
-                let c = exact_preview.step_with_preview(&y, &exact)?;
+                let c = other_preview.step_with_preview(&y, &last_bits)?;
                 for j in 0..2 {
                     difference = difference.max((a.u[j] - b.u[j]).abs());
                     preview_difference = preview_difference.max((c.u[j] - b.u[j]).abs());
                 }
                 // All three on the continued controller's history.
                 scratch.set_state(continued.state().clone())?;
-                exact_preview.set_state(continued.state().clone())?;
+                other_preview.set_state(continued.state().clone())?;
                 state =
                     Integrator::default().advance(&p, &state, Vector2::new(a.u[0], a.u[1]), TS)?;
             }

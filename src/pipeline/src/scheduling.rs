@@ -332,7 +332,7 @@ fn closed_loop(
         let t = k as f64 * TS;
         let y = [state.q[0], state.q[1]];
         let r = table.sample(t);
-        let preview = table.preview_rows(t, TS, np);
+        let preview = table.preview_rows(0.0, TS, k as u64, np);
         let t0 = Instant::now();
         let step = controller.step_with_preview(&y, &preview)?;
         record.step_seconds.push(t0.elapsed().as_secs_f64());
