@@ -44,6 +44,7 @@
 //! or on earlier solves, and no rounding accumulates from sample to sample. Between two MPC samples
 //! the active set rarely changes, so most samples need zero or one iteration.
 
+use multiversion::multiversion;
 use nalgebra::DMatrix;
 
 /// Outcome class of one solve.
@@ -91,9 +92,19 @@ pub struct DualActiveSetQp {
     row_tolerance: Vec<f64>,
     /// The zero rows (constant constraints `0 ≤ bᵢ`, checked on their own in `solve`).
     zero_rows: Vec<usize>,
-    /// `L⁻ᵀ` (`P = L Lᵀ`): the `J` of the empty working set.
+    /// The Cholesky factor `L` of `P = L Lᵀ` (lower triangle).
+    l: DMatrix<f64>,
+    /// `L⁻ᵀ`: the `J` of the empty working set, formed only when a row is to join it
+    /// ([`DualActiveSetQp::materialise_j`]): a solve whose working set stays empty
+    /// needs only `L` (`z = −P⁻¹q` by two triangular solves), and after a change of
+    /// `P` that saves the O(n³) inverse.
     l_inv_t: DMatrix<f64>,
+    /// `l_inv_t` is `L⁻ᵀ` of the current `L`.
+    l_inv_t_ready: bool,
+    /// `J`; while `j_ready` is false the working set is empty and `J` is `L⁻ᵀ`,
+    /// not yet copied here.
     j: DMatrix<f64>,
+    j_ready: bool,
     r: DMatrix<f64>,
     /// Working set, in the order the rows were added (the columns of `R`).
     working: Vec<usize>,
@@ -161,6 +172,7 @@ fn all_finite(v: &[f64]) -> bool {
 }
 
 /// Columns `c1 < c2` of `m` ← `(c·m₁ + s·m₂, −s·m₁ + c·m₂)` (`m` column-major).
+#[multiversion(targets("x86_64+avx2"))]
 fn rotate_columns(m: &mut DMatrix<f64>, c1: usize, c2: usize, c: f64, s: f64) {
     debug_assert!(c1 < c2);
     let n = m.nrows();
@@ -178,48 +190,24 @@ impl DualActiveSetQp {
     /// `None` when `P` is not numerically positive definite or not finite.
     pub fn new(p: &DMatrix<f64>, a: &DMatrix<f64>, max_iter: u32) -> Option<Self> {
         let n = p.nrows();
-        if p.ncols() != n || a.ncols() != n || p.iter().chain(a.iter()).any(|v| !v.is_finite()) {
-            return None;
-        }
-        let chol = p.clone().cholesky()?;
-        let l = chol.l();
-        let l_inv = l.solve_lower_triangular(&DMatrix::identity(n, n))?;
-        let l_inv_t = l_inv.transpose();
-        if l_inv_t.iter().any(|v| !v.is_finite()) {
+        if p.ncols() != n || a.ncols() != n {
             return None;
         }
         let m = a.nrows();
-        let mut normals = vec![0.0; m * n];
-        let mut inv_norm = vec![0.0; m];
-        for i in 0..m {
-            let norm = a.row(i).norm();
-            if norm > 0.0 {
-                inv_norm[i] = 1.0 / norm;
-                for k in 0..n {
-                    normals[i * n + k] = -a[(i, k)] / norm;
-                }
-            }
-        }
         let padded = m.div_ceil(PANEL_ROWS) * PANEL_ROWS;
-        let mut normal_panels = vec![0.0; padded * n];
-        for i in 0..m {
-            for k in 0..n {
-                normal_panels[panel_index(i, k, n)] = normals[i * n + k];
-            }
-        }
-        let mut row_tolerance = vec![0.0; m];
-        let mut zero_rows = Vec::with_capacity(m);
-        fill_row_tolerances(&inv_norm, &mut row_tolerance, &mut zero_rows);
-        Some(DualActiveSetQp {
+        let mut qp = DualActiveSetQp {
             n,
             m,
-            normals,
-            normal_panels,
-            inv_norm,
-            row_tolerance,
-            zero_rows,
-            j: l_inv_t.clone(),
-            l_inv_t,
+            normals: vec![0.0; m * n],
+            normal_panels: vec![0.0; padded * n],
+            inv_norm: vec![0.0; m],
+            row_tolerance: vec![0.0; m],
+            zero_rows: Vec::with_capacity(m),
+            l: DMatrix::zeros(n, n),
+            l_inv_t: DMatrix::zeros(n, n),
+            l_inv_t_ready: false,
+            j: DMatrix::zeros(n, n),
+            j_ready: false,
             r: DMatrix::zeros(n, n),
             working: Vec::with_capacity(n),
             in_working: vec![false; m],
@@ -235,7 +223,8 @@ impl DualActiveSetQp {
             canonical: true,
             previous_working: Vec::with_capacity(n),
             max_iter,
-        })
+        };
+        qp.refactor(p, Some(a)).then_some(qp)
     }
 
     /// The minimiser of the last successful solve.
@@ -256,8 +245,23 @@ impl DualActiveSetQp {
         }
         self.working.clear();
         self.multipliers.clear();
-        self.j.copy_from(&self.l_inv_t);
+        self.j_ready = false;
         self.canonical = true;
+    }
+
+    /// Form `J` of the empty working set (`L⁻ᵀ`, computed once per factor) before a row
+    /// joins it.
+    fn materialise_j(&mut self) {
+        if self.j_ready {
+            return;
+        }
+        debug_assert!(self.working.is_empty());
+        if !self.l_inv_t_ready {
+            invert_factor(&self.l, &mut self.l_inv_t, &mut self.step);
+            self.l_inv_t_ready = true;
+        }
+        self.j.copy_from(&self.l_inv_t);
+        self.j_ready = true;
     }
 
     /// Solve for `q` (length `n`) and `b` (length `m`); returns the status and the number
@@ -346,6 +350,7 @@ impl DualActiveSetQp {
 
     /// `d = Jᵀ n_row`.
     fn d_for(&mut self, row: usize) {
+        self.materialise_j();
         let n = self.n;
         let normal = &self.normals[row * n..row * n + n];
         for k in 0..n {
@@ -411,6 +416,12 @@ impl DualActiveSetQp {
     /// Minimiser with the working-set rows as equalities, and its multipliers.
     fn equality_point(&mut self, q: &[f64]) {
         let (n, k) = (self.n, self.working.len());
+        if k == 0 {
+            // z = −L⁻ᵀ L⁻¹ q, whether or not `J` is formed: the minimiser of an empty
+            // working set has the same bits on every path to it.
+            unconstrained_minimiser(&self.l, q, &mut self.z);
+            return;
+        }
         for c in 0..n {
             let col = &self.j.as_slice()[c * n..c * n + n];
             self.jt_q[c] = col.iter().zip(q).map(|(a, b)| a * b).sum();
@@ -596,6 +607,7 @@ impl DualActiveSetQp {
 /// Cholesky factor `L` (lower triangle; the strict upper triangle is left as it was).
 /// Column-oriented (each update an axpy on contiguous columns). False when `m` is not
 /// numerically positive definite or not finite.
+#[multiversion(targets("x86_64+avx2"))]
 pub(crate) fn cholesky_in_place(m: &mut [f64], n: usize) -> bool {
     debug_assert_eq!(m.len(), n * n);
     for j in 0..n {
@@ -633,10 +645,80 @@ pub(crate) fn cholesky_in_place(m: &mut [f64], n: usize) -> bool {
     true
 }
 
+/// `z = −P⁻¹ q = −L⁻ᵀ (L⁻¹ q)` for the factor `L` (lower triangle of `l`,
+/// column-major): forward substitution by columns (an axpy on each contiguous column),
+/// then back substitution by dot products with the same columns.
+#[multiversion(targets("x86_64+avx2"))]
+fn unconstrained_minimiser(l: &DMatrix<f64>, q: &[f64], z: &mut [f64]) {
+    let n = l.nrows();
+    let l = l.as_slice();
+    z.copy_from_slice(q);
+    for k in 0..n {
+        let column = &l[k * n + k..k * n + n];
+        let zk = z[k] / column[0];
+        z[k] = zk;
+        for (zi, lik) in z[k + 1..].iter_mut().zip(&column[1..]) {
+            *zi -= lik * zk;
+        }
+    }
+    for k in (0..n).rev() {
+        let column = &l[k * n + k..k * n + n];
+        let below: f64 = z[k + 1..]
+            .iter()
+            .zip(&column[1..])
+            .map(|(a, b)| a * b)
+            .sum();
+        z[k] = (z[k] - below) / column[0];
+    }
+    z.iter_mut().for_each(|v| *v = -*v);
+}
+
+/// `l_inv_t` ← `L⁻ᵀ` for the factor `L` (lower triangle of `l`): column `c` of
+/// `X = L⁻¹` (forward substitution on L's contiguous columns, in `scratch`, length n)
+/// is row `c` of `L⁻ᵀ`.
+#[multiversion(targets("x86_64+avx2"))]
+fn invert_factor(l: &DMatrix<f64>, l_inv_t: &mut DMatrix<f64>, scratch: &mut [f64]) {
+    let n = l.nrows();
+    let l = l.as_slice();
+    let l_inv_t = l_inv_t.as_mut_slice();
+    // (L⁻¹ is lower triangular: column c starts at row c, the rest stays zero.)
+    for c in 0..n {
+        let x = &mut scratch[c..n];
+        x.fill(0.0);
+        x[0] = 1.0;
+        // Two unknowns per pass over the rest of `x` (the same operations in the same
+        // order as one at a time: the same bits, half the loads and stores).
+        let mut k = c;
+        while k + 1 < n {
+            let first = &l[k * n + k..k * n + n];
+            let second = &l[(k + 1) * n + k + 1..(k + 1) * n + n];
+            let (head, tail) = x[k - c..].split_at_mut(2);
+            let xk = head[0] / first[0];
+            let xk1 = (head[1] - first[1] * xk) / second[0];
+            head[0] = xk;
+            head[1] = xk1;
+            for ((xi, a), b) in tail.iter_mut().zip(&first[2..]).zip(&second[1..]) {
+                *xi = (*xi - a * xk) - b * xk1;
+            }
+            k += 2;
+        }
+        if k < n {
+            let last = &mut x[k - c];
+            *last /= l[k * n + k];
+        }
+        for i in 0..c {
+            l_inv_t[i * n + c] = 0.0;
+        }
+        for (i, &v) in x.iter().enumerate() {
+            l_inv_t[(c + i) * n + c] = v;
+        }
+    }
+}
+
 impl DualActiveSetQp {
     /// Refactorise for a new Hessian `P` (same size) and, when given, new rows `A` (same
     /// shape), reusing every buffer: the same solver as [`DualActiveSetQp::new`] on the
-    /// new data (up to rounding: the factor is computed by other loops). The working set
+    /// new data (which builds through this function). The working set
     /// is kept: its rows are added again, in ascending order, to the factors of the new
     /// `P` (skipping a row the others now span), so that a warm-started solve starts from
     /// the last sample's active set instead of from nothing (one O(n²) update per row
@@ -668,51 +750,18 @@ impl DualActiveSetQp {
             }
             fill_row_tolerances(&self.inv_norm, &mut self.row_tolerance, &mut self.zero_rows);
         }
-        // L in `j` (scratch), then L⁻ᵀ into `l_inv_t`: column c of X = L⁻¹ (forward
-        // substitution on L's contiguous columns, in `step`) is row c of L⁻ᵀ.
-        self.j.copy_from(p);
-        if !cholesky_in_place(self.j.as_mut_slice(), n) {
+        if !all_finite(p.as_slice()) {
             return false;
         }
-        // (L⁻¹ is lower triangular: column c starts at row c, the rest stays zero.)
-        let l = self.j.as_slice();
-        let x = &mut self.step;
-        let l_inv_t = self.l_inv_t.as_mut_slice();
-        for c in 0..n {
-            let x = &mut x[c..];
-            x.fill(0.0);
-            x[0] = 1.0;
-            // Two unknowns per pass over the rest of `x` (the same operations in the same
-            // order as one at a time: the same bits, half the loads and stores).
-            let mut k = c;
-            while k + 1 < n {
-                let first = &l[k * n + k..k * n + n];
-                let second = &l[(k + 1) * n + k + 1..(k + 1) * n + n];
-                let (head, tail) = x[k - c..].split_at_mut(2);
-                let xk = head[0] / first[0];
-                let xk1 = (head[1] - first[1] * xk) / second[0];
-                head[0] = xk;
-                head[1] = xk1;
-                for ((xi, a), b) in tail.iter_mut().zip(&first[2..]).zip(&second[1..]) {
-                    *xi = (*xi - a * xk) - b * xk1;
-                }
-                k += 2;
-            }
-            if k < n {
-                let last = &mut x[k - c];
-                *last /= l[k * n + k];
-            }
-            for i in 0..c {
-                l_inv_t[i * n + c] = 0.0;
-            }
-            for (i, &v) in x.iter().enumerate() {
-                l_inv_t[(c + i) * n + c] = v;
-            }
-        }
-        if !all_finite(self.l_inv_t.as_slice()) {
+        self.l.copy_from(p);
+        if !cholesky_in_place(self.l.as_mut_slice(), n) {
             return false;
         }
-        self.j.copy_from(&self.l_inv_t);
+        // A pivot whose reciprocal overflows would make `L⁻¹` (and every solve) infinite.
+        if (0..n).any(|k| !(1.0 / self.l[(k, k)]).is_finite()) {
+            return false;
+        }
+        self.l_inv_t_ready = false;
         for k in 0..self.previous_working.len() {
             let row = self.previous_working[k];
             self.d_for(row);

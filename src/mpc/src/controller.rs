@@ -233,6 +233,8 @@ struct Condensed {
     qy: DVector<f64>,
     /// `Qu` diagonal, length nu (squared input weights over squared scale factors).
     qu: Vec<f64>,
+    /// `SᵀQ_yS` (upper triangle), kept for the next condensing to continue from.
+    sqs: DMatrix<f64>,
     /// Hessian `H` of `zᵀHz + 2gᵀz` over the moves (regularised).
     h: DMatrix<f64>,
     /// The linear term as a small map: `g = G [x̂; u[k−1] − u0; y0 − r] + g₀` when the

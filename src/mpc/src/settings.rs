@@ -350,8 +350,8 @@ impl MpcSettings {
     /// condensed prediction matrices Φ (ny·Np × (nx+ny)), the step responses and the
     /// dynamic matrix S (ny·Np × nu·Nu); the dense ny·Np square the output weights are
     /// applied through while forming the Hessian H = SᵀQS, twice (the matrix product
-    /// packs a copy), and the products; H and the
-    /// copies its symmetrisation and eigenvalues take (6·(nu·Nu)²); the constraint rows
+    /// packs a copy), and the products; SᵀQS, H and the
+    /// copies its symmetrisation and eigenvalues take (7·(nu·Nu)²); the constraint rows
     /// (dense, twice, and their sparse copies); and Clarabel's copies of P and A, its
     /// KKT matrix and a dense bound on its LDLᵀ factor ((nvar + rows)² / 2 entries).
     /// `tests/memory_budget.rs` checks it against the peak measured by a counting
@@ -375,7 +375,7 @@ impl MpcSettings {
         let kkt = nvar + m;
         let dense = p * (nx + ny + nu + nz + 1) // Φ, step responses, S, Q_y
             + 2 * p * p + 2 * p * nz // diag(Q_y), its packed copy in the product SᵀQS
-            + 6 * nz * nz // H, its symmetrisation, the eigenvalue copy and workspace
+            + 7 * nz * nz // SᵀQS, H, its symmetrisation, the eigenvalue copy and workspace
             + 2 * m * nvar // constraint rows (row vectors and the dense matrix)
             + nvar * nvar; // P before conversion
         let sparse = nvar * (nvar + 1) / 2 + m * nvar; // P (upper) and A in CSC

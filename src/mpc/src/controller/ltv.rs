@@ -10,8 +10,10 @@
 //!   the O(Np²) products of the backward sums; `S(·, 0)` is the step-response stack;
 //! * the free-response offset by `ξ ← Aₜ ξ + eₜ`, `offₜ = Cₜ ξ + hₜ`;
 //! * `H = SᵀQ_yS + Tᵀ(M⊗Q_u)T + I⊗Q_Δu` on the block lower-triangular `S` (upper
-//!   triangle only, then mirrored), and the small map of the linear term,
-//!   `SᵀQ_y[Φ, s, 1⊗I, offset]`, both from `SᵀQ_y` filled during the recursions;
+//!   triangle only, each entry summed over the prediction rows in ascending order, kept
+//!   apart from `H`; then mirrored), and the small map of the linear term,
+//!   `SᵀQ_y[Φ, s, 1⊗I, offset]` (a matrixmultiply product), both from `SᵀQ_y` filled
+//!   during the recursions;
 //! * the regularisation decision of [`Mpc::hessian_regularization`], without an
 //!   eigen-decomposition when possible (`controller/regularization.rs`);
 //! * the soft output rows of `A` (they hold `S`), and for a controller already built the
@@ -24,7 +26,11 @@
 //! earlier than step 1, so `S(t, m)` is the last condensing's `S(t+1, m+1)`, and their
 //! state responses are its `W_{m+1}(Np)`. Only the first move (through the new first
 //! step) and the last move are recursed over the horizon, the interior moves over the
-//! new last step; `Φ` and the offset as above. `S`, and so `H` from the same products,
+//! new last step; `Φ` and the offset as above. The interior moves' entries of `SᵀQ_yS`
+//! are the last condensing's entries of the moves one later plus the new last step's
+//! terms: with every entry summed in ascending order of the prediction rows, those are
+//! the sums a full condensing forms; only the first move's rows and the last move's
+//! columns are summed anew, O(Np·Nu) instead of O(Np·Nu²). `S`, `SᵀQ_yS` and so `H`
 //! are the ones a full condensing computes, bit for bit.
 //!
 //! No matrix is allocated per condensing. Identical local models give moves
@@ -35,7 +41,9 @@ use super::regularization::{lanczos_len, regularization};
 use super::Mpc;
 use super::{Condensed, Local, Row, RowMap};
 use crate::{MpcError, MpcSettings};
+use multiversion::multiversion;
 use nalgebra::{DMatrix, DVector};
+use std::ops::Range;
 
 /// The models of the horizon's transitions (`ξ[t+1] = Aₜ ξ[t] + Bₜ δu + eₜ`,
 /// `y[t+1] = y0 + Cₜ ξ[t+1] + hₜ`, blocks column-major as nalgebra stores them) and the
@@ -64,6 +72,8 @@ pub(crate) struct LtvSteps {
     output_rows: Vec<f64>,
     /// `SᵀQ_y`, nu·Nu × ny·Np (the rows of `S` weighted, as columns).
     weighted_rows: DMatrix<f64>,
+    /// The first move's rows of `SᵀQ_y` (nu × ny·Np, row-major).
+    first_weights: Vec<f64>,
     /// `[Φ, s, 1⊗I, offset]`, ny·Np × (n + nu + ny + 1).
     blocks: DMatrix<f64>,
     /// `SᵀQ_y [Φ, s, 1⊗I, offset]`.
@@ -103,6 +113,7 @@ impl LtvSteps {
             responses_next: vec![0.0; n * nu * nc],
             output_rows: vec![0.0; ny * nu * nc],
             weighted_rows: DMatrix::zeros(nu * nc, np * ny),
+            first_weights: vec![0.0; np * ny * nu],
             blocks: DMatrix::zeros(np * ny, n + nu + ny + 1),
             gradient: DMatrix::zeros(nu * nc, n + nu + ny + 1),
             affine: vec![0.0; n],
@@ -261,6 +272,7 @@ impl Condensed {
             s: DMatrix::zeros(ny * np, nz),
             qy,
             qu,
+            sqs: DMatrix::zeros(nz, nz),
             h: DMatrix::zeros(nz, nz),
             gradient_map: DMatrix::zeros(nz, n + nu + ny),
             gradient_constant: vec![0.0; nz],
@@ -291,239 +303,8 @@ impl Condensed {
     ) -> bool {
         let nc = settings.control_horizon;
         let mode = if nc >= 3 { mode } else { Condensing::Full };
-        self.condense_ltv(steps, nc, offset, mode);
+        condense_ltv(self, steps, nc, offset, mode);
         self.refresh_hessian(steps, settings, nu, ny)
-    }
-
-    /// `Φ`, `S`, the step-response stack, the free-response offset (into `offset`,
-    /// length ny·Np), `SᵀQ_yS` (the upper triangle of `h`), the gradient map
-    /// `SᵀQ_y[Φ, s, 1⊗I]` and `g₀ = SᵀQ_y offset` from `steps`: one forward pass over
-    /// the horizon (module documentation) forms each step's rows of `S` once, from the
-    /// state responses kept row-major (each state's responses to all moves one
-    /// contiguous axpy per `Aₜ` entry), and writes them to `S` and, weighted, to
-    /// `SᵀQ_y` (a column per prediction row, contiguous); then `SᵀQ_yS` and the gradient
-    /// map with `g₀` are matrixmultiply products on `SᵀQ_y`. Plain loops for the
-    /// products with `Aₜ` and `Cₜ`: through matrixmultiply (packing, edge kernels) the
-    /// recursion takes more instructions (callgrind: 3.3M against 2.8M per condensing of
-    /// the scheduled bench).
-    fn condense_ltv(
-        &mut self,
-        steps: &mut LtvSteps,
-        nc: usize,
-        offset: Option<&mut DVector<f64>>,
-        mode: Condensing,
-    ) {
-        let LtvSteps { n, nu, ny, np, .. } = *steps;
-        let nz = nu * nc;
-        let shifted = mode == Condensing::Shifted;
-        let LtvSteps {
-            a,
-            b,
-            c,
-            e,
-            h,
-            transition,
-            product,
-            responses,
-            responses_next,
-            affine,
-            affine_next,
-            output_rows,
-            weighted_rows,
-            blocks,
-            gradient,
-            ..
-        } = steps;
-        let ld = np * ny;
-        let columns = n + nu + ny;
-        let mut offset = offset.map(|o| o.as_mut_slice());
-        // P = I, W = 0, ξ = 0 before the first step.
-        let transition = transition.as_mut_slice();
-        transition.fill(0.0);
-        for d in 0..n {
-            transition[d * n + d] = 1.0;
-        }
-        let product = product.as_mut_slice();
-        let (phi, s_free, s) = (
-            self.phi.as_mut_slice(),
-            self.s_free.as_mut_slice(),
-            self.s.as_mut_slice(),
-        );
-        // The interior moves 1 … Nu−2 of a shifted condensing (module documentation).
-        let interior = nu..nz - nu;
-        if shifted {
-            // Wₘ(Np) of the last condensing's moves 2 … Nu−1 are the interior moves'
-            // W(Np−1) now; in both buffers, since only the last step updates them.
-            for i in 0..n {
-                let row = &mut responses[i * nz..(i + 1) * nz];
-                row.copy_within(2 * nu..nz, nu);
-                row[..nu].fill(0.0);
-                row[nz - nu..].fill(0.0);
-                responses_next[i * nz..(i + 1) * nz].copy_from_slice(row);
-            }
-            // S(t, m) ← S(t + 1, m + 1) of the last condensing for the interior moves
-            // (ascending: each source column is read before it is overwritten).
-            for col in interior.clone() {
-                let (dst, src) = s.split_at_mut((col + nu) * ld);
-                dst[col * ld..col * ld + ld - ny].copy_from_slice(&src[ny..ld]);
-            }
-        } else {
-            // Both response buffers from zero: a move's columns join with their state zero.
-            responses.fill(0.0);
-            responses_next.fill(0.0);
-        }
-        affine.fill(0.0);
-        let qy = self.qy.as_slice();
-        debug_assert!(
-            (ny..ld).all(|k| qy[k] == qy[k - ny]),
-            "Q_y the same every step"
-        );
-        for t in 0..np {
-            let a_t = &a[t * n * n..(t + 1) * n * n];
-            let b_t = &b[t * n * nu..(t + 1) * n * nu];
-            let c_t = &c[t * ny * n..(t + 1) * ny * n];
-            // Φ: P ← Aₜ P, Φₜ = Cₜ P (column-major blocks).
-            for j in 0..n {
-                let out = &mut product[j * n..(j + 1) * n];
-                out.fill(0.0);
-                for k in 0..n {
-                    let pkj = transition[j * n + k];
-                    for (o, ak) in out.iter_mut().zip(&a_t[k * n..(k + 1) * n]) {
-                        *o += ak * pkj;
-                    }
-                }
-            }
-            transition.swap_with_slice(product);
-            for j in 0..n {
-                for o in 0..ny {
-                    let mut v = 0.0;
-                    for k in 0..n {
-                        v += c_t[k * ny + o] * transition[j * n + k];
-                    }
-                    phi[j * ld + t * ny + o] = v;
-                }
-            }
-            // The moves whose response this step computes: every started one, or for a
-            // shifted condensing the first and the last move and, at the last step, the
-            // interior ones.
-            let active = (t + 1).min(nc) * nu;
-            let ranges = step_columns(shifted, t, np, nc, nu, active);
-            // Wₘ ← Aₜ Wₘ + Bₜ (row-major n × nz: each row an axpy over the moves; the
-            // columns of a move join, from 0, when it starts).
-            for i in 0..n {
-                for range in ranges.iter().flatten() {
-                    let out = &mut responses_next[i * nz + range.start..i * nz + range.end];
-                    for moves in out.chunks_exact_mut(nu) {
-                        for (j, o) in moves.iter_mut().enumerate() {
-                            *o = b_t[j * n + i];
-                        }
-                    }
-                    for k in 0..n {
-                        let aik = a_t[k * n + i];
-                        if aik != 0.0 {
-                            let w = &responses[k * nz + range.start..k * nz + range.end];
-                            for (o, wk) in out.iter_mut().zip(w) {
-                                *o += aik * wk;
-                            }
-                        }
-                    }
-                }
-            }
-            std::mem::swap(responses, responses_next);
-            // Rows t of S: Cₜ Wₘ (into the row buffer, then S and the step responses).
-            for o in 0..ny {
-                for range in ranges.iter().flatten() {
-                    let row = &mut output_rows[o * nz + range.start..o * nz + range.end];
-                    row.fill(0.0);
-                    for k in 0..n {
-                        let cok = c_t[k * ny + o];
-                        if cok != 0.0 {
-                            let w = &responses[k * nz + range.start..k * nz + range.end];
-                            for (v, wk) in row.iter_mut().zip(w) {
-                                *v += cok * wk;
-                            }
-                        }
-                    }
-                    for (col, v) in range.clone().zip(row.iter()) {
-                        s[col * ld + t * ny + o] = *v;
-                    }
-                }
-                for i in 0..nu {
-                    s_free[i * ld + t * ny + o] = output_rows[o * nz + i];
-                }
-            }
-            // Offset of the free response: ξ ← Aₜ ξ + eₜ, offₜ = Cₜ ξ + hₜ.
-            if let Some(offset) = offset.as_deref_mut() {
-                for i in 0..n {
-                    let mut v = 0.0;
-                    for k in 0..n {
-                        v += a_t[k * n + i] * affine[k];
-                    }
-                    affine_next[i] = v + e[t * n + i];
-                }
-                std::mem::swap(affine, affine_next);
-                for o in 0..ny {
-                    let mut v = 0.0;
-                    for k in 0..n {
-                        v += c_t[k * ny + o] * affine[k];
-                    }
-                    offset[t * ny + o] = v + h[t * ny + o];
-                }
-            }
-            // `SᵀQ_y` (column k = q_k × row k of S) and `[Φ, s, 1⊗I, offset]` for the
-            // products below.
-            for o in 0..ny {
-                let k = t * ny + o;
-                let q = qy[k];
-                let column = &mut weighted_rows.as_mut_slice()[k * nz..(k + 1) * nz];
-                for range in ranges.iter().flatten() {
-                    let row = &output_rows[o * nz + range.start..o * nz + range.end];
-                    for (w, v) in column[range.clone()].iter_mut().zip(row) {
-                        *w = q * v;
-                    }
-                }
-                if shifted && t + 1 < np {
-                    // The shifted interior rows of S.
-                    for col in interior.start..interior.end.min(active) {
-                        column[col] = q * s[col * ld + k];
-                    }
-                }
-                let blocks = blocks.as_mut_slice();
-                for j in 0..columns {
-                    blocks[j * ld + k] = if j < n {
-                        phi[j * ld + k]
-                    } else if j < n + nu {
-                        s_free[(j - n) * ld + k]
-                    } else {
-                        f64::from(u8::from(o == j - n - nu))
-                    };
-                }
-                blocks[columns * ld + k] = offset.as_deref().map_or(0.0, |off| off[k]);
-            }
-        }
-        // SᵀQyS on the block lower-triangular S (S(t, m) = 0 for t < m): per chunk of
-        // moves [m0, m1) only the rows t ≥ m0 and the moves < m1 contribute to the
-        // columns of the chunk (and above the diagonal); matrixmultiply products. The
-        // same products for a shifted condensing: its `S` is the one a full condensing
-        // of the same steps computes, bit for bit, and so is `H`.
-        const CHUNK: usize = 4;
-        for m0 in (0..nc).step_by(CHUNK) {
-            let m1 = (m0 + CHUNK).min(nc);
-            let k0 = m0 * ny;
-            self.h
-                .view_mut((0, m0 * nu), (m1 * nu, (m1 - m0) * nu))
-                .gemm(
-                    1.0,
-                    &weighted_rows.view((0, k0), (m1 * nu, ld - k0)),
-                    &self.s.view((k0, m0 * nu), (ld - k0, (m1 - m0) * nu)),
-                    0.0,
-                );
-        }
-        // The gradient map SᵀQy[Φ, s, 1⊗I] and g₀ = SᵀQy offset in one product.
-        gradient.gemm(1.0, &*weighted_rows, &*blocks, 0.0);
-        self.gradient_map.copy_from(&gradient.columns(0, columns));
-        self.gradient_constant
-            .copy_from_slice(gradient.column(columns).as_slice());
     }
 
     /// `H` (regularised), `σ`, `κ` and the soft output rows of `A` from `SᵀQ_yS` (in the
@@ -538,9 +319,12 @@ impl Condensed {
     ) -> bool {
         let nc = settings.control_horizon;
         let nz = nu * nc;
+        // H ← SᵀQ_yS, mirrored from its upper triangle.
+        self.h.copy_from(&self.sqs);
+        let h = self.h.as_mut_slice();
         for col in 0..nz {
             for r in col + 1..nz {
-                self.h[(r, col)] = self.h[(col, r)];
+                h[col * nz + r] = h[r * nz + col];
             }
         }
         // Tᵀ(M⊗Qu)T + I⊗QΔu for block lower-triangular ones T: block (l, m) =
@@ -578,6 +362,326 @@ impl Condensed {
             a_changed = true;
         }
         a_changed
+    }
+}
+
+/// `Φ`, `S`, the step-response stack, the free-response offset (into `offset`,
+/// length ny·Np), `SᵀQ_yS` (the upper triangle of `qp.sqs`), the gradient map
+/// `SᵀQ_y[Φ, s, 1⊗I]` and `g₀ = SᵀQ_y offset` from `steps`: one forward pass over
+/// the horizon (module documentation) forms each step's rows of `S` once, from the
+/// state responses kept row-major (each state's responses to all moves one
+/// contiguous axpy per `Aₜ` entry), and writes them to `S` and, weighted, to
+/// `SᵀQ_y` (a column per prediction row, contiguous); then `SᵀQ_yS` by the ascending
+/// sums of [`Products::sum`] and the gradient map with `g₀` as a matrixmultiply
+/// product on `SᵀQ_y`. Plain loops for the products with `Aₜ` and `Cₜ`: through
+/// matrixmultiply (packing, edge kernels) the recursion takes more instructions.
+/// Compiled for AVX2 as well, chosen at run time: the same operations in the same
+/// order on twice as many lanes, so the same bits.
+#[multiversion(targets("x86_64+avx2"))]
+fn condense_ltv(
+    qp: &mut Condensed,
+    steps: &mut LtvSteps,
+    nc: usize,
+    offset: Option<&mut DVector<f64>>,
+    mode: Condensing,
+) {
+    let LtvSteps { n, nu, ny, np, .. } = *steps;
+    let nz = nu * nc;
+    let shifted = mode == Condensing::Shifted;
+    let LtvSteps {
+        a,
+        b,
+        c,
+        e,
+        h,
+        transition,
+        product,
+        responses,
+        responses_next,
+        affine,
+        affine_next,
+        output_rows,
+        weighted_rows,
+        first_weights,
+        blocks,
+        gradient,
+        ..
+    } = steps;
+    let ld = np * ny;
+    let columns = n + nu + ny;
+    let mut offset = offset.map(|o| o.as_mut_slice());
+    // P = I, W = 0, ξ = 0 before the first step.
+    let transition = transition.as_mut_slice();
+    transition.fill(0.0);
+    for d in 0..n {
+        transition[d * n + d] = 1.0;
+    }
+    let product = product.as_mut_slice();
+    let (phi, s_free, s) = (
+        qp.phi.as_mut_slice(),
+        qp.s_free.as_mut_slice(),
+        qp.s.as_mut_slice(),
+    );
+    // The interior moves 1 … Nu−2 of a shifted condensing (module documentation).
+    let interior = nu..nz - nu;
+    if shifted {
+        // Wₘ(Np) of the last condensing's moves 2 … Nu−1 are the interior moves'
+        // W(Np−1) now; in both buffers, since only the last step updates them.
+        for i in 0..n {
+            let row = &mut responses[i * nz..(i + 1) * nz];
+            row.copy_within(2 * nu..nz, nu);
+            row[..nu].fill(0.0);
+            row[nz - nu..].fill(0.0);
+            responses_next[i * nz..(i + 1) * nz].copy_from_slice(row);
+        }
+        // S(t, m) ← S(t + 1, m + 1) of the last condensing for the interior moves
+        // (ascending: each source column is read before it is overwritten).
+        for col in interior.clone() {
+            let (dst, src) = s.split_at_mut((col + nu) * ld);
+            dst[col * ld..col * ld + ld - ny].copy_from_slice(&src[ny..ld]);
+        }
+        // `SᵀQ_y` likewise, one contiguous copy per prediction row (Q_y is the same
+        // every step, so these are the products a full condensing forms).
+        let weighted = weighted_rows.as_mut_slice();
+        for k in 0..ld - ny {
+            let from = (k + ny) * nz;
+            weighted.copy_within(from + 2 * nu..from + nz, k * nz + nu);
+        }
+    } else {
+        // Both response buffers from zero: a move's columns join with their state zero.
+        responses.fill(0.0);
+        responses_next.fill(0.0);
+    }
+    affine.fill(0.0);
+    let qy = qp.qy.as_slice();
+    debug_assert!(
+        (ny..ld).all(|k| qy[k] == qy[k - ny]),
+        "Q_y the same every step"
+    );
+    for t in 0..np {
+        let a_t = &a[t * n * n..(t + 1) * n * n];
+        let b_t = &b[t * n * nu..(t + 1) * n * nu];
+        let c_t = &c[t * ny * n..(t + 1) * ny * n];
+        // Φ: P ← Aₜ P, Φₜ = Cₜ P (column-major blocks).
+        for j in 0..n {
+            let out = &mut product[j * n..(j + 1) * n];
+            out.fill(0.0);
+            for k in 0..n {
+                let pkj = transition[j * n + k];
+                for (o, ak) in out.iter_mut().zip(&a_t[k * n..(k + 1) * n]) {
+                    *o += ak * pkj;
+                }
+            }
+        }
+        transition.swap_with_slice(product);
+        for j in 0..n {
+            for o in 0..ny {
+                let mut v = 0.0;
+                for k in 0..n {
+                    v += c_t[k * ny + o] * transition[j * n + k];
+                }
+                phi[j * ld + t * ny + o] = v;
+            }
+        }
+        // The moves whose response this step computes: every started one, or for a
+        // shifted condensing the first and the last move and, at the last step, the
+        // interior ones.
+        let active = (t + 1).min(nc) * nu;
+        let ranges = step_columns(shifted, t, np, nc, nu, active);
+        // Wₘ ← Aₜ Wₘ + Bₜ (row-major n × nz: each row an axpy over the moves; the
+        // columns of a move join, from 0, when it starts).
+        for i in 0..n {
+            for range in ranges.iter().flatten() {
+                let out = &mut responses_next[i * nz + range.start..i * nz + range.end];
+                for moves in out.chunks_exact_mut(nu) {
+                    for (j, o) in moves.iter_mut().enumerate() {
+                        *o = b_t[j * n + i];
+                    }
+                }
+                for k in 0..n {
+                    let aik = a_t[k * n + i];
+                    if aik != 0.0 {
+                        let w = &responses[k * nz + range.start..k * nz + range.end];
+                        for (o, wk) in out.iter_mut().zip(w) {
+                            *o += aik * wk;
+                        }
+                    }
+                }
+            }
+        }
+        std::mem::swap(responses, responses_next);
+        // Rows t of S: Cₜ Wₘ (into the row buffer, then S and the step responses).
+        for o in 0..ny {
+            for range in ranges.iter().flatten() {
+                let row = &mut output_rows[o * nz + range.start..o * nz + range.end];
+                row.fill(0.0);
+                for k in 0..n {
+                    let cok = c_t[k * ny + o];
+                    if cok != 0.0 {
+                        let w = &responses[k * nz + range.start..k * nz + range.end];
+                        for (v, wk) in row.iter_mut().zip(w) {
+                            *v += cok * wk;
+                        }
+                    }
+                }
+                for (col, v) in range.clone().zip(row.iter()) {
+                    s[col * ld + t * ny + o] = *v;
+                }
+            }
+            for i in 0..nu {
+                s_free[i * ld + t * ny + o] = output_rows[o * nz + i];
+            }
+        }
+        // Offset of the free response: ξ ← Aₜ ξ + eₜ, offₜ = Cₜ ξ + hₜ.
+        if let Some(offset) = offset.as_deref_mut() {
+            for i in 0..n {
+                let mut v = 0.0;
+                for k in 0..n {
+                    v += a_t[k * n + i] * affine[k];
+                }
+                affine_next[i] = v + e[t * n + i];
+            }
+            std::mem::swap(affine, affine_next);
+            for o in 0..ny {
+                let mut v = 0.0;
+                for k in 0..n {
+                    v += c_t[k * ny + o] * affine[k];
+                }
+                offset[t * ny + o] = v + h[t * ny + o];
+            }
+        }
+        // `SᵀQ_y` (column k = q_k × row k of S) and `[Φ, s, 1⊗I, offset]` for the
+        // products below.
+        for o in 0..ny {
+            let k = t * ny + o;
+            let q = qy[k];
+            let column = &mut weighted_rows.as_mut_slice()[k * nz..(k + 1) * nz];
+            for range in ranges.iter().flatten() {
+                let row = &output_rows[o * nz + range.start..o * nz + range.end];
+                for (w, v) in column[range.clone()].iter_mut().zip(row) {
+                    *w = q * v;
+                }
+            }
+            let blocks = blocks.as_mut_slice();
+            for j in 0..columns {
+                blocks[j * ld + k] = if j < n {
+                    phi[j * ld + k]
+                } else if j < n + nu {
+                    s_free[(j - n) * ld + k]
+                } else {
+                    f64::from(u8::from(o == j - n - nu))
+                };
+            }
+            blocks[columns * ld + k] = offset.as_deref().map_or(0.0, |off| off[k]);
+        }
+    }
+    // SᵀQ_yS (upper triangle). The rows of the moves after the first: every entry
+    // summed over the prediction rows in ascending order, so that a continued
+    // condensing can take the interior moves' sums from the last condensing and add
+    // the new last step: the same bits as summing them anew. The first move's rows,
+    // formed anew by every condensing, as dot products down the columns of `S` in
+    // four lanes ([`lane_dot`]; the same function in both kinds of condensing).
+    let (sqs, weighted) = (qp.sqs.as_mut_slice(), weighted_rows.as_slice());
+    let geometry = Products { nz, ld, nu, ny };
+    let later_rows = |m2: usize| nu.min(m2 + 1)..m2 + 1;
+    if shifted {
+        // Interior entries (both moves interior): the last condensing's entry of the
+        // moves one later, plus the new last step's rows (ascending: each source
+        // column lies after the one written).
+        for m2 in interior.clone() {
+            for m1 in nu..=m2 {
+                sqs[m2 * nz + m1] = sqs[(m2 + nu) * nz + m1 + nu];
+            }
+        }
+        for k in ld - ny..ld {
+            let w = &weighted[k * nz..(k + 1) * nz];
+            for m2 in interior.clone() {
+                let column = &mut sqs[m2 * nz + nu..m2 * nz + m2 + 1];
+                add_row_products(column, &w[nu..=m2], s[m2 * ld + k]);
+            }
+        }
+        // The last move's columns anew.
+        for m2 in nz - nu..nz {
+            geometry.sum(sqs, weighted, s, m2, later_rows(m2));
+        }
+    } else {
+        for m2 in nu..nz {
+            geometry.sum(sqs, weighted, s, m2, later_rows(m2));
+        }
+    }
+    // The first move's weights by prediction row (nu rows of length ny·Np).
+    for (k, w) in weighted.chunks_exact(nz).enumerate() {
+        for (m1, &v) in w[..nu].iter().enumerate() {
+            first_weights[m1 * ld + k] = v;
+        }
+    }
+    for m2 in 0..nz {
+        let first = (m2 / nu) * ny;
+        let column = &s[m2 * ld + first..(m2 + 1) * ld];
+        for m1 in 0..nu.min(m2 + 1) {
+            sqs[m2 * nz + m1] = lane_dot(column, &first_weights[m1 * ld + first..(m1 + 1) * ld]);
+        }
+    }
+    // The gradient map SᵀQy[Φ, s, 1⊗I] and g₀ = SᵀQy offset in one product.
+    gradient.gemm(1.0, &*weighted_rows, &*blocks, 0.0);
+    qp.gradient_map.copy_from(&gradient.columns(0, columns));
+    qp.gradient_constant
+        .copy_from_slice(gradient.column(columns).as_slice());
+}
+
+/// The shape of `SᵀQ_yS`'s operands: `S` (`ld × nz`, column-major) and `SᵀQ_y`
+/// (`nz × ld`, a column per prediction row).
+struct Products {
+    nz: usize,
+    ld: usize,
+    nu: usize,
+    ny: usize,
+}
+
+impl Products {
+    /// Entries `rows` of column `m2` of `SᵀQ_yS`: `Σₖ (q_k S(k, m1)) S(k, m2)` over the
+    /// prediction rows `k` in ascending order, from the first step move `m2` reaches
+    /// (the rows before it are zero in `S`, and skipping a zero term keeps every bit:
+    /// a sum started from +0 is never −0).
+    #[inline(always)] // into the AVX2 copy of `condense_ltv`
+    fn sum(&self, sqs: &mut [f64], weighted: &[f64], s: &[f64], m2: usize, rows: Range<usize>) {
+        let Products { nz, ld, nu, ny } = *self;
+        let column = &mut sqs[m2 * nz + rows.start..m2 * nz + rows.end];
+        column.fill(0.0);
+        for k in (m2 / nu) * ny..ld {
+            let w = &weighted[k * nz + rows.start..k * nz + rows.end];
+            add_row_products(column, w, s[m2 * ld + k]);
+        }
+    }
+}
+
+/// `Σ aᵢ bᵢ` in four lanes (`i mod 4`, each in ascending order), then the lanes summed:
+/// independent additions the CPU overlaps and vectorises, in one fixed order.
+#[inline(always)] // into the AVX2 copy of `condense_ltv`
+fn lane_dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut lanes = [0.0f64; 4];
+    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (a4.remainder(), b4.remainder());
+    for (x, y) in a4.zip(b4) {
+        for l in 0..4 {
+            lanes[l] += x[l] * y[l];
+        }
+    }
+    for (l, (x, y)) in ra.iter().zip(rb).enumerate() {
+        lanes[l] += x * y;
+    }
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
+}
+
+/// `column += w · s_k`: one prediction row's terms of a column of `SᵀQ_yS` (the one
+/// product every sum of [`Products::sum`] and the continued condensing adds).
+#[inline(always)] // into the AVX2 copy of `condense_ltv`
+fn add_row_products(column: &mut [f64], w: &[f64], s_k: f64) {
+    if s_k == 0.0 {
+        return;
+    }
+    for (h, wk) in column.iter_mut().zip(w) {
+        *h += wk * s_k;
     }
 }
 
@@ -647,9 +751,10 @@ impl Local {
             *p = DMatrix::zeros(nvar, nvar);
         }
         let scale = 2.0 / self.qp.objective_scale;
-        for c in 0..nz {
-            for r in 0..nz {
-                p[(r, c)] = self.qp.h[(r, c)] * scale;
+        let h = self.qp.h.as_slice();
+        for (c, column) in p.as_mut_slice().chunks_exact_mut(nvar).take(nz).enumerate() {
+            for (pr, hr) in column[..nz].iter_mut().zip(&h[c * nz..(c + 1) * nz]) {
+                *pr = hr * scale;
             }
         }
         if nvar > nz {
@@ -665,11 +770,9 @@ impl Local {
         }
         // Clarabel's P in place (the upper triangle, column by column, as `upper_csc`).
         let mut k = 0;
-        for c in 0..nvar {
-            for r in 0..=c {
-                self.p_csc.nzval[k] = p[(r, c)];
-                k += 1;
-            }
+        for (c, column) in p.as_slice().chunks_exact(nvar).enumerate() {
+            self.p_csc.nzval[k..k + c + 1].copy_from_slice(&column[..=c]);
+            k += c + 1;
         }
         if a_changed {
             self.a_csc = super::csc::sparse_csc(&self.qp.a);
@@ -684,6 +787,7 @@ impl Local {
     /// from it.
     pub(crate) fn copy_dynamic_matrix_from(&mut self, other: &Local) {
         self.qp.s.copy_from(&other.qp.s);
+        self.qp.sqs.copy_from(&other.qp.sqs);
     }
 }
 

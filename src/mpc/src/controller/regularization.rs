@@ -9,6 +9,7 @@
 #[cfg(doc)]
 use super::Mpc;
 use crate::active_set::cholesky_in_place;
+use multiversion::multiversion;
 use nalgebra::DMatrix;
 
 /// The `δ` of [`Mpc::hessian_regularization`] for `h` (see the module documentation);
@@ -79,6 +80,7 @@ const LARGEST_EIGENVALUE_TOLERANCE: f64 = 1e-11;
 /// Ritz value `θ ≤ λ_max` is accepted once `θ(1 + tol)·I − h` has a Cholesky factor
 /// (then `λ_max ≤ θ(1 + tol)`): a certified value whatever the start vector. `None` if
 /// no Ritz value is certified within n steps (the caller decomposes).
+#[multiversion(targets("x86_64+avx2"))]
 fn largest_eigenvalue(h: &DMatrix<f64>, lanczos: &mut [f64], scratch: &mut [f64]) -> Option<f64> {
     let n = h.nrows();
     let (basis, coefficients) = lanczos[..lanczos_len(n)].split_at_mut(n * (n + 1));
