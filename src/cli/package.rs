@@ -10,12 +10,14 @@
 //! the carried MPC binary under a new model identifier, the model and its signal table
 //! as `resources/model.json` and `resources/interface.json`, and the
 //! `modelDescription.xml` generated from [`twolink_mpc_interface::table`] — the function
-//! the binary calls on those resources at `fmi2Instantiate`, so the GUID ties them.
+//! the binary calls on those resources at `fmi2Instantiate`, so the GUID ties them. The
+//! same FMU as FMI 3.0 (its description from the same table) goes to `fmi3/` beside
+//! the archive, under the same name.
 
 use crate::cli::say;
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
-use twolink_bundle::archive::fmu_archive;
+use twolink_bundle::archive::{fmu3_archive, fmu_archive};
 use twolink_bundle::{CarriedFmu, MPC};
 use twolink_mpc_interface::{
     sanitise_identifier, InterfaceFile, INTERFACE_RESOURCE, MODEL_RESOURCE,
@@ -116,6 +118,8 @@ fn package_mpc_for_model(
         twolink_files::declare_input("--signals", path)?;
     }
     twolink_files::declare_output("--out-fmu", out)?;
+    let out3 = fmi3_path(out);
+    twolink_files::declare_output("--out-fmu (its FMI 3.0 copy)", &out3)?;
     let model_text = twolink_lti::read_model_text(model_path)
         .with_context(|| format!("--mpc-model {}", model_path.display()))?;
     let mut interface: InterfaceFile = match signals {
@@ -152,6 +156,9 @@ fn package_mpc_for_model(
     info.check()
         .map_err(|e| anyhow::anyhow!("--mpc-model {}: {e}", model_path.display()))?;
     let xml = twolink_fmi2::model_description_xml(info);
+    let xml3 = twolink_fmi2::fmi3::model_description::model_description_xml(info).map_err(|e| {
+        anyhow::anyhow!("--mpc-model {}: no FMI 3.0 view: {e}", model_path.display())
+    })?;
     let resources = vec![
         (MODEL_RESOURCE.to_string(), model_text.into_bytes()),
         (INTERFACE_RESOURCE.to_string(), interface_text.into_bytes()),
@@ -177,6 +184,7 @@ fn package_mpc_for_model(
                 model_path.display()
             )
         })?;
+    let archive3 = fmu3_archive(info.model_identifier, &xml3, MPC.binaries, &resources)?;
     twolink_files::write_atomic(out, &archive)?;
     say!(
         "wrote {} (model identifier {}, {} variables, GUID {})",
@@ -185,5 +193,18 @@ fn package_mpc_for_model(
         info.variables.len(),
         info.guid()
     )?;
+    if let Some(dir) = out3.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    twolink_files::write_atomic(&out3, &archive3)?;
+    say!("wrote {} (FMI 3.0)", out3.display())?;
     Ok(())
+}
+
+/// Where the FMI 3.0 copy of the archive `out` goes: `fmi3/` beside it, same name (as
+/// `twolink package` writes the carried FMUs).
+fn fmi3_path(out: &Path) -> PathBuf {
+    let dir = out.parent().unwrap_or(Path::new(""));
+    dir.join("fmi3")
+        .join(out.file_name().unwrap_or(std::ffi::OsStr::new("mpc.fmu")))
 }

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 use twolink_controller::{ModelFileContent, Mpc, MpcSettings, MpcState, ReferenceTable};
 use twolink_fmi2::{FmuError, Logger, ValueReference, Variables};
-use twolink_mpc_interface::ControllerValues;
+use twolink_mpc_interface::{ControllerValues, PREVIEW, PREVIEW_INPUT, PREVIEW_ROWS};
 
 /// The controller object (an `Mpc` on one model or on a model set) is
 /// rebuilt (not cloned) after an FMU state is restored: it holds Clarabel workspaces. Its
@@ -53,6 +53,30 @@ pub struct ControllerFmu {
 }
 
 impl ControllerFmu {
+    /// The FMI 3.0 preview input's requirements: the `Np` its rows are sized for, and no
+    /// second preview source.
+    pub(crate) fn check_preview_input(&self) -> Result<(), String> {
+        if !self.values.preview_input {
+            return Ok(());
+        }
+        if !self.values.reference_file.is_empty() {
+            return Err(format!(
+                "{PREVIEW_INPUT} = true and reference_file `{}` are two reference previews: \
+                 set one",
+                self.values.reference_file
+            ));
+        }
+        if usize::try_from(self.values.np) != Ok(PREVIEW_ROWS) {
+            return Err(format!(
+                "{PREVIEW_INPUT} = true needs Np = {PREVIEW_ROWS} ({PREVIEW} has {PREVIEW_ROWS} \
+                 rows, one per prediction step), but Np = {}: set Np = {PREVIEW_ROWS} or \
+                 {PREVIEW_INPUT} = false",
+                self.values.np
+            ));
+        }
+        Ok(())
+    }
+
     pub(crate) fn build(&self, json: &str, origin: &str) -> Result<Mpc, FmuError> {
         let (content, settings) = self.checked_settings(json, origin)?;
         // Before the solver's print target initialises std's stdout (stdout_buffer).
@@ -155,8 +179,9 @@ impl ControllerFmu {
     /// The references of the sample at `time`: writes the reference at `t_k` (shown as
     /// `q*_ref_active`) into `reference_now` and returns the rows the QP tracks — the
     /// table at `t_k + i·Ts`, i = 1..Np, with preview; its value at `t_k`, held,
-    /// without; `None` without a table, where the QP tracks `reference_now` (the q*_ref
-    /// inputs), held.
+    /// without; the `r_preview` rows with `preview_input` (FMI 3.0: row i is t_k + i·Ts,
+    /// as the table's; `reference_now` is then the q*_ref inputs); `None` otherwise,
+    /// where the QP tracks `reference_now` (the q*_ref inputs), held.
     pub(crate) fn references(&mut self, time: f64) -> Result<Option<Vec<f64>>, FmuError> {
         let ny = self.values.layout().ny;
         let Some(table) = self.table()? else {
@@ -164,8 +189,11 @@ impl ControllerFmu {
             // (this runs every sample; no allocation).
             let (inputs, now) = (&self.values.inputs, &mut self.values.reference_now);
             now.clear();
-            now.extend_from_slice(&inputs[ny..]);
-            return Ok(None);
+            now.extend_from_slice(&inputs[ny..2 * ny]);
+            return Ok(self
+                .values
+                .preview_input
+                .then(|| self.values.preview_rows().to_vec()));
         };
         let sampled = table.sample(time);
         self.values.reference_now.clear();

@@ -125,6 +125,7 @@ impl Model for ControllerFmu {
         start_time: f64,
         log: &Logger,
     ) -> Result<(), FmuError> {
+        self.check_preview_input().map_err(FmuError::error)?;
         let (json, origin) = resources::model_text(context, &self.values.model_path)?;
         let json = resources::in_signal_order(json, &origin, context.info)?;
         let mpc = self.build(&json, &origin)?;
@@ -167,7 +168,7 @@ impl Model for ControllerFmu {
             list(&settings.output_scale),
         ));
         self.values.u = mpc.model().u0.iter().copied().collect();
-        self.values.reference_now = self.values.inputs[self.values.layout().ny..].to_vec();
+        self.values.reference_now = self.values.references().to_vec();
         self.controller_state = Some(mpc.state().clone());
         self.runtime = Runtime(Some(Box::new(mpc)));
         self.model_json = Some(json);
@@ -217,3 +218,6 @@ impl Model for ControllerFmu {
 }
 
 twolink_fmi2::export_fmi2!(ControllerFmu);
+// The same binary is the FMI 3.0 FMU: the per-signal variables as arrays, and the
+// reference preview as the array input `r_preview` (twolink_mpc_interface::ArrayNaming).
+twolink_fmi2::export_fmi3!(ControllerFmu);

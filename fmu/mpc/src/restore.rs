@@ -24,6 +24,7 @@ impl ControllerFmu {
         if restored.initialized == Some(false) {
             return Err("a model is loaded, but the state is before initialisation".into());
         }
+        self.check_preview_input()?;
         if json.len() > MAX_MODEL_TEXT_BYTES {
             return Err(format!(
                 "the model text is {} bytes, more than {MAX_MODEL_TEXT_BYTES}",
@@ -67,7 +68,11 @@ impl ControllerFmu {
             ("y_max", self.values.y_max.len(), ny),
             ("y_scale", self.values.y_scale.len(), ny),
             ("reference_now", self.values.reference_now.len(), ny),
-            ("inputs", self.values.inputs.len(), 2 * ny),
+            (
+                "inputs",
+                self.values.inputs.len(),
+                (2 + twolink_mpc_interface::PREVIEW_ROWS) * ny,
+            ),
             ("wu", self.values.wu.len(), nu),
             ("wdu", self.values.wdu.len(), nu),
             ("u_min", self.values.u_min.len(), nu),

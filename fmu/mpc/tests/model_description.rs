@@ -35,6 +35,30 @@ fn committed_model_description_is_current() {
     );
 }
 
+/// The FMI 3.0 description, generated from the same table: committed beside the FMI 2.0
+/// one under `modelDescription/fmi3/` (rewritten with the same variable).
+#[test]
+fn committed_fmi3_model_description_is_current() {
+    let info: &'static ModelInfo = Box::leak(Box::new(ModelInfo {
+        generation_tool: twolink_version::GENERATION_TOOL_RELEASE,
+        ..*twolink_mpc::arm_info()
+    }));
+    let generated = twolink_fmi2::fmi3::model_description::model_description_xml(info).unwrap();
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../modelDescription/fmi3/twolink_mpc.xml"
+    );
+    if std::env::var_os("TWOLINK_UPDATE_MODEL_DESCRIPTION").is_some_and(|v| v == "1") {
+        std::fs::write(path, &generated).unwrap();
+    }
+    let committed = std::fs::read_to_string(path).unwrap_or_default();
+    assert!(
+        committed == generated,
+        "{path} is stale: run `TWOLINK_UPDATE_MODEL_DESCRIPTION=1 cargo test --release -p \
+         twolink-mpc-fmu --test model_description` and commit the result"
+    );
+}
+
 /// The `ScalarVariable` element of `v` in `xml`.
 fn element<'a>(xml: &'a str, v: &Variable) -> &'a str {
     let declared = format!(r#"name="{}" valueReference="{}""#, v.name, v.vr);

@@ -244,6 +244,7 @@ pub static INFO: ModelInfo = ModelInfo {
     version: twolink_version::VERSION,
     generation_tool: twolink_version::GENERATION_TOOL,
     variables: VARIABLES,
+    fmi3_variables: &[],
     naming_convention: twolink_fmi2::NamingConvention::Flat,
     vendor_annotation: None,
     default_experiment: DefaultExperiment {

@@ -108,12 +108,13 @@ pub(crate) fn refresh_outputs<M: Model>(inst: &mut Instance<M>) -> Result<(), Fm
     Ok(())
 }
 
-/// Apply the table's start values (at instantiation and reset).
+/// Apply the table's start values, the FMI 3.0-only variables' too (at instantiation
+/// and reset).
 pub(crate) fn apply_start_values<M: Model>(
     info: &ModelInfo,
     model: &mut M,
 ) -> Result<(), FmuError> {
-    for var in info.variables {
+    for var in info.all_variables() {
         match var.kind {
             VarKind::Real { start: Some(s), .. } => model.set_real(var.vr, s),
             VarKind::Integer { start: Some(s), .. } => model.set_integer(var.vr, s),

@@ -187,9 +187,9 @@ fn check_glue_fields<M: Model>(s: &Snapshot<M>) -> Result<(), String> {
     Ok(())
 }
 
-/// Every variable of the table reads back a value its declaration allows.
+/// Every variable of the table (of both views) reads back a value its declaration allows.
 fn check_table_values<M: Model>(info: &ModelInfo, model: &M) -> Result<(), String> {
-    for var in info.variables {
+    for var in info.all_variables() {
         let name = var.name;
         match var.kind {
             VarKind::Real {

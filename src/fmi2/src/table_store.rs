@@ -97,6 +97,8 @@ pub struct BuiltTable {
     /// See [`ModelInfo::vendor_annotation`].
     pub vendor_annotation: Option<&'static str>,
     pub variables: Vec<Variable>,
+    /// See [`ModelInfo::fmi3_variables`].
+    pub fmi3_variables: Vec<Variable>,
 }
 
 /// The key of a table built from `parts` (e.g. the texts of the resource files it is
@@ -125,6 +127,7 @@ pub fn cached(key: [u8; 32], build: impl FnOnce(&mut Arena) -> BuiltTable) -> &'
     };
     let built = build(&mut arena);
     let variables = arena.variables(built.variables);
+    let fmi3_variables = arena.variables(built.fmi3_variables);
     let info = arena.info(ModelInfo {
         model_identifier: built.model_identifier,
         model_name: built.model_name,
@@ -132,6 +135,7 @@ pub fn cached(key: [u8; 32], build: impl FnOnce(&mut Arena) -> BuiltTable) -> &'
         version: built.version,
         generation_tool: built.generation_tool,
         variables,
+        fmi3_variables,
         default_experiment: built.default_experiment,
         naming_convention: built.naming_convention,
         vendor_annotation: built.vendor_annotation,

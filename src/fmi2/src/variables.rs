@@ -60,6 +60,10 @@ pub struct Variable {
     /// (`q1`, `q2` → `q[2]`); the elements of one array are the variables naming it, in
     /// table order. FMI 2.0 has no arrays and ignores it (the GUID does not hash it).
     pub element_of: Option<&'static str>,
+    /// FMI 3.0 only: the number of columns of the array `element_of` names when it is a
+    /// matrix (its elements row-major; the number of rows follows from the count); 0
+    /// for a vector. Every element of one array gives the same number.
+    pub array_columns: u32,
 }
 
 impl Variable {
@@ -76,6 +80,7 @@ impl Variable {
             initial_dependencies: None,
             derivative_of: None,
             element_of: None,
+            array_columns: 0,
         }
     }
 
@@ -162,6 +167,13 @@ impl Variable {
     /// In FMI 3.0, make this scalar the next element of the array variable `array`.
     pub const fn element_of(mut self, array: &'static str) -> Self {
         self.element_of = Some(array);
+        self
+    }
+    /// In FMI 3.0, make this scalar the next element (row-major) of the matrix `array`
+    /// with `columns` columns.
+    pub const fn element_of_matrix(mut self, array: &'static str, columns: u32) -> Self {
+        self.element_of = Some(array);
+        self.array_columns = columns;
         self
     }
     /// Declare the direct feed-through of an output: the inputs its value at a
@@ -259,6 +271,13 @@ pub struct ModelInfo {
     /// The `generationTool` attribute: the tool and build that wrote the description.
     pub generation_tool: &'static str,
     pub variables: &'static [Variable],
+    /// Variables of the FMI 3.0 interface only (e.g. an array input FMI 2.0 could only
+    /// spell as hundreds of scalars): FMI 2.0 — its `modelDescription.xml`, GUID and
+    /// get/set — does not see them; FMI 3.0 sees them after [`ModelInfo::variables`].
+    /// Their start values apply to every instance. An FMI 3.0-only input feeds every
+    /// output that depends directly on all of the FMI 2.0 inputs ("depends on every
+    /// input" holds in both views).
+    pub fmi3_variables: &'static [Variable],
     pub default_experiment: DefaultExperiment,
     /// `variableNamingConvention`: `Structured` when the names use the structured
     /// grammar (and every name follows it).
@@ -332,6 +351,11 @@ impl ModelInfo {
             .find(|v| v.vr == vr && v.var_type() == ty)
     }
 
+    /// Every variable of both views: the FMI 2.0 ones, then the FMI 3.0-only ones.
+    pub fn all_variables(&self) -> impl Iterator<Item = &'static Variable> {
+        self.variables.iter().chain(self.fmi3_variables)
+    }
+
     pub fn variable_by_name(&self, name: &str) -> Option<&'static Variable> {
         self.variables.iter().find(|v| v.name == name)
     }
@@ -365,8 +389,9 @@ impl ModelInfo {
 
     /// Consistency rules of FMI 2.0 that the table must follow.
     pub fn check(&self) -> Result<(), TableError> {
-        for (i, a) in self.variables.iter().enumerate() {
-            for b in &self.variables[i + 1..] {
+        let all: Vec<&'static Variable> = self.all_variables().collect();
+        for (i, &a) in all.iter().enumerate() {
+            for b in &all[i + 1..] {
                 if a.name == b.name {
                     return Err(TableError::DuplicateName(a.name));
                 }
@@ -545,6 +570,7 @@ mod tests {
             version: "1",
             generation_tool: "test",
             variables,
+            fmi3_variables: &[],
             naming_convention: NamingConvention::Flat,
             vendor_annotation: None,
             default_experiment: DefaultExperiment {

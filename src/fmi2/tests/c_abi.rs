@@ -49,6 +49,7 @@ static INFO: ModelInfo = ModelInfo {
     version: "1",
     generation_tool: "test",
     variables: VARIABLES,
+    fmi3_variables: &[],
     naming_convention: twolink_fmi2::NamingConvention::Flat,
     vendor_annotation: None,
     default_experiment: DefaultExperiment {

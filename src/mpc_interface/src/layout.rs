@@ -1,7 +1,8 @@
 //! The keys of the MPC FMU's table and where their value references sit: the common
 //! block ([`Common`], 1 ‥ 99), then one block of [`BLOCK_STRIDE`] per output from
 //! [`OUTPUT_BASE`] ([`OutputField`]), then one per input from [`INPUT_BASE`]
-//! ([`InputField`]). Every other part of the interface — the variables and their XML
+//! ([`InputField`]), then the FMI 3.0-only preview block from [`PREVIEW_BASE`] (the
+//! elements of `r_preview`, row-major) and its switch [`PREVIEW_INPUT_VR`]. Every other part of the interface — the variables and their XML
 //! ([`crate::table`]), the instance's get/set dispatch ([`crate::ControllerValues`]) and
 //! the names hosts set ([`crate::Naming::variable`]) — is keyed by a [`Slot`], so a key
 //! added here is a compile error in each of them until it is handled.
@@ -92,6 +93,18 @@ pub const OUTPUT_BASE: ValueReference = 1000;
 pub const INPUT_BASE: ValueReference = 2000;
 /// Value references per signal block.
 pub const BLOCK_STRIDE: ValueReference = 16;
+/// The default prediction horizon (`Np`'s start value).
+pub const DEFAULT_NP: i32 = 100;
+/// The rows of the FMI 3.0 array input `r_preview[PREVIEW_ROWS, ny]`: fixed at the
+/// default `Np` (an FMI 3.0 structural parameter cannot resize it here: fmpy sizes arrays
+/// from the parameter's start value and has no Configuration Mode driver), so the preview
+/// input requires `Np = PREVIEW_ROWS`.
+pub const PREVIEW_ROWS: usize = DEFAULT_NP as usize;
+/// First value reference of `r_preview` (FMI 3.0 only; after [`crate::MAX_SIGNALS`] input
+/// blocks).
+pub const PREVIEW_BASE: ValueReference = 3000;
+/// The value reference of `preview_input` (FMI 3.0 only), in the common range.
+pub const PREVIEW_INPUT_VR: ValueReference = 99;
 
 /// The variables of one output's block, by offset in the block.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -146,12 +159,15 @@ impl InputField {
 }
 
 /// One variable of the table: a common variable, or a field of output i / input j
-/// (0-based).
+/// (0-based); FMI 3.0 only: the preview switch, or element (row k, output i) of
+/// `r_preview` (0-based).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Slot {
     Common(Common),
     Output(usize, OutputField),
     Input(usize, InputField),
+    PreviewInput,
+    Preview(usize, usize),
 }
 
 impl Slot {
@@ -161,7 +177,14 @@ impl Slot {
             Slot::Common(c) => c.vr(),
             Slot::Output(i, f) => Layout::output(i, f),
             Slot::Input(j, f) => Layout::input(j, f),
+            Slot::PreviewInput => PREVIEW_INPUT_VR,
+            Slot::Preview(k, i) => Layout::preview(k, i),
         }
+    }
+
+    /// Whether the slot is one of the FMI 3.0 interface only.
+    pub const fn fmi3_only(self) -> bool {
+        matches!(self, Slot::PreviewInput | Slot::Preview(_, _))
     }
 }
 
@@ -199,7 +222,21 @@ impl Layout {
         }
     }
 
-    /// Every slot of this layout, in value-reference order.
+    /// The value reference of `r_preview`'s element (row `k`, output `i`; 0-based): rows
+    /// [`crate::MAX_SIGNALS`] apart, whatever ny (FMI 3.0 addresses the array by its first
+    /// element's reference only).
+    pub const fn preview(k: usize, i: usize) -> ValueReference {
+        PREVIEW_BASE + (k * crate::MAX_SIGNALS + i) as ValueReference
+    }
+
+    /// The FMI 3.0-only slots: `preview_input`, then `r_preview` row-major.
+    pub fn fmi3_slots(&self) -> impl Iterator<Item = Slot> + '_ {
+        let ny = self.ny;
+        std::iter::once(Slot::PreviewInput)
+            .chain((0..PREVIEW_ROWS).flat_map(move |k| (0..ny).map(move |i| Slot::Preview(k, i))))
+    }
+
+    /// Every FMI 2.0 slot of this layout, in value-reference order.
     pub fn slots(&self) -> impl Iterator<Item = Slot> + '_ {
         let common = Common::ALL.into_iter().map(Slot::Common);
         let outputs = (0..self.ny).flat_map(|i| {
@@ -222,8 +259,16 @@ impl Layout {
             );
             (i < n).then_some((i, field))
         };
+        if vr == PREVIEW_INPUT_VR {
+            return Some(Slot::PreviewInput);
+        }
         if vr < OUTPUT_BASE {
             return Common::from_vr(vr).map(Slot::Common);
+        }
+        if vr >= PREVIEW_BASE {
+            let offset = (vr - PREVIEW_BASE) as usize;
+            let (k, i) = (offset / crate::MAX_SIGNALS, offset % crate::MAX_SIGNALS);
+            return (k < PREVIEW_ROWS && i < self.ny).then_some(Slot::Preview(k, i));
         }
         if vr < INPUT_BASE {
             let (i, field) = block(OUTPUT_BASE, self.ny)?;

@@ -24,6 +24,23 @@
 //! bounds, input start u0). The arm's `twolink_mpc` is this table for the arm's model
 //! and signal table (`fmu/mpc/resources/`).
 //!
+//! **FMI 3.0.** The same table is the FMU's FMI 3.0 interface (the glue's
+//! `twolink_fmi2::fmi3::View`): each per-signal field is one `Float64` array over the
+//! signals, named by the rule of [`ArrayNaming`] (the arm's `q_meas[2]`, `q_ref[2]`,
+//! `tau[2]`, `wy[2]`, `tau_max[2]`, …; the FMI 2.0 names and GUID do not change), and
+//! two variables exist in FMI 3.0 only ([`twolink_fmi2::ModelInfo::fmi3_variables`]):
+//! the array input [`PREVIEW`] `r_preview[PREVIEW_ROWS, ny]` and the Boolean parameter
+//! [`PREVIEW_INPUT`] (default false). With `preview_input` the controller's QP tracks
+//! row k of `r_preview` at prediction step k, i.e. the reference at `t_k + k·Ts` (the
+//! rows a `reference_file` gives with `preview = true`), as the master set it for the
+//! sample at `t_k`; the `*_ref` inputs are then only shown as `*_ref_active`. Without it
+//! `r_preview` is unused and the `*_ref` inputs are held over the horizon, as in FMI 2.0.
+//! Every row starts at the references' start values, so a master that switches the
+//! preview on and never sets it holds the default set-point too. The rows are fixed at
+//! the default `Np` ([`PREVIEW_ROWS`]); `preview_input` with another `Np`, or with a
+//! `reference_file`, fails initialisation with the reason. The model matrices are not
+//! variables of the table (they come from the model file, which also sizes the table).
+//!
 //! Everything about the interface is keyed by one [`Slot`] per variable (`layout`):
 //! its declaration and XML (`plan`), its name (`naming`), and where an instance holds
 //! its value, with the one mapping of those values to the controller's settings
@@ -35,10 +52,12 @@ mod plan;
 mod values;
 
 pub use layout::{
-    Common, InputField, Layout, OutputField, Slot, BLOCK_STRIDE, INPUT_BASE, OUTPUT_BASE,
+    Common, InputField, Layout, OutputField, Slot, BLOCK_STRIDE, DEFAULT_NP, INPUT_BASE,
+    OUTPUT_BASE, PREVIEW_BASE, PREVIEW_INPUT_VR, PREVIEW_ROWS,
 };
 pub use naming::{
-    sanitise_identifier, signal_name_problem, valid_model_identifier, Naming, MAX_SIGNAL_NAME_BYTES,
+    indexed_stem, sanitise_identifier, signal_name_problem, valid_model_identifier, ArrayNaming,
+    Naming, MAX_SIGNAL_NAME_BYTES, PREVIEW, PREVIEW_INPUT,
 };
 pub use values::{disturbance_model_name, parse_disturbance_model, ControllerValues, TableValue};
 
@@ -679,5 +698,136 @@ mod tests {
             err,
             r#"disturbance_model `inputs`: must be "output" or "input""#
         );
+    }
+
+    /// The FMI 3.0 view of a table: `(name, first value reference, dimensions)` of each
+    /// variable after `time`.
+    fn fmi3_shape(info: &'static ModelInfo) -> Vec<(String, ValueReference, Vec<usize>)> {
+        twolink_fmi2::fmi3::View::new(info)
+            .unwrap()
+            .variables
+            .into_iter()
+            .skip(1)
+            .map(|v| (v.name.to_string(), v.vr, v.dimensions))
+            .collect()
+    }
+
+    fn arrays(info: &'static ModelInfo) -> Vec<(String, Vec<usize>)> {
+        fmi3_shape(info)
+            .into_iter()
+            .filter(|(_, _, d)| !d.is_empty())
+            .map(|(n, _, d)| (n, d))
+            .collect()
+    }
+
+    fn array_names(info: &'static ModelInfo) -> Vec<String> {
+        arrays(info).into_iter().map(|(n, _)| n).collect()
+    }
+
+    #[test]
+    fn fmi3_arrays_follow_the_naming_rule() {
+        // Indexed signals: the FMI 2.0 names without the index.
+        let info = table(&model(&["q1", "q2"], &["tau1", "tau2"]), NAMED).unwrap();
+        let expected = [
+            "q_meas",
+            "q_ref",
+            "tau",
+            "q_ref_active",
+            "q_min",
+            "q_max",
+            "q_scale",
+            "wy",
+            "tau_min",
+            "tau_max",
+            "dtau_max",
+            "tau_scale",
+            "tau_start",
+            "wu",
+            "wdu",
+            PREVIEW,
+        ];
+        assert_eq!(array_names(info), expected);
+        let shapes = arrays(info);
+        assert!(shapes.iter().all(|(n, d)| n == PREVIEW || *d == [2]));
+        assert_eq!(shapes.last().unwrap().1, [PREVIEW_ROWS, 2]);
+        // The arrays' references are their first elements'; the scalars keep theirs.
+        let view = fmi3_shape(info);
+        let vr_of = |name: &str| view.iter().find(|(n, _, _)| n == name).unwrap().1;
+        assert_eq!(vr_of("q_ref"), Layout::output(0, OutputField::Ref));
+        assert_eq!(vr_of("dtau_max"), Layout::input(0, InputField::RateMax));
+        assert_eq!(vr_of(PREVIEW), PREVIEW_BASE);
+        assert_eq!(vr_of(PREVIEW_INPUT), PREVIEW_INPUT_VR);
+        assert_eq!(vr_of("Np"), Common::Np.vr());
+        // Structured names, other names and a single output: the roles' stems, and one
+        // output is an array of one element.
+        let structured = table(
+            &model(&["boom.end[1]", "boom.end[2]"], &["motor.v[1]"]),
+            NAMED,
+        );
+        let names = array_names(structured.unwrap());
+        assert!(
+            names.starts_with(&["y_meas".into(), "y_ref".into(), "u".into()]),
+            "{names:?}"
+        );
+        assert!(names.contains(&"du_max".to_string()), "{names:?}");
+        let single = table(&model(&["theta"], &["v1"]), NAMED).unwrap();
+        assert_eq!(arrays(single)[0], ("y_meas".to_string(), vec![1]));
+        assert_eq!(arrays(single)[2], ("v".to_string(), vec![1]));
+        // A stem whose names would collide (the outputs' `dtau_max`, the inputs' rate
+        // bound) falls back to the role for the later side.
+        let clash = table(&model(&["dtau1", "dtau2"], &["tau1", "tau2"]), NAMED).unwrap();
+        let names = array_names(clash);
+        assert!(names.contains(&"dtau_max".to_string()) && names.contains(&"du_max".to_string()));
+        // Signals of different units keep their fields with a unit as scalars (the
+        // weights, unitless, are still arrays).
+        let units = r#"{"model_identifier": "c", "signals": {"y_a": {"unit": "m"}, "y_b": {"unit": "rad"}}}"#;
+        let mixed = table(&model(&["y_a", "y_b"], &["u_a"]), units).unwrap();
+        let names = array_names(mixed);
+        assert!(names.contains(&"wy".to_string()) && !names.contains(&"y_meas".to_string()));
+        assert!(fmi3_shape(mixed)
+            .iter()
+            .any(|(n, _, d)| n == "y_a_meas" && d.is_empty()));
+        // The FMI 2.0 interface is the same whatever the grouping: FMI 3.0 adds variables
+        // FMI 2.0 does not see.
+        assert_eq!(info.variables.len(), 16 + 2 * 7 + 2 * 8);
+        assert_eq!(info.fmi3_variables.len(), 1 + PREVIEW_ROWS * 2);
+        assert!(info.variables.iter().all(|v| !v.name.starts_with(PREVIEW)));
+    }
+
+    #[test]
+    fn the_preview_rows_round_trip_and_start_at_the_references() {
+        let interface = r#"{"model_identifier": "c", "signals": {"y_b": {"ref_start": 2.5}}}"#;
+        let info = table(&model(&["y_a", "y_b"], &["u_a"]), interface).unwrap();
+        let mut values = ControllerValues::at_start(info);
+        assert!(!values.preview_input);
+        // Every row starts at the references' start values (y0 = -1, the table's 2.5).
+        assert_eq!(values.preview_rows(), [-1.0, 2.5].repeat(PREVIEW_ROWS));
+        assert_eq!(values.references(), [-1.0, 2.5]);
+        let layout = values.layout();
+        for slot in layout.fmi3_slots() {
+            let v = info
+                .fmi3_variables
+                .iter()
+                .find(|v| v.vr == slot.vr())
+                .unwrap();
+            assert_eq!(layout.slot(v.vr), Some(slot), "{}", v.name);
+            assert!(values.set(slot, distinct_value(v)), "{}", v.name);
+        }
+        for v in info.fmi3_variables {
+            let got = match distinct_value(v) {
+                TableValue::Real(_) => values.get_real(v.vr).map(TableValue::Real),
+                TableValue::Boolean(_) => values.get_boolean(v.vr).map(TableValue::Boolean),
+                other => panic!("{}: {other:?}", v.name),
+            };
+            assert_eq!(got, Some(distinct_value(v)), "{}", v.name);
+        }
+        // Row k, column i lands at inputs[2 ny + k ny + i]; a column past ny is nothing.
+        assert_eq!(
+            values.preview_rows()[2 * 2 + 1],
+            f64::from(Layout::preview(2, 1)) + 0.25
+        );
+        assert_eq!(values.get_real(Layout::preview(0, 2)), None);
+        assert_eq!(values.get_real(Layout::preview(PREVIEW_ROWS, 0)), None);
+        assert_eq!(values.measurements().len(), 2);
     }
 }

@@ -2,6 +2,7 @@
 //! signal names and model identifiers are accepted.
 
 use crate::{InputField, OutputField, Slot};
+use std::collections::HashMap;
 use twolink_fmi2::NamingConvention;
 use twolink_fmi_schema::names;
 use twolink_lti::StateSpaceModel;
@@ -55,6 +56,11 @@ pub struct Naming {
 }
 
 impl Naming {
+    /// The flat convention: suffixes on every signal.
+    pub const FLAT: Naming = Naming {
+        convention: NamingConvention::Flat,
+    };
+
     /// The naming of a table with these signals: flat when every signal is a C
     /// identifier (nothing to structure) or when one cannot be written in the
     /// structured grammar (an input must be a structured name itself, the move keeps
@@ -144,6 +150,11 @@ impl Naming {
             Slot::Common(c) => c.name().to_string(),
             Slot::Output(i, f) => self.output_variable(i, outputs.get(i)?.as_ref(), f),
             Slot::Input(j, f) => self.input_variable(j, inputs.get(j)?.as_ref(), f),
+            Slot::PreviewInput => PREVIEW_INPUT.to_string(),
+            Slot::Preview(k, i) => {
+                outputs.get(i)?;
+                format!("{PREVIEW}[{},{}]", k + 1, i + 1)
+            }
         })
     }
 
@@ -157,6 +168,118 @@ impl Naming {
             _ => name.strip_suffix("_meas")?.to_string(),
         };
         (self.output_variable(0, &candidate, OutputField::Meas) == name).then_some(candidate)
+    }
+}
+
+/// The FMI 3.0 array input of the reference preview, `r_preview[Np, ny]`.
+pub const PREVIEW: &str = "r_preview";
+/// The FMI 3.0 Boolean parameter that makes the controller track `r_preview`.
+pub const PREVIEW_INPUT: &str = "preview_input";
+
+/// The FMI 3.0 arrays of the per-signal variables. Each field of the outputs' blocks is
+/// one `Float64` array over the outputs (in model order), each field of the inputs'
+/// blocks one over the inputs; the elements keep their FMI 2.0 names (in messages and in
+/// the array's description). The arrays are named by a *stem* per side:
+///
+/// - when a side's signals are `<stem>1`, `<stem>2`, … `<stem>n` in order, with `<stem>`
+///   a C identifier (the arm's `q1, q2` and `tau1, tau2`), the stem is `<stem>`: `q_meas`,
+///   `q_ref`, `q_ref_active`, `q_min`, `q_max`, `q_scale`; `tau`, `tau_min`, `tau_max`,
+///   `dtau_max`, `tau_scale`, `tau_start` — the FMI 2.0 names without the index;
+/// - otherwise (other names, structured names such as `boom.end[1]`, a single signal
+///   without an index) the stem is the role: `y` for the outputs (`y_meas`, `y_ref`, …),
+///   `u` for the inputs (`u`, `u_min`, …, `du_max`);
+/// - the weights are `wy`, `wu`, `wdu` under both;
+/// - one signal gives arrays of one element (a tool's code is the same for any model);
+/// - a field whose signals have different units (from the signal table) stays scalars,
+///   with the FMI 2.0 names (an FMI 3.0 array has one unit); so does a side whose array
+///   names would collide with another FMI 3.0 name under both stems.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ArrayNaming {
+    /// The outputs' stem; `None`: their fields stay scalars.
+    pub output_stem: Option<String>,
+    /// The inputs' stem; `None`: their fields stay scalars.
+    pub input_stem: Option<String>,
+    /// Whether the outputs share one unit (else their fields with a unit stay scalars).
+    pub outputs_share_unit: bool,
+    /// Whether the inputs share one unit.
+    pub inputs_share_unit: bool,
+}
+
+/// `<stem>` when `signals` are `<stem>1` … `<stem>n` in order, `<stem>` a C identifier.
+pub fn indexed_stem(signals: &[String]) -> Option<String> {
+    let first = signals.first()?.strip_suffix('1')?;
+    let all = signals
+        .iter()
+        .enumerate()
+        .all(|(i, s)| s.strip_prefix(first) == Some(&(i + 1).to_string()));
+    (all && names::is_plain_identifier(first)).then(|| first.to_string())
+}
+
+impl ArrayNaming {
+    /// The FMI 3.0 array holding the variable in `slot`, if it is an element of one.
+    pub fn array_of(&self, slot: Option<Slot>) -> Option<String> {
+        match slot? {
+            Slot::Output(_, field) => {
+                let unitless = field == OutputField::Weight;
+                let stem = self.output_stem.as_ref()?;
+                (unitless || self.outputs_share_unit).then(|| Self::output_array(stem, field))
+            }
+            Slot::Input(_, field) => {
+                let unitless = matches!(field, InputField::Weight | InputField::RateWeight);
+                let stem = self.input_stem.as_ref()?;
+                (unitless || self.inputs_share_unit).then(|| Self::input_array(stem, field))
+            }
+            _ => None,
+        }
+    }
+
+    /// Whether the FMI 3.0 names of a table's FMI 2.0 variables (`(slot, name)`) under
+    /// this naming are distinct from each other and from `time`, [`PREVIEW`] and
+    /// [`PREVIEW_INPUT`]: each array one name, each scalar its own.
+    pub fn names_are_distinct<'a>(
+        &self,
+        variables: impl IntoIterator<Item = (Option<Slot>, &'a str)>,
+    ) -> bool {
+        // name → the array's field (side, offset), or None for a scalar.
+        let mut owners: HashMap<String, Option<(bool, usize)>> = ["time", PREVIEW, PREVIEW_INPUT]
+            .into_iter()
+            .map(|n| (n.to_string(), None))
+            .collect();
+        for (slot, name) in variables {
+            let field = match slot {
+                Some(Slot::Output(_, f)) => Some((true, f as usize)),
+                Some(Slot::Input(_, f)) => Some((false, f as usize)),
+                _ => None,
+            };
+            let (fmi3_name, field) = match self.array_of(slot) {
+                Some(array) => (array, field),
+                None => (name.to_string(), None),
+            };
+            match owners.get(&fmi3_name) {
+                Some(owner) if field.is_none() || *owner != field => return false,
+                _ => {
+                    owners.insert(fmi3_name, field);
+                }
+            }
+        }
+        true
+    }
+
+    /// The FMI 3.0 array of output field `field` under the stem `stem`.
+    pub fn output_array(stem: &str, field: OutputField) -> String {
+        match field {
+            OutputField::Weight => "wy".to_string(),
+            f => Naming::FLAT.output_variable(0, stem, f),
+        }
+    }
+
+    /// The FMI 3.0 array of input field `field` under the stem `stem`.
+    pub fn input_array(stem: &str, field: InputField) -> String {
+        match field {
+            InputField::Weight => "wu".to_string(),
+            InputField::RateWeight => "wdu".to_string(),
+            f => Naming::FLAT.input_variable(0, stem, f),
+        }
     }
 }
 

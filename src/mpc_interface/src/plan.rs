@@ -17,6 +17,12 @@ pub(crate) struct Planned {
     pub(crate) feedthrough: bool,
     /// What declared it, for the collision message.
     pub(crate) origin: String,
+    /// FMI 3.0: the array it is an element of ([`ArrayNaming`]), and its columns (0: a
+    /// vector).
+    pub(crate) array: Option<String>,
+    pub(crate) columns: u32,
+    /// Declared for FMI 3.0 only ([`twolink_fmi2::ModelInfo::fmi3_variables`]).
+    pub(crate) fmi3_only: bool,
 }
 
 fn planned(var: Variable, name: impl Into<String>, origin: &str) -> Planned {
@@ -27,6 +33,9 @@ fn planned(var: Variable, name: impl Into<String>, origin: &str) -> Planned {
         description: String::new(),
         feedthrough: false,
         origin: origin.to_string(),
+        array: None,
+        columns: 0,
+        fmi3_only: false,
     }
 }
 
@@ -58,7 +67,7 @@ impl CheckedInterface {
             Common::Np => planned(
                 Variable::integer("", c.vr())
                     .parameter()
-                    .start_integer(100)
+                    .start_integer(DEFAULT_NP)
                     .range_integer(1, 10_000),
                 c.name(),
                 ORIGIN,
@@ -434,35 +443,160 @@ impl CheckedInterface {
             _ => 4,
         };
         out.sort_by_key(rank);
+        let arrays = self.array_naming(&out, layout);
+        for p in &mut out {
+            p.array = arrays.array_of(layout.slot(p.var.vr));
+        }
+        out.extend(self.fmi3_only_variables(layout));
         out
+    }
+
+    /// The FMI 3.0-only variables: `preview_input`, then `r_preview` (row-major).
+    fn fmi3_only_variables(&self, layout: Layout) -> Vec<Planned> {
+        const ORIGIN: &str = "the FMI 3.0 preview";
+        let m = &self.model;
+        let naming = Naming::of(m);
+        let reference_start: Vec<f64> = m
+            .outputs
+            .iter()
+            .zip(default_output(m))
+            .map(|(y, y0)| self.signal(y).ref_start.unwrap_or(y0))
+            .collect();
+        let ref_names: Vec<String> = m
+            .outputs
+            .iter()
+            .enumerate()
+            .map(|(i, y)| naming.output_variable(i, y, OutputField::Ref))
+            .collect();
+        let unit = self.common_unit(&m.outputs);
+        layout
+            .fmi3_slots()
+            .map(|slot| {
+                let name = naming
+                    .variable(slot, &m.outputs, &m.inputs)
+                    .expect("the layout's own slots");
+                let planned = match slot {
+                    Slot::Preview(_, i) => planned(
+                        Variable::real("", slot.vr()).input().start(reference_start[i]),
+                        name,
+                        ORIGIN,
+                    )
+                    .unit(unit.as_ref())
+                    .describe(format!(
+                        "With {PREVIEW_INPUT}: row k is the reference for prediction step k, at t_k + \
+                         k*Ts (t_k the sample instant; columns {}), set by the master at \
+                         every sample. Start: the references' start values",
+                        ref_names.join(", ")
+                    )),
+                    _ => planned(
+                        Variable::boolean("", slot.vr())
+                            .parameter()
+                            .start_boolean(false),
+                        name,
+                        ORIGIN,
+                    )
+                    .describe(format!(
+                        "Track {PREVIEW} (the references of the horizon's {PREVIEW_ROWS} steps, set \
+                         by the master) instead of holding the *_ref inputs; requires Np = \
+                         {PREVIEW_ROWS} and no reference_file"
+                    )),
+                };
+                Planned {
+                    array: matches!(slot, Slot::Preview(..)).then(|| PREVIEW.to_string()),
+                    columns: layout.ny as u32,
+                    fmi3_only: true,
+                    ..planned
+                }
+            })
+            .collect()
+    }
+
+    /// The unit the signals share, if they share one (`None` also when none has one).
+    fn common_unit(&self, signals: &[String]) -> Option<String> {
+        let units: Vec<Option<String>> = signals.iter().map(|s| self.signal(s).unit).collect();
+        units
+            .iter()
+            .all(|u| *u == units[0])
+            .then(|| units[0].clone())
+            .flatten()
+    }
+
+    /// The stems of the FMI 3.0 arrays ([`ArrayNaming`]): the signals' indexed stems,
+    /// else the roles, else (a side whose names would collide) none; a side whose
+    /// signals differ in unit keeps its fields with a unit as scalars.
+    fn array_naming(&self, planned: &[Planned], layout: Layout) -> ArrayNaming {
+        let m = &self.model;
+        let candidates = [
+            (indexed_stem(&m.outputs), indexed_stem(&m.inputs)),
+            (Some("y".to_string()), Some("u".to_string())),
+        ];
+        let same_unit = |signals: &[String]| {
+            let units: Vec<Option<String>> = signals.iter().map(|s| self.signal(s).unit).collect();
+            units.iter().all(|u| *u == units[0])
+        };
+        let (outputs_unit, inputs_unit) = (same_unit(&m.outputs), same_unit(&m.inputs));
+        let mut chosen = ArrayNaming {
+            output_stem: None,
+            input_stem: None,
+            outputs_share_unit: outputs_unit,
+            inputs_share_unit: inputs_unit,
+        };
+        // Each side independently: the first stem under which the side's arrays collide
+        // with no other FMI 3.0 name.
+        for side in [true, false] {
+            for (y, u) in &candidates {
+                let stem = if side { y } else { u };
+                let Some(stem) = stem else { continue };
+                let mut trial = chosen.clone();
+                if side {
+                    trial.output_stem = Some(stem.clone());
+                } else {
+                    trial.input_stem = Some(stem.clone());
+                }
+                let variables = planned
+                    .iter()
+                    .map(|p| (layout.slot(p.var.vr), p.name.as_str()));
+                if trial.names_are_distinct(variables) {
+                    chosen = trial;
+                    break;
+                }
+            }
+        }
+        chosen
     }
 
     /// The table, its strings stored in `arena`.
     pub(crate) fn build(&self, arena: &mut Arena) -> BuiltTable {
         let m = &self.model;
         let planned = self.plan();
-        // The controller's inputs, on which every feed-through output depends.
+        // The controller's (FMI 2.0) inputs, on which every feed-through output depends;
+        // FMI 3.0 adds its own inputs to them (ModelInfo::fmi3_variables).
         let inputs: Vec<&'static str> = planned
             .iter()
-            .filter(|p| p.var.causality == Causality::Input)
+            .filter(|p| p.var.causality == Causality::Input && !p.fmi3_only)
             .map(|p| arena.str(p.name.clone()))
             .collect();
         let inputs = arena.names(inputs);
-        let variables = planned
-            .into_iter()
-            .map(|p| {
-                let mut var = p.var;
-                var.name = arena.str(p.name);
-                var.description = arena.str(p.description);
-                if let Some(unit) = p.unit {
-                    var = var.unit(arena.str(unit));
-                }
-                if p.feedthrough {
-                    var = var.depends_on(inputs);
-                }
-                var
-            })
-            .collect();
+        let (mut variables, mut fmi3_variables) = (Vec::new(), Vec::new());
+        for p in planned {
+            let mut var = p.var;
+            var.name = arena.str(p.name);
+            var.description = arena.str(p.description);
+            if let Some(unit) = p.unit {
+                var = var.unit(arena.str(unit));
+            }
+            if p.feedthrough {
+                var = var.depends_on(inputs);
+            }
+            if let Some(array) = p.array {
+                var = var.element_of_matrix(arena.str(array), p.columns);
+            }
+            if p.fmi3_only {
+                fmi3_variables.push(var);
+            } else {
+                variables.push(var);
+            }
+        }
         let description = self.file.description.clone().unwrap_or_else(|| {
             format!(
                 "Linear MPC (MATLAB MPC Toolbox semantics) for an identified model with {} \
@@ -493,6 +627,7 @@ impl CheckedInterface {
             naming_convention: Naming::of(m).convention,
             vendor_annotation: Some(arena.str(controller_signals(m).to_xml())),
             variables,
+            fmi3_variables,
         }
     }
 }

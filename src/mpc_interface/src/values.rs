@@ -2,7 +2,7 @@
 //! the get/set dispatch by [`Slot`] (the FMU's `Variables`), and the one mapping from
 //! those values to the controller library's [`MpcSettings`].
 
-use crate::{Common, InputField, Layout, OutputField, Slot};
+use crate::{Common, InputField, Layout, OutputField, Slot, PREVIEW_ROWS};
 use serde::{Deserialize, Serialize};
 use twolink_controller::{DisturbanceModel, MpcSettings, MpcStep};
 use twolink_fmi2::{ValueReference, VarKind, Variables};
@@ -48,6 +48,8 @@ pub struct ControllerValues {
     /// As the host set it; [`ControllerValues::disturbance`] reads it.
     pub disturbance_model: String,
     pub start_at_rest: bool,
+    /// FMI 3.0 only: track the `r_preview` rows (in `inputs`) instead of the references.
+    pub preview_input: bool,
     // per output (ny each): weights, soft bounds, scale factors (0: the model's span)
     pub wy: Vec<f64>,
     pub y_min: Vec<f64>,
@@ -61,7 +63,9 @@ pub struct ControllerValues {
     pub du_max: Vec<f64>,
     pub u_scale: Vec<f64>,
     pub u_start: Vec<f64>,
-    /// The inputs: the ny measurements, then the ny references.
+    /// The inputs: the ny measurements, the ny references, then `r_preview`
+    /// ([`PREVIEW_ROWS`] × ny, row-major; FMI 3.0 only). Kept in one vector so that a
+    /// move is recomputed whenever any input changed.
     pub inputs: Vec<f64>,
     // outputs
     /// The moves (absolute), nu.
@@ -108,6 +112,11 @@ macro_rules! place {
                 Common::StartAtRest => Place::Boolean(& $($mut)? v.start_at_rest),
                 Common::ModelPath => Place::String(& $($mut)? v.model_path),
             },
+            Slot::PreviewInput => Place::Boolean(& $($mut)? v.preview_input),
+            Slot::Preview(k, i) => {
+                let index = if i < ny { 2 * ny + k * ny + i } else { usize::MAX };
+                Place::Real(v.inputs.$get(index)?)
+            }
             Slot::Output(i, field) => Place::Real(match field {
                 OutputField::Meas => v.inputs.$get(i)?,
                 OutputField::Ref => v.inputs.$get(ny + i)?,
@@ -150,6 +159,7 @@ impl ControllerValues {
             preview: false,
             disturbance_model: String::new(),
             start_at_rest: false,
+            preview_input: false,
             wy: vec![0.0; ny],
             y_min: vec![0.0; ny],
             y_max: vec![0.0; ny],
@@ -161,7 +171,7 @@ impl ControllerValues {
             du_max: vec![0.0; nu],
             u_scale: vec![0.0; nu],
             u_start: vec![0.0; nu],
-            inputs: vec![0.0; 2 * ny],
+            inputs: vec![0.0; (2 + PREVIEW_ROWS) * ny],
             u: vec![0.0; nu],
             solve_time: 0.0,
             slack: 0.0,
@@ -175,7 +185,7 @@ impl ControllerValues {
     /// start value (what an instance holds after `fmi2Instantiate`).
     pub fn at_start(info: &twolink_fmi2::ModelInfo) -> Self {
         let mut values = ControllerValues::new(Layout::of(info));
-        for v in info.variables {
+        for v in info.all_variables() {
             let start = match v.kind {
                 VarKind::Real { start, .. } => start.map(TableValue::Real),
                 VarKind::Integer { start, .. } => start.map(TableValue::Integer),
@@ -187,6 +197,22 @@ impl ControllerValues {
             }
         }
         values
+    }
+
+    /// The measurements (ny).
+    pub fn measurements(&self) -> &[f64] {
+        &self.inputs[..self.wy.len()]
+    }
+
+    /// The reference inputs (ny).
+    pub fn references(&self) -> &[f64] {
+        let ny = self.wy.len();
+        &self.inputs[ny..2 * ny]
+    }
+
+    /// The `r_preview` rows ([`PREVIEW_ROWS`] × ny, row-major).
+    pub fn preview_rows(&self) -> &[f64] {
+        &self.inputs[2 * self.wy.len()..]
     }
 
     /// The value-reference layout of these values (from the vectors' lengths).

@@ -275,17 +275,16 @@ fn write_all<M: Model, T: Copy>(
     Ok(())
 }
 
-/// An element's error, naming the array it belongs to (FMI 3.0 users see the array).
+/// An element's error, naming the array it belongs to and the element's 1-based
+/// indices (FMI 3.0 users see the array).
 fn in_array(var: &Variable3, index: usize, e: FmuError) -> FmuError {
     if var.array {
+        let at = match var.dimensions[..] {
+            [_, columns] => format!("{},{}", index / columns + 1, index % columns + 1),
+            _ => (index + 1).to_string(),
+        };
         FmuError {
-            message: format!(
-                "`{}[{}]` (vr {}): {}",
-                var.name,
-                index + 1,
-                var.vr,
-                e.message
-            ),
+            message: format!("`{}[{at}]` (vr {}): {}", var.name, var.vr, e.message),
             ..e
         }
     } else {

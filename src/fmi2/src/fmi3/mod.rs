@@ -21,6 +21,9 @@ pub struct Variable3 {
     pub elements: Vec<&'static Variable>,
     /// Declared as an array (`<Dimension>`), even of one element.
     pub array: bool,
+    /// The array's extents (`<Dimension start=…>`, row-major): `[n]` for a vector,
+    /// `[rows, columns]` for a matrix; empty for a scalar.
+    pub dimensions: Vec<usize>,
 }
 
 impl Variable3 {
@@ -60,14 +63,16 @@ impl View {
             vr: time_reference(info),
             elements: Vec::new(),
             array: false,
+            dimensions: Vec::new(),
         }];
-        for v in info.variables {
+        for v in info.all_variables() {
             match v.element_of {
                 None => variables.push(Variable3 {
                     name: v.name,
                     vr: v.vr,
                     elements: vec![v],
                     array: false,
+                    dimensions: Vec::new(),
                 }),
                 Some(array) => match variables.iter_mut().find(|a| a.array && a.name == array) {
                     Some(a) => {
@@ -81,10 +86,11 @@ impl View {
                             || head.variability != v.variability
                             || head.initial != v.initial
                             || unit(head) != unit(v)
+                            || head.array_columns != v.array_columns
                         {
                             return Err(format!(
                                 "`{}` and `{}` are elements of the array `{array}` but differ \
-                                 in type, causality, variability, initial or unit",
+                                 in type, causality, variability, initial, unit or shape",
                                 head.name, v.name
                             ));
                         }
@@ -95,9 +101,23 @@ impl View {
                         vr: v.vr,
                         elements: vec![v],
                         array: true,
+                        dimensions: Vec::new(),
                     }),
                 },
             }
+        }
+        for a in variables.iter_mut().filter(|a| a.array) {
+            let n = a.elements.len();
+            a.dimensions = match a.elements[0].array_columns as usize {
+                0 => vec![n],
+                columns if n % columns == 0 => vec![n / columns, columns],
+                columns => {
+                    return Err(format!(
+                        "the matrix `{}` has {n} elements, not a multiple of its {columns} columns",
+                        a.name
+                    ))
+                }
+            };
         }
         for (i, a) in variables.iter().enumerate() {
             if let Some(b) = variables[i + 1..].iter().find(|b| b.vr == a.vr) {
@@ -173,6 +193,12 @@ pub fn instantiation_token(info: &ModelInfo, view: &View) -> String {
         hasher.update(v.vr.to_le_bytes());
         hasher.update((v.elements.len() as u32).to_le_bytes());
         hasher.update([u8::from(v.array)]);
+        // A vector's extent is its element count (hashed above); a matrix adds its shape.
+        if v.dimensions.len() > 1 {
+            for d in &v.dimensions {
+                hasher.update((*d as u32).to_le_bytes());
+            }
+        }
         for e in &v.elements {
             hasher.update(e.vr.to_le_bytes());
         }
@@ -202,6 +228,7 @@ mod tests {
             version: "1",
             generation_tool: "test",
             variables,
+            fmi3_variables: &[],
             naming_convention: NamingConvention::Flat,
             vendor_annotation: None,
             default_experiment: DefaultExperiment {

@@ -7,6 +7,7 @@ use crate::model_description::{
     real, write_default_experiment, write_units_and_categories, write_vendor_annotation,
 };
 use crate::variables::{Causality, Initial, ModelInfo, VarKind};
+use std::collections::HashMap;
 use std::fmt::Write;
 use twolink_fmi_schema::escape_xml as escape;
 
@@ -43,14 +44,15 @@ pub fn model_description_xml(info: &'static ModelInfo) -> Result<String, String>
     );
     write_units_and_categories(w, info);
     write_default_experiment(w, info);
-    write_vendor_annotation(w, info, ("Annotations", "Annotation", "type"));
 
     let _ = writeln!(w, "  <ModelVariables>");
     for v in &view.variables {
         write_variable(w, &view, v);
     }
     let _ = writeln!(w, "  </ModelVariables>");
-    write_model_structure(w, &view);
+    write_model_structure(w, info, &view);
+    // FMI 3.0 puts the annotations last (FMI 2.0 before the variables).
+    write_vendor_annotation(w, info, ("Annotations", "Annotation", "type"));
     let _ = writeln!(w, "</fmiModelDescription>");
     Ok(x)
 }
@@ -88,7 +90,8 @@ fn write_variable(w: &mut String, view: &View, v: &Variable3) {
         return;
     };
     let mut attrs = format!(r#"name="{}" valueReference="{}""#, escape(v.name), v.vr);
-    let description = if v.array {
+    let shared = v.elements.iter().all(|e| e.description == head.description);
+    let description = if v.array && !shared {
         v.elements
             .iter()
             .map(|e| format!("[{}] {}", e.name, e.description))
@@ -158,12 +161,8 @@ fn write_variable(w: &mut String, view: &View, v: &Variable3) {
     for s in &string_starts {
         let _ = writeln!(children, r#"      <Start value="{s}"/>"#);
     }
-    if v.array {
-        let _ = writeln!(
-            children,
-            r#"      <Dimension start="{}"/>"#,
-            v.elements.len()
-        );
+    for extent in &v.dimensions {
+        let _ = writeln!(children, r#"      <Dimension start="{extent}"/>"#);
     }
     if children.is_empty() {
         let _ = writeln!(w, "    <{ty} {attrs}/>");
@@ -173,20 +172,30 @@ fn write_variable(w: &mut String, view: &View, v: &Variable3) {
 }
 
 /// The FMI 3.0 value references of the variables holding the scalars `names`, sorted,
-/// each once.
-fn references(view: &View, names: &[&str]) -> String {
-    let mut vrs: Vec<u32> = names
-        .iter()
-        .filter_map(|n| view.containing(n).map(|v| v.vr))
-        .collect();
+/// each once (`owner`: each scalar's FMI 3.0 variable).
+fn references(owner: &HashMap<&str, u32>, names: &[&str]) -> String {
+    let mut vrs: Vec<u32> = names.iter().filter_map(|n| owner.get(n).copied()).collect();
     vrs.sort_unstable();
     vrs.dedup();
     vrs.iter().map(u32::to_string).collect::<Vec<_>>().join(" ")
 }
 
-fn write_model_structure(w: &mut String, view: &View) {
+fn write_model_structure(w: &mut String, info: &ModelInfo, view: &View) {
     let _ = writeln!(w, "  <ModelStructure>");
+    let owner: HashMap<&str, u32> = view
+        .variables
+        .iter()
+        .flat_map(|v| v.elements.iter().map(move |e| (e.name, v.vr)))
+        .collect();
     let scalars = |v: &Variable3| v.elements.clone();
+    let inputs = |variables: &'static [crate::Variable]| {
+        variables
+            .iter()
+            .filter(|v| v.causality == Causality::Input)
+            .map(|v| v.name)
+            .collect::<Vec<_>>()
+    };
+    let (fmi2_inputs, fmi3_only_inputs) = (inputs(info.variables), inputs(info.fmi3_variables));
     for v in &view.variables {
         let Some(head) = v.head() else { continue };
         if head.causality != Causality::Output {
@@ -203,12 +212,16 @@ fn write_model_structure(w: &mut String, view: &View) {
             None => {
                 let _ = writeln!(w, r#"    <Output valueReference="{}"/>"#, v.vr);
             }
-            Some(names) => {
+            Some(mut names) => {
+                // "Depends on every input" holds in both views (ModelInfo::fmi3_variables).
+                if !fmi2_inputs.is_empty() && fmi2_inputs.iter().all(|i| names.contains(i)) {
+                    names.extend(&fmi3_only_inputs);
+                }
                 let _ = writeln!(
                     w,
                     r#"    <Output valueReference="{}" dependencies="{}"/>"#,
                     v.vr,
-                    references(view, &names)
+                    references(&owner, &names)
                 );
             }
         }
@@ -258,7 +271,7 @@ fn write_model_structure(w: &mut String, view: &View) {
             w,
             r#"    <InitialUnknown valueReference="{}" dependencies="{}"/>"#,
             v.vr,
-            references(view, &names)
+            references(&owner, &names)
         );
     }
     let _ = writeln!(w, "  </ModelStructure>");

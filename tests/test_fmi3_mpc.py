@@ -1,0 +1,236 @@
+"""The MPC as FMI 3.0 (`target/fmu/fmi3/twolink_mpc.fmu`: the same binary and resources
+as the FMI 2.0 archive, a modelDescription.xml generated from the same variable table):
+XSD-valid, the per-signal variables as arrays (`q_meas[2]`, `q_ref[2]`, `tau[2]`, …)
+and the reference preview as the array input `r_preview[100, 2]`. The FMI 3.0 pair
+(plant and MPC) at defaults equals the FMI 2.0 pair; the circle task with `r_preview` set
+every sample equals the FMI 2.0 MPC with the same table as `reference_file`; misuse of
+the FMI 3.0 entry points is fmi3Error with a message."""
+
+import bisect
+import contextlib
+import math
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi3 import FMU3Slave
+from fmpy.validation import validate_fmu
+
+from test_preview import BOUNDS, TRACKING, TS, closed_loop, write_reference
+
+FMI3_ERROR = 3
+HALF_PI = math.pi / 2
+NP = 100
+
+
+@pytest.fixture(scope="session")
+def plant3_fmu(packaged):
+    path = packaged / "fmi3" / "twolink_plant.fmu"
+    assert path.exists(), f"{path} missing after packaging"
+    return str(path)
+
+
+@pytest.fixture(scope="session")
+def mpc3_fmu(packaged):
+    path = packaged / "fmi3" / "twolink_mpc.fmu"
+    assert path.exists(), f"{path} missing after packaging"
+    return str(path)
+
+
+class Unit3:
+    """One FMI 3.0 Co-Simulation instance with name-based access; log messages kept."""
+
+    def __init__(self, path: str, name: str):
+        md = read_model_description(path)
+        self.vars = {v.name: v for v in md.modelVariables}
+        self.vr = {n: v.valueReference for n, v in self.vars.items()}
+        self.messages = []
+        self.slave = FMU3Slave(guid=md.guid, unzipDirectory=extract(path),
+                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+
+        def log(env, status, category, message):
+            self.messages.append((int(status), message.decode()))
+
+        self.slave.instantiate(logMessage=log)
+
+    def set(self, name, value):
+        kind = self.vars[name].type
+        values = list(value) if isinstance(value, (list, tuple, np.ndarray)) else [value]
+        setter = {"Float64": self.slave.setFloat64, "Int32": self.slave.setInt32,
+                  "Boolean": self.slave.setBoolean, "String": self.slave.setString}[kind]
+        setter([self.vr[name]], values)
+
+    def get(self, name, n=2):
+        return self.slave.getFloat64([self.vr[name]], n)
+
+    def free(self):
+        # An instance in the Error state may only be freed (the error is the test's).
+        with contextlib.suppress(FMICallException):
+            self.slave.terminate()
+        self.slave.freeInstance()
+
+
+def closed_loop3(plant3_fmu, mpc3_fmu, steps, plant_params, mpc_params, references=None):
+    """The loop of `test_preview.closed_loop` through the FMI 3.0 functions and arrays:
+    read q, set `q_meas` (and, given `references(t)` → (now, rows), `q_ref` and
+    `r_preview`), read `tau`, set it on the plant, step both. Same rows."""
+    plant, mpc = Unit3(plant3_fmu, "plant"), Unit3(mpc3_fmu, "mpc")
+    rows = []
+    try:
+        for unit, params in ((plant, plant_params), (mpc, mpc_params)):
+            unit.slave.enterInitializationMode(startTime=0.0)
+            for k, v in params.items():
+                unit.set(k, v)
+        for unit in (plant, mpc):
+            unit.slave.exitInitializationMode()
+        for k in range(steps + 1):
+            t = k * TS
+            q = plant.get("q")
+            mpc.set("q_meas", q)
+            if references is not None:
+                now, preview = references(t)
+                mpc.set("q_ref", now)
+                mpc.set("r_preview", preview)
+            tau = mpc.get("tau")
+            rows.append((t, *q, *tau, *mpc.get("q_ref_active")))
+            if k == steps:
+                break
+            plant.set("tau", tau)
+            mpc.slave.doStep(t, TS)
+            plant.slave.doStep(t, TS)
+    finally:
+        plant.free()
+        mpc.free()
+    return np.array(rows)
+
+
+def test_the_fmi3_mpc_is_schema_valid_and_declares_arrays(mpc3_fmu, mpc_fmu):
+    assert validate_fmu(mpc3_fmu) == []
+    md = read_model_description(mpc3_fmu)
+    assert md.fmiVersion == "3.0" and md.coSimulation.modelIdentifier == "twolink_mpc"
+    shapes = {v.name: [d.start for d in v.dimensions] for v in md.modelVariables}
+    for array in ("q_meas", "q_ref", "q_ref_active", "q_min", "q_max", "q_scale", "wy",
+                  "tau", "tau_min", "tau_max", "dtau_max", "tau_scale", "tau_start", "wu", "wdu"):
+        assert shapes[array] == [2], array
+    assert shapes["r_preview"] == [NP, 2]
+    by_name = {v.name: v for v in md.modelVariables}
+    assert by_name["r_preview"].causality == "input" and by_name["tau"].causality == "output"
+    assert by_name["preview_input"].type == "Boolean" and by_name["preview_input"].start == "false"
+    # The preview starts at the default set-point q* in every row.
+    starts = np.array(by_name["r_preview"].start.split(), dtype=float).reshape(NP, 2)
+    np.testing.assert_array_equal(starts, np.tile([-HALF_PI, HALF_PI], (NP, 1)))
+    # The torque depends directly on the preview as on the measurements.
+    deps = {o.variable.name: {d.name for d in o.dependencies} for o in md.outputs}
+    assert {"q_meas", "q_ref", "r_preview"} <= deps["tau"]
+    # The FMI 2.0 archive has the same variables as scalars, and no preview input.
+    names2 = {v.name for v in read_model_description(mpc_fmu).modelVariables}
+    assert {"q1_meas", "q2_meas", "tau1", "tau2", "wy1"} <= names2
+    assert not names2 & {"r_preview", "preview_input", "q_meas", "tau"}
+
+
+def test_the_fmi3_pair_at_defaults_holds_q_star_as_the_fmi2_pair(plant_fmu, mpc_fmu, plant3_fmu, mpc3_fmu):
+    """Both pairs at their defaults (the plant 0.3 rad from q* on joint 2) in the same
+    loop for 20 s: the same trajectory, and the arm within 1e-3 rad of q* from 15 s."""
+    two = closed_loop(plant_fmu, mpc_fmu, 400, {}, {})
+    three = closed_loop3(plant3_fmu, mpc3_fmu, 400, {}, {})
+    assert np.abs(three - two).max() <= 1e-9, np.abs(three - two).max()
+    late = two[:, 0] >= 15.0
+    assert np.abs(two[late, 1:3] - [-HALF_PI, HALF_PI]).max() < 1e-3
+    # Not trivially at rest: the loop moved joint 2 by the 0.3 rad of the task.
+    assert np.ptp(two[:, 2]) > 0.25
+
+
+def test_the_circle_with_r_preview_equals_the_table_preview(plant_fmu, mpc_fmu, plant3_fmu, mpc3_fmu,
+                                                           twolink_bin, tmp_path):
+    """The circle task: FMI 2.0 with the table as `reference_file` (preview on) against
+    FMI 3.0 with `preview_input` and the same table's values at t_k + i·Ts, i = 1..Np,
+    set as `r_preview` each sample (and its value at t_k as `q_ref`)."""
+    table = write_reference(twolink_bin, tmp_path, "circle")
+    rows = np.genfromtxt(table, delimiter=",", names=True)
+    plant = {"q1_0": -HALF_PI, "q2_0": HALF_PI}
+    by_table = closed_loop(plant_fmu, mpc_fmu, 200, plant,
+                           {**BOUNDS, **TRACKING, "reference_file": table, "preview": True})
+    # The same bounds through the FMI 3.0 arrays (one call per array).
+    mpc = {**TRACKING, "tau_min": [-3000.0] * 2, "tau_max": [3000.0] * 2, "dtau_max": [250.0] * 2}
+    assert {f"tau{i}_{b}" for i in (1, 2) for b in ("min", "max")} | {"dtau1_max", "dtau2_max"} == set(BOUNDS)
+
+    times, values = list(rows["time"]), np.column_stack([rows["q1_ref"], rows["q2_ref"]])
+
+    def at(t):
+        # The table's documented interpolation, a + (b − a)·(t − t0)/(t1 − t0), held
+        # outside the table, in the same floating-point operations as the FMU's.
+        j = bisect.bisect_right(times, t)
+        if j == 0 or j == len(times):
+            return list(values[0 if j == 0 else -1])
+        w = (t - times[j - 1]) / (times[j] - times[j - 1])
+        return [a + (b - a) * w for a, b in zip(values[j - 1], values[j])]
+
+    def references(t):
+        return at(t), [r for i in range(1, NP + 1) for r in at(t + i * TS)]
+
+    by_input = closed_loop3(plant3_fmu, mpc3_fmu, 200, plant, {**mpc, "preview_input": True},
+                            references=references)
+    assert np.abs(by_input[:, 3:5] - by_table[:, 3:5]).max() <= 1e-9
+    assert np.abs(by_input - by_table).max() <= 1e-9
+    # The task is a real tracking run: the reference moves and the torques work.
+    assert np.ptp(by_table[:, 5]) > 0.1 and np.abs(np.diff(by_table[:, 3])).max() > 10.0
+    # Without its preview input the FMI 3.0 MPC holds q_ref: another trajectory.
+    held = closed_loop3(plant3_fmu, mpc3_fmu, 200, plant, mpc, references=references)
+    assert np.abs(held[:, 3:5] - by_table[:, 3:5]).max() > 1.0
+
+
+def expect_error(unit, call, words):
+    with pytest.raises(FMICallException):
+        call()
+    status, message = unit.messages[-1]
+    assert status == FMI3_ERROR and words in message, unit.messages[-1]
+
+
+def test_misuse_of_the_fmi3_entry_points_is_an_error_with_a_message(mpc3_fmu, tmp_path):
+    mpc = Unit3(mpc3_fmu, "misuse")
+    try:
+        mpc.slave.enterInitializationMode(startTime=0.0)
+        mpc.set("preview_input", True)
+        mpc.slave.exitInitializationMode()
+        good = np.tile([-HALF_PI, HALF_PI], NP)  # the start values: q* in every row
+        tau0 = mpc.get("tau")
+        for call, words in [
+            (lambda: mpc.slave.setFloat64([mpc.vr["r_preview"]], list(good[:-1])),
+             "nValues = 199, but the value references name 200 values"),
+            (lambda: mpc.slave.setFloat64([mpc.vr["r_preview"]], [*good[:5], math.nan, *good[6:]]),
+             "`r_preview[3,2]` (vr 3000)"),
+            (lambda: mpc.slave.setFloat64([mpc.vr["r_preview"]], [*good[:-1], math.inf]),
+             "must be a finite number"),
+            (lambda: mpc.slave.setFloat64([mpc.vr["q_meas"]], [0.0]),
+             "nValues = 1, but the value references name 2"),
+            (lambda: mpc.slave.getFloat64([mpc.vr["tau"]], 3), "nValues = 3"),
+            (lambda: mpc.slave.setFloat64([mpc.vr["tau"]], [0.0, 0.0]), "cannot set `tau1`"),
+            (lambda: mpc.slave.setBoolean([mpc.vr["preview_input"]], [False]), "preview_input"),
+        ]:
+            state = mpc.slave.getFMUState()
+            expect_error(mpc, call, words)
+            # The error left the instance in the Error state; its state restored, it works.
+            mpc.slave.setFMUState(state)
+            mpc.slave.freeFMUState(state)
+            assert mpc.get("tau") == tau0
+        # A rejected preview changed nothing: setting the start values again gives the
+        # same move, and a preview one row off moves the torque.
+        mpc.slave.setFloat64([mpc.vr["r_preview"]], list(good))
+        assert mpc.get("tau") == tau0
+        mpc.slave.setFloat64([mpc.vr["r_preview"]], [*good[:-1], HALF_PI + 0.1])
+        assert mpc.get("tau") != tau0
+    finally:
+        mpc.free()
+    # The preview input needs the Np its rows are sized for, and excludes a reference file.
+    for params, words in [({"Np": 50}, "preview_input = true needs Np = 100"),
+                          ({"reference_file": str(tmp_path / "r.csv")}, "are two reference previews")]:
+        mpc = Unit3(mpc3_fmu, "bad preview")
+        try:
+            mpc.slave.enterInitializationMode(startTime=0.0)
+            mpc.set("preview_input", True)
+            for k, v in params.items():
+                mpc.set(k, v)
+            expect_error(mpc, mpc.slave.exitInitializationMode, words)
+        finally:
+            mpc.slave.freeInstance()
