@@ -3,11 +3,14 @@ as the FMI 2.0 archive, a modelDescription.xml generated from the same variable 
 XSD-valid, the per-signal variables as arrays (`q_meas[2]`, `q_ref[2]`, `tau[2]`, …)
 and the reference preview as the array input `r_preview[100, 2]`. The FMI 3.0 pair
 (plant and MPC) at defaults equals the FMI 2.0 pair; the circle task with `r_preview` set
-every sample equals the FMI 2.0 MPC with the same table as `reference_file`; misuse of
-the FMI 3.0 entry points is fmi3Error with a message."""
+every sample equals the FMI 2.0 MPC with the same table as `reference_file`; one
+fmi3SetFloat64 per array parameter sets what the FMI 2.0 scalars set; `package
+--mpc-model` writes the FMI 3.0 copy with arrays named by the rule; misuse of the FMI 3.0
+entry points is fmi3Error with a message."""
 
 import bisect
 import contextlib
+import json
 import math
 
 import numpy as np
@@ -17,6 +20,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
+from fmi_harness import Slave
 from test_preview import BOUNDS, TRACKING, TS, closed_loop, write_reference
 
 FMI3_ERROR = 3
@@ -234,3 +238,82 @@ def test_misuse_of_the_fmi3_entry_points_is_an_error_with_a_message(mpc3_fmu, tm
             expect_error(mpc, mpc.slave.exitInitializationMode, words)
         finally:
             mpc.slave.freeInstance()
+
+
+def test_package_mpc_model_writes_the_fmi3_copy_with_the_naming_rule(twolink_bin, tmp_path):
+    """`twolink package --mpc-model M --out-fmu C.fmu` also writes `fmi3/C.fmu`: a single
+    output not named `<stem>1` gives the role's arrays of one element, indexed signals
+    `y1 … y16`, `u1 … u16` their stems; both validate, and the 1 × 1 controller's moves
+    on a measured lag are those of its FMI 2.0 archive."""
+    from test_generic_mpc_fmu import THERMAL, package, random_stable
+
+    shapes = {}
+    for name, model in (("thermal", THERMAL), ("big", random_stable(20, 16, 16, 7))):
+        path = tmp_path / f"{name}.json"
+        path.write_text(json.dumps(model))
+        done = package(twolink_bin, path, tmp_path / f"{name}.fmu")
+        assert done.returncode == 0, done.stderr
+        fmu3 = tmp_path / "fmi3" / f"{name}.fmu"
+        assert f"wrote {fmu3} (FMI 3.0)" in done.stdout
+        assert validate_fmu(str(fmu3)) == []
+        md = read_model_description(str(fmu3))
+        shapes[name] = {v.name: [d.start for d in v.dimensions] for v in md.modelVariables}
+    thermal, big = shapes["thermal"], shapes["big"]
+    assert thermal["y_meas"] == thermal["y_ref"] == thermal["u"] == [1]
+    assert thermal["r_preview"] == [NP, 1] and thermal["du_max"] == [1]
+    assert big["y_meas"] == big["u"] == big["wdu"] == [16] and big["r_preview"] == [NP, 16]
+    # The thermal controller on a first-order lag (gain 5 K per unit), both versions.
+    two = Slave(str(tmp_path / "thermal.fmu"))
+    three = Unit3(str(tmp_path / "fmi3" / "thermal.fmu"), "thermal")
+    try:
+        two.raw.setupExperiment(startTime=0.0)
+        two.raw.enterInitializationMode()
+        two.raw.exitInitializationMode()
+        three.slave.enterInitializationMode(startTime=0.0)
+        three.set("y_ref", [25.0])
+        two.raw.setReal([two.vr["temperature_ref"]], [25.0])
+        three.slave.exitInitializationMode()
+        temperature, moves = 20.0, []
+        for k in range(30):
+            two.raw.setReal([two.vr["temperature_meas"]], [temperature])
+            three.set("y_meas", [temperature])
+            u2, u3 = two.raw.getReal([two.vr["heater"]])[0], three.get("u", 1)[0]
+            moves.append((u2, u3))
+            temperature = 0.9 * temperature + 0.5 * (u2 - 10.0) + 2.0
+            two.raw.doStep(float(k), 1.0)
+            three.slave.doStep(float(k), 1.0)
+    finally:
+        two.free()
+        three.free()
+    moves = np.array(moves)
+    np.testing.assert_array_equal(moves[:, 0], moves[:, 1])
+    assert abs(temperature - 25.0) < 0.5 and np.ptp(moves[:, 0]) > 1.0
+
+
+def test_array_parameters_set_their_fmi2_elements(mpc_fmu, mpc3_fmu):
+    """One fmi3SetFloat64 per array sets the weights of every signal: the first move
+    equals the FMI 2.0 MPC's with the same scalars, and differs from the defaults'."""
+    scalars = {"wy1": 2.0, "wy2": 3.0, "wdu1": 0.5, "wdu2": 0.05, "tau1_max": 1200.0, "tau2_max": 1200.0}
+    arrays = {"wy": [2.0, 3.0], "wdu": [0.5, 0.05], "tau_max": [1200.0, 1200.0]}
+    moves = {}
+    for label, params in (("fmi2", scalars), ("fmi3", arrays), ("default", {})):
+        if label == "fmi2":
+            two = Slave(mpc_fmu)
+            try:
+                two.initialize(**params)
+                moves[label] = two.get("tau1", "tau2")
+            finally:
+                two.free()
+            continue
+        three = Unit3(mpc3_fmu, label)
+        try:
+            three.slave.enterInitializationMode(startTime=0.0)
+            for name, value in params.items():
+                three.set(name, value)
+                assert three.get(name) == value
+            three.slave.exitInitializationMode()
+            moves[label] = three.get("tau")
+        finally:
+            three.free()
+    assert moves["fmi3"] == moves["fmi2"]
+    assert max(moves["fmi3"]) <= 1200.0 < max(moves["default"])

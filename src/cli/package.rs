@@ -118,8 +118,6 @@ fn package_mpc_for_model(
         twolink_files::declare_input("--signals", path)?;
     }
     twolink_files::declare_output("--out-fmu", out)?;
-    let out3 = fmi3_path(out);
-    twolink_files::declare_output("--out-fmu (its FMI 3.0 copy)", &out3)?;
     let model_text = twolink_lti::read_model_text(model_path)
         .with_context(|| format!("--mpc-model {}", model_path.display()))?;
     let mut interface: InterfaceFile = match signals {
@@ -193,9 +191,12 @@ fn package_mpc_for_model(
         info.variables.len(),
         info.guid()
     )?;
+    // Its folder exists only now, so the output rule checks the copy here.
+    let out3 = fmi3_path(out);
     if let Some(dir) = out3.parent() {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
+    twolink_files::declare_output("--out-fmu (its FMI 3.0 copy)", &out3)?;
     twolink_files::write_atomic(&out3, &archive3)?;
     say!("wrote {} (FMI 3.0)", out3.display())?;
     Ok(())

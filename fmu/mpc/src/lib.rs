@@ -1,5 +1,7 @@
 //! The MPC FMU: the linear MPC of `twolink-controller` as an FMI 2.0 co-simulation FMU
-//! for any identified model; the arm's `twolink_mpc` is one instance of it.
+//! for any identified model, and from the same binary and table an FMI 3.0 one (arrays,
+//! and the reference preview as the input `r_preview`); the arm's `twolink_mpc` is one
+//! instance of it.
 //!
 //! A thin adapter over `twolink-controller`, holding its `Mpc`: on one model for a model
 //! file, gain-scheduled for a model-set file. Its variable table is not declared here:

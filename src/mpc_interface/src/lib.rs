@@ -773,11 +773,15 @@ mod tests {
         let single = table(&model(&["theta"], &["v1"]), NAMED).unwrap();
         assert_eq!(arrays(single)[0], ("y_meas".to_string(), vec![1]));
         assert_eq!(arrays(single)[2], ("v".to_string(), vec![1]));
-        // A stem whose names would collide (the outputs' `dtau_max`, the inputs' rate
-        // bound) falls back to the role for the later side.
-        let clash = table(&model(&["dtau1", "dtau2"], &["tau1", "tau2"]), NAMED).unwrap();
+        // A stem whose names would collide (the outputs' measurements `x_meas` and the
+        // inputs' moves `x_meas`, distinct in FMI 2.0) falls back to the role for the
+        // later side.
+        let clash = table(&model(&["x1", "x2"], &["x_meas1", "x_meas2"]), NAMED).unwrap();
         let names = array_names(clash);
-        assert!(names.contains(&"dtau_max".to_string()) && names.contains(&"du_max".to_string()));
+        assert!(
+            names.starts_with(&["x_meas".into(), "x_ref".into(), "u".into()]),
+            "{names:?}"
+        );
         // Signals of different units keep their fields with a unit as scalars (the
         // weights, unitless, are still arrays).
         let units = r#"{"model_identifier": "c", "signals": {"y_a": {"unit": "m"}, "y_b": {"unit": "rad"}}}"#;
