@@ -230,14 +230,15 @@ fn an_installed_binary_runs_and_packages_the_fmus_it_carries() {
     assert_eq!(
         stdout,
         "wrote ./twolink_plant.fmu\nwrote ./twolink_mpc.fmu\n\
-         wrote ./fmi3/twolink_plant.fmu (FMI 3.0)\n"
+         wrote ./fmi3/twolink_plant.fmu (FMI 3.0)\nwrote ./fmi3/twolink_mpc.fmu (FMI 3.0)\n"
     );
-    let fmi3 = std::fs::read(dir.path().join("fmi3/twolink_plant.fmu")).unwrap();
-    let packaged3 = fmu_dir().join("fmi3/twolink_plant.fmu");
-    assert!(
-        fmi3 == std::fs::read(packaged3).unwrap(),
-        "fmi3/twolink_plant.fmu differs"
-    );
+    for name in ["fmi3/twolink_plant.fmu", "fmi3/twolink_mpc.fmu"] {
+        let written = std::fs::read(dir.path().join(name)).unwrap();
+        assert!(
+            written == std::fs::read(fmu_dir().join(name)).unwrap(),
+            "{name} differs"
+        );
+    }
     for id in ["twolink_plant", "twolink_mpc"] {
         let written = std::fs::read(dir.path().join(format!("{id}.fmu"))).unwrap();
         assert!(

@@ -468,7 +468,8 @@ impl CheckedInterface {
             .enumerate()
             .map(|(i, y)| naming.output_variable(i, y, OutputField::Ref))
             .collect();
-        let unit = self.common_unit(&m.outputs);
+        // One unit for the whole array: the outputs' when they share one.
+        let unit = self.shared_unit(&m.outputs).flatten();
         layout
             .fmi3_slots()
             .map(|slot| {
@@ -511,14 +512,15 @@ impl CheckedInterface {
             .collect()
     }
 
-    /// The unit the signals share, if they share one (`None` also when none has one).
-    fn common_unit(&self, signals: &[String]) -> Option<String> {
+    /// `Some(unit)` when the signals share one unit (`Some(None)`: none has one),
+    /// `None` when they differ.
+    fn shared_unit(&self, signals: &[String]) -> Option<Option<String>> {
         let units: Vec<Option<String>> = signals.iter().map(|s| self.signal(s).unit).collect();
-        units
-            .iter()
-            .all(|u| *u == units[0])
-            .then(|| units[0].clone())
-            .flatten()
+        match units.split_first() {
+            Some((first, rest)) if rest.iter().any(|u| u != first) => None,
+            Some((first, _)) => Some(first.clone()),
+            None => Some(None),
+        }
     }
 
     /// The stems of the FMI 3.0 arrays ([`ArrayNaming`]): the signals' indexed stems,
@@ -530,11 +532,10 @@ impl CheckedInterface {
             (indexed_stem(&m.outputs), indexed_stem(&m.inputs)),
             (Some("y".to_string()), Some("u".to_string())),
         ];
-        let same_unit = |signals: &[String]| {
-            let units: Vec<Option<String>> = signals.iter().map(|s| self.signal(s).unit).collect();
-            units.iter().all(|u| *u == units[0])
-        };
-        let (outputs_unit, inputs_unit) = (same_unit(&m.outputs), same_unit(&m.inputs));
+        let (outputs_unit, inputs_unit) = (
+            self.shared_unit(&m.outputs).is_some(),
+            self.shared_unit(&m.inputs).is_some(),
+        );
         let mut chosen = ArrayNaming {
             output_stem: None,
             input_stem: None,

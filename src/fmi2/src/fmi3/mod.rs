@@ -317,4 +317,83 @@ mod tests {
         let token = |i: &'static ModelInfo| instantiation_token(i, &View::new(i).unwrap());
         assert_ne!(token(grouped), token(flat));
     }
+
+    #[test]
+    fn fmi3_only_variables_and_matrices() {
+        static TWO: &[Variable] = &[
+            Variable::real("m", 1).input().start(0.0),
+            Variable::real("y", 2).discrete_output().depends_on(&["m"]),
+        ];
+        static THREE: &[Variable] = &[
+            Variable::real("p11", 10)
+                .input()
+                .start(1.0)
+                .describe("row")
+                .element_of_matrix("p", 2),
+            Variable::real("p12", 11)
+                .input()
+                .start(2.0)
+                .describe("row")
+                .element_of_matrix("p", 2),
+            Variable::real("p21", 12)
+                .input()
+                .start(3.0)
+                .describe("row")
+                .element_of_matrix("p", 2),
+            Variable::real("p22", 13)
+                .input()
+                .start(4.0)
+                .describe("row")
+                .element_of_matrix("p", 2),
+        ];
+        let only_two = info(TWO);
+        let both: &'static ModelInfo = Box::leak(Box::new(ModelInfo {
+            fmi3_variables: THREE,
+            ..*only_two
+        }));
+        // FMI 2.0 sees none of them: the same GUID and description.
+        assert_eq!(both.guid(), only_two.guid());
+        assert_eq!(
+            crate::model_description_xml(both),
+            crate::model_description_xml(only_two)
+        );
+        both.check().unwrap();
+        // FMI 3.0 sees a 2 × 2 matrix, one description, fed through to `y` as `m` is.
+        let view = View::new(both).unwrap();
+        let p = view.containing("p21").unwrap();
+        assert_eq!((p.name, p.vr, p.dimensions.clone()), ("p", 10, vec![2, 2]));
+        let xml = model_description::model_description_xml(both).unwrap();
+        assert!(
+            xml.contains(r#"<Float64 name="p" valueReference="10" description="row" causality="input" variability="continuous" start="1.0 2.0 3.0 4.0">"#),
+            "{xml}"
+        );
+        assert!(xml.contains("<Dimension start=\"2\"/>\n      <Dimension start=\"2\"/>"));
+        assert!(
+            xml.contains(r#"<Output valueReference="2" dependencies="1 10"/>"#),
+            "{xml}"
+        );
+        // The matrix shape is part of the token; a count that is no multiple of the
+        // columns is refused.
+        let token = |i: &'static ModelInfo| instantiation_token(i, &View::new(i).unwrap());
+        static VECTOR: &[Variable] = &[
+            Variable::real("p11", 10).input().start(1.0).element_of("p"),
+            Variable::real("p12", 11).input().start(2.0).element_of("p"),
+            Variable::real("p21", 12).input().start(3.0).element_of("p"),
+            Variable::real("p22", 13).input().start(4.0).element_of("p"),
+        ];
+        let vector: &'static ModelInfo = Box::leak(Box::new(ModelInfo {
+            fmi3_variables: VECTOR,
+            ..*only_two
+        }));
+        assert_ne!(token(both), token(vector));
+        let ragged: &'static ModelInfo = Box::leak(Box::new(ModelInfo {
+            fmi3_variables: &THREE[..3],
+            ..*only_two
+        }));
+        let e = View::new(ragged).unwrap_err();
+        assert!(
+            e.contains("3 elements, not a multiple of its 2 columns"),
+            "{e}"
+        );
+    }
 }
