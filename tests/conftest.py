@@ -49,6 +49,22 @@ def mpc_fmu(packaged):
 
 
 @pytest.fixture(scope="session")
+def plant3_fmu(packaged):
+    """The plant as FMI 3.0 (`fmi3/`: the same binary as the FMI 2.0 archive)."""
+    path = packaged / "fmi3" / "twolink_plant.fmu"
+    assert path.exists(), f"{path} missing after packaging"
+    return str(path)
+
+
+@pytest.fixture(scope="session")
+def mpc3_fmu(packaged):
+    """The MPC as FMI 3.0 (`fmi3/`)."""
+    path = packaged / "fmi3" / "twolink_mpc.fmu"
+    assert path.exists(), f"{path} missing after packaging"
+    return str(path)
+
+
+@pytest.fixture(scope="session")
 def twolink_bin(packaged):
     """The release build of the command-line tool (built by the packaging step)."""
     assert TWOLINK.exists(), f"{TWOLINK} missing"

@@ -28,20 +28,6 @@ HALF_PI = math.pi / 2
 NP = 100
 
 
-@pytest.fixture(scope="session")
-def plant3_fmu(packaged):
-    path = packaged / "fmi3" / "twolink_plant.fmu"
-    assert path.exists(), f"{path} missing after packaging"
-    return str(path)
-
-
-@pytest.fixture(scope="session")
-def mpc3_fmu(packaged):
-    path = packaged / "fmi3" / "twolink_mpc.fmu"
-    assert path.exists(), f"{path} missing after packaging"
-    return str(path)
-
-
 class Unit3:
     """One FMI 3.0 Co-Simulation instance with name-based access; log messages kept."""
 

@@ -16,13 +16,6 @@ from fmpy.validation import validate_fmu
 FMI3_ERROR = 3
 
 
-@pytest.fixture(scope="session")
-def plant3_fmu(packaged):
-    path = packaged / "fmi3" / "twolink_plant.fmu"
-    assert path.exists(), f"{path} missing after packaging"
-    return str(path)
-
-
 def test_the_fmi3_description_is_schema_valid_and_declares_arrays(plant3_fmu, tmp_path):
     assert validate_fmu(plant3_fmu) == []
     # The validation reads the FMI 3.0 XSD: a broken copy is refused.

@@ -20,15 +20,7 @@ fn committed_model_description_is_current() {
         env!("CARGO_MANIFEST_DIR"),
         "/../../modelDescription/twolink_plant.xml"
     );
-    if std::env::var_os("TWOLINK_UPDATE_MODEL_DESCRIPTION").is_some_and(|v| v == "1") {
-        std::fs::write(path, &generated).unwrap();
-    }
-    let committed = std::fs::read_to_string(path).unwrap_or_default();
-    assert!(
-        committed == generated,
-        "{path} is stale: run `TWOLINK_UPDATE_MODEL_DESCRIPTION=1 cargo test --release -p \
-         twolink-plant-fmu --test model_description` and commit the result"
-    );
+    twolink_testkit::committed::assert_current(path, &generated, "twolink-plant-fmu");
 }
 
 /// The FMI 3.0 description, generated from the same table: committed beside the FMI 2.0
@@ -44,14 +36,5 @@ fn committed_fmi3_model_description_is_current() {
         env!("CARGO_MANIFEST_DIR"),
         "/../../modelDescription/fmi3/twolink_plant.xml"
     );
-    if std::env::var_os("TWOLINK_UPDATE_MODEL_DESCRIPTION").is_some_and(|v| v == "1") {
-        std::fs::create_dir_all(std::path::Path::new(path).parent().unwrap()).unwrap();
-        std::fs::write(path, &generated).unwrap();
-    }
-    let committed = std::fs::read_to_string(path).unwrap_or_default();
-    assert!(
-        committed == generated,
-        "{path} is stale: run `TWOLINK_UPDATE_MODEL_DESCRIPTION=1 cargo test --release -p \
-         twolink-plant-fmu --test model_description` and commit the result"
-    );
+    twolink_testkit::committed::assert_current(path, &generated, "twolink-plant-fmu");
 }
