@@ -63,8 +63,8 @@ class Unit3:
 
 def closed_loop3(plant3_fmu, mpc3_fmu, steps, plant_params, mpc_params, references=None):
     """The loop of `test_preview.closed_loop` through the FMI 3.0 functions and arrays:
-    read q, set `q_meas` (and, given `references(t)` → (now, rows), `q_ref` and
-    `r_preview`), read `tau`, set it on the plant, step both. Same rows."""
+    read q, set `q_meas` (and, given `references(k)` → (now, rows) for sample k, `q_ref`
+    and `r_preview`), read `tau`, set it on the plant, step both. Same rows."""
     plant, mpc = Unit3(plant3_fmu, "plant"), Unit3(mpc3_fmu, "mpc")
     rows = []
     try:
@@ -79,7 +79,7 @@ def closed_loop3(plant3_fmu, mpc3_fmu, steps, plant_params, mpc_params, referenc
             q = plant.get("q")
             mpc.set("q_meas", q)
             if references is not None:
-                now, preview = references(t)
+                now, preview = references(k)
                 mpc.set("q_ref", now)
                 mpc.set("r_preview", preview)
             tau = mpc.get("tau")
@@ -134,8 +134,8 @@ def test_the_fmi3_pair_at_defaults_holds_q_star_as_the_fmi2_pair(plant_fmu, mpc_
 def test_the_circle_with_r_preview_equals_the_table_preview(plant_fmu, mpc_fmu, plant3_fmu, mpc3_fmu,
                                                            twolink_bin, tmp_path):
     """The circle task: FMI 2.0 with the table as `reference_file` (preview on) against
-    FMI 3.0 with `preview_input` and the same table's values at t_k + i·Ts, i = 1..Np,
-    set as `r_preview` each sample (and its value at t_k as `q_ref`)."""
+    FMI 3.0 with `preview_input` and the same table's values at t_(k+i) = (k + i)·Ts,
+    i = 1..Np, set as `r_preview` at each sample k (and its value at t_k as `q_ref`)."""
     table = write_reference(twolink_bin, tmp_path, "circle")
     rows = np.genfromtxt(table, delimiter=",", names=True)
     plant = {"q1_0": -HALF_PI, "q2_0": HALF_PI}
@@ -156,8 +156,8 @@ def test_the_circle_with_r_preview_equals_the_table_preview(plant_fmu, mpc_fmu, 
         w = (t - times[j - 1]) / (times[j] - times[j - 1])
         return [a + (b - a) * w for a, b in zip(values[j - 1], values[j])]
 
-    def references(t):
-        return at(t), [r for i in range(1, NP + 1) for r in at(t + i * TS)]
+    def references(k):
+        return at(k * TS), [r for i in range(1, NP + 1) for r in at((k + i) * TS)]
 
     by_input = closed_loop3(plant3_fmu, mpc3_fmu, 200, plant, {**mpc, "preview_input": True},
                             references=references)

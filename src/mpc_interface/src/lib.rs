@@ -31,9 +31,9 @@
 //! two variables exist in FMI 3.0 only ([`twolink_fmi2::ModelInfo::fmi3_variables`]):
 //! the array input [`PREVIEW`] `r_preview[PREVIEW_ROWS, ny]` and the Boolean parameter
 //! [`PREVIEW_INPUT`] (default false). With `preview_input` the controller's QP tracks
-//! row k of `r_preview` at prediction step k, i.e. the reference at `t_k + k·Ts` (the
-//! rows a `reference_file` gives with `preview = true`), as the master set it for the
-//! sample at `t_k`; the `*_ref` inputs are then only shown as `*_ref_active`. Without it
+//! row i of `r_preview` at prediction step i, i.e. the reference at
+//! `t_(k+i) = t0 + (k+i)·Ts` (the rows a `reference_file` gives with `preview = true`),
+//! as the master set it for the sample at `t_k`; the `*_ref` inputs are then only shown as `*_ref_active`. Without it
 //! `r_preview` is unused and the `*_ref` inputs are held over the horizon, as in FMI 2.0.
 //! Every row starts at the references' start values, so a master that switches the
 //! preview on and never sets it holds the default set-point too. The rows are fixed at

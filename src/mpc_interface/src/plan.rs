@@ -484,9 +484,9 @@ impl CheckedInterface {
                     )
                     .unit(unit.as_ref())
                     .describe(format!(
-                        "With {PREVIEW_INPUT}: row k is the reference for prediction step k, at t_k + \
-                         k*Ts (t_k the sample instant; columns {}), set by the master at \
-                         every sample. Start: the references' start values",
+                        "With {PREVIEW_INPUT}: row i is the reference for prediction step i, at \
+                         t0 + (k+i)*Ts for the sample at t_k = t0 + k*Ts (columns {}), set by \
+                         the master at every sample. Start: the references' start values",
                         ref_names.join(", ")
                     )),
                     _ => planned(
