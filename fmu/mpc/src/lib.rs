@@ -1,5 +1,7 @@
 //! The MPC FMU: the linear MPC of `twolink-controller` as an FMI 2.0 co-simulation FMU
-//! for any identified model; the arm's `twolink_mpc` is one instance of it.
+//! for any identified model, and from the same binary and table an FMI 3.0 one (arrays,
+//! and the reference preview as the input `r_preview`); the arm's `twolink_mpc` is one
+//! instance of it.
 //!
 //! A thin adapter over `twolink-controller`, holding its `Mpc`: on one model for a model
 //! file, gain-scheduled for a model-set file. Its variable table is not declared here:
@@ -125,6 +127,7 @@ impl Model for ControllerFmu {
         start_time: f64,
         log: &Logger,
     ) -> Result<(), FmuError> {
+        self.check_preview_input().map_err(FmuError::error)?;
         let (json, origin) = resources::model_text(context, &self.values.model_path)?;
         let json = resources::in_signal_order(json, &origin, context.info)?;
         let mpc = self.build(&json, &origin)?;
@@ -167,7 +170,7 @@ impl Model for ControllerFmu {
             list(&settings.output_scale),
         ));
         self.values.u = mpc.model().u0.iter().copied().collect();
-        self.values.reference_now = self.values.inputs[self.values.layout().ny..].to_vec();
+        self.values.reference_now = self.values.references().to_vec();
         self.controller_state = Some(mpc.state().clone());
         self.runtime = Runtime(Some(Box::new(mpc)));
         self.model_json = Some(json);
@@ -217,3 +220,6 @@ impl Model for ControllerFmu {
 }
 
 twolink_fmi2::export_fmi2!(ControllerFmu);
+// The same binary is the FMI 3.0 FMU: the per-signal variables as arrays, and the
+// reference preview as the array input `r_preview` (twolink_mpc_interface::ArrayNaming).
+twolink_fmi2::export_fmi3!(ControllerFmu);

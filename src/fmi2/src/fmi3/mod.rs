@@ -21,6 +21,9 @@ pub struct Variable3 {
     pub elements: Vec<&'static Variable>,
     /// Declared as an array (`<Dimension>`), even of one element.
     pub array: bool,
+    /// The array's extents (`<Dimension start=…>`, row-major): `[n]` for a vector,
+    /// `[rows, columns]` for a matrix; empty for a scalar.
+    pub dimensions: Vec<usize>,
 }
 
 impl Variable3 {
@@ -60,14 +63,16 @@ impl View {
             vr: time_reference(info),
             elements: Vec::new(),
             array: false,
+            dimensions: Vec::new(),
         }];
-        for v in info.variables {
+        for v in info.all_variables() {
             match v.element_of {
                 None => variables.push(Variable3 {
                     name: v.name,
                     vr: v.vr,
                     elements: vec![v],
                     array: false,
+                    dimensions: Vec::new(),
                 }),
                 Some(array) => match variables.iter_mut().find(|a| a.array && a.name == array) {
                     Some(a) => {
@@ -81,10 +86,11 @@ impl View {
                             || head.variability != v.variability
                             || head.initial != v.initial
                             || unit(head) != unit(v)
+                            || head.array_columns != v.array_columns
                         {
                             return Err(format!(
                                 "`{}` and `{}` are elements of the array `{array}` but differ \
-                                 in type, causality, variability, initial or unit",
+                                 in type, causality, variability, initial, unit or shape",
                                 head.name, v.name
                             ));
                         }
@@ -95,9 +101,23 @@ impl View {
                         vr: v.vr,
                         elements: vec![v],
                         array: true,
+                        dimensions: Vec::new(),
                     }),
                 },
             }
+        }
+        for a in variables.iter_mut().filter(|a| a.array) {
+            let n = a.elements.len();
+            a.dimensions = match a.elements[0].array_columns as usize {
+                0 => vec![n],
+                columns if n % columns == 0 => vec![n / columns, columns],
+                columns => {
+                    return Err(format!(
+                        "the matrix `{}` has {n} elements, not a multiple of its {columns} columns",
+                        a.name
+                    ))
+                }
+            };
         }
         for (i, a) in variables.iter().enumerate() {
             if let Some(b) = variables[i + 1..].iter().find(|b| b.vr == a.vr) {
@@ -173,6 +193,12 @@ pub fn instantiation_token(info: &ModelInfo, view: &View) -> String {
         hasher.update(v.vr.to_le_bytes());
         hasher.update((v.elements.len() as u32).to_le_bytes());
         hasher.update([u8::from(v.array)]);
+        // A vector's extent is its element count (hashed above); a matrix adds its shape.
+        if v.dimensions.len() > 1 {
+            for d in &v.dimensions {
+                hasher.update((*d as u32).to_le_bytes());
+            }
+        }
         for e in &v.elements {
             hasher.update(e.vr.to_le_bytes());
         }
@@ -202,6 +228,7 @@ mod tests {
             version: "1",
             generation_tool: "test",
             variables,
+            fmi3_variables: &[],
             naming_convention: NamingConvention::Flat,
             vendor_annotation: None,
             default_experiment: DefaultExperiment {
@@ -289,5 +316,84 @@ mod tests {
         assert_eq!(grouped.guid(), flat.guid());
         let token = |i: &'static ModelInfo| instantiation_token(i, &View::new(i).unwrap());
         assert_ne!(token(grouped), token(flat));
+    }
+
+    #[test]
+    fn fmi3_only_variables_and_matrices() {
+        static TWO: &[Variable] = &[
+            Variable::real("m", 1).input().start(0.0),
+            Variable::real("y", 2).discrete_output().depends_on(&["m"]),
+        ];
+        static THREE: &[Variable] = &[
+            Variable::real("p11", 10)
+                .input()
+                .start(1.0)
+                .describe("row")
+                .element_of_matrix("p", 2),
+            Variable::real("p12", 11)
+                .input()
+                .start(2.0)
+                .describe("row")
+                .element_of_matrix("p", 2),
+            Variable::real("p21", 12)
+                .input()
+                .start(3.0)
+                .describe("row")
+                .element_of_matrix("p", 2),
+            Variable::real("p22", 13)
+                .input()
+                .start(4.0)
+                .describe("row")
+                .element_of_matrix("p", 2),
+        ];
+        let only_two = info(TWO);
+        let both: &'static ModelInfo = Box::leak(Box::new(ModelInfo {
+            fmi3_variables: THREE,
+            ..*only_two
+        }));
+        // FMI 2.0 sees none of them: the same GUID and description.
+        assert_eq!(both.guid(), only_two.guid());
+        assert_eq!(
+            crate::model_description_xml(both),
+            crate::model_description_xml(only_two)
+        );
+        both.check().unwrap();
+        // FMI 3.0 sees a 2 × 2 matrix, one description, fed through to `y` as `m` is.
+        let view = View::new(both).unwrap();
+        let p = view.containing("p21").unwrap();
+        assert_eq!((p.name, p.vr, p.dimensions.clone()), ("p", 10, vec![2, 2]));
+        let xml = model_description::model_description_xml(both).unwrap();
+        assert!(
+            xml.contains(r#"<Float64 name="p" valueReference="10" description="row" causality="input" variability="continuous" start="1.0 2.0 3.0 4.0">"#),
+            "{xml}"
+        );
+        assert!(xml.contains("<Dimension start=\"2\"/>\n      <Dimension start=\"2\"/>"));
+        assert!(
+            xml.contains(r#"<Output valueReference="2" dependencies="1 10"/>"#),
+            "{xml}"
+        );
+        // The matrix shape is part of the token; a count that is no multiple of the
+        // columns is refused.
+        let token = |i: &'static ModelInfo| instantiation_token(i, &View::new(i).unwrap());
+        static VECTOR: &[Variable] = &[
+            Variable::real("p11", 10).input().start(1.0).element_of("p"),
+            Variable::real("p12", 11).input().start(2.0).element_of("p"),
+            Variable::real("p21", 12).input().start(3.0).element_of("p"),
+            Variable::real("p22", 13).input().start(4.0).element_of("p"),
+        ];
+        let vector: &'static ModelInfo = Box::leak(Box::new(ModelInfo {
+            fmi3_variables: VECTOR,
+            ..*only_two
+        }));
+        assert_ne!(token(both), token(vector));
+        let ragged: &'static ModelInfo = Box::leak(Box::new(ModelInfo {
+            fmi3_variables: &THREE[..3],
+            ..*only_two
+        }));
+        let e = View::new(ragged).unwrap_err();
+        assert!(
+            e.contains("3 elements, not a multiple of its 2 columns"),
+            "{e}"
+        );
     }
 }
