@@ -60,6 +60,25 @@ def test_the_mixed_pair_runs_as_the_fmi2_pair(twolink_bin, plant_fmu, plant3_fmu
     assert np.ptp(column(mixed, "q[2]")) > 0.2
 
 
+def test_the_fmi3_pair_and_the_fmi3_mpc_on_the_fmi2_plant_run_as_the_fmi2_pair(
+        twolink_bin, plant_fmu, plant3_fmu, mpc_fmu, mpc3_fmu, tmp_path):
+    """Both FMUs as FMI 3.0, and the FMI 2.0 plant under the FMI 3.0 MPC, wired by the
+    FMI 3.0 MPC's signal map (its description names its own elements: q1 measured by
+    `q_meas[1]`, tau1 commanded by `tau[1]`): the torques and angles equal the FMI 2.0
+    pair's within 1e-12 N.m / rad over 10 s."""
+    two = simulate(twolink_bin, tmp_path / "two.csv", "--plant", plant_fmu, "--mpc", mpc_fmu)
+    three = simulate(twolink_bin, tmp_path / "three.csv", "--plant", plant3_fmu, "--mpc", mpc3_fmu)
+    mixed = simulate(twolink_bin, tmp_path / "mixed.csv", "--plant", plant_fmu, "--mpc", mpc3_fmu)
+    for flat in ("tau1", "tau2", "q1", "q2"):
+        assert np.max(np.abs(column(two, flat) - column(three, ELEMENTS[flat]))) <= 1e-12, flat
+        assert np.max(np.abs(column(two, flat) - column(mixed, flat))) <= 1e-12, flat
+    assert np.ptp(column(three, "q[2]")) > 0.2
+    with zipfile.ZipFile(mpc3_fmu) as z:
+        description = z.read("modelDescription.xml").decode()
+    assert 'measurement="q_meas[1]"' in description and 'command="tau[2]"' in description
+    assert 'signal="tau1"' in description
+
+
 def test_explicit_element_connections_and_the_plant_alone(twolink_bin, plant_fmu, plant3_fmu, mpc_fmu, tmp_path):
     """`--connect plant.q[1]=mpc.q1_meas …` wires what the names wire; the plant alone
     (the arm's excitation on tau[1], tau[2]) equals the FMI 2.0 plant alone."""

@@ -110,10 +110,10 @@
   <Annotations>
     <Annotation type="twolink">
       <ControllerSignals>
-        <Measured signal="q1" measurement="q1_meas" reference="q1_ref" referenceActive="q1_ref_active" min="q1_min" max="q1_max" scale="q1_scale" weight="wy1"/>
-        <Measured signal="q2" measurement="q2_meas" reference="q2_ref" referenceActive="q2_ref_active" min="q2_min" max="q2_max" scale="q2_scale" weight="wy2"/>
-        <Manipulated signal="tau1" command="tau1" min="tau1_min" max="tau1_max" rateMax="dtau1_max" scale="tau1_scale" start="tau1_start" weight="wu1" rateWeight="wdu1"/>
-        <Manipulated signal="tau2" command="tau2" min="tau2_min" max="tau2_max" rateMax="dtau2_max" scale="tau2_scale" start="tau2_start" weight="wu2" rateWeight="wdu2"/>
+        <Measured signal="q1" measurement="q_meas[1]" reference="q_ref[1]" referenceActive="q_ref_active[1]" min="q_min[1]" max="q_max[1]" scale="q_scale[1]" weight="wy[1]"/>
+        <Measured signal="q2" measurement="q_meas[2]" reference="q_ref[2]" referenceActive="q_ref_active[2]" min="q_min[2]" max="q_max[2]" scale="q_scale[2]" weight="wy[2]"/>
+        <Manipulated signal="tau1" command="tau[1]" min="tau_min[1]" max="tau_max[1]" rateMax="dtau_max[1]" scale="tau_scale[1]" start="tau_start[1]" weight="wu[1]" rateWeight="wdu[1]"/>
+        <Manipulated signal="tau2" command="tau[2]" min="tau_min[2]" max="tau_max[2]" rateMax="dtau_max[2]" scale="tau_scale[2]" start="tau_start[2]" weight="wu[2]" rateWeight="wdu[2]"/>
       </ControllerSignals>
     </Annotation>
   </Annotations>

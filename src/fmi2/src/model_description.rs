@@ -89,7 +89,11 @@ pub fn model_description_xml(info: &ModelInfo) -> String {
     write_units_and_categories(w, info);
 
     write_default_experiment(w, info);
-    write_vendor_annotation(w, info, ("VendorAnnotations", "Tool", "name"));
+    write_vendor_annotation(
+        w,
+        info.vendor_annotation,
+        ("VendorAnnotations", "Tool", "name"),
+    );
 
     // `index` (ModelStructure, `derivative`) is the 1-based position in ModelVariables,
     // not the vr.
@@ -261,15 +265,15 @@ pub(crate) fn write_default_experiment(w: &mut String, info: &ModelInfo) {
     );
 }
 
-/// The table's vendor annotation, if any, under the version's elements: `(list, item,
-/// attribute)` = `("VendorAnnotations", "Tool", "name")` in FMI 2.0,
-/// `("Annotations", "Annotation", "type")` in FMI 3.0.
+/// A vendor annotation (the table's, or its FMI 3.0 names), if any, under the
+/// version's elements: `(list, item, attribute)` = `("VendorAnnotations", "Tool",
+/// "name")` in FMI 2.0, `("Annotations", "Annotation", "type")` in FMI 3.0.
 pub(crate) fn write_vendor_annotation(
     w: &mut String,
-    info: &ModelInfo,
+    annotation: Option<&str>,
     (list, item, attribute): (&str, &str, &str),
 ) {
-    let Some(annotation) = info.vendor_annotation else {
+    let Some(annotation) = annotation else {
         return;
     };
     let tool = twolink_fmi_schema::controller_signals::TOOL;

@@ -279,12 +279,13 @@ fn write_all<M: Model, T: Copy>(
 /// indices (FMI 3.0 users see the array).
 fn in_array(var: &Variable3, index: usize, e: FmuError) -> FmuError {
     if var.array {
-        let at = match var.dimensions[..] {
-            [_, columns] => format!("{},{}", index / columns + 1, index % columns + 1),
-            _ => (index + 1).to_string(),
-        };
         FmuError {
-            message: format!("`{}[{at}]` (vr {}): {}", var.name, var.vr, e.message),
+            message: format!(
+                "`{}` (vr {}): {}",
+                var.element_name(index),
+                var.vr,
+                e.message
+            ),
             ..e
         }
     } else {

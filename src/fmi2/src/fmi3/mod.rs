@@ -32,6 +32,16 @@ impl Variable3 {
         self.elements.first().copied()
     }
 
+    /// The name FMI 3.0 gives element `index` (row-major) of this array: `q[2]`, or
+    /// `A[1,2]` for a matrix (1-based, as structured names number elements).
+    pub fn element_name(&self, index: usize) -> String {
+        let at = match self.dimensions[..] {
+            [_, columns] => format!("{},{}", index / columns + 1, index % columns + 1),
+            _ => (index + 1).to_string(),
+        };
+        format!("{}[{at}]", self.name)
+    }
+
     pub fn is_time(&self) -> bool {
         self.elements.is_empty()
     }

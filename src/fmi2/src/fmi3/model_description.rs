@@ -52,9 +52,54 @@ pub fn model_description_xml(info: &'static ModelInfo) -> Result<String, String>
     let _ = writeln!(w, "  </ModelVariables>");
     write_model_structure(w, info, &view);
     // FMI 3.0 puts the annotations last (FMI 2.0 before the variables).
-    write_vendor_annotation(w, info, ("Annotations", "Annotation", "type"));
+    let annotation = info
+        .vendor_annotation
+        .map(|a| annotation_in_fmi3_names(a, &view));
+    write_vendor_annotation(
+        w,
+        annotation.as_deref(),
+        ("Annotations", "Annotation", "type"),
+    );
     let _ = writeln!(w, "</fmiModelDescription>");
     Ok(x)
+}
+
+/// The table's vendor annotation (the controller's signal map) with every variable named
+/// as FMI 3.0 names it: an attribute value that is a scalar of an array (`"q1_meas"`)
+/// becomes its element's name (`"q_meas[1]"`), so that the description names only its
+/// own variables. The `signal` attributes name the plant's signals, not this FMU's
+/// variables (`controller_signals::Roles`), and stay as they are.
+fn annotation_in_fmi3_names(annotation: &str, view: &View) -> String {
+    let renamed: HashMap<String, String> =
+        view.variables
+            .iter()
+            .filter(|v| v.array)
+            .flat_map(|array| {
+                array.elements.iter().enumerate().map(|(index, element)| {
+                    (escape(element.name), escape(&array.element_name(index)))
+                })
+            })
+            .collect();
+    let mut out = String::with_capacity(annotation.len());
+    let mut rest = annotation;
+    while let Some(at) = rest.find("=\"") {
+        let (before, after) = rest.split_at(at);
+        let Some(length) = after[2..].find('"') else {
+            break;
+        };
+        let value = &after[2..2 + length];
+        let attribute = before.rsplit([' ', '\n', '\t', '<']).next().unwrap_or("");
+        out.push_str(before);
+        out.push_str("=\"");
+        match renamed.get(value) {
+            Some(name) if attribute != "signal" => out.push_str(name),
+            _ => out.push_str(value),
+        }
+        out.push('"');
+        rest = &after[2 + length + 1..];
+    }
+    out.push_str(rest);
+    out
 }
 
 /// The FMI 3.0 description of `M`'s built-in table as a static C string (built once per
