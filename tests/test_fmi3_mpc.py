@@ -4,14 +4,19 @@ XSD-valid, the per-signal variables as arrays (`q_meas[2]`, `q_ref[2]`, `tau[2]`
 and the reference preview as the array input `r_preview[100, 2]`. The FMI 3.0 pair
 (plant and MPC) at defaults equals the FMI 2.0 pair; the circle task with `r_preview` set
 every sample equals the FMI 2.0 MPC with the same table as `reference_file`; one
-fmi3SetFloat64 per array parameter sets what the FMI 2.0 scalars set; `package
---mpc-model` writes the FMI 3.0 copy with arrays named by the rule; misuse of the FMI 3.0
-entry points is fmi3Error with a message."""
+fmi3SetFloat64 per array parameter sets what the FMI 2.0 scalars set; the model matrices
+`A`, `B`, `C`, `D` set by fmi3SetFloat64 give the torques of the same model as a
+`model_path` file bit for bit, a model the checks refuse and a matrix beside `model_path`
+fail initialisation with the reason, a matrix after initialisation is refused, and the
+matrices travel in the FMU state; `package --mpc-model` writes the FMI 3.0 copy with
+arrays named by the rule; misuse of the FMI 3.0 entry points is fmi3Error with a
+message."""
 
 import bisect
 import contextlib
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -248,6 +253,10 @@ def test_package_mpc_model_writes_the_fmi3_copy_with_the_naming_rule(twolink_bin
     assert thermal["y_meas"] == thermal["y_ref"] == thermal["u"] == [1]
     assert thermal["r_preview"] == [NP, 1] and thermal["du_max"] == [1]
     assert big["y_meas"] == big["u"] == big["wdu"] == [16] and big["r_preview"] == [NP, 16]
+    # The model matrices in the model's dimensions (THERMAL: one state, one input, one
+    # output; the big one 20 states, 16 inputs, 16 outputs).
+    assert [thermal[m] for m in "ABCD"] == [[1, 1]] * 4
+    assert [big[m] for m in "ABCD"] == [[20, 20], [20, 16], [16, 20], [16, 16]]
     # The thermal controller on a first-order lag (gain 5 K per unit), both versions.
     two = Slave(str(tmp_path / "thermal.fmu"))
     three = Unit3(str(tmp_path / "fmi3" / "thermal.fmu"), "thermal")
@@ -303,3 +312,173 @@ def test_array_parameters_set_their_fmi2_elements(mpc_fmu, mpc3_fmu):
             three.free()
     assert moves["fmi3"] == moves["fmi2"]
     assert max(moves["fmi3"]) <= 1200.0 < max(moves["default"])
+
+
+# What the MPC leaves out of its resources model when the matrices are set: the fields
+# that describe the model file's own matrices (state basis, identification).
+OWN_MATRICES_FIELDS = ("x0", "k", "noise_cov", "metrics", "provenance")
+
+
+def resources_model(mpc3_fmu):
+    with open(Path(extract(mpc3_fmu)) / "resources" / "model.json") as f:
+        return json.load(f)
+
+
+def model_file(model, A, B, C, D):
+    """The model file of the resources model with other matrices: its ts, u0, y0,
+    signals and spans, the matrices given, nothing of the old matrices' own."""
+    m = {k: v for k, v in model.items() if k not in OWN_MATRICES_FIELDS}
+    m.update(a=A.tolist(), b=B.tolist(), c=C.tolist(), d=D.tolist())
+    return m
+
+
+def matrices(A, B, C, D):
+    """The four array parameters, row-major (FMI 3.0's order)."""
+    return {"A": A.flatten(), "B": B.flatten(), "C": C.flatten(), "D": D.flatten()}
+
+
+def another_system(model):
+    """A known system of the arm model's size that is not the arm model: its poles
+    pulled in by 1 %, its input gain 20 % higher, in another state basis (x' = T x, so
+    every entry of A, B and C changes)."""
+    A, B, C, D = (np.array(model[k]) for k in "abcd")
+    T = np.array([[1.0, 0.5, 0.0, 0.0], [0.0, 1.0, 0.25, 0.0], [0.0, 0.0, 2.0, 0.0], [0.1, 0.0, 0.0, 1.0]])
+    T_inv = np.linalg.inv(T)
+    return T @ (0.99 * A) @ T_inv, T @ (1.2 * B), C @ T_inv, D
+
+
+def test_model_matrices_set_by_fmi3_equal_the_same_model_file(plant3_fmu, mpc3_fmu, tmp_path):
+    """The default task over 10 s with the MPC's A, B, C, D set to another system
+    through fmi3SetFloat64: the same trajectory, bit for bit, as the MPC loading that
+    system's model file through `model_path`; not the default model's trajectory; and
+    matrices set to their start values change nothing."""
+    model = resources_model(mpc3_fmu)
+    md = read_model_description(mpc3_fmu)
+    by_name = {v.name: v for v in md.modelVariables}
+    for name, shape in (("A", [4, 4]), ("B", [4, 2]), ("C", [2, 4]), ("D", [2, 2])):
+        v = by_name[name]
+        assert (v.causality, v.variability, v.type) == ("parameter", "fixed", "Float64"), name
+        assert [d.start for d in v.dimensions] == shape, name
+        # The start: the resources model's matrix, row-major.
+        np.testing.assert_array_equal(np.array(v.start.split(), dtype=float),
+                                      np.array(model[name.lower()]).flatten())
+    other = another_system(model)
+    path = tmp_path / "other.json"
+    path.write_text(json.dumps(model_file(model, *other)))
+    steps = 200
+    default = closed_loop3(plant3_fmu, mpc3_fmu, steps, {}, {})
+    by_arrays = closed_loop3(plant3_fmu, mpc3_fmu, steps, {}, matrices(*other))
+    by_file = closed_loop3(plant3_fmu, mpc3_fmu, steps, {}, {"model_path": str(path)})
+    assert np.array_equal(by_arrays.view(np.uint64), by_file.view(np.uint64)), \
+        np.abs(by_arrays - by_file).max()
+    # Another model, other torques (measured: up to 49 N·m apart), and it still holds the
+    # arm near q*.
+    assert np.abs(by_arrays[:, 3:5] - default[:, 3:5]).max() > 10.0
+    assert np.abs(by_arrays[-1, 1:3] - [-HALF_PI, HALF_PI]).max() < 2e-3
+    # Setting a matrix to its start value is no change: the resources model, bit for bit.
+    start_valued = closed_loop3(plant3_fmu, mpc3_fmu, steps, {}, {"A": np.array(model["a"]).flatten()})
+    assert np.array_equal(start_valued.view(np.uint64), default.view(np.uint64))
+
+
+def exit_initialization_fails(mpc3_fmu, params, words):
+    mpc = Unit3(mpc3_fmu, "refused")
+    try:
+        mpc.slave.enterInitializationMode(startTime=0.0)
+        for k, v in params.items():
+            mpc.set(k, v)
+        expect_error(mpc, mpc.slave.exitInitializationMode, words)
+        return mpc.messages[-1][1]
+    finally:
+        mpc.slave.freeInstance()
+
+
+def test_a_refused_or_conflicting_model_matrix_fails_with_the_reason(mpc3_fmu, tmp_path):
+    model = resources_model(mpc3_fmu)
+    A, B, C, D = (np.array(model[k]) for k in "abcd")
+    # A NaN or infinite entry: refused by the set itself, naming the element.
+    mpc = Unit3(mpc3_fmu, "nan")
+    try:
+        bad = A.flatten()
+        bad[1] = math.nan
+        expect_error(mpc, lambda: mpc.set("A", bad), "`A[1,2]` (vr 10000)")
+        assert "must be a finite number" in mpc.messages[-1][1]
+    finally:
+        mpc.slave.freeInstance()
+    # An unstable mode (pole 1.5) the outputs do not see: no estimator exists, and the
+    # model the parameters make is refused at initialisation, naming them.
+    unseen = np.diag([1.5, 0.5, 0.5, 0.5])
+    blind = C.copy()
+    blind[:, 0] = 0.0
+    message = exit_initialization_fails(mpc3_fmu, {"A": unseen.flatten(), "C": blind.flatten()},
+                                        "model parameters A, C (set on resources/model.json's model)")
+    assert "not detectable" in message and "\n" not in message, message
+    # model_path beside a changed matrix: two models, refused naming both.
+    path = tmp_path / "same.json"
+    path.write_text(json.dumps(model))
+    message = exit_initialization_fails(mpc3_fmu, {"model_path": str(path), "B": 1.1 * B.flatten()},
+                                        f"model_path `{path}` and the model matrices B")
+    assert "set model_path or the matrices, not both" in message
+    # ... but the matrices at their start values beside model_path are no second model.
+    mpc = Unit3(mpc3_fmu, "path and starts")
+    try:
+        mpc.slave.enterInitializationMode(startTime=0.0)
+        mpc.set("model_path", str(path))
+        for name, value in matrices(A, B, C, D).items():
+            mpc.set(name, value)
+        mpc.slave.exitInitializationMode()
+        assert all(np.isfinite(mpc.get("tau")))
+    finally:
+        mpc.free()
+
+
+def test_model_matrices_are_fixed_and_travel_in_the_fmu_state(mpc3_fmu):
+    """Set in Instantiated mode, the matrices are the controller's model; after
+    initialisation a set is fmi3Error (a fixed parameter); a serialized FMU state carries
+    them: restored into an instance of the default model, it reads them back and
+    continues with their torques, bit for bit."""
+    model = resources_model(mpc3_fmu)
+    other = matrices(*another_system(model))
+    measured = [-HALF_PI + 0.02, HALF_PI - 0.3]
+
+    def sample(unit, k):
+        unit.set("q_meas", measured)
+        tau = unit.get("tau")
+        unit.slave.doStep(k * TS, TS)
+        return tau
+
+    first = Unit3(mpc3_fmu, "first")
+    second = Unit3(mpc3_fmu, "second")
+    try:
+        for name, value in other.items():  # Instantiated mode
+            first.set(name, value)
+        first.slave.enterInitializationMode(startTime=0.0)
+        first.slave.exitInitializationMode()
+        second.slave.enterInitializationMode(startTime=0.0)
+        second.slave.exitInitializationMode()
+        for k in range(5):
+            sample(first, k)
+        default_moves = [sample(second, k) for k in range(10)]
+        state = first.slave.getFMUState()
+        serialized = first.slave.serializeFMUState(state)
+        first.slave.freeFMUState(state)
+        moves = [sample(first, k) for k in range(5, 10)]
+        assert np.abs(np.array(moves) - default_moves[5:]).max() > 1.0
+        # After initialisation the matrices are fixed: refused, naming the element.
+        state = first.slave.getFMUState()
+        expect_error(first, lambda: first.set("B", other["B"]), "`B[1,1]` (vr 50000)")
+        assert "it is a fixed parameter" in first.messages[-1][1]
+        first.slave.setFMUState(state)
+        first.slave.freeFMUState(state)
+        np.testing.assert_array_equal(first.get("B", 8), other["B"])
+        # The default model's instance restores the state: the set matrices, their moves.
+        restored = second.slave.deserializeFMUState(serialized)
+        second.slave.setFMUState(restored)
+        second.slave.freeFMUState(restored)
+        for name, value in other.items():
+            assert np.array_equal(np.array(second.get(name, value.size)).view(np.uint64),
+                                  value.view(np.uint64)), name
+        again = [sample(second, k) for k in range(5, 10)]
+        assert np.array_equal(np.array(again).view(np.uint64), np.array(moves).view(np.uint64))
+    finally:
+        first.free()
+        second.free()

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="twolink_mpc" instantiationToken="{cb104dea-e165-1c7c-4add-6c362aebd560}" description="Linear MPC (MATLAB MPC Toolbox semantics) for the two-link arm: condensed QP solved with Clarabel, steady-state Kalman filter with output-disturbance integrators for offset-free tracking" version="0.1.0" generationTool="twolink 0.1.0" variableNamingConvention="flat">
+<fmiModelDescription fmiVersion="3.0" modelName="twolink_mpc" instantiationToken="{75921cb3-ebc4-dbd1-ec98-8392637958a4}" description="Linear MPC (MATLAB MPC Toolbox semantics) for the two-link arm: condensed QP solved with Clarabel, steady-state Kalman filter with output-disturbance integrators for offset-free tracking" version="0.1.0" generationTool="twolink 0.1.0" variableNamingConvention="flat">
   <CoSimulation modelIdentifier="twolink_mpc" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false"/>
   <UnitDefinitions>
     <Unit name="s">
@@ -92,6 +92,22 @@
       <Dimension start="100"/>
       <Dimension start="2"/>
     </Float64>
+    <Float64 name="A" valueReference="10000" description="State matrix A of x[k+1] = A x[k] + B (u[k] - u0), 4 x 4, row-major; start: resources/model.json&apos;s. Changing any of A, B, C, D makes the controller use resources/model.json&apos;s model with these matrices (its ts, u0, y0, signals and spans), checked at initialisation as a model file is; refused with a model_path" causality="parameter" variability="fixed" initial="exact" start="0.9600932948785281 -0.060312965738773025 -0.15681404462316226 -0.01760883427675569 0.04514629829866035 1.012716358220097 -0.03810894856696959 0.15614594285364547 0.08674680347231638 0.0997681189361116 0.9013202606415113 -0.03639056841674967 -0.016510423622448946 -0.011920486559761426 0.03328019354749298 0.982972049748728">
+      <Dimension start="4"/>
+      <Dimension start="4"/>
+    </Float64>
+    <Float64 name="B" valueReference="50000" description="Input matrix B of x[k+1] = A x[k] + B (u[k] - u0), 4 x 2, row-major; start: resources/model.json&apos;s. Changing any of A, B, C, D makes the controller use resources/model.json&apos;s model with these matrices (its ts, u0, y0, signals and spans), checked at initialisation as a model file is; refused with a model_path" causality="parameter" variability="fixed" initial="exact" start="0.0010869331106753747 -0.0016603277544036952 0.00028476877560540566 0.0007618377715279349 -0.0009121866484758447 0.001341101142011248 -1.100164437418165e-6 0.00107596380919266">
+      <Dimension start="4"/>
+      <Dimension start="2"/>
+    </Float64>
+    <Float64 name="C" valueReference="90000" description="Output matrix C of y[k] = C x[k] + D (u[k] - u0) + y0, 2 x 4, row-major; start: resources/model.json&apos;s. Changing any of A, B, C, D makes the controller use resources/model.json&apos;s model with these matrices (its ts, u0, y0, signals and spans), checked at initialisation as a model file is; refused with a model_path" causality="parameter" variability="fixed" initial="exact" start="0.02222940860503178 0.03619958765105038 0.026384574447759795 -0.030444691285683674 -0.0504799940381957 0.013874426969010435 -0.04638383660014017 -0.02133030929738898">
+      <Dimension start="2"/>
+      <Dimension start="4"/>
+    </Float64>
+    <Float64 name="D" valueReference="130000" description="Feed-through matrix D of y[k] = C x[k] + D (u[k] - u0) + y0, 2 x 2, row-major; start: resources/model.json&apos;s. Changing any of A, B, C, D makes the controller use resources/model.json&apos;s model with these matrices (its ts, u0, y0, signals and spans), checked at initialisation as a model file is; refused with a model_path" causality="parameter" variability="fixed" initial="exact" start="0.0 0.0 0.0 0.0">
+      <Dimension start="2"/>
+      <Dimension start="2"/>
+    </Float64>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="2000" dependencies="1000 1001 3000"/>
@@ -100,12 +116,12 @@
     <Output valueReference="10" dependencies="1000 1001 3000"/>
     <Output valueReference="11" dependencies="1000 1001 3000"/>
     <Output valueReference="1002" dependencies="1000 1001 3000"/>
-    <InitialUnknown valueReference="2000" dependencies="1 2 3 4 5 6 7 12 13 14 15 16 99 1000 1001 1003 1004 1005 1006 2001 2002 2003 2004 2005 2006 2007 3000"/>
-    <InitialUnknown valueReference="8" dependencies="1 2 3 4 5 6 7 12 13 14 15 16 99 1000 1001 1003 1004 1005 1006 2001 2002 2003 2004 2005 2006 2007 3000"/>
-    <InitialUnknown valueReference="9" dependencies="1 2 3 4 5 6 7 12 13 14 15 16 99 1000 1001 1003 1004 1005 1006 2001 2002 2003 2004 2005 2006 2007 3000"/>
-    <InitialUnknown valueReference="10" dependencies="1 2 3 4 5 6 7 12 13 14 15 16 99 1000 1001 1003 1004 1005 1006 2001 2002 2003 2004 2005 2006 2007 3000"/>
-    <InitialUnknown valueReference="11" dependencies="1 2 3 4 5 6 7 12 13 14 15 16 99 1000 1001 1003 1004 1005 1006 2001 2002 2003 2004 2005 2006 2007 3000"/>
-    <InitialUnknown valueReference="1002" dependencies="1 2 3 4 5 6 7 12 13 14 15 16 99 1000 1001 1003 1004 1005 1006 2001 2002 2003 2004 2005 2006 2007 3000"/>
+    <InitialUnknown valueReference="2000" dependencies="1 2 3 4 5 6 7 12 13 14 15 16 99 1000 1001 1003 1004 1005 1006 2001 2002 2003 2004 2005 2006 2007 3000 10000 50000 90000 130000"/>
+    <InitialUnknown valueReference="8" dependencies="1 2 3 4 5 6 7 12 13 14 15 16 99 1000 1001 1003 1004 1005 1006 2001 2002 2003 2004 2005 2006 2007 3000 10000 50000 90000 130000"/>
+    <InitialUnknown valueReference="9" dependencies="1 2 3 4 5 6 7 12 13 14 15 16 99 1000 1001 1003 1004 1005 1006 2001 2002 2003 2004 2005 2006 2007 3000 10000 50000 90000 130000"/>
+    <InitialUnknown valueReference="10" dependencies="1 2 3 4 5 6 7 12 13 14 15 16 99 1000 1001 1003 1004 1005 1006 2001 2002 2003 2004 2005 2006 2007 3000 10000 50000 90000 130000"/>
+    <InitialUnknown valueReference="11" dependencies="1 2 3 4 5 6 7 12 13 14 15 16 99 1000 1001 1003 1004 1005 1006 2001 2002 2003 2004 2005 2006 2007 3000 10000 50000 90000 130000"/>
+    <InitialUnknown valueReference="1002" dependencies="1 2 3 4 5 6 7 12 13 14 15 16 99 1000 1001 1003 1004 1005 1006 2001 2002 2003 2004 2005 2006 2007 3000 10000 50000 90000 130000"/>
   </ModelStructure>
   <Annotations>
     <Annotation type="twolink">

@@ -1,7 +1,7 @@
 //! The MPC FMU: the linear MPC of `twolink-controller` as an FMI 2.0 co-simulation FMU
 //! for any identified model, and from the same binary and table an FMI 3.0 one (arrays,
-//! and the reference preview as the input `r_preview`); the arm's `twolink_mpc` is one
-//! instance of it.
+//! the reference preview as the input `r_preview`, the model matrices `A`, `B`, `C`, `D`
+//! as parameters); the arm's `twolink_mpc` is one instance of it.
 //!
 //! A thin adapter over `twolink-controller`, holding its `Mpc`: on one model for a model
 //! file, gain-scheduled for a model-set file. Its variable table is not declared here:
@@ -128,7 +128,7 @@ impl Model for ControllerFmu {
         log: &Logger,
     ) -> Result<(), FmuError> {
         self.check_preview_input().map_err(FmuError::error)?;
-        let (json, origin) = resources::model_text(context, &self.values.model_path)?;
+        let (json, origin) = resources::model_to_load(context, &self.values)?;
         let json = resources::in_signal_order(json, &origin, context.info)?;
         let mpc = self.build(&json, &origin)?;
         self.reference_table = None;

@@ -1,12 +1,15 @@
-//! What an instance reads: the model file (from `resources/` or `model_path`), the
-//! variable table of its resources, and the reference file.
+//! What an instance reads: the model file (from `resources/`, with the FMI 3.0 matrices
+//! the host set, or `model_path`), the variable table of its resources, and the
+//! reference file.
 
 use crate::{arm_info, ARM_INTERFACE};
 use std::path::{Path, PathBuf};
 use twolink_controller::{ModelFileContent, ReferenceTable};
 use twolink_fmi2::{read_resource, FmuError, InstanceContext, Logger, ModelInfo};
 use twolink_lti::StateSpaceModel;
-use twolink_mpc_interface::{INTERFACE_RESOURCE, MAX_INTERFACE_BYTES, MODEL_RESOURCE};
+use twolink_mpc_interface::{
+    ControllerValues, INTERFACE_RESOURCE, MAX_INTERFACE_BYTES, MODEL_RESOURCE,
+};
 
 /// Largest reference file read (bytes): a table of 10 million rows of three numbers.
 pub(crate) const MAX_REFERENCE_FILE_BYTES: u64 = 512 << 20;
@@ -107,6 +110,38 @@ pub(crate) fn info_from_resources(
             dir.display()
         ))
     })
+}
+
+/// The model text an instance initialises with and where it comes from (for messages):
+/// `resources/model.json`'s model with the FMI 3.0 matrices A, B, C, D when the host
+/// changed any of them from its start values, else [`model_text`]. Changed matrices and
+/// a `model_path` are two models: refused, naming both.
+pub(crate) fn model_to_load(
+    context: &InstanceContext,
+    values: &ControllerValues,
+) -> Result<(String, String), FmuError> {
+    let changed = values.matrices_changed_from(&ControllerValues::at_start(context.info));
+    if changed.is_empty() {
+        return model_text(context, &values.model_path);
+    }
+    let names: Vec<&str> = changed.iter().map(|m| m.name()).collect();
+    let names = names.join(", ");
+    if !values.model_path.is_empty() {
+        return Err(FmuError::error(format!(
+            "model_path `{}` and the model matrices {names} (changed from their start \
+             values, resources/{MODEL_RESOURCE}'s) are two models: set model_path or the \
+             matrices, not both",
+            values.model_path
+        )));
+    }
+    let (text, file) = model_text(context, "")?;
+    let resources_model = StateSpaceModel::from_json_str(&text, &file)
+        .map_err(|e| FmuError::error(format!("{file}: {e}")))?;
+    let origin = format!("model parameters {names} (set on {file}'s model)");
+    let model = values
+        .model_with_matrices(&resources_model)
+        .map_err(|e| FmuError::error(format!("{origin}: {e}")))?;
+    Ok((model.to_json(), origin))
 }
 
 /// The model text an instance initialises with and where it comes from: `model_path`,

@@ -5,6 +5,7 @@ use crate::resources::MAX_REFERENCE_FILE_BYTES;
 use crate::{ControllerFmu, MAX_MODEL_TEXT_BYTES};
 use twolink_controller::{DisturbanceModel, MpcState, ReferenceTable};
 use twolink_fmi2::RestoredState;
+use twolink_mpc_interface::ModelMatrix;
 
 impl ControllerFmu {
     /// The hidden fields of a restored state, against the model text it carries: the
@@ -82,7 +83,29 @@ impl ControllerFmu {
             ("u_start", self.values.u_start.len(), nu),
             ("u", self.values.u.len(), nu),
         ];
-        if let Some((what, got, want)) = lengths.iter().find(|(_, got, want)| got != want) {
+        // The FMI 3.0 model matrices have the shapes of the values' own layout (the
+        // table's; model_path may load a model of another order).
+        let layout = self.values.layout();
+        if layout.nx > twolink_mpc_interface::MAX_STATES {
+            return Err(format!(
+                "the model matrices are for {} states, more than {}",
+                layout.nx,
+                twolink_mpc_interface::MAX_STATES
+            ));
+        }
+        let matrices = ModelMatrix::ALL.map(|m| {
+            let (rows, columns) = m.shape(&layout);
+            (
+                m.name(),
+                self.values.matrices[m as usize].len(),
+                rows * columns,
+            )
+        });
+        if let Some((what, got, want)) = lengths
+            .iter()
+            .chain(&matrices)
+            .find(|(_, got, want)| got != want)
+        {
             return Err(format!("{what} has {got} entries, the model needs {want}"));
         }
         if let Some(v) = self.values.reference_now.iter().find(|v| !v.is_finite()) {

@@ -117,10 +117,10 @@ impl host::Fixture for Plant {
                 "a future format version",
                 {
                     let mut b = bytes.to_vec();
-                    b[8] = 3;
+                    b[8] = 4;
                     host::reframe(&b, &payload)
                 },
-                "format version 3",
+                "format version 4",
             ),
         ]
     }

@@ -53,7 +53,7 @@ pub(crate) fn check_settable(var: &Variable, state: FmiState) -> Result<(), FmuE
     }
     let what = match (var.causality, var.variability) {
         (Causality::Parameter, Variability::Fixed) => {
-            "a fixed parameter, which can only be set before fmi2ExitInitializationMode"
+            "a fixed parameter, which can only be set before Initialization Mode ends"
         }
         (Causality::Output, _) => "an output, which the FMU computes",
         (Causality::CalculatedParameter, _) => "a calculated parameter",

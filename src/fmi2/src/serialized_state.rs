@@ -28,8 +28,9 @@ use crate::{instant_tolerance, FmuError, Model, ModelInfo, RestoredState};
 
 const MAGIC: &[u8; 8] = b"TWLKSTAT";
 /// Bumped whenever the payload's layout changes; older states are then refused by name
-/// (2: the MPC FMU's controller state carries the local model of a model set).
-pub const FORMAT_VERSION: u32 = 2;
+/// (2: the MPC FMU's controller state carries the local model of a model set; 3: its
+/// values carry the FMI 3.0 model matrices).
+pub const FORMAT_VERSION: u32 = 3;
 const HEADER_LEN: usize = 8 + 4 + 8;
 const CRC_LEN: usize = 4;
 

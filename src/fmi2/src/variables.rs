@@ -390,20 +390,25 @@ impl ModelInfo {
     /// Consistency rules of FMI 2.0 that the table must follow.
     pub fn check(&self) -> Result<(), TableError> {
         let all: Vec<&'static Variable> = self.all_variables().collect();
-        for (i, &a) in all.iter().enumerate() {
-            for b in &all[i + 1..] {
-                if a.name == b.name {
-                    return Err(TableError::DuplicateName(a.name));
-                }
-                if a.vr == b.vr && a.var_type() == b.var_type() {
-                    return Err(TableError::DuplicateReference {
-                        first: a.name,
-                        second: b.name,
-                        vr: a.vr,
-                        ty: a.var_type().as_str(),
-                    });
-                }
+        // Hashed, not pairwise: an FMI 3.0 matrix of a large model has tens of
+        // thousands of elements.
+        let mut names = std::collections::HashSet::with_capacity(all.len());
+        let mut references = std::collections::HashMap::with_capacity(all.len());
+        for &b in &all {
+            if !names.insert(b.name) {
+                return Err(TableError::DuplicateName(b.name));
             }
+            let ty = b.var_type().as_str();
+            if let Some(first) = references.insert((b.vr, ty), b.name) {
+                return Err(TableError::DuplicateReference {
+                    first,
+                    second: b.name,
+                    vr: b.vr,
+                    ty,
+                });
+            }
+        }
+        for &a in &all {
             let has_start = match a.kind {
                 VarKind::Real { start, .. } => start.is_some(),
                 VarKind::Integer { start, .. } => start.is_some(),

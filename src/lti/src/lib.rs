@@ -374,6 +374,33 @@ impl StateSpaceModel {
         Self::try_from(file)
     }
 
+    /// This model's boundary — sample time, offsets u0 and y0, signal names and spans —
+    /// with the matrices `a`, `b`, `c`, `d` (rows, as a model file stores them), checked
+    /// as a model file is: the same shapes (nx × nx, nx × nu, ny × nx, ny × nu for this
+    /// model's nu and ny, nx from `a`) and finite entries. What describes this model's
+    /// own matrices is left out: x0, k and noise_cov (in their state basis, of their
+    /// identification), metrics and provenance (of their identification).
+    pub fn with_matrices(
+        &self,
+        a: Vec<Vec<f64>>,
+        b: Vec<Vec<f64>>,
+        c: Vec<Vec<f64>>,
+        d: Vec<Vec<f64>>,
+    ) -> Result<Self, ModelError> {
+        Self::try_from(ModelFile {
+            a,
+            b,
+            c,
+            d,
+            x0: None,
+            k: None,
+            noise_cov: None,
+            metrics: None,
+            provenance: None,
+            ..ModelFile::from(self)
+        })
+    }
+
     pub fn nx(&self) -> usize {
         self.a.nrows()
     }
@@ -668,6 +695,53 @@ mod tests {
         m.output_span = Some(DVector::from_vec(vec![0.065, 1e-3]));
         let back = StateSpaceModel::from_json_str(&m.to_json(), "test").unwrap();
         assert_eq!(back, m);
+    }
+
+    #[test]
+    fn other_matrices_keep_the_boundary_and_are_checked_as_a_file_is() {
+        let mut m = first_order();
+        m.u0 = DVector::from_column_slice(&[3.0, 4.0]);
+        m.y0 = DVector::from_column_slice(&[5.0, 6.0]);
+        m.input_span = Some(DVector::from_vec(vec![130.5, 20.0]));
+        m.x0 = Some(DVector::from_vec(vec![0.25]));
+        m.k = Some(DMatrix::from_row_slice(1, 2, &[0.5, 0.5]));
+        m.provenance = Some(serde_json::json!({"estimation_samples": [0, 10]}));
+        // A second-order system: nx follows A.
+        let a = vec![vec![0.5, 0.1], vec![0.0, 0.25]];
+        let b = vec![vec![1.0, 0.0], vec![0.0, 1.0]];
+        let c = vec![vec![1.0, 0.0], vec![0.0, 1.0]];
+        let d = vec![vec![0.0, 0.0], vec![0.0, 0.5]];
+        let other = m
+            .with_matrices(a.clone(), b.clone(), c.clone(), d.clone())
+            .unwrap();
+        assert_eq!(other.nx(), 2);
+        assert_eq!(
+            other.a,
+            DMatrix::from_row_slice(2, 2, &[0.5, 0.1, 0.0, 0.25])
+        );
+        assert_eq!(other.d[(1, 1)], 0.5);
+        assert_eq!((&other.u0, &other.y0, other.ts), (&m.u0, &m.y0, m.ts));
+        assert_eq!(
+            (&other.inputs, &other.input_span),
+            (&m.inputs, &m.input_span)
+        );
+        // Nothing of the old matrices' basis or identification stays.
+        assert!(other.x0.is_none() && other.k.is_none() && other.provenance.is_none());
+        // The model file's own checks, with their messages.
+        let mut ragged = b.clone();
+        ragged[1].pop();
+        let e = m.with_matrices(a.clone(), ragged, c.clone(), d.clone());
+        assert!(e.unwrap_err().to_string().contains("matrix `b`"));
+        let mut bad = c.clone();
+        bad[0][1] = f64::INFINITY;
+        let e = m.with_matrices(a.clone(), b.clone(), bad, d.clone());
+        assert_eq!(
+            e.unwrap_err().to_string(),
+            "model entry c[0][1] is not finite (inf)"
+        );
+        // One output too few in C: the boundary's ny decides.
+        let e = m.with_matrices(a, b, c[..1].to_vec(), d);
+        assert!(e.unwrap_err().to_string().contains("expected 2 × 2"));
     }
 
     #[test]

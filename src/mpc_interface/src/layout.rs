@@ -2,7 +2,9 @@
 //! block ([`Common`], 1 ‥ 99), then one block of [`BLOCK_STRIDE`] per output from
 //! [`OUTPUT_BASE`] ([`OutputField`]), then one per input from [`INPUT_BASE`]
 //! ([`InputField`]), then the FMI 3.0-only preview block from [`PREVIEW_BASE`] (the
-//! elements of `r_preview`, row-major) and its switch [`PREVIEW_INPUT_VR`]. Every other part of the interface — the variables and their XML
+//! elements of `r_preview`, row-major) and its switch [`PREVIEW_INPUT_VR`], then the
+//! FMI 3.0-only model matrices from [`MATRIX_BASE`] ([`ModelMatrix`], one block of
+//! [`MATRIX_BLOCK`] each). Every other part of the interface — the variables and their XML
 //! ([`crate::table`]), the instance's get/set dispatch ([`crate::ControllerValues`]) and
 //! the names hosts set ([`crate::Naming::variable`]) — is keyed by a [`Slot`], so a key
 //! added here is a compile error in each of them until it is handled.
@@ -105,6 +107,62 @@ pub const PREVIEW_ROWS: usize = DEFAULT_NP as usize;
 pub const PREVIEW_BASE: ValueReference = 3000;
 /// The value reference of `preview_input` (FMI 3.0 only), in the common range.
 pub const PREVIEW_INPUT_VR: ValueReference = 99;
+/// First value reference of the model matrices' blocks (FMI 3.0 only; after the
+/// preview's [`PREVIEW_ROWS`] rows of [`crate::MAX_SIGNALS`]).
+pub const MATRIX_BASE: ValueReference = 10_000;
+/// Value references per model matrix: rows [`crate::MAX_STATES`] apart, whatever the
+/// model's size, so that A (at most `MAX_STATES` × `MAX_STATES`), B, C and D each fit.
+pub const MATRIX_BLOCK: ValueReference = (crate::MAX_STATES * crate::MAX_STATES) as ValueReference;
+
+/// The model's matrices as FMI 3.0 array parameters, in value-reference order: the
+/// discrete model `x[k+1] = A x[k] + B (u[k] − u0)`, `y[k] = C x[k] + D (u[k] − u0) + y0`
+/// of the model file (`twolink_lti`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum ModelMatrix {
+    A = 0,
+    B = 1,
+    C = 2,
+    D = 3,
+}
+
+impl ModelMatrix {
+    /// Every matrix, in value-reference order.
+    pub const ALL: [ModelMatrix; 4] = [
+        ModelMatrix::A,
+        ModelMatrix::B,
+        ModelMatrix::C,
+        ModelMatrix::D,
+    ];
+
+    /// The FMI 3.0 array's name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            ModelMatrix::A => "A",
+            ModelMatrix::B => "B",
+            ModelMatrix::C => "C",
+            ModelMatrix::D => "D",
+        }
+    }
+
+    /// The value reference of element (1, 1), the array's.
+    pub const fn base(self) -> ValueReference {
+        MATRIX_BASE + self as ValueReference * MATRIX_BLOCK
+    }
+
+    /// `(rows, columns)` in a layout: A nx × nx, B nx × nu, C ny × nx, D ny × nu; (0, 0)
+    /// for each when the layout declares no matrices (nx = 0).
+    pub const fn shape(self, layout: &Layout) -> (usize, usize) {
+        if layout.nx == 0 {
+            return (0, 0);
+        }
+        match self {
+            ModelMatrix::A => (layout.nx, layout.nx),
+            ModelMatrix::B => (layout.nx, layout.nu),
+            ModelMatrix::C => (layout.ny, layout.nx),
+            ModelMatrix::D => (layout.ny, layout.nu),
+        }
+    }
+}
 
 /// The variables of one output's block, by offset in the block.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -159,8 +217,8 @@ impl InputField {
 }
 
 /// One variable of the table: a common variable, or a field of output i / input j
-/// (0-based); FMI 3.0 only: the preview switch, or element (row k, output i) of
-/// `r_preview` (0-based).
+/// (0-based); FMI 3.0 only: the preview switch, element (row k, output i) of
+/// `r_preview`, or element (row, column) of a model matrix (0-based).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Slot {
     Common(Common),
@@ -168,6 +226,7 @@ pub enum Slot {
     Input(usize, InputField),
     PreviewInput,
     Preview(usize, usize),
+    Matrix(ModelMatrix, usize, usize),
 }
 
 impl Slot {
@@ -179,20 +238,28 @@ impl Slot {
             Slot::Input(j, f) => Layout::input(j, f),
             Slot::PreviewInput => PREVIEW_INPUT_VR,
             Slot::Preview(k, i) => Layout::preview(k, i),
+            Slot::Matrix(m, row, column) => Layout::matrix(m, row, column),
         }
     }
 
     /// Whether the slot is one of the FMI 3.0 interface only.
     pub const fn fmi3_only(self) -> bool {
-        matches!(self, Slot::PreviewInput | Slot::Preview(_, _))
+        matches!(
+            self,
+            Slot::PreviewInput | Slot::Preview(_, _) | Slot::Matrix(..)
+        )
     }
 }
 
-/// The value-reference layout of a table with `ny` outputs and `nu` inputs.
+/// The value-reference layout of a table with `ny` outputs and `nu` inputs, and in FMI
+/// 3.0 the matrices of a model with `nx` states.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Layout {
     pub ny: usize,
     pub nu: usize,
+    /// The states of the model whose matrices the FMI 3.0 interface declares; 0: it
+    /// declares none (the table of a model set).
+    pub nx: usize,
 }
 
 impl Layout {
@@ -216,10 +283,23 @@ impl Layout {
                 })
                 .count()
         };
+        let a = ModelMatrix::A.base();
+        let nx = (0..crate::MAX_STATES)
+            .take_while(|&column| {
+                let vr = a + column as ValueReference;
+                info.fmi3_variables.iter().any(|v| v.vr == vr)
+            })
+            .count();
         Layout {
             ny: count(Self::output(0, OutputField::Meas)),
             nu: count(Self::input(0, InputField::Value)),
+            nx,
         }
+    }
+
+    /// The value reference of element (`row`, `column`) (0-based) of matrix `m`.
+    pub const fn matrix(m: ModelMatrix, row: usize, column: usize) -> ValueReference {
+        m.base() + (row * crate::MAX_STATES + column) as ValueReference
     }
 
     /// The value reference of `r_preview`'s element (row `k`, output `i`; 0-based): rows
@@ -229,11 +309,17 @@ impl Layout {
         PREVIEW_BASE + (k * crate::MAX_SIGNALS + i) as ValueReference
     }
 
-    /// The FMI 3.0-only slots: `preview_input`, then `r_preview` row-major.
+    /// The FMI 3.0-only slots: `preview_input`, then `r_preview` row-major, then each
+    /// model matrix row-major (none when `nx` is 0).
     pub fn fmi3_slots(&self) -> impl Iterator<Item = Slot> + '_ {
         let ny = self.ny;
+        let matrices = ModelMatrix::ALL.into_iter().flat_map(move |m| {
+            let (rows, columns) = m.shape(self);
+            (0..rows).flat_map(move |r| (0..columns).map(move |c| Slot::Matrix(m, r, c)))
+        });
         std::iter::once(Slot::PreviewInput)
             .chain((0..PREVIEW_ROWS).flat_map(move |k| (0..ny).map(move |i| Slot::Preview(k, i))))
+            .chain(matrices)
     }
 
     /// Every FMI 2.0 slot of this layout, in value-reference order.
@@ -264,6 +350,14 @@ impl Layout {
         }
         if vr < OUTPUT_BASE {
             return Common::from_vr(vr).map(Slot::Common);
+        }
+        if vr >= MATRIX_BASE {
+            let offset = vr - MATRIX_BASE;
+            let m = *ModelMatrix::ALL.get((offset / MATRIX_BLOCK) as usize)?;
+            let within = (offset % MATRIX_BLOCK) as usize;
+            let (row, column) = (within / crate::MAX_STATES, within % crate::MAX_STATES);
+            let (rows, columns) = m.shape(self);
+            return (row < rows && column < columns).then_some(Slot::Matrix(m, row, column));
         }
         if vr >= PREVIEW_BASE {
             let offset = (vr - PREVIEW_BASE) as usize;

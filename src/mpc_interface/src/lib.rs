@@ -28,9 +28,9 @@
 //! `twolink_fmi2::fmi3::View`): each per-signal field is one `Float64` array over the
 //! signals, named by the rule of [`ArrayNaming`] (the arm's `q_meas[2]`, `q_ref[2]`,
 //! `tau[2]`, `wy[2]`, `tau_max[2]`, …; the FMI 2.0 names and GUID do not change), and
-//! two variables exist in FMI 3.0 only ([`twolink_fmi2::ModelInfo::fmi3_variables`]):
-//! the array input [`PREVIEW`] `r_preview[PREVIEW_ROWS, ny]` and the Boolean parameter
-//! [`PREVIEW_INPUT`] (default false). With `preview_input` the controller's QP tracks
+//! some variables exist in FMI 3.0 only ([`twolink_fmi2::ModelInfo::fmi3_variables`]): the
+//! array input [`PREVIEW`] `r_preview[PREVIEW_ROWS, ny]`, the Boolean parameter
+//! [`PREVIEW_INPUT`] (default false) and the model matrices (below). With `preview_input` the controller's QP tracks
 //! row i of `r_preview` at prediction step i, i.e. the reference at
 //! `t_(k+i) = t0 + (k+i)·Ts` (the rows a `reference_file` gives with `preview = true`),
 //! as the master set it for the sample at `t_k`; the `*_ref` inputs are then only shown as `*_ref_active`. Without it
@@ -38,8 +38,21 @@
 //! Every row starts at the references' start values, so a master that switches the
 //! preview on and never sets it holds the default set-point too. The rows are fixed at
 //! the default `Np` ([`PREVIEW_ROWS`]); `preview_input` with another `Np`, or with a
-//! `reference_file`, fails initialisation with the reason. The model matrices are not
-//! variables of the table (they come from the model file, which also sizes the table).
+//! `reference_file`, fails initialisation with the reason.
+//!
+//! The model's matrices are FMI 3.0-only array parameters too ([`ModelMatrix`], value
+//! references from [`MATRIX_BASE`]): `A[nx,nx]`, `B[nx,nu]`, `C[ny,nx]`, `D[ny,nu]`,
+//! fixed, starting at the model file's matrices (row-major), their dimensions the model
+//! file's. When the host changes any of them (in any bit) before initialisation ends,
+//! the FMU controls the model file's model with these matrices — its ts, u0, y0, signal
+//! names and spans kept, the fields of its own matrices (x0, k, noise_cov, metrics,
+//! provenance) left out ([`twolink_lti::StateSpaceModel::with_matrices`]) — built and
+//! checked at `fmi3ExitInitializationMode` as a `model_path` file is; a changed matrix
+//! together with a `model_path` is refused (two models; beside a `model_path` the
+//! matrices keep their start values, the resources model's, whatever model the file
+//! holds). The table of a model set
+//! declares no matrices (its local models, scheduled by pose, are the model; `model_path`
+//! selects another set).
 //!
 //! Everything about the interface is keyed by one [`Slot`] per variable (`layout`):
 //! its declaration and XML (`plan`), its name (`naming`), and where an instance holds
@@ -52,8 +65,9 @@ mod plan;
 mod values;
 
 pub use layout::{
-    Common, InputField, Layout, OutputField, Slot, BLOCK_STRIDE, DEFAULT_NP, INPUT_BASE,
-    OUTPUT_BASE, PREVIEW_BASE, PREVIEW_INPUT_VR, PREVIEW_ROWS,
+    Common, InputField, Layout, ModelMatrix, OutputField, Slot, BLOCK_STRIDE, DEFAULT_NP,
+    INPUT_BASE, MATRIX_BASE, MATRIX_BLOCK, OUTPUT_BASE, PREVIEW_BASE, PREVIEW_INPUT_VR,
+    PREVIEW_ROWS,
 };
 pub use naming::{
     indexed_stem, sanitise_identifier, signal_name_problem, valid_model_identifier, ArrayNaming,
@@ -145,6 +159,8 @@ pub enum InterfaceError {
 pub struct CheckedInterface {
     pub model: StateSpaceModel,
     pub file: InterfaceFile,
+    /// The model file is a model set: its FMI 3.0 interface declares no model matrices.
+    pub model_set: bool,
 }
 
 /// Parse and check a model file and a signal table (the texts of `resources/model.json`
@@ -155,7 +171,8 @@ pub struct CheckedInterface {
 /// scheduled MPC) is checked as a whole and its first local model gives the interface
 /// (every local model has the same signals and sizes).
 pub fn check(model_text: &str, interface_text: &str) -> Result<CheckedInterface, InterfaceError> {
-    let model = if ModelSet::is_model_set_json(model_text) {
+    let model_set = ModelSet::is_model_set_json(model_text);
+    let model = if model_set {
         ModelSet::from_json_str(model_text, MODEL_RESOURCE)
             .map_err(|e| InterfaceError::Model(e.to_string()))?
             .models
@@ -239,7 +256,11 @@ pub fn check(model_text: &str, interface_text: &str) -> Result<CheckedInterface,
             )));
         }
     }
-    let checked = CheckedInterface { model, file };
+    let checked = CheckedInterface {
+        model,
+        file,
+        model_set,
+    };
     // Two signals whose derived names collide (e.g. output `a` and input `a_meas`).
     let mut seen: BTreeMap<String, String> = BTreeMap::new();
     for spec in checked.plan() {
@@ -379,7 +400,7 @@ pub fn table(model_text: &str, interface_text: &str) -> Result<&'static ModelInf
 #[cfg(test)]
 mod tests {
     use super::*;
-    use twolink_fmi2::{NamingConvention, ValueReference, Variable, Variables};
+    use twolink_fmi2::{Causality, NamingConvention, ValueReference, Variable, Variables};
     use twolink_fmi_schema::names;
 
     /// A 2-state model with outputs `y_a`, `y_b` and one input `u_a`.
@@ -425,7 +446,14 @@ mod tests {
         let info = table(&model(&["y_a", "y_b"], &["u_a"]), NAMED).unwrap();
         info.check().unwrap();
         let layout = Layout::of(info);
-        assert_eq!(layout, Layout { ny: 2, nu: 1 });
+        assert_eq!(
+            layout,
+            Layout {
+                ny: 2,
+                nu: 1,
+                nx: 2
+            }
+        );
         assert_eq!(info.variables.len(), 16 + 2 * 7 + 8);
         // One variable per slot of the layout, each at its slot's value reference and
         // named by the naming rule.
@@ -605,7 +633,14 @@ mod tests {
         let info = table(&model(&["y_a", "y_b"], &["u_a", "u_b"]), NAMED).unwrap();
         let xml = twolink_fmi2::model_description_xml(info);
         let mut values = ControllerValues::at_start(info);
-        assert_eq!(values.layout(), Layout { ny: 2, nu: 2 });
+        assert_eq!(
+            values.layout(),
+            Layout {
+                ny: 2,
+                nu: 2,
+                nx: 2
+            }
+        );
         for v in info.variables {
             let slot = values.layout().slot(v.vr).unwrap();
             // At the start, every variable holds its declared start value.
@@ -745,11 +780,17 @@ mod tests {
             "wu",
             "wdu",
             PREVIEW,
+            "A",
+            "B",
+            "C",
+            "D",
         ];
         assert_eq!(array_names(info), expected);
         let shapes = arrays(info);
-        assert!(shapes.iter().all(|(n, d)| n == PREVIEW || *d == [2]));
-        assert_eq!(shapes.last().unwrap().1, [PREVIEW_ROWS, 2]);
+        assert!(shapes[..15].iter().all(|(_, d)| *d == [2]));
+        assert_eq!(shapes[15].1, [PREVIEW_ROWS, 2]);
+        // The 2-state model with 2 inputs and 2 outputs: four 2 × 2 matrices.
+        assert!(shapes[16..].iter().all(|(_, d)| *d == [2, 2]));
         // The arrays' references are their first elements'; the scalars keep theirs.
         let view = fmi3_shape(info);
         let vr_of = |name: &str| view.iter().find(|(n, _, _)| n == name).unwrap().1;
@@ -794,7 +835,7 @@ mod tests {
         // The FMI 2.0 interface is the same whatever the grouping: FMI 3.0 adds variables
         // FMI 2.0 does not see.
         assert_eq!(info.variables.len(), 16 + 2 * 7 + 2 * 8);
-        assert_eq!(info.fmi3_variables.len(), 1 + PREVIEW_ROWS * 2);
+        assert_eq!(info.fmi3_variables.len(), 1 + PREVIEW_ROWS * 2 + 4 * 4);
         assert!(info.variables.iter().all(|v| !v.name.starts_with(PREVIEW)));
     }
 
@@ -833,5 +874,115 @@ mod tests {
         assert_eq!(values.get_real(Layout::preview(0, 2)), None);
         assert_eq!(values.get_real(Layout::preview(PREVIEW_ROWS, 0)), None);
         assert_eq!(values.measurements().len(), 2);
+    }
+
+    #[test]
+    fn the_model_matrices_are_fmi3_parameters_starting_at_the_model_files() {
+        let text = model(&["y_a", "y_b"], &["u_a"]);
+        let info = table(&text, NAMED).unwrap();
+        let m = StateSpaceModel::from_json_str(&text, "m").unwrap();
+        let layout = Layout::of(info);
+        assert_eq!(
+            layout,
+            Layout {
+                ny: 2,
+                nu: 1,
+                nx: 2
+            }
+        );
+        let view = twolink_fmi2::fmi3::View::new(info).unwrap();
+        for (matrix, source, shape) in [
+            (ModelMatrix::A, &m.a, [2, 2]),
+            (ModelMatrix::B, &m.b, [2, 1]),
+            (ModelMatrix::C, &m.c, [2, 2]),
+            (ModelMatrix::D, &m.d, [2, 1]),
+        ] {
+            let v = view.variable(matrix.base()).unwrap();
+            assert_eq!(
+                (v.name, v.dimensions.as_slice()),
+                (matrix.name(), &shape[..])
+            );
+            let head = v.head().unwrap();
+            assert_eq!(
+                (head.causality, head.variability),
+                (Causality::Parameter, twolink_fmi2::Variability::Fixed)
+            );
+            // Row-major starts: the model file's entries.
+            let starts: Vec<f64> = v
+                .elements
+                .iter()
+                .map(|e| match e.kind {
+                    twolink_fmi2::VarKind::Real { start, .. } => start.unwrap(),
+                    _ => panic!("{} is not Float64", e.name),
+                })
+                .collect();
+            let rows: Vec<f64> = (0..shape[0])
+                .flat_map(|r| (0..shape[1]).map(move |c| source[(r, c)]))
+                .collect();
+            assert_eq!(starts, rows, "{}", matrix.name());
+        }
+        let xml = twolink_fmi2::fmi3::model_description::model_description_xml(info).unwrap();
+        assert!(
+            xml.contains(r#"<Float64 name="B" valueReference="50000""#)
+                && xml.contains(
+                    r#"causality="parameter" variability="fixed" initial="exact" start="1.0 1.0">"#
+                ),
+            "{xml}"
+        );
+        // Each element at its own reference, rows MAX_STATES apart; nothing past the shape.
+        assert_eq!(
+            layout.slot(Layout::matrix(ModelMatrix::B, 1, 0)),
+            Some(Slot::Matrix(ModelMatrix::B, 1, 0))
+        );
+        assert_eq!(
+            Layout::matrix(ModelMatrix::C, 1, 1),
+            MATRIX_BASE + 2 * MATRIX_BLOCK + MAX_STATES as ValueReference + 1
+        );
+        assert_eq!(layout.slot(Layout::matrix(ModelMatrix::B, 0, 1)), None);
+        assert_eq!(layout.slot(Layout::matrix(ModelMatrix::A, 2, 0)), None);
+        assert_eq!(layout.slot(MATRIX_BASE + 4 * MATRIX_BLOCK), None);
+        // The values: the starts, the host's changes (any bit), and the model they make.
+        let start = ControllerValues::at_start(info);
+        let mut values = start.clone();
+        assert!(values.matrices_changed_from(&start).is_empty());
+        assert!(values.set_real(Layout::matrix(ModelMatrix::B, 1, 0), 1.0)); // its start
+        assert!(values.matrices_changed_from(&start).is_empty());
+        assert!(values.set_real(Layout::matrix(ModelMatrix::B, 1, 0), 0.75));
+        assert!(values.set_real(Layout::matrix(ModelMatrix::D, 0, 0), -0.0));
+        assert_eq!(
+            values.matrices_changed_from(&start),
+            [ModelMatrix::B, ModelMatrix::D]
+        );
+        assert_eq!(
+            values.get_real(Layout::matrix(ModelMatrix::B, 1, 0)),
+            Some(0.75)
+        );
+        let other = values.model_with_matrices(&m).unwrap();
+        assert_eq!((other.b[(0, 0)], other.b[(1, 0)]), (1.0, 0.75));
+        assert_eq!(
+            (other.a.clone(), other.c.clone()),
+            (m.a.clone(), m.c.clone())
+        );
+        assert_eq!((&other.u0, &other.y0, other.ts), (&m.u0, &m.y0, m.ts));
+        // A model set's FMU declares none (its local models are the model).
+        let local =
+            format!(r#"{{"q": [0, 0], "tau": [3], "state_offset": [0, 0], "model": {text}}}"#);
+        let set = format!(
+            r#"{{"format": "twolink-model-set", "version": 1, "models": [{local}, {local}]}}"#
+        );
+        let of_set = table(&set, NAMED).unwrap();
+        assert_eq!(
+            Layout::of(of_set),
+            Layout {
+                ny: 2,
+                nu: 1,
+                nx: 0
+            }
+        );
+        let names = array_names(of_set);
+        assert!(names.ends_with(&[PREVIEW.to_string()]), "{names:?}");
+        let values = ControllerValues::at_start(of_set);
+        assert!(values.matrices.iter().all(Vec::is_empty));
+        assert_eq!(values.get_real(ModelMatrix::A.base()), None);
     }
 }

@@ -1,7 +1,7 @@
 //! How the MPC FMU's variable names derive from the model's signal names, and which
 //! signal names and model identifiers are accepted.
 
-use crate::{InputField, OutputField, Slot};
+use crate::{InputField, ModelMatrix, OutputField, Slot};
 use std::collections::HashMap;
 use twolink_fmi2::NamingConvention;
 use twolink_fmi_schema::names;
@@ -155,6 +155,7 @@ impl Naming {
                 outputs.get(i)?;
                 format!("{PREVIEW}[{},{}]", k + 1, i + 1)
             }
+            Slot::Matrix(m, row, column) => format!("{}[{},{}]", m.name(), row + 1, column + 1),
         })
     }
 
@@ -234,8 +235,9 @@ impl ArrayNaming {
     }
 
     /// Whether the FMI 3.0 names of a table's FMI 2.0 variables (`(slot, name)`) under
-    /// this naming are distinct from each other and from `time`, [`PREVIEW`] and
-    /// [`PREVIEW_INPUT`]: each array one name, each scalar its own.
+    /// this naming are distinct from each other and from `time`, [`PREVIEW`],
+    /// [`PREVIEW_INPUT`] and the model matrices' names: each array one name, each scalar
+    /// its own.
     pub fn names_are_distinct<'a>(
         &self,
         variables: impl IntoIterator<Item = (Option<Slot>, &'a str)>,
@@ -243,6 +245,7 @@ impl ArrayNaming {
         // name → the array's field (side, offset), or None for a scalar.
         let mut owners: HashMap<String, Option<(bool, usize)>> = ["time", PREVIEW, PREVIEW_INPUT]
             .into_iter()
+            .chain(ModelMatrix::ALL.map(ModelMatrix::name))
             .map(|n| (n.to_string(), None))
             .collect();
         for (slot, name) in variables {

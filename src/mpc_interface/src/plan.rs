@@ -434,6 +434,7 @@ impl CheckedInterface {
         let layout = Layout {
             ny: m.ny(),
             nu: m.nu(),
+            nx: if self.model_set { 0 } else { m.nx() },
         };
         let rank = |p: &Planned| match layout.slot(p.var.vr) {
             Some(Slot::Output(_, OutputField::Meas)) => 0,
@@ -451,9 +452,11 @@ impl CheckedInterface {
         out
     }
 
-    /// The FMI 3.0-only variables: `preview_input`, then `r_preview` (row-major).
+    /// The FMI 3.0-only variables: `preview_input`, then `r_preview` (row-major), then
+    /// the model matrices (each row-major).
     fn fmi3_only_variables(&self, layout: Layout) -> Vec<Planned> {
         const ORIGIN: &str = "the FMI 3.0 preview";
+        const MATRIX_ORIGIN: &str = "the FMI 3.0 model matrices";
         let m = &self.model;
         let naming = Naming::of(m);
         let reference_start: Vec<f64> = m
@@ -489,6 +492,28 @@ impl CheckedInterface {
                          the master at every sample. Start: the references' start values",
                         ref_names.join(", ")
                     )),
+                    Slot::Matrix(matrix, row, column) => {
+                        let source = match matrix {
+                            ModelMatrix::A => &m.a,
+                            ModelMatrix::B => &m.b,
+                            ModelMatrix::C => &m.c,
+                            ModelMatrix::D => &m.d,
+                        };
+                        let planned = planned(
+                            Variable::real("", slot.vr())
+                                .parameter()
+                                .start(source[(row, column)]),
+                            name,
+                            MATRIX_ORIGIN,
+                        )
+                        .describe(matrix_description(matrix, layout));
+                        return Planned {
+                            array: Some(matrix.name().to_string()),
+                            columns: matrix.shape(&layout).1 as u32,
+                            fmi3_only: true,
+                            ..planned
+                        };
+                    }
                     _ => planned(
                         Variable::boolean("", slot.vr())
                             .parameter()
@@ -631,4 +656,21 @@ impl CheckedInterface {
             fmi3_variables,
         }
     }
+}
+
+/// The description of a model matrix's FMI 3.0 array (one for all its elements).
+fn matrix_description(matrix: ModelMatrix, layout: Layout) -> String {
+    let (rows, columns) = matrix.shape(&layout);
+    let role = match matrix {
+        ModelMatrix::A => "State matrix A of x[k+1] = A x[k] + B (u[k] - u0)",
+        ModelMatrix::B => "Input matrix B of x[k+1] = A x[k] + B (u[k] - u0)",
+        ModelMatrix::C => "Output matrix C of y[k] = C x[k] + D (u[k] - u0) + y0",
+        ModelMatrix::D => "Feed-through matrix D of y[k] = C x[k] + D (u[k] - u0) + y0",
+    };
+    format!(
+        "{role}, {rows} x {columns}, row-major; start: resources/{MODEL_RESOURCE}'s. Changing \
+         any of A, B, C, D makes the controller use resources/{MODEL_RESOURCE}'s model with \
+         these matrices (its ts, u0, y0, signals and spans), checked at initialisation as a \
+         model file is; refused with a model_path"
+    )
 }

@@ -2,11 +2,11 @@
 //! the get/set dispatch by [`Slot`] (the FMU's `Variables`), and the one mapping from
 //! those values to the controller library's [`MpcSettings`].
 
-use crate::{Common, InputField, Layout, OutputField, Slot, PREVIEW_ROWS};
+use crate::{Common, InputField, Layout, ModelMatrix, OutputField, Slot, PREVIEW_ROWS};
 use serde::{Deserialize, Serialize};
 use twolink_controller::{DisturbanceModel, MpcSettings, MpcStep};
 use twolink_fmi2::{ValueReference, VarKind, Variables};
-use twolink_lti::StateSpaceModel;
+use twolink_lti::{ModelError, StateSpaceModel};
 
 /// The values of `disturbance_model`, as the FMU declares them.
 pub fn disturbance_model_name(model: DisturbanceModel) -> &'static str {
@@ -67,6 +67,12 @@ pub struct ControllerValues {
     /// ([`PREVIEW_ROWS`] × ny, row-major; FMI 3.0 only). Kept in one vector so that a
     /// move is recomputed whenever any input changed.
     pub inputs: Vec<f64>,
+    /// FMI 3.0 only: the model matrices A, B, C, D (in [`ModelMatrix`] order), each
+    /// row-major in the layout's shape, as the host set them (they start at the
+    /// resources model's); empty when the interface declares none.
+    pub matrices: [Vec<f64>; 4],
+    /// The states of those matrices (the layout's `nx`; 0: none declared).
+    pub nx: usize,
     // outputs
     /// The moves (absolute), nu.
     pub u: Vec<f64>,
@@ -93,6 +99,7 @@ macro_rules! place {
     ($values:expr, $slot:expr, $get:ident, $($mut:tt)?) => {{
         let v = $values;
         let ny = v.wy.len();
+        let layout = Layout { ny, nu: v.wu.len(), nx: v.nx };
         Some(match $slot {
             Slot::Common(c) => match c {
                 Common::Np => Place::Integer(& $($mut)? v.np),
@@ -116,6 +123,15 @@ macro_rules! place {
             Slot::Preview(k, i) => {
                 let index = if i < ny { 2 * ny + k * ny + i } else { usize::MAX };
                 Place::Real(v.inputs.$get(index)?)
+            }
+            Slot::Matrix(m, row, column) => {
+                let (rows, columns) = m.shape(&layout);
+                let index = if row < rows && column < columns {
+                    row * columns + column
+                } else {
+                    usize::MAX
+                };
+                Place::Real(v.matrices[m as usize].$get(index)?)
             }
             Slot::Output(i, field) => Place::Real(match field {
                 OutputField::Meas => v.inputs.$get(i)?,
@@ -147,7 +163,7 @@ impl ControllerValues {
     /// Zeros and empty texts in the layout's shape (the glue then applies the table's
     /// start values).
     pub fn new(layout: Layout) -> Self {
-        let Layout { ny, nu } = layout;
+        let Layout { ny, nu, nx } = layout;
         ControllerValues {
             np: 0,
             nu: 0,
@@ -172,6 +188,11 @@ impl ControllerValues {
             u_scale: vec![0.0; nu],
             u_start: vec![0.0; nu],
             inputs: vec![0.0; (2 + PREVIEW_ROWS) * ny],
+            matrices: ModelMatrix::ALL.map(|m| {
+                let (rows, columns) = m.shape(&layout);
+                vec![0.0; rows * columns]
+            }),
+            nx,
             u: vec![0.0; nu],
             solve_time: 0.0,
             slack: 0.0,
@@ -220,7 +241,51 @@ impl ControllerValues {
         Layout {
             ny: self.wy.len(),
             nu: self.wu.len(),
+            nx: self.nx,
         }
+    }
+
+    /// The model matrices whose values differ from `start`'s (the values the instance
+    /// started with) in any bit of any element: the ones the host changed.
+    pub fn matrices_changed_from(&self, start: &ControllerValues) -> Vec<ModelMatrix> {
+        ModelMatrix::ALL
+            .into_iter()
+            .filter(|&m| {
+                let (set, initial) = (&self.matrices[m as usize], &start.matrices[m as usize]);
+                set.len() != initial.len()
+                    || set
+                        .iter()
+                        .zip(initial)
+                        .any(|(x, y)| x.to_bits() != y.to_bits())
+            })
+            .collect()
+    }
+
+    /// `model` with these values' matrices in place of its own
+    /// ([`StateSpaceModel::with_matrices`]: checked as a model file is).
+    pub fn model_with_matrices(
+        &self,
+        model: &StateSpaceModel,
+    ) -> Result<StateSpaceModel, ModelError> {
+        let layout = self.layout();
+        let rows = |m: ModelMatrix| -> Vec<Vec<f64>> {
+            let (rows, columns) = m.shape(&layout);
+            // A vector of another length (only a restored state could hold one) gives
+            // rows the model file's shape check refuses.
+            (0..rows)
+                .map(|r| {
+                    self.matrices[m as usize]
+                        .get(r * columns..(r + 1) * columns)
+                        .map_or_else(Vec::new, <[f64]>::to_vec)
+                })
+                .collect()
+        };
+        model.with_matrices(
+            rows(ModelMatrix::A),
+            rows(ModelMatrix::B),
+            rows(ModelMatrix::C),
+            rows(ModelMatrix::D),
+        )
     }
 
     fn place_of(&self, slot: Slot) -> Option<Shared<'_>> {
