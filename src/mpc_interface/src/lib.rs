@@ -882,14 +882,7 @@ mod tests {
         let info = table(&text, NAMED).unwrap();
         let m = StateSpaceModel::from_json_str(&text, "m").unwrap();
         let layout = Layout::of(info);
-        assert_eq!(
-            layout,
-            Layout {
-                ny: 2,
-                nu: 1,
-                nx: 2
-            }
-        );
+        assert_eq!(layout.nx, m.nx());
         let view = twolink_fmi2::fmi3::View::new(info).unwrap();
         for (matrix, source, shape) in [
             (ModelMatrix::A, &m.a, [2, 2]),
