@@ -3,6 +3,7 @@
 //! table with its strings stored ([`CheckedInterface::build`]).
 
 use crate::*;
+use std::collections::HashMap;
 use twolink_fmi2::table_store::{Arena, BuiltTable};
 use twolink_fmi2::{Causality, DefaultExperiment, Variable};
 
@@ -604,18 +605,31 @@ impl CheckedInterface {
             .collect();
         let inputs = arena.names(inputs);
         let (mut variables, mut fmi3_variables) = (Vec::new(), Vec::new());
+        // The elements of an array share their description, unit and array name: stored
+        // once (a large model's A alone has tens of thousands of elements).
+        let mut shared: HashMap<String, &'static str> = HashMap::new();
+        let mut store = |arena: &mut Arena, text: String| -> &'static str {
+            match shared.get(&text) {
+                Some(stored) => stored,
+                None => {
+                    let stored = arena.str(text.clone());
+                    shared.insert(text, stored);
+                    stored
+                }
+            }
+        };
         for p in planned {
             let mut var = p.var;
             var.name = arena.str(p.name);
-            var.description = arena.str(p.description);
+            var.description = store(arena, p.description);
             if let Some(unit) = p.unit {
-                var = var.unit(arena.str(unit));
+                var = var.unit(store(arena, unit));
             }
             if p.feedthrough {
                 var = var.depends_on(inputs);
             }
             if let Some(array) = p.array {
-                var = var.element_of_matrix(arena.str(array), p.columns);
+                var = var.element_of_matrix(store(arena, array), p.columns);
             }
             if p.fmi3_only {
                 fmi3_variables.push(var);
