@@ -151,6 +151,12 @@ impl LtvSteps {
         self.a[t * n * n..(t + 1) * n * n].fill(0.0);
         self.b[t * n * nu..(t + 1) * n * nu].fill(0.0);
         self.c[t * ny * n..(t + 1) * ny * n].fill(0.0);
+        self.clear_offsets(t);
+    }
+
+    /// Step `t`'s offsets ← zero (before [`LtvSteps::add_offsets`]).
+    pub(crate) fn clear_offsets(&mut self, t: usize) {
+        let (n, ny) = (self.n, self.ny);
         self.e[t * n..(t + 1) * n].fill(0.0);
         self.h[t * ny..(t + 1) * ny].fill(0.0);
     }
@@ -168,18 +174,51 @@ impl LtvSteps {
         offsets: Option<(&DVector<f64>, &DVector<f64>)>,
     ) {
         let (n, nu, ny) = (self.n, self.nu, self.ny);
-        let add = |dst: &mut [f64], src: &[f64]| {
-            for (d, s) in dst.iter_mut().zip(src) {
-                *d += w * s;
-            }
-        };
-        add(&mut self.a[t * n * n..(t + 1) * n * n], a.as_slice());
-        add(&mut self.b[t * n * nu..(t + 1) * n * nu], b.as_slice());
-        add(&mut self.c[t * ny * n..(t + 1) * ny * n], c.as_slice());
+        add_scaled(&mut self.a[t * n * n..(t + 1) * n * n], w, a.as_slice());
+        add_scaled(&mut self.b[t * n * nu..(t + 1) * n * nu], w, b.as_slice());
+        add_scaled(&mut self.c[t * ny * n..(t + 1) * ny * n], w, c.as_slice());
+        self.add_offsets(t, w, offsets);
+    }
+
+    /// Step `t`'s offsets += `w` × one model's (the offset part of
+    /// [`LtvSteps::add_to_step`]).
+    pub(crate) fn add_offsets(
+        &mut self,
+        t: usize,
+        w: f64,
+        offsets: Option<(&DVector<f64>, &DVector<f64>)>,
+    ) {
+        let (n, ny) = (self.n, self.ny);
         if let Some((e, h)) = offsets {
-            add(&mut self.e[t * n..(t + 1) * n], e.as_slice());
-            add(&mut self.h[t * ny..(t + 1) * ny], h.as_slice());
+            add_scaled(&mut self.e[t * n..(t + 1) * n], w, e.as_slice());
+            add_scaled(&mut self.h[t * ny..(t + 1) * ny], w, h.as_slice());
         }
+    }
+
+    /// Steps `1 … Np−2` ← steps `2 … Np−1` (the horizon moved on by one sample: the
+    /// models a shifted condensing's steps carry, without forming them again); steps 0
+    /// and `Np−1` are left for the caller.
+    pub(crate) fn move_on(&mut self) {
+        let (n, nu, ny, np) = (self.n, self.nu, self.ny, self.np);
+        if np < 3 {
+            return;
+        }
+        for (values, size) in [
+            (&mut self.a, n * n),
+            (&mut self.b, n * nu),
+            (&mut self.c, ny * n),
+            (&mut self.e, n),
+            (&mut self.h, ny),
+        ] {
+            values.copy_within(2 * size..np * size, size);
+        }
+    }
+}
+
+/// `dst += w · src`, entry by entry.
+fn add_scaled(dst: &mut [f64], w: f64, src: &[f64]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d += w * s;
     }
 }
 

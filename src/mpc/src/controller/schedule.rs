@@ -185,8 +185,10 @@ pub(crate) struct Scheduling {
     /// The local controller whose condensing last filled `steps`' buffers (a shifted
     /// condensing continues from them).
     last_condensed: Option<usize>,
-    /// The schedule of the last sample.
+    /// The schedule of the last sample, and the pose each of its steps was scheduled at
+    /// (row-major, one pose per step).
     last_schedule: Schedule,
+    last_poses: Vec<f64>,
     /// Samples whose schedule differed from the previous one (QP recondensed).
     recondensed: u64,
     /// Condensings that continued from the last one ([`Condensing::Shifted`]).
@@ -246,6 +248,7 @@ impl Scheduling {
             offset_terms_for: 0,
             last_condensed: None,
             last_schedule: Vec::new(),
+            last_poses: Vec::new(),
             recondensed: 0,
             shifted: 0,
             continue_condensing: true,
@@ -275,6 +278,7 @@ impl Scheduling {
     /// After a reset: the next sample counts as a new schedule.
     pub(crate) fn forget_last_schedule(&mut self) {
         self.last_schedule.clear();
+        self.last_poses.clear();
     }
 
     /// The model nearest to `pose` (the estimator's).
@@ -284,15 +288,29 @@ impl Scheduling {
 
     /// The models of each transition of the horizon ([`Scheduling::weights`]): `t = 0`
     /// at the measured pose `y`, `t ≥ 1` at the reference row `t − 1` of the stacked
-    /// reference `r` (`np` rows).
-    fn schedule(&self, y: &[f64], r: &[f64], np: usize) -> Schedule {
+    /// reference `r` (`np` rows); with the poses of the steps (`poses`, row-major).
+    /// Weights are a function of the pose alone, so a step at the pose a step of the last
+    /// schedule had, bit for bit — one step later when the preview has moved on by one
+    /// sample, the same step when the reference is held — takes that step's weights
+    /// instead of searching the set again.
+    fn schedule(&self, y: &[f64], r: &[f64], np: usize, poses: &mut Vec<f64>) -> Schedule {
         let ny = y.len();
-        let mut schedule = Vec::with_capacity(np);
-        schedule.push(self.weights(y));
-        for t in 1..np {
-            schedule.push(self.weights(&r[(t - 1) * ny..t * ny]));
-        }
-        schedule
+        poses.clear();
+        poses.extend_from_slice(y);
+        poses.extend_from_slice(&r[..(np - 1) * ny]);
+        let last = &self.last_poses;
+        let known = |t: usize| {
+            let pose = &poses[t * ny..(t + 1) * ny];
+            [t + 1, t]
+                .into_iter()
+                .find(|&s| s < self.last_schedule.len() && &last[s * ny..(s + 1) * ny] == pose)
+        };
+        (0..np)
+            .map(|t| match known(t) {
+                Some(s) => self.last_schedule[s].clone(),
+                None => self.weights(&poses[t * ny..(t + 1) * ny]),
+            })
+            .collect()
     }
 
     /// Interpolation weights at `pose` (see the module documentation), summing to 1,
@@ -329,7 +347,8 @@ impl Scheduling {
         r: &DVector<f64>,
     ) -> Result<StepModel, MpcError> {
         let np = local[0].settings().prediction_horizon;
-        let schedule = self.schedule(y.as_slice(), r.as_slice(), np);
+        let mut poses = Vec::with_capacity(self.last_poses.len());
+        let schedule = self.schedule(y.as_slice(), r.as_slice(), np, &mut poses);
         let j = self.set.nearest(y.as_slice());
         self.hand_over(local, *current, j);
         *current = j;
@@ -339,6 +358,7 @@ impl Scheduling {
         }
         let first = self.step_model(local, j, &schedule[0], true);
         self.last_schedule = schedule;
+        self.last_poses = poses;
         Ok(first)
     }
 
@@ -372,7 +392,7 @@ impl Scheduling {
         };
         self.prediction[j] = Prediction::Stale;
         self.last_condensed = None;
-        self.fill_steps(local, j, schedule);
+        self.fill_steps(local, j, schedule, continued);
         local[j].set_time_varying_prediction(&mut self.steps, mode)?;
         self.prediction[j] = Prediction::For(schedule.clone());
         self.last_condensed = Some(j);
@@ -394,8 +414,18 @@ impl Scheduling {
     }
 
     /// The step models of `schedule` relative to model `j` into `self.steps` (the same
-    /// matrices as [`Scheduling::step_model`]).
-    fn fill_steps(&mut self, local: &[Local], j: usize, schedule: &Schedule) {
+    /// matrices as [`Scheduling::step_model`]). For a condensing that continues from
+    /// local controller `continued`'s, whose fill the buffers still hold: steps
+    /// `1 … Np−2` are that fill's steps `2 … Np−1` moved (the same weights, so the same
+    /// bits), their offset terms formed again only when they were relative to another
+    /// model or the offsets come or go.
+    fn fill_steps(
+        &mut self,
+        local: &[Local],
+        j: usize,
+        schedule: &Schedule,
+        continued: Option<usize>,
+    ) {
         let offsets = self.schedule_needs_offsets(local, j, schedule);
         if self.offset_terms_for != j {
             self.offset_terms.iter_mut().for_each(|t| *t = None);
@@ -410,6 +440,10 @@ impl Scheduling {
                 }
             }
         }
+        let same_offsets = continued == Some(j) && self.steps.offsets == offsets;
+        if continued.is_some() {
+            self.steps.move_on();
+        }
         self.steps.offsets = offsets;
         let terms = |m: usize| {
             self.offset_terms[m]
@@ -417,7 +451,17 @@ impl Scheduling {
                 .filter(|_| offsets)
                 .map(|(e, h)| (e, h))
         };
+        let np = schedule.len();
         for (t, weights) in schedule.iter().enumerate() {
+            if continued.is_some() && t >= 1 && t + 1 < np {
+                if !same_offsets {
+                    self.steps.clear_offsets(t);
+                    for &(m, w) in weights {
+                        self.steps.add_offsets(t, w, terms(m));
+                    }
+                }
+                continue;
+            }
             if let [(m, _)] = weights.as_slice() {
                 let k = local[*m].estimator();
                 self.steps.set_step(t, &k.a, &k.b, &k.c, terms(*m));
