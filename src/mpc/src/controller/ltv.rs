@@ -367,18 +367,22 @@ impl Condensed {
             }
         }
         // Tᵀ(M⊗Qu)T + I⊗QΔu for block lower-triangular ones T: block (l, m) =
-        // Σ_{j ≥ max(l,m)} mult_j Qu, from the suffix sums of the multiplicities.
+        // Σ_{j ≥ max(l,m)} mult_j Qu, from the suffix sums of the multiplicities; then
+        // QΔu on the diagonal.
         let suffix: Vec<f64> = (0..nc).map(|j| self.mult[j..].iter().sum()).collect();
-        for l in 0..nc {
-            for m in 0..nc {
+        for m in 0..nc {
+            for l in 0..nc {
                 let w = suffix[l.max(m)];
                 for i in 0..nu {
-                    self.h[(l * nu + i, m * nu + i)] += w * self.qu[i];
+                    h[(m * nu + i) * nz + l * nu + i] += w * self.qu[i];
                 }
             }
-            for i in 0..nu {
-                let qdu = (settings.input_rate_weights[i] / settings.input_scale[i]).powi(2);
-                self.h[(l * nu + i, l * nu + i)] += qdu;
+        }
+        for i in 0..nu {
+            let qdu = (settings.input_rate_weights[i] / settings.input_scale[i]).powi(2);
+            for l in 0..nc {
+                let d = l * nu + i;
+                h[d * nz + d] += qdu;
             }
         }
         self.regularization = regularization(&self.h, &mut steps.cholesky, &mut steps.lanczos);
@@ -387,18 +391,29 @@ impl Condensed {
         }
         self.objective_scale = self.h.diagonal().max().max(f64::MIN_POSITIVE);
         self.slack_scale = (settings.ecr_weight / self.objective_scale).sqrt();
-        let mut a_changed = false;
-        for (index, row) in self.rows.iter().enumerate() {
-            let (t, i, sign) = match *row {
-                Row::YMax { t, i } => (t, i, 1.0),
-                Row::YMin { t, i } => (t, i, -1.0),
-                _ => continue,
-            };
+        // The soft output rows of A hold rows of S: column by column (both contiguous).
+        let soft = |row: &Row| match *row {
+            Row::YMax { t, i } => Some((t * ny + i, i, 1.0)),
+            Row::YMin { t, i } => Some((t * ny + i, i, -1.0)),
+            _ => None,
+        };
+        let a_changed = self.rows.iter().any(|row| soft(row).is_some());
+        if a_changed {
+            let (rows, ld) = (self.a.nrows(), self.s.nrows());
+            let (a, s) = (self.a.as_mut_slice(), self.s.as_slice());
             for c in 0..nz {
-                self.a[(index, c)] = sign * self.s[(t * ny + i, c)];
+                let (a_column, s_column) = (&mut a[c * rows..(c + 1) * rows], &s[c * ld..]);
+                for (index, row) in self.rows.iter().enumerate() {
+                    if let Some((source, _, sign)) = soft(row) {
+                        a_column[index] = sign * s_column[source];
+                    }
+                }
             }
-            self.a[(index, nz)] = -settings.output_scale[i] / self.slack_scale;
-            a_changed = true;
+            for (index, row) in self.rows.iter().enumerate() {
+                if let Some((_, i, _)) = soft(row) {
+                    self.a[(index, nz)] = -settings.output_scale[i] / self.slack_scale;
+                }
+            }
         }
         a_changed
     }
