@@ -62,17 +62,16 @@ impl ControllerFmu {
         // Every per-signal vector has the model's length (the table's variables, which
         // the glue has read back, are at most these).
         let ny = model.ny();
+        // The measurements, the references and the preview rows, as a pending sample
+        // keeps them too.
+        let inputs = (2 + twolink_mpc_interface::PREVIEW_ROWS) * ny;
         let lengths = [
             ("wy", self.values.wy.len(), ny),
             ("y_min", self.values.y_min.len(), ny),
             ("y_max", self.values.y_max.len(), ny),
             ("y_scale", self.values.y_scale.len(), ny),
             ("reference_now", self.values.reference_now.len(), ny),
-            (
-                "inputs",
-                self.values.inputs.len(),
-                (2 + twolink_mpc_interface::PREVIEW_ROWS) * ny,
-            ),
+            ("inputs", self.values.inputs.len(), inputs),
             ("wu", self.values.wu.len(), nu),
             ("wdu", self.values.wdu.len(), nu),
             ("u_min", self.values.u_min.len(), nu),
@@ -133,11 +132,10 @@ impl ControllerFmu {
                 &p.state_before,
                 self.samples_done,
             )?;
-            if p.inputs.len() != 2 * ny {
+            if p.inputs.len() != inputs {
                 return Err(format!(
-                    "the pending sample has {} inputs, the model needs {}",
-                    p.inputs.len(),
-                    2 * ny
+                    "the pending sample has {} inputs, the model needs {inputs}",
+                    p.inputs.len()
                 ));
             }
             if let Some(v) = p.inputs.iter().find(|v| !v.is_finite()) {

@@ -350,6 +350,43 @@ fn a_model_set_state_restores_exactly_and_refuses_a_local_model_it_does_not_have
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// A master that reads the torques at a sample instant and saves the state before the
+/// step (to retry it, or fmusim's `--final-fmu-state-file` after its last output) saves
+/// the computed, not yet committed move with the inputs it was computed from.
+#[test]
+fn a_state_saved_with_a_move_pending_restores_exactly() {
+    let fmu = mpc("pending");
+    fmu.init(0.0);
+    run(&fmu, 0.0, 0.05, 10, 0);
+    measure(&fmu, 10, 0);
+    let pending: Vec<u64> = fmu.reals(&OUTPUTS).iter().map(|v| v.to_bits()).collect();
+    let (s, state) = fmu.get_state();
+    assert_eq!(s, OK);
+    let (s, bytes) = fmu.serialize(state);
+    assert_eq!(s, OK);
+    assert_eq!(fmu.free_state(state), OK);
+    // Ten more samples from the same inputs: the pending move is the first one committed.
+    let cont = |fmu: &Instance| {
+        (10..20)
+            .flat_map(|k| {
+                measure(fmu, k, 0);
+                let out = fmu.reals(&OUTPUTS);
+                let s = fmu.step(k as f64 * 0.05, 0.05);
+                assert!(s == OK || s == WARNING, "{:?}", take_messages());
+                out.into_iter().map(f64::to_bits).collect::<Vec<_>>()
+            })
+            .collect::<Vec<u64>>()
+    };
+    let expected = cont(&fmu);
+    assert_eq!(expected[..OUTPUTS.len()], pending[..]);
+    let other = mpc("restored");
+    let (s, restored) = other.deserialize(&bytes);
+    assert_eq!(s, OK, "{:?}", take_messages());
+    assert_eq!(other.set_state(restored), OK);
+    assert_eq!(cont(&other), expected);
+    assert_eq!(other.free_state(restored), OK);
+}
+
 #[test]
 fn arbitrary_bytes_never_deserialize_and_never_panic() {
     host::arbitrary_bytes_never_deserialize_and_never_panic(&Mpc);
