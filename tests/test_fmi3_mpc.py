@@ -26,6 +26,8 @@ from test_preview import BOUNDS, TRACKING, TS, closed_loop, write_reference
 FMI3_ERROR = 3
 HALF_PI = math.pi / 2
 NP = 100
+#: test_preview's BOUNDS as the FMI 3.0 arrays (one fmi3SetFloat64 per array).
+BOUNDS3 = {"tau_min": [-3000.0] * 2, "tau_max": [3000.0] * 2, "dtau_max": [250.0] * 2}
 
 
 class Unit3:
@@ -59,6 +61,28 @@ class Unit3:
         with contextlib.suppress(FMICallException):
             self.slave.terminate()
         self.slave.freeInstance()
+
+
+def table_preview(table):
+    """`references(k)` for sample k: what the MPC with `table` as `reference_file` and
+    preview tracks at t_k = k·Ts, as the FMI 3.0 inputs carry it: (the table at t_k for
+    `q_ref`, the table at t_(k+i), i = 1..Np, row-major, for `r_preview`)."""
+    rows = np.genfromtxt(table, delimiter=",", names=True)
+    times, values = list(rows["time"]), np.column_stack([rows["q1_ref"], rows["q2_ref"]])
+
+    def at(t):
+        # The table's documented interpolation, a + (b − a)·(t − t0)/(t1 − t0), held
+        # outside the table, in the same floating-point operations as the FMU's.
+        j = bisect.bisect_right(times, t)
+        if j == 0 or j == len(times):
+            return list(values[0 if j == 0 else -1])
+        w = (t - times[j - 1]) / (times[j] - times[j - 1])
+        return [a + (b - a) * w for a, b in zip(values[j - 1], values[j])]
+
+    def references(k):
+        return at(k * TS), [r for i in range(1, NP + 1) for r in at((k + i) * TS)]
+
+    return references
 
 
 def closed_loop3(plant3_fmu, mpc3_fmu, steps, plant_params, mpc_params, references=None):
@@ -137,28 +161,13 @@ def test_the_circle_with_r_preview_equals_the_table_preview(plant_fmu, mpc_fmu, 
     FMI 3.0 with `preview_input` and the same table's values at t_(k+i) = (k + i)·Ts,
     i = 1..Np, set as `r_preview` at each sample k (and its value at t_k as `q_ref`)."""
     table = write_reference(twolink_bin, tmp_path, "circle")
-    rows = np.genfromtxt(table, delimiter=",", names=True)
     plant = {"q1_0": -HALF_PI, "q2_0": HALF_PI}
     by_table = closed_loop(plant_fmu, mpc_fmu, 200, plant,
                            {**BOUNDS, **TRACKING, "reference_file": table, "preview": True})
     # The same bounds through the FMI 3.0 arrays (one call per array).
-    mpc = {**TRACKING, "tau_min": [-3000.0] * 2, "tau_max": [3000.0] * 2, "dtau_max": [250.0] * 2}
+    mpc = {**TRACKING, **BOUNDS3}
     assert {f"tau{i}_{b}" for i in (1, 2) for b in ("min", "max")} | {"dtau1_max", "dtau2_max"} == set(BOUNDS)
-
-    times, values = list(rows["time"]), np.column_stack([rows["q1_ref"], rows["q2_ref"]])
-
-    def at(t):
-        # The table's documented interpolation, a + (b − a)·(t − t0)/(t1 − t0), held
-        # outside the table, in the same floating-point operations as the FMU's.
-        j = bisect.bisect_right(times, t)
-        if j == 0 or j == len(times):
-            return list(values[0 if j == 0 else -1])
-        w = (t - times[j - 1]) / (times[j] - times[j - 1])
-        return [a + (b - a) * w for a, b in zip(values[j - 1], values[j])]
-
-    def references(k):
-        return at(k * TS), [r for i in range(1, NP + 1) for r in at((k + i) * TS)]
-
+    references = table_preview(table)
     by_input = closed_loop3(plant3_fmu, mpc3_fmu, 200, plant, {**mpc, "preview_input": True},
                             references=references)
     assert np.abs(by_input[:, 3:5] - by_table[:, 3:5]).max() <= 1e-9
