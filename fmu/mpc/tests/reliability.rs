@@ -306,17 +306,7 @@ fn a_model_set_state_restores_exactly_and_refuses_a_local_model_it_does_not_have
     let (s, bytes) = fmu.serialize(state);
     assert_eq!(s, OK);
     assert_eq!(estimator_model(&bytes), 1);
-    let cont = |fmu: &Instance| {
-        (40..60)
-            .flat_map(|k| {
-                measure(fmu, k, 0);
-                let out = fmu.reals(&OUTPUTS);
-                let s = fmu.step(k as f64 * 0.05, 0.05);
-                assert!(s == OK || s == WARNING, "{:?}", take_messages());
-                out.into_iter().map(f64::to_bits).collect::<Vec<_>>()
-            })
-            .collect::<Vec<u64>>()
-    };
+    let cont = |fmu: &Instance| output_bits_of_samples(fmu, 40..60);
     let expected = cont(&fmu);
     // Into a fresh instance (the single packaged model until the state arrives).
     let other = mpc("other");
@@ -350,6 +340,20 @@ fn a_model_set_state_restores_exactly_and_refuses_a_local_model_it_does_not_have
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Samples `samples` (Ts = 0.05 s, measurements of `measure`): the bits of the outputs
+/// read at each sample instant before its step.
+fn output_bits_of_samples(fmu: &Instance, samples: std::ops::Range<usize>) -> Vec<u64> {
+    samples
+        .flat_map(|k| {
+            measure(fmu, k, 0);
+            let out = fmu.reals(&OUTPUTS);
+            let s = fmu.step(k as f64 * 0.05, 0.05);
+            assert!(s == OK || s == WARNING, "{:?}", take_messages());
+            out.into_iter().map(f64::to_bits).collect::<Vec<_>>()
+        })
+        .collect()
+}
+
 /// A master that reads the torques at a sample instant and saves the state before the
 /// step (to retry it, or fmusim's `--final-fmu-state-file` after its last output) saves
 /// the computed, not yet committed move with the inputs it was computed from.
@@ -366,17 +370,7 @@ fn a_state_saved_with_a_move_pending_restores_exactly() {
     assert_eq!(s, OK);
     assert_eq!(fmu.free_state(state), OK);
     // Ten more samples from the same inputs: the pending move is the first one committed.
-    let cont = |fmu: &Instance| {
-        (10..20)
-            .flat_map(|k| {
-                measure(fmu, k, 0);
-                let out = fmu.reals(&OUTPUTS);
-                let s = fmu.step(k as f64 * 0.05, 0.05);
-                assert!(s == OK || s == WARNING, "{:?}", take_messages());
-                out.into_iter().map(f64::to_bits).collect::<Vec<_>>()
-            })
-            .collect::<Vec<u64>>()
-    };
+    let cont = |fmu: &Instance| output_bits_of_samples(fmu, 10..20);
     let expected = cont(&fmu);
     assert_eq!(expected[..OUTPUTS.len()], pending[..]);
     let other = mpc("restored");
