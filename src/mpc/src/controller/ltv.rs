@@ -151,6 +151,12 @@ impl LtvSteps {
         self.a[t * n * n..(t + 1) * n * n].fill(0.0);
         self.b[t * n * nu..(t + 1) * n * nu].fill(0.0);
         self.c[t * ny * n..(t + 1) * ny * n].fill(0.0);
+        self.clear_offsets(t);
+    }
+
+    /// Step `t`'s offsets ← zero (before [`LtvSteps::add_offsets`]).
+    pub(crate) fn clear_offsets(&mut self, t: usize) {
+        let (n, ny) = (self.n, self.ny);
         self.e[t * n..(t + 1) * n].fill(0.0);
         self.h[t * ny..(t + 1) * ny].fill(0.0);
     }
@@ -168,18 +174,51 @@ impl LtvSteps {
         offsets: Option<(&DVector<f64>, &DVector<f64>)>,
     ) {
         let (n, nu, ny) = (self.n, self.nu, self.ny);
-        let add = |dst: &mut [f64], src: &[f64]| {
-            for (d, s) in dst.iter_mut().zip(src) {
-                *d += w * s;
-            }
-        };
-        add(&mut self.a[t * n * n..(t + 1) * n * n], a.as_slice());
-        add(&mut self.b[t * n * nu..(t + 1) * n * nu], b.as_slice());
-        add(&mut self.c[t * ny * n..(t + 1) * ny * n], c.as_slice());
+        add_scaled(&mut self.a[t * n * n..(t + 1) * n * n], w, a.as_slice());
+        add_scaled(&mut self.b[t * n * nu..(t + 1) * n * nu], w, b.as_slice());
+        add_scaled(&mut self.c[t * ny * n..(t + 1) * ny * n], w, c.as_slice());
+        self.add_offsets(t, w, offsets);
+    }
+
+    /// Step `t`'s offsets += `w` × one model's (the offset part of
+    /// [`LtvSteps::add_to_step`]).
+    pub(crate) fn add_offsets(
+        &mut self,
+        t: usize,
+        w: f64,
+        offsets: Option<(&DVector<f64>, &DVector<f64>)>,
+    ) {
+        let (n, ny) = (self.n, self.ny);
         if let Some((e, h)) = offsets {
-            add(&mut self.e[t * n..(t + 1) * n], e.as_slice());
-            add(&mut self.h[t * ny..(t + 1) * ny], h.as_slice());
+            add_scaled(&mut self.e[t * n..(t + 1) * n], w, e.as_slice());
+            add_scaled(&mut self.h[t * ny..(t + 1) * ny], w, h.as_slice());
         }
+    }
+
+    /// Steps `1 … Np−2` ← steps `2 … Np−1` (the horizon moved on by one sample: the
+    /// models a shifted condensing's steps carry, without forming them again); steps 0
+    /// and `Np−1` are left for the caller.
+    pub(crate) fn move_on(&mut self) {
+        let (n, nu, ny, np) = (self.n, self.nu, self.ny, self.np);
+        if np < 3 {
+            return;
+        }
+        for (values, size) in [
+            (&mut self.a, n * n),
+            (&mut self.b, n * nu),
+            (&mut self.c, ny * n),
+            (&mut self.e, n),
+            (&mut self.h, ny),
+        ] {
+            values.copy_within(2 * size..np * size, size);
+        }
+    }
+}
+
+/// `dst += w · src`, entry by entry.
+fn add_scaled(dst: &mut [f64], w: f64, src: &[f64]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d += w * s;
     }
 }
 
@@ -328,18 +367,22 @@ impl Condensed {
             }
         }
         // Tᵀ(M⊗Qu)T + I⊗QΔu for block lower-triangular ones T: block (l, m) =
-        // Σ_{j ≥ max(l,m)} mult_j Qu, from the suffix sums of the multiplicities.
+        // Σ_{j ≥ max(l,m)} mult_j Qu, from the suffix sums of the multiplicities; then
+        // QΔu on the diagonal.
         let suffix: Vec<f64> = (0..nc).map(|j| self.mult[j..].iter().sum()).collect();
-        for l in 0..nc {
-            for m in 0..nc {
+        for m in 0..nc {
+            for l in 0..nc {
                 let w = suffix[l.max(m)];
                 for i in 0..nu {
-                    self.h[(l * nu + i, m * nu + i)] += w * self.qu[i];
+                    h[(m * nu + i) * nz + l * nu + i] += w * self.qu[i];
                 }
             }
-            for i in 0..nu {
-                let qdu = (settings.input_rate_weights[i] / settings.input_scale[i]).powi(2);
-                self.h[(l * nu + i, l * nu + i)] += qdu;
+        }
+        for i in 0..nu {
+            let qdu = (settings.input_rate_weights[i] / settings.input_scale[i]).powi(2);
+            for l in 0..nc {
+                let d = l * nu + i;
+                h[d * nz + d] += qdu;
             }
         }
         self.regularization = regularization(&self.h, &mut steps.cholesky, &mut steps.lanczos);
@@ -348,18 +391,29 @@ impl Condensed {
         }
         self.objective_scale = self.h.diagonal().max().max(f64::MIN_POSITIVE);
         self.slack_scale = (settings.ecr_weight / self.objective_scale).sqrt();
-        let mut a_changed = false;
-        for (index, row) in self.rows.iter().enumerate() {
-            let (t, i, sign) = match *row {
-                Row::YMax { t, i } => (t, i, 1.0),
-                Row::YMin { t, i } => (t, i, -1.0),
-                _ => continue,
-            };
+        // The soft output rows of A hold rows of S: column by column (both contiguous).
+        let soft = |row: &Row| match *row {
+            Row::YMax { t, i } => Some((t * ny + i, i, 1.0)),
+            Row::YMin { t, i } => Some((t * ny + i, i, -1.0)),
+            _ => None,
+        };
+        let a_changed = self.rows.iter().any(|row| soft(row).is_some());
+        if a_changed {
+            let (rows, ld) = (self.a.nrows(), self.s.nrows());
+            let (a, s) = (self.a.as_mut_slice(), self.s.as_slice());
             for c in 0..nz {
-                self.a[(index, c)] = sign * self.s[(t * ny + i, c)];
+                let (a_column, s_column) = (&mut a[c * rows..(c + 1) * rows], &s[c * ld..]);
+                for (index, row) in self.rows.iter().enumerate() {
+                    if let Some((source, _, sign)) = soft(row) {
+                        a_column[index] = sign * s_column[source];
+                    }
+                }
             }
-            self.a[(index, nz)] = -settings.output_scale[i] / self.slack_scale;
-            a_changed = true;
+            for (index, row) in self.rows.iter().enumerate() {
+                if let Some((_, i, _)) = soft(row) {
+                    self.a[(index, nz)] = -settings.output_scale[i] / self.slack_scale;
+                }
+            }
         }
         a_changed
     }
