@@ -209,7 +209,7 @@ def test_misuse_of_the_fmi3_entry_points_is_an_error_with_a_message(mpc3_fmu, tm
             (lambda: mpc.slave.setFloat64([mpc.vr["q_meas"]], [0.0]),
              "nValues = 1, but the value references name 2"),
             (lambda: mpc.slave.getFloat64([mpc.vr["tau"]], 3), "nValues = 3"),
-            (lambda: mpc.slave.setFloat64([mpc.vr["tau"]], [0.0, 0.0]), "cannot set `tau1`"),
+            (lambda: mpc.slave.setFloat64([mpc.vr["tau"]], [0.0, 0.0]), "cannot set `tau[1]` (vr 2000): it is an output"),
             (lambda: mpc.slave.setBoolean([mpc.vr["preview_input"]], [False]), "preview_input"),
         ]:
             state = mpc.slave.getFMUState()
@@ -410,7 +410,10 @@ def test_a_refused_or_conflicting_model_matrix_fails_with_the_reason(mpc3_fmu, t
         bad = A.flatten()
         bad[1] = math.nan
         expect_error(mpc, lambda: mpc.set("A", bad), "`A[1,2]` (vr 10000)")
-        assert "must be a finite number" in mpc.messages[-1][1]
+        message = mpc.messages[-1][1]
+        assert "must be a finite number" in message
+        # Once, in the array's terms (no element-internal value reference).
+        assert message.count("A[1,2]") == 1 and "10001" not in message, message
     finally:
         mpc.slave.freeInstance()
     # An unstable mode (pole 1.5) the outputs do not see: no estimator exists, and the
@@ -475,7 +478,8 @@ def test_model_matrices_are_fixed_and_travel_in_the_fmu_state(mpc3_fmu):
         # After initialisation the matrices are fixed: refused, naming the element.
         state = first.slave.getFMUState()
         expect_error(first, lambda: first.set("B", other["B"]), "`B[1,1]` (vr 50000)")
-        assert "it is a fixed parameter" in first.messages[-1][1]
+        message = first.messages[-1][1]
+        assert "it is a fixed parameter" in message and message.count("B[1,1]") == 1, message
         first.slave.setFMUState(state)
         first.slave.freeFMUState(state)
         np.testing.assert_array_equal(first.get("B", 8), other["B"])

@@ -104,7 +104,7 @@ def test_fmu_state_round_trip_and_misuse(plant3_fmu):
     assert slave.getFloat64([vr["q"], vr["dq"]], 4) == at_one_second
     # Misuse: an output set, a wrong count of values, a NaN, an unknown value reference.
     for call, expected in [
-        (lambda: slave.setFloat64([vr["q"]], [0.0, 0.0]), "cannot set `q1`"),
+        (lambda: slave.setFloat64([vr["q"]], [0.0, 0.0]), "cannot set `q[1]` (vr 3): it is an output"),
         (lambda: slave.getFloat64([vr["q"]], 1), "nValues = 1, but the value references name 2"),
         (lambda: slave.setFloat64([vr["tau"]], [float("nan"), 0.0]), "must be a finite number"),
         (lambda: slave.getFloat64([9999]), "no Float64 variable with value reference 9999"),

@@ -259,7 +259,7 @@ fn write_all<M: Model, T: Copy>(
         for (k, element) in var.elements.iter().enumerate() {
             check_settable(element, inst.state)
                 .and_then(|()| check(element, values[i]))
-                .map_err(|e| in_array(var, k, e))?;
+                .map_err(|e| in_array(var, element, k, e))?;
             i += 1;
         }
     }
@@ -275,22 +275,21 @@ fn write_all<M: Model, T: Copy>(
     Ok(())
 }
 
-/// An element's error, naming the array it belongs to and the element's 1-based
-/// indices (FMI 3.0 users see the array).
-fn in_array(var: &Variable3, index: usize, e: FmuError) -> FmuError {
-    if var.array {
-        FmuError {
-            message: format!(
-                "`{}` (vr {}): {}",
-                var.element_name(index),
-                var.vr,
-                e.message
-            ),
-            ..e
-        }
-    } else {
-        e
+/// An element's error in the array's terms: the element's 1-based indices and the
+/// array's value reference (FMI 3.0 users see the array) where the message names the
+/// element's own variable, else as a prefix.
+fn in_array(var: &Variable3, element: &Variable, index: usize, e: FmuError) -> FmuError {
+    if !var.array {
+        return e;
     }
+    let in_terms = format!("`{}` (vr {})", var.element_name(index), var.vr);
+    let own = format!("`{}` (vr {})", element.name, element.vr);
+    let message = if e.message.contains(&own) {
+        e.message.replace(&own, &in_terms)
+    } else {
+        format!("{in_terms}: {}", e.message)
+    };
+    FmuError { message, ..e }
 }
 
 macro_rules! getter3 {
