@@ -289,10 +289,10 @@ impl Scheduling {
     /// The models of each transition of the horizon ([`Scheduling::weights`]): `t = 0`
     /// at the measured pose `y`, `t ≥ 1` at the reference row `t − 1` of the stacked
     /// reference `r` (`np` rows); with the poses of the steps (`poses`, row-major).
-    /// Weights are a function of the pose alone, so a step at the pose a step of the last
-    /// schedule had, bit for bit — one step later when the preview has moved on by one
-    /// sample, the same step when the reference is held — takes that step's weights
-    /// instead of searching the set again.
+    /// Weights are a function of the pose alone (equal poses, ±0 included, give the same
+    /// bits), so a step at a pose equal to the one a step of the last schedule had — one
+    /// step later when the preview has moved on by one sample, the same step when the
+    /// reference is held — takes that step's weights instead of searching the set again.
     fn schedule(&self, y: &[f64], r: &[f64], np: usize, poses: &mut Vec<f64>) -> Schedule {
         let ny = y.len();
         poses.clear();
