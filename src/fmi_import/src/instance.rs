@@ -550,6 +550,21 @@ impl Instance {
         })
     }
 
+    /// `call` with the value references of `refs` in the instance's reusable buffer (no
+    /// allocation per batch once it has grown).
+    fn with_value_references<R: Copy + Into<ScalarRef>, T>(
+        &mut self,
+        refs: &[R],
+        call: impl FnOnce(&mut Self, &[u32]) -> T,
+    ) -> T {
+        let mut vrs = std::mem::take(&mut self.scratch_vrs);
+        vrs.clear();
+        vrs.extend(refs.iter().map(|&r| r.into().value_reference));
+        let result = call(self, &vrs);
+        self.scratch_vrs = vrs;
+        result
+    }
+
     /// `fmi2GetReal` / `fmi3GetFloat64` on a batch of scalars (`out.len() ==
     /// refs.len()`); FMI 3.0 array elements are read in one call with their arrays.
     pub fn get_reals<R: Copy + Into<ScalarRef>>(
@@ -564,11 +579,8 @@ impl Instance {
         }
         self.ensure_usable(function)?;
         match self.fmu.shared.description.fmi {
-            FmiVersion::Fmi2 => {
-                let mut vrs = std::mem::take(&mut self.scratch_vrs);
-                vrs.clear();
-                vrs.extend(refs.iter().map(|&r| r.into().value_reference));
-                let result = self.call(
+            FmiVersion::Fmi2 => self.with_value_references(refs, |this, vrs| {
+                this.call(
                     function,
                     None,
                     || format!("vr={vrs:?}"),
@@ -579,10 +591,8 @@ impl Instance {
                         },
                         Functions::Fmi3(_) => unreachable!("version checked"),
                     },
-                );
-                self.scratch_vrs = vrs;
-                result
-            }
+                )
+            }),
             FmiVersion::Fmi3 => {
                 let fmu = self.fmu.clone();
                 let mut layouts = std::mem::take(&mut self.layouts);
@@ -634,11 +644,8 @@ impl Instance {
         }
         self.ensure_usable(function)?;
         match self.fmu.shared.description.fmi {
-            FmiVersion::Fmi2 => {
-                let mut vrs = std::mem::take(&mut self.scratch_vrs);
-                vrs.clear();
-                vrs.extend(refs.iter().map(|&r| r.into().value_reference));
-                let result = self.call(
+            FmiVersion::Fmi2 => self.with_value_references(refs, |this, vrs| {
+                this.call(
                     function,
                     None,
                     || format!("vr={vrs:?}, value={values:?}"),
@@ -649,10 +656,8 @@ impl Instance {
                         },
                         Functions::Fmi3(_) => unreachable!("version checked"),
                     },
-                );
-                self.scratch_vrs = vrs;
-                result
-            }
+                )
+            }),
             FmiVersion::Fmi3 => {
                 let fmu = self.fmu.clone();
                 let md = &fmu.shared.description;

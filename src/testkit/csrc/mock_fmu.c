@@ -69,6 +69,12 @@ typedef struct {
 } Mock;
 
 #define M ((Mock *)c)
+
+/* The experiment's start (both versions' initialisation). */
+static void start_experiment(Mock *m, double start) {
+  m->t0 = start;
+  m->last_ok = start;
+}
 #define EXPORT __attribute__((visibility("default")))
 
 EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
@@ -101,8 +107,7 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tol_defined, 
   (void)tol;
   (void)stop_defined;
   (void)stop;
-  M->t0 = start;
-  M->last_ok = start;
+  start_experiment(M, start);
   return OK;
 }
 
@@ -253,8 +258,7 @@ EXPORT int fmi3EnterInitializationMode(void *c, bool tol_defined, double tol, do
   (void)tol;
   (void)stop_defined;
   (void)stop;
-  M->t0 = start;
-  M->last_ok = start;
+  start_experiment(M, start);
   return OK;
 }
 
