@@ -224,7 +224,7 @@ impl DualActiveSetQp {
             previous_working: Vec::with_capacity(n),
             max_iter,
         };
-        qp.refactor(p, Some(a)).then_some(qp)
+        qp.refactor(p, Some(a), None).then_some(qp)
     }
 
     /// The minimiser of the last successful solve.
@@ -605,32 +605,31 @@ impl DualActiveSetQp {
 
 /// `m` (`n × n`, column-major, symmetric: only the lower triangle is read) ← its
 /// Cholesky factor `L` (lower triangle; the strict upper triangle is left as it was).
-/// Column-oriented (each update an axpy on contiguous columns). False when `m` is not
-/// numerically positive definite or not finite.
-#[multiversion(targets("x86_64+avx2"))]
+/// Column-oriented (each update an axpy on contiguous columns), the updates fused
+/// multiply-adds (`mul_add`: one rounding each, the same bits with or without the FMA
+/// instruction). False when `m` is not numerically positive definite or not finite.
+#[multiversion(targets("x86_64+avx2+fma"))]
 pub(crate) fn cholesky_in_place(m: &mut [f64], n: usize) -> bool {
     debug_assert_eq!(m.len(), n * n);
     for j in 0..n {
         let (done, rest) = m.split_at_mut(j * n);
         let col = &mut rest[j..n];
-        // Two columns of the factor per pass over `col` (the same subtractions in the
-        // same order as one at a time: the same bits, half the loads and stores).
+        let factor = |k: usize| &done[k * n + j..k * n + n];
+        // Four columns of the factor per pass over `col` (the same updates in the same
+        // order as one at a time: the same bits, a quarter of the loads and stores).
         let mut k = 0;
-        while k + 1 < j {
-            let first = &done[k * n + j..k * n + n];
-            let second = &done[(k + 1) * n + j..(k + 1) * n + n];
-            let (l1, l2) = (first[0], second[0]);
-            for ((x, a), b) in col.iter_mut().zip(first).zip(second) {
-                *x = (*x - l1 * a) - l2 * b;
-            }
-            k += 2;
+        while k + 3 < j {
+            let (f0, f1, f2, f3) = (factor(k), factor(k + 1), factor(k + 2), factor(k + 3));
+            subtract_four(col, [f0, f1, f2, f3]);
+            k += 4;
         }
-        if k < j {
-            let factor = &done[k * n + j..k * n + n];
-            let ljk = factor[0];
-            for (x, l) in col.iter_mut().zip(factor) {
-                *x -= ljk * l;
+        while k < j {
+            let f = factor(k);
+            let l = -f[0];
+            for (x, a) in col.iter_mut().zip(f) {
+                *x = l.mul_add(*a, *x);
             }
+            k += 1;
         }
         let d = col[0];
         // `!(d > 0)` also catches NaN.
@@ -643,6 +642,22 @@ pub(crate) fn cholesky_in_place(m: &mut [f64], n: usize) -> bool {
         }
     }
     true
+}
+
+/// `x ← x − f₀[0] f₀ − f₁[0] f₁ − f₂[0] f₂ − f₃[0] f₃`, in that order, each a fused
+/// multiply-add (a function of its own: its slices' arguments are known not to overlap,
+/// so the loop vectorises).
+#[inline(always)] // into the FMA copy of `cholesky_in_place`
+fn subtract_four(x: &mut [f64], f: [&[f64]; 4]) {
+    let len = x.len();
+    let [f0, f1, f2, f3] = f.map(|column| &column[..len]);
+    let [l0, l1, l2, l3] = [-f0[0], -f1[0], -f2[0], -f3[0]];
+    for i in 0..len {
+        x[i] = l3.mul_add(
+            f3[i],
+            l2.mul_add(f2[i], l1.mul_add(f1[i], l0.mul_add(f0[i], x[i]))),
+        );
+    }
 }
 
 /// `z = −P⁻¹ q = −L⁻ᵀ (L⁻¹ q)` for the factor `L` (lower triangle of `l`,
@@ -726,12 +741,31 @@ impl DualActiveSetQp {
     /// prediction of the scheduled [`crate::Mpc`], whose Hessian changes every sample.
     /// False (the solver is then unusable until a successful refactorisation, its working
     /// set empty) when `P` is not numerically positive definite or the data not finite.
-    pub(crate) fn refactor(&mut self, p: &DMatrix<f64>, a: Option<&DMatrix<f64>>) -> bool {
+    ///
+    /// With `start` (rows of the QP, ascending) the working set starts as those rows
+    /// instead: e.g. another solver's last active set, of a QP on the same rows. The
+    /// start changes the path only: the answer is a function of the active set found.
+    pub(crate) fn refactor(
+        &mut self,
+        p: &DMatrix<f64>,
+        a: Option<&DMatrix<f64>>,
+        start: Option<&[usize]>,
+    ) -> bool {
         let n = self.n;
         assert_eq!(p.shape(), (n, n), "P shape");
         self.previous_working.clear();
-        self.previous_working.extend_from_slice(&self.working);
-        self.previous_working.sort_unstable();
+        match start {
+            Some(rows) => {
+                debug_assert!(
+                    rows.windows(2).all(|w| w[0] < w[1]) && rows.iter().all(|&r| r < self.m)
+                );
+                self.previous_working.extend_from_slice(rows);
+            }
+            None => {
+                self.previous_working.extend_from_slice(&self.working);
+                self.previous_working.sort_unstable();
+            }
+        }
         self.clear_working_set();
         if let Some(a) = a {
             assert_eq!(a.shape(), (self.m, n), "A shape");

@@ -243,6 +243,10 @@ struct Condensed {
     gradient_map: DMatrix<f64>,
     /// `g₀ = SᵀQy offset` (zeros without an offset), length nz.
     gradient_constant: Vec<f64>,
+    /// Whether the last condensing formed `gradient_map` and `gradient_constant` (the
+    /// time-invariant one always; a time-varying one for a held reference only, where
+    /// the map is used: otherwise `g = SᵀQy(f − R)` directly, one pass over `S`).
+    gradient_map_current: bool,
     /// Multiplicity of each move in the input-weight term: 1, …, 1, Np − Nu + 1.
     mult: Vec<f64>,
     /// Diagonal regularisation added to `H`.
@@ -366,6 +370,8 @@ struct Local {
     input_deviation: Vec<f64>,
     /// `[x̂; u[k−1] − u0; y0 − r]` of the sample (scratch), length n + nu + ny.
     gradient_input: Vec<f64>,
+    /// `Qy (f − R)` of the sample (scratch), length ny·Np.
+    weighted_error: Vec<f64>,
     /// The columns of `[Φ, s, 1⊗y0, offset]` (the offset column only with an offset) in
     /// panels of [`PREDICTION_BLOCK`] rows, column after column inside a panel (rows
     /// padded with zeros to whole panels): `f = [Φ, s, 1⊗y0, offset] [x̂; u[k−1] − u0;

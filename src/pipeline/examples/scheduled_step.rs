@@ -17,9 +17,9 @@ use twolink_pipeline::scheduling::{library_settings, physics_set, tasks, PHYSICS
 
 /// One sample of the controller (kept out of line: callgrind's toggle).
 #[inline(never)]
-fn controller_step(mpc: &mut Mpc, y: &[f64], preview: &[f64]) -> anyhow::Result<[f64; 2]> {
+fn controller_step(mpc: &mut Mpc, y: &[f64], preview: &[f64]) -> anyhow::Result<([f64; 2], u32)> {
     let step = mpc.step_with_preview(y, preview)?;
-    Ok([step.u[0], step.u[1]])
+    Ok(([step.u[0], step.u[1]], step.iterations))
 }
 
 fn main() -> anyhow::Result<()> {
@@ -51,22 +51,27 @@ fn main() -> anyhow::Result<()> {
     mpc.start_at_rest(&start, &[g[0], g[1]])?;
     let mut state = ArmState::at_rest(Vector2::new(start[0], start[1]));
     let mut times = Vec::with_capacity(n_steps + 1);
+    let mut iterations = Vec::with_capacity(n_steps + 1);
     for k in 0..=n_steps {
         let y = [state.q[0], state.q[1]];
         let preview = table.preview_rows(0.0, TS, k as u64, np);
         let t0 = std::time::Instant::now();
-        let u = controller_step(&mut mpc, &y, &preview)?;
+        let (u, qp_iterations) = controller_step(&mut mpc, &y, &preview)?;
         times.push(t0.elapsed().as_secs_f64() * 1e3);
+        iterations.push(qp_iterations);
         state = Integrator::default().advance(&p, &state, Vector2::new(u[0], u[1]), TS)?;
     }
     times.sort_by(f64::total_cmp);
     let pick = |q: f64| times[((times.len() - 1) as f64 * q).round() as usize];
+    let total: u32 = iterations.iter().sum();
     println!(
-        "{}, {kind}: {} samples, step median {:.3} ms, p99 {:.3} ms",
+        "{}, {kind}: {} samples, step median {:.3} ms, p99 {:.3} ms, QP iterations mean {:.2}, max {}",
         task.name,
         times.len(),
         pick(0.5),
-        pick(0.99)
+        pick(0.99),
+        f64::from(total) / iterations.len() as f64,
+        iterations.iter().max().unwrap_or(&0)
     );
     Ok(())
 }

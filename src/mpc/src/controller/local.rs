@@ -82,7 +82,7 @@ impl Local {
         let mut qp = Condensed::layout(kalman.n(), &settings, nu, ny);
         let mut steps = LtvSteps::new(kalman.n(), nu, ny, np, nc, qp.a.ncols());
         steps.set_constant(&kalman.a, &kalman.b, &kalman.c);
-        qp.condense(&mut steps, &settings, nu, ny, None, Condensing::Full);
+        qp.condense(&mut steps, &settings, nu, ny, None, Condensing::Full, true);
         let u_target = match &settings.input_target {
             Some(t) => DVector::from_column_slice(t),
             None => model.u0.clone(),
@@ -149,6 +149,7 @@ impl Local {
             y0_stacked: Vec::new(),
             input_deviation: vec![0.0; nu],
             gradient_input: vec![0.0; kalman_n + nu + ny],
+            weighted_error: vec![0.0; ny * np],
             prediction_panels: Vec::new(),
             prediction_input: Vec::with_capacity(kalman_n + nu + 2),
             sample_vectors: Some(sample_vectors),
@@ -660,6 +661,15 @@ impl Local {
 
     pub(crate) fn estimator(&self) -> &SteadyStateKalman {
         &self.kalman
+    }
+
+    /// The active-set solver's working set, ascending, into `rows` (empty without one).
+    pub(crate) fn active_rows(&self, rows: &mut Vec<usize>) {
+        rows.clear();
+        if let Some(solver) = &self.active_set {
+            rows.extend_from_slice(solver.working_set());
+            rows.sort_unstable();
+        }
     }
 
     /// Number of QP variables.

@@ -56,7 +56,8 @@ pub(crate) struct LtvSteps {
     np: usize,
     a: Vec<f64>,
     b: Vec<f64>,
-    c: Vec<f64>,
+    /// `Cₜ` by rows (row `o` contiguous): each output a dot product with a state vector.
+    c_rows: Vec<f64>,
     e: Vec<f64>,
     h: Vec<f64>,
     /// Whether the steps carry offsets (`e`, `h`); false: all zero, no free-response
@@ -64,12 +65,10 @@ pub(crate) struct LtvSteps {
     pub(crate) offsets: bool,
     transition: DMatrix<f64>,
     product: DMatrix<f64>,
-    /// State responses `Wₘ` of the moves, row-major n × nu·Nu (row `i` holds state `i`
-    /// of every move's response), and the next ones.
+    /// State responses `Wₘ` of the moves, column-major n × nu·Nu (a move's response to
+    /// one input contiguous), and the next ones.
     responses: Vec<f64>,
     responses_next: Vec<f64>,
-    /// One step's rows of `S`, row-major ny × nu·Nu.
-    output_rows: Vec<f64>,
     /// `SᵀQ_y`, nu·Nu × ny·Np (the rows of `S` weighted, as columns).
     weighted_rows: DMatrix<f64>,
     /// The first move's rows of `SᵀQ_y` (nu × ny·Np, row-major).
@@ -103,7 +102,7 @@ impl LtvSteps {
             np,
             a: vec![0.0; np * n * n],
             b: vec![0.0; np * n * nu],
-            c: vec![0.0; np * ny * n],
+            c_rows: vec![0.0; np * ny * n],
             e: vec![0.0; np * n],
             h: vec![0.0; np * ny],
             offsets: false,
@@ -111,7 +110,6 @@ impl LtvSteps {
             product: DMatrix::zeros(n, n),
             responses: vec![0.0; n * nu * nc],
             responses_next: vec![0.0; n * nu * nc],
-            output_rows: vec![0.0; ny * nu * nc],
             weighted_rows: DMatrix::zeros(nu * nc, np * ny),
             first_weights: vec![0.0; np * ny * nu],
             blocks: DMatrix::zeros(np * ny, n + nu + ny + 1),
@@ -150,7 +148,7 @@ impl LtvSteps {
         let (n, nu, ny) = (self.n, self.nu, self.ny);
         self.a[t * n * n..(t + 1) * n * n].fill(0.0);
         self.b[t * n * nu..(t + 1) * n * nu].fill(0.0);
-        self.c[t * ny * n..(t + 1) * ny * n].fill(0.0);
+        self.c_rows[t * ny * n..(t + 1) * ny * n].fill(0.0);
         self.clear_offsets(t);
     }
 
@@ -176,7 +174,12 @@ impl LtvSteps {
         let (n, nu, ny) = (self.n, self.nu, self.ny);
         add_scaled(&mut self.a[t * n * n..(t + 1) * n * n], w, a.as_slice());
         add_scaled(&mut self.b[t * n * nu..(t + 1) * n * nu], w, b.as_slice());
-        add_scaled(&mut self.c[t * ny * n..(t + 1) * ny * n], w, c.as_slice());
+        let rows = &mut self.c_rows[t * ny * n..(t + 1) * ny * n];
+        for (o, row) in rows.chunks_exact_mut(n).enumerate() {
+            for (k, v) in row.iter_mut().enumerate() {
+                *v += w * c[(o, k)];
+            }
+        }
         self.add_offsets(t, w, offsets);
     }
 
@@ -206,7 +209,7 @@ impl LtvSteps {
         for (values, size) in [
             (&mut self.a, n * n),
             (&mut self.b, n * nu),
-            (&mut self.c, ny * n),
+            (&mut self.c_rows, ny * n),
             (&mut self.e, n),
             (&mut self.h, ny),
         ] {
@@ -315,6 +318,7 @@ impl Condensed {
             h: DMatrix::zeros(nz, nz),
             gradient_map: DMatrix::zeros(nz, n + nu + ny),
             gradient_constant: vec![0.0; nz],
+            gradient_map_current: false,
             mult,
             regularization: 0.0,
             objective_scale: 1.0,
@@ -339,10 +343,11 @@ impl Condensed {
         ny: usize,
         offset: Option<&mut DVector<f64>>,
         mode: Condensing,
+        with_map: bool,
     ) -> bool {
         let nc = settings.control_horizon;
         let mode = if nc >= 3 { mode } else { Condensing::Full };
-        condense_ltv(self, steps, nc, offset, mode);
+        condense_ltv(self, steps, nc, offset, mode, with_map);
         self.refresh_hessian(steps, settings, nu, ny)
     }
 
@@ -420,17 +425,17 @@ impl Condensed {
 }
 
 /// `Φ`, `S`, the step-response stack, the free-response offset (into `offset`,
-/// length ny·Np), `SᵀQ_yS` (the upper triangle of `qp.sqs`), the gradient map
-/// `SᵀQ_y[Φ, s, 1⊗I]` and `g₀ = SᵀQ_y offset` from `steps`: one forward pass over
-/// the horizon (module documentation) forms each step's rows of `S` once, from the
-/// state responses kept row-major (each state's responses to all moves one
-/// contiguous axpy per `Aₜ` entry), and writes them to `S` and, weighted, to
-/// `SᵀQ_y` (a column per prediction row, contiguous); then `SᵀQ_yS` by the ascending
-/// sums of [`Products::sum`] and the gradient map with `g₀` as a matrixmultiply
-/// product on `SᵀQ_y`. Plain loops for the products with `Aₜ` and `Cₜ`: through
-/// matrixmultiply (packing, edge kernels) the recursion takes more instructions.
-/// Compiled for AVX2 as well, chosen at run time: the same operations in the same
-/// order on twice as many lanes, so the same bits.
+/// length ny·Np), `SᵀQ_yS` (the upper triangle of `qp.sqs`) and, when `with_map`, the
+/// gradient map `SᵀQ_y[Φ, s, 1⊗I]` with `g₀ = SᵀQ_y offset` from `steps`: one forward
+/// pass over the horizon (module documentation) forms each step's rows of `S` once,
+/// from the state responses kept column-major (each move's response to one input an
+/// axpy per column of `Aₜ`, the outputs dot products with the rows of `Cₜ`), and
+/// writes them to `S` and, weighted, to `SᵀQ_y` (a column per prediction row,
+/// contiguous); then `SᵀQ_yS` by the ascending sums of [`Products::sum`] and the
+/// gradient map with `g₀` as a matrixmultiply product on `SᵀQ_y`. Plain loops for the
+/// products with `Aₜ` and `Cₜ`: through matrixmultiply (packing, edge kernels) the
+/// recursion takes more instructions. Compiled for AVX2 as well, chosen at run time:
+/// the same operations in the same order on twice as many lanes, so the same bits.
 #[multiversion(targets("x86_64+avx2"))]
 fn condense_ltv(
     qp: &mut Condensed,
@@ -438,6 +443,7 @@ fn condense_ltv(
     nc: usize,
     offset: Option<&mut DVector<f64>>,
     mode: Condensing,
+    with_map: bool,
 ) {
     let LtvSteps { n, nu, ny, np, .. } = *steps;
     let nz = nu * nc;
@@ -445,7 +451,7 @@ fn condense_ltv(
     let LtvSteps {
         a,
         b,
-        c,
+        c_rows,
         e,
         h,
         transition,
@@ -454,7 +460,6 @@ fn condense_ltv(
         responses_next,
         affine,
         affine_next,
-        output_rows,
         weighted_rows,
         first_weights,
         blocks,
@@ -476,18 +481,16 @@ fn condense_ltv(
         qp.s_free.as_mut_slice(),
         qp.s.as_mut_slice(),
     );
+    let weighted = weighted_rows.as_mut_slice();
     // The interior moves 1 … Nu−2 of a shifted condensing (module documentation).
     let interior = nu..nz - nu;
     if shifted {
         // Wₘ(Np) of the last condensing's moves 2 … Nu−1 are the interior moves'
         // W(Np−1) now; in both buffers, since only the last step updates them.
-        for i in 0..n {
-            let row = &mut responses[i * nz..(i + 1) * nz];
-            row.copy_within(2 * nu..nz, nu);
-            row[..nu].fill(0.0);
-            row[nz - nu..].fill(0.0);
-            responses_next[i * nz..(i + 1) * nz].copy_from_slice(row);
-        }
+        responses.copy_within(2 * nu * n..nz * n, nu * n);
+        responses[..nu * n].fill(0.0);
+        responses[(nz - nu) * n..].fill(0.0);
+        responses_next.copy_from_slice(responses);
         // S(t, m) ← S(t + 1, m + 1) of the last condensing for the interior moves
         // (ascending: each source column is read before it is overwritten).
         for col in interior.clone() {
@@ -496,7 +499,6 @@ fn condense_ltv(
         }
         // `SᵀQ_y` likewise, one contiguous copy per prediction row (Q_y is the same
         // every step, so these are the products a full condensing forms).
-        let weighted = weighted_rows.as_mut_slice();
         for k in 0..ld - ny {
             let from = (k + ny) * nz;
             weighted.copy_within(from + 2 * nu..from + nz, k * nz + nu);
@@ -515,26 +517,20 @@ fn condense_ltv(
     for t in 0..np {
         let a_t = &a[t * n * n..(t + 1) * n * n];
         let b_t = &b[t * n * nu..(t + 1) * n * nu];
-        let c_t = &c[t * ny * n..(t + 1) * ny * n];
+        let c_t = &c_rows[t * ny * n..(t + 1) * ny * n];
         // Φ: P ← Aₜ P, Φₜ = Cₜ P (column-major blocks).
-        for j in 0..n {
-            let out = &mut product[j * n..(j + 1) * n];
+        for (out, p) in product.chunks_exact_mut(n).zip(transition.chunks_exact(n)) {
             out.fill(0.0);
-            for k in 0..n {
-                let pkj = transition[j * n + k];
-                for (o, ak) in out.iter_mut().zip(&a_t[k * n..(k + 1) * n]) {
+            for (&pkj, a_k) in p.iter().zip(a_t.chunks_exact(n)) {
+                for (o, ak) in out.iter_mut().zip(a_k) {
                     *o += ak * pkj;
                 }
             }
         }
         transition.swap_with_slice(product);
-        for j in 0..n {
-            for o in 0..ny {
-                let mut v = 0.0;
-                for k in 0..n {
-                    v += c_t[k * ny + o] * transition[j * n + k];
-                }
-                phi[j * ld + t * ny + o] = v;
+        for (j, p) in transition.chunks_exact(n).enumerate() {
+            for (o, c_o) in c_t.chunks_exact(n).enumerate() {
+                phi[j * ld + t * ny + o] = dot(c_o, p);
             }
         }
         // The moves whose response this step computes: every started one, or for a
@@ -542,91 +538,46 @@ fn condense_ltv(
         // interior ones.
         let active = (t + 1).min(nc) * nu;
         let ranges = step_columns(shifted, t, np, nc, nu, active);
-        // Wₘ ← Aₜ Wₘ + Bₜ (row-major n × nz: each row an axpy over the moves; the
-        // columns of a move join, from 0, when it starts).
-        for i in 0..n {
-            for range in ranges.iter().flatten() {
-                let out = &mut responses_next[i * nz + range.start..i * nz + range.end];
-                for moves in out.chunks_exact_mut(nu) {
-                    for (j, o) in moves.iter_mut().enumerate() {
-                        *o = b_t[j * n + i];
-                    }
+        for col in ranges.iter().flatten().flat_map(|r| r.clone()) {
+            // Wₘ ← Aₜ Wₘ + Bₜ (the columns of a move join, from 0, when it starts).
+            let (w, out) = (
+                &responses[col * n..(col + 1) * n],
+                &mut responses_next[col * n..(col + 1) * n],
+            );
+            out.copy_from_slice(&b_t[(col % nu) * n..(col % nu + 1) * n]);
+            for (&wk, a_k) in w.iter().zip(a_t.chunks_exact(n)) {
+                for (o, ak) in out.iter_mut().zip(a_k) {
+                    *o += ak * wk;
                 }
-                for k in 0..n {
-                    let aik = a_t[k * n + i];
-                    if aik != 0.0 {
-                        let w = &responses[k * nz + range.start..k * nz + range.end];
-                        for (o, wk) in out.iter_mut().zip(w) {
-                            *o += aik * wk;
-                        }
-                    }
-                }
+            }
+            // Rows t of S: Cₜ Wₘ, to S, the step responses and, weighted, `SᵀQ_y`
+            // (column k = q_k × row k of S).
+            let s_column = &mut s[col * ld + t * ny..col * ld + (t + 1) * ny];
+            for (o, (v, c_o)) in s_column.iter_mut().zip(c_t.chunks_exact(n)).enumerate() {
+                *v = dot(c_o, out);
+                let k = t * ny + o;
+                weighted[k * nz + col] = qy[k] * *v;
+            }
+            if col < nu {
+                s_free[col * ld + t * ny..col * ld + (t + 1) * ny].copy_from_slice(s_column);
             }
         }
         std::mem::swap(responses, responses_next);
-        // Rows t of S: Cₜ Wₘ (into the row buffer, then S and the step responses).
-        for o in 0..ny {
-            for range in ranges.iter().flatten() {
-                let row = &mut output_rows[o * nz + range.start..o * nz + range.end];
-                row.fill(0.0);
-                for k in 0..n {
-                    let cok = c_t[k * ny + o];
-                    if cok != 0.0 {
-                        let w = &responses[k * nz + range.start..k * nz + range.end];
-                        for (v, wk) in row.iter_mut().zip(w) {
-                            *v += cok * wk;
-                        }
-                    }
-                }
-                for (col, v) in range.clone().zip(row.iter()) {
-                    s[col * ld + t * ny + o] = *v;
-                }
-            }
-            for i in 0..nu {
-                s_free[i * ld + t * ny + o] = output_rows[o * nz + i];
-            }
-        }
         // Offset of the free response: ξ ← Aₜ ξ + eₜ, offₜ = Cₜ ξ + hₜ.
         if let Some(offset) = offset.as_deref_mut() {
-            for i in 0..n {
-                let mut v = 0.0;
-                for k in 0..n {
-                    v += a_t[k * n + i] * affine[k];
+            affine_next.fill(0.0);
+            for (&xk, a_k) in affine.iter().zip(a_t.chunks_exact(n)) {
+                for (o, ak) in affine_next.iter_mut().zip(a_k) {
+                    *o += ak * xk;
                 }
-                affine_next[i] = v + e[t * n + i];
+            }
+            for (o, e) in affine_next.iter_mut().zip(&e[t * n..(t + 1) * n]) {
+                *o += e;
             }
             std::mem::swap(affine, affine_next);
-            for o in 0..ny {
-                let mut v = 0.0;
-                for k in 0..n {
-                    v += c_t[k * ny + o] * affine[k];
-                }
-                offset[t * ny + o] = v + h[t * ny + o];
+            for (o, c_o) in c_t.chunks_exact(n).enumerate() {
+                offset[t * ny + o] = dot(c_o, affine) + h[t * ny + o];
             }
-        }
-        // `SᵀQ_y` (column k = q_k × row k of S) and `[Φ, s, 1⊗I, offset]` for the
-        // products below.
-        for o in 0..ny {
-            let k = t * ny + o;
-            let q = qy[k];
-            let column = &mut weighted_rows.as_mut_slice()[k * nz..(k + 1) * nz];
-            for range in ranges.iter().flatten() {
-                let row = &output_rows[o * nz + range.start..o * nz + range.end];
-                for (w, v) in column[range.clone()].iter_mut().zip(row) {
-                    *w = q * v;
-                }
-            }
-            let blocks = blocks.as_mut_slice();
-            for j in 0..columns {
-                blocks[j * ld + k] = if j < n {
-                    phi[j * ld + k]
-                } else if j < n + nu {
-                    s_free[(j - n) * ld + k]
-                } else {
-                    f64::from(u8::from(o == j - n - nu))
-                };
-            }
-            blocks[columns * ld + k] = offset.as_deref().map_or(0.0, |off| off[k]);
         }
     }
     // SᵀQ_yS (upper triangle). The rows of the moves after the first: every entry
@@ -643,9 +594,8 @@ fn condense_ltv(
         // moves one later, plus the new last step's rows (ascending: each source
         // column lies after the one written).
         for m2 in interior.clone() {
-            for m1 in nu..=m2 {
-                sqs[m2 * nz + m1] = sqs[(m2 + nu) * nz + m1 + nu];
-            }
+            let from = (m2 + nu) * nz;
+            sqs.copy_within(from + 2 * nu..=from + m2 + nu, m2 * nz + nu);
         }
         for k in ld - ny..ld {
             let w = &weighted[k * nz..(k + 1) * nz];
@@ -676,11 +626,38 @@ fn condense_ltv(
             sqs[m2 * nz + m1] = lane_dot(column, &first_weights[m1 * ld + first..(m1 + 1) * ld]);
         }
     }
-    // The gradient map SᵀQy[Φ, s, 1⊗I] and g₀ = SᵀQy offset in one product.
+    qp.gradient_map_current = with_map;
+    if !with_map {
+        return;
+    }
+    // The gradient map SᵀQy[Φ, s, 1⊗I] and g₀ = SᵀQy offset in one product on
+    // `[Φ, s, 1⊗I, offset]`.
+    let blocks_slice = blocks.as_mut_slice();
+    blocks_slice[..n * ld].copy_from_slice(phi);
+    blocks_slice[n * ld..(n + nu) * ld].copy_from_slice(s_free);
+    for (j, column) in blocks_slice[(n + nu) * ld..columns * ld]
+        .chunks_exact_mut(ld)
+        .enumerate()
+    {
+        for (k, v) in column.iter_mut().enumerate() {
+            *v = f64::from(u8::from(k % ny == j));
+        }
+    }
+    let last = &mut blocks_slice[columns * ld..(columns + 1) * ld];
+    match offset {
+        Some(offset) => last.copy_from_slice(offset),
+        None => last.fill(0.0),
+    }
     gradient.gemm(1.0, &*weighted_rows, &*blocks, 0.0);
     qp.gradient_map.copy_from(&gradient.columns(0, columns));
     qp.gradient_constant
         .copy_from_slice(gradient.column(columns).as_slice());
+}
+
+/// `Σ aᵢ bᵢ` in ascending order from 0 (the order of the recursions' products).
+#[inline(always)] // into the AVX2 copy of `condense_ltv`
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).fold(0.0, |sum, (x, y)| sum + x * y)
 }
 
 /// The shape of `SᵀQ_yS`'s operands: `S` (`ld × nz`, column-major) and `SᵀQ_y`
@@ -712,7 +689,7 @@ impl Products {
 /// `Σ aᵢ bᵢ` in four lanes (`i mod 4`, each in ascending order), then the lanes summed:
 /// independent additions the CPU overlaps and vectorises, in one fixed order.
 #[inline(always)] // into the AVX2 copy of `condense_ltv`
-fn lane_dot(a: &[f64], b: &[f64]) -> f64 {
+pub(super) fn lane_dot(a: &[f64], b: &[f64]) -> f64 {
     let mut lanes = [0.0f64; 4];
     let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
     let (ra, rb) = (a4.remainder(), b4.remainder());
@@ -769,13 +746,19 @@ fn step_columns(
 
 impl Local {
     /// Condense the LTV prediction `steps` into this controller's QP in place (see the
-    /// module documentation) and refactorise the solvers. On an error (the Hessian not
-    /// numerically positive definite) the QP is left inconsistent: the caller must
-    /// condense again before the next solve (the scheduled MPC marks the QP stale).
+    /// module documentation) and refactorise the solvers; with the gradient map when
+    /// `with_map` (for a reference held over the horizon, see `qp_data.rs`); the
+    /// active-set solver's working set from `start` when given (ascending rows, e.g.
+    /// the last sample's active set in another local controller's QP). On an error
+    /// (the Hessian not numerically positive definite) the QP is left inconsistent: the
+    /// caller must condense again before the next solve (the scheduled MPC marks the QP
+    /// stale).
     pub(crate) fn set_time_varying_prediction(
         &mut self,
         steps: &mut LtvSteps,
         mode: Condensing,
+        with_map: bool,
+        start: Option<&[usize]>,
     ) -> Result<(), MpcError> {
         let (nu, ny) = (self.model.nu(), self.model.ny());
         let (np, nc) = (
@@ -792,9 +775,15 @@ impl Local {
         } else {
             None
         };
-        let a_changed = self
-            .qp
-            .condense(steps, &self.settings, nu, ny, offset.as_mut(), mode);
+        let a_changed = self.qp.condense(
+            steps,
+            &self.settings,
+            nu,
+            ny,
+            offset.as_mut(),
+            mode,
+            with_map,
+        );
         self.free_offset = offset;
         self.refresh_prediction_maps();
         // P = 2H/σ, the slack's entry 2 (as `Condensed::solver_hessian`).
@@ -815,7 +804,7 @@ impl Local {
             p[(nvar - 1, nvar - 1)] = 2.0;
         }
         if let Some(solver) = self.active_set.as_mut() {
-            if !solver.refactor(p, a_changed.then_some(&self.qp.a)) {
+            if !solver.refactor(p, a_changed.then_some(&self.qp.a), start) {
                 return Err(MpcError::Solver {
                     reason: "the time-varying QP Hessian is not numerically positive definite"
                         .into(),

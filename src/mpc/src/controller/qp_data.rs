@@ -2,6 +2,7 @@
 //! response and the linear term, from the small constant products refreshed whenever
 //! the prediction changes.
 
+use super::ltv::lane_dot;
 use super::{Local, PREDICTION_BLOCK};
 use nalgebra::DVector;
 
@@ -13,7 +14,22 @@ fn block_of<const W: usize>(m: &[f64], start: usize) -> &[f64; W] {
         .expect("block inside the slice")
 }
 
+/// Whether the stacked reference `r` (rows of `ny`) is the same row over the horizon
+/// (set-point tracking: the linear term from the small map of the condensing).
+pub(super) fn held_over_horizon(r: &[f64], ny: usize) -> bool {
+    r[ny..]
+        .iter()
+        .zip(&r[..r.len() - ny])
+        .fold(true, |same, (a, b)| same & (a == b))
+}
+
 impl Local {
+    /// Whether the QP's gradient map is that of its prediction (see
+    /// [`held_over_horizon`]).
+    pub(crate) fn has_gradient_map(&self) -> bool {
+        self.qp.gradient_map_current
+    }
+
     /// The panels of the free response `f = [Φ, s, 1⊗y0, offset] [x̂; u[k−1] − u0; 1; 1]`
     /// (`prediction_panels`), refreshed whenever the prediction or the offset
     /// changes (construction, [`Local::set_time_varying_prediction`]). The small
@@ -135,40 +151,35 @@ impl Local {
             }
         }
         c0 += c0_partial.iter().sum::<f64>();
-        // g: the small map on [x̂; u[k−1] − u0; y0 − r] when the reference is held
-        // (y0 − r first: no cancellation between two large terms of g), else on
-        // [x̂; u[k−1] − u0; y0] minus SᵀQy R over the rows.
-        let held = r[ny..]
-            .iter()
-            .zip(&r[..rows - ny])
-            .fold(true, |same, (a, b)| same & (a == b));
-        let input = &mut self.gradient_input;
-        input[..n].copy_from_slice(x.as_slice());
-        input[n..n + nu].copy_from_slice(&self.input_deviation);
-        for ((v, &ri), &y0) in input[n + nu..].iter_mut().zip(&r[..ny]).zip(&self.model.y0) {
-            *v = if held { y0 - ri } else { y0 };
-        }
+        // g: the small map on [x̂; u[k−1] − u0; y0 − r] when the reference is held and
+        // the condensing formed it (y0 − r first: no cancellation between two large
+        // terms of g), else SᵀQy(f − R) in one pass over the rows of S.
         let g = self.linear_term.as_mut_slice();
-        g.copy_from_slice(&qp.gradient_constant);
-        for (column, &v) in qp
-            .gradient_map
-            .as_slice()
-            .chunks_exact(g.len())
-            .zip(input.iter())
-        {
-            for (gi, mi) in g.iter_mut().zip(column) {
-                *gi += mi * v;
+        if qp.gradient_map_current && held_over_horizon(r, ny) {
+            let input = &mut self.gradient_input;
+            input[..n].copy_from_slice(x.as_slice());
+            input[n..n + nu].copy_from_slice(&self.input_deviation);
+            for ((v, &ri), &y0) in input[n + nu..].iter_mut().zip(&r[..ny]).zip(&self.model.y0) {
+                *v = y0 - ri;
             }
-        }
-        if !held {
+            g.copy_from_slice(&qp.gradient_constant);
+            for (column, &v) in qp
+                .gradient_map
+                .as_slice()
+                .chunks_exact(g.len())
+                .zip(input.iter())
+            {
+                for (gi, mi) in g.iter_mut().zip(column) {
+                    *gi += mi * v;
+                }
+            }
+        } else {
+            let weighted_error = &mut self.weighted_error;
+            for ((w, (fk, rk)), q) in weighted_error.iter_mut().zip(f.iter().zip(r)).zip(qy) {
+                *w = q * (fk - rk);
+            }
             for (gi, column) in g.iter_mut().zip(qp.s.as_slice().chunks_exact(rows)) {
-                let weighted_reference: f64 = column
-                    .iter()
-                    .zip(qy)
-                    .zip(r)
-                    .map(|((s, q), rk)| s * (q * rk))
-                    .sum();
-                *gi -= weighted_reference;
+                *gi = lane_dot(column, weighted_error);
             }
         }
         let total_mult: f64 = qp.mult.iter().sum();
@@ -235,8 +246,13 @@ mod tests {
             steps.set_step(t, &a, &b, &c, Some((&e, &h)));
         }
         steps.offsets = true;
-        mpc.set_time_varying_prediction(&mut steps, crate::controller::ltv::Condensing::Full)
-            .unwrap();
+        mpc.set_time_varying_prediction(
+            &mut steps,
+            crate::controller::ltv::Condensing::Full,
+            true,
+            None,
+        )
+        .unwrap();
         let x = DVector::from_vec(vec![0.31, -0.72, 1.3, 0.05, -0.4]);
         let u_last = DVector::from_vec(vec![0.9, -0.2]);
         let ramp = DVector::from_fn(rows, |i, _| 0.1 * i as f64 - 0.6);

@@ -195,6 +195,8 @@ pub(crate) struct Scheduling {
     shifted: u64,
     /// Whether a condensing may continue from the last one (else always from scratch).
     continue_condensing: bool,
+    /// The active set handed from one local controller's solver to another's (scratch).
+    start_rows: Vec<usize>,
 }
 
 impl Scheduling {
@@ -252,6 +254,7 @@ impl Scheduling {
             recondensed: 0,
             shifted: 0,
             continue_condensing: true,
+            start_rows: Vec::new(),
         }
     }
 
@@ -350,9 +353,11 @@ impl Scheduling {
         let mut poses = Vec::with_capacity(self.last_poses.len());
         let schedule = self.schedule(y.as_slice(), r.as_slice(), np, &mut poses);
         let j = self.set.nearest(y.as_slice());
-        self.hand_over(local, *current, j);
+        let previous = *current;
+        self.hand_over(local, previous, j);
         *current = j;
-        self.prepare_prediction(local, j, &schedule)?;
+        let held = super::qp_data::held_over_horizon(r.as_slice(), y.len());
+        self.prepare_prediction(local, j, &schedule, held, previous)?;
         if schedule != self.last_schedule {
             self.recondensed += 1;
         }
@@ -362,15 +367,22 @@ impl Scheduling {
         Ok(first)
     }
 
-    /// Make local controller `j`'s QP that of `schedule`, condensed in place; nothing when
-    /// it already is.
+    /// Make local controller `j`'s QP that of `schedule`, condensed in place (with the
+    /// gradient map for a `held` reference); nothing when it already is. When the last
+    /// sample was solved by another local controller (`previous`), `j`'s active-set
+    /// solver starts from that one's active set (the QPs have the same rows): the
+    /// estimate's model changes from sample to sample along a physics set's reference.
     fn prepare_prediction(
         &mut self,
         local: &mut [Local],
         j: usize,
         schedule: &Schedule,
+        held: bool,
+        previous: usize,
     ) -> Result<(), MpcError> {
-        if matches!(&self.prediction[j], Prediction::For(s) if s == schedule) {
+        if matches!(&self.prediction[j], Prediction::For(s) if s == schedule)
+            && (!held || local[j].has_gradient_map())
+        {
             return Ok(());
         }
         // The horizon moved on by one sample since the last condensing (of any local
@@ -393,7 +405,11 @@ impl Scheduling {
         self.prediction[j] = Prediction::Stale;
         self.last_condensed = None;
         self.fill_steps(local, j, schedule, continued);
-        local[j].set_time_varying_prediction(&mut self.steps, mode)?;
+        let start = (previous != j).then(|| {
+            local[previous].active_rows(&mut self.start_rows);
+            &self.start_rows[..]
+        });
+        local[j].set_time_varying_prediction(&mut self.steps, mode, held, start)?;
         self.prediction[j] = Prediction::For(schedule.clone());
         self.last_condensed = Some(j);
         self.shifted += u64::from(mode == Condensing::Shifted);
