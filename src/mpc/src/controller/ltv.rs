@@ -514,71 +514,35 @@ fn condense_ltv(
         (ny..ld).all(|k| qy[k] == qy[k - ny]),
         "Q_y the same every step"
     );
-    for t in 0..np {
-        let a_t = &a[t * n * n..(t + 1) * n * n];
-        let b_t = &b[t * n * nu..(t + 1) * n * nu];
-        let c_t = &c_rows[t * ny * n..(t + 1) * ny * n];
-        // Φ: P ← Aₜ P, Φₜ = Cₜ P (column-major blocks).
-        for (out, p) in product.chunks_exact_mut(n).zip(transition.chunks_exact(n)) {
-            out.fill(0.0);
-            for (&pkj, a_k) in p.iter().zip(a_t.chunks_exact(n)) {
-                for (o, ak) in out.iter_mut().zip(a_k) {
-                    *o += ak * pkj;
-                }
-            }
-        }
-        transition.swap_with_slice(product);
-        for (j, p) in transition.chunks_exact(n).enumerate() {
-            for (o, c_o) in c_t.chunks_exact(n).enumerate() {
-                phi[j * ld + t * ny + o] = dot(c_o, p);
-            }
-        }
-        // The moves whose response this step computes: every started one, or for a
-        // shifted condensing the first and the last move and, at the last step, the
-        // interior ones.
-        let active = (t + 1).min(nc) * nu;
-        let ranges = step_columns(shifted, t, np, nc, nu, active);
-        for col in ranges.iter().flatten().flat_map(|r| r.clone()) {
-            // Wₘ ← Aₜ Wₘ + Bₜ (the columns of a move join, from 0, when it starts).
-            let (w, out) = (
-                &responses[col * n..(col + 1) * n],
-                &mut responses_next[col * n..(col + 1) * n],
-            );
-            out.copy_from_slice(&b_t[(col % nu) * n..(col % nu + 1) * n]);
-            for (&wk, a_k) in w.iter().zip(a_t.chunks_exact(n)) {
-                for (o, ak) in out.iter_mut().zip(a_k) {
-                    *o += ak * wk;
-                }
-            }
-            // Rows t of S: Cₜ Wₘ, to S, the step responses and, weighted, `SᵀQ_y`
-            // (column k = q_k × row k of S).
-            let s_column = &mut s[col * ld + t * ny..col * ld + (t + 1) * ny];
-            for (o, (v, c_o)) in s_column.iter_mut().zip(c_t.chunks_exact(n)).enumerate() {
-                *v = dot(c_o, out);
-                let k = t * ny + o;
-                weighted[k * nz + col] = qy[k] * *v;
-            }
-            if col < nu {
-                s_free[col * ld + t * ny..col * ld + (t + 1) * ny].copy_from_slice(s_column);
-            }
-        }
-        std::mem::swap(responses, responses_next);
-        // Offset of the free response: ξ ← Aₜ ξ + eₜ, offₜ = Cₜ ξ + hₜ.
-        if let Some(offset) = offset.as_deref_mut() {
-            affine_next.fill(0.0);
-            for (&xk, a_k) in affine.iter().zip(a_t.chunks_exact(n)) {
-                for (o, ak) in affine_next.iter_mut().zip(a_k) {
-                    *o += ak * xk;
-                }
-            }
-            for (o, e) in affine_next.iter_mut().zip(&e[t * n..(t + 1) * n]) {
-                *o += e;
-            }
-            std::mem::swap(affine, affine_next);
-            for (o, c_o) in c_t.chunks_exact(n).enumerate() {
-                offset[t * ny + o] = dot(c_o, affine) + h[t * ny + o];
-            }
-        }
+    let mut pass = Pass {
+        a,
+        b,
+        c_rows,
+        e,
+        h,
+        qy,
+        transition: &mut *transition,
+        product: &mut *product,
+        responses: &mut *responses,
+        responses_next: &mut *responses_next,
+        affine: &mut *affine,
+        affine_next: &mut *affine_next,
+        phi: &mut *phi,
+        s_free: &mut *s_free,
+        s: &mut *s,
+        weighted: &mut *weighted,
+        offset: offset.as_deref_mut(),
+    };
+    // The state dimensions of the identified and physics models with their disturbance
+    // states, compiled with the dimension known (fixed-length loops the compiler
+    // unrolls); any other through the same code with the dimension at run time.
+    let dims = (nu, ny, np, nc, shifted);
+    match n {
+        4 => pass.run(4, dims),
+        5 => pass.run(5, dims),
+        6 => pass.run(6, dims),
+        8 => pass.run(8, dims),
+        _ => pass.run(n, dims),
     }
     // SᵀQ_yS (upper triangle). The rows of the moves after the first: every entry
     // summed over the prediction rows in ascending order, so that a continued
@@ -652,6 +616,118 @@ fn condense_ltv(
     qp.gradient_map.copy_from(&gradient.columns(0, columns));
     qp.gradient_constant
         .copy_from_slice(gradient.column(columns).as_slice());
+}
+
+/// The forward pass over the horizon of a condensing (module documentation): the
+/// steps' models in, `Φ`, the rows of `S` (and, weighted, of `SᵀQ_y`) and the offset
+/// out, with the recursions' state in the scratch buffers.
+struct Pass<'a> {
+    a: &'a [f64],
+    b: &'a [f64],
+    c_rows: &'a [f64],
+    e: &'a [f64],
+    h: &'a [f64],
+    qy: &'a [f64],
+    transition: &'a mut [f64],
+    product: &'a mut [f64],
+    responses: &'a mut Vec<f64>,
+    responses_next: &'a mut Vec<f64>,
+    affine: &'a mut Vec<f64>,
+    affine_next: &'a mut Vec<f64>,
+    phi: &'a mut [f64],
+    s_free: &'a mut [f64],
+    s: &'a mut [f64],
+    weighted: &'a mut [f64],
+    offset: Option<&'a mut [f64]>,
+}
+
+impl Pass<'_> {
+    /// Steps `0 … Np−1` for `n` states; `(nu, ny, np, nc, shifted)`.
+    #[inline(always)] // into each dimension's arm of `condense_ltv`
+    fn run(&mut self, n: usize, (nu, ny, np, nc, shifted): (usize, usize, usize, usize, bool)) {
+        let (nz, ld) = (nu * nc, np * ny);
+        for t in 0..np {
+            let a_t = &self.a[t * n * n..(t + 1) * n * n];
+            let b_t = &self.b[t * n * nu..(t + 1) * n * nu];
+            let c_t = &self.c_rows[t * ny * n..(t + 1) * ny * n];
+            // Φ: P ← Aₜ P, Φₜ = Cₜ P (column-major blocks).
+            for (out, p) in self
+                .product
+                .chunks_exact_mut(n)
+                .zip(self.transition.chunks_exact(n))
+            {
+                out.fill(0.0);
+                add_product(out, a_t, p);
+            }
+            self.transition.swap_with_slice(self.product);
+            for (j, p) in self.transition.chunks_exact(n).enumerate() {
+                output_rows(
+                    &mut self.phi[j * ld + t * ny..j * ld + (t + 1) * ny],
+                    c_t,
+                    p,
+                );
+            }
+            // The moves whose response this step computes: every started one, or for a
+            // shifted condensing the first and the last move and, at the last step, the
+            // interior ones.
+            let active = (t + 1).min(nc) * nu;
+            let ranges = step_columns(shifted, t, np, nc, nu, active);
+            for col in ranges.iter().flatten().flat_map(|r| r.clone()) {
+                // Wₘ ← Aₜ Wₘ + Bₜ (the columns of a move join, from 0, when it starts).
+                let out = &mut self.responses_next[col * n..(col + 1) * n];
+                out.copy_from_slice(&b_t[(col % nu) * n..(col % nu + 1) * n]);
+                add_product(out, a_t, &self.responses[col * n..(col + 1) * n]);
+                // Rows t of S: Cₜ Wₘ, to S, the step responses and, weighted, `SᵀQ_y`
+                // (column k = q_k × row k of S).
+                let s_column = &mut self.s[col * ld + t * ny..col * ld + (t + 1) * ny];
+                output_rows(s_column, c_t, out);
+                for (o, v) in s_column.iter().enumerate() {
+                    let k = t * ny + o;
+                    self.weighted[k * nz + col] = self.qy[k] * v;
+                }
+                if col < nu {
+                    self.s_free[col * ld + t * ny..col * ld + (t + 1) * ny]
+                        .copy_from_slice(s_column);
+                }
+            }
+            std::mem::swap(self.responses, self.responses_next);
+            // Offset of the free response: ξ ← Aₜ ξ + eₜ, offₜ = Cₜ ξ + hₜ.
+            if let Some(offset) = self.offset.as_deref_mut() {
+                let next = &mut self.affine_next[..];
+                next.fill(0.0);
+                add_product(next, a_t, self.affine);
+                for (o, e) in next.iter_mut().zip(&self.e[t * n..(t + 1) * n]) {
+                    *o += e;
+                }
+                std::mem::swap(self.affine, self.affine_next);
+                let rows = &mut offset[t * ny..(t + 1) * ny];
+                output_rows(rows, c_t, self.affine);
+                for (v, h) in rows.iter_mut().zip(&self.h[t * ny..(t + 1) * ny]) {
+                    *v += h;
+                }
+            }
+        }
+    }
+}
+
+/// `out += A x` for `A` (`out.len() × x.len()`, column-major), column after column (an
+/// argument of its own: `out` is known to overlap nothing else, so it stays in
+/// registers).
+#[inline(always)]
+fn add_product(out: &mut [f64], a: &[f64], x: &[f64]) {
+    for (a_k, &xk) in a.chunks_exact(out.len()).zip(x) {
+        for (o, ak) in out.iter_mut().zip(a_k) {
+            *o += ak * xk;
+        }
+    }
+}
+
+/// `out ← C x` for `C` by rows (`out.len()` rows of `x.len()`), each a [`dot`].
+#[inline(always)]
+fn output_rows(out: &mut [f64], c_rows: &[f64], x: &[f64]) {
+    for (v, c_o) in out.iter_mut().zip(c_rows.chunks_exact(x.len())) {
+        *v = dot(c_o, x);
+    }
 }
 
 /// `Σ aᵢ bᵢ` in ascending order from 0 (the order of the recursions' products).
