@@ -82,7 +82,7 @@ impl Local {
         let mut qp = Condensed::layout(kalman.n(), &settings, nu, ny);
         let mut steps = LtvSteps::new(kalman.n(), nu, ny, np, nc, qp.a.ncols());
         steps.set_constant(&kalman.a, &kalman.b, &kalman.c);
-        qp.condense(&mut steps, &settings, nu, ny, None, Condensing::Full, true);
+        qp.condense(&mut steps, &settings, None, Condensing::Full, true);
         let u_target = match &settings.input_target {
             Some(t) => DVector::from_column_slice(t),
             None => model.u0.clone(),

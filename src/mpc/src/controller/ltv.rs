@@ -339,8 +339,6 @@ impl Condensed {
         &mut self,
         steps: &mut LtvSteps,
         settings: &crate::MpcSettings,
-        nu: usize,
-        ny: usize,
         offset: Option<&mut DVector<f64>>,
         mode: Condensing,
         with_map: bool,
@@ -348,6 +346,7 @@ impl Condensed {
         let nc = settings.control_horizon;
         let mode = if nc >= 3 { mode } else { Condensing::Full };
         condense_ltv(self, steps, nc, offset, mode, with_map);
+        let (nu, ny) = (steps.nu, steps.ny);
         self.refresh_hessian(steps, settings, nu, ny)
     }
 
@@ -851,15 +850,9 @@ impl Local {
         } else {
             None
         };
-        let a_changed = self.qp.condense(
-            steps,
-            &self.settings,
-            nu,
-            ny,
-            offset.as_mut(),
-            mode,
-            with_map,
-        );
+        let a_changed = self
+            .qp
+            .condense(steps, &self.settings, offset.as_mut(), mode, with_map);
         self.free_offset = offset;
         self.refresh_prediction_maps();
         // P = 2H/σ, the slack's entry 2 (as `Condensed::solver_hessian`).
