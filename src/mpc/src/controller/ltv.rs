@@ -709,14 +709,28 @@ impl Pass<'_> {
     }
 }
 
-/// `out += A x` for `A` (`out.len() × x.len()`, column-major), column after column (an
-/// argument of its own: `out` is known to overlap nothing else, so it stays in
-/// registers).
+/// `out += A x` for `A` (`out.len() × x.len()`, column-major), each entry summed over
+/// the columns of `A` in ascending order: four entries at a time in a register-sized
+/// accumulator (a form the compiler vectorises whatever the length), the rest one by
+/// one.
 #[inline(always)]
 fn add_product(out: &mut [f64], a: &[f64], x: &[f64]) {
-    for (a_k, &xk) in a.chunks_exact(out.len()).zip(x) {
-        for (o, ak) in out.iter_mut().zip(a_k) {
-            *o += ak * xk;
+    let n = out.len();
+    let mut quads = out.chunks_exact_mut(4);
+    for (q, quad) in (&mut quads).enumerate() {
+        let mut acc = [quad[0], quad[1], quad[2], quad[3]];
+        for (a_k, &xk) in a.chunks_exact(n).zip(x) {
+            let a_k = &a_k[4 * q..4 * q + 4];
+            for l in 0..4 {
+                acc[l] += a_k[l] * xk;
+            }
+        }
+        quad.copy_from_slice(&acc);
+    }
+    let done = n - n % 4;
+    for (i, o) in quads.into_remainder().iter_mut().enumerate() {
+        for (a_k, &xk) in a.chunks_exact(n).zip(x) {
+            *o += a_k[done + i] * xk;
         }
     }
 }

@@ -189,6 +189,9 @@ pub(crate) struct Scheduling {
     /// (row-major, one pose per step).
     last_schedule: Schedule,
     last_poses: Vec<f64>,
+    /// The buffers the next sample's schedule and poses are formed in.
+    next_schedule: Schedule,
+    next_poses: Vec<f64>,
     /// Samples whose schedule differed from the previous one (QP recondensed).
     recondensed: u64,
     /// Condensings that continued from the last one ([`Condensing::Shifted`]).
@@ -251,6 +254,8 @@ impl Scheduling {
             last_condensed: None,
             last_schedule: Vec::new(),
             last_poses: Vec::new(),
+            next_schedule: Vec::new(),
+            next_poses: Vec::new(),
             recondensed: 0,
             shifted: 0,
             continue_condensing: true,
@@ -296,7 +301,14 @@ impl Scheduling {
     /// bits), so a step at a pose equal to the one a step of the last schedule had — one
     /// step later when the preview has moved on by one sample, the same step when the
     /// reference is held — takes that step's weights instead of searching the set again.
-    fn schedule(&self, y: &[f64], r: &[f64], np: usize, poses: &mut Vec<f64>) -> Schedule {
+    fn schedule(
+        &self,
+        y: &[f64],
+        r: &[f64],
+        np: usize,
+        poses: &mut Vec<f64>,
+        schedule: &mut Schedule,
+    ) {
         let ny = y.len();
         poses.clear();
         poses.extend_from_slice(y);
@@ -308,12 +320,13 @@ impl Scheduling {
                 .into_iter()
                 .find(|&s| s < self.last_schedule.len() && &last[s * ny..(s + 1) * ny] == pose)
         };
-        (0..np)
-            .map(|t| match known(t) {
-                Some(s) => self.last_schedule[s].clone(),
-                None => self.weights(&poses[t * ny..(t + 1) * ny]),
-            })
-            .collect()
+        schedule.resize_with(np, Vec::new);
+        for (t, weights) in schedule.iter_mut().enumerate() {
+            match known(t) {
+                Some(s) => weights.clone_from(&self.last_schedule[s]),
+                None => *weights = self.weights(&poses[t * ny..(t + 1) * ny]),
+            }
+        }
     }
 
     /// Interpolation weights at `pose` (see the module documentation), summing to 1,
@@ -350,20 +363,27 @@ impl Scheduling {
         r: &DVector<f64>,
     ) -> Result<StepModel, MpcError> {
         let np = local[0].settings().prediction_horizon;
-        let mut poses = Vec::with_capacity(self.last_poses.len());
-        let schedule = self.schedule(y.as_slice(), r.as_slice(), np, &mut poses);
+        // The schedule and poses into the buffers of the sample before last (their
+        // allocations reused).
+        let mut schedule = std::mem::take(&mut self.next_schedule);
+        let mut poses = std::mem::take(&mut self.next_poses);
+        self.schedule(y.as_slice(), r.as_slice(), np, &mut poses, &mut schedule);
         let j = self.set.nearest(y.as_slice());
         let previous = *current;
         self.hand_over(local, previous, j);
         *current = j;
         let held = super::qp_data::held_over_horizon(r.as_slice(), y.len());
-        self.prepare_prediction(local, j, &schedule, held, previous)?;
+        if let Err(e) = self.prepare_prediction(local, j, &schedule, held, previous) {
+            self.next_schedule = schedule;
+            self.next_poses = poses;
+            return Err(e);
+        }
         if schedule != self.last_schedule {
             self.recondensed += 1;
         }
         let first = self.step_model(local, j, &schedule[0], true);
-        self.last_schedule = schedule;
-        self.last_poses = poses;
+        self.next_schedule = std::mem::replace(&mut self.last_schedule, schedule);
+        self.next_poses = std::mem::replace(&mut self.last_poses, poses);
         Ok(first)
     }
 
@@ -402,7 +422,11 @@ impl Scheduling {
             }
             None => Condensing::Full,
         };
-        self.prediction[j] = Prediction::Stale;
+        // Stale until the condensing succeeds (the record's allocations kept for it).
+        let mut record = match std::mem::replace(&mut self.prediction[j], Prediction::Stale) {
+            Prediction::For(s) => s,
+            Prediction::Stale => Vec::new(),
+        };
         self.last_condensed = None;
         self.fill_steps(local, j, schedule, continued);
         let start = (previous != j).then(|| {
@@ -410,7 +434,8 @@ impl Scheduling {
             &self.start_rows[..]
         });
         local[j].set_time_varying_prediction(&mut self.steps, mode, held, start)?;
-        self.prediction[j] = Prediction::For(schedule.clone());
+        record.clone_from(schedule);
+        self.prediction[j] = Prediction::For(record);
         self.last_condensed = Some(j);
         self.shifted += u64::from(mode == Condensing::Shifted);
         Ok(())
