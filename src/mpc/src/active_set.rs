@@ -85,6 +85,13 @@ pub struct DualActiveSetQp {
     /// at `(p·n + k)·PANEL_ROWS + l`. All slacks are then one pass over contiguous
     /// memory with each panel's sums in registers ([`DualActiveSetQp::most_violated`]).
     normal_panels: Vec<f64>,
+    /// The nonzero components of each normal (row `i`'s at `support_rows[i] ..
+    /// support_rows[i + 1]`: component indices ascending and values): the MPC's rows are
+    /// sparse (a rate bound one nonzero, an input bound one per move up to its own), and
+    /// `d = Jᵀ nₚ` needs only these columns of `Jᵀ`.
+    support: Vec<usize>,
+    support_values: Vec<f64>,
+    support_rows: Vec<usize>,
     /// `1/‖aᵢ‖`, 0 for a zero row (a constant constraint `0 ≤ bᵢ`).
     inv_norm: Vec<f64>,
     /// [`FEASIBILITY_TOLERANCE`] per row, +∞ for a zero row: the violation bound
@@ -200,6 +207,9 @@ impl DualActiveSetQp {
             m,
             normals: vec![0.0; m * n],
             normal_panels: vec![0.0; padded * n],
+            support: Vec::new(),
+            support_values: Vec::new(),
+            support_rows: vec![0; m + 1],
             inv_norm: vec![0.0; m],
             row_tolerance: vec![0.0; m],
             zero_rows: Vec::with_capacity(m),
@@ -352,10 +362,18 @@ impl DualActiveSetQp {
     fn d_for(&mut self, row: usize) {
         self.materialise_j();
         let n = self.n;
-        let normal = &self.normals[row * n..row * n + n];
-        for k in 0..n {
-            let col = &self.j.as_slice()[k * n..k * n + n];
-            self.d[k] = col.iter().zip(normal).map(|(a, b)| a * b).sum();
+        let nonzero = self.support_rows[row]..self.support_rows[row + 1];
+        let (support, values) = (
+            &self.support[nonzero.clone()],
+            &self.support_values[nonzero],
+        );
+        // The sum over the nonzero components in ascending order: the dense sum's
+        // terms without its exact zeros.
+        for (d, col) in self.d.iter_mut().zip(self.j.as_slice().chunks_exact(n)) {
+            *d = support
+                .iter()
+                .zip(values)
+                .fold(0.0, |sum, (&i, &v)| sum + col[i] * v);
         }
     }
 
@@ -772,6 +790,8 @@ impl DualActiveSetQp {
             if a.iter().any(|v| !v.is_finite()) {
                 return false;
             }
+            self.support.clear();
+            self.support_values.clear();
             for i in 0..self.m {
                 let norm = a.row(i).norm();
                 self.inv_norm[i] = if norm > 0.0 { 1.0 / norm } else { 0.0 };
@@ -780,7 +800,12 @@ impl DualActiveSetQp {
                     self.normals[i * n + k] = normal;
                     // The panel copy is what `most_violated` reads.
                     self.normal_panels[panel_index(i, k, n)] = normal;
+                    if normal != 0.0 {
+                        self.support.push(k);
+                        self.support_values.push(normal);
+                    }
                 }
+                self.support_rows[i + 1] = self.support.len();
             }
             fill_row_tolerances(&self.inv_norm, &mut self.row_tolerance, &mut self.zero_rows);
         }
