@@ -362,23 +362,30 @@ impl Condensed {
     ) -> bool {
         let nc = settings.control_horizon;
         let nz = nu * nc;
-        // H ← SᵀQ_yS, mirrored from its upper triangle.
+        // H ← SᵀQ_yS, mirrored from its upper triangle (in 4 × 4 tiles: whole cache lines
+        // read from the upper triangle's columns).
         self.h.copy_from(&self.sqs);
         let h = self.h.as_mut_slice();
-        for col in 0..nz {
-            for r in col + 1..nz {
-                h[col * nz + r] = h[r * nz + col];
+        for tile in (0..nz).step_by(4) {
+            for r0 in (tile..nz).step_by(4) {
+                for col in tile..(tile + 4).min(nz) {
+                    for r in r0.max(col + 1)..(r0 + 4).min(nz) {
+                        h[col * nz + r] = h[r * nz + col];
+                    }
+                }
             }
         }
         // Tᵀ(M⊗Qu)T + I⊗QΔu for block lower-triangular ones T: block (l, m) =
-        // Σ_{j ≥ max(l,m)} mult_j Qu, from the suffix sums of the multiplicities; then
-        // QΔu on the diagonal.
-        let suffix: Vec<f64> = (0..nc).map(|j| self.mult[j..].iter().sum()).collect();
-        for m in 0..nc {
-            for l in 0..nc {
-                let w = suffix[l.max(m)];
-                for i in 0..nu {
-                    h[(m * nu + i) * nz + l * nu + i] += w * self.qu[i];
+        // Σ_{j ≥ max(l,m)} mult_j Qu, from the suffix sums of the multiplicities (nothing
+        // for zero input weights); then QΔu on the diagonal.
+        if self.qu.iter().any(|&q| q != 0.0) {
+            let suffix: Vec<f64> = (0..nc).map(|j| self.mult[j..].iter().sum()).collect();
+            for m in 0..nc {
+                for l in 0..nc {
+                    let w = suffix[l.max(m)];
+                    for i in 0..nu {
+                        h[(m * nu + i) * nz + l * nu + i] += w * self.qu[i];
+                    }
                 }
             }
         }

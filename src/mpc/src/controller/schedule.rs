@@ -177,6 +177,9 @@ pub(crate) struct Scheduling {
     /// (computed on first use).
     offset_terms: Vec<Option<(DVector<f64>, DVector<f64>)>>,
     offset_terms_for: usize,
+    /// Which of `offset_terms` are those of `offset_terms_for` (the others are kept
+    /// for their allocations).
+    offset_terms_current: Vec<bool>,
     /// For each model, the first model bit-identical to it (matrices and offsets).
     canonical: Vec<usize>,
     /// The tensor grid of the operating poses, when they form one (multilinear
@@ -251,6 +254,7 @@ impl Scheduling {
             steps,
             offset_terms: vec![None; n],
             offset_terms_for: 0,
+            offset_terms_current: vec![false; n],
             last_condensed: None,
             last_schedule: Vec::new(),
             last_poses: Vec::new(),
@@ -469,14 +473,19 @@ impl Scheduling {
     ) {
         let offsets = self.schedule_needs_offsets(local, j, schedule);
         if self.offset_terms_for != j {
-            self.offset_terms.iter_mut().for_each(|t| *t = None);
+            self.offset_terms_current.fill(false);
             self.offset_terms_for = j;
         }
         if offsets {
             for weights in schedule {
                 for &(m, _) in weights {
-                    if self.offset_terms[m].is_none() {
-                        self.offset_terms[m] = Some(self.offset_terms(local, j, m));
+                    if !self.offset_terms_current[m] {
+                        let (e, h) = self.offset_terms[m].get_or_insert_with(|| {
+                            let k = local[m].estimator();
+                            (DVector::zeros(k.a.nrows()), DVector::zeros(k.c.nrows()))
+                        });
+                        write_offset_terms(&self.offsets, local, j, m, e, h);
+                        self.offset_terms_current[m] = true;
                     }
                 }
             }
@@ -520,10 +529,9 @@ impl Scheduling {
     /// documentation).
     fn offset_terms(&self, local: &[Local], j: usize, m: usize) -> (DVector<f64>, DVector<f64>) {
         let k = local[m].estimator();
-        let dx = &self.offsets[m] - &self.offsets[j];
-        let du0 = &local[m].model().u0 - &local[j].model().u0;
-        let dy0 = &local[m].model().y0 - &local[j].model().y0;
-        (&dx - &k.a * &dx - &k.b * du0, dy0 - &k.c * &dx)
+        let (mut e, mut h) = (DVector::zeros(k.a.nrows()), DVector::zeros(k.c.nrows()));
+        write_offset_terms(&self.offsets, local, j, m, &mut e, &mut h);
+        (e, h)
     }
 
     /// Move the estimate from local model `i` to `j`: `ξ_j = ξ_i + X_i − X_j`.
@@ -578,6 +586,37 @@ impl Scheduling {
             }
         }
         step
+    }
+}
+
+/// `(e, h) ← (eₘ, hₘ)` of model `m` relative to model `j` (module documentation):
+/// `eₘ = (Δx − AₘΔx) − BₘΔu0`, `hₘ = Δy0 − CₘΔx`, with `Δ` model `m`'s operating point
+/// minus model `j`'s (`offsets` the state offsets `X`); the products in plain loops,
+/// summed in ascending order, into the given vectors (no allocation: a physics set's
+/// terms are formed for every model of the horizon whenever the estimator's model
+/// changes).
+fn write_offset_terms(
+    offsets: &[DVector<f64>],
+    local: &[Local],
+    j: usize,
+    m: usize,
+    e: &mut DVector<f64>,
+    h: &mut DVector<f64>,
+) {
+    let k = local[m].estimator();
+    let (model_m, model_j) = (local[m].model(), local[j].model());
+    let (xm, xj) = (&offsets[m], &offsets[j]);
+    let dx = |i: usize| xm[i] - xj[i];
+    for (i, v) in e.iter_mut().enumerate() {
+        let ax = (0..xm.len()).fold(0.0, |sum, c| sum + k.a[(i, c)] * dx(c));
+        let bu = (0..model_m.u0.len()).fold(0.0, |sum, c| {
+            sum + k.b[(i, c)] * (model_m.u0[c] - model_j.u0[c])
+        });
+        *v = (dx(i) - ax) - bu;
+    }
+    for (o, v) in h.iter_mut().enumerate() {
+        let cx = (0..xm.len()).fold(0.0, |sum, c| sum + k.c[(o, c)] * dx(c));
+        *v = (model_m.y0[o] - model_j.y0[o]) - cx;
     }
 }
 
