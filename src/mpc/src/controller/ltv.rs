@@ -56,8 +56,7 @@ pub(crate) struct LtvSteps {
     np: usize,
     a: Vec<f64>,
     b: Vec<f64>,
-    /// `Cₜ` by rows (row `o` contiguous): each output a dot product with a state vector.
-    c_rows: Vec<f64>,
+    c: Vec<f64>,
     e: Vec<f64>,
     h: Vec<f64>,
     /// Whether the steps carry offsets (`e`, `h`); false: all zero, no free-response
@@ -102,7 +101,7 @@ impl LtvSteps {
             np,
             a: vec![0.0; np * n * n],
             b: vec![0.0; np * n * nu],
-            c_rows: vec![0.0; np * ny * n],
+            c: vec![0.0; np * ny * n],
             e: vec![0.0; np * n],
             h: vec![0.0; np * ny],
             offsets: false,
@@ -148,7 +147,7 @@ impl LtvSteps {
         let (n, nu, ny) = (self.n, self.nu, self.ny);
         self.a[t * n * n..(t + 1) * n * n].fill(0.0);
         self.b[t * n * nu..(t + 1) * n * nu].fill(0.0);
-        self.c_rows[t * ny * n..(t + 1) * ny * n].fill(0.0);
+        self.c[t * ny * n..(t + 1) * ny * n].fill(0.0);
         self.clear_offsets(t);
     }
 
@@ -174,12 +173,7 @@ impl LtvSteps {
         let (n, nu, ny) = (self.n, self.nu, self.ny);
         add_scaled(&mut self.a[t * n * n..(t + 1) * n * n], w, a.as_slice());
         add_scaled(&mut self.b[t * n * nu..(t + 1) * n * nu], w, b.as_slice());
-        let rows = &mut self.c_rows[t * ny * n..(t + 1) * ny * n];
-        for (o, row) in rows.chunks_exact_mut(n).enumerate() {
-            for (k, v) in row.iter_mut().enumerate() {
-                *v += w * c[(o, k)];
-            }
-        }
+        add_scaled(&mut self.c[t * ny * n..(t + 1) * ny * n], w, c.as_slice());
         self.add_offsets(t, w, offsets);
     }
 
@@ -209,7 +203,7 @@ impl LtvSteps {
         for (values, size) in [
             (&mut self.a, n * n),
             (&mut self.b, n * nu),
-            (&mut self.c_rows, ny * n),
+            (&mut self.c, ny * n),
             (&mut self.e, n),
             (&mut self.h, ny),
         ] {
@@ -435,7 +429,7 @@ impl Condensed {
 /// gradient map `SᵀQ_y[Φ, s, 1⊗I]` with `g₀ = SᵀQ_y offset` from `steps`: one forward
 /// pass over the horizon (module documentation) forms each step's rows of `S` once,
 /// from the state responses kept column-major (each move's response to one input an
-/// axpy per column of `Aₜ`, the outputs dot products with the rows of `Cₜ`), and
+/// axpy per column of `Aₜ`, the outputs one per column of `Cₜ`), and
 /// writes them to `S` and, weighted, to `SᵀQ_y` (a column per prediction row,
 /// contiguous); then `SᵀQ_yS` by the ascending sums of [`Products::sum`] and the
 /// gradient map with `g₀` as a matrixmultiply product on `SᵀQ_y`. Plain loops for the
@@ -457,7 +451,7 @@ fn condense_ltv(
     let LtvSteps {
         a,
         b,
-        c_rows,
+        c,
         e,
         h,
         transition,
@@ -523,7 +517,7 @@ fn condense_ltv(
     let mut pass = Pass {
         a,
         b,
-        c_rows,
+        c,
         e,
         h,
         qy,
@@ -630,7 +624,7 @@ fn condense_ltv(
 struct Pass<'a> {
     a: &'a [f64],
     b: &'a [f64],
-    c_rows: &'a [f64],
+    c: &'a [f64],
     e: &'a [f64],
     h: &'a [f64],
     qy: &'a [f64],
@@ -655,7 +649,7 @@ impl Pass<'_> {
         for t in 0..np {
             let a_t = &self.a[t * n * n..(t + 1) * n * n];
             let b_t = &self.b[t * n * nu..(t + 1) * n * nu];
-            let c_t = &self.c_rows[t * ny * n..(t + 1) * ny * n];
+            let c_t = &self.c[t * ny * n..(t + 1) * ny * n];
             // Φ: P ← Aₜ P, Φₜ = Cₜ P (column-major blocks).
             for (out, p) in self
                 .product
@@ -717,43 +711,46 @@ impl Pass<'_> {
 }
 
 /// `out += A x` for `A` (`out.len() × x.len()`, column-major), each entry summed over
-/// the columns of `A` in ascending order: four entries at a time in a register-sized
-/// accumulator (a form the compiler vectorises whatever the length), the rest one by
-/// one.
+/// the columns of `A` in ascending order: four, then two, then one entries at a time in
+/// a register-sized accumulator (forms the compiler vectorises whatever the length).
 #[inline(always)]
 fn add_product(out: &mut [f64], a: &[f64], x: &[f64]) {
     let n = out.len();
-    let mut quads = out.chunks_exact_mut(4);
-    for (q, quad) in (&mut quads).enumerate() {
-        let mut acc = [quad[0], quad[1], quad[2], quad[3]];
-        for (a_k, &xk) in a.chunks_exact(n).zip(x) {
-            let a_k = &a_k[4 * q..4 * q + 4];
-            for l in 0..4 {
-                acc[l] += a_k[l] * xk;
-            }
-        }
-        quad.copy_from_slice(&acc);
+    let mut start = 0;
+    while n - start >= 4 {
+        accumulate::<4>(out, a, x, start);
+        start += 4;
     }
-    let done = n - n % 4;
-    for (i, o) in quads.into_remainder().iter_mut().enumerate() {
-        for (a_k, &xk) in a.chunks_exact(n).zip(x) {
-            *o += a_k[done + i] * xk;
-        }
+    if n - start >= 2 {
+        accumulate::<2>(out, a, x, start);
+        start += 2;
+    }
+    if n > start {
+        accumulate::<1>(out, a, x, start);
     }
 }
 
-/// `out ← C x` for `C` by rows (`out.len()` rows of `x.len()`), each a [`dot`].
+/// Entries `start .. start + W` of [`add_product`].
 #[inline(always)]
-fn output_rows(out: &mut [f64], c_rows: &[f64], x: &[f64]) {
-    for (v, c_o) in out.iter_mut().zip(c_rows.chunks_exact(x.len())) {
-        *v = dot(c_o, x);
+fn accumulate<const W: usize>(out: &mut [f64], a: &[f64], x: &[f64], start: usize) {
+    let n = out.len();
+    let mut acc = [0.0; W];
+    acc.copy_from_slice(&out[start..start + W]);
+    for (a_k, &xk) in a.chunks_exact(n).zip(x) {
+        let a_k = &a_k[start..start + W];
+        for l in 0..W {
+            acc[l] += a_k[l] * xk;
+        }
     }
+    out[start..start + W].copy_from_slice(&acc);
 }
 
-/// `Σ aᵢ bᵢ` in ascending order from 0 (the order of the recursions' products).
-#[inline(always)] // into the AVX2 copy of `condense_ltv`
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).fold(0.0, |sum, (x, y)| sum + x * y)
+/// `out ← C x` for `C` (`out.len() × x.len()`, column-major), each entry summed from 0
+/// in ascending order.
+#[inline(always)]
+fn output_rows(out: &mut [f64], c: &[f64], x: &[f64]) {
+    out.fill(0.0);
+    add_product(out, c, x);
 }
 
 /// The shape of `SᵀQ_yS`'s operands: `S` (`ld × nz`, column-major) and `SᵀQ_y`
