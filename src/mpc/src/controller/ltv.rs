@@ -59,6 +59,8 @@ pub(crate) struct LtvSteps {
     c: Vec<f64>,
     e: Vec<f64>,
     h: Vec<f64>,
+    /// The slot of step 0 (see [`LtvSteps::move_on`]).
+    head: usize,
     /// Whether the steps carry offsets (`e`, `h`); false: all zero, no free-response
     /// offset.
     pub(crate) offsets: bool,
@@ -104,6 +106,7 @@ impl LtvSteps {
             c: vec![0.0; np * ny * n],
             e: vec![0.0; np * n],
             h: vec![0.0; np * ny],
+            head: 0,
             offsets: false,
             transition: DMatrix::zeros(n, n),
             product: DMatrix::zeros(n, n),
@@ -145,6 +148,7 @@ impl LtvSteps {
     /// Step `t` ← zero (before [`LtvSteps::add_to_step`]).
     pub(crate) fn clear_step(&mut self, t: usize) {
         let (n, nu, ny) = (self.n, self.nu, self.ny);
+        let t = self.slot(t);
         self.a[t * n * n..(t + 1) * n * n].fill(0.0);
         self.b[t * n * nu..(t + 1) * n * nu].fill(0.0);
         self.c[t * ny * n..(t + 1) * ny * n].fill(0.0);
@@ -154,6 +158,7 @@ impl LtvSteps {
     /// Step `t`'s offsets ← zero (before [`LtvSteps::add_offsets`]).
     pub(crate) fn clear_offsets(&mut self, t: usize) {
         let (n, ny) = (self.n, self.ny);
+        let t = self.slot(t);
         self.e[t * n..(t + 1) * n].fill(0.0);
         self.h[t * ny..(t + 1) * ny].fill(0.0);
     }
@@ -171,9 +176,22 @@ impl LtvSteps {
         offsets: Option<(&DVector<f64>, &DVector<f64>)>,
     ) {
         let (n, nu, ny) = (self.n, self.nu, self.ny);
-        add_scaled(&mut self.a[t * n * n..(t + 1) * n * n], w, a.as_slice());
-        add_scaled(&mut self.b[t * n * nu..(t + 1) * n * nu], w, b.as_slice());
-        add_scaled(&mut self.c[t * ny * n..(t + 1) * ny * n], w, c.as_slice());
+        let slot = self.slot(t);
+        add_scaled(
+            &mut self.a[slot * n * n..(slot + 1) * n * n],
+            w,
+            a.as_slice(),
+        );
+        add_scaled(
+            &mut self.b[slot * n * nu..(slot + 1) * n * nu],
+            w,
+            b.as_slice(),
+        );
+        add_scaled(
+            &mut self.c[slot * ny * n..(slot + 1) * ny * n],
+            w,
+            c.as_slice(),
+        );
         self.add_offsets(t, w, offsets);
     }
 
@@ -187,6 +205,7 @@ impl LtvSteps {
     ) {
         let (n, ny) = (self.n, self.ny);
         if let Some((e, h)) = offsets {
+            let t = self.slot(t);
             add_scaled(&mut self.e[t * n..(t + 1) * n], w, e.as_slice());
             add_scaled(&mut self.h[t * ny..(t + 1) * ny], w, h.as_slice());
         }
@@ -195,20 +214,18 @@ impl LtvSteps {
     /// Steps `1 … Np−2` ← steps `2 … Np−1` (the horizon moved on by one sample: the
     /// models a shifted condensing's steps carry, without forming them again); steps 0
     /// and `Np−1` are left for the caller.
+    ///
+    /// The steps are a ring (step `t` in slot `(head + t) mod Np`), so moving on is
+    /// advancing `head`: nothing is copied.
     pub(crate) fn move_on(&mut self) {
-        let (n, nu, ny, np) = (self.n, self.nu, self.ny, self.np);
-        if np < 3 {
-            return;
+        if self.np >= 3 {
+            self.head = (self.head + 1) % self.np;
         }
-        for (values, size) in [
-            (&mut self.a, n * n),
-            (&mut self.b, n * nu),
-            (&mut self.c, ny * n),
-            (&mut self.e, n),
-            (&mut self.h, ny),
-        ] {
-            values.copy_within(2 * size..np * size, size);
-        }
+    }
+
+    /// The slot of step `t` in the ring.
+    fn slot(&self, t: usize) -> usize {
+        (self.head + t) % self.np
     }
 }
 
@@ -445,7 +462,14 @@ fn condense_ltv(
     mode: Condensing,
     with_map: bool,
 ) {
-    let LtvSteps { n, nu, ny, np, .. } = *steps;
+    let LtvSteps {
+        n,
+        nu,
+        ny,
+        np,
+        head,
+        ..
+    } = *steps;
     let nz = nu * nc;
     let shifted = mode == Condensing::Shifted;
     let LtvSteps {
@@ -515,6 +539,7 @@ fn condense_ltv(
         "Q_y the same every step"
     );
     let mut pass = Pass {
+        head,
         a,
         b,
         c,
@@ -622,6 +647,8 @@ fn condense_ltv(
 /// steps' models in, `Φ`, the rows of `S` (and, weighted, of `SᵀQ_y`) and the offset
 /// out, with the recursions' state in the scratch buffers.
 struct Pass<'a> {
+    /// The slot of step 0 in the steps' ring.
+    head: usize,
     a: &'a [f64],
     b: &'a [f64],
     c: &'a [f64],
@@ -647,9 +674,10 @@ impl Pass<'_> {
     fn run(&mut self, n: usize, (nu, ny, np, nc, shifted): (usize, usize, usize, usize, bool)) {
         let (nz, ld) = (nu * nc, np * ny);
         for t in 0..np {
-            let a_t = &self.a[t * n * n..(t + 1) * n * n];
-            let b_t = &self.b[t * n * nu..(t + 1) * n * nu];
-            let c_t = &self.c[t * ny * n..(t + 1) * ny * n];
+            let slot = (self.head + t) % np;
+            let a_t = &self.a[slot * n * n..(slot + 1) * n * n];
+            let b_t = &self.b[slot * n * nu..(slot + 1) * n * nu];
+            let c_t = &self.c[slot * ny * n..(slot + 1) * ny * n];
             // Φ: P ← Aₜ P, Φₜ = Cₜ P (column-major blocks).
             for (out, p) in self
                 .product
@@ -696,13 +724,13 @@ impl Pass<'_> {
                 let next = &mut self.affine_next[..];
                 next.fill(0.0);
                 add_product(next, a_t, self.affine);
-                for (o, e) in next.iter_mut().zip(&self.e[t * n..(t + 1) * n]) {
+                for (o, e) in next.iter_mut().zip(&self.e[slot * n..(slot + 1) * n]) {
                     *o += e;
                 }
                 std::mem::swap(self.affine, self.affine_next);
                 let rows = &mut offset[t * ny..(t + 1) * ny];
                 output_rows(rows, c_t, self.affine);
-                for (v, h) in rows.iter_mut().zip(&self.h[t * ny..(t + 1) * ny]) {
+                for (v, h) in rows.iter_mut().zip(&self.h[slot * ny..(slot + 1) * ny]) {
                     *v += h;
                 }
             }
