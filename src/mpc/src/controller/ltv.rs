@@ -148,10 +148,10 @@ impl LtvSteps {
     /// Step `t` ← zero (before [`LtvSteps::add_to_step`]).
     pub(crate) fn clear_step(&mut self, t: usize) {
         let (n, nu, ny) = (self.n, self.nu, self.ny);
-        let t = self.slot(t);
-        self.a[t * n * n..(t + 1) * n * n].fill(0.0);
-        self.b[t * n * nu..(t + 1) * n * nu].fill(0.0);
-        self.c[t * ny * n..(t + 1) * ny * n].fill(0.0);
+        let slot = self.slot(t);
+        self.a[slot * n * n..(slot + 1) * n * n].fill(0.0);
+        self.b[slot * n * nu..(slot + 1) * n * nu].fill(0.0);
+        self.c[slot * ny * n..(slot + 1) * ny * n].fill(0.0);
         self.clear_offsets(t);
     }
 
