@@ -11,9 +11,11 @@
 //! * the free-response offset by `ξ ← Aₜ ξ + eₜ`, `offₜ = Cₜ ξ + hₜ`;
 //! * `H = SᵀQ_yS + Tᵀ(M⊗Q_u)T + I⊗Q_Δu` on the block lower-triangular `S` (upper
 //!   triangle only, each entry summed over the prediction rows in ascending order, kept
-//!   apart from `H`; then mirrored), and the small map of the linear term,
-//!   `SᵀQ_y[Φ, s, 1⊗I, offset]` (a matrixmultiply product), both from `SᵀQ_y` filled
-//!   during the recursions;
+//!   apart from `H`; then mirrored), and, for a reference held over the horizon only
+//!   (the time-invariant condensing always), the small map of the linear term
+//!   `SᵀQ_y[Φ, s, 1⊗I, offset]` (a matrixmultiply product; otherwise the sample forms
+//!   `g = SᵀQ_y(f − R)` in one pass, `qp_data.rs`), both from `SᵀQ_y` filled during the
+//!   recursions;
 //! * the regularisation decision of [`Mpc::hessian_regularization`], without an
 //!   eigen-decomposition when possible (`controller/regularization.rs`);
 //! * the soft output rows of `A` (they hold `S`), and for a controller already built the
@@ -34,7 +36,12 @@
 //! are the ones a full condensing computes, bit for bit.
 //!
 //! No matrix is allocated per condensing. Identical local models give moves
-//! bit-identical to [`Mpc`]'s: they are condensed by this same code.
+//! bit-identical to [`Mpc`]'s: they are condensed by this same code (the gradient map
+//! formed by both for a held reference, by neither for a previewed one).
+//!
+//! The steps' models are a ring ([`LtvSteps::move_on`]); the recursions' products go
+//! through small kernels ([`add_product`]) that the compiler specialises for the usual
+//! state dimensions (the same operations, so the same bits, for every dimension).
 
 use super::regularization::{lanczos_len, regularization};
 #[cfg(doc)]
