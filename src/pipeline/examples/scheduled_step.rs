@@ -1,7 +1,8 @@
 //! One task of the scheduled-MPC section (`twolink paper`, §5b) with one controller in
 //! closed loop on the arm, for profiling a sample: `TASK` (a part of the task's name,
 //! default `line`) and `KIND` (`data`: the data-based scheduled MPC, the default;
-//! `physics`: the physics LTV MPC). Prints the step median and p99. Every sample goes
+//! `physics`: the physics LTV MPC); `NP` another prediction horizon than the tuning's
+//! 100. Prints the step median and p99 and the QP iterations. Every sample goes
 //! through `controller_step`, so that callgrind can count exactly the samples:
 //!
 //!     cargo build --release -p twolink-pipeline --example scheduled_step
@@ -32,7 +33,10 @@ fn main() -> anyhow::Result<()> {
     let p = campaign::damped_arm();
     let campaign = campaign::run(&CampaignOptions::default(), &p)?;
     let single = &campaign.set.models[campaign.set.nearest(&Q_SET)].model;
-    let settings = library_settings(&MpcTuning::tracking(), single)?;
+    let mut settings = library_settings(&MpcTuning::tracking(), single)?;
+    if let Ok(np) = std::env::var("NP") {
+        settings.prediction_horizon = np.parse()?;
+    }
     let np = settings.prediction_horizon;
     let task = tasks(&p)
         .into_iter()
