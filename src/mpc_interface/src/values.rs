@@ -99,7 +99,7 @@ macro_rules! place {
     ($values:expr, $slot:expr, $get:ident, $($mut:tt)?) => {{
         let v = $values;
         let ny = v.wy.len();
-        let layout = Layout { ny, nu: v.wu.len(), nx: v.nx };
+        let layout = v.layout();
         Some(match $slot {
             Slot::Common(c) => match c {
                 Common::Np => Place::Integer(& $($mut)? v.np),

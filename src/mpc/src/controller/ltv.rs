@@ -364,20 +364,14 @@ impl Condensed {
         let nc = settings.control_horizon;
         let mode = if nc >= 3 { mode } else { Condensing::Full };
         condense_ltv(self, steps, nc, offset, mode, with_map);
-        let (nu, ny) = (steps.nu, steps.ny);
-        self.refresh_hessian(steps, settings, nu, ny)
+        self.refresh_hessian(steps, settings)
     }
 
     /// `H` (regularised), `σ`, `κ` and the soft output rows of `A` from `SᵀQ_yS` (in the
     /// upper triangle of `h`) and the current `S` (the rest of the QP does not depend on
     /// the prediction). Returns whether `A` changed.
-    fn refresh_hessian(
-        &mut self,
-        steps: &mut LtvSteps,
-        settings: &crate::MpcSettings,
-        nu: usize,
-        ny: usize,
-    ) -> bool {
+    fn refresh_hessian(&mut self, steps: &mut LtvSteps, settings: &crate::MpcSettings) -> bool {
+        let (nu, ny) = (steps.nu, steps.ny);
         let nc = settings.control_horizon;
         let nz = nu * nc;
         // H ← SᵀQ_yS, mirrored from its upper triangle (in 4 × 4 tiles: whole cache lines
