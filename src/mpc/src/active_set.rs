@@ -14,18 +14,25 @@
 //! # Method (Goldfarb & Idnani 1983, "A numerically stable dual method for solving
 //! strictly convex quadratic programs")
 //! Rows are used in the `≥` form `nᵢᵀ z ≥ eᵢ` with `nᵢ = −aᵢ/‖aᵢ‖`, `eᵢ = −bᵢ/‖aᵢ‖`, so a
-//! slack `nᵢᵀz − eᵢ` is a distance in `z`. With `P = L Lᵀ` (factorised once) the solver
-//! keeps, for the working set `W` (linearly independent rows, `|W| = k`), the matrix
-//! `J = L⁻ᵀ Q` and the upper-triangular `R` of the QR factorisation `L⁻¹ N_W = Q [R; 0]`;
-//! `J₁`/`J₂` are its first `k` / last `n − k` columns. Then
+//! slack `nᵢᵀz − eᵢ` is a distance in `z`. With `P = L Lᵀ` Goldfarb and Idnani keep, for
+//! the working set `W` (linearly independent rows, `|W| = k`), `J = L⁻ᵀ Q` with the QR
+//! factorisation `L⁻¹ N_W = Q [R; 0]`, `J₁`/`J₂` its first `k` / last `n − k` columns.
+//! This solver keeps the range-space part only: `L`, the thin factor `Q₁` (`n × k`,
+//! orthonormal columns) and `R` (`k × k`), since `J₁ = L⁻ᵀQ₁` and
+//! `J₂J₂ᵀ = L⁻ᵀ(I − Q₁Q₁ᵀ)L⁻¹`. With `mₚ = L⁻¹nₚ` (a forward substitution) for a row `p`,
+//! `d₁ = Q₁ᵀmₚ` and `w = mₚ − Q₁d₁` (its part outside the span of `W`):
 //!
-//! * the minimiser with the rows of `W` as equalities is `z = J₁ R⁻ᵀ e_W − J₂ J₂ᵀ q`, with
-//!   multipliers `u = R⁻¹ (R⁻ᵀ e_W + J₁ᵀ q)` (KKT: `P z + q = N_W u`);
-//! * for a violated row `p`, `d = Jᵀ n_p` gives the primal direction `J₂ d₂` (it moves
-//!   along the rows of `W`) and the dual direction `R⁻¹ d₁`;
-//! * adding `p` to `W` is `n − k − 1` Givens rotations of `J` (zeroing `d₂` below its
-//!   first entry), dropping a row is the Givens re-triangularisation of `R` (applied
-//!   to `J` as well): O(n²) each, never a refactorisation.
+//! * the minimiser with the rows of `W` as equalities is `z = J₁ R⁻ᵀ e_W − J₂ J₂ᵀ q`
+//!   `= L⁻ᵀ(Q₁(a + c) − v)` with `v = L⁻¹q`, `c = Q₁ᵀv`, `a = R⁻ᵀe_W`, and multipliers
+//!   `u = R⁻¹ (a + c)` (KKT: `P z + q = N_W u`);
+//! * for a violated row `p` the primal direction is `J₂d₂ = L⁻ᵀw` (it moves along the rows
+//!   of `W`; its effect on row `p` is `‖w‖²`) and the dual direction `R⁻¹ d₁`;
+//! * adding `p` to `W` appends `[d₁; ‖w‖]` to `R` and `w/‖w‖` to `Q₁`; dropping a row is
+//!   the Givens re-triangularisation of `R`, applied to the columns of `Q₁`: O(n²) each
+//!   (two triangular substitutions and a Gram–Schmidt pass against `k` columns), never a
+//!   refactorisation. A new `P` needs its Cholesky factor only: the working set is added
+//!   back by the same O(n²) steps, where the full `J` would cost the O(n³) inverse `L⁻ᵀ`
+//!   and `n − k` Givens rotations of `J` per row.
 //!
 //! Each iteration takes the most violated row (largest distance) and steps until it is
 //! satisfied (full step: the row joins `W`) or a multiplier of `W` reaches zero (partial
@@ -34,7 +41,7 @@
 //! the rows of `W`) nor freed by dropping one.
 //!
 //! # Warm start
-//! `J` and `R` depend only on the working set, not on `q` or `b`: [`DualActiveSetQp::solve`]
+//! `Q₁` and `R` depend only on the working set, not on `q` or `b`: [`DualActiveSetQp::solve`]
 //! with `warm_start` keeps the previous working set and its factors, computes the
 //! equality-constrained minimiser for the new `q`, `b` and drops rows with negative
 //! multipliers until all are ≥ 0: that pair is optimal for the QP restricted to `W`, the
@@ -68,27 +75,16 @@ const FEASIBILITY_TOLERANCE: f64 = 1e-10;
 /// its length (in the metric of `P`) counts as linearly dependent.
 const DEPENDENCE_TOLERANCE: f64 = 1e-11;
 
-/// Rows per panel of [`DualActiveSetQp::normal_panels`]: the running sums of eight rows
-/// stay in registers (four 2-lane SSE2 registers), enough independent additions to hide
-/// the latency of each.
-const PANEL_ROWS: usize = 8;
-
 /// Solver for a fixed `P` and constraint matrix `A`; per solve only `q` and `b` change.
 #[derive(Debug, Clone)]
 pub struct DualActiveSetQp {
     n: usize,
     m: usize,
-    /// Normalised rows `nᵢ = −aᵢ/‖aᵢ‖`, row-major (row `i` at `i·n`).
-    normals: Vec<f64>,
-    /// The same in panels of [`PANEL_ROWS`] rows (rows padded with zeros to a whole
-    /// panel), component-major inside a panel: component `k` of row `p·PANEL_ROWS + l`
-    /// at `(p·n + k)·PANEL_ROWS + l`. All slacks are then one pass over contiguous
-    /// memory with each panel's sums in registers ([`DualActiveSetQp::most_violated`]).
-    normal_panels: Vec<f64>,
-    /// The nonzero components of each normal (row `i`'s at `support_rows[i] ..
-    /// support_rows[i + 1]`: component indices ascending and values): the MPC's rows are
-    /// sparse (a rate bound one nonzero, an input bound one per move up to its own), and
-    /// `d = Jᵀ nₚ` needs only these columns of `Jᵀ`.
+    /// The normalised rows `nᵢ = −aᵢ/‖aᵢ‖` by their nonzero components (row `i`'s at
+    /// `support_rows[i] .. support_rows[i + 1]`: component indices ascending and
+    /// values): the MPC's rows are sparse (a rate bound one nonzero, an input bound one
+    /// per move up to its own; 3.4k of the 25.6k entries of the tracking tuning's 320
+    /// rows), and every product with a row needs only these.
     support: Vec<usize>,
     support_values: Vec<f64>,
     support_rows: Vec<usize>,
@@ -101,17 +97,10 @@ pub struct DualActiveSetQp {
     zero_rows: Vec<usize>,
     /// The Cholesky factor `L` of `P = L Lᵀ` (lower triangle).
     l: DMatrix<f64>,
-    /// `L⁻ᵀ`: the `J` of the empty working set, formed only when a row is to join it
-    /// ([`DualActiveSetQp::materialise_j`]): a solve whose working set stays empty
-    /// needs only `L` (`z = −P⁻¹q` by two triangular solves), and after a change of
-    /// `P` that saves the O(n³) inverse.
-    l_inv_t: DMatrix<f64>,
-    /// `l_inv_t` is `L⁻ᵀ` of the current `L`.
-    l_inv_t_ready: bool,
-    /// `J`; while `j_ready` is false the working set is empty and `J` is `L⁻ᵀ`,
-    /// not yet copied here.
-    j: DMatrix<f64>,
-    j_ready: bool,
+    /// `Q₁`: its first `k` columns an orthonormal basis of `L⁻¹N_W` (module
+    /// documentation).
+    basis: DMatrix<f64>,
+    /// `R` of `L⁻¹N_W = Q₁R` (upper triangle of the leading `k × k`).
     r: DMatrix<f64>,
     /// Working set, in the order the rows were added (the columns of `R`).
     working: Vec<usize>,
@@ -119,18 +108,20 @@ pub struct DualActiveSetQp {
     /// Multipliers of the working-set rows (normalised rows), same order.
     multipliers: Vec<f64>,
     z: Vec<f64>,
-    /// `eᵢ`, padded with zeros to whole panels.
+    /// `eᵢ`.
     e: Vec<f64>,
     /// A row is violated when its slack is below this: `−tol · max(1, |eᵢ|)`, −∞ for a
-    /// zero row and the padding (never violated; zero rows are checked in `solve`).
-    /// Padded like `e`.
+    /// zero row (never violated; zero rows are checked in `solve`).
     violation_bound: Vec<f64>,
+    /// `d₁ = Q₁ᵀmₚ` of the row last projected ([`DualActiveSetQp::project_row`]).
     d: Vec<f64>,
+    /// Its `w = mₚ − Q₁d₁`.
+    residual: Vec<f64>,
     step: Vec<f64>,
     dual_step: Vec<f64>,
-    jt_q: Vec<f64>,
-    /// Slack `nᵢᵀz − eᵢ` of every row (scratch of [`DualActiveSetQp::most_violated`]),
-    /// padded like `e`.
+    /// `v = L⁻¹q` of [`DualActiveSetQp::equality_point`].
+    transformed_q: Vec<f64>,
+    /// Slack `nᵢᵀz − eᵢ` of every row (scratch of [`DualActiveSetQp::most_violated`]).
     slacks: Vec<f64>,
     /// `J`, `R`, `z` and the multipliers are what [`DualActiveSetQp::canonicalise`] would
     /// rebuild for the current working set (true after it and for the empty set; false
@@ -168,11 +159,6 @@ fn fill_row_tolerances(inv_norm: &[f64], tolerance: &mut [f64], zero_rows: &mut 
     }
 }
 
-/// Index in [`DualActiveSetQp::normal_panels`] of component `k` of row `i` (`n` components).
-fn panel_index(i: usize, k: usize, n: usize) -> usize {
-    ((i / PANEL_ROWS) * n + k) * PANEL_ROWS + i % PANEL_ROWS
-}
-
 /// True when every entry is finite (branch-free, so it vectorises).
 fn all_finite(v: &[f64]) -> bool {
     !v.iter().fold(false, |bad, x| bad | !x.is_finite())
@@ -201,12 +187,9 @@ impl DualActiveSetQp {
             return None;
         }
         let m = a.nrows();
-        let padded = m.div_ceil(PANEL_ROWS) * PANEL_ROWS;
         let mut qp = DualActiveSetQp {
             n,
             m,
-            normals: vec![0.0; m * n],
-            normal_panels: vec![0.0; padded * n],
             support: Vec::new(),
             support_values: Vec::new(),
             support_rows: vec![0; m + 1],
@@ -214,22 +197,20 @@ impl DualActiveSetQp {
             row_tolerance: vec![0.0; m],
             zero_rows: Vec::with_capacity(m),
             l: DMatrix::zeros(n, n),
-            l_inv_t: DMatrix::zeros(n, n),
-            l_inv_t_ready: false,
-            j: DMatrix::zeros(n, n),
-            j_ready: false,
+            basis: DMatrix::zeros(n, n),
             r: DMatrix::zeros(n, n),
             working: Vec::with_capacity(n),
             in_working: vec![false; m],
             multipliers: Vec::with_capacity(n),
             z: vec![0.0; n],
-            e: vec![0.0; padded],
-            violation_bound: vec![f64::NEG_INFINITY; padded],
+            e: vec![0.0; m],
+            violation_bound: vec![f64::NEG_INFINITY; m],
             d: vec![0.0; n],
+            residual: vec![0.0; n],
             step: vec![0.0; n],
             dual_step: vec![0.0; n],
-            jt_q: vec![0.0; n],
-            slacks: vec![0.0; padded],
+            transformed_q: vec![0.0; n],
+            slacks: vec![0.0; m],
             canonical: true,
             previous_working: Vec::with_capacity(n),
             max_iter,
@@ -255,23 +236,7 @@ impl DualActiveSetQp {
         }
         self.working.clear();
         self.multipliers.clear();
-        self.j_ready = false;
         self.canonical = true;
-    }
-
-    /// Form `J` of the empty working set (`L⁻ᵀ`, computed once per factor) before a row
-    /// joins it.
-    fn materialise_j(&mut self) {
-        if self.j_ready {
-            return;
-        }
-        debug_assert!(self.working.is_empty());
-        if !self.l_inv_t_ready {
-            invert_factor(&self.l, &mut self.l_inv_t, &mut self.step);
-            self.l_inv_t_ready = true;
-        }
-        self.j.copy_from(&self.l_inv_t);
-        self.j_ready = true;
     }
 
     /// Solve for `q` (length `n`) and `b` (length `m`); returns the status and the number
@@ -302,7 +267,7 @@ impl DualActiveSetQp {
             self.clear_working_set();
             return (ActiveSetStatus::PrimalInfeasible, 0);
         }
-        // `J` and `R` depend on the working set only (A and P are fixed): a warm start
+        // `Q₁` and `R` depend on the working set only (A and P are fixed): a warm start
         // keeps them as the last solve left them.
         if !warm_start {
             self.clear_working_set();
@@ -336,7 +301,7 @@ impl DualActiveSetQp {
         status
     }
 
-    /// Rebuild `J`, `R` from `L⁻ᵀ` for the final working set in ascending row order and
+    /// Rebuild `Q₁`, `R` for the final working set in ascending row order and
     /// recompute the minimiser from them: the result is then a function of the active
     /// set and the data alone, not of the path the iterations took (bit-identical
     /// answers to the same QP whatever was solved before; no rounding accumulates in the
@@ -349,8 +314,7 @@ impl DualActiveSetQp {
         }
         self.clear_working_set();
         for row in rows {
-            self.d_for(row);
-            if !self.is_dependent() {
+            if !self.project_row(row).dependent() {
                 self.add_to_working(row, 0.0);
             }
         }
@@ -358,47 +322,45 @@ impl DualActiveSetQp {
         self.canonical = true;
     }
 
-    /// `d = Jᵀ n_row`.
-    fn d_for(&mut self, row: usize) {
-        self.materialise_j();
-        let n = self.n;
+    /// Project `row` on the working set: its image `mₚ = L⁻¹nₚ` (a forward substitution
+    /// from its first nonzero component), `d₁ = Q₁ᵀmₚ` into `d[..k]` and `w = mₚ − Q₁d₁`
+    /// into `residual` (modified Gram–Schmidt against the columns of `Q₁`, twice: `w`
+    /// orthogonal to them to working precision).
+    fn project_row(&mut self, row: usize) -> Projection {
+        let (n, k) = (self.n, self.working.len());
         let nonzero = self.support_rows[row]..self.support_rows[row + 1];
-        let (support, values) = (
-            &self.support[nonzero.clone()],
-            &self.support_values[nonzero],
-        );
-        // The sum over the nonzero components in ascending order: the dense sum's
-        // terms without its exact zeros.
-        for (d, col) in self.d.iter_mut().zip(self.j.as_slice().chunks_exact(n)) {
-            *d = support
-                .iter()
-                .zip(values)
-                .fold(0.0, |sum, (&i, &v)| sum + col[i] * v);
+        let w = &mut self.residual;
+        w.fill(0.0);
+        for (&i, &v) in self.support[nonzero.clone()]
+            .iter()
+            .zip(&self.support_values[nonzero.clone()])
+        {
+            w[i] = v;
+        }
+        let first = self.support[nonzero].first().copied().unwrap_or(n);
+        forward_substitute(&self.l, w, first);
+        orthogonalise(&self.basis.as_slice()[..k * n], w, &mut self.d[..k]);
+        let outside = lane_dot(w, w);
+        Projection {
+            outside,
+            total: lane_dot(&self.d[..k], &self.d[..k]) + outside,
         }
     }
 
-    /// Is the current `d` (of a row) in the span of the working set?
-    fn is_dependent(&self) -> bool {
-        let k = self.working.len();
-        let outside: f64 = self.d[k..].iter().map(|v| v * v).sum();
-        let total: f64 = self.d.iter().map(|v| v * v).sum();
-        outside <= DEPENDENCE_TOLERANCE * DEPENDENCE_TOLERANCE * total
-    }
-
-    /// Add `row` (its `d = Jᵀ n` computed) with multiplier `u`.
+    /// Add `row` (just projected by [`DualActiveSetQp::project_row`], independent of the
+    /// working set) with multiplier `u`.
     fn add_to_working(&mut self, row: usize, u: f64) {
-        let k = self.working.len();
-        for c in ((k + 1)..self.n).rev() {
-            if self.d[c] == 0.0 {
-                continue;
-            }
-            let (cos, sin, h) = givens(self.d[c - 1], self.d[c]);
-            self.d[c - 1] = h;
-            self.d[c] = 0.0;
-            rotate_columns(&mut self.j, c - 1, c, cos, sin);
-        }
-        for i in 0..=k {
+        let (n, k) = (self.n, self.working.len());
+        let norm = lane_dot(&self.residual, &self.residual).sqrt();
+        for i in 0..k {
             self.r[(i, k)] = self.d[i];
+        }
+        self.r[(k, k)] = norm;
+        for (q, w) in self.basis.as_mut_slice()[k * n..(k + 1) * n]
+            .iter_mut()
+            .zip(&self.residual)
+        {
+            *q = w / norm;
         }
         self.working.push(row);
         self.in_working[row] = true;
@@ -423,7 +385,7 @@ impl DualActiveSetQp {
                 self.r[(c, col)] = cos * x + sin * y;
                 self.r[(c + 1, col)] = -sin * x + cos * y;
             }
-            rotate_columns(&mut self.j, c, c + 1, cos, sin);
+            rotate_columns(&mut self.basis, c, c + 1, cos, sin);
         }
         let row = self.working.remove(pos);
         self.in_working[row] = false;
@@ -435,14 +397,18 @@ impl DualActiveSetQp {
     fn equality_point(&mut self, q: &[f64]) {
         let (n, k) = (self.n, self.working.len());
         if k == 0 {
-            // z = −L⁻ᵀ L⁻¹ q, whether or not `J` is formed: the minimiser of an empty
-            // working set has the same bits on every path to it.
             unconstrained_minimiser(&self.l, q, &mut self.z);
             return;
         }
-        for c in 0..n {
-            let col = &self.j.as_slice()[c * n..c * n + n];
-            self.jt_q[c] = col.iter().zip(q).map(|(a, b)| a * b).sum();
+        // v = L⁻¹q, c = Q₁ᵀv (kept in `d`).
+        let v = &mut self.transformed_q;
+        v.copy_from_slice(q);
+        forward_substitute(&self.l, v, 0);
+        for (c, column) in self.d[..k]
+            .iter_mut()
+            .zip(self.basis.as_slice().chunks_exact(n))
+        {
+            *c = lane_dot(column, v);
         }
         // a = R⁻ᵀ e_W (forward substitution), kept in dual_step.
         for i in 0..k {
@@ -452,23 +418,23 @@ impl DualActiveSetQp {
             }
             self.dual_step[i] = s / self.r[(i, i)];
         }
-        // z = J₁ a − J₂ J₂ᵀ q.
-        self.z.iter_mut().for_each(|v| *v = 0.0);
-        for c in 0..n {
-            let coef = if c < k {
-                self.dual_step[c]
-            } else {
-                -self.jt_q[c]
-            };
-            let col = &self.j.as_slice()[c * n..c * n + n];
-            for (zi, ji) in self.z.iter_mut().zip(col) {
-                *zi += coef * ji;
+        // a + c, then z = L⁻ᵀ(Q₁(a + c) − v).
+        for i in 0..k {
+            self.dual_step[i] += self.d[i];
+        }
+        for (zi, vi) in self.z.iter_mut().zip(v.iter()) {
+            *zi = -vi;
+        }
+        for (&coefficient, column) in self.dual_step[..k]
+            .iter()
+            .zip(self.basis.as_slice().chunks_exact(n))
+        {
+            for (zi, qi) in self.z.iter_mut().zip(column) {
+                *zi += coefficient * qi;
             }
         }
-        // u = R⁻¹ (a + J₁ᵀ q) (back substitution).
-        for i in 0..k {
-            self.dual_step[i] += self.jt_q[i];
-        }
+        back_substitute(&self.l, &mut self.z);
+        // u = R⁻¹ (a + c) (back substitution).
         for i in (0..k).rev() {
             let mut s = self.dual_step[i];
             for l in (i + 1)..k {
@@ -479,47 +445,38 @@ impl DualActiveSetQp {
     }
 
     fn slack(&self, row: usize) -> f64 {
-        let n = self.n;
-        let normal = &self.normals[row * n..row * n + n];
-        normal.iter().zip(&self.z).map(|(a, b)| a * b).sum::<f64>() - self.e[row]
+        normal_product(
+            &self.support,
+            &self.support_values,
+            &self.support_rows,
+            row,
+            &self.z,
+        ) - self.e[row]
     }
 
     /// Most violated row outside the working set (by distance), if any beyond tolerance.
-    /// Each `nᵢᵀz` is accumulated in the same order of additions as
-    /// [`DualActiveSetQp::slack`] (component 0 first), so each slack has the same bits;
-    /// the rows of a panel are summed side by side in registers and compared with their
-    /// bounds in the same pass. Only when some row is below its bound (at most one pass
-    /// per iteration; none in a sample whose working set is still optimal) is the
-    /// working set excluded and the most violated row picked.
+    /// Every slack is [`DualActiveSetQp::slack`]'s, compared with its bound in the same
+    /// pass over the rows' nonzero components. Only when some row is below its bound
+    /// (at most one pass per iteration; none in a sample whose working set is still
+    /// optimal) is the working set excluded and the most violated row picked.
     fn most_violated(&mut self) -> Option<(usize, f64)> {
-        let n = self.n;
-        if n == 0 {
-            return None; // every row is a zero row, checked in `solve`
+        let mut below = false;
+        for (i, (slack, (&e, &bound))) in self
+            .slacks
+            .iter_mut()
+            .zip(self.e.iter().zip(&self.violation_bound))
+            .enumerate()
+        {
+            *slack = normal_product(
+                &self.support,
+                &self.support_values,
+                &self.support_rows,
+                i,
+                &self.z,
+            ) - e;
+            below |= *slack < bound;
         }
-        // One flag per lane (compare-and-or over whole lanes vectorises; one flag set row
-        // by row does not).
-        let mut below = [false; PANEL_ROWS];
-        for (p, panel) in self.normal_panels.chunks_exact(n * PANEL_ROWS).enumerate() {
-            // −0.0: the start value of `f64`'s `Sum`, which `slack` uses.
-            let mut sums = [-0.0f64; PANEL_ROWS];
-            for (component, &zk) in panel.chunks_exact(PANEL_ROWS).zip(&self.z) {
-                for (s, nk) in sums.iter_mut().zip(component) {
-                    *s += nk * zk;
-                }
-            }
-            let rows = p * PANEL_ROWS..(p + 1) * PANEL_ROWS;
-            let slacks: &mut [f64; PANEL_ROWS] = (&mut self.slacks[rows.clone()])
-                .try_into()
-                .expect("whole panel");
-            let e: &[f64; PANEL_ROWS] = self.e[rows.clone()].try_into().expect("whole panel");
-            let bound: &[f64; PANEL_ROWS] =
-                self.violation_bound[rows].try_into().expect("whole panel");
-            for l in 0..PANEL_ROWS {
-                slacks[l] = sums[l] - e[l];
-                below[l] |= slacks[l] < bound[l];
-            }
-        }
-        if !below.iter().any(|&b| b) {
+        if !below {
             return None;
         }
         let mut worst: Option<(usize, f64)> = None;
@@ -537,7 +494,6 @@ impl DualActiveSetQp {
 
     /// The Goldfarb–Idnani iterations from the current (z, working set, multipliers).
     fn dual_iterations(&mut self) -> (ActiveSetStatus, u32) {
-        let n = self.n;
         let mut iterations = 0u32;
         loop {
             let Some((p, _)) = self.most_violated() else {
@@ -549,18 +505,14 @@ impl DualActiveSetQp {
                     return (ActiveSetStatus::MaxIterations, iterations);
                 }
                 iterations += 1;
-                self.d_for(p);
+                let projection = self.project_row(p);
                 let k = self.working.len();
-                // Primal direction J₂ d₂ and its effect on row p (‖d₂‖²).
-                let mut curvature = 0.0;
-                self.step.iter_mut().for_each(|v| *v = 0.0);
-                for c in k..n {
-                    let dc = self.d[c];
-                    curvature += dc * dc;
-                    let col = &self.j.as_slice()[c * n..c * n + n];
-                    for (si, ji) in self.step.iter_mut().zip(col) {
-                        *si += dc * ji;
-                    }
+                // Primal direction J₂d₂ = L⁻ᵀw and its effect on row p (‖w‖²).
+                let dependent = projection.dependent();
+                let curvature = projection.outside;
+                if !dependent {
+                    self.step.copy_from_slice(&self.residual);
+                    back_substitute(&self.l, &mut self.step);
                 }
                 // Dual direction R⁻¹ d₁.
                 for i in (0..k).rev() {
@@ -583,8 +535,6 @@ impl DualActiveSetQp {
                         }
                     }
                 }
-                let total: f64 = self.d.iter().map(|v| v * v).sum();
-                let dependent = curvature <= DEPENDENCE_TOLERANCE * DEPENDENCE_TOLERANCE * total;
                 let full = if dependent {
                     f64::INFINITY
                 } else {
@@ -678,73 +628,106 @@ fn subtract_four(x: &mut [f64], f: [&[f64]; 4]) {
     }
 }
 
-/// `z = −P⁻¹ q = −L⁻ᵀ (L⁻¹ q)` for the factor `L` (lower triangle of `l`,
-/// column-major): forward substitution by columns (an axpy on each contiguous column),
-/// then back substitution by dot products with the same columns.
-#[multiversion(targets("x86_64+avx2"))]
+/// `z = −P⁻¹ q = −L⁻ᵀ (L⁻¹ q)` for the factor `L` (lower triangle of `l`).
 fn unconstrained_minimiser(l: &DMatrix<f64>, q: &[f64], z: &mut [f64]) {
+    z.copy_from_slice(q);
+    forward_substitute(l, z, 0);
+    back_substitute(l, z);
+    z.iter_mut().for_each(|v| *v = -*v);
+}
+
+/// `x ← L⁻¹x` for the factor `L` (lower triangle of `l`, column-major) and an `x` whose
+/// entries before `first` are zero (they stay zero): by columns, an axpy on each
+/// contiguous column.
+#[multiversion(targets("x86_64+avx2"))]
+fn forward_substitute(l: &DMatrix<f64>, x: &mut [f64], first: usize) {
     let n = l.nrows();
     let l = l.as_slice();
-    z.copy_from_slice(q);
-    for k in 0..n {
+    for k in first..n {
         let column = &l[k * n + k..k * n + n];
-        let zk = z[k] / column[0];
-        z[k] = zk;
-        for (zi, lik) in z[k + 1..].iter_mut().zip(&column[1..]) {
-            *zi -= lik * zk;
+        let xk = x[k] / column[0];
+        x[k] = xk;
+        for (xi, lik) in x[k + 1..].iter_mut().zip(&column[1..]) {
+            *xi -= lik * xk;
         }
     }
+}
+
+/// `x ← L⁻ᵀx` for the factor `L` (lower triangle of `l`, column-major): back
+/// substitution by dot products with the same contiguous columns.
+#[multiversion(targets("x86_64+avx2"))]
+fn back_substitute(l: &DMatrix<f64>, x: &mut [f64]) {
+    let n = l.nrows();
+    let l = l.as_slice();
     for k in (0..n).rev() {
         let column = &l[k * n + k..k * n + n];
-        let below: f64 = z[k + 1..]
+        let below: f64 = x[k + 1..]
             .iter()
             .zip(&column[1..])
             .map(|(a, b)| a * b)
             .sum();
-        z[k] = (z[k] - below) / column[0];
+        x[k] = (x[k] - below) / column[0];
     }
-    z.iter_mut().for_each(|v| *v = -*v);
 }
 
-/// `l_inv_t` ← `L⁻ᵀ` for the factor `L` (lower triangle of `l`): column `c` of
-/// `X = L⁻¹` (forward substitution on L's contiguous columns, in `scratch`, length n)
-/// is row `c` of `L⁻ᵀ`.
+/// `Σ aᵢ bᵢ` in four lanes (`i mod 4`, each in ascending order), then the lanes summed:
+/// independent additions the CPU overlaps and vectorises, in one fixed order.
+#[inline(always)] // into the callers' AVX2 copies
+pub(crate) fn lane_dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut lanes = [0.0f64; 4];
+    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (a4.remainder(), b4.remainder());
+    for (x, y) in a4.zip(b4) {
+        for l in 0..4 {
+            lanes[l] += x[l] * y[l];
+        }
+    }
+    for (l, (x, y)) in ra.iter().zip(rb).enumerate() {
+        lanes[l] += x * y;
+    }
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
+}
+
+/// `w ← w − Q d` with `d = Qᵀw` for the orthonormal columns `Q` (`basis`, column-major,
+/// `d.len()` columns of `w.len()`): modified Gram–Schmidt, twice (the second pass
+/// removes what rounding left of the first; `d` the sum of both).
 #[multiversion(targets("x86_64+avx2"))]
-fn invert_factor(l: &DMatrix<f64>, l_inv_t: &mut DMatrix<f64>, scratch: &mut [f64]) {
-    let n = l.nrows();
-    let l = l.as_slice();
-    let l_inv_t = l_inv_t.as_mut_slice();
-    // (L⁻¹ is lower triangular: column c starts at row c, the rest stays zero.)
-    for c in 0..n {
-        let x = &mut scratch[c..n];
-        x.fill(0.0);
-        x[0] = 1.0;
-        // Two unknowns per pass over the rest of `x` (the same operations in the same
-        // order as one at a time: the same bits, half the loads and stores).
-        let mut k = c;
-        while k + 1 < n {
-            let first = &l[k * n + k..k * n + n];
-            let second = &l[(k + 1) * n + k + 1..(k + 1) * n + n];
-            let (head, tail) = x[k - c..].split_at_mut(2);
-            let xk = head[0] / first[0];
-            let xk1 = (head[1] - first[1] * xk) / second[0];
-            head[0] = xk;
-            head[1] = xk1;
-            for ((xi, a), b) in tail.iter_mut().zip(&first[2..]).zip(&second[1..]) {
-                *xi = (*xi - a * xk) - b * xk1;
+fn orthogonalise(basis: &[f64], w: &mut [f64], d: &mut [f64]) {
+    d.fill(0.0);
+    for _ in 0..2 {
+        for (d, q) in d.iter_mut().zip(basis.chunks_exact(w.len())) {
+            let coefficient = lane_dot(q, w);
+            *d += coefficient;
+            for (wi, qi) in w.iter_mut().zip(q) {
+                *wi -= coefficient * qi;
             }
-            k += 2;
         }
-        if k < n {
-            let last = &mut x[k - c];
-            *last /= l[k * n + k];
-        }
-        for i in 0..c {
-            l_inv_t[i * n + c] = 0.0;
-        }
-        for (i, &v) in x.iter().enumerate() {
-            l_inv_t[(c + i) * n + c] = v;
-        }
+    }
+}
+
+/// `nᵢᵀz` over the nonzero components of row `i` ([`DualActiveSetQp::support`]) in
+/// ascending order (the dense sum's terms without its exact zeros).
+#[inline(always)]
+fn normal_product(support: &[usize], values: &[f64], rows: &[usize], i: usize, z: &[f64]) -> f64 {
+    let nonzero = rows[i]..rows[i + 1];
+    support[nonzero.clone()]
+        .iter()
+        .zip(&values[nonzero])
+        .fold(-0.0, |sum, (&k, &v)| sum + v * z[k])
+}
+
+/// A row's part outside the span of the working set ([`DualActiveSetQp::project_row`]):
+/// `‖w‖²` and `‖mₚ‖² = ‖d₁‖² + ‖w‖²`.
+#[derive(Debug, Clone, Copy)]
+struct Projection {
+    outside: f64,
+    total: f64,
+}
+
+impl Projection {
+    /// Is the row (numerically) in the span of the working set?
+    fn dependent(self) -> bool {
+        self.outside <= DEPENDENCE_TOLERANCE * DEPENDENCE_TOLERANCE * self.total
     }
 }
 
@@ -797,9 +780,6 @@ impl DualActiveSetQp {
                 self.inv_norm[i] = if norm > 0.0 { 1.0 / norm } else { 0.0 };
                 for k in 0..n {
                     let normal = if norm > 0.0 { -a[(i, k)] / norm } else { 0.0 };
-                    self.normals[i * n + k] = normal;
-                    // The panel copy is what `most_violated` reads.
-                    self.normal_panels[panel_index(i, k, n)] = normal;
                     if normal != 0.0 {
                         self.support.push(k);
                         self.support_values.push(normal);
@@ -816,15 +796,13 @@ impl DualActiveSetQp {
         if !cholesky_in_place(self.l.as_mut_slice(), n) {
             return false;
         }
-        // A pivot whose reciprocal overflows would make `L⁻¹` (and every solve) infinite.
+        // A pivot whose reciprocal overflows would make every substitution infinite.
         if (0..n).any(|k| !(1.0 / self.l[(k, k)]).is_finite()) {
             return false;
         }
-        self.l_inv_t_ready = false;
         for k in 0..self.previous_working.len() {
             let row = self.previous_working[k];
-            self.d_for(row);
-            if !self.is_dependent() {
+            if !self.project_row(row).dependent() {
                 self.add_to_working(row, 0.0);
             }
         }

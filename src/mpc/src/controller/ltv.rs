@@ -47,6 +47,7 @@ use super::regularization::{lanczos_len, regularization};
 #[cfg(doc)]
 use super::Mpc;
 use super::{Condensed, Local, Row, RowMap};
+use crate::active_set::lane_dot;
 use crate::{MpcError, MpcSettings};
 use multiversion::multiversion;
 use nalgebra::{DMatrix, DVector};
@@ -806,24 +807,6 @@ impl Products {
             add_row_products(column, w, s[m2 * ld + k]);
         }
     }
-}
-
-/// `Σ aᵢ bᵢ` in four lanes (`i mod 4`, each in ascending order), then the lanes summed:
-/// independent additions the CPU overlaps and vectorises, in one fixed order.
-#[inline(always)] // into the AVX2 copy of `condense_ltv`
-pub(super) fn lane_dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut lanes = [0.0f64; 4];
-    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (a4.remainder(), b4.remainder());
-    for (x, y) in a4.zip(b4) {
-        for l in 0..4 {
-            lanes[l] += x[l] * y[l];
-        }
-    }
-    for (l, (x, y)) in ra.iter().zip(rb).enumerate() {
-        lanes[l] += x * y;
-    }
-    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
 }
 
 /// `column += w · s_k`: one prediction row's terms of a column of `SᵀQ_yS` (the one

@@ -2,8 +2,8 @@
 //! response and the linear term, from the small constant products refreshed whenever
 //! the prediction changes.
 
-use super::ltv::lane_dot;
 use super::{Local, PREDICTION_BLOCK};
+use crate::active_set::lane_dot;
 use nalgebra::DVector;
 
 /// `m[start .. start + W]` as an array (fixed-length loops over it vectorise).

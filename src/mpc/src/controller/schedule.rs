@@ -605,18 +605,34 @@ fn write_offset_terms(
 ) {
     let k = local[m].estimator();
     let (model_m, model_j) = (local[m].model(), local[j].model());
-    let (xm, xj) = (&offsets[m], &offsets[j]);
-    let dx = |i: usize| xm[i] - xj[i];
+    let (xm, xj) = (offsets[m].as_slice(), offsets[j].as_slice());
+    let (um, uj) = (model_m.u0.as_slice(), model_j.u0.as_slice());
+    // Column-major blocks read in place, a column at a time (each entry still summed
+    // over the columns in ascending order, from 0).
+    let (a, b, c) = (k.a.as_slice(), k.b.as_slice(), k.c.as_slice());
+    let (e, h) = (e.as_mut_slice(), h.as_mut_slice());
+    let (states, outputs) = (e.len(), h.len());
+    // e ← AₘΔx, h ← CₘΔx.
+    e.fill(0.0);
+    h.fill(0.0);
+    for (col, (x, y)) in xm.iter().zip(xj).enumerate() {
+        let dx = x - y;
+        for (v, a) in e.iter_mut().zip(&a[col * states..(col + 1) * states]) {
+            *v += a * dx;
+        }
+        for (v, c) in h.iter_mut().zip(&c[col * outputs..(col + 1) * outputs]) {
+            *v += c * dx;
+        }
+    }
     for (i, v) in e.iter_mut().enumerate() {
-        let ax = (0..xm.len()).fold(0.0, |sum, c| sum + k.a[(i, c)] * dx(c));
-        let bu = (0..model_m.u0.len()).fold(0.0, |sum, c| {
-            sum + k.b[(i, c)] * (model_m.u0[c] - model_j.u0[c])
-        });
-        *v = (dx(i) - ax) - bu;
+        let mut bu = 0.0;
+        for (col, (x, y)) in um.iter().zip(uj).enumerate() {
+            bu += b[col * states + i] * (x - y);
+        }
+        *v = ((xm[i] - xj[i]) - *v) - bu;
     }
     for (o, v) in h.iter_mut().enumerate() {
-        let cx = (0..xm.len()).fold(0.0, |sum, c| sum + k.c[(o, c)] * dx(c));
-        *v = (model_m.y0[o] - model_j.y0[o]) - cx;
+        *v = (model_m.y0[o] - model_j.y0[o]) - *v;
     }
 }
 
