@@ -571,17 +571,31 @@ impl DualActiveSetQp {
     }
 }
 
-/// `m` (`n × n`, column-major, symmetric: only the lower triangle is read) ← its
-/// Cholesky factor `L` (lower triangle; the strict upper triangle is left as it was).
-/// Column-oriented (each update an axpy on contiguous columns), the updates fused
+/// `m` (`n × n`, column-major) ← the Cholesky factor `L` of `sign·source + shift·I`
+/// (`source` symmetric, only its lower triangle read; `L` in the lower triangle of `m`,
+/// whose strict upper triangle is left as it was). Left-looking by columns (each update
+/// an axpy on contiguous columns; a column of `source` is read when the factorisation
+/// reaches it, so a matrix that fails early costs little), the updates fused
 /// multiply-adds (`mul_add`: one rounding each, the same bits with or without the FMA
-/// instruction). False when `m` is not numerically positive definite or not finite.
+/// instruction). False when the matrix is not numerically positive definite or not
+/// finite.
 #[multiversion(targets("x86_64+avx2+fma"))]
-pub(crate) fn cholesky_in_place(m: &mut [f64], n: usize) -> bool {
+pub(crate) fn cholesky_factor(
+    source: &[f64],
+    sign: f64,
+    shift: f64,
+    m: &mut [f64],
+    n: usize,
+) -> bool {
     debug_assert_eq!(m.len(), n * n);
+    debug_assert_eq!(source.len(), n * n);
     for j in 0..n {
         let (done, rest) = m.split_at_mut(j * n);
         let col = &mut rest[j..n];
+        for (x, v) in col.iter_mut().zip(&source[j * n + j..(j + 1) * n]) {
+            *x = sign * v;
+        }
+        col[0] += shift;
         let factor = |k: usize| &done[k * n + j..k * n + n];
         // Four columns of the factor per pass over `col` (the same updates in the same
         // order as one at a time: the same bits, a quarter of the loads and stores).
@@ -615,7 +629,7 @@ pub(crate) fn cholesky_in_place(m: &mut [f64], n: usize) -> bool {
 /// `x ← x − f₀[0] f₀ − f₁[0] f₁ − f₂[0] f₂ − f₃[0] f₃`, in that order, each a fused
 /// multiply-add (a function of its own: its slices' arguments are known not to overlap,
 /// so the loop vectorises).
-#[inline(always)] // into the FMA copy of `cholesky_in_place`
+#[inline(always)] // into the FMA copy of `cholesky_factor`
 fn subtract_four(x: &mut [f64], f: [&[f64]; 4]) {
     let len = x.len();
     let [f0, f1, f2, f3] = f.map(|column| &column[..len]);
@@ -670,20 +684,26 @@ fn back_substitute(l: &DMatrix<f64>, x: &mut [f64]) {
     }
 }
 
-/// `Σ aᵢ bᵢ` in four lanes (`i mod 4`, each in ascending order), then the lanes summed:
-/// independent additions the CPU overlaps and vectorises, in one fixed order.
+/// `Σ aᵢ bᵢ` in four lanes ([`lane_sum`]).
 #[inline(always)] // into the callers' AVX2 copies
 pub(crate) fn lane_dot(a: &[f64], b: &[f64]) -> f64 {
+    lane_sum(a, b, |x, y| x * y)
+}
+
+/// `Σ term(aᵢ, bᵢ)` in four lanes (`i mod 4`, each in ascending order), then the lanes
+/// summed: independent additions the CPU overlaps and vectorises, in one fixed order.
+#[inline(always)] // into the callers' AVX2 copies
+pub(crate) fn lane_sum(a: &[f64], b: &[f64], term: impl Fn(f64, f64) -> f64) -> f64 {
     let mut lanes = [0.0f64; 4];
     let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
     let (ra, rb) = (a4.remainder(), b4.remainder());
     for (x, y) in a4.zip(b4) {
         for l in 0..4 {
-            lanes[l] += x[l] * y[l];
+            lanes[l] += term(x[l], y[l]);
         }
     }
     for (l, (x, y)) in ra.iter().zip(rb).enumerate() {
-        lanes[l] += x * y;
+        lanes[l] += term(*x, *y);
     }
     (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
 }
@@ -792,8 +812,7 @@ impl DualActiveSetQp {
         if !all_finite(p.as_slice()) {
             return false;
         }
-        self.l.copy_from(p);
-        if !cholesky_in_place(self.l.as_mut_slice(), n) {
+        if !cholesky_factor(p.as_slice(), 1.0, 0.0, self.l.as_mut_slice(), n) {
             return false;
         }
         // A pivot whose reciprocal overflows would make every substitution infinite.

@@ -9,7 +9,7 @@
 
 #[cfg(doc)]
 use super::Mpc;
-use crate::active_set::cholesky_in_place;
+use crate::active_set::{cholesky_factor, lane_sum};
 use multiversion::multiversion;
 use nalgebra::DMatrix;
 
@@ -18,11 +18,11 @@ use nalgebra::DMatrix;
 pub(super) fn regularization(h: &DMatrix<f64>, scratch: &mut [f64], lanczos: &mut [f64]) -> f64 {
     let n = h.nrows();
     // The rows' sums as the columns' (`H` is symmetric bit for bit; columns are
-    // contiguous).
+    // contiguous), in four lanes.
     let row_sum = h
         .as_slice()
         .chunks_exact(n.max(1))
-        .map(|column| column.iter().map(|v| v.abs()).sum::<f64>())
+        .map(|column| lane_sum(column, column, |v, _| v.abs()))
         .fold(0.0, f64::max);
     let delta_bound = 10.0 * f64::EPSILON.sqrt() * row_sum.max(1.0);
     let shifted = &mut scratch[..n * n];
@@ -62,13 +62,7 @@ fn cholesky_of_shift(h: &DMatrix<f64>, shift: f64, scratch: &mut [f64]) -> bool 
 /// Whether `sign·h + shift·I` has a Cholesky factor (computed in `scratch`, n² entries).
 fn has_cholesky(h: &DMatrix<f64>, sign: f64, shift: f64, scratch: &mut [f64]) -> bool {
     let n = h.nrows();
-    for (s, v) in scratch.iter_mut().zip(h.as_slice()) {
-        *s = sign * v;
-    }
-    for d in 0..n {
-        scratch[d * n + d] += shift;
-    }
-    cholesky_in_place(scratch, n)
+    cholesky_factor(h.as_slice(), sign, shift, &mut scratch[..n * n], n)
 }
 
 /// Entries of the Lanczos buffer for a matrix of order `n`: the basis (n + 1 columns),
