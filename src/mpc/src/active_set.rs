@@ -709,11 +709,17 @@ pub(crate) fn lane_sum(a: &[f64], b: &[f64], term: impl Fn(f64, f64) -> f64) -> 
 }
 
 /// `w ← w − Q d` with `d = Qᵀw` for the orthonormal columns `Q` (`basis`, column-major,
-/// `d.len()` columns of `w.len()`): modified Gram–Schmidt, twice (the second pass
-/// removes what rounding left of the first; `d` the sum of both).
+/// `d.len()` columns of `w.len()`): modified Gram–Schmidt, and a second pass when the
+/// first removed more than half of `‖w‖²` (Kahan and Parlett's "twice is enough": the
+/// rounding of a pass is then no longer small against what it leaves; `d` the sum of
+/// both passes).
 #[multiversion(targets("x86_64+avx2"))]
 fn orthogonalise(basis: &[f64], w: &mut [f64], d: &mut [f64]) {
     d.fill(0.0);
+    if d.is_empty() {
+        return;
+    }
+    let mut before = lane_dot(w, w);
     for _ in 0..2 {
         for (d, q) in d.iter_mut().zip(basis.chunks_exact(w.len())) {
             let coefficient = lane_dot(q, w);
@@ -722,6 +728,11 @@ fn orthogonalise(basis: &[f64], w: &mut [f64], d: &mut [f64]) {
                 *wi -= coefficient * qi;
             }
         }
+        let after = lane_dot(w, w);
+        if after > 0.5 * before {
+            return;
+        }
+        before = after;
     }
 }
 
