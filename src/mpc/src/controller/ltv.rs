@@ -744,7 +744,7 @@ impl Pass<'_> {
 /// the columns of `A` in ascending order: four, then two, then one entries at a time in
 /// a register-sized accumulator (forms the compiler vectorises whatever the length).
 #[inline(always)]
-fn add_product(out: &mut [f64], a: &[f64], x: &[f64]) {
+pub(super) fn add_product(out: &mut [f64], a: &[f64], x: &[f64]) {
     let n = out.len();
     let mut start = 0;
     while n - start >= 4 {

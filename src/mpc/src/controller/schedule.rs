@@ -53,7 +53,7 @@
 //! Franke–Little weights (tried) are flat near each model and steep between them, so the
 //! predicted dynamics changed fast along the horizon.
 
-use super::ltv::Condensing;
+use super::ltv::{add_product, Condensing};
 use super::{Local, LtvSteps};
 #[cfg(doc)]
 use crate::Mpc;
@@ -177,6 +177,8 @@ pub(crate) struct Scheduling {
     /// (computed on first use).
     offset_terms: Vec<Option<(DVector<f64>, DVector<f64>)>>,
     offset_terms_for: usize,
+    /// Scratch of [`write_offset_terms`] (a state offset's difference).
+    offset_difference: Vec<f64>,
     /// Which of `offset_terms` are those of `offset_terms_for` (the others are kept
     /// for their allocations).
     offset_terms_current: Vec<bool>,
@@ -254,6 +256,7 @@ impl Scheduling {
             steps,
             offset_terms: vec![None; n],
             offset_terms_for: 0,
+            offset_difference: Vec::new(),
             offset_terms_current: vec![false; n],
             last_condensed: None,
             last_schedule: Vec::new(),
@@ -484,7 +487,14 @@ impl Scheduling {
                             let k = local[m].estimator();
                             (DVector::zeros(k.a.nrows()), DVector::zeros(k.c.nrows()))
                         });
-                        write_offset_terms(&self.offsets, local, j, m, e, h);
+                        write_offset_terms(
+                            &self.offsets,
+                            local,
+                            j,
+                            m,
+                            (e, h),
+                            &mut self.offset_difference,
+                        );
                         self.offset_terms_current[m] = true;
                     }
                 }
@@ -530,7 +540,14 @@ impl Scheduling {
     fn offset_terms(&self, local: &[Local], j: usize, m: usize) -> (DVector<f64>, DVector<f64>) {
         let k = local[m].estimator();
         let (mut e, mut h) = (DVector::zeros(k.a.nrows()), DVector::zeros(k.c.nrows()));
-        write_offset_terms(&self.offsets, local, j, m, &mut e, &mut h);
+        write_offset_terms(
+            &self.offsets,
+            local,
+            j,
+            m,
+            (&mut e, &mut h),
+            &mut Vec::new(),
+        );
         (e, h)
     }
 
@@ -591,45 +608,39 @@ impl Scheduling {
 
 /// `(e, h) ← (eₘ, hₘ)` of model `m` relative to model `j` (module documentation):
 /// `eₘ = (Δx − AₘΔx) − BₘΔu0`, `hₘ = Δy0 − CₘΔx`, with `Δ` model `m`'s operating point
-/// minus model `j`'s (`offsets` the state offsets `X`); the products in plain loops,
-/// summed in ascending order, into the given vectors (no allocation: a physics set's
-/// terms are formed for every model of the horizon whenever the estimator's model
-/// changes).
+/// minus model `j`'s (`offsets` the state offsets `X`; `Δx` into `difference`); the
+/// products through the condensing's kernel (each entry summed over the columns in
+/// ascending order, from 0), into the given vectors (no allocation once `difference`
+/// has the length: a physics set's terms are formed for every model of the horizon
+/// whenever the estimator's model changes).
 fn write_offset_terms(
     offsets: &[DVector<f64>],
     local: &[Local],
     j: usize,
     m: usize,
-    e: &mut DVector<f64>,
-    h: &mut DVector<f64>,
+    (e, h): (&mut DVector<f64>, &mut DVector<f64>),
+    difference: &mut Vec<f64>,
 ) {
     let k = local[m].estimator();
     let (model_m, model_j) = (local[m].model(), local[j].model());
     let (xm, xj) = (offsets[m].as_slice(), offsets[j].as_slice());
     let (um, uj) = (model_m.u0.as_slice(), model_j.u0.as_slice());
-    // Column-major blocks read in place, a column at a time (each entry still summed
-    // over the columns in ascending order, from 0).
-    let (a, b, c) = (k.a.as_slice(), k.b.as_slice(), k.c.as_slice());
+    difference.clear();
+    difference.extend(xm.iter().zip(xj).map(|(x, y)| x - y));
     let (e, h) = (e.as_mut_slice(), h.as_mut_slice());
-    let (states, outputs) = (e.len(), h.len());
-    // e ← AₘΔx, h ← CₘΔx.
+    let states = e.len();
+    // e ← AₘΔx, h ← CₘΔx (the blocks column-major, as stored).
     e.fill(0.0);
     h.fill(0.0);
-    for (col, (x, y)) in xm.iter().zip(xj).enumerate() {
-        let dx = x - y;
-        for (v, a) in e.iter_mut().zip(&a[col * states..(col + 1) * states]) {
-            *v += a * dx;
-        }
-        for (v, c) in h.iter_mut().zip(&c[col * outputs..(col + 1) * outputs]) {
-            *v += c * dx;
-        }
-    }
+    add_product(e, &k.a.as_slice()[..states * difference.len()], difference);
+    add_product(h, &k.c.as_slice()[..h.len() * difference.len()], difference);
+    let b = k.b.as_slice();
     for (i, v) in e.iter_mut().enumerate() {
         let mut bu = 0.0;
         for (col, (x, y)) in um.iter().zip(uj).enumerate() {
             bu += b[col * states + i] * (x - y);
         }
-        *v = ((xm[i] - xj[i]) - *v) - bu;
+        *v = (difference[i] - *v) - bu;
     }
     for (o, v) in h.iter_mut().enumerate() {
         *v = (model_m.y0[o] - model_j.y0[o]) - *v;
