@@ -925,11 +925,12 @@ impl Local {
 }
 
 impl Local {
-    /// `S` of `other`'s last condensing (same settings), for a condensing that continues
-    /// from it.
-    pub(crate) fn copy_dynamic_matrix_from(&mut self, other: &Local) {
-        self.qp.s.copy_from(&other.qp.s);
-        self.qp.sqs.copy_from(&other.qp.sqs);
+    /// `S` and `SᵀQ_yS` of `other`'s last condensing (same settings), for a condensing
+    /// that continues from it: swapped with this controller's (`other`'s are then this
+    /// one's old ones, its prediction stale).
+    pub(crate) fn take_dynamic_matrix_from(&mut self, other: &mut Local) {
+        std::mem::swap(&mut self.qp.s, &mut other.qp.s);
+        std::mem::swap(&mut self.qp.sqs, &mut other.qp.sqs);
     }
 }
 

@@ -159,7 +159,8 @@ impl StepModel {
 enum Prediction {
     /// The prediction of this schedule (at build: every step the controller's own model).
     For(Schedule),
-    /// Nothing usable (a condensing failed): condense before the next solve.
+    /// Nothing usable (a condensing failed, or another controller continued from this
+    /// one's condensing and took its `S`): condense before the next solve.
     Stale,
 }
 
@@ -420,13 +421,7 @@ impl Scheduling {
                 && matches!(&self.prediction[i], Prediction::For(s) if moved_on(s, schedule))
         });
         let mode = match continued {
-            Some(i) => {
-                if i != j {
-                    let (from, to) = pair_mut(local, i, j);
-                    to.copy_dynamic_matrix_from(from);
-                }
-                Condensing::Shifted
-            }
+            Some(_) => Condensing::Shifted,
             None => Condensing::Full,
         };
         // Stale until the condensing succeeds (the record's allocations kept for it).
@@ -434,6 +429,18 @@ impl Scheduling {
             Prediction::For(s) => s,
             Prediction::Stale => Vec::new(),
         };
+        if let Some(i) = continued.filter(|&i| i != j) {
+            // `j` continues from `i`'s condensing: `i`'s `S` and `SᵀQ_yS` move to `j`
+            // (a swap, nothing copied), and `i`'s schedule record with them (its
+            // allocations for `j`'s); `i`'s prediction is stale from now on.
+            let (from, to) = pair_mut(local, i, j);
+            to.take_dynamic_matrix_from(from);
+            if let Prediction::For(s) =
+                std::mem::replace(&mut self.prediction[i], Prediction::Stale)
+            {
+                record = s;
+            }
+        }
         self.last_condensed = None;
         self.fill_steps(local, j, schedule, continued);
         let start = (previous != j).then(|| {
@@ -655,14 +662,14 @@ fn moved_on(last: &Schedule, next: &Schedule) -> bool {
     last.len() == next.len() && next.len() >= 3 && next[1..next.len() - 1] == last[2..]
 }
 
-/// `(&local[i], &mut local[j])` for `i ≠ j`.
-fn pair_mut(local: &mut [Local], i: usize, j: usize) -> (&Local, &mut Local) {
+/// `(&mut local[i], &mut local[j])` for `i ≠ j`.
+fn pair_mut(local: &mut [Local], i: usize, j: usize) -> (&mut Local, &mut Local) {
     if i < j {
         let (head, tail) = local.split_at_mut(j);
-        (&head[i], &mut tail[0])
+        (&mut head[i], &mut tail[0])
     } else {
         let (head, tail) = local.split_at_mut(i);
-        (&tail[0], &mut head[j])
+        (&mut tail[0], &mut head[j])
     }
 }
 
