@@ -52,26 +52,29 @@ impl Local {
         let padded = rows.div_ceil(PREDICTION_BLOCK) * PREDICTION_BLOCK;
         self.prediction_panels.resize(padded * columns, 0.0);
         self.prediction_input.resize(columns, 1.0);
-        for (p, panel) in self
-            .prediction_panels
-            .chunks_exact_mut(columns * PREDICTION_BLOCK)
-            .enumerate()
-        {
-            for (j, column) in panel.chunks_exact_mut(PREDICTION_BLOCK).enumerate() {
-                for (l, v) in column.iter_mut().enumerate() {
-                    let k = p * PREDICTION_BLOCK + l;
-                    *v = if k >= rows {
-                        0.0
-                    } else if j < n {
-                        qp.phi[(k, j)]
-                    } else if j < n + nu {
-                        qp.s_free[(k, j - n)]
-                    } else if j == n + nu {
-                        self.y0_stacked[k]
-                    } else {
-                        offset.map_or(0.0, |o| o[k])
-                    };
-                }
+        // Column j of the panels from its source column (contiguous), a block of
+        // PREDICTION_BLOCK rows at a time; the rows past the last zero.
+        let y0 = self.y0_stacked.as_slice();
+        for j in 0..columns {
+            let source: &[f64] = if j < n {
+                &qp.phi.as_slice()[j * rows..(j + 1) * rows]
+            } else if j < n + nu {
+                &qp.s_free.as_slice()[(j - n) * rows..(j - n + 1) * rows]
+            } else if j == n + nu {
+                &y0[..rows]
+            } else {
+                offset.map_or(&[][..], |o| &o[..rows])
+            };
+            let panels = self
+                .prediction_panels
+                .chunks_exact_mut(columns * PREDICTION_BLOCK);
+            for (block, panel) in panels.enumerate() {
+                let target = &mut panel[j * PREDICTION_BLOCK..(j + 1) * PREDICTION_BLOCK];
+                let first = block * PREDICTION_BLOCK;
+                let from = source.get(first..).unwrap_or(&[]);
+                let len = from.len().min(PREDICTION_BLOCK);
+                target[..len].copy_from_slice(&from[..len]);
+                target[len..].fill(0.0);
             }
         }
     }
