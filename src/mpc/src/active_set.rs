@@ -75,6 +75,10 @@ const FEASIBILITY_TOLERANCE: f64 = 1e-10;
 /// its length (in the metric of `P`) counts as linearly dependent.
 const DEPENDENCE_TOLERANCE: f64 = 1e-11;
 
+/// Rows per panel of [`DualActiveSetQp::panel_values`]: the running sums of eight rows
+/// stay in registers, enough independent additions to hide the latency of each.
+const PANEL_ROWS: usize = 8;
+
 /// Solver for a fixed `P` and constraint matrix `A`; per solve only `q` and `b` change.
 #[derive(Debug, Clone)]
 pub struct DualActiveSetQp {
@@ -88,6 +92,17 @@ pub struct DualActiveSetQp {
     support: Vec<usize>,
     support_values: Vec<f64>,
     support_rows: Vec<usize>,
+    /// The same rows in panels of [`PANEL_ROWS`] (the last padded with zero rows), by
+    /// the components some row of the panel uses: panel `p`'s components are
+    /// `panel_components[panel_starts[p] .. panel_starts[p + 1]]` (ascending), entry `c`
+    /// of that range holding the panel's rows' values of its component at
+    /// `panel_values[c·PANEL_ROWS ..][..PANEL_ROWS]`. All slacks are then one pass with
+    /// each panel's sums side by side in registers, over the nonzero columns only (an
+    /// MPC's panel of one move's bounds uses the moves up to its own; a soft output
+    /// row, dense, all).
+    panel_components: Vec<usize>,
+    panel_values: Vec<f64>,
+    panel_starts: Vec<usize>,
     /// `1/‖aᵢ‖`, 0 for a zero row (a constant constraint `0 ≤ bᵢ`).
     inv_norm: Vec<f64>,
     /// [`FEASIBILITY_TOLERANCE`] per row, +∞ for a zero row: the violation bound
@@ -108,10 +123,11 @@ pub struct DualActiveSetQp {
     /// Multipliers of the working-set rows (normalised rows), same order.
     multipliers: Vec<f64>,
     z: Vec<f64>,
-    /// `eᵢ`.
+    /// `eᵢ`, padded with zeros to whole panels.
     e: Vec<f64>,
     /// A row is violated when its slack is below this: `−tol · max(1, |eᵢ|)`, −∞ for a
-    /// zero row (never violated; zero rows are checked in `solve`).
+    /// zero row and the padding (never violated; zero rows are checked in `solve`).
+    /// Padded like `e`.
     violation_bound: Vec<f64>,
     /// `d₁ = Q₁ᵀmₚ` of the row last projected ([`DualActiveSetQp::project_row`]).
     d: Vec<f64>,
@@ -121,7 +137,8 @@ pub struct DualActiveSetQp {
     dual_step: Vec<f64>,
     /// `v = L⁻¹q` of [`DualActiveSetQp::equality_point`].
     transformed_q: Vec<f64>,
-    /// Slack `nᵢᵀz − eᵢ` of every row (scratch of [`DualActiveSetQp::most_violated`]).
+    /// Slack `nᵢᵀz − eᵢ` of every row (scratch of [`DualActiveSetQp::most_violated`]),
+    /// padded like `e`.
     slacks: Vec<f64>,
     /// `J`, `R`, `z` and the multipliers are what [`DualActiveSetQp::canonicalise`] would
     /// rebuild for the current working set (true after it and for the empty set; false
@@ -187,12 +204,16 @@ impl DualActiveSetQp {
             return None;
         }
         let m = a.nrows();
+        let padded = m.div_ceil(PANEL_ROWS) * PANEL_ROWS;
         let mut qp = DualActiveSetQp {
             n,
             m,
             support: Vec::new(),
             support_values: Vec::new(),
             support_rows: vec![0; m + 1],
+            panel_components: Vec::new(),
+            panel_values: Vec::new(),
+            panel_starts: vec![0; m.div_ceil(PANEL_ROWS) + 1],
             inv_norm: vec![0.0; m],
             row_tolerance: vec![0.0; m],
             zero_rows: Vec::with_capacity(m),
@@ -203,14 +224,14 @@ impl DualActiveSetQp {
             in_working: vec![false; m],
             multipliers: Vec::with_capacity(n),
             z: vec![0.0; n],
-            e: vec![0.0; m],
-            violation_bound: vec![f64::NEG_INFINITY; m],
+            e: vec![0.0; padded],
+            violation_bound: vec![f64::NEG_INFINITY; padded],
             d: vec![0.0; n],
             residual: vec![0.0; n],
             step: vec![0.0; n],
             dual_step: vec![0.0; n],
             transformed_q: vec![0.0; n],
-            slacks: vec![0.0; m],
+            slacks: vec![0.0; padded],
             canonical: true,
             previous_working: Vec::with_capacity(n),
             max_iter,
@@ -455,28 +476,39 @@ impl DualActiveSetQp {
     }
 
     /// Most violated row outside the working set (by distance), if any beyond tolerance.
-    /// Every slack is [`DualActiveSetQp::slack`]'s, compared with its bound in the same
-    /// pass over the rows' nonzero components. Only when some row is below its bound
-    /// (at most one pass per iteration; none in a sample whose working set is still
-    /// optimal) is the working set excluded and the most violated row picked.
+    /// Every slack is [`DualActiveSetQp::slack`]'s value (the same terms in the same
+    /// order, plus exact zeros of the components another row of its panel uses), the
+    /// rows of a panel summed side by side ([`DualActiveSetQp::panel_values`]) and
+    /// compared with their bounds in the same pass. Only when some row is below its
+    /// bound (at most one pass per iteration; none in a sample whose working set is
+    /// still optimal) is the working set excluded and the most violated row picked.
     fn most_violated(&mut self) -> Option<(usize, f64)> {
-        let mut below = false;
-        for (i, (slack, (&e, &bound))) in self
-            .slacks
-            .iter_mut()
-            .zip(self.e.iter().zip(&self.violation_bound))
-            .enumerate()
-        {
-            *slack = normal_product(
-                &self.support,
-                &self.support_values,
-                &self.support_rows,
-                i,
-                &self.z,
-            ) - e;
-            below |= *slack < bound;
+        // One flag per lane (compare-and-or over whole lanes vectorises).
+        let mut below = [false; PANEL_ROWS];
+        for (p, bounds) in self.panel_starts.windows(2).enumerate() {
+            let mut sums = [-0.0f64; PANEL_ROWS];
+            let components = &self.panel_components[bounds[0]..bounds[1]];
+            let values = &self.panel_values[bounds[0] * PANEL_ROWS..bounds[1] * PANEL_ROWS];
+            for (&k, column) in components.iter().zip(values.chunks_exact(PANEL_ROWS)) {
+                let column: &[f64; PANEL_ROWS] = column.try_into().expect("whole panel");
+                let zk = self.z[k];
+                for l in 0..PANEL_ROWS {
+                    sums[l] += column[l] * zk;
+                }
+            }
+            let rows = p * PANEL_ROWS..(p + 1) * PANEL_ROWS;
+            let slacks: &mut [f64; PANEL_ROWS] = (&mut self.slacks[rows.clone()])
+                .try_into()
+                .expect("whole panel");
+            let e: &[f64; PANEL_ROWS] = self.e[rows.clone()].try_into().expect("whole panel");
+            let bound: &[f64; PANEL_ROWS] =
+                self.violation_bound[rows].try_into().expect("whole panel");
+            for l in 0..PANEL_ROWS {
+                slacks[l] = sums[l] - e[l];
+                below[l] |= slacks[l] < bound[l];
+            }
         }
-        if !below {
+        if !below.iter().any(|&b| b) {
             return None;
         }
         let mut worst: Option<(usize, f64)> = None;
@@ -763,6 +795,41 @@ impl Projection {
 }
 
 impl DualActiveSetQp {
+    /// [`DualActiveSetQp::panel_values`] from the rows' nonzero components.
+    fn fill_panels(&mut self) {
+        self.panel_components.clear();
+        self.panel_values.clear();
+        let mut used = vec![false; self.n];
+        for p in 0..self.panel_starts.len() - 1 {
+            let rows = p * PANEL_ROWS..((p + 1) * PANEL_ROWS).min(self.m);
+            used.fill(false);
+            for i in rows.clone() {
+                for &k in &self.support[self.support_rows[i]..self.support_rows[i + 1]] {
+                    used[k] = true;
+                }
+            }
+            let start = self.panel_components.len();
+            self.panel_components
+                .extend((0..self.n).filter(|&k| used[k]));
+            self.panel_values
+                .resize(self.panel_components.len() * PANEL_ROWS, 0.0);
+            for (l, i) in rows.enumerate() {
+                let nonzero = self.support_rows[i]..self.support_rows[i + 1];
+                for (&k, &v) in self.support[nonzero.clone()]
+                    .iter()
+                    .zip(&self.support_values[nonzero])
+                {
+                    let c = start
+                        + self.panel_components[start..]
+                            .binary_search(&k)
+                            .expect("a component of the panel");
+                    self.panel_values[c * PANEL_ROWS + l] = v;
+                }
+            }
+            self.panel_starts[p + 1] = self.panel_components.len();
+        }
+    }
+
     /// Refactorise for a new Hessian `P` (same size) and, when given, new rows `A` (same
     /// shape), reusing every buffer: the same solver as [`DualActiveSetQp::new`] on the
     /// new data (which builds through this function). The working set
@@ -818,6 +885,7 @@ impl DualActiveSetQp {
                 }
                 self.support_rows[i + 1] = self.support.len();
             }
+            self.fill_panels();
             fill_row_tolerances(&self.inv_norm, &mut self.row_tolerance, &mut self.zero_rows);
         }
         if !all_finite(p.as_slice()) {
