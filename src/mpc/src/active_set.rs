@@ -140,7 +140,7 @@ pub struct DualActiveSetQp {
     /// Slack `nᵢᵀz − eᵢ` of every row (scratch of [`DualActiveSetQp::most_violated`]),
     /// padded like `e`.
     slacks: Vec<f64>,
-    /// `J`, `R`, `z` and the multipliers are what [`DualActiveSetQp::canonicalise`] would
+    /// `Q₁`, `R`, `z` and the multipliers are what [`DualActiveSetQp::canonicalise`] would
     /// rebuild for the current working set (true after it and for the empty set; false
     /// after any row is added or dropped): a solve that ends with zero iterations then
     /// skips the rebuild, since it would reproduce the same bits.
