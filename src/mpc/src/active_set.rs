@@ -345,7 +345,7 @@ impl DualActiveSetQp {
 
     /// Project `row` on the working set: its image `mₚ = L⁻¹nₚ` (a forward substitution
     /// from its first nonzero component), `d₁ = Q₁ᵀmₚ` into `d[..k]` and `w = mₚ − Q₁d₁`
-    /// into `residual` (modified Gram–Schmidt against the columns of `Q₁`, twice: `w`
+    /// into `residual` (Gram–Schmidt against the columns of `Q₁`, [`orthogonalise`]: `w`
     /// orthogonal to them to working precision).
     fn project_row(&mut self, row: usize) -> Projection {
         let (n, k) = (self.n, self.working.len());
