@@ -103,6 +103,9 @@ pub struct DualActiveSetQp {
     panel_components: Vec<usize>,
     panel_values: Vec<f64>,
     panel_starts: Vec<usize>,
+    /// Scratch of [`DualActiveSetQp::fill_panels`]: per component, its entry in the panel
+    /// being filled (`usize::MAX`: unused by the panel's rows).
+    panel_slot: Vec<usize>,
     /// `1/‖aᵢ‖`, 0 for a zero row (a constant constraint `0 ≤ bᵢ`).
     inv_norm: Vec<f64>,
     /// [`FEASIBILITY_TOLERANCE`] per row, +∞ for a zero row: the violation bound
@@ -129,7 +132,9 @@ pub struct DualActiveSetQp {
     /// zero row and the padding (never violated; zero rows are checked in `solve`).
     /// Padded like `e`.
     violation_bound: Vec<f64>,
-    /// `d₁ = Q₁ᵀmₚ` of the row last projected ([`DualActiveSetQp::project_row`]).
+    /// `d₁ = Q₁ᵀmₚ` of the row last projected ([`DualActiveSetQp::project_row`]; read by
+    /// the next step or `add_to_working`), and `c = Q₁ᵀL⁻¹q` inside
+    /// [`DualActiveSetQp::equality_point`].
     d: Vec<f64>,
     /// Its `w = mₚ − Q₁d₁`.
     residual: Vec<f64>,
@@ -214,6 +219,7 @@ impl DualActiveSetQp {
             panel_components: Vec::new(),
             panel_values: Vec::new(),
             panel_starts: vec![0; m.div_ceil(PANEL_ROWS) + 1],
+            panel_slot: vec![usize::MAX; n],
             inv_norm: vec![0.0; m],
             row_tolerance: vec![0.0; m],
             zero_rows: Vec::with_capacity(m),
@@ -465,14 +471,15 @@ impl DualActiveSetQp {
         }
     }
 
+    /// `nᵢᵀz − eᵢ` over the row's nonzero components in ascending order (the dense sum's
+    /// terms without its exact zeros).
     fn slack(&self, row: usize) -> f64 {
-        normal_product(
-            &self.support,
-            &self.support_values,
-            &self.support_rows,
-            row,
-            &self.z,
-        ) - self.e[row]
+        let nonzero = self.support_rows[row]..self.support_rows[row + 1];
+        let product = self.support[nonzero.clone()]
+            .iter()
+            .zip(&self.support_values[nonzero])
+            .fold(-0.0, |sum, (&k, &v)| sum + v * self.z[k]);
+        product - self.e[row]
     }
 
     /// Most violated row outside the working set (by distance), if any beyond tolerance.
@@ -768,17 +775,6 @@ fn orthogonalise(basis: &[f64], w: &mut [f64], d: &mut [f64]) {
     }
 }
 
-/// `nᵢᵀz` over the nonzero components of row `i` ([`DualActiveSetQp::support`]) in
-/// ascending order (the dense sum's terms without its exact zeros).
-#[inline(always)]
-fn normal_product(support: &[usize], values: &[f64], rows: &[usize], i: usize, z: &[f64]) -> f64 {
-    let nonzero = rows[i]..rows[i + 1];
-    support[nonzero.clone()]
-        .iter()
-        .zip(&values[nonzero])
-        .fold(-0.0, |sum, (&k, &v)| sum + v * z[k])
-}
-
 /// A row's part outside the span of the working set ([`DualActiveSetQp::project_row`]):
 /// `‖w‖²` and `‖mₚ‖² = ‖d₁‖² + ‖w‖²`.
 #[derive(Debug, Clone, Copy)]
@@ -795,37 +791,41 @@ impl Projection {
 }
 
 impl DualActiveSetQp {
-    /// [`DualActiveSetQp::panel_values`] from the rows' nonzero components.
+    /// [`DualActiveSetQp::panel_values`] from the rows' nonzero components (no
+    /// allocation once the buffers have grown: rebuilt whenever `A` changes).
     fn fill_panels(&mut self) {
         self.panel_components.clear();
         self.panel_values.clear();
-        let mut used = vec![false; self.n];
         for p in 0..self.panel_starts.len() - 1 {
             let rows = p * PANEL_ROWS..((p + 1) * PANEL_ROWS).min(self.m);
-            used.fill(false);
+            let support = |i: usize| self.support_rows[i]..self.support_rows[i + 1];
+            // The components the panel's rows use, ascending, and where each goes.
+            self.panel_slot.fill(usize::MAX);
             for i in rows.clone() {
-                for &k in &self.support[self.support_rows[i]..self.support_rows[i + 1]] {
-                    used[k] = true;
+                for &k in &self.support[support(i)] {
+                    self.panel_slot[k] = 0;
                 }
             }
             let start = self.panel_components.len();
-            self.panel_components
-                .extend((0..self.n).filter(|&k| used[k]));
+            for (k, slot) in self.panel_slot.iter_mut().enumerate() {
+                if *slot != usize::MAX {
+                    *slot = self.panel_components.len();
+                    self.panel_components.push(k);
+                }
+            }
             self.panel_values
                 .resize(self.panel_components.len() * PANEL_ROWS, 0.0);
             for (l, i) in rows.enumerate() {
-                let nonzero = self.support_rows[i]..self.support_rows[i + 1];
-                for (&k, &v) in self.support[nonzero.clone()]
+                for (&k, &v) in self.support[support(i)]
                     .iter()
-                    .zip(&self.support_values[nonzero])
+                    .zip(&self.support_values[support(i)])
                 {
-                    let c = start
-                        + self.panel_components[start..]
-                            .binary_search(&k)
-                            .expect("a component of the panel");
-                    self.panel_values[c * PANEL_ROWS + l] = v;
+                    self.panel_values[self.panel_slot[k] * PANEL_ROWS + l] = v;
                 }
             }
+            debug_assert!(self.panel_components[start..]
+                .windows(2)
+                .all(|w| w[0] < w[1]));
             self.panel_starts[p + 1] = self.panel_components.len();
         }
     }
