@@ -14,23 +14,18 @@ are read again. One row per communication point including t0.
 from __future__ import annotations
 
 import csv
-from functools import lru_cache
 
 import numpy as np
-from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-
-@lru_cache(maxsize=None)
-def _unpacked(path: str):
-    return read_model_description(path), extract(path)
+from unpack import unpacked
 
 
 class Unit:
     """One FMU instance with name-based Real access."""
 
     def __init__(self, path: str, name: str):
-        md, unzipdir = _unpacked(path)
+        md, unzipdir = unpacked(path)
         self.name = name
         self.md = md
         self.vr = {v.name: v.valueReference for v in md.modelVariables}

@@ -7,9 +7,7 @@ fmpy's FMICallException and the message the FMU logged is in `slave.messages`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
-
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -24,13 +22,9 @@ from ctypes import byref
 import itertools
 from contextlib import contextmanager
 
+from unpack import unpacked
+
 __all__ = ["Slave", "FMICallException", "unpacked", "capture_all", "logging_callbacks"]
-
-
-@lru_cache(maxsize=None)
-def unpacked(fmu: str):
-    """(model description, unzip directory) of an FMU, extracted once per session."""
-    return read_model_description(fmu), extract(fmu)
 
 
 # fmpy's native logging proxy keeps one global pointer to the *last registered* Python

@@ -6,6 +6,14 @@ repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
 bash tests/setup.sh
 
+# Everything the tests put in the temporary directory (extracted FMUs, pytest's and
+# tempfile's directories, dask's scratch space) goes to one directory of this run,
+# removed when it ends, pass or fail: repeated runs on one machine leave nothing behind.
+# Outside the checkout, so that the installed tool's tests run outside it.
+TMPDIR="$(mktemp -d "${TMPDIR:-/tmp}/twolink-tests.XXXXXX")"
+export TMPDIR
+trap 'rm -rf "$TMPDIR"' EXIT
+
 echo "== package the FMUs (release build)"
 cargo run --release --quiet -- package
 

@@ -2,8 +2,8 @@
 # Installs what a fresh machine lacks (idempotent): libclang for fmi-sys's bindgen, the
 # DejaVu font for the plots, libtbb12 for the Ecos co-simulation master used by the
 # tests and valgrind for the FMUs' memory check (Debian packages), a Python venv
-# with the pinned test harness in .venv/, and one with the wheel's build tools under the
-# temporary directory (wheel_venv_dir). Run from anywhere; needs root (or sudo) only
+# with the pinned test harness in .venv/, and one with the wheel's build tools in the
+# user's cache directory (wheel_venv_dir). Run from anywhere; needs root (or sudo) only
 # if packages are missing.
 # Sourcing the file defines the probe functions without running anything (tests do).
 set -euo pipefail
@@ -41,12 +41,13 @@ libclang_found() {
   has_loadable_libclang "${dirs[@]}"
 }
 
-# The venv with the wheel's build tools for the checkout at $1: under the temporary
-# directory, named after the checkout's path.
+# The venv with the wheel's build tools for the checkout at $1: in the user's cache
+# directory, named after its pinned requirements and the Python that runs them, so that
+# every checkout on the machine shares one (a fresh clone adds none; ~0.5 GB each).
 wheel_venv_dir() {
   local key
-  key="$(printf '%s' "$1" | sha256sum | cut -c1-12)"
-  echo "${TMPDIR:-/tmp}/twolink-wheel-venv-$key"
+  key="$({ cat "$1/tests/wheel-requirements.txt"; python3 --version; } | sha256sum | cut -c1-12)"
+  echo "${XDG_CACHE_HOME:-$HOME/.cache}/twolink/wheel-venv-$key"
 }
 
 setup_main() {
@@ -92,12 +93,24 @@ setup_main() {
   local wheel_venv
   wheel_venv="$(wheel_venv_dir "$repo")"
   local wheel_stamp="$wheel_venv/.requirements"
-  if [ ! -x "$wheel_venv/bin/maturin" ] || ! cmp -s "$repo/tests/wheel-requirements.txt" "$wheel_stamp"; then
-    echo "setup: creating the wheel-building venv in $wheel_venv"
-    python3 -m venv "$wheel_venv"
-    "$wheel_venv/bin/pip" install -q -r "$repo/tests/wheel-requirements.txt"
-    cp "$repo/tests/wheel-requirements.txt" "$wheel_stamp"
-  fi
+  mkdir -p "$(dirname "$wheel_venv")"
+  # One checkout at a time builds it (another may share the venv); the stamp, written
+  # last, marks a complete one: a run interrupted while installing leaves none, and the
+  # next run starts the venv again.
+  (
+    flock 9
+    if [ ! -x "$wheel_venv/bin/maturin" ] || ! cmp -s "$repo/tests/wheel-requirements.txt" "$wheel_stamp"; then
+      echo "setup: creating the wheel-building venv in $wheel_venv"
+      rm -rf "$wheel_venv"
+      python3 -m venv "$wheel_venv"
+      "$wheel_venv/bin/pip" install -q -r "$repo/tests/wheel-requirements.txt"
+      cp "$repo/tests/wheel-requirements.txt" "$wheel_stamp"
+    fi
+  ) 9>"$wheel_venv.lock"
+  # Left by earlier versions of this script: one such venv per checkout path under the
+  # temporary directory, never removed.
+  find /tmp "${TMPDIR:-/tmp}" -maxdepth 1 -name 'twolink-wheel-venv-*' -mmin +60 \
+    -exec rm -rf {} + 2>/dev/null || true
 }
 
 if [ "${BASH_SOURCE[0]}" = "$0" ]; then

@@ -20,12 +20,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
 from fmi_harness import Slave
+from unpack import unpacked
 from test_preview import BOUNDS, TRACKING, TS, closed_loop, write_reference
 
 FMI3_ERROR = 3
@@ -43,7 +44,7 @@ class Unit3:
         self.vars = {v.name: v for v in md.modelVariables}
         self.vr = {n: v.valueReference for n, v in self.vars.items()}
         self.messages = []
-        self.slave = FMU3Slave(guid=md.guid, unzipDirectory=extract(path),
+        self.slave = FMU3Slave(guid=md.guid, unzipDirectory=unpacked(str(path))[1],
                                modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
 
         def log(env, status, category, message):
@@ -329,7 +330,7 @@ OWN_MATRICES_FIELDS = ("x0", "k", "noise_cov", "metrics", "provenance")
 
 
 def resources_model(mpc3_fmu):
-    with open(Path(extract(mpc3_fmu)) / "resources" / "model.json") as f:
+    with open(Path(unpacked(str(mpc3_fmu))[1]) / "resources" / "model.json") as f:
         return json.load(f)
 
 

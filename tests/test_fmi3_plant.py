@@ -8,10 +8,12 @@ import zipfile
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description, simulate_fmu
+from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
 from fmpy.validation import validate_fmu
+
+from unpack import unpacked
 
 FMI3_ERROR = 3
 
@@ -64,7 +66,7 @@ def test_the_fmi3_plant_equals_the_fmi2_plant(plant_fmu, plant3_fmu, interface):
 
 def slave3(fmu: str, messages: list) -> tuple:
     md = read_model_description(fmu)
-    slave = FMU3Slave(guid=md.guid, unzipDirectory=extract(fmu),
+    slave = FMU3Slave(guid=md.guid, unzipDirectory=unpacked(str(fmu))[1],
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p3")
 
     def log(env, status, category, message):

@@ -4,15 +4,36 @@
 use std::io::Write;
 use twolink_sysid::{identify, Dataset, Horizon, Options, OrderSelection, SysidError};
 
-fn write(name: &str, text: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("twolink-sysid-csv-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let p = dir.join(name);
-    std::fs::File::create(&p)
+/// A CSV file written for one test, removed with its directory when dropped.
+struct Written {
+    _dir: tempfile::TempDir,
+    path: std::path::PathBuf,
+}
+
+impl std::ops::Deref for Written {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        &self.path
+    }
+}
+
+impl AsRef<std::path::Path> for Written {
+    fn as_ref(&self) -> &std::path::Path {
+        &self.path
+    }
+}
+
+fn write(name: &str, text: &str) -> Written {
+    let dir = tempfile::Builder::new()
+        .prefix("twolink-sysid-csv-")
+        .tempdir()
+        .unwrap();
+    let path = dir.path().join(name);
+    std::fs::File::create(&path)
         .unwrap()
         .write_all(text.as_bytes())
         .unwrap();
-    p
+    Written { _dir: dir, path }
 }
 
 fn good_rows(n: usize) -> String {
