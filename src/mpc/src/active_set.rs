@@ -612,12 +612,14 @@ impl DualActiveSetQp {
 
 /// `m` (`n × n`, column-major) ← the Cholesky factor `L` of `sign·source + shift·I`
 /// (`source` symmetric, only its lower triangle read; `L` in the lower triangle of `m`,
-/// whose strict upper triangle is left as it was). Left-looking by columns (each update
-/// an axpy on contiguous columns; a column of `source` is read when the factorisation
-/// reaches it, so a matrix that fails early costs little), the updates fused
-/// multiply-adds (`mul_add`: one rounding each, the same bits with or without the FMA
-/// instruction). False when the matrix is not numerically positive definite or not
-/// finite.
+/// whose strict upper triangle is left as it was). Left-looking, four columns at a
+/// time: the block's columns of `source` are read when the factorisation reaches them
+/// (a matrix that fails early costs little), updated by the factor's columns before
+/// the block in register tiles of rows × the block's columns ([`update_tile`]), then
+/// column by column within the block. Every entry takes its updates in ascending order
+/// of the factor's columns, each a fused multiply-add (`mul_add`: one rounding each,
+/// the same bits with or without the FMA instruction), whatever the tiling. False when
+/// the matrix is not numerically positive definite or not finite.
 #[multiversion(targets("x86_64+avx2+fma"))]
 pub(crate) fn cholesky_factor(
     source: &[f64],
@@ -628,56 +630,117 @@ pub(crate) fn cholesky_factor(
 ) -> bool {
     debug_assert_eq!(m.len(), n * n);
     debug_assert_eq!(source.len(), n * n);
-    for j in 0..n {
-        let (done, rest) = m.split_at_mut(j * n);
-        let col = &mut rest[j..n];
-        for (x, v) in col.iter_mut().zip(&source[j * n + j..(j + 1) * n]) {
-            *x = sign * v;
-        }
-        col[0] += shift;
-        let factor = |k: usize| &done[k * n + j..k * n + n];
-        // Four columns of the factor per pass over `col` (the same updates in the same
-        // order as one at a time: the same bits, a quarter of the loads and stores).
-        let mut k = 0;
-        while k + 3 < j {
-            let (f0, f1, f2, f3) = (factor(k), factor(k + 1), factor(k + 2), factor(k + 3));
-            subtract_four(col, [f0, f1, f2, f3]);
-            k += 4;
-        }
-        while k < j {
-            let f = factor(k);
-            let l = -f[0];
-            for (x, a) in col.iter_mut().zip(f) {
-                *x = l.mul_add(*a, *x);
+    for j0 in (0..n).step_by(BLOCK_COLUMNS) {
+        let width = (n - j0).min(BLOCK_COLUMNS);
+        for j in j0..j0 + width {
+            for (x, v) in m[j * n + j..(j + 1) * n]
+                .iter_mut()
+                .zip(&source[j * n + j..(j + 1) * n])
+            {
+                *x = sign * v;
             }
-            k += 1;
+            m[j * n + j] += shift;
         }
-        let d = col[0];
-        // `!(d > 0)` also catches NaN.
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
+        match width {
+            4 => update_block::<4>(m, n, j0),
+            3 => update_block::<3>(m, n, j0),
+            2 => update_block::<2>(m, n, j0),
+            _ => update_block::<1>(m, n, j0),
         }
-        let pivot = d.sqrt();
-        for x in col.iter_mut() {
-            *x /= pivot;
+        for j in j0..j0 + width {
+            let (done, rest) = m.split_at_mut(j * n);
+            let col = &mut rest[j..n];
+            for k in j0..j {
+                let f = &done[k * n + j..k * n + n];
+                let l = -f[0];
+                for (x, a) in col.iter_mut().zip(f) {
+                    *x = l.mul_add(*a, *x);
+                }
+            }
+            let d = col[0];
+            // `!(d > 0)` also catches NaN.
+            if !(d > 0.0 && d.is_finite()) {
+                return false;
+            }
+            let pivot = d.sqrt();
+            for x in col.iter_mut() {
+                *x /= pivot;
+            }
         }
     }
     true
 }
 
-/// `x ← x − f₀[0] f₀ − f₁[0] f₁ − f₂[0] f₂ − f₃[0] f₃`, in that order, each a fused
-/// multiply-add (a function of its own: its slices' arguments are known not to overlap,
-/// so the loop vectorises).
+/// Columns of the factor [`cholesky_factor`] forms together.
+const BLOCK_COLUMNS: usize = 4;
+
+/// The updates of the block of `C` columns from `j0` on (rows `j0 … n`) by the factor's
+/// columns `0 … j0`: the block's own `C` rows (their entries above the diagonal left
+/// alone), then tiles of eight, four, two and one rows.
 #[inline(always)] // into the FMA copy of `cholesky_factor`
-fn subtract_four(x: &mut [f64], f: [&[f64]; 4]) {
-    let len = x.len();
-    let [f0, f1, f2, f3] = f.map(|column| &column[..len]);
-    let [l0, l1, l2, l3] = [-f0[0], -f1[0], -f2[0], -f3[0]];
-    for i in 0..len {
-        x[i] = l3.mul_add(
-            f3[i],
-            l2.mul_add(f2[i], l1.mul_add(f1[i], l0.mul_add(f0[i], x[i]))),
-        );
+fn update_block<const C: usize>(m: &mut [f64], n: usize, j0: usize) {
+    let (done, block) = m.split_at_mut(j0 * n);
+    update_tile::<C, C, true>(done, block, n, j0, j0);
+    let mut i0 = j0 + C;
+    while n - i0 >= 8 {
+        update_tile::<8, C, false>(done, block, n, j0, i0);
+        i0 += 8;
+    }
+    if n - i0 >= 4 {
+        update_tile::<4, C, false>(done, block, n, j0, i0);
+        i0 += 4;
+    }
+    if n - i0 >= 2 {
+        update_tile::<2, C, false>(done, block, n, j0, i0);
+        i0 += 2;
+    }
+    if i0 < n {
+        update_tile::<1, C, false>(done, block, n, j0, i0);
+    }
+}
+
+/// Rows `i0 … i0 + R` of the block's `C` columns (`block`, from column `j0` on) ←
+/// `x_ij − Σ_k l_jk l_ik` over the factor's columns `k < j0` (`done`), in ascending `k`,
+/// the `R × C` entries in registers; with `DIAGONAL`, entries above the diagonal are
+/// neither read nor written.
+#[inline(always)] // into the FMA copy of `cholesky_factor`
+fn update_tile<const R: usize, const C: usize, const DIAGONAL: bool>(
+    done: &[f64],
+    block: &mut [f64],
+    n: usize,
+    j0: usize,
+    i0: usize,
+) {
+    // (Lets the compiler drop the bounds checks in the loops.)
+    assert!(i0 + R <= n && j0 + C <= n && block.len() >= C * n);
+    let kept = |r: usize, c: usize| !DIAGONAL || i0 + r >= j0 + c;
+    let mut acc = [[0.0; R]; C];
+    for (c, column) in acc.iter_mut().enumerate() {
+        let source = &block[c * n + i0..c * n + i0 + R];
+        for (r, x) in column.iter_mut().enumerate() {
+            if kept(r, c) {
+                *x = source[r];
+            }
+        }
+    }
+    for factor in done.chunks_exact(n) {
+        let rows: [f64; R] = factor[i0..i0 + R].try_into().expect("R rows");
+        let heads: [f64; C] = factor[j0..j0 + C].try_into().expect("C columns");
+        for c in 0..C {
+            let l = -heads[c];
+            let column = &mut acc[c];
+            for r in 0..R {
+                column[r] = l.mul_add(rows[r], column[r]);
+            }
+        }
+    }
+    for (c, column) in acc.iter().enumerate() {
+        let target = &mut block[c * n + i0..c * n + i0 + R];
+        for (r, &x) in column.iter().enumerate() {
+            if kept(r, c) {
+                target[r] = x;
+            }
+        }
     }
 }
 
@@ -913,6 +976,78 @@ impl DualActiveSetQp {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The factor column by column, each entry's updates one at a time in ascending
+    /// order (the definition the tiled [`cholesky_factor`] keeps bit for bit).
+    fn cholesky_by_columns(source: &[f64], sign: f64, shift: f64, n: usize) -> Option<Vec<f64>> {
+        let mut m = vec![0.0f64; n * n];
+        for j in 0..n {
+            for i in j..n {
+                let mut x = sign * source[j * n + i];
+                if i == j {
+                    x += shift;
+                }
+                for k in 0..j {
+                    x = (-m[k * n + j]).mul_add(m[k * n + i], x);
+                }
+                m[j * n + i] = x;
+            }
+            let d = m[j * n + j];
+            if !(d > 0.0 && d.is_finite()) {
+                return None;
+            }
+            let pivot = d.sqrt();
+            for i in j..n {
+                m[j * n + i] /= pivot;
+            }
+        }
+        Some(m)
+    }
+
+    #[test]
+    fn tiled_cholesky_is_the_column_by_column_factor_bit_for_bit() {
+        // Orders around the tiles' widths (4 columns; 8, 4, 2, 1 rows), the paper's 81,
+        // and a shifted matrix that fails part way.
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut draw = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for n in [1, 2, 3, 4, 5, 7, 8, 9, 12, 13, 17, 30, 81] {
+            let g: Vec<f64> = (0..n * n).map(|_| draw()).collect();
+            // GᵀG + I/2: symmetric positive definite, full in both triangles.
+            let source: Vec<f64> = (0..n * n)
+                .map(|e| {
+                    let (i, j) = (e % n, e / n);
+                    let dot: f64 = (0..n).map(|k| g[i * n + k] * g[j * n + k]).sum();
+                    dot + if i == j { 0.5 } else { 0.0 }
+                })
+                .collect();
+            for (sign, shift) in [(1.0, 0.0), (2.0, 0.25), (1.0, -0.6 * n as f64)] {
+                let want = cholesky_by_columns(&source, sign, shift, n);
+                let mut m = vec![7.0; n * n];
+                let ok = cholesky_factor(&source, sign, shift, &mut m, n);
+                assert_eq!(ok, want.is_some(), "n {n}, shift {shift}");
+                let Some(want) = want else { continue };
+                for j in 0..n {
+                    for i in 0..n {
+                        let got = m[j * n + i];
+                        if i >= j {
+                            assert_eq!(
+                                got.to_bits(),
+                                want[j * n + i].to_bits(),
+                                "n {n} ({i}, {j})"
+                            );
+                        } else {
+                            assert_eq!(got, 7.0, "strict upper triangle left as it was");
+                        }
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn box_constrained_quadratic() {

@@ -244,8 +244,9 @@ struct Condensed {
     /// `g₀ = SᵀQy offset` (zeros without an offset), length nz.
     gradient_constant: Vec<f64>,
     /// Whether the last condensing formed `gradient_map` and `gradient_constant` (the
-    /// time-invariant one always; a time-varying one for a held reference only, where
-    /// the map is used: otherwise `g = SᵀQy(f − R)` directly, one pass over `S`).
+    /// time-invariant one always; a time-varying one for a held reference on a schedule
+    /// constant over the horizon only, where the QP serves several samples: otherwise
+    /// `g = SᵀQy(f − R)` directly, one pass over `S`).
     gradient_map_current: bool,
     /// Multiplicity of each move in the input-weight term: 1, …, 1, Np − Nu + 1.
     mult: Vec<f64>,
@@ -259,6 +260,8 @@ struct Condensed {
     /// 2 like the moves' instead of ~1e10 (beyond what equilibration can even out).
     slack_scale: f64,
     rows: Vec<Row>,
+    /// The soft output rows: `(row of A, row of S, sign)` (`Row::YMax` +1, `YMin` −1).
+    soft_rows: Vec<(usize, usize, f64)>,
     /// `b` of each row as an affine function of the last input and the free response.
     row_maps: Vec<RowMap>,
     /// Constraint matrix (dense, converted to CSC for Clarabel).

@@ -327,6 +327,15 @@ impl Condensed {
             .iter()
             .map(|&r| RowMap::of(r, settings, nu, ny))
             .collect();
+        let soft_rows = rows
+            .iter()
+            .enumerate()
+            .filter_map(|(index, row)| match *row {
+                Row::YMax { t, i } => Some((index, t * ny + i, 1.0)),
+                Row::YMin { t, i } => Some((index, t * ny + i, -1.0)),
+                _ => None,
+            })
+            .collect();
         Condensed {
             phi: DMatrix::zeros(ny * np, n),
             s_free: DMatrix::zeros(ny * np, nu),
@@ -343,6 +352,7 @@ impl Condensed {
             objective_scale: 1.0,
             slack_scale: 1.0,
             rows,
+            soft_rows,
             row_maps,
             a,
         }
@@ -375,17 +385,14 @@ impl Condensed {
         let (nu, ny) = (steps.nu, steps.ny);
         let nc = settings.control_horizon;
         let nz = nu * nc;
-        // H ← SᵀQ_yS, mirrored from its upper triangle (in 4 × 4 tiles: whole cache lines
-        // read from the upper triangle's columns).
-        self.h.copy_from(&self.sqs);
-        let h = self.h.as_mut_slice();
-        for tile in (0..nz).step_by(4) {
-            for r0 in (tile..nz).step_by(4) {
-                for col in tile..(tile + 4).min(nz) {
-                    for r in r0.max(col + 1)..(r0 + 4).min(nz) {
-                        h[col * nz + r] = h[r * nz + col];
-                    }
-                }
+        // H ← SᵀQ_yS from its upper triangle: column `c` of H is column `c` of `sqs` down
+        // to the diagonal, then row `c` of `sqs` (the mirror image) below it.
+        let (h, sqs) = (self.h.as_mut_slice(), self.sqs.as_slice());
+        for (c, column) in h.chunks_exact_mut(nz).enumerate() {
+            let (upper, lower) = column.split_at_mut(c + 1);
+            upper.copy_from_slice(&sqs[c * nz..=c * nz + c]);
+            for (k, x) in lower.iter_mut().enumerate() {
+                *x = sqs[(c + 1 + k) * nz + c];
             }
         }
         // Tᵀ(M⊗Qu)T + I⊗QΔu for block lower-triangular ones T: block (l, m) =
@@ -416,27 +423,18 @@ impl Condensed {
         self.objective_scale = self.h.diagonal().max().max(f64::MIN_POSITIVE);
         self.slack_scale = (settings.ecr_weight / self.objective_scale).sqrt();
         // The soft output rows of A hold rows of S: column by column (both contiguous).
-        let soft = |row: &Row| match *row {
-            Row::YMax { t, i } => Some((t * ny + i, i, 1.0)),
-            Row::YMin { t, i } => Some((t * ny + i, i, -1.0)),
-            _ => None,
-        };
-        let a_changed = self.rows.iter().any(|row| soft(row).is_some());
+        let a_changed = !self.soft_rows.is_empty();
         if a_changed {
             let (rows, ld) = (self.a.nrows(), self.s.nrows());
             let (a, s) = (self.a.as_mut_slice(), self.s.as_slice());
             for c in 0..nz {
                 let (a_column, s_column) = (&mut a[c * rows..(c + 1) * rows], &s[c * ld..]);
-                for (index, row) in self.rows.iter().enumerate() {
-                    if let Some((source, _, sign)) = soft(row) {
-                        a_column[index] = sign * s_column[source];
-                    }
+                for &(index, source, sign) in &self.soft_rows {
+                    a_column[index] = sign * s_column[source];
                 }
             }
-            for (index, row) in self.rows.iter().enumerate() {
-                if let Some((_, i, _)) = soft(row) {
-                    self.a[(index, nz)] = -settings.output_scale[i] / self.slack_scale;
-                }
+            for &(index, source, _) in &self.soft_rows {
+                self.a[(index, nz)] = -settings.output_scale[source % ny] / self.slack_scale;
             }
         }
         a_changed
@@ -561,15 +559,16 @@ fn condense_ltv(
         offset: offset.as_deref_mut(),
     };
     // The state dimensions of the identified and physics models with their disturbance
-    // states, compiled with the dimension known (fixed-length loops the compiler
-    // unrolls); any other through the same code with the dimension at run time.
-    let dims = (nu, ny, np, nc, shifted);
-    match n {
-        4 => pass.run(4, dims),
-        5 => pass.run(5, dims),
-        6 => pass.run(6, dims),
-        8 => pass.run(8, dims),
-        _ => pass.run(n, dims),
+    // states, and two outputs (the joint angles), compiled with the dimensions known
+    // (fixed-length loops the compiler unrolls); any other through the same code with
+    // the dimensions at run time.
+    let dims = (nu, np, nc, shifted);
+    match (n, ny) {
+        (4, 2) => pass.run(4, 2, dims),
+        (5, 2) => pass.run(5, 2, dims),
+        (6, 2) => pass.run(6, 2, dims),
+        (8, 2) => pass.run(8, 2, dims),
+        _ => pass.run(n, ny, dims),
     }
     // SᵀQ_yS (upper triangle). The rows of the moves after the first: every entry
     // summed over the prediction rows in ascending order, so that a continued
@@ -671,9 +670,9 @@ struct Pass<'a> {
 }
 
 impl Pass<'_> {
-    /// Steps `0 … Np−1` for `n` states; `(nu, ny, np, nc, shifted)`.
+    /// Steps `0 … Np−1` for `n` states and `ny` outputs; `(nu, np, nc, shifted)`.
     #[inline(always)] // into each dimension's arm of `condense_ltv`
-    fn run(&mut self, n: usize, (nu, ny, np, nc, shifted): (usize, usize, usize, usize, bool)) {
+    fn run(&mut self, n: usize, ny: usize, (nu, np, nc, shifted): (usize, usize, usize, bool)) {
         let (nz, ld) = (nu * nc, np * ny);
         for t in 0..np {
             let slot = (self.head + t) % np;
@@ -686,12 +685,12 @@ impl Pass<'_> {
                 .chunks_exact_mut(n)
                 .zip(self.transition.chunks_exact(n))
             {
-                out.fill(0.0);
-                add_product(out, a_t, p);
+                product(out, a_t, p);
             }
-            self.transition.swap_with_slice(self.product);
+            // (the buffers' roles, not their entries)
+            std::mem::swap(&mut self.transition, &mut self.product);
             for (j, p) in self.transition.chunks_exact(n).enumerate() {
-                output_rows(
+                product(
                     &mut self.phi[j * ld + t * ny..j * ld + (t + 1) * ny],
                     c_t,
                     p,
@@ -710,7 +709,7 @@ impl Pass<'_> {
                 // Rows t of S: Cₜ Wₘ, to S, the step responses and, weighted, `SᵀQ_y`
                 // (column k = q_k × row k of S).
                 let s_column = &mut self.s[col * ld + t * ny..col * ld + (t + 1) * ny];
-                output_rows(s_column, c_t, out);
+                product(s_column, c_t, out);
                 for (o, v) in s_column.iter().enumerate() {
                     let k = t * ny + o;
                     self.weighted[k * nz + col] = self.qy[k] * v;
@@ -724,14 +723,13 @@ impl Pass<'_> {
             // Offset of the free response: ξ ← Aₜ ξ + eₜ, offₜ = Cₜ ξ + hₜ.
             if let Some(offset) = self.offset.as_deref_mut() {
                 let next = &mut self.affine_next[..];
-                next.fill(0.0);
-                add_product(next, a_t, self.affine);
+                product(next, a_t, self.affine);
                 for (o, e) in next.iter_mut().zip(&self.e[slot * n..(slot + 1) * n]) {
                     *o += e;
                 }
                 std::mem::swap(self.affine, self.affine_next);
                 let rows = &mut offset[t * ny..(t + 1) * ny];
-                output_rows(rows, c_t, self.affine);
+                product(rows, c_t, self.affine);
                 for (v, h) in rows.iter_mut().zip(&self.h[slot * ny..(slot + 1) * ny]) {
                     *v += h;
                 }
@@ -745,27 +743,47 @@ impl Pass<'_> {
 /// a register-sized accumulator (forms the compiler vectorises whatever the length).
 #[inline(always)]
 pub(super) fn add_product(out: &mut [f64], a: &[f64], x: &[f64]) {
+    products::<false>(out, a, x);
+}
+
+/// `out ← A x`: [`add_product`] onto zero, the zeros in the accumulators (the same sums,
+/// so the same bits, as clearing `out` first; no call to clear a short slice).
+#[inline(always)]
+fn product(out: &mut [f64], a: &[f64], x: &[f64]) {
+    products::<true>(out, a, x);
+}
+
+/// [`add_product`] (`FROM_ZERO` false) or [`product`] (true).
+#[inline(always)]
+fn products<const FROM_ZERO: bool>(out: &mut [f64], a: &[f64], x: &[f64]) {
     let n = out.len();
     let mut start = 0;
     while n - start >= 4 {
-        accumulate::<4>(out, a, x, start);
+        accumulate::<4, FROM_ZERO>(out, a, x, start);
         start += 4;
     }
     if n - start >= 2 {
-        accumulate::<2>(out, a, x, start);
+        accumulate::<2, FROM_ZERO>(out, a, x, start);
         start += 2;
     }
     if n > start {
-        accumulate::<1>(out, a, x, start);
+        accumulate::<1, FROM_ZERO>(out, a, x, start);
     }
 }
 
-/// Entries `start .. start + W` of [`add_product`].
+/// Entries `start .. start + W` of [`products`].
 #[inline(always)]
-fn accumulate<const W: usize>(out: &mut [f64], a: &[f64], x: &[f64], start: usize) {
+fn accumulate<const W: usize, const FROM_ZERO: bool>(
+    out: &mut [f64],
+    a: &[f64],
+    x: &[f64],
+    start: usize,
+) {
     let n = out.len();
     let mut acc = [0.0; W];
-    acc.copy_from_slice(&out[start..start + W]);
+    if !FROM_ZERO {
+        acc.copy_from_slice(&out[start..start + W]);
+    }
     for (a_k, &xk) in a.chunks_exact(n).zip(x) {
         let a_k = &a_k[start..start + W];
         for l in 0..W {
@@ -773,14 +791,6 @@ fn accumulate<const W: usize>(out: &mut [f64], a: &[f64], x: &[f64], start: usiz
         }
     }
     out[start..start + W].copy_from_slice(&acc);
-}
-
-/// `out ← C x` for `C` (`out.len() × x.len()`, column-major), each entry summed from 0
-/// in ascending order.
-#[inline(always)]
-fn output_rows(out: &mut [f64], c: &[f64], x: &[f64]) {
-    out.fill(0.0);
-    add_product(out, c, x);
 }
 
 /// The shape of `SᵀQ_yS`'s operands: `S` (`ld × nz`, column-major) and `SᵀQ_y`

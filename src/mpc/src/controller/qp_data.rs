@@ -4,6 +4,7 @@
 
 use super::{Local, PREDICTION_BLOCK};
 use crate::active_set::lane_dot;
+use multiversion::multiversion;
 use nalgebra::DVector;
 
 /// `m[start .. start + W]` as an array (fixed-length loops over it vectorise).
@@ -21,6 +22,21 @@ pub(super) fn held_over_horizon(r: &[f64], ny: usize) -> bool {
         .iter()
         .zip(&r[..r.len() - ny])
         .fold(true, |same, (a, b)| same & (a == b))
+}
+
+/// `g ← Sᵀw` for the dynamic matrix `S` (column-major, `w.len()` rows), each entry a
+/// [`lane_dot`] from the first row of the column's move rounded down to a multiple of
+/// four: the rows before are zero in `S` (move `m` enters at step `m / nu`), and
+/// dropping exact zero terms from the start of a lane keeps every bit. Compiled for
+/// AVX2 as well, chosen at run time (the same operations in the same order, so the same
+/// bits).
+#[multiversion(targets("x86_64+avx2"))]
+fn transposed_product(s: &[f64], w: &[f64], g: &mut [f64], nu: usize, ny: usize) {
+    let rows = w.len();
+    for (m, (gi, column)) in g.iter_mut().zip(s.chunks_exact(rows)).enumerate() {
+        let first = ((m / nu) * ny).min(rows) / 4 * 4;
+        *gi = lane_dot(&column[first..], &w[first..]);
+    }
 }
 
 impl Local {
@@ -86,8 +102,8 @@ impl Local {
     /// with each block in registers: the free response `f = Φ x̂ + s (u[k−1] − u0) + 1⊗y0
     /// (+ offset)` and `c₀ = (f − R)ᵀQy(f − R)` from it (exact squares, no cancellation);
     /// `g` from the small constant products of [`Mpc::refresh_prediction_maps`] when the
-    /// reference is held over the horizon (set-point tracking), with a pass over the
-    /// rows of `S` for the reference preview only.
+    /// reference is held over the horizon (set-point tracking) and the condensing formed
+    /// them, else with a pass over the rows of `S` ([`transposed_product`]).
     pub(super) fn fill_qp_data(
         &mut self,
         x: &DVector<f64>,
@@ -181,9 +197,7 @@ impl Local {
             for ((w, (fk, rk)), q) in weighted_error.iter_mut().zip(f.iter().zip(r)).zip(qy) {
                 *w = q * (fk - rk);
             }
-            for (gi, column) in g.iter_mut().zip(qp.s.as_slice().chunks_exact(rows)) {
-                *gi = lane_dot(column, weighted_error);
-            }
+            transposed_product(qp.s.as_slice(), weighted_error, g, nu, ny);
         }
         let total_mult: f64 = qp.mult.iter().sum();
         for i in 0..nu {

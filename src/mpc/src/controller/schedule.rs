@@ -380,8 +380,14 @@ impl Scheduling {
         let previous = *current;
         self.hand_over(local, previous, j);
         *current = j;
-        let held = super::qp_data::held_over_horizon(r.as_slice(), y.len());
-        if let Err(e) = self.prepare_prediction(local, j, &schedule, held, previous) {
+        // The gradient map (`qp_data.rs`) pays for its product over the horizon only when
+        // the QP serves several samples: for a reference held over the horizon on a
+        // schedule constant over it (at rest, or identical local models). A schedule
+        // that moves on each sample is recondensed each sample, and the sample's own
+        // pass `SᵀQ_y(f − R)` is the cheaper way to its linear term.
+        let with_map = super::qp_data::held_over_horizon(r.as_slice(), y.len())
+            && schedule.iter().all(|weights| *weights == schedule[0]);
+        if let Err(e) = self.prepare_prediction(local, j, &schedule, with_map, previous) {
             self.next_schedule = schedule;
             self.next_poses = poses;
             return Err(e);
@@ -396,7 +402,7 @@ impl Scheduling {
     }
 
     /// Make local controller `j`'s QP that of `schedule`, condensed in place (with the
-    /// gradient map for a `held` reference); nothing when it already is. When the last
+    /// gradient map when `with_map`); nothing when it already is. When the last
     /// sample was solved by another local controller (`previous`), `j`'s active-set
     /// solver starts from that one's active set (the QPs have the same rows): the
     /// estimate's model changes from sample to sample along a physics set's reference.
@@ -405,11 +411,11 @@ impl Scheduling {
         local: &mut [Local],
         j: usize,
         schedule: &Schedule,
-        held: bool,
+        with_map: bool,
         previous: usize,
     ) -> Result<(), MpcError> {
         if matches!(&self.prediction[j], Prediction::For(s) if s == schedule)
-            && (!held || local[j].has_gradient_map())
+            && (!with_map || local[j].has_gradient_map())
         {
             return Ok(());
         }
@@ -447,7 +453,7 @@ impl Scheduling {
             local[previous].active_rows(&mut self.start_rows);
             &self.start_rows[..]
         });
-        local[j].set_time_varying_prediction(&mut self.steps, mode, held, start)?;
+        local[j].set_time_varying_prediction(&mut self.steps, mode, with_map, start)?;
         record.clone_from(schedule);
         self.prediction[j] = Prediction::For(record);
         self.last_condensed = Some(j);
