@@ -47,7 +47,7 @@ libclang_found() {
 wheel_venv_dir() {
   local key
   key="$({ cat "$1/tests/wheel-requirements.txt"; python3 --version; } | sha256sum | cut -c1-12)"
-  echo "${XDG_CACHE_HOME:-$HOME/.cache}/twolink/wheel-venv-$key"
+  echo "${XDG_CACHE_HOME:-${HOME:-/tmp}/.cache}/twolink/wheel-venv-$key"
 }
 
 setup_main() {
