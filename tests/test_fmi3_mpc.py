@@ -40,11 +40,11 @@ class Unit3:
     """One FMI 3.0 Co-Simulation instance with name-based access; log messages kept."""
 
     def __init__(self, path: str, name: str):
-        md = read_model_description(path)
+        md, unzipdir = unpacked(str(path))
         self.vars = {v.name: v for v in md.modelVariables}
         self.vr = {n: v.valueReference for n, v in self.vars.items()}
         self.messages = []
-        self.slave = FMU3Slave(guid=md.guid, unzipDirectory=unpacked(str(path))[1],
+        self.slave = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir,
                                modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
 
         def log(env, status, category, message):

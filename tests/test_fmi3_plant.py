@@ -65,8 +65,8 @@ def test_the_fmi3_plant_equals_the_fmi2_plant(plant_fmu, plant3_fmu, interface):
 
 
 def slave3(fmu: str, messages: list) -> tuple:
-    md = read_model_description(fmu)
-    slave = FMU3Slave(guid=md.guid, unzipDirectory=unpacked(str(fmu))[1],
+    md, unzipdir = unpacked(str(fmu))
+    slave = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir,
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p3")
 
     def log(env, status, category, message):

@@ -12,15 +12,12 @@ from fmpy import extract, read_model_description
 
 __all__ = ["unpacked"]
 
-_root: str | None = None
 
-
+@lru_cache(maxsize=None)
 def _session_dir() -> str:
-    global _root
-    if _root is None:
-        _root = tempfile.mkdtemp(prefix="twolink-fmus-")
-        atexit.register(shutil.rmtree, _root, True)
-    return _root
+    root = tempfile.mkdtemp(prefix="twolink-fmus-")
+    atexit.register(shutil.rmtree, root, True)
+    return root
 
 
 @lru_cache(maxsize=None)

@@ -17,12 +17,6 @@ impl std::ops::Deref for Written {
     }
 }
 
-impl AsRef<std::path::Path> for Written {
-    fn as_ref(&self) -> &std::path::Path {
-        &self.path
-    }
-}
-
 fn write(name: &str, text: &str) -> Written {
     let dir = tempfile::Builder::new()
         .prefix("twolink-sysid-csv-")

@@ -382,7 +382,8 @@ impl Scheduling {
         *current = j;
         // The gradient map (`qp_data.rs`) pays for its product over the horizon only when
         // the QP serves several samples: for a reference held over the horizon on a
-        // schedule constant over it (at rest, or identical local models). A schedule
+        // schedule constant over it (identical local models; a nearest-model set whose
+        // measured and reference poses share their model). A schedule
         // that moves on each sample is recondensed each sample, and the sample's own
         // pass `SᵀQ_y(f − R)` is the cheaper way to its linear term.
         let with_map = super::qp_data::held_over_horizon(r.as_slice(), y.len())
