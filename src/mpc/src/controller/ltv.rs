@@ -935,12 +935,27 @@ impl Local {
 }
 
 impl Local {
-    /// `S` and `SᵀQ_yS` of `other`'s last condensing (same settings), for a condensing
-    /// that continues from it: swapped with this controller's (`other`'s are then this
-    /// one's old ones, its prediction stale).
-    pub(crate) fn take_dynamic_matrix_from(&mut self, other: &mut Local) {
-        std::mem::swap(&mut self.qp.s, &mut other.qp.s);
-        std::mem::swap(&mut self.qp.sqs, &mut other.qp.sqs);
+    /// `other`'s QP workspace (same settings and dimensions: the QP's rows, weights and
+    /// sizes are the same), for a condensing that continues from `other`'s last one:
+    /// its `S` and `SᵀQ_yS`, which the condensing continues from, and every other
+    /// buffer of the QP and its solvers, which the condensing overwrites. Swapped with
+    /// this controller's (`other`'s are then this one's old ones, its prediction stale):
+    /// along a physics set's reference the estimator's model changes every sample, and
+    /// the sample then works in the buffers the last one left in the caches instead of
+    /// in a local controller's untouched since it was built.
+    pub(crate) fn take_qp_workspace_from(&mut self, other: &mut Local) {
+        std::mem::swap(&mut self.qp, &mut other.qp);
+        std::mem::swap(&mut self.p_csc, &mut other.p_csc);
+        std::mem::swap(&mut self.a_csc, &mut other.a_csc);
+        std::mem::swap(&mut self.solver, &mut other.solver);
+        std::mem::swap(&mut self.active_set, &mut other.active_set);
+        std::mem::swap(&mut self.q_vec, &mut other.q_vec);
+        std::mem::swap(&mut self.b_vec, &mut other.b_vec);
+        std::mem::swap(&mut self.row_sources, &mut other.row_sources);
+        std::mem::swap(&mut self.free_offset, &mut other.free_offset);
+        std::mem::swap(&mut self.linear_term, &mut other.linear_term);
+        std::mem::swap(&mut self.weighted_error, &mut other.weighted_error);
+        std::mem::swap(&mut self.prediction_panels, &mut other.prediction_panels);
     }
 }
 

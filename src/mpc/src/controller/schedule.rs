@@ -436,12 +436,19 @@ impl Scheduling {
             Prediction::For(s) => s,
             Prediction::Stale => Vec::new(),
         };
+        // The active-set solver starts from the last sample's active set, read before
+        // the workspaces move.
+        local[previous].active_rows(&mut self.start_rows);
+        let mut start_from_previous = previous != j;
         if let Some(i) = continued.filter(|&i| i != j) {
-            // `j` continues from `i`'s condensing: `i`'s `S` and `SᵀQ_yS` move to `j`
-            // (a swap, nothing copied), and `i`'s schedule record with them (its
-            // allocations for `j`'s); `i`'s prediction is stale from now on.
+            // `j` continues from `i`'s condensing: `i`'s QP workspace (`S`, `SᵀQ_yS` and
+            // every buffer of its QP and solvers, warm in the caches) moves to `j` (a
+            // swap, nothing copied), and `i`'s schedule record with it (its allocations
+            // for `j`'s); `i`'s prediction is stale from now on. `j`'s solver is then
+            // `i`'s, so it starts from the last sample's active set explicitly.
             let (from, to) = pair_mut(local, i, j);
-            to.take_dynamic_matrix_from(from);
+            to.take_qp_workspace_from(from);
+            start_from_previous = true;
             if let Prediction::For(s) =
                 std::mem::replace(&mut self.prediction[i], Prediction::Stale)
             {
@@ -450,10 +457,7 @@ impl Scheduling {
         }
         self.last_condensed = None;
         self.fill_steps(local, j, schedule, continued);
-        let start = (previous != j).then(|| {
-            local[previous].active_rows(&mut self.start_rows);
-            &self.start_rows[..]
-        });
+        let start = start_from_previous.then_some(&self.start_rows[..]);
         local[j].set_time_varying_prediction(&mut self.steps, mode, with_map, start)?;
         record.clone_from(schedule);
         self.prediction[j] = Prediction::For(record);
