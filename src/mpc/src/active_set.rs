@@ -181,9 +181,10 @@ fn fill_row_tolerances(inv_norm: &[f64], tolerance: &mut [f64], zero_rows: &mut 
     }
 }
 
-/// True when every entry is finite (branch-free, so it vectorises).
+/// True when every entry is finite: `Σ 0·vᵢ` is zero exactly then (an infinity or a
+/// NaN makes it NaN), summed in four lanes ([`lane_sum`]) so that it vectorises.
 fn all_finite(v: &[f64]) -> bool {
-    !v.iter().fold(false, |bad, x| bad | !x.is_finite())
+    lane_sum(v, v, |x, _| 0.0 * x) == 0.0
 }
 
 /// Columns `c1 < c2` of `m` ← `(c·m₁ + s·m₂, −s·m₁ + c·m₂)` (`m` column-major).
@@ -770,18 +771,16 @@ fn forward_substitute(l: &DMatrix<f64>, x: &mut [f64], first: usize) {
 }
 
 /// `x ← L⁻ᵀx` for the factor `L` (lower triangle of `l`, column-major): back
-/// substitution by dot products with the same contiguous columns.
+/// substitution by dot products with the same contiguous columns, in four lanes
+/// ([`lane_dot`]: one long chain of dependent additions per entry would bound the
+/// substitution by the adder's latency).
 #[multiversion(targets("x86_64+avx2"))]
 fn back_substitute(l: &DMatrix<f64>, x: &mut [f64]) {
     let n = l.nrows();
     let l = l.as_slice();
     for k in (0..n).rev() {
         let column = &l[k * n + k..k * n + n];
-        let below: f64 = x[k + 1..]
-            .iter()
-            .zip(&column[1..])
-            .map(|(a, b)| a * b)
-            .sum();
+        let below = lane_dot(&x[k + 1..], &column[1..]);
         x[k] = (x[k] - below) / column[0];
     }
 }
@@ -976,6 +975,27 @@ impl DualActiveSetQp {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn all_finite_finds_every_infinity_and_nan() {
+        assert!(all_finite(&[]));
+        assert!(all_finite(&[
+            f64::MAX,
+            -f64::MAX,
+            -0.0,
+            f64::MIN_POSITIVE,
+            1.0
+        ]));
+        for bad in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+            for len in 1..9 {
+                for at in 0..len {
+                    let mut v = vec![1.5; len];
+                    v[at] = bad;
+                    assert!(!all_finite(&v), "{bad} at {at} of {len}");
+                }
+            }
+        }
+    }
 
     /// The factor column by column, each entry's updates one at a time in ascending
     /// order (the definition the tiled [`cholesky_factor`] keeps bit for bit).

@@ -9,7 +9,7 @@ use super::schedule::StepModel;
 use super::Mpc;
 use super::{check_vec, stack_reference, Condensed, LtvSteps};
 use super::{Local, MpcState, MpcStep, MpcWarning, QpOutcome, QpStatus, SampleVectors};
-use crate::active_set::{ActiveSetStatus, DualActiveSetQp};
+use crate::active_set::{lane_dot, ActiveSetStatus, DualActiveSetQp};
 use crate::estimator::SteadyStateKalman;
 use crate::{MpcError, MpcSettings, QpSolver};
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
@@ -374,7 +374,8 @@ impl Local {
         } else {
             0.0
         };
-        // zᵀHz + 2gᵀz without temporaries: column c of H (symmetric) is its row c.
+        // zᵀHz + 2gᵀz without temporaries: column c of H (symmetric) is its row c; each
+        // (Hz)_c in four lanes (not one chain of nz dependent additions per entry).
         let quadratic_and_linear: f64 = self
             .qp
             .h
@@ -382,10 +383,7 @@ impl Local {
             .chunks_exact(nz)
             .zip(z)
             .zip(self.linear_term.iter())
-            .map(|((h_col, zc), gc)| {
-                let hz: f64 = h_col.iter().zip(z).map(|(h, zr)| h * zr).sum();
-                zc * (hz + 2.0 * gc)
-            })
+            .map(|((h_col, zc), gc)| zc * (lane_dot(h_col, z) + 2.0 * gc))
             .sum();
         let cost = quadratic_and_linear + c0 + self.settings.ecr_weight * slack * slack;
         // Project the first move onto the hard bounds (removes solver-tolerance

@@ -9,7 +9,7 @@
 
 #[cfg(doc)]
 use super::Mpc;
-use crate::active_set::{cholesky_factor, lane_sum};
+use crate::active_set::{cholesky_factor, lane_dot, lane_sum};
 use multiversion::multiversion;
 use nalgebra::DMatrix;
 
@@ -107,22 +107,19 @@ fn largest_eigenvalue(h: &DMatrix<f64>, lanczos: &mut [f64], scratch: &mut [f64]
         let (done, next) = basis.split_at_mut((k + 1) * n);
         let q = &done[k * n..];
         let w = &mut next[..n];
-        w.fill(0.0);
-        for (j, &qj) in q.iter().enumerate() {
-            for (wi, hij) in w.iter_mut().zip(&hs[j * n..(j + 1) * n]) {
-                *wi += hij * qj;
-            }
-        }
-        alpha[k] = w.iter().zip(q).map(|(a, b)| a * b).sum();
+        symmetric_product(hs, q, w);
+        // The dot products in four lanes ([`lane_dot`]), not one chain of n dependent
+        // additions each.
+        alpha[k] = lane_dot(w, q);
         // Classical Gram–Schmidt against every basis vector, twice.
         for _ in 0..2 {
             for j in 0..=k {
                 let qj = &done[j * n..(j + 1) * n];
-                let c: f64 = w.iter().zip(qj).map(|(a, b)| a * b).sum();
+                let c = lane_dot(w, qj);
                 w.iter_mut().zip(qj).for_each(|(a, b)| *a -= c * b);
             }
         }
-        beta[k] = w.iter().map(|v| v * v).sum::<f64>().sqrt();
+        beta[k] = lane_dot(w, w).sqrt();
         let theta = largest_tridiagonal_eigenvalue(&alpha[..=k], &beta[..k]);
         let invariant = beta[k] <= f64::EPSILON * theta.abs().max(f64::MIN_POSITIVE);
         let settled = theta - previous <= 1e-13 * theta.abs();
@@ -140,6 +137,30 @@ fn largest_eigenvalue(h: &DMatrix<f64>, lanczos: &mut [f64], scratch: &mut [f64]
         w.iter_mut().for_each(|v| *v /= beta[k]);
     }
     None
+}
+
+/// `w ← H q` for `H` (column-major, order `q.len()`): each entry summed over the
+/// columns in ascending order, four columns a pass over `w` (a quarter of the loads and
+/// stores of one column a pass; the same sums).
+#[inline(always)] // into the AVX2 copy of `largest_eigenvalue`
+fn symmetric_product(h: &[f64], q: &[f64], w: &mut [f64]) {
+    let n = q.len();
+    w.fill(0.0);
+    let mut columns = h.chunks_exact(n).zip(q);
+    let blocks = n / 4;
+    for _ in 0..blocks {
+        let mut next = || columns.next().expect("four columns left");
+        let ((c0, &q0), (c1, &q1), (c2, &q2), (c3, &q3)) = (next(), next(), next(), next());
+        let entries = w.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3);
+        for ((((wi, a0), a1), a2), a3) in entries {
+            *wi = (((*wi + a0 * q0) + a1 * q1) + a2 * q2) + a3 * q3;
+        }
+    }
+    for (column, &qj) in columns {
+        for (wi, hij) in w.iter_mut().zip(column) {
+            *wi += hij * qj;
+        }
+    }
 }
 
 /// Whether `θ(1 + tol)·I − h` has a Cholesky factor, i.e. `λ_max(h) < θ(1 + tol)`.
