@@ -220,17 +220,23 @@ impl ModelSet {
     /// Index of the model whose operating pose is nearest to `pose` (Euclidean; the
     /// first one on a tie).
     pub fn nearest(&self, pose: &[f64]) -> usize {
-        let distance =
-            |q: &[f64]| -> f64 { q.iter().zip(pose).map(|(a, b)| (a - b).powi(2)).sum() };
-        let mut best = (0, f64::INFINITY);
-        for (i, l) in self.models.iter().enumerate() {
-            let d = distance(&l.q);
-            if d < best.1 {
-                best = (i, d);
-            }
-        }
-        best.0
+        nearest_pose(self.models.iter().map(|l| &l.q[..]), pose)
     }
+}
+
+/// Index of the pose of `poses` nearest to `pose` (Euclidean; the first one on a tie; 0
+/// when there is none or every distance is NaN): [`ModelSet::nearest`] on poses stored
+/// elsewhere, e.g. contiguously.
+pub fn nearest_pose<'a>(poses: impl Iterator<Item = &'a [f64]>, pose: &[f64]) -> usize {
+    let distance = |q: &[f64]| -> f64 { q.iter().zip(pose).map(|(a, b)| (a - b).powi(2)).sum() };
+    let mut best = (0, f64::INFINITY);
+    for (i, q) in poses.enumerate() {
+        let d = distance(q);
+        if d < best.1 {
+            best = (i, d);
+        }
+    }
+    best.0
 }
 
 /// `model` realised in output coordinates `x̃ = O x`, `O = [C; CA; …]` (first nx rows),

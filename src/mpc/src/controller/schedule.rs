@@ -59,7 +59,7 @@ use super::{Local, LtvSteps};
 use crate::Mpc;
 use crate::MpcError;
 use nalgebra::{DMatrix, DVector};
-use twolink_lti::model_set::ModelSet;
+use twolink_lti::model_set::{nearest_pose, ModelSet};
 
 /// Per prediction step: `(model, weight)` pairs.
 pub type Schedule = Vec<Vec<(usize, f64)>>;
@@ -168,6 +168,10 @@ enum Prediction {
 /// documentation); the local controllers are the [`Mpc`]'s.
 pub(crate) struct Scheduling {
     set: ModelSet,
+    /// The models' operating poses, row after row (the set's, contiguous: a physics
+    /// set has a model per reference sample, and the nearest one is searched up to
+    /// three times a sample).
+    poses: Vec<f64>,
     /// `X_m`: the augmented state at each model's operating point in the common basis.
     offsets: Vec<DVector<f64>>,
     /// What each local controller's QP was condensed for.
@@ -248,8 +252,14 @@ impl Scheduling {
             first.settings().control_horizon,
             first.qp_variables(),
         );
+        let poses = set
+            .models
+            .iter()
+            .flat_map(|l| l.q.iter().copied())
+            .collect();
         Scheduling {
             set,
+            poses,
             offsets,
             canonical,
             grid,
@@ -297,9 +307,10 @@ impl Scheduling {
         self.last_poses.clear();
     }
 
-    /// The model nearest to `pose` (the estimator's).
+    /// The model nearest to `pose` (the estimator's): [`ModelSet::nearest`] (the same
+    /// distances, the first model on a tie) on the contiguous copy of the poses.
     pub(crate) fn nearest(&self, pose: &[f64]) -> usize {
-        self.set.nearest(pose)
+        nearest_pose(self.poses.chunks_exact(pose.len().max(1)), pose)
     }
 
     /// The models of each transition of the horizon ([`Scheduling::weights`]): `t = 0`
@@ -342,7 +353,7 @@ impl Scheduling {
     fn weights(&self, pose: &[f64]) -> Vec<(usize, f64)> {
         let raw = match &self.grid {
             Some(grid) => grid.weights(pose),
-            None => vec![(self.set.nearest(pose), 1.0)],
+            None => vec![(self.nearest(pose), 1.0)],
         };
         let mut weights: Vec<(usize, f64)> = Vec::with_capacity(raw.len());
         for (m, w) in raw {
@@ -376,7 +387,7 @@ impl Scheduling {
         let mut schedule = std::mem::take(&mut self.next_schedule);
         let mut poses = std::mem::take(&mut self.next_poses);
         self.schedule(y.as_slice(), r.as_slice(), np, &mut poses, &mut schedule);
-        let j = self.set.nearest(y.as_slice());
+        let j = self.nearest(y.as_slice());
         let previous = *current;
         self.hand_over(local, previous, j);
         *current = j;
