@@ -22,7 +22,7 @@ from bench_mpc import arm_model, model_json, settings, to_json_settings  # noqa:
 # Inclusive counts of these functions, divided by the number of steps.
 PARTS = {
     "Mpc::step": r"twolink_controller::controller::Mpc::step\b",
-    "QP data (fill_qp_data)": r"Mpc::fill_qp_data\b",
+    "QP data (fill_qp_data)": r"Local>::fill_qp_data\b",
     "active-set solve": r"DualActiveSetQp::solve\b",
 }
 

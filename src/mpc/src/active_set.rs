@@ -491,32 +491,19 @@ impl DualActiveSetQp {
     /// bound (at most one pass per iteration; none in a sample whose working set is
     /// still optimal) is the working set excluded and the most violated row picked.
     fn most_violated(&mut self) -> Option<(usize, f64)> {
-        // One flag per lane (compare-and-or over whole lanes vectorises).
-        let mut below = [false; PANEL_ROWS];
-        for (p, bounds) in self.panel_starts.windows(2).enumerate() {
-            let mut sums = [-0.0f64; PANEL_ROWS];
-            let components = &self.panel_components[bounds[0]..bounds[1]];
-            let values = &self.panel_values[bounds[0] * PANEL_ROWS..bounds[1] * PANEL_ROWS];
-            for (&k, column) in components.iter().zip(values.chunks_exact(PANEL_ROWS)) {
-                let column: &[f64; PANEL_ROWS] = column.try_into().expect("whole panel");
-                let zk = self.z[k];
-                for l in 0..PANEL_ROWS {
-                    sums[l] += column[l] * zk;
-                }
-            }
-            let rows = p * PANEL_ROWS..(p + 1) * PANEL_ROWS;
-            let slacks: &mut [f64; PANEL_ROWS] = (&mut self.slacks[rows.clone()])
-                .try_into()
-                .expect("whole panel");
-            let e: &[f64; PANEL_ROWS] = self.e[rows.clone()].try_into().expect("whole panel");
-            let bound: &[f64; PANEL_ROWS] =
-                self.violation_bound[rows].try_into().expect("whole panel");
-            for l in 0..PANEL_ROWS {
-                slacks[l] = sums[l] - e[l];
-                below[l] |= slacks[l] < bound[l];
-            }
-        }
-        if !below.iter().any(|&b| b) {
+        let panels = Panels {
+            starts: &self.panel_starts,
+            components: &self.panel_components,
+            values: &self.panel_values,
+        };
+        let below = panel_slacks(
+            &panels,
+            &self.z,
+            &self.e,
+            &self.violation_bound,
+            &mut self.slacks,
+        );
+        if !below {
             return None;
         }
         let mut worst: Option<(usize, f64)> = None;
@@ -768,6 +755,45 @@ fn forward_substitute(l: &DMatrix<f64>, x: &mut [f64], first: usize) {
             *xi -= lik * xk;
         }
     }
+}
+
+/// The rows of the constraints in panels (see [`DualActiveSetQp`]'s `panel_values`).
+struct Panels<'a> {
+    starts: &'a [usize],
+    components: &'a [usize],
+    values: &'a [f64],
+}
+
+/// Every row's slack `A z − e` into `slacks`, the rows of a panel summed side by side
+/// (each in ascending order of its components), and whether some row is below its
+/// `bound`. Compiled for AVX2 as well, chosen at run time: the same operations in the
+/// same order on wider registers, so the same bits.
+#[multiversion(targets("x86_64+avx2"))]
+fn panel_slacks(panels: &Panels, z: &[f64], e: &[f64], bound: &[f64], slacks: &mut [f64]) -> bool {
+    // One flag per lane (compare-and-or over whole lanes vectorises).
+    let mut below = [false; PANEL_ROWS];
+    for (p, range) in panels.starts.windows(2).enumerate() {
+        let mut sums = [-0.0f64; PANEL_ROWS];
+        let components = &panels.components[range[0]..range[1]];
+        let values = &panels.values[range[0] * PANEL_ROWS..range[1] * PANEL_ROWS];
+        for (&k, column) in components.iter().zip(values.chunks_exact(PANEL_ROWS)) {
+            let column: &[f64; PANEL_ROWS] = column.try_into().expect("whole panel");
+            let zk = z[k];
+            for l in 0..PANEL_ROWS {
+                sums[l] += column[l] * zk;
+            }
+        }
+        let rows = p * PANEL_ROWS..(p + 1) * PANEL_ROWS;
+        let slacks: &mut [f64; PANEL_ROWS] =
+            (&mut slacks[rows.clone()]).try_into().expect("whole panel");
+        let e: &[f64; PANEL_ROWS] = e[rows.clone()].try_into().expect("whole panel");
+        let bound: &[f64; PANEL_ROWS] = bound[rows].try_into().expect("whole panel");
+        for l in 0..PANEL_ROWS {
+            slacks[l] = sums[l] - e[l];
+            below[l] |= slacks[l] < bound[l];
+        }
+    }
+    below.iter().any(|&b| b)
 }
 
 /// `x ← L⁻ᵀx` for the factor `L` (lower triangle of `l`, column-major): back

@@ -410,9 +410,9 @@ impl SampleVectors {
     }
 }
 
-/// Rows of the prediction handled together in [`Mpc::fill_qp_data`]: a block of eight
-/// rows of `f` and the partial sums of `c₀` stay in registers (four 2-lane SSE2
-/// registers each).
+/// Rows of the prediction handled together in [`Local::fill_qp_data`]: a block of eight
+/// rows of `f` and the partial sums of `c₀` stay in registers (two 4-lane AVX2 or four
+/// 2-lane SSE2 registers each).
 const PREDICTION_BLOCK: usize = 8;
 
 impl std::fmt::Debug for Mpc {

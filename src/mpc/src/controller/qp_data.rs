@@ -39,6 +39,54 @@ fn transposed_product(s: &[f64], w: &[f64], g: &mut [f64], nu: usize, ny: usize)
     }
 }
 
+/// The free response `f` (one row per prediction row, `r.len()` rows) from the panels of
+/// [`Local::refresh_prediction_maps`] and their input `v`, and `c₀ = (f − R)ᵀQy(f − R)`,
+/// one block of [`PREDICTION_BLOCK`] rows at a time in registers. Compiled for AVX2 as
+/// well, chosen at run time: the same operations in the same order, so the same bits.
+#[multiversion(targets("x86_64+avx2"))]
+fn free_response(panels: &[f64], v: &[f64], r: &[f64], qy: &[f64], f: &mut [f64]) -> f64 {
+    let rows = r.len();
+    // c₀ in PREDICTION_BLOCK partial sums (independent additions).
+    let mut c0_partial = [0.0; PREDICTION_BLOCK];
+    let mut c0 = 0.0;
+    let panel_len = v.len() * PREDICTION_BLOCK;
+    for (p, panel) in panels.chunks_exact(panel_len).enumerate() {
+        let mut columns = panel.chunks_exact(PREDICTION_BLOCK).zip(v.iter());
+        let mut fb = [0.0; PREDICTION_BLOCK];
+        if let Some((column, &v0)) = columns.next() {
+            let column: &[f64; PREDICTION_BLOCK] = column.try_into().expect("whole block");
+            for l in 0..PREDICTION_BLOCK {
+                fb[l] = column[l] * v0;
+            }
+        }
+        for (column, &vj) in columns {
+            let column: &[f64; PREDICTION_BLOCK] = column.try_into().expect("whole block");
+            for l in 0..PREDICTION_BLOCK {
+                fb[l] += column[l] * vj;
+            }
+        }
+        let i0 = p * PREDICTION_BLOCK;
+        if i0 + PREDICTION_BLOCK <= rows {
+            let rb: &[f64; PREDICTION_BLOCK] = block_of(r, i0);
+            let qb: &[f64; PREDICTION_BLOCK] = block_of(qy, i0);
+            for l in 0..PREDICTION_BLOCK {
+                let e = fb[l] - rb[l];
+                c0_partial[l] += e * (qb[l] * e);
+            }
+            f[i0..i0 + PREDICTION_BLOCK].copy_from_slice(&fb);
+        } else {
+            // The rows of the last, partial block, one by one.
+            for (l, &fk) in fb.iter().enumerate().take(rows - i0) {
+                let e = fk - r[i0 + l];
+                c0 += e * (qy[i0 + l] * e);
+                f[i0 + l] = fk;
+            }
+        }
+    }
+    c0 += c0_partial.iter().sum::<f64>();
+    c0
+}
+
 impl Local {
     /// Whether the QP's gradient map is that of its prediction (see
     /// [`held_over_horizon`]).
@@ -101,7 +149,7 @@ impl Local {
     /// no allocation. One pass over the prediction rows, [`PREDICTION_BLOCK`] at a time,
     /// with each block in registers: the free response `f = Φ x̂ + s (u[k−1] − u0) + 1⊗y0
     /// (+ offset)` and `c₀ = (f − R)ᵀQy(f − R)` from it (exact squares, no cancellation);
-    /// `g` from the small constant products of [`Mpc::refresh_prediction_maps`] when the
+    /// `g` from the small constant products of [`Local::refresh_prediction_maps`] when the
     /// reference is held over the horizon (set-point tracking) and the condensing formed
     /// them, else with a pass over the rows of `S` ([`transposed_product`]).
     pub(super) fn fill_qp_data(
@@ -123,7 +171,6 @@ impl Local {
         {
             *d = u - u0;
         }
-        let rows = qp.phi.nrows();
         let n = x.len();
         let v = &mut self.prediction_input;
         v[..n].copy_from_slice(x.as_slice());
@@ -132,44 +179,7 @@ impl Local {
         let (qy, r) = (qp.qy.as_slice(), r.as_slice());
         let (sources_u, f) = self.row_sources.split_at_mut(nu);
         sources_u.copy_from_slice(u_last.as_slice());
-        // c₀ in PREDICTION_BLOCK partial sums (independent additions).
-        let mut c0_partial = [0.0; PREDICTION_BLOCK];
-        let mut c0 = 0.0;
-        let panel_len = v.len() * PREDICTION_BLOCK;
-        for (p, panel) in self.prediction_panels.chunks_exact(panel_len).enumerate() {
-            let mut columns = panel.chunks_exact(PREDICTION_BLOCK).zip(v.iter());
-            let mut fb = [0.0; PREDICTION_BLOCK];
-            if let Some((column, &v0)) = columns.next() {
-                let column: &[f64; PREDICTION_BLOCK] = column.try_into().expect("whole block");
-                for l in 0..PREDICTION_BLOCK {
-                    fb[l] = column[l] * v0;
-                }
-            }
-            for (column, &vj) in columns {
-                let column: &[f64; PREDICTION_BLOCK] = column.try_into().expect("whole block");
-                for l in 0..PREDICTION_BLOCK {
-                    fb[l] += column[l] * vj;
-                }
-            }
-            let i0 = p * PREDICTION_BLOCK;
-            if i0 + PREDICTION_BLOCK <= rows {
-                let rb: &[f64; PREDICTION_BLOCK] = block_of(r, i0);
-                let qb: &[f64; PREDICTION_BLOCK] = block_of(qy, i0);
-                for l in 0..PREDICTION_BLOCK {
-                    let e = fb[l] - rb[l];
-                    c0_partial[l] += e * (qb[l] * e);
-                }
-                f[i0..i0 + PREDICTION_BLOCK].copy_from_slice(&fb);
-            } else {
-                // The rows of the last, partial block, one by one.
-                for (l, &fk) in fb.iter().enumerate().take(rows - i0) {
-                    let e = fk - r[i0 + l];
-                    c0 += e * (qy[i0 + l] * e);
-                    f[i0 + l] = fk;
-                }
-            }
-        }
-        c0 += c0_partial.iter().sum::<f64>();
+        let mut c0 = free_response(&self.prediction_panels, v, r, qy, f);
         // g: the small map on [x̂; u[k−1] − u0; y0 − r] when the reference is held and
         // the condensing formed it (y0 − r first: no cancellation between two large
         // terms of g), else SᵀQy(f − R) in one pass over the rows of S.
