@@ -749,7 +749,7 @@ pub(super) fn add_product(out: &mut [f64], a: &[f64], x: &[f64]) {
 /// `out ← A x`: [`add_product`] onto zero, the zeros in the accumulators (the same sums,
 /// so the same bits, as clearing `out` first; no call to clear a short slice).
 #[inline(always)]
-fn product(out: &mut [f64], a: &[f64], x: &[f64]) {
+pub(super) fn product(out: &mut [f64], a: &[f64], x: &[f64]) {
     products::<true>(out, a, x);
 }
 

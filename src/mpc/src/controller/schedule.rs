@@ -53,7 +53,7 @@
 //! Franke–Little weights (tried) are flat near each model and steep between them, so the
 //! predicted dynamics changed fast along the horizon.
 
-use super::ltv::{add_product, Condensing};
+use super::ltv::{product, Condensing};
 use super::{Local, LtvSteps};
 #[cfg(doc)]
 use crate::Mpc;
@@ -182,8 +182,8 @@ pub(crate) struct Scheduling {
     /// (computed on first use).
     offset_terms: Vec<Option<(DVector<f64>, DVector<f64>)>>,
     offset_terms_for: usize,
-    /// Scratch of [`write_offset_terms`] (a state offset's difference).
-    offset_difference: Vec<f64>,
+    /// Scratch of [`write_offset_terms`] (the operating points' differences).
+    offset_scratch: Vec<f64>,
     /// Which of `offset_terms` are those of `offset_terms_for` (the others are kept
     /// for their allocations).
     offset_terms_current: Vec<bool>,
@@ -267,7 +267,7 @@ impl Scheduling {
             steps,
             offset_terms: vec![None; n],
             offset_terms_for: 0,
-            offset_difference: Vec::new(),
+            offset_scratch: Vec::new(),
             offset_terms_current: vec![false; n],
             last_condensed: None,
             last_schedule: Vec::new(),
@@ -522,7 +522,7 @@ impl Scheduling {
                             j,
                             m,
                             (e, h),
-                            &mut self.offset_difference,
+                            &mut self.offset_scratch,
                         );
                         self.offset_terms_current[m] = true;
                     }
@@ -637,10 +637,10 @@ impl Scheduling {
 
 /// `(e, h) ← (eₘ, hₘ)` of model `m` relative to model `j` (module documentation):
 /// `eₘ = (Δx − AₘΔx) − BₘΔu0`, `hₘ = Δy0 − CₘΔx`, with `Δ` model `m`'s operating point
-/// minus model `j`'s (`offsets` the state offsets `X`; `Δx` into `difference`); the
-/// products through the condensing's kernel (each entry summed over the columns in
-/// ascending order, from 0), into the given vectors (no allocation once `difference`
-/// has the length: a physics set's terms are formed for every model of the horizon
+/// minus model `j`'s (`offsets` the state offsets `X`; `Δx`, `Δu0` and `BₘΔu0` into
+/// `scratch`); the products through the condensing's kernel (each entry summed over the
+/// columns in ascending order, from 0), into the given vectors (no allocation once
+/// `scratch` has the length: a physics set's terms are formed for every model of the horizon
 /// whenever the estimator's model changes).
 fn write_offset_terms(
     offsets: &[DVector<f64>],
@@ -648,31 +648,64 @@ fn write_offset_terms(
     j: usize,
     m: usize,
     (e, h): (&mut DVector<f64>, &mut DVector<f64>),
-    difference: &mut Vec<f64>,
+    scratch: &mut Vec<f64>,
 ) {
     let k = local[m].estimator();
     let (model_m, model_j) = (local[m].model(), local[j].model());
     let (xm, xj) = (offsets[m].as_slice(), offsets[j].as_slice());
     let (um, uj) = (model_m.u0.as_slice(), model_j.u0.as_slice());
-    difference.clear();
-    difference.extend(xm.iter().zip(xj).map(|(x, y)| x - y));
+    // [Δx, Δu0, BₘΔu0 (scratch)]
+    scratch.clear();
+    scratch.extend(xm.iter().zip(xj).map(|(x, y)| x - y));
+    scratch.extend(um.iter().zip(uj).map(|(x, y)| x - y));
+    scratch.resize(2 * xm.len() + um.len(), 0.0);
+    let model = OffsetModel {
+        a: k.a.as_slice(),
+        b: k.b.as_slice(),
+        c: k.c.as_slice(),
+        dy0: (model_m.y0.as_slice(), model_j.y0.as_slice()),
+    };
     let (e, h) = (e.as_mut_slice(), h.as_mut_slice());
-    let states = e.len();
-    // e ← AₘΔx, h ← CₘΔx (the blocks column-major, as stored).
-    e.fill(0.0);
-    h.fill(0.0);
-    add_product(e, &k.a.as_slice()[..states * difference.len()], difference);
-    add_product(h, &k.c.as_slice()[..h.len() * difference.len()], difference);
-    let b = k.b.as_slice();
-    for (i, v) in e.iter_mut().enumerate() {
-        let mut bu = 0.0;
-        for (col, (x, y)) in um.iter().zip(uj).enumerate() {
-            bu += b[col * states + i] * (x - y);
-        }
-        *v = (difference[i] - *v) - bu;
+    // The augmented state dimensions of the identified and physics models with two
+    // outputs and inputs, compiled with the dimensions known (as the condensing's
+    // pass); any other through the same code with the dimensions at run time.
+    match (e.len(), h.len(), um.len()) {
+        (4, 2, 2) => model.terms(scratch, &mut e[..4], &mut h[..2], 2),
+        (5, 2, 2) => model.terms(scratch, &mut e[..5], &mut h[..2], 2),
+        (6, 2, 2) => model.terms(scratch, &mut e[..6], &mut h[..2], 2),
+        (8, 2, 2) => model.terms(scratch, &mut e[..8], &mut h[..2], 2),
+        (_, _, inputs) => model.terms(scratch, e, h, inputs),
     }
-    for (o, v) in h.iter_mut().enumerate() {
-        *v = (model_m.y0[o] - model_j.y0[o]) - *v;
+}
+
+/// Model `m`'s matrices (column-major) and its output operating point with model `j`'s
+/// (`(m's, j's)`), for [`write_offset_terms`].
+struct OffsetModel<'a> {
+    a: &'a [f64],
+    b: &'a [f64],
+    c: &'a [f64],
+    dy0: (&'a [f64], &'a [f64]),
+}
+
+impl OffsetModel<'_> {
+    /// `e ← (Δx − AₘΔx) − BₘΔu0`, `h ← Δy0 − CₘΔx` from `[Δx, Δu0, scratch]` (`Δx` as
+    /// long as `e`, `inputs` entries of `Δu0`).
+    #[inline(always)] // into each dimension's arm of `write_offset_terms`
+    fn terms(&self, scratch: &mut [f64], e: &mut [f64], h: &mut [f64], inputs: usize) {
+        let states = e.len();
+        let (dx, rest) = scratch.split_at_mut(states);
+        let (du, bu) = rest.split_at_mut(inputs);
+        let bu = &mut bu[..states];
+        product(e, &self.a[..states * states], dx);
+        product(h, &self.c[..h.len() * states], dx);
+        product(bu, &self.b[..states * inputs], du);
+        for ((v, x), u) in e.iter_mut().zip(&*dx).zip(&*bu) {
+            *v = (x - *v) - u;
+        }
+        let (ym, yj) = self.dy0;
+        for ((v, a), b) in h.iter_mut().zip(ym).zip(yj) {
+            *v = (a - b) - *v;
+        }
     }
 }
 
