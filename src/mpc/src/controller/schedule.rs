@@ -169,8 +169,8 @@ enum Prediction {
 pub(crate) struct Scheduling {
     set: ModelSet,
     /// The models' operating poses, row after row (the set's, contiguous: a physics
-    /// set has a model per reference sample, and the nearest one is searched up to
-    /// three times a sample).
+    /// set has a model per reference sample, and the nearest one is searched several
+    /// times a sample).
     poses: Vec<f64>,
     /// `X_m`: the augmented state at each model's operating point in the common basis.
     offsets: Vec<DVector<f64>>,
@@ -640,8 +640,8 @@ impl Scheduling {
 /// minus model `j`'s (`offsets` the state offsets `X`; `Δx`, `Δu0` and `BₘΔu0` into
 /// `scratch`); the products through the condensing's kernel (each entry summed over the
 /// columns in ascending order, from 0), into the given vectors (no allocation once
-/// `scratch` has the length: a physics set's terms are formed for every model of the horizon
-/// whenever the estimator's model changes).
+/// `scratch` has the length: a physics set's terms are formed for every model of the
+/// horizon whenever the estimator's model changes).
 fn write_offset_terms(
     offsets: &[DVector<f64>],
     local: &[Local],
