@@ -75,8 +75,8 @@ const FEASIBILITY_TOLERANCE: f64 = 1e-10;
 /// its length (in the metric of `P`) counts as linearly dependent.
 const DEPENDENCE_TOLERANCE: f64 = 1e-11;
 
-/// Rows per panel of [`DualActiveSetQp::panel_values`]: the running sums of eight rows
-/// stay in registers, enough independent additions to hide the latency of each.
+/// Rows per panel of [`Panels`]: the running sums of eight rows stay in registers,
+/// enough independent additions to hide the latency of each.
 const PANEL_ROWS: usize = 8;
 
 /// Solver for a fixed `P` and constraint matrix `A`; per solve only `q` and `b` change.
@@ -92,17 +92,8 @@ pub struct DualActiveSetQp {
     support: Vec<usize>,
     support_values: Vec<f64>,
     support_rows: Vec<usize>,
-    /// The same rows in panels of [`PANEL_ROWS`] (the last padded with zero rows), by
-    /// the components some row of the panel uses: panel `p`'s components are
-    /// `panel_components[panel_starts[p] .. panel_starts[p + 1]]` (ascending), entry `c`
-    /// of that range holding the panel's rows' values of its component at
-    /// `panel_values[c·PANEL_ROWS ..][..PANEL_ROWS]`. All slacks are then one pass with
-    /// each panel's sums side by side in registers, over the nonzero columns only (an
-    /// MPC's panel of one move's bounds uses the moves up to its own; a soft output
-    /// row, dense, all).
-    panel_components: Vec<usize>,
-    panel_values: Vec<f64>,
-    panel_starts: Vec<usize>,
+    /// The same rows in panels ([`Panels`]).
+    panels: Panels,
     /// Scratch of [`DualActiveSetQp::fill_panels`]: per component, its entry in the panel
     /// being filled (`usize::MAX`: unused by the panel's rows).
     panel_slot: Vec<usize>,
@@ -217,9 +208,11 @@ impl DualActiveSetQp {
             support: Vec::new(),
             support_values: Vec::new(),
             support_rows: vec![0; m + 1],
-            panel_components: Vec::new(),
-            panel_values: Vec::new(),
-            panel_starts: vec![0; m.div_ceil(PANEL_ROWS) + 1],
+            panels: Panels {
+                components: Vec::new(),
+                values: Vec::new(),
+                starts: vec![0; m.div_ceil(PANEL_ROWS) + 1],
+            },
             panel_slot: vec![usize::MAX; n],
             inv_norm: vec![0.0; m],
             row_tolerance: vec![0.0; m],
@@ -486,18 +479,13 @@ impl DualActiveSetQp {
     /// Most violated row outside the working set (by distance), if any beyond tolerance.
     /// Every slack is [`DualActiveSetQp::slack`]'s value (the same terms in the same
     /// order, plus exact zeros of the components another row of its panel uses), the
-    /// rows of a panel summed side by side ([`DualActiveSetQp::panel_values`]) and
-    /// compared with their bounds in the same pass. Only when some row is below its
-    /// bound (at most one pass per iteration; none in a sample whose working set is
-    /// still optimal) is the working set excluded and the most violated row picked.
+    /// rows of a panel summed side by side ([`Panels`], [`panel_slacks`]) and compared
+    /// with their bounds in the same pass. Only when some row is below its bound (at
+    /// most one pass per iteration; none in a sample whose working set is still
+    /// optimal) is the working set excluded and the most violated row picked.
     fn most_violated(&mut self) -> Option<(usize, f64)> {
-        let panels = Panels {
-            starts: &self.panel_starts,
-            components: &self.panel_components,
-            values: &self.panel_values,
-        };
         let below = panel_slacks(
-            &panels,
+            &self.panels,
             &self.z,
             &self.e,
             &self.violation_bound,
@@ -757,11 +745,18 @@ fn forward_substitute(l: &DMatrix<f64>, x: &mut [f64], first: usize) {
     }
 }
 
-/// The rows of the constraints in panels (see [`DualActiveSetQp`]'s `panel_values`).
-struct Panels<'a> {
-    starts: &'a [usize],
-    components: &'a [usize],
-    values: &'a [f64],
+/// The constraint rows in panels of [`PANEL_ROWS`] (the last padded with zero rows), by
+/// the components some row of the panel uses: panel `p`'s components are
+/// `components[starts[p] .. starts[p + 1]]` (ascending), entry `c` of that range holding
+/// the panel's rows' values of its component at `values[c·PANEL_ROWS ..][..PANEL_ROWS]`.
+/// All slacks are then one pass with each panel's sums side by side in registers, over
+/// the nonzero columns only (an MPC's panel of one move's bounds uses the moves up to
+/// its own; a soft output row, dense, all).
+#[derive(Debug, Clone)]
+struct Panels {
+    components: Vec<usize>,
+    values: Vec<f64>,
+    starts: Vec<usize>,
 }
 
 /// Every row's slack `A z − e` into `slacks`, the rows of a panel summed side by side
@@ -879,12 +874,12 @@ impl Projection {
 }
 
 impl DualActiveSetQp {
-    /// [`DualActiveSetQp::panel_values`] from the rows' nonzero components (no
-    /// allocation once the buffers have grown: rebuilt whenever `A` changes).
+    /// The [`Panels`] from the rows' nonzero components (no allocation once the buffers
+    /// have grown: rebuilt whenever `A` changes).
     fn fill_panels(&mut self) {
-        self.panel_components.clear();
-        self.panel_values.clear();
-        for p in 0..self.panel_starts.len() - 1 {
+        self.panels.components.clear();
+        self.panels.values.clear();
+        for p in 0..self.panels.starts.len() - 1 {
             let rows = p * PANEL_ROWS..((p + 1) * PANEL_ROWS).min(self.m);
             let support = |i: usize| self.support_rows[i]..self.support_rows[i + 1];
             // The components the panel's rows use, ascending, and where each goes.
@@ -894,27 +889,28 @@ impl DualActiveSetQp {
                     self.panel_slot[k] = 0;
                 }
             }
-            let start = self.panel_components.len();
+            let start = self.panels.components.len();
             for (k, slot) in self.panel_slot.iter_mut().enumerate() {
                 if *slot != usize::MAX {
-                    *slot = self.panel_components.len();
-                    self.panel_components.push(k);
+                    *slot = self.panels.components.len();
+                    self.panels.components.push(k);
                 }
             }
-            self.panel_values
-                .resize(self.panel_components.len() * PANEL_ROWS, 0.0);
+            self.panels
+                .values
+                .resize(self.panels.components.len() * PANEL_ROWS, 0.0);
             for (l, i) in rows.enumerate() {
                 for (&k, &v) in self.support[support(i)]
                     .iter()
                     .zip(&self.support_values[support(i)])
                 {
-                    self.panel_values[self.panel_slot[k] * PANEL_ROWS + l] = v;
+                    self.panels.values[self.panel_slot[k] * PANEL_ROWS + l] = v;
                 }
             }
-            debug_assert!(self.panel_components[start..]
+            debug_assert!(self.panels.components[start..]
                 .windows(2)
                 .all(|w| w[0] < w[1]));
-            self.panel_starts[p + 1] = self.panel_components.len();
+            self.panels.starts[p + 1] = self.panels.components.len();
         }
     }
 
@@ -1054,15 +1050,9 @@ mod tests {
     fn tiled_cholesky_is_the_column_by_column_factor_bit_for_bit() {
         // Orders around the tiles' widths (4 columns; 8, 4, 2, 1 rows), the paper's 81,
         // and a shifted matrix that fails part way.
-        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut draw = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rng = twolink_testkit::Rng::new(0x9e37_79b9_7f4a_7c15);
         for n in [1, 2, 3, 4, 5, 7, 8, 9, 12, 13, 17, 30, 81] {
-            let g: Vec<f64> = (0..n * n).map(|_| draw()).collect();
+            let g: Vec<f64> = (0..n * n).map(|_| rng.uniform(-0.5, 0.5)).collect();
             // GᵀG + I/2: symmetric positive definite, full in both triangles.
             let source: Vec<f64> = (0..n * n)
                 .map(|e| {

@@ -944,18 +944,47 @@ impl Local {
     /// the sample then works in the buffers the last one left in the caches instead of
     /// in a local controller's untouched since it was built.
     pub(crate) fn take_qp_workspace_from(&mut self, other: &mut Local) {
-        std::mem::swap(&mut self.qp, &mut other.qp);
-        std::mem::swap(&mut self.p_csc, &mut other.p_csc);
-        std::mem::swap(&mut self.a_csc, &mut other.a_csc);
-        std::mem::swap(&mut self.solver, &mut other.solver);
-        std::mem::swap(&mut self.active_set, &mut other.active_set);
-        std::mem::swap(&mut self.q_vec, &mut other.q_vec);
-        std::mem::swap(&mut self.b_vec, &mut other.b_vec);
-        std::mem::swap(&mut self.row_sources, &mut other.row_sources);
-        std::mem::swap(&mut self.free_offset, &mut other.free_offset);
-        std::mem::swap(&mut self.linear_term, &mut other.linear_term);
-        std::mem::swap(&mut self.weighted_error, &mut other.weighted_error);
-        std::mem::swap(&mut self.prediction_panels, &mut other.prediction_panels);
+        // Every field named, so that one added to `Local` is placed on a side.
+        let Local {
+            // The local model's own.
+            model: _,
+            settings: _,
+            kalman: _,
+            u_target: _,
+            clarabel_settings: _,
+            cones: _,
+            state: _,
+            y0_stacked: _,
+            input_deviation: _,
+            gradient_input: _,
+            prediction_input: _,
+            sample_vectors: _,
+            // The QP workspace.
+            qp,
+            p_csc,
+            a_csc,
+            solver,
+            active_set,
+            q_vec,
+            b_vec,
+            row_sources,
+            free_offset,
+            linear_term,
+            weighted_error,
+            prediction_panels,
+        } = self;
+        std::mem::swap(qp, &mut other.qp);
+        std::mem::swap(p_csc, &mut other.p_csc);
+        std::mem::swap(a_csc, &mut other.a_csc);
+        std::mem::swap(solver, &mut other.solver);
+        std::mem::swap(active_set, &mut other.active_set);
+        std::mem::swap(q_vec, &mut other.q_vec);
+        std::mem::swap(b_vec, &mut other.b_vec);
+        std::mem::swap(row_sources, &mut other.row_sources);
+        std::mem::swap(free_offset, &mut other.free_offset);
+        std::mem::swap(linear_term, &mut other.linear_term);
+        std::mem::swap(weighted_error, &mut other.weighted_error);
+        std::mem::swap(prediction_panels, &mut other.prediction_panels);
     }
 }
 

@@ -447,19 +447,22 @@ impl Scheduling {
             Prediction::For(s) => s,
             Prediction::Stale => Vec::new(),
         };
-        // The active-set solver starts from the last sample's active set, read before
-        // the workspaces move.
-        local[previous].active_rows(&mut self.start_rows);
-        let mut start_from_previous = previous != j;
-        if let Some(i) = continued.filter(|&i| i != j) {
+        let donor = continued.filter(|&i| i != j);
+        // The solver `j` works with starts from the last sample's active set, given
+        // explicitly when the last sample's solver is not that one: another local
+        // controller's, or `j`'s own when `j` takes the donor's (read before the
+        // workspaces move).
+        let start_from_previous = previous != j || donor.is_some();
+        if start_from_previous {
+            local[previous].active_rows(&mut self.start_rows);
+        }
+        if let Some(i) = donor {
             // `j` continues from `i`'s condensing: `i`'s QP workspace (`S`, `SᵀQ_yS` and
             // every buffer of its QP and solvers, warm in the caches) moves to `j` (a
             // swap, nothing copied), and `i`'s schedule record with it (its allocations
-            // for `j`'s); `i`'s prediction is stale from now on. `j`'s solver is then
-            // `i`'s, so it starts from the last sample's active set explicitly.
+            // for `j`'s); `i`'s prediction is stale from now on.
             let (from, to) = pair_mut(local, i, j);
             to.take_qp_workspace_from(from);
-            start_from_previous = true;
             if let Prediction::For(s) =
                 std::mem::replace(&mut self.prediction[i], Prediction::Stale)
             {
