@@ -239,6 +239,25 @@ pub fn nearest_pose<'a>(poses: impl Iterator<Item = &'a [f64]>, pose: &[f64]) ->
     best.0
 }
 
+/// [`nearest_pose`] on poses stored row after row in `rows` (`pose.len()` entries each):
+/// the same distances and the same tie rule, with a loop for two coordinates (the
+/// joint angles) that keeps both in registers; a physics model set has a pose per
+/// reference sample and is searched several times a sample.
+pub fn nearest_row(rows: &[f64], pose: &[f64]) -> usize {
+    if let [p0, p1] = *pose {
+        let mut best = (0, f64::INFINITY);
+        for (i, q) in rows.chunks_exact(2).enumerate() {
+            // (a − b)² summed from the first coordinate on, as `nearest_pose`.
+            let d = (q[0] - p0).powi(2) + (q[1] - p1).powi(2);
+            if d < best.1 {
+                best = (i, d);
+            }
+        }
+        return best.0;
+    }
+    nearest_pose(rows.chunks_exact(pose.len().max(1)), pose)
+}
+
 /// `model` realised in output coordinates `x̃ = O x`, `O = [C; CA; …]` (first nx rows),
 /// with the state offset of [`LocalModel::state_offset`] (block `i`: `y0 − Σ_{l<i} C A^l
 /// B u0`, see the module documentation), and the condition
@@ -304,6 +323,33 @@ pub fn validation_fit(model: &StateSpaceModel) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The two-coordinate loop of `nearest_row` picks what `nearest_pose` picks: random
+    /// poses on a coarse lattice (many ties), NaN coordinates, no pose at all; and the
+    /// other dimensions through `nearest_pose` itself.
+    #[test]
+    fn nearest_row_is_nearest_pose() {
+        let mut rng = twolink_testkit::Rng::new(17);
+        for dims in 1..=3 {
+            for _ in 0..200 {
+                let count = rng.below(12);
+                let coordinate = |rng: &mut twolink_testkit::Rng| {
+                    if rng.chance(0.05) {
+                        f64::NAN
+                    } else {
+                        (rng.below(5) as f64 - 2.0) * 0.5
+                    }
+                };
+                let rows: Vec<f64> = (0..count * dims).map(|_| coordinate(&mut rng)).collect();
+                let pose: Vec<f64> = (0..dims).map(|_| coordinate(&mut rng)).collect();
+                assert_eq!(
+                    nearest_row(&rows, &pose),
+                    nearest_pose(rows.chunks_exact(dims), &pose),
+                    "{rows:?} {pose:?}"
+                );
+            }
+        }
+    }
 
     fn model() -> StateSpaceModel {
         let a = DMatrix::from_row_slice(

@@ -72,6 +72,14 @@ pub(crate) struct LtvSteps {
     /// Whether the steps carry offsets (`e`, `h`); false: all zero, no free-response
     /// offset.
     pub(crate) offsets: bool,
+    /// The steps' offsets are in the coordinates of another model than the controller
+    /// whose QP is condensed (see [`LtvSteps::set_coordinate_shift`]): the free-response
+    /// offset then starts from `start_state` and adds the step response to
+    /// `input_shift` and `output_shift` to each step's outputs.
+    coordinate_shift: bool,
+    start_state: Vec<f64>,
+    input_shift: Vec<f64>,
+    output_shift: Vec<f64>,
     transition: DMatrix<f64>,
     product: DMatrix<f64>,
     /// State responses `Wₘ` of the moves, column-major n × nu·Nu (a move's response to
@@ -116,6 +124,10 @@ impl LtvSteps {
             h: vec![0.0; np * ny],
             head: 0,
             offsets: false,
+            coordinate_shift: false,
+            start_state: vec![0.0; n],
+            input_shift: vec![0.0; nu],
+            output_shift: vec![0.0; ny],
             transition: DMatrix::zeros(n, n),
             product: DMatrix::zeros(n, n),
             responses: vec![0.0; n * nu * nc],
@@ -151,6 +163,7 @@ impl LtvSteps {
             self.set_step(t, a, b, c, None);
         }
         self.offsets = false;
+        self.coordinate_shift = false;
     }
 
     /// Step `t` ← zero (before [`LtvSteps::add_to_step`]).
@@ -228,6 +241,21 @@ impl LtvSteps {
     pub(crate) fn move_on(&mut self) {
         if self.np >= 3 {
             self.head = (self.head + 1) % self.np;
+        }
+    }
+
+    /// The steps' offsets (`eₜ`, `hₜ`) are those of the deviation coordinates of a base
+    /// model `b` and the QP's of model `j`: `Some((X_j − X_b, u0_j − u0_b, y0_b − y0_j))`
+    /// (augmented state, input and output operating points). The free-response offset
+    /// in `j`'s coordinates is then the response from `ξ₀ = X_j − X_b` under the held input
+    /// deviation `u0_j − u0_b`, plus `y0_b − y0_j` (the prediction in `b`'s coordinates,
+    /// `ξ_b = ξ_j + X_j − X_b`, written in `j`'s). `None`: the offsets are `j`'s own.
+    pub(crate) fn set_coordinate_shift(&mut self, shift: Option<(&[f64], &[f64], &[f64])>) {
+        self.coordinate_shift = shift.is_some();
+        if let Some((state, input, output)) = shift {
+            self.start_state.copy_from_slice(state);
+            self.input_shift.copy_from_slice(input);
+            self.output_shift.copy_from_slice(output);
         }
     }
 
@@ -488,6 +516,10 @@ fn condense_ltv(
         first_weights,
         blocks,
         gradient,
+        coordinate_shift,
+        start_state,
+        input_shift,
+        output_shift,
         ..
     } = steps;
     let ld = np * ny;
@@ -532,7 +564,13 @@ fn condense_ltv(
         responses.fill(0.0);
         responses_next.fill(0.0);
     }
-    affine.fill(0.0);
+    // ξ₀ = 0 in the steps' own coordinates.
+    if *coordinate_shift {
+        affine.copy_from_slice(start_state);
+    } else {
+        affine.fill(0.0);
+    }
+    let shift = (*coordinate_shift).then_some((&input_shift[..], &output_shift[..]));
     let qy = qp.qy.as_slice();
     debug_assert!(
         (ny..ld).all(|k| qy[k] == qy[k - ny]),
@@ -569,6 +607,20 @@ fn condense_ltv(
         (6, 2) => pass.run(6, 2, dims),
         (8, 2) => pass.run(8, 2, dims),
         _ => pass.run(n, ny, dims),
+    }
+    // The rest of a coordinate shift: the held input deviation `δu0`'s response (the
+    // step responses `s`) and `δy0` on every prediction row of the offset.
+    if let (Some((input, output)), Some(offset)) = (shift, offset.as_deref_mut()) {
+        for (column, &du) in s_free.chunks_exact(ld).zip(input) {
+            for (v, s) in offset.iter_mut().zip(column) {
+                *v += s * du;
+            }
+        }
+        for rows in offset.chunks_exact_mut(ny) {
+            for (v, d) in rows.iter_mut().zip(output) {
+                *v += d;
+            }
+        }
     }
     // SᵀQ_yS (upper triangle). The rows of the moves after the first: every entry
     // summed over the prediction rows in ascending order, so that a continued
@@ -720,7 +772,8 @@ impl Pass<'_> {
                 }
             }
             std::mem::swap(self.responses, self.responses_next);
-            // Offset of the free response: ξ ← Aₜ ξ + eₜ, offₜ = Cₜ ξ + hₜ.
+            // Offset of the free response: ξ ← Aₜ ξ + eₜ, offₜ = Cₜ ξ + hₜ (with a
+            // coordinate shift from ξ₀ = X_j − X_b; see `condense_ltv` for the rest).
             if let Some(offset) = self.offset.as_deref_mut() {
                 let next = &mut self.affine_next[..];
                 product(next, a_t, self.affine);

@@ -19,7 +19,11 @@
 //!
 //! (`Aₘ`, `Bₘ`, `Cₘ` the augmented matrices of the estimator of [`crate::estimator`],
 //! with the disturbance model of the settings); an interpolated step averages `Aₘ`, `Bₘ`,
-//! `Cₘ`, `eₘ`, `hₘ` with the weights (the weighted mean of the affine maps). A step
+//! `Cₘ`, `eₘ`, `hₘ` with the weights (the weighted mean of the affine maps). The steps
+//! carry `eₘ`, `hₘ` of a fixed base model's coordinates (`OFFSET_BASE`), formed once
+//! per model, and the condensing writes the free response in `j`'s: the same
+//! prediction, without forming the terms of the whole horizon again whenever the
+//! estimator's model changes (every sample along a physics set's reference). A step
 //! whose weights fall on one model, or on bit-identical ones, uses that model's matrices
 //! as they are. Condensing it gives the `Φ`, step responses and dynamic matrix `S` of
 //! [`Mpc`]'s QP plus an offset on the free response (`None` when all offsets equal
@@ -59,7 +63,11 @@ use super::{Local, LtvSteps};
 use crate::Mpc;
 use crate::MpcError;
 use nalgebra::{DMatrix, DVector};
-use twolink_lti::model_set::{nearest_pose, ModelSet};
+use twolink_lti::model_set::{nearest_row, ModelSet};
+
+/// The model in whose deviation coordinates the steps' offset terms are formed (see
+/// `Scheduling::offset_terms`).
+const OFFSET_BASE: usize = 0;
 
 /// Per prediction step: `(model, weight)` pairs.
 pub type Schedule = Vec<Vec<(usize, f64)>>;
@@ -178,15 +186,19 @@ pub(crate) struct Scheduling {
     prediction: Vec<Prediction>,
     /// The horizon's step models and the condensing's scratch (one set of buffers).
     steps: LtvSteps,
-    /// Offset terms `(eₘ, hₘ)` relative to the model `offset_terms_for`, per model
-    /// (computed on first use).
+    /// Offset terms `(eₘ, hₘ)` per model in the deviation coordinates of the base model
+    /// [`OFFSET_BASE`] (computed on first use, then fixed): the steps carry these
+    /// whichever local controller is condensed, and the condensing shifts the free
+    /// response to that controller's coordinates ([`LtvSteps::set_coordinate_shift`]).
+    /// Along a physics set's reference the estimator's model changes every sample;
+    /// terms relative to it would have to be formed again for the whole horizon each
+    /// time.
     offset_terms: Vec<Option<(DVector<f64>, DVector<f64>)>>,
-    offset_terms_for: usize,
     /// Scratch of [`write_offset_terms`] (the operating points' differences).
     offset_scratch: Vec<f64>,
-    /// Which of `offset_terms` are those of `offset_terms_for` (the others are kept
-    /// for their allocations).
-    offset_terms_current: Vec<bool>,
+    /// The coordinate shift from [`OFFSET_BASE`] to the condensed controller's
+    /// (scratch: `[X_j − X_b, u0_j − u0_b, y0_b − y0_j]`).
+    shift_scratch: Vec<f64>,
     /// For each model, the first model bit-identical to it (matrices and offsets).
     canonical: Vec<usize>,
     /// The tensor grid of the operating poses, when they form one (multilinear
@@ -266,9 +278,8 @@ impl Scheduling {
             prediction,
             steps,
             offset_terms: vec![None; n],
-            offset_terms_for: 0,
             offset_scratch: Vec::new(),
-            offset_terms_current: vec![false; n],
+            shift_scratch: Vec::new(),
             last_condensed: None,
             last_schedule: Vec::new(),
             last_poses: Vec::new(),
@@ -310,7 +321,7 @@ impl Scheduling {
     /// The model nearest to `pose` (the estimator's): [`ModelSet::nearest`] (the same
     /// distances, the first model on a tie) on the contiguous copy of the poses.
     pub(crate) fn nearest(&self, pose: &[f64]) -> usize {
-        nearest_pose(self.poses.chunks_exact(pose.len().max(1)), pose)
+        nearest_row(&self.poses, pose)
     }
 
     /// The models of each transition of the horizon ([`Scheduling::weights`]): `t = 0`
@@ -493,12 +504,13 @@ impl Scheduling {
             .all(|weights| weights.iter().all(|&(m, _)| same_offsets(m)))
     }
 
-    /// The step models of `schedule` relative to model `j` into `self.steps` (the same
-    /// matrices as [`Scheduling::step_model`]). For a condensing that continues from
-    /// local controller `continued`'s, whose fill the buffers still hold: steps
-    /// `1 … Np−2` are that fill's steps `2 … Np−1` moved (the same weights, so the same
-    /// bits), their offset terms formed again only when they were relative to another
-    /// model or the offsets come or go.
+    /// The step models of `schedule` into `self.steps` for local controller `j` (the
+    /// matrices of [`Scheduling::step_model`]; the offset terms, when the schedule needs
+    /// them, relative to [`OFFSET_BASE`] with the shift to `j`'s coordinates). For a
+    /// condensing that continues from local controller `continued`'s, whose fill the
+    /// buffers still hold: steps `1 … Np−2` are that fill's steps `2 … Np−1` moved (the
+    /// same weights, so the same bits), their offset terms written again only when the
+    /// offsets come or go.
     fn fill_steps(
         &mut self,
         local: &[Local],
@@ -507,32 +519,27 @@ impl Scheduling {
         continued: Option<usize>,
     ) {
         let offsets = self.schedule_needs_offsets(local, j, schedule);
-        if self.offset_terms_for != j {
-            self.offset_terms_current.fill(false);
-            self.offset_terms_for = j;
-        }
         if offsets {
             for weights in schedule {
                 for &(m, _) in weights {
-                    if !self.offset_terms_current[m] {
-                        let (e, h) = self.offset_terms[m].get_or_insert_with(|| {
-                            let k = local[m].estimator();
-                            (DVector::zeros(k.a.nrows()), DVector::zeros(k.c.nrows()))
-                        });
+                    if self.offset_terms[m].is_none() {
+                        let k = local[m].estimator();
+                        let mut terms = (DVector::zeros(k.a.nrows()), DVector::zeros(k.c.nrows()));
                         write_offset_terms(
                             &self.offsets,
                             local,
-                            j,
+                            OFFSET_BASE,
                             m,
-                            (e, h),
+                            (&mut terms.0, &mut terms.1),
                             &mut self.offset_scratch,
                         );
-                        self.offset_terms_current[m] = true;
+                        self.offset_terms[m] = Some(terms);
                     }
                 }
             }
         }
-        let same_offsets = continued == Some(j) && self.steps.offsets == offsets;
+        self.set_coordinate_shift(local, j, offsets);
+        let same_offsets = continued.is_some() && self.steps.offsets == offsets;
         if continued.is_some() {
             self.steps.move_on();
         }
@@ -565,6 +572,27 @@ impl Scheduling {
                 }
             }
         }
+    }
+
+    /// The steps' coordinate shift from [`OFFSET_BASE`] to local controller `j`'s
+    /// ([`LtvSteps::set_coordinate_shift`]) when they carry offsets and `j`'s operating
+    /// point is another than the base's.
+    fn set_coordinate_shift(&mut self, local: &[Local], j: usize, offsets: bool) {
+        let (model_j, model_b) = (local[j].model(), local[OFFSET_BASE].model());
+        let (xj, xb) = (&self.offsets[j], &self.offsets[OFFSET_BASE]);
+        if !offsets || (xj == xb && model_j.u0 == model_b.u0 && model_j.y0 == model_b.y0) {
+            self.steps.set_coordinate_shift(None);
+            return;
+        }
+        let shift = &mut self.shift_scratch;
+        shift.clear();
+        shift.extend(xj.iter().zip(xb.iter()).map(|(a, b)| a - b));
+        shift.extend(model_j.u0.iter().zip(&model_b.u0).map(|(a, b)| a - b));
+        shift.extend(model_b.y0.iter().zip(&model_j.y0).map(|(a, b)| a - b));
+        let (state, rest) = shift.split_at(xj.len());
+        let (input, output) = rest.split_at(model_j.u0.len());
+        self.steps
+            .set_coordinate_shift(Some((state, input, output)));
     }
 
     /// `(eₘ, hₘ)` of model `m` in the deviation coordinates of model `j` (module
