@@ -106,6 +106,9 @@ pub struct DualActiveSetQp {
     zero_rows: Vec<usize>,
     /// The Cholesky factor `L` of `P = L Lᵀ` (lower triangle).
     l: DMatrix<f64>,
+    /// `1/Lₖₖ`: the substitutions multiply by these (a division's latency on every
+    /// step of their dependent chains otherwise).
+    inverse_pivots: Vec<f64>,
     /// `Q₁`: its first `k` columns an orthonormal basis of `L⁻¹N_W` (module
     /// documentation).
     basis: DMatrix<f64>,
@@ -218,6 +221,7 @@ impl DualActiveSetQp {
             row_tolerance: vec![0.0; m],
             zero_rows: Vec::with_capacity(m),
             l: DMatrix::zeros(n, n),
+            inverse_pivots: vec![0.0; n],
             basis: DMatrix::zeros(n, n),
             r: DMatrix::zeros(n, n),
             working: Vec::with_capacity(n),
@@ -359,7 +363,7 @@ impl DualActiveSetQp {
             w[i] = v;
         }
         let first = self.support[nonzero].first().copied().unwrap_or(n);
-        forward_substitute(&self.l, w, first);
+        forward_substitute(&self.l, &self.inverse_pivots, w, first);
         orthogonalise(&self.basis.as_slice()[..k * n], w, &mut self.d[..k]);
         let outside = lane_dot(w, w);
         Projection {
@@ -418,13 +422,13 @@ impl DualActiveSetQp {
     fn equality_point(&mut self, q: &[f64]) {
         let (n, k) = (self.n, self.working.len());
         if k == 0 {
-            unconstrained_minimiser(&self.l, q, &mut self.z);
+            unconstrained_minimiser(&self.l, &self.inverse_pivots, q, &mut self.z);
             return;
         }
         // v = L⁻¹q, c = Q₁ᵀv (kept in `d`).
         let v = &mut self.transformed_q;
         v.copy_from_slice(q);
-        forward_substitute(&self.l, v, 0);
+        forward_substitute(&self.l, &self.inverse_pivots, v, 0);
         for (c, column) in self.d[..k]
             .iter_mut()
             .zip(self.basis.as_slice().chunks_exact(n))
@@ -454,7 +458,7 @@ impl DualActiveSetQp {
                 *zi += coefficient * qi;
             }
         }
-        back_substitute(&self.l, &mut self.z);
+        back_substitute(&self.l, &self.inverse_pivots, &mut self.z);
         // u = R⁻¹ (a + c) (back substitution).
         for i in (0..k).rev() {
             let mut s = self.dual_step[i];
@@ -527,7 +531,7 @@ impl DualActiveSetQp {
                 let curvature = projection.outside;
                 if !dependent {
                     self.step.copy_from_slice(&self.residual);
-                    back_substitute(&self.l, &mut self.step);
+                    back_substitute(&self.l, &self.inverse_pivots, &mut self.step);
                 }
                 // Dual direction R⁻¹ d₁.
                 for i in (0..k).rev() {
@@ -638,9 +642,13 @@ pub(crate) fn cholesky_factor(
             if !(d > 0.0 && d.is_finite()) {
                 return false;
             }
+            // The column below the pivot scaled by its reciprocal (as LAPACK's `dpotf2`):
+            // one division a column instead of one an entry.
             let pivot = d.sqrt();
-            for x in col.iter_mut() {
-                *x /= pivot;
+            let inverse = 1.0 / pivot;
+            col[0] = pivot;
+            for x in col[1..].iter_mut() {
+                *x *= inverse;
             }
         }
     }
@@ -720,24 +728,25 @@ fn update_tile<const R: usize, const C: usize, const DIAGONAL: bool>(
     }
 }
 
-/// `z = −P⁻¹ q = −L⁻ᵀ (L⁻¹ q)` for the factor `L` (lower triangle of `l`).
-fn unconstrained_minimiser(l: &DMatrix<f64>, q: &[f64], z: &mut [f64]) {
+/// `z = −P⁻¹ q = −L⁻ᵀ (L⁻¹ q)` for the factor `L` (lower triangle of `l`; `inverse`
+/// the reciprocals of its diagonal).
+fn unconstrained_minimiser(l: &DMatrix<f64>, inverse: &[f64], q: &[f64], z: &mut [f64]) {
     z.copy_from_slice(q);
-    forward_substitute(l, z, 0);
-    back_substitute(l, z);
+    forward_substitute(l, inverse, z, 0);
+    back_substitute(l, inverse, z);
     z.iter_mut().for_each(|v| *v = -*v);
 }
 
 /// `x ← L⁻¹x` for the factor `L` (lower triangle of `l`, column-major) and an `x` whose
 /// entries before `first` are zero (they stay zero): by columns, an axpy on each
-/// contiguous column.
+/// contiguous column; `inverse` the reciprocals of the diagonal.
 #[multiversion(targets("x86_64+avx2"))]
-fn forward_substitute(l: &DMatrix<f64>, x: &mut [f64], first: usize) {
+fn forward_substitute(l: &DMatrix<f64>, inverse: &[f64], x: &mut [f64], first: usize) {
     let n = l.nrows();
     let l = l.as_slice();
     for k in first..n {
         let column = &l[k * n + k..k * n + n];
-        let xk = x[k] / column[0];
+        let xk = x[k] * inverse[k];
         x[k] = xk;
         for (xi, lik) in x[k + 1..].iter_mut().zip(&column[1..]) {
             *xi -= lik * xk;
@@ -794,15 +803,15 @@ fn panel_slacks(panels: &Panels, z: &[f64], e: &[f64], bound: &[f64], slacks: &m
 /// `x ← L⁻ᵀx` for the factor `L` (lower triangle of `l`, column-major): back
 /// substitution by dot products with the same contiguous columns, in four lanes
 /// ([`lane_dot`]: one long chain of dependent additions per entry would bound the
-/// substitution by the adder's latency).
+/// substitution by the adder's latency); `inverse` the reciprocals of the diagonal.
 #[multiversion(targets("x86_64+avx2"))]
-fn back_substitute(l: &DMatrix<f64>, x: &mut [f64]) {
+fn back_substitute(l: &DMatrix<f64>, inverse: &[f64], x: &mut [f64]) {
     let n = l.nrows();
     let l = l.as_slice();
     for k in (0..n).rev() {
         let column = &l[k * n + k..k * n + n];
         let below = lane_dot(&x[k + 1..], &column[1..]);
-        x[k] = (x[k] - below) / column[0];
+        x[k] = (x[k] - below) * inverse[k];
     }
 }
 
@@ -979,7 +988,10 @@ impl DualActiveSetQp {
             return false;
         }
         // A pivot whose reciprocal overflows would make every substitution infinite.
-        if (0..n).any(|k| !(1.0 / self.l[(k, k)]).is_finite()) {
+        for (k, inverse) in self.inverse_pivots.iter_mut().enumerate() {
+            *inverse = 1.0 / self.l[(k, k)];
+        }
+        if !all_finite(&self.inverse_pivots) {
             return false;
         }
         for k in 0..self.previous_working.len() {
@@ -1039,8 +1051,9 @@ mod tests {
                 return None;
             }
             let pivot = d.sqrt();
-            for i in j..n {
-                m[j * n + i] /= pivot;
+            m[j * n + j] = pivot;
+            for i in j + 1..n {
+                m[j * n + i] *= 1.0 / pivot;
             }
         }
         Some(m)

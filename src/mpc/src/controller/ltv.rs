@@ -547,17 +547,25 @@ fn condense_ltv(
         responses[..nu * n].fill(0.0);
         responses[(nz - nu) * n..].fill(0.0);
         responses_next.copy_from_slice(responses);
-        // S(t, m) ← S(t + 1, m + 1) of the last condensing for the interior moves
-        // (ascending: each source column is read before it is overwritten).
-        for col in interior.clone() {
-            let (dst, src) = s.split_at_mut((col + nu) * ld);
-            dst[col * ld..col * ld + ld - ny].copy_from_slice(&src[ny..ld]);
-        }
-        // `SᵀQ_y` likewise, one contiguous copy per prediction row (Q_y is the same
-        // every step, so these are the products a full condensing forms).
-        for k in 0..ld - ny {
-            let from = (k + ny) * nz;
-            weighted.copy_within(from + 2 * nu..from + nz, k * nz + nu);
+        // S(t, m) ← S(t + 1, m + 1) of the last condensing for the interior moves: in
+        // column-major storage one constant distance (a column and a step), so one
+        // contiguous move. What else it writes, each interior column's last step's rows
+        // (the next column's first), the last step computes anew.
+        let distance = nu * ld + ny;
+        move_down(
+            s,
+            interior.start * ld + distance..interior.end * ld - ny + distance,
+            distance,
+        );
+        // `SᵀQ_y` likewise (a column per prediction row: a step and a move apart; Q_y is
+        // the same every step, so these are the products a full condensing forms). The
+        // move also writes the first and last moves' entries, which the pass writes
+        // anew from the steps they start at; the last move's before it starts are zero
+        // again (the gradient map multiplies all of `SᵀQ_y`).
+        let distance = ny * nz + nu;
+        move_down(weighted, interior.start + distance..ld * nz, distance);
+        for k in 0..(nc - 1) * ny {
+            weighted[k * nz + nz - nu..(k + 1) * nz].fill(0.0);
         }
     } else {
         // Both response buffers from zero: a move's columns join with their state zero.
@@ -633,12 +641,11 @@ fn condense_ltv(
     let later_rows = |m2: usize| nu.min(m2 + 1)..m2 + 1;
     if shifted {
         // Interior entries (both moves interior): the last condensing's entry of the
-        // moves one later, plus the new last step's rows (ascending: each source
-        // column lies after the one written).
-        for m2 in interior.clone() {
-            let from = (m2 + nu) * nz;
-            sqs.copy_within(from + 2 * nu..=from + m2 + nu, m2 * nz + nu);
-        }
+        // moves one later (a move apart in both indices: one contiguous move, which
+        // also writes the lower triangle, never read, and the first move's rows,
+        // formed anew below), plus the new last step's rows.
+        let distance = nu * nz + nu;
+        move_down(sqs, interior.start * nz + nu + distance..nz * nz, distance);
         for k in ld - ny..ld {
             let w = &weighted[k * nz..(k + 1) * nz];
             for m2 in interior.clone() {
@@ -881,6 +888,20 @@ fn add_row_products(column: &mut [f64], w: &[f64], s_k: f64) {
     }
     for (h, wk) in column.iter_mut().zip(w) {
         *h += wk * s_k;
+    }
+}
+
+/// `v[i − distance] ← v[i]` for `i` in `range` (ascending), in pieces no longer than
+/// `distance`: each piece's source and destination do not overlap, so each is a plain
+/// forward copy (one overlapping move of the whole range takes the C library's slow
+/// path for overlapping buffers).
+fn move_down(v: &mut [f64], range: Range<usize>, distance: usize) {
+    let mut start = range.start;
+    while start < range.end {
+        let end = (start + distance).min(range.end);
+        let (head, tail) = v.split_at_mut(start);
+        head[start - distance..end - distance].copy_from_slice(&tail[..end - start]);
+        start = end;
     }
 }
 
