@@ -168,8 +168,20 @@ enum Prediction {
     /// The prediction of this schedule (at build: every step the controller's own model).
     For(Schedule),
     /// Nothing usable (a condensing failed, or another controller continued from this
-    /// one's condensing and took its `S`): condense before the next solve.
-    Stale,
+    /// one's condensing and took its `S`): condense before the next solve. The record's
+    /// buffers are kept for the next one (a physics set's local controllers hand their
+    /// records on at almost every sample: no freeing and allocating of a schedule each
+    /// time).
+    Stale(Schedule),
+}
+
+impl Prediction {
+    /// The record's buffers (the schedule it was for, or the kept buffers of a stale one).
+    fn into_record(self) -> Schedule {
+        match self {
+            Prediction::For(s) | Prediction::Stale(s) => s,
+        }
+    }
 }
 
 /// How a scheduled [`Mpc`]'s prediction follows the operating point (see the module
@@ -454,10 +466,8 @@ impl Scheduling {
             None => Condensing::Full,
         };
         // Stale until the condensing succeeds (the record's allocations kept for it).
-        let mut record = match std::mem::replace(&mut self.prediction[j], Prediction::Stale) {
-            Prediction::For(s) => s,
-            Prediction::Stale => Vec::new(),
-        };
+        let mut record =
+            std::mem::replace(&mut self.prediction[j], Prediction::Stale(Vec::new())).into_record();
         let donor = continued.filter(|&i| i != j);
         // The solver `j` works with starts from the last sample's active set, given
         // explicitly when the last sample's solver is not that one: another local
@@ -471,14 +481,12 @@ impl Scheduling {
             // `j` continues from `i`'s condensing: `i`'s QP workspace (`S`, `SᵀQ_yS` and
             // every buffer of its QP and solvers, warm in the caches) moves to `j` (a
             // swap, nothing copied), and `i`'s schedule record with it (its allocations
-            // for `j`'s); `i`'s prediction is stale from now on.
+            // for `j`'s, `j`'s old ones kept in `i`'s stale record); `i`'s prediction is
+            // stale from now on.
             let (from, to) = pair_mut(local, i, j);
             to.take_qp_workspace_from(from);
-            if let Prediction::For(s) =
-                std::mem::replace(&mut self.prediction[i], Prediction::Stale)
-            {
-                record = s;
-            }
+            let mine = Prediction::Stale(std::mem::take(&mut record));
+            record = std::mem::replace(&mut self.prediction[i], mine).into_record();
         }
         self.last_condensed = None;
         self.fill_steps(local, j, schedule, continued);
