@@ -350,7 +350,11 @@ struct Local {
     qp: Condensed,
     u_target: DVector<f64>,
     clarabel_settings: DefaultSettings<f64>,
+    /// Clarabel's `P` (upper triangle), when `p_csc_current`: the time-varying
+    /// condensing leaves it to Clarabel's first use after it (the active-set solver,
+    /// the default, does not read it).
     p_csc: CscMatrix<f64>,
+    p_csc_current: bool,
     a_csc: CscMatrix<f64>,
     cones: Vec<SupportedConeT<f64>>,
     solver: Option<DefaultSolver<f64>>,

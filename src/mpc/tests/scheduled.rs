@@ -159,3 +159,47 @@ fn one_linear_system_at_several_operating_points_gives_the_single_model_moves() 
         assert!(scheduled.recondensed_samples() > 10);
     }
 }
+
+/// The scheduled MPC with Clarabel as its QP solver against the same controller with
+/// the active-set solver, on a set whose prediction is recondensed along the preview:
+/// Clarabel's `P` follows every condensing (it is formed from the new Hessian when
+/// Clarabel is next built), so both solve the same QPs (moves equal to Clarabel's
+/// tolerance; a stale `P` would move them by far more).
+#[test]
+fn clarabel_solves_the_recondensed_qps_of_the_active_set() {
+    let base = arm_model();
+    let stiffer = {
+        let mut m = base.clone();
+        m.a = &m.a * 0.98 + DMatrix::identity(m.nx(), m.nx()) * 0.02;
+        m.u0 = DVector::from_vec(vec![25.0, -10.0]);
+        m
+    };
+    let set = ModelSet::new(
+        vec![
+            local(&base, -0.4, vec![0.0; base.nx()]),
+            local(&stiffer, 0.4, vec![0.01; base.nx()]),
+        ],
+        None,
+    )
+    .unwrap();
+    let s = settings(&base, DisturbanceModel::Input);
+    let mut clarabel_settings = s.clone();
+    clarabel_settings.qp_solver = twolink_controller::QpSolver::Clarabel;
+    let mut active_set = Mpc::scheduled(set.clone(), s.clone()).unwrap();
+    let mut clarabel = Mpc::scheduled(set, clarabel_settings).unwrap();
+    let mut plant = Plant::new(base.clone());
+    let mut worst = 0.0f64;
+    for k in 0..120 {
+        let r = preview(k, s.prediction_horizon);
+        let y = plant.output();
+        let a = active_set.step_with_preview(&y, &r).unwrap();
+        let b = clarabel.step_with_preview(&y, &r).unwrap();
+        assert!(b.status.is_solved(), "k {k}: {:?}", b.status);
+        for (x, y) in a.u.iter().zip(&b.u) {
+            worst = worst.max((x - y).abs());
+        }
+        plant.advance(&a.u);
+    }
+    assert!(clarabel.recondensed_samples() > 10);
+    assert!(worst < 1e-3, "moves differ by {worst:e} N·m");
+}

@@ -136,6 +136,7 @@ impl Local {
             u_target,
             clarabel_settings,
             p_csc,
+            p_csc_current: true,
             a_csc,
             cones,
             solver: None,
@@ -171,7 +172,11 @@ impl Local {
         Ok(mpc)
     }
 
-    pub(super) fn fresh_solver(&self) -> Result<DefaultSolver<f64>, MpcError> {
+    pub(super) fn fresh_solver(&mut self) -> Result<DefaultSolver<f64>, MpcError> {
+        if !self.p_csc_current {
+            self.p_csc = upper_csc(&self.qp.solver_hessian());
+            self.p_csc_current = true;
+        }
         DefaultSolver::new(
             &self.p_csc,
             &self.q_vec,

@@ -994,12 +994,8 @@ impl Local {
                 });
             }
         }
-        // Clarabel's P in place (the upper triangle, column by column, as `upper_csc`).
-        let mut k = 0;
-        for (c, column) in p.as_slice().chunks_exact(nvar).enumerate() {
-            self.p_csc.nzval[k..k + c + 1].copy_from_slice(&column[..=c]);
-            k += c + 1;
-        }
+        // Clarabel's P from the new H when Clarabel is next built (`fresh_solver`).
+        self.p_csc_current = false;
         if a_changed {
             self.a_csc = super::csc::sparse_csc(&self.qp.a);
         }
@@ -1036,6 +1032,7 @@ impl Local {
             // The QP workspace.
             qp,
             p_csc,
+            p_csc_current,
             a_csc,
             solver,
             active_set,
@@ -1049,6 +1046,7 @@ impl Local {
         } = self;
         std::mem::swap(qp, &mut other.qp);
         std::mem::swap(p_csc, &mut other.p_csc);
+        std::mem::swap(p_csc_current, &mut other.p_csc_current);
         std::mem::swap(a_csc, &mut other.a_csc);
         std::mem::swap(solver, &mut other.solver);
         std::mem::swap(active_set, &mut other.active_set);
