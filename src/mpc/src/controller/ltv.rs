@@ -19,8 +19,9 @@
 //! * the regularisation decision of [`Mpc::hessian_regularization`], without an
 //!   eigen-decomposition when possible (`controller/regularization.rs`);
 //! * the soft output rows of `A` (they hold `S`), and for a controller already built the
-//!   active-set solver refactorised in its own buffers, Clarabel's `P` updated in place
-//!   (its `A` rebuilt only when soft output rows exist).
+//!   active-set solver refactorised in its own buffers; Clarabel's `P` is formed from
+//!   `H` when Clarabel is next built (its `A` rebuilt now only when soft output rows
+//!   exist).
 //!
 //! A **continued** condensing ([`Condensing::Shifted`]), when the horizon has moved on by
 //! one sample since the last condensing (steps `1 … Np−2` carry the models the last
@@ -548,9 +549,10 @@ fn condense_ltv(
         responses[(nz - nu) * n..].fill(0.0);
         responses_next.copy_from_slice(responses);
         // S(t, m) ← S(t + 1, m + 1) of the last condensing for the interior moves: in
-        // column-major storage one constant distance (a column and a step), so one
-        // contiguous move. What else it writes, each interior column's last step's rows
-        // (the next column's first), the last step computes anew.
+        // column-major storage one constant distance (a column and a step), so one move
+        // of a contiguous range ([`move_down`]). What else it writes, each interior
+        // column's last step's rows (the next column's first), the last step computes
+        // anew.
         let distance = nu * ld + ny;
         move_down(
             s,
@@ -572,7 +574,7 @@ fn condense_ltv(
         responses.fill(0.0);
         responses_next.fill(0.0);
     }
-    // ξ₀ = 0 in the steps' own coordinates.
+    // ξ₀ = 0 in the steps' own coordinates, X_j − X_b with a coordinate shift.
     if *coordinate_shift {
         affine.copy_from_slice(start_state);
     } else {
@@ -893,8 +895,9 @@ fn add_row_products(column: &mut [f64], w: &[f64], s_k: f64) {
 
 /// `v[i − distance] ← v[i]` for `i` in `range` (ascending), in pieces no longer than
 /// `distance`: each piece's source and destination do not overlap, so each is a plain
-/// forward copy (one overlapping move of the whole range takes the C library's slow
-/// path for overlapping buffers).
+/// forward copy (one overlapping move of each whole range, tried first, cost the C
+/// library's `memmove` about ten times the instructions of these copies: 0.31 M a
+/// sample against 0.03 M).
 fn move_down(v: &mut [f64], range: Range<usize>, distance: usize) {
     let mut start = range.start;
     while start < range.end {
