@@ -104,11 +104,8 @@ pub struct DualActiveSetQp {
     row_tolerance: Vec<f64>,
     /// The zero rows (constant constraints `0 ≤ bᵢ`, checked on their own in `solve`).
     zero_rows: Vec<usize>,
-    /// The Cholesky factor `L` of `P = L Lᵀ` (lower triangle).
-    l: DMatrix<f64>,
-    /// `1/Lₖₖ`: the substitutions multiply by these (a division's latency on every
-    /// step of their dependent chains otherwise).
-    inverse_pivots: Vec<f64>,
+    /// The Cholesky factor of `P`.
+    factor: Factor,
     /// `Q₁`: its first `k` columns an orthonormal basis of `L⁻¹N_W` (module
     /// documentation).
     basis: DMatrix<f64>,
@@ -220,8 +217,10 @@ impl DualActiveSetQp {
             inv_norm: vec![0.0; m],
             row_tolerance: vec![0.0; m],
             zero_rows: Vec::with_capacity(m),
-            l: DMatrix::zeros(n, n),
-            inverse_pivots: vec![0.0; n],
+            factor: Factor {
+                l: DMatrix::zeros(n, n),
+                inverse_pivots: vec![0.0; n],
+            },
             basis: DMatrix::zeros(n, n),
             r: DMatrix::zeros(n, n),
             working: Vec::with_capacity(n),
@@ -363,7 +362,7 @@ impl DualActiveSetQp {
             w[i] = v;
         }
         let first = self.support[nonzero].first().copied().unwrap_or(n);
-        forward_substitute(&self.l, &self.inverse_pivots, w, first);
+        forward_substitute(&self.factor, w, first);
         orthogonalise(&self.basis.as_slice()[..k * n], w, &mut self.d[..k]);
         let outside = lane_dot(w, w);
         Projection {
@@ -422,13 +421,13 @@ impl DualActiveSetQp {
     fn equality_point(&mut self, q: &[f64]) {
         let (n, k) = (self.n, self.working.len());
         if k == 0 {
-            unconstrained_minimiser(&self.l, &self.inverse_pivots, q, &mut self.z);
+            unconstrained_minimiser(&self.factor, q, &mut self.z);
             return;
         }
         // v = L⁻¹q, c = Q₁ᵀv (kept in `d`).
         let v = &mut self.transformed_q;
         v.copy_from_slice(q);
-        forward_substitute(&self.l, &self.inverse_pivots, v, 0);
+        forward_substitute(&self.factor, v, 0);
         for (c, column) in self.d[..k]
             .iter_mut()
             .zip(self.basis.as_slice().chunks_exact(n))
@@ -458,7 +457,7 @@ impl DualActiveSetQp {
                 *zi += coefficient * qi;
             }
         }
-        back_substitute(&self.l, &self.inverse_pivots, &mut self.z);
+        back_substitute(&self.factor, &mut self.z);
         // u = R⁻¹ (a + c) (back substitution).
         for i in (0..k).rev() {
             let mut s = self.dual_step[i];
@@ -531,7 +530,7 @@ impl DualActiveSetQp {
                 let curvature = projection.outside;
                 if !dependent {
                     self.step.copy_from_slice(&self.residual);
-                    back_substitute(&self.l, &self.inverse_pivots, &mut self.step);
+                    back_substitute(&self.factor, &mut self.step);
                 }
                 // Dual direction R⁻¹ d₁.
                 for i in (0..k).rev() {
@@ -728,22 +727,45 @@ fn update_tile<const R: usize, const C: usize, const DIAGONAL: bool>(
     }
 }
 
-/// `z = −P⁻¹ q = −L⁻ᵀ (L⁻¹ q)` for the factor `L` (lower triangle of `l`; `inverse`
-/// the reciprocals of its diagonal).
-fn unconstrained_minimiser(l: &DMatrix<f64>, inverse: &[f64], q: &[f64], z: &mut [f64]) {
+/// The Cholesky factor `L` of `P = L Lᵀ` (lower triangle of `l`) and the reciprocals
+/// `1/Lₖₖ` of its pivots: the substitutions multiply by these (a division's latency on
+/// every step of their dependent chains otherwise).
+#[derive(Debug, Clone)]
+struct Factor {
+    l: DMatrix<f64>,
+    inverse_pivots: Vec<f64>,
+}
+
+impl Factor {
+    /// `L` of `p` (same order) and its reciprocal pivots. False when `p` is not
+    /// numerically positive definite or a pivot's reciprocal overflows (every
+    /// substitution would be infinite).
+    fn factorise(&mut self, p: &[f64]) -> bool {
+        let n = self.l.nrows();
+        if !cholesky_factor(p, 1.0, 0.0, self.l.as_mut_slice(), n) {
+            return false;
+        }
+        for (k, inverse) in self.inverse_pivots.iter_mut().enumerate() {
+            *inverse = 1.0 / self.l[(k, k)];
+        }
+        all_finite(&self.inverse_pivots)
+    }
+}
+
+/// `z = −P⁻¹ q = −L⁻ᵀ (L⁻¹ q)` for the factor `L`.
+fn unconstrained_minimiser(factor: &Factor, q: &[f64], z: &mut [f64]) {
     z.copy_from_slice(q);
-    forward_substitute(l, inverse, z, 0);
-    back_substitute(l, inverse, z);
+    forward_substitute(factor, z, 0);
+    back_substitute(factor, z);
     z.iter_mut().for_each(|v| *v = -*v);
 }
 
-/// `x ← L⁻¹x` for the factor `L` (lower triangle of `l`, column-major) and an `x` whose
-/// entries before `first` are zero (they stay zero): by columns, an axpy on each
-/// contiguous column; `inverse` the reciprocals of the diagonal.
+/// `x ← L⁻¹x` for the factor `L` (column-major) and an `x` whose entries before `first`
+/// are zero (they stay zero): by columns, an axpy on each contiguous column.
 #[multiversion(targets("x86_64+avx2"))]
-fn forward_substitute(l: &DMatrix<f64>, inverse: &[f64], x: &mut [f64], first: usize) {
-    let n = l.nrows();
-    let l = l.as_slice();
+fn forward_substitute(factor: &Factor, x: &mut [f64], first: usize) {
+    let n = factor.l.nrows();
+    let (l, inverse) = (factor.l.as_slice(), &factor.inverse_pivots);
     for k in first..n {
         let column = &l[k * n + k..k * n + n];
         let xk = x[k] * inverse[k];
@@ -800,14 +822,13 @@ fn panel_slacks(panels: &Panels, z: &[f64], e: &[f64], bound: &[f64], slacks: &m
     below.iter().any(|&b| b)
 }
 
-/// `x ← L⁻ᵀx` for the factor `L` (lower triangle of `l`, column-major): back
-/// substitution by dot products with the same contiguous columns, in four lanes
-/// ([`lane_dot`]: one long chain of dependent additions per entry would bound the
-/// substitution by the adder's latency); `inverse` the reciprocals of the diagonal.
+/// `x ← L⁻ᵀx` for the factor `L` (column-major): back substitution by dot products with
+/// the same contiguous columns, in four lanes ([`lane_dot`]: one long chain of dependent
+/// additions per entry would bound the substitution by the adder's latency).
 #[multiversion(targets("x86_64+avx2"))]
-fn back_substitute(l: &DMatrix<f64>, inverse: &[f64], x: &mut [f64]) {
-    let n = l.nrows();
-    let l = l.as_slice();
+fn back_substitute(factor: &Factor, x: &mut [f64]) {
+    let n = factor.l.nrows();
+    let (l, inverse) = (factor.l.as_slice(), &factor.inverse_pivots);
     for k in (0..n).rev() {
         let column = &l[k * n + k..k * n + n];
         let below = lane_dot(&x[k + 1..], &column[1..]);
@@ -984,14 +1005,7 @@ impl DualActiveSetQp {
         if !all_finite(p.as_slice()) {
             return false;
         }
-        if !cholesky_factor(p.as_slice(), 1.0, 0.0, self.l.as_mut_slice(), n) {
-            return false;
-        }
-        // A pivot whose reciprocal overflows would make every substitution infinite.
-        for (k, inverse) in self.inverse_pivots.iter_mut().enumerate() {
-            *inverse = 1.0 / self.l[(k, k)];
-        }
-        if !all_finite(&self.inverse_pivots) {
+        if !self.factor.factorise(p.as_slice()) {
             return false;
         }
         for k in 0..self.previous_working.len() {

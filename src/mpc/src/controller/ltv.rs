@@ -246,17 +246,25 @@ impl LtvSteps {
     }
 
     /// The steps' offsets (`eₜ`, `hₜ`) are those of the deviation coordinates of a base
-    /// model `b` and the QP's of model `j`: `Some((X_j − X_b, u0_j − u0_b, y0_b − y0_j))`
-    /// (augmented state, input and output operating points). The free-response offset
-    /// in `j`'s coordinates is then the response from `ξ₀ = X_j − X_b` under the held input
-    /// deviation `u0_j − u0_b`, plus `y0_b − y0_j` (the prediction in `b`'s coordinates,
-    /// `ξ_b = ξ_j + X_j − X_b`, written in `j`'s). `None`: the offsets are `j`'s own.
-    pub(crate) fn set_coordinate_shift(&mut self, shift: Option<(&[f64], &[f64], &[f64])>) {
+    /// model `b` and the QP's of model `j`: `Some` of the pairs `(X_j, X_b)`, `(u0_j,
+    /// u0_b)`, `(y0_b, y0_j)` (augmented state, input and output operating points), whose
+    /// differences the shift is. The free-response offset in `j`'s coordinates is then
+    /// the response from `ξ₀ = X_j − X_b` under the held input deviation `u0_j − u0_b`,
+    /// plus `y0_b − y0_j` (the prediction in `b`'s coordinates, `ξ_b = ξ_j + X_j − X_b`,
+    /// written in `j`'s). `None`: the offsets are `j`'s own.
+    pub(crate) fn set_coordinate_shift(&mut self, shift: Option<[(&[f64], &[f64]); 3]>) {
         self.coordinate_shift = shift.is_some();
-        if let Some((state, input, output)) = shift {
-            self.start_state.copy_from_slice(state);
-            self.input_shift.copy_from_slice(input);
-            self.output_shift.copy_from_slice(output);
+        if let Some(pairs) = shift {
+            let buffers = [
+                &mut self.start_state,
+                &mut self.input_shift,
+                &mut self.output_shift,
+            ];
+            for (buffer, (a, b)) in buffers.into_iter().zip(pairs) {
+                for ((d, x), y) in buffer.iter_mut().zip(a).zip(b) {
+                    *d = x - y;
+                }
+            }
         }
     }
 

@@ -206,11 +206,6 @@ pub(crate) struct Scheduling {
     /// terms relative to it would have to be formed again for the whole horizon each
     /// time.
     offset_terms: Vec<Option<(DVector<f64>, DVector<f64>)>>,
-    /// Scratch of [`write_offset_terms`] (the operating points' differences).
-    offset_scratch: Vec<f64>,
-    /// The coordinate shift from [`OFFSET_BASE`] to the condensed controller's
-    /// (scratch: `[X_j − X_b, u0_j − u0_b, y0_b − y0_j]`).
-    shift_scratch: Vec<f64>,
     /// For each model, the first model bit-identical to it (matrices and offsets).
     canonical: Vec<usize>,
     /// The tensor grid of the operating poses, when they form one (multilinear
@@ -290,8 +285,6 @@ impl Scheduling {
             prediction,
             steps,
             offset_terms: vec![None; n],
-            offset_scratch: Vec::new(),
-            shift_scratch: Vec::new(),
             last_condensed: None,
             last_schedule: Vec::new(),
             last_poses: Vec::new(),
@@ -531,17 +524,7 @@ impl Scheduling {
             for weights in schedule {
                 for &(m, _) in weights {
                     if self.offset_terms[m].is_none() {
-                        let k = local[m].estimator();
-                        let mut terms = (DVector::zeros(k.a.nrows()), DVector::zeros(k.c.nrows()));
-                        write_offset_terms(
-                            &self.offsets,
-                            local,
-                            OFFSET_BASE,
-                            m,
-                            (&mut terms.0, &mut terms.1),
-                            &mut self.offset_scratch,
-                        );
-                        self.offset_terms[m] = Some(terms);
+                        self.offset_terms[m] = Some(self.offset_terms(local, OFFSET_BASE, m));
                     }
                 }
             }
@@ -592,15 +575,11 @@ impl Scheduling {
             self.steps.set_coordinate_shift(None);
             return;
         }
-        let shift = &mut self.shift_scratch;
-        shift.clear();
-        shift.extend(xj.iter().zip(xb.iter()).map(|(a, b)| a - b));
-        shift.extend(model_j.u0.iter().zip(&model_b.u0).map(|(a, b)| a - b));
-        shift.extend(model_b.y0.iter().zip(&model_j.y0).map(|(a, b)| a - b));
-        let (state, rest) = shift.split_at(xj.len());
-        let (input, output) = rest.split_at(model_j.u0.len());
-        self.steps
-            .set_coordinate_shift(Some((state, input, output)));
+        self.steps.set_coordinate_shift(Some([
+            (xj.as_slice(), xb.as_slice()),
+            (model_j.u0.as_slice(), model_b.u0.as_slice()),
+            (model_b.y0.as_slice(), model_j.y0.as_slice()),
+        ]));
     }
 
     /// `(eₘ, hₘ)` of model `m` in the deviation coordinates of model `j` (module
@@ -678,9 +657,9 @@ impl Scheduling {
 /// `eₘ = (Δx − AₘΔx) − BₘΔu0`, `hₘ = Δy0 − CₘΔx`, with `Δ` model `m`'s operating point
 /// minus model `j`'s (`offsets` the state offsets `X`; `Δx`, `Δu0` and `BₘΔu0` into
 /// `scratch`); the products through the condensing's kernel (each entry summed over the
-/// columns in ascending order, from 0), into the given vectors (no allocation once
-/// `scratch` has the length: a physics set's terms are formed for every model of the
-/// horizon whenever the estimator's model changes).
+/// columns in ascending order, from 0), into the given vectors. Formed once per model
+/// for the steps (relative to [`OFFSET_BASE`]) and for the first step's model of each
+/// sample (relative to the estimator's).
 fn write_offset_terms(
     offsets: &[DVector<f64>],
     local: &[Local],
@@ -704,17 +683,7 @@ fn write_offset_terms(
         c: k.c.as_slice(),
         dy0: (model_m.y0.as_slice(), model_j.y0.as_slice()),
     };
-    let (e, h) = (e.as_mut_slice(), h.as_mut_slice());
-    // The augmented state dimensions of the identified and physics models with two
-    // outputs and inputs, compiled with the dimensions known (as the condensing's
-    // pass); any other through the same code with the dimensions at run time.
-    match (e.len(), h.len(), um.len()) {
-        (4, 2, 2) => model.terms(scratch, &mut e[..4], &mut h[..2], 2),
-        (5, 2, 2) => model.terms(scratch, &mut e[..5], &mut h[..2], 2),
-        (6, 2, 2) => model.terms(scratch, &mut e[..6], &mut h[..2], 2),
-        (8, 2, 2) => model.terms(scratch, &mut e[..8], &mut h[..2], 2),
-        (_, _, inputs) => model.terms(scratch, e, h, inputs),
-    }
+    model.terms(scratch, e.as_mut_slice(), h.as_mut_slice(), um.len());
 }
 
 /// Model `m`'s matrices (column-major) and its output operating point with model `j`'s
@@ -729,7 +698,6 @@ struct OffsetModel<'a> {
 impl OffsetModel<'_> {
     /// `e ← (Δx − AₘΔx) − BₘΔu0`, `h ← Δy0 − CₘΔx` from `[Δx, Δu0, scratch]` (`Δx` as
     /// long as `e`, `inputs` entries of `Δu0`).
-    #[inline(always)] // into each dimension's arm of `write_offset_terms`
     fn terms(&self, scratch: &mut [f64], e: &mut [f64], h: &mut [f64], inputs: usize) {
         let states = e.len();
         let (dx, rest) = scratch.split_at_mut(states);
