@@ -18,9 +18,11 @@ mod ltv;
 mod qp_data;
 mod regularization;
 mod schedule;
+mod sliding;
 use ltv::LtvSteps;
 pub use schedule::Schedule;
 use schedule::Scheduling;
+use sliding::SlidingMatrix;
 
 /// Outcome of one QP solve (Clarabel's status, owned here so callers need no Clarabel).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -228,13 +230,13 @@ struct Condensed {
     /// Step-response stack, (ny·Np) × nu, block i = s_(i+1) = Σ_{m=1..i+1} Cₐ Aₐ^(m−1) Bₐ.
     s_free: DMatrix<f64>,
     /// Dynamic matrix, (ny·Np) × (nu·Nu), block (i, l) = s_(i+1−l).
-    s: DMatrix<f64>,
+    s: SlidingMatrix,
     /// `Qy` diagonal, length ny·Np (squared output weights over squared scale factors).
     qy: DVector<f64>,
     /// `Qu` diagonal, length nu (squared input weights over squared scale factors).
     qu: Vec<f64>,
     /// `SᵀQ_yS` (upper triangle), kept for the next condensing to continue from.
-    sqs: DMatrix<f64>,
+    sqs: SlidingMatrix,
     /// Hessian `H` of `zᵀHz + 2gᵀz` over the moves (regularised).
     h: DMatrix<f64>,
     /// The linear term as a small map: `g = G [x̂; u[k−1] − u0; y0 − r] + g₀` when the
@@ -501,6 +503,7 @@ impl Mpc {
             .collect::<Result<Vec<_>, _>>()?;
         for (m, l) in local.iter_mut().enumerate() {
             l.state_mut().model = m;
+            l.reserve_sliding_room();
         }
         let scheduling = Scheduling::new(set, &local);
         Ok(Mpc::of(local, Some(Box::new(scheduling))))

@@ -2,7 +2,9 @@
 //! closed loop on the arm, for profiling a sample: `TASK` (a part of the task's name,
 //! default `line`) and `KIND` (`data`: the data-based scheduled MPC, the default;
 //! `physics`: the physics LTV MPC); `NP` another prediction horizon than the tuning's
-//! 100. Prints the step median and p99 and the QP iterations. Every sample goes
+//! 100; `REPEAT` runs of the task (default 1: more for a sampling profiler such as
+//! `perf record`, whose samples should fall in the controller rather than in the set's
+//! identification). Prints the step median and p99 and the QP iterations. Every sample goes
 //! through `controller_step`, so that callgrind can count exactly the samples:
 //!
 //!     cargo build --release -p twolink-pipeline --example scheduled_step
@@ -49,21 +51,27 @@ fn main() -> anyhow::Result<()> {
         "physics" => physics_set(&p, &task.trajectory, rows, PHYSICS_EVERY)?,
         _ => campaign.set.clone(),
     };
+    let repeat: usize = match std::env::var("REPEAT") {
+        Ok(r) => r.parse()?,
+        Err(_) => 1,
+    };
     let mut mpc = Mpc::scheduled(set, settings)?;
     let start = task.trajectory.start(&p)?;
     let g = p.gravity(&Vector2::new(start[0], start[1]));
-    mpc.start_at_rest(&start, &[g[0], g[1]])?;
-    let mut state = ArmState::at_rest(Vector2::new(start[0], start[1]));
-    let mut times = Vec::with_capacity(n_steps + 1);
-    let mut iterations = Vec::with_capacity(n_steps + 1);
-    for k in 0..=n_steps {
-        let y = [state.q[0], state.q[1]];
-        let preview = table.preview_rows(0.0, TS, k as u64, np);
-        let t0 = std::time::Instant::now();
-        let (u, qp_iterations) = controller_step(&mut mpc, &y, &preview)?;
-        times.push(t0.elapsed().as_secs_f64() * 1e3);
-        iterations.push(qp_iterations);
-        state = Integrator::default().advance(&p, &state, Vector2::new(u[0], u[1]), TS)?;
+    let mut times = Vec::with_capacity(repeat * (n_steps + 1));
+    let mut iterations = Vec::with_capacity(repeat * (n_steps + 1));
+    for _ in 0..repeat {
+        mpc.start_at_rest(&start, &[g[0], g[1]])?;
+        let mut state = ArmState::at_rest(Vector2::new(start[0], start[1]));
+        for k in 0..=n_steps {
+            let y = [state.q[0], state.q[1]];
+            let preview = table.preview_rows(0.0, TS, k as u64, np);
+            let t0 = std::time::Instant::now();
+            let (u, qp_iterations) = controller_step(&mut mpc, &y, &preview)?;
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+            iterations.push(qp_iterations);
+            state = Integrator::default().advance(&p, &state, Vector2::new(u[0], u[1]), TS)?;
+        }
     }
     times.sort_by(f64::total_cmp);
     let pick = |q: f64| times[((times.len() - 1) as f64 * q).round() as usize];

@@ -45,6 +45,7 @@
 //! state dimensions (the same operations, so the same bits, for every dimension).
 
 use super::regularization::{lanczos_len, regularization};
+use super::sliding::SlidingMatrix;
 #[cfg(doc)]
 use super::Mpc;
 use super::{Condensed, Local, Row, RowMap};
@@ -88,7 +89,7 @@ pub(crate) struct LtvSteps {
     responses: Vec<f64>,
     responses_next: Vec<f64>,
     /// `SᵀQ_y`, nu·Nu × ny·Np (the rows of `S` weighted, as columns).
-    weighted_rows: DMatrix<f64>,
+    weighted_rows: SlidingMatrix,
     /// The first move's rows of `SᵀQ_y` (nu × ny·Np, row-major).
     first_weights: Vec<f64>,
     /// `[Φ, s, 1⊗I, offset]`, ny·Np × (n + nu + ny + 1).
@@ -133,7 +134,7 @@ impl LtvSteps {
             product: DMatrix::zeros(n, n),
             responses: vec![0.0; n * nu * nc],
             responses_next: vec![0.0; n * nu * nc],
-            weighted_rows: DMatrix::zeros(nu * nc, np * ny),
+            weighted_rows: SlidingMatrix::zeros(nu * nc, np * ny),
             first_weights: vec![0.0; np * ny * nu],
             blocks: DMatrix::zeros(np * ny, n + nu + ny + 1),
             gradient: DMatrix::zeros(nu * nc, n + nu + ny + 1),
@@ -268,6 +269,12 @@ impl LtvSteps {
         }
     }
 
+    /// Room for the continued condensing to slide `SᵀQ_y` into (see
+    /// [`SlidingMatrix::reserve_room`]).
+    pub(crate) fn reserve_sliding_room(&mut self) {
+        self.weighted_rows.reserve_room();
+    }
+
     /// The slot of step `t` in the ring.
     fn slot(&self, t: usize) -> usize {
         (self.head + t) % self.np
@@ -376,10 +383,10 @@ impl Condensed {
         Condensed {
             phi: DMatrix::zeros(ny * np, n),
             s_free: DMatrix::zeros(ny * np, nu),
-            s: DMatrix::zeros(ny * np, nz),
+            s: SlidingMatrix::zeros(ny * np, nz),
             qy,
             qu,
-            sqs: DMatrix::zeros(nz, nz),
+            sqs: SlidingMatrix::zeros(nz, nz),
             h: DMatrix::zeros(nz, nz),
             gradient_map: DMatrix::zeros(nz, n + nu + ny),
             gradient_constant: vec![0.0; nz],
@@ -541,12 +548,6 @@ fn condense_ltv(
         transition[d * n + d] = 1.0;
     }
     let product = product.as_mut_slice();
-    let (phi, s_free, s) = (
-        qp.phi.as_mut_slice(),
-        qp.s_free.as_mut_slice(),
-        qp.s.as_mut_slice(),
-    );
-    let weighted = weighted_rows.as_mut_slice();
     // The interior moves 1 … Nu−2 of a shifted condensing (module documentation).
     let interior = nu..nz - nu;
     if shifted {
@@ -557,30 +558,38 @@ fn condense_ltv(
         responses[(nz - nu) * n..].fill(0.0);
         responses_next.copy_from_slice(responses);
         // S(t, m) ← S(t + 1, m + 1) of the last condensing for the interior moves: in
-        // column-major storage one constant distance (a column and a step), so one move
-        // of a contiguous range ([`move_down`]). What else it writes, each interior
-        // column's last step's rows (the next column's first), the last step computes
-        // anew.
-        let distance = nu * ld + ny;
-        move_down(
-            s,
-            interior.start * ld + distance..interior.end * ld - ny + distance,
-            distance,
-        );
+        // column-major storage one constant distance (a column and a step), so one
+        // slide of the whole matrix ([`SlidingMatrix::slide`]). What else it moves, the
+        // first move's columns and each interior column's last step's rows (the next
+        // column's first), the pass computes anew; the last move's columns it computes
+        // from the step the move starts at, zero before.
+        qp.s.slide(nu * ld + ny);
         // `SᵀQ_y` likewise (a column per prediction row: a step and a move apart; Q_y is
         // the same every step, so these are the products a full condensing forms). The
-        // move also writes the first and last moves' entries, which the pass writes
-        // anew from the steps they start at; the last move's before it starts are zero
-        // again (the gradient map multiplies all of `SᵀQ_y`).
-        let distance = ny * nz + nu;
-        move_down(weighted, interior.start + distance..ld * nz, distance);
-        for k in 0..(nc - 1) * ny {
-            weighted[k * nz + nz - nu..(k + 1) * nz].fill(0.0);
-        }
+        // pass writes the first and last moves' entries anew from the steps they start
+        // at; the last move's before it starts are zero again (the gradient map
+        // multiplies all of `SᵀQ_y`).
+        weighted_rows.slide(ny * nz + nu);
     } else {
         // Both response buffers from zero: a move's columns join with their state zero.
         responses.fill(0.0);
         responses_next.fill(0.0);
+    }
+    let (phi, s_free, s) = (
+        qp.phi.as_mut_slice(),
+        qp.s_free.as_mut_slice(),
+        qp.s.as_mut_slice(),
+    );
+    let weighted = weighted_rows.as_mut_slice();
+    if shifted {
+        // The last move's entries before the move starts (the slides moved in what
+        // followed the matrices).
+        for column in s[(nz - nu) * ld..].chunks_exact_mut(ld) {
+            column[..(nc - 1) * ny].fill(0.0);
+        }
+        for k in 0..(nc - 1) * ny {
+            weighted[k * nz + nz - nu..(k + 1) * nz].fill(0.0);
+        }
     }
     // ξ₀ = 0 in the steps' own coordinates, X_j − X_b with a coordinate shift.
     if *coordinate_shift {
@@ -646,16 +655,21 @@ fn condense_ltv(
     // the new last step: the same bits as summing them anew. The first move's rows,
     // formed anew by every condensing, as dot products down the columns of `S` in
     // four lanes ([`lane_dot`]; the same function in both kinds of condensing).
-    let (sqs, weighted) = (qp.sqs.as_mut_slice(), weighted_rows.as_slice());
     let geometry = Products { nz, ld, nu, ny };
     let later_rows = |m2: usize| nu.min(m2 + 1)..m2 + 1;
     if shifted {
         // Interior entries (both moves interior): the last condensing's entry of the
-        // moves one later (a move apart in both indices: one contiguous move, which
-        // also writes the lower triangle, never read, and the first move's rows,
-        // formed anew below), plus the new last step's rows.
-        let distance = nu * nz + nu;
-        move_down(sqs, interior.start * nz + nu + distance..nz * nz, distance);
+        // moves one later (a move apart in both indices: one slide of the whole matrix,
+        // which also moves the lower triangle, never read, the first move's rows and the
+        // last move's columns, formed anew below), plus the new last step's rows.
+        qp.sqs.slide(nu * nz + nu);
+    }
+    let (sqs, weighted, s) = (
+        qp.sqs.as_mut_slice(),
+        weighted_rows.as_slice(),
+        qp.s.as_slice(),
+    );
+    if shifted {
         for k in ld - ny..ld {
             let w = &weighted[k * nz..(k + 1) * nz];
             for m2 in interior.clone() {
@@ -707,7 +721,7 @@ fn condense_ltv(
         Some(offset) => last.copy_from_slice(offset),
         None => last.fill(0.0),
     }
-    gradient.gemm(1.0, &*weighted_rows, &*blocks, 0.0);
+    gradient.gemm(1.0, &weighted_rows.view(), &*blocks, 0.0);
     qp.gradient_map.copy_from(&gradient.columns(0, columns));
     qp.gradient_constant
         .copy_from_slice(gradient.column(columns).as_slice());
@@ -901,21 +915,6 @@ fn add_row_products(column: &mut [f64], w: &[f64], s_k: f64) {
     }
 }
 
-/// `v[i − distance] ← v[i]` for `i` in `range` (ascending), in pieces no longer than
-/// `distance`: each piece's source and destination do not overlap, so each is a plain
-/// forward copy (one overlapping move of each whole range, tried first, cost the C
-/// library's `memmove` about ten times the instructions of these copies: 0.31 M a
-/// sample against 0.03 M).
-fn move_down(v: &mut [f64], range: Range<usize>, distance: usize) {
-    let mut start = range.start;
-    while start < range.end {
-        let end = (start + distance).min(range.end);
-        let (head, tail) = v.split_at_mut(start);
-        head[start - distance..end - distance].copy_from_slice(&tail[..end - start]);
-        start = end;
-    }
-}
-
 /// How a prediction is condensed: from scratch, or from the last condensing of the same
 /// controller when the horizon has moved on by one sample (its steps `1 … Np−2` are the
 /// last condensing's `2 … Np−1`).
@@ -945,6 +944,13 @@ fn step_columns(
 }
 
 impl Local {
+    /// Room for the continued condensing to slide `S` and `SᵀQ_yS` into (see
+    /// [`SlidingMatrix::reserve_room`]): a scheduled controller's local controllers.
+    pub(crate) fn reserve_sliding_room(&mut self) {
+        self.qp.s.reserve_room();
+        self.qp.sqs.reserve_room();
+    }
+
     /// Condense the LTV prediction `steps` into this controller's QP in place (see the
     /// module documentation) and refactorise the solvers; with the gradient map when
     /// `with_map` (for a reference held over the horizon, see `qp_data.rs`); the
@@ -1074,10 +1080,15 @@ impl Local {
 #[cfg(test)]
 impl Local {
     /// Tests only: `Φ`, the step-response stack, `S`, `H` and the free-response offset.
-    pub(crate) fn prediction_matrices(&self) -> ([&DMatrix<f64>; 4], Option<&DVector<f64>>) {
+    pub(crate) fn prediction_matrices(&self) -> ([DMatrix<f64>; 4], Option<&DVector<f64>>) {
         let qp = &self.qp;
         (
-            [&qp.phi, &qp.s_free, &qp.s, &qp.h],
+            [
+                qp.phi.clone(),
+                qp.s_free.clone(),
+                qp.s.view().into_owned(),
+                qp.h.clone(),
+            ],
             self.free_offset.as_ref(),
         )
     }

@@ -296,15 +296,15 @@ mod tests {
             f += &y0;
             f += offset;
             let w = DVector::from_fn(rows, |i, _| qp.qy[i] * (f[i] - r[i]));
-            let mut g = DVector::zeros(qp.s.ncols());
-            g.gemv_tr(1.0, &qp.s, &w, 0.0);
+            let mut g = DVector::zeros(qp.s.view().ncols());
+            g.gemv_tr(1.0, &qp.s.view(), &w, 0.0);
             // Σ|terms| of each entry of g, the scale of its rounding error.
             let terms = qp.phi.abs() * x.abs()
                 + qp.s_free.abs() * du.abs()
                 + y0.abs()
                 + r.abs()
                 + offset.abs();
-            let scale = qp.s.abs().tr_mul(&terms.component_mul(&qp.qy));
+            let scale = qp.s.view().abs().tr_mul(&terms.component_mul(&qp.qy));
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&mpc.row_sources[2..]), bits(f.as_slice()));
             assert_eq!(&mpc.row_sources[..2], u_last.as_slice());

@@ -263,7 +263,7 @@ impl Scheduling {
             .collect();
         let grid = Grid::of(&set);
         let first = &local[0];
-        let steps = LtvSteps::new(
+        let mut steps = LtvSteps::new(
             first.estimator().n(),
             first.model().nu(),
             first.model().ny(),
@@ -271,6 +271,7 @@ impl Scheduling {
             first.settings().control_horizon,
             first.qp_variables(),
         );
+        steps.reserve_sliding_room();
         let poses = set
             .models
             .iter()
@@ -959,7 +960,7 @@ mod tests {
                     .iter()
                     .zip(condensed.iter().zip([&phi, &s_free, &dynamic, &h]))
                 {
-                    let d = (*p - q).amax() / q.amax().max(f64::MIN_POSITIVE);
+                    let d = (p - q).amax() / q.amax().max(f64::MIN_POSITIVE);
                     assert!(d < 1e-10, "k {k}: {name} differs by {d:e} relative");
                 }
                 match offset {
