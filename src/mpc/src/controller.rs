@@ -250,6 +250,12 @@ struct Condensed {
     /// constant over the horizon only, where the QP serves several samples: otherwise
     /// `g = SᵀQy(f − R)` directly, one pass over `S`).
     gradient_map_current: bool,
+    /// Whether the prediction's steps differ over the horizon (a scheduled MPC's
+    /// schedule that is not one model throughout): then the condensing forms neither
+    /// `Φ` nor the free-response offset, and each sample forms the free response from
+    /// the steps by recursion (`LtvSteps::free_response`: O(Np·n²) a sample against
+    /// `Φ`'s O(Np·n³) a condensing, which a time-varying schedule repeats each sample).
+    time_varying: bool,
     /// Multiplicity of each move in the input-weight term: 1, …, 1, Np − Nu + 1.
     mult: Vec<f64>,
     /// Diagonal regularisation added to `H`.
@@ -369,8 +375,10 @@ struct Local {
     /// `[u[k−1]; f]`: the last input, then the free response `f` (length ny·Np) of the
     /// sample; the right-hand sides `b` read their inputs from here ([`RowMap`]).
     row_sources: Vec<f64>,
-    /// Added to the free response: the operating-point offsets of a linear time-varying
-    /// prediction ([`Mpc::scheduled`]); `None` for one model.
+    /// Added to the free response: the operating-point offsets of a scheduled
+    /// prediction with one model throughout whose offsets are not zero ([`Mpc::scheduled`];
+    /// a time-varying one's free response comes from its steps, offsets included);
+    /// `None` otherwise.
     free_offset: Option<DVector<f64>>,
     linear_term: DVector<f64>,
     /// `1 ⊗ y0` (length ny·Np), added to the free response.
@@ -555,10 +563,12 @@ impl Mpc {
         }
         stack_reference(reference, ny, r.as_mut_slice());
         let step = match self.scheduling.as_deref_mut() {
-            None => Ok(self.local[self.current].sample(&y, &r, None)),
+            None => Ok(self.local[self.current].sample(&y, &r, None, None)),
             Some(scheduling) => scheduling
                 .prepare(&mut self.local, &mut self.current, &y, &r)
-                .map(|first| self.local[self.current].sample(&y, &r, Some(&first))),
+                .map(|first| {
+                    self.local[self.current].sample(&y, &r, Some(&first), Some(scheduling.steps()))
+                }),
         };
         self.reference_buffer = r;
         step
@@ -574,7 +584,8 @@ impl Mpc {
         u_last: &[f64],
         reference: &[f64],
     ) -> Result<MpcStep, MpcError> {
-        self.local[self.current].compute_move(x_filtered, u_last, reference)
+        let steps = self.scheduling.as_deref_mut().map(Scheduling::steps);
+        self.local[self.current].compute_move(x_filtered, u_last, reference, steps)
     }
 
     /// Let `samples` samples pass with no measurement (see

@@ -4,7 +4,9 @@
 //! `physics`: the physics LTV MPC); `NP` another prediction horizon than the tuning's
 //! 100; `REPEAT` runs of the task (default 1: more for a sampling profiler such as
 //! `perf record`, whose samples should fall in the controller rather than in the set's
-//! identification). Prints the step median and p99 and the QP iterations. Every sample goes
+//! identification); `MOVES` a file to write the moves to (one line per sample, the two
+//! torques in N·m to 17 significant digits: two builds' moves compared entry by entry).
+//! Prints the step median and p99 and the QP iterations. Every sample goes
 //! through `controller_step`, so that callgrind can count exactly the samples:
 //!
 //!     cargo build --release -p twolink-pipeline --example scheduled_step
@@ -58,6 +60,7 @@ fn main() -> anyhow::Result<()> {
     let mut mpc = Mpc::scheduled(set, settings)?;
     let start = task.trajectory.start(&p)?;
     let g = p.gravity(&Vector2::new(start[0], start[1]));
+    let mut moves = String::new();
     let mut times = Vec::with_capacity(repeat * (n_steps + 1));
     let mut iterations = Vec::with_capacity(repeat * (n_steps + 1));
     for _ in 0..repeat {
@@ -70,8 +73,12 @@ fn main() -> anyhow::Result<()> {
             let (u, qp_iterations) = controller_step(&mut mpc, &y, &preview)?;
             times.push(t0.elapsed().as_secs_f64() * 1e3);
             iterations.push(qp_iterations);
+            moves.push_str(&format!("{:.17e} {:.17e}\n", u[0], u[1]));
             state = Integrator::default().advance(&p, &state, Vector2::new(u[0], u[1]), TS)?;
         }
+    }
+    if let Ok(path) = std::env::var("MOVES") {
+        std::fs::write(path, moves)?;
     }
     times.sort_by(f64::total_cmp);
     let pick = |q: f64| times[((times.len() - 1) as f64 * q).round() as usize];

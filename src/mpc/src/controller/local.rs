@@ -166,7 +166,7 @@ impl Local {
             let x0 = DVector::zeros(mpc.kalman.n());
             let u0 = mpc.model.u0.clone();
             let r0 = mpc.reference_stack(mpc.model.y0.as_slice());
-            mpc.fill_qp_data(&x0, &u0, &r0);
+            mpc.fill_qp_data(&x0, &u0, &r0, None);
             mpc.solver = Some(mpc.fresh_solver()?);
         }
         Ok(mpc)
@@ -194,12 +194,15 @@ impl Local {
     /// over the horizon): measurement update, the move, and the time update
     /// `x[k+1|k] = A₀ x[k|k] + B₀ (u[k] − u0) + e₀` with the model of the prediction's
     /// first step (`transition`; `None`: this model's own, no offset), so that the
-    /// estimate and the prediction agree and tracking stays offset-free at a hold.
+    /// estimate and the prediction agree and tracking stays offset-free at a hold. A
+    /// scheduled MPC's local controller gets the steps of its prediction (`steps`: the
+    /// free response of a time-varying one comes from them).
     pub(crate) fn sample(
         &mut self,
         y: &DVector<f64>,
         r: &DVector<f64>,
         transition: Option<&StepModel>,
+        steps: Option<&mut LtvSteps>,
     ) -> MpcStep {
         // The sample's vectors live in `self` (taken out while `solve_move` borrows it).
         let mut v = self
@@ -215,7 +218,7 @@ impl Local {
             &mut v.x_filtered,
         );
         v.u_last.copy_from_slice(&self.state.u_last);
-        let result = self.solve_move(&v.x_filtered, &v.u_last, r);
+        let result = self.solve_move(&v.x_filtered, &v.u_last, r, steps);
         v.u.copy_from_slice(&result.u);
         let (a, b) = transition.map_or((&self.kalman.a, &self.kalman.b), |t| (&t.a, &t.b));
         v.kalman.affine_update(
@@ -243,17 +246,18 @@ impl Local {
         &mut self.state
     }
 
-    /// [`Mpc::compute_move`] for this model.
+    /// [`Mpc::compute_move`] for this model (`steps` as for [`Local::sample`]).
     pub(crate) fn compute_move(
         &mut self,
         x_filtered: &[f64],
         u_last: &[f64],
         reference: &[f64],
+        steps: Option<&mut LtvSteps>,
     ) -> Result<MpcStep, MpcError> {
         let x = check_vec("x_filtered", x_filtered, &[], self.kalman.n())?;
         let u = check_vec("u_last", u_last, &self.model.inputs, self.model.nu())?;
         let r = self.checked_reference_stack(reference)?;
-        Ok(self.solve_move(&x, &u, &r))
+        Ok(self.solve_move(&x, &u, &r, steps))
     }
 
     /// Validate reference rows (a positive multiple of `ny`, finite) and stack them over
@@ -305,10 +309,11 @@ impl Local {
         x: &DVector<f64>,
         u_last: &DVector<f64>,
         r: &DVector<f64>,
+        steps: Option<&mut LtvSteps>,
     ) -> MpcStep {
         let nu = self.model.nu();
         let nz = nu * self.settings.control_horizon;
-        let c0 = self.fill_qp_data(x, u_last, r);
+        let c0 = self.fill_qp_data(x, u_last, r, steps);
         let t0 = Instant::now();
         let mut outcome = None;
         if let Some(qp) = self.active_set.as_mut() {

@@ -3,12 +3,16 @@
 //! schedule changes, and the time-invariant one of [`Mpc::new`] (every step the same).
 //!
 //! Cost per condensing, O(Np·Nu) small block products and one (nu·Nu)² Cholesky:
-//! * `Φ` by the forward recursion `P ← Aₜ P`, `Φₜ = Cₜ P` (Np products n × n);
+//! * `Φ` by the forward recursion `P ← Aₜ P`, `Φₜ = Cₜ P` (Np products n × n), for a
+//!   prediction with one model throughout only: a time-varying one ([`PredictionKind`])
+//!   is condensed again at almost every sample, and its free response costs less by a
+//!   vector recursion over the steps at each sample ([`LtvSteps::free_response`],
+//!   O(Np·n²)) than by `Φ` (O(Np·n³) a condensing);
 //! * the dynamic matrix `S` by one forward state recursion per move `m < Nu`:
 //!   `Wₘ ← Aₜ Wₘ + Bₜ` from `t = m` (the state response to a unit step of the input
 //!   from step `m` on), `S(t, m) = Cₜ Wₘ`: only the Np·Nu blocks the QP uses, instead of
 //!   the O(Np²) products of the backward sums; `S(·, 0)` is the step-response stack;
-//! * the free-response offset by `ξ ← Aₜ ξ + eₜ`, `offₜ = Cₜ ξ + hₜ`;
+//! * the free-response offset by `ξ ← Aₜ ξ + eₜ`, `offₜ = Cₜ ξ + hₜ` (with `Φ` only);
 //! * `H = SᵀQ_yS + Tᵀ(M⊗Q_u)T + I⊗Q_Δu` on the block lower-triangular `S` (upper
 //!   triangle only, each entry summed over the prediction rows in ascending order, kept
 //!   apart from `H`; then mirrored), and, for a reference held over the horizon only
@@ -98,6 +102,12 @@ pub(crate) struct LtvSteps {
     gradient: DMatrix<f64>,
     affine: Vec<f64>,
     affine_next: Vec<f64>,
+    /// The state of [`LtvSteps::free_response`]'s recursion, the next one, and its input
+    /// deviation and output operating point.
+    free_state: Vec<f64>,
+    free_state_next: Vec<f64>,
+    free_input: Vec<f64>,
+    free_output: Vec<f64>,
     solver_p: DMatrix<f64>,
     cholesky: Vec<f64>,
     /// The Lanczos basis of [`largest_eigenvalue`] (nz columns) and its coefficients.
@@ -140,6 +150,10 @@ impl LtvSteps {
             gradient: DMatrix::zeros(nu * nc, n + nu + ny + 1),
             affine: vec![0.0; n],
             affine_next: vec![0.0; n],
+            free_state: vec![0.0; n],
+            free_state_next: vec![0.0; n],
+            free_input: vec![0.0; nu],
+            free_output: vec![0.0; ny],
             solver_p: DMatrix::zeros(nvar, nvar),
             cholesky: vec![0.0; nvar * nvar],
             lanczos: vec![0.0; lanczos_len(nu * nc)],
@@ -269,6 +283,18 @@ impl LtvSteps {
         }
     }
 
+    /// The free response `f` (`ny·Np` rows) of a time-varying prediction from the
+    /// estimate `x` and the held input deviation `du` (in the QP's deviation
+    /// coordinates, output operating point `y0`): `ξ₀ = x`, `ξ ← Aₜ ξ + Bₜ du + eₜ`,
+    /// `fₜ = Cₜ ξ + hₜ + y0`, in the steps' own coordinates when they carry a coordinate
+    /// shift (`ξ₀ = x + X_j − X_b`, `du + u0_j − u0_b`, `y0 + y0_b − y0_j`: the prediction
+    /// the condensing's `Φ x + s du + 1⊗y0 + offset` writes in `j`'s). O(Np·n²) a sample,
+    /// where `Φ` costs O(Np·n³) a condensing; a function of the steps and the sample's
+    /// data alone, however the QP was condensed.
+    pub(crate) fn free_response(&mut self, x: &[f64], du: &[f64], y0: &[f64], f: &mut [f64]) {
+        free_response_of(self, x, du, y0, f);
+    }
+
     /// Room for the continued condensing to slide `SᵀQ_y` into (see
     /// [`SlidingMatrix::reserve_room`]).
     pub(crate) fn reserve_sliding_room(&mut self) {
@@ -285,6 +311,96 @@ impl LtvSteps {
 fn add_scaled(dst: &mut [f64], w: f64, src: &[f64]) {
     for (d, s) in dst.iter_mut().zip(src) {
         *d += w * s;
+    }
+}
+
+/// [`LtvSteps::free_response`], compiled for AVX2 as well (chosen at run time: the
+/// same operations in the same order, so the same bits) and with the usual state
+/// dimensions known, as the condensing's pass.
+#[multiversion(targets("x86_64+avx2"))]
+fn free_response_of(steps: &mut LtvSteps, x: &[f64], du: &[f64], y0: &[f64], f: &mut [f64]) {
+    match (steps.n, steps.ny) {
+        (4, 2) => free_response_with(steps, 4, 2, x, du, y0, f),
+        (5, 2) => free_response_with(steps, 5, 2, x, du, y0, f),
+        (6, 2) => free_response_with(steps, 6, 2, x, du, y0, f),
+        (8, 2) => free_response_with(steps, 8, 2, x, du, y0, f),
+        (n, ny) => free_response_with(steps, n, ny, x, du, y0, f),
+    }
+}
+
+/// [`LtvSteps::free_response`] for `n` states and `ny` outputs.
+#[inline(always)] // into each dimension's arm of `free_response_of`
+fn free_response_with(
+    steps: &mut LtvSteps,
+    n: usize,
+    ny: usize,
+    x: &[f64],
+    du: &[f64],
+    y0: &[f64],
+    f: &mut [f64],
+) {
+    let LtvSteps {
+        nu,
+        np,
+        head,
+        offsets,
+        coordinate_shift,
+        ..
+    } = *steps;
+    let LtvSteps {
+        a,
+        b,
+        c,
+        e,
+        h,
+        start_state,
+        input_shift,
+        output_shift,
+        free_state,
+        free_state_next,
+        free_input,
+        free_output,
+        ..
+    } = steps;
+    let (mut state, mut next) = (&mut free_state[..n], &mut free_state_next[..n]);
+    state.copy_from_slice(x);
+    // The input deviation and output operating point in the steps' coordinates.
+    let (input, output) = (&mut free_input[..], &mut free_output[..]);
+    input.copy_from_slice(du);
+    output.copy_from_slice(y0);
+    if coordinate_shift {
+        let shifts = [
+            (&mut *state, &start_state[..]),
+            (&mut *input, &input_shift[..]),
+            (&mut *output, &output_shift[..]),
+        ];
+        for (values, shift) in shifts {
+            for (v, d) in values.iter_mut().zip(shift) {
+                *v += d;
+            }
+        }
+    }
+    for t in 0..np {
+        let slot = (head + t) % np;
+        product(next, &a[slot * n * n..(slot + 1) * n * n], state);
+        add_product(next, &b[slot * n * nu..(slot + 1) * n * nu], input);
+        if offsets {
+            for (v, et) in next.iter_mut().zip(&e[slot * n..(slot + 1) * n]) {
+                *v += et;
+            }
+        }
+        // (the buffers' roles, not their entries)
+        std::mem::swap(&mut state, &mut next);
+        let rows = &mut f[t * ny..(t + 1) * ny];
+        product(rows, &c[slot * ny * n..(slot + 1) * ny * n], state);
+        if offsets {
+            for (v, ht) in rows.iter_mut().zip(&h[slot * ny..(slot + 1) * ny]) {
+                *v += ht;
+            }
+        }
+        for (v, y) in rows.iter_mut().zip(output.iter()) {
+            *v += y;
+        }
     }
 }
 
@@ -391,6 +507,7 @@ impl Condensed {
             gradient_map: DMatrix::zeros(nz, n + nu + ny),
             gradient_constant: vec![0.0; nz],
             gradient_map_current: false,
+            time_varying: false,
             mult,
             regularization: 0.0,
             objective_scale: 1.0,
@@ -540,6 +657,8 @@ fn condense_ltv(
     } = steps;
     let ld = np * ny;
     let columns = n + nu + ny;
+    let time_varying = qp.time_varying;
+    debug_assert!(!(time_varying && with_map), "the gradient map needs Φ");
     let mut offset = offset.map(|o| o.as_mut_slice());
     // P = I, W = 0, ξ = 0 before the first step.
     let transition = transition.as_mut_slice();
@@ -617,7 +736,7 @@ fn condense_ltv(
         responses_next: &mut *responses_next,
         affine: &mut *affine,
         affine_next: &mut *affine_next,
-        phi: &mut *phi,
+        phi: (!time_varying).then_some(&mut *phi),
         s_free: &mut *s_free,
         s: &mut *s,
         weighted: &mut *weighted,
@@ -745,7 +864,8 @@ struct Pass<'a> {
     responses_next: &'a mut Vec<f64>,
     affine: &'a mut Vec<f64>,
     affine_next: &'a mut Vec<f64>,
-    phi: &'a mut [f64],
+    /// `None` for a time-varying prediction ([`Condensed::time_varying`]).
+    phi: Option<&'a mut [f64]>,
     s_free: &'a mut [f64],
     s: &'a mut [f64],
     weighted: &'a mut [f64],
@@ -763,21 +883,19 @@ impl Pass<'_> {
             let b_t = &self.b[slot * n * nu..(slot + 1) * n * nu];
             let c_t = &self.c[slot * ny * n..(slot + 1) * ny * n];
             // Φ: P ← Aₜ P, Φₜ = Cₜ P (column-major blocks).
-            for (out, p) in self
-                .product
-                .chunks_exact_mut(n)
-                .zip(self.transition.chunks_exact(n))
-            {
-                product(out, a_t, p);
-            }
-            // (the buffers' roles, not their entries)
-            std::mem::swap(&mut self.transition, &mut self.product);
-            for (j, p) in self.transition.chunks_exact(n).enumerate() {
-                product(
-                    &mut self.phi[j * ld + t * ny..j * ld + (t + 1) * ny],
-                    c_t,
-                    p,
-                );
+            if let Some(phi) = self.phi.as_deref_mut() {
+                for (out, p) in self
+                    .product
+                    .chunks_exact_mut(n)
+                    .zip(self.transition.chunks_exact(n))
+                {
+                    product(out, a_t, p);
+                }
+                // (the buffers' roles, not their entries)
+                std::mem::swap(&mut self.transition, &mut self.product);
+                for (j, p) in self.transition.chunks_exact(n).enumerate() {
+                    product(&mut phi[j * ld + t * ny..j * ld + (t + 1) * ny], c_t, p);
+                }
             }
             // The moves whose response this step computes: every started one, or for a
             // shifted condensing the first and the last move and, at the last step, the
@@ -915,6 +1033,18 @@ fn add_row_products(column: &mut [f64], w: &[f64], s_k: f64) {
     }
 }
 
+/// What a condensing of [`Local::set_time_varying_prediction`] forms: how
+/// (`mode`), whether with the gradient map (`with_map`, for a reference held over the
+/// horizon, see `qp_data.rs`), and whether the steps differ over the horizon
+/// (`time_varying`: no `Φ` and no free-response offset; each sample forms the free
+/// response from the steps, [`LtvSteps::free_response`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PredictionKind {
+    pub(crate) mode: Condensing,
+    pub(crate) with_map: bool,
+    pub(crate) time_varying: bool,
+}
+
 /// How a prediction is condensed: from scratch, or from the last condensing of the same
 /// controller when the horizon has moved on by one sample (its steps `1 … Np−2` are the
 /// last condensing's `2 … Np−1`).
@@ -952,9 +1082,8 @@ impl Local {
     }
 
     /// Condense the LTV prediction `steps` into this controller's QP in place (see the
-    /// module documentation) and refactorise the solvers; with the gradient map when
-    /// `with_map` (for a reference held over the horizon, see `qp_data.rs`); the
-    /// active-set solver's working set from `start` when given (ascending rows, e.g.
+    /// module documentation) and refactorise the solvers, as `prediction` says
+    /// ([`PredictionKind`]); the active-set solver's working set from `start` when given (ascending rows, e.g.
     /// the last sample's active set in another local controller's QP). On an error
     /// (the Hessian not numerically positive definite) the QP is left inconsistent: the
     /// caller must condense again before the next solve (the scheduled MPC marks the QP
@@ -962,8 +1091,7 @@ impl Local {
     pub(crate) fn set_time_varying_prediction(
         &mut self,
         steps: &mut LtvSteps,
-        mode: Condensing,
-        with_map: bool,
+        prediction: PredictionKind,
         start: Option<&[usize]>,
     ) -> Result<(), MpcError> {
         let (nu, ny) = (self.model.nu(), self.model.ny());
@@ -971,7 +1099,13 @@ impl Local {
             self.settings.prediction_horizon,
             self.settings.control_horizon,
         );
-        let mut offset = if steps.offsets {
+        let PredictionKind {
+            mode,
+            with_map,
+            time_varying,
+        } = prediction;
+        self.qp.time_varying = time_varying;
+        let mut offset = if steps.offsets && !time_varying {
             Some(
                 self.free_offset
                     .take()
@@ -985,7 +1119,9 @@ impl Local {
             .qp
             .condense(steps, &self.settings, offset.as_mut(), mode, with_map);
         self.free_offset = offset;
-        self.refresh_prediction_maps();
+        if !time_varying {
+            self.refresh_prediction_maps();
+        }
         // P = 2H/σ, the slack's entry 2 (as `Condensed::solver_hessian`).
         let nz = nu * nc;
         let nvar = self.qp.a.ncols();
@@ -1079,17 +1215,27 @@ impl Local {
 
 #[cfg(test)]
 impl Local {
-    /// Tests only: `Φ`, the step-response stack, `S`, `H` and the free-response offset.
-    pub(crate) fn prediction_matrices(&self) -> ([DMatrix<f64>; 4], Option<&DVector<f64>>) {
+    /// Tests only: `Φ` (`phi`, formed for a time-invariant prediction only), the
+    /// step-response stack (`s_free`), `S` (`s`), `H` (`h`) and the free-response
+    /// offset.
+    pub(crate) fn prediction_matrices(
+        &self,
+    ) -> (
+        std::collections::HashMap<&'static str, DMatrix<f64>>,
+        Option<&DVector<f64>>,
+    ) {
         let qp = &self.qp;
-        (
-            [
-                qp.phi.clone(),
-                qp.s_free.clone(),
-                qp.s.view().into_owned(),
-                qp.h.clone(),
-            ],
-            self.free_offset.as_ref(),
-        )
+        let matrices = [
+            ("phi", qp.phi.clone()),
+            ("s_free", qp.s_free.clone()),
+            ("s", qp.s.view().into_owned()),
+            ("h", qp.h.clone()),
+        ];
+        (matrices.into_iter().collect(), self.free_offset.as_ref())
+    }
+
+    /// Tests only: the free response of the last sample's QP data.
+    pub(crate) fn free_response(&self) -> &[f64] {
+        &self.row_sources[self.model.nu()..]
     }
 }

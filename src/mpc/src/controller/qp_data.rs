@@ -2,7 +2,7 @@
 //! response and the linear term, from the small constant products refreshed whenever
 //! the prediction changes.
 
-use super::{Local, PREDICTION_BLOCK};
+use super::{Local, LtvSteps, PREDICTION_BLOCK};
 use crate::active_set::lane_dot;
 use multiversion::multiversion;
 use nalgebra::DVector;
@@ -87,6 +87,16 @@ fn free_response(panels: &[f64], v: &[f64], r: &[f64], qy: &[f64], f: &mut [f64]
     c0
 }
 
+/// `c₀ = (f − R)ᵀQy(f − R)`, from exact squares, in four lanes (`k mod 4`).
+fn cost_constant(f: &[f64], r: &[f64], qy: &[f64]) -> f64 {
+    let mut lanes = [0.0f64; 4];
+    for (k, ((fk, rk), q)) in f.iter().zip(r).zip(qy).enumerate() {
+        let e = fk - rk;
+        lanes[k % 4] += e * (q * e);
+    }
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
+}
+
 impl Local {
     /// Whether the QP's gradient map is that of its prediction (see
     /// [`held_over_horizon`]).
@@ -95,8 +105,9 @@ impl Local {
     }
 
     /// The panels of the free response `f = [Φ, s, 1⊗y0, offset] [x̂; u[k−1] − u0; 1; 1]`
-    /// (`prediction_panels`), refreshed whenever the prediction or the offset
-    /// changes (construction, [`Local::set_time_varying_prediction`]). The small
+    /// (`prediction_panels`), refreshed whenever a prediction with one model throughout
+    /// or its offset changes (construction, [`Local::set_time_varying_prediction`]; a
+    /// time-varying prediction's free response comes from its steps). The small
     /// constant products behind the linear term, `g = G [x̂; u[k−1] − u0; y0 − r] + g₀`
     /// with `G = SᵀQy [Φ, s, 1⊗I]` (nz × (n + nu + ny), about 10 × 10) and `g₀ = SᵀQy
     /// offset` for a reference held over the horizon, come with the condensing: per
@@ -151,12 +162,16 @@ impl Local {
     /// (+ offset)` and `c₀ = (f − R)ᵀQy(f − R)` from it (exact squares, no cancellation);
     /// `g` from the small constant products of [`Local::refresh_prediction_maps`] when the
     /// reference is held over the horizon (set-point tracking) and the condensing formed
-    /// them, else with a pass over the rows of `S` ([`transposed_product`]).
+    /// them, else with a pass over the rows of `S` ([`transposed_product`]). A
+    /// time-varying prediction's free response comes from its steps instead
+    /// ([`LtvSteps::free_response`]; `steps` must then hold this controller's
+    /// prediction, as the scheduled MPC's do after it prepared the sample).
     pub(super) fn fill_qp_data(
         &mut self,
         x: &DVector<f64>,
         u_last: &DVector<f64>,
         r: &DVector<f64>,
+        steps: Option<&mut LtvSteps>,
     ) -> f64 {
         let ny = self.model.ny();
         debug_assert_eq!(r.len(), ny * self.settings.prediction_horizon);
@@ -179,7 +194,25 @@ impl Local {
         let (qy, r) = (qp.qy.as_slice(), r.as_slice());
         let (sources_u, f) = self.row_sources.split_at_mut(nu);
         sources_u.copy_from_slice(u_last.as_slice());
-        let mut c0 = free_response(&self.prediction_panels, v, r, qy, f);
+        let mut c0 = match (qp.time_varying, steps) {
+            (false, _) => free_response(&self.prediction_panels, v, r, qy, f),
+            (true, Some(steps)) => {
+                steps.free_response(
+                    x.as_slice(),
+                    &self.input_deviation,
+                    self.model.y0.as_slice(),
+                    f,
+                );
+                cost_constant(f, r, qy)
+            }
+            // Not reached (a scheduled MPC hands its steps to every sample): no free
+            // response to offer, so none the QP could take for one.
+            (true, None) => {
+                debug_assert!(false, "a time-varying prediction without its steps");
+                f.fill(f64::NAN);
+                f64::NAN
+            }
+        };
         // g: the small map on [x̂; u[k−1] − u0; y0 − r] when the reference is held and
         // the condensing formed it (y0 − r first: no cancellation between two large
         // terms of g), else SᵀQy(f − R) in one pass over the rows of S.
@@ -273,19 +306,19 @@ mod tests {
             steps.set_step(t, &a, &b, &c, Some((&e, &h)));
         }
         steps.offsets = true;
-        mpc.set_time_varying_prediction(
-            &mut steps,
-            crate::controller::ltv::Condensing::Full,
-            true,
-            None,
-        )
-        .unwrap();
+        let kind = crate::controller::ltv::PredictionKind {
+            mode: crate::controller::ltv::Condensing::Full,
+            with_map: true,
+            time_varying: false,
+        };
+        mpc.set_time_varying_prediction(&mut steps, kind, None)
+            .unwrap();
         let x = DVector::from_vec(vec![0.31, -0.72, 1.3, 0.05, -0.4]);
         let u_last = DVector::from_vec(vec![0.9, -0.2]);
         let ramp = DVector::from_fn(rows, |i, _| 0.1 * i as f64 - 0.6);
         let held = DVector::from_fn(rows, |i, _| [1.7, -0.4][i % 2]);
         for r in [ramp, held] {
-            let c0 = mpc.fill_qp_data(&x, &u_last, &r);
+            let c0 = mpc.fill_qp_data(&x, &u_last, &r, None);
             let qp = &mpc.qp;
             let du = &u_last - &mpc.model.u0;
             let y0 = DVector::from_fn(rows, |i, _| mpc.model.y0[i % 2]);

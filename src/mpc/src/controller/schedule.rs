@@ -57,7 +57,7 @@
 //! Franke–Little weights (tried) are flat near each model and steep between them, so the
 //! predicted dynamics changed fast along the horizon.
 
-use super::ltv::{product, Condensing};
+use super::ltv::{product, Condensing, PredictionKind};
 use super::{Local, LtvSteps};
 #[cfg(doc)]
 use crate::Mpc;
@@ -214,6 +214,9 @@ pub(crate) struct Scheduling {
     /// The local controller whose condensing last filled `steps`' buffers (a shifted
     /// condensing continues from them).
     last_condensed: Option<usize>,
+    /// The local controller whose prediction `steps` holds (the free response of a
+    /// time-varying one is formed from them each sample).
+    steps_of: Option<usize>,
     /// The schedule of the last sample, and the pose each of its steps was scheduled at
     /// (row-major, one pose per step).
     last_schedule: Schedule,
@@ -287,6 +290,7 @@ impl Scheduling {
             steps,
             offset_terms: vec![None; n],
             last_condensed: None,
+            steps_of: None,
             last_schedule: Vec::new(),
             last_poses: Vec::new(),
             next_schedule: Vec::new(),
@@ -296,6 +300,12 @@ impl Scheduling {
             continue_condensing: true,
             start_rows: Vec::new(),
         }
+    }
+
+    /// The horizon's steps, which hold the prediction of the local controller the last
+    /// [`Scheduling::prepare`] chose (for its sample's free response).
+    pub(crate) fn steps(&mut self) -> &mut LtvSteps {
+        &mut self.steps
     }
 
     pub(crate) fn model_set(&self) -> &ModelSet {
@@ -414,9 +424,10 @@ impl Scheduling {
         // measured and reference poses share their model). A schedule
         // that moves on each sample is recondensed each sample, and the sample's own
         // pass `SᵀQ_y(f − R)` is the cheaper way to its linear term.
-        let with_map = super::qp_data::held_over_horizon(r.as_slice(), y.len())
-            && schedule.iter().all(|weights| *weights == schedule[0]);
-        if let Err(e) = self.prepare_prediction(local, j, &schedule, with_map, previous) {
+        let time_varying = schedule.iter().any(|weights| *weights != schedule[0]);
+        let with_map = !time_varying && super::qp_data::held_over_horizon(r.as_slice(), y.len());
+        let kind = (with_map, time_varying);
+        if let Err(e) = self.prepare_prediction(local, j, &schedule, kind, previous) {
             self.next_schedule = schedule;
             self.next_poses = poses;
             return Err(e);
@@ -440,12 +451,21 @@ impl Scheduling {
         local: &mut [Local],
         j: usize,
         schedule: &Schedule,
-        with_map: bool,
+        (with_map, time_varying): (bool, bool),
         previous: usize,
     ) -> Result<(), MpcError> {
         if matches!(&self.prediction[j], Prediction::For(s) if s == schedule)
             && (!with_map || local[j].has_gradient_map())
         {
+            // The QP serves another sample. A time-varying one's free response comes
+            // from the steps, so they must be its prediction's again if another
+            // controller's condensing has been in them since (the last condensing's
+            // buffers are then no longer the steps': the next condensing starts afresh).
+            if time_varying && self.steps_of != Some(j) {
+                self.fill_steps(local, j, schedule, None);
+                self.steps_of = Some(j);
+                self.last_condensed = None;
+            }
             return Ok(());
         }
         // The horizon moved on by one sample since the last condensing (of any local
@@ -483,12 +503,19 @@ impl Scheduling {
             record = std::mem::replace(&mut self.prediction[i], mine).into_record();
         }
         self.last_condensed = None;
+        self.steps_of = None;
         self.fill_steps(local, j, schedule, continued);
         let start = start_from_previous.then_some(&self.start_rows[..]);
-        local[j].set_time_varying_prediction(&mut self.steps, mode, with_map, start)?;
+        let kind = PredictionKind {
+            mode,
+            with_map,
+            time_varying,
+        };
+        local[j].set_time_varying_prediction(&mut self.steps, kind, start)?;
         record.clone_from(schedule);
         self.prediction[j] = Prediction::For(record);
         self.last_condensed = Some(j);
+        self.steps_of = Some(j);
         self.shifted += u64::from(mode == Condensing::Shifted);
         Ok(())
     }
@@ -878,6 +905,7 @@ mod tests {
             let plant = model(1.0, &[0.0, 0.0]);
             let mut x = DVector::zeros(4);
             let (mut switches, mut last_model, mut with_offsets) = (0, 0, 0);
+            let mut time_varying_samples = 0;
             let (mut max_move_difference, mut constrained): (f64, usize) = (0.0, 0);
             for k in 0..300 {
                 let y: Vec<f64> = (&plant.c * &x).iter().copied().collect();
@@ -955,32 +983,44 @@ mod tests {
                     + t.transpose() * m_qu * &t
                     + q_du
                     + DMatrix::identity(nz, nz) * delta;
+                // The free response the sample used, `f = Φx̂ + s(u[k−1] − u0_j) + 1⊗y0_j +
+                // offset`: from the steps for a time-varying schedule, from `Φ` and the
+                // offset for one model throughout (`condensed` then holds both).
+                let model_j = local.model();
+                let x_hat = DVector::from_column_slice(&step.x_filtered);
+                let du_last = &u_last - &model_j.u0;
+                let y0 = DVector::from_fn(ny * np, |i, _| model_j.y0[i % ny]);
+                let f = &phi * &x_hat + &s_free * &du_last + y0 + &base;
+                let free = DVector::from_column_slice(local.free_response());
+                let d = (&free - &f).amax() / f.amax().max(f64::MIN_POSITIVE);
+                assert!(d < 1e-10, "k {k}: free response differs by {d:e} relative");
                 let (condensed, offset) = local.prediction_matrices();
-                for (name, (p, q)) in ["phi", "s_free", "s", "h"]
-                    .iter()
-                    .zip(condensed.iter().zip([&phi, &s_free, &dynamic, &h]))
-                {
+                let time_varying = schedule.iter().any(|w| *w != schedule[0]);
+                time_varying_samples += usize::from(time_varying);
+                let mut compared = vec![("s_free", &s_free), ("s", &dynamic), ("h", &h)];
+                if !time_varying {
+                    compared.push(("phi", &phi));
+                }
+                for (name, q) in compared {
+                    let p = &condensed[name];
                     let d = (p - q).amax() / q.amax().max(f64::MIN_POSITIVE);
                     assert!(d < 1e-10, "k {k}: {name} differs by {d:e} relative");
                 }
+                with_offsets += usize::from(offsets);
                 match offset {
                     Some(o) => {
-                        with_offsets += 1;
                         let d = (o - &base).amax() / base.amax().max(1e-300);
                         assert!(d < 1e-10, "k {k}: offset differs by {d:e} relative");
                     }
-                    None => assert!(!offsets && base.amax() == 0.0, "k {k}: offset missing"),
+                    None => assert!(
+                        time_varying || (!offsets && base.amax() == 0.0),
+                        "k {k}: offset missing"
+                    ),
                 }
                 if !soft {
                     // The move of the QP built densely from these definitions, solved
                     // cold, against the controller's: `g = SᵀQ_y(f − R) + Tᵀ(M⊗Q_u)(1⊗(u[k−1]
-                    // − u0_j))`, `f = Φx̂ + s(u[k−1] − u0_j) + 1⊗y0_j + offset`, rows
-                    // `u_min ≤ u_j ≤ u_max`, `Δu_min ≤ Δu_j ≤ Δu_max`.
-                    let model_j = local.model();
-                    let x_hat = DVector::from_column_slice(&step.x_filtered);
-                    let du_last = &u_last - &model_j.u0;
-                    let y0 = DVector::from_fn(ny * np, |i, _| model_j.y0[i % ny]);
-                    let f = &phi * &x_hat + &s_free * &du_last + y0 + &base;
+                    // − u0_j))`, rows `u_min ≤ u_j ≤ u_max`, `Δu_min ≤ Δu_j ≤ Δu_max`.
                     let reference = DVector::from_column_slice(&r);
                     let suffix = |l: usize| (l..nc).map(mult).sum::<f64>();
                     let input_term = DVector::from_fn(nz, |i, _| {
@@ -1027,6 +1067,10 @@ mod tests {
                 "{constrained} samples with active bounds"
             );
             assert!(with_offsets > 100, "{with_offsets} samples with offsets");
+            assert!(
+                time_varying_samples > 100,
+                "{time_varying_samples} samples with a time-varying schedule"
+            );
             assert!(mpc.recondensed_samples() > 100);
             // Almost every condensing continues from the previous one (the preview moves
             // on by one sample; across estimator switches too).
