@@ -1122,4 +1122,54 @@ mod tests {
             );
         }
     }
+
+    /// A time-varying QP that serves another sample after another local controller's
+    /// condensing was in the steps (no continued condensing: the QPs stay their own
+    /// controllers') gets its steps back: its free response is the dense definition's,
+    /// `f − 1⊗y0_j` the simulation of the step models from `x̂` under the held input.
+    #[test]
+    fn a_reused_time_varying_qp_takes_its_steps_back() {
+        let s = settings(DisturbanceModel::Input, false);
+        let mut mpc = Mpc::scheduled(set(), s.clone()).unwrap();
+        mpc.scheduling
+            .as_deref_mut()
+            .unwrap()
+            .set_continue_condensing(false);
+        let (np, nc) = (s.prediction_horizon, s.control_horizon);
+        // A held reference between the models; the arm near two models in turn.
+        let r = [0.05, 0.1];
+        let poses = [[-0.25, -0.45], [0.25, 0.45], [-0.25, -0.45], [-0.25, -0.45]];
+        let mut reused = 0;
+        for (k, y) in poses.iter().enumerate() {
+            let u_last = DVector::from_column_slice(&mpc.state().u_last);
+            let step = mpc.step(y, &r).unwrap();
+            assert!(step.status.is_solved(), "k {k}: {:?}", step.status);
+            let j = mpc.state().model;
+            let scheduling = mpc.scheduling.as_deref().unwrap();
+            let schedule = scheduling.last_schedule().to_vec();
+            assert!(
+                schedule.iter().any(|w| *w != schedule[0]),
+                "k {k}: time-varying"
+            );
+            // Reused with its steps back: no condensing since (`last_condensed` cleared).
+            if k == 2 {
+                assert_eq!(scheduling.last_condensed, None, "k {k}: served again");
+                reused += 1;
+            }
+            assert_eq!(scheduling.steps_of, Some(j), "k {k}");
+            let models: Vec<StepModel> = schedule
+                .iter()
+                .map(|w| scheduling.step_model(&mpc.local, j, w, true))
+                .collect();
+            let local = &mpc.local[j];
+            let x_hat = DVector::from_column_slice(&step.x_filtered);
+            let du_last = &u_last - &local.model().u0;
+            let y0 = DVector::from_fn(2 * np, |i, _| local.model().y0[i % 2]);
+            let f = simulate(&models, nc, &x_hat, &du_last, &DVector::zeros(2 * nc)) + y0;
+            let free = DVector::from_column_slice(local.free_response());
+            let d = (&free - &f).amax() / f.amax();
+            assert!(d < 1e-12, "k {k}: free response differs by {d:e} relative");
+        }
+        assert_eq!(reused, 1);
+    }
 }
