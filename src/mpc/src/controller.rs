@@ -584,8 +584,12 @@ impl Mpc {
         u_last: &[f64],
         reference: &[f64],
     ) -> Result<MpcStep, MpcError> {
-        let steps = self.scheduling.as_deref_mut().map(Scheduling::steps);
-        self.local[self.current].compute_move(x_filtered, u_last, reference, steps)
+        let (local, j) = (&mut self.local, self.current);
+        let steps = match self.scheduling.as_deref_mut() {
+            Some(s) if local[j].has_time_varying_prediction() => s.steps_holding(local, j),
+            _ => None,
+        };
+        local[j].compute_move(x_filtered, u_last, reference, steps)
     }
 
     /// Let `samples` samples pass with no measurement (see

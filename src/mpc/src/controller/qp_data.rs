@@ -104,6 +104,12 @@ impl Local {
         self.qp.gradient_map_current
     }
 
+    /// Whether the QP's free response comes from the steps of its prediction (see
+    /// [`Local::fill_qp_data`]).
+    pub(crate) fn has_time_varying_prediction(&self) -> bool {
+        self.qp.time_varying
+    }
+
     /// The panels of the free response `f = [Φ, s, 1⊗y0, offset] [x̂; u[k−1] − u0; 1; 1]`
     /// (`prediction_panels`), refreshed whenever a prediction with one model throughout
     /// or its offset changes (construction, [`Local::set_time_varying_prediction`]; a
@@ -165,7 +171,7 @@ impl Local {
     /// them, else with a pass over the rows of `S` ([`transposed_product`]). A
     /// time-varying prediction's free response comes from its steps instead
     /// ([`LtvSteps::free_response`]; `steps` must then hold this controller's
-    /// prediction, as the scheduled MPC's do after it prepared the sample).
+    /// prediction: `Scheduling::steps_holding`).
     pub(super) fn fill_qp_data(
         &mut self,
         x: &DVector<f64>,
@@ -205,10 +211,10 @@ impl Local {
                 );
                 cost_constant(f, r, qy)
             }
-            // Not reached (a scheduled MPC hands its steps to every sample): no free
-            // response to offer, so none the QP could take for one.
+            // A stale prediction (its condensing failed; `Mpc::compute_move` before the
+            // next sample condenses again): no free response, and a QP on NaN data
+            // fails instead of answering for another prediction.
             (true, None) => {
-                debug_assert!(false, "a time-varying prediction without its steps");
                 f.fill(f64::NAN);
                 f64::NAN
             }

@@ -303,9 +303,32 @@ impl Scheduling {
     }
 
     /// The horizon's steps, which hold the prediction of the local controller the last
-    /// [`Scheduling::prepare`] chose (for its sample's free response).
+    /// successful [`Scheduling::prepare`] chose (for its sample's free response).
     pub(crate) fn steps(&mut self) -> &mut LtvSteps {
         &mut self.steps
+    }
+
+    /// The steps holding local controller `j`'s prediction (a time-varying QP's free
+    /// response comes from them): filled again from `j`'s schedule record when another
+    /// controller's condensing has been in them since (the last condensing's buffers
+    /// are then no longer the steps': the next condensing starts afresh). `None` when
+    /// `j`'s prediction is stale.
+    pub(crate) fn steps_holding(&mut self, local: &[Local], j: usize) -> Option<&mut LtvSteps> {
+        if self.steps_of != Some(j) {
+            let record =
+                match std::mem::replace(&mut self.prediction[j], Prediction::Stale(Vec::new())) {
+                    Prediction::For(schedule) => schedule,
+                    stale => {
+                        self.prediction[j] = stale;
+                        return None;
+                    }
+                };
+            self.fill_steps(local, j, &record, None);
+            self.prediction[j] = Prediction::For(record);
+            self.steps_of = Some(j);
+            self.last_condensed = None;
+        }
+        Some(&mut self.steps)
     }
 
     pub(crate) fn model_set(&self) -> &ModelSet {
@@ -457,14 +480,10 @@ impl Scheduling {
         if matches!(&self.prediction[j], Prediction::For(s) if s == schedule)
             && (!with_map || local[j].has_gradient_map())
         {
-            // The QP serves another sample. A time-varying one's free response comes
-            // from the steps, so they must be its prediction's again if another
-            // controller's condensing has been in them since (the last condensing's
-            // buffers are then no longer the steps': the next condensing starts afresh).
-            if time_varying && self.steps_of != Some(j) {
-                self.fill_steps(local, j, schedule, None);
-                self.steps_of = Some(j);
-                self.last_condensed = None;
+            // The QP serves another sample; a time-varying one's free response comes
+            // from the steps.
+            if time_varying {
+                self.steps_holding(local, j);
             }
             return Ok(());
         }
@@ -1171,5 +1190,17 @@ mod tests {
             assert!(d < 1e-12, "k {k}: free response differs by {d:e} relative");
         }
         assert_eq!(reused, 1);
+        // `compute_move` on the same QP after another controller's condensing took the
+        // steps (a sample near the other model, then the controller moved back without
+        // a sample): the move it gave before.
+        let x = mpc.state().x_predicted.clone();
+        let u_last = mpc.state().u_last.clone();
+        let before = mpc.compute_move(&x, &u_last, &r).unwrap();
+        mpc.step(&poses[1], &r).unwrap();
+        let u = mpc.state().u_last.clone();
+        mpc.start_at_rest(&poses[0], &u).unwrap();
+        let after = mpc.compute_move(&x, &u_last, &r).unwrap();
+        let d = (before.u[0] - after.u[0]).abs().max((before.u[1] - after.u[1]).abs());
+        assert!(d < 1e-9, "compute_move differs by {d:e} N·m");
     }
 }
