@@ -1200,7 +1200,9 @@ mod tests {
         let u = mpc.state().u_last.clone();
         mpc.start_at_rest(&poses[0], &u).unwrap();
         let after = mpc.compute_move(&x, &u_last, &r).unwrap();
-        let d = (before.u[0] - after.u[0]).abs().max((before.u[1] - after.u[1]).abs());
+        let d = (before.u[0] - after.u[0])
+            .abs()
+            .max((before.u[1] - after.u[1]).abs());
         assert!(d < 1e-9, "compute_move differs by {d:e} N·m");
     }
 }

@@ -14,8 +14,9 @@ pub(crate) struct SlidingMatrix {
 }
 
 impl SlidingMatrix {
-    /// The zero matrix, with no room to slide yet (a local controller whose QP is never
-    /// continued keeps the matrix's size; the room comes with the first slide).
+    /// The zero matrix, with no room to slide yet (the time-invariant controller's never
+    /// slides; a scheduled one's local controllers reserve it,
+    /// [`SlidingMatrix::reserve_room`]).
     pub(crate) fn zeros(nrows: usize, ncols: usize) -> SlidingMatrix {
         SlidingMatrix {
             data: vec![0.0; nrows * ncols],
