@@ -12,7 +12,8 @@
 //!   `Wₘ ← Aₜ Wₘ + Bₜ` from `t = m` (the state response to a unit step of the input
 //!   from step `m` on), `S(t, m) = Cₜ Wₘ`: only the Np·Nu blocks the QP uses, instead of
 //!   the O(Np²) products of the backward sums; `S(·, 0)` is the step-response stack;
-//! * the free-response offset by `ξ ← Aₜ ξ + eₜ`, `offₜ = Cₜ ξ + hₜ` (with `Φ` only);
+//! * with `Φ`, the free-response offset: the same recursion from zero, before the pass
+//!   ([`LtvSteps::offset_response`]);
 //! * `H = SᵀQ_yS + Tᵀ(M⊗Q_u)T + I⊗Q_Δu` on the block lower-triangular `S` (upper
 //!   triangle only, each entry summed over the prediction rows in ascending order, kept
 //!   apart from `H`; then mirrored), and, for a reference held over the horizon only
@@ -79,9 +80,9 @@ pub(crate) struct LtvSteps {
     /// offset.
     pub(crate) offsets: bool,
     /// The steps' offsets are in the coordinates of another model than the controller
-    /// whose QP is condensed (see [`LtvSteps::set_coordinate_shift`]): the free-response
-    /// offset then starts from `start_state` and adds the step response to
-    /// `input_shift` and `output_shift` to each step's outputs.
+    /// whose QP is condensed (see [`LtvSteps::set_coordinate_shift`]): the free response
+    /// ([`LtvSteps::free_response`]) then adds `start_state` to its start,
+    /// `input_shift` to its held input and `output_shift` to each step's outputs.
     coordinate_shift: bool,
     start_state: Vec<f64>,
     input_shift: Vec<f64>,
@@ -100,8 +101,6 @@ pub(crate) struct LtvSteps {
     blocks: DMatrix<f64>,
     /// `SᵀQ_y [Φ, s, 1⊗I, offset]`.
     gradient: DMatrix<f64>,
-    affine: Vec<f64>,
-    affine_next: Vec<f64>,
     /// The state of [`LtvSteps::free_response`]'s recursion, the next one, and its input
     /// deviation and output operating point.
     free_state: Vec<f64>,
@@ -148,8 +147,6 @@ impl LtvSteps {
             first_weights: vec![0.0; np * ny * nu],
             blocks: DMatrix::zeros(np * ny, n + nu + ny + 1),
             gradient: DMatrix::zeros(nu * nc, n + nu + ny + 1),
-            affine: vec![0.0; n],
-            affine_next: vec![0.0; n],
             free_state: vec![0.0; n],
             free_state_next: vec![0.0; n],
             free_input: vec![0.0; nu],
@@ -263,8 +260,8 @@ impl LtvSteps {
     /// The steps' offsets (`eₜ`, `hₜ`) are those of the deviation coordinates of a base
     /// model `b` and the QP's of model `j`: `Some` of the pairs `(X_j, X_b)`, `(u0_j,
     /// u0_b)`, `(y0_b, y0_j)` (augmented state, input and output operating points), whose
-    /// differences the shift is. The free-response offset in `j`'s coordinates is then
-    /// the response from `ξ₀ = X_j − X_b` under the held input deviation `u0_j − u0_b`,
+    /// differences the shift is. The free response in `j`'s coordinates is then the
+    /// response from `ξ₀ + X_j − X_b` under the held input deviation plus `u0_j − u0_b`,
     /// plus `y0_b − y0_j` (the prediction in `b`'s coordinates, `ξ_b = ξ_j + X_j − X_b`,
     /// written in `j`'s). `None`: the offsets are `j`'s own.
     pub(crate) fn set_coordinate_shift(&mut self, shift: Option<[(&[f64], &[f64]); 3]>) {
@@ -283,16 +280,29 @@ impl LtvSteps {
         }
     }
 
-    /// The free response `f` (`ny·Np` rows) of a time-varying prediction from the
-    /// estimate `x` and the held input deviation `du` (in the QP's deviation
-    /// coordinates, output operating point `y0`): `ξ₀ = x`, `ξ ← Aₜ ξ + Bₜ du + eₜ`,
-    /// `fₜ = Cₜ ξ + hₜ + y0`, in the steps' own coordinates when they carry a coordinate
-    /// shift (`ξ₀ = x + X_j − X_b`, `du + u0_j − u0_b`, `y0 + y0_b − y0_j`: the prediction
-    /// the condensing's `Φ x + s du + 1⊗y0 + offset` writes in `j`'s). O(Np·n²) a sample,
-    /// where `Φ` costs O(Np·n³) a condensing; a function of the steps and the sample's
-    /// data alone, however the QP was condensed.
+    /// The free response `f` (`ny·Np` rows) of the prediction from the estimate `x` and
+    /// the held input deviation `du` (in the QP's deviation coordinates, output
+    /// operating point `y0`): `ξ₀ = x`, `ξ ← Aₜ ξ + Bₜ du + eₜ`, `fₜ = Cₜ ξ + hₜ + y0`, in
+    /// the steps' own coordinates when they carry a coordinate shift (`ξ₀ = x + X_j −
+    /// X_b`, `du + u0_j − u0_b`, `y0 + y0_b − y0_j`: the prediction in `b`'s coordinates
+    /// written in `j`'s). O(Np·n²) a sample, where `Φ` costs O(Np·n³) a condensing: a
+    /// time-varying prediction's at each sample, a function of the steps and the
+    /// sample's data alone, however the QP was condensed.
     pub(crate) fn free_response(&mut self, x: &[f64], du: &[f64], y0: &[f64], f: &mut [f64]) {
-        free_response_of(self, x, du, y0, f);
+        self.free_state.copy_from_slice(x);
+        self.free_input.copy_from_slice(du);
+        self.free_output.copy_from_slice(y0);
+        free_response_of(self, f);
+    }
+
+    /// The free-response offset (`ny·Np` rows): [`LtvSteps::free_response`] from zero
+    /// (the response to the steps' offsets and to the coordinate shift), which a
+    /// prediction with one model throughout adds to `Φ x + s du + 1⊗y0`.
+    pub(crate) fn offset_response(&mut self, f: &mut [f64]) {
+        self.free_state.fill(0.0);
+        self.free_input.fill(0.0);
+        self.free_output.fill(0.0);
+        free_response_of(self, f);
     }
 
     /// Room for the continued condensing to slide `SᵀQ_y` into (see
@@ -314,31 +324,24 @@ fn add_scaled(dst: &mut [f64], w: f64, src: &[f64]) {
     }
 }
 
-/// [`LtvSteps::free_response`], compiled for AVX2 as well (chosen at run time: the
-/// same operations in the same order, so the same bits) and with the usual state
-/// dimensions known, as the condensing's pass.
+/// [`LtvSteps::free_response`] from the start in the steps' `free_state`, `free_input`
+/// and `free_output`, compiled for AVX2 as well (chosen at run time: the same operations
+/// in the same order, so the same bits) and with the usual state dimensions known, as
+/// the condensing's pass.
 #[multiversion(targets("x86_64+avx2"))]
-fn free_response_of(steps: &mut LtvSteps, x: &[f64], du: &[f64], y0: &[f64], f: &mut [f64]) {
+fn free_response_of(steps: &mut LtvSteps, f: &mut [f64]) {
     match (steps.n, steps.ny) {
-        (4, 2) => free_response_with(steps, 4, 2, x, du, y0, f),
-        (5, 2) => free_response_with(steps, 5, 2, x, du, y0, f),
-        (6, 2) => free_response_with(steps, 6, 2, x, du, y0, f),
-        (8, 2) => free_response_with(steps, 8, 2, x, du, y0, f),
-        (n, ny) => free_response_with(steps, n, ny, x, du, y0, f),
+        (4, 2) => free_response_with(steps, 4, 2, f),
+        (5, 2) => free_response_with(steps, 5, 2, f),
+        (6, 2) => free_response_with(steps, 6, 2, f),
+        (8, 2) => free_response_with(steps, 8, 2, f),
+        (n, ny) => free_response_with(steps, n, ny, f),
     }
 }
 
-/// [`LtvSteps::free_response`] for `n` states and `ny` outputs.
+/// [`free_response_of`] for `n` states and `ny` outputs.
 #[inline(always)] // into each dimension's arm of `free_response_of`
-fn free_response_with(
-    steps: &mut LtvSteps,
-    n: usize,
-    ny: usize,
-    x: &[f64],
-    du: &[f64],
-    y0: &[f64],
-    f: &mut [f64],
-) {
+fn free_response_with(steps: &mut LtvSteps, n: usize, ny: usize, f: &mut [f64]) {
     let LtvSteps {
         nu,
         np,
@@ -363,11 +366,8 @@ fn free_response_with(
         ..
     } = steps;
     let (mut state, mut next) = (&mut free_state[..n], &mut free_state_next[..n]);
-    state.copy_from_slice(x);
-    // The input deviation and output operating point in the steps' coordinates.
+    // The start, input deviation and output operating point in the steps' coordinates.
     let (input, output) = (&mut free_input[..], &mut free_output[..]);
-    input.copy_from_slice(du);
-    output.copy_from_slice(y0);
     if coordinate_shift {
         let shifts = [
             (&mut *state, &start_state[..]),
@@ -522,14 +522,14 @@ impl Condensed {
 
 impl Condensed {
     /// The prediction-dependent part of the QP from `steps` (the one condensing of every
-    /// prediction, time-invariant or not): `Φ`, `S`, the step-response stack, the
-    /// free-response offset (into `offset` when the steps carry offsets), `H`
-    /// (regularised), `σ`, `κ` and the soft output rows. Returns whether `A` changed.
+    /// prediction, time-invariant or not): `Φ`, `S`, the step-response stack, `H`
+    /// (regularised), `σ`, `κ` and the soft output rows; the gradient map's `g₀` from
+    /// the free-response `offset` when given. Returns whether `A` changed.
     pub(crate) fn condense(
         &mut self,
         steps: &mut LtvSteps,
         settings: &crate::MpcSettings,
-        offset: Option<&mut DVector<f64>>,
+        offset: Option<&DVector<f64>>,
         mode: Condensing,
         with_map: bool,
     ) -> bool {
@@ -602,9 +602,9 @@ impl Condensed {
     }
 }
 
-/// `Φ`, `S`, the step-response stack, the free-response offset (into `offset`,
-/// length ny·Np), `SᵀQ_yS` (the upper triangle of `qp.sqs`) and, when `with_map`, the
-/// gradient map `SᵀQ_y[Φ, s, 1⊗I]` with `g₀ = SᵀQ_y offset` from `steps`: one forward
+/// `Φ`, `S`, the step-response stack, `SᵀQ_yS` (the upper triangle of `qp.sqs`) and,
+/// when `with_map`, the gradient map `SᵀQ_y[Φ, s, 1⊗I]` with `g₀ = SᵀQ_y offset` (the
+/// free-response offset, length ny·Np, zero when `None`) from `steps`: one forward
 /// pass over the horizon (module documentation) forms each step's rows of `S` once,
 /// from the state responses kept column-major (each move's response to one input an
 /// axpy per column of `Aₜ`, the outputs one per column of `Cₜ`), and
@@ -619,7 +619,7 @@ fn condense_ltv(
     qp: &mut Condensed,
     steps: &mut LtvSteps,
     nc: usize,
-    offset: Option<&mut DVector<f64>>,
+    offset: Option<&DVector<f64>>,
     mode: Condensing,
     with_map: bool,
 ) {
@@ -637,30 +637,21 @@ fn condense_ltv(
         a,
         b,
         c,
-        e,
-        h,
         transition,
         product,
         responses,
         responses_next,
-        affine,
-        affine_next,
         weighted_rows,
         first_weights,
         blocks,
         gradient,
-        coordinate_shift,
-        start_state,
-        input_shift,
-        output_shift,
         ..
     } = steps;
     let ld = np * ny;
     let columns = n + nu + ny;
     let time_varying = qp.time_varying;
     debug_assert!(!(time_varying && with_map), "the gradient map needs Φ");
-    let mut offset = offset.map(|o| o.as_mut_slice());
-    // P = I, W = 0, ξ = 0 before the first step.
+    // P = I, W = 0 before the first step.
     let transition = transition.as_mut_slice();
     transition.fill(0.0);
     for d in 0..n {
@@ -710,13 +701,6 @@ fn condense_ltv(
             weighted[k * nz + nz - nu..(k + 1) * nz].fill(0.0);
         }
     }
-    // ξ₀ = 0 in the steps' own coordinates, X_j − X_b with a coordinate shift.
-    if *coordinate_shift {
-        affine.copy_from_slice(start_state);
-    } else {
-        affine.fill(0.0);
-    }
-    let shift = (*coordinate_shift).then_some((&input_shift[..], &output_shift[..]));
     let qy = qp.qy.as_slice();
     debug_assert!(
         (ny..ld).all(|k| qy[k] == qy[k - ny]),
@@ -727,20 +711,15 @@ fn condense_ltv(
         a,
         b,
         c,
-        e,
-        h,
         qy,
         transition: &mut *transition,
         product: &mut *product,
         responses: &mut *responses,
         responses_next: &mut *responses_next,
-        affine: &mut *affine,
-        affine_next: &mut *affine_next,
         phi: (!time_varying).then_some(&mut *phi),
         s_free: &mut *s_free,
         s: &mut *s,
         weighted: &mut *weighted,
-        offset: offset.as_deref_mut(),
     };
     // The state dimensions of the identified and physics models with their disturbance
     // states, and two outputs (the joint angles), compiled with the dimensions known
@@ -753,20 +732,6 @@ fn condense_ltv(
         (6, 2) => pass.run(6, 2, dims),
         (8, 2) => pass.run(8, 2, dims),
         _ => pass.run(n, ny, dims),
-    }
-    // The rest of a coordinate shift: the held input deviation `δu0`'s response (the
-    // step responses `s`) and `δy0` on every prediction row of the offset.
-    if let (Some((input, output)), Some(offset)) = (shift, offset.as_deref_mut()) {
-        for (column, &du) in s_free.chunks_exact(ld).zip(input) {
-            for (v, s) in offset.iter_mut().zip(column) {
-                *v += s * du;
-            }
-        }
-        for rows in offset.chunks_exact_mut(ny) {
-            for (v, d) in rows.iter_mut().zip(output) {
-                *v += d;
-            }
-        }
     }
     // SᵀQ_yS (upper triangle). The rows of the moves after the first: every entry
     // summed over the prediction rows in ascending order, so that a continued
@@ -837,7 +802,7 @@ fn condense_ltv(
     }
     let last = &mut blocks_slice[columns * ld..(columns + 1) * ld];
     match offset {
-        Some(offset) => last.copy_from_slice(offset),
+        Some(offset) => last.copy_from_slice(offset.as_slice()),
         None => last.fill(0.0),
     }
     gradient.gemm(1.0, &weighted_rows.view(), &*blocks, 0.0);
@@ -847,29 +812,24 @@ fn condense_ltv(
 }
 
 /// The forward pass over the horizon of a condensing (module documentation): the
-/// steps' models in, `Φ`, the rows of `S` (and, weighted, of `SᵀQ_y`) and the offset
-/// out, with the recursions' state in the scratch buffers.
+/// steps' models in, `Φ` and the rows of `S` (and, weighted, of `SᵀQ_y`) out, with the
+/// recursions' state in the scratch buffers.
 struct Pass<'a> {
     /// The slot of step 0 in the steps' ring.
     head: usize,
     a: &'a [f64],
     b: &'a [f64],
     c: &'a [f64],
-    e: &'a [f64],
-    h: &'a [f64],
     qy: &'a [f64],
     transition: &'a mut [f64],
     product: &'a mut [f64],
     responses: &'a mut Vec<f64>,
     responses_next: &'a mut Vec<f64>,
-    affine: &'a mut Vec<f64>,
-    affine_next: &'a mut Vec<f64>,
     /// `None` for a time-varying prediction ([`Condensed::time_varying`]).
     phi: Option<&'a mut [f64]>,
     s_free: &'a mut [f64],
     s: &'a mut [f64],
     weighted: &'a mut [f64],
-    offset: Option<&'a mut [f64]>,
 }
 
 impl Pass<'_> {
@@ -921,21 +881,6 @@ impl Pass<'_> {
                 }
             }
             std::mem::swap(self.responses, self.responses_next);
-            // Offset of the free response: ξ ← Aₜ ξ + eₜ, offₜ = Cₜ ξ + hₜ (with a
-            // coordinate shift from ξ₀ = X_j − X_b; see `condense_ltv` for the rest).
-            if let Some(offset) = self.offset.as_deref_mut() {
-                let next = &mut self.affine_next[..];
-                product(next, a_t, self.affine);
-                for (o, e) in next.iter_mut().zip(&self.e[slot * n..(slot + 1) * n]) {
-                    *o += e;
-                }
-                std::mem::swap(self.affine, self.affine_next);
-                let rows = &mut offset[t * ny..(t + 1) * ny];
-                product(rows, c_t, self.affine);
-                for (v, h) in rows.iter_mut().zip(&self.h[slot * ny..(slot + 1) * ny]) {
-                    *v += h;
-                }
-            }
         }
     }
 }
@@ -1105,19 +1050,21 @@ impl Local {
             time_varying,
         } = prediction;
         self.qp.time_varying = time_varying;
-        let mut offset = if steps.offsets && !time_varying {
-            Some(
-                self.free_offset
-                    .take()
-                    .filter(|o| o.len() == ny * np)
-                    .unwrap_or_else(|| DVector::zeros(ny * np)),
-            )
-        } else {
-            None
-        };
+        // The free-response offset of a prediction with one model throughout: the
+        // steps' free response from zero (the same recursion as a time-varying
+        // prediction's at each sample).
+        let offset = (steps.offsets && !time_varying).then(|| {
+            let mut offset = self
+                .free_offset
+                .take()
+                .filter(|o| o.len() == ny * np)
+                .unwrap_or_else(|| DVector::zeros(ny * np));
+            steps.offset_response(offset.as_mut_slice());
+            offset
+        });
         let a_changed = self
             .qp
-            .condense(steps, &self.settings, offset.as_mut(), mode, with_map);
+            .condense(steps, &self.settings, offset.as_ref(), mode, with_map);
         self.free_offset = offset;
         if !time_varying {
             self.refresh_prediction_maps();

@@ -184,6 +184,40 @@ impl Prediction {
     }
 }
 
+/// What the scheduling's steps hold ([`LtvSteps`]: the horizon's models and the
+/// condensing's scratch).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum StepsHold {
+    /// Nothing usable (at build; a condensing under way or failed).
+    Nothing,
+    /// Local controller `j`'s prediction, filled again from its schedule record
+    /// ([`Scheduling::steps_holding`]): the steps only, not the scratch of a condensing.
+    Prediction(usize),
+    /// The last condensing, local controller `j`'s: its prediction and the scratch a
+    /// shifted condensing continues from.
+    Condensing(usize),
+}
+
+impl StepsHold {
+    /// The local controller whose prediction the steps hold (the free response of a
+    /// time-varying one is formed from them each sample).
+    fn prediction(self) -> Option<usize> {
+        match self {
+            StepsHold::Prediction(j) | StepsHold::Condensing(j) => Some(j),
+            StepsHold::Nothing => None,
+        }
+    }
+
+    /// The local controller whose condensing last filled the buffers (a shifted
+    /// condensing continues from it).
+    fn condensing(self) -> Option<usize> {
+        match self {
+            StepsHold::Condensing(j) => Some(j),
+            _ => None,
+        }
+    }
+}
+
 /// How a scheduled [`Mpc`]'s prediction follows the operating point (see the module
 /// documentation); the local controllers are the [`Mpc`]'s.
 pub(crate) struct Scheduling {
@@ -211,12 +245,8 @@ pub(crate) struct Scheduling {
     /// The tensor grid of the operating poses, when they form one (multilinear
     /// interpolation); `None`: nearest model.
     grid: Option<Grid>,
-    /// The local controller whose condensing last filled `steps`' buffers (a shifted
-    /// condensing continues from them).
-    last_condensed: Option<usize>,
-    /// The local controller whose prediction `steps` holds (the free response of a
-    /// time-varying one is formed from them each sample).
-    steps_of: Option<usize>,
+    /// What `steps`' buffers hold.
+    steps_hold: StepsHold,
     /// The schedule of the last sample, and the pose each of its steps was scheduled at
     /// (row-major, one pose per step).
     last_schedule: Schedule,
@@ -289,8 +319,7 @@ impl Scheduling {
             prediction,
             steps,
             offset_terms: vec![None; n],
-            last_condensed: None,
-            steps_of: None,
+            steps_hold: StepsHold::Nothing,
             last_schedule: Vec::new(),
             last_poses: Vec::new(),
             next_schedule: Vec::new(),
@@ -314,7 +343,7 @@ impl Scheduling {
     /// are then no longer the steps': the next condensing starts afresh). `None` when
     /// `j`'s prediction is stale.
     pub(crate) fn steps_holding(&mut self, local: &[Local], j: usize) -> Option<&mut LtvSteps> {
-        if self.steps_of != Some(j) {
+        if self.steps_hold.prediction() != Some(j) {
             let record =
                 match std::mem::replace(&mut self.prediction[j], Prediction::Stale(Vec::new())) {
                     Prediction::For(schedule) => schedule,
@@ -325,8 +354,7 @@ impl Scheduling {
                 };
             self.fill_steps(local, j, &record, None);
             self.prediction[j] = Prediction::For(record);
-            self.steps_of = Some(j);
-            self.last_condensed = None;
+            self.steps_hold = StepsHold::Prediction(j);
         }
         Some(&mut self.steps)
     }
@@ -490,7 +518,7 @@ impl Scheduling {
         // The horizon moved on by one sample since the last condensing (of any local
         // controller: `S` and `SᵀQ_yS` depend on the steps' models, not on whose
         // deviation coordinates): its steps 2 … Np−1 are steps 1 … Np−2 now.
-        let continued = self.last_condensed.filter(|&i| {
+        let continued = self.steps_hold.condensing().filter(|&i| {
             self.continue_condensing
                 && matches!(&self.prediction[i], Prediction::For(s) if moved_on(s, schedule))
         });
@@ -521,8 +549,7 @@ impl Scheduling {
             let mine = Prediction::Stale(std::mem::take(&mut record));
             record = std::mem::replace(&mut self.prediction[i], mine).into_record();
         }
-        self.last_condensed = None;
-        self.steps_of = None;
+        self.steps_hold = StepsHold::Nothing;
         self.fill_steps(local, j, schedule, continued);
         let start = start_from_previous.then_some(&self.start_rows[..]);
         let kind = PredictionKind {
@@ -533,8 +560,7 @@ impl Scheduling {
         local[j].set_time_varying_prediction(&mut self.steps, kind, start)?;
         record.clone_from(schedule);
         self.prediction[j] = Prediction::For(record);
-        self.last_condensed = Some(j);
-        self.steps_of = Some(j);
+        self.steps_hold = StepsHold::Condensing(j);
         self.shifted += u64::from(mode == Condensing::Shifted);
         Ok(())
     }
@@ -1170,12 +1196,17 @@ mod tests {
                 schedule.iter().any(|w| *w != schedule[0]),
                 "k {k}: time-varying"
             );
-            // Reused with its steps back: no condensing since (`last_condensed` cleared).
+            // Reused with its steps back: no condensing since (the steps hold the
+            // prediction, not a condensing to continue from).
             if k == 2 {
-                assert_eq!(scheduling.last_condensed, None, "k {k}: served again");
+                assert_eq!(
+                    scheduling.steps_hold,
+                    StepsHold::Prediction(j),
+                    "k {k}: served again"
+                );
                 reused += 1;
             }
-            assert_eq!(scheduling.steps_of, Some(j), "k {k}");
+            assert_eq!(scheduling.steps_hold.prediction(), Some(j), "k {k}");
             let models: Vec<StepModel> = schedule
                 .iter()
                 .map(|w| scheduling.step_model(&mpc.local, j, w, true))
